@@ -1,0 +1,461 @@
+//! Enclosures of the scene function over cells: the paper's Taylor bound, generalised.
+//!
+//! The paper tests a cell B(P, δ) by expanding f about the cell centre P and checking
+//! `|f0| - Σ_h F_h δ^h >= 0` (then the cell cannot hold a zero). Here the same expansion gives a
+//! two-sided enclosure `[lo, hi]` of the function over a box cell with centre P and half-widths
+//! `h = (hx, hy, hz)`:
+//!
+//! - a quadric is exact at second order: `q(P + d) = q(P) + ∇q(P)·d + Σ a_ii d_i² + Σ a_ij d_i d_j`,
+//!   so `q ∈ q(P) ± Σ|∂_i q| h_i + [Σ min(0, a_ii) h_i², Σ max(0, a_ii) h_i²] ± Σ |a_ij| h_i h_j`;
+//! - a perturbation `f max(Q, 0)³` is bounded through the monotonicity of `s ↦ max(s, 0)³`:
+//!   `[max(lo_Q, 0)³, max(hi_Q, 0)³]` times f. When `hi_Q < 0` the term is identically zero in
+//!   the cell and drops out of it and of every cell inside it;
+//! - set operations are monotone in both arguments, so `max`, `min` and `min(a, -b)` apply to
+//!   the interval ends.
+//!
+//! The cell holds no surface point when `lo > 0` (all inside) or `hi < 0` (all outside). The
+//! math, and how tight it is against plain interval arithmetic, is in docs/taylor-bound.md.
+//! [`IntervalMethod`] is that plain interval arithmetic (the `interval` method and the
+//! comparison).
+
+use crate::flat::{FlatScene, Op};
+use crate::quadric::{coef, Quadric, RayQuadratic, Vec3};
+
+/// A closed interval `[lo, hi]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+}
+
+impl Interval {
+    /// `[lo, hi]`.
+    #[inline]
+    pub const fn new(lo: f64, hi: f64) -> Self {
+        Interval { lo, hi }
+    }
+    /// The point interval `[v, v]`.
+    #[inline]
+    pub const fn point(v: f64) -> Self {
+        Interval { lo: v, hi: v }
+    }
+    /// Whether `v` lies in the interval.
+    #[inline]
+    pub fn contains(&self, v: f64) -> bool {
+        self.lo <= v && v <= self.hi
+    }
+    /// Whether the interval contains zero (the cell may hold the surface).
+    #[inline]
+    pub fn straddles_zero(&self) -> bool {
+        self.lo <= 0.0 && self.hi >= 0.0
+    }
+    /// Width `hi - lo`.
+    #[inline]
+    pub fn width(&self) -> f64 {
+        self.hi - self.lo
+    }
+    /// Sum.
+    #[inline]
+    pub fn add(self, o: Interval) -> Interval {
+        Interval::new(self.lo + o.lo, self.hi + o.hi)
+    }
+    /// Product with a scalar.
+    #[inline]
+    pub fn scale(self, k: f64) -> Interval {
+        if k >= 0.0 {
+            Interval::new(k * self.lo, k * self.hi)
+        } else {
+            Interval::new(k * self.hi, k * self.lo)
+        }
+    }
+    /// Product of two intervals.
+    #[inline]
+    pub fn mul(self, o: Interval) -> Interval {
+        let a = self.lo * o.lo;
+        let b = self.lo * o.hi;
+        let c = self.hi * o.lo;
+        let d = self.hi * o.hi;
+        Interval::new(a.min(b).min(c).min(d), a.max(b).max(c).max(d))
+    }
+    /// Square (tight: non-negative).
+    #[inline]
+    pub fn sqr(self) -> Interval {
+        let a = self.lo * self.lo;
+        let b = self.hi * self.hi;
+        if self.lo >= 0.0 {
+            Interval::new(a, b)
+        } else if self.hi <= 0.0 {
+            Interval::new(b, a)
+        } else {
+            Interval::new(0.0, a.max(b))
+        }
+    }
+    /// `max(a, b)` elementwise.
+    #[inline]
+    pub fn max(self, o: Interval) -> Interval {
+        Interval::new(self.lo.max(o.lo), self.hi.max(o.hi))
+    }
+    /// `min(a, b)` elementwise.
+    #[inline]
+    pub fn min(self, o: Interval) -> Interval {
+        Interval::new(self.lo.min(o.lo), self.hi.min(o.hi))
+    }
+    /// Negation.
+    #[inline]
+    pub fn neg(self) -> Interval {
+        Interval::new(-self.hi, -self.lo)
+    }
+    /// Smallest interval holding both.
+    #[inline]
+    pub fn hull(self, o: Interval) -> Interval {
+        self.min(o).max_hi(o)
+    }
+    #[inline]
+    fn max_hi(self, o: Interval) -> Interval {
+        Interval::new(self.lo, self.hi.max(o.hi))
+    }
+    /// The enclosure of `f · max(q, 0)³` for `q` in `self`.
+    #[inline]
+    pub fn clamped_cube_times(self, f: f64) -> Interval {
+        let l = self.lo.max(0.0);
+        let h = self.hi.max(0.0);
+        Interval::new(l * l * l, h * h * h).scale(f)
+    }
+}
+
+/// A box cell: centre and half-widths.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cell {
+    /// Centre P.
+    pub center: Vec3,
+    /// Half-widths (>= 0) per axis.
+    pub half: Vec3,
+}
+
+impl Cell {
+    /// The cell spanning two corners.
+    pub fn from_corners(min: Vec3, max: Vec3) -> Self {
+        Cell {
+            center: [
+                0.5 * (min[0] + max[0]),
+                0.5 * (min[1] + max[1]),
+                0.5 * (min[2] + max[2]),
+            ],
+            half: [
+                0.5 * (max[0] - min[0]),
+                0.5 * (max[1] - min[1]),
+                0.5 * (max[2] - min[2]),
+            ],
+        }
+    }
+    /// Lower corner.
+    pub fn min(&self) -> Vec3 {
+        [
+            self.center[0] - self.half[0],
+            self.center[1] - self.half[1],
+            self.center[2] - self.half[2],
+        ]
+    }
+    /// Upper corner.
+    pub fn max(&self) -> Vec3 {
+        [
+            self.center[0] + self.half[0],
+            self.center[1] + self.half[1],
+            self.center[2] + self.half[2],
+        ]
+    }
+}
+
+/// Taylor enclosure of a quadric over a box cell, expanded about the cell centre.
+#[inline]
+pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
+    let c = &q.c;
+    let p = cell.center;
+    let [hx, hy, hz] = cell.half;
+    let f0 = q.eval(p);
+    let g = q.grad(p);
+    let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
+    let (sx, sy, sz) = (c[coef::XX] * hx * hx, c[coef::YY] * hy * hy, c[coef::ZZ] * hz * hz);
+    let sq_lo = sx.min(0.0) + sy.min(0.0) + sz.min(0.0);
+    let sq_hi = sx.max(0.0) + sy.max(0.0) + sz.max(0.0);
+    let cross = c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
+    Interval::new(f0 - lin + sq_lo - cross, f0 + lin + sq_hi + cross)
+}
+
+/// Taylor enclosure of a ray quadratic over `t ∈ [tc - w, tc + w]`, expanded about `tc`.
+#[inline]
+pub fn quadratic_taylor(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
+    let f0 = q.eval(tc);
+    let lin = q.deriv(tc).abs() * w;
+    let s = q.a * w * w;
+    Interval::new(f0 - lin + s.min(0.0), f0 + lin + s.max(0.0))
+}
+
+/// Enclosure of a ray quadratic's derivative `2 a t + b` over `[tc - w, tc + w]` (exact).
+#[inline]
+pub fn quadratic_deriv_range(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
+    let d0 = q.deriv(tc);
+    let k = (2.0 * q.a * w).abs();
+    Interval::new(d0 - k, d0 + k)
+}
+
+/// Plain interval arithmetic on the monomial form (about the origin), for comparison and for
+/// the `interval` method: every monomial is enclosed from the coordinate intervals.
+pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
+    let c = &q.c;
+    let lo = cell.min();
+    let hi = cell.max();
+    let x = Interval::new(lo[0], hi[0]);
+    let y = Interval::new(lo[1], hi[1]);
+    let z = Interval::new(lo[2], hi[2]);
+    x.sqr()
+        .scale(c[coef::XX])
+        .add(y.sqr().scale(c[coef::YY]))
+        .add(z.sqr().scale(c[coef::ZZ]))
+        .add(x.mul(y).scale(c[coef::XY]))
+        .add(x.mul(z).scale(c[coef::XZ]))
+        .add(y.mul(z).scale(c[coef::YZ]))
+        .add(x.scale(c[coef::X]))
+        .add(y.scale(c[coef::Y]))
+        .add(z.scale(c[coef::Z]))
+        .add(Interval::point(c[coef::C]))
+}
+
+/// How to enclose one quadric over a cell.
+pub trait QuadricBound {
+    /// Enclosure of `q` over `cell`.
+    fn enclose(q: &Quadric, cell: &Cell) -> Interval;
+}
+
+/// The paper's Taylor bound about the cell centre.
+pub struct TaylorMethod;
+/// Plain interval arithmetic about the origin.
+pub struct IntervalMethod;
+
+impl QuadricBound for TaylorMethod {
+    #[inline]
+    fn enclose(q: &Quadric, cell: &Cell) -> Interval {
+        quadric_taylor(q, cell)
+    }
+}
+impl QuadricBound for IntervalMethod {
+    #[inline]
+    fn enclose(q: &Quadric, cell: &Cell) -> Interval {
+        quadric_interval(q, cell)
+    }
+}
+
+/// Work counters of enclosure evaluations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Cells enclosed.
+    pub cells: u64,
+    /// Terms (base quadrics and perturbations) evaluated.
+    pub terms: u64,
+}
+
+/// The perturbations still active in a cell: global indices into [`FlatScene::perts`],
+/// sorted, grouped by object. A child cell's list is a subset of its parent's.
+pub type ActiveList = Vec<u32>;
+
+/// The enclosure of every object's free form over a cell, restricted to the active
+/// perturbations `active`; the perturbations that can be non-zero in the cell are written to
+/// `out` (the child list). Per-object enclosures go to `objs` (indexed by object).
+pub fn enclose_objects<B: QuadricBound>(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    out: &mut ActiveList,
+    objs: &mut Vec<Interval>,
+    counters: &mut Counters,
+) {
+    out.clear();
+    objs.clear();
+    counters.cells += 1;
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    for o in &scene.objects {
+        objs.push(B::enclose(&o.base, cell));
+    }
+    for &i in active {
+        let p = &scene.perts[i as usize];
+        let q = B::enclose(&p.q, cell);
+        if q.hi > 0.0 {
+            out.push(i);
+            let e = q.clamped_cube_times(p.f);
+            let r = &mut objs[p.object as usize];
+            *r = r.add(e);
+        }
+    }
+}
+
+/// Apply the set-operation program to per-object enclosures.
+pub fn enclose_program(program: &[Op], objs: &[Interval], stack: &mut Vec<Interval>) -> Interval {
+    stack.clear();
+    for op in program {
+        match *op {
+            Op::Push(o) => stack.push(objs[o as usize]),
+            op => {
+                let b = stack.pop().unwrap_or(Interval::point(f64::NAN));
+                let a = stack.pop().unwrap_or(Interval::point(f64::NAN));
+                stack.push(match op {
+                    Op::Union => a.max(b),
+                    Op::Intersect => a.min(b),
+                    _ => a.min(b.neg()),
+                });
+            }
+        }
+    }
+    stack.pop().unwrap_or(Interval::point(f64::NAN))
+}
+
+/// Enclosure of the whole scene function over a cell with every perturbation active
+/// (convenience for tests and tools; the ray casters keep active lists).
+pub fn enclose_scene<B: QuadricBound>(scene: &FlatScene, cell: &Cell) -> Interval {
+    let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+    let mut out = Vec::new();
+    let mut objs = Vec::new();
+    let mut stack = Vec::new();
+    let mut c = Counters::default();
+    enclose_objects::<B>(scene, cell, &all, &mut out, &mut objs, &mut c);
+    enclose_program(&scene.program, &objs, &mut stack)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Csg, FreeForm, Object, Perturbation, Scene};
+
+    /// Small deterministic generator for the property tests.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, a: f64, b: f64) -> f64 {
+            a + (b - a) * self.next()
+        }
+        fn quadric(&mut self) -> Quadric {
+            let mut c = [0.0; 10];
+            for v in c.iter_mut() {
+                *v = self.range(-2.0, 2.0);
+            }
+            Quadric::new(c)
+        }
+        fn cell(&mut self) -> Cell {
+            let h = self.range(0.001, 0.5);
+            Cell {
+                center: [self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0)],
+                half: [h * self.range(0.1, 1.0), h * self.range(0.1, 1.0), h * self.range(0.1, 1.0)],
+            }
+        }
+        fn point_in(&mut self, c: &Cell) -> Vec3 {
+            [
+                c.center[0] + c.half[0] * self.range(-1.0, 1.0),
+                c.center[1] + c.half[1] * self.range(-1.0, 1.0),
+                c.center[2] + c.half[2] * self.range(-1.0, 1.0),
+            ]
+        }
+    }
+
+    fn random_scene(rng: &mut Rng) -> FlatScene {
+        let mut objects = Vec::new();
+        for _ in 0..3 {
+            let mut f = FreeForm::new(rng.quadric());
+            for _ in 0..4 {
+                let r = rng.range(0.1, 0.6);
+                f.perturbations.push(Perturbation {
+                    quadric: Quadric::sphere([rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)], r),
+                    form_factor: rng.range(-3.0, 3.0) / (r * r * r * r * r * r),
+                });
+            }
+            objects.push(Object::new(f));
+        }
+        let mut s = Scene::new("r", objects);
+        s.combine = Some(Csg::Difference(
+            Box::new(Csg::Union(Box::new(Csg::Object(0)), Box::new(Csg::Object(1)))),
+            Box::new(Csg::Object(2)),
+        ));
+        FlatScene::lower(&s).unwrap()
+    }
+
+    #[test]
+    fn quadric_enclosures_hold_samples() {
+        let mut rng = Rng(1);
+        for _ in 0..2000 {
+            let q = rng.quadric();
+            let c = rng.cell();
+            let t = quadric_taylor(&q, &c);
+            let i = quadric_interval(&q, &c);
+            for _ in 0..50 {
+                let v = q.eval(rng.point_in(&c));
+                assert!(t.lo - 1e-12 <= v && v <= t.hi + 1e-12, "taylor {t:?} misses {v}");
+                assert!(i.lo - 1e-12 <= v && v <= i.hi + 1e-12, "interval {i:?} misses {v}");
+            }
+            // corners too (extremes of the linear part)
+            for k in 0..8 {
+                let p = [
+                    c.center[0] + if k & 1 == 0 { -c.half[0] } else { c.half[0] },
+                    c.center[1] + if k & 2 == 0 { -c.half[1] } else { c.half[1] },
+                    c.center[2] + if k & 4 == 0 { -c.half[2] } else { c.half[2] },
+                ];
+                let v = q.eval(p);
+                assert!(t.contains(v) || (v - t.lo).abs() < 1e-12 || (v - t.hi).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn scene_enclosures_hold_samples() {
+        let mut rng = Rng(7);
+        for _ in 0..300 {
+            let s = random_scene(&mut rng);
+            for _ in 0..20 {
+                let c = rng.cell();
+                let e = enclose_scene::<TaylorMethod>(&s, &c);
+                let e2 = enclose_scene::<IntervalMethod>(&s, &c);
+                for _ in 0..40 {
+                    let v = s.eval(rng.point_in(&c));
+                    let tol = 1e-9 * (1.0 + v.abs());
+                    assert!(e.lo - tol <= v && v <= e.hi + tol, "taylor {e:?} misses {v}");
+                    assert!(e2.lo - tol <= v && v <= e2.hi + tol, "interval {e2:?} misses {v}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ray_quadratic_enclosures_hold_samples() {
+        let mut rng = Rng(3);
+        for _ in 0..2000 {
+            let q = RayQuadratic { a: rng.range(-3.0, 3.0), b: rng.range(-3.0, 3.0), c: rng.range(-3.0, 3.0) };
+            let tc = rng.range(-1.0, 1.0);
+            let w = rng.range(0.0, 0.5);
+            let e = quadratic_taylor(&q, tc, w);
+            let d = quadratic_deriv_range(&q, tc, w);
+            for _ in 0..30 {
+                let t = tc + w * rng.range(-1.0, 1.0);
+                assert!(e.lo - 1e-12 <= q.eval(t) && q.eval(t) <= e.hi + 1e-12);
+                assert!(d.lo - 1e-12 <= q.deriv(t) && q.deriv(t) <= d.hi + 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn dead_perturbations_drop_out() {
+        let mut f = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
+        f.perturbations.push(Perturbation { quadric: Quadric::sphere([0.9, 0.0, 0.0], 0.05), form_factor: 1e6 });
+        f.perturbations.push(Perturbation { quadric: Quadric::sphere([-0.5, 0.0, 0.0], 0.1), form_factor: 1e4 });
+        let s = FlatScene::lower(&Scene::new("d", vec![Object::new(f)])).unwrap();
+        let cell = Cell { center: [-0.5, 0.0, 0.0], half: [0.05; 3] };
+        let (mut out, mut objs, mut c) = (Vec::new(), Vec::new(), Counters::default());
+        enclose_objects::<TaylorMethod>(&s, &cell, &[0, 1], &mut out, &mut objs, &mut c);
+        assert_eq!(out, vec![1]);
+        assert_eq!(c.terms, 3);
+    }
+}

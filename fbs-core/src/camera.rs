@@ -1,0 +1,238 @@
+//! Rays of a view: SPEC.md section 1's orthographic and perspective cameras, clipped to the
+//! scene bounds.
+
+use crate::model::{Aabb, Camera, Projection};
+use crate::quadric::{cross, normalize, Vec3};
+
+/// One primary ray `origin + t · dir` for `t` in `[tmin, tmax]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    /// Origin (orthographic: on the face z = +1; perspective: the eye).
+    pub origin: Vec3,
+    /// Direction (unit length).
+    pub dir: Vec3,
+    /// Entry parameter into the bounds.
+    pub tmin: f64,
+    /// Exit parameter from the bounds (`tmax < tmin`: the ray misses the bounds).
+    pub tmax: f64,
+    /// Outward normal of the bounding face where the ray enters (the cut-face normal).
+    pub entry_normal: Vec3,
+}
+
+impl Ray {
+    /// The point at parameter t.
+    #[inline]
+    pub fn at(&self, t: f64) -> Vec3 {
+        [
+            self.origin[0] + t * self.dir[0],
+            self.origin[1] + t * self.dir[1],
+            self.origin[2] + t * self.dir[2],
+        ]
+    }
+
+    /// Whether the ray passes through the bounds.
+    #[inline]
+    pub fn is_live(&self) -> bool {
+        self.tmin <= self.tmax
+    }
+}
+
+/// Errors of a view.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ViewError {
+    /// Zero image size.
+    #[error("image size {0}x{1} is empty; width and height must be at least 1")]
+    EmptyImage(u32, u32),
+    /// Eye equals target, or up is parallel to the view direction.
+    #[error("perspective camera: {0}")]
+    BadCamera(&'static str),
+    /// Field of view out of (0, 180).
+    #[error("perspective camera: fov_y = {0} must be in (0, 180) degrees")]
+    BadFov(f64),
+    /// Bounds with non-positive extent.
+    #[error("scene bounds must have min < max on every axis")]
+    BadBounds,
+}
+
+/// Generates the primary rays of a W × H image for a camera.
+#[derive(Clone, Copy, Debug)]
+pub struct RayGen {
+    width: u32,
+    height: u32,
+    kind: Kind,
+    bounds: Aabb,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Ortho { a: f64 },
+    Persp { eye: Vec3, fwd: Vec3, right: Vec3, up: Vec3, tx: f64, ty: f64 },
+}
+
+impl RayGen {
+    /// Rays for a camera, an image size and the scene's explicit bounds (if any).
+    ///
+    /// Orthographic: the view volume `[-a, a] × [-1, 1] × [-1, 1]`, intersected with explicit
+    /// bounds. Perspective: the explicit bounds, or the cube `[-1, 1]³`.
+    pub fn new(camera: &Camera, width: u32, height: u32, bounds: Option<Aabb>) -> Result<Self, ViewError> {
+        if width == 0 || height == 0 {
+            return Err(ViewError::EmptyImage(width, height));
+        }
+        if let Some(b) = bounds {
+            if !b.is_valid() {
+                return Err(ViewError::BadBounds);
+            }
+        }
+        let aspect = width as f64 / height as f64;
+        let (kind, bounds) = match camera.projection {
+            Projection::Orthographic => {
+                let view = Aabb {
+                    min: [-aspect, -1.0, -1.0],
+                    max: [aspect, 1.0, 1.0],
+                };
+                (Kind::Ortho { a: aspect }, bounds.map_or(view, |b| view.intersect(&b)))
+            }
+            Projection::Perspective { eye, target, up, fov_y } => {
+                if !(fov_y > 0.0 && fov_y < 180.0) {
+                    return Err(ViewError::BadFov(fov_y));
+                }
+                let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
+                    .ok_or(ViewError::BadCamera("eye and target coincide"))?;
+                let right = normalize(cross(fwd, up))
+                    .ok_or(ViewError::BadCamera("up is zero or parallel to the view direction"))?;
+                let up = cross(right, fwd);
+                let ty = (fov_y.to_radians() * 0.5).tan();
+                (
+                    Kind::Persp { eye, fwd, right, up, tx: ty * aspect, ty },
+                    bounds.unwrap_or(Aabb::CUBE),
+                )
+            }
+        };
+        Ok(RayGen { width, height, kind, bounds })
+    }
+
+    /// Image width.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Image height.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The box rays are clipped to.
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Whether the camera is the orthographic one (all rays parallel to -z).
+    pub fn is_orthographic(&self) -> bool {
+        matches!(self.kind, Kind::Ortho { .. })
+    }
+
+    /// The unclipped ray through a continuous image position (`col`, `row` in pixels; pixel
+    /// centres at `c + 0.5`). Returns origin and unit direction.
+    #[inline]
+    pub fn ray_at(&self, col: f64, row: f64) -> (Vec3, Vec3) {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let nx = -1.0 + 2.0 * col / w;
+        let ny = 1.0 - 2.0 * row / h;
+        match self.kind {
+            Kind::Ortho { a } => ([a * nx, ny, 1.0], [0.0, 0.0, -1.0]),
+            Kind::Persp { eye, fwd, right, up, tx, ty } => {
+                let d = [
+                    fwd[0] + nx * tx * right[0] + ny * ty * up[0],
+                    fwd[1] + nx * tx * right[1] + ny * ty * up[1],
+                    fwd[2] + nx * tx * right[2] + ny * ty * up[2],
+                ];
+                (eye, normalize(d).unwrap_or(fwd))
+            }
+        }
+    }
+
+    /// The ray of pixel (row, column), clipped to the bounds.
+    #[inline]
+    pub fn ray(&self, row: u32, col: u32) -> Ray {
+        let (o, d) = self.ray_at(col as f64 + 0.5, row as f64 + 0.5);
+        clip(o, d, &self.bounds)
+    }
+}
+
+/// Clip the ray `o + t d`, `t >= 0`, to a box (slab method), recording the entry face.
+pub fn clip(o: Vec3, d: Vec3, b: &Aabb) -> Ray {
+    let mut tmin = 0.0f64;
+    let mut tmax = f64::INFINITY;
+    let mut entry_normal = [-d[0], -d[1], -d[2]];
+    for i in 0..3 {
+        if d[i] == 0.0 {
+            if o[i] < b.min[i] || o[i] > b.max[i] {
+                tmax = -1.0;
+            }
+            continue;
+        }
+        let inv = 1.0 / d[i];
+        let (t0, t1) = if inv > 0.0 {
+            ((b.min[i] - o[i]) * inv, (b.max[i] - o[i]) * inv)
+        } else {
+            ((b.max[i] - o[i]) * inv, (b.min[i] - o[i]) * inv)
+        };
+        if t0 > tmin {
+            tmin = t0;
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
+        } else if t0 == tmin && tmin == 0.0 && (o[i] == b.min[i] || o[i] == b.max[i]) {
+            // The origin lies on this face (the orthographic camera's z = +1).
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
+        }
+        tmax = tmax.min(t1);
+    }
+    Ray { origin: o, dir: d, tmin, tmax, entry_normal }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orthographic_rays_follow_spec() {
+        let g = RayGen::new(&Camera::default(), 4, 2, None).unwrap();
+        let r = g.ray(0, 0);
+        // a = 2: x = 2 * (-1 + 1/4) = -1.5, y = 1 - 1/2 = 0.5
+        assert_eq!(r.origin, [-1.5, 0.5, 1.0]);
+        assert_eq!(r.dir, [0.0, 0.0, -1.0]);
+        assert_eq!((r.tmin, r.tmax), (0.0, 2.0));
+        assert_eq!(r.entry_normal, [0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn perspective_rays_clip_to_cube() {
+        let cam = Camera {
+            projection: Projection::Perspective {
+                eye: [0.0, 0.0, 3.0],
+                target: [0.0; 3],
+                up: [0.0, 1.0, 0.0],
+                fov_y: 30.0,
+            },
+        };
+        let g = RayGen::new(&cam, 1, 1, None).unwrap();
+        let r = g.ray(0, 0);
+        assert!((r.tmin - 2.0).abs() < 1e-12 && (r.tmax - 4.0).abs() < 1e-12);
+        assert_eq!(r.entry_normal, [0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn bad_views_are_errors() {
+        assert!(RayGen::new(&Camera::default(), 0, 3, None).is_err());
+        let cam = Camera {
+            projection: Projection::Perspective {
+                eye: [0.0; 3],
+                target: [0.0; 3],
+                up: [0.0, 1.0, 0.0],
+                fov_y: 30.0,
+            },
+        };
+        assert!(RayGen::new(&cam, 2, 2, None).is_err());
+    }
+}

@@ -1,0 +1,41 @@
+//! # fbs-core: function-based surfaces, the Taylor bound and the `RayCaster` trait
+//!
+//! A *function-based surface* (Vyatkin et al., "Fast ray casting of function-based surfaces") is
+//! the boundary of a solid `F'(X) >= 0`, where `F'(X) = F(X) + Σ f_i R_i(X)` is a base
+//! [`Quadric`] F perturbed by terms `f_i R_i` with `R_i = Q_i³` where the perturbing quadric
+//! `Q_i >= 0` and 0 elsewhere. Solids combine by set operations ([`Csg`]): union `max`,
+//! intersection `min`, difference `min(a, -b)`.
+//!
+//! This crate holds everything the backends share and nothing that needs a GPU:
+//!
+//! - the scene model ([`Scene`], [`Object`], [`FreeForm`], [`Perturbation`], [`Quadric`] with
+//!   exact affine transforms) and its loader from TOML ([`load`]), with built-in scenes
+//!   ([`builtin`]);
+//! - the flat, backend-neutral form every backend consumes ([`FlatScene`]);
+//! - the Taylor-bound enclosures of the paper, generalised to boxes, perturbations and set
+//!   operations ([`bound`]), which reject cells that cannot hold the surface;
+//! - camera rays ([`RayGen`]), shading ([`shade`]) and the [`RayCaster`] trait with its
+//!   [`Frame`] and [`FrameStats`];
+//! - output writers (PNG, NumPy `.npy`) that never leave half-written files ([`output`]).
+#![warn(missing_docs)]
+
+pub mod bound;
+pub mod builtin;
+pub mod camera;
+pub mod flat;
+pub mod load;
+pub mod model;
+pub mod output;
+pub mod quadric;
+pub mod raycaster;
+pub mod shade;
+
+pub use bound::{Cell, Interval};
+pub use camera::{Ray, RayGen, ViewError};
+pub use flat::{FlatObject, FlatPert, FlatScene, LowerError, Op, Sample};
+pub use load::{load_scene, SceneError};
+pub use model::{
+    Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
+};
+pub use quadric::{Affine, Quadric, RayQuadratic, Vec3};
+pub use raycaster::{Frame, FrameStats, RayCaster, RenderError, View};

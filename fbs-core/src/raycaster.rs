@@ -1,0 +1,154 @@
+//! The one interface every backend implements.
+
+use crate::flat::FlatScene;
+use crate::model::{Camera, DEFAULT_EPSILON};
+
+/// What to render: image size, camera and depth precision. The geometry comes separately as
+/// a [`FlatScene`], so a backend can keep its device state across frames and views.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// Image width in pixels (>= 1).
+    pub width: u32,
+    /// Image height in pixels (>= 1).
+    pub height: u32,
+    /// The camera.
+    pub camera: Camera,
+    /// Depth precision in scene units (> 0).
+    pub epsilon: f64,
+}
+
+impl View {
+    /// A view with the default (orthographic) camera and precision.
+    pub fn new(width: u32, height: u32) -> Self {
+        View {
+            width,
+            height,
+            camera: Camera::default(),
+            epsilon: DEFAULT_EPSILON,
+        }
+    }
+
+    /// Number of pixels.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// Counters and timings of one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct FrameStats {
+    /// Wall time of the frame in milliseconds (ray casting and shading, without scene loading).
+    pub frame_ms: f64,
+    /// GPU time in milliseconds, where the backend measures it (timestamp queries).
+    pub gpu_ms: Option<f64>,
+    /// Number of cells (3D cells and ray segments) whose enclosure was computed.
+    pub cell_tests: u64,
+    /// Number of terms (base quadrics and perturbations) evaluated in those enclosures.
+    pub terms_evaluated: u64,
+    /// Pixels whose ray hit a surface.
+    pub hit_pixels: u64,
+}
+
+/// A rendered frame. Pixels are row-major, row 0 at the top.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Depth (ray parameter t of the first hit), NaN on misses.
+    pub depth: Vec<f32>,
+    /// Unit outward normals, NaN on misses.
+    pub normals: Vec<[f32; 3]>,
+    /// Shaded colour, sRGB RGBA8 (the background on misses).
+    pub rgba: Vec<[u8; 4]>,
+    /// Counters and timings.
+    pub stats: FrameStats,
+}
+
+impl Frame {
+    /// A frame of misses: NaN depth and normals, the background colour everywhere.
+    pub fn empty(width: u32, height: u32, background: [u8; 4]) -> Self {
+        let n = width as usize * height as usize;
+        Frame {
+            width,
+            height,
+            depth: vec![f32::NAN; n],
+            normals: vec![[f32::NAN; 3]; n],
+            rgba: vec![background; n],
+            stats: FrameStats::default(),
+        }
+    }
+
+    /// Count hit pixels (non-NaN depth).
+    pub fn count_hits(&self) -> u64 {
+        self.depth.iter().filter(|d| !d.is_nan()).count() as u64
+    }
+
+    /// A 64-bit FNV-1a hash of the RGBA image, to compare frames across backends and runs.
+    pub fn image_hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for p in &self.rgba {
+            for b in p {
+                h ^= *b as u64;
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+        h
+    }
+}
+
+/// Why a backend could not render.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    /// The backend cannot run on this machine (no adapter, no loader, missing feature).
+    #[error("backend `{backend}` cannot run here: {reason}")]
+    Unavailable {
+        /// The backend's name.
+        backend: String,
+        /// Why.
+        reason: String,
+    },
+    /// The view is invalid (zero size, degenerate camera, bad bounds).
+    #[error(transparent)]
+    View(#[from] crate::camera::ViewError),
+    /// The scene or view exceeds a limit of the backend (buffer sizes, counts).
+    #[error("limit exceeded: {0}")]
+    Limit(String),
+    /// The device was lost or timed out during the frame.
+    #[error("device lost: {0}")]
+    DeviceLost(String),
+    /// Any other backend failure.
+    #[error("{0}")]
+    Backend(String),
+}
+
+/// A ray-casting backend: created once, renders many frames.
+///
+/// Implementations must give, for every pixel, the first hit of its ray inside the bounds
+/// (depth to within the view's epsilon), the unit outward normal there, and the shaded colour
+/// of [`crate::shade`]; the conformance suite in `fbs-tests` checks all three against an exact
+/// reference.
+pub trait RayCaster {
+    /// Short backend name (`cpu`, `wgpu`, `vulkan`, ...).
+    fn name(&self) -> &str;
+
+    /// The device it runs on, in words (CPU model and thread count, adapter and driver).
+    fn device(&self) -> String;
+
+    /// Render one frame of `scene` for `view`.
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError>;
+}
+
+impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn device(&self) -> String {
+        (**self).device()
+    }
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        (**self).render(scene, view)
+    }
+}
