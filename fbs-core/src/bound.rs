@@ -227,6 +227,8 @@ pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
 pub trait QuadricBound {
     /// Enclosure of `q` over `cell`.
     fn enclose(q: &Quadric, cell: &Cell) -> Interval;
+    /// Enclosure of a ray quadratic over `t ∈ [tc - w, tc + w]`.
+    fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval;
 }
 
 /// The paper's Taylor bound about the cell centre.
@@ -239,11 +241,20 @@ impl QuadricBound for TaylorMethod {
     fn enclose(q: &Quadric, cell: &Cell) -> Interval {
         quadric_taylor(q, cell)
     }
+    #[inline]
+    fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
+        quadratic_taylor(q, tc, w)
+    }
 }
 impl QuadricBound for IntervalMethod {
     #[inline]
     fn enclose(q: &Quadric, cell: &Cell) -> Interval {
         quadric_interval(q, cell)
+    }
+    #[inline]
+    fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
+        let t = Interval::new(tc - w, tc + w);
+        t.sqr().scale(q.a).add(t.scale(q.b)).add(Interval::point(q.c))
     }
 }
 

@@ -52,6 +52,9 @@ pub enum ViewError {
     /// Bounds with non-positive extent.
     #[error("scene bounds must have min < max on every axis")]
     BadBounds,
+    /// Depth precision not a positive finite number.
+    #[error("epsilon = {0} must be a positive finite number")]
+    BadEpsilon(f64),
 }
 
 /// Generates the primary rays of a W × H image for a camera.
@@ -151,6 +154,73 @@ impl RayGen {
         }
     }
 
+    /// A box enclosing every point `origin + t · dir` of the rays through the pixel centres of
+    /// columns `c0..=c1` and rows `r0..=r1`, for `t` in `[t0, t1]` (`0 <= t0 <= t1`). This is the
+    /// world-space cell of one node of the view-volume subdivision (a quadtree over the image,
+    /// binary along depth).
+    pub fn tile_cell(&self, c0: u32, c1: u32, r0: u32, r1: u32, t0: f64, t1: f64) -> crate::bound::Cell {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let nx0 = -1.0 + (2.0 * c0 as f64 + 1.0) / w;
+        let nx1 = -1.0 + (2.0 * c1 as f64 + 1.0) / w;
+        let ny0 = 1.0 - (2.0 * r1 as f64 + 1.0) / h;
+        let ny1 = 1.0 - (2.0 * r0 as f64 + 1.0) / h;
+        match self.kind {
+            Kind::Ortho { a } => crate::bound::Cell::from_corners([a * nx0, ny0, 1.0 - t1], [a * nx1, ny1, 1.0 - t0]),
+            Kind::Persp { eye, fwd, right, up, tx, ty } => {
+                // Unnormalised directions d = fwd + u right + v up over the rectangle of (u, v);
+                // t·d/|d| for t in [t0, t1] lies in { s d : s in [t0/max|d|, t1/min|d|] }, a
+                // convex frustum spanned by the 8 scaled corner directions.
+                let (u0, u1, v0, v1) = (nx0 * tx, nx1 * tx, ny0 * ty, ny1 * ty);
+                let near = |a: f64, b: f64| if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
+                let far = |a: f64, b: f64| a.abs().max(b.abs());
+                let dmin = (1.0 + near(u0, u1).powi(2) + near(v0, v1).powi(2)).sqrt();
+                let dmax = (1.0 + far(u0, u1).powi(2) + far(v0, v1).powi(2)).sqrt();
+                let (s0, s1) = (t0 / dmax, t1 / dmin);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for (u, v) in [(u0, v0), (u1, v0), (u0, v1), (u1, v1)] {
+                    for s in [s0, s1] {
+                        for i in 0..3 {
+                            let p = eye[i] + s * (fwd[i] + u * right[i] + v * up[i]);
+                            lo[i] = lo[i].min(p);
+                            hi[i] = hi[i].max(p);
+                        }
+                    }
+                }
+                crate::bound::Cell::from_corners(lo, hi)
+            }
+        }
+    }
+
+    /// World-space width of one pixel's footprint at ray parameter t (constant for the
+    /// orthographic camera).
+    #[inline]
+    pub fn pixel_footprint(&self, t: f64) -> f64 {
+        match self.kind {
+            Kind::Ortho { .. } => 2.0 / self.height as f64,
+            Kind::Persp { ty, .. } => 2.0 * ty * t.max(0.0) / self.height as f64,
+        }
+    }
+
+    /// A range of t that holds every ray's clipped segment `[tmin, tmax]` (conservative).
+    pub fn t_range(&self) -> (f64, f64) {
+        let b = &self.bounds;
+        match self.kind {
+            Kind::Ortho { .. } => ((1.0 - b.max[2]).max(0.0), 1.0 - b.min[2]),
+            Kind::Persp { eye, .. } => {
+                let mut near = 0.0;
+                let mut far: f64 = 0.0;
+                for i in 0..3 {
+                    let d = (b.min[i] - eye[i]).max(eye[i] - b.max[i]).max(0.0);
+                    near += d * d;
+                    let e = (eye[i] - b.min[i]).abs().max((eye[i] - b.max[i]).abs());
+                    far += e * e;
+                }
+                (near.sqrt(), far.sqrt())
+            }
+        }
+    }
+
     /// The ray of pixel (row, column), clipped to the bounds.
     #[inline]
     pub fn ray(&self, row: u32, col: u32) -> Ray {
@@ -220,6 +290,41 @@ mod tests {
         let r = g.ray(0, 0);
         assert!((r.tmin - 2.0).abs() < 1e-12 && (r.tmax - 4.0).abs() < 1e-12);
         assert_eq!(r.entry_normal, [0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn tile_cells_enclose_their_rays() {
+        let cams = [
+            Camera::default(),
+            Camera {
+                projection: Projection::Perspective {
+                    eye: [0.3, 0.4, 3.0],
+                    target: [0.0; 3],
+                    up: [0.0, 1.0, 0.0],
+                    fov_y: 50.0,
+                },
+            },
+        ];
+        for cam in cams {
+            let g = RayGen::new(&cam, 37, 23, None).unwrap();
+            for (c0, c1, r0, r1) in [(0, 36, 0, 22), (3, 9, 2, 2), (18, 18, 11, 11), (30, 36, 0, 5)] {
+                let (t0, t1) = (1.5, 3.5);
+                let cell = g.tile_cell(c0, c1, r0, r1, t0, t1);
+                let (lo, hi) = (cell.min(), cell.max());
+                for r in r0..=r1 {
+                    for c in c0..=c1 {
+                        let (o, d) = g.ray_at(c as f64 + 0.5, r as f64 + 0.5);
+                        for k in 0..=10 {
+                            let t = t0 + (t1 - t0) * k as f64 / 10.0;
+                            for i in 0..3 {
+                                let p = o[i] + t * d[i];
+                                assert!(p >= lo[i] - 1e-12 && p <= hi[i] + 1e-12);
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,1 +1,158 @@
-//! placeholder
+//! # fbs-cpu: the paper's recursive-subdivision ray caster on the CPU
+//!
+//! [`CpuCaster`] implements [`fbs_core::RayCaster`] with the method of Vyatkin et al.: the view
+//! volume is subdivided recursively — a quadtree over the image, binary subdivision along
+//! depth — and every cell is tested with the Taylor-bound enclosure of [`fbs_core::bound`].
+//! A cell whose enclosure excludes zero holds no surface and is rejected; a cell that is
+//! entirely inside resolves all its rays at its front face; the others are split, front to back.
+//!
+//! The subdivision runs in two phases:
+//!
+//! 1. **Tiles** ([`subdivide`]): a quadtree over the whole image down to 16 × 16 tiles, each
+//!    node enclosing the scene over its rays' whole depth range. Empty tiles are dropped, and
+//!    each cell keeps only the perturbations that can be non-zero in it (its *active list*),
+//!    so a tile carries a short list of terms.
+//! 2. **Cells in a tile** (in parallel over tiles, on a rayon pool): the 3D recursion splits
+//!    the tile or its depth range, whichever is longer in scene units, until single pixels;
+//!    then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
+//!    quadratic in t. Once a segment is proven to hold a single simple root (a sign change and
+//!    a derivative enclosure that excludes zero) a safeguarded Newton iteration finishes it to
+//!    far below the scene's epsilon.
+//!
+//! The normal is `-∇F/|∇F|` of the active operand at the hit, the colour the shading of
+//! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
+#![warn(missing_docs)]
+
+pub mod ray;
+pub mod subdivide;
+
+use std::time::Instant;
+
+use fbs_core::bound::{IntervalMethod, QuadricBound, TaylorMethod};
+use fbs_core::{FlatScene, Frame, RayCaster, RayGen, RenderError, View, ViewError};
+use rayon::prelude::*;
+
+/// Errors creating a CPU backend.
+#[derive(Debug, thiserror::Error)]
+pub enum CpuError {
+    /// Zero threads requested.
+    #[error("--threads must be at least 1")]
+    ZeroThreads,
+    /// The thread pool could not start.
+    #[error("cannot start a pool of {threads} threads: {reason}")]
+    Pool {
+        /// Threads requested.
+        threads: usize,
+        /// What rayon said.
+        reason: String,
+    },
+}
+
+/// Which enclosure the subdivision uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Method {
+    /// The paper's Taylor bound about the cell centre (default).
+    #[default]
+    Taylor,
+    /// Plain interval arithmetic on the monomials (same subdivision).
+    Interval,
+}
+
+/// The CPU backend.
+pub struct CpuCaster {
+    pool: rayon::ThreadPool,
+    threads: usize,
+    method: Method,
+}
+
+impl CpuCaster {
+    /// A backend with `threads` worker threads (`None`: one per logical CPU).
+    pub fn new(threads: Option<usize>) -> Result<Self, CpuError> {
+        Self::with_method(threads, Method::Taylor)
+    }
+
+    /// A backend using the given enclosure method.
+    pub fn with_method(threads: Option<usize>, method: Method) -> Result<Self, CpuError> {
+        let threads = match threads {
+            Some(0) => return Err(CpuError::ZeroThreads),
+            Some(n) => n,
+            None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("fbs-cpu-{i}"))
+            .build()
+            .map_err(|e| CpuError::Pool { threads, reason: e.to_string() })?;
+        Ok(CpuCaster { pool, threads, method })
+    }
+
+    /// Number of worker threads.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// The enclosure method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    fn render_with<B: QuadricBound>(&self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        if !(view.epsilon > 0.0 && view.epsilon.is_finite()) {
+            return Err(ViewError::BadEpsilon(view.epsilon).into());
+        }
+        let start = Instant::now();
+        let rays = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
+        let background = fbs_core::shade::to_rgba8(scene.background);
+        let mut frame = Frame::empty(view.width, view.height, background);
+        let (tiles, top) = self.pool.install(|| subdivide::tiles::<B>(scene, &rays));
+        let results: Vec<subdivide::TileResult> = self.pool.install(|| {
+            tiles
+                .par_iter()
+                .map_init(
+                    || subdivide::Scratch::new(scene),
+                    |scratch, tile| subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch),
+                )
+                .collect()
+        });
+        let mut stats = top;
+        for r in &results {
+            r.write_into(&mut frame);
+            stats.cell_tests += r.counters.cells;
+            stats.terms_evaluated += r.counters.terms;
+        }
+        stats.hit_pixels = frame.count_hits();
+        stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        frame.stats = stats;
+        Ok(frame)
+    }
+}
+
+impl RayCaster for CpuCaster {
+    fn name(&self) -> &str {
+        "cpu"
+    }
+
+    fn device(&self) -> String {
+        format!("{} ({} thread{})", cpu_model(), self.threads, if self.threads == 1 { "" } else { "s" })
+    }
+
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        match self.method {
+            Method::Taylor => self.render_with::<TaylorMethod>(scene, view),
+            Method::Interval => self.render_with::<IntervalMethod>(scene, view),
+        }
+    }
+}
+
+/// The CPU model name from /proc/cpuinfo (or the architecture where that is unavailable).
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}

@@ -1,0 +1,209 @@
+//! `fbs render` and `fbs check`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use fbs_core::{FlatScene, Frame, Scene, View};
+
+use crate::backends::{self, Choice};
+use crate::CliError;
+
+/// Largest image side accepted.
+pub const MAX_SIDE: u32 = 16384;
+/// Largest `--repeat`.
+pub const MAX_REPEAT: usize = 100_000;
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Scene file (.toml) or built-in scene name (see `fbs scenes`).
+    pub scene: String,
+    /// Output PNG (default: <scene name>.png in the current directory).
+    #[arg(short = 'o', long = "output", value_name = "OUT.png")]
+    pub output: Option<PathBuf>,
+    /// Backend: cpu, wgpu or vulkan.
+    #[arg(long, default_value = "cpu")]
+    pub backend: String,
+    /// CPU worker threads (1 = the single-threaded baseline; default: all cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Image size, overriding the scene's [render] width and height.
+    #[arg(long, value_name = "WxH")]
+    pub size: Option<String>,
+    /// Write the depth map as NumPy .npy (<f4, shape (H, W), NaN on misses).
+    #[arg(long, value_name = "FILE")]
+    pub depth: Option<PathBuf>,
+    /// Write the normals as NumPy .npy (<f4, shape (H, W, 3), NaN on misses).
+    #[arg(long, value_name = "FILE")]
+    pub normals: Option<PathBuf>,
+    /// Write timing and work statistics as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats: Option<PathBuf>,
+    /// Depth precision in scene units (overrides the scene's [render] epsilon).
+    #[arg(long, value_name = "E")]
+    pub epsilon: Option<f64>,
+    /// Render K frames and report their median time (all K in the stats file).
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub repeat: usize,
+    /// CPU method: taylor (the paper's bound, default) or interval (plain interval arithmetic).
+    #[arg(long, value_name = "M", default_value = "taylor")]
+    pub method: String,
+}
+
+fn load(arg: &str) -> Result<Scene, CliError> {
+    fbs_core::load_scene(arg).map_err(CliError::input)
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), CliError> {
+    let bad = || CliError::input(format!("--size `{s}`: expected WxH with integers from 1 to {MAX_SIDE}, e.g. 1024x768"));
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let n = s.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// `fbs render`.
+pub fn render(a: RenderArgs) -> Result<(), CliError> {
+    let method = match a.method.as_str() {
+        "taylor" => fbs_cpu::Method::Taylor,
+        "interval" => fbs_cpu::Method::Interval,
+        m => return Err(CliError::input(format!("unknown --method `{m}`; valid: taylor, interval"))),
+    };
+    if a.threads == Some(0) {
+        return Err(CliError::input("--threads must be at least 1"));
+    }
+    if a.repeat == 0 || a.repeat > MAX_REPEAT {
+        return Err(CliError::input(format!("--repeat must be from 1 to {MAX_REPEAT}")));
+    }
+    if let Some(e) = a.epsilon {
+        if !(e > 0.0 && e.is_finite()) {
+            return Err(CliError::input(format!("--epsilon {e}: must be a positive finite number")));
+        }
+    }
+    let size = a.size.as_deref().map(parse_size).transpose()?;
+    let scene = load(&a.scene)?;
+    let (width, height) = size.unwrap_or((scene.render.width, scene.render.height));
+    let view = View {
+        width,
+        height,
+        camera: scene.camera,
+        epsilon: a.epsilon.unwrap_or(scene.render.epsilon),
+    };
+    fbs_core::RayGen::new(&view.camera, width, height, scene.bounds).map_err(CliError::input)?;
+    let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
+    let choice = Choice { backend: a.backend.clone(), threads: a.threads, method };
+    let mut backend = backends::create(&choice)?;
+    let mut frames_ms = Vec::with_capacity(a.repeat);
+    let mut gpu_ms = Vec::new();
+    let mut frame: Option<Frame> = None;
+    for _ in 0..a.repeat {
+        let f = backend.render(&flat, &view).map_err(|e| match e {
+            fbs_core::RenderError::View(v) => CliError::input(v),
+            fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
+            other => CliError::failure(other),
+        })?;
+        frames_ms.push(f.stats.frame_ms);
+        if let Some(g) = f.stats.gpu_ms {
+            gpu_ms.push(g);
+        }
+        frame = Some(f);
+    }
+    let frame = frame.expect("repeat >= 1");
+    let out = a.output.clone().unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
+    let io = |e: fbs_core::output::OutputError| CliError::failure(e);
+    fbs_core::output::write_png(&out, &frame).map_err(io)?;
+    if let Some(p) = &a.depth {
+        fbs_core::output::write_depth_npy(p, &frame).map_err(io)?;
+    }
+    if let Some(p) = &a.normals {
+        fbs_core::output::write_normals_npy(p, &frame).map_err(io)?;
+    }
+    let threads = match a.backend.as_str() {
+        "cpu" => a.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+        _ => 0,
+    };
+    let med = median(&frames_ms);
+    if let Some(p) = &a.stats {
+        let json = serde_json::json!({
+            "scene": scene.name,
+            "backend": backend.name(),
+            "method": a.method,
+            "device": backend.device(),
+            "width": width,
+            "height": height,
+            "threads": threads,
+            "epsilon": view.epsilon,
+            "perturbations": scene.perturbation_count(),
+            "frame_ms": med,
+            "frame_ms_all": frames_ms,
+            "gpu_ms": if gpu_ms.is_empty() { serde_json::Value::Null } else { serde_json::json!(median(&gpu_ms)) },
+            "gpu_ms_all": gpu_ms,
+            "hit_pixels": frame.stats.hit_pixels,
+            "cell_tests": frame.stats.cell_tests,
+            "terms_evaluated": frame.stats.terms_evaluated,
+            "cell_tests_per_pixel": frame.stats.cell_tests as f64 / view.pixels() as f64,
+            "terms_per_pixel": frame.stats.terms_evaluated as f64 / view.pixels() as f64,
+            "image_hash": format!("{:016x}", frame.image_hash()),
+        });
+        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)? + "\n";
+        fbs_core::output::write_atomic(p, text.as_bytes()).map_err(io)?;
+    }
+    eprintln!(
+        "{}: {}x{} on {} ({}), {} frame{}, median {:.2} ms, {} hit pixels, {} cell tests -> {}",
+        scene.name,
+        width,
+        height,
+        backend.name(),
+        backend.device(),
+        a.repeat,
+        if a.repeat == 1 { "" } else { "s" },
+        med,
+        frame.stats.hit_pixels,
+        frame.stats.cell_tests,
+        out.display()
+    );
+    Ok(())
+}
+
+/// `fbs check`.
+pub fn check(arg: &str) -> Result<(), CliError> {
+    let scene = load(arg)?;
+    let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
+    println!("scene: {}", scene.name);
+    println!("size: {}x{}, epsilon {}", scene.render.width, scene.render.height, scene.render.epsilon);
+    match scene.camera.projection {
+        fbs_core::Projection::Orthographic => println!("camera: orthographic"),
+        fbs_core::Projection::Perspective { eye, target, up, fov_y } => {
+            println!("camera: perspective, eye {eye:?}, target {target:?}, up {up:?}, fov_y {fov_y}")
+        }
+    }
+    println!("lights: {}", scene.lights.len());
+    println!("objects: {}", scene.objects.len());
+    for (i, o) in scene.objects.iter().enumerate() {
+        println!(
+            "  #{i} {}: {} perturbation{}",
+            o.name.as_deref().unwrap_or("(unnamed)"),
+            o.form.perturbations.len(),
+            if o.form.perturbations.len() == 1 { "" } else { "s" }
+        );
+    }
+    println!("perturbations: {}", scene.perturbation_count());
+    println!("set operations: {} (program of {} ops)", flat.program.iter().filter(|o| !matches!(o, fbs_core::Op::Push(_))).count(), flat.program.len());
+    println!("size in bytes: {}", flat.size_bytes());
+    Ok(())
+}

@@ -1,0 +1,347 @@
+//! The 1D search along one ray: every quadric is an exact quadratic in t there.
+//!
+//! A segment `[a, b]` is enclosed with the 1D Taylor bound about its centre. Negative: no
+//! surface, skip. Positive: the ray is inside from `a` on, hit at `a`. Otherwise, if the
+//! derivative enclosure excludes zero the function is monotone on the segment, so the signs
+//! at the two ends decide: a sign change is a single simple root, refined by safeguarded
+//! Newton; no sign change, no root. If not monotone, bisect, front half first. At the depth
+//! precision epsilon a segment that is still ambiguous and shows no sign change at its ends and
+//! centre is reported as a hit at its highest sample ("possible surface": the surface lies
+//! within about epsilon of the ray, a tangency), so the search never misses a root.
+
+use fbs_core::bound::{quadratic_deriv_range, Counters, Interval, QuadricBound};
+use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
+
+/// A resolved pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the hit.
+    pub t: f64,
+    /// Unit outward normal.
+    pub normal: Vec3,
+    /// The active object (for its colour).
+    pub object: u32,
+}
+
+/// The terms of one ray: base quadrics of every object and the active perturbations, as
+/// quadratics in t.
+pub struct RayTerms {
+    base: Vec<RayQuadratic>,
+    perts: Vec<(RayQuadratic, f64, u32)>,
+    v: Vec<(Interval, Interval)>,
+    stack: Vec<(Interval, Interval)>,
+    pstack: Vec<(f64, f64)>,
+}
+
+impl RayTerms {
+    /// Empty terms for a scene.
+    pub fn new(scene: &FlatScene) -> Self {
+        RayTerms {
+            base: Vec::with_capacity(scene.objects.len()),
+            perts: Vec::new(),
+            v: Vec::with_capacity(scene.objects.len()),
+            stack: Vec::with_capacity(scene.stack_depth),
+            pstack: Vec::with_capacity(scene.stack_depth),
+        }
+    }
+
+    /// Restrict the scene's terms to a ray (only the active perturbations).
+    pub fn load(&mut self, scene: &FlatScene, ray: &Ray, active: &[u32]) {
+        self.base.clear();
+        self.base.extend(scene.objects.iter().map(|o| o.base.along(ray.origin, ray.dir)));
+        self.perts.clear();
+        self.perts.extend(active.iter().map(|&i| {
+            let p = &scene.perts[i as usize];
+            (p.q.along(ray.origin, ray.dir), p.f, p.object)
+        }));
+    }
+
+    fn count(&self) -> u64 {
+        (self.base.len() + self.perts.len()) as u64
+    }
+
+    /// Enclosures of value and derivative over `[tc - w, tc + w]`.
+    fn enclose<B: QuadricBound>(&mut self, program: &[Op], tc: f64, w: f64) -> (Interval, Interval) {
+        self.v.clear();
+        for q in &self.base {
+            self.v.push((B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w)));
+        }
+        for (q, f, o) in &self.perts {
+            let e = B::enclose_ray(q, tc, w);
+            if e.hi > 0.0 {
+                let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+                let slot = &mut self.v[*o as usize];
+                slot.0 = slot.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
+                let d = Interval::new(l * l, h * h).mul(quadratic_deriv_range(q, tc, w)).scale(3.0 * f);
+                slot.1 = slot.1.add(d);
+            }
+        }
+        let stack = &mut self.stack;
+        stack.clear();
+        for op in program {
+            match *op {
+                Op::Push(o) => stack.push(self.v[o as usize]),
+                op => {
+                    let b = stack.pop().expect("well-formed program");
+                    let a = stack.pop().expect("well-formed program");
+                    let b = if op == Op::Diff { (b.0.neg(), b.1.neg()) } else { b };
+                    stack.push(if op == Op::Union { pick_max(a, b) } else { pick_min(a, b) });
+                }
+            }
+        }
+        stack.pop().expect("non-empty program")
+    }
+
+    /// Value and derivative at t.
+    fn eval(&mut self, program: &[Op], t: f64) -> (f64, f64) {
+        self.pstack.clear();
+        let n = self.base.len();
+        let mut vals: smallvec::SmallVec = smallvec::SmallVec::new(n);
+        for (k, q) in self.base.iter().enumerate() {
+            vals.set(k, (q.eval(t), q.deriv(t)));
+        }
+        for (q, f, o) in &self.perts {
+            let v = q.eval(t);
+            if v > 0.0 {
+                let s = vals.get_mut(*o as usize);
+                s.0 += f * v * v * v;
+                s.1 += 3.0 * f * v * v * q.deriv(t);
+            }
+        }
+        let stack = &mut self.pstack;
+        for op in program {
+            match *op {
+                Op::Push(o) => stack.push(vals.get(o as usize)),
+                op => {
+                    let b = stack.pop().expect("well-formed program");
+                    let a = stack.pop().expect("well-formed program");
+                    stack.push(match op {
+                        Op::Union => {
+                            if b.0 > a.0 {
+                                b
+                            } else {
+                                a
+                            }
+                        }
+                        Op::Intersect => {
+                            if b.0 < a.0 {
+                                b
+                            } else {
+                                a
+                            }
+                        }
+                        _ => {
+                            if -b.0 < a.0 {
+                                (-b.0, -b.1)
+                            } else {
+                                a
+                            }
+                        }
+                    });
+                }
+            }
+        }
+        stack.pop().expect("non-empty program")
+    }
+}
+
+/// A tiny fixed-capacity-free vector of (value, derivative) pairs, on the heap only for scenes
+/// with many objects.
+mod smallvec {
+    pub struct SmallVec {
+        inline: [(f64, f64); 8],
+        heap: Vec<(f64, f64)>,
+        n: usize,
+    }
+    impl SmallVec {
+        pub fn new(n: usize) -> Self {
+            SmallVec { inline: [(0.0, 0.0); 8], heap: if n > 8 { vec![(0.0, 0.0); n] } else { Vec::new() }, n }
+        }
+        #[inline]
+        pub fn set(&mut self, k: usize, v: (f64, f64)) {
+            *self.get_mut(k) = v;
+        }
+        #[inline]
+        pub fn get(&self, k: usize) -> (f64, f64) {
+            if self.n > 8 {
+                self.heap[k]
+            } else {
+                self.inline[k]
+            }
+        }
+        #[inline]
+        pub fn get_mut(&mut self, k: usize) -> &mut (f64, f64) {
+            if self.n > 8 {
+                &mut self.heap[k]
+            } else {
+                &mut self.inline[k]
+            }
+        }
+    }
+}
+
+#[inline]
+fn pick_max(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
+    if a.0.lo > b.0.hi {
+        a
+    } else if b.0.lo > a.0.hi {
+        b
+    } else {
+        (a.0.max(b.0), a.1.hull(b.1))
+    }
+}
+
+#[inline]
+fn pick_min(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
+    if a.0.hi < b.0.lo {
+        a
+    } else if b.0.hi < a.0.lo {
+        b
+    } else {
+        (a.0.min(b.0), a.1.hull(b.1))
+    }
+}
+
+/// Search `[s0, s1]` of a ray (terms already loaded) for its first hit.
+#[allow(clippy::too_many_arguments)]
+pub fn search<B: QuadricBound>(
+    scene: &FlatScene,
+    ray: &Ray,
+    terms: &mut RayTerms,
+    active: &[u32],
+    s0: f64,
+    s1: f64,
+    eps: f64,
+    counters: &mut Counters,
+) -> Option<Hit> {
+    let program = &scene.program;
+    let mut stack: Vec<(f64, f64)> = Vec::with_capacity(32);
+    stack.push((s0, s1));
+    let per = terms.count();
+    while let Some((a, b)) = stack.pop() {
+        counters.cells += 1;
+        counters.terms += per;
+        let tc = 0.5 * (a + b);
+        let w = 0.5 * (b - a);
+        let (v, d) = terms.enclose::<B>(program, tc, w);
+        if v.hi < 0.0 {
+            continue;
+        }
+        if v.lo > 0.0 {
+            return Some(hit_at(scene, ray, a, active));
+        }
+        if d.lo > 0.0 || d.hi < 0.0 {
+            let fa = terms.eval(program, a);
+            if fa.0 >= 0.0 {
+                return Some(hit_at(scene, ray, a, active));
+            }
+            let fb = terms.eval(program, b);
+            if fb.0 < 0.0 {
+                continue;
+            }
+            let t = refine(terms, program, a, b, fa.0, fb.0);
+            return Some(hit_at(scene, ray, t, active));
+        }
+        if b - a <= eps {
+            let fa = terms.eval(program, a);
+            if fa.0 >= 0.0 {
+                return Some(hit_at(scene, ray, a, active));
+            }
+            let fm = terms.eval(program, tc);
+            if fm.0 >= 0.0 {
+                let t = refine(terms, program, a, tc, fa.0, fm.0);
+                return Some(hit_at(scene, ray, t, active));
+            }
+            let fb = terms.eval(program, b);
+            if fb.0 >= 0.0 {
+                let t = refine(terms, program, tc, b, fm.0, fb.0);
+                return Some(hit_at(scene, ray, t, active));
+            }
+            // Possible surface: ambiguous at the finest level without a sign change.
+            let t = if fa.0 >= fm.0 && fa.0 >= fb.0 {
+                a
+            } else if fm.0 >= fb.0 {
+                tc
+            } else {
+                b
+            };
+            return Some(hit_at(scene, ray, t, active));
+        }
+        stack.push((tc, b));
+        stack.push((a, tc));
+    }
+    None
+}
+
+/// Safeguarded Newton on a bracket with `f(a) < 0 <= f(b)`; returns the root.
+fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb: f64) -> f64 {
+    let (mut lo, mut hi) = (a, b);
+    let mut t = if fb > fa { a - fa * (b - a) / (fb - fa) } else { 0.5 * (a + b) };
+    let tol = 1e-12 * (1.0 + b.abs());
+    for _ in 0..100 {
+        let (f, df) = terms.eval(program, t);
+        if f >= 0.0 {
+            hi = t;
+        } else {
+            lo = t;
+        }
+        if f == 0.0 || hi - lo <= tol {
+            return hi;
+        }
+        let step = if df != 0.0 { f / df } else { f64::INFINITY };
+        let tn = t - step;
+        if tn > lo && tn < hi {
+            if step.abs() <= tol {
+                return tn;
+            }
+            t = tn;
+        } else {
+            t = 0.5 * (lo + hi);
+        }
+    }
+    hi
+}
+
+/// The hit record at parameter t: normal of the active operand (perturbations restricted to
+/// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
+pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32]) -> Hit {
+    let p = ray.at(t);
+    let n = scene.objects.len();
+    let mut vals: Vec<f64> = scene.objects.iter().map(|o| o.base.eval(p)).collect();
+    for &i in active {
+        let r = &scene.perts[i as usize];
+        let q = r.q.eval(p);
+        if q > 0.0 {
+            vals[r.object as usize] += r.f * q * q * q;
+        }
+    }
+    debug_assert_eq!(vals.len(), n);
+    let s = scene.run_program(|o| vals[o as usize]);
+    if t <= ray.tmin {
+        return Hit { t, normal: ray.entry_normal, object: s.object };
+    }
+    let o = &scene.objects[s.object as usize];
+    let mut g = o.base.grad(p);
+    for &i in active {
+        let r = &scene.perts[i as usize];
+        if r.object != s.object {
+            continue;
+        }
+        let q = r.q.eval(p);
+        if q > 0.0 {
+            let k = 3.0 * r.f * q * q;
+            let h = r.q.grad(p);
+            for j in 0..3 {
+                g[j] += k * h[j];
+            }
+        }
+    }
+    let sign = if s.negated { 1.0 } else { -1.0 };
+    let len = fbs_core::quadric::norm(g);
+    let normal = if len > 0.0 && len.is_finite() {
+        [sign * g[0] / len, sign * g[1] / len, sign * g[2] / len]
+    } else {
+        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
+    };
+    Hit { t, normal, object: s.object }
+}
