@@ -321,6 +321,101 @@ pub fn enclose_program(program: &[Op], objs: &[Interval], stack: &mut Vec<Interv
     stack.pop().unwrap_or(Interval::point(f64::NAN))
 }
 
+/// Enclosure of the directional derivative `∇q · d` of a quadric over a box cell, for every
+/// direction d in the box `dir`. The gradient is linear, so its componentwise range over the
+/// cell is exact: `∂_i q(P) ± Σ_j |∂_ij q| h_j`.
+#[inline]
+pub fn quadric_slope(q: &Quadric, cell: &Cell, dir: &[Interval; 3]) -> Interval {
+    let c = &q.c;
+    let g = q.grad(cell.center);
+    let [hx, hy, hz] = cell.half;
+    let r = [
+        2.0 * c[coef::XX].abs() * hx + c[coef::XY].abs() * hy + c[coef::XZ].abs() * hz,
+        c[coef::XY].abs() * hx + 2.0 * c[coef::YY].abs() * hy + c[coef::YZ].abs() * hz,
+        c[coef::XZ].abs() * hx + c[coef::YZ].abs() * hy + 2.0 * c[coef::ZZ].abs() * hz,
+    ];
+    let mut s = Interval::point(0.0);
+    for i in 0..3 {
+        s = s.add(Interval::new(g[i] - r[i], g[i] + r[i]).mul(dir[i]));
+    }
+    s
+}
+
+/// Per-object enclosures of the directional derivative along `dir` over a cell, with the
+/// active perturbations (`d/dt f max(Q,0)³ = 3 f max(Q,0)² ∇Q·d`).
+pub fn slope_objects<B: QuadricBound>(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+) {
+    slopes.clear();
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    for o in &scene.objects {
+        slopes.push(quadric_slope(&o.base, cell, dir));
+    }
+    for &i in active {
+        let p = &scene.perts[i as usize];
+        let q = B::enclose(&p.q, cell);
+        if q.hi > 0.0 {
+            let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
+            let d = Interval::new(l * l, h * h).mul(quadric_slope(&p.q, cell, dir)).scale(3.0 * p.f);
+            let r = &mut slopes[p.object as usize];
+            *r = r.add(d);
+        }
+    }
+}
+
+/// The set-operation program on (value, slope) enclosure pairs: a branch that cannot win in the
+/// cell contributes nothing; where either may win, the slope is the hull of both.
+pub fn enclose_program_with_slope(
+    program: &[Op],
+    objs: &[Interval],
+    slopes: &[Interval],
+    stack: &mut Vec<(Interval, Interval)>,
+) -> (Interval, Interval) {
+    stack.clear();
+    let nan = (Interval::point(f64::NAN), Interval::point(f64::NAN));
+    for op in program {
+        match *op {
+            Op::Push(o) => stack.push((objs[o as usize], slopes[o as usize])),
+            op => {
+                let b = stack.pop().unwrap_or(nan);
+                let a = stack.pop().unwrap_or(nan);
+                let b = if op == Op::Diff { (b.0.neg(), b.1.neg()) } else { b };
+                stack.push(if op == Op::Union { pick_max(a, b) } else { pick_min(a, b) });
+            }
+        }
+    }
+    stack.pop().unwrap_or(nan)
+}
+
+/// `max` of two (value, slope) pairs.
+#[inline]
+pub fn pick_max(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
+    if a.0.lo > b.0.hi {
+        a
+    } else if b.0.lo > a.0.hi {
+        b
+    } else {
+        (a.0.max(b.0), a.1.hull(b.1))
+    }
+}
+
+/// `min` of two (value, slope) pairs.
+#[inline]
+pub fn pick_min(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
+    if a.0.hi < b.0.lo {
+        a
+    } else if b.0.hi < a.0.lo {
+        b
+    } else {
+        (a.0.min(b.0), a.1.hull(b.1))
+    }
+}
+
 /// Enclosure of the whole scene function over a cell with every perturbation active
 /// (convenience for tests and tools; the ray casters keep active lists).
 pub fn enclose_scene<B: QuadricBound>(scene: &FlatScene, cell: &Cell) -> Interval {
@@ -453,6 +548,32 @@ mod tests {
                 let t = tc + w * rng.range(-1.0, 1.0);
                 assert!(e.lo - 1e-12 <= q.eval(t) && q.eval(t) <= e.hi + 1e-12);
                 assert!(d.lo - 1e-12 <= q.deriv(t) && q.deriv(t) <= d.hi + 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn slope_enclosures_hold_samples() {
+        let mut rng = Rng(11);
+        for _ in 0..200 {
+            let s = random_scene(&mut rng);
+            for _ in 0..10 {
+                let c = rng.cell();
+                let d = [rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)];
+                let dir = [Interval::point(d[0]), Interval::point(d[1]), Interval::point(d[2])];
+                let all: Vec<u32> = (0..s.perts.len() as u32).collect();
+                let (mut slopes, mut cn) = (Vec::new(), Counters::default());
+                slope_objects::<TaylorMethod>(&s, &c, &dir, &all, &mut slopes, &mut cn);
+                for _ in 0..20 {
+                    let p = rng.point_in(&c);
+                    for o in 0..s.objects.len() as u32 {
+                        let g = s.grad_object(o, p);
+                        let v = g[0] * d[0] + g[1] * d[1] + g[2] * d[2];
+                        let e = slopes[o as usize];
+                        let tol = 1e-9 * (1.0 + v.abs());
+                        assert!(e.lo - tol <= v && v <= e.hi + tol, "slope {e:?} misses {v}");
+                    }
+                }
             }
         }
     }

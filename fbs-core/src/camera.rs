@@ -192,6 +192,29 @@ impl RayGen {
         }
     }
 
+    /// Componentwise ranges of (unnormalised) ray directions over the pixel centres of columns
+    /// `c0..=c1` and rows `r0..=r1`: every ray's unit direction is a positive multiple of a
+    /// vector in this box, which is all a sign test of a directional derivative needs.
+    pub fn tile_dirs(&self, c0: u32, c1: u32, r0: u32, r1: u32) -> [crate::bound::Interval; 3] {
+        use crate::bound::Interval;
+        match self.kind {
+            Kind::Ortho { .. } => [Interval::point(0.0), Interval::point(0.0), Interval::point(-1.0)],
+            Kind::Persp { fwd, right, up, tx, ty, .. } => {
+                let (w, h) = (self.width as f64, self.height as f64);
+                let u = Interval::new(
+                    (-1.0 + (2.0 * c0 as f64 + 1.0) / w) * tx,
+                    (-1.0 + (2.0 * c1 as f64 + 1.0) / w) * tx,
+                );
+                let v = Interval::new(
+                    (1.0 - (2.0 * r1 as f64 + 1.0) / h) * ty,
+                    (1.0 - (2.0 * r0 as f64 + 1.0) / h) * ty,
+                );
+                let comp = |i: usize| Interval::point(fwd[i]).add(u.scale(right[i])).add(v.scale(up[i]));
+                [comp(0), comp(1), comp(2)]
+            }
+        }
+    }
+
     /// World-space width of one pixel's footprint at ray parameter t (constant for the
     /// orthographic camera).
     #[inline]

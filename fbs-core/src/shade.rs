@@ -9,8 +9,8 @@ use crate::quadric::{dot, normalize, Vec3};
 pub const AMBIENT: f64 = 0.12;
 /// Specular weight (white highlights).
 pub const SPECULAR: f64 = 0.25;
-/// Blinn-Phong exponent.
-pub const SHININESS: f64 = 48.0;
+/// Blinn-Phong exponent (an integer, so the highlight is a few multiplications).
+pub const SHININESS: i32 = 48;
 
 /// Shade a hit: `albedo (ambient + Σ I max(0, n·l)) + Σ I ks max(0, n·h)^s`, clamped to [0, 1].
 /// `view` points from the hit towards the viewer.
@@ -27,7 +27,7 @@ pub fn shade(albedo: Vec3, normal: Vec3, view: Vec3, lights: &[Light]) -> Vec3 {
                 l.direction[2] + view[2],
             ]) {
                 let ndh = dot(normal, h).max(0.0);
-                spec += l.intensity * SPECULAR * ndh.powf(SHININESS);
+                spec += l.intensity * SPECULAR * ndh.powi(SHININESS);
             }
         }
     }
@@ -38,15 +38,39 @@ pub fn shade(albedo: Vec3, normal: Vec3, view: Vec3, lights: &[Light]) -> Vec3 {
     ]
 }
 
-/// Linear [0, 1] to 8-bit sRGB.
-pub fn to_srgb8(v: f64) -> u8 {
+/// Linear [0, 1] to sRGB [0, 1] (the exact transfer function).
+pub fn linear_to_srgb(v: f64) -> f64 {
     let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-    let s = if v <= 0.003_130_8 {
+    if v <= 0.003_130_8 {
         12.92 * v
     } else {
         1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0 + 0.5).floor().clamp(0.0, 255.0) as u8
+    }
+}
+
+/// sRGB [0, 1] to linear [0, 1].
+pub fn srgb_to_linear(s: f64) -> f64 {
+    if s <= 0.040_45 {
+        s / 12.92
+    } else {
+        ((s + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear [0, 1] to 8-bit sRGB: `round(255 · linear_to_srgb(v))`, by binary search in the
+/// table of linear values where the rounded result steps up (no `powf` per pixel).
+pub fn to_srgb8(v: f64) -> u8 {
+    static STEPS: std::sync::OnceLock<[f64; 255]> = std::sync::OnceLock::new();
+    let steps = STEPS.get_or_init(|| {
+        let mut t = [0.0; 255];
+        for (k, s) in t.iter_mut().enumerate() {
+            // Output k + 1 starts where 255 · srgb = k + 0.5.
+            *s = srgb_to_linear((k as f64 + 0.5) / 255.0);
+        }
+        t
+    });
+    let v = if v.is_nan() { 0.0 } else { v };
+    steps.partition_point(|&s| s <= v) as u8
 }
 
 /// Linear RGB to an opaque sRGB RGBA8 pixel.
@@ -57,6 +81,16 @@ pub fn to_rgba8(c: Vec3) -> [u8; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb_table_matches_formula() {
+        for i in 0..=100_000 {
+            let v = i as f64 / 100_000.0;
+            let exact = (linear_to_srgb(v) * 255.0 + 0.5).floor() as i32;
+            let got = to_srgb8(v) as i32;
+            assert!((exact - got).abs() <= 1, "{v}: {exact} vs {got}");
+        }
+    }
 
     #[test]
     fn srgb_endpoints() {

@@ -9,7 +9,7 @@
 //! centre is reported as a hit at its highest sample ("possible surface": the surface lies
 //! within about epsilon of the ray, a tangency), so the search never misses a root.
 
-use fbs_core::bound::{quadratic_deriv_range, Counters, Interval, QuadricBound};
+use fbs_core::bound::{pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
 
 /// A resolved pixel.
@@ -31,9 +31,16 @@ pub struct RayTerms {
     v: Vec<(Interval, Interval)>,
     stack: Vec<(Interval, Interval)>,
     pstack: Vec<(f64, f64)>,
+    pvals: Vec<(f64, f64)>,
+    vals: Vec<f64>,
 }
 
 impl RayTerms {
+    /// Scratch for [`hit_at`].
+    pub fn vals(&mut self) -> &mut Vec<f64> {
+        &mut self.vals
+    }
+
     /// Empty terms for a scene.
     pub fn new(scene: &FlatScene) -> Self {
         RayTerms {
@@ -42,6 +49,8 @@ impl RayTerms {
             v: Vec::with_capacity(scene.objects.len()),
             stack: Vec::with_capacity(scene.stack_depth),
             pstack: Vec::with_capacity(scene.stack_depth),
+            pvals: Vec::with_capacity(scene.objects.len()),
+            vals: Vec::with_capacity(scene.objects.len()),
         }
     }
 
@@ -92,26 +101,37 @@ impl RayTerms {
         stack.pop().expect("non-empty program")
     }
 
-    /// Value and derivative at t.
-    fn eval(&mut self, program: &[Op], t: f64) -> (f64, f64) {
-        self.pstack.clear();
-        let n = self.base.len();
-        let mut vals: smallvec::SmallVec = smallvec::SmallVec::new(n);
-        for (k, q) in self.base.iter().enumerate() {
-            vals.set(k, (q.eval(t), q.deriv(t)));
+    /// Value and derivative (along the ray) at t.
+    pub fn eval(&mut self, program: &[Op], t: f64) -> (f64, f64) {
+        if let [Op::Push(o)] = program {
+            // One object: no set operations, no per-object buffer.
+            let q = &self.base[*o as usize];
+            let (mut v, mut d) = (q.eval(t), q.deriv(t));
+            for (q, f, _) in &self.perts {
+                let x = q.eval(t);
+                if x > 0.0 {
+                    v += f * x * x * x;
+                    d += 3.0 * f * x * x * q.deriv(t);
+                }
+            }
+            return (v, d);
         }
+        let vals = &mut self.pvals;
+        vals.clear();
+        vals.extend(self.base.iter().map(|q| (q.eval(t), q.deriv(t))));
         for (q, f, o) in &self.perts {
             let v = q.eval(t);
             if v > 0.0 {
-                let s = vals.get_mut(*o as usize);
+                let s = &mut vals[*o as usize];
                 s.0 += f * v * v * v;
                 s.1 += 3.0 * f * v * v * q.deriv(t);
             }
         }
         let stack = &mut self.pstack;
+        stack.clear();
         for op in program {
             match *op {
-                Op::Push(o) => stack.push(vals.get(o as usize)),
+                Op::Push(o) => stack.push(vals[o as usize]),
                 op => {
                     let b = stack.pop().expect("well-formed program");
                     let a = stack.pop().expect("well-formed program");
@@ -145,63 +165,6 @@ impl RayTerms {
     }
 }
 
-/// A tiny fixed-capacity-free vector of (value, derivative) pairs, on the heap only for scenes
-/// with many objects.
-mod smallvec {
-    pub struct SmallVec {
-        inline: [(f64, f64); 8],
-        heap: Vec<(f64, f64)>,
-        n: usize,
-    }
-    impl SmallVec {
-        pub fn new(n: usize) -> Self {
-            SmallVec { inline: [(0.0, 0.0); 8], heap: if n > 8 { vec![(0.0, 0.0); n] } else { Vec::new() }, n }
-        }
-        #[inline]
-        pub fn set(&mut self, k: usize, v: (f64, f64)) {
-            *self.get_mut(k) = v;
-        }
-        #[inline]
-        pub fn get(&self, k: usize) -> (f64, f64) {
-            if self.n > 8 {
-                self.heap[k]
-            } else {
-                self.inline[k]
-            }
-        }
-        #[inline]
-        pub fn get_mut(&mut self, k: usize) -> &mut (f64, f64) {
-            if self.n > 8 {
-                &mut self.heap[k]
-            } else {
-                &mut self.inline[k]
-            }
-        }
-    }
-}
-
-#[inline]
-fn pick_max(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
-    if a.0.lo > b.0.hi {
-        a
-    } else if b.0.lo > a.0.hi {
-        b
-    } else {
-        (a.0.max(b.0), a.1.hull(b.1))
-    }
-}
-
-#[inline]
-fn pick_min(a: (Interval, Interval), b: (Interval, Interval)) -> (Interval, Interval) {
-    if a.0.hi < b.0.lo {
-        a
-    } else if b.0.hi < a.0.lo {
-        b
-    } else {
-        (a.0.min(b.0), a.1.hull(b.1))
-    }
-}
-
 /// Search `[s0, s1]` of a ray (terms already loaded) for its first hit.
 #[allow(clippy::too_many_arguments)]
 pub fn search<B: QuadricBound>(
@@ -228,34 +191,34 @@ pub fn search<B: QuadricBound>(
             continue;
         }
         if v.lo > 0.0 {
-            return Some(hit_at(scene, ray, a, active));
+            return Some(hit_at(scene, ray, a, active, &mut terms.vals));
         }
         if d.lo > 0.0 || d.hi < 0.0 {
             let fa = terms.eval(program, a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active));
+                return Some(hit_at(scene, ray, a, active, &mut terms.vals));
             }
             let fb = terms.eval(program, b);
             if fb.0 < 0.0 {
                 continue;
             }
-            let t = refine(terms, program, a, b, fa.0, fb.0);
-            return Some(hit_at(scene, ray, t, active));
+            let t = refine(terms, program, a, b, fa.0, fb.0, eps);
+            return Some(hit_at(scene, ray, t, active, &mut terms.vals));
         }
         if b - a <= eps {
             let fa = terms.eval(program, a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active));
+                return Some(hit_at(scene, ray, a, active, &mut terms.vals));
             }
             let fm = terms.eval(program, tc);
             if fm.0 >= 0.0 {
-                let t = refine(terms, program, a, tc, fa.0, fm.0);
-                return Some(hit_at(scene, ray, t, active));
+                let t = refine(terms, program, a, tc, fa.0, fm.0, eps);
+                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
             }
             let fb = terms.eval(program, b);
             if fb.0 >= 0.0 {
-                let t = refine(terms, program, tc, b, fm.0, fb.0);
-                return Some(hit_at(scene, ray, t, active));
+                let t = refine(terms, program, tc, b, fm.0, fb.0, eps);
+                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
             }
             // Possible surface: ambiguous at the finest level without a sign change.
             let t = if fa.0 >= fm.0 && fa.0 >= fb.0 {
@@ -265,7 +228,7 @@ pub fn search<B: QuadricBound>(
             } else {
                 b
             };
-            return Some(hit_at(scene, ray, t, active));
+            return Some(hit_at(scene, ray, t, active, &mut terms.vals));
         }
         stack.push((tc, b));
         stack.push((a, tc));
@@ -274,10 +237,11 @@ pub fn search<B: QuadricBound>(
 }
 
 /// Safeguarded Newton on a bracket with `f(a) < 0 <= f(b)`; returns the root.
-fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb: f64) -> f64 {
+pub fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb: f64, eps: f64) -> f64 {
     let (mut lo, mut hi) = (a, b);
     let mut t = if fb > fa { a - fa * (b - a) / (fb - fa) } else { 0.5 * (a + b) };
-    let tol = 1e-12 * (1.0 + b.abs());
+    // Far below the depth precision, and never below what f64 resolves.
+    let tol = (eps * 1e-3).max(1e-13 * (1.0 + b.abs()));
     for _ in 0..100 {
         let (f, df) = terms.eval(program, t);
         if f >= 0.0 {
@@ -304,19 +268,24 @@ fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb: f64
 
 /// The hit record at parameter t: normal of the active operand (perturbations restricted to
 /// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
-pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32]) -> Hit {
+pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
     let p = ray.at(t);
     let n = scene.objects.len();
-    let mut vals: Vec<f64> = scene.objects.iter().map(|o| o.base.eval(p)).collect();
-    for &i in active {
-        let r = &scene.perts[i as usize];
-        let q = r.q.eval(p);
-        if q > 0.0 {
-            vals[r.object as usize] += r.f * q * q * q;
+    let s = if let [Op::Push(o)] = scene.program[..] {
+        fbs_core::Sample { value: 0.0, object: o, negated: false }
+    } else {
+        vals.clear();
+        vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
+        for &i in active {
+            let r = &scene.perts[i as usize];
+            let q = r.q.eval(p);
+            if q > 0.0 {
+                vals[r.object as usize] += r.f * q * q * q;
+            }
         }
-    }
-    debug_assert_eq!(vals.len(), n);
-    let s = scene.run_program(|o| vals[o as usize]);
+        debug_assert_eq!(vals.len(), n);
+        scene.run_program(|o| vals[o as usize])
+    };
     if t <= ray.tmin {
         return Hit { t, normal: ray.entry_normal, object: s.object };
     }

@@ -1,6 +1,8 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
-use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
+use fbs_core::bound::{
+    enclose_objects, enclose_program, enclose_program_with_slope, slope_objects, Cell, Counters, Interval, QuadricBound,
+};
 use fbs_core::{Aabb, FlatScene, Frame, FrameStats, Ray, RayGen, Vec3};
 
 use crate::ray::{self, Hit, RayTerms};
@@ -113,6 +115,8 @@ fn quad<B: QuadricBound>(
 pub struct Scratch {
     levels: Vec<Vec<u32>>,
     objs: Vec<Interval>,
+    slopes: Vec<Interval>,
+    pairs: Vec<(Interval, Interval)>,
     stack: Vec<Interval>,
     terms: RayTerms,
 }
@@ -123,6 +127,8 @@ impl Scratch {
         Scratch {
             levels: Vec::new(),
             objs: Vec::with_capacity(scene.objects.len()),
+            slopes: Vec::with_capacity(scene.objects.len()),
+            pairs: Vec::with_capacity(scene.stack_depth),
             stack: Vec::with_capacity(scene.stack_depth),
             terms: RayTerms::new(scene),
         }
@@ -300,7 +306,25 @@ impl<B: QuadricBound> TileCtx<'_, B> {
         }
         // Split the longer side in scene units: depth, or the tile.
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        if t1 - t0 > 2.0 * lateral {
+        let deep = t1 - t0 > 2.0 * lateral;
+        if !deep {
+            // Before splitting the tile: if the derivative along every ray of the cell excludes
+            // zero, each ray holds at most one simple root here; solve each ray directly.
+            let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
+            let child = &self.scratch.levels[level + 1];
+            slope_objects::<B>(self.scene, &cell, &dir, child, &mut self.scratch.slopes, &mut self.counters);
+            let (_, d) = enclose_program_with_slope(
+                &self.scene.program,
+                &self.scratch.objs,
+                &self.scratch.slopes,
+                &mut self.scratch.pairs,
+            );
+            if d.lo > 0.0 || d.hi < 0.0 {
+                self.solve_monotone(&r, t0, t1, level + 1);
+                return;
+            }
+        }
+        if deep {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
             self.cell(r, tm, t1, level + 1);
@@ -308,6 +332,41 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             let (a, b) = r.split();
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
+    /// of its segment decide, and a sign change is refined by safeguarded Newton.
+    fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.index(row, col);
+                let p = self.pix[i];
+                if self.hits[i].is_some() || !p.is_live() {
+                    continue;
+                }
+                let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
+                if s0 > s1 {
+                    continue;
+                }
+                let active = &self.scratch.levels[level];
+                let terms = &mut self.scratch.terms;
+                terms.load(self.scene, &p, active);
+                self.counters.cells += 1;
+                let program = &self.scene.program;
+                let fa = terms.eval(program, s0).0;
+                let t = if fa >= 0.0 {
+                    s0
+                } else {
+                    let fb = terms.eval(program, s1).0;
+                    if fb < 0.0 {
+                        continue;
+                    }
+                    ray::refine(terms, program, s0, s1, fa, fb, self.eps)
+                };
+                self.hits[i] = Some(ray::hit_at(self.scene, &p, t, active, terms.vals()));
+                self.unresolved -= 1;
+            }
         }
     }
 
@@ -319,7 +378,7 @@ impl<B: QuadricBound> TileCtx<'_, B> {
                 let p = self.pix[i];
                 if self.hits[i].is_none() && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
-                    self.hits[i] = Some(ray::hit_at(self.scene, &p, t, &self.scratch.levels[level]));
+                    self.hits[i] = Some(ray::hit_at(self.scene, &p, t, &self.scratch.levels[level], self.scratch.terms.vals()));
                     self.unresolved -= 1;
                 }
             }
