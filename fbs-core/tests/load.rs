@@ -632,6 +632,13 @@ fn nesting_does_not_overflow() {
     assert!(e.message.contains("too deeply"), "{e}");
     let e = parse_combine(&vec!["a"; 3000].join("|"), &names).unwrap_err();
     assert!(e.message.contains("too deep"), "{e}");
+    assert_eq!(
+        parse_combine(&vec!["a"; 256].join("|"), &names)
+            .unwrap()
+            .depth(),
+        256
+    );
+    assert!(parse_combine(&vec!["a"; 257].join("|"), &names).is_err());
 }
 
 // ---------------------------------------------------------------- the expression expander
@@ -670,6 +677,11 @@ fn expander_is_exact() {
     assert_eq!(q.c[0], -1.0);
     assert_eq!(parse_quadric_expr("(x)^0").unwrap(), Quadric::constant(1.0));
     assert_eq!(parse_quadric_expr("5.").unwrap(), Quadric::constant(5.0));
+    assert_eq!(parse_quadric_expr("x/(1+1)").unwrap().c[6], 0.5);
+    // cancellation up to rounding (docs/scene-format.md)
+    let q = parse_quadric_expr("(x + 0.1)^3 - x^3 - 0.3*x^2 - 0.03*x").unwrap();
+    assert_eq!(q.degree(), 0);
+    assert!(close(q.c[9], 0.001));
     // the closed form at some points
     let q = parse_quadric_expr("(x + 2*y - 0.5)*(3*z - x) + y/4").unwrap();
     for [x, y, z] in PTS {
