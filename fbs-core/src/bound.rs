@@ -110,11 +110,7 @@ impl Interval {
     /// Smallest interval holding both.
     #[inline]
     pub fn hull(self, o: Interval) -> Interval {
-        self.min(o).max_hi(o)
-    }
-    #[inline]
-    fn max_hi(self, o: Interval) -> Interval {
-        Interval::new(self.lo, self.hi.max(o.hi))
+        Interval::new(self.lo.min(o.lo), self.hi.max(o.hi))
     }
     /// The enclosure of `f · max(q, 0)³` for `q` in `self`.
     #[inline]
@@ -564,8 +560,20 @@ mod tests {
                 let all: Vec<u32> = (0..s.perts.len() as u32).collect();
                 let (mut slopes, mut cn) = (Vec::new(), Counters::default());
                 slope_objects::<TaylorMethod>(&s, &c, &dir, &all, &mut slopes, &mut cn);
+                let mut objs = Vec::new();
+                let mut out = Vec::new();
+                enclose_objects::<TaylorMethod>(&s, &c, &all, &mut out, &mut objs, &mut cn);
+                let mut pairs = Vec::new();
+                let (_, total) = enclose_program_with_slope(&s.program, &objs, &slopes, &mut pairs);
                 for _ in 0..20 {
                     let p = rng.point_in(&c);
+                    // The scene function's slope (active operand's) lies in the program enclosure.
+                    let smp = s.sample(p);
+                    let g = s.grad_object(smp.object, p);
+                    let k = if smp.negated { -1.0 } else { 1.0 };
+                    let v = k * (g[0] * d[0] + g[1] * d[1] + g[2] * d[2]);
+                    let tol = 1e-9 * (1.0 + v.abs());
+                    assert!(total.lo - tol <= v && v <= total.hi + tol, "program slope {total:?} misses {v}");
                     for o in 0..s.objects.len() as u32 {
                         let g = s.grad_object(o, p);
                         let v = g[0] * d[0] + g[1] * d[1] + g[2] * d[2];
@@ -576,6 +584,14 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn hull_holds_both() {
+        let h = Interval::new(0.0, 5.0).hull(Interval::new(1.0, 2.0));
+        assert_eq!(h, Interval::new(0.0, 5.0));
+        let h = Interval::new(1.0, 2.0).hull(Interval::new(-3.0, 0.5));
+        assert_eq!(h, Interval::new(-3.0, 2.0));
     }
 
     #[test]
