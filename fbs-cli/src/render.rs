@@ -39,7 +39,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "FILE.json")]
     pub stats: Option<PathBuf>,
     /// Depth precision in scene units (overrides the scene's [render] epsilon).
-    #[arg(long, value_name = "E")]
+    #[arg(long, value_name = "E", allow_negative_numbers = true)]
     pub epsilon: Option<f64>,
     /// Render K frames and report their median time (all K in the stats file).
     #[arg(long, value_name = "K", default_value_t = 1)]
