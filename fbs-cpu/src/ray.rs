@@ -65,7 +65,8 @@ impl RayTerms {
         }));
     }
 
-    fn count(&self) -> u64 {
+    /// Number of terms loaded (base quadrics and active perturbations).
+    pub fn count(&self) -> u64 {
         (self.base.len() + self.perts.len()) as u64
     }
 

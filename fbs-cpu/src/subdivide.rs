@@ -353,6 +353,7 @@ impl<B: QuadricBound> TileCtx<'_, B> {
                 let terms = &mut self.scratch.terms;
                 terms.load(self.scene, &p, active);
                 self.counters.cells += 1;
+                self.counters.terms += terms.count();
                 let program = &self.scene.program;
                 let fa = terms.eval(program, s0).0;
                 let t = if fa >= 0.0 {
