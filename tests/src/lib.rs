@@ -1,1 +1,245 @@
-//! placeholder
+//! # fbs-tests: the exact reference and the conformance suite every fbs backend must pass
+//!
+//! - [`reference`](mod@reference): an exact ray caster, independent of the subdivision and the enclosures the
+//!   backends use. Along a ray every quadric is a quadratic in t, so each free form
+//!   `F' = F + Σ f_i max(Q_i, 0)³` is a piecewise polynomial of degree <= 6 with breakpoints at
+//!   the real roots of the `Q_i`; the reference isolates its real roots piece by piece in f64
+//!   (to about 1e-14), takes the spans where `F' >= 0` and combines objects by span set
+//!   operations following the scene's postfix program.
+//! - [`suite`]: the named cases (scenes built in code, with a view each).
+//! - [`check`]: the comparison of a backend's [`Frame`](fbs_core::Frame) with the reference, the
+//!   tolerances, and the failure report (message and PNGs).
+//! - [`conformance_suite!`]: one line per backend that makes one `#[test]` per case.
+//!
+//! ## What is checked (see docs/BACKENDS.md)
+//!
+//! For every case: the hit mask equals the reference's; on hits the depth is within 1e-4 (F32)
+//! or 1e-5 (F64) (or the view's epsilon if larger, plus the f32 rounding of the stored depth),
+//! the normal is a unit vector within 0.5° of the reference's; on misses depth and normal are
+//! NaN; and the colour of at least 99.5 % of the pixels is within 2/255 per channel.
+//!
+//! ## What is excused, and why it stays narrow
+//!
+//! - **Near-tangent pixels** (mask, depth and normal differences): [`Reference::near_tangent`]
+//!   shifts the pixel's ray sideways by δ in 8 directions (δ = max(10 ε, 1e-6) for F64,
+//!   max(10 ε, 1e-4) for F32). The pixel is near-tangent if a shifted ray changes hit status,
+//!   or its first hit moves by more than δ / 0.02 (a smooth surface moves by δ tan θ, so this
+//!   flags occlusion boundaries and incidence within ~1.1° of grazing). Only rays passing within
+//!   about δ of a silhouette qualify: a band of width ~2δ along silhouette curves, a handful of
+//!   pixels per image, and the test runs only where a backend actually differs.
+//! - **Ill-defined normals** (normal differences only): a hit within `2 × depth tolerance` of a
+//!   place where the operand deciding the normal changes: another object's surface (distance
+//!   estimate `|F_j| / |∇F_j|` at the hit: a CSG edge), or the cut face (`t - tmin` for a surface
+//!   hit; for a cut-face hit, the distance from the entry point to any object's surface).
+//! - **Colours**: pixels excused above do not count; of the others at most
+//!   `floor(0.5 % · pixels)` may differ by more than 2/255.
+//!
+//! A backend whose `render` returns `RenderError::Unavailable` is skipped by the generated tests
+//! unless `FBS_REQUIRE_BACKENDS` is set.
+//!
+//! [`Reference::near_tangent`]: reference::Reference::near_tangent
+#![warn(missing_docs)]
+
+pub mod check;
+pub mod reference;
+pub mod suite;
+
+use std::time::Instant;
+
+use fbs_core::{FlatScene, RayCaster, RenderError};
+
+pub use check::{compare, Comparison, Precision, Tolerances};
+pub use reference::{RefHit, Reference, ReferenceCaster};
+pub use suite::{case, cases, Case};
+
+/// A passed case.
+#[derive(Clone, Debug)]
+pub struct CaseReport {
+    /// The case.
+    pub case: &'static str,
+    /// The backend's name.
+    pub backend: String,
+    /// The comparison (with the excused counts).
+    pub comparison: Comparison,
+    /// Time to build the reference, ms.
+    pub reference_ms: f64,
+    /// Time the backend took for the frame, ms (wall time around `render`).
+    pub backend_ms: f64,
+}
+
+/// A failed case: the message says what differed and where the images are.
+#[derive(Clone, Debug)]
+pub struct CaseFailure {
+    /// The case.
+    pub case: String,
+    /// The full message.
+    pub message: String,
+    /// The comparison, when the backend produced a frame.
+    pub comparison: Option<Box<Comparison>>,
+    /// Whether the backend said it cannot run here ([`RenderError::Unavailable`]).
+    pub unavailable: bool,
+}
+
+impl std::fmt::Display for CaseFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for CaseFailure {}
+
+/// Run one case against a backend. On failure the backend's, the reference's and a difference
+/// image are written to [`check::failure_dir`]`(backend.name(), name)` and the error says so.
+pub fn run_case<R: RayCaster + ?Sized>(
+    backend: &mut R,
+    name: &str,
+    precision: Precision,
+) -> Result<CaseReport, CaseFailure> {
+    let label = backend.name().to_string();
+    run_case_as(&label, backend, name, precision)
+}
+
+/// [`run_case`], with failure images under the directory `label` instead of the backend's name
+/// (the macro passes its backend identifier, so two configurations of one backend keep apart).
+pub fn run_case_as<R: RayCaster + ?Sized>(
+    label: &str,
+    backend: &mut R,
+    name: &str,
+    precision: Precision,
+) -> Result<CaseReport, CaseFailure> {
+    let fail = |message: String| CaseFailure {
+        case: name.to_string(),
+        message,
+        comparison: None,
+        unavailable: false,
+    };
+    let case =
+        suite::case(name).ok_or_else(|| fail(format!("no conformance case named `{name}`")))?;
+    let (scene, view) = (case.build)();
+    let flat = FlatScene::lower(&scene).map_err(|e| fail(format!("case `{name}`: {e}")))?;
+    let t0 = Instant::now();
+    let frame = backend.render(&flat, &view).map_err(|e| CaseFailure {
+        unavailable: matches!(e, RenderError::Unavailable { .. }),
+        ..fail(format!(
+            "case `{name}`: backend `{}` failed to render: {e}",
+            backend.name()
+        ))
+    })?;
+    let backend_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let reference =
+        Reference::render(&flat, &view).map_err(|e| fail(format!("case `{name}`: {e}")))?;
+    let reference_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let tol = Tolerances::new(precision, view.epsilon);
+    let comparison = compare(&reference, &frame, &tol);
+    if comparison.failed() {
+        let dir = check::failure_dir(label, name);
+        let images = match check::write_failure_images(&dir, &reference, &frame, &comparison) {
+            Ok(()) => format!(
+                "{0}/backend.png, {0}/reference.png, {0}/diff.png",
+                dir.display()
+            ),
+            Err(e) => format!("could not be written: {e}"),
+        };
+        let message = check::failure_message(name, label, &comparison, &tol, &images);
+        return Err(CaseFailure {
+            case: name.to_string(),
+            message,
+            comparison: Some(Box::new(comparison)),
+            unavailable: false,
+        });
+    }
+    Ok(CaseReport {
+        case: case.name,
+        backend: backend.name().to_string(),
+        comparison,
+        reference_ms,
+        backend_ms,
+    })
+}
+
+/// [`run_case_as`], panicking with the failure message (what the generated tests call).
+///
+/// A backend that reports [`RenderError::Unavailable`] (no GPU, no driver) is skipped with a
+/// note on stderr, unless the environment variable `FBS_REQUIRE_BACKENDS` is set (to anything),
+/// as it should be on machines that have the device.
+pub fn expect_pass<R: RayCaster + ?Sized>(
+    label: &str,
+    backend: &mut R,
+    name: &str,
+    precision: Precision,
+) {
+    match run_case_as(label, backend, name, precision) {
+        Ok(r) => println!(
+            "{name}: ok ({}) reference {:.1} ms, backend {:.1} ms",
+            r.comparison.summary(),
+            r.reference_ms,
+            r.backend_ms
+        ),
+        Err(e) if e.unavailable && std::env::var_os("FBS_REQUIRE_BACKENDS").is_none() => {
+            eprintln!("{name}: skipped: {e} (set FBS_REQUIRE_BACKENDS=1 to fail instead)")
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// One `#[test]` per conformance case for a backend:
+///
+/// ```ignore
+/// use fbs_tests::Precision;
+/// fbs_tests::conformance_suite!(cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap());
+/// ```
+///
+/// expands to `mod conformance { pub(crate) mod cpu { #[test] fn sphere() { ... } ... } }`, so
+/// each test is `conformance::cpu::<case>`. The factory is called once per test; the items of
+/// the invoking file's root are in scope for the precision and factory expressions.
+/// `conformance::<backend>::CASES` lists the case names. Several backends may share one
+/// invocation, separated by `;` (one `mod conformance` per file):
+///
+/// ```ignore
+/// fbs_tests::conformance_suite!(
+///     cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap();
+///     cpu_1_thread, Precision::F64, || fbs_cpu::CpuCaster::new(Some(1)).unwrap();
+/// );
+/// ```
+#[macro_export]
+macro_rules! conformance_suite {
+    ($($backend:ident, $precision:expr, $factory:expr);+ $(;)?) => {
+        mod conformance {
+            $(
+                pub(crate) mod $backend {
+                    #[allow(unused_imports)]
+                    use super::super::*;
+                    $crate::__conformance_tests! {
+                        (stringify!($backend), $precision, $factory)
+                        sphere ellipsoid cylinder plane cone paraboloid hyperboloid_one_sheet
+                        hyperboloid_two_sheets sphere_cut_face ellipsoid_srt cylinder_rotated
+                        cone_transformed bumps_and_dents overlapping_perturbations straddle_midlines
+                        straddle_quadtree union intersection difference difference_perturbed
+                        nested_csg halfspace_cut default_union perspective_bumps perspective_csg
+                        perspective_eye_in_bounds perspective_cut_face tiny_7x3 one_pixel
+                        odd_101x67 vga_640x480 paper_0 paper_16 paper_256 paper_1000 bumps_16
+                        bumps_1000 coarse_epsilon explicit_bounds lights_and_background
+                        plane_terrain quadric_perturbations
+                    }
+                }
+            )+
+        }
+    };
+}
+
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __conformance_tests {
+    (($label:expr, $precision:expr, $factory:expr) $($case:ident)*) => {
+        /// The case names, in order.
+        #[allow(dead_code)]
+        pub(crate) const CASES: &[&str] = &[$(stringify!($case)),*];
+        $(
+            #[test]
+            fn $case() {
+                $crate::expect_pass($label, &mut ($factory)(), stringify!($case), $precision);
+            }
+        )*
+    };
+}
