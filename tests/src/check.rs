@@ -350,8 +350,9 @@ pub fn diff_image(reference: &Reference, c: &Comparison) -> Vec<[u8; 4]> {
 }
 
 /// The directory failure images go to: `<target>/conformance/<backend>/<case>/`, with the target
-/// directory from `CARGO_TARGET_DIR`, else `target/` beside the outermost `Cargo.toml` above
-/// `CARGO_MANIFEST_DIR` (the crate running the tests) that declares a `[workspace]`.
+/// directory from `CARGO_TARGET_DIR`, else `target/` of the workspace: beside the first
+/// `Cargo.toml` at or above `CARGO_MANIFEST_DIR` (the crate running the tests) that declares a
+/// `[workspace]`, as cargo finds it.
 pub fn failure_dir(backend: &str, case: &str) -> PathBuf {
     target_dir()
         .join("conformance")
@@ -379,15 +380,11 @@ pub fn target_dir() -> PathBuf {
     let start = std::env::var_os("CARGO_MANIFEST_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
-    let mut root = None;
-    for dir in start.ancestors() {
-        if let Ok(text) = std::fs::read_to_string(dir.join("Cargo.toml")) {
-            if text.lines().any(|l| l.trim() == "[workspace]") {
-                root = Some(dir.to_path_buf());
-            }
-        }
-    }
-    root.unwrap_or(start).join("target")
+    let root = start.ancestors().find(|dir| {
+        std::fs::read_to_string(dir.join("Cargo.toml"))
+            .is_ok_and(|text| text.lines().any(|l| l.trim() == "[workspace]"))
+    });
+    root.unwrap_or(&start).join("target")
 }
 
 /// Write the backend's image, the reference image and the difference image into `dir`.

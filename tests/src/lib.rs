@@ -34,8 +34,8 @@
 //! - **Colours**: pixels excused above do not count; of the others at most
 //!   `floor(0.5 % · pixels)` may differ by more than 2/255.
 //!
-//! A backend whose `render` returns `RenderError::Unavailable` is skipped by the generated tests
-//! unless `FBS_REQUIRE_BACKENDS` is set.
+//! A render error, `RenderError::Unavailable` included, fails the case: backends are never
+//! skipped silently.
 //!
 //! [`Reference::near_tangent`]: reference::Reference::near_tangent
 #![warn(missing_docs)]
@@ -159,10 +159,7 @@ pub fn run_case_as<R: RayCaster + ?Sized>(
 }
 
 /// [`run_case_as`], panicking with the failure message (what the generated tests call).
-///
-/// A backend that reports [`RenderError::Unavailable`] (no GPU, no driver) is skipped with a
-/// note on stderr, unless the environment variable `FBS_REQUIRE_BACKENDS` is set (to anything),
-/// as it should be on machines that have the device.
+
 pub fn expect_pass<R: RayCaster + ?Sized>(
     label: &str,
     backend: &mut R,
@@ -176,9 +173,6 @@ pub fn expect_pass<R: RayCaster + ?Sized>(
             r.reference_ms,
             r.backend_ms
         ),
-        Err(e) if e.unavailable && std::env::var_os("FBS_REQUIRE_BACKENDS").is_none() => {
-            eprintln!("{name}: skipped: {e} (set FBS_REQUIRE_BACKENDS=1 to fail instead)")
-        }
         Err(e) => panic!("{e}"),
     }
 }
