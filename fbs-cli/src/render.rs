@@ -12,6 +12,8 @@ use crate::CliError;
 pub const MAX_SIDE: u32 = 16384;
 /// Largest `--repeat`.
 pub const MAX_REPEAT: usize = 100_000;
+/// Most `--threads` (each is an OS thread started before the first frame).
+pub const MAX_THREADS: usize = 1024;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
@@ -44,16 +46,27 @@ pub struct RenderArgs {
     /// Render K frames and report their median time (all K in the stats file).
     #[arg(long, value_name = "K", default_value_t = 1)]
     pub repeat: usize,
-    /// CPU method: taylor (the paper's bound, default) or interval (plain interval arithmetic).
+    /// CPU ray solver: taylor (the paper's subdivision with the Taylor bound, default), interval
+    /// (same subdivision, plain interval arithmetic), march (fixed steps, see --steps), sphere
+    /// (sphere tracing, see --lipschitz and --steps), analytic (exact, plain quadrics only).
     #[arg(long, value_name = "M", default_value = "taylor")]
     pub method: String,
+    /// march: samples per ray (default 256); sphere: step limit per ray (default 512).
+    #[arg(long, value_name = "N")]
+    pub steps: Option<u32>,
+    /// sphere: factor applied to the Lipschitz bound derived from the scene (default 1).
+    #[arg(long, value_name = "K", allow_negative_numbers = true)]
+    pub lipschitz: Option<f64>,
+    /// Render the scene at time T of its animation (docs/scene-format.md, "Animation"; default 0).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    pub frame: Option<f64>,
 }
 
 fn load(arg: &str) -> Result<Scene, CliError> {
     fbs_core::load_scene(arg).map_err(CliError::input)
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32), CliError> {
+pub fn parse_size(s: &str) -> Result<(u32, u32), CliError> {
     let bad = || CliError::input(format!("--size `{s}`: expected WxH with integers from 1 to {MAX_SIDE}, e.g. 1024x768"));
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: u32 = w.trim().parse().map_err(|_| bad())?;
@@ -77,15 +90,44 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// `fbs render`.
-pub fn render(a: RenderArgs) -> Result<(), CliError> {
-    let method = match a.method.as_str() {
+/// The CPU method of `--method`, `--steps` and `--lipschitz`.
+pub fn parse_method(m: &str, steps: Option<u32>, lipschitz: Option<f64>) -> Result<fbs_cpu::Method, CliError> {
+    if steps == Some(0) {
+        return Err(CliError::input("--steps must be at least 1"));
+    }
+    if let Some(k) = lipschitz {
+        if !(k > 0.0 && k.is_finite()) {
+            return Err(CliError::input(format!("--lipschitz {k}: must be a positive finite number")));
+        }
+    }
+    if steps.is_some() && !matches!(m, "march" | "sphere") {
+        return Err(CliError::input("--steps applies to --method march and sphere only"));
+    }
+    if lipschitz.is_some() && m != "sphere" {
+        return Err(CliError::input("--lipschitz applies to --method sphere only"));
+    }
+    Ok(match m {
         "taylor" => fbs_cpu::Method::Taylor,
         "interval" => fbs_cpu::Method::Interval,
-        m => return Err(CliError::input(format!("unknown --method `{m}`; valid: taylor, interval"))),
-    };
+        "march" => fbs_cpu::Method::March { steps: steps.unwrap_or(256) },
+        "sphere" => fbs_cpu::Method::Sphere { factor: lipschitz.unwrap_or(1.0), max_steps: steps.unwrap_or(512) },
+        "analytic" => fbs_cpu::Method::Analytic,
+        m => {
+            return Err(CliError::input(format!(
+                "unknown --method `{m}`; valid: taylor, interval, march, sphere, analytic"
+            )))
+        }
+    })
+}
+
+/// `fbs render`.
+pub fn render(a: RenderArgs) -> Result<(), CliError> {
+    let method = parse_method(&a.method, a.steps, a.lipschitz)?;
     if a.threads == Some(0) {
         return Err(CliError::input("--threads must be at least 1"));
+    }
+    if a.threads.is_some_and(|t| t > MAX_THREADS) {
+        return Err(CliError::input(format!("--threads must be from 1 to {MAX_THREADS}")));
     }
     if a.repeat == 0 || a.repeat > MAX_REPEAT {
         return Err(CliError::input(format!("--repeat must be from 1 to {MAX_REPEAT}")));
@@ -96,7 +138,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         }
     }
     let size = a.size.as_deref().map(parse_size).transpose()?;
-    let scene = load(&a.scene)?;
+    let scene = crate::animate::load_at(&a.scene, a.frame.unwrap_or(0.0))?;
     let (width, height) = size.unwrap_or((scene.render.width, scene.render.height));
     let view = View {
         width,
@@ -106,6 +148,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     };
     fbs_core::RayGen::new(&view.camera, width, height, scene.bounds).map_err(CliError::input)?;
     let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
+    fbs_core::limits::check(&flat, &view).map_err(CliError::input)?;
     let choice = Choice { backend: a.backend.clone(), threads: a.threads, method };
     let mut backend = backends::create(&choice)?;
     let mut frames_ms = Vec::with_capacity(a.repeat);
@@ -115,6 +158,9 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         let f = backend.render(&flat, &view).map_err(|e| match e {
             fbs_core::RenderError::View(v) => CliError::input(v),
             fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
+            fbs_core::RenderError::Unavailable { backend, reason } if backend.contains("--method") => {
+                CliError::input(format!("{backend}: {reason}"))
+            }
             other => CliError::failure(other),
         })?;
         frames_ms.push(f.stats.frame_ms);
@@ -142,7 +188,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         let json = serde_json::json!({
             "scene": scene.name,
             "backend": backend.name(),
-            "method": a.method,
+            "method": method.name(),
             "device": backend.device(),
             "width": width,
             "height": height,
@@ -184,6 +230,9 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
 pub fn check(arg: &str) -> Result<(), CliError> {
     let scene = load(arg)?;
     let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
+    let r = &scene.render;
+    let view = View { width: r.width, height: r.height, camera: scene.camera, epsilon: r.epsilon };
+    fbs_core::limits::check(&flat, &view).map_err(CliError::input)?;
     println!("scene: {}", scene.name);
     println!("size: {}x{}, epsilon {}", scene.render.width, scene.render.height, scene.render.epsilon);
     match scene.camera.projection {

@@ -23,6 +23,7 @@
 //! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
 #![warn(missing_docs)]
 
+pub mod methods;
 pub mod ray;
 pub mod subdivide;
 
@@ -48,14 +49,41 @@ pub enum CpuError {
     },
 }
 
-/// Which enclosure the subdivision uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+/// How rays are solved (`fbs render --method`).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum Method {
-    /// The paper's Taylor bound about the cell centre (default).
+    /// The paper's recursive subdivision with the Taylor bound about the cell centre (default).
     #[default]
     Taylor,
-    /// Plain interval arithmetic on the monomials (same subdivision).
+    /// The same subdivision with plain interval arithmetic on the monomials.
     Interval,
+    /// Fixed-step ray marching with sign test and bisection ([`methods`]).
+    March {
+        /// Samples per ray.
+        steps: u32,
+    },
+    /// Sphere tracing with a Lipschitz bound derived per tile, times `factor` ([`methods`]).
+    Sphere {
+        /// Override factor of the derived bound (1 = as derived).
+        factor: f64,
+        /// Step limit per ray.
+        max_steps: u32,
+    },
+    /// Exact ray–quadric intersection, for scenes without perturbations ([`methods`]).
+    Analytic,
+}
+
+impl Method {
+    /// Short name (`taylor`, `interval`, `march`, `sphere`, `analytic`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Taylor => "taylor",
+            Method::Interval => "interval",
+            Method::March { .. } => "march",
+            Method::Sphere { .. } => "sphere",
+            Method::Analytic => "analytic",
+        }
+    }
 }
 
 /// The CPU backend.
@@ -100,6 +128,28 @@ impl CpuCaster {
         if !(view.epsilon > 0.0 && view.epsilon.is_finite()) {
             return Err(ViewError::BadEpsilon(view.epsilon).into());
         }
+        let solver = match self.method {
+            Method::March { steps } => Some(methods::Solver::March { steps }),
+            Method::Sphere { factor, max_steps } => {
+                if !(factor > 0.0 && factor.is_finite()) {
+                    return Err(RenderError::Backend(format!("sphere tracing: factor {factor} must be positive")));
+                }
+                Some(methods::Solver::Sphere { factor, max_steps })
+            }
+            Method::Analytic => {
+                if !scene.perts.is_empty() {
+                    return Err(RenderError::Unavailable {
+                        backend: "cpu --method analytic".into(),
+                        reason: format!(
+                            "the analytic method solves plain quadrics only; this scene has {} perturbations",
+                            scene.perts.len()
+                        ),
+                    });
+                }
+                Some(methods::Solver::Analytic)
+            }
+            Method::Taylor | Method::Interval => None,
+        };
         let start = Instant::now();
         let rays = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
         let background = fbs_core::shade::to_rgba8(scene.background);
@@ -110,7 +160,10 @@ impl CpuCaster {
                 .par_iter()
                 .map_init(
                     || subdivide::Scratch::new(scene),
-                    |scratch, tile| subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch),
+                    |scratch, tile| match solver {
+                        None => subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch),
+                        Some(s) => methods::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch, s),
+                    },
                 )
                 .collect()
         });
@@ -138,8 +191,8 @@ impl RayCaster for CpuCaster {
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
         match self.method {
-            Method::Taylor => self.render_with::<TaylorMethod>(scene, view),
             Method::Interval => self.render_with::<IntervalMethod>(scene, view),
+            _ => self.render_with::<TaylorMethod>(scene, view),
         }
     }
 }

@@ -6,8 +6,10 @@
 //! at the two ends decide: a sign change is a single simple root, refined by safeguarded
 //! Newton; no sign change, no root. If not monotone, bisect, front half first. At the depth
 //! precision epsilon a segment that is still ambiguous and shows no sign change at its ends and
-//! centre is reported as a hit at its highest sample ("possible surface": the surface lies
-//! within about epsilon of the ray, a tangency), so the search never misses a root.
+//! centre is a "possible surface": it is reported as a hit at its highest sample when F has a
+//! local maximum along the ray in the segment (F' >= 0 at its start, <= 0 at its end) and the
+//! first-order distance estimate `|F| / |∇F|` there is within epsilon (a tangency, or a pair of
+//! roots closer than epsilon); otherwise it is dropped (the enclosure was only loose there).
 
 use fbs_core::bound::{pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
@@ -105,10 +107,11 @@ impl RayTerms {
     /// Value and derivative (along the ray) at t.
     pub fn eval(&mut self, program: &[Op], t: f64) -> (f64, f64) {
         if let [Op::Push(o)] = program {
-            // One object: no set operations, no per-object buffer.
+            // One object: no set operations, no per-object buffer. Other objects (not in the
+            // program) may still have active perturbations: they are not this object's.
             let q = &self.base[*o as usize];
             let (mut v, mut d) = (q.eval(t), q.deriv(t));
-            for (q, f, _) in &self.perts {
+            for (q, f, _) in self.perts.iter().filter(|p| p.2 == *o) {
                 let x = q.eval(t);
                 if x > 0.0 {
                     v += f * x * x * x;
@@ -221,15 +224,21 @@ pub fn search<B: QuadricBound>(
                 let t = refine(terms, program, tc, b, fm.0, fb.0, eps);
                 return Some(hit_at(scene, ray, t, active, &mut terms.vals));
             }
-            // Possible surface: ambiguous at the finest level without a sign change.
-            let t = if fa.0 >= fm.0 && fa.0 >= fb.0 {
-                a
+            // Possible surface: ambiguous at the finest level without a sign change. A hit only
+            // if the surface comes within epsilon of the ray (a tangency); otherwise the
+            // enclosure was merely loose here and the search goes on.
+            let (t, v) = if fa.0 >= fm.0 && fa.0 >= fb.0 {
+                (a, fa.0)
             } else if fm.0 >= fb.0 {
-                tc
+                (tc, fm.0)
             } else {
-                b
+                (b, fb.0)
             };
-            return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+            let peak = fa.1 >= 0.0 && fb.1 <= 0.0;
+            if peak && within(scene, ray, t, v, active, &mut terms.vals, eps) {
+                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+            }
+            continue;
         }
         stack.push((tc, b));
         stack.push((a, tc));
@@ -271,9 +280,26 @@ pub fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb:
 /// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
 pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
     let p = ray.at(t);
-    let n = scene.objects.len();
+    let (s, g) = active_gradient(scene, p, active, vals);
+    if t <= ray.tmin {
+        return Hit { t, normal: ray.entry_normal, object: s.object };
+    }
+    let sign = if s.negated { 1.0 } else { -1.0 };
+    let len = fbs_core::quadric::norm(g);
+    let normal = if len > 0.0 && len.is_finite() {
+        [sign * g[0] / len, sign * g[1] / len, sign * g[2] / len]
+    } else {
+        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
+    };
+    Hit { t, normal, object: s.object }
+}
+
+/// The active operand of the set-operation program at `p` (its value in `Sample::value`, up
+/// to sign) and the gradient of that operand's free form, with perturbations restricted to
+/// `active`.
+fn active_gradient(scene: &FlatScene, p: Vec3, active: &[u32], vals: &mut Vec<f64>) -> (fbs_core::Sample, Vec3) {
     let s = if let [Op::Push(o)] = scene.program[..] {
-        fbs_core::Sample { value: 0.0, object: o, negated: false }
+        fbs_core::Sample { value: f64::NAN, object: o, negated: false }
     } else {
         vals.clear();
         vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
@@ -284,12 +310,8 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
                 vals[r.object as usize] += r.f * q * q * q;
             }
         }
-        debug_assert_eq!(vals.len(), n);
         scene.run_program(|o| vals[o as usize])
     };
-    if t <= ray.tmin {
-        return Hit { t, normal: ray.entry_normal, object: s.object };
-    }
     let o = &scene.objects[s.object as usize];
     let mut g = o.base.grad(p);
     for &i in active {
@@ -306,12 +328,13 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
             }
         }
     }
-    let sign = if s.negated { 1.0 } else { -1.0 };
+    (s, g)
+}
+
+/// Whether the surface comes within `eps` of the ray near parameter t, where F(t) = `value`
+/// < 0: the first-order distance estimate `|F| / |∇F|` of the active operand.
+fn within(scene: &FlatScene, ray: &Ray, t: f64, value: f64, active: &[u32], vals: &mut Vec<f64>, eps: f64) -> bool {
+    let (_, g) = active_gradient(scene, ray.at(t), active, vals);
     let len = fbs_core::quadric::norm(g);
-    let normal = if len > 0.0 && len.is_finite() {
-        [sign * g[0] / len, sign * g[1] / len, sign * g[2] / len]
-    } else {
-        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
-    };
-    Hit { t, normal, object: s.object }
+    value.abs() <= eps * len
 }

@@ -113,12 +113,12 @@ fn quad<B: QuadricBound>(
 
 /// Per-thread scratch space, reused across tiles.
 pub struct Scratch {
-    levels: Vec<Vec<u32>>,
+    pub(crate) levels: Vec<Vec<u32>>,
     objs: Vec<Interval>,
     slopes: Vec<Interval>,
     pairs: Vec<(Interval, Interval)>,
     stack: Vec<Interval>,
-    terms: RayTerms,
+    pub(crate) terms: RayTerms,
 }
 
 impl Scratch {
@@ -187,12 +187,7 @@ pub fn render_tile<B: QuadricBound>(
     scratch: &mut Scratch,
 ) -> TileResult {
     let r = tile.rect;
-    let mut pix = Vec::with_capacity((r.cols() * r.rows()) as usize);
-    for row in r.r0..=r.r1 {
-        for col in r.c0..=r.c1 {
-            pix.push(rays.ray(row, col));
-        }
-    }
+    let pix = tile_rays(rays, &r);
     let n = pix.len();
     let unresolved = pix.iter().filter(|p| p.is_live()).count();
     if scratch.levels.is_empty() {
@@ -215,10 +210,25 @@ pub fn render_tile<B: QuadricBound>(
     if ctx.unresolved > 0 {
         ctx.cell(r, tile.t0, tile.t1, 0);
     }
-    let shaded = ctx
-        .hits
+    finish(scene, rays, r, &ctx.pix, ctx.hits, ctx.counters)
+}
+
+/// The primary rays of a tile's pixels, row-major.
+pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
+    let mut pix = Vec::with_capacity((r.cols() * r.rows()) as usize);
+    for row in r.r0..=r.r1 {
+        for col in r.c0..=r.c1 {
+            pix.push(rays.ray(row, col));
+        }
+    }
+    pix
+}
+
+/// Shade a tile's hits into a [`TileResult`].
+pub fn finish(scene: &FlatScene, rays: &RayGen, r: Rect, pix: &[Ray], hits: Vec<Option<Hit>>, counters: Counters) -> TileResult {
+    let shaded = hits
         .iter()
-        .zip(&ctx.pix)
+        .zip(pix)
         .map(|(h, ray)| match h {
             Some(h) => {
                 let o = &scene.objects[h.object as usize];
@@ -231,9 +241,9 @@ pub fn render_tile<B: QuadricBound>(
     TileResult {
         rect: r,
         width: rays.width(),
-        hits: ctx.hits,
+        hits,
         background: fbs_core::shade::to_rgba8(scene.background),
-        counters: ctx.counters,
+        counters,
         shaded,
     }
 }

@@ -1,7 +1,11 @@
 //! The conformance suite (fbs-tests) for the CPU backend: one test per case,
-//! `conformance::cpu::<case>`. Failure images go to `target/conformance/cpu/<case>/`.
+//! `conformance::cpu::<case>`; the same subdivision with plain interval arithmetic must be just
+//! as right (only slower): `conformance::cpu_interval::<case>`. Failure images go to
+//! `target/conformance/<backend>/<case>/`.
 
 use fbs_tests::Precision;
 
-fbs_tests::conformance_suite!(cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None)
-    .unwrap());
+fbs_tests::conformance_suite!(
+    cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap();
+    cpu_interval, Precision::F64, || fbs_cpu::CpuCaster::with_method(None, fbs_cpu::Method::Interval).unwrap()
+);
