@@ -23,6 +23,7 @@ pub mod bound;
 pub mod builtin;
 pub mod camera;
 pub mod flat;
+pub mod limits;
 pub mod load;
 pub mod model;
 pub mod output;
