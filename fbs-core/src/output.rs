@@ -45,8 +45,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
+    } else {
+        remove_stale_temps(&dir, &name);
     }
     result.map_err(io)
+}
+
+/// Remove the temporary files `.NAME.PID.tmp` of the same target left by runs that were killed
+/// before they could rename them (a killed process cannot clean up), after a successful write.
+/// Only those whose process no longer exists (no `/proc/PID`) go, never a live run's; where
+/// there is no `/proc` nothing is removed.
+fn remove_stale_temps(dir: &Path, name: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let prefix = format!(".{name}.");
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)?.strip_suffix(".tmp")) else {
+            continue;
+        };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// Encode RGBA8 pixels as an 8-bit sRGB PNG (RGB, opaque).
