@@ -19,6 +19,7 @@
 //! - output writers (PNG, NumPy `.npy`) that never leave half-written files ([`output`]).
 #![warn(missing_docs)]
 
+pub mod anim;
 pub mod bound;
 pub mod builtin;
 pub mod camera;
@@ -31,10 +32,11 @@ pub mod quadric;
 pub mod raycaster;
 pub mod shade;
 
+pub use anim::{AnimatedScene, Clip, ClipShape, Ease, Track};
 pub use bound::{Cell, Interval};
 pub use camera::{Ray, RayGen, ViewError};
 pub use flat::{FlatObject, FlatPert, FlatScene, LowerError, Op, Sample};
-pub use load::{load_scene, SceneError};
+pub use load::{load_animated, load_scene, SceneError};
 pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };

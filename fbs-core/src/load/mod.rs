@@ -2,6 +2,9 @@
 //!
 //! - [`load_scene`] takes the CLI's SCENE argument: a path to a `.toml` file or a built-in name.
 //! - [`parse_scene`] parses the text of a scene file.
+//! - [`load_animated`] and [`parse_animated`] do the same for scenes that change with time
+//!   (tracks, docs/scene-format.md "Animation"), giving an [`AnimatedScene`]; [`load_scene`]
+//!   and [`parse_scene`] give such a scene at t = 0.
 //! - [`parse_quadric_expr`] expands a polynomial expression into a [`Quadric`](crate::Quadric).
 //! - [`parse_combine`] parses a `combine` set-operation expression.
 //!
@@ -21,10 +24,13 @@ pub use combine::{is_valid_name, parse_combine, MAX_CSG_DEPTH};
 pub use expr::{
     parse_quadric_expr, ExprError, MAX_EXPONENT, MAX_EXPR_LEN, MAX_INTERMEDIATE_DEGREE, MAX_NESTING,
 };
+pub(crate) use scene::scene_at;
 pub use scene::{
-    parse_scene, MAX_EPSILON, MAX_FILE_BYTES, MAX_IMAGE_SIDE, MAX_OBJECTS, MAX_PERTURBATIONS,
+    parse_animated, parse_scene, MAX_EPSILON, MAX_FILE_BYTES, MAX_IMAGE_SIDE, MAX_OBJECTS,
+    MAX_PERTURBATIONS,
 };
 
+use crate::anim::AnimatedScene;
 use crate::model::Scene;
 
 /// An error in a scene file or scene name, located where possible.
@@ -139,6 +145,24 @@ pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
     if let Some(s) = crate::builtin::by_name(arg) {
         return Ok(s);
     }
+    Err(unknown_scene(arg))
+}
+
+/// Load a scene that may change with time from the CLI's SCENE argument (as [`load_scene`]);
+/// built-in scenes are static.
+pub fn load_animated(arg: &str) -> Result<AnimatedScene, SceneError> {
+    let path = Path::new(arg);
+    if path.is_file() || arg.ends_with(".toml") {
+        let (text, file, name) = read_scene_file(path)?;
+        return parse_animated(&text, &file, &name);
+    }
+    if let Some(s) = crate::builtin::by_name(arg) {
+        return Ok(AnimatedScene::from_scene(s));
+    }
+    Err(unknown_scene(arg))
+}
+
+fn unknown_scene(arg: &str) -> SceneError {
     let hint = crate::builtin::family_hint(arg).unwrap_or_else(|| {
         format!(
             "SCENE is a path to a .toml file or a built-in scene: {} (N from 0 to {})",
@@ -151,11 +175,17 @@ pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
     } else {
         format!("unknown scene `{arg}`")
     };
-    Err(SceneError::new(message).with_hint(hint))
+    SceneError::new(message).with_hint(hint)
 }
 
 /// Read and parse a scene file (the scene is named after the file stem).
 pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
+    let (text, file, name) = read_scene_file(path)?;
+    parse_scene(&text, &file, &name)
+}
+
+/// The text of a scene file, the file as named in messages, and the scene name (the stem).
+fn read_scene_file(path: &Path) -> Result<(String, String, String), SceneError> {
     let file = path.display().to_string();
     let fail = |m: String| SceneError::new(m).with_file(file.clone());
     let meta = std::fs::metadata(path).map_err(|e| {
@@ -193,5 +223,5 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         .map(|s| s.to_string_lossy().into_owned())
         .filter(|s| !s.is_empty())
         .unwrap_or_else(|| "scene".into());
-    parse_scene(&text, &file, &name)
+    Ok((text, file, name))
 }

@@ -7,8 +7,9 @@ use toml_edit::{ImDocument, Item, Table, TableLike, Value};
 use super::combine::{is_valid_name, parse_combine};
 use super::expr::{parse_quadric_expr, ExprError, MAX_EXPR_LEN};
 use super::SceneError;
+use crate::anim::AnimatedScene;
 use crate::model::{
-    Aabb, Camera, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
+    Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
     DEFAULT_COLOR, DEFAULT_LIGHT,
 };
 use crate::quadric::{coef, cross, normalize, Affine, Quadric, Vec3};
@@ -23,6 +24,8 @@ pub const MAX_PERTURBATIONS: usize = 100_000;
 pub const MAX_OBJECTS: usize = 1024;
 /// Largest scene file accepted, in bytes.
 pub const MAX_FILE_BYTES: usize = 64 << 20;
+
+mod tracks;
 
 /// 1-based line and column (in characters) of a byte offset.
 pub(crate) fn line_col(src: &str, pos: usize) -> (usize, usize) {
@@ -139,6 +142,12 @@ struct Ctx<'a> {
     src: &'a str,
     file: &'a str,
     perturbations: usize,
+    /// The time tracks are evaluated at (see `tracks.rs`).
+    time: f64,
+    /// Tracks met so far.
+    tracks: std::cell::Cell<usize>,
+    /// The longest track duration met so far.
+    duration: std::cell::Cell<f64>,
 }
 
 type R<T> = Result<T, SceneError>;
@@ -252,7 +261,15 @@ impl<'a> Ctx<'a> {
         )
     }
 
-    fn num(&self, n: Node, path: &str) -> R<f64> {
+    fn num(&self, n: Node<'a>, path: &str) -> R<f64> {
+        if n.table().is_some() {
+            return self.scalar_track(n, path);
+        }
+        self.num_lit(n, path)
+    }
+
+    /// A number written as a number (not a track).
+    fn num_lit(&self, n: Node, path: &str) -> R<f64> {
         let v = match n.value() {
             Some(Value::Integer(i)) => *i.value() as f64,
             Some(Value::Float(f)) => *f.value(),
@@ -282,7 +299,10 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn vec3(&self, n: Node, path: &str) -> R<Vec3> {
+    fn vec3(&self, n: Node<'a>, path: &str) -> R<Vec3> {
+        if n.table().is_some() {
+            return self.vector_track(n, path);
+        }
         let Some(a) = n.array().filter(|_| n.value().is_some()) else {
             return Err(self.wrong_type(n, path, "an array of 3 numbers, like [0.0, 1.0, 0.0]"));
         };
@@ -303,23 +323,23 @@ impl<'a> Ctx<'a> {
         Ok(v)
     }
 
-    fn opt_num(&self, t: &Tab, k: &str) -> R<Option<f64>> {
+    fn opt_num(&self, t: &Tab<'a>, k: &str) -> R<Option<f64>> {
         t.get(k).map(|n| self.num(n, &t.child(k))).transpose()
     }
 
-    fn opt_vec3(&self, t: &Tab, k: &str) -> R<Option<Vec3>> {
+    fn opt_vec3(&self, t: &Tab<'a>, k: &str) -> R<Option<Vec3>> {
         t.get(k).map(|n| self.vec3(n, &t.child(k))).transpose()
     }
 
-    fn req_num(&self, t: &Tab, k: &str, what: &str) -> R<f64> {
+    fn req_num(&self, t: &Tab<'a>, k: &str, what: &str) -> R<f64> {
         self.opt_num(t, k)?.ok_or_else(|| self.missing(t, k, what))
     }
 
-    fn req_vec3(&self, t: &Tab, k: &str, what: &str) -> R<Vec3> {
+    fn req_vec3(&self, t: &Tab<'a>, k: &str, what: &str) -> R<Vec3> {
         self.opt_vec3(t, k)?.ok_or_else(|| self.missing(t, k, what))
     }
 
-    fn color(&self, t: &Tab, k: &str) -> R<Option<Vec3>> {
+    fn color(&self, t: &Tab<'a>, k: &str) -> R<Option<Vec3>> {
         let Some(n) = t.get(k) else { return Ok(None) };
         let path = t.child(k);
         let c = self.vec3(n, &path)?;
@@ -444,7 +464,8 @@ impl<'a> Ctx<'a> {
                         let at = s
                             .get("radii")
                             .and_then(|n| n.array())
-                            .and_then(|a| a[i].span());
+                            .and_then(|a| a[i].span())
+                            .or_else(|| s.get("radii").and_then(|n| n.span()));
                         return Err(self.err(
                             at,
                             &format!("{}[{i}]", s.child("radii")),
@@ -674,6 +695,7 @@ impl<'a> Ctx<'a> {
         self.check_keys(t, &["scale", "rotate", "translate"])?;
         let scale = match t.get("scale") {
             None => [1.0; 3],
+            Some(n) if n.table().is_some() => self.scale_track(n, &t.child("scale"))?,
             Some(n) if matches!(n.value(), Some(Value::Integer(_) | Value::Float(_))) => {
                 [self.num(n, &t.child("scale"))?; 3]
             }
@@ -719,8 +741,19 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn object(&mut self, t: &Tab<'a>) -> R<Object> {
-        self.check_keys(t, &["name", "color", "base", "transform", "perturbation"])?;
+    fn object(&mut self, t: &Tab<'a>) -> R<(Object, Option<tracks::MorphSpec<'a>>)> {
+        self.check_keys(
+            t,
+            &[
+                "name",
+                "color",
+                "base",
+                "transform",
+                "perturbation",
+                "morph",
+                "offset",
+            ],
+        )?;
         let name = match t.get("name") {
             None => None,
             Some(n) => {
@@ -733,7 +766,20 @@ impl<'a> Ctx<'a> {
                 Some(s.to_string())
             }
         };
-        let color = self.color(t, "color")?.unwrap_or(DEFAULT_COLOR);
+        let color = self.color(t, "color")?;
+        if t.get("morph").is_some() {
+            let spec = self.morph_spec(t, color.is_some())?;
+            let color = color.unwrap_or(DEFAULT_COLOR);
+            return Ok((
+                Object {
+                    name,
+                    color,
+                    form: FreeForm::default(),
+                },
+                Some(spec),
+            ));
+        }
+        let color = color.unwrap_or(DEFAULT_COLOR);
         let base_n = t
             .get("base")
             .ok_or_else(|| self.missing(t, "base", "every object needs a base quadric").with_hint(
@@ -777,10 +823,14 @@ impl<'a> Ctx<'a> {
                 ));
             }
         }
-        Ok(Object { name, color, form })
+        if let Some(c) = self.opt_num(t, "offset")? {
+            form = form.offset(c);
+        }
+        Ok((Object { name, color, form }, None))
     }
 
-    fn objects(&mut self, root: &Tab<'a>) -> R<Vec<Object>> {
+    /// The objects, and which of them are only morph sources (not rendered by default).
+    fn objects(&mut self, root: &Tab<'a>) -> R<(Vec<Object>, Vec<bool>)> {
         let hint = "add an [[object]] table with a `base`, like base = \"0.64 - x^2 - y^2 - z^2\"";
         let Some(ts) = self.tables(root, "object")? else {
             return Err(self
@@ -801,8 +851,10 @@ impl<'a> Ctx<'a> {
             ));
         }
         let mut out: Vec<Object> = Vec::with_capacity(ts.len());
+        let mut morphs = Vec::new();
         for t in &ts {
-            let o = self.object(t)?;
+            let (o, morph) = self.object(t)?;
+            morphs.extend(morph.map(|m| (out.len(), m)));
             if let Some(name) = &o.name {
                 if let Some(j) = out.iter().position(|p| p.name.as_ref() == Some(name)) {
                     let n = t.get("name").expect("named");
@@ -819,7 +871,8 @@ impl<'a> Ctx<'a> {
             }
             out.push(o);
         }
-        Ok(out)
+        let sources = self.resolve_morphs(&mut out, morphs)?;
+        Ok((out, sources))
     }
 
     fn scene_table(
@@ -830,7 +883,7 @@ impl<'a> Ctx<'a> {
         let Some(t) = self.sub(root, "scene")? else {
             return Ok((None, None));
         };
-        self.check_keys(&t, &["combine", "bounds"])?;
+        self.check_keys(&t, &["combine", "bounds", "clip"])?;
         let combine = match t.get("combine") {
             None => None,
             Some(n) => {
@@ -890,18 +943,61 @@ impl<'a> Ctx<'a> {
 }
 
 /// Parse the text of a scene file. `file` names it in messages; `name` becomes the scene's name.
+/// Tracks (docs/scene-format.md, "Animation") are evaluated at t = 0.
 pub fn parse_scene(text: &str, file: &str, name: &str) -> Result<Scene, SceneError> {
+    let doc = ImDocument::parse(text).map_err(|e| toml_error(e, text, file))?;
+    Ok(walk(doc.as_table(), text, file, name, 0.0)?.0)
+}
+
+/// Parse the text of a scene file that may hold tracks: every track is checked, and the scene
+/// at t = 0 built, here; [`AnimatedScene::at`] gives the scene at other times.
+pub fn parse_animated(text: &str, file: &str, name: &str) -> Result<AnimatedScene, SceneError> {
+    let doc = ImDocument::parse(text.to_string()).map_err(|e| toml_error(e, text, file))?;
+    let (first, tracks, duration) = walk(doc.as_table(), doc.raw(), file, name, 0.0)?;
+    Ok(AnimatedScene::from_document(
+        doc, file, first, tracks, duration,
+    ))
+}
+
+/// The scene of a document parsed by [`parse_animated`] at time t.
+pub(crate) fn scene_at(
+    doc: &ImDocument<String>,
+    file: &str,
+    name: &str,
+    time: f64,
+) -> Result<Scene, SceneError> {
+    Ok(walk(doc.as_table(), doc.raw(), file, name, time)?.0)
+}
+
+fn toml_error(e: toml_edit::TomlError, text: &str, file: &str) -> SceneError {
+    let msg = e.message().trim().replace('\n', "; ");
+    let mut err = SceneError::new(format!("invalid TOML: {msg}")).with_file(file);
+    if let Some(s) = e.span() {
+        let (l, c) = line_col(text, s.start);
+        err = err.at(l, c);
+    }
+    err
+}
+
+/// Walk a parsed document at time `time`: the scene, the number of tracks and their longest
+/// duration.
+fn walk(
+    table: &Table,
+    text: &str,
+    file: &str,
+    name: &str,
+    time: f64,
+) -> Result<(Scene, usize, f64), SceneError> {
     let mut ctx = Ctx {
         src: text,
         file,
         perturbations: 0,
+        time,
+        tracks: std::cell::Cell::new(0),
+        duration: std::cell::Cell::new(0.0),
     };
-    let doc = ImDocument::parse(text).map_err(|e| {
-        let msg = e.message().trim().replace('\n', "; ");
-        ctx.err(e.span(), "", format!("invalid TOML: {msg}"))
-    })?;
     let root = Tab {
-        t: doc.as_table(),
+        t: table,
         span: None,
         path: String::new(),
     };
@@ -909,9 +1005,17 @@ pub fn parse_scene(text: &str, file: &str, name: &str) -> Result<Scene, SceneErr
     let render = ctx.render(&root)?;
     let camera = ctx.camera(&root)?;
     let lights = ctx.lights(&root)?;
-    let objects = ctx.objects(&root)?;
-    let (combine, bounds) = ctx.scene_table(&root, &objects)?;
-    Ok(Scene {
+    let (objects, sources) = ctx.objects(&root)?;
+    let (mut combine, bounds) = ctx.scene_table(&root, &objects)?;
+    if combine.is_none() && sources.contains(&true) {
+        // morph sources take no part in the default union
+        combine = (0..objects.len())
+            .filter(|&i| !sources[i])
+            .map(Csg::Object)
+            .reduce(|a, b| Csg::Union(Box::new(a), Box::new(b)));
+    }
+    let clip = ctx.clip(&root)?;
+    let mut scene = Scene {
         name: name.to_string(),
         render,
         camera,
@@ -919,5 +1023,15 @@ pub fn parse_scene(text: &str, file: &str, name: &str) -> Result<Scene, SceneErr
         objects,
         combine,
         bounds,
-    })
+    };
+    if let Some((clip, path, span)) = clip {
+        clip.apply(&mut scene).ok_or_else(|| {
+            ctx.err(
+                span,
+                &path,
+                "the clip plane's normal must not be the zero vector",
+            )
+        })?;
+    }
+    Ok((scene, ctx.tracks.get(), ctx.duration.get()))
 }
