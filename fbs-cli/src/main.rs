@@ -2,6 +2,7 @@
 //!
 //! See `fbs --help`, README.md and ../shared/SPEC.md section 4 for the commands.
 
+mod animate;
 mod backends;
 mod render;
 
@@ -48,6 +49,8 @@ struct Cli {
 enum Command {
     /// Render a scene to a PNG, with optional depth, normals and stats files.
     Render(render::RenderArgs),
+    /// Render an animated scene at a sequence of times to a GIF, a PNG sequence or an MP4.
+    Animate(animate::AnimateArgs),
     /// Validate and summarise a scene (objects, perturbations, its size in bytes).
     Check {
         /// Scene file (.toml) or built-in scene name.
@@ -100,6 +103,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Render(args) => render::render(args),
+        Command::Animate(args) => animate::animate(args),
         Command::Check { scene } => render::check(&scene),
         Command::Scenes => {
             for (name, what) in fbs_core::builtin::LIST {
