@@ -34,7 +34,10 @@ fn the_cpu_backend_and_what_it_works_on_are_send_and_sync() {
 fn one_caster_behind_a_mutex_renders_the_same_bits_from_many_threads() {
     let scene = Arc::new(FlatScene::lower(&builtin::bumps(32)).unwrap());
     let view = View::new(48, 40);
-    let alone = CpuCaster::new(Some(1)).unwrap().render(&scene, &view).unwrap();
+    let alone = CpuCaster::new(Some(1))
+        .unwrap()
+        .render(&scene, &view)
+        .unwrap();
     let shared = Arc::new(Mutex::new(CpuCaster::new(Some(2)).unwrap()));
     let handles: Vec<_> = (0..4)
         .map(|_| {
@@ -45,11 +48,16 @@ fn one_caster_behind_a_mutex_renders_the_same_bits_from_many_threads() {
     for h in handles {
         let f = h.join().unwrap();
         assert_eq!(f.rgba, alone.rgba);
-        assert_eq!(f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>(), alone.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>(),
+            alone.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>()
+        );
     }
     // A caster moved into another thread and used there.
     let mut moved = CpuCaster::new(Some(2)).unwrap();
     let s = Arc::clone(&scene);
-    let f = std::thread::spawn(move || moved.render(&s, &view).unwrap()).join().unwrap();
+    let f = std::thread::spawn(move || moved.render(&s, &view).unwrap())
+        .join()
+        .unwrap();
     assert_eq!(f.image_hash(), alone.image_hash());
 }
