@@ -377,3 +377,45 @@ fn animated_examples_load_at_every_frame() {
         }
     }
 }
+
+#[test]
+fn the_documented_animation_examples_hold() {
+    let doc = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scene-format.md"),
+    )
+    .unwrap();
+    let sec = doc.split("\n## Animation\n").nth(1).unwrap();
+    let sec = sec.split("\n## ").next().unwrap();
+    let blocks: Vec<&str> = sec
+        .split("```toml\n")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap())
+        .collect();
+    assert_eq!(blocks.len(), 3);
+    // the overview: a complete scene
+    let a = anim(blocks[0]);
+    assert_eq!(a.duration(), 4.0);
+    for t in [0.0, 0.5, 1.0, 2.5, 4.0] {
+        a.at(t).unwrap();
+    }
+    // the morph object, with its sources
+    let text = format!(
+        "[[object]]\nname = \"crown\"\nbase = \"0.3 - x^2 - y^2 - z^2\"\n\
+         [[object]]\nname = \"pebble\"\ncolor = [0, 0, 1]\nbase = \"0.2 - x^2 - 2*y^2 - z^2\"\n{}",
+        blocks[1]
+    );
+    let s = at(&text, 1.0);
+    assert_eq!(s.objects[2].color, [0.6, 0.5, 0.5]);
+    assert_eq!(s.combine, Some(Csg::Object(2)));
+    // the clip, and its alternative
+    let s = at(&format!("{SPHERE}{}", blocks[2]), 3.0);
+    assert_eq!(s.objects.len(), 2);
+    let alt = blocks[2].replace("clip = { plane", "# clip = { plane").replace("# or: ", "");
+    let s = at(&format!("{SPHERE}{alt}"), 0.0);
+    assert_eq!(s.objects.len(), 7);
+    // the error quoted in the text
+    let e = anim("[[object]]\nbase = { sphere = { radius = { keys = [[0, 0.5], [1, -0.5]] } } }\n")
+        .at(0.75)
+        .unwrap_err();
+    assert!(sec.contains(&format!("at `{}`: {}", e.key.unwrap(), e.message)), "{}", e.message);
+}
