@@ -133,6 +133,8 @@ fn frame_input(
     fbs_core::RayGen::new(&view.camera, size.0, size.1, scene.bounds)
         .map_err(|e| CliError::input(format!("at t = {t}: {e}")))?;
     let flat = FlatScene::lower(&scene).map_err(|e| CliError::input(format!("at t = {t}: {e}")))?;
+    fbs_core::limits::check(&flat, &view)
+        .map_err(|e| CliError::input(format!("at t = {t}: {e}")))?;
     Ok((scene, flat, view))
 }
 
