@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release -p fbs-core --example tightness`
 
-use fbs_core::bound::{enclose_scene, Cell, IntervalMethod, TaylorMethod};
+use fbs_core::bound::{enclose_scene, Cell, IntervalMethod, PaperTaylorMethod, TaylorMethod};
 use fbs_core::builtin::SplitMix64;
 use fbs_core::{Affine, FlatScene, FreeForm, Object, Quadric, Scene};
 
@@ -46,13 +46,13 @@ fn main() {
         Scene::new("rotated-ellipsoid", vec![Object::new(FreeForm::new(q))])
     };
     let scenes = [fbs_core::builtin::sphere(), rotated, fbs_core::builtin::paper(64), fbs_core::builtin::bumps(64)];
-    println!("| scene | cell half-width | Taylor width / true range | interval width / true range | interval / Taylor |");
+    println!("| scene | cell half-width | Taylor (fbs) / true range | paper's form / true range | interval / true range |");
     println!("|---|---|---|---|---|");
     for scene in &scenes {
         let flat = FlatScene::lower(scene).unwrap();
         for h in [0.2, 0.05, 0.01, 0.002] {
             let mut rng = SplitMix64(42);
-            let (mut rt, mut ri, mut n) = (0.0, 0.0, 0);
+            let (mut rt, mut rp, mut ri, mut n) = (0.0, 0.0, 0.0, 0);
             let mut tries = 0;
             while n < 200 && tries < 200_000 {
                 tries += 1;
@@ -68,12 +68,14 @@ fn main() {
                 }
                 let t = enclose_scene::<TaylorMethod>(&flat, &cell);
                 let i = enclose_scene::<IntervalMethod>(&flat, &cell);
+                let pf = enclose_scene::<PaperTaylorMethod>(&flat, &cell);
+                rp += pf.width() / (hi - lo);
                 rt += t.width() / (hi - lo);
                 ri += i.width() / (hi - lo);
                 n += 1;
             }
-            let (rt, ri) = (rt / n as f64, ri / n as f64);
-            println!("| {} | {h} | {rt:.2} | {ri:.2} | {:.2} |", scene.name, ri / rt);
+            let (rt, rp, ri) = (rt / n as f64, rp / n as f64, ri / n as f64);
+            println!("| {} | {h} | {rt:.2} | {rp:.2} | {ri:.2} |", scene.name);
         }
     }
 }

@@ -164,9 +164,50 @@ impl Cell {
     }
 }
 
+/// Exact range of `a d² + g d` for `d ∈ [-h, h]`.
+#[inline]
+fn axis_range(a: f64, g: f64, h: f64) -> Interval {
+    let lin = g.abs() * h;
+    let sq = a * h * h;
+    // Ends of the interval: a h² ± g h.
+    let (mut lo, mut hi) = (sq - lin, sq + lin);
+    // The vertex d* = -g / (2a), when inside, is the other extreme.
+    if a != 0.0 && g.abs() < 2.0 * a.abs() * h {
+        let v = -g * g / (4.0 * a);
+        if a > 0.0 {
+            lo = v;
+        } else {
+            hi = v;
+        }
+    }
+    Interval::new(lo, hi)
+}
+
 /// Taylor enclosure of a quadric over a box cell, expanded about the cell centre.
+///
+/// `q(P + d) = q(P) + Σ_i (a_ii d_i² + ∂_i q(P) d_i) + Σ_{i<j} a_ij d_i d_j`: each axis' part is a
+/// univariate quadratic whose exact range over `[-h_i, h_i]` is taken (ends and vertex), the
+/// cross terms are bounded by `|a_ij| h_i h_j`. This contains the paper's
+/// `|f0| - F_1 δ - F_2 δ²` test as a special case and is never looser than it.
 #[inline]
 pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
+    let c = &q.c;
+    let p = cell.center;
+    let [hx, hy, hz] = cell.half;
+    let f0 = q.eval(p);
+    let g = q.grad(p);
+    let rx = axis_range(c[coef::XX], g[0], hx);
+    let ry = axis_range(c[coef::YY], g[1], hy);
+    let rz = axis_range(c[coef::ZZ], g[2], hz);
+    let cross = c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
+    Interval::new(f0 + rx.lo + ry.lo + rz.lo - cross, f0 + rx.hi + ry.hi + rz.hi + cross)
+}
+
+/// The paper's bound as printed, generalised to a box: `q(P) ± (Σ|∂_i q| h_i + Σ|a_ij| h_i h_j)`
+/// with the squares taken one-sided (`d_i² ∈ [0, h_i²]`). Kept for comparison; looser than
+/// [`quadric_taylor`] on long cells.
+#[inline]
+pub fn quadric_taylor_paper(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
     let p = cell.center;
     let [hx, hy, hz] = cell.half;
@@ -184,9 +225,8 @@ pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
 #[inline]
 pub fn quadratic_taylor(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
     let f0 = q.eval(tc);
-    let lin = q.deriv(tc).abs() * w;
-    let s = q.a * w * w;
-    Interval::new(f0 - lin + s.min(0.0), f0 + lin + s.max(0.0))
+    let r = axis_range(q.a, q.deriv(tc), w);
+    Interval::new(f0 + r.lo, f0 + r.hi)
 }
 
 /// Enclosure of a ray quadratic's derivative `2 a t + b` over `[tc - w, tc + w]` (exact).
@@ -231,6 +271,22 @@ pub trait QuadricBound {
 pub struct TaylorMethod;
 /// Plain interval arithmetic about the origin.
 pub struct IntervalMethod;
+/// The paper's bound as printed ([`quadric_taylor_paper`]), for comparison.
+pub struct PaperTaylorMethod;
+
+impl QuadricBound for PaperTaylorMethod {
+    #[inline]
+    fn enclose(q: &Quadric, cell: &Cell) -> Interval {
+        quadric_taylor_paper(q, cell)
+    }
+    #[inline]
+    fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
+        let f0 = q.eval(tc);
+        let lin = q.deriv(tc).abs() * w;
+        let s = q.a * w * w;
+        Interval::new(f0 - lin + s.min(0.0), f0 + lin + s.max(0.0))
+    }
+}
 
 impl QuadricBound for TaylorMethod {
     #[inline]
@@ -493,6 +549,8 @@ mod tests {
             let q = rng.quadric();
             let c = rng.cell();
             let t = quadric_taylor(&q, &c);
+            let tp = quadric_taylor_paper(&q, &c);
+            assert!(tp.lo <= t.lo + 1e-12 && t.hi <= tp.hi + 1e-12, "never looser than the paper's form");
             let i = quadric_interval(&q, &c);
             for _ in 0..50 {
                 let v = q.eval(rng.point_in(&c));
