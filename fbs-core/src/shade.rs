@@ -60,17 +60,32 @@ pub fn srgb_to_linear(s: f64) -> f64 {
 /// Linear [0, 1] to 8-bit sRGB: `round(255 · linear_to_srgb(v))`, by binary search in the
 /// table of linear values where the rounded result steps up (no `powf` per pixel).
 pub fn to_srgb8(v: f64) -> u8 {
-    static STEPS: std::sync::OnceLock<[f64; 255]> = std::sync::OnceLock::new();
-    let steps = STEPS.get_or_init(|| {
-        let mut t = [0.0; 255];
-        for (k, s) in t.iter_mut().enumerate() {
+    const BUCKETS: usize = 4096;
+    struct Table {
+        steps: [f64; 256],
+        start: [u8; BUCKETS + 1],
+    }
+    static TABLE: std::sync::OnceLock<Table> = std::sync::OnceLock::new();
+    let t = TABLE.get_or_init(|| {
+        let mut steps = [f64::INFINITY; 256];
+        for (k, s) in steps.iter_mut().take(255).enumerate() {
             // Output k + 1 starts where 255 · srgb = k + 0.5.
             *s = srgb_to_linear((k as f64 + 0.5) / 255.0);
         }
-        t
+        // start[i]: the output at the bucket's lower end i / BUCKETS.
+        let mut start = [0u8; BUCKETS + 1];
+        for (i, st) in start.iter_mut().enumerate() {
+            let v = i as f64 / BUCKETS as f64;
+            *st = steps.partition_point(|&s| s <= v) as u8;
+        }
+        Table { steps, start }
     });
-    let v = if v.is_nan() { 0.0 } else { v };
-    steps.partition_point(|&s| s <= v) as u8
+    let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+    let mut k = t.start[(v * BUCKETS as f64) as usize] as usize;
+    while t.steps[k] <= v {
+        k += 1;
+    }
+    k as u8
 }
 
 /// Linear RGB to an opaque sRGB RGBA8 pixel.
@@ -81,6 +96,18 @@ pub fn to_rgba8(c: Vec3) -> [u8; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb_buckets_match_binary_search() {
+        let steps: Vec<f64> = (0..255).map(|k| srgb_to_linear((k as f64 + 0.5) / 255.0)).collect();
+        for i in 0..=200_000 {
+            let v = i as f64 / 200_000.0;
+            assert_eq!(to_srgb8(v) as usize, steps.partition_point(|&s| s <= v), "{v}");
+        }
+        assert_eq!(to_srgb8(-1.0), 0);
+        assert_eq!(to_srgb8(2.0), 255);
+        assert_eq!(to_srgb8(f64::NAN), 0);
+    }
 
     #[test]
     fn srgb_table_matches_formula() {
