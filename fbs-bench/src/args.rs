@@ -1,0 +1,201 @@
+//! The command line: `fbs-bench paper [flags]`, `fbs-bench plot DIR`, `fbs-bench backends`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::BenchError;
+
+/// The perturbation counts of the paper's charts (the default of `--counts`).
+pub const DEFAULT_COUNTS: &[usize] = &[0, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024];
+
+/// The largest image `--size` accepts, in pixels (16384 × 16384).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// `fbs-bench`: the command line.
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "fbs-bench",
+    version,
+    about = "Regenerate the paper's FPS, frame-time and speedup charts (figures 2-4) on this machine",
+    long_about = "Regenerate the paper's FPS, frame-time and speedup charts (figures 2-4) on this machine.\n\n\
+`paper` renders the built-in scenes paper-N on every backend that runs here, writes raw.csv (one row per \
+timed frame), agreement.csv (each backend's image against cpu1's), README.md (machine, revision, summary \
+table) and then the charts. `plot DIR` redraws the charts from DIR/raw.csv and DIR/agreement.csv alone."
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug, Clone)]
+pub enum Command {
+    /// Measure paper-N on each backend, write raw.csv, agreement.csv, README.md and the charts.
+    Paper(PaperArgs),
+    /// Draw fps, frame_time and speedup charts (SVG and PNG) from DIR/raw.csv.
+    Plot(PlotArgs),
+    /// List the backends this binary knows, and whether each can start here.
+    Backends,
+}
+
+/// Flags of `fbs-bench paper`.
+#[derive(Args, Debug, Clone)]
+pub struct PaperArgs {
+    /// Numbers of perturbations N (comma-separated, each 0..=100000).
+    #[arg(long, value_delimiter = ',', value_parser = parse_count,
+          default_value = "0,1,2,4,8,16,32,64,128,256,512,1024")]
+    pub counts: Vec<usize>,
+    /// Image size WxH (the paper does not give its own).
+    #[arg(long, value_parser = parse_size, default_value = "1024x768")]
+    pub size: Size,
+    /// Timed frames per backend and N (>= 1).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// Untimed frames before the timed ones, per backend and N.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(0..=100_000))]
+    pub warmup: u32,
+    /// Backends to measure (comma-separated; see `fbs-bench backends`). Default: all of them;
+    /// those not built into this binary or unable to start here are skipped with a message.
+    #[arg(long, value_delimiter = ',', value_parser = parse_backend)]
+    pub backends: Option<Vec<String>>,
+    /// Output folder [default: results/<YYYY-MM-DD>-<hostname>/].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Do not draw the charts at the end (run `fbs-bench plot DIR` later).
+    #[arg(long)]
+    pub no_plot: bool,
+}
+
+/// Flags of `fbs-bench plot`.
+#[derive(Args, Debug, Clone)]
+pub struct PlotArgs {
+    /// A folder written by `fbs-bench paper` (holds raw.csv, maybe agreement.csv).
+    pub dir: PathBuf,
+}
+
+/// An image size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Size {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+impl std::fmt::Display for Size {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.width, self.height)
+    }
+}
+
+/// Parse `WxH` (both >= 1, at most [`MAX_PIXELS`] pixels).
+pub fn parse_size(s: &str) -> Result<Size, String> {
+    let bad = || format!("`{s}` is not a size: expected WxH with positive integers, e.g. 1024x768");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let width: u32 = w.trim().parse().map_err(|_| bad())?;
+    let height: u32 = h.trim().parse().map_err(|_| bad())?;
+    if width == 0 || height == 0 {
+        return Err(bad());
+    }
+    if width as u64 * height as u64 > MAX_PIXELS {
+        return Err(format!(
+            "{s} has more than {MAX_PIXELS} pixels (16384x16384)"
+        ));
+    }
+    Ok(Size { width, height })
+}
+
+/// Parse one perturbation count (0..=[`fbs_core::builtin::MAX_N`]).
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    let max = fbs_core::builtin::MAX_N;
+    s.trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|n| *n <= max)
+        .ok_or_else(|| {
+            format!("`{s}` is not a perturbation count: expected an integer from 0 to {max}")
+        })
+}
+
+/// Parse one backend name (one of [`crate::backends::KNOWN`]).
+pub fn parse_backend(s: &str) -> Result<String, String> {
+    let s = s.trim();
+    if crate::backends::KNOWN.contains(&s) {
+        Ok(s.to_string())
+    } else {
+        Err(format!(
+            "unknown backend `{s}`: expected one of {}",
+            crate::backends::KNOWN.join(", ")
+        ))
+    }
+}
+
+impl PaperArgs {
+    /// The counts, sorted, without duplicates.
+    pub fn counts(&self) -> Vec<usize> {
+        let mut c = self.counts.clone();
+        c.sort_unstable();
+        c.dedup();
+        c
+    }
+
+    /// The backend names in the order given (or the registry's), without duplicates.
+    pub fn backend_names(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        match &self.backends {
+            Some(list) => {
+                for b in list {
+                    if !out.contains(b) {
+                        out.push(b.clone());
+                    }
+                }
+            }
+            None => out.extend(crate::backends::KNOWN.iter().map(|s| s.to_string())),
+        }
+        out
+    }
+
+    /// Checks clap cannot express.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        if self.counts.is_empty() {
+            return Err(BenchError::Usage(
+                "--counts needs at least one count".into(),
+            ));
+        }
+        if matches!(&self.backends, Some(b) if b.is_empty()) {
+            return Err(BenchError::Usage(
+                "--backends needs at least one backend".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes() {
+        assert_eq!(
+            parse_size("16x12"),
+            Ok(Size {
+                width: 16,
+                height: 12
+            })
+        );
+        assert!(parse_size("0x12").is_err());
+        assert!(parse_size("16").is_err());
+        assert!(parse_size("16x-1").is_err());
+        assert!(parse_size("100000x100000").is_err());
+    }
+
+    #[test]
+    fn counts() {
+        assert_eq!(parse_count("1024"), Ok(1024));
+        assert!(parse_count("100001").is_err());
+        assert!(parse_count("-1").is_err());
+    }
+}
