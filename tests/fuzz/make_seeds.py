@@ -2,8 +2,8 @@
 """Write the seed corpora of the fuzz targets to tests/fuzz/seeds/<target>/.
 
 Seeds are the example scenes (examples/*.toml) and the string literals of the loader's tests
-(fbs-core/tests/load.rs): scene texts (with `format!` placeholders such as {OBJ} filled in)
-for `scene` and `lower_render`, the other strings for `expr` and `combine` (the combine seeds
+(fbs-core/tests/load.rs, and fbs-core/tests/anim.rs where present): scene texts (with `format!`
+placeholders such as {OBJ} filled in) for `scene`, `lower_render` and `animated`, the other strings for `expr` and `combine` (the combine seeds
 start with the byte 8: every fixed object name exists). Every expression is also wrapped into a
 one-object scene. Run from anywhere: python3 tests/fuzz/make_seeds.py
 """
@@ -52,7 +52,9 @@ def fill(s, consts):
 
 
 def main():
-    src = (ROOT / "fbs-core/tests/load.rs").read_text()
+    src = "\n".join(
+        p.read_text() for p in [ROOT / "fbs-core/tests/load.rs", ROOT / "fbs-core/tests/anim.rs"] if p.exists()
+    )
     consts = {}
     for m in re.finditer(r'(?:const|let)\s+(\w+)(?::\s*&str)?\s*=\s*"((?:[^"\\]|\\.)*)"', src):
         consts[m.group(1)] = unescape(m.group(2))
@@ -73,6 +75,7 @@ def main():
     corpora = {
         "scene": [s.encode() for s in scenes],
         "lower_render": [s.encode() for s in scenes],
+        "animated": [s.encode() for s in scenes],
         "expr": [e.encode() for e in exprs],
         "combine": [b"\x08" + e.encode() for e in exprs],
     }

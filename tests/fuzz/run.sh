@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Run one fuzz target: tests/fuzz/run.sh TARGET [RUNS] [EXTRA libFuzzer FLAGS...]
 #
-# TARGET is scene, expr, combine or lower_render; RUNS defaults to 1000000 executions. The
+# TARGET is scene, expr, combine, lower_render or animated; RUNS defaults to 1000000 executions. The
 # working corpus grows in tests/fuzz/corpus/TARGET (not committed), seeded from
 # tests/fuzz/seeds/TARGET (committed; regenerate with make_seeds.py); crashes, timeouts and
 # out-of-memory inputs land in tests/fuzz/artifacts/TARGET/. Needs `cargo install cargo-fuzz`;
@@ -10,12 +10,12 @@
 # but a 2-3x slowdown; overflow checks and debug assertions are on (cargo fuzz's default).
 set -euo pipefail
 cd "$(dirname "$0")"
-t=${1:?usage: run.sh scene|expr|combine|lower_render [RUNS] [FLAGS...]}
+t=${1:?usage: run.sh scene|expr|combine|lower_render|animated [RUNS] [FLAGS...]}
 runs=${2:-1000000}
 shift $(( $# >= 2 ? 2 : 1 ))
 case $t in
   expr | combine) max_len=2048 dict=dicts/$t.dict ;;
-  scene | lower_render) max_len=4096 dict=dicts/scene.dict ;;
+  scene | lower_render | animated) max_len=4096 dict=dicts/scene.dict ;;
   *) echo "unknown target $t" >&2; exit 2 ;;
 esac
 mkdir -p "corpus/$t"
