@@ -316,7 +316,8 @@ impl<B: QuadricBound> TileCtx<'_, B> {
         }
         // Split the longer side in scene units: depth, or the tile.
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        let deep = t1 - t0 > 2.0 * lateral;
+        // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y).
+        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
         if !deep {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.

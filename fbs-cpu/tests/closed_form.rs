@@ -251,3 +251,18 @@ fn any_thread_count_gives_the_same_bits() {
 fn zero_threads_is_an_error() {
     assert!(CpuCaster::new(Some(0)).is_err());
 }
+
+#[test]
+fn tiny_field_of_view_terminates() {
+    // A pixel footprint far below the depth precision: depth splits must stop at epsilon.
+    let q = Quadric::sphere([0.0; 3], 0.5);
+    let flat = FlatScene::lower(&single("tiny-fov", q)).unwrap();
+    let mut view = View::new(8, 6);
+    view.camera = Camera {
+        projection: Projection::Perspective { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y: 1e-20 },
+    };
+    let frame = CpuCaster::new(Some(1)).unwrap().render(&flat, &view).unwrap();
+    for d in &frame.depth {
+        assert!((*d as f64 - 2.5).abs() < 1e-5, "{d}");
+    }
+}
