@@ -1,0 +1,754 @@
+//! One frame: upload what changed, record, submit, wait with a timeout, read back, decode.
+//!
+//! Buffers live across frames and only grow (each is one `VkBuffer` with its own allocation,
+//! in the memory type [`crate::memory`] picks, plus a staging buffer where the host cannot map
+//! it). Host-visible memory stays mapped for the buffer's life. The scene buffers are rewritten
+//! only when the [`FlatScene`] differs from the previous frame's; the uniform block every
+//! frame. One command buffer is re-recorded per frame:
+//!
+//! 1. reset the two timestamp queries; a memory barrier against the previous frame's shader
+//!    and transfer writes (frames are also separated by the fence wait, but the barrier makes
+//!    the ordering explicit for synchronisation validation);
+//! 2. copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
+//! 3. timestamp, dispatch of ⌈W/8⌉ × ⌈H/8⌉ workgroups, timestamp;
+//! 4. compute → host barrier (through a copy into the readback staging buffer where needed).
+//!
+//! The fence wait has a timeout: a timeout or `VK_ERROR_DEVICE_LOST` gives
+//! [`RenderError::DeviceLost`], and the caster stays lost (its command buffer may still be
+//! pending), failing every later frame the same way.
+
+use std::ptr::NonNull;
+use std::time::{Duration, Instant};
+
+use ash::vk;
+use fbs_core::gpu::pack::{words_to_bytes, GpuStruct};
+use fbs_core::gpu::{self, GpuParams, GpuPixel, GpuScene};
+use fbs_core::{FlatScene, Frame, RenderError, View};
+
+use crate::conv::{check_dispatch, check_storage, check_uniform, pack_error};
+use crate::device::Gpu;
+use crate::memory::{self, Transfer};
+use crate::pipeline::Pipeline;
+use crate::{vk_error, VulkanError};
+
+/// A persistent host mapping of a buffer's memory.
+struct Mapping(NonNull<u8>);
+
+// SAFETY: the pointer is the mapping of device memory owned by the `Mem` holding it; it is
+// dereferenced only inside `FrameState::render` (`&mut self`), never from two threads at once,
+// and only while no GPU work touching the memory is pending.
+unsafe impl Send for Mapping {}
+// SAFETY: as above; `&FrameState` gives no access to the mapping.
+unsafe impl Sync for Mapping {}
+
+/// One buffer and its memory.
+struct Mem {
+    buffer: vk::Buffer,
+    memory: vk::DeviceMemory,
+    size: u64,
+    map: Option<Mapping>,
+    coherent: bool,
+}
+
+impl Mem {
+    /// A buffer of `size` bytes; `pick` gets the allowed memory types and returns the type to
+    /// use and whether to map it.
+    fn new(
+        gpu: &Gpu,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        what: &str,
+        pick: impl FnOnce(u32) -> Option<(u32, bool)>,
+    ) -> Result<Mem, VulkanError> {
+        let d = &gpu.device;
+        let mut m = Mem {
+            buffer: vk::Buffer::null(),
+            memory: vk::DeviceMemory::null(),
+            size,
+            map: None,
+            coherent: true,
+        };
+        let made = (|| -> Result<(), VulkanError> {
+            let info = vk::BufferCreateInfo::default()
+                .size(size)
+                .usage(usage)
+                .sharing_mode(vk::SharingMode::EXCLUSIVE);
+            // SAFETY: valid device and create info; handles are stored in `m` at once, so
+            // `destroy` frees them on any later error.
+            unsafe {
+                m.buffer = d
+                    .create_buffer(&info, None)
+                    .map_err(vk_error("vkCreateBuffer"))?;
+                let req = d.get_buffer_memory_requirements(m.buffer);
+                let (t, map) =
+                    pick(req.memory_type_bits).ok_or_else(|| VulkanError::Unsupported {
+                        device: gpu.info.name.clone(),
+                        reason: format!(
+                            "no suitable memory type for {what} (allowed types {:#b})",
+                            req.memory_type_bits
+                        ),
+                    })?;
+                let heap = gpu.memory.heap_size(t);
+                if req.size > heap {
+                    return Err(VulkanError::Limit(format!(
+                        "{what} needs {} bytes, more than its memory heap holds ({heap} bytes)",
+                        req.size
+                    )));
+                }
+                let ai = vk::MemoryAllocateInfo::default()
+                    .allocation_size(req.size)
+                    .memory_type_index(t);
+                m.memory = d.allocate_memory(&ai, None).map_err(|e| match e {
+                    vk::Result::ERROR_OUT_OF_DEVICE_MEMORY
+                    | vk::Result::ERROR_OUT_OF_HOST_MEMORY => VulkanError::Limit(format!(
+                        "out of memory allocating {} bytes for {what}: {e}",
+                        req.size
+                    )),
+                    e => vk_error("vkAllocateMemory")(e),
+                })?;
+                d.bind_buffer_memory(m.buffer, m.memory, 0)
+                    .map_err(vk_error("vkBindBufferMemory"))?;
+                let flags = gpu.memory.types[t as usize].property_flags;
+                m.coherent = flags.contains(vk::MemoryPropertyFlags::HOST_COHERENT);
+                if map {
+                    let p = d
+                        .map_memory(m.memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty())
+                        .map_err(vk_error("vkMapMemory"))?;
+                    m.map = Some(Mapping(NonNull::new(p.cast()).ok_or_else(|| {
+                        VulkanError::Call {
+                            call: "vkMapMemory",
+                            result: "returned a null pointer".into(),
+                        }
+                    })?));
+                }
+            }
+            Ok(())
+        })();
+        match made {
+            Ok(()) => Ok(m),
+            Err(e) => {
+                // SAFETY: nothing uses the half-made buffer.
+                unsafe { m.destroy(d) };
+                Err(e)
+            }
+        }
+    }
+
+    fn mapping(&self) -> Result<NonNull<u8>, VulkanError> {
+        self.map
+            .as_ref()
+            .map(|m| m.0)
+            .ok_or_else(|| VulkanError::Call {
+                call: "host access",
+                result: "the buffer is not mapped".into(),
+            })
+    }
+
+    fn range(&self) -> [vk::MappedMemoryRange<'static>; 1] {
+        [vk::MappedMemoryRange::default()
+            .memory(self.memory)
+            .offset(0)
+            .size(vk::WHOLE_SIZE)]
+    }
+
+    /// Copy `bytes` to the start of the mapped buffer (flushed when not coherent).
+    fn write(&self, d: &ash::Device, bytes: &[u8]) -> Result<(), VulkanError> {
+        let p = self.mapping()?;
+        if bytes.len() as u64 > self.size {
+            return Err(VulkanError::Call {
+                call: "host write",
+                result: format!("{} bytes into a buffer of {}", bytes.len(), self.size),
+            });
+        }
+        // SAFETY: the mapping covers `self.size >= bytes.len()` bytes and no GPU work using
+        // the buffer is pending (the caller waited for the previous frame).
+        unsafe {
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), p.as_ptr(), bytes.len());
+            if !self.coherent {
+                d.flush_mapped_memory_ranges(&self.range())
+                    .map_err(vk_error("vkFlushMappedMemoryRanges"))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Call `f` on the first `len` bytes of the mapped buffer (invalidated when not coherent).
+    fn read<R>(
+        &self,
+        d: &ash::Device,
+        len: u64,
+        f: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R, VulkanError> {
+        let p = self.mapping()?;
+        if len > self.size {
+            return Err(VulkanError::Call {
+                call: "host read",
+                result: format!("{len} bytes from a buffer of {}", self.size),
+            });
+        }
+        // SAFETY: the mapping covers `len` bytes; the GPU finished writing them (fence) and
+        // the host-read barrier made them visible.
+        unsafe {
+            if !self.coherent {
+                d.invalidate_mapped_memory_ranges(&self.range())
+                    .map_err(vk_error("vkInvalidateMappedMemoryRanges"))?;
+            }
+            Ok(f(std::slice::from_raw_parts(p.as_ptr(), len as usize)))
+        }
+    }
+
+    /// # Safety
+    /// No pending GPU work may use the buffer.
+    unsafe fn destroy(&mut self, d: &ash::Device) {
+        // SAFETY: per the caller; freeing mapped memory unmaps it; null handles are ignored.
+        unsafe {
+            d.destroy_buffer(self.buffer, None);
+            d.free_memory(self.memory, None);
+        }
+        self.buffer = vk::Buffer::null();
+        self.memory = vk::DeviceMemory::null();
+        self.map = None;
+    }
+}
+
+/// A buffer the kernel binds, with its staging buffer where the host cannot map it.
+struct Buffer {
+    main: Mem,
+    staging: Option<Mem>,
+}
+
+impl Buffer {
+    fn new(
+        gpu: &Gpu,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        dir: Transfer,
+        what: &str,
+    ) -> Result<Buffer, VulkanError> {
+        let table = &gpu.memory;
+        let (to_main, to_staging) = match dir {
+            Transfer::Upload => (
+                vk::BufferUsageFlags::TRANSFER_DST,
+                vk::BufferUsageFlags::TRANSFER_SRC,
+            ),
+            Transfer::Readback => (
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                vk::BufferUsageFlags::TRANSFER_DST,
+            ),
+        };
+        let mut staged = false;
+        let mut main = Mem::new(gpu, size, usage | to_main, what, |bits| {
+            let p = memory::plan(table, bits, dir)?;
+            staged = p.staged;
+            Some((p.device, !p.staged))
+        })?;
+        let staging = if staged {
+            let s = Mem::new(
+                gpu,
+                size,
+                to_staging,
+                &format!("the staging buffer of {what}"),
+                |bits| memory::host_type(table, bits, dir).map(|t| (t, true)),
+            );
+            match s {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    // SAFETY: the new buffer is unused.
+                    unsafe { main.destroy(&gpu.device) };
+                    return Err(e);
+                }
+            }
+        } else {
+            None
+        };
+        Ok(Buffer { main, staging })
+    }
+
+    /// The buffer the host maps.
+    fn host(&self) -> &Mem {
+        self.staging.as_ref().unwrap_or(&self.main)
+    }
+
+    /// # Safety
+    /// No pending GPU work may use the buffers.
+    unsafe fn destroy(&mut self, d: &ash::Device) {
+        // SAFETY: per the caller.
+        unsafe {
+            self.main.destroy(d);
+            if let Some(s) = &mut self.staging {
+                s.destroy(d);
+            }
+        }
+    }
+}
+
+/// Rounded size of a buffer holding `bytes` bytes.
+fn rounded(bytes: u64) -> u64 {
+    bytes.max(16).next_multiple_of(16)
+}
+
+/// Make sure `slot` holds a buffer of at least `size` bytes; returns whether it was replaced.
+/// The GPU must be idle (it is between frames: every frame waits for its fence).
+fn ensure(
+    gpu: &Gpu,
+    slot: &mut Option<Buffer>,
+    size: u64,
+    usage: vk::BufferUsageFlags,
+    dir: Transfer,
+    what: &str,
+) -> Result<bool, VulkanError> {
+    let size = rounded(size);
+    if slot.as_ref().is_some_and(|b| b.main.size >= size) {
+        return Ok(false);
+    }
+    if let Some(mut old) = slot.take() {
+        // SAFETY: no frame is pending between frames.
+        unsafe { old.destroy(&gpu.device) };
+    }
+    *slot = Some(Buffer::new(gpu, size, usage, dir, what)?);
+    Ok(true)
+}
+
+fn get(slot: &Option<Buffer>) -> Result<&Buffer, VulkanError> {
+    slot.as_ref().ok_or_else(|| VulkanError::Call {
+        call: "buffer allocation",
+        result: "a buffer is missing after allocation".into(),
+    })
+}
+
+const PARAMS_SIZE: u64 = <GpuParams as GpuStruct>::SIZE as u64;
+
+/// The per-frame state of a [`crate::VulkanCaster`]. Handles start null; [`destroy`] frees
+/// whatever exists.
+///
+/// [`destroy`]: FrameState::destroy
+pub(crate) struct FrameState {
+    params: Option<Buffer>,
+    objects: Option<Buffer>,
+    perts: Option<Buffer>,
+    program: Option<Buffer>,
+    pixels: Option<Buffer>,
+    /// Whether the descriptor set points at the current buffers.
+    bound: bool,
+    /// The scene in the scene buffers (None: must upload).
+    uploaded: Option<FlatScene>,
+    pool: vk::CommandPool,
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    queries: vk::QueryPool,
+    timeout: Duration,
+    /// Set when a frame timed out or the device was lost: every later frame fails.
+    lost: Option<String>,
+    /// OR of the pixels' `FLAG_*` bits of the last frame.
+    pub(crate) last_flags: u32,
+}
+
+impl FrameState {
+    pub(crate) fn new(gpu: &Gpu, timeout: Duration) -> Result<FrameState, VulkanError> {
+        let mut f = FrameState {
+            params: None,
+            objects: None,
+            perts: None,
+            program: None,
+            pixels: None,
+            bound: false,
+            uploaded: None,
+            pool: vk::CommandPool::null(),
+            cmd: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+            queries: vk::QueryPool::null(),
+            timeout,
+            lost: None,
+            last_flags: 0,
+        };
+        let d = &gpu.device;
+        let made = (|| -> Result<(), VulkanError> {
+            // SAFETY: valid device and create infos; handles are stored at once.
+            unsafe {
+                f.pool = d
+                    .create_command_pool(
+                        &vk::CommandPoolCreateInfo::default()
+                            .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER)
+                            .queue_family_index(gpu.family),
+                        None,
+                    )
+                    .map_err(vk_error("vkCreateCommandPool"))?;
+                f.cmd = d
+                    .allocate_command_buffers(
+                        &vk::CommandBufferAllocateInfo::default()
+                            .command_pool(f.pool)
+                            .level(vk::CommandBufferLevel::PRIMARY)
+                            .command_buffer_count(1),
+                    )
+                    .map_err(vk_error("vkAllocateCommandBuffers"))?
+                    .into_iter()
+                    .next()
+                    .unwrap_or_default();
+                f.fence = d
+                    .create_fence(&vk::FenceCreateInfo::default(), None)
+                    .map_err(vk_error("vkCreateFence"))?;
+                if gpu.timestamps.is_some() {
+                    f.queries = d
+                        .create_query_pool(
+                            &vk::QueryPoolCreateInfo::default()
+                                .query_type(vk::QueryType::TIMESTAMP)
+                                .query_count(2),
+                            None,
+                        )
+                        .map_err(vk_error("vkCreateQueryPool"))?;
+                }
+            }
+            Ok(())
+        })();
+        match made {
+            Ok(()) => Ok(f),
+            Err(e) => {
+                // SAFETY: nothing was submitted.
+                unsafe { f.destroy(d) };
+                Err(e)
+            }
+        }
+    }
+
+    /// Upload the scene if it changed; returns the staging copies to record.
+    fn upload_scene(
+        &mut self,
+        gpu: &Gpu,
+        scene: &FlatScene,
+        copies: &mut Vec<(vk::Buffer, vk::Buffer, u64)>,
+    ) -> Result<(), RenderError> {
+        if self.uploaded.as_ref() == Some(scene) {
+            return Ok(());
+        }
+        self.uploaded = None;
+        let packed = GpuScene::pack(scene).map_err(pack_error)?;
+        let o = words_to_bytes(&packed.object_words());
+        let p = words_to_bytes(&packed.pert_words());
+        let g = words_to_bytes(&packed.program_words());
+        let l = &gpu.limits;
+        check_storage("the object buffer", rounded(o.len() as u64), l)?;
+        check_storage(
+            &format!(
+                "the perturbation buffer ({} perturbations)",
+                packed.perts.len()
+            ),
+            rounded(p.len() as u64),
+            l,
+        )?;
+        check_storage("the set-operation program", rounded(g.len() as u64), l)?;
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        for (slot, data, what) in [
+            (&mut self.objects, &o, "the object buffer"),
+            (&mut self.perts, &p, "the perturbation buffer"),
+            (&mut self.program, &g, "the set-operation program"),
+        ] {
+            if ensure(
+                gpu,
+                slot,
+                data.len() as u64,
+                storage,
+                Transfer::Upload,
+                what,
+            )? {
+                self.bound = false;
+            }
+            let b = get(slot)?;
+            b.host().write(&gpu.device, data)?;
+            if let Some(s) = &b.staging {
+                copies.push((s.buffer, b.main.buffer, data.len() as u64));
+            }
+        }
+        Ok(())
+    }
+
+    /// Render one frame. Every error leaves the state consistent for the next frame (or, for
+    /// a lost device, failing every next frame).
+    pub(crate) fn render(
+        &mut self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        scene: &FlatScene,
+        view: &View,
+    ) -> Result<Frame, RenderError> {
+        let start = Instant::now();
+        if let Some(msg) = &self.lost {
+            return Err(RenderError::DeviceLost(msg.clone()));
+        }
+        let params = gpu::pack_params(scene, view).map_err(pack_error)?;
+        let l = &gpu.limits;
+        let pixel_bytes = view.pixels() as u64 * GpuPixel::SIZE as u64;
+        check_storage(
+            &format!("the output of a {}x{} image", view.width, view.height),
+            rounded(pixel_bytes),
+            l,
+        )?;
+        let gx = view.width.div_ceil(gpu::WORKGROUP_X);
+        let gy = view.height.div_ceil(gpu::WORKGROUP_Y);
+        check_dispatch(gx, gy, l)?;
+        check_uniform(PARAMS_SIZE, l)?;
+        let errors_before = gpu.instance.messages.error_count();
+        let messages_before = gpu.instance.messages.len();
+
+        let d = &gpu.device;
+        let mut copies = Vec::new();
+        self.upload_scene(gpu, scene, &mut copies)?;
+        let uniform = vk::BufferUsageFlags::UNIFORM_BUFFER;
+        if ensure(
+            gpu,
+            &mut self.params,
+            PARAMS_SIZE,
+            uniform,
+            Transfer::Upload,
+            "the parameter block",
+        )? {
+            self.bound = false;
+        }
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let what = "the output pixels";
+        if ensure(
+            gpu,
+            &mut self.pixels,
+            pixel_bytes,
+            storage,
+            Transfer::Readback,
+            what,
+        )? {
+            self.bound = false;
+        }
+        let params_b = get(&self.params)?;
+        let params_bytes = words_to_bytes(&params.to_words());
+        params_b.host().write(d, &params_bytes)?;
+        if let Some(s) = &params_b.staging {
+            copies.push((s.buffer, params_b.main.buffer, PARAMS_SIZE));
+        }
+        let pixels = get(&self.pixels)?;
+        if !self.bound {
+            let b = |slot: &Option<Buffer>| get(slot).map(|b| (b.main.buffer, b.main.size));
+            let set = [
+                b(&self.params)?,
+                b(&self.objects)?,
+                b(&self.perts)?,
+                b(&self.program)?,
+                b(&self.pixels)?,
+            ];
+            // SAFETY: no frame is pending; the buffers are valid.
+            unsafe { pipe.bind(d, set) };
+            self.bound = true;
+        }
+
+        // SAFETY: the command buffer is not pending (the previous frame's fence was waited
+        // for); every handle recorded is valid and lives until the fence is waited for.
+        unsafe { self.record(gpu, pipe, &copies, pixels, pixel_bytes, gx, gy) }?;
+        let cmds = [self.cmd];
+        let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        // SAFETY: a recorded command buffer, an unsignalled fence.
+        if let Err(e) = unsafe { d.queue_submit(gpu.queue, &submit, self.fence) } {
+            let e = vk_error("vkQueueSubmit")(e);
+            if let VulkanError::DeviceLost(m) = &e {
+                self.lost = Some(m.clone());
+            }
+            return Err(e.into());
+        }
+        let timeout_ns = u64::try_from(self.timeout.as_nanos()).unwrap_or(u64::MAX);
+        // SAFETY: a valid fence.
+        match unsafe { d.wait_for_fences(&[self.fence], true, timeout_ns) } {
+            Ok(()) => {}
+            Err(e) => {
+                let msg = match e {
+                    vk::Result::TIMEOUT => format!(
+                        "the GPU did not finish the frame within {:.1} s (fence timeout; see \
+                         FBS_VULKAN_TIMEOUT)",
+                        self.timeout.as_secs_f64()
+                    ),
+                    e => format!("waiting for the frame: {e}"),
+                };
+                self.lost = Some(msg.clone());
+                return Err(RenderError::DeviceLost(msg));
+            }
+        }
+        // SAFETY: the fence is signalled and not in use.
+        unsafe { d.reset_fences(&[self.fence]) }.map_err(vk_error("vkResetFences"))?;
+
+        let gpu_ms = match gpu.timestamps {
+            Some(ts) if self.queries != vk::QueryPool::null() => {
+                let mut t = [0u64; 2];
+                // SAFETY: both queries were written by the finished command buffer.
+                let r = unsafe {
+                    d.get_query_pool_results(
+                        self.queries,
+                        0,
+                        &mut t,
+                        vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                    )
+                };
+                r.ok()
+                    .map(|()| (t[1].wrapping_sub(t[0]) & ts.mask) as f64 * ts.period_ns / 1e6)
+            }
+            _ => None,
+        };
+        let (w, h) = (view.width, view.height);
+        let decoded = pixels
+            .host()
+            .read(d, pixel_bytes, |bytes| gpu::unpack_frame(bytes, w, h))?
+            .map_err(pack_error)?;
+        if self.uploaded.is_none() {
+            self.uploaded = Some(scene.clone());
+        }
+        let messages = &gpu.instance.messages;
+        if messages.error_count() > errors_before {
+            return Err(RenderError::Backend(format!(
+                "Vulkan validation reported errors during the frame: {}",
+                messages.since(messages_before).join("; ")
+            )));
+        }
+        let (mut frame, flags) = decoded;
+        self.last_flags = flags;
+        frame.stats.gpu_ms = gpu_ms;
+        frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(frame)
+    }
+
+    /// Record the frame's command buffer.
+    ///
+    /// # Safety
+    /// The command buffer must not be pending; the handles must stay valid until the frame's
+    /// fence has been waited for.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn record(
+        &self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        copies: &[(vk::Buffer, vk::Buffer, u64)],
+        pixels: &Buffer,
+        pixel_bytes: u64,
+        gx: u32,
+        gy: u32,
+    ) -> Result<(), VulkanError> {
+        use vk::AccessFlags as A;
+        use vk::PipelineStageFlags as S;
+        let d = &gpu.device;
+        let cmd = self.cmd;
+        let barrier = |src: S, dst: S, sa: A, da: A| {
+            let m = [vk::MemoryBarrier::default()
+                .src_access_mask(sa)
+                .dst_access_mask(da)];
+            // SAFETY: recording into a valid command buffer.
+            unsafe {
+                d.cmd_pipeline_barrier(cmd, src, dst, vk::DependencyFlags::empty(), &m, &[], &[])
+            };
+        };
+        // SAFETY: per the caller.
+        unsafe {
+            d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
+                .map_err(vk_error("vkResetCommandBuffer"))?;
+            d.begin_command_buffer(
+                cmd,
+                &vk::CommandBufferBeginInfo::default()
+                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+            )
+            .map_err(vk_error("vkBeginCommandBuffer"))?;
+            let ts = self.queries != vk::QueryPool::null();
+            if ts {
+                d.cmd_reset_query_pool(cmd, self.queries, 0, 2);
+            }
+            barrier(
+                S::COMPUTE_SHADER | S::TRANSFER,
+                S::COMPUTE_SHADER | S::TRANSFER,
+                A::SHADER_WRITE | A::TRANSFER_WRITE,
+                A::SHADER_READ
+                    | A::SHADER_WRITE
+                    | A::UNIFORM_READ
+                    | A::TRANSFER_READ
+                    | A::TRANSFER_WRITE,
+            );
+            if !copies.is_empty() {
+                for &(src, dst, size) in copies {
+                    let region = [vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size,
+                    }];
+                    d.cmd_copy_buffer(cmd, src, dst, &region);
+                }
+                barrier(
+                    S::TRANSFER,
+                    S::COMPUTE_SHADER,
+                    A::TRANSFER_WRITE,
+                    A::SHADER_READ | A::UNIFORM_READ,
+                );
+            }
+            if ts {
+                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, self.queries, 0);
+            }
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
+            d.cmd_bind_descriptor_sets(
+                cmd,
+                vk::PipelineBindPoint::COMPUTE,
+                pipe.layout,
+                0,
+                &[pipe.set],
+                &[],
+            );
+            d.cmd_dispatch(cmd, gx, gy, 1);
+            if ts {
+                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 1);
+            }
+            match &pixels.staging {
+                Some(s) => {
+                    barrier(
+                        S::COMPUTE_SHADER,
+                        S::TRANSFER,
+                        A::SHADER_WRITE,
+                        A::TRANSFER_READ,
+                    );
+                    let region = [vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size: pixel_bytes,
+                    }];
+                    d.cmd_copy_buffer(cmd, pixels.main.buffer, s.buffer, &region);
+                    barrier(S::TRANSFER, S::HOST, A::TRANSFER_WRITE, A::HOST_READ);
+                }
+                None => barrier(S::COMPUTE_SHADER, S::HOST, A::SHADER_WRITE, A::HOST_READ),
+            }
+            d.end_command_buffer(cmd)
+                .map_err(vk_error("vkEndCommandBuffer"))?;
+        }
+        Ok(())
+    }
+
+    /// Whether a frame timed out or the device was lost.
+    pub(crate) fn lost(&self) -> Option<&str> {
+        self.lost.as_deref()
+    }
+
+    /// Destroy every object.
+    ///
+    /// # Safety
+    /// The device must be idle.
+    pub(crate) unsafe fn destroy(&mut self, d: &ash::Device) {
+        // SAFETY: per the caller; null handles are ignored.
+        unsafe {
+            for slot in [
+                &mut self.params,
+                &mut self.objects,
+                &mut self.perts,
+                &mut self.program,
+                &mut self.pixels,
+            ] {
+                if let Some(mut b) = slot.take() {
+                    b.destroy(d);
+                }
+            }
+            d.destroy_query_pool(self.queries, None);
+            d.destroy_fence(self.fence, None);
+            d.destroy_command_pool(self.pool, None);
+        }
+        self.queries = vk::QueryPool::null();
+        self.fence = vk::Fence::null();
+        self.pool = vk::CommandPool::null();
+        self.cmd = vk::CommandBuffer::null();
+        self.uploaded = None;
+        self.bound = false;
+    }
+}

@@ -1,0 +1,396 @@
+//! The compute pipeline: the WGSL kernel of `fbs_core::gpu` turned into SPIR-V by naga, its
+//! descriptor set layout, a pipeline cache, the pipeline, and the one descriptor set.
+//!
+//! [`compile`] runs `naga::front::wgsl` → `naga::valid` → `naga::back::spv` (SPIR-V 1.3 for
+//! Vulkan 1.1, no debug info, only the `Shader` capability; bounds checks as wgpu has them on
+//! a device with `robustBufferAccess2`: array indices clamped, out-of-bounds buffer reads zero
+//! and writes dropped), so both GPU backends run the same source with the same semantics. It also reads from naga's module what the layout must be: the resource
+//! bindings the WGSL declares (checked against [`BINDINGS`], which this backend binds), the
+//! entry point's workgroup size and the workgroup memory it uses (checked against the device's
+//! limits before the pipeline is made).
+
+use ash::vk;
+use fbs_core::gpu;
+
+use crate::device::Gpu;
+use crate::{vk_error, VulkanError};
+
+/// Binding numbers, as in `layout.wgsl` (all in descriptor set 0).
+pub(crate) mod binding {
+    pub const PARAMS: u32 = 0;
+    pub const OBJECTS: u32 = 1;
+    pub const PERTS: u32 = 2;
+    pub const PROGRAM: u32 = 3;
+    pub const PIXELS: u32 = 4;
+}
+
+/// What this backend binds: (set, binding, descriptor type), in binding order.
+pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 5] = [
+    (0, binding::PARAMS, vk::DescriptorType::UNIFORM_BUFFER),
+    (0, binding::OBJECTS, vk::DescriptorType::STORAGE_BUFFER),
+    (0, binding::PERTS, vk::DescriptorType::STORAGE_BUFFER),
+    (0, binding::PROGRAM, vk::DescriptorType::STORAGE_BUFFER),
+    (0, binding::PIXELS, vk::DescriptorType::STORAGE_BUFFER),
+];
+
+/// The kernel as SPIR-V, with what the pipeline and the limit checks need to know.
+pub(crate) struct Kernel {
+    /// SPIR-V words.
+    pub(crate) words: Vec<u32>,
+    /// Workgroup size of the entry point.
+    pub(crate) workgroup: [u32; 3],
+    /// Bytes of workgroup memory the kernel declares.
+    pub(crate) shared_bytes: u64,
+    /// The resources the WGSL declares: (group, binding, descriptor type), sorted.
+    pub(crate) bindings: Vec<(u32, u32, vk::DescriptorType)>,
+}
+
+/// Compile the shared WGSL kernel to SPIR-V and read its interface.
+pub(crate) fn compile() -> Result<Kernel, VulkanError> {
+    use naga::back::spv;
+    use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+    let src = gpu::kernel_source();
+    let module = naga::front::wgsl::parse_str(&src)
+        .map_err(|e| VulkanError::Shader(e.emit_to_string(&src)))?;
+    let info = Validator::new(ValidationFlags::all(), Capabilities::empty())
+        .validate(&module)
+        .map_err(|e| VulkanError::Shader(e.emit_to_string(&src)))?;
+    let ep = module
+        .entry_points
+        .iter()
+        .find(|e| e.name == gpu::ENTRY_POINT)
+        .ok_or_else(|| VulkanError::Shader(format!("no entry point `{}`", gpu::ENTRY_POINT)))?;
+    if ep.stage != naga::ShaderStage::Compute {
+        return Err(VulkanError::Shader(format!(
+            "`{}` is not a compute entry point",
+            ep.name
+        )));
+    }
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .map_err(|e| VulkanError::Shader(format!("layout: {e}")))?;
+    let mut bindings = Vec::new();
+    let mut shared_bytes = 0u64;
+    for (_, g) in module.global_variables.iter() {
+        match (g.space, g.binding.as_ref()) {
+            (naga::AddressSpace::WorkGroup, _) => {
+                let l = &layouter[g.ty];
+                shared_bytes = l.alignment.round_up(shared_bytes as u32) as u64 + l.size as u64;
+            }
+            (naga::AddressSpace::Uniform, Some(b)) => {
+                bindings.push((b.group, b.binding, vk::DescriptorType::UNIFORM_BUFFER))
+            }
+            (naga::AddressSpace::Storage { .. }, Some(b)) => {
+                bindings.push((b.group, b.binding, vk::DescriptorType::STORAGE_BUFFER))
+            }
+            (space, Some(b)) => {
+                return Err(VulkanError::Shader(format!(
+                    "the kernel declares a {space:?} resource at group {} binding {}, which the \
+                     Vulkan backend does not bind",
+                    b.group, b.binding
+                )))
+            }
+            _ => {}
+        }
+    }
+    bindings.sort_by_key(|&(g, b, _)| (g, b));
+
+    // Every resource the WGSL declares goes to the set and binding this backend binds; one
+    // it does not know makes naga fail (no fake bindings).
+    let binding_map: spv::BindingMap = BINDINGS
+        .iter()
+        .map(|&(set, binding, _)| {
+            (
+                naga::ResourceBinding {
+                    group: set,
+                    binding,
+                },
+                spv::BindingInfo {
+                    descriptor_set: set,
+                    binding,
+                    binding_array_size: None,
+                },
+            )
+        })
+        .collect();
+    let mut caps = naga::FastHashSet::default();
+    caps.insert(spv::Capability::Shader);
+    let options = spv::Options {
+        lang_version: (1, 3),
+        flags: spv::WriterFlags::empty(),
+        fake_missing_bindings: false,
+        binding_map,
+        capabilities: Some(caps),
+        bounds_check_policies: naga::proc::BoundsCheckPolicies {
+            index: naga::proc::BoundsCheckPolicy::Restrict,
+            // Out-of-bounds buffer reads give zero and writes are dropped: what wgpu gets
+            // from robustBufferAccess2 where the device has it (lavapipe does).
+            buffer: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+            image_load: naga::proc::BoundsCheckPolicy::Restrict,
+            binding_array: naga::proc::BoundsCheckPolicy::Unchecked,
+        },
+        debug_info: None,
+        ..spv::Options::default()
+    };
+    let pipeline_options = spv::PipelineOptions {
+        shader_stage: naga::ShaderStage::Compute,
+        entry_point: gpu::ENTRY_POINT.to_string(),
+    };
+    let words = spv::write_vec(&module, &info, &options, Some(&pipeline_options))
+        .map_err(|e| VulkanError::Shader(format!("SPIR-V output: {e}")))?;
+    Ok(Kernel {
+        words,
+        workgroup: ep.workgroup_size,
+        shared_bytes,
+        bindings,
+    })
+}
+
+/// Check the kernel's interface against [`BINDINGS`] and the device's limits.
+pub(crate) fn check(kernel: &Kernel, gpu: &Gpu) -> Result<(), VulkanError> {
+    if kernel.bindings != BINDINGS {
+        return Err(VulkanError::Shader(format!(
+            "the kernel declares the bindings {:?}, the Vulkan backend binds {:?}",
+            kernel.bindings, BINDINGS
+        )));
+    }
+    let l = &gpu.limits;
+    let unsupported = |reason: String| VulkanError::Unsupported {
+        device: gpu.info.name.clone(),
+        reason,
+    };
+    let [x, y, z] = kernel.workgroup;
+    if x > l.max_group_size[0] || y > l.max_group_size[1] || z > l.max_group_size[2] {
+        return Err(unsupported(format!(
+            "the kernel's workgroups are {x} x {y} x {z}; maxComputeWorkGroupSize is {:?}",
+            l.max_group_size
+        )));
+    }
+    if x * y * z > l.max_group_invocations {
+        return Err(unsupported(format!(
+            "the kernel's workgroups have {} invocations; maxComputeWorkGroupInvocations is {}",
+            x * y * z,
+            l.max_group_invocations
+        )));
+    }
+    if kernel.shared_bytes > l.max_shared_memory as u64 {
+        return Err(unsupported(format!(
+            "the kernel uses {} bytes of workgroup memory; maxComputeSharedMemorySize is {}",
+            kernel.shared_bytes, l.max_shared_memory
+        )));
+    }
+    let storage = BINDINGS
+        .iter()
+        .filter(|b| b.2 == vk::DescriptorType::STORAGE_BUFFER)
+        .count() as u32;
+    if storage > l.max_storage_buffers || l.max_uniform_buffers < 1 {
+        return Err(unsupported(format!(
+            "the kernel binds {storage} storage buffers and 1 uniform buffer; the device allows \
+             {} and {} per stage",
+            l.max_storage_buffers, l.max_uniform_buffers
+        )));
+    }
+    Ok(())
+}
+
+/// The pipeline objects. Handles start null and are destroyed by [`Pipeline::destroy`]
+/// (destroying a null handle is a no-op), so a half-built pipeline cleans up the same way.
+#[derive(Default)]
+pub(crate) struct Pipeline {
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) layout: vk::PipelineLayout,
+    pub(crate) cache: vk::PipelineCache,
+    pub(crate) pipeline: vk::Pipeline,
+    pub(crate) pool: vk::DescriptorPool,
+    pub(crate) set: vk::DescriptorSet,
+}
+
+impl Pipeline {
+    pub(crate) fn new(gpu: &Gpu) -> Result<Pipeline, VulkanError> {
+        let kernel = compile()?;
+        check(&kernel, gpu)?;
+        let mut p = Pipeline::default();
+        match p.build(gpu, &kernel) {
+            Ok(()) => Ok(p),
+            Err(e) => {
+                // SAFETY: nothing made here is in use yet.
+                unsafe { p.destroy(&gpu.device) };
+                Err(e)
+            }
+        }
+    }
+
+    fn build(&mut self, gpu: &Gpu, kernel: &Kernel) -> Result<(), VulkanError> {
+        let d = &gpu.device;
+        let entries: Vec<vk::DescriptorSetLayoutBinding> = BINDINGS
+            .iter()
+            .map(|&(_, b, ty)| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(b)
+                    .descriptor_type(ty)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        // SAFETY: valid device and create infos; every handle is recorded in `self` at once
+        // so that `destroy` frees it on any later error.
+        unsafe {
+            self.set_layout = d
+                .create_descriptor_set_layout(
+                    &vk::DescriptorSetLayoutCreateInfo::default().bindings(&entries),
+                    None,
+                )
+                .map_err(vk_error("vkCreateDescriptorSetLayout"))?;
+            let set_layouts = [self.set_layout];
+            self.layout = d
+                .create_pipeline_layout(
+                    &vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts),
+                    None,
+                )
+                .map_err(vk_error("vkCreatePipelineLayout"))?;
+            self.cache = d
+                .create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None)
+                .map_err(vk_error("vkCreatePipelineCache"))?;
+            let module = d
+                .create_shader_module(
+                    &vk::ShaderModuleCreateInfo::default().code(&kernel.words),
+                    None,
+                )
+                .map_err(vk_error("vkCreateShaderModule"))?;
+            let name = std::ffi::CString::new(gpu::ENTRY_POINT)
+                .map_err(|_| VulkanError::Shader("entry point name contains NUL".into()))?;
+            let stage = vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::COMPUTE)
+                .module(module)
+                .name(&name);
+            let info = vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(self.layout);
+            let made = d.create_compute_pipelines(self.cache, &[info], None);
+            d.destroy_shader_module(module, None);
+            self.pipeline = match made {
+                Ok(v) => v.into_iter().next().unwrap_or_default(),
+                Err((v, e)) => {
+                    for p in v {
+                        d.destroy_pipeline(p, None);
+                    }
+                    return Err(vk_error("vkCreateComputePipelines")(e));
+                }
+            };
+            let sizes = [
+                vk::DescriptorPoolSize {
+                    ty: vk::DescriptorType::UNIFORM_BUFFER,
+                    descriptor_count: 1,
+                },
+                vk::DescriptorPoolSize {
+                    ty: vk::DescriptorType::STORAGE_BUFFER,
+                    descriptor_count: (BINDINGS.len() - 1) as u32,
+                },
+            ];
+            self.pool = d
+                .create_descriptor_pool(
+                    &vk::DescriptorPoolCreateInfo::default()
+                        .max_sets(1)
+                        .pool_sizes(&sizes),
+                    None,
+                )
+                .map_err(vk_error("vkCreateDescriptorPool"))?;
+            self.set = d
+                .allocate_descriptor_sets(
+                    &vk::DescriptorSetAllocateInfo::default()
+                        .descriptor_pool(self.pool)
+                        .set_layouts(&set_layouts),
+                )
+                .map_err(vk_error("vkAllocateDescriptorSets"))?
+                .into_iter()
+                .next()
+                .unwrap_or_default();
+        }
+        Ok(())
+    }
+
+    /// Point the descriptor set at `buffers` (buffer and bound range, in [`BINDINGS`] order).
+    ///
+    /// # Safety
+    /// The set must not be in use by pending GPU work.
+    pub(crate) unsafe fn bind(&self, device: &ash::Device, buffers: [(vk::Buffer, u64); 5]) {
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+            .iter()
+            .map(|&(buffer, range)| {
+                [vk::DescriptorBufferInfo {
+                    buffer,
+                    offset: 0,
+                    range,
+                }]
+            })
+            .collect();
+        let writes: Vec<vk::WriteDescriptorSet> = BINDINGS
+            .iter()
+            .zip(&infos)
+            .map(|(&(_, b, ty), info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(self.set)
+                    .dst_binding(b)
+                    .descriptor_type(ty)
+                    .buffer_info(info)
+            })
+            .collect();
+        // SAFETY: per the caller, the set is idle; the buffers are valid.
+        unsafe { device.update_descriptor_sets(&writes, &[]) };
+    }
+
+    /// Destroy everything (the descriptor set goes with its pool).
+    ///
+    /// # Safety
+    /// Nothing made here may be in use by pending GPU work.
+    pub(crate) unsafe fn destroy(&mut self, device: &ash::Device) {
+        // SAFETY: per the caller; null handles are ignored by vkDestroy*.
+        unsafe {
+            device.destroy_descriptor_pool(self.pool, None);
+            device.destroy_pipeline(self.pipeline, None);
+            device.destroy_pipeline_cache(self.cache, None);
+            device.destroy_pipeline_layout(self.layout, None);
+            device.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+        *self = Pipeline::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernel_compiles_with_the_bindings_we_bind() {
+        let k = compile().expect("the kernel compiles to SPIR-V");
+        assert_eq!(k.words[0], 0x0723_0203, "SPIR-V magic");
+        assert_eq!(k.words[1], 0x0001_0300, "SPIR-V 1.3");
+        assert_eq!(k.bindings, BINDINGS);
+        assert_eq!(k.workgroup, [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]);
+        // The tile list and the tile's box and counters, well under the 16 KiB every device has.
+        assert!(
+            k.shared_bytes >= 4 * gpu::TILE_LIST_MAX as u64,
+            "{}",
+            k.shared_bytes
+        );
+        assert!(k.shared_bytes <= 16384, "{}", k.shared_bytes);
+    }
+
+    #[test]
+    fn kernel_has_no_debug_info() {
+        // OpSource (3), OpName (5), OpMemberName (6), OpString (7), OpLine (8) are debug info.
+        let k = compile().unwrap();
+        let mut i = 5;
+        while i < k.words.len() {
+            let (count, op) = ((k.words[i] >> 16) as usize, k.words[i] & 0xffff);
+            assert!(
+                ![3, 5, 6, 7, 8].contains(&op),
+                "debug instruction {op} at word {i}"
+            );
+            assert!(count > 0);
+            i += count;
+        }
+    }
+}
