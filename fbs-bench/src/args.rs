@@ -38,6 +38,65 @@ pub enum Command {
     Plot(PlotArgs),
     /// List the backends this binary knows, and whether each can start here.
     Backends,
+    /// Speed against accuracy of the CPU methods on a few scenes: accuracy.csv, README.md, charts.
+    Accuracy(AccuracyArgs),
+    /// Scenes where methods are known to fail: stability.csv, README.md, chart, worst images.
+    Stability(StabilityArgs),
+    /// Draw the accuracy and stability charts from DIR/accuracy.csv and/or DIR/stability.csv.
+    PlotAccuracy(PlotArgs),
+}
+
+/// Flags of `fbs-bench accuracy`.
+#[derive(Args, Debug, Clone)]
+pub struct AccuracyArgs {
+    /// Image size WxH.
+    #[arg(long, value_parser = parse_size, default_value = "256x256")]
+    pub size: Size,
+    /// Output folder [default: results/accuracy-<YYYY-MM-DD>/].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Scenes (comma-separated): sphere, paper-N, bumps-N, csg-drill.
+    #[arg(long, value_delimiter = ',', default_value = "sphere,paper-64,bumps-64,csg-drill")]
+    pub scenes: Vec<String>,
+    /// Timed frames per point (median), after one warm-up.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub frames: u32,
+    /// CPU threads.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: u32,
+    /// Skip a method's remaining (costlier) settings on a scene once a frame takes longer than
+    /// this many ms (0: never skip).
+    #[arg(long, default_value_t = 5000.0)]
+    pub budget_ms: f64,
+    /// Do not draw the charts.
+    #[arg(long)]
+    pub no_plot: bool,
+}
+
+/// Flags of `fbs-bench stability`.
+#[derive(Args, Debug, Clone)]
+pub struct StabilityArgs {
+    /// Image size WxH.
+    #[arg(long, value_parser = parse_size, default_value = "256x256")]
+    pub size: Size,
+    /// Output folder [default: results/stability-<YYYY-MM-DD>/].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Timed frames per point (median), after one warm-up.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub frames: u32,
+    /// CPU threads.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: u32,
+    /// GPU backends to add where they start (comma-separated; empty for none).
+    #[arg(long, value_delimiter = ',', default_value = "wgpu,vulkan")]
+    pub gpu: Vec<String>,
+    /// Only these scenes (comma-separated; default all).
+    #[arg(long, value_delimiter = ',')]
+    pub scenes: Vec<String>,
+    /// Do not draw the chart.
+    #[arg(long)]
+    pub no_plot: bool,
 }
 
 /// Flags of `fbs-bench paper`.

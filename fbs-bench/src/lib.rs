@@ -17,6 +17,8 @@
 //! (revision, host, date).
 #![warn(missing_docs)]
 
+pub mod accplot;
+pub mod accuracy;
 pub mod agree;
 pub mod args;
 pub mod backends;
@@ -25,6 +27,7 @@ pub mod meta;
 pub mod paper;
 pub mod plot;
 pub mod report;
+pub mod stability;
 pub mod stats;
 
 use std::path::PathBuf;

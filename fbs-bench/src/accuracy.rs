@@ -1,0 +1,576 @@
+//! `fbs-bench accuracy`: speed against accuracy of the CPU ray solvers.
+//!
+//! For each scene ([`accuracy_scenes`]) and each method and parameter ([`method_grid`]) the
+//! frame is timed (median of `--frames` after one warm-up, `--threads` threads) and compared
+//! pixel by pixel with the exact reference of `fbs-tests` ([`Errors`]): depth and normal errors
+//! on the pixels both hit, and the pixels only one of them hits. One row per scene, method and
+//! parameter goes to `DIR/accuracy.csv` ([`ErrRow`]); the charts are drawn from that file only
+//! ([`crate::accplot`]).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use fbs_core::{FlatScene, Frame, RayCaster, Scene, View};
+use fbs_cpu::{CpuCaster, Method};
+use fbs_tests::{Reference, Tolerances};
+
+use crate::BenchError;
+
+/// The scenes of the accuracy study, by name.
+pub const ACCURACY_SCENES: &[&str] = &["sphere", "paper-64", "bumps-64", "csg-drill"];
+
+/// One method with its parameter, as run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MethodRun {
+    /// The CPU method.
+    pub method: Method,
+    /// The view's epsilon it runs with.
+    pub epsilon: f64,
+}
+
+impl MethodRun {
+    /// `taylor`, `interval`, `march`, `sphere`, `analytic`.
+    pub fn name(&self) -> &'static str {
+        self.method.name()
+    }
+
+    /// The parameter in words, CSV-safe (no commas): `eps=1e-5`, `steps=256`,
+    /// `factor=1;max_steps=512`.
+    pub fn param(&self) -> String {
+        match self.method {
+            Method::Taylor | Method::Interval | Method::Analytic => {
+                format!("eps={:e}", self.epsilon)
+            }
+            Method::March { steps } => format!("steps={steps}"),
+            Method::Sphere { factor, max_steps } => {
+                format!("factor={factor};max_steps={max_steps}")
+            }
+        }
+    }
+
+    /// The curve this point belongs to in the Pareto chart (`sphere x0.5`, ...).
+    pub fn series(&self) -> String {
+        match self.method {
+            Method::Sphere { factor, .. } => format!("sphere x{factor}"),
+            m => m.name().to_string(),
+        }
+    }
+
+    /// A short label (`march-256`, `sphere-1x-512`, `taylor`, ...), used in the stability study.
+    pub fn label(&self) -> String {
+        match self.method {
+            Method::March { steps } => format!("march-{steps}"),
+            Method::Sphere { factor, max_steps } => format!("sphere-{factor}x-{max_steps}"),
+            m => m.name().to_string(),
+        }
+    }
+}
+
+/// The method grid of the accuracy study: taylor at four epsilons, interval at 1e-5, march at
+/// six step counts, sphere tracing at three factors times three step limits, and analytic
+/// (plain quadrics only). March and sphere refine with the default epsilon 1e-5.
+pub fn method_grid() -> Vec<MethodRun> {
+    let mut v = Vec::new();
+    for eps in [1e-3, 1e-4, 1e-5, 1e-6] {
+        v.push(MethodRun {
+            method: Method::Taylor,
+            epsilon: eps,
+        });
+    }
+    v.push(MethodRun {
+        method: Method::Interval,
+        epsilon: 1e-5,
+    });
+    for steps in [32, 64, 128, 256, 512, 1024] {
+        v.push(MethodRun {
+            method: Method::March { steps },
+            epsilon: 1e-5,
+        });
+    }
+    for factor in [0.5, 1.0, 2.0] {
+        for max_steps in [128, 512, 2048] {
+            v.push(MethodRun {
+                method: Method::Sphere { factor, max_steps },
+                epsilon: 1e-5,
+            });
+        }
+    }
+    v.push(MethodRun {
+        method: Method::Analytic,
+        epsilon: 1e-5,
+    });
+    v
+}
+
+/// A scene of the accuracy study by name: the built-ins `sphere`, `paper-N`, `bumps-N`, and
+/// `csg-drill` (the conformance case `difference_perturbed`: a bumpy sphere drilled by a bumpy
+/// cylinder).
+pub fn accuracy_scene(name: &str) -> Option<Scene> {
+    if name == "csg-drill" {
+        return fbs_tests::case("difference_perturbed").map(|c| (c.build)().0);
+    }
+    fbs_core::builtin::by_name(name)
+}
+
+/// Errors of a frame against the exact reference.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Errors {
+    /// Pixels in the image.
+    pub pixels: usize,
+    /// Pixels the reference hits.
+    pub reference_hits: usize,
+    /// Mean |depth - reference depth| over the pixels both hit (0 when none).
+    pub mean_depth_error: f64,
+    /// Largest of those.
+    pub max_depth_error: f64,
+    /// Pixels the reference hits and the frame misses.
+    pub missed: usize,
+    /// Pixels the frame hits and the reference misses.
+    pub false_hits: usize,
+    /// Mean angle between the normals, degrees, over the pixels both hit.
+    pub mean_normal_error: f64,
+    /// Largest of those.
+    pub max_normal_error: f64,
+    /// Of the missed and false hits, those the conformance suite would excuse as near-tangent
+    /// (the reference itself is ill-conditioned there).
+    pub excused: usize,
+}
+
+impl Errors {
+    /// Missed plus false hits.
+    pub fn mask_errors(&self) -> usize {
+        self.missed + self.false_hits
+    }
+}
+
+/// Compare a frame with the reference pixel by pixel (no pixel is excused; the near-tangent
+/// count of the conformance suite is reported on the side in [`Errors::excused`]).
+pub fn errors(reference: &Reference, frame: &Frame) -> Errors {
+    let mut e = Errors {
+        pixels: reference.pixels.len(),
+        ..Errors::default()
+    };
+    let (mut sum_d, mut sum_n, mut both) = (0.0, 0.0, 0usize);
+    let view = reference.view();
+    let tol = Tolerances::new(fbs_tests::Precision::F64, view.epsilon);
+    let w = view.width as usize;
+    for (i, r) in reference.pixels.iter().enumerate() {
+        let d = frame.depth.get(i).copied().unwrap_or(f32::NAN);
+        match (r, d.is_nan()) {
+            (Some(h), false) => {
+                both += 1;
+                let de = (d as f64 - h.t).abs();
+                sum_d += de;
+                e.max_depth_error = e.max_depth_error.max(de);
+                let n = frame.normals[i];
+                let dot = (n[0] as f64 * h.normal[0]
+                    + n[1] as f64 * h.normal[1]
+                    + n[2] as f64 * h.normal[2])
+                    / ((n[0] as f64).hypot(n[1] as f64).hypot(n[2] as f64)).max(1e-300);
+                let ang = if dot.is_nan() {
+                    180.0
+                } else {
+                    dot.clamp(-1.0, 1.0).acos().to_degrees()
+                };
+                sum_n += ang;
+                e.max_normal_error = e.max_normal_error.max(ang);
+            }
+            (Some(_), true) => e.missed += 1,
+            (None, false) => e.false_hits += 1,
+            (None, true) => {}
+        }
+        if r.is_some() != !d.is_nan()
+            && reference.near_tangent((i / w) as u32, (i % w) as u32, tol.tangent_delta)
+        {
+            e.excused += 1;
+        }
+    }
+    e.reference_hits = reference.pixels.iter().filter(|p| p.is_some()).count();
+    if both > 0 {
+        e.mean_depth_error = sum_d / both as f64;
+        e.mean_normal_error = sum_n / both as f64;
+    }
+    e
+}
+
+/// One row of `accuracy.csv` or `stability.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ErrRow {
+    /// Scene name.
+    pub scene: String,
+    /// Method name (`taylor`, `march`, ..., or a GPU backend's name).
+    pub method: String,
+    /// The parameter (`eps=1e-5`, `steps=256`, `factor=1;max_steps=512`).
+    pub param: String,
+    /// The curve in the chart (`sphere x0.5` etc.).
+    pub series: String,
+    /// Backend (`cpu` with the thread count, `wgpu`, `vulkan`).
+    pub backend: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Median frame time, ms (NaN when the method could not run).
+    pub ms: f64,
+    /// The errors against the reference.
+    pub errors: Errors,
+    /// Empty, or why the method did not run on this scene.
+    pub note: String,
+}
+
+/// The columns of `accuracy.csv` and `stability.csv`.
+pub const HEADER: &[&str] = &[
+    "scene",
+    "method",
+    "param",
+    "series",
+    "backend",
+    "width",
+    "height",
+    "ms",
+    "mean_depth_error",
+    "max_depth_error",
+    "missed",
+    "false_hits",
+    "mean_normal_error",
+    "max_normal_error",
+    "reference_hits",
+    "pixels",
+    "excused_tangent",
+    "note",
+];
+
+/// The text of an error CSV.
+pub fn format_rows(rows: &[ErrRow]) -> String {
+    let mut s = HEADER.join(",");
+    s.push('\n');
+    for r in rows {
+        let e = &r.errors;
+        let fields = [
+            crate::csv::escape(&r.scene),
+            crate::csv::escape(&r.method),
+            crate::csv::escape(&r.param),
+            crate::csv::escape(&r.series),
+            crate::csv::escape(&r.backend),
+            r.width.to_string(),
+            r.height.to_string(),
+            format!("{:.4}", r.ms),
+            format!("{:e}", e.mean_depth_error),
+            format!("{:e}", e.max_depth_error),
+            e.missed.to_string(),
+            e.false_hits.to_string(),
+            format!("{:.6}", e.mean_normal_error),
+            format!("{:.6}", e.max_normal_error),
+            e.reference_hits.to_string(),
+            e.pixels.to_string(),
+            e.excused.to_string(),
+            crate::csv::escape(&r.note),
+        ];
+        s.push_str(&fields.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Parse an error CSV (columns found by name, so extra columns are allowed).
+pub fn parse_rows(path: &Path, text: &str) -> Result<Vec<ErrRow>, BenchError> {
+    let bad = |line: usize, msg: String| BenchError::Csv {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, head) = lines
+        .next()
+        .ok_or_else(|| bad(1, "empty file: expected a header line".into()))?;
+    let head = crate::csv::split_line(head).map_err(|m| bad(1, m))?;
+    let col = |name: &str| head.iter().position(|h| h.trim() == name);
+    let need = [
+        "scene",
+        "method",
+        "backend",
+        "ms",
+        "max_depth_error",
+        "missed",
+        "false_hits",
+    ];
+    for n in need {
+        if col(n).is_none() {
+            return Err(bad(
+                1,
+                format!("no column `{n}` (needs at least {})", need.join(", ")),
+            ));
+        }
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let ln = i + 1;
+        let f = crate::csv::split_line(line).map_err(|m| bad(ln, m))?;
+        let get = |name: &str| {
+            col(name)
+                .and_then(|c| f.get(c))
+                .map(|s| s.trim().to_string())
+                .unwrap_or_default()
+        };
+        let num = |name: &str| -> Result<f64, BenchError> {
+            let s = get(name);
+            if s.is_empty() {
+                return Ok(f64::NAN);
+            }
+            s.parse::<f64>()
+                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a number")))
+        };
+        let int = |name: &str| -> Result<usize, BenchError> {
+            let s = get(name);
+            if s.is_empty() {
+                return Ok(0);
+            }
+            s.parse::<usize>()
+                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a count")))
+        };
+        let method = get("method");
+        let series = Some(get("series"))
+            .filter(|s| !s.is_empty())
+            .unwrap_or_else(|| method.clone());
+        rows.push(ErrRow {
+            scene: get("scene"),
+            method,
+            param: get("param"),
+            series,
+            backend: get("backend"),
+            width: int("width")? as u32,
+            height: int("height")? as u32,
+            ms: num("ms")?,
+            errors: Errors {
+                pixels: int("pixels")?,
+                reference_hits: int("reference_hits")?,
+                mean_depth_error: num("mean_depth_error")?,
+                max_depth_error: num("max_depth_error")?,
+                missed: int("missed")?,
+                false_hits: int("false_hits")?,
+                mean_normal_error: num("mean_normal_error")?,
+                max_normal_error: num("max_normal_error")?,
+                excused: int("excused_tangent")?,
+            },
+            note: get("note"),
+        });
+    }
+    Ok(rows)
+}
+
+/// Read an error CSV.
+pub fn read_rows(path: &Path) -> Result<Vec<ErrRow>, BenchError> {
+    let text = std::fs::read_to_string(path).map_err(|e| BenchError::io(path, e))?;
+    parse_rows(path, &text)
+}
+
+/// A timed render: the last frame and the median wall time of `frames` renders after one
+/// warm-up render.
+pub fn timed(
+    caster: &mut dyn RayCaster,
+    flat: &FlatScene,
+    view: &View,
+    frames: u32,
+) -> Result<(Frame, f64), String> {
+    caster.render(flat, view).map_err(|e| e.to_string())?;
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..frames.max(1) {
+        let t0 = Instant::now();
+        let f = caster.render(flat, view).map_err(|e| e.to_string())?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        last = Some(f);
+    }
+    Ok((
+        last.expect("at least one frame"),
+        crate::stats::median(&times),
+    ))
+}
+
+/// Options of an accuracy run.
+#[derive(Clone, Debug)]
+pub struct AccuracyOptions {
+    /// Image width and height.
+    pub size: (u32, u32),
+    /// Output folder.
+    pub out: PathBuf,
+    /// Scene names.
+    pub scenes: Vec<String>,
+    /// Timed frames per point (median).
+    pub frames: u32,
+    /// CPU threads.
+    pub threads: usize,
+    /// Skip a method's remaining parameters on a scene once one frame takes longer than this
+    /// (ms); 0 = never.
+    pub budget_ms: f64,
+    /// The command line, for the README.
+    pub command: String,
+}
+
+/// Run the accuracy study; returns the rows (also written to `DIR/accuracy.csv`).
+pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
+    std::fs::create_dir_all(&o.out).map_err(|e| BenchError::io(&o.out, e))?;
+    let grid = method_grid();
+    let mut rows = Vec::new();
+    for name in &o.scenes {
+        let scene = accuracy_scene(name).ok_or_else(|| {
+            BenchError::Usage(format!(
+                "unknown scene `{name}`: expected sphere, paper-N, bumps-N or csg-drill"
+            ))
+        })?;
+        let flat = FlatScene::lower(&scene)?;
+        // The reference is exact (it does not use the view's epsilon): one per scene.
+        let reference = Reference::render(&flat, &View::new(o.size.0, o.size.1))
+            .map_err(|e| BenchError::Usage(e.to_string()))?;
+        let mut slow: Vec<String> = Vec::new();
+        for run in &grid {
+            let view = View {
+                epsilon: run.epsilon,
+                ..View::new(o.size.0, o.size.1)
+            };
+            let mut caster = CpuCaster::with_method(Some(o.threads), run.method)
+                .map_err(|e| BenchError::Usage(e.to_string()))?;
+            let mut row = ErrRow {
+                scene: name.clone(),
+                method: run.name().into(),
+                param: run.param(),
+                series: run.series(),
+                backend: format!("cpu{}", o.threads),
+                width: o.size.0,
+                height: o.size.1,
+                ms: f64::NAN,
+                errors: Errors::default(),
+                note: String::new(),
+            };
+            if slow.contains(&row.series) {
+                row.note = format!(
+                    "skipped: a cheaper setting of {} took over {} ms",
+                    row.series, o.budget_ms
+                );
+            } else {
+                match timed(&mut caster, &flat, &view, o.frames) {
+                    Ok((frame, ms)) => {
+                        row.ms = ms;
+                        row.errors = errors(&reference, &frame);
+                        if o.budget_ms > 0.0 && ms > o.budget_ms {
+                            slow.push(row.series.clone());
+                        }
+                    }
+                    Err(e) => row.note = e,
+                }
+            }
+            eprintln!(
+                "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",
+                row.scene,
+                row.method,
+                row.param,
+                row.ms,
+                row.errors.max_depth_error,
+                row.errors.missed,
+                row.errors.false_hits,
+                row.note
+            );
+            rows.push(row);
+            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
+        }
+    }
+    write_readme(&o.out, "accuracy", &o.command, o, &rows)?;
+    Ok(rows)
+}
+
+/// A markdown table of rows.
+pub fn table(rows: &[ErrRow]) -> String {
+    let mut s = String::from(
+        "| scene | method | param | ms | mean depth err | max depth err | missed | false hits | mean normal err (deg) | max normal err (deg) |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        let e = &r.errors;
+        if !r.note.is_empty() {
+            s.push_str(&format!(
+                "| {} | {} | {} | – | – | – | – | – | – | {} |\n",
+                r.scene, r.method, r.param, r.note
+            ));
+            continue;
+        }
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {:.1e} | {:.1e} | {} | {} | {:.3} | {:.2} |\n",
+            r.scene,
+            r.method,
+            r.param,
+            r.ms,
+            e.mean_depth_error,
+            e.max_depth_error,
+            e.missed,
+            e.false_hits,
+            e.mean_normal_error,
+            e.max_normal_error
+        ));
+    }
+    s
+}
+
+/// The README beside a CSV: command, revision, machine, date, and the table.
+pub fn write_readme(
+    dir: &Path,
+    what: &str,
+    command: &str,
+    o: &AccuracyOptions,
+    rows: &[ErrRow],
+) -> Result<(), BenchError> {
+    let rev = crate::meta::git_revision()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|| "unknown (not a git checkout)".into());
+    let cpu = fbs_cpu::cpu_model();
+    let text = format!(
+        "# fbs-bench {what}\n\n- command: `{command}`\n- git revision: {rev}\n- machine: {} ({cpu}, {} logical CPUs), load average {}\n- date (UTC): {}\n- image: {}x{}, CPU threads: {}, timed frames per point: {} (median, after one warm-up)\n\nRaw data: `{what}.csv` (one row per scene, method and parameter). Charts: `fbs-bench plot-accuracy DIR` redraws them from the CSV alone.\n\n{}",
+        crate::meta::hostname(),
+        crate::meta::threads(),
+        crate::meta::load_average().unwrap_or_else(|| "unknown".into()),
+        crate::meta::UtcTime::now().iso(),
+        o.size.0,
+        o.size.1,
+        o.threads,
+        o.frames,
+        table(rows)
+    );
+    crate::write_atomic(&dir.join("README.md"), text.as_bytes())
+}
+
+/// `fbs-bench accuracy`: run, then chart.
+pub fn cli(a: &crate::args::AccuracyArgs, command: String) -> Result<(), BenchError> {
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "results/accuracy-{}",
+            crate::meta::UtcTime::now().date()
+        ))
+    });
+    for s in &a.scenes {
+        if accuracy_scene(s).is_none() {
+            return Err(BenchError::Usage(format!(
+                "unknown scene `{s}`: expected sphere, paper-N, bumps-N or csg-drill"
+            )));
+        }
+    }
+    let o = AccuracyOptions {
+        size: (a.size.width, a.size.height),
+        out: out.clone(),
+        scenes: a.scenes.clone(),
+        frames: a.frames,
+        threads: a.threads as usize,
+        budget_ms: a.budget_ms,
+        command,
+    };
+    let rows = run_accuracy(&o)?;
+    println!("{}", table(&rows));
+    println!("wrote {}", out.join("accuracy.csv").display());
+    println!("wrote {}", out.join("README.md").display());
+    if !a.no_plot {
+        for f in crate::accplot::plot_dir(&out)? {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
+}
