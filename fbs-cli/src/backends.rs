@@ -25,10 +25,16 @@ pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
             let b = fbs_cpu::CpuCaster::with_method(c.threads, c.method).map_err(|e| CliError::input(e))?;
             Ok(Box::new(b))
         }
-        "wgpu" | "vulkan" => Err(CliError::failure(format!(
-            "backend `{}` is not part of this build yet; available: cpu",
-            c.backend
-        ))),
+        "wgpu" => {
+            cpu_only_flags(c)?;
+            let b = fbs_wgpu::WgpuCaster::new().map_err(CliError::failure)?;
+            Ok(Box::new(b))
+        }
+        "vulkan" => {
+            cpu_only_flags(c)?;
+            let b = fbs_vulkan::VulkanCaster::new().map_err(CliError::failure)?;
+            Ok(Box::new(b))
+        }
         other => Err(CliError::input(format!(
             "unknown backend `{other}`; valid: {}",
             NAMES.join(", ")
@@ -36,13 +42,30 @@ pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
     }
 }
 
+/// `--threads` and `--method` configure the CPU backend only.
+fn cpu_only_flags(c: &Choice) -> Result<(), CliError> {
+    if c.threads.is_some() {
+        return Err(CliError::input(format!("--threads applies to the cpu backend, not `{}`", c.backend)));
+    }
+    if c.method != fbs_cpu::Method::Taylor {
+        return Err(CliError::input(format!(
+            "--method {} runs on the cpu backend only; `{}` runs the paper's method",
+            c.method.name(),
+            c.backend
+        )));
+    }
+    Ok(())
+}
+
 /// `fbs backends`.
 pub fn list() -> Result<(), CliError> {
-    for name in NAMES {
-        let c = Choice { backend: name.to_string(), threads: None, method: fbs_cpu::Method::Taylor };
-        match create(&c) {
-            Ok(b) => println!("{name:<7} available    {}", b.device()),
-            Err(CliError::Input(e)) | Err(CliError::Failure(e)) => println!("{name:<7} unavailable  {e:#}"),
+    let cpu = fbs_cpu::CpuCaster::new(None).map(|b| b.device()).map_err(|e| e.to_string());
+    let wgpu = fbs_wgpu::describe().map_err(|e| e.to_string());
+    let vulkan = fbs_vulkan::describe().map_err(|e| e.to_string());
+    for (name, r) in [("cpu", cpu), ("wgpu", wgpu), ("vulkan", vulkan)] {
+        match r {
+            Ok(d) => println!("{name:<7} available    {d}"),
+            Err(e) => println!("{name:<7} unavailable  {e}"),
         }
     }
     Ok(())

@@ -210,3 +210,24 @@ fn example_scenes_render() {
     }
     assert!(n >= 3);
 }
+
+#[test]
+fn gpu_backends_render_and_reject_cpu_flags() {
+    let d = tmpdir("gpu");
+    for b in ["wgpu", "vulkan"] {
+        let o = fbs()
+            .args(["render", "paper-4", "--backend", b, "--size", "24x16", "--depth", "d.npy", "--stats", "s.json", "-o", "g.png"])
+            .env("NODEVICE_SELECT", "1")
+            .current_dir(&d)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{b}: {}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+        assert_eq!(s["backend"], b);
+        assert!(s["hit_pixels"].as_u64().unwrap() > 0);
+        let o = run(&["render", "sphere", "--backend", b, "--threads", "2"], &d);
+        assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
+        let o = run(&["render", "sphere", "--backend", b, "--method", "march"], &d);
+        assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
+    }
+}
