@@ -146,6 +146,13 @@ impl UtcTime {
     }
 }
 
+/// The load averages over 1, 5 and 15 minutes (`/proc/loadavg`), where the OS has them.
+pub fn load_average() -> Option<String> {
+    let s = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let v: Vec<&str> = s.split_whitespace().take(3).collect();
+    (v.len() == 3).then(|| v.join(" "))
+}
+
 /// Logical CPUs.
 pub fn threads() -> usize {
     std::thread::available_parallelism()

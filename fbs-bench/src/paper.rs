@@ -41,6 +41,9 @@ pub struct Run {
     pub cpu_model: String,
     /// Logical CPUs.
     pub threads: usize,
+    /// Load averages (1, 5, 15 min) when the measurement started and ended: other work on
+    /// the machine makes times noisy.
+    pub load: (Option<String>, Option<String>),
     /// Image size.
     pub width: u32,
     /// Image size.
@@ -90,6 +93,7 @@ fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<Frame, Stri
 pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run, BenchError> {
     args.validate()?;
     let started = UtcTime::now();
+    let load_before = meta::load_average();
     let clock = std::time::Instant::now();
     let counts = args.counts();
     let (mut running, skipped) = backends::start(&args.backend_names());
@@ -192,6 +196,7 @@ pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run
         git: meta::git_revision(),
         cpu_model: fbs_cpu::cpu_model(),
         threads: meta::threads(),
+        load: (load_before, meta::load_average()),
         width: args.size.width,
         height: args.size.height,
         warmup: args.warmup,

@@ -137,6 +137,12 @@ pub fn readme(run: &Run, plotted: Option<&Plotted>) -> String {
         run.elapsed_s
     );
     let _ = writeln!(r, "- CPU: {} ({} logical CPUs)", run.cpu_model, run.threads);
+    if let (Some(a), Some(b)) = &run.load {
+        let _ = writeln!(
+            r,
+            "- load average (1, 5, 15 min): {a} at the start, {b} at the end"
+        );
+    }
     let _ = writeln!(
         r,
         "- image: {}x{}, {} warm-up + {} timed frames per backend and N",
