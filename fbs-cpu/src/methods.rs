@@ -150,6 +150,9 @@ fn sphere(
     let per = terms.count();
     let mut t = ray.tmin;
     let last = slabs.bounds.len() - 1;
+    // The slab index is carried along: recomputing it from t at a slab's end can land in the
+    // same slab again through rounding, and the trace would stall there.
+    let mut k = (((t - slabs.t0) / slabs.dt).floor().max(0.0) as usize).min(last);
     for _ in 0..max_steps.max(1) {
         counters.cells += 1;
         counters.terms += per;
@@ -158,13 +161,17 @@ fn sphere(
             return Some(hit_at(scene, ray, t, active, terms.vals()));
         }
         // The bound holds inside the current slab: never step past its end.
-        let k = (((t - slabs.t0) / slabs.dt).floor().max(0.0) as usize).min(last);
         let end = slabs.t0 + slabs.dt * (k + 1) as f64;
         let step = -f / slabs.bounds[k];
         if step < eps {
             return Some(hit_at(scene, ray, t + step, active, terms.vals()));
         }
-        t = if k < last && t + step >= end { end } else { t + step };
+        if k < last && t + step >= end {
+            t = end;
+            k += 1;
+        } else {
+            t += step;
+        }
         if t > ray.tmax {
             return None;
         }
