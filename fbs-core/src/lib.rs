@@ -24,6 +24,7 @@ pub mod bound;
 pub mod builtin;
 pub mod camera;
 pub mod flat;
+pub mod gpu;
 pub mod limits;
 pub mod load;
 pub mod model;

@@ -1,0 +1,383 @@
+// Evaluation of the scene function: point values, gradients, and the Taylor enclosures of
+// fbs_core::bound over box cells and ray segments, in f32.
+
+// A quadric about its pivot p: q(Y) with Y = X - p.
+struct Quad {
+    sq: vec3<f32>,   // xx, yy, zz
+    cr: vec3<f32>,   // xy, xz, yz
+    ln: vec3<f32>,   // x, y, z
+    c: f32,
+    p: vec3<f32>,
+}
+
+// The perturbations of the current tile (sorted global indices), shared by the workgroup,
+// and where each of the first TILE_OBJECTS objects' perturbations lie in it.
+var<workgroup> tile_list: array<u32, TILE_LIST_MAX>;
+var<workgroup> tile_ranges: array<vec2<u32>, TILE_OBJECTS>;
+// Per invocation: whether the tile list overflowed, its length, which of its entries can
+// reach this ray (one bit per list position), and the work counters. g_iters counts loop
+// iterations inside the trace (see LOOP_BUDGET).
+var<private> g_overflow: bool;
+var<private> g_len: u32;
+var<private> ray_mask: array<u32, MASK_WORDS>;
+var<private> g_cells: u32;
+var<private> g_terms: u32;
+var<private> g_flags: u32;
+var<private> g_iters: u32;
+// Value stacks of the set-operation program (module scope: zeroed once per invocation, not
+// at every evaluation).
+var<private> seg_stack: array<vec4<f32>, MAX_PROGRAM_STACK>;
+var<private> val_stack: array<f32, MAX_PROGRAM_STACK>;
+var<private> id_stack: array<u32, MAX_PROGRAM_STACK>;
+
+fn object_quad(o: u32) -> Quad {
+    let q = objects[o].q;
+    let p = objects[o].pivot;
+    return Quad(vec3<f32>(q[0], q[1], q[2]), vec3<f32>(q[3], q[4], q[5]),
+                vec3<f32>(q[6], q[7], q[8]), q[9], vec3<f32>(p[0], p[1], p[2]));
+}
+
+fn pert_quad(i: u32) -> Quad {
+    let q = perts[i].q;
+    let p = perts[i].pivot;
+    return Quad(vec3<f32>(q[0], q[1], q[2]), vec3<f32>(q[3], q[4], q[5]),
+                vec3<f32>(q[6], q[7], q[8]), q[9], vec3<f32>(p[0], p[1], p[2]));
+}
+
+// Value at Y (relative to the pivot), in the nesting of Quadric::eval.
+fn q_eval(q: Quad, y: vec3<f32>) -> f32 {
+    return y.x * (q.sq.x * y.x + q.cr.x * y.y + q.cr.y * y.z + q.ln.x)
+         + y.y * (q.sq.y * y.y + q.cr.z * y.z + q.ln.y)
+         + y.z * (q.sq.z * y.z + q.ln.z)
+         + q.c;
+}
+
+fn q_grad(q: Quad, y: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(
+        2.0 * q.sq.x * y.x + q.cr.x * y.y + q.cr.y * y.z + q.ln.x,
+        2.0 * q.sq.y * y.y + q.cr.x * y.x + q.cr.z * y.z + q.ln.y,
+        2.0 * q.sq.z * y.z + q.cr.y * y.x + q.cr.z * y.y + q.ln.z);
+}
+
+// Second-order coefficient along direction d: d^T A d.
+fn q_dad(q: Quad, d: vec3<f32>) -> f32 {
+    return dot(q.sq, d * d) + q.cr.x * d.x * d.y + q.cr.y * d.x * d.z + q.cr.z * d.y * d.z;
+}
+
+// Enclosure over the box with centre c and half-widths h: the Taylor expansion about the
+// centre (bound::quadric_taylor), except that each axis' part g_i u + a_ii u^2 gets its exact
+// range over |u| <= h_i (the vertex where it lies inside), so that a tall cell (a tile's
+// column) keeps only the perturbations that reach it.
+fn axis_range(g: f32, a: f32, h: f32) -> vec2<f32> {
+    let e = a * h * h;
+    let l = abs(g) * h;
+    var r = vec2<f32>(e - l, e + l);
+    if (a != 0.0) {
+        let u = -g / (2.0 * a);
+        if (abs(u) <= h) {
+            let v = -g * g / (4.0 * a);
+            r = vec2<f32>(min(r.x, v), max(r.y, v));
+        }
+    }
+    return r;
+}
+
+fn q_box(q: Quad, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+    let y = c - q.p;
+    let f0 = q_eval(q, y);
+    let g = q_grad(q, y);
+    let rx = axis_range(g.x, q.sq.x, h.x);
+    let ry = axis_range(g.y, q.sq.y, h.y);
+    let rz = axis_range(g.z, q.sq.z, h.z);
+    let cross = abs(q.cr.x) * h.x * h.y + abs(q.cr.y) * h.x * h.z + abs(q.cr.z) * h.y * h.z;
+    return vec2<f32>(f0 + rx.x + ry.x + rz.x - cross, f0 + rx.y + ry.y + rz.y + cross);
+}
+
+// Enclosure over the segment X(tc) + s d, s in [-w, w], expanded about X(tc) = x
+// (bound::quadratic_taylor): (value lo, value hi, derivative lo, derivative hi).
+fn q_seg(q: Quad, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
+    let y = x - q.p;
+    let f0 = q_eval(q, y);
+    let f1 = dot(q_grad(q, y), d);
+    let a = q_dad(q, d);
+    let s = a * w * w;
+    let lin = abs(f1) * w;
+    let k = abs(2.0 * a * w);
+    return vec4<f32>(f0 - lin + min(s, 0.0), f0 + lin + max(s, 0.0), f1 - k, f1 + k);
+}
+
+// f max(Q, 0)^3 over a segment, through the monotonicity of s -> max(s, 0)^3; its
+// derivative 3 f max(Q, 0)^2 Q' by interval products.
+fn pert_seg(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
+    let e = q_seg(pert_quad(i), x, d, w);
+    if (e.y <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    let f = perts[i].f;
+    let l = max(e.x, 0.0);
+    let h = e.y;
+    let v = vec2<f32>(l * l * l, h * h * h) * f;
+    let l2 = l * l;
+    let h2 = h * h;
+    let dlo = select(h2 * e.z, l2 * e.z, e.z >= 0.0);
+    let dhi = select(l2 * e.w, h2 * e.w, e.w >= 0.0);
+    let dv = vec2<f32>(dlo, dhi) * (3.0 * f);
+    return vec4<f32>(min(v.x, v.y), max(v.x, v.y), min(dv.x, dv.y), max(dv.x, dv.y));
+}
+
+// First position in the sorted tile list holding a value >= key.
+fn lower_bound(key: u32) -> u32 {
+    var lo = 0u;
+    var hi = g_len;
+    while (lo < hi) {
+        g_iters += 1u;
+        let mid = (lo + hi) >> 1u;
+        if (tile_list[mid] < key) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+// Where object o's perturbations lie: positions in the tile list, or (when the tile list
+// overflowed) global indices.
+fn obj_range(o: u32) -> vec2<u32> {
+    let first = objects[o].first;
+    let end = first + objects[o].count;
+    if (g_overflow) {
+        return vec2<u32>(first, end);
+    }
+    if (o < TILE_OBJECTS) {
+        return tile_ranges[o];
+    }
+    return vec2<u32>(lower_bound(first), lower_bound(end));
+}
+
+// Word w of the ray mask, restricted to positions [lo, hi) (w within them).
+fn masked_word(w: u32, lo: u32, hi: u32) -> u32 {
+    var bits = ray_mask[w];
+    let base = w * 32u;
+    if (lo > base) {
+        bits &= 0xffffffffu << (lo - base);
+    }
+    if (hi < base + 32u) {
+        bits &= (1u << (hi - base)) - 1u;
+    }
+    return bits;
+}
+
+// Iteration over the perturbations of one object that can reach this ray.
+struct PertIter {
+    lo: u32,     // positions [lo, hi) (global indices when the tile list overflowed)
+    hi: u32,
+    word: u32,   // current mask word, the last one, and its remaining bits
+    last: u32,
+    bits: u32,
+}
+
+const NONE: u32 = 0xffffffffu;
+
+fn pert_iter(o: u32) -> PertIter {
+    let r = obj_range(o);
+    if (g_overflow || r.x >= r.y) {
+        return PertIter(r.x, r.y, 1u, 0u, 0u);
+    }
+    let w = r.x >> 5u;
+    return PertIter(r.x, r.y, w, (r.y - 1u) >> 5u, masked_word(w, r.x, r.y));
+}
+
+// The next perturbation (global index), or NONE.
+fn pert_next(it: ptr<function, PertIter>) -> u32 {
+    if (g_overflow) {
+        g_iters += 1u;
+        if ((*it).lo < (*it).hi) {
+            let i = (*it).lo;
+            (*it).lo += 1u;
+            return i;
+        }
+        return NONE;
+    }
+    var found = NONE;
+    loop {
+        g_iters += 1u;
+        if ((*it).bits != 0u) {
+            let b = firstTrailingBit((*it).bits);
+            (*it).bits &= (*it).bits - 1u;
+            found = tile_list[(*it).word * 32u + b];
+            break;
+        }
+        if ((*it).word >= (*it).last) {
+            break;
+        }
+        (*it).word += 1u;
+        (*it).bits = masked_word((*it).word, (*it).lo, (*it).hi);
+    }
+    return found;
+}
+
+fn object_seg(o: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
+    var e = q_seg(object_quad(o), x, d, w);
+    g_terms += 1u;
+    var it = pert_iter(o);
+    loop {
+        let i = pert_next(&it);
+        if (i == NONE) {
+            break;
+        }
+        g_terms += 1u;
+        e += pert_seg(i, x, d, w);
+    }
+    return e;
+}
+
+// Set operations on (value, derivative) enclosures. The value ends are monotone; the
+// derivative is the active operand's where the value enclosures separate, else the hull
+// (max and min of functions increasing on the segment still increase).
+fn seg_max(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    var dv = vec2<f32>(min(a.z, b.z), max(a.w, b.w));
+    if (a.x > b.y) {
+        dv = a.zw;
+    } else if (b.x > a.y) {
+        dv = b.zw;
+    }
+    return vec4<f32>(max(a.x, b.x), max(a.y, b.y), dv);
+}
+
+fn seg_min(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    var dv = vec2<f32>(min(a.z, b.z), max(a.w, b.w));
+    if (a.y < b.x) {
+        dv = a.zw;
+    } else if (b.y < a.x) {
+        dv = b.zw;
+    }
+    return vec4<f32>(min(a.x, b.x), min(a.y, b.y), dv);
+}
+
+// Enclosure of the scene function and its derivative over a segment (counts one cell).
+fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
+    g_cells += 1u;
+    let n = params.counts.z;
+    if (n == 1u) {
+        return object_seg(program[0] >> 2u, x, d, w);
+    }
+    var sp = 0u;
+    for (var i = 0u; i < n; i += 1u) {
+        g_iters += 1u;
+        let op = program[i];
+        let code = op & 3u;
+        if (code == OP_PUSH) {
+            seg_stack[sp] = object_seg(op >> 2u, x, d, w);
+            sp += 1u;
+        } else {
+            let b = seg_stack[sp - 1u];
+            let a = seg_stack[sp - 2u];
+            sp -= 1u;
+            if (code == OP_UNION) {
+                seg_stack[sp - 1u] = seg_max(a, b);
+            } else if (code == OP_INTERSECT) {
+                seg_stack[sp - 1u] = seg_min(a, b);
+            } else {
+                seg_stack[sp - 1u] = seg_min(a, vec4<f32>(-b.y, -b.x, -b.w, -b.z));
+            }
+        }
+    }
+    return seg_stack[0];
+}
+
+fn object_point(o: u32, x: vec3<f32>) -> f32 {
+    let b = object_quad(o);
+    var v = q_eval(b, x - b.p);
+    var it = pert_iter(o);
+    loop {
+        let i = pert_next(&it);
+        if (i == NONE) {
+            break;
+        }
+        let q = pert_quad(i);
+        let s = q_eval(q, x - q.p);
+        if (s > 0.0) {
+            v += perts[i].f * s * s * s;
+        }
+    }
+    return v;
+}
+
+// The scene function at a point and its active operand (FlatScene::sample):
+// id = object index, bit 31 set when it enters negated (a difference's subtrahend).
+struct Sample {
+    value: f32,
+    id: u32,
+}
+
+const NEGATED: u32 = 0x80000000u;
+
+fn scene_point(x: vec3<f32>) -> Sample {
+    let n = params.counts.z;
+    if (n == 1u) {
+        let o = program[0] >> 2u;
+        return Sample(object_point(o, x), o);
+    }
+    var sp = 0u;
+    for (var i = 0u; i < n; i += 1u) {
+        g_iters += 1u;
+        let op = program[i];
+        let code = op & 3u;
+        if (code == OP_PUSH) {
+            let o = op >> 2u;
+            val_stack[sp] = object_point(o, x);
+            id_stack[sp] = o;
+            sp += 1u;
+        } else {
+            var bv = val_stack[sp - 1u];
+            var bi = id_stack[sp - 1u];
+            let av = val_stack[sp - 2u];
+            sp -= 1u;
+            var take_b = false;
+            if (code == OP_UNION) {
+                take_b = bv > av;
+            } else if (code == OP_INTERSECT) {
+                take_b = bv < av;
+            } else {
+                bv = -bv;
+                bi = bi ^ NEGATED;
+                take_b = bv < av;
+            }
+            if (take_b) {
+                val_stack[sp - 1u] = bv;
+                id_stack[sp - 1u] = bi;
+            }
+        }
+    }
+    return Sample(val_stack[0], id_stack[0]);
+}
+
+// Gradient of object o's free form at x.
+fn object_grad(o: u32, x: vec3<f32>) -> vec3<f32> {
+    let b = object_quad(o);
+    var g = q_grad(b, x - b.p);
+    var it = pert_iter(o);
+    loop {
+        let i = pert_next(&it);
+        if (i == NONE) {
+            break;
+        }
+        let q = pert_quad(i);
+        let y = x - q.p;
+        let s = q_eval(q, y);
+        if (s > 0.0) {
+            g += (3.0 * perts[i].f * s * s) * q_grad(q, y);
+        }
+    }
+    return g;
+}
+
+// Whether perturbation i can be positive on the ray's segment: the exact maximum of the
+// quadratic Q(X(tc) + u d), |u| <= w.
+fn reaches_ray(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> bool {
+    let q = pert_quad(i);
+    let y = x - q.p;
+    let r = axis_range(dot(q_grad(q, y), d), q_dad(q, d), w);
+    return q_eval(q, y) + r.y > 0.0;
+}

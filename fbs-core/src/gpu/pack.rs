@@ -1,0 +1,834 @@
+//! The buffers of the kernel: `#[repr(C)]` mirrors of the WGSL structs in `layout.wgsl`, the
+//! packing of a [`FlatScene`] and a [`View`] into them, and the decoding of the output.
+//!
+//! Everything is packed into little-endian 32-bit words by hand (no `unsafe`, no GPU crate).
+//! Each struct states its field offsets ([`GpuObject::LAYOUT`], ...) with `offset_of!`; a test
+//! here checks that `to_words` puts every field at its offset, and `fbs-wgpu`'s tests check the
+//! offsets and sizes against naga's layout of the WGSL structs.
+//!
+//! Coordinates are converted from f64 to f32 here. To keep f32 evaluation accurate, every
+//! quadric is re-expanded about a *pivot* (its centre where it has one, see [`pivot`]): the
+//! kernel evaluates `q'(X - p)` with `q'(Y) = q(Y + p)` computed exactly in f64. A small
+//! perturbing sphere far from the origin then has a constant term `ρ²` instead of the
+//! difference of two numbers of size `|c|²`, which f32 could not resolve.
+
+use std::mem::{offset_of, size_of};
+
+use super::{
+    FLAG_TILE_OVERFLOW, MAX_LIGHTS, MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH,
+    OP_UNION, PROJ_ORTHOGRAPHIC, PROJ_PERSPECTIVE,
+};
+use crate::camera::{RayGen, ViewError};
+use crate::flat::{FlatScene, Op};
+use crate::model::Projection;
+use crate::quadric::{cross, norm, normalize, Affine, Quadric, Vec3};
+use crate::raycaster::{Frame, FrameStats, View};
+use crate::shade::to_rgba8;
+
+/// Why a scene or view cannot go to the GPU kernel.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PackError {
+    /// The view is invalid.
+    #[error(transparent)]
+    View(#[from] ViewError),
+    /// More lights than the kernel's fixed array holds.
+    #[error("the scene has {0} lights; the GPU kernel supports at most {max}", max = MAX_LIGHTS)]
+    TooManyLights(usize),
+    /// A set-operation program deeper than the kernel's value stack.
+    #[error(
+        "the set operations nest {0} deep (value stack); the GPU kernel supports at most {max}",
+        max = MAX_PROGRAM_STACK
+    )]
+    ProgramTooDeep(usize),
+    /// More objects or perturbations than 32-bit indices allow.
+    #[error("the scene has {count} {what}; the GPU kernel supports at most {max}")]
+    TooMany {
+        /// What there are too many of.
+        what: &'static str,
+        /// How many there are.
+        count: usize,
+        /// The most the kernel supports.
+        max: usize,
+    },
+    /// A coefficient that is not finite in f32.
+    #[error("{0} is not finite in single precision (|value| > 3.4e38 or NaN)")]
+    NotFinite(String),
+    /// The output buffer is shorter than the image.
+    #[error("output buffer holds {got} bytes, the image needs {need}")]
+    ShortOutput {
+        /// Bytes present.
+        got: usize,
+        /// Bytes needed.
+        need: usize,
+    },
+}
+
+/// Words of a `#[repr(C)]` GPU struct.
+pub trait GpuStruct: Sized {
+    /// Name of the WGSL struct it mirrors.
+    const WGSL_NAME: &'static str;
+    /// Member names (as in WGSL) and their byte offsets in the Rust struct.
+    const LAYOUT: &'static [(&'static str, usize)];
+    /// Size in bytes (`size_of::<Self>()`, the WGSL struct's size and array stride).
+    const SIZE: usize = size_of::<Self>();
+    /// Append the struct's words (little-endian order of fields, as laid out in memory).
+    fn write_words(&self, out: &mut Vec<u32>);
+}
+
+/// Little-endian bytes of words, as the GPU buffers hold them.
+pub fn words_to_bytes(words: &[u32]) -> Vec<u8> {
+    let mut b = Vec::with_capacity(words.len() * 4);
+    for w in words {
+        b.extend_from_slice(&w.to_le_bytes());
+    }
+    b
+}
+
+/// The words of a slice of structs; one zeroed struct if the slice is empty (GPU bindings
+/// cannot be empty).
+pub fn struct_words<T: GpuStruct>(items: &[T]) -> Vec<u32> {
+    let mut out = Vec::with_capacity(items.len().max(1) * T::SIZE / 4);
+    for it in items {
+        it.write_words(&mut out);
+    }
+    if out.is_empty() {
+        out.resize(T::SIZE / 4, 0);
+    }
+    out
+}
+
+fn f32s(out: &mut Vec<u32>, v: &[f32]) {
+    out.extend(v.iter().map(|x| x.to_bits()));
+}
+
+/// The uniform block of the kernel (`Params` in `layout.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct GpuParams {
+    /// Eye (perspective), unused for the orthographic camera; w unused.
+    pub eye: [f32; 4],
+    /// Forward unit vector; w = tan(fov_y / 2) · aspect (perspective).
+    pub fwd: [f32; 4],
+    /// Right unit vector; w = tan(fov_y / 2) (perspective).
+    pub right: [f32; 4],
+    /// Up unit vector; w = aspect = width / height.
+    pub up: [f32; 4],
+    /// Lower corner of the bounds rays are clipped to; w = epsilon.
+    pub bmin: [f32; 4],
+    /// Upper corner of the bounds; w unused.
+    pub bmax: [f32; 4],
+    /// Width, height, projection (`PROJ_*`), number of lights.
+    pub size: [u32; 4],
+    /// Number of objects, of perturbations, of program words; the background as RGBA8.
+    pub counts: [u32; 4],
+    /// Lights: xyz the unit direction towards the light, w the intensity.
+    pub lights: [[f32; 4]; MAX_LIGHTS],
+}
+
+impl GpuStruct for GpuParams {
+    const WGSL_NAME: &'static str = "Params";
+    const LAYOUT: &'static [(&'static str, usize)] = &[
+        ("eye", offset_of!(GpuParams, eye)),
+        ("fwd", offset_of!(GpuParams, fwd)),
+        ("right", offset_of!(GpuParams, right)),
+        ("up", offset_of!(GpuParams, up)),
+        ("bmin", offset_of!(GpuParams, bmin)),
+        ("bmax", offset_of!(GpuParams, bmax)),
+        ("size", offset_of!(GpuParams, size)),
+        ("counts", offset_of!(GpuParams, counts)),
+        ("lights", offset_of!(GpuParams, lights)),
+    ];
+    fn write_words(&self, out: &mut Vec<u32>) {
+        for v in [
+            &self.eye,
+            &self.fwd,
+            &self.right,
+            &self.up,
+            &self.bmin,
+            &self.bmax,
+        ] {
+            f32s(out, v);
+        }
+        out.extend_from_slice(&self.size);
+        out.extend_from_slice(&self.counts);
+        for l in &self.lights {
+            f32s(out, l);
+        }
+    }
+}
+
+impl GpuParams {
+    /// The words of the uniform block.
+    pub fn to_words(&self) -> Vec<u32> {
+        let mut w = Vec::with_capacity(Self::SIZE / 4);
+        self.write_words(&mut w);
+        w
+    }
+}
+
+/// One object (`Object` in `layout.wgsl`): base quadric about its pivot, perturbation range
+/// and colour.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct GpuObject {
+    /// Coefficients of the base quadric re-expanded about `pivot` (order of
+    /// [`coef`](crate::quadric::coef)).
+    pub q: [f32; 10],
+    /// First perturbation (index into the perturbation buffer).
+    pub first: u32,
+    /// Number of perturbations.
+    pub count: u32,
+    /// The pivot p: the kernel evaluates `q(X - p)`.
+    pub pivot: [f32; 3],
+    /// Linear RGB albedo.
+    pub color: [f32; 3],
+    /// Padding to a multiple of 16 bytes.
+    pub pad: [u32; 2],
+}
+
+impl GpuStruct for GpuObject {
+    const WGSL_NAME: &'static str = "Object";
+    const LAYOUT: &'static [(&'static str, usize)] = &[
+        ("q", offset_of!(GpuObject, q)),
+        ("first", offset_of!(GpuObject, first)),
+        ("count", offset_of!(GpuObject, count)),
+        ("pivot", offset_of!(GpuObject, pivot)),
+        ("color", offset_of!(GpuObject, color)),
+        ("pad", offset_of!(GpuObject, pad)),
+    ];
+    fn write_words(&self, out: &mut Vec<u32>) {
+        f32s(out, &self.q);
+        out.push(self.first);
+        out.push(self.count);
+        f32s(out, &self.pivot);
+        f32s(out, &self.color);
+        out.extend_from_slice(&self.pad);
+    }
+}
+
+/// One perturbation (`Pert` in `layout.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct GpuPert {
+    /// Coefficients of the perturbing quadric re-expanded about `pivot`.
+    pub q: [f32; 10],
+    /// Form factor.
+    pub f: f32,
+    /// The object it belongs to.
+    pub object: u32,
+    /// The pivot.
+    pub pivot: [f32; 3],
+    /// Padding to 64 bytes.
+    pub pad: u32,
+}
+
+impl GpuStruct for GpuPert {
+    const WGSL_NAME: &'static str = "Pert";
+    const LAYOUT: &'static [(&'static str, usize)] = &[
+        ("q", offset_of!(GpuPert, q)),
+        ("f", offset_of!(GpuPert, f)),
+        ("object", offset_of!(GpuPert, object)),
+        ("pivot", offset_of!(GpuPert, pivot)),
+        ("pad", offset_of!(GpuPert, pad)),
+    ];
+    fn write_words(&self, out: &mut Vec<u32>) {
+        f32s(out, &self.q);
+        out.push(self.f.to_bits());
+        out.push(self.object);
+        f32s(out, &self.pivot);
+        out.push(self.pad);
+    }
+}
+
+/// One output pixel (`Pixel` in `layout.wgsl`), written by the kernel.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct GpuPixel {
+    /// Depth, NaN on a miss.
+    pub depth: f32,
+    /// Unit outward normal, NaN on a miss.
+    pub normal: [f32; 3],
+    /// sRGB RGBA8, red in the low byte.
+    pub rgba: u32,
+    /// Cells (segments and tile cells) enclosed for this pixel.
+    pub cells: u32,
+    /// Terms evaluated in those enclosures.
+    pub terms: u32,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+impl GpuStruct for GpuPixel {
+    const WGSL_NAME: &'static str = "Pixel";
+    const LAYOUT: &'static [(&'static str, usize)] = &[
+        ("depth", offset_of!(GpuPixel, depth)),
+        ("normal", offset_of!(GpuPixel, normal)),
+        ("rgba", offset_of!(GpuPixel, rgba)),
+        ("cells", offset_of!(GpuPixel, cells)),
+        ("terms", offset_of!(GpuPixel, terms)),
+        ("flags", offset_of!(GpuPixel, flags)),
+    ];
+    fn write_words(&self, out: &mut Vec<u32>) {
+        out.push(self.depth.to_bits());
+        f32s(out, &self.normal);
+        out.extend_from_slice(&[self.rgba, self.cells, self.terms, self.flags]);
+    }
+}
+
+impl GpuPixel {
+    /// Decode one pixel from its words.
+    pub fn from_words(w: &[u32; 8]) -> Self {
+        GpuPixel {
+            depth: f32::from_bits(w[0]),
+            normal: [
+                f32::from_bits(w[1]),
+                f32::from_bits(w[2]),
+                f32::from_bits(w[3]),
+            ],
+            rgba: w[4],
+            cells: w[5],
+            terms: w[6],
+            flags: w[7],
+        }
+    }
+}
+
+/// The scene buffers of the kernel.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct GpuScene {
+    /// Objects.
+    pub objects: Vec<GpuObject>,
+    /// Perturbations, grouped by object.
+    pub perts: Vec<GpuPert>,
+    /// The postfix program: `(object << 2) | OP_PUSH`, or an `OP_*` set operation.
+    pub program: Vec<u32>,
+}
+
+/// The point a quadric is re-expanded about: its centre `-A⁻¹ b / 2` when the quadratic
+/// part is well-conditioned and the centre lies within 16 units of the origin, else the
+/// origin (planes, cylinders, paraboloids).
+pub fn pivot(q: &Quadric) -> Vec3 {
+    let (a, b, _) = q.to_matrix();
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(scale > 0.0) || !scale.is_finite() {
+        return [0.0; 3];
+    }
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&a);
+    if !(d.abs() > 1e-9 * scale * scale * scale) {
+        return [0.0; 3];
+    }
+    // 2 A p = -b, by Cramer's rule.
+    let rhs = [-0.5 * b[0], -0.5 * b[1], -0.5 * b[2]];
+    let mut p = [0.0; 3];
+    for (k, pk) in p.iter_mut().enumerate() {
+        let mut m = a;
+        for (i, row) in m.iter_mut().enumerate() {
+            row[k] = rhs[i];
+        }
+        *pk = det(&m) / d;
+    }
+    if p.iter().all(|v| v.is_finite()) && norm(p) <= 16.0 {
+        p
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// A quadric about its pivot, in f32: the coefficients of `q(Y + p)` and p.
+fn pivoted(q: &Quadric, what: impl Fn() -> String) -> Result<([f32; 10], [f32; 3]), PackError> {
+    let p = pivot(q);
+    let p32 = p.map(|v| v as f32);
+    // Re-expand about the f32 pivot exactly (in f64), so that the kernel's `X - p32` is
+    // consistent with the coefficients.
+    let qp = q.pulled_back(&Affine::translation(p32.map(|v| v as f64)));
+    let c = qp.c.map(|v| v as f32);
+    if c.iter().any(|v| !v.is_finite()) {
+        return Err(PackError::NotFinite(what()));
+    }
+    Ok((c, p32))
+}
+
+fn rgb32(c: Vec3) -> [f32; 3] {
+    c.map(|v| v as f32)
+}
+
+impl GpuScene {
+    /// Pack a flat scene (objects, perturbations and program; lights and background go to
+    /// [`pack_params`]).
+    pub fn pack(scene: &FlatScene) -> Result<GpuScene, PackError> {
+        if scene.stack_depth > MAX_PROGRAM_STACK {
+            return Err(PackError::ProgramTooDeep(scene.stack_depth));
+        }
+        if scene.objects.len() > MAX_OBJECTS {
+            return Err(PackError::TooMany {
+                what: "objects",
+                count: scene.objects.len(),
+                max: MAX_OBJECTS,
+            });
+        }
+        if scene.perts.len() > u32::MAX as usize {
+            return Err(PackError::TooMany {
+                what: "perturbations",
+                count: scene.perts.len(),
+                max: u32::MAX as usize,
+            });
+        }
+        let mut objects = Vec::with_capacity(scene.objects.len());
+        for (i, o) in scene.objects.iter().enumerate() {
+            let (q, pivot) = pivoted(&o.base, || format!("object #{i}'s base quadric"))?;
+            objects.push(GpuObject {
+                q,
+                first: o.first,
+                count: o.count,
+                pivot,
+                color: rgb32(o.color),
+                pad: [0; 2],
+            });
+        }
+        let mut perts = Vec::with_capacity(scene.perts.len());
+        for (i, p) in scene.perts.iter().enumerate() {
+            let (q, pivot) = pivoted(&p.q, || format!("perturbation #{i}'s quadric"))?;
+            let f = p.f as f32;
+            if !f.is_finite() {
+                return Err(PackError::NotFinite(format!(
+                    "perturbation #{i}'s form factor {}",
+                    p.f
+                )));
+            }
+            perts.push(GpuPert {
+                q,
+                f,
+                object: p.object,
+                pivot,
+                pad: 0,
+            });
+        }
+        let program = scene
+            .program
+            .iter()
+            .map(|op| match *op {
+                Op::Push(o) => (o << 2) | OP_PUSH,
+                Op::Union => OP_UNION,
+                Op::Intersect => OP_INTERSECT,
+                Op::Diff => OP_DIFF,
+            })
+            .collect();
+        Ok(GpuScene {
+            objects,
+            perts,
+            program,
+        })
+    }
+
+    /// Words of the object buffer (never empty).
+    pub fn object_words(&self) -> Vec<u32> {
+        struct_words(&self.objects)
+    }
+
+    /// Words of the perturbation buffer (never empty).
+    pub fn pert_words(&self) -> Vec<u32> {
+        struct_words(&self.perts)
+    }
+
+    /// Words of the program buffer (never empty).
+    pub fn program_words(&self) -> Vec<u32> {
+        if self.program.is_empty() {
+            vec![0]
+        } else {
+            self.program.clone()
+        }
+    }
+
+    /// Bytes the three scene buffers take on the GPU.
+    pub fn size_bytes(&self) -> usize {
+        self.objects.len().max(1) * GpuObject::SIZE
+            + self.perts.len().max(1) * GpuPert::SIZE
+            + self.program.len().max(1) * 4
+    }
+}
+
+/// Pack the uniform block for a scene and a view: camera basis exactly as
+/// [`RayGen`] builds it, clipping bounds, epsilon, lights and background.
+pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackError> {
+    let gen = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
+    if !(view.epsilon > 0.0 && view.epsilon.is_finite()) {
+        return Err(PackError::View(ViewError::BadEpsilon(view.epsilon)));
+    }
+    if scene.lights.len() > MAX_LIGHTS {
+        return Err(PackError::TooManyLights(scene.lights.len()));
+    }
+    let aspect = view.width as f64 / view.height as f64;
+    let mut p = GpuParams::default();
+    let v4 = |v: Vec3, w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
+    let proj = match view.camera.projection {
+        Projection::Orthographic => {
+            p.eye = [0.0; 4];
+            p.fwd = [0.0, 0.0, -1.0, 0.0];
+            p.right = [1.0, 0.0, 0.0, 0.0];
+            p.up = v4([0.0, 1.0, 0.0], aspect);
+            PROJ_ORTHOGRAPHIC
+        }
+        Projection::Perspective {
+            eye,
+            target,
+            up,
+            fov_y,
+        } => {
+            // The same construction as RayGen::new (which has validated it already).
+            let bad = || PackError::View(ViewError::BadCamera("degenerate camera basis"));
+            let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
+                .ok_or_else(bad)?;
+            let right = normalize(cross(fwd, up)).ok_or_else(bad)?;
+            let up = cross(right, fwd);
+            let ty = (fov_y.to_radians() * 0.5).tan();
+            p.eye = v4(eye, 0.0);
+            p.fwd = v4(fwd, ty * aspect);
+            p.right = v4(right, ty);
+            p.up = v4(up, aspect);
+            PROJ_PERSPECTIVE
+        }
+    };
+    let b = gen.bounds();
+    p.bmin = v4(b.min, view.epsilon);
+    p.bmax = v4(b.max, 0.0);
+    p.size = [view.width, view.height, proj, scene.lights.len() as u32];
+    let bg = to_rgba8(scene.background);
+    p.counts = [
+        scene.objects.len() as u32,
+        scene.perts.len() as u32,
+        scene.program.len() as u32,
+        u32::from_le_bytes(bg),
+    ];
+    for (slot, l) in p.lights.iter_mut().zip(&scene.lights) {
+        *slot = v4(l.direction, l.intensity);
+    }
+    for v in p
+        .eye
+        .iter()
+        .chain(&p.fwd)
+        .chain(&p.right)
+        .chain(&p.up)
+        .chain(&p.bmin)
+        .chain(&p.bmax)
+    {
+        if !v.is_finite() {
+            return Err(PackError::NotFinite("a camera or bounds coordinate".into()));
+        }
+    }
+    Ok(p)
+}
+
+/// Decode the kernel's output buffer (`width · height` [`GpuPixel`]s, little-endian) into a
+/// [`Frame`], with counters summed; also returns the OR of every pixel's `FLAG_*` bits.
+/// Timings are left at zero for the backend to fill in.
+pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32), PackError> {
+    let n = width as usize * height as usize;
+    let need = n * GpuPixel::SIZE;
+    if bytes.len() < need {
+        return Err(PackError::ShortOutput {
+            got: bytes.len(),
+            need,
+        });
+    }
+    let mut depth = Vec::with_capacity(n);
+    let mut normals = Vec::with_capacity(n);
+    let mut rgba = Vec::with_capacity(n);
+    let mut stats = FrameStats::default();
+    let mut flags = 0u32;
+    for chunk in bytes[..need].chunks_exact(GpuPixel::SIZE) {
+        let mut w = [0u32; 8];
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi = u32::from_le_bytes([
+                chunk[4 * i],
+                chunk[4 * i + 1],
+                chunk[4 * i + 2],
+                chunk[4 * i + 3],
+            ]);
+        }
+        let px = GpuPixel::from_words(&w);
+        if !px.depth.is_nan() {
+            stats.hit_pixels += 1;
+        }
+        depth.push(px.depth);
+        normals.push(px.normal);
+        rgba.push(px.rgba.to_le_bytes());
+        stats.cell_tests += px.cells as u64;
+        stats.terms_evaluated += px.terms as u64;
+        flags |= px.flags;
+    }
+    Ok((
+        Frame {
+            width,
+            height,
+            depth,
+            normals,
+            rgba,
+            stats,
+        },
+        flags,
+    ))
+}
+
+/// Whether any pixel's tile overflowed its perturbation list (from [`unpack_frame`]'s flags).
+pub fn tile_overflowed(flags: u32) -> bool {
+    flags & FLAG_TILE_OVERFLOW != 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin;
+    use crate::model::{Camera, Csg, FreeForm, Light, Object, Perturbation, Scene};
+
+    /// Fill every word with a distinct marker through the struct's fields, then check that
+    /// `write_words` put each field's first word at the field's `offset_of!`.
+    fn check_layout<T: GpuStruct>(value: &T, expect_first: &[u32]) {
+        let mut w = Vec::new();
+        value.write_words(&mut w);
+        assert_eq!(w.len() * 4, T::SIZE, "{}: words vs size_of", T::WGSL_NAME);
+        assert_eq!(
+            T::SIZE % 16,
+            0,
+            "{}: size not a multiple of 16",
+            T::WGSL_NAME
+        );
+        for ((name, off), first) in T::LAYOUT.iter().zip(expect_first) {
+            assert_eq!(w[off / 4], *first, "{}.{name}", T::WGSL_NAME);
+        }
+    }
+
+    fn m(i: u32) -> f32 {
+        f32::from_bits(0x4000_0000 + i)
+    }
+
+    #[test]
+    fn words_follow_offsets() {
+        let o = GpuObject {
+            q: std::array::from_fn(|i| m(i as u32)),
+            first: 100,
+            count: 101,
+            pivot: [m(20), m(21), m(22)],
+            color: [m(30), m(31), m(32)],
+            pad: [7, 8],
+        };
+        check_layout(
+            &o,
+            &[
+                m(0).to_bits(),
+                100,
+                101,
+                m(20).to_bits(),
+                m(30).to_bits(),
+                7,
+            ],
+        );
+        let p = GpuPert {
+            q: std::array::from_fn(|i| m(i as u32)),
+            f: m(50),
+            object: 51,
+            pivot: [m(60), m(61), m(62)],
+            pad: 9,
+        };
+        check_layout(
+            &p,
+            &[m(0).to_bits(), m(50).to_bits(), 51, m(60).to_bits(), 9],
+        );
+        let x = GpuPixel {
+            depth: m(1),
+            normal: [m(2), m(3), m(4)],
+            rgba: 5,
+            cells: 6,
+            terms: 7,
+            flags: 8,
+        };
+        check_layout(&x, &[m(1).to_bits(), m(2).to_bits(), 5, 6, 7, 8]);
+        let mut w = Vec::new();
+        x.write_words(&mut w);
+        assert_eq!(GpuPixel::from_words(&w.try_into().unwrap()), x);
+        let pr = GpuParams {
+            eye: [m(0); 4],
+            fwd: [m(1); 4],
+            right: [m(2); 4],
+            up: [m(3); 4],
+            bmin: [m(4); 4],
+            bmax: [m(5); 4],
+            size: [6; 4],
+            counts: [7; 4],
+            lights: [[m(8); 4]; MAX_LIGHTS],
+        };
+        let e: Vec<u32> = (0..6)
+            .map(|i| m(i).to_bits())
+            .chain([6, 7, m(8).to_bits()])
+            .collect();
+        check_layout(&pr, &e);
+    }
+
+    #[test]
+    fn pivot_is_the_centre_and_exact() {
+        let q = Quadric::sphere([0.61, -0.33, 0.47], 0.01);
+        let p = pivot(&q);
+        for i in 0..3 {
+            assert!((p[i] - [0.61, -0.33, 0.47][i]).abs() < 1e-12);
+        }
+        let (c, p32) = pivoted(&q, String::new).unwrap();
+        // constant term is r² (no cancellation), linear terms vanish to f32 rounding
+        assert!((c[9] as f64 - 1e-4).abs() < 1e-9, "{}", c[9]);
+        for (i, &ci) in c.iter().enumerate().skip(6).take(3) {
+            assert!(ci.abs() < 1e-6, "linear {i} = {ci}");
+        }
+        // value at a point agrees with the f64 quadric
+        let x = [0.615, -0.331, 0.468];
+        let y = [
+            (x[0] - p32[0] as f64) as f32,
+            (x[1] - p32[1] as f64) as f32,
+            (x[2] - p32[2] as f64) as f32,
+        ];
+        let v = c[0] * y[0] * y[0] + c[1] * y[1] * y[1] + c[2] * y[2] * y[2] + c[9];
+        assert!((v as f64 - q.eval(x)).abs() < 1e-9);
+        // planes and cylinders keep the origin
+        assert_eq!(
+            pivot(&Quadric::plane([0.0, 1.0, 0.0], 0.3).unwrap()),
+            [0.0; 3]
+        );
+        let cyl = Quadric::cylinder([0.2, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1).unwrap();
+        assert_eq!(pivot(&cyl), [0.0; 3]);
+    }
+
+    #[test]
+    fn program_and_limits() {
+        let s = Scene::new(
+            "t",
+            vec![
+                Object::new(FreeForm::new(Quadric::sphere([0.0; 3], 0.5))),
+                Object::new(FreeForm::new(Quadric::sphere([0.3, 0.0, 0.0], 0.3))),
+            ],
+        );
+        let mut s2 = s.clone();
+        s2.combine = Some(Csg::Difference(
+            Box::new(Csg::Object(0)),
+            Box::new(Csg::Object(1)),
+        ));
+        let g = GpuScene::pack(&FlatScene::lower(&s2).unwrap()).unwrap();
+        assert_eq!(g.program, vec![OP_PUSH, (1 << 2) | OP_PUSH, OP_DIFF]);
+        assert!(g.perts.is_empty() && g.pert_words().len() == GpuPert::SIZE / 4);
+
+        let mut deep = s.clone();
+        let mut c = Csg::Object(0);
+        for _ in 0..MAX_PROGRAM_STACK {
+            c = Csg::Union(Box::new(Csg::Object(1)), Box::new(c));
+        }
+        deep.combine = Some(c);
+        let f = FlatScene::lower(&deep).unwrap();
+        assert_eq!(
+            GpuScene::pack(&f),
+            Err(PackError::ProgramTooDeep(MAX_PROGRAM_STACK + 1))
+        );
+
+        let mut lit = s;
+        lit.lights = vec![Light::default(); MAX_LIGHTS + 1];
+        let f = FlatScene::lower(&lit).unwrap();
+        let e = pack_params(&f, &View::new(4, 4)).unwrap_err();
+        assert_eq!(e, PackError::TooManyLights(MAX_LIGHTS + 1));
+        assert!(e.to_string().contains("at most 8"));
+    }
+
+    #[test]
+    fn huge_form_factor_is_an_error() {
+        let mut f = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
+        f.perturbations.push(Perturbation {
+            quadric: Quadric::sphere([0.5, 0.0, 0.0], 0.1),
+            form_factor: 1e40,
+        });
+        let s = FlatScene::lower(&Scene::new("h", vec![Object::new(f)])).unwrap();
+        assert!(matches!(GpuScene::pack(&s), Err(PackError::NotFinite(_))));
+    }
+
+    /// The kernel's ray construction (`make_ray` in raycast.wgsl), replayed in f64 from the
+    /// packed f32 parameters, gives RayGen's rays.
+    #[test]
+    fn packed_camera_gives_raygen_rays() {
+        let scene = FlatScene::lower(&builtin::sphere()).unwrap();
+        let cams = [
+            Camera::default(),
+            Camera {
+                projection: Projection::Perspective {
+                    eye: [1.5, 0.7, 2.5],
+                    target: [0.0, 0.1, 0.0],
+                    up: [0.0, 1.0, 0.0],
+                    fov_y: 35.0,
+                },
+            },
+        ];
+        for cam in cams {
+            let mut view = View::new(37, 23);
+            view.camera = cam;
+            let p = pack_params(&scene, &view).unwrap();
+            let gen = RayGen::new(&cam, 37, 23, scene.bounds).unwrap();
+            for (row, col) in [(0, 0), (11, 18), (22, 36), (5, 30)] {
+                let r = gen.ray(row, col);
+                let nx = -1.0 + 2.0 * (col as f64 + 0.5) / 37.0;
+                let ny = 1.0 - 2.0 * (row as f64 + 0.5) / 23.0;
+                let g = |v: [f32; 4], i: usize| v[i] as f64;
+                let (o, d) = if p.size[2] == PROJ_ORTHOGRAPHIC {
+                    ([g(p.up, 3) * nx, ny, 1.0], [0.0, 0.0, -1.0])
+                } else {
+                    let d: Vec3 = std::array::from_fn(|i| {
+                        g(p.fwd, i)
+                            + nx * g(p.fwd, 3) * g(p.right, i)
+                            + ny * g(p.right, 3) * g(p.up, i)
+                    });
+                    (
+                        [g(p.eye, 0), g(p.eye, 1), g(p.eye, 2)],
+                        normalize(d).unwrap(),
+                    )
+                };
+                for i in 0..3 {
+                    assert!((o[i] - r.origin[i]).abs() < 1e-6);
+                    assert!((d[i] - r.dir[i]).abs() < 1e-6);
+                }
+                let b = gen.bounds();
+                for i in 0..3 {
+                    assert_eq!(p.bmin[i], b.min[i] as f32);
+                    assert_eq!(p.bmax[i], b.max[i] as f32);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unpack_decodes_and_sums() {
+        let px = [
+            GpuPixel {
+                depth: 0.5,
+                normal: [0.0, 0.0, 1.0],
+                rgba: u32::from_le_bytes([1, 2, 3, 255]),
+                cells: 10,
+                terms: 20,
+                flags: 0,
+            },
+            GpuPixel {
+                depth: f32::NAN,
+                normal: [f32::NAN; 3],
+                rgba: u32::from_le_bytes([0, 0, 0, 255]),
+                cells: 3,
+                terms: 4,
+                flags: FLAG_TILE_OVERFLOW,
+            },
+        ];
+        let bytes = words_to_bytes(&struct_words(&px));
+        let (f, flags) = unpack_frame(&bytes, 2, 1).unwrap();
+        assert_eq!(f.rgba[0], [1, 2, 3, 255]);
+        assert_eq!(f.stats.hit_pixels, 1);
+        assert_eq!((f.stats.cell_tests, f.stats.terms_evaluated), (13, 24));
+        assert!(tile_overflowed(flags));
+        assert!(matches!(
+            unpack_frame(&bytes, 3, 1),
+            Err(PackError::ShortOutput { .. })
+        ));
+    }
+}

@@ -1,0 +1,163 @@
+//! # fbs-wgpu: the fbs ray caster as one wgpu compute dispatch
+//!
+//! Internals, in the manner of wgpu-hal: [`WgpuCaster`] (here) owns a device (`device.rs`:
+//! instance, adapter choice, device with the adapter's limits, wgpu's errors caught into a
+//! sink instead of its default panic), a pipeline (`pipeline.rs`: the kernel of
+//! [`fbs_core::gpu`] compiled once, bind group layout) and per-frame state (`frame.rs`:
+//! buffers that only grow, scene re-uploaded only when the [`FlatScene`] changes, dispatch,
+//! timestamp queries, read back). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
+//! limits onto [`RenderError`]. The kernel itself, its algorithm and its buffer layouts live in
+//! [`fbs_core::gpu`], shared unchanged by every GPU backend.
+//!
+//! ## Use
+//!
+//! ```no_run
+//! use fbs_core::{builtin, FlatScene, RayCaster, View};
+//! let mut caster = fbs_wgpu::WgpuCaster::new()?;
+//! let scene = FlatScene::lower(&builtin::paper(64))?;
+//! let frame = caster.render(&scene, &View::new(512, 512))?;
+//! println!("{} hits in {:.1} ms", frame.stats.hit_pixels, frame.stats.frame_ms);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! ## Choosing the adapter
+//!
+//! By default the most capable adapter wins (discrete, integrated, virtual, other, then a CPU
+//! implementation such as Mesa's lavapipe). `FBS_WGPU_ADAPTER=<text>` picks the first adapter
+//! whose name contains `<text>` (ignoring case), e.g. `FBS_WGPU_ADAPTER=llvmpipe` for
+//! lavapipe; no match is an error that lists the adapters there are. wgpu's own variables
+//! apply as usual (`WGPU_BACKEND=vulkan`, ...). [`describe`] tells which adapter would be used.
+//! On machines with Mesa, `NODEVICE_SELECT=1` silences the device-select layer's warning.
+//!
+//! Built with the `vulkan`, `metal` and `dx12` backends of wgpu (whichever the platform has)
+//! and WGSL; no GL.
+//!
+//! ## Accuracy
+//!
+//! The kernel computes in f32 (the scene is converted from f64 when packed, each quadric
+//! re-expanded about its centre so that small perturbations keep their precision). Against
+//! the f64 CPU backend on `paper-64` at 512 × 512 with the default epsilon 1e-5 (lavapipe),
+//! the largest depth difference over the 82 009 pixels both hit is 2.2e-6 (most agree to the
+//! last bit of the stored f32), normals agree to 0.031°, and the hit masks differ on one
+//! grazing silhouette pixel of 262 144. `cargo test --release -p fbs-wgpu --test against_cpu
+//! -- --nocapture` prints these numbers for several scenes; the conformance suite
+//! (`tests/conformance.rs`, tolerance 1e-4 for f32 backends) passes every case.
+//!
+//! ## Limits
+//!
+//! At most [`fbs_core::gpu::MAX_LIGHTS`] lights and a set-operation stack depth of
+//! [`fbs_core::gpu::MAX_PROGRAM_STACK`]; the scene and the output (32 bytes a pixel) must fit
+//! the adapter's `max_storage_buffer_binding_size`. Beyond any of these, rendering fails with
+//! [`RenderError::Limit`] before anything is dispatched. A lost device or a frame that takes
+//! longer than 10 minutes gives [`RenderError::DeviceLost`].
+//!
+//! Mesa's llvmpipe (lavapipe, Mesa 22) silently ends every loop nest of an invocation after
+//! 65535 iterations. The kernel counts its own iterations per pixel and flags pixels over
+//! [`fbs_core::gpu::LOOP_BUDGET`]; on llvmpipe such a frame is a [`RenderError::Limit`] rather
+//! than a wrong image. Only scenes with thousands of perturbations overlapping along a ray get
+//! there (`bumps-N` for large N); hardware drivers have no such limit.
+#![warn(missing_docs)]
+
+mod conv;
+mod device;
+mod frame;
+mod pipeline;
+
+use fbs_core::{FlatScene, Frame, RayCaster, RenderError, View};
+
+pub use device::ADAPTER_ENV;
+
+/// Why the wgpu backend cannot start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WgpuError {
+    /// No adapter at all.
+    #[error("no GPU adapter: {0}")]
+    NoAdapter(String),
+    /// `FBS_WGPU_ADAPTER` matches no adapter.
+    #[error("no adapter's name contains {wanted:?} (FBS_WGPU_ADAPTER); available: {available}")]
+    AdapterNotFound {
+        /// The requested substring.
+        wanted: String,
+        /// The adapters there are.
+        available: String,
+    },
+    /// The adapter refused the device.
+    #[error("could not open the device: {0}")]
+    RequestDevice(String),
+    /// The kernel did not compile or the pipeline could not be made.
+    #[error("the compute pipeline could not be created: {0}")]
+    Pipeline(String),
+}
+
+impl From<WgpuError> for RenderError {
+    fn from(e: WgpuError) -> Self {
+        match e {
+            WgpuError::Pipeline(m) => RenderError::Backend(format!("wgpu pipeline: {m}")),
+            e => RenderError::Unavailable {
+                backend: "wgpu".into(),
+                reason: e.to_string(),
+            },
+        }
+    }
+}
+
+/// The ray caster on a wgpu device. Device, pipeline and buffers are made once and reused
+/// across frames.
+pub struct WgpuCaster {
+    gpu: device::Gpu,
+    pipeline: pipeline::Pipeline,
+    frame: frame::FrameState,
+    description: String,
+}
+
+impl WgpuCaster {
+    /// Open the adapter (see the crate docs for `FBS_WGPU_ADAPTER`), the device and the
+    /// pipeline.
+    pub fn new() -> Result<Self, WgpuError> {
+        let gpu = device::Gpu::open()?;
+        let pipeline = pipeline::Pipeline::new(&gpu)?;
+        let mut description = device::describe_info(&gpu.info);
+        if !gpu.timestamps {
+            description.push_str(", no timestamp queries");
+        }
+        Ok(WgpuCaster {
+            gpu,
+            pipeline,
+            frame: frame::FrameState::default(),
+            description,
+        })
+    }
+
+    /// Whether GPU times (`FrameStats::gpu_ms`) are measured with timestamp queries.
+    pub fn has_timestamps(&self) -> bool {
+        self.gpu.timestamps
+    }
+
+    /// Whether some tile of the last frame had more active perturbations than its workgroup
+    /// list holds ([`fbs_core::gpu::TILE_LIST_MAX`]) and fell back to all of them (exact, but
+    /// slower).
+    pub fn last_frame_overflowed(&self) -> bool {
+        fbs_core::gpu::pack::tile_overflowed(self.frame.last_flags)
+    }
+}
+
+impl RayCaster for WgpuCaster {
+    fn name(&self) -> &str {
+        "wgpu"
+    }
+
+    fn device(&self) -> String {
+        self.description.clone()
+    }
+
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        self.frame.render(&self.gpu, &self.pipeline, scene, view)
+    }
+}
+
+/// The adapter [`WgpuCaster::new`] would use: name, backend, device type and driver (for
+/// `fbs backends`). Opens no device.
+pub fn describe() -> Result<String, WgpuError> {
+    device::describe()
+}
