@@ -179,6 +179,42 @@ fn sphere(
     None
 }
 
+/// The smallest t in `[t0, t1]` with `a t² + b t + c >= 0`.
+fn first_nonnegative(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Option<f64> {
+    if (a * t0 + b) * t0 + c >= 0.0 {
+        return Some(t0);
+    }
+    let scale = a.abs().max(b.abs()).max(c.abs());
+    let root = if a.abs() <= 1e-14 * scale {
+        // Linear: increasing crosses zero at -c/b.
+        if b > 0.0 {
+            -c / b
+        } else {
+            return None;
+        }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            return None;
+        }
+        let sq = disc.sqrt();
+        let q = -0.5 * (b + if b >= 0.0 { sq } else { -sq });
+        let (mut r0, mut r1) = if q != 0.0 { (q / a, c / q) } else { (0.0, 0.0) };
+        if r0 > r1 {
+            std::mem::swap(&mut r0, &mut r1);
+        }
+        // Negative at t0: the set {q >= 0} starts at the first root after t0.
+        if r0 > t0 {
+            r0
+        } else if r1 > t0 {
+            r1
+        } else {
+            return None;
+        }
+    };
+    (root <= t1).then_some(root.max(t0))
+}
+
 /// `{t in [t0, t1] : a t² + b t + c >= 0}` as sorted disjoint intervals.
 fn quadratic_set(a: f64, b: f64, c: f64, t0: f64, t1: f64, out: &mut Vec<(f64, f64)>) {
     out.clear();
@@ -271,8 +307,16 @@ fn combine(a: &[(f64, f64)], b: &[(f64, f64)], op: Op, t0: f64, t1: f64) -> Vec<
     }
 }
 
-fn analytic(scene: &FlatScene, ray: &Ray, _terms: &mut RayTerms, active: &[u32], counters: &mut Counters) -> Option<Hit> {
+fn analytic(scene: &FlatScene, ray: &Ray, terms: &mut RayTerms, active: &[u32], counters: &mut Counters) -> Option<Hit> {
     let (t0, t1) = (ray.tmin, ray.tmax);
+    counters.cells += 1;
+    if let [Op::Push(o)] = scene.program[..] {
+        // One quadric: the first point of {q >= 0} on [t0, t1], without interval lists.
+        counters.terms += 1;
+        let q = scene.objects[o as usize].base.along(ray.origin, ray.dir);
+        let first = first_nonnegative(q.a, q.b, q.c, t0, t1)?;
+        return Some(hit_at(scene, ray, first, active, terms.vals()));
+    }
     let mut stack: Vec<Vec<(f64, f64)>> = Vec::with_capacity(scene.stack_depth);
     let mut set = Vec::new();
     for op in &scene.program {
@@ -290,8 +334,6 @@ fn analytic(scene: &FlatScene, ray: &Ray, _terms: &mut RayTerms, active: &[u32],
             }
         }
     }
-    counters.cells += 1;
     let first = stack.pop()?.first().copied()?;
-    let mut vals = Vec::new();
-    Some(hit_at(scene, ray, first.0, active, &mut vals))
+    Some(hit_at(scene, ray, first.0, active, terms.vals()))
 }

@@ -74,10 +74,15 @@ fn closed_form(quadrics: &[Quadric], g: &RayGen, row: u32, col: u32) -> (Option<
 }
 
 fn check_against_closed_form(scene: Scene, quadrics: &[Quadric], view: View) {
+    check_method(scene.clone(), quadrics, view, fbs_cpu::Method::Taylor);
+    check_method(scene, quadrics, view, fbs_cpu::Method::Analytic);
+}
+
+fn check_method(scene: Scene, quadrics: &[Quadric], view: View, method: fbs_cpu::Method) {
     let flat = FlatScene::lower(&scene).unwrap();
     let g = RayGen::new(&view.camera, view.width, view.height, scene.bounds).unwrap();
     for threads in [1, 2] {
-        let mut cpu = CpuCaster::new(Some(threads)).unwrap();
+        let mut cpu = CpuCaster::with_method(Some(threads), method).unwrap();
         let frame = cpu.render(&flat, &view).unwrap();
         let (mut max_err, mut mask_diff, mut hits) = (0.0f64, 0, 0);
         for row in 0..view.height {
@@ -104,9 +109,10 @@ fn check_against_closed_form(scene: Scene, quadrics: &[Quadric], view: View) {
                 }
             }
         }
-        assert!(hits > 0, "{}: nothing hit", scene.name);
-        assert_eq!(mask_diff, 0, "{}: hit masks differ on {mask_diff} pixels", scene.name);
-        assert!(max_err <= 1e-5, "{}: max depth error {max_err}", scene.name);
+        let m = method.name();
+        assert!(hits > 0, "{} ({m}): nothing hit", scene.name);
+        assert_eq!(mask_diff, 0, "{} ({m}): hit masks differ on {mask_diff} pixels", scene.name);
+        assert!(max_err <= 1e-5, "{} ({m}): max depth error {max_err}", scene.name);
     }
 }
 
