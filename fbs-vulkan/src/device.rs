@@ -12,8 +12,12 @@
 //!   integrated, virtual, other, CPU). [`choose`] is the pure part, tested without a device.
 //! - The queue family: the first with compute and timestamps, else the first with compute.
 //!   Timestamps are used when `timestampPeriod > 0` and the family has `timestampValidBits > 0`.
-//! - No device features or extensions are enabled: the kernel is plain f32 SPIR-V (no
-//!   `shaderFloat64`, no `shaderInt64`; naga is held to the `Shader` capability).
+//! - The kernel is plain f32 SPIR-V (no `shaderFloat64`, no `shaderInt64`; naga is held to
+//!   the `Shader` capability), so no feature is required. One is used where offered:
+//!   `shaderZeroInitializeWorkgroupMemory` (Vulkan 1.3, or
+//!   `VK_KHR_zero_initialize_workgroup_memory`), which lets the driver zero the workgroup
+//!   memory WGSL requires zeroed, instead of naga's polyfill (stores and a barrier per
+//!   workgroup, which made frames about 1.5 times slower on lavapipe). wgpu does the same.
 //!
 //! Destruction is in reverse: [`Gpu`]'s `Drop` destroys the device (its owner has destroyed
 //! every object made from it), then [`Instance`]'s `Drop` the messenger and the instance.
@@ -533,12 +537,43 @@ pub(crate) struct Gpu {
     pub(crate) limits: Limits,
     pub(crate) memory: Table,
     pub(crate) timestamps: Option<Timestamps>,
+    /// Whether `shaderZeroInitializeWorkgroupMemory` is enabled.
+    pub(crate) zero_init_workgroup: bool,
     pub(crate) instance: Instance,
+}
+
+/// Whether the device offers `shaderZeroInitializeWorkgroupMemory`, and whether that needs
+/// the extension (before Vulkan 1.3).
+fn zero_init_support(inst: &Instance, pd: vk::PhysicalDevice, cand: &Candidate) -> Option<bool> {
+    let core = inst.api >= vk::API_VERSION_1_3 && cand.api >= vk::API_VERSION_1_3;
+    let ext_name = ash::khr::zero_initialize_workgroup_memory::NAME;
+    // SAFETY: plain queries; the feature struct is valid for a 1.3 device or with the
+    // extension supported.
+    unsafe {
+        let ext = !core
+            && inst
+                .instance
+                .enumerate_device_extension_properties(pd)
+                .is_ok_and(|e| has_extension(&e, ext_name));
+        if !core && !ext {
+            return None;
+        }
+        let mut z = vk::PhysicalDeviceZeroInitializeWorkgroupMemoryFeatures::default();
+        let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut z);
+        inst.instance.get_physical_device_features2(pd, &mut f2);
+        (z.shader_zero_initialize_workgroup_memory == vk::TRUE).then_some(!core)
+    }
 }
 
 impl Gpu {
     /// Create the instance, choose the device and open it with one compute queue.
-    pub(crate) fn open(validate: bool, wanted: Option<&str>) -> Result<Gpu, VulkanError> {
+    /// `zero_init`: None uses the driver's workgroup zero-init where offered; Some(true)
+    /// requires it; Some(false) never uses it.
+    pub(crate) fn open(
+        validate: bool,
+        wanted: Option<&str>,
+        zero_init: Option<bool>,
+    ) -> Result<Gpu, VulkanError> {
         let inst = Instance::new(validate)?;
         let (pd, cand) = select(&inst, wanted)?;
         let info = info(&inst, pd, &cand);
@@ -587,9 +622,31 @@ impl Gpu {
             .queue_family_index(family)
             .queue_priorities(&priorities)];
         let features = vk::PhysicalDeviceFeatures::default();
-        let dinfo = vk::DeviceCreateInfo::default()
+        let zero_init = match (zero_init, zero_init_support(&inst, pd, &cand)) {
+            (Some(false), _) => None,
+            (Some(true), None) => {
+                return Err(VulkanError::Unsupported {
+                    device: info.name.clone(),
+                    reason: "no shaderZeroInitializeWorkgroupMemory (native workgroup zero-init \
+                             was requested)"
+                        .into(),
+                })
+            }
+            (_, support) => support,
+        };
+        let mut z = vk::PhysicalDeviceZeroInitializeWorkgroupMemoryFeatures::default()
+            .shader_zero_initialize_workgroup_memory(true);
+        let mut extensions = Vec::new();
+        if zero_init == Some(true) {
+            extensions.push(ash::khr::zero_initialize_workgroup_memory::NAME.as_ptr());
+        }
+        let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
-            .enabled_features(&features);
+            .enabled_features(&features)
+            .enabled_extension_names(&extensions);
+        if zero_init.is_some() {
+            dinfo = dinfo.push_next(&mut z);
+        }
         // SAFETY: valid physical device and create info.
         let device =
             unsafe { inst.instance.create_device(pd, &dinfo, None) }.map_err(|e| match e {
@@ -611,6 +668,7 @@ impl Gpu {
             limits,
             memory: Table::new(&mem),
             timestamps,
+            zero_init_workgroup: zero_init.is_some(),
             instance: inst,
         })
     }
@@ -719,7 +777,7 @@ mod validation_tests {
 
     #[test]
     fn messenger_records_layer_errors() {
-        let gpu = Gpu::open(true, None).expect("a Vulkan device with the validation layer");
+        let gpu = Gpu::open(true, None, None).expect("a Vulkan device with the validation layer");
         assert!(gpu.instance.validating());
         assert_eq!(
             gpu.instance.messages.error_count(),
@@ -766,7 +824,7 @@ mod validation_tests {
 
     #[test]
     fn without_validation_nothing_is_recorded() {
-        let gpu = Gpu::open(false, None).expect("a Vulkan device");
+        let gpu = Gpu::open(false, None, None).expect("a Vulkan device");
         assert!(!gpu.instance.validating());
         assert!(gpu.instance.messages.all().is_empty());
     }

@@ -176,6 +176,9 @@ pub struct VulkanOptions {
     /// How long a frame may take before it counts as a lost device; None: the default
     /// ([`DEFAULT_TIMEOUT`], [`DEFAULT_CPU_TIMEOUT`] on a CPU implementation).
     pub fence_timeout: Option<Duration>,
+    /// How to zero the kernel's workgroup memory; None: natively where the device can, else
+    /// by the polyfill. `Some(Native)` on a device without the feature is an error.
+    pub workgroup_init: Option<WorkgroupInit>,
 }
 
 fn env_flag(name: &str) -> bool {
@@ -201,6 +204,7 @@ impl VulkanOptions {
                 .and_then(|s| s.trim().parse::<f64>().ok())
                 .filter(|s| *s > 0.0 && s.is_finite())
                 .map(Duration::from_secs_f64),
+            workgroup_init: None,
         }
     }
 }
@@ -232,7 +236,8 @@ impl VulkanCaster {
 
     /// Open a device with explicit options.
     pub fn with_options(options: VulkanOptions) -> Result<Self, VulkanError> {
-        let gpu = device::Gpu::open(options.validation, options.device.as_deref())?;
+        let zero_init = options.workgroup_init.map(|w| w == WorkgroupInit::Native);
+        let gpu = device::Gpu::open(options.validation, options.device.as_deref(), zero_init)?;
         let mut pipeline = pipeline::Pipeline::new(&gpu)?;
         let default = if gpu.info.kind == ash::vk::PhysicalDeviceType::CPU {
             DEFAULT_CPU_TIMEOUT
@@ -278,6 +283,15 @@ impl VulkanCaster {
     /// Whether the validation layer is on.
     pub fn validation_enabled(&self) -> bool {
         self.gpu.instance.validating()
+    }
+
+    /// How the kernel's workgroup memory is zeroed on this device.
+    pub fn workgroup_init(&self) -> WorkgroupInit {
+        if self.gpu.zero_init_workgroup {
+            WorkgroupInit::Native
+        } else {
+            WorkgroupInit::Polyfill
+        }
     }
 
     /// Whether GPU times (`FrameStats::gpu_ms`) are measured with timestamp queries.
@@ -330,7 +344,17 @@ pub fn describe() -> Result<String, VulkanError> {
     device::describe(VulkanOptions::from_env().device.as_deref())
 }
 
-/// The kernel as the SPIR-V words the pipeline is built from (SPIR-V 1.3, no debug info).
-pub fn kernel_spirv() -> Result<Vec<u32>, VulkanError> {
-    pipeline::compile().map(|k| k.words)
+/// How the kernel's workgroup memory is zeroed (WGSL requires it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorkgroupInit {
+    /// By code naga adds at the start of the entry point: runs on any Vulkan 1.1 device.
+    Polyfill,
+    /// By null initialisers the driver honours: needs `shaderZeroInitializeWorkgroupMemory`
+    /// (Vulkan 1.3 or `VK_KHR_zero_initialize_workgroup_memory`); used where the device has it.
+    Native,
+}
+
+/// The kernel as the SPIR-V words a pipeline is built from (SPIR-V 1.3, no debug info).
+pub fn kernel_spirv(init: WorkgroupInit) -> Result<Vec<u32>, VulkanError> {
+    pipeline::compile(init == WorkgroupInit::Native).map(|k| k.words)
 }

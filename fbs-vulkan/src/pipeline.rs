@@ -4,7 +4,9 @@
 //! [`compile`] runs `naga::front::wgsl` → `naga::valid` → `naga::back::spv` (SPIR-V 1.3 for
 //! Vulkan 1.1, no debug info, only the `Shader` capability; bounds checks as wgpu has them on
 //! a device with `robustBufferAccess2`: array indices clamped, out-of-bounds buffer reads zero
-//! and writes dropped), so both GPU backends run the same source with the same semantics. It also reads from naga's module what the layout must be: the resource
+//! and writes dropped; workgroup memory zeroed by the driver where the device can, else by
+//! naga's polyfill, as wgpu does), so both GPU backends run the same source with the same
+//! semantics. It also reads from naga's module what the layout must be: the resource
 //! bindings the WGSL declares (checked against [`BINDINGS`], which this backend binds), the
 //! entry point's workgroup size and the workgroup memory it uses (checked against the device's
 //! limits before the pipeline is made).
@@ -45,8 +47,10 @@ pub(crate) struct Kernel {
     pub(crate) bindings: Vec<(u32, u32, vk::DescriptorType)>,
 }
 
-/// Compile the shared WGSL kernel to SPIR-V and read its interface.
-pub(crate) fn compile() -> Result<Kernel, VulkanError> {
+/// Compile the shared WGSL kernel to SPIR-V and read its interface. With `native_zero_init`
+/// the workgroup variables get null initialisers (needs `shaderZeroInitializeWorkgroupMemory`),
+/// else naga's polyfill zeroes them at the start of the entry point.
+pub(crate) fn compile(native_zero_init: bool) -> Result<Kernel, VulkanError> {
     use naga::back::spv;
     use naga::valid::{Capabilities, ValidationFlags, Validator};
 
@@ -132,6 +136,12 @@ pub(crate) fn compile() -> Result<Kernel, VulkanError> {
             binding_array: naga::proc::BoundsCheckPolicy::Unchecked,
         },
         debug_info: None,
+        zero_initialize_workgroup_memory: if native_zero_init {
+            spv::ZeroInitializeWorkgroupMemoryMode::Native
+        } else {
+            spv::ZeroInitializeWorkgroupMemoryMode::Polyfill
+        },
+        force_loop_bounding: true,
         ..spv::Options::default()
     };
     let pipeline_options = spv::PipelineOptions {
@@ -209,7 +219,7 @@ pub(crate) struct Pipeline {
 
 impl Pipeline {
     pub(crate) fn new(gpu: &Gpu) -> Result<Pipeline, VulkanError> {
-        let kernel = compile()?;
+        let kernel = compile(gpu.zero_init_workgroup)?;
         check(&kernel, gpu)?;
         let mut p = Pipeline::default();
         match p.build(gpu, &kernel) {
@@ -364,7 +374,10 @@ mod tests {
 
     #[test]
     fn kernel_compiles_with_the_bindings_we_bind() {
-        let k = compile().expect("the kernel compiles to SPIR-V");
+        let k = compile(false).expect("the kernel compiles to SPIR-V");
+        let n = compile(true).expect("the kernel compiles with native zero-init");
+        assert_eq!(n.bindings, k.bindings);
+        assert_ne!(n.words, k.words);
         assert_eq!(k.words[0], 0x0723_0203, "SPIR-V magic");
         assert_eq!(k.words[1], 0x0001_0300, "SPIR-V 1.3");
         assert_eq!(k.bindings, BINDINGS);
@@ -381,16 +394,18 @@ mod tests {
     #[test]
     fn kernel_has_no_debug_info() {
         // OpSource (3), OpName (5), OpMemberName (6), OpString (7), OpLine (8) are debug info.
-        let k = compile().unwrap();
-        let mut i = 5;
-        while i < k.words.len() {
-            let (count, op) = ((k.words[i] >> 16) as usize, k.words[i] & 0xffff);
-            assert!(
-                ![3, 5, 6, 7, 8].contains(&op),
-                "debug instruction {op} at word {i}"
-            );
-            assert!(count > 0);
-            i += count;
+        for native in [false, true] {
+            let k = compile(native).unwrap();
+            let mut i = 5;
+            while i < k.words.len() {
+                let (count, op) = ((k.words[i] >> 16) as usize, k.words[i] & 0xffff);
+                assert!(
+                    ![3, 5, 6, 7, 8].contains(&op),
+                    "debug instruction {op} at word {i}"
+                );
+                assert!(count > 0);
+                i += count;
+            }
         }
     }
 }

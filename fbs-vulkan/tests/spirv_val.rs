@@ -1,20 +1,25 @@
 //! The SPIR-V the pipeline is built from passes the Khronos validator: the kernel is written
-//! to a temporary file and checked with `spirv-val --target-env vulkan1.1`. `spirv-val` comes
-//! with spirv-tools (Debian: `apt-get install spirv-tools`, which `.ci/test` installs); without
-//! it this test fails rather than skips.
+//! to a temporary file and checked with `spirv-val --target-env vulkan1.1` (the portable
+//! variant) and `--target-env vulkan1.3` (the variant with native workgroup zero-init).
+//! `spirv-val` comes with spirv-tools (Debian: `apt-get install spirv-tools`, which `.ci/test`
+//! installs); without it this test fails rather than skips.
 
 use std::process::Command;
 
-#[test]
-fn kernel_spirv_passes_spirv_val() {
-    let words = fbs_vulkan::kernel_spirv().expect("the kernel compiles to SPIR-V");
+use fbs_vulkan::WorkgroupInit;
+
+fn spirv_val(init: WorkgroupInit, env: &str) {
+    let words = fbs_vulkan::kernel_spirv(init).expect("the kernel compiles to SPIR-V");
     assert_eq!(words[0], 0x0723_0203, "SPIR-V magic number");
     let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
-    let path = std::env::temp_dir().join(format!("fbs-vulkan-kernel-{}.spv", std::process::id()));
+    let path = std::env::temp_dir().join(format!(
+        "fbs-vulkan-kernel-{}-{init:?}.spv",
+        std::process::id()
+    ));
     std::fs::write(&path, &bytes).expect("writing the SPIR-V to a temporary file");
     let out = Command::new("spirv-val")
         .arg("--target-env")
-        .arg("vulkan1.1")
+        .arg(env)
         .arg(&path)
         .output();
     let _ = std::fs::remove_file(&path);
@@ -25,7 +30,7 @@ fn kernel_spirv_passes_spirv_val() {
     });
     assert!(
         out.status.success(),
-        "spirv-val rejected the kernel ({} words):\n{}{}",
+        "spirv-val --target-env {env} rejected the {init:?} kernel ({} words):\n{}{}",
         words.len(),
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
@@ -33,9 +38,19 @@ fn kernel_spirv_passes_spirv_val() {
 }
 
 #[test]
+fn portable_kernel_passes_spirv_val_for_vulkan_1_1() {
+    spirv_val(WorkgroupInit::Polyfill, "vulkan1.1");
+}
+
+#[test]
+fn native_zero_init_kernel_passes_spirv_val_for_vulkan_1_3() {
+    spirv_val(WorkgroupInit::Native, "vulkan1.3");
+}
+
+#[test]
 fn kernel_spirv_is_deterministic() {
-    assert_eq!(
-        fbs_vulkan::kernel_spirv().unwrap(),
-        fbs_vulkan::kernel_spirv().unwrap()
-    );
+    for init in [WorkgroupInit::Polyfill, WorkgroupInit::Native] {
+        let a = fbs_vulkan::kernel_spirv(init).unwrap();
+        assert_eq!(a, fbs_vulkan::kernel_spirv(init).unwrap());
+    }
 }

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use fbs_core::{builtin, FlatScene, Light, RayCaster, RenderError, Scene, View};
-use fbs_vulkan::{VulkanCaster, VulkanError, VulkanOptions};
+use fbs_vulkan::{VulkanCaster, VulkanError, VulkanOptions, WorkgroupInit};
 
 fn validated() -> VulkanCaster {
     let c = VulkanCaster::new_validated()
@@ -171,8 +171,10 @@ fn describe_and_timestamps() {
         .render(&flat(&builtin::paper(16)), &View::new(64, 64))
         .unwrap();
     println!(
-        "{d}: {:.2} ms frame, gpu {:?} ms",
-        f.stats.frame_ms, f.stats.gpu_ms
+        "{d}: {:.2} ms frame, gpu {:?} ms, workgroup memory zeroed by {:?}",
+        f.stats.frame_ms,
+        f.stats.gpu_ms,
+        c.workgroup_init()
     );
     assert_eq!(f.stats.gpu_ms.is_some(), c.has_timestamps());
     if let Some(g) = f.stats.gpu_ms {
@@ -197,4 +199,29 @@ fn open_render_drop_repeatedly() {
         assert_clean(&c);
         close_clean(c);
     }
+}
+
+/// The polyfilled workgroup zero-init (for devices without the feature) renders the same bits
+/// as the driver's, under validation.
+#[test]
+fn polyfilled_workgroup_init_renders_the_same() {
+    let mut poly = VulkanCaster::with_options(VulkanOptions {
+        validation: true,
+        workgroup_init: Some(WorkgroupInit::Polyfill),
+        ..VulkanOptions::default()
+    })
+    .unwrap();
+    assert_eq!(poly.workgroup_init(), WorkgroupInit::Polyfill);
+    let mut default = validated();
+    for (scene, size) in [(builtin::paper(64), 64), (builtin::bumps(300), 48)] {
+        let s = flat(&scene);
+        let v = View::new(size, size);
+        let a = poly.render(&s, &v).unwrap();
+        let b = default.render(&s, &v).unwrap();
+        assert_eq!(a.image_hash(), b.image_hash());
+        let bits = |f: &fbs_core::Frame| f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+    }
+    close_clean(poly);
+    close_clean(default);
 }

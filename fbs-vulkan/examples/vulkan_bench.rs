@@ -2,7 +2,7 @@
 //! alternating scene by scene) on built-in scenes:
 //!
 //! ```text
-//! cargo run --release -p fbs-vulkan --example bench -- [--wgpu] [SIZE] [N] [SCENE...]
+//! cargo run --release -p fbs-vulkan --example vulkan_bench -- [--wgpu] [SIZE] [N] [SCENE...]
 //! ```
 //!
 //! Defaults: 1024 x 1024, N = 10, paper-0 paper-16 paper-256 paper-1024. Prints the median
