@@ -1,6 +1,6 @@
 //! Frame times of the wgpu backend on built-in scenes.
 //!
-//! `cargo run --release -p fbs-wgpu --example bench -- [SIZE] [REPEAT] SCENE...`
+//! `cargo run --release -p fbs-wgpu --example wgpu_bench -- [SIZE] [REPEAT] SCENE...`
 //! (defaults: 1024, 5, paper-0 paper-16 paper-256 paper-1024). Prints, per scene, the median
 //! wall time of `render` (upload, dispatch, read back, decode), the median GPU time from
 //! timestamp queries, and the work counters. The first frame of each scene (upload, and the

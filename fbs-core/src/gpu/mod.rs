@@ -23,31 +23,40 @@
 //! 1. *Tile cull (the 3D cell of the paper).* Each invocation builds its camera ray exactly as
 //!    [`RayGen`](crate::RayGen) does and clips it to the bounds; the tile's cell is the bounding
 //!    box of its rays' clipped segments. The workgroup encloses every perturbing quadric over
-//!    that box with the Taylor bound about the box centre ([`bound::quadric_taylor`]) and keeps
-//!    those whose `Q` can be positive there, sorted by index (so grouped by object) in workgroup
-//!    memory ([`TILE_LIST_MAX`] entries; a tile with more falls back to every perturbation of
-//!    each object, slower but exact).
-//! 2. *Cut face.* If `F >= 0` where the ray enters the bounds, the hit is there, with the
+//!    that box, expanded about the box centre as [`bound::quadric_taylor`] does but with each
+//!    axis' `g_i u + a_ii u²` given its exact range (a tile's cell is a tall column, where the
+//!    plain first-order bound keeps far too much), and keeps those whose `Q` can be positive,
+//!    sorted by index (so grouped by object) in workgroup memory ([`TILE_LIST_MAX`] entries; a
+//!    tile with more falls back to every perturbation of each object, slower but exact).
+//! 2. *Ray cull.* Each invocation marks, in a private bit mask over the tile list, the
+//!    perturbations whose `Q` reaches a positive maximum on its own clipped segment (exact for
+//!    a quadratic in t); every later evaluation visits only those.
+//! 3. *Cut face.* If `F >= 0` where the ray enters the bounds, the hit is there, with the
 //!    entry face's normal.
-//! 3. *Segments, front to back.* `[tmin, tmax]` is split in halves on an explicit stack of
+//! 4. *Segments, front to back.* `[tmin, tmax]` is split in halves on an explicit stack of
 //!    [`SEGMENT_STACK`] entries. A segment `[tc - w, tc + w]` is enclosed term by term, each
 //!    quadric expanded about the point `X(tc)` in 3D (value, directional derivative and the
 //!    exact second-order term `a w²`, as [`bound::quadratic_taylor`]); a perturbation through
 //!    the monotonicity of `max(Q, 0)³`; objects are summed and the postfix program applies
 //!    `max`, `min`, `min(a, -b)` to the interval ends (stack of [`MAX_PROGRAM_STACK`]). The
 //!    same pass encloses the derivative along the ray. A segment is rejected when its value
-//!    enclosure excludes zero or when `F` is provably decreasing on it; when `F` is provably
-//!    increasing it holds at most one root, found by refinement if `F(t1) >= 0`; otherwise it
-//!    is split, down to the view's epsilon, where a sign change is refined and anything else
-//!    (a graze thinner than epsilon) is passed over.
-//! 4. *Refinement.* Regula falsi (Illinois) safeguarded by bisection on the bracket
-//!    `F(a) < 0 <= F(b)`, to well under epsilon.
-//! 5. *Normal and shading.* `-∇F/|∇F|` of the active operand (`+∇` for a difference's
+//!    enclosure excludes zero or when `F` is provably decreasing on it (`F <= 0` at its start,
+//!    as everything before it was rejected); when `F` is provably increasing it holds at most
+//!    one root, found by refinement if `F(t1) >= 0`; otherwise it is split, down to the view's
+//!    epsilon, where a sign change is refined and anything else (a graze thinner than epsilon)
+//!    is passed over.
+//! 5. *Refinement.* Regula falsi with the Illinois weights on the bracket `F(a) < 0 <= F(b)`,
+//!    bisecting every eighth step, until the bracket or the step is below a hundredth of
+//!    epsilon (or a few f32 ulps of t).
+//! 6. *Normal and shading.* `-∇F/|∇F|` of the active operand (`+∇` for a difference's
 //!    subtrahend); ambient + Lambert + Blinn-Phong with the constants of [`shade`](crate::shade),
 //!    then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
 //!
-//! Every invocation also writes its work counters (segments enclosed, terms evaluated); the
-//! tile's cull is counted once, on the tile's first pixel.
+//! Every invocation also writes its work counters (segments enclosed, terms evaluated; the
+//! ray cull counts as one cell, the tile's cull once, on the tile's first pixel) and flags
+//! (tile list overflow, a full segment stack, more loop iterations than [`LOOP_BUDGET`]).
+//! The kernel has no early returns and no recursion; it needs no extension (plain f32, no
+//! subgroups), so any WebGPU/Vulkan/Metal/DX12 device runs it.
 //!
 //! [`bound::quadric_taylor`]: crate::bound::quadric_taylor
 //! [`bound::quadratic_taylor`]: crate::bound::quadratic_taylor

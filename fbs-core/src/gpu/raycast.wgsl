@@ -84,23 +84,23 @@ fn value_at(ray: Ray, t: f32) -> f32 {
     return scene_point(ray.o + t * ray.d).value;
 }
 
-// Root of F on [ta, tb] with F(ta) < 0 <= F(tb): regula falsi (Illinois), bisecting whenever
-// a step fails to halve the bracket.
+// Root of F on [ta, tb] with F(ta) < 0 <= F(tb): regula falsi with the Illinois weights,
+// keeping the bracket, bisecting every eighth step; done when the bracket or the step is
+// below the tolerance (a fraction of epsilon, or a few f32 ulps of t).
 fn refine(ray: Ray, ta: f32, tb: f32, fa0: f32, fb0: f32) -> f32 {
     var a = ta;
     var b = tb;
-    var fa = fa0;     // Illinois-weighted ends
+    var fa = fa0;
     var fb = fb0;
-    var ta_f = fa0;   // true values at a, b
-    var tb_f = fb0;
     var side = 0;
-    var bisect = false;
+    var m = b;
+    var prev = a;
     let tol = max(0.01 * params.bmin.w, 2.5e-7 * max(1.0, abs(tb)));
-    for (var it = 0u; it < REFINE_ITERS && b - a > tol; it += 1u) {
+    for (var it = 0u; it < REFINE_ITERS && b - a > tol && abs(m - prev) > 0.25 * tol; it += 1u) {
         g_iters += 1u;
-        let wdt = b - a;
-        var m = 0.5 * (a + b);
-        if (!bisect && fb != fa) {
+        prev = m;
+        m = 0.5 * (a + b);
+        if ((it & 7u) != 7u && fb != fa) {
             let s = b - fb * (b - a) / (fb - fa);
             if (s > a && s < b) {
                 m = s;
@@ -110,7 +110,6 @@ fn refine(ray: Ray, ta: f32, tb: f32, fa0: f32, fb0: f32) -> f32 {
         if (fm >= 0.0) {
             b = m;
             fb = fm;
-            tb_f = fm;
             if (side == 1) {
                 fa *= 0.5;
             }
@@ -118,19 +117,13 @@ fn refine(ray: Ray, ta: f32, tb: f32, fa0: f32, fb0: f32) -> f32 {
         } else {
             a = m;
             fa = fm;
-            ta_f = fm;
             if (side == -1) {
                 fb *= 0.5;
             }
             side = -1;
         }
-        bisect = (b - a) > 0.5 * wdt;
     }
-    var t = b;
-    if (tb_f - ta_f > 0.0) {
-        t = clamp(b - tb_f * (b - a) / (tb_f - ta_f), a, b);
-    }
-    return t;
+    return clamp(m, a, b);
 }
 
 struct Hit {
