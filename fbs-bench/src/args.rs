@@ -56,7 +56,11 @@ pub struct AccuracyArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Scenes (comma-separated): sphere, paper-N, bumps-N, csg-drill.
-    #[arg(long, value_delimiter = ',', default_value = "sphere,paper-64,bumps-64,csg-drill")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "sphere,paper-64,bumps-64,csg-drill"
+    )]
     pub scenes: Vec<String>,
     /// Timed frames per point (median), after one warm-up.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]

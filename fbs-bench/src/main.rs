@@ -31,7 +31,9 @@ fn run(cli: Cli, argv: &[String]) -> Result<(), BenchError> {
             }
         }
         Command::Accuracy(a) => fbs_bench::accuracy::cli(&a, fbs_bench::meta::command_line(argv))?,
-        Command::Stability(a) => fbs_bench::stability::cli(&a, fbs_bench::meta::command_line(argv))?,
+        Command::Stability(a) => {
+            fbs_bench::stability::cli(&a, fbs_bench::meta::command_line(argv))?
+        }
         Command::PlotAccuracy(a) => {
             for f in fbs_bench::accplot::plot_dir(&a.dir)? {
                 println!("wrote {}", f.display());

@@ -22,7 +22,8 @@ pub struct Choice {
 pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
     match c.backend.as_str() {
         "cpu" => {
-            let b = fbs_cpu::CpuCaster::with_method(c.threads, c.method).map_err(|e| CliError::input(e))?;
+            let b = fbs_cpu::CpuCaster::with_method(c.threads, c.method)
+                .map_err(|e| CliError::input(e))?;
             Ok(Box::new(b))
         }
         "wgpu" => {
@@ -45,7 +46,10 @@ pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
 /// `--threads` and `--method` configure the CPU backend only.
 fn cpu_only_flags(c: &Choice) -> Result<(), CliError> {
     if c.threads.is_some() {
-        return Err(CliError::input(format!("--threads applies to the cpu backend, not `{}`", c.backend)));
+        return Err(CliError::input(format!(
+            "--threads applies to the cpu backend, not `{}`",
+            c.backend
+        )));
     }
     if c.method != fbs_cpu::Method::Taylor {
         return Err(CliError::input(format!(
@@ -59,7 +63,9 @@ fn cpu_only_flags(c: &Choice) -> Result<(), CliError> {
 
 /// `fbs backends`.
 pub fn list() -> Result<(), CliError> {
-    let cpu = fbs_cpu::CpuCaster::new(None).map(|b| b.device()).map_err(|e| e.to_string());
+    let cpu = fbs_cpu::CpuCaster::new(None)
+        .map(|b| b.device())
+        .map_err(|e| e.to_string());
     let wgpu = fbs_wgpu::describe().map_err(|e| e.to_string());
     let vulkan = fbs_vulkan::describe().map_err(|e| e.to_string());
     for (name, r) in [("cpu", cpu), ("wgpu", wgpu), ("vulkan", vulkan)] {

@@ -67,7 +67,11 @@ fn load(arg: &str) -> Result<Scene, CliError> {
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32), CliError> {
-    let bad = || CliError::input(format!("--size `{s}`: expected WxH with integers from 1 to {MAX_SIDE}, e.g. 1024x768"));
+    let bad = || {
+        CliError::input(format!(
+            "--size `{s}`: expected WxH with integers from 1 to {MAX_SIDE}, e.g. 1024x768"
+        ))
+    };
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: u32 = w.trim().parse().map_err(|_| bad())?;
     let h: u32 = h.trim().parse().map_err(|_| bad())?;
@@ -91,26 +95,41 @@ fn median(v: &[f64]) -> f64 {
 }
 
 /// The CPU method of `--method`, `--steps` and `--lipschitz`.
-pub fn parse_method(m: &str, steps: Option<u32>, lipschitz: Option<f64>) -> Result<fbs_cpu::Method, CliError> {
+pub fn parse_method(
+    m: &str,
+    steps: Option<u32>,
+    lipschitz: Option<f64>,
+) -> Result<fbs_cpu::Method, CliError> {
     if steps == Some(0) {
         return Err(CliError::input("--steps must be at least 1"));
     }
     if let Some(k) = lipschitz {
         if !(k > 0.0 && k.is_finite()) {
-            return Err(CliError::input(format!("--lipschitz {k}: must be a positive finite number")));
+            return Err(CliError::input(format!(
+                "--lipschitz {k}: must be a positive finite number"
+            )));
         }
     }
     if steps.is_some() && !matches!(m, "march" | "sphere") {
-        return Err(CliError::input("--steps applies to --method march and sphere only"));
+        return Err(CliError::input(
+            "--steps applies to --method march and sphere only",
+        ));
     }
     if lipschitz.is_some() && m != "sphere" {
-        return Err(CliError::input("--lipschitz applies to --method sphere only"));
+        return Err(CliError::input(
+            "--lipschitz applies to --method sphere only",
+        ));
     }
     Ok(match m {
         "taylor" => fbs_cpu::Method::Taylor,
         "interval" => fbs_cpu::Method::Interval,
-        "march" => fbs_cpu::Method::March { steps: steps.unwrap_or(256) },
-        "sphere" => fbs_cpu::Method::Sphere { factor: lipschitz.unwrap_or(1.0), max_steps: steps.unwrap_or(512) },
+        "march" => fbs_cpu::Method::March {
+            steps: steps.unwrap_or(256),
+        },
+        "sphere" => fbs_cpu::Method::Sphere {
+            factor: lipschitz.unwrap_or(1.0),
+            max_steps: steps.unwrap_or(512),
+        },
         "analytic" => fbs_cpu::Method::Analytic,
         m => {
             return Err(CliError::input(format!(
@@ -127,14 +146,20 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         return Err(CliError::input("--threads must be at least 1"));
     }
     if a.threads.is_some_and(|t| t > MAX_THREADS) {
-        return Err(CliError::input(format!("--threads must be from 1 to {MAX_THREADS}")));
+        return Err(CliError::input(format!(
+            "--threads must be from 1 to {MAX_THREADS}"
+        )));
     }
     if a.repeat == 0 || a.repeat > MAX_REPEAT {
-        return Err(CliError::input(format!("--repeat must be from 1 to {MAX_REPEAT}")));
+        return Err(CliError::input(format!(
+            "--repeat must be from 1 to {MAX_REPEAT}"
+        )));
     }
     if let Some(e) = a.epsilon {
         if !(e > 0.0 && e.is_finite()) {
-            return Err(CliError::input(format!("--epsilon {e}: must be a positive finite number")));
+            return Err(CliError::input(format!(
+                "--epsilon {e}: must be a positive finite number"
+            )));
         }
     }
     let size = a.size.as_deref().map(parse_size).transpose()?;
@@ -149,7 +174,11 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     fbs_core::RayGen::new(&view.camera, width, height, scene.bounds).map_err(CliError::input)?;
     let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
     fbs_core::limits::check(&flat, &view).map_err(CliError::input)?;
-    let choice = Choice { backend: a.backend.clone(), threads: a.threads, method };
+    let choice = Choice {
+        backend: a.backend.clone(),
+        threads: a.threads,
+        method,
+    };
     let mut backend = backends::create(&choice)?;
     let mut frames_ms = Vec::with_capacity(a.repeat);
     let mut gpu_ms = Vec::new();
@@ -158,7 +187,9 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         let f = backend.render(&flat, &view).map_err(|e| match e {
             fbs_core::RenderError::View(v) => CliError::input(v),
             fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
-            fbs_core::RenderError::Unavailable { backend, reason } if backend.contains("--method") => {
+            fbs_core::RenderError::Unavailable { backend, reason }
+                if backend.contains("--method") =>
+            {
                 CliError::input(format!("{backend}: {reason}"))
             }
             other => CliError::failure(other),
@@ -170,7 +201,10 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         frame = Some(f);
     }
     let frame = frame.expect("repeat >= 1");
-    let out = a.output.clone().unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
+    let out = a
+        .output
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
     let io = |e: fbs_core::output::OutputError| CliError::failure(e);
     fbs_core::output::write_png(&out, &frame).map_err(io)?;
     if let Some(p) = &a.depth {
@@ -180,7 +214,11 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         fbs_core::output::write_normals_npy(p, &frame).map_err(io)?;
     }
     let threads = match a.backend.as_str() {
-        "cpu" => a.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+        "cpu" => a.threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        }),
         _ => 0,
     };
     let med = median(&frames_ms);
@@ -231,14 +269,29 @@ pub fn check(arg: &str) -> Result<(), CliError> {
     let scene = load(arg)?;
     let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
     let r = &scene.render;
-    let view = View { width: r.width, height: r.height, camera: scene.camera, epsilon: r.epsilon };
+    let view = View {
+        width: r.width,
+        height: r.height,
+        camera: scene.camera,
+        epsilon: r.epsilon,
+    };
     fbs_core::limits::check(&flat, &view).map_err(CliError::input)?;
     println!("scene: {}", scene.name);
-    println!("size: {}x{}, epsilon {}", scene.render.width, scene.render.height, scene.render.epsilon);
+    println!(
+        "size: {}x{}, epsilon {}",
+        scene.render.width, scene.render.height, scene.render.epsilon
+    );
     match scene.camera.projection {
         fbs_core::Projection::Orthographic => println!("camera: orthographic"),
-        fbs_core::Projection::Perspective { eye, target, up, fov_y } => {
-            println!("camera: perspective, eye {eye:?}, target {target:?}, up {up:?}, fov_y {fov_y}")
+        fbs_core::Projection::Perspective {
+            eye,
+            target,
+            up,
+            fov_y,
+        } => {
+            println!(
+                "camera: perspective, eye {eye:?}, target {target:?}, up {up:?}, fov_y {fov_y}"
+            )
         }
     }
     println!("lights: {}", scene.lights.len());
@@ -248,11 +301,22 @@ pub fn check(arg: &str) -> Result<(), CliError> {
             "  #{i} {}: {} perturbation{}",
             o.name.as_deref().unwrap_or("(unnamed)"),
             o.form.perturbations.len(),
-            if o.form.perturbations.len() == 1 { "" } else { "s" }
+            if o.form.perturbations.len() == 1 {
+                ""
+            } else {
+                "s"
+            }
         );
     }
     println!("perturbations: {}", scene.perturbation_count());
-    println!("set operations: {} (program of {} ops)", flat.program.iter().filter(|o| !matches!(o, fbs_core::Op::Push(_))).count(), flat.program.len());
+    println!(
+        "set operations: {} (program of {} ops)",
+        flat.program
+            .iter()
+            .filter(|o| !matches!(o, fbs_core::Op::Push(_)))
+            .count(),
+        flat.program.len()
+    );
     println!("size in bytes: {}", flat.size_bytes());
     Ok(())
 }

@@ -26,7 +26,10 @@ fn stderr(o: &Output) -> String {
 
 fn assert_no_panic(o: &Output) {
     let e = stderr(o);
-    assert!(!e.contains("panicked") && !e.contains("RUST_BACKTRACE") && !e.contains("stack backtrace"), "{e}");
+    assert!(
+        !e.contains("panicked") && !e.contains("RUST_BACKTRACE") && !e.contains("stack backtrace"),
+        "{e}"
+    );
 }
 
 /// Parse a .npy header: (descr, shape) and the payload length.
@@ -37,7 +40,14 @@ fn npy(path: &Path) -> (String, Vec<usize>, usize) {
     assert_eq!((10 + hl) % 64, 0);
     let h = std::str::from_utf8(&b[10..10 + hl]).unwrap();
     assert!(h.contains("'fortran_order': False"));
-    let descr = h.split("'descr': '").nth(1).unwrap().split('\'').next().unwrap().to_string();
+    let descr = h
+        .split("'descr': '")
+        .nth(1)
+        .unwrap()
+        .split('\'')
+        .next()
+        .unwrap()
+        .to_string();
     let shape: Vec<usize> = h
         .split("'shape': (")
         .nth(1)
@@ -55,7 +65,22 @@ fn npy(path: &Path) -> (String, Vec<usize>, usize) {
 fn render_writes_all_four_files() {
     let d = tmpdir("four");
     let o = run(
-        &["render", "paper-16", "-o", "p.png", "--depth", "d.npy", "--normals", "n.npy", "--stats", "s.json", "--size", "64x48", "--repeat", "3"],
+        &[
+            "render",
+            "paper-16",
+            "-o",
+            "p.png",
+            "--depth",
+            "d.npy",
+            "--normals",
+            "n.npy",
+            "--stats",
+            "s.json",
+            "--size",
+            "64x48",
+            "--repeat",
+            "3",
+        ],
         &d,
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -64,10 +89,27 @@ fn render_writes_all_four_files() {
     // IHDR: width and height.
     assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 64);
     assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 48);
-    assert_eq!(npy(&d.join("d.npy")), ("<f4".into(), vec![48, 64], 48 * 64 * 4));
-    assert_eq!(npy(&d.join("n.npy")), ("<f4".into(), vec![48, 64, 3], 48 * 64 * 12));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
-    for key in ["backend", "device", "width", "height", "threads", "frame_ms", "frame_ms_all", "hit_pixels", "cell_tests"] {
+    assert_eq!(
+        npy(&d.join("d.npy")),
+        ("<f4".into(), vec![48, 64], 48 * 64 * 4)
+    );
+    assert_eq!(
+        npy(&d.join("n.npy")),
+        ("<f4".into(), vec![48, 64, 3], 48 * 64 * 12)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    for key in [
+        "backend",
+        "device",
+        "width",
+        "height",
+        "threads",
+        "frame_ms",
+        "frame_ms_all",
+        "hit_pixels",
+        "cell_tests",
+    ] {
         assert!(s.get(key).is_some(), "stats lack {key}: {s}");
     }
     assert_eq!(s["backend"], "cpu");
@@ -76,14 +118,20 @@ fn render_writes_all_four_files() {
     assert_eq!(s["frame_ms_all"].as_array().unwrap().len(), 3);
     assert!(s["hit_pixels"].as_u64().unwrap() > 0);
     // No temporary files left behind.
-    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
 }
 
 #[test]
 fn default_output_is_scene_name_png() {
     let d = tmpdir("default");
-    let o = run(&["render", "sphere", "--size", "16x16", "--threads", "1"], &d);
+    let o = run(
+        &["render", "sphere", "--size", "16x16", "--threads", "1"],
+        &d,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(d.join("sphere.png").exists());
 }
@@ -91,10 +139,18 @@ fn default_output_is_scene_name_png() {
 #[test]
 fn depth_of_the_sphere_is_exact() {
     let d = tmpdir("depth");
-    let o = run(&["render", "sphere", "--size", "33x21", "--depth", "d.npy", "-o", "s.png"], &d);
+    let o = run(
+        &[
+            "render", "sphere", "--size", "33x21", "--depth", "d.npy", "-o", "s.png",
+        ],
+        &d,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let b = std::fs::read(d.join("d.npy")).unwrap();
-    let data: Vec<f32> = b[128..].chunks(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+    let data: Vec<f32> = b[128..]
+        .chunks(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
     let (w, h) = (33usize, 21usize);
     let a = w as f64 / h as f64;
     for r in 0..h {
@@ -109,7 +165,10 @@ fn depth_of_the_sphere_is_exact() {
             if z2 < 0.0 {
                 assert!(got.is_nan());
             } else {
-                assert!((got as f64 - (1.0 - z2.sqrt())).abs() < 1e-5, "({r},{c}) {got}");
+                assert!(
+                    (got as f64 - (1.0 - z2.sqrt())).abs() < 1e-5,
+                    "({r},{c}) {got}"
+                );
             }
         }
     }
@@ -127,7 +186,10 @@ fn scenes_check_and_backends() {
     let o = run(&["check", "bumps-64"], &d);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("perturbations: 64") && out.contains("size in bytes"), "{out}");
+    assert!(
+        out.contains("perturbations: 64") && out.contains("size in bytes"),
+        "{out}"
+    );
     let o = run(&["backends"], &d);
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
@@ -138,7 +200,11 @@ fn scenes_check_and_backends() {
 fn bad_input_exits_2_with_a_located_message() {
     let d = tmpdir("bad");
     std::fs::write(d.join("bad.toml"), "[[object]]\nbase = \"x^3 + y\"\n").unwrap();
-    std::fs::write(d.join("typo.toml"), "[render]\nwidht = 3\n[[object]]\nbase = \"1 - x^2\"\n").unwrap();
+    std::fs::write(
+        d.join("typo.toml"),
+        "[render]\nwidht = 3\n[[object]]\nbase = \"1 - x^2\"\n",
+    )
+    .unwrap();
     std::fs::write(d.join("syntax.toml"), "[[object]\nbase = 1\n").unwrap();
     std::fs::write(d.join("empty.toml"), "").unwrap();
     let cases: &[(&[&str], &str)] = &[
@@ -175,7 +241,17 @@ fn bad_input_exits_2_with_a_located_message() {
 #[test]
 fn io_failure_exits_1() {
     let d = tmpdir("io");
-    let o = run(&["render", "sphere", "--size", "8x8", "-o", "no/such/dir/x.png"], &d);
+    let o = run(
+        &[
+            "render",
+            "sphere",
+            "--size",
+            "8x8",
+            "-o",
+            "no/such/dir/x.png",
+        ],
+        &d,
+    );
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).starts_with("error:"));
     assert_no_panic(&o);
@@ -187,23 +263,51 @@ fn failed_write_keeps_the_previous_file() {
     std::fs::write(d.join("s.png"), b"previous").unwrap();
     // The depth file cannot be written (its directory does not exist): the image is written
     // first and completely, and nothing half-written is left for the depth.
-    let o = run(&["render", "sphere", "--size", "8x8", "-o", "s.png", "--depth", "nope/d.npy"], &d);
+    let o = run(
+        &[
+            "render",
+            "sphere",
+            "--size",
+            "8x8",
+            "-o",
+            "s.png",
+            "--depth",
+            "nope/d.npy",
+        ],
+        &d,
+    );
     assert_eq!(o.status.code(), Some(1));
     let png = std::fs::read(d.join("s.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
-    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
 }
 
 #[test]
 fn example_scenes_render() {
     let d = tmpdir("examples");
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().join("examples");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .join("examples");
     let mut n = 0;
     for e in std::fs::read_dir(&root).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            let o = run(&["render", p.to_str().unwrap(), "--size", "48x40", "-o", "x.png"], &d);
+            let o = run(
+                &[
+                    "render",
+                    p.to_str().unwrap(),
+                    "--size",
+                    "48x40",
+                    "-o",
+                    "x.png",
+                ],
+                &d,
+            );
             assert!(o.status.success(), "{}: {}", p.display(), stderr(&o));
             n += 1;
         }
@@ -216,18 +320,35 @@ fn gpu_backends_render_and_reject_cpu_flags() {
     let d = tmpdir("gpu");
     for b in ["wgpu", "vulkan"] {
         let o = fbs()
-            .args(["render", "paper-4", "--backend", b, "--size", "24x16", "--depth", "d.npy", "--stats", "s.json", "-o", "g.png"])
+            .args([
+                "render",
+                "paper-4",
+                "--backend",
+                b,
+                "--size",
+                "24x16",
+                "--depth",
+                "d.npy",
+                "--stats",
+                "s.json",
+                "-o",
+                "g.png",
+            ])
             .env("NODEVICE_SELECT", "1")
             .current_dir(&d)
             .output()
             .unwrap();
         assert!(o.status.success(), "{b}: {}", stderr(&o));
-        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
         assert_eq!(s["backend"], b);
         assert!(s["hit_pixels"].as_u64().unwrap() > 0);
         let o = run(&["render", "sphere", "--backend", b, "--threads", "2"], &d);
         assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
-        let o = run(&["render", "sphere", "--backend", b, "--method", "march"], &d);
+        let o = run(
+            &["render", "sphere", "--backend", b, "--method", "march"],
+            &d,
+        );
         assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
     }
 }

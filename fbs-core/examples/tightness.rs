@@ -42,10 +42,19 @@ fn sampled_range(s: &FlatScene, c: &Cell, rng: &mut SplitMix64) -> (f64, f64) {
 
 fn main() {
     let rotated = {
-        let q = Quadric::ellipsoid([0.0; 3], [0.8, 0.3, 0.5]).transformed(&Affine::from_srt([1.0; 3], [30.0, 45.0, 20.0], [0.0; 3]));
+        let q = Quadric::ellipsoid([0.0; 3], [0.8, 0.3, 0.5]).transformed(&Affine::from_srt(
+            [1.0; 3],
+            [30.0, 45.0, 20.0],
+            [0.0; 3],
+        ));
         Scene::new("rotated-ellipsoid", vec![Object::new(FreeForm::new(q))])
     };
-    let scenes = [fbs_core::builtin::sphere(), rotated, fbs_core::builtin::paper(64), fbs_core::builtin::bumps(64)];
+    let scenes = [
+        fbs_core::builtin::sphere(),
+        rotated,
+        fbs_core::builtin::paper(64),
+        fbs_core::builtin::bumps(64),
+    ];
     println!("| scene | cell half-width | Taylor (fbs) / true range | paper's form / true range | interval / true range |");
     println!("|---|---|---|---|---|");
     for scene in &scenes {
@@ -57,11 +66,18 @@ fn main() {
             while n < 200 && tries < 200_000 {
                 tries += 1;
                 // A cell centred near the surface: a random point on a ray, kept if F is small.
-                let c = [rng.range(-0.9, 0.9), rng.range(-0.9, 0.9), rng.range(-0.9, 0.9)];
+                let c = [
+                    rng.range(-0.9, 0.9),
+                    rng.range(-0.9, 0.9),
+                    rng.range(-0.9, 0.9),
+                ];
                 if flat.eval(c).abs() > 4.0 * h {
                     continue;
                 }
-                let cell = Cell { center: c, half: [h; 3] };
+                let cell = Cell {
+                    center: c,
+                    half: [h; 3],
+                };
                 let (lo, hi) = sampled_range(&flat, &cell, &mut rng);
                 if hi - lo <= 0.0 {
                     continue;

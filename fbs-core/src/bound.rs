@@ -199,8 +199,12 @@ pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
     let rx = axis_range(c[coef::XX], g[0], hx);
     let ry = axis_range(c[coef::YY], g[1], hy);
     let rz = axis_range(c[coef::ZZ], g[2], hz);
-    let cross = c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
-    Interval::new(f0 + rx.lo + ry.lo + rz.lo - cross, f0 + rx.hi + ry.hi + rz.hi + cross)
+    let cross =
+        c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
+    Interval::new(
+        f0 + rx.lo + ry.lo + rz.lo - cross,
+        f0 + rx.hi + ry.hi + rz.hi + cross,
+    )
 }
 
 /// The paper's bound as printed, generalised to a box: `q(P) ± (Σ|∂_i q| h_i + Σ|a_ij| h_i h_j)`
@@ -214,10 +218,15 @@ pub fn quadric_taylor_paper(q: &Quadric, cell: &Cell) -> Interval {
     let f0 = q.eval(p);
     let g = q.grad(p);
     let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
-    let (sx, sy, sz) = (c[coef::XX] * hx * hx, c[coef::YY] * hy * hy, c[coef::ZZ] * hz * hz);
+    let (sx, sy, sz) = (
+        c[coef::XX] * hx * hx,
+        c[coef::YY] * hy * hy,
+        c[coef::ZZ] * hz * hz,
+    );
     let sq_lo = sx.min(0.0) + sy.min(0.0) + sz.min(0.0);
     let sq_hi = sx.max(0.0) + sy.max(0.0) + sz.max(0.0);
-    let cross = c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
+    let cross =
+        c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
     Interval::new(f0 - lin + sq_lo - cross, f0 + lin + sq_hi + cross)
 }
 
@@ -306,7 +315,10 @@ impl QuadricBound for IntervalMethod {
     #[inline]
     fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
         let t = Interval::new(tc - w, tc + w);
-        t.sqr().scale(q.a).add(t.scale(q.b)).add(Interval::point(q.c))
+        t.sqr()
+            .scale(q.a)
+            .add(t.scale(q.b))
+            .add(Interval::point(q.c))
     }
 }
 
@@ -413,7 +425,9 @@ pub fn slope_objects<B: QuadricBound>(
         let q = B::enclose(&p.q, cell);
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
-            let d = Interval::new(l * l, h * h).mul(quadric_slope(&p.q, cell, dir)).scale(3.0 * p.f);
+            let d = Interval::new(l * l, h * h)
+                .mul(quadric_slope(&p.q, cell, dir))
+                .scale(3.0 * p.f);
             let r = &mut slopes[p.object as usize];
             *r = r.add(d);
         }
@@ -436,8 +450,16 @@ pub fn enclose_program_with_slope(
             op => {
                 let b = stack.pop().unwrap_or(nan);
                 let a = stack.pop().unwrap_or(nan);
-                let b = if op == Op::Diff { (b.0.neg(), b.1.neg()) } else { b };
-                stack.push(if op == Op::Union { pick_max(a, b) } else { pick_min(a, b) });
+                let b = if op == Op::Diff {
+                    (b.0.neg(), b.1.neg())
+                } else {
+                    b
+                };
+                stack.push(if op == Op::Union {
+                    pick_max(a, b)
+                } else {
+                    pick_min(a, b)
+                });
             }
         }
     }
@@ -508,8 +530,16 @@ mod tests {
         fn cell(&mut self) -> Cell {
             let h = self.range(0.001, 0.5);
             Cell {
-                center: [self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0)],
-                half: [h * self.range(0.1, 1.0), h * self.range(0.1, 1.0), h * self.range(0.1, 1.0)],
+                center: [
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                    self.range(-1.0, 1.0),
+                ],
+                half: [
+                    h * self.range(0.1, 1.0),
+                    h * self.range(0.1, 1.0),
+                    h * self.range(0.1, 1.0),
+                ],
             }
         }
         fn point_in(&mut self, c: &Cell) -> Vec3 {
@@ -528,7 +558,14 @@ mod tests {
             for _ in 0..4 {
                 let r = rng.range(0.1, 0.6);
                 f.perturbations.push(Perturbation {
-                    quadric: Quadric::sphere([rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)], r),
+                    quadric: Quadric::sphere(
+                        [
+                            rng.range(-1.0, 1.0),
+                            rng.range(-1.0, 1.0),
+                            rng.range(-1.0, 1.0),
+                        ],
+                        r,
+                    ),
                     form_factor: rng.range(-3.0, 3.0) / (r * r * r * r * r * r),
                 });
             }
@@ -536,7 +573,10 @@ mod tests {
         }
         let mut s = Scene::new("r", objects);
         s.combine = Some(Csg::Difference(
-            Box::new(Csg::Union(Box::new(Csg::Object(0)), Box::new(Csg::Object(1)))),
+            Box::new(Csg::Union(
+                Box::new(Csg::Object(0)),
+                Box::new(Csg::Object(1)),
+            )),
             Box::new(Csg::Object(2)),
         ));
         FlatScene::lower(&s).unwrap()
@@ -550,12 +590,21 @@ mod tests {
             let c = rng.cell();
             let t = quadric_taylor(&q, &c);
             let tp = quadric_taylor_paper(&q, &c);
-            assert!(tp.lo <= t.lo + 1e-12 && t.hi <= tp.hi + 1e-12, "never looser than the paper's form");
+            assert!(
+                tp.lo <= t.lo + 1e-12 && t.hi <= tp.hi + 1e-12,
+                "never looser than the paper's form"
+            );
             let i = quadric_interval(&q, &c);
             for _ in 0..50 {
                 let v = q.eval(rng.point_in(&c));
-                assert!(t.lo - 1e-12 <= v && v <= t.hi + 1e-12, "taylor {t:?} misses {v}");
-                assert!(i.lo - 1e-12 <= v && v <= i.hi + 1e-12, "interval {i:?} misses {v}");
+                assert!(
+                    t.lo - 1e-12 <= v && v <= t.hi + 1e-12,
+                    "taylor {t:?} misses {v}"
+                );
+                assert!(
+                    i.lo - 1e-12 <= v && v <= i.hi + 1e-12,
+                    "interval {i:?} misses {v}"
+                );
             }
             // corners too (extremes of the linear part)
             for k in 0..8 {
@@ -582,8 +631,14 @@ mod tests {
                 for _ in 0..40 {
                     let v = s.eval(rng.point_in(&c));
                     let tol = 1e-9 * (1.0 + v.abs());
-                    assert!(e.lo - tol <= v && v <= e.hi + tol, "taylor {e:?} misses {v}");
-                    assert!(e2.lo - tol <= v && v <= e2.hi + tol, "interval {e2:?} misses {v}");
+                    assert!(
+                        e.lo - tol <= v && v <= e.hi + tol,
+                        "taylor {e:?} misses {v}"
+                    );
+                    assert!(
+                        e2.lo - tol <= v && v <= e2.hi + tol,
+                        "interval {e2:?} misses {v}"
+                    );
                 }
             }
         }
@@ -593,7 +648,11 @@ mod tests {
     fn ray_quadratic_enclosures_hold_samples() {
         let mut rng = Rng(3);
         for _ in 0..2000 {
-            let q = RayQuadratic { a: rng.range(-3.0, 3.0), b: rng.range(-3.0, 3.0), c: rng.range(-3.0, 3.0) };
+            let q = RayQuadratic {
+                a: rng.range(-3.0, 3.0),
+                b: rng.range(-3.0, 3.0),
+                c: rng.range(-3.0, 3.0),
+            };
             let tc = rng.range(-1.0, 1.0);
             let w = rng.range(0.0, 0.5);
             let e = quadratic_taylor(&q, tc, w);
@@ -613,8 +672,16 @@ mod tests {
             let s = random_scene(&mut rng);
             for _ in 0..10 {
                 let c = rng.cell();
-                let d = [rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)];
-                let dir = [Interval::point(d[0]), Interval::point(d[1]), Interval::point(d[2])];
+                let d = [
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                ];
+                let dir = [
+                    Interval::point(d[0]),
+                    Interval::point(d[1]),
+                    Interval::point(d[2]),
+                ];
                 let all: Vec<u32> = (0..s.perts.len() as u32).collect();
                 let (mut slopes, mut cn) = (Vec::new(), Counters::default());
                 slope_objects::<TaylorMethod>(&s, &c, &dir, &all, &mut slopes, &mut cn);
@@ -631,7 +698,10 @@ mod tests {
                     let k = if smp.negated { -1.0 } else { 1.0 };
                     let v = k * (g[0] * d[0] + g[1] * d[1] + g[2] * d[2]);
                     let tol = 1e-9 * (1.0 + v.abs());
-                    assert!(total.lo - tol <= v && v <= total.hi + tol, "program slope {total:?} misses {v}");
+                    assert!(
+                        total.lo - tol <= v && v <= total.hi + tol,
+                        "program slope {total:?} misses {v}"
+                    );
                     for o in 0..s.objects.len() as u32 {
                         let g = s.grad_object(o, p);
                         let v = g[0] * d[0] + g[1] * d[1] + g[2] * d[2];
@@ -655,10 +725,19 @@ mod tests {
     #[test]
     fn dead_perturbations_drop_out() {
         let mut f = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
-        f.perturbations.push(Perturbation { quadric: Quadric::sphere([0.9, 0.0, 0.0], 0.05), form_factor: 1e6 });
-        f.perturbations.push(Perturbation { quadric: Quadric::sphere([-0.5, 0.0, 0.0], 0.1), form_factor: 1e4 });
+        f.perturbations.push(Perturbation {
+            quadric: Quadric::sphere([0.9, 0.0, 0.0], 0.05),
+            form_factor: 1e6,
+        });
+        f.perturbations.push(Perturbation {
+            quadric: Quadric::sphere([-0.5, 0.0, 0.0], 0.1),
+            form_factor: 1e4,
+        });
         let s = FlatScene::lower(&Scene::new("d", vec![Object::new(f)])).unwrap();
-        let cell = Cell { center: [-0.5, 0.0, 0.0], half: [0.05; 3] };
+        let cell = Cell {
+            center: [-0.5, 0.0, 0.0],
+            half: [0.05; 3],
+        };
         let (mut out, mut objs, mut c) = (Vec::new(), Vec::new(), Counters::default());
         enclose_objects::<TaylorMethod>(&s, &cell, &[0, 1], &mut out, &mut objs, &mut c);
         assert_eq!(out, vec![1]);

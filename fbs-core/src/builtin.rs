@@ -26,8 +26,14 @@ pub const MAX_N: usize = 100_000;
 /// Names and one-line descriptions of the built-in scenes.
 pub const LIST: &[(&str, &str)] = &[
     ("sphere", "0.64 - x^2 - y^2 - z^2: the sphere of radius 0.8"),
-    ("paper-N", "N = 0..100000: ellipsoid with N non-overlapping bumps and dents (the paper's charts)"),
-    ("bumps-N", "N = 0..100000: sphere of radius 0.8 with N overlapping bumps and dents (peer comparisons)"),
+    (
+        "paper-N",
+        "N = 0..100000: ellipsoid with N non-overlapping bumps and dents (the paper's charts)",
+    ),
+    (
+        "bumps-N",
+        "N = 0..100000: sphere of radius 0.8 with N overlapping bumps and dents (peer comparisons)",
+    ),
 ];
 
 /// The fixed pseudo-random generator of the built-in scenes (SplitMix64).
@@ -84,7 +90,9 @@ pub fn by_name(name: &str) -> Option<Scene> {
 pub fn family_hint(name: &str) -> Option<String> {
     for fam in ["paper-", "bumps-"] {
         if name.starts_with(fam) {
-            return Some(format!("built-in `{fam}N` takes an integer N from 0 to {MAX_N}"));
+            return Some(format!(
+                "built-in `{fam}N` takes an integer N from 0 to {MAX_N}"
+            ));
         }
     }
     None
@@ -92,7 +100,10 @@ pub fn family_hint(name: &str) -> Option<String> {
 
 /// `sphere`: `0.64 - x² - y² - z²`.
 pub fn sphere() -> Scene {
-    Scene::new("sphere", vec![Object::new(FreeForm::new(Quadric::sphere([0.0; 3], 0.8)))])
+    Scene::new(
+        "sphere",
+        vec![Object::new(FreeForm::new(Quadric::sphere([0.0; 3], 0.8)))],
+    )
 }
 
 /// Radii of the `paper-N` base ellipsoid.
@@ -106,20 +117,27 @@ pub fn paper(n: usize) -> Scene {
     let p = 1.6075f64;
     let area = 4.0
         * std::f64::consts::PI
-        * (((r[0] * r[1]).powf(p) + (r[0] * r[2]).powf(p) + (r[1] * r[2]).powf(p)) / 3.0).powf(1.0 / p);
-    let rho_n = (2.0 * area / (std::f64::consts::PI * n.max(1) as f64)).sqrt().min(0.3);
+        * (((r[0] * r[1]).powf(p) + (r[0] * r[2]).powf(p) + (r[1] * r[2]).powf(p)) / 3.0)
+            .powf(1.0 / p);
+    let rho_n = (2.0 * area / (std::f64::consts::PI * n.max(1) as f64))
+        .sqrt()
+        .min(0.3);
     let mut rng = SplitMix64(0x00F0_5EED_0000_0001);
     let mut form = FreeForm::new(base);
     for _ in 0..n {
         let u = rng.direction();
         let jitter = rng.range(0.8, 1.2);
         let bump = rng.unit() < 0.5;
-        let k = 1.0 / ((u[0] / r[0]).powi(2) + (u[1] / r[1]).powi(2) + (u[2] / r[2]).powi(2)).sqrt();
+        let k =
+            1.0 / ((u[0] / r[0]).powi(2) + (u[1] / r[1]).powi(2) + (u[2] / r[2]).powi(2)).sqrt();
         let c = [u[0] * k, u[1] * k, u[2] * k];
         let rho = jitter * rho_n;
         let height = 0.25 * rho * norm(base.grad(c));
         let f = if bump { height } else { -height } / rho.powi(6);
-        form.perturbations.push(Perturbation { quadric: Quadric::sphere(c, rho), form_factor: f });
+        form.perturbations.push(Perturbation {
+            quadric: Quadric::sphere(c, rho),
+            form_factor: f,
+        });
     }
     let mut o = Object::new(form);
     o.name = Some("body".into());
@@ -137,7 +155,10 @@ pub fn bumps(n: usize) -> Scene {
         let a = rng.range(0.05, 0.20);
         let f = if i % 2 == 0 { a } else { -a } / r.powi(6);
         let c = [u[0] * dist, u[1] * dist, u[2] * dist];
-        form.perturbations.push(Perturbation { quadric: Quadric::sphere(c, r), form_factor: f });
+        form.perturbations.push(Perturbation {
+            quadric: Quadric::sphere(c, r),
+            form_factor: f,
+        });
     }
     let mut o = Object::new(form);
     o.name = Some("body".into());

@@ -68,8 +68,17 @@ pub struct RayGen {
 
 #[derive(Clone, Copy, Debug)]
 enum Kind {
-    Ortho { a: f64 },
-    Persp { eye: Vec3, fwd: Vec3, right: Vec3, up: Vec3, tx: f64, ty: f64 },
+    Ortho {
+        a: f64,
+    },
+    Persp {
+        eye: Vec3,
+        fwd: Vec3,
+        right: Vec3,
+        up: Vec3,
+        tx: f64,
+        ty: f64,
+    },
 }
 
 impl RayGen {
@@ -77,7 +86,12 @@ impl RayGen {
     ///
     /// Orthographic: the view volume `[-a, a] × [-1, 1] × [-1, 1]`, intersected with explicit
     /// bounds. Perspective: the explicit bounds, or the cube `[-1, 1]³`.
-    pub fn new(camera: &Camera, width: u32, height: u32, bounds: Option<Aabb>) -> Result<Self, ViewError> {
+    pub fn new(
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        bounds: Option<Aabb>,
+    ) -> Result<Self, ViewError> {
         if width == 0 || height == 0 {
             return Err(ViewError::EmptyImage(width, height));
         }
@@ -93,25 +107,46 @@ impl RayGen {
                     min: [-aspect, -1.0, -1.0],
                     max: [aspect, 1.0, 1.0],
                 };
-                (Kind::Ortho { a: aspect }, bounds.map_or(view, |b| view.intersect(&b)))
+                (
+                    Kind::Ortho { a: aspect },
+                    bounds.map_or(view, |b| view.intersect(&b)),
+                )
             }
-            Projection::Perspective { eye, target, up, fov_y } => {
+            Projection::Perspective {
+                eye,
+                target,
+                up,
+                fov_y,
+            } => {
                 if !(fov_y > 0.0 && fov_y < 180.0) {
                     return Err(ViewError::BadFov(fov_y));
                 }
                 let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
                     .ok_or(ViewError::BadCamera("eye and target coincide"))?;
-                let right = normalize(cross(fwd, up))
-                    .ok_or(ViewError::BadCamera("up is zero or parallel to the view direction"))?;
+                let right = normalize(cross(fwd, up)).ok_or(ViewError::BadCamera(
+                    "up is zero or parallel to the view direction",
+                ))?;
                 let up = cross(right, fwd);
                 let ty = (fov_y.to_radians() * 0.5).tan();
                 (
-                    Kind::Persp { eye, fwd, right, up, tx: ty * aspect, ty },
+                    Kind::Persp {
+                        eye,
+                        fwd,
+                        right,
+                        up,
+                        tx: ty * aspect,
+                        ty,
+                    },
                     bounds.unwrap_or(Aabb::CUBE),
                 )
             }
         };
-        Ok(RayGen { width, height, kind, bounds })
+        Ok(RayGen {
+            width,
+            height,
+            kind,
+            bounds,
+        })
     }
 
     /// Image width.
@@ -143,7 +178,14 @@ impl RayGen {
         let ny = 1.0 - 2.0 * row / h;
         match self.kind {
             Kind::Ortho { a } => ([a * nx, ny, 1.0], [0.0, 0.0, -1.0]),
-            Kind::Persp { eye, fwd, right, up, tx, ty } => {
+            Kind::Persp {
+                eye,
+                fwd,
+                right,
+                up,
+                tx,
+                ty,
+            } => {
                 let d = [
                     fwd[0] + nx * tx * right[0] + ny * ty * up[0],
                     fwd[1] + nx * tx * right[1] + ny * ty * up[1],
@@ -158,20 +200,43 @@ impl RayGen {
     /// columns `c0..=c1` and rows `r0..=r1`, for `t` in `[t0, t1]` (`0 <= t0 <= t1`). This is the
     /// world-space cell of one node of the view-volume subdivision (a quadtree over the image,
     /// binary along depth).
-    pub fn tile_cell(&self, c0: u32, c1: u32, r0: u32, r1: u32, t0: f64, t1: f64) -> crate::bound::Cell {
+    pub fn tile_cell(
+        &self,
+        c0: u32,
+        c1: u32,
+        r0: u32,
+        r1: u32,
+        t0: f64,
+        t1: f64,
+    ) -> crate::bound::Cell {
         let (w, h) = (self.width as f64, self.height as f64);
         let nx0 = -1.0 + (2.0 * c0 as f64 + 1.0) / w;
         let nx1 = -1.0 + (2.0 * c1 as f64 + 1.0) / w;
         let ny0 = 1.0 - (2.0 * r1 as f64 + 1.0) / h;
         let ny1 = 1.0 - (2.0 * r0 as f64 + 1.0) / h;
         match self.kind {
-            Kind::Ortho { a } => crate::bound::Cell::from_corners([a * nx0, ny0, 1.0 - t1], [a * nx1, ny1, 1.0 - t0]),
-            Kind::Persp { eye, fwd, right, up, tx, ty } => {
+            Kind::Ortho { a } => {
+                crate::bound::Cell::from_corners([a * nx0, ny0, 1.0 - t1], [a * nx1, ny1, 1.0 - t0])
+            }
+            Kind::Persp {
+                eye,
+                fwd,
+                right,
+                up,
+                tx,
+                ty,
+            } => {
                 // Unnormalised directions d = fwd + u right + v up over the rectangle of (u, v);
                 // t·d/|d| for t in [t0, t1] lies in { s d : s in [t0/max|d|, t1/min|d|] }, a
                 // convex frustum spanned by the 8 scaled corner directions.
                 let (u0, u1, v0, v1) = (nx0 * tx, nx1 * tx, ny0 * ty, ny1 * ty);
-                let near = |a: f64, b: f64| if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
+                let near = |a: f64, b: f64| {
+                    if a <= 0.0 && b >= 0.0 {
+                        0.0
+                    } else {
+                        a.abs().min(b.abs())
+                    }
+                };
                 let far = |a: f64, b: f64| a.abs().max(b.abs());
                 let dmin = (1.0 + near(u0, u1).powi(2) + near(v0, v1).powi(2)).sqrt();
                 let dmax = (1.0 + far(u0, u1).powi(2) + far(v0, v1).powi(2)).sqrt();
@@ -198,8 +263,19 @@ impl RayGen {
     pub fn tile_dirs(&self, c0: u32, c1: u32, r0: u32, r1: u32) -> [crate::bound::Interval; 3] {
         use crate::bound::Interval;
         match self.kind {
-            Kind::Ortho { .. } => [Interval::point(0.0), Interval::point(0.0), Interval::point(-1.0)],
-            Kind::Persp { fwd, right, up, tx, ty, .. } => {
+            Kind::Ortho { .. } => [
+                Interval::point(0.0),
+                Interval::point(0.0),
+                Interval::point(-1.0),
+            ],
+            Kind::Persp {
+                fwd,
+                right,
+                up,
+                tx,
+                ty,
+                ..
+            } => {
                 let (w, h) = (self.width as f64, self.height as f64);
                 let u = Interval::new(
                     (-1.0 + (2.0 * c0 as f64 + 1.0) / w) * tx,
@@ -209,7 +285,11 @@ impl RayGen {
                     (1.0 - (2.0 * r1 as f64 + 1.0) / h) * ty,
                     (1.0 - (2.0 * r0 as f64 + 1.0) / h) * ty,
                 );
-                let comp = |i: usize| Interval::point(fwd[i]).add(u.scale(right[i])).add(v.scale(up[i]));
+                let comp = |i: usize| {
+                    Interval::point(fwd[i])
+                        .add(u.scale(right[i]))
+                        .add(v.scale(up[i]))
+                };
                 [comp(0), comp(1), comp(2)]
             }
         }
@@ -281,7 +361,13 @@ pub fn clip(o: Vec3, d: Vec3, b: &Aabb) -> Ray {
         }
         tmax = tmax.min(t1);
     }
-    Ray { origin: o, dir: d, tmin, tmax, entry_normal }
+    Ray {
+        origin: o,
+        dir: d,
+        tmin,
+        tmax,
+        entry_normal,
+    }
 }
 
 #[cfg(test)]
@@ -330,7 +416,12 @@ mod tests {
         ];
         for cam in cams {
             let g = RayGen::new(&cam, 37, 23, None).unwrap();
-            for (c0, c1, r0, r1) in [(0, 36, 0, 22), (3, 9, 2, 2), (18, 18, 11, 11), (30, 36, 0, 5)] {
+            for (c0, c1, r0, r1) in [
+                (0, 36, 0, 22),
+                (3, 9, 2, 2),
+                (18, 18, 11, 11),
+                (30, 36, 0, 5),
+            ] {
                 let (t0, t1) = (1.5, 3.5);
                 let cell = g.tile_cell(c0, c1, r0, r1, t0, t1);
                 let (lo, hi) = (cell.min(), cell.max());

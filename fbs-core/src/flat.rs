@@ -304,7 +304,12 @@ mod tests {
         let f = FlatScene::lower(&s).unwrap();
         assert_eq!(f.program, vec![Op::Push(0), Op::Push(1), Op::Diff]);
         assert_eq!(f.stack_depth, 2);
-        for p in [[0.0, 0.0, 0.0], [0.3, 0.1, 0.0], [-0.4, 0.0, 0.1], [0.55, 0.0, 0.0]] {
+        for p in [
+            [0.0, 0.0, 0.0],
+            [0.3, 0.1, 0.0],
+            [-0.4, 0.0, 0.1],
+            [0.55, 0.0, 0.0],
+        ] {
             let a = s.objects[0].form.eval(p);
             let b = s.objects[1].form.eval(p);
             assert_eq!(f.eval(p), a.min(-b));

@@ -86,7 +86,11 @@ impl FreeForm {
     pub fn transformed(&self, m: &Affine) -> Self {
         FreeForm {
             base: self.base.transformed(m),
-            perturbations: self.perturbations.iter().map(|r| r.transformed(m)).collect(),
+            perturbations: self
+                .perturbations
+                .iter()
+                .map(|r| r.transformed(m))
+                .collect(),
         }
     }
 }
@@ -194,7 +198,9 @@ impl Aabb {
 
     /// Whether every side has positive length.
     pub fn is_valid(&self) -> bool {
-        (0..3).all(|i| self.min[i] < self.max[i] && self.min[i].is_finite() && self.max[i].is_finite())
+        (0..3).all(|i| {
+            self.min[i] < self.max[i] && self.min[i].is_finite() && self.max[i].is_finite()
+        })
     }
 
     /// The intersection of two boxes (may be empty: check [`Aabb::is_valid`]).
@@ -305,11 +311,16 @@ impl Scene {
 
     /// The set-operation tree in effect (the explicit one, or the union of all objects).
     pub fn csg(&self) -> Option<Csg> {
-        self.combine.clone().or_else(|| Csg::union_of(self.objects.len()))
+        self.combine
+            .clone()
+            .or_else(|| Csg::union_of(self.objects.len()))
     }
 
     /// Total number of perturbations over all objects.
     pub fn perturbation_count(&self) -> usize {
-        self.objects.iter().map(|o| o.form.perturbations.len()).sum()
+        self.objects
+            .iter()
+            .map(|o| o.form.perturbations.len())
+            .sum()
     }
 }

@@ -29,12 +29,18 @@ pub enum OutputError {
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, flushed, then renamed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let io = |source| OutputError::Io { path: path.to_path_buf(), source };
+    let io = |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -60,13 +66,20 @@ fn remove_stale_temps(dir: &Path, name: &str) {
         return;
     }
     let prefix = format!(".{name}.");
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let file = e.file_name();
-        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)?.strip_suffix(".tmp")) else {
+        let Some(pid) = file
+            .to_str()
+            .and_then(|f| f.strip_prefix(&prefix)?.strip_suffix(".tmp"))
+        else {
             continue;
         };
-        let Ok(pid) = pid.parse::<u32>() else { continue };
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
         if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
             let _ = std::fs::remove_file(e.path());
         }
@@ -92,7 +105,11 @@ pub fn encode_png(width: u32, height: u32, rgba: &[[u8; 4]]) -> Result<Vec<u8>, 
 /// Encode a `<f4` C-order NumPy array (format 1.0) of the given shape.
 pub fn encode_npy_f32(shape: &[usize], data: &[f32]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let shape_s = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_s}, }}");
     // magic (6) + version (2) + header length (2) + header + '\n', padded to 64 bytes.
     let total = 10 + header.len() + 1;
@@ -111,8 +128,12 @@ pub fn encode_npy_f32(shape: &[usize], data: &[f32]) -> Vec<u8> {
 
 /// Write the frame's image as PNG.
 pub fn write_png(path: &Path, frame: &Frame) -> Result<(), OutputError> {
-    let bytes = encode_png(frame.width, frame.height, &frame.rgba)
-        .map_err(|message| OutputError::Encode { path: path.to_path_buf(), message })?;
+    let bytes = encode_png(frame.width, frame.height, &frame.rgba).map_err(|message| {
+        OutputError::Encode {
+            path: path.to_path_buf(),
+            message,
+        }
+    })?;
     write_atomic(path, &bytes)
 }
 

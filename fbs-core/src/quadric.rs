@@ -250,7 +250,9 @@ impl Quadric {
     /// moves with the map. Exact (a transformed quadric is still a quadric).
     /// The map must be invertible ([`Affine::inverse`] succeeds).
     pub fn transformed(&self, m: &Affine) -> Self {
-        let inv = m.inverse().expect("Quadric::transformed needs an invertible map");
+        let inv = m
+            .inverse()
+            .expect("Quadric::transformed needs an invertible map");
         self.pulled_back(&inv)
     }
 
@@ -321,7 +323,10 @@ impl Affine {
 
     /// Translation by `t`.
     pub fn translation(t: Vec3) -> Self {
-        Affine { t, ..Affine::IDENTITY }
+        Affine {
+            t,
+            ..Affine::IDENTITY
+        }
     }
 
     /// Scale by `s` per axis.
@@ -413,7 +418,10 @@ impl Affine {
                 (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / d,
             ],
         ];
-        let lin = Affine { m: inv, t: [0.0; 3] };
+        let lin = Affine {
+            m: inv,
+            t: [0.0; 3],
+        };
         let t = lin.apply(self.t);
         Some(Affine {
             m: inv,
@@ -476,10 +484,20 @@ mod tests {
         let q = Quadric::ellipsoid([0.0; 3], [0.5, 0.2, 0.3]);
         let m = Affine::from_srt([1.0, 2.0, 0.5], [10.0, 35.0, -70.0], [0.1, -0.2, 0.3]);
         let t = q.transformed(&m);
-        for p in [[0.1, 0.05, 0.0], [0.3, -0.1, 0.2], [0.49, 0.0, 0.0], [0.0, 0.0, 0.29]] {
+        for p in [
+            [0.1, 0.05, 0.0],
+            [0.3, -0.1, 0.2],
+            [0.49, 0.0, 0.0],
+            [0.0, 0.0, 0.29],
+        ] {
             let w = m.apply(p);
             // same sign, value scaled only by the ellipsoid's constant factor (1: pull-back)
-            assert!(close(t.eval(w), q.eval(p)), "{} vs {}", t.eval(w), q.eval(p));
+            assert!(
+                close(t.eval(w), q.eval(p)),
+                "{} vs {}",
+                t.eval(w),
+                q.eval(p)
+            );
         }
     }
 

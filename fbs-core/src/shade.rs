@@ -99,10 +99,16 @@ mod tests {
 
     #[test]
     fn srgb_buckets_match_binary_search() {
-        let steps: Vec<f64> = (0..255).map(|k| srgb_to_linear((k as f64 + 0.5) / 255.0)).collect();
+        let steps: Vec<f64> = (0..255)
+            .map(|k| srgb_to_linear((k as f64 + 0.5) / 255.0))
+            .collect();
         for i in 0..=200_000 {
             let v = i as f64 / 200_000.0;
-            assert_eq!(to_srgb8(v) as usize, steps.partition_point(|&s| s <= v), "{v}");
+            assert_eq!(
+                to_srgb8(v) as usize,
+                steps.partition_point(|&s| s <= v),
+                "{v}"
+            );
         }
         assert_eq!(to_srgb8(-1.0), 0);
         assert_eq!(to_srgb8(2.0), 255);

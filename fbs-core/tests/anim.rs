@@ -410,12 +410,18 @@ fn the_documented_animation_examples_hold() {
     // the clip, and its alternative
     let s = at(&format!("{SPHERE}{}", blocks[2]), 3.0);
     assert_eq!(s.objects.len(), 2);
-    let alt = blocks[2].replace("clip = { plane", "# clip = { plane").replace("# or: ", "");
+    let alt = blocks[2]
+        .replace("clip = { plane", "# clip = { plane")
+        .replace("# or: ", "");
     let s = at(&format!("{SPHERE}{alt}"), 0.0);
     assert_eq!(s.objects.len(), 7);
     // the error quoted in the text
     let e = anim("[[object]]\nbase = { sphere = { radius = { keys = [[0, 0.5], [1, -0.5]] } } }\n")
         .at(0.75)
         .unwrap_err();
-    assert!(sec.contains(&format!("at `{}`: {}", e.key.unwrap(), e.message)), "{}", e.message);
+    assert!(
+        sec.contains(&format!("at `{}`: {}", e.key.unwrap(), e.message)),
+        "{}",
+        e.message
+    );
 }

@@ -5,7 +5,8 @@ use fbs_core::{FlatScene, RayGen, View};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let scene = fbs_core::load_scene(args.get(1).map(|s| s.as_str()).unwrap_or("paper-1024")).unwrap();
+    let scene =
+        fbs_core::load_scene(args.get(1).map(|s| s.as_str()).unwrap_or("paper-1024")).unwrap();
     let n: u32 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1024);
     let flat = FlatScene::lower(&scene).unwrap();
     let view = View::new(n, n);

@@ -104,14 +104,23 @@ impl CpuCaster {
         let threads = match threads {
             Some(0) => return Err(CpuError::ZeroThreads),
             Some(n) => n,
-            None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+            None => std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
         };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("fbs-cpu-{i}"))
             .build()
-            .map_err(|e| CpuError::Pool { threads, reason: e.to_string() })?;
-        Ok(CpuCaster { pool, threads, method })
+            .map_err(|e| CpuError::Pool {
+                threads,
+                reason: e.to_string(),
+            })?;
+        Ok(CpuCaster {
+            pool,
+            threads,
+            method,
+        })
     }
 
     /// Number of worker threads.
@@ -124,7 +133,11 @@ impl CpuCaster {
         self.method
     }
 
-    fn render_with<B: QuadricBound>(&self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+    fn render_with<B: QuadricBound>(
+        &self,
+        scene: &FlatScene,
+        view: &View,
+    ) -> Result<Frame, RenderError> {
         if !(view.epsilon > 0.0 && view.epsilon.is_finite()) {
             return Err(ViewError::BadEpsilon(view.epsilon).into());
         }
@@ -132,7 +145,9 @@ impl CpuCaster {
             Method::March { steps } => Some(methods::Solver::March { steps }),
             Method::Sphere { factor, max_steps } => {
                 if !(factor > 0.0 && factor.is_finite()) {
-                    return Err(RenderError::Backend(format!("sphere tracing: factor {factor} must be positive")));
+                    return Err(RenderError::Backend(format!(
+                        "sphere tracing: factor {factor} must be positive"
+                    )));
                 }
                 Some(methods::Solver::Sphere { factor, max_steps })
             }
@@ -161,8 +176,12 @@ impl CpuCaster {
                 .map_init(
                     || subdivide::Scratch::new(scene),
                     |scratch, tile| match solver {
-                        None => subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch),
-                        Some(s) => methods::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch, s),
+                        None => {
+                            subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch)
+                        }
+                        Some(s) => {
+                            methods::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch, s)
+                        }
                     },
                 )
                 .collect()
@@ -186,7 +205,12 @@ impl RayCaster for CpuCaster {
     }
 
     fn device(&self) -> String {
-        format!("{} ({} thread{})", cpu_model(), self.threads, if self.threads == 1 { "" } else { "s" })
+        format!(
+            "{} ({} thread{})",
+            cpu_model(),
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
+        )
     }
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {

@@ -15,7 +15,9 @@
 //! - **analytic**: exact ray–quadric intersection per pixel for scenes of plain quadrics (no
 //!   perturbations), the set operations on interval lists: the floor of this job.
 
-use fbs_core::bound::{enclose_objects, enclose_program_with_slope, slope_objects, Counters, QuadricBound};
+use fbs_core::bound::{
+    enclose_objects, enclose_program_with_slope, slope_objects, Counters, QuadricBound,
+};
 use fbs_core::{FlatScene, Op, Ray, RayGen};
 
 use crate::ray::{hit_at, Hit, RayTerms};
@@ -54,20 +56,41 @@ pub fn render_tile<B: QuadricBound>(
     let mut counters = Counters::default();
     // Sphere tracing: Lipschitz bounds along the tile's rays, per depth slab of about the
     // tile's lateral size (one bound over the whole depth would be needlessly loose).
-    let mut slabs = Slabs { t0: tile.t0, dt: 0.0, bounds: Vec::new() };
+    let mut slabs = Slabs {
+        t0: tile.t0,
+        dt: 0.0,
+        bounds: Vec::new(),
+    };
     if let Solver::Sphere { factor, .. } = solver {
-        let lateral = rays.pixel_footprint(tile.t1) * r.c1.saturating_sub(r.c0).max(r.r1.saturating_sub(r.r0)).max(1) as f64;
+        let lateral = rays.pixel_footprint(tile.t1)
+            * r.c1
+                .saturating_sub(r.c0)
+                .max(r.r1.saturating_sub(r.r0))
+                .max(1) as f64;
         let n = (((tile.t1 - tile.t0) / lateral).ceil() as usize).clamp(1, 256);
         slabs.dt = (tile.t1 - tile.t0) / n as f64;
         let dir = rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
-        let (mut child, mut objs, mut slopes, mut pairs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut child, mut objs, mut slopes, mut pairs) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for k in 0..n {
-            let (a, b) = (tile.t0 + slabs.dt * k as f64, tile.t0 + slabs.dt * (k + 1) as f64);
+            let (a, b) = (
+                tile.t0 + slabs.dt * k as f64,
+                tile.t0 + slabs.dt * (k + 1) as f64,
+            );
             let cell = rays.tile_cell(r.c0, r.c1, r.r0, r.r1, a, b);
-            enclose_objects::<B>(scene, &cell, &tile.active, &mut child, &mut objs, &mut counters);
+            enclose_objects::<B>(
+                scene,
+                &cell,
+                &tile.active,
+                &mut child,
+                &mut objs,
+                &mut counters,
+            );
             slope_objects::<B>(scene, &cell, &dir, &child, &mut slopes, &mut counters);
             let (_, d) = enclose_program_with_slope(&scene.program, &objs, &slopes, &mut pairs);
-            slabs.bounds.push((d.lo.abs().max(d.hi.abs()) * factor).max(1e-300));
+            slabs
+                .bounds
+                .push((d.lo.abs().max(d.hi.abs()) * factor).max(1e-300));
         }
     }
     let mut hits = Vec::with_capacity(pix.len());
@@ -79,10 +102,25 @@ pub fn render_tile<B: QuadricBound>(
         let terms = &mut scratch.terms;
         terms.load(scene, ray, &tile.active);
         let hit = match solver {
-            Solver::March { steps } => march(scene, ray, terms, &tile.active, steps.max(1), eps, &mut counters),
-            Solver::Sphere { max_steps, .. } => {
-                sphere(scene, ray, terms, &tile.active, &slabs, max_steps, eps, &mut counters)
-            }
+            Solver::March { steps } => march(
+                scene,
+                ray,
+                terms,
+                &tile.active,
+                steps.max(1),
+                eps,
+                &mut counters,
+            ),
+            Solver::Sphere { max_steps, .. } => sphere(
+                scene,
+                ray,
+                terms,
+                &tile.active,
+                &slabs,
+                max_steps,
+                eps,
+                &mut counters,
+            ),
             Solver::Analytic => analytic(scene, ray, terms, &tile.active, &mut counters),
         };
         hits.push(hit);
@@ -307,7 +345,13 @@ fn combine(a: &[(f64, f64)], b: &[(f64, f64)], op: Op, t0: f64, t1: f64) -> Vec<
     }
 }
 
-fn analytic(scene: &FlatScene, ray: &Ray, terms: &mut RayTerms, active: &[u32], counters: &mut Counters) -> Option<Hit> {
+fn analytic(
+    scene: &FlatScene,
+    ray: &Ray,
+    terms: &mut RayTerms,
+    active: &[u32],
+    counters: &mut Counters,
+) -> Option<Hit> {
     let (t0, t1) = (ray.tmin, ray.tmax);
     counters.cells += 1;
     if let [Op::Push(o)] = scene.program[..] {

@@ -11,7 +11,9 @@
 //! first-order distance estimate `|F| / |∇F|` there is within epsilon (a tangency, or a pair of
 //! roots closer than epsilon); otherwise it is dropped (the enclosure was only loose there).
 
-use fbs_core::bound::{pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound};
+use fbs_core::bound::{
+    pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound,
+};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
 
 /// A resolved pixel.
@@ -59,7 +61,12 @@ impl RayTerms {
     /// Restrict the scene's terms to a ray (only the active perturbations).
     pub fn load(&mut self, scene: &FlatScene, ray: &Ray, active: &[u32]) {
         self.base.clear();
-        self.base.extend(scene.objects.iter().map(|o| o.base.along(ray.origin, ray.dir)));
+        self.base.extend(
+            scene
+                .objects
+                .iter()
+                .map(|o| o.base.along(ray.origin, ray.dir)),
+        );
         self.perts.clear();
         self.perts.extend(active.iter().map(|&i| {
             let p = &scene.perts[i as usize];
@@ -73,10 +80,16 @@ impl RayTerms {
     }
 
     /// Enclosures of value and derivative over `[tc - w, tc + w]`.
-    fn enclose<B: QuadricBound>(&mut self, program: &[Op], tc: f64, w: f64) -> (Interval, Interval) {
+    fn enclose<B: QuadricBound>(
+        &mut self,
+        program: &[Op],
+        tc: f64,
+        w: f64,
+    ) -> (Interval, Interval) {
         self.v.clear();
         for q in &self.base {
-            self.v.push((B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w)));
+            self.v
+                .push((B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w)));
         }
         for (q, f, o) in &self.perts {
             let e = B::enclose_ray(q, tc, w);
@@ -84,7 +97,9 @@ impl RayTerms {
                 let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
                 let slot = &mut self.v[*o as usize];
                 slot.0 = slot.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
-                let d = Interval::new(l * l, h * h).mul(quadratic_deriv_range(q, tc, w)).scale(3.0 * f);
+                let d = Interval::new(l * l, h * h)
+                    .mul(quadratic_deriv_range(q, tc, w))
+                    .scale(3.0 * f);
                 slot.1 = slot.1.add(d);
             }
         }
@@ -96,8 +111,16 @@ impl RayTerms {
                 op => {
                     let b = stack.pop().expect("well-formed program");
                     let a = stack.pop().expect("well-formed program");
-                    let b = if op == Op::Diff { (b.0.neg(), b.1.neg()) } else { b };
-                    stack.push(if op == Op::Union { pick_max(a, b) } else { pick_min(a, b) });
+                    let b = if op == Op::Diff {
+                        (b.0.neg(), b.1.neg())
+                    } else {
+                        b
+                    };
+                    stack.push(if op == Op::Union {
+                        pick_max(a, b)
+                    } else {
+                        pick_min(a, b)
+                    });
                 }
             }
         }
@@ -247,9 +270,21 @@ pub fn search<B: QuadricBound>(
 }
 
 /// Safeguarded Newton on a bracket with `f(a) < 0 <= f(b)`; returns the root.
-pub fn refine(terms: &mut RayTerms, program: &[Op], a: f64, b: f64, fa: f64, fb: f64, eps: f64) -> f64 {
+pub fn refine(
+    terms: &mut RayTerms,
+    program: &[Op],
+    a: f64,
+    b: f64,
+    fa: f64,
+    fb: f64,
+    eps: f64,
+) -> f64 {
     let (mut lo, mut hi) = (a, b);
-    let mut t = if fb > fa { a - fa * (b - a) / (fb - fa) } else { 0.5 * (a + b) };
+    let mut t = if fb > fa {
+        a - fa * (b - a) / (fb - fa)
+    } else {
+        0.5 * (a + b)
+    };
     // Far below the depth precision, and never below what f64 resolves.
     let tol = (eps * 1e-3).max(1e-13 * (1.0 + b.abs()));
     for _ in 0..100 {
@@ -282,7 +317,11 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
     let p = ray.at(t);
     let (s, g) = active_gradient(scene, p, active, vals);
     if t <= ray.tmin {
-        return Hit { t, normal: ray.entry_normal, object: s.object };
+        return Hit {
+            t,
+            normal: ray.entry_normal,
+            object: s.object,
+        };
     }
     let sign = if s.negated { 1.0 } else { -1.0 };
     let len = fbs_core::quadric::norm(g);
@@ -291,15 +330,28 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
     } else {
         [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
     };
-    Hit { t, normal, object: s.object }
+    Hit {
+        t,
+        normal,
+        object: s.object,
+    }
 }
 
 /// The active operand of the set-operation program at `p` (its value in `Sample::value`, up
 /// to sign) and the gradient of that operand's free form, with perturbations restricted to
 /// `active`.
-fn active_gradient(scene: &FlatScene, p: Vec3, active: &[u32], vals: &mut Vec<f64>) -> (fbs_core::Sample, Vec3) {
+fn active_gradient(
+    scene: &FlatScene,
+    p: Vec3,
+    active: &[u32],
+    vals: &mut Vec<f64>,
+) -> (fbs_core::Sample, Vec3) {
     let s = if let [Op::Push(o)] = scene.program[..] {
-        fbs_core::Sample { value: f64::NAN, object: o, negated: false }
+        fbs_core::Sample {
+            value: f64::NAN,
+            object: o,
+            negated: false,
+        }
     } else {
         vals.clear();
         vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
@@ -333,7 +385,15 @@ fn active_gradient(scene: &FlatScene, p: Vec3, active: &[u32], vals: &mut Vec<f6
 
 /// Whether the surface comes within `eps` of the ray near parameter t, where F(t) = `value`
 /// < 0: the first-order distance estimate `|F| / |∇F|` of the active operand.
-fn within(scene: &FlatScene, ray: &Ray, t: f64, value: f64, active: &[u32], vals: &mut Vec<f64>, eps: f64) -> bool {
+fn within(
+    scene: &FlatScene,
+    ray: &Ray,
+    t: f64,
+    value: f64,
+    active: &[u32],
+    vals: &mut Vec<f64>,
+    eps: f64,
+) -> bool {
     let (_, g) = active_gradient(scene, ray.at(t), active, vals);
     let len = fbs_core::quadric::norm(g);
     value.abs() <= eps * len

@@ -1,7 +1,8 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
 use fbs_core::bound::{
-    enclose_objects, enclose_program, enclose_program_with_slope, slope_objects, Cell, Counters, Interval, QuadricBound,
+    enclose_objects, enclose_program, enclose_program_with_slope, slope_objects, Cell, Counters,
+    Interval, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, Frame, FrameStats, Ray, RayGen, Vec3};
 
@@ -59,7 +60,11 @@ pub struct Tile {
 fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
     let c = rays.tile_cell(r.c0, r.c1, r.r0, r.r1, t0, t1);
     let b: Aabb = rays.bounds();
-    let bx = Aabb { min: c.min(), max: c.max() }.intersect(&b);
+    let bx = Aabb {
+        min: c.min(),
+        max: c.max(),
+    }
+    .intersect(&b);
     if (0..3).all(|i| bx.min[i] <= bx.max[i]) {
         Some(Cell::from_corners(bx.min, bx.max))
     } else {
@@ -71,14 +76,34 @@ fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
 /// over the whole depth range. Tiles whose enclosure is negative (all outside) are dropped.
 pub fn tiles<B: QuadricBound>(scene: &FlatScene, rays: &RayGen) -> (Vec<Tile>, FrameStats) {
     let (t0, t1) = rays.t_range();
-    let root = Rect { c0: 0, c1: rays.width() - 1, r0: 0, r1: rays.height() - 1 };
+    let root = Rect {
+        c0: 0,
+        c1: rays.width() - 1,
+        r0: 0,
+        r1: rays.height() - 1,
+    };
     let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
     let mut out = Vec::new();
     let mut counters = Counters::default();
     let mut objs = Vec::new();
     let mut stack = Vec::new();
-    quad::<B>(scene, rays, root, t0, t1, &all, &mut out, &mut counters, &mut objs, &mut stack);
-    let stats = FrameStats { cell_tests: counters.cells, terms_evaluated: counters.terms, ..FrameStats::default() };
+    quad::<B>(
+        scene,
+        rays,
+        root,
+        t0,
+        t1,
+        &all,
+        &mut out,
+        &mut counters,
+        &mut objs,
+        &mut stack,
+    );
+    let stats = FrameStats {
+        cell_tests: counters.cells,
+        terms_evaluated: counters.terms,
+        ..FrameStats::default()
+    };
     (out, stats)
 }
 
@@ -95,7 +120,9 @@ fn quad<B: QuadricBound>(
     objs: &mut Vec<Interval>,
     stack: &mut Vec<Interval>,
 ) {
-    let Some(cell) = cell_of(rays, &r, t0, t1) else { return };
+    let Some(cell) = cell_of(rays, &r, t0, t1) else {
+        return;
+    };
     let mut child = Vec::with_capacity(active.len());
     enclose_objects::<B>(scene, &cell, active, &mut child, objs, counters);
     let e = enclose_program(&scene.program, objs, stack);
@@ -103,7 +130,12 @@ fn quad<B: QuadricBound>(
         return;
     }
     if r.cols() <= TILE && r.rows() <= TILE {
-        out.push(Tile { rect: r, t0, t1, active: child });
+        out.push(Tile {
+            rect: r,
+            t0,
+            t1,
+            active: child,
+        });
         return;
     }
     let (a, b) = r.split();
@@ -225,7 +257,14 @@ pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
 }
 
 /// Shade a tile's hits into a [`TileResult`].
-pub fn finish(scene: &FlatScene, rays: &RayGen, r: Rect, pix: &[Ray], hits: Vec<Option<Hit>>, counters: Counters) -> TileResult {
+pub fn finish(
+    scene: &FlatScene,
+    rays: &RayGen,
+    r: Rect,
+    pix: &[Ray],
+    hits: Vec<Option<Hit>>,
+    counters: Counters,
+) -> TileResult {
     let shaded = hits
         .iter()
         .zip(pix)
@@ -233,7 +272,12 @@ pub fn finish(scene: &FlatScene, rays: &RayGen, r: Rect, pix: &[Ray], hits: Vec<
             Some(h) => {
                 let o = &scene.objects[h.object as usize];
                 let view: Vec3 = [-ray.dir[0], -ray.dir[1], -ray.dir[2]];
-                fbs_core::shade::to_rgba8(fbs_core::shade::shade(o.color, h.normal, view, &scene.lights))
+                fbs_core::shade::to_rgba8(fbs_core::shade::shade(
+                    o.color,
+                    h.normal,
+                    view,
+                    &scene.lights,
+                ))
             }
             None => [0; 4],
         })
@@ -297,14 +341,27 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             }
             return;
         }
-        let Some(cell) = cell_of(self.rays, &r, t0, t1) else { return };
+        let Some(cell) = cell_of(self.rays, &r, t0, t1) else {
+            return;
+        };
         if self.scratch.levels.len() <= level + 1 {
             self.scratch.levels.push(Vec::new());
         }
         let active = std::mem::take(&mut self.scratch.levels[level]);
         let mut child = std::mem::take(&mut self.scratch.levels[level + 1]);
-        enclose_objects::<B>(self.scene, &cell, &active, &mut child, &mut self.scratch.objs, &mut self.counters);
-        let e = enclose_program(&self.scene.program, &self.scratch.objs, &mut self.scratch.stack);
+        enclose_objects::<B>(
+            self.scene,
+            &cell,
+            &active,
+            &mut child,
+            &mut self.scratch.objs,
+            &mut self.counters,
+        );
+        let e = enclose_program(
+            &self.scene.program,
+            &self.scratch.objs,
+            &mut self.scratch.stack,
+        );
         self.scratch.levels[level] = active;
         self.scratch.levels[level + 1] = child;
         if e.hi < 0.0 {
@@ -323,7 +380,14 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             // zero, each ray holds at most one simple root here; solve each ray directly.
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
             let child = &self.scratch.levels[level + 1];
-            slope_objects::<B>(self.scene, &cell, &dir, child, &mut self.scratch.slopes, &mut self.counters);
+            slope_objects::<B>(
+                self.scene,
+                &cell,
+                &dir,
+                child,
+                &mut self.scratch.slopes,
+                &mut self.counters,
+            );
             let (_, d) = enclose_program_with_slope(
                 &self.scene.program,
                 &self.scratch.objs,
@@ -390,7 +454,13 @@ impl<B: QuadricBound> TileCtx<'_, B> {
                 let p = self.pix[i];
                 if self.hits[i].is_none() && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
-                    self.hits[i] = Some(ray::hit_at(self.scene, &p, t, &self.scratch.levels[level], self.scratch.terms.vals()));
+                    self.hits[i] = Some(ray::hit_at(
+                        self.scene,
+                        &p,
+                        t,
+                        &self.scratch.levels[level],
+                        self.scratch.terms.vals(),
+                    ));
                     self.unresolved -= 1;
                 }
             }

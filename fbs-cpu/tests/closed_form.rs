@@ -2,8 +2,8 @@
 //! against a dense f64 search along each ray (perturbed surfaces).
 
 use fbs_core::{
-    Affine, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric, RayCaster, RayGen, Scene,
-    View,
+    Affine, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric, RayCaster,
+    RayGen, Scene, View,
 };
 use fbs_cpu::CpuCaster;
 
@@ -20,7 +20,11 @@ fn quadric_set(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Vec<(f64, f64)> {
             return if c >= 0.0 { vec![(t0, t1)] } else { vec![] };
         }
         let r = -c / b;
-        return clip(if b > 0.0 { vec![(r, f64::INFINITY)] } else { vec![(f64::NEG_INFINITY, r)] });
+        return clip(if b > 0.0 {
+            vec![(r, f64::INFINITY)]
+        } else {
+            vec![(f64::NEG_INFINITY, r)]
+        });
     }
     let disc = b * b - 4.0 * a * c;
     if disc < 0.0 {
@@ -102,7 +106,9 @@ fn check_method(scene: Scene, quadrics: &[Quadric], view: View, method: fbs_cpu:
                     _ if near_tangent => {}
                     _ => {
                         if mask_diff < 5 {
-                            eprintln!("pixel ({row}, {col}): exact {exact:?}, got {got}, margin {margin}");
+                            eprintln!(
+                                "pixel ({row}, {col}): exact {exact:?}, got {got}, margin {margin}"
+                            );
                         }
                         mask_diff += 1
                     }
@@ -111,8 +117,16 @@ fn check_method(scene: Scene, quadrics: &[Quadric], view: View, method: fbs_cpu:
         }
         let m = method.name();
         assert!(hits > 0, "{} ({m}): nothing hit", scene.name);
-        assert_eq!(mask_diff, 0, "{} ({m}): hit masks differ on {mask_diff} pixels", scene.name);
-        assert!(max_err <= 1e-5, "{} ({m}): max depth error {max_err}", scene.name);
+        assert_eq!(
+            mask_diff, 0,
+            "{} ({m}): hit masks differ on {mask_diff} pixels",
+            scene.name
+        );
+        assert!(
+            max_err <= 1e-5,
+            "{} ({m}): max depth error {max_err}",
+            scene.name
+        );
     }
 }
 
@@ -136,13 +150,24 @@ fn ellipsoid_depth_is_exact() {
 fn transformed_cylinder_section_is_exact() {
     // A finite cylinder: the infinite cylinder cut by two planes, rotated and moved.
     let m = Affine::from_srt([1.0, 1.0, 1.0], [35.0, -20.0, 15.0], [0.05, 0.1, -0.1]);
-    let cyl = Quadric::cylinder([0.0; 3], [0.0, 1.0, 0.0], 0.35).unwrap().transformed(&m);
-    let top = Quadric::plane([0.0, 1.0, 0.0], 0.5).unwrap().transformed(&m);
-    let bottom = Quadric::plane([0.0, -1.0, 0.0], 0.5).unwrap().transformed(&m);
-    let objs = [cyl, top, bottom].map(|q| Object::new(FreeForm::new(q))).to_vec();
+    let cyl = Quadric::cylinder([0.0; 3], [0.0, 1.0, 0.0], 0.35)
+        .unwrap()
+        .transformed(&m);
+    let top = Quadric::plane([0.0, 1.0, 0.0], 0.5)
+        .unwrap()
+        .transformed(&m);
+    let bottom = Quadric::plane([0.0, -1.0, 0.0], 0.5)
+        .unwrap()
+        .transformed(&m);
+    let objs = [cyl, top, bottom]
+        .map(|q| Object::new(FreeForm::new(q)))
+        .to_vec();
     let mut scene = Scene::new("cylinder-section", objs);
     scene.combine = Some(Csg::Intersection(
-        Box::new(Csg::Intersection(Box::new(Csg::Object(0)), Box::new(Csg::Object(1)))),
+        Box::new(Csg::Intersection(
+            Box::new(Csg::Object(0)),
+            Box::new(Csg::Object(1)),
+        )),
         Box::new(Csg::Object(2)),
     ));
     check_against_closed_form(scene, &[cyl, top, bottom], View::new(160, 160));
@@ -153,13 +178,24 @@ fn perspective_sphere_is_exact() {
     let q = Quadric::sphere([0.1, 0.0, 0.0], 0.6);
     let mut view = View::new(120, 90);
     view.camera = Camera {
-        projection: Projection::Perspective { eye: [0.5, 0.8, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y: 35.0 },
+        projection: Projection::Perspective {
+            eye: [0.5, 0.8, 3.0],
+            target: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            fov_y: 35.0,
+        },
     };
     check_against_closed_form(single("persp", q), &[q], view);
 }
 
 /// First t with F >= 0 by dense sampling and bisection, and whether it is a clean crossing.
-fn dense_first_hit(flat: &FlatScene, g: &RayGen, row: u32, col: u32, samples: usize) -> (Option<f64>, bool) {
+fn dense_first_hit(
+    flat: &FlatScene,
+    g: &RayGen,
+    row: u32,
+    col: u32,
+    samples: usize,
+) -> (Option<f64>, bool) {
     let ray = g.ray(row, col);
     if !ray.is_live() {
         return (None, true);
@@ -201,18 +237,35 @@ fn dense_first_hit(flat: &FlatScene, g: &RayGen, row: u32, col: u32, samples: us
 #[test]
 fn perturbed_surfaces_match_dense_search() {
     let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.6));
-    for (i, c) in [[0.0, 0.0, 0.6], [0.35, 0.3, 0.4], [-0.4, -0.2, 0.4], [0.1, -0.45, 0.35]].iter().enumerate() {
+    for (i, c) in [
+        [0.0, 0.0, 0.6],
+        [0.35, 0.3, 0.4],
+        [-0.4, -0.2, 0.4],
+        [0.1, -0.45, 0.35],
+    ]
+    .iter()
+    .enumerate()
+    {
         let r: f64 = 0.22;
         let f = if i % 2 == 0 { 0.12 } else { -0.1 } / r.powi(6);
-        form.perturbations.push(Perturbation { quadric: Quadric::sphere(*c, r), form_factor: f });
+        form.perturbations.push(Perturbation {
+            quadric: Quadric::sphere(*c, r),
+            form_factor: f,
+        });
     }
-    let mut scenes = vec![Scene::new("blob", vec![Object::new(form)]), fbs_core::builtin::paper(64)];
+    let mut scenes = vec![
+        Scene::new("blob", vec![Object::new(form)]),
+        fbs_core::builtin::paper(64),
+    ];
     scenes.push(fbs_core::builtin::bumps(16));
     for scene in scenes {
         let flat = FlatScene::lower(&scene).unwrap();
         let view = View::new(64, 48);
         let g = RayGen::new(&view.camera, view.width, view.height, None).unwrap();
-        let frame = CpuCaster::new(Some(2)).unwrap().render(&flat, &view).unwrap();
+        let frame = CpuCaster::new(Some(2))
+            .unwrap()
+            .render(&flat, &view)
+            .unwrap();
         let mut max_err = 0.0f64;
         let mut checked = 0;
         for row in 0..view.height {
@@ -224,11 +277,19 @@ fn perturbed_surfaces_match_dense_search() {
                 let got = frame.depth[(row * view.width + col) as usize];
                 match exact {
                     Some(t) => {
-                        assert!(!got.is_nan(), "{}: missed hit at ({row}, {col}), t = {t}", scene.name);
+                        assert!(
+                            !got.is_nan(),
+                            "{}: missed hit at ({row}, {col}), t = {t}",
+                            scene.name
+                        );
                         max_err = max_err.max((t - got as f64).abs());
                         checked += 1;
                     }
-                    None => assert!(got.is_nan(), "{}: false hit at ({row}, {col}): {got}", scene.name),
+                    None => assert!(
+                        got.is_nan(),
+                        "{}: false hit at ({row}, {col}): {got}",
+                        scene.name
+                    ),
                 }
             }
         }
@@ -241,13 +302,23 @@ fn perturbed_surfaces_match_dense_search() {
 fn any_thread_count_gives_the_same_bits() {
     let flat = FlatScene::lower(&fbs_core::builtin::paper(256)).unwrap();
     let view = View::new(96, 80);
-    let reference = CpuCaster::new(Some(1)).unwrap().render(&flat, &view).unwrap();
+    let reference = CpuCaster::new(Some(1))
+        .unwrap()
+        .render(&flat, &view)
+        .unwrap();
     for threads in [2, 3, 7] {
-        let f = CpuCaster::new(Some(threads)).unwrap().render(&flat, &view).unwrap();
+        let f = CpuCaster::new(Some(threads))
+            .unwrap()
+            .render(&flat, &view)
+            .unwrap();
         assert_eq!(f.rgba, reference.rgba);
         assert_eq!(
             f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>(),
-            reference.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>()
+            reference
+                .depth
+                .iter()
+                .map(|d| d.to_bits())
+                .collect::<Vec<_>>()
         );
         assert_eq!(f.stats.cell_tests, reference.stats.cell_tests);
     }
@@ -265,9 +336,17 @@ fn tiny_field_of_view_terminates() {
     let flat = FlatScene::lower(&single("tiny-fov", q)).unwrap();
     let mut view = View::new(8, 6);
     view.camera = Camera {
-        projection: Projection::Perspective { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y: 1e-20 },
+        projection: Projection::Perspective {
+            eye: [0.0, 0.0, 3.0],
+            target: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            fov_y: 1e-20,
+        },
     };
-    let frame = CpuCaster::new(Some(1)).unwrap().render(&flat, &view).unwrap();
+    let frame = CpuCaster::new(Some(1))
+        .unwrap()
+        .render(&flat, &view)
+        .unwrap();
     for d in &frame.depth {
         assert!((*d as f64 - 2.5).abs() < 1e-5, "{d}");
     }
