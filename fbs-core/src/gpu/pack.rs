@@ -310,7 +310,8 @@ pub struct GpuScene {
 pub fn pivot(q: &Quadric) -> Vec3 {
     let (a, b, _) = q.to_matrix();
     let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    if !(scale > 0.0) || !scale.is_finite() {
+    let usable = scale > 0.0 && scale.is_finite();
+    if !usable {
         return [0.0; 3];
     }
     let det = |m: &[[f64; 3]; 3]| {
@@ -319,7 +320,8 @@ pub fn pivot(q: &Quadric) -> Vec3 {
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
     };
     let d = det(&a);
-    if !(d.abs() > 1e-9 * scale * scale * scale) {
+    let regular = d.abs() > 1e-9 * scale * scale * scale; // false for NaN too
+    if !regular {
         return [0.0; 3];
     }
     // 2 A p = -b, by Cramer's rule.
