@@ -239,8 +239,8 @@ impl Buffer {
         let mut staged = false;
         let mut main = Mem::new(gpu, size, usage | to_main, what, |bits| {
             let p = memory::plan(table, bits, dir)?;
-            staged = p.staged;
-            Some((p.device, !p.staged))
+            staged = p.staged || gpu.force_staging;
+            Some((p.device, !staged))
         })?;
         let staging = if staged {
             let s = Mem::new(
@@ -603,6 +603,19 @@ impl FrameState {
         }
         let (mut frame, flags) = decoded;
         self.last_flags = flags;
+        // Mesa's llvmpipe (lavapipe) silently ends every loop nest after 65535 iterations; the
+        // kernel flags pixels that went past its budget, and such a frame would be wrong there.
+        let llvmpipe = gpu.info.name.to_lowercase().contains("llvmpipe")
+            || gpu.info.driver.to_lowercase().contains("llvmpipe");
+        if llvmpipe && flags & gpu::FLAG_LOOP_BUDGET != 0 {
+            return Err(RenderError::Limit(format!(
+                "some pixels need more than {} loop iterations, and this device ({}) silently ends loops \
+                 after 65535: the image would be wrong. Use a hardware GPU, the cpu backend, or fewer \
+                 overlapping perturbations",
+                gpu::LOOP_BUDGET,
+                gpu.info.name
+            )));
+        }
         frame.stats.gpu_ms = gpu_ms;
         frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(frame)
