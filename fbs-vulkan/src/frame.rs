@@ -239,8 +239,8 @@ impl Buffer {
         let mut staged = false;
         let mut main = Mem::new(gpu, size, usage | to_main, what, |bits| {
             let p = memory::plan(table, bits, dir)?;
-            staged = p.staged || gpu.force_staging;
-            Some((p.device, !staged))
+            staged = p.staged;
+            Some((p.device, !p.staged))
         })?;
         let staging = if staged {
             let s = Mem::new(
