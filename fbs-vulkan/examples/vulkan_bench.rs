@@ -1,38 +1,31 @@
-//! Frame times of the Vulkan backend (and, with `--wgpu`, of the wgpu backend in the same run,
-//! alternating scene by scene) on built-in scenes:
+//! Frame times of the Vulkan backend (and, with `--wgpu`, of the wgpu backend in the same run)
+//! on built-in scenes:
 //!
 //! ```text
 //! cargo run --release -p fbs-vulkan --example vulkan_bench -- [--wgpu] [SIZE] [N] [SCENE...]
 //! ```
 //!
-//! Defaults: 1024 x 1024, N = 10, paper-0 paper-16 paper-256 paper-1024. Prints the median
-//! wall time (and GPU time where timestamps exist) of N frames after one warm-up frame.
+//! Defaults: 1024 x 1024, N = 10, paper-0 paper-16 paper-256 paper-1024. Per scene every
+//! backend renders one warm-up frame, then N rounds of one frame each, the backends taking
+//! turns, so that both see the same machine load. Prints the median and the minimum of the N
+//! wall times (and the median GPU time where timestamps exist) and a hash of the image.
 
 use fbs_core::{load_scene, FlatScene, RayCaster, View};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
-fn bench(
-    c: &mut dyn RayCaster,
-    flat: &FlatScene,
-    view: &View,
-    n: usize,
-) -> Result<(f64, Option<f64>, u64), String> {
-    let warm = c.render(flat, view).map_err(|e| e.to_string())?;
-    let mut t = Vec::new();
-    let mut g = Vec::new();
-    for _ in 0..n {
-        let f = c.render(flat, view).map_err(|e| e.to_string())?;
-        t.push(f.stats.frame_ms);
-        if let Some(x) = f.stats.gpu_ms {
-            g.push(x);
-        }
-    }
-    let gpu = (!g.is_empty()).then(|| median(g));
-    Ok((median(t), gpu, warm.image_hash()))
+struct Runs {
+    frame: Vec<f64>,
+    gpu: Vec<f64>,
+    hash: u64,
 }
 
 fn main() {
@@ -48,28 +41,56 @@ fn main() {
             .map(String::from)
             .to_vec()
     };
-    let mut vk = fbs_vulkan::VulkanCaster::new().expect("vulkan");
-    println!("vulkan: {}", vk.device());
-    let mut wg = with_wgpu.then(|| fbs_wgpu::WgpuCaster::new().expect("wgpu"));
-    if let Some(w) = &wg {
-        println!("wgpu: {}", w.device());
+    let src = fbs_core::gpu::kernel_source();
+    let kernel = src.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    println!("kernel: {} bytes of WGSL, FNV-1a {kernel:016x}", src.len());
+    let mut casters: Vec<Box<dyn RayCaster>> =
+        vec![Box::new(fbs_vulkan::VulkanCaster::new().expect("vulkan"))];
+    if with_wgpu {
+        casters.push(Box::new(fbs_wgpu::WgpuCaster::new().expect("wgpu")));
+    }
+    for c in &casters {
+        println!("{}: {}", c.name(), c.device());
     }
     let view = View::new(size, size);
     for s in &scenes {
         let flat = FlatScene::lower(&load_scene(s).expect("scene")).expect("lower");
-        let mut casters: Vec<&mut dyn RayCaster> = vec![&mut vk];
-        if let Some(w) = wg.as_mut() {
-            casters.push(w);
+        let mut runs: Vec<Runs> = Vec::new();
+        for c in casters.iter_mut() {
+            let f = c.render(&flat, &view).expect("warm-up frame");
+            runs.push(Runs {
+                frame: Vec::new(),
+                gpu: Vec::new(),
+                hash: f.image_hash(),
+            });
         }
-        for c in casters {
-            let name = c.name().to_string();
-            match bench(c, &flat, &view, n) {
-                Ok((ms, gpu, hash)) => println!(
-                    "{name} {s} {size}x{size}: median {ms:.1} ms (gpu {}) over {n} frames, image {hash:016x}",
-                    gpu.map_or("-".into(), |g| format!("{g:.1} ms"))
-                ),
-                Err(e) => println!("{name} {s}: error: {e}"),
+        for round in 0..n {
+            for k in 0..casters.len() {
+                // Alternate which backend goes first.
+                let k = if round % 2 == 0 {
+                    k
+                } else {
+                    casters.len() - 1 - k
+                };
+                let f = casters[k].render(&flat, &view).expect("frame");
+                runs[k].frame.push(f.stats.frame_ms);
+                runs[k].gpu.extend(f.stats.gpu_ms);
+                assert_eq!(f.image_hash(), runs[k].hash, "frames differ between runs");
             }
+        }
+        for (c, r) in casters.iter().zip(runs) {
+            let min = r.frame.iter().copied().fold(f64::INFINITY, f64::min);
+            let gpu = (!r.gpu.is_empty()).then(|| median(r.gpu.clone()));
+            println!(
+                "{} {s} {size}x{size}: median {:.1} ms, min {min:.1} ms (gpu median {}) over {n} \
+                 frames, image {:016x}",
+                c.name(),
+                median(r.frame),
+                gpu.map_or("-".into(), |g| format!("{g:.1} ms")),
+                r.hash
+            );
         }
     }
 }

@@ -539,6 +539,8 @@ pub(crate) struct Gpu {
     pub(crate) timestamps: Option<Timestamps>,
     /// Whether `shaderZeroInitializeWorkgroupMemory` is enabled.
     pub(crate) zero_init_workgroup: bool,
+    /// Use staging buffers even where memory could be mapped directly.
+    pub(crate) force_staging: bool,
     pub(crate) instance: Instance,
 }
 
@@ -669,6 +671,7 @@ impl Gpu {
             memory: Table::new(&mem),
             timestamps,
             zero_init_workgroup: zero_init.is_some(),
+            force_staging: false,
             instance: inst,
         })
     }

@@ -239,8 +239,8 @@ impl Buffer {
         let mut staged = false;
         let mut main = Mem::new(gpu, size, usage | to_main, what, |bits| {
             let p = memory::plan(table, bits, dir)?;
-            staged = p.staged;
-            Some((p.device, !p.staged))
+            staged = p.staged || gpu.force_staging;
+            Some((p.device, !staged))
         })?;
         let staging = if staged {
             let s = Mem::new(
@@ -763,5 +763,36 @@ impl FrameState {
         self.cmd = vk::CommandBuffer::null();
         self.uploaded = None;
         self.bound = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where the memory is host-visible (lavapipe) buffers are mapped directly; forced
+    /// staging gives every buffer a mapped staging twin and leaves the main buffer unmapped.
+    #[test]
+    fn staging_is_used_when_forced_or_needed() {
+        let mut gpu = Gpu::open(false, None, None).expect("a Vulkan device");
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        for force in [false, true] {
+            gpu.force_staging = force;
+            for dir in [Transfer::Upload, Transfer::Readback] {
+                let mut b = Buffer::new(&gpu, 1000, storage, dir, "a test buffer").unwrap();
+                let mapped_type = memory::plan(&gpu.memory, u32::MAX, dir).unwrap();
+                let staged = force || mapped_type.staged;
+                assert_eq!(b.staging.is_some(), staged, "force {force}, {dir:?}");
+                assert_eq!(b.main.map.is_some(), !staged);
+                assert!(b.host().map.is_some());
+                let data: Vec<u8> = (0..=255).collect();
+                b.host().write(&gpu.device, &data).unwrap();
+                let back = b.host().read(&gpu.device, 256, |s| s.to_vec()).unwrap();
+                assert_eq!(back, data);
+                assert!(b.host().write(&gpu.device, &vec![0; 2000]).is_err());
+                // SAFETY: never used by the GPU.
+                unsafe { b.destroy(&gpu.device) };
+            }
+        }
     }
 }

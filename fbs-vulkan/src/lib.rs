@@ -37,7 +37,8 @@
 //! host-visible staging buffers (upload: coherent system memory; readback: cached system
 //! memory) and copies in the frame's command buffer. On unified memory (integrated GPUs,
 //! lavapipe) they live in memory that is device-local *and* host-visible and are mapped
-//! directly, with no copies.
+//! directly, with no copies. [`VulkanOptions::force_staging`] takes the discrete-GPU path on
+//! any device (the tests use it on lavapipe).
 //!
 //! ## Validation
 //!
@@ -179,6 +180,10 @@ pub struct VulkanOptions {
     /// How to zero the kernel's workgroup memory; None: natively where the device can, else
     /// by the polyfill. `Some(Native)` on a device without the feature is an error.
     pub workgroup_init: Option<WorkgroupInit>,
+    /// Route every upload and readback through staging buffers and copies, as on a discrete
+    /// GPU, even where the memory could be mapped directly (to exercise that path on
+    /// unified-memory devices such as lavapipe).
+    pub force_staging: bool,
 }
 
 fn env_flag(name: &str) -> bool {
@@ -205,6 +210,7 @@ impl VulkanOptions {
                 .filter(|s| *s > 0.0 && s.is_finite())
                 .map(Duration::from_secs_f64),
             workgroup_init: None,
+            force_staging: false,
         }
     }
 }
@@ -237,7 +243,8 @@ impl VulkanCaster {
     /// Open a device with explicit options.
     pub fn with_options(options: VulkanOptions) -> Result<Self, VulkanError> {
         let zero_init = options.workgroup_init.map(|w| w == WorkgroupInit::Native);
-        let gpu = device::Gpu::open(options.validation, options.device.as_deref(), zero_init)?;
+        let mut gpu = device::Gpu::open(options.validation, options.device.as_deref(), zero_init)?;
+        gpu.force_staging = options.force_staging;
         let mut pipeline = pipeline::Pipeline::new(&gpu)?;
         let default = if gpu.info.kind == ash::vk::PhysicalDeviceType::CPU {
             DEFAULT_CPU_TIMEOUT

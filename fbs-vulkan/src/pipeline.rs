@@ -391,6 +391,38 @@ mod tests {
         assert!(k.shared_bytes <= 16384, "{}", k.shared_bytes);
     }
 
+    /// The instructions of a SPIR-V module: (opcode, operands).
+    fn instructions(words: &[u32]) -> Vec<(u32, &[u32])> {
+        let mut out = Vec::new();
+        let mut i = 5;
+        while i < words.len() {
+            let (count, op) = ((words[i] >> 16) as usize, words[i] & 0xffff);
+            assert!(
+                count > 0 && i + count <= words.len(),
+                "malformed at word {i}"
+            );
+            out.push((op, &words[i + 1..i + count]));
+            i += count;
+        }
+        out
+    }
+
+    #[test]
+    fn kernel_needs_only_the_shader_capability_and_no_extension() {
+        // No Float64, Int64, Int16, Float16 or anything else: no device feature is needed.
+        for native in [false, true] {
+            let k = compile(native).unwrap();
+            let ins = instructions(&k.words);
+            let caps: Vec<u32> = ins
+                .iter()
+                .filter(|(op, _)| *op == 17)
+                .map(|(_, o)| o[0])
+                .collect();
+            assert_eq!(caps, vec![1], "OpCapability operands (1 = Shader)");
+            assert!(!ins.iter().any(|(op, _)| *op == 10), "no OpExtension");
+        }
+    }
+
     #[test]
     fn kernel_has_no_debug_info() {
         // OpSource (3), OpName (5), OpMemberName (6), OpString (7), OpLine (8) are debug info.

@@ -225,3 +225,46 @@ fn polyfilled_workgroup_init_renders_the_same() {
     close_clean(poly);
     close_clean(default);
 }
+
+/// The discrete-GPU path (device buffers reached through staging buffers and copies, with
+/// their barriers) gives the same bits as direct mapping, with validation (synchronisation
+/// validation included) reporting nothing; also across scene changes and buffer growth.
+#[test]
+fn staging_path_renders_the_same() {
+    let mut staged = VulkanCaster::with_options(VulkanOptions {
+        validation: true,
+        force_staging: true,
+        ..VulkanOptions::default()
+    })
+    .unwrap();
+    let mut direct = validated();
+    let sphere = flat(&builtin::sphere());
+    let views = [
+        View::new(32, 24),
+        View::new(32, 24),
+        View::new(80, 80),
+        View::new(9, 5),
+    ];
+    let scenes = [
+        sphere.clone(),
+        sphere,
+        flat(&builtin::paper(256)),
+        flat(&builtin::bumps(40)),
+    ];
+    for (s, v) in scenes.iter().zip(views) {
+        let a = staged.render(s, &v).unwrap();
+        let b = direct.render(s, &v).unwrap();
+        assert_eq!(a.image_hash(), b.image_hash());
+        let bits = |f: &fbs_core::Frame| {
+            f.depth
+                .iter()
+                .chain(f.normals.iter().flatten())
+                .map(|d| d.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(a.stats.cell_tests, b.stats.cell_tests);
+    }
+    close_clean(staged);
+    close_clean(direct);
+}
