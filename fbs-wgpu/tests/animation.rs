@@ -6,7 +6,10 @@ use fbs_tests::{compare, Precision, Reference, Tolerances};
 
 #[test]
 fn animated_examples_match_the_reference() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().join("examples");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .join("examples");
     let mut backend = fbs_wgpu::WgpuCaster::new().unwrap();
     for name in ["breathing-blob", "morph", "cutaway"] {
         let path = root.join(format!("{name}.toml"));
@@ -20,7 +23,11 @@ fn animated_examples_match_the_reference() {
             view.epsilon = scene.render.epsilon;
             let reference = Reference::render(&flat, &view).unwrap();
             let frame = backend.render(&flat, &view).unwrap();
-            let c = compare(&reference, &frame, &Tolerances::new(Precision::F32, view.epsilon));
+            let c = compare(
+                &reference,
+                &frame,
+                &Tolerances::new(Precision::F32, view.epsilon),
+            );
             assert!(!c.failed(), "{name} at t = {t}: {}", c.summary());
         }
     }
