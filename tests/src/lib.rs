@@ -40,6 +40,7 @@
 //! [`Reference::near_tangent`]: reference::Reference::near_tangent
 #![warn(missing_docs)]
 
+pub mod animation;
 pub mod check;
 pub mod reference;
 pub mod suite;
