@@ -25,6 +25,8 @@ pub mod backends;
 pub mod csv;
 pub mod meta;
 pub mod paper;
+#[cfg(feature = "peers")]
+pub mod peers;
 pub mod plot;
 pub mod report;
 pub mod stability;

@@ -1,0 +1,1 @@
+//! Peer renderers, run side by side with fbs (cargo feature `peers`).
