@@ -415,6 +415,11 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
     std::fs::create_dir_all(&o.out).map_err(|e| BenchError::io(&o.out, e))?;
     let grid = method_grid();
     let mut rows = Vec::new();
+    // Peer renderers (cargo feature `peers`) run on the same threads as the CPU methods.
+    let (mut peers, peers_skipped) = crate::backends::start_peers(o.threads);
+    for s in &peers_skipped {
+        eprintln!("accuracy: peer {} skipped: {}", s.name, s.reason);
+    }
     for name in &o.scenes {
         let scene = accuracy_scene(name).ok_or_else(|| {
             BenchError::Usage(format!(
@@ -461,6 +466,41 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
                     }
                     Err(e) => row.note = e,
                 }
+            }
+            eprintln!(
+                "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",
+                row.scene,
+                row.method,
+                row.param,
+                row.ms,
+                row.errors.max_depth_error,
+                row.errors.missed,
+                row.errors.false_hits,
+                row.note
+            );
+            rows.push(row);
+            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
+        }
+        for p in peers.iter_mut() {
+            let view = View::new(o.size.0, o.size.1);
+            let mut row = ErrRow {
+                scene: name.clone(),
+                method: p.name.clone(),
+                param: format!("voxels={}x{}x{}", o.size.0, o.size.1, o.size.1),
+                series: p.name.clone(),
+                backend: format!("{}{}", p.name, o.threads),
+                width: o.size.0,
+                height: o.size.1,
+                ms: f64::NAN,
+                errors: Errors::default(),
+                note: String::new(),
+            };
+            match timed(p.caster.as_mut(), &flat, &view, o.frames) {
+                Ok((frame, ms)) => {
+                    row.ms = ms;
+                    row.errors = errors(&reference, &frame);
+                }
+                Err(e) => row.note = e,
             }
             eprintln!(
                 "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",

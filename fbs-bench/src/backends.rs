@@ -73,11 +73,17 @@ pub fn registry() -> Vec<Backend> {
             start: starter!("vulkan", fbs_vulkan::VulkanCaster::new()),
             not_built: "not built into this binary (cargo feature `vulkan`)",
         },
+        Backend {
+            name: "fidget",
+            about: "peer: fidget 0.5 (JIT, voxel renderer) on all logical CPUs, sign flipped (crate::peers)",
+            start: starter!("peers", crate::peers::FidgetCaster::new(None)),
+            not_built: "not built into this binary (cargo feature `peers`)",
+        },
     ]
 }
 
 /// The names `--backends` accepts, in registry order.
-pub const KNOWN: &[&str] = &["cpu1", "cpu", "wgpu", "vulkan"];
+pub const KNOWN: &[&str] = &["cpu1", "cpu", "wgpu", "vulkan", "fidget"];
 
 /// The registry entry of a name.
 pub fn lookup(name: &str) -> Option<Backend> {
@@ -140,6 +146,31 @@ pub fn start(names: &[String]) -> (Vec<Running>, Vec<Skipped>) {
             }),
         }
     }
+    (running, skipped)
+}
+
+/// Start every peer renderer built into this binary (cargo feature `peers`: fidget) on
+/// `threads` threads, the same count the CPU methods of a study use. Without the feature the
+/// list is empty.
+pub fn start_peers(threads: usize) -> (Vec<Running>, Vec<Skipped>) {
+    #[allow(unused_mut)]
+    let mut running = Vec::new();
+    #[allow(unused_mut)]
+    let mut skipped = Vec::new();
+    #[cfg(feature = "peers")]
+    match crate::peers::FidgetCaster::new(Some(threads)) {
+        Ok(c) => running.push(Running {
+            name: "fidget".into(),
+            device: c.device(),
+            caster: Box::new(c),
+        }),
+        Err(e) => skipped.push(Skipped {
+            name: "fidget".into(),
+            reason: format!("cannot start: {e}"),
+        }),
+    }
+    #[cfg(not(feature = "peers"))]
+    let _ = threads;
     (running, skipped)
 }
 

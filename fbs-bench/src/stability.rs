@@ -327,7 +327,11 @@ pub struct StabilityOptions {
 /// Run the stability suite; rows are also written to `DIR/stability.csv`.
 pub fn run(o: &StabilityOptions) -> Result<Vec<ErrRow>, BenchError> {
     std::fs::create_dir_all(&o.out).map_err(|e| BenchError::io(&o.out, e))?;
-    let (mut gpus, skipped) = crate::backends::start(&o.gpu);
+    let (mut gpus, mut skipped) = crate::backends::start(&o.gpu);
+    // Peer renderers (cargo feature `peers`) run on the same threads as the CPU methods.
+    let (peers, peers_skipped) = crate::backends::start_peers(o.threads);
+    gpus.extend(peers);
+    skipped.extend(peers_skipped);
     for s in &skipped {
         eprintln!("stability: backend {} skipped: {}", s.name, s.reason);
     }
@@ -402,13 +406,12 @@ pub fn run(o: &StabilityOptions) -> Result<Vec<ErrRow>, BenchError> {
                 Ok(r) => r,
                 Err(p) => Err(format!("panicked: {}", crate::backends::panic_message(&p))),
             };
-            push(
-                &mut rows,
-                g.name.clone(),
-                "eps=1e-5".into(),
-                g.name.clone(),
-                res,
-            );
+            let param = if g.name == "fidget" {
+                format!("voxels={}x{}x{}", view.width, view.height, view.height)
+            } else {
+                "eps=1e-5".into()
+            };
+            push(&mut rows, g.name.clone(), param, g.name.clone(), res);
         }
         // The worst method of this scene, if any differs from the reference.
         let scene_rows: Vec<&ErrRow> = rows
