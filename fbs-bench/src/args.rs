@@ -44,6 +44,130 @@ pub enum Command {
     Stability(StabilityArgs),
     /// Draw the accuracy and stability charts from DIR/accuracy.csv and/or DIR/stability.csv.
     PlotAccuracy(PlotArgs),
+    /// Frame time, cells and terms per pixel against N for paper-N and bumps-N, per backend:
+    /// scaling.csv, README.md, charts.
+    Scaling(ScalingArgs),
+    /// Draw the scaling charts from DIR/scaling.csv alone.
+    PlotScaling(PlotArgs),
+}
+
+/// The `paper-N` counts of `fbs-bench scaling` (the default of `--paper`).
+pub const SCALING_PAPER: &str = "0,16,64,256,1024,4096,16384";
+
+/// The `bumps-N` counts of `fbs-bench scaling` (the default of `--bumps`).
+pub const SCALING_BUMPS: &str = "0,16,64,256,1024";
+
+/// A list of perturbation counts, sorted and without duplicates (`none` or empty: no count).
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct Counts(pub Vec<usize>);
+
+/// Parse a comma-separated list of counts (each 0..=[`fbs_core::builtin::MAX_N`]); `none` or
+/// the empty string is the empty list.
+pub fn parse_counts(s: &str) -> Result<Counts, String> {
+    let t = s.trim();
+    if t.is_empty() || t == "none" {
+        return Ok(Counts::default());
+    }
+    let mut v = t
+        .split(',')
+        .map(parse_count)
+        .collect::<Result<Vec<usize>, String>>()?;
+    v.sort_unstable();
+    v.dedup();
+    Ok(Counts(v))
+}
+
+/// Flags of `fbs-bench scaling`.
+#[derive(Args, Debug, Clone)]
+pub struct ScalingArgs {
+    /// Image size WxH.
+    #[arg(long, value_parser = parse_size, default_value = "1024x1024")]
+    pub size: Size,
+    /// The N of paper-N (comma-separated, each 0..=100000; `none` for no paper-N scenes).
+    #[arg(long, value_parser = parse_counts, default_value = SCALING_PAPER)]
+    pub paper: Counts,
+    /// The N of bumps-N (comma-separated, each 0..=100000; `none` for no bumps-N scenes).
+    #[arg(long, value_parser = parse_counts, default_value = SCALING_BUMPS)]
+    pub bumps: Counts,
+    /// Also render the built-in `sphere`.
+    #[arg(long)]
+    pub sphere: bool,
+    /// Backends (comma-separated; see `fbs-bench backends`). Default: every registered backend
+    /// but cpu1 (cpu, the GPU backends, peers); those not built or unable to start here are
+    /// skipped with a message and listed in the README.
+    #[arg(long, value_delimiter = ',', value_parser = parse_backend)]
+    pub backends: Option<Vec<String>>,
+    /// Timed frames per backend and scene (median), after one warm-up frame.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// Threads of the CPU backend `cpu` (and of peer renderers, where the registry passes it on).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: u32,
+    /// Compare every frame with the exact reference (missed, false hits, depth errors).
+    #[arg(long)]
+    pub check: bool,
+    /// Once a backend's frame takes longer than this many ms on a family, skip its larger N of
+    /// that family (noted in the CSV); a warm-up frame over it is the only frame timed
+    /// (0: never skip).
+    #[arg(long, default_value_t = 5000.0, value_parser = parse_budget)]
+    pub budget_ms: f64,
+    /// Output folder [default: results/scaling-<YYYY-MM-DD>/].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Do not draw the charts (run `fbs-bench plot-scaling DIR` later).
+    #[arg(long)]
+    pub no_plot: bool,
+}
+
+/// Parse a time budget in ms (finite, >= 0).
+pub fn parse_budget(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite() && *v >= 0.0)
+        .ok_or_else(|| {
+            format!("`{s}` is not a budget: expected a number of ms >= 0 (0: no budget)")
+        })
+}
+
+impl ScalingArgs {
+    /// The backend names in the order given, without duplicates; by default every registered
+    /// backend but `cpu1`, in registry order.
+    pub fn backend_names(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        match &self.backends {
+            Some(list) => {
+                for b in list {
+                    if !out.contains(b) {
+                        out.push(b.clone());
+                    }
+                }
+            }
+            None => out.extend(
+                crate::backends::KNOWN
+                    .iter()
+                    .filter(|b| **b != "cpu1")
+                    .map(|s| s.to_string()),
+            ),
+        }
+        out
+    }
+
+    /// Checks clap cannot express.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        if self.paper.0.is_empty() && self.bumps.0.is_empty() && !self.sphere {
+            return Err(BenchError::Usage(
+                "nothing to render: --paper and --bumps are both `none` and --sphere is not given"
+                    .into(),
+            ));
+        }
+        if matches!(&self.backends, Some(b) if b.is_empty()) {
+            return Err(BenchError::Usage(
+                "--backends needs at least one backend".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Flags of `fbs-bench accuracy`.
@@ -134,7 +258,8 @@ pub struct PaperArgs {
 /// Flags of `fbs-bench plot`.
 #[derive(Args, Debug, Clone)]
 pub struct PlotArgs {
-    /// A folder written by `fbs-bench paper` (holds raw.csv, maybe agreement.csv).
+    /// A folder written by `fbs-bench paper` (raw.csv, maybe agreement.csv), `accuracy` or
+    /// `stability`, or `scaling` (scaling.csv), by subcommand.
     pub dir: PathBuf,
 }
 
@@ -260,5 +385,10 @@ mod tests {
         assert_eq!(parse_count("1024"), Ok(1024));
         assert!(parse_count("100001").is_err());
         assert!(parse_count("-1").is_err());
+        assert_eq!(parse_counts("64,0,64"), Ok(Counts(vec![0, 64])));
+        assert_eq!(parse_counts("none"), Ok(Counts(vec![])));
+        assert!(parse_counts("0,x").is_err());
+        assert!(parse_budget("-1").is_err());
+        assert_eq!(parse_budget("0"), Ok(0.0));
     }
 }

@@ -15,6 +15,12 @@
 //! Modules: [`args`] (the command line), [`backends`] (the backend registry: one line per
 //! backend), [`paper`] (the measurement loop), [`stats`] (medians and percentiles), [`meta`]
 //! (revision, host, date).
+//!
+//! `fbs-bench scaling` ([`scaling`], charts in [`scaleplot`]) measures how the frame time, the
+//! cells tested and the terms evaluated per pixel grow with N on `paper-N` and `bumps-N`, per
+//! backend (peer renderers included where built), optionally with the errors against the exact
+//! reference; it writes `scaling.csv`, a `README.md` and charts that `fbs-bench plot-scaling
+//! DIR` redraws from the CSV alone.
 #![warn(missing_docs)]
 
 pub mod accplot;
@@ -29,6 +35,8 @@ pub mod paper;
 pub mod peers;
 pub mod plot;
 pub mod report;
+pub mod scaleplot;
+pub mod scaling;
 pub mod stability;
 pub mod stats;
 

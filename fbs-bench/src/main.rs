@@ -1,7 +1,9 @@
 //! `fbs-bench`: regenerate the paper's FPS, frame-time and speedup charts on this machine.
 //!
 //! `fbs-bench paper [--counts 0,4,16] [--size WxH] [--frames K] [--warmup K]
-//! [--backends cpu1,cpu,wgpu,vulkan] [--out DIR]`, `fbs-bench plot DIR`, `fbs-bench backends`.
+//! [--backends cpu1,cpu,wgpu,vulkan] [--out DIR]`, `fbs-bench plot DIR`, `fbs-bench backends`,
+//! `fbs-bench scaling [--paper 0,16,64] [--bumps 0,16] [--check] ...`,
+//! `fbs-bench plot-scaling DIR`.
 //! See the crate docs and docs/bench/README.md.
 
 use std::process::ExitCode;
@@ -36,6 +38,12 @@ fn run(cli: Cli, argv: &[String]) -> Result<(), BenchError> {
         }
         Command::PlotAccuracy(a) => {
             for f in fbs_bench::accplot::plot_dir(&a.dir)? {
+                println!("wrote {}", f.display());
+            }
+        }
+        Command::Scaling(a) => fbs_bench::scaling::cli(&a, fbs_bench::meta::command_line(argv))?,
+        Command::PlotScaling(a) => {
+            for f in fbs_bench::scaleplot::plot_dir(&a.dir)? {
                 println!("wrote {}", f.display());
             }
         }

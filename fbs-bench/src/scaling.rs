@@ -1,0 +1,982 @@
+//! `fbs-bench scaling`: how the cost of a frame grows with the number of perturbations.
+//!
+//! Every scene of the families `paper-N` (non-overlapping bumps that shrink like 1/sqrt(N)) and
+//! `bumps-N` (overlapping bumps of a fixed size), and optionally `sphere`, is rendered on each
+//! selected backend of the registry ([`crate::backends`]; `cpu` runs with `--threads`
+//! threads): one warm-up frame, then `--frames` timed frames, whose median wall time of
+//! `RayCaster::render` is the row's `ms`. Beside it: the cells whose enclosure was computed
+//! and the terms evaluated in them, per pixel (where the backend counts them), the pixels hit,
+//! and with `--check` the errors against the exact reference of `fbs-tests`
+//! ([`crate::accuracy::errors`], one reference per scene shared by all backends).
+//!
+//! A slow backend (a GPU backend on llvmpipe) would take minutes at large N: once one of its
+//! frames on a family takes longer than `--budget-ms`, its larger N of that family are skipped
+//! (a row with a `note` says so), and a warm-up frame over the budget is the only frame timed.
+//!
+//! One row per scene and backend goes to `DIR/scaling.csv` ([`ScalingRow`], [`HEADER`]),
+//! rewritten after every row; `DIR/README.md` has the command, revision, machine, load and the
+//! tables (ratios to N = 0 per backend and family, ratios to `cpu` per scene, the targets of
+//! issue #8); the charts are drawn from the CSV alone ([`crate::scaleplot`], also
+//! `fbs-bench plot-scaling DIR`).
+
+use std::panic::AssertUnwindSafe;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use fbs_core::{builtin, FlatScene, Frame, Scene, View};
+use fbs_tests::Reference;
+
+use crate::accuracy::{errors, Errors};
+use crate::args::ScalingArgs;
+use crate::backends::{self, Running, Skipped};
+use crate::meta::{self, UtcTime};
+use crate::BenchError;
+
+/// The CSV file a scaling run writes into its folder.
+pub const CSV_NAME: &str = "scaling.csv";
+
+/// The backend the ratios "to cpu" divide by.
+pub const CPU: &str = "cpu";
+
+/// The columns of `scaling.csv`, in order.
+pub const HEADER: &[&str] = &[
+    "family",
+    "n",
+    "scene",
+    "backend",
+    "device",
+    "width",
+    "height",
+    "ms",
+    "frame_ms",
+    "frames",
+    "cells_per_pixel",
+    "terms_per_pixel",
+    "hit_pixels",
+    "reference_hits",
+    "missed",
+    "false_hits",
+    "max_depth_error",
+    "mean_depth_error",
+    "mean_normal_error",
+    "max_normal_error",
+    "excused_tangent",
+    "note",
+];
+
+/// The columns [`parse`] needs; the others may be missing (older or hand-made files).
+pub const REQUIRED: &[&str] = &["family", "n", "scene", "backend", "ms"];
+
+/// One scene of a scaling run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ScaleScene {
+    /// `paper`, `bumps` or `sphere`.
+    pub family: String,
+    /// Number of perturbations (0 for `sphere`).
+    pub n: usize,
+    /// The built-in's name (`paper-64`, ...).
+    pub name: String,
+}
+
+/// The scenes of a run, in the order they are rendered: `sphere` (if asked), then `paper-N`
+/// and `bumps-N` by ascending N.
+pub fn scenes(paper: &[usize], bumps: &[usize], sphere: bool) -> Vec<ScaleScene> {
+    let mut v = Vec::new();
+    if sphere {
+        v.push(ScaleScene {
+            family: "sphere".into(),
+            n: 0,
+            name: "sphere".into(),
+        });
+    }
+    for (family, counts) in [("paper", paper), ("bumps", bumps)] {
+        let mut c = counts.to_vec();
+        c.sort_unstable();
+        c.dedup();
+        for n in c {
+            v.push(ScaleScene {
+                family: family.into(),
+                n,
+                name: format!("{family}-{n}"),
+            });
+        }
+    }
+    v
+}
+
+/// One row of `scaling.csv`: one scene on one backend.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScalingRow {
+    /// `paper`, `bumps` or `sphere`.
+    pub family: String,
+    /// Number of perturbations.
+    pub n: usize,
+    /// Scene name.
+    pub scene: String,
+    /// Registry name of the backend.
+    pub backend: String,
+    /// `RayCaster::device()`.
+    pub device: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Median wall time of `render()` over the timed frames, ms (NaN: not run).
+    pub ms: f64,
+    /// Median of the backend's own `FrameStats::frame_ms` (without scene upload), ms.
+    pub frame_ms: f64,
+    /// Frames timed (1 when the warm-up frame was over the budget).
+    pub frames: u32,
+    /// `FrameStats::cell_tests` per pixel of the image (`None`: the backend does not count).
+    pub cells_per_pixel: Option<f64>,
+    /// `FrameStats::terms_evaluated` per pixel of the image (`None`: not counted).
+    pub terms_per_pixel: Option<f64>,
+    /// Pixels hit (`None`: not run).
+    pub hit_pixels: Option<u64>,
+    /// Errors against the exact reference (`None` without `--check` or when not run).
+    pub errors: Option<Errors>,
+    /// Empty, or what went wrong or was skipped.
+    pub note: String,
+}
+
+impl ScalingRow {
+    /// Whether the row has a frame time.
+    pub fn ran(&self) -> bool {
+        self.ms.is_finite()
+    }
+}
+
+/// A number in its shortest exact form (exponent notation below 1e-3); empty for NaN.
+fn num(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && v.abs() < 1e-3 {
+        format!("{v:e}")
+    } else if v.is_finite() {
+        format!("{v}")
+    } else {
+        String::new()
+    }
+}
+
+/// The text of `scaling.csv` (numbers in their shortest exact form; empty where unknown).
+pub fn format(rows: &[ScalingRow]) -> String {
+    use crate::csv::escape;
+    let mut s = HEADER.join(",");
+    s.push('\n');
+    for r in rows {
+        let e = r.errors.as_ref();
+        let fields = [
+            escape(&r.family),
+            r.n.to_string(),
+            escape(&r.scene),
+            escape(&r.backend),
+            escape(&r.device),
+            r.width.to_string(),
+            r.height.to_string(),
+            num(r.ms),
+            num(r.frame_ms),
+            r.frames.to_string(),
+            r.cells_per_pixel.map(num).unwrap_or_default(),
+            r.terms_per_pixel.map(num).unwrap_or_default(),
+            r.hit_pixels.map(|v| v.to_string()).unwrap_or_default(),
+            e.map(|e| e.reference_hits.to_string()).unwrap_or_default(),
+            e.map(|e| e.missed.to_string()).unwrap_or_default(),
+            e.map(|e| e.false_hits.to_string()).unwrap_or_default(),
+            e.map(|e| num(e.max_depth_error)).unwrap_or_default(),
+            e.map(|e| num(e.mean_depth_error)).unwrap_or_default(),
+            e.map(|e| num(e.mean_normal_error)).unwrap_or_default(),
+            e.map(|e| num(e.max_normal_error)).unwrap_or_default(),
+            e.map(|e| e.excused.to_string()).unwrap_or_default(),
+            escape(&r.note),
+        ];
+        s.push_str(&fields.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Parse the text of `scaling.csv` (`path` only names it in errors). Columns are found by
+/// name: [`REQUIRED`] must be there, the others may be missing or empty.
+pub fn parse(path: &Path, text: &str) -> Result<Vec<ScalingRow>, BenchError> {
+    let bad = |line: usize, msg: String| BenchError::Csv {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (h0, head) = lines.next().ok_or_else(|| {
+        bad(
+            1,
+            format!("empty file: expected the header `{}`", HEADER.join(",")),
+        )
+    })?;
+    let head =
+        crate::csv::split_line(head.trim_start_matches('\u{feff}')).map_err(|m| bad(h0 + 1, m))?;
+    let col = |name: &str| head.iter().position(|h| h.trim() == name);
+    for n in REQUIRED {
+        if col(n).is_none() {
+            return Err(bad(
+                h0 + 1,
+                format!(
+                    "no column `{n}` (needs at least {}; written: {})",
+                    REQUIRED.join(", "),
+                    HEADER.join(",")
+                ),
+            ));
+        }
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let ln = i + 1;
+        let f = crate::csv::split_line(line).map_err(|m| bad(ln, m))?;
+        if f.len() != head.len() {
+            return Err(bad(
+                ln,
+                format!("{} fields; the header has {}", f.len(), head.len()),
+            ));
+        }
+        let get = |name: &str| {
+            col(name)
+                .and_then(|c| f.get(c))
+                .map(|s| s.trim().to_string())
+                .unwrap_or_default()
+        };
+        let opt_f = |name: &str| -> Result<Option<f64>, BenchError> {
+            let s = get(name);
+            if s.is_empty() {
+                return Ok(None);
+            }
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| !v.is_nan())
+                .map(Some)
+                .ok_or_else(|| bad(ln, format!("column `{name}`: `{s}` is not a number")))
+        };
+        let opt_u = |name: &str| -> Result<Option<u64>, BenchError> {
+            let s = get(name);
+            if s.is_empty() {
+                return Ok(None);
+            }
+            s.parse::<u64>()
+                .map(Some)
+                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a count")))
+        };
+        let n = opt_u("n")?.ok_or_else(|| bad(ln, "column `n` is empty".into()))? as usize;
+        let ms = opt_f("ms")?.unwrap_or(f64::NAN);
+        if ms < 0.0 {
+            return Err(bad(ln, format!("column `ms`: `{ms}` is negative")));
+        }
+        let width = opt_u("width")?.unwrap_or(0) as u32;
+        let height = opt_u("height")?.unwrap_or(0) as u32;
+        let errors = match opt_u("missed")? {
+            None => None,
+            Some(missed) => Some(Errors {
+                pixels: width as usize * height as usize,
+                reference_hits: opt_u("reference_hits")?.unwrap_or(0) as usize,
+                mean_depth_error: opt_f("mean_depth_error")?.unwrap_or(f64::NAN),
+                max_depth_error: opt_f("max_depth_error")?.unwrap_or(f64::NAN),
+                missed: missed as usize,
+                false_hits: opt_u("false_hits")?.unwrap_or(0) as usize,
+                mean_normal_error: opt_f("mean_normal_error")?.unwrap_or(f64::NAN),
+                max_normal_error: opt_f("max_normal_error")?.unwrap_or(f64::NAN),
+                excused: opt_u("excused_tangent")?.unwrap_or(0) as usize,
+            }),
+        };
+        rows.push(ScalingRow {
+            family: get("family"),
+            n,
+            scene: get("scene"),
+            backend: get("backend"),
+            device: get("device"),
+            width,
+            height,
+            ms,
+            frame_ms: opt_f("frame_ms")?.unwrap_or(f64::NAN),
+            frames: opt_u("frames")?.unwrap_or(0) as u32,
+            cells_per_pixel: opt_f("cells_per_pixel")?,
+            terms_per_pixel: opt_f("terms_per_pixel")?,
+            hit_pixels: opt_u("hit_pixels")?,
+            errors,
+            note: get("note"),
+        });
+    }
+    Ok(rows)
+}
+
+/// Write `scaling.csv` (atomically).
+pub fn write(path: &Path, rows: &[ScalingRow]) -> Result<(), BenchError> {
+    crate::write_atomic(path, format(rows).as_bytes())
+}
+
+/// Read `scaling.csv`.
+pub fn read(path: &Path) -> Result<Vec<ScalingRow>, BenchError> {
+    let text = std::fs::read_to_string(path).map_err(|e| BenchError::io(path, e))?;
+    parse(path, &text)
+}
+
+/// Options of a scaling run (the flags, resolved).
+#[derive(Clone, Debug)]
+pub struct ScalingOptions {
+    /// Image width and height.
+    pub size: (u32, u32),
+    /// The scenes.
+    pub scenes: Vec<ScaleScene>,
+    /// Registry names of the backends, in order.
+    pub backends: Vec<String>,
+    /// Timed frames per scene and backend.
+    pub frames: u32,
+    /// Threads of `cpu`.
+    pub threads: usize,
+    /// Compare with the exact reference.
+    pub check: bool,
+    /// Skip a backend's larger N of a family once a frame takes longer (ms; 0: never).
+    pub budget_ms: f64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// The command line, for the README.
+    pub command: String,
+}
+
+impl ScalingOptions {
+    /// The options of the flags.
+    pub fn from_args(a: &ScalingArgs, command: String) -> Result<Self, BenchError> {
+        a.validate()?;
+        Ok(ScalingOptions {
+            size: (a.size.width, a.size.height),
+            scenes: scenes(&a.paper.0, &a.bumps.0, a.sphere),
+            backends: a.backend_names(),
+            frames: a.frames,
+            threads: a.threads as usize,
+            check: a.check,
+            budget_ms: a.budget_ms,
+            out: a
+                .out
+                .clone()
+                .unwrap_or_else(|| default_out(&UtcTime::now())),
+            command,
+        })
+    }
+}
+
+/// The default output folder: `results/scaling-<YYYY-MM-DD>/`.
+pub fn default_out(now: &UtcTime) -> PathBuf {
+    PathBuf::from("results").join(format!("scaling-{}", now.date()))
+}
+
+/// What a run found, beside its rows.
+#[derive(Clone, Debug)]
+pub struct ScalingRun {
+    /// Every row, in the order measured.
+    pub rows: Vec<ScalingRow>,
+    /// The backends that ran, with their devices.
+    pub ran: Vec<(String, String)>,
+    /// The backends that did not start.
+    pub skipped: Vec<Skipped>,
+    /// Load averages when the run started and ended.
+    pub load: (Option<String>, Option<String>),
+    /// When it started.
+    pub started: UtcTime,
+    /// Wall time of the whole run, s.
+    pub elapsed_s: f64,
+}
+
+/// Start the backends: `cpu` with `threads` threads, the others from the registry.
+pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
+    let mut running = Vec::new();
+    let mut skipped = Vec::new();
+    for name in names {
+        if name == CPU {
+            match fbs_cpu::CpuCaster::new(Some(threads)) {
+                Ok(c) => running.push(Running {
+                    name: name.clone(),
+                    device: fbs_core::RayCaster::device(&c),
+                    caster: Box::new(c),
+                }),
+                Err(e) => skipped.push(Skipped {
+                    name: name.clone(),
+                    reason: format!("cannot start: {e}"),
+                }),
+            }
+            continue;
+        }
+        let (r, s) = backends::start(std::slice::from_ref(name));
+        running.extend(r);
+        skipped.extend(s);
+    }
+    (running, skipped)
+}
+
+/// Render one frame, timed from outside, turning a panic into an error.
+fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<(Frame, f64), String> {
+    let t0 = Instant::now();
+    match std::panic::catch_unwind(AssertUnwindSafe(|| b.caster.render(scene, view))) {
+        Ok(Ok(f)) => Ok((f, t0.elapsed().as_secs_f64() * 1e3)),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(p) => Err(format!("panicked: {}", backends::panic_message(&p))),
+    }
+}
+
+/// A measured scene on one backend.
+struct Measured {
+    frame: Frame,
+    ms: f64,
+    frame_ms: f64,
+    frames: u32,
+    over_budget_warmup: bool,
+}
+
+fn measure(
+    b: &mut Running,
+    scene: &FlatScene,
+    view: &View,
+    frames: u32,
+    budget_ms: f64,
+) -> Result<Measured, String> {
+    let (warm, warm_ms) = render(b, scene, view)?;
+    if budget_ms > 0.0 && warm_ms > budget_ms {
+        return Ok(Measured {
+            frame_ms: warm.stats.frame_ms,
+            frame: warm,
+            ms: warm_ms,
+            frames: 1,
+            over_budget_warmup: true,
+        });
+    }
+    let mut wall = Vec::new();
+    let mut own = Vec::new();
+    let mut last = warm;
+    for _ in 0..frames.max(1) {
+        let (f, ms) = render(b, scene, view)?;
+        wall.push(ms);
+        own.push(f.stats.frame_ms);
+        last = f;
+    }
+    Ok(Measured {
+        frame: last,
+        ms: crate::stats::median(&wall),
+        frame_ms: crate::stats::median(&own),
+        frames: wall.len() as u32,
+        over_budget_warmup: false,
+    })
+}
+
+fn lower(s: &ScaleScene) -> Result<(Scene, FlatScene), BenchError> {
+    let scene = builtin::by_name(&s.name)
+        .ok_or_else(|| BenchError::Usage(format!("`{}` is not a built-in scene", s.name)))?;
+    let flat = FlatScene::lower(&scene)?;
+    Ok((scene, flat))
+}
+
+/// Run: every scene on every backend that starts, the CSV rewritten after every row.
+pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
+    std::fs::create_dir_all(&o.out).map_err(|e| BenchError::io(&o.out, e))?;
+    let started = UtcTime::now();
+    let load_before = meta::load_average();
+    let clock = Instant::now();
+    let (mut running, skipped) = start(&o.backends, o.threads);
+    for s in &skipped {
+        eprintln!("fbs-bench: skipping backend `{}`: {}", s.name, s.reason);
+    }
+    if running.is_empty() {
+        let why: Vec<String> = skipped
+            .iter()
+            .map(|s| format!("{} ({})", s.name, s.reason))
+            .collect();
+        return Err(BenchError::NoBackend(why.join("; ")));
+    }
+    for b in &running {
+        eprintln!("fbs-bench: backend `{}` on {}", b.name, b.device);
+    }
+    let (w, h) = o.size;
+    let view = View::new(w, h);
+    let pixels = (w as u64 * h as u64) as f64;
+    let csv_path = o.out.join(CSV_NAME);
+    let mut rows: Vec<ScalingRow> = Vec::new();
+    // (backend, family) -> the note of the frame that went over the budget
+    let mut over: Vec<(String, String, String)> = Vec::new();
+    for (k, s) in o.scenes.iter().enumerate() {
+        let (_, flat) = lower(s)?;
+        let reference = if o.check {
+            let t0 = Instant::now();
+            let r =
+                Reference::render(&flat, &view).map_err(|e| BenchError::Usage(e.to_string()))?;
+            eprintln!(
+                "fbs-bench: [{}/{}] {}: exact reference in {:.1} s",
+                k + 1,
+                o.scenes.len(),
+                s.name,
+                t0.elapsed().as_secs_f64()
+            );
+            Some(r)
+        } else {
+            None
+        };
+        for b in running.iter_mut() {
+            let mut row = ScalingRow {
+                family: s.family.clone(),
+                n: s.n,
+                scene: s.name.clone(),
+                backend: b.name.clone(),
+                device: b.device.clone(),
+                width: w,
+                height: h,
+                ms: f64::NAN,
+                frame_ms: f64::NAN,
+                frames: 0,
+                cells_per_pixel: None,
+                terms_per_pixel: None,
+                hit_pixels: None,
+                errors: None,
+                note: String::new(),
+            };
+            if let Some((_, _, why)) = over
+                .iter()
+                .find(|(bn, f, _)| *bn == b.name && *f == s.family)
+            {
+                row.note = format!("skipped: {why}");
+            } else {
+                match measure(b, &flat, &view, o.frames, o.budget_ms) {
+                    Ok(m) => {
+                        let st = &m.frame.stats;
+                        row.ms = m.ms;
+                        row.frame_ms = m.frame_ms;
+                        row.frames = m.frames;
+                        if st.cell_tests > 0 || st.terms_evaluated > 0 {
+                            row.cells_per_pixel = Some(st.cell_tests as f64 / pixels);
+                            row.terms_per_pixel = Some(st.terms_evaluated as f64 / pixels);
+                        }
+                        row.hit_pixels = Some(m.frame.count_hits() as u64);
+                        row.errors = reference.as_ref().map(|r| errors(r, &m.frame));
+                        if m.over_budget_warmup {
+                            row.note = format!(
+                                "warm-up frame only: {:.0} ms > --budget-ms {}",
+                                m.ms, o.budget_ms
+                            );
+                        }
+                        if o.budget_ms > 0.0 && m.ms > o.budget_ms {
+                            over.push((
+                                b.name.clone(),
+                                s.family.clone(),
+                                format!(
+                                    "{} took {:.0} ms on {} (> --budget-ms {})",
+                                    b.name, m.ms, s.name, o.budget_ms
+                                ),
+                            ));
+                        }
+                    }
+                    Err(e) => row.note = format!("failed: {e}"),
+                }
+            }
+            eprintln!(
+                "fbs-bench: [{}/{}] {}",
+                k + 1,
+                o.scenes.len(),
+                progress_line(&row)
+            );
+            rows.push(row);
+            write(&csv_path, &rows)?;
+        }
+    }
+    Ok(ScalingRun {
+        rows,
+        ran: running
+            .iter()
+            .map(|b| (b.name.clone(), b.device.clone()))
+            .collect(),
+        skipped,
+        load: (load_before, meta::load_average()),
+        started,
+        elapsed_s: clock.elapsed().as_secs_f64(),
+    })
+}
+
+fn progress_line(r: &ScalingRow) -> String {
+    let mut s = format!("{:<11} {:<7}", r.scene, r.backend);
+    if r.ran() {
+        s.push_str(&format!(" {:>10.2} ms", r.ms));
+        if let (Some(c), Some(t)) = (r.cells_per_pixel, r.terms_per_pixel) {
+            s.push_str(&format!("  cells/px {c:>8.2}  terms/px {t:>9.2}"));
+        }
+        if let Some(e) = &r.errors {
+            s.push_str(&format!(
+                "  missed {:>5}  false {:>5}  max depth {:.1e}",
+                e.missed, e.false_hits, e.max_depth_error
+            ));
+        }
+    }
+    if !r.note.is_empty() {
+        s.push_str("  ");
+        s.push_str(&r.note);
+    }
+    s
+}
+
+/// The row of a scene and backend that ran.
+fn find<'a>(rows: &'a [ScalingRow], scene: &str, backend: &str) -> Option<&'a ScalingRow> {
+    rows.iter()
+        .find(|r| r.scene == scene && r.backend == backend && r.ran())
+}
+
+/// `ms` of a row over that of the same backend's N = 0 of its family (`None` for `sphere`,
+/// or where N = 0 did not run).
+pub fn ratio_to_zero(rows: &[ScalingRow], r: &ScalingRow) -> Option<f64> {
+    if r.family == "sphere" || !r.ran() {
+        return None;
+    }
+    let z = find(rows, &format!("{}-0", r.family), &r.backend)?;
+    (z.ms > 0.0).then(|| r.ms / z.ms)
+}
+
+/// `ms` of a row over that of `cpu` on the same scene (`None` without a `cpu` row).
+pub fn ratio_to_cpu(rows: &[ScalingRow], r: &ScalingRow) -> Option<f64> {
+    if !r.ran() {
+        return None;
+    }
+    let c = find(rows, &r.scene, CPU)?;
+    (c.ms > 0.0).then(|| r.ms / c.ms)
+}
+
+fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.filter(|x| x.is_finite())
+        .map(f)
+        .unwrap_or_else(|| "–".into())
+}
+
+/// The distinct values of a column, in order of first appearance.
+pub fn unique(it: impl Iterator<Item = String>) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for s in it {
+        if !v.contains(&s) {
+            v.push(s);
+        }
+    }
+    v
+}
+
+/// The frame-time table: one row per scene, per backend its median ms, its ratio to N = 0 of
+/// the family, and (but for `cpu`) its ratio to `cpu`.
+pub fn time_table(rows: &[ScalingRow]) -> String {
+    let backends = unique(rows.iter().map(|r| r.backend.clone()));
+    let scenes = unique(rows.iter().map(|r| r.scene.clone()));
+    let mut head = String::from("| scene |");
+    let mut rule = String::from("|---|");
+    for b in &backends {
+        head.push_str(&format!(" {b} ms | {b} ÷ N=0 |"));
+        rule.push_str("---:|---:|");
+        if b != CPU {
+            head.push_str(&format!(" {b} ÷ cpu |"));
+            rule.push_str("---:|");
+        }
+    }
+    let mut s = format!("{head}\n{rule}\n");
+    for sc in &scenes {
+        s.push_str(&format!("| {sc} |"));
+        for b in &backends {
+            let r = rows.iter().find(|r| &r.scene == sc && &r.backend == b);
+            match r {
+                Some(r) if r.ran() => {
+                    s.push_str(&format!(
+                        " {} | {} |",
+                        fmt_ms(r.ms),
+                        opt(ratio_to_zero(rows, r), |v| format!("{v:.2}"))
+                    ));
+                    if b != CPU {
+                        s.push_str(&format!(
+                            " {} |",
+                            opt(ratio_to_cpu(rows, r), |v| format!("{v:.2}"))
+                        ));
+                    }
+                }
+                Some(r) => {
+                    let short = if r.note.starts_with("skipped") {
+                        "skipped"
+                    } else {
+                        "failed"
+                    };
+                    s.push_str(&format!(" {short} | – |"));
+                    if b != CPU {
+                        s.push_str(" – |");
+                    }
+                }
+                None => {
+                    s.push_str(" – | – |");
+                    if b != CPU {
+                        s.push_str(" – |");
+                    }
+                }
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn fmt_ms(v: f64) -> String {
+    if v >= 100.0 {
+        format!("{v:.0}")
+    } else if v >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// The full table: one line per row of the CSV.
+pub fn detail_table(rows: &[ScalingRow]) -> String {
+    let check = rows.iter().any(|r| r.errors.is_some());
+    let mut s = String::from(
+        "| scene | backend | ms | frames | ÷ N=0 | ÷ cpu | cells/px | terms/px | hit px |",
+    );
+    let mut rule = String::from("|---|---|---:|---:|---:|---:|---:|---:|---:|");
+    if check {
+        s.push_str(" missed | false hits | max depth err | mean depth err |");
+        rule.push_str("---:|---:|---:|---:|");
+    }
+    s.push_str(" note |\n");
+    rule.push_str("---|\n");
+    s.push_str(&rule);
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.scene,
+            r.backend,
+            opt(Some(r.ms), fmt_ms),
+            r.frames,
+            opt(ratio_to_zero(rows, r), |v| format!("{v:.2}")),
+            opt(ratio_to_cpu(rows, r), |v| format!("{v:.2}")),
+            opt(r.cells_per_pixel, |v| format!("{v:.2}")),
+            opt(r.terms_per_pixel, |v| format!("{v:.2}")),
+            r.hit_pixels
+                .map(|v| v.to_string())
+                .unwrap_or_else(|| "–".into()),
+        ));
+        if check {
+            match &r.errors {
+                Some(e) => s.push_str(&format!(
+                    " {} | {} | {:.1e} | {:.1e} |",
+                    e.missed, e.false_hits, e.max_depth_error, e.mean_depth_error
+                )),
+                None => s.push_str(" – | – | – | – |"),
+            }
+        }
+        s.push_str(&format!(" {} |\n", r.note.replace('|', "/")));
+    }
+    s
+}
+
+/// One target of issue #8, evaluated on a run's rows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Target {
+    /// What is asked, in words.
+    pub what: String,
+    /// What the run measured, in words.
+    pub measured: String,
+    /// Whether it is met (`None`: the run lacks the data).
+    pub met: Option<bool>,
+}
+
+/// The targets of issue #8 that a run's rows can decide: cpu paper-1024 within 3x and
+/// paper-16384 within 6x of paper-0, and cpu at least 5x faster than `fidget` on sphere, every
+/// paper-N and every bumps-N up to 256, at equal or better accuracy (missed + false hits, and
+/// largest depth error, against the exact reference; only with `--check`). The issue asks for
+/// these at 1024x1024 with 2 threads; the README says what this run used.
+pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
+    let mut out = Vec::new();
+    for (n, limit) in [(1024usize, 3.0), (16384, 6.0)] {
+        if let Some(r) = find(rows, &format!("paper-{n}"), CPU) {
+            let v = ratio_to_zero(rows, r);
+            out.push(Target {
+                what: format!("cpu paper-{n} <= {limit}x paper-0"),
+                measured: opt(v, |v| format!("{v:.2}x")),
+                met: v.map(|v| v <= limit),
+            });
+        }
+    }
+    let peer = "fidget";
+    for r in rows.iter().filter(|r| r.backend == peer) {
+        if !(r.family == "sphere" || r.family == "paper" || (r.family == "bumps" && r.n <= 256)) {
+            continue;
+        }
+        let Some(c) = find(rows, &r.scene, CPU) else {
+            continue;
+        };
+        if !r.ran() {
+            out.push(Target {
+                what: format!("cpu >= 5x faster than fidget on {}", r.scene),
+                measured: format!("fidget did not run: {}", r.note),
+                met: None,
+            });
+            continue;
+        }
+        let speed = r.ms / c.ms;
+        let mut measured = format!(
+            "fidget {} ms / cpu {} ms = {speed:.2}x",
+            fmt_ms(r.ms),
+            fmt_ms(c.ms)
+        );
+        let mut met = speed >= 5.0;
+        match (&c.errors, &r.errors) {
+            (Some(ce), Some(fe)) => {
+                let acc = ce.mask_errors() <= fe.mask_errors()
+                    && ce.max_depth_error <= fe.max_depth_error;
+                measured.push_str(&format!(
+                    "; missed+false cpu {} vs fidget {}, max depth err cpu {:.1e} vs fidget {:.1e}",
+                    ce.mask_errors(),
+                    fe.mask_errors(),
+                    ce.max_depth_error,
+                    fe.max_depth_error
+                ));
+                met &= acc;
+            }
+            _ => measured.push_str("; accuracy not checked (run with --check)"),
+        }
+        out.push(Target {
+            what: format!(
+                "cpu >= 5x faster than fidget on {}, equal or better accuracy",
+                r.scene
+            ),
+            measured,
+            met: Some(met),
+        });
+    }
+    out
+}
+
+/// The targets as a markdown table.
+pub fn targets_table(t: &[Target]) -> String {
+    let mut s = String::from("| target | measured | met |\n|---|---|---|\n");
+    for t in t {
+        s.push_str(&format!(
+            "| {} | {} | {} |\n",
+            t.what,
+            t.measured,
+            match t.met {
+                Some(true) => "yes",
+                Some(false) => "**no**",
+                None => "–",
+            }
+        ));
+    }
+    s
+}
+
+/// Write `DIR/README.md`: command, revision, machine, load, date, settings, backends, tables,
+/// charts.
+pub fn write_readme(
+    o: &ScalingOptions,
+    run: &ScalingRun,
+    charts: &[PathBuf],
+) -> Result<(), BenchError> {
+    let rev = meta::git_revision()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|| "unknown (not a git checkout)".into());
+    let load = |l: &Option<String>| l.clone().unwrap_or_else(|| "unknown".into());
+    let mut s = format!(
+        "# fbs-bench scaling\n\n\
+- command: `{}`\n\
+- git revision: {rev}\n\
+- machine: {} ({}, {} logical CPUs)\n\
+- load average (1, 5, 15 min): {} at the start, {} at the end\n\
+- date (UTC): {}; the run took {:.0} s\n\
+- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render()`, after one warm-up frame); budget: {}; reference check: {}\n\n",
+        o.command,
+        meta::hostname(),
+        fbs_cpu::cpu_model(),
+        meta::threads(),
+        load(&run.load.0),
+        load(&run.load.1),
+        run.started.iso(),
+        run.elapsed_s,
+        o.size.0,
+        o.size.1,
+        o.threads,
+        o.frames,
+        if o.budget_ms > 0.0 {
+            format!("{} ms (a backend skips its larger N of a family after a slower frame)", o.budget_ms)
+        } else {
+            "none".into()
+        },
+        if o.check { "yes (exact f64 reference of fbs-tests)" } else { "no" },
+    );
+    s.push_str("## Backends\n\n");
+    for (n, d) in &run.ran {
+        s.push_str(&format!("- `{n}`: {d}\n"));
+    }
+    for k in &run.skipped {
+        s.push_str(&format!("- `{}`: did not run: {}\n", k.name, k.reason));
+    }
+    s.push_str(&format!(
+        "\n## Frame time\n\nMedian ms; `÷ N=0`: over the same backend's paper-0 or bumps-0; `÷ cpu`: over `cpu` on the same scene (above 1: slower than cpu).\n\n{}",
+        time_table(&run.rows)
+    ));
+    let t = targets(&run.rows);
+    if !t.is_empty() {
+        s.push_str(&format!(
+            "\n## Targets (issue #8, asked at 1024x1024 with 2 threads)\n\n{}",
+            targets_table(&t)
+        ));
+    }
+    s.push_str(&format!(
+        "\n## Every row\n\ncells/px and terms/px: `FrameStats::cell_tests` and `terms_evaluated` over the pixels of the image (– where the backend does not count them).{}\n\n{}",
+        if o.check {
+            " missed / false hits: pixels the reference hits and the frame misses / the other way round; depth errors over the pixels both hit."
+        } else {
+            ""
+        },
+        detail_table(&run.rows)
+    ));
+    s.push_str(&format!(
+        "\n## Files\n\n- `{CSV_NAME}`: one row per scene and backend (columns: `{}`)\n",
+        HEADER.join(",")
+    ));
+    for c in charts {
+        if let Some(name) = c.file_name() {
+            s.push_str(&format!("- `{}`\n", name.to_string_lossy()));
+        }
+    }
+    s.push_str(
+        "\nThe charts are drawn from the CSV alone: `fbs-bench plot-scaling DIR` redraws them.\n",
+    );
+    crate::write_atomic(&o.out.join("README.md"), s.as_bytes())
+}
+
+/// `fbs-bench scaling`: run, write the CSV, the charts (unless `--no-plot`) and the README;
+/// print the table and the files.
+pub fn cli(a: &ScalingArgs, command: String) -> Result<(), BenchError> {
+    let o = ScalingOptions::from_args(a, command)?;
+    let run = run(&o)?;
+    let charts = if a.no_plot || !run.rows.iter().any(|r| r.ran()) {
+        Vec::new()
+    } else {
+        crate::scaleplot::plot_dir(&o.out)?
+    };
+    write_readme(&o, &run, &charts)?;
+    println!("{}", time_table(&run.rows));
+    let t = targets(&run.rows);
+    if !t.is_empty() {
+        println!("{}", targets_table(&t));
+    }
+    println!("wrote {}", o.out.join(CSV_NAME).display());
+    println!("wrote {}", o.out.join("README.md").display());
+    for f in charts {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_order() {
+        let s = scenes(&[16, 0, 16], &[4], true);
+        let names: Vec<&str> = s.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["sphere", "paper-0", "paper-16", "bumps-4"]);
+        for sc in &s {
+            assert!(builtin::by_name(&sc.name).is_some());
+        }
+    }
+}
