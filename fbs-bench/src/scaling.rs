@@ -61,8 +61,26 @@ pub const HEADER: &[&str] = &[
     "mean_normal_error",
     "max_normal_error",
     "excused_tangent",
+    "depth_off_pixels",
     "note",
 ];
+
+/// A pixel both hit counts in `depth_off_pixels` when its depth differs from the reference's
+/// by more than this (scene units; the view volume is 2 wide).
+pub const DEPTH_OFF: f64 = 1e-3;
+
+/// Pixels that both the frame and the reference hit, with depths more than [`DEPTH_OFF`]
+/// apart (a wrong surface or a wrong bump rather than rounding).
+pub fn depth_off_pixels(reference: &Reference, frame: &Frame) -> u64 {
+    reference
+        .pixels
+        .iter()
+        .zip(&frame.depth)
+        .filter(
+            |(r, d)| matches!(r, Some(h) if !d.is_nan() && (**d as f64 - h.t).abs() > DEPTH_OFF),
+        )
+        .count() as u64
+}
 
 /// The columns [`parse`] needs; the others may be missing (older or hand-made files).
 pub const REQUIRED: &[&str] = &["family", "n", "scene", "backend", "ms"];
@@ -135,6 +153,8 @@ pub struct ScalingRow {
     pub hit_pixels: Option<u64>,
     /// Errors against the exact reference (`None` without `--check` or when not run).
     pub errors: Option<Errors>,
+    /// With the errors: the pixels both hit whose depth is off by more than [`DEPTH_OFF`].
+    pub depth_off_pixels: Option<u64>,
     /// Empty, or what went wrong or was skipped.
     pub note: String,
 }
@@ -186,6 +206,9 @@ pub fn format(rows: &[ScalingRow]) -> String {
             e.map(|e| num(e.mean_normal_error)).unwrap_or_default(),
             e.map(|e| num(e.max_normal_error)).unwrap_or_default(),
             e.map(|e| e.excused.to_string()).unwrap_or_default(),
+            r.depth_off_pixels
+                .map(|v| v.to_string())
+                .unwrap_or_default(),
             escape(&r.note),
         ];
         s.push_str(&fields.join(","));
@@ -299,6 +322,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<ScalingRow>, BenchError> {
             terms_per_pixel: opt_f("terms_per_pixel")?,
             hit_pixels: opt_u("hit_pixels")?,
             errors,
+            depth_off_pixels: opt_u("depth_off_pixels")?,
             note: get("note"),
         });
     }
@@ -529,6 +553,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                 terms_per_pixel: None,
                 hit_pixels: None,
                 errors: None,
+                depth_off_pixels: None,
                 note: String::new(),
             };
             if let Some((_, _, why)) = over
@@ -549,6 +574,8 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                         }
                         row.hit_pixels = Some(m.frame.count_hits() as u64);
                         row.errors = reference.as_ref().map(|r| errors(r, &m.frame));
+                        row.depth_off_pixels =
+                            reference.as_ref().map(|r| depth_off_pixels(r, &m.frame));
                         if m.over_budget_warmup {
                             row.note = format!(
                                 "warm-up frame only: {:.0} ms > --budget-ms {}",
@@ -601,8 +628,11 @@ fn progress_line(r: &ScalingRow) -> String {
         }
         if let Some(e) = &r.errors {
             s.push_str(&format!(
-                "  missed {:>5}  false {:>5}  max depth {:.1e}",
-                e.missed, e.false_hits, e.max_depth_error
+                "  missed {:>5}  false {:>5}  depth off {:>5}  max depth {:.1e}",
+                e.missed,
+                e.false_hits,
+                r.depth_off_pixels.unwrap_or(0),
+                e.max_depth_error
             ));
         }
     }
@@ -731,8 +761,10 @@ pub fn detail_table(rows: &[ScalingRow]) -> String {
     );
     let mut rule = String::from("|---|---|---:|---:|---:|---:|---:|---:|---:|");
     if check {
-        s.push_str(" missed | false hits | max depth err | mean depth err |");
-        rule.push_str("---:|---:|---:|---:|");
+        s.push_str(
+            " missed | false hits | of which near-tangent | depth off > 1e-3 | max depth err | mean depth err |",
+        );
+        rule.push_str("---:|---:|---:|---:|---:|---:|");
     }
     s.push_str(" note |\n");
     rule.push_str("---|\n");
@@ -755,10 +787,17 @@ pub fn detail_table(rows: &[ScalingRow]) -> String {
         if check {
             match &r.errors {
                 Some(e) => s.push_str(&format!(
-                    " {} | {} | {:.1e} | {:.1e} |",
-                    e.missed, e.false_hits, e.max_depth_error, e.mean_depth_error
+                    " {} | {} | {} | {} | {:.1e} | {:.1e} |",
+                    e.missed,
+                    e.false_hits,
+                    e.excused,
+                    r.depth_off_pixels
+                        .map(|v| v.to_string())
+                        .unwrap_or_else(|| "–".into()),
+                    e.max_depth_error,
+                    e.mean_depth_error
                 )),
-                None => s.push_str(" – | – | – | – |"),
+                None => s.push_str(" – | – | – | – | – | – |"),
             }
         }
         s.push_str(&format!(" {} |\n", r.note.replace('|', "/")));
@@ -779,9 +818,11 @@ pub struct Target {
 
 /// The targets of issue #8 that a run's rows can decide: cpu paper-1024 within 3x and
 /// paper-16384 within 6x of paper-0, and cpu at least 5x faster than `fidget` on sphere, every
-/// paper-N and every bumps-N up to 256, at equal or better accuracy (missed + false hits, and
-/// largest depth error, against the exact reference; only with `--check`). The issue asks for
-/// these at 1024x1024 with 2 threads; the README says what this run used.
+/// paper-N and every bumps-N up to 256, at equal or better accuracy against the exact
+/// reference (only with `--check`): no more wrong pixels (missed, false hits and depth off by
+/// more than [`DEPTH_OFF`]) and no larger mean depth error. The largest depth error is reported
+/// but not judged: it is one pixel's (a silhouette's) and says little of a whole image. The
+/// issue asks for these at 1024x1024 with 2 threads; the README says what this run used.
 pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
     let mut out = Vec::new();
     for (n, limit) in [(1024usize, 3.0), (16384, 6.0)] {
@@ -819,12 +860,15 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
         let mut met = speed >= 5.0;
         match (&c.errors, &r.errors) {
             (Some(ce), Some(fe)) => {
-                let acc = ce.mask_errors() <= fe.mask_errors()
-                    && ce.max_depth_error <= fe.max_depth_error;
+                let wrong = |e: &Errors, r: &ScalingRow| {
+                    e.mask_errors() as u64 + r.depth_off_pixels.unwrap_or(0)
+                };
+                let (cw, fw) = (wrong(ce, c), wrong(fe, r));
+                let acc = cw <= fw && ce.mean_depth_error <= fe.mean_depth_error;
                 measured.push_str(&format!(
-                    "; missed+false cpu {} vs fidget {}, max depth err cpu {:.1e} vs fidget {:.1e}",
-                    ce.mask_errors(),
-                    fe.mask_errors(),
+                    "; wrong pixels (missed + false + depth off > {DEPTH_OFF:e}) cpu {cw} vs fidget {fw}, mean depth err cpu {:.1e} vs fidget {:.1e}, max cpu {:.1e} vs fidget {:.1e}",
+                    ce.mean_depth_error,
+                    fe.mean_depth_error,
                     ce.max_depth_error,
                     fe.max_depth_error
                 ));

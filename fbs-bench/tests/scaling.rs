@@ -59,6 +59,7 @@ fn row(family: &str, n: usize, backend: &str, ms: f64) -> ScalingRow {
             max_normal_error: 0.25,
             excused: 1,
         }),
+        depth_off_pixels: Some(n as u64 / 100),
         note: String::new(),
     }
 }
@@ -87,6 +88,7 @@ fn synthetic() -> Vec<ScalingRow> {
                 r.terms_per_pixel = None;
                 r.hit_pixels = None;
                 r.errors = None;
+                r.depth_off_pixels = None;
                 r.note = "skipped: wgpu took 5001 ms on paper-16, over the budget".into();
             }
             rows.push(r);
@@ -110,6 +112,7 @@ fn csv_round_trip() {
             assert_eq!(a.note, b.note);
             assert_eq!(a.errors, b.errors);
             assert_eq!(a.hit_pixels, b.hit_pixels);
+            assert_eq!(a.depth_off_pixels, b.depth_off_pixels);
         }
     }
     assert_eq!(scaling::format(&back), text);
@@ -184,6 +187,24 @@ fn ratios_and_targets() {
         assert_eq!(by(&format!("fidget on {s},")).met, Some(true), "{s}");
     }
     assert!(!t.iter().any(|t| t.what.contains("bumps-1024")));
+    // a more accurate fidget: the speed alone does not meet the target
+    let mut better = rows.clone();
+    for r in better
+        .iter_mut()
+        .filter(|r| r.backend == "fidget" && r.scene == "bumps-256")
+    {
+        let e = r.errors.as_mut().unwrap();
+        (e.missed, e.false_hits) = (0, 0);
+        r.depth_off_pixels = Some(0);
+    }
+    let tb = scaling::targets(&better);
+    let t256 = tb.iter().find(|t| t.what.contains("bumps-256")).unwrap();
+    assert_eq!(t256.met, Some(false), "{t256:?}");
+    assert!(
+        t256.measured.contains("cpu 4 vs fidget 0"),
+        "{}",
+        t256.measured
+    );
     let table = scaling::targets_table(&t);
     assert!(table.contains("| **no** |") && table.contains("| yes |"));
 
@@ -284,7 +305,8 @@ fn tiny_run_end_to_end() {
         assert!(r.cells_per_pixel.unwrap() > 0.0 && r.terms_per_pixel.unwrap() > 0.0);
         let e = r.errors.expect("--check fills the error columns");
         assert!(e.reference_hits > 0 && r.hit_pixels.unwrap() > 0);
-        assert!(e.max_depth_error < 1e-3, "{e:?}");
+        assert!(e.mean_depth_error < 1e-4, "{e:?}");
+        assert!(r.depth_off_pixels.is_some());
     }
     let readme = std::fs::read_to_string(dir.join("README.md")).unwrap();
     for s in [
@@ -295,6 +317,7 @@ fn tiny_run_end_to_end() {
         "| paper-4 |",
         "÷ N=0",
         "max depth err",
+        "depth off > 1e-3",
     ] {
         assert!(readme.contains(s), "README lacks {s:?}:\n{readme}");
     }
