@@ -30,8 +30,16 @@ pub const CHARTS: &[&str] = &[
     "terms_per_pixel",
 ];
 
-/// Size of a chart, pixels.
+/// Size of a chart, pixels, without the legend below it.
 pub const SIZE: (u32, u32) = (1100, 700);
+
+/// Height of a legend row below the chart, pixels.
+const LEGEND_ROW: u32 = 24;
+
+/// The canvas of a chart: the chart and its legend below, one line a row.
+pub fn canvas_size(chart: &Chart) -> (u32, u32) {
+    (SIZE.0, SIZE.1 + 12 + chart.lines.len() as u32 * LEGEND_ROW)
+}
 
 const PALETTE: &[RGBColor] = &[
     RGBColor(31, 119, 180),
@@ -322,7 +330,8 @@ where
     };
     let pad = 0.04 * (x1 - x0);
     let x_ticks: Vec<f64> = counts.iter().map(|n| x_of(*n)).collect();
-    let mut c = ChartBuilder::on(root)
+    let (chart_area, legend_area) = root.split_vertically(SIZE.1);
+    let mut c = ChartBuilder::on(&chart_area)
         .caption(&chart.title, ("sans-serif", 24))
         .margin(16)
         .x_label_area_size(56)
@@ -361,21 +370,36 @@ where
         let color = PALETTE[i % PALETTE.len()];
         let pts: Vec<(f64, f64)> = l.points.iter().map(|p| (x_of(p.0), y.to(p.1))).collect();
         c.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-            .map_err(e2s)?
-            .label(l.label.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .map_err(e2s)?;
         c.draw_series(pts.iter().map(|p| Circle::new(*p, 3, color.filled())))
             .map_err(e2s)?;
     }
-    c.configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(e2s)?;
+    // the legend below the chart, drawn by hand, so that it never hides a line
+    for (i, l) in chart.lines.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let (x, cy) = (96, 6 + i as i32 * LEGEND_ROW as i32 + LEGEND_ROW as i32 / 2);
+        legend_area
+            .draw(&PathElement::new(
+                vec![(x, cy), (x + 26, cy)],
+                color.stroke_width(2),
+            ))
+            .map_err(e2s)?;
+        legend_area
+            .draw(&Circle::new((x + 13, cy), 3, color.filled()))
+            .map_err(e2s)?;
+        legend_area
+            .draw(&Text::new(
+                l.label.clone(),
+                (x + 36, cy),
+                ("sans-serif", 15).into_font().color(&BLACK).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Left,
+                        plotters::style::text_anchor::VPos::Center,
+                    ),
+                ),
+            ))
+            .map_err(e2s)?;
+    }
     root.present().map_err(e2s)
 }
 
@@ -398,7 +422,10 @@ pub fn write_chart(dir: &Path, chart: &Chart) -> Result<Vec<PathBuf>, BenchError
     let svg_path = dir.join(format!("{}.svg", chart.stem));
     let mut text = String::new();
     {
-        let backend = EstimatedText::new(SVGBackend::with_string(&mut text, SIZE), !have_font);
+        let backend = EstimatedText::new(
+            SVGBackend::with_string(&mut text, canvas_size(chart)),
+            !have_font,
+        );
         draw(&backend.into_drawing_area(), chart).map_err(|msg| BenchError::Plot {
             path: svg_path.clone(),
             msg,
@@ -412,7 +439,7 @@ pub fn write_chart(dir: &Path, chart: &Chart) -> Result<Vec<PathBuf>, BenchError
             path: png_path.clone(),
             msg,
         };
-        let (w, h) = SIZE;
+        let (w, h) = canvas_size(chart);
         let mut buf = vec![0u8; w as usize * h as usize * 3];
         {
             let backend = BitMapBackend::with_buffer(&mut buf, (w, h));

@@ -572,7 +572,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                             row.cells_per_pixel = Some(st.cell_tests as f64 / pixels);
                             row.terms_per_pixel = Some(st.terms_evaluated as f64 / pixels);
                         }
-                        row.hit_pixels = Some(m.frame.count_hits() as u64);
+                        row.hit_pixels = Some(m.frame.count_hits());
                         row.errors = reference.as_ref().map(|r| errors(r, &m.frame));
                         row.depth_off_pixels =
                             reference.as_ref().map(|r| depth_off_pixels(r, &m.frame));
