@@ -100,7 +100,7 @@ pub struct ScalingArgs {
     /// Timed frames per backend and scene (median), after one warm-up frame.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub frames: u32,
-    /// Threads of the CPU backend `cpu` (and of peer renderers, where the registry passes it on).
+    /// Threads of the CPU backend `cpu` and of the peer renderers (`fidget`).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: u32,
     /// Compare every frame with the exact reference (missed, false hits, depth errors).

@@ -38,6 +38,10 @@ pub const CSV_NAME: &str = "scaling.csv";
 /// The backend the ratios "to cpu" divide by.
 pub const CPU: &str = "cpu";
 
+/// The registry names of the peer renderers, started by [`backends::start_peers`] with
+/// `--threads` threads.
+pub const PEERS: &[&str] = &["fidget"];
+
 /// The columns of `scaling.csv`, in order.
 pub const HEADER: &[&str] = &[
     "family",
@@ -406,7 +410,8 @@ pub struct ScalingRun {
     pub elapsed_s: f64,
 }
 
-/// Start the backends: `cpu` with `threads` threads, the others from the registry.
+/// Start the backends: `cpu` and the peer renderers (`fidget`, cargo feature `peers`) with
+/// `threads` threads, the others from the registry.
 pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
     let mut running = Vec::new();
     let mut skipped = Vec::new();
@@ -424,6 +429,19 @@ pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
                 }),
             }
             continue;
+        }
+        // peer renderers run on the same threads as `cpu` (backends::start_peers); one that
+        // is not built there falls through to the registry, which says why
+        if PEERS.contains(&name.as_str()) {
+            let (peers, peer_skips) = backends::start_peers(threads);
+            if let Some(p) = peers.into_iter().find(|p| &p.name == name) {
+                running.push(p);
+                continue;
+            }
+            if let Some(s) = peer_skips.into_iter().find(|s| &s.name == name) {
+                skipped.push(s);
+                continue;
+            }
         }
         let (r, s) = backends::start(std::slice::from_ref(name));
         running.extend(r);
