@@ -10,7 +10,9 @@
 //!    and transfer writes (frames are also separated by the fence wait, but the barrier makes
 //!    the ordering explicit for synchronisation validation);
 //! 2. copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
-//! 3. timestamp, dispatch of ⌈W/8⌉ × ⌈H/8⌉ workgroups, timestamp;
+//! 3. timestamp, the cull pass (⌈W/64⌉ × ⌈H/64⌉ workgroups, one per coarse tile, writing the
+//!    tile buffer), a compute → compute barrier (its writes before the pixel pass's reads),
+//!    the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
 //! 4. compute → host barrier (through a copy into the readback staging buffer where needed).
 //!
 //! The fence wait has a timeout: a timeout or `VK_ERROR_DEVICE_LOST` gives
@@ -269,6 +271,23 @@ impl Buffer {
         self.staging.as_ref().unwrap_or(&self.main)
     }
 
+    /// A buffer only the GPU touches (the coarse tile lists): device memory, never mapped,
+    /// never staged.
+    fn device_only(
+        gpu: &Gpu,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        what: &str,
+    ) -> Result<Buffer, VulkanError> {
+        let main = Mem::new(gpu, size, usage, what, |bits| {
+            memory::device_type(&gpu.memory, bits).map(|t| (t, false))
+        })?;
+        Ok(Buffer {
+            main,
+            staging: None,
+        })
+    }
+
     /// # Safety
     /// No pending GPU work may use the buffers.
     unsafe fn destroy(&mut self, d: &ash::Device) {
@@ -328,6 +347,7 @@ pub(crate) struct FrameState {
     perts: Option<Buffer>,
     program: Option<Buffer>,
     pixels: Option<Buffer>,
+    tiles: Option<Buffer>,
     /// Whether the descriptor set points at the current buffers.
     bound: bool,
     /// The scene in the scene buffers (None: must upload).
@@ -341,6 +361,8 @@ pub(crate) struct FrameState {
     lost: Option<String>,
     /// OR of the pixels' `FLAG_*` bits of the last frame.
     pub(crate) last_flags: u32,
+    /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
+    pub(crate) coarse_capacity: Option<u32>,
 }
 
 impl FrameState {
@@ -351,6 +373,7 @@ impl FrameState {
             perts: None,
             program: None,
             pixels: None,
+            tiles: None,
             bound: false,
             uploaded: None,
             pool: vk::CommandPool::null(),
@@ -360,6 +383,7 @@ impl FrameState {
             timeout,
             lost: None,
             last_flags: 0,
+            coarse_capacity: None,
         };
         let d = &gpu.device;
         let made = (|| -> Result<(), VulkanError> {
@@ -474,7 +498,10 @@ impl FrameState {
         if let Some(msg) = &self.lost {
             return Err(RenderError::DeviceLost(msg.clone()));
         }
-        let params = gpu::pack_params(scene, view).map_err(pack_error)?;
+        let mut params = gpu::pack_params(scene, view).map_err(pack_error)?;
+        if let Some(cap) = self.coarse_capacity {
+            params.limit_coarse_capacity(cap);
+        }
         let l = &gpu.limits;
         let pixel_bytes = view.pixels() as u64 * GpuPixel::SIZE as u64;
         check_storage(
@@ -482,9 +509,19 @@ impl FrameState {
             rounded(pixel_bytes),
             l,
         )?;
+        let tile_bytes = params.tile_bytes();
+        check_storage(
+            &format!(
+                "the coarse tile lists of a {}x{} image",
+                view.width, view.height
+            ),
+            rounded(tile_bytes),
+            l,
+        )?;
         let gx = view.width.div_ceil(gpu::WORKGROUP_X);
         let gy = view.height.div_ceil(gpu::WORKGROUP_Y);
         check_dispatch(gx, gy, l)?;
+        let coarse = params.coarse_tiles();
         check_uniform(PARAMS_SIZE, l)?;
         let errors_before = gpu.instance.messages.error_count();
         let messages_before = gpu.instance.messages.len();
@@ -515,6 +552,20 @@ impl FrameState {
         )? {
             self.bound = false;
         }
+        let tiles_size = rounded(tile_bytes);
+        if self.tiles.as_ref().is_none_or(|b| b.main.size < tiles_size) {
+            if let Some(mut old) = self.tiles.take() {
+                // SAFETY: no frame is pending between frames.
+                unsafe { old.destroy(d) };
+            }
+            self.tiles = Some(Buffer::device_only(
+                gpu,
+                tiles_size,
+                storage,
+                "the coarse tile lists",
+            )?);
+            self.bound = false;
+        }
         let params_b = get(&self.params)?;
         let params_bytes = words_to_bytes(&params.to_words());
         params_b.host().write(d, &params_bytes)?;
@@ -530,6 +581,7 @@ impl FrameState {
                 b(&self.perts)?,
                 b(&self.program)?,
                 b(&self.pixels)?,
+                b(&self.tiles)?,
             ];
             // SAFETY: no frame is pending; the buffers are valid.
             unsafe { pipe.bind(d, set) };
@@ -538,7 +590,7 @@ impl FrameState {
 
         // SAFETY: the command buffer is not pending (the previous frame's fence was waited
         // for); every handle recorded is valid and lives until the fence is waited for.
-        unsafe { self.record(gpu, pipe, &copies, pixels, pixel_bytes, gx, gy) }?;
+        unsafe { self.record(gpu, pipe, &copies, pixels, pixel_bytes, coarse, (gx, gy)) }?;
         let cmds = [self.cmd];
         let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
         // SAFETY: a recorded command buffer, an unsignalled fence.
@@ -634,8 +686,8 @@ impl FrameState {
         copies: &[(vk::Buffer, vk::Buffer, u64)],
         pixels: &Buffer,
         pixel_bytes: u64,
-        gx: u32,
-        gy: u32,
+        (cx, cy): (u32, u32),
+        (gx, gy): (u32, u32),
     ) -> Result<(), VulkanError> {
         use vk::AccessFlags as A;
         use vk::PipelineStageFlags as S;
@@ -693,7 +745,6 @@ impl FrameState {
             if ts {
                 d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, self.queries, 0);
             }
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
             d.cmd_bind_descriptor_sets(
                 cmd,
                 vk::PipelineBindPoint::COMPUTE,
@@ -702,6 +753,16 @@ impl FrameState {
                 &[pipe.set],
                 &[],
             );
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.cull);
+            d.cmd_dispatch(cmd, cx, cy, 1);
+            // The cull pass's tile lists before the pixel pass reads them.
+            barrier(
+                S::COMPUTE_SHADER,
+                S::COMPUTE_SHADER,
+                A::SHADER_WRITE,
+                A::SHADER_READ,
+            );
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
             d.cmd_dispatch(cmd, gx, gy, 1);
             if ts {
                 d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 1);
@@ -748,6 +809,7 @@ impl FrameState {
                 &mut self.perts,
                 &mut self.program,
                 &mut self.pixels,
+                &mut self.tiles,
             ] {
                 if let Some(mut b) = slot.take() {
                     b.destroy(d);

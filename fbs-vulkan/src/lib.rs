@@ -2,12 +2,14 @@
 //!
 //! Internals, mirroring `fbs-wgpu`: [`VulkanCaster`] (here) owns a device (`device.rs`: the
 //! loader opened at run time, instance, validation layer and debug messenger, physical-device
-//! choice, one compute queue, limits), a pipeline (`pipeline.rs`: the kernel of
-//! [`fbs_core::gpu`] turned into SPIR-V by naga when the pipeline is built, its interface read
-//! from naga's module and checked, descriptor set layout, pipeline cache, pipeline, descriptor
-//! set) and per-frame state (`frame.rs`: buffers that only grow, staging where the host cannot
-//! map device memory, one command buffer, a fence waited with a timeout, timestamp queries,
-//! read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
+//! choice, one compute queue, limits), the pipelines (`pipeline.rs`: the kernel of
+//! [`fbs_core::gpu`] turned into one SPIR-V module with both entry points by naga when the
+//! pipelines are built, its interface read from naga's module and checked, descriptor set
+//! layout, pipeline cache, a pipeline per entry point, one descriptor set) and per-frame state
+//! (`frame.rs`: buffers that only grow, staging where the host cannot map device memory, a
+//! GPU-only buffer for the coarse tile lists, one command buffer recording the cull pass's
+//! dispatch, a compute → compute barrier and the pixel pass's dispatch, a fence waited with a
+//! timeout, timestamp queries, read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
 //! real devices); `conv.rs` maps packing errors, Vulkan results and the device's limits onto
 //! [`RenderError`]. The kernel, its algorithm and its buffer layouts live in
 //! [`fbs_core::gpu`]: the WGSL source is the same text `fbs-wgpu` compiles, and the buffers
@@ -54,7 +56,8 @@
 //!
 //! As `fbs-wgpu` (the same kernel, in f32): at most [`fbs_core::gpu::MAX_LIGHTS`] lights and a
 //! set-operation stack depth of [`fbs_core::gpu::MAX_PROGRAM_STACK`]; every buffer must fit
-//! `maxStorageBufferRange` and `maxMemoryAllocationSize`, the image's ⌈W/8⌉ × ⌈H/8⌉ workgroups
+//! `maxStorageBufferRange` and `maxMemoryAllocationSize` (the coarse tile lists included: up
+//! to 16 KiB per 64 × 64 pixels), the image's ⌈W/8⌉ × ⌈H/8⌉ workgroups
 //! `maxComputeWorkGroupCount`. Beyond any of these, rendering fails with [`RenderError::Limit`]
 //! before anything is allocated or dispatched; so does running out of device memory. A frame
 //! that does not finish within the fence timeout ([`VulkanOptions::fence_timeout`]; default
@@ -311,6 +314,20 @@ impl VulkanCaster {
     /// slower).
     pub fn last_frame_overflowed(&self) -> bool {
         fbs_core::gpu::pack::tile_overflowed(self.frame.last_flags)
+    }
+
+    /// Whether some coarse tile of the last frame had more perturbations passing its cull than
+    /// its list holds, so that its tiles scanned every perturbation (exact, but slower).
+    pub fn last_frame_coarse_overflowed(&self) -> bool {
+        fbs_core::gpu::pack::coarse_overflowed(self.frame.last_flags)
+    }
+
+    /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
+    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A smaller capacity only makes more coarse tiles
+    /// overflow and fall back to every perturbation: the images stay exact (the tests use it
+    /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
+    pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
+        self.frame.coarse_capacity = max;
     }
 
     /// Whether a frame timed out or the device was lost (every later frame then fails).

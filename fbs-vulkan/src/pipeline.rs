@@ -1,5 +1,7 @@
-//! The compute pipeline: the WGSL kernel of `fbs_core::gpu` turned into SPIR-V by naga, its
-//! descriptor set layout, a pipeline cache, the pipeline, and the one descriptor set.
+//! The compute pipelines: the WGSL kernel of `fbs_core::gpu` turned into one SPIR-V module by
+//! naga holding both entry points, its descriptor set layout, a pipeline cache, one pipeline
+//! per entry point (the cull pass and the pixel pass, sharing the pipeline layout), and the
+//! one descriptor set both use.
 //!
 //! [`compile`] runs `naga::front::wgsl` → `naga::valid` → `naga::back::spv` (SPIR-V 1.3 for
 //! Vulkan 1.1, no debug info, only the `Shader` capability; bounds checks as wgpu has them on
@@ -8,8 +10,8 @@
 //! naga's polyfill, as wgpu does), so both GPU backends run the same source with the same
 //! semantics. It also reads from naga's module what the layout must be: the resource
 //! bindings the WGSL declares (checked against [`BINDINGS`], which this backend binds), the
-//! entry point's workgroup size and the workgroup memory it uses (checked against the device's
-//! limits before the pipeline is made).
+//! entry points' workgroup sizes and the workgroup memory the module declares (checked against
+//! the device's limits before the pipelines are made).
 
 use ash::vk;
 use fbs_core::gpu;
@@ -24,23 +26,25 @@ pub(crate) mod binding {
     pub const PERTS: u32 = 2;
     pub const PROGRAM: u32 = 3;
     pub const PIXELS: u32 = 4;
+    pub const TILES: u32 = 5;
 }
 
 /// What this backend binds: (set, binding, descriptor type), in binding order.
-pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 5] = [
+pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 6] = [
     (0, binding::PARAMS, vk::DescriptorType::UNIFORM_BUFFER),
     (0, binding::OBJECTS, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::PERTS, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::PROGRAM, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::PIXELS, vk::DescriptorType::STORAGE_BUFFER),
+    (0, binding::TILES, vk::DescriptorType::STORAGE_BUFFER),
 ];
 
 /// The kernel as SPIR-V, with what the pipeline and the limit checks need to know.
 pub(crate) struct Kernel {
-    /// SPIR-V words.
+    /// SPIR-V words (every entry point of [`gpu::ENTRY_POINTS`]).
     pub(crate) words: Vec<u32>,
-    /// Workgroup size of the entry point.
-    pub(crate) workgroup: [u32; 3],
+    /// Workgroup size of each entry point, in [`gpu::ENTRY_POINTS`] order.
+    pub(crate) workgroups: Vec<[u32; 3]>,
     /// Bytes of workgroup memory the kernel declares.
     pub(crate) shared_bytes: u64,
     /// The resources the WGSL declares: (group, binding, descriptor type), sorted.
@@ -60,15 +64,26 @@ pub(crate) fn compile(native_zero_init: bool) -> Result<Kernel, VulkanError> {
     let info = Validator::new(ValidationFlags::all(), Capabilities::empty())
         .validate(&module)
         .map_err(|e| VulkanError::Shader(e.emit_to_string(&src)))?;
-    let ep = module
-        .entry_points
-        .iter()
-        .find(|e| e.name == gpu::ENTRY_POINT)
-        .ok_or_else(|| VulkanError::Shader(format!("no entry point `{}`", gpu::ENTRY_POINT)))?;
-    if ep.stage != naga::ShaderStage::Compute {
+    let mut workgroups = Vec::new();
+    for name in gpu::ENTRY_POINTS {
+        let ep = module
+            .entry_points
+            .iter()
+            .find(|e| e.name == name)
+            .ok_or_else(|| VulkanError::Shader(format!("no entry point `{name}`")))?;
+        if ep.stage != naga::ShaderStage::Compute {
+            return Err(VulkanError::Shader(format!(
+                "`{}` is not a compute entry point",
+                ep.name
+            )));
+        }
+        workgroups.push(ep.workgroup_size);
+    }
+    if module.entry_points.len() != gpu::ENTRY_POINTS.len() {
         return Err(VulkanError::Shader(format!(
-            "`{}` is not a compute entry point",
-            ep.name
+            "the kernel has {} entry points, the Vulkan backend makes pipelines for {:?}",
+            module.entry_points.len(),
+            gpu::ENTRY_POINTS
         )));
     }
     let mut layouter = naga::proc::Layouter::default();
@@ -144,15 +159,12 @@ pub(crate) fn compile(native_zero_init: bool) -> Result<Kernel, VulkanError> {
         force_loop_bounding: true,
         ..spv::Options::default()
     };
-    let pipeline_options = spv::PipelineOptions {
-        shader_stage: naga::ShaderStage::Compute,
-        entry_point: gpu::ENTRY_POINT.to_string(),
-    };
-    let words = spv::write_vec(&module, &info, &options, Some(&pipeline_options))
+    // No pipeline options: every entry point goes into the one module.
+    let words = spv::write_vec(&module, &info, &options, None)
         .map_err(|e| VulkanError::Shader(format!("SPIR-V output: {e}")))?;
     Ok(Kernel {
         words,
-        workgroup: ep.workgroup_size,
+        workgroups,
         shared_bytes,
         bindings,
     })
@@ -171,19 +183,21 @@ pub(crate) fn check(kernel: &Kernel, gpu: &Gpu) -> Result<(), VulkanError> {
         device: gpu.info.name.clone(),
         reason,
     };
-    let [x, y, z] = kernel.workgroup;
-    if x > l.max_group_size[0] || y > l.max_group_size[1] || z > l.max_group_size[2] {
-        return Err(unsupported(format!(
-            "the kernel's workgroups are {x} x {y} x {z}; maxComputeWorkGroupSize is {:?}",
-            l.max_group_size
-        )));
-    }
-    if x * y * z > l.max_group_invocations {
-        return Err(unsupported(format!(
-            "the kernel's workgroups have {} invocations; maxComputeWorkGroupInvocations is {}",
-            x * y * z,
-            l.max_group_invocations
-        )));
+    for &[x, y, z] in &kernel.workgroups {
+        if x > l.max_group_size[0] || y > l.max_group_size[1] || z > l.max_group_size[2] {
+            return Err(unsupported(format!(
+                "the kernel's workgroups are {x} x {y} x {z}; maxComputeWorkGroupSize is {:?}",
+                l.max_group_size
+            )));
+        }
+        if x * y * z > l.max_group_invocations {
+            return Err(unsupported(format!(
+                "the kernel's workgroups have {} invocations; maxComputeWorkGroupInvocations \
+                 is {}",
+                x * y * z,
+                l.max_group_invocations
+            )));
+        }
     }
     if kernel.shared_bytes > l.max_shared_memory as u64 {
         return Err(unsupported(format!(
@@ -212,6 +226,9 @@ pub(crate) struct Pipeline {
     pub(crate) set_layout: vk::DescriptorSetLayout,
     pub(crate) layout: vk::PipelineLayout,
     pub(crate) cache: vk::PipelineCache,
+    /// The cull pass ([`gpu::CULL_ENTRY_POINT`]).
+    pub(crate) cull: vk::Pipeline,
+    /// The pixel pass ([`gpu::ENTRY_POINT`]).
     pub(crate) pipeline: vk::Pipeline,
     pub(crate) pool: vk::DescriptorPool,
     pub(crate) set: vk::DescriptorSet,
@@ -269,19 +286,21 @@ impl Pipeline {
                     None,
                 )
                 .map_err(vk_error("vkCreateShaderModule"))?;
-            let name = std::ffi::CString::new(gpu::ENTRY_POINT)
-                .map_err(|_| VulkanError::Shader("entry point name contains NUL".into()))?;
-            let stage = vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::COMPUTE)
-                .module(module)
-                .name(&name);
-            let info = vk::ComputePipelineCreateInfo::default()
-                .stage(stage)
-                .layout(self.layout);
-            let made = d.create_compute_pipelines(self.cache, &[info], None);
+            let names = gpu::ENTRY_POINTS.map(|n| std::ffi::CString::new(n).unwrap_or_default());
+            let infos = names.each_ref().map(|name| {
+                vk::ComputePipelineCreateInfo::default()
+                    .stage(
+                        vk::PipelineShaderStageCreateInfo::default()
+                            .stage(vk::ShaderStageFlags::COMPUTE)
+                            .module(module)
+                            .name(name),
+                    )
+                    .layout(self.layout)
+            });
+            let made = d.create_compute_pipelines(self.cache, &infos, None);
             d.destroy_shader_module(module, None);
-            self.pipeline = match made {
-                Ok(v) => v.into_iter().next().unwrap_or_default(),
+            let made = match made {
+                Ok(v) => v,
                 Err((v, e)) => {
                     for p in v {
                         d.destroy_pipeline(p, None);
@@ -289,6 +308,9 @@ impl Pipeline {
                     return Err(vk_error("vkCreateComputePipelines")(e));
                 }
             };
+            // In ENTRY_POINTS order: the cull pass, then the pixel pass.
+            self.cull = made.first().copied().unwrap_or_default();
+            self.pipeline = made.get(1).copied().unwrap_or_default();
             let sizes = [
                 vk::DescriptorPoolSize {
                     ty: vk::DescriptorType::UNIFORM_BUFFER,
@@ -325,7 +347,7 @@ impl Pipeline {
     ///
     /// # Safety
     /// The set must not be in use by pending GPU work.
-    pub(crate) unsafe fn bind(&self, device: &ash::Device, buffers: [(vk::Buffer, u64); 5]) {
+    pub(crate) unsafe fn bind(&self, device: &ash::Device, buffers: [(vk::Buffer, u64); 6]) {
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
             .iter()
             .map(|&(buffer, range)| {
@@ -360,6 +382,7 @@ impl Pipeline {
         unsafe {
             device.destroy_descriptor_pool(self.pool, None);
             device.destroy_pipeline(self.pipeline, None);
+            device.destroy_pipeline(self.cull, None);
             device.destroy_pipeline_cache(self.cache, None);
             device.destroy_pipeline_layout(self.layout, None);
             device.destroy_descriptor_set_layout(self.set_layout, None);
@@ -381,7 +404,19 @@ mod tests {
         assert_eq!(k.words[0], 0x0723_0203, "SPIR-V magic");
         assert_eq!(k.words[1], 0x0001_0300, "SPIR-V 1.3");
         assert_eq!(k.bindings, BINDINGS);
-        assert_eq!(k.workgroup, [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]);
+        assert_eq!(
+            k.workgroups,
+            [
+                [gpu::WORKGROUP_SIZE, 1, 1],
+                [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]
+            ]
+        );
+        // Both entry points are in the one module (OpEntryPoint, opcode 15).
+        let eps = instructions(&k.words)
+            .iter()
+            .filter(|(op, _)| *op == 15)
+            .count();
+        assert_eq!(eps, gpu::ENTRY_POINTS.len());
         // The tile list and the tile's box and counters, well under the 16 KiB every device has.
         assert!(
             k.shared_bytes >= 4 * gpu::TILE_LIST_MAX as u64,

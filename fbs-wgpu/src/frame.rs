@@ -2,6 +2,11 @@
 //!
 //! Buffers live across frames and only grow. The scene buffers are rewritten only when the
 //! [`FlatScene`] differs from the previous frame's; the uniform block is rewritten every frame.
+//!
+//! One compute pass holds both dispatches: the cull pass (one workgroup per coarse tile,
+//! writing the tile buffer) and then the pixel pass (reading it). Each dispatch is its own
+//! usage scope in WebGPU, so wgpu puts a barrier between the cull pass's writes to the tile
+//! buffer and the pixel pass's reads.
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -59,6 +64,7 @@ pub(crate) struct FrameState {
     perts: Option<Buf>,
     program: Option<Buf>,
     pixels: Option<Buf>,
+    tiles: Option<Buf>,
     readback: Option<Buf>,
     bind_group: Option<wgpu::BindGroup>,
     /// The scene in the scene buffers (None: must upload).
@@ -66,6 +72,8 @@ pub(crate) struct FrameState {
     timestamps: Option<Timestamps>,
     /// OR of the pixels' `FLAG_*` bits of the last frame.
     pub(crate) last_flags: u32,
+    /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
+    pub(crate) coarse_capacity: Option<u32>,
 }
 
 fn storage(dst: bool) -> wgpu::BufferUsages {
@@ -170,16 +178,29 @@ impl FrameState {
         if let Some(msg) = gpu.errors.lost() {
             return Err(RenderError::DeviceLost(msg));
         }
-        let params = gpu::pack_params(scene, view).map_err(pack_error)?;
+        let mut params = gpu::pack_params(scene, view).map_err(pack_error)?;
+        if let Some(cap) = self.coarse_capacity {
+            params.limit_coarse_capacity(cap);
+        }
         let pixel_bytes = view.pixels() as u64 * GpuPixel::SIZE as u64;
         check_storage(
             &format!("the output of a {}x{} image", view.width, view.height),
             pixel_bytes,
             &gpu.limits,
         )?;
+        let tile_bytes = params.tile_bytes();
+        check_storage(
+            &format!(
+                "the coarse tile lists of a {}x{} image",
+                view.width, view.height
+            ),
+            tile_bytes,
+            &gpu.limits,
+        )?;
         let gx = view.width.div_ceil(gpu::WORKGROUP_X);
         let gy = view.height.div_ceil(gpu::WORKGROUP_Y);
         check_dispatch(gx, gy, &gpu.limits)?;
+        let (cx, cy) = params.coarse_tiles();
 
         let d = &gpu.device;
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
@@ -203,17 +224,27 @@ impl FrameState {
             storage(false),
             "fbs pixels",
         );
+        rebind |= ensure(
+            d,
+            &mut self.tiles,
+            tile_bytes,
+            wgpu::BufferUsages::STORAGE,
+            "fbs coarse tiles",
+        );
         let rb_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
         ensure(d, &mut self.readback, pixel_bytes, rb_usage, "fbs readback");
-        let (params_b, objects, perts, program, pixels, readback) = match (
+        let (params_b, objects, perts, program, pixels, tiles, readback) = match (
             &self.params,
             &self.objects,
             &self.perts,
             &self.program,
             &self.pixels,
+            &self.tiles,
             &self.readback,
         ) {
-            (Some(a), Some(b), Some(c), Some(e), Some(f), Some(g)) => (a, b, c, e, f, g),
+            (Some(a), Some(b), Some(c), Some(e), Some(f), Some(t), Some(g)) => {
+                (a, b, c, e, f, t, g)
+            }
             _ => {
                 return Err(RenderError::Backend(
                     "buffers missing after allocation".into(),
@@ -238,6 +269,7 @@ impl FrameState {
                     e(binding::PERTS, perts),
                     e(binding::PROGRAM, program),
                     e(binding::PIXELS, pixels),
+                    e(binding::TILES, tiles),
                 ],
             }));
         }
@@ -257,8 +289,11 @@ impl FrameState {
                     end_of_pass_write_index: Some(1),
                 }),
             });
-            pass.set_pipeline(&pipe.pipeline);
             pass.set_bind_group(0, bind_group, &[]);
+            pass.set_pipeline(&pipe.cull);
+            pass.dispatch_workgroups(cx, cy, 1);
+            // A new usage scope: wgpu orders the tile buffer's writes before these reads.
+            pass.set_pipeline(&pipe.pipeline);
             pass.dispatch_workgroups(gx, gy, 1);
         }
         enc.copy_buffer_to_buffer(&pixels_buf, 0, &readback_buf, 0, pixel_bytes);
@@ -365,7 +400,10 @@ impl FrameState {
 
     /// Forget every buffer: the next frame allocates and uploads everything again.
     fn reset(&mut self) {
-        *self = FrameState::default();
+        *self = FrameState {
+            coarse_capacity: self.coarse_capacity,
+            ..FrameState::default()
+        };
     }
 }
 

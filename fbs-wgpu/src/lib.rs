@@ -1,11 +1,14 @@
-//! # fbs-wgpu: the fbs ray caster as one wgpu compute dispatch
+//! # fbs-wgpu: the fbs ray caster as two wgpu compute dispatches
 //!
 //! Internals, in the manner of wgpu-hal: [`WgpuCaster`] (here) owns a device (`device.rs`:
 //! instance, adapter choice, device with the adapter's limits, wgpu's errors caught into a
-//! sink instead of its default panic), a pipeline (`pipeline.rs`: the kernel of
-//! [`fbs_core::gpu`] compiled once, bind group layout) and per-frame state (`frame.rs`:
-//! buffers that only grow, scene re-uploaded only when the [`FlatScene`] changes, dispatch,
-//! timestamp queries, read back). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
+//! sink instead of its default panic), the pipelines (`pipeline.rs`: the kernel of
+//! [`fbs_core::gpu`] compiled once, one pipeline per entry point sharing one bind group
+//! layout) and per-frame state (`frame.rs`: buffers that only grow, scene re-uploaded only
+//! when the [`FlatScene`] changes, one compute pass with the cull pass's dispatch (one
+//! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
+//! buffer) then the pixel pass's (one workgroup per 8 × 8 tile, reading its coarse tile's
+//! list), with wgpu's barrier between the two; timestamp queries, read back). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
 //! limits onto [`RenderError`]. The kernel itself, its algorithm and its buffer layouts live in
 //! [`fbs_core::gpu`], shared unchanged by every GPU backend.
 //!
@@ -47,7 +50,8 @@
 //!
 //! At most [`fbs_core::gpu::MAX_LIGHTS`] lights and a set-operation stack depth of
 //! [`fbs_core::gpu::MAX_PROGRAM_STACK`]; the scene and the output (32 bytes a pixel) must fit
-//! the adapter's `max_storage_buffer_binding_size`. Beyond any of these, rendering fails with
+//! the adapter's `max_storage_buffer_binding_size`, and so must the coarse tile lists (up to
+//! 16 KiB per 64 × 64 pixels, fewer with fewer perturbations). Beyond any of these, rendering fails with
 //! [`RenderError::Limit`] before anything is dispatched. A lost device or a frame that takes
 //! longer than 10 minutes gives [`RenderError::DeviceLost`].
 //!
@@ -139,6 +143,20 @@ impl WgpuCaster {
     /// slower).
     pub fn last_frame_overflowed(&self) -> bool {
         fbs_core::gpu::pack::tile_overflowed(self.frame.last_flags)
+    }
+
+    /// Whether some coarse tile of the last frame had more perturbations passing its cull than
+    /// its list holds, so that its tiles scanned every perturbation (exact, but slower).
+    pub fn last_frame_coarse_overflowed(&self) -> bool {
+        fbs_core::gpu::pack::coarse_overflowed(self.frame.last_flags)
+    }
+
+    /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
+    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A smaller capacity only makes more coarse tiles
+    /// overflow and fall back to every perturbation: the images stay exact (the tests use it
+    /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
+    pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
+        self.frame.coarse_capacity = max;
     }
 }
 

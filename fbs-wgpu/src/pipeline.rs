@@ -1,5 +1,7 @@
-//! The compute pipeline: the kernel of `fbs_core::gpu` compiled once, with its bind group
-//! layout (uniform params, objects, perturbations, program, output pixels).
+//! The compute pipelines: the kernel of `fbs_core::gpu` compiled once into one shader module,
+//! one pipeline per entry point (the cull pass, then the pixel pass), both with the same bind
+//! group layout (uniform params, objects, perturbations, program, output pixels, coarse
+//! tiles).
 
 use fbs_core::gpu;
 
@@ -13,10 +15,14 @@ pub(crate) mod binding {
     pub const PERTS: u32 = 2;
     pub const PROGRAM: u32 = 3;
     pub const PIXELS: u32 = 4;
+    pub const TILES: u32 = 5;
 }
 
 pub(crate) struct Pipeline {
     pub(crate) layout: wgpu::BindGroupLayout,
+    /// The cull pass ([`gpu::CULL_ENTRY_POINT`]): one workgroup per coarse tile.
+    pub(crate) cull: wgpu::ComputePipeline,
+    /// The pixel pass ([`gpu::ENTRY_POINT`]): one workgroup per tile of pixels.
     pub(crate) pipeline: wgpu::ComputePipeline,
 }
 
@@ -54,6 +60,10 @@ impl Pipeline {
                     binding::PIXELS,
                     wgpu::BufferBindingType::Storage { read_only: false },
                 ),
+                entry(
+                    binding::TILES,
+                    wgpu::BufferBindingType::Storage { read_only: false },
+                ),
             ],
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -61,14 +71,18 @@ impl Pipeline {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("fbs raycast"),
-            layout: Some(&pl),
-            module: &module,
-            entry_point: Some(gpu::ENTRY_POINT),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
-            cache: None,
-        });
+        let make = |label: &str, entry_point: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some(entry_point),
+                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                cache: None,
+            })
+        };
+        let cull = make("fbs cull", gpu::CULL_ENTRY_POINT);
+        let pipeline = make("fbs raycast", gpu::ENTRY_POINT);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(WgpuError::Pipeline(e.to_string()));
         }
@@ -82,6 +96,10 @@ impl Pipeline {
         if !errors.is_empty() {
             return Err(WgpuError::Pipeline(errors.join("\n")));
         }
-        Ok(Pipeline { layout, pipeline })
+        Ok(Pipeline {
+            layout,
+            cull,
+            pipeline,
+        })
     }
 }

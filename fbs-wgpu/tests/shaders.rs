@@ -28,6 +28,55 @@ fn kernel_parses_and_validates() {
         .expect("entry point");
     assert_eq!(ep.stage, naga::ShaderStage::Compute);
     assert_eq!(ep.workgroup_size, [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]);
+    let cull = module
+        .entry_points
+        .iter()
+        .find(|e| e.name == gpu::CULL_ENTRY_POINT)
+        .expect("cull entry point");
+    assert_eq!(cull.stage, naga::ShaderStage::Compute);
+    assert_eq!(cull.workgroup_size, [gpu::WORKGROUP_SIZE, 1, 1]);
+    let names: Vec<&str> = module
+        .entry_points
+        .iter()
+        .map(|e| e.name.as_str())
+        .collect();
+    assert_eq!(names.len(), gpu::ENTRY_POINTS.len(), "{names:?}");
+    for ep in gpu::ENTRY_POINTS {
+        assert!(names.contains(&ep), "{ep} missing from {names:?}");
+    }
+}
+
+/// Each entry point alone (as a backend compiles it for its pipeline) validates, and the cull
+/// pass never touches the pixels (it runs before them).
+#[test]
+fn each_entry_point_validates_and_binds_what_it_needs() {
+    let (module, info) = validate("kernel", &gpu::kernel_source());
+    let global = |name: &str| {
+        module
+            .global_variables
+            .iter()
+            .find(|(_, g)| g.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("global {name}"))
+            .0
+    };
+    for (i, ep) in module.entry_points.iter().enumerate() {
+        let ep_info = info.get_entry_point(i);
+        let uses = |name: &str| !ep_info[global(name)].is_empty();
+        assert!(
+            uses("params") && uses("perts") && uses("tiles"),
+            "{}",
+            ep.name
+        );
+        if ep.name == gpu::CULL_ENTRY_POINT {
+            assert!(
+                !uses("pixels") && !uses("program"),
+                "the cull pass writes only tiles"
+            );
+            assert!(ep_info[global("tiles")].contains(naga::valid::GlobalUse::WRITE));
+        } else {
+            assert!(uses("pixels") && uses("objects") && uses("program"));
+        }
+    }
 }
 
 #[test]

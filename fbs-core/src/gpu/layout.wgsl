@@ -1,5 +1,5 @@
 // Buffers of the fbs ray-casting kernel. Mirrored in Rust by fbs_core::gpu::pack
-// (GpuParams, GpuObject, GpuPert, GpuPixel); the constants come from the generated header.
+// (GpuParams, GpuObject, GpuPert, GpuPixel; the tile buffer is plain words); the constants come from the generated header.
 
 struct Params {
     eye: vec4<f32>,      // perspective eye; w unused
@@ -10,6 +10,7 @@ struct Params {
     bmax: vec4<f32>,     // clip bounds, upper corner
     size: vec4<u32>,     // width, height, projection, number of lights
     counts: vec4<u32>,   // objects, perturbations, program words, background RGBA8
+    coarse: vec4<u32>,   // coarse tiles across, down, list capacity, words per tile record
     lights: array<vec4<f32>, MAX_LIGHTS>,  // direction towards the light, intensity
 }
 
@@ -45,3 +46,7 @@ struct Pixel {
 @group(0) @binding(2) var<storage, read> perts: array<Pert>;
 @group(0) @binding(3) var<storage, read> program: array<u32>;
 @group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
+// Written by the cull pass, read by the pixel pass: per coarse tile (row-major), a record of
+// params.coarse.w words, COARSE_HEADER words of header (see fbs_core::gpu::COARSE_HEADER)
+// then up to params.coarse.z perturbation indices (unordered).
+@group(0) @binding(5) var<storage, read_write> tiles: array<u32>;

@@ -11,19 +11,40 @@
 //!   as the Rust `const`s below; the WGSL files use them but never define them, so they cannot
 //!   drift.
 //! - [`pack`]: `#[repr(C)]` mirrors of the WGSL structs ([`GpuParams`], [`GpuObject`],
-//!   [`GpuPert`], [`GpuPixel`]), the conversion from a [`FlatScene`](crate::FlatScene) and a
+//!   [`GpuPert`], [`GpuPixel`]; the coarse tile buffer is plain words, sized by
+//!   [`GpuParams::tile_bytes`]), the conversion from a [`FlatScene`](crate::FlatScene) and a
 //!   [`View`](crate::View) (f64 to f32, quadrics re-expanded about a pivot for f32 accuracy),
 //!   the checked limits ([`PackError`]) and the decoding of the output buffer into a
 //!   [`Frame`](crate::Frame).
 //!
 //! # The kernel
 //!
-//! One invocation per pixel, workgroups of [`WORKGROUP_X`] × [`WORKGROUP_Y`] pixels (a tile).
+//! Two entry points, dispatched in this order with a barrier between them (every backend
+//! dispatches both; [`ENTRY_POINTS`]):
+//!
+//! - *Cull pass* ([`CULL_ENTRY_POINT`]): one workgroup of [`WORKGROUP_SIZE`] invocations per
+//!   coarse tile of [`COARSE_X`] × [`COARSE_Y`] pixels. Its cell is the bounding box of the
+//!   clipped segments of all the tile's rays (built by the same code as the pixel pass's, and
+//!   widened twice as much as a tile's cell, so that it holds every cell of the tiles inside
+//!   it); every perturbation whose `Q` can be positive over that box (the same enclosure as
+//!   the tile cull below) goes into the tile's list. The tile buffer (binding 5) holds one
+//!   record per coarse tile, row-major, of `GpuParams::coarse[3]` words: a header of
+//!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, and
+//!   whether any ray of the tile meets the bounds), then up to `GpuParams::coarse[2]` indices
+//!   (the capacity: the smaller of [`COARSE_LIST_MAX`] and the number of perturbations), in no
+//!   particular order. A tile where more pass keeps the true count: *overflow*, after which
+//!   the pixel pass's tiles inside it scan every perturbation instead (exact, as slow as a
+//!   single pass) and flag [`FLAG_COARSE_OVERFLOW`].
+//! - *Pixel pass* ([`ENTRY_POINT`]): one invocation per pixel, workgroups of [`WORKGROUP_X`] ×
+//!   [`WORKGROUP_Y`] pixels (a tile), each inside exactly one coarse tile.
+//!
+//! The pixel pass:
 //!
 //! 1. *Tile cull (the 3D cell of the paper).* Each invocation builds its camera ray exactly as
 //!    [`RayGen`](crate::RayGen) does and clips it to the bounds; the tile's cell is the bounding
-//!    box of its rays' clipped segments. The workgroup encloses every perturbing quadric over
-//!    that box, expanded about the box centre as [`bound::quadric_taylor`] does but with each
+//!    box of its rays' clipped segments. The workgroup encloses every perturbing quadric of its
+//!    coarse tile's list (every perturbation, where that list overflowed) over that box,
+//!    expanded about the box centre as [`bound::quadric_taylor`] does but with each
 //!    axis' `g_i u + a_ii u²` given its exact range (a tile's cell is a tall column, where the
 //!    plain first-order bound keeps far too much), and keeps those whose `Q` can be positive,
 //!    sorted by index (so grouped by object) in workgroup memory ([`TILE_LIST_MAX`] entries; a
@@ -53,8 +74,10 @@
 //!    then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
 //!
 //! Every invocation also writes its work counters (segments enclosed, terms evaluated; the
-//! ray cull counts as one cell, the tile's cull once, on the tile's first pixel) and flags
-//! (tile list overflow, a full segment stack, more loop iterations than [`LOOP_BUDGET`]).
+//! ray cull counts as one cell, the tile's cull once, on the tile's first pixel, and the
+//! coarse tile's cull once, on the first pixel of its first tile, from the record's header)
+//! and flags (tile or coarse list overflow, a full segment stack, more loop iterations than
+//! [`LOOP_BUDGET`], in the trace or in either cull loop).
 //! The kernel has no early returns and no recursion; it needs no extension (plain f32, no
 //! subgroups), so any WebGPU/Vulkan/Metal/DX12 device runs it.
 //!
@@ -87,6 +110,18 @@ pub const SEGMENT_STACK: usize = 32;
 pub const TILE_LIST_MAX: usize = 1024;
 /// Objects whose perturbation ranges a tile precomputes (more objects search the list).
 pub const TILE_OBJECTS: usize = 64;
+/// Width in pixels of a coarse tile, the cell of the cull pass (a multiple of [`WORKGROUP_X`]).
+pub const COARSE_X: u32 = 64;
+/// Height in pixels of a coarse tile (a multiple of [`WORKGROUP_Y`]).
+pub const COARSE_Y: u32 = 64;
+/// Words at the start of each coarse tile's record in the tile buffer: the number of
+/// perturbations that passed (may exceed the capacity: overflow), the perturbations tested,
+/// the `FLAG_*` bits of the cull, and the cells enclosed (1, or 0 when no ray of the tile
+/// meets the bounds).
+pub const COARSE_HEADER: u32 = 4;
+/// Most entries of a coarse tile's list (the capacity is the smaller of this and the number
+/// of perturbations; a tile with more passing falls back to every perturbation, exactly).
+pub const COARSE_LIST_MAX: u32 = 4096;
 /// Words of the per-ray mask over the tile list.
 pub const MASK_WORDS: usize = TILE_LIST_MAX / 32;
 /// Loop iterations a trace may take before the pixel is flagged [`FLAG_LOOP_BUDGET`]: Mesa's
@@ -120,6 +155,10 @@ pub const FLAG_STACK_FULL: u32 = 2;
 /// `GpuPixel::flags` bit: the trace took more than [`LOOP_BUDGET`] loop iterations.
 pub const FLAG_LOOP_BUDGET: u32 = 4;
 
+/// `GpuPixel::flags` bit: the coarse tile's list overflowed (its tiles scanned every
+/// perturbation).
+pub const FLAG_COARSE_OVERFLOW: u32 = 8;
+
 /// The WGSL files of the kernel, in the order [`kernel_source`] concatenates them.
 pub const SOURCES: &[(&str, &str)] = &[
     ("layout.wgsl", include_str!("layout.wgsl")),
@@ -127,8 +166,13 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("raycast.wgsl", include_str!("raycast.wgsl")),
 ];
 
-/// Name of the kernel's entry point.
+/// Name of the pixel pass's entry point (one invocation per pixel).
 pub const ENTRY_POINT: &str = "raycast";
+/// Name of the cull pass's entry point (one workgroup of [`WORKGROUP_SIZE`] invocations per
+/// coarse tile), dispatched before [`ENTRY_POINT`], with a barrier between them.
+pub const CULL_ENTRY_POINT: &str = "cull";
+/// Every entry point, in dispatch order.
+pub const ENTRY_POINTS: [&str; 2] = [CULL_ENTRY_POINT, ENTRY_POINT];
 
 /// A constant the kernel sees: its WGSL name and value.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -152,6 +196,9 @@ pub fn constants() -> Vec<Const> {
         Const::U32("TILE_LIST_MAX", TILE_LIST_MAX as u32),
         Const::U32("TILE_OBJECTS", TILE_OBJECTS as u32),
         Const::U32("MASK_WORDS", MASK_WORDS as u32),
+        Const::U32("COARSE_X", COARSE_X),
+        Const::U32("COARSE_Y", COARSE_Y),
+        Const::U32("COARSE_HEADER", COARSE_HEADER),
         Const::U32("LOOP_BUDGET", LOOP_BUDGET),
         Const::U32("REFINE_ITERS", REFINE_ITERS),
         Const::U32("OP_PUSH", OP_PUSH),
@@ -163,6 +210,7 @@ pub fn constants() -> Vec<Const> {
         Const::U32("FLAG_TILE_OVERFLOW", FLAG_TILE_OVERFLOW),
         Const::U32("FLAG_STACK_FULL", FLAG_STACK_FULL),
         Const::U32("FLAG_LOOP_BUDGET", FLAG_LOOP_BUDGET),
+        Const::U32("FLAG_COARSE_OVERFLOW", FLAG_COARSE_OVERFLOW),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),
@@ -219,12 +267,32 @@ mod tests {
         }
         let k = kernel_source();
         assert!(k.contains("const AMBIENT: f32 = 0.12;"));
-        assert!(k.contains(&format!("fn {ENTRY_POINT}(")));
+        for ep in ENTRY_POINTS {
+            assert!(k.contains(&format!("fn {ep}(")), "{ep}");
+        }
     }
 
     #[test]
     fn tile_list_is_a_power_of_two() {
         assert!(TILE_LIST_MAX.is_power_of_two());
         assert!(TILE_LIST_MAX >= WORKGROUP_SIZE as usize);
+    }
+
+    #[test]
+    fn coarse_tiles_hold_whole_workgroup_tiles() {
+        // A pixel workgroup lies in exactly one coarse tile, and the coarse tile's first
+        // workgroup (which reports the cull's counters) exists whenever the coarse tile does.
+        const {
+            assert!(COARSE_X % WORKGROUP_X == 0 && COARSE_Y % WORKGROUP_Y == 0);
+            assert!(COARSE_X > WORKGROUP_X && COARSE_Y > WORKGROUP_Y);
+            assert!(COARSE_LIST_MAX as usize >= TILE_LIST_MAX);
+        }
+        let flags = [
+            FLAG_TILE_OVERFLOW,
+            FLAG_STACK_FULL,
+            FLAG_LOOP_BUDGET,
+            FLAG_COARSE_OVERFLOW,
+        ];
+        assert_eq!(flags.iter().fold(0, |a, f| a | f).count_ones(), 4);
     }
 }

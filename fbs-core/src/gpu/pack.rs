@@ -15,8 +15,9 @@
 use std::mem::{offset_of, size_of};
 
 use super::{
-    FLAG_TILE_OVERFLOW, MAX_LIGHTS, MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH,
-    OP_UNION, PROJ_ORTHOGRAPHIC, PROJ_PERSPECTIVE,
+    COARSE_HEADER, COARSE_LIST_MAX, COARSE_X, COARSE_Y, FLAG_COARSE_OVERFLOW, FLAG_TILE_OVERFLOW,
+    MAX_LIGHTS, MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH, OP_UNION,
+    PROJ_ORTHOGRAPHIC, PROJ_PERSPECTIVE,
 };
 use crate::camera::{RayGen, ViewError};
 use crate::flat::{FlatScene, Op};
@@ -121,6 +122,9 @@ pub struct GpuParams {
     pub size: [u32; 4],
     /// Number of objects, of perturbations, of program words; the background as RGBA8.
     pub counts: [u32; 4],
+    /// The coarse tiles of the cull pass: tiles across, tiles down, list capacity per tile,
+    /// words per tile record ([`COARSE_HEADER`] + capacity).
+    pub coarse: [u32; 4],
     /// Lights: xyz the unit direction towards the light, w the intensity.
     pub lights: [[f32; 4]; MAX_LIGHTS],
 }
@@ -136,6 +140,7 @@ impl GpuStruct for GpuParams {
         ("bmax", offset_of!(GpuParams, bmax)),
         ("size", offset_of!(GpuParams, size)),
         ("counts", offset_of!(GpuParams, counts)),
+        ("coarse", offset_of!(GpuParams, coarse)),
         ("lights", offset_of!(GpuParams, lights)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
@@ -151,6 +156,7 @@ impl GpuStruct for GpuParams {
         }
         out.extend_from_slice(&self.size);
         out.extend_from_slice(&self.counts);
+        out.extend_from_slice(&self.coarse);
         for l in &self.lights {
             f32s(out, l);
         }
@@ -163,6 +169,26 @@ impl GpuParams {
         let mut w = Vec::with_capacity(Self::SIZE / 4);
         self.write_words(&mut w);
         w
+    }
+
+    /// Limit the coarse tiles' list capacity to `max` entries (at most [`COARSE_LIST_MAX`],
+    /// never more than the number of perturbations). [`pack_params`] sets the largest; a
+    /// smaller one only makes more tiles overflow (exact, slower): tests use it to exercise
+    /// that path.
+    pub fn limit_coarse_capacity(&mut self, max: u32) {
+        let cap = self.counts[1].min(COARSE_LIST_MAX).min(max);
+        self.coarse[2] = cap;
+        self.coarse[3] = COARSE_HEADER + cap;
+    }
+
+    /// Workgroups of the cull pass (one per coarse tile): across and down.
+    pub fn coarse_tiles(&self) -> (u32, u32) {
+        (self.coarse[0], self.coarse[1])
+    }
+
+    /// Bytes of the tile buffer the cull pass writes.
+    pub fn tile_bytes(&self) -> u64 {
+        self.coarse[0] as u64 * self.coarse[1] as u64 * self.coarse[3] as u64 * 4
     }
 }
 
@@ -506,6 +532,13 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
         scene.program.len() as u32,
         u32::from_le_bytes(bg),
     ];
+    p.coarse = [
+        view.width.div_ceil(COARSE_X),
+        view.height.div_ceil(COARSE_Y),
+        0,
+        0,
+    ];
+    p.limit_coarse_capacity(COARSE_LIST_MAX);
     for (slot, l) in p.lights.iter_mut().zip(&scene.lights) {
         *slot = v4(l.direction, l.intensity);
     }
@@ -579,6 +612,11 @@ pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32
 /// Whether any pixel's tile overflowed its perturbation list (from [`unpack_frame`]'s flags).
 pub fn tile_overflowed(flags: u32) -> bool {
     flags & FLAG_TILE_OVERFLOW != 0
+}
+
+/// Whether any coarse tile overflowed its list (from [`unpack_frame`]'s flags).
+pub fn coarse_overflowed(flags: u32) -> bool {
+    flags & FLAG_COARSE_OVERFLOW != 0
 }
 
 #[cfg(test)]
@@ -661,11 +699,12 @@ mod tests {
             bmax: [m(5); 4],
             size: [6; 4],
             counts: [7; 4],
-            lights: [[m(8); 4]; MAX_LIGHTS],
+            coarse: [8; 4],
+            lights: [[m(9); 4]; MAX_LIGHTS],
         };
         let e: Vec<u32> = (0..6)
             .map(|i| m(i).to_bits())
-            .chain([6, 7, m(8).to_bits()])
+            .chain([6, 7, 8, m(9).to_bits()])
             .collect();
         check_layout(&pr, &e);
     }
@@ -737,6 +776,28 @@ mod tests {
         let e = pack_params(&f, &View::new(4, 4)).unwrap_err();
         assert_eq!(e, PackError::TooManyLights(MAX_LIGHTS + 1));
         assert!(e.to_string().contains("at most 8"));
+    }
+
+    #[test]
+    fn coarse_grid_and_capacity() {
+        let few = FlatScene::lower(&builtin::paper(10)).unwrap();
+        let mut p = pack_params(&few, &View::new(130, 64)).unwrap();
+        assert_eq!(p.coarse, [3, 1, 10, COARSE_HEADER + 10]);
+        assert_eq!(p.coarse_tiles(), (3, 1));
+        assert_eq!(p.tile_bytes(), 3 * (COARSE_HEADER as u64 + 10) * 4);
+        p.limit_coarse_capacity(4);
+        assert_eq!(p.coarse, [3, 1, 4, COARSE_HEADER + 4]);
+        p.limit_coarse_capacity(0);
+        assert_eq!(p.coarse[2..], [0, COARSE_HEADER]);
+        let many = FlatScene::lower(&builtin::paper(5000)).unwrap();
+        let p = pack_params(&many, &View::new(64, 65)).unwrap();
+        assert_eq!(
+            p.coarse,
+            [1, 2, COARSE_LIST_MAX, COARSE_HEADER + COARSE_LIST_MAX]
+        );
+        let none = FlatScene::lower(&builtin::sphere()).unwrap();
+        let p = pack_params(&none, &View::new(8, 8)).unwrap();
+        assert_eq!(p.coarse, [1, 1, 0, COARSE_HEADER]);
     }
 
     #[test]
@@ -828,6 +889,8 @@ mod tests {
         assert_eq!(f.stats.hit_pixels, 1);
         assert_eq!((f.stats.cell_tests, f.stats.terms_evaluated), (13, 24));
         assert!(tile_overflowed(flags));
+        assert!(!coarse_overflowed(flags));
+        assert!(coarse_overflowed(FLAG_COARSE_OVERFLOW));
         assert!(matches!(
             unpack_frame(&bytes, 3, 1),
             Err(PackError::ShortOutput { .. })

@@ -1,4 +1,5 @@
-// The entry point: one invocation per pixel, one workgroup per tile. See fbs_core::gpu.
+// The entry points: the cull pass (one workgroup per coarse tile) and the pixel pass (one
+// invocation per pixel, one workgroup per tile). See fbs_core::gpu.
 
 struct Ray {
     o: vec3<f32>,
@@ -13,7 +14,14 @@ struct Ray {
 var<workgroup> wg_box: array<atomic<u32>, 6>;
 var<workgroup> wg_count: atomic<u32>;
 var<workgroup> wg_terms: atomic<u32>;
+var<workgroup> wg_flags: atomic<u32>;
 var<workgroup> wg_n: u32;
+
+// Words of a coarse tile record's header (COARSE_HEADER of them).
+const TILE_COUNT: u32 = 0u;   // perturbations that passed (> capacity: overflow)
+const TILE_TERMS: u32 = 1u;   // perturbations tested
+const TILE_FLAGS: u32 = 2u;   // FLAG_* bits of the cull
+const TILE_CELLS: u32 = 3u;   // cells enclosed (1, or 0 when no ray meets the bounds)
 
 fn order_bits(x: f32) -> u32 {
     let b = bitcast<u32>(x);
@@ -78,6 +86,99 @@ fn make_ray(col: u32, row: u32) -> Ray {
         d = dd / len;
     }
     return clip(params.eye.xyz, d);
+}
+
+fn reset_box(lid: u32) {
+    if (lid == 0u) {
+        for (var k = 0u; k < 3u; k += 1u) {
+            atomicStore(&wg_box[k], 0xffffffffu);
+            atomicStore(&wg_box[k + 3u], 0u);
+        }
+        atomicStore(&wg_count, 0u);
+        atomicStore(&wg_terms, 0u);
+        atomicStore(&wg_flags, 0u);
+    }
+}
+
+// Add a live ray's clipped segment to the workgroup's box.
+fn grow_box(ray: Ray) {
+    let a = ray.o + ray.tmin * ray.d;
+    let b = ray.o + ray.tmax * ray.d;
+    let lo = min(a, b);
+    let hi = max(a, b);
+    for (var k = 0u; k < 3u; k += 1u) {
+        atomicMin(&wg_box[k], order_bits(lo[k]));
+        atomicMax(&wg_box[k + 3u], order_bits(hi[k]));
+    }
+}
+
+fn box_lo() -> vec3<f32> {
+    return vec3<f32>(unorder_bits(atomicLoad(&wg_box[0])), unorder_bits(atomicLoad(&wg_box[1])),
+                     unorder_bits(atomicLoad(&wg_box[2])));
+}
+
+fn box_hi() -> vec3<f32> {
+    return vec3<f32>(unorder_bits(atomicLoad(&wg_box[3])), unorder_bits(atomicLoad(&wg_box[4])),
+                     unorder_bits(atomicLoad(&wg_box[5])));
+}
+
+// The cull pass: one workgroup per coarse tile of COARSE_X x COARSE_Y pixels. Its cell is the
+// bounding box of the clipped segments of all its pixels' rays (the same rays, built by the
+// same code, as the pixel pass's tiles inside it), widened twice as much as a tile's; every
+// perturbation whose Q can be positive over it (q_box, as the pixel pass's tile cull) goes
+// to the tile's list, in no particular order. A tile with more than the capacity records the
+// true count, and the pixel pass then scans every perturbation (exact, slower).
+@compute @workgroup_size(WG_SIZE, 1, 1)
+fn cull(@builtin(workgroup_id) wid: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    reset_box(lid);
+    workgroupBarrier();
+
+    let x0 = wid.x * COARSE_X;
+    let y0 = wid.y * COARSE_Y;
+    for (var k = lid; k < COARSE_X * COARSE_Y; k += WG_SIZE) {
+        let col = x0 + k % COARSE_X;
+        let row = y0 + k / COARSE_X;
+        if (col < params.size.x && row < params.size.y) {
+            let ray = make_ray(col, row);
+            if (ray.tmin <= ray.tmax) {
+                grow_box(ray);
+            }
+        }
+    }
+    workgroupBarrier();
+
+    let any_live = atomicLoad(&wg_box[0]) != 0xffffffffu;
+    let cap = params.coarse.z;
+    let base = (wid.y * params.coarse.x + wid.x) * params.coarse.w;
+    if (any_live) {
+        let bmin = box_lo();
+        let bmax = box_hi();
+        let c = 0.5 * (bmin + bmax);
+        let h = 0.5 * (bmax - bmin) + vec3<f32>(2.0e-6) + 2.0e-6 * max(abs(bmin), abs(bmax));
+        let n_perts = params.counts.y;
+        var tested = 0u;
+        for (var i = lid; i < n_perts; i += WG_SIZE) {
+            tested += 1u;
+            if (q_box(pert_quad(i), c, h).y > 0.0) {
+                let slot = atomicAdd(&wg_count, 1u);
+                if (slot < cap) {
+                    tiles[base + COARSE_HEADER + slot] = i;
+                }
+            }
+        }
+        atomicAdd(&wg_terms, tested);
+        if (tested > LOOP_BUDGET) {
+            atomicOr(&wg_flags, FLAG_LOOP_BUDGET);
+        }
+    }
+    workgroupBarrier();
+    if (lid == 0u) {
+        tiles[base + TILE_COUNT] = atomicLoad(&wg_count);
+        tiles[base + TILE_TERMS] = atomicLoad(&wg_terms);
+        tiles[base + TILE_FLAGS] = atomicLoad(&wg_flags);
+        tiles[base + TILE_CELLS] = select(0u, 1u, any_live);
+    }
 }
 
 fn value_at(ray: Ray, t: f32) -> f32 {
@@ -230,15 +331,9 @@ fn srgb8(x: f32) -> u32 {
 
 @compute @workgroup_size(WG_X, WG_Y, 1)
 fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
+           @builtin(workgroup_id) wid: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
-    if (lid == 0u) {
-        for (var k = 0u; k < 3u; k += 1u) {
-            atomicStore(&wg_box[k], 0xffffffffu);
-            atomicStore(&wg_box[k + 3u], 0u);
-        }
-        atomicStore(&wg_count, 0u);
-        atomicStore(&wg_terms, 0u);
-    }
+    reset_box(lid);
     workgroupBarrier();
 
     // 1. This pixel's ray; the tile's cell is the bounding box of the clipped segments.
@@ -247,31 +342,32 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let ray = make_ray(gid.x, gid.y);
     let live = inside && ray.tmin <= ray.tmax;
     if (live) {
-        let a = ray.o + ray.tmin * ray.d;
-        let b = ray.o + ray.tmax * ray.d;
-        let lo = min(a, b);
-        let hi = max(a, b);
-        for (var k = 0u; k < 3u; k += 1u) {
-            atomicMin(&wg_box[k], order_bits(lo[k]));
-            atomicMax(&wg_box[k + 3u], order_bits(hi[k]));
-        }
+        grow_box(ray);
     }
     workgroupBarrier();
 
-    // 2. Cull the perturbations against the cell (Taylor bound about its centre).
+    // 2. Cull the coarse tile's list (or, when it overflowed, every perturbation) against
+    //    the cell (Taylor bound about its centre).
+    let per_x = COARSE_X / WG_X;
+    let per_y = COARSE_Y / WG_Y;
+    let cbase = ((wid.y / per_y) * params.coarse.x + wid.x / per_x) * params.coarse.w;
+    let c_count = tiles[cbase + TILE_COUNT];
+    let c_over = c_count > params.coarse.z;
     let any_live = atomicLoad(&wg_box[0]) != 0xffffffffu;
+    var cull_iters = 0u;
     if (any_live) {
-        let bmin = vec3<f32>(unorder_bits(atomicLoad(&wg_box[0])), unorder_bits(atomicLoad(&wg_box[1])),
-                             unorder_bits(atomicLoad(&wg_box[2])));
-        let bmax = vec3<f32>(unorder_bits(atomicLoad(&wg_box[3])), unorder_bits(atomicLoad(&wg_box[4])),
-                             unorder_bits(atomicLoad(&wg_box[5])));
+        let bmin = box_lo();
+        let bmax = box_hi();
         let c = 0.5 * (bmin + bmax);
         // Widened by a little more than the rounding of the points evaluated later.
         let h = 0.5 * (bmax - bmin) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(bmin), abs(bmax));
-        let n_perts = params.counts.y;
-        var tested = 0u;
-        for (var i = lid; i < n_perts; i += WG_SIZE) {
-            tested += 1u;
+        let n_scan = select(c_count, params.counts.y, c_over);
+        for (var k = lid; k < n_scan; k += WG_SIZE) {
+            cull_iters += 1u;
+            var i = k;
+            if (!c_over) {
+                i = tiles[cbase + COARSE_HEADER + k];
+            }
             if (q_box(pert_quad(i), c, h).y > 0.0) {
                 let slot = atomicAdd(&wg_count, 1u);
                 if (slot < TILE_LIST_MAX) {
@@ -279,7 +375,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
                 }
             }
         }
-        atomicAdd(&wg_terms, tested);
+        atomicAdd(&wg_terms, cull_iters);
     }
     workgroupBarrier();
     if (lid == 0u) {
@@ -336,8 +432,20 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         g_cells = 1u;
         g_terms = atomicLoad(&wg_terms);
     }
+    // The coarse tile's cull is counted once, on the first pixel of its first tile.
+    if (lid == 0u && wid.x % per_x == 0u && wid.y % per_y == 0u) {
+        g_cells += tiles[cbase + TILE_CELLS];
+        g_terms += tiles[cbase + TILE_TERMS];
+        g_flags |= tiles[cbase + TILE_FLAGS];
+    }
     if (overflow) {
         g_flags |= FLAG_TILE_OVERFLOW;
+    }
+    if (c_over) {
+        g_flags |= FLAG_COARSE_OVERFLOW;
+    }
+    if (cull_iters > LOOP_BUDGET) {
+        g_flags |= FLAG_LOOP_BUDGET;
     }
     // 5. This ray's own cull: which listed perturbations can be positive on its segment.
     // (ray_mask starts zeroed, as every private variable does.)
