@@ -24,6 +24,7 @@
 #![warn(missing_docs)]
 
 pub mod methods;
+mod out;
 pub mod ray;
 pub mod subdivide;
 
@@ -168,31 +169,66 @@ impl CpuCaster {
         let start = Instant::now();
         let rays = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
         let background = fbs_core::shade::to_rgba8(scene.background);
-        let mut frame = Frame::empty(view.width, view.height, background);
-        let (tiles, top) = self.pool.install(|| subdivide::tiles::<B>(scene, &rays));
-        let results: Vec<subdivide::TileResult> = self.pool.install(|| {
+        // Every pixel is written by exactly one job below (a tile or a gap of phase 1), so the
+        // buffers start zeroed (untouched pages) instead of being filled serially.
+        let n = view.pixels();
+        let mut frame = Frame {
+            width: view.width,
+            height: view.height,
+            depth: vec![0.0; n],
+            normals: vec![[0.0; 3]; n],
+            rgba: vec![[0; 4]; n],
+            stats: Default::default(),
+        };
+        let (tiles, gaps, top) = self.pool.install(|| subdivide::plan::<B>(scene, &rays));
+        let fixed_view = rays.is_orthographic().then(|| {
+            let d = rays.ray_at(0.5, 0.5).1;
+            [-d[0], -d[1], -d[2]]
+        });
+        let sink = out::Sink {
+            out: out::FrameOut::new(&mut frame, background),
+            shader: out::Shader::new(&scene.lights, fixed_view),
+            scene,
+        };
+        let work = self.pool.install(|| {
+            gaps.par_iter().for_each(|g| sink.misses(g));
             tiles
                 .par_iter()
                 .map_init(
                     || subdivide::Scratch::new(scene),
                     |scratch, tile| match solver {
-                        None => {
-                            subdivide::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch)
-                        }
-                        Some(s) => {
-                            methods::render_tile::<B>(scene, &rays, view.epsilon, tile, scratch, s)
-                        }
+                        None => subdivide::render_tile::<B>(
+                            scene,
+                            &rays,
+                            view.epsilon,
+                            tile,
+                            scratch,
+                            &sink,
+                        ),
+                        Some(s) => methods::render_tile::<B>(
+                            scene,
+                            &rays,
+                            view.epsilon,
+                            tile,
+                            scratch,
+                            s,
+                            &sink,
+                        ),
                     },
                 )
-                .collect()
+                .reduce(subdivide::TileWork::default, |a, b| subdivide::TileWork {
+                    counters: fbs_core::bound::Counters {
+                        cells: a.counters.cells + b.counters.cells,
+                        terms: a.counters.terms + b.counters.terms,
+                    },
+                    hits: a.hits + b.hits,
+                })
         });
+        drop(sink);
         let mut stats = top;
-        for r in &results {
-            r.write_into(&mut frame);
-            stats.cell_tests += r.counters.cells;
-            stats.terms_evaluated += r.counters.terms;
-        }
-        stats.hit_pixels = frame.count_hits();
+        stats.cell_tests += work.counters.cells;
+        stats.terms_evaluated += work.counters.terms;
+        stats.hit_pixels = work.hits;
         stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         frame.stats = stats;
         Ok(frame)

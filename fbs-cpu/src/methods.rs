@@ -20,8 +20,9 @@ use fbs_core::bound::{
 };
 use fbs_core::{FlatScene, Op, Ray, RayGen};
 
+use crate::out::Sink;
 use crate::ray::{hit_at, Hit, RayTerms};
-use crate::subdivide::{finish, tile_rays, Scratch, Tile, TileResult};
+use crate::subdivide::{tile_rays_into, Scratch, Tile, TileWork};
 
 /// A per-ray solver.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,16 +44,18 @@ pub enum Solver {
 }
 
 /// Render one tile with a per-ray solver.
-pub fn render_tile<B: QuadricBound>(
+pub(crate) fn render_tile<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
     eps: f64,
     tile: &Tile,
     scratch: &mut Scratch,
     solver: Solver,
-) -> TileResult {
+    sink: &Sink,
+) -> TileWork {
     let r = tile.rect;
-    let pix = tile_rays(rays, &r);
+    let mut pix = std::mem::take(&mut scratch.pix);
+    tile_rays_into(rays, &r, &mut pix);
     let mut counters = Counters::default();
     // Sphere tracing: Lipschitz bounds along the tile's rays, per depth slab of about the
     // tile's lateral size (one bound over the whole depth would be needlessly loose).
@@ -93,10 +96,12 @@ pub fn render_tile<B: QuadricBound>(
                 .push((d.lo.abs().max(d.hi.abs()) * factor).max(1e-300));
         }
     }
-    let mut hits = Vec::with_capacity(pix.len());
-    for ray in &pix {
+    let mut hits = 0;
+    let w = r.cols() as usize;
+    for (k, ray) in pix.iter().enumerate() {
+        let (row, col) = (r.r0 + (k / w) as u32, r.c0 + (k % w) as u32);
         if !ray.is_live() {
-            hits.push(None);
+            sink.out.misses(sink.index(row, col), 1);
             continue;
         }
         let terms = &mut scratch.terms;
@@ -123,9 +128,16 @@ pub fn render_tile<B: QuadricBound>(
             ),
             Solver::Analytic => analytic(scene, ray, terms, &tile.active, &mut counters),
         };
-        hits.push(hit);
+        match hit {
+            Some(h) => {
+                sink.hit(row, col, ray.dir, &h);
+                hits += 1;
+            }
+            None => sink.out.misses(sink.index(row, col), 1),
+        }
     }
-    finish(scene, rays, r, &pix, hits, counters)
+    scratch.pix = pix;
+    TileWork { counters, hits }
 }
 
 fn march(
@@ -218,7 +230,7 @@ fn sphere(
 }
 
 /// The smallest t in `[t0, t1]` with `a t² + b t + c >= 0`.
-fn first_nonnegative(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Option<f64> {
+pub(crate) fn first_nonnegative(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Option<f64> {
     if (a * t0 + b) * t0 + c >= 0.0 {
         return Some(t0);
     }

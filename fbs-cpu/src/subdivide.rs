@@ -4,8 +4,9 @@ use fbs_core::bound::{
     enclose_objects, enclose_program, enclose_program_with_slope, slope_objects, Cell, Counters,
     Interval, QuadricBound,
 };
-use fbs_core::{Aabb, FlatScene, Frame, FrameStats, Ray, RayGen, Vec3};
+use fbs_core::{Aabb, FlatScene, FrameStats, Op, Ray, RayGen};
 
+use crate::out::Sink;
 use crate::ray::{self, Hit, RayTerms};
 
 /// Tiles of the first phase are at most this many pixels on a side.
@@ -25,10 +26,10 @@ pub struct Rect {
 }
 
 impl Rect {
-    fn cols(&self) -> u32 {
+    pub(crate) fn cols(&self) -> u32 {
         self.c1 - self.c0 + 1
     }
-    fn rows(&self) -> u32 {
+    pub(crate) fn rows(&self) -> u32 {
         self.r1 - self.r0 + 1
     }
     /// Split along the longer side (columns on ties).
@@ -75,6 +76,16 @@ fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
 /// Phase 1: the quadtree over the whole image down to [`TILE`]-sized tiles, each node enclosed
 /// over the whole depth range. Tiles whose enclosure is negative (all outside) are dropped.
 pub fn tiles<B: QuadricBound>(scene: &FlatScene, rays: &RayGen) -> (Vec<Tile>, FrameStats) {
+    let (tiles, _, stats) = plan::<B>(scene, rays);
+    (tiles, stats)
+}
+
+/// Phase 1 as [`tiles`], also returning the rejected rectangles (*gaps*): the tiles and the
+/// gaps together partition the image, so every pixel is written by exactly one job.
+pub fn plan<B: QuadricBound>(
+    scene: &FlatScene,
+    rays: &RayGen,
+) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
     let root = Rect {
         c0: 0,
@@ -83,64 +94,71 @@ pub fn tiles<B: QuadricBound>(scene: &FlatScene, rays: &RayGen) -> (Vec<Tile>, F
         r1: rays.height() - 1,
     };
     let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
-    let mut out = Vec::new();
-    let mut counters = Counters::default();
-    let mut objs = Vec::new();
-    let mut stack = Vec::new();
-    quad::<B>(
+    let mut q = Quad {
         scene,
         rays,
-        root,
         t0,
         t1,
-        &all,
-        &mut out,
-        &mut counters,
-        &mut objs,
-        &mut stack,
-    );
+        out: Vec::new(),
+        gaps: Vec::new(),
+        counters: Counters::default(),
+        objs: Vec::new(),
+        stack: Vec::new(),
+    };
+    q.quad::<B>(root, &all);
     let stats = FrameStats {
-        cell_tests: counters.cells,
-        terms_evaluated: counters.terms,
+        cell_tests: q.counters.cells,
+        terms_evaluated: q.counters.terms,
         ..FrameStats::default()
     };
-    (out, stats)
+    (q.out, q.gaps, stats)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn quad<B: QuadricBound>(
-    scene: &FlatScene,
-    rays: &RayGen,
-    r: Rect,
+struct Quad<'a> {
+    scene: &'a FlatScene,
+    rays: &'a RayGen,
     t0: f64,
     t1: f64,
-    active: &[u32],
-    out: &mut Vec<Tile>,
-    counters: &mut Counters,
-    objs: &mut Vec<Interval>,
-    stack: &mut Vec<Interval>,
-) {
-    let Some(cell) = cell_of(rays, &r, t0, t1) else {
-        return;
-    };
-    let mut child = Vec::with_capacity(active.len());
-    enclose_objects::<B>(scene, &cell, active, &mut child, objs, counters);
-    let e = enclose_program(&scene.program, objs, stack);
-    if e.hi < 0.0 {
-        return;
+    out: Vec<Tile>,
+    gaps: Vec<Rect>,
+    counters: Counters,
+    objs: Vec<Interval>,
+    stack: Vec<Interval>,
+}
+
+impl Quad<'_> {
+    fn quad<B: QuadricBound>(&mut self, r: Rect, active: &[u32]) {
+        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+            self.gaps.push(r);
+            return;
+        };
+        let mut child = Vec::with_capacity(active.len());
+        enclose_objects::<B>(
+            self.scene,
+            &cell,
+            active,
+            &mut child,
+            &mut self.objs,
+            &mut self.counters,
+        );
+        let e = enclose_program(&self.scene.program, &self.objs, &mut self.stack);
+        if e.hi < 0.0 {
+            self.gaps.push(r);
+            return;
+        }
+        if r.cols() <= TILE && r.rows() <= TILE {
+            self.out.push(Tile {
+                rect: r,
+                t0: self.t0,
+                t1: self.t1,
+                active: child,
+            });
+            return;
+        }
+        let (a, b) = r.split();
+        self.quad::<B>(a, &child);
+        self.quad::<B>(b, &child);
     }
-    if r.cols() <= TILE && r.rows() <= TILE {
-        out.push(Tile {
-            rect: r,
-            t0,
-            t1,
-            active: child,
-        });
-        return;
-    }
-    let (a, b) = r.split();
-    quad::<B>(scene, rays, a, t0, t1, &child, out, counters, objs, stack);
-    quad::<B>(scene, rays, b, t0, t1, &child, out, counters, objs, stack);
 }
 
 /// Per-thread scratch space, reused across tiles.
@@ -151,6 +169,8 @@ pub struct Scratch {
     pairs: Vec<(Interval, Interval)>,
     stack: Vec<Interval>,
     pub(crate) terms: RayTerms,
+    pub(crate) pix: Vec<Ray>,
+    done: Vec<bool>,
 }
 
 impl Scratch {
@@ -163,139 +183,204 @@ impl Scratch {
             pairs: Vec::with_capacity(scene.stack_depth),
             stack: Vec::with_capacity(scene.stack_depth),
             terms: RayTerms::new(scene),
+            pix: Vec::with_capacity((TILE * TILE) as usize),
+            done: Vec::with_capacity((TILE * TILE) as usize),
         }
     }
 }
 
-/// What one tile resolved.
-pub struct TileResult {
-    rect: Rect,
-    width: u32,
-    hits: Vec<Option<Hit>>,
-    background: [u8; 4],
-    /// Work done.
+/// What one tile did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TileWork {
+    /// Enclosures and terms evaluated.
     pub counters: Counters,
-    shaded: Vec<[u8; 4]>,
+    /// Pixels that hit a surface.
+    pub hits: u64,
 }
 
-impl TileResult {
-    /// Copy the tile's pixels into the frame.
-    pub fn write_into(&self, frame: &mut Frame) {
-        let w = self.rect.cols() as usize;
-        for (k, hit) in self.hits.iter().enumerate() {
-            let (row, col) = (self.rect.r0 as usize + k / w, self.rect.c0 as usize + k % w);
-            let i = row * self.width as usize + col;
-            match hit {
-                Some(h) => {
-                    frame.depth[i] = h.t as f32;
-                    frame.normals[i] = [h.normal[0] as f32, h.normal[1] as f32, h.normal[2] as f32];
-                    frame.rgba[i] = self.shaded[k];
-                }
-                None => frame.rgba[i] = self.background,
-            }
-        }
-    }
-}
-
-struct TileCtx<'a, B> {
+struct TileCtx<'a, 'b, B> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
     eps: f64,
     rect: Rect,
     pix: Vec<Ray>,
-    hits: Vec<Option<Hit>>,
+    done: Vec<bool>,
     unresolved: usize,
     scratch: &'a mut Scratch,
+    sink: &'a Sink<'b>,
+    /// The object of a one-object program: with no active perturbation F is then that base
+    /// quadric, an exact quadratic along each ray.
+    single: Option<u32>,
     counters: Counters,
+    hits: u64,
     _b: std::marker::PhantomData<B>,
 }
 
-/// Phase 2: resolve every pixel of one tile.
-pub fn render_tile<B: QuadricBound>(
+/// Phase 2: resolve every pixel of one tile and write it into the frame.
+pub(crate) fn render_tile<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
     eps: f64,
     tile: &Tile,
     scratch: &mut Scratch,
-) -> TileResult {
+    sink: &Sink,
+) -> TileWork {
     let r = tile.rect;
-    let pix = tile_rays(rays, &r);
-    let n = pix.len();
+    let mut pix = std::mem::take(&mut scratch.pix);
+    tile_rays_into(rays, &r, &mut pix);
+    let mut done = std::mem::take(&mut scratch.done);
+    done.clear();
+    done.resize(pix.len(), false);
     let unresolved = pix.iter().filter(|p| p.is_live()).count();
     if scratch.levels.is_empty() {
         scratch.levels.push(Vec::new());
     }
     scratch.levels[0].clear();
     scratch.levels[0].extend_from_slice(&tile.active);
+    let single = match scene.program[..] {
+        [Op::Push(o)] => Some(o),
+        _ => None,
+    };
     let mut ctx = TileCtx::<B> {
         scene,
         rays,
         eps,
         rect: r,
         pix,
-        hits: vec![None; n],
+        done,
         unresolved,
         scratch,
+        sink,
+        single,
         counters: Counters::default(),
+        hits: 0,
         _b: std::marker::PhantomData,
     };
     if ctx.unresolved > 0 {
         ctx.cell(r, tile.t0, tile.t1, 0);
     }
-    finish(scene, rays, r, &ctx.pix, ctx.hits, ctx.counters)
+    ctx.write_misses();
+    let work = TileWork {
+        counters: ctx.counters,
+        hits: ctx.hits,
+    };
+    ctx.scratch.pix = ctx.pix;
+    ctx.scratch.done = ctx.done;
+    work
 }
 
 /// The primary rays of a tile's pixels, row-major.
 pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
-    let mut pix = Vec::with_capacity((r.cols() * r.rows()) as usize);
+    let mut pix = Vec::new();
+    tile_rays_into(rays, r, &mut pix);
+    pix
+}
+
+/// [`tile_rays`] into a reused buffer. Orthographic rays are parallel: their clip against the
+/// bounds' depth slab is the same for every pixel, so it is done once per tile
+/// ([`fbs_core::camera::clip`] on a box unbounded in x and y), and per pixel only the origin
+/// and the x and y slab tests remain — the same values as [`RayGen::ray`], bit for bit.
+pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) {
+    pix.clear();
+    if rays.is_orthographic() {
+        let b = rays.bounds();
+        let (o, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
+        let slab = Aabb {
+            min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
+            max: [f64::INFINITY, f64::INFINITY, b.max[2]],
+        };
+        let template = fbs_core::camera::clip(o, d, &slab);
+        let mut xs = [0.0f64; TILE as usize];
+        let cols = r.cols() as usize;
+        if cols > xs.len() {
+            // Not a phase-1 tile: the general path.
+            pix.extend(
+                (r.r0..=r.r1)
+                    .flat_map(|row| (r.c0..=r.c1).map(move |col| (row, col)))
+                    .map(|(row, col)| rays.ray(row, col)),
+            );
+            return;
+        }
+        for (k, x) in xs[..cols].iter_mut().enumerate() {
+            *x = rays
+                .ray_at((r.c0 + k as u32) as f64 + 0.5, r.r0 as f64 + 0.5)
+                .0[0];
+        }
+        for row in r.r0..=r.r1 {
+            let (o, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
+            let y = o[1];
+            let y_in = !(y < b.min[1] || y > b.max[1]);
+            for &x in &xs[..cols] {
+                let mut ray = template;
+                ray.origin = [x, y, o[2]];
+                if !(y_in && !(x < b.min[0] || x > b.max[0])) {
+                    ray.tmax = -1.0;
+                }
+                pix.push(ray);
+            }
+        }
+        return;
+    }
     for row in r.r0..=r.r1 {
         for col in r.c0..=r.c1 {
             pix.push(rays.ray(row, col));
         }
     }
-    pix
 }
 
-/// Shade a tile's hits into a [`TileResult`].
-pub fn finish(
-    scene: &FlatScene,
-    rays: &RayGen,
-    r: Rect,
-    pix: &[Ray],
-    hits: Vec<Option<Hit>>,
-    counters: Counters,
-) -> TileResult {
-    let shaded = hits
-        .iter()
-        .zip(pix)
-        .map(|(h, ray)| match h {
-            Some(h) => {
-                let o = &scene.objects[h.object as usize];
-                let view: Vec3 = [-ray.dir[0], -ray.dir[1], -ray.dir[2]];
-                fbs_core::shade::to_rgba8(fbs_core::shade::shade(
-                    o.color,
-                    h.normal,
-                    view,
-                    &scene.lights,
-                ))
-            }
-            None => [0; 4],
-        })
-        .collect();
-    TileResult {
-        rect: r,
-        width: rays.width(),
-        hits,
-        background: fbs_core::shade::to_rgba8(scene.background),
-        counters,
-        shaded,
-    }
-}
-
-impl<B: QuadricBound> TileCtx<'_, B> {
+impl<B: QuadricBound> TileCtx<'_, '_, B> {
     #[inline]
     fn index(&self, row: u32, col: u32) -> usize {
         ((row - self.rect.r0) * self.rect.cols() + (col - self.rect.c0)) as usize
+    }
+
+    /// Record a hit of pixel `i` of the tile: shade it and write it into the frame.
+    #[inline]
+    fn resolve(&mut self, i: usize, h: &Hit) {
+        let w = self.rect.cols() as usize;
+        let (row, col) = (self.rect.r0 + (i / w) as u32, self.rect.c0 + (i % w) as u32);
+        self.sink.hit(row, col, self.pix[i].dir, h);
+        self.done[i] = true;
+        self.unresolved -= 1;
+        self.hits += 1;
+    }
+
+    /// Write the tile's unresolved pixels as misses.
+    fn write_misses(&self) {
+        let w = self.rect.cols() as usize;
+        for (i, done) in self.done.iter().enumerate() {
+            if !done {
+                let (row, col) = (self.rect.r0 + (i / w) as u32, self.rect.c0 + (i % w) as u32);
+                self.sink.out.misses(self.sink.index(row, col), 1);
+            }
+        }
+    }
+
+    /// A cell where no perturbation is active and the program is one object: F along each
+    /// ray is that object's base quadric, an exact quadratic in t, so each pending ray's first
+    /// point with F >= 0 in `[t0, t1]` is found in closed form (one term, one "cell" per ray).
+    fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
+        let q = &self.scene.objects[o as usize].base;
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.index(row, col);
+                let p = self.pix[i];
+                if self.done[i] || !p.is_live() {
+                    continue;
+                }
+                let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
+                if s0 > s1 {
+                    continue;
+                }
+                self.counters.cells += 1;
+                self.counters.terms += 1;
+                let k = q.along(p.origin, p.dir);
+                if let Some(t) = crate::methods::first_nonnegative(k.a, k.b, k.c, s0, s1) {
+                    let h = ray::hit_at(self.scene, &p, t, &[], self.scratch.terms.vals());
+                    self.resolve(i, &h);
+                }
+            }
+        }
     }
 
     /// Whether some ray of `r` is unresolved and overlaps `[t0, t1]`.
@@ -304,7 +389,7 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
                 let p = &self.pix[i];
-                if self.hits[i].is_none() && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
+                if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     return true;
                 }
             }
@@ -315,6 +400,12 @@ impl<B: QuadricBound> TileCtx<'_, B> {
     fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         if self.unresolved == 0 || !self.pending(&r, t0, t1) {
             return;
+        }
+        if let Some(o) = self.single {
+            if self.scratch.levels[level].is_empty() {
+                self.solve_exact(o, &r, t0, t1);
+                return;
+            }
         }
         if r.cols() == 1 && r.rows() == 1 {
             let i = self.index(r.r0, r.c0);
@@ -334,9 +425,8 @@ impl<B: QuadricBound> TileCtx<'_, B> {
                     self.eps,
                     &mut self.counters,
                 );
-                if hit.is_some() {
-                    self.hits[i] = hit;
-                    self.unresolved -= 1;
+                if let Some(h) = hit {
+                    self.resolve(i, &h);
                 }
             }
             return;
@@ -417,7 +507,7 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
                 let p = self.pix[i];
-                if self.hits[i].is_some() || !p.is_live() {
+                if self.done[i] || !p.is_live() {
                     continue;
                 }
                 let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
@@ -440,8 +530,8 @@ impl<B: QuadricBound> TileCtx<'_, B> {
                     }
                     ray::refine(terms, program, s0, s1, fa, fb, self.eps)
                 };
-                self.hits[i] = Some(ray::hit_at(self.scene, &p, t, active, terms.vals()));
-                self.unresolved -= 1;
+                let h = ray::hit_at(self.scene, &p, t, active, terms.vals());
+                self.resolve(i, &h);
             }
         }
     }
@@ -452,16 +542,16 @@ impl<B: QuadricBound> TileCtx<'_, B> {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
                 let p = self.pix[i];
-                if self.hits[i].is_none() && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
+                if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
-                    self.hits[i] = Some(ray::hit_at(
+                    let h = ray::hit_at(
                         self.scene,
                         &p,
                         t,
                         &self.scratch.levels[level],
                         self.scratch.terms.vals(),
-                    ));
-                    self.unresolved -= 1;
+                    );
+                    self.resolve(i, &h);
                 }
             }
         }

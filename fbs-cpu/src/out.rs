@@ -1,0 +1,235 @@
+//! Writing resolved pixels straight into the frame, from the tile workers.
+//!
+//! Every pixel of the image belongs to exactly one job of a frame: a tile of phase 2 or a
+//! rejected rectangle of phase 1 (the quadtree leaves partition the image). Each job writes
+//! its own pixels — depth, normal and colour of a hit, or NaN and the background of a miss —
+//! directly into the frame buffers, so there is no per-tile result buffer, no serial copy
+//! into the frame and no serial background fill before the frame starts.
+//!
+//! Shading is [`fbs_core::shade::shade`] followed by [`fbs_core::shade::to_rgba8`], bit for
+//! bit, with the half-vectors of the lights computed once per frame when the view direction
+//! is the same for every pixel (the orthographic camera); `tests::shader_is_bit_identical`
+//! checks that against the shared function.
+
+use fbs_core::model::Light;
+use fbs_core::quadric::{dot, normalize};
+use fbs_core::shade::{to_srgb8, AMBIENT, SHININESS, SPECULAR};
+use fbs_core::{Frame, Vec3};
+
+use crate::ray::Hit;
+
+/// Raw views of a frame's buffers, shared by the workers of one frame.
+///
+/// Safety contract: a pixel index is written by one job only (the quadtree leaves are
+/// disjoint), and the frame outlives every job (the jobs run inside `render`, which holds the
+/// frame mutably borrowed for that time).
+pub(crate) struct FrameOut {
+    depth: *mut f32,
+    normals: *mut [f32; 3],
+    rgba: *mut [u8; 4],
+    len: usize,
+    /// Image width.
+    pub width: usize,
+    /// Colour of a miss.
+    pub background: [u8; 4],
+}
+
+// SAFETY: the jobs write disjoint pixels (see the type's contract).
+unsafe impl Send for FrameOut {}
+unsafe impl Sync for FrameOut {}
+
+impl FrameOut {
+    /// Views of `frame`'s buffers (which must hold `width × height` pixels).
+    pub fn new(frame: &mut Frame, background: [u8; 4]) -> Self {
+        let len = frame.depth.len();
+        assert!(frame.normals.len() == len && frame.rgba.len() == len);
+        FrameOut {
+            depth: frame.depth.as_mut_ptr(),
+            normals: frame.normals.as_mut_ptr(),
+            rgba: frame.rgba.as_mut_ptr(),
+            len,
+            width: frame.width as usize,
+            background,
+        }
+    }
+
+    /// Write a hit at pixel `i`.
+    #[inline]
+    pub fn hit(&self, i: usize, depth: f32, normal: [f32; 3], rgba: [u8; 4]) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        unsafe {
+            *self.depth.add(i) = depth;
+            *self.normals.add(i) = normal;
+            *self.rgba.add(i) = rgba;
+        }
+    }
+
+    /// Write a miss at pixels `i..i + n` (one row segment).
+    #[inline]
+    pub fn misses(&self, i: usize, n: usize) {
+        assert!(i + n <= self.len);
+        // SAFETY: in bounds (checked), and the pixels belong to the calling job only.
+        unsafe {
+            std::slice::from_raw_parts_mut(self.depth.add(i), n).fill(f32::NAN);
+            std::slice::from_raw_parts_mut(self.normals.add(i), n).fill([f32::NAN; 3]);
+            std::slice::from_raw_parts_mut(self.rgba.add(i), n).fill(self.background);
+        }
+    }
+}
+
+/// One light with its half-vector for a fixed view direction, if the view is fixed.
+#[derive(Clone, Copy)]
+struct Lamp {
+    direction: Vec3,
+    intensity: f64,
+    half: Option<Vec3>,
+}
+
+/// The shading of [`fbs_core::shade`] with per-frame constants.
+pub(crate) struct Shader {
+    lamps: Vec<Lamp>,
+    /// Whether the half-vectors are precomputed (the view is the same for every ray).
+    fixed: bool,
+}
+
+impl Shader {
+    /// A shader for the lights; `view`: the direction towards the viewer when it is the same
+    /// for every pixel (`-dir` of the orthographic rays).
+    pub fn new(lights: &[Light], view: Option<Vec3>) -> Self {
+        let lamps = lights
+            .iter()
+            .map(|l| Lamp {
+                direction: l.direction,
+                intensity: l.intensity,
+                half: view.and_then(|v| half(l.direction, v)),
+            })
+            .collect();
+        Shader {
+            lamps,
+            fixed: view.is_some(),
+        }
+    }
+
+    /// `to_rgba8(shade(albedo, normal, view, lights))`, `view = -ray_dir`.
+    #[inline]
+    pub fn rgba(&self, albedo: Vec3, normal: Vec3, ray_dir: Vec3) -> [u8; 4] {
+        let view = [-ray_dir[0], -ray_dir[1], -ray_dir[2]];
+        let mut diffuse = AMBIENT;
+        let mut spec = 0.0;
+        for l in &self.lamps {
+            let ndl = dot(normal, l.direction);
+            if ndl > 0.0 {
+                diffuse += l.intensity * ndl;
+                let h = if self.fixed {
+                    l.half
+                } else {
+                    half(l.direction, view)
+                };
+                if let Some(h) = h {
+                    let ndh = dot(normal, h).max(0.0);
+                    spec += l.intensity * SPECULAR * ndh.powi(SHININESS);
+                }
+            }
+        }
+        [
+            to_srgb8((albedo[0] * diffuse + spec).clamp(0.0, 1.0)),
+            to_srgb8((albedo[1] * diffuse + spec).clamp(0.0, 1.0)),
+            to_srgb8((albedo[2] * diffuse + spec).clamp(0.0, 1.0)),
+            255,
+        ]
+    }
+
+    /// The colour of a hit record on a ray.
+    #[inline]
+    pub fn hit(&self, scene: &fbs_core::FlatScene, h: &Hit, ray_dir: Vec3) -> [u8; 4] {
+        self.rgba(scene.objects[h.object as usize].color, h.normal, ray_dir)
+    }
+}
+
+/// Where a tile's resolved pixels go: the frame, shaded.
+pub(crate) struct Sink<'a> {
+    /// The frame buffers.
+    pub out: FrameOut,
+    /// The shading constants.
+    pub shader: Shader,
+    /// The scene (object colours).
+    pub scene: &'a fbs_core::FlatScene,
+}
+
+impl Sink<'_> {
+    /// Frame index of a pixel.
+    #[inline]
+    pub fn index(&self, row: u32, col: u32) -> usize {
+        row as usize * self.out.width + col as usize
+    }
+
+    /// Shade and write a hit at pixel (row, col).
+    #[inline]
+    pub fn hit(&self, row: u32, col: u32, ray_dir: Vec3, h: &Hit) {
+        let c = self.shader.hit(self.scene, h, ray_dir);
+        let n = [h.normal[0] as f32, h.normal[1] as f32, h.normal[2] as f32];
+        self.out.hit(self.index(row, col), h.t as f32, n, c);
+    }
+
+    /// Write misses over a rectangle of pixels.
+    pub fn misses(&self, r: &crate::subdivide::Rect) {
+        let n = (r.c1 - r.c0 + 1) as usize;
+        for row in r.r0..=r.r1 {
+            self.out.misses(self.index(row, r.c0), n);
+        }
+    }
+}
+
+#[inline]
+fn half(l: Vec3, v: Vec3) -> Option<Vec3> {
+    normalize([l[0] + v[0], l[1] + v[1], l[2] + v[2]])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::shade::{shade, to_rgba8};
+
+    #[test]
+    fn shader_is_bit_identical() {
+        let mut g = SplitMix64(7);
+        let light_sets: Vec<Vec<Light>> = vec![
+            vec![Light::default()],
+            vec![],
+            (0..3)
+                .map(|_| Light {
+                    direction: g.direction(),
+                    intensity: g.range(0.0, 1.5),
+                })
+                .collect(),
+            // A light straight at the viewer and one straight away (degenerate half-vector).
+            vec![
+                Light {
+                    direction: [0.0, 0.0, 1.0],
+                    intensity: 0.7,
+                },
+                Light {
+                    direction: [-0.0, 0.0, -1.0],
+                    intensity: 0.7,
+                },
+            ],
+        ];
+        let dirs: Vec<Vec3> = vec![[0.0, 0.0, -1.0], g.direction(), g.direction()];
+        for lights in &light_sets {
+            for &dir in &dirs {
+                let view = [-dir[0], -dir[1], -dir[2]];
+                let fixed = Shader::new(lights, Some(view));
+                let free = Shader::new(lights, None);
+                for _ in 0..20_000 {
+                    let n = g.direction();
+                    let albedo = [g.unit(), g.unit(), g.unit()];
+                    let want = to_rgba8(shade(albedo, n, view, lights));
+                    assert_eq!(fixed.rgba(albedo, n, dir), want);
+                    assert_eq!(free.rgba(albedo, n, dir), want);
+                }
+            }
+        }
+    }
+}
