@@ -169,24 +169,25 @@ impl CpuCaster {
         let start = Instant::now();
         let rays = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
         let background = fbs_core::shade::to_rgba8(scene.background);
-        // Every pixel is written by exactly one job below (a tile or a gap of phase 1), so the
-        // buffers start zeroed (untouched pages) instead of being filled serially.
-        let n = view.pixels();
-        let mut frame = Frame {
-            width: view.width,
-            height: view.height,
-            depth: vec![0.0; n],
-            normals: vec![[0.0; 3]; n],
-            rgba: vec![[0; 4]; n],
-            stats: Default::default(),
-        };
         let (tiles, gaps, top) = self.pool.install(|| subdivide::plan::<B>(scene, &rays));
+        // Every pixel is written by exactly one job below (a tile or a gap of phase 1: the
+        // quadtree's leaves partition the image), so the buffers start uninitialised — no
+        // serial fill or zeroing — and are taken as initialised once every job is done.
+        let n = view.pixels();
+        let covered: usize = tiles
+            .iter()
+            .map(|t| &t.rect)
+            .chain(&gaps)
+            .map(|r| r.cols() as usize * r.rows() as usize)
+            .sum();
+        assert_eq!(covered, n, "phase 1 must partition the image");
+        let mut bufs = out::FrameBufs::new(n);
         let fixed_view = rays.is_orthographic().then(|| {
             let d = rays.ray_at(0.5, 0.5).1;
             [-d[0], -d[1], -d[2]]
         });
         let sink = out::Sink {
-            out: out::FrameOut::new(&mut frame, background),
+            out: out::FrameOut::new(&mut bufs, view.width, background),
             shader: out::Shader::new(&scene.lights, fixed_view),
             scene,
         };
@@ -225,6 +226,17 @@ impl CpuCaster {
                 })
         });
         drop(sink);
+        // SAFETY: every pixel was written (the jobs cover the image, asserted above, and each
+        // writes all of its pixels).
+        let (depth, normals, rgba) = unsafe { bufs.assume_init() };
+        let mut frame = Frame {
+            width: view.width,
+            height: view.height,
+            depth,
+            normals,
+            rgba,
+            stats: Default::default(),
+        };
         let mut stats = top;
         stats.cell_tests += work.counters.cells;
         stats.terms_evaluated += work.counters.terms;

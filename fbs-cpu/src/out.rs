@@ -13,16 +13,61 @@
 
 use fbs_core::model::Light;
 use fbs_core::quadric::{dot, normalize};
-use fbs_core::shade::{to_srgb8, AMBIENT, SHININESS, SPECULAR};
-use fbs_core::{Frame, Vec3};
+use fbs_core::shade::{AMBIENT, SHININESS, SPECULAR};
+use std::mem::MaybeUninit;
+
+use fbs_core::Vec3;
 
 use crate::ray::Hit;
+
+/// A frame's buffers before every pixel is written.
+pub(crate) struct FrameBufs {
+    depth: Vec<MaybeUninit<f32>>,
+    normals: Vec<MaybeUninit<[f32; 3]>>,
+    rgba: Vec<MaybeUninit<[u8; 4]>>,
+}
+
+fn uninit<T>(n: usize) -> Vec<MaybeUninit<T>> {
+    let mut v = Vec::with_capacity(n);
+    // SAFETY: MaybeUninit needs no initialisation.
+    unsafe { v.set_len(n) };
+    v
+}
+
+fn assume_init<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: same layout, allocation and length; the caller promises every element is written.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr() as *mut T, v.len(), v.capacity()) }
+}
+
+impl FrameBufs {
+    /// Buffers of `n` pixels, uninitialised.
+    pub fn new(n: usize) -> Self {
+        FrameBufs {
+            depth: uninit(n),
+            normals: uninit(n),
+            rgba: uninit(n),
+        }
+    }
+
+    /// The buffers as depth, normals and colours.
+    ///
+    /// # Safety
+    /// Every pixel must have been written through a [`FrameOut`] of these buffers.
+    pub unsafe fn assume_init(self) -> (Vec<f32>, Vec<[f32; 3]>, Vec<[u8; 4]>) {
+        (
+            assume_init(self.depth),
+            assume_init(self.normals),
+            assume_init(self.rgba),
+        )
+    }
+}
 
 /// Raw views of a frame's buffers, shared by the workers of one frame.
 ///
 /// Safety contract: a pixel index is written by one job only (the quadtree leaves are
-/// disjoint), and the frame outlives every job (the jobs run inside `render`, which holds the
-/// frame mutably borrowed for that time).
+/// disjoint), and the buffers outlive every job (the jobs run inside `render`, which holds
+/// them for that time).
 pub(crate) struct FrameOut {
     depth: *mut f32,
     normals: *mut [f32; 3],
@@ -39,16 +84,16 @@ unsafe impl Send for FrameOut {}
 unsafe impl Sync for FrameOut {}
 
 impl FrameOut {
-    /// Views of `frame`'s buffers (which must hold `width × height` pixels).
-    pub fn new(frame: &mut Frame, background: [u8; 4]) -> Self {
-        let len = frame.depth.len();
-        assert!(frame.normals.len() == len && frame.rgba.len() == len);
+    /// Views of the buffers of an image `width` pixels wide.
+    pub fn new(bufs: &mut FrameBufs, width: u32, background: [u8; 4]) -> Self {
+        let len = bufs.depth.len();
+        assert!(bufs.normals.len() == len && bufs.rgba.len() == len);
         FrameOut {
-            depth: frame.depth.as_mut_ptr(),
-            normals: frame.normals.as_mut_ptr(),
-            rgba: frame.rgba.as_mut_ptr(),
+            depth: bufs.depth.as_mut_ptr() as *mut f32,
+            normals: bufs.normals.as_mut_ptr() as *mut [f32; 3],
+            rgba: bufs.rgba.as_mut_ptr() as *mut [u8; 4],
             len,
-            width: frame.width as usize,
+            width: width as usize,
             background,
         }
     }
@@ -59,9 +104,9 @@ impl FrameOut {
         assert!(i < self.len);
         // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
         unsafe {
-            *self.depth.add(i) = depth;
-            *self.normals.add(i) = normal;
-            *self.rgba.add(i) = rgba;
+            self.depth.add(i).write(depth);
+            self.normals.add(i).write(normal);
+            self.rgba.add(i).write(rgba);
         }
     }
 
@@ -71,9 +116,11 @@ impl FrameOut {
         assert!(i + n <= self.len);
         // SAFETY: in bounds (checked), and the pixels belong to the calling job only.
         unsafe {
-            std::slice::from_raw_parts_mut(self.depth.add(i), n).fill(f32::NAN);
-            std::slice::from_raw_parts_mut(self.normals.add(i), n).fill([f32::NAN; 3]);
-            std::slice::from_raw_parts_mut(self.rgba.add(i), n).fill(self.background);
+            for k in i..i + n {
+                self.depth.add(k).write(f32::NAN);
+                self.normals.add(k).write([f32::NAN; 3]);
+                self.rgba.add(k).write(self.background);
+            }
         }
     }
 }
@@ -91,6 +138,46 @@ pub(crate) struct Shader {
     lamps: Vec<Lamp>,
     /// Whether the half-vectors are precomputed (the view is the same for every ray).
     fixed: bool,
+    srgb: Srgb8,
+}
+
+/// [`to_srgb8`] as a table walk without per-call initialisation check or saturating casts:
+/// the same table (the linear values where the rounded 8-bit output steps up) and the same
+/// answer, the number of steps at or below the clamped value.
+struct Srgb8 {
+    steps: [f64; 256],
+    start: Box<[u8; Srgb8::BUCKETS + 1]>,
+}
+
+impl Srgb8 {
+    const BUCKETS: usize = 4096;
+
+    fn new() -> Self {
+        let mut steps = [f64::INFINITY; 256];
+        for (k, s) in steps.iter_mut().take(255).enumerate() {
+            *s = fbs_core::shade::srgb_to_linear((k as f64 + 0.5) / 255.0);
+        }
+        let mut start = Box::new([0u8; Self::BUCKETS + 1]);
+        for (i, st) in start.iter_mut().enumerate() {
+            let v = i as f64 / Self::BUCKETS as f64;
+            *st = steps.partition_point(|&s| s <= v) as u8;
+        }
+        Srgb8 { steps, start }
+    }
+
+    #[inline]
+    fn get(&self, v: f64) -> u8 {
+        // max/min map NaN to 0 and clamp to [0, 1] (a -0.0 compares like 0.0 below).
+        let v = v.max(0.0).min(1.0);
+        // SAFETY: v is in [0, 1], so v · BUCKETS is in [0, BUCKETS] and fits an i32.
+        let b = unsafe { (v * Self::BUCKETS as f64).to_int_unchecked::<i32>() } as usize;
+        let mut k = self.start[b.min(Self::BUCKETS)] as usize;
+        // steps[255] is infinite, so k stays below 256.
+        while self.steps[k & 255] <= v {
+            k += 1;
+        }
+        k as u8
+    }
 }
 
 impl Shader {
@@ -108,6 +195,7 @@ impl Shader {
         Shader {
             lamps,
             fixed: view.is_some(),
+            srgb: Srgb8::new(),
         }
     }
 
@@ -133,9 +221,9 @@ impl Shader {
             }
         }
         [
-            to_srgb8((albedo[0] * diffuse + spec).clamp(0.0, 1.0)),
-            to_srgb8((albedo[1] * diffuse + spec).clamp(0.0, 1.0)),
-            to_srgb8((albedo[2] * diffuse + spec).clamp(0.0, 1.0)),
+            self.srgb.get((albedo[0] * diffuse + spec).clamp(0.0, 1.0)),
+            self.srgb.get((albedo[1] * diffuse + spec).clamp(0.0, 1.0)),
+            self.srgb.get((albedo[2] * diffuse + spec).clamp(0.0, 1.0)),
             255,
         ]
     }
@@ -190,7 +278,38 @@ fn half(l: Vec3, v: Vec3) -> Option<Vec3> {
 mod tests {
     use super::*;
     use fbs_core::builtin::SplitMix64;
-    use fbs_core::shade::{shade, to_rgba8};
+    use fbs_core::shade::{shade, to_rgba8, to_srgb8};
+
+    #[test]
+    fn srgb_table_is_bit_identical() {
+        let t = Srgb8::new();
+        let mut g = SplitMix64(3);
+        for i in 0..=300_000 {
+            let v = i as f64 / 300_000.0;
+            assert_eq!(t.get(v), to_srgb8(v), "{v}");
+            let w = g.range(-0.1, 1.1);
+            assert_eq!(t.get(w), to_srgb8(w), "{w}");
+        }
+        for k in 0..255 {
+            // Both sides of every step.
+            let s = t.steps[k];
+            for v in [s, s.next_down(), s.next_up()] {
+                assert_eq!(t.get(v), to_srgb8(v), "{v}");
+            }
+        }
+        for v in [
+            f64::NAN,
+            -0.0,
+            0.0,
+            1.0,
+            2.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ] {
+            assert_eq!(t.get(v), to_srgb8(v), "{v}");
+        }
+    }
 
     #[test]
     fn shader_is_bit_identical() {

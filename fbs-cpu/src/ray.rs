@@ -60,17 +60,22 @@ impl RayTerms {
 
     /// Restrict the scene's terms to a ray (only the active perturbations).
     pub fn load(&mut self, scene: &FlatScene, ray: &Ray, active: &[u32]) {
+        // Orthographic rays (direction -z): the restriction without its vanishing terms.
+        let ortho = ray.dir == [0.0, 0.0, -1.0];
+        let along = |q: &fbs_core::Quadric| {
+            if ortho {
+                along_ortho(q, ray.origin)
+            } else {
+                q.along(ray.origin, ray.dir)
+            }
+        };
         self.base.clear();
-        self.base.extend(
-            scene
-                .objects
-                .iter()
-                .map(|o| o.base.along(ray.origin, ray.dir)),
-        );
+        self.base
+            .extend(scene.objects.iter().map(|o| along(&o.base)));
         self.perts.clear();
         self.perts.extend(active.iter().map(|&i| {
             let p = &scene.perts[i as usize];
-            (p.q.along(ray.origin, ray.dir), p.f, p.object)
+            (along(&p.q), p.f, p.object)
         }));
     }
 
@@ -189,6 +194,20 @@ impl RayTerms {
             }
         }
         stack.pop().expect("non-empty program")
+    }
+}
+
+/// `q.along(origin, [0, 0, -1])` for the orthographic rays, without the terms that vanish:
+/// `a = q_zz`, `b = -∂q/∂z(origin)`, `c = q(origin)` (the same values, since the dropped
+/// products are exact zeros).
+#[inline]
+pub fn along_ortho(q: &fbs_core::Quadric, origin: Vec3) -> RayQuadratic {
+    let c = &q.c;
+    let [x, y, z] = origin;
+    RayQuadratic {
+        a: c[2],
+        b: -(2.0 * c[2] * z + c[4] * x + c[5] * y + c[8]),
+        c: q.eval(origin),
     }
 }
 
@@ -313,9 +332,21 @@ pub fn refine(
 
 /// The hit record at parameter t: normal of the active operand (perturbations restricted to
 /// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
+#[inline]
 pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
     let p = ray.at(t);
-    let (s, g) = active_gradient(scene, p, active, vals);
+    let (s, g) = match (&scene.program[..], active) {
+        // One object, no perturbation: the gradient of its base (what `active_gradient` gives).
+        ([Op::Push(o)], []) => (
+            fbs_core::Sample {
+                value: f64::NAN,
+                object: *o,
+                negated: false,
+            },
+            scene.objects[*o as usize].base.grad(p),
+        ),
+        _ => active_gradient(scene, p, active, vals),
+    };
     if t <= ray.tmin {
         return Hit {
             t,

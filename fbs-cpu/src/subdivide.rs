@@ -339,6 +339,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     fn resolve(&mut self, i: usize, h: &Hit) {
         let w = self.rect.cols() as usize;
         let (row, col) = (self.rect.r0 + (i / w) as u32, self.rect.c0 + (i % w) as u32);
+        self.resolve_at(i, row, col, h);
+    }
+
+    /// [`Self::resolve`] where the caller knows the pixel's row and column.
+    #[inline]
+    fn resolve_at(&mut self, i: usize, row: u32, col: u32, h: &Hit) {
         self.sink.hit(row, col, self.pix[i].dir, h);
         self.done[i] = true;
         self.unresolved -= 1;
@@ -361,6 +367,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// point with F >= 0 in `[t0, t1]` is found in closed form (one term, one "cell" per ray).
     fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
         let q = &self.scene.objects[o as usize].base;
+        let ortho = self.rays.is_orthographic();
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
@@ -374,10 +381,14 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 }
                 self.counters.cells += 1;
                 self.counters.terms += 1;
-                let k = q.along(p.origin, p.dir);
+                let k = if ortho {
+                    ray::along_ortho(q, p.origin)
+                } else {
+                    q.along(p.origin, p.dir)
+                };
                 if let Some(t) = crate::methods::first_nonnegative(k.a, k.b, k.c, s0, s1) {
                     let h = ray::hit_at(self.scene, &p, t, &[], self.scratch.terms.vals());
-                    self.resolve(i, &h);
+                    self.resolve_at(i, row, col, &h);
                 }
             }
         }
