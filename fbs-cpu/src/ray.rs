@@ -60,15 +60,7 @@ impl RayTerms {
 
     /// Restrict the scene's terms to a ray (only the active perturbations).
     pub fn load(&mut self, scene: &FlatScene, ray: &Ray, active: &[u32]) {
-        // Orthographic rays (direction -z): the restriction without its vanishing terms.
-        let ortho = ray.dir == [0.0, 0.0, -1.0];
-        let along = |q: &fbs_core::Quadric| {
-            if ortho {
-                along_ortho(q, ray.origin)
-            } else {
-                q.along(ray.origin, ray.dir)
-            }
-        };
+        let along = |q: &fbs_core::Quadric| along(q, ray);
         self.base.clear();
         self.base
             .extend(scene.objects.iter().map(|o| along(&o.base)));
@@ -200,7 +192,7 @@ impl RayTerms {
 /// `q.along(origin, [0, 0, -1])` for the orthographic rays, without the terms that vanish:
 /// `a = q_zz`, `b = -∂q/∂z(origin)`, `c = q(origin)` (the same values, since the dropped
 /// products are exact zeros).
-#[inline]
+#[inline(always)]
 pub fn along_ortho(q: &fbs_core::Quadric, origin: Vec3) -> RayQuadratic {
     let c = &q.c;
     let [x, y, z] = origin;
@@ -208,6 +200,87 @@ pub fn along_ortho(q: &fbs_core::Quadric, origin: Vec3) -> RayQuadratic {
         a: c[2],
         b: -(2.0 * c[2] * z + c[4] * x + c[5] * y + c[8]),
         c: q.eval(origin),
+    }
+}
+
+/// `q.along(ray.origin, ray.dir)`, through [`along_ortho`] for the orthographic direction -z.
+#[inline(always)]
+pub fn along(q: &fbs_core::Quadric, ray: &Ray) -> RayQuadratic {
+    if ray.dir == [0.0, 0.0, -1.0] {
+        along_ortho(q, ray.origin)
+    } else {
+        q.along(ray.origin, ray.dir)
+    }
+}
+
+/// Most perturbations of [`OneObject`].
+pub const ONE_OBJECT_MAX: usize = 8;
+
+/// The terms of a one-object program along one ray, held on the stack: the object's base and
+/// its active perturbations (at most [`ONE_OBJECT_MAX`]). [`OneObject::eval`] is the
+/// one-object path of [`RayTerms::eval`], operation for operation, without the buffers.
+#[derive(Clone)]
+pub struct OneObject {
+    base: RayQuadratic,
+    perts: [(RayQuadratic, f64); ONE_OBJECT_MAX],
+    n: usize,
+}
+
+impl Default for OneObject {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl OneObject {
+    /// No terms (load them with [`OneObject::load`]).
+    pub fn new() -> Self {
+        OneObject {
+            base: RayQuadratic::default(),
+            perts: [(RayQuadratic::default(), 0.0); ONE_OBJECT_MAX],
+            n: 0,
+        }
+    }
+
+    /// Load the terms of object `o` on `ray` with the perturbations of `active` that are its
+    /// own; false when it has more than [`ONE_OBJECT_MAX`] of them.
+    #[inline]
+    pub fn load(&mut self, scene: &FlatScene, o: u32, ray: &Ray, active: &[u32]) -> bool {
+        self.base = along(&scene.objects[o as usize].base, ray);
+        self.n = 0;
+        for &i in active {
+            let p = &scene.perts[i as usize];
+            if p.object != o {
+                continue;
+            }
+            if self.n == ONE_OBJECT_MAX {
+                return false;
+            }
+            self.perts[self.n] = (along(&p.q, ray), p.f);
+            self.n += 1;
+        }
+        true
+    }
+
+    /// Terms loaded (the base and the perturbations).
+    #[inline]
+    pub fn count(&self) -> u64 {
+        1 + self.n as u64
+    }
+
+    /// Value and derivative along the ray at t.
+    #[inline]
+    pub fn eval(&self, t: f64) -> (f64, f64) {
+        let q = &self.base;
+        let (mut v, mut d) = (q.eval(t), q.deriv(t));
+        for (q, f) in &self.perts[..self.n] {
+            let x = q.eval(t);
+            if x > 0.0 {
+                v += f * x * x * x;
+                d += 3.0 * f * x * x * q.deriv(t);
+            }
+        }
+        (v, d)
     }
 }
 
@@ -298,6 +371,19 @@ pub fn refine(
     fb: f64,
     eps: f64,
 ) -> f64 {
+    refine_with(|t| terms.eval(program, t), a, b, fa, fb, eps)
+}
+
+/// [`refine`] with any evaluation of value and derivative at t.
+#[inline]
+pub fn refine_with(
+    mut eval: impl FnMut(f64) -> (f64, f64),
+    a: f64,
+    b: f64,
+    fa: f64,
+    fb: f64,
+    eps: f64,
+) -> f64 {
     let (mut lo, mut hi) = (a, b);
     let mut t = if fb > fa {
         a - fa * (b - a) / (fb - fa)
@@ -307,7 +393,7 @@ pub fn refine(
     // Far below the depth precision, and never below what f64 resolves.
     let tol = (eps * 1e-3).max(1e-13 * (1.0 + b.abs()));
     for _ in 0..100 {
-        let (f, df) = terms.eval(program, t);
+        let (f, df) = eval(t);
         if f >= 0.0 {
             hi = t;
         } else {

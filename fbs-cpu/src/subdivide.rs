@@ -1,7 +1,7 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
 use fbs_core::bound::{
-    enclose_objects, enclose_program, enclose_program_with_slope, slope_objects, Cell, Counters,
+    enclose_objects, enclose_program, enclose_program_with_slope, quadric_slope, Cell, Counters,
     Interval, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, Op, Ray, RayGen};
@@ -171,6 +171,8 @@ pub struct Scratch {
     pub(crate) terms: RayTerms,
     pub(crate) pix: Vec<Ray>,
     done: Vec<bool>,
+    /// Enclosures of the child list's perturbations in the last enclosed cell.
+    kept: Vec<Interval>,
 }
 
 impl Scratch {
@@ -185,6 +187,7 @@ impl Scratch {
             terms: RayTerms::new(scene),
             pix: Vec::with_capacity((TILE * TILE) as usize),
             done: Vec::with_capacity((TILE * TILE) as usize),
+            kept: Vec::new(),
         }
     }
 }
@@ -214,6 +217,69 @@ struct TileCtx<'a, 'b, B> {
     counters: Counters,
     hits: u64,
     _b: std::marker::PhantomData<B>,
+}
+
+/// [`fbs_core::bound::enclose_objects`], also keeping the enclosure of each perturbation of the child list in
+/// `kept` (same order), for [`slope_objects_kept`].
+fn enclose_objects_keep<B: QuadricBound>(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    out: &mut Vec<u32>,
+    objs: &mut Vec<Interval>,
+    kept: &mut Vec<Interval>,
+    counters: &mut Counters,
+) {
+    out.clear();
+    objs.clear();
+    kept.clear();
+    counters.cells += 1;
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    for o in &scene.objects {
+        objs.push(B::enclose(&o.base, cell));
+    }
+    for &i in active {
+        let p = &scene.perts[i as usize];
+        let q = B::enclose(&p.q, cell);
+        if q.hi > 0.0 {
+            out.push(i);
+            kept.push(q);
+            let e = q.clamped_cube_times(p.f);
+            let r = &mut objs[p.object as usize];
+            *r = r.add(e);
+        }
+    }
+}
+
+/// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
+/// list is `active`: the perturbations' value enclosures are the kept ones instead of being
+/// computed again (the same intervals; the same terms counted).
+fn slope_objects_kept(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[Interval],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+) {
+    debug_assert_eq!(active.len(), kept.len());
+    slopes.clear();
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    for o in &scene.objects {
+        slopes.push(quadric_slope(&o.base, cell, dir));
+    }
+    for (&i, q) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        if q.hi > 0.0 {
+            let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
+            let d = Interval::new(l * l, h * h)
+                .mul(quadric_slope(&p.q, cell, dir))
+                .scale(3.0 * p.f);
+            let r = &mut slopes[p.object as usize];
+            *r = r.add(d);
+        }
+    }
 }
 
 /// Phase 2: resolve every pixel of one tile and write it into the frame.
@@ -450,12 +516,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         }
         let active = std::mem::take(&mut self.scratch.levels[level]);
         let mut child = std::mem::take(&mut self.scratch.levels[level + 1]);
-        enclose_objects::<B>(
+        enclose_objects_keep::<B>(
             self.scene,
             &cell,
             &active,
             &mut child,
             &mut self.scratch.objs,
+            &mut self.scratch.kept,
             &mut self.counters,
         );
         let e = enclose_program(
@@ -481,11 +548,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             // zero, each ray holds at most one simple root here; solve each ray directly.
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
             let child = &self.scratch.levels[level + 1];
-            slope_objects::<B>(
+            slope_objects_kept(
                 self.scene,
                 &cell,
                 &dir,
                 child,
+                &self.scratch.kept,
                 &mut self.scratch.slopes,
                 &mut self.counters,
             );
@@ -514,6 +582,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
     /// of its segment decide, and a sign change is refined by safeguarded Newton.
     fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        let mut one = ray::OneObject::new();
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
@@ -526,6 +595,27 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                     continue;
                 }
                 let active = &self.scratch.levels[level];
+                if let Some(o) = self.single {
+                    // One object, few perturbations: the terms on the stack.
+                    if one.load(self.scene, o, &p, active) {
+                        let terms = &one;
+                        self.counters.cells += 1;
+                        self.counters.terms += terms.count();
+                        let fa = terms.eval(s0).0;
+                        let t = if fa >= 0.0 {
+                            s0
+                        } else {
+                            let fb = terms.eval(s1).0;
+                            if fb < 0.0 {
+                                continue;
+                            }
+                            ray::refine_with(|t| terms.eval(t), s0, s1, fa, fb, self.eps)
+                        };
+                        let h = ray::hit_at(self.scene, &p, t, active, self.scratch.terms.vals());
+                        self.resolve_at(i, row, col, &h);
+                        continue;
+                    }
+                }
                 let terms = &mut self.scratch.terms;
                 terms.load(self.scene, &p, active);
                 self.counters.cells += 1;
