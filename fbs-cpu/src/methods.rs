@@ -105,7 +105,10 @@ pub(crate) fn render_tile<B: QuadricBound>(
             continue;
         }
         let terms = &mut scratch.terms;
-        terms.load(scene, ray, &tile.active);
+        // The analytic solver restricts the quadrics itself and needs no loaded terms.
+        if solver != Solver::Analytic {
+            terms.load(scene, ray, &tile.active);
+        }
         let hit = match solver {
             Solver::March { steps } => march(
                 scene,
