@@ -661,10 +661,10 @@ impl FrameState {
             || gpu.info.driver.to_lowercase().contains("llvmpipe");
         if llvmpipe && flags & gpu::FLAG_LOOP_BUDGET != 0 {
             return Err(RenderError::Limit(format!(
-                "some pixels need more than {} loop iterations, and this device ({}) silently ends loops \
-                 after 65535: the image would be wrong. Use a hardware GPU, the cpu backend, or fewer \
-                 overlapping perturbations",
-                gpu::LOOP_BUDGET,
+                "some pixels need more than {} loop iterations (a SIMD group of them more than \
+                 65535), and this device ({}) silently ends loops after 65535: the image would be \
+                 wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations",
+                gpu::TRACE_BUDGET,
                 gpu.info.name
             )));
         }

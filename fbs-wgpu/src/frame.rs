@@ -388,8 +388,10 @@ impl FrameState {
         self.last_flags = flags;
         if gpu.loop_limited && flags & gpu::FLAG_LOOP_BUDGET != 0 {
             return Err(RenderError::Limit(format!(
-                "some pixels need more than {} loop iterations, and this adapter ({}) silently                  ends loops after 65535: the image would be wrong. Use a hardware GPU, the cpu                  backend, or fewer overlapping perturbations",
-                gpu::LOOP_BUDGET,
+                "some pixels need more than {} loop iterations (a SIMD group of them more than \
+                 65535), and this adapter ({}) silently ends loops after 65535: the image would be \
+                 wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations",
+                gpu::TRACE_BUDGET,
                 gpu.info.name
             )));
         }

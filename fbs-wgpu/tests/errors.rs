@@ -78,9 +78,45 @@ fn adapter_selection() {
     assert!(matches!(r, RenderError::Unavailable { .. }));
 }
 
+/// A sphere under `n` perturbations that all overlap one another on an 8×8 image: every ray
+/// evaluates all of them along its whole segment.
+fn overlapping(n: usize) -> FlatScene {
+    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    for i in 0..n {
+        form.perturbations.push(fbs_core::model::Perturbation {
+            quadric: Quadric::sphere([1e-4 * i as f64, 0.0, 0.0], 0.9),
+            form_factor: 1e-6,
+        });
+    }
+    FlatScene::lower(&Scene::new("overlap", vec![Object::new(form)])).unwrap()
+}
+
+/// llvmpipe ends a SIMD group's loop nest after 65535 iterations without a word: a frame that
+/// needs more is a Limit error there, never a wrong image (with a per-pixel budget of 60 000,
+/// 2000 overlapping perturbations lost 4 of 32 hit pixels silently), and one below the budget
+/// renders right.
+fn llvmpipe_loop_cap_is_an_error_not_a_wrong_image() {
+    let mut c = caster();
+    if !c.device().to_lowercase().contains("llvmpipe") {
+        return; // other drivers have no such cap: nothing to refuse
+    }
+    let view = View::new(8, 8);
+    let ok = c.render(&overlapping(1000), &view).unwrap();
+    let mut cpu_hits = 0;
+    let reference = fbs_tests::Reference::render(&overlapping(1000), &view).unwrap();
+    for p in &reference.pixels {
+        cpu_hits += p.is_some() as u64;
+    }
+    assert_eq!(ok.stats.hit_pixels, cpu_hits);
+    let e = c.render(&overlapping(2000), &view).unwrap_err();
+    assert!(matches!(e, RenderError::Limit(_)), "{e}");
+    assert!(e.to_string().contains("65535"), "{e}");
+}
+
 /// One test, so that setting `FBS_WGPU_ADAPTER` cannot race another test opening a device.
 #[test]
 fn errors_not_panics() {
     kernel_limits_are_errors_and_the_caster_survives_them();
+    llvmpipe_loop_cap_is_an_error_not_a_wrong_image();
     adapter_selection();
 }

@@ -77,7 +77,7 @@
 //! ray cull counts as one cell, the tile's cull once, on the tile's first pixel, and the
 //! coarse tile's cull once, on the first pixel of its first tile, from the record's header)
 //! and flags (tile or coarse list overflow, a full segment stack, more loop iterations than
-//! [`LOOP_BUDGET`], in the trace or in either cull loop).
+//! [`TRACE_BUDGET`] in the trace or [`LOOP_BUDGET`] in either cull loop).
 //! The kernel has no early returns and no recursion; it needs no extension (plain f32, no
 //! subgroups), so any WebGPU/Vulkan/Metal/DX12 device runs it.
 //!
@@ -124,10 +124,20 @@ pub const COARSE_HEADER: u32 = 4;
 pub const COARSE_LIST_MAX: u32 = 4096;
 /// Words of the per-ray mask over the tile list.
 pub const MASK_WORDS: usize = TILE_LIST_MAX / 32;
-/// Loop iterations a trace may take before the pixel is flagged [`FLAG_LOOP_BUDGET`]: Mesa's
+/// Loop iterations a cull loop may take before the pixel is flagged [`FLAG_LOOP_BUDGET`]: Mesa's
 /// llvmpipe/lavapipe ends any loop nest after 65535 iterations in all, silently, so a pixel
 /// over this budget may be wrong there (other drivers have no such limit).
 pub const LOOP_BUDGET: u32 = 60_000;
+/// Loop iterations one pixel's trace may take before it is flagged [`FLAG_LOOP_BUDGET`]:
+/// half of [`LOOP_BUDGET`]. llvmpipe runs a workgroup's invocations in SIMD groups and counts a
+/// loop nest's iterations for the group, which is more than any one lane's count when their
+/// traces diverge (in the worst case up to the sum over 8 lanes). Calibrated on llvmpipe 22.3
+/// with a sphere under N fully overlapping perturbations on an 8×8 image: with the budget at
+/// the full 60 000, N = 2000 lost 4 of its 32 hit pixels and N = 20 000 all of them, unflagged;
+/// at 30 000, N = 1000 and 1100 render right and N = 2000 and 3000 are flagged. A budget of
+/// 60 000 / 8 (the worst case) also refuses frames that are right (the conformance case
+/// `bumps_1000`), so this is a measured bound, not a proven one.
+pub const TRACE_BUDGET: u32 = LOOP_BUDGET / 2;
 /// Most iterations of the root refinement.
 pub const REFINE_ITERS: u32 = 48;
 /// Most objects (object indices share a program word with a 2-bit op code).
@@ -152,7 +162,8 @@ pub const FLAG_TILE_OVERFLOW: u32 = 1;
 /// `GpuPixel::flags` bit: the segment stack was full and a segment was treated as a leaf.
 pub const FLAG_STACK_FULL: u32 = 2;
 
-/// `GpuPixel::flags` bit: the trace took more than [`LOOP_BUDGET`] loop iterations.
+/// `GpuPixel::flags` bit: the trace took more than [`TRACE_BUDGET`] loop iterations, or a cull
+/// loop more than [`LOOP_BUDGET`].
 pub const FLAG_LOOP_BUDGET: u32 = 4;
 
 /// `GpuPixel::flags` bit: the coarse tile's list overflowed (its tiles scanned every
@@ -200,6 +211,7 @@ pub fn constants() -> Vec<Const> {
         Const::U32("COARSE_Y", COARSE_Y),
         Const::U32("COARSE_HEADER", COARSE_HEADER),
         Const::U32("LOOP_BUDGET", LOOP_BUDGET),
+        Const::U32("TRACE_BUDGET", TRACE_BUDGET),
         Const::U32("REFINE_ITERS", REFINE_ITERS),
         Const::U32("OP_PUSH", OP_PUSH),
         Const::U32("OP_UNION", OP_UNION),

@@ -471,7 +471,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         if (live) {
             g_iters = 0u;
             let hit = trace(ray);
-            if (g_iters > LOOP_BUDGET) {
+            if (g_iters > TRACE_BUDGET) {
                 g_flags |= FLAG_LOOP_BUDGET;
             }
             if (hit.t >= 0.0) {
