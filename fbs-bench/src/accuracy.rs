@@ -390,6 +390,44 @@ pub fn timed(
     ))
 }
 
+/// One line of progress on stderr.
+fn progress(row: &ErrRow) {
+    eprintln!(
+        "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",
+        row.scene,
+        row.method,
+        row.param,
+        row.ms,
+        row.errors.max_depth_error,
+        row.errors.missed,
+        row.errors.false_hits,
+        row.note
+    );
+}
+
+/// A row not measured yet (NaN time, no errors, no note).
+fn blank_row(
+    scene: &str,
+    method: &str,
+    param: String,
+    series: String,
+    backend: String,
+    size: (u32, u32),
+) -> ErrRow {
+    ErrRow {
+        scene: scene.into(),
+        method: method.into(),
+        param,
+        series,
+        backend,
+        width: size.0,
+        height: size.1,
+        ms: f64::NAN,
+        errors: Errors::default(),
+        note: String::new(),
+    }
+}
+
 /// Options of an accuracy run.
 #[derive(Clone, Debug)]
 pub struct AccuracyOptions {
@@ -438,18 +476,14 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
             };
             let mut caster = CpuCaster::with_method(Some(o.threads), run.method)
                 .map_err(|e| BenchError::Usage(e.to_string()))?;
-            let mut row = ErrRow {
-                scene: name.clone(),
-                method: run.name().into(),
-                param: run.param(),
-                series: run.series(),
-                backend: format!("cpu{}", o.threads),
-                width: o.size.0,
-                height: o.size.1,
-                ms: f64::NAN,
-                errors: Errors::default(),
-                note: String::new(),
-            };
+            let mut row = blank_row(
+                name,
+                run.name(),
+                run.param(),
+                run.series(),
+                format!("cpu{}", o.threads),
+                o.size,
+            );
             if slow.contains(&row.series) {
                 row.note = format!(
                     "skipped: a cheaper setting of {} took over {} ms",
@@ -467,34 +501,20 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
                     Err(e) => row.note = e,
                 }
             }
-            eprintln!(
-                "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",
-                row.scene,
-                row.method,
-                row.param,
-                row.ms,
-                row.errors.max_depth_error,
-                row.errors.missed,
-                row.errors.false_hits,
-                row.note
-            );
+            progress(&row);
             rows.push(row);
             crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
         }
         for p in peers.iter_mut() {
             let view = View::new(o.size.0, o.size.1);
-            let mut row = ErrRow {
-                scene: name.clone(),
-                method: p.name.clone(),
-                param: format!("voxels={}x{}x{}", o.size.0, o.size.1, o.size.1),
-                series: p.name.clone(),
-                backend: format!("{}{}", p.name, o.threads),
-                width: o.size.0,
-                height: o.size.1,
-                ms: f64::NAN,
-                errors: Errors::default(),
-                note: String::new(),
-            };
+            let mut row = blank_row(
+                name,
+                &p.name,
+                format!("voxels={}x{}x{}", o.size.0, o.size.1, o.size.1),
+                p.name.clone(),
+                format!("{}{}", p.name, o.threads),
+                o.size,
+            );
             match timed(p.caster.as_mut(), &flat, &view, o.frames) {
                 Ok((frame, ms)) => {
                     row.ms = ms;
@@ -502,17 +522,7 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
                 }
                 Err(e) => row.note = e,
             }
-            eprintln!(
-                "{:<10} {:<9} {:<26} {:>9.2} ms  max depth {:.2e}  missed {:>5}  false {:>5} {}",
-                row.scene,
-                row.method,
-                row.param,
-                row.ms,
-                row.errors.max_depth_error,
-                row.errors.missed,
-                row.errors.false_hits,
-                row.note
-            );
+            progress(&row);
             rows.push(row);
             crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
         }
