@@ -10,6 +10,9 @@
 //! local maximum along the ray in the segment (F' >= 0 at its start, <= 0 at its end) and the
 //! first-order distance estimate `|F| / |∇F|` there is within epsilon (a tangency, or a pair of
 //! roots closer than epsilon); otherwise it is dropped (the enclosure was only loose there).
+//! Before that, the mean-value bound of F on each half (the samples and the segment's
+//! derivative enclosure) may prove F < 0 there: a ray that passes within epsilon of a surface
+//! without meeting it is then no hit.
 
 use fbs_core::bound::{
     pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound,
@@ -350,6 +353,14 @@ pub fn search<B: QuadricBound>(
                 (b, fb.0)
             };
             let peak = fa.1 >= 0.0 && fb.1 <= 0.0;
+            // No root if the mean-value bound from the samples and the derivative enclosure
+            // proves F < 0 on both halves (a ray that passes near a surface without meeting it).
+            let margin = 64.0 * f64::EPSILON * (1.0 + fa.0.abs().max(fm.0.abs()).max(fb.0.abs()));
+            if mean_value_max(a, tc, fa.0, fm.0, d) < -margin
+                && mean_value_max(tc, b, fm.0, fb.0, d) < -margin
+            {
+                continue;
+            }
             if peak && within(scene, ray, t, v, active, &mut terms.vals, eps) {
                 return Some(hit_at(scene, ray, t, active, &mut terms.vals));
             }
@@ -498,6 +509,20 @@ fn active_gradient(
         }
     }
     (s, g)
+}
+
+/// An upper bound of F on `[a, b]` from its values at the ends and an enclosure `d` of F' over
+/// the segment (mean value theorem): `F(t) <= min(F(a) + d.hi (t - a), F(b) + d.lo (t - b))`,
+/// maximised over t.
+fn mean_value_max(a: f64, b: f64, fa: f64, fb: f64, d: Interval) -> f64 {
+    let up = |t: f64| (fa + d.hi * (t - a)).min(fb + d.lo * (t - b));
+    let slope = d.hi - d.lo;
+    let t = if slope > 0.0 {
+        ((fb - fa + d.hi * a - d.lo * b) / slope).clamp(a, b)
+    } else {
+        a
+    };
+    up(t).max(up(a)).max(up(b))
 }
 
 /// Whether the surface comes within `eps` of the ray near parameter t, where F(t) = `value`
