@@ -156,10 +156,45 @@ impl Quad<'_> {
             return;
         }
         let (a, b) = r.split();
-        self.quad::<B>(a, &child);
-        self.quad::<B>(b, &child);
+        if r.cols() as u64 * r.rows() as u64 >= PAR_MIN_PIXELS && child.len() >= PAR_MIN_TERMS {
+            // A large node with many terms: its halves in parallel (the quadtree's top levels
+            // over thousands of perturbations are most of phase 1's work). Each half collects
+            // its own tiles, gaps and counters, appended in the serial order, so the plan is
+            // the same as the serial one.
+            let (mut left, mut right) = (self.fork(), self.fork());
+            rayon::join(|| left.quad::<B>(a, &child), || right.quad::<B>(b, &child));
+            for half in [left, right] {
+                self.out.extend(half.out);
+                self.gaps.extend(half.gaps);
+                self.counters.cells += half.counters.cells;
+                self.counters.terms += half.counters.terms;
+            }
+        } else {
+            self.quad::<B>(a, &child);
+            self.quad::<B>(b, &child);
+        }
+    }
+
+    /// An empty node collector over the same scene and rays.
+    fn fork(&self) -> Self {
+        Quad {
+            scene: self.scene,
+            rays: self.rays,
+            t0: self.t0,
+            t1: self.t1,
+            out: Vec::new(),
+            gaps: Vec::new(),
+            counters: Counters::default(),
+            objs: Vec::with_capacity(self.objs.capacity()),
+            stack: Vec::with_capacity(self.stack.capacity()),
+        }
     }
 }
+
+/// Phase 1 splits a node's halves in parallel when the node has at least this many pixels...
+const PAR_MIN_PIXELS: u64 = 64 * 64;
+/// ... and at least this many active perturbations (below, the work is too small to share).
+const PAR_MIN_TERMS: usize = 64;
 
 /// Per-thread scratch space, reused across tiles.
 pub struct Scratch {
