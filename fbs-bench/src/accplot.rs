@@ -25,7 +25,8 @@ fn e2s<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-const PALETTE: &[RGBColor] = &[
+/// Line colours, in order of first appearance.
+pub(crate) const PALETTE: &[RGBColor] = &[
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -318,7 +319,8 @@ macro_rules! write_chart {
     }};
 }
 
-fn encode_rgb(w: u32, h: u32, buf: &[u8]) -> Result<Vec<u8>, String> {
+/// An 8-bit RGB buffer as PNG bytes.
+pub(crate) fn encode_rgb(w: u32, h: u32, buf: &[u8]) -> Result<Vec<u8>, String> {
     let mut png = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut png, w, h);

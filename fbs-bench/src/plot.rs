@@ -212,7 +212,8 @@ fn color_of(backend: &str, index: usize) -> RGBColor {
     }
 }
 
-fn truncate(s: &str, max: usize) -> String {
+/// `s`, cut to `max` characters with an ellipsis.
+pub(crate) fn truncate(s: &str, max: usize) -> String {
     if s.chars().count() <= max {
         s.to_string()
     } else {
@@ -385,7 +386,7 @@ pub fn tick_label(v: f64) -> String {
 }
 
 /// x position of N: log2(N + 1).
-fn x_of(n: usize) -> f64 {
+pub(crate) fn x_of(n: usize) -> f64 {
     (n as f64 + 1.0).log2()
 }
 
@@ -499,9 +500,9 @@ where
 
 /// A linear f64 coordinate with ticks exactly at given values.
 #[derive(Clone, Debug)]
-struct Ticked {
-    range: std::ops::Range<f64>,
-    ticks: Vec<f64>,
+pub(crate) struct Ticked {
+    pub(crate) range: std::ops::Range<f64>,
+    pub(crate) ticks: Vec<f64>,
 }
 
 impl Ranged for Ticked {

@@ -14,11 +14,11 @@
 
 use std::path::{Path, PathBuf};
 
-use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::plot::EstimatedText;
+use crate::accplot::{encode_rgb, PALETTE};
+use crate::plot::{truncate, x_of, EstimatedText, Ticked};
 use crate::scaling::{self, unique, ScalingRow};
 use crate::BenchError;
 
@@ -40,19 +40,6 @@ const LEGEND_ROW: u32 = 24;
 pub fn canvas_size(chart: &Chart) -> (u32, u32) {
     (SIZE.0, SIZE.1 + 12 + chart.lines.len() as u32 * LEGEND_ROW)
 }
-
-const PALETTE: &[RGBColor] = &[
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
 
 /// One line of a chart.
 #[derive(Clone, Debug, PartialEq)]
@@ -181,49 +168,6 @@ pub fn charts(rows: &[ScalingRow]) -> Vec<Chart> {
     }
     out.retain(|c| !c.lines.is_empty());
     out
-}
-
-fn truncate(s: &str, max: usize) -> String {
-    if s.chars().count() <= max {
-        s.to_string()
-    } else {
-        format!("{}…", s.chars().take(max - 1).collect::<String>())
-    }
-}
-
-/// x position of N: log2(N + 1).
-fn x_of(n: usize) -> f64 {
-    (n as f64 + 1.0).log2()
-}
-
-/// A linear f64 coordinate with ticks exactly at given values.
-#[derive(Clone, Debug)]
-struct Ticked {
-    range: std::ops::Range<f64>,
-    ticks: Vec<f64>,
-}
-
-impl Ranged for Ticked {
-    type ValueType = f64;
-    type FormatOption = DefaultFormatting;
-
-    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
-        let span = self.range.end - self.range.start;
-        let f = if span > 0.0 {
-            (v - self.range.start) / span
-        } else {
-            0.5
-        };
-        limit.0 + ((limit.1 - limit.0) as f64 * f + 1e-3).floor() as i32
-    }
-
-    fn key_points<H: KeyPointHint>(&self, _hint: H) -> Vec<f64> {
-        self.ticks.clone()
-    }
-
-    fn range(&self) -> std::ops::Range<f64> {
-        self.range.clone()
-    }
 }
 
 /// A y axis: log10 where the values span more than a factor of 20, else linear from 0.
@@ -401,18 +345,6 @@ where
             .map_err(e2s)?;
     }
     root.present().map_err(e2s)
-}
-
-fn encode_rgb(w: u32, h: u32, buf: &[u8]) -> Result<Vec<u8>, String> {
-    let mut png = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(e2s)?;
-        wr.write_image_data(buf).map_err(e2s)?;
-    }
-    Ok(png)
 }
 
 /// Write one chart as `DIR/<stem>.svg` and, where a font is loaded, `DIR/<stem>.png`.

@@ -660,13 +660,7 @@ impl FrameState {
         let llvmpipe = gpu.info.name.to_lowercase().contains("llvmpipe")
             || gpu.info.driver.to_lowercase().contains("llvmpipe");
         if llvmpipe && flags & gpu::FLAG_LOOP_BUDGET != 0 {
-            return Err(RenderError::Limit(format!(
-                "some pixels need more than {} loop iterations (a SIMD group of them more than \
-                 65535), and this device ({}) silently ends loops after 65535: the image would be \
-                 wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations",
-                gpu::TRACE_BUDGET,
-                gpu.info.name
-            )));
+            return Err(gpu::loop_cap_error(&gpu.info.name));
         }
         frame.stats.gpu_ms = gpu_ms;
         frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;

@@ -387,13 +387,7 @@ impl FrameState {
         let (mut frame, flags) = decoded?;
         self.last_flags = flags;
         if gpu.loop_limited && flags & gpu::FLAG_LOOP_BUDGET != 0 {
-            return Err(RenderError::Limit(format!(
-                "some pixels need more than {} loop iterations (a SIMD group of them more than \
-                 65535), and this adapter ({}) silently ends loops after 65535: the image would be \
-                 wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations",
-                gpu::TRACE_BUDGET,
-                gpu.info.name
-            )));
+            return Err(gpu::loop_cap_error(&gpu.info.name));
         }
         frame.stats.gpu_ms = gpu_ms;
         frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;

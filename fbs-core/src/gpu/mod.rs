@@ -138,6 +138,16 @@ pub const LOOP_BUDGET: u32 = 60_000;
 /// 60 000 / 8 (the worst case) also refuses frames that are right (the conformance case
 /// `bumps_1000`), so this is a measured bound, not a proven one.
 pub const TRACE_BUDGET: u32 = LOOP_BUDGET / 2;
+
+/// The error of a frame whose kernel flagged [`FLAG_LOOP_BUDGET`] on a driver with llvmpipe's
+/// silent loop cap (`device`: the adapter's name): the image would be wrong there.
+pub fn loop_cap_error(device: &str) -> crate::RenderError {
+    crate::RenderError::Limit(format!(
+        "some pixels need more than {TRACE_BUDGET} loop iterations (a SIMD group of them more \
+         than 65535), and this device ({device}) silently ends loops after 65535: the image \
+         would be wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations"
+    ))
+}
 /// Most iterations of the root refinement.
 pub const REFINE_ITERS: u32 = 48;
 /// Most objects (object indices share a program word with a 2-bit op code).
