@@ -25,6 +25,8 @@
 
 pub mod methods;
 mod out;
+#[cfg(target_arch = "x86_64")]
+mod packet;
 pub mod ray;
 pub mod subdivide;
 
@@ -92,6 +94,7 @@ pub struct CpuCaster {
     pool: rayon::ThreadPool,
     threads: usize,
     method: Method,
+    packets: bool,
 }
 
 impl CpuCaster {
@@ -121,6 +124,7 @@ impl CpuCaster {
             pool,
             threads,
             method,
+            packets: subdivide::packets_available(),
         })
     }
 
@@ -132,6 +136,19 @@ impl CpuCaster {
     /// The enclosure method.
     pub fn method(&self) -> Method {
         self.method
+    }
+
+    /// Whether ray packets are used: the cells of one-object scenes under the orthographic
+    /// camera resolve four rays at a time with AVX2 (on by default where the CPU has it).
+    pub fn packets(&self) -> bool {
+        self.packets
+    }
+
+    /// Turn ray packets off (`false`: every pixel takes the scalar path) or back on; on is
+    /// ignored where the CPU has no AVX2. The frames are the same bit for bit either way
+    /// (`tests/packets.rs`); this exists to show that and to measure the difference.
+    pub fn set_packets(&mut self, on: bool) {
+        self.packets = on && subdivide::packets_available();
     }
 
     fn render_with<B: QuadricBound>(
@@ -190,6 +207,7 @@ impl CpuCaster {
             out: out::FrameOut::new(&mut bufs, view.width, background),
             shader: out::Shader::new(&scene.lights, fixed_view),
             scene,
+            packets: self.packets,
         };
         let work = self.pool.install(|| {
             gaps.par_iter().for_each(|g| sink.misses(g));

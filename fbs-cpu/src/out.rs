@@ -127,10 +127,10 @@ impl FrameOut {
 
 /// One light with its half-vector for a fixed view direction, if the view is fixed.
 #[derive(Clone, Copy)]
-struct Lamp {
-    direction: Vec3,
-    intensity: f64,
-    half: Option<Vec3>,
+pub(crate) struct Lamp {
+    pub direction: Vec3,
+    pub intensity: f64,
+    pub half: Option<Vec3>,
 }
 
 /// The shading of [`fbs_core::shade`] with per-frame constants.
@@ -157,6 +157,15 @@ impl Srgb8 {
         for (k, s) in steps.iter_mut().take(255).enumerate() {
             *s = fbs_core::shade::srgb_to_linear((k as f64 + 0.5) / 255.0);
         }
+        // The closest steps are the first two (the transfer function is steepest at 0):
+        // at least a bucket apart, so a bucket never holds two.
+        assert!(
+            steps
+                .windows(2)
+                .take(254)
+                .all(|w| w[1] - w[0] > 1.0 / Self::BUCKETS as f64),
+            "two sRGB steps in one bucket"
+        );
         let mut start = Box::new([0u8; Self::BUCKETS + 1]);
         for (i, st) in start.iter_mut().enumerate() {
             let v = i as f64 / Self::BUCKETS as f64;
@@ -171,12 +180,10 @@ impl Srgb8 {
         let v = v.max(0.0).min(1.0);
         // SAFETY: v is in [0, 1], so v · BUCKETS is in [0, BUCKETS] and fits an i32.
         let b = unsafe { (v * Self::BUCKETS as f64).to_int_unchecked::<i32>() } as usize;
-        let mut k = self.start[b.min(Self::BUCKETS)] as usize;
-        // steps[255] is infinite, so k stays below 256.
-        while self.steps[k & 255] <= v {
-            k += 1;
-        }
-        k as u8
+        let k = self.start[b.min(Self::BUCKETS)] as usize;
+        // A bucket holds at most one step (`new` checks that the steps are further apart than
+        // a bucket is wide), and steps[255] is infinite, so k + 1 stays below 256.
+        (k + (self.steps[k & 255] <= v) as usize) as u8
     }
 }
 
@@ -228,6 +235,23 @@ impl Shader {
         ]
     }
 
+    /// The lights with their half-vectors.
+    #[inline(always)]
+    pub fn lamps(&self) -> &[Lamp] {
+        &self.lamps
+    }
+
+    /// Whether the half-vectors are fixed (precomputed for the orthographic view).
+    pub fn fixed(&self) -> bool {
+        self.fixed
+    }
+
+    /// `to_srgb8(v)`.
+    #[inline(always)]
+    pub fn srgb8(&self, v: f64) -> u8 {
+        self.srgb.get(v)
+    }
+
     /// The colour of a hit record on a ray.
     #[inline]
     pub fn hit(&self, scene: &fbs_core::FlatScene, h: &Hit, ray_dir: Vec3) -> [u8; 4] {
@@ -243,6 +267,8 @@ pub(crate) struct Sink<'a> {
     pub shader: Shader,
     /// The scene (object colours).
     pub scene: &'a fbs_core::FlatScene,
+    /// Whether one-object orthographic cells go through ray packets (`crate::packet`).
+    pub packets: bool,
 }
 
 impl Sink<'_> {
@@ -266,6 +292,25 @@ impl Sink<'_> {
         for row in r.r0..=r.r1 {
             self.out.misses(self.index(row, r.c0), n);
         }
+    }
+}
+
+/// `x.powi(SHININESS)` by the square-and-multiply of `powi` (the factors x^(2^i) of the set
+/// bits, multiplied from the lowest): the same product, written out so that it vectorises.
+#[inline(always)]
+pub(crate) fn powi_shininess<T: Copy + std::ops::Mul<Output = T>>(x: T, one: T) -> T {
+    let mut r = one;
+    let mut s = x;
+    let mut b = SHININESS as u32;
+    loop {
+        if b & 1 == 1 {
+            r = r * s;
+        }
+        b >>= 1;
+        if b == 0 {
+            return r;
+        }
+        s = s * s;
     }
 }
 
@@ -308,6 +353,25 @@ mod tests {
             f64::NEG_INFINITY,
         ] {
             assert_eq!(t.get(v), to_srgb8(v), "{v}");
+        }
+    }
+
+    #[test]
+    fn shininess_product_is_powi() {
+        // black_box: LLVM folds powi of a known value with the host's pow (correctly
+        // rounded), which the multiplications at run time are not.
+        use std::hint::black_box;
+        let mut g = SplitMix64(11);
+        for _ in 0..200_000 {
+            let x = black_box(g.unit());
+            assert_eq!(powi_shininess(x, 1.0), black_box(x).powi(SHININESS), "{x}");
+        }
+        for x in [0.0, -0.0, 1.0, 1.0f64.next_down(), 1e-300, 0.5].map(black_box) {
+            assert_eq!(
+                powi_shininess(x, 1.0).to_bits(),
+                x.powi(SHININESS).to_bits(),
+                "{x}"
+            );
         }
     }
 

@@ -7,6 +7,8 @@ use fbs_core::bound::{
 use fbs_core::{Aabb, FlatScene, FrameStats, Op, Ray, RayGen};
 
 use crate::out::Sink;
+#[cfg(target_arch = "x86_64")]
+use crate::packet;
 use crate::ray::{self, Hit, RayTerms};
 
 /// Tiles of the first phase are at most this many pixels on a side.
@@ -249,6 +251,9 @@ struct TileCtx<'a, 'b, B> {
     /// The object of a one-object program: with no active perturbation F is then that base
     /// quadric, an exact quadratic along each ray.
     single: Option<u32>,
+    /// The orthographic tile's common ray data (entry parameter and face), when the rays are
+    /// parallel and share them: the cells of a one-object program then go through packets.
+    uniform: Option<Ray>,
     counters: Counters,
     hits: u64,
     _b: std::marker::PhantomData<B>,
@@ -328,7 +333,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
 ) -> TileWork {
     let r = tile.rect;
     let mut pix = std::mem::take(&mut scratch.pix);
-    tile_rays_into(rays, &r, &mut pix);
+    let template = tile_rays_into(rays, &r, &mut pix);
     let mut done = std::mem::take(&mut scratch.done);
     done.clear();
     done.resize(pix.len(), false);
@@ -353,6 +358,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         scratch,
         sink,
         single,
+        uniform: template.filter(|_| single.is_some() && sink.packets),
         counters: Counters::default(),
         hits: 0,
         _b: std::marker::PhantomData,
@@ -377,11 +383,30 @@ pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
     pix
 }
 
+/// Whether this CPU runs ray packets (x86-64 with AVX2).
+pub(crate) fn packets_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        packet::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether every ray is the orthographic direction -z (the packets' assumption).
+fn is_minus_z(d: [f64; 3]) -> bool {
+    d == [0.0, 0.0, -1.0]
+}
+
 /// [`tile_rays`] into a reused buffer. Orthographic rays are parallel: their clip against the
 /// bounds' depth slab is the same for every pixel, so it is done once per tile
 /// ([`fbs_core::camera::clip`] on a box unbounded in x and y), and per pixel only the origin
 /// and the x and y slab tests remain — the same values as [`RayGen::ray`], bit for bit.
-pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) {
+/// Returns that common ray (its origin is the first pixel's) when the rays are parallel to -z
+/// and every live one shares its direction, entry parameter, exit and entry face.
+pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> Option<Ray> {
     pix.clear();
     if rays.is_orthographic() {
         let b = rays.bounds();
@@ -400,7 +425,7 @@ pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) {
                     .flat_map(|row| (r.c0..=r.c1).map(move |col| (row, col)))
                     .map(|(row, col)| rays.ray(row, col)),
             );
-            return;
+            return None;
         }
         for (k, x) in xs[..cols].iter_mut().enumerate() {
             *x = rays
@@ -420,13 +445,14 @@ pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) {
                 pix.push(ray);
             }
         }
-        return;
+        return is_minus_z(template.dir).then_some(template);
     }
     for row in r.r0..=r.r1 {
         for col in r.c0..=r.c1 {
             pix.push(rays.ray(row, col));
         }
     }
+    None
 }
 
 impl<B: QuadricBound> TileCtx<'_, '_, B> {
@@ -467,6 +493,11 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// ray is that object's base quadric, an exact quadratic in t, so each pending ray's first
     /// point with F >= 0 in `[t0, t1]` is found in closed form (one term, one "cell" per ray).
     fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(u) = self.uniform {
+            self.solve_packets(o, &u, &[], r, t0, t1);
+            return;
+        }
         let q = &self.scene.objects[o as usize].base;
         let ortho = self.rays.is_orthographic();
         for row in r.r0..=r.r1 {
@@ -617,6 +648,16 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
     /// of its segment decide, and a sign change is refined by safeguarded Newton.
     fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(u)) = (self.single, self.uniform) {
+            let scene = self.scene;
+            let base = &scene.objects[o as usize].base;
+            if let Some((perts, n)) = packet::perts_of(scene, o, &self.scratch.levels[level], base)
+            {
+                self.solve_packets(o, &u, &perts[..n], r, t0, t1);
+                return;
+            }
+        }
         let mut one = ray::OneObject::new();
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
@@ -670,6 +711,76 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 self.resolve(i, &h);
             }
         }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// The closed-form (no `perts`) or monotone solve of every pending ray of `r` over
+    /// `[t0, t1]`, in packets ([`packet`]): the tile's rays are the orthographic `u` but for
+    /// their origins, the program is object `o`, `perts` its active perturbations here.
+    fn solve_packets(
+        &mut self,
+        o: u32,
+        u: &Ray,
+        perts: &[(&fbs_core::Quadric, f64)],
+        r: &Rect,
+        t0: f64,
+        t1: f64,
+    ) {
+        let scene = self.scene;
+        let sink = self.sink;
+        let obj = &scene.objects[o as usize];
+        let job = packet::Job {
+            base: &obj.base,
+            perts,
+            albedo: obj.color,
+            tmin: u.tmin,
+            entry_normal: u.entry_normal,
+            eps: self.eps,
+            shader: &sink.shader,
+        };
+        // The rays are parallel and enter and leave the bounds together: one segment.
+        let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
+        if s0 > s1 {
+            return;
+        }
+        let mut p = packet::Packet::new(u.origin[2], s0, s1);
+        let mut res = packet::Resolved::new();
+        let w = self.rect.cols();
+        for row in r.r0..=r.r1 {
+            let base = (row - self.rect.r0) * w;
+            let frame_row = sink.index(row, 0);
+            for col in r.c0..=r.c1 {
+                let i = base + (col - self.rect.c0);
+                let ray = &self.pix[i as usize];
+                if self.done[i as usize] || !ray.is_live() {
+                    continue;
+                }
+                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                    self.flush(&job, &mut p, &mut res);
+                }
+            }
+        }
+        if p.n > 0 {
+            self.flush(&job, &mut p, &mut res);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// Resolve a packet and write its hits into the frame.
+    fn flush(&mut self, job: &packet::Job, p: &mut packet::Packet, res: &mut packet::Resolved) {
+        packet::count(job, p, &mut self.counters);
+        packet::resolve(job, p, res);
+        for k in 0..p.n {
+            if !res.hit[k] {
+                continue;
+            }
+            let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+            self.sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+            self.done[p.idx[k] as usize] = true;
+            self.unresolved -= 1;
+            self.hits += 1;
+        }
+        p.n = 0;
     }
 
     /// A cell entirely inside: every pending ray hits at its first point in the cell.
