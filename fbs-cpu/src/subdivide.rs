@@ -331,6 +331,17 @@ pub(crate) fn render_tile<B: QuadricBound>(
     scratch: &mut Scratch,
     sink: &Sink,
 ) -> TileWork {
+    #[cfg(target_arch = "x86_64")]
+    if let ([Op::Push(o)], true, true, true) = (
+        &scene.program[..],
+        tile.active.is_empty(),
+        sink.packets,
+        rays.is_orthographic(),
+    ) {
+        if let Some(work) = plain_tile(scene, rays, eps, tile, sink, *o) {
+            return work;
+        }
+    }
     let r = tile.rect;
     let mut pix = std::mem::take(&mut scratch.pix);
     let template = tile_rays_into(rays, &r, &mut pix);
@@ -374,6 +385,98 @@ pub(crate) fn render_tile<B: QuadricBound>(
     ctx.scratch.pix = ctx.pix;
     ctx.scratch.done = ctx.done;
     work
+}
+
+/// A tile with no active perturbation of a one-object scene under the orthographic camera: F
+/// is the base quadric in the whole tile, so every ray is solved in closed form, in packets,
+/// straight from the pixel coordinates (no per-pixel ray records, no cell recursion): the
+/// same rays, values, hits, misses and counters as [`TileCtx::solve_exact`] on the tile.
+/// `None` where the tile's rays do not take the packets' shape (the caller goes the general
+/// way).
+#[cfg(target_arch = "x86_64")]
+fn plain_tile(
+    scene: &FlatScene,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    sink: &Sink,
+    o: u32,
+) -> Option<TileWork> {
+    let r = tile.rect;
+    let cols = r.cols() as usize;
+    if cols > TILE as usize {
+        return None;
+    }
+    // The rays of `tile_rays_into`: one clip against the depth slab, x and y per pixel.
+    let b = rays.bounds();
+    let (o0, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
+    if !is_minus_z(d) {
+        return None;
+    }
+    let slab = Aabb {
+        min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
+        max: [f64::INFINITY, f64::INFINITY, b.max[2]],
+    };
+    let u = fbs_core::camera::clip(o0, d, &slab);
+    let mut xs = [0.0f64; TILE as usize];
+    let mut x_in = [false; TILE as usize];
+    for k in 0..cols {
+        let x = rays
+            .ray_at((r.c0 + k as u32) as f64 + 0.5, r.r0 as f64 + 0.5)
+            .0[0];
+        xs[k] = x;
+        x_in[k] = !(x < b.min[0] || x > b.max[0]);
+    }
+    let obj = &scene.objects[o as usize];
+    let job = packet::Job {
+        base: &obj.base,
+        perts: &[],
+        albedo: obj.color,
+        tmin: u.tmin,
+        entry_normal: u.entry_normal,
+        eps,
+        shader: &sink.shader,
+    };
+    let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
+    let live = u.is_live() && s0 <= s1;
+    let mut work = TileWork::default();
+    let mut p = packet::Packet::new(o0[2], s0, s1);
+    let mut res = packet::Resolved::new();
+    let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
+        packet::count(&job, p, &mut work.counters);
+        packet::resolve(&job, p, &mut res);
+        for k in 0..p.n {
+            if res.hit[k] {
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+                work.hits += 1;
+            } else {
+                sink.out.misses(p.fi[k], 1);
+            }
+        }
+        p.n = 0;
+    };
+    for row in r.r0..=r.r1 {
+        let (orow, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
+        let y = orow[1];
+        let y_in = !(y < b.min[1] || y > b.max[1]);
+        let first = sink.index(row, r.c0);
+        if !(live && y_in) {
+            sink.out.misses(first, cols);
+            continue;
+        }
+        for k in 0..cols {
+            if !x_in[k] {
+                sink.out.misses(first + k, 1);
+            } else if p.push(0, first + k, xs[k], y) {
+                flush(&mut p, &mut work);
+            }
+        }
+    }
+    if p.n > 0 {
+        flush(&mut p, &mut work);
+    }
+    Some(work)
 }
 
 /// The primary rays of a tile's pixels, row-major.
