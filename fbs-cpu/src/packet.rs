@@ -206,6 +206,15 @@ mod v {
         pub fn load(a: &[f64; 4]) -> V {
             V(unsafe { _mm256_loadu_pd(a.as_ptr()) })
         }
+        /// The lanes from four scalars (element loads: an array just written element by
+        /// element is not read back as one vector, which would wait for the stores to drain
+        /// instead of forwarding them).
+        #[inline(always)]
+        pub fn gather4(a: &[f64; 4]) -> V {
+            // Volatile: kept as four loads (LLVM would merge plain ones into the vector load).
+            let e = |k: usize| unsafe { std::ptr::read_volatile(&a[k]) };
+            V(unsafe { _mm256_setr_pd(e(0), e(1), e(2), e(3)) })
+        }
         #[inline(always)]
         pub fn store(self) -> [f64; 4] {
             let mut a = [0.0; 4];
@@ -295,8 +304,8 @@ struct PV {
 #[inline(always)]
 fn lanes(p: &Packet) -> PV {
     PV {
-        x: V::load(&p.x),
-        y: V::load(&p.y),
+        x: V::gather4(&p.x),
+        y: V::gather4(&p.y),
         z: V::splat(p.z),
         s0: V::splat(p.s0),
         s1: V::splat(p.s1),
@@ -327,18 +336,23 @@ struct Terms {
 }
 
 impl Terms {
+    /// The base alone; [`Terms::load`] writes the perturbations in place (the struct is a
+    /// kilobyte: built where it stays, not returned).
     #[inline(always)]
-    fn load(job: &Job, p: &PV) -> Self {
-        let base = along(job.base, p);
-        let mut perts = [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX];
-        for (slot, (q, f)) in perts.iter_mut().zip(job.perts) {
+    fn new(job: &Job, p: &PV) -> Self {
+        Terms {
+            base: along(job.base, p),
+            perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
+            n: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn load(&mut self, job: &Job, p: &PV) {
+        for (slot, (q, f)) in self.perts.iter_mut().zip(job.perts) {
             slot.write((along(q, p), V::splat(*f)));
         }
-        Terms {
-            base,
-            perts,
-            n: job.perts.len(),
-        }
+        self.n = job.perts.len();
     }
 
     /// Value and derivative at t of every lane ([`crate::ray::OneObject::eval`]).
@@ -534,7 +548,8 @@ fn plain_body(job: &Job, p: &Packet, out: &mut Resolved) {
 fn monotone_body(job: &Job, p: &Packet, out: &mut Resolved) {
     let pv = lanes(p);
     let zero = V::splat(0.0);
-    let terms = Terms::load(job, &pv);
+    let mut terms = Terms::new(job, &pv);
+    terms.load(job, &pv);
     let (fa, _) = terms.eval(pv.s0);
     let (fb, _) = terms.eval(pv.s1);
     let inside = fa.ge(zero);
