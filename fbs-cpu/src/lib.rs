@@ -89,12 +89,48 @@ impl Method {
     }
 }
 
+/// How the CPU backend uses ray packets ([`CpuCaster::set_packets`]): the cells of one-object
+/// scenes under the orthographic camera resolve several rays at a time with vector
+/// instructions, with the same results bit for bit as the scalar path.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Packets {
+    /// Every pixel takes the scalar path.
+    Off,
+    /// Four rays per packet (x86-64 AVX2).
+    Avx2,
+    /// Eight rays per packet (x86-64 AVX-512F).
+    Avx512,
+}
+
+impl Packets {
+    /// Rays per packet (0 when off).
+    pub fn lanes(self) -> usize {
+        match self {
+            Packets::Off => 0,
+            Packets::Avx2 => 4,
+            Packets::Avx512 => 8,
+        }
+    }
+
+    /// The widest packets this CPU runs.
+    pub fn best() -> Packets {
+        #[cfg(target_arch = "x86_64")]
+        {
+            packet::best()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Packets::Off
+        }
+    }
+}
+
 /// The CPU backend.
 pub struct CpuCaster {
     pool: rayon::ThreadPool,
     threads: usize,
     method: Method,
-    packets: bool,
+    packets: Packets,
 }
 
 impl CpuCaster {
@@ -124,7 +160,7 @@ impl CpuCaster {
             pool,
             threads,
             method,
-            packets: subdivide::packets_available(),
+            packets: Packets::best(),
         })
     }
 
@@ -138,17 +174,18 @@ impl CpuCaster {
         self.method
     }
 
-    /// Whether ray packets are used: the cells of one-object scenes under the orthographic
-    /// camera resolve four rays at a time with AVX2 (on by default where the CPU has it).
-    pub fn packets(&self) -> bool {
+    /// The ray packets in use (by default the widest the CPU runs: [`Packets::best`]).
+    pub fn packets(&self) -> Packets {
         self.packets
     }
 
-    /// Turn ray packets off (`false`: every pixel takes the scalar path) or back on; on is
-    /// ignored where the CPU has no AVX2. The frames are the same bit for bit either way
-    /// (`tests/packets.rs`); this exists to show that and to measure the difference.
-    pub fn set_packets(&mut self, on: bool) {
-        self.packets = on && subdivide::packets_available();
+    /// Use packets of at most this width (`Packets::Off`: every pixel takes the scalar
+    /// path); a width the CPU lacks falls back to the widest it has. Returns the width now in
+    /// use. The frames are the same bit for bit at every width (`tests/packets.rs`); this
+    /// exists to show that and to measure the difference.
+    pub fn set_packets(&mut self, at_most: Packets) -> Packets {
+        self.packets = at_most.min(Packets::best());
+        self.packets
     }
 
     fn render_with<B: QuadricBound>(

@@ -147,7 +147,12 @@ pub(crate) struct Shader {
 struct Srgb8 {
     steps: [f64; 256],
     start: Box<[u8; Srgb8::BUCKETS + 1]>,
+    /// `start` as i32, for the packets' gathers.
+    start32: Box<[i32; Srgb8::BUCKETS + 1]>,
 }
+
+/// Buckets of the sRGB table ([`Shader::srgb_tables`]).
+pub(crate) const SRGB_BUCKETS: usize = Srgb8::BUCKETS;
 
 impl Srgb8 {
     const BUCKETS: usize = 4096;
@@ -171,7 +176,15 @@ impl Srgb8 {
             let v = i as f64 / Self::BUCKETS as f64;
             *st = steps.partition_point(|&s| s <= v) as u8;
         }
-        Srgb8 { steps, start }
+        let mut start32 = Box::new([0i32; Self::BUCKETS + 1]);
+        for (w, &b) in start32.iter_mut().zip(start.iter()) {
+            *w = b as i32;
+        }
+        Srgb8 {
+            steps,
+            start,
+            start32,
+        }
     }
 
     #[inline]
@@ -246,10 +259,12 @@ impl Shader {
         self.fixed
     }
 
-    /// `to_srgb8(v)`.
-    #[inline(always)]
-    pub fn srgb8(&self, v: f64) -> u8 {
-        self.srgb.get(v)
+    /// The sRGB table: the linear value of each 8-bit step (`steps[k]`: where the output
+    /// steps from k to k + 1; `steps[255]` is infinite) and, per bucket of [`SRGB_BUCKETS`]
+    /// over [0, 1], the output at the bucket's low end. A bucket holds at most one step:
+    /// `to_srgb8(v) = start[⌊v · BUCKETS⌋] + (steps[start[..]] <= v)` for v in [0, 1].
+    pub fn srgb_tables(&self) -> (&[f64; 256], &[i32; SRGB_BUCKETS + 1]) {
+        (&self.srgb.steps, &self.srgb.start32)
     }
 
     /// The colour of a hit record on a ray.
@@ -267,8 +282,8 @@ pub(crate) struct Sink<'a> {
     pub shader: Shader,
     /// The scene (object colours).
     pub scene: &'a fbs_core::FlatScene,
-    /// Whether one-object orthographic cells go through ray packets (`crate::packet`).
-    pub packets: bool,
+    /// The ray packets one-object orthographic cells go through (`crate::packet`).
+    pub packets: crate::Packets,
 }
 
 impl Sink<'_> {

@@ -1,4 +1,4 @@
-//! Ray packets: the per-pixel work of one-object orthographic cells, [`LANES`] rays at a time.
+//! Ray packets: the per-pixel work of one-object orthographic cells, 4 or 8 rays at a time.
 //!
 //! Most pixels of a one-object scene under the orthographic camera end in one of two cells:
 //! a cell where no perturbation is active (the base quadric alone: a closed-form root) or a
@@ -6,31 +6,34 @@
 //! safeguarded Newton refinement). Both do the same arithmetic on every ray of the cell — the
 //! same terms, the same constants, only the ray origins differ — so the rays are grouped into
 //! packets and every step (the quadratics along the rays, the root, Newton's iterations, the
-//! gradient and normal, the shading) runs over the packet's lanes with vector instructions:
-//! the steps are written on four-lane AVX registers ([`v`]) with selects instead of branches,
-//! in functions compiled with AVX2 enabled, used after a run-time check ([`available`]). The
-//! module exists on x86-64 only; elsewhere, and on CPUs without AVX2, the same cells take the
-//! scalar path.
+//! gradient and normal, the shading and the sRGB table) runs over the packet's lanes with
+//! vector instructions. The steps are written once, generic over [`Wide`] (selects instead of
+//! branches), and compiled for AVX2 registers of four f64 ([`v4`]) and AVX-512 registers of
+//! eight ([`v8`]) in functions with those target features, picked at run time ([`best`],
+//! [`crate::Packets`]). The module exists on x86-64 only; elsewhere, and on CPUs without
+//! AVX2, the same cells take the scalar path.
 //!
 //! Every lane does exactly the operations of the scalar path, in the same order
 //! ([`crate::methods::first_nonnegative`], [`crate::ray::OneObject::eval`],
 //! [`crate::ray::refine_with`], [`crate::ray::hit_at`], the shading of [`crate::out::Shader`]):
-//! the frames are bit-identical (`tests::packets_match_scalar` and the frame tests in
-//! `tests/packets.rs`).
+//! the frames are bit-identical at every width (`tests/packets.rs`).
 
 use std::mem::MaybeUninit;
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 use fbs_core::bound::Counters;
+use fbs_core::shade::{AMBIENT, SPECULAR};
 use fbs_core::{FlatScene, Quadric};
 
-use crate::out::{powi_shininess, Shader};
+use crate::out::{powi_shininess, Shader, SRGB_BUCKETS};
 use crate::ray::ONE_OBJECT_MAX;
-use fbs_core::shade::{AMBIENT, SPECULAR};
 
-/// Rays per packet.
-pub const LANES: usize = 4;
+/// Most rays per packet (the AVX-512 width).
+pub const MAX_LANES: usize = 8;
 
-type L = [f64; LANES];
+pub use crate::Packets;
+
+type L = [f64; MAX_LANES];
 
 /// The rays of a packet: their pixels and the x and y of their origins (lanes `n..` repeat
 /// lane 0). The origins' z and the segment `[s0, s1]` are the same for every ray of a cell
@@ -38,10 +41,12 @@ type L = [f64; LANES];
 #[derive(Clone, Copy)]
 pub(crate) struct Packet {
     pub n: usize,
+    /// Lanes of the packet's width.
+    pub cap: usize,
     /// Pixel index in the tile.
-    pub idx: [u32; LANES],
+    pub idx: [u32; MAX_LANES],
     /// Pixel index in the frame.
-    pub fi: [usize; LANES],
+    pub fi: [usize; MAX_LANES],
     pub x: L,
     pub y: L,
     /// The common origin z and segment of the rays.
@@ -51,13 +56,14 @@ pub(crate) struct Packet {
 }
 
 impl Packet {
-    pub fn new(z: f64, s0: f64, s1: f64) -> Self {
+    pub fn new(width: Packets, z: f64, s0: f64, s1: f64) -> Self {
         Packet {
             n: 0,
-            idx: [0; LANES],
-            fi: [0; LANES],
-            x: [0.0; LANES],
-            y: [0.0; LANES],
+            cap: width.lanes(),
+            idx: [0; MAX_LANES],
+            fi: [0; MAX_LANES],
+            x: [0.0; MAX_LANES],
+            y: [0.0; MAX_LANES],
             z,
             s0,
             s1,
@@ -73,25 +79,26 @@ impl Packet {
         self.x[k] = x;
         self.y[k] = y;
         self.n += 1;
-        self.n == LANES
+        self.n == self.cap
     }
 
     /// Fill the unused lanes with lane 0 (their results are ignored).
     #[inline]
     fn pad(&mut self) {
-        for k in self.n..LANES {
+        for k in self.n..MAX_LANES {
             self.x[k] = self.x[0];
             self.y[k] = self.y[0];
         }
     }
 }
 
-/// What a packet resolved: per lane, whether it hit, and the hit's depth, normal and colour.
+/// What a packet resolved: per lane, whether it hit (bit k of `hit`), and the hit's depth,
+/// normal and colour.
 pub(crate) struct Resolved {
-    pub hit: [bool; LANES],
+    pub hit: u32,
     pub t: L,
     pub n: [L; 3],
-    pub rgba: [[u8; 4]; LANES],
+    pub rgba: [[u8; 4]; MAX_LANES],
 }
 
 /// The constant data of a packet job: the object, its perturbations active in the cell, the
@@ -112,159 +119,357 @@ pub(crate) struct Job<'a> {
     pub shader: &'a Shader,
 }
 
-mod v {
-    //! Four f64 lanes in an AVX register: the few operations the packets need, each the IEEE
-    //! operation of the scalar code (so every lane rounds exactly like the scalar path).
-    //! Only used inside functions compiled with AVX2 enabled, after a run-time check.
-    #![allow(unsafe_op_in_unsafe_fn)]
+/// A vector of f64 lanes: the operations the packets need, each the IEEE operation of the
+/// scalar code (so every lane rounds exactly like the scalar path). The implementations use
+/// AVX2 ([`v4::V4`], four lanes) and AVX-512 ([`v8::V8`], eight lanes) and are only used
+/// inside functions compiled with those features, after a run-time check.
+pub(crate) trait Wide:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// A lane mask.
+    type M: Copy + BitAnd<Output = Self::M> + BitOr<Output = Self::M> + Not<Output = Self::M>;
+    /// Lanes.
+    const N: usize;
+    fn splat(x: f64) -> Self;
+    /// The first N values, read element by element: an array just written element by element
+    /// is not read back as one vector, which would wait for the store buffer to drain (frame
+    /// writes included) instead of forwarding the stores.
+    fn from_lanes(a: &[f64; MAX_LANES]) -> Self;
+    fn to_lanes(self) -> [f64; MAX_LANES];
+    fn sqrt(self) -> Self;
+    /// `|x|` (the sign bit cleared, as `f64::abs`).
+    fn abs(self) -> Self;
+    /// `-x` (the sign bit flipped, as unary minus).
+    fn neg(self) -> Self;
+    /// `x.max(0.0)`: NaN gives 0 as with `f64::max` (MAXPD returns its second operand); on
+    /// ±0 the sign may differ, which callers square away.
+    fn max0(self) -> Self;
+    /// `if m { a } else { b }` per lane.
+    fn select(m: Self::M, a: Self, b: Self) -> Self;
+    fn lt(self, o: Self) -> Self::M;
+    fn le(self, o: Self) -> Self::M;
+    fn gt(self, o: Self) -> Self::M;
+    fn ge(self, o: Self) -> Self::M;
+    fn eq(self, o: Self) -> Self::M;
+    /// `!=`: true on NaN, as in Rust.
+    fn ne(self, o: Self) -> Self::M;
+    /// Lane k's flag in bit k.
+    fn bits(m: Self::M) -> u32;
+    fn from_bits(b: u32) -> Self::M;
+    /// `to_srgb8` of the lanes with the tables of `Shader::srgb_tables` (two gathers): the
+    /// value clamped to [0, 1] (NaN to 0, as `Srgb8::get`), its bucket's start and one step.
+    fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES];
+}
+
+macro_rules! ops {
+    ($t:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
+        impl Add for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn add(self, o: $t) -> $t {
+                // SAFETY: only reached from code compiled with the feature (see `Wide`).
+                $t(unsafe { $add(self.0, o.0) })
+            }
+        }
+        impl Sub for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn sub(self, o: $t) -> $t {
+                $t(unsafe { $sub(self.0, o.0) })
+            }
+        }
+        impl Mul for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn mul(self, o: $t) -> $t {
+                $t(unsafe { $mul(self.0, o.0) })
+            }
+        }
+        impl Div for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn div(self, o: $t) -> $t {
+                $t(unsafe { $div(self.0, o.0) })
+            }
+        }
+    };
+}
+
+mod v4 {
+    //! Four lanes in an AVX register (AVX2).
+    use super::{Wide, MAX_LANES, SRGB_BUCKETS};
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
-    /// Four lanes.
     #[derive(Clone, Copy)]
-    pub struct V(pub __m256d);
-    /// Four lane masks (all bits set: true).
+    pub struct V4(pub __m256d);
+    /// Lane masks (all bits set: true).
     #[derive(Clone, Copy)]
-    pub struct M(pub __m256d);
+    pub struct M4(pub __m256d);
 
-    macro_rules! bin {
-        ($t:ident, $f:ident, $i:ident) => {
-            impl $t for V {
-                type Output = V;
-                #[inline(always)]
-                fn $f(self, o: V) -> V {
-                    // SAFETY: only reached from AVX2 code (see the module docs).
-                    V(unsafe { $i(self.0, o.0) })
-                }
-            }
-        };
-    }
-    bin!(Add, add, _mm256_add_pd);
-    bin!(Sub, sub, _mm256_sub_pd);
-    bin!(Mul, mul, _mm256_mul_pd);
-    bin!(Div, div, _mm256_div_pd);
+    ops!(
+        V4,
+        _mm256_add_pd,
+        _mm256_sub_pd,
+        _mm256_mul_pd,
+        _mm256_div_pd
+    );
 
-    impl BitAnd for M {
-        type Output = M;
+    impl BitAnd for M4 {
+        type Output = M4;
         #[inline(always)]
-        fn bitand(self, o: M) -> M {
-            M(unsafe { _mm256_and_pd(self.0, o.0) })
+        fn bitand(self, o: M4) -> M4 {
+            M4(unsafe { _mm256_and_pd(self.0, o.0) })
         }
     }
-    impl BitOr for M {
-        type Output = M;
+    impl BitOr for M4 {
+        type Output = M4;
         #[inline(always)]
-        fn bitor(self, o: M) -> M {
-            M(unsafe { _mm256_or_pd(self.0, o.0) })
+        fn bitor(self, o: M4) -> M4 {
+            M4(unsafe { _mm256_or_pd(self.0, o.0) })
         }
     }
-    impl Not for M {
-        type Output = M;
+    impl Not for M4 {
+        type Output = M4;
         #[inline(always)]
-        fn not(self) -> M {
-            M(unsafe { _mm256_xor_pd(self.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
-        }
-    }
-
-    impl M {
-        /// Lane k's flag in bit k.
-        #[inline(always)]
-        pub fn bits(self) -> u32 {
-            unsafe { _mm256_movemask_pd(self.0) as u32 }
-        }
-        /// The lanes of a bool array.
-        #[inline(always)]
-        pub fn from_bools(b: [bool; 4]) -> M {
-            let f = |x: bool| if x { -1i64 } else { 0 };
-            M(unsafe {
-                _mm256_castsi256_pd(_mm256_setr_epi64x(f(b[0]), f(b[1]), f(b[2]), f(b[3])))
-            })
-        }
-        /// As a bool array.
-        #[inline(always)]
-        pub fn bools(self) -> [bool; 4] {
-            let b = self.bits();
-            [b & 1 != 0, b & 2 != 0, b & 4 != 0, b & 8 != 0]
+        fn not(self) -> M4 {
+            M4(unsafe { _mm256_xor_pd(self.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
         }
     }
 
     macro_rules! cmp {
         ($f:ident, $p:ident) => {
             #[inline(always)]
-            pub fn $f(self, o: V) -> M {
-                M(unsafe { _mm256_cmp_pd::<$p>(self.0, o.0) })
+            fn $f(self, o: V4) -> M4 {
+                M4(unsafe { _mm256_cmp_pd::<$p>(self.0, o.0) })
             }
         };
     }
 
-    impl V {
+    impl Wide for V4 {
+        type M = M4;
+        const N: usize = 4;
         #[inline(always)]
-        pub fn splat(x: f64) -> V {
-            V(unsafe { _mm256_set1_pd(x) })
+        fn splat(x: f64) -> V4 {
+            V4(unsafe { _mm256_set1_pd(x) })
         }
         #[inline(always)]
-        pub fn load(a: &[f64; 4]) -> V {
-            V(unsafe { _mm256_loadu_pd(a.as_ptr()) })
-        }
-        /// The lanes from four scalars (element loads: an array just written element by
-        /// element is not read back as one vector, which would wait for the stores to drain
-        /// instead of forwarding them).
-        #[inline(always)]
-        pub fn gather4(a: &[f64; 4]) -> V {
-            // Volatile: kept as four loads (LLVM would merge plain ones into the vector load).
+        fn from_lanes(a: &[f64; MAX_LANES]) -> V4 {
+            // Volatile: kept as element loads (plain ones would be merged into a vector load).
             let e = |k: usize| unsafe { std::ptr::read_volatile(&a[k]) };
-            V(unsafe { _mm256_setr_pd(e(0), e(1), e(2), e(3)) })
+            V4(unsafe { _mm256_setr_pd(e(0), e(1), e(2), e(3)) })
         }
         #[inline(always)]
-        pub fn store(self) -> [f64; 4] {
-            let mut a = [0.0; 4];
+        fn to_lanes(self) -> [f64; MAX_LANES] {
+            let mut a = [0.0; MAX_LANES];
             unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
             a
         }
         #[inline(always)]
-        pub fn sqrt(self) -> V {
-            V(unsafe { _mm256_sqrt_pd(self.0) })
+        fn sqrt(self) -> V4 {
+            V4(unsafe { _mm256_sqrt_pd(self.0) })
         }
-        /// `|x|` (the sign bit cleared, as `f64::abs`).
         #[inline(always)]
-        pub fn abs(self) -> V {
-            V(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        fn abs(self) -> V4 {
+            V4(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
         }
-        /// `-x` (the sign bit flipped, as unary minus).
         #[inline(always)]
-        pub fn neg(self) -> V {
-            V(unsafe { _mm256_xor_pd(_mm256_set1_pd(-0.0), self.0) })
+        fn neg(self) -> V4 {
+            V4(unsafe { _mm256_xor_pd(_mm256_set1_pd(-0.0), self.0) })
         }
-        /// `x.max(0.0)` for x not NaN or NaN (`f64::max` returns 0 then, as MAXPD does);
-        /// on ±0 the sign may differ, which callers square away.
         #[inline(always)]
-        pub fn max0(self) -> V {
-            V(unsafe { _mm256_max_pd(self.0, _mm256_setzero_pd()) })
+        fn max0(self) -> V4 {
+            V4(unsafe { _mm256_max_pd(self.0, _mm256_setzero_pd()) })
         }
-        /// `if m { a } else { b }` per lane.
         #[inline(always)]
-        pub fn select(m: M, a: V, b: V) -> V {
-            V(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
+        fn select(m: M4, a: V4, b: V4) -> V4 {
+            V4(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
         }
         cmp!(lt, _CMP_LT_OQ);
         cmp!(le, _CMP_LE_OQ);
         cmp!(gt, _CMP_GT_OQ);
         cmp!(ge, _CMP_GE_OQ);
         cmp!(eq, _CMP_EQ_OQ);
-        // `!=` is true on NaN, as in Rust.
         cmp!(ne, _CMP_NEQ_UQ);
+        #[inline(always)]
+        fn bits(m: M4) -> u32 {
+            unsafe { _mm256_movemask_pd(m.0) as u32 }
+        }
+        #[inline(always)]
+        fn from_bits(b: u32) -> M4 {
+            let f = |k: u32| if b >> k & 1 == 1 { -1i64 } else { 0 };
+            M4(unsafe { _mm256_castsi256_pd(_mm256_setr_epi64x(f(0), f(1), f(2), f(3))) })
+        }
+        #[inline(always)]
+        fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES] {
+            unsafe {
+                let v = _mm256_min_pd(
+                    _mm256_max_pd(self.0, _mm256_setzero_pd()),
+                    _mm256_set1_pd(1.0),
+                );
+                let b = _mm256_cvttpd_epi32(_mm256_mul_pd(v, _mm256_set1_pd(SRGB_BUCKETS as f64)));
+                let b = _mm_min_epi32(b, _mm_set1_epi32(SRGB_BUCKETS as i32));
+                let k = _mm_i32gather_epi32::<4>(start.as_ptr(), b);
+                let s = _mm256_i32gather_pd::<8>(steps.as_ptr(), k);
+                let up = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(s, v)) as u32;
+                let mut ks = [0i32; 4];
+                _mm_storeu_si128(ks.as_mut_ptr() as *mut __m128i, k);
+                let mut out = [0u8; MAX_LANES];
+                for (i, o) in out.iter_mut().take(4).enumerate() {
+                    *o = (ks[i] as u32 + (up >> i & 1)) as u8;
+                }
+                out
+            }
+        }
     }
 }
 
-use v::{M, V};
+mod v8 {
+    //! Eight lanes in an AVX-512 register (AVX-512F; AVX2 for the 8 × i32 table gather).
+    use super::{Wide, MAX_LANES, SRGB_BUCKETS};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+    #[derive(Clone, Copy)]
+    pub struct V8(pub __m512d);
+    /// Lane masks: bit k for lane k.
+    #[derive(Clone, Copy)]
+    pub struct M8(pub __mmask8);
+
+    ops!(
+        V8,
+        _mm512_add_pd,
+        _mm512_sub_pd,
+        _mm512_mul_pd,
+        _mm512_div_pd
+    );
+
+    impl BitAnd for M8 {
+        type Output = M8;
+        #[inline(always)]
+        fn bitand(self, o: M8) -> M8 {
+            M8(self.0 & o.0)
+        }
+    }
+    impl BitOr for M8 {
+        type Output = M8;
+        #[inline(always)]
+        fn bitor(self, o: M8) -> M8 {
+            M8(self.0 | o.0)
+        }
+    }
+    impl Not for M8 {
+        type Output = M8;
+        #[inline(always)]
+        fn not(self) -> M8 {
+            M8(!self.0)
+        }
+    }
+
+    macro_rules! cmp {
+        ($f:ident, $p:ident) => {
+            #[inline(always)]
+            fn $f(self, o: V8) -> M8 {
+                M8(unsafe { _mm512_cmp_pd_mask::<$p>(self.0, o.0) })
+            }
+        };
+    }
+
+    #[inline(always)]
+    fn sign() -> __m512i {
+        unsafe { _mm512_set1_epi64(i64::MIN) }
+    }
+
+    impl Wide for V8 {
+        type M = M8;
+        const N: usize = 8;
+        #[inline(always)]
+        fn splat(x: f64) -> V8 {
+            V8(unsafe { _mm512_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn from_lanes(a: &[f64; MAX_LANES]) -> V8 {
+            let e = |k: usize| unsafe { std::ptr::read_volatile(&a[k]) };
+            V8(unsafe { _mm512_setr_pd(e(0), e(1), e(2), e(3), e(4), e(5), e(6), e(7)) })
+        }
+        #[inline(always)]
+        fn to_lanes(self) -> [f64; MAX_LANES] {
+            let mut a = [0.0; MAX_LANES];
+            unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+        #[inline(always)]
+        fn sqrt(self) -> V8 {
+            V8(unsafe { _mm512_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn abs(self) -> V8 {
+            V8(unsafe {
+                _mm512_castsi512_pd(_mm512_andnot_si512(sign(), _mm512_castpd_si512(self.0)))
+            })
+        }
+        #[inline(always)]
+        fn neg(self) -> V8 {
+            V8(unsafe {
+                _mm512_castsi512_pd(_mm512_xor_si512(sign(), _mm512_castpd_si512(self.0)))
+            })
+        }
+        #[inline(always)]
+        fn max0(self) -> V8 {
+            V8(unsafe { _mm512_max_pd(self.0, _mm512_setzero_pd()) })
+        }
+        #[inline(always)]
+        fn select(m: M8, a: V8, b: V8) -> V8 {
+            V8(unsafe { _mm512_mask_blend_pd(m.0, b.0, a.0) })
+        }
+        cmp!(lt, _CMP_LT_OQ);
+        cmp!(le, _CMP_LE_OQ);
+        cmp!(gt, _CMP_GT_OQ);
+        cmp!(ge, _CMP_GE_OQ);
+        cmp!(eq, _CMP_EQ_OQ);
+        cmp!(ne, _CMP_NEQ_UQ);
+        #[inline(always)]
+        fn bits(m: M8) -> u32 {
+            m.0 as u32
+        }
+        #[inline(always)]
+        fn from_bits(b: u32) -> M8 {
+            M8(b as u8)
+        }
+        #[inline(always)]
+        fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES] {
+            unsafe {
+                let v = _mm512_min_pd(
+                    _mm512_max_pd(self.0, _mm512_setzero_pd()),
+                    _mm512_set1_pd(1.0),
+                );
+                let b = _mm512_cvttpd_epi32(_mm512_mul_pd(v, _mm512_set1_pd(SRGB_BUCKETS as f64)));
+                let b = _mm256_min_epi32(b, _mm256_set1_epi32(SRGB_BUCKETS as i32));
+                let k = _mm256_i32gather_epi32::<4>(start.as_ptr(), b);
+                let s = _mm512_i32gather_pd::<8>(k, steps.as_ptr());
+                let up = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(s, v) as u32;
+                let mut ks = [0i32; 8];
+                _mm256_storeu_si256(ks.as_mut_ptr() as *mut __m256i, k);
+                let mut out = [0u8; MAX_LANES];
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = (ks[i] as u32 + (up >> i & 1)) as u8;
+                }
+                out
+            }
+        }
+    }
+}
+
+use v4::V4;
+use v8::V8;
 
 /// The orthographic ray direction.
 const DIR: [f64; 3] = [0.0, 0.0, -1.0];
 
 /// `q.eval(o)` lane by lane (the operations of [`Quadric::eval`]).
 #[inline(always)]
-fn q_eval(q: &Quadric, x: V, y: V, z: V) -> V {
-    let c = q.c.map(V::splat);
+fn q_eval<W: Wide>(q: &Quadric, x: W, y: W, z: W) -> W {
+    let c = q.c.map(W::splat);
     x * (c[0] * x + c[3] * y + c[4] * z + c[6])
         + y * (c[1] * y + c[5] * z + c[7])
         + z * (c[2] * z + c[8])
@@ -273,9 +478,9 @@ fn q_eval(q: &Quadric, x: V, y: V, z: V) -> V {
 
 /// `q.grad(p)` lane by lane (the operations of [`Quadric::grad`]).
 #[inline(always)]
-fn q_grad(q: &Quadric, x: V, y: V, z: V) -> [V; 3] {
-    let c = q.c.map(V::splat);
-    let two = V::splat(2.0);
+fn q_grad<W: Wide>(q: &Quadric, x: W, y: W, z: W) -> [W; 3] {
+    let c = q.c.map(W::splat);
+    let two = W::splat(2.0);
     [
         two * c[0] * x + c[3] * y + c[4] * z + c[6],
         two * c[1] * y + c[3] * x + c[5] * z + c[7],
@@ -283,63 +488,66 @@ fn q_grad(q: &Quadric, x: V, y: V, z: V) -> [V; 3] {
     ]
 }
 
-/// The quadratic of one term along the packet's rays ([`crate::ray::along_ortho`]).
+/// The quadratic of one term along the packet's rays ([`crate::ray::along_ortho`]), with
+/// `2a` (the derivative's coefficient: the same product the scalar code forms first).
 #[derive(Clone, Copy)]
-struct Along {
-    a: V,
-    b: V,
-    c: V,
+struct Along<W> {
+    a: W,
+    a2: W,
+    b: W,
+    c: W,
 }
 
 /// The packet's origins and segments as lanes.
 #[derive(Clone, Copy)]
-struct PV {
-    x: V,
-    y: V,
-    z: V,
-    s0: V,
-    s1: V,
+struct PV<W> {
+    x: W,
+    y: W,
+    z: W,
+    s0: W,
+    s1: W,
 }
 
 #[inline(always)]
-fn lanes(p: &Packet) -> PV {
+fn lanes<W: Wide>(p: &Packet) -> PV<W> {
     PV {
-        x: V::gather4(&p.x),
-        y: V::gather4(&p.y),
-        z: V::splat(p.z),
-        s0: V::splat(p.s0),
-        s1: V::splat(p.s1),
+        x: W::from_lanes(&p.x),
+        y: W::from_lanes(&p.y),
+        z: W::splat(p.z),
+        s0: W::splat(p.s0),
+        s1: W::splat(p.s1),
     }
 }
 
 #[inline(always)]
-fn along(q: &Quadric, p: &PV) -> Along {
+fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
     let c = &q.c;
-    let b = (V::splat(2.0) * V::splat(c[2]) * p.z
-        + V::splat(c[4]) * p.x
-        + V::splat(c[5]) * p.y
-        + V::splat(c[8]))
+    let b = (W::splat(2.0) * W::splat(c[2]) * p.z
+        + W::splat(c[4]) * p.x
+        + W::splat(c[5]) * p.y
+        + W::splat(c[8]))
     .neg();
     Along {
-        a: V::splat(c[2]),
+        a: W::splat(c[2]),
+        a2: W::splat(2.0 * c[2]),
         b,
         c: q_eval(q, p.x, p.y, p.z),
     }
 }
 
 /// The terms of a one-object job along the packet's rays.
-struct Terms {
-    base: Along,
-    /// The first `n` are written.
-    perts: [MaybeUninit<(Along, V)>; ONE_OBJECT_MAX],
+struct Terms<W> {
+    base: Along<W>,
+    /// The first `n` are written: each term's quadratic, f and 3f.
+    perts: [MaybeUninit<(Along<W>, W, W)>; ONE_OBJECT_MAX],
     n: usize,
 }
 
-impl Terms {
+impl<W: Wide> Terms<W> {
     /// The base alone; [`Terms::load`] writes the perturbations in place (the struct is a
-    /// kilobyte: built where it stays, not returned).
+    /// kilobyte or two: built where it stays, not returned).
     #[inline(always)]
-    fn new(job: &Job, p: &PV) -> Self {
+    fn new(job: &Job, p: &PV<W>) -> Self {
         Terms {
             base: along(job.base, p),
             perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
@@ -348,29 +556,41 @@ impl Terms {
     }
 
     #[inline(always)]
-    fn load(&mut self, job: &Job, p: &PV) {
+    fn load(&mut self, job: &Job, p: &PV<W>) {
         for (slot, (q, f)) in self.perts.iter_mut().zip(job.perts) {
-            slot.write((along(q, p), V::splat(*f)));
+            slot.write((along(q, p), W::splat(*f), W::splat(3.0 * f)));
         }
         self.n = job.perts.len();
     }
 
-    /// Value and derivative at t of every lane ([`crate::ray::OneObject::eval`]).
+    /// Value at t of every lane (the value of [`crate::ray::OneObject::eval`]).
     #[inline(always)]
-    fn eval(&self, t: V) -> (V, V) {
-        let two = V::splat(2.0);
-        let three = V::splat(3.0);
+    fn value(&self, t: W) -> W {
         let q = &self.base;
         let mut v = (q.a * t + q.b) * t + q.c;
-        let mut d = two * q.a * t + q.b;
         for slot in &self.perts[..self.n] {
             // SAFETY: the first n slots are written by `load`.
-            let (q, f) = unsafe { slot.assume_init_ref() };
+            let (q, f, _) = unsafe { slot.assume_init_ref() };
             let x = (q.a * t + q.b) * t + q.c;
-            let dq = two * q.a * t + q.b;
-            let pos = x.gt(V::splat(0.0));
-            v = V::select(pos, v + *f * x * x * x, v);
-            d = V::select(pos, d + three * *f * x * x * dq, d);
+            v = W::select(x.gt(W::splat(0.0)), v + *f * x * x * x, v);
+        }
+        v
+    }
+
+    /// Value and derivative at t of every lane ([`crate::ray::OneObject::eval`]).
+    #[inline(always)]
+    fn eval(&self, t: W) -> (W, W) {
+        let q = &self.base;
+        let mut v = (q.a * t + q.b) * t + q.c;
+        let mut d = q.a2 * t + q.b;
+        for slot in &self.perts[..self.n] {
+            // SAFETY: the first n slots are written by `load`.
+            let (q, f, f3) = unsafe { slot.assume_init_ref() };
+            let x = (q.a * t + q.b) * t + q.c;
+            let dq = q.a2 * t + q.b;
+            let pos = x.gt(W::splat(0.0));
+            v = W::select(pos, v + *f * x * x * x, v);
+            d = W::select(pos, d + *f3 * x * x * dq, d);
         }
         (v, d)
     }
@@ -379,165 +599,160 @@ impl Terms {
 /// [`crate::methods::first_nonnegative`] lane by lane: the hit mask and root; lanes where the
 /// quadratic is degenerate (linear) are flagged for the scalar function.
 #[inline(always)]
-fn first_nonnegative(t: &Along, p: &PV) -> (M, V, M) {
-    let zero = V::splat(0.0);
+fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W::M) {
+    let zero = W::splat(0.0);
     let (a, b, c, t0, t1) = (t.a, t.b, t.c, p.s0, p.s1);
     let inside = ((a * t0 + b) * t0 + c).ge(zero);
     // scale = max(|a|, |b|, |c|) (no NaN here: the inputs are finite).
     let (aa, ab, ac) = (a.abs(), b.abs(), c.abs());
-    let m = V::select(ab.gt(aa), ab, aa);
-    let scale = V::select(ac.gt(m), ac, m);
-    let linear = !inside & aa.le(V::splat(1e-14) * scale);
-    let disc = b * b - V::splat(4.0) * a * c;
+    let m = W::select(ab.gt(aa), ab, aa);
+    let scale = W::select(ac.gt(m), ac, m);
+    let linear = !inside & aa.le(W::splat(1e-14) * scale);
+    let disc = b * b - W::splat(4.0) * a * c;
     let sq = disc.sqrt();
-    let q = V::splat(-0.5) * (b + V::select(b.ge(zero), sq, sq.neg()));
+    let q = W::splat(-0.5) * (b + W::select(b.ge(zero), sq, sq.neg()));
     let nz = q.ne(zero);
-    let r0 = V::select(nz, q / a, zero);
-    let r1 = V::select(nz, c / q, zero);
+    let r0 = W::select(nz, q / a, zero);
+    let r1 = W::select(nz, c / q, zero);
     let swap = r0.gt(r1);
-    let lo = V::select(swap, r1, r0);
-    let hi = V::select(swap, r0, r1);
+    let lo = W::select(swap, r1, r0);
+    let hi = W::select(swap, r0, r1);
     let after_lo = lo.gt(t0);
-    let r = V::select(after_lo, lo, hi);
+    let r = W::select(after_lo, lo, hi);
     let found = disc.ge(zero) & (after_lo | hi.gt(t0)) & r.le(t1);
     // The root is after t0, so `root.max(t0)` is the root.
-    (inside | found, V::select(inside, t0, r), linear)
+    (inside | found, W::select(inside, t0, r), linear)
 }
 
 /// [`crate::ray::refine_with`] lane by lane on the lanes of `todo` (brackets `[a, b]` with
 /// `f(a) = fa < 0 <= f(b) = fb`), the lanes iterating together until each has returned.
 #[inline(always)]
-fn refine(terms: &Terms, a: V, b: V, fa: V, fb: V, eps: f64, todo: M) -> V {
-    let zero = V::splat(0.0);
-    let half = V::splat(0.5);
+fn refine<W: Wide>(terms: &Terms<W>, a: W, b: W, fa: W, fb: W, eps: f64, todo: W::M) -> W {
+    let zero = W::splat(0.0);
+    let half = W::splat(0.5);
     let (mut lo, mut hi) = (a, b);
-    let mut t = V::select(fb.gt(fa), a - fa * (b - a) / (fb - fa), half * (a + b));
-    let tol_b = V::splat(1e-13) * (V::splat(1.0) + b.abs());
-    let tol_e = V::splat(eps * 1e-3);
-    let tol = V::select(tol_b.gt(tol_e), tol_b, tol_e);
+    let mut t = W::select(fb.gt(fa), a - fa * (b - a) / (fb - fa), half * (a + b));
+    let tol_b = W::splat(1e-13) * (W::splat(1.0) + b.abs());
+    let tol_e = W::splat(eps * 1e-3);
+    let tol = W::select(tol_b.gt(tol_e), tol_b, tol_e);
     let mut out = b;
     let mut live = todo;
     for _ in 0..100 {
-        if live.bits() == 0 {
+        if W::bits(live) == 0 {
             return out;
         }
         let (f, df) = terms.eval(t);
         let up = f.ge(zero);
-        hi = V::select(up, t, hi);
-        lo = V::select(up, lo, t);
+        hi = W::select(up, t, hi);
+        lo = W::select(up, lo, t);
         let stop = f.eq(zero) | (hi - lo).le(tol);
-        let step = V::select(df.ne(zero), f / df, V::splat(f64::INFINITY));
+        let step = W::select(df.ne(zero), f / df, W::splat(f64::INFINITY));
         let tn = t - step;
         let inside = tn.gt(lo) & tn.lt(hi);
         let close = inside & step.abs().le(tol);
         let done = stop | close;
-        out = V::select(live & done, V::select(stop, hi, tn), out);
+        out = W::select(live & done, W::select(stop, hi, tn), out);
         live = live & !done;
-        t = V::select(inside, tn, half * (lo + hi));
+        t = W::select(inside, tn, half * (lo + hi));
     }
     // Lanes still iterating after 100 steps return their upper bracket end.
-    V::select(live, hi, out)
+    W::select(live, hi, out)
 }
 
 /// Hit records and colours of the lanes at depths `t` ([`crate::ray::hit_at`] and the
 /// shader): the normal of the base quadric plus the job's perturbations that are positive at
 /// the hit, or the entry face's normal at the entry.
 #[inline(always)]
-fn finish(job: &Job, p: &PV, hit: M, t: V, out: &mut Resolved) {
-    let zero = V::splat(0.0);
-    let px = p.x + t * V::splat(DIR[0]);
-    let py = p.y + t * V::splat(DIR[1]);
-    let pz = p.z + t * V::splat(DIR[2]);
+fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) {
+    let zero = W::splat(0.0);
+    let px = p.x + t * W::splat(DIR[0]);
+    let py = p.y + t * W::splat(DIR[1]);
+    let pz = p.z + t * W::splat(DIR[2]);
     let mut g = q_grad(job.base, px, py, pz);
     for (q, f) in job.perts {
         let v = q_eval(q, px, py, pz);
         let h = q_grad(q, px, py, pz);
-        let k = V::splat(3.0) * V::splat(*f) * v * v;
+        let k = W::splat(3.0 * f) * v * v;
         let pos = v.gt(zero);
         for j in 0..3 {
-            g[j] = V::select(pos, g[j] + k * h[j], g[j]);
+            g[j] = W::select(pos, g[j] + k * h[j], g[j]);
         }
     }
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    let ok = len.gt(zero) & len.lt(V::splat(f64::INFINITY));
-    let entry = t.le(V::splat(job.tmin));
-    let m1 = V::splat(-1.0);
-    let mut n = [[0.0; LANES]; 3];
-    let mut nl = [V::splat(0.0); 3];
+    let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+    let entry = t.le(W::splat(job.tmin));
+    let m1 = W::splat(-1.0);
+    let mut nl = [zero; 3];
     for j in 0..3 {
         let nv = m1 * g[j] / len;
-        let fallback = V::select(entry, V::splat(job.entry_normal[j]), V::splat(-DIR[j]));
-        nl[j] = V::select(ok & !entry, nv, fallback);
-        n[j] = nl[j].store();
+        let fallback = W::select(entry, W::splat(job.entry_normal[j]), W::splat(-DIR[j]));
+        nl[j] = W::select(ok & !entry, nv, fallback);
+        out.n[j] = nl[j].to_lanes();
     }
     shade(job, &nl, &mut out.rgba);
-    out.hit = hit.bools();
-    out.t = t.store();
-    out.n = n;
+    out.hit = W::bits(hit);
+    out.t = t.to_lanes();
 }
 
 /// [`crate::out::Shader::rgba`] of the lanes' normals under the fixed orthographic view: the
-/// operations of the scalar shader, lane by lane; the sRGB table per lane.
+/// operations of the scalar shader, lane by lane, and the sRGB table by gathers.
 #[inline(always)]
-fn shade(job: &Job, n: &[V; 3], out: &mut [[u8; 4]; LANES]) {
+fn shade<W: Wide>(job: &Job, n: &[W; 3], out: &mut [[u8; 4]; MAX_LANES]) {
     debug_assert!(job.shader.fixed());
-    let zero = V::splat(0.0);
-    let mut diffuse = V::splat(AMBIENT);
+    let zero = W::splat(0.0);
+    let mut diffuse = W::splat(AMBIENT);
     let mut spec = zero;
     for l in job.shader.lamps() {
-        let d = l.direction.map(V::splat);
-        let i = V::splat(l.intensity);
+        let d = l.direction.map(W::splat);
+        let i = W::splat(l.intensity);
         let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
         let lit = ndl.gt(zero);
-        diffuse = V::select(lit, diffuse + i * ndl, diffuse);
+        diffuse = W::select(lit, diffuse + i * ndl, diffuse);
         if let Some(h) = l.half {
-            let h = h.map(V::splat);
+            let h = h.map(W::splat);
             let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
-            let s = spec + i * V::splat(SPECULAR) * powi_shininess(ndh, V::splat(1.0));
-            spec = V::select(lit, s, spec);
+            let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
+            spec = W::select(lit, s, spec);
         }
     }
-    let mut c = [[0.0; LANES]; 3];
+    let (steps, start) = job.shader.srgb_tables();
+    let mut c = [[0u8; MAX_LANES]; 3];
     for (j, cj) in c.iter_mut().enumerate() {
-        let x = V::splat(job.albedo[j]) * diffuse + spec;
+        let x = W::splat(job.albedo[j]) * diffuse + spec;
         // `clamp(0, 1)`: below 0 is 0, above 1 is 1 (NaN passes, as in `f64::clamp`).
-        let x = V::select(x.lt(zero), zero, x);
-        *cj = V::select(x.gt(V::splat(1.0)), V::splat(1.0), x).store();
+        let x = W::select(x.lt(zero), zero, x);
+        let x = W::select(x.gt(W::splat(1.0)), W::splat(1.0), x);
+        *cj = x.srgb8(steps, start);
     }
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = [
-            job.shader.srgb8(c[0][k]),
-            job.shader.srgb8(c[1][k]),
-            job.shader.srgb8(c[2][k]),
-            255,
-        ];
+    for (k, o) in out.iter_mut().enumerate().take(W::N) {
+        *o = [c[0][k], c[1][k], c[2][k], 255];
     }
 }
 
 /// The closed-form job: no perturbation active (`job.perts` empty).
 #[inline(always)]
-fn plain_body(job: &Job, p: &Packet, out: &mut Resolved) {
-    let pv = lanes(p);
+fn plain_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
+    let pv = lanes::<W>(p);
     let terms = along(job.base, &pv);
-    let (hit, t, linear) = first_nonnegative(&terms, &pv);
-    let (mut hit, mut t) = (hit, t);
-    if linear.bits() != 0 {
-        let (a, b, c) = (terms.a.store(), terms.b.store(), terms.c.store());
-        let mut h = hit.bools();
-        let mut ts = t.store();
-        for (k, l) in linear.bools().into_iter().enumerate() {
-            if l {
+    let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
+    let linear = W::bits(linear);
+    if linear != 0 {
+        let (a, b, c) = (terms.a.to_lanes(), terms.b.to_lanes(), terms.c.to_lanes());
+        let mut h = W::bits(hit);
+        let mut ts = t.to_lanes();
+        for k in 0..W::N {
+            if linear >> k & 1 == 1 {
                 match crate::methods::first_nonnegative(a[k], b[k], c[k], p.s0, p.s1) {
                     Some(r) => {
-                        h[k] = true;
+                        h |= 1 << k;
                         ts[k] = r;
                     }
-                    None => h[k] = false,
+                    None => h &= !(1 << k),
                 }
             }
         }
-        hit = M::from_bools(h);
-        t = V::load(&ts);
+        hit = W::from_bits(h);
+        t = W::from_lanes(&ts);
     }
     finish(job, &pv, hit, t, out);
 }
@@ -545,48 +760,67 @@ fn plain_body(job: &Job, p: &Packet, out: &mut Resolved) {
 /// The monotone job: per lane the signs at the segment's ends decide, a sign change is refined
 /// by safeguarded Newton ([`crate::subdivide`]'s `solve_monotone`).
 #[inline(always)]
-fn monotone_body(job: &Job, p: &Packet, out: &mut Resolved) {
-    let pv = lanes(p);
-    let zero = V::splat(0.0);
+fn monotone_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
+    let pv = lanes::<W>(p);
+    let zero = W::splat(0.0);
     let mut terms = Terms::new(job, &pv);
     terms.load(job, &pv);
-    let (fa, _) = terms.eval(pv.s0);
-    let (fb, _) = terms.eval(pv.s1);
+    let fa = terms.value(pv.s0);
+    let fb = terms.value(pv.s1);
     let inside = fa.ge(zero);
     let todo = !inside & fb.ge(zero);
     let r = refine(&terms, pv.s0, pv.s1, fa, fb, job.eps, todo);
-    let t = V::select(todo, r, pv.s0);
+    let t = W::select(todo, r, pv.s0);
     finish(job, &pv, inside | todo, t, out);
 }
 
 #[target_feature(enable = "avx2")]
 unsafe fn plain_avx2(job: &Job, p: &Packet, out: &mut Resolved) {
-    plain_body(job, p, out)
+    plain_body::<V4>(job, p, out)
 }
 
 #[target_feature(enable = "avx2")]
 unsafe fn monotone_avx2(job: &Job, p: &Packet, out: &mut Resolved) {
-    monotone_body(job, p, out)
+    monotone_body::<V4>(job, p, out)
 }
 
-/// Whether this CPU runs the packets (x86-64 with AVX2); elsewhere the cells take the scalar
-/// path, which computes the same values.
-pub(crate) fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn plain_avx512(job: &Job, p: &Packet, out: &mut Resolved) {
+    plain_body::<V8>(job, p, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn monotone_avx512(job: &Job, p: &Packet, out: &mut Resolved) {
+    monotone_body::<V8>(job, p, out)
+}
+
+/// The widest packets this CPU runs: AVX-512 (8 lanes), AVX2 (4), or none.
+pub(crate) fn best() -> Packets {
+    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx2")
+    {
+        Packets::Avx512
+    } else if std::arch::is_x86_feature_detected!("avx2") {
+        Packets::Avx2
+    } else {
+        Packets::Off
+    }
 }
 
 /// Resolve a packet: the closed-form root when the job has no perturbation, otherwise the
 /// monotone solve. The packet's unused lanes are padded; `out` holds one result per lane.
-/// Only called where [`available`] said yes.
-pub(crate) fn resolve(job: &Job, p: &mut Packet, out: &mut Resolved) {
-    debug_assert!(p.n > 0 && job.perts.len() <= ONE_OBJECT_MAX);
+/// `width` is one this CPU runs ([`best`] or narrower), and the packet was made for it.
+pub(crate) fn resolve(width: Packets, job: &Job, p: &mut Packet, out: &mut Resolved) {
+    debug_assert!(p.n > 0 && job.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
     p.pad();
-    // SAFETY: the caller checked `available()`: the CPU has AVX2.
+    let plain = job.perts.is_empty();
+    // SAFETY: the caller only asks for a width the CPU has (`best`).
     unsafe {
-        if job.perts.is_empty() {
-            plain_avx2(job, p, out)
-        } else {
-            monotone_avx2(job, p, out)
+        match (width, plain) {
+            (Packets::Avx512, true) => plain_avx512(job, p, out),
+            (Packets::Avx512, false) => monotone_avx512(job, p, out),
+            (Packets::Avx2, true) => plain_avx2(job, p, out),
+            (Packets::Avx2, false) => monotone_avx2(job, p, out),
+            (Packets::Off, _) => unreachable!("no packets without AVX2"),
         }
     }
 }
@@ -594,10 +828,10 @@ pub(crate) fn resolve(job: &Job, p: &mut Packet, out: &mut Resolved) {
 impl Resolved {
     pub fn new() -> Self {
         Resolved {
-            hit: [false; LANES],
-            t: [0.0; LANES],
-            n: [[0.0; LANES]; 3],
-            rgba: [[0; 4]; LANES],
+            hit: 0,
+            t: [0.0; MAX_LANES],
+            n: [[0.0; MAX_LANES]; 3],
+            rgba: [[0; 4]; MAX_LANES],
         }
     }
 }

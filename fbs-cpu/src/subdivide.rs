@@ -335,7 +335,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     if let ([Op::Push(o)], true, true, true) = (
         &scene.program[..],
         tile.active.is_empty(),
-        sink.packets,
+        sink.packets != crate::Packets::Off,
         rays.is_orthographic(),
     ) {
         if let Some(work) = plain_tile(scene, rays, eps, tile, sink, *o) {
@@ -369,7 +369,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         scratch,
         sink,
         single,
-        uniform: template.filter(|_| single.is_some() && sink.packets),
+        uniform: template.filter(|_| single.is_some() && sink.packets != crate::Packets::Off),
         counters: Counters::default(),
         hits: 0,
         _b: std::marker::PhantomData,
@@ -440,13 +440,13 @@ fn plain_tile(
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
     let mut work = TileWork::default();
-    let mut p = packet::Packet::new(o0[2], s0, s1);
+    let mut p = packet::Packet::new(sink.packets, o0[2], s0, s1);
     let mut res = packet::Resolved::new();
     let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
         packet::count(&job, p, &mut work.counters);
-        packet::resolve(&job, p, &mut res);
+        packet::resolve(sink.packets, &job, p, &mut res);
         for k in 0..p.n {
-            if res.hit[k] {
+            if res.hit >> k & 1 == 1 {
                 let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
                 sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
                 work.hits += 1;
@@ -484,18 +484,6 @@ pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
     let mut pix = Vec::new();
     tile_rays_into(rays, r, &mut pix);
     pix
-}
-
-/// Whether this CPU runs ray packets (x86-64 with AVX2).
-pub(crate) fn packets_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        packet::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// Whether every ray is the orthographic direction -z (the packets' assumption).
@@ -846,7 +834,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         if s0 > s1 {
             return;
         }
-        let mut p = packet::Packet::new(u.origin[2], s0, s1);
+        let mut p = packet::Packet::new(sink.packets, u.origin[2], s0, s1);
         let mut res = packet::Resolved::new();
         let w = self.rect.cols();
         for row in r.r0..=r.r1 {
@@ -872,9 +860,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// Resolve a packet and write its hits into the frame.
     fn flush(&mut self, job: &packet::Job, p: &mut packet::Packet, res: &mut packet::Resolved) {
         packet::count(job, p, &mut self.counters);
-        packet::resolve(job, p, res);
+        packet::resolve(self.sink.packets, job, p, res);
         for k in 0..p.n {
-            if !res.hit[k] {
+            if res.hit >> k & 1 == 0 {
                 continue;
             }
             let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];

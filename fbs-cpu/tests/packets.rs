@@ -1,17 +1,29 @@
-//! Ray packets (four rays at a time with AVX2, `src/packet.rs`) against the scalar path: the
-//! same frames bit for bit — depth, normals, colours and the work counters — on the
-//! conformance scenes and the benchmark families, where packets apply (one-object scenes under
-//! the orthographic camera) and where they do not.
+//! Ray packets (four rays at a time with AVX2, eight with AVX-512, `src/packet.rs`) against
+//! the scalar path: the same frames bit for bit — depth, normals, colours and the work
+//! counters — on the conformance scenes and the benchmark families, where packets apply
+//! (one-object scenes under the orthographic camera) and where they do not, at every width
+//! this CPU runs.
 
 use fbs_core::{builtin, FlatScene, Frame, RayCaster, Scene, View};
-use fbs_cpu::CpuCaster;
+use fbs_cpu::{CpuCaster, Packets};
 
-fn render(scene: &Scene, view: &View, packets: bool) -> Frame {
+fn render(scene: &Scene, view: &View, packets: Packets) -> Frame {
     let flat = FlatScene::lower(scene).unwrap();
     let mut c = CpuCaster::new(Some(2)).unwrap();
-    c.set_packets(packets);
-    assert!(!c.packets() || packets);
+    assert_eq!(
+        c.set_packets(packets),
+        packets,
+        "asked only for widths the CPU has"
+    );
     c.render(&flat, view).unwrap()
+}
+
+/// The widths this CPU runs, narrowest first (always `Off`).
+fn widths() -> Vec<Packets> {
+    [Packets::Off, Packets::Avx2, Packets::Avx512]
+        .into_iter()
+        .filter(|&w| w <= Packets::best())
+        .collect()
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -19,27 +31,44 @@ fn bits(v: &[f32]) -> Vec<u32> {
 }
 
 fn assert_same(name: &str, scene: &Scene, view: &View) {
-    let a = render(scene, view, true);
-    let b = render(scene, view, false);
-    assert_eq!(a.rgba, b.rgba, "{name}: colours");
-    assert_eq!(bits(&a.depth), bits(&b.depth), "{name}: depth");
-    let n = |f: &Frame| bits(&f.normals.iter().flatten().copied().collect::<Vec<_>>());
-    assert_eq!(n(&a), n(&b), "{name}: normals");
-    assert_eq!(a.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
-    assert_eq!(
-        a.stats.terms_evaluated, b.stats.terms_evaluated,
-        "{name}: terms"
-    );
-    assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{name}: hits");
+    let b = render(scene, view, Packets::Off);
+    for w in widths().into_iter().skip(1) {
+        let a = render(scene, view, w);
+        assert_eq!(a.rgba, b.rgba, "{name} {w:?}: colours");
+        assert_eq!(bits(&a.depth), bits(&b.depth), "{name} {w:?}: depth");
+        let n = |f: &Frame| bits(&f.normals.iter().flatten().copied().collect::<Vec<_>>());
+        assert_eq!(n(&a), n(&b), "{name} {w:?}: normals");
+        assert_eq!(
+            a.stats.cell_tests, b.stats.cell_tests,
+            "{name} {w:?}: cells"
+        );
+        assert_eq!(
+            a.stats.terms_evaluated, b.stats.terms_evaluated,
+            "{name} {w:?}: terms"
+        );
+        assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{name} {w:?}: hits");
+    }
 }
 
 #[test]
-fn packets_are_on_where_the_cpu_has_avx2() {
-    let c = CpuCaster::new(Some(1)).unwrap();
+fn packets_default_to_the_widest_the_cpu_runs() {
+    let mut c = CpuCaster::new(Some(1)).unwrap();
     #[cfg(target_arch = "x86_64")]
-    assert_eq!(c.packets(), std::arch::is_x86_feature_detected!("avx2"));
+    {
+        let want = if std::arch::is_x86_feature_detected!("avx512f") {
+            Packets::Avx512
+        } else if std::arch::is_x86_feature_detected!("avx2") {
+            Packets::Avx2
+        } else {
+            Packets::Off
+        };
+        assert_eq!(c.packets(), want);
+    }
     #[cfg(not(target_arch = "x86_64"))]
-    assert!(!c.packets());
+    assert_eq!(c.packets(), Packets::Off);
+    assert_eq!(c.set_packets(Packets::Off), Packets::Off);
+    assert_eq!(c.set_packets(Packets::Avx512), Packets::best());
+    assert_eq!(Packets::best().lanes() % 4, 0);
 }
 
 #[test]
