@@ -405,6 +405,29 @@ pub fn quadric_slope(q: &Quadric, cell: &Cell, dir: &[Interval; 3]) -> Interval 
     s
 }
 
+/// [`quadric_slope`] for the orthographic direction `dir = (0, 0, -1)` (exact point intervals):
+/// only the z row remains, `-[∂q/∂z(P) ± r_z]`. The same bounds as the general function (it
+/// multiplies the x and y rows by zero and the z row by -1, which are exact), up to the sign
+/// of a zero bound; about a third of its operations.
+#[inline]
+pub fn quadric_slope_minus_z(q: &Quadric, cell: &Cell) -> Interval {
+    let c = &q.c;
+    let [x, y, z] = cell.center;
+    let [hx, hy, hz] = cell.half;
+    let gz = 2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z];
+    let rz = c[coef::XZ].abs() * hx + c[coef::YZ].abs() * hy + 2.0 * c[coef::ZZ].abs() * hz;
+    Interval::new(-(gz + rz), -(gz - rz))
+}
+
+/// Whether `dir` is the orthographic ray direction `(0, 0, -1)` exactly (see
+/// [`quadric_slope_minus_z`]).
+#[inline]
+pub fn is_minus_z(dir: &[Interval; 3]) -> bool {
+    dir[0] == Interval::point(0.0)
+        && dir[1] == Interval::point(0.0)
+        && dir[2] == Interval::point(-1.0)
+}
+
 /// Per-object enclosures of the directional derivative along `dir` over a cell, with the
 /// active perturbations (`d/dt f max(Q,0)³ = 3 f max(Q,0)² ∇Q·d`).
 pub fn slope_objects<B: QuadricBound>(
@@ -506,6 +529,29 @@ pub fn enclose_scene<B: QuadricBound>(scene: &FlatScene, cell: &Cell) -> Interva
 mod tests {
     use super::*;
     use crate::model::{Csg, FreeForm, Object, Perturbation, Scene};
+
+    #[test]
+    fn minus_z_slope_is_the_general_slope() {
+        let dir = [
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(-1.0),
+        ];
+        assert!(is_minus_z(&dir));
+        assert!(!is_minus_z(&[
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(1.0)
+        ]));
+        let mut g = Rng(5);
+        for _ in 0..100_000 {
+            let (q, cell) = (g.quadric(), g.cell());
+            let a = quadric_slope(&q, &cell, &dir);
+            let b = quadric_slope_minus_z(&q, &cell);
+            // Equal as numbers (a zero bound may differ in sign only).
+            assert!(a.lo == b.lo && a.hi == b.hi, "{a:?} vs {b:?}");
+        }
+    }
 
     /// Small deterministic generator for the property tests.
     struct Rng(u64);

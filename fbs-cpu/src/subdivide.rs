@@ -1,8 +1,8 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
 use fbs_core::bound::{
-    enclose_objects, enclose_program, enclose_program_with_slope, quadric_slope, Cell, Counters,
-    Interval, QuadricBound,
+    enclose_objects, enclose_program, enclose_program_with_slope, quadric_slope,
+    quadric_slope_minus_z, Cell, Counters, Interval, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, Op, Ray, RayGen};
 
@@ -306,15 +306,24 @@ fn slope_objects_kept(
     debug_assert_eq!(active.len(), kept.len());
     slopes.clear();
     counters.terms += (scene.objects.len() + active.len()) as u64;
+    // The orthographic direction: the z row of the slope only (the same bounds).
+    let minus_z = fbs_core::bound::is_minus_z(dir);
+    let slope = |q: &fbs_core::Quadric| {
+        if minus_z {
+            quadric_slope_minus_z(q, cell)
+        } else {
+            quadric_slope(q, cell, dir)
+        }
+    };
     for o in &scene.objects {
-        slopes.push(quadric_slope(&o.base, cell, dir));
+        slopes.push(slope(&o.base));
     }
     for (&i, q) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
             let d = Interval::new(l * l, h * h)
-                .mul(quadric_slope(&p.q, cell, dir))
+                .mul(slope(&p.q))
                 .scale(3.0 * p.f);
             let r = &mut slopes[p.object as usize];
             *r = r.add(d);
