@@ -414,6 +414,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         backend: a.backend.clone(),
         threads: a.threads,
         method: fbs_cpu::Method::Taylor,
+        packets: None,
     };
     let mut backend = backends::create(&choice)?;
     let mut sink = Sink::open(&out, size, a.fps)?;

@@ -16,14 +16,19 @@ pub struct Choice {
     pub threads: Option<usize>,
     /// CPU enclosure method.
     pub method: fbs_cpu::Method,
+    /// CPU ray packets at most this wide (None: the widest the CPU runs).
+    pub packets: Option<fbs_cpu::Packets>,
 }
 
 /// Create the chosen backend.
 pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
     match c.backend.as_str() {
         "cpu" => {
-            let b = fbs_cpu::CpuCaster::with_method(c.threads, c.method)
+            let mut b = fbs_cpu::CpuCaster::with_method(c.threads, c.method)
                 .map_err(|e| CliError::input(e))?;
+            if let Some(p) = c.packets {
+                b.set_packets(p);
+            }
             Ok(Box::new(b))
         }
         "wgpu" => {
@@ -43,11 +48,30 @@ pub fn create(c: &Choice) -> Result<Box<dyn RayCaster>, CliError> {
     }
 }
 
-/// `--threads` and `--method` configure the CPU backend only.
+/// `--packets`: `off`, `avx2`, `avx512` (at most that wide; a width the CPU lacks falls back
+/// to the widest it has).
+pub fn parse_packets(s: &str) -> Result<fbs_cpu::Packets, CliError> {
+    match s {
+        "off" => Ok(fbs_cpu::Packets::Off),
+        "avx2" => Ok(fbs_cpu::Packets::Avx2),
+        "avx512" => Ok(fbs_cpu::Packets::Avx512),
+        other => Err(CliError::input(format!(
+            "unknown --packets `{other}`; valid: off, avx2, avx512"
+        ))),
+    }
+}
+
+/// `--threads`, `--method` and `--packets` configure the CPU backend only.
 fn cpu_only_flags(c: &Choice) -> Result<(), CliError> {
     if c.threads.is_some() {
         return Err(CliError::input(format!(
             "--threads applies to the cpu backend, not `{}`",
+            c.backend
+        )));
+    }
+    if c.packets.is_some() {
+        return Err(CliError::input(format!(
+            "--packets applies to the cpu backend, not `{}`",
             c.backend
         )));
     }

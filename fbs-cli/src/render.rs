@@ -60,6 +60,10 @@ pub struct RenderArgs {
     /// Render the scene at time T of its animation (docs/scene-format.md, "Animation"; default 0).
     #[arg(long, value_name = "T", allow_negative_numbers = true)]
     pub frame: Option<f64>,
+    /// CPU ray packets, at most this wide: avx512 (8 rays), avx2 (4), off (every pixel
+    /// scalar). Default: the widest the CPU runs. The images are the same bit for bit.
+    #[arg(long, value_name = "W")]
+    pub packets: Option<String>,
 }
 
 fn load(arg: &str) -> Result<Scene, CliError> {
@@ -178,6 +182,11 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         backend: a.backend.clone(),
         threads: a.threads,
         method,
+        packets: a
+            .packets
+            .as_deref()
+            .map(backends::parse_packets)
+            .transpose()?,
     };
     let mut backend = backends::create(&choice)?;
     let mut frames_ms = Vec::with_capacity(a.repeat);

@@ -223,6 +223,7 @@ fn bad_input_exits_2_with_a_located_message() {
         (&["render", "sphere", "--epsilon", "nan"], "--epsilon"),
         (&["render", "sphere", "--backend", "nope"], "nope"),
         (&["render", "sphere", "--method", "nope"], "nope"),
+        (&["render", "sphere", "--packets", "avx3"], "--packets"),
         (&["render", "sphere", "--bogus"], "--bogus"),
         (&["frobnicate"], "frobnicate"),
         (&["render"], "SCENE"),
@@ -350,5 +351,41 @@ fn gpu_backends_render_and_reject_cpu_flags() {
             &d,
         );
         assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
+        let o = run(
+            &["render", "sphere", "--backend", b, "--packets", "off"],
+            &d,
+        );
+        assert_eq!(o.status.code(), Some(2), "{b}: {}", stderr(&o));
     }
+}
+
+#[test]
+fn packets_flag_gives_the_same_image_at_every_width() {
+    let d = tmpdir("packets");
+    let mut hashes = Vec::new();
+    for p in ["off", "avx2", "avx512"] {
+        let o = run(
+            &[
+                "render",
+                "bumps-16",
+                "--size",
+                "96x80",
+                "--packets",
+                p,
+                "--stats",
+                "s.json",
+                "-o",
+                "p.png",
+            ],
+            &d,
+        );
+        assert!(o.status.success(), "{p}: {}", stderr(&o));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+        if p == "off" {
+            assert!(!s["device"].as_str().unwrap().contains("packets"), "{s}");
+        }
+        hashes.push(s["image_hash"].as_str().unwrap().to_string());
+    }
+    assert!(hashes.iter().all(|h| *h == hashes[0]), "{hashes:?}");
 }

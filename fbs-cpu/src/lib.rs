@@ -308,8 +308,13 @@ impl RayCaster for CpuCaster {
     }
 
     fn device(&self) -> String {
+        let packets = match self.packets {
+            Packets::Off => "",
+            Packets::Avx2 => ", AVX2 packets",
+            Packets::Avx512 => ", AVX-512 packets",
+        };
         format!(
-            "{} ({} thread{})",
+            "{} ({} thread{}{packets})",
             cpu_model(),
             self.threads,
             if self.threads == 1 { "" } else { "s" }
