@@ -21,6 +21,13 @@
 //!
 //! The normal is `-∇F/|∇F|` of the active operand at the hit, the colour the shading of
 //! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
+//!
+//! **Ray packets.** Under the orthographic camera with a one-object program, the cells solved
+//! per ray without further subdivision — no active perturbation (closed-form root), or F
+//! proven monotone along every ray (Newton) — and whole tiles with no active perturbation
+//! resolve their rays 8 at a time with AVX-512 or 4 with AVX2, picked at run time
+//! ([`Packets`], [`CpuCaster::set_packets`], `fbs render --packets`). Every lane repeats the
+//! scalar path's operations in order, so the frames are the same bit for bit at every width.
 #![warn(missing_docs)]
 
 pub mod methods;
