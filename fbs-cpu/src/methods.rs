@@ -53,6 +53,20 @@ pub(crate) fn render_tile<B: QuadricBound>(
     solver: Solver,
     sink: &Sink,
 ) -> TileWork {
+    // The closed form of one plain quadric under the orthographic camera: the ray packets of
+    // the taylor method's plain tiles do exactly this (same root, normal and shading), so the
+    // floor is measured with the same vector code as the method it is the floor of.
+    #[cfg(target_arch = "x86_64")]
+    if let ([Op::Push(o)], Solver::Analytic, true, true) = (
+        &scene.program[..],
+        solver,
+        sink.packets != crate::Packets::Off,
+        rays.is_orthographic() && tile.active.is_empty(),
+    ) {
+        if let Some(work) = crate::subdivide::plain_tile(scene, rays, eps, tile, sink, *o) {
+            return work;
+        }
+    }
     let r = tile.rect;
     let mut pix = std::mem::take(&mut scratch.pix);
     tile_rays_into(rays, &r, &mut pix);

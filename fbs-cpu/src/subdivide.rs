@@ -403,7 +403,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
 /// `None` where the tile's rays do not take the packets' shape (the caller goes the general
 /// way).
 #[cfg(target_arch = "x86_64")]
-fn plain_tile(
+pub(crate) fn plain_tile(
     scene: &FlatScene,
     rays: &RayGen,
     eps: f64,
