@@ -419,6 +419,34 @@ pub fn quadric_slope_minus_z(q: &Quadric, cell: &Cell) -> Interval {
     Interval::new(-(gz + rz), -(gz - rz))
 }
 
+/// A bound on `|d/dt q(t)²·q'(t)|`-type slopes of a perturbation along a line, from the
+/// quadratic's shape rather than the product of two ranges. Along a line on which Q is a
+/// quadratic with leading coefficient `-k < 0`, `q'² = 4k (W - q)` where `W` is the line's
+/// maximum of Q; so where `q` lies in `[l, h]` (`0 <= l <= h`) and the line's maximum is at
+/// most `w`, `q² |q'| <= 2 √k · max over [l, h] of q² √(w - q)`, whose maximum is at
+/// `q = 4w/5` (clamped into `[l, h]`). Returns that bound (slightly inflated against
+/// rounding). The product `[l², h²] · range(q')` takes the largest `q²` and the largest
+/// `|q'|` together, which never happen at the same point: near a bump's axis it is up to
+/// 3.5 times looser.
+#[inline]
+pub fn cube_slope_bound(l: f64, h: f64, w: f64, k: f64) -> f64 {
+    let w = w.max(h);
+    let q = (0.8 * w).clamp(l, h);
+    let m = 2.0 * k.sqrt() * q * q * (w - q).max(0.0).sqrt();
+    m * (1.0 + 1e-9) + f64::MIN_POSITIVE
+}
+
+/// `d` narrowed to `[-m, m]`, or `d` itself where rounding would leave the intersection empty.
+#[inline]
+pub fn narrow_symmetric(d: Interval, m: f64) -> Interval {
+    let (lo, hi) = (d.lo.max(-m), d.hi.min(m));
+    if lo <= hi {
+        Interval::new(lo, hi)
+    } else {
+        d
+    }
+}
+
 /// Whether `dir` is the orthographic ray direction `(0, 0, -1)` exactly (see
 /// [`quadric_slope_minus_z`]).
 #[inline]
@@ -529,6 +557,45 @@ pub fn enclose_scene<B: QuadricBound>(scene: &FlatScene, cell: &Cell) -> Interva
 mod tests {
     use super::*;
     use crate::model::{Csg, FreeForm, Object, Perturbation, Scene};
+
+    #[test]
+    fn cube_slope_bound_holds_along_lines() {
+        let mut g = Rng(9);
+        let mut tighter = 0;
+        for case in 0..20_000 {
+            // A quadratic with a < 0 along a line and a segment of it.
+            let a = -g.range(0.01, 50.0);
+            let (b, c) = (g.range(-5.0, 5.0), g.range(-1.0, 1.0));
+            let q = RayQuadratic { a, b, c };
+            let (t0, t1) = {
+                let u = g.range(-2.0, 2.0);
+                (u, u + g.range(1e-4, 1.0))
+            };
+            let e = quadratic_taylor(&q, 0.5 * (t0 + t1), 0.5 * (t1 - t0));
+            if e.hi <= 0.0 {
+                continue;
+            }
+            let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+            let top = c - b * b / (4.0 * a);
+            let m = cube_slope_bound(l, h, top, -a);
+            let d = quadratic_deriv_range(&q, 0.5 * (t0 + t1), 0.5 * (t1 - t0));
+            if m < 0.5 * h * h * d.lo.abs().max(d.hi.abs()) {
+                tighter += 1;
+            }
+            for k in 0..=400 {
+                let t = t0 + (t1 - t0) * k as f64 / 400.0;
+                let v = q.eval(t);
+                if v > 0.0 {
+                    let s = v * v * q.deriv(t).abs();
+                    assert!(s <= m * (1.0 + 1e-9), "case {case}: q²|q'| = {s} > {m}");
+                }
+            }
+        }
+        assert!(
+            tighter > 1000,
+            "tighter than the product in only {tighter} cases"
+        );
+    }
 
     #[test]
     fn minus_z_slope_is_the_general_slope() {

@@ -322,13 +322,52 @@ fn slope_objects_kept(
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
-            let d = Interval::new(l * l, h * h)
+            let mut d = Interval::new(l * l, h * h)
                 .mul(slope(&p.q))
                 .scale(3.0 * p.f);
+            if minus_z {
+                d = narrow_isotropic(d, &p.q, p.f, cell, l, h);
+            }
             let r = &mut slopes[p.object as usize];
             *r = r.add(d);
         }
     }
+}
+
+/// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
+/// `[l, h]`, narrowed by the shape bound when Q is isotropic ([`isotropic_line_max`]).
+#[inline]
+fn narrow_isotropic(
+    d: Interval,
+    q: &fbs_core::Quadric,
+    f: f64,
+    cell: &Cell,
+    l: f64,
+    h: f64,
+) -> Interval {
+    match isotropic_line_max(q, cell) {
+        Some(w) => {
+            let m = fbs_core::bound::cube_slope_bound(l, h, w, -q.c[0]);
+            fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
+        }
+        None => d,
+    }
+}
+
+/// For an isotropic quadric `Q = -k |X - m|² + const` (`k > 0`: a sphere-shaped
+/// perturbation) and the cell's rays along -z: the largest value of Q on any of those rays'
+/// lines (at the lateral point of the cell nearest to m, and z = m_z), for
+/// [`fbs_core::bound::cube_slope_bound`]. `None` for any other quadric.
+#[inline]
+fn isotropic_line_max(q: &fbs_core::Quadric, cell: &Cell) -> Option<f64> {
+    let c = &q.c;
+    if !(c[0] < 0.0 && c[0] == c[1] && c[1] == c[2] && c[3] == 0.0 && c[4] == 0.0 && c[5] == 0.0) {
+        return None;
+    }
+    let k2 = -2.0 * c[0];
+    let m = [c[6] / k2, c[7] / k2, c[8] / k2];
+    let near = |i: usize| m[i].clamp(cell.center[i] - cell.half[i], cell.center[i] + cell.half[i]);
+    Some(q.eval([near(0), near(1), m[2]]))
 }
 
 /// Phase 2: resolve every pixel of one tile and write it into the frame.
@@ -902,5 +941,81 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::quadric_taylor;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::Quadric;
+
+    /// The narrowed slope of a sphere-shaped perturbation holds the true derivative along -z
+    /// at sampled points of random cells (and is often much narrower than the product form).
+    #[test]
+    fn isotropic_slope_bound_holds_the_derivative() {
+        let mut g = SplitMix64(21);
+        let dir = [
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(-1.0),
+        ];
+        let mut narrower = 0;
+        for case in 0..4000 {
+            let r = g.range(0.01, 0.4);
+            let c = [g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8)];
+            // Spheres as the scenes build them, and scaled (k != 1).
+            let q = Quadric::sphere(c, r).scaled(if case % 2 == 0 {
+                1.0
+            } else {
+                g.range(0.1, 30.0)
+            });
+            let f = g.range(-1e6, 1e6);
+            let hx = g.range(1e-4, 0.3);
+            let cell = Cell {
+                center: [
+                    c[0] + g.range(-1.5, 1.5) * r,
+                    c[1] + g.range(-1.5, 1.5) * r,
+                    c[2] + g.range(-1.5, 1.5) * r,
+                ],
+                half: [hx, hx * g.range(0.2, 1.0), g.range(1e-4, 0.5)],
+            };
+            let e = quadric_taylor(&q, &cell);
+            if e.hi <= 0.0 {
+                continue;
+            }
+            let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+            let plain = Interval::new(l * l, h * h)
+                .mul(quadric_slope(&q, &cell, &dir))
+                .scale(3.0 * f);
+            let d = narrow_isotropic(plain, &q, f, &cell, l, h);
+            if d.width() < 0.5 * plain.width() {
+                narrower += 1;
+            }
+            for _ in 0..200 {
+                let p = [
+                    cell.center[0] + g.range(-1.0, 1.0) * cell.half[0],
+                    cell.center[1] + g.range(-1.0, 1.0) * cell.half[1],
+                    cell.center[2] + g.range(-1.0, 1.0) * cell.half[2],
+                ];
+                let v = q.eval(p);
+                // d/dt of f max(Q, 0)^3 along -z.
+                let dt = if v > 0.0 {
+                    3.0 * f * v * v * -q.grad(p)[2]
+                } else {
+                    0.0
+                };
+                let tol = 1e-9 * (d.lo.abs().max(d.hi.abs())) + 1e-300;
+                assert!(
+                    d.lo - tol <= dt && dt <= d.hi + tol,
+                    "case {case}: {dt} outside {d:?} (product {plain:?})"
+                );
+            }
+        }
+        assert!(
+            narrower > 100,
+            "the shape bound narrowed only {narrower} cases"
+        );
     }
 }
