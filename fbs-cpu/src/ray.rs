@@ -97,15 +97,12 @@ impl RayTerms {
                 let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
                 let slot = &mut self.v[*o as usize];
                 slot.0 = slot.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
-                let mut d = Interval::new(l * l, h * h)
+                // (The shape bound of `cube_slope_bound` holds here too, for a < 0, but on
+                // the 1D segments it paid for itself nowhere: paper-16384 the same, a
+                // thousand overlapping bumps 4 % more instructions.)
+                let d = Interval::new(l * l, h * h)
                     .mul(quadratic_deriv_range(q, tc, w))
                     .scale(3.0 * f);
-                if q.a < 0.0 {
-                    // The line's maximum of Q: the shape bound of `cube_slope_bound`.
-                    let top = q.c - q.b * q.b / (4.0 * q.a);
-                    let m = fbs_core::bound::cube_slope_bound(l, h, top, -q.a);
-                    d = fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m);
-                }
                 slot.1 = slot.1.add(d);
             }
         }

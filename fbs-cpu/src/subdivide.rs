@@ -364,8 +364,10 @@ fn isotropic_line_max(q: &fbs_core::Quadric, cell: &Cell) -> Option<f64> {
     if !(c[0] < 0.0 && c[0] == c[1] && c[1] == c[2] && c[3] == 0.0 && c[4] == 0.0 && c[5] == 0.0) {
         return None;
     }
-    let k2 = -2.0 * c[0];
-    let m = [c[6] / k2, c[7] / k2, c[8] / k2];
+    // The centre c_i / 2k (a product with the reciprocal: a rounding of m moves the point
+    // where Q is evaluated below by far less than the bound's inflation covers).
+    let inv = -0.5 / c[0];
+    let m = [c[6] * inv, c[7] * inv, c[8] * inv];
     let near = |i: usize| m[i].clamp(cell.center[i] - cell.half[i], cell.center[i] + cell.half[i]);
     Some(q.eval([near(0), near(1), m[2]]))
 }
