@@ -453,30 +453,12 @@ pub(crate) fn plain_tile(
     o: u32,
 ) -> Option<TileWork> {
     let r = tile.rect;
-    let cols = r.cols() as usize;
-    if cols > TILE as usize {
+    // The rays of `tile_rays_into`, straight from the pixel coordinates.
+    let t = OrthoTile::new(rays, &r)?;
+    if !is_minus_z(t.template.dir) {
         return None;
     }
-    // The rays of `tile_rays_into`: one clip against the depth slab, x and y per pixel.
-    let b = rays.bounds();
-    let (o0, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
-    if !is_minus_z(d) {
-        return None;
-    }
-    let slab = Aabb {
-        min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
-        max: [f64::INFINITY, f64::INFINITY, b.max[2]],
-    };
-    let u = fbs_core::camera::clip(o0, d, &slab);
-    let mut xs = [0.0f64; TILE as usize];
-    let mut x_in = [false; TILE as usize];
-    for k in 0..cols {
-        let x = rays
-            .ray_at((r.c0 + k as u32) as f64 + 0.5, r.r0 as f64 + 0.5)
-            .0[0];
-        xs[k] = x;
-        x_in[k] = !(x < b.min[0] || x > b.max[0]);
-    }
+    let (u, cols) = (t.template, t.cols);
     let obj = &scene.objects[o as usize];
     let job = packet::Job {
         base: &obj.base,
@@ -490,15 +472,14 @@ pub(crate) fn plain_tile(
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
     let mut work = TileWork::default();
-    let mut p = packet::Packet::new(sink.packets, o0[2], s0, s1);
+    let mut p = packet::Packet::new(sink.packets, u.origin[2], s0, s1);
     let mut res = packet::Resolved::new();
     let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
         packet::count(&job, p, &mut work.counters);
         packet::resolve(sink.packets, &job, p, &mut res);
         for k in 0..p.n {
             if res.hit >> k & 1 == 1 {
-                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+                write_lane(sink, p, &res, k);
                 work.hits += 1;
             } else {
                 sink.out.misses(p.fi[k], 1);
@@ -507,18 +488,16 @@ pub(crate) fn plain_tile(
         p.n = 0;
     };
     for row in r.r0..=r.r1 {
-        let (orow, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
-        let y = orow[1];
-        let y_in = !(y < b.min[1] || y > b.max[1]);
+        let (y, _, y_in) = OrthoTile::row(rays, &r, row);
         let first = sink.index(row, r.c0);
         if !(live && y_in) {
             sink.out.misses(first, cols);
             continue;
         }
         for k in 0..cols {
-            if !x_in[k] {
+            if !t.x_in[k] {
                 sink.out.misses(first + k, 1);
-            } else if p.push(0, first + k, xs[k], y) {
+            } else if p.push(0, first + k, t.xs[k], y) {
                 flush(&mut p, &mut work);
             }
         }
@@ -529,11 +508,66 @@ pub(crate) fn plain_tile(
     Some(work)
 }
 
+/// The orthographic rays of a tile at most [`TILE`] columns wide, as `tile_rays_into` builds
+/// them and `plain_tile` reads them: the common ray (its clip against the bounds' depth slab,
+/// done once; its origin the first pixel's) and, per column, the x of the origins and whether
+/// it lies in the bounds' x range. `None` for a wider rectangle or a perspective camera.
+struct OrthoTile {
+    template: Ray,
+    cols: usize,
+    xs: [f64; TILE as usize],
+    x_in: [bool; TILE as usize],
+}
+
+impl OrthoTile {
+    fn new(rays: &RayGen, r: &Rect) -> Option<Self> {
+        let cols = r.cols() as usize;
+        if !rays.is_orthographic() || cols > TILE as usize {
+            return None;
+        }
+        let b = rays.bounds();
+        let (o, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
+        let slab = Aabb {
+            min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
+            max: [f64::INFINITY, f64::INFINITY, b.max[2]],
+        };
+        let mut t = OrthoTile {
+            template: fbs_core::camera::clip(o, d, &slab),
+            cols,
+            xs: [0.0; TILE as usize],
+            x_in: [false; TILE as usize],
+        };
+        for k in 0..cols {
+            let x = rays
+                .ray_at((r.c0 + k as u32) as f64 + 0.5, r.r0 as f64 + 0.5)
+                .0[0];
+            t.xs[k] = x;
+            t.x_in[k] = !(x < b.min[0] || x > b.max[0]);
+        }
+        Some(t)
+    }
+
+    /// The origins' y and z of a row, and whether y lies in the bounds' y range.
+    fn row(rays: &RayGen, r: &Rect, row: u32) -> (f64, f64, bool) {
+        let b = rays.bounds();
+        let (o, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
+        (o[1], o[2], !(o[1] < b.min[1] || o[1] > b.max[1]))
+    }
+}
+
 /// The primary rays of a tile's pixels, row-major.
 pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
     let mut pix = Vec::new();
     tile_rays_into(rays, r, &mut pix);
     pix
+}
+
+/// Write lane k of a resolved packet, a hit, into the frame.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn write_lane(sink: &Sink, p: &packet::Packet, res: &packet::Resolved, k: usize) {
+    let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+    sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
 }
 
 /// Whether every ray is the orthographic direction -z (the packets' assumption).
@@ -549,45 +583,21 @@ fn is_minus_z(d: [f64; 3]) -> bool {
 /// and every live one shares its direction, entry parameter, exit and entry face.
 pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> Option<Ray> {
     pix.clear();
-    if rays.is_orthographic() {
-        let b = rays.bounds();
-        let (o, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
-        let slab = Aabb {
-            min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
-            max: [f64::INFINITY, f64::INFINITY, b.max[2]],
-        };
-        let template = fbs_core::camera::clip(o, d, &slab);
-        let mut xs = [0.0f64; TILE as usize];
-        let cols = r.cols() as usize;
-        if cols > xs.len() {
-            // Not a phase-1 tile: the general path.
-            pix.extend(
-                (r.r0..=r.r1)
-                    .flat_map(|row| (r.c0..=r.c1).map(move |col| (row, col)))
-                    .map(|(row, col)| rays.ray(row, col)),
-            );
-            return None;
-        }
-        for (k, x) in xs[..cols].iter_mut().enumerate() {
-            *x = rays
-                .ray_at((r.c0 + k as u32) as f64 + 0.5, r.r0 as f64 + 0.5)
-                .0[0];
-        }
+    if let Some(t) = OrthoTile::new(rays, r) {
         for row in r.r0..=r.r1 {
-            let (o, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
-            let y = o[1];
-            let y_in = !(y < b.min[1] || y > b.max[1]);
-            for &x in &xs[..cols] {
-                let mut ray = template;
-                ray.origin = [x, y, o[2]];
-                if !(y_in && !(x < b.min[0] || x > b.max[0])) {
+            let (y, z, y_in) = OrthoTile::row(rays, r, row);
+            for k in 0..t.cols {
+                let mut ray = t.template;
+                ray.origin = [t.xs[k], y, z];
+                if !(y_in && t.x_in[k]) {
                     ray.tmax = -1.0;
                 }
                 pix.push(ray);
             }
         }
-        return is_minus_z(template.dir).then_some(template);
+        return is_minus_z(t.template.dir).then_some(t.template);
     }
+    // A perspective camera, or not a phase-1 tile: the general path.
     for row in r.r0..=r.r1 {
         for col in r.c0..=r.c1 {
             pix.push(rays.ray(row, col));
@@ -915,8 +925,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             if res.hit >> k & 1 == 0 {
                 continue;
             }
-            let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-            self.sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+            write_lane(self.sink, p, res, k);
             self.done[p.idx[k] as usize] = true;
             self.unresolved -= 1;
             self.hits += 1;
