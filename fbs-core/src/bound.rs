@@ -18,8 +18,8 @@
 //! [`IntervalMethod`] is that plain interval arithmetic (the `interval` method and the
 //! comparison).
 
-use crate::flat::{FlatScene, Op};
-use crate::quadric::{coef, Quadric, RayQuadratic, Vec3};
+use crate::flat::{FlatPert, FlatScene, Op};
+use crate::quadric::{coef, Isotropic, Quadric, RayQuadratic, Vec3};
 
 /// A closed interval `[lo, hi]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -268,10 +268,64 @@ pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
         .add(Interval::point(c[coef::C]))
 }
 
+/// The squared distances, per axis, from the centre of an isotropic quadric to the nearest
+/// and the farthest point of a box cell.
+#[inline(always)]
+fn isotropic_axes(s: &Isotropic, cell: &Cell) -> ([f64; 3], [f64; 3]) {
+    let mut near = [0.0; 3];
+    let mut far = [0.0; 3];
+    for i in 0..3 {
+        let e = (cell.center[i] - s.m[i]).abs();
+        let n = (e - cell.half[i]).max(0.0);
+        let f = e + cell.half[i];
+        near[i] = n * n;
+        far[i] = f * f;
+    }
+    (near, far)
+}
+
+/// The range of an isotropic quadric `w - k |X - m|²` over a box cell: `w - k` times the
+/// squared distance from m to the farthest and the nearest point of the box. This is
+/// [`quadric_taylor`]'s bound (each axis' quadratic has its exact range; there are no cross
+/// terms) computed about m instead of the cell centre: the same interval up to rounding, in
+/// about a fifth of the operations and without its divisions.
+#[inline]
+pub fn isotropic_range(s: &Isotropic, cell: &Cell) -> Interval {
+    let (near, far) = isotropic_axes(s, cell);
+    Interval::new(
+        s.w - s.k * (far[0] + far[1] + far[2]),
+        s.w - s.k * (near[0] + near[1] + near[2]),
+    )
+}
+
+/// The largest value of an isotropic quadric on the lines parallel to z through a box cell
+/// (at the point of the cell's x-y rectangle nearest to m, and z = m_z): the `w` of
+/// [`cube_slope_bound`] for the orthographic rays.
+#[inline]
+pub fn isotropic_line_max_z(s: &Isotropic, cell: &Cell) -> f64 {
+    let (near, _) = isotropic_axes(s, cell);
+    s.w - s.k * (near[0] + near[1])
+}
+
+/// The derivative of an isotropic quadric along the direction `(0, 0, -1)` over a box cell,
+/// `2k (z - m_z)` for z in the cell's z range (exact; [`quadric_slope_minus_z`]'s bound).
+#[inline]
+pub fn isotropic_slope_minus_z(s: &Isotropic, cell: &Cell) -> Interval {
+    let k2 = 2.0 * s.k;
+    let e = cell.center[2] - s.m[2];
+    Interval::new(k2 * (e - cell.half[2]), k2 * (e + cell.half[2]))
+}
+
 /// How to enclose one quadric over a cell.
 pub trait QuadricBound {
     /// Enclosure of `q` over `cell`.
     fn enclose(q: &Quadric, cell: &Cell) -> Interval;
+    /// Enclosure of a perturbation's quadric over `cell` ([`Self::enclose`] of `p.q`, unless
+    /// the method has a direct form for it).
+    #[inline]
+    fn enclose_pert(p: &FlatPert, cell: &Cell) -> Interval {
+        Self::enclose(&p.q, cell)
+    }
     /// Enclosure of a ray quadratic over `t ∈ [tc - w, tc + w]`.
     fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval;
 }
@@ -301,6 +355,14 @@ impl QuadricBound for TaylorMethod {
     #[inline]
     fn enclose(q: &Quadric, cell: &Cell) -> Interval {
         quadric_taylor(q, cell)
+    }
+    /// Sphere-shaped perturbations through [`isotropic_range`] (the same bound).
+    #[inline]
+    fn enclose_pert(p: &FlatPert, cell: &Cell) -> Interval {
+        match &p.iso {
+            Some(s) => isotropic_range(s, cell),
+            None => quadric_taylor(&p.q, cell),
+        }
     }
     #[inline]
     fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
@@ -355,7 +417,7 @@ pub fn enclose_objects<B: QuadricBound>(
     }
     for &i in active {
         let p = &scene.perts[i as usize];
-        let q = B::enclose(&p.q, cell);
+        let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             out.push(i);
             let e = q.clamped_cube_times(p.f);
@@ -473,7 +535,7 @@ pub fn slope_objects<B: QuadricBound>(
     }
     for &i in active {
         let p = &scene.perts[i as usize];
-        let q = B::enclose(&p.q, cell);
+        let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
             let d = Interval::new(l * l, h * h)
@@ -618,6 +680,71 @@ mod tests {
             // Equal as numbers (a zero bound may differ in sign only).
             assert!(a.lo == b.lo && a.hi == b.hi, "{a:?} vs {b:?}");
         }
+    }
+
+    /// The direct isotropic forms are the Taylor bounds of the same quadric, up to rounding:
+    /// the value range, its line maximum along z and the slope along -z.
+    #[test]
+    fn isotropic_forms_are_the_taylor_bounds() {
+        let mut g = Rng(13);
+        let mut vertex_inside = 0;
+        for case in 0..50_000 {
+            let r = g.range(0.005, 0.5);
+            let m = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
+            let k = if case % 2 == 0 {
+                1.0
+            } else {
+                g.range(0.05, 40.0)
+            };
+            let q = Quadric::sphere(m, r).scaled(k);
+            let s = q.isotropic().expect("a scaled sphere is isotropic");
+            let cell = g.cell();
+            let (a, b) = (quadric_taylor(&q, &cell), isotropic_range(&s, &cell));
+            let tol = 1e-12 * (1.0 + q.c.iter().fold(0.0f64, |x, v| x.max(v.abs())));
+            assert!(
+                (a.lo - b.lo).abs() <= tol && (a.hi - b.hi).abs() <= tol,
+                "case {case}: taylor {a:?} direct {b:?}"
+            );
+            let (sa, sb) = (
+                quadric_slope_minus_z(&q, &cell),
+                isotropic_slope_minus_z(&s, &cell),
+            );
+            assert!(
+                (sa.lo - sb.lo).abs() <= tol && (sa.hi - sb.hi).abs() <= tol,
+                "case {case}: slope {sa:?} direct {sb:?}"
+            );
+            // The line maximum: Q at the cell's x-y point nearest m, at z = m_z.
+            let near =
+                |i: usize| m[i].clamp(cell.center[i] - cell.half[i], cell.center[i] + cell.half[i]);
+            let w = q.eval([near(0), near(1), m[2]]);
+            assert!((w - isotropic_line_max_z(&s, &cell)).abs() <= tol);
+            if (0..3).all(|i| (cell.center[i] - m[i]).abs() < cell.half[i]) {
+                vertex_inside += 1;
+                assert!((b.hi - q.eval(m)).abs() <= tol, "the centre is the maximum");
+            }
+        }
+        assert!(vertex_inside > 100, "{vertex_inside} cells held the centre");
+    }
+
+    #[test]
+    fn isotropic_detection() {
+        let q = Quadric::sphere([0.1, -0.2, 0.3], 0.25);
+        let s = q.isotropic().unwrap();
+        assert!((s.k - 1.0).abs() < 1e-15 && (s.w - 0.0625).abs() < 1e-15);
+        for p in [[0.0, 0.0, 0.0], [0.3, 0.1, -0.4]] {
+            assert!((s.eval(p) - q.eval(p)).abs() < 1e-15);
+        }
+        // Not isotropic: an ellipsoid, a cross term, an inside-out sphere.
+        assert!(Quadric::ellipsoid([0.0; 3], [0.1, 0.2, 0.3])
+            .isotropic()
+            .is_none());
+        let mut c = q;
+        c.c[coef::XY] = 1e-9;
+        assert!(c.isotropic().is_none());
+        assert!(q.scaled(-1.0).isotropic().is_none());
+        // Lowering marks the built-in perturbations.
+        let flat = FlatScene::lower(&crate::builtin::paper(16)).unwrap();
+        assert!(flat.perts.iter().all(|p| p.iso.is_some()));
     }
 
     /// Small deterministic generator for the property tests.

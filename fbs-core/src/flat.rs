@@ -14,7 +14,7 @@
 //! that can reach it.
 
 use crate::model::{Aabb, Csg, Light, Scene};
-use crate::quadric::{Quadric, Vec3};
+use crate::quadric::{Isotropic, Quadric, Vec3};
 
 /// One object in flat form.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,6 +38,9 @@ pub struct FlatPert {
     pub f: f64,
     /// The object it belongs to.
     pub object: u32,
+    /// Q as `w - k |X - m|²` when it is sphere-shaped ([`Quadric::isotropic`]): its
+    /// enclosures then take the direct exact form.
+    pub iso: Option<Isotropic>,
 }
 
 /// One instruction of the postfix set-operation program.
@@ -111,6 +114,7 @@ impl FlatScene {
                 q: p.quadric,
                 f: p.form_factor,
                 object: i as u32,
+                iso: p.quadric.isotropic(),
             }));
         }
         let mut program = Vec::new();

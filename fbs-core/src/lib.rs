@@ -41,5 +41,5 @@ pub use load::{load_animated, load_scene, SceneError};
 pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };
-pub use quadric::{Affine, Quadric, RayQuadratic, Vec3};
+pub use quadric::{Affine, Isotropic, Quadric, RayQuadratic, Vec3};
 pub use raycaster::{Frame, FrameStats, RayCaster, RenderError, View};

@@ -82,7 +82,52 @@ impl RayQuadratic {
     }
 }
 
+/// A quadric of the form `w - k |X - m|²` with `k > 0`: sphere-shaped (isotropic), as every
+/// perturbation of the built-in families. Its range over a box is exact and cheap from the
+/// distances between the box and the centre m ([`crate::bound::isotropic_range`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Isotropic {
+    /// The centre m (where Q is largest).
+    pub m: Vec3,
+    /// The curvature k > 0.
+    pub k: f64,
+    /// The value at the centre, `Q(m)`.
+    pub w: f64,
+}
+
+impl Isotropic {
+    /// Value at a point.
+    #[inline]
+    pub fn eval(&self, p: Vec3) -> f64 {
+        let d = [p[0] - self.m[0], p[1] - self.m[1], p[2] - self.m[2]];
+        self.w - self.k * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    }
+}
+
 impl Quadric {
+    /// This quadric as `w - k |X - m|²` when its quadratic part is `-k |X|²` with `k > 0` (equal
+    /// squared coefficients, no cross terms), else `None`. The centre is `∇`'s zero, the linear
+    /// coefficients over `2k`, and `w` the value there.
+    pub fn isotropic(&self) -> Option<Isotropic> {
+        let c = &self.c;
+        let k = -c[coef::XX];
+        let finite = c.iter().all(|v| v.is_finite());
+        if !(finite
+            && k > 0.0
+            && c[coef::YY] == c[coef::XX]
+            && c[coef::ZZ] == c[coef::XX]
+            && c[coef::XY] == 0.0
+            && c[coef::XZ] == 0.0
+            && c[coef::YZ] == 0.0)
+        {
+            return None;
+        }
+        let inv = 0.5 / k;
+        let m = [c[coef::X] * inv, c[coef::Y] * inv, c[coef::Z] * inv];
+        let w = self.eval(m);
+        (m.iter().all(|v| v.is_finite()) && w.is_finite()).then_some(Isotropic { m, k, w })
+    }
+
     /// A quadric from its ten coefficients (order of [`coef`]).
     pub const fn new(c: [f64; 10]) -> Self {
         Quadric { c }

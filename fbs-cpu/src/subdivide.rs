@@ -1,10 +1,11 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
 use fbs_core::bound::{
-    enclose_objects, enclose_program, enclose_program_with_slope, quadric_slope,
-    quadric_slope_minus_z, Cell, Counters, Interval, QuadricBound,
+    enclose_objects, enclose_program, enclose_program_with_slope, isotropic_line_max_z,
+    isotropic_slope_minus_z, quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval,
+    QuadricBound,
 };
-use fbs_core::{Aabb, FlatScene, FrameStats, Op, Ray, RayGen};
+use fbs_core::{Aabb, FlatScene, FrameStats, Isotropic, Op, Ray, RayGen};
 
 use crate::out::Sink;
 #[cfg(target_arch = "x86_64")]
@@ -280,7 +281,7 @@ fn enclose_objects_keep<B: QuadricBound>(
     }
     for &i in active {
         let p = &scene.perts[i as usize];
-        let q = B::enclose(&p.q, cell);
+        let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             out.push(i);
             kept.push(q);
@@ -322,12 +323,17 @@ fn slope_objects_kept(
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
-            let mut d = Interval::new(l * l, h * h)
-                .mul(slope(&p.q))
-                .scale(3.0 * p.f);
-            if minus_z {
-                d = narrow_isotropic(d, &p.q, p.f, cell, l, h);
-            }
+            let d = match (&p.iso, minus_z) {
+                (Some(s), true) => {
+                    let d = Interval::new(l * l, h * h)
+                        .mul(isotropic_slope_minus_z(s, cell))
+                        .scale(3.0 * p.f);
+                    narrow_isotropic(d, s, p.f, cell, l, h)
+                }
+                _ => Interval::new(l * l, h * h)
+                    .mul(slope(&p.q))
+                    .scale(3.0 * p.f),
+            };
             let r = &mut slopes[p.object as usize];
             *r = r.add(d);
         }
@@ -335,41 +341,14 @@ fn slope_objects_kept(
 }
 
 /// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
-/// `[l, h]`, narrowed by the shape bound when Q is isotropic ([`isotropic_line_max`]).
+/// `[l, h]` and Q is the isotropic `s`, narrowed by the shape bound
+/// ([`fbs_core::bound::cube_slope_bound`] with the line maximum
+/// [`fbs_core::bound::isotropic_line_max_z`]).
 #[inline]
-fn narrow_isotropic(
-    d: Interval,
-    q: &fbs_core::Quadric,
-    f: f64,
-    cell: &Cell,
-    l: f64,
-    h: f64,
-) -> Interval {
-    match isotropic_line_max(q, cell) {
-        Some(w) => {
-            let m = fbs_core::bound::cube_slope_bound(l, h, w, -q.c[0]);
-            fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
-        }
-        None => d,
-    }
-}
-
-/// For an isotropic quadric `Q = -k |X - m|² + const` (`k > 0`: a sphere-shaped
-/// perturbation) and the cell's rays along -z: the largest value of Q on any of those rays'
-/// lines (at the lateral point of the cell nearest to m, and z = m_z), for
-/// [`fbs_core::bound::cube_slope_bound`]. `None` for any other quadric.
-#[inline]
-fn isotropic_line_max(q: &fbs_core::Quadric, cell: &Cell) -> Option<f64> {
-    let c = &q.c;
-    if !(c[0] < 0.0 && c[0] == c[1] && c[1] == c[2] && c[3] == 0.0 && c[4] == 0.0 && c[5] == 0.0) {
-        return None;
-    }
-    // The centre c_i / 2k (a product with the reciprocal: a rounding of m moves the point
-    // where Q is evaluated below by far less than the bound's inflation covers).
-    let inv = -0.5 / c[0];
-    let m = [c[6] * inv, c[7] * inv, c[8] * inv];
-    let near = |i: usize| m[i].clamp(cell.center[i] - cell.half[i], cell.center[i] + cell.half[i]);
-    Some(q.eval([near(0), near(1), m[2]]))
+fn narrow_isotropic(d: Interval, s: &Isotropic, f: f64, cell: &Cell, l: f64, h: f64) -> Interval {
+    let w = isotropic_line_max_z(s, cell);
+    let m = fbs_core::bound::cube_slope_bound(l, h, w, s.k);
+    fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
 }
 
 /// Phase 2: resolve every pixel of one tile and write it into the frame.
@@ -1000,7 +979,7 @@ mod tests {
             let plain = Interval::new(l * l, h * h)
                 .mul(quadric_slope(&q, &cell, &dir))
                 .scale(3.0 * f);
-            let d = narrow_isotropic(plain, &q, f, &cell, l, h);
+            let d = narrow_isotropic(plain, &q.isotropic().unwrap(), f, &cell, l, h);
             if d.width() < 0.5 * plain.width() {
                 narrower += 1;
             }
