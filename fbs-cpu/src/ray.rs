@@ -290,20 +290,92 @@ impl OneObject {
     }
 }
 
+/// The scene function along one ray, as the 1D search uses it: enclosures of value and
+/// derivative over a segment, and point values. [`RayTerms`] with the scene's program is the
+/// general form; [`OneObject`] the one-object form on the stack (the same numbers).
+pub trait RayFn {
+    /// Terms loaded (counted once per segment enclosed).
+    fn count(&self) -> u64;
+    /// Enclosures of value and derivative over `[tc - w, tc + w]`.
+    fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval);
+    /// Value and derivative at t.
+    fn eval(&mut self, t: f64) -> (f64, f64);
+}
+
+/// [`RayTerms`] with the set-operation program they are combined by.
+pub struct WithProgram<'a> {
+    /// The terms along the ray.
+    pub terms: &'a mut RayTerms,
+    /// The scene's program.
+    pub program: &'a [Op],
+}
+
+impl RayFn for WithProgram<'_> {
+    #[inline]
+    fn count(&self) -> u64 {
+        self.terms.count()
+    }
+    #[inline]
+    fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval) {
+        self.terms.enclose::<B>(self.program, tc, w)
+    }
+    #[inline]
+    fn eval(&mut self, t: f64) -> (f64, f64) {
+        self.terms.eval(self.program, t)
+    }
+}
+
+impl RayFn for OneObject {
+    #[inline]
+    fn count(&self) -> u64 {
+        OneObject::count(self)
+    }
+    /// [`RayTerms::enclose`] of a one-object program, operation for operation.
+    #[inline]
+    fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval) {
+        let q = &self.base;
+        let mut v = (B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w));
+        for (q, f) in &self.perts[..self.n] {
+            let e = B::enclose_ray(q, tc, w);
+            if e.hi > 0.0 {
+                let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+                v.0 = v.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
+                let d = Interval::new(l * l, h * h)
+                    .mul(quadratic_deriv_range(q, tc, w))
+                    .scale(3.0 * f);
+                v.1 = v.1.add(d);
+            }
+        }
+        v
+    }
+    #[inline]
+    fn eval(&mut self, t: f64) -> (f64, f64) {
+        OneObject::eval(self, t)
+    }
+}
+
+/// Reused buffers of [`search`].
+#[derive(Default)]
+pub struct SearchScratch {
+    stack: Vec<(f64, f64)>,
+    vals: Vec<f64>,
+}
+
 /// Search `[s0, s1]` of a ray (terms already loaded) for its first hit.
 #[allow(clippy::too_many_arguments)]
-pub fn search<B: QuadricBound>(
+pub fn search<B: QuadricBound, T: RayFn>(
     scene: &FlatScene,
     ray: &Ray,
-    terms: &mut RayTerms,
+    terms: &mut T,
     active: &[u32],
     s0: f64,
     s1: f64,
     eps: f64,
     counters: &mut Counters,
+    scratch: &mut SearchScratch,
 ) -> Option<Hit> {
-    let program = &scene.program;
-    let mut stack: Vec<(f64, f64)> = Vec::with_capacity(32);
+    let SearchScratch { stack, vals } = scratch;
+    stack.clear();
     stack.push((s0, s1));
     let per = terms.count();
     while let Some((a, b)) = stack.pop() {
@@ -311,39 +383,39 @@ pub fn search<B: QuadricBound>(
         counters.terms += per;
         let tc = 0.5 * (a + b);
         let w = 0.5 * (b - a);
-        let (v, d) = terms.enclose::<B>(program, tc, w);
+        let (v, d) = terms.enclose::<B>(tc, w);
         if v.hi < 0.0 {
             continue;
         }
         if v.lo > 0.0 {
-            return Some(hit_at(scene, ray, a, active, &mut terms.vals));
+            return Some(hit_at(scene, ray, a, active, vals));
         }
         if d.lo > 0.0 || d.hi < 0.0 {
-            let fa = terms.eval(program, a);
+            let fa = terms.eval(a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, &mut terms.vals));
+                return Some(hit_at(scene, ray, a, active, vals));
             }
-            let fb = terms.eval(program, b);
+            let fb = terms.eval(b);
             if fb.0 < 0.0 {
                 continue;
             }
-            let t = refine(terms, program, a, b, fa.0, fb.0, eps);
-            return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+            let t = refine_with(|t| terms.eval(t), a, b, fa.0, fb.0, eps);
+            return Some(hit_at(scene, ray, t, active, vals));
         }
         if b - a <= eps {
-            let fa = terms.eval(program, a);
+            let fa = terms.eval(a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, &mut terms.vals));
+                return Some(hit_at(scene, ray, a, active, vals));
             }
-            let fm = terms.eval(program, tc);
+            let fm = terms.eval(tc);
             if fm.0 >= 0.0 {
-                let t = refine(terms, program, a, tc, fa.0, fm.0, eps);
-                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+                let t = refine_with(|t| terms.eval(t), a, tc, fa.0, fm.0, eps);
+                return Some(hit_at(scene, ray, t, active, vals));
             }
-            let fb = terms.eval(program, b);
+            let fb = terms.eval(b);
             if fb.0 >= 0.0 {
-                let t = refine(terms, program, tc, b, fm.0, fb.0, eps);
-                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+                let t = refine_with(|t| terms.eval(t), tc, b, fm.0, fb.0, eps);
+                return Some(hit_at(scene, ray, t, active, vals));
             }
             // Possible surface: ambiguous at the finest level without a sign change. A hit only
             // if the surface comes within epsilon of the ray (a tangency); otherwise the
@@ -364,8 +436,8 @@ pub fn search<B: QuadricBound>(
             {
                 continue;
             }
-            if peak && within(scene, ray, t, v, active, &mut terms.vals, eps) {
-                return Some(hit_at(scene, ray, t, active, &mut terms.vals));
+            if peak && within(scene, ray, t, v, active, vals, eps) {
+                return Some(hit_at(scene, ray, t, active, vals));
             }
             continue;
         }

@@ -207,6 +207,9 @@ pub struct Scratch {
     pairs: Vec<(Interval, Interval)>,
     stack: Vec<Interval>,
     pub(crate) terms: RayTerms,
+    /// The one-object terms of a ray.
+    one: ray::OneObject,
+    search: ray::SearchScratch,
     pub(crate) pix: Vec<Ray>,
     done: Vec<bool>,
     /// Enclosures of the child list's perturbations in the last enclosed cell.
@@ -223,6 +226,8 @@ impl Scratch {
             pairs: Vec::with_capacity(scene.stack_depth),
             stack: Vec::with_capacity(scene.stack_depth),
             terms: RayTerms::new(scene),
+            one: ray::OneObject::new(),
+            search: ray::SearchScratch::default(),
             pix: Vec::with_capacity((TILE * TILE) as usize),
             done: Vec::with_capacity((TILE * TILE) as usize),
             kept: Vec::new(),
@@ -686,18 +691,41 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let s0 = t0.max(ray.tmin);
             let s1 = t1.min(ray.tmax);
             if s0 <= s1 {
-                let active = &self.scratch.levels[level];
-                self.scratch.terms.load(self.scene, &ray, active);
-                let hit = ray::search::<B>(
-                    self.scene,
-                    &ray,
-                    &mut self.scratch.terms,
-                    active,
-                    s0,
-                    s1,
-                    self.eps,
-                    &mut self.counters,
-                );
+                let sc = &mut *self.scratch;
+                let active = &sc.levels[level];
+                let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
+                // One object with few perturbations: the terms on the stack.
+                let hit = match self.single {
+                    Some(o) if sc.one.load(scene, o, &ray, active) => ray::search::<B, _>(
+                        scene,
+                        &ray,
+                        &mut sc.one,
+                        active,
+                        s0,
+                        s1,
+                        eps,
+                        counters,
+                        &mut sc.search,
+                    ),
+                    _ => {
+                        sc.terms.load(scene, &ray, active);
+                        let mut terms = ray::WithProgram {
+                            terms: &mut sc.terms,
+                            program: &scene.program,
+                        };
+                        ray::search::<B, _>(
+                            scene,
+                            &ray,
+                            &mut terms,
+                            active,
+                            s0,
+                            s1,
+                            eps,
+                            counters,
+                            &mut sc.search,
+                        )
+                    }
+                };
                 if let Some(h) = hit {
                     self.resolve(i, &h);
                 }
