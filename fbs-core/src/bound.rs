@@ -64,11 +64,12 @@ impl Interval {
     /// Product with a scalar.
     #[inline]
     pub fn scale(self, k: f64) -> Interval {
-        if k >= 0.0 {
-            Interval::new(k * self.lo, k * self.hi)
-        } else {
-            Interval::new(k * self.hi, k * self.lo)
-        }
+        // Both products, then a select on the sign (the same values as a branch; the sign of
+        // k is data, e.g. perturbations alternating between bumps and dents, and a branch on
+        // it is mispredicted half the time).
+        let (a, b) = (k * self.lo, k * self.hi);
+        let neg = k < 0.0;
+        Interval::new(if neg { b } else { a }, if neg { a } else { b })
     }
     /// Product of two intervals.
     #[inline]

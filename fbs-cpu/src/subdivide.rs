@@ -76,6 +76,58 @@ fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
     }
 }
 
+/// The orthographic rays' x per column and y per row of a phase-2 tile (the values of
+/// [`RayGen::tile_cell`]'s corners), so that a cell of the tile is built from its corners
+/// without the camera's divisions.
+#[derive(Clone, Copy)]
+struct Grid {
+    xs: [f64; TILE as usize],
+    ys: [f64; TILE as usize],
+    bounds: Aabb,
+}
+
+impl Grid {
+    fn new(rays: &RayGen, r: &Rect) -> Option<Self> {
+        let t = OrthoTile::new(rays, r)?;
+        if r.rows() > TILE {
+            return None;
+        }
+        let mut ys = [0.0; TILE as usize];
+        for (k, y) in ys.iter_mut().enumerate().take(r.rows() as usize) {
+            *y = OrthoTile::row(rays, r, r.r0 + k as u32).0;
+        }
+        Some(Grid {
+            xs: t.xs,
+            ys,
+            bounds: rays.bounds(),
+        })
+    }
+
+    /// [`cell_of`] for the sub-rectangle `r` of the tile at (`c0`, `r0`): the box of its rays
+    /// over `[t0, t1]` clipped to the bounds, from the corners directly.
+    #[inline]
+    fn cell(&self, tile: &Rect, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
+        let (cx, ry) = ((r.c0 - tile.c0) as usize, (r.r0 - tile.r0) as usize);
+        let (cx1, ry1) = ((r.c1 - tile.c0) as usize, (r.r1 - tile.r0) as usize);
+        let b = &self.bounds;
+        let min = [
+            self.xs[cx].max(b.min[0]),
+            self.ys[ry1].max(b.min[1]),
+            (1.0 - t1).max(b.min[2]),
+        ];
+        let max = [
+            self.xs[cx1].min(b.max[0]),
+            self.ys[ry].min(b.max[1]),
+            (1.0 - t0).min(b.max[2]),
+        ];
+        if (0..3).all(|i| min[i] <= max[i]) {
+            Some(Cell::from_corners(min, max))
+        } else {
+            None
+        }
+    }
+}
+
 /// Phase 1: the quadtree over the whole image down to [`TILE`]-sized tiles, each node enclosed
 /// over the whole depth range. Tiles whose enclosure is negative (all outside) are dropped.
 pub fn tiles<B: QuadricBound>(scene: &FlatScene, rays: &RayGen) -> (Vec<Tile>, FrameStats) {
@@ -260,6 +312,8 @@ struct TileCtx<'a, 'b, B> {
     /// The orthographic tile's common ray data (entry parameter and face), when the rays are
     /// parallel and share them: the cells of a one-object program then go through packets.
     uniform: Option<Ray>,
+    /// The orthographic tile's ray coordinates, for its cells.
+    grid: Option<Grid>,
     counters: Counters,
     hits: u64,
     _b: std::marker::PhantomData<B>,
@@ -404,6 +458,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         sink,
         single,
         uniform: template.filter(|_| single.is_some() && sink.packets != crate::Packets::Off),
+        grid: Grid::new(rays, &r),
         counters: Counters::default(),
         hits: 0,
         _b: std::marker::PhantomData,
@@ -732,7 +787,11 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             }
             return;
         }
-        let Some(cell) = cell_of(self.rays, &r, t0, t1) else {
+        let cell = match &self.grid {
+            Some(g) => g.cell(&self.rect, &r, t0, t1),
+            None => cell_of(self.rays, &r, t0, t1),
+        };
+        let Some(cell) = cell else {
             return;
         };
         if self.scratch.levels.len() <= level + 1 {
