@@ -299,6 +299,20 @@ pub fn isotropic_range(s: &Isotropic, cell: &Cell) -> Interval {
     )
 }
 
+/// [`isotropic_range`] and [`isotropic_line_max_z`] together (one pass over the axes).
+#[inline]
+pub fn isotropic_range_line_max_z(s: &Isotropic, cell: &Cell) -> (Interval, f64) {
+    let (near, far) = isotropic_axes(s, cell);
+    let lateral = near[0] + near[1];
+    (
+        Interval::new(
+            s.w - s.k * (far[0] + far[1] + far[2]),
+            s.w - s.k * (lateral + near[2]),
+        ),
+        s.w - s.k * lateral,
+    )
+}
+
 /// The largest value of an isotropic quadric on the lines parallel to z through a box cell
 /// (at the point of the cell's x-y rectangle nearest to m, and z = m_z): the `w` of
 /// [`cube_slope_bound`] for the orthographic rays.
@@ -326,6 +340,16 @@ pub trait QuadricBound {
     #[inline]
     fn enclose_pert(p: &FlatPert, cell: &Cell) -> Interval {
         Self::enclose(&p.q, cell)
+    }
+    /// [`Self::enclose_pert`], and for a sphere-shaped perturbation also its
+    /// [`isotropic_line_max_z`] (NaN for others).
+    #[inline]
+    fn enclose_pert_line_max(p: &FlatPert, cell: &Cell) -> (Interval, f64) {
+        let w = p
+            .iso
+            .as_ref()
+            .map_or(f64::NAN, |s| isotropic_line_max_z(s, cell));
+        (Self::enclose_pert(p, cell), w)
     }
     /// Enclosure of a ray quadratic over `t ∈ [tc - w, tc + w]`.
     fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval;
@@ -363,6 +387,13 @@ impl QuadricBound for TaylorMethod {
         match &p.iso {
             Some(s) => isotropic_range(s, cell),
             None => quadric_taylor(&p.q, cell),
+        }
+    }
+    #[inline]
+    fn enclose_pert_line_max(p: &FlatPert, cell: &Cell) -> (Interval, f64) {
+        match &p.iso {
+            Some(s) => isotropic_range_line_max_z(s, cell),
+            None => (quadric_taylor(&p.q, cell), f64::NAN),
         }
     }
     #[inline]
@@ -493,9 +524,15 @@ pub fn quadric_slope_minus_z(q: &Quadric, cell: &Cell) -> Interval {
 /// 3.5 times looser.
 #[inline]
 pub fn cube_slope_bound(l: f64, h: f64, w: f64, k: f64) -> f64 {
+    cube_slope_bound_root(l, h, w, k.sqrt())
+}
+
+/// [`cube_slope_bound`] given `√k` (precomputed per perturbation: [`Isotropic::root_k`]).
+#[inline]
+pub fn cube_slope_bound_root(l: f64, h: f64, w: f64, root_k: f64) -> f64 {
     let w = w.max(h);
     let q = (0.8 * w).clamp(l, h);
-    let m = 2.0 * k.sqrt() * q * q * (w - q).max(0.0).sqrt();
+    let m = 2.0 * root_k * q * q * (w - q).max(0.0).sqrt();
     m * (1.0 + 1e-9) + f64::MIN_POSITIVE
 }
 

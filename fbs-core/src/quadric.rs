@@ -93,6 +93,8 @@ pub struct Isotropic {
     pub k: f64,
     /// The value at the centre, `Q(m)`.
     pub w: f64,
+    /// `√k` (for [`crate::bound::cube_slope_bound_root`]).
+    pub root_k: f64,
 }
 
 impl Isotropic {
@@ -125,7 +127,12 @@ impl Quadric {
         let inv = 0.5 / k;
         let m = [c[coef::X] * inv, c[coef::Y] * inv, c[coef::Z] * inv];
         let w = self.eval(m);
-        (m.iter().all(|v| v.is_finite()) && w.is_finite()).then_some(Isotropic { m, k, w })
+        (m.iter().all(|v| v.is_finite()) && w.is_finite()).then_some(Isotropic {
+            m,
+            k,
+            w,
+            root_k: k.sqrt(),
+        })
     }
 
     /// A quadric from its ten coefficients (order of [`coef`]).

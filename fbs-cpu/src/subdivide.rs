@@ -1,9 +1,8 @@
 //! The view-volume subdivision: a quadtree over the image, binary subdivision along depth.
 
 use fbs_core::bound::{
-    enclose_objects, enclose_program, enclose_program_with_slope, isotropic_line_max_z,
-    isotropic_slope_minus_z, quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval,
-    QuadricBound,
+    enclose_objects, enclose_program, enclose_program_with_slope, isotropic_slope_minus_z,
+    quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, Isotropic, Op, Ray, RayGen};
 
@@ -265,7 +264,7 @@ pub struct Scratch {
     pub(crate) pix: Vec<Ray>,
     done: Vec<bool>,
     /// Enclosures of the child list's perturbations in the last enclosed cell.
-    kept: Vec<Interval>,
+    kept: Vec<(Interval, f64)>,
 }
 
 impl Scratch {
@@ -327,7 +326,7 @@ fn enclose_objects_keep<B: QuadricBound>(
     active: &[u32],
     out: &mut Vec<u32>,
     objs: &mut Vec<Interval>,
-    kept: &mut Vec<Interval>,
+    kept: &mut Vec<(Interval, f64)>,
     counters: &mut Counters,
 ) {
     out.clear();
@@ -340,10 +339,10 @@ fn enclose_objects_keep<B: QuadricBound>(
     }
     for &i in active {
         let p = &scene.perts[i as usize];
-        let q = B::enclose_pert(p, cell);
+        let (q, w) = B::enclose_pert_line_max(p, cell);
         if q.hi > 0.0 {
             out.push(i);
-            kept.push(q);
+            kept.push((q, w));
             let e = q.clamped_cube_times(p.f);
             let r = &mut objs[p.object as usize];
             *r = r.add(e);
@@ -359,7 +358,7 @@ fn slope_objects_kept(
     cell: &Cell,
     dir: &[Interval; 3],
     active: &[u32],
-    kept: &[Interval],
+    kept: &[(Interval, f64)],
     slopes: &mut Vec<Interval>,
     counters: &mut Counters,
 ) {
@@ -378,7 +377,7 @@ fn slope_objects_kept(
     for o in &scene.objects {
         slopes.push(slope(&o.base));
     }
-    for (&i, q) in active.iter().zip(kept) {
+    for (&i, (q, w)) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
@@ -387,7 +386,7 @@ fn slope_objects_kept(
                     let d = Interval::new(l * l, h * h)
                         .mul(isotropic_slope_minus_z(s, cell))
                         .scale(3.0 * p.f);
-                    narrow_isotropic(d, s, p.f, cell, l, h)
+                    narrow_isotropic(d, s, p.f, *w, l, h)
                 }
                 _ => Interval::new(l * l, h * h)
                     .mul(slope(&p.q))
@@ -400,13 +399,12 @@ fn slope_objects_kept(
 }
 
 /// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
-/// `[l, h]` and Q is the isotropic `s`, narrowed by the shape bound
-/// ([`fbs_core::bound::cube_slope_bound`] with the line maximum
-/// [`fbs_core::bound::isotropic_line_max_z`]).
+/// `[l, h]`, Q is the isotropic `s` and `w` its largest value on the cell's lines along z
+/// ([`fbs_core::bound::isotropic_line_max_z`]), narrowed by the shape bound
+/// ([`fbs_core::bound::cube_slope_bound`]).
 #[inline]
-fn narrow_isotropic(d: Interval, s: &Isotropic, f: f64, cell: &Cell, l: f64, h: f64) -> Interval {
-    let w = isotropic_line_max_z(s, cell);
-    let m = fbs_core::bound::cube_slope_bound(l, h, w, s.k);
+fn narrow_isotropic(d: Interval, s: &Isotropic, f: f64, w: f64, l: f64, h: f64) -> Interval {
+    let m = fbs_core::bound::cube_slope_bound_root(l, h, w, s.root_k);
     fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
 }
 
@@ -1024,7 +1022,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fbs_core::bound::quadric_taylor;
+    use fbs_core::bound::{isotropic_line_max_z, quadric_taylor};
     use fbs_core::builtin::SplitMix64;
     use fbs_core::Quadric;
 
@@ -1066,7 +1064,9 @@ mod tests {
             let plain = Interval::new(l * l, h * h)
                 .mul(quadric_slope(&q, &cell, &dir))
                 .scale(3.0 * f);
-            let d = narrow_isotropic(plain, &q.isotropic().unwrap(), f, &cell, l, h);
+            let s = q.isotropic().unwrap();
+            let w = isotropic_line_max_z(&s, &cell);
+            let d = narrow_isotropic(plain, &s, f, w, l, h);
             if d.width() < 0.5 * plain.width() {
                 narrower += 1;
             }
