@@ -110,6 +110,25 @@ impl FrameOut {
         }
     }
 
+    /// Write the depth and normal of a hit at pixel `i` (its colour follows: [`Self::color`]).
+    #[inline]
+    pub fn shape(&self, i: usize, depth: f32, normal: [f32; 3]) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        unsafe {
+            self.depth.add(i).write(depth);
+            self.normals.add(i).write(normal);
+        }
+    }
+
+    /// Write the colour of pixel `i`.
+    #[inline]
+    pub fn color(&self, i: usize, rgba: [u8; 4]) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        unsafe { self.rgba.add(i).write(rgba) }
+    }
+
     /// Write a miss at pixels `i..i + n` (one row segment).
     #[inline]
     pub fn misses(&self, i: usize, n: usize) {

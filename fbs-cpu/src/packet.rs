@@ -25,7 +25,7 @@ use fbs_core::bound::Counters;
 use fbs_core::shade::{AMBIENT, SPECULAR};
 use fbs_core::{FlatScene, Quadric};
 
-use crate::out::{powi_shininess, Shader, SRGB_BUCKETS};
+use crate::out::{powi_shininess, FrameOut, Shader, SRGB_BUCKETS};
 use crate::ray::ONE_OBJECT_MAX;
 
 /// Most rays per packet (the AVX-512 width).
@@ -98,7 +98,121 @@ pub(crate) struct Resolved {
     pub hit: u32,
     pub t: L,
     pub n: [L; 3],
+    /// The colours, from the closed-form job only (the monotone job's hits go through a
+    /// [`ShadeQueue`]).
     pub rgba: [[u8; 4]; MAX_LANES],
+}
+
+/// Hits waiting for their colour: the shading runs over full packets of hits (any path's,
+/// in any order) instead of over each solve's packet, whose lanes are often half empty (rays
+/// without a hit in the cell's depth range). Each lane's colour is the scalar shader's, bit
+/// for bit, so the frames do not depend on the grouping.
+pub(crate) struct ShadeQueue {
+    n: usize,
+    cap: usize,
+    width: Packets,
+    fi: [usize; MAX_LANES],
+    normal: [L; 3],
+    albedo: [L; 3],
+}
+
+impl ShadeQueue {
+    /// An empty queue for packets of `width` (one the CPU runs).
+    pub fn new(width: Packets) -> Self {
+        ShadeQueue {
+            n: 0,
+            cap: width.lanes(),
+            width,
+            fi: [0; MAX_LANES],
+            normal: [[0.0; MAX_LANES]; 3],
+            albedo: [[0.0; MAX_LANES]; 3],
+        }
+    }
+
+    /// Queue frame pixel `fi` (its depth and normal already written) with its unit normal
+    /// and albedo; a full queue is shaded into `out` first.
+    #[inline]
+    pub fn push(
+        &mut self,
+        fi: usize,
+        normal: [f64; 3],
+        albedo: [f64; 3],
+        shader: &Shader,
+        out: &FrameOut,
+    ) {
+        let k = self.n;
+        self.fi[k] = fi;
+        for j in 0..3 {
+            self.normal[j][k] = normal[j];
+            self.albedo[j][k] = albedo[j];
+        }
+        self.n += 1;
+        if self.n == self.cap {
+            self.flush(shader, out);
+        }
+    }
+
+    /// Shade the queued pixels and write their colours.
+    pub fn flush(&mut self, shader: &Shader, out: &FrameOut) {
+        if self.n == 0 {
+            return;
+        }
+        debug_assert!(shader.fixed());
+        for k in self.n..MAX_LANES {
+            for j in 0..3 {
+                self.normal[j][k] = self.normal[j][0];
+                self.albedo[j][k] = self.albedo[j][0];
+            }
+        }
+        let mut rgba = [[0u8; 4]; MAX_LANES];
+        // SAFETY: the queue was made for a width the CPU has (`best`).
+        unsafe {
+            match self.width {
+                Packets::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, &mut rgba),
+                Packets::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, &mut rgba),
+                Packets::Off => unreachable!("no packets without AVX2"),
+            }
+        }
+        for k in 0..self.n {
+            out.color(self.fi[k], rgba[k]);
+        }
+        self.n = 0;
+    }
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn shade_avx2(shader: &Shader, n: &[L; 3], albedo: &[L; 3], out: &mut [[u8; 4]; MAX_LANES]) {
+    let n = [
+        V4::from_lanes(&n[0]),
+        V4::from_lanes(&n[1]),
+        V4::from_lanes(&n[2]),
+    ];
+    let a = [
+        V4::from_lanes(&albedo[0]),
+        V4::from_lanes(&albedo[1]),
+        V4::from_lanes(&albedo[2]),
+    ];
+    shade(shader, &a, &n, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn shade_avx512(
+    shader: &Shader,
+    n: &[L; 3],
+    albedo: &[L; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    let n = [
+        V8::from_lanes(&n[0]),
+        V8::from_lanes(&n[1]),
+        V8::from_lanes(&n[2]),
+    ];
+    let a = [
+        V8::from_lanes(&albedo[0]),
+        V8::from_lanes(&albedo[1]),
+        V8::from_lanes(&albedo[2]),
+    ];
+    shade(shader, &a, &n, out)
 }
 
 /// The constant data of a packet job: the object, its perturbations active in the cell, the
@@ -659,11 +773,11 @@ fn refine<W: Wide>(terms: &Terms<W>, a: W, b: W, fa: W, fb: W, eps: f64, todo: W
     W::select(live, hi, out)
 }
 
-/// Hit records and colours of the lanes at depths `t` ([`crate::ray::hit_at`] and the
-/// shader): the normal of the base quadric plus the job's perturbations that are positive at
+/// Hit records of the lanes at depths `t` ([`crate::ray::hit_at`]; the colours come from a
+/// [`ShadeQueue`]): the normal of the base quadric plus the job's perturbations that are positive at
 /// the hit, or the entry face's normal at the entry.
 #[inline(always)]
-fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) {
+fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) -> [W; 3] {
     let zero = W::splat(0.0);
     let px = p.x + t * W::splat(DIR[0]);
     let py = p.y + t * W::splat(DIR[1]);
@@ -689,20 +803,20 @@ fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) {
         nl[j] = W::select(ok & !entry, nv, fallback);
         out.n[j] = nl[j].to_lanes();
     }
-    shade(job, &nl, &mut out.rgba);
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
+    nl
 }
 
 /// [`crate::out::Shader::rgba`] of the lanes' normals under the fixed orthographic view: the
 /// operations of the scalar shader, lane by lane, and the sRGB table by gathers.
 #[inline(always)]
-fn shade<W: Wide>(job: &Job, n: &[W; 3], out: &mut [[u8; 4]; MAX_LANES]) {
-    debug_assert!(job.shader.fixed());
+fn shade<W: Wide>(shader: &Shader, albedo: &[W; 3], n: &[W; 3], out: &mut [[u8; 4]; MAX_LANES]) {
+    debug_assert!(shader.fixed());
     let zero = W::splat(0.0);
     let mut diffuse = W::splat(AMBIENT);
     let mut spec = zero;
-    for l in job.shader.lamps() {
+    for l in shader.lamps() {
         let d = l.direction.map(W::splat);
         let i = W::splat(l.intensity);
         let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
@@ -715,10 +829,10 @@ fn shade<W: Wide>(job: &Job, n: &[W; 3], out: &mut [[u8; 4]; MAX_LANES]) {
             spec = W::select(lit, s, spec);
         }
     }
-    let (steps, start) = job.shader.srgb_tables();
+    let (steps, start) = shader.srgb_tables();
     let mut c = [[0u8; MAX_LANES]; 3];
     for (j, cj) in c.iter_mut().enumerate() {
-        let x = W::splat(job.albedo[j]) * diffuse + spec;
+        let x = albedo[j] * diffuse + spec;
         // `clamp(0, 1)`: below 0 is 0, above 1 is 1 (NaN passes, as in `f64::clamp`).
         let x = W::select(x.lt(zero), zero, x);
         let x = W::select(x.gt(W::splat(1.0)), W::splat(1.0), x);
@@ -754,7 +868,10 @@ fn plain_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
         hit = W::from_bits(h);
         t = W::from_lanes(&ts);
     }
-    finish(job, &pv, hit, t, out);
+    let nl = finish(job, &pv, hit, t, out);
+    // Closed-form packets are mostly hits: shaded here.
+    let albedo = job.albedo.map(W::splat);
+    shade(job.shader, &albedo, &nl, &mut out.rgba);
 }
 
 /// The monotone job: per lane the signs at the segment's ends decide, a sign change is refined

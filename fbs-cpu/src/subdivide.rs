@@ -313,6 +313,9 @@ struct TileCtx<'a, 'b, B> {
     uniform: Option<Ray>,
     /// The orthographic tile's ray coordinates, for its cells.
     grid: Option<Grid>,
+    /// Hits waiting for their colour (with packets, under the orthographic camera).
+    #[cfg(target_arch = "x86_64")]
+    queue: Option<packet::ShadeQueue>,
     counters: Counters,
     hits: u64,
     _b: std::marker::PhantomData<B>,
@@ -457,6 +460,9 @@ pub(crate) fn render_tile<B: QuadricBound>(
         single,
         uniform: template.filter(|_| single.is_some() && sink.packets != crate::Packets::Off),
         grid: Grid::new(rays, &r),
+        #[cfg(target_arch = "x86_64")]
+        queue: (sink.packets != crate::Packets::Off && sink.shader.fixed())
+            .then(|| packet::ShadeQueue::new(sink.packets)),
         counters: Counters::default(),
         hits: 0,
         _b: std::marker::PhantomData,
@@ -465,6 +471,10 @@ pub(crate) fn render_tile<B: QuadricBound>(
         ctx.cell(r, tile.t0, tile.t1, 0);
     }
     ctx.write_misses();
+    #[cfg(target_arch = "x86_64")]
+    if let Some(q) = &mut ctx.queue {
+        q.flush(&sink.shader, &sink.out);
+    }
     let work = TileWork {
         counters: ctx.counters,
         hits: ctx.hits,
@@ -516,7 +526,8 @@ pub(crate) fn plain_tile(
         packet::resolve(sink.packets, &job, p, &mut res);
         for k in 0..p.n {
             if res.hit >> k & 1 == 1 {
-                write_lane(sink, p, &res, k);
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
                 work.hits += 1;
             } else {
                 sink.out.misses(p.fi[k], 1);
@@ -599,12 +610,24 @@ pub fn tile_rays(rays: &RayGen, r: &Rect) -> Vec<Ray> {
     pix
 }
 
-/// Write lane k of a resolved packet, a hit, into the frame.
+/// Write lane k of a resolved packet, a hit, into the frame (its colour through `queue`).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn write_lane(sink: &Sink, p: &packet::Packet, res: &packet::Resolved, k: usize) {
-    let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-    sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+fn write_lane(
+    sink: &Sink,
+    queue: &mut packet::ShadeQueue,
+    albedo: [f64; 3],
+    p: &packet::Packet,
+    res: &packet::Resolved,
+    k: usize,
+) {
+    let n = [res.n[0][k], res.n[1][k], res.n[2][k]];
+    sink.out.shape(
+        p.fi[k],
+        res.t[k] as f32,
+        [n[0] as f32, n[1] as f32, n[2] as f32],
+    );
+    queue.push(p.fi[k], n, albedo, &sink.shader, &sink.out);
 }
 
 /// Whether every ray is the orthographic direction -z (the packets' assumption).
@@ -660,6 +683,18 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// [`Self::resolve`] where the caller knows the pixel's row and column.
     #[inline]
     fn resolve_at(&mut self, i: usize, row: u32, col: u32, h: &Hit) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(q) = &mut self.queue {
+            let (sink, fi) = (self.sink, self.sink.index(row, col));
+            let n = h.normal;
+            sink.out
+                .shape(fi, h.t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
+            let albedo = sink.scene.objects[h.object as usize].color;
+            q.push(fi, n, albedo, &sink.shader, &sink.out);
+        } else {
+            self.sink.hit(row, col, self.pix[i].dir, h);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         self.sink.hit(row, col, self.pix[i].dir, h);
         self.done[i] = true;
         self.unresolved -= 1;
@@ -989,7 +1024,11 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             if res.hit >> k & 1 == 0 {
                 continue;
             }
-            write_lane(self.sink, p, res, k);
+            let queue = self
+                .queue
+                .as_mut()
+                .expect("packets shade through the queue");
+            write_lane(self.sink, queue, job.albedo, p, res, k);
             self.done[p.idx[k] as usize] = true;
             self.unresolved -= 1;
             self.hits += 1;
