@@ -52,6 +52,7 @@ pub const HEADER: &[&str] = &[
     "width",
     "height",
     "ms",
+    "min_ms",
     "frame_ms",
     "frames",
     "cells_per_pixel",
@@ -145,6 +146,9 @@ pub struct ScalingRow {
     pub height: u32,
     /// Median wall time of `render()` over the timed frames, ms (NaN: not run).
     pub ms: f64,
+    /// The fastest of those frames, ms (NaN: not run, or not recorded by an older run): on a
+    /// shared machine the least disturbed frame, a steadier reading than the median.
+    pub min_ms: f64,
     /// Median of the backend's own `FrameStats::frame_ms` (without scene upload), ms.
     pub frame_ms: f64,
     /// Frames timed (1 when the warm-up frame was over the budget).
@@ -197,6 +201,7 @@ pub fn format(rows: &[ScalingRow]) -> String {
             r.width.to_string(),
             r.height.to_string(),
             num(r.ms),
+            num(r.min_ms),
             num(r.frame_ms),
             r.frames.to_string(),
             r.cells_per_pixel.map(num).unwrap_or_default(),
@@ -320,6 +325,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<ScalingRow>, BenchError> {
             width,
             height,
             ms,
+            min_ms: opt_f("min_ms")?.unwrap_or(f64::NAN),
             frame_ms: opt_f("frame_ms")?.unwrap_or(f64::NAN),
             frames: opt_u("frames")?.unwrap_or(0) as u32,
             cells_per_pixel: opt_f("cells_per_pixel")?,
@@ -464,6 +470,7 @@ fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<(Frame, f64
 struct Measured {
     frame: Frame,
     ms: f64,
+    min_ms: f64,
     frame_ms: f64,
     frames: u32,
     over_budget_warmup: bool,
@@ -482,6 +489,7 @@ fn measure(
             frame_ms: warm.stats.frame_ms,
             frame: warm,
             ms: warm_ms,
+            min_ms: warm_ms,
             frames: 1,
             over_budget_warmup: true,
         });
@@ -498,6 +506,7 @@ fn measure(
     Ok(Measured {
         frame: last,
         ms: crate::stats::median(&wall),
+        min_ms: wall.iter().copied().fold(f64::INFINITY, f64::min),
         frame_ms: crate::stats::median(&own),
         frames: wall.len() as u32,
         over_budget_warmup: false,
@@ -565,6 +574,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                 width: w,
                 height: h,
                 ms: f64::NAN,
+                min_ms: f64::NAN,
                 frame_ms: f64::NAN,
                 frames: 0,
                 cells_per_pixel: None,
@@ -584,6 +594,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                     Ok(m) => {
                         let st = &m.frame.stats;
                         row.ms = m.ms;
+                        row.min_ms = m.min_ms;
                         row.frame_ms = m.frame_ms;
                         row.frames = m.frames;
                         if st.cell_tests > 0 || st.terms_evaluated > 0 {
@@ -846,9 +857,17 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
     for (n, limit) in [(1024usize, 3.0), (16384, 6.0)] {
         if let Some(r) = find(rows, &format!("paper-{n}"), CPU) {
             let v = ratio_to_zero(rows, r);
+            // The same ratio of the fastest frames, where the run recorded them.
+            let fastest = find(rows, "paper-0", CPU)
+                .map(|z| r.min_ms / z.min_ms)
+                .filter(|v| v.is_finite());
+            let mut measured = opt(v, |v| format!("{v:.2}x"));
+            if let Some(f) = fastest {
+                measured.push_str(&format!(" (fastest frames: {f:.2}x)"));
+            }
             out.push(Target {
-                what: format!("cpu paper-{n} <= {limit}x paper-0"),
-                measured: opt(v, |v| format!("{v:.2}x")),
+                what: format!("cpu paper-{n} <= {limit}x paper-0 (medians)"),
+                measured,
                 met: v.map(|v| v <= limit),
             });
         }

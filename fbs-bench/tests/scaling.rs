@@ -43,6 +43,7 @@ fn row(family: &str, n: usize, backend: &str, ms: f64) -> ScalingRow {
         width: 64,
         height: 48,
         ms,
+        min_ms: ms * 0.8,
         frame_ms: ms * 0.9,
         frames: 3,
         cells_per_pixel: (backend != "fidget").then_some(1.25 + n as f64 / 1000.0),
@@ -182,6 +183,14 @@ fn ratios_and_targets() {
     // paper-1024 / paper-0 = 4.2 > 3; paper-16384 / paper-0 = 13.8 > 6
     assert_eq!(by("paper-1024 <= 3x").met, Some(false));
     assert_eq!(by("paper-16384 <= 6x").met, Some(false));
+    // the fastest frames' ratio is reported beside the medians' (min_ms = 0.8 ms here)
+    assert!(
+        by("paper-1024 <= 3x")
+            .measured
+            .contains("fastest frames: 4.20x"),
+        "{}",
+        by("paper-1024 <= 3x").measured
+    );
     // fidget is 6x slower everywhere at the same accuracy: met on sphere, paper-N, bumps-N <= 256
     for s in ["sphere", "paper-0", "paper-16384", "bumps-0", "bumps-256"] {
         assert_eq!(by(&format!("fidget on {s},")).met, Some(true), "{s}");
