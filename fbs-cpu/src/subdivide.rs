@@ -340,17 +340,24 @@ fn enclose_objects_keep<B: QuadricBound>(
     for o in &scene.objects {
         objs.push(B::enclose(&o.base, cell));
     }
+    // Without a branch on which terms stay (which is data, mispredicted often): every term
+    // is written at the end of the child list, and the list grows by one where it stays; a
+    // term that drops out adds its enclosure `[0, 0]` (nothing) to its object's.
+    out.resize(active.len(), 0);
+    kept.resize(active.len(), (Interval::point(0.0), 0.0));
+    let mut n = 0;
     for &i in active {
         let p = &scene.perts[i as usize];
         let (q, w) = B::enclose_pert_line_max(p, cell);
-        if q.hi > 0.0 {
-            out.push(i);
-            kept.push((q, w));
-            let e = q.clamped_cube_times(p.f);
-            let r = &mut objs[p.object as usize];
-            *r = r.add(e);
-        }
+        out[n] = i;
+        kept[n] = (q, w);
+        let e = q.clamped_cube_times(p.f);
+        let r = &mut objs[p.object as usize];
+        *r = r.add(e);
+        n += (q.hi > 0.0) as usize;
     }
+    out.truncate(n);
+    kept.truncate(n);
 }
 
 /// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
