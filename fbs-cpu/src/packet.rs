@@ -173,26 +173,29 @@ impl ShadeQueue {
                 Packets::Off => unreachable!("no packets without AVX2"),
             }
         }
-        for k in 0..self.n {
-            out.color(self.fi[k], rgba[k]);
+        for (&fi, &c) in self.fi.iter().zip(&rgba).take(self.n) {
+            out.color(fi, c);
         }
         self.n = 0;
     }
 }
 
+/// [`shade`] of lanes given as columns.
+#[inline(always)]
+fn shade_columns<W: Wide>(
+    shader: &Shader,
+    n: &[L; 3],
+    albedo: &[L; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    let n = n.each_ref().map(W::from_lanes);
+    let a = albedo.each_ref().map(W::from_lanes);
+    shade(shader, &a, &n, out)
+}
+
 #[target_feature(enable = "avx2")]
 unsafe fn shade_avx2(shader: &Shader, n: &[L; 3], albedo: &[L; 3], out: &mut [[u8; 4]; MAX_LANES]) {
-    let n = [
-        V4::from_lanes(&n[0]),
-        V4::from_lanes(&n[1]),
-        V4::from_lanes(&n[2]),
-    ];
-    let a = [
-        V4::from_lanes(&albedo[0]),
-        V4::from_lanes(&albedo[1]),
-        V4::from_lanes(&albedo[2]),
-    ];
-    shade(shader, &a, &n, out)
+    shade_columns::<V4>(shader, n, albedo, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
@@ -202,17 +205,7 @@ unsafe fn shade_avx512(
     albedo: &[L; 3],
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
-    let n = [
-        V8::from_lanes(&n[0]),
-        V8::from_lanes(&n[1]),
-        V8::from_lanes(&n[2]),
-    ];
-    let a = [
-        V8::from_lanes(&albedo[0]),
-        V8::from_lanes(&albedo[1]),
-        V8::from_lanes(&albedo[2]),
-    ];
-    shade(shader, &a, &n, out)
+    shade_columns::<V8>(shader, n, albedo, out)
 }
 
 /// The constant data of a packet job: the object, its perturbations active in the cell, the

@@ -354,6 +354,38 @@ impl RayFn for OneObject {
     }
 }
 
+/// A ray's terms in either form, for one call of [`search`].
+pub enum AnyTerms<'a> {
+    /// One object's terms on the stack.
+    One(&'a mut OneObject),
+    /// The general form.
+    Program(WithProgram<'a>),
+}
+
+impl RayFn for AnyTerms<'_> {
+    #[inline]
+    fn count(&self) -> u64 {
+        match self {
+            AnyTerms::One(t) => RayFn::count(&**t),
+            AnyTerms::Program(t) => t.count(),
+        }
+    }
+    #[inline]
+    fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval) {
+        match self {
+            AnyTerms::One(t) => RayFn::enclose::<B>(&mut **t, tc, w),
+            AnyTerms::Program(t) => t.enclose::<B>(tc, w),
+        }
+    }
+    #[inline]
+    fn eval(&mut self, t: f64) -> (f64, f64) {
+        match self {
+            AnyTerms::One(o) => RayFn::eval(&mut **o, t),
+            AnyTerms::Program(p) => p.eval(t),
+        }
+    }
+}
+
 /// Reused buffers of [`search`].
 #[derive(Default)]
 pub struct SearchScratch {

@@ -790,37 +790,29 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 let active = &sc.levels[level];
                 let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
                 // One object with few perturbations: the terms on the stack.
-                let hit = match self.single {
-                    Some(o) if sc.one.load(scene, o, &ray, active) => ray::search::<B, _>(
-                        scene,
-                        &ray,
-                        &mut sc.one,
-                        active,
-                        s0,
-                        s1,
-                        eps,
-                        counters,
-                        &mut sc.search,
-                    ),
+                let mut terms = match self.single {
+                    Some(o) if sc.one.load(scene, o, &ray, active) => {
+                        ray::AnyTerms::One(&mut sc.one)
+                    }
                     _ => {
                         sc.terms.load(scene, &ray, active);
-                        let mut terms = ray::WithProgram {
+                        ray::AnyTerms::Program(ray::WithProgram {
                             terms: &mut sc.terms,
                             program: &scene.program,
-                        };
-                        ray::search::<B, _>(
-                            scene,
-                            &ray,
-                            &mut terms,
-                            active,
-                            s0,
-                            s1,
-                            eps,
-                            counters,
-                            &mut sc.search,
-                        )
+                        })
                     }
                 };
+                let hit = ray::search::<B, _>(
+                    scene,
+                    &ray,
+                    &mut terms,
+                    active,
+                    s0,
+                    s1,
+                    eps,
+                    counters,
+                    &mut sc.search,
+                );
                 if let Some(h) = hit {
                     self.resolve(i, &h);
                 }
