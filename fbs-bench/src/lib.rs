@@ -19,8 +19,9 @@
 //! `fbs-bench scaling` ([`scaling`], charts in [`scaleplot`]) measures how the frame time, the
 //! cells tested and the terms evaluated per pixel grow with N on `paper-N` and `bumps-N`, per
 //! backend (peer renderers included where built), optionally with the errors against the exact
-//! reference; it writes `scaling.csv`, a `README.md` and charts that `fbs-bench plot-scaling
-//! DIR` redraws from the CSV alone.
+//! reference; it writes `scaling.csv` (per scene and backend the median and the fastest of the
+//! timed frames, `ms` and `min_ms`), a `README.md` and charts that `fbs-bench plot-scaling DIR`
+//! redraws from the CSV alone.
 #![warn(missing_docs)]
 
 pub mod accplot;
