@@ -269,10 +269,10 @@ pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
         .add(Interval::point(c[coef::C]))
 }
 
-/// The squared distances, per axis, from the centre of an isotropic quadric to the nearest
-/// and the farthest point of a box cell.
-#[inline(always)]
-fn isotropic_axes(s: &Isotropic, cell: &Cell) -> ([f64; 3], [f64; 3]) {
+/// [`isotropic_range`] and [`isotropic_line_max_z`] together, from the squared distances per
+/// axis between the centre and the nearest and the farthest point of the box.
+#[inline]
+pub fn isotropic_range_line_max_z(s: &Isotropic, cell: &Cell) -> (Interval, f64) {
     let mut near = [0.0; 3];
     let mut far = [0.0; 3];
     for i in 0..3 {
@@ -282,27 +282,6 @@ fn isotropic_axes(s: &Isotropic, cell: &Cell) -> ([f64; 3], [f64; 3]) {
         near[i] = n * n;
         far[i] = f * f;
     }
-    (near, far)
-}
-
-/// The range of an isotropic quadric `w - k |X - m|²` over a box cell: `w - k` times the
-/// squared distance from m to the farthest and the nearest point of the box. This is
-/// [`quadric_taylor`]'s bound (each axis' quadratic has its exact range; there are no cross
-/// terms) computed about m instead of the cell centre: the same interval up to rounding, in
-/// about a fifth of the operations and without its divisions.
-#[inline]
-pub fn isotropic_range(s: &Isotropic, cell: &Cell) -> Interval {
-    let (near, far) = isotropic_axes(s, cell);
-    Interval::new(
-        s.w - s.k * (far[0] + far[1] + far[2]),
-        s.w - s.k * (near[0] + near[1] + near[2]),
-    )
-}
-
-/// [`isotropic_range`] and [`isotropic_line_max_z`] together (one pass over the axes).
-#[inline]
-pub fn isotropic_range_line_max_z(s: &Isotropic, cell: &Cell) -> (Interval, f64) {
-    let (near, far) = isotropic_axes(s, cell);
     let lateral = near[0] + near[1];
     (
         Interval::new(
@@ -313,13 +292,22 @@ pub fn isotropic_range_line_max_z(s: &Isotropic, cell: &Cell) -> (Interval, f64)
     )
 }
 
+/// The range of an isotropic quadric `w - k |X - m|²` over a box cell: `w - k` times the
+/// squared distance from m to the farthest and the nearest point of the box. This is
+/// [`quadric_taylor`]'s bound (each axis' quadratic has its exact range; there are no cross
+/// terms) computed about m instead of the cell centre: the same interval up to rounding, in
+/// about a fifth of the operations and without its divisions.
+#[inline]
+pub fn isotropic_range(s: &Isotropic, cell: &Cell) -> Interval {
+    isotropic_range_line_max_z(s, cell).0
+}
+
 /// The largest value of an isotropic quadric on the lines parallel to z through a box cell
 /// (at the point of the cell's x-y rectangle nearest to m, and z = m_z): the `w` of
 /// [`cube_slope_bound`] for the orthographic rays.
 #[inline]
 pub fn isotropic_line_max_z(s: &Isotropic, cell: &Cell) -> f64 {
-    let (near, _) = isotropic_axes(s, cell);
-    s.w - s.k * (near[0] + near[1])
+    isotropic_range_line_max_z(s, cell).1
 }
 
 /// The derivative of an isotropic quadric along the direction `(0, 0, -1)` over a box cell,

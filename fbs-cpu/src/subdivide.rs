@@ -86,22 +86,6 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(rays: &RayGen, r: &Rect) -> Option<Self> {
-        let t = OrthoTile::new(rays, r)?;
-        if r.rows() > TILE {
-            return None;
-        }
-        let mut ys = [0.0; TILE as usize];
-        for (k, y) in ys.iter_mut().enumerate().take(r.rows() as usize) {
-            *y = OrthoTile::row(rays, r, r.r0 + k as u32).0;
-        }
-        Some(Grid {
-            xs: t.xs,
-            ys,
-            bounds: rays.bounds(),
-        })
-    }
-
     /// [`cell_of`] for the sub-rectangle `r` of the tile at (`c0`, `r0`): the box of its rays
     /// over `[t0, t1]` clipped to the bounds, from the corners directly.
     #[inline]
@@ -440,7 +424,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     let r = tile.rect;
     let mut pix = std::mem::take(&mut scratch.pix);
-    let template = tile_rays_into(rays, &r, &mut pix);
+    let (template, grid) = tile_rays_grid(rays, &r, &mut pix);
     let mut done = std::mem::take(&mut scratch.done);
     done.clear();
     done.resize(pix.len(), false);
@@ -466,7 +450,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         sink,
         single,
         uniform: template.filter(|_| single.is_some() && sink.packets != crate::Packets::Off),
-        grid: Grid::new(rays, &r),
+        grid,
         #[cfg(target_arch = "x86_64")]
         queue: (sink.packets != crate::Packets::Off && sink.shader.fixed())
             .then(|| packet::ShadeQueue::new(sink.packets)),
@@ -629,12 +613,23 @@ fn write_lane(
     k: usize,
 ) {
     let n = [res.n[0][k], res.n[1][k], res.n[2][k]];
-    sink.out.shape(
-        p.fi[k],
-        res.t[k] as f32,
-        [n[0] as f32, n[1] as f32, n[2] as f32],
-    );
-    queue.push(p.fi[k], n, albedo, &sink.shader, &sink.out);
+    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo);
+}
+
+/// Write the depth and unit normal of a hit at frame pixel `fi`; its colour comes from `queue`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn queue_hit(
+    sink: &Sink,
+    queue: &mut packet::ShadeQueue,
+    fi: usize,
+    t: f64,
+    n: [f64; 3],
+    albedo: [f64; 3],
+) {
+    sink.out
+        .shape(fi, t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
+    queue.push(fi, n, albedo, &sink.shader, &sink.out);
 }
 
 /// Whether every ray is the orthographic direction -z (the packets' assumption).
@@ -649,10 +644,24 @@ fn is_minus_z(d: [f64; 3]) -> bool {
 /// Returns that common ray (its origin is the first pixel's) when the rays are parallel to -z
 /// and every live one shares its direction, entry parameter, exit and entry face.
 pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> Option<Ray> {
+    tile_rays_grid(rays, r, pix).0
+}
+
+/// [`tile_rays_into`], also returning the orthographic tile's ray coordinates for its cells
+/// (`None` for a perspective camera or a rectangle larger than a tile).
+fn tile_rays_grid(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> (Option<Ray>, Option<Grid>) {
     pix.clear();
     if let Some(t) = OrthoTile::new(rays, r) {
+        let mut grid = (r.rows() <= TILE).then_some(Grid {
+            xs: t.xs,
+            ys: [0.0; TILE as usize],
+            bounds: rays.bounds(),
+        });
         for row in r.r0..=r.r1 {
             let (y, z, y_in) = OrthoTile::row(rays, r, row);
+            if let Some(g) = &mut grid {
+                g.ys[(row - r.r0) as usize] = y;
+            }
             for k in 0..t.cols {
                 let mut ray = t.template;
                 ray.origin = [t.xs[k], y, z];
@@ -662,7 +671,7 @@ pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> Option<Ray
                 pix.push(ray);
             }
         }
-        return is_minus_z(t.template.dir).then_some(t.template);
+        return (is_minus_z(t.template.dir).then_some(t.template), grid);
     }
     // A perspective camera, or not a phase-1 tile: the general path.
     for row in r.r0..=r.r1 {
@@ -670,7 +679,7 @@ pub fn tile_rays_into(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> Option<Ray
             pix.push(rays.ray(row, col));
         }
     }
-    None
+    (None, None)
 }
 
 impl<B: QuadricBound> TileCtx<'_, '_, B> {
@@ -692,12 +701,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     fn resolve_at(&mut self, i: usize, row: u32, col: u32, h: &Hit) {
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.queue {
-            let (sink, fi) = (self.sink, self.sink.index(row, col));
-            let n = h.normal;
-            sink.out
-                .shape(fi, h.t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
+            let sink = self.sink;
             let albedo = sink.scene.objects[h.object as usize].color;
-            q.push(fi, n, albedo, &sink.shader, &sink.out);
+            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, albedo);
         } else {
             self.sink.hit(row, col, self.pix[i].dir, h);
         }
