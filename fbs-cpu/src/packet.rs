@@ -954,16 +954,16 @@ pub(crate) fn count(job: &Job, p: &Packet, counters: &mut Counters) {
 }
 
 /// The perturbations of `active` that belong to object `o` (quadric and form factor, in the
-/// order of `active`), with their number; `None` when they are more than [`ONE_OBJECT_MAX`]
-/// (the scalar path then takes the cell). Unused slots hold `filler`.
+/// order of `active`), written into `out` (no slot is written twice, none initialised in
+/// vain); `None` when they are more than [`ONE_OBJECT_MAX`] (the scalar path then takes the
+/// cell).
 #[allow(clippy::type_complexity)]
-pub(crate) fn perts_of<'a>(
+pub(crate) fn perts_of<'a, 'b>(
     scene: &'a FlatScene,
     o: u32,
     active: &[u32],
-    filler: &'a Quadric,
-) -> Option<([(&'a Quadric, f64); ONE_OBJECT_MAX], usize)> {
-    let mut out = [(filler, 0.0); ONE_OBJECT_MAX];
+    out: &'b mut [MaybeUninit<(&'a Quadric, f64)>; ONE_OBJECT_MAX],
+) -> Option<&'b [(&'a Quadric, f64)]> {
     let mut n = 0;
     for &i in active {
         let p = &scene.perts[i as usize];
@@ -973,8 +973,9 @@ pub(crate) fn perts_of<'a>(
         if n == ONE_OBJECT_MAX {
             return None;
         }
-        out[n] = (&p.q, p.f);
+        out[n].write((&p.q, p.f));
         n += 1;
     }
-    Some((out, n))
+    // SAFETY: the first n slots were written just above.
+    Some(unsafe { std::slice::from_raw_parts(out.as_ptr().cast(), n) })
 }

@@ -220,7 +220,7 @@ pub fn along(q: &fbs_core::Quadric, ray: &Ray) -> RayQuadratic {
 }
 
 /// Most perturbations of [`OneObject`].
-pub const ONE_OBJECT_MAX: usize = 8;
+pub const ONE_OBJECT_MAX: usize = 32;
 
 /// The terms of a one-object program along one ray, held on the stack: the object's base and
 /// its active perturbations (at most [`ONE_OBJECT_MAX`]). [`OneObject::eval`] is the

@@ -906,14 +906,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         #[cfg(target_arch = "x86_64")]
         if let (Some(o), Some(u)) = (self.single, self.uniform) {
             let scene = self.scene;
-            let base = &scene.objects[o as usize].base;
-            if let Some((perts, n)) = packet::perts_of(scene, o, &self.scratch.levels[level], base)
-            {
-                self.solve_packets(o, &u, &perts[..n], r, t0, t1);
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.solve_packets(o, &u, perts, r, t0, t1);
                 return;
             }
         }
-        let mut one = ray::OneObject::new();
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
@@ -925,11 +923,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 if s0 > s1 {
                     continue;
                 }
-                let active = &self.scratch.levels[level];
                 if let Some(o) = self.single {
                     // One object, few perturbations: the terms on the stack.
-                    if one.load(self.scene, o, &p, active) {
-                        let terms = &one;
+                    let sc = &mut *self.scratch;
+                    let active = &sc.levels[level];
+                    if sc.one.load(self.scene, o, &p, active) {
+                        let terms = &sc.one;
                         self.counters.cells += 1;
                         self.counters.terms += terms.count();
                         let fa = terms.eval(s0).0;
@@ -942,11 +941,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                             }
                             ray::refine_with(|t| terms.eval(t), s0, s1, fa, fb, self.eps)
                         };
-                        let h = ray::hit_at(self.scene, &p, t, active, self.scratch.terms.vals());
+                        let h = ray::hit_at(self.scene, &p, t, active, sc.terms.vals());
                         self.resolve_at(i, row, col, &h);
                         continue;
                     }
                 }
+                let active = &self.scratch.levels[level];
                 let terms = &mut self.scratch.terms;
                 terms.load(self.scene, &p, active);
                 self.counters.cells += 1;
