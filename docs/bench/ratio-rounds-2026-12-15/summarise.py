@@ -1,0 +1,24 @@
+"""Ratios of the issue-8 targets from frames.csv (rounds.sh): per round (each round's
+`fbs render` medians, as the issue states them), pooled over every frame, and fastest frames."""
+import csv, statistics as st, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+scenes = ["paper-0", "paper-1024", "paper-16384"]
+med = {s: {} for s in scenes}
+frames = {s: [] for s in scenes}
+for r in rows:
+    med[r["scene"]][int(r["round"])] = float(r["median_ms"])
+    frames[r["scene"]].append(float(r["frame_ms"]))
+rounds = sorted(med["paper-0"])
+print(f"{len(rounds)} rounds")
+for s in scenes:
+    m = [med[s][i] for i in rounds]
+    print(f"{s}: per-round medians min {min(m):.2f} median {st.median(m):.2f} max {max(m):.2f} ms; "
+          f"fastest frame {min(frames[s]):.2f} ms")
+for s, target in [("paper-1024", 3), ("paper-16384", 6)]:
+    per = [med[s][i] / med["paper-0"][i] for i in rounds]
+    below = sum(x <= target for x in per)
+    print(f"{s} / paper-0 (target <= {target}): median of per-round ratios {st.median(per):.2f} "
+          f"(quartiles {st.quantiles(per, n=4)[0]:.2f}-{st.quantiles(per, n=4)[2]:.2f}; "
+          f"{below} of {len(per)} rounds at or below); pooled medians "
+          f"{st.median(frames[s]) / st.median(frames['paper-0']):.2f}; fastest frames "
+          f"{min(frames[s]) / min(frames['paper-0']):.2f}")
