@@ -759,6 +759,11 @@ mod tests {
         assert!((s.k - 1.0).abs() < 1e-15 && (s.w - 0.0625).abs() < 1e-15);
         for p in [[0.0, 0.0, 0.0], [0.3, 0.1, -0.4]] {
             assert!((s.eval(p) - q.eval(p)).abs() < 1e-15);
+            let (a, b) = (s.grad(p), q.grad(p));
+            assert!(
+                (0..3).all(|i| (a[i] - b[i]).abs() < 1e-15),
+                "{a:?} vs {b:?}"
+            );
         }
         // Not isotropic: an ellipsoid, a cross term, an inside-out sphere.
         assert!(Quadric::ellipsoid([0.0; 3], [0.1, 0.2, 0.3])

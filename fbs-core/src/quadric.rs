@@ -104,6 +104,17 @@ impl Isotropic {
         let d = [p[0] - self.m[0], p[1] - self.m[1], p[2] - self.m[2]];
         self.w - self.k * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     }
+
+    /// Gradient at a point, `-2k (X - m)`.
+    #[inline]
+    pub fn grad(&self, p: Vec3) -> Vec3 {
+        let m2k = -2.0 * self.k;
+        [
+            m2k * (p[0] - self.m[0]),
+            m2k * (p[1] - self.m[1]),
+            m2k * (p[2] - self.m[2]),
+        ]
+    }
 }
 
 impl Quadric {

@@ -213,8 +213,8 @@ unsafe fn shade_avx512(
 pub(crate) struct Job<'a> {
     /// The object's base quadric.
     pub base: &'a Quadric,
-    /// The active perturbations of the object: the quadric and form factor of each.
-    pub perts: &'a [(&'a Quadric, f64)],
+    /// The active perturbations of the object.
+    pub perts: &'a [&'a fbs_core::FlatPert],
     /// Albedo of the object.
     pub albedo: [f64; 3],
     /// Entry parameter of the rays into the bounds (the same for every orthographic ray).
@@ -642,6 +642,23 @@ fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
     }
 }
 
+/// [`along`] of a sphere-shaped `w - k |X - m|²`: the operations of
+/// [`crate::ray::along_iso`], with `2a`.
+#[inline(always)]
+fn along_iso<W: Wide>(s: &fbs_core::Isotropic, p: &PV<W>) -> Along<W> {
+    let (dx, dy, dz) = (
+        p.x - W::splat(s.m[0]),
+        p.y - W::splat(s.m[1]),
+        p.z - W::splat(s.m[2]),
+    );
+    Along {
+        a: W::splat(-s.k),
+        a2: W::splat(2.0 * -s.k),
+        b: W::splat(2.0 * s.k) * dz,
+        c: W::splat(s.w) - W::splat(s.k) * (dx * dx + dy * dy + dz * dz),
+    }
+}
+
 /// The terms of a one-object job along the packet's rays.
 struct Terms<W> {
     base: Along<W>,
@@ -664,8 +681,12 @@ impl<W: Wide> Terms<W> {
 
     #[inline(always)]
     fn load(&mut self, job: &Job, p: &PV<W>) {
-        for (slot, (q, f)) in self.perts.iter_mut().zip(job.perts) {
-            slot.write((along(q, p), W::splat(*f), W::splat(3.0 * f)));
+        for (slot, pt) in self.perts.iter_mut().zip(job.perts) {
+            let t = match &pt.iso {
+                Some(s) => along_iso(s, p),
+                None => along(&pt.q, p),
+            };
+            slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }
         self.n = job.perts.len();
     }
@@ -776,10 +797,23 @@ fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) ->
     let py = p.y + t * W::splat(DIR[1]);
     let pz = p.z + t * W::splat(DIR[2]);
     let mut g = q_grad(job.base, px, py, pz);
-    for (q, f) in job.perts {
-        let v = q_eval(q, px, py, pz);
-        let h = q_grad(q, px, py, pz);
-        let k = W::splat(3.0 * f) * v * v;
+    for pt in job.perts {
+        let (v, h) = match &pt.iso {
+            Some(s) => {
+                let d = [
+                    px - W::splat(s.m[0]),
+                    py - W::splat(s.m[1]),
+                    pz - W::splat(s.m[2]),
+                ];
+                let m2k = W::splat(-2.0 * s.k);
+                (
+                    W::splat(s.w) - W::splat(s.k) * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]),
+                    [m2k * d[0], m2k * d[1], m2k * d[2]],
+                )
+            }
+            None => (q_eval(&pt.q, px, py, pz), q_grad(&pt.q, px, py, pz)),
+        };
+        let k = W::splat(3.0 * pt.f) * v * v;
         let pos = v.gt(zero);
         for j in 0..3 {
             g[j] = W::select(pos, g[j] + k * h[j], g[j]);
@@ -957,13 +991,12 @@ pub(crate) fn count(job: &Job, p: &Packet, counters: &mut Counters) {
 /// order of `active`), written into `out` (no slot is written twice, none initialised in
 /// vain); `None` when they are more than [`ONE_OBJECT_MAX`] (the scalar path then takes the
 /// cell).
-#[allow(clippy::type_complexity)]
 pub(crate) fn perts_of<'a, 'b>(
     scene: &'a FlatScene,
     o: u32,
     active: &[u32],
-    out: &'b mut [MaybeUninit<(&'a Quadric, f64)>; ONE_OBJECT_MAX],
-) -> Option<&'b [(&'a Quadric, f64)]> {
+    out: &'b mut [MaybeUninit<&'a fbs_core::FlatPert>; ONE_OBJECT_MAX],
+) -> Option<&'b [&'a fbs_core::FlatPert]> {
     let mut n = 0;
     for &i in active {
         let p = &scene.perts[i as usize];
@@ -973,7 +1006,7 @@ pub(crate) fn perts_of<'a, 'b>(
         if n == ONE_OBJECT_MAX {
             return None;
         }
-        out[n].write((&p.q, p.f));
+        out[n].write(p);
         n += 1;
     }
     // SAFETY: the first n slots were written just above.

@@ -70,7 +70,7 @@ impl RayTerms {
         self.perts.clear();
         self.perts.extend(active.iter().map(|&i| {
             let p = &scene.perts[i as usize];
-            (along(&p.q), p.f, p.object)
+            (along_pert(p, ray), p.f, p.object)
         }));
     }
 
@@ -219,6 +219,48 @@ pub fn along(q: &fbs_core::Quadric, ray: &Ray) -> RayQuadratic {
     }
 }
 
+/// [`along_ortho`] of a sphere-shaped `w - k |X - m|²`, from the distances to the centre:
+/// `a = -k`, `b = 2k (z - m_z)`, `c = w - k |origin - m|²` (the same quadratic up to rounding,
+/// in fewer operations; the packets use the same operations).
+#[inline(always)]
+pub fn along_iso(s: &fbs_core::Isotropic, origin: Vec3) -> RayQuadratic {
+    let (dx, dy, dz) = (origin[0] - s.m[0], origin[1] - s.m[1], origin[2] - s.m[2]);
+    RayQuadratic {
+        a: -s.k,
+        b: (2.0 * s.k) * dz,
+        c: s.w - s.k * (dx * dx + dy * dy + dz * dz),
+    }
+}
+
+/// A perturbation's quadratic along a ray: [`along_iso`] for a sphere-shaped one under the
+/// orthographic direction -z, else [`along`].
+#[inline(always)]
+pub fn along_pert(p: &fbs_core::FlatPert, ray: &Ray) -> RayQuadratic {
+    match &p.iso {
+        Some(s) if ray.dir == [0.0, 0.0, -1.0] => along_iso(s, ray.origin),
+        _ => along(&p.q, ray),
+    }
+}
+
+/// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
+/// the packets evaluate it).
+#[inline(always)]
+fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
+    match &p.iso {
+        Some(s) => s.eval(x),
+        None => p.q.eval(x),
+    }
+}
+
+/// A perturbation's ∇Q at a point ([`fbs_core::Isotropic::grad`] for a sphere-shaped one).
+#[inline(always)]
+fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
+    match &p.iso {
+        Some(s) => s.grad(x),
+        None => p.q.grad(x),
+    }
+}
+
 /// Most perturbations of [`OneObject`].
 pub const ONE_OBJECT_MAX: usize = 32;
 
@@ -262,7 +304,7 @@ impl OneObject {
             if self.n == ONE_OBJECT_MAX {
                 return false;
             }
-            self.perts[self.n] = (along(&p.q, ray), p.f);
+            self.perts[self.n] = (along_pert(p, ray), p.f);
             self.n += 1;
         }
         true
@@ -592,7 +634,7 @@ fn active_gradient(
         vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
         for &i in active {
             let r = &scene.perts[i as usize];
-            let q = r.q.eval(p);
+            let q = pert_value(r, p);
             if q > 0.0 {
                 vals[r.object as usize] += r.f * q * q * q;
             }
@@ -606,10 +648,10 @@ fn active_gradient(
         if r.object != s.object {
             continue;
         }
-        let q = r.q.eval(p);
+        let q = pert_value(r, p);
         if q > 0.0 {
             let k = 3.0 * r.f * q * q;
-            let h = r.q.grad(p);
+            let h = pert_grad(r, p);
             for j in 0..3 {
                 g[j] += k * h[j];
             }

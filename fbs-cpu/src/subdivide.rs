@@ -976,7 +976,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         &mut self,
         o: u32,
         u: &Ray,
-        perts: &[(&fbs_core::Quadric, f64)],
+        perts: &[&fbs_core::FlatPert],
         r: &Rect,
         t0: f64,
         t1: f64,
@@ -1138,5 +1138,23 @@ mod tests {
             narrower > 100,
             "the shape bound narrowed only {narrower} cases"
         );
+    }
+
+    /// The direct form of a sphere-shaped perturbation along -z is the quadric's ray
+    /// quadratic up to rounding (and `along_pert` takes it only under that direction).
+    #[test]
+    fn along_iso_is_the_ray_quadratic() {
+        let mut g = SplitMix64(5);
+        for _ in 0..1000 {
+            let c = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
+            let q = Quadric::sphere(c, g.range(0.01, 0.5)).scaled(g.range(0.5, 1e6));
+            let s = q.isotropic().expect("a sphere is isotropic");
+            let o = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(1.0, 2.0)];
+            let (a, b) = (ray::along_iso(&s, o), ray::along_ortho(&q, o));
+            let size = q.c.iter().fold(0.0f64, |m, v| m.max(v.abs())) * 16.0;
+            for (x, y) in [(a.a, b.a), (a.b, b.b), (a.c, b.c)] {
+                assert!((x - y).abs() <= 1e-13 * size, "{a:?} vs {b:?}");
+            }
+        }
     }
 }
