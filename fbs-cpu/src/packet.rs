@@ -987,8 +987,8 @@ pub(crate) fn count(job: &Job, p: &Packet, counters: &mut Counters) {
     counters.terms += p.n as u64 * (1 + job.perts.len() as u64);
 }
 
-/// The perturbations of `active` that belong to object `o` (quadric and form factor, in the
-/// order of `active`), written into `out` (no slot is written twice, none initialised in
+/// The perturbations of `active` that belong to object `o` (in the order of `active`),
+/// written into `out` (no slot is written twice, none initialised in
 /// vain); `None` when they are more than [`ONE_OBJECT_MAX`] (the scalar path then takes the
 /// cell).
 pub(crate) fn perts_of<'a, 'b>(
