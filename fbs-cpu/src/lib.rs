@@ -13,8 +13,9 @@
 //!    each cell keeps only the perturbations that can be non-zero in it (its *active list*),
 //!    so a tile carries a short list of terms.
 //! 2. **Cells in a tile** (in parallel over tiles, on a rayon pool): the 3D recursion splits
-//!    the tile or its depth range, whichever is longer in scene units, until single pixels;
-//!    then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
+//!    the tile or its depth range, whichever is longer in scene units, until single pixels
+//!    (or cells of at most [`subdivide::SEARCH_PIXELS`] pixels whose rays are not proven
+//!    monotone); then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
 //!    quadratic in t. Once a segment is proven to hold a single simple root (a sign change and
 //!    a derivative enclosure that excludes zero) a safeguarded Newton iteration finishes it to
 //!    far below the scene's epsilon.

@@ -14,6 +14,10 @@ use crate::ray::{self, Hit, RayTerms};
 /// Tiles of the first phase are at most this many pixels on a side.
 pub const TILE: u32 = 16;
 
+/// A cell of at most this many pixels that fails the monotonicity test is solved by each ray's
+/// 1D search ([`ray::search`]) instead of being split further.
+pub const SEARCH_PIXELS: u32 = 4;
+
 /// A rectangle of pixels, inclusive bounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Rect {
@@ -792,36 +796,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let s0 = t0.max(ray.tmin);
             let s1 = t1.min(ray.tmax);
             if s0 <= s1 {
-                let sc = &mut *self.scratch;
-                let active = &sc.levels[level];
-                let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
-                // One object with few perturbations: the terms on the stack.
-                let mut terms = match self.single {
-                    Some(o) if sc.one.load(scene, o, &ray, active) => {
-                        ray::AnyTerms::One(&mut sc.one)
-                    }
-                    _ => {
-                        sc.terms.load(scene, &ray, active);
-                        ray::AnyTerms::Program(ray::WithProgram {
-                            terms: &mut sc.terms,
-                            program: &scene.program,
-                        })
-                    }
-                };
-                let hit = ray::search::<B, _>(
-                    scene,
-                    &ray,
-                    &mut terms,
-                    active,
-                    s0,
-                    s1,
-                    eps,
-                    counters,
-                    &mut sc.search,
-                );
-                if let Some(h) = hit {
-                    self.resolve(i, &h);
-                }
+                self.search_pixel(i, s0, s1, level);
             }
             return;
         }
@@ -888,6 +863,25 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 self.solve_monotone(&r, t0, t1, level + 1);
                 return;
             }
+            // A small cell whose rays are not all monotone: each ray's 1D search from here
+            // costs less than the two more levels of cells (enclosures and slopes) down to
+            // single pixels.
+            if r.cols() * r.rows() <= SEARCH_PIXELS {
+                for row in r.r0..=r.r1 {
+                    for col in r.c0..=r.c1 {
+                        let i = self.index(row, col);
+                        let p = self.pix[i];
+                        if self.done[i] || !p.is_live() {
+                            continue;
+                        }
+                        let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
+                        if s0 <= s1 {
+                            self.search_pixel(i, s0, s1, level + 1);
+                        }
+                    }
+                }
+                return;
+            }
         }
         if deep {
             let tm = 0.5 * (t0 + t1);
@@ -897,6 +891,40 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let (a, b) = r.split();
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// The 1D search ([`ray::search`]) of pixel `i` of the tile over `[s0, s1]` with the
+    /// perturbations of level `level`; a hit is resolved.
+    fn search_pixel(&mut self, i: usize, s0: f64, s1: f64, level: usize) {
+        let ray = self.pix[i];
+        let sc = &mut *self.scratch;
+        let active = &sc.levels[level];
+        let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
+        // One object with few perturbations: the terms on the stack.
+        let mut terms = match self.single {
+            Some(o) if sc.one.load(scene, o, &ray, active) => ray::AnyTerms::One(&mut sc.one),
+            _ => {
+                sc.terms.load(scene, &ray, active);
+                ray::AnyTerms::Program(ray::WithProgram {
+                    terms: &mut sc.terms,
+                    program: &scene.program,
+                })
+            }
+        };
+        let hit = ray::search::<B, _>(
+            scene,
+            &ray,
+            &mut terms,
+            active,
+            s0,
+            s1,
+            eps,
+            counters,
+            &mut sc.search,
+        );
+        if let Some(h) = hit {
+            self.resolve(i, &h);
         }
     }
 
