@@ -743,14 +743,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
-                let p = self.pix[i];
-                if self.done[i] || !p.is_live() {
+                let Some((p, s0, s1)) = self.open_segment(i, t0, t1) else {
                     continue;
-                }
-                let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
-                if s0 > s1 {
-                    continue;
-                }
+                };
                 self.counters.cells += 1;
                 self.counters.terms += 1;
                 let k = if ortho {
@@ -764,6 +759,15 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 }
             }
         }
+    }
+
+    /// Pixel `i`'s ray and its segment within `[t0, t1]`, when it is unresolved, live and the
+    /// segment is not empty.
+    #[inline]
+    fn open_segment(&self, i: usize, t0: f64, t1: f64) -> Option<(Ray, f64, f64)> {
+        let p = self.pix[i];
+        let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
+        (!self.done[i] && p.is_live() && s0 <= s1).then_some((p, s0, s1))
     }
 
     /// Whether some ray of `r` is unresolved and overlaps `[t0, t1]`.
@@ -870,12 +874,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 for row in r.r0..=r.r1 {
                     for col in r.c0..=r.c1 {
                         let i = self.index(row, col);
-                        let p = self.pix[i];
-                        if self.done[i] || !p.is_live() {
-                            continue;
-                        }
-                        let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
-                        if s0 <= s1 {
+                        if let Some((_, s0, s1)) = self.open_segment(i, t0, t1) {
                             self.search_pixel(i, s0, s1, level + 1);
                         }
                     }
@@ -943,14 +942,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
-                let p = self.pix[i];
-                if self.done[i] || !p.is_live() {
+                let Some((p, s0, s1)) = self.open_segment(i, t0, t1) else {
                     continue;
-                }
-                let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
-                if s0 > s1 {
-                    continue;
-                }
+                };
                 if let Some(o) = self.single {
                     // One object, few perturbations: the terms on the stack.
                     let sc = &mut *self.scratch;
