@@ -689,3 +689,28 @@ fn within(
     let len = fbs_core::quadric::norm(g);
     value.abs() <= eps * len
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::Quadric;
+
+    /// The direct form of a sphere-shaped perturbation along -z is the quadric's ray
+    /// quadratic up to rounding.
+    #[test]
+    fn along_iso_is_the_ray_quadratic() {
+        let mut g = SplitMix64(5);
+        for _ in 0..1000 {
+            let c = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
+            let q = Quadric::sphere(c, g.range(0.01, 0.5)).scaled(g.range(0.5, 1e6));
+            let s = q.isotropic().expect("a sphere is isotropic");
+            let o = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(1.0, 2.0)];
+            let (a, b) = (along_iso(&s, o), along_ortho(&q, o));
+            let size = q.c.iter().fold(0.0f64, |m, v| m.max(v.abs())) * 16.0;
+            for (x, y) in [(a.a, b.a), (a.b, b.b), (a.c, b.c)] {
+                assert!((x - y).abs() <= 1e-13 * size, "{a:?} vs {b:?}");
+            }
+        }
+    }
+}

@@ -795,13 +795,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             }
         }
         if r.cols() == 1 && r.rows() == 1 {
-            let i = self.index(r.r0, r.c0);
-            let ray = self.pix[i];
-            let s0 = t0.max(ray.tmin);
-            let s1 = t1.min(ray.tmax);
-            if s0 <= s1 {
-                self.search_pixel(i, s0, s1, level);
-            }
+            self.search_rays(&r, t0, t1, level);
             return;
         }
         let cell = match &self.grid {
@@ -871,14 +865,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             // costs less than the two more levels of cells (enclosures and slopes) down to
             // single pixels.
             if r.cols() * r.rows() <= SEARCH_PIXELS {
-                for row in r.r0..=r.r1 {
-                    for col in r.c0..=r.c1 {
-                        let i = self.index(row, col);
-                        if let Some((_, s0, s1)) = self.open_segment(i, t0, t1) {
-                            self.search_pixel(i, s0, s1, level + 1);
-                        }
-                    }
-                }
+                self.search_rays(&r, t0, t1, level + 1);
                 return;
             }
         }
@@ -893,18 +880,29 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         }
     }
 
-    /// The 1D search ([`ray::search`]) of pixel `i` of the tile over `[s0, s1]` with the
-    /// perturbations of level `level`; a hit is resolved.
-    fn search_pixel(&mut self, i: usize, s0: f64, s1: f64, level: usize) {
-        let ray = self.pix[i];
+    /// The 1D search of every pending ray of `r` over its segment within `[t0, t1]`.
+    fn search_rays(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.index(row, col);
+                if let Some((ray, s0, s1)) = self.open_segment(i, t0, t1) {
+                    self.search_pixel(i, &ray, s0, s1, level);
+                }
+            }
+        }
+    }
+
+    /// The 1D search ([`ray::search`]) of pixel `i` of the tile (its ray `ray`) over
+    /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
+    fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
         let sc = &mut *self.scratch;
         let active = &sc.levels[level];
         let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
         // One object with few perturbations: the terms on the stack.
         let mut terms = match self.single {
-            Some(o) if sc.one.load(scene, o, &ray, active) => ray::AnyTerms::One(&mut sc.one),
+            Some(o) if sc.one.load(scene, o, ray, active) => ray::AnyTerms::One(&mut sc.one),
             _ => {
-                sc.terms.load(scene, &ray, active);
+                sc.terms.load(scene, ray, active);
                 ray::AnyTerms::Program(ray::WithProgram {
                     terms: &mut sc.terms,
                     program: &scene.program,
@@ -913,7 +911,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         };
         let hit = ray::search::<B, _>(
             scene,
-            &ray,
+            ray,
             &mut terms,
             active,
             s0,
@@ -1160,23 +1158,5 @@ mod tests {
             narrower > 100,
             "the shape bound narrowed only {narrower} cases"
         );
-    }
-
-    /// The direct form of a sphere-shaped perturbation along -z is the quadric's ray
-    /// quadratic up to rounding (and `along_pert` takes it only under that direction).
-    #[test]
-    fn along_iso_is_the_ray_quadratic() {
-        let mut g = SplitMix64(5);
-        for _ in 0..1000 {
-            let c = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
-            let q = Quadric::sphere(c, g.range(0.01, 0.5)).scaled(g.range(0.5, 1e6));
-            let s = q.isotropic().expect("a sphere is isotropic");
-            let o = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(1.0, 2.0)];
-            let (a, b) = (ray::along_iso(&s, o), ray::along_ortho(&q, o));
-            let size = q.c.iter().fold(0.0f64, |m, v| m.max(v.abs())) * 16.0;
-            for (x, y) in [(a.a, b.a), (a.b, b.b), (a.c, b.c)] {
-                assert!((x - y).abs() <= 1e-13 * size, "{a:?} vs {b:?}");
-            }
-        }
     }
 }
