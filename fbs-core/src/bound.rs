@@ -80,6 +80,16 @@ impl Interval {
         let d = self.hi * o.hi;
         Interval::new(a.min(b).min(c).min(d), a.max(b).max(c).max(d))
     }
+    /// [`Interval::mul`] for a non-negative `self` (`0 <= lo <= hi`), the squared ranges of the
+    /// perturbation slopes: the same interval from two products and two selects instead of
+    /// four products and six comparisons.
+    #[inline]
+    pub fn nonneg_mul(self, o: Interval) -> Interval {
+        debug_assert!(self.lo >= 0.0 && self.lo <= self.hi);
+        let lo = if o.lo < 0.0 { self.hi } else { self.lo } * o.lo;
+        let hi = if o.hi > 0.0 { self.hi } else { self.lo } * o.hi;
+        Interval::new(lo, hi)
+    }
     /// Square (tight: non-negative).
     #[inline]
     pub fn sqr(self) -> Interval {
@@ -519,7 +529,8 @@ pub fn cube_slope_bound(l: f64, h: f64, w: f64, k: f64) -> f64 {
 #[inline]
 pub fn cube_slope_bound_root(l: f64, h: f64, w: f64, root_k: f64) -> f64 {
     let w = w.max(h);
-    let q = (0.8 * w).clamp(l, h);
+    // `clamp(l, h)` (l <= h here), without its check.
+    let q = (0.8 * w).max(l).min(h);
     let m = 2.0 * root_k * q * q * (w - q).max(0.0).sqrt();
     m * (1.0 + 1e-9) + f64::MIN_POSITIVE
 }
@@ -565,7 +576,7 @@ pub fn slope_objects<B: QuadricBound>(
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
             let d = Interval::new(l * l, h * h)
-                .mul(quadric_slope(&p.q, cell, dir))
+                .nonneg_mul(quadric_slope(&p.q, cell, dir))
                 .scale(3.0 * p.f);
             let r = &mut slopes[p.object as usize];
             *r = r.add(d);
@@ -645,6 +656,28 @@ pub fn enclose_scene<B: QuadricBound>(scene: &FlatScene, cell: &Cell) -> Interva
 mod tests {
     use super::*;
     use crate::model::{Csg, FreeForm, Object, Perturbation, Scene};
+
+    /// `nonneg_mul` is `mul` for a non-negative left factor, value for value (zero ends, zero
+    /// widths and mixed signs on the right included).
+    #[test]
+    fn nonneg_mul_is_mul() {
+        let mut g = Rng(31);
+        for case in 0..20_000 {
+            let pick = |g: &mut Rng, k: u32| match (case + k) % 5 {
+                0 => 0.0,
+                _ => g.range(-3.0, 3.0),
+            };
+            let (a, b) = (pick(&mut g, 0).abs(), pick(&mut g, 1).abs());
+            let x = Interval::new(a.min(b), a.max(b));
+            let (c, d) = (pick(&mut g, 2), pick(&mut g, 3));
+            let y = Interval::new(c.min(d), c.max(d));
+            let (m, n) = (x.mul(y), x.nonneg_mul(y));
+            assert!(
+                m.lo == n.lo && m.hi == n.hi,
+                "{x:?} * {y:?}: {m:?} vs {n:?}"
+            );
+        }
+    }
 
     #[test]
     fn cube_slope_bound_holds_along_lines() {

@@ -101,7 +101,7 @@ impl RayTerms {
                 // the 1D segments it paid for itself nowhere: paper-16384 the same, a
                 // thousand overlapping bumps 4 % more instructions.)
                 let d = Interval::new(l * l, h * h)
-                    .mul(quadratic_deriv_range(q, tc, w))
+                    .nonneg_mul(quadratic_deriv_range(q, tc, w))
                     .scale(3.0 * f);
                 slot.1 = slot.1.add(d);
             }
@@ -383,7 +383,7 @@ impl RayFn for OneObject {
                 let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
                 v.0 = v.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
                 let d = Interval::new(l * l, h * h)
-                    .mul(quadratic_deriv_range(q, tc, w))
+                    .nonneg_mul(quadratic_deriv_range(q, tc, w))
                     .scale(3.0 * f);
                 v.1 = v.1.add(d);
             }

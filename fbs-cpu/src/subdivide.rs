@@ -382,12 +382,12 @@ fn slope_objects_kept(
             let d = match (&p.iso, minus_z) {
                 (Some(s), true) => {
                     let d = Interval::new(l * l, h * h)
-                        .mul(isotropic_slope_minus_z(s, cell))
+                        .nonneg_mul(isotropic_slope_minus_z(s, cell))
                         .scale(3.0 * p.f);
                     narrow_isotropic(d, s, p.f, *w, l, h)
                 }
                 _ => Interval::new(l * l, h * h)
-                    .mul(slope(&p.q))
+                    .nonneg_mul(slope(&p.q))
                     .scale(3.0 * p.f),
             };
             let r = &mut slopes[p.object as usize];
