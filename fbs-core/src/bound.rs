@@ -445,15 +445,25 @@ pub fn enclose_objects<B: QuadricBound>(
     for o in &scene.objects {
         objs.push(B::enclose(&o.base, cell));
     }
+    // One object: its sum in a register (the same additions in the same order).
+    let single = objs.len() == 1;
+    let mut sum = objs.first().copied().unwrap_or(Interval::point(0.0));
     for &i in active {
         let p = &scene.perts[i as usize];
         let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             out.push(i);
             let e = q.clamped_cube_times(p.f);
-            let r = &mut objs[p.object as usize];
-            *r = r.add(e);
+            if single {
+                sum = sum.add(e);
+            } else {
+                let r = &mut objs[p.object as usize];
+                *r = r.add(e);
+            }
         }
+    }
+    if single {
+        objs[0] = sum;
     }
 }
 

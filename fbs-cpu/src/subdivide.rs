@@ -330,22 +330,42 @@ fn enclose_objects_keep<B: QuadricBound>(
     }
     // Without a branch on which terms stay (which is data, mispredicted often): every term
     // is written at the end of the child list, and the list grows by one where it stays; a
-    // term that drops out adds its enclosure `[0, 0]` (nothing) to its object's.
-    out.resize(active.len(), 0);
-    kept.resize(active.len(), (Interval::point(0.0), 0.0));
+    // term that drops out adds its enclosure `[0, 0]` (nothing) to its object's. The lists
+    // are written into their spare capacity, not first filled and then overwritten.
+    out.reserve(active.len());
+    kept.reserve(active.len());
+    let (slots, kept_slots) = (out.spare_capacity_mut(), kept.spare_capacity_mut());
+    let (slots, kept_slots) = (&mut slots[..active.len()], &mut kept_slots[..active.len()]);
     let mut n = 0;
-    for &i in active {
+    // One object: its sum in a register (the same additions in the same order).
+    let single = objs.len() == 1;
+    let mut sum = objs.first().copied().unwrap_or(Interval::point(0.0));
+    for (j, &i) in active.iter().enumerate() {
         let p = &scene.perts[i as usize];
         let (q, w) = B::enclose_pert_line_max(p, cell);
-        out[n] = i;
-        kept[n] = (q, w);
+        // n <= j < active.len(): the slots exist (the compiler cannot see it).
+        debug_assert!(n <= j);
+        let n_ = n.min(j);
+        slots[n_].write(i);
+        kept_slots[n_].write((q, w));
         let e = q.clamped_cube_times(p.f);
-        let r = &mut objs[p.object as usize];
-        *r = r.add(e);
+        if single {
+            sum = sum.add(e);
+        } else {
+            let r = &mut objs[p.object as usize];
+            *r = r.add(e);
+        }
         n += (q.hi > 0.0) as usize;
     }
-    out.truncate(n);
-    kept.truncate(n);
+    if single {
+        objs[0] = sum;
+    }
+    // SAFETY: the first n slots of both lists were written above (n <= active.len(), within
+    // the capacity reserved).
+    unsafe {
+        out.set_len(n);
+        kept.set_len(n);
+    }
 }
 
 /// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
@@ -375,6 +395,9 @@ fn slope_objects_kept(
     for o in &scene.objects {
         slopes.push(slope(&o.base));
     }
+    // One object: its sum in a register (the same additions in the same order).
+    let single = slopes.len() == 1;
+    let mut sum = slopes.first().copied().unwrap_or(Interval::point(0.0));
     for (&i, (q, w)) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
@@ -390,9 +413,16 @@ fn slope_objects_kept(
                     .nonneg_mul(slope(&p.q))
                     .scale(3.0 * p.f),
             };
-            let r = &mut slopes[p.object as usize];
-            *r = r.add(d);
+            if single {
+                sum = sum.add(d);
+            } else {
+                let r = &mut slopes[p.object as usize];
+                *r = r.add(d);
+            }
         }
+    }
+    if single {
+        slopes[0] = sum;
     }
 }
 
