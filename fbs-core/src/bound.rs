@@ -445,25 +445,52 @@ pub fn enclose_objects<B: QuadricBound>(
     for o in &scene.objects {
         objs.push(B::enclose(&o.base, cell));
     }
-    // One object: its sum in a register (the same additions in the same order).
-    let single = objs.len() == 1;
-    let mut sum = objs.first().copied().unwrap_or(Interval::point(0.0));
+    let mut sums = ObjectSums::new(objs);
     for &i in active {
         let p = &scene.perts[i as usize];
         let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             out.push(i);
-            let e = q.clamped_cube_times(p.f);
-            if single {
-                sum = sum.add(e);
-            } else {
-                let r = &mut objs[p.object as usize];
-                *r = r.add(e);
-            }
+            sums.add(p.object, q.clamped_cube_times(p.f));
         }
     }
-    if single {
-        objs[0] = sum;
+}
+
+/// Adds perturbations' enclosures to their objects' (`objs[object]`), keeping a one-object
+/// scene's sum in a register until dropped (the same additions in the same order: the same
+/// intervals as adding in place).
+pub struct ObjectSums<'a> {
+    objs: &'a mut [Interval],
+    single: bool,
+    sum: Interval,
+}
+
+impl<'a> ObjectSums<'a> {
+    /// Sums starting from the objects' current enclosures.
+    #[inline]
+    pub fn new(objs: &'a mut [Interval]) -> Self {
+        let single = objs.len() == 1;
+        let sum = objs.first().copied().unwrap_or(Interval::point(0.0));
+        ObjectSums { objs, single, sum }
+    }
+    /// Add `e` to object `object`'s enclosure.
+    #[inline]
+    pub fn add(&mut self, object: u32, e: Interval) {
+        if self.single {
+            self.sum = self.sum.add(e);
+        } else {
+            let r = &mut self.objs[object as usize];
+            *r = r.add(e);
+        }
+    }
+}
+
+impl Drop for ObjectSums<'_> {
+    #[inline]
+    fn drop(&mut self) {
+        if self.single {
+            self.objs[0] = self.sum;
+        }
     }
 }
 

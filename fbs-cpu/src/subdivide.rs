@@ -2,7 +2,7 @@
 
 use fbs_core::bound::{
     enclose_objects, enclose_program, enclose_program_with_slope, isotropic_slope_minus_z,
-    quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval, QuadricBound,
+    quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval, ObjectSums, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, Isotropic, Op, Ray, RayGen};
 
@@ -337,9 +337,7 @@ fn enclose_objects_keep<B: QuadricBound>(
     let (slots, kept_slots) = (out.spare_capacity_mut(), kept.spare_capacity_mut());
     let (slots, kept_slots) = (&mut slots[..active.len()], &mut kept_slots[..active.len()]);
     let mut n = 0;
-    // One object: its sum in a register (the same additions in the same order).
-    let single = objs.len() == 1;
-    let mut sum = objs.first().copied().unwrap_or(Interval::point(0.0));
+    let mut sums = ObjectSums::new(objs);
     for (j, &i) in active.iter().enumerate() {
         let p = &scene.perts[i as usize];
         let (q, w) = B::enclose_pert_line_max(p, cell);
@@ -348,18 +346,10 @@ fn enclose_objects_keep<B: QuadricBound>(
         let n_ = n.min(j);
         slots[n_].write(i);
         kept_slots[n_].write((q, w));
-        let e = q.clamped_cube_times(p.f);
-        if single {
-            sum = sum.add(e);
-        } else {
-            let r = &mut objs[p.object as usize];
-            *r = r.add(e);
-        }
+        sums.add(p.object, q.clamped_cube_times(p.f));
         n += (q.hi > 0.0) as usize;
     }
-    if single {
-        objs[0] = sum;
-    }
+    drop(sums);
     // SAFETY: the first n slots of both lists were written above (n <= active.len(), within
     // the capacity reserved).
     unsafe {
@@ -395,9 +385,7 @@ fn slope_objects_kept(
     for o in &scene.objects {
         slopes.push(slope(&o.base));
     }
-    // One object: its sum in a register (the same additions in the same order).
-    let single = slopes.len() == 1;
-    let mut sum = slopes.first().copied().unwrap_or(Interval::point(0.0));
+    let mut sums = ObjectSums::new(slopes);
     for (&i, (q, w)) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
@@ -413,16 +401,8 @@ fn slope_objects_kept(
                     .nonneg_mul(slope(&p.q))
                     .scale(3.0 * p.f),
             };
-            if single {
-                sum = sum.add(d);
-            } else {
-                let r = &mut slopes[p.object as usize];
-                *r = r.add(d);
-            }
+            sums.add(p.object, d);
         }
-    }
-    if single {
-        slopes[0] = sum;
     }
 }
 
