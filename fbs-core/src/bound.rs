@@ -82,7 +82,8 @@ impl Interval {
     }
     /// [`Interval::mul`] for a non-negative `self` (`0 <= lo <= hi`), the squared ranges of the
     /// perturbation slopes: the same interval from two products and two selects instead of
-    /// four products and six comparisons.
+    /// four products and six comparisons. Unlike `mul`'s `min`/`max`, which drop a NaN product,
+    /// a NaN end stays NaN here, so a sign test on it fails (the safe way).
     #[inline]
     pub fn nonneg_mul(self, o: Interval) -> Interval {
         debug_assert!(self.lo >= 0.0 && self.lo <= self.hi);
