@@ -136,9 +136,11 @@ pub fn plan<B: QuadricBound>(
         r1: rays.height() - 1,
     };
     let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+    let supports: Vec<Support> = scene.perts.iter().map(Support::of).collect();
     let mut q = Quad {
         scene,
         rays,
+        supports: &supports,
         t0,
         t1,
         out: Vec::new(),
@@ -156,9 +158,72 @@ pub fn plan<B: QuadricBound>(
     (q.out, q.gaps, stats)
 }
 
+/// What phase 1's nodes above the tiles need of a perturbation: for a sphere-shaped one, the
+/// box around its support (where Q > 0) and the enclosure of `f max(Q, 0)³` over all space,
+/// `[min(0, f w³), max(0, f w³)]` (Q is at most w); for others, nothing (they are enclosed
+/// exactly everywhere). 72 bytes, read in place of the 152-byte [`fbs_core::FlatPert`].
+#[derive(Clone, Copy)]
+struct Support {
+    /// Box corners (min x, y, z; max x, y, z); empty (min > max) where Q is never positive.
+    min: [f64; 3],
+    max: [f64; 3],
+    /// The term's enclosure over all space.
+    all: Interval,
+    /// Its object.
+    object: u32,
+    /// Whether the perturbation is sphere-shaped (else the fields above are unused).
+    iso: bool,
+}
+
+impl Support {
+    fn of(p: &fbs_core::FlatPert) -> Support {
+        let Some(s) = &p.iso else {
+            return Support {
+                min: [0.0; 3],
+                max: [0.0; 3],
+                all: Interval::point(0.0),
+                object: p.object,
+                iso: false,
+            };
+        };
+        if s.w <= 0.0 {
+            return Support {
+                min: [1.0; 3],
+                max: [-1.0; 3],
+                all: Interval::point(0.0),
+                object: p.object,
+                iso: true,
+            };
+        }
+        // The radius sqrt(w / k), inflated against rounding.
+        let rho = (s.w / s.k).sqrt() * (1.0 + 1e-9);
+        let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
+        let w3 = p.f * s.w * s.w * s.w;
+        Support {
+            min: s.m.map(|c| c - pad(c)),
+            max: s.m.map(|c| c + pad(c)),
+            all: Interval::new(w3.min(0.0), w3.max(0.0)),
+            object: p.object,
+            iso: true,
+        }
+    }
+
+    /// Whether the support may meet the cell (its box overlaps the cell's).
+    #[inline]
+    fn meets(&self, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
+        self.min[0] <= hi[0]
+            && self.max[0] >= lo[0]
+            && self.min[1] <= hi[1]
+            && self.max[1] >= lo[1]
+            && self.min[2] <= hi[2]
+            && self.max[2] >= lo[2]
+    }
+}
+
 struct Quad<'a> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
+    supports: &'a [Support],
     t0: f64,
     t1: f64,
     out: Vec<Tile>,
@@ -175,20 +240,25 @@ impl Quad<'_> {
             return;
         };
         let mut child = Vec::with_capacity(active.len());
-        enclose_objects::<B>(
-            self.scene,
-            &cell,
-            active,
-            &mut child,
-            &mut self.objs,
-            &mut self.counters,
-        );
+        let leaf = r.cols() <= TILE && r.rows() <= TILE;
+        if leaf {
+            enclose_objects::<B>(
+                self.scene,
+                &cell,
+                active,
+                &mut child,
+                &mut self.objs,
+                &mut self.counters,
+            );
+        } else {
+            self.enclose_coarse::<B>(&cell, active, &mut child);
+        }
         let e = enclose_program(&self.scene.program, &self.objs, &mut self.stack);
         if e.hi < 0.0 {
             self.gaps.push(r);
             return;
         }
-        if r.cols() <= TILE && r.rows() <= TILE {
+        if leaf {
             self.out.push(Tile {
                 rect: r,
                 t0: self.t0,
@@ -217,11 +287,51 @@ impl Quad<'_> {
         }
     }
 
+    /// The enclosures of a node above the tiles, coarser than [`enclose_objects`]'s and far
+    /// cheaper: a sphere-shaped perturbation stays when the box of its support meets the cell
+    /// and adds its enclosure over all space; the others are enclosed exactly. The tiles below
+    /// enclose their lists exactly again, so they keep the same perturbations (a sphere's
+    /// range over a box only shrinks with the box) and reject as before; only a node above them
+    /// that the exact sums would have dropped may now be split into tiles that are dropped.
+    fn enclose_coarse<B: QuadricBound>(
+        &mut self,
+        cell: &Cell,
+        active: &[u32],
+        child: &mut Vec<u32>,
+    ) {
+        let scene = self.scene;
+        self.objs.clear();
+        self.counters.cells += 1;
+        self.counters.terms += (scene.objects.len() + active.len()) as u64;
+        for o in &scene.objects {
+            self.objs.push(B::enclose(&o.base, cell));
+        }
+        let (lo, hi) = (cell.min(), cell.max());
+        let mut sums = ObjectSums::new(&mut self.objs);
+        for &i in active {
+            let s = &self.supports[i as usize];
+            if s.iso {
+                if s.meets(&lo, &hi) {
+                    child.push(i);
+                    sums.add(s.object, s.all);
+                }
+                continue;
+            }
+            let p = &scene.perts[i as usize];
+            let q = B::enclose_pert(p, cell);
+            if q.hi > 0.0 {
+                child.push(i);
+                sums.add(p.object, q.clamped_cube_times(p.f));
+            }
+        }
+    }
+
     /// An empty node collector over the same scene and rays.
     fn fork(&self) -> Self {
         Quad {
             scene: self.scene,
             rays: self.rays,
+            supports: self.supports,
             t0: self.t0,
             t1: self.t1,
             out: Vec::new(),
@@ -1096,9 +1206,61 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fbs_core::bound::{isotropic_line_max_z, quadric_taylor};
+    use fbs_core::bound::{isotropic_line_max_z, quadric_taylor, TaylorMethod};
     use fbs_core::builtin::SplitMix64;
-    use fbs_core::Quadric;
+    use fbs_core::{Camera, Projection, Quadric};
+
+    /// Phase 1's coarse nodes lose nothing: every tile's list is exactly the perturbations
+    /// whose exact enclosure over the tile's cell is positive, taken from all of them, under
+    /// both cameras; and every gap is outside the bounds or proven empty by the exact
+    /// enclosures of all the terms over its own cell.
+    #[test]
+    fn coarse_nodes_keep_every_tile_list() {
+        let persp = Camera {
+            projection: Projection::Perspective {
+                eye: [0.4, 0.3, 3.0],
+                target: [0.0; 3],
+                up: [0.0, 1.0, 0.0],
+                fov_y: 35.0,
+            },
+        };
+        for (name, camera) in [
+            ("paper-1024", Camera::default()),
+            ("bumps-64", Camera::default()),
+            ("paper-256", persp),
+        ] {
+            let scene = FlatScene::lower(&fbs_core::builtin::by_name(name).unwrap()).unwrap();
+            let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
+            let (tiles, gaps, _) = plan::<TaylorMethod>(&scene, &rays);
+            assert!(!tiles.is_empty() && !gaps.is_empty(), "{name}");
+            let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+            let mut kept = 0;
+            for t in &tiles {
+                let cell = cell_of(&rays, &t.rect, t.t0, t.t1).unwrap();
+                let exact: Vec<u32> = all
+                    .iter()
+                    .copied()
+                    .filter(|&i| {
+                        TaylorMethod::enclose_pert(&scene.perts[i as usize], &cell).hi > 0.0
+                    })
+                    .collect();
+                assert_eq!(t.active, exact, "{name}: tile {:?}", t.rect);
+                kept += exact.len();
+            }
+            assert!(kept > 0, "{name}: no tile has a perturbation");
+            let (t0, t1) = rays.t_range();
+            let (mut objs, mut stack, mut list) = (Vec::new(), Vec::new(), Vec::new());
+            for g in &gaps {
+                let Some(cell) = cell_of(&rays, g, t0, t1) else {
+                    continue;
+                };
+                let mut c = Counters::default();
+                enclose_objects::<TaylorMethod>(&scene, &cell, &all, &mut list, &mut objs, &mut c);
+                let e = enclose_program(&scene.program, &objs, &mut stack);
+                assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
+            }
+        }
+    }
 
     /// The narrowed slope of a sphere-shaped perturbation holds the true derivative along -z
     /// at sampled points of random cells (and is often much narrower than the product form).
