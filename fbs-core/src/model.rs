@@ -240,6 +240,21 @@ pub struct Camera {
     pub projection: Projection,
 }
 
+impl Camera {
+    /// The perspective camera at `eye` looking at `target` (`up` the up hint, `fov_y` the
+    /// vertical field of view in degrees).
+    pub fn perspective(eye: Vec3, target: Vec3, up: Vec3, fov_y: f64) -> Self {
+        Camera {
+            projection: Projection::Perspective {
+                eye,
+                target,
+                up,
+                fov_y,
+            },
+        }
+    }
+}
+
 impl Default for Camera {
     fn default() -> Self {
         Camera {

@@ -1208,7 +1208,7 @@ mod tests {
     use super::*;
     use fbs_core::bound::{isotropic_line_max_z, quadric_taylor, TaylorMethod};
     use fbs_core::builtin::SplitMix64;
-    use fbs_core::{Camera, Projection, Quadric};
+    use fbs_core::{Camera, Quadric};
 
     /// Phase 1's coarse nodes lose nothing: every tile's list is exactly the perturbations
     /// whose exact enclosure over the tile's cell is positive, taken from all of them, under
@@ -1216,14 +1216,7 @@ mod tests {
     /// enclosures of all the terms over its own cell.
     #[test]
     fn coarse_nodes_keep_every_tile_list() {
-        let persp = Camera {
-            projection: Projection::Perspective {
-                eye: [0.4, 0.3, 3.0],
-                target: [0.0; 3],
-                up: [0.0, 1.0, 0.0],
-                fov_y: 35.0,
-            },
-        };
+        let persp = Camera::perspective([0.4, 0.3, 3.0], [0.0; 3], [0.0, 1.0, 0.0], 35.0);
         for (name, camera) in [
             ("paper-1024", Camera::default()),
             ("bumps-64", Camera::default()),
