@@ -352,6 +352,10 @@ pub trait QuadricBound {
     }
     /// Enclosure of a ray quadratic over `t ∈ [tc - w, tc + w]`.
     fn enclose_ray(q: &RayQuadratic, tc: f64, w: f64) -> Interval;
+    /// Whether [`Self::enclose_pert`] of a sphere-shaped perturbation is its range over the
+    /// box ([`isotropic_range`]), which only shrinks with the box: a coarser pre-filter above
+    /// (the box of the support) then changes no list of the cells below.
+    const EXACT_ISOTROPIC: bool = false;
 }
 
 /// The paper's Taylor bound about the cell centre.
@@ -376,6 +380,7 @@ impl QuadricBound for PaperTaylorMethod {
 }
 
 impl QuadricBound for TaylorMethod {
+    const EXACT_ISOTROPIC: bool = true;
     #[inline]
     fn enclose(q: &Quadric, cell: &Cell) -> Interval {
         quadric_taylor(q, cell)

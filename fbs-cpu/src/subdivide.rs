@@ -241,7 +241,9 @@ impl Quad<'_> {
         };
         let mut child = Vec::with_capacity(active.len());
         let leaf = r.cols() <= TILE && r.rows() <= TILE;
-        if leaf {
+        // The coarse nodes only where they change no tile's list: the methods of plain
+        // interval arithmetic and the paper's bound keep their own enclosures throughout.
+        if leaf || !B::EXACT_ISOTROPIC {
             enclose_objects::<B>(
                 self.scene,
                 &cell,
@@ -287,8 +289,8 @@ impl Quad<'_> {
         }
     }
 
-    /// The enclosures of a node above the tiles, coarser than [`enclose_objects`]'s and far
-    /// cheaper: a sphere-shaped perturbation stays when the box of its support meets the cell
+    /// The enclosures of a node above the tiles (with [`QuadricBound::EXACT_ISOTROPIC`]),
+    /// coarser than [`enclose_objects`]'s and far cheaper: a sphere-shaped perturbation stays when the box of its support meets the cell
     /// and adds its enclosure over all space; the others are enclosed exactly. The tiles below
     /// enclose their lists exactly again, so they keep the same perturbations (a sphere's
     /// range over a box only shrinks with the box) and reject as before; only a node above them
