@@ -11,9 +11,9 @@
 //! 1. **Tiles** ([`subdivide`]): a quadtree over the whole image down to 16 × 16 tiles, each
 //!    node enclosing the scene over its rays' whole depth range. Empty tiles are dropped, and
 //!    each cell keeps only the perturbations that can be non-zero in it (its *active list*),
-//!    so a tile carries a short list of terms. Above the tiles the nodes use a coarser, cheaper
-//!    bound for sphere-shaped perturbations (the box of the support, the term's range over all
-//!    space); the tiles enclose exactly.
+//!    so a tile carries a short list of terms. With the Taylor method the nodes above the
+//!    tiles use a coarser, cheaper bound for sphere-shaped perturbations (the box of the
+//!    support, the term's range over all space); the tiles enclose exactly.
 //! 2. **Cells in a tile** (in parallel over tiles, on a rayon pool): the 3D recursion splits
 //!    the tile or its depth range, whichever is longer in scene units, until single pixels
 //!    (or cells of at most [`subdivide::SEARCH_PIXELS`] pixels whose rays are not proven
