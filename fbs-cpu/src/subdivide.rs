@@ -1244,14 +1244,11 @@ mod tests {
             }
             assert!(kept > 0, "{name}: no tile has a perturbation");
             let (t0, t1) = rays.t_range();
-            let (mut objs, mut stack, mut list) = (Vec::new(), Vec::new(), Vec::new());
             for g in &gaps {
                 let Some(cell) = cell_of(&rays, g, t0, t1) else {
                     continue;
                 };
-                let mut c = Counters::default();
-                enclose_objects::<TaylorMethod>(&scene, &cell, &all, &mut list, &mut objs, &mut c);
-                let e = enclose_program(&scene.program, &objs, &mut stack);
+                let e = fbs_core::bound::enclose_scene::<TaylorMethod>(&scene, &cell);
                 assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
             }
         }
