@@ -258,6 +258,153 @@ pub fn quadratic_deriv_range(q: &RayQuadratic, tc: f64, w: f64) -> Interval {
     Interval::new(d0 - k, d0 + k)
 }
 
+/// The terms of a ray segment `[tc - w, tc + w]` that are polynomials over the whole segment,
+/// summed into one polynomial of degree 6 in `s = t - tc`: a base quadratic and the
+/// perturbations `f Q³` whose Q is positive over the whole segment (there `max(Q, 0)³ = Q³`).
+/// The enclosure of the sum ([`SegmentPoly::range`]) is then the Taylor bound of one
+/// function, so bumps and dents whose values and slopes cancel are enclosed by what is left,
+/// not by the sum of their separate ranges.
+#[derive(Clone, Copy, Debug)]
+pub struct SegmentPoly {
+    /// Coefficients of `s⁰ … s⁶`.
+    pub p: [f64; 7],
+}
+
+impl SegmentPoly {
+    /// The quadratic `q` about `tc`.
+    #[inline]
+    pub fn quadratic(q: &RayQuadratic, tc: f64) -> Self {
+        SegmentPoly {
+            p: [q.eval(tc), q.deriv(tc), q.a, 0.0, 0.0, 0.0, 0.0],
+        }
+    }
+
+    /// Add `f Q(s)³` for the quadratic `Q(s) = a s² + b s + c` (coefficients about the centre).
+    #[inline]
+    pub fn add_cube(&mut self, f: f64, a: f64, b: f64, c: f64) {
+        // Q² = q4 s⁴ + q3 s³ + q2 s² + q1 s + q0.
+        let q4 = a * a;
+        let q3 = 2.0 * a * b;
+        let q2 = b * b + 2.0 * a * c;
+        let q1 = 2.0 * b * c;
+        let q0 = c * c;
+        let p = &mut self.p;
+        p[6] += f * (q4 * a);
+        p[5] += f * (q4 * b + q3 * a);
+        p[4] += f * (q4 * c + q3 * b + q2 * a);
+        p[3] += f * (q3 * c + q2 * b + q1 * a);
+        p[2] += f * (q2 * c + q1 * b + q0 * a);
+        p[1] += f * (q1 * c + q0 * b);
+        p[0] += f * (q0 * c);
+    }
+
+    /// Enclosures of the value and the derivative over `s ∈ [-w, w]`. The derivative: the
+    /// exact range of its terms up to the quadratic, plus `|k p_k| w^(k-1)` for each higher
+    /// odd power of s and `[min(0, k p_k), max(0, k p_k)] w^(k-1)` for each higher even one.
+    /// The value: where that derivative enclosure excludes zero the polynomial is monotone
+    /// and its range is spanned by its values at the ends; otherwise the same bound as the
+    /// derivative's, one degree up.
+    #[inline(always)]
+    pub fn range(&self, w: f64) -> (Interval, Interval) {
+        let p = &self.p;
+        let w2 = w * w;
+        let w3 = w2 * w;
+        let w4 = w2 * w2;
+        let w5 = w4 * w;
+        let even = |k: f64, wk: f64| (k.min(0.0) * wk, k.max(0.0) * wk);
+        // P' = p1 + 2 p2 s + 3 p3 s² + 4 p4 s³ + 5 p5 s⁴ + 6 p6 s⁵.
+        let d = axis_range(3.0 * p[3], 2.0 * p[2], w);
+        let d3 = (4.0 * p[4]).abs() * w3;
+        let (d4l, d4h) = even(5.0 * p[5], w4);
+        let d5 = (6.0 * p[6]).abs() * w5;
+        let deriv = Interval::new(p[1] + d.lo - d3 + d4l - d5, p[1] + d.hi + d3 + d4h + d5);
+        let value = if deriv.lo > 0.0 || deriv.hi < 0.0 {
+            let at = |s: f64| p.iter().rev().fold(0.0, |acc, c| acc * s + c);
+            let (a, b) = (at(-w), at(w));
+            Interval::new(a.min(b), a.max(b))
+        } else {
+            let v = axis_range(p[2], p[1], w);
+            let o3 = p[3].abs() * w3;
+            let o5 = p[5].abs() * w5;
+            let (e4l, e4h) = even(p[4], w4);
+            let (e6l, e6h) = even(p[6], w3 * w3);
+            Interval::new(
+                p[0] + v.lo - o3 + e4l - o5 + e6l,
+                p[0] + v.hi + o3 + e4h + o5 + e6h,
+            )
+        };
+        (value, deriv)
+    }
+}
+
+/// The enclosures of value and derivative of one object's free form over a ray segment
+/// `[tc - w, tc + w]`, summed term by term: [`SegmentSum::new`] with the base quadratic,
+/// [`SegmentSum::add`] for each active perturbation, [`SegmentSum::finish`].
+///
+/// With [`QuadricBound::COMBINED_SEGMENTS`] (the Taylor method) the base and every
+/// perturbation whose Q is positive over the whole segment go into one [`SegmentPoly`], and
+/// only the perturbations whose support ends inside the segment are enclosed one by one;
+/// otherwise every term is enclosed on its own and the enclosures are added.
+#[derive(Clone, Copy, Debug)]
+pub struct SegmentSum {
+    poly: SegmentPoly,
+    value: Interval,
+    deriv: Interval,
+}
+
+impl SegmentSum {
+    /// The base quadratic `q` of the object.
+    #[inline]
+    pub fn new<B: QuadricBound>(q: &RayQuadratic, tc: f64, w: f64) -> Self {
+        if B::COMBINED_SEGMENTS {
+            SegmentSum {
+                poly: SegmentPoly::quadratic(q, tc),
+                value: Interval::point(0.0),
+                deriv: Interval::point(0.0),
+            }
+        } else {
+            SegmentSum {
+                poly: SegmentPoly { p: [0.0; 7] },
+                value: B::enclose_ray(q, tc, w),
+                deriv: quadratic_deriv_range(q, tc, w),
+            }
+        }
+    }
+
+    /// Add the perturbation `f max(Q, 0)³` with `Q = q` along the ray.
+    #[inline]
+    pub fn add<B: QuadricBound>(&mut self, q: &RayQuadratic, f: f64, tc: f64, w: f64) {
+        let e = B::enclose_ray(q, tc, w);
+        if e.hi <= 0.0 {
+            return;
+        }
+        if B::COMBINED_SEGMENTS && e.lo > 0.0 {
+            self.poly.add_cube(f, q.a, q.deriv(tc), q.eval(tc));
+            return;
+        }
+        let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+        self.value = self.value.add(Interval::new(l * l * l, h * h * h).scale(f));
+        // (The shape bound of `cube_slope_bound` holds here too, for a < 0, but on the 1D
+        // segments it paid for itself nowhere: paper-16384 the same, a thousand overlapping
+        // bumps 4 % more instructions.)
+        let d = Interval::new(l * l, h * h)
+            .nonneg_mul(quadratic_deriv_range(q, tc, w))
+            .scale(3.0 * f);
+        self.deriv = self.deriv.add(d);
+    }
+
+    /// The enclosures of value and derivative over the segment of half-width `w`.
+    #[inline]
+    pub fn finish<B: QuadricBound>(&self, w: f64) -> (Interval, Interval) {
+        if B::COMBINED_SEGMENTS {
+            let (v, d) = self.poly.range(w);
+            (v.add(self.value), d.add(self.deriv))
+        } else {
+            (self.value, self.deriv)
+        }
+    }
+}
+
 /// Plain interval arithmetic on the monomial form (about the origin), for comparison and for
 /// the `interval` method: every monomial is enclosed from the coordinate intervals.
 pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
@@ -356,6 +503,9 @@ pub trait QuadricBound {
     /// box ([`isotropic_range`]), which only shrinks with the box: a coarser pre-filter above
     /// (the box of the support) then changes no list of the cells below.
     const EXACT_ISOTROPIC: bool = false;
+    /// Whether the 1D search along a ray encloses the terms that are polynomials over a
+    /// segment as one polynomial ([`SegmentSum`]) rather than one by one.
+    const COMBINED_SEGMENTS: bool = false;
 }
 
 /// The paper's Taylor bound about the cell centre.
@@ -381,6 +531,7 @@ impl QuadricBound for PaperTaylorMethod {
 
 impl QuadricBound for TaylorMethod {
     const EXACT_ISOTROPIC: bool = true;
+    const COMBINED_SEGMENTS: bool = true;
     #[inline]
     fn enclose(q: &Quadric, cell: &Cell) -> Interval {
         quadric_taylor(q, cell)
@@ -720,6 +871,144 @@ mod tests {
                 "{x:?} * {y:?}: {m:?} vs {n:?}"
             );
         }
+    }
+
+    /// A ray function of the Taylor method's 1D search: a base quadratic and perturbations
+    /// `f max(Q, 0)³`, some positive over the segment, some ending inside it, some absent.
+    fn segment_case(g: &mut Rng) -> (RayQuadratic, Vec<(RayQuadratic, f64)>, f64, f64) {
+        let base = RayQuadratic {
+            a: g.range(-2.0, 2.0),
+            b: g.range(-3.0, 3.0),
+            c: g.range(-1.0, 1.0),
+        };
+        let (tc, w) = (g.range(-1.0, 1.0), g.range(1e-4, 0.3));
+        let perts = (0..g.range(1.0, 9.0) as usize)
+            .map(|_| {
+                // A support of radius r about a point near the segment: Q = r² - (t - m)².
+                let (m, r) = (tc + g.range(-0.5, 0.5), g.range(0.05, 0.6));
+                let k = g.range(0.5, 2.0);
+                let q = RayQuadratic {
+                    a: -k,
+                    b: 2.0 * k * m,
+                    c: k * (r * r - m * m),
+                };
+                let f = g.range(0.2, 3.0) / (r * r * r).powi(2)
+                    * if g.next() < 0.5 { 1.0 } else { -1.0 };
+                (q, f)
+            })
+            .collect();
+        (base, perts, tc, w)
+    }
+
+    fn segment_eval(base: &RayQuadratic, perts: &[(RayQuadratic, f64)], t: f64) -> (f64, f64) {
+        let (mut v, mut d) = (base.eval(t), base.deriv(t));
+        for (q, f) in perts {
+            let x = q.eval(t);
+            if x > 0.0 {
+                v += f * x * x * x;
+                d += 3.0 * f * x * x * q.deriv(t);
+            }
+        }
+        (v, d)
+    }
+
+    /// The polynomial of [`SegmentPoly`] is the sum it stands for: value and derivative at
+    /// any s equal the terms' own to rounding.
+    #[test]
+    fn segment_poly_is_the_sum_of_its_cubes() {
+        let mut g = Rng(41);
+        for _ in 0..2000 {
+            let (base, perts, tc, w) = segment_case(&mut g);
+            let mut poly = SegmentPoly::quadratic(&base, tc);
+            for (q, f) in &perts {
+                poly.add_cube(*f, q.a, q.deriv(tc), q.eval(tc));
+            }
+            for k in 0..=8 {
+                let s = w * (k as f64 / 4.0 - 1.0);
+                let (mut v, mut d) = (base.eval(tc + s), base.deriv(tc + s));
+                let mut size = 1.0 + v.abs();
+                for (q, f) in &perts {
+                    let x = q.eval(tc + s);
+                    v += f * x * x * x;
+                    d += 3.0 * f * x * x * q.deriv(tc + s);
+                    size += (f * x * x * x).abs() + (3.0 * f * x * x * q.deriv(tc + s)).abs();
+                }
+                let p = &poly.p;
+                let pv = p.iter().rev().fold(0.0, |acc, c| acc * s + c);
+                let pd = (1..7).rev().fold(0.0, |acc, j| acc * s + j as f64 * p[j]);
+                assert!((pv - v).abs() <= 1e-9 * size, "value at {s}: {pv} vs {v}");
+                assert!(
+                    (pd - d).abs() <= 1e-9 * size / w.min(1.0),
+                    "slope at {s}: {pd} vs {d}"
+                );
+            }
+        }
+    }
+
+    /// [`SegmentSum`] encloses value and derivative of `F + Σ f max(Q, 0)³` over its segment
+    /// with both methods, and with the Taylor method a bump and the dent that cancels it
+    /// leave only the base's range (one by one, their ranges would add up).
+    #[test]
+    fn segment_sum_encloses_the_ray_function() {
+        fn check<B: QuadricBound>(g: &mut Rng) {
+            let (base, perts, tc, w) = segment_case(g);
+            let mut sum = SegmentSum::new::<B>(&base, tc, w);
+            for (q, f) in &perts {
+                sum.add::<B>(q, *f, tc, w);
+            }
+            let (v, d) = sum.finish::<B>(w);
+            for k in 0..=64 {
+                let t = tc + w * (k as f64 / 32.0 - 1.0);
+                let (x, dx) = segment_eval(&base, &perts, t);
+                let tol = 1e-9 * (1.0 + x.abs() + v.width());
+                assert!(
+                    v.lo - tol <= x && x <= v.hi + tol,
+                    "value {x} outside {v:?}"
+                );
+                let tol = 1e-9 * (1.0 + dx.abs() + d.width());
+                assert!(
+                    d.lo - tol <= dx && dx <= d.hi + tol,
+                    "slope {dx} outside {d:?}"
+                );
+            }
+        }
+        let mut g = Rng(43);
+        for _ in 0..3000 {
+            check::<TaylorMethod>(&mut g);
+            check::<IntervalMethod>(&mut g);
+        }
+        // A bump and its opposite dent, positive over the whole segment.
+        let base = RayQuadratic {
+            a: -1.0,
+            b: 0.5,
+            c: 0.1,
+        };
+        let q = RayQuadratic {
+            a: -1.0,
+            b: 0.0,
+            c: 1.0,
+        };
+        let (tc, w) = (0.0, 0.25);
+        let mut sum = SegmentSum::new::<TaylorMethod>(&base, tc, w);
+        sum.add::<TaylorMethod>(&q, 5.0, tc, w);
+        sum.add::<TaylorMethod>(&q, -5.0, tc, w);
+        let (v, d) = sum.finish::<TaylorMethod>(w);
+        let (bv, bd) = (
+            quadratic_taylor(&base, tc, w),
+            quadratic_deriv_range(&base, tc, w),
+        );
+        assert!(
+            (v.lo - bv.lo).abs() < 1e-12 && (v.hi - bv.hi).abs() < 1e-12,
+            "{v:?} vs {bv:?}"
+        );
+        assert!(
+            (d.lo - bd.lo).abs() < 1e-12 && (d.hi - bd.hi).abs() < 1e-12,
+            "{d:?} vs {bd:?}"
+        );
+        let mut apart = SegmentSum::new::<IntervalMethod>(&base, tc, w);
+        apart.add::<IntervalMethod>(&q, 5.0, tc, w);
+        apart.add::<IntervalMethod>(&q, -5.0, tc, w);
+        assert!(apart.finish::<IntervalMethod>(w).0.width() > v.width() + 1.0);
     }
 
     #[test]

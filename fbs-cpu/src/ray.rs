@@ -1,6 +1,10 @@
 //! The 1D search along one ray: every quadric is an exact quadratic in t there.
 //!
-//! A segment `[a, b]` is enclosed with the 1D Taylor bound about its centre. Negative: no
+//! A segment `[a, b]` is enclosed with the 1D Taylor bound about its centre: with the Taylor
+//! method the base quadric and every perturbation whose Q is positive over the whole segment
+//! are one polynomial of degree 6 in `t - tc`, bounded as one (cancelling bumps and dents
+//! cancel in it), and only the perturbations whose support ends inside the segment are
+//! enclosed one by one ([`fbs_core::bound::SegmentSum`]). Negative: no
 //! surface, skip. Positive: the ray is inside from `a` on, hit at `a`. Otherwise, if the
 //! derivative enclosure excludes zero the function is monotone on the segment, so the signs
 //! at the two ends decide: a sign change is a single simple root, refined by safeguarded
@@ -14,9 +18,7 @@
 //! derivative enclosure) may prove F < 0 there: a ray that passes within epsilon of a surface
 //! without meeting it is then no hit.
 
-use fbs_core::bound::{
-    pick_max, pick_min, quadratic_deriv_range, Counters, Interval, QuadricBound,
-};
+use fbs_core::bound::{pick_max, pick_min, Counters, Interval, QuadricBound, SegmentSum};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
 
 /// A resolved pixel.
@@ -35,6 +37,7 @@ pub struct Hit {
 pub struct RayTerms {
     base: Vec<RayQuadratic>,
     perts: Vec<(RayQuadratic, f64, u32)>,
+    sums: Vec<SegmentSum>,
     v: Vec<(Interval, Interval)>,
     stack: Vec<(Interval, Interval)>,
     pstack: Vec<(f64, f64)>,
@@ -53,6 +56,7 @@ impl RayTerms {
         RayTerms {
             base: Vec::with_capacity(scene.objects.len()),
             perts: Vec::new(),
+            sums: Vec::with_capacity(scene.objects.len()),
             v: Vec::with_capacity(scene.objects.len()),
             stack: Vec::with_capacity(scene.stack_depth),
             pstack: Vec::with_capacity(scene.stack_depth),
@@ -86,26 +90,14 @@ impl RayTerms {
         tc: f64,
         w: f64,
     ) -> (Interval, Interval) {
-        self.v.clear();
-        for q in &self.base {
-            self.v
-                .push((B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w)));
-        }
+        self.sums.clear();
+        self.sums
+            .extend(self.base.iter().map(|q| SegmentSum::new::<B>(q, tc, w)));
         for (q, f, o) in &self.perts {
-            let e = B::enclose_ray(q, tc, w);
-            if e.hi > 0.0 {
-                let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
-                let slot = &mut self.v[*o as usize];
-                slot.0 = slot.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
-                // (The shape bound of `cube_slope_bound` holds here too, for a < 0, but on
-                // the 1D segments it paid for itself nowhere: paper-16384 the same, a
-                // thousand overlapping bumps 4 % more instructions.)
-                let d = Interval::new(l * l, h * h)
-                    .nonneg_mul(quadratic_deriv_range(q, tc, w))
-                    .scale(3.0 * f);
-                slot.1 = slot.1.add(d);
-            }
+            self.sums[*o as usize].add::<B>(q, *f, tc, w);
         }
+        self.v.clear();
+        self.v.extend(self.sums.iter().map(|s| s.finish::<B>(w)));
         let stack = &mut self.stack;
         stack.clear();
         for op in program {
@@ -375,20 +367,11 @@ impl RayFn for OneObject {
     /// [`RayTerms::enclose`] of a one-object program, operation for operation.
     #[inline]
     fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval) {
-        let q = &self.base;
-        let mut v = (B::enclose_ray(q, tc, w), quadratic_deriv_range(q, tc, w));
+        let mut sum = SegmentSum::new::<B>(&self.base, tc, w);
         for (q, f) in &self.perts[..self.n] {
-            let e = B::enclose_ray(q, tc, w);
-            if e.hi > 0.0 {
-                let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
-                v.0 = v.0.add(Interval::new(l * l * l, h * h * h).scale(*f));
-                let d = Interval::new(l * l, h * h)
-                    .nonneg_mul(quadratic_deriv_range(q, tc, w))
-                    .scale(3.0 * f);
-                v.1 = v.1.add(d);
-            }
+            sum.add::<B>(q, *f, tc, w);
         }
-        v
+        sum.finish::<B>(w)
     }
     #[inline]
     fn eval(&mut self, t: f64) -> (f64, f64) {
@@ -695,6 +678,58 @@ mod tests {
     use super::*;
     use fbs_core::builtin::SplitMix64;
     use fbs_core::Quadric;
+
+    /// The one-object form on the stack encloses a segment exactly as the general form does
+    /// (the same operations), with both methods, on rays through many overlapping supports;
+    /// and the Taylor method's combined enclosure is far tighter than the sum of the terms'
+    /// exact ranges more often than it is wider (it can be: the polynomial's bound over a
+    /// long segment).
+    #[test]
+    fn one_object_encloses_as_the_program() {
+        use fbs_core::bound::{IntervalMethod, TaylorMethod};
+        let scene = FlatScene::lower(&fbs_core::builtin::bumps(64)).unwrap();
+        let rays =
+            fbs_core::RayGen::new(&fbs_core::Camera::default(), 64, 64, scene.bounds).unwrap();
+        let mut g = SplitMix64(7);
+        let (mut terms, mut one) = (RayTerms::new(&scene), OneObject::new());
+        let (mut tighter, mut wider) = (0, 0);
+        for _ in 0..400 {
+            let ray = rays.ray(g.range(0.0, 64.0) as u32, g.range(0.0, 64.0) as u32);
+            if !ray.is_live() {
+                continue;
+            }
+            let active: Vec<u32> = (0..scene.perts.len() as u32)
+                .filter(|_| g.unit() < 0.5)
+                .take(ONE_OBJECT_MAX)
+                .collect();
+            terms.load(&scene, &ray, &active);
+            assert!(one.load(&scene, 0, &ray, &active));
+            for k in 1..12 {
+                let w = (ray.tmax - ray.tmin) * 0.5f64.powi(k);
+                let tc = g.range(ray.tmin + w, ray.tmax - w);
+                let t = terms.enclose::<TaylorMethod>(&scene.program, tc, w);
+                assert_eq!(t, RayFn::enclose::<TaylorMethod>(&mut one, tc, w));
+                let i = terms.enclose::<IntervalMethod>(&scene.program, tc, w);
+                assert_eq!(i, RayFn::enclose::<IntervalMethod>(&mut one, tc, w));
+                // The terms one by one, each by its exact range (what the search added
+                // before the combined enclosure).
+                let apart = one.perts[..one.n].iter().fold(
+                    fbs_core::bound::quadratic_taylor(&one.base, tc, w),
+                    |v, (q, f)| {
+                        let e = fbs_core::bound::quadratic_taylor(q, tc, w);
+                        let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+                        v.add(Interval::new(l * l * l, h * h * h).scale(*f))
+                    },
+                );
+                tighter += (t.0.width() < 0.5 * apart.width()) as usize;
+                wider += (t.0.width() > 1.1 * apart.width()) as usize;
+            }
+        }
+        assert!(
+            tighter > 40 && tighter > 2 * wider,
+            "the combined enclosure halved {tighter} widths and widened {wider} by 10 %"
+        );
+    }
 
     /// The direct form of a sphere-shaped perturbation along -z is the quadric's ray
     /// quadratic up to rounding.
