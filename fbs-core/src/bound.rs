@@ -405,6 +405,85 @@ impl SegmentSum {
     }
 }
 
+/// The first-order Taylor form of one object's free form over a box cell, summed before it is
+/// bounded: the value at the centre and the gradient there of the base quadric and of every
+/// sphere-shaped perturbation positive over the whole cell, plus each term's own bound of
+/// what the linear part leaves out; the perturbations whose support ends inside the cell are
+/// added by their separate ranges. The gradients of bumps and dents that lean against each
+/// other cancel before the bound is taken, unlike in the sum of the terms' ranges.
+#[derive(Clone, Copy, Debug)]
+pub struct CellSum {
+    f0: f64,
+    g: Vec3,
+    rest: Interval,
+    d2: f64,
+}
+
+impl CellSum {
+    /// Nothing yet over `cell`.
+    #[inline]
+    pub fn new(cell: &Cell) -> Self {
+        let h = cell.half;
+        CellSum {
+            f0: 0.0,
+            g: [0.0; 3],
+            rest: Interval::point(0.0),
+            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
+        }
+    }
+
+    /// Add `f max(Q, 0)³` for the sphere-shaped `Q = s` whose range over the cell is `q`.
+    #[inline]
+    pub fn add_isotropic(&mut self, s: &Isotropic, f: f64, q: Interval, cell: &Cell) {
+        if q.hi <= 0.0 {
+            return;
+        }
+        if q.lo <= 0.0 {
+            self.rest = self.rest.add(q.clamped_cube_times(f));
+            return;
+        }
+        let e = [
+            cell.center[0] - s.m[0],
+            cell.center[1] - s.m[1],
+            cell.center[2] - s.m[2],
+        ];
+        let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        // Q = q0 + u over the cell, u in [q.lo - q0, q.hi - q0]; f (q0 + u)³ - f q0³ -
+        // 3 f q0² ∇Q·d = f (-3 q0² k |d|² + 3 q0 u² + u³).
+        let (ul, uh) = (q.lo - q0, q.hi - q0);
+        let k3 = 3.0 * q0 * q0;
+        let r = Interval::new(
+            -k3 * s.k * self.d2 + ul * ul * ul,
+            3.0 * q0 * ul.abs().max(uh.abs()).powi(2) + uh * uh * uh,
+        );
+        self.rest = self.rest.add(r.scale(f));
+        self.f0 += f * q0 * q0 * q0;
+        let m = -2.0 * s.k * f * k3;
+        for i in 0..3 {
+            self.g[i] += m * e[i];
+        }
+    }
+
+    /// The enclosure with the base quadric `base` over the cell.
+    #[inline]
+    pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
+        let c = &base.c;
+        let p = cell.center;
+        let [hx, hy, hz] = cell.half;
+        let gb = base.grad(p);
+        let rx = axis_range(c[coef::XX], gb[0] + self.g[0], hx);
+        let ry = axis_range(c[coef::YY], gb[1] + self.g[1], hy);
+        let rz = axis_range(c[coef::ZZ], gb[2] + self.g[2], hz);
+        let cross =
+            c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
+        let f0 = base.eval(p) + self.f0;
+        Interval::new(
+            f0 + rx.lo + ry.lo + rz.lo - cross + self.rest.lo,
+            f0 + rx.hi + ry.hi + rz.hi + cross + self.rest.hi,
+        )
+    }
+}
+
 /// Plain interval arithmetic on the monomial form (about the origin), for comparison and for
 /// the `interval` method: every monomial is enclosed from the coordinate intervals.
 pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
@@ -1009,6 +1088,74 @@ mod tests {
         apart.add::<IntervalMethod>(&q, 5.0, tc, w);
         apart.add::<IntervalMethod>(&q, -5.0, tc, w);
         assert!(apart.finish::<IntervalMethod>(w).0.width() > v.width() + 1.0);
+    }
+
+    /// [`CellSum`] encloses `F + Σ f max(Q, 0)³` over a box: values sampled on a grid of
+    /// the box (corners, faces, inside) lie in it, for sphere-shaped perturbations that cover
+    /// the box, cut it, or miss it, of both signs; and where a bump and a dent lean against
+    /// each other it is far tighter than the sum of their ranges.
+    #[test]
+    fn cell_sum_encloses_the_free_form() {
+        let mut g = Rng(47);
+        let mut tighter = 0;
+        for _ in 0..1500 {
+            let base = g.quadric();
+            let mut cell = g.cell();
+            for h in cell.half.iter_mut() {
+                *h *= 0.2;
+            }
+            let perts: Vec<(Isotropic, f64)> = (0..1 + (g.next() * 6.0) as usize)
+                .map(|_| {
+                    let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
+                    let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
+                    let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
+                    (s, f)
+                })
+                .collect();
+            let mut sum = CellSum::new(&cell);
+            let mut apart = quadric_taylor(&base, &cell);
+            for (s, f) in &perts {
+                let q = isotropic_range(s, &cell);
+                sum.add_isotropic(s, *f, q, &cell);
+                apart = apart.add(q.clamped_cube_times(*f));
+            }
+            let e = sum.finish(&base, &cell);
+            let n = 6;
+            for a in 0..=n {
+                for b in 0..=n {
+                    for c in 0..=n {
+                        let t = [a, b, c].map(|k| 2.0 * k as f64 / n as f64 - 1.0);
+                        let x: Vec3 = std::array::from_fn(|i| cell.center[i] + t[i] * cell.half[i]);
+                        let v = perts.iter().fold(base.eval(x), |v, (s, f)| {
+                            let q = s.eval(x).max(0.0);
+                            v + f * q * q * q
+                        });
+                        let tol = 1e-9 * (1.0 + v.abs() + e.width());
+                        assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
+                    }
+                }
+            }
+            tighter += (e.width() < 0.8 * apart.width()) as usize;
+        }
+        assert!(tighter > 200, "only {tighter} of 1500 widths under 0.8 of the sum's");
+        // A bump and a dent of the same support: their linear parts cancel, and what is left
+        // of them (their second-order bounds) is a fraction of their ranges.
+        let base = Quadric::sphere([0.0; 3], 0.8);
+        let s = Quadric::sphere([0.1, 0.0, 0.0], 0.5).isotropic().unwrap();
+        let cell = Cell {
+            center: [0.2, 0.1, 0.0],
+            half: [0.02; 3],
+        };
+        let q = isotropic_range(&s, &cell);
+        let mut sum = CellSum::new(&cell);
+        sum.add_isotropic(&s, 40.0, q, &cell);
+        sum.add_isotropic(&s, -40.0, q, &cell);
+        let (e, b) = (sum.finish(&base, &cell), quadric_taylor(&base, &cell));
+        let apart = q.clamped_cube_times(40.0).add(q.clamped_cube_times(-40.0));
+        assert!(
+            e.width() < b.width() + 0.25 * apart.width(),
+            "{e:?} vs {b:?}, {apart:?}"
+        );
     }
 
     #[test]

@@ -18,6 +18,15 @@ pub const TILE: u32 = 16;
 /// 1D search ([`ray::search`]) instead of being split further.
 pub const SEARCH_PIXELS: u32 = 4;
 
+/// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
+/// tile's perturbations encloses its terms as one first-order Taylor form
+/// ([`fbs_core::bound::CellSum`], with the Taylor method): small against the bumps, their
+/// linear parts dominate, and those of overlapping bumps and dents cancel. On larger cells the
+/// terms' own second-order bounds are wide and the sum of their exact ranges wins; there the
+/// second pass costs more than it saves (1024², 1 thread, instructions with the fraction
+/// 1, 1/2, 1/4, 1/8: paper-16384 951, 910, 898, 898 M, bumps-256 893, 891, 888, 912 M).
+pub const COMBINED_CELLS: f64 = 0.25;
+
 /// A rectangle of pixels, inclusive bounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Rect {
@@ -418,6 +427,7 @@ struct TileCtx<'a, 'b, B> {
     queue: Option<packet::ShadeQueue>,
     counters: Counters,
     hits: u64,
+    combine_below: f64,
     _b: std::marker::PhantomData<B>,
 }
 
@@ -431,6 +441,7 @@ fn enclose_objects_keep<B: QuadricBound>(
     objs: &mut Vec<Interval>,
     kept: &mut Vec<(Interval, f64)>,
     counters: &mut Counters,
+    combine_below: f64,
 ) {
     out.clear();
     objs.clear();
@@ -467,6 +478,55 @@ fn enclose_objects_keep<B: QuadricBound>(
     unsafe {
         out.set_len(n);
         kept.set_len(n);
+    }
+    let h = cell.half;
+    if h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= combine_below && objs[0].straddles_zero() {
+        combine_cell(scene, cell, out, kept, &mut objs[0]);
+    }
+}
+
+/// The largest squared half-diagonal of the cells of `tile` that enclose their terms as one
+/// first-order Taylor form ([`combine_cell`]): with the Taylor method, in a one-object scene
+/// whose tile has only sphere-shaped perturbations, `(COMBINED_CELLS · r)²` for the smallest
+/// support radius r among them; otherwise 0 (none).
+fn combine_below<B: QuadricBound>(scene: &FlatScene, tile: &Tile) -> f64 {
+    if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
+        return 0.0;
+    }
+    let k = COMBINED_CELLS * COMBINED_CELLS;
+    tile.active
+        .iter()
+        .try_fold(f64::INFINITY, |m, &i| {
+            let s = scene.perts[i as usize].iso.as_ref()?;
+            Some(m.min(k * s.w / s.k))
+        })
+        .unwrap_or(0.0)
+}
+
+/// A small cell of a one-object scene whose enclosure holds zero: the first-order Taylor form
+/// of the base and the kept perturbations summed before it is bounded
+/// ([`fbs_core::bound::CellSum`]), intersected with `e`, the sum of the terms' ranges.
+/// Every kept perturbation is sphere-shaped (the caller's `combine_below` is zero otherwise).
+fn combine_cell(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    e: &mut Interval,
+) {
+    let mut sum = fbs_core::bound::CellSum::new(cell);
+    for (&i, (q, _)) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        let Some(s) = &p.iso else {
+            return;
+        };
+        sum.add_isotropic(s, p.f, *q, cell);
+    }
+    let c = sum.finish(&scene.objects[0].base, cell);
+    let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
+    // (Empty only by rounding, where both nearly touch: keep the sum of the ranges.)
+    if lo <= hi {
+        *e = Interval::new(lo, hi);
     }
 }
 
@@ -582,6 +642,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
             .then(|| packet::ShadeQueue::new(sink.packets)),
         counters: Counters::default(),
         hits: 0,
+        combine_below: combine_below::<B>(scene, tile),
         _b: std::marker::PhantomData,
     };
     if ctx.unresolved > 0 {
@@ -940,6 +1001,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             &mut self.scratch.objs,
             &mut self.scratch.kept,
             &mut self.counters,
+            self.combine_below,
         );
         let e = enclose_program(
             &self.scene.program,
