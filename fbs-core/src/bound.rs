@@ -459,8 +459,8 @@ impl CellSum {
         self.rest = self.rest.add(r.scale(f));
         self.f0 += f * q0 * q0 * q0;
         let m = -2.0 * s.k * f * k3;
-        for i in 0..3 {
-            self.g[i] += m * e[i];
+        for (g, e) in self.g.iter_mut().zip(e) {
+            *g += m * e;
         }
     }
 

@@ -433,6 +433,7 @@ struct TileCtx<'a, 'b, B> {
 
 /// [`fbs_core::bound::enclose_objects`], also keeping the enclosure of each perturbation of the child list in
 /// `kept` (same order), for [`slope_objects_kept`].
+#[allow(clippy::too_many_arguments)]
 fn enclose_objects_keep<B: QuadricBound>(
     scene: &FlatScene,
     cell: &Cell,
