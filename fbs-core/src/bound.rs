@@ -484,6 +484,98 @@ impl CellSum {
     }
 }
 
+/// [`CellSum`] for the slope along the orthographic rays, `d/dt` along `(0, 0, -1)`: the
+/// slope of the base quadric (linear in X) and of each sphere-shaped perturbation positive
+/// over the cell as one first-order Taylor form about the centre, each term's second-order
+/// bound added; the perturbations whose support ends inside the cell by their own ranges.
+#[derive(Clone, Copy, Debug)]
+pub struct CellSlopeSum {
+    s0: f64,
+    g: Vec3,
+    rest: Interval,
+    d2: f64,
+}
+
+impl CellSlopeSum {
+    /// Nothing yet over `cell`.
+    #[inline]
+    pub fn new(cell: &Cell) -> Self {
+        let h = cell.half;
+        CellSlopeSum {
+            s0: 0.0,
+            g: [0.0; 3],
+            rest: Interval::point(0.0),
+            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
+        }
+    }
+
+    /// Add the slope of a perturbation whose support ends inside the cell, by its own
+    /// enclosure `d`.
+    #[inline]
+    pub fn add_apart(&mut self, d: Interval) {
+        self.rest = self.rest.add(d);
+    }
+
+    /// Add the slope of `f Q³` for the sphere-shaped `Q = s` positive over the cell, where
+    /// its range is `q` (`q.lo > 0`).
+    #[inline]
+    pub fn add_isotropic(&mut self, s: &Isotropic, f: f64, q: Interval, cell: &Cell) {
+        debug_assert!(q.lo > 0.0);
+        let e = [
+            cell.center[0] - s.m[0],
+            cell.center[1] - s.m[1],
+            cell.center[2] - s.m[2],
+        ];
+        let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        // d/dt f Q³ = 6 f k Q² ζ with ζ = z - m_z. With Q = q0 + u, ζ = ζ0 + d_z and
+        // u = ∇Q·d - k |d|²: 6 f k [q0² ζ0 + q0² d_z + 2 q0 ζ0 ∇Q·d] plus
+        // 6 f k [-2 q0 ζ0 k |d|² + 2 q0 u d_z + u² ζ].
+        let c = 6.0 * f * s.k;
+        let z0 = e[2];
+        let (ul, uh) = (q.lo - q0, q.hi - q0);
+        let hz = cell.half[2];
+        let zeta = Interval::new(z0 - hz, z0 + hz);
+        let um = ul.abs().max(uh.abs());
+        let u2 = Interval::new(
+            if ul <= 0.0 && uh >= 0.0 {
+                0.0
+            } else {
+                ul.abs().min(uh.abs()).powi(2)
+            },
+            um * um,
+        );
+        let t1 = -2.0 * q0 * z0 * s.k;
+        let r = Interval::new(t1.min(0.0) * self.d2, t1.max(0.0) * self.d2)
+            .add(Interval::new(-2.0 * q0 * um * hz, 2.0 * q0 * um * hz))
+            .add(u2.mul(zeta));
+        self.rest = self.rest.add(r.scale(c));
+        self.s0 += c * q0 * q0 * z0;
+        // ∇Q = -2k e.
+        let m = -4.0 * c * q0 * z0 * s.k;
+        self.g[0] += m * e[0];
+        self.g[1] += m * e[1];
+        self.g[2] += m * e[2] + c * q0 * q0;
+    }
+
+    /// The enclosure with the base quadric `base` over the cell.
+    #[inline]
+    pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
+        let c = &base.c;
+        let [x, y, z] = cell.center;
+        let [hx, hy, hz] = cell.half;
+        // The base's slope -∂z F, linear: at the centre and its gradient.
+        let s0 =
+            -(2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z]) + self.s0;
+        let g = [
+            self.g[0] - c[coef::XZ],
+            self.g[1] - c[coef::YZ],
+            self.g[2] - 2.0 * c[coef::ZZ],
+        ];
+        let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
+        Interval::new(s0 - lin + self.rest.lo, s0 + lin + self.rest.hi)
+    }
+}
+
 /// Plain interval arithmetic on the monomial form (about the origin), for comparison and for
 /// the `interval` method: every monomial is enclosed from the coordinate intervals.
 pub fn quadric_interval(q: &Quadric, cell: &Cell) -> Interval {
@@ -1137,7 +1229,10 @@ mod tests {
             }
             tighter += (e.width() < 0.8 * apart.width()) as usize;
         }
-        assert!(tighter > 200, "only {tighter} of 1500 widths under 0.8 of the sum's");
+        assert!(
+            tighter > 200,
+            "only {tighter} of 1500 widths under 0.8 of the sum's"
+        );
         // A bump and a dent of the same support: their linear parts cancel, and what is left
         // of them (their second-order bounds) is a fraction of their ranges.
         let base = Quadric::sphere([0.0; 3], 0.8);
@@ -1155,6 +1250,68 @@ mod tests {
         assert!(
             e.width() < b.width() + 0.25 * apart.width(),
             "{e:?} vs {b:?}, {apart:?}"
+        );
+    }
+
+    /// [`CellSlopeSum`] encloses the slope along `(0, 0, -1)` of `F + Σ f max(Q, 0)³` over a
+    /// box (sampled on a grid of it), for perturbations that cover the box, cut it, or miss
+    /// it; and it is often far tighter than the sum of the terms' slope ranges.
+    #[test]
+    fn cell_slope_sum_encloses_the_slope() {
+        let mut g = Rng(53);
+        let mut tighter = 0;
+        for _ in 0..1500 {
+            let base = g.quadric();
+            let mut cell = g.cell();
+            for h in cell.half.iter_mut() {
+                *h *= 0.2;
+            }
+            let perts: Vec<(Isotropic, f64)> = (0..1 + (g.next() * 6.0) as usize)
+                .map(|_| {
+                    let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
+                    let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
+                    let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
+                    (s, f)
+                })
+                .collect();
+            let mut sum = CellSlopeSum::new(&cell);
+            let mut apart = quadric_slope_minus_z(&base, &cell);
+            for (s, f) in &perts {
+                let q = isotropic_range(s, &cell);
+                let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
+                let d = Interval::new(l * l, h * h)
+                    .nonneg_mul(isotropic_slope_minus_z(s, &cell))
+                    .scale(3.0 * f);
+                if q.lo > 0.0 {
+                    sum.add_isotropic(s, *f, q, &cell);
+                } else if q.hi > 0.0 {
+                    sum.add_apart(d);
+                }
+                if q.hi > 0.0 {
+                    apart = apart.add(d);
+                }
+            }
+            let e = sum.finish(&base, &cell);
+            let n = 6;
+            for a in 0..=n {
+                for b in 0..=n {
+                    for c in 0..=n {
+                        let t = [a, b, c].map(|k| 2.0 * k as f64 / n as f64 - 1.0);
+                        let x: Vec3 = std::array::from_fn(|i| cell.center[i] + t[i] * cell.half[i]);
+                        let v = perts.iter().fold(-base.grad(x)[2], |v, (s, f)| {
+                            let q = s.eval(x).max(0.0);
+                            v - 3.0 * f * q * q * s.grad(x)[2]
+                        });
+                        let tol = 1e-9 * (1.0 + v.abs() + e.width());
+                        assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
+                    }
+                }
+            }
+            tighter += (e.width() < 0.8 * apart.width()) as usize;
+        }
+        assert!(
+            tighter > 200,
+            "only {tighter} of 1500 widths under 0.8 of the sum's"
         );
     }
 

@@ -534,6 +534,7 @@ fn combine_cell(
 /// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
 /// list is `active`: the perturbations' value enclosures are the kept ones instead of being
 /// computed again (the same intervals; the same terms counted).
+#[allow(clippy::too_many_arguments)]
 fn slope_objects_kept(
     scene: &FlatScene,
     cell: &Cell,
@@ -542,6 +543,7 @@ fn slope_objects_kept(
     kept: &[(Interval, f64)],
     slopes: &mut Vec<Interval>,
     counters: &mut Counters,
+    combine_below: f64,
 ) {
     debug_assert_eq!(active.len(), kept.len());
     slopes.clear();
@@ -576,6 +578,47 @@ fn slope_objects_kept(
             };
             sums.add(p.object, d);
         }
+    }
+    drop(sums);
+    let h = cell.half;
+    if minus_z
+        && h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= combine_below
+        && slopes[0].straddles_zero()
+    {
+        combine_slope(scene, cell, active, kept, &mut slopes[0]);
+    }
+}
+
+/// [`combine_cell`] for the slope along the orthographic rays: the first-order Taylor form of
+/// the base's and the kept perturbations' slopes summed before it is bounded
+/// ([`fbs_core::bound::CellSlopeSum`]), intersected with `e`, the sum of their enclosures.
+fn combine_slope(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    e: &mut Interval,
+) {
+    let mut sum = fbs_core::bound::CellSlopeSum::new(cell);
+    for (&i, (q, w)) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        let Some(s) = &p.iso else {
+            return;
+        };
+        if q.lo > 0.0 {
+            sum.add_isotropic(s, p.f, *q, cell);
+        } else if q.hi > 0.0 {
+            let (l, h) = (0.0, q.hi);
+            let d = Interval::new(l * l, h * h)
+                .nonneg_mul(isotropic_slope_minus_z(s, cell))
+                .scale(3.0 * p.f);
+            sum.add_apart(narrow_isotropic(d, s, p.f, *w, l, h));
+        }
+    }
+    let c = sum.finish(&scene.objects[0].base, cell);
+    let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
+    if lo <= hi {
+        *e = Interval::new(lo, hi);
     }
 }
 
@@ -1035,6 +1078,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 &self.scratch.kept,
                 &mut self.scratch.slopes,
                 &mut self.counters,
+                self.combine_below,
             );
             let (_, d) = enclose_program_with_slope(
                 &self.scene.program,
