@@ -21,6 +21,12 @@
 //!    quadratic in t. Once a segment is proven to hold a single simple root (a sign change and
 //!    a derivative enclosure that excludes zero) a safeguarded Newton iteration finishes it to
 //!    far below the scene's epsilon.
+//!    Small cells (against the bumps, [`subdivide::COMBINED_CELLS`]) of a one-object scene
+//!    whose enclosure holds zero are enclosed once more as one first-order Taylor form of the
+//!    whole sum ([`fbs_core::bound::CellSum`], [`fbs_core::bound::CellSlopeSum`]): there the
+//!    terms' linear parts dominate, and those of overlapping bumps and dents cancel; the 1D
+//!    search sums its segments' polynomial terms the same way
+//!    ([`fbs_core::bound::SegmentSum`]).
 //!
 //! The normal is `-∇F/|∇F|` of the active operand at the hit, the colour the shading of
 //! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
