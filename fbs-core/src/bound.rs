@@ -412,24 +412,48 @@ impl SegmentSum {
 /// added by their separate ranges. The gradients of bumps and dents that lean against each
 /// other cancel before the bound is taken, unlike in the sum of the terms' ranges.
 #[derive(Clone, Copy, Debug)]
-pub struct CellSum {
-    f0: f64,
+pub struct CellSum(FirstOrder);
+
+/// A first-order Taylor form about a box's centre under construction: the value `c0` and the
+/// gradient `g` there, the terms' bounds of what the linear part leaves out (`rest`), and the
+/// box's squared half-diagonal `d2`.
+#[derive(Clone, Copy, Debug)]
+struct FirstOrder {
+    c0: f64,
     g: Vec3,
     rest: Interval,
     d2: f64,
+}
+
+impl FirstOrder {
+    #[inline]
+    fn new(cell: &Cell) -> Self {
+        let h = cell.half;
+        FirstOrder {
+            c0: 0.0,
+            g: [0.0; 3],
+            rest: Interval::point(0.0),
+            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
+        }
+    }
+
+    /// The offset `e = centre - m` of the box's centre from a sphere-shaped Q's, and Q there.
+    #[inline]
+    fn centre(s: &Isotropic, cell: &Cell) -> (Vec3, f64) {
+        let e = [
+            cell.center[0] - s.m[0],
+            cell.center[1] - s.m[1],
+            cell.center[2] - s.m[2],
+        ];
+        (e, s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]))
+    }
 }
 
 impl CellSum {
     /// Nothing yet over `cell`.
     #[inline]
     pub fn new(cell: &Cell) -> Self {
-        let h = cell.half;
-        CellSum {
-            f0: 0.0,
-            g: [0.0; 3],
-            rest: Interval::point(0.0),
-            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
-        }
+        CellSum(FirstOrder::new(cell))
     }
 
     /// Add `f max(Q, 0)³` for the sphere-shaped `Q = s` whose range over the cell is `q`.
@@ -438,28 +462,24 @@ impl CellSum {
         if q.hi <= 0.0 {
             return;
         }
+        let t = &mut self.0;
         if q.lo <= 0.0 {
-            self.rest = self.rest.add(q.clamped_cube_times(f));
+            t.rest = t.rest.add(q.clamped_cube_times(f));
             return;
         }
-        let e = [
-            cell.center[0] - s.m[0],
-            cell.center[1] - s.m[1],
-            cell.center[2] - s.m[2],
-        ];
-        let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        let (e, q0) = FirstOrder::centre(s, cell);
         // Q = q0 + u over the cell, u in [q.lo - q0, q.hi - q0]; f (q0 + u)³ - f q0³ -
         // 3 f q0² ∇Q·d = f (-3 q0² k |d|² + 3 q0 u² + u³).
         let (ul, uh) = (q.lo - q0, q.hi - q0);
         let k3 = 3.0 * q0 * q0;
         let r = Interval::new(
-            -k3 * s.k * self.d2 + ul * ul * ul,
+            -k3 * s.k * t.d2 + ul * ul * ul,
             3.0 * q0 * ul.abs().max(uh.abs()).powi(2) + uh * uh * uh,
         );
-        self.rest = self.rest.add(r.scale(f));
-        self.f0 += f * q0 * q0 * q0;
+        t.rest = t.rest.add(r.scale(f));
+        t.c0 += f * q0 * q0 * q0;
         let m = -2.0 * s.k * f * k3;
-        for (g, e) in self.g.iter_mut().zip(e) {
+        for (g, e) in t.g.iter_mut().zip(e) {
             *g += m * e;
         }
     }
@@ -467,19 +487,20 @@ impl CellSum {
     /// The enclosure with the base quadric `base` over the cell.
     #[inline]
     pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
+        let t = &self.0;
         let c = &base.c;
         let p = cell.center;
         let [hx, hy, hz] = cell.half;
         let gb = base.grad(p);
-        let rx = axis_range(c[coef::XX], gb[0] + self.g[0], hx);
-        let ry = axis_range(c[coef::YY], gb[1] + self.g[1], hy);
-        let rz = axis_range(c[coef::ZZ], gb[2] + self.g[2], hz);
+        let rx = axis_range(c[coef::XX], gb[0] + t.g[0], hx);
+        let ry = axis_range(c[coef::YY], gb[1] + t.g[1], hy);
+        let rz = axis_range(c[coef::ZZ], gb[2] + t.g[2], hz);
         let cross =
             c[coef::XY].abs() * hx * hy + c[coef::XZ].abs() * hx * hz + c[coef::YZ].abs() * hy * hz;
-        let f0 = base.eval(p) + self.f0;
+        let f0 = base.eval(p) + t.c0;
         Interval::new(
-            f0 + rx.lo + ry.lo + rz.lo - cross + self.rest.lo,
-            f0 + rx.hi + ry.hi + rz.hi + cross + self.rest.hi,
+            f0 + rx.lo + ry.lo + rz.lo - cross + t.rest.lo,
+            f0 + rx.hi + ry.hi + rz.hi + cross + t.rest.hi,
         )
     }
 }
@@ -489,31 +510,20 @@ impl CellSum {
 /// over the cell as one first-order Taylor form about the centre, each term's second-order
 /// bound added; the perturbations whose support ends inside the cell by their own ranges.
 #[derive(Clone, Copy, Debug)]
-pub struct CellSlopeSum {
-    s0: f64,
-    g: Vec3,
-    rest: Interval,
-    d2: f64,
-}
+pub struct CellSlopeSum(FirstOrder);
 
 impl CellSlopeSum {
     /// Nothing yet over `cell`.
     #[inline]
     pub fn new(cell: &Cell) -> Self {
-        let h = cell.half;
-        CellSlopeSum {
-            s0: 0.0,
-            g: [0.0; 3],
-            rest: Interval::point(0.0),
-            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
-        }
+        CellSlopeSum(FirstOrder::new(cell))
     }
 
     /// Add the slope of a perturbation whose support ends inside the cell, by its own
     /// enclosure `d`.
     #[inline]
     pub fn add_apart(&mut self, d: Interval) {
-        self.rest = self.rest.add(d);
+        self.0.rest = self.0.rest.add(d);
     }
 
     /// Add the slope of `f Q³` for the sphere-shaped `Q = s` positive over the cell, where
@@ -521,12 +531,8 @@ impl CellSlopeSum {
     #[inline]
     pub fn add_isotropic(&mut self, s: &Isotropic, f: f64, q: Interval, cell: &Cell) {
         debug_assert!(q.lo > 0.0);
-        let e = [
-            cell.center[0] - s.m[0],
-            cell.center[1] - s.m[1],
-            cell.center[2] - s.m[2],
-        ];
-        let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        let t = &mut self.0;
+        let (e, q0) = FirstOrder::centre(s, cell);
         // d/dt f Q³ = 6 f k Q² ζ with ζ = z - m_z. With Q = q0 + u, ζ = ζ0 + d_z and
         // u = ∇Q·d - k |d|²: 6 f k [q0² ζ0 + q0² d_z + 2 q0 ζ0 ∇Q·d] plus
         // 6 f k [-2 q0 ζ0 k |d|² + 2 q0 u d_z + u² ζ].
@@ -545,34 +551,34 @@ impl CellSlopeSum {
             um * um,
         );
         let t1 = -2.0 * q0 * z0 * s.k;
-        let r = Interval::new(t1.min(0.0) * self.d2, t1.max(0.0) * self.d2)
+        let r = Interval::new(t1.min(0.0) * t.d2, t1.max(0.0) * t.d2)
             .add(Interval::new(-2.0 * q0 * um * hz, 2.0 * q0 * um * hz))
             .add(u2.mul(zeta));
-        self.rest = self.rest.add(r.scale(c));
-        self.s0 += c * q0 * q0 * z0;
+        t.rest = t.rest.add(r.scale(c));
+        t.c0 += c * q0 * q0 * z0;
         // ∇Q = -2k e.
         let m = -4.0 * c * q0 * z0 * s.k;
-        self.g[0] += m * e[0];
-        self.g[1] += m * e[1];
-        self.g[2] += m * e[2] + c * q0 * q0;
+        t.g[0] += m * e[0];
+        t.g[1] += m * e[1];
+        t.g[2] += m * e[2] + c * q0 * q0;
     }
 
     /// The enclosure with the base quadric `base` over the cell.
     #[inline]
     pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
+        let t = &self.0;
         let c = &base.c;
         let [x, y, z] = cell.center;
         let [hx, hy, hz] = cell.half;
         // The base's slope -∂z F, linear: at the centre and its gradient.
-        let s0 =
-            -(2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z]) + self.s0;
+        let s0 = -(2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z]) + t.c0;
         let g = [
-            self.g[0] - c[coef::XZ],
-            self.g[1] - c[coef::YZ],
-            self.g[2] - 2.0 * c[coef::ZZ],
+            t.g[0] - c[coef::XZ],
+            t.g[1] - c[coef::YZ],
+            t.g[2] - 2.0 * c[coef::ZZ],
         ];
         let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
-        Interval::new(s0 - lin + self.rest.lo, s0 + lin + self.rest.hi)
+        Interval::new(s0 - lin + t.rest.lo, s0 + lin + t.rest.hi)
     }
 }
 
@@ -1182,6 +1188,38 @@ mod tests {
         assert!(apart.finish::<IntervalMethod>(w).0.width() > v.width() + 1.0);
     }
 
+    /// A small box, a base quadric and sphere-shaped perturbations of both signs about it
+    /// (covering it, cutting it or missing it), for the [`CellSum`] tests.
+    fn box_case(g: &mut Rng) -> (Quadric, Cell, Vec<(Isotropic, f64)>) {
+        let base = g.quadric();
+        let mut cell = g.cell();
+        for h in cell.half.iter_mut() {
+            *h *= 0.2;
+        }
+        let perts = (0..1 + (g.next() * 6.0) as usize)
+            .map(|_| {
+                let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
+                let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
+                let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
+                (s, f)
+            })
+            .collect();
+        (base, cell, perts)
+    }
+
+    /// `v` at every point of a 7 × 7 × 7 grid of the box (its corners, faces and inside) lies
+    /// in `e`, up to rounding.
+    fn assert_encloses(cell: &Cell, e: Interval, v: impl Fn(Vec3) -> f64) {
+        for k in 0..343 {
+            let t = [k % 7, k / 7 % 7, k / 49].map(|j| j as f64 / 3.0 - 1.0);
+            let v = v(std::array::from_fn(|i| {
+                cell.center[i] + t[i] * cell.half[i]
+            }));
+            let tol = 1e-9 * (1.0 + v.abs() + e.width());
+            assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
+        }
+    }
+
     /// [`CellSum`] encloses `F + Σ f max(Q, 0)³` over a box: values sampled on a grid of
     /// the box (corners, faces, inside) lie in it, for sphere-shaped perturbations that cover
     /// the box, cut it, or miss it, of both signs; and where a bump and a dent lean against
@@ -1191,19 +1229,7 @@ mod tests {
         let mut g = Rng(47);
         let mut tighter = 0;
         for _ in 0..1500 {
-            let base = g.quadric();
-            let mut cell = g.cell();
-            for h in cell.half.iter_mut() {
-                *h *= 0.2;
-            }
-            let perts: Vec<(Isotropic, f64)> = (0..1 + (g.next() * 6.0) as usize)
-                .map(|_| {
-                    let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
-                    let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
-                    let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
-                    (s, f)
-                })
-                .collect();
+            let (base, cell, perts) = box_case(&mut g);
             let mut sum = CellSum::new(&cell);
             let mut apart = quadric_taylor(&base, &cell);
             for (s, f) in &perts {
@@ -1212,21 +1238,12 @@ mod tests {
                 apart = apart.add(q.clamped_cube_times(*f));
             }
             let e = sum.finish(&base, &cell);
-            let n = 6;
-            for a in 0..=n {
-                for b in 0..=n {
-                    for c in 0..=n {
-                        let t = [a, b, c].map(|k| 2.0 * k as f64 / n as f64 - 1.0);
-                        let x: Vec3 = std::array::from_fn(|i| cell.center[i] + t[i] * cell.half[i]);
-                        let v = perts.iter().fold(base.eval(x), |v, (s, f)| {
-                            let q = s.eval(x).max(0.0);
-                            v + f * q * q * q
-                        });
-                        let tol = 1e-9 * (1.0 + v.abs() + e.width());
-                        assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
-                    }
-                }
-            }
+            assert_encloses(&cell, e, |x| {
+                perts.iter().fold(base.eval(x), |v, (s, f)| {
+                    let q = s.eval(x).max(0.0);
+                    v + f * q * q * q
+                })
+            });
             tighter += (e.width() < 0.8 * apart.width()) as usize;
         }
         assert!(
@@ -1261,19 +1278,7 @@ mod tests {
         let mut g = Rng(53);
         let mut tighter = 0;
         for _ in 0..1500 {
-            let base = g.quadric();
-            let mut cell = g.cell();
-            for h in cell.half.iter_mut() {
-                *h *= 0.2;
-            }
-            let perts: Vec<(Isotropic, f64)> = (0..1 + (g.next() * 6.0) as usize)
-                .map(|_| {
-                    let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
-                    let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
-                    let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
-                    (s, f)
-                })
-                .collect();
+            let (base, cell, perts) = box_case(&mut g);
             let mut sum = CellSlopeSum::new(&cell);
             let mut apart = quadric_slope_minus_z(&base, &cell);
             for (s, f) in &perts {
@@ -1292,21 +1297,12 @@ mod tests {
                 }
             }
             let e = sum.finish(&base, &cell);
-            let n = 6;
-            for a in 0..=n {
-                for b in 0..=n {
-                    for c in 0..=n {
-                        let t = [a, b, c].map(|k| 2.0 * k as f64 / n as f64 - 1.0);
-                        let x: Vec3 = std::array::from_fn(|i| cell.center[i] + t[i] * cell.half[i]);
-                        let v = perts.iter().fold(-base.grad(x)[2], |v, (s, f)| {
-                            let q = s.eval(x).max(0.0);
-                            v - 3.0 * f * q * q * s.grad(x)[2]
-                        });
-                        let tol = 1e-9 * (1.0 + v.abs() + e.width());
-                        assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
-                    }
-                }
-            }
+            assert_encloses(&cell, e, |x| {
+                perts.iter().fold(-base.grad(x)[2], |v, (s, f)| {
+                    let q = s.eval(x).max(0.0);
+                    v - 3.0 * f * q * q * s.grad(x)[2]
+                })
+            });
             tighter += (e.width() < 0.8 * apart.width()) as usize;
         }
         assert!(

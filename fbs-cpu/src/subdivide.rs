@@ -526,9 +526,14 @@ fn combine_cell(
         };
         sum.add_isotropic(s, p.f, *q, cell);
     }
-    let c = sum.finish(&scene.objects[0].base, cell);
+    tighten(e, sum.finish(&scene.objects[0].base, cell));
+}
+
+/// `e` narrowed to its intersection with `c` (both enclose the same function); `e` itself
+/// where rounding would leave the intersection empty (both nearly touch there).
+#[inline]
+fn tighten(e: &mut Interval, c: Interval) {
     let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
-    // (Empty only by rounding, where both nearly touch: keep the sum of the ranges.)
     if lo <= hi {
         *e = Interval::new(lo, hi);
     }
@@ -618,11 +623,7 @@ fn combine_slope(
             sum.add_apart(narrow_isotropic(d, s, p.f, *w, l, h));
         }
     }
-    let c = sum.finish(&scene.objects[0].base, cell);
-    let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
-    if lo <= hi {
-        *e = Interval::new(lo, hi);
-    }
+    tighten(e, sum.finish(&scene.objects[0].base, cell));
 }
 
 /// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
