@@ -364,7 +364,7 @@ impl RayFn for OneObject {
     fn count(&self) -> u64 {
         OneObject::count(self)
     }
-    /// [`RayTerms::enclose`] of a one-object program, operation for operation.
+    /// `RayTerms::enclose` of a one-object program, operation for operation.
     #[inline]
     fn enclose<B: QuadricBound>(&mut self, tc: f64, w: f64) -> (Interval, Interval) {
         let mut sum = SegmentSum::new::<B>(&self.base, tc, w);
