@@ -445,7 +445,7 @@ fn enclose_objects_keep<B: QuadricBound>(
     objs: &mut Vec<Interval>,
     kept: &mut Vec<(Interval, f64)>,
     counters: &mut Counters,
-    combine_below: f64,
+    combine: bool,
 ) {
     out.clear();
     objs.clear();
@@ -483,8 +483,7 @@ fn enclose_objects_keep<B: QuadricBound>(
         out.set_len(n);
         kept.set_len(n);
     }
-    let h = cell.half;
-    if h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= combine_below && objs[0].straddles_zero() {
+    if combine && objs[0].straddles_zero() {
         combine_cell(scene, cell, out, kept, &mut objs[0]);
     }
 }
@@ -510,7 +509,7 @@ fn combine_below<B: QuadricBound>(scene: &FlatScene, tile: &Tile) -> f64 {
 /// A small cell of a one-object scene whose enclosure holds zero: the first-order Taylor form
 /// of the base and the kept perturbations summed before it is bounded
 /// ([`fbs_core::bound::CellSum`]), intersected with `e`, the sum of the terms' ranges.
-/// Every kept perturbation is sphere-shaped (the caller's `combine_below` is zero otherwise).
+/// Every kept perturbation is sphere-shaped (the tile's `combine_below` is zero otherwise).
 fn combine_cell(
     scene: &FlatScene,
     cell: &Cell,
@@ -551,7 +550,7 @@ fn slope_objects_kept(
     kept: &[(Interval, f64)],
     slopes: &mut Vec<Interval>,
     counters: &mut Counters,
-    combine_below: f64,
+    combine: bool,
 ) {
     debug_assert_eq!(active.len(), kept.len());
     slopes.clear();
@@ -574,12 +573,7 @@ fn slope_objects_kept(
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
             let d = match (&p.iso, minus_z) {
-                (Some(s), true) => {
-                    let d = Interval::new(l * l, h * h)
-                        .nonneg_mul(isotropic_slope_minus_z(s, cell))
-                        .scale(3.0 * p.f);
-                    narrow_isotropic(d, s, p.f, *w, l, h)
-                }
+                (Some(s), true) => isotropic_cube_slope(s, p.f, l, h, *w, cell),
                 _ => Interval::new(l * l, h * h)
                     .nonneg_mul(slope(&p.q))
                     .scale(3.0 * p.f),
@@ -588,11 +582,7 @@ fn slope_objects_kept(
         }
     }
     drop(sums);
-    let h = cell.half;
-    if minus_z
-        && h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= combine_below
-        && slopes[0].straddles_zero()
-    {
+    if minus_z && combine && slopes[0].straddles_zero() {
         combine_slope(scene, cell, active, kept, &mut slopes[0]);
     }
 }
@@ -616,14 +606,21 @@ fn combine_slope(
         if q.lo > 0.0 {
             sum.add_isotropic(s, p.f, *q, cell);
         } else if q.hi > 0.0 {
-            let (l, h) = (0.0, q.hi);
-            let d = Interval::new(l * l, h * h)
-                .nonneg_mul(isotropic_slope_minus_z(s, cell))
-                .scale(3.0 * p.f);
-            sum.add_apart(narrow_isotropic(d, s, p.f, *w, l, h));
+            sum.add_apart(isotropic_cube_slope(s, p.f, 0.0, q.hi, *w, cell));
         }
     }
     tighten(e, sum.finish(&scene.objects[0].base, cell));
+}
+
+/// The slope enclosure of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
+/// `[l, h]`, for the isotropic Q = `s` whose largest value on the cell's lines along z is `w`:
+/// `3 f [l², h²] · ∂Q/∂t`, narrowed by the shape bound ([`narrow_isotropic`]).
+#[inline]
+fn isotropic_cube_slope(s: &Isotropic, f: f64, l: f64, h: f64, w: f64, cell: &Cell) -> Interval {
+    let d = Interval::new(l * l, h * h)
+        .nonneg_mul(isotropic_slope_minus_z(s, cell))
+        .scale(3.0 * f);
+    narrow_isotropic(d, s, f, w, l, h)
 }
 
 /// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
@@ -1036,6 +1033,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         let Some(cell) = cell else {
             return;
         };
+        // Small against the tile's bumps: its terms are also enclosed as one Taylor form.
+        let h = cell.half;
+        let combine = h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= self.combine_below;
         if self.scratch.levels.len() <= level + 1 {
             self.scratch.levels.push(Vec::new());
         }
@@ -1049,7 +1049,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             &mut self.scratch.objs,
             &mut self.scratch.kept,
             &mut self.counters,
-            self.combine_below,
+            combine,
         );
         let e = enclose_program(
             &self.scene.program,
@@ -1082,7 +1082,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 &self.scratch.kept,
                 &mut self.scratch.slopes,
                 &mut self.counters,
-                self.combine_below,
+                combine,
             );
             let (_, d) = enclose_program_with_slope(
                 &self.scene.program,
