@@ -97,9 +97,16 @@ pub struct ScalingArgs {
     /// skipped with a message and listed in the README.
     #[arg(long, value_delimiter = ',', value_parser = parse_backend)]
     pub backends: Option<Vec<String>>,
-    /// Timed frames per backend and scene (median), after one warm-up frame.
+    /// Timed frames per backend and scene (median) in each round, after one warm-up frame.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub frames: u32,
+    /// Take the timed frames in this many rounds over all the scenes: round 1 renders every
+    /// scene (warm-up and `--frames` frames per backend) as a run of one round does, each
+    /// later round `--frames` more frames of every row that ran; a row's median is over all
+    /// of them. On a machine whose speed drifts, every scene then sees the same stretches, so
+    /// the ratios between scenes measured in one run are steadier.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub rounds: u32,
     /// Threads of the CPU backend `cpu` and of the peer renderers (`fidget`).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: u32,

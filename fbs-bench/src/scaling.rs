@@ -4,7 +4,9 @@
 //! `bumps-N` (overlapping bumps of a fixed size), and optionally `sphere`, is rendered on each
 //! selected backend of the registry ([`crate::backends`]; `cpu` runs with `--threads`
 //! threads): one warm-up frame, then `--frames` timed frames, whose median wall time of
-//! `RayCaster::render` is the row's `ms`. Beside it: the cells whose enclosure was computed
+//! `RayCaster::render` is the row's `ms`. With `--rounds R` the timed frames are taken in R
+//! passes over all the scenes (the warm-up and the checks in the first), so that a machine
+//! whose speed drifts during the run slows every scene alike. Beside it: the cells whose enclosure was computed
 //! and the terms evaluated in them, per pixel (where the backend counts them), the pixels hit,
 //! and with `--check` the errors against the exact reference of `fbs-tests`
 //! ([`crate::accuracy::errors`], one reference per scene shared by all backends).
@@ -359,8 +361,10 @@ pub struct ScalingOptions {
     pub scenes: Vec<ScaleScene>,
     /// Registry names of the backends, in order.
     pub backends: Vec<String>,
-    /// Timed frames per scene and backend.
+    /// Timed frames per scene and backend in each round.
     pub frames: u32,
+    /// Rounds over all the scenes ([`crate::args::ScalingArgs::rounds`]; 1: one pass).
+    pub rounds: u32,
     /// Threads of `cpu`.
     pub threads: usize,
     /// Compare with the exact reference.
@@ -382,6 +386,7 @@ impl ScalingOptions {
             scenes: scenes(&a.paper.0, &a.bumps.0, a.sphere),
             backends: a.backend_names(),
             frames: a.frames,
+            rounds: a.rounds,
             threads: a.threads as usize,
             check: a.check,
             budget_ms: a.budget_ms,
@@ -469,11 +474,43 @@ fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<(Frame, f64
 /// A measured scene on one backend.
 struct Measured {
     frame: Frame,
-    ms: f64,
-    min_ms: f64,
-    frame_ms: f64,
-    frames: u32,
+    samples: Samples,
     over_budget_warmup: bool,
+}
+
+/// The timed frames of a row: wall times of `render()` and the frames' own `frame_ms`.
+#[derive(Default)]
+struct Samples {
+    wall: Vec<f64>,
+    own: Vec<f64>,
+}
+
+impl Samples {
+    /// Time `frames` more frames.
+    fn take(
+        &mut self,
+        b: &mut Running,
+        scene: &FlatScene,
+        view: &View,
+        frames: u32,
+    ) -> Result<Frame, String> {
+        let mut last = None;
+        for _ in 0..frames.max(1) {
+            let (f, ms) = render(b, scene, view)?;
+            self.wall.push(ms);
+            self.own.push(f.stats.frame_ms);
+            last = Some(f);
+        }
+        Ok(last.expect("at least one frame"))
+    }
+
+    /// Write the medians, the fastest frame and the count into the row.
+    fn fill(&self, row: &mut ScalingRow) {
+        row.ms = crate::stats::median(&self.wall);
+        row.min_ms = self.wall.iter().copied().fold(f64::INFINITY, f64::min);
+        row.frame_ms = crate::stats::median(&self.own);
+        row.frames = self.wall.len() as u32;
+    }
 }
 
 fn measure(
@@ -486,29 +523,19 @@ fn measure(
     let (warm, warm_ms) = render(b, scene, view)?;
     if budget_ms > 0.0 && warm_ms > budget_ms {
         return Ok(Measured {
-            frame_ms: warm.stats.frame_ms,
+            samples: Samples {
+                wall: vec![warm_ms],
+                own: vec![warm.stats.frame_ms],
+            },
             frame: warm,
-            ms: warm_ms,
-            min_ms: warm_ms,
-            frames: 1,
             over_budget_warmup: true,
         });
     }
-    let mut wall = Vec::new();
-    let mut own = Vec::new();
-    let mut last = warm;
-    for _ in 0..frames.max(1) {
-        let (f, ms) = render(b, scene, view)?;
-        wall.push(ms);
-        own.push(f.stats.frame_ms);
-        last = f;
-    }
+    let mut samples = Samples::default();
+    let frame = samples.take(b, scene, view, frames)?;
     Ok(Measured {
-        frame: last,
-        ms: crate::stats::median(&wall),
-        min_ms: wall.iter().copied().fold(f64::INFINITY, f64::min),
-        frame_ms: crate::stats::median(&own),
-        frames: wall.len() as u32,
+        frame,
+        samples,
         over_budget_warmup: false,
     })
 }
@@ -547,8 +574,11 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
     let mut rows: Vec<ScalingRow> = Vec::new();
     // (backend, family) -> the note of the frame that went over the budget
     let mut over: Vec<(String, String, String)> = Vec::new();
+    // per scene: the lowered scene and, per backend, the frames of a row later rounds extend
+    let mut repeat: Vec<(FlatScene, Vec<Option<Samples>>)> = Vec::new();
     for (k, s) in o.scenes.iter().enumerate() {
         let (_, flat) = lower(s)?;
+        let mut again: Vec<Option<Samples>> = Vec::new();
         let reference = if o.check {
             let t0 = Instant::now();
             let r =
@@ -584,6 +614,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                 depth_off_pixels: None,
                 note: String::new(),
             };
+            let mut kept = None;
             if let Some((_, _, why)) = over
                 .iter()
                 .find(|(bn, f, _)| *bn == b.name && *f == s.family)
@@ -593,10 +624,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                 match measure(b, &flat, &view, o.frames, o.budget_ms) {
                     Ok(m) => {
                         let st = &m.frame.stats;
-                        row.ms = m.ms;
-                        row.min_ms = m.min_ms;
-                        row.frame_ms = m.frame_ms;
-                        row.frames = m.frames;
+                        m.samples.fill(&mut row);
                         if st.cell_tests > 0 || st.terms_evaluated > 0 {
                             row.cells_per_pixel = Some(st.cell_tests as f64 / pixels);
                             row.terms_per_pixel = Some(st.terms_evaluated as f64 / pixels);
@@ -608,16 +636,18 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
                         if m.over_budget_warmup {
                             row.note = format!(
                                 "warm-up frame only: {:.0} ms > --budget-ms {}",
-                                m.ms, o.budget_ms
+                                row.ms, o.budget_ms
                             );
+                        } else {
+                            kept = Some(m.samples);
                         }
-                        if o.budget_ms > 0.0 && m.ms > o.budget_ms {
+                        if o.budget_ms > 0.0 && row.ms > o.budget_ms {
                             over.push((
                                 b.name.clone(),
                                 s.family.clone(),
                                 format!(
                                     "{} took {:.0} ms on {} (> --budget-ms {})",
-                                    b.name, m.ms, s.name, o.budget_ms
+                                    b.name, row.ms, s.name, o.budget_ms
                                 ),
                             ));
                         }
@@ -633,6 +663,33 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
             );
             rows.push(row);
             write(&csv_path, &rows)?;
+            again.push(kept);
+        }
+        repeat.push((flat, again));
+    }
+    // the later rounds: every row that ran in full, in the same order
+    let per_scene = running.len();
+    for round in 2..=o.rounds {
+        for (k, (flat, again)) in repeat.iter_mut().enumerate() {
+            for (bi, slot) in again.iter_mut().enumerate() {
+                let Some(samples) = slot else { continue };
+                let row = &mut rows[k * per_scene + bi];
+                match samples.take(&mut running[bi], flat, &view, o.frames) {
+                    Ok(_) => samples.fill(row),
+                    Err(e) => {
+                        row.note = format!("failed in round {round}: {e}");
+                        *slot = None;
+                    }
+                }
+                eprintln!(
+                    "fbs-bench: round {round}/{} [{}/{}] {}",
+                    o.rounds,
+                    k + 1,
+                    o.scenes.len(),
+                    progress_line(row)
+                );
+                write(&csv_path, &rows)?;
+            }
         }
     }
     Ok(ScalingRun {
@@ -961,7 +1018,7 @@ pub fn write_readme(
 - machine: {} ({}, {} logical CPUs)\n\
 - load average (1, 5, 15 min): {} at the start, {} at the end\n\
 - date (UTC): {}; the run took {:.0} s\n\
-- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render()`, after one warm-up frame); budget: {}; reference check: {}\n\n",
+- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render()`, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
         o.command,
         meta::hostname(),
         fbs_cpu::cpu_model(),
@@ -973,7 +1030,15 @@ pub fn write_readme(
         o.size.0,
         o.size.1,
         o.threads,
-        o.frames,
+        o.frames * o.rounds,
+        if o.rounds > 1 {
+            format!(
+                ", taken in {} rounds of {} over all the scenes (interleaved: every scene sees the same stretches of the machine's speed)",
+                o.rounds, o.frames
+            )
+        } else {
+            String::new()
+        },
         if o.budget_ms > 0.0 {
             format!("{} ms (a backend skips its larger N of a family after a slower frame)", o.budget_ms)
         } else {

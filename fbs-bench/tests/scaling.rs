@@ -346,6 +346,76 @@ fn tiny_run_end_to_end() {
 }
 
 #[test]
+fn rounds_extend_every_row_that_ran() {
+    let dir = tempdir("rounds");
+    let o = bin()
+        .args([
+            "scaling",
+            "--size",
+            "16x16",
+            "--paper",
+            "0,4",
+            "--bumps",
+            "none",
+            "--backends",
+            "cpu",
+            "--frames",
+            "2",
+            "--rounds",
+            "3",
+            "--no-plot",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("round 3/3"),
+        "later rounds report progress: {err}"
+    );
+    let rows = scaling::read(&dir.join("scaling.csv")).unwrap();
+    let got: Vec<(&str, u32)> = rows.iter().map(|r| (r.scene.as_str(), r.frames)).collect();
+    assert_eq!(got, [("paper-0", 6), ("paper-4", 6)]);
+    for r in &rows {
+        assert!(r.ran() && r.min_ms <= r.ms && r.note.is_empty(), "{r:?}");
+    }
+    let readme = std::fs::read_to_string(dir.join("README.md")).unwrap();
+    assert!(
+        readme.contains("timed frames per point: 6") && readme.contains("taken in 3 rounds of 2"),
+        "{readme}"
+    );
+    // a row timed by its warm-up frame alone (over the budget) is not repeated
+    let dir = tempdir("rounds-budget");
+    let o = bin()
+        .args([
+            "scaling",
+            "--size",
+            "16x16",
+            "--paper",
+            "0,4",
+            "--bumps",
+            "none",
+            "--backends",
+            "cpu",
+            "--rounds",
+            "2",
+            "--budget-ms",
+            "0.000001",
+            "--no-plot",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
+    let rows = scaling::read(&dir.join("scaling.csv")).unwrap();
+    let got: Vec<(&str, u32)> = rows.iter().map(|r| (r.scene.as_str(), r.frames)).collect();
+    assert_eq!(got, [("paper-0", 1), ("paper-4", 0)]);
+}
+
+#[test]
 fn budget_skips_larger_n() {
     let dir = tempdir("budget");
     let o = bin()
