@@ -1,17 +1,17 @@
 #!/bin/bash
 # Interleaved rounds of the issue-8 ratio targets, measured the way the issue states them:
-# `fbs render SCENE --size 1024x1024 --repeat 7 --threads 2 --stats FILE`, paper-0, paper-1024 and
+# `fbs render SCENE --size 1024x1024 --repeat "$repeat" --threads 2 --stats FILE`, paper-0, paper-1024 and
 # paper-16384 one after another, ROUNDS times. Writes frames.csv (every frame of every round) and
 # prints the ratios; summarise.py reads only frames.csv.
-#   usage: rounds.sh FBS_BINARY ROUNDS OUT_DIR
+#   usage: [REPEAT=K] rounds.sh FBS_BINARY ROUNDS OUT_DIR   (K frames per run, default 7)
 set -euo pipefail
-fbs=$1; rounds=$2; out=$3
+fbs=$1; rounds=$2; out=$3; repeat=${REPEAT:-7}
 mkdir -p "$out"
 tmp=$(mktemp -d)
 echo "round,scene,frame,frame_ms,median_ms" > "$out/frames.csv"
 for i in $(seq "$rounds"); do
   for s in paper-0 paper-1024 paper-16384; do
-    "$fbs" render "$s" --size 1024x1024 --repeat 7 --threads 2 --stats "$tmp/s.json" -o "$tmp/x.png" > /dev/null 2>&1
+    "$fbs" render "$s" --size 1024x1024 --repeat "$repeat" --threads 2 --stats "$tmp/s.json" -o "$tmp/x.png" > /dev/null 2>&1
     python3 - "$i" "$s" "$tmp/s.json" >> "$out/frames.csv" <<'PY'
 import json, sys
 i, s, f = sys.argv[1:]

@@ -1,13 +1,19 @@
 """Ratios of the issue-8 targets from frames.csv (rounds.sh): per round (each round's
-`fbs render` medians, as the issue states them), pooled over every frame, and fastest frames."""
+`fbs render` medians, as the issue states them), pooled over every frame, and fastest frames;
+and per round over the warm frames only (frame index >= WARM = 4: in a fresh process the first
+four frames of a 1024x1024 render page-fault their output buffers in, see BENCHMARKS.md)."""
 import csv, statistics as st, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 scenes = ["paper-0", "paper-1024", "paper-16384"]
 med = {s: {} for s in scenes}
 frames = {s: [] for s in scenes}
+WARM = 4
+warm = {s: {} for s in scenes}
 for r in rows:
     med[r["scene"]][int(r["round"])] = float(r["median_ms"])
     frames[r["scene"]].append(float(r["frame_ms"]))
+    if int(r["frame"]) >= WARM:
+        warm[r["scene"]].setdefault(int(r["round"]), []).append(float(r["frame_ms"]))
 rounds = sorted(med["paper-0"])
 print(f"{len(rounds)} rounds")
 for s in scenes:
@@ -22,3 +28,11 @@ for s, target in [("paper-1024", 3), ("paper-16384", 6)]:
           f"{below} of {len(per)} rounds at or below); pooled medians "
           f"{st.median(frames[s]) / st.median(frames['paper-0']):.2f}; fastest frames "
           f"{min(frames[s]) / min(frames['paper-0']):.2f}")
+if all(warm[s] for s in scenes):
+    for s, target in [("paper-1024", 3), ("paper-16384", 6)]:
+        per = [st.median(warm[s][i]) / st.median(warm["paper-0"][i]) for i in rounds]
+        below = sum(x <= target for x in per)
+        print(f"{s} / paper-0 over the warm frames (index >= {WARM}): median of per-round ratios "
+              f"{st.median(per):.2f} ({below} of {len(per)} rounds at or below {target}); "
+              f"warm medians paper-0 {st.median(st.median(warm['paper-0'][i]) for i in rounds):.2f} ms, "
+              f"{s} {st.median(st.median(warm[s][i]) for i in rounds):.2f} ms")
