@@ -918,6 +918,190 @@ fn monotone_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
     finish(job, &pv, inside | todo, t, out);
 }
 
+/// `axis_range` of `fbs_core::bound` (the exact range of `a d² + g d` over `[-h, h]`) lane
+/// by lane, as `(lo, hi)`.
+#[inline(always)]
+fn axis_range<W: Wide>(a: W, g: W, h: W) -> (W, W) {
+    let zero = W::splat(0.0);
+    let lin = g.abs() * h;
+    let sq = a * h * h;
+    let (lo, hi) = (sq - lin, sq + lin);
+    let vertex = a.ne(zero) & g.abs().lt(W::splat(2.0) * a.abs() * h);
+    let v = g.neg() * g / (W::splat(4.0) * a);
+    let up = a.gt(zero);
+    (
+        W::select(vertex & up, v, lo),
+        W::select(vertex & !up, v, hi),
+    )
+}
+
+/// `Interval::scale(k)` lane by lane.
+#[inline(always)]
+fn scale<W: Wide>(lo: W, hi: W, k: W) -> (W, W) {
+    let (a, b) = (k * lo, k * hi);
+    let neg = k.lt(W::splat(0.0));
+    (W::select(neg, b, a), W::select(neg, a, b))
+}
+
+/// `(k.min(0.0) * wk, k.max(0.0) * wk)` lane by lane (NaN gives 0, as `f64::min`/`max`).
+#[inline(always)]
+fn even<W: Wide>(k: W, wk: W) -> (W, W) {
+    let zero = W::splat(0.0);
+    (
+        W::select(k.lt(zero), k, zero) * wk,
+        W::select(k.gt(zero), k, zero) * wk,
+    )
+}
+
+/// The Taylor method's enclosures of value and derivative over the segment `[tc - w, tc + w]`
+/// of every lane ([`fbs_core::bound::SegmentSum`] with `TaylorMethod`: the base and the
+/// perturbations positive over the whole segment summed as one polynomial of degree 6 in
+/// `t - tc`, the others added by their ranges), operation for operation, as
+/// `((value lo, hi), (derivative lo, hi))`.
+#[inline(always)]
+fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W), (W, W)) {
+    let zero = W::splat(0.0);
+    let two = W::splat(2.0);
+    let (t, ww) = (W::splat(tc), W::splat(w));
+    let q = &terms.base;
+    // SegmentPoly::quadratic
+    let mut p = [
+        (q.a * t + q.b) * t + q.c,
+        q.a2 * t + q.b,
+        q.a,
+        zero,
+        zero,
+        zero,
+        zero,
+    ];
+    let (mut vl, mut vh, mut dl, mut dh) = (zero, zero, zero, zero);
+    for slot in &terms.perts[..terms.n] {
+        // SAFETY: the first n slots are written by `load`.
+        let (q, f, f3) = unsafe { slot.assume_init_ref() };
+        // SegmentSum::add: the term's range (quadratic_taylor) decides how it is added.
+        let c = (q.a * t + q.b) * t + q.c;
+        let b = q.a2 * t + q.b;
+        let (rl, rh) = axis_range(q.a, b, ww);
+        let (el, eh) = (c + rl, c + rh);
+        let live = eh.gt(zero);
+        let whole = live & el.gt(zero);
+        let part = live & !whole;
+        // SegmentPoly::add_cube(f, a, b, c)
+        let a = q.a;
+        let q4 = a * a;
+        let q3 = two * a * b;
+        let q2 = b * b + two * a * c;
+        let q1 = two * b * c;
+        let q0 = c * c;
+        let f = *f;
+        p[6] = W::select(whole, p[6] + f * (q4 * a), p[6]);
+        p[5] = W::select(whole, p[5] + f * (q4 * b + q3 * a), p[5]);
+        p[4] = W::select(whole, p[4] + f * (q4 * c + q3 * b + q2 * a), p[4]);
+        p[3] = W::select(whole, p[3] + f * (q3 * c + q2 * b + q1 * a), p[3]);
+        p[2] = W::select(whole, p[2] + f * (q2 * c + q1 * b + q0 * a), p[2]);
+        p[1] = W::select(whole, p[1] + f * (q1 * c + q0 * b), p[1]);
+        p[0] = W::select(whole, p[0] + f * (q0 * c), p[0]);
+        // The ranges of a term whose support ends inside the segment.
+        let (l, h) = (el.max0(), eh.max0());
+        let (cl, ch) = scale(l * l * l, h * h * h, f);
+        vl = W::select(part, vl + cl, vl);
+        vh = W::select(part, vh + ch, vh);
+        let k = (q.a2 * ww).abs();
+        let (ol, oh) = (b - k, b + k);
+        let (l2, h2) = (l * l, h * h);
+        let ml = W::select(ol.lt(zero), h2, l2) * ol;
+        let mh = W::select(oh.gt(zero), h2, l2) * oh;
+        let (sl, sh) = scale(ml, mh, *f3);
+        dl = W::select(part, dl + sl, dl);
+        dh = W::select(part, dh + sh, dh);
+    }
+    // SegmentPoly::range
+    let (w2, w3) = (w * w, w * w * w);
+    let w4 = w2 * w2;
+    let w5 = w4 * w;
+    let (w3v, w4v, w5v, w6v) = (W::splat(w3), W::splat(w4), W::splat(w5), W::splat(w3 * w3));
+    let (xl, xh) = axis_range(W::splat(3.0) * p[3], two * p[2], ww);
+    let d3 = (W::splat(4.0) * p[4]).abs() * w3v;
+    let (d4l, d4h) = even(W::splat(5.0) * p[5], w4v);
+    let d5 = (W::splat(6.0) * p[6]).abs() * w5v;
+    let derl = p[1] + xl - d3 + d4l - d5;
+    let derh = p[1] + xh + d3 + d4h + d5;
+    let mono = derl.gt(zero) | derh.lt(zero);
+    let at = |s: W| p.iter().rev().fold(zero, |acc, c| acc * s + *c);
+    let (ea, eb) = (at(ww.neg()), at(ww));
+    // f64::min / max: the other operand where one is NaN.
+    let ml = W::select(ea.lt(eb) | eb.ne(eb), ea, eb);
+    let mh = W::select(ea.gt(eb) | eb.ne(eb), ea, eb);
+    let (yl, yh) = axis_range(p[2], p[1], ww);
+    let o3 = p[3].abs() * w3v;
+    let o5 = p[5].abs() * w5v;
+    let (e4l, e4h) = even(p[4], w4v);
+    let (e6l, e6h) = even(p[6], w6v);
+    let bl = p[0] + yl - o3 + e4l - o5 + e6l;
+    let bh = p[0] + yh + o3 + e4h + o5 + e6h;
+    let (pl, ph) = (W::select(mono, ml, bl), W::select(mono, mh, bh));
+    ((pl + vl, ph + vh), (derl + dl, derh + dh))
+}
+
+/// The first step of the 1D search ([`crate::ray::search`] with the Taylor method) on every
+/// lane's whole segment `[s0, s1]`: where the enclosure is negative no hit; positive, a hit at
+/// `s0`; where the derivative's enclosure excludes zero the monotone solve (the signs at the
+/// ends, safeguarded Newton). Returns the lanes it leaves undecided (bit k), whose search goes
+/// on one ray at a time.
+#[inline(always)]
+fn first_step_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
+    let pv = lanes::<W>(p);
+    let zero = W::splat(0.0);
+    let mut terms = Terms::new(job, &pv);
+    terms.load(job, &pv);
+    let (a, b) = (p.s0, p.s1);
+    let ((vl, vh), (dl, dh)) = segment_sum(&terms, 0.5 * (a + b), 0.5 * (b - a));
+    let neg = vh.lt(zero);
+    let pos = !neg & vl.gt(zero);
+    let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
+    let fa = terms.value(pv.s0);
+    let fb = terms.value(pv.s1);
+    let inside = mono & fa.ge(zero);
+    let todo = mono & !fa.ge(zero) & fb.ge(zero);
+    let r = refine(&terms, pv.s0, pv.s1, fa, fb, job.eps, todo);
+    let t = W::select(todo, r, pv.s0);
+    finish(job, &pv, pos | inside | todo, t, out);
+    W::bits(!(neg | pos | mono))
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn first_step_avx2(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
+    first_step_body::<V4>(job, p, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn first_step_avx512(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
+    first_step_body::<V8>(job, p, out)
+}
+
+/// The first step of the rays' 1D searches in a packet ([`first_step_body`]): the hits in
+/// `out`, the undecided lanes (bit k, only lanes below `p.n`) returned. `width` is one this
+/// CPU runs, and the packet was made for it.
+pub(crate) fn first_step(width: Packets, job: &Job, p: &mut Packet, out: &mut Resolved) -> u32 {
+    debug_assert!(p.n > 0 && job.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
+    p.pad();
+    let lanes = if p.n >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << p.n) - 1
+    };
+    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    let undecided = unsafe {
+        match width {
+            Packets::Avx512 => first_step_avx512(job, p, out),
+            Packets::Avx2 => first_step_avx2(job, p, out),
+            Packets::Off => unreachable!("no packets without AVX2"),
+        }
+    };
+    out.hit &= lanes;
+    undecided & lanes
+}
+
 #[target_feature(enable = "avx2")]
 unsafe fn plain_avx2(job: &Job, p: &Packet, out: &mut Resolved) {
     plain_body::<V4>(job, p, out)

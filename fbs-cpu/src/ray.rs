@@ -431,9 +431,45 @@ pub fn search<B: QuadricBound, T: RayFn>(
     counters: &mut Counters,
     scratch: &mut SearchScratch,
 ) -> Option<Hit> {
+    scratch.stack.clear();
+    scratch.stack.push((s0, s1));
+    search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
+}
+
+/// [`search`] of `[s0, s1]` when its first step was taken elsewhere (and counted) and left it
+/// undecided: the search goes on from its two halves, as [`search`] would. `s1 - s0` must
+/// exceed `eps` (otherwise the first step decides, by its samples, what [`search`] does).
+#[allow(clippy::too_many_arguments)]
+pub fn search_halves<B: QuadricBound, T: RayFn>(
+    scene: &FlatScene,
+    ray: &Ray,
+    terms: &mut T,
+    active: &[u32],
+    s0: f64,
+    s1: f64,
+    eps: f64,
+    counters: &mut Counters,
+    scratch: &mut SearchScratch,
+) -> Option<Hit> {
+    debug_assert!(s1 - s0 > eps);
+    let tc = 0.5 * (s0 + s1);
+    scratch.stack.clear();
+    scratch.stack.push((tc, s1));
+    scratch.stack.push((s0, tc));
+    search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
+}
+
+/// The segments on the scratch stack, last first, until the first hit.
+fn search_stack<B: QuadricBound, T: RayFn>(
+    scene: &FlatScene,
+    ray: &Ray,
+    terms: &mut T,
+    active: &[u32],
+    eps: f64,
+    counters: &mut Counters,
+    scratch: &mut SearchScratch,
+) -> Option<Hit> {
     let SearchScratch { stack, vals } = scratch;
-    stack.clear();
-    stack.push((s0, s1));
     let per = terms.count();
     while let Some((a, b)) = stack.pop() {
         counters.cells += 1;

@@ -1023,7 +1023,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             }
         }
         if r.cols() == 1 && r.rows() == 1 {
-            self.search_rays(&r, t0, t1, level);
+            self.search_cell(&r, t0, t1, level);
             return;
         }
         let cell = match &self.grid {
@@ -1098,7 +1098,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             // costs less than the two more levels of cells (enclosures and slopes) down to
             // single pixels.
             if r.cols() * r.rows() <= SEARCH_PIXELS {
-                self.search_rays(&r, t0, t1, level + 1);
+                self.search_cell(&r, t0, t1, level + 1);
                 return;
             }
         }
@@ -1110,6 +1110,119 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let (a, b) = r.split();
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// [`Self::search_rays`], with the first step of every ray's search in packets where the
+    /// tile's cells go through packets (the Taylor method): the rays that step decides are
+    /// resolved there, the others searched one by one from the start (the same frames).
+    fn search_cell(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(u), true) = (self.single, self.uniform, B::COMBINED_SEGMENTS) {
+            let scene = self.scene;
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.search_packets(o, &u, perts, r, t0, t1, level);
+                return;
+            }
+        }
+        self.search_rays(r, t0, t1, level);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// [`Self::search_cell`] in packets: the pending rays of `r` over `[t0, t1]`, the tile's
+    /// orthographic rays `u` but for their origins, object `o` with the perturbations `perts`
+    /// of level `level`.
+    #[allow(clippy::too_many_arguments)]
+    fn search_packets(
+        &mut self,
+        o: u32,
+        u: &Ray,
+        perts: &[&fbs_core::FlatPert],
+        r: &Rect,
+        t0: f64,
+        t1: f64,
+        level: usize,
+    ) {
+        let scene = self.scene;
+        let sink = self.sink;
+        let obj = &scene.objects[o as usize];
+        let job = packet::Job {
+            base: &obj.base,
+            perts,
+            albedo: obj.color,
+            tmin: u.tmin,
+            entry_normal: u.entry_normal,
+            eps: self.eps,
+            shader: &sink.shader,
+        };
+        let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
+        if s0 > s1 {
+            return;
+        }
+        let mut p = packet::Packet::new(sink.packets, u.origin[2], s0, s1);
+        let mut res = packet::Resolved::new();
+        let w = self.rect.cols();
+        for row in r.r0..=r.r1 {
+            let base = (row - self.rect.r0) * w;
+            let frame_row = sink.index(row, 0);
+            for col in r.c0..=r.c1 {
+                let i = base + (col - self.rect.c0);
+                let ray = &self.pix[i as usize];
+                if self.done[i as usize] || !ray.is_live() {
+                    continue;
+                }
+                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                    self.flush_first(&job, &mut p, &mut res, level);
+                }
+            }
+        }
+        if p.n > 0 {
+            self.flush_first(&job, &mut p, &mut res, level);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// The first search step of a packet ([`packet::first_step`]): its hits written into the
+    /// frame, its undecided rays searched one by one over the packet's segment.
+    fn flush_first(
+        &mut self,
+        job: &packet::Job,
+        p: &mut packet::Packet,
+        res: &mut packet::Resolved,
+        level: usize,
+    ) {
+        let undecided = packet::first_step(self.sink.packets, job, p, res);
+        // Every ray's first segment counts here; an undecided ray's search goes on from its
+        // halves (from the start where the segment is already at epsilon, counting it there).
+        let halves = p.s1 - p.s0 > self.eps;
+        let counted = if halves {
+            p.n as u64
+        } else {
+            (p.n as u32 - undecided.count_ones()) as u64
+        };
+        self.counters.cells += counted;
+        self.counters.terms += counted * (1 + job.perts.len() as u64);
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 0 {
+                continue;
+            }
+            let queue = self
+                .queue
+                .as_mut()
+                .expect("packets shade through the queue");
+            write_lane(self.sink, queue, job.albedo, p, res, k);
+            self.done[p.idx[k] as usize] = true;
+            self.unresolved -= 1;
+            self.hits += 1;
+        }
+        let (n, idx, s0, s1) = (p.n, p.idx, p.s0, p.s1);
+        p.n = 0;
+        for (k, &i) in idx.iter().enumerate().take(n) {
+            if undecided >> k & 1 == 1 {
+                let ray = self.pix[i as usize];
+                self.search_pixel_from(i as usize, &ray, s0, s1, level, halves);
+            }
         }
     }
 
@@ -1128,6 +1241,21 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// The 1D search ([`ray::search`]) of pixel `i` of the tile (its ray `ray`) over
     /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
     fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
+        self.search_pixel_from(i, ray, s0, s1, level, false);
+    }
+
+    /// [`Self::search_pixel`]; with `halves`, the segment's first step was taken (and counted)
+    /// elsewhere and left it undecided, and the search starts from its halves
+    /// ([`ray::search_halves`]; only where it is wider than epsilon).
+    fn search_pixel_from(
+        &mut self,
+        i: usize,
+        ray: &Ray,
+        s0: f64,
+        s1: f64,
+        level: usize,
+        halves: bool,
+    ) {
         let sc = &mut *self.scratch;
         let active = &sc.levels[level];
         let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
@@ -1142,7 +1270,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 })
             }
         };
-        let hit = ray::search::<B, _>(
+        let search = if halves {
+            ray::search_halves::<B, _>
+        } else {
+            ray::search::<B, _>
+        };
+        let hit = search(
             scene,
             ray,
             &mut terms,

@@ -78,6 +78,9 @@ fn benchmark_families_render_the_same_bits_with_and_without_packets() {
         builtin::paper(0),
         builtin::paper(16),
         builtin::paper(256),
+        // small bumps: many cells of a few pixels go to the 1D search, whose first step runs
+        // in packets
+        builtin::paper(4096),
         builtin::bumps(16),
         builtin::bumps(64),
     ];
