@@ -1043,63 +1043,128 @@ fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W), (W, W)) {
     ((pl + vl, ph + vh), (derl + dl, derh + dh))
 }
 
-/// The first step of the 1D search ([`crate::ray::search`] with the Taylor method) on every
-/// lane's whole segment `[s0, s1]`: where the enclosure is negative no hit; positive, a hit at
-/// `s0`; where the derivative's enclosure excludes zero the monotone solve (the signs at the
-/// ends, safeguarded Newton). Returns the lanes it leaves undecided (bit k), whose search goes
-/// on one ray at a time.
+/// Reused buffers of a packet's 1D search ([`search`]): the pending segments with the lanes
+/// that need them, and the rays handed to the scalar search with their pending segments.
+#[derive(Default)]
+pub(crate) struct PacketSearch {
+    stack: Vec<(f64, f64, u32)>,
+    /// Per ray handed over: its lane and its pending segments `segs[start..end]` (the last
+    /// to be searched first, as in [`crate::ray::search_segments`]).
+    pub handed: Vec<(usize, usize, usize)>,
+    pub segs: Vec<(f64, f64)>,
+}
+
+/// The 1D search ([`crate::ray::search`] with the Taylor method) of every lane over the
+/// packet's segment `[s0, s1]`, the lanes going down one segment tree together: each segment
+/// is enclosed for the lanes whose own search visits it (the lanes it left undecided in its
+/// parent and that have no hit yet), in the scalar search's order, so each lane sees the
+/// segments and decisions of its own search. A lane whose segment is still undecided at
+/// epsilon (the scalar search's sampling of a possible surface) is handed over, with its
+/// pending segments, to the scalar search. Returns the segments enclosed for the lanes (to
+/// count), the hits in `out`.
 #[inline(always)]
-fn first_step_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
+fn search_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut PacketSearch) -> u64 {
     let pv = lanes::<W>(p);
     let zero = W::splat(0.0);
     let mut terms = Terms::new(job, &pv);
     terms.load(job, &pv);
-    let (a, b) = (p.s0, p.s1);
-    let ((vl, vh), (dl, dh)) = segment_sum(&terms, 0.5 * (a + b), 0.5 * (b - a));
-    let neg = vh.lt(zero);
-    let pos = !neg & vl.gt(zero);
-    let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
-    let fa = terms.value(pv.s0);
-    let fb = terms.value(pv.s1);
-    let inside = mono & fa.ge(zero);
-    let todo = mono & !fa.ge(zero) & fb.ge(zero);
-    let r = refine(&terms, pv.s0, pv.s1, fa, fb, job.eps, todo);
-    let t = W::select(todo, r, pv.s0);
-    finish(job, &pv, pos | inside | todo, t, out);
-    W::bits(!(neg | pos | mono))
-}
-
-#[target_feature(enable = "avx2")]
-unsafe fn first_step_avx2(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
-    first_step_body::<V4>(job, p, out)
-}
-
-#[target_feature(enable = "avx512f,avx2")]
-unsafe fn first_step_avx512(job: &Job, p: &Packet, out: &mut Resolved) -> u32 {
-    first_step_body::<V8>(job, p, out)
-}
-
-/// The first step of the rays' 1D searches in a packet ([`first_step_body`]): the hits in
-/// `out`, the undecided lanes (bit k, only lanes below `p.n`) returned. `width` is one this
-/// CPU runs, and the packet was made for it.
-pub(crate) fn first_step(width: Packets, job: &Job, p: &mut Packet, out: &mut Resolved) -> u32 {
-    debug_assert!(p.n > 0 && job.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
-    p.pad();
-    let lanes = if p.n >= 32 {
+    let all = if p.n >= 32 {
         u32::MAX
     } else {
         (1u32 << p.n) - 1
     };
+    sc.stack.clear();
+    sc.handed.clear();
+    sc.segs.clear();
+    sc.stack.push((p.s0, p.s1, all));
+    let (mut live, mut hit, mut hit_t) = (all, 0u32, pv.s0);
+    let mut visits = 0u64;
+    while let Some((a, b, m)) = sc.stack.pop() {
+        let m = m & live;
+        if m == 0 {
+            continue;
+        }
+        let ((vl, vh), (dl, dh)) = segment_sum(&terms, 0.5 * (a + b), 0.5 * (b - a));
+        let neg = vh.lt(zero);
+        let pos = !neg & vl.gt(zero);
+        let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
+        let (aw, bw) = (W::splat(a), W::splat(b));
+        let mono_m = W::bits(mono) & m;
+        let mut found = W::bits(pos) & m;
+        let mut t = aw;
+        if mono_m != 0 {
+            let fa = terms.value(aw);
+            let fb = terms.value(bw);
+            let inside = fa.ge(zero);
+            let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
+            if W::bits(todo) != 0 {
+                t = W::select(todo, refine(&terms, aw, bw, fa, fb, job.eps, todo), aw);
+            }
+            found |= mono_m & (W::bits(inside) | W::bits(todo));
+        }
+        hit_t = W::select(W::from_bits(found), t, hit_t);
+        hit |= found;
+        live &= !found;
+        let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
+        if undecided != 0 && b - a <= job.eps {
+            // The scalar search takes these lanes from this segment on (and counts it).
+            visits += (m & !undecided).count_ones() as u64;
+            for k in 0..p.n {
+                if undecided >> k & 1 == 1 {
+                    let start = sc.segs.len();
+                    for &(sa, sb, sm) in &sc.stack {
+                        if sm >> k & 1 == 1 {
+                            sc.segs.push((sa, sb));
+                        }
+                    }
+                    sc.segs.push((a, b));
+                    sc.handed.push((k, start, sc.segs.len()));
+                }
+            }
+            live &= !undecided;
+            continue;
+        }
+        visits += m.count_ones() as u64;
+        if undecided != 0 {
+            let tc = 0.5 * (a + b);
+            sc.stack.push((tc, b, undecided));
+            sc.stack.push((a, tc, undecided));
+        }
+    }
+    finish(job, &pv, W::from_bits(hit), hit_t, out);
+    visits
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn search_avx2(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut PacketSearch) -> u64 {
+    search_body::<V4>(job, p, out, sc)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn search_avx512(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut PacketSearch) -> u64 {
+    search_body::<V8>(job, p, out, sc)
+}
+
+/// The rays' 1D searches in a packet ([`search_body`]): the hits in `out` (lanes below
+/// `p.n`), the rays handed to the scalar search in `sc.handed`; returns the segments enclosed
+/// for the lanes. `width` is one this CPU runs, and the packet was made for it.
+pub(crate) fn search(
+    width: Packets,
+    job: &Job,
+    p: &mut Packet,
+    out: &mut Resolved,
+    sc: &mut PacketSearch,
+) -> u64 {
+    debug_assert!(p.n > 0 && job.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
+    p.pad();
     // SAFETY: the caller only asks for a width the CPU has (`best`).
-    let undecided = unsafe {
+    unsafe {
         match width {
-            Packets::Avx512 => first_step_avx512(job, p, out),
-            Packets::Avx2 => first_step_avx2(job, p, out),
+            Packets::Avx512 => search_avx512(job, p, out, sc),
+            Packets::Avx2 => search_avx2(job, p, out, sc),
             Packets::Off => unreachable!("no packets without AVX2"),
         }
-    };
-    out.hit &= lanes;
-    undecided & lanes
+    }
 }
 
 #[target_feature(enable = "avx2")]

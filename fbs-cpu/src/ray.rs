@@ -436,26 +436,21 @@ pub fn search<B: QuadricBound, T: RayFn>(
     search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
 }
 
-/// [`search`] of `[s0, s1]` when its first step was taken elsewhere (and counted) and left it
-/// undecided: the search goes on from its two halves, as [`search`] would. `s1 - s0` must
-/// exceed `eps` (otherwise the first step decides, by its samples, what [`search`] does).
+/// [`search`] going on from a point of its own: `segs` are the ray's pending segments, the
+/// last to be searched first (as [`search`] keeps them), none of them enclosed yet.
 #[allow(clippy::too_many_arguments)]
-pub fn search_halves<B: QuadricBound, T: RayFn>(
+pub fn search_segments<B: QuadricBound, T: RayFn>(
     scene: &FlatScene,
     ray: &Ray,
     terms: &mut T,
     active: &[u32],
-    s0: f64,
-    s1: f64,
+    segs: &[(f64, f64)],
     eps: f64,
     counters: &mut Counters,
     scratch: &mut SearchScratch,
 ) -> Option<Hit> {
-    debug_assert!(s1 - s0 > eps);
-    let tc = 0.5 * (s0 + s1);
     scratch.stack.clear();
-    scratch.stack.push((tc, s1));
-    scratch.stack.push((s0, tc));
+    scratch.stack.extend_from_slice(segs);
     search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
 }
 

@@ -377,6 +377,9 @@ pub struct Scratch {
     done: Vec<bool>,
     /// Enclosures of the child list's perturbations in the last enclosed cell.
     kept: Vec<(Interval, f64)>,
+    /// The packets' 1D searches.
+    #[cfg(target_arch = "x86_64")]
+    packet_search: packet::PacketSearch,
 }
 
 impl Scratch {
@@ -394,6 +397,8 @@ impl Scratch {
             pix: Vec::with_capacity((TILE * TILE) as usize),
             done: Vec::with_capacity((TILE * TILE) as usize),
             kept: Vec::new(),
+            #[cfg(target_arch = "x86_64")]
+            packet_search: packet::PacketSearch::default(),
         }
     }
 }
@@ -1113,9 +1118,10 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         }
     }
 
-    /// [`Self::search_rays`], with the first step of every ray's search in packets where the
-    /// tile's cells go through packets (the Taylor method): the rays that step decides are
-    /// resolved there, the others searched one by one from the start (the same frames).
+    /// [`Self::search_rays`], in packets where the tile's cells go through packets (with the
+    /// Taylor method): the rays of a packet search one segment tree together
+    /// ([`packet::search`]); a ray still undecided at epsilon goes on alone (the same frames
+    /// and counters as one by one).
     fn search_cell(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
         #[cfg(target_arch = "x86_64")]
         if let (Some(o), Some(u), true) = (self.single, self.uniform, B::COMBINED_SEGMENTS) {
@@ -1173,36 +1179,29 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                     continue;
                 }
                 if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
-                    self.flush_first(&job, &mut p, &mut res, level);
+                    self.flush_search(&job, &mut p, &mut res, level);
                 }
             }
         }
         if p.n > 0 {
-            self.flush_first(&job, &mut p, &mut res, level);
+            self.flush_search(&job, &mut p, &mut res, level);
         }
     }
 
     #[cfg(target_arch = "x86_64")]
-    /// The first search step of a packet ([`packet::first_step`]): its hits written into the
-    /// frame, its undecided rays searched one by one over the packet's segment.
-    fn flush_first(
+    /// The 1D searches of a packet's rays ([`packet::search`]): its hits written into the
+    /// frame, the rays it hands over searched one by one from where it left them.
+    fn flush_search(
         &mut self,
         job: &packet::Job,
         p: &mut packet::Packet,
         res: &mut packet::Resolved,
         level: usize,
     ) {
-        let undecided = packet::first_step(self.sink.packets, job, p, res);
-        // Every ray's first segment counts here; an undecided ray's search goes on from its
-        // halves (from the start where the segment is already at epsilon, counting it there).
-        let halves = p.s1 - p.s0 > self.eps;
-        let counted = if halves {
-            p.n as u64
-        } else {
-            (p.n as u32 - undecided.count_ones()) as u64
-        };
-        self.counters.cells += counted;
-        self.counters.terms += counted * (1 + job.perts.len() as u64);
+        let mut ps = std::mem::take(&mut self.scratch.packet_search);
+        let visits = packet::search(self.sink.packets, job, p, res, &mut ps);
+        self.counters.cells += visits;
+        self.counters.terms += visits * (1 + job.perts.len() as u64);
         for k in 0..p.n {
             if res.hit >> k & 1 == 0 {
                 continue;
@@ -1216,14 +1215,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             self.unresolved -= 1;
             self.hits += 1;
         }
-        let (n, idx, s0, s1) = (p.n, p.idx, p.s0, p.s1);
-        p.n = 0;
-        for (k, &i) in idx.iter().enumerate().take(n) {
-            if undecided >> k & 1 == 1 {
-                let ray = self.pix[i as usize];
-                self.search_pixel_from(i as usize, &ray, s0, s1, level, halves);
-            }
+        for &(k, start, end) in &ps.handed {
+            let i = p.idx[k] as usize;
+            let ray = self.pix[i];
+            self.search_pixel_from(i, &ray, &ps.segs[start..end], level);
         }
+        p.n = 0;
+        self.scratch.packet_search = ps;
     }
 
     /// The 1D search of every pending ray of `r` over its segment within `[t0, t1]`.
@@ -1241,21 +1239,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// The 1D search ([`ray::search`]) of pixel `i` of the tile (its ray `ray`) over
     /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
     fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
-        self.search_pixel_from(i, ray, s0, s1, level, false);
+        self.search_pixel_from(i, ray, &[(s0, s1)], level);
     }
 
-    /// [`Self::search_pixel`]; with `halves`, the segment's first step was taken (and counted)
-    /// elsewhere and left it undecided, and the search starts from its halves
-    /// ([`ray::search_halves`]; only where it is wider than epsilon).
-    fn search_pixel_from(
-        &mut self,
-        i: usize,
-        ray: &Ray,
-        s0: f64,
-        s1: f64,
-        level: usize,
-        halves: bool,
-    ) {
+    /// [`Self::search_pixel`] from the pending segments `segs` (the last searched first; see
+    /// [`ray::search_segments`]).
+    fn search_pixel_from(&mut self, i: usize, ray: &Ray, segs: &[(f64, f64)], level: usize) {
         let sc = &mut *self.scratch;
         let active = &sc.levels[level];
         let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
@@ -1270,18 +1259,12 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 })
             }
         };
-        let search = if halves {
-            ray::search_halves::<B, _>
-        } else {
-            ray::search::<B, _>
-        };
-        let hit = search(
+        let hit = ray::search_segments::<B, _>(
             scene,
             ray,
             &mut terms,
             active,
-            s0,
-            s1,
+            segs,
             eps,
             counters,
             &mut sc.search,

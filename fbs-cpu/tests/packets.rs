@@ -91,6 +91,25 @@ fn benchmark_families_render_the_same_bits_with_and_without_packets() {
     }
 }
 
+/// Coarse depth precisions: the 1D searches of small cells reach epsilon, where the packets
+/// hand their undecided rays to the scalar search with the segments still pending.
+#[test]
+fn coarse_epsilons_render_the_same_bits_with_and_without_packets() {
+    for s in [
+        builtin::paper(256),
+        builtin::paper(4096),
+        builtin::bumps(64),
+    ] {
+        for eps in [1e-2, 3e-3, 1e-3] {
+            let view = View {
+                epsilon: eps,
+                ..View::new(160, 120)
+            };
+            assert_same(&format!("{} eps {eps}", s.name), &s, &view);
+        }
+    }
+}
+
 #[test]
 fn conformance_scenes_render_the_same_bits_with_and_without_packets() {
     for case in fbs_tests::suite::cases() {
