@@ -17,7 +17,7 @@
 //! 2. **Cells in a tile** (in parallel over tiles, on a rayon pool): the 3D recursion splits
 //!    the tile or its depth range, whichever is longer in scene units, until single pixels
 //!    (or cells of at most [`subdivide::SEARCH_PIXELS`] pixels whose rays are not proven
-//!    monotone); then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
+//!    monotone, [`subdivide::SEARCH_PIXELS_PACKETS`] where the searches run in packets); then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
 //!    quadratic in t. Once a segment is proven to hold a single simple root (a sign change and
 //!    a derivative enclosure that excludes zero) a safeguarded Newton iteration finishes it to
 //!    far below the scene's epsilon.
@@ -32,9 +32,11 @@
 //! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
 //!
 //! **Ray packets.** Under the orthographic camera with a one-object program, the cells solved
-//! per ray without further subdivision — no active perturbation (closed-form root), or F
-//! proven monotone along every ray (Newton) — and whole tiles with no active perturbation
-//! resolve their rays 8 at a time with AVX-512 or 4 with AVX2, picked at run time
+//! per ray without further subdivision — no active perturbation (closed-form root), F
+//! proven monotone along every ray (Newton), or, with the Taylor method, each ray's 1D search
+//! (the rays of a packet going down one tree of segments together, each in its own order;
+//! a ray still undecided at epsilon goes on alone) — and whole tiles with no active
+//! perturbation resolve their rays 8 at a time with AVX-512 or 4 with AVX2, picked at run time
 //! ([`Packets`], [`CpuCaster::set_packets`], `fbs render --packets`). Every lane repeats the
 //! scalar path's operations in order, so the frames are the same bit for bit at every width.
 #![warn(missing_docs)]

@@ -18,6 +18,16 @@ pub const TILE: u32 = 16;
 /// 1D search ([`ray::search`]) instead of being split further.
 pub const SEARCH_PIXELS: u32 = 4;
 
+/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object orthographic
+/// tiles and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
+/// so that the frames do not depend on the packets): there a search costs a fraction of the
+/// two more levels of cells (value and slope enclosures) it replaces. Instructions at 1024²,
+/// 1 thread (AVX2 packets), with 4, 8, 16, 32 and 64: paper-16384 845, 791, 783, 946, 1076 M;
+/// paper-1024 432, 404, 390, 394, 398 M; bumps-256 819, 793, 782, 762, 760 M. Without packets
+/// 16 costs paper-16384 4 % more than 4 and saves paper-1024 3 %; with the interval method
+/// (which keeps 4) it would cost 39 % (paper-1024 at 512²).
+pub const SEARCH_PIXELS_PACKETS: u32 = 16;
+
 /// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
 /// tile's perturbations encloses its terms, value and slope, as one first-order Taylor form
 /// ([`fbs_core::bound::CellSum`], [`fbs_core::bound::CellSlopeSum`], with the Taylor method):
@@ -436,6 +446,8 @@ struct TileCtx<'a, 'b, B> {
     counters: Counters,
     hits: u64,
     combine_below: f64,
+    /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
+    search_pixels: u32,
     _b: std::marker::PhantomData<B>,
 }
 
@@ -693,8 +705,14 @@ pub(crate) fn render_tile<B: QuadricBound>(
         counters: Counters::default(),
         hits: 0,
         combine_below: combine_below::<B>(scene, tile),
+        search_pixels: SEARCH_PIXELS,
         _b: std::marker::PhantomData,
     };
+    // Where packets would search (with or without them: the same cells either way, so the
+    // frames do not depend on the packets).
+    if template.is_some() && single.is_some() && B::COMBINED_SEGMENTS {
+        ctx.search_pixels = SEARCH_PIXELS_PACKETS;
+    }
     if ctx.unresolved > 0 {
         ctx.cell(r, tile.t0, tile.t1, 0);
     }
@@ -1102,7 +1120,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             // A small cell whose rays are not all monotone: each ray's 1D search from here
             // costs less than the two more levels of cells (enclosures and slopes) down to
             // single pixels.
-            if r.cols() * r.rows() <= SEARCH_PIXELS {
+            if r.cols() * r.rows() <= self.search_pixels {
                 self.search_cell(&r, t0, t1, level + 1);
                 return;
             }
