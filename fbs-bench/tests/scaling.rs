@@ -345,9 +345,10 @@ fn tiny_run_end_to_end() {
     );
 }
 
-#[test]
-fn rounds_extend_every_row_that_ran() {
-    let dir = tempdir("rounds");
+/// A cpu-only scaling run of paper-0 and paper-4 at 16x16 into a fresh folder, with `extra`
+/// flags: the exit status, stderr, and the rows as (scene, timed frames).
+fn tiny_rounds(tag: &str, extra: &[&str]) -> (Option<i32>, String, PathBuf, Vec<(String, u32)>) {
+    let dir = tempdir(tag);
     let o = bin()
         .args([
             "scaling",
@@ -359,26 +360,29 @@ fn rounds_extend_every_row_that_ran() {
             "none",
             "--backends",
             "cpu",
-            "--frames",
-            "2",
-            "--rounds",
-            "3",
             "--no-plot",
-            "--out",
         ])
+        .args(extra)
+        .arg("--out")
         .arg(&dir)
         .output()
         .unwrap();
     let (_, err) = text(&o);
-    assert_eq!(o.status.code(), Some(0), "{err}");
+    let rows = scaling::read(&dir.join("scaling.csv")).unwrap_or_default();
+    let got = rows.iter().map(|r| (r.scene.clone(), r.frames)).collect();
+    (o.status.code(), err, dir, got)
+}
+
+#[test]
+fn rounds_extend_every_row_that_ran() {
+    let (code, err, dir, got) = tiny_rounds("rounds", &["--frames", "2", "--rounds", "3"]);
+    assert_eq!(code, Some(0), "{err}");
     assert!(
         err.contains("round 3/3"),
         "later rounds report progress: {err}"
     );
-    let rows = scaling::read(&dir.join("scaling.csv")).unwrap();
-    let got: Vec<(&str, u32)> = rows.iter().map(|r| (r.scene.as_str(), r.frames)).collect();
-    assert_eq!(got, [("paper-0", 6), ("paper-4", 6)]);
-    for r in &rows {
+    assert_eq!(got, [("paper-0".into(), 6), ("paper-4".into(), 6)]);
+    for r in scaling::read(&dir.join("scaling.csv")).unwrap() {
         assert!(r.ran() && r.min_ms <= r.ms && r.note.is_empty(), "{r:?}");
     }
     let readme = std::fs::read_to_string(dir.join("README.md")).unwrap();
@@ -387,32 +391,12 @@ fn rounds_extend_every_row_that_ran() {
         "{readme}"
     );
     // a row timed by its warm-up frame alone (over the budget) is not repeated
-    let dir = tempdir("rounds-budget");
-    let o = bin()
-        .args([
-            "scaling",
-            "--size",
-            "16x16",
-            "--paper",
-            "0,4",
-            "--bumps",
-            "none",
-            "--backends",
-            "cpu",
-            "--rounds",
-            "2",
-            "--budget-ms",
-            "0.000001",
-            "--no-plot",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
-    let rows = scaling::read(&dir.join("scaling.csv")).unwrap();
-    let got: Vec<(&str, u32)> = rows.iter().map(|r| (r.scene.as_str(), r.frames)).collect();
-    assert_eq!(got, [("paper-0", 1), ("paper-4", 0)]);
+    let (code, err, _, got) = tiny_rounds(
+        "rounds-budget",
+        &["--rounds", "2", "--budget-ms", "0.000001"],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(got, [("paper-0".into(), 1), ("paper-4".into(), 0)]);
 }
 
 #[test]

@@ -986,7 +986,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
         #[cfg(target_arch = "x86_64")]
         if let Some(u) = self.uniform {
-            self.solve_packets(o, &u, &[], r, t0, t1);
+            self.packets(o, &u, &[], r, t0, t1, None);
             return;
         }
         let q = &self.scene.objects[o as usize].base;
@@ -1146,64 +1146,11 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let scene = self.scene;
             let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
             if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
-                self.search_packets(o, &u, perts, r, t0, t1, level);
+                self.packets(o, &u, perts, r, t0, t1, Some(level));
                 return;
             }
         }
         self.search_rays(r, t0, t1, level);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    /// [`Self::search_cell`] in packets: the pending rays of `r` over `[t0, t1]`, the tile's
-    /// orthographic rays `u` but for their origins, object `o` with the perturbations `perts`
-    /// of level `level`.
-    #[allow(clippy::too_many_arguments)]
-    fn search_packets(
-        &mut self,
-        o: u32,
-        u: &Ray,
-        perts: &[&fbs_core::FlatPert],
-        r: &Rect,
-        t0: f64,
-        t1: f64,
-        level: usize,
-    ) {
-        let scene = self.scene;
-        let sink = self.sink;
-        let obj = &scene.objects[o as usize];
-        let job = packet::Job {
-            base: &obj.base,
-            perts,
-            albedo: obj.color,
-            tmin: u.tmin,
-            entry_normal: u.entry_normal,
-            eps: self.eps,
-            shader: &sink.shader,
-        };
-        let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
-        if s0 > s1 {
-            return;
-        }
-        let mut p = packet::Packet::new(sink.packets, u.origin[2], s0, s1);
-        let mut res = packet::Resolved::new();
-        let w = self.rect.cols();
-        for row in r.r0..=r.r1 {
-            let base = (row - self.rect.r0) * w;
-            let frame_row = sink.index(row, 0);
-            for col in r.c0..=r.c1 {
-                let i = base + (col - self.rect.c0);
-                let ray = &self.pix[i as usize];
-                if self.done[i as usize] || !ray.is_live() {
-                    continue;
-                }
-                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
-                    self.flush_search(&job, &mut p, &mut res, level);
-                }
-            }
-        }
-        if p.n > 0 {
-            self.flush_search(&job, &mut p, &mut res, level);
-        }
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -1220,19 +1167,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         let visits = packet::search(self.sink.packets, job, p, res, &mut ps);
         self.counters.cells += visits;
         self.counters.terms += visits * (1 + job.perts.len() as u64);
-        for k in 0..p.n {
-            if res.hit >> k & 1 == 0 {
-                continue;
-            }
-            let queue = self
-                .queue
-                .as_mut()
-                .expect("packets shade through the queue");
-            write_lane(self.sink, queue, job.albedo, p, res, k);
-            self.done[p.idx[k] as usize] = true;
-            self.unresolved -= 1;
-            self.hits += 1;
-        }
+        self.write_hits(job, p, res);
         for &(k, start, end) in &ps.handed {
             let i = p.idx[k] as usize;
             let ray = self.pix[i];
@@ -1300,7 +1235,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let scene = self.scene;
             let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
             if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
-                self.solve_packets(o, &u, perts, r, t0, t1);
+                self.packets(o, &u, perts, r, t0, t1, None);
                 return;
             }
         }
@@ -1356,10 +1291,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     }
 
     #[cfg(target_arch = "x86_64")]
-    /// The closed-form (no `perts`) or monotone solve of every pending ray of `r` over
-    /// `[t0, t1]`, in packets ([`packet`]): the tile's rays are the orthographic `u` but for
-    /// their origins, the program is object `o`, `perts` its active perturbations here.
-    fn solve_packets(
+    /// Every pending ray of `r` over `[t0, t1]` in packets ([`packet`]): the tile's rays are
+    /// the orthographic `u` but for their origins, the program is object `o`, `perts` its
+    /// active perturbations here. With `search = None` the closed-form (no `perts`) or
+    /// monotone solve; with `Some(level)` the rays' 1D searches, the perturbations those of
+    /// level `level`.
+    #[allow(clippy::too_many_arguments)]
+    fn packets(
         &mut self,
         o: u32,
         u: &Ray,
@@ -1367,6 +1305,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         r: &Rect,
         t0: f64,
         t1: f64,
+        search: Option<usize>,
     ) {
         let scene = self.scene;
         let sink = self.sink;
@@ -1398,20 +1337,37 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                     continue;
                 }
                 if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
-                    self.flush(&job, &mut p, &mut res);
+                    self.flush(&job, &mut p, &mut res, search);
                 }
             }
         }
         if p.n > 0 {
-            self.flush(&job, &mut p, &mut res);
+            self.flush(&job, &mut p, &mut res, search);
         }
     }
 
     #[cfg(target_arch = "x86_64")]
-    /// Resolve a packet and write its hits into the frame.
-    fn flush(&mut self, job: &packet::Job, p: &mut packet::Packet, res: &mut packet::Resolved) {
+    /// Resolve a packet (`search`: see [`Self::packets`]) and write its hits into the frame.
+    fn flush(
+        &mut self,
+        job: &packet::Job,
+        p: &mut packet::Packet,
+        res: &mut packet::Resolved,
+        search: Option<usize>,
+    ) {
+        if let Some(level) = search {
+            self.flush_search(job, p, res, level);
+            return;
+        }
         packet::count(job, p, &mut self.counters);
         packet::resolve(self.sink.packets, job, p, res);
+        self.write_hits(job, p, res);
+        p.n = 0;
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// Write the hits of a resolved packet into the frame (their colours through the queue).
+    fn write_hits(&mut self, job: &packet::Job, p: &packet::Packet, res: &packet::Resolved) {
         for k in 0..p.n {
             if res.hit >> k & 1 == 0 {
                 continue;
@@ -1425,7 +1381,6 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             self.unresolved -= 1;
             self.hits += 1;
         }
-        p.n = 0;
     }
 
     /// A cell entirely inside: every pending ray hits at its first point in the cell.
