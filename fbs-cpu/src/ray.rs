@@ -431,9 +431,16 @@ pub fn search<B: QuadricBound, T: RayFn>(
     counters: &mut Counters,
     scratch: &mut SearchScratch,
 ) -> Option<Hit> {
-    scratch.stack.clear();
-    scratch.stack.push((s0, s1));
-    search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
+    search_segments::<B, T>(
+        scene,
+        ray,
+        terms,
+        active,
+        &[(s0, s1)],
+        eps,
+        counters,
+        scratch,
+    )
 }
 
 /// [`search`] going on from a point of its own: `segs` are the ray's pending segments, the
@@ -449,22 +456,9 @@ pub fn search_segments<B: QuadricBound, T: RayFn>(
     counters: &mut Counters,
     scratch: &mut SearchScratch,
 ) -> Option<Hit> {
-    scratch.stack.clear();
-    scratch.stack.extend_from_slice(segs);
-    search_stack::<B, T>(scene, ray, terms, active, eps, counters, scratch)
-}
-
-/// The segments on the scratch stack, last first, until the first hit.
-fn search_stack<B: QuadricBound, T: RayFn>(
-    scene: &FlatScene,
-    ray: &Ray,
-    terms: &mut T,
-    active: &[u32],
-    eps: f64,
-    counters: &mut Counters,
-    scratch: &mut SearchScratch,
-) -> Option<Hit> {
     let SearchScratch { stack, vals } = scratch;
+    stack.clear();
+    stack.extend_from_slice(segs);
     let per = terms.count();
     while let Some((a, b)) = stack.pop() {
         counters.cells += 1;
