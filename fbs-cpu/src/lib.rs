@@ -270,24 +270,28 @@ impl CpuCaster {
                 .par_iter()
                 .map_init(
                     || subdivide::Scratch::new(scene),
-                    |scratch, tile| match solver {
-                        None => subdivide::render_tile::<B>(
-                            scene,
-                            &rays,
-                            view.epsilon,
-                            tile,
-                            scratch,
-                            &sink,
-                        ),
-                        Some(s) => methods::render_tile::<B>(
-                            scene,
-                            &rays,
-                            view.epsilon,
-                            tile,
-                            scratch,
-                            s,
-                            &sink,
-                        ),
+                    |scratch, tile| {
+                        // The tile's output lines are fetched while its rays are solved.
+                        sink.prefetch(&tile.rect);
+                        match solver {
+                            None => subdivide::render_tile::<B>(
+                                scene,
+                                &rays,
+                                view.epsilon,
+                                tile,
+                                scratch,
+                                &sink,
+                            ),
+                            Some(s) => methods::render_tile::<B>(
+                                scene,
+                                &rays,
+                                view.epsilon,
+                                tile,
+                                scratch,
+                                s,
+                                &sink,
+                            ),
+                        }
                     },
                 )
                 .reduce(subdivide::TileWork::default, |a, b| subdivide::TileWork {

@@ -6,6 +6,14 @@
 //! directly into the frame buffers, so there is no per-tile result buffer, no serial copy
 //! into the frame and no serial background fill before the frame starts.
 //!
+//! The writes are what the small scenes' frames wait on: a row of a frame 1024 pixels wide is
+//! 4 KiB of depth, so each row of a tile or a gap lies in other pages than the row above, and
+//! the hardware prefetchers, which stop at page boundaries, do not fetch the lines ahead. So a
+//! tile asks for all of its lines (depth, normals, colours: 80 lines for 16x16 pixels) before
+//! its rays are solved, and a gap asks for each row's lines while it writes the row above
+//! ([`Sink::prefetch`], [`FrameOut::prefetch`]); that took 30–40 % off the frames of
+//! `paper-0`, `paper-16` and the sphere (docs/BENCHMARKS.md).
+//!
 //! Shading is [`fbs_core::shade::shade`] followed by [`fbs_core::shade::to_rgba8`], bit for
 //! bit, with the half-vectors of the lights computed once per frame when the view direction
 //! is the same for every pixel (the orthographic camera); `tests::shader_is_bit_identical`
@@ -127,6 +135,37 @@ impl FrameOut {
         assert!(i < self.len);
         // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
         unsafe { self.rgba.add(i).write(rgba) }
+    }
+
+    /// Ask for the cache lines of pixels `i..i + n` (one row segment) with intent to write,
+    /// ahead of the writes (see the module notes: a frame's rows lie in different pages, which
+    /// the hardware prefetchers do not cross). Only a hint: nothing changes but the timing.
+    #[inline]
+    pub fn prefetch(&self, i: usize, n: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_ET0};
+            if n == 0 || i + n > self.len {
+                return;
+            }
+            let lines = |p: *const u8, bytes: usize| {
+                let end = p as usize + bytes;
+                let mut a = p as usize & !63;
+                while a < end {
+                    // SAFETY: a prefetch is a hint that never faults or writes.
+                    unsafe { _mm_prefetch::<_MM_HINT_ET0>(a as *const i8) };
+                    a += 64;
+                }
+            };
+            // SAFETY: the pixels i..i + n are in bounds (checked above).
+            unsafe {
+                lines(self.depth.add(i) as *const u8, 4 * n);
+                lines(self.normals.add(i) as *const u8, 12 * n);
+                lines(self.rgba.add(i) as *const u8, 4 * n);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (i, n);
     }
 
     /// Write a miss at pixels `i..i + n` (one row segment).
@@ -320,10 +359,24 @@ impl Sink<'_> {
         self.out.hit(self.index(row, col), h.t as f32, n, c);
     }
 
-    /// Write misses over a rectangle of pixels.
-    pub fn misses(&self, r: &crate::subdivide::Rect) {
+    /// Prefetch the output lines of a rectangle of pixels (a tile, before its rays are
+    /// solved: the lines arrive while it computes).
+    pub fn prefetch(&self, r: &crate::subdivide::Rect) {
         let n = (r.c1 - r.c0 + 1) as usize;
         for row in r.r0..=r.r1 {
+            self.out.prefetch(self.index(row, r.c0), n);
+        }
+    }
+
+    /// Write misses over a rectangle of pixels, each row's lines asked for while the row
+    /// above is written.
+    pub fn misses(&self, r: &crate::subdivide::Rect) {
+        let n = (r.c1 - r.c0 + 1) as usize;
+        self.out.prefetch(self.index(r.r0, r.c0), n);
+        for row in r.r0..=r.r1 {
+            if row < r.r1 {
+                self.out.prefetch(self.index(row + 1, r.c0), n);
+            }
             self.out.misses(self.index(row, r.c0), n);
         }
     }
