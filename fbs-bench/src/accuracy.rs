@@ -375,19 +375,19 @@ pub fn timed(
     view: &View,
     frames: u32,
 ) -> Result<(Frame, f64), String> {
-    caster.render(flat, view).map_err(|e| e.to_string())?;
+    let mut frame = Frame::default();
+    caster
+        .render_into(flat, view, &mut frame)
+        .map_err(|e| e.to_string())?;
     let mut times = Vec::new();
-    let mut last = None;
     for _ in 0..frames.max(1) {
         let t0 = Instant::now();
-        let f = caster.render(flat, view).map_err(|e| e.to_string())?;
+        caster
+            .render_into(flat, view, &mut frame)
+            .map_err(|e| e.to_string())?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
-        last = Some(f);
     }
-    Ok((
-        last.expect("at least one frame"),
-        crate::stats::median(&times),
-    ))
+    Ok((frame, crate::stats::median(&times)))
 }
 
 /// One line of progress on stderr.

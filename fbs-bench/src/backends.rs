@@ -5,7 +5,9 @@
 //! message and listed in the run's README. To add a backend, add one line to [`REGISTRY`] with
 //! [`starter!`] (and the optional dependency and feature in `Cargo.toml`).
 
-use fbs_core::RayCaster;
+use std::panic::AssertUnwindSafe;
+
+use fbs_core::{FlatScene, Frame, RayCaster, View};
 
 /// A function that starts a backend, or says why it cannot run here.
 pub type StartFn = fn() -> Result<Box<dyn RayCaster>, String>;
@@ -98,6 +100,32 @@ pub struct Running {
     pub device: String,
     /// The backend.
     pub caster: Box<dyn RayCaster>,
+    /// The last frame it rendered; [`Running::render`] writes every frame into these buffers
+    /// (`RayCaster::render_into`), so a run does not take fresh memory for every frame.
+    pub frame: Frame,
+}
+
+impl Running {
+    /// A started backend under its registry name.
+    pub fn new(name: impl Into<String>, caster: Box<dyn RayCaster>) -> Self {
+        Running {
+            name: name.into(),
+            device: caster.device(),
+            caster,
+            frame: Frame::default(),
+        }
+    }
+
+    /// Render one frame into [`Running::frame`], turning a panic into an error.
+    pub fn render(&mut self, scene: &FlatScene, view: &View) -> Result<(), String> {
+        let (caster, frame) = (&mut self.caster, &mut self.frame);
+        match std::panic::catch_unwind(AssertUnwindSafe(|| caster.render_into(scene, view, frame)))
+        {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(e.to_string()),
+            Err(p) => Err(format!("panicked: {}", panic_message(&p))),
+        }
+    }
 }
 
 /// A backend that was asked for but does not run.
@@ -131,11 +159,7 @@ pub fn start(names: &[String]) -> (Vec<Running>, Vec<Skipped>) {
         // A backend may panic while starting (a driver, a bug): that is a backend that
         // cannot run here, not a crash of the whole run.
         match std::panic::catch_unwind(start) {
-            Ok(Ok(caster)) => running.push(Running {
-                name: name.clone(),
-                device: caster.device(),
-                caster,
-            }),
+            Ok(Ok(caster)) => running.push(Running::new(name.clone(), caster)),
             Ok(Err(reason)) => skipped.push(Skipped {
                 name: name.clone(),
                 reason: format!("cannot start: {reason}"),
@@ -159,11 +183,7 @@ pub fn start_peers(threads: usize) -> (Vec<Running>, Vec<Skipped>) {
     let mut skipped = Vec::new();
     #[cfg(feature = "peers")]
     match crate::peers::FidgetCaster::new(Some(threads)) {
-        Ok(c) => running.push(Running {
-            name: "fidget".into(),
-            device: c.device(),
-            caster: Box::new(c),
-        }),
+        Ok(c) => running.push(Running::new("fidget", Box::new(c))),
         Err(e) => skipped.push(Skipped {
             name: "fidget".into(),
             reason: format!("cannot start: {e}"),

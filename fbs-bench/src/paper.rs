@@ -1,13 +1,12 @@
 //! `fbs-bench paper`: render `paper-N` on each backend, record every timed frame.
 
-use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 
 use fbs_core::{builtin, FlatScene, Frame, View};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::args::PaperArgs;
-use crate::backends::{self, Running, Skipped};
+use crate::backends::{self, Skipped};
 use crate::csv::{AgreementRow, RawRow};
 use crate::meta::{self, GitRevision, UtcTime};
 use crate::stats::BASELINE;
@@ -79,15 +78,6 @@ fn progress(total: u64) -> ProgressBar {
     pb
 }
 
-/// Render one frame, turning a panic into an error.
-fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<Frame, String> {
-    match std::panic::catch_unwind(AssertUnwindSafe(|| b.caster.render(scene, view))) {
-        Ok(Ok(f)) => Ok(f),
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(p) => Err(format!("panicked: {}", backends::panic_message(&p))),
-    }
-}
-
 /// Measure: warm-up and timed frames of every N on every backend that starts. Prints
 /// progress to stderr; writes nothing.
 pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run, BenchError> {
@@ -122,11 +112,12 @@ pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run
         let mut others: Vec<(String, Frame)> = Vec::new();
         for b in running.iter_mut() {
             pb.set_message(format!("{} paper-{n}", b.name));
-            let mut last = None;
+            let mut timed = false;
             let mut failed = None;
             for i in 0..per {
-                match render(b, &scene, &view) {
-                    Ok(frame) => {
+                match b.render(&scene, &view) {
+                    Ok(()) => {
+                        let frame = &b.frame;
                         pb.inc(1);
                         if i < args.warmup as u64 {
                             continue;
@@ -145,7 +136,7 @@ pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run
                             cell_tests: s.cell_tests,
                             image_hash: frame.image_hash(),
                         });
-                        last = Some(frame);
+                        timed = true;
                     }
                     Err(message) => {
                         pb.inc(per - i);
@@ -163,7 +154,8 @@ pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run
                 });
                 continue;
             }
-            if let Some(frame) = last {
+            if timed {
+                let frame = b.frame.clone();
                 if b.name == BASELINE {
                     reference = Some(frame);
                 } else {

@@ -21,7 +21,6 @@
 //! issue #8); the charts are drawn from the CSV alone ([`crate::scaleplot`], also
 //! `fbs-bench plot-scaling DIR`).
 
-use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -429,11 +428,7 @@ pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
     for name in names {
         if name == CPU {
             match fbs_cpu::CpuCaster::new(Some(threads)) {
-                Ok(c) => running.push(Running {
-                    name: name.clone(),
-                    device: fbs_core::RayCaster::device(&c),
-                    caster: Box::new(c),
-                }),
+                Ok(c) => running.push(Running::new(name.clone(), Box::new(c))),
                 Err(e) => skipped.push(Skipped {
                     name: name.clone(),
                     reason: format!("cannot start: {e}"),
@@ -461,19 +456,15 @@ pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
     (running, skipped)
 }
 
-/// Render one frame, timed from outside, turning a panic into an error.
-fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<(Frame, f64), String> {
+/// Render one frame into `b.frame`, timed from outside (ms).
+fn render(b: &mut Running, scene: &FlatScene, view: &View) -> Result<f64, String> {
     let t0 = Instant::now();
-    match std::panic::catch_unwind(AssertUnwindSafe(|| b.caster.render(scene, view))) {
-        Ok(Ok(f)) => Ok((f, t0.elapsed().as_secs_f64() * 1e3)),
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(p) => Err(format!("panicked: {}", backends::panic_message(&p))),
-    }
+    b.render(scene, view)?;
+    Ok(t0.elapsed().as_secs_f64() * 1e3)
 }
 
-/// A measured scene on one backend.
+/// A measured scene on one backend (its last frame is the backend's `frame`).
 struct Measured {
-    frame: Frame,
     samples: Samples,
     over_budget_warmup: bool,
 }
@@ -486,22 +477,20 @@ struct Samples {
 }
 
 impl Samples {
-    /// Time `frames` more frames.
+    /// Time `frames` more frames (the last one stays in `b.frame`).
     fn take(
         &mut self,
         b: &mut Running,
         scene: &FlatScene,
         view: &View,
         frames: u32,
-    ) -> Result<Frame, String> {
-        let mut last = None;
+    ) -> Result<(), String> {
         for _ in 0..frames.max(1) {
-            let (f, ms) = render(b, scene, view)?;
+            let ms = render(b, scene, view)?;
             self.wall.push(ms);
-            self.own.push(f.stats.frame_ms);
-            last = Some(f);
+            self.own.push(b.frame.stats.frame_ms);
         }
-        Ok(last.expect("at least one frame"))
+        Ok(())
     }
 
     /// Write the medians, the fastest frame and the count into the row.
@@ -520,21 +509,19 @@ fn measure(
     frames: u32,
     budget_ms: f64,
 ) -> Result<Measured, String> {
-    let (warm, warm_ms) = render(b, scene, view)?;
+    let warm_ms = render(b, scene, view)?;
     if budget_ms > 0.0 && warm_ms > budget_ms {
         return Ok(Measured {
             samples: Samples {
                 wall: vec![warm_ms],
-                own: vec![warm.stats.frame_ms],
+                own: vec![b.frame.stats.frame_ms],
             },
-            frame: warm,
             over_budget_warmup: true,
         });
     }
     let mut samples = Samples::default();
-    let frame = samples.take(b, scene, view, frames)?;
+    samples.take(b, scene, view, frames)?;
     Ok(Measured {
-        frame,
         samples,
         over_budget_warmup: false,
     })
@@ -623,16 +610,17 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
             } else {
                 match measure(b, &flat, &view, o.frames, o.budget_ms) {
                     Ok(m) => {
-                        let st = &m.frame.stats;
+                        let frame = &b.frame;
+                        let st = &frame.stats;
                         m.samples.fill(&mut row);
                         if st.cell_tests > 0 || st.terms_evaluated > 0 {
                             row.cells_per_pixel = Some(st.cell_tests as f64 / pixels);
                             row.terms_per_pixel = Some(st.terms_evaluated as f64 / pixels);
                         }
-                        row.hit_pixels = Some(m.frame.count_hits());
-                        row.errors = reference.as_ref().map(|r| errors(r, &m.frame));
+                        row.hit_pixels = Some(frame.count_hits());
+                        row.errors = reference.as_ref().map(|r| errors(r, frame));
                         row.depth_off_pixels =
-                            reference.as_ref().map(|r| depth_off_pixels(r, &m.frame));
+                            reference.as_ref().map(|r| depth_off_pixels(r, frame));
                         if m.over_budget_warmup {
                             row.note = format!(
                                 "warm-up frame only: {:.0} ms > --budget-ms {}",
@@ -1018,7 +1006,7 @@ pub fn write_readme(
 - machine: {} ({}, {} logical CPUs)\n\
 - load average (1, 5, 15 min): {} at the start, {} at the end\n\
 - date (UTC): {}; the run took {:.0} s\n\
-- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render()`, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
+- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render_into()` into the backend's kept frame, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
         o.command,
         meta::hostname(),
         fbs_cpu::cpu_model(),

@@ -426,6 +426,8 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     let mut cells = 0u64;
     let mut run = || -> Result<(), CliError> {
         let mut cached: Option<(FlatScene, View)> = None;
+        // One frame's buffers, written over by every frame.
+        let mut f = Frame::default();
         for (i, &t) in times.iter().enumerate() {
             let s0 = Instant::now();
             if cached.is_none() || !anim.is_static() {
@@ -434,7 +436,9 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
             }
             let (flat, view) = cached.as_ref().expect("set above");
             scene_ms.push(s0.elapsed().as_secs_f64() * 1e3);
-            let f = backend.render(flat, view).map_err(render_error)?;
+            backend
+                .render_into(flat, view, &mut f)
+                .map_err(render_error)?;
             render_ms.push(f.stats.frame_ms);
             hits += f.stats.hit_pixels;
             cells += f.stats.cell_tests;

@@ -191,25 +191,26 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let mut backend = backends::create(&choice)?;
     let mut frames_ms = Vec::with_capacity(a.repeat);
     let mut gpu_ms = Vec::new();
-    let mut frame: Option<Frame> = None;
+    // One frame's buffers, written over by every repeat (no fresh memory per frame).
+    let mut frame = Frame::default();
     for _ in 0..a.repeat {
-        let f = backend.render(&flat, &view).map_err(|e| match e {
-            fbs_core::RenderError::View(v) => CliError::input(v),
-            fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
-            fbs_core::RenderError::Unavailable { backend, reason }
-                if backend.contains("--method") =>
-            {
-                CliError::input(format!("{backend}: {reason}"))
-            }
-            other => CliError::failure(other),
-        })?;
-        frames_ms.push(f.stats.frame_ms);
-        if let Some(g) = f.stats.gpu_ms {
+        backend
+            .render_into(&flat, &view, &mut frame)
+            .map_err(|e| match e {
+                fbs_core::RenderError::View(v) => CliError::input(v),
+                fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
+                fbs_core::RenderError::Unavailable { backend, reason }
+                    if backend.contains("--method") =>
+                {
+                    CliError::input(format!("{backend}: {reason}"))
+                }
+                other => CliError::failure(other),
+            })?;
+        frames_ms.push(frame.stats.frame_ms);
+        if let Some(g) = frame.stats.gpu_ms {
             gpu_ms.push(g);
         }
-        frame = Some(f);
     }
-    let frame = frame.expect("repeat >= 1");
     let out = a
         .output
         .clone()

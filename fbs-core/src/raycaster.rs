@@ -139,6 +139,27 @@ pub trait RayCaster {
 
     /// Render one frame of `scene` for `view`.
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError>;
+
+    /// Render one frame into `frame`, reusing its buffers: the same frame as
+    /// [`render`](RayCaster::render) gives (pixels, counters), written over whatever `frame`
+    /// held, of any size. A caller that renders many frames — an animation,
+    /// `fbs render --repeat`, a benchmark — keeps one [`Frame`] and so does not take fresh
+    /// memory from the system for every frame (a 1024x1024 frame is 20 MB, which the allocator
+    /// hands back and maps again between frames: page faults that cost more than the ray
+    /// casting of a small scene). On an error `frame` holds a valid frame of unspecified
+    /// content.
+    ///
+    /// The default moves a [`render`](RayCaster::render)ed frame in; a backend overrides it
+    /// where it can write into the buffers it is given.
+    fn render_into(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        frame: &mut Frame,
+    ) -> Result<(), RenderError> {
+        *frame = self.render(scene, view)?;
+        Ok(())
+    }
 }
 
 impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
@@ -150,5 +171,13 @@ impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
     }
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
         (**self).render(scene, view)
+    }
+    fn render_into(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        frame: &mut Frame,
+    ) -> Result<(), RenderError> {
+        (**self).render_into(scene, view, frame)
     }
 }

@@ -210,7 +210,8 @@ impl CpuCaster {
         &self,
         scene: &FlatScene,
         view: &View,
-    ) -> Result<Frame, RenderError> {
+        frame: &mut Frame,
+    ) -> Result<(), RenderError> {
         if !(view.epsilon > 0.0 && view.epsilon.is_finite()) {
             return Err(ViewError::BadEpsilon(view.epsilon).into());
         }
@@ -253,7 +254,7 @@ impl CpuCaster {
             .map(|r| r.cols() as usize * r.rows() as usize)
             .sum();
         assert_eq!(covered, n, "phase 1 must partition the image");
-        let mut bufs = out::FrameBufs::new(n);
+        let mut bufs = out::FrameBufs::take(frame, n);
         let fixed_view = rays.is_orthographic().then(|| {
             let d = rays.ray_at(0.5, 0.5).1;
             [-d[0], -d[1], -d[2]]
@@ -306,7 +307,7 @@ impl CpuCaster {
         // SAFETY: every pixel was written (the jobs cover the image, asserted above, and each
         // writes all of its pixels).
         let (depth, normals, rgba) = unsafe { bufs.assume_init() };
-        let mut frame = Frame {
+        *frame = Frame {
             width: view.width,
             height: view.height,
             depth,
@@ -320,7 +321,7 @@ impl CpuCaster {
         stats.hit_pixels = work.hits;
         stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         frame.stats = stats;
-        Ok(frame)
+        Ok(())
     }
 }
 
@@ -344,9 +345,21 @@ impl RayCaster for CpuCaster {
     }
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        let mut frame = Frame::default();
+        self.render_into(scene, view, &mut frame)?;
+        Ok(frame)
+    }
+
+    /// Writes into `frame`'s own allocations (grown where they are too small).
+    fn render_into(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        frame: &mut Frame,
+    ) -> Result<(), RenderError> {
         match self.method {
-            Method::Interval => self.render_with::<IntervalMethod>(scene, view),
-            _ => self.render_with::<TaylorMethod>(scene, view),
+            Method::Interval => self.render_with::<IntervalMethod>(scene, view, frame),
+            _ => self.render_with::<TaylorMethod>(scene, view, frame),
         }
     }
 }

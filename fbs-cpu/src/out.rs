@@ -35,9 +35,14 @@ pub(crate) struct FrameBufs {
     rgba: Vec<MaybeUninit<[u8; 4]>>,
 }
 
-fn uninit<T>(n: usize) -> Vec<MaybeUninit<T>> {
-    let mut v = Vec::with_capacity(n);
-    // SAFETY: MaybeUninit needs no initialisation.
+/// `v`'s allocation as `n` uninitialised elements (grown where it is smaller).
+fn uninit<T>(v: Vec<T>, n: usize) -> Vec<MaybeUninit<T>> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: MaybeUninit<T> has T's layout; the length is set to 0, so nothing is read.
+    let mut v: Vec<MaybeUninit<T>> =
+        unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast(), 0, v.capacity()) };
+    v.reserve_exact(n);
+    // SAFETY: the capacity is at least n, and MaybeUninit needs no initialisation.
     unsafe { v.set_len(n) };
     v
 }
@@ -49,12 +54,13 @@ fn assume_init<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
 }
 
 impl FrameBufs {
-    /// Buffers of `n` pixels, uninitialised.
-    pub fn new(n: usize) -> Self {
+    /// Buffers of `n` pixels, uninitialised, in the allocations of `frame`'s buffers (which
+    /// are left empty; a frame of another size is fine).
+    pub fn take(frame: &mut fbs_core::Frame, n: usize) -> Self {
         FrameBufs {
-            depth: uninit(n),
-            normals: uninit(n),
-            rgba: uninit(n),
+            depth: uninit(std::mem::take(&mut frame.depth), n),
+            normals: uninit(std::mem::take(&mut frame.normals), n),
+            rgba: uninit(std::mem::take(&mut frame.rgba), n),
         }
     }
 

@@ -178,6 +178,76 @@ pub fn expect_pass<R: RayCaster + ?Sized>(
     }
 }
 
+/// The cases [`check_render_into`] renders, in order: the same size again (what `--repeat`
+/// does), then sizes that shrink and grow.
+pub const RENDER_INTO_CASES: &[&str] =
+    &["paper_16", "paper_16", "tiny_7x3", "odd_101x67", "paper_16"];
+
+/// `RayCaster::render_into` gives what `render` gives: the cases of [`RENDER_INTO_CASES`]
+/// are rendered into one reused [`Frame`](fbs_core::Frame) — at first one whose buffers do
+/// not even agree in length, and before each render filled with a hit's values — and each
+/// must equal, bit for bit and counter for
+/// counter, a frame `render` returns for the same case (a backend is compared with itself:
+/// the reference checks the pixels in the cases' own tests).
+pub fn check_render_into<R: RayCaster + ?Sized>(backend: &mut R) -> Result<(), String> {
+    let mut reused = fbs_core::Frame {
+        width: 3,
+        height: 2,
+        depth: vec![0.25; 7],
+        normals: vec![[1.0, 0.0, 0.0]; 2],
+        rgba: vec![[1, 2, 3, 4]; 100],
+        stats: Default::default(),
+    };
+    for name in RENDER_INTO_CASES {
+        let case = suite::case(name).ok_or_else(|| format!("no case `{name}`"))?;
+        let (scene, view) = (case.build)();
+        let flat = FlatScene::lower(&scene).map_err(|e| format!("{name}: {e}"))?;
+        let fresh = backend
+            .render(&flat, &view)
+            .map_err(|e| format!("{name}: render: {e}"))?;
+        // Whatever the buffers held, hits included, must be written over.
+        reused.depth.fill(0.25);
+        reused.normals.fill([1.0, 0.0, 0.0]);
+        reused.rgba.fill([1, 2, 3, 4]);
+        backend
+            .render_into(&flat, &view, &mut reused)
+            .map_err(|e| format!("{name}: render_into: {e}"))?;
+        let bits = |f: &fbs_core::Frame| {
+            let d: Vec<u32> = f.depth.iter().map(|v| v.to_bits()).collect();
+            let n: Vec<[u32; 3]> = f.normals.iter().map(|v| v.map(f32::to_bits)).collect();
+            (f.width, f.height, d, n)
+        };
+        if bits(&fresh) != bits(&reused) || fresh.rgba != reused.rgba {
+            return Err(format!(
+                "{name}: the frame rendered into a reused frame differs from `render`'s \
+                 ({}x{} with {}/{}/{} depth/normal/colour values against {}x{})",
+                reused.width,
+                reused.height,
+                reused.depth.len(),
+                reused.normals.len(),
+                reused.rgba.len(),
+                fresh.width,
+                fresh.height
+            ));
+        }
+        let counts = |f: &fbs_core::Frame| {
+            (
+                f.stats.cell_tests,
+                f.stats.terms_evaluated,
+                f.stats.hit_pixels,
+            )
+        };
+        if counts(&fresh) != counts(&reused) {
+            return Err(format!(
+                "{name}: counters (cells, terms, hits) {:?} from render_into, {:?} from render",
+                counts(&reused),
+                counts(&fresh)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// One `#[test]` per conformance case for a backend:
 ///
 /// ```ignore
@@ -186,7 +256,8 @@ pub fn expect_pass<R: RayCaster + ?Sized>(
 /// ```
 ///
 /// expands to `mod conformance { pub(crate) mod cpu { #[test] fn sphere() { ... } ... } }`, so
-/// each test is `conformance::cpu::<case>`. The factory is called once per test; the items of
+/// each test is `conformance::cpu::<case>`; one more, `conformance::cpu::render_into`, runs
+/// [`check_render_into`]. The factory is called once per test; the items of
 /// the invoking file's root are in scope for the precision and factory expressions.
 /// `conformance::<backend>::CASES` lists the case names. Several backends may share one
 /// invocation, separated by `;` (one `mod conformance` per file):
@@ -236,5 +307,11 @@ macro_rules! __conformance_tests {
                 $crate::expect_pass($label, &mut ($factory)(), stringify!($case), $precision);
             }
         )*
+        #[test]
+        fn render_into() {
+            if let Err(e) = $crate::check_render_into(&mut ($factory)()) {
+                panic!("{}: {e}", $label);
+            }
+        }
     };
 }
