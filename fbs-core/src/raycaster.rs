@@ -145,8 +145,8 @@ pub trait RayCaster {
     /// held, of any size. A caller that renders many frames — an animation,
     /// `fbs render --repeat`, a benchmark — keeps one [`Frame`] and so does not take fresh
     /// memory from the system for every frame (a 1024x1024 frame is 20 MB, which the allocator
-    /// hands back and maps again between frames: page faults that cost more than the ray
-    /// casting of a small scene). On an error `frame` holds a valid frame of unspecified
+    /// may hand back and map again between frames: page faults that cost about as much as
+    /// ray casting a small scene). On an error `frame` holds a valid frame of unspecified
     /// content.
     ///
     /// The default moves a [`render`](RayCaster::render)ed frame in; a backend overrides it
