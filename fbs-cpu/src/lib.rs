@@ -265,13 +265,19 @@ impl CpuCaster {
             scene,
             packets: self.packets,
         };
+        let jobs = Job::in_image_order(&tiles, &gaps);
         let work = self.pool.install(|| {
-            gaps.par_iter().for_each(|g| sink.misses(g));
-            tiles
-                .par_iter()
+            jobs.par_iter()
                 .map_init(
                     || subdivide::Scratch::new(scene),
-                    |scratch, tile| {
+                    |scratch, job| {
+                        let tile = match job {
+                            Job::Misses(r) => {
+                                sink.misses(r);
+                                return subdivide::TileWork::default();
+                            }
+                            Job::Tile(t) => *t,
+                        };
                         // The tile's output lines are fetched while its rays are solved.
                         sink.prefetch(&tile.rect);
                         match solver {
@@ -322,6 +328,43 @@ impl CpuCaster {
         stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         frame.stats = stats;
         Ok(())
+    }
+}
+
+/// One job of a frame's second phase: a tile to ray cast, or rows of a rectangle that phase 1
+/// rejected, whose misses are written.
+enum Job<'t> {
+    Tile(&'t subdivide::Tile),
+    Misses(subdivide::Rect),
+}
+
+impl<'t> Job<'t> {
+    /// Rows of a rejected rectangle per job.
+    const MISS_ROWS: u32 = 16;
+
+    /// The tiles and the rejected rectangles (cut into [`Self::MISS_ROWS`]-row pieces) as one
+    /// list in image order (by first row, then first column). So each worker writes misses
+    /// between its tiles — memory-bound writes beside ray casting, instead of both workers
+    /// writing misses at once and then both casting — with one join for the frame (measured in
+    /// docs/BENCHMARKS.md: 1–9 % off the frames).
+    fn in_image_order(tiles: &'t [subdivide::Tile], gaps: &[subdivide::Rect]) -> Vec<Job<'t>> {
+        let mut jobs: Vec<Job> = tiles.iter().map(Job::Tile).collect();
+        for g in gaps {
+            let mut r0 = g.r0;
+            while r0 <= g.r1 {
+                let r1 = g.r1.min(r0 + (Self::MISS_ROWS - 1));
+                jobs.push(Job::Misses(subdivide::Rect { r0, r1, ..*g }));
+                r0 = r1 + 1;
+            }
+        }
+        jobs.sort_unstable_by_key(|j| {
+            let r = match j {
+                Job::Tile(t) => &t.rect,
+                Job::Misses(r) => r,
+            };
+            (r.r0, r.c0)
+        });
+        jobs
     }
 }
 
