@@ -11,7 +11,7 @@
 //! the hardware prefetchers, which stop at page boundaries, do not fetch the lines ahead. So a
 //! tile asks for all of its lines (depth, normals, colours: 80 lines for 16x16 pixels) before
 //! its rays are solved, and a gap asks for each row's lines while it writes the row above
-//! ([`Sink::prefetch`], [`FrameOut::prefetch`]); that took 30–40 % off the frames of
+//! ([`Sink::prefetch`], [`FrameOut::prefetch`]); that took about 40–45 % off the frames of
 //! `paper-0`, `paper-16` and the sphere (docs/BENCHMARKS.md).
 //!
 //! Shading is [`fbs_core::shade::shade`] followed by [`fbs_core::shade::to_rgba8`], bit for
