@@ -28,6 +28,15 @@ pub const SEARCH_PIXELS: u32 = 4;
 /// (which keeps 4) it would cost 39 % (paper-1024 at 512²).
 pub const SEARCH_PIXELS_PACKETS: u32 = 16;
 
+/// In the tiles of [`SEARCH_PIXELS_PACKETS`], a failing cell of up to twice as many pixels
+/// goes to the searches too when its rays carry at most this many perturbations: a cell costs
+/// a fixed part (its box, the pending rays, the enclosures' and slopes' set-up) besides its
+/// terms, and with few terms the searches' segments are cheaper than two more levels of cells
+/// (more segments and terms counted, less time: wall pairs at 1024², 2 threads, with 2, 3, 4,
+/// 6: paper-1024 0.927, 0.932, 0.929, 0.922; paper-16384 0.928, 0.942, 0.939, 0.976;
+/// bumps-256 0.971, 0.976, 0.971, 0.954; 8 costs paper-16384 5 %; docs/BENCHMARKS.md).
+pub const SEARCH_FEW_TERMS: usize = 4;
+
 /// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
 /// tile's perturbations encloses its terms, value and slope, as one first-order Taylor form
 /// ([`fbs_core::bound::CellSum`], [`fbs_core::bound::CellSlopeSum`], with the Taylor method):
@@ -1119,8 +1128,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             }
             // A small cell whose rays are not all monotone: each ray's 1D search from here
             // costs less than the two more levels of cells (enclosures and slopes) down to
-            // single pixels.
-            if r.cols() * r.rows() <= self.search_pixels {
+            // single pixels; a cell twice that size too where its rays carry few terms.
+            let px = r.cols() * r.rows();
+            if px <= self.search_pixels
+                || (self.search_pixels == SEARCH_PIXELS_PACKETS
+                    && px <= 2 * SEARCH_PIXELS_PACKETS
+                    && self.scratch.levels[level + 1].len() <= SEARCH_FEW_TERMS)
+            {
                 self.search_cell(&r, t0, t1, level + 1);
                 return;
             }
