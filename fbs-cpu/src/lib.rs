@@ -17,7 +17,8 @@
 //! 2. **Cells in a tile** (in parallel over tiles, on a rayon pool): the 3D recursion splits
 //!    the tile or its depth range, whichever is longer in scene units, until single pixels
 //!    (or cells of at most [`subdivide::SEARCH_PIXELS`] pixels whose rays are not proven
-//!    monotone, [`subdivide::SEARCH_PIXELS_PACKETS`] where the searches run in packets); then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
+//!    monotone, [`subdivide::SEARCH_PIXELS_PACKETS`] where the searches run in packets, twice that
+//!    with at most [`subdivide::SEARCH_FEW_TERMS`] perturbations); then each ray's segment is subdivided in 1D ([`ray`]), where every quadric is an exact
 //!    quadratic in t. Once a segment is proven to hold a single simple root (a sign change and
 //!    a derivative enclosure that excludes zero) a safeguarded Newton iteration finishes it to
 //!    far below the scene's epsilon.
