@@ -485,15 +485,16 @@ impl FrameState {
         Ok(())
     }
 
-    /// Render one frame. Every error leaves the state consistent for the next frame (or, for
-    /// a lost device, failing every next frame).
+    /// Render one frame into `out` (its buffers reused). Every error leaves the state
+    /// consistent for the next frame (or, for a lost device, failing every next frame).
     pub(crate) fn render(
         &mut self,
         gpu: &Gpu,
         pipe: &Pipeline,
         scene: &FlatScene,
         view: &View,
-    ) -> Result<Frame, RenderError> {
+        out: &mut Frame,
+    ) -> Result<(), RenderError> {
         let start = Instant::now();
         if let Some(msg) = &self.lost {
             return Err(RenderError::DeviceLost(msg.clone()));
@@ -639,9 +640,11 @@ impl FrameState {
             _ => None,
         };
         let (w, h) = (view.width, view.height);
-        let decoded = pixels
+        let flags = pixels
             .host()
-            .read(d, pixel_bytes, |bytes| gpu::unpack_frame(bytes, w, h))?
+            .read(d, pixel_bytes, |bytes| {
+                gpu::unpack_frame_into(bytes, w, h, out)
+            })?
             .map_err(pack_error)?;
         if self.uploaded.is_none() {
             self.uploaded = Some(scene.clone());
@@ -653,7 +656,6 @@ impl FrameState {
                 messages.since(messages_before).join("; ")
             )));
         }
-        let (mut frame, flags) = decoded;
         self.last_flags = flags;
         // Mesa's llvmpipe (lavapipe) silently ends every loop nest after 65535 iterations; the
         // kernel flags pixels that went past its budget, and such a frame would be wrong there.
@@ -662,9 +664,9 @@ impl FrameState {
         if llvmpipe && flags & gpu::FLAG_LOOP_BUDGET != 0 {
             return Err(gpu::loop_cap_error(&gpu.info.name));
         }
-        frame.stats.gpu_ms = gpu_ms;
-        frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(frame)
+        out.stats.gpu_ms = gpu_ms;
+        out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(())
     }
 
     /// Record the frame's command buffer.

@@ -166,14 +166,16 @@ impl FrameState {
         }
     }
 
-    /// Render one frame. Every error leaves the state consistent for the next frame.
+    /// Render one frame into `out` (its buffers reused). Every error leaves the state
+    /// consistent for the next frame.
     pub(crate) fn render(
         &mut self,
         gpu: &Gpu,
         pipe: &Pipeline,
         scene: &FlatScene,
         view: &View,
-    ) -> Result<Frame, RenderError> {
+        out: &mut Frame,
+    ) -> Result<(), RenderError> {
         let start = Instant::now();
         if let Some(msg) = gpu.errors.lost() {
             return Err(RenderError::DeviceLost(msg));
@@ -360,7 +362,7 @@ impl FrameState {
             return Err(e);
         }
         let decoded = match readback_buf.slice(0..pixel_bytes).get_mapped_range() {
-            Ok(v) => gpu::unpack_frame(&v, view.width, view.height).map_err(pack_error),
+            Ok(v) => gpu::unpack_frame_into(&v, view.width, view.height, out).map_err(pack_error),
             Err(e) => Err(RenderError::Backend(format!(
                 "mapping the readback buffer: {e}"
             ))),
@@ -384,14 +386,14 @@ impl FrameState {
             self.reset();
             return Err(RenderError::Backend(format!("wgpu: {}", stray.join("; "))));
         }
-        let (mut frame, flags) = decoded?;
+        let flags = decoded?;
         self.last_flags = flags;
         if gpu.loop_limited && flags & gpu::FLAG_LOOP_BUDGET != 0 {
             return Err(gpu::loop_cap_error(&gpu.info.name));
         }
-        frame.stats.gpu_ms = gpu_ms;
-        frame.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(frame)
+        out.stats.gpu_ms = gpu_ms;
+        out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(())
     }
 
     /// Forget every buffer: the next frame allocates and uploads everything again.

@@ -170,7 +170,20 @@ impl RayCaster for WgpuCaster {
     }
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
-        self.frame.render(&self.gpu, &self.pipeline, scene, view)
+        let mut frame = Frame::default();
+        self.render_into(scene, view, &mut frame)?;
+        Ok(frame)
+    }
+
+    /// Decodes the read-back pixels into `frame`'s own allocations.
+    fn render_into(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        frame: &mut Frame,
+    ) -> Result<(), RenderError> {
+        self.frame
+            .render(&self.gpu, &self.pipeline, scene, view, frame)
     }
 }
 

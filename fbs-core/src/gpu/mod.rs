@@ -87,7 +87,8 @@
 pub mod pack;
 
 pub use pack::{
-    pack_params, unpack_frame, GpuObject, GpuParams, GpuPert, GpuPixel, GpuScene, PackError,
+    pack_params, unpack_frame, unpack_frame_into, GpuObject, GpuParams, GpuPert, GpuPixel,
+    GpuScene, PackError,
 };
 
 use std::fmt::Write as _;

@@ -562,6 +562,19 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
 /// [`Frame`], with counters summed; also returns the OR of every pixel's `FLAG_*` bits.
 /// Timings are left at zero for the backend to fill in.
 pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32), PackError> {
+    let mut frame = Frame::default();
+    let flags = unpack_frame_into(bytes, width, height, &mut frame)?;
+    Ok((frame, flags))
+}
+
+/// [`unpack_frame`] into `frame`, reusing its buffers' allocations (what a backend's
+/// `RayCaster::render_into` does); returns the flags. On an error `frame` is unchanged.
+pub fn unpack_frame_into(
+    bytes: &[u8],
+    width: u32,
+    height: u32,
+    frame: &mut Frame,
+) -> Result<u32, PackError> {
     let n = width as usize * height as usize;
     let need = n * GpuPixel::SIZE;
     if bytes.len() < need {
@@ -570,9 +583,13 @@ pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32
             need,
         });
     }
-    let mut depth = Vec::with_capacity(n);
-    let mut normals = Vec::with_capacity(n);
-    let mut rgba = Vec::with_capacity(n);
+    let (depth, normals, rgba) = (&mut frame.depth, &mut frame.normals, &mut frame.rgba);
+    depth.clear();
+    normals.clear();
+    rgba.clear();
+    depth.reserve(n);
+    normals.reserve(n);
+    rgba.reserve(n);
     let mut stats = FrameStats::default();
     let mut flags = 0u32;
     for chunk in bytes[..need].chunks_exact(GpuPixel::SIZE) {
@@ -596,17 +613,10 @@ pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32
         stats.terms_evaluated += px.terms as u64;
         flags |= px.flags;
     }
-    Ok((
-        Frame {
-            width,
-            height,
-            depth,
-            normals,
-            rgba,
-            stats,
-        },
-        flags,
-    ))
+    frame.width = width;
+    frame.height = height;
+    frame.stats = stats;
+    Ok(flags)
 }
 
 /// Whether any pixel's tile overflowed its perturbation list (from [`unpack_frame`]'s flags).
