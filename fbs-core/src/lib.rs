@@ -42,4 +42,4 @@ pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };
 pub use quadric::{Affine, Isotropic, Quadric, RayQuadratic, Vec3};
-pub use raycaster::{Frame, FrameStats, RayCaster, RenderError, View};
+pub use raycaster::{render_new, Frame, FrameStats, RayCaster, RenderError, View};

@@ -162,6 +162,18 @@ pub trait RayCaster {
     }
 }
 
+/// A new frame from [`RayCaster::render_into`]: the `render` of a backend that overrides
+/// `render_into` (`fn render(..) { fbs_core::render_new(self, scene, view) }`).
+pub fn render_new<R: RayCaster + ?Sized>(
+    caster: &mut R,
+    scene: &FlatScene,
+    view: &View,
+) -> Result<Frame, RenderError> {
+    let mut frame = Frame::default();
+    caster.render_into(scene, view, &mut frame)?;
+    Ok(frame)
+}
+
 impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
     fn name(&self) -> &str {
         (**self).name()

@@ -389,9 +389,7 @@ impl RayCaster for CpuCaster {
     }
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
-        let mut frame = Frame::default();
-        self.render_into(scene, view, &mut frame)?;
-        Ok(frame)
+        fbs_core::render_new(self, scene, view)
     }
 
     /// Writes into `frame`'s own allocations (grown where they are too small).

@@ -170,9 +170,7 @@ impl RayCaster for WgpuCaster {
     }
 
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
-        let mut frame = Frame::default();
-        self.render_into(scene, view, &mut frame)?;
-        Ok(frame)
+        fbs_core::render_new(self, scene, view)
     }
 
     /// Decodes the read-back pixels into `frame`'s own allocations.
