@@ -583,32 +583,32 @@ pub fn unpack_frame_into(
             need,
         });
     }
-    let (depth, normals, rgba) = (&mut frame.depth, &mut frame.normals, &mut frame.rgba);
-    depth.clear();
-    normals.clear();
-    rgba.clear();
-    depth.reserve(n);
-    normals.reserve(n);
-    rgba.reserve(n);
+    // Sized first, then written through iterators: no capacity check per pixel.
+    frame.depth.resize(n, 0.0);
+    frame.normals.resize(n, [0.0; 3]);
+    frame.rgba.resize(n, [0; 4]);
     let mut stats = FrameStats::default();
     let mut flags = 0u32;
-    for chunk in bytes[..need].chunks_exact(GpuPixel::SIZE) {
+    let word = |c: &[u8], i: usize| {
+        u32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]])
+    };
+    let pixels = frame
+        .depth
+        .iter_mut()
+        .zip(frame.normals.iter_mut())
+        .zip(frame.rgba.iter_mut())
+        .zip(bytes[..need].chunks_exact(GpuPixel::SIZE));
+    for (((d, nrm), c), chunk) in pixels {
+        let chunk: &[u8; GpuPixel::SIZE] = chunk.try_into().expect("chunks_exact");
         let mut w = [0u32; 8];
         for (i, wi) in w.iter_mut().enumerate() {
-            *wi = u32::from_le_bytes([
-                chunk[4 * i],
-                chunk[4 * i + 1],
-                chunk[4 * i + 2],
-                chunk[4 * i + 3],
-            ]);
+            *wi = word(chunk, i);
         }
         let px = GpuPixel::from_words(&w);
-        if !px.depth.is_nan() {
-            stats.hit_pixels += 1;
-        }
-        depth.push(px.depth);
-        normals.push(px.normal);
-        rgba.push(px.rgba.to_le_bytes());
+        stats.hit_pixels += u64::from(!px.depth.is_nan());
+        *d = px.depth;
+        *nrm = px.normal;
+        *c = px.rgba.to_le_bytes();
         stats.cell_tests += px.cells as u64;
         stats.terms_evaluated += px.terms as u64;
         flags |= px.flags;
