@@ -17,6 +17,11 @@
 //! ([`crate::methods::first_nonnegative`], [`crate::ray::OneObject::eval`],
 //! [`crate::ray::refine_with`], [`crate::ray::hit_at`], the shading of [`crate::out::Shader`]):
 //! the frames are bit-identical at every width (`tests/packets.rs`).
+//!
+//! A packet's Newton refinement is one chain of dependent steps (the terms' sum, a division,
+//! the next point), which keeps few of the core's units busy; so the monotone packets of a cell
+//! are solved two at a time ([`resolve_pair`]), their iterations interleaved, each with the
+//! operations it has alone.
 
 use std::mem::MaybeUninit;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
@@ -756,35 +761,72 @@ fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W::M) {
 /// `f(a) = fa < 0 <= f(b) = fb`), the lanes iterating together until each has returned.
 #[inline(always)]
 fn refine<W: Wide>(terms: &Terms<W>, a: W, b: W, fa: W, fb: W, eps: f64, todo: W::M) -> W {
+    let [t] = refine_n([terms], [a], [b], [fa], [fb], eps, [todo]);
+    t
+}
+
+/// [`refine`] of `K` packets at once, each with its own terms, brackets and lanes: the same
+/// operations on each packet as [`refine`] alone (the same results), their iterations
+/// interleaved. An iteration is a chain of dependent steps (the terms' sum, the Newton
+/// division, the next point), so one packet leaves most of the core's units idle; two
+/// independent chains fill them.
+#[inline(always)]
+fn refine_n<W: Wide, const K: usize>(
+    terms: [&Terms<W>; K],
+    a: [W; K],
+    b: [W; K],
+    fa: [W; K],
+    fb: [W; K],
+    eps: f64,
+    todo: [W::M; K],
+) -> [W; K] {
+    // Loops, not closures, over the packets: a closure is compiled without the vector
+    // features of the function it is written in, and its intrinsics would not inline.
     let zero = W::splat(0.0);
     let half = W::splat(0.5);
     let (mut lo, mut hi) = (a, b);
-    let mut t = W::select(fb.gt(fa), a - fa * (b - a) / (fb - fa), half * (a + b));
-    let tol_b = W::splat(1e-13) * (W::splat(1.0) + b.abs());
-    let tol_e = W::splat(eps * 1e-3);
-    let tol = W::select(tol_b.gt(tol_e), tol_b, tol_e);
+    let (mut t, mut tol) = (a, a);
+    for k in 0..K {
+        let (a, b, fa, fb) = (a[k], b[k], fa[k], fb[k]);
+        t[k] = W::select(fb.gt(fa), a - fa * (b - a) / (fb - fa), half * (a + b));
+        let tol_b = W::splat(1e-13) * (W::splat(1.0) + b.abs());
+        let tol_e = W::splat(eps * 1e-3);
+        tol[k] = W::select(tol_b.gt(tol_e), tol_b, tol_e);
+    }
     let mut out = b;
     let mut live = todo;
     for _ in 0..100 {
-        if W::bits(live) == 0 {
+        let mut any = 0;
+        for m in live {
+            any |= W::bits(m);
+        }
+        if any == 0 {
             return out;
         }
-        let (f, df) = terms.eval(t);
-        let up = f.ge(zero);
-        hi = W::select(up, t, hi);
-        lo = W::select(up, lo, t);
-        let stop = f.eq(zero) | (hi - lo).le(tol);
-        let step = W::select(df.ne(zero), f / df, W::splat(f64::INFINITY));
-        let tn = t - step;
-        let inside = tn.gt(lo) & tn.lt(hi);
-        let close = inside & step.abs().le(tol);
-        let done = stop | close;
-        out = W::select(live & done, W::select(stop, hi, tn), out);
-        live = live & !done;
-        t = W::select(inside, tn, half * (lo + hi));
+        for k in 0..K {
+            if W::bits(live[k]) == 0 {
+                continue;
+            }
+            let (f, df) = terms[k].eval(t[k]);
+            let up = f.ge(zero);
+            hi[k] = W::select(up, t[k], hi[k]);
+            lo[k] = W::select(up, lo[k], t[k]);
+            let stop = f.eq(zero) | (hi[k] - lo[k]).le(tol[k]);
+            let step = W::select(df.ne(zero), f / df, W::splat(f64::INFINITY));
+            let tn = t[k] - step;
+            let inside = tn.gt(lo[k]) & tn.lt(hi[k]);
+            let close = inside & step.abs().le(tol[k]);
+            let done = stop | close;
+            out[k] = W::select(live[k] & done, W::select(stop, hi[k], tn), out[k]);
+            live[k] = live[k] & !done;
+            t[k] = W::select(inside, tn, half * (lo[k] + hi[k]));
+        }
     }
     // Lanes still iterating after 100 steps return their upper bracket end.
-    W::select(live, hi, out)
+    for k in 0..K {
+        out[k] = W::select(live[k], hi[k], out[k]);
+    }
+    out
 }
 
 /// Hit records of the lanes at depths `t` ([`crate::ray::hit_at`]; the colours come from a
@@ -905,17 +947,41 @@ fn plain_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
 /// by safeguarded Newton ([`crate::subdivide`]'s `solve_monotone`).
 #[inline(always)]
 fn monotone_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
-    let pv = lanes::<W>(p);
+    monotone_n::<W, 1>(job, [p], [out]);
+}
+
+/// [`monotone_body`] of `K` packets of one job at once ([`refine_n`]: their refinements
+/// interleaved, and their hit records one after the other, independent work for the core).
+#[inline(always)]
+fn monotone_n<W: Wide, const K: usize>(job: &Job, p: [&Packet; K], out: [&mut Resolved; K]) {
+    // Loops, not closures (see `refine_n`).
     let zero = W::splat(0.0);
-    let mut terms = Terms::new(job, &pv);
-    terms.load(job, &pv);
-    let fa = terms.value(pv.s0);
-    let fb = terms.value(pv.s1);
-    let inside = fa.ge(zero);
-    let todo = !inside & fb.ge(zero);
-    let r = refine(&terms, pv.s0, pv.s1, fa, fb, job.eps, todo);
-    let t = W::select(todo, r, pv.s0);
-    finish(job, &pv, inside | todo, t, out);
+    let pv0 = lanes::<W>(p[0]);
+    let mut pv = [pv0; K];
+    for k in 1..K {
+        pv[k] = lanes::<W>(p[k]);
+    }
+    let mut terms: [MaybeUninit<Terms<W>>; K] = [const { MaybeUninit::uninit() }; K];
+    for k in 0..K {
+        let t = terms[k].write(Terms::new(job, &pv[k]));
+        t.load(job, &pv[k]);
+    }
+    // SAFETY: every slot is written just above.
+    let tr: [&Terms<W>; K] = unsafe { &*(&terms as *const _ as *const [Terms<W>; K]) }.each_ref();
+    let (mut s0, mut s1, mut fa, mut fb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
+    let (mut inside, mut todo) = ([zero.lt(zero); K], [zero.lt(zero); K]);
+    for k in 0..K {
+        (s0[k], s1[k]) = (pv[k].s0, pv[k].s1);
+        fa[k] = tr[k].value(s0[k]);
+        fb[k] = tr[k].value(s1[k]);
+        inside[k] = fa[k].ge(zero);
+        todo[k] = !inside[k] & fb[k].ge(zero);
+    }
+    let r = refine_n(tr, s0, s1, fa, fb, job.eps, todo);
+    for (k, out) in out.into_iter().enumerate() {
+        let t = W::select(todo[k], r[k], s0[k]);
+        finish(job, &pv[k], inside[k] | todo[k], t, out);
+    }
 }
 
 /// `axis_range` of `fbs_core::bound` (the exact range of `a d² + g d` over `[-h, h]`) lane
@@ -1187,6 +1253,16 @@ unsafe fn monotone_avx512(job: &Job, p: &Packet, out: &mut Resolved) {
     monotone_body::<V8>(job, p, out)
 }
 
+#[target_feature(enable = "avx2")]
+unsafe fn monotone2_avx2(job: &Job, p: [&Packet; 2], out: [&mut Resolved; 2]) {
+    monotone_n::<V4, 2>(job, p, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn monotone2_avx512(job: &Job, p: [&Packet; 2], out: [&mut Resolved; 2]) {
+    monotone_n::<V8, 2>(job, p, out)
+}
+
 /// The widest packets this CPU runs: AVX-512 (8 lanes), AVX2 (4), or none.
 pub(crate) fn best() -> Packets {
     if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx2")
@@ -1214,6 +1290,35 @@ pub(crate) fn resolve(width: Packets, job: &Job, p: &mut Packet, out: &mut Resol
             (Packets::Avx2, true) => plain_avx2(job, p, out),
             (Packets::Avx2, false) => monotone_avx2(job, p, out),
             (Packets::Off, _) => unreachable!("no packets without AVX2"),
+        }
+    }
+}
+
+/// [`resolve`] of two packets of one job: the monotone solves of both at once
+/// ([`monotone_n`]); the same results as one after the other.
+pub(crate) fn resolve_pair(
+    width: Packets,
+    job: &Job,
+    p: [&mut Packet; 2],
+    out: [&mut Resolved; 2],
+) {
+    let [p0, p1] = p;
+    let [o0, o1] = out;
+    if job.perts.is_empty() {
+        resolve(width, job, p0, o0);
+        resolve(width, job, p1, o1);
+        return;
+    }
+    debug_assert!(job.perts.len() <= ONE_OBJECT_MAX);
+    debug_assert!(p0.cap == width.lanes() && p1.cap == width.lanes());
+    p0.pad();
+    p1.pad();
+    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    unsafe {
+        match width {
+            Packets::Avx512 => monotone2_avx512(job, [p0, p1], [o0, o1]),
+            Packets::Avx2 => monotone2_avx2(job, [p0, p1], [o0, o1]),
+            Packets::Off => unreachable!("no packets without AVX2"),
         }
     }
 }

@@ -1338,8 +1338,11 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         if s0 > s1 {
             return;
         }
-        let mut p = packet::Packet::new(sink.packets, u.origin[2], s0, s1);
-        let mut res = packet::Resolved::new();
+        // Monotone packets are resolved two at a time (`packet::resolve_pair`): a full packet
+        // waits for the next one, and the two are solved together.
+        let mut p = [packet::Packet::new(sink.packets, u.origin[2], s0, s1); 2];
+        let mut res = [packet::Resolved::new(), packet::Resolved::new()];
+        let mut cur = 0;
         let w = self.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.rect.r0) * w;
@@ -1350,13 +1353,43 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 if self.done[i as usize] || !ray.is_live() {
                     continue;
                 }
-                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
-                    self.flush(&job, &mut p, &mut res, search);
+                if !p[cur].push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                    continue;
+                }
+                if search.is_some() {
+                    self.flush(&job, &mut p[0], &mut res[0], search);
+                } else if cur == 0 {
+                    cur = 1;
+                } else {
+                    self.flush_pair(&job, &mut p, &mut res);
+                    cur = 0;
                 }
             }
         }
-        if p.n > 0 {
-            self.flush(&job, &mut p, &mut res, search);
+        if p[1].n > 0 {
+            self.flush_pair(&job, &mut p, &mut res);
+        } else if p[0].n > 0 {
+            self.flush(&job, &mut p[0], &mut res[0], search);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// Resolve two monotone packets together (the first full) and write their hits into the
+    /// frame, the first packet's before the second's (as [`Self::flush`] one after the other).
+    fn flush_pair(
+        &mut self,
+        job: &packet::Job,
+        p: &mut [packet::Packet; 2],
+        res: &mut [packet::Resolved; 2],
+    ) {
+        let [p0, p1] = p;
+        let [r0, r1] = res;
+        packet::count(job, p0, &mut self.counters);
+        packet::count(job, p1, &mut self.counters);
+        packet::resolve_pair(self.sink.packets, job, [p0, p1], [r0, r1]);
+        for (p, r) in p.iter_mut().zip(res.iter()) {
+            self.write_hits(job, p, r);
+            p.n = 0;
         }
     }
 
