@@ -864,10 +864,10 @@ fn finish<W: Wide>(job: &Job, p: &PV<W>, hit: W::M, t: W, out: &mut Resolved) ->
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
     let entry = t.le(W::splat(job.tmin));
-    let m1 = W::splat(-1.0);
+    let k = W::splat(-1.0) / len;
     let mut nl = [zero; 3];
     for j in 0..3 {
-        let nv = m1 * g[j] / len;
+        let nv = g[j] * k;
         let fallback = W::select(entry, W::splat(job.entry_normal[j]), W::splat(-DIR[j]));
         nl[j] = W::select(ok & !entry, nv, fallback);
         out.n[j] = nl[j].to_lanes();

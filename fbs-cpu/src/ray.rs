@@ -611,7 +611,9 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
     let sign = if s.negated { 1.0 } else { -1.0 };
     let len = fbs_core::quadric::norm(g);
     let normal = if len > 0.0 && len.is_finite() {
-        [sign * g[0] / len, sign * g[1] / len, sign * g[2] / len]
+        // One division (the packets' hit records divide once per lane, too).
+        let k = sign / len;
+        [g[0] * k, g[1] * k, g[2] * k]
     } else {
         [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
     };
