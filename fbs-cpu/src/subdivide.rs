@@ -1338,8 +1338,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         if s0 > s1 {
             return;
         }
-        // Monotone packets are resolved two at a time (`packet::resolve_pair`): a full packet
-        // waits for the next one, and the two are solved together.
+        // Packets that are not searched are resolved two at a time (`packet::resolve_pair`):
+        // a full packet waits for the next one, and two monotone packets are solved together
+        // (closed-form ones one after the other).
         let mut p = [packet::Packet::new(sink.packets, u.origin[2], s0, s1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
