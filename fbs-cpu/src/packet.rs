@@ -1144,6 +1144,10 @@ fn search_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut Pack
     sc.segs.clear();
     sc.stack.push((p.s0, p.s1, all));
     let (mut live, mut hit, mut hit_t) = (all, 0u32, pv.s0);
+    // The roots to refine, one bracket per lane: a lane's sign change decides its hit (its
+    // search ends there), so the refinement waits until the tree is done and refines the
+    // lanes of all the segments at once (each lane's iterations the same as alone).
+    let (mut ra, mut rb, mut rfa, mut rfb, mut refining) = (pv.s0, pv.s1, zero, zero, 0u32);
     let mut visits = 0u64;
     while let Some((a, b, m)) = sc.stack.pop() {
         let m = m & live;
@@ -1157,18 +1161,21 @@ fn search_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut Pack
         let (aw, bw) = (W::splat(a), W::splat(b));
         let mono_m = W::bits(mono) & m;
         let mut found = W::bits(pos) & m;
-        let mut t = aw;
         if mono_m != 0 {
             let fa = terms.value(aw);
             let fb = terms.value(bw);
             let inside = fa.ge(zero);
             let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
             if W::bits(todo) != 0 {
-                t = W::select(todo, refine(&terms, aw, bw, fa, fb, job.eps, todo), aw);
+                ra = W::select(todo, aw, ra);
+                rb = W::select(todo, bw, rb);
+                rfa = W::select(todo, fa, rfa);
+                rfb = W::select(todo, fb, rfb);
+                refining |= W::bits(todo);
             }
             found |= mono_m & (W::bits(inside) | W::bits(todo));
         }
-        hit_t = W::select(W::from_bits(found), t, hit_t);
+        hit_t = W::select(W::from_bits(found), aw, hit_t);
         hit |= found;
         live &= !found;
         let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
@@ -1196,6 +1203,10 @@ fn search_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut Pack
             sc.stack.push((tc, b, undecided));
             sc.stack.push((a, tc, undecided));
         }
+    }
+    if refining != 0 {
+        let todo = W::from_bits(refining);
+        hit_t = W::select(todo, refine(&terms, ra, rb, rfa, rfb, job.eps, todo), hit_t);
     }
     finish(job, &pv, W::from_bits(hit), hit_t, out);
     visits
