@@ -19,9 +19,9 @@
 //! the frames are bit-identical at every width (`tests/packets.rs`).
 //!
 //! A packet's Newton refinement is one chain of dependent steps (the terms' sum, a division,
-//! the next point), which keeps few of the core's units busy; so the monotone packets of a cell
-//! are solved two at a time ([`resolve_pair`]), their iterations interleaved, each with the
-//! operations it has alone.
+//! the next point), which keeps few of the core's units busy; so a cell's monotone packets, and
+//! its searched packets, are solved two at a time ([`resolve_pair`], [`search_pair`]), their
+//! iterations interleaved, each with the operations it has alone.
 
 use std::mem::MaybeUninit;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
@@ -758,18 +758,11 @@ fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W::M) {
 }
 
 /// [`crate::ray::refine_with`] lane by lane on the lanes of `todo` (brackets `[a, b]` with
-/// `f(a) = fa < 0 <= f(b) = fb`), the lanes iterating together until each has returned.
-#[inline(always)]
-fn refine<W: Wide>(terms: &Terms<W>, a: W, b: W, fa: W, fb: W, eps: f64, todo: W::M) -> W {
-    let [t] = refine_n([terms], [a], [b], [fa], [fb], eps, [todo]);
-    t
-}
-
-/// [`refine`] of `K` packets at once, each with its own terms, brackets and lanes: the same
-/// operations on each packet as [`refine`] alone (the same results), their iterations
-/// interleaved. An iteration is a chain of dependent steps (the terms' sum, the Newton
-/// division, the next point), so one packet leaves most of the core's units idle; two
-/// independent chains fill them.
+/// `f(a) = fa < 0 <= f(b) = fb`), the lanes iterating together until each has returned; for
+/// `K` packets at once, each with its own terms, brackets and lanes, doing the same
+/// operations as alone (the same results), their iterations interleaved. An iteration is a
+/// chain of dependent steps (the terms' sum, the Newton division, the next point), so one
+/// packet leaves most of the core's units idle; two independent chains fill them.
 #[inline(always)]
 fn refine_n<W: Wide, const K: usize>(
     terms: [&Terms<W>; K],
@@ -1130,86 +1123,184 @@ pub(crate) struct PacketSearch {
 /// count), the hits in `out`.
 #[inline(always)]
 fn search_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut PacketSearch) -> u64 {
-    let pv = lanes::<W>(p);
+    let [v] = search_n::<W, 1>(job, [p], [out], [sc]);
+    v
+}
+
+/// One packet's search in [`search_n`]: the lanes still searching, the hits so far, the
+/// segments enclosed, and the roots to refine, one bracket `[ra, rb]` (with the values at its
+/// ends) per lane of `refining`: a lane's sign change decides its hit (its search ends
+/// there), so the refinement waits until the tree is done and refines the lanes of all the
+/// segments at once (each lane's iterations the same as alone).
+#[derive(Clone, Copy)]
+struct Searching<W: Wide> {
+    live: u32,
+    hit: u32,
+    hit_t: W,
+    visits: u64,
+    ra: W,
+    rb: W,
+    rfa: W,
+    rfb: W,
+    refining: u32,
+}
+
+/// [`search_body`] of `K` packets of one job at once: each packet goes down its own segment
+/// tree as alone (the same segments, decisions and results), one segment of each per step, and
+/// their refinements run together at the end ([`refine_n`]), independent chains of dependent
+/// steps interleaved. Loops, not closures, over the packets (see `refine_n`).
+#[inline(always)]
+fn search_n<W: Wide, const K: usize>(
+    job: &Job,
+    p: [&Packet; K],
+    out: [&mut Resolved; K],
+    sc: [&mut PacketSearch; K],
+) -> [u64; K] {
     let zero = W::splat(0.0);
-    let mut terms = Terms::new(job, &pv);
-    terms.load(job, &pv);
-    let all = if p.n >= 32 {
-        u32::MAX
-    } else {
-        (1u32 << p.n) - 1
-    };
-    sc.stack.clear();
-    sc.handed.clear();
-    sc.segs.clear();
-    sc.stack.push((p.s0, p.s1, all));
-    let (mut live, mut hit, mut hit_t) = (all, 0u32, pv.s0);
-    // The roots to refine, one bracket per lane: a lane's sign change decides its hit (its
-    // search ends there), so the refinement waits until the tree is done and refines the
-    // lanes of all the segments at once (each lane's iterations the same as alone).
-    let (mut ra, mut rb, mut rfa, mut rfb, mut refining) = (pv.s0, pv.s1, zero, zero, 0u32);
-    let mut visits = 0u64;
-    while let Some((a, b, m)) = sc.stack.pop() {
-        let m = m & live;
-        if m == 0 {
-            continue;
-        }
-        let ((vl, vh), (dl, dh)) = segment_sum(&terms, 0.5 * (a + b), 0.5 * (b - a));
-        let neg = vh.lt(zero);
-        let pos = !neg & vl.gt(zero);
-        let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
-        let (aw, bw) = (W::splat(a), W::splat(b));
-        let mono_m = W::bits(mono) & m;
-        let mut found = W::bits(pos) & m;
-        if mono_m != 0 {
-            let fa = terms.value(aw);
-            let fb = terms.value(bw);
-            let inside = fa.ge(zero);
-            let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
-            if W::bits(todo) != 0 {
-                ra = W::select(todo, aw, ra);
-                rb = W::select(todo, bw, rb);
-                rfa = W::select(todo, fa, rfa);
-                rfb = W::select(todo, fb, rfb);
-                refining |= W::bits(todo);
-            }
-            found |= mono_m & (W::bits(inside) | W::bits(todo));
-        }
-        hit_t = W::select(W::from_bits(found), aw, hit_t);
-        hit |= found;
-        live &= !found;
-        let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
-        if undecided != 0 && b - a <= job.eps {
-            // The scalar search takes these lanes from this segment on (and counts it).
-            visits += (m & !undecided).count_ones() as u64;
-            for k in 0..p.n {
-                if undecided >> k & 1 == 1 {
-                    let start = sc.segs.len();
-                    for &(sa, sb, sm) in &sc.stack {
-                        if sm >> k & 1 == 1 {
-                            sc.segs.push((sa, sb));
-                        }
-                    }
-                    sc.segs.push((a, b));
-                    sc.handed.push((k, start, sc.segs.len()));
+    let pv0 = lanes::<W>(p[0]);
+    let mut pv = [pv0; K];
+    for k in 1..K {
+        pv[k] = lanes::<W>(p[k]);
+    }
+    let mut terms: [MaybeUninit<Terms<W>>; K] = [const { MaybeUninit::uninit() }; K];
+    for k in 0..K {
+        let t = terms[k].write(Terms::new(job, &pv[k]));
+        t.load(job, &pv[k]);
+    }
+    // SAFETY: every slot is written just above.
+    let tr: [&Terms<W>; K] = unsafe { &*(&terms as *const _ as *const [Terms<W>; K]) }.each_ref();
+    let mut st = [Searching {
+        live: 0,
+        hit: 0,
+        hit_t: zero,
+        visits: 0,
+        ra: zero,
+        rb: zero,
+        rfa: zero,
+        rfb: zero,
+        refining: 0,
+    }; K];
+    for k in 0..K {
+        let all = if p[k].n >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << p[k].n) - 1
+        };
+        let sc = &mut *sc[k];
+        sc.stack.clear();
+        sc.handed.clear();
+        sc.segs.clear();
+        sc.stack.push((p[k].s0, p[k].s1, all));
+        (st[k].live, st[k].hit_t) = (all, pv[k].s0);
+        (st[k].ra, st[k].rb) = (pv[k].s0, pv[k].s1);
+    }
+    loop {
+        // The next segment of each packet's search (one its live lanes visit).
+        let mut seg = [None; K];
+        let mut any = false;
+        for k in 0..K {
+            while let Some((a, b, m)) = sc[k].stack.pop() {
+                let m = m & st[k].live;
+                if m != 0 {
+                    seg[k] = Some((a, b, m));
+                    any = true;
+                    break;
                 }
             }
-            live &= !undecided;
-            continue;
         }
-        visits += m.count_ones() as u64;
-        if undecided != 0 {
-            let tc = 0.5 * (a + b);
-            sc.stack.push((tc, b, undecided));
-            sc.stack.push((a, tc, undecided));
+        if !any {
+            break;
+        }
+        let mut sums = [((zero, zero), (zero, zero)); K];
+        for k in 0..K {
+            if let Some((a, b, _)) = seg[k] {
+                sums[k] = segment_sum(tr[k], 0.5 * (a + b), 0.5 * (b - a));
+            }
+        }
+        for k in 0..K {
+            if let Some(seg) = seg[k] {
+                visit(job, p[k], tr[k], sc[k], &mut st[k], seg, sums[k]);
+            }
         }
     }
-    if refining != 0 {
-        let todo = W::from_bits(refining);
-        hit_t = W::select(todo, refine(&terms, ra, rb, rfa, rfb, job.eps, todo), hit_t);
+    let (mut ra, mut rb, mut rfa, mut rfb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
+    let mut todo = [zero.lt(zero); K];
+    for k in 0..K {
+        (ra[k], rb[k], rfa[k], rfb[k]) = (st[k].ra, st[k].rb, st[k].rfa, st[k].rfb);
+        todo[k] = W::from_bits(st[k].refining);
     }
-    finish(job, &pv, W::from_bits(hit), hit_t, out);
+    let r = refine_n(tr, ra, rb, rfa, rfb, job.eps, todo);
+    let mut visits = [0; K];
+    for (k, out) in out.into_iter().enumerate() {
+        let hit_t = W::select(todo[k], r[k], st[k].hit_t);
+        finish(job, &pv[k], W::from_bits(st[k].hit), hit_t, out);
+        visits[k] = st[k].visits;
+    }
     visits
+}
+
+/// The decisions of [`search_n`] on segment `(a, b)` for the lanes of mask `m`, given its
+/// enclosures `((value lo, hi), (derivative lo, hi))`: hits recorded (their roots to refine
+/// kept in `st`), undecided lanes pushed as the two halves or, at epsilon, handed over.
+#[inline(always)]
+fn visit<W: Wide>(
+    job: &Job,
+    p: &Packet,
+    terms: &Terms<W>,
+    sc: &mut PacketSearch,
+    st: &mut Searching<W>,
+    (a, b, m): (f64, f64, u32),
+    ((vl, vh), (dl, dh)): ((W, W), (W, W)),
+) {
+    let zero = W::splat(0.0);
+    let neg = vh.lt(zero);
+    let pos = !neg & vl.gt(zero);
+    let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
+    let (aw, bw) = (W::splat(a), W::splat(b));
+    let mono_m = W::bits(mono) & m;
+    let mut found = W::bits(pos) & m;
+    if mono_m != 0 {
+        let fa = terms.value(aw);
+        let fb = terms.value(bw);
+        let inside = fa.ge(zero);
+        let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
+        if W::bits(todo) != 0 {
+            st.ra = W::select(todo, aw, st.ra);
+            st.rb = W::select(todo, bw, st.rb);
+            st.rfa = W::select(todo, fa, st.rfa);
+            st.rfb = W::select(todo, fb, st.rfb);
+            st.refining |= W::bits(todo);
+        }
+        found |= mono_m & (W::bits(inside) | W::bits(todo));
+    }
+    st.hit_t = W::select(W::from_bits(found), aw, st.hit_t);
+    st.hit |= found;
+    st.live &= !found;
+    let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
+    if undecided != 0 && b - a <= job.eps {
+        // The scalar search takes these lanes from this segment on (and counts it).
+        st.visits += (m & !undecided).count_ones() as u64;
+        for k in 0..p.n {
+            if undecided >> k & 1 == 1 {
+                let start = sc.segs.len();
+                for &(sa, sb, sm) in &sc.stack {
+                    if sm >> k & 1 == 1 {
+                        sc.segs.push((sa, sb));
+                    }
+                }
+                sc.segs.push((a, b));
+                sc.handed.push((k, start, sc.segs.len()));
+            }
+        }
+        st.live &= !undecided;
+        return;
+    }
+    st.visits += m.count_ones() as u64;
+    if undecided != 0 {
+        let tc = 0.5 * (a + b);
+        sc.stack.push((tc, b, undecided));
+        sc.stack.push((a, tc, undecided));
+    }
 }
 
 #[target_feature(enable = "avx2")]
@@ -1220,6 +1311,26 @@ unsafe fn search_avx2(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut Packet
 #[target_feature(enable = "avx512f,avx2")]
 unsafe fn search_avx512(job: &Job, p: &Packet, out: &mut Resolved, sc: &mut PacketSearch) -> u64 {
     search_body::<V8>(job, p, out, sc)
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn search2_avx2(
+    job: &Job,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+    sc: [&mut PacketSearch; 2],
+) -> [u64; 2] {
+    search_n::<V4, 2>(job, p, out, sc)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn search2_avx512(
+    job: &Job,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+    sc: [&mut PacketSearch; 2],
+) -> [u64; 2] {
+    search_n::<V8, 2>(job, p, out, sc)
 }
 
 /// The rays' 1D searches in a packet ([`search_body`]): the hits in `out` (lanes below
@@ -1239,6 +1350,30 @@ pub(crate) fn search(
         match width {
             Packets::Avx512 => search_avx512(job, p, out, sc),
             Packets::Avx2 => search_avx2(job, p, out, sc),
+            Packets::Off => unreachable!("no packets without AVX2"),
+        }
+    }
+}
+
+/// [`search`] of two packets of one job at once ([`search_n`]): the same results as one
+/// after the other.
+pub(crate) fn search_pair(
+    width: Packets,
+    job: &Job,
+    p: [&mut Packet; 2],
+    out: [&mut Resolved; 2],
+    sc: [&mut PacketSearch; 2],
+) -> [u64; 2] {
+    let [p0, p1] = p;
+    debug_assert!(p0.n > 0 && p1.n > 0 && job.perts.len() <= ONE_OBJECT_MAX);
+    debug_assert!(p0.cap == width.lanes() && p1.cap == width.lanes());
+    p0.pad();
+    p1.pad();
+    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    unsafe {
+        match width {
+            Packets::Avx512 => search2_avx512(job, [p0, p1], out, sc),
+            Packets::Avx2 => search2_avx2(job, [p0, p1], out, sc),
             Packets::Off => unreachable!("no packets without AVX2"),
         }
     }

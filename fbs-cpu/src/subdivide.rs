@@ -398,7 +398,7 @@ pub struct Scratch {
     kept: Vec<(Interval, f64)>,
     /// The packets' 1D searches.
     #[cfg(target_arch = "x86_64")]
-    packet_search: packet::PacketSearch,
+    packet_search: [packet::PacketSearch; 2],
 }
 
 impl Scratch {
@@ -417,7 +417,7 @@ impl Scratch {
             done: Vec::with_capacity((TILE * TILE) as usize),
             kept: Vec::new(),
             #[cfg(target_arch = "x86_64")]
-            packet_search: packet::PacketSearch::default(),
+            packet_search: Default::default(),
         }
     }
 }
@@ -1177,8 +1177,49 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         res: &mut packet::Resolved,
         level: usize,
     ) {
-        let mut ps = std::mem::take(&mut self.scratch.packet_search);
+        let mut ps = std::mem::take(&mut self.scratch.packet_search[0]);
         let visits = packet::search(self.sink.packets, job, p, res, &mut ps);
+        self.searched(job, p, res, &ps, visits, level);
+        self.scratch.packet_search[0] = ps;
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// [`Self::flush_search`] of two packets searched together ([`packet::search_pair`]), the
+    /// first packet's hits and handed rays before the second's.
+    fn flush_search_pair(
+        &mut self,
+        job: &packet::Job,
+        p: &mut [packet::Packet; 2],
+        res: &mut [packet::Resolved; 2],
+        level: usize,
+    ) {
+        let [mut ps0, mut ps1] = std::mem::take(&mut self.scratch.packet_search);
+        let [p0, p1] = p;
+        let [r0, r1] = res;
+        let [v0, v1] = packet::search_pair(
+            self.sink.packets,
+            job,
+            [p0, p1],
+            [r0, r1],
+            [&mut ps0, &mut ps1],
+        );
+        self.searched(job, p0, r0, &ps0, v0, level);
+        self.searched(job, p1, r1, &ps1, v1, level);
+        self.scratch.packet_search = [ps0, ps1];
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    /// A searched packet: its segments counted, its hits written, the rays it handed over
+    /// searched one by one from where it left them.
+    fn searched(
+        &mut self,
+        job: &packet::Job,
+        p: &mut packet::Packet,
+        res: &packet::Resolved,
+        ps: &packet::PacketSearch,
+        visits: u64,
+        level: usize,
+    ) {
         self.counters.cells += visits;
         self.counters.terms += visits * (1 + job.perts.len() as u64);
         self.write_hits(job, p, res);
@@ -1188,7 +1229,6 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             self.search_pixel_from(i, &ray, &ps.segs[start..end], level);
         }
         p.n = 0;
-        self.scratch.packet_search = ps;
     }
 
     /// The 1D search of every pending ray of `r` over its segment within `[t0, t1]`.
@@ -1338,9 +1378,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         if s0 > s1 {
             return;
         }
-        // Packets that are not searched are resolved two at a time (`packet::resolve_pair`):
-        // a full packet waits for the next one, and two monotone packets are solved together
-        // (closed-form ones one after the other).
+        // Packets are resolved or searched two at a time (`packet::resolve_pair`,
+        // `packet::search_pair`): a full packet waits for the next one, and two monotone or
+        // searched packets are solved together (closed-form ones one after the other).
         let mut p = [packet::Packet::new(sink.packets, u.origin[2], s0, s1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
@@ -1357,32 +1397,36 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 if !p[cur].push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
                     continue;
                 }
-                if search.is_some() {
-                    self.flush(&job, &mut p[0], &mut res[0], search);
-                } else if cur == 0 {
+                if cur == 0 {
                     cur = 1;
                 } else {
-                    self.flush_pair(&job, &mut p, &mut res);
+                    self.flush_pair(&job, &mut p, &mut res, search);
                     cur = 0;
                 }
             }
         }
         if p[1].n > 0 {
-            self.flush_pair(&job, &mut p, &mut res);
+            self.flush_pair(&job, &mut p, &mut res, search);
         } else if p[0].n > 0 {
             self.flush(&job, &mut p[0], &mut res[0], search);
         }
     }
 
     #[cfg(target_arch = "x86_64")]
-    /// Resolve two monotone packets together (the first full) and write their hits into the
-    /// frame, the first packet's before the second's (as [`Self::flush`] one after the other).
+    /// Resolve (`search`: see [`Self::packets`]) two packets together (the first full) and
+    /// write their hits into the frame, the first packet's before the second's (as
+    /// [`Self::flush`] one after the other).
     fn flush_pair(
         &mut self,
         job: &packet::Job,
         p: &mut [packet::Packet; 2],
         res: &mut [packet::Resolved; 2],
+        search: Option<usize>,
     ) {
+        if let Some(level) = search {
+            self.flush_search_pair(job, p, res, level);
+            return;
+        }
         let [p0, p1] = p;
         let [r0, r1] = res;
         packet::count(job, p0, &mut self.counters);
