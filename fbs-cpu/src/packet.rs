@@ -943,24 +943,36 @@ fn monotone_body<W: Wide>(job: &Job, p: &Packet, out: &mut Resolved) {
     monotone_n::<W, 1>(job, [p], [out]);
 }
 
+/// The lanes of `K` packets of one job and their terms, built in `terms` (a [`Terms`] is a
+/// kilobyte or more: written where it stays). Loops, not closures (see `refine_n`).
+#[inline(always)]
+fn lanes_and_terms<'t, W: Wide, const K: usize>(
+    job: &Job,
+    p: [&Packet; K],
+    terms: &'t mut [MaybeUninit<Terms<W>>; K],
+) -> ([PV<W>; K], [&'t Terms<W>; K]) {
+    let pv0 = lanes::<W>(p[0]);
+    let mut pv = [pv0; K];
+    for k in 1..K {
+        pv[k] = lanes::<W>(p[k]);
+    }
+    for k in 0..K {
+        let t = terms[k].write(Terms::new(job, &pv[k]));
+        t.load(job, &pv[k]);
+    }
+    // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
+    let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
+    (pv, terms.each_ref())
+}
+
 /// [`monotone_body`] of `K` packets of one job at once ([`refine_n`]: their refinements
 /// interleaved, and their hit records one after the other, independent work for the core).
 #[inline(always)]
 fn monotone_n<W: Wide, const K: usize>(job: &Job, p: [&Packet; K], out: [&mut Resolved; K]) {
     // Loops, not closures (see `refine_n`).
     let zero = W::splat(0.0);
-    let pv0 = lanes::<W>(p[0]);
-    let mut pv = [pv0; K];
-    for k in 1..K {
-        pv[k] = lanes::<W>(p[k]);
-    }
-    let mut terms: [MaybeUninit<Terms<W>>; K] = [const { MaybeUninit::uninit() }; K];
-    for k in 0..K {
-        let t = terms[k].write(Terms::new(job, &pv[k]));
-        t.load(job, &pv[k]);
-    }
-    // SAFETY: every slot is written just above.
-    let tr: [&Terms<W>; K] = unsafe { &*(&terms as *const _ as *const [Terms<W>; K]) }.each_ref();
+    let mut terms = [const { MaybeUninit::uninit() }; K];
+    let (pv, tr) = lanes_and_terms(job, p, &mut terms);
     let (mut s0, mut s1, mut fa, mut fb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
     let (mut inside, mut todo) = ([zero.lt(zero); K], [zero.lt(zero); K]);
     for k in 0..K {
@@ -1157,18 +1169,8 @@ fn search_n<W: Wide, const K: usize>(
     sc: [&mut PacketSearch; K],
 ) -> [u64; K] {
     let zero = W::splat(0.0);
-    let pv0 = lanes::<W>(p[0]);
-    let mut pv = [pv0; K];
-    for k in 1..K {
-        pv[k] = lanes::<W>(p[k]);
-    }
-    let mut terms: [MaybeUninit<Terms<W>>; K] = [const { MaybeUninit::uninit() }; K];
-    for k in 0..K {
-        let t = terms[k].write(Terms::new(job, &pv[k]));
-        t.load(job, &pv[k]);
-    }
-    // SAFETY: every slot is written just above.
-    let tr: [&Terms<W>; K] = unsafe { &*(&terms as *const _ as *const [Terms<W>; K]) }.each_ref();
+    let mut terms = [const { MaybeUninit::uninit() }; K];
+    let (pv, tr) = lanes_and_terms(job, p, &mut terms);
     let mut st = [Searching {
         live: 0,
         hit: 0,
