@@ -229,6 +229,8 @@ pub(crate) struct Job<'a> {
     /// Depth precision (Newton's tolerance is far below it).
     pub eps: f64,
     pub shader: &'a Shader,
+    /// Whether a search starts at the two halves of its segment (`TileCtx::search_segments`).
+    pub split_root: bool,
 }
 
 /// A vector of f64 lanes: the operations the packets need, each the IEEE operation of the
@@ -1192,7 +1194,15 @@ fn search_n<W: Wide, const K: usize>(
         sc.stack.clear();
         sc.handed.clear();
         sc.segs.clear();
-        sc.stack.push((p[k].s0, p[k].s1, all));
+        // The halves first where the scalar search starts there (`TileCtx::search_pixel`).
+        let (s0, s1) = (p[k].s0, p[k].s1);
+        if job.split_root && s1 - s0 > job.eps {
+            let tm = 0.5 * (s0 + s1);
+            sc.stack.push((tm, s1, all));
+            sc.stack.push((s0, tm, all));
+        } else {
+            sc.stack.push((s0, s1, all));
+        }
         (st[k].live, st[k].hit_t) = (all, pv[k].s0);
         (st[k].ra, st[k].rb) = (pv[k].s0, pv[k].s1);
     }

@@ -770,6 +770,7 @@ pub(crate) fn plain_tile(
         entry_normal: u.entry_normal,
         eps,
         shader: &sink.shader,
+        split_root: false,
     };
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
@@ -1246,7 +1247,24 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// The 1D search ([`ray::search`]) of pixel `i` of the tile (its ray `ray`) over
     /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
     fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
-        self.search_pixel_from(i, ray, &[(s0, s1)], level);
+        if self.split_root() && s1 - s0 > self.eps {
+            let tm = 0.5 * (s0 + s1);
+            self.search_pixel_from(i, ray, &[(tm, s1), (s0, tm)], level);
+        } else {
+            self.search_pixel_from(i, ray, &[(s0, s1)], level);
+        }
+    }
+
+    /// Whether the searches of this tile start at the two halves of a ray's segment instead
+    /// of the whole (in the tiles whose searches run in packets, with or without them, so the
+    /// frames do not depend on the packets): a search starts in a cell whose own enclosures
+    /// could not decide, and there the whole segment's enclosure leaves most rays undecided
+    /// too (61 % of the lanes on paper-16384), so it is mostly work done twice; the rays it
+    /// would have decided are decided by the halves instead. Wall pairs at 1024²: paper-16384
+    /// 0.954–0.977, paper-4096 0.969, bumps-256 1.015 (more segments there: its root
+    /// segments decide more), the rest within 1 % (docs/BENCHMARKS.md).
+    fn split_root(&self) -> bool {
+        self.search_pixels == SEARCH_PIXELS_PACKETS
     }
 
     /// [`Self::search_pixel`] from the pending segments `segs` (the last searched first; see
@@ -1372,6 +1390,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             entry_normal: u.entry_normal,
             eps: self.eps,
             shader: &sink.shader,
+            split_root: self.split_root(),
         };
         // The rays are parallel and enter and leave the bounds together: one segment.
         let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
