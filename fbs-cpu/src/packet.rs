@@ -1237,11 +1237,18 @@ fn search_n<W: Wide, const K: usize>(
     }
     let (mut ra, mut rb, mut rfa, mut rfb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
     let mut todo = [zero.lt(zero); K];
+    let mut refining = 0;
     for k in 0..K {
         (ra[k], rb[k], rfa[k], rfb[k]) = (st[k].ra, st[k].rb, st[k].rfa, st[k].rfb);
         todo[k] = W::from_bits(st[k].refining);
+        refining |= st[k].refining;
     }
-    let r = refine_n(tr, ra, rb, rfa, rfb, job.eps, todo);
+    // Many searches end without a sign change (no lane to refine): no refinement set up.
+    let r = if refining != 0 {
+        refine_n(tr, ra, rb, rfa, rfb, job.eps, todo)
+    } else {
+        ra
+    };
     let mut visits = [0; K];
     for (k, out) in out.into_iter().enumerate() {
         let hit_t = W::select(todo[k], r[k], st[k].hit_t);
