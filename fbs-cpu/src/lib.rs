@@ -42,6 +42,7 @@
 //! scalar path's operations in order, so the frames are the same bit for bit at every width.
 #![warn(missing_docs)]
 
+mod coarse;
 pub mod methods;
 mod out;
 #[cfg(target_arch = "x86_64")]

@@ -6,6 +6,7 @@ use fbs_core::bound::{
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, Isotropic, Op, Ray, RayGen};
 
+use crate::coarse;
 use crate::out::Sink;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -159,6 +160,15 @@ pub fn plan<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
+    plan_with::<B>(scene, rays, coarse::has_avx512())
+}
+
+/// [`plan`], with the coarse filter's AVX-512 path or not (the same plan either way).
+fn plan_with<B: QuadricBound>(
+    scene: &FlatScene,
+    rays: &RayGen,
+    avx512: bool,
+) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
     let root = Rect {
         c0: 0,
@@ -166,12 +176,10 @@ pub fn plan<B: QuadricBound>(
         r0: 0,
         r1: rays.height() - 1,
     };
-    let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
-    let supports: Vec<Support> = scene.perts.iter().map(Support::of).collect();
     let mut q = Quad {
         scene,
         rays,
-        supports: &supports,
+        avx512,
         t0,
         t1,
         out: Vec::new(),
@@ -180,7 +188,23 @@ pub fn plan<B: QuadricBound>(
         objs: Vec::new(),
         stack: Vec::new(),
     };
-    q.quad::<B>(root, &all);
+    if B::EXACT_ISOTROPIC {
+        // The sphere-shaped perturbations as columns for the coarse filter, the others (and
+        // those whose support is empty) by index.
+        let mut sup = coarse::take(scene.perts.len());
+        let mut other = Vec::new();
+        for (i, p) in scene.perts.iter().enumerate() {
+            match support_of(p, i as u32) {
+                Some(e) => sup.push(&e),
+                None => other.push(i as u32),
+            }
+        }
+        q.quad_iso::<B>(root, &sup, &other);
+        coarse::give(sup);
+    } else {
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        q.quad::<B>(root, &all);
+    }
     let stats = FrameStats {
         cell_tests: q.counters.cells,
         terms_evaluated: q.counters.terms,
@@ -189,72 +213,33 @@ pub fn plan<B: QuadricBound>(
     (q.out, q.gaps, stats)
 }
 
-/// What phase 1's nodes above the tiles need of a perturbation: for a sphere-shaped one, the
-/// box around its support (where Q > 0) and the enclosure of `f max(Q, 0)³` over all space,
-/// `[min(0, f w³), max(0, f w³)]` (Q is at most w); for others, nothing (they are enclosed
-/// exactly everywhere). 72 bytes, read in place of the 152-byte [`fbs_core::FlatPert`].
-#[derive(Clone, Copy)]
-struct Support {
-    /// Box corners (min x, y, z; max x, y, z); empty (min > max) where Q is never positive.
-    min: [f64; 3],
-    max: [f64; 3],
-    /// The term's enclosure over all space.
-    all: Interval,
-    /// Its object.
-    object: u32,
-    /// Whether the perturbation is sphere-shaped (else the fields above are unused).
-    iso: bool,
-}
-
-impl Support {
-    fn of(p: &fbs_core::FlatPert) -> Support {
-        let Some(s) = &p.iso else {
-            return Support {
-                min: [0.0; 3],
-                max: [0.0; 3],
-                all: Interval::point(0.0),
-                object: p.object,
-                iso: false,
-            };
-        };
-        if s.w <= 0.0 {
-            return Support {
-                min: [1.0; 3],
-                max: [-1.0; 3],
-                all: Interval::point(0.0),
-                object: p.object,
-                iso: true,
-            };
-        }
-        // The radius sqrt(w / k), inflated against rounding.
-        let rho = (s.w / s.k).sqrt() * (1.0 + 1e-9);
-        let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
-        let w3 = p.f * s.w * s.w * s.w;
-        Support {
-            min: s.m.map(|c| c - pad(c)),
-            max: s.m.map(|c| c + pad(c)),
-            all: Interval::new(w3.min(0.0), w3.max(0.0)),
-            object: p.object,
-            iso: true,
-        }
+/// What phase 1's nodes above the tiles need of a sphere-shaped perturbation: the box around
+/// its support (where Q > 0) and the enclosure of `f max(Q, 0)³` over all space,
+/// `[min(0, f w³), max(0, f w³)]` (Q is at most w). None for the others and for an empty
+/// support (they are enclosed exactly at every node).
+fn support_of(p: &fbs_core::FlatPert, index: u32) -> Option<coarse::Entry> {
+    let s = p.iso.as_ref()?;
+    if s.w <= 0.0 {
+        return None;
     }
-
-    /// Whether the support may meet the cell (its box overlaps the cell's).
-    #[inline]
-    fn meets(&self, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
-        self.min[0] <= hi[0]
-            && self.max[0] >= lo[0]
-            && self.min[1] <= hi[1]
-            && self.max[1] >= lo[1]
-            && self.min[2] <= hi[2]
-            && self.max[2] >= lo[2]
-    }
+    // The radius sqrt(w / k), inflated against rounding.
+    let rho = (s.w / s.k).sqrt() * (1.0 + 1e-9);
+    let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
+    let w3 = p.f * s.w * s.w * s.w;
+    Some(coarse::Entry {
+        min: s.m.map(|c| c - pad(c)),
+        max: s.m.map(|c| c + pad(c)),
+        all: Interval::new(w3.min(0.0), w3.max(0.0)),
+        index,
+        object: p.object,
+    })
 }
 
 struct Quad<'a> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
-    supports: &'a [Support],
+    /// The coarse filter's AVX-512 path.
+    avx512: bool,
     t0: f64,
     t1: f64,
     out: Vec<Tile>,
@@ -265,97 +250,147 @@ struct Quad<'a> {
 }
 
 impl Quad<'_> {
+    /// A node of the methods without [`QuadricBound::EXACT_ISOTROPIC`] (plain interval
+    /// arithmetic and the paper's bound): every node encloses its list as the cells do.
     fn quad<B: QuadricBound>(&mut self, r: Rect, active: &[u32]) {
         let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
             self.gaps.push(r);
             return;
         };
         let mut child = Vec::with_capacity(active.len());
-        let leaf = r.cols() <= TILE && r.rows() <= TILE;
-        // The coarse nodes only where they change no tile's list: the methods of plain
-        // interval arithmetic and the paper's bound keep their own enclosures throughout.
-        if leaf || !B::EXACT_ISOTROPIC {
+        enclose_objects::<B>(
+            self.scene,
+            &cell,
+            active,
+            &mut child,
+            &mut self.objs,
+            &mut self.counters,
+        );
+        if self.rejects(r) {
+            return;
+        }
+        if is_leaf(&r) {
+            self.tile(r, child);
+            return;
+        }
+        let par = self.parallel(&r, child.len());
+        self.halves(r, par, |q, h| q.quad::<B>(h, &child));
+    }
+
+    /// A node with [`QuadricBound::EXACT_ISOTROPIC`]: its sphere-shaped perturbations `sup`
+    /// as columns, the others `other` by index. Above the tiles the enclosures are coarser
+    /// than [`enclose_objects`]'s and far cheaper: a sphere-shaped perturbation stays when the
+    /// box of its support meets the cell and adds its enclosure over all space
+    /// ([`coarse::filter`]); the others are enclosed exactly. A tile encloses the perturbations
+    /// that met its cell exactly: a sphere's range over a box only shrinks with the box, so
+    /// the tiles keep the same perturbations as exact enclosures all the way down would, and
+    /// reject as before; only a node above them that the exact sums would have dropped may
+    /// now be split into tiles that are dropped.
+    fn quad_iso<B: QuadricBound>(&mut self, r: Rect, sup: &coarse::Supports, other: &[u32]) {
+        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+            self.gaps.push(r);
+            return;
+        };
+        let scene = self.scene;
+        let (lo, hi) = (cell.min(), cell.max());
+        let mut kept = coarse::take(sup.len());
+        let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
+        if is_leaf(&r) {
+            // The exact enclosures of what met the cell, in index order; counted as the
+            // perturbations tested.
+            let mut active = Vec::with_capacity(kept.len() + other.len());
+            merge_sorted(kept.indices(), other.iter().copied(), &mut active);
+            coarse::give(kept);
+            let mut child = Vec::with_capacity(active.len());
             enclose_objects::<B>(
-                self.scene,
+                scene,
                 &cell,
-                active,
+                &active,
                 &mut child,
                 &mut self.objs,
                 &mut self.counters,
             );
-        } else {
-            self.enclose_coarse::<B>(&cell, active, &mut child);
+            self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
+            if !self.rejects(r) {
+                self.tile(r, child);
+            }
+            return;
         }
+        self.objs.clear();
+        self.counters.cells += 1;
+        self.counters.terms += (scene.objects.len() + sup.len() + other.len()) as u64;
+        for o in &scene.objects {
+            self.objs.push(B::enclose(&o.base, &cell));
+        }
+        if let [one] = self.objs.as_mut_slice() {
+            *one = one.add(part.total());
+        } else {
+            for (o, e) in kept.enclosures() {
+                let r = &mut self.objs[o as usize];
+                *r = r.add(e);
+            }
+        }
+        let mut child_other = Vec::new();
+        {
+            let mut sums = ObjectSums::new(&mut self.objs);
+            for &i in other {
+                let p = &scene.perts[i as usize];
+                let q = B::enclose_pert(p, &cell);
+                if q.hi > 0.0 {
+                    child_other.push(i);
+                    sums.add(p.object, q.clamped_cube_times(p.f));
+                }
+            }
+        }
+        if !self.rejects(r) {
+            let par = self.parallel(&r, kept.len() + child_other.len());
+            self.halves(r, par, |q, h| q.quad_iso::<B>(h, &kept, &child_other));
+        }
+        coarse::give(kept);
+    }
+
+    /// Whether the node's enclosure (of `objs`) is negative: then it is a gap.
+    fn rejects(&mut self, r: Rect) -> bool {
         let e = enclose_program(&self.scene.program, &self.objs, &mut self.stack);
         if e.hi < 0.0 {
             self.gaps.push(r);
-            return;
         }
-        if leaf {
-            self.out.push(Tile {
-                rect: r,
-                t0: self.t0,
-                t1: self.t1,
-                active: child,
-            });
-            return;
-        }
-        let (a, b) = r.split();
-        if r.cols() as u64 * r.rows() as u64 >= PAR_MIN_PIXELS && child.len() >= PAR_MIN_TERMS {
-            // A large node with many terms: its halves in parallel (the quadtree's top levels
-            // over thousands of perturbations are most of phase 1's work). Each half collects
-            // its own tiles, gaps and counters, appended in the serial order, so the plan is
-            // the same as the serial one.
-            let (mut left, mut right) = (self.fork(), self.fork());
-            rayon::join(|| left.quad::<B>(a, &child), || right.quad::<B>(b, &child));
-            for half in [left, right] {
-                self.out.extend(half.out);
-                self.gaps.extend(half.gaps);
-                self.counters.cells += half.counters.cells;
-                self.counters.terms += half.counters.terms;
-            }
-        } else {
-            self.quad::<B>(a, &child);
-            self.quad::<B>(b, &child);
-        }
+        e.hi < 0.0
     }
 
-    /// The enclosures of a node above the tiles (with [`QuadricBound::EXACT_ISOTROPIC`]),
-    /// coarser than [`enclose_objects`]'s and far cheaper: a sphere-shaped perturbation stays when the box of its support meets the cell
-    /// and adds its enclosure over all space; the others are enclosed exactly. The tiles below
-    /// enclose their lists exactly again, so they keep the same perturbations (a sphere's
-    /// range over a box only shrinks with the box) and reject as before; only a node above them
-    /// that the exact sums would have dropped may now be split into tiles that are dropped.
-    fn enclose_coarse<B: QuadricBound>(
-        &mut self,
-        cell: &Cell,
-        active: &[u32],
-        child: &mut Vec<u32>,
-    ) {
-        let scene = self.scene;
-        self.objs.clear();
-        self.counters.cells += 1;
-        self.counters.terms += (scene.objects.len() + active.len()) as u64;
-        for o in &scene.objects {
-            self.objs.push(B::enclose(&o.base, cell));
+    /// A tile of phase 2.
+    fn tile(&mut self, r: Rect, active: Vec<u32>) {
+        self.out.push(Tile {
+            rect: r,
+            t0: self.t0,
+            t1: self.t1,
+            active,
+        });
+    }
+
+    /// Whether a node splits its halves in parallel: a large node with many terms (the
+    /// quadtree's top levels over thousands of perturbations are most of phase 1's work).
+    fn parallel(&self, r: &Rect, terms: usize) -> bool {
+        r.cols() as u64 * r.rows() as u64 >= PAR_MIN_PIXELS && terms >= PAR_MIN_TERMS
+    }
+
+    /// The node `r`'s halves by `node`, in parallel or not. In parallel each half collects
+    /// its own tiles, gaps and counters, appended in the serial order, so the plan is the
+    /// same as the serial one.
+    fn halves(&mut self, r: Rect, parallel: bool, node: impl Fn(&mut Self, Rect) + Sync) {
+        let (a, b) = r.split();
+        if !parallel {
+            node(self, a);
+            node(self, b);
+            return;
         }
-        let (lo, hi) = (cell.min(), cell.max());
-        let mut sums = ObjectSums::new(&mut self.objs);
-        for &i in active {
-            let s = &self.supports[i as usize];
-            if s.iso {
-                if s.meets(&lo, &hi) {
-                    child.push(i);
-                    sums.add(s.object, s.all);
-                }
-                continue;
-            }
-            let p = &scene.perts[i as usize];
-            let q = B::enclose_pert(p, cell);
-            if q.hi > 0.0 {
-                child.push(i);
-                sums.add(p.object, q.clamped_cube_times(p.f));
-            }
+        let (mut left, mut right) = (self.fork(), self.fork());
+        rayon::join(|| node(&mut left, a), || node(&mut right, b));
+        for half in [left, right] {
+            self.out.extend(half.out);
+            self.gaps.extend(half.gaps);
+            self.counters.cells += half.counters.cells;
+            self.counters.terms += half.counters.terms;
         }
     }
 
@@ -364,7 +399,7 @@ impl Quad<'_> {
         Quad {
             scene: self.scene,
             rays: self.rays,
-            supports: self.supports,
+            avx512: self.avx512,
             t0: self.t0,
             t1: self.t1,
             out: Vec::new(),
@@ -373,6 +408,26 @@ impl Quad<'_> {
             objs: Vec::with_capacity(self.objs.capacity()),
             stack: Vec::with_capacity(self.stack.capacity()),
         }
+    }
+}
+
+/// Whether a node of phase 1 is a tile.
+fn is_leaf(r: &Rect) -> bool {
+    r.cols() <= TILE && r.rows() <= TILE
+}
+
+/// The union of two sorted lists of distinct indices (no index in both) into `out`, sorted.
+fn merge_sorted(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>, out: &mut Vec<u32>) {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(&x), Some(&y)) if x < y => a.next(),
+            (Some(_), Some(_)) => b.next(),
+            (Some(_), None) => a.next(),
+            (None, Some(_)) => b.next(),
+            (None, None) => return,
+        };
+        out.extend(next);
     }
 }
 
@@ -1525,19 +1580,51 @@ mod tests {
 
     /// Phase 1's coarse nodes lose nothing: every tile's list is exactly the perturbations
     /// whose exact enclosure over the tile's cell is positive, taken from all of them, under
-    /// both cameras; and every gap is outside the bounds or proven empty by the exact
-    /// enclosures of all the terms over its own cell.
+    /// both cameras, with one object and several, with sphere-shaped perturbations and
+    /// others; every gap is outside the bounds or proven empty by the exact enclosures of
+    /// all the terms over its own cell; and the coarse filter's AVX-512 path (where the CPU
+    /// has it) gives the same plan as the portable one.
     #[test]
     fn coarse_nodes_keep_every_tile_list() {
         let persp = Camera::perspective([0.4, 0.3, 3.0], [0.0; 3], [0.0, 1.0, 0.0], 35.0);
-        for (name, camera) in [
-            ("paper-1024", Camera::default()),
-            ("bumps-64", Camera::default()),
-            ("paper-256", persp),
+        let example = |f: &str| {
+            let path = format!("{}/../examples/{f}", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            fbs_core::load::parse_scene(&text, &path, f).unwrap()
+        };
+        for (name, scene, camera) in [
+            (
+                "paper-1024",
+                fbs_core::builtin::by_name("paper-1024").unwrap(),
+                Camera::default(),
+            ),
+            (
+                "bumps-64",
+                fbs_core::builtin::by_name("bumps-64").unwrap(),
+                Camera::default(),
+            ),
+            (
+                "paper-256",
+                fbs_core::builtin::by_name("paper-256").unwrap(),
+                persp,
+            ),
+            ("blob", example("blob.toml"), Camera::default()),
+            ("csg-hole", example("csg-hole.toml"), Camera::default()),
+            ("transforms", example("transforms.toml"), Camera::default()),
+            ("morph", example("morph.toml"), Camera::default()),
         ] {
-            let scene = FlatScene::lower(&fbs_core::builtin::by_name(name).unwrap()).unwrap();
+            let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
-            let (tiles, gaps, _) = plan::<TaylorMethod>(&scene, &rays);
+            let (tiles, gaps, stats) = plan::<TaylorMethod>(&scene, &rays);
+            let (t2, g2, s2) = plan_with::<TaylorMethod>(&scene, &rays, false);
+            assert_eq!(stats, s2, "{name}");
+            assert_eq!(gaps, g2, "{name}");
+            let lists = |t: &[Tile]| {
+                t.iter()
+                    .map(|t| (t.rect, t.active.clone()))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(lists(&tiles), lists(&t2), "{name}");
             assert!(!tiles.is_empty() && !gaps.is_empty(), "{name}");
             let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
             let mut kept = 0;

@@ -1,0 +1,393 @@
+//! Phase 1's coarse filter: a quadtree node's sphere-shaped perturbations as columns.
+//!
+//! Above the tiles (with [`fbs_core::bound::QuadricBound::EXACT_ISOTROPIC`]) a node keeps a
+//! sphere-shaped perturbation when the box around its support meets the node's cell, and adds
+//! its enclosure over all space to the node's (see `subdivide::Quad`). That test is most of
+//! phase 1 on scenes of thousands of perturbations (paper-16384: 557 K tests per frame at
+//! 1024²), so a node's perturbations are kept as columns ([`Supports`]: box corners,
+//! enclosure, index, object), filtered into the child's columns sixteen at a time with
+//! AVX-512 where the CPU has it ([`filter`]), in the same order, by the same comparisons, with
+//! the same sums, as the portable loop. The test reads memory more than it computes, so the
+//! boxes and enclosures are `f32`, rounded outwards (the box and the enclosure only grow; the
+//! node's cell is rounded outwards too): a node keeps what the `f64` test keeps and perhaps a
+//! little more, and the tiles, which enclose what met their cells exactly, are unchanged.
+//!
+//! The sums: a one-object scene adds the kept enclosures (in `f64`) into eight partial sums
+//! by position (entry `j` into sum `j % 8`), reduced in one fixed order ([`Partial::total`]),
+//! in both paths, so the two give the same bits. The column buffers come from a per-thread
+//! free list ([`take`], [`give`]) and keep their capacity across nodes and frames.
+
+use std::cell::RefCell;
+
+use fbs_core::bound::Interval;
+
+/// Columns per entry: the box's min x, y, z and max x, y, z, the enclosure's lo and hi (the
+/// bits of `f32`s), the global index and the object.
+const COLS: usize = 10;
+const MIN: usize = 0;
+const MAX: usize = 3;
+const LO: usize = 6;
+const HI: usize = 7;
+const IDX: usize = 8;
+const OBJ: usize = 9;
+
+/// Sphere-shaped perturbations of a node, column by column.
+#[derive(Default)]
+pub(crate) struct Supports {
+    n: usize,
+    /// Entries per column (a multiple of 16, at least `n`).
+    stride: usize,
+    /// `COLS` columns of `stride` entries (entries past `n` are stale).
+    data: Vec<u32>,
+}
+
+/// A sphere-shaped perturbation as [`Supports`] keeps it.
+pub(crate) struct Entry {
+    /// Box around the support (where Q > 0).
+    pub min: [f64; 3],
+    /// Its other corner.
+    pub max: [f64; 3],
+    /// The term's enclosure over all space.
+    pub all: Interval,
+    /// Global index.
+    pub index: u32,
+    /// Its object.
+    pub object: u32,
+}
+
+impl Supports {
+    /// Entries.
+    pub(crate) fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Empty, with room for `n` entries.
+    pub(crate) fn reset(&mut self, n: usize) {
+        self.n = 0;
+        self.stride = n.div_ceil(16) * 16;
+        let need = COLS * self.stride;
+        if self.data.len() < need {
+            self.data.resize(need, 0);
+        }
+    }
+
+    /// Append an entry (within the room of the last [`Self::reset`]), its box and enclosure
+    /// rounded outwards to `f32`.
+    pub(crate) fn push(&mut self, e: &Entry) {
+        let (j, s) = (self.n, self.stride);
+        assert!(j < s, "Supports::push past the room reserved");
+        let (d, u) = (|x| down(x).to_bits(), |x| up(x).to_bits());
+        let vals = [
+            d(e.min[0]),
+            d(e.min[1]),
+            d(e.min[2]),
+            u(e.max[0]),
+            u(e.max[1]),
+            u(e.max[2]),
+            d(e.all.lo),
+            u(e.all.hi),
+            e.index,
+            e.object,
+        ];
+        for (k, v) in vals.into_iter().enumerate() {
+            self.data[k * s + j] = v;
+        }
+        self.n += 1;
+    }
+
+    fn col(&self, k: usize) -> &[u32] {
+        &self.data[k * self.stride..k * self.stride + self.n]
+    }
+
+    /// The global indices, in order.
+    pub(crate) fn indices(&self) -> impl Iterator<Item = u32> + '_ {
+        self.col(IDX).iter().copied()
+    }
+
+    /// Each entry's object and enclosure, in order.
+    pub(crate) fn enclosures(&self) -> impl Iterator<Item = (u32, Interval)> + '_ {
+        let (o, lo, hi) = (self.col(OBJ), self.col(LO), self.col(HI));
+        (0..self.n).map(move |j| (o[j], Interval::new(f64_of(lo[j]), f64_of(hi[j]))))
+    }
+}
+
+/// An `f32` at most `x` (`x` less a relative 2⁻²² and a tiny absolute margin, rounded to
+/// nearest: that rounding moves it by at most a relative 2⁻²⁴, so the result is below `x`
+/// over the range of `f32`, one or two steps away; without the branches of an exact
+/// directed rounding, which the support boxes' random signs mispredict).
+fn down(x: f64) -> f32 {
+    // Past the range of f32, `as` gives ±inf: +inf is not below x, f32::MAX is.
+    ((x - x.abs() * MARGIN - TINY) as f32).min(f32::MAX)
+}
+
+/// An `f32` at least `x` (as [`down`]).
+fn up(x: f64) -> f32 {
+    ((x + x.abs() * MARGIN + TINY) as f32).max(f32::MIN)
+}
+
+const MARGIN: f64 = 1.0 / (1 << 22) as f64;
+/// Twice the smallest normal `f32`.
+const TINY: f64 = 2.0 * f32::MIN_POSITIVE as f64;
+
+fn f64_of(bits: u32) -> f64 {
+    f32::from_bits(bits) as f64
+}
+
+/// Eight partial sums of the kept entries' enclosures, entry `j` of the source in sum `j % 8`.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Partial {
+    lo: [f64; 8],
+    hi: [f64; 8],
+}
+
+impl Partial {
+    /// Their total, in one fixed order.
+    pub(crate) fn total(&self) -> Interval {
+        let r = |p: &[f64; 8]| ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
+        Interval::new(r(&self.lo), r(&self.hi))
+    }
+}
+
+/// Fill `dst` with the entries of `src` whose box meets `[lo, hi]` (in order) and return the
+/// partial sums of their enclosures; with AVX-512 when `avx512` (the caller checked the CPU).
+pub(crate) fn filter(
+    avx512: bool,
+    src: &Supports,
+    lo: &[f64; 3],
+    hi: &[f64; 3],
+    dst: &mut Supports,
+) -> Partial {
+    dst.reset(src.n);
+    #[cfg(target_arch = "x86_64")]
+    if avx512 {
+        // SAFETY: the caller checked that the CPU has AVX-512F.
+        return unsafe { filter_avx512(src, lo, hi, dst) };
+    }
+    let _ = avx512;
+    filter_portable(src, lo, hi, dst)
+}
+
+/// Whether this CPU runs [`filter`]'s AVX-512 path.
+pub(crate) fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Supports) -> Partial {
+    let (ss, ds) = (src.stride, dst.stride);
+    let d = &src.data;
+    let (lo, hi) = (lo.map(down), hi.map(up));
+    let mut p = Partial::default();
+    let mut m = 0;
+    for j in 0..src.n {
+        let f = |k: usize| f32::from_bits(d[k * ss + j]);
+        let meets = (0..3).all(|a| f(MIN + a) <= hi[a] && f(MAX + a) >= lo[a]);
+        if meets {
+            for k in 0..COLS {
+                dst.data[k * ds + m] = d[k * ss + j];
+            }
+            p.lo[j % 8] += f(LO) as f64;
+            p.hi[j % 8] += f(HI) as f64;
+            m += 1;
+        }
+    }
+    dst.n = m;
+    p
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+/// [`filter_portable`], sixteen entries at a time: the kept lanes compressed to the front of
+/// a register and stored whole at the child's end (the lanes past it are overwritten next).
+unsafe fn filter_avx512(
+    src: &Supports,
+    lo: &[f64; 3],
+    hi: &[f64; 3],
+    dst: &mut Supports,
+) -> Partial {
+    use std::arch::x86_64::*;
+    let (ss, ds) = (src.stride, dst.stride);
+    // Both buffers hold COLS * stride initialised entries (Supports::reset), stride a
+    // multiple of 16 and dst.stride == src.stride: every load below reads 16 entries of one
+    // source column within its stride, and every store writes 16 entries of one destination
+    // column starting at m <= j, so ending at most at j + 16 <= stride.
+    debug_assert!(ds == ss && src.data.len() >= COLS * ss && dst.data.len() >= COLS * ds);
+    let sp = src.data.as_ptr() as *const i32;
+    let dp = dst.data.as_mut_ptr() as *mut i32;
+    let mut lov = [_mm512_setzero_ps(); 3];
+    let mut hiv = [_mm512_setzero_ps(); 3];
+    for a in 0..3 {
+        lov[a] = _mm512_set1_ps(down(lo[a]));
+        hiv[a] = _mm512_set1_ps(up(hi[a]));
+    }
+    let mut plo = _mm512_setzero_pd();
+    let mut phi = _mm512_setzero_pd();
+    let mut m = 0usize;
+    let mut j = 0usize;
+    while j < src.n {
+        let left = src.n - j;
+        let mut mask: __mmask16 = if left >= 16 {
+            0xffff
+        } else {
+            (1u16 << left) - 1
+        };
+        for a in 0..3 {
+            let mn =
+                _mm512_castsi512_ps(_mm512_loadu_si512(sp.add((MIN + a) * ss + j) as *const _));
+            let mx =
+                _mm512_castsi512_ps(_mm512_loadu_si512(sp.add((MAX + a) * ss + j) as *const _));
+            mask = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(mask, mn, hiv[a]);
+            mask = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(mask, mx, lov[a]);
+        }
+        if mask != 0 {
+            for k in 0..COLS {
+                let v = _mm512_loadu_si512(sp.add(k * ss + j) as *const _);
+                _mm512_storeu_si512(
+                    dp.add(k * ds + m) as *mut _,
+                    _mm512_maskz_compress_epi32(mask, v),
+                );
+            }
+            // The sums in f64: the low eight entries, then the high eight, each into the
+            // partial sum of its position mod 8 (the portable loop's order).
+            let l = _mm512_loadu_si512(sp.add(LO * ss + j) as *const _);
+            let h = _mm512_loadu_si512(sp.add(HI * ss + j) as *const _);
+            let (m0, m1) = (mask as __mmask8, (mask >> 8) as __mmask8);
+            let l0 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_castsi512_si256(l)));
+            let l1 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_extracti64x4_epi64::<1>(l)));
+            let h0 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_castsi512_si256(h)));
+            let h1 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_extracti64x4_epi64::<1>(h)));
+            plo = _mm512_mask_add_pd(plo, m0, plo, l0);
+            plo = _mm512_mask_add_pd(plo, m1, plo, l1);
+            phi = _mm512_mask_add_pd(phi, m0, phi, h0);
+            phi = _mm512_mask_add_pd(phi, m1, phi, h1);
+            m += mask.count_ones() as usize;
+        }
+        j += 16;
+    }
+    dst.n = m;
+    let mut p = Partial::default();
+    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    p
+}
+
+thread_local! {
+    static FREE: RefCell<Vec<Supports>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A column buffer for `n` entries from this thread's free list (the smallest that holds
+/// them, else the largest, grown), or a new one; empty.
+pub(crate) fn take(n: usize) -> Supports {
+    let need = COLS * n.div_ceil(16) * 16;
+    let mut s = FREE
+        .with(|f| {
+            let mut f = f.borrow_mut();
+            let cap = |s: &Supports| s.data.len();
+            let best = (0..f.len())
+                .filter(|&i| cap(&f[i]) >= need)
+                .min_by_key(|&i| cap(&f[i]))
+                .or_else(|| (0..f.len()).max_by_key(|&i| cap(&f[i])));
+            best.map(|i| f.swap_remove(i))
+        })
+        .unwrap_or_default();
+    s.reset(n);
+    s
+}
+
+/// Return a buffer to this thread's free list.
+pub(crate) fn give(s: Supports) {
+    FREE.with(|f| f.borrow_mut().push(s));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+
+    fn random(g: &mut SplitMix64, n: usize) -> (Supports, Vec<Entry>) {
+        let mut s = Supports::default();
+        s.reset(n);
+        let mut all = Vec::new();
+        for i in 0..n {
+            let c: [f64; 3] = std::array::from_fn(|_| g.range(-1.0, 1.0));
+            let r = 0.05 + 0.2 * g.unit();
+            let f = g.unit() - 0.5;
+            let e = Entry {
+                min: c.map(|v| v - r),
+                max: c.map(|v| v + r),
+                all: Interval::new(f.min(0.0), f.max(0.0)),
+                index: 3 * i as u32,
+                object: (i % 3) as u32,
+            };
+            s.push(&e);
+            all.push(e);
+        }
+        (s, all)
+    }
+
+    /// Both paths keep the entries whose `f32` boxes meet the cell rounded outwards, in
+    /// order — every entry whose `f64` box meets the cell among them — with the same partial
+    /// sums bit for bit, each enclosure holding the `f64` one (sizes around the blocks of 16,
+    /// cells small and large, some touching a box exactly).
+    #[test]
+    fn filter_keeps_the_boxes_that_meet_the_cell() {
+        let mut g = SplitMix64(7);
+        for n in [0, 1, 7, 8, 9, 15, 16, 17, 31, 33, 100, 1001] {
+            let (src, all) = random(&mut g, n);
+            for t in 0..20 {
+                let c: [f64; 3] = std::array::from_fn(|_| g.range(-1.0, 1.0));
+                let h = 0.5 * g.unit();
+                let (mut lo, hi) = (c.map(|v| v - h), c.map(|v| v + h));
+                assert!(down(1e300) <= f32::MAX && up(-1e300) >= f32::MIN);
+                for x in [0.0, 1e-40, -1e-40, 1.0, -1.0, 0.1, -0.1, 3.0e38, 1e-30] {
+                    assert!((down(x) as f64) < x && (up(x) as f64) > x, "{x}");
+                }
+                if t % 4 == 0 && n > 0 {
+                    // A cell whose low x is exactly some box's high x: kept.
+                    lo[0] = all[n / 2].max[0];
+                }
+                let meets64 = |e: &Entry| (0..3).all(|a| e.min[a] <= hi[a] && e.max[a] >= lo[a]);
+                let meets32 = |e: &Entry| {
+                    (0..3).all(|a| down(e.min[a]) <= up(hi[a]) && up(e.max[a]) >= down(lo[a]))
+                };
+                let want: Vec<u32> = all.iter().filter(|e| meets32(e)).map(|e| e.index).collect();
+                let mut a = Supports::default();
+                let pa = filter(false, &src, &lo, &hi, &mut a);
+                let got: Vec<u32> = a.indices().collect();
+                assert_eq!(got, want, "n {n}");
+                for e in all.iter().filter(|e| meets64(e)) {
+                    assert!(got.contains(&e.index), "n {n}: {} lost", e.index);
+                }
+                for ((o, q), i) in a.enclosures().zip(&got) {
+                    let e = &all[*i as usize / 3];
+                    assert_eq!(o, e.object);
+                    assert!(
+                        q.lo <= e.all.lo && q.hi >= e.all.hi,
+                        "n {n}: {q:?} {:?}",
+                        e.all
+                    );
+                }
+                let seq = a
+                    .enclosures()
+                    .fold(Interval::point(0.0), |s, (_, e)| s.add(e));
+                let t = pa.total();
+                assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
+                if has_avx512() {
+                    let mut b = Supports::default();
+                    let pb = filter(true, &src, &lo, &hi, &mut b);
+                    for k in 0..COLS {
+                        assert_eq!(a.col(k), b.col(k), "n {n}, column {k}, AVX-512");
+                    }
+                    assert_eq!(pa.lo.map(f64::to_bits), pb.lo.map(f64::to_bits));
+                    assert_eq!(pa.hi.map(f64::to_bits), pb.hi.map(f64::to_bits));
+                }
+            }
+        }
+    }
+}
