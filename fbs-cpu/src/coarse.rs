@@ -167,18 +167,6 @@ pub(crate) fn filter(
     filter_portable(src, lo, hi, dst)
 }
 
-/// Whether this CPU runs [`filter`]'s AVX-512 path.
-pub(crate) fn has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Supports) -> Partial {
     let (ss, ds) = (src.stride, dst.stride);
     let d = &src.data;
@@ -378,7 +366,7 @@ mod tests {
                     .fold(Interval::point(0.0), |s, (_, e)| s.add(e));
                 let t = pa.total();
                 assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
-                if has_avx512() {
+                if crate::has_avx512() {
                     let mut b = Supports::default();
                     let pb = filter(true, &src, &lo, &hi, &mut b);
                     for k in 0..COLS {

@@ -43,6 +43,20 @@
 #![warn(missing_docs)]
 
 mod coarse;
+
+/// Whether this CPU has AVX-512 (F, DQ, VL, BW) and AVX2: the code paths compiled for them
+/// (phase 1's coarse filter, the cells' slopes) give the same results as the portable ones.
+pub(crate) fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::is_x86_feature_detected as has;
+        has!("avx512f") && has!("avx512dq") && has!("avx512vl") && has!("avx512bw") && has!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 pub mod methods;
 mod out;
 #[cfg(target_arch = "x86_64")]

@@ -160,7 +160,7 @@ pub fn plan<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
-    plan_with::<B>(scene, rays, coarse::has_avx512())
+    plan_with::<B>(scene, rays, crate::has_avx512())
 }
 
 /// [`plan`], with the coarse filter's AVX-512 path or not (the same plan either way).
@@ -512,6 +512,8 @@ struct TileCtx<'a, 'b, B> {
     combine_below: f64,
     /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
     search_pixels: u32,
+    /// Whether the CPU has AVX-512 ([`slope_objects_kept`]).
+    avx512: bool,
     _b: std::marker::PhantomData<B>,
 }
 
@@ -622,8 +624,56 @@ fn tighten(e: &mut Interval, c: Interval) {
 /// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
 /// list is `active`: the perturbations' value enclosures are the kept ones instead of being
 /// computed again (the same intervals; the same terms counted).
+///
+/// With `avx512` (the caller checked the CPU) the same code compiled for AVX-512
+/// ([`slope_objects_kept_avx512`]): the same operations, so the same intervals, without the
+/// branches of the baseline's selects (the narrowing's square root and minima): about 30 %
+/// fewer samples in this function on paper-16384 (docs/BENCHMARKS.md).
 #[allow(clippy::too_many_arguments)]
 fn slope_objects_kept(
+    avx512: bool,
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512 {
+        // SAFETY: the caller checked that the CPU has the features enabled there.
+        unsafe {
+            slope_objects_kept_avx512(scene, cell, dir, active, kept, slopes, counters, combine)
+        };
+        return;
+    }
+    let _ = avx512;
+    slope_objects_kept_body(scene, cell, dir, active, kept, slopes, counters, combine);
+}
+
+/// [`slope_objects_kept_body`] compiled with AVX-512 (the baseline's scalar code, its
+/// selects done with masks).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn slope_objects_kept_avx512(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    slope_objects_kept_body(scene, cell, dir, active, kept, slopes, counters, combine);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn slope_objects_kept_body(
     scene: &FlatScene,
     cell: &Cell,
     dir: &[Interval; 3],
@@ -770,6 +820,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         hits: 0,
         combine_below: combine_below::<B>(scene, tile),
         search_pixels: SEARCH_PIXELS,
+        avx512: crate::has_avx512(),
         _b: std::marker::PhantomData,
     };
     // Where packets would search (with or without them: the same cells either way, so the
@@ -1163,6 +1214,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
             let child = &self.scratch.levels[level + 1];
             slope_objects_kept(
+                self.avx512,
                 self.scene,
                 &cell,
                 &dir,
