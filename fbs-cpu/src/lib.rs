@@ -43,6 +43,7 @@
 #![warn(missing_docs)]
 
 mod coarse;
+mod isocells;
 
 /// Whether this CPU has AVX-512 (F, DQ, VL, BW) and AVX2: the code paths compiled for them
 /// (phase 1's coarse filter, the cells' slopes) give the same results as the portable ones.

@@ -7,6 +7,7 @@ use fbs_core::bound::{
 use fbs_core::{Aabb, FlatScene, FrameStats, Isotropic, Op, Ray, RayGen};
 
 use crate::coarse;
+use crate::isocells;
 use crate::out::Sink;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -439,6 +440,8 @@ const PAR_MIN_TERMS: usize = 64;
 /// Per-thread scratch space, reused across tiles.
 pub struct Scratch {
     pub(crate) levels: Vec<Vec<u32>>,
+    /// The lists of `levels` as columns, in the tiles of [`TileCtx::iso_cells`].
+    iso: Vec<isocells::IsoCols>,
     objs: Vec<Interval>,
     slopes: Vec<Interval>,
     pairs: Vec<(Interval, Interval)>,
@@ -461,6 +464,7 @@ impl Scratch {
     pub fn new(scene: &FlatScene) -> Self {
         Scratch {
             levels: Vec::new(),
+            iso: Vec::new(),
             objs: Vec::with_capacity(scene.objects.len()),
             slopes: Vec::with_capacity(scene.objects.len()),
             pairs: Vec::with_capacity(scene.stack_depth),
@@ -512,8 +516,11 @@ struct TileCtx<'a, 'b, B> {
     combine_below: f64,
     /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
     search_pixels: u32,
-    /// Whether the CPU has AVX-512 ([`slope_objects_kept`]).
+    /// Whether the CPU has AVX-512 ([`slope_objects_kept`], [`isocells::enclose`]).
     avx512: bool,
+    /// Whether the cells enclose their terms from columns ([`isocells`]): a one-object scene,
+    /// every active perturbation sphere-shaped, the Taylor method.
+    iso_cells: bool,
     _b: std::marker::PhantomData<B>,
 }
 
@@ -796,6 +803,18 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     scratch.levels[0].clear();
     scratch.levels[0].extend_from_slice(&tile.active);
+    let iso_cells = B::EXACT_ISOTROPIC
+        && scene.objects.len() == 1
+        && tile
+            .active
+            .iter()
+            .all(|&i| scene.perts[i as usize].iso.is_some());
+    if iso_cells {
+        if scratch.iso.is_empty() {
+            scratch.iso.push(Default::default());
+        }
+        scratch.iso[0].load(scene, &tile.active);
+    }
     let single = match scene.program[..] {
         [Op::Push(o)] => Some(o),
         _ => None,
@@ -819,6 +838,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         counters: Counters::default(),
         hits: 0,
         combine_below: combine_below::<B>(scene, tile),
+        iso_cells,
         search_pixels: SEARCH_PIXELS,
         avx512: crate::has_avx512(),
         _b: std::marker::PhantomData,
@@ -1180,16 +1200,20 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         }
         let active = std::mem::take(&mut self.scratch.levels[level]);
         let mut child = std::mem::take(&mut self.scratch.levels[level + 1]);
-        enclose_objects_keep::<B>(
-            self.scene,
-            &cell,
-            &active,
-            &mut child,
-            &mut self.scratch.objs,
-            &mut self.scratch.kept,
-            &mut self.counters,
-            combine,
-        );
+        if self.iso_cells {
+            self.enclose_iso(&cell, &active, &mut child, level, combine);
+        } else {
+            enclose_objects_keep::<B>(
+                self.scene,
+                &cell,
+                &active,
+                &mut child,
+                &mut self.scratch.objs,
+                &mut self.scratch.kept,
+                &mut self.counters,
+                combine,
+            );
+        }
         let e = enclose_program(
             &self.scene.program,
             &self.scratch.objs,
@@ -1212,18 +1236,22 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
-            let child = &self.scratch.levels[level + 1];
-            slope_objects_kept(
-                self.avx512,
-                self.scene,
-                &cell,
-                &dir,
-                child,
-                &self.scratch.kept,
-                &mut self.scratch.slopes,
-                &mut self.counters,
-                combine,
-            );
+            if self.iso_cells && fbs_core::bound::is_minus_z(&dir) {
+                self.slope_iso(&cell, level + 1, combine);
+            } else {
+                let child = &self.scratch.levels[level + 1];
+                slope_objects_kept(
+                    self.avx512,
+                    self.scene,
+                    &cell,
+                    &dir,
+                    child,
+                    &self.scratch.kept,
+                    &mut self.scratch.slopes,
+                    &mut self.counters,
+                    combine,
+                );
+            }
             let (_, d) = enclose_program_with_slope(
                 &self.scene.program,
                 &self.scratch.objs,
@@ -1255,6 +1283,60 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let (a, b) = r.split();
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// [`enclose_objects_keep`] in the tiles of [`Self::iso_cells`]: the terms from the columns
+    /// of level `level` ([`isocells::enclose`]), the child list's columns into level
+    /// `level + 1`'s.
+    fn enclose_iso(
+        &mut self,
+        cell: &Cell,
+        active: &[u32],
+        child: &mut Vec<u32>,
+        level: usize,
+        combine: bool,
+    ) {
+        let scene = self.scene;
+        let sc = &mut *self.scratch;
+        while sc.iso.len() <= level + 1 {
+            sc.iso.push(Default::default());
+        }
+        let (parent, below) = sc.iso.split_at_mut(level + 1);
+        let cols = &parent[level];
+        self.counters.cells += 1;
+        self.counters.terms += (scene.objects.len() + active.len()) as u64;
+        let base = B::enclose(&scene.objects[0].base, cell);
+        let sum = isocells::enclose(
+            self.avx512,
+            cell,
+            active,
+            cols,
+            child,
+            &mut below[0],
+            &mut sc.kept,
+        );
+        sc.objs.clear();
+        sc.objs.push(base.add(sum));
+        if combine && sc.objs[0].straddles_zero() {
+            combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[0]);
+        }
+    }
+
+    /// [`slope_objects_kept`] along the orthographic rays in the tiles of [`Self::iso_cells`]:
+    /// the kept terms of level `level` (the child list of the last enclosure) from their
+    /// columns ([`isocells::slope_minus_z`]).
+    fn slope_iso(&mut self, cell: &Cell, level: usize, combine: bool) {
+        let scene = self.scene;
+        let sc = &mut *self.scratch;
+        let child = &sc.levels[level];
+        self.counters.terms += (scene.objects.len() + child.len()) as u64;
+        let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
+        let sum = isocells::slope_minus_z(self.avx512, cell, &sc.iso[level], &sc.kept);
+        sc.slopes.clear();
+        sc.slopes.push(base.add(sum));
+        if combine && sc.slopes[0].straddles_zero() {
+            combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
         }
     }
 
@@ -1702,6 +1784,100 @@ mod tests {
                 assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
             }
         }
+    }
+
+    /// The cells' column path ([`isocells`]) against the per-term one it replaces in the tiles
+    /// of [`TileCtx::iso_cells`]: the same child list and kept ranges as
+    /// [`enclose_objects_keep`], value and slope enclosures bit for bit the same with one
+    /// term (the partial sums are then the term itself), within rounding of the sequential
+    /// sums with many, and the same bits with AVX-512 as without. Cells of many sizes around
+    /// the overlapping bumps and dents of `bumps-256`, with and without the combined form.
+    #[test]
+    fn column_cells_enclose_as_the_terms() {
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
+        let base = &scene.objects[0].base;
+        let minus_z = [
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(-1.0),
+        ];
+        let mut g = SplitMix64(5);
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        let (mut objs, mut kept, mut slopes) = (Vec::new(), Vec::new(), Vec::new());
+        let mut counters = Counters::default();
+        let mut kept_terms = 0;
+        for t in 0..600 {
+            let n = [1, 1, 2, 3, 7, 8, 9, 17, 30, 256][t % 10];
+            let start = g.next_u64() as usize % (all.len() - n + 1);
+            let active = &all[start..start + n];
+            let m = scene.perts[active[0] as usize].iso.unwrap().m;
+            let h = 0.002 * (1 << (t % 9)) as f64;
+            let cell = Cell {
+                center: std::array::from_fn(|i| m[i] + g.range(-0.05, 0.05)),
+                half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
+            };
+            let combine = t % 3 == 0;
+            let mut want = Vec::new();
+            enclose_objects_keep::<TaylorMethod>(
+                &scene,
+                &cell,
+                active,
+                &mut want,
+                &mut objs,
+                &mut kept,
+                &mut counters,
+                combine,
+            );
+            let (want_e, want_kept) = (objs[0], kept.clone());
+            slope_objects_kept_body(
+                &scene,
+                &cell,
+                &minus_z,
+                &want,
+                &kept,
+                &mut slopes,
+                &mut counters,
+                combine,
+            );
+            let want_d = slopes[0];
+            kept_terms += want.len();
+            let mut cols = isocells::IsoCols::default();
+            cols.load(&scene, active);
+            let mut runs = Vec::new();
+            for avx in [false, crate::has_avx512()] {
+                let (mut out, mut oc, mut k2) = (Vec::new(), Default::default(), Vec::new());
+                let sum = isocells::enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut k2);
+                let mut e = TaylorMethod::enclose(base, &cell).add(sum);
+                if combine && e.straddles_zero() {
+                    combine_cell(&scene, &cell, &out, &k2, &mut e);
+                }
+                assert_eq!(out, want, "case {t}");
+                assert_eq!(k2, want_kept, "case {t}");
+                let mut d = quadric_slope_minus_z(base, &cell)
+                    .add(isocells::slope_minus_z(avx, &cell, &oc, &k2));
+                if combine && d.straddles_zero() {
+                    combine_slope(&scene, &cell, &out, &k2, &mut d);
+                }
+                let close = |a: Interval, b: Interval| {
+                    let tol = 1e-12 * (1.0 + b.lo.abs().max(b.hi.abs()));
+                    (a.lo - b.lo).abs() <= tol && (a.hi - b.hi).abs() <= tol
+                };
+                if n == 1 {
+                    assert_eq!((e, d), (want_e, want_d), "case {t}: one term");
+                } else {
+                    assert!(
+                        close(e, want_e) && close(d, want_d),
+                        "case {t}: {e:?} {d:?}"
+                    );
+                }
+                runs.push([e.lo, e.hi, d.lo, d.hi].map(f64::to_bits));
+            }
+            assert_eq!(runs[0], runs[1], "case {t}: AVX-512 and portable differ");
+        }
+        assert!(
+            kept_terms > 1000,
+            "the cells keep too few terms: {kept_terms}"
+        );
     }
 
     /// The narrowed slope of a sphere-shaped perturbation holds the true derivative along -z
