@@ -495,7 +495,10 @@ struct TileCtx<'a, 'b, B> {
     rays: &'a RayGen,
     eps: f64,
     rect: Rect,
+    /// The tile's rays, row-major (empty with `lazy`).
     pix: Vec<Ray>,
+    /// An orthographic tile's rays by row and column ([`LazyRays`]), instead of `pix`.
+    lazy: Option<LazyRays>,
     done: Vec<bool>,
     unresolved: usize,
     scratch: &'a mut Scratch,
@@ -793,11 +796,26 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     let r = tile.rect;
     let mut pix = std::mem::take(&mut scratch.pix);
-    let (template, grid) = tile_rays_grid(rays, &r, &mut pix);
+    // An orthographic tile's rays from its rows and columns, built where needed; the others'
+    // rays stored.
+    let (template, grid, lazy) = match LazyRays::new(rays, &r) {
+        Some((l, template, grid)) => {
+            pix.clear();
+            (template, Some(grid), Some(l))
+        }
+        None => {
+            let (template, grid) = tile_rays_grid(rays, &r, &mut pix);
+            (template, grid, None)
+        }
+    };
+    let n = (r.cols() * r.rows()) as usize;
     let mut done = std::mem::take(&mut scratch.done);
     done.clear();
-    done.resize(pix.len(), false);
-    let unresolved = pix.iter().filter(|p| p.is_live()).count();
+    done.resize(n, false);
+    let unresolved = match &lazy {
+        Some(l) => l.live_count(&r),
+        None => pix.iter().filter(|p| p.is_live()).count(),
+    };
     if scratch.levels.is_empty() {
         scratch.levels.push(Vec::new());
     }
@@ -825,6 +843,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         eps,
         rect: r,
         pix,
+        lazy,
         done,
         unresolved,
         scratch,
@@ -942,6 +961,7 @@ pub(crate) fn plain_tile(
 /// them and `plain_tile` reads them: the common ray (its clip against the bounds' depth slab,
 /// done once; its origin the first pixel's) and, per column, the x of the origins and whether
 /// it lies in the bounds' x range. `None` for a wider rectangle or a perspective camera.
+#[derive(Clone, Copy)]
 struct OrthoTile {
     template: Ray,
     cols: usize,
@@ -982,6 +1002,64 @@ impl OrthoTile {
         let b = rays.bounds();
         let (o, _) = rays.ray_at(r.c0 as f64 + 0.5, row as f64 + 0.5);
         (o[1], o[2], !(o[1] < b.min[1] || o[1] > b.max[1]))
+    }
+}
+
+/// An orthographic phase-1 tile's rays, kept by column and row: the rays of
+/// [`tile_rays_grid`] (the same values), each built where it is needed instead of 256 records
+/// of 88 bytes written per tile and read back (3 % of paper-1024's frame).
+#[derive(Clone, Copy)]
+struct LazyRays {
+    t: OrthoTile,
+    ys: [f64; TILE as usize],
+    zs: [f64; TILE as usize],
+    y_in: [bool; TILE as usize],
+}
+
+impl LazyRays {
+    /// For an orthographic tile of at most [`TILE`] rows and columns, with the template of
+    /// [`tile_rays_grid`] and the cells' grid.
+    fn new(rays: &RayGen, r: &Rect) -> Option<(Self, Option<Ray>, Grid)> {
+        if r.rows() > TILE {
+            return None;
+        }
+        let t = OrthoTile::new(rays, r)?;
+        let mut l = LazyRays {
+            t,
+            ys: [0.0; TILE as usize],
+            zs: [0.0; TILE as usize],
+            y_in: [false; TILE as usize],
+        };
+        for row in r.r0..=r.r1 {
+            let k = (row - r.r0) as usize;
+            (l.ys[k], l.zs[k], l.y_in[k]) = OrthoTile::row(rays, r, row);
+        }
+        let grid = Grid {
+            xs: t.xs,
+            ys: l.ys,
+            bounds: rays.bounds(),
+        };
+        Some((l, is_minus_z(t.template.dir).then_some(t.template), grid))
+    }
+
+    /// The ray of the pixel at row `k` and column `c` of the tile (from its first).
+    #[inline]
+    fn ray(&self, k: usize, c: usize) -> Ray {
+        let mut ray = self.t.template;
+        ray.origin = [self.t.xs[c], self.ys[k], self.zs[k]];
+        if !(self.y_in[k] && self.t.x_in[c]) {
+            ray.tmax = -1.0;
+        }
+        ray
+    }
+
+    /// The live rays of the tile `r`.
+    fn live_count(&self, r: &Rect) -> usize {
+        let (rows, cols) = (r.rows() as usize, r.cols() as usize);
+        (0..rows)
+            .flat_map(|k| (0..cols).map(move |c| (k, c)))
+            .filter(|&(k, c)| self.ray(k, c).is_live())
+            .count()
     }
 }
 
@@ -1079,6 +1157,27 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         ((row - self.rect.r0) * self.rect.cols() + (col - self.rect.c0)) as usize
     }
 
+    /// The ray of pixel `i` of the tile, at `row` and `col` of the frame.
+    #[inline]
+    fn ray_at(&self, i: usize, row: u32, col: u32) -> Ray {
+        match &self.lazy {
+            Some(l) => l.ray((row - self.rect.r0) as usize, (col - self.rect.c0) as usize),
+            None => self.pix[i],
+        }
+    }
+
+    /// The ray of pixel `i` of the tile.
+    #[inline]
+    fn ray(&self, i: usize) -> Ray {
+        match &self.lazy {
+            Some(l) => {
+                let w = self.rect.cols() as usize;
+                l.ray(i / w, i % w)
+            }
+            None => self.pix[i],
+        }
+    }
+
     /// Record a hit of pixel `i` of the tile: shade it and write it into the frame.
     #[inline]
     fn resolve(&mut self, i: usize, h: &Hit) {
@@ -1096,10 +1195,10 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let albedo = sink.scene.objects[h.object as usize].color;
             queue_hit(sink, q, sink.index(row, col), h.t, h.normal, albedo);
         } else {
-            self.sink.hit(row, col, self.pix[i].dir, h);
+            self.sink.hit(row, col, self.ray_at(i, row, col).dir, h);
         }
         #[cfg(not(target_arch = "x86_64"))]
-        self.sink.hit(row, col, self.pix[i].dir, h);
+        self.sink.hit(row, col, self.ray_at(i, row, col).dir, h);
         self.done[i] = true;
         self.unresolved -= 1;
         self.hits += 1;
@@ -1152,7 +1251,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// segment is not empty.
     #[inline]
     fn open_segment(&self, i: usize, t0: f64, t1: f64) -> Option<(Ray, f64, f64)> {
-        let p = self.pix[i];
+        let p = self.ray(i);
         let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
         (!self.done[i] && p.is_live() && s0 <= s1).then_some((p, s0, s1))
     }
@@ -1162,7 +1261,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
-                let p = &self.pix[i];
+                let p = self.ray_at(i, row, col);
                 if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     return true;
                 }
@@ -1415,7 +1514,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         self.write_hits(job, p, res);
         for &(k, start, end) in &ps.handed {
             let i = p.idx[k] as usize;
-            let ray = self.pix[i];
+            let ray = self.ray(i);
             self.search_pixel_from(i, &ray, &ps.segs[start..end], level);
         }
         p.n = 0;
@@ -1598,7 +1697,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
             let frame_row = sink.index(row, 0);
             for col in r.c0..=r.c1 {
                 let i = base + (col - self.rect.c0);
-                let ray = &self.pix[i as usize];
+                let ray = self.ray_at(i as usize, row, col);
                 if self.done[i as usize] || !ray.is_live() {
                     continue;
                 }
@@ -1688,7 +1787,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
                 let i = self.index(row, col);
-                let p = self.pix[i];
+                let p = self.ray_at(i, row, col);
                 if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
                     let h = ray::hit_at(
@@ -1878,6 +1977,43 @@ mod tests {
             kept_terms > 1000,
             "the cells keep too few terms: {kept_terms}"
         );
+    }
+
+    /// The rays an orthographic tile builds where needed ([`LazyRays`]) are the rays
+    /// [`tile_rays_grid`] stores, with the same template, grid and live count, on every tile of
+    /// a frame whose bounds leave rays outside (misses in the corners and along the edges),
+    /// tiles of odd sizes included.
+    #[test]
+    fn lazy_rays_are_the_stored_rays() {
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("paper-16").unwrap()).unwrap();
+        // Bounds narrower than the view: rays outside them in x and in y.
+        let bounds = Aabb {
+            min: [-0.5, -0.4, -2.0],
+            max: [0.5, 0.4, 2.0],
+        };
+        for (w, h) in [(160, 120), (100, 37)] {
+            let rays = RayGen::new(&Camera::default(), w, h, Some(bounds)).unwrap();
+            let (tiles, gaps, _) = plan::<TaylorMethod>(&scene, &rays);
+            let mut dead = 0;
+            for r in tiles.iter().map(|t| t.rect).chain(gaps) {
+                if r.cols() > TILE || r.rows() > TILE {
+                    continue;
+                }
+                let mut pix = Vec::new();
+                let (template, grid) = tile_rays_grid(&rays, &r, &mut pix);
+                let (l, t2, g2) = LazyRays::new(&rays, &r).expect("an orthographic tile");
+                assert_eq!(template, t2);
+                let g = grid.unwrap();
+                assert_eq!((g.xs, g.ys), (g2.xs, g2.ys));
+                for (i, p) in pix.iter().enumerate() {
+                    let (k, c) = (i / r.cols() as usize, i % r.cols() as usize);
+                    assert_eq!(*p, l.ray(k, c), "{r:?} pixel {i}");
+                    dead += !p.is_live() as usize;
+                }
+                assert_eq!(l.live_count(&r), pix.iter().filter(|p| p.is_live()).count());
+            }
+            assert!(dead > 0, "no ray misses the bounds at {w}x{h}");
+        }
     }
 
     /// The narrowed slope of a sphere-shaped perturbation holds the true derivative along -z
