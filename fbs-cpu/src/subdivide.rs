@@ -451,7 +451,6 @@ pub struct Scratch {
     one: ray::OneObject,
     search: ray::SearchScratch,
     pub(crate) pix: Vec<Ray>,
-    done: Vec<bool>,
     /// Enclosures of the child list's perturbations in the last enclosed cell.
     kept: Vec<(Interval, f64)>,
     /// The packets' 1D searches.
@@ -473,7 +472,6 @@ impl Scratch {
             one: ray::OneObject::new(),
             search: ray::SearchScratch::default(),
             pix: Vec::with_capacity((TILE * TILE) as usize),
-            done: Vec::with_capacity((TILE * TILE) as usize),
             kept: Vec::new(),
             #[cfg(target_arch = "x86_64")]
             packet_search: Default::default(),
@@ -499,7 +497,10 @@ struct TileCtx<'a, 'b, B> {
     pix: Vec<Ray>,
     /// An orthographic tile's rays by row and column ([`LazyRays`]), instead of `pix`.
     lazy: Option<LazyRays>,
-    done: Vec<bool>,
+    /// The pixels whose ray passes through the bounds.
+    live: PixBits,
+    /// The live pixels not resolved yet.
+    open: PixBits,
     unresolved: usize,
     scratch: &'a mut Scratch,
     sink: &'a Sink<'b>,
@@ -808,14 +809,20 @@ pub(crate) fn render_tile<B: QuadricBound>(
             (template, grid, None)
         }
     };
-    let n = (r.cols() * r.rows()) as usize;
-    let mut done = std::mem::take(&mut scratch.done);
-    done.clear();
-    done.resize(n, false);
-    let unresolved = match &lazy {
-        Some(l) => l.live_count(&r),
-        None => pix.iter().filter(|p| p.is_live()).count(),
-    };
+    let mut live = PixBits::default();
+    let w = r.cols() as usize;
+    for k in 0..r.rows() as usize {
+        for c in 0..w {
+            let ray = match &lazy {
+                Some(l) => l.ray(k, c),
+                None => pix[k * w + c],
+            };
+            if ray.is_live() {
+                live.set(k * w + c);
+            }
+        }
+    }
+    let unresolved = live.count();
     if scratch.levels.is_empty() {
         scratch.levels.push(Vec::new());
     }
@@ -844,7 +851,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
         rect: r,
         pix,
         lazy,
-        done,
+        live,
+        open: live,
         unresolved,
         scratch,
         sink,
@@ -880,7 +888,6 @@ pub(crate) fn render_tile<B: QuadricBound>(
         hits: ctx.hits,
     };
     ctx.scratch.pix = ctx.pix;
-    ctx.scratch.done = ctx.done;
     work
 }
 
@@ -1005,6 +1012,38 @@ impl OrthoTile {
     }
 }
 
+/// A set of a tile's pixels (at most [`TILE`]² of them, row-major), as bits.
+#[derive(Clone, Copy, Default)]
+struct PixBits([u64; (TILE * TILE / 64) as usize]);
+
+impl PixBits {
+    #[inline]
+    fn get(&self, i: usize) -> bool {
+        self.0[i >> 6] >> (i & 63) & 1 == 1
+    }
+    #[inline]
+    fn set(&mut self, i: usize) {
+        self.0[i >> 6] |= 1 << (i & 63);
+    }
+    #[inline]
+    fn clear(&mut self, i: usize) {
+        self.0[i >> 6] &= !(1 << (i & 63));
+    }
+    fn count(&self) -> usize {
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
+    }
+    /// Pixels `start..start + len` (`len` at most 32) as the low bits.
+    #[inline]
+    fn row(&self, start: usize, len: usize) -> u32 {
+        let (w, off) = (start >> 6, start & 63);
+        let mut bits = self.0[w] >> off;
+        if off + len > 64 {
+            bits |= self.0[w + 1] << (64 - off);
+        }
+        (bits & ((1u64 << len) - 1)) as u32
+    }
+}
+
 /// An orthographic phase-1 tile's rays, kept by column and row: the rays of
 /// [`tile_rays_grid`] (the same values), each built where it is needed instead of 256 records
 /// of 88 bytes written per tile and read back (3 % of paper-1024's frame).
@@ -1051,15 +1090,6 @@ impl LazyRays {
             ray.tmax = -1.0;
         }
         ray
-    }
-
-    /// The live rays of the tile `r`.
-    fn live_count(&self, r: &Rect) -> usize {
-        let (rows, cols) = (r.rows() as usize, r.cols() as usize);
-        (0..rows)
-            .flat_map(|k| (0..cols).map(move |c| (k, c)))
-            .filter(|&(k, c)| self.ray(k, c).is_live())
-            .count()
     }
 }
 
@@ -1199,7 +1229,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         }
         #[cfg(not(target_arch = "x86_64"))]
         self.sink.hit(row, col, self.ray_at(i, row, col).dir, h);
-        self.done[i] = true;
+        self.open.clear(i);
         self.unresolved -= 1;
         self.hits += 1;
     }
@@ -1207,8 +1237,8 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// Write the tile's unresolved pixels as misses.
     fn write_misses(&self) {
         let w = self.rect.cols() as usize;
-        for (i, done) in self.done.iter().enumerate() {
-            if !done {
+        for i in 0..(self.rect.cols() * self.rect.rows()) as usize {
+            if !self.live.get(i) || self.open.get(i) {
                 let (row, col) = (self.rect.r0 + (i / w) as u32, self.rect.c0 + (i % w) as u32);
                 self.sink.out.misses(self.sink.index(row, col), 1);
             }
@@ -1253,21 +1283,36 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     fn open_segment(&self, i: usize, t0: f64, t1: f64) -> Option<(Ray, f64, f64)> {
         let p = self.ray(i);
         let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
-        (!self.done[i] && p.is_live() && s0 <= s1).then_some((p, s0, s1))
+        (self.open.get(i) && s0 <= s1).then_some((p, s0, s1))
     }
 
     /// Whether some ray of `r` is unresolved and overlaps `[t0, t1]`.
     fn pending(&self, r: &Rect, t0: f64, t1: f64) -> bool {
+        if let Some(l) = &self.lazy {
+            // The live rays of an orthographic tile share their segment.
+            let u = &l.t.template;
+            return u.tmin <= t1
+                && u.tmax >= t0
+                && (r.r0..=r.r1).any(|row| self.open_row(r, row) != 0);
+        }
         for row in r.r0..=r.r1 {
-            for col in r.c0..=r.c1 {
-                let i = self.index(row, col);
-                let p = self.ray_at(i, row, col);
-                if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let p = self.ray_at(self.index(row, col), row, col);
+                if p.tmin <= t1 && p.tmax >= t0 {
                     return true;
                 }
             }
         }
         false
+    }
+
+    /// The open pixels of `r` in frame row `row`: bit `c` for column `r.c0 + c`.
+    #[inline]
+    fn open_row(&self, r: &Rect, row: u32) -> u32 {
+        self.open.row(self.index(row, r.c0), r.cols() as usize)
     }
 
     fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
@@ -1695,12 +1740,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         for row in r.r0..=r.r1 {
             let base = (row - self.rect.r0) * w;
             let frame_row = sink.index(row, 0);
-            for col in r.c0..=r.c1 {
+            // The open pixels of the row, in column order.
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
                 let i = base + (col - self.rect.c0);
                 let ray = self.ray_at(i as usize, row, col);
-                if self.done[i as usize] || !ray.is_live() {
-                    continue;
-                }
                 if !p[cur].push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
                     continue;
                 }
@@ -1776,7 +1822,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 .as_mut()
                 .expect("packets shade through the queue");
             write_lane(self.sink, queue, job.albedo, p, res, k);
-            self.done[p.idx[k] as usize] = true;
+            self.open.clear(p.idx[k] as usize);
             self.unresolved -= 1;
             self.hits += 1;
         }
@@ -1785,10 +1831,13 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
     /// A cell entirely inside: every pending ray hits at its first point in the cell.
     fn fill(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
         for row in r.r0..=r.r1 {
-            for col in r.c0..=r.c1 {
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
                 let i = self.index(row, col);
                 let p = self.ray_at(i, row, col);
-                if !self.done[i] && p.is_live() && p.tmin <= t1 && p.tmax >= t0 {
+                if p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
                     let h = ray::hit_at(
                         self.scene,
@@ -2010,9 +2059,34 @@ mod tests {
                     assert_eq!(*p, l.ray(k, c), "{r:?} pixel {i}");
                     dead += !p.is_live() as usize;
                 }
-                assert_eq!(l.live_count(&r), pix.iter().filter(|p| p.is_live()).count());
             }
             assert!(dead > 0, "no ray misses the bounds at {w}x{h}");
+        }
+    }
+
+    /// A row of [`PixBits`] is its pixels' bits, rows across the 64-bit words included.
+    #[test]
+    fn pixel_bits_rows() {
+        let mut g = SplitMix64(3);
+        for _ in 0..200 {
+            let mut b = PixBits::default();
+            let mut naive = [false; (TILE * TILE) as usize];
+            for (i, v) in naive.iter_mut().enumerate() {
+                if g.next_u64().is_multiple_of(3) {
+                    b.set(i);
+                    *v = true;
+                }
+            }
+            let i = g.next_u64() as usize % naive.len();
+            b.clear(i);
+            naive[i] = false;
+            assert_eq!(b.count(), naive.iter().filter(|&&v| v).count());
+            for len in 1..=TILE as usize {
+                for start in 0..=naive.len() - len {
+                    let want = (0..len).fold(0u32, |m, k| m | (naive[start + k] as u32) << k);
+                    assert_eq!(b.row(start, len), want, "start {start} len {len}");
+                }
+            }
         }
     }
 
