@@ -813,11 +813,11 @@ pub(crate) fn render_tile<B: QuadricBound>(
     let w = r.cols() as usize;
     for k in 0..r.rows() as usize {
         for c in 0..w {
-            let ray = match &lazy {
-                Some(l) => l.ray(k, c),
-                None => pix[k * w + c],
+            let is_live = match &lazy {
+                Some(l) => l.live(k, c),
+                None => pix[k * w + c].is_live(),
             };
-            if ray.is_live() {
+            if is_live {
                 live.set(k * w + c);
             }
         }
@@ -1091,6 +1091,18 @@ impl LazyRays {
         }
         ray
     }
+
+    /// [`Ray::is_live`] of [`Self::ray`], without building the ray.
+    #[inline]
+    fn live(&self, k: usize, c: usize) -> bool {
+        let u = &self.t.template;
+        u.tmin
+            <= if self.y_in[k] && self.t.x_in[c] {
+                u.tmax
+            } else {
+                -1.0
+            }
+    }
 }
 
 /// The primary rays of a tile's pixels, row-major.
@@ -1236,11 +1248,20 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
 
     /// Write the tile's unresolved pixels as misses.
     fn write_misses(&self) {
-        let w = self.rect.cols() as usize;
-        for i in 0..(self.rect.cols() * self.rect.rows()) as usize {
-            if !self.live.get(i) || self.open.get(i) {
-                let (row, col) = (self.rect.r0 + (i / w) as u32, self.rect.c0 + (i % w) as u32);
-                self.sink.out.misses(self.sink.index(row, col), 1);
+        let r = self.rect;
+        let w = r.cols() as usize;
+        let all = (1u32 << w) - 1;
+        for row in r.r0..=r.r1 {
+            let start = self.index(row, r.c0);
+            // Not live, or live and unresolved; written run by run.
+            let mut bits = (!self.live.row(start, w) | self.open.row(start, w)) & all;
+            while bits != 0 {
+                let c = bits.trailing_zeros();
+                let run = (bits >> c).trailing_ones();
+                self.sink
+                    .out
+                    .misses(self.sink.index(row, r.c0 + c), run as usize);
+                bits &= !(((1u64 << run) - 1) << c) as u32;
             }
         }
     }
@@ -2057,6 +2078,7 @@ mod tests {
                 for (i, p) in pix.iter().enumerate() {
                     let (k, c) = (i / r.cols() as usize, i % r.cols() as usize);
                     assert_eq!(*p, l.ray(k, c), "{r:?} pixel {i}");
+                    assert_eq!(p.is_live(), l.live(k, c), "{r:?} pixel {i}");
                     dead += !p.is_live() as usize;
                 }
             }
