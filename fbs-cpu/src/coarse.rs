@@ -133,11 +133,13 @@ fn f64_of(bits: u32) -> f64 {
     f32::from_bits(bits) as f64
 }
 
-/// Eight partial sums of the kept entries' enclosures, entry `j` of the source in sum `j % 8`.
+/// Eight partial sums of intervals, entry `j` of a list in sum `j % 8` (here the kept
+/// entries' enclosures; the cells' terms in [`crate::isocells`]): the same sums in the AVX-512
+/// lanes and in the portable loops.
 #[derive(Clone, Copy, Default)]
 pub(crate) struct Partial {
-    lo: [f64; 8],
-    hi: [f64; 8],
+    pub(crate) lo: [f64; 8],
+    pub(crate) hi: [f64; 8],
 }
 
 impl Partial {

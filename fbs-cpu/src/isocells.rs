@@ -16,6 +16,8 @@
 use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
+use crate::coarse::Partial;
+
 /// Columns per term: m x, y, z, k, w, f, √k.
 const COLS: usize = 7;
 const M: usize = 0;
@@ -93,20 +95,6 @@ pub(crate) fn enclose(
     let _ = avx512;
     enclose_portable(cell, active, cols, out, out_cols, kept, &mut p);
     p.total()
-}
-
-/// Eight partial sums, term `j` in sum `j % 8`.
-#[derive(Default)]
-struct Partial {
-    lo: [f64; 8],
-    hi: [f64; 8],
-}
-
-impl Partial {
-    fn total(&self) -> Interval {
-        let r = |p: &[f64; 8]| ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
-        Interval::new(r(&self.lo), r(&self.hi))
-    }
 }
 
 /// One term: its range over the cell, its largest value on the cell's lines along z (both as
