@@ -1757,6 +1757,9 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
         let mut p = [packet::Packet::new(sink.packets, u.origin[2], s0, s1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
+        // The current packet's lanes, kept in a register (`Packet::push` would store and
+        // reload its count for every ray: a chain through memory).
+        let (mut n, cap) = (0, p[0].cap);
         let w = self.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.rect.r0) * w;
@@ -1768,9 +1771,17 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 bits &= bits - 1;
                 let i = base + (col - self.rect.c0);
                 let ray = self.ray_at(i as usize, row, col);
-                if !p[cur].push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                let pk = &mut p[cur];
+                pk.idx[n] = i;
+                pk.fi[n] = frame_row + col as usize;
+                pk.x[n] = ray.origin[0];
+                pk.y[n] = ray.origin[1];
+                n += 1;
+                if n < cap {
                     continue;
                 }
+                pk.n = n;
+                n = 0;
                 if cur == 0 {
                     cur = 1;
                 } else {
@@ -1779,6 +1790,7 @@ impl<B: QuadricBound> TileCtx<'_, '_, B> {
                 }
             }
         }
+        p[cur].n = n;
         if p[1].n > 0 {
             self.flush_pair(&job, &mut p, &mut res, search);
         } else if p[0].n > 0 {
