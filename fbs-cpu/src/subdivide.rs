@@ -1004,6 +1004,18 @@ impl OrthoTile {
         Some(t)
     }
 
+    /// The ray of column `k` in a row whose origins have `y` and `z` (`y_in`: y lies in the
+    /// bounds' y range): the template from there, marked as missing the bounds outside them.
+    #[inline]
+    fn ray(&self, k: usize, y: f64, z: f64, y_in: bool) -> Ray {
+        let mut ray = self.template;
+        ray.origin = [self.xs[k], y, z];
+        if !(y_in && self.x_in[k]) {
+            ray.tmax = -1.0;
+        }
+        ray
+    }
+
     /// The origins' y and z of a row, and whether y lies in the bounds' y range.
     fn row(rays: &RayGen, r: &Rect, row: u32) -> (f64, f64, bool) {
         let b = rays.bounds();
@@ -1084,12 +1096,7 @@ impl LazyRays {
     /// The ray of the pixel at row `k` and column `c` of the tile (from its first).
     #[inline]
     fn ray(&self, k: usize, c: usize) -> Ray {
-        let mut ray = self.t.template;
-        ray.origin = [self.t.xs[c], self.ys[k], self.zs[k]];
-        if !(self.y_in[k] && self.t.x_in[c]) {
-            ray.tmax = -1.0;
-        }
-        ray
+        self.t.ray(c, self.ys[k], self.zs[k], self.y_in[k])
     }
 
     /// [`Ray::is_live`] of [`Self::ray`], without building the ray.
@@ -1174,12 +1181,7 @@ fn tile_rays_grid(rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> (Option<Ray>, 
                 g.ys[(row - r.r0) as usize] = y;
             }
             for k in 0..t.cols {
-                let mut ray = t.template;
-                ray.origin = [t.xs[k], y, z];
-                if !(y_in && t.x_in[k]) {
-                    ray.tmax = -1.0;
-                }
-                pix.push(ray);
+                pix.push(t.ray(k, y, z, y_in));
             }
         }
         return (is_minus_z(t.template.dir).then_some(t.template), grid);
