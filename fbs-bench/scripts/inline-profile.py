@@ -8,11 +8,11 @@ the leaf address of every sample (`perf script`), resolves its inline chain with
 and counts the samples per (function, first frame in the named source file past line MIN_LINE).
 
   usage: inline-profile.py PERF_DATA BINARY SYMBOL_REGEX [SOURCE_FILE [MIN_LINE [DEPTH]]]
-  e.g.:  CARGO_PROFILE_RELEASE_DEBUG=line-tables-only CARGO_TARGET_DIR=/work/tgt-dbg \\
+  e.g.:  CARGO_PROFILE_RELEASE_DEBUG=line-tables-only CARGO_TARGET_DIR=target/lines \\
              cargo build --release -p fbs-cli
-         perf record -e cpu-clock -F 5000 -g -o p.data /work/tgt-dbg/release/fbs render \\
+         perf record -e cpu-clock -F 5000 -g -o p.data target/lines/release/fbs render \\
              paper-16384 --size 1024x1024 --repeat 20 -o x.png
-         inline-profile.py p.data /work/tgt-dbg/release/fbs 'packet::(search|monotone)_avx512$' \\
+         inline-profile.py p.data target/lines/release/fbs 'packet::(search|monotone)_avx512$' \\
              packet.rs 573 2
 (packet.rs lines up to 573 are the `Wide` impls: skipped, so a sample lands in the step that
 called the vector operation.)

@@ -4,8 +4,9 @@
 # frames from index SKIP on, and of the fastest frames. Prints, per scene, the median of the pairs'
 # ratios, the median of each side's medians, and whether every pair rendered the same image.
 #   usage: [REPEAT=K] [SKIP=S] [EXTRA="--method analytic"] pairs.sh FBS_A FBS_B PAIRS SCENE...
-#   REPEAT=16 SKIP=4: warm frames only (what docs/BENCHMARKS.md calls "frames 4-15");
-#   REPEAT=7 SKIP=0: the median `--repeat 7` reports, the figure the issue-8 targets read.
+#   REPEAT=16 SKIP=4: warm frames only (frames 4-15; in a fresh process the first frames of a
+#   1024x1024 render page-fault their output buffers in);
+#   REPEAT=7 SKIP=0: the median that `--repeat 7` reports itself.
 set -euo pipefail
 A=$1; B=$2; pairs=$3; shift 3
 repeat=${REPEAT:-16}; skip=${SKIP:-4}; extra=${EXTRA:-}

@@ -1,7 +1,7 @@
-"""Ratios of the issue-8 targets from frames.csv (rounds.sh): per round (each round's
-`fbs render` medians, as the issue states them), pooled over every frame, and fastest frames;
-and per round over the warm frames only (frame index >= WARM = 4: in a fresh process the first
-four frames of a 1024x1024 render page-fault their output buffers in, see BENCHMARKS.md)."""
+"""The ratios paper-1024 / paper-0 (target <= 3) and paper-16384 / paper-0 (target <= 6) from
+frames.csv (rounds.sh): per round (each round's `fbs render` medians), pooled over every frame,
+and fastest frames; and per round over the warm frames only (frame index >= WARM = 4: in a fresh
+process the first four frames of a 1024x1024 render page-fault their output buffers in)."""
 import csv, statistics as st, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 scenes = ["paper-0", "paper-1024", "paper-16384"]

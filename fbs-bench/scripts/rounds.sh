@@ -1,7 +1,8 @@
 #!/bin/bash
-# Interleaved rounds of the issue-8 ratio targets, measured the way the issue states them:
-# `fbs render SCENE --size 1024x1024 --repeat "$repeat" --threads 2 --stats FILE`, paper-0, paper-1024 and
-# paper-16384 one after another, ROUNDS times. Writes frames.csv (every frame of every round) and
+# The frame-time ratios paper-1024 / paper-0 and paper-16384 / paper-0 in interleaved rounds:
+# `fbs render SCENE --size 1024x1024 --repeat "$repeat" --threads 2 --stats FILE` for paper-0,
+# paper-1024 and paper-16384 one after another, ROUNDS times, so that runs seconds apart are
+# paired and a machine whose speed drifts slows all three alike. Writes frames.csv (every frame of every round) and
 # prints the ratios; summarise.py reads only frames.csv.
 #   usage: [REPEAT=K] rounds.sh FBS_BINARY ROUNDS OUT_DIR   (K frames per run, default 7)
 set -euo pipefail
