@@ -17,8 +17,8 @@
 //!
 //! One row per scene and backend goes to `DIR/scaling.csv` ([`ScalingRow`], [`HEADER`]),
 //! rewritten after every row; `DIR/README.md` has the command, revision, machine, load and the
-//! tables (ratios to N = 0 per backend and family, ratios to `cpu` per scene, the targets of
-//! issue #8); the charts are drawn from the CSV alone ([`crate::scaleplot`], also
+//! tables (ratios to N = 0 per backend and family, ratios to `cpu` per scene, the targets
+//! [`targets`] decides); the charts are drawn from the CSV alone ([`crate::scaleplot`], also
 //! `fbs-bench plot-scaling DIR`).
 
 use std::path::{Path, PathBuf};
@@ -879,7 +879,7 @@ pub fn detail_table(rows: &[ScalingRow]) -> String {
     s
 }
 
-/// One target of issue #8, evaluated on a run's rows.
+/// One performance target, evaluated on a run's rows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Target {
     /// What is asked, in words.
@@ -890,13 +890,13 @@ pub struct Target {
     pub met: Option<bool>,
 }
 
-/// The targets of issue #8 that a run's rows can decide: cpu paper-1024 within 3x and
+/// The targets that a run's rows can decide: cpu paper-1024 within 3x and
 /// paper-16384 within 6x of paper-0, and cpu at least 5x faster than `fidget` on sphere, every
 /// paper-N and every bumps-N up to 256, at equal or better accuracy against the exact
 /// reference (only with `--check`): no more wrong pixels (missed, false hits and depth off by
 /// more than [`DEPTH_OFF`]) and no larger mean depth error. The largest depth error is reported
 /// but not judged: it is one pixel's (a silhouette's) and says little of a whole image. The
-/// issue asks for these at 1024x1024 with 2 threads; the README says what this run used.
+/// targets are set for 1024x1024 with 2 threads; the README says what this run used.
 pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
     let mut out = Vec::new();
     for (n, limit) in [(1024usize, 3.0), (16384, 6.0)] {
@@ -1048,7 +1048,7 @@ pub fn write_readme(
     let t = targets(&run.rows);
     if !t.is_empty() {
         s.push_str(&format!(
-            "\n## Targets (issue #8, asked at 1024x1024 with 2 threads)\n\n{}",
+            "\n## Targets (set for 1024x1024 with 2 threads)\n\n{}",
             targets_table(&t)
         ));
     }
