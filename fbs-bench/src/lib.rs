@@ -85,8 +85,8 @@ pub enum BenchError {
 }
 
 impl BenchError {
-    /// The process exit code this error maps to (SPEC.md section 6: 2 for bad usage or bad
-    /// input, 1 for other failures).
+    /// The process exit code this error maps to (as `fbs`'s, docs/CLI.md: 2 for bad usage or
+    /// bad input, 1 for other failures).
     pub fn exit_code(&self) -> u8 {
         match self {
             BenchError::Usage(_) | BenchError::Csv { .. } => 2,

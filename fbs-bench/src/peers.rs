@@ -22,7 +22,7 @@
 //! fidget renders a `W × H × D` voxel grid through a 4×4 (projective) screen-to-model matrix
 //! and reports, per pixel, the first voxel from the front whose centre is inside and the
 //! gradient there. The matrix is built so that voxel column `(i, j)` is exactly fbs's ray of
-//! pixel (row `j`, column `i`) (SPEC.md section 1): for the orthographic camera voxel `k` sits
+//! pixel (row `j`, column `i`) (docs/conventions.md): for the orthographic camera voxel `k` sits
 //! at `z = zlo + (k + ½) dz` over the view volume's depth; for a perspective camera the voxel
 //! centres lie on the pixel's ray at parameters whose reciprocal is affine in `k` (the usual
 //! perspective depth), between the nearest and farthest points of the bounds, and the shape

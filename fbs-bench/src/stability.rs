@@ -151,7 +151,7 @@ fn single(name: &str, form: FreeForm, w: u32, h: u32) -> (Scene, View) {
     )
 }
 
-/// The x of column c and y of row r of the orthographic camera (SPEC section 1).
+/// The x of column c and y of row r of the orthographic camera (docs/conventions.md).
 fn pixel_xy(w: u32, h: u32, c: u32, r: u32) -> (f64, f64) {
     let a = w as f64 / h as f64;
     (

@@ -1,6 +1,6 @@
 //! `fbs`: render function-based surfaces from the command line.
 //!
-//! See `fbs --help`, README.md and ../shared/SPEC.md section 4 for the commands.
+//! See `fbs --help` and docs/CLI.md for the commands.
 
 mod animate;
 mod backends;
@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-/// An error with the exit code it maps to (SPEC.md section 6).
+/// An error with the exit code it maps to (docs/CLI.md, "Exit codes and errors").
 #[derive(Debug)]
 pub enum CliError {
     /// Bad usage or bad input: exit 2.

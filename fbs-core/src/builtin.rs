@@ -1,4 +1,4 @@
-//! Built-in scenes (SPEC.md section 7): `sphere`, `paper-N` and `bumps-N`.
+//! Built-in scenes (docs/scene-format.md, "Built-in scenes"): `sphere`, `paper-N` and `bumps-N`.
 //!
 //! Both families draw from one fixed generator ([`SplitMix64`], seed given below), so the same
 //! name is the same scene on every machine.

@@ -1,5 +1,5 @@
-//! Rays of a view: SPEC.md section 1's orthographic and perspective cameras, clipped to the
-//! scene bounds.
+//! Rays of a view: the orthographic and perspective cameras of docs/conventions.md, clipped to
+//! the scene bounds.
 
 use crate::model::{Aabb, Camera, Projection};
 use crate::quadric::{cross, normalize, Vec3};

@@ -161,7 +161,7 @@ pub struct Light {
     pub intensity: f64,
 }
 
-/// The default light direction of SPEC.md (before normalisation).
+/// The default light direction (docs/scene-format.md, `[[light]]`; before normalisation).
 pub const DEFAULT_LIGHT: Vec3 = [-0.4, 0.5, 1.0];
 
 impl Light {

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-/// Indices of the ten coefficients, in the order of SPEC.md section 2:
+/// Indices of the ten coefficients, in the order of the scene format's `coefficients` table:
 /// `xx, yy, zz, xy, xz, yz, x, y, z, c`.
 pub mod coef {
     /// Coefficient of x².
@@ -417,7 +417,8 @@ impl Affine {
         m
     }
 
-    /// SPEC.md's object transform: scale, then rotate about x, y, z (degrees), then translate.
+    /// The scene format's object transform: scale, then rotate about x, y, z (degrees), then
+    /// translate.
     pub fn from_srt(scale: Vec3, rotate_deg: Vec3, translate: Vec3) -> Self {
         Affine::translation(translate)
             .then_after(&Affine::rotation(2, rotate_deg[2]))

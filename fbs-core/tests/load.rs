@@ -871,7 +871,7 @@ fn every_example_loads_and_stays_inside_its_bounds() {
     for f in files {
         let s = load_scene(f.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
         let flat = FlatScene::lower(&s).unwrap();
-        // the box rays are clipped to (SPEC.md section 1)
+        // the box rays are clipped to (docs/conventions.md)
         let a = s.render.width as f64 / s.render.height as f64;
         let view = match s.camera.projection {
             Projection::Orthographic => fbs_core::Aabb {

@@ -1,7 +1,7 @@
 //! The exact reference: first hits computed in f64 from the polynomials along each ray, without
 //! the subdivision or the enclosures of [`fbs_core::bound`] that the backends use.
 //!
-//! Rays come from [`fbs_core::RayGen`] (the camera conventions are the shared contract); the
+//! Rays come from [`fbs_core::RayGen`] (the camera conventions of docs/conventions.md); the
 //! solid along each ray is the exact set of [`trace::Tracer`]; the first hit is the start of its
 //! first span. A span starting at `tmin` is the cut face (the ray starts inside a solid), with
 //! normal `ray.entry_normal`; otherwise the normal is `-∇F/|∇F|` of the object whose surface
