@@ -434,8 +434,8 @@ impl Monomials {
     /// spheres, ellipsoids, hyperboloids, every perturbation of the built-in scenes) it is
     /// written about that centre, `Σ a (x - p)(y - p) + Q(p)`, the form a fidget user would
     /// write: interval arithmetic on the expanded monomials `a x² + b x` loses everything to
-    /// the dependency problem on small tiles far from the origin (measured: paper-1024 was
-    /// 40× slower in that form), which would be unfair to fidget.
+    /// the dependency problem on small tiles far from the origin, so that form would make
+    /// fidget far slower than its users would see it, which would be unfair to fidget.
     fn quadric(&self, ctx: &mut Context, q: &Quadric) -> Result<Node, fidget::context::BadNode> {
         let Some(p) = centre(q) else {
             return self.monomial(ctx, q);

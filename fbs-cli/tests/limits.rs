@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 /// How long a refusal may take, process start and scene parsing included.
 const REFUSED_WITHIN: Duration = Duration::from_secs(1);
-/// The same for the 5 MB file of 100001 perturbations, whose TOML parsing alone takes about
-/// 0.4 s in an optimised build.
+/// The same for the 5 MB file of 100001 perturbations, whose TOML parsing alone takes a good
+/// part of a second.
 const BIG_FILE_REFUSED_WITHIN: Duration = Duration::from_secs(3);
 
 const OBJ: &str = "[[object]]\nbase = \"0.64 - x^2 - y^2 - z^2\"\n";

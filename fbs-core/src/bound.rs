@@ -385,8 +385,7 @@ impl SegmentSum {
         let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
         self.value = self.value.add(Interval::new(l * l * l, h * h * h).scale(f));
         // (The shape bound of `cube_slope_bound` holds here too, for a < 0, but on the 1D
-        // segments it paid for itself nowhere: paper-16384 the same, a thousand overlapping
-        // bumps 4 % more instructions.)
+        // segments its extra work costs more than the segments it saves.)
         let d = Interval::new(l * l, h * h)
             .nonneg_mul(quadratic_deriv_range(q, tc, w))
             .scale(3.0 * f);
