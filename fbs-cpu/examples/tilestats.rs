@@ -11,7 +11,7 @@ fn main() {
     let flat = FlatScene::lower(&scene).unwrap();
     let view = View::new(n, n);
     let rays = RayGen::new(&view.camera, n, n, flat.bounds).unwrap();
-    let (tiles, stats) = fbs_cpu::subdivide::tiles::<TaylorMethod>(&flat, &rays);
+    let (tiles, stats) = fbs_cpu::plan::tiles::<TaylorMethod>(&flat, &rays);
     let lens: Vec<usize> = tiles.iter().map(|t| t.active.len()).collect();
     let total: usize = lens.iter().sum();
     let max = lens.iter().max().copied().unwrap_or(0);

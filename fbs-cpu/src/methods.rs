@@ -20,50 +20,74 @@ use fbs_core::bound::{
 };
 use fbs_core::{FlatScene, Op, Ray, RayGen};
 
-use crate::out::Sink;
-use crate::ray::{hit_at, Hit, RayTerms};
-use crate::subdivide::{tile_rays_into, Scratch, Tile, TileWork};
+use crate::frame::Output;
+use crate::hit::{hit_at, Hit};
+use crate::packet::Packets;
+use crate::plan::Tile;
+use crate::ray::RayTerms;
+use crate::roots::first_nonnegative;
+use crate::tile::{tile_rays_into, Scratch, TileWork};
 
-/// A per-ray solver.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Solver {
-    /// Fixed-step marching with this many steps per ray.
+/// How rays are solved (`fbs render --method`).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Method {
+    /// The paper's recursive subdivision with the Taylor bound about the cell centre (default).
+    #[default]
+    Taylor,
+    /// The same subdivision with plain interval arithmetic on the monomials.
+    Interval,
+    /// Fixed-step ray marching with sign test and bisection.
     March {
-        /// Samples per ray segment.
+        /// Samples per ray.
         steps: u32,
     },
-    /// Sphere tracing.
+    /// Sphere tracing with a Lipschitz bound derived per tile, times `factor`.
     Sphere {
-        /// Multiplies the derived Lipschitz bound.
+        /// Override factor of the derived bound (1 = as derived).
         factor: f64,
         /// Step limit per ray.
         max_steps: u32,
     },
-    /// Exact intersection of plain quadrics.
+    /// Exact ray–quadric intersection, for scenes without perturbations.
     Analytic,
 }
 
-/// Render one tile with a per-ray solver.
+impl Method {
+    /// Short name (`taylor`, `interval`, `march`, `sphere`, `analytic`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Taylor => "taylor",
+            Method::Interval => "interval",
+            Method::March { .. } => "march",
+            Method::Sphere { .. } => "sphere",
+            Method::Analytic => "analytic",
+        }
+    }
+}
+
+/// Render one tile with a per-ray method.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn render_tile<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
     eps: f64,
     tile: &Tile,
     scratch: &mut Scratch,
-    solver: Solver,
-    sink: &Sink,
+    method: Method,
+    sink: &Output,
+    packets: Packets,
 ) -> TileWork {
     // The closed form of one plain quadric under the orthographic camera: the ray packets of
     // the taylor method's plain tiles do exactly this (same root, normal and shading), so the
     // floor is measured with the same vector code as the method it is the floor of.
     #[cfg(target_arch = "x86_64")]
-    if let ([Op::Push(o)], Solver::Analytic, true, true) = (
+    if let ([Op::Push(o)], Method::Analytic, true, true) = (
         &scene.program[..],
-        solver,
-        sink.packets != crate::Packets::Off,
+        method,
+        packets != Packets::Off,
         rays.is_orthographic() && tile.active.is_empty(),
     ) {
-        if let Some(work) = crate::subdivide::plain_tile(scene, rays, eps, tile, sink, *o) {
+        if let Some(work) = crate::tile::plain_tile(scene, rays, eps, tile, sink, packets, *o) {
             return work;
         }
     }
@@ -78,7 +102,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         dt: 0.0,
         bounds: Vec::new(),
     };
-    if let Solver::Sphere { factor, .. } = solver {
+    if let Method::Sphere { factor, .. } = method {
         let lateral = rays.pixel_footprint(tile.t1)
             * r.c1
                 .saturating_sub(r.c0)
@@ -119,12 +143,12 @@ pub(crate) fn render_tile<B: QuadricBound>(
             continue;
         }
         let terms = &mut scratch.terms;
-        // The analytic solver restricts the quadrics itself and needs no loaded terms.
-        if solver != Solver::Analytic {
+        // The analytic method restricts the quadrics itself and needs no loaded terms.
+        if method != Method::Analytic {
             terms.load(scene, ray, &tile.active);
         }
-        let hit = match solver {
-            Solver::March { steps } => march(
+        let hit = match method {
+            Method::March { steps } => march(
                 scene,
                 ray,
                 terms,
@@ -133,7 +157,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
                 eps,
                 &mut counters,
             ),
-            Solver::Sphere { max_steps, .. } => sphere(
+            Method::Sphere { max_steps, .. } => sphere(
                 scene,
                 ray,
                 terms,
@@ -143,7 +167,9 @@ pub(crate) fn render_tile<B: QuadricBound>(
                 eps,
                 &mut counters,
             ),
-            Solver::Analytic => analytic(scene, ray, terms, &tile.active, &mut counters),
+            Method::Analytic => analytic(scene, ray, terms, &tile.active, &mut counters),
+            // The subdivision methods go through `crate::tile::render_tile` (see `crate::render`).
+            Method::Taylor | Method::Interval => unreachable!("not a per-ray method"),
         };
         match hit {
             Some(h) => {
@@ -244,42 +270,6 @@ fn sphere(
         }
     }
     None
-}
-
-/// The smallest t in `[t0, t1]` with `a t² + b t + c >= 0`.
-pub(crate) fn first_nonnegative(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Option<f64> {
-    if (a * t0 + b) * t0 + c >= 0.0 {
-        return Some(t0);
-    }
-    let scale = a.abs().max(b.abs()).max(c.abs());
-    let root = if a.abs() <= 1e-14 * scale {
-        // Linear: increasing crosses zero at -c/b.
-        if b > 0.0 {
-            -c / b
-        } else {
-            return None;
-        }
-    } else {
-        let disc = b * b - 4.0 * a * c;
-        if disc < 0.0 {
-            return None;
-        }
-        let sq = disc.sqrt();
-        let q = -0.5 * (b + if b >= 0.0 { sq } else { -sq });
-        let (mut r0, mut r1) = if q != 0.0 { (q / a, c / q) } else { (0.0, 0.0) };
-        if r0 > r1 {
-            std::mem::swap(&mut r0, &mut r1);
-        }
-        // Negative at t0: the set {q >= 0} starts at the first root after t0.
-        if r0 > t0 {
-            r0
-        } else if r1 > t0 {
-            r1
-        } else {
-            return None;
-        }
-    };
-    (root <= t1).then_some(root.max(t0))
 }
 
 /// `{t in [t0, t1] : a t² + b t + c >= 0}` as sorted disjoint intervals.

@@ -2,21 +2,21 @@
 //!
 //! In a tile of a one-object scene whose active perturbations are all sphere-shaped (the
 //! Taylor method; `paper-N` and `bumps-N`), each cell's list is also kept as columns
-//! ([`IsoCols`]: centre, curvature, top value and form factor per term, in the list's order),
+//! ([`SphereCols`]: centre, curvature, top value and form factor per term, in the list's order),
 //! and [`enclose`] computes the terms' exact ranges over the cell
 //! ([`fbs_core::bound::isotropic_range_line_max_z`]'s operations), their cubes and the child
 //! list from the columns, with AVX-512 where the CPU has it: the kept terms' indices, columns
 //! and ranges compressed into the child's. `fbs_core::bound::enclose_objects` adds the terms
 //! one after the other, a chain of dependent additions; here term `j` goes into partial sum
-//! `j % 8` and the eight are reduced in one fixed order ([`crate::coarse::Partial`]'s), in
+//! `j % 8` and the eight are reduced in one fixed order ([`crate::partial::Partial`]'s), in
 //! both paths, so the enclosures are the same on every CPU (and differ from the sequential
 //! sums by rounding only). [`slope_minus_z`] does the same for the kept terms' slopes along
-//! the orthographic rays (`subdivide::slope_objects_kept`'s bound for them).
+//! the orthographic rays (`crate::enclose::slope_objects_kept`'s bound for them).
 
 use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
-use crate::coarse::Partial;
+use crate::partial::Partial;
 
 /// Columns per term: m x, y, z, k, w, f, √k.
 const COLS: usize = 7;
@@ -28,14 +28,14 @@ const ROOT_K: usize = 6;
 
 /// A cell list's sphere-shaped perturbations, column by column (the list's order).
 #[derive(Default)]
-pub(crate) struct IsoCols {
+pub(crate) struct SphereCols {
     n: usize,
     /// Entries per column (a multiple of 8, at least `n`).
     stride: usize,
     data: Vec<f64>,
 }
 
-impl IsoCols {
+impl SphereCols {
     /// Empty, with room for `n` entries.
     fn reset(&mut self, n: usize) {
         self.n = 0;
@@ -55,7 +55,7 @@ impl IsoCols {
             let iso = p
                 .iso
                 .as_ref()
-                .expect("IsoCols::load of a sphere-shaped list");
+                .expect("SphereCols::load of a sphere-shaped list");
             let vals = [iso.m[0], iso.m[1], iso.m[2], iso.k, iso.w, p.f, iso.root_k];
             for (k, v) in vals.into_iter().enumerate() {
                 self.data[k * s + j] = v;
@@ -74,9 +74,9 @@ pub(crate) fn enclose(
     avx512: bool,
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
 ) -> Interval {
     debug_assert_eq!(active.len(), cols.n);
@@ -122,9 +122,9 @@ fn term(cell: &Cell, m: [f64; 3], k: f64, w: f64, f: f64) -> (Interval, f64, Int
 fn enclose_portable(
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
     p: &mut Partial,
 ) {
@@ -155,9 +155,9 @@ fn enclose_portable(
 unsafe fn enclose_avx512(
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
     p: &mut Partial,
 ) {
@@ -255,13 +255,13 @@ unsafe fn enclose_avx512(
 
 /// The slope along `(0, 0, -1)` over `cell` of the sum of the terms kept by [`enclose`]
 /// (`cols`, `kept`), to be added to the base's: per term `3 f max(Q, 0)² ∂Q/∂(-z)` enclosed
-/// as `subdivide::slope_objects_kept` does it (the product form narrowed by the shape bound
+/// as `crate::enclose::slope_objects_kept` does it (the product form narrowed by the shape bound
 /// [`fbs_core::bound::cube_slope_bound_root`]), the same operations; partial sums as
 /// [`enclose`]'s.
 pub(crate) fn slope_minus_z(
     avx512: bool,
     cell: &Cell,
-    cols: &IsoCols,
+    cols: &SphereCols,
     kept: &[(Interval, f64)],
 ) -> Interval {
     assert_eq!(
@@ -302,7 +302,7 @@ fn term_slope(cell: &Cell, q: Interval, w: f64, mz: f64, k: f64, f: f64, root_k:
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
 /// [`slope_minus_z`]'s loop eight terms at a time (the same operations lane by lane; the
 /// selects of `nonneg_mul`, `scale` and `narrow_symmetric` as blends).
-unsafe fn slope_avx512(cell: &Cell, cols: &IsoCols, kept: &[(Interval, f64)], p: &mut Partial) {
+unsafe fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mut Partial) {
     use std::arch::x86_64::*;
     let n_in = kept.len();
     let s = cols.stride;
@@ -419,7 +419,7 @@ mod tests {
                 center,
                 half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
             };
-            let mut cols = IsoCols::default();
+            let mut cols = SphereCols::default();
             cols.load(&scene, active);
             let mut want = (Vec::new(), Vec::new(), Interval::point(0.0));
             for &i in active {
@@ -432,8 +432,8 @@ mod tests {
                 }
             }
             let mut runs = Vec::new();
-            for avx in [false, crate::has_avx512()] {
-                let (mut out, mut oc, mut kept) = (Vec::new(), IsoCols::default(), Vec::new());
+            for avx in [false, crate::features::has_avx512()] {
+                let (mut out, mut oc, mut kept) = (Vec::new(), SphereCols::default(), Vec::new());
                 let sum = enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut kept);
                 assert_eq!(out, want.0, "case {t}");
                 let bits = |k: &[(Interval, f64)]| {
@@ -442,11 +442,11 @@ mod tests {
                         .collect::<Vec<_>>()
                 };
                 assert_eq!(bits(&kept), bits(&want.1), "case {t}");
-                let mut again = IsoCols::default();
+                let mut again = SphereCols::default();
                 again.load(&scene, &out);
                 assert_eq!(oc.n, out.len());
                 for k in 0..COLS {
-                    let col = |c: &IsoCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();
+                    let col = |c: &SphereCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();
                     assert_eq!(col(&oc), col(&again), "case {t}, column {k}");
                 }
                 let tol = 1e-12 * (1.0 + want.2.lo.abs().max(want.2.hi.abs()));

@@ -1,36 +1,9 @@
-//! The 1D search along one ray: every quadric is an exact quadratic in t there.
-//!
-//! A segment `[a, b]` is enclosed with the 1D Taylor bound about its centre: with the Taylor
-//! method the base quadric and every perturbation whose Q is positive over the whole segment
-//! are one polynomial of degree 6 in `t - tc`, bounded as one (cancelling bumps and dents
-//! cancel in it), and only the perturbations whose support ends inside the segment are
-//! enclosed one by one ([`fbs_core::bound::SegmentSum`]). Negative: no
-//! surface, skip. Positive: the ray is inside from `a` on, hit at `a`. Otherwise, if the
-//! derivative enclosure excludes zero the function is monotone on the segment, so the signs
-//! at the two ends decide: a sign change is a single simple root, refined by safeguarded
-//! Newton; no sign change, no root. If not monotone, bisect, front half first. At the depth
-//! precision epsilon a segment that is still ambiguous and shows no sign change at its ends and
-//! centre is a "possible surface": it is reported as a hit at its highest sample when F has a
-//! local maximum along the ray in the segment (F' >= 0 at its start, <= 0 at its end) and the
-//! first-order distance estimate `|F| / |∇F|` there is within epsilon (a tangency, or a pair of
-//! roots closer than epsilon); otherwise it is dropped (the enclosure was only loose there).
-//! Before that, the mean-value bound of F on each half (the samples and the segment's
-//! derivative enclosure) may prove F < 0 there: a ray that passes within epsilon of a surface
-//! without meeting it is then no hit.
+//! The scene function along one ray: every quadric restricted to a ray is an exact quadratic
+//! in t ([`RayTerms`] with the set-operation program, [`OneObject`] for one object on the
+//! stack), enclosed over segments for the 1D search and evaluated at points.
 
-use fbs_core::bound::{pick_max, pick_min, Counters, Interval, QuadricBound, SegmentSum};
+use fbs_core::bound::{pick_max, pick_min, Interval, QuadricBound, SegmentSum};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
-
-/// A resolved pixel.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hit {
-    /// Ray parameter of the hit.
-    pub t: f64,
-    /// Unit outward normal.
-    pub normal: Vec3,
-    /// The active object (for its colour).
-    pub object: u32,
-}
 
 /// The terms of one ray: base quadrics of every object and the active perturbations, as
 /// quadratics in t.
@@ -46,7 +19,7 @@ pub struct RayTerms {
 }
 
 impl RayTerms {
-    /// Scratch for [`hit_at`].
+    /// Scratch for [`crate::hit::hit_at`].
     pub fn vals(&mut self) -> &mut Vec<f64> {
         &mut self.vals
     }
@@ -234,25 +207,6 @@ pub fn along_pert(p: &fbs_core::FlatPert, ray: &Ray) -> RayQuadratic {
     }
 }
 
-/// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
-/// the packets evaluate it).
-#[inline(always)]
-fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
-    match &p.iso {
-        Some(s) => s.eval(x),
-        None => p.q.eval(x),
-    }
-}
-
-/// A perturbation's ∇Q at a point ([`fbs_core::Isotropic::grad`] for a sphere-shaped one).
-#[inline(always)]
-fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
-    match &p.iso {
-        Some(s) => s.grad(x),
-        None => p.q.grad(x),
-    }
-}
-
 /// Most perturbations of [`OneObject`].
 pub const ONE_OBJECT_MAX: usize = 32;
 
@@ -379,7 +333,7 @@ impl RayFn for OneObject {
     }
 }
 
-/// A ray's terms in either form, for one call of [`search`].
+/// A ray's terms in either form, for one call of [`super::search_segments`].
 pub enum AnyTerms<'a> {
     /// One object's terms on the stack.
     One(&'a mut OneObject),
@@ -409,295 +363,6 @@ impl RayFn for AnyTerms<'_> {
             AnyTerms::Program(p) => p.eval(t),
         }
     }
-}
-
-/// Reused buffers of [`search`].
-#[derive(Default)]
-pub struct SearchScratch {
-    stack: Vec<(f64, f64)>,
-    vals: Vec<f64>,
-}
-
-/// Search `[s0, s1]` of a ray (terms already loaded) for its first hit.
-#[allow(clippy::too_many_arguments)]
-pub fn search<B: QuadricBound, T: RayFn>(
-    scene: &FlatScene,
-    ray: &Ray,
-    terms: &mut T,
-    active: &[u32],
-    s0: f64,
-    s1: f64,
-    eps: f64,
-    counters: &mut Counters,
-    scratch: &mut SearchScratch,
-) -> Option<Hit> {
-    search_segments::<B, T>(
-        scene,
-        ray,
-        terms,
-        active,
-        &[(s0, s1)],
-        eps,
-        counters,
-        scratch,
-    )
-}
-
-/// [`search`] going on from a point of its own: `segs` are the ray's pending segments, the
-/// last to be searched first (as [`search`] keeps them), none of them enclosed yet.
-#[allow(clippy::too_many_arguments)]
-pub fn search_segments<B: QuadricBound, T: RayFn>(
-    scene: &FlatScene,
-    ray: &Ray,
-    terms: &mut T,
-    active: &[u32],
-    segs: &[(f64, f64)],
-    eps: f64,
-    counters: &mut Counters,
-    scratch: &mut SearchScratch,
-) -> Option<Hit> {
-    let SearchScratch { stack, vals } = scratch;
-    stack.clear();
-    stack.extend_from_slice(segs);
-    let per = terms.count();
-    while let Some((a, b)) = stack.pop() {
-        counters.cells += 1;
-        counters.terms += per;
-        let tc = 0.5 * (a + b);
-        let w = 0.5 * (b - a);
-        let (v, d) = terms.enclose::<B>(tc, w);
-        if v.hi < 0.0 {
-            continue;
-        }
-        if v.lo > 0.0 {
-            return Some(hit_at(scene, ray, a, active, vals));
-        }
-        if d.lo > 0.0 || d.hi < 0.0 {
-            let fa = terms.eval(a);
-            if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, vals));
-            }
-            let fb = terms.eval(b);
-            if fb.0 < 0.0 {
-                continue;
-            }
-            let t = refine_with(|t| terms.eval(t), a, b, fa.0, fb.0, eps);
-            return Some(hit_at(scene, ray, t, active, vals));
-        }
-        if b - a <= eps {
-            let fa = terms.eval(a);
-            if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, vals));
-            }
-            let fm = terms.eval(tc);
-            if fm.0 >= 0.0 {
-                let t = refine_with(|t| terms.eval(t), a, tc, fa.0, fm.0, eps);
-                return Some(hit_at(scene, ray, t, active, vals));
-            }
-            let fb = terms.eval(b);
-            if fb.0 >= 0.0 {
-                let t = refine_with(|t| terms.eval(t), tc, b, fm.0, fb.0, eps);
-                return Some(hit_at(scene, ray, t, active, vals));
-            }
-            // Possible surface: ambiguous at the finest level without a sign change. A hit only
-            // if the surface comes within epsilon of the ray (a tangency); otherwise the
-            // enclosure was merely loose here and the search goes on.
-            let (t, v) = if fa.0 >= fm.0 && fa.0 >= fb.0 {
-                (a, fa.0)
-            } else if fm.0 >= fb.0 {
-                (tc, fm.0)
-            } else {
-                (b, fb.0)
-            };
-            let peak = fa.1 >= 0.0 && fb.1 <= 0.0;
-            // No root if the mean-value bound from the samples and the derivative enclosure
-            // proves F < 0 on both halves (a ray that passes near a surface without meeting it).
-            let margin = 64.0 * f64::EPSILON * (1.0 + fa.0.abs().max(fm.0.abs()).max(fb.0.abs()));
-            if mean_value_max(a, tc, fa.0, fm.0, d) < -margin
-                && mean_value_max(tc, b, fm.0, fb.0, d) < -margin
-            {
-                continue;
-            }
-            if peak && within(scene, ray, t, v, active, vals, eps) {
-                return Some(hit_at(scene, ray, t, active, vals));
-            }
-            continue;
-        }
-        stack.push((tc, b));
-        stack.push((a, tc));
-    }
-    None
-}
-
-/// Safeguarded Newton on a bracket with `f(a) < 0 <= f(b)`; returns the root.
-pub fn refine(
-    terms: &mut RayTerms,
-    program: &[Op],
-    a: f64,
-    b: f64,
-    fa: f64,
-    fb: f64,
-    eps: f64,
-) -> f64 {
-    refine_with(|t| terms.eval(program, t), a, b, fa, fb, eps)
-}
-
-/// [`refine`] with any evaluation of value and derivative at t.
-#[inline]
-pub fn refine_with(
-    mut eval: impl FnMut(f64) -> (f64, f64),
-    a: f64,
-    b: f64,
-    fa: f64,
-    fb: f64,
-    eps: f64,
-) -> f64 {
-    let (mut lo, mut hi) = (a, b);
-    let mut t = if fb > fa {
-        a - fa * (b - a) / (fb - fa)
-    } else {
-        0.5 * (a + b)
-    };
-    // Far below the depth precision, and never below what f64 resolves.
-    let tol = (eps * 1e-3).max(1e-13 * (1.0 + b.abs()));
-    for _ in 0..100 {
-        let (f, df) = eval(t);
-        if f >= 0.0 {
-            hi = t;
-        } else {
-            lo = t;
-        }
-        if f == 0.0 || hi - lo <= tol {
-            return hi;
-        }
-        let step = if df != 0.0 { f / df } else { f64::INFINITY };
-        let tn = t - step;
-        if tn > lo && tn < hi {
-            if step.abs() <= tol {
-                return tn;
-            }
-            t = tn;
-        } else {
-            t = 0.5 * (lo + hi);
-        }
-    }
-    hi
-}
-
-/// The hit record at parameter t: normal of the active operand (perturbations restricted to
-/// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
-#[inline]
-pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
-    let p = ray.at(t);
-    let (s, g) = match (&scene.program[..], active) {
-        // One object, no perturbation: the gradient of its base (what `active_gradient` gives).
-        ([Op::Push(o)], []) => (
-            fbs_core::Sample {
-                value: f64::NAN,
-                object: *o,
-                negated: false,
-            },
-            scene.objects[*o as usize].base.grad(p),
-        ),
-        _ => active_gradient(scene, p, active, vals),
-    };
-    if t <= ray.tmin {
-        return Hit {
-            t,
-            normal: ray.entry_normal,
-            object: s.object,
-        };
-    }
-    let sign = if s.negated { 1.0 } else { -1.0 };
-    let len = fbs_core::quadric::norm(g);
-    let normal = if len > 0.0 && len.is_finite() {
-        // One division (the packets' hit records divide once per lane, too).
-        let k = sign / len;
-        [g[0] * k, g[1] * k, g[2] * k]
-    } else {
-        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
-    };
-    Hit {
-        t,
-        normal,
-        object: s.object,
-    }
-}
-
-/// The active operand of the set-operation program at `p` (its value in `Sample::value`, up
-/// to sign) and the gradient of that operand's free form, with perturbations restricted to
-/// `active`.
-fn active_gradient(
-    scene: &FlatScene,
-    p: Vec3,
-    active: &[u32],
-    vals: &mut Vec<f64>,
-) -> (fbs_core::Sample, Vec3) {
-    let s = if let [Op::Push(o)] = scene.program[..] {
-        fbs_core::Sample {
-            value: f64::NAN,
-            object: o,
-            negated: false,
-        }
-    } else {
-        vals.clear();
-        vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
-        for &i in active {
-            let r = &scene.perts[i as usize];
-            let q = pert_value(r, p);
-            if q > 0.0 {
-                vals[r.object as usize] += r.f * q * q * q;
-            }
-        }
-        scene.run_program(|o| vals[o as usize])
-    };
-    let o = &scene.objects[s.object as usize];
-    let mut g = o.base.grad(p);
-    for &i in active {
-        let r = &scene.perts[i as usize];
-        if r.object != s.object {
-            continue;
-        }
-        let q = pert_value(r, p);
-        if q > 0.0 {
-            let k = 3.0 * r.f * q * q;
-            let h = pert_grad(r, p);
-            for j in 0..3 {
-                g[j] += k * h[j];
-            }
-        }
-    }
-    (s, g)
-}
-
-/// An upper bound of F on `[a, b]` from its values at the ends and an enclosure `d` of F' over
-/// the segment (mean value theorem): `F(t) <= min(F(a) + d.hi (t - a), F(b) + d.lo (t - b))`,
-/// maximised over t.
-fn mean_value_max(a: f64, b: f64, fa: f64, fb: f64, d: Interval) -> f64 {
-    let up = |t: f64| (fa + d.hi * (t - a)).min(fb + d.lo * (t - b));
-    let slope = d.hi - d.lo;
-    let t = if slope > 0.0 {
-        ((fb - fa + d.hi * a - d.lo * b) / slope).clamp(a, b)
-    } else {
-        a
-    };
-    up(t).max(up(a)).max(up(b))
-}
-
-/// Whether the surface comes within `eps` of the ray near parameter t, where F(t) = `value`
-/// < 0: the first-order distance estimate `|F| / |∇F|` of the active operand.
-fn within(
-    scene: &FlatScene,
-    ray: &Ray,
-    t: f64,
-    value: f64,
-    active: &[u32],
-    vals: &mut Vec<f64>,
-    eps: f64,
-) -> bool {
-    let (_, g) = active_gradient(scene, ray.at(t), active, vals);
-    let len = fbs_core::quadric::norm(g);
-    value.abs() <= eps * len
 }
 
 #[cfg(test)]

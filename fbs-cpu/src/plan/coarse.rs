@@ -2,7 +2,7 @@
 //!
 //! Above the tiles (with [`fbs_core::bound::QuadricBound::EXACT_ISOTROPIC`]) a node keeps a
 //! sphere-shaped perturbation when the box around its support meets the node's cell, and adds
-//! its enclosure over all space to the node's (see `subdivide::Quad`). That test is most of
+//! its enclosure over all space to the node's (see `crate::plan::Planner`). That test is most of
 //! phase 1 on scenes of thousands of perturbations (paper-16384: 557 K tests per frame at
 //! 1024²), so a node's perturbations are kept as columns ([`Supports`]: box corners,
 //! enclosure, index, object), filtered into the child's columns sixteen at a time with
@@ -20,6 +20,8 @@
 use std::cell::RefCell;
 
 use fbs_core::bound::Interval;
+
+use crate::partial::Partial;
 
 /// Columns per entry: the box's min x, y, z and max x, y, z, the enclosure's lo and hi (the
 /// bits of `f32`s), the global index and the object.
@@ -131,23 +133,6 @@ const TINY: f64 = 2.0 * f32::MIN_POSITIVE as f64;
 
 fn f64_of(bits: u32) -> f64 {
     f32::from_bits(bits) as f64
-}
-
-/// Eight partial sums of intervals, entry `j` of a list in sum `j % 8` (here the kept
-/// entries' enclosures; the cells' terms in [`crate::isocells`]): the same sums in the AVX-512
-/// lanes and in the portable loops.
-#[derive(Clone, Copy, Default)]
-pub(crate) struct Partial {
-    pub(crate) lo: [f64; 8],
-    pub(crate) hi: [f64; 8],
-}
-
-impl Partial {
-    /// Their total, in one fixed order.
-    pub(crate) fn total(&self) -> Interval {
-        let r = |p: &[f64; 8]| ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
-        Interval::new(r(&self.lo), r(&self.hi))
-    }
 }
 
 /// Fill `dst` with the entries of `src` whose box meets `[lo, hi]` (in order) and return the
@@ -368,7 +353,7 @@ mod tests {
                     .fold(Interval::point(0.0), |s, (_, e)| s.add(e));
                 let t = pa.total();
                 assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
-                if crate::has_avx512() {
+                if crate::features::has_avx512() {
                     let mut b = Supports::default();
                     let pb = filter(true, &src, &lo, &hi, &mut b);
                     for k in 0..COLS {

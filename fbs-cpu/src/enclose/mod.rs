@@ -1,0 +1,442 @@
+//! The enclosures of a phase-2 cell: every term's range over the cell (keeping the child
+//! list and its terms' ranges for the slopes), the slopes along the rays, and the small cells'
+//! first-order Taylor forms of the whole sum.
+
+use fbs_core::bound::{
+    isotropic_slope_minus_z, quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval,
+    ObjectSums, QuadricBound,
+};
+use fbs_core::{FlatScene, Isotropic};
+
+pub(crate) mod spheres;
+
+/// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
+/// tile's perturbations encloses its terms, value and slope, as one first-order Taylor form
+/// ([`fbs_core::bound::CellSum`], [`fbs_core::bound::CellSlopeSum`], with the Taylor method):
+/// small against the bumps, their linear parts dominate, and those of overlapping bumps and
+/// dents cancel. On larger cells the terms' own second-order bounds are wide and the sum of
+/// their exact ranges wins; there the second pass costs more than it saves. Instructions at
+/// 1024², 1 thread, value form only, with the fraction 1, 1/2, 1/4, 1/8: paper-16384 951, 910,
+/// 898, 898 M, bumps-256 893, 891, 888, 912 M; with the slope form too, 0.18, 0.25, 0.35, 0.5:
+/// paper-16384 901, 900, 901, 927 M, bumps-256 846, 820, 822, 824 M, bumps-1024 2968, 3017,
+/// 3019, 3031 M.
+pub const COMBINED_CELLS: f64 = 0.25;
+
+/// [`fbs_core::bound::enclose_objects`], also keeping the enclosure of each perturbation of the child list in
+/// `kept` (same order), for [`slope_objects_kept`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn enclose_objects_keep<B: QuadricBound>(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    out: &mut Vec<u32>,
+    objs: &mut Vec<Interval>,
+    kept: &mut Vec<(Interval, f64)>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    out.clear();
+    objs.clear();
+    kept.clear();
+    counters.cells += 1;
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    for o in &scene.objects {
+        objs.push(B::enclose(&o.base, cell));
+    }
+    // Without a branch on which terms stay (which is data, mispredicted often): every term
+    // is written at the end of the child list, and the list grows by one where it stays; a
+    // term that drops out adds its enclosure `[0, 0]` (nothing) to its object's. The lists
+    // are written into their spare capacity, not first filled and then overwritten.
+    out.reserve(active.len());
+    kept.reserve(active.len());
+    let (slots, kept_slots) = (out.spare_capacity_mut(), kept.spare_capacity_mut());
+    let (slots, kept_slots) = (&mut slots[..active.len()], &mut kept_slots[..active.len()]);
+    let mut n = 0;
+    let mut sums = ObjectSums::new(objs);
+    for (j, &i) in active.iter().enumerate() {
+        let p = &scene.perts[i as usize];
+        let (q, w) = B::enclose_pert_line_max(p, cell);
+        // n <= j < active.len(): the slots exist (the compiler cannot see it).
+        debug_assert!(n <= j);
+        let n_ = n.min(j);
+        slots[n_].write(i);
+        kept_slots[n_].write((q, w));
+        sums.add(p.object, q.clamped_cube_times(p.f));
+        n += (q.hi > 0.0) as usize;
+    }
+    drop(sums);
+    // SAFETY: the first n slots of both lists were written above (n <= active.len(), within
+    // the capacity reserved).
+    unsafe {
+        out.set_len(n);
+        kept.set_len(n);
+    }
+    if combine && objs[0].straddles_zero() {
+        combine_cell(scene, cell, out, kept, &mut objs[0]);
+    }
+}
+
+/// The largest squared half-diagonal of the cells of `tile` that enclose their terms as one
+/// first-order Taylor form ([`combine_cell`]): with the Taylor method, in a one-object scene
+/// whose tile (its list `active`) has only sphere-shaped perturbations, `(COMBINED_CELLS · r)²` for the smallest
+/// support radius r among them; otherwise 0 (none).
+pub(crate) fn combine_below<B: QuadricBound>(scene: &FlatScene, active: &[u32]) -> f64 {
+    if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
+        return 0.0;
+    }
+    let k = COMBINED_CELLS * COMBINED_CELLS;
+    active
+        .iter()
+        .try_fold(f64::INFINITY, |m, &i| {
+            let s = scene.perts[i as usize].iso.as_ref()?;
+            Some(m.min(k * s.w / s.k))
+        })
+        .unwrap_or(0.0)
+}
+
+/// A small cell of a one-object scene whose enclosure holds zero: the first-order Taylor form
+/// of the base and the kept perturbations summed before it is bounded
+/// ([`fbs_core::bound::CellSum`]), intersected with `e`, the sum of the terms' ranges.
+/// Every kept perturbation is sphere-shaped (the tile's `combine_below` is zero otherwise).
+pub(crate) fn combine_cell(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    e: &mut Interval,
+) {
+    let mut sum = fbs_core::bound::CellSum::new(cell);
+    for (&i, (q, _)) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        let Some(s) = &p.iso else {
+            return;
+        };
+        sum.add_isotropic(s, p.f, *q, cell);
+    }
+    tighten(e, sum.finish(&scene.objects[0].base, cell));
+}
+
+/// `e` narrowed to its intersection with `c` (both enclose the same function); `e` itself
+/// where rounding would leave the intersection empty (both nearly touch there).
+#[inline]
+fn tighten(e: &mut Interval, c: Interval) {
+    let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
+    if lo <= hi {
+        *e = Interval::new(lo, hi);
+    }
+}
+
+/// [`fbs_core::bound::slope_objects`] over the cell just enclosed by [`enclose_objects_keep`], whose child
+/// list is `active`: the perturbations' value enclosures are the kept ones instead of being
+/// computed again (the same intervals; the same terms counted).
+///
+/// With `avx512` (the caller checked the CPU) the same code compiled for AVX-512
+/// ([`slope_objects_kept_avx512`]): the same operations, so the same intervals, without the
+/// branches of the baseline's selects (the narrowing's square root and minima): about 30 %
+/// fewer samples in this function on paper-16384 (docs/BENCHMARKS.md).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn slope_objects_kept(
+    avx512: bool,
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512 {
+        // SAFETY: the caller checked that the CPU has the features enabled there.
+        unsafe {
+            slope_objects_kept_avx512(scene, cell, dir, active, kept, slopes, counters, combine)
+        };
+        return;
+    }
+    let _ = avx512;
+    slope_objects_kept_body(scene, cell, dir, active, kept, slopes, counters, combine);
+}
+
+/// [`slope_objects_kept_body`] compiled with AVX-512 (the baseline's scalar code, its
+/// selects done with masks).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn slope_objects_kept_avx512(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    slope_objects_kept_body(scene, cell, dir, active, kept, slopes, counters, combine);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn slope_objects_kept_body(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    slopes: &mut Vec<Interval>,
+    counters: &mut Counters,
+    combine: bool,
+) {
+    debug_assert_eq!(active.len(), kept.len());
+    slopes.clear();
+    counters.terms += (scene.objects.len() + active.len()) as u64;
+    // The orthographic direction: the z row of the slope only (the same bounds).
+    let minus_z = fbs_core::bound::is_minus_z(dir);
+    let slope = |q: &fbs_core::Quadric| {
+        if minus_z {
+            quadric_slope_minus_z(q, cell)
+        } else {
+            quadric_slope(q, cell, dir)
+        }
+    };
+    for o in &scene.objects {
+        slopes.push(slope(&o.base));
+    }
+    let mut sums = ObjectSums::new(slopes);
+    for (&i, (q, w)) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        if q.hi > 0.0 {
+            let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
+            let d = match (&p.iso, minus_z) {
+                (Some(s), true) => isotropic_cube_slope(s, p.f, l, h, *w, cell),
+                _ => Interval::new(l * l, h * h)
+                    .nonneg_mul(slope(&p.q))
+                    .scale(3.0 * p.f),
+            };
+            sums.add(p.object, d);
+        }
+    }
+    drop(sums);
+    if minus_z && combine && slopes[0].straddles_zero() {
+        combine_slope(scene, cell, active, kept, &mut slopes[0]);
+    }
+}
+
+/// [`combine_cell`] for the slope along the orthographic rays: the first-order Taylor form of
+/// the base's and the kept perturbations' slopes summed before it is bounded
+/// ([`fbs_core::bound::CellSlopeSum`]), intersected with `e`, the sum of their enclosures.
+pub(crate) fn combine_slope(
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    e: &mut Interval,
+) {
+    let mut sum = fbs_core::bound::CellSlopeSum::new(cell);
+    for (&i, (q, w)) in active.iter().zip(kept) {
+        let p = &scene.perts[i as usize];
+        let Some(s) = &p.iso else {
+            return;
+        };
+        if q.lo > 0.0 {
+            sum.add_isotropic(s, p.f, *q, cell);
+        } else if q.hi > 0.0 {
+            sum.add_apart(isotropic_cube_slope(s, p.f, 0.0, q.hi, *w, cell));
+        }
+    }
+    tighten(e, sum.finish(&scene.objects[0].base, cell));
+}
+
+/// The slope enclosure of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
+/// `[l, h]`, for the isotropic Q = `s` whose largest value on the cell's lines along z is `w`:
+/// `3 f [l², h²] · ∂Q/∂t`, narrowed by the shape bound ([`narrow_isotropic`]).
+#[inline]
+fn isotropic_cube_slope(s: &Isotropic, f: f64, l: f64, h: f64, w: f64, cell: &Cell) -> Interval {
+    let d = Interval::new(l * l, h * h)
+        .nonneg_mul(isotropic_slope_minus_z(s, cell))
+        .scale(3.0 * f);
+    narrow_isotropic(d, s, f, w, l, h)
+}
+
+/// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
+/// `[l, h]`, Q is the isotropic `s` and `w` its largest value on the cell's lines along z
+/// ([`fbs_core::bound::isotropic_line_max_z`]), narrowed by the shape bound
+/// ([`fbs_core::bound::cube_slope_bound`]).
+#[inline]
+fn narrow_isotropic(d: Interval, s: &Isotropic, f: f64, w: f64, l: f64, h: f64) -> Interval {
+    let m = fbs_core::bound::cube_slope_bound_root(l, h, w, s.root_k);
+    fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::{isotropic_line_max_z, quadric_taylor, TaylorMethod};
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::Quadric;
+
+    /// The cells' column path ([`spheres`]) against the per-term one it replaces in the tiles
+    /// of [`crate::tile::Policy::sphere_cells`]: the same child list and kept ranges as
+    /// [`enclose_objects_keep`], value and slope enclosures bit for bit the same with one
+    /// term (the partial sums are then the term itself), within rounding of the sequential
+    /// sums with many, and the same bits with AVX-512 as without. Cells of many sizes around
+    /// the overlapping bumps and dents of `bumps-256`, with and without the combined form.
+    #[test]
+    fn column_cells_enclose_as_the_terms() {
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
+        let base = &scene.objects[0].base;
+        let minus_z = [
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(-1.0),
+        ];
+        let mut g = SplitMix64(5);
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        let (mut objs, mut kept, mut slopes) = (Vec::new(), Vec::new(), Vec::new());
+        let mut counters = Counters::default();
+        let mut kept_terms = 0;
+        for t in 0..600 {
+            let n = [1, 1, 2, 3, 7, 8, 9, 17, 30, 256][t % 10];
+            let start = g.next_u64() as usize % (all.len() - n + 1);
+            let active = &all[start..start + n];
+            let m = scene.perts[active[0] as usize].iso.unwrap().m;
+            let h = 0.002 * (1 << (t % 9)) as f64;
+            let cell = Cell {
+                center: std::array::from_fn(|i| m[i] + g.range(-0.05, 0.05)),
+                half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
+            };
+            let combine = t % 3 == 0;
+            let mut want = Vec::new();
+            enclose_objects_keep::<TaylorMethod>(
+                &scene,
+                &cell,
+                active,
+                &mut want,
+                &mut objs,
+                &mut kept,
+                &mut counters,
+                combine,
+            );
+            let (want_e, want_kept) = (objs[0], kept.clone());
+            slope_objects_kept_body(
+                &scene,
+                &cell,
+                &minus_z,
+                &want,
+                &kept,
+                &mut slopes,
+                &mut counters,
+                combine,
+            );
+            let want_d = slopes[0];
+            kept_terms += want.len();
+            let mut cols = spheres::SphereCols::default();
+            cols.load(&scene, active);
+            let mut runs = Vec::new();
+            for avx in [false, crate::features::has_avx512()] {
+                let (mut out, mut oc, mut k2) = (Vec::new(), Default::default(), Vec::new());
+                let sum = spheres::enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut k2);
+                let mut e = TaylorMethod::enclose(base, &cell).add(sum);
+                if combine && e.straddles_zero() {
+                    combine_cell(&scene, &cell, &out, &k2, &mut e);
+                }
+                assert_eq!(out, want, "case {t}");
+                assert_eq!(k2, want_kept, "case {t}");
+                let mut d = quadric_slope_minus_z(base, &cell)
+                    .add(spheres::slope_minus_z(avx, &cell, &oc, &k2));
+                if combine && d.straddles_zero() {
+                    combine_slope(&scene, &cell, &out, &k2, &mut d);
+                }
+                let close = |a: Interval, b: Interval| {
+                    let tol = 1e-12 * (1.0 + b.lo.abs().max(b.hi.abs()));
+                    (a.lo - b.lo).abs() <= tol && (a.hi - b.hi).abs() <= tol
+                };
+                if n == 1 {
+                    assert_eq!((e, d), (want_e, want_d), "case {t}: one term");
+                } else {
+                    assert!(
+                        close(e, want_e) && close(d, want_d),
+                        "case {t}: {e:?} {d:?}"
+                    );
+                }
+                runs.push([e.lo, e.hi, d.lo, d.hi].map(f64::to_bits));
+            }
+            assert_eq!(runs[0], runs[1], "case {t}: AVX-512 and portable differ");
+        }
+        assert!(
+            kept_terms > 1000,
+            "the cells keep too few terms: {kept_terms}"
+        );
+    }
+
+    /// The narrowed slope of a sphere-shaped perturbation holds the true derivative along -z
+    /// at sampled points of random cells (and is often much narrower than the product form).
+    #[test]
+    fn isotropic_slope_bound_holds_the_derivative() {
+        let mut g = SplitMix64(21);
+        let dir = [
+            Interval::point(0.0),
+            Interval::point(0.0),
+            Interval::point(-1.0),
+        ];
+        let mut narrower = 0;
+        for case in 0..4000 {
+            let r = g.range(0.01, 0.4);
+            let c = [g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8)];
+            // Spheres as the scenes build them, and scaled (k != 1).
+            let q = Quadric::sphere(c, r).scaled(if case % 2 == 0 {
+                1.0
+            } else {
+                g.range(0.1, 30.0)
+            });
+            let f = g.range(-1e6, 1e6);
+            let hx = g.range(1e-4, 0.3);
+            let cell = Cell {
+                center: [
+                    c[0] + g.range(-1.5, 1.5) * r,
+                    c[1] + g.range(-1.5, 1.5) * r,
+                    c[2] + g.range(-1.5, 1.5) * r,
+                ],
+                half: [hx, hx * g.range(0.2, 1.0), g.range(1e-4, 0.5)],
+            };
+            let e = quadric_taylor(&q, &cell);
+            if e.hi <= 0.0 {
+                continue;
+            }
+            let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
+            let plain = Interval::new(l * l, h * h)
+                .mul(quadric_slope(&q, &cell, &dir))
+                .scale(3.0 * f);
+            let s = q.isotropic().unwrap();
+            let w = isotropic_line_max_z(&s, &cell);
+            let d = narrow_isotropic(plain, &s, f, w, l, h);
+            if d.width() < 0.5 * plain.width() {
+                narrower += 1;
+            }
+            for _ in 0..200 {
+                let p = [
+                    cell.center[0] + g.range(-1.0, 1.0) * cell.half[0],
+                    cell.center[1] + g.range(-1.0, 1.0) * cell.half[1],
+                    cell.center[2] + g.range(-1.0, 1.0) * cell.half[2],
+                ];
+                let v = q.eval(p);
+                // d/dt of f max(Q, 0)^3 along -z.
+                let dt = if v > 0.0 {
+                    3.0 * f * v * v * -q.grad(p)[2]
+                } else {
+                    0.0
+                };
+                let tol = 1e-9 * (d.lo.abs().max(d.hi.abs())) + 1e-300;
+                assert!(
+                    d.lo - tol <= dt && dt <= d.hi + tol,
+                    "case {case}: {dt} outside {d:?} (product {plain:?})"
+                );
+            }
+        }
+        assert!(
+            narrower > 100,
+            "the shape bound narrowed only {narrower} cases"
+        );
+    }
+}

@@ -1,0 +1,121 @@
+//! The hit record of a ray: its depth, the unit outward normal of the set-operation program's
+//! active operand there (or the bounds' entry face at the ray's entry), and that operand's
+//! object for the colour.
+
+use fbs_core::{FlatScene, Op, Ray, Vec3};
+
+/// A resolved pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the hit.
+    pub t: f64,
+    /// Unit outward normal.
+    pub normal: Vec3,
+    /// The active object (for its colour).
+    pub object: u32,
+}
+
+/// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
+/// the packets evaluate it).
+#[inline(always)]
+pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
+    match &p.iso {
+        Some(s) => s.eval(x),
+        None => p.q.eval(x),
+    }
+}
+
+/// A perturbation's ∇Q at a point ([`fbs_core::Isotropic::grad`] for a sphere-shaped one).
+#[inline(always)]
+pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
+    match &p.iso {
+        Some(s) => s.grad(x),
+        None => p.q.grad(x),
+    }
+}
+
+/// The hit record at parameter t: normal of the active operand (perturbations restricted to
+/// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
+#[inline]
+pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
+    let p = ray.at(t);
+    let (s, g) = match (&scene.program[..], active) {
+        // One object, no perturbation: the gradient of its base (what `active_gradient` gives).
+        ([Op::Push(o)], []) => (
+            fbs_core::Sample {
+                value: f64::NAN,
+                object: *o,
+                negated: false,
+            },
+            scene.objects[*o as usize].base.grad(p),
+        ),
+        _ => active_gradient(scene, p, active, vals),
+    };
+    if t <= ray.tmin {
+        return Hit {
+            t,
+            normal: ray.entry_normal,
+            object: s.object,
+        };
+    }
+    let sign = if s.negated { 1.0 } else { -1.0 };
+    let len = fbs_core::quadric::norm(g);
+    let normal = if len > 0.0 && len.is_finite() {
+        // One division (the packets' hit records divide once per lane, too).
+        let k = sign / len;
+        [g[0] * k, g[1] * k, g[2] * k]
+    } else {
+        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
+    };
+    Hit {
+        t,
+        normal,
+        object: s.object,
+    }
+}
+
+/// The active operand of the set-operation program at `p` (its value in `Sample::value`, up
+/// to sign) and the gradient of that operand's free form, with perturbations restricted to
+/// `active`.
+pub(crate) fn active_gradient(
+    scene: &FlatScene,
+    p: Vec3,
+    active: &[u32],
+    vals: &mut Vec<f64>,
+) -> (fbs_core::Sample, Vec3) {
+    let s = if let [Op::Push(o)] = scene.program[..] {
+        fbs_core::Sample {
+            value: f64::NAN,
+            object: o,
+            negated: false,
+        }
+    } else {
+        vals.clear();
+        vals.extend(scene.objects.iter().map(|o| o.base.eval(p)));
+        for &i in active {
+            let r = &scene.perts[i as usize];
+            let q = pert_value(r, p);
+            if q > 0.0 {
+                vals[r.object as usize] += r.f * q * q * q;
+            }
+        }
+        scene.run_program(|o| vals[o as usize])
+    };
+    let o = &scene.objects[s.object as usize];
+    let mut g = o.base.grad(p);
+    for &i in active {
+        let r = &scene.perts[i as usize];
+        if r.object != s.object {
+            continue;
+        }
+        let q = pert_value(r, p);
+        if q > 0.0 {
+            let k = 3.0 * r.f * q * q;
+            let h = pert_grad(r, p);
+            for j in 0..3 {
+                g[j] += k * h[j];
+            }
+        }
+    }
+    (s, g)
+}

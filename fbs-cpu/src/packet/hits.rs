@@ -1,0 +1,218 @@
+//! The hit records and colours of a packet's lanes ([`crate::hit::hit_at`] and
+//! [`crate::shade::Shader::rgba`], lane by lane), and the queue that shades the hits of any
+//! path in full packets.
+
+use fbs_core::shade::{AMBIENT, SPECULAR};
+
+use super::lanes::{Resolved, Shared, L, MAX_LANES};
+use super::terms::{q_eval, q_grad, DIR, PV};
+use super::v4::V4;
+use super::v8::V8;
+use super::wide::Wide;
+use super::width::Packets;
+use crate::frame::FrameWriter;
+use crate::shade::{powi_shininess, Shader};
+
+/// Hits waiting for their colour: the shading runs over full packets of hits (any path's,
+/// in any order) instead of over each solve's packet, whose lanes are often half empty (rays
+/// without a hit in the cell's depth range). Each lane's colour is the scalar shader's, bit
+/// for bit, so the frames do not depend on the grouping.
+pub(crate) struct ShadeQueue {
+    n: usize,
+    cap: usize,
+    width: Packets,
+    fi: [usize; MAX_LANES],
+    normal: [L; 3],
+    albedo: [L; 3],
+}
+
+impl ShadeQueue {
+    /// An empty queue for packets of `width` (one the CPU runs).
+    pub fn new(width: Packets) -> Self {
+        ShadeQueue {
+            n: 0,
+            cap: width.lanes(),
+            width,
+            fi: [0; MAX_LANES],
+            normal: [[0.0; MAX_LANES]; 3],
+            albedo: [[0.0; MAX_LANES]; 3],
+        }
+    }
+
+    /// Queue frame pixel `fi` (its depth and normal already written) with its unit normal
+    /// and albedo; a full queue is shaded into `out` first.
+    #[inline]
+    pub fn push(
+        &mut self,
+        fi: usize,
+        normal: [f64; 3],
+        albedo: [f64; 3],
+        shader: &Shader,
+        out: &FrameWriter,
+    ) {
+        let k = self.n;
+        self.fi[k] = fi;
+        for j in 0..3 {
+            self.normal[j][k] = normal[j];
+            self.albedo[j][k] = albedo[j];
+        }
+        self.n += 1;
+        if self.n == self.cap {
+            self.flush(shader, out);
+        }
+    }
+
+    /// Shade the queued pixels and write their colours.
+    pub fn flush(&mut self, shader: &Shader, out: &FrameWriter) {
+        if self.n == 0 {
+            return;
+        }
+        debug_assert!(shader.fixed());
+        for k in self.n..MAX_LANES {
+            for j in 0..3 {
+                self.normal[j][k] = self.normal[j][0];
+                self.albedo[j][k] = self.albedo[j][0];
+            }
+        }
+        let mut rgba = [[0u8; 4]; MAX_LANES];
+        // SAFETY: the queue was made for a width the CPU has (`best`).
+        unsafe {
+            match self.width {
+                Packets::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, &mut rgba),
+                Packets::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, &mut rgba),
+                Packets::Off => unreachable!("no packets without AVX2"),
+            }
+        }
+        for (&fi, &c) in self.fi.iter().zip(&rgba).take(self.n) {
+            out.color(fi, c);
+        }
+        self.n = 0;
+    }
+}
+
+/// [`shade`] of lanes given as columns.
+#[inline(always)]
+pub(super) fn shade_columns<W: Wide>(
+    shader: &Shader,
+    n: &[L; 3],
+    albedo: &[L; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    let n = n.each_ref().map(W::from_lanes);
+    let a = albedo.each_ref().map(W::from_lanes);
+    shade(shader, &a, &n, out)
+}
+
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn shade_avx2(
+    shader: &Shader,
+    n: &[L; 3],
+    albedo: &[L; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    shade_columns::<V4>(shader, n, albedo, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+pub(super) unsafe fn shade_avx512(
+    shader: &Shader,
+    n: &[L; 3],
+    albedo: &[L; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    shade_columns::<V8>(shader, n, albedo, out)
+}
+
+/// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]; the colours come from a
+/// [`ShadeQueue`]): the normal of the base quadric plus the surface's perturbations that are positive at
+/// the hit, or the entry face's normal at the entry.
+#[inline(always)]
+pub(super) fn finish<W: Wide>(
+    shared: &Shared,
+    p: &PV<W>,
+    hit: W::M,
+    t: W,
+    out: &mut Resolved,
+) -> [W; 3] {
+    let zero = W::splat(0.0);
+    let px = p.x + t * W::splat(DIR[0]);
+    let py = p.y + t * W::splat(DIR[1]);
+    let pz = p.z + t * W::splat(DIR[2]);
+    let mut g = q_grad(shared.base, px, py, pz);
+    for pt in shared.perts {
+        let (v, h) = match &pt.iso {
+            Some(s) => {
+                let d = [
+                    px - W::splat(s.m[0]),
+                    py - W::splat(s.m[1]),
+                    pz - W::splat(s.m[2]),
+                ];
+                let m2k = W::splat(-2.0 * s.k);
+                (
+                    W::splat(s.w) - W::splat(s.k) * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]),
+                    [m2k * d[0], m2k * d[1], m2k * d[2]],
+                )
+            }
+            None => (q_eval(&pt.q, px, py, pz), q_grad(&pt.q, px, py, pz)),
+        };
+        let k = W::splat(3.0 * pt.f) * v * v;
+        let pos = v.gt(zero);
+        for j in 0..3 {
+            g[j] = W::select(pos, g[j] + k * h[j], g[j]);
+        }
+    }
+    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+    let entry = t.le(W::splat(shared.tmin));
+    let k = W::splat(-1.0) / len;
+    let mut nl = [zero; 3];
+    for j in 0..3 {
+        let nv = g[j] * k;
+        let fallback = W::select(entry, W::splat(shared.entry_normal[j]), W::splat(-DIR[j]));
+        nl[j] = W::select(ok & !entry, nv, fallback);
+        out.n[j] = nl[j].to_lanes();
+    }
+    out.hit = W::bits(hit);
+    out.t = t.to_lanes();
+    nl
+}
+
+/// [`crate::shade::Shader::rgba`] of the lanes' normals under the fixed orthographic view: the
+/// operations of the scalar shader, lane by lane, and the sRGB table by gathers.
+#[inline(always)]
+pub(super) fn shade<W: Wide>(
+    shader: &Shader,
+    albedo: &[W; 3],
+    n: &[W; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    debug_assert!(shader.fixed());
+    let zero = W::splat(0.0);
+    let mut diffuse = W::splat(AMBIENT);
+    let mut spec = zero;
+    for l in shader.lamps() {
+        let d = l.direction.map(W::splat);
+        let i = W::splat(l.intensity);
+        let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+        let lit = ndl.gt(zero);
+        diffuse = W::select(lit, diffuse + i * ndl, diffuse);
+        if let Some(h) = l.half {
+            let h = h.map(W::splat);
+            let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
+            let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
+            spec = W::select(lit, s, spec);
+        }
+    }
+    let (steps, start) = shader.srgb_tables();
+    let mut c = [[0u8; MAX_LANES]; 3];
+    for (j, cj) in c.iter_mut().enumerate() {
+        let x = albedo[j] * diffuse + spec;
+        // `clamp(0, 1)`: below 0 is 0, above 1 is 1 (NaN passes, as in `f64::clamp`).
+        let x = W::select(x.lt(zero), zero, x);
+        let x = W::select(x.gt(W::splat(1.0)), W::splat(1.0), x);
+        *cj = x.srgb8(steps, start);
+    }
+    for (k, o) in out.iter_mut().enumerate().take(W::N) {
+        *o = [c[0][k], c[1][k], c[2][k], 255];
+    }
+}

@@ -1,0 +1,389 @@
+//! The packets' 1D searches: the rays of a packet go down one tree of segments together, each
+//! segment enclosed lane by lane ([`fbs_core::bound::SegmentSum`]'s operations) for the lanes
+//! whose own search visits it, in the scalar search's order ([`crate::ray::search_segments`]).
+
+use std::mem::MaybeUninit;
+
+use super::hits::finish;
+use super::lanes::{Packet, Resolved, Shared};
+use super::monotone::{lanes_and_terms, refine_n};
+use super::terms::Terms;
+use super::v4::V4;
+use super::v8::V8;
+use super::wide::Wide;
+
+/// `axis_range` of `fbs_core::bound` (the exact range of `a d² + g d` over `[-h, h]`) lane
+/// by lane, as `(lo, hi)`.
+#[inline(always)]
+pub(super) fn axis_range<W: Wide>(a: W, g: W, h: W) -> (W, W) {
+    let zero = W::splat(0.0);
+    let lin = g.abs() * h;
+    let sq = a * h * h;
+    let (lo, hi) = (sq - lin, sq + lin);
+    let vertex = a.ne(zero) & g.abs().lt(W::splat(2.0) * a.abs() * h);
+    let v = g.neg() * g / (W::splat(4.0) * a);
+    let up = a.gt(zero);
+    (
+        W::select(vertex & up, v, lo),
+        W::select(vertex & !up, v, hi),
+    )
+}
+
+/// `Interval::scale(k)` lane by lane.
+#[inline(always)]
+pub(super) fn scale<W: Wide>(lo: W, hi: W, k: W) -> (W, W) {
+    let (a, b) = (k * lo, k * hi);
+    let neg = k.lt(W::splat(0.0));
+    (W::select(neg, b, a), W::select(neg, a, b))
+}
+
+/// `(k.min(0.0) * wk, k.max(0.0) * wk)` lane by lane (NaN gives 0, as `f64::min`/`max`).
+#[inline(always)]
+pub(super) fn even<W: Wide>(k: W, wk: W) -> (W, W) {
+    let zero = W::splat(0.0);
+    (
+        W::select(k.lt(zero), k, zero) * wk,
+        W::select(k.gt(zero), k, zero) * wk,
+    )
+}
+
+/// The Taylor method's enclosures of value and derivative over the segment `[tc - w, tc + w]`
+/// of every lane ([`fbs_core::bound::SegmentSum`] with `TaylorMethod`: the base and the
+/// perturbations positive over the whole segment summed as one polynomial of degree 6 in
+/// `t - tc`, the others added by their ranges), operation for operation, as
+/// `((value lo, hi), (derivative lo, hi))`.
+#[inline(always)]
+pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W), (W, W)) {
+    let zero = W::splat(0.0);
+    let two = W::splat(2.0);
+    let (t, ww) = (W::splat(tc), W::splat(w));
+    let q = &terms.base;
+    // SegmentPoly::quadratic
+    let mut p = [
+        (q.a * t + q.b) * t + q.c,
+        q.a2 * t + q.b,
+        q.a,
+        zero,
+        zero,
+        zero,
+        zero,
+    ];
+    let (mut vl, mut vh, mut dl, mut dh) = (zero, zero, zero, zero);
+    for slot in &terms.perts[..terms.n] {
+        // SAFETY: the first n slots are written by `load`.
+        let (q, f, f3) = unsafe { slot.assume_init_ref() };
+        // SegmentSum::add: the term's range (quadratic_taylor) decides how it is added.
+        let c = (q.a * t + q.b) * t + q.c;
+        let b = q.a2 * t + q.b;
+        let (rl, rh) = axis_range(q.a, b, ww);
+        let (el, eh) = (c + rl, c + rh);
+        let live = eh.gt(zero);
+        let whole = live & el.gt(zero);
+        let part = live & !whole;
+        // SegmentPoly::add_cube(f, a, b, c)
+        let a = q.a;
+        let q4 = a * a;
+        let q3 = two * a * b;
+        let q2 = b * b + two * a * c;
+        let q1 = two * b * c;
+        let q0 = c * c;
+        let f = *f;
+        p[6] = W::select(whole, p[6] + f * (q4 * a), p[6]);
+        p[5] = W::select(whole, p[5] + f * (q4 * b + q3 * a), p[5]);
+        p[4] = W::select(whole, p[4] + f * (q4 * c + q3 * b + q2 * a), p[4]);
+        p[3] = W::select(whole, p[3] + f * (q3 * c + q2 * b + q1 * a), p[3]);
+        p[2] = W::select(whole, p[2] + f * (q2 * c + q1 * b + q0 * a), p[2]);
+        p[1] = W::select(whole, p[1] + f * (q1 * c + q0 * b), p[1]);
+        p[0] = W::select(whole, p[0] + f * (q0 * c), p[0]);
+        // The ranges of a term whose support ends inside the segment.
+        let (l, h) = (el.max0(), eh.max0());
+        let (cl, ch) = scale(l * l * l, h * h * h, f);
+        vl = W::select(part, vl + cl, vl);
+        vh = W::select(part, vh + ch, vh);
+        let k = (q.a2 * ww).abs();
+        let (ol, oh) = (b - k, b + k);
+        let (l2, h2) = (l * l, h * h);
+        let ml = W::select(ol.lt(zero), h2, l2) * ol;
+        let mh = W::select(oh.gt(zero), h2, l2) * oh;
+        let (sl, sh) = scale(ml, mh, *f3);
+        dl = W::select(part, dl + sl, dl);
+        dh = W::select(part, dh + sh, dh);
+    }
+    // SegmentPoly::range
+    let (w2, w3) = (w * w, w * w * w);
+    let w4 = w2 * w2;
+    let w5 = w4 * w;
+    let (w3v, w4v, w5v, w6v) = (W::splat(w3), W::splat(w4), W::splat(w5), W::splat(w3 * w3));
+    let (xl, xh) = axis_range(W::splat(3.0) * p[3], two * p[2], ww);
+    let d3 = (W::splat(4.0) * p[4]).abs() * w3v;
+    let (d4l, d4h) = even(W::splat(5.0) * p[5], w4v);
+    let d5 = (W::splat(6.0) * p[6]).abs() * w5v;
+    let derl = p[1] + xl - d3 + d4l - d5;
+    let derh = p[1] + xh + d3 + d4h + d5;
+    let mono = derl.gt(zero) | derh.lt(zero);
+    let at = |s: W| p.iter().rev().fold(zero, |acc, c| acc * s + *c);
+    let (ea, eb) = (at(ww.neg()), at(ww));
+    // f64::min / max: the other operand where one is NaN.
+    let ml = W::select(ea.lt(eb) | eb.ne(eb), ea, eb);
+    let mh = W::select(ea.gt(eb) | eb.ne(eb), ea, eb);
+    let (yl, yh) = axis_range(p[2], p[1], ww);
+    let o3 = p[3].abs() * w3v;
+    let o5 = p[5].abs() * w5v;
+    let (e4l, e4h) = even(p[4], w4v);
+    let (e6l, e6h) = even(p[6], w6v);
+    let bl = p[0] + yl - o3 + e4l - o5 + e6l;
+    let bh = p[0] + yh + o3 + e4h + o5 + e6h;
+    let (pl, ph) = (W::select(mono, ml, bl), W::select(mono, mh, bh));
+    ((pl + vl, ph + vh), (derl + dl, derh + dh))
+}
+
+/// Reused buffers of a packet's 1D search ([`search_n`]): the pending segments with the lanes
+/// that need them, and the rays handed to the scalar search with their pending segments.
+#[derive(Default)]
+pub(crate) struct PacketSearch {
+    stack: Vec<(f64, f64, u32)>,
+    /// Per ray handed over: its lane and its pending segments `segs[start..end]` (the last
+    /// to be searched first, as in [`crate::ray::search_segments`]).
+    pub handed: Vec<(usize, usize, usize)>,
+    pub segs: Vec<(f64, f64)>,
+}
+
+/// The 1D search ([`crate::ray::search_segments`] with the Taylor method) of every lane over the
+/// packet's segment `[s0, s1]`, the lanes going down one segment tree together: each segment
+/// is enclosed for the lanes whose own search visits it (the lanes it left undecided in its
+/// parent and that have no hit yet), in the scalar search's order, so each lane sees the
+/// segments and decisions of its own search. A lane whose segment is still undecided at
+/// epsilon (the scalar search's sampling of a possible surface) is handed over, with its
+/// pending segments, to the scalar search. Returns the segments enclosed for the lanes (to
+/// count), the hits in `out`.
+#[inline(always)]
+pub(super) fn search_body<W: Wide>(
+    shared: &Shared,
+    p: &Packet,
+    out: &mut Resolved,
+    sc: &mut PacketSearch,
+) -> u64 {
+    let [v] = search_n::<W, 1>(shared, [p], [out], [sc]);
+    v
+}
+
+/// One packet's search in [`search_n`]: the lanes still searching, the hits so far, the
+/// segments enclosed, and the roots to refine, one bracket `[ra, rb]` (with the values at its
+/// ends) per lane of `refining`: a lane's sign change decides its hit (its search ends
+/// there), so the refinement waits until the tree is done and refines the lanes of all the
+/// segments at once (each lane's iterations the same as alone).
+#[derive(Clone, Copy)]
+pub(super) struct Searching<W: Wide> {
+    live: u32,
+    hit: u32,
+    hit_t: W,
+    visits: u64,
+    ra: W,
+    rb: W,
+    rfa: W,
+    rfb: W,
+    refining: u32,
+}
+
+/// [`search_body`] of `K` packets of one surface at once: each packet goes down its own segment
+/// tree as alone (the same segments, decisions and results), one segment of each per step, and
+/// their refinements run together at the end ([`refine_n`]), independent chains of dependent
+/// steps interleaved. Loops, not closures, over the packets (see `refine_n`).
+#[inline(always)]
+pub(super) fn search_n<W: Wide, const K: usize>(
+    shared: &Shared,
+    p: [&Packet; K],
+    out: [&mut Resolved; K],
+    sc: [&mut PacketSearch; K],
+) -> [u64; K] {
+    let zero = W::splat(0.0);
+    let mut terms = [const { MaybeUninit::uninit() }; K];
+    let (pv, tr) = lanes_and_terms(shared, p, &mut terms);
+    let mut st = [Searching {
+        live: 0,
+        hit: 0,
+        hit_t: zero,
+        visits: 0,
+        ra: zero,
+        rb: zero,
+        rfa: zero,
+        rfb: zero,
+        refining: 0,
+    }; K];
+    for k in 0..K {
+        let all = if p[k].n >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << p[k].n) - 1
+        };
+        let sc = &mut *sc[k];
+        sc.stack.clear();
+        sc.handed.clear();
+        sc.segs.clear();
+        // The halves first where the scalar search starts there (`TileRender::search_pixel`).
+        let (s0, s1) = (p[k].s0, p[k].s1);
+        if shared.split_root && s1 - s0 > shared.eps {
+            let tm = 0.5 * (s0 + s1);
+            sc.stack.push((tm, s1, all));
+            sc.stack.push((s0, tm, all));
+        } else {
+            sc.stack.push((s0, s1, all));
+        }
+        (st[k].live, st[k].hit_t) = (all, pv[k].s0);
+        (st[k].ra, st[k].rb) = (pv[k].s0, pv[k].s1);
+    }
+    loop {
+        // The next segment of each packet's search (one its live lanes visit).
+        let mut seg = [None; K];
+        let mut any = false;
+        for k in 0..K {
+            while let Some((a, b, m)) = sc[k].stack.pop() {
+                let m = m & st[k].live;
+                if m != 0 {
+                    seg[k] = Some((a, b, m));
+                    any = true;
+                    break;
+                }
+            }
+        }
+        if !any {
+            break;
+        }
+        let mut sums = [((zero, zero), (zero, zero)); K];
+        for k in 0..K {
+            if let Some((a, b, _)) = seg[k] {
+                sums[k] = segment_sum(tr[k], 0.5 * (a + b), 0.5 * (b - a));
+            }
+        }
+        for k in 0..K {
+            if let Some(seg) = seg[k] {
+                visit(shared, p[k], tr[k], sc[k], &mut st[k], seg, sums[k]);
+            }
+        }
+    }
+    let (mut ra, mut rb, mut rfa, mut rfb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
+    let mut todo = [zero.lt(zero); K];
+    let mut refining = 0;
+    for k in 0..K {
+        (ra[k], rb[k], rfa[k], rfb[k]) = (st[k].ra, st[k].rb, st[k].rfa, st[k].rfb);
+        todo[k] = W::from_bits(st[k].refining);
+        refining |= st[k].refining;
+    }
+    // Many searches end without a sign change (no lane to refine): no refinement set up.
+    let r = if refining != 0 {
+        refine_n(tr, ra, rb, rfa, rfb, shared.eps, todo)
+    } else {
+        ra
+    };
+    let mut visits = [0; K];
+    for (k, out) in out.into_iter().enumerate() {
+        let hit_t = W::select(todo[k], r[k], st[k].hit_t);
+        finish(shared, &pv[k], W::from_bits(st[k].hit), hit_t, out);
+        visits[k] = st[k].visits;
+    }
+    visits
+}
+
+/// The decisions of [`search_n`] on segment `(a, b)` for the lanes of mask `m`, given its
+/// enclosures `((value lo, hi), (derivative lo, hi))`: hits recorded (their roots to refine
+/// kept in `st`), undecided lanes pushed as the two halves or, at epsilon, handed over.
+#[inline(always)]
+pub(super) fn visit<W: Wide>(
+    shared: &Shared,
+    p: &Packet,
+    terms: &Terms<W>,
+    sc: &mut PacketSearch,
+    st: &mut Searching<W>,
+    (a, b, m): (f64, f64, u32),
+    ((vl, vh), (dl, dh)): ((W, W), (W, W)),
+) {
+    let zero = W::splat(0.0);
+    let neg = vh.lt(zero);
+    let pos = !neg & vl.gt(zero);
+    let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
+    let (aw, bw) = (W::splat(a), W::splat(b));
+    let mono_m = W::bits(mono) & m;
+    let mut found = W::bits(pos) & m;
+    if mono_m != 0 {
+        let fa = terms.value(aw);
+        let fb = terms.value(bw);
+        let inside = fa.ge(zero);
+        let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
+        if W::bits(todo) != 0 {
+            st.ra = W::select(todo, aw, st.ra);
+            st.rb = W::select(todo, bw, st.rb);
+            st.rfa = W::select(todo, fa, st.rfa);
+            st.rfb = W::select(todo, fb, st.rfb);
+            st.refining |= W::bits(todo);
+        }
+        found |= mono_m & (W::bits(inside) | W::bits(todo));
+    }
+    st.hit_t = W::select(W::from_bits(found), aw, st.hit_t);
+    st.hit |= found;
+    st.live &= !found;
+    let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
+    if undecided != 0 && b - a <= shared.eps {
+        // The scalar search takes these lanes from this segment on (and counts it).
+        st.visits += (m & !undecided).count_ones() as u64;
+        for k in 0..p.n {
+            if undecided >> k & 1 == 1 {
+                let start = sc.segs.len();
+                for &(sa, sb, sm) in &sc.stack {
+                    if sm >> k & 1 == 1 {
+                        sc.segs.push((sa, sb));
+                    }
+                }
+                sc.segs.push((a, b));
+                sc.handed.push((k, start, sc.segs.len()));
+            }
+        }
+        st.live &= !undecided;
+        return;
+    }
+    st.visits += m.count_ones() as u64;
+    if undecided != 0 {
+        let tc = 0.5 * (a + b);
+        sc.stack.push((tc, b, undecided));
+        sc.stack.push((a, tc, undecided));
+    }
+}
+
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn search_avx2(
+    shared: &Shared,
+    p: &Packet,
+    out: &mut Resolved,
+    sc: &mut PacketSearch,
+) -> u64 {
+    search_body::<V4>(shared, p, out, sc)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+pub(super) unsafe fn search_avx512(
+    shared: &Shared,
+    p: &Packet,
+    out: &mut Resolved,
+    sc: &mut PacketSearch,
+) -> u64 {
+    search_body::<V8>(shared, p, out, sc)
+}
+
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn search2_avx2(
+    shared: &Shared,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+    sc: [&mut PacketSearch; 2],
+) -> [u64; 2] {
+    search_n::<V4, 2>(shared, p, out, sc)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+pub(super) unsafe fn search2_avx512(
+    shared: &Shared,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+    sc: [&mut PacketSearch; 2],
+) -> [u64; 2] {
+    search_n::<V8, 2>(shared, p, out, sc)
+}

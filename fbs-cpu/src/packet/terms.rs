@@ -1,0 +1,165 @@
+//! The terms of a one-object packet along its rays: each quadric's quadratic in t per lane
+//! ([`crate::ray::along_ortho`], `crate::ray::along_iso`), their values and derivatives
+//! ([`crate::ray::OneObject::eval`]), lane by lane.
+
+use std::mem::MaybeUninit;
+
+use fbs_core::Quadric;
+
+use super::lanes::{Packet, Shared};
+use super::wide::Wide;
+use crate::ray::ONE_OBJECT_MAX;
+
+/// The orthographic ray direction.
+pub(super) const DIR: [f64; 3] = [0.0, 0.0, -1.0];
+
+/// `q.eval(o)` lane by lane (the operations of [`Quadric::eval`]).
+#[inline(always)]
+pub(super) fn q_eval<W: Wide>(q: &Quadric, x: W, y: W, z: W) -> W {
+    let c = q.c.map(W::splat);
+    x * (c[0] * x + c[3] * y + c[4] * z + c[6])
+        + y * (c[1] * y + c[5] * z + c[7])
+        + z * (c[2] * z + c[8])
+        + c[9]
+}
+
+/// `q.grad(p)` lane by lane (the operations of [`Quadric::grad`]).
+#[inline(always)]
+pub(super) fn q_grad<W: Wide>(q: &Quadric, x: W, y: W, z: W) -> [W; 3] {
+    let c = q.c.map(W::splat);
+    let two = W::splat(2.0);
+    [
+        two * c[0] * x + c[3] * y + c[4] * z + c[6],
+        two * c[1] * y + c[3] * x + c[5] * z + c[7],
+        two * c[2] * z + c[4] * x + c[5] * y + c[8],
+    ]
+}
+
+/// The quadratic of one term along the packet's rays ([`crate::ray::along_ortho`]), with
+/// `2a` (the derivative's coefficient: the same product the scalar code forms first).
+#[derive(Clone, Copy)]
+pub(super) struct Along<W> {
+    pub(super) a: W,
+    pub(super) a2: W,
+    pub(super) b: W,
+    pub(super) c: W,
+}
+
+/// The packet's origins and segments as lanes.
+#[derive(Clone, Copy)]
+pub(super) struct PV<W> {
+    pub(super) x: W,
+    pub(super) y: W,
+    pub(super) z: W,
+    pub(super) s0: W,
+    pub(super) s1: W,
+}
+
+#[inline(always)]
+pub(super) fn lanes<W: Wide>(p: &Packet) -> PV<W> {
+    PV {
+        x: W::from_lanes(&p.x),
+        y: W::from_lanes(&p.y),
+        z: W::splat(p.z),
+        s0: W::splat(p.s0),
+        s1: W::splat(p.s1),
+    }
+}
+
+#[inline(always)]
+pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
+    let c = &q.c;
+    let b = (W::splat(2.0) * W::splat(c[2]) * p.z
+        + W::splat(c[4]) * p.x
+        + W::splat(c[5]) * p.y
+        + W::splat(c[8]))
+    .neg();
+    Along {
+        a: W::splat(c[2]),
+        a2: W::splat(2.0 * c[2]),
+        b,
+        c: q_eval(q, p.x, p.y, p.z),
+    }
+}
+
+/// [`along`] of a sphere-shaped `w - k |X - m|²`: the operations of
+/// `crate::ray::along_iso`, with `2a`.
+#[inline(always)]
+pub(super) fn along_iso<W: Wide>(s: &fbs_core::Isotropic, p: &PV<W>) -> Along<W> {
+    let (dx, dy, dz) = (
+        p.x - W::splat(s.m[0]),
+        p.y - W::splat(s.m[1]),
+        p.z - W::splat(s.m[2]),
+    );
+    Along {
+        a: W::splat(-s.k),
+        a2: W::splat(2.0 * -s.k),
+        b: W::splat(2.0 * s.k) * dz,
+        c: W::splat(s.w) - W::splat(s.k) * (dx * dx + dy * dy + dz * dz),
+    }
+}
+
+/// The terms of a one-object shared along the packet's rays.
+pub(super) struct Terms<W> {
+    pub(super) base: Along<W>,
+    /// The first `n` are written: each term's quadratic, f and 3f.
+    pub(super) perts: [MaybeUninit<(Along<W>, W, W)>; ONE_OBJECT_MAX],
+    pub(super) n: usize,
+}
+
+impl<W: Wide> Terms<W> {
+    /// The base alone; [`Terms::load`] writes the perturbations in place (the struct is a
+    /// kilobyte or two: built where it stays, not returned).
+    #[inline(always)]
+    pub(super) fn new(shared: &Shared, p: &PV<W>) -> Self {
+        Terms {
+            base: along(shared.base, p),
+            perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
+            n: 0,
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>) {
+        for (slot, pt) in self.perts.iter_mut().zip(shared.perts) {
+            let t = match &pt.iso {
+                Some(s) => along_iso(s, p),
+                None => along(&pt.q, p),
+            };
+            slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
+        }
+        self.n = shared.perts.len();
+    }
+
+    /// Value at t of every lane (the value of [`crate::ray::OneObject::eval`]).
+    #[inline(always)]
+    pub(super) fn value(&self, t: W) -> W {
+        let q = &self.base;
+        let mut v = (q.a * t + q.b) * t + q.c;
+        for slot in &self.perts[..self.n] {
+            // SAFETY: the first n slots are written by `load`.
+            let (q, f, _) = unsafe { slot.assume_init_ref() };
+            let x = (q.a * t + q.b) * t + q.c;
+            v = W::select(x.gt(W::splat(0.0)), v + *f * x * x * x, v);
+        }
+        v
+    }
+
+    /// Value and derivative at t of every lane ([`crate::ray::OneObject::eval`]).
+    #[inline(always)]
+    pub(super) fn eval(&self, t: W) -> (W, W) {
+        let q = &self.base;
+        let mut v = (q.a * t + q.b) * t + q.c;
+        let mut d = q.a2 * t + q.b;
+        for slot in &self.perts[..self.n] {
+            // SAFETY: the first n slots are written by `load`.
+            let (q, f, f3) = unsafe { slot.assume_init_ref() };
+            let x = (q.a * t + q.b) * t + q.c;
+            let dq = q.a2 * t + q.b;
+            let pos = x.gt(W::splat(0.0));
+            v = W::select(pos, v + *f * x * x * x, v);
+            d = W::select(pos, d + *f3 * x * x * dq, d);
+        }
+        (v, d)
+    }
+}

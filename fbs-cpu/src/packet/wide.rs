@@ -1,0 +1,85 @@
+//! The vector layer of the packets: [`Wide`], the operations the kernels need on lanes of
+//! f64, each the IEEE operation of the scalar code, implemented for AVX2 ([`super::v4`]) and
+//! AVX-512 ([`super::v8`]).
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+use super::lanes::MAX_LANES;
+use crate::shade::SRGB_BUCKETS;
+
+/// A vector of f64 lanes: the operations the packets need, each the IEEE operation of the
+/// scalar code (so every lane rounds exactly like the scalar path). The implementations use
+/// AVX2 ([`super::v4::V4`], four lanes) and AVX-512 ([`super::v8::V8`], eight lanes) and are only used
+/// inside functions compiled with those features, after a run-time check.
+pub(crate) trait Wide:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// A lane mask.
+    type M: Copy + BitAnd<Output = Self::M> + BitOr<Output = Self::M> + Not<Output = Self::M>;
+    /// Lanes.
+    const N: usize;
+    fn splat(x: f64) -> Self;
+    /// The first N values, read element by element: an array just written element by element
+    /// is not read back as one vector, which would wait for the store buffer to drain (frame
+    /// writes included) instead of forwarding the stores.
+    fn from_lanes(a: &[f64; MAX_LANES]) -> Self;
+    fn to_lanes(self) -> [f64; MAX_LANES];
+    fn sqrt(self) -> Self;
+    /// `|x|` (the sign bit cleared, as `f64::abs`).
+    fn abs(self) -> Self;
+    /// `-x` (the sign bit flipped, as unary minus).
+    fn neg(self) -> Self;
+    /// `x.max(0.0)`: NaN gives 0 as with `f64::max` (MAXPD returns its second operand); on
+    /// ±0 the sign may differ, which callers square away.
+    fn max0(self) -> Self;
+    /// `if m { a } else { b }` per lane.
+    fn select(m: Self::M, a: Self, b: Self) -> Self;
+    fn lt(self, o: Self) -> Self::M;
+    fn le(self, o: Self) -> Self::M;
+    fn gt(self, o: Self) -> Self::M;
+    fn ge(self, o: Self) -> Self::M;
+    fn eq(self, o: Self) -> Self::M;
+    /// `!=`: true on NaN, as in Rust.
+    fn ne(self, o: Self) -> Self::M;
+    /// Lane k's flag in bit k.
+    fn bits(m: Self::M) -> u32;
+    fn from_bits(b: u32) -> Self::M;
+    /// `to_srgb8` of the lanes with the tables of `Shader::srgb_tables` (two gathers): the
+    /// value clamped to [0, 1] (NaN to 0, as `Srgb8::get`), its bucket's start and one step.
+    fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES];
+}
+
+macro_rules! ops {
+    ($t:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
+        impl Add for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn add(self, o: $t) -> $t {
+                // SAFETY: only reached from code compiled with the feature (see `Wide`).
+                $t(unsafe { $add(self.0, o.0) })
+            }
+        }
+        impl Sub for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn sub(self, o: $t) -> $t {
+                $t(unsafe { $sub(self.0, o.0) })
+            }
+        }
+        impl Mul for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn mul(self, o: $t) -> $t {
+                $t(unsafe { $mul(self.0, o.0) })
+            }
+        }
+        impl Div for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn div(self, o: $t) -> $t {
+                $t(unsafe { $div(self.0, o.0) })
+            }
+        }
+    };
+}
+pub(super) use ops;

@@ -1,0 +1,450 @@
+//! Phase 1: the quadtree over the whole image down to [`TILE`]-sized tiles.
+//!
+//! Each node encloses the scene over its rays' whole depth range; a node whose enclosure is
+//! negative is a *gap* (all outside), and each tile keeps only the perturbations that can be
+//! non-zero in it (its *active list*). With the Taylor method the nodes above the tiles keep a
+//! sphere-shaped perturbation while the box of its support meets them, with its enclosure over
+//! all space (`coarse.rs`); the tiles enclose exactly. The tiles and the gaps partition the
+//! image. Large nodes with many terms split their halves in parallel, merged in the serial
+//! order, so the plan does not depend on the threads.
+
+use fbs_core::bound::{
+    enclose_objects, enclose_program, Cell, Counters, Interval, ObjectSums, QuadricBound,
+};
+use fbs_core::{Aabb, FlatScene, FrameStats, RayGen};
+
+pub(crate) mod coarse;
+
+/// Tiles of the first phase are at most this many pixels on a side.
+pub const TILE: u32 = 16;
+
+/// A rectangle of pixels, inclusive bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    /// First column.
+    pub c0: u32,
+    /// Last column.
+    pub c1: u32,
+    /// First row.
+    pub r0: u32,
+    /// Last row.
+    pub r1: u32,
+}
+
+impl Rect {
+    pub(crate) fn cols(&self) -> u32 {
+        self.c1 - self.c0 + 1
+    }
+    pub(crate) fn rows(&self) -> u32 {
+        self.r1 - self.r0 + 1
+    }
+    /// Split along the longer side (columns on ties).
+    pub(crate) fn split(&self) -> (Rect, Rect) {
+        if self.cols() >= self.rows() {
+            let m = self.c0 + self.cols() / 2;
+            (Rect { c1: m - 1, ..*self }, Rect { c0: m, ..*self })
+        } else {
+            let m = self.r0 + self.rows() / 2;
+            (Rect { r1: m - 1, ..*self }, Rect { r0: m, ..*self })
+        }
+    }
+}
+
+/// A tile of the second phase with the perturbations that may reach it.
+#[derive(Clone, Debug)]
+pub struct Tile {
+    /// Its pixels.
+    pub rect: Rect,
+    /// Depth range holding every ray of the tile.
+    pub t0: f64,
+    /// End of the depth range.
+    pub t1: f64,
+    /// Active perturbations (global indices, sorted).
+    pub active: Vec<u32>,
+}
+
+/// The cell of a tile's rays over `[t0, t1]`, clipped to the bounds (rays never leave them).
+pub(crate) fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
+    let c = rays.tile_cell(r.c0, r.c1, r.r0, r.r1, t0, t1);
+    let b: Aabb = rays.bounds();
+    let bx = Aabb {
+        min: c.min(),
+        max: c.max(),
+    }
+    .intersect(&b);
+    if (0..3).all(|i| bx.min[i] <= bx.max[i]) {
+        Some(Cell::from_corners(bx.min, bx.max))
+    } else {
+        None
+    }
+}
+
+/// Phase 1: the quadtree over the whole image down to [`TILE`]-sized tiles, each node enclosed
+/// over the whole depth range. Tiles whose enclosure is negative (all outside) are dropped.
+pub fn tiles<B: QuadricBound>(scene: &FlatScene, rays: &RayGen) -> (Vec<Tile>, FrameStats) {
+    let (tiles, _, stats) = plan::<B>(scene, rays);
+    (tiles, stats)
+}
+
+/// Phase 1 as [`tiles`], also returning the rejected rectangles (*gaps*): the tiles and the
+/// gaps together partition the image, so every pixel is written by exactly one job.
+pub fn plan<B: QuadricBound>(
+    scene: &FlatScene,
+    rays: &RayGen,
+) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
+    plan_with::<B>(scene, rays, crate::features::has_avx512())
+}
+
+/// [`plan`], with the coarse filter's AVX-512 path or not (the same plan either way).
+fn plan_with<B: QuadricBound>(
+    scene: &FlatScene,
+    rays: &RayGen,
+    avx512: bool,
+) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
+    let (t0, t1) = rays.t_range();
+    let root = Rect {
+        c0: 0,
+        c1: rays.width() - 1,
+        r0: 0,
+        r1: rays.height() - 1,
+    };
+    let mut q = Planner {
+        scene,
+        rays,
+        avx512,
+        t0,
+        t1,
+        out: Vec::new(),
+        gaps: Vec::new(),
+        counters: Counters::default(),
+        objs: Vec::new(),
+        stack: Vec::new(),
+    };
+    if B::EXACT_ISOTROPIC {
+        // The sphere-shaped perturbations as columns for the coarse filter, the others (and
+        // those whose support is empty) by index.
+        let mut sup = coarse::take(scene.perts.len());
+        let mut other = Vec::new();
+        for (i, p) in scene.perts.iter().enumerate() {
+            match support_of(p, i as u32) {
+                Some(e) => sup.push(&e),
+                None => other.push(i as u32),
+            }
+        }
+        q.quad_iso::<B>(root, &sup, &other);
+        coarse::give(sup);
+    } else {
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        q.quad::<B>(root, &all);
+    }
+    let stats = FrameStats {
+        cell_tests: q.counters.cells,
+        terms_evaluated: q.counters.terms,
+        ..FrameStats::default()
+    };
+    (q.out, q.gaps, stats)
+}
+
+/// What phase 1's nodes above the tiles need of a sphere-shaped perturbation: the box around
+/// its support (where Q > 0) and the enclosure of `f max(Q, 0)³` over all space,
+/// `[min(0, f w³), max(0, f w³)]` (Q is at most w). None for the others and for an empty
+/// support (they are enclosed exactly at every node).
+fn support_of(p: &fbs_core::FlatPert, index: u32) -> Option<coarse::Entry> {
+    let s = p.iso.as_ref()?;
+    if s.w <= 0.0 {
+        return None;
+    }
+    // The radius sqrt(w / k), inflated against rounding.
+    let rho = (s.w / s.k).sqrt() * (1.0 + 1e-9);
+    let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
+    let w3 = p.f * s.w * s.w * s.w;
+    Some(coarse::Entry {
+        min: s.m.map(|c| c - pad(c)),
+        max: s.m.map(|c| c + pad(c)),
+        all: Interval::new(w3.min(0.0), w3.max(0.0)),
+        index,
+        object: p.object,
+    })
+}
+
+struct Planner<'a> {
+    scene: &'a FlatScene,
+    rays: &'a RayGen,
+    /// The coarse filter's AVX-512 path.
+    avx512: bool,
+    t0: f64,
+    t1: f64,
+    out: Vec<Tile>,
+    gaps: Vec<Rect>,
+    counters: Counters,
+    objs: Vec<Interval>,
+    stack: Vec<Interval>,
+}
+
+impl Planner<'_> {
+    /// A node of the methods without [`QuadricBound::EXACT_ISOTROPIC`] (plain interval
+    /// arithmetic and the paper's bound): every node encloses its list as the cells do.
+    fn quad<B: QuadricBound>(&mut self, r: Rect, active: &[u32]) {
+        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+            self.gaps.push(r);
+            return;
+        };
+        let mut child = Vec::with_capacity(active.len());
+        enclose_objects::<B>(
+            self.scene,
+            &cell,
+            active,
+            &mut child,
+            &mut self.objs,
+            &mut self.counters,
+        );
+        if self.rejects(r) {
+            return;
+        }
+        if is_leaf(&r) {
+            self.tile(r, child);
+            return;
+        }
+        let par = self.parallel(&r, child.len());
+        self.halves(r, par, |q, h| q.quad::<B>(h, &child));
+    }
+
+    /// A node with [`QuadricBound::EXACT_ISOTROPIC`]: its sphere-shaped perturbations `sup`
+    /// as columns, the others `other` by index. Above the tiles the enclosures are coarser
+    /// than [`enclose_objects`]'s and far cheaper: a sphere-shaped perturbation stays when the
+    /// box of its support meets the cell and adds its enclosure over all space
+    /// ([`coarse::filter`]); the others are enclosed exactly. A tile encloses the perturbations
+    /// that met its cell exactly: a sphere's range over a box only shrinks with the box, so
+    /// the tiles keep the same perturbations as exact enclosures all the way down would, and
+    /// reject as before; only a node above them that the exact sums would have dropped may
+    /// now be split into tiles that are dropped.
+    fn quad_iso<B: QuadricBound>(&mut self, r: Rect, sup: &coarse::Supports, other: &[u32]) {
+        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+            self.gaps.push(r);
+            return;
+        };
+        let scene = self.scene;
+        let (lo, hi) = (cell.min(), cell.max());
+        let mut kept = coarse::take(sup.len());
+        let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
+        if is_leaf(&r) {
+            // The exact enclosures of what met the cell, in index order; counted as the
+            // perturbations tested.
+            let mut active = Vec::with_capacity(kept.len() + other.len());
+            merge_sorted(kept.indices(), other.iter().copied(), &mut active);
+            coarse::give(kept);
+            let mut child = Vec::with_capacity(active.len());
+            enclose_objects::<B>(
+                scene,
+                &cell,
+                &active,
+                &mut child,
+                &mut self.objs,
+                &mut self.counters,
+            );
+            self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
+            if !self.rejects(r) {
+                self.tile(r, child);
+            }
+            return;
+        }
+        self.objs.clear();
+        self.counters.cells += 1;
+        self.counters.terms += (scene.objects.len() + sup.len() + other.len()) as u64;
+        for o in &scene.objects {
+            self.objs.push(B::enclose(&o.base, &cell));
+        }
+        if let [one] = self.objs.as_mut_slice() {
+            *one = one.add(part.total());
+        } else {
+            for (o, e) in kept.enclosures() {
+                let r = &mut self.objs[o as usize];
+                *r = r.add(e);
+            }
+        }
+        let mut child_other = Vec::new();
+        {
+            let mut sums = ObjectSums::new(&mut self.objs);
+            for &i in other {
+                let p = &scene.perts[i as usize];
+                let q = B::enclose_pert(p, &cell);
+                if q.hi > 0.0 {
+                    child_other.push(i);
+                    sums.add(p.object, q.clamped_cube_times(p.f));
+                }
+            }
+        }
+        if !self.rejects(r) {
+            let par = self.parallel(&r, kept.len() + child_other.len());
+            self.halves(r, par, |q, h| q.quad_iso::<B>(h, &kept, &child_other));
+        }
+        coarse::give(kept);
+    }
+
+    /// Whether the node's enclosure (of `objs`) is negative: then it is a gap.
+    fn rejects(&mut self, r: Rect) -> bool {
+        let e = enclose_program(&self.scene.program, &self.objs, &mut self.stack);
+        if e.hi < 0.0 {
+            self.gaps.push(r);
+        }
+        e.hi < 0.0
+    }
+
+    /// A tile of phase 2.
+    fn tile(&mut self, r: Rect, active: Vec<u32>) {
+        self.out.push(Tile {
+            rect: r,
+            t0: self.t0,
+            t1: self.t1,
+            active,
+        });
+    }
+
+    /// Whether a node splits its halves in parallel: a large node with many terms (the
+    /// quadtree's top levels over thousands of perturbations are most of phase 1's work).
+    fn parallel(&self, r: &Rect, terms: usize) -> bool {
+        r.cols() as u64 * r.rows() as u64 >= PAR_MIN_PIXELS && terms >= PAR_MIN_TERMS
+    }
+
+    /// The node `r`'s halves by `node`, in parallel or not. In parallel each half collects
+    /// its own tiles, gaps and counters, appended in the serial order, so the plan is the
+    /// same as the serial one.
+    fn halves(&mut self, r: Rect, parallel: bool, node: impl Fn(&mut Self, Rect) + Sync) {
+        let (a, b) = r.split();
+        if !parallel {
+            node(self, a);
+            node(self, b);
+            return;
+        }
+        let (mut left, mut right) = (self.fork(), self.fork());
+        rayon::join(|| node(&mut left, a), || node(&mut right, b));
+        for half in [left, right] {
+            self.out.extend(half.out);
+            self.gaps.extend(half.gaps);
+            self.counters.cells += half.counters.cells;
+            self.counters.terms += half.counters.terms;
+        }
+    }
+
+    /// An empty node collector over the same scene and rays.
+    fn fork(&self) -> Self {
+        Planner {
+            scene: self.scene,
+            rays: self.rays,
+            avx512: self.avx512,
+            t0: self.t0,
+            t1: self.t1,
+            out: Vec::new(),
+            gaps: Vec::new(),
+            counters: Counters::default(),
+            objs: Vec::with_capacity(self.objs.capacity()),
+            stack: Vec::with_capacity(self.stack.capacity()),
+        }
+    }
+}
+
+/// Whether a node of phase 1 is a tile.
+fn is_leaf(r: &Rect) -> bool {
+    r.cols() <= TILE && r.rows() <= TILE
+}
+
+/// The union of two sorted lists of distinct indices (no index in both) into `out`, sorted.
+fn merge_sorted(a: impl Iterator<Item = u32>, b: impl Iterator<Item = u32>, out: &mut Vec<u32>) {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(&x), Some(&y)) if x < y => a.next(),
+            (Some(_), Some(_)) => b.next(),
+            (Some(_), None) => a.next(),
+            (None, Some(_)) => b.next(),
+            (None, None) => return,
+        };
+        out.extend(next);
+    }
+}
+
+/// Phase 1 splits a node's halves in parallel when the node has at least this many pixels...
+const PAR_MIN_PIXELS: u64 = 64 * 64;
+/// ... and at least this many active perturbations (below, the work is too small to share).
+const PAR_MIN_TERMS: usize = 64;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::TaylorMethod;
+    use fbs_core::Camera;
+
+    /// Phase 1's coarse nodes lose nothing: every tile's list is exactly the perturbations
+    /// whose exact enclosure over the tile's cell is positive, taken from all of them, under
+    /// both cameras, with one object and several, with sphere-shaped perturbations and
+    /// others; every gap is outside the bounds or proven empty by the exact enclosures of
+    /// all the terms over its own cell; and the coarse filter's AVX-512 path (where the CPU
+    /// has it) gives the same plan as the portable one.
+    #[test]
+    fn coarse_nodes_keep_every_tile_list() {
+        let persp = Camera::perspective([0.4, 0.3, 3.0], [0.0; 3], [0.0, 1.0, 0.0], 35.0);
+        let example = |f: &str| {
+            let path = format!("{}/../examples/{f}", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            fbs_core::load::parse_scene(&text, &path, f).unwrap()
+        };
+        for (name, scene, camera) in [
+            (
+                "paper-1024",
+                fbs_core::builtin::by_name("paper-1024").unwrap(),
+                Camera::default(),
+            ),
+            (
+                "bumps-64",
+                fbs_core::builtin::by_name("bumps-64").unwrap(),
+                Camera::default(),
+            ),
+            (
+                "paper-256",
+                fbs_core::builtin::by_name("paper-256").unwrap(),
+                persp,
+            ),
+            ("blob", example("blob.toml"), Camera::default()),
+            ("csg-hole", example("csg-hole.toml"), Camera::default()),
+            ("transforms", example("transforms.toml"), Camera::default()),
+            ("morph", example("morph.toml"), Camera::default()),
+        ] {
+            let scene = FlatScene::lower(&scene).unwrap();
+            let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
+            let (tiles, gaps, stats) = plan::<TaylorMethod>(&scene, &rays);
+            let (t2, g2, s2) = plan_with::<TaylorMethod>(&scene, &rays, false);
+            assert_eq!(stats, s2, "{name}");
+            assert_eq!(gaps, g2, "{name}");
+            let lists = |t: &[Tile]| {
+                t.iter()
+                    .map(|t| (t.rect, t.active.clone()))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(lists(&tiles), lists(&t2), "{name}");
+            assert!(!tiles.is_empty() && !gaps.is_empty(), "{name}");
+            let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+            let mut kept = 0;
+            for t in &tiles {
+                let cell = cell_of(&rays, &t.rect, t.t0, t.t1).unwrap();
+                let exact: Vec<u32> = all
+                    .iter()
+                    .copied()
+                    .filter(|&i| {
+                        TaylorMethod::enclose_pert(&scene.perts[i as usize], &cell).hi > 0.0
+                    })
+                    .collect();
+                assert_eq!(t.active, exact, "{name}: tile {:?}", t.rect);
+                kept += exact.len();
+            }
+            assert!(kept > 0, "{name}: no tile has a perturbation");
+            let (t0, t1) = rays.t_range();
+            for g in &gaps {
+                let Some(cell) = cell_of(&rays, g, t0, t1) else {
+                    continue;
+                };
+                let e = fbs_core::bound::enclose_scene::<TaylorMethod>(&scene, &cell);
+                assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
+            }
+        }
+    }
+}

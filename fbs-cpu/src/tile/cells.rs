@@ -1,0 +1,306 @@
+//! The cell recursion of a tile: enclose, reject, fill, solve the monotone cells directly,
+//! hand the small cells to the 1D search, or split.
+
+use fbs_core::bound::{
+    enclose_program, enclose_program_with_slope, quadric_slope_minus_z, Cell, QuadricBound,
+};
+
+use super::state::{TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
+use crate::enclose::spheres;
+use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
+use crate::hit::hit_at;
+#[cfg(target_arch = "x86_64")]
+use crate::packet;
+use crate::plan::{cell_of, Rect};
+use crate::ray;
+use crate::roots::refine_with;
+
+impl<B: QuadricBound> TileRender<'_, '_, B> {
+    pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
+        if self.open.count == 0 || !self.pending(&r, t0, t1) {
+            return;
+        }
+        if let Some(o) = self.policy.single {
+            if self.scratch.levels[level].is_empty() {
+                self.solve_exact(o, &r, t0, t1);
+                return;
+            }
+        }
+        if r.cols() == 1 && r.rows() == 1 {
+            self.search_cell(&r, t0, t1, level);
+            return;
+        }
+        let cell = match &self.tile.grid {
+            Some(g) => g.cell(&self.tile.rect, &r, t0, t1),
+            None => cell_of(self.rays, &r, t0, t1),
+        };
+        let Some(cell) = cell else {
+            return;
+        };
+        // Small against the tile's bumps: its terms are also enclosed as one Taylor form.
+        let h = cell.half;
+        let combine = h[0] * h[0] + h[1] * h[1] + h[2] * h[2] <= self.policy.combine_below;
+        if self.scratch.levels.len() <= level + 1 {
+            self.scratch.levels.push(Vec::new());
+        }
+        let active = std::mem::take(&mut self.scratch.levels[level]);
+        let mut child = std::mem::take(&mut self.scratch.levels[level + 1]);
+        if self.policy.sphere_cells {
+            self.enclose_spheres(&cell, &active, &mut child, level, combine);
+        } else {
+            enclose_objects_keep::<B>(
+                self.scene,
+                &cell,
+                &active,
+                &mut child,
+                &mut self.scratch.objs,
+                &mut self.scratch.kept,
+                &mut self.counters,
+                combine,
+            );
+        }
+        let e = enclose_program(
+            &self.scene.program,
+            &self.scratch.objs,
+            &mut self.scratch.stack,
+        );
+        self.scratch.levels[level] = active;
+        self.scratch.levels[level + 1] = child;
+        if e.hi < 0.0 {
+            return;
+        }
+        if e.lo > 0.0 {
+            self.fill(&r, t0, t1, level + 1);
+            return;
+        }
+        // Split the longer side in scene units: depth, or the tile.
+        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
+        // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y).
+        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
+        if !deep {
+            // Before splitting the tile: if the derivative along every ray of the cell excludes
+            // zero, each ray holds at most one simple root here; solve each ray directly.
+            let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
+            if self.policy.sphere_cells && fbs_core::bound::is_minus_z(&dir) {
+                self.slope_spheres(&cell, level + 1, combine);
+            } else {
+                let child = &self.scratch.levels[level + 1];
+                slope_objects_kept(
+                    self.policy.avx512,
+                    self.scene,
+                    &cell,
+                    &dir,
+                    child,
+                    &self.scratch.kept,
+                    &mut self.scratch.slopes,
+                    &mut self.counters,
+                    combine,
+                );
+            }
+            let (_, d) = enclose_program_with_slope(
+                &self.scene.program,
+                &self.scratch.objs,
+                &self.scratch.slopes,
+                &mut self.scratch.pairs,
+            );
+            if d.lo > 0.0 || d.hi < 0.0 {
+                self.solve_monotone(&r, t0, t1, level + 1);
+                return;
+            }
+            // A small cell whose rays are not all monotone: each ray's 1D search from here
+            // costs less than the two more levels of cells (enclosures and slopes) down to
+            // single pixels; a cell twice that size too where its rays carry few terms.
+            let px = r.cols() * r.rows();
+            if px <= self.policy.search_pixels
+                || (self.policy.search_pixels == SEARCH_PIXELS_PACKETS
+                    && px <= 2 * SEARCH_PIXELS_PACKETS
+                    && self.scratch.levels[level + 1].len() <= SEARCH_FEW_TERMS)
+            {
+                self.search_cell(&r, t0, t1, level + 1);
+                return;
+            }
+        }
+        if deep {
+            let tm = 0.5 * (t0 + t1);
+            self.cell(r, t0, tm, level + 1);
+            self.cell(r, tm, t1, level + 1);
+        } else {
+            let (a, b) = r.split();
+            self.cell(a, t0, t1, level + 1);
+            self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// [`enclose_objects_keep`] in the tiles of [`super::Policy::sphere_cells`]: the terms from the columns
+    /// of level `level` ([`spheres::enclose`]), the child list's columns into level
+    /// `level + 1`'s.
+    pub(super) fn enclose_spheres(
+        &mut self,
+        cell: &Cell,
+        active: &[u32],
+        child: &mut Vec<u32>,
+        level: usize,
+        combine: bool,
+    ) {
+        let scene = self.scene;
+        let sc = &mut *self.scratch;
+        while sc.spheres.len() <= level + 1 {
+            sc.spheres.push(Default::default());
+        }
+        let (parent, below) = sc.spheres.split_at_mut(level + 1);
+        let cols = &parent[level];
+        self.counters.cells += 1;
+        self.counters.terms += (scene.objects.len() + active.len()) as u64;
+        let base = B::enclose(&scene.objects[0].base, cell);
+        let sum = spheres::enclose(
+            self.policy.avx512,
+            cell,
+            active,
+            cols,
+            child,
+            &mut below[0],
+            &mut sc.kept,
+        );
+        sc.objs.clear();
+        sc.objs.push(base.add(sum));
+        if combine && sc.objs[0].straddles_zero() {
+            combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[0]);
+        }
+    }
+
+    /// [`slope_objects_kept`] along the orthographic rays in the tiles of [`super::Policy::sphere_cells`]:
+    /// the kept terms of level `level` (the child list of the last enclosure) from their
+    /// columns ([`spheres::slope_minus_z`]).
+    pub(super) fn slope_spheres(&mut self, cell: &Cell, level: usize, combine: bool) {
+        let scene = self.scene;
+        let sc = &mut *self.scratch;
+        let child = &sc.levels[level];
+        self.counters.terms += (scene.objects.len() + child.len()) as u64;
+        let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
+        let sum = spheres::slope_minus_z(self.policy.avx512, cell, &sc.spheres[level], &sc.kept);
+        sc.slopes.clear();
+        sc.slopes.push(base.add(sum));
+        if combine && sc.slopes[0].straddles_zero() {
+            combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
+        }
+    }
+
+    /// A cell entirely inside: every pending ray hits at its first point in the cell.
+    pub(super) fn fill(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        for row in r.r0..=r.r1 {
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let i = self.tile.index(row, col);
+                let p = self.tile.ray_at(i, row, col);
+                if p.tmin <= t1 && p.tmax >= t0 {
+                    let t = t0.max(p.tmin);
+                    let h = hit_at(
+                        self.scene,
+                        &p,
+                        t,
+                        &self.scratch.levels[level],
+                        self.scratch.terms.vals(),
+                    );
+                    self.resolve(i, &h);
+                }
+            }
+        }
+    }
+
+    /// A cell where no perturbation is active and the program is one object: F along each
+    /// ray is that object's base quadric, an exact quadratic in t, so each pending ray's first
+    /// point with F >= 0 in `[t0, t1]` is found in closed form (one term, one "cell" per ray).
+    pub(super) fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(u) = self.policy.uniform {
+            self.packets(o, &u, &[], r, t0, t1, None);
+            return;
+        }
+        let q = &self.scene.objects[o as usize].base;
+        let ortho = self.rays.is_orthographic();
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.tile.index(row, col);
+                let Some((p, s0, s1)) = self.open_segment(i, t0, t1) else {
+                    continue;
+                };
+                self.counters.cells += 1;
+                self.counters.terms += 1;
+                let k = if ortho {
+                    ray::along_ortho(q, p.origin)
+                } else {
+                    q.along(p.origin, p.dir)
+                };
+                if let Some(t) = crate::roots::first_nonnegative(k.a, k.b, k.c, s0, s1) {
+                    let h = hit_at(self.scene, &p, t, &[], self.scratch.terms.vals());
+                    self.resolve_at(i, row, col, &h);
+                }
+            }
+        }
+    }
+
+    /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
+    /// of its segment decide, and a sign change is refined by safeguarded Newton.
+    pub(super) fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(u)) = (self.policy.single, self.policy.uniform) {
+            let scene = self.scene;
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.packets(o, &u, perts, r, t0, t1, None);
+                return;
+            }
+        }
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.tile.index(row, col);
+                let Some((p, s0, s1)) = self.open_segment(i, t0, t1) else {
+                    continue;
+                };
+                if let Some(o) = self.policy.single {
+                    // One object, few perturbations: the terms on the stack.
+                    let sc = &mut *self.scratch;
+                    let active = &sc.levels[level];
+                    if sc.one.load(self.scene, o, &p, active) {
+                        let terms = &sc.one;
+                        self.counters.cells += 1;
+                        self.counters.terms += terms.count();
+                        let fa = terms.eval(s0).0;
+                        let t = if fa >= 0.0 {
+                            s0
+                        } else {
+                            let fb = terms.eval(s1).0;
+                            if fb < 0.0 {
+                                continue;
+                            }
+                            refine_with(|t| terms.eval(t), s0, s1, fa, fb, self.eps)
+                        };
+                        let h = hit_at(self.scene, &p, t, active, sc.terms.vals());
+                        self.resolve_at(i, row, col, &h);
+                        continue;
+                    }
+                }
+                let active = &self.scratch.levels[level];
+                let terms = &mut self.scratch.terms;
+                terms.load(self.scene, &p, active);
+                self.counters.cells += 1;
+                self.counters.terms += terms.count();
+                let program = &self.scene.program;
+                let fa = terms.eval(program, s0).0;
+                let t = if fa >= 0.0 {
+                    s0
+                } else {
+                    let fb = terms.eval(program, s1).0;
+                    if fb < 0.0 {
+                        continue;
+                    }
+                    refine_with(|t| terms.eval(program, t), s0, s1, fa, fb, self.eps)
+                };
+                let h = hit_at(self.scene, &p, t, active, terms.vals());
+                self.resolve(i, &h);
+            }
+        }
+    }
+}

@@ -1,0 +1,167 @@
+//! Phase 2: resolving every pixel of one tile of phase 1 and writing it into the frame.
+//!
+//! The tile's view volume is subdivided in 3D — the tile's rectangle or its depth range split,
+//! whichever is longer in scene units — front to back ([`TileRender::cell`], `cells.rs`).
+//! A cell whose enclosure is negative is dropped, one that is positive resolves its rays at
+//! its front, one whose slope along every ray excludes zero solves each ray directly (the
+//! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
+//! each ray to the 1D search (`search.rs`). Under the orthographic camera with a one-object
+//! program those per-ray solves run in ray packets (`packets.rs`). A tile's rays, stored or
+//! built where needed, live in `rays.rs`.
+//!
+//! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
+//! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the
+//! resolved pixels go ([`TileOut`]), and the per-thread buffers ([`Scratch`]).
+
+use fbs_core::bound::{Counters, QuadricBound};
+use fbs_core::{FlatScene, Op, RayGen};
+
+use crate::enclose::combine_below;
+use crate::frame::Output;
+#[cfg(target_arch = "x86_64")]
+use crate::packet;
+use crate::packet::Packets;
+use crate::plan::Tile;
+use rays::{tile_rays_grid, LazyRays, PixBits, TileRays};
+use state::{Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
+
+mod cells;
+#[cfg(target_arch = "x86_64")]
+mod packets;
+#[cfg(target_arch = "x86_64")]
+mod plain;
+mod rays;
+mod search;
+mod state;
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use plain::plain_tile;
+pub(crate) use rays::tile_rays_into;
+pub(crate) use state::{Scratch, TileWork};
+
+/// Phase 2: resolve every pixel of one tile and write it into the frame.
+pub(crate) fn render_tile<B: QuadricBound>(
+    scene: &FlatScene,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    scratch: &mut Scratch,
+    sink: &Output,
+    packets: Packets,
+) -> TileWork {
+    #[cfg(target_arch = "x86_64")]
+    if let ([Op::Push(o)], true, true, true) = (
+        &scene.program[..],
+        tile.active.is_empty(),
+        packets != Packets::Off,
+        rays.is_orthographic(),
+    ) {
+        if let Some(work) = plain_tile(scene, rays, eps, tile, sink, packets, *o) {
+            return work;
+        }
+    }
+    let r = tile.rect;
+    let mut pix = std::mem::take(&mut scratch.pix);
+    // An orthographic tile's rays from its rows and columns, built where needed; the others'
+    // rays stored.
+    let (template, grid, lazy) = match LazyRays::new(rays, &r) {
+        Some((l, template, grid)) => {
+            pix.clear();
+            (template, Some(grid), Some(l))
+        }
+        None => {
+            let (template, grid) = tile_rays_grid(rays, &r, &mut pix);
+            (template, grid, None)
+        }
+    };
+    let mut live = PixBits::default();
+    let w = r.cols() as usize;
+    for k in 0..r.rows() as usize {
+        for c in 0..w {
+            let is_live = match &lazy {
+                Some(l) => l.live(k, c),
+                None => pix[k * w + c].is_live(),
+            };
+            if is_live {
+                live.set(k * w + c);
+            }
+        }
+    }
+    let unresolved = live.count();
+    if scratch.levels.is_empty() {
+        scratch.levels.push(Vec::new());
+    }
+    scratch.levels[0].clear();
+    scratch.levels[0].extend_from_slice(&tile.active);
+    let sphere_cells = B::EXACT_ISOTROPIC
+        && scene.objects.len() == 1
+        && tile
+            .active
+            .iter()
+            .all(|&i| scene.perts[i as usize].iso.is_some());
+    if sphere_cells {
+        if scratch.spheres.is_empty() {
+            scratch.spheres.push(Default::default());
+        }
+        scratch.spheres[0].load(scene, &tile.active);
+    }
+    let single = match scene.program[..] {
+        [Op::Push(o)] => Some(o),
+        _ => None,
+    };
+    let mut policy = Policy {
+        packets,
+        single,
+        uniform: template.filter(|_| single.is_some() && packets != Packets::Off),
+        combine_below: combine_below::<B>(scene, &tile.active),
+        search_pixels: SEARCH_PIXELS,
+        avx512: crate::features::has_avx512(),
+        sphere_cells,
+    };
+    // Where packets would search (with or without them: the same cells either way, so the
+    // frames do not depend on the packets).
+    if template.is_some() && single.is_some() && B::COMBINED_SEGMENTS {
+        policy.search_pixels = SEARCH_PIXELS_PACKETS;
+    }
+    let mut t = TileRender::<B> {
+        scene,
+        rays,
+        eps,
+        tile: TileRays {
+            rect: r,
+            stored: pix,
+            lazy,
+            live,
+            grid,
+        },
+        open: Open {
+            bits: live,
+            count: unresolved,
+        },
+        policy,
+        out: TileOut {
+            sink,
+            #[cfg(target_arch = "x86_64")]
+            queue: (packets != Packets::Off && sink.shader.fixed())
+                .then(|| packet::ShadeQueue::new(packets)),
+            hits: 0,
+        },
+        scratch,
+        counters: Counters::default(),
+        _b: std::marker::PhantomData,
+    };
+    if t.open.count > 0 {
+        t.cell(r, tile.t0, tile.t1, 0);
+    }
+    t.write_misses();
+    #[cfg(target_arch = "x86_64")]
+    if let Some(q) = &mut t.out.queue {
+        q.flush(&sink.shader, &sink.out);
+    }
+    let work = TileWork {
+        counters: t.counters,
+        hits: t.out.hits,
+    };
+    t.scratch.pix = t.tile.stored;
+    work
+}

@@ -1,0 +1,84 @@
+//! A whole tile in closed form: a one-object scene's tile with no active perturbation under
+//! the orthographic camera, every ray's first root of the base quadric solved in packets
+//! straight from the pixel coordinates.
+
+use fbs_core::{FlatScene, RayGen};
+
+use super::rays::{is_minus_z, OrthoTile};
+use super::state::TileWork;
+use crate::frame::Output;
+use crate::packet::{self, Packets};
+use crate::plan::Tile;
+
+/// A tile with no active perturbation of a one-object scene under the orthographic camera: F
+/// is the base quadric in the whole tile, so every ray is solved in closed form, in packets,
+/// straight from the pixel coordinates (no per-pixel ray records, no cell recursion): the
+/// same rays, values, hits, misses and counters as `TileRender::solve_exact` on the tile.
+/// `None` where the tile's rays do not take the packets' shape (the caller goes the general
+/// way).
+pub(crate) fn plain_tile(
+    scene: &FlatScene,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    sink: &Output,
+    packets: Packets,
+    o: u32,
+) -> Option<TileWork> {
+    let r = tile.rect;
+    // The rays of `tile_rays_into`, straight from the pixel coordinates.
+    let t = OrthoTile::new(rays, &r)?;
+    if !is_minus_z(t.template.dir) {
+        return None;
+    }
+    let (u, cols) = (t.template, t.cols);
+    let obj = &scene.objects[o as usize];
+    let shared = packet::Shared {
+        base: &obj.base,
+        perts: &[],
+        albedo: obj.color,
+        tmin: u.tmin,
+        entry_normal: u.entry_normal,
+        eps,
+        shader: &sink.shader,
+        split_root: false,
+    };
+    let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
+    let live = u.is_live() && s0 <= s1;
+    let mut work = TileWork::default();
+    let mut p = packet::Packet::new(packets, u.origin[2], s0, s1);
+    let mut res = packet::Resolved::new();
+    let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
+        packet::count(&shared, p, &mut work.counters);
+        packet::resolve(packets, &shared, p, &mut res);
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 1 {
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+                work.hits += 1;
+            } else {
+                sink.out.misses(p.fi[k], 1);
+            }
+        }
+        p.n = 0;
+    };
+    for row in r.r0..=r.r1 {
+        let (y, _, y_in) = OrthoTile::row(rays, &r, row);
+        let first = sink.index(row, r.c0);
+        if !(live && y_in) {
+            sink.out.misses(first, cols);
+            continue;
+        }
+        for k in 0..cols {
+            if !t.x_in[k] {
+                sink.out.misses(first + k, 1);
+            } else if p.push(0, first + k, t.xs[k], y) {
+                flush(&mut p, &mut work);
+            }
+        }
+    }
+    if p.n > 0 {
+        flush(&mut p, &mut work);
+    }
+    Some(work)
+}

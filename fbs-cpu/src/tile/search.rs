@@ -1,0 +1,95 @@
+//! The 1D searches of a tile's small cells: every open ray of the cell searched along its
+//! segment ([`crate::ray::search_segments`]), in packets where the tile's cells go through them.
+
+use fbs_core::bound::QuadricBound;
+use fbs_core::Ray;
+
+use super::state::TileRender;
+#[cfg(target_arch = "x86_64")]
+use crate::packet;
+use crate::plan::Rect;
+use crate::ray;
+
+impl<B: QuadricBound> TileRender<'_, '_, B> {
+    /// [`Self::search_rays`], in packets where the tile's cells go through packets (with the
+    /// Taylor method): the rays of a packet search one segment tree together
+    /// ([`packet::search`]); a ray still undecided at epsilon goes on alone (the same frames
+    /// and counters as one by one).
+    pub(super) fn search_cell(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(u), true) = (
+            self.policy.single,
+            self.policy.uniform,
+            B::COMBINED_SEGMENTS,
+        ) {
+            let scene = self.scene;
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.packets(o, &u, perts, r, t0, t1, Some(level));
+                return;
+            }
+        }
+        self.search_rays(r, t0, t1, level);
+    }
+
+    /// The 1D search of every pending ray of `r` over its segment within `[t0, t1]`.
+    pub(super) fn search_rays(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.tile.index(row, col);
+                if let Some((ray, s0, s1)) = self.open_segment(i, t0, t1) {
+                    self.search_pixel(i, &ray, s0, s1, level);
+                }
+            }
+        }
+    }
+
+    /// The 1D search ([`ray::search_segments`]) of pixel `i` of the tile (its ray `ray`) over
+    /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
+    pub(super) fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
+        if self.policy.split_root() && s1 - s0 > self.eps {
+            let tm = 0.5 * (s0 + s1);
+            self.search_pixel_from(i, ray, &[(tm, s1), (s0, tm)], level);
+        } else {
+            self.search_pixel_from(i, ray, &[(s0, s1)], level);
+        }
+    }
+
+    /// [`Self::search_pixel`] from the pending segments `segs` (the last searched first; see
+    /// [`ray::search_segments`]).
+    pub(super) fn search_pixel_from(
+        &mut self,
+        i: usize,
+        ray: &Ray,
+        segs: &[(f64, f64)],
+        level: usize,
+    ) {
+        let sc = &mut *self.scratch;
+        let active = &sc.levels[level];
+        let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
+        // One object with few perturbations: the terms on the stack.
+        let mut terms = match self.policy.single {
+            Some(o) if sc.one.load(scene, o, ray, active) => ray::AnyTerms::One(&mut sc.one),
+            _ => {
+                sc.terms.load(scene, ray, active);
+                ray::AnyTerms::Program(ray::WithProgram {
+                    terms: &mut sc.terms,
+                    program: &scene.program,
+                })
+            }
+        };
+        let hit = ray::search_segments::<B, _>(
+            scene,
+            ray,
+            &mut terms,
+            active,
+            segs,
+            eps,
+            counters,
+            &mut sc.search,
+        );
+        if let Some(h) = hit {
+            self.resolve(i, &h);
+        }
+    }
+}

@@ -1,0 +1,277 @@
+//! The state of resolving one tile, by concern: its rays ([`TileRays`]), the pixels still open
+//! ([`Open`]), what its cells may take ([`Policy`]), where its resolved pixels go
+//! ([`TileOut`]), and the per-thread buffers ([`Scratch`]); and the writes of its pixels.
+
+use fbs_core::bound::{Counters, Interval, QuadricBound};
+use fbs_core::{FlatScene, Ray, RayGen};
+
+use super::rays::{PixBits, TileRays};
+use crate::enclose::spheres;
+use crate::frame::Output;
+use crate::hit::Hit;
+#[cfg(target_arch = "x86_64")]
+use crate::packet;
+use crate::packet::Packets;
+use crate::plan::{Rect, TILE};
+use crate::ray::{self, RayTerms};
+
+/// A cell of at most this many pixels that fails the monotonicity test is solved by each ray's
+/// 1D search ([`ray::search_segments`]) instead of being split further.
+pub const SEARCH_PIXELS: u32 = 4;
+
+/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object orthographic
+/// tiles and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
+/// so that the frames do not depend on the packets): there a search costs a fraction of the
+/// two more levels of cells (value and slope enclosures) it replaces. It trades the searches'
+/// segments against those levels of cells; the instruction counts of `paper-1024`,
+/// `paper-16384` and `bumps-256` at 1024² pick it.
+pub const SEARCH_PIXELS_PACKETS: u32 = 16;
+
+/// In the tiles of [`SEARCH_PIXELS_PACKETS`], a failing cell of up to twice as many pixels
+/// goes to the searches too when its rays carry at most this many perturbations: a cell costs
+/// a fixed part (its box, the pending rays, the enclosures' and slopes' set-up) besides its
+/// terms, and with few terms the searches' segments are cheaper than two more levels of cells.
+/// More segments and terms are counted and less time is spent; the frame times of
+/// `paper-1024`, `paper-16384` and `bumps-256` at 1024² pick it.
+pub const SEARCH_FEW_TERMS: usize = 4;
+
+/// Per-thread scratch space, reused across tiles.
+pub struct Scratch {
+    pub(super) levels: Vec<Vec<u32>>,
+    /// The lists of `levels` as columns, in the tiles of [`Policy::sphere_cells`].
+    pub(super) spheres: Vec<spheres::SphereCols>,
+    pub(super) objs: Vec<Interval>,
+    pub(super) slopes: Vec<Interval>,
+    pub(super) pairs: Vec<(Interval, Interval)>,
+    pub(super) stack: Vec<Interval>,
+    pub(crate) terms: RayTerms,
+    /// The one-object terms of a ray.
+    pub(super) one: ray::OneObject,
+    pub(super) search: ray::SearchScratch,
+    pub(crate) pix: Vec<Ray>,
+    /// Enclosures of the child list's perturbations in the last enclosed cell.
+    pub(super) kept: Vec<(Interval, f64)>,
+    /// The packets' 1D searches.
+    #[cfg(target_arch = "x86_64")]
+    pub(super) packet_search: [packet::PacketSearch; 2],
+}
+
+impl Scratch {
+    /// Scratch for a scene.
+    pub fn new(scene: &FlatScene) -> Self {
+        Scratch {
+            levels: Vec::new(),
+            spheres: Vec::new(),
+            objs: Vec::with_capacity(scene.objects.len()),
+            slopes: Vec::with_capacity(scene.objects.len()),
+            pairs: Vec::with_capacity(scene.stack_depth),
+            stack: Vec::with_capacity(scene.stack_depth),
+            terms: RayTerms::new(scene),
+            one: ray::OneObject::new(),
+            search: ray::SearchScratch::default(),
+            pix: Vec::with_capacity((TILE * TILE) as usize),
+            kept: Vec::new(),
+            #[cfg(target_arch = "x86_64")]
+            packet_search: Default::default(),
+        }
+    }
+}
+
+/// What one tile did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TileWork {
+    /// Enclosures and terms evaluated.
+    pub counters: Counters,
+    /// Pixels that hit a surface.
+    pub hits: u64,
+}
+
+/// The live pixels of a tile not resolved yet.
+#[derive(Clone, Copy)]
+pub(super) struct Open {
+    /// Their bits.
+    pub(super) bits: PixBits,
+    /// How many.
+    pub(super) count: usize,
+}
+
+/// What the cells of a tile may take, decided once per tile.
+pub(super) struct Policy {
+    /// The packet width (the caller's, one the CPU runs).
+    pub(super) packets: Packets,
+    /// The object of a one-object program: with no active perturbation F is then that base
+    /// quadric, an exact quadratic along each ray.
+    pub(super) single: Option<u32>,
+    /// The orthographic tile's common ray data (entry parameter and face), when the rays are
+    /// parallel and share them: the cells of a one-object program then go through packets.
+    pub(super) uniform: Option<Ray>,
+    /// The largest squared half-diagonal of the cells that enclose their terms as one
+    /// first-order Taylor form ([`crate::enclose::combine_below`]).
+    pub(super) combine_below: f64,
+    /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
+    pub(super) search_pixels: u32,
+    /// Whether the CPU has AVX-512 ([`crate::enclose::slope_objects_kept`],
+    /// [`spheres::enclose`]).
+    pub(super) avx512: bool,
+    /// Whether the cells enclose their terms from columns ([`spheres`]): a one-object scene,
+    /// every active perturbation sphere-shaped, the Taylor method.
+    pub(super) sphere_cells: bool,
+}
+
+impl Policy {
+    /// Whether the searches of this tile start at the two halves of a ray's segment instead
+    /// of the whole (in the tiles whose searches run in packets, with or without them, so the
+    /// frames do not depend on the packets): a search starts in a cell whose own enclosures
+    /// could not decide, and there the whole segment's enclosure leaves most rays undecided
+    /// too, so it is mostly work done twice; the rays it would have decided are decided by the
+    /// halves instead.
+    pub(super) fn split_root(&self) -> bool {
+        self.search_pixels == SEARCH_PIXELS_PACKETS
+    }
+}
+
+/// Where a tile's resolved pixels go: the frame's [`Output`], and (with packets under the
+/// orthographic camera) the queue their colours wait in.
+pub(super) struct TileOut<'a, 'b> {
+    pub(super) sink: &'a Output<'b>,
+    /// Hits waiting for their colour.
+    #[cfg(target_arch = "x86_64")]
+    pub(super) queue: Option<packet::ShadeQueue>,
+    /// Pixels that hit a surface.
+    pub(super) hits: u64,
+}
+
+/// The state of resolving one tile (see the module notes).
+pub(super) struct TileRender<'a, 'b, B> {
+    pub(super) scene: &'a FlatScene,
+    pub(super) rays: &'a RayGen,
+    pub(super) eps: f64,
+    pub(super) tile: TileRays,
+    pub(super) open: Open,
+    pub(super) policy: Policy,
+    pub(super) out: TileOut<'a, 'b>,
+    pub(super) scratch: &'a mut Scratch,
+    pub(super) counters: Counters,
+    pub(super) _b: std::marker::PhantomData<B>,
+}
+
+impl<B: QuadricBound> TileRender<'_, '_, B> {
+    /// Record a hit of pixel `i` of the tile: shade it and write it into the frame.
+    #[inline]
+    pub(super) fn resolve(&mut self, i: usize, h: &Hit) {
+        let w = self.tile.rect.cols() as usize;
+        let (row, col) = (
+            self.tile.rect.r0 + (i / w) as u32,
+            self.tile.rect.c0 + (i % w) as u32,
+        );
+        self.resolve_at(i, row, col, h);
+    }
+
+    /// [`Self::resolve`] where the caller knows the pixel's row and column.
+    #[inline]
+    pub(super) fn resolve_at(&mut self, i: usize, row: u32, col: u32, h: &Hit) {
+        let sink = self.out.sink;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(q) = &mut self.out.queue {
+            let albedo = sink.scene.objects[h.object as usize].color;
+            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, albedo);
+        } else {
+            sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
+        self.open.bits.clear(i);
+        self.open.count -= 1;
+        self.out.hits += 1;
+    }
+
+    /// Write the tile's unresolved pixels as misses.
+    pub(super) fn write_misses(&self) {
+        let r = self.tile.rect;
+        let w = r.cols() as usize;
+        let all = (1u32 << w) - 1;
+        for row in r.r0..=r.r1 {
+            let start = self.tile.index(row, r.c0);
+            // Not live, or live and unresolved; written run by run.
+            let mut bits = (!self.tile.live.row(start, w) | self.open.bits.row(start, w)) & all;
+            while bits != 0 {
+                let c = bits.trailing_zeros();
+                let run = (bits >> c).trailing_ones();
+                let sink = self.out.sink;
+                sink.out.misses(sink.index(row, r.c0 + c), run as usize);
+                bits &= !(((1u64 << run) - 1) << c) as u32;
+            }
+        }
+    }
+
+    /// Pixel `i`'s ray and its segment within `[t0, t1]`, when it is unresolved, live and the
+    /// segment is not empty.
+    #[inline]
+    pub(super) fn open_segment(&self, i: usize, t0: f64, t1: f64) -> Option<(Ray, f64, f64)> {
+        let p = self.tile.ray(i);
+        let (s0, s1) = (t0.max(p.tmin), t1.min(p.tmax));
+        (self.open.bits.get(i) && s0 <= s1).then_some((p, s0, s1))
+    }
+
+    /// Whether some ray of `r` is unresolved and overlaps `[t0, t1]`.
+    pub(super) fn pending(&self, r: &Rect, t0: f64, t1: f64) -> bool {
+        if let Some(l) = &self.tile.lazy {
+            // The live rays of an orthographic tile share their segment.
+            let u = &l.t.template;
+            return u.tmin <= t1
+                && u.tmax >= t0
+                && (r.r0..=r.r1).any(|row| self.open_row(r, row) != 0);
+        }
+        for row in r.r0..=r.r1 {
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let p = self.tile.ray_at(self.tile.index(row, col), row, col);
+                if p.tmin <= t1 && p.tmax >= t0 {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The open pixels of `r` in frame row `row`: bit `c` for column `r.c0 + c`.
+    #[inline]
+    pub(super) fn open_row(&self, r: &Rect, row: u32) -> u32 {
+        self.open
+            .bits
+            .row(self.tile.index(row, r.c0), r.cols() as usize)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+/// Write lane k of a resolved packet, a hit, into the frame (its colour through `queue`).
+#[inline]
+pub(super) fn write_lane(
+    sink: &Output,
+    queue: &mut packet::ShadeQueue,
+    albedo: [f64; 3],
+    p: &packet::Packet,
+    res: &packet::Resolved,
+    k: usize,
+) {
+    let n = [res.n[0][k], res.n[1][k], res.n[2][k]];
+    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo);
+}
+
+#[cfg(target_arch = "x86_64")]
+/// Write the depth and unit normal of a hit at frame pixel `fi`; its colour comes from `queue`.
+#[inline]
+fn queue_hit(
+    sink: &Output,
+    queue: &mut packet::ShadeQueue,
+    fi: usize,
+    t: f64,
+    n: [f64; 3],
+    albedo: [f64; 3],
+) {
+    sink.out
+        .shape(fi, t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
+    queue.push(fi, n, albedo, &sink.shader, &sink.out);
+}
