@@ -25,7 +25,7 @@ use crate::hit::{hit_at, Hit};
 use crate::packet::Packets;
 use crate::plan::Tile;
 use crate::ray::RayTerms;
-use crate::roots::first_nonnegative;
+use crate::roots::{first_nonnegative, RESOLUTION};
 use crate::tile::{tile_rays_into, Scratch, TileWork};
 
 /// How rays are solved (`fbs render --method`).
@@ -205,9 +205,16 @@ fn march(
         counters.cells += 1;
         counters.terms += per;
         if terms.eval(p, t).0 >= 0.0 {
+            // Bisection to a thousandth of epsilon, never below what f64 resolves at t (a
+            // bracket at the f64 spacing would not shrink): at most log2(dt / tol) steps,
+            // fewer than 50 for any depth f64 holds; the midpoint test ends it regardless.
             let (mut lo, mut hi) = (t - dt, t);
-            while hi - lo > eps * 1e-3 {
+            let tol = (eps * 1e-3).max(RESOLUTION * (1.0 + hi.abs()));
+            while hi - lo > tol {
                 let m = 0.5 * (lo + hi);
+                if !(m > lo && m < hi) {
+                    break;
+                }
                 counters.terms += per;
                 if terms.eval(p, m).0 >= 0.0 {
                     hi = m;
@@ -246,6 +253,7 @@ fn sphere(
     // The slab index is carried along: recomputing it from t at a slab's end can land in the
     // same slab again through rounding, and the trace would stall there.
     let mut k = (((t - slabs.t0) / slabs.dt).floor().max(0.0) as usize).min(last);
+    // At most `max_steps` steps (each a sample).
     for _ in 0..max_steps.max(1) {
         counters.cells += 1;
         counters.terms += per;

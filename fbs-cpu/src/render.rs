@@ -11,6 +11,7 @@ use crate::frame::{FrameBufs, FrameWriter, Output};
 use crate::methods::{self, Method};
 use crate::packet::Packets;
 use crate::plan::{self, Rect, Tile};
+use crate::roots::depth_step;
 use crate::shade::Shader;
 use crate::tile::{self, Scratch, TileWork};
 
@@ -52,6 +53,9 @@ pub(crate) fn render<B: QuadricBound>(
     };
     let start = Instant::now();
     let rays = RayGen::new(&view.camera, view.width, view.height, scene.bounds)?;
+    // The depth precision, raised where f64 cannot resolve it at the frame's far end (so
+    // every bisection along the rays ends: `crate::roots`).
+    let eps = depth_step(view.epsilon, rays.t_range().1);
     let background = fbs_core::shade::to_rgba8(scene.background);
     let (tiles, gaps, top) = pool.install(|| plan::plan::<B>(scene, &rays));
     // Every pixel is written by exactly one job below (a tile or a gap of phase 1: the
@@ -92,25 +96,10 @@ pub(crate) fn render<B: QuadricBound>(
                     sink.prefetch(&tile.rect);
                     if per_ray {
                         methods::render_tile::<B>(
-                            scene,
-                            &rays,
-                            view.epsilon,
-                            tile,
-                            scratch,
-                            method,
-                            &sink,
-                            packets,
+                            scene, &rays, eps, tile, scratch, method, &sink, packets,
                         )
                     } else {
-                        tile::render_tile::<B>(
-                            scene,
-                            &rays,
-                            view.epsilon,
-                            tile,
-                            scratch,
-                            &sink,
-                            packets,
-                        )
+                        tile::render_tile::<B>(scene, &rays, eps, tile, scratch, &sink, packets)
                     }
                 },
             )

@@ -232,6 +232,9 @@ pub(super) fn search_n<W: Wide, const K: usize>(
         (st[k].live, st[k].hit_t) = (all, pv[k].s0);
         (st[k].ra, st[k].rb) = (pv[k].s0, pv[k].s1);
     }
+    // Ends as the scalar search does (`crate::ray::search_segments`): a segment longer than
+    // `eps` splits into halves strictly inside it, a shorter one decides or hands its lanes
+    // over, so each packet's tree is at most `log2((s1 - s0) / eps)` deep.
     loop {
         // The next segment of each packet's search (one its live lanes visit).
         let mut seg = [None; K];

@@ -32,6 +32,9 @@ pub fn search_segments<B: QuadricBound, T: RayFn>(
     stack.clear();
     stack.extend_from_slice(segs);
     let per = terms.count();
+    // Ends: a segment longer than `eps` (at least the frame's `crate::roots::depth_step`, so
+    // its midpoint lies strictly inside) is split in two, a shorter one is decided here, so the
+    // segments form a binary tree at most `log2((s1 - s0) / eps)` deep.
     while let Some((a, b)) = stack.pop() {
         counters.cells += 1;
         counters.terms += per;

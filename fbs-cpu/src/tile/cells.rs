@@ -75,7 +75,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
         // Split the longer side in scene units: depth, or the tile.
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y).
+        // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y);
+        // `eps` is at least the frame's `crate::roots::depth_step`, so a split depth range's
+        // midpoint lies strictly inside it and the recursion is at most `log2(range / eps)`
+        // depth levels deep, and eight tile levels.
         let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
         if !deep {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
