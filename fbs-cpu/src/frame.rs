@@ -1,31 +1,50 @@
 //! Writing resolved pixels straight into the frame, from the tile workers.
 //!
-//! Every pixel of the image belongs to exactly one job of a frame: a tile of phase 2 or a
-//! rejected rectangle of phase 1 (the quadtree leaves partition the image). Each job writes
+//! Every pixel of the image belongs to exactly one job of a frame: a tile of phase 2 or rows of
+//! a rejected rectangle of phase 1 (the quadtree's leaves partition the image). Each job writes
 //! its own pixels — depth, normal and colour of a hit, or NaN and the background of a miss —
 //! directly into the frame buffers, so there is no per-tile result buffer, no serial copy
 //! into the frame and no serial background fill before the frame starts.
+//!
+//! **Why the raw writes are sound.** The buffers ([`FrameBufs`]) start uninitialised and are
+//! written through raw pointers ([`FrameWriter`]) by the workers at once. (1) Every write is
+//! in bounds: asserted at each write. (2) No two threads write one element: the jobs' pixels
+//! are disjoint rectangles that partition the image (checked for every frame in every build,
+//! `crate::plan::check_partition`), a job runs on one thread, and a job writes only the pixels
+//! of its own rectangle (checked per write in debug builds and in the crate's tests, which
+//! render every built-in, every example and random scenes and sizes: `crate::owners`).
+//! (3) Every element is written before the buffers are taken as initialised: each job writes
+//! each of its pixels whole (checked in the same builds at the end of the frame), and the
+//! rectangles cover the image. The writer borrows the buffers for as long as it lives, so
+//! they outlive every write and are read only after the last.
 //!
 //! The writes are what the small scenes' frames wait on: a row of a frame 1024 pixels wide is
 //! 4 KiB of depth, so each row of a tile or a gap lies in other pages than the row above, and
 //! the hardware prefetchers, which stop at page boundaries, do not fetch the lines ahead. So a
 //! tile asks for all of its lines (depth, normals, colours: 80 lines for 16x16 pixels) before
 //! its rays are solved, and a gap asks for each row's lines while it writes the row above
-//! ([`Output::prefetch`], [`FrameWriter::prefetch`]); that took about 40–45 % off the frames of
-//! `paper-0`, `paper-16` and the sphere (docs/BENCHMARKS.md).
-//!
-//! Shading is [`fbs_core::shade::shade`] followed by [`fbs_core::shade::to_rgba8`], bit for
-//! bit, with the half-vectors of the lights computed once per frame when the view direction
-//! is the same for every pixel (the orthographic camera); `tests::shader_is_bit_identical`
-//! checks that against the shared function.
+//! ([`Output::prefetch`], [`FrameWriter::prefetch`]).
 
+use std::marker::PhantomData;
 use std::mem::MaybeUninit;
 
 use fbs_core::Vec3;
 
 use crate::hit::Hit;
+#[cfg(any(debug_assertions, test))]
+use crate::owners::{self, Owners, COLOR, DEPTH, NORMAL};
+use crate::plan::Rect;
 use crate::shade::Shader;
 
+/// The parts of a pixel a write covers (for the checks of debug builds).
+#[cfg(any(debug_assertions, test))]
+const DEPTH_NORMAL: u8 = DEPTH | NORMAL;
+#[cfg(any(debug_assertions, test))]
+const COLOR_PART: u8 = COLOR;
+#[cfg(not(any(debug_assertions, test)))]
+const DEPTH_NORMAL: u8 = 0;
+#[cfg(not(any(debug_assertions, test)))]
+const COLOR_PART: u8 = 0;
 /// A frame's buffers before every pixel is written.
 pub(crate) struct FrameBufs {
     depth: Vec<MaybeUninit<f32>>,
@@ -65,7 +84,8 @@ impl FrameBufs {
     /// The buffers as depth, normals and colours.
     ///
     /// # Safety
-    /// Every pixel must have been written through a [`FrameWriter`] of these buffers.
+    /// Every element of every buffer must have been written through a [`FrameWriter`] of
+    /// these buffers (see the module notes).
     pub unsafe fn assume_init(self) -> (Vec<f32>, Vec<[f32; 3]>, Vec<[u8; 4]>) {
         (
             assume_init(self.depth),
@@ -75,12 +95,9 @@ impl FrameBufs {
     }
 }
 
-/// Raw views of a frame's buffers, shared by the workers of one frame.
-///
-/// Safety contract: a pixel index is written by one job only (the quadtree leaves are
-/// disjoint), and the buffers outlive every job (the jobs run inside `render`, which holds
-/// them for that time).
-pub(crate) struct FrameWriter {
+/// Raw views of a frame's buffers, shared by the workers of one frame (see the module notes
+/// for why its writes are sound).
+pub(crate) struct FrameWriter<'f> {
     depth: *mut f32,
     normals: *mut [f32; 3],
     rgba: *mut [u8; 4],
@@ -89,15 +106,28 @@ pub(crate) struct FrameWriter {
     pub width: usize,
     /// Colour of a miss.
     pub background: [u8; 4],
+    /// Who wrote what, checked per write.
+    #[cfg(any(debug_assertions, test))]
+    owners: Owners,
+    /// The buffers, borrowed for as long as the writer lives.
+    _bufs: PhantomData<&'f mut FrameBufs>,
 }
 
-// SAFETY: the jobs write disjoint pixels (see the type's contract).
-unsafe impl Send for FrameWriter {}
-unsafe impl Sync for FrameWriter {}
+// SAFETY: the pointers are only written through, each element by one job on one thread (see
+// the module notes), and the buffers outlive the writer (it borrows them).
+unsafe impl Send for FrameWriter<'_> {}
+// SAFETY: as for Send: shared writers write disjoint elements.
+unsafe impl Sync for FrameWriter<'_> {}
 
-impl FrameWriter {
+/// The job a thread runs, for the checks of debug builds (nothing in release builds).
+pub(crate) struct Claim {
+    #[cfg(any(debug_assertions, test))]
+    _claim: owners::Claim,
+}
+
+impl<'f> FrameWriter<'f> {
     /// Views of the buffers of an image `width` pixels wide.
-    pub fn new(bufs: &mut FrameBufs, width: u32, background: [u8; 4]) -> Self {
+    pub fn new(bufs: &'f mut FrameBufs, width: u32, background: [u8; 4]) -> Self {
         let len = bufs.depth.len();
         assert!(bufs.normals.len() == len && bufs.rgba.len() == len);
         FrameWriter {
@@ -107,14 +137,44 @@ impl FrameWriter {
             len,
             width: width as usize,
             background,
+            #[cfg(any(debug_assertions, test))]
+            owners: Owners::new(len, width as usize),
+            _bufs: PhantomData,
         }
+    }
+
+    /// The calling thread runs job `id`, whose pixels are `rect`, until the claim drops.
+    #[inline]
+    pub fn claim(&self, id: usize, rect: Rect) -> Claim {
+        #[cfg(not(any(debug_assertions, test)))]
+        let _ = (id, rect);
+        Claim {
+            #[cfg(any(debug_assertions, test))]
+            _claim: owners::claim(id as u32, rect),
+        }
+    }
+
+    /// Record a write of `parts` of pixels `i..i + n` (debug builds: the ownership check).
+    #[inline(always)]
+    fn check(&self, i: usize, n: usize, parts: u8) {
+        #[cfg(any(debug_assertions, test))]
+        self.owners.write(i, n, parts);
+        #[cfg(not(any(debug_assertions, test)))]
+        let _ = (i, n, parts);
+    }
+
+    /// Panics unless every pixel was written whole (debug builds; nothing in release builds).
+    pub fn check_complete(&self) {
+        #[cfg(any(debug_assertions, test))]
+        self.owners.complete();
     }
 
     /// Write a hit at pixel `i`.
     #[inline]
     pub fn hit(&self, i: usize, depth: f32, normal: [f32; 3], rgba: [u8; 4]) {
         assert!(i < self.len);
-        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        self.check(i, 1, DEPTH_NORMAL | COLOR_PART);
+        // SAFETY: in bounds (asserted); pixel i is the calling job's only (module notes).
         unsafe {
             self.depth.add(i).write(depth);
             self.normals.add(i).write(normal);
@@ -126,7 +186,8 @@ impl FrameWriter {
     #[inline]
     pub fn shape(&self, i: usize, depth: f32, normal: [f32; 3]) {
         assert!(i < self.len);
-        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        self.check(i, 1, DEPTH_NORMAL);
+        // SAFETY: in bounds (asserted); pixel i is the calling job's only (module notes).
         unsafe {
             self.depth.add(i).write(depth);
             self.normals.add(i).write(normal);
@@ -137,7 +198,8 @@ impl FrameWriter {
     #[inline]
     pub fn color(&self, i: usize, rgba: [u8; 4]) {
         assert!(i < self.len);
-        // SAFETY: in bounds (checked), and pixel i belongs to the calling job only.
+        self.check(i, 1, COLOR_PART);
+        // SAFETY: in bounds (asserted); pixel i is the calling job's only (module notes).
         unsafe { self.rgba.add(i).write(rgba) }
     }
 
@@ -161,7 +223,7 @@ impl FrameWriter {
                     a += 64;
                 }
             };
-            // SAFETY: the pixels i..i + n are in bounds (checked above).
+            // SAFETY: the pixels i..i + n are in bounds (checked above), so the pointers too.
             unsafe {
                 lines(self.depth.add(i) as *const u8, 4 * n);
                 lines(self.normals.add(i) as *const u8, 12 * n);
@@ -176,7 +238,8 @@ impl FrameWriter {
     #[inline]
     pub fn misses(&self, i: usize, n: usize) {
         assert!(i + n <= self.len);
-        // SAFETY: in bounds (checked), and the pixels belong to the calling job only.
+        self.check(i, n, DEPTH_NORMAL | COLOR_PART);
+        // SAFETY: in bounds (asserted); the pixels are the calling job's only (module notes).
         unsafe {
             for k in i..i + n {
                 self.depth.add(k).write(f32::NAN);
@@ -190,7 +253,7 @@ impl FrameWriter {
 /// Where a tile's resolved pixels go: the frame, shaded.
 pub(crate) struct Output<'a> {
     /// The frame buffers.
-    pub out: FrameWriter,
+    pub out: FrameWriter<'a>,
     /// The shading constants.
     pub shader: Shader,
     /// The scene (object colours).
@@ -214,7 +277,7 @@ impl Output<'_> {
 
     /// Prefetch the output lines of a rectangle of pixels (a tile, before its rays are
     /// solved: the lines arrive while it computes).
-    pub fn prefetch(&self, r: &crate::plan::Rect) {
+    pub fn prefetch(&self, r: &Rect) {
         let n = (r.c1 - r.c0 + 1) as usize;
         for row in r.r0..=r.r1 {
             self.out.prefetch(self.index(row, r.c0), n);
@@ -223,7 +286,7 @@ impl Output<'_> {
 
     /// Write misses over a rectangle of pixels, each row's lines asked for while the row
     /// above is written.
-    pub fn misses(&self, r: &crate::plan::Rect) {
+    pub fn misses(&self, r: &Rect) {
         let n = (r.c1 - r.c0 + 1) as usize;
         self.out.prefetch(self.index(r.r0, r.c0), n);
         for row in r.r0..=r.r1 {

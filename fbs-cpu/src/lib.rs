@@ -41,6 +41,8 @@ mod features;
 mod frame;
 mod hit;
 mod methods;
+#[cfg(any(debug_assertions, test))]
+mod owners;
 mod packet;
 mod partial;
 pub mod plan;

@@ -81,13 +81,13 @@ pub(crate) fn render_tile<B: QuadricBound>(
     // the taylor method's plain tiles do exactly this (same root, normal and shading), so the
     // floor is measured with the same vector code as the method it is the floor of.
     #[cfg(target_arch = "x86_64")]
-    if let ([Op::Push(o)], Method::Analytic, true, true) = (
+    if let ([Op::Push(o)], Method::Analytic, Some(simd), true) = (
         &scene.program[..],
         method,
-        packets != Packets::Off,
+        crate::packet::Simd::new(packets),
         rays.is_orthographic() && tile.active.is_empty(),
     ) {
-        if let Some(work) = crate::tile::plain_tile(scene, rays, eps, tile, sink, packets, *o) {
+        if let Some(work) = crate::tile::plain_tile(scene, rays, eps, tile, sink, simd, *o) {
             return work;
         }
     }

@@ -59,16 +59,14 @@ pub(crate) fn render<B: QuadricBound>(
     let background = fbs_core::shade::to_rgba8(scene.background);
     let (tiles, gaps, top) = pool.install(|| plan::plan::<B>(scene, &rays));
     // Every pixel is written by exactly one job below (a tile or a gap of phase 1: the
-    // quadtree's leaves partition the image), so the buffers start uninitialised — no
-    // serial fill or zeroing — and are taken as initialised once every job is done.
+    // quadtree's leaves partition the image, checked here because the frame's raw writes rest
+    // on it), so the buffers start uninitialised — no serial fill or zeroing — and are taken
+    // as initialised once every job is done.
     let n = view.pixels();
-    let covered: usize = tiles
-        .iter()
-        .map(|t| &t.rect)
-        .chain(&gaps)
-        .map(|r| r.cols() as usize * r.rows() as usize)
-        .sum();
-    assert_eq!(covered, n, "phase 1 must partition the image");
+    let parts = tiles.iter().map(|t| &t.rect).chain(&gaps);
+    if let Err(e) = plan::check_partition(view.width, view.height, parts) {
+        panic!("phase 1 does not partition the image: {e}");
+    }
     let mut bufs = FrameBufs::take(frame, n);
     let fixed_view = rays.is_orthographic().then(|| {
         let d = rays.ray_at(0.5, 0.5).1;
@@ -82,9 +80,11 @@ pub(crate) fn render<B: QuadricBound>(
     let jobs = Task::in_image_order(&tiles, &gaps);
     let work = pool.install(|| {
         jobs.par_iter()
+            .enumerate()
             .map_init(
                 || Scratch::new(scene),
-                |scratch, job| {
+                |scratch, (id, job)| {
+                    let _claim = sink.out.claim(id, job.rect());
                     let tile = match job {
                         Task::Misses(r) => {
                             sink.misses(r);
@@ -111,9 +111,11 @@ pub(crate) fn render<B: QuadricBound>(
                 hits: a.hits + b.hits,
             })
     });
+    sink.out.check_complete();
     drop(sink);
-    // SAFETY: every pixel was written (the jobs cover the image, asserted above, and each
-    // writes all of its pixels).
+    // SAFETY: every element was written: the jobs' rectangles partition the image (checked
+    // above) and each job writes each of its pixels whole (checked in debug builds and the
+    // crate's tests; `crate::frame`).
     let (depth, normals, rgba) = unsafe { bufs.assume_init() };
     *frame = Frame {
         width: view.width,
@@ -140,6 +142,14 @@ enum Task<'t> {
 }
 
 impl<'t> Task<'t> {
+    /// The job's pixels.
+    fn rect(&self) -> Rect {
+        match self {
+            Task::Tile(t) => t.rect,
+            Task::Misses(r) => *r,
+        }
+    }
+
     /// Rows of a rejected rectangle per job.
     const MISS_ROWS: u32 = 16;
 
@@ -165,5 +175,182 @@ impl<'t> Task<'t> {
             (r.r0, r.c0)
         });
         jobs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The frame's raw writes (`crate::frame`) under the ownership checks of `crate::owners`,
+    //! which the crate's tests compile in: on every built-in family, every example, the
+    //! benchmark's scene files and random scenes, cameras and sizes, with every method and
+    //! packet width, no job writes a pixel it does not own or another job wrote, and every
+    //! pixel is written whole (each check panics otherwise).
+
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::{
+        Aabb, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric,
+        RayCaster, Scene, View,
+    };
+
+    use crate::{CpuCaster, Method, Packets};
+
+    fn frames(scene: &Scene, view: &View) -> usize {
+        let flat = FlatScene::lower(scene).unwrap();
+        let mut methods = vec![
+            Method::Taylor,
+            Method::Interval,
+            Method::March { steps: 64 },
+            Method::Sphere {
+                factor: 1.0,
+                max_steps: 256,
+            },
+        ];
+        if flat.perts.is_empty() {
+            methods.push(Method::Analytic);
+        }
+        let mut n = 0;
+        for m in methods {
+            let widths: &[Packets] = if m == Method::Taylor {
+                &[Packets::Off, Packets::Avx2, Packets::Avx512]
+            } else {
+                &[Packets::Avx512]
+            };
+            for &w in widths {
+                let mut cpu = CpuCaster::with_method(Some(2), m).unwrap();
+                cpu.set_packets(w);
+                let f = cpu.render(&flat, view).unwrap();
+                assert_eq!(f.depth.len(), view.pixels());
+                n += 1;
+            }
+        }
+        n
+    }
+
+    fn file(path: &std::path::Path) -> Scene {
+        let text = std::fs::read_to_string(path).unwrap();
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        fbs_core::load::parse_scene(&text, &path.to_string_lossy(), &name).unwrap()
+    }
+
+    fn toml_files(dir: &str) -> Vec<std::path::PathBuf> {
+        let dir = format!("{}/../{dir}", env!("CARGO_MANIFEST_DIR"));
+        let mut v: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
+        v.sort();
+        v
+    }
+
+    fn random_quadric(g: &mut SplitMix64) -> Quadric {
+        let c = [g.range(-0.5, 0.5), g.range(-0.5, 0.5), g.range(-0.5, 0.5)];
+        match g.next_u64() % 5 {
+            0 => Quadric::sphere(c, g.range(0.2, 0.9)),
+            1 => Quadric::ellipsoid(c, [g.range(0.1, 0.9), g.range(0.1, 0.9), g.range(0.1, 0.9)]),
+            2 => Quadric::cylinder(c, g.direction(), g.range(0.1, 0.5)).unwrap(),
+            3 => Quadric::plane(g.direction(), g.range(-0.5, 0.5)).unwrap(),
+            _ => Quadric::new(std::array::from_fn(|_| g.range(-1.0, 1.0))),
+        }
+    }
+
+    fn random_scene(g: &mut SplitMix64, k: usize) -> (Scene, View) {
+        let objects: Vec<Object> = (0..1 + g.next_u64() % 3)
+            .map(|_| {
+                let mut form = FreeForm::new(random_quadric(g));
+                for _ in 0..g.next_u64() % 12 {
+                    let c = [g.range(-0.9, 0.9), g.range(-0.9, 0.9), g.range(-0.9, 0.9)];
+                    let r = g.range(0.05, 0.4);
+                    let quadric = if g.unit() < 0.5 {
+                        Quadric::sphere(c, r)
+                    } else {
+                        Quadric::ellipsoid(c, [r, r * g.range(0.3, 2.0), r * g.range(0.3, 2.0)])
+                    };
+                    let form_factor = g.range(-0.2, 0.2) / r.powi(6);
+                    form.perturbations.push(Perturbation {
+                        quadric,
+                        form_factor,
+                    });
+                }
+                Object::new(form)
+            })
+            .collect();
+        let n = objects.len();
+        let mut scene = Scene::new(format!("random-{k}"), objects);
+        let mut csg = Csg::Object(0);
+        for o in 1..n {
+            let b = Box::new(Csg::Object(o));
+            csg = match g.next_u64() % 3 {
+                0 => Csg::Union(Box::new(csg), b),
+                1 => Csg::Intersection(Box::new(csg), b),
+                _ => Csg::Difference(Box::new(csg), b),
+            };
+        }
+        scene.combine = Some(csg);
+        if g.unit() < 0.3 {
+            let lo = [g.range(-1.0, 0.0), g.range(-1.0, 0.0), g.range(-1.0, 0.0)];
+            scene.bounds = Some(Aabb {
+                min: lo,
+                max: lo.map(|v| v + g.range(0.3, 1.5)),
+            });
+        }
+        let sizes = [1, 2, 7, 16, 17, 33, 64, 100, 150];
+        let mut view = View::new(
+            sizes[g.next_u64() as usize % sizes.len()],
+            sizes[g.next_u64() as usize % sizes.len()],
+        );
+        if g.unit() < 0.5 {
+            let d = g.direction();
+            let r = g.range(2.0, 4.0);
+            view.camera = Camera {
+                projection: Projection::Perspective {
+                    eye: d.map(|v| v * r),
+                    target: [0.0; 3],
+                    up: if d[1].abs() > 0.9 {
+                        [1.0, 0.0, 0.0]
+                    } else {
+                        [0.0, 1.0, 0.0]
+                    },
+                    fov_y: g.range(15.0, 70.0),
+                },
+            };
+        }
+        (scene, view)
+    }
+
+    #[test]
+    fn every_pixel_is_written_once_and_whole_by_its_own_job() {
+        let mut n = 0;
+        for name in [
+            "sphere",
+            "paper-0",
+            "paper-16",
+            "paper-256",
+            "paper-4096",
+            "bumps-16",
+            "bumps-256",
+        ] {
+            let scene = fbs_core::builtin::by_name(name).unwrap();
+            for (w, h) in [(64, 64), (97, 61), (300, 200)] {
+                n += frames(&scene, &View::new(w, h));
+            }
+        }
+        for path in toml_files("examples")
+            .into_iter()
+            .chain(toml_files("fbs-bench/scenes"))
+        {
+            let scene = file(&path);
+            for (w, h) in [(64, 64), (131, 77)] {
+                let mut view = View::new(w, h);
+                view.camera = scene.camera;
+                n += frames(&scene, &view);
+            }
+        }
+        let mut g = SplitMix64(0x5eed);
+        for k in 0..40 {
+            let (scene, view) = random_scene(&mut g, k);
+            n += frames(&scene, &view);
+        }
+        assert!(n > 500, "only {n} frames");
     }
 }

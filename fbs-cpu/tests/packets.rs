@@ -1,8 +1,10 @@
-//! Ray packets (four rays at a time with AVX2, eight with AVX-512, `src/packet.rs`) against
+//! Ray packets (four rays at a time with AVX2, eight with AVX-512, `src/packet/`) against
 //! the scalar path: the same frames bit for bit — depth, normals, colours and the work
 //! counters — on the conformance scenes and the benchmark families, where packets apply
 //! (one-object scenes under the orthographic camera) and where they do not, at every width
-//! this CPU runs.
+//! this CPU runs. Each test says on the terminal which widths it ran; where the CPU lacks
+//! AVX-512 it says that the eight-lane packets were not run, and with `FBS_REQUIRE_AVX512`
+//! set it fails there (so a run on hardware with AVX-512 proves they ran).
 
 use fbs_core::{builtin, FlatScene, Frame, RayCaster, Scene, View};
 use fbs_cpu::{CpuCaster, Packets};
@@ -18,21 +20,39 @@ fn render(scene: &Scene, view: &View, packets: Packets) -> Frame {
     c.render(&flat, view).unwrap()
 }
 
-/// The widths this CPU runs, narrowest first (always `Off`).
-fn widths() -> Vec<Packets> {
-    [Packets::Off, Packets::Avx2, Packets::Avx512]
+/// The widths this CPU runs, narrowest first (always `Off`), told on the terminal (past the
+/// test harness's capture) for the test `test`.
+fn widths(test: &str) -> Vec<Packets> {
+    use std::io::Write;
+    let run: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
         .into_iter()
         .filter(|&w| w <= Packets::best())
-        .collect()
+        .collect();
+    let required = std::env::var_os("FBS_REQUIRE_AVX512").is_some();
+    let missing = !run.contains(&Packets::Avx512);
+    let _ = writeln!(
+        std::io::stderr(),
+        "NOTE {test}: packet widths run: {run:?}{}",
+        if missing {
+            "; AVX-512 (8 lanes) NOT run: this CPU lacks it"
+        } else {
+            ""
+        }
+    );
+    assert!(
+        !(missing && required),
+        "{test}: FBS_REQUIRE_AVX512 is set, but this CPU lacks AVX-512"
+    );
+    run
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-fn assert_same(name: &str, scene: &Scene, view: &View) {
+fn assert_same(widths: &[Packets], name: &str, scene: &Scene, view: &View) {
     let b = render(scene, view, Packets::Off);
-    for w in widths().into_iter().skip(1) {
+    for &w in widths.iter().skip(1) {
         let a = render(scene, view, w);
         assert_eq!(a.rgba, b.rgba, "{name} {w:?}: colours");
         assert_eq!(bits(&a.depth), bits(&b.depth), "{name} {w:?}: depth");
@@ -84,9 +104,10 @@ fn benchmark_families_render_the_same_bits_with_and_without_packets() {
         builtin::bumps(16),
         builtin::bumps(64),
     ];
+    let widths = widths("benchmark_families_render_the_same_bits_with_and_without_packets");
     for s in &scenes {
         for (w, h) in [(160, 120), (97, 61)] {
-            assert_same(&format!("{} {w}x{h}", s.name), s, &View::new(w, h));
+            assert_same(&widths, &format!("{} {w}x{h}", s.name), s, &View::new(w, h));
         }
     }
 }
@@ -95,6 +116,7 @@ fn benchmark_families_render_the_same_bits_with_and_without_packets() {
 /// hand their undecided rays to the scalar search with the segments still pending.
 #[test]
 fn coarse_epsilons_render_the_same_bits_with_and_without_packets() {
+    let widths = widths("coarse_epsilons_render_the_same_bits_with_and_without_packets");
     for s in [
         builtin::paper(256),
         builtin::paper(4096),
@@ -105,15 +127,16 @@ fn coarse_epsilons_render_the_same_bits_with_and_without_packets() {
                 epsilon: eps,
                 ..View::new(160, 120)
             };
-            assert_same(&format!("{} eps {eps}", s.name), &s, &view);
+            assert_same(&widths, &format!("{} eps {eps}", s.name), &s, &view);
         }
     }
 }
 
 #[test]
 fn conformance_scenes_render_the_same_bits_with_and_without_packets() {
+    let widths = widths("conformance_scenes_render_the_same_bits_with_and_without_packets");
     for case in fbs_tests::suite::cases() {
         let (scene, view) = (case.build)();
-        assert_same(case.name, &scene, &view);
+        assert_same(&widths, case.name, &scene, &view);
     }
 }

@@ -8,6 +8,8 @@ use fbs_core::bound::{
 };
 use fbs_core::{FlatScene, Isotropic};
 
+use crate::features::Avx512;
+
 pub(crate) mod spheres;
 
 /// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
@@ -130,13 +132,12 @@ fn tighten(e: &mut Interval, c: Interval) {
 /// list is `active`: the perturbations' value enclosures are the kept ones instead of being
 /// computed again (the same intervals; the same terms counted).
 ///
-/// With `avx512` (the caller checked the CPU) the same code compiled for AVX-512
-/// ([`slope_objects_kept_avx512`]): the same operations, so the same intervals, without the
-/// branches of the baseline's selects (the narrowing's square root and minima): about 30 %
-/// fewer samples in this function on paper-16384 (docs/BENCHMARKS.md).
+/// With `avx512` the same code compiled for AVX-512 ([`slope_objects_kept_avx512`]): the same
+/// operations, so the same intervals, without the branches of the baseline's selects (the
+/// narrowing's square root and minima).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn slope_objects_kept(
-    avx512: bool,
+    avx512: Option<Avx512>,
     scene: &FlatScene,
     cell: &Cell,
     dir: &[Interval; 3],
@@ -147,8 +148,8 @@ pub(crate) fn slope_objects_kept(
     combine: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has the features enabled there.
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe {
             slope_objects_kept_avx512(scene, cell, dir, active, kept, slopes, counters, combine)
         };
@@ -163,7 +164,7 @@ pub(crate) fn slope_objects_kept(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn slope_objects_kept_avx512(
+fn slope_objects_kept_avx512(
     scene: &FlatScene,
     cell: &Cell,
     dir: &[Interval; 3],
@@ -284,6 +285,7 @@ mod tests {
     /// the overlapping bumps and dents of `bumps-256`, with and without the combined form.
     #[test]
     fn column_cells_enclose_as_the_terms() {
+        let avx512 = crate::features::avx512_for_test("column_cells_enclose_as_the_terms");
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
         let base = &scene.objects[0].base;
         let minus_z = [
@@ -334,7 +336,7 @@ mod tests {
             let mut cols = spheres::SphereCols::default();
             cols.load(&scene, active);
             let mut runs = Vec::new();
-            for avx in [false, crate::features::has_avx512()] {
+            for avx in [None, avx512] {
                 let (mut out, mut oc, mut k2) = (Vec::new(), Default::default(), Vec::new());
                 let sum = spheres::enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut k2);
                 let mut e = TaylorMethod::enclose(base, &cell).add(sum);

@@ -16,6 +16,7 @@
 use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
+use crate::features::Avx512;
 use crate::partial::Partial;
 
 /// Columns per term: m x, y, z, k, w, f, √k.
@@ -71,7 +72,7 @@ impl SphereCols {
 /// order; with AVX-512 when `avx512` (the caller checked the CPU).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn enclose(
-    avx512: bool,
+    avx512: Option<Avx512>,
     cell: &Cell,
     active: &[u32],
     cols: &SphereCols,
@@ -87,8 +88,8 @@ pub(crate) fn enclose(
     out_cols.reset(active.len());
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has AVX-512 (F, VL).
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p) };
         return p.total();
     }
@@ -152,7 +153,7 @@ fn enclose_portable(
 /// [`enclose_portable`], eight terms at a time: the same operations lane by lane (so the same
 /// values), the kept lanes compressed to the front of a register and stored whole at the
 /// child's end (the lanes past it are overwritten next).
-unsafe fn enclose_avx512(
+fn enclose_avx512(
     cell: &Cell,
     active: &[u32],
     cols: &SphereCols,
@@ -164,10 +165,11 @@ unsafe fn enclose_avx512(
     use std::arch::x86_64::*;
     let n_in = active.len();
     let (s, os) = (cols.stride, out_cols.stride);
-    // cols and out_cols hold COLS * stride initialised entries with the same stride (a
-    // multiple of 8, at least n_in): the loads read 8 entries of one column within its
-    // stride, the stores write 8 entries of one column from n <= j, so up to j + 8 <= stride;
-    // `out` has room for n_in + 8 indices (reserved by `enclose`).
+    // The memory the unsafe blocks below touch: cols and out_cols hold COLS * stride
+    // initialised entries with the same stride (a multiple of 8, at least n_in): the loads
+    // read 8 entries of one column within its stride, the stores write 8 entries of one
+    // column from n <= j, so up to j + 8 <= stride; `out` has room for n_in + 8 indices and
+    // `kept` for n_in entries (reserved by `enclose`), the index load is masked to the list.
     debug_assert!(s == os && out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
     let sp = cols.data.as_ptr();
     let dp = out_cols.data.as_mut_ptr();
@@ -192,7 +194,7 @@ unsafe fn enclose_avx512(
         let mut near = [zero; 3];
         let mut far = [zero; 3];
         for i in 0..3 {
-            let m = _mm512_loadu_pd(sp.add((M + i) * s + j));
+            let m = unsafe { _mm512_loadu_pd(sp.add((M + i) * s + j)) }; // SAFETY: in the column (above)
             let d = _mm512_sub_pd(c[i], m);
             let e = _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(d), abs_mask));
             // max(x, 0) as f64::max: 0 where x is NaN (the second operand wins then).
@@ -201,9 +203,9 @@ unsafe fn enclose_avx512(
             near[i] = _mm512_mul_pd(nn, nn);
             far[i] = _mm512_mul_pd(g, g);
         }
-        let k = _mm512_loadu_pd(sp.add(K * s + j));
-        let w = _mm512_loadu_pd(sp.add(W * s + j));
-        let f = _mm512_loadu_pd(sp.add(F * s + j));
+        let k = unsafe { _mm512_loadu_pd(sp.add(K * s + j)) }; // SAFETY: in the column (above)
+        let w = unsafe { _mm512_loadu_pd(sp.add(W * s + j)) }; // SAFETY: in the column (above)
+        let f = unsafe { _mm512_loadu_pd(sp.add(F * s + j)) }; // SAFETY: in the column (above)
         let lateral = _mm512_add_pd(near[0], near[1]);
         let far_sum = _mm512_add_pd(_mm512_add_pd(far[0], far[1]), far[2]);
         let qlo = _mm512_sub_pd(w, _mm512_mul_pd(k, far_sum));
@@ -222,23 +224,32 @@ unsafe fn enclose_avx512(
         let keep = _mm512_mask_cmp_pd_mask::<_CMP_GT_OQ>(tail, qhi, zero);
         if keep != 0 {
             for kk in 0..COLS {
-                let v = _mm512_loadu_pd(sp.add(kk * s + j));
-                _mm512_storeu_pd(dp.add(kk * os + n), _mm512_maskz_compress_pd(keep, v));
+                let v = unsafe { _mm512_loadu_pd(sp.add(kk * s + j)) }; // SAFETY: in the column (above)
+                                                                        // SAFETY: within the column (above).
+                unsafe { _mm512_storeu_pd(dp.add(kk * os + n), _mm512_maskz_compress_pd(keep, v)) };
             }
-            let idx = _mm256_maskz_loadu_epi32(tail, ip.add(j));
-            _mm256_storeu_si256(
-                op.add(n) as *mut __m256i,
-                _mm256_maskz_compress_epi32(keep, idx),
-            );
+            // SAFETY: masked to the list (above).
+            let idx = unsafe { _mm256_maskz_loadu_epi32(tail, ip.add(j)) };
+            // SAFETY: within the room of `out` (above).
+            unsafe {
+                _mm256_storeu_si256(
+                    op.add(n) as *mut __m256i,
+                    _mm256_maskz_compress_epi32(keep, idx),
+                )
+            };
             let mut lo8 = [0.0; 8];
             let mut hi8 = [0.0; 8];
             let mut wl8 = [0.0; 8];
-            _mm512_storeu_pd(lo8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qlo));
-            _mm512_storeu_pd(hi8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qhi));
-            _mm512_storeu_pd(wl8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, wl));
+            // SAFETY: eight f64 into arrays of eight.
+            unsafe {
+                _mm512_storeu_pd(lo8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qlo));
+                _mm512_storeu_pd(hi8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qhi));
+                _mm512_storeu_pd(wl8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, wl));
+            }
             let kn = keep.count_ones() as usize;
             for t in 0..kn {
-                kp.add(n + t).write((Interval::new(lo8[t], hi8[t]), wl8[t]));
+                // SAFETY: n + t < n_in, within the room of `kept` (above).
+                unsafe { kp.add(n + t).write((Interval::new(lo8[t], hi8[t]), wl8[t])) };
             }
             n += kn;
         }
@@ -246,11 +257,16 @@ unsafe fn enclose_avx512(
     }
     // SAFETY: the first n entries of `out` and `kept` were written above (n <= n_in, within
     // the capacity reserved).
-    out.set_len(n);
-    kept.set_len(n);
+    unsafe {
+        out.set_len(n);
+        kept.set_len(n);
+    }
     out_cols.n = n;
-    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
-    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    // SAFETY: eight f64 into arrays of eight.
+    unsafe {
+        _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+        _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    }
 }
 
 /// The slope along `(0, 0, -1)` over `cell` of the sum of the terms kept by [`enclose`]
@@ -259,7 +275,7 @@ unsafe fn enclose_avx512(
 /// [`fbs_core::bound::cube_slope_bound_root`]), the same operations; partial sums as
 /// [`enclose`]'s.
 pub(crate) fn slope_minus_z(
-    avx512: bool,
+    avx512: Option<Avx512>,
     cell: &Cell,
     cols: &SphereCols,
     kept: &[(Interval, f64)],
@@ -271,8 +287,8 @@ pub(crate) fn slope_minus_z(
     );
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has AVX-512 (F, VL).
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { slope_avx512(cell, cols, kept, &mut p) };
         return p.total();
     }
@@ -302,7 +318,7 @@ fn term_slope(cell: &Cell, q: Interval, w: f64, mz: f64, k: f64, f: f64, root_k:
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
 /// [`slope_minus_z`]'s loop eight terms at a time (the same operations lane by lane; the
 /// selects of `nonneg_mul`, `scale` and `narrow_symmetric` as blends).
-unsafe fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mut Partial) {
+fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mut Partial) {
     use std::arch::x86_64::*;
     let n_in = kept.len();
     let s = cols.stride;
@@ -311,6 +327,9 @@ unsafe fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)],
     // from the entry's start, in f64 units (the layout of a tuple is the compiler's).
     const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
     const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
+    // The memory the unsafe blocks below touch: the gathers read the three fields of
+    // entries j..j + 8 of `kept`, masked to its length; the loads read 8 entries of one
+    // column within its stride (a multiple of 8, at least its length, which is kept's).
     let kp = kept.as_ptr() as *const f64;
     let off = |x: *const f64| (x as usize - kp as usize) / 8;
     let (o_lo, o_hi, o_w) = match kept.first() {
@@ -338,14 +357,19 @@ unsafe fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)],
     while j < n_in {
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
-        let base = kp.add(STEP * j);
-        let qlo = _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base);
-        let qhi = _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base);
-        let w = _mm512_mask_i64gather_pd::<8>(zero, tail, i_w, base);
-        let mz = _mm512_loadu_pd(sp.add((M + 2) * s + j));
-        let k = _mm512_loadu_pd(sp.add(K * s + j));
-        let f = _mm512_loadu_pd(sp.add(F * s + j));
-        let rk = _mm512_loadu_pd(sp.add(ROOT_K * s + j));
+        // SAFETY: entries j.. of `kept`, masked to its length (above).
+        let (qlo, qhi, w) = unsafe {
+            let base = kp.add(STEP * j);
+            (
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_w, base),
+            )
+        };
+        let mz = unsafe { _mm512_loadu_pd(sp.add((M + 2) * s + j)) }; // SAFETY: in the column (above)
+        let k = unsafe { _mm512_loadu_pd(sp.add(K * s + j)) }; // SAFETY: in the column (above)
+        let f = unsafe { _mm512_loadu_pd(sp.add(F * s + j)) }; // SAFETY: in the column (above)
+        let rk = unsafe { _mm512_loadu_pd(sp.add(ROOT_K * s + j)) }; // SAFETY: in the column (above)
         let l = _mm512_max_pd(qlo, zero);
         let h = _mm512_max_pd(qhi, zero);
         let k2 = _mm512_mul_pd(two, k);
@@ -385,8 +409,11 @@ unsafe fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)],
         phi = _mm512_mask_add_pd(phi, tail, phi, rhi);
         j += 8;
     }
-    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
-    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    // SAFETY: eight f64 into arrays of eight.
+    unsafe {
+        _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+        _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    }
 }
 
 #[cfg(test)]
@@ -403,6 +430,7 @@ mod tests {
     /// of every length up to 40 and the tile's whole list.
     #[test]
     fn enclose_is_the_exact_ranges_of_the_terms() {
+        let avx512 = crate::features::avx512_for_test("enclose_is_the_exact_ranges_of_the_terms");
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
         let mut g = SplitMix64(11);
         let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
@@ -432,7 +460,7 @@ mod tests {
                 }
             }
             let mut runs = Vec::new();
-            for avx in [false, crate::features::has_avx512()] {
+            for avx in [None, avx512] {
                 let (mut out, mut oc, mut kept) = (Vec::new(), SphereCols::default(), Vec::new());
                 let sum = enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut kept);
                 assert_eq!(out, want.0, "case {t}");

@@ -69,11 +69,11 @@ pub(super) fn plain_body<W: Wide>(shared: &Shared, p: &Packet, out: &mut Resolve
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn plain_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
+pub(super) fn plain_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
     plain_body::<V4>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn plain_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
+pub(super) fn plain_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
     plain_body::<V8>(shared, p, out)
 }

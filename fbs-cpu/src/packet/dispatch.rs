@@ -5,27 +5,26 @@ use super::closed::{plain_avx2, plain_avx512};
 use super::lanes::{Packet, Resolved, Shared};
 use super::monotone::{monotone2_avx2, monotone2_avx512, monotone_avx2, monotone_avx512};
 use super::search::{search2_avx2, search2_avx512, search_avx2, search_avx512, PacketSearch};
-use super::width::Packets;
+use super::width::{Kind, Simd};
 use crate::ray::ONE_OBJECT_MAX;
 
 /// The rays' 1D searches in a packet ([`super::search::search_n`]): the hits in `out` (lanes below
 /// `p.n`), the rays handed to the scalar search in `sc.handed`; returns the segments enclosed
-/// for the lanes. `width` is one this CPU runs, and the packet was made for it.
+/// for the lanes. The packet was made for `simd`.
 pub(crate) fn search(
-    width: Packets,
+    simd: Simd,
     shared: &Shared,
     p: &mut Packet,
     out: &mut Resolved,
     sc: &mut PacketSearch,
 ) -> u64 {
-    debug_assert!(p.n > 0 && shared.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
+    debug_assert!(p.n > 0 && shared.perts.len() <= ONE_OBJECT_MAX && p.cap == simd.lanes());
     p.pad();
-    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match width {
-            Packets::Avx512 => search_avx512(shared, p, out, sc),
-            Packets::Avx2 => search_avx2(shared, p, out, sc),
-            Packets::Off => unreachable!("no packets without AVX2"),
+        match simd.kind() {
+            Kind::Avx512 => search_avx512(shared, p, out, sc),
+            Kind::Avx2 => search_avx2(shared, p, out, sc),
         }
     }
 }
@@ -33,7 +32,7 @@ pub(crate) fn search(
 /// [`search`] of two packets of one surface at once ([`super::search::search_n`]): the same results as one
 /// after the other.
 pub(crate) fn search_pair(
-    width: Packets,
+    simd: Simd,
     shared: &Shared,
     p: [&mut Packet; 2],
     out: [&mut Resolved; 2],
@@ -41,34 +40,32 @@ pub(crate) fn search_pair(
 ) -> [u64; 2] {
     let [p0, p1] = p;
     debug_assert!(p0.n > 0 && p1.n > 0 && shared.perts.len() <= ONE_OBJECT_MAX);
-    debug_assert!(p0.cap == width.lanes() && p1.cap == width.lanes());
+    debug_assert!(p0.cap == simd.lanes() && p1.cap == simd.lanes());
     p0.pad();
     p1.pad();
-    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match width {
-            Packets::Avx512 => search2_avx512(shared, [p0, p1], out, sc),
-            Packets::Avx2 => search2_avx2(shared, [p0, p1], out, sc),
-            Packets::Off => unreachable!("no packets without AVX2"),
+        match simd.kind() {
+            Kind::Avx512 => search2_avx512(shared, [p0, p1], out, sc),
+            Kind::Avx2 => search2_avx2(shared, [p0, p1], out, sc),
         }
     }
 }
 
 /// Resolve a packet: the closed-form root when `shared` has no perturbation, otherwise the
 /// monotone solve. The packet's unused lanes are padded; `out` holds one result per lane.
-/// `width` is one this CPU runs ([`Packets::best`] or narrower), and the packet was made for it.
-pub(crate) fn resolve(width: Packets, shared: &Shared, p: &mut Packet, out: &mut Resolved) {
-    debug_assert!(p.n > 0 && shared.perts.len() <= ONE_OBJECT_MAX && p.cap == width.lanes());
+/// The packet was made for `simd`.
+pub(crate) fn resolve(simd: Simd, shared: &Shared, p: &mut Packet, out: &mut Resolved) {
+    debug_assert!(p.n > 0 && shared.perts.len() <= ONE_OBJECT_MAX && p.cap == simd.lanes());
     p.pad();
     let plain = shared.perts.is_empty();
-    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match (width, plain) {
-            (Packets::Avx512, true) => plain_avx512(shared, p, out),
-            (Packets::Avx512, false) => monotone_avx512(shared, p, out),
-            (Packets::Avx2, true) => plain_avx2(shared, p, out),
-            (Packets::Avx2, false) => monotone_avx2(shared, p, out),
-            (Packets::Off, _) => unreachable!("no packets without AVX2"),
+        match (simd.kind(), plain) {
+            (Kind::Avx512, true) => plain_avx512(shared, p, out),
+            (Kind::Avx512, false) => monotone_avx512(shared, p, out),
+            (Kind::Avx2, true) => plain_avx2(shared, p, out),
+            (Kind::Avx2, false) => monotone_avx2(shared, p, out),
         }
     }
 }
@@ -76,7 +73,7 @@ pub(crate) fn resolve(width: Packets, shared: &Shared, p: &mut Packet, out: &mut
 /// [`resolve`] of two packets of one surface: the monotone solves of both at once
 /// ([`super::monotone::monotone_n`]); the same results as one after the other.
 pub(crate) fn resolve_pair(
-    width: Packets,
+    simd: Simd,
     shared: &Shared,
     p: [&mut Packet; 2],
     out: [&mut Resolved; 2],
@@ -84,20 +81,19 @@ pub(crate) fn resolve_pair(
     let [p0, p1] = p;
     let [o0, o1] = out;
     if shared.perts.is_empty() {
-        resolve(width, shared, p0, o0);
-        resolve(width, shared, p1, o1);
+        resolve(simd, shared, p0, o0);
+        resolve(simd, shared, p1, o1);
         return;
     }
     debug_assert!(shared.perts.len() <= ONE_OBJECT_MAX);
-    debug_assert!(p0.cap == width.lanes() && p1.cap == width.lanes());
+    debug_assert!(p0.cap == simd.lanes() && p1.cap == simd.lanes());
     p0.pad();
     p1.pad();
-    // SAFETY: the caller only asks for a width the CPU has (`best`).
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match width {
-            Packets::Avx512 => monotone2_avx512(shared, [p0, p1], [o0, o1]),
-            Packets::Avx2 => monotone2_avx2(shared, [p0, p1], [o0, o1]),
-            Packets::Off => unreachable!("no packets without AVX2"),
+        match simd.kind() {
+            Kind::Avx512 => monotone2_avx512(shared, [p0, p1], [o0, o1]),
+            Kind::Avx2 => monotone2_avx2(shared, [p0, p1], [o0, o1]),
         }
     }
 }

@@ -9,7 +9,7 @@ use super::terms::{q_eval, q_grad, DIR, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
-use super::width::Packets;
+use super::width::{Kind, Simd};
 use crate::frame::FrameWriter;
 use crate::shade::{powi_shininess, Shader};
 
@@ -20,19 +20,19 @@ use crate::shade::{powi_shininess, Shader};
 pub(crate) struct ShadeQueue {
     n: usize,
     cap: usize,
-    width: Packets,
+    simd: Simd,
     fi: [usize; MAX_LANES],
     normal: [L; 3],
     albedo: [L; 3],
 }
 
 impl ShadeQueue {
-    /// An empty queue for packets of `width` (one the CPU runs).
-    pub fn new(width: Packets) -> Self {
+    /// An empty queue for packets of `simd`.
+    pub fn new(simd: Simd) -> Self {
         ShadeQueue {
             n: 0,
-            cap: width.lanes(),
-            width,
+            cap: simd.lanes(),
+            simd,
             fi: [0; MAX_LANES],
             normal: [[0.0; MAX_LANES]; 3],
             albedo: [[0.0; MAX_LANES]; 3],
@@ -75,12 +75,11 @@ impl ShadeQueue {
             }
         }
         let mut rgba = [[0u8; 4]; MAX_LANES];
-        // SAFETY: the queue was made for a width the CPU has (`best`).
+        // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
         unsafe {
-            match self.width {
-                Packets::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, &mut rgba),
-                Packets::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, &mut rgba),
-                Packets::Off => unreachable!("no packets without AVX2"),
+            match self.simd.kind() {
+                Kind::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, &mut rgba),
+                Kind::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, &mut rgba),
             }
         }
         for (&fi, &c) in self.fi.iter().zip(&rgba).take(self.n) {
@@ -104,7 +103,7 @@ pub(super) fn shade_columns<W: Wide>(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn shade_avx2(
+pub(super) fn shade_avx2(
     shader: &Shader,
     n: &[L; 3],
     albedo: &[L; 3],
@@ -114,7 +113,7 @@ pub(super) unsafe fn shade_avx2(
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn shade_avx512(
+pub(super) fn shade_avx512(
     shader: &Shader,
     n: &[L; 3],
     albedo: &[L; 3],

@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 use fbs_core::bound::Counters;
 use fbs_core::{FlatScene, Quadric};
 
-use super::width::Packets;
+use super::width::Simd;
 use crate::ray::ONE_OBJECT_MAX;
 use crate::shade::Shader;
 
@@ -36,10 +36,10 @@ pub(crate) struct Packet {
 }
 
 impl Packet {
-    pub fn new(width: Packets, z: f64, s0: f64, s1: f64) -> Self {
+    pub fn new(simd: Simd, z: f64, s0: f64, s1: f64) -> Self {
         Packet {
             n: 0,
-            cap: width.lanes(),
+            cap: simd.lanes(),
             idx: [0; MAX_LANES],
             fi: [0; MAX_LANES],
             x: [0.0; MAX_LANES],
@@ -99,6 +99,8 @@ pub(crate) struct Shared<'a> {
     /// Depth precision (Newton's tolerance is far below it).
     pub eps: f64,
     pub shader: &'a Shader,
+    /// The packets' width.
+    pub simd: Simd,
     /// Whether a search starts at the two halves of its segment (`Policy::split_root` of `crate::tile`).
     pub split_root: bool,
 }

@@ -54,3 +54,5 @@ pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use search::PacketSearch;
 pub use width::Packets;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use width::Simd;

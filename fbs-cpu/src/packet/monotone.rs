@@ -134,21 +134,21 @@ pub(super) fn monotone_n<W: Wide, const K: usize>(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn monotone_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
+pub(super) fn monotone_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
     monotone_body::<V4>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn monotone_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
+pub(super) fn monotone_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
     monotone_body::<V8>(shared, p, out)
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn monotone2_avx2(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
+pub(super) fn monotone2_avx2(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
     monotone_n::<V4, 2>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn monotone2_avx512(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
+pub(super) fn monotone2_avx512(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
     monotone_n::<V8, 2>(shared, p, out)
 }

@@ -352,7 +352,7 @@ pub(super) fn visit<W: Wide>(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn search_avx2(
+pub(super) fn search_avx2(
     shared: &Shared,
     p: &Packet,
     out: &mut Resolved,
@@ -362,7 +362,7 @@ pub(super) unsafe fn search_avx2(
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn search_avx512(
+pub(super) fn search_avx512(
     shared: &Shared,
     p: &Packet,
     out: &mut Resolved,
@@ -372,7 +372,7 @@ pub(super) unsafe fn search_avx512(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn search2_avx2(
+pub(super) fn search2_avx2(
     shared: &Shared,
     p: [&Packet; 2],
     out: [&mut Resolved; 2],
@@ -382,7 +382,7 @@ pub(super) unsafe fn search2_avx2(
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) unsafe fn search2_avx512(
+pub(super) fn search2_avx512(
     shared: &Shared,
     p: [&Packet; 2],
     out: [&mut Resolved; 2],

@@ -1,4 +1,13 @@
 //! Four lanes in an AVX register (AVX2).
+//!
+//! **Safety.** Every `unsafe` block here calls a AVX2 intrinsic (in `from_lanes` and
+//! `to_lanes` also reading or writing an array of eight through its own reference). A `V4`
+//! exists only inside the packet kernels, which run in functions compiled for AVX2
+//! (`#[target_feature]`) and are entered only through a `Simd` made for a CPU that has it
+//! (`super::width::Simd::new`); these methods are `#[inline(always)]` into them. (Rust does not
+//! let a safe trait method carry `#[target_feature]`, so this one rule is kept by hand, inside
+//! this folder.)
+
 use super::lanes::MAX_LANES;
 use super::wide::{ops, Wide};
 use crate::shade::SRGB_BUCKETS;

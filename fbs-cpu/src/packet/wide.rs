@@ -55,7 +55,8 @@ macro_rules! ops {
             type Output = $t;
             #[inline(always)]
             fn add(self, o: $t) -> $t {
-                // SAFETY: only reached from code compiled with the feature (see `Wide`).
+                // SAFETY: only reached from code compiled with the feature (the Safety notes of
+                // `v4.rs` and `v8.rs`).
                 $t(unsafe { $add(self.0, o.0) })
             }
         }

@@ -43,3 +43,44 @@ impl Packets {
         }
     }
 }
+
+/// A packet width this CPU runs, AVX2 or AVX-512: made only by [`Simd::new`], which checks the
+/// CPU, so the kernels compiled for a width are entered only where its instructions exist
+/// (the `unsafe` calls of `dispatch.rs` and `hits.rs` rest on this).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Simd(Kind);
+
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kind {
+    Avx2,
+    Avx512,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Simd {
+    /// The packets of `width` where this CPU runs them (`None` for [`Packets::Off`] and for a
+    /// width the CPU lacks).
+    pub(crate) fn new(width: Packets) -> Option<Simd> {
+        use std::arch::is_x86_feature_detected as has;
+        match width {
+            Packets::Avx512 if has!("avx512f") && has!("avx2") => Some(Simd(Kind::Avx512)),
+            Packets::Avx2 if has!("avx2") => Some(Simd(Kind::Avx2)),
+            _ => None,
+        }
+    }
+
+    /// Which registers.
+    pub(crate) fn kind(self) -> Kind {
+        self.0
+    }
+
+    /// Rays per packet.
+    pub(crate) fn lanes(self) -> usize {
+        match self.0 {
+            Kind::Avx2 => 4,
+            Kind::Avx512 => 8,
+        }
+    }
+}

@@ -21,6 +21,7 @@ use std::cell::RefCell;
 
 use fbs_core::bound::Interval;
 
+use crate::features::Avx512;
 use crate::partial::Partial;
 
 /// Columns per entry: the box's min x, y, z and max x, y, z, the enclosure's lo and hi (the
@@ -136,9 +137,9 @@ fn f64_of(bits: u32) -> f64 {
 }
 
 /// Fill `dst` with the entries of `src` whose box meets `[lo, hi]` (in order) and return the
-/// partial sums of their enclosures; with AVX-512 when `avx512` (the caller checked the CPU).
+/// partial sums of their enclosures; with AVX-512 where `avx512` says the CPU has it.
 pub(crate) fn filter(
-    avx512: bool,
+    avx512: Option<Avx512>,
     src: &Supports,
     lo: &[f64; 3],
     hi: &[f64; 3],
@@ -146,8 +147,8 @@ pub(crate) fn filter(
 ) -> Partial {
     dst.reset(src.n);
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has AVX-512F.
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         return unsafe { filter_avx512(src, lo, hi, dst) };
     }
     let _ = avx512;
@@ -180,18 +181,14 @@ fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Suppo
 #[target_feature(enable = "avx512f")]
 /// [`filter_portable`], sixteen entries at a time: the kept lanes compressed to the front of
 /// a register and stored whole at the child's end (the lanes past it are overwritten next).
-unsafe fn filter_avx512(
-    src: &Supports,
-    lo: &[f64; 3],
-    hi: &[f64; 3],
-    dst: &mut Supports,
-) -> Partial {
+fn filter_avx512(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Supports) -> Partial {
     use std::arch::x86_64::*;
     let (ss, ds) = (src.stride, dst.stride);
-    // Both buffers hold COLS * stride initialised entries (Supports::reset), stride a
-    // multiple of 16 and dst.stride == src.stride: every load below reads 16 entries of one
-    // source column within its stride, and every store writes 16 entries of one destination
-    // column starting at m <= j, so ending at most at j + 16 <= stride.
+    // The memory the unsafe blocks below touch: both buffers hold COLS * stride initialised
+    // entries (Supports::reset), stride a multiple of 16 and dst.stride == src.stride: every
+    // load reads 16 entries of one source column within its stride, and every store writes 16
+    // entries of one destination column starting at m <= j, so ending at most at
+    // j + 16 <= stride.
     debug_assert!(ds == ss && src.data.len() >= COLS * ss && dst.data.len() >= COLS * ds);
     let sp = src.data.as_ptr() as *const i32;
     let dp = dst.data.as_mut_ptr() as *mut i32;
@@ -213,25 +210,30 @@ unsafe fn filter_avx512(
             (1u16 << left) - 1
         };
         for a in 0..3 {
-            let mn =
-                _mm512_castsi512_ps(_mm512_loadu_si512(sp.add((MIN + a) * ss + j) as *const _));
-            let mx =
-                _mm512_castsi512_ps(_mm512_loadu_si512(sp.add((MAX + a) * ss + j) as *const _));
+            let mn = _mm512_castsi512_ps(unsafe {
+                _mm512_loadu_si512(sp.add((MIN + a) * ss + j) as *const _)
+            });
+            let mx = _mm512_castsi512_ps(unsafe {
+                _mm512_loadu_si512(sp.add((MAX + a) * ss + j) as *const _)
+            });
             mask = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(mask, mn, hiv[a]);
             mask = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(mask, mx, lov[a]);
         }
         if mask != 0 {
             for k in 0..COLS {
-                let v = _mm512_loadu_si512(sp.add(k * ss + j) as *const _);
-                _mm512_storeu_si512(
-                    dp.add(k * ds + m) as *mut _,
-                    _mm512_maskz_compress_epi32(mask, v),
-                );
+                let v = unsafe { _mm512_loadu_si512(sp.add(k * ss + j) as *const _) };
+                // SAFETY: within the destination column (above).
+                unsafe {
+                    _mm512_storeu_si512(
+                        dp.add(k * ds + m) as *mut _,
+                        _mm512_maskz_compress_epi32(mask, v),
+                    )
+                };
             }
             // The sums in f64: the low eight entries, then the high eight, each into the
             // partial sum of its position mod 8 (the portable loop's order).
-            let l = _mm512_loadu_si512(sp.add(LO * ss + j) as *const _);
-            let h = _mm512_loadu_si512(sp.add(HI * ss + j) as *const _);
+            let l = unsafe { _mm512_loadu_si512(sp.add(LO * ss + j) as *const _) };
+            let h = unsafe { _mm512_loadu_si512(sp.add(HI * ss + j) as *const _) };
             let (m0, m1) = (mask as __mmask8, (mask >> 8) as __mmask8);
             let l0 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_castsi512_si256(l)));
             let l1 = _mm512_cvtps_pd(_mm256_castsi256_ps(_mm512_extracti64x4_epi64::<1>(l)));
@@ -247,8 +249,11 @@ unsafe fn filter_avx512(
     }
     dst.n = m;
     let mut p = Partial::default();
-    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
-    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    // SAFETY: eight f64 into arrays of eight.
+    unsafe {
+        _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+        _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    }
     p
 }
 
@@ -312,6 +317,7 @@ mod tests {
     /// cells small and large, some touching a box exactly).
     #[test]
     fn filter_keeps_the_boxes_that_meet_the_cell() {
+        let avx512 = crate::features::avx512_for_test("filter_keeps_the_boxes_that_meet_the_cell");
         let mut g = SplitMix64(7);
         for n in [0, 1, 7, 8, 9, 15, 16, 17, 31, 33, 100, 1001] {
             let (src, all) = random(&mut g, n);
@@ -333,7 +339,7 @@ mod tests {
                 };
                 let want: Vec<u32> = all.iter().filter(|e| meets32(e)).map(|e| e.index).collect();
                 let mut a = Supports::default();
-                let pa = filter(false, &src, &lo, &hi, &mut a);
+                let pa = filter(None, &src, &lo, &hi, &mut a);
                 let got: Vec<u32> = a.indices().collect();
                 assert_eq!(got, want, "n {n}");
                 for e in all.iter().filter(|e| meets64(e)) {
@@ -353,9 +359,9 @@ mod tests {
                     .fold(Interval::point(0.0), |s, (_, e)| s.add(e));
                 let t = pa.total();
                 assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
-                if crate::features::has_avx512() {
+                if let Some(avx) = avx512 {
                     let mut b = Supports::default();
-                    let pb = filter(true, &src, &lo, &hi, &mut b);
+                    let pb = filter(Some(avx), &src, &lo, &hi, &mut b);
                     for k in 0..COLS {
                         assert_eq!(a.col(k), b.col(k), "n {n}, column {k}, AVX-512");
                     }

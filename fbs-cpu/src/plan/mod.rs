@@ -15,6 +15,8 @@ use fbs_core::{Aabb, FlatScene, FrameStats, RayGen};
 
 pub(crate) mod coarse;
 
+use crate::features::Avx512;
+
 /// Tiles of the first phase are at most this many pixels on a side.
 pub const TILE: u32 = 16;
 
@@ -92,14 +94,14 @@ pub fn plan<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
-    plan_with::<B>(scene, rays, crate::features::has_avx512())
+    plan_with::<B>(scene, rays, Avx512::detect())
 }
 
 /// [`plan`], with the coarse filter's AVX-512 path or not (the same plan either way).
 fn plan_with<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
-    avx512: bool,
+    avx512: Option<Avx512>,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
     let root = Rect {
@@ -171,7 +173,7 @@ struct Planner<'a> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
     /// The coarse filter's AVX-512 path.
-    avx512: bool,
+    avx512: Option<Avx512>,
     t0: f64,
     t1: f64,
     out: Vec<Tile>,
@@ -343,6 +345,44 @@ impl Planner<'_> {
     }
 }
 
+/// Whether `rects` partition the `width` × `height` image: every rectangle inside it, none
+/// overlapping another, every pixel in one (a bit per pixel). The frame's raw writes rest on
+/// this (`crate::frame`): it is checked for every frame.
+pub(crate) fn check_partition<'r>(
+    width: u32,
+    height: u32,
+    rects: impl Iterator<Item = &'r Rect>,
+) -> Result<(), String> {
+    let (w, n) = (width as usize, width as usize * height as usize);
+    let mut bits = vec![0u64; n.div_ceil(64)];
+    let mut covered = 0;
+    for r in rects {
+        if r.c0 > r.c1 || r.r0 > r.r1 || r.c1 >= width || r.r1 >= height {
+            return Err(format!("{r:?} is not inside the {width}x{height} image"));
+        }
+        for row in r.r0..=r.r1 {
+            let start = row as usize * w + r.c0 as usize;
+            let end = start + r.cols() as usize;
+            let mut k = start;
+            while k < end {
+                let (word, off) = (k / 64, k % 64);
+                let take = (64 - off).min(end - k);
+                let mask = (u64::MAX >> (64 - take)) << off;
+                if bits[word] & mask != 0 {
+                    return Err(format!("{r:?} overlaps another rectangle in row {row}"));
+                }
+                bits[word] |= mask;
+                k += take;
+            }
+        }
+        covered += r.cols() as usize * r.rows() as usize;
+    }
+    if covered != n {
+        return Err(format!("the rectangles cover {covered} of {n} pixels"));
+    }
+    Ok(())
+}
+
 /// Whether a node of phase 1 is a tile.
 fn is_leaf(r: &Rect) -> bool {
     r.cols() <= TILE && r.rows() <= TILE
@@ -371,6 +411,37 @@ const PAR_MIN_TERMS: usize = 64;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The partition check finds an overlap, a hole, a rectangle outside the image; and the
+    /// plan of a frame passes it.
+    #[test]
+    fn partitions_are_checked() {
+        let r = |c0, c1, r0, r1| Rect { c0, c1, r0, r1 };
+        let ok = [r(0, 69, 0, 2), r(70, 99, 0, 2), r(0, 99, 3, 3)];
+        assert_eq!(check_partition(100, 4, ok.iter()), Ok(()));
+        let overlap = [r(0, 69, 0, 2), r(69, 99, 0, 2), r(0, 99, 3, 3)];
+        assert!(check_partition(100, 4, overlap.iter())
+            .unwrap_err()
+            .contains("overlaps"));
+        // An overlap plus a hole of the same area: the sum of the areas is right.
+        let both = [r(0, 69, 0, 2), r(69, 98, 0, 2), r(0, 99, 3, 3)];
+        assert!(check_partition(100, 4, both.iter())
+            .unwrap_err()
+            .contains("overlaps"));
+        let hole = [r(0, 69, 0, 2), r(71, 99, 0, 2), r(0, 99, 3, 3)];
+        assert!(check_partition(100, 4, hole.iter())
+            .unwrap_err()
+            .contains("cover"));
+        let outside = [r(0, 100, 0, 3)];
+        assert!(check_partition(100, 4, outside.iter())
+            .unwrap_err()
+            .contains("inside"));
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("paper-64").unwrap()).unwrap();
+        let rays = RayGen::new(&Camera::default(), 203, 77, scene.bounds).unwrap();
+        let (tiles, gaps, _) = plan::<TaylorMethod>(&scene, &rays);
+        let all = tiles.iter().map(|t| &t.rect).chain(&gaps);
+        assert_eq!(check_partition(203, 77, all), Ok(()));
+    }
     use fbs_core::bound::TaylorMethod;
     use fbs_core::Camera;
 
@@ -382,6 +453,7 @@ mod tests {
     /// has it) gives the same plan as the portable one.
     #[test]
     fn coarse_nodes_keep_every_tile_list() {
+        let avx512 = crate::features::avx512_for_test("coarse_nodes_keep_every_tile_list");
         let persp = Camera::perspective([0.4, 0.3, 3.0], [0.0; 3], [0.0, 1.0, 0.0], 35.0);
         let example = |f: &str| {
             let path = format!("{}/../examples/{f}", env!("CARGO_MANIFEST_DIR"));
@@ -411,8 +483,8 @@ mod tests {
         ] {
             let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
-            let (tiles, gaps, stats) = plan::<TaylorMethod>(&scene, &rays);
-            let (t2, g2, s2) = plan_with::<TaylorMethod>(&scene, &rays, false);
+            let (tiles, gaps, stats) = plan_with::<TaylorMethod>(&scene, &rays, avx512);
+            let (t2, g2, s2) = plan_with::<TaylorMethod>(&scene, &rays, None);
             assert_eq!(stats, s2, "{name}");
             assert_eq!(gaps, g2, "{name}");
             let lists = |t: &[Tile]| {

@@ -217,8 +217,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// point with F >= 0 in `[t0, t1]` is found in closed form (one term, one "cell" per ray).
     pub(super) fn solve_exact(&mut self, o: u32, r: &Rect, t0: f64, t1: f64) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(u) = self.policy.uniform {
-            self.packets(o, &u, &[], r, t0, t1, None);
+        if let Some((u, simd)) = self.policy.uniform {
+            self.packets(simd, o, &u, &[], r, t0, t1, None);
             return;
         }
         let q = &self.scene.objects[o as usize].base;
@@ -248,11 +248,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// of its segment decide, and a sign change is refined by safeguarded Newton.
     pub(super) fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
         #[cfg(target_arch = "x86_64")]
-        if let (Some(o), Some(u)) = (self.policy.single, self.policy.uniform) {
+        if let (Some(o), Some((u, simd))) = (self.policy.single, self.policy.uniform) {
             let scene = self.scene;
             let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
             if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
-                self.packets(o, &u, perts, r, t0, t1, None);
+                self.packets(simd, o, &u, perts, r, t0, t1, None);
                 return;
             }
         }

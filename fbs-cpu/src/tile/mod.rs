@@ -50,13 +50,17 @@ pub(crate) fn render_tile<B: QuadricBound>(
     packets: Packets,
 ) -> TileWork {
     #[cfg(target_arch = "x86_64")]
-    if let ([Op::Push(o)], true, true, true) = (
+    let simd = packet::Simd::new(packets);
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = packets;
+    #[cfg(target_arch = "x86_64")]
+    if let ([Op::Push(o)], true, Some(simd), true) = (
         &scene.program[..],
         tile.active.is_empty(),
-        packets != Packets::Off,
+        simd,
         rays.is_orthographic(),
     ) {
-        if let Some(work) = plain_tile(scene, rays, eps, tile, sink, packets, *o) {
+        if let Some(work) = plain_tile(scene, rays, eps, tile, sink, simd, *o) {
             return work;
         }
     }
@@ -110,12 +114,12 @@ pub(crate) fn render_tile<B: QuadricBound>(
         _ => None,
     };
     let mut policy = Policy {
-        packets,
         single,
-        uniform: template.filter(|_| single.is_some() && packets != Packets::Off),
+        #[cfg(target_arch = "x86_64")]
+        uniform: template.zip(simd).filter(|_| single.is_some()),
         combine_below: combine_below::<B>(scene, &tile.active),
         search_pixels: SEARCH_PIXELS,
-        avx512: crate::features::has_avx512(),
+        avx512: crate::features::Avx512::detect(),
         sphere_cells,
     };
     // Where packets would search (with or without them: the same cells either way, so the
@@ -142,8 +146,9 @@ pub(crate) fn render_tile<B: QuadricBound>(
         out: TileOut {
             sink,
             #[cfg(target_arch = "x86_64")]
-            queue: (packets != Packets::Off && sink.shader.fixed())
-                .then(|| packet::ShadeQueue::new(packets)),
+            queue: simd
+                .filter(|_| sink.shader.fixed())
+                .map(packet::ShadeQueue::new),
             hits: 0,
         },
         scratch,

@@ -17,6 +17,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn packets(
         &mut self,
+        simd: packet::Simd,
         o: u32,
         u: &Ray,
         perts: &[&fbs_core::FlatPert],
@@ -36,6 +37,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             entry_normal: u.entry_normal,
             eps: self.eps,
             shader: &sink.shader,
+            simd,
             split_root: self.policy.split_root(),
         };
         // The rays are parallel and enter and leave the bounds together: one segment.
@@ -46,7 +48,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         // Packets are resolved or searched two at a time (`packet::resolve_pair`,
         // `packet::search_pair`): a full packet waits for the next one, and two monotone or
         // searched packets are solved together (closed-form ones one after the other).
-        let mut p = [packet::Packet::new(self.policy.packets, u.origin[2], s0, s1); 2];
+        let mut p = [packet::Packet::new(simd, u.origin[2], s0, s1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
         // The current packet's lanes, kept in a register (`Packet::push` would store and
@@ -108,7 +110,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let [r0, r1] = res;
         packet::count(shared, p0, &mut self.counters);
         packet::count(shared, p1, &mut self.counters);
-        packet::resolve_pair(self.policy.packets, shared, [p0, p1], [r0, r1]);
+        packet::resolve_pair(shared.simd, shared, [p0, p1], [r0, r1]);
         for (p, r) in p.iter_mut().zip(res.iter()) {
             self.write_hits(shared, p, r);
             p.n = 0;
@@ -128,7 +130,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             return;
         }
         packet::count(shared, p, &mut self.counters);
-        packet::resolve(self.policy.packets, shared, p, res);
+        packet::resolve(shared.simd, shared, p, res);
         self.write_hits(shared, p, res);
         p.n = 0;
     }
@@ -166,7 +168,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         level: usize,
     ) {
         let mut ps = std::mem::take(&mut self.scratch.packet_search[0]);
-        let visits = packet::search(self.policy.packets, shared, p, res, &mut ps);
+        let visits = packet::search(shared.simd, shared, p, res, &mut ps);
         self.searched(shared, p, res, &ps, visits, level);
         self.scratch.packet_search[0] = ps;
     }
@@ -184,7 +186,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let [p0, p1] = p;
         let [r0, r1] = res;
         let [v0, v1] = packet::search_pair(
-            self.policy.packets,
+            shared.simd,
             shared,
             [p0, p1],
             [r0, r1],

@@ -7,7 +7,7 @@ use fbs_core::{FlatScene, RayGen};
 use super::rays::{is_minus_z, OrthoTile};
 use super::state::TileWork;
 use crate::frame::Output;
-use crate::packet::{self, Packets};
+use crate::packet::{self, Simd};
 use crate::plan::Tile;
 
 /// A tile with no active perturbation of a one-object scene under the orthographic camera: F
@@ -22,7 +22,7 @@ pub(crate) fn plain_tile(
     eps: f64,
     tile: &Tile,
     sink: &Output,
-    packets: Packets,
+    simd: Simd,
     o: u32,
 ) -> Option<TileWork> {
     let r = tile.rect;
@@ -41,16 +41,17 @@ pub(crate) fn plain_tile(
         entry_normal: u.entry_normal,
         eps,
         shader: &sink.shader,
+        simd,
         split_root: false,
     };
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
     let mut work = TileWork::default();
-    let mut p = packet::Packet::new(packets, u.origin[2], s0, s1);
+    let mut p = packet::Packet::new(simd, u.origin[2], s0, s1);
     let mut res = packet::Resolved::new();
     let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
         packet::count(&shared, p, &mut work.counters);
-        packet::resolve(packets, &shared, p, &mut res);
+        packet::resolve(simd, &shared, p, &mut res);
         for k in 0..p.n {
             if res.hit >> k & 1 == 1 {
                 let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];

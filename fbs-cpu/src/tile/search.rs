@@ -17,7 +17,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// and counters as one by one).
     pub(super) fn search_cell(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
         #[cfg(target_arch = "x86_64")]
-        if let (Some(o), Some(u), true) = (
+        if let (Some(o), Some((u, simd)), true) = (
             self.policy.single,
             self.policy.uniform,
             B::COMBINED_SEGMENTS,
@@ -25,7 +25,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             let scene = self.scene;
             let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
             if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
-                self.packets(o, &u, perts, r, t0, t1, Some(level));
+                self.packets(simd, o, &u, perts, r, t0, t1, Some(level));
                 return;
             }
         }

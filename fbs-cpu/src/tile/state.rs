@@ -7,11 +7,11 @@ use fbs_core::{FlatScene, Ray, RayGen};
 
 use super::rays::{PixBits, TileRays};
 use crate::enclose::spheres;
+use crate::features::Avx512;
 use crate::frame::Output;
 use crate::hit::Hit;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
-use crate::packet::Packets;
 use crate::plan::{Rect, TILE};
 use crate::ray::{self, RayTerms};
 
@@ -97,22 +97,22 @@ pub(super) struct Open {
 
 /// What the cells of a tile may take, decided once per tile.
 pub(super) struct Policy {
-    /// The packet width (the caller's, one the CPU runs).
-    pub(super) packets: Packets,
     /// The object of a one-object program: with no active perturbation F is then that base
     /// quadric, an exact quadratic along each ray.
     pub(super) single: Option<u32>,
     /// The orthographic tile's common ray data (entry parameter and face), when the rays are
-    /// parallel and share them: the cells of a one-object program then go through packets.
-    pub(super) uniform: Option<Ray>,
+    /// parallel and share them, and the packets the CPU runs: the cells of a one-object
+    /// program then go through packets.
+    #[cfg(target_arch = "x86_64")]
+    pub(super) uniform: Option<(Ray, packet::Simd)>,
     /// The largest squared half-diagonal of the cells that enclose their terms as one
     /// first-order Taylor form ([`crate::enclose::combine_below`]).
     pub(super) combine_below: f64,
     /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
     pub(super) search_pixels: u32,
-    /// Whether the CPU has AVX-512 ([`crate::enclose::slope_objects_kept`],
+    /// The AVX-512 paths, where the CPU has them ([`crate::enclose::slope_objects_kept`],
     /// [`spheres::enclose`]).
-    pub(super) avx512: bool,
+    pub(super) avx512: Option<Avx512>,
     /// Whether the cells enclose their terms from columns ([`spheres`]): a one-object scene,
     /// every active perturbation sphere-shaped, the Taylor method.
     pub(super) sphere_cells: bool,
