@@ -2,21 +2,22 @@
 //!
 //! In a tile of a one-object scene whose active perturbations are all sphere-shaped (the
 //! Taylor method; `paper-N` and `bumps-N`), each cell's list is also kept as columns
-//! ([`IsoCols`]: centre, curvature, top value and form factor per term, in the list's order),
+//! ([`SphereCols`]: centre, curvature, top value and form factor per term, in the list's order),
 //! and [`enclose`] computes the terms' exact ranges over the cell
 //! ([`fbs_core::bound::isotropic_range_line_max_z`]'s operations), their cubes and the child
 //! list from the columns, with AVX-512 where the CPU has it: the kept terms' indices, columns
 //! and ranges compressed into the child's. `fbs_core::bound::enclose_objects` adds the terms
 //! one after the other, a chain of dependent additions; here term `j` goes into partial sum
-//! `j % 8` and the eight are reduced in one fixed order ([`crate::coarse::Partial`]'s), in
+//! `j % 8` and the eight are reduced in one fixed order ([`crate::partial::Partial`]'s), in
 //! both paths, so the enclosures are the same on every CPU (and differ from the sequential
 //! sums by rounding only). [`slope_minus_z`] does the same for the kept terms' slopes along
-//! the orthographic rays (`subdivide::slope_objects_kept`'s bound for them).
+//! the orthographic rays (`crate::enclose::slope_objects_kept`'s bound for them).
 
 use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
-use crate::coarse::Partial;
+use crate::features::Avx512;
+use crate::partial::Partial;
 
 /// Columns per term: m x, y, z, k, w, f, √k.
 const COLS: usize = 7;
@@ -28,14 +29,14 @@ const ROOT_K: usize = 6;
 
 /// A cell list's sphere-shaped perturbations, column by column (the list's order).
 #[derive(Default)]
-pub(crate) struct IsoCols {
+pub(crate) struct SphereCols {
     n: usize,
     /// Entries per column (a multiple of 8, at least `n`).
     stride: usize,
     data: Vec<f64>,
 }
 
-impl IsoCols {
+impl SphereCols {
     /// Empty, with room for `n` entries.
     fn reset(&mut self, n: usize) {
         self.n = 0;
@@ -55,7 +56,7 @@ impl IsoCols {
             let iso = p
                 .iso
                 .as_ref()
-                .expect("IsoCols::load of a sphere-shaped list");
+                .expect("SphereCols::load of a sphere-shaped list");
             let vals = [iso.m[0], iso.m[1], iso.m[2], iso.k, iso.w, p.f, iso.root_k];
             for (k, v) in vals.into_iter().enumerate() {
                 self.data[k * s + j] = v;
@@ -71,12 +72,12 @@ impl IsoCols {
 /// order; with AVX-512 when `avx512` (the caller checked the CPU).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn enclose(
-    avx512: bool,
+    avx512: Option<Avx512>,
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
 ) -> Interval {
     debug_assert_eq!(active.len(), cols.n);
@@ -87,8 +88,8 @@ pub(crate) fn enclose(
     out_cols.reset(active.len());
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has AVX-512 (F, VL).
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p) };
         return p.total();
     }
@@ -122,9 +123,9 @@ fn term(cell: &Cell, m: [f64; 3], k: f64, w: f64, f: f64) -> (Interval, f64, Int
 fn enclose_portable(
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
     p: &mut Partial,
 ) {
@@ -152,22 +153,23 @@ fn enclose_portable(
 /// [`enclose_portable`], eight terms at a time: the same operations lane by lane (so the same
 /// values), the kept lanes compressed to the front of a register and stored whole at the
 /// child's end (the lanes past it are overwritten next).
-unsafe fn enclose_avx512(
+fn enclose_avx512(
     cell: &Cell,
     active: &[u32],
-    cols: &IsoCols,
+    cols: &SphereCols,
     out: &mut Vec<u32>,
-    out_cols: &mut IsoCols,
+    out_cols: &mut SphereCols,
     kept: &mut Vec<(Interval, f64)>,
     p: &mut Partial,
 ) {
     use std::arch::x86_64::*;
     let n_in = active.len();
     let (s, os) = (cols.stride, out_cols.stride);
-    // cols and out_cols hold COLS * stride initialised entries with the same stride (a
-    // multiple of 8, at least n_in): the loads read 8 entries of one column within its
-    // stride, the stores write 8 entries of one column from n <= j, so up to j + 8 <= stride;
-    // `out` has room for n_in + 8 indices (reserved by `enclose`).
+    // The memory the unsafe blocks below touch: cols and out_cols hold COLS * stride
+    // initialised entries with the same stride (a multiple of 8, at least n_in): the loads
+    // read 8 entries of one column within its stride, the stores write 8 entries of one
+    // column from n <= j, so up to j + 8 <= stride; `out` has room for n_in + 8 indices and
+    // `kept` for n_in entries (reserved by `enclose`), the index load is masked to the list.
     debug_assert!(s == os && out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
     let sp = cols.data.as_ptr();
     let dp = out_cols.data.as_mut_ptr();
@@ -192,7 +194,7 @@ unsafe fn enclose_avx512(
         let mut near = [zero; 3];
         let mut far = [zero; 3];
         for i in 0..3 {
-            let m = _mm512_loadu_pd(sp.add((M + i) * s + j));
+            let m = unsafe { _mm512_loadu_pd(sp.add((M + i) * s + j)) }; // SAFETY: in the column (above)
             let d = _mm512_sub_pd(c[i], m);
             let e = _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(d), abs_mask));
             // max(x, 0) as f64::max: 0 where x is NaN (the second operand wins then).
@@ -201,9 +203,9 @@ unsafe fn enclose_avx512(
             near[i] = _mm512_mul_pd(nn, nn);
             far[i] = _mm512_mul_pd(g, g);
         }
-        let k = _mm512_loadu_pd(sp.add(K * s + j));
-        let w = _mm512_loadu_pd(sp.add(W * s + j));
-        let f = _mm512_loadu_pd(sp.add(F * s + j));
+        let k = unsafe { _mm512_loadu_pd(sp.add(K * s + j)) }; // SAFETY: in the column (above)
+        let w = unsafe { _mm512_loadu_pd(sp.add(W * s + j)) }; // SAFETY: in the column (above)
+        let f = unsafe { _mm512_loadu_pd(sp.add(F * s + j)) }; // SAFETY: in the column (above)
         let lateral = _mm512_add_pd(near[0], near[1]);
         let far_sum = _mm512_add_pd(_mm512_add_pd(far[0], far[1]), far[2]);
         let qlo = _mm512_sub_pd(w, _mm512_mul_pd(k, far_sum));
@@ -222,23 +224,32 @@ unsafe fn enclose_avx512(
         let keep = _mm512_mask_cmp_pd_mask::<_CMP_GT_OQ>(tail, qhi, zero);
         if keep != 0 {
             for kk in 0..COLS {
-                let v = _mm512_loadu_pd(sp.add(kk * s + j));
-                _mm512_storeu_pd(dp.add(kk * os + n), _mm512_maskz_compress_pd(keep, v));
+                let v = unsafe { _mm512_loadu_pd(sp.add(kk * s + j)) }; // SAFETY: in the column (above)
+                                                                        // SAFETY: within the column (above).
+                unsafe { _mm512_storeu_pd(dp.add(kk * os + n), _mm512_maskz_compress_pd(keep, v)) };
             }
-            let idx = _mm256_maskz_loadu_epi32(tail, ip.add(j));
-            _mm256_storeu_si256(
-                op.add(n) as *mut __m256i,
-                _mm256_maskz_compress_epi32(keep, idx),
-            );
+            // SAFETY: masked to the list (above).
+            let idx = unsafe { _mm256_maskz_loadu_epi32(tail, ip.add(j)) };
+            // SAFETY: within the room of `out` (above).
+            unsafe {
+                _mm256_storeu_si256(
+                    op.add(n) as *mut __m256i,
+                    _mm256_maskz_compress_epi32(keep, idx),
+                )
+            };
             let mut lo8 = [0.0; 8];
             let mut hi8 = [0.0; 8];
             let mut wl8 = [0.0; 8];
-            _mm512_storeu_pd(lo8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qlo));
-            _mm512_storeu_pd(hi8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qhi));
-            _mm512_storeu_pd(wl8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, wl));
+            // SAFETY: eight f64 into arrays of eight.
+            unsafe {
+                _mm512_storeu_pd(lo8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qlo));
+                _mm512_storeu_pd(hi8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, qhi));
+                _mm512_storeu_pd(wl8.as_mut_ptr(), _mm512_maskz_compress_pd(keep, wl));
+            }
             let kn = keep.count_ones() as usize;
             for t in 0..kn {
-                kp.add(n + t).write((Interval::new(lo8[t], hi8[t]), wl8[t]));
+                // SAFETY: n + t < n_in, within the room of `kept` (above).
+                unsafe { kp.add(n + t).write((Interval::new(lo8[t], hi8[t]), wl8[t])) };
             }
             n += kn;
         }
@@ -246,22 +257,27 @@ unsafe fn enclose_avx512(
     }
     // SAFETY: the first n entries of `out` and `kept` were written above (n <= n_in, within
     // the capacity reserved).
-    out.set_len(n);
-    kept.set_len(n);
+    unsafe {
+        out.set_len(n);
+        kept.set_len(n);
+    }
     out_cols.n = n;
-    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
-    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    // SAFETY: eight f64 into arrays of eight.
+    unsafe {
+        _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+        _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    }
 }
 
 /// The slope along `(0, 0, -1)` over `cell` of the sum of the terms kept by [`enclose`]
 /// (`cols`, `kept`), to be added to the base's: per term `3 f max(Q, 0)² ∂Q/∂(-z)` enclosed
-/// as `subdivide::slope_objects_kept` does it (the product form narrowed by the shape bound
+/// as `crate::enclose::slope_objects_kept` does it (the product form narrowed by the shape bound
 /// [`fbs_core::bound::cube_slope_bound_root`]), the same operations; partial sums as
 /// [`enclose`]'s.
 pub(crate) fn slope_minus_z(
-    avx512: bool,
+    avx512: Option<Avx512>,
     cell: &Cell,
-    cols: &IsoCols,
+    cols: &SphereCols,
     kept: &[(Interval, f64)],
 ) -> Interval {
     assert_eq!(
@@ -271,8 +287,8 @@ pub(crate) fn slope_minus_z(
     );
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512 {
-        // SAFETY: the caller checked that the CPU has AVX-512 (F, VL).
+    if avx512.is_some() {
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { slope_avx512(cell, cols, kept, &mut p) };
         return p.total();
     }
@@ -302,7 +318,7 @@ fn term_slope(cell: &Cell, q: Interval, w: f64, mz: f64, k: f64, f: f64, root_k:
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
 /// [`slope_minus_z`]'s loop eight terms at a time (the same operations lane by lane; the
 /// selects of `nonneg_mul`, `scale` and `narrow_symmetric` as blends).
-unsafe fn slope_avx512(cell: &Cell, cols: &IsoCols, kept: &[(Interval, f64)], p: &mut Partial) {
+fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mut Partial) {
     use std::arch::x86_64::*;
     let n_in = kept.len();
     let s = cols.stride;
@@ -311,6 +327,9 @@ unsafe fn slope_avx512(cell: &Cell, cols: &IsoCols, kept: &[(Interval, f64)], p:
     // from the entry's start, in f64 units (the layout of a tuple is the compiler's).
     const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
     const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
+    // The memory the unsafe blocks below touch: the gathers read the three fields of
+    // entries j..j + 8 of `kept`, masked to its length; the loads read 8 entries of one
+    // column within its stride (a multiple of 8, at least its length, which is kept's).
     let kp = kept.as_ptr() as *const f64;
     let off = |x: *const f64| (x as usize - kp as usize) / 8;
     let (o_lo, o_hi, o_w) = match kept.first() {
@@ -338,14 +357,19 @@ unsafe fn slope_avx512(cell: &Cell, cols: &IsoCols, kept: &[(Interval, f64)], p:
     while j < n_in {
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
-        let base = kp.add(STEP * j);
-        let qlo = _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base);
-        let qhi = _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base);
-        let w = _mm512_mask_i64gather_pd::<8>(zero, tail, i_w, base);
-        let mz = _mm512_loadu_pd(sp.add((M + 2) * s + j));
-        let k = _mm512_loadu_pd(sp.add(K * s + j));
-        let f = _mm512_loadu_pd(sp.add(F * s + j));
-        let rk = _mm512_loadu_pd(sp.add(ROOT_K * s + j));
+        // SAFETY: entries j.. of `kept`, masked to its length (above).
+        let (qlo, qhi, w) = unsafe {
+            let base = kp.add(STEP * j);
+            (
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_w, base),
+            )
+        };
+        let mz = unsafe { _mm512_loadu_pd(sp.add((M + 2) * s + j)) }; // SAFETY: in the column (above)
+        let k = unsafe { _mm512_loadu_pd(sp.add(K * s + j)) }; // SAFETY: in the column (above)
+        let f = unsafe { _mm512_loadu_pd(sp.add(F * s + j)) }; // SAFETY: in the column (above)
+        let rk = unsafe { _mm512_loadu_pd(sp.add(ROOT_K * s + j)) }; // SAFETY: in the column (above)
         let l = _mm512_max_pd(qlo, zero);
         let h = _mm512_max_pd(qhi, zero);
         let k2 = _mm512_mul_pd(two, k);
@@ -385,8 +409,11 @@ unsafe fn slope_avx512(cell: &Cell, cols: &IsoCols, kept: &[(Interval, f64)], p:
         phi = _mm512_mask_add_pd(phi, tail, phi, rhi);
         j += 8;
     }
-    _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
-    _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    // SAFETY: eight f64 into arrays of eight.
+    unsafe {
+        _mm512_storeu_pd(p.lo.as_mut_ptr(), plo);
+        _mm512_storeu_pd(p.hi.as_mut_ptr(), phi);
+    }
 }
 
 #[cfg(test)]
@@ -403,6 +430,7 @@ mod tests {
     /// of every length up to 40 and the tile's whole list.
     #[test]
     fn enclose_is_the_exact_ranges_of_the_terms() {
+        let avx512 = crate::features::avx512_for_test("enclose_is_the_exact_ranges_of_the_terms");
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
         let mut g = SplitMix64(11);
         let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
@@ -419,7 +447,7 @@ mod tests {
                 center,
                 half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
             };
-            let mut cols = IsoCols::default();
+            let mut cols = SphereCols::default();
             cols.load(&scene, active);
             let mut want = (Vec::new(), Vec::new(), Interval::point(0.0));
             for &i in active {
@@ -432,8 +460,8 @@ mod tests {
                 }
             }
             let mut runs = Vec::new();
-            for avx in [false, crate::has_avx512()] {
-                let (mut out, mut oc, mut kept) = (Vec::new(), IsoCols::default(), Vec::new());
+            for avx in [None, avx512] {
+                let (mut out, mut oc, mut kept) = (Vec::new(), SphereCols::default(), Vec::new());
                 let sum = enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut kept);
                 assert_eq!(out, want.0, "case {t}");
                 let bits = |k: &[(Interval, f64)]| {
@@ -442,11 +470,11 @@ mod tests {
                         .collect::<Vec<_>>()
                 };
                 assert_eq!(bits(&kept), bits(&want.1), "case {t}");
-                let mut again = IsoCols::default();
+                let mut again = SphereCols::default();
                 again.load(&scene, &out);
                 assert_eq!(oc.n, out.len());
                 for k in 0..COLS {
-                    let col = |c: &IsoCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();
+                    let col = |c: &SphereCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();
                     assert_eq!(col(&oc), col(&again), "case {t}, column {k}");
                 }
                 let tol = 1e-12 * (1.0 + want.2.lo.abs().max(want.2.hi.abs()));
