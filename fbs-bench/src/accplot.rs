@@ -300,10 +300,11 @@ macro_rules! write_chart {
                     msg,
                 })?;
             }
-            let png = encode_rgb(w, h, &buf).map_err(|msg| BenchError::Plot {
-                path: png_path.clone(),
-                msg,
-            })?;
+            let png =
+                fbs_core::output::encode_png_rgb(w, h, &buf).map_err(|msg| BenchError::Plot {
+                    path: png_path.clone(),
+                    msg,
+                })?;
             crate::write_atomic(&png_path, &png)?;
             $files.push(png_path);
         } else {
@@ -317,19 +318,6 @@ macro_rules! write_chart {
             );
         }
     }};
-}
-
-/// An 8-bit RGB buffer as PNG bytes.
-pub(crate) fn encode_rgb(w: u32, h: u32, buf: &[u8]) -> Result<Vec<u8>, String> {
-    let mut png = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-        wr.write_image_data(buf).map_err(|e| e.to_string())?;
-    }
-    Ok(png)
 }
 
 /// `fbs-bench plot-accuracy DIR`: draw the charts of whichever of `DIR/accuracy.csv` and

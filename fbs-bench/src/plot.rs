@@ -666,15 +666,7 @@ fn write_png(path: &Path, chart: &Chart) -> Result<(), BenchError> {
         let backend = BitMapBackend::with_buffer(&mut buf, (w, h));
         draw(&backend.into_drawing_area(), chart).map_err(plot_err)?;
     }
-    let mut png = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| plot_err(e.to_string()))?;
-        wr.write_image_data(&buf)
-            .map_err(|e| plot_err(e.to_string()))?;
-    }
+    let png = fbs_core::output::encode_png_rgb(w, h, &buf).map_err(plot_err)?;
     crate::write_atomic(path, &png)
 }
 

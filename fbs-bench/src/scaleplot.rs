@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::accplot::{encode_rgb, PALETTE};
+use crate::accplot::PALETTE;
 use crate::plot::{truncate, x_of, EstimatedText, Ticked};
 use crate::scaling::{self, unique, ScalingRow};
 use crate::BenchError;
@@ -377,7 +377,7 @@ pub fn write_chart(dir: &Path, chart: &Chart) -> Result<Vec<PathBuf>, BenchError
             let backend = BitMapBackend::with_buffer(&mut buf, (w, h));
             draw(&backend.into_drawing_area(), chart).map_err(plot_err)?;
         }
-        let png = encode_rgb(w, h, &buf).map_err(plot_err)?;
+        let png = fbs_core::output::encode_png_rgb(w, h, &buf).map_err(plot_err)?;
         crate::write_atomic(&png_path, &png)?;
         files.push(png_path);
     }

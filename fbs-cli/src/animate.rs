@@ -138,9 +138,31 @@ fn frame_input(
     Ok((scene, flat, view))
 }
 
+/// A byte buffer that a GIF encoder writes into and that stays readable beside it: `image`'s
+/// `GifEncoder` owns its writer and finishes the file (its trailer) only when dropped.
+#[derive(Clone, Default)]
+struct SharedBuf(std::rc::Rc<std::cell::RefCell<Vec<u8>>>);
+
+impl std::io::Write for SharedBuf {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// An animated GIF being encoded: the encoder, its buffer and the frame delay.
+struct GifSink {
+    encoder: image::codecs::gif::GifEncoder<SharedBuf>,
+    bytes: SharedBuf,
+    delay: image::Delay,
+}
+
 /// The frames' encoder.
 enum Sink {
-    Gif(gif::Encoder<Vec<u8>>, u16),
+    Gif(Box<GifSink>),
     Pngs(PathBuf),
     Mp4 {
         child: std::process::Child,
@@ -152,21 +174,27 @@ impl Sink {
     fn open(out: &Output, size: (u32, u32), fps: f64) -> Result<Sink, CliError> {
         match out {
             Output::Gif(p) => {
-                let (w, h) = (u16::try_from(size.0), u16::try_from(size.1));
-                let (Ok(w), Ok(h)) = (w, h) else {
+                if size.0 > u16::MAX as u32 || size.1 > u16::MAX as u32 {
                     return Err(CliError::input(format!(
                         "{}: a GIF is at most 65535 pixels on a side",
                         p.display()
                     )));
-                };
-                let enc = |e: gif::EncodingError| {
-                    CliError::failure(format!("cannot encode {}: {e}", p.display()))
-                };
-                let mut e = gif::Encoder::new(Vec::new(), w, h, &[]).map_err(enc)?;
-                e.set_repeat(gif::Repeat::Infinite).map_err(enc)?;
+                }
+                let bytes = SharedBuf::default();
+                // speed 10 of 1..=30: the colour quantiser's sampling (1 = best, slowest)
+                let mut encoder = image::codecs::gif::GifEncoder::new_with_speed(bytes.clone(), 10);
+                encoder
+                    .set_repeat(image::codecs::gif::Repeat::Infinite)
+                    .map_err(|e| {
+                        CliError::failure(format!("cannot encode {}: {e}", p.display()))
+                    })?;
                 // GIF delays are in hundredths of a second
-                let delay = (100.0 / fps).round().clamp(1.0, u16::MAX as f64) as u16;
-                Ok(Sink::Gif(e, delay))
+                let cs = (100.0 / fps).round().clamp(1.0, u16::MAX as f64) as u32;
+                Ok(Sink::Gif(Box::new(GifSink {
+                    encoder,
+                    bytes,
+                    delay: image::Delay::from_numer_denom_ms(cs * 10, 1),
+                })))
             }
             Output::Pngs(d) => {
                 std::fs::create_dir_all(d).map_err(|e| {
@@ -229,20 +257,16 @@ impl Sink {
 
     fn push(&mut self, i: usize, frame: &Frame) -> Result<(), CliError> {
         match self {
-            Sink::Gif(e, delay) => {
-                let mut rgba: Vec<u8> = frame
+            Sink::Gif(g) => {
+                let rgba: Vec<u8> = frame
                     .rgba
                     .iter()
                     .flat_map(|p| [p[0], p[1], p[2], 255])
                     .collect();
-                let mut f = gif::Frame::from_rgba_speed(
-                    frame.width as u16,
-                    frame.height as u16,
-                    &mut rgba,
-                    10,
-                );
-                f.delay = *delay;
-                e.write_frame(&f)
+                let buffer = image::RgbaImage::from_raw(frame.width, frame.height, rgba)
+                    .ok_or_else(|| CliError::failure("a frame's pixels do not fill its size"))?;
+                g.encoder
+                    .encode_frame(image::Frame::from_parts(buffer, 0, 0, g.delay))
                     .map_err(|e| CliError::failure(format!("cannot encode the GIF: {e}")))
             }
             Sink::Pngs(d) => {
@@ -262,10 +286,11 @@ impl Sink {
 
     fn finish(self, out: &Output) -> Result<(), CliError> {
         match (self, out) {
-            (Sink::Gif(e, _), Output::Gif(p)) => {
-                let bytes = e.into_inner().map_err(|e| {
-                    CliError::failure(format!("cannot encode {}: {e}", p.display()))
-                })?;
+            (Sink::Gif(g), Output::Gif(p)) => {
+                let GifSink { encoder, bytes, .. } = *g;
+                // dropping the encoder writes the GIF trailer into the buffer
+                drop(encoder);
+                let bytes = bytes.0.take();
                 fbs_core::output::write_atomic(p, &bytes).map_err(CliError::failure)
             }
             (Sink::Pngs(_), _) => Ok(()),

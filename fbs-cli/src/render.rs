@@ -31,10 +31,13 @@ pub struct RenderArgs {
     /// Image size, overriding the scene's [render] width and height.
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
-    /// Write the depth map as NumPy .npy (<f4, shape (H, W), NaN on misses).
+    /// Write the depth map (the ray parameter of the first hit, NaN on misses), by the file's
+    /// extension: FILE.npy (NumPy <f4, shape (H, W)) or FILE.exr (OpenEXR, one 32-bit float
+    /// channel Z).
     #[arg(long, value_name = "FILE")]
     pub depth: Option<PathBuf>,
-    /// Write the normals as NumPy .npy (<f4, shape (H, W, 3), NaN on misses).
+    /// Write the unit outward normals (NaN on misses), by the file's extension: FILE.npy (NumPy
+    /// <f4, shape (H, W, 3)) or FILE.exr (OpenEXR, 32-bit float channels R, G, B = x, y, z).
     #[arg(long, value_name = "FILE")]
     pub normals: Option<PathBuf>,
     /// Write timing and work statistics as JSON.
@@ -166,6 +169,12 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
             )));
         }
     }
+    // the float outputs' formats are known before the first frame is rendered
+    for (what, path) in [("--depth", &a.depth), ("--normals", &a.normals)] {
+        if let Some(p) = path {
+            fbs_core::output::FloatFormat::of(p, what).map_err(CliError::input)?;
+        }
+    }
     let size = a.size.as_deref().map(parse_size).transpose()?;
     let scene = crate::animate::load_at(&a.scene, a.frame.unwrap_or(0.0))?;
     let (width, height) = size.unwrap_or((scene.render.width, scene.render.height));
@@ -218,10 +227,10 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let io = |e: fbs_core::output::OutputError| CliError::failure(e);
     fbs_core::output::write_png(&out, &frame).map_err(io)?;
     if let Some(p) = &a.depth {
-        fbs_core::output::write_depth_npy(p, &frame).map_err(io)?;
+        fbs_core::output::write_depth(p, &frame).map_err(io)?;
     }
     if let Some(p) = &a.normals {
-        fbs_core::output::write_normals_npy(p, &frame).map_err(io)?;
+        fbs_core::output::write_normals(p, &frame).map_err(io)?;
     }
     let threads = match a.backend.as_str() {
         "cpu" => a.threads.unwrap_or_else(|| {

@@ -71,18 +71,20 @@ fn animate_writes_a_gif() {
     assert_exit(&o, 0);
     let bytes = std::fs::read(d.join("blob.gif")).unwrap();
     assert_eq!(&bytes[..6], b"GIF89a");
-    let mut dec = gif::DecodeOptions::new()
-        .read_info(std::fs::File::open(d.join("blob.gif")).unwrap())
-        .unwrap();
-    assert_eq!((dec.width(), dec.height()), (40, 32));
-    let mut frames = 0;
-    let mut delays = Vec::new();
-    while let Some(f) = dec.read_next_frame().unwrap() {
-        frames += 1;
-        delays.push(f.delay);
-    }
-    assert_eq!(frames, 5);
-    assert!(delays.iter().all(|&d| d == 10), "{delays:?}");
+    use image::{AnimationDecoder as _, ImageDecoder as _};
+    let dec = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(&bytes)).unwrap();
+    assert_eq!(dec.dimensions(), (40, 32));
+    let frames = dec.into_frames().collect_frames().unwrap();
+    assert_eq!(frames.len(), 5);
+    // 10 frames per second: a delay of 100 ms each
+    let delays: Vec<(u32, u32)> = frames.iter().map(|f| f.delay().numer_denom_ms()).collect();
+    assert!(delays.iter().all(|&d| d == (100, 1)), "{delays:?}");
+    // opaque frames of the rendered size, not all the same (the blob breathes)
+    assert!(frames.iter().all(|f| f.buffer().dimensions() == (40, 32)));
+    assert!(frames
+        .iter()
+        .all(|f| f.buffer().pixels().all(|p| p[3] == 255)));
+    assert_ne!(frames[0].buffer(), frames[2].buffer());
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
     assert_eq!(s["frames"], 5);
