@@ -492,28 +492,27 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         _ => 0,
     };
     if let Some(p) = &a.stats {
-        let json = serde_json::json!({
-            "scene": anim.name(),
-            "backend": backend.name(),
-            "device": backend.device(),
-            "width": size.0,
-            "height": size.1,
-            "threads": threads,
-            "frames": frames,
-            "from": t0,
-            "to": t1,
-            "fps_playback": a.fps,
-            "frame_ms": median(&render_ms),
-            "frame_ms_all": render_ms,
-            "scene_ms_all": scene_ms,
-            "fps_render": fps_render,
-            "fps_wall": fps_wall,
-            "wall_s": wall_s,
-            "hit_pixels": hits,
-            "cell_tests": cells,
-        });
-        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)? + "\n";
-        fbs_core::output::write_atomic(p, text.as_bytes()).map_err(CliError::failure)?;
+        let stats = crate::stats::AnimateStats {
+            scene: anim.name(),
+            backend: backend.name(),
+            device: &backend.device(),
+            width: size.0,
+            height: size.1,
+            threads,
+            frames,
+            from: t0,
+            to: t1,
+            fps_playback: a.fps,
+            frame_ms: median(&render_ms),
+            frame_ms_all: &render_ms,
+            scene_ms_all: &scene_ms,
+            fps_render,
+            fps_wall,
+            wall_s,
+            hit_pixels: hits,
+            cell_tests: cells,
+        };
+        crate::stats::write(p, &stats)?;
     }
     eprintln!(
         "{}: {} frame{} of {}x{}, t = {}..{}, on {} ({}): {:.2} frames/s rendering (median {:.1} ms), {:.2} frames/s in all -> {}",

@@ -5,6 +5,7 @@
 mod animate;
 mod backends;
 mod render;
+mod stats;
 
 use std::process::ExitCode;
 

@@ -242,29 +242,29 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     };
     let med = median(&frames_ms);
     if let Some(p) = &a.stats {
-        let json = serde_json::json!({
-            "scene": scene.name,
-            "backend": backend.name(),
-            "method": method.name(),
-            "device": backend.device(),
-            "width": width,
-            "height": height,
-            "threads": threads,
-            "epsilon": view.epsilon,
-            "perturbations": scene.perturbation_count(),
-            "frame_ms": med,
-            "frame_ms_all": frames_ms,
-            "gpu_ms": if gpu_ms.is_empty() { serde_json::Value::Null } else { serde_json::json!(median(&gpu_ms)) },
-            "gpu_ms_all": gpu_ms,
-            "hit_pixels": frame.stats.hit_pixels,
-            "cell_tests": frame.stats.cell_tests,
-            "terms_evaluated": frame.stats.terms_evaluated,
-            "cell_tests_per_pixel": frame.stats.cell_tests as f64 / view.pixels() as f64,
-            "terms_per_pixel": frame.stats.terms_evaluated as f64 / view.pixels() as f64,
-            "image_hash": format!("{:016x}", frame.image_hash()),
-        });
-        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)? + "\n";
-        fbs_core::output::write_atomic(p, text.as_bytes()).map_err(io)?;
+        let pixels = view.pixels() as f64;
+        let stats = crate::stats::RenderStats {
+            scene: &scene.name,
+            backend: backend.name(),
+            method: method.name(),
+            device: &backend.device(),
+            width,
+            height,
+            threads,
+            epsilon: view.epsilon,
+            perturbations: scene.perturbation_count(),
+            frame_ms: med,
+            frame_ms_all: &frames_ms,
+            gpu_ms: (!gpu_ms.is_empty()).then(|| median(&gpu_ms)),
+            gpu_ms_all: &gpu_ms,
+            hit_pixels: frame.stats.hit_pixels,
+            cell_tests: frame.stats.cell_tests,
+            terms_evaluated: frame.stats.terms_evaluated,
+            cell_tests_per_pixel: frame.stats.cell_tests as f64 / pixels,
+            terms_per_pixel: frame.stats.terms_evaluated as f64 / pixels,
+            image_hash: format!("{:016x}", frame.image_hash()),
+        };
+        crate::stats::write(p, &stats)?;
     }
     eprintln!(
         "{}: {}x{} on {} ({}), {} frame{}, median {:.2} ms, {} hit pixels, {} cell tests -> {}",

@@ -1,5 +1,6 @@
 //! The float outputs by extension: `--depth` and `--normals` as `.exr` hold the same values as
 //! the `.npy` files of the same frame, NaN on misses included; other extensions are bad input.
+//! The `--stats` files of render and animate have their keys.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -149,4 +150,96 @@ fn unknown_float_extensions_exit_2_before_rendering() {
         assert!(e.contains(".npy") && e.contains(".exr"), "{e}");
         assert!(!d.join("s.png").exists() && !d.join(file).exists());
     }
+}
+
+/// The keys of a JSON object, sorted.
+fn keys(path: &Path) -> (Vec<String>, serde_json::Value) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+    k.sort();
+    (k, v)
+}
+
+#[test]
+fn stats_files_have_their_keys() {
+    let d = tmpdir("stats");
+    let o = run(
+        &[
+            "render", "sphere", "--size", "20x10", "--repeat", "2", "-o", "s.png", "--stats",
+            "r.json",
+        ],
+        &d,
+    );
+    assert_exit(&o, 0);
+    let (k, v) = keys(&d.join("r.json"));
+    let mut want = vec![
+        "scene",
+        "backend",
+        "method",
+        "device",
+        "width",
+        "height",
+        "threads",
+        "epsilon",
+        "perturbations",
+        "frame_ms",
+        "frame_ms_all",
+        "gpu_ms",
+        "gpu_ms_all",
+        "hit_pixels",
+        "cell_tests",
+        "terms_evaluated",
+        "cell_tests_per_pixel",
+        "terms_per_pixel",
+        "image_hash",
+    ];
+    want.sort();
+    assert_eq!(k, want);
+    assert_eq!(v["scene"], "sphere");
+    assert_eq!(v["method"], "taylor");
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(20), Some(10))
+    );
+    assert_eq!(v["frame_ms_all"].as_array().unwrap().len(), 2);
+    assert!(v["gpu_ms"].is_null(), "{v}"); // the CPU backend has no GPU time
+    assert_eq!(v["gpu_ms_all"], serde_json::json!([]));
+    let hash = v["image_hash"].as_str().unwrap();
+    assert!(hash.len() == 16 && hash.chars().all(|c| c.is_ascii_hexdigit()));
+    let per_pixel = v["cell_tests"].as_f64().unwrap() / 200.0;
+    assert_eq!(v["cell_tests_per_pixel"].as_f64().unwrap(), per_pixel);
+
+    let o = run(
+        &[
+            "animate", "sphere", "--frames", "2", "--size", "16x16", "-o", "a", "--stats", "a.json",
+        ],
+        &d,
+    );
+    assert_exit(&o, 0);
+    let (k, v) = keys(&d.join("a.json"));
+    let mut want = vec![
+        "scene",
+        "backend",
+        "device",
+        "width",
+        "height",
+        "threads",
+        "frames",
+        "from",
+        "to",
+        "fps_playback",
+        "frame_ms",
+        "frame_ms_all",
+        "scene_ms_all",
+        "fps_render",
+        "fps_wall",
+        "wall_s",
+        "hit_pixels",
+        "cell_tests",
+    ];
+    want.sort();
+    assert_eq!(k, want);
+    assert_eq!(v["frames"], 2);
+    assert_eq!(v["scene_ms_all"].as_array().unwrap().len(), 2);
 }
