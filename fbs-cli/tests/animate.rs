@@ -1,4 +1,4 @@
-//! Animation end to end: `fbs animate` (GIF, PNG sequence, MP4 without ffmpeg, errors),
+//! Animation end to end: `fbs animate` (GIF, PNG sequence, MP4 with and without ffmpeg, errors),
 //! `fbs render --frame`, and morphs and offsets rendered by the CPU backend against their
 //! sources and closed forms.
 
@@ -164,31 +164,123 @@ fn animate_writes_a_png_sequence() {
 }
 
 #[test]
-fn mp4_needs_ffmpeg() {
+fn mp4_without_ffmpeg_is_a_clear_error() {
+    let d = tmpdir("mp4-none");
+    // a PATH without ffmpeg on it
+    let empty = d.join("empty-path");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = fbs()
+        .args([
+            "animate", "sphere", "--frames", "2", "--size", "16x16", "-o", "a.mp4",
+        ])
+        .env("PATH", &empty)
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert_exit(&o, 1);
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("error: ") && e.contains("ffmpeg is not installed"),
+        "{e}"
+    );
+    assert!(e.contains(".gif") && e.contains("PNG sequence"), "{e}");
+    assert!(!d.join("a.mp4").exists());
+}
+
+/// Whether `tool -version` runs.
+fn have(tool: &str) -> bool {
+    Command::new(tool)
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// The first video stream of `path` as ffprobe sees it: (frames decoded, width, height,
+/// frame rate, codec).
+fn probe(path: &Path) -> (u64, u64, u64, String, String) {
+    let o = Command::new("ffprobe")
+        .args([
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-count_frames",
+            "-show_entries",
+            "stream=nb_read_frames,width,height,r_frame_rate,codec_name",
+            "-of",
+            "json",
+        ])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["streams"][0];
+    let num = |k: &str| -> u64 {
+        match &s[k] {
+            serde_json::Value::String(t) => t.parse().unwrap(),
+            other => other.as_u64().unwrap_or_else(|| panic!("{k}: {v}")),
+        }
+    };
+    (
+        num("nb_read_frames"),
+        num("width"),
+        num("height"),
+        s["r_frame_rate"].as_str().unwrap().to_string(),
+        s["codec_name"].as_str().unwrap().to_string(),
+    )
+}
+
+#[test]
+fn mp4_has_the_frames_and_size() {
+    if !(have("ffmpeg") && have("ffprobe")) {
+        // `.ci/test` installs Debian's ffmpeg, so under CI its absence is a failure
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "ffmpeg and ffprobe must be installed under CI (.ci/test installs them)"
+        );
+        eprintln!("skipped: ffmpeg or ffprobe not installed (CI installs them)");
+        return;
+    }
     let d = tmpdir("mp4");
+    std::fs::write(d.join("blob.toml"), BLOB).unwrap();
     let o = run(
         &[
-            "animate", "sphere", "--frames", "2", "--size", "16x16", "-o", "a.mp4",
+            "animate",
+            "blob.toml",
+            "--frames",
+            "7",
+            "--fps",
+            "12",
+            "--threads",
+            "1",
+            "-o",
+            "blob.mp4",
         ],
         &d,
     );
-    let have_ffmpeg = Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if have_ffmpeg {
-        assert_exit(&o, 0);
-        assert!(std::fs::metadata(d.join("a.mp4")).unwrap().len() > 0);
-    } else {
-        assert_exit(&o, 1);
-        let e = stderr(&o);
-        assert!(
-            e.starts_with("error: ") && e.contains("ffmpeg is not installed"),
-            "{e}"
-        );
-        assert!(e.contains(".gif") && e.contains("PNG sequence"), "{e}");
-        assert!(!d.join("a.mp4").exists());
-    }
+    assert_exit(&o, 0);
+    assert_eq!(
+        probe(&d.join("blob.mp4")),
+        (7, 40, 32, "12/1".to_string(), "h264".to_string())
+    );
+    // an odd size is padded to even sides (H.264 with 4:2:0 chroma needs them)
+    let o = run(
+        &[
+            "animate", "sphere", "--frames", "3", "--fps", "5", "--size", "21x15", "-o", "odd.mp4",
+        ],
+        &d,
+    );
+    assert_exit(&o, 0);
+    assert_eq!(
+        probe(&d.join("odd.mp4")),
+        (3, 22, 16, "5/1".to_string(), "h264".to_string())
+    );
+    let names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
 }
 
 #[test]
