@@ -14,6 +14,9 @@ use fbs_core::{FlatScene, Frame, RayCaster, Scene, View};
 use fbs_cpu::{CpuCaster, Method};
 use fbs_tests::{Reference, Tolerances};
 
+use serde::{Deserialize, Serialize};
+
+use crate::csv::{num, Layout};
 use crate::BenchError;
 
 /// The scenes of the accuracy study, by name.
@@ -240,131 +243,153 @@ pub const HEADER: &[&str] = &[
     "note",
 ];
 
-/// The text of an error CSV.
-pub fn format_rows(rows: &[ErrRow]) -> String {
-    let mut s = HEADER.join(",");
-    s.push('\n');
-    for r in rows {
-        let e = &r.errors;
-        let fields = [
-            crate::csv::escape(&r.scene),
-            crate::csv::escape(&r.method),
-            crate::csv::escape(&r.param),
-            crate::csv::escape(&r.series),
-            crate::csv::escape(&r.backend),
-            r.width.to_string(),
-            r.height.to_string(),
-            format!("{:.4}", r.ms),
-            format!("{:e}", e.mean_depth_error),
-            format!("{:e}", e.max_depth_error),
-            e.missed.to_string(),
-            e.false_hits.to_string(),
-            format!("{:.6}", e.mean_normal_error),
-            format!("{:.6}", e.max_normal_error),
-            e.reference_hits.to_string(),
-            e.pixels.to_string(),
-            e.excused.to_string(),
-            crate::csv::escape(&r.note),
-        ];
-        s.push_str(&fields.join(","));
-        s.push('\n');
-    }
-    s
+/// A row as an error CSV has it, every column by name; when read, a missing or empty column
+/// is empty text, no count or a NaN number.
+#[derive(Debug, Serialize, Deserialize)]
+struct ErrRecord {
+    #[serde(default)]
+    scene: String,
+    #[serde(default)]
+    method: String,
+    #[serde(default)]
+    param: String,
+    #[serde(default)]
+    series: String,
+    #[serde(default)]
+    backend: String,
+    #[serde(default)]
+    width: Option<u32>,
+    #[serde(default)]
+    height: Option<u32>,
+    #[serde(default = "nan", deserialize_with = "nan_if_empty")]
+    #[serde(serialize_with = "num::fixed4")]
+    ms: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_empty")]
+    #[serde(serialize_with = "num::exp")]
+    mean_depth_error: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_empty")]
+    #[serde(serialize_with = "num::exp")]
+    max_depth_error: f64,
+    #[serde(default)]
+    missed: Option<usize>,
+    #[serde(default)]
+    false_hits: Option<usize>,
+    #[serde(default = "nan", deserialize_with = "nan_if_empty")]
+    #[serde(serialize_with = "num::fixed6")]
+    mean_normal_error: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_empty")]
+    #[serde(serialize_with = "num::fixed6")]
+    max_normal_error: f64,
+    #[serde(default)]
+    reference_hits: Option<usize>,
+    #[serde(default)]
+    pixels: Option<usize>,
+    #[serde(default)]
+    excused_tangent: Option<usize>,
+    #[serde(default, serialize_with = "num::one_line")]
+    note: String,
 }
 
-/// Parse an error CSV (columns found by name, so extra columns are allowed).
-pub fn parse_rows(path: &Path, text: &str) -> Result<Vec<ErrRow>, BenchError> {
-    let bad = |line: usize, msg: String| BenchError::Csv {
-        path: path.to_path_buf(),
-        line,
-        msg,
-    };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, head) = lines
-        .next()
-        .ok_or_else(|| bad(1, "empty file: expected a header line".into()))?;
-    let head = crate::csv::split_line(head).map_err(|m| bad(1, m))?;
-    let col = |name: &str| head.iter().position(|h| h.trim() == name);
-    let need = [
-        "scene",
-        "method",
-        "backend",
-        "ms",
-        "max_depth_error",
-        "missed",
-        "false_hits",
-    ];
-    for n in need {
-        if col(n).is_none() {
-            return Err(bad(
-                1,
-                format!("no column `{n}` (needs at least {})", need.join(", ")),
-            ));
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// An empty number field reads as NaN.
+fn nan_if_empty<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+impl From<&ErrRow> for ErrRecord {
+    fn from(r: &ErrRow) -> ErrRecord {
+        let e = &r.errors;
+        ErrRecord {
+            scene: r.scene.clone(),
+            method: r.method.clone(),
+            param: r.param.clone(),
+            series: r.series.clone(),
+            backend: r.backend.clone(),
+            width: Some(r.width),
+            height: Some(r.height),
+            ms: r.ms,
+            mean_depth_error: e.mean_depth_error,
+            max_depth_error: e.max_depth_error,
+            missed: Some(e.missed),
+            false_hits: Some(e.false_hits),
+            mean_normal_error: e.mean_normal_error,
+            max_normal_error: e.max_normal_error,
+            reference_hits: Some(e.reference_hits),
+            pixels: Some(e.pixels),
+            excused_tangent: Some(e.excused),
+            note: r.note.clone(),
         }
     }
-    let mut rows = Vec::new();
-    for (i, line) in lines {
-        let ln = i + 1;
-        let f = crate::csv::split_line(line).map_err(|m| bad(ln, m))?;
-        let get = |name: &str| {
-            col(name)
-                .and_then(|c| f.get(c))
-                .map(|s| s.trim().to_string())
-                .unwrap_or_default()
-        };
-        let num = |name: &str| -> Result<f64, BenchError> {
-            let s = get(name);
-            if s.is_empty() {
-                return Ok(f64::NAN);
-            }
-            s.parse::<f64>()
-                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a number")))
-        };
-        let int = |name: &str| -> Result<usize, BenchError> {
-            let s = get(name);
-            if s.is_empty() {
-                return Ok(0);
-            }
-            s.parse::<usize>()
-                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a count")))
-        };
-        let method = get("method");
-        let series = Some(get("series"))
+}
+
+impl From<ErrRecord> for ErrRow {
+    fn from(r: ErrRecord) -> ErrRow {
+        let series = Some(r.series)
             .filter(|s| !s.is_empty())
-            .unwrap_or_else(|| method.clone());
-        rows.push(ErrRow {
-            scene: get("scene"),
-            method,
-            param: get("param"),
+            .unwrap_or_else(|| r.method.clone());
+        ErrRow {
+            scene: r.scene,
+            method: r.method,
+            param: r.param,
             series,
-            backend: get("backend"),
-            width: int("width")? as u32,
-            height: int("height")? as u32,
-            ms: num("ms")?,
+            backend: r.backend,
+            width: r.width.unwrap_or(0),
+            height: r.height.unwrap_or(0),
+            ms: r.ms,
             errors: Errors {
-                pixels: int("pixels")?,
-                reference_hits: int("reference_hits")?,
-                mean_depth_error: num("mean_depth_error")?,
-                max_depth_error: num("max_depth_error")?,
-                missed: int("missed")?,
-                false_hits: int("false_hits")?,
-                mean_normal_error: num("mean_normal_error")?,
-                max_normal_error: num("max_normal_error")?,
-                excused: int("excused_tangent")?,
+                pixels: r.pixels.unwrap_or(0),
+                reference_hits: r.reference_hits.unwrap_or(0),
+                mean_depth_error: r.mean_depth_error,
+                max_depth_error: r.max_depth_error,
+                missed: r.missed.unwrap_or(0),
+                false_hits: r.false_hits.unwrap_or(0),
+                mean_normal_error: r.mean_normal_error,
+                max_normal_error: r.max_normal_error,
+                excused: r.excused_tangent.unwrap_or(0),
             },
-            note: get("note"),
-        });
+            note: r.note,
+        }
     }
-    Ok(rows)
+}
+
+/// The columns an error CSV must have.
+const NEED: &[&str] = &[
+    "scene",
+    "method",
+    "backend",
+    "ms",
+    "max_depth_error",
+    "missed",
+    "false_hits",
+];
+
+/// The text of an error CSV (`accuracy.csv`, `stability.csv`).
+pub fn format_rows(rows: &[ErrRow]) -> Result<String, BenchError> {
+    let records: Vec<ErrRecord> = rows.iter().map(ErrRecord::from).collect();
+    crate::csv::to_text(Path::new("accuracy.csv"), HEADER, &records)
+}
+
+/// Parse an error CSV (columns found by name, so extra columns are allowed, and short
+/// records read as empty where they end).
+pub fn parse_rows(path: &Path, text: &str) -> Result<Vec<ErrRow>, BenchError> {
+    let layout = Layout {
+        written: HEADER,
+        required: NEED,
+        exact: false,
+        flexible: true,
+    };
+    Ok(crate::csv::from_text::<ErrRecord>(path, text, &layout)?
+        .into_iter()
+        .map(|(_, r)| ErrRow::from(r))
+        .collect())
 }
 
 /// Read an error CSV.
 pub fn read_rows(path: &Path) -> Result<Vec<ErrRow>, BenchError> {
-    let text = std::fs::read_to_string(path).map_err(|e| BenchError::io(path, e))?;
-    parse_rows(path, &text)
+    parse_rows(path, &crate::csv::read_text(path)?)
 }
 
 /// A timed render: the last frame and the median wall time of `frames` renders after one
@@ -503,7 +528,7 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
             }
             progress(&row);
             rows.push(row);
-            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
+            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows)?.as_bytes())?;
         }
         for p in peers.iter_mut() {
             let view = View::new(o.size.0, o.size.1);
@@ -524,7 +549,7 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
             }
             progress(&row);
             rows.push(row);
-            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows).as_bytes())?;
+            crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows)?.as_bytes())?;
         }
     }
     write_readme(&o.out, "accuracy", &o.command, o, &rows)?;
@@ -623,4 +648,29 @@ pub fn cli(a: &crate::args::AccuracyArgs, command: String) -> Result<(), BenchEr
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_is_the_record_fields() {
+        let row = ErrRow {
+            scene: "s".into(),
+            method: "taylor".into(),
+            param: String::new(),
+            series: "taylor".into(),
+            backend: "cpu".into(),
+            width: 1,
+            height: 1,
+            ms: 1.0,
+            errors: Errors::default(),
+            note: String::new(),
+        };
+        let mut w = ::csv::Writer::from_writer(Vec::new());
+        w.serialize(ErrRecord::from(&row)).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        assert_eq!(text.lines().next().unwrap(), HEADER.join(","));
+    }
 }

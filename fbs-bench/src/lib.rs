@@ -37,6 +37,7 @@ pub mod peers;
 pub mod plot;
 pub mod report;
 pub mod scaleplot;
+pub mod scalerows;
 pub mod scaling;
 pub mod stability;
 pub mod stats;

@@ -21,7 +21,7 @@
 //! issue #8); the charts are drawn from the CSV alone ([`crate::scaleplot`], also
 //! `fbs-bench plot-scaling DIR`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use fbs_core::{builtin, FlatScene, Frame, Scene, View};
@@ -33,6 +33,8 @@ use crate::backends::{self, Running, Skipped};
 use crate::meta::{self, UtcTime};
 use crate::BenchError;
 
+pub use crate::scalerows::{format, parse, read, write, ScalingRow, HEADER, REQUIRED};
+
 /// The CSV file a scaling run writes into its folder.
 pub const CSV_NAME: &str = "scaling.csv";
 
@@ -42,34 +44,6 @@ pub const CPU: &str = "cpu";
 /// The registry names of the peer renderers, started by [`backends::start_peers`] with
 /// `--threads` threads.
 pub const PEERS: &[&str] = &["fidget"];
-
-/// The columns of `scaling.csv`, in order.
-pub const HEADER: &[&str] = &[
-    "family",
-    "n",
-    "scene",
-    "backend",
-    "device",
-    "width",
-    "height",
-    "ms",
-    "min_ms",
-    "frame_ms",
-    "frames",
-    "cells_per_pixel",
-    "terms_per_pixel",
-    "hit_pixels",
-    "reference_hits",
-    "missed",
-    "false_hits",
-    "max_depth_error",
-    "mean_depth_error",
-    "mean_normal_error",
-    "max_normal_error",
-    "excused_tangent",
-    "depth_off_pixels",
-    "note",
-];
 
 /// A pixel both hit counts in `depth_off_pixels` when its depth differs from the reference's
 /// by more than this (scene units; the view volume is 2 wide).
@@ -87,9 +61,6 @@ pub fn depth_off_pixels(reference: &Reference, frame: &Frame) -> u64 {
         )
         .count() as u64
 }
-
-/// The columns [`parse`] needs; the others may be missing (older or hand-made files).
-pub const REQUIRED: &[&str] = &["family", "n", "scene", "backend", "ms"];
 
 /// One scene of a scaling run.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -126,229 +97,6 @@ pub fn scenes(paper: &[usize], bumps: &[usize], sphere: bool) -> Vec<ScaleScene>
         }
     }
     v
-}
-
-/// One row of `scaling.csv`: one scene on one backend.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScalingRow {
-    /// `paper`, `bumps` or `sphere`.
-    pub family: String,
-    /// Number of perturbations.
-    pub n: usize,
-    /// Scene name.
-    pub scene: String,
-    /// Registry name of the backend.
-    pub backend: String,
-    /// `RayCaster::device()`.
-    pub device: String,
-    /// Image width.
-    pub width: u32,
-    /// Image height.
-    pub height: u32,
-    /// Median wall time of `render()` over the timed frames, ms (NaN: not run).
-    pub ms: f64,
-    /// The fastest of those frames, ms (NaN: not run, or not recorded by an older run): on a
-    /// shared machine the least disturbed frame, a steadier reading than the median.
-    pub min_ms: f64,
-    /// Median of the backend's own `FrameStats::frame_ms` (without scene upload), ms.
-    pub frame_ms: f64,
-    /// Frames timed (1 when the warm-up frame was over the budget).
-    pub frames: u32,
-    /// `FrameStats::cell_tests` per pixel of the image (`None`: the backend does not count).
-    pub cells_per_pixel: Option<f64>,
-    /// `FrameStats::terms_evaluated` per pixel of the image (`None`: not counted).
-    pub terms_per_pixel: Option<f64>,
-    /// Pixels hit (`None`: not run).
-    pub hit_pixels: Option<u64>,
-    /// Errors against the exact reference (`None` without `--check` or when not run).
-    pub errors: Option<Errors>,
-    /// With the errors: the pixels both hit whose depth is off by more than [`DEPTH_OFF`].
-    pub depth_off_pixels: Option<u64>,
-    /// Empty, or what went wrong or was skipped.
-    pub note: String,
-}
-
-impl ScalingRow {
-    /// Whether the row has a frame time.
-    pub fn ran(&self) -> bool {
-        self.ms.is_finite()
-    }
-}
-
-/// A number in its shortest exact form (exponent notation below 1e-3); empty for NaN.
-fn num(v: f64) -> String {
-    if v.is_finite() && v != 0.0 && v.abs() < 1e-3 {
-        format!("{v:e}")
-    } else if v.is_finite() {
-        format!("{v}")
-    } else {
-        String::new()
-    }
-}
-
-/// The text of `scaling.csv` (numbers in their shortest exact form; empty where unknown).
-pub fn format(rows: &[ScalingRow]) -> String {
-    use crate::csv::escape;
-    let mut s = HEADER.join(",");
-    s.push('\n');
-    for r in rows {
-        let e = r.errors.as_ref();
-        let fields = [
-            escape(&r.family),
-            r.n.to_string(),
-            escape(&r.scene),
-            escape(&r.backend),
-            escape(&r.device),
-            r.width.to_string(),
-            r.height.to_string(),
-            num(r.ms),
-            num(r.min_ms),
-            num(r.frame_ms),
-            r.frames.to_string(),
-            r.cells_per_pixel.map(num).unwrap_or_default(),
-            r.terms_per_pixel.map(num).unwrap_or_default(),
-            r.hit_pixels.map(|v| v.to_string()).unwrap_or_default(),
-            e.map(|e| e.reference_hits.to_string()).unwrap_or_default(),
-            e.map(|e| e.missed.to_string()).unwrap_or_default(),
-            e.map(|e| e.false_hits.to_string()).unwrap_or_default(),
-            e.map(|e| num(e.max_depth_error)).unwrap_or_default(),
-            e.map(|e| num(e.mean_depth_error)).unwrap_or_default(),
-            e.map(|e| num(e.mean_normal_error)).unwrap_or_default(),
-            e.map(|e| num(e.max_normal_error)).unwrap_or_default(),
-            e.map(|e| e.excused.to_string()).unwrap_or_default(),
-            r.depth_off_pixels
-                .map(|v| v.to_string())
-                .unwrap_or_default(),
-            escape(&r.note),
-        ];
-        s.push_str(&fields.join(","));
-        s.push('\n');
-    }
-    s
-}
-
-/// Parse the text of `scaling.csv` (`path` only names it in errors). Columns are found by
-/// name: [`REQUIRED`] must be there, the others may be missing or empty.
-pub fn parse(path: &Path, text: &str) -> Result<Vec<ScalingRow>, BenchError> {
-    let bad = |line: usize, msg: String| BenchError::Csv {
-        path: path.to_path_buf(),
-        line,
-        msg,
-    };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (h0, head) = lines.next().ok_or_else(|| {
-        bad(
-            1,
-            format!("empty file: expected the header `{}`", HEADER.join(",")),
-        )
-    })?;
-    let head =
-        crate::csv::split_line(head.trim_start_matches('\u{feff}')).map_err(|m| bad(h0 + 1, m))?;
-    let col = |name: &str| head.iter().position(|h| h.trim() == name);
-    for n in REQUIRED {
-        if col(n).is_none() {
-            return Err(bad(
-                h0 + 1,
-                format!(
-                    "no column `{n}` (needs at least {}; written: {})",
-                    REQUIRED.join(", "),
-                    HEADER.join(",")
-                ),
-            ));
-        }
-    }
-    let mut rows = Vec::new();
-    for (i, line) in lines {
-        let ln = i + 1;
-        let f = crate::csv::split_line(line).map_err(|m| bad(ln, m))?;
-        if f.len() != head.len() {
-            return Err(bad(
-                ln,
-                format!("{} fields; the header has {}", f.len(), head.len()),
-            ));
-        }
-        let get = |name: &str| {
-            col(name)
-                .and_then(|c| f.get(c))
-                .map(|s| s.trim().to_string())
-                .unwrap_or_default()
-        };
-        let opt_f = |name: &str| -> Result<Option<f64>, BenchError> {
-            let s = get(name);
-            if s.is_empty() {
-                return Ok(None);
-            }
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| !v.is_nan())
-                .map(Some)
-                .ok_or_else(|| bad(ln, format!("column `{name}`: `{s}` is not a number")))
-        };
-        let opt_u = |name: &str| -> Result<Option<u64>, BenchError> {
-            let s = get(name);
-            if s.is_empty() {
-                return Ok(None);
-            }
-            s.parse::<u64>()
-                .map(Some)
-                .map_err(|_| bad(ln, format!("column `{name}`: `{s}` is not a count")))
-        };
-        let n = opt_u("n")?.ok_or_else(|| bad(ln, "column `n` is empty".into()))? as usize;
-        let ms = opt_f("ms")?.unwrap_or(f64::NAN);
-        if ms < 0.0 {
-            return Err(bad(ln, format!("column `ms`: `{ms}` is negative")));
-        }
-        let width = opt_u("width")?.unwrap_or(0) as u32;
-        let height = opt_u("height")?.unwrap_or(0) as u32;
-        let errors = match opt_u("missed")? {
-            None => None,
-            Some(missed) => Some(Errors {
-                pixels: width as usize * height as usize,
-                reference_hits: opt_u("reference_hits")?.unwrap_or(0) as usize,
-                mean_depth_error: opt_f("mean_depth_error")?.unwrap_or(f64::NAN),
-                max_depth_error: opt_f("max_depth_error")?.unwrap_or(f64::NAN),
-                missed: missed as usize,
-                false_hits: opt_u("false_hits")?.unwrap_or(0) as usize,
-                mean_normal_error: opt_f("mean_normal_error")?.unwrap_or(f64::NAN),
-                max_normal_error: opt_f("max_normal_error")?.unwrap_or(f64::NAN),
-                excused: opt_u("excused_tangent")?.unwrap_or(0) as usize,
-            }),
-        };
-        rows.push(ScalingRow {
-            family: get("family"),
-            n,
-            scene: get("scene"),
-            backend: get("backend"),
-            device: get("device"),
-            width,
-            height,
-            ms,
-            min_ms: opt_f("min_ms")?.unwrap_or(f64::NAN),
-            frame_ms: opt_f("frame_ms")?.unwrap_or(f64::NAN),
-            frames: opt_u("frames")?.unwrap_or(0) as u32,
-            cells_per_pixel: opt_f("cells_per_pixel")?,
-            terms_per_pixel: opt_f("terms_per_pixel")?,
-            hit_pixels: opt_u("hit_pixels")?,
-            errors,
-            depth_off_pixels: opt_u("depth_off_pixels")?,
-            note: get("note"),
-        });
-    }
-    Ok(rows)
-}
-
-/// Write `scaling.csv` (atomically).
-pub fn write(path: &Path, rows: &[ScalingRow]) -> Result<(), BenchError> {
-    crate::write_atomic(path, format(rows).as_bytes())
-}
-
-/// Read `scaling.csv`.
-pub fn read(path: &Path) -> Result<Vec<ScalingRow>, BenchError> {
-    let text = std::fs::read_to_string(path).map_err(|e| BenchError::io(path, e))?;
-    parse(path, &text)
 }
 
 /// Options of a scaling run (the flags, resolved).

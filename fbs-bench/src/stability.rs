@@ -435,9 +435,9 @@ pub fn run(o: &StabilityOptions) -> Result<Vec<ErrRow>, BenchError> {
                 worst_files.push(path);
             }
         }
-        crate::write_atomic(&o.out.join("stability.csv"), format_rows(&rows).as_bytes())?;
+        crate::write_atomic(&o.out.join("stability.csv"), format_rows(&rows)?.as_bytes())?;
     }
-    crate::write_atomic(&o.out.join("stability.csv"), format_rows(&rows).as_bytes())?;
+    crate::write_atomic(&o.out.join("stability.csv"), format_rows(&rows)?.as_bytes())?;
     write_readme(&o.out, o, &rows, &skipped)?;
     Ok(rows)
 }

@@ -145,8 +145,16 @@ fn synthetic_csv_to_charts() {
         row("b", "sphere", "sphere x0.5", 2.0, 0.1, 100),
         row("b", "sphere", "sphere x1", 4.0, 1e-5, 0),
     ];
-    std::fs::write(dir.join("accuracy.csv"), accuracy::format_rows(&rows)).unwrap();
-    std::fs::write(dir.join("stability.csv"), accuracy::format_rows(&rows)).unwrap();
+    std::fs::write(
+        dir.join("accuracy.csv"),
+        accuracy::format_rows(&rows).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("stability.csv"),
+        accuracy::format_rows(&rows).unwrap(),
+    )
+    .unwrap();
     // the CSV round-trips
     let back = accuracy::read_rows(&dir.join("accuracy.csv")).unwrap();
     assert_eq!(back.len(), rows.len());

@@ -106,3 +106,75 @@ fn tempdir(tag: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Every file under `dir`, recursively.
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            v.extend(walk(&p));
+        } else {
+            v.push(p);
+        }
+    }
+    v.sort();
+    v
+}
+
+/// The committed runs under docs/bench read, and written again they give the same text
+/// byte for byte where their header is today's (so what is read is what was written), and
+/// the same rows where it is an older one.
+#[test]
+fn committed_csvs_read_back_the_same() {
+    use fbs_bench::{accuracy, scaling};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/bench");
+    let mut seen = [0usize; 4];
+    for f in walk(&root) {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        let first = text.lines().next().unwrap_or_default().to_string();
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        let (again, current) = match name.as_str() {
+            "raw.csv" => {
+                seen[0] += 1;
+                let rows = csv::read_raw(&f).unwrap();
+                let again = csv::format_raw(&rows).unwrap();
+                assert_eq!(csv::parse_raw(&f, &again).unwrap(), rows);
+                (again, RAW_HEADER.join(","))
+            }
+            "agreement.csv" => {
+                seen[1] += 1;
+                let rows = csv::read_agreement(&f).unwrap();
+                let again = csv::format_agreement(&rows).unwrap();
+                assert_eq!(csv::parse_agreement(&f, &again).unwrap(), rows);
+                (again, csv::AGREEMENT_HEADER.join(","))
+            }
+            "scaling.csv" => {
+                seen[2] += 1;
+                let rows = scaling::read(&f).unwrap();
+                let again = scaling::format(&rows).unwrap();
+                let back = scaling::parse(&f, &again).unwrap();
+                // NaN != NaN: compare the rows' text
+                assert_eq!(format!("{back:?}"), format!("{rows:?}"), "{}", f.display());
+                (again, scaling::HEADER.join(","))
+            }
+            "accuracy.csv" | "stability.csv" => {
+                seen[3] += 1;
+                let rows = accuracy::read_rows(&f).unwrap();
+                let again = accuracy::format_rows(&rows).unwrap();
+                let back = accuracy::parse_rows(&f, &again).unwrap();
+                assert_eq!(format!("{back:?}"), format!("{rows:?}"), "{}", f.display());
+                (again, accuracy::HEADER.join(","))
+            }
+            _ => continue,
+        };
+        if first == current {
+            assert!(
+                again == text,
+                "{} is not written back as it was",
+                f.display()
+            );
+        }
+    }
+    assert!(seen.iter().all(|&n| n > 0), "{seen:?}");
+}

@@ -101,7 +101,7 @@ fn synthetic() -> Vec<ScalingRow> {
 #[test]
 fn csv_round_trip() {
     let rows = synthetic();
-    let text = scaling::format(&rows);
+    let text = scaling::format(&rows).unwrap();
     assert!(text.starts_with(&HEADER.join(",")));
     let back = scaling::parse(Path::new("scaling.csv"), &text).unwrap();
     assert_eq!(back.len(), rows.len());
@@ -116,7 +116,7 @@ fn csv_round_trip() {
             assert_eq!(a.depth_off_pixels, b.depth_off_pixels);
         }
     }
-    assert_eq!(scaling::format(&back), text);
+    assert_eq!(scaling::format(&back).unwrap(), text);
     // columns are found by name: a reordered file with only the required ones reads
     let minimal = "scene,n,family,backend,ms\npaper-4,4,paper,cpu,1.5\n";
     let r = scaling::parse(Path::new("m.csv"), minimal).unwrap();
