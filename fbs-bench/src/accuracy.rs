@@ -105,6 +105,13 @@ pub fn method_grid() -> Vec<MethodRun> {
     v
 }
 
+/// The error for a `--scenes` entry that is neither a built-in nor a scene file.
+fn unknown(entry: &str) -> BenchError {
+    BenchError::Usage(format!(
+        "unknown scene `{entry}`: expected sphere, paper-N, bumps-N, csg-drill or a .toml scene file"
+    ))
+}
+
 /// A scene of the accuracy study by name: the built-ins `sphere`, `paper-N`, `bumps-N`, and
 /// `csg-drill` (the conformance case `difference_perturbed`: a bumpy sphere drilled by a bumpy
 /// cylinder).
@@ -460,7 +467,7 @@ pub struct AccuracyOptions {
     pub size: (u32, u32),
     /// Output folder.
     pub out: PathBuf,
-    /// Scene names.
+    /// Scene names and scene files ([`crate::scenefile`]).
     pub scenes: Vec<String>,
     /// Timed frames per point (median).
     pub frames: u32,
@@ -483,21 +490,28 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
     for s in &peers_skipped {
         eprintln!("accuracy: peer {} skipped: {}", s.name, s.reason);
     }
-    for name in &o.scenes {
-        let scene = accuracy_scene(name).ok_or_else(|| {
-            BenchError::Usage(format!(
-                "unknown scene `{name}`: expected sphere, paper-N, bumps-N or csg-drill"
-            ))
-        })?;
-        let flat = FlatScene::lower(&scene)?;
+    let files = crate::scenefile::load_all(&o.scenes, &[], o.size.0, o.size.1)?;
+    for entry in &o.scenes {
+        let (name, scene, flat) = match files.iter().find(|f| f.path.as_os_str() == entry.as_str())
+        {
+            Some(f) => (f.name().to_string(), f.scene.clone(), f.flat.clone()),
+            None => {
+                let scene = accuracy_scene(entry).ok_or_else(|| unknown(entry))?;
+                let flat = FlatScene::lower(&scene)?;
+                (entry.clone(), scene, flat)
+            }
+        };
+        let name = &name;
+        // a scene file's camera and precision; the built-ins' are View::new's
+        let base = crate::scenefile::view_of(&scene, o.size.0, o.size.1);
         // The reference is exact (it does not use the view's epsilon): one per scene.
-        let reference = Reference::render(&flat, &View::new(o.size.0, o.size.1))
-            .map_err(|e| BenchError::Usage(e.to_string()))?;
+        let reference =
+            Reference::render(&flat, &base).map_err(|e| BenchError::Usage(e.to_string()))?;
         let mut slow: Vec<String> = Vec::new();
         for run in &grid {
             let view = View {
                 epsilon: run.epsilon,
-                ..View::new(o.size.0, o.size.1)
+                ..base
             };
             let mut caster = CpuCaster::with_method(Some(o.threads), run.method)
                 .map_err(|e| BenchError::Usage(e.to_string()))?;
@@ -531,7 +545,7 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
             crate::write_atomic(&o.out.join("accuracy.csv"), format_rows(&rows)?.as_bytes())?;
         }
         for p in peers.iter_mut() {
-            let view = View::new(o.size.0, o.size.1);
+            let view = base;
             let mut row = blank_row(
                 name,
                 &p.name,
@@ -623,10 +637,8 @@ pub fn cli(a: &crate::args::AccuracyArgs, command: String) -> Result<(), BenchEr
         ))
     });
     for s in &a.scenes {
-        if accuracy_scene(s).is_none() {
-            return Err(BenchError::Usage(format!(
-                "unknown scene `{s}`: expected sphere, paper-N, bumps-N or csg-drill"
-            )));
+        if !crate::scenefile::is_file(s) && accuracy_scene(s).is_none() {
+            return Err(unknown(s));
         }
     }
     let o = AccuracyOptions {

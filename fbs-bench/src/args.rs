@@ -92,6 +92,12 @@ pub struct ScalingArgs {
     /// Also render the built-in `sphere`.
     #[arg(long)]
     pub sphere: bool,
+    /// Scene files (comma-separated .toml paths), rendered after the built-ins, each one
+    /// scene named by its file stem, with its own camera (orthographic or perspective) and
+    /// epsilon at --size; the peer renderers (fidget, with --features peers) render the same
+    /// files. `--paper none --bumps none --scenes my.toml` renders only the file.
+    #[arg(long, value_delimiter = ',', value_name = "FILES")]
+    pub scenes: Vec<String>,
     /// Backends (comma-separated; see `fbs-bench backends`). Default: every registered backend
     /// but cpu1 (cpu, the GPU backends, peers); those not built or unable to start here are
     /// skipped with a message and listed in the README.
@@ -162,11 +168,20 @@ impl ScalingArgs {
 
     /// Checks clap cannot express.
     pub fn validate(&self) -> Result<(), BenchError> {
-        if self.paper.0.is_empty() && self.bumps.0.is_empty() && !self.sphere {
+        if self.paper.0.is_empty()
+            && self.bumps.0.is_empty()
+            && !self.sphere
+            && self.scenes.is_empty()
+        {
             return Err(BenchError::Usage(
-                "nothing to render: --paper and --bumps are both `none` and --sphere is not given"
+                "nothing to render: --paper and --bumps are both `none`, and neither --sphere nor --scenes is given"
                     .into(),
             ));
+        }
+        if let Some(s) = self.scenes.iter().find(|s| !crate::scenefile::is_file(s)) {
+            return Err(BenchError::Usage(format!(
+                "--scenes `{s}`: not a scene file (expected a path to a .toml file; the built-ins are --paper, --bumps and --sphere)"
+            )));
         }
         if matches!(&self.backends, Some(b) if b.is_empty()) {
             return Err(BenchError::Usage(
@@ -186,7 +201,9 @@ pub struct AccuracyArgs {
     /// Output folder [default: results/accuracy-<YYYY-MM-DD>/].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Scenes (comma-separated): sphere, paper-N, bumps-N, csg-drill.
+    /// Scenes (comma-separated): sphere, paper-N, bumps-N, csg-drill, or scene files (.toml;
+    /// each one scene named by its file stem, rendered with its own camera at --size); the
+    /// peer renderers (fidget, with --features peers) render the same scenes.
     #[arg(
         long,
         value_delimiter = ',',

@@ -39,6 +39,7 @@ pub mod report;
 pub mod scaleplot;
 pub mod scalerows;
 pub mod scaling;
+pub mod scenefile;
 pub mod stability;
 pub mod stats;
 

@@ -31,6 +31,7 @@ use crate::accuracy::{errors, Errors};
 use crate::args::ScalingArgs;
 use crate::backends::{self, Running, Skipped};
 use crate::meta::{self, UtcTime};
+use crate::scenefile::SceneFile;
 use crate::BenchError;
 
 pub use crate::scalerows::{format, parse, read, write, ScalingRow, HEADER, REQUIRED};
@@ -63,14 +64,17 @@ pub fn depth_off_pixels(reference: &Reference, frame: &Frame) -> u64 {
 }
 
 /// One scene of a scaling run.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 pub struct ScaleScene {
-    /// `paper`, `bumps` or `sphere`.
+    /// `paper`, `bumps` or `sphere`; for a scene file its name without a trailing `-N`
+    /// ([`crate::scenefile::family`]).
     pub family: String,
     /// Number of perturbations (0 for `sphere`).
     pub n: usize,
-    /// The built-in's name (`paper-64`, ...).
+    /// The built-in's name (`paper-64`, ...) or the file's stem.
     pub name: String,
+    /// The scene file, loaded and checked (`None`: a built-in).
+    pub file: Option<SceneFile>,
 }
 
 /// The scenes of a run, in the order they are rendered: `sphere` (if asked), then `paper-N`
@@ -82,6 +86,7 @@ pub fn scenes(paper: &[usize], bumps: &[usize], sphere: bool) -> Vec<ScaleScene>
             family: "sphere".into(),
             n: 0,
             name: "sphere".into(),
+            file: None,
         });
     }
     for (family, counts) in [("paper", paper), ("bumps", bumps)] {
@@ -93,10 +98,25 @@ pub fn scenes(paper: &[usize], bumps: &[usize], sphere: bool) -> Vec<ScaleScene>
                 family: family.into(),
                 n,
                 name: format!("{family}-{n}"),
+                file: None,
             });
         }
     }
     v
+}
+
+/// The scenes of scene files, after the built-ins, in the order given: each file one scene,
+/// named by its stem, N its number of perturbations.
+pub fn file_scenes(files: Vec<SceneFile>) -> Vec<ScaleScene> {
+    files
+        .into_iter()
+        .map(|f| ScaleScene {
+            family: crate::scenefile::family(f.name()),
+            n: f.scene.perturbation_count(),
+            name: f.name().to_string(),
+            file: Some(f),
+        })
+        .collect()
 }
 
 /// Options of a scaling run (the flags, resolved).
@@ -128,9 +148,13 @@ impl ScalingOptions {
     /// The options of the flags.
     pub fn from_args(a: &ScalingArgs, command: String) -> Result<Self, BenchError> {
         a.validate()?;
+        let mut all = scenes(&a.paper.0, &a.bumps.0, a.sphere);
+        let builtins: Vec<String> = all.iter().map(|s| s.name.clone()).collect();
+        let files = crate::scenefile::load_all(&a.scenes, &builtins, a.size.width, a.size.height)?;
+        all.extend(file_scenes(files));
         Ok(ScalingOptions {
             size: (a.size.width, a.size.height),
-            scenes: scenes(&a.paper.0, &a.bumps.0, a.sphere),
+            scenes: all,
             backends: a.backend_names(),
             frames: a.frames,
             rounds: a.rounds,
@@ -276,6 +300,9 @@ fn measure(
 }
 
 fn lower(s: &ScaleScene) -> Result<(Scene, FlatScene), BenchError> {
+    if let Some(f) = &s.file {
+        return Ok((f.scene.clone(), f.flat.clone()));
+    }
     let scene = builtin::by_name(&s.name)
         .ok_or_else(|| BenchError::Usage(format!("`{}` is not a built-in scene", s.name)))?;
     let flat = FlatScene::lower(&scene)?;
@@ -303,16 +330,17 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
         eprintln!("fbs-bench: backend `{}` on {}", b.name, b.device);
     }
     let (w, h) = o.size;
-    let view = View::new(w, h);
     let pixels = (w as u64 * h as u64) as f64;
     let csv_path = o.out.join(CSV_NAME);
     let mut rows: Vec<ScalingRow> = Vec::new();
     // (backend, family) -> the note of the frame that went over the budget
     let mut over: Vec<(String, String, String)> = Vec::new();
     // per scene: the lowered scene and, per backend, the frames of a row later rounds extend
-    let mut repeat: Vec<(FlatScene, Vec<Option<Samples>>)> = Vec::new();
+    let mut repeat: Vec<(FlatScene, View, Vec<Option<Samples>>)> = Vec::new();
     for (k, s) in o.scenes.iter().enumerate() {
-        let (_, flat) = lower(s)?;
+        let (scene, flat) = lower(s)?;
+        // a scene file's own camera and precision; the built-ins' are View::new's
+        let view = crate::scenefile::view_of(&scene, w, h);
         let mut again: Vec<Option<Samples>> = Vec::new();
         let reference = if o.check {
             let t0 = Instant::now();
@@ -401,16 +429,16 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
             write(&csv_path, &rows)?;
             again.push(kept);
         }
-        repeat.push((flat, again));
+        repeat.push((flat, view, again));
     }
     // the later rounds: every row that ran in full, in the same order
     let per_scene = running.len();
     for round in 2..=o.rounds {
-        for (k, (flat, again)) in repeat.iter_mut().enumerate() {
+        for (k, (flat, view, again)) in repeat.iter_mut().enumerate() {
             for (bi, slot) in again.iter_mut().enumerate() {
                 let Some(samples) = slot else { continue };
                 let row = &mut rows[k * per_scene + bi];
-                match samples.take(&mut running[bi], flat, &view, o.frames) {
+                match samples.take(&mut running[bi], flat, view, o.frames) {
                     Ok(_) => samples.fill(row),
                     Err(e) => {
                         row.note = format!("failed in round {round}: {e}");
