@@ -37,7 +37,9 @@ pub mod peers;
 pub mod plot;
 pub mod report;
 pub mod scaleplot;
+pub mod scalerows;
 pub mod scaling;
+pub mod scenefile;
 pub mod stability;
 pub mod stats;
 
