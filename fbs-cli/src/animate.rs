@@ -10,6 +10,7 @@ use clap::Args;
 use fbs_core::{AnimatedScene, FlatScene, Frame, Scene, View};
 
 use crate::backends::{self, Choice};
+use crate::camera::{Placement, ViewCamera};
 use crate::CliError;
 
 /// Most frames of one animation.
@@ -52,6 +53,9 @@ pub struct AnimateArgs {
     /// Depth precision in scene units (overrides the scene's [render] epsilon).
     #[arg(long, value_name = "E", allow_negative_numbers = true)]
     pub epsilon: Option<f64>,
+    /// Replace the scene's camera with the [camera] table of FILE (as `fbs view` saves it).
+    #[arg(long, value_name = "FILE")]
+    pub camera: Option<PathBuf>,
     /// Write timing statistics as JSON (per-frame render times, frames per second).
     #[arg(long, value_name = "FILE.json")]
     pub stats: Option<PathBuf>,
@@ -122,13 +126,15 @@ fn frame_input(
     t: f64,
     size: (u32, u32),
     epsilon: Option<f64>,
+    camera: Option<&ViewCamera>,
 ) -> Result<(Scene, FlatScene, View), CliError> {
-    let scene = anim.at(t).map_err(CliError::input)?;
+    let mut scene = anim.at(t).map_err(CliError::input)?;
+    let placement = camera.map_or(Placement::IDENTITY, |c| c.place(&mut scene));
     let view = View {
         width: size.0,
         height: size.1,
         camera: scene.camera,
-        epsilon: epsilon.unwrap_or(scene.render.epsilon),
+        epsilon: placement.epsilon(epsilon.unwrap_or(scene.render.epsilon)),
     };
     fbs_core::RayGen::new(&view.camera, size.0, size.1, scene.bounds)
         .map_err(|e| CliError::input(format!("at t = {t}: {e}")))?;
@@ -359,6 +365,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         .as_deref()
         .map(crate::render::parse_size)
         .transpose()?;
+    let camera = a.camera.as_deref().map(ViewCamera::load).transpose()?;
     let anim = fbs_core::load_animated(&a.scene).map_err(CliError::input)?;
     let t0 = a.from.unwrap_or(0.0);
     let t1 = a.to.unwrap_or_else(|| {
@@ -404,10 +411,10 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     // Every frame's scene is checked before the first is rendered, so that bad input is
     // reported at once (exit 2) and never after minutes of rendering.
     if anim.is_static() {
-        frame_input(&anim, t0, size, a.epsilon)?;
+        frame_input(&anim, t0, size, a.epsilon, camera.as_ref())?;
     } else {
         for &t in &times {
-            frame_input(&anim, t, size, a.epsilon)?;
+            frame_input(&anim, t, size, a.epsilon, camera.as_ref())?;
         }
     }
     let choice = Choice {
@@ -431,7 +438,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         for (i, &t) in times.iter().enumerate() {
             let s0 = Instant::now();
             if cached.is_none() || !anim.is_static() {
-                let (_, flat, view) = frame_input(&anim, t, size, a.epsilon)?;
+                let (_, flat, view) = frame_input(&anim, t, size, a.epsilon, camera.as_ref())?;
                 cached = Some((flat, view));
             }
             let (flat, view) = cached.as_ref().expect("set above");

@@ -4,7 +4,9 @@
 
 mod animate;
 mod backends;
+mod camera;
 mod render;
+mod textfile;
 
 use std::process::ExitCode;
 

@@ -6,6 +6,7 @@ use clap::Args;
 use fbs_core::{FlatScene, Frame, Scene, View};
 
 use crate::backends::{self, Choice};
+use crate::camera::{Placement, ViewCamera};
 use crate::CliError;
 
 /// Largest image side accepted.
@@ -60,6 +61,9 @@ pub struct RenderArgs {
     /// Render the scene at time T of its animation (docs/scene-format.md, "Animation"; default 0).
     #[arg(long, value_name = "T", allow_negative_numbers = true)]
     pub frame: Option<f64>,
+    /// Replace the scene's camera with the [camera] table of FILE (as `fbs view` saves it).
+    #[arg(long, value_name = "FILE")]
+    pub camera: Option<PathBuf>,
     /// CPU ray packets, at most this wide: avx512 (8 rays), avx2 (4), off (every pixel
     /// scalar). Default: the widest the CPU runs. The images are the same bit for bit.
     #[arg(long, value_name = "W")]
@@ -167,13 +171,15 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         }
     }
     let size = a.size.as_deref().map(parse_size).transpose()?;
-    let scene = crate::animate::load_at(&a.scene, a.frame.unwrap_or(0.0))?;
+    let camera = a.camera.as_deref().map(ViewCamera::load).transpose()?;
+    let mut scene = crate::animate::load_at(&a.scene, a.frame.unwrap_or(0.0))?;
+    let placement = camera.map_or(Placement::IDENTITY, |c| c.place(&mut scene));
     let (width, height) = size.unwrap_or((scene.render.width, scene.render.height));
     let view = View {
         width,
         height,
         camera: scene.camera,
-        epsilon: a.epsilon.unwrap_or(scene.render.epsilon),
+        epsilon: placement.epsilon(a.epsilon.unwrap_or(scene.render.epsilon)),
     };
     fbs_core::RayGen::new(&view.camera, width, height, scene.bounds).map_err(CliError::input)?;
     let flat = FlatScene::lower(&scene).map_err(CliError::input)?;
@@ -211,6 +217,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
             gpu_ms.push(g);
         }
     }
+    placement.to_scene(&mut frame);
     let out = a
         .output
         .clone()
