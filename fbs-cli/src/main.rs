@@ -7,6 +7,7 @@ mod backends;
 mod camera;
 mod render;
 mod textfile;
+mod view;
 
 use std::process::ExitCode;
 
@@ -53,6 +54,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Render an animated scene at a sequence of times to a GIF, a PNG sequence or an MP4.
     Animate(animate::AnimateArgs),
+    /// Open an interactive window on a scene: orbit, pan, zoom, play; reloads on every save.
+    View(view::ViewArgs),
     /// Validate and summarise a scene (objects, perturbations, its size in bytes).
     Check {
         /// Scene file (.toml) or built-in scene name.
@@ -106,6 +109,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Render(args) => render::render(args),
         Command::Animate(args) => animate::animate(args),
+        Command::View(args) => view::view(args),
         Command::Check { scene } => render::check(&scene),
         Command::Scenes => {
             for (name, what) in fbs_core::builtin::LIST {
