@@ -110,6 +110,8 @@ pub struct App {
     changed_at: Instant,
     presents: VecDeque<Instant>,
     frames_presented: u64,
+    /// Presents counted by the script's `wait`: new frames, and redraws at rest.
+    script_presents: u64,
     refine_ms: Option<f64>,
     overlay: bool,
     runner: Runner,
@@ -161,6 +163,7 @@ impl App {
             changed_at: Instant::now(),
             presents: VecDeque::new(),
             frames_presented: 0,
+            script_presents: 0,
             refine_ms: None,
             overlay: true,
             runner: Runner::new(start.script),
@@ -417,17 +420,31 @@ impl App {
         }
     }
 
-    /// New frames presented within the last second.
+    /// New frames presented in the second up to the newest one (at rest: the rate the last
+    /// motion reached).
     fn fps(&self) -> f64 {
-        let now = Instant::now();
+        let Some(&last) = self.presents.back() else {
+            return 0.0;
+        };
         self.presents
             .iter()
-            .filter(|t| now.duration_since(**t) <= Duration::from_secs(1))
+            .filter(|t| last.duration_since(**t) < Duration::from_secs(1))
             .count() as f64
+    }
+
+    /// Whether nothing new is on its way: the frame on screen is the current full frame.
+    fn at_rest(&self) -> bool {
+        self.posted.is_none()
+            && !self.moving()
+            && self
+                .shown
+                .as_ref()
+                .is_some_and(|s| s.key == self.key_now() && s.size == s.key.size)
     }
 
     fn draw(&mut self) {
         let fps = self.fps();
+        let at_rest = self.at_rest();
         let error = self.error().map(str::to_string);
         let (Some(window), Some(presenter), Some(state)) =
             (&self.window, &mut self.presenter, &mut self.egui_state)
@@ -477,6 +494,9 @@ impl App {
         let ppp = output.pixels_per_point;
         match presenter.draw(&self.egui_ctx, output, ppp) {
             Ok(true) => {
+                if self.new_frame || at_rest {
+                    self.script_presents += 1;
+                }
                 if self.new_frame {
                     self.new_frame = false;
                     self.frames_presented += 1;
@@ -640,6 +660,9 @@ impl App {
                 self.schedule();
             }
         }
+        if self.runner.waits_for_frames() && self.at_rest() {
+            self.redraw();
+        }
         event_loop.set_control_flow(match wake {
             Some(t) => ControlFlow::WaitUntil(t),
             None => ControlFlow::Wait,
@@ -667,7 +690,7 @@ impl Control for App {
         self.pause_at(t);
     }
     fn frames_presented(&self) -> u64 {
-        self.frames_presented
+        self.script_presents
     }
     fn reloads(&self) -> u64 {
         self.reloads
@@ -730,6 +753,9 @@ impl ApplicationHandler<UserEvent> for App {
                     if let Some(p) = &mut self.presenter {
                         p.resize(s.width, s.height);
                         p.refilter();
+                        if let (true, Some(shown)) = (p.stale(), &self.shown) {
+                            p.upload(&shown.frame);
+                        }
                     }
                     self.changed();
                     self.redraw();

@@ -45,7 +45,7 @@ pub struct Actions {
 
 /// The keys and buttons, as the overlay's last line shows them.
 pub const CONTROLS: &str = "drag: orbit · right/middle drag: pan · wheel: zoom · r: reset · \
-p: projection · b: backend · space: play/pause · ←/→: step · c: print camera · h: overlay";
+p: projection · b: backend · space: play/pause · left/right: step · c: print camera · h: overlay";
 
 /// Lay out one egui pass: the frame (texture `frame`) under the overlay.
 pub fn ui(ctx: &egui::Context, frame: Option<egui::TextureId>, info: &Info) -> Actions {
@@ -112,7 +112,12 @@ pub fn ui(ctx: &egui::Context, frame: Option<egui::TextureId>, info: &Info) -> A
             .interactable(false)
             .show(ctx, |ui| {
                 panel.show(ui, |ui| {
-                    ui.label(RichText::new(CONTROLS).small().color(Color32::LIGHT_GRAY));
+                    ui.add(
+                        egui::Label::new(
+                            RichText::new(CONTROLS).small().color(Color32::LIGHT_GRAY),
+                        )
+                        .wrap_mode(egui::TextWrapMode::Extend),
+                    );
                 });
             });
     }

@@ -1,12 +1,18 @@
-//! Presenting: the window's wgpu surface, the texture that holds the newest frame, and egui
-//! drawing that texture under the overlay.
+//! Presenting: the window's wgpu surface, the newest frame on it, and egui's overlay on top.
 //!
-//! The frame texture is `Rgba8Unorm` holding sRGB-encoded bytes, drawn by egui (which works in
-//! gamma space and is given a non-sRGB surface format) without dithering, so the window shows
-//! the frame's bytes as they are. The texture is registered with egui as a native texture:
-//! [`Presenter::upload`] fills it from a frame's CPU pixels (the cpu backend, and the GPU
-//! backends' frames read back); a backend that renders on the window's own device would hand
-//! its texture to [`Presenter::show_texture`] instead, with no copy through the CPU.
+//! The window's surface has a non-sRGB 8-bit format, and egui (which works in gamma space) draws
+//! without dithering, so the window shows the frame's sRGB bytes as they are. A frame's CPU
+//! pixels (the cpu backend, and the GPU backends' frames read back) reach the surface in one of
+//! two ways:
+//!
+//! - *copied* ([`Presenter::upload`]), where the surface accepts copies: the pixels, fitted to
+//!   the window (a reduced frame repeated nearest-neighbour) and in the surface's byte order,
+//!   are written into the surface texture, and egui draws only the overlay over them. No
+//!   fragment shading touches the frame, which matters on a software rasterizer: drawing a
+//!   window-sized textured quad on lavapipe costs more than rendering a moving frame.
+//! - *drawn*, elsewhere: the pixels go into an `Rgba8Unorm` texture that egui draws as the
+//!   window's background ([`Presenter::show_texture`]). This is also where a backend that renders
+//!   on the window's own device hands over its texture, with no copy through the CPU.
 
 use std::sync::Arc;
 
@@ -31,6 +37,14 @@ pub struct Presenter {
     queue: wgpu::Queue,
     adapter_name: String,
     renderer: egui_wgpu::Renderer,
+    /// Whether frames are copied into the surface (else drawn from `shown`).
+    copy: bool,
+    /// The surface's byte order is BGRA.
+    bgra: bool,
+    /// The frame fitted to the surface, in its byte order (copy mode).
+    image: Vec<u8>,
+    /// The size `image` was fitted to.
+    image_size: (u32, u32),
     shown: Option<Shown>,
 }
 
@@ -84,8 +98,13 @@ impl Presenter {
         } else {
             wgpu::PresentMode::Fifo
         };
+        let copy = caps.usages.contains(wgpu::TextureUsages::COPY_DST);
+        let mut usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        if copy {
+            usage |= wgpu::TextureUsages::COPY_DST;
+        }
         let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            usage,
             format,
             width: size.width.max(1),
             height: size.height.max(1),
@@ -103,7 +122,7 @@ impl Presenter {
                 msaa_samples: 1,
                 depth_stencil_format: None,
                 dithering: false,
-                predictable_texture_filtering: true,
+                predictable_texture_filtering: false,
             },
         );
         let info = adapter.get_info();
@@ -114,6 +133,10 @@ impl Presenter {
             queue,
             adapter_name: format!("{} ({:?})", info.name, info.backend),
             renderer,
+            copy,
+            bgra: format == wgpu::TextureFormat::Bgra8Unorm,
+            image: Vec::new(),
+            image_size: (0, 0),
             shown: None,
         })
     }
@@ -132,8 +155,19 @@ impl Presenter {
         }
     }
 
-    /// Show a frame's CPU pixels: copy them into the frame texture.
+    /// Whether the frame shown must be given again (after a resize, in copy mode).
+    pub fn stale(&self) -> bool {
+        self.copy && self.image_size != (self.config.width, self.config.height)
+    }
+
+    /// Show a frame's CPU pixels.
     pub fn upload(&mut self, frame: &Frame) {
+        if self.copy {
+            let size = (self.config.width, self.config.height);
+            fit(frame, size, self.bgra, &mut self.image);
+            self.image_size = size;
+            return;
+        }
         let size = (frame.width, frame.height);
         if self.shown.as_ref().is_none_or(|s| s.size != size) {
             let texture = self.device.create_texture(&wgpu::TextureDescriptor {
@@ -269,6 +303,29 @@ impl Presenter {
         let extra =
             self.renderer
                 .update_buffers(&self.device, &self.queue, &mut encoder, &prims, &screen);
+        let copied = self.copy && self.image_size == (self.config.width, self.config.height);
+        if copied {
+            let (w, h) = self.image_size;
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &surface_texture.texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                &self.image,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(4 * w),
+                    rows_per_image: Some(h),
+                },
+                wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
         let target = surface_texture
             .texture
             .create_view(&wgpu::TextureViewDescriptor::default());
@@ -279,7 +336,11 @@ impl Presenter {
                     view: &target,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        load: if copied {
+                            wgpu::LoadOp::Load
+                        } else {
+                            wgpu::LoadOp::Clear(wgpu::Color::BLACK)
+                        },
                         store: wgpu::StoreOp::Store,
                     },
                     depth_slice: None,
@@ -299,5 +360,49 @@ impl Presenter {
             self.renderer.free_texture(id);
         }
         Ok(true)
+    }
+}
+
+/// Fit a frame to a `size` window (nearest neighbour where the sizes differ) as RGBA or BGRA
+/// bytes into `out`.
+pub fn fit(frame: &Frame, size: (u32, u32), bgra: bool, out: &mut Vec<u8>) {
+    let (w, h) = (size.0 as usize, size.1 as usize);
+    let (fw, fh) = (frame.width as usize, frame.height as usize);
+    out.clear();
+    out.resize(w * h * 4, 0);
+    if fw == 0 || fh == 0 || frame.rgba.len() != fw * fh {
+        return;
+    }
+    let cols: Vec<usize> = (0..w).map(|x| (x * fw / w).min(fw - 1)).collect();
+    for (y, row) in out.chunks_exact_mut(w * 4).enumerate() {
+        let src = &frame.rgba[(y * fh / h).min(fh - 1) * fw..][..fw];
+        if fw == w && !bgra {
+            row.copy_from_slice(src.as_flattened());
+            continue;
+        }
+        for (px, &x) in row.chunks_exact_mut(4).zip(&cols) {
+            let p = src[x];
+            px.copy_from_slice(&if bgra { [p[2], p[1], p[0], p[3]] } else { p });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fitting_repeats_pixels_and_swaps_channels() {
+        let mut f = Frame::empty(2, 1, [0, 0, 0, 255]);
+        f.rgba = vec![[1, 2, 3, 255], [4, 5, 6, 255]];
+        let mut out = Vec::new();
+        fit(&f, (4, 2), true, &mut out);
+        let px: Vec<&[u8]> = out.chunks(4).collect();
+        assert_eq!(px[0], [3, 2, 1, 255]);
+        assert_eq!(px[1], [3, 2, 1, 255]);
+        assert_eq!(px[2], [6, 5, 4, 255]);
+        assert_eq!(px[7], [6, 5, 4, 255]);
+        fit(&f, (2, 1), false, &mut out);
+        assert_eq!(out, [1, 2, 3, 255, 4, 5, 6, 255]);
     }
 }

@@ -25,7 +25,8 @@ pub trait Control {
     fn key(&mut self, key: Key);
     /// Go to a time (pauses).
     fn set_time(&mut self, t: f64);
-    /// Frames presented so far (each new rendered frame once).
+    /// Frames presented so far: each new rendered frame once, and while nothing new is on its
+    /// way, every redraw (so that a wait ends at rest too).
     fn frames_presented(&self) -> u64;
     /// Saves of the scene file handled so far (loaded or refused).
     fn reloads(&self) -> u64;
@@ -65,6 +66,11 @@ impl Runner {
             next: 0,
             wait: Wait::None,
         }
+    }
+
+    /// Whether the script waits for presented frames.
+    pub fn waits_for_frames(&self) -> bool {
+        matches!(self.wait, Wait::Frames(_))
     }
 
     /// When to call [`Runner::step`] again at the latest, while waiting with a deadline.
