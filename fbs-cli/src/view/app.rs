@@ -90,6 +90,10 @@ pub struct App {
     backend: (String, String),
     backend_serial: u64,
     backend_index: usize,
+    /// A backend switch asked for and not yet reported.
+    switching: bool,
+    /// Counts backend switches asked for (their serials).
+    switches: u64,
     worker: Worker,
     watch: Option<super::reload::Watch>,
     window: Option<Arc<Window>>,
@@ -145,6 +149,8 @@ impl App {
             backend: (name, device),
             backend_serial: 0,
             backend_index,
+            switching: false,
+            switches: 0,
             worker,
             watch: None,
             window: None,
@@ -286,7 +292,9 @@ impl App {
                     },
                     ..self.choice.clone()
                 };
-                self.worker.switch(self.backend_serial + 1, choice);
+                self.switching = true;
+                self.switches += 1;
+                self.worker.switch(self.switches, choice);
             }
             Key::Overlay => {
                 self.overlay = !self.overlay;
@@ -322,22 +330,10 @@ impl App {
         let mut newest: Option<Finished> = None;
         for r in self.worker.reports() {
             match r {
-                Report::Backend { serial, outcome } => match outcome {
-                    Ok((name, device)) => {
-                        self.backend = (name, device);
-                        self.backend_serial = serial;
-                        self.detail.forget();
-                        self.failure = None;
-                        self.changed();
-                    }
-                    Err(e) => {
-                        // The old backend stays; go back to its place in the cycle.
-                        self.backend_index =
-                            NAMES.iter().position(|n| *n == self.backend.0).unwrap_or(0);
-                        self.failure = Some(format!("cannot switch backend: {e}"));
-                        self.redraw();
-                    }
-                },
+                Report::Backend { serial, outcome } => {
+                    self.switching = false;
+                    self.switched(serial, outcome);
+                }
                 Report::Frame(f) => {
                     if let Some(old) = newest.replace(f) {
                         if self.posted == Some((old.key, old.size)) {
@@ -352,6 +348,24 @@ impl App {
         }
         if let Some(f) = newest {
             self.finished(f);
+        }
+    }
+
+    fn switched(&mut self, serial: u64, outcome: worker::Switched) {
+        match outcome {
+            Ok((name, device)) => {
+                self.backend = (name, device);
+                self.backend_serial = serial;
+                self.detail.forget();
+                self.failure = None;
+                self.changed();
+            }
+            Err(e) => {
+                // The old backend stays; go back to its place in the cycle.
+                self.backend_index = NAMES.iter().position(|n| *n == self.backend.0).unwrap_or(0);
+                self.failure = Some(format!("cannot switch backend: {e}"));
+                self.redraw();
+            }
         }
     }
 
@@ -434,7 +448,8 @@ impl App {
 
     /// Whether nothing new is on its way: the frame on screen is the current full frame.
     fn at_rest(&self) -> bool {
-        self.posted.is_none()
+        !self.switching
+            && self.posted.is_none()
             && !self.moving()
             && self
                 .shown
@@ -697,7 +712,8 @@ impl Control for App {
     }
     fn current_full_frame(&self) -> Option<&Frame> {
         let s = self.shown.as_ref()?;
-        let current = s.key == self.key_now() && s.size == s.key.size && !self.new_frame;
+        let current =
+            s.key == self.key_now() && s.size == s.key.size && !self.new_frame && !self.switching;
         current.then_some(&s.frame)
     }
     fn camera_toml(&self) -> String {
