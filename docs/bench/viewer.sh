@@ -38,6 +38,7 @@ s, w = sys.argv[1], sys.argv[2]
 a, b, c = (json.load(open(f"{w}/{n}.json")) for n in "abc")
 fps = (b["frames_presented"] - a["frames_presented"]) / (b["elapsed_s"] - a["elapsed_s"])
 res = "x".join(map(str, b["resolution"]))
-print(f"{s:<28} {fps:8.1f} {res:>10} {c['refine_ms']:12.0f} {c['frame_ms']:10.0f}")
+refine = "playing" if c["playing"] else f"{c['refine_ms']:.0f}"
+print(f"{s:<28} {fps:8.1f} {res:>10} {refine:>12} {c['frame_ms']:10.0f}")
 PY
 done

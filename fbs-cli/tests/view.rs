@@ -371,6 +371,20 @@ fn bad_script_lines_and_flags_exit_2_with_the_line_number() {
 }
 
 #[test]
+fn without_a_display_the_viewer_fails_with_exit_1() {
+    let o = fbs()
+        .args(["view", "sphere"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("WAYLAND_SOCKET")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.starts_with("error: cannot open a window"), "{e}");
+}
+
+#[test]
 fn render_accepts_a_camera_file_and_names_its_errors() {
     let d = tmpdir("camera-file");
     std::fs::write(

@@ -225,7 +225,10 @@ impl App {
             self.time = self.animation_time();
         }
         let key = self.key_now();
-        let size = if self.moving() {
+        // A screenshot of a playing animation takes the full-resolution frame of the time
+        // it is rendered at.
+        let shot = self.runner.waits_for_screenshot() && !self.refine_pending;
+        let size = if self.moving() && !shot {
             self.detail.moving_size(self.size)
         } else {
             self.size
@@ -712,8 +715,15 @@ impl Control for App {
     }
     fn current_full_frame(&self) -> Option<&Frame> {
         let s = self.shown.as_ref()?;
-        let current =
-            s.key == self.key_now() && s.size == s.key.size && !self.new_frame && !self.switching;
+        let now = self.key_now();
+        let now = match self.playing {
+            Some(_) => worker::Key {
+                time: s.key.time,
+                ..now
+            },
+            None => now,
+        };
+        let current = s.key == now && s.size == s.key.size && !self.new_frame && !self.switching;
         current.then_some(&s.frame)
     }
     fn camera_toml(&self) -> String {

@@ -96,6 +96,15 @@ pub fn view(a: ViewArgs) -> Result<(), CliError> {
         method: fbs_cpu::Method::Taylor,
         packets: None,
     };
+    let no_display = ["DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"]
+        .iter()
+        .all(|v| std::env::var_os(v).is_none_or(|s| s.is_empty()));
+    if no_display {
+        return Err(CliError::failure(
+            "cannot open a window: no display (neither DISPLAY nor WAYLAND_DISPLAY is set); \
+             headless, run it under a virtual X server: xvfb-run -a fbs view ...",
+        ));
+    }
     let event_loop = winit::event_loop::EventLoop::<app::UserEvent>::with_user_event()
         .build()
         .map_err(|e| CliError::failure(format!("cannot open a window: {e}")))?;

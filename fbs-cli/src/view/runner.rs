@@ -68,6 +68,11 @@ impl Runner {
         }
     }
 
+    /// Whether the script waits for a screenshot's full-resolution frame.
+    pub fn waits_for_screenshot(&self) -> bool {
+        matches!(self.wait, Wait::Screenshot { .. })
+    }
+
     /// Whether the script waits for presented frames.
     pub fn waits_for_frames(&self) -> bool {
         matches!(self.wait, Wait::Frames(_))
