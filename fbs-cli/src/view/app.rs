@@ -31,7 +31,8 @@ use crate::backends::{Choice, NAMES};
 use crate::camera::ViewCamera;
 use crate::CliError;
 
-/// How long the camera must rest before the full-resolution frame is rendered. It trades
+/// How long the camera must rest (after its last move and the newest frame) before the
+/// full-resolution frame is rendered. It trades
 /// responsiveness when a drag pauses (a full frame in flight delays the next moving frame)
 /// against the delay before the sharp image.
 pub const REFINE_AFTER: Duration = Duration::from_millis(60);
@@ -670,6 +671,9 @@ impl App {
         }
         let mut wake: Option<Instant> = self.runner.deadline();
         if let (true, Some(t)) = (self.refine_pending, self.last_motion) {
+            // Rested: no motion for REFINE_AFTER, counted from the newest frame too, so that
+            // input that waits for each frame (a script) is not taken for a pause.
+            let t = self.presents.back().map_or(t, |p| t.max(*p));
             let refine = t + REFINE_AFTER;
             if refine > Instant::now() {
                 wake = Some(wake.map_or(refine, |w| w.min(refine)));

@@ -1,9 +1,10 @@
 //! How finely to render while the camera moves: the reduced resolution that keeps frames
 //! within a time budget, learned from the frames' own render times.
 //!
-//! A frame's render time grows about with its pixel count, so the time of the last frame
-//! predicts the time at another divisor of the window size; the divisor chosen is the smallest
-//! of [`DIVISORS`] whose predicted time fits [`MOVING_BUDGET_MS`].
+//! A frame's render time grows about with its pixel count, so the time per pixel of the last
+//! frames predicts the time at another divisor of the window size; the divisor chosen is the
+//! smallest of [`DIVISORS`] whose predicted time fits [`MOVING_BUDGET_MS`] (half of it for the
+//! full size: larger frames cost less per pixel, so that prediction is optimistic).
 
 /// The divisors of the window's width and height tried while moving (1: full resolution).
 pub const DIVISORS: &[f64] = &[1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0];
@@ -25,7 +26,14 @@ impl Detail {
     /// Learn from a finished frame of `pixels` pixels that took `ms`.
     pub fn learn(&mut self, pixels: u64, ms: f64) {
         if pixels > 0 && ms.is_finite() && ms > 0.0 {
-            self.ms_per_pixel = ms / pixels as f64;
+            let now = ms / pixels as f64;
+            // Half the last estimate: one odd frame (a cheap view, a busy machine) does not
+            // swing the size from one end to the other.
+            self.ms_per_pixel = if self.ms_per_pixel == 0.0 {
+                now
+            } else {
+                0.5 * (self.ms_per_pixel + now)
+            };
         }
     }
 
@@ -43,7 +51,12 @@ impl Detail {
         } else {
             *DIVISORS
                 .iter()
-                .find(|&&d| self.ms_per_pixel * pixels / (d * d) <= MOVING_BUDGET_MS)
+                .find(|&&d| {
+                    // Larger frames cost less per pixel, so the full size, predicted from
+                    // smaller ones, must fit the budget twice over.
+                    let budget = if d == 1.0 { 0.5 } else { 1.0 } * MOVING_BUDGET_MS;
+                    self.ms_per_pixel * pixels / (d * d) <= budget
+                })
                 .unwrap_or(DIVISORS.last().expect("not empty"))
         };
         scaled(full, d)
@@ -67,9 +80,13 @@ mod tests {
         // 120 ms for the full frame: a third of each side predicts 13 ms.
         d.learn(1024 * 768, 120.0);
         assert_eq!(d.moving_size((1024, 768)), (341, 256));
-        d.learn(1, 1e9);
-        assert_eq!(d.moving_size((1024, 768)), (32, 24));
-        d.learn(1024 * 768, 1.0);
-        assert_eq!(d.moving_size((1024, 768)), (1024, 768));
+        let mut slow = Detail::default();
+        slow.learn(1, 1e9);
+        assert_eq!(slow.moving_size((1024, 768)), (32, 24));
+        let mut fast = Detail::default();
+        fast.learn(1024 * 768, 12.0);
+        assert_eq!(fast.moving_size((1024, 768)), (683, 512));
+        fast.learn(1024 * 768, 8.0);
+        assert_eq!(fast.moving_size((1024, 768)), (1024, 768));
     }
 }
