@@ -134,6 +134,11 @@ static SCENES: &[StabilityScene] = &[
         why: "a sphere with 1000 bumps and dents all centred on one surface point: enclosures sum 1000 terms of alternating sign, so they are loose and the subdivision goes deep",
         build: thousand_on_one_spot,
     },
+    StabilityScene {
+        name: "four-thousand-on-one-spot",
+        why: "the same with 4000 bumps and dents: more terms than a GPU tile's list holds, so every ray there sums all 4000 on every segment",
+        build: four_thousand_on_one_spot,
+    },
 ];
 
 fn obj(form: FreeForm, color: Vec3) -> Object {
@@ -293,16 +298,25 @@ fn hyperboloid_neck(w: u32, h: u32) -> (Scene, View) {
     single("hyperboloid-neck", FreeForm::new(q), w, h)
 }
 
-fn thousand_on_one_spot(w: u32, h: u32) -> (Scene, View) {
+/// A sphere with `n` bumps and dents of alternating sign, all centred on one surface point.
+fn many_on_one_spot(name: &str, n: usize, w: u32, h: u32) -> (Scene, View) {
     let r = 0.6;
     let c = [0.1, 0.1, (r * r - 0.02f64).sqrt()];
     let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
-    for k in 0..1000 {
-        let rad = 0.1 + 0.15 * (k as f64 / 1000.0);
+    for k in 0..n {
+        let rad = 0.1 + 0.15 * (k as f64 / n as f64);
         let height = if k % 2 == 0 { 0.02 } else { -0.0199 };
         form.perturbations.push(bump(c, rad, height, 2.0 * r));
     }
-    single("thousand-on-one-spot", form, w, h)
+    single(name, form, w, h)
+}
+
+fn thousand_on_one_spot(w: u32, h: u32) -> (Scene, View) {
+    many_on_one_spot("thousand-on-one-spot", 1000, w, h)
+}
+
+fn four_thousand_on_one_spot(w: u32, h: u32) -> (Scene, View) {
+    many_on_one_spot("four-thousand-on-one-spot", 4000, w, h)
 }
 
 /// Options of a stability run.

@@ -449,6 +449,8 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         packets: None,
     };
     let mut backend = backends::create(&choice)?;
+    // Only the images are written: no depth and normals read back.
+    backend.set_geometry(false);
     let mut sink = Sink::open(&out, size, a.fps)?;
     let pb = progress(frames);
     let start = Instant::now();

@@ -204,8 +204,12 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
             .transpose()?,
     };
     let mut backend = backends::create(&choice)?;
+    // Depth and normals only where a file takes them (the GPU backends then read back the
+    // image alone).
+    backend.set_geometry(a.depth.is_some() || a.normals.is_some());
     let mut frames_ms = Vec::with_capacity(a.repeat);
     let mut gpu_ms = Vec::new();
+    let mut pass_ms: Vec<[f64; 2]> = Vec::new();
     // One frame's buffers, written over by every repeat (no fresh memory per frame).
     let mut frame = Frame::default();
     for _ in 0..a.repeat {
@@ -224,6 +228,9 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         frames_ms.push(frame.stats.frame_ms);
         if let Some(g) = frame.stats.gpu_ms {
             gpu_ms.push(g);
+        }
+        if let Some(p) = frame.stats.gpu_pass_ms {
+            pass_ms.push(p);
         }
     }
     placement.to_scene(&mut frame);
@@ -264,6 +271,16 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
             frame_ms_all: &frames_ms,
             gpu_ms: (!gpu_ms.is_empty()).then(|| median(&gpu_ms)),
             gpu_ms_all: &gpu_ms,
+            gpu_pass_ms: (!pass_ms.is_empty()).then(|| {
+                fbs_core::gpu::ENTRY_POINTS
+                    .iter()
+                    .enumerate()
+                    .map(|(k, name)| {
+                        let all: Vec<f64> = pass_ms.iter().map(|p| p[k]).collect();
+                        (*name, median(&all))
+                    })
+                    .collect()
+            }),
             hit_pixels: frame.stats.hit_pixels,
             cell_tests: frame.stats.cell_tests,
             terms_evaluated: frame.stats.terms_evaluated,

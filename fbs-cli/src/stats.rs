@@ -37,6 +37,9 @@ pub struct RenderStats<'a> {
     pub gpu_ms: Option<f64>,
     /// Every frame's GPU time, ms (empty where not measured).
     pub gpu_ms_all: &'a [f64],
+    /// Median GPU time of each pass, ms, keyed by the pass's entry point (`cull`, `raycast`);
+    /// `null` where the backend does not measure it.
+    pub gpu_pass_ms: Option<std::collections::BTreeMap<&'static str, f64>>,
     /// Pixels whose ray hit a surface (last frame).
     pub hit_pixels: u64,
     /// Cells whose enclosure was computed (last frame).

@@ -41,6 +41,10 @@ pub struct FrameStats {
     pub frame_ms: f64,
     /// GPU time in milliseconds, where the backend measures it (timestamp queries).
     pub gpu_ms: Option<f64>,
+    /// GPU time of each pass in milliseconds, in the order of
+    /// [`gpu::ENTRY_POINTS`](crate::gpu::ENTRY_POINTS) (the cull pass, then the pixel pass),
+    /// where the backend measures it.
+    pub gpu_pass_ms: Option<[f64; 2]>,
     /// Number of cells (3D cells and ray segments) whose enclosure was computed.
     pub cell_tests: u64,
     /// Number of terms (base quadrics and perturbations) evaluated in those enclosures.
@@ -56,9 +60,10 @@ pub struct Frame {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// Depth (ray parameter t of the first hit), NaN on misses.
+    /// Depth (ray parameter t of the first hit), NaN on misses. Empty when the backend was
+    /// told that only the image is wanted ([`RayCaster::set_geometry`]) and honours it.
     pub depth: Vec<f32>,
-    /// Unit outward normals, NaN on misses.
+    /// Unit outward normals, NaN on misses. Empty exactly when `depth` is.
     pub normals: Vec<[f32; 3]>,
     /// Shaded colour, sRGB RGBA8 (the background on misses).
     pub rgba: Vec<[u8; 4]>,
@@ -160,6 +165,14 @@ pub trait RayCaster {
         *frame = self.render(scene, view)?;
         Ok(())
     }
+
+    /// Whether later frames need depth and normals (`true`, the default) or only the image and
+    /// the counters. A backend that saves work without them (the GPU backends then read back
+    /// 4 bytes a pixel instead of 20) leaves [`Frame::depth`] and [`Frame::normals`] empty;
+    /// the default ignores it and always fills them.
+    fn set_geometry(&mut self, wanted: bool) {
+        let _ = wanted;
+    }
 }
 
 /// A new frame from [`RayCaster::render_into`]: the `render` of a backend that overrides
@@ -191,5 +204,8 @@ impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
         frame: &mut Frame,
     ) -> Result<(), RenderError> {
         (**self).render_into(scene, view, frame)
+    }
+    fn set_geometry(&mut self, wanted: bool) {
+        (**self).set_geometry(wanted)
     }
 }

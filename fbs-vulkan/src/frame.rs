@@ -6,14 +6,16 @@
 //! only when the [`FlatScene`] differs from the previous frame's; the uniform block every
 //! frame. One command buffer is re-recorded per frame:
 //!
-//! 1. reset the two timestamp queries; a memory barrier against the previous frame's shader
+//! 1. reset the four timestamp queries; a memory barrier against the previous frame's shader
 //!    and transfer writes (frames are also separated by the fence wait, but the barrier makes
 //!    the ordering explicit for synchronisation validation);
 //! 2. copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
 //! 3. timestamp, the cull pass (⌈W/64⌉ × ⌈H/64⌉ workgroups, one per coarse tile, writing the
-//!    tile buffer), a compute → compute barrier (its writes before the pixel pass's reads),
-//!    the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
-//! 4. compute → host barrier (through a copy into the readback staging buffer where needed).
+//!    tile buffer), timestamp, a compute → compute barrier (its writes before the pixel pass's
+//!    reads), timestamp, the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
+//! 4. compute → host barrier (through copies into the readback staging buffers where needed)
+//!    for what the host reads: the image (4 bytes a pixel), the workgroups' counter records,
+//!    and depth and normals only when they are wanted ([`FrameState::geometry`]).
 //!
 //! The fence wait has a timeout: a timeout or `VK_ERROR_DEVICE_LOST` gives
 //! [`RenderError::DeviceLost`], and the caster stays lost (its command buffer may still be
@@ -24,7 +26,7 @@ use std::time::{Duration, Instant};
 
 use ash::vk;
 use fbs_core::gpu::pack::{words_to_bytes, GpuStruct};
-use fbs_core::gpu::{self, GpuParams, GpuPixel, GpuScene};
+use fbs_core::gpu::{self, GpuOutput, GpuParams, GpuScene};
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
 use crate::conv::{check_dispatch, check_storage, check_uniform, pack_error};
@@ -348,6 +350,8 @@ pub(crate) struct FrameState {
     program: Option<Buffer>,
     pixels: Option<Buffer>,
     tiles: Option<Buffer>,
+    image: Option<Buffer>,
+    groups: Option<Buffer>,
     /// Whether the descriptor set points at the current buffers.
     bound: bool,
     /// The scene in the scene buffers (None: must upload).
@@ -363,7 +367,12 @@ pub(crate) struct FrameState {
     pub(crate) last_flags: u32,
     /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
     pub(crate) coarse_capacity: Option<u32>,
+    /// Whether frames read back depth and normals (else only the image and the counters).
+    pub(crate) geometry: bool,
 }
+
+/// Timestamp queries per frame: the start and end of each of the two passes.
+const QUERIES: u32 = 4;
 
 impl FrameState {
     pub(crate) fn new(gpu: &Gpu, timeout: Duration) -> Result<FrameState, VulkanError> {
@@ -374,6 +383,8 @@ impl FrameState {
             program: None,
             pixels: None,
             tiles: None,
+            image: None,
+            groups: None,
             bound: false,
             uploaded: None,
             pool: vk::CommandPool::null(),
@@ -384,6 +395,7 @@ impl FrameState {
             lost: None,
             last_flags: 0,
             coarse_capacity: None,
+            geometry: true,
         };
         let d = &gpu.device;
         let made = (|| -> Result<(), VulkanError> {
@@ -416,7 +428,7 @@ impl FrameState {
                         .create_query_pool(
                             &vk::QueryPoolCreateInfo::default()
                                 .query_type(vk::QueryType::TIMESTAMP)
-                                .query_count(2),
+                                .query_count(QUERIES),
                             None,
                         )
                         .map_err(vk_error("vkCreateQueryPool"))?;
@@ -503,13 +515,22 @@ impl FrameState {
         if let Some(cap) = self.coarse_capacity {
             params.limit_coarse_capacity(cap);
         }
+        params.set_geometry(self.geometry);
         let l = &gpu.limits;
-        let pixel_bytes = view.pixels() as u64 * GpuPixel::SIZE as u64;
-        check_storage(
-            &format!("the output of a {}x{} image", view.width, view.height),
-            rounded(pixel_bytes),
-            l,
-        )?;
+        let pixel_bytes = params.pixel_bytes();
+        let image_bytes = params.image_bytes();
+        let group_bytes = params.group_bytes();
+        for (what, bytes) in [
+            ("the depth and normals", pixel_bytes),
+            ("the image", image_bytes),
+            ("the workgroups' counters", group_bytes),
+        ] {
+            check_storage(
+                &format!("{what} of a {}x{} image", view.width, view.height),
+                rounded(bytes),
+                l,
+            )?;
+        }
         let tile_bytes = params.tile_bytes();
         check_storage(
             &format!(
@@ -542,16 +563,14 @@ impl FrameState {
             self.bound = false;
         }
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let what = "the output pixels";
-        if ensure(
-            gpu,
-            &mut self.pixels,
-            pixel_bytes,
-            storage,
-            Transfer::Readback,
-            what,
-        )? {
-            self.bound = false;
+        for (slot, bytes, what) in [
+            (&mut self.pixels, pixel_bytes, "the depth and normals"),
+            (&mut self.image, image_bytes, "the image"),
+            (&mut self.groups, group_bytes, "the workgroups' counters"),
+        ] {
+            if ensure(gpu, slot, bytes, storage, Transfer::Readback, what)? {
+                self.bound = false;
+            }
         }
         let tiles_size = rounded(tile_bytes);
         if self.tiles.as_ref().is_none_or(|b| b.main.size < tiles_size) {
@@ -574,6 +593,8 @@ impl FrameState {
             copies.push((s.buffer, params_b.main.buffer, PARAMS_SIZE));
         }
         let pixels = get(&self.pixels)?;
+        let image = get(&self.image)?;
+        let groups = get(&self.groups)?;
         if !self.bound {
             let b = |slot: &Option<Buffer>| get(slot).map(|b| (b.main.buffer, b.main.size));
             let set = [
@@ -583,6 +604,8 @@ impl FrameState {
                 b(&self.program)?,
                 b(&self.pixels)?,
                 b(&self.tiles)?,
+                b(&self.image)?,
+                b(&self.groups)?,
             ];
             // SAFETY: no frame is pending; the buffers are valid.
             unsafe { pipe.bind(d, set) };
@@ -591,7 +614,11 @@ impl FrameState {
 
         // SAFETY: the command buffer is not pending (the previous frame's fence was waited
         // for); every handle recorded is valid and lives until the fence is waited for.
-        unsafe { self.record(gpu, pipe, &copies, pixels, pixel_bytes, coarse, (gx, gy)) }?;
+        let mut reads = vec![(image, image_bytes), (groups, group_bytes)];
+        if self.geometry {
+            reads.push((pixels, pixel_bytes));
+        }
+        unsafe { self.record(gpu, pipe, &copies, &reads, coarse, (gx, gy)) }?;
         let cmds = [self.cmd];
         let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
         // SAFETY: a recorded command buffer, an unsignalled fence.
@@ -622,10 +649,10 @@ impl FrameState {
         // SAFETY: the fence is signalled and not in use.
         unsafe { d.reset_fences(&[self.fence]) }.map_err(vk_error("vkResetFences"))?;
 
-        let gpu_ms = match gpu.timestamps {
+        let times = match gpu.timestamps {
             Some(ts) if self.queries != vk::QueryPool::null() => {
-                let mut t = [0u64; 2];
-                // SAFETY: both queries were written by the finished command buffer.
+                let mut t = [0u64; QUERIES as usize];
+                // SAFETY: every query was written by the finished command buffer.
                 let r = unsafe {
                     d.get_query_pool_results(
                         self.queries,
@@ -634,17 +661,33 @@ impl FrameState {
                         vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
                     )
                 };
+                let ms = |a: u64, b: u64| (b.wrapping_sub(a) & ts.mask) as f64 * ts.period_ns / 1e6;
                 r.ok()
-                    .map(|()| (t[1].wrapping_sub(t[0]) & ts.mask) as f64 * ts.period_ns / 1e6)
+                    .map(|()| (ms(t[0], t[3]), [ms(t[0], t[1]), ms(t[2], t[3])]))
             }
             _ => None,
         };
         let (w, h) = (view.width, view.height);
-        let flags = pixels
+        let geometry = self.geometry;
+        let flags = image
             .host()
-            .read(d, pixel_bytes, |bytes| {
-                gpu::unpack_frame_into(bytes, w, h, out)
-            })?
+            .read(d, image_bytes, |img| {
+                groups.host().read(d, group_bytes, |grp| {
+                    let mut unpack = |geo: Option<&[u8]>| {
+                        let output = GpuOutput {
+                            image: img,
+                            geometry: geo,
+                            groups: grp,
+                        };
+                        gpu::unpack_frame_into(output, w, h, out)
+                    };
+                    if geometry {
+                        pixels.host().read(d, pixel_bytes, |p| unpack(Some(p)))
+                    } else {
+                        Ok(unpack(None))
+                    }
+                })
+            })???
             .map_err(pack_error)?;
         if self.uploaded.is_none() {
             self.uploaded = Some(scene.clone());
@@ -657,14 +700,13 @@ impl FrameState {
             )));
         }
         self.last_flags = flags;
-        // Mesa's llvmpipe (lavapipe) silently ends every loop nest after 65535 iterations; the
-        // kernel flags pixels that went past its budget, and such a frame would be wrong there.
-        let llvmpipe = gpu.info.name.to_lowercase().contains("llvmpipe")
-            || gpu.info.driver.to_lowercase().contains("llvmpipe");
-        if llvmpipe && flags & gpu::FLAG_LOOP_BUDGET != 0 {
+        // Mesa's llvmpipe (lavapipe) silently ends loops early once an invocation group has run
+        // 65535 iterations; the kernel sees that exactly, and such a frame would be wrong.
+        if flags & gpu::FLAG_LOOP_CAP != 0 {
             return Err(gpu::loop_cap_error(&gpu.info.name));
         }
-        out.stats.gpu_ms = gpu_ms;
+        out.stats.gpu_ms = times.map(|t| t.0);
+        out.stats.gpu_pass_ms = times.map(|t| t.1);
         out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(())
     }
@@ -680,8 +722,7 @@ impl FrameState {
         gpu: &Gpu,
         pipe: &Pipeline,
         copies: &[(vk::Buffer, vk::Buffer, u64)],
-        pixels: &Buffer,
-        pixel_bytes: u64,
+        reads: &[(&Buffer, u64)],
         (cx, cy): (u32, u32),
         (gx, gy): (u32, u32),
     ) -> Result<(), VulkanError> {
@@ -710,7 +751,7 @@ impl FrameState {
             .map_err(vk_error("vkBeginCommandBuffer"))?;
             let ts = self.queries != vk::QueryPool::null();
             if ts {
-                d.cmd_reset_query_pool(cmd, self.queries, 0, 2);
+                d.cmd_reset_query_pool(cmd, self.queries, 0, QUERIES);
             }
             barrier(
                 S::COMPUTE_SHADER | S::TRANSFER,
@@ -751,6 +792,9 @@ impl FrameState {
             );
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.cull);
             d.cmd_dispatch(cmd, cx, cy, 1);
+            if ts {
+                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 1);
+            }
             // The cull pass's tile lists before the pixel pass reads them.
             barrier(
                 S::COMPUTE_SHADER,
@@ -758,28 +802,43 @@ impl FrameState {
                 A::SHADER_WRITE,
                 A::SHADER_READ,
             );
+            if ts {
+                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, self.queries, 2);
+            }
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
             d.cmd_dispatch(cmd, gx, gy, 1);
             if ts {
-                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 1);
+                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 3);
             }
-            match &pixels.staging {
-                Some(s) => {
-                    barrier(
-                        S::COMPUTE_SHADER,
-                        S::TRANSFER,
-                        A::SHADER_WRITE,
-                        A::TRANSFER_READ,
-                    );
+            let staged: Vec<_> = reads
+                .iter()
+                .filter_map(|(b, size)| {
+                    b.staging.as_ref().map(|s| (b.main.buffer, s.buffer, *size))
+                })
+                .collect();
+            if staged.is_empty() {
+                barrier(S::COMPUTE_SHADER, S::HOST, A::SHADER_WRITE, A::HOST_READ);
+            } else {
+                barrier(
+                    S::COMPUTE_SHADER,
+                    S::TRANSFER,
+                    A::SHADER_WRITE,
+                    A::TRANSFER_READ,
+                );
+                for (src, dst, size) in staged {
                     let region = [vk::BufferCopy {
                         src_offset: 0,
                         dst_offset: 0,
-                        size: pixel_bytes,
+                        size,
                     }];
-                    d.cmd_copy_buffer(cmd, pixels.main.buffer, s.buffer, &region);
-                    barrier(S::TRANSFER, S::HOST, A::TRANSFER_WRITE, A::HOST_READ);
+                    d.cmd_copy_buffer(cmd, src, dst, &region);
                 }
-                None => barrier(S::COMPUTE_SHADER, S::HOST, A::SHADER_WRITE, A::HOST_READ),
+                barrier(
+                    S::COMPUTE_SHADER | S::TRANSFER,
+                    S::HOST,
+                    A::SHADER_WRITE | A::TRANSFER_WRITE,
+                    A::HOST_READ,
+                );
             }
             d.end_command_buffer(cmd)
                 .map_err(vk_error("vkEndCommandBuffer"))?;
@@ -806,6 +865,8 @@ impl FrameState {
                 &mut self.program,
                 &mut self.pixels,
                 &mut self.tiles,
+                &mut self.image,
+                &mut self.groups,
             ] {
                 if let Some(mut b) = slot.take() {
                     b.destroy(d);

@@ -359,6 +359,12 @@ impl RayCaster for VulkanCaster {
         self.frame
             .render(&self.gpu, &self.pipeline, scene, view, frame)
     }
+
+    /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the
+    /// workgroups' counters, and leaves `Frame::depth` and `Frame::normals` empty.
+    fn set_geometry(&mut self, wanted: bool) {
+        self.frame.geometry = wanted;
+    }
 }
 
 impl Drop for VulkanCaster {

@@ -35,8 +35,6 @@ pub(crate) struct Gpu {
     pub(crate) info: wgpu::AdapterInfo,
     pub(crate) limits: wgpu::Limits,
     pub(crate) timestamps: bool,
-    /// Mesa's llvmpipe (lavapipe): ends every loop nest after 65535 iterations.
-    pub(crate) loop_limited: bool,
     pub(crate) errors: Arc<ErrorSink>,
 }
 
@@ -144,15 +142,12 @@ impl Gpu {
                 }
             });
         }
-        let loop_limited = info.name.to_lowercase().contains("llvmpipe")
-            || info.driver.to_lowercase().contains("llvmpipe");
         Ok(Gpu {
             device,
             queue,
             info,
             limits,
             timestamps,
-            loop_limited,
             errors,
         })
     }

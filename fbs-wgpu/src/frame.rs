@@ -3,16 +3,18 @@
 //! Buffers live across frames and only grow. The scene buffers are rewritten only when the
 //! [`FlatScene`] differs from the previous frame's; the uniform block is rewritten every frame.
 //!
-//! One compute pass holds both dispatches: the cull pass (one workgroup per coarse tile,
-//! writing the tile buffer) and then the pixel pass (reading it). Each dispatch is its own
-//! usage scope in WebGPU, so wgpu puts a barrier between the cull pass's writes to the tile
-//! buffer and the pixel pass's reads.
+//! Two compute passes: the cull pass (one workgroup per coarse tile, writing the tile buffer)
+//! and then the pixel pass (reading it), each with timestamp queries at its start and end
+//! where the adapter has them; wgpu orders the tile buffer's writes before the reads. The
+//! frame then copies what the host needs into one readback buffer: the image (4 bytes a
+//! pixel), the workgroups' counter records, and depth and normals only when they are wanted
+//! ([`FrameState::geometry`]).
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fbs_core::gpu::pack::GpuStruct;
-use fbs_core::gpu::{self, GpuPixel, GpuScene};
+use fbs_core::gpu::{self, GpuOutput, GpuScene};
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
 use crate::conv::{bytes, check_dispatch, check_storage, pack_error};
@@ -57,7 +59,6 @@ struct Timestamps {
 }
 
 /// The per-frame state of a [`crate::WgpuCaster`].
-#[derive(Default)]
 pub(crate) struct FrameState {
     params: Option<Buf>,
     objects: Option<Buf>,
@@ -65,6 +66,8 @@ pub(crate) struct FrameState {
     program: Option<Buf>,
     pixels: Option<Buf>,
     tiles: Option<Buf>,
+    image: Option<Buf>,
+    groups: Option<Buf>,
     readback: Option<Buf>,
     bind_group: Option<wgpu::BindGroup>,
     /// The scene in the scene buffers (None: must upload).
@@ -74,7 +77,34 @@ pub(crate) struct FrameState {
     pub(crate) last_flags: u32,
     /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
     pub(crate) coarse_capacity: Option<u32>,
+    /// Whether frames read back depth and normals (else only the image and the counters).
+    pub(crate) geometry: bool,
 }
+
+impl Default for FrameState {
+    fn default() -> Self {
+        FrameState {
+            params: None,
+            objects: None,
+            perts: None,
+            program: None,
+            pixels: None,
+            tiles: None,
+            image: None,
+            groups: None,
+            readback: None,
+            bind_group: None,
+            uploaded: None,
+            timestamps: None,
+            last_flags: 0,
+            coarse_capacity: None,
+            geometry: true,
+        }
+    }
+}
+
+/// Timestamp queries per frame: the start and end of each of the two passes.
+const QUERIES: u32 = 4;
 
 fn storage(dst: bool) -> wgpu::BufferUsages {
     let u = wgpu::BufferUsages::STORAGE;
@@ -143,17 +173,17 @@ impl FrameState {
             let set = d.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("fbs timestamps"),
                 ty: wgpu::QueryType::Timestamp,
-                count: 2,
+                count: QUERIES,
             });
             let resolve = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fbs timestamp resolve"),
-                size: 16,
+                size: QUERIES as u64 * 8,
                 usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             });
             let readback = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fbs timestamp readback"),
-                size: 16,
+                size: QUERIES as u64 * 8,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
@@ -184,12 +214,30 @@ impl FrameState {
         if let Some(cap) = self.coarse_capacity {
             params.limit_coarse_capacity(cap);
         }
-        let pixel_bytes = view.pixels() as u64 * GpuPixel::SIZE as u64;
-        check_storage(
-            &format!("the output of a {}x{} image", view.width, view.height),
-            pixel_bytes,
-            &gpu.limits,
-        )?;
+        params.set_geometry(self.geometry);
+        let pixel_bytes = params.pixel_bytes();
+        let image_bytes = params.image_bytes();
+        let group_bytes = params.group_bytes();
+        for (what, bytes) in [
+            ("the depth and normals", pixel_bytes),
+            ("the image", image_bytes),
+            ("the workgroups' counters", group_bytes),
+        ] {
+            check_storage(
+                &format!("{what} of a {}x{} image", view.width, view.height),
+                bytes,
+                &gpu.limits,
+            )?;
+        }
+        // The readback buffer: image, counters, then depth and normals where wanted (offsets
+        // aligned for mapping).
+        let groups_at = image_bytes.next_multiple_of(wgpu::MAP_ALIGNMENT);
+        let pixels_at = (groups_at + group_bytes).next_multiple_of(wgpu::MAP_ALIGNMENT);
+        let readback_bytes = if self.geometry {
+            pixels_at + pixel_bytes
+        } else {
+            groups_at + group_bytes
+        };
         let tile_bytes = params.tile_bytes();
         check_storage(
             &format!(
@@ -233,19 +281,35 @@ impl FrameState {
             wgpu::BufferUsages::STORAGE,
             "fbs coarse tiles",
         );
+        rebind |= ensure(d, &mut self.image, image_bytes, storage(false), "fbs image");
+        rebind |= ensure(
+            d,
+            &mut self.groups,
+            group_bytes,
+            storage(false),
+            "fbs group counters",
+        );
         let rb_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
-        ensure(d, &mut self.readback, pixel_bytes, rb_usage, "fbs readback");
-        let (params_b, objects, perts, program, pixels, tiles, readback) = match (
+        ensure(
+            d,
+            &mut self.readback,
+            readback_bytes,
+            rb_usage,
+            "fbs readback",
+        );
+        let (params_b, objects, perts, program, pixels, tiles, image, groups, readback) = match (
             &self.params,
             &self.objects,
             &self.perts,
             &self.program,
             &self.pixels,
             &self.tiles,
+            &self.image,
+            &self.groups,
             &self.readback,
         ) {
-            (Some(a), Some(b), Some(c), Some(e), Some(f), Some(t), Some(g)) => {
-                (a, b, c, e, f, t, g)
+            (Some(a), Some(b), Some(c), Some(e), Some(f), Some(t), Some(i), Some(g), Some(r)) => {
+                (a, b, c, e, f, t, i, g, r)
             }
             _ => {
                 return Err(RenderError::Backend(
@@ -272,42 +336,51 @@ impl FrameState {
                     e(binding::PROGRAM, program),
                     e(binding::PIXELS, pixels),
                     e(binding::TILES, tiles),
+                    e(binding::IMAGE, image),
+                    e(binding::GROUPS, groups),
                 ],
             }));
         }
         let bind_group = self.bind_group.as_ref().expect("just made");
-        let (pixels_buf, readback_buf) = (pixels.buf.clone(), readback.buf.clone());
+        let readback_buf = readback.buf.clone();
         let ts = self.timestamps.as_ref();
 
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("fbs frame"),
         });
+        for (k, (label, pipeline, groups)) in [
+            ("fbs cull", &pipe.cull, (cx, cy)),
+            ("fbs raycast", &pipe.pipeline, (gx, gy)),
+        ]
+        .into_iter()
+        .enumerate()
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("fbs raycast"),
+                label: Some(label),
                 timestamp_writes: ts.map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.set,
-                    beginning_of_pass_write_index: Some(0),
-                    end_of_pass_write_index: Some(1),
+                    beginning_of_pass_write_index: Some(2 * k as u32),
+                    end_of_pass_write_index: Some(2 * k as u32 + 1),
                 }),
             });
             pass.set_bind_group(0, bind_group, &[]);
-            pass.set_pipeline(&pipe.cull);
-            pass.dispatch_workgroups(cx, cy, 1);
-            // A new usage scope: wgpu orders the tile buffer's writes before these reads.
-            pass.set_pipeline(&pipe.pipeline);
-            pass.dispatch_workgroups(gx, gy, 1);
+            pass.set_pipeline(pipeline);
+            pass.dispatch_workgroups(groups.0, groups.1, 1);
         }
-        enc.copy_buffer_to_buffer(&pixels_buf, 0, &readback_buf, 0, pixel_bytes);
+        enc.copy_buffer_to_buffer(&image.buf, 0, &readback_buf, 0, image_bytes);
+        enc.copy_buffer_to_buffer(&groups.buf, 0, &readback_buf, groups_at, group_bytes);
+        if self.geometry {
+            enc.copy_buffer_to_buffer(&pixels.buf, 0, &readback_buf, pixels_at, pixel_bytes);
+        }
         if let Some(t) = ts {
-            enc.resolve_query_set(&t.set, 0..2, &t.resolve, 0);
-            enc.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, 16);
+            enc.resolve_query_set(&t.set, 0..QUERIES, &t.resolve, 0);
+            enc.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, QUERIES as u64 * 8);
         }
         let index = gpu.queue.submit([enc.finish()]);
 
         let (tx, rx) = mpsc::channel();
         let tx2 = tx.clone();
-        readback_buf.map_async(wgpu::MapMode::Read, 0..pixel_bytes, move |r| {
+        readback_buf.map_async(wgpu::MapMode::Read, 0..readback_bytes, move |r| {
             let _ = tx.send(("pixels", r));
         });
         let ts_buf = ts.map(|t| t.readback.clone());
@@ -361,17 +434,27 @@ impl FrameState {
             gpu.errors.take_uncaptured();
             return Err(e);
         }
-        let decoded = match readback_buf.slice(0..pixel_bytes).get_mapped_range() {
-            Ok(v) => gpu::unpack_frame_into(&v, view.width, view.height, out).map_err(pack_error),
+        let decoded = match readback_buf.slice(0..readback_bytes).get_mapped_range() {
+            Ok(v) => {
+                let (gs, ge) = (groups_at as usize, (groups_at + group_bytes) as usize);
+                let output = GpuOutput {
+                    image: &v[..image_bytes as usize],
+                    groups: &v[gs..ge],
+                    geometry: self.geometry.then(|| &v[pixels_at as usize..]),
+                };
+                gpu::unpack_frame_into(output, view.width, view.height, out).map_err(pack_error)
+            }
             Err(e) => Err(RenderError::Backend(format!(
                 "mapping the readback buffer: {e}"
             ))),
         };
-        let gpu_ms = match (&ts_buf, ts_ok) {
+        let times = match (&ts_buf, ts_ok) {
             (Some(b), true) => b.slice(..).get_mapped_range().ok().and_then(|v| {
-                let t0 = u64::from_le_bytes(v[0..8].try_into().ok()?);
-                let t1 = u64::from_le_bytes(v[8..16].try_into().ok()?);
-                (t1 >= t0 && t0 != 0).then(|| (t1 - t0) as f64 * period_ns / 1e6)
+                let t: Vec<u64> = v
+                    .chunks_exact(8)
+                    .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+                    .collect();
+                pass_times(&t, period_ns)
             }),
             _ => None,
         };
@@ -388,10 +471,11 @@ impl FrameState {
         }
         let flags = decoded?;
         self.last_flags = flags;
-        if gpu.loop_limited && flags & gpu::FLAG_LOOP_BUDGET != 0 {
+        if flags & gpu::FLAG_LOOP_CAP != 0 {
             return Err(gpu::loop_cap_error(&gpu.info.name));
         }
-        out.stats.gpu_ms = gpu_ms;
+        out.stats.gpu_ms = times.map(|t| t.0);
+        out.stats.gpu_pass_ms = times.map(|t| t.1);
         out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(())
     }
@@ -400,9 +484,21 @@ impl FrameState {
     fn reset(&mut self) {
         *self = FrameState {
             coarse_capacity: self.coarse_capacity,
+            geometry: self.geometry,
             ..FrameState::default()
         };
     }
+}
+
+/// The frame's GPU time and each pass's, in ms, from the four timestamps (start and end of
+/// each pass; `None` where they are missing or out of order).
+fn pass_times(t: &[u64], period_ns: f64) -> Option<(f64, [f64; 2])> {
+    let [a0, a1, b0, b1] = *t.get(..4)? else {
+        return None;
+    };
+    let ok = a0 != 0 && a0 <= a1 && a1 <= b0 && b0 <= b1;
+    let ms = |d: u64| d as f64 * period_ns / 1e6;
+    ok.then(|| (ms(b1 - a0), [ms(a1 - a0), ms(b1 - b0)]))
 }
 
 const PARAMS_SIZE: u64 = <gpu::GpuParams as GpuStruct>::SIZE as u64;

@@ -5,10 +5,11 @@
 //! sink instead of its default panic), the pipelines (`pipeline.rs`: the kernel of
 //! [`fbs_core::gpu`] compiled once, one pipeline per entry point sharing one bind group
 //! layout) and per-frame state (`frame.rs`: buffers that only grow, scene re-uploaded only
-//! when the [`FlatScene`] changes, one compute pass with the cull pass's dispatch (one
+//! when the [`FlatScene`] changes, two compute passes: the cull pass's dispatch (one
 //! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
 //! buffer) then the pixel pass's (one workgroup per 8 × 8 tile, reading its coarse tile's
-//! list), with wgpu's barrier between the two; timestamp queries, read back). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
+//! list), with wgpu's barrier between the two; timestamp queries per pass; read back of the
+//! image, the workgroups' counters and, where wanted, depth and normals). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
 //! limits onto [`RenderError`]. The kernel itself, its algorithm and its buffer layouts live in
 //! [`fbs_core::gpu`], shared unchanged by every GPU backend.
 //!
@@ -49,17 +50,20 @@
 //! ## Limits
 //!
 //! At most [`fbs_core::gpu::MAX_LIGHTS`] lights and a set-operation stack depth of
-//! [`fbs_core::gpu::MAX_PROGRAM_STACK`]; the scene and the output (32 bytes a pixel) must fit
-//! the adapter's `max_storage_buffer_binding_size`, and so must the coarse tile lists (up to
+//! [`fbs_core::gpu::MAX_PROGRAM_STACK`]; the scene and the outputs (the image, 4 bytes a pixel,
+//! and depth and normals, 16 bytes a pixel) must each fit the adapter's
+//! `max_storage_buffer_binding_size`, and so must the coarse tile lists (up to
 //! 16 KiB per 64 × 64 pixels, fewer with fewer perturbations). Beyond any of these, rendering fails with
 //! [`RenderError::Limit`] before anything is dispatched. A lost device or a frame that takes
 //! longer than 10 minutes gives [`RenderError::DeviceLost`].
 //!
-//! Mesa's llvmpipe (lavapipe, Mesa 22) silently ends every loop nest of an invocation after
-//! 65535 iterations. The kernel counts its own iterations per pixel and flags pixels over
-//! [`fbs_core::gpu::LOOP_BUDGET`]; on llvmpipe such a frame is a [`RenderError::Limit`] rather
-//! than a wrong image. Only scenes with thousands of perturbations overlapping along a ray get
-//! there (`bumps-N` for large N); hardware drivers have no such limit.
+//! Mesa's llvmpipe (lavapipe, Mesa 22) silently ends every loop of an invocation group early
+//! once the group has run 65535 loop iterations in all. A sum over terms costs one loop
+//! iteration a term, and a last loop that must run twice sees exactly whether the cap
+//! was reached ([`fbs_core::gpu::FLAG_LOOP_CAP`]); such a frame is a [`RenderError::Limit`]
+//! rather than a wrong image. A thousand perturbations overlapping on one spot still need more
+//! than that (`tests/many_on_one_spot.rs` checks that such frames are right or refused);
+//! hardware drivers have no such limit.
 #![warn(missing_docs)]
 
 mod conv;
@@ -182,6 +186,12 @@ impl RayCaster for WgpuCaster {
     ) -> Result<(), RenderError> {
         self.frame
             .render(&self.gpu, &self.pipeline, scene, view, frame)
+    }
+
+    /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the
+    /// workgroups' counters, and leaves `Frame::depth` and `Frame::normals` empty.
+    fn set_geometry(&mut self, wanted: bool) {
+        self.frame.geometry = wanted;
     }
 }
 

@@ -1,7 +1,7 @@
 //! The compute pipelines: the kernel of `fbs_core::gpu` compiled once into one shader module,
 //! one pipeline per entry point (the cull pass, then the pixel pass), both with the same bind
-//! group layout (uniform params, objects, perturbations, program, output pixels, coarse
-//! tiles).
+//! group layout (uniform params, objects, perturbations, program, depth and normals, coarse
+//! tiles, image, workgroup counters).
 
 use fbs_core::gpu;
 
@@ -16,6 +16,8 @@ pub(crate) mod binding {
     pub const PROGRAM: u32 = 3;
     pub const PIXELS: u32 = 4;
     pub const TILES: u32 = 5;
+    pub const IMAGE: u32 = 6;
+    pub const GROUPS: u32 = 7;
 }
 
 pub(crate) struct Pipeline {
@@ -62,6 +64,14 @@ impl Pipeline {
                 ),
                 entry(
                     binding::TILES,
+                    wgpu::BufferBindingType::Storage { read_only: false },
+                ),
+                entry(
+                    binding::IMAGE,
+                    wgpu::BufferBindingType::Storage { read_only: false },
+                ),
+                entry(
+                    binding::GROUPS,
                     wgpu::BufferBindingType::Storage { read_only: false },
                 ),
             ],

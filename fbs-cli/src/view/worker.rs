@@ -118,7 +118,9 @@ impl Worker {
             .name("fbs-view-render".into())
             .spawn(move || {
                 let backend = match backends::create(&first) {
-                    Ok(b) => {
+                    Ok(mut b) => {
+                        // The viewer shows the image only: no depth and normals read back.
+                        b.set_geometry(false);
                         let _ = ready_tx.send(Ok((b.name().to_string(), b.device())));
                         b
                     }
@@ -237,7 +239,8 @@ fn run(
         };
         if let Some((serial, choice)) = switch {
             let outcome = match backends::create(&choice) {
-                Ok(b) => {
+                Ok(mut b) => {
+                    b.set_geometry(false);
                     backend = b;
                     Ok((backend.name().to_string(), backend.device()))
                 }

@@ -178,6 +178,7 @@ struct PertIter {
 }
 
 const NONE: u32 = 0xffffffffu;
+const DONE: u32 = 0xfffffffeu;
 
 fn pert_iter(o: u32) -> PertIter {
     let r = obj_range(o);
@@ -188,46 +189,50 @@ fn pert_iter(o: u32) -> PertIter {
     return PertIter(r.x, r.y, w, (r.y - 1u) >> 5u, masked_word(w, r.x, r.y));
 }
 
-// The next perturbation (global index), or NONE.
-fn pert_next(it: ptr<function, PertIter>) -> u32 {
+// One step of the iteration, without a loop of its own: the next perturbation (global index)
+// where the current mask word (or, when the tile list overflowed, the index range) has one;
+// else NONE after moving to the next word; DONE when none is left. A caller's loop takes one
+// step an iteration, so that a term costs one loop iteration (which a driver with a loop cap
+// counts, see fbs_core::gpu::FLAG_LOOP_CAP), not two as with a loop of its own. (Several
+// steps an iteration would multiply the code of a term at every place a sum is inlined.)
+fn pert_step(it: ptr<function, PertIter>) -> u32 {
+    var r = DONE;
     if (g_overflow) {
-        g_iters += 1u;
         if ((*it).lo < (*it).hi) {
-            let i = (*it).lo;
+            r = (*it).lo;
             (*it).lo += 1u;
-            return i;
         }
-        return NONE;
-    }
-    var found = NONE;
-    loop {
-        g_iters += 1u;
-        if ((*it).bits != 0u) {
-            let b = firstTrailingBit((*it).bits);
-            (*it).bits &= (*it).bits - 1u;
-            found = tile_list[(*it).word * 32u + b];
-            break;
-        }
-        if ((*it).word >= (*it).last) {
-            break;
-        }
+    } else if ((*it).bits != 0u) {
+        let b = firstTrailingBit((*it).bits);
+        (*it).bits &= (*it).bits - 1u;
+        r = tile_list[(*it).word * 32u + b];
+    } else if ((*it).word < (*it).last) {
         (*it).word += 1u;
         (*it).bits = masked_word((*it).word, (*it).lo, (*it).hi);
+        r = NONE;
     }
-    return found;
+    return r;
+}
+
+// One step of object_seg's sum; false once the iteration is done.
+fn seg_step(it: ptr<function, PertIter>, e: ptr<function, vec4<f32>>, x: vec3<f32>,
+            d: vec3<f32>, w: f32) -> bool {
+    let i = pert_step(it);
+    if (i < NONE) {
+        g_terms += 1u;
+        *e += pert_seg(i, x, d, w);
+    }
+    return i != DONE;
 }
 
 fn object_seg(o: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     var e = q_seg(object_quad(o), x, d, w);
     g_terms += 1u;
     var it = pert_iter(o);
-    loop {
-        let i = pert_next(&it);
-        if (i == NONE) {
-            break;
-        }
-        g_terms += 1u;
-        e += pert_seg(i, x, d, w);
+    var more = true;
+    while (more) {
+        g_iters += 1u;
+        more = seg_step(&it, &e, x, d, w);
     }
     return e;
 }
@@ -286,20 +291,27 @@ fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     return seg_stack[0];
 }
 
+// One step of object_point's sum; false once the iteration is done.
+fn point_step(it: ptr<function, PertIter>, v: ptr<function, f32>, x: vec3<f32>) -> bool {
+    let i = pert_step(it);
+    if (i < NONE) {
+        let q = pert_quad(i);
+        let s = q_eval(q, x - q.p);
+        if (s > 0.0) {
+            *v += perts[i].f * s * s * s;
+        }
+    }
+    return i != DONE;
+}
+
 fn object_point(o: u32, x: vec3<f32>) -> f32 {
     let b = object_quad(o);
     var v = q_eval(b, x - b.p);
     var it = pert_iter(o);
-    loop {
-        let i = pert_next(&it);
-        if (i == NONE) {
-            break;
-        }
-        let q = pert_quad(i);
-        let s = q_eval(q, x - q.p);
-        if (s > 0.0) {
-            v += perts[i].f * s * s * s;
-        }
+    var more = true;
+    while (more) {
+        g_iters += 1u;
+        more = point_step(&it, &v, x);
     }
     return v;
 }
@@ -353,22 +365,29 @@ fn scene_point(x: vec3<f32>) -> Sample {
     return Sample(val_stack[0], id_stack[0]);
 }
 
+// One step of object_grad's sum; false once the iteration is done.
+fn grad_step(it: ptr<function, PertIter>, g: ptr<function, vec3<f32>>, x: vec3<f32>) -> bool {
+    let i = pert_step(it);
+    if (i < NONE) {
+        let q = pert_quad(i);
+        let y = x - q.p;
+        let s = q_eval(q, y);
+        if (s > 0.0) {
+            *g += (3.0 * perts[i].f * s * s) * q_grad(q, y);
+        }
+    }
+    return i != DONE;
+}
+
 // Gradient of object o's free form at x.
 fn object_grad(o: u32, x: vec3<f32>) -> vec3<f32> {
     let b = object_quad(o);
     var g = q_grad(b, x - b.p);
     var it = pert_iter(o);
-    loop {
-        let i = pert_next(&it);
-        if (i == NONE) {
-            break;
-        }
-        let q = pert_quad(i);
-        let y = x - q.p;
-        let s = q_eval(q, y);
-        if (s > 0.0) {
-            g += (3.0 * perts[i].f * s * s) * q_grad(q, y);
-        }
+    var more = true;
+    while (more) {
+        g_iters += 1u;
+        more = grad_step(&it, &g, x);
     }
     return g;
 }

@@ -1,5 +1,6 @@
 // Buffers of the fbs ray-casting kernel. Mirrored in Rust by fbs_core::gpu::pack
-// (GpuParams, GpuObject, GpuPert, GpuPixel; the tile buffer is plain words); the constants come from the generated header.
+// (GpuParams, GpuObject, GpuPert, GpuPixel; the tile, image and group buffers are plain
+// words); the constants come from the generated header.
 
 struct Params {
     eye: vec4<f32>,      // perspective eye; w unused
@@ -11,6 +12,8 @@ struct Params {
     size: vec4<u32>,     // width, height, projection, number of lights
     counts: vec4<u32>,   // objects, perturbations, program words, background RGBA8
     coarse: vec4<u32>,   // coarse tiles across, down, list capacity, words per tile record
+    outputs: vec4<u32>,  // x: write depth and normals (1) or not (0); y: 2, the trip count
+                         // of the loop-cap check; zw unused
     lights: array<vec4<f32>, MAX_LIGHTS>,  // direction towards the light, intensity
 }
 
@@ -32,13 +35,10 @@ struct Pert {
     pad: u32,
 }
 
+// Depth and normal of one pixel (written only when params.outputs.x is 1).
 struct Pixel {
     depth: f32,
     normal: array<f32, 3>,
-    rgba: u32,
-    cells: u32,
-    terms: u32,
-    flags: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -50,3 +50,8 @@ struct Pixel {
 // params.coarse.w words, COARSE_HEADER words of header (see fbs_core::gpu::COARSE_HEADER)
 // then up to params.coarse.z perturbation indices (unordered).
 @group(0) @binding(5) var<storage, read_write> tiles: array<u32>;
+// The image: one sRGB RGBA8 word per pixel (red in the low byte), row-major.
+@group(0) @binding(6) var<storage, read_write> image: array<u32>;
+// Per pixel-pass workgroup (row-major over the dispatch), GROUP_WORDS words: the counters of
+// its pixels summed (see fbs_core::gpu::GROUP_WORDS).
+@group(0) @binding(7) var<storage, read_write> groups: array<u32>;

@@ -11,8 +11,8 @@
 //!   as the Rust `const`s below; the WGSL files use them but never define them, so they cannot
 //!   drift.
 //! - [`pack`]: `#[repr(C)]` mirrors of the WGSL structs ([`GpuParams`], [`GpuObject`],
-//!   [`GpuPert`], [`GpuPixel`]; the coarse tile buffer is plain words, sized by
-//!   [`GpuParams::tile_bytes`]), the conversion from a [`FlatScene`](crate::FlatScene) and a
+//!   [`GpuPert`], [`GpuPixel`]; the coarse tile, image and group buffers are plain words, sized
+//!   by [`GpuParams::tile_bytes`], [`GpuParams::image_bytes`] and [`GpuParams::group_bytes`]), the conversion from a [`FlatScene`](crate::FlatScene) and a
 //!   [`View`](crate::View) (f64 to f32, quadrics re-expanded about a pivot for f32 accuracy),
 //!   the checked limits ([`PackError`]) and the decoding of the output buffer into a
 //!   [`Frame`](crate::Frame).
@@ -73,11 +73,17 @@
 //!    subtrahend); ambient + Lambert + Blinn-Phong with the constants of [`shade`](crate::shade),
 //!    then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
 //!
-//! Every invocation also writes its work counters (segments enclosed, terms evaluated; the
-//! ray cull counts as one cell, the tile's cull once, on the tile's first pixel, and the
-//! coarse tile's cull once, on the first pixel of its first tile, from the record's header)
-//! and flags (tile or coarse list overflow, a full segment stack, more loop iterations than
-//! [`TRACE_BUDGET`] in the trace or [`LOOP_BUDGET`] in either cull loop).
+//! Every invocation writes its pixel's colour to the image buffer (binding 6, one RGBA8 word
+//! a pixel) and, when [`GpuParams::geometry`] asks for them, its depth and normal to the pixel
+//! buffer (binding 4, [`GpuPixel`]); a host that wants only the image reads back 4 bytes a
+//! pixel. Its work counters (segments enclosed, terms evaluated; the ray cull counts as one
+//! cell, the tile's cull once, on the tile's first pixel, and the coarse tile's cull once, on
+//! the first pixel of its first tile, from the record's header), whether it hit, and its flags
+//! (tile or coarse list overflow, a full segment stack, more loop iterations than
+//! [`TRACE_BUDGET`] in the trace or [`LOOP_BUDGET`] in either cull loop, and whether a
+//! driver's loop cap cut its loops short, [`FLAG_LOOP_CAP`]) are summed over the
+//! workgroup in workgroup memory (64-bit sums) and written as one record of [`GROUP_WORDS`]
+//! words per workgroup to the group buffer (binding 7), which the host adds up.
 //! The kernel has no early returns and no recursion; it needs no extension (plain f32, no
 //! subgroups), so any WebGPU/Vulkan/Metal/DX12 device runs it.
 //!
@@ -87,8 +93,8 @@
 pub mod pack;
 
 pub use pack::{
-    pack_params, unpack_frame, unpack_frame_into, GpuObject, GpuParams, GpuPert, GpuPixel,
-    GpuScene, PackError,
+    pack_params, unpack_frame, unpack_frame_into, GpuObject, GpuOutput, GpuParams, GpuPert,
+    GpuPixel, GpuScene, PackError,
 };
 
 use std::fmt::Write as _;
@@ -126,27 +132,22 @@ pub const COARSE_LIST_MAX: u32 = 4096;
 /// Words of the per-ray mask over the tile list.
 pub const MASK_WORDS: usize = TILE_LIST_MAX / 32;
 /// Loop iterations a cull loop may take before the pixel is flagged [`FLAG_LOOP_BUDGET`]: Mesa's
-/// llvmpipe/lavapipe ends any loop nest after 65535 iterations in all, silently, so a pixel
-/// over this budget may be wrong there (other drivers have no such limit).
+/// llvmpipe/lavapipe ends loops early, silently, once an invocation group has run 65535 loop
+/// iterations in all (see [`FLAG_LOOP_CAP`], which sees that exactly and is what a frame is
+/// refused on).
 pub const LOOP_BUDGET: u32 = 60_000;
-/// Loop iterations one pixel's trace may take before it is flagged [`FLAG_LOOP_BUDGET`]:
-/// half of [`LOOP_BUDGET`]. llvmpipe runs a workgroup's invocations in SIMD groups and counts a
-/// loop nest's iterations for the group, which is more than any one lane's count when their
-/// traces diverge (in the worst case up to the sum over 8 lanes). Calibrated on llvmpipe 22.3
-/// with a sphere under N fully overlapping perturbations on an 8×8 image: with the budget at
-/// the full 60 000, N = 2000 lost 4 of its 32 hit pixels and N = 20 000 all of them, unflagged;
-/// at 30 000, N = 1000 and 1100 render right and N = 2000 and 3000 are flagged. A budget of
-/// 60 000 / 8 (the worst case) also refuses frames that are right (the conformance case
-/// `bumps_1000`), so this is a measured bound, not a proven one.
+/// Loop iterations one pixel's trace may take before it is flagged [`FLAG_LOOP_BUDGET`]: half
+/// of [`LOOP_BUDGET`]. A term of a sum costs one iteration. A
+/// diagnostic: whether llvmpipe's cap was reached is [`FLAG_LOOP_CAP`].
 pub const TRACE_BUDGET: u32 = LOOP_BUDGET / 2;
 
-/// The error of a frame whose kernel flagged [`FLAG_LOOP_BUDGET`] on a driver with llvmpipe's
-/// silent loop cap (`device`: the adapter's name): the image would be wrong there.
+/// The error of a frame in which the kernel saw a driver's loop cap end loops early
+/// ([`FLAG_LOOP_CAP`]; `device`: the adapter's name): the image would be wrong there.
 pub fn loop_cap_error(device: &str) -> crate::RenderError {
     crate::RenderError::Limit(format!(
-        "some pixels need more than {TRACE_BUDGET} loop iterations (a SIMD group of them more \
-         than 65535), and this device ({device}) silently ends loops after 65535: the image \
-         would be wrong. Use a hardware GPU, the cpu backend, or fewer overlapping perturbations"
+        "some pixels need more loop iterations than this device ({device}) runs: it silently \
+         ends loops after 65535 iterations of a SIMD group, and the image would be wrong. Use \
+         a hardware GPU, the cpu backend, or fewer overlapping perturbations"
     ))
 }
 /// Most iterations of the root refinement.
@@ -180,6 +181,28 @@ pub const FLAG_LOOP_BUDGET: u32 = 4;
 /// `GpuPixel::flags` bit: the coarse tile's list overflowed (its tiles scanned every
 /// perturbation).
 pub const FLAG_COARSE_OVERFLOW: u32 = 8;
+
+/// Flag bit (of the group records' flags word): a loop cap of the driver ended loops of the
+/// pixel pass early, so the pixel may be wrong. Seen exactly, by a last loop that must run
+/// [`LOOP_CHECK_TRIPS`] iterations and ran fewer: Mesa's llvmpipe counts every loop
+/// iteration of an invocation group (8 invocations on 256-bit SIMD) together and, past 65535,
+/// ends every loop after its first iteration. Drivers without a cap never set it.
+pub const FLAG_LOOP_CAP: u32 = 16;
+
+/// Trip count of the pixel pass's loop-cap check ([`FLAG_LOOP_CAP`]), given as a uniform.
+pub const LOOP_CHECK_TRIPS: u32 = 2;
+
+/// Words of each pixel-pass workgroup's record in the group buffer: its pixels' counters
+/// summed (64-bit cells and terms as low and high words, hit pixels, the OR of their flags).
+pub const GROUP_WORDS: u32 = 8;
+/// Word of a group record where the cells enclosed start (low word, then high word).
+pub const GROUP_CELLS: u32 = 0;
+/// Word of a group record where the terms evaluated start (low word, then high word).
+pub const GROUP_TERMS: u32 = 2;
+/// Word of a group record holding its hit pixels.
+pub const GROUP_HITS: u32 = 4;
+/// Word of a group record holding the OR of its pixels' `FLAG_*` bits.
+pub const GROUP_FLAGS: u32 = 5;
 
 /// The WGSL files of the kernel, in the order [`kernel_source`] concatenates them.
 pub const SOURCES: &[(&str, &str)] = &[
@@ -234,6 +257,12 @@ pub fn constants() -> Vec<Const> {
         Const::U32("FLAG_STACK_FULL", FLAG_STACK_FULL),
         Const::U32("FLAG_LOOP_BUDGET", FLAG_LOOP_BUDGET),
         Const::U32("FLAG_COARSE_OVERFLOW", FLAG_COARSE_OVERFLOW),
+        Const::U32("FLAG_LOOP_CAP", FLAG_LOOP_CAP),
+        Const::U32("GROUP_WORDS", GROUP_WORDS),
+        Const::U32("GROUP_CELLS", GROUP_CELLS),
+        Const::U32("GROUP_TERMS", GROUP_TERMS),
+        Const::U32("GROUP_HITS", GROUP_HITS),
+        Const::U32("GROUP_FLAGS", GROUP_FLAGS),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),
@@ -315,7 +344,8 @@ mod tests {
             FLAG_STACK_FULL,
             FLAG_LOOP_BUDGET,
             FLAG_COARSE_OVERFLOW,
+            FLAG_LOOP_CAP,
         ];
-        assert_eq!(flags.iter().fold(0, |a, f| a | f).count_ones(), 4);
+        assert_eq!(flags.iter().fold(0, |a, f| a | f).count_ones(), 5);
     }
 }

@@ -16,8 +16,9 @@ use std::mem::{offset_of, size_of};
 
 use super::{
     COARSE_HEADER, COARSE_LIST_MAX, COARSE_X, COARSE_Y, FLAG_COARSE_OVERFLOW, FLAG_TILE_OVERFLOW,
-    MAX_LIGHTS, MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH, OP_UNION,
-    PROJ_ORTHOGRAPHIC, PROJ_PERSPECTIVE,
+    GROUP_CELLS, GROUP_FLAGS, GROUP_HITS, GROUP_TERMS, GROUP_WORDS, LOOP_CHECK_TRIPS, MAX_LIGHTS,
+    MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH, OP_UNION, PROJ_ORTHOGRAPHIC,
+    PROJ_PERSPECTIVE, WORKGROUP_X, WORKGROUP_Y,
 };
 use crate::camera::{RayGen, ViewError};
 use crate::flat::{FlatScene, Op};
@@ -125,6 +126,10 @@ pub struct GpuParams {
     /// The coarse tiles of the cull pass: tiles across, tiles down, list capacity per tile,
     /// words per tile record ([`COARSE_HEADER`] + capacity).
     pub coarse: [u32; 4],
+    /// What the pixel pass writes besides the image and the counters: x = 1 for depth and
+    /// normals (the pixel buffer), 0 for none; y = [`LOOP_CHECK_TRIPS`], the trip count of
+    /// the loop-cap check (a uniform, so that no compiler can unroll that loop); z, w unused.
+    pub outputs: [u32; 4],
     /// Lights: xyz the unit direction towards the light, w the intensity.
     pub lights: [[f32; 4]; MAX_LIGHTS],
 }
@@ -141,6 +146,7 @@ impl GpuStruct for GpuParams {
         ("size", offset_of!(GpuParams, size)),
         ("counts", offset_of!(GpuParams, counts)),
         ("coarse", offset_of!(GpuParams, coarse)),
+        ("outputs", offset_of!(GpuParams, outputs)),
         ("lights", offset_of!(GpuParams, lights)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
@@ -157,6 +163,7 @@ impl GpuStruct for GpuParams {
         out.extend_from_slice(&self.size);
         out.extend_from_slice(&self.counts);
         out.extend_from_slice(&self.coarse);
+        out.extend_from_slice(&self.outputs);
         for l in &self.lights {
             f32s(out, l);
         }
@@ -189,6 +196,46 @@ impl GpuParams {
     /// Bytes of the tile buffer the cull pass writes.
     pub fn tile_bytes(&self) -> u64 {
         self.coarse[0] as u64 * self.coarse[1] as u64 * self.coarse[3] as u64 * 4
+    }
+
+    /// Ask for depth and normals (the pixel buffer) or not; [`pack_params`] asks for them.
+    pub fn set_geometry(&mut self, wanted: bool) {
+        self.outputs[0] = u32::from(wanted);
+    }
+
+    /// Whether the pixel pass writes depth and normals.
+    pub fn geometry(&self) -> bool {
+        self.outputs[0] != 0
+    }
+
+    /// Workgroups of the pixel pass: across and down.
+    pub fn pixel_groups(&self) -> (u32, u32) {
+        (
+            self.size[0].div_ceil(WORKGROUP_X),
+            self.size[1].div_ceil(WORKGROUP_Y),
+        )
+    }
+
+    /// Bytes of the image buffer (4 a pixel).
+    pub fn image_bytes(&self) -> u64 {
+        self.size[0] as u64 * self.size[1] as u64 * 4
+    }
+
+    /// Bytes of the pixel buffer (depth and normals, [`GpuPixel::SIZE`] a pixel) when they
+    /// are asked for, else one pixel's (a binding is never empty).
+    pub fn pixel_bytes(&self) -> u64 {
+        let n = if self.geometry() {
+            self.size[0] as u64 * self.size[1] as u64
+        } else {
+            1
+        };
+        n * GpuPixel::SIZE as u64
+    }
+
+    /// Bytes of the group buffer ([`GROUP_WORDS`] words per pixel-pass workgroup).
+    pub fn group_bytes(&self) -> u64 {
+        let (gx, gy) = self.pixel_groups();
+        gx as u64 * gy as u64 * GROUP_WORDS as u64 * 4
     }
 }
 
@@ -266,7 +313,8 @@ impl GpuStruct for GpuPert {
     }
 }
 
-/// One output pixel (`Pixel` in `layout.wgsl`), written by the kernel.
+/// Depth and normal of one pixel (`Pixel` in `layout.wgsl`), written by the kernel when
+/// [`GpuParams::geometry`] asks for them.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct GpuPixel {
@@ -274,14 +322,6 @@ pub struct GpuPixel {
     pub depth: f32,
     /// Unit outward normal, NaN on a miss.
     pub normal: [f32; 3],
-    /// sRGB RGBA8, red in the low byte.
-    pub rgba: u32,
-    /// Cells (segments and tile cells) enclosed for this pixel.
-    pub cells: u32,
-    /// Terms evaluated in those enclosures.
-    pub terms: u32,
-    /// `FLAG_*` bits.
-    pub flags: u32,
 }
 
 impl GpuStruct for GpuPixel {
@@ -289,21 +329,16 @@ impl GpuStruct for GpuPixel {
     const LAYOUT: &'static [(&'static str, usize)] = &[
         ("depth", offset_of!(GpuPixel, depth)),
         ("normal", offset_of!(GpuPixel, normal)),
-        ("rgba", offset_of!(GpuPixel, rgba)),
-        ("cells", offset_of!(GpuPixel, cells)),
-        ("terms", offset_of!(GpuPixel, terms)),
-        ("flags", offset_of!(GpuPixel, flags)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
         out.push(self.depth.to_bits());
         f32s(out, &self.normal);
-        out.extend_from_slice(&[self.rgba, self.cells, self.terms, self.flags]);
     }
 }
 
 impl GpuPixel {
     /// Decode one pixel from its words.
-    pub fn from_words(w: &[u32; 8]) -> Self {
+    pub fn from_words(w: &[u32; 4]) -> Self {
         GpuPixel {
             depth: f32::from_bits(w[0]),
             normal: [
@@ -311,10 +346,6 @@ impl GpuPixel {
                 f32::from_bits(w[2]),
                 f32::from_bits(w[3]),
             ],
-            rgba: w[4],
-            cells: w[5],
-            terms: w[6],
-            flags: w[7],
         }
     }
 }
@@ -539,6 +570,8 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
         0,
     ];
     p.limit_coarse_capacity(COARSE_LIST_MAX);
+    p.set_geometry(true);
+    p.outputs[1] = LOOP_CHECK_TRIPS;
     for (slot, l) in p.lights.iter_mut().zip(&scene.lights) {
         *slot = v4(l.direction, l.intensity);
     }
@@ -558,60 +591,134 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
     Ok(p)
 }
 
-/// Decode the kernel's output buffer (`width · height` [`GpuPixel`]s, little-endian) into a
-/// [`Frame`], with counters summed; also returns the OR of every pixel's `FLAG_*` bits.
-/// Timings are left at zero for the backend to fill in.
-pub fn unpack_frame(bytes: &[u8], width: u32, height: u32) -> Result<(Frame, u32), PackError> {
+/// What the kernel wrote for one frame, as the host reads it back (little-endian bytes).
+#[derive(Clone, Copy, Debug)]
+pub struct GpuOutput<'a> {
+    /// The image buffer: one RGBA8 word per pixel ([`GpuParams::image_bytes`]).
+    pub image: &'a [u8],
+    /// The pixel buffer ([`GpuPixel`]s, depth and normals), where they were asked for.
+    pub geometry: Option<&'a [u8]>,
+    /// The group buffer: [`GROUP_WORDS`] words per pixel-pass workgroup
+    /// ([`GpuParams::group_bytes`]).
+    pub groups: &'a [u8],
+}
+
+fn word(b: &[u8], i: usize) -> u32 {
+    u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])
+}
+
+fn need(got: &[u8], need: usize) -> Result<(), PackError> {
+    if got.len() < need {
+        return Err(PackError::ShortOutput {
+            got: got.len(),
+            need,
+        });
+    }
+    Ok(())
+}
+
+/// Pixels below which depth and normals are decoded on the calling thread alone.
+const PARALLEL_DECODE: usize = 1 << 16;
+
+/// Decode depth and normals, split over the machine's threads for large images.
+fn decode_geometry(bytes: &[u8], depth: &mut [f32], normals: &mut [[f32; 3]]) {
+    let n = depth.len();
+    let threads = if n < PARALLEL_DECODE {
+        1
+    } else {
+        std::thread::available_parallelism().map_or(1, |t| t.get().min(16))
+    };
+    let chunk = n.div_ceil(threads.max(1)).max(1);
+    let one = |bytes: &[u8], depth: &mut [f32], normals: &mut [[f32; 3]]| {
+        for ((d, nrm), px) in depth
+            .iter_mut()
+            .zip(normals.iter_mut())
+            .zip(bytes.chunks_exact(GpuPixel::SIZE))
+        {
+            *d = f32::from_bits(word(px, 0));
+            *nrm = [
+                f32::from_bits(word(px, 1)),
+                f32::from_bits(word(px, 2)),
+                f32::from_bits(word(px, 3)),
+            ];
+        }
+    };
+    if threads <= 1 {
+        one(bytes, depth, normals);
+        return;
+    }
+    std::thread::scope(|s| {
+        for ((d, nrm), b) in depth
+            .chunks_mut(chunk)
+            .zip(normals.chunks_mut(chunk))
+            .zip(bytes.chunks(chunk * GpuPixel::SIZE))
+        {
+            s.spawn(move || one(b, d, nrm));
+        }
+    });
+}
+
+/// Decode the kernel's output into a new [`Frame`]; also returns the OR of every pixel's
+/// `FLAG_*` bits. See [`unpack_frame_into`].
+pub fn unpack_frame(
+    out: GpuOutput<'_>,
+    width: u32,
+    height: u32,
+) -> Result<(Frame, u32), PackError> {
     let mut frame = Frame::default();
-    let flags = unpack_frame_into(bytes, width, height, &mut frame)?;
+    let flags = unpack_frame_into(out, width, height, &mut frame)?;
     Ok((frame, flags))
 }
 
-/// [`unpack_frame`] into `frame`, reusing its buffers' allocations (what a backend's
-/// `RayCaster::render_into` does); returns the flags. On an error `frame` is unchanged.
+/// Decode the kernel's output into `frame`, reusing its buffers' allocations (what a
+/// backend's `RayCaster::render_into` does): the image, depth and normals where `out` has them
+/// (else `frame.depth` and `frame.normals` are left empty), and the counters summed over the
+/// workgroups' records. Returns the OR of every pixel's `FLAG_*` bits. Timings are left at
+/// zero for the backend to fill in. On an error `frame` is unchanged.
 pub fn unpack_frame_into(
-    bytes: &[u8],
+    out: GpuOutput<'_>,
     width: u32,
     height: u32,
     frame: &mut Frame,
 ) -> Result<u32, PackError> {
     let n = width as usize * height as usize;
-    let need = n * GpuPixel::SIZE;
-    if bytes.len() < need {
-        return Err(PackError::ShortOutput {
-            got: bytes.len(),
-            need,
-        });
+    let groups = width.div_ceil(WORKGROUP_X) as usize * height.div_ceil(WORKGROUP_Y) as usize;
+    let group_bytes = groups * GROUP_WORDS as usize * 4;
+    need(out.image, n * 4)?;
+    need(out.groups, group_bytes)?;
+    if let Some(g) = out.geometry {
+        need(g, n * GpuPixel::SIZE)?;
     }
-    // Sized first, then written through iterators: no capacity check per pixel.
-    frame.depth.resize(n, 0.0);
-    frame.normals.resize(n, [0.0; 3]);
-    frame.rgba.resize(n, [0; 4]);
+    frame.rgba.clear();
+    frame.rgba.extend(
+        out.image[..n * 4]
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]]),
+    );
+    match out.geometry {
+        Some(g) => {
+            frame.depth.resize(n, 0.0);
+            frame.normals.resize(n, [0.0; 3]);
+            decode_geometry(
+                &g[..n * GpuPixel::SIZE],
+                &mut frame.depth,
+                &mut frame.normals,
+            );
+        }
+        None => {
+            frame.depth.clear();
+            frame.normals.clear();
+        }
+    }
     let mut stats = FrameStats::default();
     let mut flags = 0u32;
-    let word = |c: &[u8], i: usize| {
-        u32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]])
-    };
-    let pixels = frame
-        .depth
-        .iter_mut()
-        .zip(frame.normals.iter_mut())
-        .zip(frame.rgba.iter_mut())
-        .zip(bytes[..need].chunks_exact(GpuPixel::SIZE));
-    for (((d, nrm), c), chunk) in pixels {
-        let chunk: &[u8; GpuPixel::SIZE] = chunk.try_into().expect("chunks_exact");
-        let mut w = [0u32; 8];
-        for (i, wi) in w.iter_mut().enumerate() {
-            *wi = word(chunk, i);
-        }
-        let px = GpuPixel::from_words(&w);
-        stats.hit_pixels += u64::from(!px.depth.is_nan());
-        *d = px.depth;
-        *nrm = px.normal;
-        *c = px.rgba.to_le_bytes();
-        stats.cell_tests += px.cells as u64;
-        stats.terms_evaluated += px.terms as u64;
-        flags |= px.flags;
+    let w64 =
+        |r: &[u8], k: u32| word(r, k as usize) as u64 | (word(r, k as usize + 1) as u64) << 32;
+    for r in out.groups[..group_bytes].chunks_exact(GROUP_WORDS as usize * 4) {
+        stats.cell_tests += w64(r, GROUP_CELLS);
+        stats.terms_evaluated += w64(r, GROUP_TERMS);
+        stats.hit_pixels += word(r, GROUP_HITS as usize) as u64;
+        flags |= word(r, GROUP_FLAGS as usize);
     }
     frame.width = width;
     frame.height = height;
@@ -691,12 +798,8 @@ mod tests {
         let x = GpuPixel {
             depth: m(1),
             normal: [m(2), m(3), m(4)],
-            rgba: 5,
-            cells: 6,
-            terms: 7,
-            flags: 8,
         };
-        check_layout(&x, &[m(1).to_bits(), m(2).to_bits(), 5, 6, 7, 8]);
+        check_layout(&x, &[m(1).to_bits(), m(2).to_bits()]);
         let mut w = Vec::new();
         x.write_words(&mut w);
         assert_eq!(GpuPixel::from_words(&w.try_into().unwrap()), x);
@@ -710,11 +813,12 @@ mod tests {
             size: [6; 4],
             counts: [7; 4],
             coarse: [8; 4],
+            outputs: [10; 4],
             lights: [[m(9); 4]; MAX_LIGHTS],
         };
         let e: Vec<u32> = (0..6)
             .map(|i| m(i).to_bits())
-            .chain([6, 7, 8, m(9).to_bits()])
+            .chain([6, 7, 8, 10, m(9).to_bits()])
             .collect();
         check_layout(&pr, &e);
     }
@@ -875,35 +979,102 @@ mod tests {
 
     #[test]
     fn unpack_decodes_and_sums() {
-        let px = [
-            GpuPixel {
-                depth: 0.5,
-                normal: [0.0, 0.0, 1.0],
-                rgba: u32::from_le_bytes([1, 2, 3, 255]),
-                cells: 10,
-                terms: 20,
-                flags: 0,
-            },
-            GpuPixel {
-                depth: f32::NAN,
-                normal: [f32::NAN; 3],
-                rgba: u32::from_le_bytes([0, 0, 0, 255]),
-                cells: 3,
-                terms: 4,
-                flags: FLAG_TILE_OVERFLOW,
-            },
-        ];
-        let bytes = words_to_bytes(&struct_words(&px));
-        let (f, flags) = unpack_frame(&bytes, 2, 1).unwrap();
-        assert_eq!(f.rgba[0], [1, 2, 3, 255]);
-        assert_eq!(f.stats.hit_pixels, 1);
-        assert_eq!((f.stats.cell_tests, f.stats.terms_evaluated), (13, 24));
+        // A 9 x 1 image: two workgroups of the pixel pass.
+        let (w, h) = (9u32, 1u32);
+        let image: Vec<u32> = (0..9).map(|i| u32::from_le_bytes([i, 2, 3, 255])).collect();
+        let px: Vec<GpuPixel> = (0..9)
+            .map(|i| GpuPixel {
+                depth: if i == 4 { f32::NAN } else { i as f32 * 0.25 },
+                normal: [0.0, i as f32, 1.0],
+            })
+            .collect();
+        let mut groups = vec![0u32; 2 * GROUP_WORDS as usize];
+        let g = GROUP_WORDS as usize;
+        // cells: 10 + (2^32 + 3); terms: (2^32 - 1) + 5, hits 8 + 0.
+        groups[GROUP_CELLS as usize] = 10;
+        groups[g + GROUP_CELLS as usize] = 3;
+        groups[g + GROUP_CELLS as usize + 1] = 1;
+        groups[GROUP_TERMS as usize] = u32::MAX;
+        groups[g + GROUP_TERMS as usize] = 5;
+        groups[GROUP_HITS as usize] = 8;
+        groups[GROUP_FLAGS as usize] = FLAG_TILE_OVERFLOW;
+        let (ib, pb, gb) = (
+            words_to_bytes(&image),
+            words_to_bytes(&struct_words(&px)),
+            words_to_bytes(&groups),
+        );
+        let out = GpuOutput {
+            image: &ib,
+            geometry: Some(&pb),
+            groups: &gb,
+        };
+        let (f, flags) = unpack_frame(out, w, h).unwrap();
+        assert_eq!(f.rgba[7], [7, 2, 3, 255]);
+        assert_eq!(f.depth[3], 0.75);
+        assert!(f.depth[4].is_nan());
+        assert_eq!(f.normals[8], [0.0, 8.0, 1.0]);
+        assert_eq!(f.stats.hit_pixels, 8);
+        assert_eq!(f.stats.cell_tests, 13 + (1 << 32));
+        assert_eq!(f.stats.terms_evaluated, u32::MAX as u64 + 5);
         assert!(tile_overflowed(flags));
         assert!(!coarse_overflowed(flags));
         assert!(coarse_overflowed(FLAG_COARSE_OVERFLOW));
+        // The image alone: depth and normals left empty, the same image and counters.
+        let mut g2 = f.clone();
+        let flags2 = unpack_frame_into(
+            GpuOutput {
+                geometry: None,
+                ..out
+            },
+            w,
+            h,
+            &mut g2,
+        )
+        .unwrap();
+        assert_eq!(flags2, flags);
+        assert!(g2.depth.is_empty() && g2.normals.is_empty());
+        assert_eq!((g2.rgba.clone(), g2.stats), (f.rgba.clone(), f.stats));
         assert!(matches!(
-            unpack_frame(&bytes, 3, 1),
+            unpack_frame(out, 10, 1),
             Err(PackError::ShortOutput { .. })
         ));
+        // 17 x 1 needs three workgroups' records.
+        let ib17 = words_to_bytes(&[0u32; 17]);
+        let short = GpuOutput {
+            image: &ib17,
+            geometry: None,
+            groups: &gb,
+        };
+        assert!(matches!(
+            unpack_frame(short, 17, 1),
+            Err(PackError::ShortOutput { .. })
+        ));
+    }
+
+    /// Depth and normals of a large image (decoded on several threads) land on their pixels.
+    #[test]
+    fn parallel_geometry_decode_keeps_pixel_order() {
+        let (w, h) = (700u32, 300u32);
+        let n = (w * h) as usize;
+        let px: Vec<GpuPixel> = (0..n)
+            .map(|i| GpuPixel {
+                depth: i as f32,
+                normal: [i as f32, -(i as f32), 0.5],
+            })
+            .collect();
+        let ib = vec![0u8; n * 4];
+        let pb = words_to_bytes(&struct_words(&px));
+        let (gx, gy) = (w.div_ceil(WORKGROUP_X), h.div_ceil(WORKGROUP_Y));
+        let gb = vec![0u8; (gx * gy * GROUP_WORDS * 4) as usize];
+        let out = GpuOutput {
+            image: &ib,
+            geometry: Some(&pb),
+            groups: &gb,
+        };
+        let (f, _) = unpack_frame(out, w, h).unwrap();
+        for i in (0..n).step_by(997).chain([n - 1]) {
+            assert_eq!(f.depth[i], i as f32, "pixel {i}");
+            assert_eq!(f.normals[i], [i as f32, -(i as f32), 0.5]);
+        }
     }
 }

@@ -16,6 +16,8 @@ var<workgroup> wg_count: atomic<u32>;
 var<workgroup> wg_terms: atomic<u32>;
 var<workgroup> wg_flags: atomic<u32>;
 var<workgroup> wg_n: u32;
+// The workgroup's counters, summed over its pixels (GROUP_* word positions of its record).
+var<workgroup> wg_sum: array<atomic<u32>, GROUP_WORDS>;
 
 // Words of a coarse tile record's header (COARSE_HEADER of them).
 const TILE_COUNT: u32 = 0u;   // perturbations that passed (> capacity: overflow)
@@ -97,6 +99,17 @@ fn reset_box(lid: u32) {
         atomicStore(&wg_count, 0u);
         atomicStore(&wg_terms, 0u);
         atomicStore(&wg_flags, 0u);
+        for (var k = 0u; k < GROUP_WORDS; k += 1u) {
+            atomicStore(&wg_sum[k], 0u);
+        }
+    }
+}
+
+// Add v to the 64-bit counter at words k (low) and k + 1 (high) of wg_sum.
+fn wg_add64(k: u32, v: u32) {
+    let old = atomicAdd(&wg_sum[k], v);
+    if (old > 0xffffffffu - v) {
+        atomicAdd(&wg_sum[k + 1u], 1u);
     }
 }
 
@@ -296,6 +309,21 @@ fn trace(ray: Ray) -> Hit {
     return hit;
 }
 
+// Whether a loop cap of the driver has ended loops early in this invocation: a loop that
+// must run params.outputs.y (2) iterations ran fewer. Mesa's llvmpipe counts the iterations of
+// every loop an invocation group runs, together, and once 65535 have run, every loop stops
+// after its first iteration; called after every other loop of the pixel pass, this sees it.
+fn loop_cap_hit() -> bool {
+    var n = 0u;
+    loop {
+        n += 1u;
+        if (n >= params.outputs.y) {
+            break;
+        }
+    }
+    return n < params.outputs.y;
+}
+
 // shade::shade: ambient + Lambert + Blinn-Phong, clamped to [0, 1].
 fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     var diffuse = AMBIENT;
@@ -332,6 +360,7 @@ fn srgb8(x: f32) -> u32 {
 @compute @workgroup_size(WG_X, WG_Y, 1)
 fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
            @builtin(workgroup_id) wid: vec3<u32>,
+           @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
     reset_box(lid);
     workgroupBarrier();
@@ -468,6 +497,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         var depth = nan;
         var normal = vec3<f32>(nan);
         var rgba = params.counts.w;
+        var hit_px = false;
         if (live) {
             g_iters = 0u;
             let hit = trace(ray);
@@ -493,18 +523,43 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
                 let col = objects[obj].color;
                 let c = shade(vec3<f32>(col[0], col[1], col[2]), shading_n, -ray.d);
                 depth = hit.t;
+                hit_px = true;
                 normal = nrm;
                 rgba = srgb8(c.x) | (srgb8(c.y) << 8u) | (srgb8(c.z) << 16u) | (255u << 24u);
             }
         }
+        // After the last loop of the pass that could need many iterations.
+        if (loop_cap_hit()) {
+            g_flags |= FLAG_LOOP_CAP;
+        }
         let idx = gid.y * width + gid.x;
-        pixels[idx].depth = depth;
-        pixels[idx].normal[0] = normal.x;
-        pixels[idx].normal[1] = normal.y;
-        pixels[idx].normal[2] = normal.z;
-        pixels[idx].rgba = rgba;
-        pixels[idx].cells = g_cells;
-        pixels[idx].terms = g_terms;
-        pixels[idx].flags = g_flags;
+        image[idx] = rgba;
+        if (params.outputs.x != 0u) {
+            pixels[idx].depth = depth;
+            pixels[idx].normal[0] = normal.x;
+            pixels[idx].normal[1] = normal.y;
+            pixels[idx].normal[2] = normal.z;
+        }
+        wg_add64(GROUP_CELLS, g_cells);
+        wg_add64(GROUP_TERMS, g_terms);
+        if (hit_px) {
+            atomicAdd(&wg_sum[GROUP_HITS], 1u);
+        }
+        atomicOr(&wg_sum[GROUP_FLAGS], g_flags);
+    }
+
+    // 7. The workgroup's record: its pixels' counters summed (no loop: it must be written
+    //    whole even where a loop cap has cut loops short).
+    workgroupBarrier();
+    if (lid == 0u) {
+        let gbase = (wid.y * nwg.x + wid.x) * GROUP_WORDS;
+        groups[gbase] = atomicLoad(&wg_sum[0]);
+        groups[gbase + 1u] = atomicLoad(&wg_sum[1]);
+        groups[gbase + 2u] = atomicLoad(&wg_sum[2]);
+        groups[gbase + 3u] = atomicLoad(&wg_sum[3]);
+        groups[gbase + 4u] = atomicLoad(&wg_sum[4]);
+        groups[gbase + 5u] = atomicLoad(&wg_sum[5]);
+        groups[gbase + 6u] = atomicLoad(&wg_sum[6]);
+        groups[gbase + 7u] = atomicLoad(&wg_sum[7]);
     }
 }
