@@ -17,11 +17,10 @@ pub(crate) mod spheres;
 /// ([`fbs_core::bound::CellSum`], [`fbs_core::bound::CellSlopeSum`], with the Taylor method):
 /// small against the bumps, their linear parts dominate, and those of overlapping bumps and
 /// dents cancel. On larger cells the terms' own second-order bounds are wide and the sum of
-/// their exact ranges wins; there the second pass costs more than it saves. Instructions at
-/// 1024², 1 thread, value form only, with the fraction 1, 1/2, 1/4, 1/8: paper-16384 951, 910,
-/// 898, 898 M, bumps-256 893, 891, 888, 912 M; with the slope form too, 0.18, 0.25, 0.35, 0.5:
-/// paper-16384 901, 900, 901, 927 M, bumps-256 846, 820, 822, 824 M, bumps-1024 2968, 3017,
-/// 3019, 3031 M.
+/// their exact ranges wins; there the second pass costs more than it saves. The fraction trades
+/// the first-order form's tightness on small cells against its extra pass on large ones; the
+/// single-thread instruction counts (callgrind) of `paper-16384`, `bumps-256` and `bumps-1024`
+/// at 1024² pick it.
 pub const COMBINED_CELLS: f64 = 0.25;
 
 /// [`fbs_core::bound::enclose_objects`], also keeping the enclosure of each perturbation of the child list in

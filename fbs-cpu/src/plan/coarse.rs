@@ -3,8 +3,8 @@
 //! Above the tiles (with [`fbs_core::bound::QuadricBound::EXACT_ISOTROPIC`]) a node keeps a
 //! sphere-shaped perturbation when the box around its support meets the node's cell, and adds
 //! its enclosure over all space to the node's (see `crate::plan::Planner`). That test is most of
-//! phase 1 on scenes of thousands of perturbations (paper-16384: 557 K tests per frame at
-//! 1024²), so a node's perturbations are kept as columns ([`Supports`]: box corners,
+//! phase 1 on scenes of thousands of perturbations (a node test per perturbation per node), so
+//! a node's perturbations are kept as columns ([`Supports`]: box corners,
 //! enclosure, index, object), filtered into the child's columns sixteen at a time with
 //! AVX-512 where the CPU has it ([`filter`]), in the same order, by the same comparisons, with
 //! the same sums, as the portable loop. The test reads memory more than it computes, so the

@@ -137,7 +137,8 @@ impl PixBits {
 
 /// An orthographic phase-1 tile's rays, kept by column and row: the rays of
 /// [`tile_rays_grid`] (the same values), each built where it is needed instead of 256 records
-/// of 88 bytes written per tile and read back (3 % of paper-1024's frame).
+/// of 88 bytes written per tile and read back: a few operations per ray traded for the memory
+/// traffic of the stored records.
 #[derive(Clone, Copy)]
 pub(super) struct LazyRays {
     pub(super) t: OrthoTile,
