@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use fbs_core::{builtin, FlatScene, Light, RayCaster, RenderError, Scene, View};
+use fbs_core::{builtin, FlatScene, RayCaster, RenderError, Scene, View};
 use fbs_vulkan::{VulkanCaster, VulkanError, VulkanOptions, WorkgroupInit};
 
 fn validated() -> VulkanCaster {
@@ -40,7 +40,7 @@ fn flat(s: &Scene) -> FlatScene {
 }
 
 /// Scenes of every kind (plain, perturbed, set operations, perspective, tiny and odd sizes,
-/// overflowing tile lists), a scene rendered twice (no re-upload), buffers that grow and a
+/// an overflowing tile list), a scene rendered twice (no re-upload), buffers that grow and a
 /// view that shrinks: the layer reports nothing at all, not even a warning.
 #[test]
 fn frames_raise_no_validation_messages() {
@@ -58,7 +58,11 @@ fn frames_raise_no_validation_messages() {
     render(&mut c, &sphere, View::new(64, 64));
     render(&mut c, &flat(&builtin::paper(16)), View::new(96, 80));
     render(&mut c, &flat(&builtin::paper(1000)), View::new(48, 48));
-    assert!(c.last_frame_overflowed() || !c.last_frame_overflowed());
+    // a tile list that overflows (more active perturbations than TILE_LIST_MAX on one tile)
+    let overflowing = fbs_tests::gpu::overlapping_tile(fbs_core::gpu::TILE_LIST_MAX + 76);
+    let f = render(&mut c, &overflowing, View::new(8, 8));
+    assert!(c.last_frame_overflowed(), "the tile list should overflow");
+    fbs_tests::gpu::assert_near_reference(&overflowing, &View::new(8, 8), &f, "overflowed");
     render(&mut c, &flat(&builtin::bumps(64)), View::new(200, 150));
     for name in [
         "nested_csg",
@@ -72,22 +76,18 @@ fn frames_raise_no_validation_messages() {
         render(&mut c, &flat(&s), v);
     }
     render(&mut c, &sphere, View::new(17, 5));
-    assert_eq!(frames, 11);
+    assert_eq!(frames, 12);
     assert_clean(&c);
     close_clean(c);
 }
 
-/// Errors are values: too many lights, an image larger than a storage buffer may be, more
-/// workgroups than a dispatch may have. None panics, and the caster renders fine afterwards.
+/// Errors are values: an image larger than a storage buffer may be, more workgroups than a
+/// dispatch may have (the kernel's own limits are in the backend suite,
+/// `conformance::vulkan::gpu_kernel_limits`). None panics, and the caster renders fine
+/// afterwards, the layer reporting nothing.
 #[test]
-fn limits_are_errors_and_the_caster_survives() {
+fn device_limits_are_errors_and_the_caster_survives() {
     let mut c = validated();
-    let mut lit = builtin::sphere();
-    lit.lights = vec![Light::default(); fbs_core::gpu::MAX_LIGHTS + 1];
-    match c.render(&flat(&lit), &View::new(8, 8)) {
-        Err(RenderError::Limit(m)) => assert!(m.contains("lights"), "{m}"),
-        other => panic!("expected a limit error, got {other:?}"),
-    }
     let sphere = flat(&builtin::sphere());
     match c.render(&sphere, &View::new(100_000, 100_000)) {
         Err(RenderError::Limit(m)) => {

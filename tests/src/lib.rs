@@ -9,7 +9,8 @@
 //! - [`suite`]: the named cases (scenes built in code, with a view each).
 //! - [`check`]: the comparison of a backend's [`Frame`](fbs_core::Frame) with the reference, the
 //!   tolerances, and the failure report (message and PNGs).
-//! - [`conformance_suite!`]: one line per backend that makes one `#[test]` per case.
+//! - [`backend_suite!`]: the one test line per backend: one `#[test]` per case, `render_into`,
+//!   the animated examples, `Send + Sync`, and for GPU backends the kernel's checks ([`gpu`](mod@gpu)).
 //!
 //! ## What is checked (see docs/BACKENDS.md)
 //!
@@ -42,6 +43,7 @@
 
 pub mod animation;
 pub mod check;
+pub mod gpu;
 pub mod reference;
 pub mod suite;
 
@@ -248,36 +250,108 @@ pub fn check_render_into<R: RayCaster + ?Sized>(backend: &mut R) -> Result<(), S
     Ok(())
 }
 
-/// One `#[test]` per conformance case for a backend:
+/// A broken backend's suite line: panic unless the case fails (`fails`), with a comparison
+/// (the backend rendered, and the suite found what it got wrong), or passes (the others).
+pub fn expect_outcome<R: RayCaster + ?Sized>(
+    label: &str,
+    backend: &mut R,
+    name: &str,
+    precision: Precision,
+    fails: &[&str],
+) {
+    if !fails_case(fails, name) {
+        return expect_pass(label, backend, name, precision);
+    }
+    match run_case_as(label, backend, name, precision) {
+        Ok(r) => panic!(
+            "`{label}` is listed to fail `{name}` but passed it: {}",
+            r.comparison.summary()
+        ),
+        Err(e) => assert!(
+            e.comparison.is_some(),
+            "`{label}` should fail `{name}` by its frame, not by an error: {e}"
+        ),
+    }
+}
+
+/// Whether a suite line's `fails` list names the case (or `animation`); `all` names every one.
+pub fn fails_case(fails: &[&str], name: &str) -> bool {
+    fails == ["all"] || fails.contains(&name)
+}
+
+/// Panic unless every name a suite line lists as failing is a case (or `animation`, or the
+/// list is just `all`).
+pub fn check_fails_list(fails: &[&str]) {
+    if fails == ["all"] {
+        return;
+    }
+    for f in fails {
+        assert!(
+            *f == "animation" || suite::case(f).is_some(),
+            "`{f}` is listed to fail but is no conformance case"
+        );
+    }
+}
+
+/// Compile-time check that a backend made by `_factory` may move to another thread and be
+/// shared behind a `Mutex` (and read through `&` from many: `Sync`).
+pub fn assert_send_sync<B: RayCaster + Send + Sync, F: FnOnce() -> B>(_factory: &F) {}
+
+/// A backend moved into another thread renders there the frame it renders here.
+pub fn check_moved_to_a_thread<B: RayCaster + Send + 'static>(mut backend: B) {
+    let scene = FlatScene::lower(&fbs_core::builtin::bumps(16)).expect("bumps-16 lowers");
+    let view = fbs_core::View::new(24, 20);
+    let here = backend.render(&scene, &view).expect("renders here");
+    let there = std::thread::spawn(move || backend.render(&scene, &view).expect("renders there"))
+        .join()
+        .expect("the thread ends");
+    assert_eq!(here.image_hash(), there.image_hash());
+}
+
+/// The test line of a backend: every check the suite has for it.
 ///
 /// ```ignore
 /// use fbs_tests::Precision;
-/// fbs_tests::conformance_suite!(cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap());
+/// fbs_tests::backend_suite!(cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap());
+/// fbs_tests::backend_suite!(wgpu, Precision::F32, || fbs_wgpu::WgpuCaster::new().unwrap(), gpu);
 /// ```
 ///
-/// expands to `mod conformance { pub(crate) mod cpu { #[test] fn sphere() { ... } ... } }`, so
-/// each test is `conformance::cpu::<case>`; one more, `conformance::cpu::render_into`, runs
-/// [`check_render_into`]. The factory is called once per test; the items of
-/// the invoking file's root are in scope for the precision and factory expressions.
-/// `conformance::<backend>::CASES` lists the case names. Several backends may share one
-/// invocation, separated by `;` (one `mod conformance` per file):
+/// The first argument names the test module, the second selects the tolerances, the third
+/// makes a fresh backend (called once per test). It expands to
+/// `mod conformance { pub(crate) mod cpu { ... } }` with these tests:
+///
+/// - `conformance::cpu::<case>`: one per conformance case ([`run_case_as`]);
+/// - `conformance::cpu::render_into`: [`check_render_into`];
+/// - `conformance::cpu::animation`: the animated examples
+///   ([`animation::check_animated_examples`]);
+/// - `conformance::cpu::send_sync`: the backend is `Send + Sync` and renders the same frame
+///   after moving to another thread;
+/// - with `gpu`, the checks of the GPU kernel's lists, flags and limits
+///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
+///   `gpu_kernel_limits`, `gpu_loop_budget`; see [`gpu`](mod@gpu)), which call the backend's
+///   `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`.
+///
+/// A deliberately broken backend lists the cases it must fail (`animation` for the animated
+/// examples, `all` for every case and the animated examples); every other case must still
+/// pass:
 ///
 /// ```ignore
-/// fbs_tests::conformance_suite!(
-///     cpu, Precision::F64, || fbs_cpu::CpuCaster::new(None).unwrap();
-///     cpu_1_thread, Precision::F64, || fbs_cpu::CpuCaster::new(Some(1)).unwrap();
-/// );
+/// fbs_tests::backend_suite!(late_hits, Precision::F64, || LateHits(ReferenceCaster), fails [sphere plane]);
 /// ```
+///
+/// Several lines may share one invocation, separated by `;` (one `mod conformance` per file).
+/// The items of the invoking file's root are in scope for the precision and factory
+/// expressions; `conformance::<backend>::CASES` lists the case names.
 #[macro_export]
-macro_rules! conformance_suite {
-    ($($backend:ident, $precision:expr, $factory:expr);+ $(;)?) => {
+macro_rules! backend_suite {
+    ($($backend:ident, $precision:expr, $factory:expr $(, $kind:ident $([$($fail:ident)*])?)?);+ $(;)?) => {
         mod conformance {
             $(
                 pub(crate) mod $backend {
                     #[allow(unused_imports)]
                     use super::super::*;
-                    $crate::__conformance_tests! {
-                        (stringify!($backend), $precision, $factory)
+                    $crate::__backend_tests! {
+                        (stringify!($backend), $precision, $factory, $($kind $([$($fail)*])?)?)
                         sphere ellipsoid cylinder plane cone paraboloid hyperboloid_one_sheet
                         hyperboloid_two_sheets sphere_cut_face ellipsoid_srt cylinder_rotated
                         cone_transformed bumps_and_dents overlapping_perturbations straddle_midlines
@@ -296,22 +370,79 @@ macro_rules! conformance_suite {
 
 #[doc(hidden)]
 #[macro_export]
-macro_rules! __conformance_tests {
-    (($label:expr, $precision:expr, $factory:expr) $($case:ident)*) => {
+macro_rules! __backend_tests {
+    // a working backend
+    (($label:expr, $precision:expr, $factory:expr,) $($case:ident)*) => {
+        $crate::__backend_tests! { ($label, $precision, $factory, fails []) $($case)* }
+    };
+    // a GPU backend: everything a backend gets, and the kernel's checks
+    (($label:expr, $precision:expr, $factory:expr, gpu) $($case:ident)*) => {
+        $crate::__backend_tests! { ($label, $precision, $factory, fails []) $($case)* }
+        #[test]
+        fn gpu_coarse_lists() {
+            $crate::gpu::check_coarse_lists(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
+        fn gpu_coarse_overflow() {
+            $crate::gpu::check_coarse_overflow(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
+        fn gpu_tile_overflow() {
+            $crate::gpu::check_tile_overflow(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
+        fn gpu_kernel_limits() {
+            $crate::gpu::check_kernel_limits(&mut ($factory)());
+        }
+        #[test]
+        fn gpu_loop_budget() {
+            $crate::gpu::check_loop_budget(&mut ($factory)());
+        }
+    };
+    (($label:expr, $precision:expr, $factory:expr, fails [$($fail:ident)*]) $($case:ident)*) => {
         /// The case names, in order.
         #[allow(dead_code)]
         pub(crate) const CASES: &[&str] = &[$(stringify!($case)),*];
+        /// The cases (and `animation`) this backend must fail.
+        const FAILS: &[&str] = &[$(stringify!($fail)),*];
         $(
             #[test]
             fn $case() {
-                $crate::expect_pass($label, &mut ($factory)(), stringify!($case), $precision);
+                $crate::expect_outcome(
+                    $label,
+                    &mut ($factory)(),
+                    stringify!($case),
+                    $precision,
+                    FAILS,
+                );
             }
         )*
+        #[test]
+        fn fails_list() {
+            $crate::check_fails_list(FAILS);
+        }
         #[test]
         fn render_into() {
             if let Err(e) = $crate::check_render_into(&mut ($factory)()) {
                 panic!("{}: {e}", $label);
             }
+        }
+        #[test]
+        fn animation() {
+            let failed = std::panic::catch_unwind(|| {
+                $crate::animation::check_animated_examples(&mut ($factory)(), $precision)
+            });
+            match (failed, $crate::fails_case(FAILS, "animation")) {
+                (Ok(()), false) | (Err(_), true) => {}
+                (Ok(()), true) => panic!("{} is listed to fail the animated examples but passed them", $label),
+                (Err(p), false) => std::panic::resume_unwind(p),
+            }
+        }
+        #[test]
+        fn send_sync() {
+            let factory = $factory;
+            $crate::assert_send_sync(&factory);
+            $crate::check_moved_to_a_thread(factory());
         }
     };
 }

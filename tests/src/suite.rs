@@ -1,7 +1,7 @@
 //! The conformance cases: scenes built in code with the fbs-core model API, each with a view.
 //!
 //! Every case is small enough for CI on two cores (most 64×64 to 160×120, a few bigger). The
-//! list is also spelled out in [`crate::conformance_suite!`], which makes one `#[test]` per case;
+//! list is also spelled out in [`crate::backend_suite!`], which makes one `#[test]` per case;
 //! a unit test keeps the two lists equal.
 
 use fbs_core::builtin;

@@ -1,5 +1,6 @@
 //! Deliberately broken backends: the suite must catch each of them on the cases that exercise
-//! what they get wrong, and still pass them where their mistake does not show.
+//! what they get wrong, and still pass them where their mistake does not show. They are added
+//! through the same suite line as every backend (`backend_suite!`, listing the cases they fail).
 
 use fbs_core::{Aabb, FlatScene, Frame, RayCaster, RenderError, View};
 use fbs_tests::{run_case, Comparison, Precision, ReferenceCaster};
@@ -84,6 +85,26 @@ impl<B: RayCaster> RayCaster for WrongNormals<B> {
         Ok(f)
     }
 }
+
+// Each broken backend is added as any backend is: its suite line, with the cases it must
+// fail listed (every other case must still pass). The tests below check what kind of
+// failure the suite reports.
+fbs_tests::backend_suite!(
+    broken_no_perturbations, Precision::F64, || NoPerturbations(ReferenceCaster), fails [
+        animation bumps_1000 bumps_16 bumps_and_dents coarse_epsilon cylinder_rotated
+        default_union difference_perturbed ellipsoid_srt nested_csg odd_101x67 one_pixel
+        overlapping_perturbations paper_1000 paper_16 paper_256 perspective_bumps
+        perspective_eye_in_bounds plane_terrain quadric_perturbations straddle_midlines
+        straddle_quadtree tiny_7x3 vga_640x480
+    ];
+    broken_late_hits, Precision::F64, || LateHits(ReferenceCaster), fails [all];
+    broken_short_range, Precision::F64, || ShortRange(ReferenceCaster), fails [
+        animation bumps_1000 coarse_epsilon cone_transformed cylinder cylinder_rotated
+        difference_perturbed halfspace_cut nested_csg odd_101x67 paraboloid perspective_csg
+        perspective_cut_face plane plane_terrain
+    ];
+    broken_wrong_normals, Precision::F32, || WrongNormals(ReferenceCaster), fails [all];
+);
 
 fn must_fail<R: RayCaster>(backend: &mut R, case: &str, precision: Precision) -> Comparison {
     match run_case(backend, case, precision) {

@@ -3,7 +3,7 @@
 
 use fbs_tests::Precision;
 
-fbs_tests::conformance_suite!(reference, Precision::F64, || fbs_tests::ReferenceCaster);
+fbs_tests::backend_suite!(reference, Precision::F64, || fbs_tests::ReferenceCaster);
 
 #[test]
 fn macro_lists_every_case() {

@@ -1,0 +1,311 @@
+//! What the GPU backends (fbs-wgpu, fbs-vulkan) share beyond the conformance cases: their
+//! kernel (`fbs_core::gpu`) keeps per-coarse-tile and per-tile lists of perturbations with
+//! fixed capacities, flags frames whose lists overflowed, and refuses what it cannot do as
+//! errors. [`backend_suite!`](crate::backend_suite) with `gpu` runs every check of this
+//! module; a backend crate may call them on other configurations too (the Vulkan backend's
+//! staging path).
+//!
+//! The capacity and the flags are inherent methods of each GPU caster
+//! (`set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`);
+//! [`gpu_probe!`](crate::gpu_probe) bundles a caster with them as a [`Gpu`].
+
+use fbs_core::model::{Csg, FreeForm, Light, Object, Perturbation};
+use fbs_core::{builtin, FlatScene, Frame, Quadric, RayCaster, RenderError, Scene, View};
+
+use crate::{compare, Precision, Reference, Tolerances};
+
+/// A GPU caster with its list capacity and overflow flags.
+pub struct Gpu<B> {
+    /// The caster.
+    pub caster: B,
+    set_capacity: fn(&mut B, Option<u32>),
+    overflowed: fn(&B) -> bool,
+    coarse_overflowed: fn(&B) -> bool,
+}
+
+impl<B: RayCaster> Gpu<B> {
+    /// A caster and its `set_coarse_capacity`, `last_frame_overflowed` and
+    /// `last_frame_coarse_overflowed` (what [`gpu_probe!`](crate::gpu_probe) passes).
+    pub fn new(
+        caster: B,
+        set_capacity: fn(&mut B, Option<u32>),
+        overflowed: fn(&B) -> bool,
+        coarse_overflowed: fn(&B) -> bool,
+    ) -> Self {
+        Gpu {
+            caster,
+            set_capacity,
+            overflowed,
+            coarse_overflowed,
+        }
+    }
+
+    fn render(&mut self, s: &FlatScene, v: &View, what: &str) -> Frame {
+        self.caster
+            .render(s, v)
+            .unwrap_or_else(|e| panic!("{what}: render: {e}"))
+    }
+
+    fn capacity(&mut self, max: Option<u32>) {
+        (self.set_capacity)(&mut self.caster, max)
+    }
+
+    fn tile_overflowed(&self) -> bool {
+        (self.overflowed)(&self.caster)
+    }
+
+    fn coarse_overflowed(&self) -> bool {
+        (self.coarse_overflowed)(&self.caster)
+    }
+}
+
+/// `gpu_probe!(caster)`: the caster as a [`Gpu`], with its own inherent
+/// `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`.
+#[macro_export]
+macro_rules! gpu_probe {
+    ($caster:expr) => {
+        $crate::gpu::Gpu::new(
+            $caster,
+            |c, max| c.set_coarse_capacity(max),
+            |c| c.last_frame_overflowed(),
+            |c| c.last_frame_coarse_overflowed(),
+        )
+    };
+}
+
+/// Panic unless two frames are the same bit for bit (colours, depths, normals, hits, cells).
+pub fn assert_same_image(a: &Frame, b: &Frame, what: &str) {
+    assert_eq!(a.rgba, b.rgba, "{what}: colours");
+    let bits = |f: &Frame| -> Vec<u32> {
+        f.depth
+            .iter()
+            .copied()
+            .chain(f.normals.iter().flatten().copied())
+            .map(f32::to_bits)
+            .collect()
+    };
+    assert!(bits(a) == bits(b), "{what}: depth or normals differ");
+    assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{what}: hits");
+    assert_eq!(a.stats.cell_tests, b.stats.cell_tests, "{what}: cells");
+}
+
+/// Panic unless the frame agrees with the exact reference within the f32 conformance
+/// tolerances.
+pub fn assert_near_reference(s: &FlatScene, view: &View, f: &Frame, what: &str) {
+    let r = Reference::render(s, view).expect("reference");
+    let c = compare(&r, f, &Tolerances::new(Precision::F32, view.epsilon));
+    assert!(
+        !c.failed(),
+        "{what}: against the reference: {}",
+        c.summary()
+    );
+}
+
+/// Panic unless the frame hits where the exact reference hits (the near-tangent pixels the
+/// conformance suite excuses aside), whatever its depths.
+pub fn assert_same_hits(s: &FlatScene, view: &View, f: &Frame, what: &str) {
+    let r = Reference::render(s, view).expect("reference");
+    let c = compare(&r, f, &Tolerances::new(Precision::F32, view.epsilon));
+    assert!(
+        c.mask.is_empty(),
+        "{what}: hits differ from the reference's: {}",
+        c.summary()
+    );
+}
+
+/// Render with the default capacity, with capacity 0 (every coarse tile overflows) and with
+/// `mixed` (some do); the three images are the same. Returns the frames' terms.
+fn lists_against_capacities<B: RayCaster>(
+    g: &mut Gpu<B>,
+    scene: &Scene,
+    view: View,
+    mixed: u32,
+) -> [u64; 3] {
+    let s = FlatScene::lower(scene).unwrap();
+    let name = &scene.name;
+    g.capacity(None);
+    let listed = g.render(&s, &view, name);
+    assert!(!g.coarse_overflowed(), "{name}: default capacity");
+    g.capacity(Some(0));
+    let all = g.render(&s, &view, name);
+    assert!(g.coarse_overflowed(), "{name}: capacity 0");
+    g.capacity(Some(mixed));
+    let some = g.render(&s, &view, name);
+    assert!(g.coarse_overflowed(), "{name}: capacity {mixed}");
+    g.capacity(None);
+    assert_same_image(
+        &listed,
+        &all,
+        &format!("{name}: lists vs every perturbation"),
+    );
+    assert_same_image(
+        &listed,
+        &some,
+        &format!("{name}: lists vs capacity {mixed}"),
+    );
+    [listed, some, all].map(|f| f.stats.terms_evaluated)
+}
+
+/// The cull pass's per-coarse-tile lists are exact: a frame rendered with them is bit for bit
+/// the frame rendered with every coarse tile overflowing (capacity 0: each tile scans every
+/// perturbation), also when only some coarse tiles overflow; only the scans, and so the terms,
+/// change. Perturbations spread over the whole body on an image of partial coarse tiles, and
+/// perspective rays.
+pub fn check_coarse_lists<B: RayCaster>(g: &mut Gpu<B>) {
+    // 4 x 3 coarse tiles, the last column and row cut; at capacity 64 some overflow and some
+    // do not (the terms lie strictly between).
+    let t = lists_against_capacities(g, &builtin::paper(2048), View::new(250, 170), 64);
+    assert!(t[0] < t[1] && t[1] < t[2], "paper-2048: terms {t:?}");
+    let case = crate::case("perspective_bumps").unwrap();
+    let (s, v) = (case.build)();
+    let t = lists_against_capacities(g, &s, v, 1);
+    assert!(t[0] < t[2], "perspective_bumps: terms {t:?}");
+}
+
+/// A coarse tile with more perturbations passing its cull than the default capacity falls
+/// back to every perturbation exactly: one coarse tile over a 32 x 32 image of paper-6000
+/// (each 8 x 8 tile's own list still fits), flagged, the same image as capacity 0, and right.
+pub fn check_coarse_overflow<B: RayCaster>(g: &mut Gpu<B>) {
+    let s = FlatScene::lower(&builtin::paper(6000)).unwrap();
+    let view = View::new(32, 32);
+    g.capacity(None);
+    let f = g.render(&s, &view, "paper-6000");
+    assert!(g.coarse_overflowed(), "paper-6000 at 32x32: coarse list");
+    assert!(!g.tile_overflowed(), "paper-6000 at 32x32: tile lists");
+    g.capacity(Some(0));
+    let all = g.render(&s, &view, "paper-6000, capacity 0");
+    g.capacity(None);
+    assert_same_image(&f, &all, "overflowed vs capacity 0");
+    assert_eq!(f.stats.terms_evaluated, all.stats.terms_evaluated);
+    assert_near_reference(&s, &view, &f, "paper-6000 at 32x32");
+}
+
+/// A sphere under `n` sphere-shaped perturbations that all overlap one another: every ray
+/// of a small image meets all of them along its whole segment; each moves the surface by
+/// less than 1e-7.
+pub fn overlapping(n: usize) -> FlatScene {
+    overlapping_by(n, 1e-6)
+}
+
+/// [`overlapping`] with each perturbation's form factor `f`.
+pub fn overlapping_by(n: usize, f: f64) -> FlatScene {
+    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    for i in 0..n {
+        form.perturbations.push(Perturbation {
+            quadric: Quadric::sphere([1e-4 * i as f64, 0.0, 0.0], 0.9),
+            form_factor: f,
+        });
+    }
+    FlatScene::lower(&Scene::new("overlap", vec![Object::new(form)])).unwrap()
+}
+
+/// The scene of [`check_tile_overflow`]: `n` overlapping perturbations of form factor 0.001.
+pub fn overlapping_tile(n: usize) -> FlatScene {
+    overlapping_by(n, 1e-3)
+}
+
+/// A tile with more active perturbations than its workgroup list holds
+/// ([`fbs_core::gpu::TILE_LIST_MAX`]) falls back to all of them: the frame says so
+/// (`last_frame_overflowed`) and is still right; a frame whose lists fit says so too. The
+/// perturbations are large enough (on the side of the sphere their centres lean to, each
+/// moves the surface by up to about 2e-5) that a tile which dropped the ones its list has no
+/// room for would be off by more than the depth tolerance there.
+pub fn check_tile_overflow<B: RayCaster>(g: &mut Gpu<B>) {
+    let view = View::new(8, 8);
+    let n = fbs_core::gpu::TILE_LIST_MAX + 76;
+    let s = overlapping_tile(n);
+    let f = g.render(&s, &view, "overlapping perturbations");
+    assert!(
+        g.tile_overflowed(),
+        "{n} overlapping perturbations on one 8x8 tile: the tile list should overflow"
+    );
+    assert!(f.stats.hit_pixels > 0);
+    assert_near_reference(&s, &view, &f, "an overflowing tile list");
+    let fits = overlapping_tile(fbs_core::gpu::TILE_LIST_MAX / 2);
+    let f = g.render(&fits, &view, "half the tile list");
+    assert!(!g.tile_overflowed(), "half the tile list: no overflow");
+    assert_near_reference(&fits, &view, &f, "a tile list that fits");
+}
+
+/// What the kernel cannot do is an error value, and the caster renders fine afterwards: too
+/// many lights, a set-operation program deeper than the kernel's stack, an empty image; a
+/// second frame of the same scene (no re-upload) is the same image, and buffers are replaced
+/// and grown for another scene and a bigger image.
+pub fn check_kernel_limits<B: RayCaster + ?Sized>(c: &mut B) {
+    let mut lit = builtin::sphere();
+    lit.lights = vec![Light::default(); fbs_core::gpu::MAX_LIGHTS + 1];
+    let e = c
+        .render(&FlatScene::lower(&lit).unwrap(), &View::new(8, 8))
+        .unwrap_err();
+    assert!(matches!(e, RenderError::Limit(_)), "{e}");
+    assert!(e.to_string().contains("lights"), "{e}");
+
+    let objs: Vec<Object> = (0..2)
+        .map(|i| {
+            Object::new(FreeForm::new(Quadric::sphere(
+                [0.1 * i as f64, 0.0, 0.0],
+                0.5,
+            )))
+        })
+        .collect();
+    let mut deep = Scene::new("deep", objs);
+    let mut t = Csg::Object(0);
+    for _ in 0..fbs_core::gpu::MAX_PROGRAM_STACK {
+        t = Csg::Union(Box::new(Csg::Object(1)), Box::new(t));
+    }
+    deep.combine = Some(t);
+    let e = c
+        .render(&FlatScene::lower(&deep).unwrap(), &View::new(8, 8))
+        .unwrap_err();
+    assert!(matches!(e, RenderError::Limit(_)), "{e}");
+
+    let e = c
+        .render(
+            &FlatScene::lower(&builtin::sphere()).unwrap(),
+            &View::new(0, 4),
+        )
+        .unwrap_err();
+    assert!(matches!(e, RenderError::View(_)), "{e}");
+
+    let s = FlatScene::lower(&builtin::paper(16)).unwrap();
+    let a = c.render(&s, &View::new(40, 30)).unwrap();
+    let b = c.render(&s, &View::new(40, 30)).unwrap();
+    assert_eq!(a.image_hash(), b.image_hash());
+    assert!(a.stats.hit_pixels > 0 && a.stats.cell_tests > 0 && a.stats.terms_evaluated > 0);
+    let s2 = FlatScene::lower(&builtin::bumps(32)).unwrap();
+    let d = c.render(&s2, &View::new(64, 48)).unwrap();
+    assert_eq!(d.depth.len(), 64 * 48);
+    assert_ne!(d.image_hash(), a.image_hash());
+}
+
+/// A trace that needs more loop iterations than the kernel's budget is never a wrong image.
+/// On every GPU, 1000 overlapping perturbations on an 8 x 8 image render the reference's hits,
+/// and 2000 either render them or are a [`RenderError::Limit`]. On llvmpipe (lavapipe), which
+/// ends a SIMD group's loop nest after 65535 iterations without a word, the 2000 must be that
+/// error, naming the cap. (Hits, not depths: what a cut-short loop loses is hit pixels.)
+pub fn check_loop_budget<B: RayCaster + ?Sized>(c: &mut B) {
+    let view = View::new(8, 8);
+    let ok = overlapping(1000);
+    let f = c
+        .render(&ok, &view)
+        .expect("1000 overlapping perturbations");
+    assert_same_hits(&ok, &view, &f, "1000 overlapping perturbations");
+    let heavy = overlapping(2000);
+    let llvmpipe = c.device().to_lowercase().contains("llvmpipe");
+    match c.render(&heavy, &view) {
+        Ok(f) => {
+            assert!(
+                !llvmpipe,
+                "llvmpipe rendered past its loop cap: it must refuse the frame"
+            );
+            assert_same_hits(&heavy, &view, &f, "2000 overlapping perturbations");
+        }
+        Err(e) => {
+            assert!(matches!(e, RenderError::Limit(_)), "{e}");
+            assert!(e.to_string().contains("65535"), "{e}");
+        }
+    }
+    // and the caster renders right afterwards
+    let f = c.render(&ok, &view).expect("after the refused frame");
+    assert_same_hits(&ok, &view, &f, "after the refused frame");
+}
