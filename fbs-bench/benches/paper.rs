@@ -17,7 +17,6 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use fbs_core::bound::{enclose_scene, quadric_interval, quadric_taylor, Cell, TaylorMethod};
 use fbs_core::{builtin, Camera, FlatScene, Projection, RayCaster, View};
-use fbs_cpu::CpuCaster;
 
 fn flat(n: usize) -> FlatScene {
     FlatScene::lower(&builtin::paper(n)).expect("paper-N lowers")
@@ -50,19 +49,16 @@ fn taylor_bound(c: &mut Criterion) {
     g.finish();
 }
 
-fn render_group(
-    c: &mut Criterion,
-    name: &str,
-    view: View,
-    counts: &[usize],
-    threads: &[(&str, Option<usize>)],
-) {
+fn render_group(c: &mut Criterion, name: &str, view: View, counts: &[usize], backends: &[&str]) {
     let mut g = c.benchmark_group(name);
     g.warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2))
         .sample_size(20);
-    for (label, t) in threads {
-        let mut caster = CpuCaster::new(*t).expect("cpu backend starts");
+    for label in backends {
+        let mut caster = fbs_bench::backends::get(label)
+            .expect("a registry name")
+            .open(&Default::default())
+            .expect("the backend starts");
         for &n in counts {
             let scene = flat(n);
             g.bench_with_input(BenchmarkId::new(*label, n), &scene, |b, s| {
@@ -78,13 +74,7 @@ fn render_group(
 }
 
 fn ray(c: &mut Criterion) {
-    render_group(
-        c,
-        "ray/paper",
-        View::new(1, 1),
-        &[0, 64, 1024],
-        &[("cpu1", Some(1))],
-    );
+    render_group(c, "ray/paper", View::new(1, 1), &[0, 64, 1024], &["cpu1"]);
 }
 
 fn tile(c: &mut Criterion) {
@@ -97,7 +87,7 @@ fn tile(c: &mut Criterion) {
             fov_y: 1.0,
         },
     };
-    render_group(c, "tile/paper", view, &[0, 64, 1024], &[("cpu1", Some(1))]);
+    render_group(c, "tile/paper", view, &[0, 64, 1024], &["cpu1"]);
 }
 
 fn frame(c: &mut Criterion) {
@@ -106,7 +96,7 @@ fn frame(c: &mut Criterion) {
         "frame/cpu",
         View::new(256, 192),
         &[0, 64, 1024],
-        &[("cpu1", Some(1)), ("cpu", None)],
+        &["cpu1", "cpu"],
     );
 }
 

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fbs_core::{FlatScene, Frame, RayCaster, Scene, View};
-use fbs_cpu::{CpuCaster, Method};
+use fbs_cpu::Method;
 use fbs_tests::{Reference, Tolerances};
 
 use serde::{Deserialize, Serialize};
@@ -513,14 +513,14 @@ pub fn run_accuracy(o: &AccuracyOptions) -> Result<Vec<ErrRow>, BenchError> {
                 epsilon: run.epsilon,
                 ..base
             };
-            let mut caster = CpuCaster::with_method(Some(o.threads), run.method)
-                .map_err(|e| BenchError::Usage(e.to_string()))?;
+            let mut caster =
+                crate::backends::open_cpu(o.threads, run.method).map_err(BenchError::Usage)?;
             let mut row = blank_row(
                 name,
                 run.name(),
                 run.param(),
                 run.series(),
-                format!("cpu{}", o.threads),
+                format!("{}{}", crate::backends::cpu_name(), o.threads),
                 o.size,
             );
             if slow.contains(&row.series) {

@@ -157,10 +157,10 @@ impl ScalingArgs {
                 }
             }
             None => out.extend(
-                crate::backends::KNOWN
+                crate::backends::ALL
                     .iter()
-                    .filter(|b| **b != "cpu1")
-                    .map(|s| s.to_string()),
+                    .filter(|b| b.role != crate::backends::Role::Baseline)
+                    .map(|b| b.name.to_string()),
             ),
         }
         out
@@ -331,15 +331,15 @@ pub fn parse_count(s: &str) -> Result<usize, String> {
         })
 }
 
-/// Parse one backend name (one of [`crate::backends::KNOWN`]).
+/// Parse one backend name (one of the registry's, [`crate::backends::names`]).
 pub fn parse_backend(s: &str) -> Result<String, String> {
     let s = s.trim();
-    if crate::backends::KNOWN.contains(&s) {
+    if crate::backends::get(s).is_some() {
         Ok(s.to_string())
     } else {
         Err(format!(
             "unknown backend `{s}`: expected one of {}",
-            crate::backends::KNOWN.join(", ")
+            crate::backends::names().join(", ")
         ))
     }
 }
@@ -364,7 +364,7 @@ impl PaperArgs {
                     }
                 }
             }
-            None => out.extend(crate::backends::KNOWN.iter().map(|s| s.to_string())),
+            None => out.extend(crate::backends::names().iter().map(|s| s.to_string())),
         }
         out
     }

@@ -1,96 +1,13 @@
-//! The backend registry: every backend fbs-bench knows, one line each.
-//!
-//! A backend is built into the binary by its cargo feature (GPU crates are optional
-//! dependencies); one that is not built, or cannot start on this machine, is skipped with a
-//! message and listed in the run's README. To add a backend, add one line to [`REGISTRY`] with
-//! [`starter!`] (and the optional dependency and feature in `Cargo.toml`).
+//! Starting backends for a study, through the registry of fbs-cli
+//! ([`fbs_cli::backends`]: every backend by name, what it is, how it opens, which device it
+//! uses). A backend that is not built into this binary (cargo features `wgpu`, `vulkan`,
+//! `peers`), or cannot start on this machine, is skipped with a message and listed in the
+//! run's README.
 
 use std::panic::AssertUnwindSafe;
 
+pub use fbs_cli::backends::{baseline, get, names, of_role, Backend, Device, Options, Role, ALL};
 use fbs_core::{FlatScene, Frame, RayCaster, View};
-
-/// A function that starts a backend, or says why it cannot run here.
-pub type StartFn = fn() -> Result<Box<dyn RayCaster>, String>;
-
-/// One entry of the registry.
-#[derive(Clone, Copy, Debug)]
-pub struct Backend {
-    /// The name used by `--backends`, in the CSV and in the charts.
-    pub name: &'static str,
-    /// What it is, in words.
-    pub about: &'static str,
-    /// Starts it; `None` where it is not built into this binary.
-    pub start: Option<StartFn>,
-    /// Why it is not built, where it is not (the cargo feature to enable, or the crate missing).
-    pub not_built: &'static str,
-}
-
-/// `starter!("feature", expr)`: `Some(start function)` when the cargo feature is on, else
-/// `None`. `expr` is a `Result<impl RayCaster, impl Display>`; it is compiled only with the
-/// feature, so it may name an optional dependency.
-#[macro_export]
-macro_rules! starter {
-    ($feature:literal, $make:expr) => {{
-        #[cfg(feature = $feature)]
-        let s: Option<$crate::backends::StartFn> = Some(|| match $make {
-            Ok(c) => Ok(Box::new(c) as Box<dyn fbs_core::RayCaster>),
-            Err(e) => Err(e.to_string()),
-        });
-        #[cfg(not(feature = $feature))]
-        let s: Option<$crate::backends::StartFn> = None;
-        s
-    }};
-}
-
-fn cpu(threads: Option<usize>) -> Result<Box<dyn RayCaster>, String> {
-    fbs_cpu::CpuCaster::new(threads)
-        .map(|c| Box::new(c) as Box<dyn RayCaster>)
-        .map_err(|e| e.to_string())
-}
-
-/// The registry, in the order backends run and appear in tables and legends.
-pub fn registry() -> Vec<Backend> {
-    vec![
-        Backend {
-            name: "cpu1",
-            about: "fbs-cpu on one thread: the baseline of the speedups, like the paper's E8400",
-            start: Some(|| cpu(Some(1))),
-            not_built: "",
-        },
-        Backend {
-            name: "cpu",
-            about: "fbs-cpu on all logical CPUs (rayon)",
-            start: Some(|| cpu(None)),
-            not_built: "",
-        },
-        Backend {
-            name: "wgpu",
-            about: "fbs-wgpu: one WGSL compute dispatch (Vulkan, Metal or DX12)",
-            start: starter!("wgpu", fbs_wgpu::WgpuCaster::new()),
-            not_built: "not built into this binary (cargo feature `wgpu`)",
-        },
-        Backend {
-            name: "vulkan",
-            about: "fbs-vulkan: the same kernel on raw Vulkan (ash)",
-            start: starter!("vulkan", fbs_vulkan::VulkanCaster::new()),
-            not_built: "not built into this binary (cargo feature `vulkan`)",
-        },
-        Backend {
-            name: "fidget",
-            about: "peer: fidget 0.5 (JIT, voxel renderer) on all logical CPUs, sign flipped (crate::peers)",
-            start: starter!("peers", crate::peers::FidgetCaster::new(None)),
-            not_built: "not built into this binary (cargo feature `peers`)",
-        },
-    ]
-}
-
-/// The names `--backends` accepts, in registry order.
-pub const KNOWN: &[&str] = &["cpu1", "cpu", "wgpu", "vulkan", "fidget"];
-
-/// The registry entry of a name.
-pub fn lookup(name: &str) -> Option<Backend> {
-    registry().into_iter().find(|b| b.name == name)
-}
 
 /// A started backend.
 pub struct Running {
@@ -137,28 +54,32 @@ pub struct Skipped {
     pub reason: String,
 }
 
-/// Start the named backends in order; those that cannot run are returned as skipped.
-pub fn start(names: &[String]) -> (Vec<Running>, Vec<Skipped>) {
+/// Start the named backends in order, each with the options of `o` it takes (a study gives
+/// every backend the same thread count); those that cannot run are returned as skipped.
+pub fn start_with(names: &[String], o: &Options) -> (Vec<Running>, Vec<Skipped>) {
     let mut running = Vec::new();
     let mut skipped = Vec::new();
     for name in names {
-        let Some(b) = lookup(name) else {
+        let Some(b) = get(name) else {
             skipped.push(Skipped {
                 name: name.clone(),
                 reason: "unknown backend".into(),
             });
             continue;
         };
-        let Some(start) = b.start else {
+        if !b.built {
             skipped.push(Skipped {
                 name: name.clone(),
-                reason: b.not_built.into(),
+                reason: format!(
+                    "not built into this binary (cargo feature `{}`)",
+                    b.feature.unwrap_or("?")
+                ),
             });
             continue;
-        };
+        }
         // A backend may panic while starting (a driver, a bug): that is a backend that
         // cannot run here, not a crash of the whole run.
-        match std::panic::catch_unwind(start) {
+        match std::panic::catch_unwind(|| b.open(&o.taken_by(b))) {
             Ok(Ok(caster)) => running.push(Running::new(name.clone(), caster)),
             Ok(Err(reason)) => skipped.push(Skipped {
                 name: name.clone(),
@@ -173,25 +94,45 @@ pub fn start(names: &[String]) -> (Vec<Running>, Vec<Skipped>) {
     (running, skipped)
 }
 
-/// Start every peer renderer built into this binary (cargo feature `peers`: fidget) on
-/// `threads` threads, the same count the CPU methods of a study use. Without the feature the
-/// list is empty.
+/// Start the named backends in order with their defaults (`cpu1` on one thread, `cpu` on all).
+pub fn start(names: &[String]) -> (Vec<Running>, Vec<Skipped>) {
+    start_with(names, &Options::default())
+}
+
+/// Start every peer renderer of the registry ([`Role::Peer`]) on `threads` threads, the same
+/// count the CPU methods of a study use; one not built into this binary is skipped.
 pub fn start_peers(threads: usize) -> (Vec<Running>, Vec<Skipped>) {
-    #[allow(unused_mut)]
-    let mut running = Vec::new();
-    #[allow(unused_mut)]
-    let mut skipped = Vec::new();
-    #[cfg(feature = "peers")]
-    match crate::peers::FidgetCaster::new(Some(threads)) {
-        Ok(c) => running.push(Running::new("fidget", Box::new(c))),
-        Err(e) => skipped.push(Skipped {
-            name: "fidget".into(),
-            reason: format!("cannot start: {e}"),
-        }),
-    }
-    #[cfg(not(feature = "peers"))]
-    let _ = threads;
-    (running, skipped)
+    let names: Vec<String> = of_role(Role::Peer).map(|b| b.name.to_string()).collect();
+    start_with(
+        &names,
+        &Options {
+            threads: Some(threads),
+            ..Options::default()
+        },
+    )
+}
+
+/// The registry's CPU backend (`cpu`): the one of [`Role::Backend`] on [`Device::Cpu`].
+pub fn cpu() -> &'static Backend {
+    of_role(Role::Backend)
+        .find(|b| b.device == Device::Cpu)
+        .expect("the registry has a CPU backend")
+}
+
+/// The name of [`cpu`].
+pub fn cpu_name() -> &'static str {
+    cpu().name
+}
+
+/// Open the CPU backend ([`cpu`]) on `threads` threads with `method`.
+pub fn open_cpu(threads: usize, method: fbs_cpu::Method) -> Result<Box<dyn RayCaster>, String> {
+    cpu()
+        .open(&Options {
+            threads: Some(threads),
+            method,
+            packets: None,
+        })
+        .map_err(|e| e.to_string())
 }
 
 /// The text of a panic payload.
@@ -210,8 +151,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn known_matches_registry() {
-        let names: Vec<&str> = registry().iter().map(|b| b.name).collect();
-        assert_eq!(names, KNOWN);
+    fn threads_go_to_the_backends_that_take_them() {
+        let (r, s) = start_with(
+            &["cpu".into(), "cpu1".into(), "nope".into()],
+            &Options {
+                threads: Some(3),
+                ..Options::default()
+            },
+        );
+        assert_eq!(s.len(), 1, "{s:?}");
+        assert_eq!(s[0].reason, "unknown backend");
+        assert!(r[0].device.contains("3 threads"), "{}", r[0].device);
+        assert!(r[1].device.contains("1 thread"), "{}", r[1].device);
     }
 }

@@ -12,8 +12,8 @@
 //! ([`report`]). The charts are drawn from those files only ([`plot`]), so `fbs-bench plot DIR`
 //! redraws them anywhere, later.
 //!
-//! Modules: [`args`] (the command line), [`backends`] (the backend registry: one line per
-//! backend), [`paper`] (the measurement loop), [`stats`] (medians and percentiles), [`meta`]
+//! Modules: [`args`] (the command line), [`backends`] (backends started through the registry
+//! of fbs-cli, [`fbs_cli::backends`]), [`paper`] (the measurement loop), [`stats`] (medians and percentiles), [`meta`]
 //! (revision, host, date).
 //!
 //! `fbs-bench scaling` ([`scaling`], charts in [`scaleplot`]) measures how the frame time, the
@@ -32,8 +32,6 @@ pub mod backends;
 pub mod csv;
 pub mod meta;
 pub mod paper;
-#[cfg(feature = "peers")]
-pub mod peers;
 pub mod plot;
 pub mod report;
 pub mod scaleplot;

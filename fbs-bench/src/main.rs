@@ -48,7 +48,7 @@ fn run(cli: Cli, argv: &[String]) -> Result<(), BenchError> {
             }
         }
         Command::Backends => {
-            for b in backends::registry() {
+            for b in backends::ALL {
                 let (running, skipped) = backends::start(&[b.name.to_string()]);
                 match (running.first(), skipped.first()) {
                     (Some(r), _) => println!("{:<7} available    {}", b.name, r.device),

@@ -9,7 +9,7 @@ use crate::args::PaperArgs;
 use crate::backends::{self, Skipped};
 use crate::csv::{AgreementRow, RawRow};
 use crate::meta::{self, GitRevision, UtcTime};
-use crate::stats::BASELINE;
+use crate::stats::baseline;
 use crate::BenchError;
 
 /// A (backend, N) that failed to render.
@@ -156,7 +156,7 @@ pub fn measure(args: &PaperArgs, dir: &Path, command_line: String) -> Result<Run
             }
             if timed {
                 let frame = b.frame.clone();
-                if b.name == BASELINE {
+                if b.name == baseline() {
                     reference = Some(frame);
                 } else {
                     others.push((b.name.clone(), frame));
@@ -217,7 +217,7 @@ pub fn run(
     let run = measure(args, &dir, command_line)?;
     crate::csv::write_raw(&dir.join("raw.csv"), &run.rows)?;
     let agreement_path = dir.join("agreement.csv");
-    if run.ran.iter().any(|(n, _)| n == BASELINE) {
+    if run.ran.iter().any(|(n, _)| n == baseline()) {
         crate::csv::write_agreement(&agreement_path, &run.agreement)?;
     } else if agreement_path.exists() {
         // a stale file from an earlier run in the same folder would mark the wrong points

@@ -193,21 +193,25 @@ fn draw_legend<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The colour of a backend's line (red is kept for mismatch marks).
+/// The colour of a backend's line by its place in the registry, so that a backend keeps its
+/// colour across charts (red is kept for mismatch marks); a name the registry lacks takes one
+/// of the others by its place in the chart.
 fn color_of(backend: &str, index: usize) -> RGBColor {
-    match backend {
-        "cpu1" => RGBColor(60, 60, 60),
-        "cpu" => RGBColor(31, 119, 180),
-        "wgpu" => RGBColor(44, 160, 44),
-        "vulkan" => RGBColor(255, 127, 14),
+    const BY_REGISTRY: [RGBColor; 8] = [
+        RGBColor(60, 60, 60),
+        RGBColor(31, 119, 180),
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
+    ];
+    match crate::backends::ALL.iter().position(|b| b.name == backend) {
+        Some(i) if i < BY_REGISTRY.len() => BY_REGISTRY[i],
         _ => {
-            const MORE: [RGBColor; 4] = [
-                RGBColor(148, 103, 189),
-                RGBColor(140, 86, 75),
-                RGBColor(227, 119, 194),
-                RGBColor(23, 190, 207),
-            ];
-            MORE[index % MORE.len()]
+            let more = &BY_REGISTRY[crate::backends::ALL.len().min(4)..];
+            more[index % more.len()]
         }
     }
 }
@@ -261,7 +265,7 @@ fn charts(rows: &[RawRow], summaries: &[Summary], agreement: &[AgreementRow]) ->
             })
             .collect()
     };
-    let has_base = backends.iter().any(|b| b == stats::BASELINE);
+    let has_base = backends.iter().any(|b| b == stats::baseline());
     vec![
         Chart {
             title: format!("Frames per second, paper-N at {w}x{h}"),
@@ -700,7 +704,10 @@ pub fn plot(dir: &Path) -> Result<Plotted, BenchError> {
             .warnings
             .push(format!("PNG charts skipped, SVG only: {why}")),
     }
-    if !stats::backends(&rows).iter().any(|b| b == stats::BASELINE) {
+    if !stats::backends(&rows)
+        .iter()
+        .any(|b| b == stats::baseline())
+    {
         out.warnings
             .push("raw.csv has no cpu1 rows: the speedup chart is empty".into());
     }

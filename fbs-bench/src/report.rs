@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use crate::agree::{COLOUR_TOLERANCE, MAX_FRACTION};
 use crate::paper::Run;
 use crate::plot::Plotted;
-use crate::stats::{self, Summary, BASELINE};
+use crate::stats::{self, baseline, Summary};
 use crate::BenchError;
 
 fn ms(v: f64) -> String {
@@ -59,7 +59,7 @@ pub fn summary_tables(summaries: &[Summary]) -> String {
     s.push_str(&pivot(summaries, |x| ms(x.median_ms)));
     s.push_str("\nFrames per second (1000 / median ms):\n\n");
     s.push_str(&pivot(summaries, |x| format!("{:.1}", x.fps)));
-    if summaries.iter().any(|x| x.backend == BASELINE) {
+    if summaries.iter().any(|x| x.backend == baseline()) {
         s.push_str("\nSpeedup vs cpu1 (median cpu1 ms / median ms):\n\n");
         s.push_str(&pivot(summaries, |x| {
             x.speedup
@@ -170,7 +170,7 @@ pub fn readme(run: &Run, plotted: Option<&Plotted>) -> String {
     r.push_str("\n## Summary\n\n");
     r.push_str(&summary_tables(&summaries));
     r.push_str("\n## Agreement with cpu1\n\n");
-    if run.ran.iter().any(|(n, _)| n == BASELINE) {
+    if run.ran.iter().any(|(n, _)| n == baseline()) {
         let _ = writeln!(
             r,
             "Each backend's last timed frame against cpu1's for the same N (agreement.csv): a pixel differs \
@@ -210,7 +210,11 @@ pub fn readme(run: &Run, plotted: Option<&Plotted>) -> String {
             }
         }
     } else {
-        r.push_str("cpu1 did not run: no images to compare against.\n");
+        let _ = writeln!(
+            r,
+            "{} did not run: no images to compare against.",
+            baseline()
+        );
     }
     r.push_str("\n## Charts\n\n");
     match plotted {

@@ -39,12 +39,10 @@ pub use crate::scalerows::{format, parse, read, write, ScalingRow, HEADER, REQUI
 /// The CSV file a scaling run writes into its folder.
 pub const CSV_NAME: &str = "scaling.csv";
 
-/// The backend the ratios "to cpu" divide by.
-pub const CPU: &str = "cpu";
-
-/// The registry names of the peer renderers, started by [`backends::start_peers`] with
-/// `--threads` threads.
-pub const PEERS: &[&str] = &["fidget"];
+/// The backend the ratios "to cpu" divide by: the registry's CPU backend.
+pub fn cpu() -> &'static str {
+    backends::cpu_name()
+}
 
 /// A pixel both hit counts in `depth_off_pixels` when its depth differs from the reference's
 /// by more than this (scene units; the view volume is 2 wide).
@@ -192,40 +190,16 @@ pub struct ScalingRun {
     pub elapsed_s: f64,
 }
 
-/// Start the backends: `cpu` and the peer renderers (`fidget`, cargo feature `peers`) with
-/// `threads` threads, the others from the registry.
+/// Start the backends: those that take a thread count (`cpu`, the peer renderers) on
+/// `threads` threads, the others as the registry opens them.
 pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
-    let mut running = Vec::new();
-    let mut skipped = Vec::new();
-    for name in names {
-        if name == CPU {
-            match fbs_cpu::CpuCaster::new(Some(threads)) {
-                Ok(c) => running.push(Running::new(name.clone(), Box::new(c))),
-                Err(e) => skipped.push(Skipped {
-                    name: name.clone(),
-                    reason: format!("cannot start: {e}"),
-                }),
-            }
-            continue;
-        }
-        // peer renderers run on the same threads as `cpu` (backends::start_peers); one that
-        // is not built there falls through to the registry, which says why
-        if PEERS.contains(&name.as_str()) {
-            let (peers, peer_skips) = backends::start_peers(threads);
-            if let Some(p) = peers.into_iter().find(|p| &p.name == name) {
-                running.push(p);
-                continue;
-            }
-            if let Some(s) = peer_skips.into_iter().find(|s| &s.name == name) {
-                skipped.push(s);
-                continue;
-            }
-        }
-        let (r, s) = backends::start(std::slice::from_ref(name));
-        running.extend(r);
-        skipped.extend(s);
-    }
-    (running, skipped)
+    backends::start_with(
+        names,
+        &backends::Options {
+            threads: Some(threads),
+            ..backends::Options::default()
+        },
+    )
 }
 
 /// Render one frame into `b.frame`, timed from outside (ms).
@@ -514,7 +488,7 @@ pub fn ratio_to_cpu(rows: &[ScalingRow], r: &ScalingRow) -> Option<f64> {
     if !r.ran() {
         return None;
     }
-    let c = find(rows, &r.scene, CPU)?;
+    let c = find(rows, &r.scene, cpu())?;
     (c.ms > 0.0).then(|| r.ms / c.ms)
 }
 
@@ -545,7 +519,7 @@ pub fn time_table(rows: &[ScalingRow]) -> String {
     for b in &backends {
         head.push_str(&format!(" {b} ms | {b} ÷ N=0 |"));
         rule.push_str("---:|---:|");
-        if b != CPU {
+        if b != cpu() {
             head.push_str(&format!(" {b} ÷ cpu |"));
             rule.push_str("---:|");
         }
@@ -562,7 +536,7 @@ pub fn time_table(rows: &[ScalingRow]) -> String {
                         fmt_ms(r.ms),
                         opt(ratio_to_zero(rows, r), |v| format!("{v:.2}"))
                     ));
-                    if b != CPU {
+                    if b != cpu() {
                         s.push_str(&format!(
                             " {} |",
                             opt(ratio_to_cpu(rows, r), |v| format!("{v:.2}"))
@@ -576,13 +550,13 @@ pub fn time_table(rows: &[ScalingRow]) -> String {
                         "failed"
                     };
                     s.push_str(&format!(" {short} | – |"));
-                    if b != CPU {
+                    if b != cpu() {
                         s.push_str(" – |");
                     }
                 }
                 None => {
                     s.push_str(" – | – |");
-                    if b != CPU {
+                    if b != cpu() {
                         s.push_str(" – |");
                     }
                 }
@@ -676,10 +650,10 @@ pub struct Target {
 pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
     let mut out = Vec::new();
     for (n, limit) in [(1024usize, 3.0), (16384, 6.0)] {
-        if let Some(r) = find(rows, &format!("paper-{n}"), CPU) {
+        if let Some(r) = find(rows, &format!("paper-{n}"), cpu()) {
             let v = ratio_to_zero(rows, r);
             // The same ratio of the fastest frames, where the run recorded them.
-            let fastest = find(rows, "paper-0", CPU)
+            let fastest = find(rows, "paper-0", cpu())
                 .map(|z| r.min_ms / z.min_ms)
                 .filter(|v| v.is_finite());
             let mut measured = opt(v, |v| format!("{v:.2}x"));
@@ -687,31 +661,34 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
                 measured.push_str(&format!(" (fastest frames: {f:.2}x)"));
             }
             out.push(Target {
-                what: format!("cpu paper-{n} <= {limit}x paper-0 (medians)"),
+                what: format!("{} paper-{n} <= {limit}x paper-0 (medians)", cpu()),
                 measured,
                 met: v.map(|v| v <= limit),
             });
         }
     }
-    let peer = "fidget";
-    for r in rows.iter().filter(|r| r.backend == peer) {
+    let peers: Vec<&str> = backends::of_role(backends::Role::Peer)
+        .map(|b| b.name)
+        .collect();
+    for r in rows.iter().filter(|r| peers.contains(&r.backend.as_str())) {
+        let (peer, cpu) = (&r.backend, cpu());
         if !(r.family == "sphere" || r.family == "paper" || (r.family == "bumps" && r.n <= 256)) {
             continue;
         }
-        let Some(c) = find(rows, &r.scene, CPU) else {
+        let Some(c) = find(rows, &r.scene, cpu) else {
             continue;
         };
         if !r.ran() {
             out.push(Target {
-                what: format!("cpu >= 5x faster than fidget on {}", r.scene),
-                measured: format!("fidget did not run: {}", r.note),
+                what: format!("{cpu} >= 5x faster than {peer} on {}", r.scene),
+                measured: format!("{peer} did not run: {}", r.note),
                 met: None,
             });
             continue;
         }
         let speed = r.ms / c.ms;
         let mut measured = format!(
-            "fidget {} ms / cpu {} ms = {speed:.2}x",
+            "{peer} {} ms / {cpu} {} ms = {speed:.2}x",
             fmt_ms(r.ms),
             fmt_ms(c.ms)
         );
@@ -724,7 +701,7 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
                 let (cw, fw) = (wrong(ce, c), wrong(fe, r));
                 let acc = cw <= fw && ce.mean_depth_error <= fe.mean_depth_error;
                 measured.push_str(&format!(
-                    "; wrong pixels (missed + false + depth off > {DEPTH_OFF:e}) cpu {cw} vs fidget {fw}, mean depth err cpu {:.1e} vs fidget {:.1e}, max cpu {:.1e} vs fidget {:.1e}",
+                    "; wrong pixels (missed + false + depth off > {DEPTH_OFF:e}) {cpu} {cw} vs {peer} {fw}, mean depth err {cpu} {:.1e} vs {peer} {:.1e}, max {cpu} {:.1e} vs {peer} {:.1e}",
                     ce.mean_depth_error,
                     fe.mean_depth_error,
                     ce.max_depth_error,
@@ -736,7 +713,7 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
         }
         out.push(Target {
             what: format!(
-                "cpu >= 5x faster than fidget on {}, equal or better accuracy",
+                "{cpu} >= 5x faster than {peer} on {}, equal or better accuracy",
                 r.scene
             ),
             measured,

@@ -16,7 +16,7 @@ use fbs_core::{
     Affine, Camera, Csg, FlatScene, Frame, FreeForm, Object, Perturbation, Projection, Quadric,
     Scene, View,
 };
-use fbs_cpu::{CpuCaster, Method};
+use fbs_cpu::Method;
 use fbs_tests::Reference;
 
 use crate::accuracy::{errors, format_rows, timed, ErrRow, Errors, MethodRun};
@@ -388,14 +388,13 @@ pub fn run(o: &StabilityOptions) -> Result<Vec<ErrRow>, BenchError> {
                 epsilon: m.epsilon,
                 ..view
             };
-            let res = CpuCaster::with_method(Some(o.threads), m.method)
-                .map_err(|e| e.to_string())
-                .and_then(|mut c| timed(&mut c, &flat, &view, o.frames));
+            let res = crate::backends::open_cpu(o.threads, m.method)
+                .and_then(|mut c| timed(c.as_mut(), &flat, &view, o.frames));
             push(
                 &mut rows,
                 m.label(),
                 m.param(),
-                format!("cpu{}", o.threads),
+                format!("{}{}", crate::backends::cpu_name(), o.threads),
                 res,
             );
         }
@@ -406,7 +405,10 @@ pub fn run(o: &StabilityOptions) -> Result<Vec<ErrRow>, BenchError> {
                 Ok(r) => r,
                 Err(p) => Err(format!("panicked: {}", crate::backends::panic_message(&p))),
             };
-            let param = if g.name == "fidget" {
+            // a peer renders a voxel grid of the image's size and its height in depth
+            let peer = crate::backends::get(&g.name)
+                .is_some_and(|b| b.role == crate::backends::Role::Peer);
+            let param = if peer {
                 format!("voxels={}x{}x{}", view.width, view.height, view.height)
             } else {
                 "eps=1e-5".into()

@@ -3,7 +3,9 @@
 use crate::csv::RawRow;
 
 /// The baseline of the speedups.
-pub const BASELINE: &str = "cpu1";
+pub fn baseline() -> &'static str {
+    crate::backends::baseline().name
+}
 
 /// The p-th quantile (0 <= p <= 1) of sorted values, linearly interpolated between order
 /// statistics (the "type 7" rule of R and NumPy). NaN for no values.
@@ -126,7 +128,7 @@ pub fn summarise(rows: &[RawRow]) -> Vec<Summary> {
     }
     let base: Vec<(usize, f64)> = out
         .iter()
-        .filter(|s| s.backend == BASELINE)
+        .filter(|s| s.backend == baseline())
         .map(|s| (s.n, s.median_ms))
         .collect();
     for s in &mut out {

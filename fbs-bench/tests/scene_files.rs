@@ -222,7 +222,7 @@ fn fidget_renders_every_example_file() {
     for path in names {
         let f = SceneFile::load(&path, w, h).unwrap();
         let view = f.view(w, h);
-        let mut fid = fbs_bench::peers::FidgetCaster::new(Some(2)).unwrap();
+        let mut fid = fbs_cli::peers::FidgetCaster::new(Some(2)).unwrap();
         let a = fid.render(&f.flat, &view).unwrap();
         let mut cpu = fbs_cpu::CpuCaster::new(Some(1)).unwrap();
         let b = cpu.render(&f.flat, &view).unwrap();

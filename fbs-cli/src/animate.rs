@@ -9,8 +9,8 @@ use std::time::Instant;
 use clap::Args;
 use fbs_core::{AnimatedScene, FlatScene, Frame, Scene, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::{Placement, ViewCamera};
+use crate::choose::{self, Choice};
 use crate::CliError;
 
 /// Most frames of one animation.
@@ -448,7 +448,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         method: fbs_cpu::Method::Taylor,
         packets: None,
     };
-    let mut backend = backends::create(&choice)?;
+    let mut backend = choose::create(&choice)?;
     let mut sink = Sink::open(&out, size, a.fps)?;
     let pb = progress(frames);
     let start = Instant::now();
@@ -490,14 +490,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     let total_render_s: f64 = render_ms.iter().sum::<f64>() / 1e3;
     let fps_render = frames as f64 / total_render_s.max(1e-9);
     let fps_wall = frames as f64 / wall_s.max(1e-9);
-    let threads = match a.backend.as_str() {
-        "cpu" => a.threads.unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        }),
-        _ => 0,
-    };
+    let threads = choice.threads_used();
     if let Some(p) = &a.stats {
         let stats = crate::stats::AnimateStats {
             scene: anim.name(),

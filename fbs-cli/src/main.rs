@@ -3,8 +3,8 @@
 //! See `fbs --help` and docs/CLI.md for the commands.
 
 mod animate;
-mod backends;
 mod camera;
+mod choose;
 mod render;
 mod stats;
 mod textfile;
@@ -118,6 +118,6 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
-        Command::Backends => backends::list(),
+        Command::Backends => choose::list(),
     }
 }

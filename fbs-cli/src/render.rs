@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use fbs_core::{FlatScene, Frame, Scene, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::{Placement, ViewCamera};
+use crate::choose::{self, Choice};
 use crate::CliError;
 
 /// Largest image side accepted.
@@ -200,10 +200,10 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         packets: a
             .packets
             .as_deref()
-            .map(backends::parse_packets)
+            .map(choose::parse_packets)
             .transpose()?,
     };
-    let mut backend = backends::create(&choice)?;
+    let mut backend = choose::create(&choice)?;
     let mut frames_ms = Vec::with_capacity(a.repeat);
     let mut gpu_ms = Vec::new();
     // One frame's buffers, written over by every repeat (no fresh memory per frame).
@@ -239,14 +239,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     if let Some(p) = &a.normals {
         fbs_core::output::write_normals(p, &frame).map_err(io)?;
     }
-    let threads = match a.backend.as_str() {
-        "cpu" => a.threads.unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        }),
-        _ => 0,
-    };
+    let threads = choice.threads_used();
     let med = median(&frames_ms);
     if let Some(p) = &a.stats {
         let pixels = view.pixels() as f64;

@@ -27,8 +27,8 @@ use super::reload::Reload;
 use super::runner::{Control, Runner};
 use super::script::Key;
 use super::worker::{self, Finished, Loaded, Report, Worker};
-use crate::backends::{Choice, NAMES};
 use crate::camera::ViewCamera;
+use crate::choose::{self, Choice};
 use crate::CliError;
 
 /// How long the camera must rest (after its last move and the newest frame) before the
@@ -133,7 +133,7 @@ impl App {
     /// A viewer for `start`; the window opens when the event loop resumes.
     pub fn new(start: Start, proxy: winit::event_loop::EventLoopProxy<UserEvent>) -> Self {
         let (worker, name, device) = start.worker;
-        let backend_index = NAMES.iter().position(|n| *n == name).unwrap_or(0);
+        let backend_index = choose::names().iter().position(|n| *n == name).unwrap_or(0);
         let playing = (!start.scene.is_static()).then(|| (Instant::now(), 0.0));
         App {
             path: start.path,
@@ -285,15 +285,13 @@ impl App {
                 self.moved();
             }
             Key::Backend => {
-                self.backend_index = (self.backend_index + 1) % NAMES.len();
-                let name = NAMES[self.backend_index];
+                let names = choose::names();
+                self.backend_index = (self.backend_index + 1) % names.len();
+                let name = names[self.backend_index];
+                let takes_threads = fbs_cli::backends::get(name).is_some_and(|b| b.takes.threads);
                 let choice = Choice {
                     backend: name.to_string(),
-                    threads: if name == "cpu" {
-                        self.choice.threads
-                    } else {
-                        None
-                    },
+                    threads: self.choice.threads.filter(|_| takes_threads),
                     ..self.choice.clone()
                 };
                 self.switching = true;
@@ -366,7 +364,10 @@ impl App {
             }
             Err(e) => {
                 // The old backend stays; go back to its place in the cycle.
-                self.backend_index = NAMES.iter().position(|n| *n == self.backend.0).unwrap_or(0);
+                self.backend_index = choose::names()
+                    .iter()
+                    .position(|n| *n == self.backend.0)
+                    .unwrap_or(0);
                 self.failure = Some(format!("cannot switch backend: {e}"));
                 self.redraw();
             }

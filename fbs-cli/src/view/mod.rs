@@ -26,8 +26,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::backends::Choice;
 use crate::camera::ViewCamera;
+use crate::choose::Choice;
 use crate::render::{parse_size, MAX_THREADS};
 use crate::CliError;
 
@@ -59,19 +59,13 @@ pub fn view(a: ViewArgs) -> Result<(), CliError> {
             "--threads must be from 1 to {MAX_THREADS}"
         )));
     }
-    if !crate::backends::NAMES.contains(&a.backend.as_str()) {
-        return Err(CliError::input(format!(
-            "unknown backend `{}`; valid: {}",
-            a.backend,
-            crate::backends::NAMES.join(", ")
-        )));
+    Choice {
+        backend: a.backend.clone(),
+        threads: a.threads,
+        method: fbs_cpu::Method::Taylor,
+        packets: None,
     }
-    if a.threads.is_some() && a.backend != "cpu" {
-        return Err(CliError::input(format!(
-            "--threads applies to the cpu backend, not `{}`",
-            a.backend
-        )));
-    }
+    .check()?;
     let size = a.size.as_deref().map(parse_size).transpose()?;
     let script = match &a.script {
         Some(p) => script::load(p)?,

@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use fbs_core::{AnimatedScene, FlatScene, Frame, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::ViewCamera;
+use crate::choose::{self, Choice};
 
 /// A scene as loaded, with a generation number that changes on every reload.
 pub struct Loaded {
@@ -117,7 +117,7 @@ impl Worker {
         let thread = std::thread::Builder::new()
             .name("fbs-view-render".into())
             .spawn(move || {
-                let backend = match backends::create(&first) {
+                let backend = match choose::create(&first) {
                     Ok(b) => {
                         let _ = ready_tx.send(Ok((b.name().to_string(), b.device())));
                         b
@@ -236,7 +236,7 @@ fn run(
             (g.job.take(), g.backend.take())
         };
         if let Some((serial, choice)) = switch {
-            let outcome = match backends::create(&choice) {
+            let outcome = match choose::create(&choice) {
                 Ok(b) => {
                     backend = b;
                     Ok((backend.name().to_string(), backend.device()))
