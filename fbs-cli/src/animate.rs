@@ -17,6 +17,9 @@ use crate::CliError;
 pub const MAX_FRAMES: usize = 10_000;
 /// Highest `--fps`.
 pub const MAX_FPS: f64 = 1000.0;
+/// Most pixels of a GIF, over all its frames (2^30). The GIF is encoded into memory before it is
+/// written (so that a failure leaves no partial file), at up to a byte a pixel.
+pub const MAX_GIF_PIXELS: u64 = 1 << 30;
 /// The time range used for a static scene (no tracks), which has no duration of its own.
 pub const STATIC_DURATION: f64 = 1.0;
 
@@ -359,9 +362,7 @@ fn median(v: &[f64]) -> f64 {
 
 /// `fbs animate`.
 pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
-    if a.threads == Some(0) {
-        return Err(CliError::input("--threads must be at least 1"));
-    }
+    crate::render::check_threads(a.threads)?;
     if let Some(e) = a.epsilon {
         if !(e > 0.0 && e.is_finite()) {
             return Err(CliError::input(format!(
@@ -433,6 +434,16 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("{}.gif", anim.name())));
     let out = output_kind(&out_path)?;
+    let gif_pixels = size.0 as u64 * size.1 as u64 * frames as u64;
+    if matches!(out, Output::Gif(_)) && gif_pixels > MAX_GIF_PIXELS {
+        return Err(CliError::input(format!(
+            "{}: {frames} frames of {}x{} are {gif_pixels} pixels; a GIF holds at most {MAX_GIF_PIXELS} pixels over all frames \
+             (fewer --frames, a smaller --size, or a PNG sequence: -o OUT_DIR/)",
+            out_path.display(),
+            size.0,
+            size.1
+        )));
+    }
     // Every frame's scene is checked before the first is rendered, so that bad input is
     // reported at once (exit 2) and never after minutes of rendering.
     if anim.is_static() {

@@ -105,14 +105,27 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
+/// `--threads`: from 1 to [`MAX_THREADS`] (each is an OS thread started before the first frame).
+pub fn check_threads(threads: Option<usize>) -> Result<(), CliError> {
+    if threads.is_some_and(|t| t == 0 || t > MAX_THREADS) {
+        return Err(CliError::input(format!(
+            "--threads must be from 1 to {MAX_THREADS}"
+        )));
+    }
+    Ok(())
+}
+
 /// The CPU method of `--method`, `--steps` and `--lipschitz`.
 pub fn parse_method(
     m: &str,
     steps: Option<u32>,
     lipschitz: Option<f64>,
 ) -> Result<fbs_cpu::Method, CliError> {
-    if steps == Some(0) {
-        return Err(CliError::input("--steps must be at least 1"));
+    let max_steps = fbs_core::limits::MAX_STEPS;
+    if steps.is_some_and(|n| n == 0 || n > max_steps) {
+        return Err(CliError::input(format!(
+            "--steps must be from 1 to {max_steps}"
+        )));
     }
     if let Some(k) = lipschitz {
         if !(k > 0.0 && k.is_finite()) {
@@ -153,14 +166,7 @@ pub fn parse_method(
 /// `fbs render`.
 pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let method = parse_method(&a.method, a.steps, a.lipschitz)?;
-    if a.threads == Some(0) {
-        return Err(CliError::input("--threads must be at least 1"));
-    }
-    if a.threads.is_some_and(|t| t > MAX_THREADS) {
-        return Err(CliError::input(format!(
-            "--threads must be from 1 to {MAX_THREADS}"
-        )));
-    }
+    check_threads(a.threads)?;
     if a.repeat == 0 || a.repeat > MAX_REPEAT {
         return Err(CliError::input(format!(
             "--repeat must be from 1 to {MAX_REPEAT}"

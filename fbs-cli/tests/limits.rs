@@ -20,15 +20,49 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
+/// A run that has not ended after this long is killed (and then fails its time budget), so that
+/// a limit that is not checked makes the test fail instead of hang.
+const KILL_AFTER: Duration = Duration::from_secs(20);
+
 fn run(args: &[&str], dir: &Path) -> (Output, Duration) {
+    use std::io::Read;
+    use std::process::Stdio;
     let t = Instant::now();
-    let o = Command::new(env!("CARGO_BIN_EXE_fbs"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fbs"))
         .args(args)
         .current_dir(dir)
         .env("RUST_BACKTRACE", "1")
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
-    (o, t.elapsed())
+    let pipe = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out = pipe(Box::new(child.stdout.take().unwrap()));
+    let err = pipe(Box::new(child.stderr.take().unwrap()));
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t.elapsed() > KILL_AFTER {
+            let _ = child.kill();
+            break child.wait().unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let took = t.elapsed();
+    let o = Output {
+        status,
+        stdout: out.join().unwrap(),
+        stderr: err.join().unwrap(),
+    };
+    (o, took)
 }
 
 /// Run `fbs ARGS` in `dir` and assert a quick exit 2 whose message mentions `needle`, with no
@@ -50,7 +84,9 @@ fn refused_within(args: &[&str], dir: &Path, needle: &str, budget: Duration) {
     );
     assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
     assert!(took < budget, "{args:?} took {took:?} to be refused");
-    assert!(!dir.join("out.png").exists(), "{args:?} wrote an image");
+    for f in ["out.png", "out.gif"] {
+        assert!(!dir.join(f).exists(), "{args:?} wrote {f}");
+    }
     eprintln!(
         "{took:>10.3?}  {args:?}: {}",
         e.lines()
@@ -88,6 +124,13 @@ fn command_line_limits() {
         (&["--epsilon", "1e-300"], "epsilon"),
         (&["--epsilon", "2"], "epsilon"),
         (&["--epsilon", "inf"], "--epsilon"),
+        (
+            &["--method", "march", "--steps", "4294967295"],
+            "--steps must be from 1 to 16384",
+        ),
+        (&["--method", "march", "--steps", "16385"], "16384"),
+        (&["--method", "sphere", "--steps", "16385"], "16384"),
+        (&["--method", "march", "--steps", "0"], "--steps"),
     ];
     for (extra, needle) in cases {
         let a = r(extra);
@@ -103,6 +146,29 @@ fn command_line_limits() {
         &d,
         "bumps-",
     );
+}
+
+#[test]
+fn animate_limits() {
+    let d = tmpdir("animate");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--threads", "100000"], "--threads must be from 1 to 1024"),
+        (&["--threads", "0"], "--threads"),
+        // 100 frames of 4096 x 4096: 1.7e9 pixels, over the GIF's 2^30
+        (
+            &["--size", "4096x4096", "--frames", "100"],
+            "1073741824 pixels",
+        ),
+        (
+            &["--size", "16384x16384", "--frames", "10000"],
+            "1073741824 pixels",
+        ),
+    ];
+    for (extra, needle) in cases {
+        let mut a = vec!["animate", "sphere", "-o", "out.gif"];
+        a.extend_from_slice(extra);
+        refused(&a, &d, needle);
+    }
 }
 
 #[test]

@@ -69,6 +69,10 @@ pub const MIN_PIXEL_ANGLE: f64 = 1e-10;
 pub const MAX_MAGNITUDE: f64 = 1e30;
 /// Largest value (and gradient component) an object's function may reach inside the bounds.
 pub const MAX_VALUE: f64 = f32::MAX as f64;
+/// Most samples per ray of the CPU backend's march method, and most steps per ray of its sphere
+/// tracing (`--steps`): each is one evaluation of the scene per ray, so the work of a frame
+/// grows linearly with it.
+pub const MAX_STEPS: u32 = 16_384;
 
 /// A limit a scene or view exceeds.
 #[derive(Debug, PartialEq, thiserror::Error)]

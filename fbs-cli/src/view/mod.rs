@@ -28,7 +28,7 @@ use clap::Args;
 
 use crate::backends::Choice;
 use crate::camera::ViewCamera;
-use crate::render::{parse_size, MAX_THREADS};
+use crate::render::parse_size;
 use crate::CliError;
 
 #[derive(Args, Debug)]
@@ -54,11 +54,7 @@ pub struct ViewArgs {
 
 /// `fbs view`.
 pub fn view(a: ViewArgs) -> Result<(), CliError> {
-    if a.threads == Some(0) || a.threads.is_some_and(|t| t > MAX_THREADS) {
-        return Err(CliError::input(format!(
-            "--threads must be from 1 to {MAX_THREADS}"
-        )));
-    }
+    crate::render::check_threads(a.threads)?;
     if !crate::backends::NAMES.contains(&a.backend.as_str()) {
         return Err(CliError::input(format!(
             "unknown backend `{}`; valid: {}",
