@@ -3,7 +3,7 @@
 
 Seeds are the example scenes (examples/*.toml) and the string literals of the loader's tests
 (fbs-core/tests/load.rs, and fbs-core/tests/anim.rs where present): scene texts (with `format!`
-placeholders such as {OBJ} filled in) for `scene`, `lower_render` and `animated`, the other strings for `expr` and `combine` (the combine seeds
+placeholders such as {OBJ} filled in) for `scene`, `lower_render`, `render_tiles` and `animated`, the other strings for `expr` and `combine` (the combine seeds
 start with the byte 8: every fixed object name exists). Every expression is also wrapped into a
 one-object scene. Run from anywhere: python3 tests/fuzz/make_seeds.py
 """
@@ -75,6 +75,7 @@ def main():
     corpora = {
         "scene": [s.encode() for s in scenes],
         "lower_render": [s.encode() for s in scenes],
+        "render_tiles": [s.encode() for s in scenes],
         "animated": [s.encode() for s in scenes],
         "expr": [e.encode() for e in exprs],
         "combine": [b"\x08" + e.encode() for e in exprs],

@@ -1,24 +1,31 @@
 #!/usr/bin/env bash
 # Run one fuzz target: tests/fuzz/run.sh TARGET [RUNS] [EXTRA libFuzzer FLAGS...]
 #
-# TARGET is scene, expr, combine, lower_render or animated; RUNS defaults to 1000000 executions. The
-# working corpus grows in tests/fuzz/corpus/TARGET (not committed), seeded from
-# tests/fuzz/seeds/TARGET (committed; regenerate with make_seeds.py); crashes, timeouts and
-# out-of-memory inputs land in tests/fuzz/artifacts/TARGET/. Needs `cargo install cargo-fuzz`;
-# RUSTC_BOOTSTRAP=1 lets the stable toolchain take the nightly-only flags cargo-fuzz passes.
-# No sanitizer (-s none): the code under test is safe Rust, so AddressSanitizer adds nothing
-# but a 2-3x slowdown; overflow checks and debug assertions are on (cargo fuzz's default).
+# TARGET is scene, expr, combine, lower_render, render_tiles or animated; RUNS defaults to
+# 1000000 executions. The working corpus grows in tests/fuzz/corpus/TARGET (not committed),
+# seeded from tests/fuzz/seeds/TARGET (committed; regenerate with make_seeds.py); crashes,
+# timeouts and out-of-memory inputs land in tests/fuzz/artifacts/TARGET/. Needs
+# `cargo install cargo-fuzz`; RUSTC_BOOTSTRAP=1 lets the stable toolchain take the nightly-only
+# flags cargo-fuzz passes.
+#
+# Sanitizer: the targets that render (lower_render, render_tiles, animated) reach fbs-cpu's
+# unsafe code (raw-pointer writes into the frame, vector intrinsics, unchecked float-to-int
+# conversions) and run under AddressSanitizer; the parser targets (scene, expr, combine) reach
+# only safe Rust and run without one. FBS_FUZZ_SANITIZER=address|none overrides the choice.
+# Overflow checks and debug assertions are on (cargo fuzz's default build).
 set -euo pipefail
 cd "$(dirname "$0")"
-t=${1:?usage: run.sh scene|expr|combine|lower_render|animated [RUNS] [FLAGS...]}
+t=${1:?usage: run.sh scene|expr|combine|lower_render|render_tiles|animated [RUNS] [FLAGS...]}
 runs=${2:-1000000}
 shift $(( $# >= 2 ? 2 : 1 ))
 case $t in
-  expr | combine) max_len=2048 dict=dicts/$t.dict ;;
-  scene | lower_render | animated) max_len=4096 dict=dicts/scene.dict ;;
+  expr | combine) max_len=2048 dict=dicts/$t.dict san=none ;;
+  scene) max_len=4096 dict=dicts/scene.dict san=none ;;
+  lower_render | render_tiles | animated) max_len=4096 dict=dicts/scene.dict san=address ;;
   *) echo "unknown target $t" >&2; exit 2 ;;
 esac
+san=${FBS_FUZZ_SANITIZER:-$san}
 mkdir -p "corpus/$t"
-exec env RUSTC_BOOTSTRAP=1 cargo fuzz run -s none --fuzz-dir . "$t" "corpus/$t" "seeds/$t" -- \
+exec env RUSTC_BOOTSTRAP=1 cargo fuzz run -s "$san" --fuzz-dir . "$t" "corpus/$t" "seeds/$t" -- \
   -runs="$runs" -max_len="$max_len" -timeout=10 -rss_limit_mb=2048 -dict="$dict" \
   -print_final_stats=1 "$@"

@@ -1,7 +1,7 @@
 //! The animated loader on arbitrary text: `parse_animated`, then the scene at several times
 //! (0, inside, at and past the end of the animation, negative): never a panic or a hang; every
-//! scene it gives lowers, and the one halfway through renders at 4x3 when it passes
-//! `limits::check` (CPU backend, one thread, epsilon at least 1e-3).
+//! scene it gives lowers, and the one halfway through renders at 64x64 (four by four
+//! tiles) when it passes `limits::check` (CPU backend, one thread, epsilon at least 1e-3).
 #![no_main]
 
 use std::sync::{Mutex, OnceLock};
@@ -32,8 +32,8 @@ fuzz_target!(|data: &[u8]| {
             continue;
         }
         let view = View {
-            width: 4,
-            height: 3,
+            width: 64,
+            height: 64,
             camera: scene.camera,
             epsilon: scene.render.epsilon.max(1e-3),
         };
@@ -45,6 +45,7 @@ fuzz_target!(|data: &[u8]| {
             .unwrap()
             .render(&flat, &view)
             .expect("a checked scene renders");
-        assert_eq!(frame.rgba.len(), 12);
+        assert_eq!(frame.rgba.len(), 64 * 64);
+        assert_eq!(frame.stats.hit_pixels, frame.count_hits());
     }
 });
