@@ -1,8 +1,7 @@
-//! Reading small text files given on the command line (`--camera`, `--script`) with a bound on
-//! their size, so that a FIFO, `/dev/zero` or a huge file is an error, never a hang or an
-//! exhausted memory.
+//! Reading small text files given on the command line (`--camera`, `--script`) through
+//! [`fbs_core::load::read_text_file`]: regular files only, at most a limit, so that a FIFO,
+//! `/dev/zero` or a huge file is an error (exit 2), never a hang or an exhausted memory.
 
-use std::io::Read as _;
 use std::path::Path;
 
 use crate::CliError;
@@ -11,27 +10,7 @@ use crate::CliError;
 /// ("camera file", "script"). Missing, unreadable, non-regular, oversized or non-UTF-8 files
 /// are input errors (exit 2).
 pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<String, CliError> {
-    let shown = path.display();
-    let meta = std::fs::metadata(path)
-        .map_err(|e| CliError::input(format!("{shown}: cannot read the {what}: {e}")))?;
-    if !meta.is_file() {
-        return Err(CliError::input(format!(
-            "{shown}: the {what} is not a regular file"
-        )));
-    }
-    let file = std::fs::File::open(path)
-        .map_err(|e| CliError::input(format!("{shown}: cannot read the {what}: {e}")))?;
-    let mut bytes = Vec::new();
-    file.take(limit + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| CliError::input(format!("{shown}: cannot read the {what}: {e}")))?;
-    if bytes.len() as u64 > limit {
-        return Err(CliError::input(format!(
-            "{shown}: the {what} is too large (at most {limit} bytes)"
-        )));
-    }
-    String::from_utf8(bytes)
-        .map_err(|_| CliError::input(format!("{shown}: the {what} is not valid UTF-8 text")))
+    fbs_core::load::read_text_file(path, what, limit).map_err(CliError::input)
 }
 
 /// 1-based line and column (in characters) of a byte offset of `text`.

@@ -281,6 +281,73 @@ fn scene_file_limits() {
     refused(&["render", "big.toml", "-o", "out.png"], &d, "too large");
 }
 
+/// Text inputs that are not regular files, or are links to devices, are refused at once: a FIFO
+/// would block the open or the read until a writer came, `/dev/zero` would never end.
+#[cfg(unix)]
+#[test]
+fn inputs_that_are_not_regular_files() {
+    let d = tmpdir("special");
+    let mkfifo = |name: &str| {
+        let ok = Command::new("mkfifo")
+            .arg(d.join(name))
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "mkfifo {name}");
+    };
+    mkfifo("fifo.toml");
+    mkfifo("cam-fifo.toml");
+    mkfifo("script-fifo.txt");
+    std::os::unix::fs::symlink("/dev/zero", d.join("zero.toml")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", d.join("cam-zero.toml")).unwrap();
+    std::fs::create_dir(d.join("dir.toml")).unwrap();
+    let fifo = "FIFO (named pipe), not a regular file";
+    let chardev = "character device, not a regular file";
+    refused(&["render", "fifo.toml", "-o", "out.png"], &d, fifo);
+    refused(&["check", "fifo.toml"], &d, fifo);
+    refused(&["animate", "fifo.toml", "-o", "out.gif"], &d, fifo);
+    refused(&["render", "zero.toml", "-o", "out.png"], &d, chardev);
+    refused(&["animate", "zero.toml", "-o", "out.gif"], &d, chardev);
+    refused(
+        &["render", "dir.toml", "-o", "out.png"],
+        &d,
+        "directory, not a regular file",
+    );
+    for cam in ["cam-fifo.toml", "cam-zero.toml"] {
+        let needle = if cam == "cam-fifo.toml" {
+            fifo
+        } else {
+            chardev
+        };
+        refused(
+            &["render", "sphere", "--camera", cam, "-o", "out.png"],
+            &d,
+            needle,
+        );
+        refused(
+            &["animate", "sphere", "--camera", cam, "-o", "out.gif"],
+            &d,
+            needle,
+        );
+    }
+    refused(&["view", "sphere", "--script", "script-fifo.txt"], &d, fifo);
+    // a camera file over its 1 MiB limit
+    let f = std::fs::File::create(d.join("big-cam.toml")).unwrap();
+    f.set_len((1 << 20) + 1).unwrap();
+    refused(
+        &[
+            "render",
+            "sphere",
+            "--camera",
+            "big-cam.toml",
+            "-o",
+            "out.png",
+        ],
+        &d,
+        "too large",
+    );
+}
+
 #[test]
 fn everything_shipped_is_within_the_limits() {
     let d = tmpdir("ok");

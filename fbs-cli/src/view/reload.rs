@@ -48,18 +48,8 @@ pub fn load(path: &Path) -> Reload {
 /// The file's bytes to compare saves with; `None` for what is not a regular file of at most
 /// the scene size limit (the loader then says what is wrong with it).
 fn snapshot(path: &Path) -> Option<Vec<u8>> {
-    use std::io::Read as _;
-    if !std::fs::metadata(path).ok()?.is_file() {
-        return None;
-    }
     let limit = fbs_core::load::MAX_FILE_BYTES as u64;
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .ok()?
-        .take(limit + 1)
-        .read_to_end(&mut bytes)
-        .ok()?;
-    (bytes.len() as u64 <= limit).then_some(bytes)
+    fbs_core::load::read_file_bytes(path, "scene file", limit).ok()
 }
 
 /// Watch `path`; `deliver` gets every reload, on the watcher's thread.

@@ -15,6 +15,7 @@
 
 mod combine;
 mod expr;
+mod file;
 mod scene;
 
 use std::fmt::Write as _;
@@ -24,6 +25,7 @@ pub use combine::{is_valid_name, parse_combine, MAX_CSG_DEPTH};
 pub use expr::{
     parse_quadric_expr, ExprError, MAX_EXPONENT, MAX_EXPR_LEN, MAX_INTERMEDIATE_DEGREE, MAX_NESTING,
 };
+pub use file::{read_file_bytes, read_text_file, ReadError};
 pub(crate) use scene::scene_at;
 pub use scene::{
     parse_animated, parse_scene, MAX_EPSILON, MAX_FILE_BYTES, MAX_IMAGE_SIDE, MAX_OBJECTS,
@@ -188,36 +190,21 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
 fn read_scene_file(path: &Path) -> Result<(String, String, String), SceneError> {
     let file = path.display().to_string();
     let fail = |m: String| SceneError::new(m).with_file(file.clone());
-    let meta = std::fs::metadata(path).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            fail("no such scene file".into()).with_hint(
-                "SCENE is a path to a .toml file or a built-in scene: sphere, paper-N, bumps-N",
-            )
-        } else {
-            fail(format!("cannot read the scene file: {e}"))
+    let text = read_text_file(path, "scene file", MAX_FILE_BYTES as u64).map_err(|e| match e {
+        ReadError::NotFound { .. } => fail("no such scene file".into()).with_hint(
+            "SCENE is a path to a .toml file or a built-in scene: sphere, paper-N, bumps-N",
+        ),
+        ReadError::NotRegular { kind, .. } => {
+            fail(format!("the scene file is {kind}, not a regular file"))
         }
+        ReadError::TooLarge { max_bytes, .. } => fail(format!(
+            "the scene file is too large: more than {max_bytes} bytes (at most {max_bytes})"
+        )),
+        ReadError::NotUtf8 { line, column, .. } => {
+            fail("the scene file is not valid UTF-8".into()).at(line, column)
+        }
+        ReadError::Io { reason, .. } => fail(format!("cannot read the scene file: {reason}")),
     })?;
-    if meta.is_dir() {
-        return Err(fail("is a directory, not a scene file".into()));
-    }
-    if meta.len() > MAX_FILE_BYTES as u64 {
-        return Err(fail(format!(
-            "the scene file is too large: {} bytes (at most {MAX_FILE_BYTES})",
-            meta.len()
-        )));
-    }
-    let bytes =
-        std::fs::read(path).map_err(|e| fail(format!("cannot read the scene file: {e}")))?;
-    let text = match String::from_utf8(bytes) {
-        Ok(t) => t,
-        Err(e) => {
-            let good = e.utf8_error().valid_up_to();
-            let bytes = e.as_bytes();
-            let prefix = std::str::from_utf8(&bytes[..good]).unwrap_or("");
-            let (line, col) = scene::line_col(prefix, good);
-            return Err(fail("the scene file is not valid UTF-8".into()).at(line, col));
-        }
-    };
     let name = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
