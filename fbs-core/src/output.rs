@@ -75,11 +75,24 @@ impl FloatFormat {
 }
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, flushed, then renamed.
+///
+/// A target that exists and is not a regular file (`/dev/null`, `/dev/stdout`, a FIFO, or a
+/// symbolic link to one of them) is written to directly instead: renaming over it would replace
+/// the device or the pipe with a regular file. Such a target is a stream, for which "half
+/// written" has no meaning.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_path_buf(),
         source,
     };
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+        return (|| {
+            let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+            f.write_all(bytes)?;
+            f.flush()
+        })()
+        .map_err(io);
+    }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
