@@ -119,6 +119,14 @@ pub struct Comparison {
     pub excused_normal_tangent: usize,
     /// Normal errors excused at CSG edges or cut-face rims.
     pub excused_normal_edge: usize,
+    /// Pixels excused as near-tangent (for their mask, depth or normal), each counted once.
+    pub excused_tangent: usize,
+    /// The silhouette pixels of the reference: pixels whose hit status differs from one of
+    /// their four neighbours'.
+    pub silhouette: usize,
+    /// The most pixels that may be excused as near-tangent ([`tangent_cap`]); more fail the
+    /// case.
+    pub tangent_cap: usize,
     /// Largest depth error over the hits compared (excused pixels left out).
     pub max_depth_error: f64,
     /// Largest normal angle (degrees) over the hits compared (excused pixels left out).
@@ -137,6 +145,7 @@ impl Comparison {
             || !self.depth.is_empty()
             || !self.normal.is_empty()
             || self.colour.len() > self.colour_allowed
+            || self.excused_tangent > self.tangent_cap
     }
 
     fn finish(&mut self) {
@@ -155,7 +164,7 @@ impl Comparison {
         format!(
             "{} pixels, reference hits {}, backend hits {}; mask errors {} (+{} excused near-tangent); \
              depth errors {} (+{} excused, max {:.3e}); normal errors {} (+{} near-tangent, +{} edges excused, max {:.4}°); \
-             colour differences {} (allowed {}, max {} steps)",
+             colour differences {} (allowed {}, max {} steps); near-tangent pixels excused {} (at most {}: {} silhouette pixels)",
             self.pixels,
             self.reference_hits,
             self.backend_hits,
@@ -171,8 +180,45 @@ impl Comparison {
             self.colour.len(),
             self.colour_allowed,
             self.max_colour_step,
+            self.excused_tangent,
+            self.tangent_cap,
+            self.silhouette,
         )
     }
+}
+
+/// Share of the reference's silhouette pixels that may be excused as near-tangent.
+pub const TANGENT_SHARE: f64 = 0.1;
+/// Near-tangent pixels excused in any case, however short its silhouette.
+pub const TANGENT_FLOOR: usize = 8;
+
+/// The most pixels of a case that may be excused as near-tangent: `TANGENT_FLOOR` or a
+/// `TANGENT_SHARE` of the reference's silhouette pixels, whichever is larger. The near-tangent
+/// band is about 2δ wide along the silhouettes, under a pixel, so a backend exact to within δ
+/// differs on a few of the pixels the silhouettes cross; a backend that misses a band of
+/// silhouette pixels differs on most of them.
+pub fn tangent_cap(silhouette: usize) -> usize {
+    TANGENT_FLOOR.max((TANGENT_SHARE * silhouette as f64).ceil() as usize)
+}
+
+/// The silhouette pixels of a reference frame: those whose hit status differs from one of
+/// their four neighbours' (on both sides of the silhouette).
+pub fn silhouette_pixels(reference: &Reference) -> usize {
+    let v = reference.view();
+    let (w, h) = (v.width as usize, v.height as usize);
+    let hit = |r: usize, c: usize| reference.pixels[r * w + c].is_some();
+    let mut n = 0;
+    for r in 0..h {
+        for c in 0..w {
+            let me = hit(r, c);
+            let differs = (r > 0 && hit(r - 1, c) != me)
+                || (r + 1 < h && hit(r + 1, c) != me)
+                || (c > 0 && hit(r, c - 1) != me)
+                || (c + 1 < w && hit(r, c + 1) != me);
+            n += differs as usize;
+        }
+    }
+    n
 }
 
 fn fmt_hit(depth: f64, normal: Vec3) -> String {
@@ -221,6 +267,8 @@ pub fn compare(reference: &Reference, frame: &Frame, tol: &Tolerances) -> Compar
         return c;
     }
     c.backend_hits = frame.count_hits() as usize;
+    c.silhouette = silhouette_pixels(reference);
+    c.tangent_cap = tangent_cap(c.silhouette);
     let w = view.width;
     let depth_ulp = 2f64.powi(-23);
     for i in 0..n {
@@ -322,6 +370,10 @@ pub fn compare(reference: &Reference, frame: &Frame, tol: &Tolerances) -> Compar
             }
         }
         c.status[i] = status;
+        // near_tangent() was asked only where a difference needed the excuse
+        if tangent == Some(true) && status == PixelStatus::Excused {
+            c.excused_tangent += 1;
+        }
     }
     c.finish();
     c
@@ -432,6 +484,17 @@ pub fn failure_message(
     );
     for s in &c.malformed {
         let _ = writeln!(m, "  malformed frame: {s}");
+    }
+    if c.excused_tangent > c.tangent_cap {
+        let _ = writeln!(
+            m,
+            "  too many near-tangent pixels: {} differ and are near-tangent, at most {} may be \
+             excused ({TANGENT_FLOOR}, or {}% of the {} silhouette pixels); the excused pixels are dark cyan in diff.png",
+            c.excused_tangent,
+            c.tangent_cap,
+            TANGENT_SHARE * 100.0,
+            c.silhouette
+        );
     }
     for (what, list) in [
         ("hit-mask", &c.mask),

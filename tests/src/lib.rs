@@ -26,7 +26,10 @@
 //!   or its first hit moves by more than δ / 0.02 (a smooth surface moves by δ tan θ, so this
 //!   flags occlusion boundaries and incidence within ~1.1° of grazing). Only rays passing within
 //!   about δ of a silhouette qualify: a band of width ~2δ along silhouette curves, a handful of
-//!   pixels per image, and the test runs only where a backend actually differs.
+//!   pixels per image, and the test runs only where a backend actually differs. Every case
+//!   caps the pixels excused this way ([`check::tangent_cap`]): at most 8, or 10 % of the
+//!   reference's silhouette pixels, whichever is more, so a backend cannot pass by missing a
+//!   band of silhouette pixels each of which would be excused alone.
 //! - **Ill-defined normals** (normal differences only): a hit within `2 × depth tolerance` of a
 //!   place where the operand deciding the normal changes: another object's surface (distance
 //!   estimate `|F_j| / |∇F_j|` at the hit: a CSG edge), or the cut face (`t - tmin` for a surface

@@ -85,6 +85,43 @@ impl<B: RayCaster> RayCaster for WrongNormals<B> {
     }
 }
 
+/// Misses a band of silhouette pixels: the exact reference's frame with every hit that lies on
+/// the near-tangent band (as [`fbs_tests::Reference::near_tangent`] sees it at the suite's δ)
+/// turned into a miss. Each of those differences taken alone is one the near-tangent excuse
+/// covers; only the cap on excused pixels catches them together.
+struct MissesSilhouetteBand(Precision);
+
+impl RayCaster for MissesSilhouetteBand {
+    fn name(&self) -> &str {
+        "broken-misses-silhouette-band"
+    }
+    fn device(&self) -> String {
+        "the exact reference".into()
+    }
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        let r = fbs_tests::Reference::render(scene, view).map_err(RenderError::View)?;
+        let delta = fbs_tests::Tolerances::new(self.0, view.epsilon).tangent_delta;
+        let mut f = r.frame.clone();
+        let miss = f
+            .rgba
+            .iter()
+            .zip(&r.pixels)
+            .find(|(_, p)| p.is_none())
+            .map(|(c, _)| *c);
+        for (i, band) in r.tangent_mask(delta).into_iter().enumerate() {
+            if band && r.pixels[i].is_some() {
+                f.depth[i] = f32::NAN;
+                f.normals[i] = [f32::NAN; 3];
+                if let Some(c) = miss {
+                    f.rgba[i] = c;
+                }
+            }
+        }
+        f.stats.hit_pixels = f.count_hits();
+        Ok(f)
+    }
+}
+
 fn must_fail<R: RayCaster>(backend: &mut R, case: &str, precision: Precision) -> Comparison {
     match run_case(backend, case, precision) {
         Ok(r) => panic!(
@@ -174,6 +211,30 @@ fn wrong_normals_are_caught() {
                 c.summary()
             );
         }
+    }
+}
+
+#[test]
+fn a_missed_band_of_silhouette_pixels_is_caught_by_the_cap() {
+    for precision in [Precision::F64, Precision::F32] {
+        let mut b = MissesSilhouetteBand(precision);
+        let c = must_fail(&mut b, "coarse_epsilon", precision);
+        // every difference is excused on its own: the cap alone fails the case
+        assert!(
+            c.mask.is_empty() && c.depth.is_empty() && c.normal.is_empty(),
+            "{}",
+            c.summary()
+        );
+        assert!(c.excused_tangent > c.tangent_cap, "{}", c.summary());
+        // where the band holds fewer pixels than the cap, the same backend passes, excused
+        let r = run_case(&mut b, "bumps_and_dents", precision)
+            .unwrap_or_else(|e| panic!("a narrow band should pass:\n{e}"));
+        let c = &r.comparison;
+        assert!(
+            c.excused_tangent > 0 && c.excused_tangent <= c.tangent_cap,
+            "{}",
+            c.summary()
+        );
     }
 }
 
