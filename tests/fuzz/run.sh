@@ -8,10 +8,11 @@
 # `cargo install cargo-fuzz`; RUSTC_BOOTSTRAP=1 lets the stable toolchain take the nightly-only
 # flags cargo-fuzz passes.
 #
-# Sanitizer: the targets that render (lower_render, render_tiles, animated) reach fbs-cpu's
-# unsafe code (raw-pointer writes into the frame, vector intrinsics, unchecked float-to-int
-# conversions) and run under AddressSanitizer; the parser targets (scene, expr, combine) reach
-# only safe Rust and run without one. FBS_FUZZ_SANITIZER=address|none overrides the choice.
+# Sanitizer: AddressSanitizer on every target. The targets that render (lower_render,
+# render_tiles, animated) reach fbs-cpu's unsafe code (raw-pointer writes into the frame, vector
+# intrinsics, unchecked float-to-int conversions); the parser targets reach safe Rust only, but
+# share the one instrumented build (a build per sanitizer would compile everything twice).
+# FBS_FUZZ_SANITIZER=none runs without one (faster, for long parser-only campaigns).
 # Overflow checks and debug assertions are on (cargo fuzz's default build).
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -19,12 +20,11 @@ t=${1:?usage: run.sh scene|expr|combine|lower_render|render_tiles|animated [RUNS
 runs=${2:-1000000}
 shift $(( $# >= 2 ? 2 : 1 ))
 case $t in
-  expr | combine) max_len=2048 dict=dicts/$t.dict san=none ;;
-  scene) max_len=4096 dict=dicts/scene.dict san=none ;;
-  lower_render | render_tiles | animated) max_len=4096 dict=dicts/scene.dict san=address ;;
+  expr | combine) max_len=2048 dict=dicts/$t.dict ;;
+  scene | lower_render | render_tiles | animated) max_len=4096 dict=dicts/scene.dict ;;
   *) echo "unknown target $t" >&2; exit 2 ;;
 esac
-san=${FBS_FUZZ_SANITIZER:-$san}
+san=${FBS_FUZZ_SANITIZER:-address}
 mkdir -p "corpus/$t"
 exec env RUSTC_BOOTSTRAP=1 cargo fuzz run -s "$san" --fuzz-dir . "$t" "corpus/$t" "seeds/$t" -- \
   -runs="$runs" -max_len="$max_len" -timeout=10 -rss_limit_mb=2048 -dict="$dict" \
