@@ -185,11 +185,14 @@ fn filter_avx512(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Support
     use std::arch::x86_64::*;
     let (ss, ds) = (src.stride, dst.stride);
     // The memory the unsafe blocks below touch: both buffers hold COLS * stride initialised
-    // entries (Supports::reset), stride a multiple of 16 and dst.stride == src.stride: every
-    // load reads 16 entries of one source column within its stride, and every store writes 16
-    // entries of one destination column starting at m <= j, so ending at most at
-    // j + 16 <= stride.
-    debug_assert!(ds == ss && src.data.len() >= COLS * ss && dst.data.len() >= COLS * ds);
+    // entries (Supports::reset), each stride a multiple of 16 and at least `room`, the source's
+    // entries rounded up to 16 (the source's stride is its room when it was reset, which may
+    // exceed its entries; the destination was reset to the source's entries). Every load reads
+    // 16 entries of one source column from j < n, a multiple of 16, so ending at
+    // j + 16 <= room <= ss; every store writes 16 entries of one destination column from
+    // m <= j, so ending at most at j + 16 <= room <= ds.
+    let room = src.n.div_ceil(16) * 16;
+    assert!(ss >= room && ds >= room && src.data.len() >= COLS * ss && dst.data.len() >= COLS * ds);
     let sp = src.data.as_ptr() as *const i32;
     let dp = dst.data.as_mut_ptr() as *mut i32;
     let mut lov = [_mm512_setzero_ps(); 3];
@@ -309,6 +312,44 @@ mod tests {
             all.push(e);
         }
         (s, all)
+    }
+
+    /// A source with more room than entries (as every node below the first is: its columns
+    /// were reserved for its parent's entries) has a longer stride than the destination it is
+    /// filtered into; both paths give the same columns and sums, level after level. Found by
+    /// fuzzing (`render_tiles`): the AVX-512 path asserted equal strides.
+    #[test]
+    fn filter_from_a_source_with_room_to_spare() {
+        let avx512 = crate::features::avx512_for_test("filter_from_a_source_with_room_to_spare");
+        let mut g = SplitMix64(11);
+        for (room, n) in [(100, 20), (64, 1), (33, 17), (200, 150), (48, 0)] {
+            // reserved for `room` entries, holding the first `n`
+            let (mut src, _) = random(&mut g, room);
+            src.n = n;
+            assert!(src.stride > n.div_ceil(16) * 16);
+            let cells = [
+                ([-1.0; 3], [1.0; 3]),
+                ([-0.6; 3], [0.7; 3]),
+                ([0.0; 3], [0.4; 3]),
+            ];
+            let mut a = None::<Supports>;
+            let mut b = None::<Supports>;
+            for (lo, hi) in cells {
+                let mut da = Supports::default();
+                let pa = filter(None, a.as_ref().unwrap_or(&src), &lo, &hi, &mut da);
+                if let Some(avx) = avx512 {
+                    let mut db = Supports::default();
+                    let pb = filter(Some(avx), b.as_ref().unwrap_or(&src), &lo, &hi, &mut db);
+                    for k in 0..COLS {
+                        assert_eq!(da.col(k), db.col(k), "room {room}, n {n}, column {k}");
+                    }
+                    assert_eq!(pa.lo.map(f64::to_bits), pb.lo.map(f64::to_bits));
+                    assert_eq!(pa.hi.map(f64::to_bits), pb.hi.map(f64::to_bits));
+                    b = Some(db);
+                }
+                a = Some(da);
+            }
+        }
     }
 
     /// Both paths keep the entries whose `f32` boxes meet the cell rounded outwards, in
