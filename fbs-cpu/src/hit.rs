@@ -34,12 +34,21 @@ pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
     }
 }
 
-/// The hit record at parameter t: normal of the active operand (perturbations restricted to
-/// `active`, the ones that can be non-zero here), or the entry face at the ray's entry.
+/// The hit record at parameter t: normal of the active operand of `program` (the scene's, or
+/// the one object it reduces to in a cell: [`crate::enclose::prune`]; perturbations
+/// restricted to `active`, the ones that can be non-zero here), or the entry face at the ray's
+/// entry.
 #[inline]
-pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut Vec<f64>) -> Hit {
+pub fn hit_at(
+    scene: &FlatScene,
+    program: &[Op],
+    ray: &Ray,
+    t: f64,
+    active: &[u32],
+    vals: &mut Vec<f64>,
+) -> Hit {
     let p = ray.at(t);
-    let (s, g) = match (&scene.program[..], active) {
+    let (s, g) = match (program, active) {
         // One object, no perturbation: the gradient of its base (what `active_gradient` gives).
         ([Op::Push(o)], []) => (
             fbs_core::Sample {
@@ -49,7 +58,7 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
             },
             scene.objects[*o as usize].base.grad(p),
         ),
-        _ => active_gradient(scene, p, active, vals),
+        _ => active_gradient(scene, program, p, active, vals),
     };
     if t <= ray.tmin {
         return Hit {
@@ -74,16 +83,17 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
     }
 }
 
-/// The active operand of the set-operation program at `p` (its value in `Sample::value`, up
-/// to sign) and the gradient of that operand's free form, with perturbations restricted to
-/// `active`.
+/// The active operand of the set-operation program `program` (of `scene`'s objects) at `p`
+/// (its value in `Sample::value`, up to sign) and the gradient of that operand's free form,
+/// with perturbations restricted to `active`.
 pub(crate) fn active_gradient(
     scene: &FlatScene,
+    program: &[Op],
     p: Vec3,
     active: &[u32],
     vals: &mut Vec<f64>,
 ) -> (fbs_core::Sample, Vec3) {
-    let s = if let [Op::Push(o)] = scene.program[..] {
+    let s = if let [Op::Push(o)] = program[..] {
         fbs_core::Sample {
             value: f64::NAN,
             object: o,
@@ -99,6 +109,8 @@ pub(crate) fn active_gradient(
                 vals[r.object as usize] += r.f * q * q * q;
             }
         }
+        // A program of several operands is the scene's (a pruned one is a single object).
+        debug_assert_eq!(program, &scene.program[..]);
         scene.run_program(|o| vals[o as usize])
     };
     let o = &scene.objects[s.object as usize];

@@ -197,7 +197,7 @@ fn march(
     let (t0, t1) = (ray.tmin, ray.tmax);
     counters.terms += per;
     if terms.eval(p, t0).0 >= 0.0 {
-        return Some(hit_at(scene, ray, t0, active, terms.vals()));
+        return Some(hit_at(scene, &scene.program, ray, t0, active, terms.vals()));
     }
     let dt = (t1 - t0) / steps as f64;
     for k in 1..=steps {
@@ -222,7 +222,7 @@ fn march(
                     lo = m;
                 }
             }
-            return Some(hit_at(scene, ray, hi, active, terms.vals()));
+            return Some(hit_at(scene, &scene.program, ray, hi, active, terms.vals()));
         }
     }
     None
@@ -259,13 +259,20 @@ fn sphere(
         counters.terms += per;
         let f = terms.eval(p, t).0;
         if f >= 0.0 {
-            return Some(hit_at(scene, ray, t, active, terms.vals()));
+            return Some(hit_at(scene, &scene.program, ray, t, active, terms.vals()));
         }
         // The bound holds inside the current slab: never step past its end.
         let end = slabs.t0 + slabs.dt * (k + 1) as f64;
         let step = -f / slabs.bounds[k];
         if step < eps {
-            return Some(hit_at(scene, ray, t + step, active, terms.vals()));
+            return Some(hit_at(
+                scene,
+                &scene.program,
+                ray,
+                t + step,
+                active,
+                terms.vals(),
+            ));
         }
         if k < last && t + step >= end {
             t = end;
@@ -386,7 +393,14 @@ fn analytic(
         counters.terms += 1;
         let q = scene.objects[o as usize].base.along(ray.origin, ray.dir);
         let first = first_nonnegative(q.a, q.b, q.c, t0, t1)?;
-        return Some(hit_at(scene, ray, first, active, terms.vals()));
+        return Some(hit_at(
+            scene,
+            &scene.program,
+            ray,
+            first,
+            active,
+            terms.vals(),
+        ));
     }
     let mut stack: Vec<Vec<(f64, f64)>> = Vec::with_capacity(scene.stack_depth);
     let mut set = Vec::new();
@@ -406,5 +420,12 @@ fn analytic(
         }
     }
     let first = stack.pop()?.first().copied()?;
-    Some(hit_at(scene, ray, first.0, active, terms.vals()))
+    Some(hit_at(
+        scene,
+        &scene.program,
+        ray,
+        first.0,
+        active,
+        terms.vals(),
+    ))
 }

@@ -10,6 +10,7 @@ use fbs_core::{FlatScene, Isotropic};
 
 use crate::features::Avx512;
 
+pub(crate) mod prune;
 pub(crate) mod spheres;
 
 /// A cell whose half-diagonal is at most this fraction of the smallest support radius of its

@@ -1,7 +1,7 @@
 //! The 1D search of one ray's segment (see the module notes of [`crate::ray`]).
 
 use fbs_core::bound::{Counters, Interval, QuadricBound};
-use fbs_core::{FlatScene, Ray};
+use fbs_core::{FlatScene, Op, Ray};
 
 use crate::hit::{active_gradient, hit_at, Hit};
 use crate::roots::refine_with;
@@ -20,6 +20,7 @@ pub struct SearchScratch {
 #[allow(clippy::too_many_arguments)]
 pub fn search_segments<B: QuadricBound, T: RayFn>(
     scene: &FlatScene,
+    program: &[Op],
     ray: &Ray,
     terms: &mut T,
     active: &[u32],
@@ -45,34 +46,34 @@ pub fn search_segments<B: QuadricBound, T: RayFn>(
             continue;
         }
         if v.lo > 0.0 {
-            return Some(hit_at(scene, ray, a, active, vals));
+            return Some(hit_at(scene, program, ray, a, active, vals));
         }
         if d.lo > 0.0 || d.hi < 0.0 {
             let fa = terms.eval(a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, vals));
+                return Some(hit_at(scene, program, ray, a, active, vals));
             }
             let fb = terms.eval(b);
             if fb.0 < 0.0 {
                 continue;
             }
             let t = refine_with(|t| terms.eval(t), a, b, fa.0, fb.0, eps);
-            return Some(hit_at(scene, ray, t, active, vals));
+            return Some(hit_at(scene, program, ray, t, active, vals));
         }
         if b - a <= eps {
             let fa = terms.eval(a);
             if fa.0 >= 0.0 {
-                return Some(hit_at(scene, ray, a, active, vals));
+                return Some(hit_at(scene, program, ray, a, active, vals));
             }
             let fm = terms.eval(tc);
             if fm.0 >= 0.0 {
                 let t = refine_with(|t| terms.eval(t), a, tc, fa.0, fm.0, eps);
-                return Some(hit_at(scene, ray, t, active, vals));
+                return Some(hit_at(scene, program, ray, t, active, vals));
             }
             let fb = terms.eval(b);
             if fb.0 >= 0.0 {
                 let t = refine_with(|t| terms.eval(t), tc, b, fm.0, fb.0, eps);
-                return Some(hit_at(scene, ray, t, active, vals));
+                return Some(hit_at(scene, program, ray, t, active, vals));
             }
             // Possible surface: ambiguous at the finest level without a sign change. A hit only
             // if the surface comes within epsilon of the ray (a tangency); otherwise the
@@ -93,8 +94,8 @@ pub fn search_segments<B: QuadricBound, T: RayFn>(
             {
                 continue;
             }
-            if peak && within(scene, ray, t, v, active, vals, eps) {
-                return Some(hit_at(scene, ray, t, active, vals));
+            if peak && within(scene, program, ray, t, v, active, vals, eps) {
+                return Some(hit_at(scene, program, ray, t, active, vals));
             }
             continue;
         }
@@ -120,8 +121,10 @@ fn mean_value_max(a: f64, b: f64, fa: f64, fb: f64, d: Interval) -> f64 {
 
 /// Whether the surface comes within `eps` of the ray near parameter t, where F(t) = `value`
 /// < 0: the first-order distance estimate `|F| / |∇F|` of the active operand.
+#[allow(clippy::too_many_arguments)]
 fn within(
     scene: &FlatScene,
+    program: &[Op],
     ray: &Ray,
     t: f64,
     value: f64,
@@ -129,7 +132,7 @@ fn within(
     vals: &mut Vec<f64>,
     eps: f64,
 ) -> bool {
-    let (_, g) = active_gradient(scene, ray.at(t), active, vals);
+    let (_, g) = active_gradient(scene, program, ray.at(t), active, vals);
     let len = fbs_core::quadric::norm(g);
     value.abs() <= eps * len
 }

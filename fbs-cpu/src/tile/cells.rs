@@ -4,10 +4,11 @@
 use fbs_core::bound::{
     enclose_program, enclose_program_with_slope, quadric_slope_minus_z, Cell, QuadricBound,
 };
+use fbs_core::Op;
 
 use super::state::{TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
-use crate::enclose::spheres;
 use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
+use crate::enclose::{prune, spheres};
 use crate::hit::hit_at;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -60,7 +61,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             );
         }
         let e = enclose_program(
-            &self.scene.program,
+            self.policy.program(self.scene),
             &self.scratch.objs,
             &mut self.scratch.stack,
         );
@@ -73,6 +74,39 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.fill(&r, t0, t1, level + 1);
             return;
         }
+        // Several objects: where the program has one object's sign over the whole cell, the
+        // cell and the cells inside it are that object's alone (its perturbations, its
+        // closed-form, monotone and packet paths).
+        if self.policy.single.is_none() {
+            let sc = &mut *self.scratch;
+            if let Some(o) = prune::single_operand(&self.scene.program, &sc.objs, &mut sc.forms) {
+                self.keep_object(o, level + 1);
+                let tile_policy = self.policy;
+                self.policy = tile_policy.reduced_to(o);
+                if self.scratch.levels[level + 1].is_empty() {
+                    self.solve_exact(o, &r, t0, t1);
+                } else {
+                    self.split_or_solve(r, t0, t1, level, &cell, combine);
+                }
+                self.policy = tile_policy;
+                return;
+            }
+        }
+        self.split_or_solve(r, t0, t1, level, &cell, combine);
+    }
+
+    /// The rest of [`Self::cell`] for a cell that holds the surface somewhere, `cell` its box
+    /// (enclosed, its child list at `level + 1`): solve its rays directly where F is monotone
+    /// along all of them, hand them to the 1D search where it is small, or split it.
+    fn split_or_solve(
+        &mut self,
+        r: Rect,
+        t0: f64,
+        t1: f64,
+        level: usize,
+        cell: &Cell,
+        combine: bool,
+    ) {
         // Split the longer side in scene units: depth, or the tile.
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
         // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y);
@@ -85,13 +119,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             // zero, each ray holds at most one simple root here; solve each ray directly.
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
             if self.policy.sphere_cells && fbs_core::bound::is_minus_z(&dir) {
-                self.slope_spheres(&cell, level + 1, combine);
+                self.slope_spheres(cell, level + 1, combine);
             } else {
                 let child = &self.scratch.levels[level + 1];
                 slope_objects_kept(
                     self.policy.avx512,
                     self.scene,
-                    &cell,
+                    cell,
                     &dir,
                     child,
                     &self.scratch.kept,
@@ -101,7 +135,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 );
             }
             let (_, d) = enclose_program_with_slope(
-                &self.scene.program,
+                self.policy.program(self.scene),
                 &self.scratch.objs,
                 &self.scratch.slopes,
                 &mut self.scratch.pairs,
@@ -132,6 +166,26 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
         }
+    }
+
+    /// The child list at `level` (and the kept enclosures beside it) narrowed to the
+    /// perturbations of object `o`, the one the program reduces to in the cell.
+    fn keep_object(&mut self, o: u32, level: usize) {
+        let scene = self.scene;
+        let sc = &mut *self.scratch;
+        let child = &mut sc.levels[level];
+        debug_assert_eq!(child.len(), sc.kept.len());
+        let mut n = 0;
+        for j in 0..child.len() {
+            let i = child[j];
+            if scene.perts[i as usize].object == o {
+                child[n] = i;
+                sc.kept[n] = sc.kept[j];
+                n += 1;
+            }
+        }
+        child.truncate(n);
+        sc.kept.truncate(n);
     }
 
     /// [`enclose_objects_keep`] in the tiles of [`super::Policy::sphere_cells`]: the terms from the columns
@@ -190,6 +244,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
 
     /// A cell entirely inside: every pending ray hits at its first point in the cell.
     pub(super) fn fill(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        let (scene, policy) = (self.scene, self.policy);
+        let program = policy.program(scene);
         for row in r.r0..=r.r1 {
             let mut bits = self.open_row(r, row);
             while bits != 0 {
@@ -200,7 +256,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 if p.tmin <= t1 && p.tmax >= t0 {
                     let t = t0.max(p.tmin);
                     let h = hit_at(
-                        self.scene,
+                        scene,
+                        program,
                         &p,
                         t,
                         &self.scratch.levels[level],
@@ -222,6 +279,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             return;
         }
         let q = &self.scene.objects[o as usize].base;
+        let one = [Op::Push(o)];
         let ortho = self.rays.is_orthographic();
         for row in r.r0..=r.r1 {
             for col in r.c0..=r.c1 {
@@ -237,7 +295,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     q.along(p.origin, p.dir)
                 };
                 if let Some(t) = crate::roots::first_nonnegative(k.a, k.b, k.c, s0, s1) {
-                    let h = hit_at(self.scene, &p, t, &[], self.scratch.terms.vals());
+                    let h = hit_at(self.scene, &one, &p, t, &[], self.scratch.terms.vals());
                     self.resolve_at(i, row, col, &h);
                 }
             }
@@ -263,6 +321,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     continue;
                 };
                 if let Some(o) = self.policy.single {
+                    let one = [Op::Push(o)];
                     // One object, few perturbations: the terms on the stack.
                     let sc = &mut *self.scratch;
                     let active = &sc.levels[level];
@@ -280,7 +339,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                             }
                             refine_with(|t| terms.eval(t), s0, s1, fa, fb, self.eps)
                         };
-                        let h = hit_at(self.scene, &p, t, active, sc.terms.vals());
+                        let h = hit_at(self.scene, &one, &p, t, active, sc.terms.vals());
                         self.resolve_at(i, row, col, &h);
                         continue;
                     }
@@ -290,7 +349,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 terms.load(self.scene, &p, active);
                 self.counters.cells += 1;
                 self.counters.terms += terms.count();
-                let program = &self.scene.program;
+                // The scene's program, or the one object it reduces to here.
+                let program = self.policy.program(self.scene);
                 let fa = terms.eval(program, s0).0;
                 let t = if fa >= 0.0 {
                     s0
@@ -301,7 +361,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     }
                     refine_with(|t| terms.eval(program, t), s0, s1, fa, fb, self.eps)
                 };
-                let h = hit_at(self.scene, &p, t, active, terms.vals());
+                let h = hit_at(self.scene, program, &p, t, active, terms.vals());
                 self.resolve(i, &h);
             }
         }

@@ -113,8 +113,13 @@ pub(crate) fn render_tile<B: QuadricBound>(
         [Op::Push(o)] => Some(o),
         _ => None,
     };
+    let packet_cells = template.is_some() && B::COMBINED_SEGMENTS;
     let mut policy = Policy {
         single,
+        one: [Op::Push(single.unwrap_or(0))],
+        #[cfg(target_arch = "x86_64")]
+        packet_rays: template.zip(simd),
+        packet_cells,
         #[cfg(target_arch = "x86_64")]
         uniform: template.zip(simd).filter(|_| single.is_some()),
         combine_below: combine_below::<B>(scene, &tile.active),
@@ -124,7 +129,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     };
     // Where packets would search (with or without them: the same cells either way, so the
     // frames do not depend on the packets).
-    if template.is_some() && single.is_some() && B::COMBINED_SEGMENTS {
+    if packet_cells && single.is_some() {
         policy.search_pixels = SEARCH_PIXELS_PACKETS;
     }
     let mut t = TileRender::<B> {

@@ -67,6 +67,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sc = &mut *self.scratch;
         let active = &sc.levels[level];
         let (scene, eps, counters) = (self.scene, self.eps, &mut self.counters);
+        // The scene's program, or the one object it reduces to here.
+        let program = self.policy.program(scene);
         // One object with few perturbations: the terms on the stack.
         let mut terms = match self.policy.single {
             Some(o) if sc.one.load(scene, o, ray, active) => ray::AnyTerms::One(&mut sc.one),
@@ -74,12 +76,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 sc.terms.load(scene, ray, active);
                 ray::AnyTerms::Program(ray::WithProgram {
                     terms: &mut sc.terms,
-                    program: &scene.program,
+                    program,
                 })
             }
         };
         let hit = ray::search_segments::<B, _>(
             scene,
+            program,
             ray,
             &mut terms,
             active,

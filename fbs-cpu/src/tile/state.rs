@@ -3,7 +3,7 @@
 //! ([`TileOut`]), and the per-thread buffers ([`Scratch`]); and the writes of its pixels.
 
 use fbs_core::bound::{Counters, Interval, QuadricBound};
-use fbs_core::{FlatScene, Ray, RayGen};
+use fbs_core::{FlatScene, Op, Ray, RayGen};
 
 use super::rays::{PixBits, TileRays};
 use crate::enclose::spheres;
@@ -44,6 +44,8 @@ pub struct Scratch {
     pub(super) slopes: Vec<Interval>,
     pub(super) pairs: Vec<(Interval, Interval)>,
     pub(super) stack: Vec<Interval>,
+    /// The stack of [`crate::enclose::prune::single_operand`].
+    pub(super) forms: Vec<(Interval, crate::enclose::prune::Form)>,
     pub(crate) terms: RayTerms,
     /// The one-object terms of a ray.
     pub(super) one: ray::OneObject,
@@ -66,6 +68,7 @@ impl Scratch {
             slopes: Vec::with_capacity(scene.objects.len()),
             pairs: Vec::with_capacity(scene.stack_depth),
             stack: Vec::with_capacity(scene.stack_depth),
+            forms: Vec::with_capacity(scene.stack_depth),
             terms: RayTerms::new(scene),
             one: ray::OneObject::new(),
             search: ray::SearchScratch::default(),
@@ -95,11 +98,24 @@ pub(super) struct Open {
     pub(super) count: usize,
 }
 
-/// What the cells of a tile may take, decided once per tile.
+/// What the cells of a tile may take, decided once per tile, and again for the cells inside
+/// one where the program reduces to one object ([`crate::enclose::prune`]).
+#[derive(Clone, Copy)]
 pub(super) struct Policy {
-    /// The object of a one-object program: with no active perturbation F is then that base
-    /// quadric, an exact quadratic along each ray.
+    /// The object of a one-object program (the scene's, or the one the program reduces to in
+    /// these cells): with no active perturbation F is then that base quadric, an exact
+    /// quadratic along each ray.
     pub(super) single: Option<u32>,
+    /// `[Op::Push(single)]` when `single` is some: the program of these cells.
+    pub(super) one: [Op; 1],
+    /// The orthographic tile's common ray data and the packets the CPU runs, whatever the
+    /// program (`uniform` where it is one object).
+    #[cfg(target_arch = "x86_64")]
+    pub(super) packet_rays: Option<(Ray, packet::Simd)>,
+    /// Whether the tile's rays are those of the packets' cells (the orthographic tile's common
+    /// ray, the Taylor method), with or without packets: the one-object cells then search
+    /// with [`SEARCH_PIXELS_PACKETS`].
+    pub(super) packet_cells: bool,
     /// The orthographic tile's common ray data (entry parameter and face), when the rays are
     /// parallel and share them, and the packets the CPU runs: the cells of a one-object
     /// program then go through packets.
@@ -119,6 +135,32 @@ pub(super) struct Policy {
 }
 
 impl Policy {
+    /// The set-operation program of the cells of this policy: `scene`'s, or the one object it
+    /// reduces to there.
+    #[inline]
+    pub(super) fn program<'p>(&'p self, scene: &'p FlatScene) -> &'p [Op] {
+        match self.single {
+            Some(_) => &self.one,
+            None => &scene.program,
+        }
+    }
+
+    /// The policy of the cells where the program reduces to object `o` alone.
+    pub(super) fn reduced_to(&self, o: u32) -> Policy {
+        Policy {
+            single: Some(o),
+            one: [Op::Push(o)],
+            #[cfg(target_arch = "x86_64")]
+            uniform: self.packet_rays,
+            search_pixels: if self.packet_cells {
+                SEARCH_PIXELS_PACKETS
+            } else {
+                SEARCH_PIXELS
+            },
+            ..*self
+        }
+    }
+
     /// Whether the searches of this tile start at the two halves of a ray's segment instead
     /// of the whole (in the tiles whose searches run in packets, with or without them, so the
     /// frames do not depend on the packets): a search starts in a cell whose own enclosures

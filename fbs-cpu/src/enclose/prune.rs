@@ -1,0 +1,214 @@
+//! The set-operation program pruned over a cell: which operands cannot decide the sign of F
+//! there, so that a cell only one object reaches is solved as that object alone.
+//!
+//! F's sign is a function of its operands' signs alone: `sign(max(a, b)) = max(sign a, sign b)`,
+//! `sign(min(a, b)) = min(sign a, sign b)` and `sign(-a) = -sign a` (the sign is monotone).
+//! So over a cell where an operand of a union is negative everywhere (`a.hi < 0`), the union
+//! has the sign of its other operand at every point, and likewise an intersection with an
+//! operand positive everywhere (`a.lo > 0`). Where these rules leave the whole program as one
+//! object `o`, F and `o`'s free form have the same sign at every point of the cell: the same
+//! first point with F >= 0 along every ray through it, and `o` is the active operand there
+//! (the other operands are strictly below or above it). The cell and every cell inside it are
+//! then solved as a one-object scene of `o` (its closed-form, monotone and packet paths).
+
+use fbs_core::bound::Interval;
+use fbs_core::Op;
+
+/// What a sub-program has the sign of, over the cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Form {
+    /// The sign of object `o`'s free form.
+    Obj(u32),
+    /// The sign of its negation.
+    Neg(u32),
+    /// No single operand.
+    Mixed,
+}
+
+impl Form {
+    fn neg(self) -> Form {
+        match self {
+            Form::Obj(o) => Form::Neg(o),
+            Form::Neg(o) => Form::Obj(o),
+            Form::Mixed => Form::Mixed,
+        }
+    }
+}
+
+/// The one object whose free form has the sign of the program at every point of a cell where
+/// object `o`'s free form lies in `objs[o]`, if the rules of the module notes find one.
+/// `stack` is scratch space (the program's depth).
+pub(crate) fn single_operand(
+    program: &[Op],
+    objs: &[Interval],
+    stack: &mut Vec<(Interval, Form)>,
+) -> Option<u32> {
+    stack.clear();
+    for op in program {
+        let v = match *op {
+            Op::Push(o) => (objs[o as usize], Form::Obj(o)),
+            op => {
+                let (b, fb) = stack.pop()?;
+                let (a, fa) = stack.pop()?;
+                match op {
+                    Op::Union => (
+                        a.max(b),
+                        if a.hi < 0.0 {
+                            fb
+                        } else if b.hi < 0.0 {
+                            fa
+                        } else {
+                            Form::Mixed
+                        },
+                    ),
+                    _ => {
+                        let (b, fb) = if op == Op::Diff {
+                            (b.neg(), fb.neg())
+                        } else {
+                            (b, fb)
+                        };
+                        (
+                            a.min(b),
+                            if a.lo > 0.0 {
+                                fb
+                            } else if b.lo > 0.0 {
+                                fa
+                            } else {
+                                Form::Mixed
+                            },
+                        )
+                    }
+                }
+            }
+        };
+        stack.push(v);
+    }
+    match stack.pop() {
+        Some((_, Form::Obj(o))) if stack.is_empty() => Some(o),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+
+    fn uniform(g: &mut SplitMix64) -> f64 {
+        (g.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A random program over `n` objects (postfix, every operation and nesting).
+    fn program(g: &mut SplitMix64, n: u32, depth: u32, out: &mut Vec<Op>) {
+        if depth == 0 || g.next_u64() % 4 == 0 {
+            out.push(Op::Push((g.next_u64() % n as u64) as u32));
+            return;
+        }
+        program(g, n, depth - 1, out);
+        program(g, n, depth - 1, out);
+        out.push(match g.next_u64() % 3 {
+            0 => Op::Union,
+            1 => Op::Intersect,
+            _ => Op::Diff,
+        });
+    }
+
+    fn run(program: &[Op], v: &[f64]) -> f64 {
+        let mut s = Vec::new();
+        for op in program {
+            match *op {
+                Op::Push(o) => s.push(v[o as usize]),
+                op => {
+                    let b = s.pop().unwrap();
+                    let a = s.pop().unwrap();
+                    s.push(match op {
+                        Op::Union => a.max(b),
+                        Op::Intersect => a.min(b),
+                        _ => a.min(-b),
+                    });
+                }
+            }
+        }
+        s.pop().unwrap()
+    }
+
+    fn sign(x: f64) -> i32 {
+        (x > 0.0) as i32 - (x < 0.0) as i32
+    }
+
+    /// Wherever the pruned program is one object, the full program has that object's sign at
+    /// every point whose operands lie in their ranges (the ranges' ends, zero and random values
+    /// inside), on random programs of up to five objects and random ranges, many of them of
+    /// one sign; and the pruning does find single objects (most cells of such ranges).
+    #[test]
+    fn single_operand_has_the_programs_sign() {
+        let mut g = SplitMix64(11);
+        let (mut found, mut stack, mut prog) = (0, Vec::new(), Vec::new());
+        for case in 0..20000 {
+            let n = 1 + (case % 5) as u32;
+            prog.clear();
+            program(&mut g, n, 4, &mut prog);
+            let objs: Vec<Interval> = (0..n)
+                .map(|_| {
+                    let c = 4.0 * uniform(&mut g) - 2.0;
+                    let w = match g.next_u64() % 3 {
+                        0 => 0.0,
+                        _ => uniform(&mut g),
+                    };
+                    Interval::new(c - w, c + w)
+                })
+                .collect();
+            let Some(o) = single_operand(&prog, &objs, &mut stack) else {
+                continue;
+            };
+            found += 1;
+            for k in 0..16 {
+                let v: Vec<f64> = objs
+                    .iter()
+                    .map(|r| match k {
+                        0 => r.lo,
+                        1 => r.hi,
+                        2 if r.lo <= 0.0 && r.hi >= 0.0 => 0.0,
+                        _ => r.lo + (r.hi - r.lo) * uniform(&mut g),
+                    })
+                    .collect();
+                assert_eq!(
+                    sign(run(&prog, &v)),
+                    sign(v[o as usize]),
+                    "{prog:?} over {objs:?} pruned to {o}, values {v:?}"
+                );
+            }
+        }
+        assert!(found > 2000, "only {found} cases pruned to one object");
+    }
+
+    /// The rules on the target CSG, ball minus a hole, union a slab: where only the ball
+    /// straddles zero (outside the hole, away from the slab) it is the ball; where the hole or
+    /// the slab straddles zero too, no single object.
+    #[test]
+    fn the_ball_alone_away_from_hole_and_slab() {
+        let prog = [Op::Push(0), Op::Push(1), Op::Diff, Op::Push(2), Op::Union];
+        let mut stack = Vec::new();
+        let ball = Interval::new(-0.5, 0.5);
+        let outside = Interval::new(-2.0, -0.1);
+        let near = Interval::new(-0.2, 0.3);
+        assert_eq!(
+            single_operand(&prog, &[ball, outside, outside], &mut stack),
+            Some(0)
+        );
+        assert_eq!(
+            single_operand(&prog, &[ball, near, outside], &mut stack),
+            None
+        );
+        assert_eq!(
+            single_operand(&prog, &[ball, outside, near], &mut stack),
+            None
+        );
+        // The slab alone where the ball is inside the hole (the difference negative).
+        let inside = Interval::new(0.1, 2.0);
+        assert_eq!(
+            single_operand(&prog, &[ball, inside, near], &mut stack),
+            Some(2)
+        );
+    }
+}
