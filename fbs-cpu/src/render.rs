@@ -77,6 +77,10 @@ pub(crate) fn render<B: QuadricBound>(
         shader: Shader::new(&scene.lights, fixed_view),
         scene,
     };
+    // The cells where a difference reduces to its subtrahend alone are solved in the scene
+    // with every free form negated (`crate::enclose::prune`).
+    let negated = (!per_ray && scene.program.contains(&fbs_core::Op::Diff))
+        .then(|| crate::enclose::prune::negated(scene));
     let jobs = Task::in_image_order(&tiles, &gaps);
     let work = pool.install(|| {
         jobs.par_iter()
@@ -99,7 +103,16 @@ pub(crate) fn render<B: QuadricBound>(
                             scene, &rays, eps, tile, scratch, method, &sink, packets,
                         )
                     } else {
-                        tile::render_tile::<B>(scene, &rays, eps, tile, scratch, &sink, packets)
+                        tile::render_tile::<B>(
+                            scene,
+                            negated.as_ref(),
+                            &rays,
+                            eps,
+                            tile,
+                            scratch,
+                            &sink,
+                            packets,
+                        )
                     }
                 },
             )

@@ -10,9 +10,12 @@
 //! first point with F >= 0 along every ray through it, and `o` is the active operand there
 //! (the other operands are strictly below or above it). The cell and every cell inside it are
 //! then solved as a one-object scene of `o` (its closed-form, monotone and packet paths).
+//! Where they leave `-o` (the subtrahend of a difference, inside the other operand), the
+//! same holds for `o` negated: the cells are solved in [`negated`], the scene with every
+//! free form negated, as its object `o`.
 
 use fbs_core::bound::Interval;
-use fbs_core::Op;
+use fbs_core::{FlatScene, Op};
 
 /// What a sub-program has the sign of, over the cell.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -35,14 +38,14 @@ impl Form {
     }
 }
 
-/// The one object whose free form has the sign of the program at every point of a cell where
-/// object `o`'s free form lies in `objs[o]`, if the rules of the module notes find one.
-/// `stack` is scratch space (the program's depth).
+/// The one object whose free form (`false`) or its negation (`true`) has the sign of the
+/// program at every point of a cell where object `o`'s free form lies in `objs[o]`, if the
+/// rules of the module notes find one. `stack` is scratch space (the program's depth).
 pub(crate) fn single_operand(
     program: &[Op],
     objs: &[Interval],
     stack: &mut Vec<(Interval, Form)>,
-) -> Option<u32> {
+) -> Option<(u32, bool)> {
     stack.clear();
     for op in program {
         let v = match *op {
@@ -84,9 +87,24 @@ pub(crate) fn single_operand(
         stack.push(v);
     }
     match stack.pop() {
-        Some((_, Form::Obj(o))) if stack.is_empty() => Some(o),
+        Some((_, Form::Obj(o))) if stack.is_empty() => Some((o, false)),
+        Some((_, Form::Neg(o))) if stack.is_empty() => Some((o, true)),
         _ => None,
     }
+}
+
+/// `scene` with every object's free form negated (its base quadric and its perturbations'
+/// form factors; exactly, so every value along a ray is the negation of `scene`'s, bit for
+/// bit): its object `o` is the `-o` of a difference.
+pub(crate) fn negated(scene: &FlatScene) -> FlatScene {
+    let mut n = scene.clone();
+    for o in &mut n.objects {
+        o.base = o.base.scaled(-1.0);
+    }
+    for p in &mut n.perts {
+        p.f = -p.f;
+    }
+    n
 }
 
 #[cfg(test)]
@@ -136,14 +154,15 @@ mod tests {
         (x > 0.0) as i32 - (x < 0.0) as i32
     }
 
-    /// Wherever the pruned program is one object, the full program has that object's sign at
+    /// Wherever the pruned program is one object (or its negation), the full program has that
+    /// object's sign (or the opposite) at
     /// every point whose operands lie in their ranges (the ranges' ends, zero and random values
     /// inside), on random programs of up to five objects and random ranges, many of them of
-    /// one sign; and the pruning does find single objects (most cells of such ranges).
+    /// one sign; and the pruning does find single objects, and negated ones.
     #[test]
     fn single_operand_has_the_programs_sign() {
         let mut g = SplitMix64(11);
-        let (mut found, mut stack, mut prog) = (0, Vec::new(), Vec::new());
+        let (mut found, mut negs, mut stack, mut prog) = (0, 0, Vec::new(), Vec::new());
         for case in 0..20000 {
             let n = 1 + (case % 5) as u32;
             prog.clear();
@@ -158,10 +177,12 @@ mod tests {
                     Interval::new(c - w, c + w)
                 })
                 .collect();
-            let Some(o) = single_operand(&prog, &objs, &mut stack) else {
+            let Some((o, neg)) = single_operand(&prog, &objs, &mut stack) else {
                 continue;
             };
+            let s = if neg { -1.0 } else { 1.0 };
             found += 1;
+            negs += neg as usize;
             for k in 0..16 {
                 let v: Vec<f64> = objs
                     .iter()
@@ -174,17 +195,18 @@ mod tests {
                     .collect();
                 assert_eq!(
                     sign(run(&prog, &v)),
-                    sign(v[o as usize]),
-                    "{prog:?} over {objs:?} pruned to {o}, values {v:?}"
+                    sign(s * v[o as usize]),
+                    "{prog:?} over {objs:?} pruned to {o} (negated: {neg}), values {v:?}"
                 );
             }
         }
         assert!(found > 2000, "only {found} cases pruned to one object");
+        assert!(negs > 200, "only {negs} cases pruned to a negated object");
     }
 
     /// The rules on the target CSG, ball minus a hole, union a slab: where only the ball
-    /// straddles zero (outside the hole, away from the slab) it is the ball; where the hole or
-    /// the slab straddles zero too, no single object.
+    /// straddles zero (outside the hole, away from the slab) it is the ball, where only the
+    /// hole does inside the ball the negated hole; where two straddle zero, no single object.
     #[test]
     fn the_ball_alone_away_from_hole_and_slab() {
         let prog = [Op::Push(0), Op::Push(1), Op::Diff, Op::Push(2), Op::Union];
@@ -194,7 +216,13 @@ mod tests {
         let near = Interval::new(-0.2, 0.3);
         assert_eq!(
             single_operand(&prog, &[ball, outside, outside], &mut stack),
-            Some(0)
+            Some((0, false))
+        );
+        // The hole's wall inside the ball: the hole negated.
+        let inside = Interval::new(0.1, 2.0);
+        assert_eq!(
+            single_operand(&prog, &[inside, near, outside], &mut stack),
+            Some((1, true))
         );
         assert_eq!(
             single_operand(&prog, &[ball, near, outside], &mut stack),
@@ -205,10 +233,9 @@ mod tests {
             None
         );
         // The slab alone where the ball is inside the hole (the difference negative).
-        let inside = Interval::new(0.1, 2.0);
         assert_eq!(
             single_operand(&prog, &[ball, inside, near], &mut stack),
-            Some(2)
+            Some((2, false))
         );
     }
 }

@@ -77,18 +77,31 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         // Several objects: where the program has one object's sign over the whole cell, the
         // cell and the cells inside it are that object's alone (its perturbations, its
         // closed-form, monotone and packet paths).
+        // Its negation (a difference's subtrahend): that object of the negated scene.
         if self.policy.single.is_none() {
             let sc = &mut *self.scratch;
-            if let Some(o) = prune::single_operand(&self.scene.program, &sc.objs, &mut sc.forms) {
+            let reduced = prune::single_operand(&self.scene.program, &sc.objs, &mut sc.forms);
+            let scene = match reduced {
+                Some((_, false)) => Some(self.scene),
+                Some((_, true)) => self.negated,
+                None => None,
+            };
+            if let (Some((o, neg)), Some(scene)) = (reduced, scene) {
                 self.keep_object(o, level + 1);
-                let tile_policy = self.policy;
+                let (tile_policy, tile_scene) = (self.policy, self.scene);
                 self.policy = tile_policy.reduced_to(o);
+                self.scene = scene;
+                if neg {
+                    let v = &mut self.scratch.objs[o as usize];
+                    *v = v.neg();
+                }
                 if self.scratch.levels[level + 1].is_empty() {
                     self.solve_exact(o, &r, t0, t1);
                 } else {
                     self.split_or_solve(r, t0, t1, level, &cell, combine);
                 }
                 self.policy = tile_policy;
+                self.scene = tile_scene;
                 return;
             }
         }

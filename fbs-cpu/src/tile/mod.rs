@@ -40,8 +40,12 @@ pub(crate) use rays::tile_rays_into;
 pub(crate) use state::{Scratch, TileWork};
 
 /// Phase 2: resolve every pixel of one tile and write it into the frame.
+/// `negated` is `scene` with every free form negated ([`crate::enclose::prune::negated`]),
+/// where its program has a difference.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn render_tile<B: QuadricBound>(
     scene: &FlatScene,
+    negated: Option<&FlatScene>,
     rays: &RayGen,
     eps: f64,
     tile: &Tile,
@@ -134,6 +138,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     let mut t = TileRender::<B> {
         scene,
+        negated,
         rays,
         eps,
         tile: TileRays {

@@ -185,7 +185,11 @@ pub(super) struct TileOut<'a, 'b> {
 
 /// The state of resolving one tile (see the module notes).
 pub(super) struct TileRender<'a, 'b, B> {
+    /// The scene of the current cells: the frame's, or [`Self::negated`] where the program
+    /// reduces to the negation of one object.
     pub(super) scene: &'a FlatScene,
+    /// The frame's scene with every free form negated, where its program has a difference.
+    pub(super) negated: Option<&'a FlatScene>,
     pub(super) rays: &'a RayGen,
     pub(super) eps: f64,
     pub(super) tile: TileRays,
