@@ -96,6 +96,22 @@ pub(crate) fn render_tile<B: QuadricBound>(
         }
     }
     let unresolved = live.count();
+    // Several objects: a tile whose first cell reduces to one object without an active
+    // perturbation is that object's plain tile.
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(simd), Some(u), Some(g), true) = (simd, template, &grid, scene.program.len() > 1) {
+        let pending = unresolved > 0 && u.tmin <= tile.t1 && u.tmax >= tile.t0;
+        if pending && r.cols() * r.rows() > 1 {
+            if let Some(cell) = g.cell(&r, &r, tile.t0, tile.t1) {
+                if let Some(work) = plain::reduced_plain_tile::<B>(
+                    scene, negated, rays, eps, tile, &cell, scratch, sink, simd,
+                ) {
+                    scratch.pix = pix;
+                    return work;
+                }
+            }
+        }
+    }
     if scratch.levels.is_empty() {
         scratch.levels.push(Vec::new());
     }

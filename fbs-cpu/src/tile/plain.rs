@@ -2,10 +2,12 @@
 //! the orthographic camera, every ray's first root of the base quadric solved in packets
 //! straight from the pixel coordinates.
 
+use fbs_core::bound::{enclose_program, Cell, Counters, QuadricBound};
 use fbs_core::{FlatScene, RayGen};
 
 use super::rays::{is_minus_z, OrthoTile};
-use super::state::TileWork;
+use super::state::{Scratch, TileWork};
+use crate::enclose::{enclose_objects_keep, prune};
 use crate::frame::Output;
 use crate::packet::{self, Simd};
 use crate::plan::Tile;
@@ -81,5 +83,58 @@ pub(crate) fn plain_tile(
     if p.n > 0 {
         flush(&mut p, &mut work);
     }
+    Some(work)
+}
+
+/// A tile of a program of several objects whose first cell (`cell`, the tile over its depth
+/// range) holds the surface and reduces to one object without an active perturbation there
+/// ([`prune`]): [`plain_tile`] of that object (of `negated` where it is a difference's
+/// subtrahend), with the counters of that first cell's enclosure — what the cell recursion
+/// does on the tile (the enclosure, then `solve_exact` on the whole tile), straight from the
+/// pixel coordinates. `None` where the tile does not reduce so (the caller goes the general
+/// way).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn reduced_plain_tile<B: QuadricBound>(
+    scene: &FlatScene,
+    negated: Option<&FlatScene>,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    cell: &Cell,
+    scratch: &mut Scratch,
+    sink: &Output,
+    simd: Simd,
+) -> Option<TileWork> {
+    let mut counters = Counters::default();
+    let sc = scratch;
+    while sc.levels.len() < 2 {
+        sc.levels.push(Vec::new());
+    }
+    let mut child = std::mem::take(&mut sc.levels[1]);
+    enclose_objects_keep::<B>(
+        scene,
+        cell,
+        &tile.active,
+        &mut child,
+        &mut sc.objs,
+        &mut sc.kept,
+        &mut counters,
+        false,
+    );
+    let e = enclose_program(&scene.program, &sc.objs, &mut sc.stack);
+    let reduced = prune::single_operand(&scene.program, &sc.objs, &mut sc.forms);
+    let perturbed = |o: u32| child.iter().any(|&i| scene.perts[i as usize].object == o);
+    let target = match reduced {
+        _ if e.hi < 0.0 || e.lo > 0.0 => None,
+        Some((o, _)) if perturbed(o) => None,
+        Some((o, false)) => Some((scene, o)),
+        Some((o, true)) => negated.map(|n| (n, o)),
+        None => None,
+    };
+    sc.levels[1] = child;
+    let (s, o) = target?;
+    let mut work = plain_tile(s, rays, eps, tile, sink, simd, o)?;
+    work.counters.cells += counters.cells;
+    work.counters.terms += counters.terms;
     Some(work)
 }
