@@ -111,6 +111,9 @@ impl RayTerms {
             }
             return (v, d);
         }
+        if self.base.len() <= SMALL && program.len() < 2 * SMALL {
+            return self.eval_small(program, t);
+        }
         let vals = &mut self.pvals;
         vals.clear();
         vals.extend(self.base.iter().map(|q| (q.eval(t), q.deriv(t))));
@@ -158,7 +161,66 @@ impl RayTerms {
         }
         stack.pop().expect("non-empty program")
     }
+
+    /// [`Self::eval`] of a program of at most [`SMALL`] objects and fewer than `2 SMALL`
+    /// operations (a stack of at most [`SMALL`] values): the same operations in the same order,
+    /// the values and the stack in arrays instead of the buffers.
+    fn eval_small(&self, program: &[Op], t: f64) -> (f64, f64) {
+        let mut vals = [(0.0, 0.0); SMALL];
+        for (v, q) in vals.iter_mut().zip(&self.base) {
+            *v = (q.eval(t), q.deriv(t));
+        }
+        for (q, f, o) in &self.perts {
+            let v = q.eval(t);
+            if v > 0.0 {
+                let s = &mut vals[*o as usize];
+                s.0 += f * v * v * v;
+                s.1 += 3.0 * f * v * v * q.deriv(t);
+            }
+        }
+        let mut stack = [(0.0, 0.0); SMALL];
+        let mut n = 0;
+        for op in program {
+            match *op {
+                Op::Push(o) => {
+                    stack[n] = vals[o as usize];
+                    n += 1;
+                }
+                op => {
+                    let (a, b) = (stack[n - 2], stack[n - 1]);
+                    n -= 1;
+                    stack[n - 1] = match op {
+                        Op::Union => {
+                            if b.0 > a.0 {
+                                b
+                            } else {
+                                a
+                            }
+                        }
+                        Op::Intersect => {
+                            if b.0 < a.0 {
+                                b
+                            } else {
+                                a
+                            }
+                        }
+                        _ => {
+                            if -b.0 < a.0 {
+                                (-b.0, -b.1)
+                            } else {
+                                a
+                            }
+                        }
+                    };
+                }
+            }
+        }
+        stack[0]
+    }
 }
+
+/// The most objects (and stack values) of [`RayTerms::eval`]'s array path.
+const SMALL: usize = 8;
 
 /// `q.along(origin, [0, 0, -1])` for the orthographic rays, without the terms that vanish:
 /// `a = q_zz`, `b = -∂q/∂z(origin)`, `c = q(origin)` (the same values, since the dropped
