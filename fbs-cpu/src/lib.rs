@@ -19,18 +19,22 @@
 //! The normal is `-∇F/|∇F|` of the active operand at the hit, the colour the shading of
 //! [`fbs_core::shade`]. `threads = 1` is the single-threaded baseline of the speedup charts.
 //!
-//! **Ray packets.** Under the orthographic camera with a one-object program, the rays of a
-//! cell solved without further subdivision go through packets of 8 (AVX-512) or 4 (AVX2)
+//! **Set operations.** Where the set-operation program has the sign of one object over a cell
+//! (the other operands cannot change it there), that cell and the cells inside it are solved
+//! as that object alone, by every one-object path below.
+//!
+//! **Ray packets.** Under the orthographic camera, where the program is one object, the rays
+//! of a cell solved without further subdivision go through packets of 8 (AVX-512) or 4 (AVX2)
 //! lanes, picked at run time ([`Packets`], [`CpuCaster::set_packets`], `fbs render
-//! --packets`). Every lane repeats the scalar path's operations in order, so the frames are
-//! the same bit for bit at every width.
+//! --packets`); under the perspective camera the closed-form cells do. Every lane repeats the
+//! scalar path's operations in order, so the frames are the same bit for bit at every width.
 //!
 //! **Where things are.** `render.rs`: one frame, phase 1 then the tiles and misses in
 //! parallel. `plan/`: phase 1 (`coarse.rs`: its columns of sphere-shaped supports). `tile/`:
 //! phase 2 (`cells.rs` the recursion, `search.rs` the small cells' searches, `packets.rs` the
 //! cells in packets, `rays.rs` a tile's rays). `enclose/`: a cell's enclosures and slopes
-//! (`spheres.rs`: sphere-shaped terms as columns). `ray/`: one ray's terms and 1D search.
-//! `roots.rs`: closed-form roots and Newton. `hit.rs`: hit records. `shade.rs`: shading.
+//! (`spheres.rs`: sphere-shaped terms as columns; `prune.rs`: the program pruned per cell).
+//! `ray/`: one ray's terms and 1D search. `roots.rs`: closed-form roots and Newton. `hit.rs`: hit records. `shade.rs`: shading.
 //! `frame.rs`: the frame's buffers and pixel writes. `packet/`: the packets (`wide.rs` the
 //! vector layer, `v4.rs`/`v8.rs` its AVX2 and AVX-512 forms, a file per kernel). `methods.rs`:
 //! [`Method`] and the other solvers (march, sphere tracing, analytic).

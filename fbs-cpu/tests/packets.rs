@@ -1,7 +1,8 @@
 //! Ray packets (four rays at a time with AVX2, eight with AVX-512, `src/packet/`) against
 //! the scalar path: the same frames bit for bit — depth, normals, colours and the work
 //! counters — on the conformance scenes and the benchmark families, where packets apply
-//! (one-object scenes under the orthographic camera) and where they do not, at every width
+//! (the cells of one object, under the orthographic camera, and that object's closed-form
+//! cells under the perspective camera) and where they do not, at every width
 //! this CPU runs. Each test says on the terminal which widths it ran; where the CPU lacks
 //! AVX-512 it says that the eight-lane packets were not run, and with `FBS_REQUIRE_AVX512`
 //! set it fails there (so a run on hardware with AVX-512 proves they ran).

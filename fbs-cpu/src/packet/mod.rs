@@ -1,4 +1,5 @@
-//! Ray packets: the per-pixel work of one-object orthographic cells, 4 or 8 rays at a time.
+//! Ray packets: the per-pixel work of one-object orthographic cells, 4 or 8 rays at a time
+//! (and the closed-form roots of rays of any direction: [`anyrays`]).
 //!
 //! Most pixels of a one-object scene under the orthographic camera end in one of two cells:
 //! a cell where no perturbation is active (the base quadric alone: a closed-form root) or a
@@ -24,6 +25,8 @@
 //! iterations interleaved, each with the operations it has alone.
 
 #[cfg(target_arch = "x86_64")]
+mod anyrays;
+#[cfg(target_arch = "x86_64")]
 mod closed;
 #[cfg(target_arch = "x86_64")]
 mod dispatch;
@@ -45,6 +48,8 @@ mod v8;
 mod wide;
 mod width;
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) use anyrays::{first_roots, AnyRays};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]

@@ -5,9 +5,10 @@
 //! A cell whose enclosure is negative is dropped, one that is positive resolves its rays at
 //! its front, one whose slope along every ray excludes zero solves each ray directly (the
 //! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
-//! each ray to the 1D search (`search.rs`). Under the orthographic camera with a one-object
-//! program those per-ray solves run in ray packets (`packets.rs`). A tile's rays, stored or
-//! built where needed, live in `rays.rs`.
+//! each ray to the 1D search (`search.rs`). Where the program is one object — the scene's, or
+//! the one it reduces to in a cell (`crate::enclose::prune`) — those per-ray solves run in ray
+//! packets under the orthographic camera (`packets.rs`), and the closed-form ones under any
+//! camera. A tile's rays, stored or built where needed, live in `rays.rs`.
 //!
 //! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
 //! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the
@@ -139,6 +140,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
         one: [Op::Push(single.unwrap_or(0))],
         #[cfg(target_arch = "x86_64")]
         packet_rays: template.zip(simd),
+        #[cfg(target_arch = "x86_64")]
+        simd,
         packet_cells,
         #[cfg(target_arch = "x86_64")]
         uniform: template.zip(simd).filter(|_| single.is_some()),

@@ -112,6 +112,9 @@ pub(super) struct Policy {
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
     pub(super) packet_rays: Option<(Ray, packet::Simd)>,
+    /// The packets the CPU runs, for the rays of any direction ([`packet::AnyRays`]).
+    #[cfg(target_arch = "x86_64")]
+    pub(super) simd: Option<packet::Simd>,
     /// Whether the tile's rays are those of the packets' cells (the orthographic tile's common
     /// ray, the Taylor method), with or without packets: the one-object cells then search
     /// with [`SEARCH_PIXELS_PACKETS`].
