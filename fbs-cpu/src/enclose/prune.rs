@@ -118,7 +118,7 @@ mod tests {
 
     /// A random program over `n` objects (postfix, every operation and nesting).
     fn program(g: &mut SplitMix64, n: u32, depth: u32, out: &mut Vec<Op>) {
-        if depth == 0 || g.next_u64() % 4 == 0 {
+        if depth == 0 || g.next_u64().is_multiple_of(4) {
             out.push(Op::Push((g.next_u64() % n as u64) as u32));
             return;
         }

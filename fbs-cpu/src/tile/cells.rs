@@ -349,12 +349,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let scene = self.scene;
         let one = [Op::Push(o)];
         let (hit, t) = packet::first_roots(simd, &scene.objects[o as usize].base, p);
-        for k in 0..p.n {
+        for (k, (&i, &t)) in p.idx.iter().zip(&t).enumerate().take(p.n) {
             if hit >> k & 1 == 1 {
-                let i = p.idx[k] as usize;
-                let ray = self.tile.ray(i);
-                let h = hit_at(scene, &one, &ray, t[k], &[], self.scratch.terms.vals());
-                self.resolve(i, &h);
+                let ray = self.tile.ray(i as usize);
+                let h = hit_at(scene, &one, &ray, t, &[], self.scratch.terms.vals());
+                self.resolve(i as usize, &h);
             }
         }
         p.n = 0;
