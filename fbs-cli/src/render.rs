@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use fbs_core::{FlatScene, Frame, Scene, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::{Placement, ViewCamera};
+use crate::choose::{self, Choice};
 use crate::CliError;
 
 /// Largest image side accepted.
@@ -105,14 +105,27 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
+/// `--threads`: from 1 to [`MAX_THREADS`] (each is an OS thread started before the first frame).
+pub fn check_threads(threads: Option<usize>) -> Result<(), CliError> {
+    if threads.is_some_and(|t| t == 0 || t > MAX_THREADS) {
+        return Err(CliError::input(format!(
+            "--threads must be from 1 to {MAX_THREADS}"
+        )));
+    }
+    Ok(())
+}
+
 /// The CPU method of `--method`, `--steps` and `--lipschitz`.
 pub fn parse_method(
     m: &str,
     steps: Option<u32>,
     lipschitz: Option<f64>,
 ) -> Result<fbs_cpu::Method, CliError> {
-    if steps == Some(0) {
-        return Err(CliError::input("--steps must be at least 1"));
+    let max_steps = fbs_core::limits::MAX_STEPS;
+    if steps.is_some_and(|n| n == 0 || n > max_steps) {
+        return Err(CliError::input(format!(
+            "--steps must be from 1 to {max_steps}"
+        )));
     }
     if let Some(k) = lipschitz {
         if !(k > 0.0 && k.is_finite()) {
@@ -153,14 +166,7 @@ pub fn parse_method(
 /// `fbs render`.
 pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let method = parse_method(&a.method, a.steps, a.lipschitz)?;
-    if a.threads == Some(0) {
-        return Err(CliError::input("--threads must be at least 1"));
-    }
-    if a.threads.is_some_and(|t| t > MAX_THREADS) {
-        return Err(CliError::input(format!(
-            "--threads must be from 1 to {MAX_THREADS}"
-        )));
-    }
+    check_threads(a.threads)?;
     if a.repeat == 0 || a.repeat > MAX_REPEAT {
         return Err(CliError::input(format!(
             "--repeat must be from 1 to {MAX_REPEAT}"
@@ -200,10 +206,10 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
         packets: a
             .packets
             .as_deref()
-            .map(backends::parse_packets)
+            .map(choose::parse_packets)
             .transpose()?,
     };
-    let mut backend = backends::create(&choice)?;
+    let mut backend = choose::create(&choice)?;
     // Depth and normals only where a file takes them (the GPU backends then read back the
     // image alone).
     backend.set_geometry(a.depth.is_some() || a.normals.is_some());
@@ -246,14 +252,7 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     if let Some(p) = &a.normals {
         fbs_core::output::write_normals(p, &frame).map_err(io)?;
     }
-    let threads = match a.backend.as_str() {
-        "cpu" => a.threads.unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        }),
-        _ => 0,
-    };
+    let threads = choice.threads_used();
     let med = median(&frames_ms);
     if let Some(p) = &a.stats {
         let pixels = view.pixels() as f64;

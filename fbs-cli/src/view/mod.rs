@@ -26,9 +26,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::backends::Choice;
 use crate::camera::ViewCamera;
-use crate::render::{parse_size, MAX_THREADS};
+use crate::choose::Choice;
+use crate::render::parse_size;
 use crate::CliError;
 
 #[derive(Args, Debug)]
@@ -54,24 +54,14 @@ pub struct ViewArgs {
 
 /// `fbs view`.
 pub fn view(a: ViewArgs) -> Result<(), CliError> {
-    if a.threads == Some(0) || a.threads.is_some_and(|t| t > MAX_THREADS) {
-        return Err(CliError::input(format!(
-            "--threads must be from 1 to {MAX_THREADS}"
-        )));
+    crate::render::check_threads(a.threads)?;
+    Choice {
+        backend: a.backend.clone(),
+        threads: a.threads,
+        method: fbs_cpu::Method::Taylor,
+        packets: None,
     }
-    if !crate::backends::NAMES.contains(&a.backend.as_str()) {
-        return Err(CliError::input(format!(
-            "unknown backend `{}`; valid: {}",
-            a.backend,
-            crate::backends::NAMES.join(", ")
-        )));
-    }
-    if a.threads.is_some() && a.backend != "cpu" {
-        return Err(CliError::input(format!(
-            "--threads applies to the cpu backend, not `{}`",
-            a.backend
-        )));
-    }
+    .check()?;
     let size = a.size.as_deref().map(parse_size).transpose()?;
     let script = match &a.script {
         Some(p) => script::load(p)?,

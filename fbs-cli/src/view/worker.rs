@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use fbs_core::{AnimatedScene, FlatScene, Frame, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::ViewCamera;
+use crate::choose::{self, Choice};
 
 /// A scene as loaded, with a generation number that changes on every reload.
 pub struct Loaded {
@@ -117,7 +117,7 @@ impl Worker {
         let thread = std::thread::Builder::new()
             .name("fbs-view-render".into())
             .spawn(move || {
-                let backend = match backends::create(&first) {
+                let backend = match choose::create(&first) {
                     Ok(mut b) => {
                         // The viewer shows the image only: no depth and normals read back.
                         b.set_geometry(false);
@@ -238,7 +238,7 @@ fn run(
             (g.job.take(), g.backend.take())
         };
         if let Some((serial, choice)) = switch {
-            let outcome = match backends::create(&choice) {
+            let outcome = match choose::create(&choice) {
                 Ok(mut b) => {
                     b.set_geometry(false);
                     backend = b;

@@ -5,9 +5,10 @@
 //! A cell whose enclosure is negative is dropped, one that is positive resolves its rays at
 //! its front, one whose slope along every ray excludes zero solves each ray directly (the
 //! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
-//! each ray to the 1D search (`search.rs`). Under the orthographic camera with a one-object
-//! program those per-ray solves run in ray packets (`packets.rs`). A tile's rays, stored or
-//! built where needed, live in `rays.rs`.
+//! each ray to the 1D search (`search.rs`). Where the program is one object — the scene's, or
+//! the one it reduces to in a cell (`crate::enclose::prune`) — those per-ray solves run in ray
+//! packets under the orthographic camera (`packets.rs`), and the closed-form ones under any
+//! camera. A tile's rays, stored or built where needed, live in `rays.rs`.
 //!
 //! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
 //! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the
@@ -40,8 +41,12 @@ pub(crate) use rays::tile_rays_into;
 pub(crate) use state::{Scratch, TileWork};
 
 /// Phase 2: resolve every pixel of one tile and write it into the frame.
+/// `negated` is `scene` with every free form negated ([`crate::enclose::prune::negated`]),
+/// where its program has a difference.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn render_tile<B: QuadricBound>(
     scene: &FlatScene,
+    negated: Option<&FlatScene>,
     rays: &RayGen,
     eps: f64,
     tile: &Tile,
@@ -92,6 +97,22 @@ pub(crate) fn render_tile<B: QuadricBound>(
         }
     }
     let unresolved = live.count();
+    // Several objects: a tile whose first cell reduces to one object without an active
+    // perturbation is that object's plain tile.
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(simd), Some(u), Some(g), true) = (simd, template, &grid, scene.program.len() > 1) {
+        let pending = unresolved > 0 && u.tmin <= tile.t1 && u.tmax >= tile.t0;
+        if pending && r.cols() * r.rows() > 1 {
+            if let Some(cell) = g.cell(&r, &r, tile.t0, tile.t1) {
+                if let Some(work) = plain::reduced_plain_tile::<B>(
+                    scene, negated, rays, eps, tile, &cell, scratch, sink, simd,
+                ) {
+                    scratch.pix = pix;
+                    return work;
+                }
+            }
+        }
+    }
     if scratch.levels.is_empty() {
         scratch.levels.push(Vec::new());
     }
@@ -113,8 +134,15 @@ pub(crate) fn render_tile<B: QuadricBound>(
         [Op::Push(o)] => Some(o),
         _ => None,
     };
+    let packet_cells = template.is_some() && B::COMBINED_SEGMENTS;
     let mut policy = Policy {
         single,
+        one: [Op::Push(single.unwrap_or(0))],
+        #[cfg(target_arch = "x86_64")]
+        packet_rays: template.zip(simd),
+        #[cfg(target_arch = "x86_64")]
+        simd,
+        packet_cells,
         #[cfg(target_arch = "x86_64")]
         uniform: template.zip(simd).filter(|_| single.is_some()),
         combine_below: combine_below::<B>(scene, &tile.active),
@@ -124,11 +152,12 @@ pub(crate) fn render_tile<B: QuadricBound>(
     };
     // Where packets would search (with or without them: the same cells either way, so the
     // frames do not depend on the packets).
-    if template.is_some() && single.is_some() && B::COMBINED_SEGMENTS {
+    if packet_cells && single.is_some() {
         policy.search_pixels = SEARCH_PIXELS_PACKETS;
     }
     let mut t = TileRender::<B> {
         scene,
+        negated,
         rays,
         eps,
         tile: TileRays {
