@@ -280,9 +280,10 @@ pub fn check_kernel_limits<B: RayCaster + ?Sized>(c: &mut B) {
 
 /// A trace that needs more loop iterations than the kernel's budget is never a wrong image.
 /// On every GPU, 1000 overlapping perturbations on an 8 x 8 image render the reference's hits,
-/// and 2000 either render them or are a [`RenderError::Limit`]. On llvmpipe (lavapipe), which
-/// ends a SIMD group's loop nest after 65535 iterations without a word, the 2000 must be that
-/// error, naming the cap. (Hits, not depths: what a cut-short loop loses is hit pixels.)
+/// and 2000 either render them or are a [`RenderError::Limit`] naming the cap (llvmpipe, which
+/// ends every loop early without a word once a SIMD group has run 65535 iterations; the kernel
+/// sees exactly when that happened). (Hits, not depths: what a cut-short loop loses is hit
+/// pixels.)
 pub fn check_loop_budget<B: RayCaster + ?Sized>(c: &mut B) {
     let view = View::new(8, 8);
     let ok = overlapping(1000);
@@ -291,15 +292,8 @@ pub fn check_loop_budget<B: RayCaster + ?Sized>(c: &mut B) {
         .expect("1000 overlapping perturbations");
     assert_same_hits(&ok, &view, &f, "1000 overlapping perturbations");
     let heavy = overlapping(2000);
-    let llvmpipe = c.device().to_lowercase().contains("llvmpipe");
     match c.render(&heavy, &view) {
-        Ok(f) => {
-            assert!(
-                !llvmpipe,
-                "llvmpipe rendered past its loop cap: it must refuse the frame"
-            );
-            assert_same_hits(&heavy, &view, &f, "2000 overlapping perturbations");
-        }
+        Ok(f) => assert_same_hits(&heavy, &view, &f, "2000 overlapping perturbations"),
         Err(e) => {
             assert!(matches!(e, RenderError::Limit(_)), "{e}");
             assert!(e.to_string().contains("65535"), "{e}");
