@@ -104,6 +104,8 @@ fbs_tests::backend_suite!(
         perspective_cut_face plane plane_terrain
     ];
     broken_wrong_normals, Precision::F32, || WrongNormals(ReferenceCaster), fails [all];
+    broken_misses_silhouette_band, Precision::F64, || MissesSilhouetteBand(Precision::F64),
+        fails [coarse_epsilon];
 );
 
 /// Misses a band of silhouette pixels: the exact reference's frame with every hit that lies on
