@@ -159,16 +159,31 @@ impl FreeForm {
                 p.form_factor * w
             },
         };
-        let perturbations = self
+        // Per-term colours survive a morph only when both sides have them (a side without
+        // them has only its object's colour, which the free form does not know).
+        let colors_of = |f: &FreeForm| match &f.colors {
+            Some(c) => c.iter().map(|&c| Some(c)).collect::<Vec<_>>(),
+            None => vec![None; f.perturbations.len()],
+        };
+        let keep_colors = self.colors.is_some() && other.colors.is_some();
+        let (perturbations, colors): (Vec<Perturbation>, Vec<Option<crate::Vec3>>) = self
             .perturbations
             .iter()
             .map(|p| scaled(p, wa))
-            .chain(other.perturbations.iter().map(|p| scaled(p, wb)))
-            .filter(|p| p.form_factor != 0.0)
-            .collect();
+            .zip(colors_of(self))
+            .chain(
+                other
+                    .perturbations
+                    .iter()
+                    .map(|p| scaled(p, wb))
+                    .zip(colors_of(other)),
+            )
+            .filter(|(p, _)| p.form_factor != 0.0)
+            .unzip();
         FreeForm {
             base,
             perturbations,
+            colors: keep_colors.then(|| colors.into_iter().flatten().collect()),
         }
     }
 

@@ -9,6 +9,9 @@
 //! - a postfix `program` of [`Op`]s for the set operations (`Push(object)`, `Union`, ...),
 //!   evaluated with a value stack.
 //!
+//! - `term_colors`: a colour per perturbation when some object has per-term colours
+//!   ([`crate::paint`] blends them at a hit), `None` otherwise.
+//!
 //! A *term* is an object's base or one perturbation. Subdivision keeps, per cell, the list of
 //! perturbation indices still active (see [`crate::bound`]), so a cell evaluates only the terms
 //! that can reach it.
@@ -73,6 +76,10 @@ pub struct FlatScene {
     pub background: Vec3,
     /// Explicit scene bounds, if the scene gave any.
     pub bounds: Option<Aabb>,
+    /// One linear RGB colour per perturbation (index of [`Self::perts`]) when some object has
+    /// per-term colours ([`crate::FreeForm::colors`]; the perturbations of the others get
+    /// their object's colour), `None` when every object has one colour.
+    pub term_colors: Option<Vec<Vec3>>,
 }
 
 /// What the set-operation program says at a point: the value, and which operand is active.
@@ -117,6 +124,23 @@ impl FlatScene {
                 iso: p.quadric.isotropic(),
             }));
         }
+        let term_colors = scene
+            .objects
+            .iter()
+            .any(|o| o.form.colors.is_some())
+            .then(|| {
+                scene
+                    .objects
+                    .iter()
+                    .flat_map(|o| {
+                        let n = o.form.perturbations.len();
+                        (0..n).map(move |k| match &o.form.colors {
+                            Some(c) => c.get(k).copied().unwrap_or(o.color),
+                            None => o.color,
+                        })
+                    })
+                    .collect()
+            });
         let mut program = Vec::new();
         emit(&csg, objects.len(), &mut program)?;
         let stack_depth = stack_depth(&program);
@@ -128,6 +152,7 @@ impl FlatScene {
             lights: scene.lights.clone(),
             background: scene.render.background,
             bounds: scene.bounds,
+            term_colors,
         })
     }
 
@@ -160,6 +185,33 @@ impl FlatScene {
             }
         }
         g
+    }
+
+    /// The index in [`Self::perts`] of a perturbation borrowed from it (the CPU's packets hold
+    /// their active perturbations as references).
+    #[inline]
+    pub fn pert_index(&self, p: &FlatPert) -> usize {
+        let i = (p as *const FlatPert as usize - self.perts.as_ptr() as usize)
+            / std::mem::size_of::<FlatPert>();
+        debug_assert!(std::ptr::eq(&self.perts[i], p));
+        i
+    }
+
+    /// The albedo of a hit on object `obj` at `p`: its colour, or with per-term colours the
+    /// blend of [`crate::paint`] over all of the object's terms.
+    pub fn albedo(&self, obj: u32, p: Vec3) -> Vec3 {
+        let o = &self.objects[obj as usize];
+        match &self.term_colors {
+            None => o.color,
+            Some(colors) => {
+                let mut paint = crate::paint::Paint::new(o.base.eval(p), o.color);
+                let first = o.first as usize;
+                for (k, r) in self.object_perts(obj).iter().enumerate() {
+                    paint.add_q(r.f, r.q.eval(p), colors[first + k]);
+                }
+                paint.albedo(o.color)
+            }
+        }
     }
 
     /// The perturbations of one object.

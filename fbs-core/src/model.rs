@@ -54,6 +54,10 @@ pub struct FreeForm {
     pub base: Quadric,
     /// The perturbations.
     pub perturbations: Vec<Perturbation>,
+    /// Per-term colours (linear RGB), one per perturbation in order, or `None`: the whole
+    /// object has its [`Object::color`]. A hit's albedo blends the object's colour (for the
+    /// base) and these by each term's share of F' there ([`crate::paint`]).
+    pub colors: Option<Vec<Vec3>>,
 }
 
 impl FreeForm {
@@ -62,6 +66,7 @@ impl FreeForm {
         FreeForm {
             base,
             perturbations: Vec::new(),
+            colors: None,
         }
     }
 
@@ -91,6 +96,7 @@ impl FreeForm {
                 .iter()
                 .map(|r| r.transformed(m))
                 .collect(),
+            colors: self.colors.clone(),
         }
     }
 }

@@ -256,8 +256,6 @@ pub(crate) struct Output<'a> {
     pub out: FrameWriter<'a>,
     /// The shading constants.
     pub shader: Shader,
-    /// The scene (object colours).
-    pub scene: &'a fbs_core::FlatScene,
 }
 
 impl Output<'_> {
@@ -270,7 +268,7 @@ impl Output<'_> {
     /// Shade and write a hit at pixel (row, col).
     #[inline]
     pub fn hit(&self, row: u32, col: u32, ray_dir: Vec3, h: &Hit) {
-        let c = self.shader.hit(self.scene, h, ray_dir);
+        let c = self.shader.hit(h, ray_dir);
         let n = [h.normal[0] as f32, h.normal[1] as f32, h.normal[2] as f32];
         self.out.hit(self.index(row, col), h.t as f32, n, c);
     }

@@ -11,8 +11,11 @@ pub struct Hit {
     pub t: f64,
     /// Unit outward normal.
     pub normal: Vec3,
-    /// The active object (for its colour).
+    /// The active object.
     pub object: u32,
+    /// The albedo: the object's colour, or with per-term colours their blend at the hit
+    /// ([`fbs_core::paint`]).
+    pub albedo: Vec3,
 }
 
 /// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
@@ -51,11 +54,13 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
         ),
         _ => active_gradient(scene, p, active, vals),
     };
+    let albedo = albedo(scene, s.object, p, active);
     if t <= ray.tmin {
         return Hit {
             t,
             normal: ray.entry_normal,
             object: s.object,
+            albedo,
         };
     }
     let sign = if s.negated { 1.0 } else { -1.0 };
@@ -71,7 +76,26 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
         t,
         normal,
         object: s.object,
+        albedo,
     }
+}
+
+/// The albedo of a hit on object `obj` at `p`, the perturbations restricted to `active`
+/// (the others are zero there, so the blend is [`FlatScene::albedo`]'s).
+#[inline]
+pub(crate) fn albedo(scene: &FlatScene, obj: u32, p: Vec3, active: &[u32]) -> Vec3 {
+    let o = &scene.objects[obj as usize];
+    let Some(colors) = &scene.term_colors else {
+        return o.color;
+    };
+    let mut paint = fbs_core::paint::Paint::new(o.base.eval(p), o.color);
+    for &i in active {
+        let r = &scene.perts[i as usize];
+        if r.object == obj {
+            paint.add_q(r.f, pert_value(r, p), colors[i as usize]);
+        }
+    }
+    paint.albedo(o.color)
 }
 
 /// The active operand of the set-operation program at `p` (its value in `Sample::value`, up

@@ -75,7 +75,6 @@ pub(crate) fn render<B: QuadricBound>(
     let sink = Output {
         out: FrameWriter::new(&mut bufs, view.width, background),
         shader: Shader::new(&scene.lights, fixed_view),
-        scene,
     };
     let jobs = Task::in_image_order(&tiles, &gaps);
     let work = pool.install(|| {

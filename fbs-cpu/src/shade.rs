@@ -158,8 +158,8 @@ impl Shader {
 
     /// The colour of a hit record on a ray.
     #[inline]
-    pub fn hit(&self, scene: &fbs_core::FlatScene, h: &Hit, ray_dir: Vec3) -> [u8; 4] {
-        self.rgba(scene.objects[h.object as usize].color, h.normal, ray_dir)
+    pub fn hit(&self, h: &Hit, ray_dir: Vec3) -> [u8; 4] {
+        self.rgba(h.albedo, h.normal, ray_dir)
     }
 }
 

@@ -40,9 +40,53 @@ pub fn cases() -> &'static [Case] {
     CASES
 }
 
-/// The case of this name.
+/// The case of this name (of [`cases`] or [`term_color_cases`]).
 pub fn case(name: &str) -> Option<&'static Case> {
-    CASES.iter().find(|c| c.name == name)
+    CASES
+        .iter()
+        .chain(TERM_COLOR_CASES)
+        .find(|c| c.name == name)
+}
+
+/// The cases with per-term colours ([`fbs_core::paint`]), for the backends that draw them
+/// (the CPU backend; the GPU backends shade every object in its one colour). They are not in
+/// [`cases`] nor in [`crate::conformance_suite!`]'s list.
+pub fn term_color_cases() -> &'static [Case] {
+    TERM_COLOR_CASES
+}
+
+/// Where Debian's `pymol-data` puts the peptide of [`term_color_cases`]' `pept_cpk`.
+pub const PEPT_PDB: &str = "/usr/share/pymol/data/demo/pept.pdb";
+
+static TERM_COLOR_CASES: &[Case] = &[
+    Case {
+        name: "colored_bumps",
+        about: "a sphere with bumps and dents of their own colours: the base's share and the terms' blend",
+        build: colored_bumps,
+    },
+    Case {
+        name: "pept_cpk",
+        about: "the 107-atom peptide of pymol-data, one term per atom, CPK colours by element",
+        build: pept_cpk,
+    },
+];
+
+fn colored_bumps() -> (Scene, View) {
+    let (mut s, v) = bumps_and_dents();
+    let n = s.objects[0].form.perturbations.len();
+    let palette = [[0.9, 0.1, 0.1], [0.1, 0.8, 0.2], [0.1, 0.2, 0.9]];
+    s.objects[0].form.colors = Some((0..n).map(|k| palette[k % 3]).collect());
+    s.name = "colored_bumps".into();
+    (s, v)
+}
+
+fn pept_cpk() -> (Scene, View) {
+    let scene = fbs_core::molecule::load(
+        std::path::Path::new(PEPT_PDB),
+        &fbs_core::molecule::Options::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e} (install Debian's pymol-data: .ci/test does)"));
+    (scene, view(128, 128))
 }
 
 macro_rules! cases {

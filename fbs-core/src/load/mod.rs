@@ -134,11 +134,15 @@ fn builtin_names() -> String {
         .join(", ")
 }
 
-/// Load a scene from the CLI's SCENE argument: a path to an existing file, or any path ending
-/// in `.toml`, is read as a scene file (the scene is named after the file stem); anything else
+/// Load a scene from the CLI's SCENE argument: a structure file (`.pdb`, `.ent`, `.cif`,
+/// `.mmcif`: [`crate::molecule`] with the default options); a path to an existing file, or
+/// any path ending in `.toml`, is read as a scene file (the scene is named after the file stem); anything else
 /// is looked up among the built-in scenes (`sphere`, `paper-N`, `bumps-N`).
 pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
     let path = Path::new(arg);
+    if crate::molecule::Format::of_path(arg).is_some() {
+        return crate::molecule::load(path, &crate::molecule::Options::default());
+    }
     if path.is_file() || arg.ends_with(".toml") {
         return load_scene_file(path);
     }
@@ -152,6 +156,10 @@ pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
 /// built-in scenes are static.
 pub fn load_animated(arg: &str) -> Result<AnimatedScene, SceneError> {
     let path = Path::new(arg);
+    if crate::molecule::Format::of_path(arg).is_some() {
+        let s = crate::molecule::load(path, &crate::molecule::Options::default())?;
+        return Ok(AnimatedScene::from_scene(s));
+    }
     if path.is_file() || arg.ends_with(".toml") {
         let (text, file, name) = read_scene_file(path)?;
         return parse_animated(&text, &file, &name);
@@ -186,28 +194,36 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
 
 /// The text of a scene file, the file as named in messages, and the scene name (the stem).
 fn read_scene_file(path: &Path) -> Result<(String, String, String), SceneError> {
+    read_text_file(path, "scene file")
+}
+
+/// The text of a file that `what` names in messages ("scene file", "structure file"), at
+/// most [`MAX_FILE_BYTES`] of UTF-8, the file as named in messages, and its stem.
+pub(crate) fn read_text_file(
+    path: &Path,
+    what: &str,
+) -> Result<(String, String, String), SceneError> {
     let file = path.display().to_string();
     let fail = |m: String| SceneError::new(m).with_file(file.clone());
     let meta = std::fs::metadata(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
-            fail("no such scene file".into()).with_hint(
-                "SCENE is a path to a .toml file or a built-in scene: sphere, paper-N, bumps-N",
+            fail(format!("no such {what}")).with_hint(
+                "SCENE is a path to a .toml or structure (.pdb, .cif) file or a built-in scene: sphere, paper-N, bumps-N",
             )
         } else {
-            fail(format!("cannot read the scene file: {e}"))
+            fail(format!("cannot read the {what}: {e}"))
         }
     })?;
     if meta.is_dir() {
-        return Err(fail("is a directory, not a scene file".into()));
+        return Err(fail(format!("is a directory, not a {what}")));
     }
     if meta.len() > MAX_FILE_BYTES as u64 {
         return Err(fail(format!(
-            "the scene file is too large: {} bytes (at most {MAX_FILE_BYTES})",
+            "the {what} is too large: {} bytes (at most {MAX_FILE_BYTES})",
             meta.len()
         )));
     }
-    let bytes =
-        std::fs::read(path).map_err(|e| fail(format!("cannot read the scene file: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read the {what}: {e}")))?;
     let text = match String::from_utf8(bytes) {
         Ok(t) => t,
         Err(e) => {
@@ -215,7 +231,7 @@ fn read_scene_file(path: &Path) -> Result<(String, String, String), SceneError> 
             let bytes = e.as_bytes();
             let prefix = std::str::from_utf8(&bytes[..good]).unwrap_or("");
             let (line, col) = scene::line_col(prefix, good);
-            return Err(fail("the scene file is not valid UTF-8".into()).at(line, col));
+            return Err(fail(format!("the {what} is not valid UTF-8")).at(line, col));
         }
     };
     let name = path

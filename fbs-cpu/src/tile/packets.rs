@@ -151,7 +151,20 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 .queue
                 .as_mut()
                 .expect("packets shade through the queue");
-            write_lane(self.out.sink, queue, shared.albedo, p, res, k);
+            let albedo = match &self.scene.term_colors {
+                None => shared.albedo,
+                // The packets' rays run along -z from (x, y, z).
+                Some(colors) => {
+                    let x = [p.x[k], p.y[k], p.z - res.t[k]];
+                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), shared.albedo);
+                    for r in shared.perts {
+                        let c = colors[self.scene.pert_index(r)];
+                        paint.add_q(r.f, crate::hit::pert_value(r, x), c);
+                    }
+                    paint.albedo(shared.albedo)
+                }
+            };
+            write_lane(self.out.sink, queue, albedo, p, res, k);
             self.open.bits.clear(p.idx[k] as usize);
             self.open.count -= 1;
             self.out.hits += 1;

@@ -173,8 +173,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
-            let albedo = sink.scene.objects[h.object as usize].color;
-            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, albedo);
+            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, h.albedo);
         } else {
             sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
         }

@@ -108,7 +108,8 @@ impl Reference {
                 let h = describe(scene, &ray, hit);
                 frame.depth[i] = h.t as f32;
                 frame.normals[i] = h.normal.map(|v| v as f32);
-                let albedo = scene.objects[h.object as usize].color;
+                // The object's colour, or its terms' colours blended at the hit.
+                let albedo = scene.albedo(h.object, ray.at(h.t));
                 let view_dir = ray.dir.map(|v| -v);
                 frame.rgba[i] = to_rgba8(shade(albedo, h.normal, view_dir, &scene.lights));
                 pixels[i] = Some(h);
