@@ -5,6 +5,7 @@
 mod animate;
 mod backends;
 mod camera;
+mod import;
 mod render;
 mod stats;
 mod textfile;
@@ -41,8 +42,8 @@ impl CliError {
     about = "Fast ray casting of function-based surfaces (quadrics with perturbation functions)",
     long_about = "Fast ray casting of function-based surfaces: free forms F' = F + sum f_i R_i built from \
 quadrics and perturbation functions, combined by set operations, rendered by recursive subdivision of \
-the view volume with a Taylor-expansion bound.\n\nSCENE is a path to a .toml scene file (docs/scene-format.md) \
-or a built-in scene name (see `fbs scenes`)."
+the view volume with a Taylor-expansion bound.\n\nSCENE is a path to a .toml scene file (docs/scene-format.md), \
+a structure file (.pdb, .ent, .cif, .mmcif: docs/molecules.md) or a built-in scene name (see `fbs scenes`)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -59,9 +60,11 @@ enum Command {
     View(view::ViewArgs),
     /// Validate and summarise a scene (objects, perturbations, its size in bytes).
     Check {
-        /// Scene file (.toml) or built-in scene name.
+        /// Scene file (.toml), structure file (.pdb, .cif) or built-in scene name.
         scene: String,
     },
+    /// Write a structure file (PDB, mmCIF) as the equivalent scene file, for editing.
+    Import(import::ImportArgs),
     /// List the built-in scenes.
     Scenes,
     /// List the backends, whether each can run here, and on which device.
@@ -112,6 +115,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Animate(args) => animate::animate(args),
         Command::View(args) => view::view(args),
         Command::Check { scene } => render::check(&scene),
+        Command::Import(args) => import::import(args),
         Command::Scenes => {
             for (name, what) in fbs_core::builtin::LIST {
                 println!("{name:<10} {what}");

@@ -25,6 +25,7 @@ pub const MAX_OBJECTS: usize = 1024;
 /// Largest scene file accepted, in bytes.
 pub const MAX_FILE_BYTES: usize = 64 << 20;
 
+mod molecule;
 mod tracks;
 
 /// 1-based line and column (in characters) of a byte offset.
@@ -797,13 +798,20 @@ impl<'a> Ctx<'a> {
                     ));
                 }
                 self.perturbations += 1;
-                self.check_keys(p, &["quadric", "form_factor"])?;
+                self.check_keys(p, &["quadric", "form_factor", "color"])?;
                 let qn = p.get("quadric").ok_or_else(|| {
                     self.missing(p, "quadric", "a perturbation needs its quadric Q")
                 })?;
                 let quadric = self.quadric(qn, &p.child("quadric"), p.key_span("quadric"))?;
                 let form_factor =
                     self.req_num(p, "form_factor", "a perturbation needs its form factor f")?;
+                if let Some(c) = self.color(p, "color")? {
+                    // Perturbations before the first coloured one have the object's colour.
+                    let n = form.perturbations.len();
+                    form.colors.get_or_insert_with(|| vec![color; n]).push(c);
+                } else if let Some(cs) = &mut form.colors {
+                    cs.push(color);
+                }
                 form.perturbations.push(Perturbation {
                     quadric,
                     form_factor,
@@ -1001,11 +1009,21 @@ fn walk(
         span: None,
         path: String::new(),
     };
-    ctx.check_keys(&root, &["render", "camera", "light", "object", "scene"])?;
+    ctx.check_keys(
+        &root,
+        &["render", "camera", "light", "object", "molecule", "scene"],
+    )?;
     let render = ctx.render(&root)?;
     let camera = ctx.camera(&root)?;
     let lights = ctx.lights(&root)?;
-    let (objects, sources) = ctx.objects(&root)?;
+    let molecule = ctx.molecule(&root)?;
+    let (mut objects, mut sources) = match (&molecule, root.get("object")) {
+        (Some(_), None) => (Vec::new(), Vec::new()),
+        _ => ctx.objects(&root)?,
+    };
+    if let Some(m) = molecule {
+        ctx.add_molecule(m, &mut objects, &mut sources)?;
+    }
     let (mut combine, bounds) = ctx.scene_table(&root, &objects)?;
     if combine.is_none() && sources.contains(&true) {
         // morph sources take no part in the default union

@@ -152,6 +152,33 @@ pub struct Structure {
     pub chains: Vec<Chain>,
 }
 
+/// One atom's term in scene units: `Q = radius² - |X - center|²`, form factor, colour.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Term {
+    /// The atom's centre (scene units).
+    pub center: Vec3,
+    /// The support radius, the blend factor times the van der Waals radius (scene units).
+    pub radius: f64,
+    /// The form factor `c / ((b² - 1) r²)³`.
+    pub form_factor: f64,
+    /// Its colour (linear RGB).
+    pub color: Vec3,
+}
+
+/// One chain's object: its name, colour, whether the terms carry their own colours, the
+/// terms.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainTerms {
+    /// `chain_ID`.
+    pub name: String,
+    /// The object's colour.
+    pub color: Vec3,
+    /// Whether the terms' colours are per-term colours (else the object has one colour).
+    pub term_colors: bool,
+    /// The atoms' terms.
+    pub terms: Vec<Term>,
+}
+
 /// Residue names of waters.
 const WATERS: &[&str] = &["HOH", "WAT", "H2O", "DOD", "D2O", "TIP", "TIP3", "SOL"];
 
@@ -167,8 +194,8 @@ impl Atom {
     }
 }
 
-/// Read a structure from the text of a PDB or mmCIF file. `file` names it in errors; an error
-/// gives the line where the parser locates it.
+/// Read a structure from the text of a PDB or mmCIF file (of a PDB file only the coordinate
+/// records). `file` names it in errors; an error gives the line where the parser locates it.
 pub fn read(text: &str, file: &str, format: Format) -> Result<Structure, SceneError> {
     let mut opts = pdbtbx::ReadOptions::new();
     opts.set_format(match format {
@@ -176,7 +203,18 @@ pub fn read(text: &str, file: &str, format: Format) -> Result<Structure, SceneEr
         Format::Mmcif => pdbtbx::Format::Mmcif,
     })
     .set_level(pdbtbx::StrictnessLevel::Loose)
-    .set_only_first_model(true);
+    .set_only_first_model(true)
+    // Only the coordinate records (ATOM, HETATM, MODEL, TER, END): a surface needs nothing
+    // else, and the other records of real files often break pdbtbx's stricter checks.
+    .set_only_atomic_coords(true);
+    let fixed;
+    let text = match format {
+        Format::Pdb => {
+            fixed = tidy_pdb(text);
+            fixed.as_str()
+        }
+        Format::Mmcif => text,
+    };
     let pdb = match opts.read_raw(BufReader::new(text.as_bytes())) {
         Ok((pdb, _warnings)) => pdb,
         Err(errors) => return Err(structure_error(&errors, file)),
@@ -206,13 +244,60 @@ pub fn read(text: &str, file: &str, format: Format) -> Result<Structure, SceneEr
                 });
             }
         }
+        let id = chain.id();
         chains.push(Chain {
-            id: chain.id().to_string(),
+            id: if id == BLANK_CHAIN { "" } else { id }.to_string(),
             atoms,
             residues,
         });
     }
     Ok(Structure { chains })
+}
+
+/// The chain id that stands for a blank one while pdbtbx reads the file.
+const BLANK_CHAIN: &str = "~";
+
+/// Two things of old or hand-made PDB files that pdbtbx misreads, mended in the coordinate
+/// records (line by line, so errors keep their lines and columns):
+/// - a blank chain id (column 22): pdbtbx puts such atoms (often the waters) into residues
+///   of other chains with the same number; they get a chain of their own ([`BLANK_CHAIN`]);
+/// - columns 73–80 that are not an element symbol and a charge (older files keep a segment
+///   id and a line number there): they are blanked, and the element comes from the atom name.
+fn tidy_pdb(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.split_inclusive('\n') {
+        let coords = line.starts_with("ATOM  ") || line.starts_with("HETATM");
+        if !coords || !line.is_ascii() {
+            out.push_str(line);
+            continue;
+        }
+        let body = line.trim_end_matches(['\n', '\r']);
+        let mut b = body.as_bytes().to_vec();
+        if b.len() > 21 && b[21] == b' ' {
+            b[21] = BLANK_CHAIN.as_bytes()[0];
+        }
+        if b.len() > 76 {
+            let field = |r: std::ops::Range<usize>| {
+                std::str::from_utf8(&b[r.start.min(b.len())..r.end.min(b.len())])
+                    .unwrap_or("")
+                    .trim()
+                    .to_string()
+            };
+            let element = field(76..78);
+            let charge = field(78..80);
+            let element_ok = element.is_empty() || pdbtbx::Element::from_symbol(&element).is_some();
+            let cb = charge.as_bytes();
+            let charge_ok = charge.is_empty()
+                || (cb.len() == 2 && cb[0].is_ascii_digit() && matches!(cb[1], b'+' | b'-'));
+            if !(element_ok && charge_ok) {
+                let end = b.len().min(80);
+                b[72..end].fill(b' ');
+            }
+        }
+        out.push_str(std::str::from_utf8(&b).expect("ASCII"));
+        out.push_str(&line[body.len()..]);
+    }
+    out
 }
 
 /// The first error that stops the parser, located at its line.
@@ -295,6 +380,35 @@ impl Structure {
     /// them, framed into [-1, 1]³ ([`FILL`]). Errors: nothing selected, bad parameters, more
     /// atoms or chains than a scene holds.
     pub fn scene(&self, name: &str, o: &Options) -> Result<Scene, SceneError> {
+        let objects = self
+            .terms(o)?
+            .into_iter()
+            .map(|c| {
+                let mut form = FreeForm::new(Quadric::constant(-o.threshold));
+                form.perturbations = c
+                    .terms
+                    .iter()
+                    .map(|t| Perturbation {
+                        quadric: Quadric::sphere(t.center, t.radius),
+                        form_factor: t.form_factor,
+                    })
+                    .collect();
+                if c.term_colors {
+                    form.colors = Some(c.terms.iter().map(|t| t.color).collect());
+                }
+                Object {
+                    name: Some(c.name),
+                    color: c.color,
+                    form,
+                }
+            })
+            .collect();
+        Ok(Scene::new(name, objects))
+    }
+
+    /// The terms of [`Self::scene`], chain by chain, in scene units (what `fbs import`
+    /// writes).
+    pub fn terms(&self, o: &Options) -> Result<Vec<ChainTerms>, SceneError> {
         if !(o.blend > 1.0 && o.blend.is_finite()) {
             return Err(SceneError::new(format!(
                 "the blend factor must be greater than 1, found {}",
@@ -345,45 +459,46 @@ impl Structure {
         let centre = [0, 1, 2].map(|j| 0.5 * (lo[j] + hi[j]));
         let side = (0..3).map(|j| hi[j] - lo[j]).fold(0.0, f64::max);
         let s = 2.0 * FILL / side;
-        let mut objects = Vec::with_capacity(chains.len());
-        let mut names: Vec<String> = Vec::new();
+        let mut out: Vec<ChainTerms> = Vec::with_capacity(chains.len());
         for (k, (chain, atoms)) in chains.iter().enumerate() {
-            let mut form = FreeForm::new(Quadric::constant(-o.threshold));
-            let mut colors = Vec::with_capacity(atoms.len());
-            for a in atoms {
-                let r = vdw_radius(&a.element) * s;
-                let m = [0, 1, 2].map(|j| (a.pos[j] - centre[j]) * s);
-                let k3 = (o.blend * o.blend - 1.0) * r * r;
-                form.perturbations.push(Perturbation {
-                    quadric: Quadric::sphere(m, o.blend * r),
-                    form_factor: o.threshold / (k3 * k3 * k3),
-                });
-                colors.push(match o.color {
-                    ColorBy::Element => linear(cpk_color(&a.element)),
-                    ColorBy::Residue => {
-                        let n = chain.residues.max(2) - 1;
-                        spectrum(a.residue_index as f64 / n as f64)
+            let terms = atoms
+                .iter()
+                .map(|a| {
+                    let r = vdw_radius(&a.element) * s;
+                    let k3 = (o.blend * o.blend - 1.0) * r * r;
+                    Term {
+                        center: [0, 1, 2].map(|j| (a.pos[j] - centre[j]) * s),
+                        radius: o.blend * r,
+                        form_factor: o.threshold / (k3 * k3 * k3),
+                        color: match o.color {
+                            ColorBy::Element => linear(cpk_color(&a.element)),
+                            ColorBy::Residue => {
+                                let n = chain.residues.max(2) - 1;
+                                spectrum(a.residue_index as f64 / n as f64)
+                            }
+                            ColorBy::Chain => {
+                                linear(tables::CHAIN_COLORS[k % tables::CHAIN_COLORS.len()])
+                            }
+                        },
                     }
-                    ColorBy::Chain => [0.0; 3],
-                });
-            }
-            let chain_color = linear(tables::CHAIN_COLORS[k % tables::CHAIN_COLORS.len()]);
-            let color = match o.color {
-                ColorBy::Chain => chain_color,
-                _ => {
-                    form.colors = Some(colors);
-                    linear(cpk_color("C"))
-                }
+                })
+                .collect();
+            let (color, term_colors) = match o.color {
+                ColorBy::Chain => (
+                    linear(tables::CHAIN_COLORS[k % tables::CHAIN_COLORS.len()]),
+                    false,
+                ),
+                _ => (linear(cpk_color("C")), true),
             };
-            let name = unique_name(&chain.id, k, &names);
-            names.push(name.clone());
-            objects.push(Object {
-                name: Some(name),
+            let taken: Vec<&str> = out.iter().map(|c| c.name.as_str()).collect();
+            out.push(ChainTerms {
+                name: unique_name(&chain.id, k, &taken),
                 color,
-                form,
+                term_colors,
+                terms,
             });
         }
-        Ok(Scene::new(name, objects))
+        Ok(out)
     }
 
     /// Number of atoms in the file (every chain, before selection).
@@ -394,13 +509,13 @@ impl Structure {
 
 /// `chain_ID` when the id is made of letters and digits and not yet taken, else `chain_K`
 /// (K the chain's position) with a suffix if needed.
-fn unique_name(id: &str, k: usize, taken: &[String]) -> String {
+fn unique_name(id: &str, k: usize, taken: &[&str]) -> String {
     let plain = format!("chain_{id}");
-    if !id.is_empty() && crate::load::is_valid_name(&plain) && !taken.contains(&plain) {
+    if !id.is_empty() && crate::load::is_valid_name(&plain) && !taken.contains(&plain.as_str()) {
         return plain;
     }
     let mut n = format!("chain_{k}");
-    while taken.contains(&n) {
+    while taken.contains(&n.as_str()) {
         n.push('_');
     }
     n
