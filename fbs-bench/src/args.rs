@@ -92,7 +92,7 @@ pub struct ScalingArgs {
     /// Also render the built-in `sphere`.
     #[arg(long)]
     pub sphere: bool,
-    /// Scene files (comma-separated .toml paths), rendered after the built-ins, each one
+    /// Scene files (comma-separated .toml or structure .pdb/.cif paths), rendered after the built-ins, each one
     /// scene named by its file stem, with its own camera (orthographic or perspective) and
     /// epsilon at --size; the peer renderers (fidget, with --features peers) render the same
     /// files. `--paper none --bumps none --scenes my.toml` renders only the file.

@@ -1,5 +1,5 @@
 //! Users' own scene files as benchmark points (`fbs-bench scaling --scenes a.toml,b.toml`,
-//! `fbs-bench accuracy --scenes sphere,my.toml`).
+//! `fbs-bench accuracy --scenes sphere,my.toml`), structure files (`1tii.pdb`) among them.
 //!
 //! A file is one scene, loaded as `fbs render` loads it ([`fbs_core::load_scene`]) and
 //! named by its file stem; it is rendered with its own camera (orthographic or perspective)
@@ -15,9 +15,11 @@ use fbs_core::{FlatScene, Scene, View};
 use crate::BenchError;
 
 /// Whether a `--scenes` entry names a scene file rather than a built-in: it ends in `.toml`
-/// or is a path to an existing file.
+/// or in a structure file's extension (`.pdb`, `.cif`, ...), or is a path to an existing file.
 pub fn is_file(entry: &str) -> bool {
-    entry.ends_with(".toml") || Path::new(entry).is_file()
+    entry.ends_with(".toml")
+        || fbs_core::molecule::Format::of_path(entry).is_some()
+        || Path::new(entry).is_file()
 }
 
 /// A scene file, loaded and checked.

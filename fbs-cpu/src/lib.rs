@@ -50,6 +50,7 @@ mod ray;
 mod render;
 mod roots;
 mod shade;
+mod solo;
 mod tile;
 
 pub use features::cpu_model;

@@ -77,6 +77,13 @@ pub(crate) fn render<B: QuadricBound>(
         shader: Shader::new(&scene.lights, fixed_view),
     };
     let jobs = Task::in_image_order(&tiles, &gaps);
+    // A union of objects on negative constant bases: tiles that only one object reaches
+    // are rendered as that object alone (`crate::solo`).
+    let solos = if per_ray {
+        None
+    } else {
+        crate::solo::Solos::new(scene)
+    };
     let work = pool.install(|| {
         jobs.par_iter()
             .enumerate()
@@ -97,6 +104,9 @@ pub(crate) fn render<B: QuadricBound>(
                         methods::render_tile::<B>(
                             scene, &rays, eps, tile, scratch, method, &sink, packets,
                         )
+                    } else if let Some((one, t)) = solos.as_ref().and_then(|s| s.pick(scene, tile))
+                    {
+                        tile::render_tile::<B>(one, &rays, eps, &t, scratch, &sink, packets)
                     } else {
                         tile::render_tile::<B>(scene, &rays, eps, tile, scratch, &sink, packets)
                     }

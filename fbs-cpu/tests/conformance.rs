@@ -33,11 +33,16 @@ mod term_colors {
     }
 
     #[test]
+    fn three_chains() {
+        run("three_chains");
+    }
+
+    #[test]
     fn every_case_has_a_test() {
         let names: Vec<&str> = fbs_tests::suite::term_color_cases()
             .iter()
             .map(|c| c.name)
             .collect();
-        assert_eq!(names, ["colored_bumps", "pept_cpk"]);
+        assert_eq!(names, ["colored_bumps", "pept_cpk", "three_chains"]);
     }
 }

@@ -69,7 +69,15 @@ static TERM_COLOR_CASES: &[Case] = &[
         about: "the 107-atom peptide of pymol-data, one term per atom, CPK colours by element",
         build: pept_cpk,
     },
+    Case {
+        name: "three_chains",
+        about: "3al1 of pymol-data: three chains (a union of three objects on the base -c), colours by residue",
+        build: three_chains,
+    },
 ];
+
+/// Where Debian's `pymol-data` puts the three-chain structure of `three_chains`.
+pub const THREE_CHAINS_PDB: &str = "/usr/share/pymol/test/dat/3al1.pdb";
 
 fn colored_bumps() -> (Scene, View) {
     let (mut s, v) = bumps_and_dents();
@@ -78,6 +86,18 @@ fn colored_bumps() -> (Scene, View) {
     s.objects[0].form.colors = Some((0..n).map(|k| palette[k % 3]).collect());
     s.name = "colored_bumps".into();
     (s, v)
+}
+
+fn three_chains() -> (Scene, View) {
+    let scene = fbs_core::molecule::load(
+        std::path::Path::new(THREE_CHAINS_PDB),
+        &fbs_core::molecule::Options {
+            color: fbs_core::molecule::ColorBy::Residue,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e} (install Debian's pymol-data: .ci/test does)"));
+    (scene, view(128, 128))
 }
 
 fn pept_cpk() -> (Scene, View) {
