@@ -1011,7 +1011,7 @@ fn walk(
     };
     ctx.check_keys(
         &root,
-        &["render", "camera", "light", "object", "molecule", "scene"],
+        &["render", "camera", "light", "object", "scene", "molecule"],
     )?;
     let render = ctx.render(&root)?;
     let camera = ctx.camera(&root)?;

@@ -262,7 +262,8 @@ const BLANK_CHAIN: &str = "~";
 /// - a blank chain id (column 22): pdbtbx puts such atoms (often the waters) into residues
 ///   of other chains with the same number; they get a chain of their own ([`BLANK_CHAIN`]);
 /// - columns 73–80 that are not an element symbol and a charge (older files keep a segment
-///   id and a line number there): they are blanked, and the element comes from the atom name.
+///   id and a line number there; newer ones may leave the element blank): they are blanked,
+///   and the element is taken from the atom name's columns 13–14, where the format puts it.
 fn tidy_pdb(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for line in text.split_inclusive('\n') {
@@ -276,22 +277,41 @@ fn tidy_pdb(text: &str) -> String {
         if b.len() > 21 && b[21] == b' ' {
             b[21] = BLANK_CHAIN.as_bytes()[0];
         }
-        if b.len() > 76 {
-            let field = |r: std::ops::Range<usize>| {
+        if b.len() > 16 {
+            let field = |b: &[u8], r: std::ops::Range<usize>| {
                 std::str::from_utf8(&b[r.start.min(b.len())..r.end.min(b.len())])
                     .unwrap_or("")
                     .trim()
                     .to_string()
             };
-            let element = field(76..78);
-            let charge = field(78..80);
-            let element_ok = element.is_empty() || pdbtbx::Element::from_symbol(&element).is_some();
+            let element = field(&b, 76..78);
+            let charge = field(&b, 78..80);
+            let element_ok =
+                !element.is_empty() && pdbtbx::Element::from_symbol(&element).is_some();
             let cb = charge.as_bytes();
             let charge_ok = charge.is_empty()
                 || (cb.len() == 2 && cb[0].is_ascii_digit() && matches!(cb[1], b'+' | b'-'));
             if !(element_ok && charge_ok) {
-                let end = b.len().min(80);
-                b[72..end].fill(b' ');
+                // The element from the atom name's first two columns (13-14), where the PDB
+                // format right-justifies it (" CA " is a carbon, "CA  " calcium; a digit
+                // there, as in "1HG1", stands before a one-letter element).
+                let name = &b[12..14];
+                let sym: String = if name[0].is_ascii_digit() || name[0] == b' ' {
+                    (name[1] as char).to_string()
+                } else {
+                    format!(
+                        "{}{}",
+                        name[0] as char,
+                        (name[1] as char).to_ascii_lowercase()
+                    )
+                };
+                b.resize(b.len().max(80), b' ');
+                b[72..80].fill(b' ');
+                let sym = sym.trim().to_ascii_uppercase();
+                if pdbtbx::Element::from_symbol(&sym).is_some() {
+                    let sb = sym.as_bytes();
+                    b[78 - sb.len()..78].copy_from_slice(sb);
+                }
             }
         }
         out.push_str(std::str::from_utf8(&b).expect("ASCII"));
@@ -594,6 +614,29 @@ END
             scene.objects[0].form.colors.as_deref(),
             Some(&[linear(0x3050F8)][..])
         );
+    }
+
+    #[test]
+    fn old_columns_and_blank_chains_are_mended() {
+        // Columns 73-80 hold a segment id and a line number; the waters have no chain id and
+        // residue numbers that chain A also has.
+        let old = "\
+ATOM      1  CA  ALA A   1       0.000   0.000   0.000  1.00  0.00      1HPV 186
+ATOM      2  N   ALA A   1       1.000   0.000   0.000  1.00  0.00      1HPV 187
+HETATM    3 CA   CA  A   2       4.000   0.000   0.000  1.00  0.00      1HPV 188
+HETATM    4  O   HOH     1       5.000   5.000   5.000  1.00  0.00           O
+END
+";
+        let s = read(old, "old.pdb", Format::Pdb).unwrap();
+        let elements: Vec<&str> = s.chains[0]
+            .atoms
+            .iter()
+            .map(|a| a.element.as_str())
+            .collect();
+        assert_eq!(elements, ["C", "N", "CA"]);
+        assert_eq!(s.chains.len(), 2);
+        assert_eq!(s.chains[1].id, "");
+        assert!(s.chains[1].atoms[0].is_water());
     }
 
     #[test]
