@@ -35,8 +35,8 @@ impl Paint {
     pub fn add(&mut self, value: f64, color: Vec3) {
         if value > 0.0 && value.is_finite() {
             self.weight += value;
-            for j in 0..3 {
-                self.rgb[j] += value * color[j];
+            for (a, c) in self.rgb.iter_mut().zip(color) {
+                *a += value * c;
             }
         }
     }

@@ -11,6 +11,8 @@
 //! [`read`] parses the file (with `pdbtbx`), [`Structure::scene`] builds the scene; docs in
 //! `docs/molecules.md`.
 
+#![allow(clippy::result_large_err)] // SceneError, as the loader's: its fields are the contract
+
 mod tables;
 
 use std::io::BufReader;
