@@ -9,14 +9,17 @@ use std::time::Instant;
 use clap::Args;
 use fbs_core::{AnimatedScene, FlatScene, Frame, Scene, View};
 
-use crate::backends::{self, Choice};
 use crate::camera::{Placement, ViewCamera};
+use crate::choose::{self, Choice};
 use crate::CliError;
 
 /// Most frames of one animation.
 pub const MAX_FRAMES: usize = 10_000;
 /// Highest `--fps`.
 pub const MAX_FPS: f64 = 1000.0;
+/// Most pixels of a GIF, over all its frames (2^30). The GIF is encoded into memory before it is
+/// written (so that a failure leaves no partial file), at up to a byte a pixel.
+pub const MAX_GIF_PIXELS: u64 = 1 << 30;
 /// The time range used for a static scene (no tracks), which has no duration of its own.
 pub const STATIC_DURATION: f64 = 1.0;
 
@@ -359,9 +362,7 @@ fn median(v: &[f64]) -> f64 {
 
 /// `fbs animate`.
 pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
-    if a.threads == Some(0) {
-        return Err(CliError::input("--threads must be at least 1"));
-    }
+    crate::render::check_threads(a.threads)?;
     if let Some(e) = a.epsilon {
         if !(e > 0.0 && e.is_finite()) {
             return Err(CliError::input(format!(
@@ -433,6 +434,16 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("{}.gif", anim.name())));
     let out = output_kind(&out_path)?;
+    let gif_pixels = size.0 as u64 * size.1 as u64 * frames as u64;
+    if matches!(out, Output::Gif(_)) && gif_pixels > MAX_GIF_PIXELS {
+        return Err(CliError::input(format!(
+            "{}: {frames} frames of {}x{} are {gif_pixels} pixels; a GIF holds at most {MAX_GIF_PIXELS} pixels over all frames \
+             (fewer --frames, a smaller --size, or a PNG sequence: -o OUT_DIR/)",
+            out_path.display(),
+            size.0,
+            size.1
+        )));
+    }
     // Every frame's scene is checked before the first is rendered, so that bad input is
     // reported at once (exit 2) and never after minutes of rendering.
     if anim.is_static() {
@@ -448,7 +459,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
         method: fbs_cpu::Method::Taylor,
         packets: None,
     };
-    let mut backend = backends::create(&choice)?;
+    let mut backend = choose::create(&choice)?;
     let mut sink = Sink::open(&out, size, a.fps)?;
     let pb = progress(frames);
     let start = Instant::now();
@@ -490,14 +501,7 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     let total_render_s: f64 = render_ms.iter().sum::<f64>() / 1e3;
     let fps_render = frames as f64 / total_render_s.max(1e-9);
     let fps_wall = frames as f64 / wall_s.max(1e-9);
-    let threads = match a.backend.as_str() {
-        "cpu" => a.threads.unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        }),
-        _ => 0,
-    };
+    let threads = choice.threads_used();
     if let Some(p) = &a.stats {
         let stats = crate::stats::AnimateStats {
             scene: anim.name(),

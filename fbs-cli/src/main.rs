@@ -3,8 +3,8 @@
 //! See `fbs --help` and docs/CLI.md for the commands.
 
 mod animate;
-mod backends;
 mod camera;
+mod choose;
 mod import;
 mod render;
 mod stats;
@@ -122,6 +122,6 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
-        Command::Backends => backends::list(),
+        Command::Backends => choose::list(),
     }
 }

@@ -76,14 +76,13 @@ pub(crate) fn render<B: QuadricBound>(
         out: FrameWriter::new(&mut bufs, view.width, background),
         shader: Shader::new(&scene.lights, fixed_view),
     };
+    // The cells where a difference reduces to its subtrahend alone are solved in the scene
+    // with every free form negated (`crate::enclose::prune`); not with per-term colours, whose
+    // blend weighs the terms' values with their own signs (`fbs_core::paint`).
+    let negated =
+        (!per_ray && scene.program.contains(&fbs_core::Op::Diff) && scene.term_colors.is_none())
+            .then(|| crate::enclose::prune::negated(scene));
     let jobs = Task::in_image_order(&tiles, &gaps);
-    // A union of objects on negative constant bases: tiles that only one object reaches
-    // are rendered as that object alone (`crate::solo`).
-    let solos = if per_ray {
-        None
-    } else {
-        crate::solo::Solos::new(scene)
-    };
     let work = pool.install(|| {
         jobs.par_iter()
             .enumerate()
@@ -104,11 +103,17 @@ pub(crate) fn render<B: QuadricBound>(
                         methods::render_tile::<B>(
                             scene, &rays, eps, tile, scratch, method, &sink, packets,
                         )
-                    } else if let Some((one, t)) = solos.as_ref().and_then(|s| s.pick(scene, tile))
-                    {
-                        tile::render_tile::<B>(one, &rays, eps, &t, scratch, &sink, packets)
                     } else {
-                        tile::render_tile::<B>(scene, &rays, eps, tile, scratch, &sink, packets)
+                        tile::render_tile::<B>(
+                            scene,
+                            negated.as_ref(),
+                            &rays,
+                            eps,
+                            tile,
+                            scratch,
+                            &sink,
+                            packets,
+                        )
                     }
                 },
             )

@@ -547,7 +547,7 @@ fn unique_name(id: &str, k: usize, taken: &[&str]) -> String {
 /// file stem). The file is read like a scene file (at most
 /// [`MAX_FILE_BYTES`](crate::load::MAX_FILE_BYTES), UTF-8).
 pub fn load(path: &std::path::Path, o: &Options) -> Result<Scene, SceneError> {
-    let (text, file, name) = crate::load::read_text_file(path, "structure file")?;
+    let (text, file, name) = crate::load::read_named_text(path, "structure file")?;
     let format = Format::of_path(&file).unwrap_or(Format::Pdb);
     read(&text, &file, format)?
         .scene(&name, o)

@@ -139,7 +139,7 @@ impl<'a> Ctx<'a> {
             .unwrap_or(std::path::Path::new(""))
             .join(rel);
         // Errors in the structure itself name the structure file and its line.
-        let (text, shown, _) = crate::load::read_text_file(&file, "structure file")?;
+        let (text, shown, _) = crate::load::read_named_text(&file, "structure file")?;
         let structure = crate::molecule::read(&text, &shown, format)?;
         let scene = structure.scene("molecule", &opts).map_err(|e| {
             let mut e2 = self.err(t.span.clone(), &t.path, e.message.clone());
