@@ -75,12 +75,13 @@ pub(crate) fn render<B: QuadricBound>(
     let sink = Output {
         out: FrameWriter::new(&mut bufs, view.width, background),
         shader: Shader::new(&scene.lights, fixed_view),
-        scene,
     };
     // The cells where a difference reduces to its subtrahend alone are solved in the scene
-    // with every free form negated (`crate::enclose::prune`).
-    let negated = (!per_ray && scene.program.contains(&fbs_core::Op::Diff))
-        .then(|| crate::enclose::prune::negated(scene));
+    // with every free form negated (`crate::enclose::prune`); not with per-term colours, whose
+    // blend weighs the terms' values with their own signs (`fbs_core::paint`).
+    let negated =
+        (!per_ray && scene.program.contains(&fbs_core::Op::Diff) && scene.term_colors.is_none())
+            .then(|| crate::enclose::prune::negated(scene));
     let jobs = Task::in_image_order(&tiles, &gaps);
     let work = pool.install(|| {
         jobs.par_iter()

@@ -136,11 +136,15 @@ fn builtin_names() -> String {
         .join(", ")
 }
 
-/// Load a scene from the CLI's SCENE argument: a path to an existing file, or any path ending
-/// in `.toml`, is read as a scene file (the scene is named after the file stem); anything else
+/// Load a scene from the CLI's SCENE argument: a structure file (`.pdb`, `.ent`, `.cif`,
+/// `.mmcif`: [`crate::molecule`] with the default options); a path to an existing file, or
+/// any path ending in `.toml`, is read as a scene file (the scene is named after the file stem); anything else
 /// is looked up among the built-in scenes (`sphere`, `paper-N`, `bumps-N`).
 pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
     let path = Path::new(arg);
+    if crate::molecule::Format::of_path(arg).is_some() {
+        return crate::molecule::load(path, &crate::molecule::Options::default());
+    }
     if path.is_file() || arg.ends_with(".toml") {
         return load_scene_file(path);
     }
@@ -154,6 +158,10 @@ pub fn load_scene(arg: &str) -> Result<Scene, SceneError> {
 /// built-in scenes are static.
 pub fn load_animated(arg: &str) -> Result<AnimatedScene, SceneError> {
     let path = Path::new(arg);
+    if crate::molecule::Format::of_path(arg).is_some() {
+        let s = crate::molecule::load(path, &crate::molecule::Options::default())?;
+        return Ok(AnimatedScene::from_scene(s));
+    }
     if path.is_file() || arg.ends_with(".toml") {
         let (text, file, name) = read_scene_file(path)?;
         return parse_animated(&text, &file, &name);
@@ -188,22 +196,32 @@ pub fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
 
 /// The text of a scene file, the file as named in messages, and the scene name (the stem).
 fn read_scene_file(path: &Path) -> Result<(String, String, String), SceneError> {
+    read_named_text(path, "scene file")
+}
+
+/// The text of a file that `what` names in messages ("scene file", "structure file"), read
+/// like a scene file (at most [`MAX_FILE_BYTES`] of UTF-8), the file as named in messages,
+/// and its stem.
+pub(crate) fn read_named_text(
+    path: &Path,
+    what: &str,
+) -> Result<(String, String, String), SceneError> {
     let file = path.display().to_string();
     let fail = |m: String| SceneError::new(m).with_file(file.clone());
-    let text = read_text_file(path, "scene file", MAX_FILE_BYTES as u64).map_err(|e| match e {
-        ReadError::NotFound { .. } => fail("no such scene file".into()).with_hint(
-            "SCENE is a path to a .toml file or a built-in scene: sphere, paper-N, bumps-N",
+    let text = read_text_file(path, what, MAX_FILE_BYTES as u64).map_err(|e| match e {
+        ReadError::NotFound { .. } => fail(format!("no such {what}")).with_hint(
+            "SCENE is a path to a .toml or structure (.pdb, .cif) file or a built-in scene: sphere, paper-N, bumps-N",
         ),
         ReadError::NotRegular { kind, .. } => {
-            fail(format!("the scene file is {kind}, not a regular file"))
+            fail(format!("the {what} is {kind}, not a regular file"))
         }
         ReadError::TooLarge { max_bytes, .. } => fail(format!(
-            "the scene file is too large: more than {max_bytes} bytes (at most {max_bytes})"
+            "the {what} is too large: more than {max_bytes} bytes (at most {max_bytes})"
         )),
         ReadError::NotUtf8 { line, column, .. } => {
-            fail("the scene file is not valid UTF-8".into()).at(line, column)
+            fail(format!("the {what} is not valid UTF-8")).at(line, column)
         }
-        ReadError::Io { reason, .. } => fail(format!("cannot read the scene file: {reason}")),
+        ReadError::Io { reason, .. } => fail(format!("cannot read the {what}: {reason}")),
     })?;
     let name = path
         .file_stem()
