@@ -7,7 +7,8 @@
 
 use fbs_core::bound::{enclose_scene, Cell, IntervalMethod, PaperTaylorMethod, TaylorMethod};
 use fbs_core::builtin::SplitMix64;
-use fbs_core::{Affine, FlatScene, FreeForm, Object, Quadric, Scene};
+use fbs_core::glam::DVec3;
+use fbs_core::{affine_from_srt, FlatScene, FreeForm, Object, Quadric, Scene};
 
 fn sampled_range(s: &FlatScene, c: &Cell, rng: &mut SplitMix64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -21,7 +22,7 @@ fn sampled_range(s: &FlatScene, c: &Cell, rng: &mut SplitMix64) -> (f64, f64) {
                     c.center[1] + c.half[1] * f(j),
                     c.center[2] + c.half[2] * f(k),
                 ];
-                let v = s.eval(p);
+                let v = s.eval(DVec3::from_array(p));
                 lo = lo.min(v);
                 hi = hi.max(v);
             }
@@ -33,7 +34,7 @@ fn sampled_range(s: &FlatScene, c: &Cell, rng: &mut SplitMix64) -> (f64, f64) {
             c.center[1] + c.half[1] * rng.range(-1.0, 1.0),
             c.center[2] + c.half[2] * rng.range(-1.0, 1.0),
         ];
-        let v = s.eval(p);
+        let v = s.eval(DVec3::from_array(p));
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -42,11 +43,9 @@ fn sampled_range(s: &FlatScene, c: &Cell, rng: &mut SplitMix64) -> (f64, f64) {
 
 fn main() {
     let rotated = {
-        let q = Quadric::ellipsoid([0.0; 3], [0.8, 0.3, 0.5]).transformed(&Affine::from_srt(
-            [1.0; 3],
-            [30.0, 45.0, 20.0],
-            [0.0; 3],
-        ));
+        let q = Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.8, 0.3, 0.5)).transformed(
+            &affine_from_srt(DVec3::ONE, DVec3::new(30.0, 45.0, 20.0), DVec3::ZERO),
+        );
         Scene::new("rotated-ellipsoid", vec![Object::new(FreeForm::new(q))])
     };
     let scenes = [
@@ -71,12 +70,12 @@ fn main() {
                     rng.range(-0.9, 0.9),
                     rng.range(-0.9, 0.9),
                 ];
-                if flat.eval(c).abs() > 4.0 * h {
+                if flat.eval(DVec3::from_array(c)).abs() > 4.0 * h {
                     continue;
                 }
                 let cell = Cell {
-                    center: c,
-                    half: [h; 3],
+                    center: DVec3::from_array(c),
+                    half: DVec3::splat(h),
                 };
                 let (lo, hi) = sampled_range(&flat, &cell, &mut rng);
                 if hi - lo <= 0.0 {

@@ -25,7 +25,9 @@ use std::sync::Arc;
 
 use crate::load::SceneError;
 use crate::model::{Aabb, Csg, FreeForm, Object, Perturbation, Scene};
-use crate::quadric::{coef, Quadric, Vec3};
+use glam::DVec3;
+
+use crate::quadric::{coef, Quadric};
 
 /// How keyframes blend between two keys.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -60,12 +62,12 @@ impl TrackValue for f64 {
     }
 }
 
-impl TrackValue for Vec3 {
-    fn lerp(a: Vec3, b: Vec3, s: f64) -> Vec3 {
-        [0, 1, 2].map(|i| f64::lerp(a[i], b[i], s))
+impl TrackValue for DVec3 {
+    fn lerp(a: DVec3, b: DVec3, s: f64) -> DVec3 {
+        DVec3::from_array([0, 1, 2].map(|i| f64::lerp(a[i], b[i], s)))
     }
-    fn scaled_add(offset: Vec3, amplitude: Vec3, k: f64) -> Vec3 {
-        [0, 1, 2].map(|i| offset[i] + amplitude[i] * k)
+    fn scaled_add(offset: DVec3, amplitude: DVec3, k: f64) -> DVec3 {
+        offset + amplitude * k
     }
 }
 
@@ -189,7 +191,7 @@ pub enum ClipShape {
     /// The half-space `normal · X <= offset` (the `plane` shorthand).
     Plane {
         /// Outward normal of the cut face (non-zero, any length).
-        normal: Vec3,
+        normal: DVec3,
         /// Offset along the normal (in units of |normal|).
         offset: f64,
     },
@@ -206,7 +208,7 @@ pub struct Clip {
     /// Keep what lies outside the clip solid instead of inside.
     pub keep_outside: bool,
     /// The colour of the cut faces; `None`: the colour of the object being cut.
-    pub color: Option<Vec3>,
+    pub color: Option<DVec3>,
 }
 
 impl Clip {
@@ -218,7 +220,7 @@ impl Clip {
             ClipShape::Box(b) => {
                 let mut v = Vec::with_capacity(6);
                 for i in 0..3 {
-                    let mut n = [0.0; 3];
+                    let mut n = DVec3::ZERO;
                     n[i] = 1.0;
                     v.push(Quadric::plane(n, b.max[i])?);
                     n[i] = -1.0;
@@ -242,7 +244,7 @@ impl Clip {
         let mut sets: Vec<([u64; 3], usize)> = Vec::new();
         let mut leaf = |i: usize, objects: &mut Vec<Object>| -> Csg {
             let color = self.color.unwrap_or(objects[i].color);
-            let bits = color.map(f64::to_bits);
+            let bits = color.to_array().map(f64::to_bits);
             let first = match sets.iter().find(|s| s.0 == bits) {
                 Some(s) => s.1,
                 None => {
@@ -449,12 +451,15 @@ mod tests {
 
     #[test]
     fn vector_keys() {
-        let t: Track<Vec3> = Track::Keys {
-            keys: vec![(0.0, [0.0, 1.0, 2.0]), (1.0, [1.0, 1.0, 0.0])],
+        let t: Track<DVec3> = Track::Keys {
+            keys: vec![
+                (0.0, DVec3::new(0.0, 1.0, 2.0)),
+                (1.0, DVec3::new(1.0, 1.0, 0.0)),
+            ],
             ease: Ease::Linear,
         };
-        assert_eq!(t.eval(0.0), [0.0, 1.0, 2.0]);
-        assert_eq!(t.eval(1.0), [1.0, 1.0, 0.0]);
+        assert_eq!(t.eval(0.0), DVec3::new(0.0, 1.0, 2.0));
+        assert_eq!(t.eval(1.0), DVec3::new(1.0, 1.0, 0.0));
         let m = t.eval(0.25);
         assert!(close(m[0], 0.25) && close(m[1], 1.0) && close(m[2], 1.5));
     }
@@ -480,29 +485,29 @@ mod tests {
             offset: 0.0,
         };
         assert!(close(p.eval(0.0), 1.0));
-        let v: Track<Vec3> = Track::Sin {
-            amplitude: [1.0, 0.0, 2.0],
+        let v: Track<DVec3> = Track::Sin {
+            amplitude: DVec3::new(1.0, 0.0, 2.0),
             period: 4.0,
             phase: 0.0,
-            offset: [0.0, 5.0, 0.0],
+            offset: DVec3::new(0.0, 5.0, 0.0),
         };
         let a = v.eval(1.0);
         assert!(close(a[0], 1.0) && close(a[1], 5.0) && close(a[2], 2.0));
     }
 
     fn two_forms() -> (FreeForm, FreeForm) {
-        let mut a = FreeForm::new(Quadric::sphere([0.0; 3], 0.6));
+        let mut a = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.6));
         a.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.0, 0.6, 0.0], 0.2),
+            quadric: Quadric::sphere(DVec3::new(0.0, 0.6, 0.0), 0.2),
             form_factor: 1875.0,
         });
-        let mut b = FreeForm::new(Quadric::ellipsoid([0.0; 3], [0.8, 0.4, 0.5]));
+        let mut b = FreeForm::new(Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.8, 0.4, 0.5)));
         b.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.8, 0.0, 0.0], 0.25),
+            quadric: Quadric::sphere(DVec3::new(0.8, 0.0, 0.0), 0.25),
             form_factor: -900.0,
         });
         b.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.0, 0.0, 0.5], 0.2),
+            quadric: Quadric::sphere(DVec3::new(0.0, 0.0, 0.5), 0.2),
             form_factor: 500.0,
         });
         (a, b)
@@ -522,11 +527,12 @@ mod tests {
                 [0.7, 0.1, 0.1],
                 [0.0, 0.1, 0.45],
             ] {
-                let want = (1.0 - s) * a.eval(p) + s * b.eval(p);
+                let want =
+                    (1.0 - s) * a.eval(DVec3::from_array(p)) + s * b.eval(DVec3::from_array(p));
                 assert!(
-                    close(m.eval(p), want),
+                    close(m.eval(DVec3::from_array(p)), want),
                     "s {s} at {p:?}: {} vs {want}",
-                    m.eval(p)
+                    m.eval(DVec3::from_array(p))
                 );
             }
         }
@@ -538,15 +544,18 @@ mod tests {
         let o = a.offset(0.15);
         assert_eq!(o.perturbations, a.perturbations);
         for p in [[0.0, 0.0, 0.0], [0.1, 0.55, 0.0], [0.7, 0.1, 0.1]] {
-            assert!(close(o.eval(p), a.eval(p) - 0.15));
+            assert!(close(
+                o.eval(DVec3::from_array(p)),
+                a.eval(DVec3::from_array(p)) - 0.15
+            ));
         }
         // the sphere r^2 - |X|^2 offset by c is the sphere of radius sqrt(r^2 - c)
-        let s = FreeForm::new(Quadric::sphere([0.0; 3], 0.8)).offset(0.15);
-        assert!(s.eval([0.7, 0.0, 0.0]).abs() < 1e-15);
+        let s = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.8)).offset(0.15);
+        assert!(s.eval(DVec3::new(0.7, 0.0, 0.0)).abs() < 1e-15);
     }
 
     fn csg_scene() -> Scene {
-        let mk = |q: Quadric, c: Vec3| Object {
+        let mk = |q: Quadric, c: DVec3| Object {
             name: None,
             color: c,
             form: FreeForm::new(q),
@@ -554,12 +563,18 @@ mod tests {
         let mut s = Scene::new(
             "c",
             vec![
-                mk(Quadric::sphere([0.0; 3], 0.7), [1.0, 0.0, 0.0]),
-                mk(Quadric::sphere([0.0, 0.0, 0.0], 0.3), [0.0, 1.0, 0.0]),
-                mk(Quadric::sphere([0.5, 0.5, 0.0], 0.3), [0.0, 0.0, 1.0]),
+                mk(Quadric::sphere(DVec3::ZERO, 0.7), DVec3::new(1.0, 0.0, 0.0)),
                 mk(
-                    Quadric::plane([0.0, 1.0, 0.0], 0.4).unwrap(),
-                    [1.0, 1.0, 0.0],
+                    Quadric::sphere(DVec3::new(0.0, 0.0, 0.0), 0.3),
+                    DVec3::new(0.0, 1.0, 0.0),
+                ),
+                mk(
+                    Quadric::sphere(DVec3::new(0.5, 0.5, 0.0), 0.3),
+                    DVec3::new(0.0, 0.0, 1.0),
+                ),
+                mk(
+                    Quadric::plane(DVec3::new(0.0, 1.0, 0.0), 0.4).unwrap(),
+                    DVec3::new(1.0, 1.0, 0.0),
                 ),
             ],
         );
@@ -577,12 +592,14 @@ mod tests {
         s
     }
 
-    fn grid() -> Vec<Vec3> {
+    fn grid() -> Vec<DVec3> {
         let mut v = Vec::new();
         for i in 0..9 {
             for j in 0..9 {
                 for k in 0..9 {
-                    v.push([i, j, k].map(|c| -0.95 + 0.2375 * c as f64 + 0.013));
+                    v.push(DVec3::from_array(
+                        [i, j, k].map(|c| -0.95 + 0.2375 * c as f64 + 0.013),
+                    ));
                 }
             }
         }
@@ -595,12 +612,12 @@ mod tests {
         let plain = FlatScene::lower(&s).unwrap();
         let shapes = [
             ClipShape::Plane {
-                normal: [0.3, 0.0, 1.0],
+                normal: DVec3::new(0.3, 0.0, 1.0),
                 offset: 0.1,
             },
             ClipShape::Box(Aabb {
-                min: [-0.5, -0.6, -0.4],
-                max: [0.2, 0.5, 0.3],
+                min: DVec3::new(-0.5, -0.6, -0.4),
+                max: DVec3::new(0.2, 0.5, 0.3),
             }),
         ];
         for shape in shapes {
@@ -635,7 +652,7 @@ mod tests {
         let mut s = csg_scene();
         let clip = Clip {
             shape: ClipShape::Plane {
-                normal: [0.0, 0.0, 1.0],
+                normal: DVec3::new(0.0, 0.0, 1.0),
                 offset: 0.0,
             },
             keep_outside: false,
@@ -648,23 +665,29 @@ mod tests {
             ([-0.5, 0.0, 0.0], [1.0, 0.0, 0.0]),
             ([0.6, 0.55, 0.0], [0.0, 0.0, 1.0]),
         ] {
-            let smp = flat.sample(p);
+            let smp = flat.sample(DVec3::from_array(p));
             assert!(smp.value.abs() < 1e-12, "{p:?}: {smp:?}");
-            assert_eq!(flat.objects[smp.object as usize].color, color);
-            let n = flat.normal(p);
+            assert_eq!(
+                flat.objects[smp.object as usize].color,
+                DVec3::from_array(color)
+            );
+            let n = flat.normal(DVec3::from_array(p));
             assert!(close(n[2], 1.0), "{n:?}");
         }
         // an explicit colour
         let mut s = csg_scene();
         let clip = Clip {
-            color: Some([0.2, 0.2, 0.2]),
+            color: Some(DVec3::new(0.2, 0.2, 0.2)),
             ..clip
         };
         clip.apply(&mut s).unwrap();
         assert_eq!(s.objects.len(), 5);
         let flat = FlatScene::lower(&s).unwrap();
-        let smp = flat.sample([-0.5, 0.0, 0.0]);
-        assert_eq!(flat.objects[smp.object as usize].color, [0.2, 0.2, 0.2]);
+        let smp = flat.sample(DVec3::new(-0.5, 0.0, 0.0));
+        assert_eq!(
+            flat.objects[smp.object as usize].color,
+            DVec3::new(0.2, 0.2, 0.2)
+        );
     }
 
     #[test]

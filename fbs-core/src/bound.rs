@@ -19,7 +19,9 @@
 //! comparison).
 
 use crate::flat::{FlatPert, FlatScene, Op};
-use crate::quadric::{coef, Isotropic, Quadric, RayQuadratic, Vec3};
+use glam::DVec3;
+
+use crate::quadric::{coef, Isotropic, Quadric, RayQuadratic};
 
 /// A closed interval `[lo, hi]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -137,42 +139,26 @@ impl Interval {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cell {
     /// Centre P.
-    pub center: Vec3,
+    pub center: DVec3,
     /// Half-widths (>= 0) per axis.
-    pub half: Vec3,
+    pub half: DVec3,
 }
 
 impl Cell {
     /// The cell spanning two corners.
-    pub fn from_corners(min: Vec3, max: Vec3) -> Self {
+    pub fn from_corners(min: DVec3, max: DVec3) -> Self {
         Cell {
-            center: [
-                0.5 * (min[0] + max[0]),
-                0.5 * (min[1] + max[1]),
-                0.5 * (min[2] + max[2]),
-            ],
-            half: [
-                0.5 * (max[0] - min[0]),
-                0.5 * (max[1] - min[1]),
-                0.5 * (max[2] - min[2]),
-            ],
+            center: 0.5 * (min + max),
+            half: 0.5 * (max - min),
         }
     }
     /// Lower corner.
-    pub fn min(&self) -> Vec3 {
-        [
-            self.center[0] - self.half[0],
-            self.center[1] - self.half[1],
-            self.center[2] - self.half[2],
-        ]
+    pub fn min(&self) -> DVec3 {
+        self.center - self.half
     }
     /// Upper corner.
-    pub fn max(&self) -> Vec3 {
-        [
-            self.center[0] + self.half[0],
-            self.center[1] + self.half[1],
-            self.center[2] + self.half[2],
-        ]
+    pub fn max(&self) -> DVec3 {
+        self.center + self.half
     }
 }
 
@@ -205,7 +191,7 @@ fn axis_range(a: f64, g: f64, h: f64) -> Interval {
 pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
     let p = cell.center;
-    let [hx, hy, hz] = cell.half;
+    let [hx, hy, hz] = cell.half.to_array();
     let f0 = q.eval(p);
     let g = q.grad(p);
     let rx = axis_range(c[coef::XX], g[0], hx);
@@ -226,7 +212,7 @@ pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
 pub fn quadric_taylor_paper(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
     let p = cell.center;
-    let [hx, hy, hz] = cell.half;
+    let [hx, hy, hz] = cell.half.to_array();
     let f0 = q.eval(p);
     let g = q.grad(p);
     let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
@@ -419,7 +405,7 @@ pub struct CellSum(FirstOrder);
 #[derive(Clone, Copy, Debug)]
 struct FirstOrder {
     c0: f64,
-    g: Vec3,
+    g: [f64; 3],
     rest: Interval,
     d2: f64,
 }
@@ -438,7 +424,7 @@ impl FirstOrder {
 
     /// The offset `e = centre - m` of the box's centre from a sphere-shaped Q's, and Q there.
     #[inline]
-    fn centre(s: &Isotropic, cell: &Cell) -> (Vec3, f64) {
+    fn centre(s: &Isotropic, cell: &Cell) -> ([f64; 3], f64) {
         let e = [
             cell.center[0] - s.m[0],
             cell.center[1] - s.m[1],
@@ -489,7 +475,7 @@ impl CellSum {
         let t = &self.0;
         let c = &base.c;
         let p = cell.center;
-        let [hx, hy, hz] = cell.half;
+        let [hx, hy, hz] = cell.half.to_array();
         let gb = base.grad(p);
         let rx = axis_range(c[coef::XX], gb[0] + t.g[0], hx);
         let ry = axis_range(c[coef::YY], gb[1] + t.g[1], hy);
@@ -567,8 +553,8 @@ impl CellSlopeSum {
     pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
         let t = &self.0;
         let c = &base.c;
-        let [x, y, z] = cell.center;
-        let [hx, hy, hz] = cell.half;
+        let [x, y, z] = cell.center.to_array();
+        let [hx, hy, hz] = cell.half.to_array();
         // The base's slope -∂z F, linear: at the centre and its gradient.
         let s0 = -(2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z]) + t.c0;
         let g = [
@@ -854,7 +840,7 @@ pub fn enclose_program(program: &[Op], objs: &[Interval], stack: &mut Vec<Interv
 pub fn quadric_slope(q: &Quadric, cell: &Cell, dir: &[Interval; 3]) -> Interval {
     let c = &q.c;
     let g = q.grad(cell.center);
-    let [hx, hy, hz] = cell.half;
+    let [hx, hy, hz] = cell.half.to_array();
     let r = [
         2.0 * c[coef::XX].abs() * hx + c[coef::XY].abs() * hy + c[coef::XZ].abs() * hz,
         c[coef::XY].abs() * hx + 2.0 * c[coef::YY].abs() * hy + c[coef::YZ].abs() * hz,
@@ -874,8 +860,8 @@ pub fn quadric_slope(q: &Quadric, cell: &Cell, dir: &[Interval; 3]) -> Interval 
 #[inline]
 pub fn quadric_slope_minus_z(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
-    let [x, y, z] = cell.center;
-    let [hx, hy, hz] = cell.half;
+    let [x, y, z] = cell.center.to_array();
+    let [hx, hy, hz] = cell.half.to_array();
     let gz = 2.0 * c[coef::ZZ] * z + c[coef::XZ] * x + c[coef::YZ] * y + c[coef::Z];
     let rz = c[coef::XZ].abs() * hx + c[coef::YZ].abs() * hy + 2.0 * c[coef::ZZ].abs() * hz;
     Interval::new(-(gz + rz), -(gz - rz))
@@ -1192,12 +1178,11 @@ mod tests {
     fn box_case(g: &mut Rng) -> (Quadric, Cell, Vec<(Isotropic, f64)>) {
         let base = g.quadric();
         let mut cell = g.cell();
-        for h in cell.half.iter_mut() {
-            *h *= 0.2;
-        }
+        cell.half *= 0.2;
         let perts = (0..1 + (g.next() * 6.0) as usize)
             .map(|_| {
-                let c: Vec3 = std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3));
+                let c =
+                    DVec3::from_array(std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3)));
                 let s = Quadric::sphere(c, g.range(0.05, 0.6)).isotropic().unwrap();
                 let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
                 (s, f)
@@ -1208,12 +1193,12 @@ mod tests {
 
     /// `v` at every point of a 7 × 7 × 7 grid of the box (its corners, faces and inside) lies
     /// in `e`, up to rounding.
-    fn assert_encloses(cell: &Cell, e: Interval, v: impl Fn(Vec3) -> f64) {
+    fn assert_encloses(cell: &Cell, e: Interval, v: impl Fn(DVec3) -> f64) {
         for k in 0..343 {
             let t = [k % 7, k / 7 % 7, k / 49].map(|j| j as f64 / 3.0 - 1.0);
-            let v = v(std::array::from_fn(|i| {
+            let v = v(DVec3::from_array(std::array::from_fn(|i| {
                 cell.center[i] + t[i] * cell.half[i]
-            }));
+            })));
             let tol = 1e-9 * (1.0 + v.abs() + e.width());
             assert!(e.lo - tol <= v && v <= e.hi + tol, "{v} outside {e:?}");
         }
@@ -1251,11 +1236,13 @@ mod tests {
         );
         // A bump and a dent of the same support: their linear parts cancel, and what is left
         // of them (their second-order bounds) is a fraction of their ranges.
-        let base = Quadric::sphere([0.0; 3], 0.8);
-        let s = Quadric::sphere([0.1, 0.0, 0.0], 0.5).isotropic().unwrap();
+        let base = Quadric::sphere(DVec3::ZERO, 0.8);
+        let s = Quadric::sphere(DVec3::new(0.1, 0.0, 0.0), 0.5)
+            .isotropic()
+            .unwrap();
         let cell = Cell {
-            center: [0.2, 0.1, 0.0],
-            half: [0.02; 3],
+            center: DVec3::new(0.2, 0.1, 0.0),
+            half: DVec3::splat(0.02),
         };
         let q = isotropic_range(&s, &cell);
         let mut sum = CellSum::new(&cell);
@@ -1386,7 +1373,7 @@ mod tests {
             } else {
                 g.range(0.05, 40.0)
             };
-            let q = Quadric::sphere(m, r).scaled(k);
+            let q = Quadric::sphere(DVec3::from_array(m), r).scaled(k);
             let s = q.isotropic().expect("a scaled sphere is isotropic");
             let cell = g.cell();
             let (a, b) = (quadric_taylor(&q, &cell), isotropic_range(&s, &cell));
@@ -1406,11 +1393,14 @@ mod tests {
             // The line maximum: Q at the cell's x-y point nearest m, at z = m_z.
             let near =
                 |i: usize| m[i].clamp(cell.center[i] - cell.half[i], cell.center[i] + cell.half[i]);
-            let w = q.eval([near(0), near(1), m[2]]);
+            let w = q.eval(DVec3::new(near(0), near(1), m[2]));
             assert!((w - isotropic_line_max_z(&s, &cell)).abs() <= tol);
             if (0..3).all(|i| (cell.center[i] - m[i]).abs() < cell.half[i]) {
                 vertex_inside += 1;
-                assert!((b.hi - q.eval(m)).abs() <= tol, "the centre is the maximum");
+                assert!(
+                    (b.hi - q.eval(DVec3::from_array(m))).abs() <= tol,
+                    "the centre is the maximum"
+                );
             }
         }
         assert!(vertex_inside > 100, "{vertex_inside} cells held the centre");
@@ -1418,19 +1408,19 @@ mod tests {
 
     #[test]
     fn isotropic_detection() {
-        let q = Quadric::sphere([0.1, -0.2, 0.3], 0.25);
+        let q = Quadric::sphere(DVec3::new(0.1, -0.2, 0.3), 0.25);
         let s = q.isotropic().unwrap();
         assert!((s.k - 1.0).abs() < 1e-15 && (s.w - 0.0625).abs() < 1e-15);
         for p in [[0.0, 0.0, 0.0], [0.3, 0.1, -0.4]] {
-            assert!((s.eval(p) - q.eval(p)).abs() < 1e-15);
-            let (a, b) = (s.grad(p), q.grad(p));
+            assert!((s.eval(DVec3::from_array(p)) - q.eval(DVec3::from_array(p))).abs() < 1e-15);
+            let (a, b) = (s.grad(DVec3::from_array(p)), q.grad(DVec3::from_array(p)));
             assert!(
                 (0..3).all(|i| (a[i] - b[i]).abs() < 1e-15),
                 "{a:?} vs {b:?}"
             );
         }
         // Not isotropic: an ellipsoid, a cross term, an inside-out sphere.
-        assert!(Quadric::ellipsoid([0.0; 3], [0.1, 0.2, 0.3])
+        assert!(Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.1, 0.2, 0.3))
             .isotropic()
             .is_none());
         let mut c = q;
@@ -1465,24 +1455,24 @@ mod tests {
         fn cell(&mut self) -> Cell {
             let h = self.range(0.001, 0.5);
             Cell {
-                center: [
+                center: DVec3::new(
                     self.range(-1.0, 1.0),
                     self.range(-1.0, 1.0),
                     self.range(-1.0, 1.0),
-                ],
-                half: [
+                ),
+                half: DVec3::new(
                     h * self.range(0.1, 1.0),
                     h * self.range(0.1, 1.0),
                     h * self.range(0.1, 1.0),
-                ],
+                ),
             }
         }
-        fn point_in(&mut self, c: &Cell) -> Vec3 {
-            [
+        fn point_in(&mut self, c: &Cell) -> DVec3 {
+            DVec3::new(
                 c.center[0] + c.half[0] * self.range(-1.0, 1.0),
                 c.center[1] + c.half[1] * self.range(-1.0, 1.0),
                 c.center[2] + c.half[2] * self.range(-1.0, 1.0),
-            ]
+            )
         }
     }
 
@@ -1494,11 +1484,11 @@ mod tests {
                 let r = rng.range(0.1, 0.6);
                 f.perturbations.push(Perturbation {
                     quadric: Quadric::sphere(
-                        [
+                        DVec3::new(
                             rng.range(-1.0, 1.0),
                             rng.range(-1.0, 1.0),
                             rng.range(-1.0, 1.0),
-                        ],
+                        ),
                         r,
                     ),
                     form_factor: rng.range(-3.0, 3.0) / (r * r * r * r * r * r),
@@ -1548,7 +1538,7 @@ mod tests {
                     c.center[1] + if k & 2 == 0 { -c.half[1] } else { c.half[1] },
                     c.center[2] + if k & 4 == 0 { -c.half[2] } else { c.half[2] },
                 ];
-                let v = q.eval(p);
+                let v = q.eval(DVec3::from_array(p));
                 assert!(t.contains(v) || (v - t.lo).abs() < 1e-12 || (v - t.hi).abs() < 1e-12);
             }
         }
@@ -1659,19 +1649,19 @@ mod tests {
 
     #[test]
     fn dead_perturbations_drop_out() {
-        let mut f = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
+        let mut f = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.5));
         f.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.9, 0.0, 0.0], 0.05),
+            quadric: Quadric::sphere(DVec3::new(0.9, 0.0, 0.0), 0.05),
             form_factor: 1e6,
         });
         f.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([-0.5, 0.0, 0.0], 0.1),
+            quadric: Quadric::sphere(DVec3::new(-0.5, 0.0, 0.0), 0.1),
             form_factor: 1e4,
         });
         let s = FlatScene::lower(&Scene::new("d", vec![Object::new(f)])).unwrap();
         let cell = Cell {
-            center: [-0.5, 0.0, 0.0],
-            half: [0.05; 3],
+            center: DVec3::new(-0.5, 0.0, 0.0),
+            half: DVec3::splat(0.05),
         };
         let (mut out, mut objs, mut c) = (Vec::new(), Vec::new(), Counters::default());
         enclose_objects::<TaylorMethod>(&s, &cell, &[0, 1], &mut out, &mut objs, &mut c);

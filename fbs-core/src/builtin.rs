@@ -18,7 +18,9 @@
 //! with signs alternating, + first. Seed `0x00F0_5EED_0000_0002`.
 
 use crate::model::{FreeForm, Object, Perturbation, Scene};
-use crate::quadric::{norm, Quadric, Vec3};
+use glam::DVec3;
+
+use crate::quadric::Quadric;
 
 /// The largest N of `paper-N` and `bumps-N`.
 pub const MAX_N: usize = 100_000;
@@ -58,11 +60,11 @@ impl SplitMix64 {
         a + (b - a) * self.unit()
     }
     /// Uniform direction on the unit sphere (draws z, then φ).
-    pub fn direction(&mut self) -> Vec3 {
+    pub fn direction(&mut self) -> DVec3 {
         let z = self.range(-1.0, 1.0);
         let phi = self.range(0.0, std::f64::consts::TAU);
         let r = (1.0 - z * z).max(0.0).sqrt();
-        [r * phi.cos(), r * phi.sin(), z]
+        DVec3::new(r * phi.cos(), r * phi.sin(), z)
     }
 }
 
@@ -102,17 +104,20 @@ pub fn family_hint(name: &str) -> Option<String> {
 pub fn sphere() -> Scene {
     Scene::new(
         "sphere",
-        vec![Object::new(FreeForm::new(Quadric::sphere([0.0; 3], 0.8)))],
+        vec![Object::new(FreeForm::new(Quadric::sphere(
+            DVec3::ZERO,
+            0.8,
+        )))],
     )
 }
 
 /// Radii of the `paper-N` base ellipsoid.
-pub const PAPER_RADII: Vec3 = [0.7, 0.55, 0.5];
+pub const PAPER_RADII: DVec3 = DVec3::new(0.7, 0.55, 0.5);
 
 /// `paper-N` (see the module docs for the generator).
 pub fn paper(n: usize) -> Scene {
     let r = PAPER_RADII;
-    let base = Quadric::ellipsoid([0.0; 3], r);
+    let base = Quadric::ellipsoid(DVec3::ZERO, r);
     // Knud Thomsen's approximation of the ellipsoid's area.
     let p = 1.6075f64;
     let area = 4.0
@@ -130,9 +135,9 @@ pub fn paper(n: usize) -> Scene {
         let bump = rng.unit() < 0.5;
         let k =
             1.0 / ((u[0] / r[0]).powi(2) + (u[1] / r[1]).powi(2) + (u[2] / r[2]).powi(2)).sqrt();
-        let c = [u[0] * k, u[1] * k, u[2] * k];
+        let c = u * k;
         let rho = jitter * rho_n;
-        let height = 0.25 * rho * norm(base.grad(c));
+        let height = 0.25 * rho * base.grad(c).length();
         let f = if bump { height } else { -height } / rho.powi(6);
         form.perturbations.push(Perturbation {
             quadric: Quadric::sphere(c, rho),
@@ -147,14 +152,14 @@ pub fn paper(n: usize) -> Scene {
 /// `bumps-N` (see the module docs for the generator).
 pub fn bumps(n: usize) -> Scene {
     let mut rng = SplitMix64(0x00F0_5EED_0000_0002);
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.8));
     for i in 0..n {
         let u = rng.direction();
         let dist = 0.8 + rng.range(-0.05, 0.05);
         let r = rng.range(0.15, 0.30);
         let a = rng.range(0.05, 0.20);
         let f = if i % 2 == 0 { a } else { -a } / r.powi(6);
-        let c = [u[0] * dist, u[1] * dist, u[2] * dist];
+        let c = u * dist;
         form.perturbations.push(Perturbation {
             quadric: Quadric::sphere(c, r),
             form_factor: f,
@@ -162,7 +167,7 @@ pub fn bumps(n: usize) -> Scene {
     }
     let mut o = Object::new(form);
     o.name = Some("body".into());
-    o.color = [0.45, 0.6, 0.85];
+    o.color = DVec3::new(0.45, 0.6, 0.85);
     Scene::new(format!("bumps-{n}"), vec![o])
 }
 
@@ -193,6 +198,9 @@ mod tests {
         let p = &s.objects[0].form.perturbations[0];
         assert!(p.form_factor.is_finite());
         // the ellipsoid surface point plus a bump of a quarter of the largest radius stays well inside [-1, 1]^3
-        assert!(PAPER_RADII.iter().all(|r| r + 0.25 * 0.3 * 1.2 < 1.0));
+        assert!(PAPER_RADII
+            .to_array()
+            .iter()
+            .all(|r| r + 0.25 * 0.3 * 1.2 < 1.0));
     }
 }

@@ -2,32 +2,30 @@
 //! the scene bounds.
 
 use crate::model::{Aabb, Camera, Projection};
-use crate::quadric::{cross, normalize, Vec3};
+use glam::DVec3;
+
+use crate::quadric::unit;
 
 /// One primary ray `origin + t · dir` for `t` in `[tmin, tmax]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ray {
     /// Origin (orthographic: on the face z = +1; perspective: the eye).
-    pub origin: Vec3,
+    pub origin: DVec3,
     /// Direction (unit length).
-    pub dir: Vec3,
+    pub dir: DVec3,
     /// Entry parameter into the bounds.
     pub tmin: f64,
     /// Exit parameter from the bounds (`tmax < tmin`: the ray misses the bounds).
     pub tmax: f64,
     /// Outward normal of the bounding face where the ray enters (the cut-face normal).
-    pub entry_normal: Vec3,
+    pub entry_normal: DVec3,
 }
 
 impl Ray {
     /// The point at parameter t.
     #[inline]
-    pub fn at(&self, t: f64) -> Vec3 {
-        [
-            self.origin[0] + t * self.dir[0],
-            self.origin[1] + t * self.dir[1],
-            self.origin[2] + t * self.dir[2],
-        ]
+    pub fn at(&self, t: f64) -> DVec3 {
+        self.origin + t * self.dir
     }
 
     /// Whether the ray passes through the bounds.
@@ -72,10 +70,10 @@ enum Kind {
         a: f64,
     },
     Persp {
-        eye: Vec3,
-        fwd: Vec3,
-        right: Vec3,
-        up: Vec3,
+        eye: DVec3,
+        fwd: DVec3,
+        right: DVec3,
+        up: DVec3,
         tx: f64,
         ty: f64,
     },
@@ -104,8 +102,8 @@ impl RayGen {
         let (kind, bounds) = match camera.projection {
             Projection::Orthographic => {
                 let view = Aabb {
-                    min: [-aspect, -1.0, -1.0],
-                    max: [aspect, 1.0, 1.0],
+                    min: DVec3::new(-aspect, -1.0, -1.0),
+                    max: DVec3::new(aspect, 1.0, 1.0),
                 };
                 (
                     Kind::Ortho { a: aspect },
@@ -121,12 +119,12 @@ impl RayGen {
                 if !(fov_y > 0.0 && fov_y < 180.0) {
                     return Err(ViewError::BadFov(fov_y));
                 }
-                let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
-                    .ok_or(ViewError::BadCamera("eye and target coincide"))?;
-                let right = normalize(cross(fwd, up)).ok_or(ViewError::BadCamera(
+                let fwd =
+                    unit(target - eye).ok_or(ViewError::BadCamera("eye and target coincide"))?;
+                let right = unit(fwd.cross(up)).ok_or(ViewError::BadCamera(
                     "up is zero or parallel to the view direction",
                 ))?;
-                let up = cross(right, fwd);
+                let up = right.cross(fwd);
                 let ty = (fov_y.to_radians() * 0.5).tan();
                 (
                     Kind::Persp {
@@ -172,12 +170,12 @@ impl RayGen {
     /// The unclipped ray through a continuous image position (`col`, `row` in pixels; pixel
     /// centres at `c + 0.5`). Returns origin and unit direction.
     #[inline]
-    pub fn ray_at(&self, col: f64, row: f64) -> (Vec3, Vec3) {
+    pub fn ray_at(&self, col: f64, row: f64) -> (DVec3, DVec3) {
         let (w, h) = (self.width as f64, self.height as f64);
         let nx = -1.0 + 2.0 * col / w;
         let ny = 1.0 - 2.0 * row / h;
         match self.kind {
-            Kind::Ortho { a } => ([a * nx, ny, 1.0], [0.0, 0.0, -1.0]),
+            Kind::Ortho { a } => (DVec3::new(a * nx, ny, 1.0), DVec3::NEG_Z),
             Kind::Persp {
                 eye,
                 fwd,
@@ -186,12 +184,8 @@ impl RayGen {
                 tx,
                 ty,
             } => {
-                let d = [
-                    fwd[0] + nx * tx * right[0] + ny * ty * up[0],
-                    fwd[1] + nx * tx * right[1] + ny * ty * up[1],
-                    fwd[2] + nx * tx * right[2] + ny * ty * up[2],
-                ];
-                (eye, normalize(d).unwrap_or(fwd))
+                let d = fwd + nx * tx * right + ny * ty * up;
+                (eye, unit(d).unwrap_or(fwd))
             }
         }
     }
@@ -215,9 +209,10 @@ impl RayGen {
         let ny0 = 1.0 - (2.0 * r1 as f64 + 1.0) / h;
         let ny1 = 1.0 - (2.0 * r0 as f64 + 1.0) / h;
         match self.kind {
-            Kind::Ortho { a } => {
-                crate::bound::Cell::from_corners([a * nx0, ny0, 1.0 - t1], [a * nx1, ny1, 1.0 - t0])
-            }
+            Kind::Ortho { a } => crate::bound::Cell::from_corners(
+                DVec3::new(a * nx0, ny0, 1.0 - t1),
+                DVec3::new(a * nx1, ny1, 1.0 - t0),
+            ),
             Kind::Persp {
                 eye,
                 fwd,
@@ -241,8 +236,8 @@ impl RayGen {
                 let dmin = (1.0 + near(u0, u1).powi(2) + near(v0, v1).powi(2)).sqrt();
                 let dmax = (1.0 + far(u0, u1).powi(2) + far(v0, v1).powi(2)).sqrt();
                 let (s0, s1) = (t0 / dmax, t1 / dmin);
-                let mut lo = [f64::INFINITY; 3];
-                let mut hi = [f64::NEG_INFINITY; 3];
+                let mut lo = DVec3::INFINITY;
+                let mut hi = DVec3::NEG_INFINITY;
                 for (u, v) in [(u0, v0), (u1, v0), (u0, v1), (u1, v1)] {
                     for s in [s0, s1] {
                         for i in 0..3 {
@@ -333,10 +328,10 @@ impl RayGen {
 }
 
 /// Clip the ray `o + t d`, `t >= 0`, to a box (slab method), recording the entry face.
-pub fn clip(o: Vec3, d: Vec3, b: &Aabb) -> Ray {
+pub fn clip(o: DVec3, d: DVec3, b: &Aabb) -> Ray {
     let mut tmin = 0.0f64;
     let mut tmax = f64::INFINITY;
-    let mut entry_normal = [-d[0], -d[1], -d[2]];
+    let mut entry_normal = -d;
     for i in 0..3 {
         if d[i] == 0.0 {
             if o[i] < b.min[i] || o[i] > b.max[i] {
@@ -352,11 +347,11 @@ pub fn clip(o: Vec3, d: Vec3, b: &Aabb) -> Ray {
         };
         if t0 > tmin {
             tmin = t0;
-            entry_normal = [0.0; 3];
+            entry_normal = DVec3::ZERO;
             entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
         } else if t0 == tmin && tmin == 0.0 && (o[i] == b.min[i] || o[i] == b.max[i]) {
             // The origin lies on this face (the orthographic camera's z = +1).
-            entry_normal = [0.0; 3];
+            entry_normal = DVec3::ZERO;
             entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
         }
         tmax = tmax.min(t1);
@@ -379,26 +374,26 @@ mod tests {
         let g = RayGen::new(&Camera::default(), 4, 2, None).unwrap();
         let r = g.ray(0, 0);
         // a = 2: x = 2 * (-1 + 1/4) = -1.5, y = 1 - 1/2 = 0.5
-        assert_eq!(r.origin, [-1.5, 0.5, 1.0]);
-        assert_eq!(r.dir, [0.0, 0.0, -1.0]);
+        assert_eq!(r.origin, DVec3::new(-1.5, 0.5, 1.0));
+        assert_eq!(r.dir, DVec3::NEG_Z);
         assert_eq!((r.tmin, r.tmax), (0.0, 2.0));
-        assert_eq!(r.entry_normal, [0.0, 0.0, 1.0]);
+        assert_eq!(r.entry_normal, DVec3::Z);
     }
 
     #[test]
     fn perspective_rays_clip_to_cube() {
         let cam = Camera {
             projection: Projection::Perspective {
-                eye: [0.0, 0.0, 3.0],
-                target: [0.0; 3],
-                up: [0.0, 1.0, 0.0],
+                eye: DVec3::new(0.0, 0.0, 3.0),
+                target: DVec3::ZERO,
+                up: DVec3::Y,
                 fov_y: 30.0,
             },
         };
         let g = RayGen::new(&cam, 1, 1, None).unwrap();
         let r = g.ray(0, 0);
         assert!((r.tmin - 2.0).abs() < 1e-12 && (r.tmax - 4.0).abs() < 1e-12);
-        assert_eq!(r.entry_normal, [0.0, 0.0, 1.0]);
+        assert_eq!(r.entry_normal, DVec3::Z);
     }
 
     #[test]
@@ -407,9 +402,9 @@ mod tests {
             Camera::default(),
             Camera {
                 projection: Projection::Perspective {
-                    eye: [0.3, 0.4, 3.0],
-                    target: [0.0; 3],
-                    up: [0.0, 1.0, 0.0],
+                    eye: DVec3::new(0.3, 0.4, 3.0),
+                    target: DVec3::ZERO,
+                    up: DVec3::Y,
                     fov_y: 50.0,
                 },
             },
@@ -446,9 +441,9 @@ mod tests {
         assert!(RayGen::new(&Camera::default(), 0, 3, None).is_err());
         let cam = Camera {
             projection: Projection::Perspective {
-                eye: [0.0; 3],
-                target: [0.0; 3],
-                up: [0.0, 1.0, 0.0],
+                eye: DVec3::ZERO,
+                target: DVec3::ZERO,
+                up: DVec3::Y,
                 fov_y: 30.0,
             },
         };

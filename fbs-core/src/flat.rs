@@ -14,7 +14,9 @@
 //! that can reach it.
 
 use crate::model::{Aabb, Csg, Light, Scene};
-use crate::quadric::{Isotropic, Quadric, Vec3};
+use glam::DVec3;
+
+use crate::quadric::{Isotropic, Quadric};
 
 /// One object in flat form.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,7 +28,7 @@ pub struct FlatObject {
     /// Number of perturbations.
     pub count: u32,
     /// Linear RGB albedo.
-    pub color: Vec3,
+    pub color: DVec3,
 }
 
 /// One perturbation in flat form.
@@ -70,7 +72,7 @@ pub struct FlatScene {
     /// Lights.
     pub lights: Vec<Light>,
     /// Linear RGB background.
-    pub background: Vec3,
+    pub background: DVec3,
     /// Explicit scene bounds, if the scene gave any.
     pub bounds: Option<Aabb>,
 }
@@ -133,7 +135,7 @@ impl FlatScene {
 
     /// Value of one object's free form at a point.
     #[inline]
-    pub fn eval_object(&self, obj: u32, p: Vec3) -> f64 {
+    pub fn eval_object(&self, obj: u32, p: DVec3) -> f64 {
         let o = &self.objects[obj as usize];
         let mut v = o.base.eval(p);
         for r in self.object_perts(obj) {
@@ -146,17 +148,14 @@ impl FlatScene {
     }
 
     /// Gradient of one object's free form at a point.
-    pub fn grad_object(&self, obj: u32, p: Vec3) -> Vec3 {
+    pub fn grad_object(&self, obj: u32, p: DVec3) -> DVec3 {
         let o = &self.objects[obj as usize];
         let mut g = o.base.grad(p);
         for r in self.object_perts(obj) {
             let q = r.q.eval(p);
             if q > 0.0 {
                 let k = 3.0 * r.f * q * q;
-                let h = r.q.grad(p);
-                for i in 0..3 {
-                    g[i] += k * h[i];
-                }
+                g += k * r.q.grad(p);
             }
         }
         g
@@ -169,26 +168,26 @@ impl FlatScene {
     }
 
     /// The scene function (set operations applied) at a point, with its active operand.
-    pub fn sample(&self, p: Vec3) -> Sample {
+    pub fn sample(&self, p: DVec3) -> Sample {
         self.run_program(|obj| self.eval_object(obj, p))
     }
 
     /// The scene function's value at a point.
-    pub fn eval(&self, p: Vec3) -> f64 {
+    pub fn eval(&self, p: DVec3) -> f64 {
         self.sample(p).value
     }
 
     /// Unit outward normal `-∇F/|∇F|` of the active operand at a point (NaN if the gradient
     /// vanishes).
-    pub fn normal(&self, p: Vec3) -> Vec3 {
+    pub fn normal(&self, p: DVec3) -> DVec3 {
         let s = self.sample(p);
         let g = self.grad_object(s.object, p);
         let k = if s.negated { 1.0 } else { -1.0 };
-        let n = crate::quadric::norm(g);
+        let n = g.length();
         if n > 0.0 && n.is_finite() {
-            [k * g[0] / n, k * g[1] / n, k * g[2] / n]
+            k * g / n
         } else {
-            [f64::NAN; 3]
+            DVec3::NAN
         }
     }
 
@@ -288,12 +287,12 @@ mod tests {
     use crate::model::{FreeForm, Object, Perturbation};
 
     fn scene() -> Scene {
-        let mut a = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
+        let mut a = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.5));
         a.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.5, 0.0, 0.0], 0.2),
+            quadric: Quadric::sphere(DVec3::new(0.5, 0.0, 0.0), 0.2),
             form_factor: 100.0,
         });
-        let b = FreeForm::new(Quadric::sphere([0.4, 0.0, 0.0], 0.3));
+        let b = FreeForm::new(Quadric::sphere(DVec3::new(0.4, 0.0, 0.0), 0.3));
         let mut s = Scene::new("t", vec![Object::new(a), Object::new(b)]);
         s.combine = Some(Csg::Difference(
             Box::new(Csg::Object(0)),
@@ -314,11 +313,11 @@ mod tests {
             [-0.4, 0.0, 0.1],
             [0.55, 0.0, 0.0],
         ] {
-            let a = s.objects[0].form.eval(p);
-            let b = s.objects[1].form.eval(p);
-            assert_eq!(f.eval(p), a.min(-b));
+            let a = s.objects[0].form.eval(DVec3::from_array(p));
+            let b = s.objects[1].form.eval(DVec3::from_array(p));
+            assert_eq!(f.eval(DVec3::from_array(p)), a.min(-b));
         }
-        let smp = f.sample([0.4, 0.0, 0.0]);
+        let smp = f.sample(DVec3::new(0.4, 0.0, 0.0));
         assert!(smp.negated && smp.object == 1);
     }
 

@@ -19,6 +19,9 @@
 //! - output writers (PNG, NumPy `.npy`) that never leave half-written files ([`output`]).
 #![warn(missing_docs)]
 
+/// The vector and matrix types of the API (`DVec3`, `DMat3`, `DAffine3`, …), re-exported.
+pub use glam;
+
 pub mod anim;
 pub mod bound;
 pub mod builtin;
@@ -41,5 +44,5 @@ pub use load::{load_animated, load_scene, SceneError};
 pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };
-pub use quadric::{Affine, Isotropic, Quadric, RayQuadratic, Vec3};
+pub use quadric::{affine_from_srt, affine_inverse, unit, Isotropic, Quadric, RayQuadratic};
 pub use raycaster::{render_new, Frame, FrameStats, RayCaster, RenderError, View};

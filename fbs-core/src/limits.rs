@@ -300,7 +300,7 @@ fn check_quadric(q: &Quadric, what: impl Fn() -> String) -> Result<(), LimitErro
 fn check_magnitudes(s: &FlatScene) -> Result<(), LimitError> {
     for (i, o) in s.objects.iter().enumerate() {
         check_quadric(&o.base, || format!("object #{i} base"))?;
-        if !o.color.iter().all(|c| c.is_finite()) {
+        if !o.color.is_finite() {
             return Err(LimitError::NotFinite(format!("object #{i} colour")));
         }
     }
@@ -316,11 +316,11 @@ fn check_magnitudes(s: &FlatScene) -> Result<(), LimitError> {
         }
     }
     for (k, l) in s.lights.iter().enumerate() {
-        if !(l.intensity.is_finite() && l.direction.iter().all(|d| d.is_finite())) {
+        if !(l.intensity.is_finite() && l.direction.is_finite()) {
             return Err(LimitError::NotFinite(format!("light #{k}")));
         }
     }
-    if !s.background.iter().all(|c| c.is_finite()) {
+    if !s.background.is_finite() {
         return Err(LimitError::NotFinite("the background colour".into()));
     }
     Ok(())
@@ -410,6 +410,7 @@ mod tests {
     use super::*;
     use crate::flat::FlatScene;
     use crate::model::{FreeForm, Object, Perturbation, Scene};
+    use glam::DVec3;
 
     fn flat(q: Quadric, perts: &[(Quadric, f64)]) -> FlatScene {
         let mut form = FreeForm::new(q);
@@ -437,8 +438,8 @@ mod tests {
     #[test]
     fn ordinary_scenes_pass() {
         let s = flat(
-            Quadric::sphere([0.0; 3], 0.8),
-            &[(Quadric::sphere([0.0, 0.8, 0.0], 0.1), 2e5)],
+            Quadric::sphere(DVec3::ZERO, 0.8),
+            &[(Quadric::sphere(DVec3::new(0.0, 0.8, 0.0), 0.1), 2e5)],
         );
         assert_eq!(check(&s, &View::new(512, 512)), Ok(()));
         for name in [
@@ -458,7 +459,7 @@ mod tests {
     fn cubes_that_overflow_f32_are_refused() {
         // A perturbation whose Q reaches 1e13 inside the cube: Q³ = 1e39 > f32::MAX.
         let q = Quadric::constant(1e13);
-        let s = flat(Quadric::sphere([0.0; 3], 0.8), &[(q, 1.0)]);
+        let s = flat(Quadric::sphere(DVec3::ZERO, 0.8), &[(q, 1.0)]);
         let e = check(&s, &View::new(8, 8)).unwrap_err();
         assert!(
             matches!(
@@ -472,11 +473,11 @@ mod tests {
             "{e}"
         );
         // The same Q with a tiny form factor is fine...
-        let s = flat(Quadric::sphere([0.0; 3], 0.8), &[(q, 1e-6)]);
+        let s = flat(Quadric::sphere(DVec3::ZERO, 0.8), &[(q, 1e-6)]);
         assert_eq!(check(&s, &View::new(8, 8)), Ok(()));
         // ... and a Q that is never positive in the bounds contributes nothing.
         let s = flat(
-            Quadric::sphere([0.0; 3], 0.8),
+            Quadric::sphere(DVec3::ZERO, 0.8),
             &[(Quadric::constant(-1e13), 1e20)],
         );
         assert_eq!(check(&s, &View::new(8, 8)), Ok(()));
@@ -490,14 +491,14 @@ mod tests {
             Err(LimitError::Magnitude { .. })
         ));
         let s = flat(
-            Quadric::sphere([0.0; 3], 0.8),
-            &[(Quadric::sphere([0.0; 3], 0.1), -2e30)],
+            Quadric::sphere(DVec3::ZERO, 0.8),
+            &[(Quadric::sphere(DVec3::ZERO, 0.1), -2e30)],
         );
         assert!(matches!(
             check(&s, &View::new(8, 8)),
             Err(LimitError::Magnitude { .. })
         ));
-        let mut s = flat(Quadric::sphere([0.0; 3], 0.8), &[]);
+        let mut s = flat(Quadric::sphere(DVec3::ZERO, 0.8), &[]);
         let mut v = View::new(8, 8);
         v.epsilon = 1e-13;
         assert_eq!(check(&s, &v), Err(LimitError::Epsilon(1e-13)));
@@ -512,13 +513,13 @@ mod tests {
 
     #[test]
     fn hair_thin_perspective_views_are_refused() {
-        let s = flat(Quadric::sphere([0.0; 3], 0.8), &[]);
+        let s = flat(Quadric::sphere(DVec3::ZERO, 0.8), &[]);
         let mut v = View::new(8, 6);
         let persp = |fov_y| crate::Camera {
             projection: Projection::Perspective {
-                eye: [0.0, 0.0, 3.0],
-                target: [0.0; 3],
-                up: [0.0, 1.0, 0.0],
+                eye: DVec3::new(0.0, 0.0, 3.0),
+                target: DVec3::ZERO,
+                up: DVec3::new(0.0, 1.0, 0.0),
                 fov_y,
             },
         };
@@ -532,7 +533,7 @@ mod tests {
 
     #[test]
     fn malformed_programs_are_refused() {
-        let mut s = flat(Quadric::sphere([0.0; 3], 0.8), &[]);
+        let mut s = flat(Quadric::sphere(DVec3::ZERO, 0.8), &[]);
         s.program = vec![Op::Push(0), Op::Union];
         assert!(matches!(
             check(&s, &View::new(8, 8)),

@@ -2,7 +2,9 @@
 //! lights and render settings. This is what scene files load into and what
 //! [`FlatScene::lower`](crate::FlatScene::lower) flattens for the backends.
 
-use crate::quadric::{normalize, Affine, Quadric, Vec3};
+use glam::{DAffine3, DVec3};
+
+use crate::quadric::{unit, Quadric};
 
 /// A perturbation `f · R(X)`, `R = Q³` where `Q >= 0` and 0 elsewhere.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,7 +18,7 @@ pub struct Perturbation {
 impl Perturbation {
     /// Value `f · max(Q, 0)³` at a point.
     #[inline]
-    pub fn eval(&self, p: Vec3) -> f64 {
+    pub fn eval(&self, p: DVec3) -> f64 {
         let q = self.quadric.eval(p);
         if q > 0.0 {
             self.form_factor * q * q * q
@@ -27,19 +29,18 @@ impl Perturbation {
 
     /// Gradient `3 f Q² ∇Q` where `Q > 0`, else 0.
     #[inline]
-    pub fn grad(&self, p: Vec3) -> Vec3 {
+    pub fn grad(&self, p: DVec3) -> DVec3 {
         let q = self.quadric.eval(p);
         if q > 0.0 {
             let k = 3.0 * self.form_factor * q * q;
-            let g = self.quadric.grad(p);
-            [k * g[0], k * g[1], k * g[2]]
+            k * self.quadric.grad(p)
         } else {
-            [0.0; 3]
+            DVec3::ZERO
         }
     }
 
     /// The perturbation carried by an affine map (see [`Quadric::transformed`]).
-    pub fn transformed(&self, m: &Affine) -> Self {
+    pub fn transformed(&self, m: &DAffine3) -> Self {
         Perturbation {
             quadric: self.quadric.transformed(m),
             form_factor: self.form_factor,
@@ -66,24 +67,21 @@ impl FreeForm {
     }
 
     /// Value at a point.
-    pub fn eval(&self, p: Vec3) -> f64 {
+    pub fn eval(&self, p: DVec3) -> f64 {
         self.base.eval(p) + self.perturbations.iter().map(|r| r.eval(p)).sum::<f64>()
     }
 
     /// Analytic gradient at a point.
-    pub fn grad(&self, p: Vec3) -> Vec3 {
+    pub fn grad(&self, p: DVec3) -> DVec3 {
         let mut g = self.base.grad(p);
         for r in &self.perturbations {
-            let h = r.grad(p);
-            for i in 0..3 {
-                g[i] += h[i];
-            }
+            g += r.grad(p);
         }
         g
     }
 
     /// The free form carried by an affine map: base and perturbations move together.
-    pub fn transformed(&self, m: &Affine) -> Self {
+    pub fn transformed(&self, m: &DAffine3) -> Self {
         FreeForm {
             base: self.base.transformed(m),
             perturbations: self
@@ -101,13 +99,13 @@ pub struct Object {
     /// Name, used by `combine` expressions.
     pub name: Option<String>,
     /// Linear RGB albedo in [0, 1].
-    pub color: Vec3,
+    pub color: DVec3,
     /// The free form (already transformed into scene space).
     pub form: FreeForm,
 }
 
 /// Default object colour (linear RGB).
-pub const DEFAULT_COLOR: Vec3 = [0.8, 0.55, 0.35];
+pub const DEFAULT_COLOR: DVec3 = DVec3::new(0.8, 0.55, 0.35);
 
 impl Object {
     /// An unnamed object with the default colour.
@@ -156,19 +154,19 @@ impl Csg {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Light {
     /// Unit direction towards the light.
-    pub direction: Vec3,
+    pub direction: DVec3,
     /// Intensity (1 = full).
     pub intensity: f64,
 }
 
 /// The default light direction (docs/scene-format.md, `[[light]]`; before normalisation).
-pub const DEFAULT_LIGHT: Vec3 = [-0.4, 0.5, 1.0];
+pub const DEFAULT_LIGHT: DVec3 = DVec3::new(-0.4, 0.5, 1.0);
 
 impl Light {
     /// A light towards `direction` (normalised here); `None` for a zero direction.
-    pub fn new(direction: Vec3, intensity: f64) -> Option<Self> {
+    pub fn new(direction: DVec3, intensity: f64) -> Option<Self> {
         Some(Light {
-            direction: normalize(direction)?,
+            direction: unit(direction)?,
             intensity,
         })
     }
@@ -184,16 +182,16 @@ impl Default for Light {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
     /// Lower corner.
-    pub min: Vec3,
+    pub min: DVec3,
     /// Upper corner.
-    pub max: Vec3,
+    pub max: DVec3,
 }
 
 impl Aabb {
     /// The default scene bounds, the cube [-1, 1]³.
     pub const CUBE: Aabb = Aabb {
-        min: [-1.0; 3],
-        max: [1.0; 3],
+        min: DVec3::NEG_ONE,
+        max: DVec3::ONE,
     };
 
     /// Whether every side has positive length.
@@ -223,11 +221,11 @@ pub enum Projection {
     /// A pinhole camera.
     Perspective {
         /// Eye position.
-        eye: Vec3,
+        eye: DVec3,
         /// Point looked at.
-        target: Vec3,
+        target: DVec3,
         /// Up hint.
-        up: Vec3,
+        up: DVec3,
         /// Vertical field of view, degrees.
         fov_y: f64,
     },
@@ -243,7 +241,7 @@ pub struct Camera {
 impl Camera {
     /// The perspective camera at `eye` looking at `target` (`up` the up hint, `fov_y` the
     /// vertical field of view in degrees).
-    pub fn perspective(eye: Vec3, target: Vec3, up: Vec3, fov_y: f64) -> Self {
+    pub fn perspective(eye: DVec3, target: DVec3, up: DVec3, fov_y: f64) -> Self {
         Camera {
             projection: Projection::Perspective {
                 eye,
@@ -271,7 +269,7 @@ pub struct RenderSettings {
     /// Image height in pixels.
     pub height: u32,
     /// Linear RGB background.
-    pub background: Vec3,
+    pub background: DVec3,
     /// Depth precision in scene units.
     pub epsilon: f64,
 }
@@ -284,7 +282,7 @@ impl Default for RenderSettings {
         RenderSettings {
             width: 512,
             height: 512,
-            background: [0.0; 3],
+            background: DVec3::ZERO,
             epsilon: DEFAULT_EPSILON,
         }
     }

@@ -2,6 +2,8 @@
 
 use std::fmt;
 
+use glam::{DAffine3, DMat3, DVec3};
+
 /// Indices of the ten coefficients, in the order of the scene format's `coefficients` table:
 /// `xx, yy, zz, xy, xz, yz, x, y, z, c`.
 pub mod coef {
@@ -28,9 +30,6 @@ pub mod coef {
     /// Names used in scene files (`coefficients = { xx, ... }`), in index order.
     pub const NAMES: [&str; 10] = ["xx", "yy", "zz", "xy", "xz", "yz", "x", "y", "z", "c"];
 }
-
-/// A point or vector in scene space.
-pub type Vec3 = [f64; 3];
 
 /// A quadric `q(x,y,z) = xx x² + yy y² + zz z² + xy xy + xz xz + yz yz + x x + y y + z z + c`.
 ///
@@ -88,7 +87,7 @@ impl RayQuadratic {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Isotropic {
     /// The centre m (where Q is largest).
-    pub m: Vec3,
+    pub m: DVec3,
     /// The curvature k > 0.
     pub k: f64,
     /// The value at the centre, `Q(m)`.
@@ -100,20 +99,15 @@ pub struct Isotropic {
 impl Isotropic {
     /// Value at a point.
     #[inline]
-    pub fn eval(&self, p: Vec3) -> f64 {
-        let d = [p[0] - self.m[0], p[1] - self.m[1], p[2] - self.m[2]];
-        self.w - self.k * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    pub fn eval(&self, p: DVec3) -> f64 {
+        let d = p - self.m;
+        self.w - self.k * d.dot(d)
     }
 
     /// Gradient at a point, `-2k (X - m)`.
     #[inline]
-    pub fn grad(&self, p: Vec3) -> Vec3 {
-        let m2k = -2.0 * self.k;
-        [
-            m2k * (p[0] - self.m[0]),
-            m2k * (p[1] - self.m[1]),
-            m2k * (p[2] - self.m[2]),
-        ]
+    pub fn grad(&self, p: DVec3) -> DVec3 {
+        -2.0 * self.k * (p - self.m)
     }
 }
 
@@ -136,9 +130,9 @@ impl Quadric {
             return None;
         }
         let inv = 0.5 / k;
-        let m = [c[coef::X] * inv, c[coef::Y] * inv, c[coef::Z] * inv];
+        let m = DVec3::new(c[coef::X], c[coef::Y], c[coef::Z]) * inv;
         let w = self.eval(m);
-        (m.iter().all(|v| v.is_finite()) && w.is_finite()).then_some(Isotropic {
+        (m.is_finite() && w.is_finite()).then_some(Isotropic {
             m,
             k,
             w,
@@ -159,13 +153,13 @@ impl Quadric {
     }
 
     /// Sphere `r² - |X - centre|²`.
-    pub fn sphere(center: Vec3, radius: f64) -> Self {
-        Self::ellipsoid(center, [radius; 3])
+    pub fn sphere(center: DVec3, radius: f64) -> Self {
+        Self::ellipsoid(center, DVec3::splat(radius))
     }
 
     /// Ellipsoid `1 - Σ ((X_i - c_i) / r_i)²`, scaled by the squared mean radius so that its
     /// gradient has the magnitude of a sphere's of similar size (the shape is unchanged).
-    pub fn ellipsoid(center: Vec3, radii: Vec3) -> Self {
+    pub fn ellipsoid(center: DVec3, radii: DVec3) -> Self {
         let mut q = Quadric::default();
         let mut c = 0.0;
         let s = (radii[0] * radii[1] * radii[2]).abs().powf(2.0 / 3.0);
@@ -182,12 +176,8 @@ impl Quadric {
     /// Infinite cylinder of the given radius around the line through `center` along `axis`:
     /// `r² - |P|²` with P the component of `X - centre` orthogonal to the axis.
     /// Returns `None` when the axis is the zero vector.
-    pub fn cylinder(center: Vec3, axis: Vec3, radius: f64) -> Option<Self> {
-        let n = norm(axis);
-        if !(n > 0.0) || !n.is_finite() {
-            return None;
-        }
-        let u = [axis[0] / n, axis[1] / n, axis[2] / n];
+    pub fn cylinder(center: DVec3, axis: DVec3, radius: f64) -> Option<Self> {
+        let u = unit(axis)?;
         // |P|² = |D|² - (u·D)², D = X - centre: matrix I - u uᵀ.
         let mut m = [[0.0; 3]; 3];
         for (i, row) in m.iter_mut().enumerate() {
@@ -195,15 +185,16 @@ impl Quadric {
                 *v = -(if i == j { 1.0 } else { 0.0 } - u[i] * u[j]);
             }
         }
-        let mut q = Quadric::from_matrix(m, [0.0; 3], radius * radius);
+        let mut q =
+            Quadric::from_matrix(DMat3::from_cols_array_2d(&m), DVec3::ZERO, radius * radius);
         q = q.translated(center);
         Some(q)
     }
 
     /// Half-space `offset - normal · X` (inside where `normal · X <= offset`), with the normal
     /// normalised so that the value is a signed distance. Returns `None` for a zero normal.
-    pub fn plane(normal: Vec3, offset: f64) -> Option<Self> {
-        let n = norm(normal);
+    pub fn plane(normal: DVec3, offset: f64) -> Option<Self> {
+        let n = normal.length();
         if !(n > 0.0) || !n.is_finite() {
             return None;
         }
@@ -215,8 +206,9 @@ impl Quadric {
         Some(q)
     }
 
-    /// From the symmetric matrix form `Xᵀ A X + b·X + c`.
-    pub fn from_matrix(a: [[f64; 3]; 3], b: Vec3, c: f64) -> Self {
+    /// From the matrix form `Xᵀ A X + b·X + c` (A need not be symmetric).
+    pub fn from_matrix(a: DMat3, b: DVec3, c: f64) -> Self {
+        let a = a.transpose().to_cols_array_2d(); // rows: a[i][j] is row i, column j
         Quadric::new([
             a[0][0],
             a[1][1],
@@ -232,21 +224,25 @@ impl Quadric {
     }
 
     /// The symmetric matrix form `(A, b, c)` with `q = Xᵀ A X + b·X + c`.
-    pub fn to_matrix(&self) -> ([[f64; 3]; 3], Vec3, f64) {
+    pub fn to_matrix(&self) -> (DMat3, DVec3, f64) {
         let c = &self.c;
-        let a = [
+        let a = DMat3::from_cols_array_2d(&[
             [c[coef::XX], 0.5 * c[coef::XY], 0.5 * c[coef::XZ]],
             [0.5 * c[coef::XY], c[coef::YY], 0.5 * c[coef::YZ]],
             [0.5 * c[coef::XZ], 0.5 * c[coef::YZ], c[coef::ZZ]],
-        ];
-        (a, [c[coef::X], c[coef::Y], c[coef::Z]], c[coef::C])
+        ]);
+        (
+            a,
+            DVec3::new(c[coef::X], c[coef::Y], c[coef::Z]),
+            c[coef::C],
+        )
     }
 
     /// Value at a point.
     #[inline]
-    pub fn eval(&self, p: Vec3) -> f64 {
+    pub fn eval(&self, p: DVec3) -> f64 {
         let c = &self.c;
-        let [x, y, z] = p;
+        let [x, y, z] = p.to_array();
         x * (c[0] * x + c[3] * y + c[4] * z + c[6])
             + y * (c[1] * y + c[5] * z + c[7])
             + z * (c[2] * z + c[8])
@@ -255,19 +251,19 @@ impl Quadric {
 
     /// Gradient at a point.
     #[inline]
-    pub fn grad(&self, p: Vec3) -> Vec3 {
+    pub fn grad(&self, p: DVec3) -> DVec3 {
         let c = &self.c;
-        let [x, y, z] = p;
-        [
+        let [x, y, z] = p.to_array();
+        DVec3::new(
             2.0 * c[0] * x + c[3] * y + c[4] * z + c[6],
             2.0 * c[1] * y + c[3] * x + c[5] * z + c[7],
             2.0 * c[2] * z + c[4] * x + c[5] * y + c[8],
-        ]
+        )
     }
 
     /// The restriction to the ray `o + t d`: a quadratic in t.
     #[inline]
-    pub fn along(&self, o: Vec3, d: Vec3) -> RayQuadratic {
+    pub fn along(&self, o: DVec3, d: DVec3) -> RayQuadratic {
         let c = &self.c;
         let a = c[0] * d[0] * d[0]
             + c[1] * d[1] * d[1]
@@ -278,7 +274,7 @@ impl Quadric {
         let g = self.grad(o);
         RayQuadratic {
             a,
-            b: g[0] * d[0] + g[1] * d[1] + g[2] * d[2],
+            b: g.dot(d),
             c: self.eval(o),
         }
     }
@@ -305,49 +301,27 @@ impl Quadric {
     }
 
     /// The quadric moved by `t`: `q'(X) = q(X - t)`.
-    pub fn translated(&self, t: Vec3) -> Self {
-        self.transformed(&Affine::translation(t))
+    pub fn translated(&self, t: DVec3) -> Self {
+        self.transformed(&DAffine3::from_translation(t))
     }
 
     /// The quadric carried by the affine map `m`: `q'(X) = q(m⁻¹(X))`, so that the solid
     /// moves with the map. Exact (a transformed quadric is still a quadric).
-    /// The map must be invertible ([`Affine::inverse`] succeeds).
-    pub fn transformed(&self, m: &Affine) -> Self {
-        let inv = m
-            .inverse()
-            .expect("Quadric::transformed needs an invertible map");
+    /// The map must be invertible ([`affine_inverse`] succeeds).
+    pub fn transformed(&self, m: &DAffine3) -> Self {
+        let inv = affine_inverse(m).expect("Quadric::transformed needs an invertible map");
         self.pulled_back(&inv)
     }
 
-    /// `q'(X) = q(n X + k)` for the affine map `(n, k)` (the pull-back).
-    pub fn pulled_back(&self, m: &Affine) -> Self {
+    /// `q'(X) = q(n X + k)` for the affine map `X -> n X + k` (the pull-back).
+    pub fn pulled_back(&self, m: &DAffine3) -> Self {
         let (a, b, _) = self.to_matrix();
-        let n = &m.m;
-        let k = m.t;
-        // A' = nᵀ A n
-        let mut an = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                an[i][j] = (0..3).map(|l| a[i][l] * n[l][j]).sum();
-            }
-        }
-        let mut a2 = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                a2[i][j] = (0..3).map(|l| n[l][i] * an[l][j]).sum();
-            }
-        }
-        // b' = nᵀ (2 A k + b)
-        let mut w = [0.0; 3];
-        for (i, wi) in w.iter_mut().enumerate() {
-            *wi = 2.0 * (0..3).map(|l| a[i][l] * k[l]).sum::<f64>() + b[i];
-        }
-        let mut b2 = [0.0; 3];
-        for (j, bj) in b2.iter_mut().enumerate() {
-            *bj = (0..3).map(|i| n[i][j] * w[i]).sum();
-        }
-        let c2 = self.eval(k);
-        Quadric::from_matrix(a2, b2, c2)
+        let n = m.matrix3;
+        let k = m.translation;
+        // A' = nᵀ A n, b' = nᵀ (2 A k + b), c' = q(k)
+        let a2 = n.transpose() * (a * n);
+        let b2 = n.transpose() * (2.0 * (a * k) + b);
+        Quadric::from_matrix(a2, b2, self.eval(k))
     }
 
     /// The polynomial degree of the quadric (0, 1 or 2).
@@ -362,166 +336,64 @@ impl Quadric {
     }
 }
 
-/// An affine map `X -> m X + t`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Affine {
-    /// The linear part, row-major.
-    pub m: [[f64; 3]; 3],
-    /// The translation.
-    pub t: Vec3,
+/// The scene format's object transform: scale, then rotate about x, y, z (degrees), then
+/// translate.
+pub fn affine_from_srt(scale: DVec3, rotate_deg: DVec3, translate: DVec3) -> DAffine3 {
+    DAffine3::from_translation(translate)
+        * DAffine3::from_rotation_z(rotate_deg.z.to_radians())
+        * DAffine3::from_rotation_y(rotate_deg.y.to_radians())
+        * DAffine3::from_rotation_x(rotate_deg.x.to_radians())
+        * DAffine3::from_scale(scale)
 }
 
-impl Default for Affine {
-    fn default() -> Self {
-        Affine::IDENTITY
+/// The inverse map, or `None` when the linear part is singular (or not finite).
+///
+/// The cofactors are divided by the determinant, expanded along the first row (glam's
+/// `DAffine3::inverse` multiplies by the determinant's reciprocal, which rounds differently and
+/// asserts instead of failing): every transformed quadric of a scene goes through here.
+pub fn affine_inverse(a: &DAffine3) -> Option<DAffine3> {
+    let m = a.matrix3.transpose().to_cols_array_2d(); // rows
+    let d = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if !(d != 0.0) || !d.is_finite() {
+        return None;
     }
-}
-
-impl Affine {
-    /// The identity map.
-    pub const IDENTITY: Affine = Affine {
-        m: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-        t: [0.0; 3],
-    };
-
-    /// Translation by `t`.
-    pub fn translation(t: Vec3) -> Self {
-        Affine {
-            t,
-            ..Affine::IDENTITY
-        }
-    }
-
-    /// Scale by `s` per axis.
-    pub fn scale(s: Vec3) -> Self {
-        let mut m = Affine::IDENTITY;
-        for (i, si) in s.iter().enumerate() {
-            m.m[i][i] = *si;
-        }
-        m
-    }
-
-    /// Right-handed rotation by `deg` degrees about axis 0 (x), 1 (y) or 2 (z).
-    pub fn rotation(axis: usize, deg: f64) -> Self {
-        let (s, c) = deg.to_radians().sin_cos();
-        let (i, j) = match axis {
-            0 => (1, 2),
-            1 => (2, 0),
-            _ => (0, 1),
-        };
-        let mut m = Affine::IDENTITY;
-        m.m[i][i] = c;
-        m.m[i][j] = -s;
-        m.m[j][i] = s;
-        m.m[j][j] = c;
-        m
-    }
-
-    /// The scene format's object transform: scale, then rotate about x, y, z (degrees), then
-    /// translate.
-    pub fn from_srt(scale: Vec3, rotate_deg: Vec3, translate: Vec3) -> Self {
-        Affine::translation(translate)
-            .then_after(&Affine::rotation(2, rotate_deg[2]))
-            .then_after(&Affine::rotation(1, rotate_deg[1]))
-            .then_after(&Affine::rotation(0, rotate_deg[0]))
-            .then_after(&Affine::scale(scale))
-    }
-
-    /// The composition `self ∘ other` (apply `other` first).
-    pub fn then_after(&self, other: &Affine) -> Affine {
-        let mut m = [[0.0; 3]; 3];
-        for (i, row) in m.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|l| self.m[i][l] * other.m[l][j]).sum();
-            }
-        }
-        Affine {
-            m,
-            t: self.apply(other.t),
-        }
-    }
-
-    /// Apply to a point.
-    pub fn apply(&self, p: Vec3) -> Vec3 {
-        let mut r = self.t;
-        for (i, ri) in r.iter_mut().enumerate() {
-            *ri += (0..3).map(|j| self.m[i][j] * p[j]).sum::<f64>();
-        }
-        r
-    }
-
-    /// Determinant of the linear part.
-    pub fn det(&self) -> f64 {
-        let m = &self.m;
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    }
-
-    /// The inverse map, or `None` when the linear part is singular (or not finite).
-    pub fn inverse(&self) -> Option<Affine> {
-        let d = self.det();
-        if !(d != 0.0) || !d.is_finite() {
-            return None;
-        }
-        let m = &self.m;
-        let inv = [
-            [
-                (m[1][1] * m[2][2] - m[1][2] * m[2][1]) / d,
-                (m[0][2] * m[2][1] - m[0][1] * m[2][2]) / d,
-                (m[0][1] * m[1][2] - m[0][2] * m[1][1]) / d,
-            ],
-            [
-                (m[1][2] * m[2][0] - m[1][0] * m[2][2]) / d,
-                (m[0][0] * m[2][2] - m[0][2] * m[2][0]) / d,
-                (m[0][2] * m[1][0] - m[0][0] * m[1][2]) / d,
-            ],
-            [
-                (m[1][0] * m[2][1] - m[1][1] * m[2][0]) / d,
-                (m[0][1] * m[2][0] - m[0][0] * m[2][1]) / d,
-                (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / d,
-            ],
-        ];
-        let lin = Affine {
-            m: inv,
-            t: [0.0; 3],
-        };
-        let t = lin.apply(self.t);
-        Some(Affine {
-            m: inv,
-            t: [-t[0], -t[1], -t[2]],
-        })
-    }
-}
-
-/// Euclidean norm.
-#[inline]
-pub fn norm(v: Vec3) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-/// Dot product.
-#[inline]
-pub fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// Cross product.
-#[inline]
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    let inv = DMat3::from_cols_array_2d(&[
+        [
+            (m[1][1] * m[2][2] - m[1][2] * m[2][1]) / d,
+            (m[0][2] * m[2][1] - m[0][1] * m[2][2]) / d,
+            (m[0][1] * m[1][2] - m[0][2] * m[1][1]) / d,
+        ],
+        [
+            (m[1][2] * m[2][0] - m[1][0] * m[2][2]) / d,
+            (m[0][0] * m[2][2] - m[0][2] * m[2][0]) / d,
+            (m[0][2] * m[1][0] - m[0][0] * m[1][2]) / d,
+        ],
+        [
+            (m[1][0] * m[2][1] - m[1][1] * m[2][0]) / d,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) / d,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / d,
+        ],
+    ])
+    .transpose();
+    // `0 + …` keeps a zero translation's sign as it has always been (+0 before the negation).
+    Some(DAffine3::from_mat3_translation(
+        inv,
+        -(DVec3::ZERO + inv * a.translation),
+    ))
 }
 
 /// `v / |v|`, or `None` for a zero or non-finite vector.
+///
+/// Divides by the length, where glam's `try_normalize` multiplies by its reciprocal (which
+/// rounds differently): the rays, light directions and half-vectors of every frame are defined
+/// by this division.
 #[inline]
-pub fn normalize(v: Vec3) -> Option<Vec3> {
-    let n = norm(v);
+pub fn unit(v: DVec3) -> Option<DVec3> {
+    let n = v.length();
     if n > 0.0 && n.is_finite() {
-        Some([v[0] / n, v[1] / n, v[2] / n])
+        Some(v / n)
     } else {
         None
     }
@@ -537,24 +409,30 @@ mod tests {
 
     #[test]
     fn sphere_values() {
-        let q = Quadric::sphere([0.1, 0.2, 0.3], 0.5);
-        assert!(close(q.eval([0.1, 0.2, 0.3]), 0.25));
-        assert!(close(q.eval([0.6, 0.2, 0.3]), 0.0));
-        assert!(q.eval([2.0, 0.0, 0.0]) < 0.0);
+        let q = Quadric::sphere(DVec3::new(0.1, 0.2, 0.3), 0.5);
+        assert!(close(q.eval(DVec3::new(0.1, 0.2, 0.3)), 0.25));
+        assert!(close(q.eval(DVec3::new(0.6, 0.2, 0.3)), 0.0));
+        assert!(q.eval(DVec3::new(2.0, 0.0, 0.0)) < 0.0);
     }
 
     #[test]
     fn transform_moves_the_solid() {
-        let q = Quadric::ellipsoid([0.0; 3], [0.5, 0.2, 0.3]);
-        let m = Affine::from_srt([1.0, 2.0, 0.5], [10.0, 35.0, -70.0], [0.1, -0.2, 0.3]);
+        let q = Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.5, 0.2, 0.3));
+        let m = affine_from_srt(
+            DVec3::new(1.0, 2.0, 0.5),
+            DVec3::new(10.0, 35.0, -70.0),
+            DVec3::new(0.1, -0.2, 0.3),
+        );
         let t = q.transformed(&m);
         for p in [
             [0.1, 0.05, 0.0],
             [0.3, -0.1, 0.2],
             [0.49, 0.0, 0.0],
             [0.0, 0.0, 0.29],
-        ] {
-            let w = m.apply(p);
+        ]
+        .map(DVec3::from_array)
+        {
+            let w = m.transform_point3(p);
             // same sign, value scaled only by the ellipsoid's constant factor (1: pull-back)
             assert!(
                 close(t.eval(w), q.eval(p)),
@@ -567,10 +445,14 @@ mod tests {
 
     #[test]
     fn inverse_roundtrip() {
-        let m = Affine::from_srt([1.5, 0.7, 2.0], [20.0, -40.0, 77.0], [1.0, 2.0, 3.0]);
-        let inv = m.inverse().unwrap();
-        let p = [0.3, -0.7, 0.11];
-        let r = inv.apply(m.apply(p));
+        let m = affine_from_srt(
+            DVec3::new(1.5, 0.7, 2.0),
+            DVec3::new(20.0, -40.0, 77.0),
+            DVec3::new(1.0, 2.0, 3.0),
+        );
+        let inv = affine_inverse(&m).unwrap();
+        let p = DVec3::new(0.3, -0.7, 0.11);
+        let r = inv.transform_point3(m.transform_point3(p));
         for i in 0..3 {
             assert!(close(r[i], p[i]));
         }
@@ -578,23 +460,23 @@ mod tests {
 
     #[test]
     fn cylinder_and_plane() {
-        let c = Quadric::cylinder([0.0; 3], [0.0, 0.0, 2.0], 0.5).unwrap();
-        assert!(close(c.eval([0.5, 0.0, 7.0]), 0.0));
-        assert!(c.eval([0.0, 0.0, 100.0]) > 0.0);
-        let p = Quadric::plane([0.0, 2.0, 0.0], 0.5).unwrap();
-        assert!(p.eval([0.0, 0.0, 0.0]) > 0.0);
-        assert!(close(p.eval([0.0, 0.25, 0.0]), 0.0));
-        assert!(Quadric::plane([0.0; 3], 1.0).is_none());
+        let c = Quadric::cylinder(DVec3::ZERO, DVec3::new(0.0, 0.0, 2.0), 0.5).unwrap();
+        assert!(close(c.eval(DVec3::new(0.5, 0.0, 7.0)), 0.0));
+        assert!(c.eval(DVec3::new(0.0, 0.0, 100.0)) > 0.0);
+        let p = Quadric::plane(DVec3::new(0.0, 2.0, 0.0), 0.5).unwrap();
+        assert!(p.eval(DVec3::ZERO) > 0.0);
+        assert!(close(p.eval(DVec3::new(0.0, 0.25, 0.0)), 0.0));
+        assert!(Quadric::plane(DVec3::ZERO, 1.0).is_none());
     }
 
     #[test]
     fn along_matches_eval() {
         let q = Quadric::new([1.0, -2.0, 0.5, 0.3, -0.7, 0.2, 0.1, -0.4, 0.9, 0.25]);
-        let o = [0.3, 0.1, -0.2];
-        let d = [0.2, -0.5, 0.8];
+        let o = DVec3::new(0.3, 0.1, -0.2);
+        let d = DVec3::new(0.2, -0.5, 0.8);
         let r = q.along(o, d);
         for t in [-1.0, 0.0, 0.37, 2.0] {
-            let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+            let p = o + t * d;
             assert!(close(r.eval(t), q.eval(p)));
         }
     }

@@ -3,7 +3,9 @@
 //! The GPU kernel mirrors these constants; `fbs-wgpu` checks that they agree.
 
 use crate::model::Light;
-use crate::quadric::{dot, normalize, Vec3};
+use glam::DVec3;
+
+use crate::quadric::unit;
 
 /// Ambient term (fraction of the albedo).
 pub const AMBIENT: f64 = 0.12;
@@ -14,28 +16,20 @@ pub const SHININESS: i32 = 48;
 
 /// Shade a hit: `albedo (ambient + Σ I max(0, n·l)) + Σ I ks max(0, n·h)^s`, clamped to [0, 1].
 /// `view` points from the hit towards the viewer.
-pub fn shade(albedo: Vec3, normal: Vec3, view: Vec3, lights: &[Light]) -> Vec3 {
+pub fn shade(albedo: DVec3, normal: DVec3, view: DVec3, lights: &[Light]) -> DVec3 {
     let mut diffuse = AMBIENT;
     let mut spec = 0.0;
     for l in lights {
-        let ndl = dot(normal, l.direction);
+        let ndl = normal.dot(l.direction);
         if ndl > 0.0 {
             diffuse += l.intensity * ndl;
-            if let Some(h) = normalize([
-                l.direction[0] + view[0],
-                l.direction[1] + view[1],
-                l.direction[2] + view[2],
-            ]) {
-                let ndh = dot(normal, h).max(0.0);
+            if let Some(h) = unit(l.direction + view) {
+                let ndh = normal.dot(h).max(0.0);
                 spec += l.intensity * SPECULAR * ndh.powi(SHININESS);
             }
         }
     }
-    [
-        (albedo[0] * diffuse + spec).clamp(0.0, 1.0),
-        (albedo[1] * diffuse + spec).clamp(0.0, 1.0),
-        (albedo[2] * diffuse + spec).clamp(0.0, 1.0),
-    ]
+    (albedo * diffuse + spec).map(|v| v.clamp(0.0, 1.0))
 }
 
 /// Linear [0, 1] to sRGB [0, 1] (the exact transfer function).
@@ -89,7 +83,7 @@ pub fn to_srgb8(v: f64) -> u8 {
 }
 
 /// Linear RGB to an opaque sRGB RGBA8 pixel.
-pub fn to_rgba8(c: Vec3) -> [u8; 4] {
+pub fn to_rgba8(c: DVec3) -> [u8; 4] {
     [to_srgb8(c[0]), to_srgb8(c[1]), to_srgb8(c[2]), 255]
 }
 
@@ -135,8 +129,8 @@ mod tests {
     #[test]
     fn facing_light_is_brighter() {
         let l = [Light::default()];
-        let a = shade([0.5; 3], l[0].direction, [0.0, 0.0, 1.0], &l);
-        let b = shade([0.5; 3], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0], &l);
+        let a = shade(DVec3::splat(0.5), l[0].direction, DVec3::Z, &l);
+        let b = shade(DVec3::splat(0.5), DVec3::NEG_Z, DVec3::Z, &l);
         assert!(a[0] > b[0]);
         assert!((b[0] - 0.5 * AMBIENT).abs() < 1e-12);
     }

@@ -1,6 +1,7 @@
 //! Tests of the animation part of the loader (docs/scene-format.md, "Animation"): tracks,
 //! morphs, offsets and cut-aways, their errors, and the example scenes that use them.
 
+use fbs_core::glam::{DAffine3, DVec3};
 use fbs_core::load::{parse_animated, parse_scene, SceneError};
 use fbs_core::model::Csg;
 use fbs_core::{AnimatedScene, FlatScene, Quadric, Scene};
@@ -73,7 +74,7 @@ fn smooth_and_periodic_tracks() {
     assert_eq!(a.duration(), 4.0);
     let r = |t: f64, i: usize| {
         let q = a.at(t).unwrap().objects[i].form.base;
-        q.eval([0.0; 3]).sqrt()
+        q.eval(DVec3::ZERO).sqrt()
     };
     assert!(close(r(0.0, 0), 0.2));
     assert!(close(r(1.0, 0), 0.4));
@@ -84,7 +85,7 @@ fn smooth_and_periodic_tracks() {
     assert!(close(r(3.0, 1), 0.4));
     let b = anim("[[object]]\nbase = { sphere = { radius = { sin = { amplitude = 0.1, period = 1, phase = 1.5707963267948966, offset = 0.5 } } } }\n");
     assert!(close(
-        b.at(0.0).unwrap().objects[0].form.base.eval([0.0; 3]),
+        b.at(0.0).unwrap().objects[0].form.base.eval(DVec3::ZERO),
         0.36
     ));
 }
@@ -99,19 +100,20 @@ fn vector_and_component_tracks() {
     assert_eq!(a.track_count(), 7);
     assert_eq!(a.duration(), 8.0);
     let s = a.at(0.5).unwrap();
-    assert_eq!(s.objects[0].color, [0.5, 0.0, 0.5]);
+    assert_eq!(s.objects[0].color, DVec3::new(0.5, 0.0, 0.5));
     assert_eq!(s.lights[0].intensity, 0.75);
     let d = s.lights[0].direction;
     assert!(close(d[0], d[2]) && close(d[0], 0.5f64.sqrt()));
     let s = a.at(0.0).unwrap();
-    assert_eq!(s.objects[0].form.base, Quadric::sphere([0.0; 3], 0.3));
+    assert_eq!(s.objects[0].form.base, Quadric::sphere(DVec3::ZERO, 0.3));
     // t = 2: centre (0.2, 0.4, 0), radius 0.3; scaled by 2: centre (0.4, 0.8, 0), radius 0.6;
     // rotated 90 degrees about y (x, z) -> (z, -x): centre (0, 0.8, -0.4); translated by ~0
     let s = a.at(2.0).unwrap();
     let q = s.objects[0].form.base;
     let c = [0.0, 0.8, -0.4];
     assert!(
-        (q.eval(c) - 0.09).abs() < 1e-9 && q.eval([c[0] + 0.6, c[1], c[2]]).abs() < 1e-9,
+        (q.eval(DVec3::from_array(c)) - 0.09).abs() < 1e-9
+            && q.eval(DVec3::new(c[0] + 0.6, c[1], c[2])).abs() < 1e-9,
         "{q:?}"
     );
 }
@@ -233,12 +235,13 @@ fn morph_blends_and_hides_its_sources() {
         assert_eq!(s.objects[2].color, s.objects[src].color);
     }
     let s = a.at(0.25).unwrap();
-    assert_eq!(s.objects[2].color, [0.75, 0.0, 0.25]);
+    assert_eq!(s.objects[2].color, DVec3::new(0.75, 0.0, 0.25));
     assert_eq!(s.objects[2].form.perturbations.len(), 2);
     let flat = FlatScene::lower(&s).unwrap();
     for p in [[0.0, 0.0, 0.0], [0.1, 0.55, 0.0], [0.7, 0.1, 0.1]] {
-        let want = 0.75 * s.objects[0].form.eval(p) + 0.25 * s.objects[1].form.eval(p);
-        assert!(close(flat.eval(p), want));
+        let want = 0.75 * s.objects[0].form.eval(DVec3::from_array(p))
+            + 0.25 * s.objects[1].form.eval(DVec3::from_array(p));
+        assert!(close(flat.eval(DVec3::from_array(p)), want));
     }
     // with combine, the sources can be rendered too
     let s = at(&format!("{MORPH}[scene]\ncombine = \"m | a\"\n"), 0.5);
@@ -254,14 +257,14 @@ fn morph_blends_and_hides_its_sources() {
         &format!("{MORPH}color = [0, 1, 0]\ntransform = {{ translate = [0.1, 0, 0] }}\noffset = 0.01\n[[object]]\nname = \"n\"\nmorph = {{ from = \"m\", to = \"a\", s = 0.5 }}\n"),
         0.0,
     );
-    assert_eq!(s.objects[2].color, [0.0, 1.0, 0.0]);
+    assert_eq!(s.objects[2].color, DVec3::new(0.0, 1.0, 0.0));
     assert_eq!(s.combine, Some(Csg::Object(3)));
     let want = s.objects[0]
         .form
-        .transformed(&fbs_core::Affine::translation([0.1, 0.0, 0.0]))
+        .transformed(&DAffine3::from_translation(DVec3::new(0.1, 0.0, 0.0)))
         .offset(0.01);
     assert_eq!(s.objects[2].form, want);
-    assert_eq!(s.objects[3].color, [0.5, 0.5, 0.0]);
+    assert_eq!(s.objects[3].color, DVec3::new(0.5, 0.5, 0.0));
     // the morph may come before its sources
     let s = at("[[object]]\nmorph = { from = \"a\", to = \"b\", s = 1 }\n[[object]]\nname = \"a\"\nbase = \"1 - x^2\"\n[[object]]\nname = \"b\"\nbase = \"1 - y^2\"\n", 0.0);
     assert_eq!(s.objects[0].form, s.objects[2].form);
@@ -297,9 +300,9 @@ fn morph_errors_are_located() {
 fn offset_moves_the_constant_term() {
     let s = at("[[object]]\nbase = { sphere = { radius = 0.8 } }\noffset = { keys = [[0, 0.15], [1, -0.17]] }\n", 0.0);
     let q = s.objects[0].form.base;
-    assert!(close(q.eval([0.0; 3]), 0.49));
+    assert!(close(q.eval(DVec3::ZERO), 0.49));
     let s = at("[[object]]\nbase = { sphere = { radius = 0.8 } }\noffset = { keys = [[0, 0.15], [1, -0.17]] }\n", 1.0);
-    assert!(close(s.objects[0].form.base.eval([0.0; 3]), 0.81));
+    assert!(close(s.objects[0].form.base.eval(DVec3::ZERO), 0.81));
 }
 
 // ---------------------------------------------------------------- clip
@@ -309,28 +312,28 @@ fn clip_plane_and_box() {
     let s = at(&format!("{SPHERE}[scene]\nclip = {{ plane = {{ normal = [0, 0, 2], offset = {{ keys = [[0, 0.2], [1, -0.2]] }} }} }}\n"), 1.0);
     assert_eq!(s.objects.len(), 2);
     let f = FlatScene::lower(&s).unwrap();
-    assert!(f.eval([0.0, 0.0, -0.15]) > 0.0);
-    assert!(f.eval([0.0, 0.0, -0.05]) < 0.0);
-    let n = f.normal([0.0, 0.0, -0.1]);
+    assert!(f.eval(DVec3::new(0.0, 0.0, -0.15)) > 0.0);
+    assert!(f.eval(DVec3::new(0.0, 0.0, -0.05)) < 0.0);
+    let n = f.normal(DVec3::new(0.0, 0.0, -0.1));
     assert!(close(n[2], 1.0), "{n:?}");
     assert_eq!(
-        f.objects[f.sample([0.0, 0.0, -0.1]).object as usize].color,
+        f.objects[f.sample(DVec3::new(0.0, 0.0, -0.1)).object as usize].color,
         s.objects[0].color
     );
 
     let s = at(&format!("{SPHERE}[scene]\nclip = {{ box = {{ min = [0, 0, 0], max = [1, 1, 1] }}, keep = \"outside\", color = [0.1, 0.2, 0.3] }}\n"), 0.0);
     assert_eq!(s.objects.len(), 7);
     let f = FlatScene::lower(&s).unwrap();
-    assert!(f.eval([0.1, 0.1, 0.1]) < 0.0);
-    assert!(f.eval([-0.1, 0.1, 0.1]) > 0.0);
+    assert!(f.eval(DVec3::new(0.1, 0.1, 0.1)) < 0.0);
+    assert!(f.eval(DVec3::new(-0.1, 0.1, 0.1)) > 0.0);
     let p = [0.1, 0.2, 0.0];
-    assert!(f.eval(p).abs() < 1e-12);
+    assert!(f.eval(DVec3::from_array(p)).abs() < 1e-12);
     assert_eq!(
-        f.objects[f.sample(p).object as usize].color,
-        [0.1, 0.2, 0.3]
+        f.objects[f.sample(DVec3::from_array(p)).object as usize].color,
+        DVec3::new(0.1, 0.2, 0.3)
     );
     // the outward normal of the cut face points into the removed box
-    let n = f.normal(p);
+    let n = f.normal(DVec3::from_array(p));
     assert!(close(n[2], 1.0), "{n:?}");
 }
 
@@ -405,7 +408,7 @@ fn the_documented_animation_examples_hold() {
         blocks[1]
     );
     let s = at(&text, 1.0);
-    assert_eq!(s.objects[2].color, [0.6, 0.5, 0.5]);
+    assert_eq!(s.objects[2].color, DVec3::new(0.6, 0.5, 0.5));
     assert_eq!(s.combine, Some(Csg::Object(2)));
     // the clip, and its alternative
     let s = at(&format!("{SPHERE}{}", blocks[2]), 3.0);

@@ -1,6 +1,7 @@
 //! Tests of the scene loader: every error path, the shorthands, the expression expander, the
 //! combine parser and the example scenes.
 
+use fbs_core::glam::DVec3;
 use fbs_core::load::{load_scene, parse_combine, parse_quadric_expr, parse_scene, SceneError};
 use fbs_core::model::{Csg, Projection, DEFAULT_COLOR};
 use fbs_core::{FlatScene, Light, Quadric, Scene};
@@ -165,9 +166,12 @@ fn integers_are_accepted_where_floats_are_expected() {
                 [[object.perturbation]]\nquadric = { sphere = { center = [0, 0, 1], radius = 0.1 } }\nform_factor = 200000\n");
     assert_eq!(s.render.width, 512);
     assert_eq!(s.render.epsilon, 1.0);
-    assert_eq!(s.render.background, [0.0, 1.0, 0.0]);
+    assert_eq!(s.render.background, DVec3::new(0.0, 1.0, 0.0));
     assert_eq!(s.objects[0].form.perturbations[0].form_factor, 200000.0);
-    assert!(close(s.objects[0].form.base.eval([0.0, 0.0, 0.5]), 1.0));
+    assert!(close(
+        s.objects[0].form.base.eval(DVec3::new(0.0, 0.0, 0.5)),
+        1.0
+    ));
 }
 
 #[test]
@@ -377,17 +381,27 @@ fn transform_moves_base_and_perturbations() {
                 transform = { scale = [0.5, 0.25, 0.5], rotate = [0, 0, 90], translate = [0.1, 0.2, 0.3] }\n\
                 [[object.perturbation]]\nquadric = { sphere = { center = [1, 0, 0], radius = 0.5 } }\nform_factor = 3\n");
     let f = &s.objects[0].form;
-    let m = fbs_core::Affine::from_srt([0.5, 0.25, 0.5], [0.0, 0.0, 90.0], [0.1, 0.2, 0.3]);
-    let base = Quadric::sphere([0.0; 3], 1.0);
-    let pert = Quadric::sphere([1.0, 0.0, 0.0], 0.5);
+    let m = fbs_core::affine_from_srt(
+        DVec3::new(0.5, 0.25, 0.5),
+        DVec3::new(0.0, 0.0, 90.0),
+        DVec3::new(0.1, 0.2, 0.3),
+    );
+    let base = Quadric::sphere(DVec3::ZERO, 1.0);
+    let pert = Quadric::sphere(DVec3::new(1.0, 0.0, 0.0), 0.5);
     for p in PTS {
-        let w = m.apply(p);
-        assert!(close(f.base.eval(w), base.eval(p)));
-        assert!(close(f.perturbations[0].quadric.eval(w), pert.eval(p)));
+        let w = m.transform_point3(DVec3::from_array(p));
+        assert!(close(f.base.eval(w), base.eval(DVec3::from_array(p))));
+        assert!(close(
+            f.perturbations[0].quadric.eval(w),
+            pert.eval(DVec3::from_array(p))
+        ));
     }
     // scale = 0.3 is uniform
     let s = ok(&format!("{OBJ}transform = {{ scale = 0.3 }}\n"));
-    assert!(close(s.objects[0].form.base.eval([0.24, 0.0, 0.0]), 0.0));
+    assert!(close(
+        s.objects[0].form.base.eval(DVec3::new(0.24, 0.0, 0.0)),
+        0.0
+    ));
 }
 
 #[test]
@@ -401,11 +415,11 @@ fn shorthands_match_their_closed_forms() {
     let s = q("{ sphere = { center = [0.1, -0.2, 0.3], radius = 0.5 } }");
     for p in PTS {
         let d2 = (p[0] - 0.1).powi(2) + (p[1] + 0.2).powi(2) + (p[2] - 0.3).powi(2);
-        assert!(close(s.eval(p), 0.25 - d2));
+        assert!(close(s.eval(DVec3::from_array(p)), 0.25 - d2));
     }
     assert_eq!(
         q("{ sphere = { radius = 2 } }"),
-        Quadric::sphere([0.0; 3], 2.0)
+        Quadric::sphere(DVec3::ZERO, 2.0)
     );
 
     let (c, r): ([f64; 3], [f64; 3]) = ([0.2, 0.0, -0.1], [0.5, 0.25, 0.8]);
@@ -414,9 +428,9 @@ fn shorthands_match_their_closed_forms() {
     for p in PTS {
         let v: f64 = (0..3).map(|i| ((p[i] - c[i]) / r[i]).powi(2)).sum();
         assert!(
-            close(e.eval(p), k * (1.0 - v)),
+            close(e.eval(DVec3::from_array(p)), k * (1.0 - v)),
             "{} vs {}",
-            e.eval(p),
+            e.eval(DVec3::from_array(p)),
             k * (1.0 - v)
         );
     }
@@ -424,19 +438,19 @@ fn shorthands_match_their_closed_forms() {
     let cy = q("{ cylinder = { center = [0.1, 0.2, 0], axis = [0, 0, 3], radius = 0.4 } }");
     for p in PTS {
         let d2 = (p[0] - 0.1).powi(2) + (p[1] - 0.2).powi(2);
-        assert!(close(cy.eval(p), 0.16 - d2));
+        assert!(close(cy.eval(DVec3::from_array(p)), 0.16 - d2));
     }
     let cy = q("{ cylinder = { axis = [1, 1, 0], radius = 0.5 } }");
     for p in PTS {
         let along = (p[0] + p[1]) / 2f64.sqrt();
         let d2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - along * along;
-        assert!(close(cy.eval(p), 0.25 - d2));
+        assert!(close(cy.eval(DVec3::from_array(p)), 0.25 - d2));
     }
 
     let pl = q("{ plane = { normal = [0, 2, 0], offset = 0.5 } }");
     for p in PTS {
         // inside where normal . X <= offset; the value is a signed distance to y = 0.25
-        assert!(close(pl.eval(p), 0.25 - p[1]));
+        assert!(close(pl.eval(DVec3::from_array(p)), 0.25 - p[1]));
     }
 
     let co = q("{ coefficients = { xx = 1, yy = 2, zz = 3, xy = 4, xz = 5, yz = 6, x = 7, y = 8, z = 9, c = 10 } }");
@@ -456,7 +470,7 @@ fn shorthands_match_their_closed_forms() {
             + 8.0 * y
             + 9.0 * z
             + 10.0;
-        assert!(close(co.eval(p), v));
+        assert!(close(co.eval(DVec3::from_array(p)), v));
     }
     assert_eq!(
         q("{ coefficients = { c = 1, zz = -1 } }"),
@@ -519,9 +533,9 @@ fn camera() {
     assert_eq!(
         s.camera.projection,
         Projection::Perspective {
-            eye: [0.0, 0.0, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.0, 0.0, 3.0),
+            target: DVec3::ZERO,
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 45.0
         }
     );
@@ -571,7 +585,7 @@ fn lights() {
     assert_eq!(
         s.lights[0],
         Light {
-            direction: [0.0, 0.0, 1.0],
+            direction: DVec3::new(0.0, 0.0, 1.0),
             intensity: 0.5
         }
     );
@@ -598,7 +612,7 @@ fn bounds() {
     let s = ok(&format!(
         "{OBJ}[scene]\nbounds = [[-1, -0.5, -1], [1, 0.5, 1.5]]\n"
     ));
-    assert_eq!(s.bounds.unwrap().max, [1.0, 0.5, 1.5]);
+    assert_eq!(s.bounds.unwrap().max, DVec3::new(1.0, 0.5, 1.5));
 }
 
 // ---------------------------------------------------------------- limits
@@ -686,7 +700,7 @@ fn expander_is_exact() {
     let q = parse_quadric_expr("(x + 2*y - 0.5)*(3*z - x) + y/4").unwrap();
     for [x, y, z] in PTS {
         assert!(close(
-            q.eval([x, y, z]),
+            q.eval(DVec3::new(x, y, z)),
             (x + 2.0 * y - 0.5) * (3.0 * z - x) + y / 4.0
         ));
     }
@@ -875,8 +889,8 @@ fn every_example_loads_and_stays_inside_its_bounds() {
         let a = s.render.width as f64 / s.render.height as f64;
         let view = match s.camera.projection {
             Projection::Orthographic => fbs_core::Aabb {
-                min: [-a, -1.0, -1.0],
-                max: [a, 1.0, 1.0],
+                min: DVec3::new(-a, -1.0, -1.0),
+                max: DVec3::new(a, 1.0, 1.0),
             },
             _ => fbs_core::Aabb::CUBE,
         };
@@ -893,7 +907,7 @@ fn every_example_loads_and_stays_inside_its_bounds() {
                         p[u] = b.min[u] + (b.max[u] - b.min[u]) * i as f64 / n as f64;
                         p[v] = b.min[v] + (b.max[v] - b.min[v]) * j as f64 / n as f64;
                         assert!(
-                            flat.eval(p) < 0.0,
+                            flat.eval(DVec3::from_array(p)) < 0.0,
                             "{}: solid at the bounds at {p:?}",
                             f.display()
                         );
@@ -908,7 +922,7 @@ fn every_example_loads_and_stays_inside_its_bounds() {
                 for k in 0..=n {
                     let t =
                         |c: usize, s: usize| b.min[c] + (b.max[c] - b.min[c]) * s as f64 / n as f64;
-                    inside |= flat.eval([t(0, i), t(1, j), t(2, k)]) > 0.0;
+                    inside |= flat.eval(DVec3::new(t(0, i), t(1, j), t(2, k))) > 0.0;
                 }
             }
         }

@@ -22,7 +22,9 @@ use super::{
 use crate::camera::{RayGen, ViewError};
 use crate::flat::{FlatScene, Op};
 use crate::model::Projection;
-use crate::quadric::{cross, norm, normalize, Affine, Quadric, Vec3};
+use glam::{DAffine3, DMat3, DVec3};
+
+use crate::quadric::{unit, Quadric};
 use crate::raycaster::{Frame, FrameStats, View};
 use crate::shade::to_rgba8;
 
@@ -333,56 +335,48 @@ pub struct GpuScene {
 /// The point a quadric is re-expanded about: its centre `-A⁻¹ b / 2` when the quadratic
 /// part is well-conditioned and the centre lies within 16 units of the origin, else the
 /// origin (planes, cylinders, paraboloids).
-pub fn pivot(q: &Quadric) -> Vec3 {
+pub fn pivot(q: &Quadric) -> DVec3 {
     let (a, b, _) = q.to_matrix();
-    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    let scale = a.abs().to_cols_array().into_iter().fold(0.0f64, f64::max);
     let usable = scale > 0.0 && scale.is_finite();
     if !usable {
-        return [0.0; 3];
+        return DVec3::ZERO;
     }
-    let det = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(&a);
+    let d = a.determinant();
     let regular = d.abs() > 1e-9 * scale * scale * scale; // false for NaN too
     if !regular {
-        return [0.0; 3];
+        return DVec3::ZERO;
     }
     // 2 A p = -b, by Cramer's rule.
-    let rhs = [-0.5 * b[0], -0.5 * b[1], -0.5 * b[2]];
-    let mut p = [0.0; 3];
-    for (k, pk) in p.iter_mut().enumerate() {
-        let mut m = a;
-        for (i, row) in m.iter_mut().enumerate() {
-            row[k] = rhs[i];
-        }
-        *pk = det(&m) / d;
-    }
-    if p.iter().all(|v| v.is_finite()) && norm(p) <= 16.0 {
+    let rhs = -0.5 * b;
+    let p = DVec3::new(
+        DMat3::from_cols(rhs, a.y_axis, a.z_axis).determinant(),
+        DMat3::from_cols(a.x_axis, rhs, a.z_axis).determinant(),
+        DMat3::from_cols(a.x_axis, a.y_axis, rhs).determinant(),
+    ) / d;
+    if p.is_finite() && p.length() <= 16.0 {
         p
     } else {
-        [0.0; 3]
+        DVec3::ZERO
     }
 }
 
 /// A quadric about its pivot, in f32: the coefficients of `q(Y + p)` and p.
 fn pivoted(q: &Quadric, what: impl Fn() -> String) -> Result<([f32; 10], [f32; 3]), PackError> {
     let p = pivot(q);
-    let p32 = p.map(|v| v as f32);
+    let p32 = p.as_vec3();
     // Re-expand about the f32 pivot exactly (in f64), so that the kernel's `X - p32` is
     // consistent with the coefficients.
-    let qp = q.pulled_back(&Affine::translation(p32.map(|v| v as f64)));
+    let qp = q.pulled_back(&DAffine3::from_translation(p32.as_dvec3()));
     let c = qp.c.map(|v| v as f32);
     if c.iter().any(|v| !v.is_finite()) {
         return Err(PackError::NotFinite(what()));
     }
-    Ok((c, p32))
+    Ok((c, p32.to_array()))
 }
 
-fn rgb32(c: Vec3) -> [f32; 3] {
-    c.map(|v| v as f32)
+fn rgb32(c: DVec3) -> [f32; 3] {
+    c.as_vec3().to_array()
 }
 
 impl GpuScene {
@@ -492,13 +486,13 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
     }
     let aspect = view.width as f64 / view.height as f64;
     let mut p = GpuParams::default();
-    let v4 = |v: Vec3, w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
+    let v4 = |v: DVec3, w: f64| v.as_vec3().extend(w as f32).to_array();
     let proj = match view.camera.projection {
         Projection::Orthographic => {
             p.eye = [0.0; 4];
             p.fwd = [0.0, 0.0, -1.0, 0.0];
             p.right = [1.0, 0.0, 0.0, 0.0];
-            p.up = v4([0.0, 1.0, 0.0], aspect);
+            p.up = v4(DVec3::Y, aspect);
             PROJ_ORTHOGRAPHIC
         }
         Projection::Perspective {
@@ -509,10 +503,9 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
         } => {
             // The same construction as RayGen::new (which has validated it already).
             let bad = || PackError::View(ViewError::BadCamera("degenerate camera basis"));
-            let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
-                .ok_or_else(bad)?;
-            let right = normalize(cross(fwd, up)).ok_or_else(bad)?;
-            let up = cross(right, fwd);
+            let fwd = unit(target - eye).ok_or_else(bad)?;
+            let right = unit(fwd.cross(up)).ok_or_else(bad)?;
+            let up = right.cross(fwd);
             let ty = (fov_y.to_radians() * 0.5).tan();
             p.eye = v4(eye, 0.0);
             p.fwd = v4(fwd, ty * aspect);
@@ -721,7 +714,7 @@ mod tests {
 
     #[test]
     fn pivot_is_the_centre_and_exact() {
-        let q = Quadric::sphere([0.61, -0.33, 0.47], 0.01);
+        let q = Quadric::sphere(DVec3::new(0.61, -0.33, 0.47), 0.01);
         let p = pivot(&q);
         for i in 0..3 {
             assert!((p[i] - [0.61, -0.33, 0.47][i]).abs() < 1e-12);
@@ -740,14 +733,15 @@ mod tests {
             (x[2] - p32[2] as f64) as f32,
         ];
         let v = c[0] * y[0] * y[0] + c[1] * y[1] * y[1] + c[2] * y[2] * y[2] + c[9];
-        assert!((v as f64 - q.eval(x)).abs() < 1e-9);
+        assert!((v as f64 - q.eval(DVec3::from_array(x))).abs() < 1e-9);
         // planes and cylinders keep the origin
         assert_eq!(
-            pivot(&Quadric::plane([0.0, 1.0, 0.0], 0.3).unwrap()),
-            [0.0; 3]
+            pivot(&Quadric::plane(DVec3::new(0.0, 1.0, 0.0), 0.3).unwrap()),
+            DVec3::ZERO
         );
-        let cyl = Quadric::cylinder([0.2, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1).unwrap();
-        assert_eq!(pivot(&cyl), [0.0; 3]);
+        let cyl =
+            Quadric::cylinder(DVec3::new(0.2, 0.0, 0.0), DVec3::new(0.0, 0.0, 1.0), 0.1).unwrap();
+        assert_eq!(pivot(&cyl), DVec3::ZERO);
     }
 
     #[test]
@@ -755,8 +749,11 @@ mod tests {
         let s = Scene::new(
             "t",
             vec![
-                Object::new(FreeForm::new(Quadric::sphere([0.0; 3], 0.5))),
-                Object::new(FreeForm::new(Quadric::sphere([0.3, 0.0, 0.0], 0.3))),
+                Object::new(FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.5))),
+                Object::new(FreeForm::new(Quadric::sphere(
+                    DVec3::new(0.3, 0.0, 0.0),
+                    0.3,
+                ))),
             ],
         );
         let mut s2 = s.clone();
@@ -812,9 +809,9 @@ mod tests {
 
     #[test]
     fn huge_form_factor_is_an_error() {
-        let mut f = FreeForm::new(Quadric::sphere([0.0; 3], 0.5));
+        let mut f = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.5));
         f.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.5, 0.0, 0.0], 0.1),
+            quadric: Quadric::sphere(DVec3::new(0.5, 0.0, 0.0), 0.1),
             form_factor: 1e40,
         });
         let s = FlatScene::lower(&Scene::new("h", vec![Object::new(f)])).unwrap();
@@ -830,9 +827,9 @@ mod tests {
             Camera::default(),
             Camera {
                 projection: Projection::Perspective {
-                    eye: [1.5, 0.7, 2.5],
-                    target: [0.0, 0.1, 0.0],
-                    up: [0.0, 1.0, 0.0],
+                    eye: DVec3::new(1.5, 0.7, 2.5),
+                    target: DVec3::new(0.0, 0.1, 0.0),
+                    up: DVec3::new(0.0, 1.0, 0.0),
                     fov_y: 35.0,
                 },
             },
@@ -848,16 +845,16 @@ mod tests {
                 let ny = 1.0 - 2.0 * (row as f64 + 0.5) / 23.0;
                 let g = |v: [f32; 4], i: usize| v[i] as f64;
                 let (o, d) = if p.size[2] == PROJ_ORTHOGRAPHIC {
-                    ([g(p.up, 3) * nx, ny, 1.0], [0.0, 0.0, -1.0])
+                    (DVec3::new(g(p.up, 3) * nx, ny, 1.0), DVec3::NEG_Z)
                 } else {
-                    let d: Vec3 = std::array::from_fn(|i| {
+                    let d = DVec3::from_array(std::array::from_fn(|i| {
                         g(p.fwd, i)
                             + nx * g(p.fwd, 3) * g(p.right, i)
                             + ny * g(p.right, 3) * g(p.up, i)
-                    });
+                    }));
                     (
-                        [g(p.eye, 0), g(p.eye, 1), g(p.eye, 2)],
-                        normalize(d).unwrap(),
+                        DVec3::new(g(p.eye, 0), g(p.eye, 1), g(p.eye, 2)),
+                        d.normalize(),
                     )
                 };
                 for i in 0..3 {

@@ -12,7 +12,9 @@ use crate::model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
     DEFAULT_COLOR, DEFAULT_LIGHT,
 };
-use crate::quadric::{coef, cross, normalize, Affine, Quadric, Vec3};
+use glam::{DAffine3, DVec3};
+
+use crate::quadric::{affine_from_srt, affine_inverse, coef, unit, Quadric};
 
 /// Largest image width or height accepted from a scene file.
 pub const MAX_IMAGE_SIDE: i64 = 16_384;
@@ -299,7 +301,7 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn vec3(&self, n: Node<'a>, path: &str) -> R<Vec3> {
+    fn vec3(&self, n: Node<'a>, path: &str) -> R<DVec3> {
         if n.table().is_some() {
             return self.vector_track(n, path);
         }
@@ -316,7 +318,7 @@ impl<'a> Ctx<'a> {
                 ),
             ));
         }
-        let mut v = [0.0; 3];
+        let mut v = DVec3::ZERO;
         for (i, e) in a.iter().enumerate() {
             v[i] = self.num(*e, &format!("{path}[{i}]"))?;
         }
@@ -327,7 +329,7 @@ impl<'a> Ctx<'a> {
         t.get(k).map(|n| self.num(n, &t.child(k))).transpose()
     }
 
-    fn opt_vec3(&self, t: &Tab<'a>, k: &str) -> R<Option<Vec3>> {
+    fn opt_vec3(&self, t: &Tab<'a>, k: &str) -> R<Option<DVec3>> {
         t.get(k).map(|n| self.vec3(n, &t.child(k))).transpose()
     }
 
@@ -335,15 +337,15 @@ impl<'a> Ctx<'a> {
         self.opt_num(t, k)?.ok_or_else(|| self.missing(t, k, what))
     }
 
-    fn req_vec3(&self, t: &Tab<'a>, k: &str, what: &str) -> R<Vec3> {
+    fn req_vec3(&self, t: &Tab<'a>, k: &str, what: &str) -> R<DVec3> {
         self.opt_vec3(t, k)?.ok_or_else(|| self.missing(t, k, what))
     }
 
-    fn color(&self, t: &Tab<'a>, k: &str) -> R<Option<Vec3>> {
+    fn color(&self, t: &Tab<'a>, k: &str) -> R<Option<DVec3>> {
         let Some(n) = t.get(k) else { return Ok(None) };
         let path = t.child(k);
         let c = self.vec3(n, &path)?;
-        for (i, v) in c.iter().enumerate() {
+        for (i, v) in c.to_array().iter().enumerate() {
             if !(0.0..=1.0).contains(v) {
                 let at = n.array().and_then(|a| a[i].span()).or(n.span());
                 return Err(self
@@ -434,7 +436,7 @@ impl<'a> Ctx<'a> {
             }
         };
         let s = self.sub(&t, kind)?.expect("the key is present");
-        let center = |c: &Ctx| -> R<Vec3> { Ok(c.opt_vec3(&s, "center")?.unwrap_or([0.0; 3])) };
+        let center = |c: &Ctx| -> R<DVec3> { Ok(c.opt_vec3(&s, "center")?.unwrap_or(DVec3::ZERO)) };
         let positive = |c: &Ctx, k: &str, v: f64| -> R<()> {
             if v > 0.0 {
                 Ok(())
@@ -459,7 +461,7 @@ impl<'a> Ctx<'a> {
                     "radii",
                     "an ellipsoid needs radii = [rx, ry, rz], all > 0",
                 )?;
-                for (i, v) in r.iter().enumerate() {
+                for (i, v) in r.to_array().iter().enumerate() {
                     if *v <= 0.0 {
                         let at = s
                             .get("radii")
@@ -598,7 +600,7 @@ impl<'a> Ctx<'a> {
                     "target",
                     "the perspective camera needs target = [x, y, z]",
                 )?;
-                let up = self.opt_vec3(&t, "up")?.unwrap_or([0.0, 1.0, 0.0]);
+                let up = self.opt_vec3(&t, "up")?.unwrap_or(DVec3::Y);
                 let fov_y = self.opt_num(&t, "fov_y")?.unwrap_or(45.0);
                 let at = |k: &str| t.get(k).and_then(|n| n.span()).or(t.span.clone());
                 if !(fov_y > 0.0 && fov_y < 180.0) {
@@ -610,19 +612,21 @@ impl<'a> Ctx<'a> {
                         ),
                     ));
                 }
-                let fwd = normalize([target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]])
-                    .ok_or_else(|| {
+                let fwd = unit(target - eye).ok_or_else(|| {
                     self.err(
                         at("target"),
                         &t.child("target"),
                         "target must differ from eye",
                     )
                 })?;
-                if normalize(cross(fwd, up)).is_none() {
+                if unit(fwd.cross(up)).is_none() {
                     return Err(self.err(
                         at("up"),
                         &t.child("up"),
-                        format!("up {up:?} is zero or parallel to the view direction"),
+                        format!(
+                            "up {:?} is zero or parallel to the view direction",
+                            up.to_array()
+                        ),
                     ));
                 }
                 Ok(Camera {
@@ -691,13 +695,13 @@ impl<'a> Ctx<'a> {
         Ok(out)
     }
 
-    fn transform(&self, t: &Tab<'a>) -> R<Affine> {
+    fn transform(&self, t: &Tab<'a>) -> R<DAffine3> {
         self.check_keys(t, &["scale", "rotate", "translate"])?;
         let scale = match t.get("scale") {
-            None => [1.0; 3],
+            None => DVec3::ONE,
             Some(n) if n.table().is_some() => self.scale_track(n, &t.child("scale"))?,
             Some(n) if matches!(n.value(), Some(Value::Integer(_) | Value::Float(_))) => {
-                [self.num(n, &t.child("scale"))?; 3]
+                DVec3::splat(self.num(n, &t.child("scale"))?)
             }
             Some(n) => {
                 if n.value().and_then(Value::as_array).is_none() {
@@ -710,7 +714,7 @@ impl<'a> Ctx<'a> {
                 self.vec3(n, &t.child("scale"))?
             }
         };
-        if let Some(i) = scale.iter().position(|s| *s == 0.0) {
+        if let Some(i) = scale.to_array().iter().position(|s| *s == 0.0) {
             return Err(self
                 .err(
                     t.get("scale").and_then(|n| n.span()),
@@ -719,20 +723,11 @@ impl<'a> Ctx<'a> {
                 )
                 .with_hint("scale factors must be non-zero"));
         }
-        let rotate = self.opt_vec3(t, "rotate")?.unwrap_or([0.0; 3]);
-        let translate = self.opt_vec3(t, "translate")?.unwrap_or([0.0; 3]);
-        let m = Affine::from_srt(scale, rotate, translate);
-        match m.inverse() {
-            Some(inv)
-                if inv
-                    .m
-                    .iter()
-                    .flatten()
-                    .chain(inv.t.iter())
-                    .all(|v| v.is_finite()) =>
-            {
-                Ok(m)
-            }
+        let rotate = self.opt_vec3(t, "rotate")?.unwrap_or(DVec3::ZERO);
+        let translate = self.opt_vec3(t, "translate")?.unwrap_or(DVec3::ZERO);
+        let m = affine_from_srt(scale, rotate, translate);
+        match affine_inverse(&m) {
+            Some(inv) if inv.is_finite() => Ok(m),
             _ => Err(self.err(
                 t.span.clone(),
                 &t.path,

@@ -8,7 +8,7 @@ use toml_edit::Value;
 use super::{list, Ctx, Node, Tab, MAX_PERTURBATIONS, R};
 use crate::anim::{Clip, ClipShape, Ease, Track};
 use crate::model::{Aabb, Object};
-use crate::quadric::{Affine, Vec3};
+use glam::{DAffine3, DVec3};
 
 /// Most keys in one keyframe track.
 pub const MAX_KEYS: usize = 100_000;
@@ -35,7 +35,7 @@ pub(super) struct MorphSpec<'a> {
     to: (String, Node<'a>),
     s: f64,
     color_given: bool,
-    transform: Option<(Affine, Option<Range<usize>>, String)>,
+    transform: Option<(DAffine3, Option<Range<usize>>, String)>,
     offset: Option<f64>,
     /// Where the `morph` value is, and its path.
     at: Option<Range<usize>>,
@@ -52,7 +52,7 @@ impl<'a> Ctx<'a> {
     }
 
     /// A track at a place that takes 3 numbers.
-    pub(super) fn vector_track(&self, n: Node<'a>, path: &str) -> R<Vec3> {
+    pub(super) fn vector_track(&self, n: Node<'a>, path: &str) -> R<DVec3> {
         match self.track(n, path, Want::Vector)? {
             Parsed::Vector(t) => Ok(t.eval(self.time)),
             _ => unreachable!("a vector track"),
@@ -60,15 +60,15 @@ impl<'a> Ctx<'a> {
     }
 
     /// A track for `scale`: numbers scale uniformly.
-    pub(super) fn scale_track(&self, n: Node<'a>, path: &str) -> R<Vec3> {
+    pub(super) fn scale_track(&self, n: Node<'a>, path: &str) -> R<DVec3> {
         Ok(match self.track(n, path, Want::Either)? {
-            Parsed::Number(t) => [t.eval(self.time); 3],
+            Parsed::Number(t) => DVec3::splat(t.eval(self.time)),
             Parsed::Vector(t) => t.eval(self.time),
         })
     }
 
     /// 3 numbers written as numbers (no tracks inside tracks).
-    fn vec3_lit(&self, n: Node, path: &str) -> R<Vec3> {
+    fn vec3_lit(&self, n: Node, path: &str) -> R<DVec3> {
         let Some(a) = n.array().filter(|_| n.value().is_some()) else {
             return Err(self.wrong_type(n, path, "an array of 3 numbers, like [0.0, 1.0, 0.0]"));
         };
@@ -82,7 +82,7 @@ impl<'a> Ctx<'a> {
                 ),
             ));
         }
-        let mut v = [0.0; 3];
+        let mut v = DVec3::ZERO;
         for (i, e) in a.iter().enumerate() {
             v[i] = self.num_lit(*e, &format!("{path}[{i}]"))?;
         }
@@ -422,7 +422,7 @@ impl<'a> Ctx<'a> {
                 let color = if m.color_given {
                     objects[*i].color
                 } else {
-                    [0, 1, 2].map(|k| ((1.0 - m.s) * a.color[k] + m.s * b.color[k]).clamp(0.0, 1.0))
+                    ((1.0 - m.s) * a.color + m.s * b.color).map(|v| v.clamp(0.0, 1.0))
                 };
                 if let Some((t, span, path)) = &m.transform {
                     form = form.transformed(t);
@@ -574,7 +574,7 @@ impl<'a> Ctx<'a> {
 #[derive(Clone, Copy)]
 enum Val {
     N(f64),
-    V(Vec3),
+    V(DVec3),
 }
 
 impl Val {
@@ -584,9 +584,9 @@ impl Val {
             Val::V(v) => v[0],
         }
     }
-    fn v(self) -> Vec3 {
+    fn v(self) -> DVec3 {
         match self {
-            Val::N(v) => [v; 3],
+            Val::N(v) => DVec3::splat(v),
             Val::V(v) => v,
         }
     }
@@ -594,5 +594,5 @@ impl Val {
 
 enum Parsed {
     Number(Track<f64>),
-    Vector(Track<Vec3>),
+    Vector(Track<DVec3>),
 }
