@@ -16,6 +16,7 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use fbs_core::bound::{enclose_scene, quadric_interval, quadric_taylor, Cell, TaylorMethod};
+use fbs_core::glam::DVec3;
 use fbs_core::{builtin, Camera, FlatScene, Projection, RayCaster, View};
 use fbs_cpu::CpuCaster;
 
@@ -26,7 +27,10 @@ fn flat(n: usize) -> FlatScene {
 /// A cell of side 0.1 straddling the ellipsoid's surface on the +x axis.
 fn surface_cell() -> Cell {
     let r = builtin::PAPER_RADII[0];
-    Cell::from_corners([r - 0.05, -0.05, -0.05], [r + 0.05, 0.05, 0.05])
+    Cell::from_corners(
+        DVec3::new(r - 0.05, -0.05, -0.05),
+        DVec3::new(r + 0.05, 0.05, 0.05),
+    )
 }
 
 fn taylor_bound(c: &mut Criterion) {
@@ -91,9 +95,9 @@ fn tile(c: &mut Criterion) {
     let mut view = View::new(16, 16);
     view.camera = Camera {
         projection: Projection::Perspective {
-            eye: [0.0, 0.0, 3.0],
-            target: [0.0, 0.0, 0.0],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.0, 0.0, 3.0),
+            target: DVec3::new(0.0, 0.0, 0.0),
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 1.0,
         },
     };

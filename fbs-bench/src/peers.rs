@@ -38,8 +38,10 @@
 
 use std::time::Instant;
 
+use fbs_core::glam::{DMat3, DVec3, Vec3};
 use fbs_core::model::{Aabb, Projection};
-use fbs_core::quadric::{coef, cross, dot, normalize, Quadric, Vec3};
+use fbs_core::quadric::{coef, Quadric};
+use fbs_core::unit;
 use fbs_core::{shade, FlatScene, Frame, FrameStats, Op, RayCaster, RayGen, RenderError, View};
 use fidget::context::{Context, Node};
 use fidget::jit::JitShape;
@@ -221,10 +223,10 @@ enum Grid {
     /// Voxel centre `eye + dir(i, j) / u(k)`, `dir(i, j) = d0 + i di + j dj` (unnormalised),
     /// `u(k) = u_far + (k + ½) du`.
     Persp {
-        eye: Vec3,
-        d0: Vec3,
-        di: Vec3,
-        dj: Vec3,
+        eye: DVec3,
+        d0: DVec3,
+        di: DVec3,
+        dj: DVec3,
         u_far: f64,
         du: f64,
         bounds: Aabb,
@@ -251,22 +253,16 @@ impl Grid {
                 fov_y,
             } => {
                 // The same frame as RayGen (checked by a test).
-                let fwd = normalize(sub(target, eye))
-                    .ok_or_else(|| backend_error("eye and target coincide"))?;
-                let right = normalize(cross(fwd, up))
+                let fwd =
+                    unit(target - eye).ok_or_else(|| backend_error("eye and target coincide"))?;
+                let right = unit(fwd.cross(up))
                     .ok_or_else(|| backend_error("up is parallel to the view direction"))?;
-                let up = cross(right, fwd);
+                let up = right.cross(fwd);
                 let ty = (fov_y.to_radians() * 0.5).tan();
                 let tx = ty * w / h;
-                let di = scale(right, 2.0 * tx / w);
-                let dj = scale(up, -2.0 * ty / h);
-                let d0 = add(
-                    fwd,
-                    add(
-                        scale(right, tx * (1.0 / w - 1.0)),
-                        scale(up, ty * (1.0 - 1.0 / h)),
-                    ),
-                );
+                let di = right * (2.0 * tx / w);
+                let dj = up * (-2.0 * ty / h);
+                let d0 = fwd + (right * (tx * (1.0 / w - 1.0)) + up * (ty * (1.0 - 1.0 / h)));
                 // Ray parameters s along the unnormalised directions (t = s |dir|, |dir| >= 1):
                 // every clipped segment lies in [t_near / |dir|max, t_far].
                 let (t_near, t_far) = rays.t_range();
@@ -350,20 +346,20 @@ impl Grid {
                 du,
                 ..
             } => {
-                let dir = add(d0, add(scale(di, i), scale(dj, j)));
-                dot(dir, dir).sqrt() / (u_far + kf * du)
+                let dir = d0 + (di * i + dj * j);
+                dir.length() / (u_far + kf * du)
             }
         }
     }
 
     /// The unit scene-space direction of the gradient `g` (with respect to voxel coordinates)
     /// at voxel centre `(i, j, k)`: solves `Jᵀ n = g` for the grid's Jacobian `J`.
-    fn normal(&self, i: f64, j: f64, k: f64, g: [f32; 3]) -> Option<Vec3> {
+    fn normal(&self, i: f64, j: f64, k: f64, g: [f32; 3]) -> Option<DVec3> {
         let (ci, cj, ck) = match *self {
             Grid::Ortho { w, h, a, dz, .. } => (
-                [2.0 * a / w, 0.0, 0.0],
-                [0.0, -2.0 / h, 0.0],
-                [0.0, 0.0, dz],
+                DVec3::new(2.0 * a / w, 0.0, 0.0),
+                DVec3::new(0.0, -2.0 / h, 0.0),
+                DVec3::new(0.0, 0.0, dz),
             ),
             Grid::Persp {
                 d0,
@@ -374,37 +370,18 @@ impl Grid {
                 ..
             } => {
                 let u = u_far + (k + 0.5) * du;
-                let dir = add(d0, add(scale(di, i), scale(dj, j)));
-                (
-                    scale(di, 1.0 / u),
-                    scale(dj, 1.0 / u),
-                    scale(dir, -du / (u * u)),
-                )
+                let dir = d0 + (di * i + dj * j);
+                (di * (1.0 / u), dj * (1.0 / u), dir * (-du / (u * u)))
             }
         };
-        let (g0, g1, g2) = (g[0] as f64, g[1] as f64, g[2] as f64);
-        let det = dot(ci, cross(cj, ck));
+        // J has the columns ci, cj, ck: n = J⁻ᵀ g.
+        let jac = DMat3::from_cols(ci, cj, ck);
+        let det = jac.determinant();
         if det == 0.0 || !det.is_finite() {
             return None;
         }
-        let n = add(
-            scale(cross(cj, ck), g0),
-            add(scale(cross(ck, ci), g1), scale(cross(ci, cj), g2)),
-        );
-        normalize(scale(n, 1.0 / det))
+        unit(jac.inverse().transpose() * Vec3::from_array(g).as_dvec3())
     }
-}
-
-fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn scale(a: Vec3, s: f64) -> Vec3 {
-    [a[0] * s, a[1] * s, a[2] * s]
 }
 
 /// The monomials of a quadric (x², y², z², xy, xz, yz, x, y, z), built once per shape.
@@ -501,28 +478,21 @@ impl Monomials {
 }
 
 /// The centre of a quadric (where its gradient vanishes), if its quadratic part is invertible.
-fn centre(q: &Quadric) -> Option<Vec3> {
-    let c = &q.c;
-    let a = [
-        [c[coef::XX], 0.5 * c[coef::XY], 0.5 * c[coef::XZ]],
-        [0.5 * c[coef::XY], c[coef::YY], 0.5 * c[coef::YZ]],
-        [0.5 * c[coef::XZ], 0.5 * c[coef::YZ], c[coef::ZZ]],
-    ];
-    let rhs = [-0.5 * c[coef::X], -0.5 * c[coef::Y], -0.5 * c[coef::Z]];
-    let det = dot(a[0], cross(a[1], a[2]));
-    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+fn centre(q: &Quadric) -> Option<DVec3> {
+    let (a, b, _) = q.to_matrix();
+    let rhs = -0.5 * b;
+    let det = a.determinant();
+    let scale = a.abs().to_cols_array().into_iter().fold(0.0f64, f64::max);
     if scale == 0.0 || det.abs() <= 1e-9 * scale.powi(3) {
         return None;
     }
     // Cramer's rule on the columns.
-    let col = |j: usize| [a[0][j], a[1][j], a[2][j]];
-    let with = |j: usize| {
-        let mut m = [col(0), col(1), col(2)];
-        m[j] = rhs;
-        dot(m[0], cross(m[1], m[2])) / dot(col(0), cross(col(1), col(2)))
-    };
-    let p = [with(0), with(1), with(2)];
-    p.iter().all(|v| v.is_finite()).then_some(p)
+    let p = DVec3::new(
+        DMat3::from_cols(rhs, a.y_axis, a.z_axis).determinant(),
+        DMat3::from_cols(a.x_axis, rhs, a.z_axis).determinant(),
+        DMat3::from_cols(a.x_axis, a.y_axis, rhs).determinant(),
+    ) / det;
+    p.is_finite().then_some(p)
 }
 
 /// A balanced sum (fidget's tapes and its interval bounds do not care about the order, but a
@@ -632,15 +602,12 @@ mod tests {
             let m = grid.matrix();
             for (row, col, k) in [(0u32, 0u32, 0.0), (29, 39, 29.0), (12, 7, 13.0)] {
                 let p = m * nalgebra::Vector4::new(col as f64, row as f64, k, 1.0);
-                let p = [p[0] / p[3], p[1] / p[3], p[2] / p[3]];
+                let p = DVec3::new(p[0], p[1], p[2]) / p[3];
                 let (o, d) = rays.ray_at(col as f64 + 0.5, row as f64 + 0.5);
-                let op = sub(p, o);
-                let t = dot(op, d);
-                let off = sub(op, scale(d, t));
-                assert!(
-                    dot(off, off).sqrt() < 1e-9,
-                    "{cam:?} ({row},{col}): off ray"
-                );
+                let op = p - o;
+                let t = op.dot(d);
+                let off = op - d * t;
+                assert!(off.length() < 1e-9, "{cam:?} ({row},{col}): off ray");
                 // the depth of "kf = k + ½" is the voxel centre's t
                 let td = grid.depth(col as f64, row as f64, k + 0.5);
                 assert!((td - t).abs() < 1e-9, "{cam:?}: depth {td} vs {t}");
@@ -664,10 +631,10 @@ mod tests {
             let rays = RayGen::new(&v.camera, v.width, v.height, None).unwrap();
             let grid = Grid::new(&v, &rays, 32).unwrap();
             let m = grid.matrix();
-            let n_true = normalize([0.3, -0.5, 0.8]).unwrap();
+            let n_true = DVec3::new(0.3, -0.5, 0.8).normalize();
             let f = |i: f64, j: f64, k: f64| {
                 let p = m * nalgebra::Vector4::new(i, j, k, 1.0);
-                dot(n_true, [p[0] / p[3], p[1] / p[3], p[2] / p[3]])
+                n_true.dot(DVec3::new(p[0], p[1], p[2]) / p[3])
             };
             let (i, j, k) = (9.0, 20.0, 11.0);
             let e = 1e-4;
@@ -677,7 +644,7 @@ mod tests {
                 ((f(i, j, k + e) - f(i, j, k - e)) / (2.0 * e)) as f32,
             ];
             let n = grid.normal(i, j, k, g).unwrap();
-            assert!(dot(n, n_true) > 0.9999, "{cam:?}: {n:?}");
+            assert!(n.dot(n_true) > 0.9999, "{cam:?}: {n:?}");
         }
     }
 

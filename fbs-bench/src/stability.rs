@@ -11,10 +11,9 @@
 
 use std::path::{Path, PathBuf};
 
-use fbs_core::quadric::Vec3;
+use fbs_core::glam::DVec3;
 use fbs_core::{
-    Affine, Camera, Csg, FlatScene, Frame, FreeForm, Object, Perturbation, Projection, Quadric,
-    Scene, View,
+    Camera, Csg, FlatScene, Frame, FreeForm, Object, Perturbation, Projection, Quadric, Scene, View,
 };
 use fbs_cpu::{CpuCaster, Method};
 use fbs_tests::Reference;
@@ -136,7 +135,7 @@ static SCENES: &[StabilityScene] = &[
     },
 ];
 
-fn obj(form: FreeForm, color: Vec3) -> Object {
+fn obj(form: FreeForm, color: DVec3) -> Object {
     Object {
         name: None,
         color,
@@ -146,7 +145,7 @@ fn obj(form: FreeForm, color: Vec3) -> Object {
 
 fn single(name: &str, form: FreeForm, w: u32, h: u32) -> (Scene, View) {
     (
-        Scene::new(name, vec![obj(form, [0.8, 0.55, 0.35])]),
+        Scene::new(name, vec![obj(form, DVec3::new(0.8, 0.55, 0.35))]),
         View::new(w, h),
     )
 }
@@ -177,12 +176,12 @@ fn thin_plate(w: u32, h: u32) -> (Scene, View) {
         0.0,
         th * th,
     ]);
-    let disk = Quadric::sphere([0.0, 0.0, 0.0], 0.7);
+    let disk = Quadric::sphere(DVec3::new(0.0, 0.0, 0.0), 0.7);
     let mut scene = Scene::new(
         "thin-plate",
         vec![
-            obj(FreeForm::new(slab), [0.8, 0.55, 0.35]),
-            obj(FreeForm::new(disk), [0.8, 0.55, 0.35]),
+            obj(FreeForm::new(slab), DVec3::new(0.8, 0.55, 0.35)),
+            obj(FreeForm::new(disk), DVec3::new(0.8, 0.55, 0.35)),
         ],
     );
     scene.combine = Some(Csg::Intersection(
@@ -192,7 +191,7 @@ fn thin_plate(w: u32, h: u32) -> (Scene, View) {
     (scene, View::new(w, h))
 }
 
-fn bump(center: Vec3, radius: f64, height: f64, grad: f64) -> Perturbation {
+fn bump(center: DVec3, radius: f64, height: f64, grad: f64) -> Perturbation {
     Perturbation {
         quadric: Quadric::sphere(center, radius),
         form_factor: height * grad / radius.powi(6),
@@ -203,16 +202,16 @@ fn sub_pixel_spike(w: u32, h: u32) -> (Scene, View) {
     let r = 0.6;
     let (x, y) = pixel_xy(w, h, w / 2 + w / 8, h / 2 - h / 8);
     let z = (r * r - x * x - y * y).sqrt();
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     form.perturbations
-        .push(bump([x, y, z], 0.002, 0.05, 2.0 * r));
+        .push(bump(DVec3::new(x, y, z), 0.002, 0.05, 2.0 * r));
     single("sub-pixel-spike", form, w, h)
 }
 
 fn grazing_plane(w: u32, h: u32) -> (Scene, View) {
     // normal 1 degree away from the image plane: n = (cos 1, 0, sin 1), F = -(n.X) + 0.0
     let (s, c) = 1f64.to_radians().sin_cos();
-    let q = Quadric::plane([c, 0.0, s], 0.1).expect("non-zero normal");
+    let q = Quadric::plane(DVec3::new(c, 0.0, s), 0.1).expect("non-zero normal");
     single("grazing-plane", FreeForm::new(q), w, h)
 }
 
@@ -220,15 +219,15 @@ fn silhouette(w: u32, h: u32) -> (Scene, View) {
     let r = 0.6;
     let (scene, _) = single(
         "silhouette",
-        FreeForm::new(Quadric::sphere([0.0; 3], r)),
+        FreeForm::new(Quadric::sphere(DVec3::ZERO, r)),
         w,
         h,
     );
     let camera = Camera {
         projection: Projection::Perspective {
-            eye: [r, 0.0, 3.0],
-            target: [r, 0.0, 0.0],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(r, 0.0, 3.0),
+            target: DVec3::new(r, 0.0, 0.0),
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 1.0,
         },
     };
@@ -248,9 +247,9 @@ fn silhouette(w: u32, h: u32) -> (Scene, View) {
 
 fn steep_form_factor(w: u32, h: u32) -> (Scene, View) {
     let r = 0.5;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     form.perturbations.push(Perturbation {
-        quadric: Quadric::sphere([0.15, 0.1, r], 0.15),
+        quadric: Quadric::sphere(DVec3::new(0.15, 0.1, r), 0.15),
         form_factor: 4e4,
     });
     single("steep-form-factor", form, w, h)
@@ -259,20 +258,21 @@ fn steep_form_factor(w: u32, h: u32) -> (Scene, View) {
 fn tangent_ray(w: u32, h: u32) -> (Scene, View) {
     let r = 0.5;
     let (x, y) = pixel_xy(w, h, (3 * w) / 4, h / 2);
-    let form = FreeForm::new(Quadric::sphere([x - r, y, 0.0], r));
+    let form = FreeForm::new(Quadric::sphere(DVec3::new(x - r, y, 0.0), r));
     single("tangent-ray", form, w, h)
 }
 
 fn rotated_quadric(w: u32, h: u32) -> (Scene, View) {
-    let m = Affine::from_srt([1.0; 3], [35.0, 45.0, 25.0], [0.0; 3]);
-    let form = FreeForm::new(Quadric::ellipsoid([0.0; 3], [0.9, 0.06, 0.04])).transformed(&m);
+    let m = fbs_core::affine_from_srt(DVec3::ONE, DVec3::new(35.0, 45.0, 25.0), DVec3::ZERO);
+    let form =
+        FreeForm::new(Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.9, 0.06, 0.04))).transformed(&m);
     single("rotated-quadric", form, w, h)
 }
 
 fn far_sphere(w: u32, h: u32) -> (Scene, View) {
     single(
         "far-sphere",
-        FreeForm::new(Quadric::sphere([0.0, 0.0, -1000.5], 1000.0)),
+        FreeForm::new(Quadric::sphere(DVec3::new(0.0, 0.0, -1000.5), 1000.0)),
         w,
         h,
     )
@@ -282,7 +282,7 @@ fn cone_apex(w: u32, h: u32) -> (Scene, View) {
     // 0.25 (x - x0)^2 - (y - y0)^2 - z^2: a double cone along x, apex on a pixel ray.
     let (x0, y0) = pixel_xy(w, h, w / 2, h / 2);
     let q = Quadric::new([0.25, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        .translated([x0, y0, 0.0]);
+        .translated(DVec3::new(x0, y0, 0.0));
     single("cone-apex", FreeForm::new(q), w, h)
 }
 
@@ -296,11 +296,12 @@ fn hyperboloid_neck(w: u32, h: u32) -> (Scene, View) {
 fn thousand_on_one_spot(w: u32, h: u32) -> (Scene, View) {
     let r = 0.6;
     let c = [0.1, 0.1, (r * r - 0.02f64).sqrt()];
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     for k in 0..1000 {
         let rad = 0.1 + 0.15 * (k as f64 / 1000.0);
         let height = if k % 2 == 0 { 0.02 } else { -0.0199 };
-        form.perturbations.push(bump(c, rad, height, 2.0 * r));
+        form.perturbations
+            .push(bump(DVec3::from_array(c), rad, height, 2.0 * r));
     }
     single("thousand-on-one-spot", form, w, h)
 }

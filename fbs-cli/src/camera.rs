@@ -15,8 +15,8 @@
 
 use std::path::Path;
 
-use fbs_core::{Aabb, Affine, Camera, Frame, Projection, Scene, SceneError};
-use glam::{DMat3, DVec3};
+use fbs_core::{Aabb, Camera, Frame, Projection, Scene, SceneError};
+use glam::{DAffine3, DMat3, DVec3};
 use toml_edit::{ImDocument, Item, Value};
 
 use crate::textfile::{line_col, read_bounded};
@@ -81,10 +81,6 @@ pub enum ViewCamera {
     },
 }
 
-fn v(a: [f64; 3]) -> DVec3 {
-    DVec3::from_array(a)
-}
-
 impl ViewCamera {
     /// The camera a scene file's `[camera]` table gave.
     pub fn from_scene(c: &Camera) -> Self {
@@ -96,9 +92,9 @@ impl ViewCamera {
                 up,
                 fov_y,
             } => ViewCamera::Perspective {
-                eye: v(eye),
-                target: v(target),
-                up: v(up),
+                eye,
+                target,
+                up,
                 fov_y,
             },
         }
@@ -198,8 +194,7 @@ impl ViewCamera {
                 up,
                 fov_y,
             } => {
-                scene.camera =
-                    Camera::perspective(eye.to_array(), target.to_array(), up.to_array(), fov_y);
+                scene.camera = Camera::perspective(eye, target, up, fov_y);
                 Placement::IDENTITY
             }
             ViewCamera::Orthographic(o) => {
@@ -212,15 +207,12 @@ impl ViewCamera {
                 let rt = r.transpose();
                 let lin = rt * o.zoom;
                 let shift = -(lin * o.target);
-                let to_camera = Affine {
-                    m: lin.transpose().to_cols_array_2d(),
-                    t: shift.to_array(),
-                };
+                let to_camera = DAffine3::from_mat3_translation(lin, shift);
                 for obj in &mut scene.objects {
                     obj.form = obj.form.transformed(&to_camera);
                 }
                 for l in &mut scene.lights {
-                    l.direction = (rt * v(l.direction)).normalize_or_zero().to_array();
+                    l.direction = (rt * l.direction).normalize_or_zero();
                 }
                 if let Some(b) = scene.bounds {
                     scene.bounds = Some(moved_box(&b, &to_camera));
@@ -235,16 +227,16 @@ impl ViewCamera {
 }
 
 /// The axis-aligned box around a box carried by an affine map.
-fn moved_box(b: &Aabb, m: &Affine) -> Aabb {
-    let mut min = [f64::INFINITY; 3];
-    let mut max = [f64::NEG_INFINITY; 3];
+fn moved_box(b: &Aabb, m: &DAffine3) -> Aabb {
+    let mut min = DVec3::INFINITY;
+    let mut max = DVec3::NEG_INFINITY;
     for corner in 0..8 {
-        let p = [
+        let p = DVec3::new(
             if corner & 1 == 0 { b.min[0] } else { b.max[0] },
             if corner & 2 == 0 { b.min[1] } else { b.max[1] },
             if corner & 4 == 0 { b.min[2] } else { b.max[2] },
-        ];
-        let q = m.apply(p);
+        );
+        let q = m.transform_point3(p);
         for i in 0..3 {
             min[i] = min[i].min(q[i]);
             max[i] = max[i].max(q[i]);
@@ -350,7 +342,7 @@ pub fn parse(text: &str, file: &str) -> Result<ViewCamera, SceneError> {
         for (o, x) in out.iter_mut().zip(arr.iter()) {
             *o = number(x).ok_or_else(bad)?;
         }
-        Ok(Some(v(out)))
+        Ok(Some(DVec3::from_array(out)))
     };
     let num = |k: &str| -> Result<Option<f64>, SceneError> {
         let Some(i) = get(k) else { return Ok(None) };
@@ -475,7 +467,7 @@ mod tests {
         // frame the centre is in front of the viewer, 0.3 nearer than the origin.
         let mut s = fbs_core::builtin::by_name("sphere").unwrap();
         s.objects[0].form =
-            fbs_core::FreeForm::new(fbs_core::Quadric::sphere([0.3, 0.0, 0.0], 0.5));
+            fbs_core::FreeForm::new(fbs_core::Quadric::sphere(DVec3::new(0.3, 0.0, 0.0), 0.5));
         let cam = ViewCamera::Orthographic(Ortho {
             target: DVec3::ZERO,
             forward: DVec3::X,
@@ -485,8 +477,8 @@ mod tests {
         let p = cam.place(&mut s);
         let q = s.objects[0].form.base;
         // (0.3, 0, 0) -> zoom * R^T x = 2 * (0, 0, -0.3)
-        assert!(q.eval([0.0, 0.0, -0.6]) > 0.0);
-        assert!((q.eval([0.0, 0.0, -0.6 + 1.0]) - 0.0).abs() < 1e-12);
+        assert!(q.eval(DVec3::new(0.0, 0.0, -0.6)) > 0.0);
+        assert!((q.eval(DVec3::new(0.0, 0.0, -0.6 + 1.0)) - 0.0).abs() < 1e-12);
         assert_eq!(p.epsilon(1e-5), 2e-5);
     }
 }

@@ -375,10 +375,10 @@ fn morph_at_0_and_1_renders_as_its_sources() {
         let t = text.split("[[object]]\nname = \"shape\"").next().unwrap();
         let t = format!("{t}[scene]\ncombine = \"{name}\"\n");
         let mut s = parse(&t).at(0.0).unwrap();
-        let m = fbs_core::Affine::from_srt(
-            [1.0; 3],
-            [15.0, if turn == "half" { 180.0 } else { 0.0 }, 0.0],
-            [0.0; 3],
+        let m = fbs_core::affine_from_srt(
+            glam::DVec3::ONE,
+            glam::DVec3::new(15.0, if turn == "half" { 180.0 } else { 0.0 }, 0.0),
+            glam::DVec3::ZERO,
         );
         let i = s
             .objects

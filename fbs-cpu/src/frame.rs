@@ -28,7 +28,7 @@
 use std::marker::PhantomData;
 use std::mem::MaybeUninit;
 
-use fbs_core::Vec3;
+use glam::DVec3;
 
 use crate::hit::Hit;
 #[cfg(any(debug_assertions, test))]
@@ -269,7 +269,7 @@ impl Output<'_> {
 
     /// Shade and write a hit at pixel (row, col).
     #[inline]
-    pub fn hit(&self, row: u32, col: u32, ray_dir: Vec3, h: &Hit) {
+    pub fn hit(&self, row: u32, col: u32, ray_dir: DVec3, h: &Hit) {
         let c = self.shader.hit(self.scene, h, ray_dir);
         let n = [h.normal[0] as f32, h.normal[1] as f32, h.normal[2] as f32];
         self.out.hit(self.index(row, col), h.t as f32, n, c);

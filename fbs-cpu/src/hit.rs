@@ -2,7 +2,8 @@
 //! active operand there (or the bounds' entry face at the ray's entry), and that operand's
 //! object for the colour.
 
-use fbs_core::{FlatScene, Op, Ray, Vec3};
+use fbs_core::{FlatScene, Op, Ray};
+use glam::DVec3;
 
 /// A resolved pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -10,7 +11,7 @@ pub struct Hit {
     /// Ray parameter of the hit.
     pub t: f64,
     /// Unit outward normal.
-    pub normal: Vec3,
+    pub normal: DVec3,
     /// The active object (for its colour).
     pub object: u32,
 }
@@ -18,7 +19,7 @@ pub struct Hit {
 /// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
 /// the packets evaluate it).
 #[inline(always)]
-pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
+pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: DVec3) -> f64 {
     match &p.iso {
         Some(s) => s.eval(x),
         None => p.q.eval(x),
@@ -27,7 +28,7 @@ pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
 
 /// A perturbation's ∇Q at a point ([`fbs_core::Isotropic::grad`] for a sphere-shaped one).
 #[inline(always)]
-pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
+pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: DVec3) -> DVec3 {
     match &p.iso {
         Some(s) => s.grad(x),
         None => p.q.grad(x),
@@ -59,13 +60,12 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
         };
     }
     let sign = if s.negated { 1.0 } else { -1.0 };
-    let len = fbs_core::quadric::norm(g);
+    let len = g.length();
     let normal = if len > 0.0 && len.is_finite() {
         // One division (the packets' hit records divide once per lane, too).
-        let k = sign / len;
-        [g[0] * k, g[1] * k, g[2] * k]
+        g * (sign / len)
     } else {
-        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
+        -ray.dir
     };
     Hit {
         t,
@@ -79,10 +79,10 @@ pub fn hit_at(scene: &FlatScene, ray: &Ray, t: f64, active: &[u32], vals: &mut V
 /// `active`.
 pub(crate) fn active_gradient(
     scene: &FlatScene,
-    p: Vec3,
+    p: DVec3,
     active: &[u32],
     vals: &mut Vec<f64>,
-) -> (fbs_core::Sample, Vec3) {
+) -> (fbs_core::Sample, DVec3) {
     let s = if let [Op::Push(o)] = scene.program[..] {
         fbs_core::Sample {
             value: f64::NAN,

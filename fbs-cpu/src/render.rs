@@ -68,10 +68,7 @@ pub(crate) fn render<B: QuadricBound>(
         panic!("phase 1 does not partition the image: {e}");
     }
     let mut bufs = FrameBufs::take(frame, n);
-    let fixed_view = rays.is_orthographic().then(|| {
-        let d = rays.ray_at(0.5, 0.5).1;
-        [-d[0], -d[1], -d[2]]
-    });
+    let fixed_view = rays.is_orthographic().then(|| -rays.ray_at(0.5, 0.5).1);
     let sink = Output {
         out: FrameWriter::new(&mut bufs, view.width, background),
         shader: Shader::new(&scene.lights, fixed_view),
@@ -187,6 +184,7 @@ mod tests {
     //! pixel is written whole (each check panics otherwise).
 
     use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
     use fbs_core::{
         Aabb, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric,
         RayCaster, Scene, View,
@@ -246,9 +244,12 @@ mod tests {
     fn random_quadric(g: &mut SplitMix64) -> Quadric {
         let c = [g.range(-0.5, 0.5), g.range(-0.5, 0.5), g.range(-0.5, 0.5)];
         match g.next_u64() % 5 {
-            0 => Quadric::sphere(c, g.range(0.2, 0.9)),
-            1 => Quadric::ellipsoid(c, [g.range(0.1, 0.9), g.range(0.1, 0.9), g.range(0.1, 0.9)]),
-            2 => Quadric::cylinder(c, g.direction(), g.range(0.1, 0.5)).unwrap(),
+            0 => Quadric::sphere(DVec3::from_array(c), g.range(0.2, 0.9)),
+            1 => Quadric::ellipsoid(
+                DVec3::from_array(c),
+                DVec3::new(g.range(0.1, 0.9), g.range(0.1, 0.9), g.range(0.1, 0.9)),
+            ),
+            2 => Quadric::cylinder(DVec3::from_array(c), g.direction(), g.range(0.1, 0.5)).unwrap(),
             3 => Quadric::plane(g.direction(), g.range(-0.5, 0.5)).unwrap(),
             _ => Quadric::new(std::array::from_fn(|_| g.range(-1.0, 1.0))),
         }
@@ -262,9 +263,12 @@ mod tests {
                     let c = [g.range(-0.9, 0.9), g.range(-0.9, 0.9), g.range(-0.9, 0.9)];
                     let r = g.range(0.05, 0.4);
                     let quadric = if g.unit() < 0.5 {
-                        Quadric::sphere(c, r)
+                        Quadric::sphere(DVec3::from_array(c), r)
                     } else {
-                        Quadric::ellipsoid(c, [r, r * g.range(0.3, 2.0), r * g.range(0.3, 2.0)])
+                        Quadric::ellipsoid(
+                            DVec3::from_array(c),
+                            DVec3::new(r, r * g.range(0.3, 2.0), r * g.range(0.3, 2.0)),
+                        )
                     };
                     let form_factor = g.range(-0.2, 0.2) / r.powi(6);
                     form.perturbations.push(Perturbation {
@@ -290,8 +294,8 @@ mod tests {
         if g.unit() < 0.3 {
             let lo = [g.range(-1.0, 0.0), g.range(-1.0, 0.0), g.range(-1.0, 0.0)];
             scene.bounds = Some(Aabb {
-                min: lo,
-                max: lo.map(|v| v + g.range(0.3, 1.5)),
+                min: DVec3::from_array(lo),
+                max: DVec3::from_array(lo.map(|v| v + g.range(0.3, 1.5))),
             });
         }
         let sizes = [1, 2, 7, 16, 17, 33, 64, 100, 150];
@@ -305,11 +309,11 @@ mod tests {
             view.camera = Camera {
                 projection: Projection::Perspective {
                     eye: d.map(|v| v * r),
-                    target: [0.0; 3],
+                    target: DVec3::ZERO,
                     up: if d[1].abs() > 0.9 {
-                        [1.0, 0.0, 0.0]
+                        DVec3::new(1.0, 0.0, 0.0)
                     } else {
-                        [0.0, 1.0, 0.0]
+                        DVec3::new(0.0, 1.0, 0.0)
                     },
                     fov_y: g.range(15.0, 70.0),
                 },

@@ -7,18 +7,18 @@
 //! checks the whole against the shared function.
 
 use fbs_core::model::Light;
-use fbs_core::quadric::{dot, normalize};
 use fbs_core::shade::{AMBIENT, SHININESS, SPECULAR};
-use fbs_core::Vec3;
+use glam::DVec3;
 
 use crate::hit::Hit;
 
-/// One light with its half-vector for a fixed view direction, if the view is fixed.
+/// One light with its half-vector for a fixed view direction, if the view is fixed (plain
+/// arrays: the packets splat them).
 #[derive(Clone, Copy)]
 pub(crate) struct Lamp {
-    pub direction: Vec3,
+    pub direction: [f64; 3],
     pub intensity: f64,
-    pub half: Option<Vec3>,
+    pub half: Option<[f64; 3]>,
 }
 
 /// The shading of [`fbs_core::shade`] with per-frame constants.
@@ -92,13 +92,13 @@ impl Srgb8 {
 impl Shader {
     /// A shader for the lights; `view`: the direction towards the viewer when it is the same
     /// for every pixel (`-dir` of the orthographic rays).
-    pub fn new(lights: &[Light], view: Option<Vec3>) -> Self {
+    pub fn new(lights: &[Light], view: Option<DVec3>) -> Self {
         let lamps = lights
             .iter()
             .map(|l| Lamp {
-                direction: l.direction,
+                direction: l.direction.to_array(),
                 intensity: l.intensity,
-                half: view.and_then(|v| half(l.direction, v)),
+                half: view.and_then(|v| half(l.direction.to_array(), v)),
             })
             .collect();
         Shader {
@@ -110,12 +110,12 @@ impl Shader {
 
     /// `to_rgba8(shade(albedo, normal, view, lights))`, `view = -ray_dir`.
     #[inline]
-    pub fn rgba(&self, albedo: Vec3, normal: Vec3, ray_dir: Vec3) -> [u8; 4] {
-        let view = [-ray_dir[0], -ray_dir[1], -ray_dir[2]];
+    pub fn rgba(&self, albedo: DVec3, normal: DVec3, ray_dir: DVec3) -> [u8; 4] {
+        let view = -ray_dir;
         let mut diffuse = AMBIENT;
         let mut spec = 0.0;
         for l in &self.lamps {
-            let ndl = dot(normal, l.direction);
+            let ndl = normal.dot(DVec3::from_array(l.direction));
             if ndl > 0.0 {
                 diffuse += l.intensity * ndl;
                 let h = if self.fixed {
@@ -124,7 +124,7 @@ impl Shader {
                     half(l.direction, view)
                 };
                 if let Some(h) = h {
-                    let ndh = dot(normal, h).max(0.0);
+                    let ndh = normal.dot(DVec3::from_array(h)).max(0.0);
                     spec += l.intensity * SPECULAR * ndh.powi(SHININESS);
                 }
             }
@@ -158,7 +158,7 @@ impl Shader {
 
     /// The colour of a hit record on a ray.
     #[inline]
-    pub fn hit(&self, scene: &fbs_core::FlatScene, h: &Hit, ray_dir: Vec3) -> [u8; 4] {
+    pub fn hit(&self, scene: &fbs_core::FlatScene, h: &Hit, ray_dir: DVec3) -> [u8; 4] {
         self.rgba(scene.objects[h.object as usize].color, h.normal, ray_dir)
     }
 }
@@ -183,8 +183,8 @@ pub(crate) fn powi_shininess<T: Copy + std::ops::Mul<Output = T>>(x: T, one: T) 
 }
 
 #[inline]
-fn half(l: Vec3, v: Vec3) -> Option<Vec3> {
-    normalize([l[0] + v[0], l[1] + v[1], l[2] + v[2]])
+fn half(l: [f64; 3], v: DVec3) -> Option<[f64; 3]> {
+    fbs_core::unit(DVec3::from_array(l) + v).map(|h| h.to_array())
 }
 
 #[cfg(test)]
@@ -258,24 +258,24 @@ mod tests {
             // A light straight at the viewer and one straight away (degenerate half-vector).
             vec![
                 Light {
-                    direction: [0.0, 0.0, 1.0],
+                    direction: DVec3::Z,
                     intensity: 0.7,
                 },
                 Light {
-                    direction: [-0.0, 0.0, -1.0],
+                    direction: DVec3::new(-0.0, 0.0, -1.0),
                     intensity: 0.7,
                 },
             ],
         ];
-        let dirs: Vec<Vec3> = vec![[0.0, 0.0, -1.0], g.direction(), g.direction()];
+        let dirs = [DVec3::NEG_Z, g.direction(), g.direction()];
         for lights in &light_sets {
             for &dir in &dirs {
-                let view = [-dir[0], -dir[1], -dir[2]];
+                let view = -dir;
                 let fixed = Shader::new(lights, Some(view));
                 let free = Shader::new(lights, None);
                 for _ in 0..20_000 {
                     let n = g.direction();
-                    let albedo = [g.unit(), g.unit(), g.unit()];
+                    let albedo = DVec3::new(g.unit(), g.unit(), g.unit());
                     let want = to_rgba8(shade(albedo, n, view, lights));
                     assert_eq!(fixed.rgba(albedo, n, dir), want);
                     assert_eq!(free.rgba(albedo, n, dir), want);

@@ -1,9 +1,10 @@
 //! The CPU backend against closed-form depths (plain quadrics, solved exactly per ray) and
 //! against a dense f64 search along each ray (perturbed surfaces).
 
+use fbs_core::glam::DVec3;
 use fbs_core::{
-    Affine, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric, RayCaster,
-    RayGen, Scene, View,
+    affine_from_srt, Camera, Csg, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric,
+    RayCaster, RayGen, Scene, View,
 };
 use fbs_cpu::CpuCaster;
 
@@ -136,27 +137,31 @@ fn single(name: &str, q: Quadric) -> Scene {
 
 #[test]
 fn sphere_depth_is_exact() {
-    let q = Quadric::sphere([0.0; 3], 0.8);
+    let q = Quadric::sphere(DVec3::ZERO, 0.8);
     check_against_closed_form(single("sphere", q), &[q], View::new(200, 160));
 }
 
 #[test]
 fn ellipsoid_depth_is_exact() {
-    let q = Quadric::ellipsoid([0.1, -0.05, 0.0], [0.7, 0.4, 0.55]);
+    let q = Quadric::ellipsoid(DVec3::new(0.1, -0.05, 0.0), DVec3::new(0.7, 0.4, 0.55));
     check_against_closed_form(single("ellipsoid", q), &[q], View::new(173, 131));
 }
 
 #[test]
 fn transformed_cylinder_section_is_exact() {
     // A finite cylinder: the infinite cylinder cut by two planes, rotated and moved.
-    let m = Affine::from_srt([1.0, 1.0, 1.0], [35.0, -20.0, 15.0], [0.05, 0.1, -0.1]);
-    let cyl = Quadric::cylinder([0.0; 3], [0.0, 1.0, 0.0], 0.35)
+    let m = affine_from_srt(
+        DVec3::ONE,
+        DVec3::new(35.0, -20.0, 15.0),
+        DVec3::new(0.05, 0.1, -0.1),
+    );
+    let cyl = Quadric::cylinder(DVec3::ZERO, DVec3::new(0.0, 1.0, 0.0), 0.35)
         .unwrap()
         .transformed(&m);
-    let top = Quadric::plane([0.0, 1.0, 0.0], 0.5)
+    let top = Quadric::plane(DVec3::new(0.0, 1.0, 0.0), 0.5)
         .unwrap()
         .transformed(&m);
-    let bottom = Quadric::plane([0.0, -1.0, 0.0], 0.5)
+    let bottom = Quadric::plane(DVec3::new(0.0, -1.0, 0.0), 0.5)
         .unwrap()
         .transformed(&m);
     let objs = [cyl, top, bottom]
@@ -175,13 +180,13 @@ fn transformed_cylinder_section_is_exact() {
 
 #[test]
 fn perspective_sphere_is_exact() {
-    let q = Quadric::sphere([0.1, 0.0, 0.0], 0.6);
+    let q = Quadric::sphere(DVec3::new(0.1, 0.0, 0.0), 0.6);
     let mut view = View::new(120, 90);
     view.camera = Camera {
         projection: Projection::Perspective {
-            eye: [0.5, 0.8, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.5, 0.8, 3.0),
+            target: DVec3::ZERO,
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 35.0,
         },
     };
@@ -236,7 +241,7 @@ fn dense_first_hit(
 
 #[test]
 fn perturbed_surfaces_match_dense_search() {
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.6));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.6));
     for (i, c) in [
         [0.0, 0.0, 0.6],
         [0.35, 0.3, 0.4],
@@ -249,7 +254,7 @@ fn perturbed_surfaces_match_dense_search() {
         let r: f64 = 0.22;
         let f = if i % 2 == 0 { 0.12 } else { -0.1 } / r.powi(6);
         form.perturbations.push(Perturbation {
-            quadric: Quadric::sphere(*c, r),
+            quadric: Quadric::sphere(DVec3::from_array(*c), r),
             form_factor: f,
         });
     }
@@ -332,14 +337,14 @@ fn zero_threads_is_an_error() {
 #[test]
 fn tiny_field_of_view_terminates() {
     // A pixel footprint far below the depth precision: depth splits must stop at epsilon.
-    let q = Quadric::sphere([0.0; 3], 0.5);
+    let q = Quadric::sphere(DVec3::ZERO, 0.5);
     let flat = FlatScene::lower(&single("tiny-fov", q)).unwrap();
     let mut view = View::new(8, 6);
     view.camera = Camera {
         projection: Projection::Perspective {
-            eye: [0.0, 0.0, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.0, 0.0, 3.0),
+            target: DVec3::ZERO,
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 1e-20,
         },
     };

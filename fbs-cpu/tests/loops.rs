@@ -6,6 +6,7 @@
 use std::sync::mpsc;
 use std::time::Duration;
 
+use fbs_core::glam::DVec3;
 use fbs_core::{
     Camera, FlatScene, FreeForm, Object, Perturbation, Projection, Quadric, RayCaster, Scene, View,
 };
@@ -13,10 +14,10 @@ use fbs_cpu::{CpuCaster, Method};
 
 /// A ball of radius 0.8 (with one bump, or none) seen from `eye` on the z axis.
 fn far_view(eye_z: f64, fov_y: f64, bump: bool) -> (FlatScene, View) {
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.8));
     if bump {
         form.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([0.0, 0.0, 0.8], 0.3),
+            quadric: Quadric::sphere(DVec3::new(0.0, 0.0, 0.8), 0.3),
             form_factor: 100.0,
         });
     }
@@ -25,9 +26,9 @@ fn far_view(eye_z: f64, fov_y: f64, bump: bool) -> (FlatScene, View) {
     view.epsilon = 1e-12;
     view.camera = Camera {
         projection: Projection::Perspective {
-            eye: [0.0, 0.0, eye_z],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.0, 0.0, eye_z),
+            target: DVec3::ZERO,
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y,
         },
     };

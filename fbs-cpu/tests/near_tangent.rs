@@ -2,6 +2,7 @@
 //! cut a surface by as little are hits: the possible-surface rule of the 1D search must not
 //! turn a near miss into a hit (the exact reference agrees: no root there).
 
+use fbs_core::glam::DVec3;
 use fbs_core::model::{FreeForm, Object, Perturbation};
 use fbs_core::{FlatScene, Quadric, RayCaster, Scene, View};
 
@@ -10,10 +11,10 @@ use fbs_core::{FlatScene, Quadric, RayCaster, Scene, View};
 /// negligible form factor covers the closest point, so the ray goes through the general 1D
 /// search (an unperturbed quadric is solved in closed form).
 fn frame(gap: f64) -> fbs_core::Frame {
-    let sphere = Quadric::sphere([0.5 + gap, 0.0, 0.0], 0.5);
+    let sphere = Quadric::sphere(DVec3::new(0.5 + gap, 0.0, 0.0), 0.5);
     let mut form = FreeForm::new(sphere);
     form.perturbations.push(Perturbation {
-        quadric: Quadric::sphere([0.0, 0.0, 0.0], 0.1),
+        quadric: Quadric::sphere(DVec3::new(0.0, 0.0, 0.0), 0.1),
         form_factor: 1e-12,
     });
     let scene = Scene::new("near", vec![Object::new(form)]);

@@ -1,6 +1,7 @@
 //! Clear errors instead of panics: limits of the kernel, bad views, adapter selection. Needs an
 //! adapter (lavapipe will do).
 
+use fbs_core::glam::DVec3;
 use fbs_core::model::{Csg, FreeForm, Light, Object};
 use fbs_core::{builtin, FlatScene, Quadric, RayCaster, RenderError, Scene, View};
 
@@ -24,7 +25,7 @@ fn kernel_limits_are_errors_and_the_caster_survives_them() {
     let objs: Vec<Object> = (0..2)
         .map(|i| {
             Object::new(FreeForm::new(Quadric::sphere(
-                [0.1 * i as f64, 0.0, 0.0],
+                DVec3::new(0.1 * i as f64, 0.0, 0.0),
                 0.5,
             )))
         })
@@ -81,10 +82,10 @@ fn adapter_selection() {
 /// A sphere under `n` perturbations that all overlap one another on an 8×8 image: every ray
 /// evaluates all of them along its whole segment.
 fn overlapping(n: usize) -> FlatScene {
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.8));
     for i in 0..n {
         form.perturbations.push(fbs_core::model::Perturbation {
-            quadric: Quadric::sphere([1e-4 * i as f64, 0.0, 0.0], 0.9),
+            quadric: Quadric::sphere(DVec3::new(1e-4 * i as f64, 0.0, 0.0), 0.9),
             form_factor: 1e-6,
         });
     }

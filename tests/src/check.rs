@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use fbs_core::quadric::Vec3;
+use fbs_core::glam::{DVec3, Vec3};
 use fbs_core::Frame;
 
 use crate::reference::Reference;
@@ -175,7 +175,7 @@ impl Comparison {
     }
 }
 
-fn fmt_hit(depth: f64, normal: Vec3) -> String {
+fn fmt_hit(depth: f64, normal: DVec3) -> String {
     if depth.is_nan() {
         "miss".into()
     } else {
@@ -186,10 +186,8 @@ fn fmt_hit(depth: f64, normal: Vec3) -> String {
     }
 }
 
-fn angle_deg(a: Vec3, b: Vec3) -> f64 {
-    let na = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    let nb = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
-    let c = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / (na * nb);
+fn angle_deg(a: DVec3, b: DVec3) -> f64 {
+    let c = a.dot(b) / (a.length() * b.length());
     c.clamp(-1.0, 1.0).acos().to_degrees()
 }
 
@@ -229,9 +227,9 @@ pub fn compare(reference: &Reference, frame: &Frame, tol: &Tolerances) -> Compar
         let mut near_tangent =
             || *tangent.get_or_insert_with(|| reference.near_tangent(row, col, tol.tangent_delta));
         let bd = frame.depth[i] as f64;
-        let bn = frame.normals[i].map(|v| v as f64);
+        let bn = Vec3::from_array(frame.normals[i]).as_dvec3();
         let rh = reference.pixels[i];
-        let (rd, rn) = rh.map_or((f64::NAN, [f64::NAN; 3]), |h| (h.t, h.normal));
+        let (rd, rn) = rh.map_or((f64::NAN, DVec3::NAN), |h| (h.t, h.normal));
         let issue = |error: f64| PixelIssue {
             row,
             col,
@@ -242,10 +240,10 @@ pub fn compare(reference: &Reference, frame: &Frame, tol: &Tolerances) -> Compar
         let mut status = PixelStatus::Ok;
         match (rh, bd.is_nan()) {
             (None, true) => {
-                if bn.iter().any(|v| !v.is_nan()) {
+                if !bn.is_nan_mask().all() {
                     status = PixelStatus::Normal;
                     c.normal.push(PixelIssue {
-                        backend: format!("miss with normal {bn:?}"),
+                        backend: format!("miss with normal {:?}", bn.to_array()),
                         ..issue(f64::INFINITY)
                     });
                 }
@@ -276,14 +274,14 @@ pub fn compare(reference: &Reference, frame: &Frame, tol: &Tolerances) -> Compar
                         c.depth.push(issue(err));
                     }
                 }
-                let len = (bn[0] * bn[0] + bn[1] * bn[1] + bn[2] * bn[2]).sqrt();
+                let len = bn.length();
                 if !(len - 1.0).abs().le(&1e-3) {
                     status = PixelStatus::Normal;
                     c.normal.push(PixelIssue {
-                        backend: format!("normal {bn:?} of length {len}"),
+                        backend: format!("normal {:?} of length {len}", bn.to_array()),
                         ..issue(f64::INFINITY)
                     });
-                } else if h.normal.iter().all(|v| v.is_finite()) {
+                } else if h.normal.is_finite() {
                     let a = angle_deg(bn, h.normal);
                     let bad = a > tol.normal_deg;
                     if bad && h.edge_distance < tol.edge_delta {

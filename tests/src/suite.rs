@@ -5,10 +5,9 @@
 //! a unit test keeps the two lists equal.
 
 use fbs_core::builtin;
-use fbs_core::quadric::{norm, Vec3};
+use fbs_core::glam::{DAffine3, DVec3};
 use fbs_core::{
-    Aabb, Affine, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, Quadric, Scene,
-    View,
+    Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, Quadric, Scene, View,
 };
 
 /// One conformance case.
@@ -55,12 +54,12 @@ cases! {
     sphere: "the built-in sphere, orthographic" => || (builtin::sphere(), view(64, 64));
     ellipsoid: "an off-centre ellipsoid" => || (single("ellipsoid", ellipsoid_q()), view(80, 64));
     cylinder: "an oblique infinite cylinder, cut by the side faces" => || (single("cylinder", cylinder_q()), view(96, 64));
-    plane: "a tilted half-space" => || (single("plane", Quadric::plane([0.25, 0.4, 1.0], -0.1).unwrap()), view(64, 48));
+    plane: "a tilted half-space" => || (single("plane", Quadric::plane(DVec3::new(0.25, 0.4, 1.0), -0.1).unwrap()), view(64, 48));
     cone: "a double cone (raw coefficients)" => || (single("cone", cone_q()), view(72, 72));
     paraboloid: "an elliptic paraboloid leaving through the far face (raw coefficients)" => || (single("paraboloid", paraboloid_q()), view(80, 60));
     hyperboloid_one_sheet: "a hyperboloid of one sheet (raw coefficients)" => || (single("hyp1", hyperboloid1_q()), view(64, 64));
     hyperboloid_two_sheets: "a hyperboloid of two sheets, both cut by the front face (raw coefficients)" => || (single("hyp2", hyperboloid2_q()), view(80, 64));
-    sphere_cut_face: "a sphere of radius 1.2: rays start inside, the cut face" => || (single("big", Quadric::sphere([0.0; 3], 1.2)), view(64, 64));
+    sphere_cut_face: "a sphere of radius 1.2: rays start inside, the cut face" => || (single("big", Quadric::sphere(DVec3::ZERO, 1.2)), view(64, 64));
     ellipsoid_srt: "a bumpy ellipsoid scaled, rotated and translated" => || ellipsoid_srt();
     cylinder_rotated: "a rotated, translated cylinder with bumps" => || cylinder_rotated();
     cone_transformed: "a cone scaled, rotated and translated" => || cone_transformed();
@@ -106,18 +105,18 @@ fn view(width: u32, height: u32) -> View {
     }
 }
 
-fn perspective(eye: Vec3, target: Vec3, fov_y: f64) -> Camera {
+fn perspective(eye: DVec3, target: DVec3, fov_y: f64) -> Camera {
     Camera {
         projection: Projection::Perspective {
             eye,
             target,
-            up: [0.0, 1.0, 0.0],
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y,
         },
     }
 }
 
-fn object(form: FreeForm, color: Vec3) -> Object {
+fn object(form: FreeForm, color: DVec3) -> Object {
     Object {
         name: None,
         color,
@@ -131,7 +130,7 @@ fn single(name: &str, q: Quadric) -> Scene {
 
 /// A bump (height > 0) or dent (height < 0) of about `height` scene units on a surface whose
 /// gradient has magnitude `grad` at `center`: `f = height · grad / r⁶` with `Q = r² - |X - c|²`.
-fn bump(center: Vec3, radius: f64, height: f64, grad: f64) -> Perturbation {
+fn bump(center: DVec3, radius: f64, height: f64, grad: f64) -> Perturbation {
     Perturbation {
         quadric: Quadric::sphere(center, radius),
         form_factor: height * grad / radius.powi(6),
@@ -142,27 +141,27 @@ fn bump(center: Vec3, radius: f64, height: f64, grad: f64) -> Perturbation {
 /// image point (x, y).
 fn sphere_bump(r: f64, x: f64, y: f64, radius: f64, height: f64) -> Perturbation {
     let z = (r * r - x * x - y * y).max(0.0).sqrt();
-    bump([x, y, z], radius, height, 2.0 * r)
+    bump(DVec3::new(x, y, z), radius, height, 2.0 * r)
 }
 
 fn csg(op: fn(Box<Csg>, Box<Csg>) -> Csg, a: Csg, b: Csg) -> Csg {
     op(Box::new(a), Box::new(b))
 }
 
-const ORANGE: Vec3 = [0.8, 0.55, 0.35];
-const BLUE: Vec3 = [0.35, 0.5, 0.85];
-const GREEN: Vec3 = [0.4, 0.75, 0.35];
-const GREY: Vec3 = [0.7, 0.7, 0.7];
+const ORANGE: DVec3 = DVec3::new(0.8, 0.55, 0.35);
+const BLUE: DVec3 = DVec3::new(0.35, 0.5, 0.85);
+const GREEN: DVec3 = DVec3::new(0.4, 0.75, 0.35);
+const GREY: DVec3 = DVec3::new(0.7, 0.7, 0.7);
 
 // ---------------------------------------------------------------------------------------------
 // Plain quadrics.
 
 fn ellipsoid_q() -> Quadric {
-    Quadric::ellipsoid([0.1, -0.05, 0.05], [0.75, 0.45, 0.3])
+    Quadric::ellipsoid(DVec3::new(0.1, -0.05, 0.05), DVec3::new(0.75, 0.45, 0.3))
 }
 
 fn cylinder_q() -> Quadric {
-    Quadric::cylinder([0.0, 0.1, -0.2], [1.0, 0.35, 0.25], 0.3).unwrap()
+    Quadric::cylinder(DVec3::new(0.0, 0.1, -0.2), DVec3::new(1.0, 0.35, 0.25), 0.3).unwrap()
 }
 
 /// `0.3 (y - 0.05)² - (x - 0.1)² - (z + 0.1)²`: a double cone along y, apex (0.1, 0.05, -0.1).
@@ -190,7 +189,7 @@ fn hyperboloid2_q() -> Quadric {
 
 fn ellipsoid_srt() -> (Scene, View) {
     let r = [0.6, 0.35, 0.25];
-    let base = Quadric::ellipsoid([0.0; 3], r);
+    let base = Quadric::ellipsoid(DVec3::ZERO, DVec3::from_array(r));
     let mut form = FreeForm::new(base);
     for (c, rad, h) in [
         ([0.0, 0.0, 0.25], 0.12, 0.05),
@@ -198,21 +197,31 @@ fn ellipsoid_srt() -> (Scene, View) {
         ([-0.3, -0.1, 0.2], 0.15, 0.06),
         ([0.6, 0.0, 0.0], 0.12, 0.04),
     ] {
-        let g = norm(base.grad(c));
-        form.perturbations.push(bump(c, rad, h, g));
+        let g = base.grad(DVec3::from_array(c)).length();
+        form.perturbations
+            .push(bump(DVec3::from_array(c), rad, h, g));
     }
-    let m = Affine::from_srt([1.2, 0.8, 1.0], [30.0, -20.0, 50.0], [0.1, -0.1, 0.05]);
+    let m = fbs_core::affine_from_srt(
+        DVec3::new(1.2, 0.8, 1.0),
+        DVec3::new(30.0, -20.0, 50.0),
+        DVec3::new(0.1, -0.1, 0.05),
+    );
     let s = Scene::new("ellipsoid_srt", vec![object(form.transformed(&m), ORANGE)]);
     (s, view(96, 96))
 }
 
 fn cylinder_rotated() -> (Scene, View) {
-    let mut form = FreeForm::new(Quadric::cylinder([0.0; 3], [0.0, 0.0, 1.0], 0.25).unwrap());
+    let mut form =
+        FreeForm::new(Quadric::cylinder(DVec3::ZERO, DVec3::new(0.0, 0.0, 1.0), 0.25).unwrap());
     form.perturbations
-        .push(bump([0.25, 0.0, 0.3], 0.1, 0.04, 0.5));
+        .push(bump(DVec3::new(0.25, 0.0, 0.3), 0.1, 0.04, 0.5));
     form.perturbations
-        .push(bump([0.0, 0.25, -0.2], 0.12, -0.03, 0.5));
-    let m = Affine::from_srt([1.0, 1.3, 1.0], [60.0, 20.0, 10.0], [0.1, 0.05, 0.0]);
+        .push(bump(DVec3::new(0.0, 0.25, -0.2), 0.12, -0.03, 0.5));
+    let m = fbs_core::affine_from_srt(
+        DVec3::new(1.0, 1.3, 1.0),
+        DVec3::new(60.0, 20.0, 10.0),
+        DVec3::new(0.1, 0.05, 0.0),
+    );
     (
         Scene::new(
             "cylinder_rotated",
@@ -223,7 +232,11 @@ fn cylinder_rotated() -> (Scene, View) {
 }
 
 fn cone_transformed() -> (Scene, View) {
-    let m = Affine::from_srt([1.0, 1.5, 0.8], [20.0, 0.0, 35.0], [0.05, -0.1, 0.0]);
+    let m = fbs_core::affine_from_srt(
+        DVec3::new(1.0, 1.5, 0.8),
+        DVec3::new(20.0, 0.0, 35.0),
+        DVec3::new(0.05, -0.1, 0.0),
+    );
     let form = FreeForm::new(cone_q()).transformed(&m);
     (
         Scene::new("cone_transformed", vec![object(form, BLUE)]),
@@ -236,7 +249,7 @@ fn cone_transformed() -> (Scene, View) {
 
 fn bumps_and_dents() -> (Scene, View) {
     let r = 0.7;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     for (x, y, rad, h) in [
         (0.3, 0.3, 0.2, 0.08),
         (-0.35, 0.25, 0.18, -0.05),
@@ -255,7 +268,7 @@ fn bumps_and_dents() -> (Scene, View) {
 
 fn overlapping() -> (Scene, View) {
     let r = 0.65;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     for (x, y, rad, h) in [
         (0.0, 0.0, 0.3, 0.1),
         (0.05, 0.02, 0.2, -0.08),
@@ -275,7 +288,7 @@ fn overlapping() -> (Scene, View) {
 
 fn straddle_midlines() -> (Scene, View) {
     let r = 0.8;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     for (x, y, rad, h) in [
         (0.0, 0.0, 0.15, 0.05),
         (0.0, 0.45, 0.12, -0.03),
@@ -295,7 +308,7 @@ fn straddle_midlines() -> (Scene, View) {
 fn straddle_quadtree() -> (Scene, View) {
     // 128x128: 16-pixel tiles are 0.25 scene units wide, so tile corners lie on multiples of 0.25.
     let r = 0.85;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     for (i, (x, y)) in [
         (0.25, 0.25),
         (-0.5, 0.25),
@@ -318,9 +331,9 @@ fn straddle_quadtree() -> (Scene, View) {
 }
 
 fn plane_terrain() -> (Scene, View) {
-    let base = Quadric::plane([0.1, -0.6, 1.0], -0.1).unwrap();
+    let base = Quadric::plane(DVec3::new(0.1, -0.6, 1.0), -0.1).unwrap();
     let mut form = FreeForm::new(base);
-    let g = norm(base.grad([0.0; 3]));
+    let g = base.grad(DVec3::ZERO).length();
     for (i, (x, y)) in [
         (-0.6, -0.3),
         (0.0, 0.0),
@@ -335,7 +348,8 @@ fn plane_terrain() -> (Scene, View) {
         // the plane's point above (x, y): 0.1 x - 0.6 y + z = -0.1
         let z = -0.1 - 0.1 * x + 0.6 * y;
         let h = if i % 2 == 0 { 0.1 } else { -0.08 };
-        form.perturbations.push(bump([x, y, z], 0.25, h, g));
+        form.perturbations
+            .push(bump(DVec3::new(x, y, z), 0.25, h, g));
     }
     (
         Scene::new("plane_terrain", vec![object(form, GREEN)]),
@@ -345,22 +359,23 @@ fn plane_terrain() -> (Scene, View) {
 
 fn quadric_perturbations() -> (Scene, View) {
     let r = 0.7;
-    let base = Quadric::sphere([0.0; 3], r);
+    let base = Quadric::sphere(DVec3::ZERO, r);
     let mut form = FreeForm::new(base);
     // an ellipsoidal bump, a cylinder-shaped groove (bounded by the sphere's extent) and a
     // half-space swelling of the lower part; centres on the sphere's surface
     let c = [0.2, 0.3, 0.6];
-    let e = Quadric::ellipsoid(c, [0.25, 0.1, 0.15]);
+    let e = Quadric::ellipsoid(DVec3::from_array(c), DVec3::new(0.25, 0.1, 0.15));
     form.perturbations.push(Perturbation {
         quadric: e,
-        form_factor: 0.1 * 1.4 / e.eval(c).powi(3),
+        form_factor: 0.1 * 1.4 / e.eval(DVec3::from_array(c)).powi(3),
     });
     form.perturbations.push(Perturbation {
-        quadric: Quadric::cylinder([-0.2, 0.0, 0.67], [0.3, 1.0, 0.0], 0.07).unwrap(),
+        quadric: Quadric::cylinder(DVec3::new(-0.2, 0.0, 0.67), DVec3::new(0.3, 1.0, 0.0), 0.07)
+            .unwrap(),
         form_factor: -0.04 * 1.4 / 0.07f64.powi(6),
     });
     form.perturbations.push(Perturbation {
-        quadric: Quadric::plane([0.0, 1.0, 0.0], -0.3).unwrap(),
+        quadric: Quadric::plane(DVec3::new(0.0, 1.0, 0.0), -0.3).unwrap(),
         form_factor: 2.0,
     });
     (
@@ -374,11 +389,11 @@ fn quadric_perturbations() -> (Scene, View) {
 
 fn csg2(name: &str, op: fn(Box<Csg>, Box<Csg>) -> Csg) -> (Scene, View) {
     let a = object(
-        FreeForm::new(Quadric::sphere([-0.25, 0.05, 0.0], 0.55)),
+        FreeForm::new(Quadric::sphere(DVec3::new(-0.25, 0.05, 0.0), 0.55)),
         ORANGE,
     );
     let b = object(
-        FreeForm::new(Quadric::sphere([0.3, -0.1, 0.15], 0.45)),
+        FreeForm::new(Quadric::sphere(DVec3::new(0.3, -0.1, 0.15), 0.45)),
         BLUE,
     );
     let mut s = Scene::new(name, vec![a, b]);
@@ -387,9 +402,11 @@ fn csg2(name: &str, op: fn(Box<Csg>, Box<Csg>) -> Csg) -> (Scene, View) {
 }
 
 fn intersection() -> (Scene, View) {
-    let a = object(FreeForm::new(Quadric::sphere([0.0; 3], 0.75)), ORANGE);
+    let a = object(FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.75)), ORANGE);
     let b = object(
-        FreeForm::new(Quadric::cylinder([0.05, 0.0, 0.0], [0.1, 1.0, 0.2], 0.5).unwrap()),
+        FreeForm::new(
+            Quadric::cylinder(DVec3::new(0.05, 0.0, 0.0), DVec3::new(0.1, 1.0, 0.2), 0.5).unwrap(),
+        ),
         BLUE,
     );
     let mut s = Scene::new("intersection", vec![a, b]);
@@ -398,8 +415,11 @@ fn intersection() -> (Scene, View) {
 }
 
 fn difference() -> (Scene, View) {
-    let a = object(FreeForm::new(Quadric::sphere([0.0; 3], 0.7)), ORANGE);
-    let b = object(FreeForm::new(Quadric::sphere([0.35, 0.3, 0.45], 0.4)), BLUE);
+    let a = object(FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.7)), ORANGE);
+    let b = object(
+        FreeForm::new(Quadric::sphere(DVec3::new(0.35, 0.3, 0.45), 0.4)),
+        BLUE,
+    );
     let mut s = Scene::new("difference", vec![a, b]);
     s.combine = Some(csg(Csg::Difference, Csg::Object(0), Csg::Object(1)));
     (s, view(80, 80))
@@ -407,18 +427,19 @@ fn difference() -> (Scene, View) {
 
 fn difference_perturbed() -> (Scene, View) {
     let r = 0.7;
-    let mut body = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut body = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     body.perturbations
         .push(sphere_bump(r, 0.35, 0.3, 0.2, 0.06));
     body.perturbations
         .push(sphere_bump(r, -0.4, -0.2, 0.2, -0.05));
-    let mut drill = FreeForm::new(Quadric::cylinder([0.0; 3], [0.3, 0.2, 1.0], 0.22).unwrap());
+    let mut drill =
+        FreeForm::new(Quadric::cylinder(DVec3::ZERO, DVec3::new(0.3, 0.2, 1.0), 0.22).unwrap());
     drill
         .perturbations
-        .push(bump([0.08, 0.05, 0.4], 0.12, 0.03, 0.44));
+        .push(bump(DVec3::new(0.08, 0.05, 0.4), 0.12, 0.03, 0.44));
     drill
         .perturbations
-        .push(bump([-0.15, 0.1, 0.6], 0.1, -0.02, 0.44));
+        .push(bump(DVec3::new(-0.15, 0.1, 0.6), 0.1, -0.02, 0.44));
     let mut s = Scene::new(
         "difference_perturbed",
         vec![object(body, ORANGE), object(drill, BLUE)],
@@ -429,14 +450,19 @@ fn difference_perturbed() -> (Scene, View) {
 
 /// `((A | B) - C) & D`: A a bumpy sphere, B an ellipsoid, C a cylinder, D a half-space.
 fn nested_scene() -> Scene {
-    let mut a = FreeForm::new(Quadric::sphere([-0.2, 0.1, 0.0], 0.55));
+    let mut a = FreeForm::new(Quadric::sphere(DVec3::new(-0.2, 0.1, 0.0), 0.55));
     a.perturbations
-        .push(bump([-0.2, 0.45, 0.42], 0.15, 0.05, 1.1));
+        .push(bump(DVec3::new(-0.2, 0.45, 0.42), 0.15, 0.05, 1.1));
     a.perturbations
-        .push(bump([-0.55, 0.1, 0.3], 0.15, -0.04, 1.1));
-    let b = FreeForm::new(Quadric::ellipsoid([0.35, -0.15, 0.0], [0.45, 0.3, 0.35]));
-    let c = FreeForm::new(Quadric::cylinder([0.1, 0.0, 0.0], [0.2, -0.3, 1.0], 0.18).unwrap());
-    let d = FreeForm::new(Quadric::plane([0.4, 1.0, 0.3], 0.35).unwrap());
+        .push(bump(DVec3::new(-0.55, 0.1, 0.3), 0.15, -0.04, 1.1));
+    let b = FreeForm::new(Quadric::ellipsoid(
+        DVec3::new(0.35, -0.15, 0.0),
+        DVec3::new(0.45, 0.3, 0.35),
+    ));
+    let c = FreeForm::new(
+        Quadric::cylinder(DVec3::new(0.1, 0.0, 0.0), DVec3::new(0.2, -0.3, 1.0), 0.18).unwrap(),
+    );
+    let d = FreeForm::new(Quadric::plane(DVec3::new(0.4, 1.0, 0.3), 0.35).unwrap());
     let mut s = Scene::new(
         "nested_csg",
         vec![
@@ -454,15 +480,15 @@ fn nested_scene() -> Scene {
 
 fn halfspace_cut() -> (Scene, View) {
     let e = object(
-        FreeForm::new(Quadric::ellipsoid([0.0; 3], [0.7, 0.5, 0.45])),
+        FreeForm::new(Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.7, 0.5, 0.45))),
         ORANGE,
     );
     let h = object(
-        FreeForm::new(Quadric::plane([0.3, 0.5, 0.8], 0.1).unwrap()),
+        FreeForm::new(Quadric::plane(DVec3::new(0.3, 0.5, 0.8), 0.1).unwrap()),
         GREY,
     );
     let s2 = object(
-        FreeForm::new(Quadric::sphere([0.45, 0.35, 0.0], 0.25)),
+        FreeForm::new(Quadric::sphere(DVec3::new(0.45, 0.35, 0.0), 0.25)),
         BLUE,
     );
     let mut s = Scene::new("halfspace_cut", vec![e, h, s2]);
@@ -475,12 +501,16 @@ fn halfspace_cut() -> (Scene, View) {
 }
 
 fn default_union() -> (Scene, View) {
-    let mut a = FreeForm::new(Quadric::sphere([-0.5, 0.0, 0.0], 0.4));
+    let mut a = FreeForm::new(Quadric::sphere(DVec3::new(-0.5, 0.0, 0.0), 0.4));
     a.perturbations.push(
-        sphere_bump(0.4, 0.0, 0.1, 0.15, 0.04).transformed(&Affine::translation([-0.5, 0.0, 0.0])),
+        sphere_bump(0.4, 0.0, 0.1, 0.15, 0.04)
+            .transformed(&DAffine3::from_translation(DVec3::new(-0.5, 0.0, 0.0))),
     );
-    let b = FreeForm::new(Quadric::ellipsoid([0.2, 0.1, -0.1], [0.35, 0.5, 0.3]));
-    let c = FreeForm::new(Quadric::sphere([0.75, -0.3, 0.2], 0.3));
+    let b = FreeForm::new(Quadric::ellipsoid(
+        DVec3::new(0.2, 0.1, -0.1),
+        DVec3::new(0.35, 0.5, 0.3),
+    ));
+    let c = FreeForm::new(Quadric::sphere(DVec3::new(0.75, -0.3, 0.2), 0.3));
     let s = Scene::new(
         "default_union",
         vec![object(a, ORANGE), object(b, BLUE), object(c, GREEN)],
@@ -493,7 +523,7 @@ fn default_union() -> (Scene, View) {
 
 fn perspective_bumps() -> (Scene, View) {
     let v = View {
-        camera: perspective([0.3, 0.4, 3.0], [0.0; 3], 40.0),
+        camera: perspective(DVec3::new(0.3, 0.4, 3.0), DVec3::ZERO, 40.0),
         ..view(80, 60)
     };
     (builtin::bumps(16), v)
@@ -501,7 +531,7 @@ fn perspective_bumps() -> (Scene, View) {
 
 fn perspective_csg() -> (Scene, View) {
     let v = View {
-        camera: perspective([2.2, 1.5, 2.0], [0.0, 0.0, 0.0], 45.0),
+        camera: perspective(DVec3::new(2.2, 1.5, 2.0), DVec3::new(0.0, 0.0, 0.0), 45.0),
         ..view(96, 72)
     };
     (nested_scene(), v)
@@ -509,24 +539,24 @@ fn perspective_csg() -> (Scene, View) {
 
 fn perspective_eye_in_bounds() -> (Scene, View) {
     let r = 0.45;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     form.perturbations
         .push(sphere_bump(r, 0.1, 0.1, 0.12, 0.04));
     form.perturbations
         .push(sphere_bump(r, -0.2, 0.0, 0.1, -0.03));
     let v = View {
-        camera: perspective([0.2, 0.1, 0.95], [0.0; 3], 70.0),
+        camera: perspective(DVec3::new(0.2, 0.1, 0.95), DVec3::ZERO, 70.0),
         ..view(64, 64)
     };
     (Scene::new("eye_in_bounds", vec![object(form, ORANGE)]), v)
 }
 
 fn perspective_cut_face() -> (Scene, View) {
-    let mut form = FreeForm::new(Quadric::sphere([0.3, 0.2, 0.3], 1.0));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::new(0.3, 0.2, 0.3), 1.0));
     form.perturbations
-        .push(bump([0.3, 0.2, 1.0], 0.3, 0.05, 2.0));
+        .push(bump(DVec3::new(0.3, 0.2, 1.0), 0.3, 0.05, 2.0));
     let v = View {
-        camera: perspective([2.0, 1.2, 3.0], [0.0; 3], 50.0),
+        camera: perspective(DVec3::new(2.0, 1.2, 3.0), DVec3::ZERO, 50.0),
         ..view(80, 64)
     };
     (
@@ -537,14 +567,14 @@ fn perspective_cut_face() -> (Scene, View) {
 
 fn explicit_bounds() -> (Scene, View) {
     let r = 0.8;
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, r));
     form.perturbations.push(sphere_bump(r, 0.2, 0.2, 0.2, 0.06));
     form.perturbations
         .push(sphere_bump(r, -0.2, -0.3, 0.2, -0.05));
     let mut s = Scene::new("explicit_bounds", vec![object(form, ORANGE)]);
     s.bounds = Some(Aabb {
-        min: [-0.6, -0.5, -0.4],
-        max: [0.7, 0.6, 0.45],
+        min: DVec3::new(-0.6, -0.5, -0.4),
+        max: DVec3::new(0.7, 0.6, 0.45),
     });
     (s, view(80, 80))
 }
@@ -552,10 +582,10 @@ fn explicit_bounds() -> (Scene, View) {
 fn lights_and_background() -> (Scene, View) {
     let (mut s, v) = csg2("lights_and_background", Csg::Union);
     s.lights = vec![
-        Light::new([-0.4, 0.5, 1.0], 0.7).unwrap(),
-        Light::new([0.8, -0.2, 0.5], 0.5).unwrap(),
+        Light::new(DVec3::new(-0.4, 0.5, 1.0), 0.7).unwrap(),
+        Light::new(DVec3::new(0.8, -0.2, 0.5), 0.5).unwrap(),
     ];
-    s.render.background = [0.1, 0.15, 0.2];
+    s.render.background = DVec3::new(0.1, 0.15, 0.2);
     (s, v)
 }
 

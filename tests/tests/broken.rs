@@ -1,6 +1,7 @@
 //! Deliberately broken backends: the suite must catch each of them on the cases that exercise
 //! what they get wrong, and still pass them where their mistake does not show.
 
+use fbs_core::glam::DVec3;
 use fbs_core::{Aabb, FlatScene, Frame, RayCaster, RenderError, View};
 use fbs_tests::{run_case, Comparison, Precision, ReferenceCaster};
 
@@ -57,8 +58,8 @@ impl<B: RayCaster> RayCaster for ShortRange<B> {
     fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
         let mut s = scene.clone();
         let clamp = Aabb {
-            min: [-1e3, -1e3, -0.2],
-            max: [1e3; 3],
+            min: DVec3::new(-1e3, -1e3, -0.2),
+            max: DVec3::splat(1e3),
         };
         s.bounds = Some(s.bounds.map_or(clamp, |b| b.intersect(&clamp)));
         self.0.render(&s, view)

@@ -1,7 +1,7 @@
 //! Tests of the reference itself: against closed forms, against brute-force dense sampling, and
 //! the narrowness of its near-tangent test.
 
-use fbs_core::quadric::{dot, norm, Vec3};
+use fbs_core::glam::DVec3;
 use fbs_core::{
     builtin, Camera, Csg, FlatScene, FreeForm, Object, Projection, Quadric, Ray, Scene, View,
 };
@@ -19,21 +19,12 @@ fn lower(objects: Vec<Quadric>, combine: Option<Csg>) -> FlatScene {
     FlatScene::lower(&s).unwrap()
 }
 
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn unit(v: Vec3) -> Vec3 {
-    let n = norm(v);
-    [v[0] / n, v[1] / n, v[2] / n]
-}
-
 /// Entry and exit of a ray through the ellipsoid `Σ ((X - c)_i / r_i)² <= 1` (scaled to the unit
 /// sphere), with the outward normals there.
-fn ellipsoid_span(ray: &Ray, c: Vec3, r: Vec3) -> Option<(f64, f64)> {
-    let o = [0, 1, 2].map(|i| (ray.origin[i] - c[i]) / r[i]);
-    let d = [0, 1, 2].map(|i| ray.dir[i] / r[i]);
-    let (a, b, k) = (dot(d, d), 2.0 * dot(o, d), dot(o, o) - 1.0);
+fn ellipsoid_span(ray: &Ray, c: DVec3, r: DVec3) -> Option<(f64, f64)> {
+    let o = (ray.origin - c) / r;
+    let d = ray.dir / r;
+    let (a, b, k) = (d.dot(d), 2.0 * o.dot(d), o.dot(o) - 1.0);
     let disc = b * b - 4.0 * a * k;
     if disc < 0.0 {
         return None;
@@ -42,8 +33,8 @@ fn ellipsoid_span(ray: &Ray, c: Vec3, r: Vec3) -> Option<(f64, f64)> {
     Some(((-b - s) / (2.0 * a), (-b + s) / (2.0 * a)))
 }
 
-fn ellipsoid_normal(p: Vec3, c: Vec3, r: Vec3) -> Vec3 {
-    unit([0, 1, 2].map(|i| (p[i] - c[i]) / (r[i] * r[i])))
+fn ellipsoid_normal(p: DVec3, c: DVec3, r: DVec3) -> DVec3 {
+    ((p - c) / (r * r)).normalize()
 }
 
 /// The first point of `[lo, hi]` inside `[tmin, tmax]`, if any.
@@ -57,7 +48,7 @@ fn first_in(lo: f64, hi: f64, ray: &Ray) -> Option<f64> {
 fn against_closed_form(
     flat: &FlatScene,
     view: &View,
-    closed: impl Fn(&Ray) -> (Option<(f64, Vec3)>, bool),
+    closed: impl Fn(&Ray) -> (Option<(f64, DVec3)>, bool),
 ) -> usize {
     let r = Reference::render(flat, view).unwrap();
     let mut compared = 0;
@@ -92,7 +83,7 @@ fn against_closed_form(
     compared
 }
 
-fn ellipsoid_closed(c: Vec3, r: Vec3) -> impl Fn(&Ray) -> (Option<(f64, Vec3)>, bool) {
+fn ellipsoid_closed(c: DVec3, r: DVec3) -> impl Fn(&Ray) -> (Option<(f64, DVec3)>, bool) {
     move |ray| match ellipsoid_span(ray, c, r) {
         None => (None, false),
         Some((t0, t1)) => {
@@ -113,20 +104,20 @@ fn ellipsoid_closed(c: Vec3, r: Vec3) -> impl Fn(&Ray) -> (Option<(f64, Vec3)>, 
 
 #[test]
 fn sphere_and_ellipsoid_match_closed_forms() {
-    let (c, r) = ([0.1, -0.2, 0.05], [0.6, 0.6, 0.6]);
+    let (c, r) = (DVec3::new(0.1, -0.2, 0.05), DVec3::splat(0.6));
     let flat = lower(vec![Quadric::sphere(c, 0.6)], None);
     assert!(against_closed_form(&flat, &View::new(61, 47), ellipsoid_closed(c, r)) > 2800);
 
-    let (c, r) = ([-0.1, 0.15, 0.2], [0.8, 0.35, 0.5]);
+    let (c, r) = (DVec3::new(-0.1, 0.15, 0.2), DVec3::new(0.8, 0.35, 0.5));
     let flat = lower(vec![Quadric::ellipsoid(c, r)], None);
     assert!(against_closed_form(&flat, &View::new(64, 64), ellipsoid_closed(c, r)) > 4000);
 
     // perspective
     let persp = Camera {
         projection: Projection::Perspective {
-            eye: [0.5, 0.8, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
+            eye: DVec3::new(0.5, 0.8, 3.0),
+            target: DVec3::ZERO,
+            up: DVec3::new(0.0, 1.0, 0.0),
             fov_y: 35.0,
         },
     };
@@ -137,24 +128,24 @@ fn sphere_and_ellipsoid_match_closed_forms() {
     assert!(against_closed_form(&flat, &view, ellipsoid_closed(c, r)) > 1900);
 
     // the cut face: a sphere of radius 1.2 contains the front face's centre
-    let (c, r) = ([0.0; 3], [1.2; 3]);
+    let (c, r) = (DVec3::ZERO, DVec3::splat(1.2));
     let flat = lower(vec![Quadric::sphere(c, 1.2)], None);
     assert!(against_closed_form(&flat, &View::new(40, 40), ellipsoid_closed(c, r)) > 1500);
     let rf = Reference::render(&flat, &View::new(40, 40)).unwrap();
     let h = rf.hit(20, 20).unwrap();
-    assert_eq!((h.t, h.normal, h.surface), (0.0, [0.0, 0.0, 1.0], None));
+    assert_eq!((h.t, h.normal, h.surface), (0.0, DVec3::Z, None));
 }
 
 #[test]
 fn plane_and_cylinder_match_closed_forms() {
-    let n = unit([0.3, -0.2, 1.0]);
+    let n = DVec3::new(0.3, -0.2, 1.0).normalize();
     let offset = 0.15;
     let flat = lower(vec![Quadric::plane(n, offset).unwrap()], None);
     let closed = |ray: &Ray| {
         // inside where n·X <= offset
-        let (no, nd) = (dot(n, ray.origin), dot(n, ray.dir));
+        let (no, nd) = (n.dot(ray.origin), n.dot(ray.dir));
         let t = (offset - no) / nd;
-        let inside_at = |t: f64| dot(n, ray.at(t)) <= offset;
+        let inside_at = |t: f64| n.dot(ray.at(t)) <= offset;
         if inside_at(ray.tmin) {
             return (
                 Some((ray.tmin, ray.entry_normal)),
@@ -171,15 +162,16 @@ fn plane_and_cylinder_match_closed_forms() {
         48 * 32
     );
 
-    let (c, axis, rad) = ([0.1, 0.0, -0.1], unit([1.0, 0.4, 0.3]), 0.35);
+    let (c, axis, rad) = (
+        DVec3::new(0.1, 0.0, -0.1),
+        DVec3::new(1.0, 0.4, 0.3).normalize(),
+        0.35,
+    );
     let flat = lower(vec![Quadric::cylinder(c, axis, rad).unwrap()], None);
     let closed = |ray: &Ray| {
-        let perp = |v: Vec3| {
-            let k = dot(v, axis);
-            [v[0] - k * axis[0], v[1] - k * axis[1], v[2] - k * axis[2]]
-        };
-        let (o, d) = (perp(sub(ray.origin, c)), perp(ray.dir));
-        let (a, b, k) = (dot(d, d), 2.0 * dot(o, d), dot(o, o) - rad * rad);
+        let perp = |v: DVec3| v - v.dot(axis) * axis;
+        let (o, d) = (perp(ray.origin - c), perp(ray.dir));
+        let (a, b, k) = (d.dot(d), 2.0 * o.dot(d), o.dot(o) - rad * rad);
         let disc = b * b - 4.0 * a * k;
         if disc < 0.0 {
             return (None, false);
@@ -194,7 +186,7 @@ fn plane_and_cylinder_match_closed_forms() {
             if t == ray.tmin && t > t0 {
                 (t, ray.entry_normal)
             } else {
-                (t, unit(perp(sub(ray.at(t), c))))
+                (t, perp(ray.at(t) - c).normalize())
             }
         });
         (hit, delicate)
@@ -205,8 +197,8 @@ fn plane_and_cylinder_match_closed_forms() {
 #[test]
 fn set_operations_match_closed_forms() {
     let (ca, ra, cb, rb) = ([-0.2, 0.0, 0.0], 0.55, [0.25, 0.1, 0.3], 0.45);
-    let qa = Quadric::sphere(ca, ra);
-    let qb = Quadric::sphere(cb, rb);
+    let qa = Quadric::sphere(DVec3::from_array(ca), ra);
+    let qb = Quadric::sphere(DVec3::from_array(cb), rb);
     type Op = fn(Box<Csg>, Box<Csg>) -> Csg;
     let ops: [(Op, &str); 3] = [
         (Csg::Union, "union"),
@@ -219,8 +211,8 @@ fn set_operations_match_closed_forms() {
             Some(op(Box::new(Csg::Object(0)), Box::new(Csg::Object(1)))),
         );
         let closed = |ray: &Ray| {
-            let a = ellipsoid_span(ray, ca, [ra; 3]);
-            let b = ellipsoid_span(ray, cb, [rb; 3]);
+            let a = ellipsoid_span(ray, DVec3::from_array(ca), DVec3::splat(ra));
+            let b = ellipsoid_span(ray, DVec3::from_array(cb), DVec3::splat(rb));
             let near = |x: f64, y: f64| (x - y).abs() < 1e-7;
             let mut delicate = false;
             for s in [a, b].into_iter().flatten() {
@@ -229,8 +221,8 @@ fn set_operations_match_closed_forms() {
             if let (Some(a), Some(b)) = (a, b) {
                 delicate |= near(a.0, b.0) || near(a.0, b.1) || near(a.1, b.0) || near(a.1, b.1);
             }
-            let na = |t: f64| ellipsoid_normal(ray.at(t), ca, [ra; 3]);
-            let nb = |t: f64| ellipsoid_normal(ray.at(t), cb, [rb; 3]);
+            let na = |t: f64| ellipsoid_normal(ray.at(t), DVec3::from_array(ca), DVec3::splat(ra));
+            let nb = |t: f64| ellipsoid_normal(ray.at(t), DVec3::from_array(cb), DVec3::splat(rb));
             let hit = match (what, a, b) {
                 (_, None, None) => None,
                 ("union", Some(a), None) | ("difference", Some(a), None) => Some((a.0, na(a.0))),
@@ -371,14 +363,14 @@ fn visible_normals_face_the_viewer() {
         for row in 0..view.height {
             for col in 0..view.width {
                 if let Some(h) = r.hit(row, col) {
-                    let d = dot(h.normal, r.ray(row, col).dir);
+                    let d = h.normal.dot(r.ray(row, col).dir);
                     assert!(
                         d <= 1e-6,
                         "{}: ({row}, {col}) normal {:?} faces away ({d})",
                         c.name,
                         h.normal
                     );
-                    assert!((norm(h.normal) - 1.0).abs() < 1e-12);
+                    assert!((h.normal.length() - 1.0).abs() < 1e-12);
                 }
             }
         }
@@ -390,7 +382,10 @@ fn near_tangent_flags_silhouettes_only() {
     // a 1x1 image: the one ray runs along the z axis; a sphere of radius 0.5 about (0.5 + s, 0, 0)
     // passes at distance s from it
     let one = |s: f64| {
-        let flat = lower(vec![Quadric::sphere([0.5 + s, 0.0, 0.0], 0.5)], None);
+        let flat = lower(
+            vec![Quadric::sphere(DVec3::new(0.5 + s, 0.0, 0.0), 0.5)],
+            None,
+        );
         let r = Reference::render(&flat, &View::new(1, 1)).unwrap();
         (r.hit(0, 0).is_some(), r.near_tangent(0, 0, 1e-5))
     };

@@ -275,6 +275,7 @@ mod tests {
     use super::*;
     use fbs_core::bound::{isotropic_line_max_z, quadric_taylor, TaylorMethod};
     use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
     use fbs_core::Quadric;
 
     /// The cells' column path ([`spheres`]) against the per-term one it replaces in the tiles
@@ -305,8 +306,8 @@ mod tests {
             let m = scene.perts[active[0] as usize].iso.unwrap().m;
             let h = 0.002 * (1 << (t % 9)) as f64;
             let cell = Cell {
-                center: std::array::from_fn(|i| m[i] + g.range(-0.05, 0.05)),
-                half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
+                center: DVec3::from_array(std::array::from_fn(|i| m[i] + g.range(-0.05, 0.05))),
+                half: DVec3::new(h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)),
             };
             let combine = t % 3 == 0;
             let mut want = Vec::new();
@@ -387,7 +388,7 @@ mod tests {
             let r = g.range(0.01, 0.4);
             let c = [g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8)];
             // Spheres as the scenes build them, and scaled (k != 1).
-            let q = Quadric::sphere(c, r).scaled(if case % 2 == 0 {
+            let q = Quadric::sphere(DVec3::from_array(c), r).scaled(if case % 2 == 0 {
                 1.0
             } else {
                 g.range(0.1, 30.0)
@@ -395,12 +396,12 @@ mod tests {
             let f = g.range(-1e6, 1e6);
             let hx = g.range(1e-4, 0.3);
             let cell = Cell {
-                center: [
+                center: DVec3::new(
                     c[0] + g.range(-1.5, 1.5) * r,
                     c[1] + g.range(-1.5, 1.5) * r,
                     c[2] + g.range(-1.5, 1.5) * r,
-                ],
-                half: [hx, hx * g.range(0.2, 1.0), g.range(1e-4, 0.5)],
+                ),
+                half: DVec3::new(hx, hx * g.range(0.2, 1.0), g.range(1e-4, 0.5)),
             };
             let e = quadric_taylor(&q, &cell);
             if e.hi <= 0.0 {
@@ -422,10 +423,10 @@ mod tests {
                     cell.center[1] + g.range(-1.0, 1.0) * cell.half[1],
                     cell.center[2] + g.range(-1.0, 1.0) * cell.half[2],
                 ];
-                let v = q.eval(p);
+                let v = q.eval(DVec3::from_array(p));
                 // d/dt of f max(Q, 0)^3 along -z.
                 let dt = if v > 0.0 {
-                    3.0 * f * v * v * -q.grad(p)[2]
+                    3.0 * f * v * v * -q.grad(DVec3::from_array(p))[2]
                 } else {
                     0.0
                 };

@@ -421,6 +421,7 @@ mod tests {
     use super::*;
     use fbs_core::bound::{isotropic_range_line_max_z, Cell};
     use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
 
     /// Both paths keep exactly the terms whose exact range over the cell is positive, in
     /// order, with the ranges and line maxima of `isotropic_range_line_max_z` bit for bit,
@@ -444,8 +445,8 @@ mod tests {
             let h = 0.002 * (1 << (t % 9)) as f64;
             let center: [f64; 3] = std::array::from_fn(|i| p0.m[i] + g.range(-0.1, 0.1));
             let cell = Cell {
-                center,
-                half: [h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)],
+                center: DVec3::from_array(center),
+                half: DVec3::new(h, h * g.range(0.5, 2.0), h * g.range(0.5, 4.0)),
             };
             let mut cols = SphereCols::default();
             cols.load(&scene, active);

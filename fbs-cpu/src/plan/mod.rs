@@ -161,8 +161,8 @@ fn support_of(p: &fbs_core::FlatPert, index: u32) -> Option<coarse::Entry> {
     let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
     let w3 = p.f * s.w * s.w * s.w;
     Some(coarse::Entry {
-        min: s.m.map(|c| c - pad(c)),
-        max: s.m.map(|c| c + pad(c)),
+        min: s.m.to_array().map(|c| c - pad(c)),
+        max: s.m.to_array().map(|c| c + pad(c)),
         all: Interval::new(w3.min(0.0), w3.max(0.0)),
         index,
         object: p.object,
@@ -226,7 +226,7 @@ impl Planner<'_> {
             return;
         };
         let scene = self.scene;
-        let (lo, hi) = (cell.min(), cell.max());
+        let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
         let mut kept = coarse::take(sup.len());
         let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
         if is_leaf(&r) {
@@ -411,6 +411,7 @@ const PAR_MIN_TERMS: usize = 64;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fbs_core::glam::DVec3;
 
     /// The partition check finds an overlap, a hole, a rectangle outside the image; and the
     /// plan of a frame passes it.
@@ -454,7 +455,12 @@ mod tests {
     #[test]
     fn coarse_nodes_keep_every_tile_list() {
         let avx512 = crate::features::avx512_for_test("coarse_nodes_keep_every_tile_list");
-        let persp = Camera::perspective([0.4, 0.3, 3.0], [0.0; 3], [0.0, 1.0, 0.0], 35.0);
+        let persp = Camera::perspective(
+            DVec3::new(0.4, 0.3, 3.0),
+            DVec3::ZERO,
+            DVec3::new(0.0, 1.0, 0.0),
+            35.0,
+        );
         let example = |f: &str| {
             let path = format!("{}/../examples/{f}", env!("CARGO_MANIFEST_DIR"));
             let text = std::fs::read_to_string(&path).unwrap();

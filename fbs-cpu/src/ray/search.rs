@@ -130,6 +130,6 @@ fn within(
     eps: f64,
 ) -> bool {
     let (_, g) = active_gradient(scene, ray.at(t), active, vals);
-    let len = fbs_core::quadric::norm(g);
+    let len = g.length();
     value.abs() <= eps * len
 }

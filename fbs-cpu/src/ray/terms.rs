@@ -3,7 +3,8 @@
 //! stack), enclosed over segments for the 1D search and evaluated at points.
 
 use fbs_core::bound::{pick_max, pick_min, Interval, QuadricBound, SegmentSum};
-use fbs_core::{FlatScene, Op, Ray, RayQuadratic, Vec3};
+use fbs_core::{FlatScene, Op, Ray, RayQuadratic};
+use glam::DVec3;
 
 /// The terms of one ray: base quadrics of every object and the active perturbations, as
 /// quadratics in t.
@@ -164,9 +165,9 @@ impl RayTerms {
 /// `a = q_zz`, `b = -∂q/∂z(origin)`, `c = q(origin)` (the same values, since the dropped
 /// products are exact zeros).
 #[inline(always)]
-pub fn along_ortho(q: &fbs_core::Quadric, origin: Vec3) -> RayQuadratic {
+pub fn along_ortho(q: &fbs_core::Quadric, origin: DVec3) -> RayQuadratic {
     let c = &q.c;
-    let [x, y, z] = origin;
+    let [x, y, z] = origin.to_array();
     RayQuadratic {
         a: c[2],
         b: -(2.0 * c[2] * z + c[4] * x + c[5] * y + c[8]),
@@ -177,7 +178,7 @@ pub fn along_ortho(q: &fbs_core::Quadric, origin: Vec3) -> RayQuadratic {
 /// `q.along(ray.origin, ray.dir)`, through [`along_ortho`] for the orthographic direction -z.
 #[inline(always)]
 pub fn along(q: &fbs_core::Quadric, ray: &Ray) -> RayQuadratic {
-    if ray.dir == [0.0, 0.0, -1.0] {
+    if ray.dir == DVec3::NEG_Z {
         along_ortho(q, ray.origin)
     } else {
         q.along(ray.origin, ray.dir)
@@ -188,7 +189,7 @@ pub fn along(q: &fbs_core::Quadric, ray: &Ray) -> RayQuadratic {
 /// `a = -k`, `b = 2k (z - m_z)`, `c = w - k |origin - m|²` (the same quadratic up to rounding,
 /// in fewer operations; the packets use the same operations).
 #[inline(always)]
-pub fn along_iso(s: &fbs_core::Isotropic, origin: Vec3) -> RayQuadratic {
+pub fn along_iso(s: &fbs_core::Isotropic, origin: DVec3) -> RayQuadratic {
     let (dx, dy, dz) = (origin[0] - s.m[0], origin[1] - s.m[1], origin[2] - s.m[2]);
     RayQuadratic {
         a: -s.k,
@@ -202,7 +203,7 @@ pub fn along_iso(s: &fbs_core::Isotropic, origin: Vec3) -> RayQuadratic {
 #[inline(always)]
 pub fn along_pert(p: &fbs_core::FlatPert, ray: &Ray) -> RayQuadratic {
     match &p.iso {
-        Some(s) if ray.dir == [0.0, 0.0, -1.0] => along_iso(s, ray.origin),
+        Some(s) if ray.dir == DVec3::NEG_Z => along_iso(s, ray.origin),
         _ => along(&p.q, ray),
     }
 }
@@ -430,10 +431,14 @@ mod tests {
         let mut g = SplitMix64(5);
         for _ in 0..1000 {
             let c = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
-            let q = Quadric::sphere(c, g.range(0.01, 0.5)).scaled(g.range(0.5, 1e6));
+            let q =
+                Quadric::sphere(DVec3::from_array(c), g.range(0.01, 0.5)).scaled(g.range(0.5, 1e6));
             let s = q.isotropic().expect("a sphere is isotropic");
             let o = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(1.0, 2.0)];
-            let (a, b) = (along_iso(&s, o), along_ortho(&q, o));
+            let (a, b) = (
+                along_iso(&s, DVec3::from_array(o)),
+                along_ortho(&q, DVec3::from_array(o)),
+            );
             let size = q.c.iter().fold(0.0f64, |m, v| m.max(v.abs())) * 16.0;
             for (x, y) in [(a.a, b.a), (a.b, b.b), (a.c, b.c)] {
                 assert!((x - y).abs() <= 1e-13 * size, "{a:?} vs {b:?}");

@@ -32,9 +32,9 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let shared = packet::Shared {
             base: &obj.base,
             perts,
-            albedo: obj.color,
+            albedo: obj.color.to_array(),
             tmin: u.tmin,
-            entry_normal: u.entry_normal,
+            entry_normal: u.entry_normal.to_array(),
             eps: self.eps,
             shader: &sink.shader,
             simd,

@@ -36,9 +36,9 @@ pub(crate) fn plain_tile(
     let shared = packet::Shared {
         base: &obj.base,
         perts: &[],
-        albedo: obj.color,
+        albedo: obj.color.to_array(),
         tmin: u.tmin,
-        entry_normal: u.entry_normal,
+        entry_normal: u.entry_normal.to_array(),
         eps,
         shader: &sink.shader,
         simd,

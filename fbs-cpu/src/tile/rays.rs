@@ -4,6 +4,7 @@
 
 use fbs_core::bound::Cell;
 use fbs_core::{Aabb, Ray, RayGen};
+use glam::DVec3;
 
 use crate::plan::{Rect, TILE};
 
@@ -36,7 +37,7 @@ impl Grid {
             (1.0 - t0).min(b.max[2]),
         ];
         if (0..3).all(|i| min[i] <= max[i]) {
-            Some(Cell::from_corners(min, max))
+            Some(Cell::from_corners(min.into(), max.into()))
         } else {
             None
         }
@@ -64,8 +65,8 @@ impl OrthoTile {
         let b = rays.bounds();
         let (o, d) = rays.ray_at(r.c0 as f64 + 0.5, r.r0 as f64 + 0.5);
         let slab = Aabb {
-            min: [f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]],
-            max: [f64::INFINITY, f64::INFINITY, b.max[2]],
+            min: DVec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, b.min[2]),
+            max: DVec3::new(f64::INFINITY, f64::INFINITY, b.max[2]),
         };
         let mut t = OrthoTile {
             template: fbs_core::camera::clip(o, d, &slab),
@@ -88,7 +89,7 @@ impl OrthoTile {
     #[inline]
     pub(super) fn ray(&self, k: usize, y: f64, z: f64, y_in: bool) -> Ray {
         let mut ray = self.template;
-        ray.origin = [self.xs[k], y, z];
+        ray.origin = DVec3::new(self.xs[k], y, z);
         if !(y_in && self.x_in[k]) {
             ray.tmax = -1.0;
         }
@@ -192,8 +193,8 @@ impl LazyRays {
 }
 
 /// Whether every ray is the orthographic direction -z (the packets' assumption).
-pub(super) fn is_minus_z(d: [f64; 3]) -> bool {
-    d == [0.0, 0.0, -1.0]
+pub(super) fn is_minus_z(d: DVec3) -> bool {
+    d == DVec3::NEG_Z
 }
 
 /// The primary rays of a tile's pixels, row-major, into a reused buffer. Orthographic rays are parallel: their clip against the
@@ -301,8 +302,8 @@ mod tests {
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("paper-16").unwrap()).unwrap();
         // Bounds narrower than the view: rays outside them in x and in y.
         let bounds = Aabb {
-            min: [-0.5, -0.4, -2.0],
-            max: [0.5, 0.4, 2.0],
+            min: DVec3::new(-0.5, -0.4, -2.0),
+            max: DVec3::new(0.5, 0.4, 2.0),
         };
         for (w, h) in [(160, 120), (100, 37)] {
             let rays = RayGen::new(&Camera::default(), w, h, Some(bounds)).unwrap();

@@ -174,7 +174,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
             let albedo = sink.scene.objects[h.object as usize].color;
-            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, albedo);
+            queue_hit(
+                sink,
+                q,
+                sink.index(row, col),
+                h.t,
+                h.normal.to_array(),
+                albedo.to_array(),
+            );
         } else {
             sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
         }

@@ -19,8 +19,9 @@ pub mod trace;
 use std::time::Instant;
 
 use fbs_core::camera::clip;
-use fbs_core::quadric::{cross, dot, norm, normalize, Vec3};
+use fbs_core::glam::DVec3;
 use fbs_core::shade::{shade, to_rgba8};
+use fbs_core::unit;
 use fbs_core::{
     FlatScene, Frame, FrameStats, Ray, RayCaster, RayGen, RenderError, View, ViewError,
 };
@@ -40,7 +41,7 @@ pub struct RefHit {
     /// Ray parameter of the first hit.
     pub t: f64,
     /// Unit outward normal.
-    pub normal: Vec3,
+    pub normal: DVec3,
     /// The object whose colour shades the pixel.
     pub object: u32,
     /// The active operand `(object, negated)` whose surface is hit; `None` for the cut face.
@@ -66,20 +67,16 @@ pub struct Reference {
 }
 
 /// Two unit vectors orthogonal to `d` and to each other.
-fn basis(d: Vec3) -> (Vec3, Vec3) {
-    let helper = if d[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let u = normalize(cross(helper, d)).unwrap_or([1.0, 0.0, 0.0]);
-    let v = cross(d, u);
+fn basis(d: DVec3) -> (DVec3, DVec3) {
+    let helper = if d[0].abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let u = unit(helper.cross(d)).unwrap_or(DVec3::X);
+    let v = d.cross(u);
     (u, v)
 }
 
-fn distance_estimate(scene: &FlatScene, obj: u32, p: Vec3) -> f64 {
+fn distance_estimate(scene: &FlatScene, obj: u32, p: DVec3) -> f64 {
     let v = scene.eval_object(obj, p);
-    let g = norm(scene.grad_object(obj, p));
+    let g = scene.grad_object(obj, p).length();
     if g > 0.0 {
         v.abs() / g
     } else if v == 0.0 {
@@ -107,7 +104,7 @@ impl Reference {
                 };
                 let h = describe(scene, &ray, hit);
                 frame.depth[i] = h.t as f32;
-                frame.normals[i] = h.normal.map(|v| v as f32);
+                frame.normals[i] = h.normal.as_vec3().to_array();
                 let albedo = scene.objects[h.object as usize].color;
                 let view_dir = ray.dir.map(|v| -v);
                 frame.rgba[i] = to_rgba8(shade(albedo, h.normal, view_dir, &scene.lights));
@@ -173,7 +170,7 @@ impl Reference {
         for k in 0..8 {
             let (s, c) = (k as f64 * std::f64::consts::FRAC_PI_4).sin_cos();
             let o = [0, 1, 2].map(|i| ray.origin[i] + delta * (c * u[i] + s * v[i]));
-            let shifted = clip(o, ray.dir, &bounds);
+            let shifted = clip(DVec3::from_array(o), ray.dir, &bounds);
             let there = tracer.first_hit(&shifted).map(|h: Hit| h.t);
             match (here, there) {
                 (Some(a), Some(b)) if (a - b).abs() <= delta / GRAZING_COS => {}
@@ -202,9 +199,7 @@ fn describe(scene: &FlatScene, ray: &Ray, hit: Hit) -> RefHit {
         Edge::Surface { object, negated } => {
             let g = scene.grad_object(object, p);
             let k = if negated { 1.0 } else { -1.0 };
-            let n = normalize(g)
-                .map(|u| u.map(|x| k * x))
-                .unwrap_or([f64::NAN; 3]);
+            let n = unit(g).map(|u| k * u).unwrap_or(DVec3::NAN);
             (n, object, Some((object, negated)))
         }
     };
@@ -227,7 +222,7 @@ fn describe(scene: &FlatScene, ray: &Ray, hit: Hit) -> RefHit {
         normal,
         object,
         surface,
-        cos_incidence: dot(normal, ray.dir).abs(),
+        cos_incidence: normal.dot(ray.dir).abs(),
         edge_distance,
     }
 }
