@@ -17,6 +17,21 @@
 //! - camera rays ([`RayGen`]), shading ([`shade`]) and the [`RayCaster`] trait with its
 //!   [`Frame`] and [`FrameStats`];
 //! - output writers (PNG, NumPy `.npy`) that never leave half-written files ([`output`]).
+//!
+//! Points, directions and colours are glam's [`DVec3`](glam::DVec3), matrices
+//! [`DMat3`](glam::DMat3) and transforms [`DAffine3`](glam::DAffine3), all f64; the crate
+//! re-exports [`glam`]:
+//!
+//! ```
+//! use fbs_core::glam::DVec3;
+//! use fbs_core::{affine_from_srt, Quadric};
+//!
+//! let ball = Quadric::sphere(DVec3::new(0.1, 0.0, 0.0), 0.5); // 0.25 at the centre
+//! let m = affine_from_srt(DVec3::ONE, DVec3::new(0.0, 0.0, 90.0), DVec3::new(0.0, 0.2, 0.0));
+//! let moved = ball.transformed(&m);
+//! let centre = m.transform_point3(DVec3::new(0.1, 0.0, 0.0));
+//! assert!((moved.eval(centre) - 0.25).abs() < 1e-12);
+//! ```
 #![warn(missing_docs)]
 
 /// The vector and matrix types of the API (`DVec3`, `DMat3`, `DAffine3`, …), re-exported.
