@@ -20,15 +20,49 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
+/// A run that has not ended after this long is killed (and then fails its time budget), so that
+/// a limit that is not checked makes the test fail instead of hang.
+const KILL_AFTER: Duration = Duration::from_secs(20);
+
 fn run(args: &[&str], dir: &Path) -> (Output, Duration) {
+    use std::io::Read;
+    use std::process::Stdio;
     let t = Instant::now();
-    let o = Command::new(env!("CARGO_BIN_EXE_fbs"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fbs"))
         .args(args)
         .current_dir(dir)
         .env("RUST_BACKTRACE", "1")
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
-    (o, t.elapsed())
+    let pipe = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out = pipe(Box::new(child.stdout.take().unwrap()));
+    let err = pipe(Box::new(child.stderr.take().unwrap()));
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t.elapsed() > KILL_AFTER {
+            let _ = child.kill();
+            break child.wait().unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let took = t.elapsed();
+    let o = Output {
+        status,
+        stdout: out.join().unwrap(),
+        stderr: err.join().unwrap(),
+    };
+    (o, took)
 }
 
 /// Run `fbs ARGS` in `dir` and assert a quick exit 2 whose message mentions `needle`, with no
@@ -50,7 +84,9 @@ fn refused_within(args: &[&str], dir: &Path, needle: &str, budget: Duration) {
     );
     assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
     assert!(took < budget, "{args:?} took {took:?} to be refused");
-    assert!(!dir.join("out.png").exists(), "{args:?} wrote an image");
+    for f in ["out.png", "out.gif"] {
+        assert!(!dir.join(f).exists(), "{args:?} wrote {f}");
+    }
     eprintln!(
         "{took:>10.3?}  {args:?}: {}",
         e.lines()
@@ -88,6 +124,13 @@ fn command_line_limits() {
         (&["--epsilon", "1e-300"], "epsilon"),
         (&["--epsilon", "2"], "epsilon"),
         (&["--epsilon", "inf"], "--epsilon"),
+        (
+            &["--method", "march", "--steps", "4294967295"],
+            "--steps must be from 1 to 16384",
+        ),
+        (&["--method", "march", "--steps", "16385"], "16384"),
+        (&["--method", "sphere", "--steps", "16385"], "16384"),
+        (&["--method", "march", "--steps", "0"], "--steps"),
     ];
     for (extra, needle) in cases {
         let a = r(extra);
@@ -103,6 +146,29 @@ fn command_line_limits() {
         &d,
         "bumps-",
     );
+}
+
+#[test]
+fn animate_limits() {
+    let d = tmpdir("animate");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--threads", "100000"], "--threads must be from 1 to 1024"),
+        (&["--threads", "0"], "--threads"),
+        // 100 frames of 4096 x 4096: 1.7e9 pixels, over the GIF's 2^30
+        (
+            &["--size", "4096x4096", "--frames", "100"],
+            "1073741824 pixels",
+        ),
+        (
+            &["--size", "16384x16384", "--frames", "10000"],
+            "1073741824 pixels",
+        ),
+    ];
+    for (extra, needle) in cases {
+        let mut a = vec!["animate", "sphere", "-o", "out.gif"];
+        a.extend_from_slice(extra);
+        refused(&a, &d, needle);
+    }
 }
 
 #[test]
@@ -213,6 +279,73 @@ fn scene_file_limits() {
     let f = std::fs::File::create(&big).unwrap();
     f.set_len((64 << 20) + 1).unwrap();
     refused(&["render", "big.toml", "-o", "out.png"], &d, "too large");
+}
+
+/// Text inputs that are not regular files, or are links to devices, are refused at once: a FIFO
+/// would block the open or the read until a writer came, `/dev/zero` would never end.
+#[cfg(unix)]
+#[test]
+fn inputs_that_are_not_regular_files() {
+    let d = tmpdir("special");
+    let mkfifo = |name: &str| {
+        let ok = Command::new("mkfifo")
+            .arg(d.join(name))
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "mkfifo {name}");
+    };
+    mkfifo("fifo.toml");
+    mkfifo("cam-fifo.toml");
+    mkfifo("script-fifo.txt");
+    std::os::unix::fs::symlink("/dev/zero", d.join("zero.toml")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", d.join("cam-zero.toml")).unwrap();
+    std::fs::create_dir(d.join("dir.toml")).unwrap();
+    let fifo = "FIFO (named pipe), not a regular file";
+    let chardev = "character device, not a regular file";
+    refused(&["render", "fifo.toml", "-o", "out.png"], &d, fifo);
+    refused(&["check", "fifo.toml"], &d, fifo);
+    refused(&["animate", "fifo.toml", "-o", "out.gif"], &d, fifo);
+    refused(&["render", "zero.toml", "-o", "out.png"], &d, chardev);
+    refused(&["animate", "zero.toml", "-o", "out.gif"], &d, chardev);
+    refused(
+        &["render", "dir.toml", "-o", "out.png"],
+        &d,
+        "directory, not a regular file",
+    );
+    for cam in ["cam-fifo.toml", "cam-zero.toml"] {
+        let needle = if cam == "cam-fifo.toml" {
+            fifo
+        } else {
+            chardev
+        };
+        refused(
+            &["render", "sphere", "--camera", cam, "-o", "out.png"],
+            &d,
+            needle,
+        );
+        refused(
+            &["animate", "sphere", "--camera", cam, "-o", "out.gif"],
+            &d,
+            needle,
+        );
+    }
+    refused(&["view", "sphere", "--script", "script-fifo.txt"], &d, fifo);
+    // a camera file over its 1 MiB limit
+    let f = std::fs::File::create(d.join("big-cam.toml")).unwrap();
+    f.set_len((1 << 20) + 1).unwrap();
+    refused(
+        &[
+            "render",
+            "sphere",
+            "--camera",
+            "big-cam.toml",
+            "-o",
+            "out.png",
+        ],
+        &d,
+        "too large",
+    );
 }
 
 #[test]

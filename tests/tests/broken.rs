@@ -1,5 +1,6 @@
 //! Deliberately broken backends: the suite must catch each of them on the cases that exercise
-//! what they get wrong, and still pass them where their mistake does not show.
+//! what they get wrong, and still pass them where their mistake does not show. They are added
+//! through the same suite line as every backend (`backend_suite!`, listing the cases they fail).
 
 use fbs_core::glam::DVec3;
 use fbs_core::{Aabb, FlatScene, Frame, RayCaster, RenderError, View};
@@ -82,6 +83,63 @@ impl<B: RayCaster> RayCaster for WrongNormals<B> {
         for n in &mut f.normals {
             *n = [n[0], c * n[1] - s * n[2], s * n[1] + c * n[2]];
         }
+        Ok(f)
+    }
+}
+
+// Each broken backend is added as any backend is: its suite line, with the cases it must
+// fail listed (every other case must still pass). The tests below check what kind of
+// failure the suite reports.
+fbs_tests::backend_suite!(
+    broken_no_perturbations, Precision::F64, || NoPerturbations(ReferenceCaster), fails [
+        animation bumps_1000 bumps_16 bumps_and_dents coarse_epsilon cylinder_rotated
+        default_union difference_perturbed ellipsoid_srt nested_csg odd_101x67 one_pixel
+        overlapping_perturbations paper_1000 paper_16 paper_256 perspective_bumps
+        perspective_eye_in_bounds plane_terrain quadric_perturbations straddle_midlines
+        straddle_quadtree tiny_7x3 vga_640x480
+    ];
+    broken_late_hits, Precision::F64, || LateHits(ReferenceCaster), fails [all];
+    broken_short_range, Precision::F64, || ShortRange(ReferenceCaster), fails [
+        animation bumps_1000 coarse_epsilon cone_transformed cylinder cylinder_rotated
+        difference_perturbed halfspace_cut nested_csg odd_101x67 paraboloid perspective_csg
+        perspective_cut_face plane plane_terrain
+    ];
+    broken_wrong_normals, Precision::F32, || WrongNormals(ReferenceCaster), fails [all];
+);
+
+/// Misses a band of silhouette pixels: the exact reference's frame with every hit that lies on
+/// the near-tangent band (as [`fbs_tests::Reference::near_tangent`] sees it at the suite's δ)
+/// turned into a miss. Each of those differences taken alone is one the near-tangent excuse
+/// covers; only the cap on excused pixels catches them together.
+struct MissesSilhouetteBand(Precision);
+
+impl RayCaster for MissesSilhouetteBand {
+    fn name(&self) -> &str {
+        "broken-misses-silhouette-band"
+    }
+    fn device(&self) -> String {
+        "the exact reference".into()
+    }
+    fn render(&mut self, scene: &FlatScene, view: &View) -> Result<Frame, RenderError> {
+        let r = fbs_tests::Reference::render(scene, view).map_err(RenderError::View)?;
+        let delta = fbs_tests::Tolerances::new(self.0, view.epsilon).tangent_delta;
+        let mut f = r.frame.clone();
+        let miss = f
+            .rgba
+            .iter()
+            .zip(&r.pixels)
+            .find(|(_, p)| p.is_none())
+            .map(|(c, _)| *c);
+        for (i, band) in r.tangent_mask(delta).into_iter().enumerate() {
+            if band && r.pixels[i].is_some() {
+                f.depth[i] = f32::NAN;
+                f.normals[i] = [f32::NAN; 3];
+                if let Some(c) = miss {
+                    f.rgba[i] = c;
+                }
+            }
+        }
+        f.stats.hit_pixels = f.count_hits();
         Ok(f)
     }
 }
@@ -175,6 +233,30 @@ fn wrong_normals_are_caught() {
                 c.summary()
             );
         }
+    }
+}
+
+#[test]
+fn a_missed_band_of_silhouette_pixels_is_caught_by_the_cap() {
+    for precision in [Precision::F64, Precision::F32] {
+        let mut b = MissesSilhouetteBand(precision);
+        let c = must_fail(&mut b, "coarse_epsilon", precision);
+        // every difference is excused on its own: the cap alone fails the case
+        assert!(
+            c.mask.is_empty() && c.depth.is_empty() && c.normal.is_empty(),
+            "{}",
+            c.summary()
+        );
+        assert!(c.excused_tangent > c.tangent_cap, "{}", c.summary());
+        // where the band holds fewer pixels than the cap, the same backend passes, excused
+        let r = run_case(&mut b, "bumps_and_dents", precision)
+            .unwrap_or_else(|e| panic!("a narrow band should pass:\n{e}"));
+        let c = &r.comparison;
+        assert!(
+            c.excused_tangent > 0 && c.excused_tangent <= c.tangent_cap,
+            "{}",
+            c.summary()
+        );
     }
 }
 
