@@ -100,7 +100,7 @@ pub fn import(a: ImportArgs) -> Result<(), CliError> {
 
 /// Numbers as Rust prints them: the shortest text that parses back to the same f64, so the
 /// scene file gives the same scene bit for bit.
-fn v3(v: [f64; 3]) -> String {
+fn v3(v: glam::DVec3) -> String {
     format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2])
 }
 

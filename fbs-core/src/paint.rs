@@ -8,19 +8,19 @@
 //! of the atoms that hold it up, blended smoothly where neighbouring atoms meet. Every backend
 //! that draws per-term colours, and the exact reference, use this arithmetic.
 
-use crate::quadric::Vec3;
+use glam::DVec3;
 
 /// The running blend of a hit's terms.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Paint {
     weight: f64,
-    rgb: Vec3,
+    rgb: [f64; 3],
 }
 
 impl Paint {
     /// A blend holding the base term (value `base` at the hit, the object's colour `color`).
     #[inline]
-    pub fn new(base: f64, color: Vec3) -> Self {
+    pub fn new(base: f64, color: DVec3) -> Self {
         let mut p = Paint {
             weight: 0.0,
             rgb: [0.0; 3],
@@ -32,10 +32,10 @@ impl Paint {
     /// Add a term of value `value` at the hit and colour `color` (only a positive value
     /// counts).
     #[inline]
-    pub fn add(&mut self, value: f64, color: Vec3) {
+    pub fn add(&mut self, value: f64, color: DVec3) {
         if value > 0.0 && value.is_finite() {
             self.weight += value;
-            for (a, c) in self.rgb.iter_mut().zip(color) {
+            for (a, c) in self.rgb.iter_mut().zip(color.to_array()) {
                 *a += value * c;
             }
         }
@@ -43,7 +43,7 @@ impl Paint {
 
     /// Add a perturbation `f max(Q, 0)³` given its form factor and Q at the hit.
     #[inline]
-    pub fn add_q(&mut self, f: f64, q: f64, color: Vec3) {
+    pub fn add_q(&mut self, f: f64, q: f64, color: DVec3) {
         if q > 0.0 {
             self.add(f * q * q * q, color);
         }
@@ -51,10 +51,10 @@ impl Paint {
 
     /// The blended albedo, or `fallback` where no term is positive.
     #[inline]
-    pub fn albedo(&self, fallback: Vec3) -> Vec3 {
+    pub fn albedo(&self, fallback: DVec3) -> DVec3 {
         if self.weight > 0.0 && self.weight.is_finite() {
             let k = 1.0 / self.weight;
-            [self.rgb[0] * k, self.rgb[1] * k, self.rgb[2] * k]
+            DVec3::new(self.rgb[0] * k, self.rgb[1] * k, self.rgb[2] * k)
         } else {
             fallback
         }
@@ -67,18 +67,27 @@ mod tests {
 
     #[test]
     fn shares_weight_the_colours() {
-        let mut p = Paint::new(-0.05, [0.5; 3]);
-        p.add(3.0, [1.0, 0.0, 0.0]);
-        p.add(1.0, [0.0, 0.0, 1.0]);
-        p.add(-2.0, [0.0, 1.0, 0.0]);
-        assert_eq!(p.albedo([0.5; 3]), [0.75, 0.0, 0.25]);
+        let mut p = Paint::new(-0.05, DVec3::from_array([0.5; 3]));
+        p.add(3.0, DVec3::from_array([1.0, 0.0, 0.0]));
+        p.add(1.0, DVec3::from_array([0.0, 0.0, 1.0]));
+        p.add(-2.0, DVec3::from_array([0.0, 1.0, 0.0]));
+        assert_eq!(
+            p.albedo(DVec3::from_array([0.5; 3])).to_array(),
+            [0.75, 0.0, 0.25]
+        );
         // Nothing positive: the object's colour.
-        let q = Paint::new(-1.0, [0.5; 3]);
-        assert_eq!(q.albedo([0.2, 0.3, 0.4]), [0.2, 0.3, 0.4]);
+        let q = Paint::new(-1.0, DVec3::from_array([0.5; 3]));
+        assert_eq!(
+            q.albedo(DVec3::from_array([0.2, 0.3, 0.4])).to_array(),
+            [0.2, 0.3, 0.4]
+        );
         // A positive base counts with the object's colour.
-        let mut b = Paint::new(1.0, [0.0, 1.0, 0.0]);
-        b.add_q(1.0, 1.0, [1.0, 0.0, 0.0]);
-        b.add_q(5.0, -1.0, [0.0, 0.0, 1.0]);
-        assert_eq!(b.albedo([0.0; 3]), [0.5, 0.5, 0.0]);
+        let mut b = Paint::new(1.0, DVec3::from_array([0.0, 1.0, 0.0]));
+        b.add_q(1.0, 1.0, DVec3::from_array([1.0, 0.0, 0.0]));
+        b.add_q(5.0, -1.0, DVec3::from_array([0.0, 0.0, 1.0]));
+        assert_eq!(
+            b.albedo(DVec3::from_array([0.0; 3])).to_array(),
+            [0.5, 0.5, 0.0]
+        );
     }
 }

@@ -2,7 +2,8 @@
 //! active operand there (or the bounds' entry face at the ray's entry), and that operand's
 //! object for the colour.
 
-use fbs_core::{FlatScene, Op, Ray, Vec3};
+use fbs_core::{FlatScene, Op, Ray};
+use glam::DVec3;
 
 /// A resolved pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -10,18 +11,18 @@ pub struct Hit {
     /// Ray parameter of the hit.
     pub t: f64,
     /// Unit outward normal.
-    pub normal: Vec3,
+    pub normal: DVec3,
     /// The active object.
     pub object: u32,
     /// The albedo: the object's colour, or with per-term colours their blend at the hit
     /// ([`fbs_core::paint`]).
-    pub albedo: Vec3,
+    pub albedo: DVec3,
 }
 
 /// A perturbation's Q at a point ([`fbs_core::Isotropic::eval`] for a sphere-shaped one, as
 /// the packets evaluate it).
 #[inline(always)]
-pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
+pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: DVec3) -> f64 {
     match &p.iso {
         Some(s) => s.eval(x),
         None => p.q.eval(x),
@@ -30,7 +31,7 @@ pub(crate) fn pert_value(p: &fbs_core::FlatPert, x: Vec3) -> f64 {
 
 /// A perturbation's ∇Q at a point ([`fbs_core::Isotropic::grad`] for a sphere-shaped one).
 #[inline(always)]
-pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: Vec3) -> Vec3 {
+pub(crate) fn pert_grad(p: &fbs_core::FlatPert, x: DVec3) -> DVec3 {
     match &p.iso {
         Some(s) => s.grad(x),
         None => p.q.grad(x),
@@ -73,13 +74,12 @@ pub fn hit_at(
         };
     }
     let sign = if s.negated { 1.0 } else { -1.0 };
-    let len = fbs_core::quadric::norm(g);
+    let len = g.length();
     let normal = if len > 0.0 && len.is_finite() {
         // One division (the packets' hit records divide once per lane, too).
-        let k = sign / len;
-        [g[0] * k, g[1] * k, g[2] * k]
+        g * (sign / len)
     } else {
-        [-ray.dir[0], -ray.dir[1], -ray.dir[2]]
+        -ray.dir
     };
     Hit {
         t,
@@ -92,7 +92,7 @@ pub fn hit_at(
 /// The albedo of a hit on object `obj` at `p`, the perturbations restricted to `active`
 /// (the others are zero there, so the blend is [`FlatScene::albedo`]'s).
 #[inline]
-pub(crate) fn albedo(scene: &FlatScene, obj: u32, p: Vec3, active: &[u32]) -> Vec3 {
+pub(crate) fn albedo(scene: &FlatScene, obj: u32, p: DVec3, active: &[u32]) -> DVec3 {
     let o = &scene.objects[obj as usize];
     let Some(colors) = &scene.term_colors else {
         return o.color;
@@ -113,10 +113,10 @@ pub(crate) fn albedo(scene: &FlatScene, obj: u32, p: Vec3, active: &[u32]) -> Ve
 pub(crate) fn active_gradient(
     scene: &FlatScene,
     program: &[Op],
-    p: Vec3,
+    p: DVec3,
     active: &[u32],
     vals: &mut Vec<f64>,
-) -> (fbs_core::Sample, Vec3) {
+) -> (fbs_core::Sample, DVec3) {
     let s = if let [Op::Push(o)] = program[..] {
         fbs_core::Sample {
             value: f64::NAN,

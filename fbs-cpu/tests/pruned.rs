@@ -3,6 +3,7 @@
 //! objects renders the pixels of a one-object scene bit for bit — depth, normals and colour —
 //! with any packet width, under both cameras.
 
+use fbs_core::glam::DVec3;
 use fbs_core::{Camera, Csg, FlatScene, Frame, FreeForm, Object, Quadric, RayCaster, Scene, View};
 use fbs_cpu::{CpuCaster, Packets};
 
@@ -13,7 +14,7 @@ fn render(scene: &Scene, view: &View, packets: Packets) -> Frame {
     c.render(&flat, view).unwrap()
 }
 
-fn object(q: Quadric, color: [f64; 3]) -> Object {
+fn object(q: Quadric, color: DVec3) -> Object {
     let mut o = Object::new(FreeForm::new(q));
     o.color = color;
     o
@@ -53,16 +54,27 @@ fn same_away(a: &Frame, b: &Frame, w: usize, keep_out: [usize; 4], what: &str) -
 #[test]
 fn cells_one_object_reaches_are_the_one_object_scenes() {
     let ball = object(
-        Quadric::ellipsoid([0.0, 0.0, 0.0], [0.7, 0.6, 0.65]),
-        [0.4, 0.6, 0.8],
+        Quadric::ellipsoid(DVec3::new(0.0, 0.0, 0.0), DVec3::new(0.7, 0.6, 0.65)),
+        DVec3::new(0.4, 0.6, 0.8),
     );
-    let small = object(Quadric::sphere([0.85, 0.8, 0.0], 0.12), [0.9, 0.3, 0.2]);
-    let big = object(Quadric::sphere([0.0, 0.0, 0.0], 2.0), [0.2, 0.9, 0.3]);
+    let small = object(
+        Quadric::sphere(DVec3::new(0.85, 0.8, 0.0), 0.12),
+        DVec3::new(0.9, 0.3, 0.2),
+    );
+    let big = object(
+        Quadric::sphere(DVec3::new(0.0, 0.0, 0.0), 2.0),
+        DVec3::new(0.2, 0.9, 0.3),
+    );
     let cameras = [
         ("orthographic", Camera::default()),
         (
             "perspective",
-            Camera::perspective([0.0, 0.0, 3.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 45.0),
+            Camera::perspective(
+                DVec3::new(0.0, 0.0, 3.0),
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+                45.0,
+            ),
         ),
     ];
     let (w, h) = (96usize, 80usize);

@@ -14,8 +14,8 @@ use fbs_vulkan::VulkanCaster;
 /// (the construction of fbs-bench's stability scenes).
 fn many_on_one_spot(n: usize) -> FlatScene {
     let r = 0.6;
-    let c = [0.1, 0.1, (r * r - 0.02f64).sqrt()];
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], r));
+    let c = fbs_core::glam::DVec3::new(0.1, 0.1, (r * r - 0.02f64).sqrt());
+    let mut form = FreeForm::new(Quadric::sphere(fbs_core::glam::DVec3::ZERO, r));
     for k in 0..n {
         let rad = 0.1 + 0.15 * (k as f64 / n as f64);
         let height = if k % 2 == 0 { 0.02 } else { -0.0199 };
@@ -25,17 +25,17 @@ fn many_on_one_spot(n: usize) -> FlatScene {
         });
     }
     let mut o = Object::new(form);
-    o.color = [0.8, 0.55, 0.35];
+    o.color = fbs_core::glam::DVec3::new(0.8, 0.55, 0.35);
     FlatScene::lower(&Scene::new("many-on-one-spot", vec![o])).unwrap()
 }
 
 /// A sphere under `n` perturbations that all overlap one another: every ray evaluates all of
 /// them along its whole segment.
 fn overlapping(n: usize) -> FlatScene {
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    let mut form = FreeForm::new(Quadric::sphere(fbs_core::glam::DVec3::ZERO, 0.8));
     for i in 0..n {
         form.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([1e-4 * i as f64, 0.0, 0.0], 0.9),
+            quadric: Quadric::sphere(fbs_core::glam::DVec3::new(1e-4 * i as f64, 0.0, 0.0), 0.9),
             form_factor: 1e-6,
         });
     }

@@ -12,9 +12,9 @@ fn views() -> Vec<View> {
     let mut persp = View::new(77, 45);
     persp.camera = Camera {
         projection: Projection::Perspective {
-            eye: [1.6, 0.9, 2.4],
-            target: [0.0, 0.0, 0.0],
-            up: [0.0, 1.0, 0.0],
+            eye: fbs_core::glam::DVec3::new(1.6, 0.9, 2.4),
+            target: fbs_core::glam::DVec3::ZERO,
+            up: fbs_core::glam::DVec3::Y,
             fov_y: 40.0,
         },
     };

@@ -9,6 +9,7 @@
 //! (`set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`);
 //! [`gpu_probe!`](crate::gpu_probe) bundles a caster with them as a [`Gpu`].
 
+use fbs_core::glam::DVec3;
 use fbs_core::model::{Csg, FreeForm, Light, Object, Perturbation};
 use fbs_core::{builtin, FlatScene, Frame, Quadric, RayCaster, RenderError, Scene, View};
 
@@ -189,10 +190,10 @@ pub fn overlapping(n: usize) -> FlatScene {
 
 /// [`overlapping`] with each perturbation's form factor `f`.
 pub fn overlapping_by(n: usize, f: f64) -> FlatScene {
-    let mut form = FreeForm::new(Quadric::sphere([0.0; 3], 0.8));
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.8));
     for i in 0..n {
         form.perturbations.push(Perturbation {
-            quadric: Quadric::sphere([1e-4 * i as f64, 0.0, 0.0], 0.9),
+            quadric: Quadric::sphere(DVec3::new(1e-4 * i as f64, 0.0, 0.0), 0.9),
             form_factor: f,
         });
     }
@@ -243,7 +244,7 @@ pub fn check_kernel_limits<B: RayCaster + ?Sized>(c: &mut B) {
     let objs: Vec<Object> = (0..2)
         .map(|i| {
             Object::new(FreeForm::new(Quadric::sphere(
-                [0.1 * i as f64, 0.0, 0.0],
+                DVec3::new(0.1 * i as f64, 0.0, 0.0),
                 0.5,
             )))
         })

@@ -21,7 +21,8 @@ pub use tables::{cpk_color, linear, spectrum, vdw_radius, BONDI, DEFAULT_RADIUS}
 
 use crate::load::SceneError;
 use crate::model::{FreeForm, Object, Perturbation, Scene};
-use crate::quadric::{Quadric, Vec3};
+use crate::quadric::Quadric;
+use glam::DVec3;
 
 /// The fraction of [-1, 1] that the structure's longest side spans.
 pub const FILL: f64 = 0.9;
@@ -125,7 +126,7 @@ impl Default for Options {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Atom {
     /// Position, ångström.
-    pub pos: Vec3,
+    pub pos: DVec3,
     /// Element symbol (upper case; empty when the file gives none).
     pub element: String,
     /// Residue name (`ALA`, `HOH`, ...).
@@ -158,13 +159,13 @@ pub struct Structure {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Term {
     /// The atom's centre (scene units).
-    pub center: Vec3,
+    pub center: DVec3,
     /// The support radius, the blend factor times the van der Waals radius (scene units).
     pub radius: f64,
     /// The form factor `c / ((b² - 1) r²)³`.
     pub form_factor: f64,
     /// Its colour (linear RGB).
-    pub color: Vec3,
+    pub color: DVec3,
 }
 
 /// One chain's object: its name, colour, whether the terms carry their own colours, the
@@ -174,7 +175,7 @@ pub struct ChainTerms {
     /// `chain_ID`.
     pub name: String,
     /// The object's colour.
-    pub color: Vec3,
+    pub color: DVec3,
     /// Whether the terms' colours are per-term colours (else the object has one colour).
     pub term_colors: bool,
     /// The atoms' terms.
@@ -238,7 +239,7 @@ pub fn read(text: &str, file: &str, format: Format) -> Result<Structure, SceneEr
                     .map(|e| e.symbol().to_ascii_uppercase())
                     .unwrap_or_default();
                 atoms.push(Atom {
-                    pos: [x, y, z],
+                    pos: DVec3::new(x, y, z),
                     element,
                     residue: conf.name().trim().to_ascii_uppercase(),
                     residue_index: k,
@@ -489,18 +490,18 @@ impl Structure {
                     let r = vdw_radius(&a.element) * s;
                     let k3 = (o.blend * o.blend - 1.0) * r * r;
                     Term {
-                        center: [0, 1, 2].map(|j| (a.pos[j] - centre[j]) * s),
+                        center: DVec3::from_array([0, 1, 2].map(|j| (a.pos[j] - centre[j]) * s)),
                         radius: o.blend * r,
                         form_factor: o.threshold / (k3 * k3 * k3),
                         color: match o.color {
-                            ColorBy::Element => linear(cpk_color(&a.element)),
+                            ColorBy::Element => DVec3::from_array(linear(cpk_color(&a.element))),
                             ColorBy::Residue => {
                                 let n = chain.residues.max(2) - 1;
-                                spectrum(a.residue_index as f64 / n as f64)
+                                DVec3::from_array(spectrum(a.residue_index as f64 / n as f64))
                             }
-                            ColorBy::Chain => {
-                                linear(tables::CHAIN_COLORS[k % tables::CHAIN_COLORS.len()])
-                            }
+                            ColorBy::Chain => DVec3::from_array(linear(
+                                tables::CHAIN_COLORS[k % tables::CHAIN_COLORS.len()],
+                            )),
                         },
                     }
                 })
@@ -515,7 +516,7 @@ impl Structure {
             let taken: Vec<&str> = out.iter().map(|c| c.name.as_str()).collect();
             out.push(ChainTerms {
                 name: unique_name(&chain.id, k, &taken),
-                color,
+                color: DVec3::from_array(color),
                 term_colors,
                 terms,
             });
@@ -609,12 +610,12 @@ END
         let f = &scene.objects[0].form;
         // Framed: the support (1.5 r) spans FILL of [-1, 1], centred at the origin.
         let r = FILL / 1.5;
-        assert!(f.eval([0.0; 3]) > 0.0);
-        assert!(f.eval([r * (1.0 - 1e-9), 0.0, 0.0]) > 0.0);
-        assert!(f.eval([0.0, r * (1.0 + 1e-9), 0.0]) < 0.0);
+        assert!(f.eval(DVec3::ZERO) > 0.0);
+        assert!(f.eval(DVec3::new(r * (1.0 - 1e-9), 0.0, 0.0)) > 0.0);
+        assert!(f.eval(DVec3::new(0.0, r * (1.0 + 1e-9), 0.0)) < 0.0);
         assert_eq!(
             scene.objects[0].form.colors.as_deref(),
-            Some(&[linear(0x3050F8)][..])
+            Some(&[DVec3::from_array(linear(0x3050F8))][..])
         );
     }
 

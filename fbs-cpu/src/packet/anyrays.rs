@@ -4,7 +4,8 @@
 //! ([`fbs_core::Quadric::along`], then [`crate::roots::first_nonnegative`]), so the roots are
 //! the scalar ones bit for bit; the hit records stay scalar.
 
-use fbs_core::{Quadric, Vec3};
+use fbs_core::Quadric;
+use glam::DVec3;
 
 use super::closed::first_nonnegative;
 use super::lanes::{L, MAX_LANES};
@@ -42,7 +43,7 @@ impl AnyRays {
 
     /// Add the ray `o + t d` over `[s0, s1]` of tile pixel `idx`; true when the packet is full.
     #[inline]
-    pub fn push(&mut self, idx: u32, o: Vec3, d: Vec3, s0: f64, s1: f64) -> bool {
+    pub fn push(&mut self, idx: u32, o: DVec3, d: DVec3, s0: f64, s1: f64) -> bool {
         let k = self.n;
         self.idx[k] = idx;
         for j in 0..3 {

@@ -133,6 +133,6 @@ fn within(
     eps: f64,
 ) -> bool {
     let (_, g) = active_gradient(scene, program, ray.at(t), active, vals);
-    let len = fbs_core::quadric::norm(g);
+    let len = g.length();
     value.abs() <= eps * len
 }

@@ -32,9 +32,9 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let shared = packet::Shared {
             base: &obj.base,
             perts,
-            albedo: obj.color,
+            albedo: obj.color.to_array(),
             tmin: u.tmin,
-            entry_normal: u.entry_normal,
+            entry_normal: u.entry_normal.to_array(),
             eps: self.eps,
             shader: &sink.shader,
             simd,
@@ -155,13 +155,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 None => shared.albedo,
                 // The packets' rays run along -z from (x, y, z).
                 Some(colors) => {
-                    let x = [p.x[k], p.y[k], p.z - res.t[k]];
-                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), shared.albedo);
+                    let x = fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - res.t[k]);
+                    let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
+                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
                     for r in shared.perts {
                         let c = colors[self.scene.pert_index(r)];
                         paint.add_q(r.f, crate::hit::pert_value(r, x), c);
                     }
-                    paint.albedo(shared.albedo)
+                    paint.albedo(fallback).to_array()
                 }
             };
             write_lane(self.out.sink, queue, albedo, p, res, k);

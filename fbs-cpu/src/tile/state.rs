@@ -222,7 +222,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
-            queue_hit(sink, q, sink.index(row, col), h.t, h.normal, h.albedo);
+            queue_hit(
+                sink,
+                q,
+                sink.index(row, col),
+                h.t,
+                h.normal.to_array(),
+                h.albedo.to_array(),
+            );
         } else {
             sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
         }
