@@ -329,30 +329,34 @@ impl RayGen {
 
 /// Clip the ray `o + t d`, `t >= 0`, to a box (slab method), recording the entry face.
 pub fn clip(o: DVec3, d: DVec3, b: &Aabb) -> Ray {
+    // Per-axis work on arrays: indexing glam vectors in a loop goes through a match that
+    // keeps this function from being inlined into the tiles' ray loops.
+    let (oa, da) = (o.to_array(), d.to_array());
+    let (lo, hi) = (b.min.to_array(), b.max.to_array());
     let mut tmin = 0.0f64;
     let mut tmax = f64::INFINITY;
-    let mut entry_normal = -d;
+    let mut entry_normal = (-d).to_array();
     for i in 0..3 {
-        if d[i] == 0.0 {
-            if o[i] < b.min[i] || o[i] > b.max[i] {
+        if da[i] == 0.0 {
+            if oa[i] < lo[i] || oa[i] > hi[i] {
                 tmax = -1.0;
             }
             continue;
         }
-        let inv = 1.0 / d[i];
+        let inv = 1.0 / da[i];
         let (t0, t1) = if inv > 0.0 {
-            ((b.min[i] - o[i]) * inv, (b.max[i] - o[i]) * inv)
+            ((lo[i] - oa[i]) * inv, (hi[i] - oa[i]) * inv)
         } else {
-            ((b.max[i] - o[i]) * inv, (b.min[i] - o[i]) * inv)
+            ((hi[i] - oa[i]) * inv, (lo[i] - oa[i]) * inv)
         };
         if t0 > tmin {
             tmin = t0;
-            entry_normal = DVec3::ZERO;
-            entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
-        } else if t0 == tmin && tmin == 0.0 && (o[i] == b.min[i] || o[i] == b.max[i]) {
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
+        } else if t0 == tmin && tmin == 0.0 && (oa[i] == lo[i] || oa[i] == hi[i]) {
             // The origin lies on this face (the orthographic camera's z = +1).
-            entry_normal = DVec3::ZERO;
-            entry_normal[i] = if d[i] > 0.0 { -1.0 } else { 1.0 };
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
         }
         tmax = tmax.min(t1);
     }
@@ -361,7 +365,7 @@ pub fn clip(o: DVec3, d: DVec3, b: &Aabb) -> Ray {
         dir: d,
         tmin,
         tmax,
-        entry_normal,
+        entry_normal: DVec3::from_array(entry_normal),
     }
 }
 

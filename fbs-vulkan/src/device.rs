@@ -16,8 +16,8 @@
 //!   the `Shader` capability), so no feature is required. One is used where offered:
 //!   `shaderZeroInitializeWorkgroupMemory` (Vulkan 1.3, or
 //!   `VK_KHR_zero_initialize_workgroup_memory`), which lets the driver zero the workgroup
-//!   memory WGSL requires zeroed, instead of naga's polyfill (stores and a barrier per
-//!   workgroup, which made frames about 1.5 times slower on lavapipe). wgpu does the same.
+//!   memory WGSL requires zeroed, instead of naga's polyfill (stores and a barrier in every
+//!   workgroup, a cost `fbs-bench scaling --backends vulkan` shows). wgpu does the same.
 //!
 //! Destruction is in reverse: [`Gpu`]'s `Drop` destroys the device (its owner has destroyed
 //! every object made from it), then [`Instance`]'s `Drop` the messenger and the instance.

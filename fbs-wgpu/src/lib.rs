@@ -40,11 +40,10 @@
 //!
 //! The kernel computes in f32 (the scene is converted from f64 when packed, each quadric
 //! re-expanded about its centre so that small perturbations keep their precision). Against
-//! the f64 CPU backend on `paper-64` at 512 × 512 with the default epsilon 1e-5 (lavapipe),
-//! the largest depth difference over the 82 009 pixels both hit is 2.4e-6 (median 1.2e-7),
-//! normals agree to 0.031°, and the hit masks differ on one
-//! grazing silhouette pixel of 262 144. `cargo test --release -p fbs-wgpu --test against_cpu
-//! -- --nocapture` prints these numbers for several scenes; the conformance suite
+//! the f64 CPU backend, depths differ by a few f32 steps and hit masks only on grazing
+//! silhouette pixels (docs/ACCURACY.md has the current figures).
+//! `cargo test --release -p fbs-wgpu --test against_cpu -- --nocapture` prints the
+//! differences for several scenes; the conformance suite
 //! (`tests/conformance.rs`, tolerance 1e-4 for f32 backends) passes every case.
 //!
 //! ## Limits
