@@ -187,6 +187,7 @@ fn stats_files_have_their_keys() {
         "frame_ms_all",
         "gpu_ms",
         "gpu_ms_all",
+        "gpu_pass_ms",
         "hit_pixels",
         "cell_tests",
         "terms_evaluated",
@@ -197,6 +198,8 @@ fn stats_files_have_their_keys() {
     want.sort();
     assert_eq!(k, want);
     assert_eq!(v["scene"], "sphere");
+    // The CPU backend has no GPU passes to time.
+    assert!(v["gpu_pass_ms"].is_null(), "{}", v["gpu_pass_ms"]);
     assert_eq!(v["method"], "taylor");
     assert_eq!(
         (v["width"].as_u64(), v["height"].as_u64()),
