@@ -192,7 +192,7 @@ impl RayCaster for FidgetCaster {
                             Some(c) => c,
                             None => scene.objects[scene.sample(p).object as usize].color,
                         };
-                        let v = [-ray.dir[0], -ray.dir[1], -ray.dir[2]];
+                        let v = -ray.dir;
                         depth_row[col] = t as f32;
                         normal_row[col] = [n[0] as f32, n[1] as f32, n[2] as f32];
                         rgba_row[col] = shade::to_rgba8(shade::shade(albedo, n, v, &scene.lights));
@@ -588,9 +588,9 @@ mod tests {
             Camera::default(),
             Camera {
                 projection: Projection::Perspective {
-                    eye: [0.3, 0.4, 3.0],
-                    target: [0.0, 0.1, 0.0],
-                    up: [0.0, 1.0, 0.0],
+                    eye: DVec3::new(0.3, 0.4, 3.0),
+                    target: DVec3::new(0.0, 0.1, 0.0),
+                    up: DVec3::new(0.0, 1.0, 0.0),
                     fov_y: 40.0,
                 },
             },
@@ -620,9 +620,9 @@ mod tests {
     fn gradients_map_back_to_scene_space() {
         let cam = Camera {
             projection: Projection::Perspective {
-                eye: [0.0, 0.0, 3.0],
-                target: [0.0, 0.0, 0.0],
-                up: [0.0, 1.0, 0.0],
+                eye: DVec3::new(0.0, 0.0, 3.0),
+                target: DVec3::new(0.0, 0.0, 0.0),
+                up: DVec3::new(0.0, 1.0, 0.0),
                 fov_y: 50.0,
             },
         };
@@ -713,8 +713,8 @@ mod tests {
     #[test]
     fn centred_quadrics_are_the_same_function() {
         let qs = [
-            Quadric::sphere([0.3, -0.2, 0.5], 0.4),
-            Quadric::ellipsoid([0.1, 0.2, -0.3], [0.5, 0.3, 0.7]),
+            Quadric::sphere(DVec3::new(0.3, -0.2, 0.5), 0.4),
+            Quadric::ellipsoid(DVec3::new(0.1, 0.2, -0.3), DVec3::new(0.5, 0.3, 0.7)),
             Quadric {
                 c: [1.0, -2.0, 0.5, 0.3, -0.1, 0.2, 0.4, -0.6, 0.1, -0.3],
             },
@@ -731,13 +731,13 @@ mod tests {
                     .eval_xyz(n, p[0] as f32, p[1] as f32, p[2] as f32)
                     .unwrap() as f64;
                 assert!(
-                    (v - q.eval(p)).abs() < 1e-5,
+                    (v - q.eval(DVec3::from_array(p))).abs() < 1e-5,
                     "{q:?} at {p:?}: {v} vs {}",
-                    q.eval(p)
+                    q.eval(DVec3::from_array(p))
                 );
             }
         }
-        assert!(centre(&Quadric::sphere([0.3, -0.2, 0.5], 0.4)).is_some());
+        assert!(centre(&Quadric::sphere(DVec3::new(0.3, -0.2, 0.5), 0.4)).is_some());
         assert!(centre(&Quadric {
             c: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 2.0, -1.0, 0.5]
         })
