@@ -10,6 +10,7 @@
 //! [`gpu_probe!`](crate::gpu_probe) bundles a caster with them as a [`Gpu`].
 
 use fbs_core::glam::DVec3;
+use fbs_core::model::{Camera, Projection};
 use fbs_core::model::{Csg, FreeForm, Light, Object, Perturbation};
 use fbs_core::{builtin, FlatScene, Frame, Quadric, RayCaster, RenderError, Scene, View};
 
@@ -303,4 +304,144 @@ pub fn check_loop_budget<B: RayCaster + ?Sized>(c: &mut B) {
     // and the caster renders right afterwards
     let f = c.render(&ok, &view).expect("after the refused frame");
     assert_same_hits(&ok, &view, &f, "after the refused frame");
+}
+
+/// A sphere with `n` bumps and dents of alternating sign, all centred on one surface point
+/// (the construction of fbs-bench's stability scenes).
+pub fn many_on_one_spot(n: usize) -> FlatScene {
+    let r = 0.6;
+    let c = fbs_core::glam::DVec3::new(0.1, 0.1, (r * r - 0.02f64).sqrt());
+    let mut form = FreeForm::new(Quadric::sphere(fbs_core::glam::DVec3::ZERO, r));
+    for k in 0..n {
+        let rad = 0.1 + 0.15 * (k as f64 / n as f64);
+        let height = if k % 2 == 0 { 0.02 } else { -0.0199 };
+        form.perturbations.push(Perturbation {
+            quadric: Quadric::sphere(c, rad),
+            form_factor: height * 2.0 * r / rad.powi(6),
+        });
+    }
+    let mut o = Object::new(form);
+    o.color = fbs_core::glam::DVec3::new(0.8, 0.55, 0.35);
+    FlatScene::lower(&Scene::new("many-on-one-spot", vec![o])).unwrap()
+}
+
+/// Against the exact reference, with the conformance suite's f32 tolerances.
+fn near_reference_hitting(s: &FlatScene, view: &View, f: &Frame, what: &str) {
+    let r = crate::Reference::render(s, view).expect("reference");
+    let tol = crate::Tolerances::new(crate::Precision::F32, view.epsilon);
+    let cmp = crate::compare(&r, f, &tol);
+    eprintln!("{what}: {}", cmp.summary());
+    assert!(!cmp.failed(), "{what}: {}", cmp.summary());
+    assert!(
+        f.stats.hit_pixels as usize > view.pixels() / 4,
+        "{what}: hits"
+    );
+}
+
+/// The stability study's many perturbations on one spot (1000 and 4000), and 1000 to 4000 that
+/// all overlap: each frame is right (the exact reference, f32 tolerances) or, on a driver that
+/// caps loop iterations (llvmpipe), refused with a limit error; never a wrong image.
+pub fn check_many_on_one_spot<B: RayCaster + ?Sized>(c: &mut B) {
+    let capped = c.device().to_lowercase().contains("llvmpipe");
+    let spots = [1000, 4000].map(|n| (format!("{n} on one spot"), many_on_one_spot(n), 64));
+    let overlaps = [1000, 2000, 4000].map(|n| (format!("{n} overlapping"), overlapping(n), 8));
+    for (name, s, size) in spots.into_iter().chain(overlaps) {
+        let view = View::new(size, size);
+        let what = format!("{name}, {} ({})", c.name(), c.device());
+        match c.render(&s, &view) {
+            Ok(f) => near_reference_hitting(&s, &view, &f, &what),
+            Err(RenderError::Limit(m)) if capped && m.contains("65535") => {
+                eprintln!("{what}: refused: {m}")
+            }
+            Err(e) => panic!("{what}: {e}"),
+        }
+    }
+}
+
+fn output_views() -> Vec<View> {
+    // Sizes that are not multiples of a workgroup (8) or a coarse tile (64).
+    let mut persp = View::new(77, 45);
+    persp.camera = Camera {
+        projection: Projection::Perspective {
+            eye: fbs_core::glam::DVec3::new(1.6, 0.9, 2.4),
+            target: fbs_core::glam::DVec3::ZERO,
+            up: fbs_core::glam::DVec3::Y,
+            fov_y: 40.0,
+        },
+    };
+    vec![View::new(70, 9), persp]
+}
+
+/// What a frame reads back: with depth and normals (the default) and with the image alone
+/// (`RayCaster::set_geometry(false)`), the same image and the same counters (summed on the GPU
+/// per workgroup); into the same frame again with depth and normals, those are back bit for bit.
+pub fn check_image_only<B: RayCaster + ?Sized>(c: &mut B) {
+    for (scene, view) in [builtin::paper(64), builtin::bumps(16)]
+        .into_iter()
+        .flat_map(|s| output_views().into_iter().map(move |v| (s.clone(), v)))
+    {
+        let s = FlatScene::lower(&scene).unwrap();
+        let what = format!("{} {}x{}", scene.name, view.width, view.height);
+        c.set_geometry(true);
+        let full = c.render(&s, &view).unwrap();
+        let n = view.pixels();
+        assert_eq!((full.depth.len(), full.normals.len()), (n, n), "{what}");
+        // The hits summed by the workgroups are the pixels with a depth.
+        assert_eq!(full.stats.hit_pixels, full.count_hits(), "{what}: hits");
+        assert!(full.stats.hit_pixels > 0, "{what}: no hits");
+        assert!(full.stats.cell_tests >= n as u64, "{what}: cells");
+        c.set_geometry(false);
+        let mut image = Frame::default();
+        c.render_into(&s, &view, &mut image).unwrap();
+        assert!(image.depth.is_empty() && image.normals.is_empty(), "{what}");
+        assert_eq!(image.rgba, full.rgba, "{what}: image");
+        assert_eq!(
+            (
+                image.stats.hit_pixels,
+                image.stats.cell_tests,
+                image.stats.terms_evaluated
+            ),
+            (
+                full.stats.hit_pixels,
+                full.stats.cell_tests,
+                full.stats.terms_evaluated
+            ),
+            "{what}: counters"
+        );
+        // Into the same frame again, with depth and normals: they are back, bit for bit.
+        c.set_geometry(true);
+        c.render_into(&s, &view, &mut image).unwrap();
+        let bits = |f: &Frame| -> Vec<u32> {
+            f.depth
+                .iter()
+                .copied()
+                .chain(f.normals.iter().flatten().copied())
+                .map(f32::to_bits)
+                .collect()
+        };
+        assert!(bits(&image) == bits(&full), "{what}: depth and normals");
+    }
+}
+
+/// The GPU time of each pass, where the device has timestamp queries (`has_timestamps`, the
+/// caster's own method): every pass timed, their sum within the frame's GPU time.
+pub fn check_pass_times<B: RayCaster + ?Sized>(c: &mut B, has_timestamps: bool) {
+    let s = FlatScene::lower(&builtin::paper(64)).unwrap();
+    let f = c.render(&s, &View::new(64, 64)).unwrap();
+    if !has_timestamps {
+        assert!(f.stats.gpu_pass_ms.is_none());
+        eprintln!("no timestamp queries on {}", c.device());
+        return;
+    }
+    let total = f.stats.gpu_ms.expect("GPU time");
+    let [cull, pixel] = f.stats.gpu_pass_ms.expect("GPU time per pass");
+    eprintln!(
+        "{}: gpu {total:.3} ms, cull {cull:.3} ms, pixel {pixel:.3} ms",
+        c.device()
+    );
+    assert!(cull >= 0.0 && pixel > 0.0, "{cull} {pixel}");
+    assert!(
+        cull + pixel <= total * (1.0 + 1e-9),
+        "{cull} + {pixel} > {total}"
+    );
 }

@@ -331,7 +331,7 @@ pub fn check_moved_to_a_thread<B: RayCaster + Send + 'static>(mut backend: B) {
 ///   after moving to another thread;
 /// - with `gpu`, the checks of the GPU kernel's lists, flags and limits
 ///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
-///   `gpu_kernel_limits`, `gpu_loop_budget`; see [`gpu`](mod@gpu)), which call the backend's
+///   `gpu_kernel_limits`, `gpu_loop_budget`, `gpu_many_on_one_spot`, `gpu_image_only`; see [`gpu`](mod@gpu)), which call the backend's
 ///   `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`.
 ///
 /// A deliberately broken backend lists the cases it must fail (`animation` for the animated
@@ -400,6 +400,14 @@ macro_rules! __backend_tests {
         #[test]
         fn gpu_loop_budget() {
             $crate::gpu::check_loop_budget(&mut ($factory)());
+        }
+        #[test]
+        fn gpu_many_on_one_spot() {
+            $crate::gpu::check_many_on_one_spot(&mut ($factory)());
+        }
+        #[test]
+        fn gpu_image_only() {
+            $crate::gpu::check_image_only(&mut ($factory)());
         }
     };
     (($label:expr, $precision:expr, $factory:expr, fails [$($fail:ident)*]) $($case:ident)*) => {
