@@ -75,18 +75,23 @@ macro_rules! gpu_probe {
     };
 }
 
+/// A frame's depths and normals as bits (equal bits: the same values, NaN misses included).
+fn geometry_bits(f: &Frame) -> Vec<u32> {
+    f.depth
+        .iter()
+        .copied()
+        .chain(f.normals.iter().flatten().copied())
+        .map(f32::to_bits)
+        .collect()
+}
+
 /// Panic unless two frames are the same bit for bit (colours, depths, normals, hits, cells).
 pub fn assert_same_image(a: &Frame, b: &Frame, what: &str) {
     assert_eq!(a.rgba, b.rgba, "{what}: colours");
-    let bits = |f: &Frame| -> Vec<u32> {
-        f.depth
-            .iter()
-            .copied()
-            .chain(f.normals.iter().flatten().copied())
-            .map(f32::to_bits)
-            .collect()
-    };
-    assert!(bits(a) == bits(b), "{what}: depth or normals differ");
+    assert!(
+        geometry_bits(a) == geometry_bits(b),
+        "{what}: depth or normals differ"
+    );
     assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{what}: hits");
     assert_eq!(a.stats.cell_tests, b.stats.cell_tests, "{what}: cells");
 }
@@ -411,15 +416,10 @@ pub fn check_image_only<B: RayCaster + ?Sized>(c: &mut B) {
         // Into the same frame again, with depth and normals: they are back, bit for bit.
         c.set_geometry(true);
         c.render_into(&s, &view, &mut image).unwrap();
-        let bits = |f: &Frame| -> Vec<u32> {
-            f.depth
-                .iter()
-                .copied()
-                .chain(f.normals.iter().flatten().copied())
-                .map(f32::to_bits)
-                .collect()
-        };
-        assert!(bits(&image) == bits(&full), "{what}: depth and normals");
+        assert!(
+            geometry_bits(&image) == geometry_bits(&full),
+            "{what}: depth and normals"
+        );
     }
 }
 
