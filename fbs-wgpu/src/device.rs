@@ -125,6 +125,20 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| WgpuError::RequestDevice(format!("{}: {e}", info.name)))?;
+        Ok(Gpu::on_device(device, queue, info))
+    }
+
+    /// Use a device opened elsewhere, with the limits and features it was opened with
+    /// (timestamp queries where it has them). Installs the error sink on it: wgpu errors
+    /// outside an error scope, from any user of the device, fail the next frame instead of
+    /// panicking.
+    pub(crate) fn on_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        info: wgpu::AdapterInfo,
+    ) -> Gpu {
+        let limits = device.limits();
+        let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let errors = Arc::new(ErrorSink::default());
         {
             let sink = Arc::clone(&errors);
@@ -142,14 +156,14 @@ impl Gpu {
                 }
             });
         }
-        Ok(Gpu {
+        Gpu {
             device,
             queue,
             info,
             limits,
             timestamps,
             errors,
-        })
+        }
     }
 }
 

@@ -9,6 +9,11 @@
 //! frame then copies what the host needs into one readback buffer: the image (4 bytes a
 //! pixel), the workgroups' counter records, and depth and normals only when they are wanted
 //! ([`FrameState::geometry`]).
+//!
+//! A frame may instead leave its image on the device: [`FrameState::render`] with a target
+//! texture copies the image buffer into it (one copy where a row is a multiple of 256 bytes,
+//! one copy a row otherwise) and reads back only the counters, in the same frame (one record
+//! per 8 × 8 pixels, an eighth of the image's bytes). Nothing of the image is mapped.
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -196,8 +201,10 @@ impl FrameState {
         }
     }
 
-    /// Render one frame into `out` (its buffers reused). Every error leaves the state
-    /// consistent for the next frame.
+    /// Render one frame into `out` (its buffers reused). With a `target` texture (the view's
+    /// size, RGBA8, `COPY_DST`) the image goes into the texture instead and `out` gets the
+    /// size and counters only (empty pixels, no depth and normals). Every error leaves the
+    /// state consistent for the next frame.
     pub(crate) fn render(
         &mut self,
         gpu: &Gpu,
@@ -205,16 +212,21 @@ impl FrameState {
         scene: &FlatScene,
         view: &View,
         out: &mut Frame,
+        target: Option<&wgpu::Texture>,
     ) -> Result<(), RenderError> {
         let start = Instant::now();
         if let Some(msg) = gpu.errors.lost() {
             return Err(RenderError::DeviceLost(msg));
         }
+        if let Some(t) = target {
+            check_target(t, view)?;
+        }
         let mut params = gpu::pack_params(scene, view).map_err(pack_error)?;
         if let Some(cap) = self.coarse_capacity {
             params.limit_coarse_capacity(cap);
         }
-        params.set_geometry(self.geometry);
+        let geometry = self.geometry && target.is_none();
+        params.set_geometry(geometry);
         let pixel_bytes = params.pixel_bytes();
         let image_bytes = params.image_bytes();
         let group_bytes = params.group_bytes();
@@ -229,11 +241,14 @@ impl FrameState {
                 &gpu.limits,
             )?;
         }
-        // The readback buffer: image, counters, then depth and normals where wanted (offsets
-        // aligned for mapping).
-        let groups_at = image_bytes.next_multiple_of(wgpu::MAP_ALIGNMENT);
+        // The readback buffer: image (unless it goes to the target), counters, then depth and
+        // normals where wanted (offsets aligned for mapping).
+        let groups_at = match target {
+            Some(_) => 0,
+            None => image_bytes.next_multiple_of(wgpu::MAP_ALIGNMENT),
+        };
         let pixels_at = (groups_at + group_bytes).next_multiple_of(wgpu::MAP_ALIGNMENT);
-        let readback_bytes = if self.geometry {
+        let readback_bytes = if geometry {
             pixels_at + pixel_bytes
         } else {
             groups_at + group_bytes
@@ -367,9 +382,12 @@ impl FrameState {
             pass.set_pipeline(pipeline);
             pass.dispatch_workgroups(groups.0, groups.1, 1);
         }
-        enc.copy_buffer_to_buffer(&image.buf, 0, &readback_buf, 0, image_bytes);
+        match target {
+            Some(t) => copy_image_to_texture(&mut enc, &image.buf, t),
+            None => enc.copy_buffer_to_buffer(&image.buf, 0, &readback_buf, 0, image_bytes),
+        }
         enc.copy_buffer_to_buffer(&groups.buf, 0, &readback_buf, groups_at, group_bytes);
-        if self.geometry {
+        if geometry {
             enc.copy_buffer_to_buffer(&pixels.buf, 0, &readback_buf, pixels_at, pixel_bytes);
         }
         if let Some(t) = ts {
@@ -437,12 +455,26 @@ impl FrameState {
         let decoded = match readback_buf.slice(0..readback_bytes).get_mapped_range() {
             Ok(v) => {
                 let (gs, ge) = (groups_at as usize, (groups_at + group_bytes) as usize);
-                let output = GpuOutput {
-                    image: &v[..image_bytes as usize],
-                    groups: &v[gs..ge],
-                    geometry: self.geometry.then(|| &v[pixels_at as usize..]),
-                };
-                gpu::unpack_frame_into(output, view.width, view.height, out).map_err(pack_error)
+                if target.is_some() {
+                    gpu::unpack_counters(&v[gs..ge], view.width, view.height)
+                        .map(|(stats, flags)| {
+                            out.width = view.width;
+                            out.height = view.height;
+                            out.rgba.clear();
+                            out.depth.clear();
+                            out.normals.clear();
+                            out.stats = stats;
+                            flags
+                        })
+                        .map_err(pack_error)
+                } else {
+                    let output = GpuOutput {
+                        image: &v[..image_bytes as usize],
+                        groups: &v[gs..ge],
+                        geometry: geometry.then(|| &v[pixels_at as usize..]),
+                    };
+                    gpu::unpack_frame_into(output, view.width, view.height, out).map_err(pack_error)
+                }
             }
             Err(e) => Err(RenderError::Backend(format!(
                 "mapping the readback buffer: {e}"
@@ -487,6 +519,73 @@ impl FrameState {
             geometry: self.geometry,
             ..FrameState::default()
         };
+    }
+}
+
+/// A frame's target texture must take the image as it is: the view's size, 4-byte RGBA8
+/// texels, a copy destination.
+fn check_target(t: &wgpu::Texture, view: &View) -> Result<(), RenderError> {
+    let rgba8 = matches!(
+        t.format(),
+        wgpu::TextureFormat::Rgba8Unorm | wgpu::TextureFormat::Rgba8UnormSrgb
+    );
+    let size = (t.width(), t.height(), t.depth_or_array_layers());
+    if !rgba8 || size != (view.width, view.height, 1) || t.sample_count() != 1 {
+        return Err(RenderError::Backend(format!(
+            "the target texture is {}x{}x{} {:?}; a {}x{} frame needs one {}x{} Rgba8Unorm layer",
+            size.0,
+            size.1,
+            size.2,
+            t.format(),
+            view.width,
+            view.height,
+            view.width,
+            view.height
+        )));
+    }
+    if !t.usage().contains(wgpu::TextureUsages::COPY_DST) {
+        return Err(RenderError::Backend(
+            "the target texture is not a copy destination (COPY_DST)".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Copy the image buffer (rows of `4 * width` bytes, packed) into `t`: in one copy where a
+/// row is a multiple of [`wgpu::COPY_BYTES_PER_ROW_ALIGNMENT`], else one copy a row (a single
+/// row needs no row pitch, and its offset is a multiple of the 4-byte texel).
+fn copy_image_to_texture(enc: &mut wgpu::CommandEncoder, image: &wgpu::Buffer, t: &wgpu::Texture) {
+    let (w, h) = (t.width(), t.height());
+    let row = 4 * w;
+    let one = |enc: &mut wgpu::CommandEncoder, y: u32, rows: u32, bytes_per_row| {
+        enc.copy_buffer_to_texture(
+            wgpu::TexelCopyBufferInfo {
+                buffer: image,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: y as u64 * row as u64,
+                    bytes_per_row,
+                    rows_per_image: None,
+                },
+            },
+            wgpu::TexelCopyTextureInfo {
+                texture: t,
+                mip_level: 0,
+                origin: wgpu::Origin3d { x: 0, y, z: 0 },
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: rows,
+                depth_or_array_layers: 1,
+            },
+        );
+    };
+    if row % wgpu::COPY_BYTES_PER_ROW_ALIGNMENT == 0 {
+        one(enc, 0, h, Some(row));
+    } else {
+        for y in 0..h {
+            one(enc, y, 1, None);
+        }
     }
 }
 

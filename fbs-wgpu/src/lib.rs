@@ -70,7 +70,7 @@ mod device;
 mod frame;
 mod pipeline;
 
-use fbs_core::{FlatScene, Frame, RayCaster, RenderError, View};
+use fbs_core::{FlatScene, Frame, FrameStats, RayCaster, RenderError, View};
 
 pub use device::ADAPTER_ENV;
 
@@ -122,7 +122,23 @@ impl WgpuCaster {
     /// Open the adapter (see the crate docs for `FBS_WGPU_ADAPTER`), the device and the
     /// pipeline.
     pub fn new() -> Result<Self, WgpuError> {
-        let gpu = device::Gpu::open()?;
+        Self::with_gpu(device::Gpu::open()?)
+    }
+
+    /// The ray caster on a device opened elsewhere (a window's, so that frames can stay on
+    /// it: [`WgpuCaster::render_to_texture`]), with the limits and features it was opened with;
+    /// `info` is its adapter's. wgpu errors on the device outside an error scope fail the next
+    /// frame from then on, instead of wgpu's default panic.
+    pub fn on_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        info: wgpu::AdapterInfo,
+    ) -> Result<Self, WgpuError> {
+        let gpu = device::Gpu::on_device(device, queue, info);
+        Self::with_gpu(gpu)
+    }
+
+    fn with_gpu(gpu: device::Gpu) -> Result<Self, WgpuError> {
         let pipeline = pipeline::Pipeline::new(&gpu)?;
         let mut description = device::describe_info(&gpu.info);
         if !gpu.timestamps {
@@ -134,6 +150,36 @@ impl WgpuCaster {
             frame: frame::FrameState::default(),
             description,
         })
+    }
+
+    /// Render a frame whose image stays on the device: the passes of
+    /// [`RayCaster::render`], then the image copied into `target` (a texture of this
+    /// caster's device, the view's size, `Rgba8Unorm`, usage `COPY_DST`), the same sRGB bytes
+    /// that `render` gives as `Frame::rgba`. Only the frame's counters are read back, in the
+    /// same frame (the call waits for the GPU); no depth and normals. Returns the counters and
+    /// timings.
+    pub fn render_to_texture(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        target: &wgpu::Texture,
+    ) -> Result<FrameStats, RenderError> {
+        let mut out = Frame::default();
+        self.frame.render(
+            &self.gpu,
+            &self.pipeline,
+            scene,
+            view,
+            &mut out,
+            Some(target),
+        )?;
+        Ok(out.stats)
+    }
+
+    /// The device this caster renders on (for textures given to
+    /// [`WgpuCaster::render_to_texture`]).
+    pub fn wgpu_device(&self) -> &wgpu::Device {
+        &self.gpu.device
     }
 
     /// Whether GPU times (`FrameStats::gpu_ms`) are measured with timestamp queries.
@@ -184,7 +230,7 @@ impl RayCaster for WgpuCaster {
         frame: &mut Frame,
     ) -> Result<(), RenderError> {
         self.frame
-            .render(&self.gpu, &self.pipeline, scene, view, frame)
+            .render(&self.gpu, &self.pipeline, scene, view, frame, None)
     }
 
     /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the

@@ -93,8 +93,8 @@
 pub mod pack;
 
 pub use pack::{
-    pack_params, unpack_frame, unpack_frame_into, GpuObject, GpuOutput, GpuParams, GpuPert,
-    GpuPixel, GpuScene, PackError,
+    pack_params, unpack_counters, unpack_frame, unpack_frame_into, GpuObject, GpuOutput, GpuParams,
+    GpuPert, GpuPixel, GpuScene, PackError,
 };
 
 use std::fmt::Write as _;

@@ -703,20 +703,35 @@ pub fn unpack_frame_into(
             frame.normals.clear();
         }
     }
+    let (stats, flags) = unpack_counters(out.groups, width, height)?;
+    frame.width = width;
+    frame.height = height;
+    frame.stats = stats;
+    Ok(flags)
+}
+
+/// Sum the workgroups' counter records of a `width` x `height` frame (the group buffer
+/// alone, for a backend whose image stays on the device); also returns the OR of every
+/// pixel's `FLAG_*` bits. Timings are left at zero.
+pub fn unpack_counters(
+    groups: &[u8],
+    width: u32,
+    height: u32,
+) -> Result<(FrameStats, u32), PackError> {
+    let n = width.div_ceil(WORKGROUP_X) as usize * height.div_ceil(WORKGROUP_Y) as usize;
+    let group_bytes = n * GROUP_WORDS as usize * 4;
+    need(groups, group_bytes)?;
     let mut stats = FrameStats::default();
     let mut flags = 0u32;
     let w64 =
         |r: &[u8], k: u32| word(r, k as usize) as u64 | (word(r, k as usize + 1) as u64) << 32;
-    for r in out.groups[..group_bytes].chunks_exact(GROUP_WORDS as usize * 4) {
+    for r in groups[..group_bytes].chunks_exact(GROUP_WORDS as usize * 4) {
         stats.cell_tests += w64(r, GROUP_CELLS);
         stats.terms_evaluated += w64(r, GROUP_TERMS);
         stats.hit_pixels += word(r, GROUP_HITS as usize) as u64;
         flags |= word(r, GROUP_FLAGS as usize);
     }
-    frame.width = width;
-    frame.height = height;
-    frame.stats = stats;
-    Ok(flags)
+    Ok((stats, flags))
 }
 
 /// Whether any pixel's tile overflowed its perturbation list (from [`unpack_frame`]'s flags).
