@@ -153,16 +153,37 @@ fn examples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")
 }
 
+/// The cpu backend's pixels reach the window through the CPU; the wgpu backend renders on the
+/// window's own device and its texture is drawn there (the status's `present`).
+fn assert_present(s: &serde_json::Value, backend: &str) {
+    let p = s["present"].as_str().unwrap_or_default();
+    match backend {
+        "wgpu" => assert_eq!(p, "device", "{s}"),
+        _ => assert!(p == "copied" || p == "uploaded", "{s}"),
+    }
+}
+
 #[test]
 fn after_orbit_and_zoom_the_window_shows_what_render_gives_for_the_saved_camera() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let persp = examples().join("perspective.toml");
     let persp = persp.to_str().unwrap();
-    for (name, scene) in [("ortho", "bumps-16"), ("persp", persp)] {
-        let d = tmpdir(&format!("orbit-{name}"));
+    for (backend, name, scene) in [
+        ("cpu", "ortho", "bumps-16"),
+        ("cpu", "persp", persp),
+        ("wgpu", "ortho", "bumps-16"),
+        ("wgpu", "persp", persp),
+    ] {
+        let d = tmpdir(&format!("orbit-{backend}-{name}"));
+        // The wgpu backend's f32 frames against the f64 reference: the f32 tolerance.
+        let precision = if backend == "cpu" {
+            Precision::F64
+        } else {
+            Precision::F32
+        };
         let o = view(
             &d,
-            &[scene, "--size", "320x240"],
+            &[scene, "--size", "320x240", "--backend", backend],
             "wait 1\nscreenshot home.png\ndrag 60 25\nwait 1\ndrag 30 -10\nwheel 2\npan 12 -6\n\
              wait 2\nscreenshot moved.png\ncamera cam.toml\nstatus status.json\nquit\n",
         );
@@ -179,14 +200,15 @@ fn after_orbit_and_zoom_the_window_shows_what_render_gives_for_the_saved_camera(
                 "render.png",
             ],
         );
-        assert_same(&d.join("moved.png"), &d.join("render.png"), Precision::F64);
+        assert_same(&d.join("moved.png"), &d.join("render.png"), precision);
         // The camera did move: the view is not the scene's own.
         let tol = Tolerances::new(Precision::F64, 1e-5);
         assert!(differing(&d.join("home.png"), &d.join("moved.png"), &tol) > 0.05);
         render(&d, &[scene, "--size", "320x240", "-o", "plain.png"]);
-        assert_same(&d.join("home.png"), &d.join("plain.png"), Precision::F64);
+        assert_same(&d.join("home.png"), &d.join("plain.png"), precision);
         let s = status(&d.join("status.json"));
-        assert_eq!(s["backend"], "cpu");
+        assert_eq!(s["backend"], backend);
+        assert_present(&s, backend);
         assert!(s["error"].is_null());
         assert!(s["device"].as_str().is_some_and(|d| !d.is_empty()));
         assert!(s["frame_ms"].as_f64().is_some() && s["fps"].as_f64().is_some());
@@ -258,7 +280,9 @@ fn every_backend_opens_and_the_backend_switches_while_running() {
             "wait 1\nscreenshot shot.png\nstatus status.json\nquit\n",
         );
         ok(&o);
-        assert_eq!(status(&d.join("status.json"))["backend"], backend);
+        let s = status(&d.join("status.json"));
+        assert_eq!(s["backend"], backend);
+        assert_present(&s, backend);
         render(
             &d,
             &[
@@ -287,7 +311,19 @@ fn every_backend_opens_and_the_backend_switches_while_running() {
     );
     ok(&o);
     for b in ["wgpu", "vulkan", "cpu"] {
-        assert_eq!(status(&d.join(format!("{b}.json")))["backend"], b);
+        let s = status(&d.join(format!("{b}.json")));
+        assert_eq!(s["backend"], b);
+        assert_present(&s, b);
+    }
+    // Switched to while running, wgpu renders on the window's device too, and the frame
+    // drawn there is the one render gives.
+    render(&d, &["sphere", "--size", "96x96", "-o", "r.png"]);
+    for b in ["wgpu", "vulkan"] {
+        assert_same(
+            &d.join(format!("{b}.png")),
+            &d.join("r.png"),
+            Precision::F32,
+        );
     }
 }
 

@@ -9,7 +9,9 @@
 //! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
 //! buffer) then the pixel pass's (one workgroup per 8 × 8 tile, reading its coarse tile's
 //! list), with wgpu's barrier between the two; timestamp queries per pass; read back of the
-//! image, the workgroups' counters and, where wanted, depth and normals). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
+//! image, the workgroups' counters and, where wanted, depth and normals, or the image copied
+//! into a caller's texture and only the counters read back:
+//! [`WgpuCaster::render_to_texture`]). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
 //! limits onto [`RenderError`]. The kernel itself, its algorithm and its buffer layouts live in
 //! [`fbs_core::gpu`], shared unchanged by every GPU backend.
 //!
@@ -23,6 +25,12 @@
 //! println!("{} hits in {:.1} ms", frame.stats.hit_pixels, frame.stats.frame_ms);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! ## On a device opened elsewhere
+//!
+//! [`WgpuCaster::on_device`] takes a `wgpu::Device` and `Queue` (a window's, say) and
+//! [`WgpuCaster::render_to_texture`] leaves the frame's RGBA8 image in a texture of that
+//! device, for the caller to draw: `fbs view` does this.
 //!
 //! ## Choosing the adapter
 //!

@@ -7,6 +7,7 @@
 //! resolution follows. The event loop never waits for the worker: it shows the newest frame
 //! that came back.
 
+use std::borrow::Cow;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -26,7 +27,7 @@ use super::present::Presenter;
 use super::reload::Reload;
 use super::runner::{Control, Runner};
 use super::script::Key;
-use super::worker::{self, Finished, Loaded, Report, Worker};
+use super::worker::{self, Finished, Loaded, Rendered, Report, Worker};
 use crate::camera::ViewCamera;
 use crate::choose::{self, Choice};
 use crate::CliError;
@@ -61,14 +62,17 @@ pub struct Start {
     pub choice: Choice,
     /// The script (empty: none).
     pub script: Vec<super::script::Line>,
-    /// The worker, with the first backend's name and device.
-    pub worker: (Worker, String, String),
+    /// The worker (its first backend is made once the window is open).
+    pub worker: Worker,
 }
 
 struct Shown {
     key: worker::Key,
     size: (u32, u32),
+    /// The frame; its pixels are in `texture` where that is there.
     frame: Frame,
+    /// The frame's image on the window's device.
+    texture: Option<wgpu::Texture>,
 }
 
 #[derive(Default)]
@@ -89,6 +93,8 @@ pub struct App {
     size: (u32, u32),
     choice: Choice,
     backend: (String, String),
+    /// Whether the first backend was made (its report came).
+    started_backend: bool,
     backend_serial: u64,
     backend_index: usize,
     /// A backend switch asked for and not yet reported.
@@ -132,7 +138,8 @@ pub struct App {
 impl App {
     /// A viewer for `start`; the window opens when the event loop resumes.
     pub fn new(start: Start, proxy: winit::event_loop::EventLoopProxy<UserEvent>) -> Self {
-        let (worker, name, device) = start.worker;
+        let worker = start.worker;
+        let name = start.choice.backend.clone();
         let backend_index = choose::names().iter().position(|n| *n == name).unwrap_or(0);
         let playing = (!start.scene.is_static()).then(|| (Instant::now(), 0.0));
         App {
@@ -147,10 +154,12 @@ impl App {
             playing,
             size: start.size,
             choice: start.choice,
-            backend: (name, device),
+            backend: (name, String::new()),
+            started_backend: false,
             backend_serial: 0,
             backend_index,
-            switching: false,
+            // The first backend is on its way.
+            switching: true,
             switches: 0,
             worker,
             watch: None,
@@ -341,8 +350,8 @@ impl App {
                         if self.posted == Some((old.key, old.size)) {
                             self.posted = None;
                         }
-                        if let Ok(frame) = old.result {
-                            self.worker.recycle(frame);
+                        if let Ok(r) = old.result {
+                            self.worker.recycle(r);
                         }
                     }
                 }
@@ -354,6 +363,15 @@ impl App {
     }
 
     fn switched(&mut self, serial: u64, outcome: worker::Switched) {
+        if !self.started_backend {
+            if let Err(e) = &outcome {
+                // No backend to go back to.
+                self.exit = Err(CliError::failure(e.clone()));
+                self.quit = true;
+                return;
+            }
+            self.started_backend = true;
+        }
         match outcome {
             Ok((name, device)) => {
                 self.backend = (name, device);
@@ -385,21 +403,28 @@ impl App {
                 self.failure = Some(e);
                 self.redraw();
             }
-            Ok(frame) => {
+            Ok(Rendered { frame, texture }) => {
                 self.detail
                     .learn(f.size.0 as u64 * f.size.1 as u64, frame.stats.frame_ms);
                 if full && f.key == self.key_now() {
                     self.refine_ms = Some(f.since.elapsed().as_secs_f64() * 1e3);
                 }
                 if let Some(p) = &mut self.presenter {
-                    p.upload(&frame);
+                    match &texture {
+                        Some(t) => p.show_texture(t.clone()),
+                        None => p.upload(&frame),
+                    }
                 }
                 if let Some(old) = self.shown.replace(Shown {
                     key: f.key,
                     size: f.size,
                     frame,
+                    texture,
                 }) {
-                    self.worker.recycle(old.frame);
+                    self.worker.recycle(Rendered {
+                        frame: old.frame,
+                        texture: old.texture,
+                    });
                 }
                 self.failure = None;
                 self.new_frame = true;
@@ -465,6 +490,7 @@ impl App {
     fn draw(&mut self) {
         let fps = self.fps();
         let at_rest = self.at_rest();
+        let present = self.present().unwrap_or("none");
         let error = self.error().map(str::to_string);
         let (Some(window), Some(presenter), Some(state)) =
             (&self.window, &mut self.presenter, &mut self.egui_state)
@@ -486,6 +512,7 @@ impl App {
             )
         });
         let info = overlay::Info {
+            present,
             visible: self.overlay,
             scene: &scene_name,
             time: self.time,
@@ -601,6 +628,20 @@ impl App {
         }
     }
 
+    /// How the frame shown reached the window: "device" (a texture the backend rendered on
+    /// the window's device), "copied" (CPU pixels copied into the surface) or "uploaded" (CPU
+    /// pixels uploaded into a texture that is drawn).
+    fn present(&self) -> Option<&'static str> {
+        let s = self.shown.as_ref()?;
+        Some(if s.texture.is_some() {
+            "device"
+        } else if self.presenter.as_ref().is_some_and(|p| p.copies()) {
+            "copied"
+        } else {
+            "uploaded"
+        })
+    }
+
     fn status(&self) -> serde_json::Value {
         let shown = self.shown.as_ref();
         serde_json::json!({
@@ -625,6 +666,7 @@ impl App {
                 Proj::Perspective => "perspective",
             },
             "presenter": self.presenter.as_ref().map(|p| p.adapter().to_string()),
+            "present": self.present(),
             "reloads": self.reloads,
             "scene_generation": self.loaded.generation,
         })
@@ -658,6 +700,7 @@ impl App {
                 let _ = proxy.send_event(UserEvent::Reload(r));
             })?);
         }
+        self.worker.attach(Some(presenter.shared()));
         self.presenter = Some(presenter);
         self.window = Some(window);
         self.schedule();
@@ -672,15 +715,17 @@ impl App {
         }
         let mut wake: Option<Instant> = self.runner.deadline();
         if let (true, Some(t)) = (self.refine_pending, self.last_motion) {
-            // Rested: no motion for REFINE_AFTER, counted from the newest frame too, so that
-            // input that waits for each frame (a script) is not taken for a pause.
-            let t = self.presents.back().map_or(t, |p| t.max(*p));
-            let refine = t + REFINE_AFTER;
-            if refine > Instant::now() {
-                wake = Some(wake.map_or(refine, |w| w.min(refine)));
-            } else {
-                self.refine_pending = false;
-                self.schedule();
+            let in_flight = self.posted.is_some() || self.new_frame;
+            match refine_at(t, self.presents.back().copied(), in_flight) {
+                // The frame on its way wakes the loop when it comes.
+                None => {}
+                Some(refine) if refine > Instant::now() => {
+                    wake = Some(wake.map_or(refine, |w| w.min(refine)));
+                }
+                Some(_) => {
+                    self.refine_pending = false;
+                    self.schedule();
+                }
             }
         }
         if self.runner.waits_for_frames() && self.at_rest() {
@@ -691,6 +736,18 @@ impl App {
             None => ControlFlow::Wait,
         });
     }
+}
+
+/// When the camera, last moved at `motion`, counts as resting, so that the full-resolution
+/// frame follows: [`REFINE_AFTER`] past the later of the last motion and the newest presented
+/// frame (`present`), so that input that waits for each frame (a script) is not taken for a
+/// pause; and never while a moving frame is rendering or not yet presented (`in_flight`: None),
+/// since a frame that takes longer than [`REFINE_AFTER`] is no pause either.
+fn refine_at(motion: Instant, present: Option<Instant>, in_flight: bool) -> Option<Instant> {
+    if in_flight {
+        return None;
+    }
+    Some(present.map_or(motion, |p| motion.max(p)) + REFINE_AFTER)
 }
 
 impl Control for App {
@@ -718,7 +775,7 @@ impl Control for App {
     fn reloads(&self) -> u64 {
         self.reloads
     }
-    fn current_full_frame(&self) -> Option<&Frame> {
+    fn current_full_frame(&self) -> Option<Result<Cow<'_, Frame>, String>> {
         let s = self.shown.as_ref()?;
         let now = self.key_now();
         let now = match self.playing {
@@ -729,7 +786,15 @@ impl Control for App {
             None => now,
         };
         let current = s.key == now && s.size == s.key.size && !self.new_frame && !self.switching;
-        current.then_some(&s.frame)
+        if !current {
+            return None;
+        }
+        Some(match (&s.texture, &self.presenter) {
+            (None, _) => Ok(Cow::Borrowed(&s.frame)),
+            // What the window draws, read back.
+            (Some(_), Some(p)) => p.read_shown().map(Cow::Owned),
+            (Some(_), None) => Err("no window to read the frame from".into()),
+        })
     }
     fn camera_toml(&self) -> String {
         self.orbit.camera().to_toml()
@@ -785,7 +850,9 @@ impl ApplicationHandler<UserEvent> for App {
                         p.resize(s.width, s.height);
                         p.refilter();
                         if let (true, Some(shown)) = (p.stale(), &self.shown) {
-                            p.upload(&shown.frame);
+                            if shown.texture.is_none() {
+                                p.upload(&shown.frame);
+                            }
                         }
                     }
                     self.changed();
@@ -814,5 +881,29 @@ impl ApplicationHandler<UserEvent> for App {
 
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         self.after_event(event_loop);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_full_frame_waits_for_the_moving_frame_in_flight() {
+        let t0 = Instant::now();
+        let later = t0 + Duration::from_millis(500);
+        // A moving frame still rendering long after the last motion: no rest yet.
+        assert_eq!(refine_at(t0, None, true), None);
+        assert_eq!(refine_at(t0, Some(t0 - REFINE_AFTER), true), None);
+        // Nothing in flight: REFINE_AFTER after the motion, or after the newer present.
+        assert_eq!(refine_at(t0, None, false), Some(t0 + REFINE_AFTER));
+        assert_eq!(
+            refine_at(t0, Some(later), false),
+            Some(later + REFINE_AFTER)
+        );
+        assert_eq!(
+            refine_at(later, Some(t0), false),
+            Some(later + REFINE_AFTER)
+        );
     }
 }

@@ -10,7 +10,8 @@
 //! - [`script`] and [`runner`]: `--script`, the headless test and measuring mode.
 //!
 //! The window shows what `fbs render --camera` renders with the same camera: the frame's
-//! pixels are drawn one texel per pixel, unchanged.
+//! pixels are drawn one texel per pixel, unchanged. The wgpu backend renders on the window's
+//! own device and its frames are drawn from there; the other backends' pixels are uploaded.
 
 mod app;
 mod detail;

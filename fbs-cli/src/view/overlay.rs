@@ -1,5 +1,6 @@
 //! What the window draws with egui: the frame filling the window, and over it the overlay
-//! (time, backend, device, frame time, fps, resolution, cell tests), the error of a refused
+//! (time, backend, device, frame time, fps, how the frame reached the window, resolution, cell
+//! tests), the error of a refused
 //! save, and the time slider of an animated scene.
 
 use egui::{Align2, Color32, Pos2, Rect, RichText};
@@ -20,6 +21,8 @@ pub struct Info<'a> {
     pub backend: &'a str,
     /// The backend's device, in words.
     pub device: &'a str,
+    /// How the frame shown reached the window, in words (the status's `present`).
+    pub present: &'a str,
     /// Render time of the frame shown, ms.
     pub frame_ms: f64,
     /// Presented frames per second.
@@ -93,7 +96,10 @@ pub fn ui(ctx: &egui::Context, frame: Option<egui::TextureId>, info: &Info) -> A
                     line(ui, format!("backend {}  on {}", info.backend, info.device));
                     line(
                         ui,
-                        format!("frame {:.1} ms  {:.1} fps", info.frame_ms, info.fps),
+                        format!(
+                            "frame {:.1} ms  {:.1} fps  present: {}",
+                            info.frame_ms, info.fps, info.present
+                        ),
                     );
                     line(
                         ui,

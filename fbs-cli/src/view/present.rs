@@ -10,9 +10,15 @@
 //!   are written into the surface texture, and egui draws only the overlay over them. No
 //!   fragment shading touches the frame, which matters on a software rasterizer: drawing a
 //!   window-sized textured quad on lavapipe costs more than rendering a moving frame.
-//! - *drawn*, elsewhere: the pixels go into an `Rgba8Unorm` texture that egui draws as the
-//!   window's background ([`Presenter::show_texture`]). This is also where a backend that renders
-//!   on the window's own device hands over its texture, with no copy through the CPU.
+//! - *uploaded*, elsewhere: the pixels go into an `Rgba8Unorm` texture that egui draws as the
+//!   window's background ([`Presenter::show_texture`]).
+//!
+//! A backend that renders on the window's own device ([`Presenter::shared`]: the wgpu backend)
+//! hands over a texture instead, which is drawn the same way with no copy through the CPU
+//! (*device*); [`Presenter::read_shown`] reads it back for a screenshot.
+//!
+//! The device is opened with the adapter's own limits and timestamp queries where offered, so
+//! that a backend on it has what it would have on a device of its own.
 
 use std::sync::Arc;
 
@@ -27,6 +33,19 @@ struct Shown {
     size: (u32, u32),
     id: egui::TextureId,
     filter: wgpu::FilterMode,
+    /// Made here for uploads (else handed over by a backend, never written here).
+    owned: bool,
+}
+
+/// The window's device, for a backend to render on.
+#[derive(Clone)]
+pub struct Shared {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Its adapter.
+    pub info: wgpu::AdapterInfo,
 }
 
 /// The window's device, surface and egui renderer.
@@ -36,6 +55,7 @@ pub struct Presenter {
     device: wgpu::Device,
     queue: wgpu::Queue,
     adapter_name: String,
+    info: wgpu::AdapterInfo,
     renderer: egui_wgpu::Renderer,
     /// Whether frames are copied into the surface (else drawn from `shown`).
     copy: bool,
@@ -68,8 +88,14 @@ impl Presenter {
             apply_limit_buckets: false,
         }))
         .map_err(|e| format!("no graphics adapter can present to the window: {e}"))?;
+        let mut required_features = wgpu::Features::empty();
+        if adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            required_features |= wgpu::Features::TIMESTAMP_QUERY;
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("fbs view"),
+            required_features,
+            required_limits: adapter.limits(),
             ..Default::default()
         }))
         .map_err(|e| format!("cannot open the graphics device: {e}"))?;
@@ -132,6 +158,7 @@ impl Presenter {
             device,
             queue,
             adapter_name: format!("{} ({:?})", info.name, info.backend),
+            info,
             renderer,
             copy,
             bgra: format == wgpu::TextureFormat::Bgra8Unorm,
@@ -146,6 +173,20 @@ impl Presenter {
         &self.adapter_name
     }
 
+    /// The window's device, queue and adapter.
+    pub fn shared(&self) -> Shared {
+        Shared {
+            device: self.device.clone(),
+            queue: self.queue.clone(),
+            info: self.info.clone(),
+        }
+    }
+
+    /// Whether CPU pixels are copied into the surface (else uploaded into a texture).
+    pub fn copies(&self) -> bool {
+        self.copy
+    }
+
     /// Follow a new window size.
     pub fn resize(&mut self, width: u32, height: u32) {
         if width > 0 && height > 0 && (width, height) != (self.config.width, self.config.height) {
@@ -155,21 +196,31 @@ impl Presenter {
         }
     }
 
-    /// Whether the frame shown must be given again (after a resize, in copy mode).
+    /// Whether the CPU pixels shown must be given again (after a resize, in copy mode).
     pub fn stale(&self) -> bool {
-        self.copy && self.image_size != (self.config.width, self.config.height)
+        self.copy
+            && self.shown.is_none()
+            && self.image_size != (self.config.width, self.config.height)
     }
 
     /// Show a frame's CPU pixels.
     pub fn upload(&mut self, frame: &Frame) {
         if self.copy {
+            // A texture handed over before is no longer drawn.
+            if let Some(old) = self.shown.take() {
+                self.renderer.free_texture(&old.id);
+            }
             let size = (self.config.width, self.config.height);
             fit(frame, size, self.bgra, &mut self.image);
             self.image_size = size;
             return;
         }
         let size = (frame.width, frame.height);
-        if self.shown.as_ref().is_none_or(|s| s.size != size) {
+        if self
+            .shown
+            .as_ref()
+            .is_none_or(|s| s.size != size || !s.owned)
+        {
             let texture = self.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("frame"),
                 size: wgpu::Extent3d {
@@ -184,7 +235,7 @@ impl Presenter {
                 usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
             });
-            self.show_texture(texture);
+            self.show(texture, true);
         }
         let shown = self.shown.as_ref().expect("made above");
         self.queue.write_texture(
@@ -209,8 +260,14 @@ impl Presenter {
     }
 
     /// Show a texture of the window's device ([`FRAME_FORMAT`], `TEXTURE_BINDING`) as the
-    /// frame, from now on.
+    /// frame, from now on; it is only read here.
     pub fn show_texture(&mut self, texture: wgpu::Texture) {
+        // The surface gets no copied pixels under it any more.
+        self.image_size = (0, 0);
+        self.show(texture, false);
+    }
+
+    fn show(&mut self, texture: wgpu::Texture, owned: bool) {
         let size = (texture.width(), texture.height());
         // Nearest at one texel per pixel keeps the bytes exact; linear smooths a reduced frame.
         let filter = if size == (self.config.width, self.config.height) {
@@ -238,7 +295,77 @@ impl Presenter {
             size,
             id,
             filter,
+            owned,
         });
+    }
+
+    /// Read the frame texture drawn now (one handed over: RGBA8, `COPY_SRC`) back as a
+    /// frame's pixels (no depth and normals, no counters). Waits for the device.
+    pub fn read_shown(&self) -> Result<Frame, String> {
+        let s = self.shown.as_ref().ok_or("no frame texture is drawn")?;
+        self.read_texture(&s.texture)
+    }
+
+    fn read_texture(&self, texture: &wgpu::Texture) -> Result<Frame, String> {
+        let (w, h) = (texture.width(), texture.height());
+        let pitch = (4 * w).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame read back"),
+            size: pitch as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame read back"),
+            });
+        enc.copy_texture_to_buffer(
+            texture.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buf,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(pitch),
+                    rows_per_image: None,
+                },
+            },
+            texture.size(),
+        );
+        let index = self.queue.submit([enc.finish()]);
+        let (tx, rx) = std::sync::mpsc::channel();
+        buf.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(index),
+                timeout: Some(std::time::Duration::from_secs(60)),
+            })
+            .map_err(|e| format!("reading the frame back: {e}"))?;
+        match rx.try_recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(format!("reading the frame back: {e}")),
+            Err(_) => return Err("reading the frame back: the map did not finish".into()),
+        }
+        let mut frame = Frame {
+            width: w,
+            height: h,
+            ..Frame::default()
+        };
+        {
+            let v = buf
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| format!("reading the frame back: {e}"))?;
+            frame.rgba = v
+                .chunks(pitch as usize)
+                .flat_map(|row| row[..4 * w as usize].chunks_exact(4))
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect();
+        }
+        buf.unmap();
+        Ok(frame)
     }
 
     /// The frame texture's egui id and size, once a frame was shown.
@@ -256,8 +383,8 @@ impl Presenter {
             }
         };
         if let Some(s) = self.shown.as_ref().filter(|s| want(s) != s.filter) {
-            let texture = s.texture.clone();
-            self.show_texture(texture);
+            let (texture, owned) = (s.texture.clone(), s.owned);
+            self.show(texture, owned);
         }
     }
 

@@ -1,6 +1,7 @@
 //! Replaying a `--script`: runs commands in order until one has to wait (for frames, a
 //! reload or the full-resolution frame), then picks up again when the viewer calls back.
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -31,7 +32,8 @@ pub trait Control {
     /// Saves of the scene file handled so far (loaded or refused).
     fn reloads(&self) -> u64;
     /// The full-resolution frame of what is current now, once it is on screen.
-    fn current_full_frame(&self) -> Option<&Frame>;
+    /// (Its pixels, read back where the frame is a texture on the window's device.)
+    fn current_full_frame(&self) -> Option<Result<Cow<'_, Frame>, String>>;
     /// The camera as a `[camera]` table.
     fn camera_toml(&self) -> String;
     /// The status JSON.
@@ -117,7 +119,8 @@ impl Runner {
                     self.next -= 1;
                     match c.current_full_frame() {
                         Some(f) => {
-                            fbs_core::output::write_png(&p, f)
+                            let f = f.map_err(|e| at(format!("screenshot: {e}")))?;
+                            fbs_core::output::write_png(&p, &f)
                                 .map_err(|e| at(format!("screenshot: {e}")))?;
                             self.next += 1;
                             self.wait = Wait::None;

@@ -5,6 +5,12 @@
 //! started) and is woken by a [`Wake`] callback when a [`Finished`] frame is waiting. The
 //! worker also switches backends on request: the new backend is made on the worker thread (so
 //! it need not be `Send`), and the old one stays in use when that fails.
+//!
+//! The first backend is made once the window is open ([`Worker::attach`]), because the wgpu
+//! backend renders on the window's own device: its frames are textures there
+//! ([`Rendered::texture`]) that the window draws as they are, with no read back. Every other
+//! backend (and wgpu where `FBS_WGPU_ADAPTER` names another adapter than the window's) gives
+//! CPU pixels.
 
 use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
@@ -12,6 +18,7 @@ use std::time::Instant;
 
 use fbs_core::{AnimatedScene, FlatScene, Frame, View};
 
+use super::present::{Shared, FRAME_FORMAT};
 use crate::camera::ViewCamera;
 use crate::choose::{self, Choice};
 
@@ -52,6 +59,15 @@ pub struct Job {
     pub since: Instant,
 }
 
+/// A rendered frame: CPU pixels, or a texture of the window's device.
+pub struct Rendered {
+    /// The frame: size, counters and timings, and the pixels unless `texture` holds them
+    /// (then `rgba` is empty).
+    pub frame: Frame,
+    /// The image on the window's device ([`FRAME_FORMAT`], the render size).
+    pub texture: Option<wgpu::Texture>,
+}
+
 /// A finished frame, or why there is none.
 pub struct Finished {
     /// What it shows.
@@ -61,7 +77,7 @@ pub struct Finished {
     /// When the change it shows was made.
     pub since: Instant,
     /// The frame (pixels in the camera's view, counters, timings).
-    pub result: Result<Frame, String>,
+    pub result: Result<Rendered, String>,
 }
 
 impl Finished {
@@ -94,6 +110,8 @@ pub type Wake = Box<dyn Fn() + Send>;
 struct Mailbox {
     job: Option<Job>,
     backend: Option<(u64, Choice)>,
+    /// The window's device (inner None: none to share), once the window is open.
+    attach: Option<Option<Shared>>,
     quit: bool,
 }
 
@@ -101,50 +119,64 @@ struct Mailbox {
 pub struct Worker {
     shared: Arc<(Mutex<Mailbox>, Condvar)>,
     reports: mpsc::Receiver<Report>,
-    recycle: mpsc::Sender<Frame>,
+    recycle: mpsc::Sender<Rendered>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Worker {
-    /// Start the worker with a first backend; returns it with that backend's name and device,
-    /// or the error that made the backend.
-    pub fn start(first: Choice, wake: Wake) -> Result<(Worker, String, String), String> {
+    /// Start the worker thread. Its first backend, `first`, is made once the window's device
+    /// is given ([`Worker::attach`]), and reported as the switch of serial 0.
+    pub fn start(first: Choice, wake: Wake) -> Result<Worker, String> {
         let shared = Arc::new((Mutex::new(Mailbox::default()), Condvar::new()));
         let (report_tx, reports) = mpsc::channel();
         let (recycle, recycled) = mpsc::channel();
-        let (ready_tx, ready_rx) = mpsc::channel();
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name("fbs-view-render".into())
             .spawn(move || {
-                let backend = match choose::create(&first) {
-                    Ok(mut b) => {
-                        // The viewer shows the image only: no depth and normals read back.
-                        b.set_geometry(false);
-                        let _ = ready_tx.send(Ok((b.name().to_string(), b.device())));
+                let window = {
+                    let (m, cv) = &*s;
+                    let mut g = m.lock().expect("worker mailbox");
+                    while g.attach.is_none() && !g.quit {
+                        g = cv.wait(g).expect("worker mailbox");
+                    }
+                    if g.quit {
+                        return;
+                    }
+                    g.attach.take().flatten()
+                };
+                let backend = match make(&first, window.as_ref()) {
+                    Ok(b) => {
+                        let outcome = Ok((b.name().to_string(), b.device()));
+                        let _ = report_tx.send(Report::Backend { serial: 0, outcome });
+                        wake();
                         b
                     }
                     Err(e) => {
-                        let _ = ready_tx.send(Err(error_text(e)));
+                        let _ = report_tx.send(Report::Backend {
+                            serial: 0,
+                            outcome: Err(e),
+                        });
+                        wake();
                         return;
                     }
                 };
-                run(backend, &s, &report_tx, &recycled, &wake);
+                run(backend, window, &s, &report_tx, &recycled, &wake);
             })
             .map_err(|e| format!("cannot start the render thread: {e}"))?;
-        let (name, device) = ready_rx
-            .recv()
-            .map_err(|_| "the render thread stopped".to_string())??;
-        Ok((
-            Worker {
-                shared,
-                reports,
-                recycle,
-                thread: Some(thread),
-            },
-            name,
-            device,
-        ))
+        Ok(Worker {
+            shared,
+            reports,
+            recycle,
+            thread: Some(thread),
+        })
+    }
+
+    /// Give the window's device (None: none to share); the first backend is made then.
+    pub fn attach(&self, window: Option<Shared>) {
+        let (m, cv) = &*self.shared;
+        m.lock().expect("worker mailbox").attach = Some(window);
+        cv.notify_one();
     }
 
     /// Render `job` next, replacing a job not yet started.
@@ -166,8 +198,8 @@ impl Worker {
         self.reports.try_iter().collect()
     }
 
-    /// Give a frame's buffers back for a later frame.
-    pub fn recycle(&self, frame: Frame) {
+    /// Give a frame's buffers (and texture) back for a later frame.
+    pub fn recycle(&self, frame: Rendered) {
         let _ = self.recycle.send(frame);
     }
 }
@@ -217,14 +249,126 @@ fn prepare(job: &Job, key: &Key) -> Result<Prepared, String> {
     })
 }
 
+/// The backend the worker renders with.
+enum Backend {
+    /// Frames as CPU pixels (computed there or read back from a device).
+    Pixels(Box<dyn fbs_core::RayCaster>),
+    /// The wgpu backend on the window's device: frames stay there as textures.
+    #[cfg(feature = "wgpu")]
+    Window(Box<fbs_wgpu::WgpuCaster>),
+}
+
+impl Backend {
+    fn caster(&self) -> &dyn fbs_core::RayCaster {
+        match self {
+            Backend::Pixels(b) => b.as_ref(),
+            #[cfg(feature = "wgpu")]
+            Backend::Window(c) => c.as_ref(),
+        }
+    }
+
+    fn name(&self) -> &str {
+        self.caster().name()
+    }
+
+    fn device(&self) -> String {
+        self.caster().device()
+    }
+}
+
+/// Whether the window's adapter is the one the wgpu backend would pick: any, unless
+/// `FBS_WGPU_ADAPTER` names another.
+#[cfg(feature = "wgpu")]
+fn wgpu_would_pick(info: &wgpu::AdapterInfo) -> bool {
+    std::env::var(fbs_wgpu::ADAPTER_ENV)
+        .ok()
+        .map(|w| w.trim().to_lowercase())
+        .filter(|w| !w.is_empty())
+        .is_none_or(|w| info.name.to_lowercase().contains(&w))
+}
+
+/// Make the backend of `choice`: wgpu on the window's device where there is one to share
+/// (and it would pick that adapter), else as `fbs render` makes it, reading back the image
+/// only.
+fn make(choice: &Choice, window: Option<&Shared>) -> Result<Backend, String> {
+    #[cfg(feature = "wgpu")]
+    if choice.backend == "wgpu" {
+        if let Some(w) = window.filter(|w| wgpu_would_pick(&w.info)) {
+            let caster =
+                fbs_wgpu::WgpuCaster::on_device(w.device.clone(), w.queue.clone(), w.info.clone())
+                    .map_err(|e| {
+                        format!("backend `wgpu` cannot run on the window's device: {e}")
+                    })?;
+            return Ok(Backend::Window(Box::new(caster)));
+        }
+    }
+    #[cfg(not(feature = "wgpu"))]
+    let _ = window;
+    let mut b = choose::create(choice).map_err(error_text)?;
+    // The viewer shows the image only: no depth and normals read back.
+    b.set_geometry(false);
+    Ok(Backend::Pixels(b))
+}
+
+/// Frame buffers and textures given back, for the next frames.
+#[derive(Default)]
+struct Spare {
+    frame: Option<Frame>,
+    textures: Vec<wgpu::Texture>,
+}
+
+impl Spare {
+    fn take_back(&mut self, recycled: &mpsc::Receiver<Rendered>) {
+        for r in recycled.try_iter() {
+            self.frame = Some(r.frame);
+            if let Some(t) = r.texture {
+                self.textures.push(t);
+            }
+        }
+        // A frame on screen and one in flight: a few spares are enough.
+        let keep = self.textures.len().saturating_sub(3);
+        self.textures.drain(..keep);
+    }
+
+    /// A texture of `size` on `device`, given back or new.
+    #[cfg(feature = "wgpu")]
+    fn texture(&mut self, device: &wgpu::Device, size: (u32, u32)) -> wgpu::Texture {
+        if let Some(i) = self
+            .textures
+            .iter()
+            .position(|t| (t.width(), t.height()) == size)
+        {
+            return self.textures.swap_remove(i);
+        }
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("frame"),
+            size: wgpu::Extent3d {
+                width: size.0,
+                height: size.1,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FRAME_FORMAT,
+            usage: wgpu::TextureUsages::COPY_DST
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        })
+    }
+}
+
 fn run(
-    mut backend: Box<dyn fbs_core::RayCaster>,
+    mut backend: Backend,
+    window: Option<Shared>,
     shared: &(Mutex<Mailbox>, Condvar),
     reports: &mpsc::Sender<Report>,
-    recycled: &mpsc::Receiver<Frame>,
+    recycled: &mpsc::Receiver<Rendered>,
     wake: &Wake,
 ) {
     let mut prepared: Option<Prepared> = None;
+    let mut spare = Spare::default();
     loop {
         let (job, switch) = {
             let (m, cv) = shared;
@@ -238,13 +382,13 @@ fn run(
             (g.job.take(), g.backend.take())
         };
         if let Some((serial, choice)) = switch {
-            let outcome = match choose::create(&choice) {
-                Ok(mut b) => {
-                    b.set_geometry(false);
+            let outcome = match make(&choice, window.as_ref()) {
+                Ok(b) => {
                     backend = b;
+                    spare.textures.clear();
                     Ok((backend.name().to_string(), backend.device()))
                 }
-                Err(e) => Err(error_text(e)),
+                Err(e) => Err(e),
             };
             let _ = reports.send(Report::Backend { serial, outcome });
             wake();
@@ -269,15 +413,33 @@ fn run(
             fbs_core::RayGen::new(&view.camera, view.width, view.height, p.flat.bounds)
                 .map_err(|e| e.to_string())?;
             fbs_core::limits::check(&p.flat, &view).map_err(|e| e.to_string())?;
-            let mut frame = recycled.try_iter().last().unwrap_or_default();
+            spare.take_back(recycled);
+            let mut frame = spare.frame.take().unwrap_or_default();
             let t0 = Instant::now();
-            backend
-                .render_into(&p.flat, &view, &mut frame)
-                .map_err(|e| e.to_string())?;
+            let texture = match &mut backend {
+                Backend::Pixels(b) => {
+                    b.render_into(&p.flat, &view, &mut frame)
+                        .map_err(|e| e.to_string())?;
+                    None
+                }
+                #[cfg(feature = "wgpu")]
+                Backend::Window(c) => {
+                    let t = spare.texture(c.wgpu_device(), job.size);
+                    frame.stats = c
+                        .render_to_texture(&p.flat, &view, &t)
+                        .map_err(|e| e.to_string())?;
+                    frame.width = view.width;
+                    frame.height = view.height;
+                    frame.rgba.clear();
+                    frame.depth.clear();
+                    frame.normals.clear();
+                    Some(t)
+                }
+            };
             if frame.stats.frame_ms == 0.0 {
                 frame.stats.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
             }
-            Ok(frame)
+            Ok(Rendered { frame, texture })
         })();
         let _ = reports.send(Report::Frame(Finished {
             key,
