@@ -337,7 +337,8 @@ fn an_animated_scene_plays_pauses_and_scrubs() {
         &d,
         &[morph, "--size", "128x128"],
         "wait 3\nstatus playing.json\ntime 1.5\nscreenshot t15.png\nstatus paused.json\n\
-         key right\nstatus stepped.json\nkey space\nwait 2\nstatus again.json\nquit\n",
+         key right\nstatus stepped.json\nkey space\nwait 2\nstatus again.json\n\
+         drag 20 0\nwait 1\ndrag 20 0\nwait 2\nscreenshot orbited.png\nstatus orbited.json\nquit\n",
     );
     ok(&o);
     assert_eq!(status(&d.join("playing.json"))["playing"], true);
@@ -349,6 +350,12 @@ fn an_animated_scene_plays_pauses_and_scrubs() {
     let t = status(&d.join("stepped.json"))["time"].as_f64().unwrap();
     assert!((t - (1.5 + 1.0 / 24.0)).abs() < 1e-9, "{t}");
     assert_eq!(status(&d.join("again.json"))["playing"], true);
+    // Orbited while playing, the camera comes to rest and the screenshot gets its
+    // full-resolution frame.
+    let s = status(&d.join("orbited.json"));
+    assert_eq!(s["playing"], true);
+    assert!(s["error"].is_null(), "{s}");
+    assert_eq!(png(&d.join("orbited.png")).0, 128);
     render(
         &d,
         &[morph, "--size", "128x128", "--frame", "1.5", "-o", "r.png"],

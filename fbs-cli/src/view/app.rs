@@ -117,6 +117,8 @@ pub struct App {
     posted: Option<(worker::Key, (u32, u32))>,
     failed: Option<(worker::Key, (u32, u32))>,
     last_motion: Option<Instant>,
+    /// When the first frame of the camera as it is since its last motion was presented.
+    motion_shown: Option<Instant>,
     refine_pending: bool,
     changed_at: Instant,
     presents: VecDeque<Instant>,
@@ -175,6 +177,7 @@ impl App {
             posted: None,
             failed: None,
             last_motion: None,
+            motion_shown: None,
             refine_pending: false,
             changed_at: Instant::now(),
             presents: VecDeque::new(),
@@ -263,6 +266,7 @@ impl App {
 
     fn moved(&mut self) {
         self.last_motion = Some(Instant::now());
+        self.motion_shown = None;
         self.refine_pending = true;
         self.changed();
     }
@@ -548,6 +552,12 @@ impl App {
                     self.new_frame = false;
                     self.frames_presented += 1;
                     let now = Instant::now();
+                    let camera = self.orbit.camera();
+                    if self.motion_shown.is_none()
+                        && self.shown.as_ref().is_some_and(|s| s.key.camera == camera)
+                    {
+                        self.motion_shown = Some(now);
+                    }
                     self.presents.push_back(now);
                     while self.presents.len() > 240 {
                         self.presents.pop_front();
@@ -715,8 +725,12 @@ impl App {
         }
         let mut wake: Option<Instant> = self.runner.deadline();
         if let (true, Some(t)) = (self.refine_pending, self.last_motion) {
-            let in_flight = self.posted.is_some() || self.new_frame;
-            match refine_at(t, self.presents.back().copied(), in_flight) {
+            // Whether the screen shows the camera as it is now (or its frame failed).
+            let camera = self.orbit.camera();
+            let current = (!self.new_frame
+                && self.shown.as_ref().is_some_and(|s| s.key.camera == camera))
+                || self.failed.is_some_and(|(k, _)| k.camera == camera);
+            match refine_at(t, self.motion_shown, current) {
                 // The frame on its way wakes the loop when it comes.
                 None => {}
                 Some(refine) if refine > Instant::now() => {
@@ -739,15 +753,19 @@ impl App {
 }
 
 /// When the camera, last moved at `motion`, counts as resting, so that the full-resolution
-/// frame follows: [`REFINE_AFTER`] past the later of the last motion and the newest presented
-/// frame (`present`), so that input that waits for each frame (a script) is not taken for a
-/// pause; and never while a moving frame is rendering or not yet presented (`in_flight`: None),
-/// since a frame that takes longer than [`REFINE_AFTER`] is no pause either.
-fn refine_at(motion: Instant, present: Option<Instant>, in_flight: bool) -> Option<Instant> {
-    if in_flight {
-        return None;
+/// frame follows: [`REFINE_AFTER`] after the first frame showing the camera as it is was
+/// presented (`shown`), so that input that waits for each frame (a script) is not taken for a
+/// pause; never while that frame is still rendering or not yet presented (None), since a
+/// frame that takes longer than [`REFINE_AFTER`] is no pause either. Frames presented after it
+/// (an animation playing) do not put it off. Where the screen showed that camera already
+/// (`current` without `shown`: a motion that left the camera as it was, or a frame that
+/// failed), after the motion.
+fn refine_at(motion: Instant, shown: Option<Instant>, current: bool) -> Option<Instant> {
+    match (shown, current) {
+        (Some(p), _) => Some(motion.max(p) + REFINE_AFTER),
+        (None, true) => Some(motion + REFINE_AFTER),
+        (None, false) => None,
     }
-    Some(present.map_or(motion, |p| motion.max(p)) + REFINE_AFTER)
 }
 
 impl Control for App {
@@ -892,18 +910,17 @@ mod tests {
     fn the_full_frame_waits_for_the_moving_frame_in_flight() {
         let t0 = Instant::now();
         let later = t0 + Duration::from_millis(500);
-        // A moving frame still rendering long after the last motion: no rest yet.
-        assert_eq!(refine_at(t0, None, true), None);
-        assert_eq!(refine_at(t0, Some(t0 - REFINE_AFTER), true), None);
-        // Nothing in flight: REFINE_AFTER after the motion, or after the newer present.
-        assert_eq!(refine_at(t0, None, false), Some(t0 + REFINE_AFTER));
+        // The moving frame of the last motion still rendering (or not yet presented), long
+        // after the motion: no rest yet.
+        assert_eq!(refine_at(t0, None, false), None);
+        // Presented: REFINE_AFTER after that (or after the motion, if later).
+        assert_eq!(refine_at(t0, Some(later), true), Some(later + REFINE_AFTER));
         assert_eq!(
             refine_at(t0, Some(later), false),
             Some(later + REFINE_AFTER)
         );
-        assert_eq!(
-            refine_at(later, Some(t0), false),
-            Some(later + REFINE_AFTER)
-        );
+        assert_eq!(refine_at(later, Some(t0), true), Some(later + REFINE_AFTER));
+        // The screen showed the camera already: after the motion.
+        assert_eq!(refine_at(t0, None, true), Some(t0 + REFINE_AFTER));
     }
 }
