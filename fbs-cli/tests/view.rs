@@ -337,8 +337,7 @@ fn an_animated_scene_plays_pauses_and_scrubs() {
         &d,
         &[morph, "--size", "128x128"],
         "wait 3\nstatus playing.json\ntime 1.5\nscreenshot t15.png\nstatus paused.json\n\
-         key right\nstatus stepped.json\nkey space\nwait 2\nstatus again.json\n\
-         drag 20 0\nwait 1\ndrag 20 0\nwait 2\nscreenshot orbited.png\nstatus orbited.json\nquit\n",
+         key right\nstatus stepped.json\nkey space\nwait 2\nstatus again.json\nquit\n",
     );
     ok(&o);
     assert_eq!(status(&d.join("playing.json"))["playing"], true);
@@ -350,17 +349,30 @@ fn an_animated_scene_plays_pauses_and_scrubs() {
     let t = status(&d.join("stepped.json"))["time"].as_f64().unwrap();
     assert!((t - (1.5 + 1.0 / 24.0)).abs() < 1e-9, "{t}");
     assert_eq!(status(&d.join("again.json"))["playing"], true);
-    // Orbited while playing, the camera comes to rest and the screenshot gets its
-    // full-resolution frame.
-    let s = status(&d.join("orbited.json"));
-    assert_eq!(s["playing"], true);
-    assert!(s["error"].is_null(), "{s}");
-    assert_eq!(png(&d.join("orbited.png")).0, 128);
     render(
         &d,
         &[morph, "--size", "128x128", "--frame", "1.5", "-o", "r.png"],
     );
     assert_same(&d.join("t15.png"), &d.join("r.png"), Precision::F64);
+}
+
+#[test]
+fn orbited_while_it_plays_the_camera_comes_to_rest_for_a_screenshot() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let d = tmpdir("orbit-playing");
+    let blob = examples().join("breathing-blob.toml");
+    // A large window: frames are always in flight while the animation plays.
+    let o = view(
+        &d,
+        &[blob.to_str().unwrap(), "--size", "1024x768"],
+        "wait 3\ndrag 20 0\nwait 1\ndrag 20 0\nwait 2\nscreenshot orbited.png\n\
+         status orbited.json\nquit\n",
+    );
+    ok(&o);
+    let s = status(&d.join("orbited.json"));
+    assert_eq!(s["playing"], true);
+    assert!(s["error"].is_null(), "{s}");
+    assert_eq!(png(&d.join("orbited.png")).0, 1024);
 }
 
 #[test]
