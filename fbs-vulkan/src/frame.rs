@@ -352,6 +352,7 @@ pub(crate) struct FrameState {
     tiles: Option<Buffer>,
     image: Option<Buffer>,
     groups: Option<Buffer>,
+    colors: Option<Buffer>,
     /// Whether the descriptor set points at the current buffers.
     bound: bool,
     /// The scene in the scene buffers (None: must upload).
@@ -385,6 +386,7 @@ impl FrameState {
             tiles: None,
             image: None,
             groups: None,
+            colors: None,
             bound: false,
             uploaded: None,
             pool: vk::CommandPool::null(),
@@ -461,6 +463,7 @@ impl FrameState {
         let o = words_to_bytes(&packed.object_words());
         let p = words_to_bytes(&packed.pert_words());
         let g = words_to_bytes(&packed.program_words());
+        let c = words_to_bytes(&packed.color_words());
         let l = &gpu.limits;
         check_storage("the object buffer", rounded(o.len() as u64), l)?;
         check_storage(
@@ -472,11 +475,13 @@ impl FrameState {
             l,
         )?;
         check_storage("the set-operation program", rounded(g.len() as u64), l)?;
+        check_storage("the per-term colours", rounded(c.len() as u64), l)?;
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         for (slot, data, what) in [
             (&mut self.objects, &o, "the object buffer"),
             (&mut self.perts, &p, "the perturbation buffer"),
             (&mut self.program, &g, "the set-operation program"),
+            (&mut self.colors, &c, "the per-term colours"),
         ] {
             if ensure(
                 gpu,
@@ -606,6 +611,7 @@ impl FrameState {
                 b(&self.tiles)?,
                 b(&self.image)?,
                 b(&self.groups)?,
+                b(&self.colors)?,
             ];
             // SAFETY: no frame is pending; the buffers are valid.
             unsafe { pipe.bind(d, set) };
@@ -867,6 +873,7 @@ impl FrameState {
                 &mut self.tiles,
                 &mut self.image,
                 &mut self.groups,
+                &mut self.colors,
             ] {
                 if let Some(mut b) = slot.take() {
                     b.destroy(d);

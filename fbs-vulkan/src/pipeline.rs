@@ -29,10 +29,11 @@ pub(crate) mod binding {
     pub const TILES: u32 = 5;
     pub const IMAGE: u32 = 6;
     pub const GROUPS: u32 = 7;
+    pub const COLORS: u32 = 8;
 }
 
 /// What this backend binds: (set, binding, descriptor type), in binding order.
-pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 8] = [
+pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 9] = [
     (0, binding::PARAMS, vk::DescriptorType::UNIFORM_BUFFER),
     (0, binding::OBJECTS, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::PERTS, vk::DescriptorType::STORAGE_BUFFER),
@@ -41,6 +42,7 @@ pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 8] = [
     (0, binding::TILES, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::IMAGE, vk::DescriptorType::STORAGE_BUFFER),
     (0, binding::GROUPS, vk::DescriptorType::STORAGE_BUFFER),
+    (0, binding::COLORS, vk::DescriptorType::STORAGE_BUFFER),
 ];
 
 /// The kernel as SPIR-V, with what the pipeline and the limit checks need to know.
@@ -351,7 +353,11 @@ impl Pipeline {
     ///
     /// # Safety
     /// The set must not be in use by pending GPU work.
-    pub(crate) unsafe fn bind(&self, device: &ash::Device, buffers: [(vk::Buffer, u64); 8]) {
+    pub(crate) unsafe fn bind(
+        &self,
+        device: &ash::Device,
+        buffers: [(vk::Buffer, u64); BINDINGS.len()],
+    ) {
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
             .iter()
             .map(|&(buffer, range)| {

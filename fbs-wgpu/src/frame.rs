@@ -68,6 +68,7 @@ pub(crate) struct FrameState {
     tiles: Option<Buf>,
     image: Option<Buf>,
     groups: Option<Buf>,
+    colors: Option<Buf>,
     readback: Option<Buf>,
     bind_group: Option<wgpu::BindGroup>,
     /// The scene in the scene buffers (None: must upload).
@@ -92,6 +93,7 @@ impl Default for FrameState {
             tiles: None,
             image: None,
             groups: None,
+            colors: None,
             readback: None,
             bind_group: None,
             uploaded: None,
@@ -125,6 +127,7 @@ impl FrameState {
         let o = packed.object_words();
         let p = packed.pert_words();
         let g = packed.program_words();
+        let c = packed.color_words();
         let l = &gpu.limits;
         check_storage("the object buffer", o.len() as u64 * 4, l)?;
         check_storage(
@@ -136,6 +139,7 @@ impl FrameState {
             l,
         )?;
         check_storage("the set-operation program", g.len() as u64 * 4, l)?;
+        check_storage("the per-term colours", c.len() as u64 * 4, l)?;
         let d = &gpu.device;
         let mut changed = false;
         changed |= ensure(
@@ -159,10 +163,18 @@ impl FrameState {
             storage(true),
             "fbs program",
         );
+        changed |= ensure(
+            d,
+            &mut self.colors,
+            c.len() as u64 * 4,
+            storage(true),
+            "fbs term colours",
+        );
         let q = &gpu.queue;
         q.write_buffer(&self.objects.as_ref().expect("ensured").buf, 0, &bytes(&o));
         q.write_buffer(&self.perts.as_ref().expect("ensured").buf, 0, &bytes(&p));
         q.write_buffer(&self.program.as_ref().expect("ensured").buf, 0, &bytes(&g));
+        q.write_buffer(&self.colors.as_ref().expect("ensured").buf, 0, &bytes(&c));
         self.uploaded = Some(scene.clone());
         Ok(changed)
     }
@@ -297,6 +309,11 @@ impl FrameState {
             rb_usage,
             "fbs readback",
         );
+        let Some(colors) = &self.colors else {
+            return Err(RenderError::Backend(
+                "buffers missing after allocation".into(),
+            ));
+        };
         let (params_b, objects, perts, program, pixels, tiles, image, groups, readback) = match (
             &self.params,
             &self.objects,
@@ -338,6 +355,7 @@ impl FrameState {
                     e(binding::TILES, tiles),
                     e(binding::IMAGE, image),
                     e(binding::GROUPS, groups),
+                    e(binding::COLORS, colors),
                 ],
             }));
         }

@@ -1,7 +1,7 @@
 //! The compute pipelines: the kernel of `fbs_core::gpu` compiled once into one shader module,
 //! one pipeline per entry point (the cull pass, then the pixel pass), both with the same bind
 //! group layout (uniform params, objects, perturbations, program, depth and normals, coarse
-//! tiles, image, workgroup counters).
+//! tiles, image, workgroup counters, per-term colours).
 
 use fbs_core::gpu;
 
@@ -18,6 +18,7 @@ pub(crate) mod binding {
     pub const TILES: u32 = 5;
     pub const IMAGE: u32 = 6;
     pub const GROUPS: u32 = 7;
+    pub const COLORS: u32 = 8;
 }
 
 pub(crate) struct Pipeline {
@@ -74,6 +75,7 @@ impl Pipeline {
                     binding::GROUPS,
                     wgpu::BufferBindingType::Storage { read_only: false },
                 ),
+                entry(binding::COLORS, ro),
             ],
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {

@@ -332,7 +332,9 @@ pub fn check_moved_to_a_thread<B: RayCaster + Send + 'static>(mut backend: B) {
 /// - with `gpu`, the checks of the GPU kernel's lists, flags and limits
 ///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
 ///   `gpu_kernel_limits`, `gpu_loop_budget`, `gpu_many_on_one_spot`, `gpu_image_only`; see [`gpu`](mod@gpu)), which call the backend's
-///   `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`.
+///   `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`, and
+///   the cases with per-term colours ([`suite::term_color_cases`]: `conformance::wgpu::pept_cpk`,
+///   ...).
 ///
 /// A deliberately broken backend lists the cases it must fail (`animation` for the animated
 /// examples, `all` for every case and the animated examples); every other case must still
@@ -367,6 +369,31 @@ macro_rules! backend_suite {
                     }
                 }
             )+
+        }
+    };
+}
+
+/// The cases with per-term colours ([`suite::term_color_cases`]) as tests of a backend that
+/// draws them (the `gpu` suite lines; the CPU backend's own test file has its own).
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __term_color_tests {
+    (($label:expr, $precision:expr, $factory:expr) $($case:ident)*) => {
+        /// The cases with per-term colours, in order.
+        pub(crate) const TERM_COLOR_CASES: &[&str] = &[$(stringify!($case)),*];
+        $(
+            #[test]
+            fn $case() {
+                $crate::expect_pass($label, &mut ($factory)(), stringify!($case), $precision);
+            }
+        )*
+        #[test]
+        fn term_color_cases_listed() {
+            let names: Vec<&str> = $crate::suite::term_color_cases()
+                .iter()
+                .map(|c| c.name)
+                .collect();
+            assert_eq!(TERM_COLOR_CASES, names.as_slice());
         }
     };
 }
@@ -408,6 +435,9 @@ macro_rules! __backend_tests {
         #[test]
         fn gpu_image_only() {
             $crate::gpu::check_image_only(&mut ($factory)());
+        }
+        $crate::__term_color_tests! {
+            ($label, $precision, $factory) colored_bumps pept_cpk three_chains
         }
     };
     (($label:expr, $precision:expr, $factory:expr, fails [$($fail:ident)*]) $($case:ident)*) => {

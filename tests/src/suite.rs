@@ -47,9 +47,9 @@ pub fn case(name: &str) -> Option<&'static Case> {
         .find(|c| c.name == name)
 }
 
-/// The cases with per-term colours ([`fbs_core::paint`]), for the backends that draw them
-/// (the CPU backend; the GPU backends shade every object in its one colour). They are not in
-/// [`cases`] nor in [`crate::conformance_suite!`]'s list.
+/// The cases with per-term colours ([`fbs_core::paint`]), for the backends that draw them:
+/// the CPU backend (its own test file) and the GPU backends (the `gpu` suite lines of
+/// [`crate::backend_suite!`]). They are not in [`cases`] nor in the macro's main list.
 pub fn term_color_cases() -> &'static [Case] {
     TERM_COLOR_CASES
 }

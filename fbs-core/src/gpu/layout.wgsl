@@ -1,6 +1,6 @@
 // Buffers of the fbs ray-casting kernel. Mirrored in Rust by fbs_core::gpu::pack
-// (GpuParams, GpuObject, GpuPert, GpuPixel; the tile, image and group buffers are plain
-// words); the constants come from the generated header.
+// (GpuParams, GpuObject, GpuPert, GpuPixel; the tile, image, group and colour buffers are
+// plain words); the constants come from the generated header.
 
 struct Params {
     eye: vec4<f32>,      // perspective eye; w unused
@@ -13,7 +13,8 @@ struct Params {
     counts: vec4<u32>,   // objects, perturbations, program words, background RGBA8
     coarse: vec4<u32>,   // coarse tiles across, down, list capacity, words per tile record
     outputs: vec4<u32>,  // x: write depth and normals (1) or not (0); y: 2, the trip count
-                         // of the loop-cap check; zw unused
+                         // of the loop-cap check; z: per-term colours in term_colors (1) or
+                         // not (0); w unused
     lights: array<vec4<f32>, MAX_LIGHTS>,  // direction towards the light, intensity
 }
 
@@ -55,3 +56,6 @@ struct Pixel {
 // Per pixel-pass workgroup (row-major over the dispatch), GROUP_WORDS words: the counters of
 // its pixels summed (see fbs_core::gpu::GROUP_WORDS).
 @group(0) @binding(7) var<storage, read_write> groups: array<u32>;
+// Per-term colours (fbs_core::paint), when params.outputs.z is 1: one linear RGB colour per
+// perturbation (w unused); else one unused entry.
+@group(0) @binding(8) var<storage, read> term_colors: array<vec4<f32>>;

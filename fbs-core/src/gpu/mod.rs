@@ -6,12 +6,14 @@
 //! plain words, so backends never depend on each other.
 //!
 //! - [`kernel_source`]: the complete WGSL module, the generated constant header
-//!   ([`constants_wgsl`]) followed by [`SOURCES`] in order (layout, evaluation, entry point).
+//!   ([`constants_wgsl`]) followed by [`SOURCES`] in order (layout, evaluation, per-term
+//!   colours, entry points).
 //!   The constants (workgroup size, stack sizes, limits, op codes, shading constants) exist only
 //!   as the Rust `const`s below; the WGSL files use them but never define them, so they cannot
 //!   drift.
 //! - [`pack`]: `#[repr(C)]` mirrors of the WGSL structs ([`GpuParams`], [`GpuObject`],
-//!   [`GpuPert`], [`GpuPixel`]; the coarse tile, image and group buffers are plain words, sized
+//!   [`GpuPert`], [`GpuPixel`]; the per-term colours ([`GpuScene::color_words`]) and the
+//!   coarse tile, image and group buffers are plain words, the last three sized
 //!   by [`GpuParams::tile_bytes`], [`GpuParams::image_bytes`] and [`GpuParams::group_bytes`]), the conversion from a [`FlatScene`](crate::FlatScene) and a
 //!   [`View`](crate::View) (f64 to f32, quadrics re-expanded about a pivot for f32 accuracy),
 //!   the checked limits ([`PackError`]) and the decoding of the output buffer into a
@@ -70,8 +72,11 @@
 //!    bisecting every eighth step, until the bracket or the step is below a hundredth of
 //!    epsilon (or a few f32 ulps of t).
 //! 6. *Normal and shading.* `-∇F/|∇F|` of the active operand (`+∇` for a difference's
-//!    subtrahend); ambient + Lambert + Blinn-Phong with the constants of [`shade`](crate::shade),
-//!    then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
+//!    subtrahend); the albedo the active operand's colour or, when the scene has per-term
+//!    colours ([`GpuParams::painted`]; the colour buffer, binding 8, one RGB per
+//!    perturbation), the blend of [`paint`](crate::paint) over that object's terms in the
+//!    ray's mask (`paint.wgsl`, one loop iteration a term); ambient + Lambert + Blinn-Phong
+//!    with the constants of [`shade`](crate::shade), then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
 //!
 //! Every invocation writes its pixel's colour to the image buffer (binding 6, one RGBA8 word
 //! a pixel) and, when [`GpuParams::geometry`] asks for them, its depth and normal to the pixel
@@ -208,6 +213,7 @@ pub const GROUP_FLAGS: u32 = 5;
 pub const SOURCES: &[(&str, &str)] = &[
     ("layout.wgsl", include_str!("layout.wgsl")),
     ("eval.wgsl", include_str!("eval.wgsl")),
+    ("paint.wgsl", include_str!("paint.wgsl")),
     ("raycast.wgsl", include_str!("raycast.wgsl")),
 ];
 

@@ -130,7 +130,9 @@ pub struct GpuParams {
     pub coarse: [u32; 4],
     /// What the pixel pass writes besides the image and the counters: x = 1 for depth and
     /// normals (the pixel buffer), 0 for none; y = [`LOOP_CHECK_TRIPS`], the trip count of
-    /// the loop-cap check (a uniform, so that no compiler can unroll that loop); z, w unused.
+    /// the loop-cap check (a uniform, so that no compiler can unroll that loop); z = 1 when
+    /// the scene has per-term colours (the kernel blends them at each hit, see
+    /// [`GpuParams::painted`]), else 0; w unused.
     pub outputs: [u32; 4],
     /// Lights: xyz the unit direction towards the light, w the intensity.
     pub lights: [[f32; 4]; MAX_LIGHTS],
@@ -208,6 +210,13 @@ impl GpuParams {
     /// Whether the pixel pass writes depth and normals.
     pub fn geometry(&self) -> bool {
         self.outputs[0] != 0
+    }
+
+    /// Whether the kernel blends per-term colours at each hit (the colour buffer holds one
+    /// per perturbation, [`GpuScene::colors`]); [`pack_params`] sets it from
+    /// [`FlatScene::term_colors`].
+    pub fn painted(&self) -> bool {
+        self.outputs[2] != 0
     }
 
     /// Workgroups of the pixel pass: across and down.
@@ -361,6 +370,10 @@ pub struct GpuScene {
     pub perts: Vec<GpuPert>,
     /// The postfix program: `(object << 2) | OP_PUSH`, or an `OP_*` set operation.
     pub program: Vec<u32>,
+    /// One linear RGB colour per perturbation (w unused) when the scene has per-term colours
+    /// ([`FlatScene::term_colors`]), else empty (the buffer then holds one unused entry and
+    /// [`GpuParams::painted`] is false).
+    pub colors: Vec<[f32; 4]>,
 }
 
 /// The point a quadric is re-expanded about: its centre `-A⁻¹ b / 2` when the quadratic
@@ -471,10 +484,22 @@ impl GpuScene {
                 Op::Diff => OP_DIFF,
             })
             .collect();
+        let mut colors = Vec::new();
+        if let Some(tc) = &scene.term_colors {
+            colors.reserve(tc.len());
+            for (i, c) in tc.iter().enumerate() {
+                let c = c.as_vec3();
+                if !c.is_finite() {
+                    return Err(PackError::NotFinite(format!("perturbation #{i}'s colour")));
+                }
+                colors.push(c.extend(0.0).to_array());
+            }
+        }
         Ok(GpuScene {
             objects,
             perts,
             program,
+            colors,
         })
     }
 
@@ -497,11 +522,25 @@ impl GpuScene {
         }
     }
 
-    /// Bytes the three scene buffers take on the GPU.
+    /// Words of the per-term colour buffer: four a perturbation (RGB and an unused word)
+    /// when the scene has per-term colours, else one unused entry (a binding is never empty).
+    pub fn color_words(&self) -> Vec<u32> {
+        let mut out = Vec::with_capacity(self.colors.len().max(1) * 4);
+        for c in &self.colors {
+            f32s(&mut out, c);
+        }
+        if out.is_empty() {
+            out.resize(4, 0);
+        }
+        out
+    }
+
+    /// Bytes the four scene buffers take on the GPU.
     pub fn size_bytes(&self) -> usize {
         self.objects.len().max(1) * GpuObject::SIZE
             + self.perts.len().max(1) * GpuPert::SIZE
             + self.program.len().max(1) * 4
+            + self.colors.len().max(1) * 16
     }
 }
 
@@ -565,6 +604,7 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
     p.limit_coarse_capacity(COARSE_LIST_MAX);
     p.set_geometry(true);
     p.outputs[1] = LOOP_CHECK_TRIPS;
+    p.outputs[2] = u32::from(scene.term_colors.is_some());
     for (slot, l) in p.lights.iter_mut().zip(&scene.lights) {
         *slot = v4(l.direction, l.intensity);
     }
@@ -887,6 +927,46 @@ mod tests {
         let e = pack_params(&f, &View::new(4, 4)).unwrap_err();
         assert_eq!(e, PackError::TooManyLights(MAX_LIGHTS + 1));
         assert!(e.to_string().contains("at most 8"));
+    }
+
+    /// Per-term colours go to the GPU only when the scene has them: one RGB per perturbation
+    /// (an object without colours of its own lends its colour to its perturbations) and the
+    /// flag of the uniform block; otherwise one unused entry and no flag.
+    #[test]
+    fn term_colours_only_when_the_scene_has_them() {
+        let bump = |x: f64| Perturbation {
+            quadric: Quadric::sphere(DVec3::new(x, 0.0, 0.5), 0.2),
+            form_factor: 1.0,
+        };
+        let mut a = FreeForm::new(Quadric::sphere(DVec3::ZERO, 0.5));
+        a.perturbations = vec![bump(-0.1), bump(0.1)];
+        let mut b = Object::new(FreeForm::new(Quadric::sphere(DVec3::X, 0.3)));
+        b.form.perturbations = vec![bump(0.9)];
+        b.color = DVec3::new(0.25, 0.5, 0.75);
+        let plain = Scene::new("t", vec![Object::new(a.clone()), b.clone()]);
+        let f = FlatScene::lower(&plain).unwrap();
+        let g = GpuScene::pack(&f).unwrap();
+        assert!(g.colors.is_empty());
+        assert_eq!(g.color_words(), vec![0; 4]);
+        assert!(!pack_params(&f, &View::new(4, 4)).unwrap().painted());
+
+        a.colors = Some(vec![DVec3::new(1.0, 0.0, 0.0), DVec3::new(0.0, 0.5, 1.0)]);
+        let painted = Scene::new("t", vec![Object::new(a), b]);
+        let f = FlatScene::lower(&painted).unwrap();
+        let g = GpuScene::pack(&f).unwrap();
+        assert_eq!(
+            g.colors,
+            vec![
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 0.5, 1.0, 0.0],
+                [0.25, 0.5, 0.75, 0.0]
+            ]
+        );
+        let w = g.color_words();
+        assert_eq!(w.len(), 12);
+        assert_eq!(f32::from_bits(w[5]), 0.5);
+        assert_eq!(f32::from_bits(w[10]), 0.75);
+        assert!(pack_params(&f, &View::new(4, 4)).unwrap().painted());
     }
 
     #[test]

@@ -520,8 +520,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
                         shading_n = vec3<f32>(0.0);
                     }
                 }
-                let col = objects[obj].color;
-                let c = shade(vec3<f32>(col[0], col[1], col[2]), shading_n, -ray.d);
+                let c = shade(paint_albedo(hit.id, x), shading_n, -ray.d);
                 depth = hit.t;
                 hit_px = true;
                 normal = nrm;

@@ -1,0 +1,53 @@
+// Per-term colours at a hit: fbs_core::paint in f32. The albedo blends the colours of the hit
+// object's terms by each term's positive part at the hit, Σ w_t c_t / Σ w_t with
+// w_t = max(term_t(X), 0): the base F with the object's colour, each perturbation f max(Q, 0)³
+// with its own (term_colors); where no term is positive, the object's colour. Only the
+// perturbations in the ray's mask are visited: the others are not positive anywhere on the
+// ray's segment, so they add nothing at a hit on it.
+
+// Paint::add: a positive, finite term value adds its weight and its weighted colour.
+fn paint_add(acc: ptr<function, vec4<f32>>, v: f32, c: vec3<f32>) {
+    if (v > 0.0 && v <= 3.40282347e38) {
+        *acc += vec4<f32>(v * c, v);
+    }
+}
+
+// One step of paint_albedo's sum; false once the iteration is done.
+fn paint_step(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec3<f32>) -> bool {
+    let i = pert_step(it);
+    if (i < NONE) {
+        let q = pert_quad(i);
+        let s = q_eval(q, x - q.p);
+        if (s > 0.0) {
+            paint_add(acc, perts[i].f * s * s * s, term_colors[i].xyz);
+        }
+    }
+    return i != DONE;
+}
+
+// The albedo of a hit at x whose active operand is `id` (Sample::id; a difference's
+// subtrahend is blended with its terms' own signs, as the CPU backend does): the object's
+// colour, or with per-term colours (params.outputs.z) the blend. One loop over the object's
+// terms that reach the ray, one iteration a term.
+fn paint_albedo(id: u32, x: vec3<f32>) -> vec3<f32> {
+    let o = id & ~NEGATED;
+    let col = objects[o].color;
+    let own = vec3<f32>(col[0], col[1], col[2]);
+    var albedo = own;
+    if (params.outputs.z != 0u) {
+        let b = object_quad(o);
+        var acc = vec4<f32>(0.0);
+        paint_add(&acc, q_eval(b, x - b.p), own);
+        var it = pert_iter(o);
+        var more = true;
+        while (more) {
+            g_iters += 1u;
+            more = paint_step(&it, &acc, x);
+        }
+        if (acc.w > 0.0 && acc.w <= 3.40282347e38) {
+            let k = 1.0 / acc.w;
+            albedo = acc.xyz * k;
+        }
+    }
+    return albedo;
+}
