@@ -264,3 +264,72 @@ fn malformed_pdb_lines_exit_2_with_file_and_line() {
         text(&o.stderr)
     );
 }
+
+/// The GPU backends colour a structure by element as the CPU backend does: `fbs render
+/// pept.pdb --backend B` against `--backend cpu`, the conformance suite's colour tolerance
+/// (within 2/255 per channel on at least 99.5 % of the pixels), and the CPU image really has
+/// atoms of several colours (oxygen red, nitrogen blue, carbon grey).
+#[test]
+fn gpu_backends_colour_by_element() {
+    let d = tmpdir("gpucolor");
+    let f = structure("data/demo/pept.pdb");
+    let render = |backend: &str| {
+        let png = d.join(format!("{backend}.png"));
+        let o = Command::new(env!("CARGO_BIN_EXE_fbs"))
+            .args([
+                "render",
+                &f,
+                "--backend",
+                backend,
+                "--size",
+                "128x128",
+                "-o",
+                png.to_str().unwrap(),
+            ])
+            .env("NODEVICE_SELECT", "1")
+            .current_dir(&d)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{backend}: {}", text(&o.stderr));
+        image::open(&png).unwrap().to_rgba8()
+    };
+    let cpu = render("cpu");
+    let count = |img: &image::RgbaImage, p: fn(i32, i32, i32) -> bool| {
+        img.pixels()
+            .filter(|c| p(c[0] as i32, c[1] as i32, c[2] as i32))
+            .count()
+    };
+    let red = |r: i32, g: i32, b: i32| r > g + 60 && r > b + 60;
+    let blue = |r: i32, g: i32, b: i32| b > r + 60 && b > g + 20;
+    let grey = |r: i32, g: i32, b: i32| (r - g).abs() < 8 && (g - b).abs() < 8 && r > 40;
+    for (what, p) in [
+        ("red", red as fn(_, _, _) -> _),
+        ("blue", blue),
+        ("grey", grey),
+    ] {
+        let n = count(&cpu, p);
+        assert!(n > 100, "cpu: only {n} {what} pixels");
+    }
+    let mut gpus = Vec::new();
+    if cfg!(feature = "wgpu") {
+        gpus.push("wgpu");
+    }
+    if cfg!(feature = "vulkan") {
+        gpus.push("vulkan");
+    }
+    assert!(!gpus.is_empty(), "build with the wgpu or vulkan feature");
+    for b in gpus {
+        let gpu = render(b);
+        assert_eq!(gpu.dimensions(), cpu.dimensions());
+        let off = cpu
+            .pixels()
+            .zip(gpu.pixels())
+            .filter(|(a, g)| (0..4).any(|k| a[k].abs_diff(g[k]) > 2))
+            .count();
+        let allowed = cpu.len() / 4 / 200;
+        assert!(
+            off <= allowed,
+            "{b}: {off} pixels differ from the cpu image by more than 2/255 (at most {allowed})"
+        );
+    }
+}
