@@ -15,12 +15,12 @@ fuzz_target!(|data: &[u8]| {
             assert!(s.perturbation_count() <= MAX_PERTURBATIONS);
             assert!(!s.lights.is_empty());
             for l in &s.lights {
-                let n = l.direction.iter().map(|d| d * d).sum::<f64>().sqrt();
+                let n = l.direction.length();
                 assert!((n - 1.0).abs() < 1e-9 && l.intensity >= 0.0 && l.intensity.is_finite());
             }
             for o in &s.objects {
                 assert!(o.form.base.is_finite());
-                assert!(o.color.iter().all(|c| (0.0..=1.0).contains(c)));
+                assert!(o.color.to_array().iter().all(|c| (0.0..=1.0).contains(c)));
                 for p in &o.form.perturbations {
                     assert!(p.quadric.is_finite() && p.form_factor.is_finite());
                 }
@@ -29,7 +29,7 @@ fuzz_target!(|data: &[u8]| {
             assert!(r.width >= 1 && r.width as i64 <= MAX_IMAGE_SIDE);
             assert!(r.height >= 1 && r.height as i64 <= MAX_IMAGE_SIDE);
             assert!(r.epsilon > 0.0 && r.epsilon <= 1.0);
-            assert!(r.background.iter().all(|c| (0.0..=1.0).contains(c)));
+            assert!(r.background.to_array().iter().all(|c| (0.0..=1.0).contains(c)));
             if let Some(c) = &s.combine {
                 assert!(c.depth() <= MAX_CSG_DEPTH);
             }
