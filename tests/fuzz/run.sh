@@ -13,6 +13,9 @@
 # intrinsics, unchecked float-to-int conversions); the parser targets reach safe Rust only, but
 # share the one instrumented build (a build per sanitizer would compile everything twice).
 # FBS_FUZZ_SANITIZER=none runs without one (faster, for long parser-only campaigns).
+# FBS_FUZZ_TIMEOUT (seconds, default 10) is libFuzzer's hang limit, which counts wall-clock time:
+# raise it when the campaign shares a busy machine at a low priority, where a starved input
+# can take 10 s of wall time without being slow.
 # Overflow checks and debug assertions are on (cargo fuzz's default build).
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -27,5 +30,5 @@ esac
 san=${FBS_FUZZ_SANITIZER:-address}
 mkdir -p "corpus/$t"
 exec env RUSTC_BOOTSTRAP=1 cargo fuzz run -s "$san" --fuzz-dir . "$t" "corpus/$t" "seeds/$t" -- \
-  -runs="$runs" -max_len="$max_len" -timeout=10 -rss_limit_mb=2048 -dict="$dict" \
+  -runs="$runs" -max_len="$max_len" -timeout="${FBS_FUZZ_TIMEOUT:-10}" -rss_limit_mb=2048 -dict="$dict" \
   -print_final_stats=1 "$@"
