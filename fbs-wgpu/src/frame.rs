@@ -73,6 +73,7 @@ pub(crate) struct FrameState {
     tiles: Option<Buf>,
     image: Option<Buf>,
     groups: Option<Buf>,
+    colors: Option<Buf>,
     readback: Option<Buf>,
     bind_group: Option<wgpu::BindGroup>,
     /// The scene in the scene buffers (None: must upload).
@@ -97,6 +98,7 @@ impl Default for FrameState {
             tiles: None,
             image: None,
             groups: None,
+            colors: None,
             readback: None,
             bind_group: None,
             uploaded: None,
@@ -130,6 +132,7 @@ impl FrameState {
         let o = packed.object_words();
         let p = packed.pert_words();
         let g = packed.program_words();
+        let c = packed.color_words();
         let l = &gpu.limits;
         check_storage("the object buffer", o.len() as u64 * 4, l)?;
         check_storage(
@@ -141,6 +144,7 @@ impl FrameState {
             l,
         )?;
         check_storage("the set-operation program", g.len() as u64 * 4, l)?;
+        check_storage("the per-term colours", c.len() as u64 * 4, l)?;
         let d = &gpu.device;
         let mut changed = false;
         changed |= ensure(
@@ -164,10 +168,18 @@ impl FrameState {
             storage(true),
             "fbs program",
         );
+        changed |= ensure(
+            d,
+            &mut self.colors,
+            c.len() as u64 * 4,
+            storage(true),
+            "fbs term colours",
+        );
         let q = &gpu.queue;
         q.write_buffer(&self.objects.as_ref().expect("ensured").buf, 0, &bytes(&o));
         q.write_buffer(&self.perts.as_ref().expect("ensured").buf, 0, &bytes(&p));
         q.write_buffer(&self.program.as_ref().expect("ensured").buf, 0, &bytes(&g));
+        q.write_buffer(&self.colors.as_ref().expect("ensured").buf, 0, &bytes(&c));
         self.uploaded = Some(scene.clone());
         Ok(changed)
     }
@@ -312,6 +324,11 @@ impl FrameState {
             rb_usage,
             "fbs readback",
         );
+        let Some(colors) = &self.colors else {
+            return Err(RenderError::Backend(
+                "buffers missing after allocation".into(),
+            ));
+        };
         let (params_b, objects, perts, program, pixels, tiles, image, groups, readback) = match (
             &self.params,
             &self.objects,
@@ -353,6 +370,7 @@ impl FrameState {
                     e(binding::TILES, tiles),
                     e(binding::IMAGE, image),
                     e(binding::GROUPS, groups),
+                    e(binding::COLORS, colors),
                 ],
             }));
         }
