@@ -19,7 +19,7 @@
 use crate::model::{Aabb, Csg, Light, Scene};
 use glam::DVec3;
 
-use crate::quadric::{Isotropic, Quadric};
+use crate::quadric::{Ellipsoidal, Isotropic, Quadric};
 
 /// One object in flat form.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,6 +46,9 @@ pub struct FlatPert {
     /// Q as `w - k |X - m|²` when it is sphere-shaped ([`Quadric::isotropic`]): its
     /// enclosures then take the direct exact form.
     pub iso: Option<Isotropic>,
+    /// Q as an ellipsoid ([`Quadric::ellipsoidal`]) when it is one but not sphere-shaped:
+    /// its support box and the bounds of its slopes along z.
+    pub ell: Option<Ellipsoidal>,
 }
 
 /// One instruction of the postfix set-operation program.
@@ -124,6 +127,10 @@ impl FlatScene {
                 f: p.form_factor,
                 object: i as u32,
                 iso: p.quadric.isotropic(),
+                ell: match p.quadric.isotropic() {
+                    Some(_) => None,
+                    None => p.quadric.ellipsoidal(),
+                },
             }));
         }
         let term_colors = scene

@@ -61,5 +61,7 @@ pub use load::{load_animated, load_scene, SceneError};
 pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };
-pub use quadric::{affine_from_srt, affine_inverse, unit, Isotropic, Quadric, RayQuadratic};
+pub use quadric::{
+    affine_from_srt, affine_inverse, unit, Ellipsoidal, Isotropic, Quadric, RayQuadratic,
+};
 pub use raycaster::{render_new, Frame, FrameStats, RayCaster, RenderError, View};

@@ -111,6 +111,28 @@ impl Isotropic {
     }
 }
 
+/// A quadric whose quadratic part is negative definite (an ellipsoid,
+/// `Q = w - (X - m)ᵀ A (X - m)` with A positive definite) in the forms its enclosures use:
+/// the box around its support `{Q > 0}`, its largest value, and what bounds its largest value
+/// on the lines parallel to z ([`crate::bound::cube_slope_bound`]'s `w` and `k`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ellipsoidal {
+    /// The centre m (where Q is largest).
+    pub m: DVec3,
+    /// At least the largest value of Q, `Q(m)`, rounded up.
+    pub top: f64,
+    /// The support box's lower corner: Q is positive only inside the box.
+    pub min: DVec3,
+    /// Its upper corner.
+    pub max: DVec3,
+    /// At most the smallest eigenvalue of the x-y part of A with z eliminated (its Schur
+    /// complement), rounded down: the largest value of Q on the line parallel to z through
+    /// `(x, y)` is at most `top - lateral_k · |(x, y) - (m_x, m_y)|²`.
+    pub lateral_k: f64,
+    /// `√A_zz`: Q's leading coefficient along z is `-A_zz`.
+    pub root_kz: f64,
+}
+
 impl Quadric {
     /// This quadric as `w - k |X - m|²` when its quadratic part is `-k |X|²` with `k > 0` (equal
     /// squared coefficients, no cross terms), else `None`. The centre is `∇`'s zero, the linear
@@ -137,6 +159,74 @@ impl Quadric {
             k,
             w,
             root_k: k.sqrt(),
+        })
+    }
+
+    /// This quadric as an [`Ellipsoidal`] when its quadratic part is negative definite (an
+    /// ellipsoid, sphere-shaped or not), else `None` (also for a support that is empty, or an
+    /// ellipsoid so thin that its bounds could not be trusted). With `A` the negated matrix
+    /// of the quadratic part, the centre is `m = A⁻¹ b / 2` (b the linear coefficients), the
+    /// top `w = Q(m)`, and the support's extent along axis i is exactly `√(w (A⁻¹)ᵢᵢ)` (the
+    /// largest `eᵢ · d` over `dᵀ A d <= w`); the box is that, widened against rounding (a
+    /// relative 10⁻⁶ and a tiny absolute margin), `top` w rounded up likewise.
+    pub fn ellipsoidal(&self) -> Option<Ellipsoidal> {
+        let c = &self.c;
+        if !c.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        // A = [[a, d, e], [d, b, f], [e, f, g]].
+        let (a, b, g) = (-c[coef::XX], -c[coef::YY], -c[coef::ZZ]);
+        let (d, e, f) = (-0.5 * c[coef::XY], -0.5 * c[coef::XZ], -0.5 * c[coef::YZ]);
+        // Cofactors (A is symmetric, so is its adjugate).
+        let c00 = b * g - f * f;
+        let c11 = a * g - e * e;
+        let c22 = a * b - d * d;
+        let c01 = e * f - d * g;
+        let c02 = d * f - b * e;
+        let c12 = d * e - a * f;
+        let det = a * c00 + d * c01 + e * c02;
+        // Positive definite (Sylvester), and not nearly degenerate: det / (a b g) lies in
+        // (0, 1] for a positive definite A (Hadamard) and is tiny only for a thin one, whose
+        // inverse rounding could spoil.
+        if !(a > 0.0 && c22 > 0.0 && det > 0.0 && det >= 1e-6 * a * b * g) {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let lin = DVec3::new(c[coef::X], c[coef::Y], c[coef::Z]);
+        let m = 0.5
+            * inv
+            * DVec3::new(
+                c00 * lin[0] + c01 * lin[1] + c02 * lin[2],
+                c01 * lin[0] + c11 * lin[1] + c12 * lin[2],
+                c02 * lin[0] + c12 * lin[1] + c22 * lin[2],
+            );
+        let w = self.eval(m);
+        // The rounding of w: its terms' magnitudes at m.
+        let scale = c[coef::C].abs() + lin.dot(m).abs();
+        let top = w + 1e-12 * (scale + w.abs());
+        if !(m.is_finite() && top.is_finite() && top > 0.0) {
+            return None;
+        }
+        let diag = DVec3::new(c00, c11, c22) * inv;
+        let half = DVec3::new(
+            (top * diag[0]).sqrt(),
+            (top * diag[1]).sqrt(),
+            (top * diag[2]).sqrt(),
+        ) * (1.0 + 1e-6);
+        let pad = |x: f64| 1e-12 * (1.0 + x.abs());
+        let padv = DVec3::new(pad(m[0]), pad(m[1]), pad(m[2]));
+        // z eliminated: S = [[a, d], [d, b]] - [e, f]ᵀ [e, f] / g, its smaller eigenvalue.
+        let (s11, s12, s22) = (a - e * e / g, d - e * f / g, b - f * f / g);
+        let mean = 0.5 * (s11 + s22);
+        let half_gap = (0.25 * (s11 - s22) * (s11 - s22) + s12 * s12).sqrt();
+        let lateral_k = ((mean - half_gap) * (1.0 - 1e-6) - 1e-12 * mean.abs()).max(0.0);
+        Some(Ellipsoidal {
+            m,
+            top,
+            min: m - half - padv,
+            max: m + half + padv,
+            lateral_k,
+            root_kz: g.sqrt(),
         })
     }
 
@@ -467,6 +557,99 @@ mod tests {
         assert!(p.eval(DVec3::ZERO) > 0.0);
         assert!(close(p.eval(DVec3::new(0.0, 0.25, 0.0)), 0.0));
         assert!(Quadric::plane(DVec3::ZERO, 1.0).is_none());
+    }
+
+    /// The ellipsoidal form of turned ellipsoids (`Quadric::ellipsoid` carried by random
+    /// rotations, scalings and moves): the box is the exact extent along each axis (from the
+    /// radii and the rotation, not from A's inverse), widened by at most a relative 10⁻⁵;
+    /// sampled points where Q > 0 lie in it and Q is at most `top` there; the line maxima along
+    /// z are at most `top - lateral_k r²`, and `lateral_k` is within 10% of the smallest
+    /// `(top - line max) / r²` of the samples; and
+    /// quadrics that are not ellipsoids, or whose support is empty, have none.
+    #[test]
+    fn ellipsoidal_form_of_turned_ellipsoids() {
+        let mut g = crate::builtin::SplitMix64(17);
+        for case in 0..300 {
+            let r = DVec3::new(g.range(0.05, 0.5), g.range(0.05, 0.5), g.range(0.05, 0.5));
+            let rot = DVec3::new(
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+            );
+            let t = DVec3::new(g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0));
+            let aff = affine_from_srt(DVec3::ONE, rot, t);
+            let scale = g.range(0.2, 5.0);
+            let q = Quadric::ellipsoid(DVec3::ZERO, r)
+                .transformed(&aff)
+                .scaled(scale);
+            let e = q
+                .ellipsoidal()
+                .unwrap_or_else(|| panic!("case {case}: no form"));
+            let s = (r[0] * r[1] * r[2]).powf(2.0 / 3.0) * scale;
+            assert!(
+                e.top >= q.eval(e.m) && (e.top - s).abs() <= 1e-9 * s,
+                "case {case}"
+            );
+            let m3 = aff.matrix3;
+            for i in 0..3 {
+                // The extent along axis i: the length of row i of R diag(r).
+                let ext = (0..3)
+                    .map(|k| (m3.col(k)[i] * r[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let (lo, hi) = (t[i] - ext, t[i] + ext);
+                assert!(e.min[i] <= lo && e.max[i] >= hi, "case {case}: axis {i}");
+                let slack = 1e-5 * ext + 1e-9;
+                assert!(
+                    lo - e.min[i] <= slack && e.max[i] - hi <= slack,
+                    "case {case}"
+                );
+            }
+            let mut ratio = f64::INFINITY;
+            for _ in 0..200 {
+                let u = DVec3::new(g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0));
+                let p = aff.transform_point3(u * r * 1.2);
+                let v = q.eval(p);
+                assert!(v <= e.top, "case {case}");
+                if v > 0.0 {
+                    assert!(
+                        (0..3).all(|i| e.min[i] <= p[i] && p[i] <= e.max[i]),
+                        "case {case}"
+                    );
+                }
+                // The line through p along z: Q is a quadratic in z, its largest value.
+                let (a2, a1) = (q.c[coef::ZZ], q.grad(p)[2]);
+                let line_max = v - a1 * a1 / (4.0 * a2);
+                let d2 = (p[0] - e.m[0]).powi(2) + (p[1] - e.m[1]).powi(2);
+                let bound = e.top - e.lateral_k * d2;
+                assert!(
+                    line_max <= bound + 1e-12 * s,
+                    "case {case}: {line_max} > {bound}"
+                );
+                if d2 > 1e-6 {
+                    ratio = ratio.min((e.top - line_max) / d2);
+                }
+            }
+            assert!(e.root_kz == (-q.c[coef::ZZ]).sqrt());
+            // The lines reach the bound nearly (lateral_k is about the smallest ratio, not
+            // merely small).
+            assert!(
+                e.lateral_k >= 0.9 * ratio,
+                "case {case}: {} < {ratio}",
+                e.lateral_k
+            );
+        }
+        let unit_ball = Quadric::sphere(DVec3::ZERO, 1.0);
+        let e = unit_ball.ellipsoidal().unwrap();
+        assert!((e.max[0] - 1.0).abs() < 1e-5 && (e.lateral_k - 1.0).abs() < 1e-5);
+        let cyl = Quadric::cylinder(DVec3::ZERO, DVec3::new(0.3, 0.1, 1.0), 0.5).unwrap();
+        let hyperboloid = Quadric::new([-1.0, -1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let outside = unit_ball.scaled(-1.0);
+        let empty = Quadric::new([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.5]);
+        let plane = Quadric::plane(DVec3::X, 0.2).unwrap();
+        for q in [cyl, hyperboloid, outside, empty, plane] {
+            assert!(q.ellipsoidal().is_none(), "{q:?}");
+        }
     }
 
     #[test]

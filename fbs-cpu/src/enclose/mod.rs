@@ -6,7 +6,7 @@ use fbs_core::bound::{
     isotropic_slope_minus_z, quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval,
     ObjectSums, QuadricBound,
 };
-use fbs_core::{FlatScene, Isotropic};
+use fbs_core::{Ellipsoidal, FlatScene, Isotropic};
 
 use crate::features::Avx512;
 
@@ -209,8 +209,9 @@ fn slope_objects_kept_body(
         let p = &scene.perts[i as usize];
         if q.hi > 0.0 {
             let (l, h) = (q.lo.max(0.0), q.hi.max(0.0));
-            let d = match (&p.iso, minus_z) {
-                (Some(s), true) => isotropic_cube_slope(s, p.f, l, h, *w, cell),
+            let d = match (&p.iso, &p.ell, minus_z) {
+                (Some(s), _, true) => isotropic_cube_slope(s, p.f, l, h, *w, cell),
+                (None, Some(e), true) => ellipsoidal_cube_slope(&p.q, e, p.f, l, h, cell),
                 _ => Interval::new(l * l, h * h)
                     .nonneg_mul(slope(&p.q))
                     .scale(3.0 * p.f),
@@ -258,6 +259,31 @@ fn isotropic_cube_slope(s: &Isotropic, f: f64, l: f64, h: f64, w: f64, cell: &Ce
         .nonneg_mul(isotropic_slope_minus_z(s, cell))
         .scale(3.0 * f);
     narrow_isotropic(d, s, f, w, l, h)
+}
+
+/// The slope enclosure of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
+/// `[l, h]`, for Q = `q`, an ellipsoid (`e`) that is not sphere-shaped: the product form
+/// `3 f [l², h²] · ∂Q/∂t` narrowed by the shape bound
+/// ([`fbs_core::bound::cube_slope_bound_root`]) with Q's leading coefficient along z and,
+/// for the largest value of Q on the cell's lines along z, `top - lateral_k · r²`, r the
+/// distance from the centre's (x, y) to the cell's x-y rectangle.
+#[inline]
+fn ellipsoidal_cube_slope(
+    q: &fbs_core::Quadric,
+    e: &Ellipsoidal,
+    f: f64,
+    l: f64,
+    h: f64,
+    cell: &Cell,
+) -> Interval {
+    let d = Interval::new(l * l, h * h)
+        .nonneg_mul(quadric_slope_minus_z(q, cell))
+        .scale(3.0 * f);
+    let near = |i: usize| ((cell.center[i] - e.m[i]).abs() - cell.half[i]).max(0.0);
+    let (nx, ny) = (near(0), near(1));
+    let w = e.top - e.lateral_k * (nx * nx + ny * ny);
+    let m = fbs_core::bound::cube_slope_bound_root(l, h, w, e.root_kz);
+    fbs_core::bound::narrow_symmetric(d, 3.0 * f.abs() * m)
 }
 
 /// The slope enclosure `d` of `f max(Q, 0)³` along -z over a cell where `max(Q, 0)` lies in
@@ -370,6 +396,75 @@ mod tests {
         assert!(
             kept_terms > 1000,
             "the cells keep too few terms: {kept_terms}"
+        );
+    }
+
+    /// The narrowed slope of a turned ellipsoid ([`ellipsoidal_cube_slope`]) holds the true
+    /// derivative along -z at sampled points of random cells, and is often much narrower
+    /// than the product form.
+    #[test]
+    fn ellipsoidal_slope_bound_holds_the_derivative() {
+        let mut g = SplitMix64(23);
+        let mut narrower = 0;
+        for case in 0..3000 {
+            let r = DVec3::new(g.range(0.02, 0.4), g.range(0.02, 0.4), g.range(0.02, 0.4));
+            let rot = DVec3::new(
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+            );
+            let c = DVec3::new(g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8));
+            let aff = fbs_core::affine_from_srt(DVec3::ONE, rot, c);
+            let q = Quadric::ellipsoid(DVec3::ZERO, r)
+                .transformed(&aff)
+                .scaled(g.range(0.1, 30.0));
+            let Some(e) = q.ellipsoidal() else {
+                continue;
+            };
+            let f = g.range(-1e6, 1e6);
+            let hx = g.range(1e-4, 0.3);
+            let rm = r.max_element();
+            let cell = Cell {
+                center: c + DVec3::new(
+                    g.range(-1.5, 1.5) * rm,
+                    g.range(-1.5, 1.5) * rm,
+                    g.range(-1.5, 1.5) * rm,
+                ),
+                half: DVec3::new(hx, hx * g.range(0.2, 1.0), g.range(1e-4, 0.5)),
+            };
+            let qe = quadric_taylor(&q, &cell);
+            if qe.hi <= 0.0 {
+                continue;
+            }
+            let (l, h) = (qe.lo.max(0.0), qe.hi.max(0.0));
+            let plain = Interval::new(l * l, h * h)
+                .nonneg_mul(quadric_slope_minus_z(&q, &cell))
+                .scale(3.0 * f);
+            let d = ellipsoidal_cube_slope(&q, &e, f, l, h, &cell);
+            if d.width() < 0.5 * plain.width() {
+                narrower += 1;
+            }
+            for _ in 0..200 {
+                let p = cell.center
+                    + DVec3::new(g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0))
+                        * cell.half;
+                let v = q.eval(p);
+                // d/dt of f max(Q, 0)^3 along -z.
+                let dt = if v > 0.0 {
+                    3.0 * f * v * v * -q.grad(p)[2]
+                } else {
+                    0.0
+                };
+                let tol = 1e-9 * (d.lo.abs().max(d.hi.abs())) + 1e-300;
+                assert!(
+                    d.lo - tol <= dt && dt <= d.hi + tol,
+                    "case {case}: {dt} outside {d:?} (product {plain:?})"
+                );
+            }
+        }
+        assert!(
+            narrower > 100,
+            "the shape bound narrowed only {narrower} cases"
         );
     }
 

@@ -1,7 +1,8 @@
-//! Phase 1's coarse filter: a quadtree node's sphere-shaped perturbations as columns.
+//! Phase 1's coarse filter: a quadtree node's perturbations of bounded support as columns.
 //!
 //! Above the tiles (with [`fbs_core::bound::QuadricBound::EXACT_ISOTROPIC`]) a node keeps a
-//! sphere-shaped perturbation when the box around its support meets the node's cell, and adds
+//! perturbation whose support is bounded (a sphere-shaped one or another ellipsoid) when the
+//! box around its support meets the node's cell, and adds
 //! its enclosure over all space to the node's (see `crate::plan::Planner`). That test is most of
 //! phase 1 on scenes of thousands of perturbations (a node test per perturbation per node), so
 //! a node's perturbations are kept as columns ([`Supports`]: box corners,
@@ -34,7 +35,7 @@ const HI: usize = 7;
 const IDX: usize = 8;
 const OBJ: usize = 9;
 
-/// Sphere-shaped perturbations of a node, column by column.
+/// The perturbations of bounded support of a node, column by column.
 #[derive(Default)]
 pub(crate) struct Supports {
     n: usize,
@@ -44,7 +45,7 @@ pub(crate) struct Supports {
     data: Vec<u32>,
 }
 
-/// A sphere-shaped perturbation as [`Supports`] keeps it.
+/// A perturbation of bounded support as [`Supports`] keeps it.
 pub(crate) struct Entry {
     /// Box around the support (where Q > 0).
     pub min: [f64; 3],

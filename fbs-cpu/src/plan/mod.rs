@@ -3,8 +3,9 @@
 //! Each node encloses the scene over its rays' whole depth range; a node whose enclosure is
 //! negative is a *gap* (all outside), and each tile keeps only the perturbations that can be
 //! non-zero in it (its *active list*). With the Taylor method the nodes above the tiles keep a
-//! sphere-shaped perturbation while the box of its support meets them, with its enclosure over
-//! all space (`coarse.rs`); the tiles enclose exactly. The tiles and the gaps partition the
+//! perturbation of bounded support (an ellipsoid, sphere-shaped or not) while the box of its
+//! support meets them, with its enclosure over all space (`coarse.rs`); the tiles enclose
+//! exactly. The tiles and the gaps partition the
 //! image. Large nodes with many terms split their halves in parallel, merged in the serial
 //! order, so the plan does not depend on the threads.
 
@@ -123,8 +124,8 @@ fn plan_with<B: QuadricBound>(
         stack: Vec::new(),
     };
     if B::EXACT_ISOTROPIC {
-        // The sphere-shaped perturbations as columns for the coarse filter, the others (and
-        // those whose support is empty) by index.
+        // The perturbations of bounded support as columns for the coarse filter, the others
+        // (and those whose support is empty) by index.
         let mut sup = coarse::take(scene.perts.len());
         let mut other = Vec::new();
         for (i, p) in scene.perts.iter().enumerate() {
@@ -147,11 +148,26 @@ fn plan_with<B: QuadricBound>(
     (q.out, q.gaps, stats)
 }
 
-/// What phase 1's nodes above the tiles need of a sphere-shaped perturbation: the box around
-/// its support (where Q > 0) and the enclosure of `f max(Q, 0)³` over all space,
-/// `[min(0, f w³), max(0, f w³)]` (Q is at most w). None for the others and for an empty
-/// support (they are enclosed exactly at every node).
+/// What phase 1's nodes above the tiles need of a perturbation whose support (where Q > 0) is
+/// bounded: the box around its support and the enclosure of `f max(Q, 0)³` over all space,
+/// `[min(0, f w³), max(0, f w³)]` (Q is at most w). For a sphere-shaped one the box of its
+/// radius and w its top ([`fbs_core::Isotropic`]); for another ellipsoid its exact
+/// axis-aligned box and top, widened against rounding ([`fbs_core::Quadric::ellipsoidal`]).
+/// None for the others and for an empty support (they are enclosed exactly at every node).
 fn support_of(p: &fbs_core::FlatPert, index: u32) -> Option<coarse::Entry> {
+    let entry = |min: [f64; 3], max: [f64; 3], w: f64| {
+        let w3 = p.f * w * w * w;
+        coarse::Entry {
+            min,
+            max,
+            all: Interval::new(w3.min(0.0), w3.max(0.0)),
+            index,
+            object: p.object,
+        }
+    };
+    if let Some(e) = &p.ell {
+        return Some(entry(e.min.to_array(), e.max.to_array(), e.top));
+    }
     let s = p.iso.as_ref()?;
     if s.w <= 0.0 {
         return None;
@@ -159,14 +175,11 @@ fn support_of(p: &fbs_core::FlatPert, index: u32) -> Option<coarse::Entry> {
     // The radius sqrt(w / k), inflated against rounding.
     let rho = (s.w / s.k).sqrt() * (1.0 + 1e-9);
     let pad = |c: f64| rho + 1e-12 * (1.0 + c.abs());
-    let w3 = p.f * s.w * s.w * s.w;
-    Some(coarse::Entry {
-        min: s.m.to_array().map(|c| c - pad(c)),
-        max: s.m.to_array().map(|c| c + pad(c)),
-        all: Interval::new(w3.min(0.0), w3.max(0.0)),
-        index,
-        object: p.object,
-    })
+    Some(entry(
+        s.m.to_array().map(|c| c - pad(c)),
+        s.m.to_array().map(|c| c + pad(c)),
+        s.w,
+    ))
 }
 
 struct Planner<'a> {
@@ -211,15 +224,17 @@ impl Planner<'_> {
         self.halves(r, par, |q, h| q.quad::<B>(h, &child));
     }
 
-    /// A node with [`QuadricBound::EXACT_ISOTROPIC`]: its sphere-shaped perturbations `sup`
-    /// as columns, the others `other` by index. Above the tiles the enclosures are coarser
-    /// than [`enclose_objects`]'s and far cheaper: a sphere-shaped perturbation stays when the
+    /// A node with [`QuadricBound::EXACT_ISOTROPIC`]: its perturbations of bounded support
+    /// `sup` as columns, the others `other` by index. Above the tiles the enclosures are
+    /// coarser than [`enclose_objects`]'s and far cheaper: such a perturbation stays when the
     /// box of its support meets the cell and adds its enclosure over all space
     /// ([`coarse::filter`]); the others are enclosed exactly. A tile encloses the perturbations
     /// that met its cell exactly: a sphere's range over a box only shrinks with the box, so
-    /// the tiles keep the same perturbations as exact enclosures all the way down would, and
-    /// reject as before; only a node above them that the exact sums would have dropped may
-    /// now be split into tiles that are dropped.
+    /// the tiles keep the same sphere-shaped perturbations as exact enclosures all the way
+    /// down would, and reject as before; only a node above them that the exact sums would
+    /// have dropped may now be split into tiles that are dropped. A tile keeps another
+    /// ellipsoid when its exact enclosure is positive and its support box meets the tile
+    /// (elsewhere it is zero).
     fn quad_iso<B: QuadricBound>(&mut self, r: Rect, sup: &coarse::Supports, other: &[u32]) {
         let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
             self.gaps.push(r);
@@ -446,12 +461,14 @@ mod tests {
     use fbs_core::bound::TaylorMethod;
     use fbs_core::Camera;
 
-    /// Phase 1's coarse nodes lose nothing: every tile's list is exactly the perturbations
-    /// whose exact enclosure over the tile's cell is positive, taken from all of them, under
-    /// both cameras, with one object and several, with sphere-shaped perturbations and
-    /// others; every gap is outside the bounds or proven empty by the exact enclosures of
-    /// all the terms over its own cell; and the coarse filter's AVX-512 path (where the CPU
-    /// has it) gives the same plan as the portable one.
+    /// Phase 1's coarse nodes lose nothing: every tile's list is the perturbations whose
+    /// exact enclosure over the tile's cell is positive, taken from all of them, less only
+    /// ellipsoids whose support box misses the cell (zero there; some are dropped so in the
+    /// scene of turned ellipsoids), under both cameras, with one object and several, with
+    /// sphere-shaped perturbations, other ellipsoids and others; every gap is outside the
+    /// bounds or proven empty by the exact enclosures over its own cell of all the terms
+    /// whose support may meet it (an ellipsoid's at most its top); and the coarse filter's
+    /// AVX-512 path (where the CPU has it) gives the same plan as the portable one.
     #[test]
     fn coarse_nodes_keep_every_tile_list() {
         let avx512 = crate::features::avx512_for_test("coarse_nodes_keep_every_tile_list");
@@ -462,7 +479,7 @@ mod tests {
             35.0,
         );
         let example = |f: &str| {
-            let path = format!("{}/../examples/{f}", env!("CARGO_MANIFEST_DIR"));
+            let path = format!("{}/../{f}", env!("CARGO_MANIFEST_DIR"));
             let text = std::fs::read_to_string(&path).unwrap();
             fbs_core::load::parse_scene(&text, &path, f).unwrap()
         };
@@ -482,10 +499,23 @@ mod tests {
                 fbs_core::builtin::by_name("paper-256").unwrap(),
                 persp,
             ),
-            ("blob", example("blob.toml"), Camera::default()),
-            ("csg-hole", example("csg-hole.toml"), Camera::default()),
-            ("transforms", example("transforms.toml"), Camera::default()),
-            ("morph", example("morph.toml"), Camera::default()),
+            ("blob", example("examples/blob.toml"), Camera::default()),
+            (
+                "csg-hole",
+                example("examples/csg-hole.toml"),
+                Camera::default(),
+            ),
+            (
+                "transforms",
+                example("examples/transforms.toml"),
+                Camera::default(),
+            ),
+            ("morph", example("examples/morph.toml"), Camera::default()),
+            (
+                "ellipsoid-bumps-64",
+                example("fbs-bench/scenes/ellipsoid-bumps-64.toml"),
+                Camera::default(),
+            ),
         ] {
             let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
@@ -500,27 +530,57 @@ mod tests {
             };
             assert_eq!(lists(&tiles), lists(&t2), "{name}");
             assert!(!tiles.is_empty() && !gaps.is_empty(), "{name}");
-            let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+            // Whether perturbation `p` may be non-zero in `cell`: not an ellipsoid whose
+            // support box misses it.
+            let may_meet = |p: &fbs_core::FlatPert, cell: &Cell| {
+                p.ell.is_none_or(|e| {
+                    (0..3).all(|a| e.min[a] <= cell.max()[a] && e.max[a] >= cell.min()[a])
+                })
+            };
             let mut kept = 0;
+            let mut dropped = 0;
             for t in &tiles {
                 let cell = cell_of(&rays, &t.rect, t.t0, t.t1).unwrap();
-                let exact: Vec<u32> = all
-                    .iter()
-                    .copied()
-                    .filter(|&i| {
-                        TaylorMethod::enclose_pert(&scene.perts[i as usize], &cell).hi > 0.0
-                    })
-                    .collect();
-                assert_eq!(t.active, exact, "{name}: tile {:?}", t.rect);
-                kept += exact.len();
+                for (i, p) in scene.perts.iter().enumerate() {
+                    let positive = TaylorMethod::enclose_pert(p, &cell).hi > 0.0;
+                    let listed = t.active.binary_search(&(i as u32)).is_ok();
+                    let tile = t.rect;
+                    assert!(!listed || positive, "{name}: tile {tile:?} lists {i}");
+                    if positive && may_meet(p, &cell) {
+                        assert!(listed, "{name}: tile {tile:?} lost {i}");
+                    }
+                    // Dropped by its box where the plain Taylor form alone keeps it.
+                    let plain =
+                        p.ell.is_some() && fbs_core::bound::quadric_taylor(&p.q, &cell).hi > 0.0;
+                    dropped += (plain && !listed) as usize;
+                }
+                assert!(t.active.windows(2).all(|w| w[0] < w[1]), "{name}: unsorted");
+                kept += t.active.len();
             }
             assert!(kept > 0, "{name}: no tile has a perturbation");
+            if name.starts_with("ellipsoid") {
+                assert!(dropped > 0, "{name}: no ellipsoid dropped by its box");
+            }
             let (t0, t1) = rays.t_range();
+            let mut stack = Vec::new();
             for g in &gaps {
                 let Some(cell) = cell_of(&rays, g, t0, t1) else {
                     continue;
                 };
-                let e = fbs_core::bound::enclose_scene::<TaylorMethod>(&scene, &cell);
+                let mut objs: Vec<Interval> = scene
+                    .objects
+                    .iter()
+                    .map(|o| TaylorMethod::enclose(&o.base, &cell))
+                    .collect();
+                for p in scene.perts.iter().filter(|p| may_meet(p, &cell)) {
+                    let mut q = TaylorMethod::enclose_pert(p, &cell);
+                    if let Some(e) = &p.ell {
+                        q.hi = q.hi.min(e.top);
+                    }
+                    let o = &mut objs[p.object as usize];
+                    *o = o.add(q.clamped_cube_times(p.f));
+                }
+                let e = enclose_program(&scene.program, &objs, &mut stack);
                 assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
             }
         }
