@@ -469,6 +469,37 @@ impl CellSum {
         }
     }
 
+    /// Add `f max(Q, 0)³` for any quadric `Q = q` whose quadratic part is at least
+    /// `-max_k |d|²` (an ellipsoid's: [`crate::Ellipsoidal::max_k`]) and whose range over the
+    /// cell is `range`: [`Self::add_isotropic`]'s form, with Q's value and gradient at the
+    /// centre and `Q(P + d) - Q(P) - ∇Q·d` in `[-max_k |d|², 0]`.
+    #[inline]
+    pub fn add_quadric(&mut self, q: &Quadric, max_k: f64, f: f64, range: Interval, cell: &Cell) {
+        if range.hi <= 0.0 {
+            return;
+        }
+        let t = &mut self.0;
+        if range.lo <= 0.0 {
+            t.rest = t.rest.add(range.clamped_cube_times(f));
+            return;
+        }
+        let q0 = q.eval(cell.center);
+        let g = q.grad(cell.center);
+        // f (q0 + u)³ - f q0³ - 3 f q0² ∇Q·d = f (3 q0² (u - ∇Q·d) + 3 q0 u² + u³).
+        let (ul, uh) = (range.lo - q0, range.hi - q0);
+        let k3 = 3.0 * q0 * q0;
+        let r = Interval::new(
+            -k3 * max_k * t.d2 + ul * ul * ul,
+            3.0 * q0 * ul.abs().max(uh.abs()).powi(2) + uh * uh * uh,
+        );
+        t.rest = t.rest.add(r.scale(f));
+        t.c0 += f * q0 * q0 * q0;
+        let m = f * k3;
+        for (gi, g) in t.g.iter_mut().zip(g.to_array()) {
+            *gi += m * g;
+        }
+    }
+
     /// The enclosure with the base quadric `base` over the cell.
     #[inline]
     pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {
@@ -546,6 +577,44 @@ impl CellSlopeSum {
         t.g[0] += m * e[0];
         t.g[1] += m * e[1];
         t.g[2] += m * e[2] + c * q0 * q0;
+    }
+
+    /// [`Self::add_isotropic`] for any quadric `Q = q` positive over the cell (`range.lo >
+    /// 0`) whose quadratic part is at least `-max_k |d|²`: the slope `3 f Q² s`, with
+    /// `s = -∂Q/∂z = s0 + σ·d` linear, as `3 f [q0² s0 + (q0² σ + 2 q0 s0 ∇Q)·d]` plus
+    /// `3 f [2 q0 s0 v + 2 q0 u σ·d + u² s]`, `u = Q - q0`, `v = u - ∇Q·d ∈ [-max_k |d|², 0]`.
+    #[inline]
+    pub fn add_quadric(&mut self, q: &Quadric, max_k: f64, f: f64, range: Interval, cell: &Cell) {
+        debug_assert!(range.lo > 0.0);
+        let t = &mut self.0;
+        let c = &q.c;
+        let q0 = q.eval(cell.center);
+        let g = q.grad(cell.center);
+        let s0 = -g[2];
+        let sigma = [-c[coef::XZ], -c[coef::YZ], -2.0 * c[coef::ZZ]];
+        let h = cell.half;
+        let lin = sigma[0].abs() * h[0] + sigma[1].abs() * h[1] + sigma[2].abs() * h[2];
+        let (ul, uh) = (range.lo - q0, range.hi - q0);
+        let um = ul.abs().max(uh.abs());
+        let u2 = Interval::new(
+            if ul <= 0.0 && uh >= 0.0 {
+                0.0
+            } else {
+                ul.abs().min(uh.abs()).powi(2)
+            },
+            um * um,
+        );
+        let t1 = -2.0 * q0 * s0 * max_k;
+        let r = Interval::new(t1.min(0.0) * t.d2, t1.max(0.0) * t.d2)
+            .add(Interval::new(-2.0 * q0 * um * lin, 2.0 * q0 * um * lin))
+            .add(u2.mul(Interval::new(s0 - lin, s0 + lin)));
+        let c3 = 3.0 * f;
+        t.rest = t.rest.add(r.scale(c3));
+        t.c0 += c3 * q0 * q0 * s0;
+        let (a, b) = (c3 * q0 * q0, c3 * 2.0 * q0 * s0);
+        for i in 0..3 {
+            t.g[i] += a * sigma[i] + b * g[i];
+        }
     }
 
     /// The enclosure with the base quadric `base` over the cell.
@@ -1295,6 +1364,121 @@ mod tests {
             tighter > 200,
             "only {tighter} of 1500 widths under 0.8 of the sum's"
         );
+    }
+
+    /// [`box_case`] with turned ellipsoids (radii about 0.05 to 0.6, up to 2.7 times one
+    /// another, any rotation) instead of spheres: the quadric and its ellipsoidal form.
+    fn ellipsoid_box_case(g: &mut Rng) -> (Quadric, Cell, Vec<(Quadric, crate::Ellipsoidal, f64)>) {
+        let base = g.quadric();
+        let mut cell = g.cell();
+        cell.half *= 0.2;
+        let perts = (0..1 + (g.next() * 6.0) as usize)
+            .map(|_| {
+                let c =
+                    DVec3::from_array(std::array::from_fn(|i| cell.center[i] + g.range(-0.3, 0.3)));
+                let r0 = g.range(0.05, 0.6);
+                let r = DVec3::from_array(std::array::from_fn(|_| r0 * g.range(0.6, 1.6)));
+                let rot = DVec3::from_array(std::array::from_fn(|_| g.range(0.0, 360.0)));
+                let aff = crate::affine_from_srt(DVec3::ONE, rot, c);
+                let q = Quadric::ellipsoid(DVec3::ZERO, r).transformed(&aff);
+                let f = g.range(0.5, 20.0) * if g.next() < 0.5 { 1.0 } else { -1.0 };
+                (q, q.ellipsoidal().unwrap(), f)
+            })
+            .collect();
+        (base, cell, perts)
+    }
+
+    /// [`CellSum::add_quadric`] and [`CellSlopeSum::add_quadric`] enclose the value and the
+    /// slope along `(0, 0, -1)` of `F + Σ f max(Q, 0)³` for turned ellipsoids (sampled on a
+    /// grid of the box), often far tighter than the sums of the terms' ranges; and of a
+    /// sphere they are [`CellSum::add_isotropic`]'s and [`CellSlopeSum::add_isotropic`]'s
+    /// forms, the same widths up to rounding.
+    #[test]
+    fn cell_sums_of_ellipsoids_enclose_the_free_form() {
+        let mut g = Rng(59);
+        let (mut tighter, mut tighter_slope) = (0, 0);
+        for _ in 0..1500 {
+            let (base, cell, perts) = ellipsoid_box_case(&mut g);
+            let mut sum = CellSum::new(&cell);
+            let mut slope = CellSlopeSum::new(&cell);
+            let mut apart = quadric_taylor(&base, &cell);
+            let mut apart_slope = quadric_slope_minus_z(&base, &cell);
+            for (q, e, f) in &perts {
+                let r = quadric_taylor(q, &cell);
+                sum.add_quadric(q, e.max_k, *f, r, &cell);
+                apart = apart.add(r.clamped_cube_times(*f));
+                let (l, h) = (r.lo.max(0.0), r.hi.max(0.0));
+                let d = Interval::new(l * l, h * h)
+                    .nonneg_mul(quadric_slope_minus_z(q, &cell))
+                    .scale(3.0 * f);
+                if r.lo > 0.0 {
+                    slope.add_quadric(q, e.max_k, *f, r, &cell);
+                } else if r.hi > 0.0 {
+                    slope.add_apart(d);
+                }
+                if r.hi > 0.0 {
+                    apart_slope = apart_slope.add(d);
+                }
+            }
+            let e = sum.finish(&base, &cell);
+            assert_encloses(&cell, e, |x| {
+                perts.iter().fold(base.eval(x), |v, (q, _, f)| {
+                    let u = q.eval(x).max(0.0);
+                    v + f * u * u * u
+                })
+            });
+            let d = slope.finish(&base, &cell);
+            assert_encloses(&cell, d, |x| {
+                perts.iter().fold(-base.grad(x)[2], |v, (q, _, f)| {
+                    let u = q.eval(x).max(0.0);
+                    v - 3.0 * f * u * u * q.grad(x)[2]
+                })
+            });
+            tighter += (e.width() < 0.8 * apart.width()) as usize;
+            tighter_slope += (d.width() < 0.8 * apart_slope.width()) as usize;
+        }
+        assert!(
+            tighter > 200,
+            "only {tighter} of 1500 value widths under 0.8"
+        );
+        assert!(
+            tighter_slope > 200,
+            "only {tighter_slope} of 1500 slope widths under 0.8"
+        );
+        for _ in 0..300 {
+            let (base, cell, perts) = box_case(&mut g);
+            let (mut a, mut b) = (CellSum::new(&cell), CellSum::new(&cell));
+            let (mut sa, mut sb) = (CellSlopeSum::new(&cell), CellSlopeSum::new(&cell));
+            for (s, f) in &perts {
+                let q = Quadric::new([
+                    -s.k,
+                    -s.k,
+                    -s.k,
+                    0.0,
+                    0.0,
+                    0.0,
+                    2.0 * s.k * s.m[0],
+                    2.0 * s.k * s.m[1],
+                    2.0 * s.k * s.m[2],
+                    s.w - s.k * s.m.length_squared(),
+                ]);
+                let max_k = q.ellipsoidal().unwrap().max_k;
+                let r = isotropic_range(s, &cell);
+                a.add_isotropic(s, *f, r, &cell);
+                b.add_quadric(&q, max_k, *f, r, &cell);
+                if r.lo > 0.0 {
+                    sa.add_isotropic(s, *f, r, &cell);
+                    sb.add_quadric(&q, max_k, *f, r, &cell);
+                }
+            }
+            let close = |x: Interval, y: Interval| {
+                (x.width() - y.width()).abs() <= 1e-6 * (1.0 + x.width().abs())
+            };
+            let (ea, eb) = (a.finish(&base, &cell), b.finish(&base, &cell));
+            assert!(close(ea, eb), "{ea:?} vs {eb:?}");
+            let (da, db) = (sa.finish(&base, &cell), sb.finish(&base, &cell));
+            assert!(close(da, db), "{da:?} vs {db:?}");
+        }
     }
 
     #[test]

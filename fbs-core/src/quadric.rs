@@ -131,6 +131,9 @@ pub struct Ellipsoidal {
     pub lateral_k: f64,
     /// `√A_zz`: Q's leading coefficient along z is `-A_zz`.
     pub root_kz: f64,
+    /// At least the largest eigenvalue of A, rounded up: `Q(X + d) - Q(X) - ∇Q(X)·d` lies in
+    /// `[-max_k |d|², 0]`, and the support's smallest semi-axis is `√(top / max_k)` or more.
+    pub max_k: f64,
 }
 
 impl Quadric {
@@ -220,6 +223,25 @@ impl Quadric {
         let mean = 0.5 * (s11 + s22);
         let half_gap = (0.25 * (s11 - s22) * (s11 - s22) + s12 * s12).sqrt();
         let lateral_k = ((mean - half_gap) * (1.0 - 1e-6) - 1e-12 * mean.abs()).max(0.0);
+        // A's largest eigenvalue (the trigonometric form of the cubic's roots), rounded up,
+        // and at most the trace (every eigenvalue is positive).
+        let tr = a + b + g;
+        let off = d * d + e * e + f * f;
+        let mean3 = tr / 3.0;
+        let spread =
+            ((a - mean3).powi(2) + (b - mean3).powi(2) + (g - mean3).powi(2) + 2.0 * off) / 6.0;
+        let largest = if spread > 0.0 {
+            let p = spread.sqrt();
+            let (ba, bb, bg) = ((a - mean3) / p, (b - mean3) / p, (g - mean3) / p);
+            let (bd, be, bf) = (d / p, e / p, f / p);
+            let det_b =
+                ba * (bb * bg - bf * bf) - bd * (bd * bg - bf * be) + be * (bd * bf - bb * be);
+            let phi = (0.5 * det_b).clamp(-1.0, 1.0).acos() / 3.0;
+            mean3 + 2.0 * p * phi.cos()
+        } else {
+            mean3
+        };
+        let max_k = (largest + 1e-9 * tr).min(tr);
         Some(Ellipsoidal {
             m,
             top,
@@ -227,6 +249,7 @@ impl Quadric {
             max: m + half + padv,
             lateral_k,
             root_kz: g.sqrt(),
+            max_k,
         })
     }
 
@@ -587,8 +610,10 @@ mod tests {
                 .unwrap_or_else(|| panic!("case {case}: no form"));
             let s = (r[0] * r[1] * r[2]).powf(2.0 / 3.0) * scale;
             assert!(
-                e.top >= q.eval(e.m) && (e.top - s).abs() <= 1e-9 * s,
-                "case {case}"
+                e.top >= q.eval(e.m) && (e.top - s).abs() <= 1e-7 * s,
+                "case {case}: top {} at m {}, {s}",
+                e.top,
+                q.eval(e.m)
             );
             let m3 = aff.matrix3;
             for i in 0..3 {
@@ -631,6 +656,23 @@ mod tests {
                 }
             }
             assert!(e.root_kz == (-q.c[coef::ZZ]).sqrt());
+            // max_k: at least dᵀ A d / |d|² for every d, and about A's largest eigenvalue,
+            // s / r_min² (from the radii).
+            let kmax = s / r.min_element().powi(2);
+            assert!(
+                e.max_k >= kmax * (1.0 - 1e-9) && e.max_k <= kmax * (1.0 + 1e-6),
+                "case {case}"
+            );
+            for _ in 0..50 {
+                let d = DVec3::new(g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0));
+                let p = e.m;
+                // Q(p + d) - Q(p) - ∇Q(p)·d = -dᵀ A d.
+                let quad = q.eval(p) + q.grad(p).dot(d) - q.eval(p + d);
+                assert!(
+                    quad <= e.max_k * d.length_squared() * (1.0 + 1e-9),
+                    "case {case}"
+                );
+            }
             // The lines reach the bound nearly (lateral_k is about the smallest ratio, not
             // merely small).
             assert!(

@@ -6,6 +6,7 @@ use fbs_core::bound::{
     isotropic_slope_minus_z, quadric_slope, quadric_slope_minus_z, Cell, Counters, Interval,
     ObjectSums, QuadricBound,
 };
+use fbs_core::quadric::coef;
 use fbs_core::{Ellipsoidal, FlatScene, Isotropic};
 
 use crate::features::Avx512;
@@ -80,8 +81,10 @@ pub(crate) fn enclose_objects_keep<B: QuadricBound>(
 
 /// The largest squared half-diagonal of the cells of `tile` that enclose their terms as one
 /// first-order Taylor form ([`combine_cell`]): with the Taylor method, in a one-object scene
-/// whose tile (its list `active`) has only sphere-shaped perturbations, `(COMBINED_CELLS · r)²` for the smallest
-/// support radius r among them; otherwise 0 (none).
+/// whose tile (its list `active`) has only ellipsoidal perturbations (sphere-shaped or not),
+/// `(COMBINED_CELLS · r)²` for the smallest support radius r among them (for an ellipsoid
+/// that is not sphere-shaped, the radius of the sphere of its top whose curvature is the mean
+/// of its matrix's eigenvalues); otherwise 0 (none).
 pub(crate) fn combine_below<B: QuadricBound>(scene: &FlatScene, active: &[u32]) -> f64 {
     if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
         return 0.0;
@@ -90,8 +93,18 @@ pub(crate) fn combine_below<B: QuadricBound>(scene: &FlatScene, active: &[u32]) 
     active
         .iter()
         .try_fold(f64::INFINITY, |m, &i| {
-            let s = scene.perts[i as usize].iso.as_ref()?;
-            Some(m.min(k * s.w / s.k))
+            let p = &scene.perts[i as usize];
+            let r2 = match (&p.iso, &p.ell) {
+                (Some(s), _) => s.w / s.k,
+                // The squared radius of a sphere with A's mean eigenvalue as curvature.
+                (None, Some(e)) => {
+                    let c = &p.q.c;
+                    let tr = -(c[coef::XX] + c[coef::YY] + c[coef::ZZ]);
+                    3.0 * e.top / tr
+                }
+                (None, None) => return None,
+            };
+            Some(m.min(k * r2))
         })
         .unwrap_or(0.0)
 }
@@ -99,7 +112,7 @@ pub(crate) fn combine_below<B: QuadricBound>(scene: &FlatScene, active: &[u32]) 
 /// A small cell of a one-object scene whose enclosure holds zero: the first-order Taylor form
 /// of the base and the kept perturbations summed before it is bounded
 /// ([`fbs_core::bound::CellSum`]), intersected with `e`, the sum of the terms' ranges.
-/// Every kept perturbation is sphere-shaped (the tile's `combine_below` is zero otherwise).
+/// Every kept perturbation is an ellipsoid (the tile's `combine_below` is zero otherwise).
 pub(crate) fn combine_cell(
     scene: &FlatScene,
     cell: &Cell,
@@ -110,10 +123,11 @@ pub(crate) fn combine_cell(
     let mut sum = fbs_core::bound::CellSum::new(cell);
     for (&i, (q, _)) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
-        let Some(s) = &p.iso else {
-            return;
-        };
-        sum.add_isotropic(s, p.f, *q, cell);
+        match (&p.iso, &p.ell) {
+            (Some(s), _) => sum.add_isotropic(s, p.f, *q, cell),
+            (None, Some(e)) => sum.add_quadric(&p.q, e.max_k, p.f, *q, cell),
+            (None, None) => return,
+        }
     }
     tighten(e, sum.finish(&scene.objects[0].base, cell));
 }
@@ -238,13 +252,17 @@ pub(crate) fn combine_slope(
     let mut sum = fbs_core::bound::CellSlopeSum::new(cell);
     for (&i, (q, w)) in active.iter().zip(kept) {
         let p = &scene.perts[i as usize];
-        let Some(s) = &p.iso else {
-            return;
-        };
-        if q.lo > 0.0 {
-            sum.add_isotropic(s, p.f, *q, cell);
-        } else if q.hi > 0.0 {
-            sum.add_apart(isotropic_cube_slope(s, p.f, 0.0, q.hi, *w, cell));
+        match (&p.iso, &p.ell) {
+            (Some(s), _) if q.lo > 0.0 => sum.add_isotropic(s, p.f, *q, cell),
+            (Some(s), _) if q.hi > 0.0 => {
+                sum.add_apart(isotropic_cube_slope(s, p.f, 0.0, q.hi, *w, cell))
+            }
+            (None, Some(e)) if q.lo > 0.0 => sum.add_quadric(&p.q, e.max_k, p.f, *q, cell),
+            (None, Some(e)) if q.hi > 0.0 => {
+                sum.add_apart(ellipsoidal_cube_slope(&p.q, e, p.f, 0.0, q.hi, cell))
+            }
+            (None, None) => return,
+            _ => {}
         }
     }
     tighten(e, sum.finish(&scene.objects[0].base, cell));
