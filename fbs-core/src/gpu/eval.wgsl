@@ -264,9 +264,6 @@ fn seg_min(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
 fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     g_cells += 1u;
     let n = params.counts.z;
-    if (n == 1u) {
-        return object_seg(program[0] >> 2u, x, d, w);
-    }
     var sp = 0u;
     for (var i = 0u; i < n; i += 1u) {
         g_iters += 1u;
@@ -327,10 +324,6 @@ const NEGATED: u32 = 0x80000000u;
 
 fn scene_point(x: vec3<f32>) -> Sample {
     let n = params.counts.z;
-    if (n == 1u) {
-        let o = program[0] >> 2u;
-        return Sample(object_point(o, x), o);
-    }
     var sp = 0u;
     for (var i = 0u; i < n; i += 1u) {
         g_iters += 1u;
@@ -399,4 +392,60 @@ fn reaches_ray(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> bool {
     let y = x - q.p;
     let r = axis_range(dot(q_grad(q, y), d), q_dad(q, d), w);
     return q_eval(q, y) + r.y > 0.0;
+}
+
+// Enclosure of object o's free form over the box with centre c and half-widths h: the
+// quadric's q_box plus, for each perturbation of the tile list whose Q can be positive there,
+// f max(Q, 0)^3 through the monotonicity of s -> max(s, 0)^3. Counts its terms.
+fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+    var e = q_box(object_quad(o), c, h);
+    g_terms += 1u;
+    let r = obj_range(o);
+    for (var k = r.x; k < r.y; k += 1u) {
+        g_iters += 1u;
+        var i = k;
+        if (!g_overflow) {
+            i = tile_list[k];
+        }
+        let b = q_box(pert_quad(i), c, h);
+        if (b.y > 0.0) {
+            let f = perts[i].f;
+            let l = max(b.x, 0.0);
+            let v = vec2<f32>(l * l * l, b.y * b.y * b.y) * f;
+            e += vec2<f32>(min(v.x, v.y), max(v.x, v.y));
+        }
+    }
+    g_terms += r.y - r.x;
+    return e;
+}
+
+// Enclosure of the scene function over a box (the box analogue of scene_seg; counts one
+// cell): the objects' enclosures combined by the set-operation program on interval ends.
+var<private> box_stack: array<vec2<f32>, MAX_PROGRAM_STACK>;
+
+fn scene_box(c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+    g_cells += 1u;
+    let n = params.counts.z;
+    var sp = 0u;
+    for (var i = 0u; i < n; i += 1u) {
+        g_iters += 1u;
+        let op = program[i];
+        let code = op & 3u;
+        if (code == OP_PUSH) {
+            box_stack[sp] = object_box(op >> 2u, c, h);
+            sp += 1u;
+        } else {
+            let b = box_stack[sp - 1u];
+            let a = box_stack[sp - 2u];
+            sp -= 1u;
+            if (code == OP_UNION) {
+                box_stack[sp - 1u] = max(a, b);
+            } else if (code == OP_INTERSECT) {
+                box_stack[sp - 1u] = min(a, b);
+            } else {
+                box_stack[sp - 1u] = min(a, vec2<f32>(-b.y, -b.x));
+            }
+        }
+    }
+    return box_stack[0];
 }

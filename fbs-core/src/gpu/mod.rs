@@ -49,13 +49,35 @@
 //!    plain first-order bound keeps far too much), and keeps those whose `Q` can be positive,
 //!    sorted by index (so grouped by object) in workgroup memory ([`TILE_LIST_MAX`] entries; a
 //!    tile with more falls back to every perturbation of each object, slower but exact).
-//! 2. *Ray cull.* Each invocation marks, in a private bit mask over the tile list, the
-//!    perturbations whose `Q` reaches a positive maximum on its own clipped segment (exact for
-//!    a quadratic in t); every later evaluation visits only those.
-//! 3. *Cut face.* If `F >= 0` where the ray enters the bounds, the hit is there, with the
-//!    entry face's normal.
-//! 4. *Segments, front to back.* `[tmin, tmax]` is split in halves on an explicit stack of
-//!    [`SEGMENT_STACK`] entries. A segment `[tc - w, tc + w]` is enclosed term by term, each
+//! 2. *Breadth-first cells.* The tile is subdivided level by level in workgroup memory,
+//!    every invocation classifying one cell a round in loops whose trip counts are the same
+//!    for the whole workgroup. A level-`l` cell is a sub-tile of [`WORKGROUP_X`] >> `l`
+//!    pixels across (down to 2 × 2 pixels, [`BF_LEVELS`] levels) times one of
+//!    [`BF_SLABS`] << `l` depth slabs of the tile's rays' depth range; its box holds the
+//!    points of the sub-tile's rays in the slab (the rays' origin and direction ranges,
+//!    gathered by each invocation into the sub-tiles holding its pixel). Its enclosure is
+//!    the box analogue of the segments' below: each term of the tile list enclosed over the
+//!    box as in the tile cull, a perturbation through the monotonicity of `max(Q, 0)³`, the
+//!    set-operation program on the interval ends. A cell whose enclosure is below zero is
+//!    dropped; one above zero is *inside*: every ray of the sub-tile that enters the bounds
+//!    before the slab's end crosses the surface by then, so the slab's end is a depth bound
+//!    of the sub-tile, and ambiguous cells of it (or of sub-tiles inside it) starting behind
+//!    a bound are dropped. Other ambiguous cells are split into their 2 × 2 sub-tiles times
+//!    2 depth halves and compacted with an atomic counter into the next level's queue
+//!    ([`BF_QUEUE1`], [`BF_QUEUE2`] cells); at the finest level (or when the next queue is
+//!    full) they, and every inside cell, mark their finest slabs in per-sub-tile bit masks.
+//! 3. *A ray's depth range.* From the first surviving finest slab of its 2 × 2 sub-tile
+//!    that its segment can reach to the first inside one (the crossing is there at the
+//!    latest), else to the last surviving one; everything before it was proven outside. A
+//!    ray without one misses without evaluating anything.
+//! 4. *Ray cull.* Each invocation marks, in a private bit mask over the tile list, the
+//!    perturbations whose `Q` reaches a positive maximum on its depth range (exact for a
+//!    quadratic in t); every later evaluation visits only those.
+//! 5. *Cut face.* If the depth range starts where the ray enters the bounds and `F >= 0`
+//!    there, the hit is there, with the entry face's normal.
+//! 6. *Segments, front to back.* The depth range is split in halves, walked depth first
+//!    without a stack (segment `j` of level `k`, down to [`SEGMENT_DEPTH`] levels). A segment
+//!    `[tc - w, tc + w]` is enclosed term by term, each
 //!    quadric expanded about the point `X(tc)` in 3D (value, directional derivative and the
 //!    exact second-order term `a w²`, as [`bound::quadratic_taylor`]); a perturbation through
 //!    the monotonicity of `max(Q, 0)³`; objects are summed and the postfix program applies
@@ -66,21 +88,23 @@
 //!    one root, found by refinement if `F(t1) >= 0`; otherwise it is split, down to the view's
 //!    epsilon, where a sign change is refined and anything else (a graze thinner than epsilon)
 //!    is passed over.
-//! 5. *Refinement.* Regula falsi with the Illinois weights on the bracket `F(a) < 0 <= F(b)`,
+//! 7. *Refinement.* Regula falsi with the Illinois weights on the bracket `F(a) < 0 <= F(b)`,
 //!    bisecting every eighth step, until the bracket or the step is below a hundredth of
 //!    epsilon (or a few f32 ulps of t).
-//! 6. *Normal and shading.* `-∇F/|∇F|` of the active operand (`+∇` for a difference's
+//! 8. *Normal and shading.* `-∇F/|∇F|` of the active operand (`+∇` for a difference's
 //!    subtrahend); ambient + Lambert + Blinn-Phong with the constants of [`shade`](crate::shade),
 //!    then sRGB 8-bit. Misses write NaN depth and normals (as a bit pattern) and the background.
 //!
 //! Every invocation writes its pixel's colour to the image buffer (binding 6, one RGBA8 word
 //! a pixel) and, when [`GpuParams::geometry`] asks for them, its depth and normal to the pixel
 //! buffer (binding 4, [`GpuPixel`]); a host that wants only the image reads back 4 bytes a
-//! pixel. Its work counters (segments enclosed, terms evaluated; the ray cull counts as one
-//! cell, the tile's cull once, on the tile's first pixel, and the coarse tile's cull once, on
-//! the first pixel of its first tile, from the record's header), whether it hit, and its flags
-//! (tile or coarse list overflow, a full segment stack, more loop iterations than
-//! [`TRACE_BUDGET`] in the trace or [`LOOP_BUDGET`] in either cull loop, and whether a
+//! pixel. Its work counters (segments and breadth-first cells enclosed, each cell on the
+//! invocation that classified it, and terms evaluated; the ray cull counts as one cell where
+//! the tile list is not empty, the tile's cull once, on the tile's first pixel, and the
+//! coarse tile's cull once, on the first pixel of its first tile, from the record's header),
+//! whether it hit, and its flags (tile or coarse list overflow, a subdivision at
+//! [`SEGMENT_DEPTH`], more loop iterations than [`TRACE_BUDGET`] in the trace or
+//! [`LOOP_BUDGET`] in either cull loop or the breadth-first levels, and whether a
 //! driver's loop cap cut its loops short, [`FLAG_LOOP_CAP`]) are summed over the
 //! workgroup in workgroup memory (64-bit sums) and written as one record of [`GROUP_WORDS`]
 //! words per workgroup to the group buffer (binding 7), which the host adds up.
@@ -111,8 +135,27 @@ pub const MAX_LIGHTS: usize = 8;
 ///
 /// [`FlatScene::stack_depth`]: crate::FlatScene::stack_depth
 pub const MAX_PROGRAM_STACK: usize = 16;
-/// Entries of the per-ray segment stack (enough for 2^30 subdivisions of a ray).
-pub const SEGMENT_STACK: usize = 32;
+/// Deepest level of a ray's segment subdivision (2^30 segments; a leaf is reached well
+/// before in f32).
+pub const SEGMENT_DEPTH: u32 = 30;
+/// Levels of the pixel pass's breadth-first subdivision of a tile: sub-tiles of
+/// [`WORKGROUP_X`] >> l pixels across at level l, down to 2 × 2 pixels.
+pub const BF_LEVELS: u32 = 3;
+/// Depth slabs of the tile's depth range at level 0 (twice as many at each level below).
+pub const BF_SLABS: u32 = 32;
+/// Cells the queue of level 1 holds (the children of every level-0 cell).
+pub const BF_QUEUE1: u32 = 8 * BF_SLABS;
+/// Cells the queue of level 2 holds (an ambiguous level-1 cell finding it full keeps its
+/// finest slabs whole).
+pub const BF_QUEUE2: u32 = 512;
+/// Sub-tiles of all levels together (1 + 4 + 16).
+pub const BF_SUBTILES: u32 = (4u32.pow(BF_LEVELS) - 1) / 3;
+/// Sub-tiles of the finest level.
+pub const BF_SUBTILES_FINE: u32 = 4u32.pow(BF_LEVELS - 1);
+/// Words of a sub-tile's ray ranges (origin, direction, depths).
+pub const BF_GEO: u32 = 15;
+/// Words of a finest sub-tile's slab mask.
+pub const BF_MASK_WORDS: u32 = (BF_SLABS << (BF_LEVELS - 1)) / 32;
 /// Perturbations a tile keeps in workgroup memory (a power of two, for the bitonic sort).
 pub const TILE_LIST_MAX: usize = 1024;
 /// Objects whose perturbation ranges a tile precomputes (more objects search the list).
@@ -171,7 +214,8 @@ pub const PROJ_PERSPECTIVE: u32 = 1;
 
 /// `GpuPixel::flags` bit: the tile's perturbation list overflowed (every perturbation was used).
 pub const FLAG_TILE_OVERFLOW: u32 = 1;
-/// `GpuPixel::flags` bit: the segment stack was full and a segment was treated as a leaf.
+/// `GpuPixel::flags` bit: a ray's subdivision reached [`SEGMENT_DEPTH`] and a segment was
+/// treated as a leaf.
 pub const FLAG_STACK_FULL: u32 = 2;
 
 /// `GpuPixel::flags` bit: the trace took more than [`TRACE_BUDGET`] loop iterations, or a cull
@@ -237,7 +281,16 @@ pub fn constants() -> Vec<Const> {
         Const::U32("WG_SIZE", WORKGROUP_SIZE),
         Const::U32("MAX_LIGHTS", MAX_LIGHTS as u32),
         Const::U32("MAX_PROGRAM_STACK", MAX_PROGRAM_STACK as u32),
-        Const::U32("SEGMENT_STACK", SEGMENT_STACK as u32),
+        Const::U32("SEGMENT_DEPTH", SEGMENT_DEPTH),
+        Const::U32("BF_LEVELS", BF_LEVELS),
+        Const::U32("BF_SLABS", BF_SLABS),
+        Const::U32("BF_QUEUE1", BF_QUEUE1),
+        Const::U32("BF_QUEUE2", BF_QUEUE2),
+        Const::U32("BF_QUEUE", BF_SLABS + BF_QUEUE1 + BF_QUEUE2),
+        Const::U32("BF_SUBTILES", BF_SUBTILES),
+        Const::U32("BF_SUBTILES_FINE", BF_SUBTILES_FINE),
+        Const::U32("BF_GEO", BF_GEO),
+        Const::U32("BF_MASK_WORDS", BF_MASK_WORDS),
         Const::U32("TILE_LIST_MAX", TILE_LIST_MAX as u32),
         Const::U32("TILE_OBJECTS", TILE_OBJECTS as u32),
         Const::U32("MASK_WORDS", MASK_WORDS as u32),
@@ -322,6 +375,23 @@ mod tests {
         for ep in ENTRY_POINTS {
             assert!(k.contains(&format!("fn {ep}(")), "{ep}");
         }
+    }
+
+    #[test]
+    fn breadth_first_shapes() {
+        // The finest sub-tile is 2 x 2 pixels; slab and sub-tile indices fit their fields of a
+        // queue entry (8 bits each); every level-0 cell's children fit level 1's queue, and
+        // the queues hold whole sets of 8 children.
+        const {
+            assert!(WORKGROUP_X == 1 << BF_LEVELS && WORKGROUP_Y == 1 << BF_LEVELS);
+            assert!(BF_SLABS << (BF_LEVELS - 1) <= 256 && BF_SUBTILES_FINE <= 256);
+            assert!(BF_SLABS <= WORKGROUP_SIZE && BF_SLABS.is_power_of_two());
+            assert!(BF_QUEUE1 == 8 * BF_SLABS && BF_QUEUE2 % 8 == 0);
+            assert!(BF_MASK_WORDS * 32 == BF_SLABS << (BF_LEVELS - 1));
+            assert!(BF_LEVELS == 3);
+        }
+        assert_eq!(BF_SUBTILES, 21);
+        assert_eq!(BF_SUBTILES_FINE, 16);
     }
 
     #[test]

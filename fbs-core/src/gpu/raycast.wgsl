@@ -246,62 +246,89 @@ struct Hit {
     cut: bool,   // on the cut face (the ray starts inside)
 }
 
-// The segment stack (module scope, like the program's stacks).
-var<private> lo_t: array<f32, SEGMENT_STACK>;
-var<private> hi_t: array<f32, SEGMENT_STACK>;
-
-// The first hit along the ray: cut face, then segments front to back. One exit, no early
-// returns (drivers that lower returns to loops then count the whole trace as one loop nest).
-fn trace(ray: Ray) -> Hit {
-    let s0 = scene_point(ray.o + ray.tmin * ray.d);
-    var hit = Hit(-1.0, 0u, false);
-    if (s0.value >= 0.0) {
-        hit = Hit(ray.tmin, s0.id, true);
-    } else {
-        lo_t[0] = ray.tmin;
-        hi_t[0] = ray.tmax;
-        var sp = 1u;
-        let leaf = max(params.bmin.w, 4.0e-7 * max(1.0, abs(ray.tmax)));
-        var t_hit = -1.0;
-        // Invariant: F < 0 on [tmin, t0] of the popped segment (everything before it was
-        // rejected or passed over), so F(t0) <= 0.
-        while (sp > 0u && t_hit < 0.0) {
-            g_iters += 1u;
-            sp -= 1u;
-            let t0 = lo_t[sp];
-            let t1 = hi_t[sp];
-            let w = 0.5 * (t1 - t0);
-            let tc = t0 + w;
-            let e = scene_seg(ray.o + tc * ray.d, ray.d, w);
-            let full = sp + 2u > SEGMENT_STACK;
-            if (e.y < 0.0) {
-                // All outside.
-            } else if (e.x > 0.0) {
-                t_hit = t0;            // all inside: the crossing is at t0 (to rounding)
-            } else if (e.w < 0.0) {
-                // Decreasing from F(t0) <= 0: no root.
-            } else if (e.z > 0.0 || 2.0 * w <= leaf || full) {
-                // Increasing (at most one root), or a leaf: refine a sign change, if any.
-                if (full && e.z <= 0.0 && 2.0 * w > leaf) {
-                    g_flags |= FLAG_STACK_FULL;
-                }
-                let f1 = value_at(ray, t1);
-                if (f1 >= 0.0) {
-                    let f0 = value_at(ray, t0);
-                    if (f0 >= 0.0) {
-                        t_hit = t0;
-                    } else {
-                        t_hit = refine(ray, t0, t1, f0, f1);
-                    }
-                }
-            } else {
-                lo_t[sp] = tc;
-                hi_t[sp] = t1;
-                lo_t[sp + 1u] = t0;
-                hi_t[sp + 1u] = tc;
-                sp += 2u;
-            }
+// The first root of F on [ta, tb], given F < 0 on [tmin, ta] (everything before was
+// rejected or passed over); -1 if none. The segments are the binary subdivision of [ta, tb]
+// (segment j of level k), walked depth first and front to back without a stack: after a
+// segment that is not split comes its right sibling, or that of its nearest ancestor that is
+// a left child. Each segment is enclosed term by term (scene_seg) and rejected when its value
+// enclosure excludes zero or F is provably decreasing on it (F(t0) <= 0); where F is provably
+// increasing it holds at most one root, refined if F(t1) >= 0; otherwise it is split, down to
+// the view's epsilon (or SEGMENT_DEPTH levels), where a sign change is refined and anything
+// else (a graze thinner than epsilon) is passed over.
+fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
+    var k = 0u;
+    var j = 0u;
+    var t_hit = -1.0;
+    var more = true;
+    let span = tb - ta;
+    let leaf = max(params.bmin.w, 4.0e-7 * max(1.0, abs(ray.tmax)));
+    while (more && t_hit < 0.0) {
+        g_iters += 1u;
+        // Both ends from (j, k) alone, so that neighbours share their ends exactly.
+        let n = f32(1u << k);
+        let t0 = ta + span * (f32(j) / n);
+        var t1 = tb;
+        if (j + 1u < (1u << k)) {
+            t1 = ta + span * (f32(j + 1u) / n);
         }
+        let w = 0.5 * (t1 - t0);
+        let tc = t0 + w;
+        let e = scene_seg(ray.o + tc * ray.d, ray.d, w);
+        let full = k >= SEGMENT_DEPTH;
+        var split = false;
+        if (e.y < 0.0) {
+            // All outside.
+        } else if (e.x > 0.0) {
+            t_hit = t0;            // all inside: the crossing is at t0 (to rounding)
+        } else if (e.w < 0.0) {
+            // Decreasing from F(t0) <= 0: no root.
+        } else if (e.z > 0.0 || 2.0 * w <= leaf || full) {
+            // Increasing (at most one root), or a leaf: refine a sign change, if any.
+            if (full && e.z <= 0.0 && 2.0 * w > leaf) {
+                g_flags |= FLAG_STACK_FULL;
+            }
+            let f1 = value_at(ray, t1);
+            if (f1 >= 0.0) {
+                let f0 = value_at(ray, t0);
+                if (f0 >= 0.0) {
+                    t_hit = t0;
+                } else {
+                    t_hit = refine(ray, t0, t1, f0, f1);
+                }
+            }
+        } else {
+            split = true;
+        }
+        if (split) {
+            k += 1u;
+            j = j << 1u;
+        } else {
+            let up = min(countTrailingZeros(j + 1u), k);
+            j = (j + 1u) >> up;
+            k -= up;
+            more = k > 0u;
+        }
+    }
+    return t_hit;
+}
+
+// The first hit along the ray within [ta, tb] (F < 0 proven on [tmin, ta] when ta > tmin):
+// the cut face where the search starts at tmin, then the search. One exit, no early returns
+// (drivers that lower returns to loops then count the whole trace as one loop nest).
+fn trace(ray: Ray, ta: f32, tb: f32) -> Hit {
+    var hit = Hit(-1.0, 0u, false);
+    var t_from = ta;
+    var go = true;
+    if (ta <= ray.tmin) {
+        t_from = ray.tmin;
+        let s0 = scene_point(ray.o + ray.tmin * ray.d);
+        if (s0.value >= 0.0) {
+            hit = Hit(ray.tmin, s0.id, true);
+            go = false;
+        }
+    }
+    if (go) {
+        let t_hit = search(ray, t_from, tb);
         if (t_hit >= 0.0) {
             hit = Hit(t_hit, scene_point(ray.o + t_hit * ray.d).id, false);
         }
@@ -322,6 +349,203 @@ fn loop_cap_hit() -> bool {
         }
     }
     return n < params.outputs.y;
+}
+
+// The pixel pass's breadth-first subdivision of its tile (see fbs_core::gpu). Sub-tiles of
+// level L (0: the tile, 1: 4 x 4 pixels, 2: 2 x 2 pixels) are numbered level by level
+// (BF_SUBTILES in all; sub_index); each has the ranges of its live rays (wg_geo, BF_GEO words
+// a sub-tile, as order-preserving bits: origin min xyz, max xyz, direction min xyz, max xyz,
+// min tmin, max tmax, max tmin) and a depth bound (wg_bound: the end of its nearest slab
+// proven inside that every ray of it enters before, as bits; all ones: none). The cells of
+// level L are its sub-tiles times BF_SLABS << L depth slabs of the tile's depth range; the
+// queue (wg_q, level L from bf_queue_at(L)) holds a level's cells as slab | sub-tile << 8,
+// with the cell's class in the top two bits once classified. The finest sub-tiles' slabs that
+// survive are bit masks, BF_MASK_WORDS words each: ambiguous (wg_fine from 0), inside (from
+// BF_SUBTILES_FINE * BF_MASK_WORDS).
+var<workgroup> wg_geo: array<atomic<u32>, BF_SUBTILES * BF_GEO>;
+var<workgroup> wg_bound: array<atomic<u32>, BF_SUBTILES>;
+var<workgroup> wg_q: array<u32, BF_QUEUE>;
+var<workgroup> wg_qn: array<atomic<u32>, BF_LEVELS>;
+var<workgroup> wg_fine: array<atomic<u32>, 2u * BF_SUBTILES_FINE * BF_MASK_WORDS>;
+var<workgroup> wg_m: u32;
+
+const GEO_TLO: u32 = 12u;
+const GEO_THI: u32 = 13u;
+const GEO_TMINMAX: u32 = 14u;
+const CELL_EMPTY: u32 = 0u;
+const CELL_AMBIGUOUS: u32 = 1u;
+const CELL_INSIDE: u32 = 2u;
+const FINE_INSIDE: u32 = BF_SUBTILES_FINE * BF_MASK_WORDS;
+
+// The tile's depth range (the L0 sub-tile's min tmin and max tmax), read once.
+var<private> bf_t0: f32;
+var<private> bf_t1: f32;
+
+// Sub-tile (sx, sy) of level L, numbered level by level.
+fn sub_index(l: u32, sx: u32, sy: u32) -> u32 {
+    return ((1u << (2u * l)) - 1u) / 3u + sy * (1u << l) + sx;
+}
+
+// Where level L's cells start in wg_q, and how many it holds.
+fn bf_queue_at(l: u32) -> u32 {
+    return select(select(0u, BF_SLABS, l >= 1u) + select(0u, BF_QUEUE1, l >= 2u), 0u, l == 0u);
+}
+
+fn bf_queue_cap(l: u32) -> u32 {
+    return select(select(BF_QUEUE2, BF_QUEUE1, l == 1u), BF_SLABS, l == 0u);
+}
+
+// Start of slab k of n (a power of two times BF_SLABS) of the tile's depth range; the same
+// value at every level for the same depth (k / n is exact), the range's end for k = n.
+fn slab_t(k: u32, n: u32) -> f32 {
+    var t = bf_t1;
+    if (k < n) {
+        t = bf_t0 + (bf_t1 - bf_t0) * (f32(k) / f32(n));
+    }
+    return t;
+}
+
+fn bf_reset(lid: u32) {
+    for (var k = lid; k < BF_SUBTILES * BF_GEO; k += WG_SIZE) {
+        let w = k % BF_GEO;
+        let is_min = (w < 3u) || (w >= 6u && w < 9u) || w == GEO_TLO;
+        atomicStore(&wg_geo[k], select(0u, 0xffffffffu, is_min));
+    }
+    for (var k = lid; k < BF_SUBTILES; k += WG_SIZE) {
+        atomicStore(&wg_bound[k], 0xffffffffu);
+    }
+    for (var k = lid; k < 2u * BF_SUBTILES_FINE * BF_MASK_WORDS; k += WG_SIZE) {
+        atomicStore(&wg_fine[k], 0u);
+    }
+    if (lid < BF_LEVELS) {
+        atomicStore(&wg_qn[lid], 0u);
+    }
+}
+
+// Add a live ray to sub-tile g's ranges.
+fn geo_add(g: u32, ray: Ray) {
+    let b = g * BF_GEO;
+    for (var k = 0u; k < 3u; k += 1u) {
+        atomicMin(&wg_geo[b + k], order_bits(ray.o[k]));
+        atomicMax(&wg_geo[b + 3u + k], order_bits(ray.o[k]));
+        atomicMin(&wg_geo[b + 6u + k], order_bits(ray.d[k]));
+        atomicMax(&wg_geo[b + 9u + k], order_bits(ray.d[k]));
+    }
+    atomicMin(&wg_geo[b + GEO_TLO], order_bits(ray.tmin));
+    atomicMax(&wg_geo[b + GEO_THI], order_bits(ray.tmax));
+    atomicMax(&wg_geo[b + GEO_TMINMAX], order_bits(ray.tmin));
+}
+
+fn geo_f(g: u32, w: u32) -> f32 {
+    return unorder_bits(atomicLoad(&wg_geo[g * BF_GEO + w]));
+}
+
+fn geo_v(g: u32, w: u32) -> vec3<f32> {
+    return vec3<f32>(geo_f(g, w), geo_f(g, w + 1u), geo_f(g, w + 2u));
+}
+
+// Mark the finest sub-tiles' slabs under cell (level l, sub-tile s, slab k) in the mask at
+// word offset at (0: ambiguous, FINE_INSIDE: inside).
+fn mark_fine(l: u32, s: u32, k: u32, at: u32) {
+    let m = 1u << (BF_LEVELS - 1u - l);
+    let sx = s % (1u << l);
+    let sy = s >> l;
+    let k0 = k * m;
+    let bits = ((1u << m) - 1u) << (k0 & 31u);
+    let word = k0 >> 5u;
+    let across = 1u << (BF_LEVELS - 1u);
+    for (var b = 0u; b < m; b += 1u) {
+        for (var a = 0u; a < m; a += 1u) {
+            let f = (sy * m + b) * across + sx * m + a;
+            atomicOr(&wg_fine[at + f * BF_MASK_WORDS + word], bits);
+        }
+    }
+}
+
+// Classify cell q of level l (one cell test where any of its sub-tile's rays reach its
+// slab): empty, inside (recording the sub-tile's depth bound) or ambiguous.
+fn bf_classify(l: u32, q: u32) {
+    let at = bf_queue_at(l) + q;
+    let e = wg_q[at];
+    let k = e & 0xffu;
+    let s = (e >> 8u) & 0xffu;
+    let g = sub_index(l, s % (1u << l), s >> l);
+    let n = BF_SLABS << l;
+    let ta = slab_t(k, n);
+    let tb = slab_t(k + 1u, n);
+    var cls = CELL_EMPTY;
+    let live = atomicLoad(&wg_geo[g * BF_GEO + GEO_TLO]) != 0xffffffffu;
+    let tlo = geo_f(g, GEO_TLO);
+    let thi = geo_f(g, GEO_THI);
+    if (live && ta <= thi && tb >= tlo) {
+        // The rays' points o + t d, t in the slab (within the rays' own segments).
+        let u0 = max(ta, tlo);
+        let u1 = min(tb, thi);
+        let dmin = geo_v(g, 6u);
+        let dmax = geo_v(g, 9u);
+        let p0 = min(u0 * dmin, u0 * dmax);
+        let p1 = min(u1 * dmin, u1 * dmax);
+        let q0 = max(u0 * dmin, u0 * dmax);
+        let q1 = max(u1 * dmin, u1 * dmax);
+        let lo = geo_v(g, 0u) + min(p0, p1);
+        let hi = geo_v(g, 3u) + max(q0, q1);
+        let c = 0.5 * (lo + hi);
+        // Widened by a little more than the rounding of the points evaluated later.
+        let h = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
+        let r = scene_box(c, h);
+        if (r.y < 0.0) {
+            cls = CELL_EMPTY;
+        } else if (r.x > 0.0) {
+            cls = CELL_INSIDE;
+            if (tb >= geo_f(g, GEO_TMINMAX)) {
+                atomicMin(&wg_bound[g], order_bits(tb));
+            }
+        } else {
+            cls = CELL_AMBIGUOUS;
+        }
+    }
+    wg_q[at] = e | (cls << 30u);
+}
+
+// After a level's classification: an inside cell marks its finest slabs inside; an ambiguous
+// cell not behind a depth bound of its sub-tile or of one above it goes to the next level as
+// its 2 x 2 sub-tiles times 2 depth halves, or, at the finest level or when the next level's
+// queue is full, marks its finest slabs ambiguous.
+fn bf_split(l: u32, q: u32) {
+    let e = wg_q[bf_queue_at(l) + q];
+    let cls = e >> 30u;
+    let k = e & 0xffu;
+    let s = (e >> 8u) & 0xffu;
+    let sx = s % (1u << l);
+    let sy = s >> l;
+    if (cls == CELL_INSIDE) {
+        mark_fine(l, s, k, FINE_INSIDE);
+    } else if (cls == CELL_AMBIGUOUS) {
+        let tb = order_bits(slab_t(k, BF_SLABS << l));
+        var behind = false;
+        for (var u = 0u; u <= l; u += 1u) {
+            let g = sub_index(u, sx >> (l - u), sy >> (l - u));
+            behind = behind || tb > atomicLoad(&wg_bound[g]);
+        }
+        if (!behind) {
+            var queued = false;
+            if (l + 1u < BF_LEVELS) {
+                let slot = atomicAdd(&wg_qn[l + 1u], 8u);
+                if (slot + 8u <= bf_queue_cap(l + 1u)) {
+                    let base = bf_queue_at(l + 1u) + slot;
+                    let side = 2u << l;
+                    for (var c = 0u; c < 8u; c += 1u) {
+                        let cs = (2u * sy + ((c >> 1u) & 1u)) * side + 2u * sx + (c & 1u);
+                        wg_q[base + c] = (2u * k + (c >> 2u)) | (cs << 8u);
+                    }
+                    queued = true;
+                }
+            }
+            if (!queued) {
+                mark_fine(l, s, k, 0u);
+            }
+        }
+    }
 }
 
 // shade::shade: ambient + Lambert + Blinn-Phong, clamped to [0, 1].
@@ -363,15 +587,22 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
            @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
     reset_box(lid);
+    bf_reset(lid);
     workgroupBarrier();
 
-    // 1. This pixel's ray; the tile's cell is the bounding box of the clipped segments.
+    // 1. This pixel's ray; the tile's cell is the bounding box of the clipped segments, and
+    //    each sub-tile holding the pixel has the ranges of its rays.
     let width = params.size.x;
     let inside = gid.x < width && gid.y < params.size.y;
     let ray = make_ray(gid.x, gid.y);
     let live = inside && ray.tmin <= ray.tmax;
+    let lx = lid % WG_X;
+    let ly = lid / WG_X;
     if (live) {
         grow_box(ray);
+        for (var l = 0u; l < BF_LEVELS; l += 1u) {
+            geo_add(sub_index(l, lx >> (BF_LEVELS - l), ly >> (BF_LEVELS - l)), ray);
+        }
     }
     workgroupBarrier();
 
@@ -476,11 +707,113 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     if (cull_iters > LOOP_BUDGET) {
         g_flags |= FLAG_LOOP_BUDGET;
     }
-    // 5. This ray's own cull: which listed perturbations can be positive on its segment.
+
+    // 5. Breadth first over the tile's cells, one level at a time, every invocation taking
+    //    one cell a round: level 0 is the tile times BF_SLABS depth slabs of its rays' depth
+    //    range; each cell is enclosed over the box of its sub-tile's rays in its slab
+    //    (scene_box, the tile list's terms) and dropped when empty, marked inside (a depth
+    //    bound for its sub-tile: cells behind it are dropped) or, when ambiguous, split into
+    //    its 2 x 2 sub-tiles times 2 depth halves for the next level; the finest level's
+    //    surviving slabs are the rays' masks.
+    if (lid == 0u) {
+        wg_m = select(0u, BF_SLABS, any_live);
+    }
+    for (var k = lid; k < BF_SLABS; k += WG_SIZE) {
+        wg_q[k] = k;
+    }
+    bf_t0 = geo_f(0u, GEO_TLO);
+    bf_t1 = geo_f(0u, GEO_THI);
+    g_iters = 0u;
+    for (var l = 0u; l < BF_LEVELS; l += 1u) {
+        let n_cells = workgroupUniformLoad(&wg_m);
+        for (var base = 0u; base < n_cells; base += WG_SIZE) {
+            g_iters += 1u;
+            if (base + lid < n_cells) {
+                bf_classify(l, base + lid);
+            }
+        }
+        workgroupBarrier();
+        for (var base = 0u; base < n_cells; base += WG_SIZE) {
+            if (base + lid < n_cells) {
+                bf_split(l, base + lid);
+            }
+        }
+        workgroupBarrier();
+        if (lid == 0u && l + 1u < BF_LEVELS) {
+            wg_m = min(atomicLoad(&wg_qn[l + 1u]), bf_queue_cap(l + 1u));
+        }
+    }
+    if (g_iters > LOOP_BUDGET) {
+        g_flags |= FLAG_LOOP_BUDGET;
+    }
+
+    // 6. This ray's depth range: from the first surviving slab of its finest sub-tile that
+    //    its segment can reach to the first inside one that it enters (the crossing is there
+    //    at the latest), else to the last surviving one. Everything before it is proven
+    //    outside.
+    var ta = 0.0;
+    var tb = -1.0;
+    if (live) {
+        let nf = BF_SLABS << (BF_LEVELS - 1u);
+        let fs = (ly >> 1u) * (1u << (BF_LEVELS - 1u)) + (lx >> 1u);
+        let span = bf_t1 - bf_t0;
+        var kmin = 0u;
+        var kin = 0u;
+        var kmax = nf - 1u;
+        if (span > 0.0) {
+            // One slab of margin either side against rounding; an inside slab must hold tmin
+            // or lie behind it (checked below).
+            let a = floor((ray.tmin - bf_t0) / span * f32(nf));
+            let b = floor((ray.tmax - bf_t0) / span * f32(nf)) + 1.0;
+            kmin = u32(clamp(a - 1.0, 0.0, f32(nf - 1u)));
+            kin = u32(clamp(a, 0.0, f32(nf - 1u)));
+            kmax = u32(clamp(b, 0.0, f32(nf - 1u)));
+        }
+        var first = NONE;
+        var last = NONE;
+        var first_in = NONE;
+        for (var w = 0u; w < BF_MASK_WORDS; w += 1u) {
+            let lo = w * 32u;
+            var m = 0xffffffffu;
+            if (kmin > lo) {
+                m &= select(0u, 0xffffffffu << (kmin - lo), kmin - lo < 32u);
+            }
+            if (kmax < lo + 31u) {
+                m &= select(0u, 0xffffffffu >> (lo + 31u - kmax), kmax >= lo);
+            }
+            let amb = atomicLoad(&wg_fine[fs * BF_MASK_WORDS + w]) & m;
+            let ins = atomicLoad(&wg_fine[FINE_INSIDE + fs * BF_MASK_WORDS + w]) & m;
+            let any = amb | ins;
+            var m_in = m;
+            if (kin > lo) {
+                m_in &= select(0u, 0xffffffffu << (kin - lo), kin - lo < 32u);
+            }
+            if (first == NONE && any != 0u) {
+                first = lo + firstTrailingBit(any);
+            }
+            if (any != 0u) {
+                last = lo + firstLeadingBit(any);
+            }
+            if (first_in == NONE && (ins & m_in) != 0u) {
+                first_in = lo + firstTrailingBit(ins & m_in);
+            }
+        }
+        if (first_in != NONE && slab_t(first_in + 1u, nf) < ray.tmin) {
+            first_in = NONE;     // rounding put it before the ray's entry
+        }
+        if (first != NONE) {
+            let end = select(last, first_in, first_in != NONE);
+            ta = max(ray.tmin, slab_t(first, nf));
+            tb = min(ray.tmax, slab_t(end + 1u, nf));
+        }
+    }
+    let traced = live && ta <= tb;
+
+    // 7. This ray's own cull: which listed perturbations can be positive on its depth range.
     // (ray_mask starts zeroed, as every private variable does.)
-    if (live && !overflow) {
-        let w = 0.5 * (ray.tmax - ray.tmin);
-        let xc = ray.o + (ray.tmin + w) * ray.d;
+    if (traced && !overflow && g_len > 0u) {
+        let w = 0.5 * (tb - ta);
+        let xc = ray.o + (ta + w) * ray.d;
         for (var k = 0u; k < g_len; k += 1u) {
             if (reaches_ray(tile_list[k], xc, ray.d, w)) {
                 ray_mask[k >> 5u] |= 1u << (k & 31u);
@@ -490,7 +823,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         g_terms += g_len;
     }
 
-    // 6. Trace, shade, write.
+    // 8. Trace, shade, write.
     if (inside) {
         var nan_bits = 0x7fc00000u;
         let nan = bitcast<f32>(nan_bits);
@@ -498,9 +831,9 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         var normal = vec3<f32>(nan);
         var rgba = params.counts.w;
         var hit_px = false;
-        if (live) {
+        if (traced) {
             g_iters = 0u;
-            let hit = trace(ray);
+            let hit = trace(ray, ta, tb);
             if (g_iters > TRACE_BUDGET) {
                 g_flags |= FLAG_LOOP_BUDGET;
             }
@@ -548,7 +881,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         atomicOr(&wg_sum[GROUP_FLAGS], g_flags);
     }
 
-    // 7. The workgroup's record: its pixels' counters summed (no loop: it must be written
+    // 9. The workgroup's record: its pixels' counters summed (no loop: it must be written
     //    whole even where a loop cap has cut loops short).
     workgroupBarrier();
     if (lid == 0u) {
