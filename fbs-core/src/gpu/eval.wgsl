@@ -143,16 +143,19 @@ fn lower_bound(key: u32) -> u32 {
 
 // Where object o's perturbations lie: positions in the tile list, or (when the tile list
 // overflowed) global indices.
+// (One exit, no early returns, as everywhere in the kernel.)
 fn obj_range(o: u32) -> vec2<u32> {
     let first = objects[o].first;
     let end = first + objects[o].count;
-    if (g_overflow) {
-        return vec2<u32>(first, end);
+    var r = vec2<u32>(first, end);
+    if (!g_overflow) {
+        if (o < TILE_OBJECTS) {
+            r = tile_ranges[o];
+        } else {
+            r = vec2<u32>(lower_bound(first), lower_bound(end));
+        }
     }
-    if (o < TILE_OBJECTS) {
-        return tile_ranges[o];
-    }
-    return vec2<u32>(lower_bound(first), lower_bound(end));
+    return r;
 }
 
 // Word w of the ray mask, restricted to positions [lo, hi) (w within them).

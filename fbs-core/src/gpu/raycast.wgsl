@@ -247,7 +247,8 @@ struct Hit {
 }
 
 // The first root of F on [ta, tb], given F < 0 on [tmin, ta] (everything before was
-// rejected or passed over); -1 if none. The segments are the binary subdivision of [ta, tb]
+// rejected or passed over); -1 if none. The segment holding it is found first and refined
+// after the walk's loop, not inside it. The segments are the binary subdivision of [ta, tb]
 // (segment j of level k), walked depth first and front to back without a stack: after a
 // segment that is not split comes its right sibling, or that of its nearest ancestor that is
 // a left child. Each segment is enclosed term by term (scene_seg) and rejected when its value
@@ -259,10 +260,15 @@ fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
     var k = 0u;
     var j = 0u;
     var t_hit = -1.0;
+    // The segment [b0, b1] holding the root, F(b1) = f1 >= 0, once found.
+    var found = false;
+    var b0 = 0.0;
+    var b1 = 0.0;
+    var f1 = 0.0;
     var more = true;
     let span = tb - ta;
     let leaf = max(params.bmin.w, 4.0e-7 * max(1.0, abs(ray.tmax)));
-    while (more && t_hit < 0.0) {
+    while (more && t_hit < 0.0 && !found) {
         g_iters += 1u;
         // Both ends from (j, k) alone, so that neighbours share their ends exactly.
         let n = f32(1u << k);
@@ -287,14 +293,12 @@ fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
             if (full && e.z <= 0.0 && 2.0 * w > leaf) {
                 g_flags |= FLAG_STACK_FULL;
             }
-            let f1 = value_at(ray, t1);
-            if (f1 >= 0.0) {
-                let f0 = value_at(ray, t0);
-                if (f0 >= 0.0) {
-                    t_hit = t0;
-                } else {
-                    t_hit = refine(ray, t0, t1, f0, f1);
-                }
+            let v1 = value_at(ray, t1);
+            if (v1 >= 0.0) {
+                found = true;
+                b0 = t0;
+                b1 = t1;
+                f1 = v1;
             }
         } else {
             split = true;
@@ -307,6 +311,14 @@ fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
             j = (j + 1u) >> up;
             k -= up;
             more = k > 0u;
+        }
+    }
+    if (found) {
+        let f0 = value_at(ray, b0);
+        if (f0 >= 0.0) {
+            t_hit = b0;
+        } else {
+            t_hit = refine(ray, b0, b1, f0, f1);
         }
     }
     return t_hit;
@@ -353,16 +365,18 @@ fn loop_cap_hit() -> bool {
 
 // The pixel pass's breadth-first subdivision of its tile (see fbs_core::gpu). Sub-tiles of
 // level L (0: the tile, 1: 4 x 4 pixels, 2: 2 x 2 pixels) are numbered level by level
-// (BF_SUBTILES in all; sub_index); each has the ranges of its live rays (wg_geo, BF_GEO words
-// a sub-tile, as order-preserving bits: origin min xyz, max xyz, direction min xyz, max xyz,
-// min tmin, max tmax, max tmin) and a depth bound (wg_bound: the end of its nearest slab
+// (BF_SUBTILES in all; sub_index); each has the ranges of its live rays (wg_geof, BF_GEO
+// values a sub-tile: origin min xyz, max xyz, direction min xyz, max xyz, min tmin, max tmax,
+// max tmin; gathered with atomics on order-preserving bits for the finest sub-tiles, wg_geo,
+// and combined from those for the others) and a depth bound (wg_bound: the end of its nearest slab
 // proven inside that every ray of it enters before, as bits; all ones: none). The cells of
 // level L are its sub-tiles times BF_SLABS << L depth slabs of the tile's depth range; the
 // queue (wg_q, level L from bf_queue_at(L)) holds a level's cells as slab | sub-tile << 8,
 // with the cell's class in the top two bits once classified. The finest sub-tiles' slabs that
 // survive are bit masks, BF_MASK_WORDS words each: ambiguous (wg_fine from 0), inside (from
 // BF_SUBTILES_FINE * BF_MASK_WORDS).
-var<workgroup> wg_geo: array<atomic<u32>, BF_SUBTILES * BF_GEO>;
+var<workgroup> wg_geo: array<atomic<u32>, BF_SUBTILES_FINE * BF_GEO>;
+var<workgroup> wg_geof: array<f32, BF_SUBTILES * BF_GEO>;
 var<workgroup> wg_bound: array<atomic<u32>, BF_SUBTILES>;
 var<workgroup> wg_q: array<u32, BF_QUEUE>;
 var<workgroup> wg_qn: array<atomic<u32>, BF_LEVELS>;
@@ -406,10 +420,8 @@ fn slab_t(k: u32, n: u32) -> f32 {
 }
 
 fn bf_reset(lid: u32) {
-    for (var k = lid; k < BF_SUBTILES * BF_GEO; k += WG_SIZE) {
-        let w = k % BF_GEO;
-        let is_min = (w < 3u) || (w >= 6u && w < 9u) || w == GEO_TLO;
-        atomicStore(&wg_geo[k], select(0u, 0xffffffffu, is_min));
+    for (var k = lid; k < BF_SUBTILES_FINE * BF_GEO; k += WG_SIZE) {
+        atomicStore(&wg_geo[k], select(0u, 0xffffffffu, geo_is_min(k % BF_GEO)));
     }
     for (var k = lid; k < BF_SUBTILES; k += WG_SIZE) {
         atomicStore(&wg_bound[k], 0xffffffffu);
@@ -422,7 +434,12 @@ fn bf_reset(lid: u32) {
     }
 }
 
-// Add a live ray to sub-tile g's ranges.
+// Whether word w of a sub-tile's ranges is a minimum.
+fn geo_is_min(w: u32) -> bool {
+    return (w < 3u) || (w >= 6u && w < 9u) || w == GEO_TLO;
+}
+
+// Add a live ray to finest sub-tile g's ranges.
 fn geo_add(g: u32, ray: Ray) {
     let b = g * BF_GEO;
     for (var k = 0u; k < 3u; k += 1u) {
@@ -436,8 +453,33 @@ fn geo_add(g: u32, ray: Ray) {
     atomicMax(&wg_geo[b + GEO_TMINMAX], order_bits(ray.tmin));
 }
 
+// Invocation lid < BF_SUBTILES: sub-tile lid's ranges, from the finest sub-tiles under it.
+fn geo_combine(lid: u32) {
+    var l = 2u;
+    if (lid == 0u) {
+        l = 0u;
+    } else if (lid < 5u) {
+        l = 1u;
+    }
+    let s = lid - sub_index(l, 0u, 0u);
+    let sx = s % (1u << l);
+    let sy = s >> l;
+    let m = 1u << (BF_LEVELS - 1u - l);
+    let across = 1u << (BF_LEVELS - 1u);
+    for (var w = 0u; w < BF_GEO; w += 1u) {
+        let is_min = geo_is_min(w);
+        var acc = select(0u, 0xffffffffu, is_min);
+        for (var c = 0u; c < m * m; c += 1u) {
+            let f = (sy * m + c / m) * across + sx * m + c % m;
+            let v = atomicLoad(&wg_geo[f * BF_GEO + w]);
+            acc = select(max(acc, v), min(acc, v), is_min);
+        }
+        wg_geof[lid * BF_GEO + w] = unorder_bits(acc);
+    }
+}
+
 fn geo_f(g: u32, w: u32) -> f32 {
-    return unorder_bits(atomicLoad(&wg_geo[g * BF_GEO + w]));
+    return wg_geof[g * BF_GEO + w];
 }
 
 fn geo_v(g: u32, w: u32) -> vec3<f32> {
@@ -474,10 +516,10 @@ fn bf_classify(l: u32, q: u32) {
     let ta = slab_t(k, n);
     let tb = slab_t(k + 1u, n);
     var cls = CELL_EMPTY;
-    let live = atomicLoad(&wg_geo[g * BF_GEO + GEO_TLO]) != 0xffffffffu;
     let tlo = geo_f(g, GEO_TLO);
     let thi = geo_f(g, GEO_THI);
-    if (live && ta <= thi && tb >= tlo) {
+    // (No live ray: the ranges are NaN, and every comparison is false.)
+    if (tlo <= thi && ta <= thi && tb >= tlo) {
         // The rays' points o + t d, t in the slab (within the rays' own segments).
         let u0 = max(ta, tlo);
         let u1 = min(tb, thi);
@@ -600,11 +642,12 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let ly = lid / WG_X;
     if (live) {
         grow_box(ray);
-        for (var l = 0u; l < BF_LEVELS; l += 1u) {
-            geo_add(sub_index(l, lx >> (BF_LEVELS - l), ly >> (BF_LEVELS - l)), ray);
-        }
+        geo_add((ly >> 1u) * (1u << (BF_LEVELS - 1u)) + (lx >> 1u), ray);
     }
     workgroupBarrier();
+    if (lid < BF_SUBTILES) {
+        geo_combine(lid);
+    }
 
     // 2. Cull the coarse tile's list (or, when it overflowed, every perturbation) against
     //    the cell (Taylor bound about its centre).
