@@ -54,8 +54,9 @@
 //!    for the whole workgroup. A level-`l` cell is a sub-tile of [`WORKGROUP_X`] >> `l`
 //!    pixels across (down to 2 × 2 pixels, [`BF_LEVELS`] levels) times one of
 //!    [`BF_SLABS`] << `l` depth slabs of the tile's rays' depth range; its box holds the
-//!    points of the sub-tile's rays in the slab (the rays' origin and direction ranges,
-//!    gathered by each invocation into the sub-tiles holding its pixel). Its enclosure is
+//!    points of the sub-tile's rays in the slab (the ranges of the rays' origins, directions
+//!    and depths over the sub-tile, from the rays each invocation left in workgroup memory).
+//!    Its enclosure is
 //!    the box analogue of the segments' below: each term of the tile list enclosed over the
 //!    box as in the tile cull, a perturbation through the monotonicity of `max(Q, 0)³`, the
 //!    set-operation program on the interval ends. A cell whose enclosure is below zero is
@@ -152,8 +153,8 @@ pub const BF_QUEUE2: u32 = 512;
 pub const BF_SUBTILES: u32 = (4u32.pow(BF_LEVELS) - 1) / 3;
 /// Sub-tiles of the finest level.
 pub const BF_SUBTILES_FINE: u32 = 4u32.pow(BF_LEVELS - 1);
-/// Words of a sub-tile's ray ranges (origin, direction, depths).
-pub const BF_GEO: u32 = 15;
+/// Vectors of a sub-tile's ray ranges (origin, direction, depths).
+pub const BF_GEO: u32 = 4;
 /// Words of a finest sub-tile's slab mask.
 pub const BF_MASK_WORDS: u32 = (BF_SLABS << (BF_LEVELS - 1)) / 32;
 /// Perturbations a tile keeps in workgroup memory (a power of two, for the bitonic sort).
@@ -387,6 +388,13 @@ mod tests {
             assert!(BF_SLABS << (BF_LEVELS - 1) <= 256 && BF_SUBTILES_FINE <= 256);
             assert!(BF_SLABS <= WORKGROUP_SIZE && BF_SLABS.is_power_of_two());
             assert!(BF_QUEUE1 == 8 * BF_SLABS && BF_QUEUE2 % 8 == 0);
+            // The cells' classes of one level fit two bits a round in one word; the queue
+            // holds the rays (two vectors, eight words, a pixel) before the levels start.
+            assert!(
+                BF_QUEUE1.div_ceil(WORKGROUP_SIZE) <= 16
+                    && BF_QUEUE2.div_ceil(WORKGROUP_SIZE) <= 16
+            );
+            assert!(BF_SLABS + BF_QUEUE1 + BF_QUEUE2 >= 8 * WORKGROUP_SIZE);
             assert!(BF_MASK_WORDS * 32 == BF_SLABS << (BF_LEVELS - 1));
             assert!(BF_LEVELS == 3);
         }

@@ -365,33 +365,30 @@ fn loop_cap_hit() -> bool {
 
 // The pixel pass's breadth-first subdivision of its tile (see fbs_core::gpu). Sub-tiles of
 // level L (0: the tile, 1: 4 x 4 pixels, 2: 2 x 2 pixels) are numbered level by level
-// (BF_SUBTILES in all; sub_index); each has the ranges of its live rays (wg_geof, BF_GEO
-// values a sub-tile: origin min xyz, max xyz, direction min xyz, max xyz, min tmin, max tmax,
-// max tmin; gathered with atomics on order-preserving bits for the finest sub-tiles, wg_geo,
-// and combined from those for the others) and a depth bound (wg_bound: the end of its nearest slab
-// proven inside that every ray of it enters before, as bits; all ones: none). The cells of
-// level L are its sub-tiles times BF_SLABS << L depth slabs of the tile's depth range; the
-// queue (wg_q, level L from bf_queue_at(L)) holds a level's cells as slab | sub-tile << 8,
-// with the cell's class in the top two bits once classified. The finest sub-tiles' slabs that
-// survive are bit masks, BF_MASK_WORDS words each: ambiguous (wg_fine from 0), inside (from
-// BF_SUBTILES_FINE * BF_MASK_WORDS).
-var<workgroup> wg_geo: array<atomic<u32>, BF_SUBTILES_FINE * BF_GEO>;
-var<workgroup> wg_geof: array<f32, BF_SUBTILES * BF_GEO>;
+// (BF_SUBTILES in all; sub_index); each has the ranges of its live rays (wg_geo, BF_GEO
+// vectors a sub-tile: origin min and min tmin, origin max and max tmax, direction min and
+// max tmin, direction max; NaN where no ray of it is live) and a depth bound (wg_bound: the
+// end of its nearest slab proven inside that every ray of it enters before, as
+// order-preserving bits; all ones: none). The cells of level L are its sub-tiles times
+// BF_SLABS << L depth slabs of the tile's depth range; the queue (wg_q, four cells a vector,
+// level L from bf_queue_at(L)) holds a level's cells as slab | sub-tile << 8; before the
+// levels, it holds the rays (two vectors an invocation) from which wg_geo is made. The
+// finest sub-tiles' surviving slabs are bit masks, BF_MASK_WORDS words each: ambiguous
+// (wg_fine from 0), inside (from FINE_INSIDE). Workgroup memory is kept to few elements and
+// vectors: a device without zero-initialised workgroup memory zeroes each element.
+var<workgroup> wg_geo: array<vec4<f32>, BF_SUBTILES * BF_GEO>;
 var<workgroup> wg_bound: array<atomic<u32>, BF_SUBTILES>;
-var<workgroup> wg_q: array<u32, BF_QUEUE>;
+var<workgroup> wg_q: array<vec4<u32>, BF_QUEUE / 4u>;
 var<workgroup> wg_qn: array<atomic<u32>, BF_LEVELS>;
 var<workgroup> wg_fine: array<atomic<u32>, 2u * BF_SUBTILES_FINE * BF_MASK_WORDS>;
 var<workgroup> wg_m: u32;
 
-const GEO_TLO: u32 = 12u;
-const GEO_THI: u32 = 13u;
-const GEO_TMINMAX: u32 = 14u;
 const CELL_EMPTY: u32 = 0u;
 const CELL_AMBIGUOUS: u32 = 1u;
 const CELL_INSIDE: u32 = 2u;
 const FINE_INSIDE: u32 = BF_SUBTILES_FINE * BF_MASK_WORDS;
 
-// The tile's depth range (the L0 sub-tile's min tmin and max tmax), read once.
+// The tile's depth range (the level-0 sub-tile's min tmin and max tmax), read once.
 var<private> bf_t0: f32;
 var<private> bf_t1: f32;
 
@@ -400,13 +397,17 @@ fn sub_index(l: u32, sx: u32, sy: u32) -> u32 {
     return ((1u << (2u * l)) - 1u) / 3u + sy * (1u << l) + sx;
 }
 
-// Where level L's cells start in wg_q, and how many it holds.
+// Where level L's cells start in wg_q (in cells, a multiple of 8), and how many it holds.
 fn bf_queue_at(l: u32) -> u32 {
-    return select(select(0u, BF_SLABS, l >= 1u) + select(0u, BF_QUEUE1, l >= 2u), 0u, l == 0u);
+    return select(0u, BF_SLABS, l >= 1u) + select(0u, BF_QUEUE1, l >= 2u);
 }
 
 fn bf_queue_cap(l: u32) -> u32 {
     return select(select(BF_QUEUE2, BF_QUEUE1, l == 1u), BF_SLABS, l == 0u);
+}
+
+fn bf_cell(q: u32) -> u32 {
+    return wg_q[q >> 2u][q & 3u];
 }
 
 // Start of slab k of n (a power of two times BF_SLABS) of the tile's depth range; the same
@@ -420,9 +421,6 @@ fn slab_t(k: u32, n: u32) -> f32 {
 }
 
 fn bf_reset(lid: u32) {
-    for (var k = lid; k < BF_SUBTILES_FINE * BF_GEO; k += WG_SIZE) {
-        atomicStore(&wg_geo[k], select(0u, 0xffffffffu, geo_is_min(k % BF_GEO)));
-    }
     for (var k = lid; k < BF_SUBTILES; k += WG_SIZE) {
         atomicStore(&wg_bound[k], 0xffffffffu);
     }
@@ -434,26 +432,8 @@ fn bf_reset(lid: u32) {
     }
 }
 
-// Whether word w of a sub-tile's ranges is a minimum.
-fn geo_is_min(w: u32) -> bool {
-    return (w < 3u) || (w >= 6u && w < 9u) || w == GEO_TLO;
-}
-
-// Add a live ray to finest sub-tile g's ranges.
-fn geo_add(g: u32, ray: Ray) {
-    let b = g * BF_GEO;
-    for (var k = 0u; k < 3u; k += 1u) {
-        atomicMin(&wg_geo[b + k], order_bits(ray.o[k]));
-        atomicMax(&wg_geo[b + 3u + k], order_bits(ray.o[k]));
-        atomicMin(&wg_geo[b + 6u + k], order_bits(ray.d[k]));
-        atomicMax(&wg_geo[b + 9u + k], order_bits(ray.d[k]));
-    }
-    atomicMin(&wg_geo[b + GEO_TLO], order_bits(ray.tmin));
-    atomicMax(&wg_geo[b + GEO_THI], order_bits(ray.tmax));
-    atomicMax(&wg_geo[b + GEO_TMINMAX], order_bits(ray.tmin));
-}
-
-// Invocation lid < BF_SUBTILES: sub-tile lid's ranges, from the finest sub-tiles under it.
+// Invocation lid < BF_SUBTILES: sub-tile lid's ranges, from the rays of its pixels (in wg_q,
+// a dead ray with tmin > tmax).
 fn geo_combine(lid: u32) {
     var l = 2u;
     if (lid == 0u) {
@@ -462,28 +442,41 @@ fn geo_combine(lid: u32) {
         l = 1u;
     }
     let s = lid - sub_index(l, 0u, 0u);
-    let sx = s % (1u << l);
-    let sy = s >> l;
-    let m = 1u << (BF_LEVELS - 1u - l);
-    let across = 1u << (BF_LEVELS - 1u);
-    for (var w = 0u; w < BF_GEO; w += 1u) {
-        let is_min = geo_is_min(w);
-        var acc = select(0u, 0xffffffffu, is_min);
-        for (var c = 0u; c < m * m; c += 1u) {
-            let f = (sy * m + c / m) * across + sx * m + c % m;
-            let v = atomicLoad(&wg_geo[f * BF_GEO + w]);
-            acc = select(max(acc, v), min(acc, v), is_min);
+    let side = WG_X >> l;
+    let x0 = (s % (1u << l)) * side;
+    let y0 = (s >> l) * side;
+    var lo = vec4<f32>(3.0e38);
+    var hi = vec4<f32>(-3.0e38);
+    var dlo = vec3<f32>(3.0e38);
+    var dhi = vec3<f32>(-3.0e38);
+    var tminmax = -3.0e38;
+    var live = false;
+    for (var p = 0u; p < side * side; p += 1u) {
+        let i = (y0 + p / side) * WG_X + x0 + p % side;
+        let a = bitcast<vec4<f32>>(wg_q[2u * i]);       // origin, tmin
+        let b = bitcast<vec4<f32>>(wg_q[2u * i + 1u]);  // direction, tmax
+        if (a.w <= b.w) {
+            live = true;
+            lo = min(lo, a);
+            hi = max(hi, vec4<f32>(a.xyz, b.w));
+            dlo = min(dlo, b.xyz);
+            dhi = max(dhi, b.xyz);
+            tminmax = max(tminmax, a.w);
         }
-        wg_geof[lid * BF_GEO + w] = unorder_bits(acc);
     }
-}
-
-fn geo_f(g: u32, w: u32) -> f32 {
-    return wg_geof[g * BF_GEO + w];
-}
-
-fn geo_v(g: u32, w: u32) -> vec3<f32> {
-    return vec3<f32>(geo_f(g, w), geo_f(g, w + 1u), geo_f(g, w + 2u));
+    let nan = bitcast<f32>(0x7fc00000u);
+    let g = lid * BF_GEO;
+    if (live) {
+        wg_geo[g] = lo;
+        wg_geo[g + 1u] = hi;
+        wg_geo[g + 2u] = vec4<f32>(dlo, tminmax);
+        wg_geo[g + 3u] = vec4<f32>(dhi, 0.0);
+    } else {
+        wg_geo[g] = vec4<f32>(nan);
+        wg_geo[g + 1u] = vec4<f32>(nan);
+        wg_geo[g + 2u] = vec4<f32>(nan);
+        wg_geo[g + 3u] = vec4<f32>(nan);
+    }
 }
 
 // Mark the finest sub-tiles' slabs under cell (level l, sub-tile s, slab k) in the mask at
@@ -496,19 +489,16 @@ fn mark_fine(l: u32, s: u32, k: u32, at: u32) {
     let bits = ((1u << m) - 1u) << (k0 & 31u);
     let word = k0 >> 5u;
     let across = 1u << (BF_LEVELS - 1u);
-    for (var b = 0u; b < m; b += 1u) {
-        for (var a = 0u; a < m; a += 1u) {
-            let f = (sy * m + b) * across + sx * m + a;
-            atomicOr(&wg_fine[at + f * BF_MASK_WORDS + word], bits);
-        }
+    for (var c = 0u; c < m * m; c += 1u) {
+        let f = (sy * m + c / m) * across + sx * m + c % m;
+        atomicOr(&wg_fine[at + f * BF_MASK_WORDS + word], bits);
     }
 }
 
-// Classify cell q of level l (one cell test where any of its sub-tile's rays reach its
+// The class of cell q of level l (one cell test where any of its sub-tile's rays reach its
 // slab): empty, inside (recording the sub-tile's depth bound) or ambiguous.
-fn bf_classify(l: u32, q: u32) {
-    let at = bf_queue_at(l) + q;
-    let e = wg_q[at];
+fn bf_classify(l: u32, q: u32) -> u32 {
+    let e = bf_cell(bf_queue_at(l) + q);
     let k = e & 0xffu;
     let s = (e >> 8u) & 0xffu;
     let g = sub_index(l, s % (1u << l), s >> l);
@@ -516,21 +506,24 @@ fn bf_classify(l: u32, q: u32) {
     let ta = slab_t(k, n);
     let tb = slab_t(k + 1u, n);
     var cls = CELL_EMPTY;
-    let tlo = geo_f(g, GEO_TLO);
-    let thi = geo_f(g, GEO_THI);
+    let olo = wg_geo[g * BF_GEO];
+    let ohi = wg_geo[g * BF_GEO + 1u];
+    let dmin4 = wg_geo[g * BF_GEO + 2u];
+    let dmax = wg_geo[g * BF_GEO + 3u].xyz;
+    let tlo = olo.w;
+    let thi = ohi.w;
     // (No live ray: the ranges are NaN, and every comparison is false.)
     if (tlo <= thi && ta <= thi && tb >= tlo) {
         // The rays' points o + t d, t in the slab (within the rays' own segments).
         let u0 = max(ta, tlo);
         let u1 = min(tb, thi);
-        let dmin = geo_v(g, 6u);
-        let dmax = geo_v(g, 9u);
+        let dmin = dmin4.xyz;
         let p0 = min(u0 * dmin, u0 * dmax);
         let p1 = min(u1 * dmin, u1 * dmax);
         let q0 = max(u0 * dmin, u0 * dmax);
         let q1 = max(u1 * dmin, u1 * dmax);
-        let lo = geo_v(g, 0u) + min(p0, p1);
-        let hi = geo_v(g, 3u) + max(q0, q1);
+        let lo = olo.xyz + min(p0, p1);
+        let hi = ohi.xyz + max(q0, q1);
         let c = 0.5 * (lo + hi);
         // Widened by a little more than the rounding of the points evaluated later.
         let h = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
@@ -539,23 +532,22 @@ fn bf_classify(l: u32, q: u32) {
             cls = CELL_EMPTY;
         } else if (r.x > 0.0) {
             cls = CELL_INSIDE;
-            if (tb >= geo_f(g, GEO_TMINMAX)) {
+            if (tb >= dmin4.w) {
                 atomicMin(&wg_bound[g], order_bits(tb));
             }
         } else {
             cls = CELL_AMBIGUOUS;
         }
     }
-    wg_q[at] = e | (cls << 30u);
+    return cls;
 }
 
-// After a level's classification: an inside cell marks its finest slabs inside; an ambiguous
-// cell not behind a depth bound of its sub-tile or of one above it goes to the next level as
-// its 2 x 2 sub-tiles times 2 depth halves, or, at the finest level or when the next level's
-// queue is full, marks its finest slabs ambiguous.
-fn bf_split(l: u32, q: u32) {
-    let e = wg_q[bf_queue_at(l) + q];
-    let cls = e >> 30u;
+// After a level's classification (cls, of cell q): an inside cell marks its finest slabs
+// inside; an ambiguous cell not behind a depth bound of its sub-tile or of one above it goes
+// to the next level as its 2 x 2 sub-tiles times 2 depth halves, or, at the finest level or
+// when the next level's queue is full, marks its finest slabs ambiguous.
+fn bf_split(l: u32, q: u32, cls: u32) {
+    let e = bf_cell(bf_queue_at(l) + q);
     let k = e & 0xffu;
     let s = (e >> 8u) & 0xffu;
     let sx = s % (1u << l);
@@ -563,23 +555,27 @@ fn bf_split(l: u32, q: u32) {
     if (cls == CELL_INSIDE) {
         mark_fine(l, s, k, FINE_INSIDE);
     } else if (cls == CELL_AMBIGUOUS) {
-        let tb = order_bits(slab_t(k, BF_SLABS << l));
+        let ta = order_bits(slab_t(k, BF_SLABS << l));
         var behind = false;
         for (var u = 0u; u <= l; u += 1u) {
             let g = sub_index(u, sx >> (l - u), sy >> (l - u));
-            behind = behind || tb > atomicLoad(&wg_bound[g]);
+            behind = behind || ta > atomicLoad(&wg_bound[g]);
         }
         if (!behind) {
             var queued = false;
             if (l + 1u < BF_LEVELS) {
                 let slot = atomicAdd(&wg_qn[l + 1u], 8u);
                 if (slot + 8u <= bf_queue_cap(l + 1u)) {
-                    let base = bf_queue_at(l + 1u) + slot;
+                    // Children c = 0..7: x half c & 1, y half (c >> 1) & 1, depth half c >> 2.
                     let side = 2u << l;
-                    for (var c = 0u; c < 8u; c += 1u) {
-                        let cs = (2u * sy + ((c >> 1u) & 1u)) * side + 2u * sx + (c & 1u);
-                        wg_q[base + c] = (2u * k + (c >> 2u)) | (cs << 8u);
-                    }
+                    let r0 = (2u * sy) * side + 2u * sx;
+                    let r1 = r0 + side;
+                    let k0 = 2u * k;
+                    let v = (bf_queue_at(l + 1u) + slot) >> 2u;
+                    wg_q[v] = vec4<u32>(k0 | (r0 << 8u), k0 | ((r0 + 1u) << 8u), k0 | (r1 << 8u),
+                                        k0 | ((r1 + 1u) << 8u));
+                    wg_q[v + 1u] = vec4<u32>((k0 + 1u) | (r0 << 8u), (k0 + 1u) | ((r0 + 1u) << 8u),
+                                             (k0 + 1u) | (r1 << 8u), (k0 + 1u) | ((r1 + 1u) << 8u));
                     queued = true;
                 }
             }
@@ -640,9 +636,14 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let live = inside && ray.tmin <= ray.tmax;
     let lx = lid % WG_X;
     let ly = lid / WG_X;
+    // (The rays wait in the cells' queue, which is free until the levels start.)
     if (live) {
         grow_box(ray);
-        geo_add((ly >> 1u) * (1u << (BF_LEVELS - 1u)) + (lx >> 1u), ray);
+        wg_q[2u * lid] = bitcast<vec4<u32>>(vec4<f32>(ray.o, ray.tmin));
+        wg_q[2u * lid + 1u] = bitcast<vec4<u32>>(vec4<f32>(ray.d, ray.tmax));
+    } else {
+        wg_q[2u * lid] = bitcast<vec4<u32>>(vec4<f32>(0.0, 0.0, 0.0, 1.0));
+        wg_q[2u * lid + 1u] = bitcast<vec4<u32>>(vec4<f32>(0.0, 0.0, 0.0, -1.0));
     }
     workgroupBarrier();
     if (lid < BF_SUBTILES) {
@@ -761,25 +762,31 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     if (lid == 0u) {
         wg_m = select(0u, BF_SLABS, any_live);
     }
-    for (var k = lid; k < BF_SLABS; k += WG_SIZE) {
-        wg_q[k] = k;
+    if (lid < BF_SLABS / 4u) {
+        wg_q[lid] = vec4<u32>(4u * lid) + vec4<u32>(0u, 1u, 2u, 3u);
     }
-    bf_t0 = geo_f(0u, GEO_TLO);
-    bf_t1 = geo_f(0u, GEO_THI);
+    bf_t0 = wg_geo[0].w;
+    bf_t1 = wg_geo[1].w;
     g_iters = 0u;
     for (var l = 0u; l < BF_LEVELS; l += 1u) {
         let n_cells = workgroupUniformLoad(&wg_m);
+        // The classes of this invocation's cells, two bits a round (at most 8 rounds).
+        var classes = 0u;
+        var round = 0u;
         for (var base = 0u; base < n_cells; base += WG_SIZE) {
             g_iters += 1u;
             if (base + lid < n_cells) {
-                bf_classify(l, base + lid);
+                classes |= bf_classify(l, base + lid) << (2u * round);
             }
+            round += 1u;
         }
         workgroupBarrier();
+        round = 0u;
         for (var base = 0u; base < n_cells; base += WG_SIZE) {
             if (base + lid < n_cells) {
-                bf_split(l, base + lid);
+                bf_split(l, base + lid, (classes >> (2u * round)) & 3u);
             }
+            round += 1u;
         }
         workgroupBarrier();
         if (lid == 0u && l + 1u < BF_LEVELS) {
