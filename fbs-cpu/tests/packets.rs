@@ -1,8 +1,7 @@
 //! Ray packets (four rays at a time with AVX2, eight with AVX-512, `src/packet/`) against
 //! the scalar path: the same frames bit for bit — depth, normals, colours and the work
 //! counters — on the conformance scenes and the benchmark families, where packets apply
-//! (the cells of one object, under the orthographic camera, and that object's closed-form
-//! cells under the perspective camera) and where they do not, at every width
+//! (the cells of one object, under either camera) and where they do not, at every width
 //! this CPU runs. Each test says on the terminal which widths it ran; where the CPU lacks
 //! AVX-512 it says that the eight-lane packets were not run, and with `FBS_REQUIRE_AVX512`
 //! set it fails there (so a run on hardware with AVX-512 proves they ran).
@@ -139,5 +138,54 @@ fn conformance_scenes_render_the_same_bits_with_and_without_packets() {
     for case in fbs_tests::suite::cases() {
         let (scene, view) = (case.build)();
         assert_same(&widths, case.name, &scene, &view);
+    }
+}
+
+/// The perspective camera's packets (each lane its own direction, segment and entry face):
+/// the closed-form, monotone and searched cells of one object, the searches' rays that enter
+/// or leave the bounds inside a cell (searched alone), eyes inside and outside the bounds,
+/// and coarse depth precisions, where the searches hand rays to the scalar search.
+#[test]
+fn perspective_cells_render_the_same_bits_with_and_without_packets() {
+    use fbs_core::glam::DVec3;
+    use fbs_core::Camera;
+    let widths = widths("perspective_cells_render_the_same_bits_with_and_without_packets");
+    let cams = [
+        Camera::perspective(DVec3::new(0.0, 0.0, 3.0), DVec3::ZERO, DVec3::Y, 38.1),
+        Camera::perspective(DVec3::new(1.2, 0.9, 1.6), DVec3::ZERO, DVec3::Y, 60.0),
+        // The eye inside the bounds: the rays start there.
+        Camera::perspective(DVec3::new(0.1, 0.2, 0.95), DVec3::ZERO, DVec3::Y, 70.0),
+    ];
+    // A bumpy ball cut open by explicit bounds: rays that hit at their entry (the cut face)
+    // and segments that end inside a cell.
+    let mut cut = builtin::bumps(64);
+    cut.name = "bumps-64 cut open".into();
+    cut.bounds = Some(fbs_core::Aabb {
+        min: DVec3::new(-0.7, -0.6, -0.5),
+        max: DVec3::new(0.65, 0.7, 0.55),
+    });
+    for s in [
+        builtin::sphere(),
+        builtin::paper(16),
+        builtin::paper(256),
+        builtin::bumps(16),
+        builtin::bumps(64),
+        cut,
+    ] {
+        for (k, cam) in cams.iter().enumerate() {
+            for eps in [1e-5, 3e-3] {
+                let view = View {
+                    camera: *cam,
+                    epsilon: eps,
+                    ..View::new(120, 90)
+                };
+                assert_same(
+                    &widths,
+                    &format!("{} camera {k} eps {eps}", s.name),
+                    &s,
+                    &view,
+                );
+            }
+        }
     }
 }

@@ -39,18 +39,19 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
 
 /// The closed-form solve: no perturbation active (`shared.perts` empty).
 #[inline(always)]
-pub(super) fn plain_body<W: Wide>(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    let pv = lanes::<W>(p);
+pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    let pv = lanes::<W, P>(shared, p);
     let terms = along(shared.base, &pv);
     let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
     let linear = W::bits(linear);
     if linear != 0 {
         let (a, b, c) = (terms.a.to_lanes(), terms.b.to_lanes(), terms.c.to_lanes());
+        let (s0, s1) = (pv.s0.to_lanes(), pv.s1.to_lanes());
         let mut h = W::bits(hit);
         let mut ts = t.to_lanes();
         for k in 0..W::N {
             if linear >> k & 1 == 1 {
-                match crate::roots::first_nonnegative(a[k], b[k], c[k], p.s0, p.s1) {
+                match crate::roots::first_nonnegative(a[k], b[k], c[k], s0[k], s1[k]) {
                     Some(r) => {
                         h |= 1 << k;
                         ts[k] = r;
@@ -63,17 +64,21 @@ pub(super) fn plain_body<W: Wide>(shared: &Shared, p: &Packet, out: &mut Resolve
         t = W::from_lanes(&ts);
     }
     let nl = finish(shared, &pv, hit, t, out);
+    if pv.persp {
+        // The view differs per ray: the hits are shaded where they are written.
+        return;
+    }
     // Closed-form packets are mostly hits: shaded here.
     let albedo = shared.albedo.map(W::splat);
     shade(shared.shader, &albedo, &nl, &mut out.rgba);
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) fn plain_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    plain_body::<V4>(shared, p, out)
+pub(super) fn plain_avx2<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    plain_body::<V4, P>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) fn plain_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    plain_body::<V8>(shared, p, out)
+pub(super) fn plain_avx512<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    plain_body::<V8, P>(shared, p, out)
 }

@@ -22,9 +22,11 @@ pub(crate) fn search(
     p.pad();
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match simd.kind() {
-            Kind::Avx512 => search_avx512(shared, p, out, sc),
-            Kind::Avx2 => search_avx2(shared, p, out, sc),
+        match (simd.kind(), shared.rays.is_some()) {
+            (Kind::Avx512, false) => search_avx512::<false>(shared, p, out, sc),
+            (Kind::Avx512, true) => search_avx512::<true>(shared, p, out, sc),
+            (Kind::Avx2, false) => search_avx2::<false>(shared, p, out, sc),
+            (Kind::Avx2, true) => search_avx2::<true>(shared, p, out, sc),
         }
     }
 }
@@ -45,9 +47,11 @@ pub(crate) fn search_pair(
     p1.pad();
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match simd.kind() {
-            Kind::Avx512 => search2_avx512(shared, [p0, p1], out, sc),
-            Kind::Avx2 => search2_avx2(shared, [p0, p1], out, sc),
+        match (simd.kind(), shared.rays.is_some()) {
+            (Kind::Avx512, false) => search2_avx512::<false>(shared, [p0, p1], out, sc),
+            (Kind::Avx512, true) => search2_avx512::<true>(shared, [p0, p1], out, sc),
+            (Kind::Avx2, false) => search2_avx2::<false>(shared, [p0, p1], out, sc),
+            (Kind::Avx2, true) => search2_avx2::<true>(shared, [p0, p1], out, sc),
         }
     }
 }
@@ -61,11 +65,15 @@ pub(crate) fn resolve(simd: Simd, shared: &Shared, p: &mut Packet, out: &mut Res
     let plain = shared.perts.is_empty();
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match (simd.kind(), plain) {
-            (Kind::Avx512, true) => plain_avx512(shared, p, out),
-            (Kind::Avx512, false) => monotone_avx512(shared, p, out),
-            (Kind::Avx2, true) => plain_avx2(shared, p, out),
-            (Kind::Avx2, false) => monotone_avx2(shared, p, out),
+        match (simd.kind(), plain, shared.rays.is_some()) {
+            (Kind::Avx512, true, false) => plain_avx512::<false>(shared, p, out),
+            (Kind::Avx512, true, true) => plain_avx512::<true>(shared, p, out),
+            (Kind::Avx512, false, false) => monotone_avx512::<false>(shared, p, out),
+            (Kind::Avx512, false, true) => monotone_avx512::<true>(shared, p, out),
+            (Kind::Avx2, true, false) => plain_avx2::<false>(shared, p, out),
+            (Kind::Avx2, true, true) => plain_avx2::<true>(shared, p, out),
+            (Kind::Avx2, false, false) => monotone_avx2::<false>(shared, p, out),
+            (Kind::Avx2, false, true) => monotone_avx2::<true>(shared, p, out),
         }
     }
 }
@@ -91,9 +99,11 @@ pub(crate) fn resolve_pair(
     p1.pad();
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
-        match simd.kind() {
-            Kind::Avx512 => monotone2_avx512(shared, [p0, p1], [o0, o1]),
-            Kind::Avx2 => monotone2_avx2(shared, [p0, p1], [o0, o1]),
+        match (simd.kind(), shared.rays.is_some()) {
+            (Kind::Avx512, false) => monotone2_avx512::<false>(shared, [p0, p1], [o0, o1]),
+            (Kind::Avx512, true) => monotone2_avx512::<true>(shared, [p0, p1], [o0, o1]),
+            (Kind::Avx2, false) => monotone2_avx2::<false>(shared, [p0, p1], [o0, o1]),
+            (Kind::Avx2, true) => monotone2_avx2::<true>(shared, [p0, p1], [o0, o1]),
         }
     }
 }

@@ -5,7 +5,7 @@
 use fbs_core::shade::{AMBIENT, SPECULAR};
 
 use super::lanes::{Resolved, Shared, L, MAX_LANES};
-use super::terms::{q_eval, q_grad, DIR, PV};
+use super::terms::{q_eval, q_grad, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -16,37 +16,45 @@ use crate::shade::{powi_shininess, Shader};
 /// Hits waiting for their colour: the shading runs over full packets of hits (any path's,
 /// in any order) instead of over each solve's packet, whose lanes are often half empty (rays
 /// without a hit in the cell's depth range). Each lane's colour is the scalar shader's, bit
-/// for bit, so the frames do not depend on the grouping.
+/// for bit, so the frames do not depend on the grouping. Under the perspective camera (a
+/// shader without fixed half-vectors) each hit keeps its ray's direction, and the lights'
+/// half-vectors are formed per lane.
 pub(crate) struct ShadeQueue {
     n: usize,
     cap: usize,
     simd: Simd,
+    /// The view differs per ray (the perspective camera).
+    per_ray: bool,
     fi: [usize; MAX_LANES],
     normal: [L; 3],
     albedo: [L; 3],
+    dir: [L; 3],
 }
 
 impl ShadeQueue {
-    /// An empty queue for packets of `simd`.
-    pub fn new(simd: Simd) -> Self {
+    /// An empty queue for packets of `simd`, for `shader`'s view.
+    pub fn new(simd: Simd, shader: &Shader) -> Self {
         ShadeQueue {
             n: 0,
             cap: simd.lanes(),
             simd,
+            per_ray: !shader.fixed(),
             fi: [0; MAX_LANES],
             normal: [[0.0; MAX_LANES]; 3],
             albedo: [[0.0; MAX_LANES]; 3],
+            dir: [[0.0; MAX_LANES]; 3],
         }
     }
 
-    /// Queue frame pixel `fi` (its depth and normal already written) with its unit normal
-    /// and albedo; a full queue is shaded into `out` first.
+    /// Queue frame pixel `fi` (its depth and normal already written) with its unit normal,
+    /// albedo and ray direction; a full queue is shaded into `out` first.
     #[inline]
     pub fn push(
         &mut self,
         fi: usize,
         normal: [f64; 3],
         albedo: [f64; 3],
+        dir: [f64; 3],
         shader: &Shader,
         out: &FrameWriter,
     ) {
@@ -55,6 +63,11 @@ impl ShadeQueue {
         for j in 0..3 {
             self.normal[j][k] = normal[j];
             self.albedo[j][k] = albedo[j];
+        }
+        if self.per_ray {
+            for j in 0..3 {
+                self.dir[j][k] = dir[j];
+            }
         }
         self.n += 1;
         if self.n == self.cap {
@@ -67,19 +80,21 @@ impl ShadeQueue {
         if self.n == 0 {
             return;
         }
-        debug_assert!(shader.fixed());
+        debug_assert_eq!(shader.fixed(), !self.per_ray);
         for k in self.n..MAX_LANES {
             for j in 0..3 {
                 self.normal[j][k] = self.normal[j][0];
                 self.albedo[j][k] = self.albedo[j][0];
+                self.dir[j][k] = self.dir[j][0];
             }
         }
         let mut rgba = [[0u8; 4]; MAX_LANES];
+        let dir = self.per_ray.then_some(&self.dir);
         // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
         unsafe {
             match self.simd.kind() {
-                Kind::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, &mut rgba),
-                Kind::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, &mut rgba),
+                Kind::Avx512 => shade_avx512(shader, &self.normal, &self.albedo, dir, &mut rgba),
+                Kind::Avx2 => shade_avx2(shader, &self.normal, &self.albedo, dir, &mut rgba),
             }
         }
         for (&fi, &c) in self.fi.iter().zip(&rgba).take(self.n) {
@@ -89,17 +104,22 @@ impl ShadeQueue {
     }
 }
 
-/// [`shade`] of lanes given as columns.
+/// [`shade`] of lanes given as columns (`dir`: the rays' directions where the view differs per
+/// ray, [`shade_per_ray`]).
 #[inline(always)]
 pub(super) fn shade_columns<W: Wide>(
     shader: &Shader,
     n: &[L; 3],
     albedo: &[L; 3],
+    dir: Option<&[L; 3]>,
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
     let n = n.each_ref().map(W::from_lanes);
     let a = albedo.each_ref().map(W::from_lanes);
-    shade(shader, &a, &n, out)
+    match dir {
+        None => shade(shader, &a, &n, out),
+        Some(d) => shade_per_ray(shader, &a, &n, &d.each_ref().map(W::from_lanes), out),
+    }
 }
 
 #[target_feature(enable = "avx2")]
@@ -107,9 +127,10 @@ pub(super) fn shade_avx2(
     shader: &Shader,
     n: &[L; 3],
     albedo: &[L; 3],
+    dir: Option<&[L; 3]>,
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
-    shade_columns::<V4>(shader, n, albedo, out)
+    shade_columns::<V4>(shader, n, albedo, dir, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
@@ -117,9 +138,10 @@ pub(super) fn shade_avx512(
     shader: &Shader,
     n: &[L; 3],
     albedo: &[L; 3],
+    dir: Option<&[L; 3]>,
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
-    shade_columns::<V8>(shader, n, albedo, out)
+    shade_columns::<V8>(shader, n, albedo, dir, out)
 }
 
 /// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]; the colours come from a
@@ -134,9 +156,9 @@ pub(super) fn finish<W: Wide>(
     out: &mut Resolved,
 ) -> [W; 3] {
     let zero = W::splat(0.0);
-    let px = p.x + t * W::splat(DIR[0]);
-    let py = p.y + t * W::splat(DIR[1]);
-    let pz = p.z + t * W::splat(DIR[2]);
+    let px = p.x + t * p.d[0];
+    let py = p.y + t * p.d[1];
+    let pz = p.z + t * p.d[2];
     let mut g = q_grad(shared.base, px, py, pz);
     for pt in shared.perts {
         let (v, h) = match &pt.iso {
@@ -162,12 +184,12 @@ pub(super) fn finish<W: Wide>(
     }
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
-    let entry = t.le(W::splat(shared.tmin));
+    let entry = t.le(p.tmin);
     let k = W::splat(-1.0) / len;
     let mut nl = [zero; 3];
     for j in 0..3 {
         let nv = g[j] * k;
-        let fallback = W::select(entry, W::splat(shared.entry_normal[j]), W::splat(-DIR[j]));
+        let fallback = W::select(entry, p.entry[j], p.d[j].neg());
         nl[j] = W::select(ok & !entry, nv, fallback);
         out.n[j] = nl[j].to_lanes();
     }
@@ -186,6 +208,33 @@ pub(super) fn shade<W: Wide>(
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
     debug_assert!(shader.fixed());
+    shade_with(shader, albedo, n, None, out)
+}
+
+/// [`crate::shade::Shader::rgba`] of the lanes' normals on rays of directions `dir` (the view
+/// `-dir` differs per ray: each light's half-vector `unit(l + view)` formed lane by lane).
+#[inline(always)]
+pub(super) fn shade_per_ray<W: Wide>(
+    shader: &Shader,
+    albedo: &[W; 3],
+    n: &[W; 3],
+    dir: &[W; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    debug_assert!(!shader.fixed());
+    shade_with(shader, albedo, n, Some(dir), out)
+}
+
+/// The body of [`shade`] (`dir = None`: the lights' fixed half-vectors) and
+/// [`shade_per_ray`].
+#[inline(always)]
+fn shade_with<W: Wide>(
+    shader: &Shader,
+    albedo: &[W; 3],
+    n: &[W; 3],
+    dir: Option<&[W; 3]>,
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
     let zero = W::splat(0.0);
     let mut diffuse = W::splat(AMBIENT);
     let mut spec = zero;
@@ -195,12 +244,20 @@ pub(super) fn shade<W: Wide>(
         let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
         let lit = ndl.gt(zero);
         diffuse = W::select(lit, diffuse + i * ndl, diffuse);
-        if let Some(h) = l.half {
-            let h = h.map(W::splat);
-            let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
-            let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
-            spec = W::select(lit, s, spec);
-        }
+        // The half-vector and where it exists (`fbs_core::unit`: a positive, finite length).
+        let (h, has) = match (dir, l.half) {
+            (None, Some(h)) => (h.map(W::splat), lit),
+            (None, None) => continue,
+            (Some(r), _) => {
+                let s = [d[0] + r[0].neg(), d[1] + r[1].neg(), d[2] + r[2].neg()];
+                let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+                let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+                ([s[0] / len, s[1] / len, s[2] / len], lit & ok)
+            }
+        };
+        let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
+        let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
+        spec = W::select(has, s, spec);
     }
     let (steps, start) = shader.srgb_tables();
     let mut c = [[0u8; MAX_LANES]; 3];

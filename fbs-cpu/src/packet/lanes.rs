@@ -4,7 +4,7 @@
 use std::mem::MaybeUninit;
 
 use fbs_core::bound::Counters;
-use fbs_core::{FlatScene, Quadric};
+use fbs_core::{FlatScene, Quadric, Ray};
 
 use super::width::Simd;
 use crate::ray::ONE_OBJECT_MAX;
@@ -17,7 +17,10 @@ pub(super) type L = [f64; MAX_LANES];
 
 /// The rays of a packet: their pixels and the x and y of their origins (lanes `n..` repeat
 /// lane 0). The origins' z and the segment `[s0, s1]` are the same for every ray of a cell
-/// (parallel rays entering the bounds through the same face), given with the packet.
+/// (parallel rays entering the bounds through the same face), given with the packet. Under
+/// the perspective camera ([`Shared::rays`]) every origin is the eye, each lane's direction,
+/// entry and exit come from its ray, and `[s0, s1]` is the cell's depth range, which each
+/// lane clips to its ray's segment.
 #[derive(Clone, Copy)]
 pub(crate) struct Packet {
     pub n: usize,
@@ -84,7 +87,8 @@ pub(crate) struct Resolved {
 }
 
 /// The constant data of a packet solve: the object, its perturbations active in the cell, the
-/// ray direction (the orthographic -z), the entry face of the rays and the shading.
+/// rays (the orthographic -z and their common entry face, or the perspective camera's rays)
+/// and the shading.
 pub(crate) struct Shared<'a> {
     /// The object's base quadric.
     pub base: &'a Quadric,
@@ -96,6 +100,10 @@ pub(crate) struct Shared<'a> {
     pub tmin: f64,
     /// Outward normal of the entry face.
     pub entry_normal: [f64; 3],
+    /// The perspective camera's rays of the tile, by pixel index in the tile (`Packet::idx`):
+    /// the lanes' directions, segments and entry faces (`tmin` and `entry_normal` unused);
+    /// `None` for the orthographic rays along -z.
+    pub rays: Option<&'a [Ray]>,
     /// Depth precision (Newton's tolerance is far below it).
     pub eps: f64,
     pub shader: &'a Shader,

@@ -1,11 +1,11 @@
-//! Ray packets: the per-pixel work of one-object orthographic cells, 4 or 8 rays at a time
-//! (and the closed-form roots of rays of any direction: [`anyrays`]).
+//! Ray packets: the per-pixel work of one-object cells, 4 or 8 rays at a time, under either
+//! camera.
 //!
-//! Most pixels of a one-object scene under the orthographic camera end in one of two cells:
+//! Most pixels of a one-object scene end in one of two cells:
 //! a cell where no perturbation is active (the base quadric alone: a closed-form root) or a
 //! cell where F is proven monotone along every ray (a sign test at the two ends and a
 //! safeguarded Newton refinement). Both do the same arithmetic on every ray of the cell — the
-//! same terms, the same constants, only the ray origins differ — so the rays are grouped into
+//! same terms, the same constants, only the rays differ — so the rays are grouped into
 //! packets and every step (the quadratics along the rays, the root, Newton's iterations, the
 //! gradient and normal, the shading and the sRGB table) runs over the packet's lanes with
 //! vector instructions. The steps are written once, generic over [`wide::Wide`] (selects instead of
@@ -23,9 +23,14 @@
 //! the next point), which keeps few of the core's units busy; so a cell's monotone packets, and
 //! its searched packets, are solved two at a time ([`resolve_pair`], [`search_pair`]), their
 //! iterations interleaved, each with the operations it has alone.
+//!
+//! Under the orthographic camera the rays are parallel: a packet carries the x and y of their
+//! origins, and the terms take their -z forms. Under the perspective camera every ray starts
+//! at the eye: a packet's lanes read their directions, segments and entry faces from the
+//! tile's rays ([`Shared::rays`]) and the terms are [`fbs_core::Quadric::along`] lane by lane;
+//! the searches' packets hold rays whose segments are the cell's whole depth range (one
+//! segment tree), the others are searched alone.
 
-#[cfg(target_arch = "x86_64")]
-mod anyrays;
 #[cfg(target_arch = "x86_64")]
 mod closed;
 #[cfg(target_arch = "x86_64")]
@@ -48,8 +53,6 @@ mod v8;
 mod wide;
 mod width;
 
-#[cfg(target_arch = "x86_64")]
-pub(crate) use anyrays::{first_roots, AnyRays};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]

@@ -79,22 +79,26 @@ pub(super) fn refine_n<W: Wide, const K: usize>(
 /// The monotone solve: per lane the signs at the segment's ends decide, a sign change is refined
 /// by safeguarded Newton (`crate::tile`'s monotone cells).
 #[inline(always)]
-pub(super) fn monotone_body<W: Wide>(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    monotone_n::<W, 1>(shared, [p], [out]);
+pub(super) fn monotone_body<W: Wide, const P: bool>(
+    shared: &Shared,
+    p: &Packet,
+    out: &mut Resolved,
+) {
+    monotone_n::<W, 1, P>(shared, [p], [out]);
 }
 
 /// The lanes of `K` packets of one surface and their terms, built in `terms` (a [`Terms`] is a
 /// kilobyte or more: written where it stays). Loops, not closures (see `refine_n`).
 #[inline(always)]
-pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize>(
+pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     shared: &Shared,
     p: [&Packet; K],
     terms: &'t mut [MaybeUninit<Terms<W>>; K],
 ) -> ([PV<W>; K], [&'t Terms<W>; K]) {
-    let pv0 = lanes::<W>(p[0]);
+    let pv0 = lanes::<W, P>(shared, p[0]);
     let mut pv = [pv0; K];
     for k in 1..K {
-        pv[k] = lanes::<W>(p[k]);
+        pv[k] = lanes::<W, P>(shared, p[k]);
     }
     for k in 0..K {
         let t = terms[k].write(Terms::new(shared, &pv[k]));
@@ -108,7 +112,7 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize>(
 /// [`monotone_body`] of `K` packets of one surface at once ([`refine_n`]: their refinements
 /// interleaved, and their hit records one after the other, independent work for the core).
 #[inline(always)]
-pub(super) fn monotone_n<W: Wide, const K: usize>(
+pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     shared: &Shared,
     p: [&Packet; K],
     out: [&mut Resolved; K],
@@ -116,7 +120,7 @@ pub(super) fn monotone_n<W: Wide, const K: usize>(
     // Loops, not closures (see `refine_n`).
     let zero = W::splat(0.0);
     let mut terms = [const { MaybeUninit::uninit() }; K];
-    let (pv, tr) = lanes_and_terms(shared, p, &mut terms);
+    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms);
     let (mut s0, mut s1, mut fa, mut fb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
     let (mut inside, mut todo) = ([zero.lt(zero); K], [zero.lt(zero); K]);
     for k in 0..K {
@@ -134,21 +138,29 @@ pub(super) fn monotone_n<W: Wide, const K: usize>(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) fn monotone_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    monotone_body::<V4>(shared, p, out)
+pub(super) fn monotone_avx2<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    monotone_body::<V4, P>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) fn monotone_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
-    monotone_body::<V8>(shared, p, out)
+pub(super) fn monotone_avx512<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    monotone_body::<V8, P>(shared, p, out)
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) fn monotone2_avx2(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
-    monotone_n::<V4, 2>(shared, p, out)
+pub(super) fn monotone2_avx2<const P: bool>(
+    shared: &Shared,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+) {
+    monotone_n::<V4, 2, P>(shared, p, out)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) fn monotone2_avx512(shared: &Shared, p: [&Packet; 2], out: [&mut Resolved; 2]) {
-    monotone_n::<V8, 2>(shared, p, out)
+pub(super) fn monotone2_avx512<const P: bool>(
+    shared: &Shared,
+    p: [&Packet; 2],
+    out: [&mut Resolved; 2],
+) {
+    monotone_n::<V8, 2, P>(shared, p, out)
 }

@@ -157,13 +157,13 @@ pub(crate) struct PacketSearch {
 /// pending segments, to the scalar search. Returns the segments enclosed for the lanes (to
 /// count), the hits in `out`.
 #[inline(always)]
-pub(super) fn search_body<W: Wide>(
+pub(super) fn search_body<W: Wide, const P: bool>(
     shared: &Shared,
     p: &Packet,
     out: &mut Resolved,
     sc: &mut PacketSearch,
 ) -> u64 {
-    let [v] = search_n::<W, 1>(shared, [p], [out], [sc]);
+    let [v] = search_n::<W, 1, P>(shared, [p], [out], [sc]);
     v
 }
 
@@ -190,7 +190,7 @@ pub(super) struct Searching<W: Wide> {
 /// their refinements run together at the end ([`refine_n`]), independent chains of dependent
 /// steps interleaved. Loops, not closures, over the packets (see `refine_n`).
 #[inline(always)]
-pub(super) fn search_n<W: Wide, const K: usize>(
+pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
     shared: &Shared,
     p: [&Packet; K],
     out: [&mut Resolved; K],
@@ -198,7 +198,7 @@ pub(super) fn search_n<W: Wide, const K: usize>(
 ) -> [u64; K] {
     let zero = W::splat(0.0);
     let mut terms = [const { MaybeUninit::uninit() }; K];
-    let (pv, tr) = lanes_and_terms(shared, p, &mut terms);
+    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms);
     let mut st = [Searching {
         live: 0,
         hit: 0,
@@ -352,41 +352,41 @@ pub(super) fn visit<W: Wide>(
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) fn search_avx2(
+pub(super) fn search_avx2<const P: bool>(
     shared: &Shared,
     p: &Packet,
     out: &mut Resolved,
     sc: &mut PacketSearch,
 ) -> u64 {
-    search_body::<V4>(shared, p, out, sc)
+    search_body::<V4, P>(shared, p, out, sc)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) fn search_avx512(
+pub(super) fn search_avx512<const P: bool>(
     shared: &Shared,
     p: &Packet,
     out: &mut Resolved,
     sc: &mut PacketSearch,
 ) -> u64 {
-    search_body::<V8>(shared, p, out, sc)
+    search_body::<V8, P>(shared, p, out, sc)
 }
 
 #[target_feature(enable = "avx2")]
-pub(super) fn search2_avx2(
+pub(super) fn search2_avx2<const P: bool>(
     shared: &Shared,
     p: [&Packet; 2],
     out: [&mut Resolved; 2],
     sc: [&mut PacketSearch; 2],
 ) -> [u64; 2] {
-    search_n::<V4, 2>(shared, p, out, sc)
+    search_n::<V4, 2, P>(shared, p, out, sc)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-pub(super) fn search2_avx512(
+pub(super) fn search2_avx512<const P: bool>(
     shared: &Shared,
     p: [&Packet; 2],
     out: [&mut Resolved; 2],
     sc: [&mut PacketSearch; 2],
 ) -> [u64; 2] {
-    search_n::<V8, 2>(shared, p, out, sc)
+    search_n::<V8, 2, P>(shared, p, out, sc)
 }

@@ -1,12 +1,13 @@
 //! The terms of a one-object packet along its rays: each quadric's quadratic in t per lane
-//! ([`crate::ray::along_ortho`], `crate::ray::along_iso`), their values and derivatives
+//! ([`crate::ray::along_ortho`], `crate::ray::along_iso` for the orthographic rays,
+//! [`Quadric::along`] for the perspective camera's), their values and derivatives
 //! ([`crate::ray::OneObject::eval`]), lane by lane.
 
 use std::mem::MaybeUninit;
 
 use fbs_core::Quadric;
 
-use super::lanes::{Packet, Shared};
+use super::lanes::{Packet, Shared, MAX_LANES};
 use super::wide::Wide;
 use crate::ray::ONE_OBJECT_MAX;
 
@@ -45,7 +46,8 @@ pub(super) struct Along<W> {
     pub(super) c: W,
 }
 
-/// The packet's origins and segments as lanes.
+/// The packet's rays as lanes: origins, segments, directions, entry parameters and entry
+/// faces (the orthographic ones the same in every lane).
 #[derive(Clone, Copy)]
 pub(super) struct PV<W> {
     pub(super) x: W,
@@ -53,21 +55,90 @@ pub(super) struct PV<W> {
     pub(super) z: W,
     pub(super) s0: W,
     pub(super) s1: W,
+    pub(super) d: [W; 3],
+    pub(super) tmin: W,
+    pub(super) entry: [W; 3],
+    /// Rays of any direction (the perspective camera): the terms by [`along_any`].
+    pub(super) persp: bool,
 }
 
+/// The lanes of a packet of the orthographic rays (`P = false`: constant directions, entry and
+/// segment) or of the perspective camera's (`P = true`: from [`Shared::rays`]), a constant of
+/// each kernel so that the orthographic kernels keep their constants folded.
 #[inline(always)]
-pub(super) fn lanes<W: Wide>(p: &Packet) -> PV<W> {
+pub(super) fn lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> PV<W> {
+    let rays = match shared.rays {
+        Some(rays) if P => rays,
+        _ => {
+            debug_assert!(!P && shared.rays.is_none());
+            return PV {
+                x: W::from_lanes(&p.x),
+                y: W::from_lanes(&p.y),
+                z: W::splat(p.z),
+                s0: W::splat(p.s0),
+                s1: W::splat(p.s1),
+                d: DIR.map(W::splat),
+                tmin: W::splat(shared.tmin),
+                entry: shared.entry_normal.map(W::splat),
+                persp: false,
+            };
+        }
+    };
+    // Each lane's ray: its segment within the cell's `[s0, s1]` (as `TileRender::open_segment`
+    // clips it), its direction and entry face.
+    let (mut s0, mut s1, mut tmin) = ([0.0; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+    let (mut d, mut entry) = ([[0.0; MAX_LANES]; 3], [[0.0; MAX_LANES]; 3]);
+    for k in 0..W::N {
+        // The padded lanes repeat lane 0.
+        let i = if k < p.n { p.idx[k] } else { p.idx[0] };
+        let r = &rays[i as usize];
+        s0[k] = p.s0.max(r.tmin);
+        s1[k] = p.s1.min(r.tmax);
+        tmin[k] = r.tmin;
+        for j in 0..3 {
+            d[j][k] = r.dir[j];
+            entry[j][k] = r.entry_normal[j];
+        }
+    }
     PV {
         x: W::from_lanes(&p.x),
         y: W::from_lanes(&p.y),
         z: W::splat(p.z),
-        s0: W::splat(p.s0),
-        s1: W::splat(p.s1),
+        s0: W::from_lanes(&s0),
+        s1: W::from_lanes(&s1),
+        d: d.each_ref().map(W::from_lanes),
+        tmin: W::from_lanes(&tmin),
+        entry: entry.each_ref().map(W::from_lanes),
+        persp: true,
     }
 }
 
+/// `q.along(o, d)` lane by lane (the operations of [`Quadric::along`]), with `2a`.
+#[inline(always)]
+pub(super) fn along_any<W: Wide>(q: &Quadric, o: &[W; 3], d: &[W; 3]) -> Along<W> {
+    let c = q.c.map(W::splat);
+    let a = c[0] * d[0] * d[0]
+        + c[1] * d[1] * d[1]
+        + c[2] * d[2] * d[2]
+        + c[3] * d[0] * d[1]
+        + c[4] * d[0] * d[2]
+        + c[5] * d[1] * d[2];
+    let g = q_grad(q, o[0], o[1], o[2]);
+    Along {
+        a,
+        a2: W::splat(2.0) * a,
+        b: g[0] * d[0] + g[1] * d[1] + g[2] * d[2],
+        c: q_eval(q, o[0], o[1], o[2]),
+    }
+}
+
+/// The quadratic of `q` along the packet's rays: [`along_any`] for rays of any direction,
+/// else the orthographic form.
 #[inline(always)]
 pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
+    if p.persp {
+        return along_any(q, &[p.x, p.y, p.z], &p.d);
+    }
     let c = &q.c;
     let b = (W::splat(2.0) * W::splat(c[2]) * p.z
         + W::splat(c[4]) * p.x
@@ -122,9 +193,10 @@ impl<W: Wide> Terms<W> {
     #[inline(always)]
     pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>) {
         for (slot, pt) in self.perts.iter_mut().zip(shared.perts) {
+            // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
             let t = match &pt.iso {
-                Some(s) => along_iso(s, p),
-                None => along(&pt.q, p),
+                Some(s) if !p.persp => along_iso(s, p),
+                _ => along(&pt.q, p),
             };
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }

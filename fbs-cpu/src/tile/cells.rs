@@ -291,12 +291,12 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.packets(simd, o, &u, &[], r, t0, t1, None);
             return;
         }
-        let ortho = self.rays.is_orthographic();
         #[cfg(target_arch = "x86_64")]
-        if let (Some(simd), false) = (self.policy.simd, ortho) {
-            self.solve_exact_any(simd, o, r, t0, t1);
+        if let Some(simd) = self.persp_packets() {
+            self.packets_persp(simd, o, &[], r, t0, t1, None);
             return;
         }
+        let ortho = self.rays.is_orthographic();
         let q = &self.scene.objects[o as usize].base;
         let one = [Op::Push(o)];
         for row in r.r0..=r.r1 {
@@ -320,45 +320,6 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
     }
 
-    /// [`Self::solve_exact`] of rays of any direction in packets ([`packet::AnyRays`]): the
-    /// same roots, counters and hit records, in the same order.
-    #[cfg(target_arch = "x86_64")]
-    fn solve_exact_any(&mut self, simd: packet::Simd, o: u32, r: &Rect, t0: f64, t1: f64) {
-        let mut p = packet::AnyRays::new(simd);
-        for row in r.r0..=r.r1 {
-            for col in r.c0..=r.c1 {
-                let i = self.tile.index(row, col);
-                let Some((ray, s0, s1)) = self.open_segment(i, t0, t1) else {
-                    continue;
-                };
-                self.counters.cells += 1;
-                self.counters.terms += 1;
-                if p.push(i as u32, ray.origin, ray.dir, s0, s1) {
-                    self.exact_hits(simd, o, &mut p);
-                }
-            }
-        }
-        if p.n > 0 {
-            self.exact_hits(simd, o, &mut p);
-        }
-    }
-
-    /// The closed-form roots of a packet of [`Self::solve_exact_any`], its hits resolved.
-    #[cfg(target_arch = "x86_64")]
-    fn exact_hits(&mut self, simd: packet::Simd, o: u32, p: &mut packet::AnyRays) {
-        let scene = self.scene;
-        let one = [Op::Push(o)];
-        let (hit, t) = packet::first_roots(simd, &scene.objects[o as usize].base, p);
-        for (k, (&i, &t)) in p.idx.iter().zip(&t).enumerate().take(p.n) {
-            if hit >> k & 1 == 1 {
-                let ray = self.tile.ray(i as usize);
-                let h = hit_at(scene, &one, &ray, t, &[], self.scratch.terms.vals());
-                self.resolve(i as usize, &h);
-            }
-        }
-        p.n = 0;
-    }
-
     /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
     /// of its segment decide, and a sign change is refined by safeguarded Newton.
     pub(super) fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
@@ -368,6 +329,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
             if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
                 self.packets(simd, o, &u, perts, r, t0, t1, None);
+                return;
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(simd)) = (self.policy.single, self.persp_packets()) {
+            let scene = self.scene;
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.packets_persp(simd, o, perts, r, t0, t1, None);
                 return;
             }
         }

@@ -30,6 +30,8 @@ mod cells;
 #[cfg(target_arch = "x86_64")]
 mod packets;
 #[cfg(target_arch = "x86_64")]
+mod persp;
+#[cfg(target_arch = "x86_64")]
 mod plain;
 mod rays;
 mod search;
@@ -162,7 +164,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         eps,
         tile: TileRays {
             rect: r,
-            stored: pix,
+            stored: &pix,
             lazy,
             live,
             grid,
@@ -175,12 +177,10 @@ pub(crate) fn render_tile<B: QuadricBound>(
         out: TileOut {
             sink,
             #[cfg(target_arch = "x86_64")]
-            queue: simd
-                .filter(|_| sink.shader.fixed())
-                .map(packet::ShadeQueue::new),
+            queue: simd.map(|s| packet::ShadeQueue::new(s, &sink.shader)),
             hits: 0,
         },
-        scratch,
+        scratch: &mut *scratch,
         counters: Counters::default(),
         _b: std::marker::PhantomData,
     };
@@ -196,6 +196,6 @@ pub(crate) fn render_tile<B: QuadricBound>(
         counters: t.counters,
         hits: t.out.hits,
     };
-    t.scratch.pix = t.tile.stored;
+    scratch.pix = pix;
     work
 }

@@ -39,6 +39,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             shader: &sink.shader,
             simd,
             split_root: self.policy.split_root(),
+            rays: None,
         };
         // The rays are parallel and enter and leave the bounds together: one segment.
         let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
@@ -146,16 +147,16 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             if res.hit >> k & 1 == 0 {
                 continue;
             }
-            let queue = self
-                .out
-                .queue
-                .as_mut()
-                .expect("packets shade through the queue");
+            let ray = shared.rays.map(|rays| rays[p.idx[k] as usize]);
+            // The hit point: the packets' rays run along -z from (x, y, z), or from the eye.
+            let at = |t: f64| match &ray {
+                Some(ray) => ray.at(t),
+                None => fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - t),
+            };
             let albedo = match &self.scene.term_colors {
                 None => shared.albedo,
-                // The packets' rays run along -z from (x, y, z).
                 Some(colors) => {
-                    let x = fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - res.t[k]);
+                    let x = at(res.t[k]);
                     let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
                     let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
                     for r in shared.perts {
@@ -165,7 +166,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     paint.albedo(fallback).to_array()
                 }
             };
-            write_lane(self.out.sink, queue, albedo, p, res, k);
+            let queue = self
+                .out
+                .queue
+                .as_mut()
+                .expect("packets shade through the queue");
+            let dir = ray.map_or([0.0, 0.0, -1.0], |r| r.dir.to_array());
+            write_lane(self.out.sink, queue, albedo, dir, p, res, k);
             self.open.bits.clear(p.idx[k] as usize);
             self.open.count -= 1;
             self.out.hits += 1;

@@ -45,6 +45,7 @@ pub(crate) fn plain_tile(
         shader: &sink.shader,
         simd,
         split_root: false,
+        rays: None,
     };
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;

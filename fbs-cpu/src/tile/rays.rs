@@ -244,11 +244,12 @@ pub(super) fn tile_rays_grid(
 
 /// A tile's rays: stored per pixel, or built where needed ([`LazyRays`]), with the pixels
 /// whose ray passes through the bounds and the orthographic tile's ray coordinates.
-pub(super) struct TileRays {
+pub(super) struct TileRays<'a> {
     /// The tile's pixels.
     pub(super) rect: Rect,
-    /// The tile's rays, row-major (empty with `lazy`).
-    pub(super) stored: Vec<Ray>,
+    /// The tile's rays, row-major (empty with `lazy`), borrowed from the thread's scratch
+    /// buffer (so that the packets can read them while the tile's state changes).
+    pub(super) stored: &'a [Ray],
     /// An orthographic tile's rays by row and column, instead of `stored`.
     pub(super) lazy: Option<LazyRays>,
     /// The pixels whose ray passes through the bounds.
@@ -257,7 +258,7 @@ pub(super) struct TileRays {
     pub(super) grid: Option<Grid>,
 }
 
-impl TileRays {
+impl TileRays<'_> {
     /// Pixel index in the tile of frame pixel (`row`, `col`).
     #[inline]
     pub(super) fn index(&self, row: u32, col: u32) -> usize {

@@ -29,6 +29,19 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 return;
             }
         }
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(o), Some(simd), true) = (
+            self.policy.single,
+            self.persp_packets(),
+            B::COMBINED_SEGMENTS,
+        ) {
+            let scene = self.scene;
+            let mut buf = [const { std::mem::MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX];
+            if let Some(perts) = packet::perts_of(scene, o, &self.scratch.levels[level], &mut buf) {
+                self.packets_persp(simd, o, perts, r, t0, t1, Some(level));
+                return;
+            }
+        }
         self.search_rays(r, t0, t1, level);
     }
 

@@ -112,7 +112,7 @@ pub(super) struct Policy {
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
     pub(super) packet_rays: Option<(Ray, packet::Simd)>,
-    /// The packets the CPU runs, for the rays of any direction ([`packet::AnyRays`]).
+    /// The packets the CPU runs, for the rays of any direction (`TileRender::packets_persp`).
     #[cfg(target_arch = "x86_64")]
     pub(super) simd: Option<packet::Simd>,
     /// Whether the tile's rays are those of the packets' cells (the orthographic tile's common
@@ -175,8 +175,8 @@ impl Policy {
     }
 }
 
-/// Where a tile's resolved pixels go: the frame's [`Output`], and (with packets under the
-/// orthographic camera) the queue their colours wait in.
+/// Where a tile's resolved pixels go: the frame's [`Output`], and (with packets) the queue
+/// their colours wait in.
 pub(super) struct TileOut<'a, 'b> {
     pub(super) sink: &'a Output<'b>,
     /// Hits waiting for their colour.
@@ -195,7 +195,7 @@ pub(super) struct TileRender<'a, 'b, B> {
     pub(super) negated: Option<&'a FlatScene>,
     pub(super) rays: &'a RayGen,
     pub(super) eps: f64,
-    pub(super) tile: TileRays,
+    pub(super) tile: TileRays<'a>,
     pub(super) open: Open,
     pub(super) policy: Policy,
     pub(super) out: TileOut<'a, 'b>,
@@ -222,6 +222,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
+            let dir = self.tile.ray_at(i, row, col).dir.to_array();
             queue_hit(
                 sink,
                 q,
@@ -229,6 +230,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 h.t,
                 h.normal.to_array(),
                 h.albedo.to_array(),
+                dir,
             );
         } else {
             sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
@@ -301,22 +303,25 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
 }
 
 #[cfg(target_arch = "x86_64")]
-/// Write lane k of a resolved packet, a hit, into the frame (its colour through `queue`).
+/// Write lane k of a resolved packet, a hit on a ray of direction `dir`, into the frame (its
+/// colour through `queue`).
 #[inline]
 pub(super) fn write_lane(
     sink: &Output,
     queue: &mut packet::ShadeQueue,
     albedo: [f64; 3],
+    dir: [f64; 3],
     p: &packet::Packet,
     res: &packet::Resolved,
     k: usize,
 ) {
     let n = [res.n[0][k], res.n[1][k], res.n[2][k]];
-    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo);
+    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo, dir);
 }
 
 #[cfg(target_arch = "x86_64")]
-/// Write the depth and unit normal of a hit at frame pixel `fi`; its colour comes from `queue`.
+/// Write the depth and unit normal of a hit at frame pixel `fi` on a ray of direction `dir`;
+/// its colour comes from `queue`.
 #[inline]
 fn queue_hit(
     sink: &Output,
@@ -325,8 +330,9 @@ fn queue_hit(
     t: f64,
     n: [f64; 3],
     albedo: [f64; 3],
+    dir: [f64; 3],
 ) {
     sink.out
         .shape(fi, t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
-    queue.push(fi, n, albedo, &sink.shader, &sink.out);
+    queue.push(fi, n, albedo, dir, &sink.shader, &sink.out);
 }

@@ -1,0 +1,103 @@
+//! A tile's cells in ray packets under the perspective camera: every ray starts at the eye and
+//! has its own direction, entry and exit, so a packet's lanes read them from the tile's stored
+//! rays ([`packet::Shared::rays`]); the closed-form, monotone and searched cells of one object
+//! run in the same packets as the orthographic ones.
+
+use fbs_core::bound::QuadricBound;
+
+use super::state::TileRender;
+use crate::packet;
+use crate::plan::Rect;
+
+impl<B: QuadricBound> TileRender<'_, '_, B> {
+    /// The packets of the perspective camera's rays, where the tile's cells take them: a
+    /// one-object program (the scene's, or the one it reduces to here) and packets on this
+    /// CPU.
+    pub(super) fn persp_packets(&self) -> Option<packet::Simd> {
+        let persp = self.tile.lazy.is_none() && !self.rays.is_orthographic();
+        self.policy
+            .simd
+            .filter(|_| persp && self.policy.single.is_some())
+    }
+
+    /// Every pending ray of `r` over `[t0, t1]` in packets of the perspective camera's rays:
+    /// the program is object `o`, `perts` its active perturbations here. With `search = None`
+    /// the closed-form (no `perts`) or monotone solve, each lane over its own ray's segment
+    /// within `[t0, t1]`; with `Some(level)` the rays' 1D searches, the perturbations those of
+    /// level `level`: a packet's lanes then share one segment tree, so a ray whose segment is
+    /// not the whole `[t0, t1]` (it enters or leaves the bounds inside the cell) is searched
+    /// alone, as the scalar path does.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn packets_persp(
+        &mut self,
+        simd: packet::Simd,
+        o: u32,
+        perts: &[&fbs_core::FlatPert],
+        r: &Rect,
+        t0: f64,
+        t1: f64,
+        search: Option<usize>,
+    ) {
+        let scene = self.scene;
+        let sink = self.out.sink;
+        let rays = self.tile.stored;
+        let obj = &scene.objects[o as usize];
+        let shared = packet::Shared {
+            base: &obj.base,
+            perts,
+            albedo: obj.color.to_array(),
+            tmin: f64::NAN,
+            entry_normal: [f64::NAN; 3],
+            eps: self.eps,
+            shader: &sink.shader,
+            simd,
+            split_root: self.policy.split_root(),
+            rays: Some(rays),
+        };
+        // Every ray starts at the eye.
+        let Some(eye) = rays.first().map(|p| p.origin) else {
+            return;
+        };
+        let mut p = [packet::Packet::new(simd, eye[2], t0, t1); 2];
+        let mut res = [packet::Resolved::new(), packet::Resolved::new()];
+        let mut cur = 0;
+        let w = self.tile.rect.cols();
+        for row in r.r0..=r.r1 {
+            let base = (row - self.tile.rect.r0) * w;
+            let frame_row = sink.index(row, 0);
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let i = base + (col - self.tile.rect.c0);
+                let ray = &rays[i as usize];
+                // `TileRender::open_segment`'s segment.
+                let (s0, s1) = (t0.max(ray.tmin), t1.min(ray.tmax));
+                if s0 > s1 {
+                    continue;
+                }
+                if let Some(level) = search {
+                    if s0 != t0 || s1 != t1 {
+                        let ray = *ray;
+                        self.search_pixel(i as usize, &ray, s0, s1, level);
+                        continue;
+                    }
+                }
+                if !p[cur].push(i, frame_row + col as usize, eye[0], eye[1]) {
+                    continue;
+                }
+                if cur == 0 {
+                    cur = 1;
+                } else {
+                    self.flush_pair(&shared, &mut p, &mut res, search);
+                    cur = 0;
+                }
+            }
+        }
+        if p[1].n > 0 {
+            self.flush_pair(&shared, &mut p, &mut res, search);
+        } else if p[0].n > 0 {
+            self.flush(&shared, &mut p[0], &mut res[0], search);
+        }
+    }
+}
