@@ -55,6 +55,26 @@ pub enum ViewError {
     BadEpsilon(f64),
 }
 
+/// The perspective camera's frame as [`RayGen`] holds it: the ray through the image position
+/// `(nx, ny)` in `[-1, 1]²` is `fwd + (nx tx) right + (ny ty) up` from the eye, made unit
+/// length ([`crate::unit`], `fwd` where that fails) and clipped to the bounds ([`clip`]). For
+/// code that builds many rays at once with the same operations as [`RayGen::ray`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PerspectiveFrame {
+    /// The eye, every ray's origin.
+    pub eye: DVec3,
+    /// The unit view direction.
+    pub fwd: DVec3,
+    /// The unit right vector of the image plane.
+    pub right: DVec3,
+    /// The unit up vector of the image plane.
+    pub up: DVec3,
+    /// `tan(fov_y / 2) · aspect`.
+    pub tx: f64,
+    /// `tan(fov_y / 2)`.
+    pub ty: f64,
+}
+
 /// Generates the primary rays of a W × H image for a camera.
 #[derive(Clone, Copy, Debug)]
 pub struct RayGen {
@@ -165,6 +185,28 @@ impl RayGen {
     /// Whether the camera is the orthographic one (all rays parallel to -z).
     pub fn is_orthographic(&self) -> bool {
         matches!(self.kind, Kind::Ortho { .. })
+    }
+
+    /// The perspective camera's frame (`None` for the orthographic camera).
+    pub fn perspective_frame(&self) -> Option<PerspectiveFrame> {
+        match self.kind {
+            Kind::Ortho { .. } => None,
+            Kind::Persp {
+                eye,
+                fwd,
+                right,
+                up,
+                tx,
+                ty,
+            } => Some(PerspectiveFrame {
+                eye,
+                fwd,
+                right,
+                up,
+                tx,
+                ty,
+            }),
+        }
     }
 
     /// The unclipped ray through a continuous image position (`col`, `row` in pixels; pixel

@@ -3,8 +3,8 @@
 //! by lane).
 
 use super::hits::{finish, shade};
-use super::lanes::{Packet, Resolved, Shared};
-use super::terms::{along, lanes, Along, PV};
+use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
+use super::terms::{along, lanes, ray_lanes, Along, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -41,12 +41,17 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
 #[inline(always)]
 pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
     let pv = lanes::<W, P>(shared, p);
-    let terms = along(shared.base, &pv);
+    let rl = ray_lanes::<W, P>(shared, p);
+    let terms = along(shared.base, &pv, P.then_some(&rl.d));
     let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
     let linear = W::bits(linear);
     if linear != 0 {
         let (a, b, c) = (terms.a.to_lanes(), terms.b.to_lanes(), terms.c.to_lanes());
-        let (s0, s1) = (pv.s0.to_lanes(), pv.s1.to_lanes());
+        let (s0, s1) = if P {
+            (pv.s0.to_lanes(), pv.s1.to_lanes())
+        } else {
+            ([p.s0; MAX_LANES], [p.s1; MAX_LANES])
+        };
         let mut h = W::bits(hit);
         let mut ts = t.to_lanes();
         for k in 0..W::N {
@@ -63,8 +68,8 @@ pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, ou
         hit = W::from_bits(h);
         t = W::from_lanes(&ts);
     }
-    let nl = finish(shared, &pv, hit, t, out);
-    if pv.persp {
+    let nl = finish(shared, &pv, &rl, hit, t, out);
+    if P {
         // The view differs per ray: the hits are shaded where they are written.
         return;
     }

@@ -5,7 +5,7 @@
 use fbs_core::shade::{AMBIENT, SPECULAR};
 
 use super::lanes::{Resolved, Shared, L, MAX_LANES};
-use super::terms::{q_eval, q_grad, PV};
+use super::terms::{q_eval, q_grad, RayLanes, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -44,6 +44,12 @@ impl ShadeQueue {
             albedo: [[0.0; MAX_LANES]; 3],
             dir: [[0.0; MAX_LANES]; 3],
         }
+    }
+
+    /// Whether the hits' ray directions are used (the view differs per ray).
+    #[inline]
+    pub fn per_ray(&self) -> bool {
+        self.per_ray
     }
 
     /// Queue frame pixel `fi` (its depth and normal already written) with its unit normal,
@@ -85,7 +91,13 @@ impl ShadeQueue {
             for j in 0..3 {
                 self.normal[j][k] = self.normal[j][0];
                 self.albedo[j][k] = self.albedo[j][0];
-                self.dir[j][k] = self.dir[j][0];
+            }
+        }
+        if self.per_ray {
+            for k in self.n..MAX_LANES {
+                for j in 0..3 {
+                    self.dir[j][k] = self.dir[j][0];
+                }
             }
         }
         let mut rgba = [[0u8; 4]; MAX_LANES];
@@ -151,14 +163,15 @@ pub(super) fn shade_avx512(
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
     p: &PV<W>,
+    r: &RayLanes<W>,
     hit: W::M,
     t: W,
     out: &mut Resolved,
 ) -> [W; 3] {
     let zero = W::splat(0.0);
-    let px = p.x + t * p.d[0];
-    let py = p.y + t * p.d[1];
-    let pz = p.z + t * p.d[2];
+    let px = p.x + t * r.d[0];
+    let py = p.y + t * r.d[1];
+    let pz = p.z + t * r.d[2];
     let mut g = q_grad(shared.base, px, py, pz);
     for pt in shared.perts {
         let (v, h) = match &pt.iso {
@@ -184,12 +197,12 @@ pub(super) fn finish<W: Wide>(
     }
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
-    let entry = t.le(p.tmin);
+    let entry = t.le(r.tmin);
     let k = W::splat(-1.0) / len;
     let mut nl = [zero; 3];
     for j in 0..3 {
         let nv = g[j] * k;
-        let fallback = W::select(entry, p.entry[j], p.d[j].neg());
+        let fallback = W::select(entry, r.entry[j], r.d[j].neg());
         nl[j] = W::select(ok & !entry, nv, fallback);
         out.n[j] = nl[j].to_lanes();
     }
@@ -208,33 +221,6 @@ pub(super) fn shade<W: Wide>(
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
     debug_assert!(shader.fixed());
-    shade_with(shader, albedo, n, None, out)
-}
-
-/// [`crate::shade::Shader::rgba`] of the lanes' normals on rays of directions `dir` (the view
-/// `-dir` differs per ray: each light's half-vector `unit(l + view)` formed lane by lane).
-#[inline(always)]
-pub(super) fn shade_per_ray<W: Wide>(
-    shader: &Shader,
-    albedo: &[W; 3],
-    n: &[W; 3],
-    dir: &[W; 3],
-    out: &mut [[u8; 4]; MAX_LANES],
-) {
-    debug_assert!(!shader.fixed());
-    shade_with(shader, albedo, n, Some(dir), out)
-}
-
-/// The body of [`shade`] (`dir = None`: the lights' fixed half-vectors) and
-/// [`shade_per_ray`].
-#[inline(always)]
-fn shade_with<W: Wide>(
-    shader: &Shader,
-    albedo: &[W; 3],
-    n: &[W; 3],
-    dir: Option<&[W; 3]>,
-    out: &mut [[u8; 4]; MAX_LANES],
-) {
     let zero = W::splat(0.0);
     let mut diffuse = W::splat(AMBIENT);
     let mut spec = zero;
@@ -244,21 +230,62 @@ fn shade_with<W: Wide>(
         let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
         let lit = ndl.gt(zero);
         diffuse = W::select(lit, diffuse + i * ndl, diffuse);
-        // The half-vector and where it exists (`fbs_core::unit`: a positive, finite length).
-        let (h, has) = match (dir, l.half) {
-            (None, Some(h)) => (h.map(W::splat), lit),
-            (None, None) => continue,
-            (Some(r), _) => {
-                let s = [d[0] + r[0].neg(), d[1] + r[1].neg(), d[2] + r[2].neg()];
-                let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-                let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
-                ([s[0] / len, s[1] / len, s[2] / len], lit & ok)
-            }
-        };
+        if let Some(h) = l.half {
+            let h = h.map(W::splat);
+            let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
+            let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
+            spec = W::select(lit, s, spec);
+        }
+    }
+    write_rgba(shader, albedo, diffuse, spec, out);
+}
+
+/// [`crate::shade::Shader::rgba`] of the lanes' normals on rays of directions `dir` (the view
+/// `-dir` differs per ray: each light's half-vector `unit(l + view)` formed lane by lane, where
+/// it exists: a positive, finite length, as `fbs_core::unit`).
+#[inline(always)]
+pub(super) fn shade_per_ray<W: Wide>(
+    shader: &Shader,
+    albedo: &[W; 3],
+    n: &[W; 3],
+    dir: &[W; 3],
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    debug_assert!(!shader.fixed());
+    let zero = W::splat(0.0);
+    let mut diffuse = W::splat(AMBIENT);
+    let mut spec = zero;
+    for l in shader.lamps() {
+        let d = l.direction.map(W::splat);
+        let i = W::splat(l.intensity);
+        let ndl = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+        let lit = ndl.gt(zero);
+        diffuse = W::select(lit, diffuse + i * ndl, diffuse);
+        let s = [
+            d[0] + dir[0].neg(),
+            d[1] + dir[1].neg(),
+            d[2] + dir[2].neg(),
+        ];
+        let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+        let has = lit & len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+        let h = [s[0] / len, s[1] / len, s[2] / len];
         let ndh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max0();
         let s = spec + W::splat(l.intensity * SPECULAR) * powi_shininess(ndh, W::splat(1.0));
         spec = W::select(has, s, spec);
     }
+    write_rgba(shader, albedo, diffuse, spec, out);
+}
+
+/// The colours `albedo · diffuse + spec`, clamped and through the sRGB table.
+#[inline(always)]
+fn write_rgba<W: Wide>(
+    shader: &Shader,
+    albedo: &[W; 3],
+    diffuse: W,
+    spec: W,
+    out: &mut [[u8; 4]; MAX_LANES],
+) {
+    let zero = W::splat(0.0);
     let (steps, start) = shader.srgb_tables();
     let mut c = [[0u8; MAX_LANES]; 3];
     for (j, cj) in c.iter_mut().enumerate() {

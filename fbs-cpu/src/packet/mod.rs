@@ -42,6 +42,8 @@ mod lanes;
 #[cfg(target_arch = "x86_64")]
 mod monotone;
 #[cfg(target_arch = "x86_64")]
+mod raygen;
+#[cfg(target_arch = "x86_64")]
 mod search;
 #[cfg(target_arch = "x86_64")]
 mod terms;
@@ -59,6 +61,8 @@ pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 pub(crate) use hits::ShadeQueue;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared};
+#[cfg(target_arch = "x86_64")]
+pub(crate) use raygen::perspective_rays;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use search::PacketSearch;
 pub use width::Packets;

@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 
 use super::hits::finish;
 use super::lanes::{Packet, Resolved, Shared};
-use super::terms::{lanes, Terms, PV};
+use super::terms::{lanes, ray_lanes, Terms, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -101,8 +101,10 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
         pv[k] = lanes::<W, P>(shared, p[k]);
     }
     for k in 0..K {
-        let t = terms[k].write(Terms::new(shared, &pv[k]));
-        t.load(shared, &pv[k]);
+        let rl = ray_lanes::<W, P>(shared, p[k]);
+        let d = P.then_some(&rl.d);
+        let t = terms[k].write(Terms::new(shared, &pv[k], d));
+        t.load(shared, &pv[k], d);
     }
     // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
     let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
@@ -133,7 +135,8 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     let r = refine_n(tr, s0, s1, fa, fb, shared.eps, todo);
     for (k, out) in out.into_iter().enumerate() {
         let t = W::select(todo[k], r[k], s0[k]);
-        finish(shared, &pv[k], inside[k] | todo[k], t, out);
+        let rl = ray_lanes::<W, P>(shared, p[k]);
+        finish(shared, &pv[k], &rl, inside[k] | todo[k], t, out);
     }
 }
 

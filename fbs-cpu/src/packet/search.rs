@@ -7,7 +7,7 @@ use std::mem::MaybeUninit;
 use super::hits::finish;
 use super::lanes::{Packet, Resolved, Shared};
 use super::monotone::{lanes_and_terms, refine_n};
-use super::terms::Terms;
+use super::terms::{ray_lanes, Terms};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -281,7 +281,8 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
     let mut visits = [0; K];
     for (k, out) in out.into_iter().enumerate() {
         let hit_t = W::select(todo[k], r[k], st[k].hit_t);
-        finish(shared, &pv[k], W::from_bits(st[k].hit), hit_t, out);
+        let rl = ray_lanes::<W, P>(shared, p[k]);
+        finish(shared, &pv[k], &rl, W::from_bits(st[k].hit), hit_t, out);
         visits[k] = st[k].visits;
     }
     visits

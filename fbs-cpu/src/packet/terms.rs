@@ -46,8 +46,7 @@ pub(super) struct Along<W> {
     pub(super) c: W,
 }
 
-/// The packet's rays as lanes: origins, segments, directions, entry parameters and entry
-/// faces (the orthographic ones the same in every lane).
+/// The packet's origins and segments as lanes.
 #[derive(Clone, Copy)]
 pub(super) struct PV<W> {
     pub(super) x: W,
@@ -55,61 +54,77 @@ pub(super) struct PV<W> {
     pub(super) z: W,
     pub(super) s0: W,
     pub(super) s1: W,
+}
+
+/// The lanes' directions, entry parameters and entry faces (the orthographic ones the same
+/// in every lane), formed where they are used ([`Terms::new`], [`super::hits::finish`]), so
+/// that the orthographic kernels hold no more than their constants.
+#[derive(Clone, Copy)]
+pub(super) struct RayLanes<W> {
     pub(super) d: [W; 3],
     pub(super) tmin: W,
     pub(super) entry: [W; 3],
-    /// Rays of any direction (the perspective camera): the terms by [`along_any`].
-    pub(super) persp: bool,
 }
 
-/// The lanes of a packet of the orthographic rays (`P = false`: constant directions, entry and
-/// segment) or of the perspective camera's (`P = true`: from [`Shared::rays`]), a constant of
-/// each kernel so that the orthographic kernels keep their constants folded.
+/// The lanes of a packet of the orthographic rays (`P = false`: one segment) or of the
+/// perspective camera's (`P = true`: each lane's ray's segment within the cell's, as
+/// `TileRender::open_segment` clips it, from [`Shared::rays`]); `P` is a constant of each
+/// kernel, so that the orthographic kernels keep their constants folded.
 #[inline(always)]
 pub(super) fn lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> PV<W> {
+    let (x, y, z) = (W::from_lanes(&p.x), W::from_lanes(&p.y), W::splat(p.z));
     let rays = match shared.rays {
         Some(rays) if P => rays,
         _ => {
             debug_assert!(!P && shared.rays.is_none());
-            return PV {
-                x: W::from_lanes(&p.x),
-                y: W::from_lanes(&p.y),
-                z: W::splat(p.z),
-                s0: W::splat(p.s0),
-                s1: W::splat(p.s1),
+            let (s0, s1) = (W::splat(p.s0), W::splat(p.s1));
+            return PV { x, y, z, s0, s1 };
+        }
+    };
+    let (mut s0, mut s1) = ([0.0; MAX_LANES], [0.0; MAX_LANES]);
+    for k in 0..W::N {
+        let r = &rays[lane_ray(p, k)];
+        s0[k] = p.s0.max(r.tmin);
+        s1[k] = p.s1.min(r.tmax);
+    }
+    let (s0, s1) = (W::from_lanes(&s0), W::from_lanes(&s1));
+    PV { x, y, z, s0, s1 }
+}
+
+/// The ray of lane k in the tile's rays (the padded lanes repeat lane 0).
+#[inline(always)]
+fn lane_ray(p: &Packet, k: usize) -> usize {
+    (if k < p.n { p.idx[k] } else { p.idx[0] }) as usize
+}
+
+/// The lanes' [`RayLanes`]: -z and the common entry of the orthographic rays (`P = false`),
+/// or each lane's ray's (`P = true`).
+#[inline(always)]
+pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> RayLanes<W> {
+    let rays = match shared.rays {
+        Some(rays) if P => rays,
+        _ => {
+            return RayLanes {
                 d: DIR.map(W::splat),
                 tmin: W::splat(shared.tmin),
                 entry: shared.entry_normal.map(W::splat),
-                persp: false,
-            };
+            }
         }
     };
-    // Each lane's ray: its segment within the cell's `[s0, s1]` (as `TileRender::open_segment`
-    // clips it), its direction and entry face.
-    let (mut s0, mut s1, mut tmin) = ([0.0; MAX_LANES], [0.0; MAX_LANES], [0.0; MAX_LANES]);
+    let mut tmin = [0.0; MAX_LANES];
     let (mut d, mut entry) = ([[0.0; MAX_LANES]; 3], [[0.0; MAX_LANES]; 3]);
     for k in 0..W::N {
-        // The padded lanes repeat lane 0.
-        let i = if k < p.n { p.idx[k] } else { p.idx[0] };
-        let r = &rays[i as usize];
-        s0[k] = p.s0.max(r.tmin);
-        s1[k] = p.s1.min(r.tmax);
+        let r = &rays[lane_ray(p, k)];
         tmin[k] = r.tmin;
         for j in 0..3 {
             d[j][k] = r.dir[j];
             entry[j][k] = r.entry_normal[j];
         }
     }
-    PV {
-        x: W::from_lanes(&p.x),
-        y: W::from_lanes(&p.y),
-        z: W::splat(p.z),
-        s0: W::from_lanes(&s0),
-        s1: W::from_lanes(&s1),
+    RayLanes {
         d: d.each_ref().map(W::from_lanes),
         tmin: W::from_lanes(&tmin),
         entry: entry.each_ref().map(W::from_lanes),
-        persp: true,
     }
 }
 
@@ -132,12 +147,12 @@ pub(super) fn along_any<W: Wide>(q: &Quadric, o: &[W; 3], d: &[W; 3]) -> Along<W
     }
 }
 
-/// The quadratic of `q` along the packet's rays: [`along_any`] for rays of any direction,
-/// else the orthographic form.
+/// The quadratic of `q` along the packet's rays: [`along_any`] for rays of directions `d`
+/// (any), else the orthographic form.
 #[inline(always)]
-pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
-    if p.persp {
-        return along_any(q, &[p.x, p.y, p.z], &p.d);
+pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>, d: Option<&[W; 3]>) -> Along<W> {
+    if let Some(d) = d {
+        return along_any(q, &[p.x, p.y, p.z], d);
     }
     let c = &q.c;
     let b = (W::splat(2.0) * W::splat(c[2]) * p.z
@@ -182,21 +197,21 @@ impl<W: Wide> Terms<W> {
     /// The base alone; [`Terms::load`] writes the perturbations in place (the struct is a
     /// kilobyte or two: built where it stays, not returned).
     #[inline(always)]
-    pub(super) fn new(shared: &Shared, p: &PV<W>) -> Self {
+    pub(super) fn new(shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) -> Self {
         Terms {
-            base: along(shared.base, p),
+            base: along(shared.base, p, d),
             perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
             n: 0,
         }
     }
 
     #[inline(always)]
-    pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>) {
+    pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) {
         for (slot, pt) in self.perts.iter_mut().zip(shared.perts) {
             // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
-            let t = match &pt.iso {
-                Some(s) if !p.persp => along_iso(s, p),
-                _ => along(&pt.q, p),
+            let t = match (&pt.iso, d) {
+                (Some(s), None) => along_iso(s, p),
+                _ => along(&pt.q, p, d),
             };
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }

@@ -143,20 +143,57 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         p: &packet::Packet,
         res: &packet::Resolved,
     ) {
+        if let Some(rays) = shared.rays {
+            self.write_hits_persp(shared, rays, p, res);
+            return;
+        }
         for k in 0..p.n {
             if res.hit >> k & 1 == 0 {
                 continue;
             }
-            let ray = shared.rays.map(|rays| rays[p.idx[k] as usize]);
-            // The hit point: the packets' rays run along -z from (x, y, z), or from the eye.
-            let at = |t: f64| match &ray {
-                Some(ray) => ray.at(t),
-                None => fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - t),
+            let queue = self
+                .out
+                .queue
+                .as_mut()
+                .expect("packets shade through the queue");
+            let albedo = match &self.scene.term_colors {
+                None => shared.albedo,
+                // The packets' rays run along -z from (x, y, z).
+                Some(colors) => {
+                    let x = fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - res.t[k]);
+                    let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
+                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
+                    for r in shared.perts {
+                        let c = colors[self.scene.pert_index(r)];
+                        paint.add_q(r.f, crate::hit::pert_value(r, x), c);
+                    }
+                    paint.albedo(fallback).to_array()
+                }
             };
+            write_lane(self.out.sink, queue, albedo, [0.0, 0.0, -1.0], p, res, k);
+            self.open.bits.clear(p.idx[k] as usize);
+            self.open.count -= 1;
+            self.out.hits += 1;
+        }
+    }
+
+    /// [`Self::write_hits`] of the perspective camera's rays (`rays`: the tile's).
+    fn write_hits_persp(
+        &mut self,
+        shared: &packet::Shared,
+        rays: &[fbs_core::Ray],
+        p: &packet::Packet,
+        res: &packet::Resolved,
+    ) {
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 0 {
+                continue;
+            }
+            let ray = &rays[p.idx[k] as usize];
             let albedo = match &self.scene.term_colors {
                 None => shared.albedo,
                 Some(colors) => {
-                    let x = at(res.t[k]);
+                    let x = ray.at(res.t[k]);
                     let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
                     let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
                     for r in shared.perts {
@@ -171,8 +208,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 .queue
                 .as_mut()
                 .expect("packets shade through the queue");
-            let dir = ray.map_or([0.0, 0.0, -1.0], |r| r.dir.to_array());
-            write_lane(self.out.sink, queue, albedo, dir, p, res, k);
+            write_lane(self.out.sink, queue, albedo, ray.dir.to_array(), p, res, k);
             self.open.bits.clear(p.idx[k] as usize);
             self.open.count -= 1;
             self.out.hits += 1;

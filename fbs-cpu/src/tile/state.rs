@@ -222,7 +222,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
-            let dir = self.tile.ray_at(i, row, col).dir.to_array();
+            let dir = if q.per_ray() {
+                self.tile.ray_at(i, row, col).dir.to_array()
+            } else {
+                [0.0, 0.0, -1.0]
+            };
             queue_hit(
                 sink,
                 q,

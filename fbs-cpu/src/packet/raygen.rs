@@ -1,0 +1,218 @@
+//! The perspective camera's rays of a tile in packets: [`RayGen::ray`] of every pixel (the
+//! direction through the pixel centre, made unit length, clipped to the bounds by
+//! [`fbs_core::camera::clip`]) with the same operations, the same rays bit for bit: the
+//! directions and the slab parameters lane by lane, the clip's comparisons per ray.
+
+use fbs_core::{Aabb, PerspectiveFrame, Ray, RayGen};
+use glam::DVec3;
+
+use super::lanes::MAX_LANES;
+use super::v4::V4;
+use super::v8::V8;
+use super::wide::Wide;
+use super::width::{Kind, Simd};
+use crate::plan::Rect;
+
+/// The rays of the pixels of `r`, row-major, into `pix` (cleared first), for the perspective
+/// camera of `rays`; false (nothing written) for the orthographic camera.
+pub(crate) fn perspective_rays(simd: Simd, rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> bool {
+    let Some(f) = rays.perspective_frame() else {
+        return false;
+    };
+    pix.clear();
+    let (w, h, b) = (rays.width() as f64, rays.height() as f64, rays.bounds());
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
+    unsafe {
+        match simd.kind() {
+            Kind::Avx512 => rays_avx512(&f, w, h, &b, r, pix),
+            Kind::Avx2 => rays_avx2(&f, w, h, &b, r, pix),
+        }
+    }
+    true
+}
+
+#[target_feature(enable = "avx2")]
+fn rays_avx2(f: &PerspectiveFrame, w: f64, h: f64, b: &Aabb, r: &Rect, pix: &mut Vec<Ray>) {
+    rays_body::<V4>(f, w, h, b, r, pix)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+fn rays_avx512(f: &PerspectiveFrame, w: f64, h: f64, b: &Aabb, r: &Rect, pix: &mut Vec<Ray>) {
+    rays_body::<V8>(f, w, h, b, r, pix)
+}
+
+#[inline(always)]
+fn rays_body<W: Wide>(
+    f: &PerspectiveFrame,
+    w: f64,
+    h: f64,
+    b: &Aabb,
+    r: &Rect,
+    pix: &mut Vec<Ray>,
+) {
+    let (eye, fwd) = (f.eye.to_array(), f.fwd.to_array());
+    let (right, up) = (f.right.to_array(), f.up.to_array());
+    let (lo, hi) = (b.min.to_array(), b.max.to_array());
+    // Per axis, the slab's ends from the eye, and where the eye lies (`clip`'s tests).
+    let below: [f64; 3] = std::array::from_fn(|i| lo[i] - eye[i]);
+    let above: [f64; 3] = std::array::from_fn(|i| hi[i] - eye[i]);
+    let outside: [bool; 3] = std::array::from_fn(|i| eye[i] < lo[i] || eye[i] > hi[i]);
+    let on_face: [bool; 3] = std::array::from_fn(|i| eye[i] == lo[i] || eye[i] == hi[i]);
+    let zero = W::splat(0.0);
+    for row in r.r0..=r.r1 {
+        // `RayGen::ray_at(col + 0.5, row + 0.5)`.
+        let ny = 1.0 - 2.0 * (row as f64 + 0.5) / h;
+        let v = ny * f.ty;
+        let mut col = r.c0;
+        while col <= r.c1 {
+            let n = (r.c1 - col + 1).min(W::N as u32) as usize;
+            let mut cs = [0.0; MAX_LANES];
+            for (k, c) in cs.iter_mut().enumerate() {
+                // The padded lanes repeat the last column.
+                *c = (col + k.min(n - 1) as u32) as f64 + 0.5;
+            }
+            let nx = W::splat(-1.0) + W::splat(2.0) * W::from_lanes(&cs) / W::splat(w);
+            let u = nx * W::splat(f.tx);
+            let d: [W; 3] = std::array::from_fn(|i| {
+                W::splat(fwd[i]) + u * W::splat(right[i]) + W::splat(v) * W::splat(up[i])
+            });
+            // `fbs_core::unit(d).unwrap_or(fwd)`.
+            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+            let d: [W; 3] = std::array::from_fn(|i| W::select(ok, d[i] / len, W::splat(fwd[i])));
+            // `clip`'s slab parameters: entry and exit per axis.
+            let mut t0 = [[0.0; MAX_LANES]; 3];
+            let mut t1 = [[0.0; MAX_LANES]; 3];
+            for i in 0..3 {
+                let inv = W::splat(1.0) / d[i];
+                let pos = inv.gt(zero);
+                let (a, c) = (W::splat(below[i]) * inv, W::splat(above[i]) * inv);
+                t0[i] = W::select(pos, a, c).to_lanes();
+                t1[i] = W::select(pos, c, a).to_lanes();
+            }
+            let dl = d.map(|x| x.to_lanes());
+            for k in 0..n {
+                let da = [dl[0][k], dl[1][k], dl[2][k]];
+                // `clip`, from its slab parameters.
+                let mut tmin = 0.0f64;
+                let mut tmax = f64::INFINITY;
+                let mut entry_normal = [-da[0], -da[1], -da[2]];
+                for i in 0..3 {
+                    if da[i] == 0.0 {
+                        if outside[i] {
+                            tmax = -1.0;
+                        }
+                        continue;
+                    }
+                    let (e0, e1) = (t0[i][k], t1[i][k]);
+                    if e0 > tmin {
+                        tmin = e0;
+                        entry_normal = [0.0; 3];
+                        entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
+                    } else if e0 == tmin && tmin == 0.0 && on_face[i] {
+                        entry_normal = [0.0; 3];
+                        entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
+                    }
+                    tmax = tmax.min(e1);
+                }
+                pix.push(Ray {
+                    origin: f.eye,
+                    dir: DVec3::from_array(da),
+                    tmin,
+                    tmax,
+                    entry_normal: DVec3::from_array(entry_normal),
+                });
+            }
+            col += n as u32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Packets;
+    use fbs_core::Camera;
+
+    /// The packets' rays are [`RayGen::ray`]'s, field for field, for cameras outside, inside
+    /// and on the face of the bounds, over rectangles of every width (padded lanes) at every
+    /// width the CPU runs.
+    #[test]
+    fn packet_rays_are_the_scalar_rays() {
+        let cams = [
+            (DVec3::new(0.3, 0.4, 3.0), 40.0),
+            (DVec3::new(0.1, 0.2, 0.5), 100.0),
+            // The eye on the face z = 1 of the bounds.
+            (DVec3::new(0.0, 0.0, 1.0), 60.0),
+            // Looking along an axis: directions with zero components.
+            (DVec3::new(3.0, 0.0, 0.0), 30.0),
+        ];
+        let widths: Vec<_> = [Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter_map(Simd::new)
+            .collect();
+        for (eye, fov) in cams {
+            let cam = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let bounds = Aabb {
+                min: DVec3::new(-1.0, -0.7, -0.9),
+                max: DVec3::new(0.8, 1.0, 1.0),
+            };
+            for (w, h) in [(37, 23), (64, 64), (5, 3)] {
+                let rays = RayGen::new(&cam, w, h, Some(bounds)).unwrap();
+                for rect in [
+                    Rect {
+                        c0: 0,
+                        c1: w - 1,
+                        r0: 0,
+                        r1: h - 1,
+                    },
+                    Rect {
+                        c0: 1,
+                        c1: 1,
+                        r0: 2,
+                        r1: 2,
+                    },
+                    Rect {
+                        c0: 2,
+                        c1: w.min(18) - 1,
+                        r0: 0,
+                        r1: 1,
+                    },
+                ] {
+                    for &simd in &widths {
+                        let mut pix = Vec::new();
+                        assert!(perspective_rays(simd, &rays, &rect, &mut pix));
+                        let want: Vec<Ray> = (rect.r0..=rect.r1)
+                            .flat_map(|row| (rect.c0..=rect.c1).map(move |c| (row, c)))
+                            .map(|(row, c)| rays.ray(row, c))
+                            .collect();
+                        assert_eq!(pix.len(), want.len());
+                        for (a, b) in pix.iter().zip(&want) {
+                            let bits = |r: &Ray| {
+                                let v = [r.origin, r.dir, r.entry_normal];
+                                let mut out: Vec<u64> = v
+                                    .iter()
+                                    .flat_map(|x| x.to_array())
+                                    .map(f64::to_bits)
+                                    .collect();
+                                out.extend([r.tmin.to_bits(), r.tmax.to_bits()]);
+                                out
+                            };
+                            assert_eq!(bits(a), bits(b), "{eye} {w}x{h} {rect:?}: {a:?} vs {b:?}");
+                        }
+                    }
+                }
+            }
+        }
+        let ortho = RayGen::new(&Camera::default(), 8, 8, None).unwrap();
+        if let Some(&simd) = widths.first() {
+            let r = Rect {
+                c0: 0,
+                c1: 7,
+                r0: 0,
+                r1: 7,
+            };
+            assert!(!perspective_rays(simd, &ortho, &r, &mut Vec::new()));
+        }
+    }
+}
