@@ -141,7 +141,9 @@ pub(crate) fn render_tile<B: QuadricBound>(
         [Op::Push(o)] => Some(o),
         _ => None,
     };
-    let packet_cells = template.is_some() && B::COMBINED_SEGMENTS;
+    // The perspective camera's rays too: their cells go through packets as the orthographic
+    // ones do (`TileRender::packets_persp`).
+    let packet_cells = (template.is_some() || !rays.is_orthographic()) && B::COMBINED_SEGMENTS;
     let mut policy = Policy {
         single,
         one: [Op::Push(single.unwrap_or(0))],
