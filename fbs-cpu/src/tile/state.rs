@@ -19,8 +19,8 @@ use crate::ray::{self, RayTerms};
 /// 1D search ([`ray::search_segments`]) instead of being split further.
 pub const SEARCH_PIXELS: u32 = 4;
 
-/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object orthographic
-/// tiles and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
+/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object tiles, under
+/// either camera, and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
 /// so that the frames do not depend on the packets): there a search costs a fraction of the
 /// two more levels of cells (value and slope enclosures) it replaces. It trades the searches'
 /// segments against those levels of cells; the instruction counts of `paper-1024`,
@@ -116,7 +116,7 @@ pub(super) struct Policy {
     #[cfg(target_arch = "x86_64")]
     pub(super) simd: Option<packet::Simd>,
     /// Whether the tile's rays are those of the packets' cells (the orthographic tile's common
-    /// ray, the Taylor method), with or without packets: the one-object cells then search
+    /// ray, or the perspective camera's rays; the Taylor method), with or without packets: the one-object cells then search
     /// with [`SEARCH_PIXELS_PACKETS`].
     pub(super) packet_cells: bool,
     /// The orthographic tile's common ray data (entry parameter and face), when the rays are
