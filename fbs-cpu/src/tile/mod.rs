@@ -35,6 +35,7 @@ mod persp;
 mod plain;
 mod rays;
 mod search;
+mod slabs;
 mod state;
 
 #[cfg(target_arch = "x86_64")]
@@ -72,6 +73,12 @@ pub(crate) fn render_tile<B: QuadricBound>(
         }
     }
     let r = tile.rect;
+    // A perspective tile whose depth slabs are all outside: misses, without building its rays.
+    let mut counters = Counters::default();
+    if !rays.is_orthographic() && slabs::empty::<B>(scene, rays, tile, scratch, &mut counters) {
+        sink.misses(&r);
+        return TileWork { counters, hits: 0 };
+    }
     let mut pix = std::mem::take(&mut scratch.pix);
     // An orthographic tile's rays from its rows and columns, built where needed; the others'
     // rays stored.
@@ -188,7 +195,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
             hits: 0,
         },
         scratch: &mut *scratch,
-        counters: Counters::default(),
+        counters,
         _b: std::marker::PhantomData,
     };
     if t.open.count > 0 {
