@@ -1,12 +1,13 @@
 //! The terms of a one-object packet along its rays: each quadric's quadratic in t per lane
-//! ([`crate::ray::along_ortho`], `crate::ray::along_iso`), their values and derivatives
+//! ([`crate::ray::along_ortho`], `crate::ray::along_iso` for the orthographic rays,
+//! [`Quadric::along`] for the perspective camera's), their values and derivatives
 //! ([`crate::ray::OneObject::eval`]), lane by lane.
 
 use std::mem::MaybeUninit;
 
 use fbs_core::Quadric;
 
-use super::lanes::{Packet, Shared};
+use super::lanes::{Packet, Shared, MAX_LANES};
 use super::wide::Wide;
 use crate::ray::ONE_OBJECT_MAX;
 
@@ -55,19 +56,104 @@ pub(super) struct PV<W> {
     pub(super) s1: W,
 }
 
+/// The lanes' directions, entry parameters and entry faces (the orthographic ones the same
+/// in every lane), formed where they are used ([`Terms::new`], [`super::hits::finish`]), so
+/// that the orthographic kernels hold no more than their constants.
+#[derive(Clone, Copy)]
+pub(super) struct RayLanes<W> {
+    pub(super) d: [W; 3],
+    pub(super) tmin: W,
+    pub(super) entry: [W; 3],
+}
+
+/// The lanes of a packet of the orthographic rays (`P = false`: one segment) or of the
+/// perspective camera's (`P = true`: each lane's ray's segment within the cell's, as
+/// `TileRender::open_segment` clips it, from [`Shared::rays`]); `P` is a constant of each
+/// kernel, so that the orthographic kernels keep their constants folded.
 #[inline(always)]
-pub(super) fn lanes<W: Wide>(p: &Packet) -> PV<W> {
-    PV {
-        x: W::from_lanes(&p.x),
-        y: W::from_lanes(&p.y),
-        z: W::splat(p.z),
-        s0: W::splat(p.s0),
-        s1: W::splat(p.s1),
+pub(super) fn lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> PV<W> {
+    let (x, y, z) = (W::from_lanes(&p.x), W::from_lanes(&p.y), W::splat(p.z));
+    let rays = match shared.rays {
+        Some(rays) if P => rays,
+        _ => {
+            debug_assert!(!P && shared.rays.is_none());
+            let (s0, s1) = (W::splat(p.s0), W::splat(p.s1));
+            return PV { x, y, z, s0, s1 };
+        }
+    };
+    let (mut s0, mut s1) = ([0.0; MAX_LANES], [0.0; MAX_LANES]);
+    for k in 0..W::N {
+        let r = &rays[lane_ray(p, k)];
+        s0[k] = p.s0.max(r.tmin);
+        s1[k] = p.s1.min(r.tmax);
+    }
+    let (s0, s1) = (W::from_lanes(&s0), W::from_lanes(&s1));
+    PV { x, y, z, s0, s1 }
+}
+
+/// The ray of lane k in the tile's rays (the padded lanes repeat lane 0).
+#[inline(always)]
+fn lane_ray(p: &Packet, k: usize) -> usize {
+    (if k < p.n { p.idx[k] } else { p.idx[0] }) as usize
+}
+
+/// The lanes' [`RayLanes`]: -z and the common entry of the orthographic rays (`P = false`),
+/// or each lane's ray's (`P = true`).
+#[inline(always)]
+pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> RayLanes<W> {
+    let rays = match shared.rays {
+        Some(rays) if P => rays,
+        _ => {
+            return RayLanes {
+                d: DIR.map(W::splat),
+                tmin: W::splat(shared.tmin),
+                entry: shared.entry_normal.map(W::splat),
+            }
+        }
+    };
+    let mut tmin = [0.0; MAX_LANES];
+    let (mut d, mut entry) = ([[0.0; MAX_LANES]; 3], [[0.0; MAX_LANES]; 3]);
+    for k in 0..W::N {
+        let r = &rays[lane_ray(p, k)];
+        tmin[k] = r.tmin;
+        for j in 0..3 {
+            d[j][k] = r.dir[j];
+            entry[j][k] = r.entry_normal[j];
+        }
+    }
+    RayLanes {
+        d: d.each_ref().map(W::from_lanes),
+        tmin: W::from_lanes(&tmin),
+        entry: entry.each_ref().map(W::from_lanes),
     }
 }
 
+/// `q.along(o, d)` lane by lane (the operations of [`Quadric::along`]), with `2a`.
 #[inline(always)]
-pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>) -> Along<W> {
+pub(super) fn along_any<W: Wide>(q: &Quadric, o: &[W; 3], d: &[W; 3]) -> Along<W> {
+    let c = q.c.map(W::splat);
+    let a = c[0] * d[0] * d[0]
+        + c[1] * d[1] * d[1]
+        + c[2] * d[2] * d[2]
+        + c[3] * d[0] * d[1]
+        + c[4] * d[0] * d[2]
+        + c[5] * d[1] * d[2];
+    let g = q_grad(q, o[0], o[1], o[2]);
+    Along {
+        a,
+        a2: W::splat(2.0) * a,
+        b: g[0] * d[0] + g[1] * d[1] + g[2] * d[2],
+        c: q_eval(q, o[0], o[1], o[2]),
+    }
+}
+
+/// The quadratic of `q` along the packet's rays: [`along_any`] for rays of directions `d`
+/// (any), else the orthographic form.
+#[inline(always)]
+pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>, d: Option<&[W; 3]>) -> Along<W> {
+    if let Some(d) = d {
+        return along_any(q, &[p.x, p.y, p.z], d);
+    }
     let c = &q.c;
     let b = (W::splat(2.0) * W::splat(c[2]) * p.z
         + W::splat(c[4]) * p.x
@@ -111,20 +197,21 @@ impl<W: Wide> Terms<W> {
     /// The base alone; [`Terms::load`] writes the perturbations in place (the struct is a
     /// kilobyte or two: built where it stays, not returned).
     #[inline(always)]
-    pub(super) fn new(shared: &Shared, p: &PV<W>) -> Self {
+    pub(super) fn new(shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) -> Self {
         Terms {
-            base: along(shared.base, p),
+            base: along(shared.base, p, d),
             perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
             n: 0,
         }
     }
 
     #[inline(always)]
-    pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>) {
+    pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) {
         for (slot, pt) in self.perts.iter_mut().zip(shared.perts) {
-            let t = match &pt.iso {
-                Some(s) => along_iso(s, p),
-                None => along(&pt.q, p),
+            // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
+            let t = match (&pt.iso, d) {
+                (Some(s), None) => along_iso(s, p),
+                _ => along(&pt.q, p, d),
             };
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }

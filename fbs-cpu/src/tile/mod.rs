@@ -7,8 +7,8 @@
 //! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
 //! each ray to the 1D search (`search.rs`). Where the program is one object — the scene's, or
 //! the one it reduces to in a cell (`crate::enclose::prune`) — those per-ray solves run in ray
-//! packets under the orthographic camera (`packets.rs`), and the closed-form ones under any
-//! camera. A tile's rays, stored or built where needed, live in `rays.rs`.
+//! packets (`packets.rs`; the perspective camera's rays in `persp.rs`). A tile's rays, stored
+//! or built where needed, live in `rays.rs`.
 //!
 //! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
 //! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the
@@ -30,9 +30,12 @@ mod cells;
 #[cfg(target_arch = "x86_64")]
 mod packets;
 #[cfg(target_arch = "x86_64")]
+mod persp;
+#[cfg(target_arch = "x86_64")]
 mod plain;
 mod rays;
 mod search;
+mod slabs;
 mod state;
 
 #[cfg(target_arch = "x86_64")]
@@ -70,6 +73,12 @@ pub(crate) fn render_tile<B: QuadricBound>(
         }
     }
     let r = tile.rect;
+    // A perspective tile whose depth slabs are all outside: misses, without building its rays.
+    let mut counters = Counters::default();
+    if !rays.is_orthographic() && slabs::empty::<B>(scene, rays, tile, scratch, &mut counters) {
+        sink.misses(&r);
+        return TileWork { counters, hits: 0 };
+    }
     let mut pix = std::mem::take(&mut scratch.pix);
     // An orthographic tile's rays from its rows and columns, built where needed; the others'
     // rays stored.
@@ -77,6 +86,11 @@ pub(crate) fn render_tile<B: QuadricBound>(
         Some((l, template, grid)) => {
             pix.clear();
             (template, Some(grid), Some(l))
+        }
+        // The perspective camera's rays in packets where the CPU runs them.
+        #[cfg(target_arch = "x86_64")]
+        None if simd.is_some_and(|s| packet::perspective_rays(s, rays, &r, &mut pix)) => {
+            (None, None, None)
         }
         None => {
             let (template, grid) = tile_rays_grid(rays, &r, &mut pix);
@@ -134,7 +148,9 @@ pub(crate) fn render_tile<B: QuadricBound>(
         [Op::Push(o)] => Some(o),
         _ => None,
     };
-    let packet_cells = template.is_some() && B::COMBINED_SEGMENTS;
+    // The perspective camera's rays too: their cells go through packets as the orthographic
+    // ones do (`TileRender::packets_persp`).
+    let packet_cells = (template.is_some() || !rays.is_orthographic()) && B::COMBINED_SEGMENTS;
     let mut policy = Policy {
         single,
         one: [Op::Push(single.unwrap_or(0))],
@@ -162,7 +178,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         eps,
         tile: TileRays {
             rect: r,
-            stored: pix,
+            stored: &pix,
             lazy,
             live,
             grid,
@@ -175,13 +191,11 @@ pub(crate) fn render_tile<B: QuadricBound>(
         out: TileOut {
             sink,
             #[cfg(target_arch = "x86_64")]
-            queue: simd
-                .filter(|_| sink.shader.fixed())
-                .map(packet::ShadeQueue::new),
+            queue: simd.map(|s| packet::ShadeQueue::new(s, &sink.shader)),
             hits: 0,
         },
-        scratch,
-        counters: Counters::default(),
+        scratch: &mut *scratch,
+        counters,
         _b: std::marker::PhantomData,
     };
     if t.open.count > 0 {
@@ -196,6 +210,6 @@ pub(crate) fn render_tile<B: QuadricBound>(
         counters: t.counters,
         hits: t.out.hits,
     };
-    t.scratch.pix = t.tile.stored;
+    scratch.pix = pix;
     work
 }

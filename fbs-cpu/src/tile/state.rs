@@ -19,8 +19,8 @@ use crate::ray::{self, RayTerms};
 /// 1D search ([`ray::search_segments`]) instead of being split further.
 pub const SEARCH_PIXELS: u32 = 4;
 
-/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object orthographic
-/// tiles and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
+/// [`SEARCH_PIXELS`] in the tiles whose rays' searches run in packets (one-object tiles, under
+/// either camera, and the Taylor method; with packets on x86-64 with AVX2, and the same cells without,
 /// so that the frames do not depend on the packets): there a search costs a fraction of the
 /// two more levels of cells (value and slope enclosures) it replaces. It trades the searches'
 /// segments against those levels of cells; the instruction counts of `paper-1024`,
@@ -112,11 +112,11 @@ pub(super) struct Policy {
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
     pub(super) packet_rays: Option<(Ray, packet::Simd)>,
-    /// The packets the CPU runs, for the rays of any direction ([`packet::AnyRays`]).
+    /// The packets the CPU runs, for the rays of any direction (`TileRender::packets_persp`).
     #[cfg(target_arch = "x86_64")]
     pub(super) simd: Option<packet::Simd>,
     /// Whether the tile's rays are those of the packets' cells (the orthographic tile's common
-    /// ray, the Taylor method), with or without packets: the one-object cells then search
+    /// ray, or the perspective camera's rays; the Taylor method), with or without packets: the one-object cells then search
     /// with [`SEARCH_PIXELS_PACKETS`].
     pub(super) packet_cells: bool,
     /// The orthographic tile's common ray data (entry parameter and face), when the rays are
@@ -175,8 +175,8 @@ impl Policy {
     }
 }
 
-/// Where a tile's resolved pixels go: the frame's [`Output`], and (with packets under the
-/// orthographic camera) the queue their colours wait in.
+/// Where a tile's resolved pixels go: the frame's [`Output`], and (with packets) the queue
+/// their colours wait in.
 pub(super) struct TileOut<'a, 'b> {
     pub(super) sink: &'a Output<'b>,
     /// Hits waiting for their colour.
@@ -195,7 +195,7 @@ pub(super) struct TileRender<'a, 'b, B> {
     pub(super) negated: Option<&'a FlatScene>,
     pub(super) rays: &'a RayGen,
     pub(super) eps: f64,
-    pub(super) tile: TileRays,
+    pub(super) tile: TileRays<'a>,
     pub(super) open: Open,
     pub(super) policy: Policy,
     pub(super) out: TileOut<'a, 'b>,
@@ -222,6 +222,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         #[cfg(target_arch = "x86_64")]
         if let Some(q) = &mut self.out.queue {
+            let dir = if q.per_ray() {
+                self.tile.ray_at(i, row, col).dir.to_array()
+            } else {
+                [0.0, 0.0, -1.0]
+            };
             queue_hit(
                 sink,
                 q,
@@ -229,6 +234,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 h.t,
                 h.normal.to_array(),
                 h.albedo.to_array(),
+                dir,
             );
         } else {
             sink.hit(row, col, self.tile.ray_at(i, row, col).dir, h);
@@ -301,22 +307,25 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
 }
 
 #[cfg(target_arch = "x86_64")]
-/// Write lane k of a resolved packet, a hit, into the frame (its colour through `queue`).
+/// Write lane k of a resolved packet, a hit on a ray of direction `dir`, into the frame (its
+/// colour through `queue`).
 #[inline]
 pub(super) fn write_lane(
     sink: &Output,
     queue: &mut packet::ShadeQueue,
     albedo: [f64; 3],
+    dir: [f64; 3],
     p: &packet::Packet,
     res: &packet::Resolved,
     k: usize,
 ) {
     let n = [res.n[0][k], res.n[1][k], res.n[2][k]];
-    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo);
+    queue_hit(sink, queue, p.fi[k], res.t[k], n, albedo, dir);
 }
 
 #[cfg(target_arch = "x86_64")]
-/// Write the depth and unit normal of a hit at frame pixel `fi`; its colour comes from `queue`.
+/// Write the depth and unit normal of a hit at frame pixel `fi` on a ray of direction `dir`;
+/// its colour comes from `queue`.
 #[inline]
 fn queue_hit(
     sink: &Output,
@@ -325,8 +334,9 @@ fn queue_hit(
     t: f64,
     n: [f64; 3],
     albedo: [f64; 3],
+    dir: [f64; 3],
 ) {
     sink.out
         .shape(fi, t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
-    queue.push(fi, n, albedo, &sink.shader, &sink.out);
+    queue.push(fi, n, albedo, dir, &sink.shader, &sink.out);
 }
