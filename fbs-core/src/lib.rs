@@ -55,11 +55,13 @@ pub mod shade;
 
 pub use anim::{AnimatedScene, Clip, ClipShape, Ease, Track};
 pub use bound::{Cell, Interval};
-pub use camera::{Ray, RayGen, ViewError};
+pub use camera::{PerspectiveFrame, Ray, RayGen, ViewError};
 pub use flat::{FlatObject, FlatPert, FlatScene, LowerError, Op, Sample};
 pub use load::{load_animated, load_scene, SceneError};
 pub use model::{
     Aabb, Camera, Csg, FreeForm, Light, Object, Perturbation, Projection, RenderSettings, Scene,
 };
-pub use quadric::{affine_from_srt, affine_inverse, unit, Isotropic, Quadric, RayQuadratic};
+pub use quadric::{
+    affine_from_srt, affine_inverse, unit, Ellipsoidal, Isotropic, Quadric, RayQuadratic,
+};
 pub use raycaster::{render_new, Frame, FrameStats, RayCaster, RenderError, View};

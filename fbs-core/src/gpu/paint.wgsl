@@ -3,7 +3,7 @@
 // w_t = max(term_t(X), 0): the base F with the object's colour, each perturbation f max(Q, 0)³
 // with its own (term_colors); where no term is positive, the object's colour. Only the
 // perturbations in the ray's mask are visited: the others are not positive anywhere on the
-// ray's segment, so they add nothing at a hit on it.
+// ray's depth range (which holds the hit), so they add nothing at the hit.
 
 // Paint::add: a positive, finite term value adds its weight and its weighted colour.
 fn paint_add(acc: ptr<function, vec4<f32>>, v: f32, c: vec3<f32>) {
