@@ -132,6 +132,40 @@ fn coarse_epsilons_render_the_same_bits_with_and_without_packets() {
     }
 }
 
+/// A monotone cell whose child list is empty (no perturbation active there) is solved in
+/// closed form, with and without packets: here rays whose root lies within rounding of the
+/// start of their segment (F = -1e-16 there), where safeguarded Newton and the closed form
+/// give different depths.
+#[test]
+fn monotone_cells_without_perturbations_render_the_same_bits_with_and_without_packets() {
+    let widths = widths(
+        "monotone_cells_without_perturbations_render_the_same_bits_with_and_without_packets",
+    );
+    let text = r#"
+[[object]]
+name = "blob"
+base = "0.36 - x^1 - y^1 - z^2"
+
+[[object.perturbation]]
+quadric = { sphere = { center = [0.0, 0.6, 0.0], radius = 1.2 } }
+form_factor = 1875
+
+[[object.perturbation]]
+quadric = { sphere = { center = [0.35, 0.2, 0.45], radius = 0.25 } }
+form_factor = 800
+
+[[object.perturbation]]
+quadric = { sphere = { center = [0.5, 40.3, 0.1], radius = 0.2 } }
+form_factor = -1000
+"#;
+    let scene = fbs_core::load::parse_scene(text, "inline.toml", "blob").unwrap();
+    let view = View {
+        epsilon: 1e-3,
+        ..View::new(300, 200)
+    };
+    assert_same(&widths, "blob eps 1e-3", &scene, &view);
+}
+
 #[test]
 fn conformance_scenes_render_the_same_bits_with_and_without_packets() {
     let widths = widths("conformance_scenes_render_the_same_bits_with_and_without_packets");

@@ -323,6 +323,16 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// A cell in which F is strictly monotone along every ray: per ray, the signs at the ends
     /// of its segment decide, and a sign change is refined by safeguarded Newton.
     pub(super) fn solve_monotone(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+        // No perturbation of the one object active: F along each ray is its base quadratic,
+        // solved in closed form as in any such cell (the packets' closed-form solve, too).
+        if let Some(o) = self.policy.single {
+            let scene = self.scene;
+            let active = &self.scratch.levels[level];
+            if !active.iter().any(|&i| scene.perts[i as usize].object == o) {
+                self.solve_exact(o, r, t0, t1);
+                return;
+            }
+        }
         #[cfg(target_arch = "x86_64")]
         if let (Some(o), Some((u, simd))) = (self.policy.single, self.policy.uniform) {
             let scene = self.scene;
