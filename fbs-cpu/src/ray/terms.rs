@@ -134,29 +134,7 @@ impl RayTerms {
                 op => {
                     let b = stack.pop().expect("well-formed program");
                     let a = stack.pop().expect("well-formed program");
-                    stack.push(match op {
-                        Op::Union => {
-                            if b.0 > a.0 {
-                                b
-                            } else {
-                                a
-                            }
-                        }
-                        Op::Intersect => {
-                            if b.0 < a.0 {
-                                b
-                            } else {
-                                a
-                            }
-                        }
-                        _ => {
-                            if -b.0 < a.0 {
-                                (-b.0, -b.1)
-                            } else {
-                                a
-                            }
-                        }
-                    });
+                    stack.push(apply(op, a, b));
                 }
             }
         }
@@ -190,29 +168,7 @@ impl RayTerms {
                 op => {
                     let (a, b) = (stack[n - 2], stack[n - 1]);
                     n -= 1;
-                    stack[n - 1] = match op {
-                        Op::Union => {
-                            if b.0 > a.0 {
-                                b
-                            } else {
-                                a
-                            }
-                        }
-                        Op::Intersect => {
-                            if b.0 < a.0 {
-                                b
-                            } else {
-                                a
-                            }
-                        }
-                        _ => {
-                            if -b.0 < a.0 {
-                                (-b.0, -b.1)
-                            } else {
-                                a
-                            }
-                        }
-                    };
+                    stack[n - 1] = apply(op, a, b);
                 }
             }
         }
@@ -424,6 +380,36 @@ impl RayFn for AnyTerms<'_> {
         match self {
             AnyTerms::One(o) => RayFn::eval(&mut **o, t),
             AnyTerms::Program(p) => p.eval(t),
+        }
+    }
+}
+
+/// One set operation on two (value, derivative) pairs: the larger for a union, the smaller for
+/// an intersection, `a` or the negated `b` for a difference. [`RayTerms::eval`] and its
+/// small-program form share it, so both do the same comparisons.
+#[inline(always)]
+fn apply(op: Op, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    match op {
+        Op::Union => {
+            if b.0 > a.0 {
+                b
+            } else {
+                a
+            }
+        }
+        Op::Intersect => {
+            if b.0 < a.0 {
+                b
+            } else {
+                a
+            }
+        }
+        _ => {
+            if -b.0 < a.0 {
+                (-b.0, -b.1)
+            } else {
+                a
+            }
         }
     }
 }
