@@ -14,6 +14,18 @@ struct Quad {
 // and where each of the first TILE_OBJECTS objects' perturbations lie in it.
 var<workgroup> tile_list: array<u32, TILE_LIST_MAX>;
 var<workgroup> tile_ranges: array<vec2<u32>, TILE_OBJECTS>;
+// The lists of positions in the tile list, one bit a position, MASK_WORDS words a list (only
+// where the tile list did not overflow). cell_lists: for each sub-tile g of the levels above
+// the finest, the terms that reach any of its ambiguous cells (the union of their boxes), the
+// list of its sub-tiles' cells (the children of those cells). ray_lists: for each sub-tile
+// g > 0 (at g - 1, four words a vector), the terms that can be positive over the box of its
+// rays' depth ranges, from its parent's list; the finest ones are the rays' lists.
+var<workgroup> cell_lists: array<atomic<u32>, (BF_SUBTILES - BF_SUBTILES_FINE) * MASK_WORDS>;
+var<workgroup> ray_lists: array<vec4<u32>, (BF_SUBTILES - 1u) * MASK_WORDS / 4u>;
+// Per invocation, while a cell is enclosed: whether its terms' reach is recorded, and the
+// positions of the terms that reach it.
+var<private> g_collect: bool;
+var<private> cell_bits: array<u32, MASK_WORDS>;
 // Per invocation: whether the tile list overflowed, its length, which of its entries can
 // reach this ray (one bit per list position), and the work counters. g_iters counts loop
 // iterations inside the trace (see LOOP_BUDGET).
@@ -397,36 +409,73 @@ fn reaches_ray(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> bool {
     return q_eval(q, y) + r.y > 0.0;
 }
 
+// Word w of cell list g, or for g = NONE and where the tile list overflowed every position,
+// restricted to positions [lo, hi) (w within them).
+fn list_word(g: u32, w: u32, lo: u32, hi: u32) -> u32 {
+    var bits = 0xffffffffu;
+    if (g != NONE && !g_overflow) {
+        bits = atomicLoad(&cell_lists[g * MASK_WORDS + w]);
+    }
+    let base = w * 32u;
+    if (lo > base) {
+        bits &= 0xffffffffu << (lo - base);
+    }
+    if (hi < base + 32u) {
+        bits &= (1u << (hi - base)) - 1u;
+    }
+    return bits;
+}
+
 // Enclosure of object o's free form over the box with centre c and half-widths h: the
-// quadric's q_box plus, for each perturbation of the tile list whose Q can be positive there,
-// f max(Q, 0)^3 through the monotonicity of s -> max(s, 0)^3. Counts its terms.
-fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+// quadric's q_box plus, for each perturbation of cell list g (the tile list for g = NONE;
+// every perturbation of the object where it overflowed) whose Q can be positive there,
+// f max(Q, 0)^3 through the monotonicity of s -> max(s, 0)^3, recorded in cell_bits when
+// g_collect. One loop iteration a listed term or a word of the list; counts its terms.
+fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     var e = q_box(object_quad(o), c, h);
     g_terms += 1u;
     let r = obj_range(o);
-    for (var k = r.x; k < r.y; k += 1u) {
+    var w = r.x >> 5u;
+    var last = 0u;
+    var bits = 0u;
+    if (r.x < r.y) {
+        last = (r.y - 1u) >> 5u;
+        bits = list_word(g, w, r.x, r.y);
+    }
+    while (bits != 0u || w < last) {
         g_iters += 1u;
-        var i = k;
-        if (!g_overflow) {
-            i = tile_list[k];
-        }
-        let b = q_box(pert_quad(i), c, h);
-        if (b.y > 0.0) {
-            let f = perts[i].f;
-            let l = max(b.x, 0.0);
-            let v = vec2<f32>(l * l * l, b.y * b.y * b.y) * f;
-            e += vec2<f32>(min(v.x, v.y), max(v.x, v.y));
+        if (bits != 0u) {
+            let b = firstTrailingBit(bits);
+            bits &= bits - 1u;
+            var i = w * 32u + b;
+            if (!g_overflow) {
+                i = tile_list[i];
+            }
+            g_terms += 1u;
+            let q = q_box(pert_quad(i), c, h);
+            if (q.y > 0.0) {
+                let f = perts[i].f;
+                let l = max(q.x, 0.0);
+                let v = vec2<f32>(l * l * l, q.y * q.y * q.y) * f;
+                e += vec2<f32>(min(v.x, v.y), max(v.x, v.y));
+                if (g_collect) {
+                    cell_bits[w] |= 1u << b;
+                }
+            }
+        } else {
+            w += 1u;
+            bits = list_word(g, w, r.x, r.y);
         }
     }
-    g_terms += r.y - r.x;
     return e;
 }
 
-// Enclosure of the scene function over a box (the box analogue of scene_seg; counts one
-// cell): the objects' enclosures combined by the set-operation program on interval ends.
+// Enclosure of the scene function over a box, with the terms of cell list g (object_box; the
+// box analogue of scene_seg; counts one cell): the objects' enclosures combined by the set-operation program
+// on interval ends.
 var<private> box_stack: array<vec2<f32>, MAX_PROGRAM_STACK>;
 
-fn scene_box(c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+fn scene_box(c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     g_cells += 1u;
     let n = params.counts.z;
     var sp = 0u;
@@ -435,7 +484,7 @@ fn scene_box(c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
         let op = program[i];
         let code = op & 3u;
         if (code == OP_PUSH) {
-            box_stack[sp] = object_box(op >> 2u, c, h);
+            box_stack[sp] = object_box(op >> 2u, c, h, g);
             sp += 1u;
         } else {
             let b = box_stack[sp - 1u];

@@ -378,6 +378,10 @@ fn loop_cap_hit() -> bool {
 // vectors: a device without zero-initialised workgroup memory zeroes each element.
 var<workgroup> wg_geo: array<vec4<f32>, BF_SUBTILES * BF_GEO>;
 var<workgroup> wg_bound: array<atomic<u32>, BF_SUBTILES>;
+// Per sub-tile: the entries of its ray list (level 0: unused), and its traced rays' depth
+// ranges (min start, max end, as order-preserving bits; none: min all ones).
+var<workgroup> wg_ray_n: array<atomic<u32>, BF_SUBTILES>;
+var<workgroup> wg_trange: array<atomic<u32>, 2u * BF_SUBTILES>;
 var<workgroup> wg_q: array<vec4<u32>, BF_QUEUE / 4u>;
 var<workgroup> wg_qn: array<atomic<u32>, BF_LEVELS>;
 var<workgroup> wg_fine: array<atomic<u32>, 2u * BF_SUBTILES_FINE * BF_MASK_WORDS>;
@@ -423,6 +427,12 @@ fn slab_t(k: u32, n: u32) -> f32 {
 fn bf_reset(lid: u32) {
     for (var k = lid; k < BF_SUBTILES; k += WG_SIZE) {
         atomicStore(&wg_bound[k], 0xffffffffu);
+        atomicStore(&wg_ray_n[k], 0u);
+        atomicStore(&wg_trange[2u * k], 0xffffffffu);
+        atomicStore(&wg_trange[2u * k + 1u], 0u);
+    }
+    for (var k = lid; k < (BF_SUBTILES - BF_SUBTILES_FINE) * MASK_WORDS; k += WG_SIZE) {
+        atomicStore(&cell_lists[k], 0u);
     }
     for (var k = lid; k < 2u * BF_SUBTILES_FINE * BF_MASK_WORDS; k += WG_SIZE) {
         atomicStore(&wg_fine[k], 0u);
@@ -495,51 +505,161 @@ fn mark_fine(l: u32, s: u32, k: u32, at: u32) {
     }
 }
 
+// The box holding the points o + t d of sub-tile g's live rays with t in [ta, tb] (within
+// the rays' own segments), as centre and half-widths, widened by a little more than the
+// rounding of the points evaluated later. The box of a depth range inside another is inside
+// the other's (the same monotone operations on narrower ranges).
+struct Box {
+    c: vec3<f32>,
+    h: vec3<f32>,
+}
+
+fn geo_box(g: u32, ta: f32, tb: f32) -> Box {
+    let olo = wg_geo[g * BF_GEO];
+    let ohi = wg_geo[g * BF_GEO + 1u];
+    let dmin = wg_geo[g * BF_GEO + 2u].xyz;
+    let dmax = wg_geo[g * BF_GEO + 3u].xyz;
+    let u0 = max(ta, olo.w);
+    let u1 = min(tb, ohi.w);
+    let p0 = min(u0 * dmin, u0 * dmax);
+    let p1 = min(u1 * dmin, u1 * dmax);
+    let q0 = max(u0 * dmin, u0 * dmax);
+    let q1 = max(u1 * dmin, u1 * dmax);
+    let lo = olo.xyz + min(p0, p1);
+    let hi = ohi.xyz + max(q0, q1);
+    return Box(0.5 * (lo + hi),
+               0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi)));
+}
+
+// Whether a cell of level l, sub-tile (sx, sy), starting at depth bits ta, lies behind a
+// depth bound of its sub-tile or of one above it.
+fn bf_behind(l: u32, sx: u32, sy: u32, ta: u32) -> bool {
+    var behind = false;
+    for (var u = 0u; u <= l; u += 1u) {
+        let g = sub_index(u, sx >> (l - u), sy >> (l - u));
+        behind = behind || ta > atomicLoad(&wg_bound[g]);
+    }
+    return behind;
+}
+
 // The class of cell q of level l (one cell test where any of its sub-tile's rays reach its
-// slab): empty, inside (recording the sub-tile's depth bound) or ambiguous.
+// slab): empty, inside (recording the sub-tile's depth bound) or ambiguous. Its enclosure
+// takes the terms of its parent sub-tile's cell list (level 0: the tile list); above the
+// finest level, an ambiguous cell not behind a depth bound (as far as they are known yet)
+// adds the terms that reach it to its sub-tile's cell list.
 fn bf_classify(l: u32, q: u32) -> u32 {
     let e = bf_cell(bf_queue_at(l) + q);
     let k = e & 0xffu;
     let s = (e >> 8u) & 0xffu;
-    let g = sub_index(l, s % (1u << l), s >> l);
+    let sx = s % (1u << l);
+    let sy = s >> l;
+    let g = sub_index(l, sx, sy);
     let n = BF_SLABS << l;
     let ta = slab_t(k, n);
     let tb = slab_t(k + 1u, n);
     var cls = CELL_EMPTY;
-    let olo = wg_geo[g * BF_GEO];
-    let ohi = wg_geo[g * BF_GEO + 1u];
-    let dmin4 = wg_geo[g * BF_GEO + 2u];
-    let dmax = wg_geo[g * BF_GEO + 3u].xyz;
-    let tlo = olo.w;
-    let thi = ohi.w;
+    let tlo = wg_geo[g * BF_GEO].w;
+    let thi = wg_geo[g * BF_GEO + 1u].w;
     // (No live ray: the ranges are NaN, and every comparison is false.)
     if (tlo <= thi && ta <= thi && tb >= tlo) {
-        // The rays' points o + t d, t in the slab (within the rays' own segments).
-        let u0 = max(ta, tlo);
-        let u1 = min(tb, thi);
-        let dmin = dmin4.xyz;
-        let p0 = min(u0 * dmin, u0 * dmax);
-        let p1 = min(u1 * dmin, u1 * dmax);
-        let q0 = max(u0 * dmin, u0 * dmax);
-        let q1 = max(u1 * dmin, u1 * dmax);
-        let lo = olo.xyz + min(p0, p1);
-        let hi = ohi.xyz + max(q0, q1);
-        let c = 0.5 * (lo + hi);
-        // Widened by a little more than the rounding of the points evaluated later.
-        let h = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
-        let r = scene_box(c, h);
+        let b = geo_box(g, ta, tb);
+        var lst = NONE;
+        if (l > 0u) {
+            lst = sub_index(l - 1u, sx >> 1u, sy >> 1u);
+        }
+        g_collect = l + 1u < BF_LEVELS && !g_overflow;
+        let r = scene_box(b.c, b.h, lst);
         if (r.y < 0.0) {
             cls = CELL_EMPTY;
         } else if (r.x > 0.0) {
             cls = CELL_INSIDE;
-            if (tb >= dmin4.w) {
+            if (tb >= wg_geo[g * BF_GEO + 2u].w) {
                 atomicMin(&wg_bound[g], order_bits(tb));
             }
         } else {
             cls = CELL_AMBIGUOUS;
         }
+        if (g_collect) {
+            let keep = cls == CELL_AMBIGUOUS && !bf_behind(l, sx, sy, order_bits(ta));
+            let nw = (g_len + 31u) >> 5u;
+            for (var w = 0u; w < nw; w += 1u) {
+                if (keep && cell_bits[w] != 0u) {
+                    atomicOr(&cell_lists[g * MASK_WORDS + w], cell_bits[w]);
+                }
+                cell_bits[w] = 0u;
+            }
+            g_collect = false;
+        }
     }
     return cls;
+}
+
+// Word w of sub-tile g's ray list (g >= 1).
+fn ray_word(g: u32, w: u32) -> u32 {
+    let v = (g - 1u) * MASK_WORDS + w;
+    return ray_lists[v >> 2u][v & 3u];
+}
+
+// The ray lists of the sub-tiles of level l (1 or 2), one word of one sub-tile a task: each
+// position of the parent's list (the tile list at level 1) whose perturbation can be
+// positive over the box of the sub-tile's rays' depth ranges (wg_trange) is kept. A
+// sub-tile without traced rays keeps nothing. Counts the terms tested, and one cell per
+// sub-tile with traced rays and a non-empty parent list (on the invocation of its first
+// word). One loop iteration a position tested or a task.
+fn ray_lists_at(lid: u32, l: u32) {
+    let nw = (g_len + 31u) >> 5u;
+    let ns = 1u << (2u * l);
+    let n_tasks = ns * nw;
+    var t = lid;
+    var bits = 0u;
+    var kept = 0u;
+    var box = Box(vec3<f32>(0.0), vec3<f32>(0.0));
+    var started = false;
+    while (t < n_tasks) {
+        g_iters += 1u;
+        let s = t % ns;
+        let w = t / ns;
+        let g = sub_index(l, s % (1u << l), s >> l);
+        if (!started) {
+            // The task's parent word and the sub-tile's box.
+            started = true;
+            kept = 0u;
+            bits = 0u;
+            let ta = atomicLoad(&wg_trange[2u * g]);
+            let tb = atomicLoad(&wg_trange[2u * g + 1u]);
+            if (ta <= tb) {
+                var parent_n = g_len;
+                if (l == 1u) {
+                    bits = select(0xffffffffu, (1u << (g_len - 32u * w)) - 1u,
+                                  g_len - 32u * w < 32u);
+                } else {
+                    let p = sub_index(1u, (s % 4u) >> 1u, s >> 3u);
+                    bits = ray_word(p, w);
+                    parent_n = atomicLoad(&wg_ray_n[p]);
+                }
+                box = geo_box(g, unorder_bits(ta), unorder_bits(tb));
+                if (w == 0u && parent_n > 0u) {
+                    g_cells += 1u;
+                }
+            }
+        }
+        if (bits != 0u) {
+            let b = firstTrailingBit(bits);
+            bits &= bits - 1u;
+            g_terms += 1u;
+            if (q_box(pert_quad(tile_list[w * 32u + b]), box.c, box.h).y > 0.0) {
+                kept |= 1u << b;
+            }
+        } else {
+            let v = (g - 1u) * MASK_WORDS + w;
+            ray_lists[v >> 2u][v & 3u] = kept;
+            if (kept != 0u) {
+                atomicAdd(&wg_ray_n[g], countOneBits(kept));
+            }
+            t += WG_SIZE;
+            started = false;
+        }
+    }
 }
 
 // After a level's classification (cls, of cell q): an inside cell marks its finest slabs
@@ -555,13 +675,7 @@ fn bf_split(l: u32, q: u32, cls: u32) {
     if (cls == CELL_INSIDE) {
         mark_fine(l, s, k, FINE_INSIDE);
     } else if (cls == CELL_AMBIGUOUS) {
-        let ta = order_bits(slab_t(k, BF_SLABS << l));
-        var behind = false;
-        for (var u = 0u; u <= l; u += 1u) {
-            let g = sub_index(u, sx >> (l - u), sy >> (l - u));
-            behind = behind || ta > atomicLoad(&wg_bound[g]);
-        }
-        if (!behind) {
+        if (!bf_behind(l, sx, sy, order_bits(slab_t(k, BF_SLABS << l)))) {
             var queued = false;
             if (l + 1u < BF_LEVELS) {
                 let slot = atomicAdd(&wg_qn[l + 1u], 8u);
@@ -733,8 +847,8 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     g_terms = 0u;
     g_flags = 0u;
     if (lid == 0u && any_live) {
-        g_cells = 1u;
-        g_terms = atomicLoad(&wg_terms);
+        g_cells += 1u;
+        g_terms += atomicLoad(&wg_terms);
     }
     // The coarse tile's cull is counted once, on the first pixel of its first tile.
     if (lid == 0u && wid.x % per_x == 0u && wid.y % per_y == 0u) {
@@ -755,7 +869,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     // 5. Breadth first over the tile's cells, one level at a time, every invocation taking
     //    one cell a round: level 0 is the tile times BF_SLABS depth slabs of its rays' depth
     //    range; each cell is enclosed over the box of its sub-tile's rays in its slab
-    //    (scene_box, the tile list's terms) and dropped when empty, marked inside (a depth
+    //    (scene_box, the terms of its sub-tile's list) and dropped when empty, marked inside (a depth
     //    bound for its sub-tile: cells behind it are dropped) or, when ambiguous, split into
     //    its 2 x 2 sub-tiles times 2 depth halves for the next level; the finest level's
     //    surviving slabs are the rays' masks.
@@ -859,21 +973,58 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     }
     let traced = live && ta <= tb;
 
-    // 7. This ray's own cull: which listed perturbations can be positive on its depth range.
-    // (ray_mask starts zeroed, as every private variable does.)
-    if (traced && !overflow && g_len > 0u) {
-        let w = 0.5 * (tb - ta);
-        let xc = ray.o + (ta + w) * ray.d;
-        for (var k = 0u; k < g_len; k += 1u) {
-            if (reaches_ray(tile_list[k], xc, ray.d, w)) {
-                ray_mask[k >> 5u] |= 1u << (k & 31u);
-            }
+    // 7. The ray lists: each sub-tile of levels 1 and 2 culls its parent's list (level 1: the
+    //    tile list) against the box of its traced rays' depth ranges.
+    if (traced) {
+        for (var u = 1u; u < BF_LEVELS; u += 1u) {
+            let g = sub_index(u, lx >> (BF_LEVELS - u), ly >> (BF_LEVELS - u));
+            atomicMin(&wg_trange[2u * g], order_bits(ta));
+            atomicMax(&wg_trange[2u * g + 1u], order_bits(tb));
         }
-        g_cells += 1u;
-        g_terms += g_len;
+    }
+    workgroupBarrier();
+    g_iters = 0u;
+    if (!overflow) {
+        ray_lists_at(lid, 1u);
+        workgroupBarrier();
+        ray_lists_at(lid, 2u);
+    }
+    workgroupBarrier();
+    if (g_iters > LOOP_BUDGET) {
+        g_flags |= FLAG_LOOP_BUDGET;
     }
 
-    // 8. Trace, shade, write.
+    // 8. This ray's own cull: which perturbations of its finest sub-tile's ray list can be
+    //    positive on its depth range (one loop iteration a listed term or a word).
+    // (ray_mask starts zeroed, as every private variable does.)
+    if (traced && !overflow && g_len > 0u) {
+        let g = sub_index(BF_LEVELS - 1u, lx >> 1u, ly >> 1u);
+        let w = 0.5 * (tb - ta);
+        let xc = ray.o + (ta + w) * ray.d;
+        let nw = (g_len + 31u) >> 5u;
+        var word = 0u;
+        var bits = ray_word(g, 0u);
+        while (bits != 0u || word + 1u < nw) {
+            if (bits != 0u) {
+                let b = firstTrailingBit(bits);
+                bits &= bits - 1u;
+                let k = word * 32u + b;
+                if (reaches_ray(tile_list[k], xc, ray.d, w)) {
+                    ray_mask[word] |= 1u << b;
+                }
+            } else {
+                word += 1u;
+                bits = ray_word(g, word);
+            }
+        }
+        let listed = atomicLoad(&wg_ray_n[g]);
+        if (listed > 0u) {
+            g_cells += 1u;
+            g_terms += listed;
+        }
+    }
+
+    // 9. Trace, shade, write.
     if (inside) {
         var nan_bits = 0x7fc00000u;
         let nan = bitcast<f32>(nan_bits);
@@ -930,7 +1081,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         atomicOr(&wg_sum[GROUP_FLAGS], g_flags);
     }
 
-    // 9. The workgroup's record: its pixels' counters summed (no loop: it must be written
+    // 10. The workgroup's record: its pixels' counters summed (no loop: it must be written
     //    whole even where a loop cap has cut loops short).
     workgroupBarrier();
     if (lid == 0u) {
