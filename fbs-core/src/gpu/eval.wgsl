@@ -14,18 +14,22 @@ struct Quad {
 // and where each of the first TILE_OBJECTS objects' perturbations lie in it.
 var<workgroup> tile_list: array<u32, TILE_LIST_MAX>;
 var<workgroup> tile_ranges: array<vec2<u32>, TILE_OBJECTS>;
-// The lists of positions in the tile list, one bit a position, MASK_WORDS words a list (only
-// where the tile list did not overflow). cell_lists: for each sub-tile g of the levels above
-// the finest, the terms that reach any of its ambiguous cells (the union of their boxes), the
-// list of its sub-tiles' cells (the children of those cells). ray_lists: for each sub-tile
-// g > 0 (at g - 1, four words a vector), the terms that can be positive over the box of its
-// rays' depth ranges, from its parent's list; the finest ones are the rays' lists.
-var<workgroup> cell_lists: array<atomic<u32>, (BF_SUBTILES - BF_SUBTILES_FINE) * MASK_WORDS>;
-var<workgroup> ray_lists: array<vec4<u32>, (BF_SUBTILES - 1u) * MASK_WORDS / 4u>;
+// Sub-lists of the tile list, one bit a position, SUB_LIST_WORDS words a list; only where
+// the tile list did not overflow and holds at most SUB_LIST_MAX entries (g_sub).
+// cell_lists: for each part p (BF_PARTS of the tile's depth range) of each sub-tile g of the
+// levels above the finest (list g * BF_PARTS + p), the terms that reach any of its ambiguous
+// cells there (the union of their boxes): the list of those cells' children. box_lists:
+// lists culled against a box (four words a vector): the first BF_PARTS the level-0 cells'
+// (each part of the tile's depth range), then for each sub-tile g > 0 (at BF_PARTS + g - 1)
+// its ray list, the terms that can be positive over the box of its rays' depth ranges, from
+// its parent's ray list; the finest ones are the rays'.
+var<workgroup> cell_lists: array<atomic<u32>, (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * SUB_LIST_WORDS>;
+var<workgroup> box_lists: array<vec4<u32>, (BF_PARTS + BF_SUBTILES - 1u) * SUB_LIST_WORDS / 4u>;
 // Per invocation, while a cell is enclosed: whether its terms' reach is recorded, and the
 // positions of the terms that reach it.
+var<private> g_sub: bool;
 var<private> g_collect: bool;
-var<private> cell_bits: array<u32, MASK_WORDS>;
+var<private> cell_bits: array<u32, SUB_LIST_WORDS>;
 // Per invocation: whether the tile list overflowed, its length, which of its entries can
 // reach this ray (one bit per list position), and the work counters. g_iters counts loop
 // iterations inside the trace (see LOOP_BUDGET).
@@ -409,12 +413,20 @@ fn reaches_ray(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> bool {
     return q_eval(q, y) + r.y > 0.0;
 }
 
-// Word w of cell list g, or for g = NONE and where the tile list overflowed every position,
-// restricted to positions [lo, hi) (w within them).
+// Word w of sub-list g (below BOX_LIST: cell list g; from BOX_LIST: box list g - BOX_LIST),
+// or for g = NONE (and without sub-lists) every position, restricted to positions [lo, hi)
+// (w within them).
+const BOX_LIST: u32 = 0x10000u;
+
 fn list_word(g: u32, w: u32, lo: u32, hi: u32) -> u32 {
     var bits = 0xffffffffu;
-    if (g != NONE && !g_overflow) {
-        bits = atomicLoad(&cell_lists[g * MASK_WORDS + w]);
+    if (g != NONE && g_sub) {
+        if (g < BOX_LIST) {
+            bits = atomicLoad(&cell_lists[g * SUB_LIST_WORDS + w]);
+        } else {
+            let v = (g - BOX_LIST) * SUB_LIST_WORDS + w;
+            bits = box_lists[v >> 2u][v & 3u];
+        }
     }
     let base = w * 32u;
     if (lo > base) {
@@ -427,8 +439,8 @@ fn list_word(g: u32, w: u32, lo: u32, hi: u32) -> u32 {
 }
 
 // Enclosure of object o's free form over the box with centre c and half-widths h: the
-// quadric's q_box plus, for each perturbation of cell list g (the tile list for g = NONE;
-// every perturbation of the object where it overflowed) whose Q can be positive there,
+// quadric's q_box plus, for each perturbation of sub-list g (list_word; the tile list for
+// g = NONE, every perturbation of the object where it overflowed) whose Q can be positive there,
 // f max(Q, 0)^3 through the monotonicity of s -> max(s, 0)^3, recorded in cell_bits when
 // g_collect. One loop iteration a listed term or a word of the list; counts its terms.
 fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
@@ -470,7 +482,7 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     return e;
 }
 
-// Enclosure of the scene function over a box, with the terms of cell list g (object_box; the
+// Enclosure of the scene function over a box, with the terms of sub-list g (object_box; the
 // box analogue of scene_seg; counts one cell): the objects' enclosures combined by the set-operation program
 // on interval ends.
 var<private> box_stack: array<vec2<f32>, MAX_PROGRAM_STACK>;

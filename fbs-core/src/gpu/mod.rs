@@ -164,6 +164,16 @@ pub const BF_GEO: u32 = 4;
 pub const BF_MASK_WORDS: u32 = (BF_SLABS << (BF_LEVELS - 1)) / 32;
 /// Perturbations a tile keeps in workgroup memory (a power of two, for the bitonic sort).
 pub const TILE_LIST_MAX: usize = 1024;
+/// Longest tile list whose positions the sub-lists of the breadth-first cells and of the rays
+/// can hold (bit masks over the tile list's first positions; a tile with a longer list
+/// encloses every cell with the whole tile list and culls each ray from it).
+pub const SUB_LIST_MAX: u32 = 256;
+/// Words of one sub-list (one bit a position of the tile list).
+pub const SUB_LIST_WORDS: u32 = SUB_LIST_MAX / 32;
+/// Depth parts of the tile's depth range: the level-0 cells of one part share a term list
+/// culled against the part's box, and the cells of each sub-tile's part share the list of the
+/// terms that reach its ambiguous cells, for their children.
+pub const BF_PARTS: u32 = 8;
 /// Objects whose perturbation ranges a tile precomputes (more objects search the list).
 pub const TILE_OBJECTS: usize = 64;
 /// Width in pixels of a coarse tile, the cell of the cull pass (a multiple of [`WORKGROUP_X`]).
@@ -299,6 +309,9 @@ pub fn constants() -> Vec<Const> {
         Const::U32("BF_GEO", BF_GEO),
         Const::U32("BF_MASK_WORDS", BF_MASK_WORDS),
         Const::U32("TILE_LIST_MAX", TILE_LIST_MAX as u32),
+        Const::U32("SUB_LIST_MAX", SUB_LIST_MAX),
+        Const::U32("SUB_LIST_WORDS", SUB_LIST_WORDS),
+        Const::U32("BF_PARTS", BF_PARTS),
         Const::U32("TILE_OBJECTS", TILE_OBJECTS as u32),
         Const::U32("MASK_WORDS", MASK_WORDS as u32),
         Const::U32("COARSE_X", COARSE_X),
@@ -403,6 +416,10 @@ mod tests {
             assert!(BF_SLABS + BF_QUEUE1 + BF_QUEUE2 >= 8 * WORKGROUP_SIZE);
             assert!(BF_MASK_WORDS * 32 == BF_SLABS << (BF_LEVELS - 1));
             assert!(BF_LEVELS == 3);
+            // Sub-lists are whole words within the tile list; a part holds whole level-0
+            // slabs.
+            assert!(SUB_LIST_MAX % 32 == 0 && SUB_LIST_MAX as usize <= TILE_LIST_MAX);
+            assert!(BF_PARTS.is_power_of_two() && BF_SLABS % BF_PARTS == 0);
         }
         assert_eq!(BF_SUBTILES, 21);
         assert_eq!(BF_SUBTILES_FINE, 16);

@@ -431,7 +431,8 @@ fn bf_reset(lid: u32) {
         atomicStore(&wg_trange[2u * k], 0xffffffffu);
         atomicStore(&wg_trange[2u * k + 1u], 0u);
     }
-    for (var k = lid; k < (BF_SUBTILES - BF_SUBTILES_FINE) * MASK_WORDS; k += WG_SIZE) {
+    for (var k = lid; k < (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * SUB_LIST_WORDS;
+         k += WG_SIZE) {
         atomicStore(&cell_lists[k], 0u);
     }
     for (var k = lid; k < 2u * BF_SUBTILES_FINE * BF_MASK_WORDS; k += WG_SIZE) {
@@ -542,11 +543,16 @@ fn bf_behind(l: u32, sx: u32, sy: u32, ta: u32) -> bool {
     return behind;
 }
 
+// The part of the tile's depth range (0 to BF_PARTS - 1) holding slab k of level l.
+fn bf_part(l: u32, k: u32) -> u32 {
+    return k / ((BF_SLABS / BF_PARTS) << l);
+}
+
 // The class of cell q of level l (one cell test where any of its sub-tile's rays reach its
 // slab): empty, inside (recording the sub-tile's depth bound) or ambiguous. Its enclosure
-// takes the terms of its parent sub-tile's cell list (level 0: the tile list); above the
-// finest level, an ambiguous cell not behind a depth bound (as far as they are known yet)
-// adds the terms that reach it to its sub-tile's cell list.
+// takes the terms of its part's box list at level 0, of its parent sub-tile's cell list of
+// its part below; above the finest level, an ambiguous cell not behind a depth bound (as far
+// as they are known yet) adds the terms that reach it to its sub-tile's cell list of its part.
 fn bf_classify(l: u32, q: u32) -> u32 {
     let e = bf_cell(bf_queue_at(l) + q);
     let k = e & 0xffu;
@@ -563,11 +569,12 @@ fn bf_classify(l: u32, q: u32) -> u32 {
     // (No live ray: the ranges are NaN, and every comparison is false.)
     if (tlo <= thi && ta <= thi && tb >= tlo) {
         let b = geo_box(g, ta, tb);
-        var lst = NONE;
+        let part = bf_part(l, k);
+        var lst = BOX_LIST + part;
         if (l > 0u) {
-            lst = sub_index(l - 1u, sx >> 1u, sy >> 1u);
+            lst = sub_index(l - 1u, sx >> 1u, sy >> 1u) * BF_PARTS + part;
         }
-        g_collect = l + 1u < BF_LEVELS && !g_overflow;
+        g_collect = l + 1u < BF_LEVELS && g_sub;
         let r = scene_box(b.c, b.h, lst);
         if (r.y < 0.0) {
             cls = CELL_EMPTY;
@@ -581,10 +588,11 @@ fn bf_classify(l: u32, q: u32) -> u32 {
         }
         if (g_collect) {
             let keep = cls == CELL_AMBIGUOUS && !bf_behind(l, sx, sy, order_bits(ta));
+            let at = (g * BF_PARTS + part) * SUB_LIST_WORDS;
             let nw = (g_len + 31u) >> 5u;
             for (var w = 0u; w < nw; w += 1u) {
                 if (keep && cell_bits[w] != 0u) {
-                    atomicOr(&cell_lists[g * MASK_WORDS + w], cell_bits[w]);
+                    atomicOr(&cell_lists[at + w], cell_bits[w]);
                 }
                 cell_bits[w] = 0u;
             }
@@ -596,19 +604,24 @@ fn bf_classify(l: u32, q: u32) -> u32 {
 
 // Word w of sub-tile g's ray list (g >= 1).
 fn ray_word(g: u32, w: u32) -> u32 {
-    let v = (g - 1u) * MASK_WORDS + w;
-    return ray_lists[v >> 2u][v & 3u];
+    let v = (BF_PARTS + g - 1u) * SUB_LIST_WORDS + w;
+    return box_lists[v >> 2u][v & 3u];
 }
 
-// The ray lists of the sub-tiles of level l (1 or 2), one word of one sub-tile a task: each
-// position of the parent's list (the tile list at level 1) whose perturbation can be
-// positive over the box of the sub-tile's rays' depth ranges (wg_trange) is kept. A
-// sub-tile without traced rays keeps nothing. Counts the terms tested, and one cell per
-// sub-tile with traced rays and a non-empty parent list (on the invocation of its first
-// word). One loop iteration a position tested or a task.
-fn ray_lists_at(lid: u32, l: u32) {
+// Box lists, one word of one list a task: l = 0, the level-0 parts' lists (each position of
+// the tile list whose perturbation can be positive over the tile's rays' points in the part,
+// q_box over geo_box); l = 1 or 2, the ray lists of that level's sub-tiles (each position of
+// the parent's ray list, the tile list at level 1, whose perturbation can be positive over
+// the box of the sub-tile's traced rays' depth ranges, wg_trange). A list whose box holds no
+// ray keeps nothing. Counts the terms tested, and one cell per list with a box and a
+// non-empty parent list (on the invocation of its first word). One loop iteration a position
+// tested or a task.
+fn box_lists_at(lid: u32, l: u32) {
     let nw = (g_len + 31u) >> 5u;
-    let ns = 1u << (2u * l);
+    var ns = BF_PARTS;
+    if (l > 0u) {
+        ns = 1u << (2u * l);
+    }
     let n_tasks = ns * nw;
     var t = lid;
     var bits = 0u;
@@ -619,17 +632,41 @@ fn ray_lists_at(lid: u32, l: u32) {
         g_iters += 1u;
         let s = t % ns;
         let w = t / ns;
-        let g = sub_index(l, s % (1u << l), s >> l);
+        // The list: part s, or sub-tile g's ray list.
+        var g = 0u;
+        var at = s;
+        if (l > 0u) {
+            g = sub_index(l, s % (1u << l), s >> l);
+            at = BF_PARTS + g - 1u;
+        }
         if (!started) {
-            // The task's parent word and the sub-tile's box.
+            // The task's parent word and the list's box.
             started = true;
             kept = 0u;
             bits = 0u;
-            let ta = atomicLoad(&wg_trange[2u * g]);
-            let tb = atomicLoad(&wg_trange[2u * g + 1u]);
+            var ta = 0.0;
+            var tb = -1.0;
+            if (l == 0u) {
+                // (No live ray: NaN, and the comparisons below are false.)
+                let tlo = wg_geo[BF_GEO].w;
+                let thi = wg_geo[BF_GEO + 1u].w;
+                let u0 = slab_t(s * (BF_SLABS / BF_PARTS), BF_SLABS);
+                let u1 = slab_t((s + 1u) * (BF_SLABS / BF_PARTS), BF_SLABS);
+                if (u0 <= thi && u1 >= tlo) {
+                    ta = u0;
+                    tb = u1;
+                }
+            } else {
+                let a = atomicLoad(&wg_trange[2u * g]);
+                let b = atomicLoad(&wg_trange[2u * g + 1u]);
+                if (a <= b) {
+                    ta = unorder_bits(a);
+                    tb = unorder_bits(b);
+                }
+            }
             if (ta <= tb) {
                 var parent_n = g_len;
-                if (l == 1u) {
+                if (l < 2u) {
                     bits = select(0xffffffffu, (1u << (g_len - 32u * w)) - 1u,
                                   g_len - 32u * w < 32u);
                 } else {
@@ -637,7 +674,7 @@ fn ray_lists_at(lid: u32, l: u32) {
                     bits = ray_word(p, w);
                     parent_n = atomicLoad(&wg_ray_n[p]);
                 }
-                box = geo_box(g, unorder_bits(ta), unorder_bits(tb));
+                box = geo_box(g, ta, tb);
                 if (w == 0u && parent_n > 0u) {
                     g_cells += 1u;
                 }
@@ -651,9 +688,9 @@ fn ray_lists_at(lid: u32, l: u32) {
                 kept |= 1u << b;
             }
         } else {
-            let v = (g - 1u) * MASK_WORDS + w;
-            ray_lists[v >> 2u][v & 3u] = kept;
-            if (kept != 0u) {
+            let v = at * SUB_LIST_WORDS + w;
+            box_lists[v >> 2u][v & 3u] = kept;
+            if (kept != 0u && l > 0u) {
                 atomicAdd(&wg_ray_n[g], countOneBits(kept));
             }
             t += WG_SIZE;
@@ -881,6 +918,18 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     }
     bf_t0 = wg_geo[0].w;
     bf_t1 = wg_geo[1].w;
+    // The level-0 cells' lists, one per part of the depth range (where the tile list is short
+    // enough for sub-lists).
+    let sub = !overflow && g_len <= SUB_LIST_MAX;
+    g_sub = sub;
+    g_iters = 0u;
+    if (sub) {
+        box_lists_at(lid, 0u);
+    }
+    workgroupBarrier();
+    if (g_iters > LOOP_BUDGET) {
+        g_flags |= FLAG_LOOP_BUDGET;
+    }
     g_iters = 0u;
     for (var l = 0u; l < BF_LEVELS; l += 1u) {
         let n_cells = workgroupUniformLoad(&wg_m);
@@ -973,8 +1022,9 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     }
     let traced = live && ta <= tb;
 
-    // 7. The ray lists: each sub-tile of levels 1 and 2 culls its parent's list (level 1: the
-    //    tile list) against the box of its traced rays' depth ranges.
+    // 7. The ray lists (where the tile list is short enough for sub-lists): each sub-tile of
+    //    levels 1 and 2 culls its parent's list (level 1: the tile list) against the box of
+    //    its traced rays' depth ranges.
     if (traced) {
         for (var u = 1u; u < BF_LEVELS; u += 1u) {
             let g = sub_index(u, lx >> (BF_LEVELS - u), ly >> (BF_LEVELS - u));
@@ -984,18 +1034,19 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     }
     workgroupBarrier();
     g_iters = 0u;
-    if (!overflow) {
-        ray_lists_at(lid, 1u);
+    if (sub) {
+        box_lists_at(lid, 1u);
         workgroupBarrier();
-        ray_lists_at(lid, 2u);
+        box_lists_at(lid, 2u);
     }
     workgroupBarrier();
     if (g_iters > LOOP_BUDGET) {
         g_flags |= FLAG_LOOP_BUDGET;
     }
 
-    // 8. This ray's own cull: which perturbations of its finest sub-tile's ray list can be
-    //    positive on its depth range (one loop iteration a listed term or a word).
+    // 8. This ray's own cull: which perturbations of its finest sub-tile's ray list (or of
+    //    the tile list, where it is too long for sub-lists) can be positive on its depth
+    //    range (one loop iteration a listed term or a word).
     // (ray_mask starts zeroed, as every private variable does.)
     if (traced && !overflow && g_len > 0u) {
         let g = sub_index(BF_LEVELS - 1u, lx >> 1u, ly >> 1u);
@@ -1003,7 +1054,10 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         let xc = ray.o + (ta + w) * ray.d;
         let nw = (g_len + 31u) >> 5u;
         var word = 0u;
-        var bits = ray_word(g, 0u);
+        var bits = select(0xffffffffu, (1u << g_len) - 1u, g_len < 32u);
+        if (sub) {
+            bits = ray_word(g, 0u);
+        }
         while (bits != 0u || word + 1u < nw) {
             if (bits != 0u) {
                 let b = firstTrailingBit(bits);
@@ -1014,10 +1068,17 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
                 }
             } else {
                 word += 1u;
-                bits = ray_word(g, word);
+                let left = g_len - 32u * word;
+                bits = select(0xffffffffu, (1u << left) - 1u, left < 32u);
+                if (sub) {
+                    bits = ray_word(g, word);
+                }
             }
         }
-        let listed = atomicLoad(&wg_ray_n[g]);
+        var listed = g_len;
+        if (sub) {
+            listed = atomicLoad(&wg_ray_n[g]);
+        }
         if (listed > 0u) {
             g_cells += 1u;
             g_terms += listed;
