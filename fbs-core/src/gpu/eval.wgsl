@@ -25,11 +25,20 @@ var<workgroup> tile_ranges: array<vec2<u32>, TILE_OBJECTS>;
 // its parent's ray list; the finest ones are the rays'.
 var<workgroup> cell_lists: array<atomic<u32>, (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * SUB_LIST_WORDS>;
 var<workgroup> box_lists: array<vec4<u32>, (BF_PARTS + BF_SUBTILES - 1u) * SUB_LIST_WORDS / 4u>;
-// Per invocation, while a cell is enclosed: whether its terms' reach is recorded, and the
-// positions of the terms that reach it.
+// cell_objs: for each cell list, OBJ_WORDS words over the first TILE_OBJECTS objects: which
+// of them can be >= 0 (from word 0, bit o) and which can be <= 0 (from word OBJ_NEG) in the
+// union's cells. An object that cannot be >= 0 there is negative over every child cell, one
+// that cannot be <= 0 positive: the children take that sign without enclosing it (the
+// set-operation program's result on the interval ends has the same signs).
+const OBJ_NEG: u32 = TILE_OBJECTS / 32u;
+const OBJ_WORDS: u32 = 2u * OBJ_NEG;
+var<workgroup> cell_objs: array<atomic<u32>, (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * OBJ_WORDS>;
+// Per invocation, while a cell is enclosed: whether its terms' reach is recorded, the
+// positions of the terms that reach it, and its objects' signs (as cell_objs).
 var<private> g_sub: bool;
 var<private> g_collect: bool;
 var<private> cell_bits: array<u32, SUB_LIST_WORDS>;
+var<private> obj_bits: array<u32, OBJ_WORDS>;
 // Per invocation: whether the tile list overflowed, its length, which of its entries can
 // reach this ray (one bit per list position), and the work counters. g_iters counts loop
 // iterations inside the trace (see LOOP_BUDGET).
@@ -280,6 +289,30 @@ fn seg_min(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
 }
 
 // Enclosure of the scene function and its derivative over a segment (counts one cell).
+// During a ray's search (g_ray_pass 2), the objects of the first TILE_OBJECTS that have one
+// sign over its whole depth range, recorded from the enclosures of its first segment, the
+// whole range (g_ray_pass 1): negative from word 0 of ray_fixed, positive from word OBJ_NEG.
+// The search and its refinement take them as the constant -1 or 1 without evaluating them:
+// F's sign at every point of the range is a function of its operands' signs (max, min and
+// negation), so the roots are the same. Off (0) for the cut face and the hit's operand.
+var<private> g_ray_pass: u32;
+var<private> ray_fixed: array<u32, OBJ_WORDS>;
+
+// Object o's sign over the ray's range while the search uses it: 0 unknown, 1 negative,
+// 2 positive.
+fn ray_obj_fixed(o: u32) -> u32 {
+    var r = 0u;
+    if (g_ray_pass == 2u && o < TILE_OBJECTS) {
+        let bit = 1u << (o & 31u);
+        if ((ray_fixed[o >> 5u] & bit) != 0u) {
+            r = 1u;
+        } else if ((ray_fixed[OBJ_NEG + (o >> 5u)] & bit) != 0u) {
+            r = 2u;
+        }
+    }
+    return r;
+}
+
 fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     g_cells += 1u;
     let n = params.counts.z;
@@ -289,7 +322,23 @@ fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
         let op = program[i];
         let code = op & 3u;
         if (code == OP_PUSH) {
-            seg_stack[sp] = object_seg(op >> 2u, x, d, w);
+            let o = op >> 2u;
+            let fixed = ray_obj_fixed(o);
+            var e = vec4<f32>(-1.0, -1.0, 0.0, 0.0);
+            if (fixed == 0u) {
+                e = object_seg(o, x, d, w);
+                if (g_ray_pass == 1u && o < TILE_OBJECTS) {
+                    let bit = 1u << (o & 31u);
+                    if (e.y < 0.0) {
+                        ray_fixed[o >> 5u] |= bit;
+                    } else if (e.x > 0.0) {
+                        ray_fixed[OBJ_NEG + (o >> 5u)] |= bit;
+                    }
+                }
+            } else if (fixed == 2u) {
+                e = vec4<f32>(1.0, 1.0, 0.0, 0.0);
+            }
+            seg_stack[sp] = e;
             sp += 1u;
         } else {
             let b = seg_stack[sp - 1u];
@@ -350,7 +399,14 @@ fn scene_point(x: vec3<f32>) -> Sample {
         let code = op & 3u;
         if (code == OP_PUSH) {
             let o = op >> 2u;
-            val_stack[sp] = object_point(o, x);
+            let fixed = ray_obj_fixed(o);
+            var v = -1.0;
+            if (fixed == 0u) {
+                v = object_point(o, x);
+            } else if (fixed == 2u) {
+                v = 1.0;
+            }
+            val_stack[sp] = v;
             id_stack[sp] = o;
             sp += 1u;
         } else {
@@ -482,10 +538,27 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     return e;
 }
 
-// Enclosure of the scene function over a box, with the terms of sub-list g (object_box; the
-// box analogue of scene_seg; counts one cell): the objects' enclosures combined by the set-operation program
+// Enclosure of the scene function over a box, with the terms of sub-list g (object_box; an
+// object of one sign over cell list g's cells as -1 or 1, not enclosed; the box analogue of
+// scene_seg; counts one cell): the objects' enclosures combined by the set-operation program
 // on interval ends.
 var<private> box_stack: array<vec2<f32>, MAX_PROGRAM_STACK>;
+
+// Whether object o has one sign over every cell of cell list g: 0 no (or unknown: not a
+// cell list, no sub-lists, an object past TILE_OBJECTS), 1 negative, 2 positive.
+fn obj_fixed(g: u32, o: u32) -> u32 {
+    var r = 0u;
+    if (g < BOX_LIST && g_sub && o < TILE_OBJECTS) {
+        let at = g * OBJ_WORDS + (o >> 5u);
+        let bit = 1u << (o & 31u);
+        if ((atomicLoad(&cell_objs[at]) & bit) == 0u) {
+            r = 1u;
+        } else if ((atomicLoad(&cell_objs[at + OBJ_NEG]) & bit) == 0u) {
+            r = 2u;
+        }
+    }
+    return r;
+}
 
 fn scene_box(c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     g_cells += 1u;
@@ -496,7 +569,25 @@ fn scene_box(c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
         let op = program[i];
         let code = op & 3u;
         if (code == OP_PUSH) {
-            box_stack[sp] = object_box(op >> 2u, c, h, g);
+            let o = op >> 2u;
+            let fixed = obj_fixed(g, o);
+            var e = vec2<f32>(-1.0);
+            if (fixed == 0u) {
+                e = object_box(o, c, h, g);
+            } else if (fixed == 2u) {
+                e = vec2<f32>(1.0);
+            }
+            if (g_collect && o < TILE_OBJECTS) {
+                let w = o >> 5u;
+                let bit = 1u << (o & 31u);
+                if (!(e.y < 0.0)) {
+                    obj_bits[w] |= bit;
+                }
+                if (!(e.x > 0.0)) {
+                    obj_bits[OBJ_NEG + w] |= bit;
+                }
+            }
+            box_stack[sp] = e;
             sp += 1u;
         } else {
             let b = box_stack[sp - 1u];

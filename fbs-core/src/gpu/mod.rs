@@ -59,10 +59,18 @@
 //!    points of the sub-tile's rays in the slab (the ranges of the rays' origins, directions
 //!    and depths over the sub-tile, from the rays each invocation left in workgroup memory).
 //!    Its enclosure is
-//!    the box analogue of the segments' below: each term of the tile list enclosed over the
+//!    the box analogue of the segments' below: each term of the cell's list enclosed over the
 //!    box as in the tile cull, a perturbation through the monotonicity of `max(Q, 0)³`, the
-//!    set-operation program on the interval ends. A cell whose enclosure is below zero is
-//!    dropped; one above zero is *inside*: every ray of the sub-tile that enters the bounds
+//!    set-operation program on the interval ends. The lists are bit masks over the tile list
+//!    (where it holds at most [`SUB_LIST_MAX`] entries; a longer one is every cell's list): a
+//!    level-0 cell takes the list of its part of the depth range ([`BF_PARTS`] parts, each
+//!    list the tile list culled against the box of the tile's rays in the part); a cell below
+//!    takes the terms that reach (`Q` can be positive over the box) any ambiguous cell of its
+//!    parent sub-tile in its part, recorded while those were enclosed (a child's box lies in
+//!    its parent's, so the others are zero over it); an object (of the first
+//!    [`TILE_OBJECTS`]) that had one sign over all of those cells is the constant -1 or 1
+//!    there, not enclosed (the program's result has the same signs). A cell whose enclosure
+//!    is below zero is dropped; one above zero is *inside*: every ray of the sub-tile that enters the bounds
 //!    before the slab's end crosses the surface by then, so the slab's end is a depth bound
 //!    of the sub-tile, and ambiguous cells of it (or of sub-tiles inside it) starting behind
 //!    a bound are dropped. Other ambiguous cells are split into their 2 × 2 sub-tiles times
@@ -73,8 +81,11 @@
 //!    that its segment can reach to the first inside one (the crossing is there at the
 //!    latest), else to the last surviving one; everything before it was proven outside. A
 //!    ray without one misses without evaluating anything.
-//! 4. *Ray cull.* Each invocation marks, in a private bit mask over the tile list, the
-//!    perturbations whose `Q` reaches a positive maximum on its depth range (exact for a
+//! 4. *Ray cull.* Each sub-tile of 4 × 4 and then of 2 × 2 pixels culls its parent's list
+//!    (the tile list for the larger ones) against the box of its rays' depth ranges; each
+//!    invocation then marks, in a private bit mask over the tile list, the perturbations of
+//!    its 2 × 2 sub-tile's list (the whole tile list where that is longer than
+//!    [`SUB_LIST_MAX`]) whose `Q` reaches a positive maximum on its depth range (exact for a
 //!    quadratic in t); every later evaluation visits only those.
 //! 5. *Cut face.* If the depth range starts where the ray enters the bounds and `F >= 0`
 //!    there, the hit is there, with the entry face's normal.
@@ -90,7 +101,10 @@
 //!    as everything before it was rejected); when `F` is provably increasing it holds at most
 //!    one root, found by refinement if `F(t1) >= 0`; otherwise it is split, down to the view's
 //!    epsilon, where a sign change is refined and anything else (a graze thinner than epsilon)
-//!    is passed over.
+//!    is passed over. An object (of the first [`TILE_OBJECTS`]) whose value enclosure over the
+//!    first segment, the whole range, has one sign is the constant -1 or 1 for the rest of
+//!    the search and the refinement, not evaluated: `F`'s sign at a point is a function of its
+//!    operands' signs, so its roots are the same.
 //! 7. *Refinement.* Regula falsi with the Illinois weights on the bracket `F(a) < 0 <= F(b)`,
 //!    bisecting every eighth step, until the bracket or the step is below a hundredth of
 //!    epsilon (or a few f32 ulps of t).
@@ -106,11 +120,12 @@
 //! buffer (binding 4, [`GpuPixel`]); a host that wants only the image reads back 4 bytes a
 //! pixel. Its work counters (segments and breadth-first cells enclosed, each cell on the
 //! invocation that classified it, and terms evaluated; the ray cull counts as one cell where
-//! the tile list is not empty, the tile's cull once, on the tile's first pixel, and the
+//! its list is not empty, each list culled against a box (a part's, a sub-tile's) as one cell
+//! on the invocation that culled its first word, the tile's cull once, on the tile's first pixel, and the
 //! coarse tile's cull once, on the first pixel of its first tile, from the record's header),
 //! whether it hit, and its flags (tile or coarse list overflow, a subdivision at
 //! [`SEGMENT_DEPTH`], more loop iterations than [`TRACE_BUDGET`] in the trace or
-//! [`LOOP_BUDGET`] in either cull loop or the breadth-first levels, and whether a
+//! [`LOOP_BUDGET`] in either cull loop, the lists' culls or the breadth-first levels, and whether a
 //! driver's loop cap cut its loops short, [`FLAG_LOOP_CAP`]) are summed over the
 //! workgroup in workgroup memory (64-bit sums) and written as one record of [`GROUP_WORDS`]
 //! words per workgroup to the group buffer (binding 7), which the host adds up.

@@ -255,7 +255,8 @@ struct Hit {
 // enclosure excludes zero or F is provably decreasing on it (F(t0) <= 0); where F is provably
 // increasing it holds at most one root, refined if F(t1) >= 0; otherwise it is split, down to
 // the view's epsilon (or SEGMENT_DEPTH levels), where a sign change is refined and anything
-// else (a graze thinner than epsilon) is passed over.
+// else (a graze thinner than epsilon) is passed over. Objects of one sign over the first
+// segment, [ta, tb], are constants after it (ray_obj_fixed).
 fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
     var k = 0u;
     var j = 0u;
@@ -268,6 +269,8 @@ fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
     var more = true;
     let span = tb - ta;
     let leaf = max(params.bmin.w, 4.0e-7 * max(1.0, abs(ray.tmax)));
+    // The first segment (the whole range) records the objects of one sign over it.
+    g_ray_pass = 1u;
     while (more && t_hit < 0.0 && !found) {
         g_iters += 1u;
         // Both ends from (j, k) alone, so that neighbours share their ends exactly.
@@ -280,6 +283,7 @@ fn search(ray: Ray, ta: f32, tb: f32) -> f32 {
         let w = 0.5 * (t1 - t0);
         let tc = t0 + w;
         let e = scene_seg(ray.o + tc * ray.d, ray.d, w);
+        g_ray_pass = 2u;
         let full = k >= SEGMENT_DEPTH;
         var split = false;
         if (e.y < 0.0) {
@@ -341,6 +345,7 @@ fn trace(ray: Ray, ta: f32, tb: f32) -> Hit {
     }
     if (go) {
         let t_hit = search(ray, t_from, tb);
+        g_ray_pass = 0u;
         if (t_hit >= 0.0) {
             hit = Hit(t_hit, scene_point(ray.o + t_hit * ray.d).id, false);
         }
@@ -434,6 +439,9 @@ fn bf_reset(lid: u32) {
     for (var k = lid; k < (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * SUB_LIST_WORDS;
          k += WG_SIZE) {
         atomicStore(&cell_lists[k], 0u);
+    }
+    for (var k = lid; k < (BF_SUBTILES - BF_SUBTILES_FINE) * BF_PARTS * OBJ_WORDS; k += WG_SIZE) {
+        atomicStore(&cell_objs[k], 0u);
     }
     for (var k = lid; k < 2u * BF_SUBTILES_FINE * BF_MASK_WORDS; k += WG_SIZE) {
         atomicStore(&wg_fine[k], 0u);
@@ -551,8 +559,9 @@ fn bf_part(l: u32, k: u32) -> u32 {
 // The class of cell q of level l (one cell test where any of its sub-tile's rays reach its
 // slab): empty, inside (recording the sub-tile's depth bound) or ambiguous. Its enclosure
 // takes the terms of its part's box list at level 0, of its parent sub-tile's cell list of
-// its part below; above the finest level, an ambiguous cell not behind a depth bound (as far
-// as they are known yet) adds the terms that reach it to its sub-tile's cell list of its part.
+// its part below (and the objects' fixed signs there); above the finest level, an ambiguous
+// cell not behind a depth bound (as far as they are known yet) adds the terms that reach it
+// and its objects' signs to its sub-tile's cell list of its part.
 fn bf_classify(l: u32, q: u32) -> u32 {
     let e = bf_cell(bf_queue_at(l) + q);
     let k = e & 0xffu;
@@ -595,6 +604,13 @@ fn bf_classify(l: u32, q: u32) -> u32 {
                     atomicOr(&cell_lists[at + w], cell_bits[w]);
                 }
                 cell_bits[w] = 0u;
+            }
+            let ao = (g * BF_PARTS + part) * OBJ_WORDS;
+            for (var w = 0u; w < OBJ_WORDS; w += 1u) {
+                if (keep && obj_bits[w] != 0u) {
+                    atomicOr(&cell_objs[ao + w], obj_bits[w]);
+                }
+                obj_bits[w] = 0u;
             }
             g_collect = false;
         }
