@@ -939,10 +939,10 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let sub = !overflow && g_len <= SUB_LIST_MAX;
     g_sub = sub;
     g_iters = 0u;
+    // (The level loop's first workgroupUniformLoad is the barrier after them.)
     if (sub) {
         box_lists_at(lid, 0u);
     }
-    workgroupBarrier();
     if (g_iters > LOOP_BUDGET) {
         g_flags |= FLAG_LOOP_BUDGET;
     }
@@ -1041,21 +1041,21 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     // 7. The ray lists (where the tile list is short enough for sub-lists): each sub-tile of
     //    levels 1 and 2 culls its parent's list (level 1: the tile list) against the box of
     //    its traced rays' depth ranges.
-    if (traced) {
-        for (var u = 1u; u < BF_LEVELS; u += 1u) {
-            let g = sub_index(u, lx >> (BF_LEVELS - u), ly >> (BF_LEVELS - u));
-            atomicMin(&wg_trange[2u * g], order_bits(ta));
-            atomicMax(&wg_trange[2u * g + 1u], order_bits(tb));
-        }
-    }
-    workgroupBarrier();
     g_iters = 0u;
-    if (sub) {
+    if (sub && g_len > 0u) {
+        if (traced) {
+            for (var u = 1u; u < BF_LEVELS; u += 1u) {
+                let g = sub_index(u, lx >> (BF_LEVELS - u), ly >> (BF_LEVELS - u));
+                atomicMin(&wg_trange[2u * g], order_bits(ta));
+                atomicMax(&wg_trange[2u * g + 1u], order_bits(tb));
+            }
+        }
+        workgroupBarrier();
         box_lists_at(lid, 1u);
         workgroupBarrier();
         box_lists_at(lid, 2u);
+        workgroupBarrier();
     }
-    workgroupBarrier();
     if (g_iters > LOOP_BUDGET) {
         g_flags |= FLAG_LOOP_BUDGET;
     }
