@@ -11,6 +11,8 @@ use fbs_core::{Ellipsoidal, FlatScene, Isotropic};
 
 use crate::features::Avx512;
 
+mod cols;
+pub(crate) mod ellipsoids;
 pub(crate) mod prune;
 pub(crate) mod spheres;
 
@@ -286,7 +288,7 @@ fn isotropic_cube_slope(s: &Isotropic, f: f64, l: f64, h: f64, w: f64, cell: &Ce
 /// for the largest value of Q on the cell's lines along z, `top - lateral_k · r²`, r the
 /// distance from the centre's (x, y) to the cell's x-y rectangle.
 #[inline]
-fn ellipsoidal_cube_slope(
+pub(super) fn ellipsoidal_cube_slope(
     q: &fbs_core::Quadric,
     e: &Ellipsoidal,
     f: f64,
@@ -323,7 +325,7 @@ mod tests {
     use fbs_core::Quadric;
 
     /// The cells' column path ([`spheres`]) against the per-term one it replaces in the tiles
-    /// of [`crate::tile::Policy::sphere_cells`]: the same child list and kept ranges as
+    /// of `crate::tile`'s sphere columns: the same child list and kept ranges as
     /// [`enclose_objects_keep`], value and slope enclosures bit for bit the same with one
     /// term (the partial sums are then the term itself), within rounding of the sequential
     /// sums with many, and the same bits with AVX-512 as without. Cells of many sizes around

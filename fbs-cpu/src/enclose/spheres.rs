@@ -16,6 +16,7 @@
 use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
+use super::cols::Cols;
 use crate::features::Avx512;
 use crate::partial::Partial;
 
@@ -28,41 +29,19 @@ const F: usize = 5;
 const ROOT_K: usize = 6;
 
 /// A cell list's sphere-shaped perturbations, column by column (the list's order).
-#[derive(Default)]
-pub(crate) struct SphereCols {
-    n: usize,
-    /// Entries per column (a multiple of 8, at least `n`).
-    stride: usize,
-    data: Vec<f64>,
-}
+pub(crate) type SphereCols = Cols<COLS>;
 
 impl SphereCols {
-    /// Empty, with room for `n` entries.
-    fn reset(&mut self, n: usize) {
-        self.n = 0;
-        self.stride = n.div_ceil(8) * 8;
-        let need = COLS * self.stride;
-        if self.data.len() < need {
-            self.data.resize(need, 0.0);
-        }
-    }
-
     /// The columns of `active` (every one sphere-shaped: the caller checked).
     pub(crate) fn load(&mut self, scene: &FlatScene, active: &[u32]) {
-        self.reset(active.len());
-        let s = self.stride;
-        for (j, &i) in active.iter().enumerate() {
-            let p = &scene.perts[i as usize];
+        self.fill(active.len(), |j| {
+            let p = &scene.perts[active[j] as usize];
             let iso = p
                 .iso
                 .as_ref()
                 .expect("SphereCols::load of a sphere-shaped list");
-            let vals = [iso.m[0], iso.m[1], iso.m[2], iso.k, iso.w, p.f, iso.root_k];
-            for (k, v) in vals.into_iter().enumerate() {
-                self.data[k * s + j] = v;
-            }
-        }
-        self.n = active.len();
+            [iso.m[0], iso.m[1], iso.m[2], iso.k, iso.w, p.f, iso.root_k]
+        });
     }
 }
 

@@ -6,9 +6,9 @@ use fbs_core::bound::{
 };
 use fbs_core::Op;
 
-use super::state::{TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
+use super::state::{Columns, TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
 use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
-use crate::enclose::{prune, spheres};
+use crate::enclose::{ellipsoids, prune, spheres};
 use crate::hit::hit_at;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -46,8 +46,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
         let active = std::mem::take(&mut self.scratch.levels[level]);
         let mut child = std::mem::take(&mut self.scratch.levels[level + 1]);
-        if self.policy.sphere_cells {
-            self.enclose_spheres(&cell, &active, &mut child, level, combine);
+        if self.policy.columns != Columns::No {
+            self.enclose_columns(&cell, &active, &mut child, level, combine);
         } else {
             enclose_objects_keep::<B>(
                 self.scene,
@@ -131,8 +131,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
-            if self.policy.sphere_cells && fbs_core::bound::is_minus_z(&dir) {
-                self.slope_spheres(cell, level + 1, combine);
+            if self.policy.columns != Columns::No && fbs_core::bound::is_minus_z(&dir) {
+                self.slope_columns(cell, level + 1, combine);
             } else {
                 let child = &self.scratch.levels[level + 1];
                 slope_objects_kept(
@@ -201,10 +201,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         sc.kept.truncate(n);
     }
 
-    /// [`enclose_objects_keep`] in the tiles of [`super::Policy::sphere_cells`]: the terms from the columns
-    /// of level `level` ([`spheres::enclose`]), the child list's columns into level
+    /// [`enclose_objects_keep`] in the tiles of [`Columns::Spheres`] and
+    /// [`Columns::Ellipsoids`]: the terms from the columns of level `level`
+    /// ([`spheres::enclose`], [`ellipsoids::enclose`]), the child list's columns into level
     /// `level + 1`'s.
-    pub(super) fn enclose_spheres(
+    pub(super) fn enclose_columns(
         &mut self,
         cell: &Cell,
         active: &[u32],
@@ -214,23 +215,25 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     ) {
         let scene = self.scene;
         let sc = &mut *self.scratch;
-        while sc.spheres.len() <= level + 1 {
-            sc.spheres.push(Default::default());
-        }
-        let (parent, below) = sc.spheres.split_at_mut(level + 1);
-        let cols = &parent[level];
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + active.len()) as u64;
         let base = B::enclose(&scene.objects[0].base, cell);
-        let sum = spheres::enclose(
-            self.policy.avx512,
-            cell,
-            active,
-            cols,
-            child,
-            &mut below[0],
-            &mut sc.kept,
-        );
+        let avx512 = self.policy.avx512;
+        let sum = if self.policy.columns == Columns::Spheres {
+            while sc.spheres.len() <= level + 1 {
+                sc.spheres.push(Default::default());
+            }
+            let (parent, below) = sc.spheres.split_at_mut(level + 1);
+            let (cols, out) = (&parent[level], &mut below[0]);
+            spheres::enclose(avx512, cell, active, cols, child, out, &mut sc.kept)
+        } else {
+            while sc.ellipsoids.len() <= level + 1 {
+                sc.ellipsoids.push(Default::default());
+            }
+            let (parent, below) = sc.ellipsoids.split_at_mut(level + 1);
+            let (cols, out) = (&parent[level], &mut below[0]);
+            ellipsoids::enclose(avx512, scene, cell, active, cols, child, out, &mut sc.kept)
+        };
         sc.objs.clear();
         sc.objs.push(base.add(sum));
         if combine && sc.objs[0].straddles_zero() {
@@ -238,16 +241,23 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
     }
 
-    /// [`slope_objects_kept`] along the orthographic rays in the tiles of [`super::Policy::sphere_cells`]:
-    /// the kept terms of level `level` (the child list of the last enclosure) from their
-    /// columns ([`spheres::slope_minus_z`]).
-    pub(super) fn slope_spheres(&mut self, cell: &Cell, level: usize, combine: bool) {
+    /// [`slope_objects_kept`] along the orthographic rays in the tiles of [`Columns::Spheres`]
+    /// and [`Columns::Ellipsoids`]: the kept terms of level `level` (the child list of the
+    /// last enclosure) from their columns ([`spheres::slope_minus_z`],
+    /// [`ellipsoids::slope_minus_z`]).
+    pub(super) fn slope_columns(&mut self, cell: &Cell, level: usize, combine: bool) {
         let scene = self.scene;
         let sc = &mut *self.scratch;
         let child = &sc.levels[level];
         self.counters.terms += (scene.objects.len() + child.len()) as u64;
         let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
-        let sum = spheres::slope_minus_z(self.policy.avx512, cell, &sc.spheres[level], &sc.kept);
+        let avx512 = self.policy.avx512;
+        let sum = if self.policy.columns == Columns::Spheres {
+            spheres::slope_minus_z(avx512, cell, &sc.spheres[level], &sc.kept)
+        } else {
+            let cols = &sc.ellipsoids[level];
+            ellipsoids::slope_minus_z(avx512, scene, cell, child, cols, &sc.kept)
+        };
         sc.slopes.clear();
         sc.slopes.push(base.add(sum));
         if combine && sc.slopes[0].straddles_zero() {

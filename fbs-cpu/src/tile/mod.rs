@@ -24,7 +24,7 @@ use crate::packet;
 use crate::packet::Packets;
 use crate::plan::Tile;
 use rays::{tile_rays_grid, LazyRays, PixBits, TileRays};
-use state::{Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
+use state::{Columns, Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
 
 mod cells;
 #[cfg(target_arch = "x86_64")]
@@ -132,18 +132,30 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     scratch.levels[0].clear();
     scratch.levels[0].extend_from_slice(&tile.active);
-    let sphere_cells = B::EXACT_ISOTROPIC
-        && scene.objects.len() == 1
-        && tile
-            .active
-            .iter()
-            .all(|&i| scene.perts[i as usize].iso.is_some());
-    if sphere_cells {
+    let columns = if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
+        Columns::No
+    } else if tile
+        .active
+        .iter()
+        .all(|&i| scene.perts[i as usize].iso.is_some())
+    {
         if scratch.spheres.is_empty() {
             scratch.spheres.push(Default::default());
         }
         scratch.spheres[0].load(scene, &tile.active);
-    }
+        Columns::Spheres
+    } else if crate::enclose::ellipsoids::all_ellipsoidal(scene, &tile.active) {
+        // The columns are read by the AVX-512 paths only.
+        if crate::features::Avx512::detect().is_some() {
+            if scratch.ellipsoids.is_empty() {
+                scratch.ellipsoids.push(Default::default());
+            }
+            scratch.ellipsoids[0].load(scene, &tile.active);
+        }
+        Columns::Ellipsoids
+    } else {
+        Columns::No
+    };
     let single = match scene.program[..] {
         [Op::Push(o)] => Some(o),
         _ => None,
@@ -164,7 +176,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         combine_below: combine_below::<B>(scene, &tile.active),
         search_pixels: SEARCH_PIXELS,
         avx512: crate::features::Avx512::detect(),
-        sphere_cells,
+        columns,
     };
     // Where packets would search (with or without them: the same cells either way, so the
     // frames do not depend on the packets).

@@ -6,7 +6,7 @@ use fbs_core::bound::{Counters, Interval, QuadricBound};
 use fbs_core::{FlatScene, Op, Ray, RayGen};
 
 use super::rays::{PixBits, TileRays};
-use crate::enclose::spheres;
+use crate::enclose::{ellipsoids, spheres};
 use crate::features::Avx512;
 use crate::frame::Output;
 use crate::hit::Hit;
@@ -38,8 +38,10 @@ pub const SEARCH_FEW_TERMS: usize = 4;
 /// Per-thread scratch space, reused across tiles.
 pub struct Scratch {
     pub(super) levels: Vec<Vec<u32>>,
-    /// The lists of `levels` as columns, in the tiles of [`Policy::sphere_cells`].
+    /// The lists of `levels` as columns, in the tiles of [`Columns::Spheres`].
     pub(super) spheres: Vec<spheres::SphereCols>,
+    /// The same in the tiles of [`Columns::Ellipsoids`].
+    pub(super) ellipsoids: Vec<ellipsoids::EllCols>,
     pub(super) objs: Vec<Interval>,
     pub(super) slopes: Vec<Interval>,
     pub(super) pairs: Vec<(Interval, Interval)>,
@@ -64,6 +66,7 @@ impl Scratch {
         Scratch {
             levels: Vec::new(),
             spheres: Vec::new(),
+            ellipsoids: Vec::new(),
             objs: Vec::with_capacity(scene.objects.len()),
             slopes: Vec::with_capacity(scene.objects.len()),
             pairs: Vec::with_capacity(scene.stack_depth),
@@ -132,9 +135,21 @@ pub(super) struct Policy {
     /// The AVX-512 paths, where the CPU has them ([`crate::enclose::slope_objects_kept`],
     /// [`spheres::enclose`]).
     pub(super) avx512: Option<Avx512>,
-    /// Whether the cells enclose their terms from columns ([`spheres`]): a one-object scene,
-    /// every active perturbation sphere-shaped, the Taylor method.
-    pub(super) sphere_cells: bool,
+    /// Whether the cells enclose their terms from columns, and which.
+    pub(super) columns: Columns,
+}
+
+/// Whether a tile's cells enclose their terms from columns: in a one-object scene with the
+/// Taylor method, where every active perturbation is sphere-shaped ([`spheres`]) or every one
+/// an ellipsoid that is not ([`ellipsoids`]).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(super) enum Columns {
+    /// Term by term ([`crate::enclose::enclose_objects_keep`]).
+    No,
+    /// [`spheres::SphereCols`].
+    Spheres,
+    /// [`ellipsoids::EllCols`].
+    Ellipsoids,
 }
 
 impl Policy {
