@@ -115,6 +115,19 @@ impl CellSum {
         }
     }
 
+    /// Add terms summed elsewhere (in another order than one by one): their value `c0` and
+    /// gradient `g` at the centre and their bound `rest` of what the linear part leaves out,
+    /// as [`Self::add_quadric`] adds each term's.
+    #[inline]
+    pub fn add_parts(&mut self, c0: f64, g: [f64; 3], rest: Interval) {
+        let t = &mut self.0;
+        t.c0 += c0;
+        for (gi, g) in t.g.iter_mut().zip(g) {
+            *gi += g;
+        }
+        t.rest = t.rest.add(rest);
+    }
+
     /// The enclosure with the base quadric `base` over the cell.
     #[inline]
     pub fn finish(&self, base: &Quadric, cell: &Cell) -> Interval {

@@ -14,20 +14,21 @@
 //! same for the kept terms' slopes along the orthographic rays
 //! (`crate::enclose::slope_objects_kept`'s bound for them, `ellipsoidal_cube_slope`).
 
-use fbs_core::bound::{quadric_taylor, Cell, Interval};
+use fbs_core::bound::{quadric_taylor, Cell, CellSum, Interval};
 use fbs_core::FlatScene;
 
 use super::cols::Cols;
 use crate::features::Avx512;
 use crate::partial::Partial;
 
-/// Columns per term: the coefficients c0..c9, f, m x, m y, top, lateral k, √A_zz.
-const COLS: usize = 16;
+/// Columns per term: the coefficients c0..c9, f, m x, m y, top, lateral k, √A_zz, max k.
+const COLS: usize = 17;
 const F: usize = 10;
 const MX: usize = 11;
 const TOP: usize = 13;
 const LAT: usize = 14;
 const ROOT_KZ: usize = 15;
+const MAX_K: usize = 16;
 
 /// A cell list's ellipsoidal perturbations, column by column (the list's order), for the
 /// AVX-512 paths.
@@ -62,6 +63,7 @@ impl EllCols {
                 e.top,
                 e.lateral_k,
                 e.root_kz,
+                e.max_k,
             ]
         });
     }
@@ -435,10 +437,231 @@ fn slope_avx512(cell: &Cell, cols: &EllCols, kept: &[(Interval, f64)], p: &mut P
     }
 }
 
+/// [`super::combine_cell`] for the terms kept by [`enclose`] (`active`, `kept`; their columns
+/// `cols` with AVX-512): the first-order Taylor form of the base and the terms
+/// ([`CellSum::add_quadric`]'s parts, term by term the same operations) summed before it is
+/// bounded, the terms in eight partial sums by position (the same bits with and without
+/// AVX-512), intersected with `e`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn combine_cell(
+    avx512: Option<Avx512>,
+    scene: &FlatScene,
+    cell: &Cell,
+    active: &[u32],
+    cols: &EllCols,
+    kept: &[(Interval, f64)],
+    e: &mut Interval,
+) {
+    assert_eq!(active.len(), kept.len(), "combine_cell: one list");
+    let h = cell.half;
+    let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+    let mut p = [[0.0; 8]; 6];
+    #[cfg(target_arch = "x86_64")]
+    if avx512.is_some() {
+        assert_eq!(cols.n, kept.len(), "combine_cell: columns of the list");
+        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
+        unsafe { combine_avx512(cell, d2, cols, kept, &mut p) };
+    } else {
+        combine_portable(scene, cell, d2, active, kept, &mut p);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    combine_portable(scene, cell, d2, active, kept, &mut p);
+    let _ = (avx512, cols);
+    let total = |k: usize| {
+        let p = &p[k];
+        ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]))
+    };
+    let mut sum = CellSum::new(cell);
+    sum.add_parts(
+        total(0),
+        [total(1), total(2), total(3)],
+        Interval::new(total(4), total(5)),
+    );
+    super::tighten(e, sum.finish(&scene.objects[0].base, cell));
+}
+
+/// One term's parts of the first-order form ([`CellSum::add_quadric`]'s): value and gradient
+/// at the centre times `3 f Q²`-type factors, and the rest, for Q = `q` with range `range`
+/// (`range.hi > 0`) over the cell of squared half-diagonal `d2`.
+#[inline(always)]
+fn combine_term(
+    q: &fbs_core::Quadric,
+    max_k: f64,
+    f: f64,
+    range: Interval,
+    cell: &Cell,
+    d2: f64,
+) -> [f64; 6] {
+    if range.lo <= 0.0 {
+        let r = range.clamped_cube_times(f);
+        return [0.0, 0.0, 0.0, 0.0, r.lo, r.hi];
+    }
+    let q0 = q.eval(cell.center);
+    let g = q.grad(cell.center);
+    let (ul, uh) = (range.lo - q0, range.hi - q0);
+    let k3 = 3.0 * q0 * q0;
+    let um = ul.abs().max(uh.abs());
+    let r = Interval::new(
+        -k3 * max_k * d2 + ul * ul * ul,
+        3.0 * q0 * (um * um) + uh * uh * uh,
+    )
+    .scale(f);
+    let m = f * k3;
+    [f * q0 * q0 * q0, m * g[0], m * g[1], m * g[2], r.lo, r.hi]
+}
+
+fn combine_portable(
+    scene: &FlatScene,
+    cell: &Cell,
+    d2: f64,
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    p: &mut [[f64; 8]; 6],
+) {
+    for (j, (&i, &(q, _))) in active.iter().zip(kept).enumerate() {
+        let pt = &scene.perts[i as usize];
+        let e = pt.ell.as_ref().expect("an ellipsoidal list");
+        let t = combine_term(&pt.q, e.max_k, pt.f, q, cell, d2);
+        for k in 0..6 {
+            p[k][j % 8] += t[k];
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq")]
+/// [`combine_portable`] eight terms at a time (the same operations lane by lane; the two
+/// cases of [`combine_term`] as blends).
+fn combine_avx512(
+    cell: &Cell,
+    d2: f64,
+    cols: &EllCols,
+    kept: &[(Interval, f64)],
+    p: &mut [[f64; 8]; 6],
+) {
+    use std::arch::x86_64::*;
+    let n_in = kept.len();
+    let s = cols.stride;
+    let sp = cols.data.as_ptr();
+    // kept's ranges, gathered as in `slope_avx512`; the loads read 8 entries of one column
+    // within its stride (a multiple of 8, at least kept's length).
+    const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
+    const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
+    let kp = kept.as_ptr() as *const f64;
+    let off = |x: *const f64| (x as usize - kp as usize) / 8;
+    let (o_lo, o_hi) = match kept.first() {
+        Some(e) => (off(&e.0.lo), off(&e.0.hi)),
+        None => return,
+    };
+    let zero = _mm512_setzero_pd();
+    let abs_mask = _mm512_set1_epi64(i64::MAX);
+    let sign = _mm512_set1_epi64(i64::MIN);
+    let abs = |v: __m512d| _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(v), abs_mask));
+    let negate = |v: __m512d| _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(v), sign));
+    let [x, y, z] = cell.center.to_array().map(|v| _mm512_set1_pd(v));
+    let d2 = _mm512_set1_pd(d2);
+    let two = _mm512_set1_pd(2.0);
+    let three = _mm512_set1_pd(3.0);
+    let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+    let first = _mm512_mullo_epi64(lanes, _mm512_set1_epi64(STEP as i64));
+    let i_lo = _mm512_add_epi64(first, _mm512_set1_epi64(o_lo as i64));
+    let i_hi = _mm512_add_epi64(first, _mm512_set1_epi64(o_hi as i64));
+    let mul = |a, b| _mm512_mul_pd(a, b);
+    let add = |a, b| _mm512_add_pd(a, b);
+    let sub = |a, b| _mm512_sub_pd(a, b);
+    let mut acc = [zero; 6];
+    let mut j = 0usize;
+    while j < n_in {
+        let left = n_in - j;
+        let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
+        // SAFETY: entries j.. of `kept`, masked to its length (above).
+        let (lo, hi) = unsafe {
+            let base = kp.add(STEP * j);
+            (
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
+                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
+            )
+        };
+        // SAFETY: in the column (above).
+        let c: [__m512d; 10] =
+            std::array::from_fn(|k| unsafe { _mm512_loadu_pd(sp.add(k * s + j)) });
+        // SAFETY: in the columns (above).
+        let (f, max_k) = unsafe {
+            (
+                _mm512_loadu_pd(sp.add(F * s + j)),
+                _mm512_loadu_pd(sp.add(MAX_K * s + j)),
+            )
+        };
+        let fneg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(f, zero);
+        let scale = |a: __m512d, b: __m512d| {
+            let (u, v) = (mul(f, a), mul(f, b));
+            (
+                _mm512_mask_blend_pd(fneg, u, v),
+                _mm512_mask_blend_pd(fneg, v, u),
+            )
+        };
+        // range.lo <= 0: the clamped cube alone.
+        let l = _mm512_max_pd(lo, zero);
+        let u = _mm512_max_pd(hi, zero);
+        let (alo, ahi) = scale(mul(mul(l, l), l), mul(mul(u, u), u));
+        // Quadric::eval and Quadric::grad at the centre.
+        let q0 = add(
+            add(
+                add(
+                    mul(
+                        x,
+                        add(add(add(mul(c[0], x), mul(c[3], y)), mul(c[4], z)), c[6]),
+                    ),
+                    mul(y, add(add(mul(c[1], y), mul(c[5], z)), c[7])),
+                ),
+                mul(z, add(mul(c[2], z), c[8])),
+            ),
+            c[9],
+        );
+        let gx = add(
+            add(add(mul(mul(two, c[0]), x), mul(c[3], y)), mul(c[4], z)),
+            c[6],
+        );
+        let gy = add(
+            add(add(mul(mul(two, c[1]), y), mul(c[3], x)), mul(c[5], z)),
+            c[7],
+        );
+        let gz = add(
+            add(add(mul(mul(two, c[2]), z), mul(c[4], x)), mul(c[5], y)),
+            c[8],
+        );
+        let (ul, uh) = (sub(lo, q0), sub(hi, q0));
+        let k3 = mul(mul(three, q0), q0);
+        let um = _mm512_max_pd(abs(ul), abs(uh));
+        let rlo = add(mul(mul(negate(k3), max_k), d2), mul(mul(ul, ul), ul));
+        let rhi = add(mul(mul(three, q0), mul(um, um)), mul(mul(uh, uh), uh));
+        let (blo, bhi) = scale(rlo, rhi);
+        let m = mul(f, k3);
+        let apart = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(lo, zero);
+        let whole = tail & !apart;
+        let t = [
+            mul(mul(mul(f, q0), q0), q0),
+            mul(m, gx),
+            mul(m, gy),
+            mul(m, gz),
+        ];
+        for k in 0..4 {
+            acc[k] = _mm512_mask_add_pd(acc[k], tail, acc[k], _mm512_maskz_mov_pd(whole, t[k]));
+        }
+        acc[4] = _mm512_mask_add_pd(acc[4], tail, acc[4], _mm512_mask_blend_pd(apart, blo, alo));
+        acc[5] = _mm512_mask_add_pd(acc[5], tail, acc[5], _mm512_mask_blend_pd(apart, bhi, ahi));
+        j += 8;
+    }
+    for k in 0..6 {
+        // SAFETY: eight f64 into an array of eight.
+        unsafe { _mm512_storeu_pd(p[k].as_mut_ptr(), acc[k]) };
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
+    use crate::enclose::{combine_slope, enclose_objects_keep, slope_objects_kept};
     use fbs_core::bound::{quadric_slope_minus_z, Counters, QuadricBound, TaylorMethod};
     use fbs_core::builtin::SplitMix64;
     use fbs_core::glam::DVec3;
@@ -483,7 +706,7 @@ pub(crate) mod tests {
         let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
         let (mut objs, mut kept, mut slopes) = (Vec::new(), Vec::new(), Vec::new());
         let mut counters = Counters::default();
-        let mut kept_terms = 0;
+        let (mut kept_terms, mut narrowed) = (0, 0);
         for t in 0..800 {
             let n = [1, 1, 2, 3, 7, 8, 9, 17, 30, 256][t % 10];
             let start = g.next_u64() as usize % (all.len() - n + 1);
@@ -533,7 +756,9 @@ pub(crate) mod tests {
                 );
                 let mut e = TaylorMethod::enclose(base, &cell).add(sum);
                 if combine && e.straddles_zero() {
-                    combine_cell(&scene, &cell, &out, &k2, &mut e);
+                    let before = e;
+                    super::combine_cell(avx, &scene, &cell, &out, &oc, &k2, &mut e);
+                    narrowed += (e != before) as usize;
                 }
                 assert_eq!(out, want, "case {t}");
                 let bits = |k: &[(Interval, f64)]| {
@@ -574,5 +799,6 @@ pub(crate) mod tests {
             kept_terms > 1000,
             "the cells keep too few terms: {kept_terms}"
         );
+        assert!(narrowed > 50, "the combined form narrowed {narrowed} cells");
     }
 }

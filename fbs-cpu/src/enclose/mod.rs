@@ -137,7 +137,7 @@ pub(crate) fn combine_cell(
 /// `e` narrowed to its intersection with `c` (both enclose the same function); `e` itself
 /// where rounding would leave the intersection empty (both nearly touch there).
 #[inline]
-fn tighten(e: &mut Interval, c: Interval) {
+pub(super) fn tighten(e: &mut Interval, c: Interval) {
     let (lo, hi) = (e.lo.max(c.lo), e.hi.min(c.hi));
     if lo <= hi {
         *e = Interval::new(lo, hi);

@@ -237,7 +237,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         sc.objs.clear();
         sc.objs.push(base.add(sum));
         if combine && sc.objs[0].straddles_zero() {
-            combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[0]);
+            if self.policy.columns == Columns::Spheres {
+                combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[0]);
+            } else {
+                let cols = &sc.ellipsoids[level + 1];
+                let e = &mut sc.objs[0];
+                ellipsoids::combine_cell(avx512, scene, cell, child, cols, &sc.kept, e);
+            }
         }
     }
 
