@@ -170,6 +170,20 @@ impl CellSlopeSum {
         self.0.rest = self.0.rest.add(d);
     }
 
+    /// Add terms' slopes summed elsewhere (in another order than one by one): their slope
+    /// `c0` and its gradient `g` at the centre and their bound `rest` of what the linear
+    /// part leaves out (the terms added apart included), as [`Self::add_quadric`] and
+    /// [`Self::add_apart`] add each term's.
+    #[inline]
+    pub fn add_parts(&mut self, c0: f64, g: [f64; 3], rest: Interval) {
+        let t = &mut self.0;
+        t.c0 += c0;
+        for (gi, g) in t.g.iter_mut().zip(g) {
+            *gi += g;
+        }
+        t.rest = t.rest.add(rest);
+    }
+
     /// Add the slope of `f Q³` for the sphere-shaped `Q = s` positive over the cell, where
     /// its range is `q` (`q.lo > 0`).
     #[inline]

@@ -267,7 +267,12 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         sc.slopes.clear();
         sc.slopes.push(base.add(sum));
         if combine && sc.slopes[0].straddles_zero() {
-            combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
+            if self.policy.columns == Columns::Spheres {
+                combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
+            } else {
+                let (cols, e) = (&sc.ellipsoids[level], &mut sc.slopes[0]);
+                ellipsoids::combine_slope(avx512, scene, cell, child, cols, &sc.kept, e);
+            }
         }
     }
 
