@@ -2,7 +2,7 @@
 
 /// Proof that this CPU has AVX-512 (F, DQ, VL, BW) and AVX2: made only by [`Avx512::detect`],
 /// so the functions compiled for those features (phase 1's coarse filter, the cells' sphere
-/// columns and slopes) are entered only where their instructions exist; they give the same
+/// and ellipsoid columns and slopes) are entered only where their instructions exist; they give the same
 /// results as the portable ones.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Avx512(());

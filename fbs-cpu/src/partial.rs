@@ -2,8 +2,8 @@
 //!
 //! A list's entry `j` goes into sum `j % 8`: the lanes of an AVX-512 register and the portable
 //! loops add the same numbers in the same order, so both give the same bits (phase 1's coarse
-//! filter, [`crate::plan::coarse`], and the cells' sphere columns,
-//! [`crate::enclose::spheres`]).
+//! filter, [`crate::plan::coarse`], and the cells' columns, [`crate::enclose::spheres`] and
+//! [`crate::enclose::ellipsoids`]).
 
 use fbs_core::bound::Interval;
 
