@@ -30,6 +30,13 @@ const LAT: usize = 14;
 const ROOT_KZ: usize = 15;
 const MAX_K: usize = 16;
 
+/// The AVX-512 paths take lists of at least this many terms (whose columns exist: a list is
+/// never longer than its parent's, so a list this long has its columns from the enclosure
+/// that made it); shorter ones are taken term by term from the scene, the same bits without
+/// the columns' upkeep, which costs more than it saves on a block of eight that is mostly
+/// empty.
+pub(crate) const MIN_COLUMN_TERMS: usize = 4;
+
 /// A cell list's ellipsoidal perturbations, column by column (the list's order), for the
 /// AVX-512 paths.
 pub(crate) type EllCols = Cols<COLS>;
@@ -100,7 +107,7 @@ pub(crate) fn enclose(
     kept.reserve(active.len());
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    if avx512.is_some() && active.len() >= MIN_COLUMN_TERMS {
         debug_assert_eq!(active.len(), cols.n);
         out_cols.reset(active.len());
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
@@ -305,7 +312,7 @@ pub(crate) fn slope_minus_z(
     );
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(
             cols.n,
             kept.len(),
@@ -479,7 +486,7 @@ pub(crate) fn combine_cell(
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
     let mut p = [[0.0; 8]; 6];
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(cols.n, kept.len(), "combine_cell: columns of the list");
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { combine_avx512(cell, d2, cols, kept, &mut p) };
@@ -701,7 +708,7 @@ pub(crate) fn combine_slope(
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
     let mut p = [[0.0; 8]; 6];
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(cols.n, kept.len(), "combine_slope: columns of the list");
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
         unsafe { combine_slope_avx512(cell, d2, cols, kept, &mut p) };
@@ -1047,7 +1054,7 @@ pub(crate) mod tests {
                         .collect::<Vec<_>>()
                 };
                 assert_eq!(bits(&k2), bits(&want_kept), "case {t}");
-                if avx.is_some() {
+                if avx.is_some() && n >= MIN_COLUMN_TERMS {
                     assert_eq!(oc.n, out.len());
                     for k in 0..COLS {
                         let col = |c: &EllCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();

@@ -145,8 +145,10 @@ pub(crate) fn render_tile<B: QuadricBound>(
         scratch.spheres[0].load(scene, &tile.active);
         Columns::Spheres
     } else if crate::enclose::ellipsoids::all_ellipsoidal(scene, &tile.active) {
-        // The columns are read by the AVX-512 paths only.
-        if crate::features::Avx512::detect().is_some() {
+        // The columns are read by the AVX-512 paths only, of long lists.
+        if crate::features::Avx512::detect().is_some()
+            && tile.active.len() >= crate::enclose::ellipsoids::MIN_COLUMN_TERMS
+        {
             if scratch.ellipsoids.is_empty() {
                 scratch.ellipsoids.push(Default::default());
             }
