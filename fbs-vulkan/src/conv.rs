@@ -1,24 +1,12 @@
-//! Glue between `fbs_core::gpu`'s packing, Vulkan results and the device's limits: error
-//! conversion and the checks made before anything is allocated or dispatched.
+//! Glue between `fbs_core::gpu`'s plan, Vulkan results and the device's limits: the error
+//! of a failed call, and the limits a frame is checked against before anything is allocated
+//! or dispatched, as plain numbers.
 
 use ash::vk;
-use fbs_core::gpu::PackError;
-use fbs_core::RenderError;
+use fbs_core::gpu::plan;
 
 use crate::device::Limits;
 use crate::VulkanError;
-
-/// A packing error as the `RenderError` the trait reports.
-pub(crate) fn pack_error(e: PackError) -> RenderError {
-    match e {
-        PackError::View(v) => RenderError::View(v),
-        PackError::TooManyLights(_)
-        | PackError::ProgramTooDeep(_)
-        | PackError::TooMany { .. }
-        | PackError::NotFinite(_) => RenderError::Limit(e.to_string()),
-        PackError::ShortOutput { .. } => RenderError::Backend(e.to_string()),
-    }
-}
 
 /// The error of a failed Vulkan call: device loss and exhausted memory get their own kinds.
 pub(crate) fn vk_error(call: &'static str) -> impl Fn(vk::Result) -> VulkanError {
@@ -34,50 +22,29 @@ pub(crate) fn vk_error(call: &'static str) -> impl Fn(vk::Result) -> VulkanError
     }
 }
 
-/// Check that a storage buffer of `bytes` bytes can be allocated and bound on this device.
-pub(crate) fn check_storage(what: &str, bytes: u64, limits: &Limits) -> Result<(), VulkanError> {
-    let range = limits.max_storage_range;
-    let alloc = limits.max_allocation;
-    if bytes > range || bytes > alloc {
-        return Err(VulkanError::Limit(format!(
-            "{what} needs {bytes} bytes, but this device allows at most {} bytes per storage \
-             buffer (maxStorageBufferRange = {range}, maxMemoryAllocationSize = {alloc})",
-            range.min(alloc)
-        )));
+/// The device's limits that a frame is checked against
+/// ([`fbs_core::gpu::plan::FramePlan::check`]).
+pub(crate) fn limits(l: &Limits) -> plan::Limits {
+    let (range, alloc) = (l.max_storage_range, l.max_allocation);
+    let [mx, my, _] = l.max_group_count;
+    plan::Limits {
+        device: "device",
+        max_storage: range.min(alloc),
+        storage_names: format!(
+            "maxStorageBufferRange = {range}, maxMemoryAllocationSize = {alloc}"
+        ),
+        max_uniform: l.max_uniform_range,
+        uniform_name: "maxUniformBufferRange",
+        max_groups: [mx, my],
+        groups_name: "maxComputeWorkGroupCount",
     }
-    Ok(())
-}
-
-/// Check that the uniform block fits.
-pub(crate) fn check_uniform(bytes: u64, limits: &Limits) -> Result<(), VulkanError> {
-    if bytes > limits.max_uniform_range {
-        return Err(VulkanError::Limit(format!(
-            "the parameter block needs {bytes} bytes; maxUniformBufferRange is {}",
-            limits.max_uniform_range
-        )));
-    }
-    Ok(())
-}
-
-/// Check the dispatch size (`gx` × `gy` workgroups) of an image.
-pub(crate) fn check_dispatch(gx: u32, gy: u32, limits: &Limits) -> Result<(), VulkanError> {
-    let [mx, my, _] = limits.max_group_count;
-    if gx > mx || gy > my {
-        return Err(VulkanError::Limit(format!(
-            "the image needs {gx} x {gy} workgroups of {} x {} pixels; this device dispatches at \
-             most {mx} x {my} (maxComputeWorkGroupCount)",
-            fbs_core::gpu::WORKGROUP_X,
-            fbs_core::gpu::WORKGROUP_Y
-        )));
-    }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn limits() -> Limits {
+    fn limits_table() -> Limits {
         Limits {
             max_storage_range: 1 << 27,
             max_uniform_range: 1 << 16,
@@ -92,28 +59,24 @@ mod tests {
     }
 
     #[test]
-    fn limits_are_errors_with_numbers() {
-        let l = limits();
-        assert!(check_storage("x", 1 << 27, &l).is_ok());
-        let e = check_storage("the output of a 8192x8192 image", 1 << 31, &l).unwrap_err();
-        assert!(matches!(e, VulkanError::Limit(_)));
-        let m = e.to_string();
+    fn the_device_limits_name_vulkan_fields() {
+        let mut t = limits_table();
+        t.max_allocation = 1 << 26;
+        let l = limits(&t);
+        assert_eq!((l.max_storage, l.max_uniform), (1 << 26, 1 << 16));
+        assert_eq!(l.max_groups, [65535, 65535]);
+        let m = l
+            .check_storage("the image", 1 << 27)
+            .unwrap_err()
+            .to_string();
         assert!(
-            m.contains("2147483648") && m.contains("maxStorageBufferRange = 134217728"),
+            m.contains("this device allows at most 67108864 bytes")
+                && m.contains("maxStorageBufferRange = 134217728")
+                && m.contains("maxMemoryAllocationSize = 67108864"),
             "{m}"
         );
-        assert!(check_dispatch(65535, 1, &l).is_ok());
-        let m = check_dispatch(65536, 1, &l).unwrap_err().to_string();
-        assert!(
-            m.contains("65536 x 1") && m.contains("maxComputeWorkGroupCount"),
-            "{m}"
-        );
-        assert!(check_uniform(256, &l).is_ok());
-        assert!(check_uniform(1 << 17, &l).is_err());
-        assert!(matches!(
-            RenderError::from(check_dispatch(1, 1 << 20, &l).unwrap_err()),
-            RenderError::Limit(_)
-        ));
+        let m = l.check_uniform(1 << 17).unwrap_err().to_string();
+        assert!(m.contains("maxUniformBufferRange"), "{m}");
     }
 
     #[test]

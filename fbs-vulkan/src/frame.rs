@@ -1,10 +1,12 @@
-//! One frame: upload what changed, record, submit, wait with a timeout, read back, decode.
+//! One frame: upload what changed, record, submit, wait with a timeout, read back, decode:
+//! the Vulkan glue around the plan of `fbs_core::gpu::plan` (buffer and dispatch sizes, limits,
+//! what is read back, the decoding of the flags), which the wgpu backend shares.
 //!
 //! Buffers live across frames and only grow (each is one `VkBuffer` with its own allocation,
 //! in the memory type [`crate::memory`] picks, plus a staging buffer where the host cannot map
 //! it). Host-visible memory stays mapped for the buffer's life. The scene buffers are rewritten
-//! only when the [`FlatScene`] differs from the previous frame's; the uniform block every
-//! frame. One command buffer is re-recorded per frame:
+//! only when the [`FlatScene`]'s stamp ([`SceneStamp`]: its contents, hashed in one pass)
+//! differs from that of the scene they hold; the uniform block every frame. One command buffer is re-recorded per frame:
 //!
 //! 1. reset the four timestamp queries; a memory barrier against the previous frame's shader
 //!    and transfer writes (frames are also separated by the fence wait, but the barrier makes
@@ -15,7 +17,7 @@
 //!    reads), timestamp, the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
 //! 4. compute → host barrier (through copies into the readback staging buffers where needed)
 //!    for what the host reads: the image (4 bytes a pixel), the workgroups' counter records,
-//!    and depth and normals only when they are wanted ([`FrameState::geometry`]).
+//!    and depth and normals only when they are wanted ([`Host::geometry`]).
 //!
 //! The fence wait has a timeout: a timeout or `VK_ERROR_DEVICE_LOST` gives
 //! [`RenderError::DeviceLost`], and the caster stays lost (its command buffer may still be
@@ -25,11 +27,11 @@ use std::ptr::NonNull;
 use std::time::{Duration, Instant};
 
 use ash::vk;
-use fbs_core::gpu::pack::{words_to_bytes, GpuStruct};
-use fbs_core::gpu::{self, GpuOutput, GpuParams, GpuScene};
+use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, Host, SceneStamp};
+use fbs_core::gpu::GpuOutput;
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
-use crate::conv::{check_dispatch, check_storage, check_uniform, pack_error};
+use crate::conv::limits;
 use crate::device::Gpu;
 use crate::memory::{self, Transfer};
 use crate::pipeline::Pipeline;
@@ -303,22 +305,16 @@ impl Buffer {
     }
 }
 
-/// Rounded size of a buffer holding `bytes` bytes.
-fn rounded(bytes: u64) -> u64 {
-    bytes.max(16).next_multiple_of(16)
-}
-
-/// Make sure `slot` holds a buffer of at least `size` bytes; returns whether it was replaced.
-/// The GPU must be idle (it is between frames: every frame waits for its fence).
+/// Make sure `slot` holds the buffer of binding `b` with at least `size` bytes
+/// ([`plan::buffer_size`]); returns whether it was replaced. The GPU must be idle (it is
+/// between frames: every frame waits for its fence).
 fn ensure(
     gpu: &Gpu,
     slot: &mut Option<Buffer>,
+    b: &Binding,
     size: u64,
-    usage: vk::BufferUsageFlags,
-    dir: Transfer,
-    what: &str,
 ) -> Result<bool, VulkanError> {
-    let size = rounded(size);
+    let size = plan::buffer_size(size);
     if slot.as_ref().is_some_and(|b| b.main.size >= size) {
         return Ok(false);
     }
@@ -326,7 +322,15 @@ fn ensure(
         // SAFETY: no frame is pending between frames.
         unsafe { old.destroy(&gpu.device) };
     }
-    *slot = Some(Buffer::new(gpu, size, usage, dir, what)?);
+    let usage = match b.access {
+        Access::Uniform => vk::BufferUsageFlags::UNIFORM_BUFFER,
+        Access::Read | Access::ReadWrite => vk::BufferUsageFlags::STORAGE_BUFFER,
+    };
+    *slot = Some(match b.flow {
+        Flow::Scene | Flow::Frame => Buffer::new(gpu, size, usage, Transfer::Upload, b.what)?,
+        Flow::Readback => Buffer::new(gpu, size, usage, Transfer::Readback, b.what)?,
+        Flow::Device => Buffer::device_only(gpu, size, usage, b.what)?,
+    });
     Ok(true)
 }
 
@@ -337,26 +341,15 @@ fn get(slot: &Option<Buffer>) -> Result<&Buffer, VulkanError> {
     })
 }
 
-const PARAMS_SIZE: u64 = <GpuParams as GpuStruct>::SIZE as u64;
-
 /// The per-frame state of a [`crate::VulkanCaster`]. Handles start null; [`destroy`] frees
 /// whatever exists.
 ///
 /// [`destroy`]: FrameState::destroy
 pub(crate) struct FrameState {
-    params: Option<Buffer>,
-    objects: Option<Buffer>,
-    perts: Option<Buffer>,
-    program: Option<Buffer>,
-    pixels: Option<Buffer>,
-    tiles: Option<Buffer>,
-    image: Option<Buffer>,
-    groups: Option<Buffer>,
-    colors: Option<Buffer>,
+    /// The kernel's buffers, by binding number.
+    buffers: [Option<Buffer>; binding::COUNT],
     /// Whether the descriptor set points at the current buffers.
     bound: bool,
-    /// The scene in the scene buffers (None: must upload).
-    uploaded: Option<FlatScene>,
     pool: vk::CommandPool,
     cmd: vk::CommandBuffer,
     fence: vk::Fence,
@@ -364,12 +357,8 @@ pub(crate) struct FrameState {
     timeout: Duration,
     /// Set when a frame timed out or the device was lost: every later frame fails.
     lost: Option<String>,
-    /// OR of the pixels' `FLAG_*` bits of the last frame.
-    pub(crate) last_flags: u32,
-    /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
-    pub(crate) coarse_capacity: Option<u32>,
-    /// Whether frames read back depth and normals (else only the image and the counters).
-    pub(crate) geometry: bool,
+    /// The options, flags and uploaded scene, as every GPU backend keeps them.
+    pub(crate) host: Host,
 }
 
 /// Timestamp queries per frame: the start and end of each of the two passes.
@@ -378,26 +367,15 @@ const QUERIES: u32 = 4;
 impl FrameState {
     pub(crate) fn new(gpu: &Gpu, timeout: Duration) -> Result<FrameState, VulkanError> {
         let mut f = FrameState {
-            params: None,
-            objects: None,
-            perts: None,
-            program: None,
-            pixels: None,
-            tiles: None,
-            image: None,
-            groups: None,
-            colors: None,
+            buffers: Default::default(),
             bound: false,
-            uploaded: None,
             pool: vk::CommandPool::null(),
             cmd: vk::CommandBuffer::null(),
             fence: vk::Fence::null(),
             queries: vk::QueryPool::null(),
             timeout,
             lost: None,
-            last_flags: 0,
-            coarse_capacity: None,
-            geometry: true,
+            host: Host::default(),
         };
         let d = &gpu.device;
         let made = (|| -> Result<(), VulkanError> {
@@ -448,58 +426,29 @@ impl FrameState {
         }
     }
 
-    /// Upload the scene if it changed; returns the staging copies to record.
+    /// Write the scene buffers if they do not hold `scene` (the staging copies to record go
+    /// to `copies`); returns the stamp of what was written, for once the frame has run.
     fn upload_scene(
         &mut self,
         gpu: &Gpu,
         scene: &FlatScene,
         copies: &mut Vec<(vk::Buffer, vk::Buffer, u64)>,
-    ) -> Result<(), RenderError> {
-        if self.uploaded.as_ref() == Some(scene) {
-            return Ok(());
-        }
-        self.uploaded = None;
-        let packed = GpuScene::pack(scene).map_err(pack_error)?;
-        let o = words_to_bytes(&packed.object_words());
-        let p = words_to_bytes(&packed.pert_words());
-        let g = words_to_bytes(&packed.program_words());
-        let c = words_to_bytes(&packed.color_words());
-        let l = &gpu.limits;
-        check_storage("the object buffer", rounded(o.len() as u64), l)?;
-        check_storage(
-            &format!(
-                "the perturbation buffer ({} perturbations)",
-                packed.perts.len()
-            ),
-            rounded(p.len() as u64),
-            l,
-        )?;
-        check_storage("the set-operation program", rounded(g.len() as u64), l)?;
-        check_storage("the per-term colours", rounded(c.len() as u64), l)?;
-        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        for (slot, data, what) in [
-            (&mut self.objects, &o, "the object buffer"),
-            (&mut self.perts, &p, "the perturbation buffer"),
-            (&mut self.program, &g, "the set-operation program"),
-            (&mut self.colors, &c, "the per-term colours"),
-        ] {
-            if ensure(
-                gpu,
-                slot,
-                data.len() as u64,
-                storage,
-                Transfer::Upload,
-                what,
-            )? {
+    ) -> Result<Option<SceneStamp>, RenderError> {
+        let Some(sp) = self.host.scene_to_upload(scene, &limits(&gpu.limits))? else {
+            return Ok(None);
+        };
+        for (b, data) in &sp.buffers {
+            let slot = &mut self.buffers[b.binding as usize];
+            if ensure(gpu, slot, b, data.len() as u64)? {
                 self.bound = false;
             }
-            let b = get(slot)?;
-            b.host().write(&gpu.device, data)?;
-            if let Some(s) = &b.staging {
-                copies.push((s.buffer, b.main.buffer, data.len() as u64));
+            let buf = get(slot)?;
+            buf.host().write(&gpu.device, data)?;
+            if let Some(s) = &buf.staging {
+                copies.push((s.buffer, buf.main.buffer, data.len() as u64));
             }
         }
-        Ok(())
+        Ok(Some(sp.stamp))
     }
 
     /// Render one frame into `out` (its buffers reused). Every error leaves the state
@@ -516,115 +465,43 @@ impl FrameState {
         if let Some(msg) = &self.lost {
             return Err(RenderError::DeviceLost(msg.clone()));
         }
-        let mut params = gpu::pack_params(scene, view).map_err(pack_error)?;
-        if let Some(cap) = self.coarse_capacity {
-            params.limit_coarse_capacity(cap);
-        }
-        params.set_geometry(self.geometry);
-        let l = &gpu.limits;
-        let pixel_bytes = params.pixel_bytes();
-        let image_bytes = params.image_bytes();
-        let group_bytes = params.group_bytes();
-        for (what, bytes) in [
-            ("the depth and normals", pixel_bytes),
-            ("the image", image_bytes),
-            ("the workgroups' counters", group_bytes),
-        ] {
-            check_storage(
-                &format!("{what} of a {}x{} image", view.width, view.height),
-                rounded(bytes),
-                l,
-            )?;
-        }
-        let tile_bytes = params.tile_bytes();
-        check_storage(
-            &format!(
-                "the coarse tile lists of a {}x{} image",
-                view.width, view.height
-            ),
-            rounded(tile_bytes),
-            l,
-        )?;
-        let gx = view.width.div_ceil(gpu::WORKGROUP_X);
-        let gy = view.height.div_ceil(gpu::WORKGROUP_Y);
-        check_dispatch(gx, gy, l)?;
-        let coarse = params.coarse_tiles();
-        check_uniform(PARAMS_SIZE, l)?;
+        let plan = self.host.plan(scene, view, true, &limits(&gpu.limits))?;
         let errors_before = gpu.instance.messages.error_count();
         let messages_before = gpu.instance.messages.len();
 
         let d = &gpu.device;
         let mut copies = Vec::new();
-        self.upload_scene(gpu, scene, &mut copies)?;
-        let uniform = vk::BufferUsageFlags::UNIFORM_BUFFER;
-        if ensure(
-            gpu,
-            &mut self.params,
-            PARAMS_SIZE,
-            uniform,
-            Transfer::Upload,
-            "the parameter block",
-        )? {
-            self.bound = false;
-        }
-        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        for (slot, bytes, what) in [
-            (&mut self.pixels, pixel_bytes, "the depth and normals"),
-            (&mut self.image, image_bytes, "the image"),
-            (&mut self.groups, group_bytes, "the workgroups' counters"),
-        ] {
-            if ensure(gpu, slot, bytes, storage, Transfer::Readback, what)? {
+        let written = self.upload_scene(gpu, scene, &mut copies)?;
+        for (b, bytes) in plan.buffers() {
+            if ensure(gpu, &mut self.buffers[b.binding as usize], &b, bytes)? {
                 self.bound = false;
             }
         }
-        let tiles_size = rounded(tile_bytes);
-        if self.tiles.as_ref().is_none_or(|b| b.main.size < tiles_size) {
-            if let Some(mut old) = self.tiles.take() {
-                // SAFETY: no frame is pending between frames.
-                unsafe { old.destroy(d) };
-            }
-            self.tiles = Some(Buffer::device_only(
-                gpu,
-                tiles_size,
-                storage,
-                "the coarse tile lists",
-            )?);
-            self.bound = false;
-        }
-        let params_b = get(&self.params)?;
-        let params_bytes = words_to_bytes(&params.to_words());
-        params_b.host().write(d, &params_bytes)?;
+        let params_b = get(&self.buffers[binding::PARAMS as usize])?;
+        let params = plan.params_bytes();
+        params_b.host().write(d, &params)?;
         if let Some(s) = &params_b.staging {
-            copies.push((s.buffer, params_b.main.buffer, PARAMS_SIZE));
+            copies.push((s.buffer, params_b.main.buffer, params.len() as u64));
         }
-        let pixels = get(&self.pixels)?;
-        let image = get(&self.image)?;
-        let groups = get(&self.groups)?;
+        let mut set = [(vk::Buffer::null(), 0); binding::COUNT];
+        for (e, slot) in set.iter_mut().zip(&self.buffers) {
+            let b = get(slot)?;
+            *e = (b.main.buffer, b.main.size);
+        }
         if !self.bound {
-            let b = |slot: &Option<Buffer>| get(slot).map(|b| (b.main.buffer, b.main.size));
-            let set = [
-                b(&self.params)?,
-                b(&self.objects)?,
-                b(&self.perts)?,
-                b(&self.program)?,
-                b(&self.pixels)?,
-                b(&self.tiles)?,
-                b(&self.image)?,
-                b(&self.groups)?,
-                b(&self.colors)?,
-            ];
             // SAFETY: no frame is pending; the buffers are valid.
             unsafe { pipe.bind(d, set) };
             self.bound = true;
         }
 
+        let reads = plan
+            .reads()
+            .map(|(b, bytes)| get(&self.buffers[b.binding as usize]).map(|buf| (buf, bytes)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let [cull, pixels] = plan.dispatches().map(|d| d.1);
         // SAFETY: the command buffer is not pending (the previous frame's fence was waited
         // for); every handle recorded is valid and lives until the fence is waited for.
-        let mut reads = vec![(image, image_bytes), (groups, group_bytes)];
-        if self.geometry {
-            reads.push((pixels, pixel_bytes));
-        }
-        unsafe { self.record(gpu, pipe, &copies, &reads, coarse, (gx, gy)) }?;
+        unsafe { self.record(gpu, pipe, &copies, &reads, cull, pixels) }?;
         let cmds = [self.cmd];
         let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
         // SAFETY: a recorded command buffer, an unsignalled fence.
@@ -667,36 +544,36 @@ impl FrameState {
                         vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
                     )
                 };
-                let ms = |a: u64, b: u64| (b.wrapping_sub(a) & ts.mask) as f64 * ts.period_ns / 1e6;
                 r.ok()
-                    .map(|()| (ms(t[0], t[3]), [ms(t[0], t[1]), ms(t[2], t[3])]))
+                    .and_then(|()| plan::pass_times(t, ts.period_ns, ts.mask))
             }
             _ => None,
         };
-        let (w, h) = (view.width, view.height);
-        let geometry = self.geometry;
-        let flags = image
-            .host()
-            .read(d, image_bytes, |img| {
-                groups.host().read(d, group_bytes, |grp| {
-                    let mut unpack = |geo: Option<&[u8]>| {
-                        let output = GpuOutput {
-                            image: img,
-                            geometry: geo,
-                            groups: grp,
-                        };
-                        gpu::unpack_frame_into(output, w, h, out)
+        // What the plan reads back, in its order: the image, the counters, depth and normals
+        // where asked for.
+        let [(image, image_bytes), (groups, group_bytes), geometry @ ..] = reads.as_slice() else {
+            return Err(RenderError::Backend(
+                "the frame reads back neither image nor counters".into(),
+            ));
+        };
+        let flags = image.host().read(d, *image_bytes, |img| {
+            groups.host().read(d, *group_bytes, |grp| {
+                let mut unpack = |geo: Option<&[u8]>| {
+                    let output = GpuOutput {
+                        image: img,
+                        geometry: geo,
+                        groups: grp,
                     };
-                    if geometry {
-                        pixels.host().read(d, pixel_bytes, |p| unpack(Some(p)))
-                    } else {
-                        Ok(unpack(None))
-                    }
-                })
-            })???
-            .map_err(pack_error)?;
-        if self.uploaded.is_none() {
-            self.uploaded = Some(scene.clone());
+                    plan.decode(output, out)
+                };
+                match geometry.first() {
+                    Some((pixels, bytes)) => pixels.host().read(d, *bytes, |p| unpack(Some(p))),
+                    None => Ok(unpack(None)),
+                }
+            })
+        })????;
+        if let Some(stamp) = written {
+            self.host.uploaded(stamp);
         }
         let messages = &gpu.instance.messages;
         if messages.error_count() > errors_before {
@@ -705,15 +582,10 @@ impl FrameState {
                 messages.since(messages_before).join("; ")
             )));
         }
-        self.last_flags = flags;
         // Mesa's llvmpipe (lavapipe) silently ends loops early once an invocation group has run
         // 65535 iterations; the kernel sees that exactly, and such a frame would be wrong.
-        if flags & gpu::FLAG_LOOP_CAP != 0 {
-            return Err(gpu::loop_cap_error(&gpu.info.name));
-        }
-        out.stats.gpu_ms = times.map(|t| t.0);
-        out.stats.gpu_pass_ms = times.map(|t| t.1);
-        out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.host.finish(flags, &gpu.info.name)?;
+        plan::set_times(out, times, start);
         Ok(())
     }
 
@@ -729,8 +601,8 @@ impl FrameState {
         pipe: &Pipeline,
         copies: &[(vk::Buffer, vk::Buffer, u64)],
         reads: &[(&Buffer, u64)],
-        (cx, cy): (u32, u32),
-        (gx, gy): (u32, u32),
+        [cx, cy]: [u32; 2],
+        [gx, gy]: [u32; 2],
     ) -> Result<(), VulkanError> {
         use vk::AccessFlags as A;
         use vk::PipelineStageFlags as S;
@@ -864,17 +736,7 @@ impl FrameState {
     pub(crate) unsafe fn destroy(&mut self, d: &ash::Device) {
         // SAFETY: per the caller; null handles are ignored.
         unsafe {
-            for slot in [
-                &mut self.params,
-                &mut self.objects,
-                &mut self.perts,
-                &mut self.program,
-                &mut self.pixels,
-                &mut self.tiles,
-                &mut self.image,
-                &mut self.groups,
-                &mut self.colors,
-            ] {
+            for slot in &mut self.buffers {
                 if let Some(mut b) = slot.take() {
                     b.destroy(d);
                 }
@@ -887,7 +749,7 @@ impl FrameState {
         self.fence = vk::Fence::null();
         self.pool = vk::CommandPool::null();
         self.cmd = vk::CommandBuffer::null();
-        self.uploaded = None;
+        self.host.forget_scene();
         self.bound = false;
     }
 }

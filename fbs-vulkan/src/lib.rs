@@ -10,10 +10,12 @@
 //! GPU-only buffer for the coarse tile lists, one command buffer recording the cull pass's
 //! dispatch, a compute → compute barrier and the pixel pass's dispatch, a fence waited with a
 //! timeout, timestamp queries, read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
-//! real devices); `conv.rs` maps packing errors, Vulkan results and the device's limits onto
-//! [`RenderError`]. The kernel, its algorithm and its buffer layouts live in
-//! [`fbs_core::gpu`]: the WGSL source is the same text `fbs-wgpu` compiles, and the buffers
-//! are packed by the same `fbs_core::gpu::pack` code, so the two GPU backends cannot drift.
+//! real devices); `conv.rs` maps Vulkan results onto errors and the device's limits onto the
+//! plan's. The kernel, its algorithm and its buffer layouts live in [`fbs_core::gpu`]: the
+//! WGSL source is the same text `fbs-wgpu` compiles, the buffers are packed by the same
+//! `fbs_core::gpu::pack` code, and the frame's plan (bindings, sizes, dispatches, limits,
+//! scene uploads, flags) is the same `fbs_core::gpu::plan`, so the two GPU backends cannot
+//! drift.
 //!
 //! ## Use
 //!
@@ -313,13 +315,13 @@ impl VulkanCaster {
     /// list holds ([`fbs_core::gpu::TILE_LIST_MAX`]) and fell back to all of them (exact, but
     /// slower).
     pub fn last_frame_overflowed(&self) -> bool {
-        fbs_core::gpu::pack::tile_overflowed(self.frame.last_flags)
+        self.frame.host.tile_overflowed()
     }
 
     /// Whether some coarse tile of the last frame had more perturbations passing its cull than
     /// its list holds, so that its tiles scanned every perturbation (exact, but slower).
     pub fn last_frame_coarse_overflowed(&self) -> bool {
-        fbs_core::gpu::pack::coarse_overflowed(self.frame.last_flags)
+        self.frame.host.coarse_overflowed()
     }
 
     /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
@@ -327,7 +329,13 @@ impl VulkanCaster {
     /// overflow and fall back to every perturbation: the images stay exact (the tests use it
     /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
     pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
-        self.frame.coarse_capacity = max;
+        self.frame.host.coarse_capacity = max;
+    }
+
+    /// How many times this caster wrote a scene to its scene buffers: once for a scene, again
+    /// only when a frame's scene differs from the one they hold (changed in place or not).
+    pub fn scene_uploads(&self) -> u64 {
+        self.frame.host.scene_uploads()
     }
 
     /// Whether a frame timed out or the device was lost (every later frame then fails).
@@ -363,7 +371,7 @@ impl RayCaster for VulkanCaster {
     /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the
     /// workgroups' counters, and leaves `Frame::depth` and `Frame::normals` empty.
     fn set_geometry(&mut self, wanted: bool) {
-        self.frame.geometry = wanted;
+        self.frame.host.geometry = wanted;
     }
 }
 

@@ -15,35 +15,27 @@
 
 use ash::vk;
 use fbs_core::gpu;
+use fbs_core::gpu::plan::{self, binding, Access};
 
 use crate::device::Gpu;
 use crate::{vk_error, VulkanError};
 
-/// Binding numbers, as in `layout.wgsl` (all in descriptor set 0).
-pub(crate) mod binding {
-    pub const PARAMS: u32 = 0;
-    pub const OBJECTS: u32 = 1;
-    pub const PERTS: u32 = 2;
-    pub const PROGRAM: u32 = 3;
-    pub const PIXELS: u32 = 4;
-    pub const TILES: u32 = 5;
-    pub const IMAGE: u32 = 6;
-    pub const GROUPS: u32 = 7;
-    pub const COLORS: u32 = 8;
-}
-
-/// What this backend binds: (set, binding, descriptor type), in binding order.
-pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); 9] = [
-    (0, binding::PARAMS, vk::DescriptorType::UNIFORM_BUFFER),
-    (0, binding::OBJECTS, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::PERTS, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::PROGRAM, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::PIXELS, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::TILES, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::IMAGE, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::GROUPS, vk::DescriptorType::STORAGE_BUFFER),
-    (0, binding::COLORS, vk::DescriptorType::STORAGE_BUFFER),
-];
+/// What this backend binds: (set, binding, descriptor type), in binding order, from the
+/// bindings every GPU backend shares ([`fbs_core::gpu::plan::BINDINGS`], all in set 0).
+pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); binding::COUNT] = {
+    let mut out = [(0, 0, vk::DescriptorType::STORAGE_BUFFER); binding::COUNT];
+    let mut i = 0;
+    while i < binding::COUNT {
+        let b = &plan::BINDINGS[i];
+        let ty = match b.access {
+            Access::Uniform => vk::DescriptorType::UNIFORM_BUFFER,
+            Access::Read | Access::ReadWrite => vk::DescriptorType::STORAGE_BUFFER,
+        };
+        out[i] = (0, b.binding, ty);
+        i += 1;
+    }
+    out
+};
 
 /// The kernel as SPIR-V, with what the pipeline and the limit checks need to know.
 pub(crate) struct Kernel {

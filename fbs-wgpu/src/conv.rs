@@ -1,53 +1,49 @@
-//! Glue between `fbs_core::gpu`'s packing and wgpu: error conversion and the adapter's limits.
+//! Glue between `fbs_core::gpu`'s plan and wgpu: the adapter's limits as plain numbers.
 
-use fbs_core::gpu::PackError;
-use fbs_core::RenderError;
+use fbs_core::gpu::plan::Limits;
 
-/// A packing error as the `RenderError` the trait reports.
-pub(crate) fn pack_error(e: PackError) -> RenderError {
-    match e {
-        PackError::View(v) => RenderError::View(v),
-        PackError::TooManyLights(_)
-        | PackError::ProgramTooDeep(_)
-        | PackError::TooMany { .. }
-        | PackError::NotFinite(_) => RenderError::Limit(e.to_string()),
-        PackError::ShortOutput { .. } => RenderError::Backend(e.to_string()),
+/// The adapter's limits that a frame is checked against ([`fbs_core::gpu::plan::FramePlan::check`]).
+pub(crate) fn limits(l: &wgpu::Limits) -> Limits {
+    let bind = l.max_storage_buffer_binding_size;
+    let buf = l.max_buffer_size;
+    let groups = l.max_compute_workgroups_per_dimension;
+    Limits {
+        device: "adapter",
+        max_storage: bind.min(buf),
+        storage_names: format!("max_storage_buffer_binding_size = {bind}, max_buffer_size = {buf}"),
+        max_uniform: l.max_uniform_buffer_binding_size.min(buf),
+        uniform_name: "max_uniform_buffer_binding_size",
+        max_groups: [groups, groups],
+        groups_name: "max_compute_workgroups_per_dimension",
     }
 }
 
-/// Check that a storage buffer of `bytes` bytes can be created and bound on this device.
-pub(crate) fn check_storage(
-    what: &str,
-    bytes: u64,
-    limits: &wgpu::Limits,
-) -> Result<(), RenderError> {
-    let bind = limits.max_storage_buffer_binding_size;
-    let buf = limits.max_buffer_size;
-    if bytes > bind || bytes > buf {
-        return Err(RenderError::Limit(format!(
-            "{what} needs {bytes} bytes, but this adapter allows at most {} bytes per storage \
-             buffer (max_storage_buffer_binding_size = {bind}, max_buffer_size = {buf})",
-            bind.min(buf)
-        )));
-    }
-    Ok(())
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// Check the dispatch size for a `width` × `height` image.
-pub(crate) fn check_dispatch(gx: u32, gy: u32, limits: &wgpu::Limits) -> Result<(), RenderError> {
-    let m = limits.max_compute_workgroups_per_dimension;
-    if gx > m || gy > m {
-        return Err(RenderError::Limit(format!(
-            "the image needs {gx} x {gy} workgroups of {} x {} pixels; this adapter dispatches at \
-             most {m} per dimension",
-            fbs_core::gpu::WORKGROUP_X,
-            fbs_core::gpu::WORKGROUP_Y
-        )));
+    #[test]
+    fn the_adapter_limits_name_wgpu_fields() {
+        let l = wgpu::Limits {
+            max_storage_buffer_binding_size: 1 << 27,
+            max_buffer_size: 1 << 28,
+            ..wgpu::Limits::default()
+        };
+        let n = limits(&l);
+        assert_eq!(n.max_storage, 1 << 27);
+        let m = n
+            .check_storage("the image", 1 << 29)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("this adapter allows at most 134217728 bytes")
+                && m.contains("max_buffer_size = 268435456"),
+            "{m}"
+        );
+        let m = n
+            .check_dispatch([70000, 1], [8, 8])
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("max_compute_workgroups_per_dimension"), "{m}");
     }
-    Ok(())
-}
-
-/// Little-endian bytes of words.
-pub(crate) fn bytes(words: &[u32]) -> Vec<u8> {
-    fbs_core::gpu::pack::words_to_bytes(words)
 }

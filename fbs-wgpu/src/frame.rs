@@ -1,14 +1,17 @@
-//! One frame: upload what changed, dispatch, read back, decode.
+//! One frame: upload what changed, dispatch, read back, decode: the wgpu glue around the
+//! plan of `fbs_core::gpu::plan` (buffer and dispatch sizes, limits, what is read back, the
+//! decoding of the flags), which the Vulkan backend shares.
 //!
 //! Buffers live across frames and only grow. The scene buffers are rewritten only when the
-//! [`FlatScene`] differs from the previous frame's; the uniform block is rewritten every frame.
+//! [`FlatScene`]'s stamp ([`plan::SceneStamp`]: its contents, hashed in one pass) differs
+//! from that of the scene they hold; the uniform block is rewritten every frame.
 //!
 //! Two compute passes: the cull pass (one workgroup per coarse tile, writing the tile buffer)
 //! and then the pixel pass (reading it), each with timestamp queries at its start and end
 //! where the adapter has them; wgpu orders the tile buffer's writes before the reads. The
 //! frame then copies what the host needs into one readback buffer: the image (4 bytes a
 //! pixel), the workgroups' counter records, and depth and normals only when they are wanted
-//! ([`FrameState::geometry`]).
+//! ([`Host::geometry`]).
 //!
 //! A frame may instead leave its image on the device: [`FrameState::render`] with a target
 //! texture copies the image buffer into it (one copy where a row is a multiple of 256 bytes,
@@ -18,13 +21,13 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use fbs_core::gpu::pack::GpuStruct;
-use fbs_core::gpu::{self, GpuOutput, GpuScene};
+use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, Host, BINDINGS};
+use fbs_core::gpu::GpuOutput;
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
-use crate::conv::{bytes, check_dispatch, check_storage, pack_error};
+use crate::conv::limits;
 use crate::device::Gpu;
-use crate::pipeline::{binding, Pipeline};
+use crate::pipeline::Pipeline;
 
 /// How long a frame may take before it counts as a lost device.
 const FRAME_TIMEOUT: Duration = Duration::from_secs(600);
@@ -34,7 +37,8 @@ struct Buf {
     cap: u64,
 }
 
-/// Make sure `slot` holds a buffer of at least `size` bytes; returns whether it was replaced.
+/// Make sure `slot` holds a buffer of at least `size` bytes ([`plan::buffer_size`]); returns
+/// whether it was replaced.
 fn ensure(
     device: &wgpu::Device,
     slot: &mut Option<Buf>,
@@ -42,7 +46,7 @@ fn ensure(
     usage: wgpu::BufferUsages,
     label: &str,
 ) -> bool {
-    let size = size.max(16).next_multiple_of(16);
+    let size = plan::buffer_size(size);
     if slot.as_ref().is_some_and(|b| b.cap >= size) {
         return false;
     }
@@ -56,6 +60,26 @@ fn ensure(
     true
 }
 
+/// The usage of a binding's buffer: how the kernel binds it and how the host fills or reads it.
+fn usage(b: &Binding) -> wgpu::BufferUsages {
+    use wgpu::BufferUsages as U;
+    let bind = match b.access {
+        Access::Uniform => U::UNIFORM,
+        Access::Read | Access::ReadWrite => U::STORAGE,
+    };
+    bind | match b.flow {
+        Flow::Scene | Flow::Frame => U::COPY_DST,
+        Flow::Readback => U::COPY_SRC,
+        Flow::Device => U::empty(),
+    }
+}
+
+/// Make sure the buffer of binding `b` holds `size` bytes; returns whether it was replaced.
+fn ensure_binding(d: &wgpu::Device, slots: &mut [Option<Buf>], b: &Binding, size: u64) -> bool {
+    let label = format!("fbs {}", b.wgsl);
+    ensure(d, &mut slots[b.binding as usize], size, usage(b), &label)
+}
+
 struct Timestamps {
     set: wgpu::QuerySet,
     resolve: wgpu::Buffer,
@@ -64,123 +88,35 @@ struct Timestamps {
 }
 
 /// The per-frame state of a [`crate::WgpuCaster`].
+#[derive(Default)]
 pub(crate) struct FrameState {
-    params: Option<Buf>,
-    objects: Option<Buf>,
-    perts: Option<Buf>,
-    program: Option<Buf>,
-    pixels: Option<Buf>,
-    tiles: Option<Buf>,
-    image: Option<Buf>,
-    groups: Option<Buf>,
-    colors: Option<Buf>,
+    /// The kernel's buffers, by binding number.
+    buffers: [Option<Buf>; binding::COUNT],
     readback: Option<Buf>,
     bind_group: Option<wgpu::BindGroup>,
-    /// The scene in the scene buffers (None: must upload).
-    uploaded: Option<FlatScene>,
     timestamps: Option<Timestamps>,
-    /// OR of the pixels' `FLAG_*` bits of the last frame.
-    pub(crate) last_flags: u32,
-    /// Largest list capacity of a coarse tile (None: [`gpu::COARSE_LIST_MAX`]).
-    pub(crate) coarse_capacity: Option<u32>,
-    /// Whether frames read back depth and normals (else only the image and the counters).
-    pub(crate) geometry: bool,
-}
-
-impl Default for FrameState {
-    fn default() -> Self {
-        FrameState {
-            params: None,
-            objects: None,
-            perts: None,
-            program: None,
-            pixels: None,
-            tiles: None,
-            image: None,
-            groups: None,
-            colors: None,
-            readback: None,
-            bind_group: None,
-            uploaded: None,
-            timestamps: None,
-            last_flags: 0,
-            coarse_capacity: None,
-            geometry: true,
-        }
-    }
+    /// The options, flags and uploaded scene, as every GPU backend keeps them.
+    pub(crate) host: Host,
 }
 
 /// Timestamp queries per frame: the start and end of each of the two passes.
 const QUERIES: u32 = 4;
 
-fn storage(dst: bool) -> wgpu::BufferUsages {
-    let u = wgpu::BufferUsages::STORAGE;
-    if dst {
-        u | wgpu::BufferUsages::COPY_DST
-    } else {
-        u | wgpu::BufferUsages::COPY_SRC
-    }
-}
-
 impl FrameState {
+    /// Write the scene buffers if they do not hold `scene`; returns whether a buffer was
+    /// replaced (the bind group must be made again).
     fn upload_scene(&mut self, gpu: &Gpu, scene: &FlatScene) -> Result<bool, RenderError> {
-        if self.uploaded.as_ref() == Some(scene) {
+        let Some(sp) = self.host.scene_to_upload(scene, &limits(&gpu.limits))? else {
             return Ok(false);
-        }
-        self.uploaded = None;
-        let packed = GpuScene::pack(scene).map_err(pack_error)?;
-        let o = packed.object_words();
-        let p = packed.pert_words();
-        let g = packed.program_words();
-        let c = packed.color_words();
-        let l = &gpu.limits;
-        check_storage("the object buffer", o.len() as u64 * 4, l)?;
-        check_storage(
-            &format!(
-                "the perturbation buffer ({} perturbations)",
-                packed.perts.len()
-            ),
-            p.len() as u64 * 4,
-            l,
-        )?;
-        check_storage("the set-operation program", g.len() as u64 * 4, l)?;
-        check_storage("the per-term colours", c.len() as u64 * 4, l)?;
-        let d = &gpu.device;
+        };
         let mut changed = false;
-        changed |= ensure(
-            d,
-            &mut self.objects,
-            o.len() as u64 * 4,
-            storage(true),
-            "fbs objects",
-        );
-        changed |= ensure(
-            d,
-            &mut self.perts,
-            p.len() as u64 * 4,
-            storage(true),
-            "fbs perts",
-        );
-        changed |= ensure(
-            d,
-            &mut self.program,
-            g.len() as u64 * 4,
-            storage(true),
-            "fbs program",
-        );
-        changed |= ensure(
-            d,
-            &mut self.colors,
-            c.len() as u64 * 4,
-            storage(true),
-            "fbs term colours",
-        );
-        let q = &gpu.queue;
-        q.write_buffer(&self.objects.as_ref().expect("ensured").buf, 0, &bytes(&o));
-        q.write_buffer(&self.perts.as_ref().expect("ensured").buf, 0, &bytes(&p));
-        q.write_buffer(&self.program.as_ref().expect("ensured").buf, 0, &bytes(&g));
-        q.write_buffer(&self.colors.as_ref().expect("ensured").buf, 0, &bytes(&c));
-        self.uploaded = Some(scene.clone());
+        for (b, data) in &sp.buffers {
+            changed |= ensure_binding(&gpu.device, &mut self.buffers, b, data.len() as u64);
+            if let Some(buf) = &self.buffers[b.binding as usize] {
+                gpu.queue.write_buffer(&buf.buf, 0, data);
+            }
+        }
+        self.host.uploaded(sp.stamp);
         Ok(changed)
     }
 
@@ -233,51 +169,18 @@ impl FrameState {
         if let Some(t) = target {
             check_target(t, view)?;
         }
-        let mut params = gpu::pack_params(scene, view).map_err(pack_error)?;
-        if let Some(cap) = self.coarse_capacity {
-            params.limit_coarse_capacity(cap);
+        let plan = self
+            .host
+            .plan(scene, view, target.is_none(), &limits(&gpu.limits))?;
+        // The readback buffer: what the plan reads back, one after the other, each at an
+        // offset aligned for mapping.
+        let mut reads: Vec<(Binding, u64, u64)> = Vec::new();
+        let mut readback_bytes = 0u64;
+        for (b, bytes) in plan.reads() {
+            let at = readback_bytes.next_multiple_of(wgpu::MAP_ALIGNMENT);
+            reads.push((b, at, bytes));
+            readback_bytes = at + bytes;
         }
-        let geometry = self.geometry && target.is_none();
-        params.set_geometry(geometry);
-        let pixel_bytes = params.pixel_bytes();
-        let image_bytes = params.image_bytes();
-        let group_bytes = params.group_bytes();
-        for (what, bytes) in [
-            ("the depth and normals", pixel_bytes),
-            ("the image", image_bytes),
-            ("the workgroups' counters", group_bytes),
-        ] {
-            check_storage(
-                &format!("{what} of a {}x{} image", view.width, view.height),
-                bytes,
-                &gpu.limits,
-            )?;
-        }
-        // The readback buffer: image (unless it goes to the target), counters, then depth and
-        // normals where wanted (offsets aligned for mapping).
-        let groups_at = match target {
-            Some(_) => 0,
-            None => image_bytes.next_multiple_of(wgpu::MAP_ALIGNMENT),
-        };
-        let pixels_at = (groups_at + group_bytes).next_multiple_of(wgpu::MAP_ALIGNMENT);
-        let readback_bytes = if geometry {
-            pixels_at + pixel_bytes
-        } else {
-            groups_at + group_bytes
-        };
-        let tile_bytes = params.tile_bytes();
-        check_storage(
-            &format!(
-                "the coarse tile lists of a {}x{} image",
-                view.width, view.height
-            ),
-            tile_bytes,
-            &gpu.limits,
-        )?;
-        let gx = view.width.div_ceil(gpu::WORKGROUP_X);
-        let gy = view.height.div_ceil(gpu::WORKGROUP_Y);
-        check_dispatch(gx, gy, &gpu.limits)?;
-        let (cx, cy) = params.coarse_tiles();
 
         let d = &gpu.device;
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
@@ -292,30 +195,9 @@ impl FrameState {
             }
         };
         self.ensure_timestamps(gpu);
-        let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
-        rebind |= ensure(d, &mut self.params, PARAMS_SIZE, uniform, "fbs params");
-        rebind |= ensure(
-            d,
-            &mut self.pixels,
-            pixel_bytes,
-            storage(false),
-            "fbs pixels",
-        );
-        rebind |= ensure(
-            d,
-            &mut self.tiles,
-            tile_bytes,
-            wgpu::BufferUsages::STORAGE,
-            "fbs coarse tiles",
-        );
-        rebind |= ensure(d, &mut self.image, image_bytes, storage(false), "fbs image");
-        rebind |= ensure(
-            d,
-            &mut self.groups,
-            group_bytes,
-            storage(false),
-            "fbs group counters",
-        );
+        for (b, bytes) in plan.buffers() {
+            rebind |= ensure_binding(d, &mut self.buffers, &b, bytes);
+        }
         let rb_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
         ensure(
             d,
@@ -324,54 +206,32 @@ impl FrameState {
             rb_usage,
             "fbs readback",
         );
-        let Some(colors) = &self.colors else {
+        let (Some(bufs), Some(readback)) = (
+            self.buffers
+                .iter()
+                .map(Option::as_ref)
+                .collect::<Option<Vec<&Buf>>>(),
+            &self.readback,
+        ) else {
             return Err(RenderError::Backend(
                 "buffers missing after allocation".into(),
             ));
         };
-        let (params_b, objects, perts, program, pixels, tiles, image, groups, readback) = match (
-            &self.params,
-            &self.objects,
-            &self.perts,
-            &self.program,
-            &self.pixels,
-            &self.tiles,
-            &self.image,
-            &self.groups,
-            &self.readback,
-        ) {
-            (Some(a), Some(b), Some(c), Some(e), Some(f), Some(t), Some(i), Some(g), Some(r)) => {
-                (a, b, c, e, f, t, i, g, r)
-            }
-            _ => {
-                return Err(RenderError::Backend(
-                    "buffers missing after allocation".into(),
-                ))
-            }
-        };
         gpu.queue
-            .write_buffer(&params_b.buf, 0, &bytes(&params.to_words()));
+            .write_buffer(&bufs[binding::PARAMS as usize].buf, 0, &plan.params_bytes());
         if rebind || self.bind_group.is_none() {
-            fn e(binding: u32, buf: &Buf) -> wgpu::BindGroupEntry<'_> {
-                wgpu::BindGroupEntry {
-                    binding,
+            let entries: Vec<wgpu::BindGroupEntry<'_>> = BINDINGS
+                .iter()
+                .zip(&bufs)
+                .map(|(b, buf)| wgpu::BindGroupEntry {
+                    binding: b.binding,
                     resource: buf.buf.as_entire_binding(),
-                }
-            }
+                })
+                .collect();
             self.bind_group = Some(d.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("fbs bind group"),
                 layout: &pipe.layout,
-                entries: &[
-                    e(binding::PARAMS, params_b),
-                    e(binding::OBJECTS, objects),
-                    e(binding::PERTS, perts),
-                    e(binding::PROGRAM, program),
-                    e(binding::PIXELS, pixels),
-                    e(binding::TILES, tiles),
-                    e(binding::IMAGE, image),
-                    e(binding::GROUPS, groups),
-                    e(binding::COLORS, colors),
-                ],
+                entries: &entries,
             }));
         }
         let bind_group = self.bind_group.as_ref().expect("just made");
@@ -381,15 +241,11 @@ impl FrameState {
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("fbs frame"),
         });
-        for (k, (label, pipeline, groups)) in [
-            ("fbs cull", &pipe.cull, (cx, cy)),
-            ("fbs raycast", &pipe.pipeline, (gx, gy)),
-        ]
-        .into_iter()
-        .enumerate()
+        for (k, ((entry, groups, _), pipeline)) in
+            plan.dispatches().into_iter().zip(&pipe.passes).enumerate()
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some(label),
+                label: Some(entry),
                 timestamp_writes: ts.map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.set,
                     beginning_of_pass_write_index: Some(2 * k as u32),
@@ -398,15 +254,13 @@ impl FrameState {
             });
             pass.set_bind_group(0, bind_group, &[]);
             pass.set_pipeline(pipeline);
-            pass.dispatch_workgroups(groups.0, groups.1, 1);
+            pass.dispatch_workgroups(groups[0], groups[1], 1);
         }
-        match target {
-            Some(t) => copy_image_to_texture(&mut enc, &image.buf, t),
-            None => enc.copy_buffer_to_buffer(&image.buf, 0, &readback_buf, 0, image_bytes),
+        if let Some(t) = target {
+            copy_image_to_texture(&mut enc, &bufs[binding::IMAGE as usize].buf, t);
         }
-        enc.copy_buffer_to_buffer(&groups.buf, 0, &readback_buf, groups_at, group_bytes);
-        if geometry {
-            enc.copy_buffer_to_buffer(&pixels.buf, 0, &readback_buf, pixels_at, pixel_bytes);
+        for &(b, at, bytes) in &reads {
+            enc.copy_buffer_to_buffer(&bufs[b.binding as usize].buf, 0, &readback_buf, at, bytes);
         }
         if let Some(t) = ts {
             enc.resolve_query_set(&t.set, 0..QUERIES, &t.resolve, 0);
@@ -472,27 +326,18 @@ impl FrameState {
         }
         let decoded = match readback_buf.slice(0..readback_bytes).get_mapped_range() {
             Ok(v) => {
-                let (gs, ge) = (groups_at as usize, (groups_at + group_bytes) as usize);
-                if target.is_some() {
-                    gpu::unpack_counters(&v[gs..ge], view.width, view.height)
-                        .map(|(stats, flags)| {
-                            out.width = view.width;
-                            out.height = view.height;
-                            out.rgba.clear();
-                            out.depth.clear();
-                            out.normals.clear();
-                            out.stats = stats;
-                            flags
-                        })
-                        .map_err(pack_error)
-                } else {
-                    let output = GpuOutput {
-                        image: &v[..image_bytes as usize],
-                        groups: &v[gs..ge],
-                        geometry: geometry.then(|| &v[pixels_at as usize..]),
-                    };
-                    gpu::unpack_frame_into(output, view.width, view.height, out).map_err(pack_error)
-                }
+                let read = |which: u32| {
+                    reads
+                        .iter()
+                        .find(|r| r.0.binding == which)
+                        .map(|&(_, at, bytes)| &v[at as usize..(at + bytes) as usize])
+                };
+                let output = GpuOutput {
+                    image: read(binding::IMAGE).unwrap_or(&[]),
+                    groups: read(binding::GROUPS).unwrap_or(&[]),
+                    geometry: read(binding::PIXELS),
+                };
+                plan.decode(output, out)
             }
             Err(e) => Err(RenderError::Backend(format!(
                 "mapping the readback buffer: {e}"
@@ -500,11 +345,11 @@ impl FrameState {
         };
         let times = match (&ts_buf, ts_ok) {
             (Some(b), true) => b.slice(..).get_mapped_range().ok().and_then(|v| {
-                let t: Vec<u64> = v
-                    .chunks_exact(8)
-                    .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
-                    .collect();
-                pass_times(&t, period_ns)
+                let mut t = [0u64; QUERIES as usize];
+                for (t, c) in t.iter_mut().zip(v.chunks_exact(8)) {
+                    *t = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+                }
+                plan::pass_times(t, period_ns, u64::MAX)
             }),
             _ => None,
         };
@@ -519,22 +364,17 @@ impl FrameState {
             self.reset();
             return Err(RenderError::Backend(format!("wgpu: {}", stray.join("; "))));
         }
-        let flags = decoded?;
-        self.last_flags = flags;
-        if flags & gpu::FLAG_LOOP_CAP != 0 {
-            return Err(gpu::loop_cap_error(&gpu.info.name));
-        }
-        out.stats.gpu_ms = times.map(|t| t.0);
-        out.stats.gpu_pass_ms = times.map(|t| t.1);
-        out.stats.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.host.finish(decoded?, &gpu.info.name)?;
+        plan::set_times(out, times, start);
         Ok(())
     }
 
     /// Forget every buffer: the next frame allocates and uploads everything again.
     fn reset(&mut self) {
+        let mut host = self.host.clone();
+        host.forget_scene();
         *self = FrameState {
-            coarse_capacity: self.coarse_capacity,
-            geometry: self.geometry,
+            host,
             ..FrameState::default()
         };
     }
@@ -606,16 +446,3 @@ fn copy_image_to_texture(enc: &mut wgpu::CommandEncoder, image: &wgpu::Buffer, t
         }
     }
 }
-
-/// The frame's GPU time and each pass's, in ms, from the four timestamps (start and end of
-/// each pass; `None` where they are missing or out of order).
-fn pass_times(t: &[u64], period_ns: f64) -> Option<(f64, [f64; 2])> {
-    let [a0, a1, b0, b1] = *t.get(..4)? else {
-        return None;
-    };
-    let ok = a0 != 0 && a0 <= a1 && a1 <= b0 && b0 <= b1;
-    let ms = |d: u64| d as f64 * period_ns / 1e6;
-    ok.then(|| (ms(b1 - a0), [ms(a1 - a0), ms(b1 - b0)]))
-}
-
-const PARAMS_SIZE: u64 = <gpu::GpuParams as GpuStruct>::SIZE as u64;

@@ -11,8 +11,9 @@
 //! list), with wgpu's barrier between the two; timestamp queries per pass; read back of the
 //! image, the workgroups' counters and, where wanted, depth and normals, or the image copied
 //! into a caller's texture and only the counters read back:
-//! [`WgpuCaster::render_to_texture`]). `conv.rs` maps `fbs_core::gpu`'s packing errors and wgpu's
-//! limits onto [`RenderError`]. The kernel itself, its algorithm and its buffer layouts live in
+//! [`WgpuCaster::render_to_texture`]). `conv.rs` gives wgpu's limits as the plan's. The
+//! kernel itself, its algorithm, its buffer layouts and the frame's plan (bindings, sizes,
+//! dispatches, limits, scene uploads, flags: `fbs_core::gpu::plan`) live in
 //! [`fbs_core::gpu`], shared unchanged by every GPU backend.
 //!
 //! ## Use
@@ -199,13 +200,13 @@ impl WgpuCaster {
     /// list holds ([`fbs_core::gpu::TILE_LIST_MAX`]) and fell back to all of them (exact, but
     /// slower).
     pub fn last_frame_overflowed(&self) -> bool {
-        fbs_core::gpu::pack::tile_overflowed(self.frame.last_flags)
+        self.frame.host.tile_overflowed()
     }
 
     /// Whether some coarse tile of the last frame had more perturbations passing its cull than
     /// its list holds, so that its tiles scanned every perturbation (exact, but slower).
     pub fn last_frame_coarse_overflowed(&self) -> bool {
-        fbs_core::gpu::pack::coarse_overflowed(self.frame.last_flags)
+        self.frame.host.coarse_overflowed()
     }
 
     /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
@@ -213,7 +214,13 @@ impl WgpuCaster {
     /// overflow and fall back to every perturbation: the images stay exact (the tests use it
     /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
     pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
-        self.frame.coarse_capacity = max;
+        self.frame.host.coarse_capacity = max;
+    }
+
+    /// How many times this caster wrote a scene to its scene buffers: once for a scene, again
+    /// only when a frame's scene differs from the one they hold (changed in place or not).
+    pub fn scene_uploads(&self) -> u64 {
+        self.frame.host.scene_uploads()
     }
 }
 
@@ -244,7 +251,7 @@ impl RayCaster for WgpuCaster {
     /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the
     /// workgroups' counters, and leaves `Frame::depth` and `Frame::normals` empty.
     fn set_geometry(&mut self, wanted: bool) {
-        self.frame.geometry = wanted;
+        self.frame.host.geometry = wanted;
     }
 }
 

@@ -4,34 +4,27 @@
 //! tiles, image, workgroup counters, per-term colours).
 
 use fbs_core::gpu;
+use fbs_core::gpu::plan::{Access, Binding, BINDINGS};
 
 use crate::device::Gpu;
 use crate::WgpuError;
 
-/// Binding numbers, as in `layout.wgsl`.
-pub(crate) mod binding {
-    pub const PARAMS: u32 = 0;
-    pub const OBJECTS: u32 = 1;
-    pub const PERTS: u32 = 2;
-    pub const PROGRAM: u32 = 3;
-    pub const PIXELS: u32 = 4;
-    pub const TILES: u32 = 5;
-    pub const IMAGE: u32 = 6;
-    pub const GROUPS: u32 = 7;
-    pub const COLORS: u32 = 8;
-}
-
 pub(crate) struct Pipeline {
     pub(crate) layout: wgpu::BindGroupLayout,
-    /// The cull pass ([`gpu::CULL_ENTRY_POINT`]): one workgroup per coarse tile.
-    pub(crate) cull: wgpu::ComputePipeline,
-    /// The pixel pass ([`gpu::ENTRY_POINT`]): one workgroup per tile of pixels.
-    pub(crate) pipeline: wgpu::ComputePipeline,
+    /// One pipeline per entry point, in [`gpu::ENTRY_POINTS`] order: the cull pass (one
+    /// workgroup per coarse tile), then the pixel pass (one workgroup per tile of pixels).
+    pub(crate) passes: Vec<wgpu::ComputePipeline>,
 }
 
-fn entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+/// The layout entry of a binding ([`fbs_core::gpu::plan::BINDINGS`]).
+fn entry(b: &Binding) -> wgpu::BindGroupLayoutEntry {
+    let ty = match b.access {
+        Access::Uniform => wgpu::BufferBindingType::Uniform,
+        Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
+        Access::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+    };
     wgpu::BindGroupLayoutEntry {
-        binding,
+        binding: b.binding,
         visibility: wgpu::ShaderStages::COMPUTE,
         ty: wgpu::BindingType::Buffer {
             ty,
@@ -51,32 +44,10 @@ impl Pipeline {
             label: Some("fbs raycast kernel"),
             source: wgpu::ShaderSource::Wgsl(src.into()),
         });
-        let ro = wgpu::BufferBindingType::Storage { read_only: true };
+        let entries: Vec<_> = BINDINGS.iter().map(entry).collect();
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("fbs bindings"),
-            entries: &[
-                entry(binding::PARAMS, wgpu::BufferBindingType::Uniform),
-                entry(binding::OBJECTS, ro),
-                entry(binding::PERTS, ro),
-                entry(binding::PROGRAM, ro),
-                entry(
-                    binding::PIXELS,
-                    wgpu::BufferBindingType::Storage { read_only: false },
-                ),
-                entry(
-                    binding::TILES,
-                    wgpu::BufferBindingType::Storage { read_only: false },
-                ),
-                entry(
-                    binding::IMAGE,
-                    wgpu::BufferBindingType::Storage { read_only: false },
-                ),
-                entry(
-                    binding::GROUPS,
-                    wgpu::BufferBindingType::Storage { read_only: false },
-                ),
-                entry(binding::COLORS, ro),
-            ],
+            entries: &entries,
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("fbs pipeline layout"),
@@ -93,8 +64,10 @@ impl Pipeline {
                 cache: None,
             })
         };
-        let cull = make("fbs cull", gpu::CULL_ENTRY_POINT);
-        let pipeline = make("fbs raycast", gpu::ENTRY_POINT);
+        let passes = gpu::ENTRY_POINTS
+            .iter()
+            .map(|ep| make(&format!("fbs {ep}"), ep))
+            .collect();
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(WgpuError::Pipeline(e.to_string()));
         }
@@ -108,10 +81,6 @@ impl Pipeline {
         if !errors.is_empty() {
             return Err(WgpuError::Pipeline(errors.join("\n")));
         }
-        Ok(Pipeline {
-            layout,
-            cull,
-            pipeline,
-        })
+        Ok(Pipeline { layout, passes })
     }
 }

@@ -5,8 +5,9 @@
 //! module; a backend crate may call them on other configurations too (the Vulkan backend's
 //! staging path).
 //!
-//! The capacity and the flags are inherent methods of each GPU caster
-//! (`set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`);
+//! The capacity, the flags, the count of scene uploads and whether there are timestamps are
+//! inherent methods of each GPU caster (`set_coarse_capacity`, `last_frame_overflowed`,
+//! `last_frame_coarse_overflowed`, `scene_uploads`, `has_timestamps`);
 //! [`gpu_probe!`](crate::gpu_probe) bundles a caster with them as a [`Gpu`].
 
 use fbs_core::glam::DVec3;
@@ -16,30 +17,31 @@ use fbs_core::{builtin, FlatScene, Frame, Quadric, RayCaster, RenderError, Scene
 
 use crate::{compare, Precision, Reference, Tolerances};
 
-/// A GPU caster with its list capacity and overflow flags.
+/// The inherent methods of a GPU caster that its checks call.
+pub struct Methods<B> {
+    /// `set_coarse_capacity`.
+    pub set_capacity: fn(&mut B, Option<u32>),
+    /// `last_frame_overflowed`.
+    pub overflowed: fn(&B) -> bool,
+    /// `last_frame_coarse_overflowed`.
+    pub coarse_overflowed: fn(&B) -> bool,
+    /// `scene_uploads`.
+    pub scene_uploads: fn(&B) -> u64,
+    /// `has_timestamps`.
+    pub has_timestamps: fn(&B) -> bool,
+}
+
+/// A GPU caster with its list capacity, overflow flags, scene uploads and timestamps.
 pub struct Gpu<B> {
     /// The caster.
     pub caster: B,
-    set_capacity: fn(&mut B, Option<u32>),
-    overflowed: fn(&B) -> bool,
-    coarse_overflowed: fn(&B) -> bool,
+    methods: Methods<B>,
 }
 
 impl<B: RayCaster> Gpu<B> {
-    /// A caster and its `set_coarse_capacity`, `last_frame_overflowed` and
-    /// `last_frame_coarse_overflowed` (what [`gpu_probe!`](crate::gpu_probe) passes).
-    pub fn new(
-        caster: B,
-        set_capacity: fn(&mut B, Option<u32>),
-        overflowed: fn(&B) -> bool,
-        coarse_overflowed: fn(&B) -> bool,
-    ) -> Self {
-        Gpu {
-            caster,
-            set_capacity,
-            overflowed,
-            coarse_overflowed,
-        }
+    /// A caster and its methods (what [`gpu_probe!`](crate::gpu_probe) passes).
+    pub fn new(caster: B, methods: Methods<B>) -> Self {
+        Gpu { caster, methods }
     }
 
     fn render(&mut self, s: &FlatScene, v: &View, what: &str) -> Frame {
@@ -49,28 +51,37 @@ impl<B: RayCaster> Gpu<B> {
     }
 
     fn capacity(&mut self, max: Option<u32>) {
-        (self.set_capacity)(&mut self.caster, max)
+        (self.methods.set_capacity)(&mut self.caster, max)
     }
 
     fn tile_overflowed(&self) -> bool {
-        (self.overflowed)(&self.caster)
+        (self.methods.overflowed)(&self.caster)
     }
 
     fn coarse_overflowed(&self) -> bool {
-        (self.coarse_overflowed)(&self.caster)
+        (self.methods.coarse_overflowed)(&self.caster)
+    }
+
+    fn uploads(&self) -> u64 {
+        (self.methods.scene_uploads)(&self.caster)
     }
 }
 
 /// `gpu_probe!(caster)`: the caster as a [`Gpu`], with its own inherent
-/// `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`.
+/// `set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`,
+/// `scene_uploads` and `has_timestamps`.
 #[macro_export]
 macro_rules! gpu_probe {
     ($caster:expr) => {
         $crate::gpu::Gpu::new(
             $caster,
-            |c, max| c.set_coarse_capacity(max),
-            |c| c.last_frame_overflowed(),
-            |c| c.last_frame_coarse_overflowed(),
+            $crate::gpu::Methods {
+                set_capacity: |c, max| c.set_coarse_capacity(max),
+                overflowed: |c| c.last_frame_overflowed(),
+                coarse_overflowed: |c| c.last_frame_coarse_overflowed(),
+                scene_uploads: |c| c.scene_uploads(),
+                has_timestamps: |c| c.has_timestamps(),
+            },
         )
     };
 }
@@ -423,9 +434,47 @@ pub fn check_image_only<B: RayCaster + ?Sized>(c: &mut B) {
     }
 }
 
+/// The scene buffers are written when a frame's scene differs from the one they hold, and only
+/// then: the same scene again, an equal copy, or one whose lights and background alone changed
+/// (they go to the uniform block, written every frame) is not uploaded again; the same scene
+/// changed in place is, and gives the frame a fresh upload of it gives.
+pub fn check_scene_uploads<B: RayCaster>(g: &mut Gpu<B>) {
+    let mut s = FlatScene::lower(&builtin::bumps(16)).unwrap();
+    let v = View::new(64, 64);
+    let u0 = g.uploads();
+    let first = g.render(&s, &v, "first frame");
+    assert_eq!(g.uploads(), u0 + 1, "the first frame uploads its scene");
+    let again = g.render(&s, &v, "the same scene");
+    assert_same_image(&first, &again, "the same scene");
+    g.render(&s.clone(), &v, "an equal copy");
+    let mut lit = s.clone();
+    lit.background = DVec3::new(0.9, 0.1, 0.1);
+    let lit_frame = g.render(&lit, &v, "another background");
+    assert_ne!(lit_frame.rgba, first.rgba, "the background is drawn");
+    assert_eq!(g.uploads(), u0 + 1, "nothing of the scene buffers changed");
+    // Every bump a dent, in place (the same scene at the same address).
+    for p in &mut s.perts {
+        p.f = -p.f;
+    }
+    let changed = g.render(&s, &v, "changed in place");
+    assert_eq!(g.uploads(), u0 + 2, "a scene changed in place is uploaded");
+    assert_ne!(changed.depth, first.depth, "the dents are drawn");
+    // The same frame as after another scene forced the upload.
+    g.render(
+        &FlatScene::lower(&builtin::sphere()).unwrap(),
+        &v,
+        "another scene",
+    );
+    let fresh = g.render(&s, &v, "uploaded afresh");
+    assert_eq!(g.uploads(), u0 + 4);
+    assert_same_image(&changed, &fresh, "changed in place vs uploaded afresh");
+}
+
 /// The GPU time of each pass, where the device has timestamp queries (`has_timestamps`, the
 /// caster's own method): every pass timed, their sum within the frame's GPU time.
-pub fn check_pass_times<B: RayCaster + ?Sized>(c: &mut B, has_timestamps: bool) {
+pub fn check_pass_times<B: RayCaster>(g: &mut Gpu<B>) {
+    let has_timestamps = (g.methods.has_timestamps)(&g.caster);
+    let c = &mut g.caster;
     let s = FlatScene::lower(&builtin::paper(64)).unwrap();
     let f = c.render(&s, &View::new(64, 64)).unwrap();
     if !has_timestamps {

@@ -331,9 +331,10 @@ pub fn check_moved_to_a_thread<B: RayCaster + Send + 'static>(mut backend: B) {
 ///   after moving to another thread;
 /// - with `gpu`, the checks of the GPU kernel's lists, flags and limits
 ///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
-///   `gpu_kernel_limits`, `gpu_loop_budget`, `gpu_many_on_one_spot`, `gpu_image_only`; see [`gpu`](mod@gpu)), which call the backend's
-///   `set_coarse_capacity`, `last_frame_overflowed` and `last_frame_coarse_overflowed`, and
-///   the cases with per-term colours ([`suite::term_color_cases`]: `conformance::wgpu::pept_cpk`,
+///   `gpu_kernel_limits`, `gpu_loop_budget`, `gpu_many_on_one_spot`, `gpu_image_only`,
+///   `gpu_scene_uploads`, `gpu_pass_times`; see [`gpu`](mod@gpu)), which call the backend's
+///   `set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`,
+///   `scene_uploads` and `has_timestamps`, and the cases with per-term colours ([`suite::term_color_cases`]: `conformance::wgpu::pept_cpk`,
 ///   ...).
 ///
 /// A deliberately broken backend lists the cases it must fail (`animation` for the animated
@@ -435,6 +436,14 @@ macro_rules! __backend_tests {
         #[test]
         fn gpu_image_only() {
             $crate::gpu::check_image_only(&mut ($factory)());
+        }
+        #[test]
+        fn gpu_scene_uploads() {
+            $crate::gpu::check_scene_uploads(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
+        fn gpu_pass_times() {
+            $crate::gpu::check_pass_times(&mut $crate::gpu_probe!(($factory)()));
         }
         $crate::__term_color_tests! {
             ($label, $precision, $factory) colored_bumps pept_cpk three_chains

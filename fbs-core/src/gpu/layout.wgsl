@@ -1,6 +1,7 @@
 // Buffers of the fbs ray-casting kernel. Mirrored in Rust by fbs_core::gpu::pack
 // (GpuParams, GpuObject, GpuPert, GpuPixel; the tile, image, group and colour buffers are
-// plain words); the constants come from the generated header.
+// plain words); the constants come from the generated header, the binding numbers too
+// (fbs_core::gpu::plan::binding).
 
 struct Params {
     eye: vec4<f32>,      // perspective eye; w unused
@@ -42,20 +43,20 @@ struct Pixel {
     normal: array<f32, 3>,
 }
 
-@group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> objects: array<Object>;
-@group(0) @binding(2) var<storage, read> perts: array<Pert>;
-@group(0) @binding(3) var<storage, read> program: array<u32>;
-@group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
+@group(0) @binding(BINDING_PARAMS) var<uniform> params: Params;
+@group(0) @binding(BINDING_OBJECTS) var<storage, read> objects: array<Object>;
+@group(0) @binding(BINDING_PERTS) var<storage, read> perts: array<Pert>;
+@group(0) @binding(BINDING_PROGRAM) var<storage, read> program: array<u32>;
+@group(0) @binding(BINDING_PIXELS) var<storage, read_write> pixels: array<Pixel>;
 // Written by the cull pass, read by the pixel pass: per coarse tile (row-major), a record of
 // params.coarse.w words, COARSE_HEADER words of header (see fbs_core::gpu::COARSE_HEADER)
 // then up to params.coarse.z perturbation indices (unordered).
-@group(0) @binding(5) var<storage, read_write> tiles: array<u32>;
+@group(0) @binding(BINDING_TILES) var<storage, read_write> tiles: array<u32>;
 // The image: one sRGB RGBA8 word per pixel (red in the low byte), row-major.
-@group(0) @binding(6) var<storage, read_write> image: array<u32>;
+@group(0) @binding(BINDING_IMAGE) var<storage, read_write> image: array<u32>;
 // Per pixel-pass workgroup (row-major over the dispatch), GROUP_WORDS words: the counters of
 // its pixels summed (see fbs_core::gpu::GROUP_WORDS).
-@group(0) @binding(7) var<storage, read_write> groups: array<u32>;
+@group(0) @binding(BINDING_GROUPS) var<storage, read_write> groups: array<u32>;
 // Per-term colours (fbs_core::paint), when params.outputs.z is 1: one linear RGB colour per
 // perturbation (w unused); else one unused entry.
-@group(0) @binding(8) var<storage, read> term_colors: array<vec4<f32>>;
+@group(0) @binding(BINDING_TERM_COLORS) var<storage, read> term_colors: array<vec4<f32>>;

@@ -1,9 +1,10 @@
-//! What every GPU backend shares: the one WGSL kernel and the byte packing of its buffers.
+//! What every GPU backend shares: the one WGSL kernel, the byte packing of its buffers and
+//! the host's plan of a frame.
 //!
-//! The kernel is single-sourced here so that every GPU backend (`fbs-wgpu` today, a raw
-//! Vulkan backend on ash later, through naga's SPIR-V output) runs the same code on the same
-//! data. Nothing here needs a GPU or a GPU crate: the sources are strings and the packing is
-//! plain words, so backends never depend on each other.
+//! The kernel is single-sourced here so that every GPU backend (`fbs-wgpu`, and `fbs-vulkan`
+//! through naga's SPIR-V output) runs the same code on the same data. Nothing here needs a GPU
+//! or a GPU crate: the sources are strings, the packing is plain words and the plan plain
+//! numbers, so backends never depend on each other.
 //!
 //! - [`kernel_source`]: the complete WGSL module, the generated constant header
 //!   ([`constants_wgsl`]) followed by [`SOURCES`] in order (layout, evaluation, per-term
@@ -18,6 +19,12 @@
 //!   [`View`](crate::View) (f64 to f32, quadrics re-expanded about a pivot for f32 accuracy),
 //!   the checked limits ([`PackError`]) and the decoding of the output buffer into a
 //!   [`Frame`](crate::Frame).
+//! - [`plan`]: the host side of a frame, free of any GPU API: the bindings
+//!   ([`plan::BINDINGS`]; their numbers are `plan::binding::*`, in the header as `BINDING_*`),
+//!   the buffer and dispatch sizes of a frame ([`plan::FramePlan`]) checked against a
+//!   device's limits as plain numbers ([`plan::Limits`]), the scene buffers' contents and
+//!   whether they must be written again ([`plan::SceneStamp`]), and the per-frame state a
+//!   backend keeps ([`plan::Host`]: options, flags, the loop-cap error).
 //!
 //! # The kernel
 //!
@@ -121,6 +128,7 @@
 //! [`bound::quadratic_taylor`]: crate::bound::quadratic_taylor
 
 pub mod pack;
+pub mod plan;
 
 pub use pack::{
     pack_params, unpack_counters, unpack_frame, unpack_frame_into, GpuObject, GpuOutput, GpuParams,
@@ -323,6 +331,15 @@ pub fn constants() -> Vec<Const> {
         Const::U32("GROUP_TERMS", GROUP_TERMS),
         Const::U32("GROUP_HITS", GROUP_HITS),
         Const::U32("GROUP_FLAGS", GROUP_FLAGS),
+        Const::U32("BINDING_PARAMS", plan::binding::PARAMS),
+        Const::U32("BINDING_OBJECTS", plan::binding::OBJECTS),
+        Const::U32("BINDING_PERTS", plan::binding::PERTS),
+        Const::U32("BINDING_PROGRAM", plan::binding::PROGRAM),
+        Const::U32("BINDING_PIXELS", plan::binding::PIXELS),
+        Const::U32("BINDING_TILES", plan::binding::TILES),
+        Const::U32("BINDING_IMAGE", plan::binding::IMAGE),
+        Const::U32("BINDING_GROUPS", plan::binding::GROUPS),
+        Const::U32("BINDING_TERM_COLORS", plan::binding::COLORS),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),
