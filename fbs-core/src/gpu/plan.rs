@@ -284,7 +284,7 @@ impl Fold {
 
     /// Fold a record of words (an even number of them: pad with 0).
     fn words<const N: usize>(&mut self, w: [u64; N]) {
-        const { assert!(N % 2 == 0) };
+        const { assert!(N.is_multiple_of(2)) };
         for (i, pair) in w.chunks_exact(2).enumerate() {
             let l = &mut self.lanes[i % 4];
             *l = fold(pair[0] ^ *l, pair[1] ^ FOLD_SEEDS[4]);
@@ -744,7 +744,8 @@ mod tests {
         assert_eq!(p.bytes(binding::GROUPS), Some(17 * 9 * 8 * 4));
         assert_eq!(p.bytes(binding::OBJECTS), None);
         let d = p.dispatches();
-        assert_eq!(d[0].0, CULL_ENTRY_POINT);
+        // In dispatch order, the order of the backends' pipelines.
+        assert_eq!(d.map(|d| d.0), super::super::ENTRY_POINTS);
         assert_eq!(d[0].1, [3, 2]);
         assert_eq!(d[1], (ENTRY_POINT, [17, 9], [8, 8]));
         let reads: Vec<u32> = p.reads().map(|r| r.0.binding).collect();
