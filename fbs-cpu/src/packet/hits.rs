@@ -156,9 +156,41 @@ pub(super) fn shade_avx512(
     shade_columns::<V8>(shader, n, albedo, dir, out)
 }
 
+/// [`fbs_core::paint::Paint`]'s running blend, lane by lane: the weights' sum and the
+/// weighted colours.
+struct Blend<W: Wide> {
+    weight: W,
+    rgb: [W; 3],
+}
+
+impl<W: Wide> Blend<W> {
+    /// `Paint::add`: a term of value `value` and colour `c`, where the value is positive and
+    /// finite.
+    #[inline(always)]
+    fn add(&mut self, take: W::M, value: W, c: [f64; 3]) {
+        let take = take & value.gt(W::splat(0.0)) & value.lt(W::splat(f64::INFINITY));
+        self.weight = W::select(take, self.weight + value, self.weight);
+        for (a, c) in self.rgb.iter_mut().zip(c) {
+            *a = W::select(take, *a + value * W::splat(c), *a);
+        }
+    }
+
+    /// `Paint::albedo` into `out`: the blend, or `fallback` where no term is positive.
+    #[inline(always)]
+    fn albedo(&self, fallback: [f64; 3], out: &mut [L; 3]) {
+        let ok = self.weight.gt(W::splat(0.0)) & self.weight.lt(W::splat(f64::INFINITY));
+        let k = W::splat(1.0) / self.weight;
+        for j in 0..3 {
+            out[j] = W::select(ok, self.rgb[j] * k, W::splat(fallback[j])).to_lanes();
+        }
+    }
+}
+
 /// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]; the colours come from a
 /// [`ShadeQueue`]): the normal of the base quadric plus the surface's perturbations that are positive at
-/// the hit, or the entry face's normal at the entry.
+/// the hit, or the entry face's normal at the entry; with per-term colours
+/// ([`Shared::paint`]) the albedo of [`fbs_core::paint`] from the same values of the terms (the
+/// scalar blend's operations, in its order).
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
@@ -173,6 +205,14 @@ pub(super) fn finish<W: Wide>(
     let py = p.y + t * r.d[1];
     let pz = p.z + t * r.d[2];
     let mut g = q_grad(shared.base, px, py, pz);
+    let mut blend = Blend {
+        weight: zero,
+        rgb: [zero; 3],
+    };
+    let every = zero.le(zero);
+    if shared.paint.is_some() {
+        blend.add(every, q_eval(shared.base, px, py, pz), shared.albedo);
+    }
     for pt in shared.perts {
         let (v, h) = match &pt.iso {
             Some(s) => {
@@ -194,6 +234,14 @@ pub(super) fn finish<W: Wide>(
         for j in 0..3 {
             g[j] = W::select(pos, g[j] + k * h[j], g[j]);
         }
+        if let Some(colors) = &shared.paint {
+            // `Paint::add_q`: f Q³ where Q > 0.
+            let value = W::splat(pt.f) * v * v * v;
+            blend.add(pos, value, colors.color(pt).to_array());
+        }
+    }
+    if shared.paint.is_some() {
+        blend.albedo(shared.albedo, &mut out.albedo);
     }
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));

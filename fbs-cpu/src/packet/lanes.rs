@@ -4,7 +4,8 @@
 use std::mem::MaybeUninit;
 
 use fbs_core::bound::Counters;
-use fbs_core::{FlatScene, Quadric, Ray};
+use fbs_core::glam::DVec3;
+use fbs_core::{FlatPert, FlatScene, Quadric, Ray};
 
 use super::width::Simd;
 use crate::ray::ONE_OBJECT_MAX;
@@ -81,6 +82,9 @@ pub(crate) struct Resolved {
     pub hit: u32,
     pub t: L,
     pub n: [L; 3],
+    /// The albedo of the hits, where the scene has per-term colours ([`Shared::paint`]):
+    /// [`fbs_core::paint::Paint`]'s blend at the hit, lane by lane.
+    pub albedo: [L; 3],
     /// The colours, from the closed-form solve only (the monotone solve's hits go through a
     /// [`super::ShadeQueue`]).
     pub rgba: [[u8; 4]; MAX_LANES],
@@ -96,6 +100,9 @@ pub(crate) struct Shared<'a> {
     pub perts: &'a [&'a fbs_core::FlatPert],
     /// Albedo of the object.
     pub albedo: [f64; 3],
+    /// The scene's per-term colours (`None`: it has none, every hit takes `albedo`); with
+    /// them the packets blend each hit's albedo ([`Resolved::albedo`]).
+    pub paint: Option<TermColors<'a>>,
     /// Entry parameter of the rays into the bounds (the same for every orthographic ray).
     pub tmin: f64,
     /// Outward normal of the entry face.
@@ -113,12 +120,34 @@ pub(crate) struct Shared<'a> {
     pub split_root: bool,
 }
 
+/// The per-term colours of a scene ([`FlatScene::term_colors`]), looked up by perturbation.
+#[derive(Clone, Copy)]
+pub(crate) struct TermColors<'a> {
+    scene: &'a FlatScene,
+    colors: &'a [DVec3],
+}
+
+impl<'a> TermColors<'a> {
+    /// The scene's colours, `None` where it has none.
+    pub fn of(scene: &'a FlatScene) -> Option<Self> {
+        let colors = scene.term_colors.as_deref()?;
+        Some(TermColors { scene, colors })
+    }
+
+    /// The colour of perturbation `p` (one of the scene's).
+    #[inline(always)]
+    pub fn color(&self, p: &FlatPert) -> DVec3 {
+        self.colors[self.scene.pert_index(p)]
+    }
+}
+
 impl Resolved {
     pub fn new() -> Self {
         Resolved {
             hit: 0,
             t: [0.0; MAX_LANES],
             n: [[0.0; MAX_LANES]; 3],
+            albedo: [[0.0; MAX_LANES]; 3],
             rgba: [[0; 4]; MAX_LANES],
         }
     }

@@ -60,7 +60,7 @@ pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use hits::ShadeQueue;
 #[cfg(target_arch = "x86_64")]
-pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared};
+pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared, TermColors};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use raygen::perspective_rays;
 #[cfg(target_arch = "x86_64")]

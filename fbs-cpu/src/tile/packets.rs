@@ -33,6 +33,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             base: &obj.base,
             perts,
             albedo: obj.color.to_array(),
+            paint: packet::TermColors::of(scene),
             tmin: u.tmin,
             entry_normal: u.entry_normal.to_array(),
             eps: self.eps,
@@ -156,20 +157,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 .queue
                 .as_mut()
                 .expect("packets shade through the queue");
-            let albedo = match &self.scene.term_colors {
-                None => shared.albedo,
-                // The packets' rays run along -z from (x, y, z).
-                Some(colors) => {
-                    let x = fbs_core::glam::DVec3::new(p.x[k], p.y[k], p.z - res.t[k]);
-                    let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
-                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
-                    for r in shared.perts {
-                        let c = colors[self.scene.pert_index(r)];
-                        paint.add_q(r.f, crate::hit::pert_value(r, x), c);
-                    }
-                    paint.albedo(fallback).to_array()
-                }
-            };
+            let albedo = lane_albedo(shared, res, k);
             write_lane(self.out.sink, queue, albedo, [0.0, 0.0, -1.0], p, res, k);
             self.open.bits.clear(p.idx[k] as usize);
             self.open.count -= 1;
@@ -190,19 +178,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 continue;
             }
             let ray = &rays[p.idx[k] as usize];
-            let albedo = match &self.scene.term_colors {
-                None => shared.albedo,
-                Some(colors) => {
-                    let x = ray.at(res.t[k]);
-                    let fallback = fbs_core::glam::DVec3::from_array(shared.albedo);
-                    let mut paint = fbs_core::paint::Paint::new(shared.base.eval(x), fallback);
-                    for r in shared.perts {
-                        let c = colors[self.scene.pert_index(r)];
-                        paint.add_q(r.f, crate::hit::pert_value(r, x), c);
-                    }
-                    paint.albedo(fallback).to_array()
-                }
-            };
+            let albedo = lane_albedo(shared, res, k);
             let queue = self
                 .out
                 .queue
@@ -274,5 +250,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.search_pixel_from(i, &ray, &ps.segs[start..end], level);
         }
         p.n = 0;
+    }
+}
+
+/// The albedo of lane k's hit: the object's colour, or with per-term colours the packet's
+/// blend at the hit ([`packet::Resolved::albedo`]).
+#[inline(always)]
+fn lane_albedo(shared: &packet::Shared, res: &packet::Resolved, k: usize) -> [f64; 3] {
+    match shared.paint {
+        None => shared.albedo,
+        Some(_) => [res.albedo[0][k], res.albedo[1][k], res.albedo[2][k]],
     }
 }

@@ -46,6 +46,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             base: &obj.base,
             perts,
             albedo: obj.color.to_array(),
+            paint: packet::TermColors::of(scene),
             tmin: f64::NAN,
             entry_normal: [f64::NAN; 3],
             eps: self.eps,

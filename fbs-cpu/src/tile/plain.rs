@@ -39,6 +39,7 @@ pub(crate) fn plain_tile(
         base: &obj.base,
         perts: &[],
         albedo: obj.color.to_array(),
+        paint: None,
         tmin: u.tmin,
         entry_normal: u.entry_normal.to_array(),
         eps,
