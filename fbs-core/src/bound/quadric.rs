@@ -33,6 +33,18 @@ pub(super) fn axis_range(a: f64, g: f64, h: f64) -> Interval {
 #[inline]
 pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
+    // A non-zero constant (the base `-c` of every object of a molecule): every term below
+    // but the constant is a zero, so the bound is the constant, bit for bit.
+    if c[coef::C] != 0.0 && c[..coef::C].iter().all(|&v| v == 0.0) {
+        return Interval::point(c[coef::C]);
+    }
+    taylor_expansion(q, cell)
+}
+
+/// [`quadric_taylor`]'s expansion about the cell centre, for any quadric.
+#[inline]
+pub(super) fn taylor_expansion(q: &Quadric, cell: &Cell) -> Interval {
+    let c = &q.c;
     let p = cell.center;
     let [hx, hy, hz] = cell.half.to_array();
     let f0 = q.eval(p);

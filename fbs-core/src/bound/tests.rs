@@ -772,3 +772,34 @@ fn dead_perturbations_drop_out() {
     assert_eq!(out, vec![1]);
     assert_eq!(c.terms, 3);
 }
+
+/// The Taylor bound of a constant quadric (a molecule's base, also negated, coefficients of
+/// either zero sign) is the expansion's, bit for bit, over random cells.
+#[test]
+fn constant_taylor_bound_is_the_expansion() {
+    let mut g = Rng(47);
+    for case in 0..20_000 {
+        let k = match case % 4 {
+            0 => -0.05,
+            1 => g.range(-3.0, 3.0),
+            2 => 0.0,
+            _ => -0.0,
+        };
+        let mut q = Quadric::constant(k);
+        if case % 3 == 0 {
+            q = q.scaled(-1.0);
+        }
+        if case % 5 == 0 {
+            q.c[(case / 5) % coef::C] = -0.0;
+        }
+        let cell = g.cell();
+        let (a, b) = (
+            quadric_taylor(&q, &cell),
+            quadric::taylor_expansion(&q, &cell),
+        );
+        assert!(
+            a.lo.to_bits() == b.lo.to_bits() && a.hi.to_bits() == b.hi.to_bits(),
+            "{q:?} over {cell:?}: {a:?} vs {b:?}"
+        );
+    }
+}
