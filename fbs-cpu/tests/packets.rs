@@ -223,3 +223,28 @@ fn perspective_cells_render_the_same_bits_with_and_without_packets() {
         }
     }
 }
+
+/// Per-term colours (each hit's albedo the blend of its terms' colours, which the packets
+/// form lane by lane from the terms' values at the hit): the conformance cases with them,
+/// under their own orthographic view and a perspective camera.
+#[test]
+fn term_colours_render_the_same_bits_with_and_without_packets() {
+    use fbs_core::glam::DVec3;
+    use fbs_core::Camera;
+    let widths = widths("term_colours_render_the_same_bits_with_and_without_packets");
+    let cam = Camera::perspective(DVec3::new(1.2, 0.9, 1.6), DVec3::ZERO, DVec3::Y, 60.0);
+    for case in fbs_tests::suite::term_color_cases() {
+        let (scene, view) = (case.build)();
+        assert_same(&widths, case.name, &scene, &view);
+        let persp = View {
+            camera: cam,
+            ..View::new(160, 120)
+        };
+        assert_same(
+            &widths,
+            &format!("{} perspective", case.name),
+            &scene,
+            &persp,
+        );
+    }
+}
