@@ -30,7 +30,7 @@ pub(super) fn axis_range(a: f64, g: f64, h: f64) -> Interval {
 /// univariate quadratic whose exact range over `[-h_i, h_i]` is taken (ends and vertex), the
 /// cross terms are bounded by `|a_ij| h_i h_j`. This contains the paper's
 /// `|f0| - F_1 δ - F_2 δ²` test as a special case and is never looser than it.
-#[inline]
+#[inline(always)]
 pub fn quadric_taylor(q: &Quadric, cell: &Cell) -> Interval {
     let c = &q.c;
     // A non-zero constant (the base `-c` of every object of a molecule): every term below
