@@ -723,6 +723,64 @@ pub fn targets(rows: &[ScalingRow]) -> Vec<Target> {
     out
 }
 
+/// How many times faster than a peer renderer `cpu` is to be on a structure file (a
+/// molecule given with `--scenes`, such as `1tii.pdb`).
+pub const STRUCTURE_PEER_SPEEDUP: f64 = 100.0;
+
+/// The names of the scenes read from structure files (`.pdb`, `.cif`, ...:
+/// [`fbs_core::molecule::Format::of_path`]).
+pub fn structure_names(scenes: &[ScaleScene]) -> Vec<String> {
+    scenes
+        .iter()
+        .filter(|s| {
+            s.file.as_ref().is_some_and(|f| {
+                fbs_core::molecule::Format::of_path(&f.path.to_string_lossy()).is_some()
+            })
+        })
+        .map(|s| s.name.clone())
+        .collect()
+}
+
+/// The targets of the structures among the scenes (`structures`, [`structure_names`]):
+/// `cpu` at least [`STRUCTURE_PEER_SPEEDUP`] times faster than each peer renderer on each
+/// (speed alone; the rows hold the accuracy).
+pub fn structure_targets(rows: &[ScalingRow], structures: &[String]) -> Vec<Target> {
+    let peers: Vec<&str> = backends::of_role(backends::Role::Peer)
+        .map(|b| b.name)
+        .collect();
+    let k = STRUCTURE_PEER_SPEEDUP;
+    let mut out = Vec::new();
+    for r in rows
+        .iter()
+        .filter(|r| peers.contains(&r.backend.as_str()) && structures.contains(&r.scene))
+    {
+        let (peer, cpu) = (&r.backend, cpu());
+        let Some(c) = find(rows, &r.scene, cpu) else {
+            continue;
+        };
+        let what = format!("{cpu} >= {k}x faster than {peer} on structure {}", r.scene);
+        if !r.ran() {
+            out.push(Target {
+                what,
+                measured: format!("{peer} did not run: {}", r.note),
+                met: None,
+            });
+            continue;
+        }
+        let speed = r.ms / c.ms;
+        out.push(Target {
+            what,
+            measured: format!(
+                "{peer} {} ms / {cpu} {} ms = {speed:.1}x",
+                fmt_ms(r.ms),
+                fmt_ms(c.ms)
+            ),
+            met: Some(speed >= k),
+        });
+    }
+    out
+}
+
 /// The targets as a markdown table.
 pub fn targets_table(t: &[Target]) -> String {
     let mut s = String::from("| target | measured | met |\n|---|---|---|\n");
@@ -739,6 +797,14 @@ pub fn targets_table(t: &[Target]) -> String {
         ));
     }
     s
+}
+
+/// The targets a run's rows decide: [`targets`], then [`structure_targets`] of its structure
+/// files.
+fn all_targets(o: &ScalingOptions, rows: &[ScalingRow]) -> Vec<Target> {
+    let mut t = targets(rows);
+    t.extend(structure_targets(rows, &structure_names(&o.scenes)));
+    t
 }
 
 /// Write `DIR/README.md`: command, revision, machine, load, date, settings, backends, tables,
@@ -798,7 +864,7 @@ pub fn write_readme(
         "\n## Frame time\n\nMedian ms; `÷ N=0`: over the same backend's paper-0 or bumps-0; `÷ cpu`: over `cpu` on the same scene (above 1: slower than cpu).\n\n{}",
         time_table(&run.rows)
     ));
-    let t = targets(&run.rows);
+    let t = all_targets(o, &run.rows);
     if !t.is_empty() {
         s.push_str(&format!(
             "\n## Targets (set for 1024x1024 with 2 threads)\n\n{}",
@@ -841,7 +907,7 @@ pub fn cli(a: &ScalingArgs, command: String) -> Result<(), BenchError> {
     };
     write_readme(&o, &run, &charts)?;
     println!("{}", time_table(&run.rows));
-    let t = targets(&run.rows);
+    let t = all_targets(&o, &run.rows);
     if !t.is_empty() {
         println!("{}", targets_table(&t));
     }

@@ -483,3 +483,41 @@ fn bad_arguments_exit_2() {
     assert_eq!(help.status.code(), Some(0));
     assert!(text(&help).0.contains("--budget-ms"));
 }
+
+/// `cpu` at least 100x faster than the peer on each structure file, and only on those.
+#[test]
+fn structure_targets() {
+    let mut rows = Vec::new();
+    for (scene, cpu, fidget) in [
+        ("1tii", 50.0, 6000.0),
+        ("pept", 10.0, 500.0),
+        ("blob", 1.0, 500.0),
+    ] {
+        for (b, ms) in [("cpu", cpu), ("fidget", fidget)] {
+            let mut r = row("x", 0, b, ms);
+            (r.family, r.scene) = (scene.into(), scene.into());
+            rows.push(r);
+        }
+    }
+    let names = ["1tii".to_string(), "pept".to_string()];
+    let t = scaling::structure_targets(&rows, &names);
+    assert_eq!(t.len(), 2, "{t:?}");
+    assert_eq!(
+        t[0].what,
+        "cpu >= 100x faster than fidget on structure 1tii"
+    );
+    assert_eq!(t[0].met, Some(true));
+    assert!(t[0].measured.ends_with("= 120.0x"), "{}", t[0].measured);
+    assert_eq!(t[1].met, Some(false), "{:?}", t[1]);
+    // the names: the scenes read from structure files, not other scene files
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let files = [
+        "/usr/share/pymol/data/demo/pept.pdb".to_string(),
+        root.join("examples/blob.toml")
+            .to_string_lossy()
+            .into_owned(),
+    ];
+    let loaded = fbs_bench::scenefile::load_all(&files, &[], 64, 48).unwrap();
+    let scenes = scaling::file_scenes(loaded);
+    assert_eq!(scaling::structure_names(&scenes), ["pept"]);
+}
