@@ -42,7 +42,7 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
 pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
     let pv = lanes::<W, P>(shared, p);
     let rl = ray_lanes::<W, P>(shared, p);
-    let terms = along(shared.base, &pv, P.then_some(&rl.d));
+    let terms = along(shared.base, &pv, P.then(|| (&rl.d, &shared.eye[0])));
     let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
     let linear = W::bits(linear);
     if linear != 0 {

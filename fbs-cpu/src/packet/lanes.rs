@@ -104,6 +104,9 @@ pub(crate) struct Shared<'a> {
     /// the lanes' directions, segments and entry faces (`tmin` and `entry_normal` unused);
     /// `None` for the orthographic rays along -z.
     pub rays: Option<&'a [Ray]>,
+    /// Under the perspective camera, the base quadric and then each of `perts` at the eye
+    /// (every ray's origin); empty for the orthographic rays.
+    pub eye: &'a [super::terms::AtEye],
     /// Depth precision (Newton's tolerance is far below it).
     pub eps: f64,
     pub shader: &'a Shader,

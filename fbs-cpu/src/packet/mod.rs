@@ -65,6 +65,8 @@ pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared};
 pub(crate) use raygen::perspective_rays;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use search::PacketSearch;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use terms::AtEye;
 pub use width::Packets;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use width::Simd;

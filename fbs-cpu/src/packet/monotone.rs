@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 
 use super::hits::finish;
 use super::lanes::{Packet, Resolved, Shared};
-use super::terms::{lanes, ray_lanes, Terms, PV};
+use super::terms::{lanes, ray_lanes, RayLanes, Terms, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -88,12 +88,15 @@ pub(super) fn monotone_body<W: Wide, const P: bool>(
 }
 
 /// The lanes of `K` packets of one surface and their terms, built in `terms` (a [`Terms`] is a
-/// kilobyte or more: written where it stays). Loops, not closures (see `refine_n`).
+/// kilobyte or more: written where it stays). Loops, not closures (see `refine_n`). Under the
+/// perspective camera (`P`) the rays' lanes gathered for the terms are kept in `rays` for the
+/// hit records ([`ray_lanes_of`]); the orthographic kernels leave it unwritten.
 #[inline(always)]
 pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     shared: &Shared,
     p: [&Packet; K],
     terms: &'t mut [MaybeUninit<Terms<W>>; K],
+    rays: &mut [MaybeUninit<RayLanes<W>>; K],
 ) -> ([PV<W>; K], [&'t Terms<W>; K]) {
     let pv0 = lanes::<W, P>(shared, p[0]);
     let mut pv = [pv0; K];
@@ -105,10 +108,30 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
         let d = P.then_some(&rl.d);
         let t = terms[k].write(Terms::new(shared, &pv[k], d));
         t.load(shared, &pv[k], d);
+        if P {
+            rays[k].write(rl);
+        }
     }
     // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
     let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
     (pv, terms.each_ref())
+}
+
+/// Packet `p`'s rays' lanes for its hit records: those [`lanes_and_terms`] kept in `kept`
+/// under the perspective camera, formed again from their constants for the orthographic rays
+/// (so that those kernels hold no more than their constants across the solve).
+#[inline(always)]
+pub(super) fn ray_lanes_of<W: Wide, const P: bool>(
+    shared: &Shared,
+    p: &Packet,
+    kept: &MaybeUninit<RayLanes<W>>,
+) -> RayLanes<W> {
+    if P {
+        // SAFETY: `lanes_and_terms` writes every packet's under the perspective camera.
+        unsafe { kept.assume_init() }
+    } else {
+        ray_lanes::<W, P>(shared, p)
+    }
 }
 
 /// [`monotone_body`] of `K` packets of one surface at once ([`refine_n`]: their refinements
@@ -122,7 +145,8 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     // Loops, not closures (see `refine_n`).
     let zero = W::splat(0.0);
     let mut terms = [const { MaybeUninit::uninit() }; K];
-    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms);
+    let mut rls = [const { MaybeUninit::uninit() }; K];
+    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms, &mut rls);
     let (mut s0, mut s1, mut fa, mut fb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
     let (mut inside, mut todo) = ([zero.lt(zero); K], [zero.lt(zero); K]);
     for k in 0..K {
@@ -135,7 +159,7 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     let r = refine_n(tr, s0, s1, fa, fb, shared.eps, todo);
     for (k, out) in out.into_iter().enumerate() {
         let t = W::select(todo[k], r[k], s0[k]);
-        let rl = ray_lanes::<W, P>(shared, p[k]);
+        let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
         finish(shared, &pv[k], &rl, inside[k] | todo[k], t, out);
     }
 }

@@ -6,8 +6,8 @@ use std::mem::MaybeUninit;
 
 use super::hits::finish;
 use super::lanes::{Packet, Resolved, Shared};
-use super::monotone::{lanes_and_terms, refine_n};
-use super::terms::{ray_lanes, Terms};
+use super::monotone::{lanes_and_terms, ray_lanes_of, refine_n};
+use super::terms::Terms;
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -198,7 +198,8 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
 ) -> [u64; K] {
     let zero = W::splat(0.0);
     let mut terms = [const { MaybeUninit::uninit() }; K];
-    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms);
+    let mut rls = [const { MaybeUninit::uninit() }; K];
+    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms, &mut rls);
     let mut st = [Searching {
         live: 0,
         hit: 0,
@@ -281,7 +282,7 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
     let mut visits = [0; K];
     for (k, out) in out.into_iter().enumerate() {
         let hit_t = W::select(todo[k], r[k], st[k].hit_t);
-        let rl = ray_lanes::<W, P>(shared, p[k]);
+        let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
         finish(shared, &pv[k], &rl, W::from_bits(st[k].hit), hit_t, out);
         visits[k] = st[k].visits;
     }

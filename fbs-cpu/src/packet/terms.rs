@@ -128,9 +128,29 @@ pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> 
     }
 }
 
-/// `q.along(o, d)` lane by lane (the operations of [`Quadric::along`]), with `2a`.
+/// What [`Quadric::along`] takes from the origin alone, for the perspective camera's rays
+/// (every one from the eye): the quadric's value and gradient there, formed once for a cell's
+/// packets instead of in every lane of every packet ([`Quadric::eval`] and [`Quadric::grad`]:
+/// the operations of [`q_eval`] and [`q_grad`], so the same values).
+#[derive(Clone, Copy)]
+pub(crate) struct AtEye {
+    c: f64,
+    g: [f64; 3],
+}
+
+impl AtEye {
+    pub(crate) fn new(q: &Quadric, eye: fbs_core::glam::DVec3) -> Self {
+        AtEye {
+            c: q.eval(eye),
+            g: q.grad(eye).to_array(),
+        }
+    }
+}
+
+/// `q.along(eye, d)` lane by lane (the operations of [`Quadric::along`]), with `2a`; `e` is
+/// `q` at the eye.
 #[inline(always)]
-pub(super) fn along_any<W: Wide>(q: &Quadric, o: &[W; 3], d: &[W; 3]) -> Along<W> {
+pub(super) fn along_any<W: Wide>(q: &Quadric, e: &AtEye, d: &[W; 3]) -> Along<W> {
     let c = q.c.map(W::splat);
     let a = c[0] * d[0] * d[0]
         + c[1] * d[1] * d[1]
@@ -138,21 +158,21 @@ pub(super) fn along_any<W: Wide>(q: &Quadric, o: &[W; 3], d: &[W; 3]) -> Along<W
         + c[3] * d[0] * d[1]
         + c[4] * d[0] * d[2]
         + c[5] * d[1] * d[2];
-    let g = q_grad(q, o[0], o[1], o[2]);
+    let g = e.g.map(W::splat);
     Along {
         a,
         a2: W::splat(2.0) * a,
         b: g[0] * d[0] + g[1] * d[1] + g[2] * d[2],
-        c: q_eval(q, o[0], o[1], o[2]),
+        c: W::splat(e.c),
     }
 }
 
-/// The quadratic of `q` along the packet's rays: [`along_any`] for rays of directions `d`
-/// (any), else the orthographic form.
+/// The quadratic of `q` along the packet's rays: [`along_any`] for the perspective camera's
+/// rays of directions `d` (`q` at the eye with them), else the orthographic form.
 #[inline(always)]
-pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>, d: Option<&[W; 3]>) -> Along<W> {
-    if let Some(d) = d {
-        return along_any(q, &[p.x, p.y, p.z], d);
+pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>, d: Option<(&[W; 3], &AtEye)>) -> Along<W> {
+    if let Some((d, e)) = d {
+        return along_any(q, e, d);
     }
     let c = &q.c;
     let b = (W::splat(2.0) * W::splat(c[2]) * p.z
@@ -199,7 +219,7 @@ impl<W: Wide> Terms<W> {
     #[inline(always)]
     pub(super) fn new(shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) -> Self {
         Terms {
-            base: along(shared.base, p, d),
+            base: along(shared.base, p, d.map(|d| (d, &shared.eye[0]))),
             perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
             n: 0,
         }
@@ -207,11 +227,11 @@ impl<W: Wide> Terms<W> {
 
     #[inline(always)]
     pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) {
-        for (slot, pt) in self.perts.iter_mut().zip(shared.perts) {
+        for (j, (slot, pt)) in self.perts.iter_mut().zip(shared.perts).enumerate() {
             // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
             let t = match (&pt.iso, d) {
                 (Some(s), None) => along_iso(s, p),
-                _ => along(&pt.q, p, d),
+                _ => along(&pt.q, p, d.map(|d| (d, &shared.eye[1 + j]))),
             };
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }

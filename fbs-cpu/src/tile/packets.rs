@@ -40,6 +40,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             simd,
             split_root: self.policy.split_root(),
             rays: None,
+            eye: &[],
         };
         // The rays are parallel and enter and leave the bounds together: one segment.
         let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));

@@ -3,11 +3,14 @@
 //! rays ([`packet::Shared::rays`]); the closed-form, monotone and searched cells of one object
 //! run in the same packets as the orthographic ones.
 
+use std::mem::MaybeUninit;
+
 use fbs_core::bound::QuadricBound;
 
 use super::state::TileRender;
 use crate::packet;
 use crate::plan::Rect;
+use crate::ray;
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// The packets of the perspective camera's rays, where the tile's cells take them: a
@@ -42,6 +45,21 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sink = self.out.sink;
         let rays = self.tile.stored;
         let obj = &scene.objects[o as usize];
+        // Every ray starts at the eye.
+        let Some(eye) = rays.first().map(|p| p.origin) else {
+            return;
+        };
+        // The terms at the eye, once for the cell's packets.
+        let mut at_eye = [const { MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX + 1];
+        at_eye[0].write(packet::AtEye::new(&obj.base, eye));
+        for (slot, pt) in at_eye[1..].iter_mut().zip(perts) {
+            slot.write(packet::AtEye::new(&pt.q, eye));
+        }
+        // `perts` comes from `packet::perts_of`: at most `ONE_OBJECT_MAX`.
+        assert!(perts.len() < at_eye.len());
+        // SAFETY: the first 1 + perts.len() slots were written just above.
+        let at_eye: &[packet::AtEye] =
+            unsafe { std::slice::from_raw_parts(at_eye.as_ptr().cast(), 1 + perts.len()) };
         let shared = packet::Shared {
             base: &obj.base,
             perts,
@@ -53,10 +71,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             simd,
             split_root: self.policy.split_root(),
             rays: Some(rays),
-        };
-        // Every ray starts at the eye.
-        let Some(eye) = rays.first().map(|p| p.origin) else {
-            return;
+            eye: at_eye,
         };
         let mut p = [packet::Packet::new(simd, eye[2], t0, t1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];

@@ -46,6 +46,7 @@ pub(crate) fn plain_tile(
         simd,
         split_root: false,
         rays: None,
+        eye: &[],
     };
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
