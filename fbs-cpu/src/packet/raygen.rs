@@ -80,51 +80,96 @@ fn rays_body<W: Wide>(
             let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
             let d: [W; 3] = std::array::from_fn(|i| W::select(ok, d[i] / len, W::splat(fwd[i])));
-            // `clip`'s slab parameters: entry and exit per axis.
+            // `clip` lane by lane: per axis the slab's entry and exit, the latest entry (and
+            // its face) and the earliest exit. A lane with a zero direction component, or a
+            // zero or NaN slab parameter, takes `clip`'s own comparisons instead ([`clip_lane`]):
+            // there its ties (the eye on a face), its ±0 and its NaN rules decide.
             let mut t0 = [[0.0; MAX_LANES]; 3];
             let mut t1 = [[0.0; MAX_LANES]; 3];
+            let mut tmin = zero;
+            let mut tmax = W::splat(f64::INFINITY);
+            let mut entry = [d[0].neg(), d[1].neg(), d[2].neg()];
+            let mut odd = zero.lt(zero);
             for i in 0..3 {
                 let inv = W::splat(1.0) / d[i];
                 let pos = inv.gt(zero);
                 let (a, c) = (W::splat(below[i]) * inv, W::splat(above[i]) * inv);
-                t0[i] = W::select(pos, a, c).to_lanes();
-                t1[i] = W::select(pos, c, a).to_lanes();
+                let (e0, e1) = (W::select(pos, a, c), W::select(pos, c, a));
+                odd = odd | d[i].eq(zero) | e0.eq(zero) | e1.eq(zero) | e0.ne(e0) | e1.ne(e1);
+                let later = e0.gt(tmin);
+                tmin = W::select(later, e0, tmin);
+                let face = W::select(d[i].gt(zero), W::splat(-1.0), W::splat(1.0));
+                for (j, e) in entry.iter_mut().enumerate() {
+                    *e = W::select(later, if j == i { face } else { zero }, *e);
+                }
+                tmax = W::select(e1.lt(tmax), e1, tmax);
+                t0[i] = e0.to_lanes();
+                t1[i] = e1.to_lanes();
             }
+            let odd = W::bits(odd);
             let dl = d.map(|x| x.to_lanes());
+            let (tmin, tmax) = (tmin.to_lanes(), tmax.to_lanes());
+            let entry = entry.map(|x| x.to_lanes());
             for k in 0..n {
                 let da = [dl[0][k], dl[1][k], dl[2][k]];
-                // `clip`, from its slab parameters.
-                let mut tmin = 0.0f64;
-                let mut tmax = f64::INFINITY;
-                let mut entry_normal = [-da[0], -da[1], -da[2]];
-                for i in 0..3 {
-                    if da[i] == 0.0 {
-                        if outside[i] {
-                            tmax = -1.0;
-                        }
-                        continue;
+                let ray = if odd >> k & 1 == 1 {
+                    let e0 = [t0[0][k], t0[1][k], t0[2][k]];
+                    let e1 = [t1[0][k], t1[1][k], t1[2][k]];
+                    clip_lane(f.eye, da, e0, e1, &outside, &on_face)
+                } else {
+                    Ray {
+                        origin: f.eye,
+                        dir: DVec3::from_array(da),
+                        tmin: tmin[k],
+                        tmax: tmax[k],
+                        entry_normal: DVec3::new(entry[0][k], entry[1][k], entry[2][k]),
                     }
-                    let (e0, e1) = (t0[i][k], t1[i][k]);
-                    if e0 > tmin {
-                        tmin = e0;
-                        entry_normal = [0.0; 3];
-                        entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
-                    } else if e0 == tmin && tmin == 0.0 && on_face[i] {
-                        entry_normal = [0.0; 3];
-                        entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
-                    }
-                    tmax = tmax.min(e1);
-                }
-                pix.push(Ray {
-                    origin: f.eye,
-                    dir: DVec3::from_array(da),
-                    tmin,
-                    tmax,
-                    entry_normal: DVec3::from_array(entry_normal),
-                });
+                };
+                pix.push(ray);
             }
             col += n as u32;
         }
+    }
+}
+
+/// [`fbs_core::camera::clip`] of the ray from `eye` along `da`, from its slab parameters
+/// `e0` (entries) and `e1` (exits) per axis; `outside` and `on_face`: where the eye lies
+/// against each axis's slab.
+#[inline(never)]
+fn clip_lane(
+    eye: DVec3,
+    da: [f64; 3],
+    e0: [f64; 3],
+    e1: [f64; 3],
+    outside: &[bool; 3],
+    on_face: &[bool; 3],
+) -> Ray {
+    let mut tmin = 0.0f64;
+    let mut tmax = f64::INFINITY;
+    let mut entry_normal = [-da[0], -da[1], -da[2]];
+    for i in 0..3 {
+        if da[i] == 0.0 {
+            if outside[i] {
+                tmax = -1.0;
+            }
+            continue;
+        }
+        if e0[i] > tmin {
+            tmin = e0[i];
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
+        } else if e0[i] == tmin && tmin == 0.0 && on_face[i] {
+            entry_normal = [0.0; 3];
+            entry_normal[i] = if da[i] > 0.0 { -1.0 } else { 1.0 };
+        }
+        tmax = tmax.min(e1[i]);
+    }
+    Ray {
+        origin: eye,
+        dir: DVec3::from_array(da),
+        tmin,
+        tmax,
+        entry_normal: DVec3::from_array(entry_normal),
     }
 }
 
