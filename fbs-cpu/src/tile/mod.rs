@@ -73,11 +73,18 @@ pub(crate) fn render_tile<B: QuadricBound>(
         }
     }
     let r = tile.rect;
-    // A perspective tile whose depth slabs are all outside: misses, without building its rays.
+    // A perspective tile whose depth slabs are all outside: misses, without building its rays;
+    // the others' cells start at the first slab that is not.
     let mut counters = Counters::default();
-    if !rays.is_orthographic() && slabs::empty::<B>(scene, rays, tile, scratch, &mut counters) {
-        sink.misses(&r);
-        return TileWork { counters, hits: 0 };
+    let mut t0 = tile.t0;
+    if !rays.is_orthographic() {
+        match slabs::front::<B>(scene, rays, tile, scratch, &mut counters) {
+            Some(t) => t0 = t,
+            None => {
+                sink.misses(&r);
+                return TileWork { counters, hits: 0 };
+            }
+        }
     }
     let mut pix = std::mem::take(&mut scratch.pix);
     // An orthographic tile's rays from its rows and columns, built where needed; the others'
@@ -199,7 +206,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         _b: std::marker::PhantomData,
     };
     if t.open.count > 0 {
-        t.cell(r, tile.t0, tile.t1, 0);
+        t.cell(r, t0, tile.t1, 0);
     }
     t.write_misses();
     #[cfg(target_arch = "x86_64")]

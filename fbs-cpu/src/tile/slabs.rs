@@ -1,63 +1,95 @@
-//! A perspective tile proven empty before its rays are built: phase 1 encloses each tile over
-//! the whole depth range, and under the perspective camera that box (of rays that fan out) is
-//! far larger than the rays' own volume, so many tiles it keeps hold no surface. Their rays
-//! (a unit direction and a clip each) and closed-form roots are most of such a tile's cost;
-//! a few depth slabs enclosed first prove most of those tiles empty.
+//! Where a perspective tile's surface can start, found before its rays are built: phase 1
+//! encloses each tile over the whole depth range, and under the perspective camera that box
+//! (of rays that fan out) is far larger than the rays' own volume, so many tiles it keeps hold
+//! no surface, and in the others the surface lies deep inside the range. Their rays (a unit
+//! direction and a clip each) and closed-form roots are most of such a tile's cost; depth
+//! slabs of the tile, enclosed front to back and halved where they are not rejected, prove
+//! most of those tiles empty, and give the others the depth where their cells start.
 
 use fbs_core::bound::{enclose_program, Counters, QuadricBound};
 use fbs_core::{FlatScene, RayGen};
 
 use super::state::Scratch;
 use crate::enclose::enclose_objects_keep;
-use crate::plan::{cell_of, Tile};
+use crate::plan::{cell_of, Rect, Tile};
 
-/// Depth slabs a tile's range is cut into for [`empty`].
-const SLABS: u32 = 8;
+/// The finest slabs are at most this part of the tile's width at their far end (in scene
+/// units) deep: a slab's box is wider than the tile's rays by the slab's depth times their
+/// slope off the view axis, and the first slab not rejected is where the tile's cells start.
+const FINEST_OF_WIDTH: f64 = 0.25;
 
-/// Whether every one of [`SLABS`] equal depth slabs of `tile` (the box of its rays over the
-/// slab, [`cell_of`]) has a negative enclosure of the scene (the tile's active perturbations),
-/// so that no ray of the tile meets the surface: then its pixels are misses. Front to back,
-/// stopping at the first slab that is not rejected; the enclosures are counted as cells.
-pub(super) fn empty<B: QuadricBound>(
+/// At most this many halvings of a tile's depth range (a tiny field of view makes the pixels'
+/// footprints tiny).
+const MAX_HALVINGS: usize = 12;
+
+/// The start of the first of `tile`'s depth slabs (the box of its rays over the slab,
+/// [`cell_of`]) whose enclosure of the scene is not negative: no ray of the tile meets the
+/// surface before it. `None` when every slab is rejected: the tile's pixels are misses. The
+/// range is halved front to back, a half rejected as a whole or halved again down to
+/// [`FINEST_OF_WIDTH`]; a slab proven inside ends the search at its start. Each slab's perturbations
+/// are those its parent's enclosure kept; the enclosures are counted as cells.
+pub(super) fn front<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
     tile: &Tile,
     scratch: &mut Scratch,
     counters: &mut Counters,
-) -> bool {
+) -> Option<f64> {
     let sc = scratch;
-    while sc.levels.len() < 2 {
+    // Level k + 1 holds the list of the slabs at depth k of the halving.
+    while sc.levels.len() < MAX_HALVINGS + 3 {
         sc.levels.push(Vec::new());
     }
-    let mut child = std::mem::take(&mut sc.levels[1]);
-    let step = (tile.t1 - tile.t0) / SLABS as f64;
-    let mut all = true;
-    for k in 0..SLABS {
-        let a = tile.t0 + step * k as f64;
-        let b = if k + 1 == SLABS {
-            tile.t1
-        } else {
-            tile.t0 + step * (k + 1) as f64
-        };
+    sc.levels[1].clear();
+    sc.levels[1].extend_from_slice(&tile.active);
+    let mut s = Slabs {
+        scene,
+        rays,
+        rect: &tile.rect,
+        sc,
+        counters,
+    };
+    s.first_open::<B>(tile.t0, tile.t1, 1)
+}
+
+struct Slabs<'a, 's> {
+    scene: &'a FlatScene,
+    rays: &'a RayGen,
+    rect: &'a Rect,
+    sc: &'s mut Scratch,
+    counters: &'s mut Counters,
+}
+
+impl Slabs<'_, '_> {
+    /// [`front`] within `[a, b]`, the slab's perturbations at `level`.
+    fn first_open<B: QuadricBound>(&mut self, a: f64, b: f64, level: usize) -> Option<f64> {
         // Rays never leave the bounds: a slab outside them holds none of their points.
-        let Some(cell) = cell_of(rays, &tile.rect, a, b) else {
-            continue;
-        };
+        let cell = cell_of(self.rays, self.rect, a, b)?;
+        let sc = &mut *self.sc;
+        let active = std::mem::take(&mut sc.levels[level]);
+        let mut child = std::mem::take(&mut sc.levels[level + 1]);
         enclose_objects_keep::<B>(
-            scene,
+            self.scene,
             &cell,
-            &tile.active,
+            &active,
             &mut child,
             &mut sc.objs,
             &mut sc.kept,
-            counters,
+            self.counters,
             false,
         );
-        if enclose_program(&scene.program, &sc.objs, &mut sc.stack).hi >= 0.0 {
-            all = false;
-            break;
+        let e = enclose_program(&self.scene.program, &sc.objs, &mut sc.stack);
+        sc.levels[level] = active;
+        sc.levels[level + 1] = child;
+        if e.hi < 0.0 {
+            return None;
         }
+        let width = self.rays.pixel_footprint(b) * self.rect.cols().max(self.rect.rows()) as f64;
+        if e.lo > 0.0 || level > MAX_HALVINGS || b - a <= FINEST_OF_WIDTH * width {
+            return Some(a);
+        }
+        let m = 0.5 * (a + b);
+        self.first_open::<B>(a, m, level + 1)
+            .or_else(|| self.first_open::<B>(m, b, level + 1))
     }
-    sc.levels[1] = child;
-    all
 }
