@@ -93,3 +93,84 @@ impl Slabs<'_, '_> {
             .or_else(|| self.first_open::<B>(m, b, level + 1))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::TaylorMethod;
+    use fbs_core::glam::DVec3;
+    use fbs_core::Camera;
+
+    /// No ray of a tile meets the surface before [`front`]'s depth (the scene function sampled
+    /// along every ray of the tile is negative before it), and none at all in a tile it
+    /// rejects; some tiles are rejected and some start after the range's start. Under
+    /// cameras in front of and beside the scene, for bumps, the paper's blobs and a CSG scene.
+    #[test]
+    fn no_surface_before_the_front() {
+        let example = |f: &str| {
+            let path = format!("{}/../{f}", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            fbs_core::load::parse_scene(&text, &path, f).unwrap()
+        };
+        let builtin = |n: &str| fbs_core::builtin::by_name(n).unwrap();
+        for (name, scene, eye, fov) in [
+            (
+                "bumps-64",
+                builtin("bumps-64"),
+                DVec3::new(0.0, 0.0, 3.0),
+                38.0,
+            ),
+            (
+                "paper-256",
+                builtin("paper-256"),
+                DVec3::new(1.2, 0.5, 2.6),
+                45.0,
+            ),
+            (
+                "csg-hole",
+                example("examples/csg-hole.toml"),
+                DVec3::new(-0.8, 1.0, 2.4),
+                50.0,
+            ),
+        ] {
+            let scene = FlatScene::lower(&scene).unwrap();
+            let camera = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&camera, 120, 96, scene.bounds).unwrap();
+            let (tiles, _, _) = crate::plan::plan::<TaylorMethod>(&scene, &rays);
+            let mut scratch = Scratch::new(&scene);
+            let (mut empty, mut later) = (0, 0);
+            for tile in &tiles {
+                let mut counters = Counters::default();
+                let start = front::<TaylorMethod>(&scene, &rays, tile, &mut scratch, &mut counters);
+                match start {
+                    None => empty += 1,
+                    Some(t) if t > tile.t0 => later += 1,
+                    Some(_) => {}
+                }
+                let stop = start.unwrap_or(f64::INFINITY);
+                let r = tile.rect;
+                for row in r.r0..=r.r1 {
+                    for col in r.c0..=r.c1 {
+                        let ray = rays.ray(row, col);
+                        for k in 0..=500 {
+                            let t = ray.tmin + (ray.tmax - ray.tmin) * k as f64 / 500.0;
+                            if !ray.is_live() || t >= stop {
+                                break;
+                            }
+                            let f = scene.eval(ray.at(t));
+                            assert!(
+                                f < 0.0,
+                                "{name}: pixel ({row}, {col}) has F = {f} at t = {t}, before the \
+                                 tile's start {start:?}"
+                            );
+                        }
+                    }
+                }
+            }
+            assert!(
+                empty > 0 && later > 0,
+                "{name}: {empty} empty, {later} later"
+            );
+        }
+    }
+}
