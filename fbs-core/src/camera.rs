@@ -75,6 +75,63 @@ pub struct PerspectiveFrame {
     pub ty: f64,
 }
 
+/// The rays through a rectangle of pixel centres ([`RayGen::tile_frustum`]), for the boxes
+/// holding their points over depth ranges ([`TileFrustum::cell`], [`RayGen::tile_cell`]).
+#[derive(Clone, Copy, Debug)]
+pub enum TileFrustum {
+    /// Parallel rays along -z from the face z = 1: the range of their x and y.
+    Ortho {
+        /// The first and last column's x.
+        x: [f64; 2],
+        /// The last and first row's y.
+        y: [f64; 2],
+    },
+    /// Rays from the eye: the unnormalised directions `fwd + u right + v up` of the
+    /// rectangle's corners and the least and largest length of those over the rectangle.
+    Persp {
+        /// The eye.
+        eye: [f64; 3],
+        /// The corners' directions, at `(u0, v0)`, `(u1, v0)`, `(u0, v1)`, `(u1, v1)`.
+        corners: [[f64; 3]; 4],
+        /// The least length of the rectangle's directions.
+        dmin: f64,
+        /// The largest.
+        dmax: f64,
+    },
+}
+
+impl TileFrustum {
+    /// A box enclosing every point of the rays for `t` in `[t0, t1]` (`0 <= t0 <= t1`).
+    pub fn cell(&self, t0: f64, t1: f64) -> crate::bound::Cell {
+        match self {
+            TileFrustum::Ortho { x, y } => crate::bound::Cell::from_corners(
+                DVec3::new(x[0], y[0], 1.0 - t1),
+                DVec3::new(x[1], y[1], 1.0 - t0),
+            ),
+            TileFrustum::Persp {
+                eye,
+                corners,
+                dmin,
+                dmax,
+            } => {
+                let (s0, s1) = (t0 / dmax, t1 / dmin);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for d in corners {
+                    for s in [s0, s1] {
+                        for i in 0..3 {
+                            let p = eye[i] + s * d[i];
+                            lo[i] = lo[i].min(p);
+                            hi[i] = hi[i].max(p);
+                        }
+                    }
+                }
+                crate::bound::Cell::from_corners(DVec3::from_array(lo), DVec3::from_array(hi))
+            }
+        }
+    }
+}
+
 /// Generates the primary rays of a W × H image for a camera.
 #[derive(Clone, Copy, Debug)]
 pub struct RayGen {
@@ -245,16 +302,23 @@ impl RayGen {
         t0: f64,
         t1: f64,
     ) -> crate::bound::Cell {
+        self.tile_frustum(c0, c1, r0, r1).cell(t0, t1)
+    }
+
+    /// The rays through the pixel centres of columns `c0..=c1` and rows `r0..=r1`, for the
+    /// boxes of [`Self::tile_cell`] over many depth ranges: what does not depend on the range
+    /// (the corner directions and their lengths) formed once.
+    pub fn tile_frustum(&self, c0: u32, c1: u32, r0: u32, r1: u32) -> TileFrustum {
         let (w, h) = (self.width as f64, self.height as f64);
         let nx0 = -1.0 + (2.0 * c0 as f64 + 1.0) / w;
         let nx1 = -1.0 + (2.0 * c1 as f64 + 1.0) / w;
         let ny0 = 1.0 - (2.0 * r1 as f64 + 1.0) / h;
         let ny1 = 1.0 - (2.0 * r0 as f64 + 1.0) / h;
         match self.kind {
-            Kind::Ortho { a } => crate::bound::Cell::from_corners(
-                DVec3::new(a * nx0, ny0, 1.0 - t1),
-                DVec3::new(a * nx1, ny1, 1.0 - t0),
-            ),
+            Kind::Ortho { a } => TileFrustum::Ortho {
+                x: [a * nx0, a * nx1],
+                y: [ny0, ny1],
+            },
             Kind::Persp {
                 eye,
                 fwd,
@@ -277,19 +341,19 @@ impl RayGen {
                 let far = |a: f64, b: f64| a.abs().max(b.abs());
                 let dmin = (1.0 + near(u0, u1).powi(2) + near(v0, v1).powi(2)).sqrt();
                 let dmax = (1.0 + far(u0, u1).powi(2) + far(v0, v1).powi(2)).sqrt();
-                let (s0, s1) = (t0 / dmax, t1 / dmin);
-                let mut lo = DVec3::INFINITY;
-                let mut hi = DVec3::NEG_INFINITY;
-                for (u, v) in [(u0, v0), (u1, v0), (u0, v1), (u1, v1)] {
-                    for s in [s0, s1] {
-                        for i in 0..3 {
-                            let p = eye[i] + s * (fwd[i] + u * right[i] + v * up[i]);
-                            lo[i] = lo[i].min(p);
-                            hi[i] = hi[i].max(p);
-                        }
-                    }
+                let corner =
+                    |u: f64, v: f64| std::array::from_fn(|i| fwd[i] + u * right[i] + v * up[i]);
+                TileFrustum::Persp {
+                    eye: eye.to_array(),
+                    corners: [
+                        corner(u0, v0),
+                        corner(u1, v0),
+                        corner(u0, v1),
+                        corner(u1, v1),
+                    ],
+                    dmin,
+                    dmax,
                 }
-                crate::bound::Cell::from_corners(lo, hi)
             }
         }
     }

@@ -55,7 +55,7 @@ pub mod shade;
 
 pub use anim::{AnimatedScene, Clip, ClipShape, Ease, Track};
 pub use bound::{Cell, Interval};
-pub use camera::{PerspectiveFrame, Ray, RayGen, ViewError};
+pub use camera::{PerspectiveFrame, Ray, RayGen, TileFrustum, ViewError};
 pub use flat::{FlatObject, FlatPert, FlatScene, LowerError, Op, Sample};
 pub use load::{load_animated, load_scene, SceneError};
 pub use model::{

@@ -68,13 +68,19 @@ pub struct Tile {
 
 /// The cell of a tile's rays over `[t0, t1]`, clipped to the bounds (rays never leave them).
 pub(crate) fn cell_of(rays: &RayGen, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
-    let c = rays.tile_cell(r.c0, r.c1, r.r0, r.r1, t0, t1);
-    let b: Aabb = rays.bounds();
+    clipped(
+        rays.tile_cell(r.c0, r.c1, r.r0, r.r1, t0, t1),
+        &rays.bounds(),
+    )
+}
+
+/// The cell `c` clipped to the bounds `b` ([`cell_of`]'s boxes from their corners).
+pub(crate) fn clipped(c: Cell, b: &Aabb) -> Option<Cell> {
     let bx = Aabb {
         min: c.min(),
         max: c.max(),
     }
-    .intersect(&b);
+    .intersect(b);
     if (0..3).all(|i| bx.min[i] <= bx.max[i]) {
         Some(Cell::from_corners(bx.min, bx.max))
     } else {

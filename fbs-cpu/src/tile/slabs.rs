@@ -6,12 +6,12 @@
 //! slabs of the tile, enclosed front to back and halved where they are not rejected, prove
 //! most of those tiles empty, and give the others the depth where their cells start.
 
-use fbs_core::bound::{enclose_program, Counters, QuadricBound};
-use fbs_core::{FlatScene, RayGen};
+use fbs_core::bound::{enclose_program, Cell, Counters, Interval, QuadricBound};
+use fbs_core::{Aabb, FlatScene, RayGen, TileFrustum};
 
 use super::state::Scratch;
-use crate::enclose::enclose_objects_keep;
-use crate::plan::{cell_of, Rect, Tile};
+use crate::enclose::{enclose_objects_keep, prune};
+use crate::plan::{clipped, Tile};
 
 /// The finest slabs are at most this part of the tile's width at their far end (in scene
 /// units) deep: a slab's box is wider than the tile's rays by the slab's depth times their
@@ -23,7 +23,7 @@ const FINEST_OF_WIDTH: f64 = 0.25;
 const MAX_HALVINGS: usize = 12;
 
 /// The start of the first of `tile`'s depth slabs (the box of its rays over the slab,
-/// [`cell_of`]) whose enclosure of the scene is not negative: no ray of the tile meets the
+/// [`crate::plan::cell_of`]) whose enclosure of the scene is not negative: no ray of the tile meets the
 /// surface before it. `None` when every slab is rejected: the tile's pixels are misses. The
 /// range is halved front to back, a half rejected as a whole or halved again down to
 /// [`FINEST_OF_WIDTH`]; a slab proven inside ends the search at its start. Each slab's perturbations
@@ -42,56 +42,116 @@ pub(super) fn front<B: QuadricBound>(
     }
     sc.levels[1].clear();
     sc.levels[1].extend_from_slice(&tile.active);
+    let r = &tile.rect;
     let mut s = Slabs {
         scene,
         rays,
-        rect: &tile.rect,
+        frustum: rays.tile_frustum(r.c0, r.c1, r.r0, r.r1),
+        bounds: rays.bounds(),
+        side: r.cols().max(r.rows()) as f64,
         sc,
         counters,
     };
-    s.first_open::<B>(tile.t0, tile.t1, 1)
+    s.first_open::<B>(tile.t0, tile.t1, 1, None)
 }
 
 struct Slabs<'a, 's> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
-    rect: &'a Rect,
+    /// The tile's rays ([`crate::plan::cell_of`]'s boxes).
+    frustum: TileFrustum,
+    bounds: Aabb,
+    /// The tile's longer side in pixels.
+    side: f64,
     sc: &'s mut Scratch,
     counters: &'s mut Counters,
 }
 
 impl Slabs<'_, '_> {
-    /// [`front`] within `[a, b]`, the slab's perturbations at `level`.
-    fn first_open<B: QuadricBound>(&mut self, a: f64, b: f64, level: usize) -> Option<f64> {
+    /// [`front`] within `[a, b]`, the slab's perturbations at `level`; `only`: the one
+    /// object (negated or not) whose sign the program has over the slab's parent, as the
+    /// tile's cells take it ([`prune::single_operand`]), whose enclosure alone then decides.
+    fn first_open<B: QuadricBound>(
+        &mut self,
+        a: f64,
+        b: f64,
+        level: usize,
+        only: Option<(u32, bool)>,
+    ) -> Option<f64> {
         // Rays never leave the bounds: a slab outside them holds none of their points.
-        let cell = cell_of(self.rays, self.rect, a, b)?;
+        let cell = clipped(self.frustum.cell(a, b), &self.bounds)?;
+        let scene = self.scene;
         let sc = &mut *self.sc;
         let active = std::mem::take(&mut sc.levels[level]);
         let mut child = std::mem::take(&mut sc.levels[level + 1]);
-        enclose_objects_keep::<B>(
-            self.scene,
-            &cell,
-            &active,
-            &mut child,
-            &mut sc.objs,
-            &mut sc.kept,
-            self.counters,
-            false,
-        );
-        let e = enclose_program(&self.scene.program, &sc.objs, &mut sc.stack);
+        let (e, only) = match only {
+            Some((o, negated)) => {
+                let e = enclose_one::<B>(scene, o, &cell, &active, &mut child, self.counters);
+                (if negated { e.neg() } else { e }, only)
+            }
+            None => {
+                enclose_objects_keep::<B>(
+                    scene,
+                    &cell,
+                    &active,
+                    &mut child,
+                    &mut sc.objs,
+                    &mut sc.kept,
+                    self.counters,
+                    false,
+                );
+                let e = enclose_program(&scene.program, &sc.objs, &mut sc.stack);
+                let reduced = match scene.program.len() {
+                    1 => None,
+                    _ => prune::single_operand(&scene.program, &sc.objs, &mut sc.forms),
+                };
+                if let Some((o, _)) = reduced {
+                    child.retain(|&i| scene.perts[i as usize].object == o);
+                }
+                (e, reduced)
+            }
+        };
         sc.levels[level] = active;
         sc.levels[level + 1] = child;
         if e.hi < 0.0 {
             return None;
         }
-        let width = self.rays.pixel_footprint(b) * self.rect.cols().max(self.rect.rows()) as f64;
+        let width = self.rays.pixel_footprint(b) * self.side;
         if e.lo > 0.0 || level > MAX_HALVINGS || b - a <= FINEST_OF_WIDTH * width {
             return Some(a);
         }
         let m = 0.5 * (a + b);
-        self.first_open::<B>(a, m, level + 1)
-            .or_else(|| self.first_open::<B>(m, b, level + 1))
+        self.first_open::<B>(a, m, level + 1, only)
+            .or_else(|| self.first_open::<B>(m, b, level + 1, only))
     }
+}
+
+/// The enclosure of object `o`'s free form over `cell` (its base and those of `active`, all
+/// its perturbations), the perturbations positive there into `child`; counted as a cell of
+/// one object. The same interval as [`enclose_objects_keep`]'s for the object, so a slab
+/// where the program is one object decides as in the scene of that object alone.
+fn enclose_one<B: QuadricBound>(
+    scene: &FlatScene,
+    o: u32,
+    cell: &Cell,
+    active: &[u32],
+    child: &mut Vec<u32>,
+    counters: &mut Counters,
+) -> Interval {
+    child.clear();
+    counters.cells += 1;
+    counters.terms += 1 + active.len() as u64;
+    let mut e = B::enclose(&scene.objects[o as usize].base, cell);
+    for &i in active {
+        let p = &scene.perts[i as usize];
+        // The enclosures of `enclose_objects_keep`, added in the same order.
+        let (q, _) = B::enclose_pert_line_max(p, cell);
+        if q.hi > 0.0 {
+            child.push(i);
+            e = e.add(q.clamped_cube_times(p.f));
+        }
+    }
+    e
 }
 
 #[cfg(test)]
