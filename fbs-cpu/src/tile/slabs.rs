@@ -6,17 +6,21 @@
 //! slabs of the tile, enclosed front to back and halved where they are not rejected, prove
 //! most of those tiles empty, and give the others the depth where their cells start.
 
-use fbs_core::bound::{enclose_program, Cell, Counters, Interval, QuadricBound};
+use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
 use fbs_core::{Aabb, FlatScene, RayGen, TileFrustum};
 
 use super::state::Scratch;
-use crate::enclose::{enclose_objects_keep, prune};
+use crate::enclose::prune;
 use crate::plan::{clipped, Tile};
 
 /// The finest slabs are at most this part of the tile's width at their far end (in scene
 /// units) deep: a slab's box is wider than the tile's rays by the slab's depth times their
 /// slope off the view axis, and the first slab not rejected is where the tile's cells start.
 const FINEST_OF_WIDTH: f64 = 0.25;
+
+/// [`FINEST_OF_WIDTH`] in a tile of one object without perturbations: each ray is solved in
+/// closed form wherever its cells start, and the slabs only prove tiles empty.
+const FINEST_OF_WIDTH_PLAIN: f64 = 1.0;
 
 /// At most this many halvings of a tile's depth range (a tiny field of view makes the pixels'
 /// footprints tiny).
@@ -49,6 +53,11 @@ pub(super) fn front<B: QuadricBound>(
         frustum: rays.tile_frustum(r.c0, r.c1, r.r0, r.r1),
         bounds: rays.bounds(),
         side: r.cols().max(r.rows()) as f64,
+        finest: if tile.active.is_empty() && scene.program.len() == 1 {
+            FINEST_OF_WIDTH_PLAIN
+        } else {
+            FINEST_OF_WIDTH
+        },
         sc,
         counters,
     };
@@ -63,6 +72,8 @@ struct Slabs<'a, 's> {
     bounds: Aabb,
     /// The tile's longer side in pixels.
     side: f64,
+    /// [`FINEST_OF_WIDTH`] or [`FINEST_OF_WIDTH_PLAIN`].
+    finest: f64,
     sc: &'s mut Scratch,
     counters: &'s mut Counters,
 }
@@ -90,15 +101,13 @@ impl Slabs<'_, '_> {
                 (if negated { e.neg() } else { e }, only)
             }
             None => {
-                enclose_objects_keep::<B>(
+                enclose_objects::<B>(
                     scene,
                     &cell,
                     &active,
                     &mut child,
                     &mut sc.objs,
-                    &mut sc.kept,
                     self.counters,
-                    false,
                 );
                 let e = enclose_program(&scene.program, &sc.objs, &mut sc.stack);
                 let reduced = match scene.program.len() {
@@ -117,7 +126,7 @@ impl Slabs<'_, '_> {
             return None;
         }
         let width = self.rays.pixel_footprint(b) * self.side;
-        if e.lo > 0.0 || level > MAX_HALVINGS || b - a <= FINEST_OF_WIDTH * width {
+        if e.lo > 0.0 || level > MAX_HALVINGS || b - a <= self.finest * width {
             return Some(a);
         }
         let m = 0.5 * (a + b);
@@ -128,7 +137,7 @@ impl Slabs<'_, '_> {
 
 /// The enclosure of object `o`'s free form over `cell` (its base and those of `active`, all
 /// its perturbations), the perturbations positive there into `child`; counted as a cell of
-/// one object. The same interval as [`enclose_objects_keep`]'s for the object, so a slab
+/// one object. The same interval as [`enclose_objects`]'s for the object, so a slab
 /// where the program is one object decides as in the scene of that object alone.
 fn enclose_one<B: QuadricBound>(
     scene: &FlatScene,
@@ -144,8 +153,8 @@ fn enclose_one<B: QuadricBound>(
     let mut e = B::enclose(&scene.objects[o as usize].base, cell);
     for &i in active {
         let p = &scene.perts[i as usize];
-        // The enclosures of `enclose_objects_keep`, added in the same order.
-        let (q, _) = B::enclose_pert_line_max(p, cell);
+        // The enclosures of `enclose_objects`, added in the same order.
+        let q = B::enclose_pert(p, cell);
         if q.hi > 0.0 {
             child.push(i);
             e = e.add(q.clamped_cube_times(p.f));
