@@ -1,63 +1,245 @@
-//! A perspective tile proven empty before its rays are built: phase 1 encloses each tile over
-//! the whole depth range, and under the perspective camera that box (of rays that fan out) is
-//! far larger than the rays' own volume, so many tiles it keeps hold no surface. Their rays
-//! (a unit direction and a clip each) and closed-form roots are most of such a tile's cost;
-//! a few depth slabs enclosed first prove most of those tiles empty.
+//! Where a perspective tile's surface can start, found before its rays are built: phase 1
+//! encloses each tile over the whole depth range, and under the perspective camera that box
+//! (of rays that fan out) is far larger than the rays' own volume, so many tiles it keeps hold
+//! no surface, and in the others the surface lies deep inside the range. Their rays (a unit
+//! direction and a clip each) and closed-form roots are most of such a tile's cost; depth
+//! slabs of the tile, enclosed front to back and halved where they are not rejected, prove
+//! most of those tiles empty, and give the others the depth where their cells start.
 
-use fbs_core::bound::{enclose_program, Counters, QuadricBound};
-use fbs_core::{FlatScene, RayGen};
+use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
+use fbs_core::{Aabb, FlatScene, RayGen, TileFrustum};
 
 use super::state::Scratch;
-use crate::enclose::enclose_objects_keep;
-use crate::plan::{cell_of, Tile};
+use crate::enclose::prune;
+use crate::plan::{clipped, Tile};
 
-/// Depth slabs a tile's range is cut into for [`empty`].
-const SLABS: u32 = 8;
+/// The finest slabs are at most this part of the tile's width at their far end (in scene
+/// units) deep: a slab's box is wider than the tile's rays by the slab's depth times their
+/// slope off the view axis, and the first slab not rejected is where the tile's cells start.
+const FINEST_OF_WIDTH: f64 = 0.25;
 
-/// Whether every one of [`SLABS`] equal depth slabs of `tile` (the box of its rays over the
-/// slab, [`cell_of`]) has a negative enclosure of the scene (the tile's active perturbations),
-/// so that no ray of the tile meets the surface: then its pixels are misses. Front to back,
-/// stopping at the first slab that is not rejected; the enclosures are counted as cells.
-pub(super) fn empty<B: QuadricBound>(
+/// [`FINEST_OF_WIDTH`] in a tile of one object without perturbations: each ray is solved in
+/// closed form wherever its cells start, and the slabs only prove tiles empty.
+const FINEST_OF_WIDTH_PLAIN: f64 = 1.0;
+
+/// At most this many halvings of a tile's depth range (a tiny field of view makes the pixels'
+/// footprints tiny).
+const MAX_HALVINGS: usize = 12;
+
+/// The start of the first of `tile`'s depth slabs (the box of its rays over the slab,
+/// [`crate::plan::cell_of`]) whose enclosure of the scene is not negative: no ray of the tile meets the
+/// surface before it. `None` when every slab is rejected: the tile's pixels are misses. The
+/// range is halved front to back, a half rejected as a whole or halved again down to
+/// [`FINEST_OF_WIDTH`]; a slab proven inside ends the search at its start. Each slab's perturbations
+/// are those its parent's enclosure kept; the enclosures are counted as cells.
+pub(super) fn front<B: QuadricBound>(
     scene: &FlatScene,
     rays: &RayGen,
     tile: &Tile,
     scratch: &mut Scratch,
     counters: &mut Counters,
-) -> bool {
+) -> Option<f64> {
     let sc = scratch;
-    while sc.levels.len() < 2 {
+    // Level k + 1 holds the list of the slabs at depth k of the halving.
+    while sc.levels.len() < MAX_HALVINGS + 3 {
         sc.levels.push(Vec::new());
     }
-    let mut child = std::mem::take(&mut sc.levels[1]);
-    let step = (tile.t1 - tile.t0) / SLABS as f64;
-    let mut all = true;
-    for k in 0..SLABS {
-        let a = tile.t0 + step * k as f64;
-        let b = if k + 1 == SLABS {
-            tile.t1
+    sc.levels[1].clear();
+    sc.levels[1].extend_from_slice(&tile.active);
+    let r = &tile.rect;
+    let mut s = Slabs {
+        scene,
+        rays,
+        frustum: rays.tile_frustum(r.c0, r.c1, r.r0, r.r1),
+        bounds: rays.bounds(),
+        side: r.cols().max(r.rows()) as f64,
+        finest: if tile.active.is_empty() && scene.program.len() == 1 {
+            FINEST_OF_WIDTH_PLAIN
         } else {
-            tile.t0 + step * (k + 1) as f64
-        };
+            FINEST_OF_WIDTH
+        },
+        sc,
+        counters,
+    };
+    s.first_open::<B>(tile.t0, tile.t1, 1, None)
+}
+
+struct Slabs<'a, 's> {
+    scene: &'a FlatScene,
+    rays: &'a RayGen,
+    /// The tile's rays ([`crate::plan::cell_of`]'s boxes).
+    frustum: TileFrustum,
+    bounds: Aabb,
+    /// The tile's longer side in pixels.
+    side: f64,
+    /// [`FINEST_OF_WIDTH`] or [`FINEST_OF_WIDTH_PLAIN`].
+    finest: f64,
+    sc: &'s mut Scratch,
+    counters: &'s mut Counters,
+}
+
+impl Slabs<'_, '_> {
+    /// [`front`] within `[a, b]`, the slab's perturbations at `level`; `only`: the one
+    /// object (negated or not) whose sign the program has over the slab's parent, as the
+    /// tile's cells take it ([`prune::single_operand`]), whose enclosure alone then decides.
+    fn first_open<B: QuadricBound>(
+        &mut self,
+        a: f64,
+        b: f64,
+        level: usize,
+        only: Option<(u32, bool)>,
+    ) -> Option<f64> {
         // Rays never leave the bounds: a slab outside them holds none of their points.
-        let Some(cell) = cell_of(rays, &tile.rect, a, b) else {
-            continue;
+        let cell = clipped(self.frustum.cell(a, b), &self.bounds)?;
+        let scene = self.scene;
+        let sc = &mut *self.sc;
+        let active = std::mem::take(&mut sc.levels[level]);
+        let mut child = std::mem::take(&mut sc.levels[level + 1]);
+        let (e, only) = match only {
+            Some((o, negated)) => {
+                let e = enclose_one::<B>(scene, o, &cell, &active, &mut child, self.counters);
+                (if negated { e.neg() } else { e }, only)
+            }
+            None => {
+                enclose_objects::<B>(
+                    scene,
+                    &cell,
+                    &active,
+                    &mut child,
+                    &mut sc.objs,
+                    self.counters,
+                );
+                let e = enclose_program(&scene.program, &sc.objs, &mut sc.stack);
+                let reduced = match scene.program.len() {
+                    1 => None,
+                    _ => prune::single_operand(&scene.program, &sc.objs, &mut sc.forms),
+                };
+                if let Some((o, _)) = reduced {
+                    child.retain(|&i| scene.perts[i as usize].object == o);
+                }
+                (e, reduced)
+            }
         };
-        enclose_objects_keep::<B>(
-            scene,
-            &cell,
-            &tile.active,
-            &mut child,
-            &mut sc.objs,
-            &mut sc.kept,
-            counters,
-            false,
-        );
-        if enclose_program(&scene.program, &sc.objs, &mut sc.stack).hi >= 0.0 {
-            all = false;
-            break;
+        sc.levels[level] = active;
+        sc.levels[level + 1] = child;
+        if e.hi < 0.0 {
+            return None;
+        }
+        let width = self.rays.pixel_footprint(b) * self.side;
+        if e.lo > 0.0 || level > MAX_HALVINGS || b - a <= self.finest * width {
+            return Some(a);
+        }
+        let m = 0.5 * (a + b);
+        self.first_open::<B>(a, m, level + 1, only)
+            .or_else(|| self.first_open::<B>(m, b, level + 1, only))
+    }
+}
+
+/// The enclosure of object `o`'s free form over `cell` (its base and those of `active`, all
+/// its perturbations), the perturbations positive there into `child`; counted as a cell of
+/// one object. The same interval as [`enclose_objects`]'s for the object, so a slab
+/// where the program is one object decides as in the scene of that object alone.
+fn enclose_one<B: QuadricBound>(
+    scene: &FlatScene,
+    o: u32,
+    cell: &Cell,
+    active: &[u32],
+    child: &mut Vec<u32>,
+    counters: &mut Counters,
+) -> Interval {
+    child.clear();
+    counters.cells += 1;
+    counters.terms += 1 + active.len() as u64;
+    let mut e = B::enclose(&scene.objects[o as usize].base, cell);
+    for &i in active {
+        let p = &scene.perts[i as usize];
+        // The enclosures of `enclose_objects`, added in the same order.
+        let q = B::enclose_pert(p, cell);
+        if q.hi > 0.0 {
+            child.push(i);
+            e = e.add(q.clamped_cube_times(p.f));
         }
     }
-    sc.levels[1] = child;
-    all
+    e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::TaylorMethod;
+    use fbs_core::glam::DVec3;
+    use fbs_core::Camera;
+
+    /// No ray of a tile meets the surface before [`front`]'s depth (the scene function sampled
+    /// along every ray of the tile is negative before it), and none at all in a tile it
+    /// rejects; some tiles are rejected and some start after the range's start. Under
+    /// cameras in front of and beside the scene, for bumps, the paper's blobs and a CSG scene.
+    #[test]
+    fn no_surface_before_the_front() {
+        let example = |f: &str| {
+            let path = format!("{}/../{f}", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            fbs_core::load::parse_scene(&text, &path, f).unwrap()
+        };
+        let builtin = |n: &str| fbs_core::builtin::by_name(n).unwrap();
+        for (name, scene, eye, fov) in [
+            (
+                "bumps-64",
+                builtin("bumps-64"),
+                DVec3::new(0.0, 0.0, 3.0),
+                38.0,
+            ),
+            (
+                "paper-256",
+                builtin("paper-256"),
+                DVec3::new(1.2, 0.5, 2.6),
+                45.0,
+            ),
+            (
+                "csg-hole",
+                example("examples/csg-hole.toml"),
+                DVec3::new(-0.8, 1.0, 2.4),
+                50.0,
+            ),
+        ] {
+            let scene = FlatScene::lower(&scene).unwrap();
+            let camera = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&camera, 120, 96, scene.bounds).unwrap();
+            let (tiles, _, _) = crate::plan::plan::<TaylorMethod>(&scene, &rays);
+            let mut scratch = Scratch::new(&scene);
+            let (mut empty, mut later) = (0, 0);
+            for tile in &tiles {
+                let mut counters = Counters::default();
+                let start = front::<TaylorMethod>(&scene, &rays, tile, &mut scratch, &mut counters);
+                match start {
+                    None => empty += 1,
+                    Some(t) if t > tile.t0 => later += 1,
+                    Some(_) => {}
+                }
+                let stop = start.unwrap_or(f64::INFINITY);
+                let r = tile.rect;
+                for row in r.r0..=r.r1 {
+                    for col in r.c0..=r.c1 {
+                        let ray = rays.ray(row, col);
+                        for k in 0..=500 {
+                            let t = ray.tmin + (ray.tmax - ray.tmin) * k as f64 / 500.0;
+                            if !ray.is_live() || t >= stop {
+                                break;
+                            }
+                            let f = scene.eval(ray.at(t));
+                            assert!(
+                                f < 0.0,
+                                "{name}: pixel ({row}, {col}) has F = {f} at t = {t}, before the \
+                                 tile's start {start:?}"
+                            );
+                        }
+                    }
+                }
+            }
+            assert!(
+                empty > 0 && later > 0,
+                "{name}: {empty} empty, {later} later"
+            );
+        }
+    }
 }
