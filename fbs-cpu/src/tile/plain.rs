@@ -39,6 +39,7 @@ pub(crate) fn plain_tile(
         base: &obj.base,
         perts: &[],
         albedo: obj.color.to_array(),
+        paint: None,
         tmin: u.tmin,
         entry_normal: u.entry_normal.to_array(),
         eps,
@@ -46,6 +47,7 @@ pub(crate) fn plain_tile(
         simd,
         split_root: false,
         rays: None,
+        eye: &[],
     };
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
