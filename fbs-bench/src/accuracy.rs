@@ -1,6 +1,6 @@
 //! `fbs-bench accuracy`: speed against accuracy of the CPU ray solvers.
 //!
-//! For each scene ([`accuracy_scenes`]) and each method and parameter ([`method_grid`]) the
+//! For each scene ([`accuracy_scene`]) and each method and parameter ([`method_grid`]) the
 //! frame is timed (median of `--frames` after one warm-up, `--threads` threads) and compared
 //! pixel by pixel with the exact reference of `fbs-tests` ([`Errors`]): depth and normal errors
 //! on the pixels both hit, and the pixels only one of them hits. One row per scene, method and

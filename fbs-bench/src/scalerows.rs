@@ -77,7 +77,7 @@ pub struct ScalingRow {
     pub hit_pixels: Option<u64>,
     /// Errors against the exact reference (`None` without `--check` or when not run).
     pub errors: Option<Errors>,
-    /// With the errors: the pixels both hit whose depth is off by more than [`DEPTH_OFF`].
+    /// With the errors: the pixels both hit whose depth is off by more than [`DEPTH_OFF`](crate::scaling::DEPTH_OFF).
     pub depth_off_pixels: Option<u64>,
     /// Empty, or what went wrong or was skipped.
     pub note: String,

@@ -56,7 +56,7 @@ pub const BONDI: &[(&str, f64)] = &[
     ("U", 1.86),
 ];
 
-/// The CPK colour of an element (the Jmol table, sRGB `0xRRGGBB`); [`OTHER_COLOR`] for the
+/// The CPK colour of an element (the Jmol table, sRGB `0xRRGGBB`); deep pink (`0xFF1493`) for the
 /// rest.
 pub fn cpk_color(symbol: &str) -> u32 {
     let s = symbol.to_ascii_uppercase();
