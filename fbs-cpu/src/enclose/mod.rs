@@ -12,6 +12,7 @@ use fbs_core::{Ellipsoidal, FlatScene, Isotropic};
 use crate::features::Avx512;
 
 mod cols;
+pub(crate) mod ellforms;
 pub(crate) mod ellipsoids;
 pub(crate) mod prune;
 pub(crate) mod spheres;

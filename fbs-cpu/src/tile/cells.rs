@@ -8,7 +8,7 @@ use fbs_core::Op;
 
 use super::state::{Columns, TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
 use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
-use crate::enclose::{ellipsoids, prune, spheres};
+use crate::enclose::{ellforms, ellipsoids, prune, spheres};
 use crate::hit::hit_at;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -242,7 +242,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             } else {
                 let cols = &sc.ellipsoids[level + 1];
                 let e = &mut sc.objs[0];
-                ellipsoids::combine_cell(avx512, scene, cell, child, cols, &sc.kept, e);
+                ellforms::combine_cell(avx512, scene, cell, child, cols, &sc.kept, e);
             }
         }
     }
@@ -271,7 +271,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
             } else {
                 let (cols, e) = (&sc.ellipsoids[level], &mut sc.slopes[0]);
-                ellipsoids::combine_slope(avx512, scene, cell, child, cols, &sc.kept, e);
+                ellforms::combine_slope(avx512, scene, cell, child, cols, &sc.kept, e);
             }
         }
     }
