@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes the scene files of fbs-bench/scenes/: a radius-0.8 ball with N overlapping bumps and
 dents (the perturbations of the built-in `bumps-N`, drawn by the same SplitMix64 generator), for
-N = 0, 16, 64, 256, in four forms:
+N = 0, 16, 64, 256, in five forms:
 
 - `ball-N.toml`: the one object under the default (orthographic) camera: `bumps-N` as a file;
 - `ball-persp-N.toml`: the same object under a perspective camera on the +z axis whose field of
@@ -9,7 +9,9 @@ N = 0, 16, 64, 256, in four forms:
 - `ball-csg-N.toml`: three objects, `ball - hole | slab`: the perturbed ball minus a tilted
   cylinder, union a flat ellipsoid (a brim around the ball);
 - `ellipsoid-bumps-N.toml`: the ball with each bump and dent an ellipsoid (radii 1.4 r, r,
-  0.7 r, turned by a random rotation) instead of a sphere of radius r, the same heights.
+  0.7 r, turned by a random rotation) instead of a sphere of radius r, the same heights;
+- `mixed-bumps-N.toml`: half of the bumps and half of the dents those ellipsoids, the others
+  the spheres of `ball-N` (perturbations i with i // 2 odd are ellipsoids), interleaved.
 
 Run from anywhere: `python3 fbs-bench/scripts/target-scenes.py`; the files are rewritten in place.
 """
@@ -115,12 +117,21 @@ def spheres(n):
     return "\n".join(out)
 
 
-def ellipsoids(n):
+def ellipsoids(n, which=lambda i: True):
+    """The perturbations of `bumps-N`, those of the indices `which` takes as ellipsoids, the
+    others as spheres (each ellipsoid's rotation drawn for its index either way, so an
+    ellipsoid is the same in every file)."""
     g = SplitMix64(0x00F05EED00000003)
     out = []
-    for c, r, f in bumps(n):
+    for i, (c, r, f) in enumerate(bumps(n)):
+        rot = rotation(g)
+        if not which(i):
+            out.append("[[object.perturbation]]\n"
+                       f"quadric = {{ sphere = {{ center = {vec(c)}, radius = {num(r)} }} }}\n"
+                       f"form_factor = {num(f)}\n")
+            continue
         radii = [1.4 * r, r, 0.7 * r]
-        q = ellipsoid_coefficients(c, radii, rotation(g))
+        q = ellipsoid_coefficients(c, radii, rot)
         # The same height as the sphere's bump: f s^3 = f (r_x r_y r_z)^2 at the centre.
         fe = f * r ** 6 / (radii[0] * radii[1] * radii[2]) ** 2
         coefs = ", ".join(f"{k} = {num(v)}" for k, v in q.items())
@@ -128,6 +139,12 @@ def ellipsoids(n):
                    f"quadric = {{ coefficients = {{ {coefs} }} }}\n"
                    f"form_factor = {num(fe)}\n")
     return "\n".join(out)
+
+
+def mixed(i):
+    """Half of the bumps and half of the dents (they alternate in `bumps-N`): the pairs of
+    odd index."""
+    return (i // 2) % 2 == 1
 
 
 def header(what, n):
@@ -180,6 +197,10 @@ def main():
         write(f"ellipsoid-bumps-{n}.toml", header(
             f"bumps-{n} with ellipsoidal bumps and dents (radii 1.4 r, r, 0.7 r, randomly "
             "turned).", n) + ell)
+        mix = BALL + ("\n" + ellipsoids(n, mixed) if n else "")
+        write(f"mixed-bumps-{n}.toml", header(
+            f"bumps-{n} with half of the bumps and half of the dents ellipsoids as in "
+            f"ellipsoid-bumps-{n}, the others spheres as in ball-{n}.", n) + mix)
 
 
 if __name__ == "__main__":

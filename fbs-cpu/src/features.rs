@@ -14,6 +14,26 @@ impl Avx512 {
     }
 }
 
+/// Proof that this CPU has AVX2: made only by [`Avx2::detect`], so the functions compiled for
+/// it (the cells' ellipsoid columns and slopes, four terms at a time) are entered only where
+/// its instructions exist; they give the same results as the portable ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Avx2(());
+
+impl Avx2 {
+    /// The proof, where this CPU has AVX2.
+    pub(crate) fn detect() -> Option<Avx2> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx2").then_some(Avx2(()))
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            None
+        }
+    }
+}
+
 /// Whether this CPU has AVX-512 (F, DQ, VL, BW) and AVX2.
 fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]

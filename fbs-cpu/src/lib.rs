@@ -134,8 +134,9 @@ impl CpuCaster {
     }
 
     /// Use packets of at most this width (`Packets::Off`: every pixel takes the scalar
-    /// path); a width the CPU lacks falls back to the widest it has. Returns the width now in
-    /// use. The frames are the same bit for bit at every width (`tests/packets.rs`); this
+    /// path); a width the CPU lacks falls back to the widest it has. The cells' enclosures of
+    /// the perturbations in columns take the same width (AVX-512 forms with `Avx512`, the AVX2
+    /// forms with `Avx2`, the portable code with `Off`). Returns the width now in use. The frames are the same bit for bit at every width (`tests/packets.rs`); this
     /// exists to show that and to measure the difference.
     pub fn set_packets(&mut self, at_most: Packets) -> Packets {
         self.packets = at_most.min(Packets::best());

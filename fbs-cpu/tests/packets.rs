@@ -112,6 +112,32 @@ fn benchmark_families_render_the_same_bits_with_and_without_packets() {
     }
 }
 
+/// The ellipsoidal bumps of the targets study, alone and mixed with sphere-shaped ones: their
+/// cells' column enclosures and combined forms run at the packets' width (AVX-512, AVX2, or
+/// portable with the packets off), so this compares those forms too, through whole frames.
+#[test]
+fn ellipsoid_bumps_render_the_same_bits_with_and_without_packets() {
+    let widths = widths("ellipsoid_bumps_render_the_same_bits_with_and_without_packets");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../fbs-bench/scenes");
+    for name in [
+        "ellipsoid-bumps-64",
+        "ellipsoid-bumps-256",
+        "mixed-bumps-256",
+    ] {
+        let path = format!("{dir}/{name}.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let scene = fbs_core::load::parse_scene(&text, &path, name).unwrap();
+        for (w, h) in [(160, 120), (97, 61)] {
+            assert_same(
+                &widths,
+                &format!("{name} {w}x{h}"),
+                &scene,
+                &View::new(w, h),
+            );
+        }
+    }
+}
+
 /// Coarse depth precisions: the 1D searches of small cells reach epsilon, where the packets
 /// hand their undecided rays to the scalar search with the segments still pending.
 #[test]

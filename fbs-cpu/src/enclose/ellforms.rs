@@ -1,7 +1,8 @@
 //! The combined first-order Taylor forms of small cells' ellipsoidal perturbations that are
 //! not sphere-shaped, eight at a time: [`combine_cell`] for the value and [`combine_slope`]
-//! for the slope along the orthographic rays, from the columns of [`super::ellipsoids`] where
-//! the CPU has AVX-512 and term by term from the scene elsewhere (the same bits).
+//! for the slope along the orthographic rays, from the columns of [`super::ellipsoids`] with
+//! AVX-512 or AVX2 ([`super::ellavx2`]) and term by term from the scene elsewhere (the same
+//! bits).
 
 use fbs_core::bound::{Cell, CellSlopeSum, CellSum, Interval};
 use fbs_core::FlatScene;
@@ -9,16 +10,16 @@ use fbs_core::FlatScene;
 #[cfg(target_arch = "x86_64")]
 use super::ellipsoids::slope8;
 use super::ellipsoids::{EllCols, F, MAX_K, MIN_COLUMN_TERMS};
-use crate::features::Avx512;
+use super::width::ColWidth;
 
 /// [`super::combine_cell`] for the terms kept by [`enclose`] (`active`, `kept`; their columns
-/// `cols` with AVX-512): the first-order Taylor form of the base and the terms
+/// `cols` with AVX-512 or AVX2): the first-order Taylor form of the base and the terms
 /// ([`CellSum::add_quadric`]'s parts, term by term the same operations) summed before it is
-/// bounded, the terms in eight partial sums by position (the same bits with and without
-/// AVX-512), intersected with `e`.
+/// bounded, the terms in eight partial sums by position (the same bits at every
+/// width), intersected with `e`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn combine_cell(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     scene: &FlatScene,
     cell: &Cell,
     active: &[u32],
@@ -31,16 +32,21 @@ pub(crate) fn combine_cell(
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
     let mut p = [[0.0; 8]; 6];
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
+    if width.columns() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(cols.n, kept.len(), "combine_cell: columns of the list");
-        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { combine_avx512(cell, d2, cols, kept, &mut p) };
+        match width {
+            // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
+            ColWidth::Avx512(_) => unsafe { combine_avx512(cell, d2, cols, kept, &mut p) },
+            // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+            ColWidth::Avx2(_) => unsafe { super::ellavx2::combine(cell, d2, cols, kept, &mut p) },
+            ColWidth::Portable => unreachable!("the portable form reads no columns"),
+        }
     } else {
         combine_portable(scene, cell, d2, active, kept, &mut p);
     }
     #[cfg(not(target_arch = "x86_64"))]
     combine_portable(scene, cell, d2, active, kept, &mut p);
-    let _ = (avx512, cols);
+    let _ = (width, cols);
     let total = |k: usize| {
         let p = &p[k];
         ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]))
@@ -233,14 +239,14 @@ fn combine_avx512(
 }
 
 /// [`super::combine_slope`] for the terms kept by [`enclose`] (`active`, `kept`; their
-/// columns `cols` with AVX-512): the first-order Taylor form of the base's and the terms'
+/// columns `cols` with AVX-512 or AVX2): the first-order Taylor form of the base's and the terms'
 /// slopes along -z ([`CellSlopeSum::add_quadric`]'s parts for a term positive over the cell,
 /// its own narrowed slope for one whose support ends inside it, term by term the same
 /// operations) summed before it is bounded, in eight partial sums by position (the same bits
-/// with and without AVX-512), intersected with `e`.
+/// at every width), intersected with `e`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn combine_slope(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     scene: &FlatScene,
     cell: &Cell,
     active: &[u32],
@@ -253,16 +259,23 @@ pub(crate) fn combine_slope(
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
     let mut p = [[0.0; 8]; 6];
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
+    if width.columns() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(cols.n, kept.len(), "combine_slope: columns of the list");
-        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { combine_slope_avx512(cell, d2, cols, kept, &mut p) };
+        match width {
+            // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
+            ColWidth::Avx512(_) => unsafe { combine_slope_avx512(cell, d2, cols, kept, &mut p) },
+            // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+            ColWidth::Avx2(_) => unsafe {
+                super::ellavx2::combine_slope(cell, d2, cols, kept, &mut p)
+            },
+            ColWidth::Portable => unreachable!("the portable form reads no columns"),
+        }
     } else {
         combine_slope_portable(scene, cell, d2, active, kept, &mut p);
     }
     #[cfg(not(target_arch = "x86_64"))]
     combine_slope_portable(scene, cell, d2, active, kept, &mut p);
-    let _ = (avx512, cols);
+    let _ = (width, cols);
     let total = |k: usize| {
         let p = &p[k];
         ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]))

@@ -4,11 +4,12 @@
 //! In a tile of a one-object scene whose active perturbations are all such ellipsoids (the
 //! Taylor method), [`enclose`] computes the terms' Taylor enclosures over the cell
 //! ([`fbs_core::bound::quadric_taylor`]'s operations, so the same ranges bit for bit), their
-//! cubes and the child list. Where the CPU has AVX-512 each cell's list is also kept as
-//! columns ([`EllCols`]: the ten coefficients, the form factor, and the centre's x and y, the
-//! top value, the lateral curvature and `√A_zz` of [`fbs_core::Ellipsoidal`], per term in the
-//! list's order) and eight terms are taken at a time, the kept ones' indices, columns and
-//! ranges compressed into the child's; elsewhere the terms are read from the scene one by one.
+//! cubes and the child list. With AVX-512 or AVX2 (the tile's [`ColWidth`]) each cell's list
+//! is also kept as columns ([`EllCols`]: the ten coefficients, the form factor, and the
+//! centre's x and y, the top value, the lateral curvature and `√A_zz` of
+//! [`fbs_core::Ellipsoidal`], per term in the list's order) and eight (AVX-512) or four (AVX2,
+//! [`super::ellavx2`]) terms are taken at a time, the kept ones' indices, columns and ranges
+//! compressed into the child's; elsewhere the terms are read from the scene one by one.
 //! The terms' sums go into eight partial sums by position as [`super::spheres`]'s do (the
 //! same bits on every CPU, within rounding of the sequential sums); [`slope_minus_z`] does the
 //! same for the kept terms' slopes along the orthographic rays
@@ -18,19 +19,19 @@ use fbs_core::bound::{quadric_taylor, Cell, Interval};
 use fbs_core::FlatScene;
 
 use super::cols::Cols;
-use crate::features::Avx512;
+use super::width::ColWidth;
 use crate::partial::Partial;
 
 /// Columns per term: the coefficients c0..c9, f, m x, m y, top, lateral k, √A_zz, max k.
-const COLS: usize = 17;
+pub(super) const COLS: usize = 17;
 pub(super) const F: usize = 10;
-const MX: usize = 11;
-const TOP: usize = 13;
-const LAT: usize = 14;
-const ROOT_KZ: usize = 15;
+pub(super) const MX: usize = 11;
+pub(super) const TOP: usize = 13;
+pub(super) const LAT: usize = 14;
+pub(super) const ROOT_KZ: usize = 15;
 pub(super) const MAX_K: usize = 16;
 
-/// The AVX-512 paths take lists of at least this many terms (whose columns exist: a list is
+/// The vector paths take lists of at least this many terms (whose columns exist: a list is
 /// never longer than its parent's, so a list this long has its columns from the enclosure
 /// that made it); shorter ones are taken term by term from the scene, the same bits without
 /// the columns' upkeep, which costs more than it saves on a block of eight that is mostly
@@ -38,7 +39,7 @@ pub(super) const MAX_K: usize = 16;
 pub(crate) const MIN_COLUMN_TERMS: usize = 4;
 
 /// A cell list's ellipsoidal perturbations, column by column (the list's order), for the
-/// AVX-512 paths.
+/// vector paths.
 pub(crate) type EllCols = Cols<COLS>;
 
 impl EllCols {
@@ -87,12 +88,12 @@ pub(crate) fn all_ellipsoidal(scene: &FlatScene, active: &[u32]) -> bool {
 /// The enclosure over `cell` of the sum of the terms `active` of `scene`, to be added to the
 /// base's: the terms whose range over the cell is positive go to `out` (indices) and `kept`
 /// (their range, and NaN where the sphere-shaped terms keep their line maximum, as
-/// `enclose_objects_keep` keeps them), in order. With AVX-512 when `avx512` (the caller
-/// checked the CPU): the terms from their columns `cols`, the kept ones' into `out_cols`
-/// (untouched otherwise).
+/// `enclose_objects_keep` keeps them), in order. With the vector instructions of `width`
+/// (AVX-512 or AVX2) on lists of [`MIN_COLUMN_TERMS`] or more: the terms from their columns
+/// `cols`, the kept ones' into `out_cols` (untouched otherwise).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn enclose(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     scene: &FlatScene,
     cell: &Cell,
     active: &[u32],
@@ -107,14 +108,23 @@ pub(crate) fn enclose(
     kept.reserve(active.len());
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() && active.len() >= MIN_COLUMN_TERMS {
+    if width.columns() && active.len() >= MIN_COLUMN_TERMS {
         debug_assert_eq!(active.len(), cols.n);
         out_cols.reset(active.len());
-        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p) };
+        match width {
+            // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
+            ColWidth::Avx512(_) => unsafe {
+                enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p)
+            },
+            // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+            ColWidth::Avx2(_) => unsafe {
+                super::ellavx2::enclose(cell, active, cols, out, out_cols, kept, &mut p)
+            },
+            ColWidth::Portable => unreachable!("the portable form reads no columns"),
+        }
         return p.total();
     }
-    let _ = (avx512, cols, out_cols);
+    let _ = (width, cols, out_cols);
     for (j, &i) in active.iter().enumerate() {
         let pt = &scene.perts[i as usize];
         let q = quadric_taylor(&pt.q, cell);
@@ -147,11 +157,13 @@ fn enclose_avx512(
     let n_in = active.len();
     let (s, os) = (cols.stride, out_cols.stride);
     // The memory the unsafe blocks below touch: cols and out_cols hold COLS * stride
-    // initialised entries with the same stride (a multiple of 8, at least n_in): the loads
-    // read 8 entries of one column within its stride, the stores write 8 entries of one
-    // column from n <= j, so up to j + 8 <= stride; `out` has room for n_in + 8 indices and
-    // `kept` for n_in entries (reserved by `enclose`), the index load is masked to the list.
-    debug_assert!(s == os && out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
+    // initialised entries, each stride a multiple of 8 and at least n_in (the parent's may be
+    // longer): the loads read 8 entries of one column within its stride, the stores write 8
+    // entries of one column from n <= j, so up to j + 8 <= the child's stride; `out` has room
+    // for n_in + 8 indices and `kept` for n_in entries (reserved by `enclose`), the index
+    // load is masked to the list.
+    debug_assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
+    debug_assert!(out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
     let sp = cols.data.as_ptr();
     let dp = out_cols.data.as_mut_ptr();
     let ip = active.as_ptr() as *const i32;
@@ -293,12 +305,12 @@ fn enclose_avx512(
 }
 
 /// The slope along `(0, 0, -1)` over `cell` of the sum of the terms kept by [`enclose`]
-/// (`active`, `kept`; their columns `cols` with AVX-512), to be added to the base's: per term `3 f max(Q, 0)² ∂Q/∂(-z)` enclosed
+/// (`active`, `kept`; their columns `cols` with AVX-512 or AVX2), to be added to the base's: per term `3 f max(Q, 0)² ∂Q/∂(-z)` enclosed
 /// as `crate::enclose::slope_objects_kept` does it for an ellipsoid (the product form
 /// narrowed by the shape bound [`fbs_core::bound::cube_slope_bound_root`] with the line
 /// maximum `top - lateral_k · r²`), the same operations; partial sums as [`enclose`]'s.
 pub(crate) fn slope_minus_z(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     scene: &FlatScene,
     cell: &Cell,
     active: &[u32],
@@ -312,17 +324,22 @@ pub(crate) fn slope_minus_z(
     );
     let mut p = Partial::default();
     #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() && kept.len() >= MIN_COLUMN_TERMS {
+    if width.columns() && kept.len() >= MIN_COLUMN_TERMS {
         assert_eq!(
             cols.n,
             kept.len(),
             "slope_minus_z: columns and ranges of one list"
         );
-        // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { slope_avx512(cell, cols, kept, &mut p) };
+        match width {
+            // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
+            ColWidth::Avx512(_) => unsafe { slope_avx512(cell, cols, kept, &mut p) },
+            // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+            ColWidth::Avx2(_) => unsafe { super::ellavx2::slope(cell, cols, kept, &mut p) },
+            ColWidth::Portable => unreachable!("the portable form reads no columns"),
+        }
         return p.total();
     }
-    let _ = (avx512, cols);
+    let _ = (width, cols);
     for (j, (&i, &(q, _))) in active.iter().zip(kept).enumerate() {
         let pt = &scene.perts[i as usize];
         let e = pt.ell.as_ref().expect("an ellipsoidal list");
@@ -502,12 +519,12 @@ pub(crate) mod tests {
     /// `slope_objects_kept`) on the cells of turned overlapping bumps and dents: the same
     /// child lists, kept ranges and child columns bit for bit; value and slope enclosures
     /// the same bits with one term (the partial sums are then the term itself), within
-    /// rounding of the sequential sums with many; AVX-512 (where the CPU has it) the same
-    /// bits as portable. Cells of many sizes, lists of many lengths, with and without the
+    /// rounding of the sequential sums with many; AVX2 and AVX-512 (where the CPU has them)
+    /// the same bits as portable. Cells of many sizes, lists of many lengths, with and without the
     /// combined form.
     #[test]
     fn ellipsoid_columns_enclose_as_the_terms() {
-        let avx512 = crate::features::avx512_for_test("ellipsoid_columns_enclose_as_the_terms");
+        let widths = super::super::width::widths_for_test("ellipsoid_columns_enclose_as_the_terms");
         let scene = turned_bumps(256);
         let base = &scene.objects[0].base;
         let mut g = SplitMix64(5);
@@ -557,7 +574,7 @@ pub(crate) mod tests {
             let mut again = EllCols::default();
             again.load(&scene, &want);
             let mut runs = Vec::new();
-            for avx in [None, avx512] {
+            for &avx in &widths {
                 let (mut out, mut oc, mut k2) = (Vec::new(), EllCols::default(), Vec::new());
                 let sum = enclose(
                     avx, &scene, &cell, active, &cols, &mut out, &mut oc, &mut k2,
@@ -577,7 +594,7 @@ pub(crate) mod tests {
                         .collect::<Vec<_>>()
                 };
                 assert_eq!(bits(&k2), bits(&want_kept), "case {t}");
-                if avx.is_some() && n >= MIN_COLUMN_TERMS {
+                if avx.columns() && n >= MIN_COLUMN_TERMS {
                     assert_eq!(oc.n, out.len());
                     for k in 0..COLS {
                         let col = |c: &EllCols| c.data[k * c.stride..k * c.stride + c.n].to_vec();
@@ -607,7 +624,9 @@ pub(crate) mod tests {
                 }
                 runs.push([e.lo, e.hi, d.lo, d.hi].map(f64::to_bits));
             }
-            assert_eq!(runs[0], runs[1], "case {t}: AVX-512 and portable differ");
+            for (w, r) in widths.iter().zip(&runs).skip(1) {
+                assert_eq!(runs[0], *r, "case {t}: {w:?} and portable differ");
+            }
         }
         assert!(
             kept_terms > 1000,

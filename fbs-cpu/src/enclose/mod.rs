@@ -12,10 +12,13 @@ use fbs_core::{Ellipsoidal, FlatScene, Isotropic};
 use crate::features::Avx512;
 
 mod cols;
+#[cfg(target_arch = "x86_64")]
+mod ellavx2;
 pub(crate) mod ellforms;
 pub(crate) mod ellipsoids;
 pub(crate) mod prune;
 pub(crate) mod spheres;
+pub(crate) mod width;
 
 /// A cell whose half-diagonal is at most this fraction of the smallest support radius of its
 /// tile's perturbations encloses its terms, value and slope, as one first-order Taylor form

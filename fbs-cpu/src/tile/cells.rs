@@ -218,7 +218,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + active.len()) as u64;
         let base = B::enclose(&scene.objects[0].base, cell);
-        let avx512 = self.policy.avx512;
+        let (avx512, width) = (self.policy.avx512, self.policy.width);
         let sum = if self.policy.columns == Columns::Spheres {
             while sc.spheres.len() <= level + 1 {
                 sc.spheres.push(Default::default());
@@ -232,7 +232,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
             let (parent, below) = sc.ellipsoids.split_at_mut(level + 1);
             let (cols, out) = (&parent[level], &mut below[0]);
-            ellipsoids::enclose(avx512, scene, cell, active, cols, child, out, &mut sc.kept)
+            ellipsoids::enclose(width, scene, cell, active, cols, child, out, &mut sc.kept)
         };
         sc.objs.clear();
         sc.objs.push(base.add(sum));
@@ -242,7 +242,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             } else {
                 let cols = &sc.ellipsoids[level + 1];
                 let e = &mut sc.objs[0];
-                ellforms::combine_cell(avx512, scene, cell, child, cols, &sc.kept, e);
+                ellforms::combine_cell(width, scene, cell, child, cols, &sc.kept, e);
             }
         }
     }
@@ -257,12 +257,12 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let child = &sc.levels[level];
         self.counters.terms += (scene.objects.len() + child.len()) as u64;
         let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
-        let avx512 = self.policy.avx512;
+        let (avx512, width) = (self.policy.avx512, self.policy.width);
         let sum = if self.policy.columns == Columns::Spheres {
             spheres::slope_minus_z(avx512, cell, &sc.spheres[level], &sc.kept)
         } else {
             let cols = &sc.ellipsoids[level];
-            ellipsoids::slope_minus_z(avx512, scene, cell, child, cols, &sc.kept)
+            ellipsoids::slope_minus_z(width, scene, cell, child, cols, &sc.kept)
         };
         sc.slopes.clear();
         sc.slopes.push(base.add(sum));
@@ -271,7 +271,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
             } else {
                 let (cols, e) = (&sc.ellipsoids[level], &mut sc.slopes[0]);
-                ellforms::combine_slope(avx512, scene, cell, child, cols, &sc.kept, e);
+                ellforms::combine_slope(width, scene, cell, child, cols, &sc.kept, e);
             }
         }
     }

@@ -18,6 +18,7 @@ use fbs_core::bound::{Counters, QuadricBound};
 use fbs_core::{FlatScene, Op, RayGen};
 
 use crate::enclose::combine_below;
+use crate::enclose::width::ColWidth;
 use crate::frame::Output;
 #[cfg(target_arch = "x86_64")]
 use crate::packet;
@@ -139,6 +140,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     scratch.levels[0].clear();
     scratch.levels[0].extend_from_slice(&tile.active);
+    // The enclosures' vector width: the widest the CPU runs within the packets'.
+    let width = ColWidth::for_packets(packets);
     let columns = if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
         Columns::No
     } else if tile
@@ -152,10 +155,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
         scratch.spheres[0].load(scene, &tile.active);
         Columns::Spheres
     } else if crate::enclose::ellipsoids::all_ellipsoidal(scene, &tile.active) {
-        // The columns are read by the AVX-512 paths only, of long lists.
-        if crate::features::Avx512::detect().is_some()
-            && tile.active.len() >= crate::enclose::ellipsoids::MIN_COLUMN_TERMS
-        {
+        // The columns are read by the vector paths only, of long lists.
+        if width.columns() && tile.active.len() >= crate::enclose::ellipsoids::MIN_COLUMN_TERMS {
             if scratch.ellipsoids.is_empty() {
                 scratch.ellipsoids.push(Default::default());
             }
@@ -184,7 +185,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
         uniform: template.zip(simd).filter(|_| single.is_some()),
         combine_below: combine_below::<B>(scene, &tile.active),
         search_pixels: SEARCH_PIXELS,
-        avx512: crate::features::Avx512::detect(),
+        avx512: width.avx512(),
+        width,
         columns,
     };
     // Where packets would search (with or without them: the same cells either way, so the

@@ -6,6 +6,7 @@ use fbs_core::bound::{Counters, Interval, QuadricBound};
 use fbs_core::{FlatScene, Op, Ray, RayGen};
 
 use super::rays::{PixBits, TileRays};
+use crate::enclose::width::ColWidth;
 use crate::enclose::{ellipsoids, spheres};
 use crate::features::Avx512;
 use crate::frame::Output;
@@ -135,6 +136,9 @@ pub(super) struct Policy {
     /// The AVX-512 paths, where the CPU has them ([`crate::enclose::slope_objects_kept`],
     /// [`spheres::enclose`]).
     pub(super) avx512: Option<Avx512>,
+    /// The vector width of the ellipsoid columns ([`ellipsoids::enclose`]): the widest the CPU
+    /// runs within the packet width.
+    pub(super) width: ColWidth,
     /// Whether the cells enclose their terms from columns, and which.
     pub(super) columns: Columns,
 }
