@@ -116,6 +116,11 @@ pub struct ScalingArgs {
     /// Threads of the CPU backend `cpu` and of the peer renderers (`fidget`).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: u32,
+    /// `cpu`'s ray packets and column enclosures at most this wide, as `fbs render --packets`:
+    /// `avx512`, `avx2` (what a CPU with AVX2 alone runs), `off`; a width the CPU lacks falls
+    /// back to the widest it has [default: the widest the CPU runs].
+    #[arg(long, value_parser = parse_packets)]
+    pub packets: Option<fbs_cpu::Packets>,
     /// Compare every frame with the exact reference (missed, false hits, depth errors).
     #[arg(long)]
     pub check: bool,
@@ -130,6 +135,18 @@ pub struct ScalingArgs {
     /// Do not draw the charts (run `fbs-bench plot-scaling DIR` later).
     #[arg(long)]
     pub no_plot: bool,
+}
+
+/// Parse a packet width: `off`, `avx2`, `avx512`.
+pub fn parse_packets(s: &str) -> Result<fbs_cpu::Packets, String> {
+    match s {
+        "off" => Ok(fbs_cpu::Packets::Off),
+        "avx2" => Ok(fbs_cpu::Packets::Avx2),
+        "avx512" => Ok(fbs_cpu::Packets::Avx512),
+        other => Err(format!(
+            "unknown packet width `{other}`; valid: off, avx2, avx512"
+        )),
+    }
 }
 
 /// Parse a time budget in ms (finite, >= 0).

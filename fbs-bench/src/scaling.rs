@@ -132,6 +132,8 @@ pub struct ScalingOptions {
     pub rounds: u32,
     /// Threads of `cpu`.
     pub threads: usize,
+    /// `cpu`'s packet width cap (None: the widest the CPU runs).
+    pub packets: Option<fbs_cpu::Packets>,
     /// Compare with the exact reference.
     pub check: bool,
     /// Skip a backend's larger N of a family once a frame takes longer (ms; 0: never).
@@ -157,6 +159,7 @@ impl ScalingOptions {
             frames: a.frames,
             rounds: a.rounds,
             threads: a.threads as usize,
+            packets: a.packets,
             check: a.check,
             budget_ms: a.budget_ms,
             out: a
@@ -191,12 +194,18 @@ pub struct ScalingRun {
 }
 
 /// Start the backends: those that take a thread count (`cpu`, the peer renderers) on
-/// `threads` threads, the others as the registry opens them.
-pub fn start(names: &[String], threads: usize) -> (Vec<Running>, Vec<Skipped>) {
+/// `threads` threads, `cpu` with packets at most `packets` wide, the others as the registry
+/// opens them.
+pub fn start(
+    names: &[String],
+    threads: usize,
+    packets: Option<fbs_cpu::Packets>,
+) -> (Vec<Running>, Vec<Skipped>) {
     backends::start_with(
         names,
         &backends::Options {
             threads: Some(threads),
+            packets,
             ..backends::Options::default()
         },
     )
@@ -289,7 +298,7 @@ pub fn run(o: &ScalingOptions) -> Result<ScalingRun, BenchError> {
     let started = UtcTime::now();
     let load_before = meta::load_average();
     let clock = Instant::now();
-    let (mut running, skipped) = start(&o.backends, o.threads);
+    let (mut running, skipped) = start(&o.backends, o.threads, o.packets);
     for s in &skipped {
         eprintln!("fbs-bench: skipping backend `{}`: {}", s.name, s.reason);
     }
