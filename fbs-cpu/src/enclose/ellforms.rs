@@ -27,23 +27,6 @@ pub(crate) fn combine_cell(
     kept: &[(Interval, f64)],
     e: &mut Interval,
 ) {
-    let mut sum = CellSum::new(cell);
-    add_cell(width, scene, cell, active, cols, kept, &mut sum);
-    super::tighten(e, sum.finish(&scene.objects[0].base, cell));
-}
-
-/// The terms' part of [`combine_cell`]: their parts of the first-order form, summed as there, added
-/// to `sum` (which may hold other terms' already).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn add_cell(
-    width: ColWidth,
-    scene: &FlatScene,
-    cell: &Cell,
-    active: &[u32],
-    cols: &EllCols,
-    kept: &[(Interval, f64)],
-    sum: &mut CellSum,
-) {
     assert_eq!(active.len(), kept.len(), "combine_cell: one list");
     let h = cell.half;
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
@@ -68,11 +51,13 @@ pub(crate) fn add_cell(
         let p = &p[k];
         ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]))
     };
+    let mut sum = CellSum::new(cell);
     sum.add_parts(
         total(0),
         [total(1), total(2), total(3)],
         Interval::new(total(4), total(5)),
     );
+    super::tighten(e, sum.finish(&scene.objects[0].base, cell));
 }
 
 /// One term's parts of the first-order form ([`CellSum::add_quadric`]'s): value and gradient
@@ -269,23 +254,6 @@ pub(crate) fn combine_slope(
     kept: &[(Interval, f64)],
     e: &mut Interval,
 ) {
-    let mut sum = CellSlopeSum::new(cell);
-    add_slope(width, scene, cell, active, cols, kept, &mut sum);
-    super::tighten(e, sum.finish(&scene.objects[0].base, cell));
-}
-
-/// The terms' part of [`combine_slope`]: their parts of the first-order form, summed as there, added
-/// to `sum` (which may hold other terms' already).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn add_slope(
-    width: ColWidth,
-    scene: &FlatScene,
-    cell: &Cell,
-    active: &[u32],
-    cols: &EllCols,
-    kept: &[(Interval, f64)],
-    sum: &mut CellSlopeSum,
-) {
     assert_eq!(active.len(), kept.len(), "combine_slope: one list");
     let h = cell.half;
     let d2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
@@ -312,11 +280,13 @@ pub(crate) fn add_slope(
         let p = &p[k];
         ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]))
     };
+    let mut sum = CellSlopeSum::new(cell);
     sum.add_parts(
         total(0),
         [total(1), total(2), total(3)],
         Interval::new(total(4), total(5)),
     );
+    super::tighten(e, sum.finish(&scene.objects[0].base, cell));
 }
 
 /// One term's parts of the first-order form of the slopes ([`CellSlopeSum::add_quadric`]'s

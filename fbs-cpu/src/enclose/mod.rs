@@ -16,7 +16,6 @@ mod cols;
 mod ellavx2;
 pub(crate) mod ellforms;
 pub(crate) mod ellipsoids;
-pub(crate) mod mixed;
 pub(crate) mod prune;
 pub(crate) mod spheres;
 pub(crate) mod width;

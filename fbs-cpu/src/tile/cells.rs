@@ -213,10 +213,6 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         level: usize,
         combine: bool,
     ) {
-        if self.policy.columns == Columns::Mixed {
-            self.enclose_mixed(cell, active, child, level, combine);
-            return;
-        }
         let scene = self.scene;
         let sc = &mut *self.scratch;
         self.counters.cells += 1;
@@ -256,10 +252,6 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// last enclosure) from their columns ([`spheres::slope_minus_z`],
     /// [`ellipsoids::slope_minus_z`]).
     pub(super) fn slope_columns(&mut self, cell: &Cell, level: usize, combine: bool) {
-        if self.policy.columns == Columns::Mixed {
-            self.slope_mixed(cell, level, combine);
-            return;
-        }
         let scene = self.scene;
         let sc = &mut *self.scratch;
         let child = &sc.levels[level];

@@ -28,7 +28,6 @@ use rays::{tile_rays_grid, LazyRays, PixBits, TileRays};
 use state::{Columns, Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
 
 mod cells;
-mod mixed;
 #[cfg(target_arch = "x86_64")]
 mod packets;
 #[cfg(target_arch = "x86_64")]
@@ -164,9 +163,6 @@ pub(crate) fn render_tile<B: QuadricBound>(
             scratch.ellipsoids[0].load(scene, &tile.active);
         }
         Columns::Ellipsoids
-    } else if crate::enclose::mixed::is_mixed(scene, &tile.active) {
-        mixed::load(scene, scratch, width);
-        Columns::Mixed
     } else {
         Columns::No
     };

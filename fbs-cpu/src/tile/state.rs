@@ -43,11 +43,6 @@ pub struct Scratch {
     pub(super) spheres: Vec<spheres::SphereCols>,
     /// The same in the tiles of [`Columns::Ellipsoids`].
     pub(super) ellipsoids: Vec<ellipsoids::EllCols>,
-    /// In the tiles of [`Columns::Mixed`]: the number of sphere-shaped terms at the front of
-    /// each list of `levels` (their columns in `spheres`, the others' in `ellipsoids`), and
-    /// room for the second part of a child list.
-    pub(super) split: Vec<usize>,
-    pub(super) rest: (Vec<u32>, Vec<(Interval, f64)>),
     pub(super) objs: Vec<Interval>,
     pub(super) slopes: Vec<Interval>,
     pub(super) pairs: Vec<(Interval, Interval)>,
@@ -73,8 +68,6 @@ impl Scratch {
             levels: Vec::new(),
             spheres: Vec::new(),
             ellipsoids: Vec::new(),
-            split: Vec::new(),
-            rest: (Vec::new(), Vec::new()),
             objs: Vec::with_capacity(scene.objects.len()),
             slopes: Vec::with_capacity(scene.objects.len()),
             pairs: Vec::with_capacity(scene.stack_depth),
@@ -151,9 +144,8 @@ pub(super) struct Policy {
 }
 
 /// Whether a tile's cells enclose their terms from columns: in a one-object scene with the
-/// Taylor method, where every active perturbation is sphere-shaped ([`spheres`]), every one
-/// an ellipsoid that is not ([`ellipsoids`]), or every one an ellipsoid of either kind (both,
-/// [`crate::enclose::mixed`]).
+/// Taylor method, where every active perturbation is sphere-shaped ([`spheres`]) or every one
+/// an ellipsoid that is not ([`ellipsoids`]).
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub(super) enum Columns {
     /// Term by term ([`crate::enclose::enclose_objects_keep`]).
@@ -162,8 +154,6 @@ pub(super) enum Columns {
     Spheres,
     /// [`ellipsoids::EllCols`].
     Ellipsoids,
-    /// Both, a list's sphere-shaped terms first ([`crate::enclose::mixed`]).
-    Mixed,
 }
 
 impl Policy {
