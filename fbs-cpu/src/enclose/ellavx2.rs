@@ -15,6 +15,7 @@ use std::arch::x86_64::*;
 use fbs_core::bound::{Cell, Interval};
 
 use super::ellipsoids::{EllCols, COLS, F, LAT, MAX_K, MX, ROOT_KZ, TOP};
+use super::kept::Ranges4;
 use crate::partial::Partial;
 
 /// For each 4-bit set of kept lanes, the `permutevar8x32` indices that move those f64 lanes
@@ -189,52 +190,6 @@ fn scale(f: __m256d, a: __m256d, b: __m256d) -> (__m256d, __m256d) {
     (blend(neg, u, v), blend(neg, v, u))
 }
 
-/// The range lanes `[lo, hi]` of entries `j..j + 4` of `kept` (masked to `m`, zero elsewhere):
-/// two gathers of the entries' fields at the offsets `o_lo`, `o_hi` (in f64 from an entry's
-/// start; the layout of a tuple is the compiler's).
-struct Ranges {
-    kp: *const f64,
-    i_lo: __m256i,
-    i_hi: __m256i,
-}
-
-/// f64 per entry of `kept`.
-const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
-const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
-
-impl Ranges {
-    /// The gathers' set-up for `kept` (`None` when it is empty).
-    #[inline(always)]
-    fn new(kept: &[(Interval, f64)]) -> Option<Ranges> {
-        let kp = kept.as_ptr() as *const f64;
-        let off = |x: *const f64| ((x as usize - kp as usize) / 8) as i64;
-        let e = kept.first()?;
-        let (o_lo, o_hi) = (off(&e.0.lo), off(&e.0.hi));
-        let s = STEP as i64;
-        // SAFETY: as `abs`.
-        let lanes = |o: i64| unsafe { _mm256_set_epi64x(3 * s + o, 2 * s + o, s + o, o) };
-        Some(Ranges {
-            kp,
-            i_lo: lanes(o_lo),
-            i_hi: lanes(o_hi),
-        })
-    }
-
-    /// Entries `j..j + 4`, the lanes of `m` (those below `kept.len()`: the caller's).
-    #[inline(always)]
-    unsafe fn get(&self, j: usize, m: __m256d) -> (__m256d, __m256d) {
-        // SAFETY: the lanes read are entries j.. of `kept` below its length (the caller's).
-        unsafe {
-            let base = self.kp.add(STEP * j);
-            let z = _mm256_setzero_pd();
-            (
-                _mm256_mask_i64gather_pd::<8>(z, base, self.i_lo, m),
-                _mm256_mask_i64gather_pd::<8>(z, base, self.i_hi, m),
-            )
-        }
-    }
-}
-
 /// Four partial-sum lanes into the eight of `p` (`half` 0: sums 0..4, 1: 4..8).
 #[inline(always)]
 fn store_half(p: &mut [f64; 8], half: usize, v: __m256d) {
@@ -370,7 +325,7 @@ pub(super) fn slope(cell: &Cell, cols: &EllCols, kept: &[(Interval, f64)], p: &m
     // below n_in: within the stride, a multiple of 8 at least kept's length).
     assert!(cols.n == n_in && s >= n_in && cols.data.len() >= COLS * s);
     let sp = cols.data.as_ptr();
-    let Some(ranges) = Ranges::new(kept) else {
+    let Some(ranges) = Ranges4::new(kept) else {
         return;
     };
     let zero = _mm256_setzero_pd();
@@ -466,7 +421,7 @@ pub(super) fn combine(
     // The memory: as `slope`'s.
     assert!(cols.n == n_in && s >= n_in && cols.data.len() >= COLS * s);
     let sp = cols.data.as_ptr();
-    let Some(ranges) = Ranges::new(kept) else {
+    let Some(ranges) = Ranges4::new(kept) else {
         return;
     };
     let zero = _mm256_setzero_pd();
@@ -531,7 +486,7 @@ pub(super) fn combine_slope(
     // The memory: as `slope`'s.
     assert!(cols.n == n_in && s >= n_in && cols.data.len() >= COLS * s);
     let sp = cols.data.as_ptr();
-    let Some(ranges) = Ranges::new(kept) else {
+    let Some(ranges) = Ranges4::new(kept) else {
         return;
     };
     let zero = _mm256_setzero_pd();

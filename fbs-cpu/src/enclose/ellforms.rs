@@ -123,15 +123,10 @@ fn combine_avx512(
     let n_in = kept.len();
     let s = cols.stride;
     let sp = cols.data.as_ptr();
-    // kept's ranges, gathered as in `slope_avx512`; the loads read 8 entries of one column
+    // kept's ranges, gathered (masked to its length); the loads read 8 entries of one column
     // within its stride (a multiple of 8, at least kept's length).
-    const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
-    const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
-    let kp = kept.as_ptr() as *const f64;
-    let off = |x: *const f64| (x as usize - kp as usize) / 8;
-    let (o_lo, o_hi) = match kept.first() {
-        Some(e) => (off(&e.0.lo), off(&e.0.hi)),
-        None => return,
+    let Some(ranges) = super::kept::Ranges8::new(kept) else {
+        return;
     };
     let zero = _mm512_setzero_pd();
     let abs_mask = _mm512_set1_epi64(i64::MAX);
@@ -142,10 +137,6 @@ fn combine_avx512(
     let d2 = _mm512_set1_pd(d2);
     let two = _mm512_set1_pd(2.0);
     let three = _mm512_set1_pd(3.0);
-    let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-    let first = _mm512_mullo_epi64(lanes, _mm512_set1_epi64(STEP as i64));
-    let i_lo = _mm512_add_epi64(first, _mm512_set1_epi64(o_lo as i64));
-    let i_hi = _mm512_add_epi64(first, _mm512_set1_epi64(o_hi as i64));
     let mul = |a, b| _mm512_mul_pd(a, b);
     let add = |a, b| _mm512_add_pd(a, b);
     let sub = |a, b| _mm512_sub_pd(a, b);
@@ -155,13 +146,7 @@ fn combine_avx512(
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
         // SAFETY: entries j.. of `kept`, masked to its length (above).
-        let (lo, hi) = unsafe {
-            let base = kp.add(STEP * j);
-            (
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
-            )
-        };
+        let (lo, hi) = unsafe { ranges.get(j, tail) };
         // SAFETY: in the column (above).
         let c: [__m512d; 10] =
             std::array::from_fn(|k| unsafe { _mm512_loadu_pd(sp.add(k * s + j)) });
@@ -367,15 +352,10 @@ fn combine_slope_avx512(
     let n_in = kept.len();
     let s = cols.stride;
     let sp = cols.data.as_ptr();
-    // kept's ranges, gathered as in `slope_avx512`; the loads read 8 entries of one column
+    // kept's ranges, gathered (masked to its length); the loads read 8 entries of one column
     // within its stride (a multiple of 8, at least kept's length).
-    const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
-    const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
-    let kp = kept.as_ptr() as *const f64;
-    let off = |x: *const f64| (x as usize - kp as usize) / 8;
-    let (o_lo, o_hi) = match kept.first() {
-        Some(e) => (off(&e.0.lo), off(&e.0.hi)),
-        None => return,
+    let Some(ranges) = super::kept::Ranges8::new(kept) else {
+        return;
     };
     let zero = _mm512_setzero_pd();
     let abs_mask = _mm512_set1_epi64(i64::MAX);
@@ -387,10 +367,6 @@ fn combine_slope_avx512(
     let d2 = _mm512_set1_pd(d2);
     let two = _mm512_set1_pd(2.0);
     let three = _mm512_set1_pd(3.0);
-    let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-    let first = _mm512_mullo_epi64(lanes, _mm512_set1_epi64(STEP as i64));
-    let i_lo = _mm512_add_epi64(first, _mm512_set1_epi64(o_lo as i64));
-    let i_hi = _mm512_add_epi64(first, _mm512_set1_epi64(o_hi as i64));
     let mul = |a, b| _mm512_mul_pd(a, b);
     let add = |a, b| _mm512_add_pd(a, b);
     let sub = |a, b| _mm512_sub_pd(a, b);
@@ -400,13 +376,7 @@ fn combine_slope_avx512(
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
         // SAFETY: entries j.. of `kept`, masked to its length (above).
-        let (lo, hi) = unsafe {
-            let base = kp.add(STEP * j);
-            (
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
-            )
-        };
+        let (lo, hi) = unsafe { ranges.get(j, tail) };
         // The terms whose support ends inside the cell: their narrowed slopes.
         // SAFETY: entries j..j + 8 of the columns (above).
         let (alo, ahi) = unsafe { slope8(cell, sp, s, j, zero, hi) };

@@ -360,25 +360,13 @@ fn slope_avx512(cell: &Cell, cols: &EllCols, kept: &[(Interval, f64)], p: &mut P
     let n_in = kept.len();
     let s = cols.stride;
     let sp = cols.data.as_ptr();
-    // kept's ranges, gathered: the offsets of the two f64 fields of an entry's interval from
-    // the entry's start, in f64 units (the layout of a tuple is the compiler's).
-    const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
-    const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
     // The memory the unsafe blocks below touch: the gathers read two fields of entries
     // j..j + 8 of `kept`, masked to its length; the loads read 8 entries of one column within
     // its stride (a multiple of 8, at least its length, which is kept's).
-    let kp = kept.as_ptr() as *const f64;
-    let off = |x: *const f64| (x as usize - kp as usize) / 8;
-    let (o_lo, o_hi) = match kept.first() {
-        Some(e) => (off(&e.0.lo), off(&e.0.hi)),
-        None => return,
+    let Some(ranges) = super::kept::Ranges8::new(kept) else {
+        return;
     };
     let zero = _mm512_setzero_pd();
-    let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-    let step = _mm512_set1_epi64(STEP as i64);
-    let first = _mm512_mullo_epi64(lanes, step);
-    let i_lo = _mm512_add_epi64(first, _mm512_set1_epi64(o_lo as i64));
-    let i_hi = _mm512_add_epi64(first, _mm512_set1_epi64(o_hi as i64));
     let mut plo = zero;
     let mut phi = zero;
     let mut j = 0usize;
@@ -386,13 +374,7 @@ fn slope_avx512(cell: &Cell, cols: &EllCols, kept: &[(Interval, f64)], p: &mut P
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
         // SAFETY: entries j.. of `kept`, masked to its length (above).
-        let (qlo, qhi) = unsafe {
-            let base = kp.add(STEP * j);
-            (
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
-            )
-        };
+        let (qlo, qhi) = unsafe { ranges.get(j, tail) };
         let l = _mm512_max_pd(qlo, zero);
         let h = _mm512_max_pd(qhi, zero);
         // SAFETY: entries j..j + 8 of the columns (above).

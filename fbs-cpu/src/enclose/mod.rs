@@ -16,6 +16,8 @@ mod cols;
 mod ellavx2;
 pub(crate) mod ellforms;
 pub(crate) mod ellipsoids;
+#[cfg(target_arch = "x86_64")]
+mod kept;
 pub(crate) mod prune;
 pub(crate) mod spheres;
 pub(crate) mod width;
