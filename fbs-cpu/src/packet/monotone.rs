@@ -158,9 +158,16 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     }
     let r = refine_n(tr, s0, s1, fa, fb, shared.eps, todo);
     for (k, out) in out.into_iter().enumerate() {
+        let hit = inside[k] | todo[k];
+        // No lane hits (every ray misses the surface in the cell): no record to form, the
+        // hit bits are all that is read of it.
+        if W::bits(hit) == 0 {
+            out.hit = 0;
+            continue;
+        }
         let t = W::select(todo[k], r[k], s0[k]);
         let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
-        finish(shared, &pv[k], &rl, inside[k] | todo[k], t, out);
+        finish(shared, &pv[k], &rl, hit, t, out);
     }
 }
 

@@ -281,10 +281,15 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
     };
     let mut visits = [0; K];
     for (k, out) in out.into_iter().enumerate() {
+        visits[k] = st[k].visits;
+        // No lane hit (many searches end so): no record to form (see `monotone_n`).
+        if st[k].hit == 0 {
+            out.hit = 0;
+            continue;
+        }
         let hit_t = W::select(todo[k], r[k], st[k].hit_t);
         let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
         finish(shared, &pv[k], &rl, W::from_bits(st[k].hit), hit_t, out);
-        visits[k] = st[k].visits;
     }
     visits
 }
