@@ -81,6 +81,32 @@ impl ShadeQueue {
         }
     }
 
+    /// Shade a full packet of hits at once, without queueing them (a packet whose every lane
+    /// hits fills the shader's width by itself): frame pixels `fi`, unit normals `normal` and
+    /// albedos `albedo` as columns, under the fixed view only (the queue takes the others).
+    /// Each lane's colour is the scalar shader's, as through the queue.
+    pub fn shade_full(
+        &self,
+        fi: &[usize; MAX_LANES],
+        normal: &[L; 3],
+        albedo: &[L; 3],
+        shader: &Shader,
+        out: &FrameWriter,
+    ) {
+        debug_assert!(shader.fixed() && !self.per_ray);
+        let mut rgba = [[0u8; 4]; MAX_LANES];
+        // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
+        unsafe {
+            match self.simd.kind() {
+                Kind::Avx512 => shade_avx512(shader, normal, albedo, None, &mut rgba),
+                Kind::Avx2 => shade_avx2(shader, normal, albedo, None, &mut rgba),
+            }
+        }
+        for (&fi, &c) in fi.iter().zip(&rgba).take(self.cap) {
+            out.color(fi, c);
+        }
+    }
+
     /// Shade the queued pixels and write their colours.
     pub fn flush(&mut self, shader: &Shader, out: &FrameWriter) {
         if self.n == 0 {

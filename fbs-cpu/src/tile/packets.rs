@@ -149,6 +149,32 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.write_hits_persp(shared, rays, p, res);
             return;
         }
+        let queue = self
+            .out
+            .queue
+            .as_ref()
+            .expect("packets shade through the queue");
+        // Every lane of a full packet hits: its depths and normals written, its colours
+        // shaded from the packet's own columns, not queued lane by lane.
+        let full = (1u32 << p.cap) - 1;
+        if p.n == p.cap && res.hit & full == full && !queue.per_ray() {
+            let sink = self.out.sink;
+            for k in 0..p.n {
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.shape(p.fi[k], res.t[k] as f32, n);
+                self.open.bits.clear(p.idx[k] as usize);
+            }
+            let mut albedo = res.albedo;
+            if shared.paint.is_none() {
+                for (col, a) in albedo.iter_mut().zip(shared.albedo) {
+                    col.fill(a);
+                }
+            }
+            queue.shade_full(&p.fi, &res.n, &albedo, &sink.shader, &sink.out);
+            self.open.count -= p.n;
+            self.out.hits += p.n as u64;
+            return;
+        }
         for k in 0..p.n {
             if res.hit >> k & 1 == 0 {
                 continue;
