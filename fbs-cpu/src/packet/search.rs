@@ -55,7 +55,6 @@ pub(super) fn even<W: Wide>(k: W, wk: W) -> (W, W) {
 #[inline(always)]
 pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W), (W, W)) {
     let zero = W::splat(0.0);
-    let two = W::splat(2.0);
     let (t, ww) = (W::splat(tc), W::splat(w));
     let q = &terms.base;
     // SegmentPoly::quadratic
@@ -80,21 +79,20 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W)
         let live = eh.gt(zero);
         let whole = live & el.gt(zero);
         let part = live & !whole;
-        // SegmentPoly::add_cube(f, a, b, c)
-        let a = q.a;
-        let q4 = a * a;
-        let q3 = two * a * b;
-        let q2 = b * b + two * a * c;
-        let q1 = two * b * c;
-        let q0 = c * c;
+        // A term is added to a lane's polynomial (`whole`) or to its ranges (`part`) or not at
+        // all; what no lane takes is not formed (the selects would keep every lane's sums as
+        // they are). Deep in a search most terms reach none of the packet's segments.
+        let (any_whole, any_part) = (W::bits(whole) != 0, W::bits(part) != 0);
+        if !any_whole && !any_part {
+            continue;
+        }
         let f = *f;
-        p[6] = W::select(whole, p[6] + f * (q4 * a), p[6]);
-        p[5] = W::select(whole, p[5] + f * (q4 * b + q3 * a), p[5]);
-        p[4] = W::select(whole, p[4] + f * (q4 * c + q3 * b + q2 * a), p[4]);
-        p[3] = W::select(whole, p[3] + f * (q3 * c + q2 * b + q1 * a), p[3]);
-        p[2] = W::select(whole, p[2] + f * (q2 * c + q1 * b + q0 * a), p[2]);
-        p[1] = W::select(whole, p[1] + f * (q1 * c + q0 * b), p[1]);
-        p[0] = W::select(whole, p[0] + f * (q0 * c), p[0]);
+        if any_whole {
+            add_cube(&mut p, whole, f, q.a, b, c);
+        }
+        if !any_part {
+            continue;
+        }
         // The ranges of a term whose support ends inside the segment.
         let (l, h) = (el.max0(), eh.max0());
         let (cl, ch) = scale(l * l * l, h * h * h, f);
@@ -109,6 +107,40 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W)
         dl = W::select(part, dl + sl, dl);
         dh = W::select(part, dh + sh, dh);
     }
+    segment_range(&p, w, (vl, vh), (dl, dh))
+}
+
+/// `SegmentPoly::add_cube(f, a, b, c)` in the lanes of `whole`: `f (a s² + b s + c)³` added
+/// to the polynomial `p` in `s = t - tc`.
+#[inline(always)]
+fn add_cube<W: Wide>(p: &mut [W; 7], whole: W::M, f: W, a: W, b: W, c: W) {
+    let two = W::splat(2.0);
+    let q4 = a * a;
+    let q3 = two * a * b;
+    let q2 = b * b + two * a * c;
+    let q1 = two * b * c;
+    let q0 = c * c;
+    p[6] = W::select(whole, p[6] + f * (q4 * a), p[6]);
+    p[5] = W::select(whole, p[5] + f * (q4 * b + q3 * a), p[5]);
+    p[4] = W::select(whole, p[4] + f * (q4 * c + q3 * b + q2 * a), p[4]);
+    p[3] = W::select(whole, p[3] + f * (q3 * c + q2 * b + q1 * a), p[3]);
+    p[2] = W::select(whole, p[2] + f * (q2 * c + q1 * b + q0 * a), p[2]);
+    p[1] = W::select(whole, p[1] + f * (q1 * c + q0 * b), p[1]);
+    p[0] = W::select(whole, p[0] + f * (q0 * c), p[0]);
+}
+
+/// `SegmentPoly::range` of the polynomial `p` over `[-w, w]`, plus the ranges `(vl, vh)` and
+/// derivative ranges `(dl, dh)` of the terms added apart, as in [`segment_sum`].
+#[inline(always)]
+fn segment_range<W: Wide>(
+    p: &[W; 7],
+    w: f64,
+    (vl, vh): (W, W),
+    (dl, dh): (W, W),
+) -> ((W, W), (W, W)) {
+    let zero = W::splat(0.0);
+    let two = W::splat(2.0);
+    let ww = W::splat(w);
     // SegmentPoly::range
     let (w2, w3) = (w * w, w * w * w);
     let w4 = w2 * w2;
