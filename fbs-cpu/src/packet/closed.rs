@@ -1,13 +1,18 @@
 //! The closed-form packets: no perturbation active, so each ray's first point with F >= 0 is
 //! the first root of the base quadric's quadratic ([`crate::roots::first_nonnegative`], lane
-//! by lane).
+//! by lane); and a whole perspective tile in closed form, its rays made in the lanes that
+//! solve them ([`plain_tile_persp`]).
 
-use super::hits::{finish, shade};
+use super::hits::{finish, shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
-use super::terms::{along, lanes, ray_lanes, Along, PV};
+use super::raygen::PerspRays;
+use super::terms::{along, along_any, lanes, ray_lanes, Along, RayLanes, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
+use super::width::{Kind, Simd};
+use crate::frame::Output;
+use crate::plan::Rect;
 
 /// [`crate::roots::first_nonnegative`] lane by lane: the hit mask and root; lanes where the
 /// quadratic is degenerate (linear) are flagged for the scalar function.
@@ -37,6 +42,28 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
     (inside | found, W::select(inside, t0, r), linear)
 }
 
+/// The lanes of `linear` (bits) of [`first_nonnegative`]'s `hit` and `t` solved by the scalar
+/// [`crate::roots::first_nonnegative`] (each lane's segment from `p`).
+#[inline(always)]
+fn linear_lanes<W: Wide>(terms: &Along<W>, p: &PV<W>, linear: u32, hit: W::M, t: W) -> (W::M, W) {
+    let (a, b, c) = (terms.a.to_lanes(), terms.b.to_lanes(), terms.c.to_lanes());
+    let (s0, s1) = (p.s0.to_lanes(), p.s1.to_lanes());
+    let mut h = W::bits(hit);
+    let mut ts = t.to_lanes();
+    for k in 0..W::N {
+        if linear >> k & 1 == 1 {
+            match crate::roots::first_nonnegative(a[k], b[k], c[k], s0[k], s1[k]) {
+                Some(r) => {
+                    h |= 1 << k;
+                    ts[k] = r;
+                }
+                None => h &= !(1 << k),
+            }
+        }
+    }
+    (W::from_bits(h), W::from_lanes(&ts))
+}
+
 /// The closed-form solve: no perturbation active (`shared.perts` empty).
 #[inline(always)]
 pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
@@ -46,27 +73,7 @@ pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, ou
     let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
     let linear = W::bits(linear);
     if linear != 0 {
-        let (a, b, c) = (terms.a.to_lanes(), terms.b.to_lanes(), terms.c.to_lanes());
-        let (s0, s1) = if P {
-            (pv.s0.to_lanes(), pv.s1.to_lanes())
-        } else {
-            ([p.s0; MAX_LANES], [p.s1; MAX_LANES])
-        };
-        let mut h = W::bits(hit);
-        let mut ts = t.to_lanes();
-        for k in 0..W::N {
-            if linear >> k & 1 == 1 {
-                match crate::roots::first_nonnegative(a[k], b[k], c[k], s0[k], s1[k]) {
-                    Some(r) => {
-                        h |= 1 << k;
-                        ts[k] = r;
-                    }
-                    None => h &= !(1 << k),
-                }
-            }
-        }
-        hit = W::from_bits(h);
-        t = W::from_lanes(&ts);
+        (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
     }
     let nl = finish(shared, &pv, &rl, hit, t, out);
     if P {
@@ -86,4 +93,137 @@ pub(super) fn plain_avx2<const P: bool>(shared: &Shared, p: &Packet, out: &mut R
 #[target_feature(enable = "avx512f,avx2")]
 pub(super) fn plain_avx512<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
     plain_body::<V8, P>(shared, p, out)
+}
+
+/// What a perspective tile in closed form solved: the rays solved (one cell and one term
+/// each, as the packets' count) and the hits.
+#[derive(Clone, Copy, Default, Debug, PartialEq, Eq)]
+pub(crate) struct PlainCount {
+    pub rays: u64,
+    pub hits: u64,
+}
+
+/// Every pixel of `r` under the perspective camera of `rays`, where F is `shared.base` alone
+/// (no perturbation; `shared.eye[0]` the base at the eye) over the depth range `[t0, t1]`:
+/// each ray's first root in closed form, straight from the pixel coordinates, and the pixel
+/// written (hit or miss). The rays of [`super::perspective_rays`], the segments, roots, hit
+/// records and colours of the tile's packets ([`plain_body`] with `P = true`, then the
+/// [`super::ShadeQueue`]'s per-ray shading), lane for lane, without storing the rays.
+pub(crate) fn plain_tile_persp(
+    simd: Simd,
+    shared: &Shared,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
+    debug_assert!(shared.perts.is_empty() && !shared.eye.is_empty());
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
+    unsafe {
+        match simd.kind() {
+            Kind::Avx512 => tile_persp_avx512(shared, rays, r, t0, t1, sink),
+            Kind::Avx2 => tile_persp_avx2(shared, rays, r, t0, t1, sink),
+        }
+    }
+}
+
+#[target_feature(enable = "avx2")]
+fn tile_persp_avx2(
+    shared: &Shared,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
+    tile_persp_body::<V4>(shared, rays, r, t0, t1, sink)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+fn tile_persp_avx512(
+    shared: &Shared,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
+    tile_persp_body::<V8>(shared, rays, r, t0, t1, sink)
+}
+
+#[inline(always)]
+fn tile_persp_body<W: Wide>(
+    shared: &Shared,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
+    let eye = rays.eye().to_array().map(W::splat);
+    let at_eye = &shared.eye[0];
+    let (t0w, t1w) = (W::splat(t0), W::splat(t1));
+    let mut res = Resolved::new();
+    let mut rgba = [[0u8; 4]; MAX_LANES];
+    let mut count = PlainCount::default();
+    for row in r.r0..=r.r1 {
+        let v = rays.row_v(row);
+        let mut col = r.c0;
+        while col <= r.c1 {
+            let n = (r.c1 - col + 1).min(W::N as u32) as usize;
+            let fi = sink.index(row, col);
+            col += n as u32;
+            let ch = rays.chunk::<W>(v, col - n as u32, n);
+            // The rays that pass through the bounds (`Ray::is_live`) and whose segment
+            // within `[t0, t1]` is not empty (`TileRender::open_segment`): `t0.max(tmin)`,
+            // `t1.min(tmax)` (neither is NaN).
+            let live = ch.tmin.le(ch.tmax) & W::from_bits((1u32 << n) - 1);
+            let s0 = W::select(ch.tmin.gt(t0w), ch.tmin, t0w);
+            let s1 = W::select(ch.tmax.lt(t1w), ch.tmax, t1w);
+            let open = live & s0.le(s1);
+            let open_bits = W::bits(open);
+            if open_bits == 0 {
+                sink.out.misses(fi, n);
+                continue;
+            }
+            count.rays += open_bits.count_ones() as u64;
+            let pv = PV {
+                x: eye[0],
+                y: eye[1],
+                z: eye[2],
+                s0,
+                s1,
+            };
+            let terms = along_any(shared.base, at_eye, &ch.d);
+            let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
+            let linear = W::bits(linear) & open_bits;
+            if linear != 0 {
+                (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
+            }
+            let rl = RayLanes {
+                d: ch.d,
+                tmin: ch.tmin,
+                entry: ch.entry,
+            };
+            let nl = finish(shared, &pv, &rl, hit & open, t, &mut res);
+            if res.hit != 0 {
+                let albedo = match shared.paint {
+                    None => shared.albedo.map(W::splat),
+                    Some(_) => res.albedo.each_ref().map(W::from_lanes),
+                };
+                shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
+            }
+            for k in 0..n {
+                if res.hit >> k & 1 == 1 {
+                    let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                    sink.out.hit(fi + k, res.t[k] as f32, nk, rgba[k]);
+                    count.hits += 1;
+                } else {
+                    sink.out.misses(fi + k, 1);
+                }
+            }
+        }
+    }
+    count
 }

@@ -56,13 +56,15 @@ mod wide;
 mod width;
 
 #[cfg(target_arch = "x86_64")]
+pub(crate) use closed::plain_tile_persp;
+#[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use hits::ShadeQueue;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared, TermColors};
 #[cfg(target_arch = "x86_64")]
-pub(crate) use raygen::perspective_rays;
+pub(crate) use raygen::{perspective_rays, PerspRays};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use search::PacketSearch;
 #[cfg(target_arch = "x86_64")]

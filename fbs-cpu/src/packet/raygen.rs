@@ -3,7 +3,7 @@
 //! [`fbs_core::camera::clip`]) with the same operations, the same rays bit for bit: the
 //! directions and the slab parameters lane by lane, the clip's comparisons per ray.
 
-use fbs_core::{Aabb, PerspectiveFrame, Ray, RayGen};
+use fbs_core::{PerspectiveFrame, Ray, RayGen};
 use glam::DVec3;
 
 use super::lanes::MAX_LANES;
@@ -16,116 +16,191 @@ use crate::plan::Rect;
 /// The rays of the pixels of `r`, row-major, into `pix` (cleared first), for the perspective
 /// camera of `rays`; false (nothing written) for the orthographic camera.
 pub(crate) fn perspective_rays(simd: Simd, rays: &RayGen, r: &Rect, pix: &mut Vec<Ray>) -> bool {
-    let Some(f) = rays.perspective_frame() else {
+    let Some(c) = PerspRays::new(rays) else {
         return false;
     };
     pix.clear();
-    let (w, h, b) = (rays.width() as f64, rays.height() as f64, rays.bounds());
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
         match simd.kind() {
-            Kind::Avx512 => rays_avx512(&f, w, h, &b, r, pix),
-            Kind::Avx2 => rays_avx2(&f, w, h, &b, r, pix),
+            Kind::Avx512 => rays_avx512(&c, r, pix),
+            Kind::Avx2 => rays_avx2(&c, r, pix),
         }
     }
     true
 }
 
 #[target_feature(enable = "avx2")]
-fn rays_avx2(f: &PerspectiveFrame, w: f64, h: f64, b: &Aabb, r: &Rect, pix: &mut Vec<Ray>) {
-    rays_body::<V4>(f, w, h, b, r, pix)
+fn rays_avx2(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
+    rays_body::<V4>(c, r, pix)
 }
 
 #[target_feature(enable = "avx512f,avx2")]
-fn rays_avx512(f: &PerspectiveFrame, w: f64, h: f64, b: &Aabb, r: &Rect, pix: &mut Vec<Ray>) {
-    rays_body::<V8>(f, w, h, b, r, pix)
+fn rays_avx512(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
+    rays_body::<V8>(c, r, pix)
+}
+
+/// What the rays of a perspective frame's pixels are made from ([`RayGen::ray`]): the camera's
+/// frame, the image size, and per axis the bounds' slab from the eye and where the eye lies
+/// against it (`clip`'s tests).
+#[derive(Clone, Copy)]
+pub(crate) struct PerspRays {
+    f: PerspectiveFrame,
+    w: f64,
+    h: f64,
+    below: [f64; 3],
+    above: [f64; 3],
+    outside: [bool; 3],
+    on_face: [bool; 3],
+}
+
+/// The rays of up to a packet's width of consecutive pixels of a row, as lanes: the unit
+/// directions, the entry and exit parameters of the bounds and the entry face's outward
+/// normal ([`Ray`]'s fields but the origin, the eye).
+#[derive(Clone, Copy)]
+pub(super) struct RayChunk<W> {
+    pub(super) d: [W; 3],
+    pub(super) tmin: W,
+    pub(super) tmax: W,
+    pub(super) entry: [W; 3],
+}
+
+impl PerspRays {
+    /// For the perspective camera of `rays`; `None` for the orthographic camera.
+    pub(crate) fn new(rays: &RayGen) -> Option<Self> {
+        let f = rays.perspective_frame()?;
+        let b = rays.bounds();
+        let eye = f.eye.to_array();
+        let (lo, hi) = (b.min.to_array(), b.max.to_array());
+        Some(PerspRays {
+            f,
+            w: rays.width() as f64,
+            h: rays.height() as f64,
+            below: std::array::from_fn(|i| lo[i] - eye[i]),
+            above: std::array::from_fn(|i| hi[i] - eye[i]),
+            outside: std::array::from_fn(|i| eye[i] < lo[i] || eye[i] > hi[i]),
+            on_face: std::array::from_fn(|i| eye[i] == lo[i] || eye[i] == hi[i]),
+        })
+    }
+
+    /// The eye, every ray's origin.
+    #[inline(always)]
+    pub(crate) fn eye(&self) -> DVec3 {
+        self.f.eye
+    }
+
+    /// The image plane's `v` of pixel row `row` (`RayGen::ray_at(_, row + 0.5)`).
+    #[inline(always)]
+    pub(super) fn row_v(&self, row: u32) -> f64 {
+        let ny = 1.0 - 2.0 * (row as f64 + 0.5) / self.h;
+        ny * self.f.ty
+    }
+
+    /// The rays of the `n` pixels from column `col` of the row of `v` ([`Self::row_v`]), lane
+    /// by lane with [`RayGen::ray`]'s operations; lanes `n..` repeat the last column.
+    #[inline(always)]
+    pub(super) fn chunk<W: Wide>(&self, v: f64, col: u32, n: usize) -> RayChunk<W> {
+        let f = &self.f;
+        let (fwd, right, up) = (f.fwd.to_array(), f.right.to_array(), f.up.to_array());
+        let zero = W::splat(0.0);
+        let mut cs = [0.0; MAX_LANES];
+        for (k, c) in cs.iter_mut().enumerate() {
+            // The padded lanes repeat the last column.
+            *c = (col + k.min(n - 1) as u32) as f64 + 0.5;
+        }
+        // `RayGen::ray_at(col + 0.5, row + 0.5)`.
+        let nx = W::splat(-1.0) + W::splat(2.0) * W::from_lanes(&cs) / W::splat(self.w);
+        let u = nx * W::splat(f.tx);
+        let d: [W; 3] = std::array::from_fn(|i| {
+            W::splat(fwd[i]) + u * W::splat(right[i]) + W::splat(v) * W::splat(up[i])
+        });
+        // `fbs_core::unit(d).unwrap_or(fwd)`.
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
+        let d: [W; 3] = std::array::from_fn(|i| W::select(ok, d[i] / len, W::splat(fwd[i])));
+        // `clip` lane by lane: per axis the slab's entry and exit, the latest entry (and
+        // its face) and the earliest exit. A lane with a zero direction component, or a
+        // zero or NaN slab parameter, takes `clip`'s own comparisons instead ([`clip_lane`]):
+        // there its ties (the eye on a face), its ±0 and its NaN rules decide.
+        let mut e0s = [zero; 3];
+        let mut e1s = [zero; 3];
+        let mut tmin = zero;
+        let mut tmax = W::splat(f64::INFINITY);
+        let mut entry = [d[0].neg(), d[1].neg(), d[2].neg()];
+        let mut odd = zero.lt(zero);
+        for i in 0..3 {
+            let inv = W::splat(1.0) / d[i];
+            let pos = inv.gt(zero);
+            let (a, c) = (W::splat(self.below[i]) * inv, W::splat(self.above[i]) * inv);
+            let (e0, e1) = (W::select(pos, a, c), W::select(pos, c, a));
+            odd = odd | d[i].eq(zero) | e0.eq(zero) | e1.eq(zero) | e0.ne(e0) | e1.ne(e1);
+            let later = e0.gt(tmin);
+            tmin = W::select(later, e0, tmin);
+            let face = W::select(d[i].gt(zero), W::splat(-1.0), W::splat(1.0));
+            for (j, e) in entry.iter_mut().enumerate() {
+                *e = W::select(later, if j == i { face } else { zero }, *e);
+            }
+            tmax = W::select(e1.lt(tmax), e1, tmax);
+            (e0s[i], e1s[i]) = (e0, e1);
+        }
+        let odd = W::bits(odd) & ((1u32 << n) - 1);
+        let mut out = RayChunk {
+            d,
+            tmin,
+            tmax,
+            entry,
+        };
+        if odd != 0 {
+            self.clip_odd(&mut out, odd, &e0s, &e1s);
+        }
+        out
+    }
+
+    /// The lanes of `odd` (bits) of `c` clipped by [`clip_lane`] from their slab parameters.
+    #[inline(always)]
+    fn clip_odd<W: Wide>(&self, c: &mut RayChunk<W>, odd: u32, e0s: &[W; 3], e1s: &[W; 3]) {
+        let dl = c.d.map(|x| x.to_lanes());
+        let (e0l, e1l) = (e0s.map(|x| x.to_lanes()), e1s.map(|x| x.to_lanes()));
+        let (mut tmin, mut tmax) = (c.tmin.to_lanes(), c.tmax.to_lanes());
+        let mut entry = c.entry.map(|x| x.to_lanes());
+        for k in 0..W::N {
+            if odd >> k & 1 == 0 {
+                continue;
+            }
+            let da = [dl[0][k], dl[1][k], dl[2][k]];
+            let e0 = [e0l[0][k], e0l[1][k], e0l[2][k]];
+            let e1 = [e1l[0][k], e1l[1][k], e1l[2][k]];
+            let ray = clip_lane(self.f.eye, da, e0, e1, &self.outside, &self.on_face);
+            (tmin[k], tmax[k]) = (ray.tmin, ray.tmax);
+            for j in 0..3 {
+                entry[j][k] = ray.entry_normal[j];
+            }
+        }
+        c.tmin = W::from_lanes(&tmin);
+        c.tmax = W::from_lanes(&tmax);
+        c.entry = entry.each_ref().map(W::from_lanes);
+    }
 }
 
 #[inline(always)]
-fn rays_body<W: Wide>(
-    f: &PerspectiveFrame,
-    w: f64,
-    h: f64,
-    b: &Aabb,
-    r: &Rect,
-    pix: &mut Vec<Ray>,
-) {
-    let (eye, fwd) = (f.eye.to_array(), f.fwd.to_array());
-    let (right, up) = (f.right.to_array(), f.up.to_array());
-    let (lo, hi) = (b.min.to_array(), b.max.to_array());
-    // Per axis, the slab's ends from the eye, and where the eye lies (`clip`'s tests).
-    let below: [f64; 3] = std::array::from_fn(|i| lo[i] - eye[i]);
-    let above: [f64; 3] = std::array::from_fn(|i| hi[i] - eye[i]);
-    let outside: [bool; 3] = std::array::from_fn(|i| eye[i] < lo[i] || eye[i] > hi[i]);
-    let on_face: [bool; 3] = std::array::from_fn(|i| eye[i] == lo[i] || eye[i] == hi[i]);
-    let zero = W::splat(0.0);
+fn rays_body<W: Wide>(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
     for row in r.r0..=r.r1 {
-        // `RayGen::ray_at(col + 0.5, row + 0.5)`.
-        let ny = 1.0 - 2.0 * (row as f64 + 0.5) / h;
-        let v = ny * f.ty;
+        let v = c.row_v(row);
         let mut col = r.c0;
         while col <= r.c1 {
             let n = (r.c1 - col + 1).min(W::N as u32) as usize;
-            let mut cs = [0.0; MAX_LANES];
-            for (k, c) in cs.iter_mut().enumerate() {
-                // The padded lanes repeat the last column.
-                *c = (col + k.min(n - 1) as u32) as f64 + 0.5;
-            }
-            let nx = W::splat(-1.0) + W::splat(2.0) * W::from_lanes(&cs) / W::splat(w);
-            let u = nx * W::splat(f.tx);
-            let d: [W; 3] = std::array::from_fn(|i| {
-                W::splat(fwd[i]) + u * W::splat(right[i]) + W::splat(v) * W::splat(up[i])
-            });
-            // `fbs_core::unit(d).unwrap_or(fwd)`.
-            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
-            let d: [W; 3] = std::array::from_fn(|i| W::select(ok, d[i] / len, W::splat(fwd[i])));
-            // `clip` lane by lane: per axis the slab's entry and exit, the latest entry (and
-            // its face) and the earliest exit. A lane with a zero direction component, or a
-            // zero or NaN slab parameter, takes `clip`'s own comparisons instead ([`clip_lane`]):
-            // there its ties (the eye on a face), its ±0 and its NaN rules decide.
-            let mut t0 = [[0.0; MAX_LANES]; 3];
-            let mut t1 = [[0.0; MAX_LANES]; 3];
-            let mut tmin = zero;
-            let mut tmax = W::splat(f64::INFINITY);
-            let mut entry = [d[0].neg(), d[1].neg(), d[2].neg()];
-            let mut odd = zero.lt(zero);
-            for i in 0..3 {
-                let inv = W::splat(1.0) / d[i];
-                let pos = inv.gt(zero);
-                let (a, c) = (W::splat(below[i]) * inv, W::splat(above[i]) * inv);
-                let (e0, e1) = (W::select(pos, a, c), W::select(pos, c, a));
-                odd = odd | d[i].eq(zero) | e0.eq(zero) | e1.eq(zero) | e0.ne(e0) | e1.ne(e1);
-                let later = e0.gt(tmin);
-                tmin = W::select(later, e0, tmin);
-                let face = W::select(d[i].gt(zero), W::splat(-1.0), W::splat(1.0));
-                for (j, e) in entry.iter_mut().enumerate() {
-                    *e = W::select(later, if j == i { face } else { zero }, *e);
-                }
-                tmax = W::select(e1.lt(tmax), e1, tmax);
-                t0[i] = e0.to_lanes();
-                t1[i] = e1.to_lanes();
-            }
-            let odd = W::bits(odd);
-            let dl = d.map(|x| x.to_lanes());
-            let (tmin, tmax) = (tmin.to_lanes(), tmax.to_lanes());
-            let entry = entry.map(|x| x.to_lanes());
+            let ch = c.chunk::<W>(v, col, n);
+            let dl = ch.d.map(|x| x.to_lanes());
+            let (tmin, tmax) = (ch.tmin.to_lanes(), ch.tmax.to_lanes());
+            let entry = ch.entry.map(|x| x.to_lanes());
             for k in 0..n {
-                let da = [dl[0][k], dl[1][k], dl[2][k]];
-                let ray = if odd >> k & 1 == 1 {
-                    let e0 = [t0[0][k], t0[1][k], t0[2][k]];
-                    let e1 = [t1[0][k], t1[1][k], t1[2][k]];
-                    clip_lane(f.eye, da, e0, e1, &outside, &on_face)
-                } else {
-                    Ray {
-                        origin: f.eye,
-                        dir: DVec3::from_array(da),
-                        tmin: tmin[k],
-                        tmax: tmax[k],
-                        entry_normal: DVec3::new(entry[0][k], entry[1][k], entry[2][k]),
-                    }
-                };
-                pix.push(ray);
+                pix.push(Ray {
+                    origin: c.f.eye,
+                    dir: DVec3::new(dl[0][k], dl[1][k], dl[2][k]),
+                    tmin: tmin[k],
+                    tmax: tmax[k],
+                    entry_normal: DVec3::new(entry[0][k], entry[1][k], entry[2][k]),
+                });
             }
             col += n as u32;
         }
@@ -177,7 +252,7 @@ fn clip_lane(
 mod tests {
     use super::*;
     use crate::Packets;
-    use fbs_core::Camera;
+    use fbs_core::{Aabb, Camera};
 
     /// The packets' rays are [`RayGen::ray`]'s, field for field, for cameras outside, inside
     /// and on the face of the bounds, over rectangles of every width (padded lanes) at every

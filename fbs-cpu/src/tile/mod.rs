@@ -86,6 +86,16 @@ pub(crate) fn render_tile<B: QuadricBound>(
             }
         }
     }
+    // F one object's base quadric from there on: the tile in closed form, its rays made where
+    // they are solved.
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(simd), false) = (simd, rays.is_orthographic()) {
+        if let Some(work) = plain::persp_plain_tile::<B>(
+            scene, negated, rays, eps, tile, t0, scratch, sink, simd, counters,
+        ) {
+            return work;
+        }
+    }
     let mut pix = std::mem::take(&mut scratch.pix);
     // An orthographic tile's rays from its rows and columns, built where needed; the others'
     // rays stored.
