@@ -224,3 +224,202 @@ pub(crate) fn persp_plain_tile<B: QuadricBound>(
         hits: c.hits,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CpuCaster, Packets};
+    use fbs_core::bound::TaylorMethod;
+    use fbs_core::glam::{DMat3, DVec3};
+    use fbs_core::{
+        affine_from_srt, Aabb, Camera, Csg, FreeForm, Object, Quadric, RayCaster, Scene, View,
+    };
+
+    fn object(q: Quadric) -> Object {
+        Object::new(FreeForm::new(q))
+    }
+
+    /// The scenes: one quadric of every kind (an ellipsoid turned and moved, a hyperboloid of
+    /// one sheet, a cylinder, a cone, a plane: F linear along every ray), and programs of
+    /// several objects whose tiles reduce to one unperturbed object (a ball with a hole
+    /// bored through it, the hole's wall a difference's subtrahend; two balls apart; a
+    /// perturbed object beside a plain one), all inside explicit bounds that cut the surfaces.
+    fn scenes() -> Vec<Scene> {
+        let m = affine_from_srt(
+            DVec3::ONE,
+            DVec3::new(30.0, -20.0, 10.0),
+            DVec3::new(0.1, -0.05, 0.0),
+        );
+        let hyperboloid = Quadric::from_matrix(
+            DMat3::from_diagonal(DVec3::new(-1.0, -1.0, 1.0)),
+            DVec3::ZERO,
+            0.09,
+        );
+        let cone = Quadric::from_matrix(
+            DMat3::from_diagonal(DVec3::new(-1.0, 0.25, -1.0)),
+            DVec3::ZERO,
+            0.0,
+        )
+        .transformed(&m);
+        let ball = Quadric::sphere(DVec3::ZERO, 0.75);
+        let hole = Quadric::cylinder(DVec3::ZERO, DVec3::new(0.3, 0.2, 1.0), 0.25).unwrap();
+        let mut bumped = object(Quadric::sphere(DVec3::new(0.45, 0.0, 0.0), 0.4));
+        bumped.form.perturbations.push(fbs_core::Perturbation {
+            quadric: Quadric::sphere(DVec3::new(0.6, 0.3, 0.3), 0.15),
+            form_factor: -2000.0,
+        });
+        let mut out = vec![
+            Scene::new(
+                "ellipsoid",
+                vec![object(
+                    Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.8, 0.5, 0.35)).transformed(&m),
+                )],
+            ),
+            Scene::new("hyperboloid", vec![object(hyperboloid)]),
+            Scene::new(
+                "cylinder",
+                vec![object(
+                    Quadric::cylinder(DVec3::ZERO, DVec3::new(1.0, 0.4, 0.2), 0.3).unwrap(),
+                )],
+            ),
+            Scene::new("cone", vec![object(cone)]),
+            Scene::new(
+                "plane",
+                vec![object(
+                    Quadric::plane(DVec3::new(0.2, 1.0, 0.1), 0.1).unwrap(),
+                )],
+            ),
+        ];
+        let mut holed = Scene::new("ball with a hole", vec![object(ball), object(hole)]);
+        holed.combine = Some(Csg::Difference(
+            Box::new(Csg::Object(0)),
+            Box::new(Csg::Object(1)),
+        ));
+        out.push(holed);
+        out.push(Scene::new(
+            "two balls",
+            vec![
+                object(Quadric::sphere(DVec3::new(-0.5, 0.1, 0.0), 0.35)),
+                object(Quadric::sphere(DVec3::new(0.5, -0.1, -0.2), 0.4)),
+            ],
+        ));
+        out.push(Scene::new(
+            "plain and perturbed",
+            vec![
+                object(Quadric::sphere(DVec3::new(-0.45, 0.0, 0.0), 0.4)),
+                bumped,
+            ],
+        ));
+        for s in &mut out {
+            s.bounds = Some(Aabb {
+                min: DVec3::new(-0.9, -0.8, -0.85),
+                max: DVec3::new(0.95, 1.0, 1.0),
+            });
+        }
+        out
+    }
+
+    /// The cameras: outside the bounds, inside them, on their face z = 1, and looking along
+    /// the x axis (directions with zero components: the rays' clip lane by lane).
+    fn cameras() -> [Camera; 4] {
+        [
+            Camera::perspective(DVec3::new(0.4, 0.7, 3.0), DVec3::ZERO, DVec3::Y, 40.0),
+            Camera::perspective(DVec3::new(0.1, 0.2, 0.5), DVec3::ZERO, DVec3::Y, 100.0),
+            Camera::perspective(DVec3::new(0.0, 0.0, 1.0), DVec3::ZERO, DVec3::Y, 60.0),
+            Camera::perspective(DVec3::new(3.0, 0.0, 0.0), DVec3::ZERO, DVec3::Y, 30.0),
+        ]
+    }
+
+    /// The tiles of a frame that the perspective closed form takes ([`persp_plain_tile`]'s
+    /// conditions, after the tile's depth slabs): one-object tiles and reduced ones.
+    fn plain_tiles(flat: &FlatScene, rays: &RayGen) -> (usize, usize) {
+        let negated = flat
+            .program
+            .contains(&Op::Diff)
+            .then(|| crate::enclose::prune::negated(flat));
+        let (tiles, _, _) = crate::plan::plan::<TaylorMethod>(flat, rays);
+        let mut scratch = Scratch::new(flat);
+        let (mut one, mut reduced) = (0, 0);
+        for tile in &tiles {
+            let mut c = Counters::default();
+            let Some(t0) =
+                super::super::slabs::front::<TaylorMethod>(flat, rays, tile, &mut scratch, &mut c)
+            else {
+                continue;
+            };
+            match flat.program[..] {
+                [Op::Push(_)] => one += tile.active.is_empty() as usize,
+                _ if tile.rect.cols() * tile.rect.rows() > 1 => {
+                    let Some(cell) = cell_of(rays, &tile.rect, t0, tile.t1) else {
+                        continue;
+                    };
+                    let neg = negated.as_ref();
+                    if reduce::<TaylorMethod>(flat, neg, tile, &cell, &mut scratch).is_some() {
+                        reduced += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+        (one, reduced)
+    }
+
+    fn render(flat: &FlatScene, view: &View, packets: Packets) -> fbs_core::Frame {
+        let mut c = CpuCaster::new(Some(2)).unwrap();
+        assert_eq!(c.set_packets(packets), packets);
+        c.render(flat, view).unwrap()
+    }
+
+    /// Perspective tiles solved whole in closed form ([`persp_plain_tile`]) give the frames of
+    /// the general path (the cell recursion on the same tiles, scalar: the packets' lanes do
+    /// its operations): depth, normals and colours bit for bit, and the same counters, for
+    /// quadrics of every kind and programs that reduce to one object, under cameras outside,
+    /// inside and on the bounds, at every packet width this CPU runs; the closed form takes
+    /// many tiles of each kind (one-object and reduced) in these frames.
+    #[test]
+    fn perspective_closed_form_tiles_are_the_general_path() {
+        let widths: Vec<Packets> = [Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter(|&w| w <= Packets::best())
+            .collect();
+        if widths.is_empty() {
+            eprintln!("NOTE: no packets on this CPU: the perspective closed form is not run");
+            return;
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut one, mut reduced) = (0, 0);
+        for scene in scenes() {
+            let flat = FlatScene::lower(&scene).unwrap();
+            for (k, cam) in cameras().iter().enumerate() {
+                let view = View {
+                    camera: *cam,
+                    ..View::new(96, 80)
+                };
+                let rays = RayGen::new(cam, 96, 80, flat.bounds).unwrap();
+                let (o, r) = plain_tiles(&flat, &rays);
+                (one, reduced) = (one + o, reduced + r);
+                let b = render(&flat, &view, Packets::Off);
+                for &w in &widths {
+                    let a = render(&flat, &view, w);
+                    let name = format!("{} camera {k} {w:?}", scene.name);
+                    assert_eq!(bits(&a.depth), bits(&b.depth), "{name}: depth");
+                    let n = |f: &fbs_core::Frame| {
+                        bits(&f.normals.iter().flatten().copied().collect::<Vec<_>>())
+                    };
+                    assert_eq!(n(&a), n(&b), "{name}: normals");
+                    assert_eq!(a.rgba, b.rgba, "{name}: colours");
+                    assert_eq!(a.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
+                    assert_eq!(
+                        a.stats.terms_evaluated, b.stats.terms_evaluated,
+                        "{name}: terms"
+                    );
+                    assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{name}: hits");
+                }
+            }
+        }
+        assert!(
+            one >= 50 && reduced >= 20,
+            "closed-form tiles: {one} of one object, {reduced} reduced"
+        );
+    }
+}
