@@ -201,19 +201,22 @@ fn tile_persp_body<W: Wide>(
             if linear != 0 {
                 (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
             }
+            let hit = hit & open;
+            if W::bits(hit) == 0 {
+                sink.out.misses(fi, n);
+                continue;
+            }
             let rl = RayLanes {
                 d: ch.d,
                 tmin: ch.tmin,
                 entry: ch.entry,
             };
-            let nl = finish(shared, &pv, &rl, hit & open, t, &mut res);
-            if res.hit != 0 {
-                let albedo = match shared.paint {
-                    None => shared.albedo.map(W::splat),
-                    Some(_) => res.albedo.each_ref().map(W::from_lanes),
-                };
-                shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
-            }
+            let nl = finish(shared, &pv, &rl, hit, t, &mut res);
+            let albedo = match shared.paint {
+                None => shared.albedo.map(W::splat),
+                Some(_) => res.albedo.each_ref().map(W::from_lanes),
+            };
+            shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
             for k in 0..n {
                 if res.hit >> k & 1 == 1 {
                     let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];

@@ -7,7 +7,7 @@
 //! most of those tiles empty, and give the others the depth where their cells start.
 
 use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
-use fbs_core::{Aabb, FlatScene, RayGen, TileFrustum};
+use fbs_core::{Aabb, FlatScene, Op, RayGen, TileFrustum};
 
 use super::state::Scratch;
 use crate::enclose::prune;
@@ -47,10 +47,16 @@ pub(super) fn front<B: QuadricBound>(
     sc.levels[1].clear();
     sc.levels[1].extend_from_slice(&tile.active);
     let r = &tile.rect;
+    // A one-object program's slabs enclose that object alone from the start (the same
+    // intervals and counts as the program's enclosure: `enclose_one`).
+    let only = match scene.program[..] {
+        [Op::Push(o)] => Some((o, false)),
+        _ => None,
+    };
     let mut s = Slabs {
         scene,
         rays,
-        frustum: rays.tile_frustum(r.c0, r.c1, r.r0, r.r1),
+        frustum: Frustum::new(rays.tile_frustum(r.c0, r.c1, r.r0, r.r1)),
         bounds: rays.bounds(),
         side: r.cols().max(r.rows()) as f64,
         finest: if tile.active.is_empty() && scene.program.len() == 1 {
@@ -61,14 +67,81 @@ pub(super) fn front<B: QuadricBound>(
         sc,
         counters,
     };
-    s.first_open::<B>(tile.t0, tile.t1, 1, None)
+    s.first_open::<B>(tile.t0, tile.t1, 1, only)
+}
+
+/// A tile's rays for the boxes of its slabs: [`TileFrustum::cell`]'s boxes, the same bits,
+/// from the corner directions' least and largest component per axis. For `s >= 0`,
+/// `eye + s·d` (each operation rounded) does not decrease as `d` grows, so its least value
+/// over the four corners is the one at their least component (and the largest at the
+/// largest): six products and sums per box instead of twenty-four and their comparisons.
+#[derive(Clone, Copy)]
+enum Frustum {
+    Persp {
+        eye: [f64; 3],
+        /// Per axis the least and the largest component of the corners' directions.
+        lo: [f64; 3],
+        hi: [f64; 3],
+        dmin: f64,
+        dmax: f64,
+    },
+    Other(TileFrustum),
+}
+
+impl Frustum {
+    fn new(f: TileFrustum) -> Self {
+        match f {
+            TileFrustum::Persp {
+                eye,
+                corners,
+                dmin,
+                dmax,
+            } => {
+                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for d in &corners {
+                    for i in 0..3 {
+                        lo[i] = lo[i].min(d[i]);
+                        hi[i] = hi[i].max(d[i]);
+                    }
+                }
+                Frustum::Persp {
+                    eye,
+                    lo,
+                    hi,
+                    dmin,
+                    dmax,
+                }
+            }
+            f => Frustum::Other(f),
+        }
+    }
+
+    /// [`TileFrustum::cell`] over `[t0, t1]` (`0 <= t0 <= t1`).
+    #[inline]
+    fn cell(&self, t0: f64, t1: f64) -> Cell {
+        match self {
+            Frustum::Persp {
+                eye,
+                lo,
+                hi,
+                dmin,
+                dmax,
+            } => {
+                let (s0, s1) = (t0 / dmax, t1 / dmin);
+                let min = std::array::from_fn(|i| (eye[i] + s0 * lo[i]).min(eye[i] + s1 * lo[i]));
+                let max = std::array::from_fn(|i| (eye[i] + s0 * hi[i]).max(eye[i] + s1 * hi[i]));
+                Cell::from_corners(min.into(), max.into())
+            }
+            Frustum::Other(f) => f.cell(t0, t1),
+        }
+    }
 }
 
 struct Slabs<'a, 's> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
     /// The tile's rays ([`crate::plan::cell_of`]'s boxes).
-    frustum: TileFrustum,
+    frustum: Frustum,
     bounds: Aabb,
     /// The tile's longer side in pixels.
     side: f64,
@@ -169,6 +242,40 @@ mod tests {
     use fbs_core::bound::TaylorMethod;
     use fbs_core::glam::DVec3;
     use fbs_core::Camera;
+
+    /// [`Frustum::cell`] is [`TileFrustum::cell`] bit for bit: rectangles of every size all
+    /// over the image (corner directions of either sign on each axis), depth ranges from the
+    /// eye on, under cameras looking along an axis and obliquely.
+    #[test]
+    fn slab_boxes_are_the_frustum_boxes() {
+        let bits = |c: &Cell| {
+            let v = [c.center.to_array(), c.half.to_array()];
+            v.concat().into_iter().map(f64::to_bits).collect::<Vec<_>>()
+        };
+        let mut g = fbs_core::builtin::SplitMix64(7);
+        for (eye, fov) in [
+            (DVec3::new(0.0, 0.0, 3.0), 38.0),
+            (DVec3::new(1.2, -0.7, 1.9), 75.0),
+            (DVec3::new(3.0, 0.0, 0.0), 30.0),
+        ] {
+            let camera = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&camera, 200, 150, None).unwrap();
+            for _ in 0..400 {
+                let mut pick = |n: u32| (g.next_u64() % n as u64) as u32;
+                let (c0, r0) = (pick(200), pick(150));
+                let (c1, r1) = (c0 + pick(200 - c0), r0 + pick(150 - r0));
+                let f = rays.tile_frustum(c0, c1, r0, r1);
+                let fast = Frustum::new(f);
+                let t0 = [0.0, 0.5, 2.9][pick(3) as usize] * (g.next_u64() % 1000) as f64 / 999.0;
+                let t1 = t0 + 4.0 * (g.next_u64() % 1000) as f64 / 999.0;
+                assert_eq!(
+                    bits(&fast.cell(t0, t1)),
+                    bits(&f.cell(t0, t1)),
+                    "{eye} ({c0}..{c1}, {r0}..{r1}) [{t0}, {t1}]"
+                );
+            }
+        }
+    }
 
     /// No ray of a tile meets the surface before [`front`]'s depth (the scene function sampled
     /// along every ray of the tile is negative before it), and none at all in a tile it
