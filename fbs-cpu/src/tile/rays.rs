@@ -3,19 +3,23 @@
 //! coordinates its cells are built from.
 
 use fbs_core::bound::Cell;
-use fbs_core::{Aabb, Ray, RayGen};
+use fbs_core::{Aabb, Ray, RayGen, TileFrustum};
 use glam::DVec3;
 
-use crate::plan::{Rect, TILE};
+use crate::plan::{clipped, Rect, TILE};
 
-/// The orthographic rays' x per column and y per row of a phase-2 tile (the values of
-/// [`RayGen::tile_cell`]'s corners), so that a cell of the tile is built from its corners
-/// without the camera's divisions.
+/// A phase-2 tile's ray coordinates, so that a cell of the tile is built from its corners
+/// without the camera's divisions: the orthographic rays' x per column and y per row (the
+/// values of [`RayGen::tile_cell`]'s corners), or the perspective camera's image-plane
+/// coordinates per column and row ([`PerspGrid`]).
 #[derive(Clone, Copy)]
-pub(super) struct Grid {
-    pub(super) xs: [f64; TILE as usize],
-    pub(super) ys: [f64; TILE as usize],
-    pub(super) bounds: Aabb,
+pub(super) enum Grid {
+    Ortho {
+        xs: [f64; TILE as usize],
+        ys: [f64; TILE as usize],
+        bounds: Aabb,
+    },
+    Persp(PerspGrid),
 }
 
 impl Grid {
@@ -23,23 +27,176 @@ impl Grid {
     /// over `[t0, t1]` clipped to the bounds, from the corners directly.
     #[inline]
     pub(super) fn cell(&self, tile: &Rect, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
+        let (xs, ys, b) = match self {
+            Grid::Ortho { xs, ys, bounds } => (xs, ys, bounds),
+            Grid::Persp(g) => return g.cell(tile, r, t0, t1),
+        };
         let (cx, ry) = ((r.c0 - tile.c0) as usize, (r.r0 - tile.r0) as usize);
         let (cx1, ry1) = ((r.c1 - tile.c0) as usize, (r.r1 - tile.r0) as usize);
-        let b = &self.bounds;
         let min = [
-            self.xs[cx].max(b.min[0]),
-            self.ys[ry1].max(b.min[1]),
+            xs[cx].max(b.min[0]),
+            ys[ry1].max(b.min[1]),
             (1.0 - t1).max(b.min[2]),
         ];
         let max = [
-            self.xs[cx1].min(b.max[0]),
-            self.ys[ry].min(b.max[1]),
+            xs[cx1].min(b.max[0]),
+            ys[ry].min(b.max[1]),
             (1.0 - t0).min(b.max[2]),
         ];
         if (0..3).all(|i| min[i] <= max[i]) {
             Some(Cell::from_corners(min.into(), max.into()))
         } else {
             None
+        }
+    }
+}
+
+/// A perspective tile's pixel centres on the image plane: `u` per column and `v` per row
+/// ([`RayGen::tile_frustum`]'s values), for [`crate::plan::cell_of`]'s boxes of its
+/// sub-rectangles, the same bits, without the camera's divisions and with
+/// [`Frustum::cell`]'s box.
+#[derive(Clone, Copy)]
+pub(super) struct PerspGrid {
+    us: [f64; TILE as usize],
+    vs: [f64; TILE as usize],
+    frame: fbs_core::PerspectiveFrame,
+    bounds: Aabb,
+}
+
+impl PerspGrid {
+    /// For a perspective tile of at most [`TILE`] rows and columns; `None` otherwise.
+    pub(super) fn new(rays: &RayGen, r: &Rect) -> Option<Grid> {
+        let frame = rays.perspective_frame()?;
+        if r.cols() > TILE || r.rows() > TILE {
+            return None;
+        }
+        let (w, h) = (rays.width() as f64, rays.height() as f64);
+        let mut g = PerspGrid {
+            us: [0.0; TILE as usize],
+            vs: [0.0; TILE as usize],
+            frame,
+            bounds: rays.bounds(),
+        };
+        for (k, c) in (r.c0..=r.c1).enumerate() {
+            g.us[k] = (-1.0 + (2.0 * c as f64 + 1.0) / w) * frame.tx;
+        }
+        for (k, row) in (r.r0..=r.r1).enumerate() {
+            g.vs[k] = (1.0 - (2.0 * row as f64 + 1.0) / h) * frame.ty;
+        }
+        Some(Grid::Persp(g))
+    }
+
+    /// The rays of the sub-rectangle `r` of the tile at (`c0`, `r0`):
+    /// [`RayGen::tile_frustum`] of `r`, from the columns' and rows' coordinates.
+    #[inline]
+    pub(super) fn frustum(&self, tile: &Rect, r: &Rect) -> Frustum {
+        let f = &self.frame;
+        let (u0, u1) = (
+            self.us[(r.c0 - tile.c0) as usize],
+            self.us[(r.c1 - tile.c0) as usize],
+        );
+        let (v0, v1) = (
+            self.vs[(r.r1 - tile.r0) as usize],
+            self.vs[(r.r0 - tile.r0) as usize],
+        );
+        let near = |a: f64, b: f64| {
+            if a <= 0.0 && b >= 0.0 {
+                0.0
+            } else {
+                a.abs().min(b.abs())
+            }
+        };
+        let far = |a: f64, b: f64| a.abs().max(b.abs());
+        let dmin = (1.0 + near(u0, u1).powi(2) + near(v0, v1).powi(2)).sqrt();
+        let dmax = (1.0 + far(u0, u1).powi(2) + far(v0, v1).powi(2)).sqrt();
+        let (fwd, right, up) = (f.fwd.to_array(), f.right.to_array(), f.up.to_array());
+        let corner = |u: f64, v: f64| -> [f64; 3] {
+            std::array::from_fn(|i| fwd[i] + u * right[i] + v * up[i])
+        };
+        let corners = [
+            corner(u0, v0),
+            corner(u1, v0),
+            corner(u0, v1),
+            corner(u1, v1),
+        ];
+        Frustum::persp(f.eye.to_array(), &corners, dmin, dmax)
+    }
+
+    /// [`crate::plan::cell_of`] for the sub-rectangle `r` of the tile.
+    #[inline]
+    pub(super) fn cell(&self, tile: &Rect, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
+        clipped(self.frustum(tile, r).cell(t0, t1), &self.bounds)
+    }
+}
+
+/// The rays through a rectangle of pixel centres, for the boxes holding their points over
+/// depth ranges: [`TileFrustum::cell`]'s boxes, the same bits, under the perspective camera
+/// from the corner directions' least and largest component per axis. For `s >= 0`,
+/// `eye + s·d` (each operation rounded) does not decrease as `d` grows, so its least value
+/// over the four corners is the one at their least component (and the largest at the
+/// largest): six products and sums per box instead of twenty-four and their comparisons.
+#[derive(Clone, Copy)]
+pub(super) enum Frustum {
+    Persp {
+        eye: [f64; 3],
+        /// Per axis the least and the largest component of the corners' directions.
+        lo: [f64; 3],
+        hi: [f64; 3],
+        dmin: f64,
+        dmax: f64,
+    },
+    Other(TileFrustum),
+}
+
+impl Frustum {
+    pub(super) fn new(f: TileFrustum) -> Self {
+        match f {
+            TileFrustum::Persp {
+                eye,
+                corners,
+                dmin,
+                dmax,
+            } => Frustum::persp(eye, &corners, dmin, dmax),
+            f => Frustum::Other(f),
+        }
+    }
+
+    /// [`TileFrustum::Persp`] of these fields.
+    #[inline]
+    fn persp(eye: [f64; 3], corners: &[[f64; 3]; 4], dmin: f64, dmax: f64) -> Self {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for d in corners {
+            for i in 0..3 {
+                lo[i] = lo[i].min(d[i]);
+                hi[i] = hi[i].max(d[i]);
+            }
+        }
+        Frustum::Persp {
+            eye,
+            lo,
+            hi,
+            dmin,
+            dmax,
+        }
+    }
+
+    /// [`TileFrustum::cell`] over `[t0, t1]` (`0 <= t0 <= t1`).
+    #[inline]
+    pub(super) fn cell(&self, t0: f64, t1: f64) -> Cell {
+        match self {
+            Frustum::Persp {
+                eye,
+                lo,
+                hi,
+                dmin,
+                dmax,
+            } => {
+                let (s0, s1) = (t0 / dmax, t1 / dmin);
+                let min = std::array::from_fn(|i| (eye[i] + s0 * lo[i]).min(eye[i] + s1 * lo[i]));
+                let max = std::array::from_fn(|i| (eye[i] + s0 * hi[i]).max(eye[i] + s1 * hi[i]));
+                Cell::from_corners(min.into(), max.into())
+            }
+            Frustum::Other(f) => f.cell(t0, t1),
         }
     }
 }
@@ -166,7 +323,7 @@ impl LazyRays {
             let k = (row - r.r0) as usize;
             (l.ys[k], l.zs[k], l.y_in[k]) = OrthoTile::row(rays, r, row);
         }
-        let grid = Grid {
+        let grid = Grid::Ortho {
             xs: t.xs,
             ys: l.ys,
             bounds: rays.bounds(),
@@ -217,20 +374,21 @@ pub(super) fn tile_rays_grid(
 ) -> (Option<Ray>, Option<Grid>) {
     pix.clear();
     if let Some(t) = OrthoTile::new(rays, r) {
-        let mut grid = (r.rows() <= TILE).then_some(Grid {
-            xs: t.xs,
-            ys: [0.0; TILE as usize],
-            bounds: rays.bounds(),
-        });
+        let mut ys = [0.0; TILE as usize];
         for row in r.r0..=r.r1 {
             let (y, z, y_in) = OrthoTile::row(rays, r, row);
-            if let Some(g) = &mut grid {
-                g.ys[(row - r.r0) as usize] = y;
+            if r.rows() <= TILE {
+                ys[(row - r.r0) as usize] = y;
             }
             for k in 0..t.cols {
                 pix.push(t.ray(k, y, z, y_in));
             }
         }
+        let grid = (r.rows() <= TILE).then_some(Grid::Ortho {
+            xs: t.xs,
+            ys,
+            bounds: rays.bounds(),
+        });
         return (is_minus_z(t.template.dir).then_some(t.template), grid);
     }
     // A perspective camera, or not a phase-1 tile: the general path.
@@ -239,7 +397,7 @@ pub(super) fn tile_rays_grid(
             pix.push(rays.ray(row, col));
         }
     }
-    (None, None)
+    (None, PerspGrid::new(rays, r))
 }
 
 /// A tile's rays: stored per pixel, or built where needed ([`LazyRays`]), with the pixels
@@ -319,8 +477,12 @@ mod tests {
                 let (template, grid) = tile_rays_grid(&rays, &r, &mut pix);
                 let (l, t2, g2) = LazyRays::new(&rays, &r).expect("an orthographic tile");
                 assert_eq!(template, t2);
-                let g = grid.unwrap();
-                assert_eq!((g.xs, g.ys), (g2.xs, g2.ys));
+                let (Some(Grid::Ortho { xs, ys, .. }), Grid::Ortho { xs: x2, ys: y2, .. }) =
+                    (grid, g2)
+                else {
+                    panic!("orthographic grids");
+                };
+                assert_eq!((xs, ys), (x2, y2));
                 for (i, p) in pix.iter().enumerate() {
                     let (k, c) = (i / r.cols() as usize, i % r.cols() as usize);
                     assert_eq!(*p, l.ray(k, c), "{r:?} pixel {i}");
@@ -330,6 +492,60 @@ mod tests {
             }
             assert!(dead > 0, "no ray misses the bounds at {w}x{h}");
         }
+    }
+
+    /// A perspective tile's grid gives [`crate::plan::cell_of`]'s boxes bit for bit (or none
+    /// where that is none) for sub-rectangles of every size of every tile, over depth ranges
+    /// from the eye on, under cameras in front, obliquely above, inside the bounds and along
+    /// an axis.
+    #[test]
+    fn perspective_grid_cells_are_the_plan_cells() {
+        use crate::plan::cell_of;
+        let bits = |c: &Option<Cell>| {
+            c.map(|c| [c.center.to_array(), c.half.to_array()].concat())
+                .map(|v| v.into_iter().map(f64::to_bits).collect::<Vec<_>>())
+        };
+        let mut g = SplitMix64(11);
+        let mut some = 0;
+        for (eye, fov) in [
+            (DVec3::new(0.0, 0.0, 3.0), 38.0),
+            (DVec3::new(1.2, 1.9, 1.4), 75.0),
+            (DVec3::new(0.1, 0.2, 0.5), 100.0),
+            (DVec3::new(3.0, 0.0, 0.0), 30.0),
+        ] {
+            let camera = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&camera, 100, 70, None).unwrap();
+            for (c0, r0) in [(0, 0), (48, 32), (84, 54), (96, 64)] {
+                let tile = Rect {
+                    c0,
+                    c1: (c0 + TILE - 1).min(99),
+                    r0,
+                    r1: (r0 + TILE - 1).min(69),
+                };
+                let grid = PerspGrid::new(&rays, &tile).expect("a perspective tile");
+                for _ in 0..300 {
+                    let mut pick = |n: u32| (g.next_u64() % n as u64) as u32;
+                    let a = tile.c0 + pick(tile.cols());
+                    let b = tile.r0 + pick(tile.rows());
+                    let r = Rect {
+                        c0: a,
+                        c1: a + pick(tile.c1 - a + 1),
+                        r0: b,
+                        r1: b + pick(tile.r1 - b + 1),
+                    };
+                    let t0 = 6.0 * (g.next_u64() % 1000) as f64 / 999.0;
+                    let t1 = t0 + 3.0 * (g.next_u64() % 1000) as f64 / 999.0;
+                    let want = cell_of(&rays, &r, t0, t1);
+                    some += want.is_some() as usize;
+                    assert_eq!(
+                        bits(&grid.cell(&tile, &r, t0, t1)),
+                        bits(&want),
+                        "{eye} {r:?} [{t0}, {t1}]"
+                    );
+                }
+            }
+        }
+        assert!(some > 1000, "{some} boxes in the bounds");
     }
 
     /// A row of [`PixBits`] is its pixels' bits, rows across the 64-bit words included.

@@ -7,8 +7,9 @@
 //! most of those tiles empty, and give the others the depth where their cells start.
 
 use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
-use fbs_core::{Aabb, FlatScene, Op, RayGen, TileFrustum};
+use fbs_core::{Aabb, FlatScene, Op, RayGen};
 
+use super::rays::Frustum;
 use super::state::Scratch;
 use crate::enclose::prune;
 use crate::plan::{clipped, Tile};
@@ -47,10 +48,10 @@ pub(super) fn front<B: QuadricBound>(
     sc.levels[1].clear();
     sc.levels[1].extend_from_slice(&tile.active);
     let r = &tile.rect;
-    // A one-object program's slabs enclose that object alone from the start (the same
+    // A one-object scene's slabs enclose that object alone from the start (the same
     // intervals and counts as the program's enclosure: `enclose_one`).
     let only = match scene.program[..] {
-        [Op::Push(o)] => Some((o, false)),
+        [Op::Push(o)] if scene.objects.len() == 1 => Some((o, false)),
         _ => None,
     };
     let mut s = Slabs {
@@ -68,73 +69,6 @@ pub(super) fn front<B: QuadricBound>(
         counters,
     };
     s.first_open::<B>(tile.t0, tile.t1, 1, only)
-}
-
-/// A tile's rays for the boxes of its slabs: [`TileFrustum::cell`]'s boxes, the same bits,
-/// from the corner directions' least and largest component per axis. For `s >= 0`,
-/// `eye + s·d` (each operation rounded) does not decrease as `d` grows, so its least value
-/// over the four corners is the one at their least component (and the largest at the
-/// largest): six products and sums per box instead of twenty-four and their comparisons.
-#[derive(Clone, Copy)]
-enum Frustum {
-    Persp {
-        eye: [f64; 3],
-        /// Per axis the least and the largest component of the corners' directions.
-        lo: [f64; 3],
-        hi: [f64; 3],
-        dmin: f64,
-        dmax: f64,
-    },
-    Other(TileFrustum),
-}
-
-impl Frustum {
-    fn new(f: TileFrustum) -> Self {
-        match f {
-            TileFrustum::Persp {
-                eye,
-                corners,
-                dmin,
-                dmax,
-            } => {
-                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                for d in &corners {
-                    for i in 0..3 {
-                        lo[i] = lo[i].min(d[i]);
-                        hi[i] = hi[i].max(d[i]);
-                    }
-                }
-                Frustum::Persp {
-                    eye,
-                    lo,
-                    hi,
-                    dmin,
-                    dmax,
-                }
-            }
-            f => Frustum::Other(f),
-        }
-    }
-
-    /// [`TileFrustum::cell`] over `[t0, t1]` (`0 <= t0 <= t1`).
-    #[inline]
-    fn cell(&self, t0: f64, t1: f64) -> Cell {
-        match self {
-            Frustum::Persp {
-                eye,
-                lo,
-                hi,
-                dmin,
-                dmax,
-            } => {
-                let (s0, s1) = (t0 / dmax, t1 / dmin);
-                let min = std::array::from_fn(|i| (eye[i] + s0 * lo[i]).min(eye[i] + s1 * lo[i]));
-                let max = std::array::from_fn(|i| (eye[i] + s0 * hi[i]).max(eye[i] + s1 * hi[i]));
-                Cell::from_corners(min.into(), max.into())
-            }
-            Frustum::Other(f) => f.cell(t0, t1),
-        }
-    }
 }
 
 struct Slabs<'a, 's> {
