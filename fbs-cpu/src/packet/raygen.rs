@@ -184,6 +184,7 @@ impl PerspRays {
 
 #[inline(always)]
 fn rays_body<W: Wide>(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
+    pix.reserve((r.cols() * r.rows()) as usize);
     for row in r.r0..=r.r1 {
         let v = c.row_v(row);
         let mut col = r.c0;
@@ -193,8 +194,10 @@ fn rays_body<W: Wide>(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
             let dl = ch.d.map(|x| x.to_lanes());
             let (tmin, tmax) = (ch.tmin.to_lanes(), ch.tmax.to_lanes());
             let entry = ch.entry.map(|x| x.to_lanes());
-            for k in 0..n {
-                pix.push(Ray {
+            // Written into the capacity reserved above: no capacity check per ray.
+            let spare = &mut pix.spare_capacity_mut()[..n];
+            for (k, slot) in spare.iter_mut().enumerate() {
+                slot.write(Ray {
                     origin: c.f.eye,
                     dir: DVec3::new(dl[0][k], dl[1][k], dl[2][k]),
                     tmin: tmin[k],
@@ -202,6 +205,8 @@ fn rays_body<W: Wide>(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
                     entry_normal: DVec3::new(entry[0][k], entry[1][k], entry[2][k]),
                 });
             }
+            // SAFETY: the n slots after the length were written just above.
+            unsafe { pix.set_len(pix.len() + n) };
             col += n as u32;
         }
     }
