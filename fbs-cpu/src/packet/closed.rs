@@ -85,6 +85,55 @@ pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, ou
     shade(shared.shader, &albedo, &nl, &mut out.rgba);
 }
 
+/// [`plain_body`] of the perspective camera's rays (`P = true`), the hits also shaded, each
+/// on its own ray's view ([`shade_per_ray`]: the colours of [`super::ShadeQueue`], lane for
+/// lane), into `out.rgba`.
+#[inline(always)]
+fn plain_shaded_body<W: Wide>(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    let pv = lanes::<W, true>(shared, p);
+    let rl = ray_lanes::<W, true>(shared, p);
+    let terms = along(shared.base, &pv, Some((&rl.d, &shared.eye[0])));
+    let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
+    let linear = W::bits(linear);
+    if linear != 0 {
+        (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
+    }
+    let nl = finish(shared, &pv, &rl, hit, t, out);
+    if out.hit == 0 {
+        return;
+    }
+    let albedo = match shared.paint {
+        None => shared.albedo.map(W::splat),
+        Some(_) => out.albedo.each_ref().map(W::from_lanes),
+    };
+    shade_per_ray(shared.shader, &albedo, &nl, &rl.d, &mut out.rgba);
+}
+
+/// The closed-form solve of a packet of the perspective camera's rays (no perturbation
+/// active, [`Shared::rays`] the tile's), its hits' colours included in `out.rgba`. The
+/// packet was made for `simd`.
+pub(crate) fn resolve_plain_persp(simd: Simd, shared: &Shared, p: &mut Packet, out: &mut Resolved) {
+    debug_assert!(p.n > 0 && shared.perts.is_empty() && shared.rays.is_some());
+    p.pad();
+    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
+    unsafe {
+        match simd.kind() {
+            Kind::Avx512 => plain_shaded_avx512(shared, p, out),
+            Kind::Avx2 => plain_shaded_avx2(shared, p, out),
+        }
+    }
+}
+
+#[target_feature(enable = "avx2")]
+fn plain_shaded_avx2(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    plain_shaded_body::<V4>(shared, p, out)
+}
+
+#[target_feature(enable = "avx512f,avx2")]
+fn plain_shaded_avx512(shared: &Shared, p: &Packet, out: &mut Resolved) {
+    plain_shaded_body::<V8>(shared, p, out)
+}
+
 #[target_feature(enable = "avx2")]
 pub(super) fn plain_avx2<const P: bool>(shared: &Shared, p: &Packet, out: &mut Resolved) {
     plain_body::<V4, P>(shared, p, out)

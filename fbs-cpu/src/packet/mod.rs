@@ -56,7 +56,7 @@ mod wide;
 mod width;
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use closed::plain_tile_persp;
+pub(crate) use closed::{plain_tile_persp, resolve_plain_persp};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]

@@ -74,6 +74,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             rays: Some(rays),
             eye: at_eye,
         };
+        if perts.is_empty() && search.is_none() {
+            self.plain_persp(&shared, r, t0, t1);
+            return;
+        }
         let mut p = [packet::Packet::new(simd, eye[2], t0, t1); 2];
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
@@ -115,5 +119,64 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         } else if p[0].n > 0 {
             self.flush(&shared, &mut p[0], &mut res[0], search);
         }
+    }
+
+    /// The closed-form cells of [`Self::packets_persp`] (`shared` without perturbations):
+    /// every pending ray of `r` over `[t0, t1]` in packets, their hits shaded in the packets
+    /// that solve them ([`packet::resolve_plain_persp`]) and written with their colours (the
+    /// colours of the shading queue, lane for lane).
+    fn plain_persp(&mut self, shared: &packet::Shared, r: &Rect, t0: f64, t1: f64) {
+        let sink = self.out.sink;
+        let rays = self.tile.stored;
+        let eye = rays[0].origin;
+        let mut p = packet::Packet::new(shared.simd, eye[2], t0, t1);
+        let mut res = packet::Resolved::new();
+        let w = self.tile.rect.cols();
+        for row in r.r0..=r.r1 {
+            let base = (row - self.tile.rect.r0) * w;
+            let frame_row = sink.index(row, 0);
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let i = base + (col - self.tile.rect.c0);
+                let ray = &rays[i as usize];
+                // `TileRender::open_segment`'s segment.
+                if t0.max(ray.tmin) > t1.min(ray.tmax) {
+                    continue;
+                }
+                if p.push(i, frame_row + col as usize, eye[0], eye[1]) {
+                    self.flush_plain_persp(shared, &mut p, &mut res);
+                }
+            }
+        }
+        if p.n > 0 {
+            self.flush_plain_persp(shared, &mut p, &mut res);
+        }
+    }
+
+    /// Solve a packet of [`Self::plain_persp`] and write its hits, colours included.
+    fn flush_plain_persp(
+        &mut self,
+        shared: &packet::Shared,
+        p: &mut packet::Packet,
+        res: &mut packet::Resolved,
+    ) {
+        packet::count(shared, p, &mut self.counters);
+        packet::resolve_plain_persp(shared.simd, shared, p, res);
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 0 {
+                continue;
+            }
+            let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+            self.out
+                .sink
+                .out
+                .hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+            self.open.bits.clear(p.idx[k] as usize);
+            self.open.count -= 1;
+            self.out.hits += 1;
+        }
+        p.n = 0;
     }
 }
