@@ -266,10 +266,10 @@ fn tile_persp_body<W: Wide>(
                 Some(_) => res.albedo.each_ref().map(W::from_lanes),
             };
             shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
-            for k in 0..n {
+            for (k, &c) in rgba.iter().enumerate().take(n) {
                 if res.hit >> k & 1 == 1 {
                     let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-                    sink.out.hit(fi + k, res.t[k] as f32, nk, rgba[k]);
+                    sink.out.hit(fi + k, res.t[k] as f32, nk, c);
                     count.hits += 1;
                 } else {
                     sink.out.misses(fi + k, 1);

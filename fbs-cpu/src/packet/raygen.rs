@@ -172,8 +172,8 @@ impl PerspRays {
             let e1 = [e1l[0][k], e1l[1][k], e1l[2][k]];
             let ray = clip_lane(self.f.eye, da, e0, e1, &self.outside, &self.on_face);
             (tmin[k], tmax[k]) = (ray.tmin, ray.tmax);
-            for j in 0..3 {
-                entry[j][k] = ray.entry_normal[j];
+            for (e, n) in entry.iter_mut().zip(ray.entry_normal.to_array()) {
+                e[k] = n;
             }
         }
         c.tmin = W::from_lanes(&tmin);

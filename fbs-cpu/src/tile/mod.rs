@@ -107,7 +107,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         // The perspective camera's rays in packets where the CPU runs them.
         #[cfg(target_arch = "x86_64")]
         None if simd.is_some_and(|s| packet::perspective_rays(s, rays, &r, &mut pix)) => {
-            (None, rays::PerspGrid::new(rays, &r), None)
+            (None, rays::PerspGrid::grid(rays, &r), None)
         }
         None => {
             let (template, grid) = tile_rays_grid(rays, &r, &mut pix);

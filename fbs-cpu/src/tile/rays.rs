@@ -64,8 +64,8 @@ pub(super) struct PerspGrid {
 }
 
 impl PerspGrid {
-    /// For a perspective tile of at most [`TILE`] rows and columns; `None` otherwise.
-    pub(super) fn new(rays: &RayGen, r: &Rect) -> Option<Grid> {
+    /// The grid of a perspective tile of at most [`TILE`] rows and columns; `None` otherwise.
+    pub(super) fn grid(rays: &RayGen, r: &Rect) -> Option<Grid> {
         let frame = rays.perspective_frame()?;
         if r.cols() > TILE || r.rows() > TILE {
             return None;
@@ -397,7 +397,7 @@ pub(super) fn tile_rays_grid(
             pix.push(rays.ray(row, col));
         }
     }
-    (None, PerspGrid::new(rays, r))
+    (None, PerspGrid::grid(rays, r))
 }
 
 /// A tile's rays: stored per pixel, or built where needed ([`LazyRays`]), with the pixels
@@ -522,7 +522,7 @@ mod tests {
                     r0,
                     r1: (r0 + TILE - 1).min(69),
                 };
-                let grid = PerspGrid::new(&rays, &tile).expect("a perspective tile");
+                let grid = PerspGrid::grid(&rays, &tile).expect("a perspective tile");
                 for _ in 0..300 {
                     let mut pick = |n: u32| (g.next_u64() % n as u64) as u32;
                     let a = tile.c0 + pick(tile.cols());
