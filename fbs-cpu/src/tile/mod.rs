@@ -86,6 +86,16 @@ pub(crate) fn render_tile<B: QuadricBound>(
             }
         }
     }
+    // F one object's base quadric from there on: the tile in closed form, its rays made where
+    // they are solved.
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(simd), false) = (simd, rays.is_orthographic()) {
+        if let Some(work) = plain::persp_plain_tile::<B>(
+            scene, negated, rays, eps, tile, t0, scratch, sink, simd, counters,
+        ) {
+            return work;
+        }
+    }
     let mut pix = std::mem::take(&mut scratch.pix);
     // An orthographic tile's rays from its rows and columns, built where needed; the others'
     // rays stored.
@@ -97,7 +107,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
         // The perspective camera's rays in packets where the CPU runs them.
         #[cfg(target_arch = "x86_64")]
         None if simd.is_some_and(|s| packet::perspective_rays(s, rays, &r, &mut pix)) => {
-            (None, None, None)
+            (None, rays::PerspGrid::grid(rays, &r), None)
         }
         None => {
             let (template, grid) = tile_rays_grid(rays, &r, &mut pix);

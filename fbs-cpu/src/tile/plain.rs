@@ -1,16 +1,17 @@
-//! A whole tile in closed form: a one-object scene's tile with no active perturbation under
-//! the orthographic camera, every ray's first root of the base quadric solved in packets
-//! straight from the pixel coordinates.
+//! A whole tile in closed form: a tile where F is one object's base quadric alone (a
+//! one-object scene's tile with no active perturbation, or a tile whose program reduces to
+//! one unperturbed object), every ray's first root of the base quadric solved in packets
+//! straight from the pixel coordinates, under either camera.
 
 use fbs_core::bound::{enclose_program, Cell, Counters, QuadricBound};
-use fbs_core::{FlatScene, RayGen};
+use fbs_core::{FlatScene, Op, RayGen};
 
 use super::rays::{is_minus_z, OrthoTile};
 use super::state::{Scratch, TileWork};
 use crate::enclose::{enclose_objects_keep, prune};
 use crate::frame::Output;
 use crate::packet::{self, Simd};
-use crate::plan::Tile;
+use crate::plan::{cell_of, Tile};
 
 /// A tile with no active perturbation of a one-object scene under the orthographic camera: F
 /// is the base quadric in the whole tile, so every ray is solved in closed form, in packets,
@@ -108,6 +109,26 @@ pub(crate) fn reduced_plain_tile<B: QuadricBound>(
     sink: &Output,
     simd: Simd,
 ) -> Option<TileWork> {
+    let (s, o, counters) = reduce::<B>(scene, negated, tile, cell, scratch)?;
+    let mut work = plain_tile(s, rays, eps, tile, sink, simd, o)?;
+    work.counters.cells += counters.cells;
+    work.counters.terms += counters.terms;
+    Some(work)
+}
+
+/// The one object, without an active perturbation, that a program of several objects
+/// reduces to over `cell` where the cell holds the surface, as the cell recursion's first
+/// cell finds it (`TileRender::cell`): the enclosure of every object with the tile's
+/// perturbations, the program's enclosure straddling zero, [`prune::single_operand`]; the
+/// scene to solve it in (`negated` for a difference's subtrahend), the object, and the
+/// enclosure's counters. `None` where the tile does not reduce so.
+fn reduce<'s, B: QuadricBound>(
+    scene: &'s FlatScene,
+    negated: Option<&'s FlatScene>,
+    tile: &Tile,
+    cell: &Cell,
+    scratch: &mut Scratch,
+) -> Option<(&'s FlatScene, u32, Counters)> {
     let mut counters = Counters::default();
     let sc = scratch;
     while sc.levels.len() < 2 {
@@ -135,9 +156,270 @@ pub(crate) fn reduced_plain_tile<B: QuadricBound>(
         None => None,
     };
     sc.levels[1] = child;
-    let (s, o) = target?;
-    let mut work = plain_tile(s, rays, eps, tile, sink, simd, o)?;
-    work.counters.cells += counters.cells;
-    work.counters.terms += counters.terms;
-    Some(work)
+    target.map(|(s, o)| (s, o, counters))
+}
+
+/// A perspective tile where F is one object's base quadric alone from depth `t0` (where the
+/// tile's depth slabs start, [`super::slabs::front`], their enclosures counted in
+/// `counters`) to the tile's end: a one-object scene's tile with no active perturbation, or a
+/// tile of several objects whose first cell (the tile's rays over `[t0, t1]`) reduces to one
+/// object without an active perturbation there (the rules of [`reduced_plain_tile`]). Every
+/// ray is made and solved in closed form in the packets' lanes
+/// ([`packet::plain_tile_persp`]), without storing the tile's rays: the same rays, segments,
+/// hits, misses, colours and counters as the cell recursion on the tile, whose first cell then
+/// solves every ray in closed form in packets (`TileRender::solve_exact`), the enclosure of
+/// that cell counted only where some ray of the tile meets `[t0, t1]` (the recursion's first
+/// test). `None` where the tile is not so (the caller goes the general way).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn persp_plain_tile<B: QuadricBound>(
+    scene: &FlatScene,
+    negated: Option<&FlatScene>,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    t0: f64,
+    scratch: &mut Scratch,
+    sink: &Output,
+    simd: Simd,
+    mut counters: Counters,
+) -> Option<TileWork> {
+    let pr = packet::PerspRays::new(rays)?;
+    let r = tile.rect;
+    let (s, o, first_cell) = match scene.program[..] {
+        [Op::Push(o)] if tile.active.is_empty() => (scene, o, Counters::default()),
+        [Op::Push(_)] => return None,
+        // A one-pixel tile's first cell goes to the 1D search (`TileRender::cell`).
+        _ if r.cols() * r.rows() <= 1 => return None,
+        _ => {
+            let cell = cell_of(rays, &r, t0, tile.t1)?;
+            reduce::<B>(scene, negated, tile, &cell, scratch)?
+        }
+    };
+    let obj = &s.objects[o as usize];
+    let at_eye = [packet::AtEye::new(&obj.base, pr.eye())];
+    let shared = packet::Shared {
+        base: &obj.base,
+        perts: &[],
+        albedo: obj.color.to_array(),
+        paint: packet::TermColors::of(s),
+        tmin: f64::NAN,
+        entry_normal: [f64::NAN; 3],
+        eps,
+        shader: &sink.shader,
+        simd,
+        split_root: false,
+        rays: None,
+        eye: &at_eye,
+    };
+    let c = packet::plain_tile_persp(simd, &shared, &pr, &r, t0, tile.t1, sink);
+    if c.rays > 0 {
+        counters.cells += first_cell.cells;
+        counters.terms += first_cell.terms;
+    }
+    // One cell and one term per ray solved (`packet::count`).
+    counters.cells += c.rays;
+    counters.terms += c.rays;
+    Some(TileWork {
+        counters,
+        hits: c.hits,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CpuCaster, Packets};
+    use fbs_core::bound::TaylorMethod;
+    use fbs_core::glam::{DMat3, DVec3};
+    use fbs_core::{
+        affine_from_srt, Aabb, Camera, Csg, FreeForm, Object, Quadric, RayCaster, Scene, View,
+    };
+
+    fn object(q: Quadric) -> Object {
+        Object::new(FreeForm::new(q))
+    }
+
+    /// The scenes: one quadric of every kind (an ellipsoid turned and moved, a hyperboloid of
+    /// one sheet, a cylinder, a cone, a plane: F linear along every ray), and programs of
+    /// several objects whose tiles reduce to one unperturbed object (a ball with a hole
+    /// bored through it, the hole's wall a difference's subtrahend; two balls apart; a
+    /// perturbed object beside a plain one), all inside explicit bounds that cut the surfaces.
+    fn scenes() -> Vec<Scene> {
+        let m = affine_from_srt(
+            DVec3::ONE,
+            DVec3::new(30.0, -20.0, 10.0),
+            DVec3::new(0.1, -0.05, 0.0),
+        );
+        let hyperboloid = Quadric::from_matrix(
+            DMat3::from_diagonal(DVec3::new(-1.0, -1.0, 1.0)),
+            DVec3::ZERO,
+            0.09,
+        );
+        let cone = Quadric::from_matrix(
+            DMat3::from_diagonal(DVec3::new(-1.0, 0.25, -1.0)),
+            DVec3::ZERO,
+            0.0,
+        )
+        .transformed(&m);
+        let ball = Quadric::sphere(DVec3::ZERO, 0.75);
+        let hole = Quadric::cylinder(DVec3::ZERO, DVec3::new(0.3, 0.2, 1.0), 0.25).unwrap();
+        let mut bumped = object(Quadric::sphere(DVec3::new(0.45, 0.0, 0.0), 0.4));
+        bumped.form.perturbations.push(fbs_core::Perturbation {
+            quadric: Quadric::sphere(DVec3::new(0.6, 0.3, 0.3), 0.15),
+            form_factor: -2000.0,
+        });
+        let mut out = vec![
+            Scene::new(
+                "ellipsoid",
+                vec![object(
+                    Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.8, 0.5, 0.35)).transformed(&m),
+                )],
+            ),
+            Scene::new("hyperboloid", vec![object(hyperboloid)]),
+            Scene::new(
+                "cylinder",
+                vec![object(
+                    Quadric::cylinder(DVec3::ZERO, DVec3::new(1.0, 0.4, 0.2), 0.3).unwrap(),
+                )],
+            ),
+            Scene::new("cone", vec![object(cone)]),
+            Scene::new(
+                "plane",
+                vec![object(
+                    Quadric::plane(DVec3::new(0.2, 1.0, 0.1), 0.1).unwrap(),
+                )],
+            ),
+        ];
+        let mut holed = Scene::new("ball with a hole", vec![object(ball), object(hole)]);
+        holed.combine = Some(Csg::Difference(
+            Box::new(Csg::Object(0)),
+            Box::new(Csg::Object(1)),
+        ));
+        out.push(holed);
+        out.push(Scene::new(
+            "two balls",
+            vec![
+                object(Quadric::sphere(DVec3::new(-0.5, 0.1, 0.0), 0.35)),
+                object(Quadric::sphere(DVec3::new(0.5, -0.1, -0.2), 0.4)),
+            ],
+        ));
+        out.push(Scene::new(
+            "plain and perturbed",
+            vec![
+                object(Quadric::sphere(DVec3::new(-0.45, 0.0, 0.0), 0.4)),
+                bumped,
+            ],
+        ));
+        for s in &mut out {
+            s.bounds = Some(Aabb {
+                min: DVec3::new(-0.9, -0.8, -0.85),
+                max: DVec3::new(0.95, 1.0, 1.0),
+            });
+        }
+        out
+    }
+
+    /// The cameras: outside the bounds, inside them, on their face z = 1, and looking along
+    /// the x axis (directions with zero components: the rays' clip lane by lane).
+    fn cameras() -> [Camera; 4] {
+        [
+            Camera::perspective(DVec3::new(0.4, 0.7, 3.0), DVec3::ZERO, DVec3::Y, 40.0),
+            Camera::perspective(DVec3::new(0.1, 0.2, 0.5), DVec3::ZERO, DVec3::Y, 100.0),
+            Camera::perspective(DVec3::new(0.0, 0.0, 1.0), DVec3::ZERO, DVec3::Y, 60.0),
+            Camera::perspective(DVec3::new(3.0, 0.0, 0.0), DVec3::ZERO, DVec3::Y, 30.0),
+        ]
+    }
+
+    /// The tiles of a frame that the perspective closed form takes ([`persp_plain_tile`]'s
+    /// conditions, after the tile's depth slabs): one-object tiles and reduced ones.
+    fn plain_tiles(flat: &FlatScene, rays: &RayGen) -> (usize, usize) {
+        let negated = flat
+            .program
+            .contains(&Op::Diff)
+            .then(|| crate::enclose::prune::negated(flat));
+        let (tiles, _, _) = crate::plan::plan::<TaylorMethod>(flat, rays);
+        let mut scratch = Scratch::new(flat);
+        let (mut one, mut reduced) = (0, 0);
+        for tile in &tiles {
+            let mut c = Counters::default();
+            let Some(t0) =
+                super::super::slabs::front::<TaylorMethod>(flat, rays, tile, &mut scratch, &mut c)
+            else {
+                continue;
+            };
+            match flat.program[..] {
+                [Op::Push(_)] => one += tile.active.is_empty() as usize,
+                _ if tile.rect.cols() * tile.rect.rows() > 1 => {
+                    let Some(cell) = cell_of(rays, &tile.rect, t0, tile.t1) else {
+                        continue;
+                    };
+                    let neg = negated.as_ref();
+                    if reduce::<TaylorMethod>(flat, neg, tile, &cell, &mut scratch).is_some() {
+                        reduced += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+        (one, reduced)
+    }
+
+    fn render(flat: &FlatScene, view: &View, packets: Packets) -> fbs_core::Frame {
+        let mut c = CpuCaster::new(Some(2)).unwrap();
+        assert_eq!(c.set_packets(packets), packets);
+        c.render(flat, view).unwrap()
+    }
+
+    /// Perspective tiles solved whole in closed form ([`persp_plain_tile`]) give the frames of
+    /// the general path (the cell recursion on the same tiles, scalar: the packets' lanes do
+    /// its operations): depth, normals and colours bit for bit, and the same counters, for
+    /// quadrics of every kind and programs that reduce to one object, under cameras outside,
+    /// inside and on the bounds, at every packet width this CPU runs; the closed form takes
+    /// many tiles of each kind (one-object and reduced) in these frames.
+    #[test]
+    fn perspective_closed_form_tiles_are_the_general_path() {
+        let widths: Vec<Packets> = [Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter(|&w| w <= Packets::best())
+            .collect();
+        if widths.is_empty() {
+            eprintln!("NOTE: no packets on this CPU: the perspective closed form is not run");
+            return;
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut one, mut reduced) = (0, 0);
+        for scene in scenes() {
+            let flat = FlatScene::lower(&scene).unwrap();
+            for (k, cam) in cameras().iter().enumerate() {
+                let view = View {
+                    camera: *cam,
+                    ..View::new(96, 80)
+                };
+                let rays = RayGen::new(cam, 96, 80, flat.bounds).unwrap();
+                let (o, r) = plain_tiles(&flat, &rays);
+                (one, reduced) = (one + o, reduced + r);
+                let b = render(&flat, &view, Packets::Off);
+                for &w in &widths {
+                    let a = render(&flat, &view, w);
+                    let name = format!("{} camera {k} {w:?}", scene.name);
+                    assert_eq!(bits(&a.depth), bits(&b.depth), "{name}: depth");
+                    let n = |f: &fbs_core::Frame| {
+                        bits(&f.normals.iter().flatten().copied().collect::<Vec<_>>())
+                    };
+                    assert_eq!(n(&a), n(&b), "{name}: normals");
+                    assert_eq!(a.rgba, b.rgba, "{name}: colours");
+                    assert_eq!(a.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
+                    assert_eq!(
+                        a.stats.terms_evaluated, b.stats.terms_evaluated,
+                        "{name}: terms"
+                    );
+                    assert_eq!(a.stats.hit_pixels, b.stats.hit_pixels, "{name}: hits");
+                }
+            }
+        }
+        assert!(
+            one >= 50 && reduced >= 20,
+            "closed-form tiles: {one} of one object, {reduced} reduced"
+        );
+    }
 }
