@@ -2,9 +2,12 @@
 //! the Vulkan glue around the plan of `fbs_core::gpu::plan` (buffer and dispatch sizes, limits,
 //! what is read back, the decoding of the flags), which the wgpu backend shares.
 //!
-//! Buffers live across frames and only grow (each is one `VkBuffer` with its own allocation,
+//! Buffers live across frames and only grow, but for the coarse tile lists, which follow the
+//! capacity the plan sizes from recent frames ([`plan::CoarseSizing`]: grown when a frame
+//! overflowed it, and that frame rendered again; given back when it is more than
+//! [`plan::SHRINK_RATIO`] times too large). Each is one `VkBuffer` with its own allocation,
 //! in the memory type [`crate::memory`] picks, plus a staging buffer where the host cannot map
-//! it). Host-visible memory stays mapped for the buffer's life. The scene buffers are rewritten
+//! it. Host-visible memory stays mapped for the buffer's life. The scene buffers are rewritten
 //! only when the [`FlatScene`]'s stamp ([`SceneStamp`]: its contents, hashed in one pass)
 //! differs from that of the scene they hold; the uniform block every frame. One command buffer is re-recorded per frame:
 //!
@@ -314,10 +317,13 @@ fn ensure(
     b: &Binding,
     size: u64,
 ) -> Result<bool, VulkanError> {
-    let size = plan::buffer_size(size);
-    if slot.as_ref().is_some_and(|b| b.main.size >= size) {
+    if slot
+        .as_ref()
+        .is_some_and(|buf| plan::keep_buffer(b, buf.main.size, size))
+    {
         return Ok(false);
     }
+    let size = plan::buffer_size(size);
     if let Some(mut old) = slot.take() {
         // SAFETY: no frame is pending between frames.
         unsafe { old.destroy(&gpu.device) };
@@ -451,8 +457,9 @@ impl FrameState {
         Ok(Some(sp.stamp))
     }
 
-    /// Render one frame into `out` (its buffers reused). Every error leaves the state
-    /// consistent for the next frame (or, for a lost device, failing every next frame).
+    /// Render one frame into `out` (its buffers reused), again where its coarse lists
+    /// overflowed a capacity that can grow ([`plan::render_full`]). Every error leaves the
+    /// state consistent for the next frame (or, for a lost device, failing every next frame).
     pub(crate) fn render(
         &mut self,
         gpu: &Gpu,
@@ -462,6 +469,19 @@ impl FrameState {
         out: &mut Frame,
     ) -> Result<(), RenderError> {
         let start = Instant::now();
+        plan::render_full(|| self.render_once(gpu, pipe, scene, view, out, start))
+    }
+
+    /// One render of a frame; true when it must be rendered again ([`Host::finish`]).
+    fn render_once(
+        &mut self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        scene: &FlatScene,
+        view: &View,
+        out: &mut Frame,
+        start: Instant,
+    ) -> Result<bool, RenderError> {
         if let Some(msg) = &self.lost {
             return Err(RenderError::DeviceLost(msg.clone()));
         }
@@ -584,9 +604,9 @@ impl FrameState {
         }
         // Mesa's llvmpipe (lavapipe) silently ends loops early once an invocation group has run
         // 65535 iterations; the kernel sees that exactly, and such a frame would be wrong.
-        self.host.finish(flags, &gpu.info.name)?;
+        let again = self.host.finish(&plan, flags, &gpu.info.name)?;
         plan::set_times(out, times, start);
-        Ok(())
+        Ok(again)
     }
 
     /// Record the frame's command buffer.

@@ -6,7 +6,7 @@
 //! [`fbs_core::gpu`] turned into one SPIR-V module with both entry points by naga when the
 //! pipelines are built, its interface read from naga's module and checked, descriptor set
 //! layout, pipeline cache, a pipeline per entry point, one descriptor set) and per-frame state
-//! (`frame.rs`: buffers that only grow, staging where the host cannot map device memory, a
+//! (`frame.rs`: buffers that only grow (the coarse tile lists sized from recent frames), staging where the host cannot map device memory, a
 //! GPU-only buffer for the coarse tile lists, one command buffer recording the cull pass's
 //! dispatch, a compute → compute barrier and the pixel pass's dispatch, a fence waited with a
 //! timeout, timestamp queries, read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
@@ -84,6 +84,7 @@ mod pipeline;
 
 use std::time::Duration;
 
+use fbs_core::gpu::plan::CoarseSizing;
 use fbs_core::{FlatScene, Frame, RayCaster, RenderError, View};
 
 pub(crate) use conv::vk_error;
@@ -325,11 +326,27 @@ impl VulkanCaster {
     }
 
     /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
-    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A smaller capacity only makes more coarse tiles
-    /// overflow and fall back to every perturbation: the images stay exact (the tests use it
-    /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
+    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A capacity below a list's length makes its coarse
+    /// tile overflow and fall back to every perturbation, and that frame is not rendered
+    /// again: the images stay exact (the tests use it to exercise that path; 0 makes every
+    /// tile scan everything, as a single pass would).
     pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
-        self.frame.host.coarse_capacity = max;
+        self.frame.host.coarse.limit = max;
+    }
+
+    /// The sizing of the coarse tiles' lists: the last frame's capacity, longest list and
+    /// buffer bytes ([`CoarseSizing::last`]), and how many frames were rendered again because
+    /// a list overflowed ([`CoarseSizing::regrows`]).
+    pub fn coarse_sizing(&self) -> &CoarseSizing {
+        &self.frame.host.coarse
+    }
+
+    /// Forget the lengths of the coarse lists of earlier frames and size the next frames'
+    /// from `floor` entries up ([`CoarseSizing::reset`]; the default floor is
+    /// [`fbs_core::gpu::plan::COARSE_START`]). A tiny floor makes the next frame overflow and
+    /// be rendered again with the capacity it needs (the tests use it).
+    pub fn reset_coarse_sizing(&mut self, floor: u32) {
+        self.frame.host.coarse.reset(floor);
     }
 
     /// How many times this caster wrote a scene to its scene buffers: once for a scene, again

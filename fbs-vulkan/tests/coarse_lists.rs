@@ -16,6 +16,7 @@ fn coarse_lists_are_exact_and_validate_clean() {
         .expect("a Vulkan device with VK_LAYER_KHRONOS_validation");
         let mut g = fbs_tests::gpu_probe!(c);
         fbs_tests::gpu::check_coarse_lists(&mut g);
+        fbs_tests::gpu::check_coarse_regrow(&mut g);
         fbs_tests::gpu::check_coarse_overflow(&mut g);
         fbs_tests::gpu::check_tile_overflow(&mut g);
         let m = g.caster.close();

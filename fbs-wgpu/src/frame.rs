@@ -2,7 +2,10 @@
 //! plan of `fbs_core::gpu::plan` (buffer and dispatch sizes, limits, what is read back, the
 //! decoding of the flags), which the Vulkan backend shares.
 //!
-//! Buffers live across frames and only grow. The scene buffers are rewritten only when the
+//! Buffers live across frames and only grow, but for the coarse tile lists, which follow the
+//! capacity the plan sizes from recent frames ([`plan::CoarseSizing`]: grown when a frame
+//! overflowed it, and that frame rendered again; given back when it is more than
+//! [`plan::SHRINK_RATIO`] times too large). The scene buffers are rewritten only when the
 //! [`FlatScene`]'s stamp ([`plan::SceneStamp`]: its contents, hashed in one pass) differs
 //! from that of the scene they hold; the uniform block is rewritten every frame.
 //!
@@ -37,19 +40,20 @@ struct Buf {
     cap: u64,
 }
 
-/// Make sure `slot` holds a buffer of at least `size` bytes ([`plan::buffer_size`]); returns
-/// whether it was replaced.
+/// Make sure `slot` holds a buffer of at least `size` bytes ([`plan::buffer_size`]) that
+/// `keep(cap, size)` keeps; returns whether it was replaced.
 fn ensure(
     device: &wgpu::Device,
     slot: &mut Option<Buf>,
     size: u64,
     usage: wgpu::BufferUsages,
     label: &str,
+    keep: impl Fn(u64, u64) -> bool,
 ) -> bool {
-    let size = plan::buffer_size(size);
-    if slot.as_ref().is_some_and(|b| b.cap >= size) {
+    if slot.as_ref().is_some_and(|b| keep(b.cap, size)) {
         return false;
     }
+    let size = plan::buffer_size(size);
     let buf = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
         size,
@@ -77,7 +81,15 @@ fn usage(b: &Binding) -> wgpu::BufferUsages {
 /// Make sure the buffer of binding `b` holds `size` bytes; returns whether it was replaced.
 fn ensure_binding(d: &wgpu::Device, slots: &mut [Option<Buf>], b: &Binding, size: u64) -> bool {
     let label = format!("fbs {}", b.wgsl);
-    ensure(d, &mut slots[b.binding as usize], size, usage(b), &label)
+    let keep = |cap, size| plan::keep_buffer(b, cap, size);
+    ensure(
+        d,
+        &mut slots[b.binding as usize],
+        size,
+        usage(b),
+        &label,
+        keep,
+    )
 }
 
 struct Timestamps {
@@ -149,10 +161,11 @@ impl FrameState {
         }
     }
 
-    /// Render one frame into `out` (its buffers reused). With a `target` texture (the view's
-    /// size, RGBA8, `COPY_DST`) the image goes into the texture instead and `out` gets the
-    /// size and counters only (empty pixels, no depth and normals). Every error leaves the
-    /// state consistent for the next frame.
+    /// Render one frame into `out` (its buffers reused), again where its coarse lists
+    /// overflowed a capacity that can grow ([`plan::render_full`]). With a `target` texture
+    /// (the view's size, RGBA8, `COPY_DST`) the image goes into the texture instead and `out`
+    /// gets the size and counters only (empty pixels, no depth and normals). Every error
+    /// leaves the state consistent for the next frame.
     pub(crate) fn render(
         &mut self,
         gpu: &Gpu,
@@ -163,6 +176,21 @@ impl FrameState {
         target: Option<&wgpu::Texture>,
     ) -> Result<(), RenderError> {
         let start = Instant::now();
+        plan::render_full(|| self.render_once(gpu, pipe, scene, view, out, target, start))
+    }
+
+    /// One render of a frame; true when it must be rendered again ([`Host::finish`]).
+    #[allow(clippy::too_many_arguments)]
+    fn render_once(
+        &mut self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        scene: &FlatScene,
+        view: &View,
+        out: &mut Frame,
+        target: Option<&wgpu::Texture>,
+        start: Instant,
+    ) -> Result<bool, RenderError> {
         if let Some(msg) = gpu.errors.lost() {
             return Err(RenderError::DeviceLost(msg));
         }
@@ -205,6 +233,7 @@ impl FrameState {
             readback_bytes,
             rb_usage,
             "fbs readback",
+            |cap, size| cap >= plan::buffer_size(size),
         );
         let (Some(bufs), Some(readback)) = (
             self.buffers
@@ -364,9 +393,9 @@ impl FrameState {
             self.reset();
             return Err(RenderError::Backend(format!("wgpu: {}", stray.join("; "))));
         }
-        self.host.finish(decoded?, &gpu.info.name)?;
+        let again = self.host.finish(&plan, decoded?, &gpu.info.name)?;
         plan::set_times(out, times, start);
-        Ok(())
+        Ok(again)
     }
 
     /// Forget every buffer: the next frame allocates and uploads everything again.

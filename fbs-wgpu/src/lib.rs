@@ -4,7 +4,8 @@
 //! instance, adapter choice, device with the adapter's limits, wgpu's errors caught into a
 //! sink instead of its default panic), the pipelines (`pipeline.rs`: the kernel of
 //! [`fbs_core::gpu`] compiled once, one pipeline per entry point sharing one bind group
-//! layout) and per-frame state (`frame.rs`: buffers that only grow, scene re-uploaded only
+//! layout) and per-frame state (`frame.rs`: buffers that only grow (the coarse tile lists sized from
+//! recent frames), scene re-uploaded only
 //! when the [`FlatScene`] changes, two compute passes: the cull pass's dispatch (one
 //! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
 //! buffer) then the pixel pass's (one workgroup per 8 × 8 tile, reading its coarse tile's
@@ -79,6 +80,7 @@ mod device;
 mod frame;
 mod pipeline;
 
+use fbs_core::gpu::plan::CoarseSizing;
 use fbs_core::{FlatScene, Frame, FrameStats, RayCaster, RenderError, View};
 
 pub use device::ADAPTER_ENV;
@@ -210,11 +212,27 @@ impl WgpuCaster {
     }
 
     /// Limit the list capacity of the coarse tiles to `max` entries (None: the default,
-    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A smaller capacity only makes more coarse tiles
-    /// overflow and fall back to every perturbation: the images stay exact (the tests use it
-    /// to exercise that path; 0 makes every tile scan everything, as a single pass would).
+    /// [`fbs_core::gpu::COARSE_LIST_MAX`]). A capacity below a list's length makes its coarse
+    /// tile overflow and fall back to every perturbation, and that frame is not rendered
+    /// again: the images stay exact (the tests use it to exercise that path; 0 makes every
+    /// tile scan everything, as a single pass would).
     pub fn set_coarse_capacity(&mut self, max: Option<u32>) {
-        self.frame.host.coarse_capacity = max;
+        self.frame.host.coarse.limit = max;
+    }
+
+    /// The sizing of the coarse tiles' lists: the last frame's capacity, longest list and
+    /// buffer bytes ([`CoarseSizing::last`]), and how many frames were rendered again because
+    /// a list overflowed ([`CoarseSizing::regrows`]).
+    pub fn coarse_sizing(&self) -> &CoarseSizing {
+        &self.frame.host.coarse
+    }
+
+    /// Forget the lengths of the coarse lists of earlier frames and size the next frames'
+    /// from `floor` entries up ([`CoarseSizing::reset`]; the default floor is
+    /// [`fbs_core::gpu::plan::COARSE_START`]). A tiny floor makes the next frame overflow and
+    /// be rendered again with the capacity it needs (the tests use it).
+    pub fn reset_coarse_sizing(&mut self, floor: u32) {
+        self.frame.host.coarse.reset(floor);
     }
 
     /// How many times this caster wrote a scene to its scene buffers: once for a scene, again

@@ -5,12 +5,15 @@
 //! module; a backend crate may call them on other configurations too (the Vulkan backend's
 //! staging path).
 //!
-//! The capacity, the flags, the count of scene uploads and whether there are timestamps are
-//! inherent methods of each GPU caster (`set_coarse_capacity`, `last_frame_overflowed`,
-//! `last_frame_coarse_overflowed`, `scene_uploads`, `has_timestamps`);
+//! The capacity, the flags, the count of scene uploads, whether there are timestamps and the
+//! sizing of the coarse lists are inherent methods of each GPU caster (`set_coarse_capacity`,
+//! `last_frame_overflowed`, `last_frame_coarse_overflowed`, `scene_uploads`,
+//! `has_timestamps`, `coarse_sizing`, `reset_coarse_sizing`);
 //! [`gpu_probe!`](crate::gpu_probe) bundles a caster with them as a [`Gpu`].
 
 use fbs_core::glam::DVec3;
+use fbs_core::gpu::plan::{CoarseSizing, COARSE_START, SIZING_FRAMES};
+use fbs_core::gpu::COARSE_LIST_MAX;
 use fbs_core::model::{Camera, Projection};
 use fbs_core::model::{Csg, FreeForm, Light, Object, Perturbation};
 use fbs_core::{builtin, FlatScene, Frame, Quadric, RayCaster, RenderError, Scene, View};
@@ -29,6 +32,10 @@ pub struct Methods<B> {
     pub scene_uploads: fn(&B) -> u64,
     /// `has_timestamps`.
     pub has_timestamps: fn(&B) -> bool,
+    /// `coarse_sizing`.
+    pub sizing: fn(&B) -> CoarseSizing,
+    /// `reset_coarse_sizing`.
+    pub reset_sizing: fn(&mut B, u32),
 }
 
 /// A GPU caster with its list capacity, overflow flags, scene uploads and timestamps.
@@ -65,11 +72,19 @@ impl<B: RayCaster> Gpu<B> {
     fn uploads(&self) -> u64 {
         (self.methods.scene_uploads)(&self.caster)
     }
+
+    fn sizing(&self) -> CoarseSizing {
+        (self.methods.sizing)(&self.caster)
+    }
+
+    fn reset_sizing(&mut self, floor: u32) {
+        (self.methods.reset_sizing)(&mut self.caster, floor)
+    }
 }
 
 /// `gpu_probe!(caster)`: the caster as a [`Gpu`], with its own inherent
 /// `set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`,
-/// `scene_uploads` and `has_timestamps`.
+/// `scene_uploads`, `has_timestamps`, `coarse_sizing` and `reset_coarse_sizing`.
 #[macro_export]
 macro_rules! gpu_probe {
     ($caster:expr) => {
@@ -81,6 +96,8 @@ macro_rules! gpu_probe {
                 coarse_overflowed: |c| c.last_frame_coarse_overflowed(),
                 scene_uploads: |c| c.scene_uploads(),
                 has_timestamps: |c| c.has_timestamps(),
+                sizing: |c| c.coarse_sizing().clone(),
+                reset_sizing: |c, floor| c.reset_coarse_sizing(floor),
             },
         )
     };
@@ -178,6 +195,79 @@ pub fn check_coarse_lists<B: RayCaster>(g: &mut Gpu<B>) {
     let (s, v) = (case.build)();
     let t = lists_against_capacities(g, &s, v, 1);
     assert!(t[0] < t[2], "perspective_bumps: terms {t:?}");
+}
+
+/// Every frame that comes back is the frame of the full coarse capacity, however small the
+/// capacity it was sized with: a frame whose coarse lists overflowed a capacity that can grow
+/// is rendered again with the lists' length, and gives the same image, depths, normals,
+/// cells and terms as a frame that started with the largest capacity (terms that an
+/// overflowed frame, scanning every perturbation, would not give). The next frame is sized
+/// from it and not rendered again; after a spike, [`SIZING_FRAMES`] frames of short lists
+/// shrink the capacity and the buffer back.
+pub fn check_coarse_regrow<B: RayCaster>(g: &mut Gpu<B>) {
+    let paper = FlatScene::lower(&builtin::paper(2048)).unwrap();
+    let case = crate::case("perspective_bumps").unwrap();
+    let (bumps, bumps_view) = (case.build)();
+    let bumps = FlatScene::lower(&bumps).unwrap();
+    for (s, view, name) in [
+        (&paper, View::new(250, 170), "paper-2048"),
+        (&bumps, bumps_view, "perspective_bumps"),
+    ] {
+        g.reset_sizing(COARSE_LIST_MAX);
+        let full = g.render(s, &view, name);
+        assert!(!g.coarse_overflowed(), "{name}: full capacity");
+        let longest = g.sizing().last().coarse;
+        assert!(longest > 1, "{name}: coarse lists of {longest}");
+        for floor in [0, 1, longest / 2] {
+            let what = format!("{name}, sized from {floor} entries");
+            g.reset_sizing(floor);
+            let before = g.sizing().regrows();
+            let f = g.render(s, &view, &what);
+            let sized = g.sizing();
+            assert_eq!(sized.regrows(), before + 1, "{what}: rendered again");
+            assert!(!g.coarse_overflowed(), "{what}: overflowed");
+            assert_same_image(&full, &f, &what);
+            assert_eq!(f.image_hash(), full.image_hash(), "{what}: image hash");
+            assert_eq!(
+                f.stats.terms_evaluated, full.stats.terms_evaluated,
+                "{what}: terms"
+            );
+            assert_eq!(sized.last().coarse, longest, "{what}: longest list");
+            assert!(sized.last().coarse_capacity >= longest, "{what}");
+            let next = g.render(s, &view, &what);
+            assert_eq!(g.sizing().regrows(), before + 1, "{what}: next frame");
+            assert_same_image(&full, &next, &format!("{what}, next frame"));
+        }
+    }
+    // A spike of long lists, then short ones: the capacity and the buffer follow them down.
+    g.reset_sizing(COARSE_START);
+    let view = View::new(96, 64);
+    g.render(&paper, &view, "paper-2048");
+    let spike = g.sizing().last();
+    // The same perturbations within bounds that only a corner of the image's rays meet: far
+    // shorter lists.
+    let mut short = paper.clone();
+    short.bounds = Some(fbs_core::model::Aabb {
+        min: DVec3::new(0.9, 0.9, -1.0),
+        max: DVec3::new(1.0, 1.0, 1.0),
+    });
+    for _ in 0..SIZING_FRAMES {
+        g.render(&short, &view, "paper-2048 in a corner");
+    }
+    let kept = spike.coarse_capacity.min(short.perts.len() as u32);
+    assert!(kept > COARSE_START, "{spike:?}");
+    assert_eq!(
+        g.sizing().last().coarse_capacity,
+        kept,
+        "within the spike's frames"
+    );
+    let f = g.render(&short, &view, "paper-2048 in a corner");
+    let after = g.sizing().last();
+    assert!(
+        after.coarse_capacity < kept && after.coarse_bytes < spike.coarse_bytes,
+        "after the spike {spike:?}: {after:?}"
+    );
+    assert_near_reference(&short, &view, &f, "paper-2048 in a corner after the spike");
 }
 
 /// A coarse tile with more perturbations passing its cull than the default capacity falls

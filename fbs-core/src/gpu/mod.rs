@@ -40,7 +40,8 @@
 //!   record per coarse tile, row-major, of `GpuParams::coarse[3]` words: a header of
 //!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, and
 //!   whether any ray of the tile meets the bounds), then up to `GpuParams::coarse[2]` indices
-//!   (the capacity: the smaller of [`COARSE_LIST_MAX`] and the number of perturbations), in no
+//!   (the capacity, `GpuParams::coarse[2]`: the host's choice, at most the smaller of
+//!   [`COARSE_LIST_MAX`] and the number of perturbations; see [`plan::CoarseSizing`]), in no
 //!   particular order. A tile where more pass keeps the true count: *overflow*, after which
 //!   the pixel pass's tiles inside it scan every perturbation instead (exact, as slow as a
 //!   single pass) and flag [`FLAG_COARSE_OVERFLOW`].
@@ -276,7 +277,8 @@ pub const FLAG_LOOP_CAP: u32 = 16;
 pub const LOOP_CHECK_TRIPS: u32 = 2;
 
 /// Words of each pixel-pass workgroup's record in the group buffer: its pixels' counters
-/// summed (64-bit cells and terms as low and high words, hit pixels, the OR of their flags).
+/// summed (64-bit cells and terms as low and high words, hit pixels, the OR of their flags,
+/// the length of the coarse tile's list in its first workgroup).
 pub const GROUP_WORDS: u32 = 8;
 /// Word of a group record where the cells enclosed start (low word, then high word).
 pub const GROUP_CELLS: u32 = 0;
@@ -286,6 +288,10 @@ pub const GROUP_TERMS: u32 = 2;
 pub const GROUP_HITS: u32 = 4;
 /// Word of a group record holding the OR of its pixels' `FLAG_*` bits.
 pub const GROUP_FLAGS: u32 = 5;
+/// Word of a group record holding, in the first workgroup of each coarse tile, how many
+/// perturbations passed that coarse tile's cull (its list's true length, which may exceed the
+/// capacity); 0 in the other workgroups.
+pub const GROUP_COARSE: u32 = 6;
 
 /// The WGSL files of the kernel, in the order [`kernel_source`] concatenates them.
 pub const SOURCES: &[(&str, &str)] = &[
@@ -359,6 +365,7 @@ pub fn constants() -> Vec<Const> {
         Const::U32("GROUP_TERMS", GROUP_TERMS),
         Const::U32("GROUP_HITS", GROUP_HITS),
         Const::U32("GROUP_FLAGS", GROUP_FLAGS),
+        Const::U32("GROUP_COARSE", GROUP_COARSE),
         Const::U32("BINDING_PARAMS", plan::binding::PARAMS),
         Const::U32("BINDING_OBJECTS", plan::binding::OBJECTS),
         Const::U32("BINDING_PERTS", plan::binding::PERTS),

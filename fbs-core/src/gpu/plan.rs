@@ -11,7 +11,10 @@
 //! waiting and mapping what it reads back.
 
 use super::pack::{GpuOutput, GpuParams, GpuScene, GpuStruct, PackError};
-use super::{CULL_ENTRY_POINT, ENTRY_POINT, FLAG_LOOP_CAP, WORKGROUP_X, WORKGROUP_Y};
+use super::{
+    CULL_ENTRY_POINT, ENTRY_POINT, FLAG_LOOP_CAP, GROUP_COARSE, GROUP_WORDS, WORKGROUP_X,
+    WORKGROUP_Y,
+};
 use crate::flat::{FlatScene, Op};
 use crate::raycaster::{Frame, RenderError, View};
 
@@ -164,6 +167,19 @@ pub const BINDINGS: [Binding; binding::COUNT] = {
 pub fn buffer_size(bytes: u64) -> u64 {
     bytes.max(16).next_multiple_of(16)
 }
+
+/// Whether a buffer of binding `b` made with `cap` bytes can hold a frame's `bytes`: it is
+/// large enough, and, for a buffer only the kernel uses (the coarse tile lists, sized from
+/// recent frames' counts: [`CoarseSizing`]), not more than [`SHRINK_RATIO`] times too large,
+/// so that its memory goes back once a spike of long lists has passed. The other buffers
+/// only grow (their sizes follow the image, which a viewer changes back and forth).
+pub fn keep_buffer(b: &Binding, cap: u64, bytes: u64) -> bool {
+    let size = buffer_size(bytes);
+    cap >= size && (b.flow != Flow::Device || cap <= SHRINK_RATIO * size)
+}
+
+/// How many times larger than a frame needs the coarse tile buffer may stay ([`keep_buffer`]).
+pub const SHRINK_RATIO: u64 = 4;
 
 impl From<PackError> for RenderError {
     /// The error a backend reports for a scene or view the kernel cannot take.
@@ -501,6 +517,13 @@ impl FramePlan {
         for (b, bytes) in self.buffers() {
             match b.access {
                 Access::Uniform => limits.check_uniform(bytes)?,
+                _ if b.binding == binding::TILES => limits.check_storage(
+                    &format!(
+                        "{} of a {}x{} image ({} entries a coarse tile)",
+                        b.what, self.width, self.height, self.params.coarse[2]
+                    ),
+                    bytes,
+                )?,
                 _ => limits.check_storage(
                     &format!("{} of a {}x{} image", b.what, self.width, self.height),
                     bytes,
@@ -518,26 +541,53 @@ impl FramePlan {
         super::pack::words_to_bytes(&self.params.to_words())
     }
 
+    /// The coarse tiles' list capacity of this frame (entries a coarse tile).
+    pub fn coarse_capacity(&self) -> u32 {
+        self.params.coarse[2]
+    }
+
+    /// The largest coarse capacity the kernel takes for this frame's scene: one entry a
+    /// perturbation, at most [`super::COARSE_LIST_MAX`].
+    pub fn largest_coarse(&self) -> u32 {
+        self.params.counts[1].min(super::COARSE_LIST_MAX)
+    }
+
     /// Decode what the kernel wrote into `out`: with the image come back ([`GpuOutput`]), the
     /// whole frame; else (`output.image` ignored) the size and counters, pixels, depth and
-    /// normals left empty. Returns the OR of the pixels' `FLAG_*` bits.
-    pub fn decode(&self, output: GpuOutput<'_>, out: &mut Frame) -> Result<u32, RenderError> {
+    /// normals left empty. Returns the frame's flags and list lengths, for [`Host::finish`].
+    pub fn decode(&self, output: GpuOutput<'_>, out: &mut Frame) -> Result<Counts, RenderError> {
         let (w, h) = (self.width, self.height);
-        if self.image_to_host {
+        let coarse = output
+            .groups
+            .chunks_exact(GROUP_WORDS as usize * 4)
+            .map(|r| {
+                let at = GROUP_COARSE as usize * 4;
+                u32::from_le_bytes(r[at..at + 4].try_into().expect("4 bytes"))
+            })
+            .max()
+            .unwrap_or(0);
+        let flags = if self.image_to_host {
             let output = GpuOutput {
                 geometry: output.geometry.filter(|_| self.geometry),
                 ..output
             };
-            return Ok(super::unpack_frame_into(output, w, h, out)?);
-        }
-        let (stats, flags) = super::unpack_counters(output.groups, w, h)?;
-        out.width = w;
-        out.height = h;
-        out.rgba.clear();
-        out.depth.clear();
-        out.normals.clear();
-        out.stats = stats;
-        Ok(flags)
+            super::unpack_frame_into(output, w, h, out)?
+        } else {
+            let (stats, flags) = super::unpack_counters(output.groups, w, h)?;
+            out.width = w;
+            out.height = h;
+            out.rgba.clear();
+            out.depth.clear();
+            out.normals.clear();
+            out.stats = stats;
+            flags
+        };
+        Ok(Counts {
+            flags,
+            coarse,
+            coarse_capacity: self.coarse_capacity(),
+            coarse_bytes: self.params.tile_bytes(),
+        })
     }
 }
 
@@ -558,12 +608,118 @@ pub fn pass_times(t: [u64; 4], period_ns: f64, mask: u64) -> Option<(f64, [f64; 
     (a0 != 0 && ordered).then(|| (ms(total), [ms(parts[0]), ms(parts[2])]))
 }
 
+/// What a decoded frame says about itself beyond the [`Frame`]: its flags and how long its
+/// capacity-limited lists were ([`FramePlan::decode`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// OR of the pixels' `FLAG_*` bits.
+    pub flags: u32,
+    /// The longest coarse tile list: how many perturbations passed the cull of the coarse tile
+    /// where most did (beyond the capacity where that tile overflowed).
+    pub coarse: u32,
+    /// The coarse lists' capacity the frame ran with (entries a coarse tile).
+    pub coarse_capacity: u32,
+    /// Bytes of the coarse tile buffer the frame needed.
+    pub coarse_bytes: u64,
+}
+
+/// Entries a coarse tile's list starts with before any frame has said how long the lists
+/// are (1 KiB a coarse tile), and the least it shrinks to.
+pub const COARSE_START: u32 = 256;
+
+/// Frames whose longest coarse list sizes the next frame's capacity: a spike of long lists
+/// keeps its capacity for this many frames, then the capacity follows the shorter lists.
+pub const SIZING_FRAMES: usize = 16;
+
+/// The capacity of the coarse tiles' lists (the one buffer of a frame whose size is not fixed
+/// by the image and the scene): sized from the longest list of the last [`SIZING_FRAMES`]
+/// frames with a quarter of headroom (a multiple of 64 entries), never below the floor
+/// ([`COARSE_START`] unless [`reset`](Self::reset)), never above the largest the kernel takes
+/// (the number of perturbations, [`super::COARSE_LIST_MAX`], and the
+/// [`limit`](Self::limit)). A frame in which a coarse tile overflowed a capacity below that
+/// largest one is rendered again with the list's length ([`Host::finish`]), so every frame
+/// that comes back is the one of the full capacity.
+#[derive(Clone, Debug)]
+pub struct CoarseSizing {
+    /// Largest capacity (None: [`super::COARSE_LIST_MAX`]). Below the lists' lengths, coarse
+    /// tiles overflow and their tiles scan every perturbation (exact, slower), and no frame is
+    /// rendered again: tests use it to exercise that path.
+    pub limit: Option<u32>,
+    floor: u32,
+    recent: [u32; SIZING_FRAMES],
+    at: usize,
+    regrows: u64,
+    last: Counts,
+}
+
+impl Default for CoarseSizing {
+    fn default() -> Self {
+        CoarseSizing {
+            limit: None,
+            floor: COARSE_START,
+            recent: [0; SIZING_FRAMES],
+            at: 0,
+            regrows: 0,
+            last: Counts::default(),
+        }
+    }
+}
+
+/// The capacity the sizing gives for lists of `n` entries: a quarter more, a multiple of 64.
+fn with_headroom(n: u32) -> u32 {
+    n.saturating_add(n / 4).saturating_add(63) / 64 * 64
+}
+
+impl CoarseSizing {
+    /// The capacity of the next frame (the largest its scene allows given: `largest`).
+    pub fn capacity(&self, largest: u32) -> u32 {
+        let longest = self.recent.iter().copied().max().unwrap_or(0);
+        let largest = self.limit.map_or(largest, |l| largest.min(l));
+        self.floor.max(with_headroom(longest)).min(largest)
+    }
+
+    /// Forget the lengths of earlier frames and start again from `floor` entries, the least
+    /// capacity from then on (tests use a tiny one to make frames overflow and be rendered
+    /// again).
+    pub fn reset(&mut self, floor: u32) {
+        self.floor = floor;
+        self.recent = [0; SIZING_FRAMES];
+    }
+
+    /// Record a decoded frame; true when it must be rendered again: a coarse tile overflowed
+    /// a capacity that was below the largest (`largest`, the scene's). A frame rendered again
+    /// counts once among the recent frames.
+    fn record(&mut self, c: Counts, largest: u32) -> bool {
+        self.last = c;
+        self.recent[self.at] = c.coarse;
+        let largest = self.limit.map_or(largest, |l| largest.min(l));
+        let again = c.coarse > c.coarse_capacity && c.coarse_capacity < largest;
+        if again {
+            self.regrows += 1;
+        } else {
+            self.at = (self.at + 1) % SIZING_FRAMES;
+        }
+        again
+    }
+
+    /// The last frame's lists: its capacity, its longest list and its buffer's bytes.
+    pub fn last(&self) -> Counts {
+        self.last
+    }
+
+    /// How many frames were rendered again because a coarse list overflowed.
+    pub fn regrows(&self) -> u64 {
+        self.regrows
+    }
+}
+
 /// The per-frame state of a GPU backend that is not its API's: the options of later frames,
-/// the last frame's flags, and the stamp of the scene in the scene buffers.
+/// the sizing of the coarse lists, the last frame's flags, and the stamp of the scene in the
+/// scene buffers.
 #[derive(Clone, Debug)]
 pub struct Host {
-    /// Largest list capacity of a coarse tile (None: [`super::COARSE_LIST_MAX`]).
-    pub coarse_capacity: Option<u32>,
+    /// The coarse tiles' list capacity, from recent frames (and its limit).
+    pub coarse: CoarseSizing,
     /// Whether frames read back depth and normals (else only the image and the counters).
     pub geometry: bool,
     /// OR of the pixels' `FLAG_*` bits of the last frame.
@@ -575,7 +731,7 @@ pub struct Host {
 impl Default for Host {
     fn default() -> Self {
         Host {
-            coarse_capacity: None,
+            coarse: CoarseSizing::default(),
             geometry: true,
             last_flags: 0,
             uploaded: None,
@@ -593,13 +749,10 @@ impl Host {
         image_to_host: bool,
         limits: &Limits,
     ) -> Result<FramePlan, RenderError> {
-        let plan = FramePlan::new(
-            scene,
-            view,
-            self.coarse_capacity,
-            self.geometry,
-            image_to_host,
-        )?;
+        let mut plan = FramePlan::new(scene, view, None, self.geometry, image_to_host)?;
+        let largest = plan.coarse_capacity();
+        plan.params
+            .limit_coarse_capacity(self.coarse.capacity(largest));
         plan.check(limits)?;
         Ok(plan)
     }
@@ -636,16 +789,25 @@ impl Host {
         self.uploads
     }
 
-    /// The end of a frame whose output was decoded with `flags`: kept for
+    /// The end of a frame of `plan` whose output was decoded as `counts`: the flags kept for
     /// [`tile_overflowed`](Self::tile_overflowed) and
-    /// [`coarse_overflowed`](Self::coarse_overflowed); a frame where a driver's loop cap ended
-    /// loops early ([`FLAG_LOOP_CAP`]) is an error (`device`: its name).
-    pub fn finish(&mut self, flags: u32, device: &str) -> Result<(), RenderError> {
-        self.last_flags = flags;
-        if flags & FLAG_LOOP_CAP != 0 {
+    /// [`coarse_overflowed`](Self::coarse_overflowed), the lists' lengths for the next frames'
+    /// capacity. Returns true when the frame must be rendered again (planned anew: a coarse
+    /// list overflowed a capacity that can grow; the next plan holds it). A frame where a
+    /// driver's loop cap ended loops early ([`FLAG_LOOP_CAP`]) is an error (`device`: its
+    /// name).
+    pub fn finish(
+        &mut self,
+        plan: &FramePlan,
+        counts: Counts,
+        device: &str,
+    ) -> Result<bool, RenderError> {
+        self.last_flags = counts.flags;
+        let again = self.coarse.record(counts, plan.largest_coarse());
+        if counts.flags & FLAG_LOOP_CAP != 0 && !again {
             return Err(super::loop_cap_error(device));
         }
-        Ok(())
+        Ok(again)
     }
 
     /// Whether a tile of the last frame overflowed its perturbation list.
@@ -657,6 +819,26 @@ impl Host {
     pub fn coarse_overflowed(&self) -> bool {
         super::pack::coarse_overflowed(self.last_flags)
     }
+}
+
+/// Most renders of one frame: the first, and one again with the capacity its lists needed
+/// (which holds them: the same frame gives the same lists); more only where the lists'
+/// lengths change from one render of a frame to the next, which they do not.
+pub const RENDERS_PER_FRAME: u32 = 3;
+
+/// Render a frame with `render` (true: render it again, [`Host::finish`]) until it is the
+/// frame of the full capacity; an error if it is not after [`RENDERS_PER_FRAME`] renders.
+pub fn render_full(
+    mut render: impl FnMut() -> Result<bool, RenderError>,
+) -> Result<(), RenderError> {
+    for _ in 0..RENDERS_PER_FRAME {
+        if !render()? {
+            return Ok(());
+        }
+    }
+    Err(RenderError::Backend(format!(
+        "the coarse tile lists still overflowed after {RENDERS_PER_FRAME} renders of the frame"
+    )))
 }
 
 /// Fill in a frame's timings: the GPU's (frame and passes, from [`pass_times`]) and the
@@ -857,15 +1039,117 @@ mod tests {
         assert_eq!(w.1, [4e-6, 8e-6]);
     }
 
+    fn counts(flags: u32, coarse: u32, coarse_capacity: u32) -> Counts {
+        Counts {
+            flags,
+            coarse,
+            coarse_capacity,
+            coarse_bytes: 0,
+        }
+    }
+
     #[test]
     fn the_loop_cap_flag_is_an_error() {
+        let s = FlatScene::lower(&builtin::paper(64)).unwrap();
+        let p = FramePlan::new(&s, &View::new(64, 64), None, true, true).unwrap();
         let mut h = Host::default();
-        assert!(h.finish(super::super::FLAG_TILE_OVERFLOW, "x").is_ok());
+        let tile = counts(super::super::FLAG_TILE_OVERFLOW, 3, 64);
+        assert!(!h.finish(&p, tile, "x").unwrap());
         assert!(h.tile_overflowed() && !h.coarse_overflowed());
-        let e = h.finish(FLAG_LOOP_CAP, "llvmpipe").unwrap_err();
+        let e = h.finish(&p, counts(FLAG_LOOP_CAP, 3, 64), "llvmpipe");
+        let e = e.unwrap_err();
         assert!(
             matches!(&e, RenderError::Limit(m) if m.contains("llvmpipe")),
             "{e}"
+        );
+        // A frame that overflowed a capacity that can grow is rendered again, loop cap or not.
+        let over = super::super::FLAG_COARSE_OVERFLOW | FLAG_LOOP_CAP;
+        assert!(h.finish(&p, counts(over, 40, 32), "llvmpipe").unwrap());
+    }
+
+    #[test]
+    fn coarse_lists_are_sized_from_recent_frames() {
+        let s = FlatScene::lower(&builtin::paper(2048)).unwrap();
+        let v = View::new(250, 170);
+        let l = limits();
+        let mut h = Host::default();
+        let plan = |h: &Host| h.plan(&s, &v, true, &l).unwrap();
+        let p = plan(&h);
+        assert_eq!(p.coarse_capacity(), COARSE_START);
+        assert_eq!(p.largest_coarse(), 2048);
+        // Lists shorter than the capacity: done, and the capacity stays at the floor.
+        assert!(!h
+            .finish(&p, counts(0, 200, p.coarse_capacity()), "x")
+            .unwrap());
+        assert_eq!(plan(&h).coarse_capacity(), COARSE_START);
+        // A longer list overflowed: rendered again with a quarter of headroom.
+        let over = super::super::FLAG_COARSE_OVERFLOW;
+        assert!(h
+            .finish(&p, counts(over, 1000, p.coarse_capacity()), "x")
+            .unwrap());
+        let q = plan(&h);
+        assert_eq!(q.coarse_capacity(), 1280);
+        assert!(q.bytes(binding::TILES) > p.bytes(binding::TILES));
+        assert!(!h.finish(&q, counts(0, 1000, 1280), "x").unwrap());
+        assert_eq!(h.coarse.regrows(), 1);
+        // Lists longer than the largest capacity the kernel takes: that one, no render again.
+        assert!(h.finish(&q, counts(over, 3000, 1280), "x").unwrap());
+        let r = plan(&h);
+        assert_eq!(r.coarse_capacity(), 2048);
+        assert!(!h.finish(&r, counts(over, 3000, 2048), "x").unwrap());
+        // A limit below the lists: overflow, exact, and no render again.
+        h.coarse.limit = Some(8);
+        assert_eq!(plan(&h).coarse_capacity(), 8);
+        assert!(!h.finish(&r, counts(over, 3000, 8), "x").unwrap());
+        h.coarse.limit = None;
+        // The spike is forgotten after SIZING_FRAMES frames of short lists.
+        for k in 0..SIZING_FRAMES {
+            assert_eq!(plan(&h).coarse_capacity(), 2048, "frame {k}");
+            assert!(!h.finish(&r, counts(0, 100, 2048), "x").unwrap());
+        }
+        assert_eq!(plan(&h).coarse_capacity(), COARSE_START);
+        // A tiny floor.
+        h.coarse.reset(1);
+        assert_eq!(plan(&h).coarse_capacity(), 1);
+        assert!(h.finish(&r, counts(over, 100, 1), "x").unwrap());
+        assert_eq!(plan(&h).coarse_capacity(), 128);
+    }
+
+    #[test]
+    fn the_tile_buffer_shrinks_and_the_others_only_grow() {
+        let tiles = BINDINGS[binding::TILES as usize];
+        let image = BINDINGS[binding::IMAGE as usize];
+        assert!(keep_buffer(&tiles, 4096, 4096) && keep_buffer(&tiles, 4096, 1024));
+        assert!(!keep_buffer(&tiles, 4096, 4097) && !keep_buffer(&tiles, 4096, 1000));
+        assert!(keep_buffer(&image, 1 << 20, 16) && !keep_buffer(&image, 16, 17));
+    }
+
+    #[test]
+    fn a_capacity_beyond_the_device_is_a_located_error() {
+        let s = FlatScene::lower(&builtin::paper(2048)).unwrap();
+        // Four coarse tiles, three of them one pixel wide or high: their lists take more
+        // than the image.
+        let v = View::new(65, 65);
+        let l = Limits {
+            max_storage: 20_000,
+            ..limits()
+        };
+        let mut h = Host::default();
+        let p = h.plan(&s, &v, false, &l).unwrap();
+        let over = counts(
+            super::super::FLAG_COARSE_OVERFLOW,
+            2000,
+            p.coarse_capacity(),
+        );
+        assert!(h.finish(&p, over, "x").unwrap());
+        let e = h.plan(&s, &v, false, &l).unwrap_err();
+        let m = e.to_string();
+        assert!(matches!(e, RenderError::Limit(_)), "{m}");
+        assert!(
+            m.contains("the coarse tile lists of a 65x65 image (2048 entries a coarse tile)")
+                && m.contains("needs 32832 bytes")
+                && m.contains("at most 20000 bytes"),
+            "{m}"
         );
     }
 }

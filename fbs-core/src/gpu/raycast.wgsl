@@ -908,6 +908,9 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         g_cells += tiles[cbase + TILE_CELLS];
         g_terms += tiles[cbase + TILE_TERMS];
         g_flags |= tiles[cbase + TILE_FLAGS];
+        // The true count of the coarse tile's list (beyond the capacity where it overflowed),
+        // for the host to size the lists of the next frame.
+        atomicMax(&wg_sum[GROUP_COARSE], tiles[cbase + TILE_COUNT]);
     }
     if (overflow) {
         g_flags |= FLAG_TILE_OVERFLOW;
