@@ -1,5 +1,7 @@
 //! The one interface every backend implements.
 
+use std::sync::Arc;
+
 use crate::flat::FlatScene;
 use crate::model::{Camera, DEFAULT_EPSILON};
 
@@ -166,6 +168,35 @@ pub trait RayCaster {
         Ok(())
     }
 
+    /// Render a sequence of frames: `next(i)` gives frame `i`'s scene and view (None: no more
+    /// frames), `done(i, frame)` takes each frame in order (false: stop after it); returns how
+    /// many frames `done` took. Each frame is the one [`render_into`](RayCaster::render_into)
+    /// gives; `done` may take the frame away (`std::mem::take`), the next one is then written
+    /// into fresh buffers.
+    ///
+    /// The default renders each frame with `render_into` before asking for the next. A GPU
+    /// backend pipelines: it submits the next frames (asking `next` for them) before it waits
+    /// for the first and reads it back, so that the device works while the host prepares,
+    /// reads back and hands over frames. On an error no further frame is asked for or handed
+    /// over.
+    fn render_frames(
+        &mut self,
+        next: &mut dyn FnMut(usize) -> Option<(Arc<FlatScene>, View)>,
+        done: &mut dyn FnMut(usize, &mut Frame) -> bool,
+    ) -> Result<usize, RenderError> {
+        let mut frame = Frame::default();
+        let mut i = 0;
+        while let Some((scene, view)) = next(i) {
+            self.render_into(&scene, &view, &mut frame)?;
+            let go_on = done(i, &mut frame);
+            i += 1;
+            if !go_on {
+                break;
+            }
+        }
+        Ok(i)
+    }
+
     /// Whether later frames need depth and normals (`true`, the default) or only the image and
     /// the counters. A backend that saves work without them (the GPU backends then read back
     /// 4 bytes a pixel instead of 20) leaves [`Frame::depth`] and [`Frame::normals`] empty;
@@ -204,6 +235,13 @@ impl<T: RayCaster + ?Sized> RayCaster for Box<T> {
         frame: &mut Frame,
     ) -> Result<(), RenderError> {
         (**self).render_into(scene, view, frame)
+    }
+    fn render_frames(
+        &mut self,
+        next: &mut dyn FnMut(usize) -> Option<(Arc<FlatScene>, View)>,
+        done: &mut dyn FnMut(usize, &mut Frame) -> bool,
+    ) -> Result<usize, RenderError> {
+        (**self).render_frames(next, done)
     }
     fn set_geometry(&mut self, wanted: bool) {
         (**self).set_geometry(wanted)

@@ -24,7 +24,7 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, Host, BINDINGS};
+use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, FramePlan, Host, BINDINGS};
 use fbs_core::gpu::GpuOutput;
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
@@ -92,11 +92,19 @@ fn ensure_binding(d: &wgpu::Device, slots: &mut [Option<Buf>], b: &Binding, size
     )
 }
 
+/// The timestamp queries, shared by the frames in flight (each resolves them into its own
+/// slot's read-back buffer, in queue order).
 struct Timestamps {
     set: wgpu::QuerySet,
     resolve: wgpu::Buffer,
-    readback: wgpu::Buffer,
     period_ns: f64,
+}
+
+/// The read-back buffers of one slot of the ring ([`plan::RING`]).
+#[derive(Default)]
+struct Slot {
+    readback: Option<Buf>,
+    timestamps: Option<wgpu::Buffer>,
 }
 
 /// The per-frame state of a [`crate::WgpuCaster`].
@@ -104,7 +112,7 @@ struct Timestamps {
 pub(crate) struct FrameState {
     /// The kernel's buffers, by binding number.
     buffers: [Option<Buf>; binding::COUNT],
-    readback: Option<Buf>,
+    slots: [Slot; plan::RING],
     bind_group: Option<wgpu::BindGroup>,
     timestamps: Option<Timestamps>,
     /// The options, flags and uploaded scene, as every GPU backend keeps them.
@@ -114,9 +122,33 @@ pub(crate) struct FrameState {
 /// Timestamp queries per frame: the start and end of each of the two passes.
 const QUERIES: u32 = 4;
 
+/// A frame submitted and not yet collected.
+pub(crate) struct Submitted {
+    plan: FramePlan,
+    slot: usize,
+    /// What the plan reads back: binding, offset in the slot's buffer, bytes.
+    reads: Vec<(Binding, u64, u64)>,
+    readback_bytes: u64,
+    index: wgpu::SubmissionIndex,
+    /// The map callbacks' results: the readback buffer's, then the timestamps' (where read).
+    mapped: mpsc::Receiver<(bool, Result<(), wgpu::BufferAsyncError>)>,
+    timestamps: bool,
+}
+
+/// A [`FrameState`] with the device, the pipelines and the frames' target texture: the
+/// frames of [`plan::render_one`] and [`plan::render_frames`].
+pub(crate) struct Frames<'a> {
+    pub(crate) state: &'a mut FrameState,
+    pub(crate) gpu: &'a Gpu,
+    pub(crate) pipe: &'a Pipeline,
+    /// Where the image goes instead of the host (see [`FrameState::render`]).
+    pub(crate) target: Option<&'a wgpu::Texture>,
+}
+
 impl FrameState {
     /// Write the scene buffers if they do not hold `scene`; returns whether a buffer was
-    /// replaced (the bind group must be made again).
+    /// replaced (the bind group must be made again). The queue orders the writes after the
+    /// frames submitted before.
     fn upload_scene(&mut self, gpu: &Gpu, scene: &FlatScene) -> Result<bool, RenderError> {
         let Some(sp) = self.host.scene_to_upload(scene, &limits(&gpu.limits))? else {
             return Ok(false);
@@ -146,23 +178,16 @@ impl FrameState {
                 usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             });
-            let readback = d.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("fbs timestamp readback"),
-                size: QUERIES as u64 * 8,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
             self.timestamps = Some(Timestamps {
                 set,
                 resolve,
-                readback,
                 period_ns: gpu.queue.get_timestamp_period() as f64,
             });
         }
     }
 
     /// Render one frame into `out` (its buffers reused), again where its coarse lists
-    /// overflowed a capacity that can grow ([`plan::render_full`]). With a `target` texture
+    /// overflowed a capacity that can grow ([`plan::render_one`]). With a `target` texture
     /// (the view's size, RGBA8, `COPY_DST`) the image goes into the texture instead and `out`
     /// gets the size and counters only (empty pixels, no depth and normals). Every error
     /// leaves the state consistent for the next frame.
@@ -175,33 +200,37 @@ impl FrameState {
         out: &mut Frame,
         target: Option<&wgpu::Texture>,
     ) -> Result<(), RenderError> {
-        let start = Instant::now();
-        plan::render_full(|| self.render_once(gpu, pipe, scene, view, out, target, start))
+        let mut frames = Frames {
+            state: self,
+            gpu,
+            pipe,
+            target,
+        };
+        plan::render_one(&mut frames, scene, view, out)
     }
+}
 
-    /// One render of a frame; true when it must be rendered again ([`Host::finish`]).
-    #[allow(clippy::too_many_arguments)]
-    fn render_once(
+impl Frames<'_> {
+    /// Submit a frame (see [`plan::Pipelined::submit`]).
+    fn submit_frame(
         &mut self,
-        gpu: &Gpu,
-        pipe: &Pipeline,
         scene: &FlatScene,
         view: &View,
-        out: &mut Frame,
-        target: Option<&wgpu::Texture>,
-        start: Instant,
-    ) -> Result<bool, RenderError> {
+        slot: usize,
+    ) -> Result<Submitted, RenderError> {
+        let (gpu, pipe, target) = (self.gpu, self.pipe, self.target);
+        let st = &mut *self.state;
         if let Some(msg) = gpu.errors.lost() {
             return Err(RenderError::DeviceLost(msg));
         }
         if let Some(t) = target {
             check_target(t, view)?;
         }
-        let plan = self
+        let plan = st
             .host
             .plan(scene, view, target.is_none(), &limits(&gpu.limits))?;
-        // The readback buffer: what the plan reads back, one after the other, each at an
-        // offset aligned for mapping.
+        // The slot's readback buffer: what the plan reads back, one after the other, each at
+        // an offset aligned for mapping.
         let mut reads: Vec<(Binding, u64, u64)> = Vec::new();
         let mut readback_bytes = 0u64;
         for (b, bytes) in plan.reads() {
@@ -213,34 +242,240 @@ impl FrameState {
         let d = &gpu.device;
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
-
-        let mut rebind = match self.upload_scene(gpu, scene) {
-            Ok(c) => c,
-            Err(e) => {
-                drop(val);
-                drop(oom);
+        let made = st.record(gpu, pipe, scene, &plan, &reads, readback_bytes, slot, target);
+        let val_err = pollster::block_on(val.pop());
+        let oom_err = pollster::block_on(oom.pop());
+        let index = match (made, oom_err, val_err) {
+            (Ok(index), None, None) => index,
+            (made, oom, val) => {
+                let e = match (made, oom) {
+                    (Err(e), _) => e,
+                    (Ok(_), Some(e)) => RenderError::Limit(format!("out of GPU memory: {e}")),
+                    (Ok(_), None) => RenderError::Backend(format!(
+                        "wgpu validation: {}",
+                        val.map_or_else(String::new, |e| e.to_string())
+                    )),
+                };
+                st.reset();
+                gpu.errors.take_uncaptured();
                 return Err(e);
             }
         };
+        // The slot's buffers are mapped once the frame is done; collect waits for that.
+        let (tx, mapped) = mpsc::channel();
+        let s = &st.slots[slot];
+        let readback = &s.readback.as_ref().expect("made by record").buf;
+        let tx2 = tx.clone();
+        readback.map_async(wgpu::MapMode::Read, 0..readback_bytes, move |r| {
+            let _ = tx.send((false, r));
+        });
+        let timestamps = match (&st.timestamps, &s.timestamps) {
+            (Some(_), Some(b)) => {
+                b.map_async(wgpu::MapMode::Read, .., move |r| {
+                    let _ = tx2.send((true, r));
+                });
+                true
+            }
+            _ => false,
+        };
+        Ok(Submitted {
+            plan,
+            slot,
+            reads,
+            readback_bytes,
+            index,
+            mapped,
+            timestamps,
+        })
+    }
+
+    /// Wait for a submitted frame and map its slot's buffers: (mapped, timestamps mapped), or
+    /// the error of the wait.
+    fn wait(&self, f: &Submitted) -> Result<(bool, bool), RenderError> {
+        let polled = self.gpu.device.poll(wgpu::PollType::Wait {
+            submission_index: Some(f.index.clone()),
+            timeout: Some(FRAME_TIMEOUT),
+        });
+        let (mut mapped_ok, mut ts_ok) = (true, false);
+        for _ in 0..1 + usize::from(f.timestamps) {
+            match f.mapped.try_recv() {
+                Ok((true, r)) => ts_ok = r.is_ok(),
+                Ok((false, r)) => mapped_ok &= r.is_ok(),
+                Err(_) => mapped_ok = false,
+            }
+        }
+        if let Err(e) = polled {
+            return Err(match e {
+                wgpu::PollError::Timeout => RenderError::DeviceLost(format!(
+                    "the GPU did not finish the frame within {} s",
+                    FRAME_TIMEOUT.as_secs()
+                )),
+                e => RenderError::Backend(format!("waiting for the GPU: {e}")),
+            });
+        }
+        Ok((mapped_ok, ts_ok))
+    }
+
+    /// Collect a submitted frame (see [`plan::Pipelined::collect`]).
+    fn collect_frame(
+        &mut self,
+        f: Submitted,
+        out: &mut Frame,
+        start: Instant,
+    ) -> Result<bool, RenderError> {
+        let gpu = self.gpu;
+        let waited = self.wait(&f);
+        let st = &mut *self.state;
+        let failure = match waited {
+            Err(e) => Err(e),
+            Ok(_) if gpu.errors.lost().is_some() => Err(RenderError::DeviceLost(
+                gpu.errors.lost().unwrap_or_default(),
+            )),
+            Ok((false, _)) => Err(RenderError::Backend("reading the frame back failed".into())),
+            Ok((true, ts_ok)) => Ok(ts_ok),
+        };
+        let ts_ok = match failure {
+            Ok(ts_ok) => ts_ok,
+            Err(e) => {
+                // Start afresh next frame: buffers in an unknown (maybe still mapping) state go.
+                st.reset();
+                gpu.errors.take_uncaptured();
+                return Err(e);
+            }
+        };
+        let slot = &st.slots[f.slot];
+        let readback = &slot.readback.as_ref().expect("made by record").buf;
+        let decoded = match readback.slice(0..f.readback_bytes).get_mapped_range() {
+            Ok(v) => {
+                let read = |which: u32| {
+                    f.reads
+                        .iter()
+                        .find(|r| r.0.binding == which)
+                        .map(|&(_, at, bytes)| &v[at as usize..(at + bytes) as usize])
+                };
+                let output = GpuOutput {
+                    image: read(binding::IMAGE).unwrap_or(&[]),
+                    groups: read(binding::GROUPS).unwrap_or(&[]),
+                    geometry: read(binding::PIXELS),
+                };
+                f.plan.decode(output, out)
+            }
+            Err(e) => Err(RenderError::Backend(format!(
+                "mapping the readback buffer: {e}"
+            ))),
+        };
+        let period_ns = st.timestamps.as_ref().map_or(1.0, |t| t.period_ns);
+        let times = match (&slot.timestamps, ts_ok) {
+            (Some(b), true) => b.slice(..).get_mapped_range().ok().and_then(|v| {
+                let mut t = [0u64; QUERIES as usize];
+                for (t, c) in t.iter_mut().zip(v.chunks_exact(8)) {
+                    *t = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+                }
+                plan::pass_times(t, period_ns, u64::MAX)
+            }),
+            _ => None,
+        };
+        readback.unmap();
+        match (&slot.timestamps, ts_ok) {
+            (Some(b), true) => b.unmap(),
+            (Some(_), false) if f.timestamps => st.timestamps = None,
+            _ => {}
+        }
+        let stray = gpu.errors.take_uncaptured();
+        if !stray.is_empty() {
+            st.reset();
+            return Err(RenderError::Backend(format!("wgpu: {}", stray.join("; "))));
+        }
+        let again = st.host.finish(&f.plan, decoded?, &gpu.info.name)?;
+        plan::set_times(out, times, start);
+        Ok(again)
+    }
+}
+
+impl plan::Pipelined for Frames<'_> {
+    type Submitted = Submitted;
+
+    fn submit(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        slot: usize,
+    ) -> Result<Submitted, RenderError> {
+        self.submit_frame(scene, view, slot)
+    }
+
+    fn collect(
+        &mut self,
+        f: Submitted,
+        out: &mut Frame,
+        start: Instant,
+    ) -> Result<bool, RenderError> {
+        self.collect_frame(f, out, start)
+    }
+
+    fn abandon(&mut self, frames: Vec<Submitted>) {
+        for f in frames {
+            if let Ok((mapped, ts)) = self.wait(&f) {
+                let s = &self.state.slots[f.slot];
+                if let (true, Some(b)) = (mapped, &s.readback) {
+                    b.buf.unmap();
+                }
+                if let (true, Some(b)) = (ts, &s.timestamps) {
+                    b.unmap();
+                }
+            } else {
+                self.state.reset();
+            }
+        }
+    }
+}
+
+impl FrameState {
+    /// Make what a frame needs (scene written where it changed, buffers of the plan's sizes,
+    /// the bind group, the slot's read-back buffers), record its passes and copies, and
+    /// submit them.
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        scene: &FlatScene,
+        plan: &FramePlan,
+        reads: &[(Binding, u64, u64)],
+        readback_bytes: u64,
+        slot: usize,
+        target: Option<&wgpu::Texture>,
+    ) -> Result<wgpu::SubmissionIndex, RenderError> {
+        let d = &gpu.device;
+        let mut rebind = self.upload_scene(gpu, scene)?;
         self.ensure_timestamps(gpu);
         for (b, bytes) in plan.buffers() {
             rebind |= ensure_binding(d, &mut self.buffers, &b, bytes);
         }
         let rb_usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let s = &mut self.slots[slot];
         ensure(
             d,
-            &mut self.readback,
+            &mut s.readback,
             readback_bytes,
             rb_usage,
             "fbs readback",
             |cap, size| cap >= plan::buffer_size(size),
         );
+        if self.timestamps.is_some() && s.timestamps.is_none() {
+            s.timestamps = Some(d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("fbs timestamp readback"),
+                size: QUERIES as u64 * 8,
+                usage: rb_usage,
+                mapped_at_creation: false,
+            }));
+        }
         let (Some(bufs), Some(readback)) = (
             self.buffers
                 .iter()
                 .map(Option::as_ref)
                 .collect::<Option<Vec<&Buf>>>(),
-            &self.readback,
+            &s.readback,
         ) else {
             return Err(RenderError::Backend(
                 "buffers missing after allocation".into(),
@@ -264,7 +499,6 @@ impl FrameState {
             }));
         }
         let bind_group = self.bind_group.as_ref().expect("just made");
-        let readback_buf = readback.buf.clone();
         let ts = self.timestamps.as_ref();
 
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -288,114 +522,14 @@ impl FrameState {
         if let Some(t) = target {
             copy_image_to_texture(&mut enc, &bufs[binding::IMAGE as usize].buf, t);
         }
-        for &(b, at, bytes) in &reads {
-            enc.copy_buffer_to_buffer(&bufs[b.binding as usize].buf, 0, &readback_buf, at, bytes);
+        for &(b, at, bytes) in reads {
+            enc.copy_buffer_to_buffer(&bufs[b.binding as usize].buf, 0, &readback.buf, at, bytes);
         }
-        if let Some(t) = ts {
+        if let (Some(t), Some(rb)) = (ts, &s.timestamps) {
             enc.resolve_query_set(&t.set, 0..QUERIES, &t.resolve, 0);
-            enc.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, QUERIES as u64 * 8);
+            enc.copy_buffer_to_buffer(&t.resolve, 0, rb, 0, QUERIES as u64 * 8);
         }
-        let index = gpu.queue.submit([enc.finish()]);
-
-        let (tx, rx) = mpsc::channel();
-        let tx2 = tx.clone();
-        readback_buf.map_async(wgpu::MapMode::Read, 0..readback_bytes, move |r| {
-            let _ = tx.send(("pixels", r));
-        });
-        let ts_buf = ts.map(|t| t.readback.clone());
-        let period_ns = ts.map_or(1.0, |t| t.period_ns);
-        let mut expected = 1;
-        if let Some(b) = &ts_buf {
-            expected += 1;
-            b.map_async(wgpu::MapMode::Read, .., move |r| {
-                let _ = tx2.send(("timestamps", r));
-            });
-        } else {
-            drop(tx2);
-        }
-        let polled = d.poll(wgpu::PollType::Wait {
-            submission_index: Some(index),
-            timeout: Some(FRAME_TIMEOUT),
-        });
-        let val_err = pollster::block_on(val.pop());
-        let oom_err = pollster::block_on(oom.pop());
-        let mut mapped_ok = true;
-        let mut ts_ok = false;
-        for _ in 0..expected {
-            match rx.try_recv() {
-                Ok(("timestamps", r)) => ts_ok = r.is_ok(),
-                Ok((_, r)) => mapped_ok &= r.is_ok(),
-                Err(_) => mapped_ok = false,
-            }
-        }
-        let failure = if let Err(e) = polled {
-            Some(match e {
-                wgpu::PollError::Timeout => RenderError::DeviceLost(format!(
-                    "the GPU did not finish the frame within {} s",
-                    FRAME_TIMEOUT.as_secs()
-                )),
-                e => RenderError::Backend(format!("waiting for the GPU: {e}")),
-            })
-        } else if let Some(msg) = gpu.errors.lost() {
-            Some(RenderError::DeviceLost(msg))
-        } else if let Some(e) = oom_err {
-            Some(RenderError::Limit(format!("out of GPU memory: {e}")))
-        } else if let Some(e) = val_err {
-            Some(RenderError::Backend(format!("wgpu validation: {e}")))
-        } else if !mapped_ok {
-            Some(RenderError::Backend("reading the frame back failed".into()))
-        } else {
-            None
-        };
-        if let Some(e) = failure {
-            // Start afresh next frame: buffers in an unknown (maybe still mapping) state go.
-            self.reset();
-            gpu.errors.take_uncaptured();
-            return Err(e);
-        }
-        let decoded = match readback_buf.slice(0..readback_bytes).get_mapped_range() {
-            Ok(v) => {
-                let read = |which: u32| {
-                    reads
-                        .iter()
-                        .find(|r| r.0.binding == which)
-                        .map(|&(_, at, bytes)| &v[at as usize..(at + bytes) as usize])
-                };
-                let output = GpuOutput {
-                    image: read(binding::IMAGE).unwrap_or(&[]),
-                    groups: read(binding::GROUPS).unwrap_or(&[]),
-                    geometry: read(binding::PIXELS),
-                };
-                plan.decode(output, out)
-            }
-            Err(e) => Err(RenderError::Backend(format!(
-                "mapping the readback buffer: {e}"
-            ))),
-        };
-        let times = match (&ts_buf, ts_ok) {
-            (Some(b), true) => b.slice(..).get_mapped_range().ok().and_then(|v| {
-                let mut t = [0u64; QUERIES as usize];
-                for (t, c) in t.iter_mut().zip(v.chunks_exact(8)) {
-                    *t = u64::from_le_bytes(c.try_into().expect("8 bytes"));
-                }
-                plan::pass_times(t, period_ns, u64::MAX)
-            }),
-            _ => None,
-        };
-        readback_buf.unmap();
-        if let (Some(b), true) = (&ts_buf, ts_ok) {
-            b.unmap();
-        } else if ts_buf.is_some() {
-            self.timestamps = None;
-        }
-        let stray = gpu.errors.take_uncaptured();
-        if !stray.is_empty() {
-            self.reset();
-            return Err(RenderError::Backend(format!("wgpu: {}", stray.join("; "))));
-        }
-        let again = self.host.finish(&plan, decoded?, &gpu.info.name)?;
-        plan::set_times(out, times, start);
-        Ok(again)
+        Ok(gpu.queue.submit([enc.finish()]))
     }
 
     /// Forget every buffer: the next frame allocates and uploads everything again.

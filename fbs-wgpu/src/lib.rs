@@ -80,6 +80,8 @@ mod device;
 mod frame;
 mod pipeline;
 
+use std::sync::Arc;
+
 use fbs_core::gpu::plan::CoarseSizing;
 use fbs_core::{FlatScene, Frame, FrameStats, RayCaster, RenderError, View};
 
@@ -127,6 +129,8 @@ pub struct WgpuCaster {
     pipeline: pipeline::Pipeline,
     frame: frame::FrameState,
     description: String,
+    /// Frames in flight in [`RayCaster::render_frames`].
+    ring: usize,
 }
 
 impl WgpuCaster {
@@ -160,6 +164,7 @@ impl WgpuCaster {
             pipeline,
             frame: frame::FrameState::default(),
             description,
+            ring: fbs_core::gpu::plan::RING,
         })
     }
 
@@ -235,6 +240,13 @@ impl WgpuCaster {
         self.frame.host.coarse.reset(floor);
     }
 
+    /// Keep at most `frames` frames in flight in [`RayCaster::render_frames`] (1 to
+    /// [`fbs_core::gpu::plan::RING`], the default; 1 renders each frame before submitting the
+    /// next, for comparisons).
+    pub fn set_frames_in_flight(&mut self, frames: usize) {
+        self.ring = frames.clamp(1, fbs_core::gpu::plan::RING);
+    }
+
     /// How many times this caster wrote a scene to its scene buffers: once for a scene, again
     /// only when a frame's scene differs from the one they hold (changed in place or not).
     pub fn scene_uploads(&self) -> u64 {
@@ -264,6 +276,22 @@ impl RayCaster for WgpuCaster {
     ) -> Result<(), RenderError> {
         self.frame
             .render(&self.gpu, &self.pipeline, scene, view, frame, None)
+    }
+
+    /// Up to [`fbs_core::gpu::plan::RING`] frames in flight, each with its own read-back
+    /// buffer: the next frames are submitted before a frame is waited for and mapped.
+    fn render_frames(
+        &mut self,
+        next: &mut dyn FnMut(usize) -> Option<(Arc<FlatScene>, View)>,
+        done: &mut dyn FnMut(usize, &mut Frame) -> bool,
+    ) -> Result<usize, RenderError> {
+        let mut frames = frame::Frames {
+            state: &mut self.frame,
+            gpu: &self.gpu,
+            pipe: &self.pipeline,
+            target: None,
+        };
+        fbs_core::gpu::plan::render_frames(&mut frames, self.ring, next, done)
     }
 
     /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the

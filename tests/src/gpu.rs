@@ -270,6 +270,80 @@ pub fn check_coarse_regrow<B: RayCaster>(g: &mut Gpu<B>) {
     assert_near_reference(&short, &view, &f, "paper-2048 in a corner after the spike");
 }
 
+/// A sequence of frames through [`RayCaster::render_frames`] (the GPU backends keep several
+/// in flight, each read back into its own buffer) gives each frame as a `render` of it alone
+/// does, in order: scenes and sizes changing from frame to frame, the same scene again,
+/// coarse lists sized from one entry (frames rendered again while later ones are in
+/// flight), with and without depth and normals; `done` returning false stops the sequence
+/// there.
+pub fn check_render_frames<B: RayCaster>(g: &mut Gpu<B>) {
+    use std::sync::Arc;
+    let case = crate::case("perspective_bumps").unwrap();
+    let (bumps, bumps_view) = (case.build)();
+    let inputs: Vec<(Arc<FlatScene>, View)> = vec![
+        (Arc::new(FlatScene::lower(&builtin::paper(64)).unwrap()), View::new(130, 70)),
+        (Arc::new(FlatScene::lower(&builtin::paper(2048)).unwrap()), View::new(96, 64)),
+        (Arc::new(FlatScene::lower(&bumps).unwrap()), bumps_view),
+        (Arc::new(FlatScene::lower(&builtin::bumps(16)).unwrap()), View::new(70, 90)),
+    ];
+    // Each twice, the second time right after the first.
+    let inputs: Vec<_> = inputs.iter().flat_map(|i| [i.clone(), i.clone()]).collect();
+    for geometry in [true, false] {
+        g.caster.set_geometry(geometry);
+        let alone: Vec<Frame> = inputs
+            .iter()
+            .map(|(s, v)| g.render(s, v, "a frame alone"))
+            .collect();
+        g.reset_sizing(1);
+        let mut got: Vec<Frame> = Vec::new();
+        // Frames asked for before frame 0 was handed over: the pipeline's depth.
+        let mut ahead = None;
+        let asked = std::cell::Cell::new(0);
+        let n = g
+            .caster
+            .render_frames(
+                &mut |i| {
+                    asked.set(i + 1);
+                    inputs.get(i).cloned()
+                },
+                &mut |i, f| {
+                    assert_eq!(i, got.len(), "frames in order");
+                    ahead.get_or_insert(asked.get());
+                    got.push(std::mem::take(f));
+                    true
+                },
+            )
+            .unwrap_or_else(|e| panic!("render_frames: {e}"));
+        assert_eq!(
+            ahead,
+            Some(fbs_core::gpu::plan::RING),
+            "frames submitted before the first was read back"
+        );
+        assert_eq!(n, inputs.len());
+        assert_eq!(got.len(), inputs.len());
+        for (k, (a, b)) in alone.iter().zip(&got).enumerate() {
+            let what = format!("frame {k} of the sequence (geometry {geometry})");
+            assert_same_image(a, b, &what);
+            assert_eq!(a.depth.is_empty(), !geometry, "{what}: depth");
+            assert_eq!(a.stats.terms_evaluated, b.stats.terms_evaluated, "{what}");
+        }
+        // Stopped after the third frame: three handed over, and the caster goes on.
+        let mut handed = 0;
+        let n = g
+            .caster
+            .render_frames(&mut |i| inputs.get(i).cloned(), &mut |_, _| {
+                handed += 1;
+                handed < 3
+            })
+            .unwrap();
+        assert_eq!((n, handed), (3, 3));
+        let (s, v) = &inputs[5];
+        assert_same_image(&alone[5], &g.render(s, v, "after a stop"), "after a stop");
+    }
+    g.caster.set_geometry(true);
+    g.reset_sizing(COARSE_START);
+}
+
 /// A coarse tile with more perturbations passing its cull than the default capacity falls
 /// back to every perturbation exactly: one coarse tile over a 32 x 32 image of paper-6000
 /// (each 8 x 8 tile's own list still fits), flagged, the same image as capacity 0, and right.

@@ -330,7 +330,7 @@ pub fn check_moved_to_a_thread<B: RayCaster + Send + 'static>(mut backend: B) {
 /// - `conformance::cpu::send_sync`: the backend is `Send + Sync` and renders the same frame
 ///   after moving to another thread;
 /// - with `gpu`, the checks of the GPU kernel's lists, flags and limits
-///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_regrow`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
+///   (`conformance::wgpu::gpu_coarse_lists`, `gpu_coarse_regrow`, `gpu_render_frames`, `gpu_coarse_overflow`, `gpu_tile_overflow`,
 ///   `gpu_kernel_limits`, `gpu_loop_budget`, `gpu_many_on_one_spot`, `gpu_image_only`,
 ///   `gpu_scene_uploads`, `gpu_pass_times`; see [`gpu`](mod@gpu)), which call the backend's
 ///   `set_coarse_capacity`, `last_frame_overflowed`, `last_frame_coarse_overflowed`,
@@ -416,6 +416,10 @@ macro_rules! __backend_tests {
         #[test]
         fn gpu_coarse_regrow() {
             $crate::gpu::check_coarse_regrow(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
+        fn gpu_render_frames() {
+            $crate::gpu::check_render_frames(&mut $crate::gpu_probe!(($factory)()));
         }
         #[test]
         fn gpu_coarse_overflow() {

@@ -841,6 +841,110 @@ pub fn render_full(
     )))
 }
 
+/// Frames a GPU backend keeps in flight in a sequence ([`render_frames`]): each has its own
+/// read-back buffers (a ring of them), so the next frames are submitted before a frame is
+/// waited for and mapped.
+pub const RING: usize = 3;
+
+/// What a GPU backend's frame state does for [`render_one`] and [`render_frames`]: the API's
+/// calls of a frame, split where the host would wait for the device.
+pub trait Pipelined {
+    /// A submitted frame, until it is collected or abandoned.
+    type Submitted;
+
+    /// Plan the frame of `scene` and `view`, upload what changed, record and submit it with
+    /// the read-back buffers of ring slot `slot` (`< RING`; no other submitted frame holds
+    /// it), without waiting for it.
+    fn submit(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        slot: usize,
+    ) -> Result<Self::Submitted, RenderError>;
+
+    /// Wait for a submitted frame, read it back and decode it into `out` (timings from
+    /// `start`); true when it must be rendered again ([`Host::finish`]).
+    fn collect(
+        &mut self,
+        frame: Self::Submitted,
+        out: &mut Frame,
+        start: std::time::Instant,
+    ) -> Result<bool, RenderError>;
+
+    /// Wait for submitted frames that will not be collected (after an error, or when the
+    /// sequence stops), so that their slots are free again.
+    fn abandon(&mut self, frames: Vec<Self::Submitted>);
+}
+
+/// One frame: submitted in slot 0, collected, rendered again while its coarse lists
+/// overflowed a capacity that can grow ([`render_full`]).
+pub fn render_one<P: Pipelined>(
+    p: &mut P,
+    scene: &FlatScene,
+    view: &View,
+    out: &mut Frame,
+) -> Result<(), RenderError> {
+    let start = std::time::Instant::now();
+    render_full(|| {
+        let f = p.submit(scene, view, 0)?;
+        p.collect(f, out, start)
+    })
+}
+
+/// The frames of [`RayCaster::render_frames`](crate::RayCaster::render_frames), `depth`
+/// (1 to [`RING`]) in flight: the next frames are submitted before the oldest is collected
+/// and handed to `done`. A frame that must be rendered again is, at once, in its own slot
+/// (the frames submitted after it are collected after it). Each frame's `frame_ms` runs from
+/// its submission to its decoding, so it includes the time it waited behind the frames
+/// before it.
+pub fn render_frames<P: Pipelined>(
+    p: &mut P,
+    depth: usize,
+    next: &mut dyn FnMut(usize) -> Option<(std::sync::Arc<FlatScene>, View)>,
+    done: &mut dyn FnMut(usize, &mut Frame) -> bool,
+) -> Result<usize, RenderError> {
+    use std::collections::VecDeque;
+    type InFlight<S> = (usize, std::sync::Arc<FlatScene>, View, std::time::Instant, S);
+    let depth = depth.clamp(1, RING);
+    let mut flight: VecDeque<InFlight<P::Submitted>> = VecDeque::with_capacity(depth);
+    let mut frame = Frame::default();
+    let (mut asked, mut ended, mut handed) = (0, false, 0);
+    let result = 'frames: loop {
+        while !ended && flight.len() < depth {
+            let Some((scene, view)) = next(asked) else {
+                ended = true;
+                break;
+            };
+            let start = std::time::Instant::now();
+            match p.submit(&scene, &view, asked % depth) {
+                Ok(f) => flight.push_back((asked, scene, view, start, f)),
+                Err(e) => break 'frames Err(e),
+            }
+            asked += 1;
+        }
+        let Some((i, scene, view, start, f)) = flight.pop_front() else {
+            break Ok(());
+        };
+        let full = match p.collect(f, &mut frame, start) {
+            Ok(true) => render_full(|| {
+                let f = p.submit(&scene, &view, i % depth)?;
+                p.collect(f, &mut frame, start)
+            }),
+            Ok(false) => Ok(()),
+            Err(e) => Err(e),
+        };
+        if let Err(e) = full {
+            break Err(e);
+        }
+        handed += 1;
+        if !done(i, &mut frame) {
+            break Ok(());
+        }
+    };
+    p.abandon(flight.into_iter().map(|f| f.4).collect());
+    result.map(|()| handed)
+}
+
 /// Fill in a frame's timings: the GPU's (frame and passes, from [`pass_times`]) and the
 /// whole frame's since `start`.
 pub fn set_times(out: &mut Frame, times: Option<(f64, [f64; 2])>, start: std::time::Instant) {
