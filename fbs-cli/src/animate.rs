@@ -4,6 +4,7 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::Arc;
 use std::time::Instant;
 
 use clap::Args;
@@ -469,30 +470,59 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     let mut scene_ms = Vec::with_capacity(frames);
     let mut hits = 0u64;
     let mut cells = 0u64;
+    // Time spent encoding the frames (outside the backend, as evaluating the scenes is).
+    let mut sink_s = 0.0;
     let mut run = || -> Result<(), CliError> {
-        let mut cached: Option<(FlatScene, View)> = None;
-        // One frame's buffers, written over by every frame.
-        let mut f = Frame::default();
-        for (i, &t) in times.iter().enumerate() {
+        let mut cached: Option<(Arc<FlatScene>, View)> = None;
+        let (mut input_error, mut output_error) = (None, None);
+        // The frames in order through the backend's pipeline (a GPU backend submits the next
+        // frames before it reads one back); the scene of a frame is evaluated when the
+        // backend asks for it.
+        let mut next = |i: usize| -> Option<(Arc<FlatScene>, View)> {
+            let &t = times.get(i)?;
             let s0 = Instant::now();
             if cached.is_none() || !anim.is_static() {
-                let (_, flat, view) = frame_input(&anim, t, size, a.epsilon, camera.as_ref())?;
-                cached = Some((flat, view));
+                match frame_input(&anim, t, size, a.epsilon, camera.as_ref()) {
+                    Ok((_, flat, view)) => cached = Some((Arc::new(flat), view)),
+                    Err(e) => {
+                        input_error = Some(e);
+                        return None;
+                    }
+                }
             }
-            let (flat, view) = cached.as_ref().expect("set above");
             scene_ms.push(s0.elapsed().as_secs_f64() * 1e3);
-            backend
-                .render_into(flat, view, &mut f)
-                .map_err(render_error)?;
+            cached.clone()
+        };
+        let mut done = |i: usize, f: &mut Frame| -> bool {
+            let s0 = Instant::now();
             render_ms.push(f.stats.frame_ms);
             hits += f.stats.hit_pixels;
             cells += f.stats.cell_tests;
-            sink.push(i, &f)?;
+            let pushed = sink.push(i, f);
             pb.inc(1);
+            sink_s += s0.elapsed().as_secs_f64();
+            match pushed {
+                Ok(()) => true,
+                Err(e) => {
+                    output_error = Some(e);
+                    false
+                }
+            }
+        };
+        let rendered = backend.render_frames(&mut next, &mut done);
+        if let Some(e) = input_error.or(output_error) {
+            return Err(e);
+        }
+        let n = rendered.map_err(render_error)?;
+        if n != frames {
+            return Err(CliError::failure(format!(
+                "the backend rendered {n} of {frames} frames"
+            )));
         }
         Ok(())
     };
     let result = run();
+    let run_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
     if let Err(e) = result {
         sink.abandon();
@@ -500,7 +530,10 @@ pub fn animate(a: AnimateArgs) -> Result<(), CliError> {
     }
     sink.finish(&out)?;
     let wall_s = start.elapsed().as_secs_f64();
-    let total_render_s: f64 = render_ms.iter().sum::<f64>() / 1e3;
+    // The backend's time: the whole run less evaluating scenes and encoding frames (where
+    // frames are pipelined their own times overlap and do not add up).
+    let scene_s = scene_ms.iter().sum::<f64>() / 1e3;
+    let total_render_s = (run_s - scene_s - sink_s).max(0.0);
     let fps_render = frames as f64 / total_render_s.max(1e-9);
     let fps_wall = frames as f64 / wall_s.max(1e-9);
     let threads = choice.threads_used();

@@ -30,7 +30,7 @@ use std::ptr::NonNull;
 use std::time::{Duration, Instant};
 
 use ash::vk;
-use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, Host, SceneStamp};
+use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, FramePlan, Host, ScenePlan};
 use fbs_core::gpu::GpuOutput;
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
@@ -309,23 +309,21 @@ impl Buffer {
 }
 
 /// Make sure `slot` holds the buffer of binding `b` with at least `size` bytes
-/// ([`plan::buffer_size`]); returns whether it was replaced. The GPU must be idle (it is
-/// between frames: every frame waits for its fence).
+/// ([`plan::buffer_size`]) that [`plan::keep_buffer`] keeps; returns whether it was replaced.
+/// No submitted frame may use it ([`FrameState::settle`] first where one would be replaced:
+/// [`needs_buffer`]).
 fn ensure(
     gpu: &Gpu,
     slot: &mut Option<Buffer>,
     b: &Binding,
     size: u64,
 ) -> Result<bool, VulkanError> {
-    if slot
-        .as_ref()
-        .is_some_and(|buf| plan::keep_buffer(b, buf.main.size, size))
-    {
+    if !needs_buffer(slot, b, size) {
         return Ok(false);
     }
     let size = plan::buffer_size(size);
     if let Some(mut old) = slot.take() {
-        // SAFETY: no frame is pending between frames.
+        // SAFETY: per the caller, no submitted frame uses it.
         unsafe { old.destroy(&gpu.device) };
     }
     let usage = match b.access {
@@ -334,10 +332,23 @@ fn ensure(
     };
     *slot = Some(match b.flow {
         Flow::Scene | Flow::Frame => Buffer::new(gpu, size, usage, Transfer::Upload, b.what)?,
-        Flow::Readback => Buffer::new(gpu, size, usage, Transfer::Readback, b.what)?,
+        // Copied into the read-back buffers of the frame's slot.
+        Flow::Readback => Buffer::device_only(
+            gpu,
+            size,
+            usage | vk::BufferUsageFlags::TRANSFER_SRC,
+            b.what,
+        )?,
         Flow::Device => Buffer::device_only(gpu, size, usage, b.what)?,
     });
     Ok(true)
+}
+
+/// Whether [`ensure`] would make the buffer of `slot` anew.
+fn needs_buffer(slot: &Option<Buffer>, b: &Binding, size: u64) -> bool {
+    !slot
+        .as_ref()
+        .is_some_and(|buf| plan::keep_buffer(b, buf.main.size, size))
 }
 
 fn get(slot: &Option<Buffer>) -> Result<&Buffer, VulkanError> {
@@ -345,6 +356,17 @@ fn get(slot: &Option<Buffer>) -> Result<&Buffer, VulkanError> {
         call: "buffer allocation",
         result: "a buffer is missing after allocation".into(),
     })
+}
+
+/// One slot of the ring of frames in flight ([`plan::RING`]): its command buffer, fence,
+/// timestamp queries and host-visible read-back buffers (by binding number).
+struct Slot {
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    queries: vk::QueryPool,
+    reads: [Option<Mem>; binding::COUNT],
+    /// Submitted and its fence not yet waited for and reset.
+    pending: bool,
 }
 
 /// The per-frame state of a [`crate::VulkanCaster`]. Handles start null; [`destroy`] frees
@@ -357,9 +379,7 @@ pub(crate) struct FrameState {
     /// Whether the descriptor set points at the current buffers.
     bound: bool,
     pool: vk::CommandPool,
-    cmd: vk::CommandBuffer,
-    fence: vk::Fence,
-    queries: vk::QueryPool,
+    slots: Vec<Slot>,
     timeout: Duration,
     /// Set when a frame timed out or the device was lost: every later frame fails.
     lost: Option<String>,
@@ -370,15 +390,31 @@ pub(crate) struct FrameState {
 /// Timestamp queries per frame: the start and end of each of the two passes.
 const QUERIES: u32 = 4;
 
+/// A frame submitted and not yet collected.
+pub(crate) struct Submitted {
+    plan: FramePlan,
+    slot: usize,
+    /// What the plan reads back: binding, bytes.
+    reads: Vec<(u32, u64)>,
+    errors_before: usize,
+    messages_before: usize,
+}
+
+/// A [`FrameState`] with the device and the pipelines: the frames of [`plan::render_one`]
+/// and [`plan::render_frames`].
+pub(crate) struct Frames<'a> {
+    pub(crate) state: &'a mut FrameState,
+    pub(crate) gpu: &'a Gpu,
+    pub(crate) pipe: &'a Pipeline,
+}
+
 impl FrameState {
     pub(crate) fn new(gpu: &Gpu, timeout: Duration) -> Result<FrameState, VulkanError> {
         let mut f = FrameState {
             buffers: Default::default(),
             bound: false,
             pool: vk::CommandPool::null(),
-            cmd: vk::CommandBuffer::null(),
-            fence: vk::Fence::null(),
-            queries: vk::QueryPool::null(),
+            slots: Vec::new(),
             timeout,
             lost: None,
             host: Host::default(),
@@ -395,29 +431,36 @@ impl FrameState {
                         None,
                     )
                     .map_err(vk_error("vkCreateCommandPool"))?;
-                f.cmd = d
+                let cmds = d
                     .allocate_command_buffers(
                         &vk::CommandBufferAllocateInfo::default()
                             .command_pool(f.pool)
                             .level(vk::CommandBufferLevel::PRIMARY)
-                            .command_buffer_count(1),
+                            .command_buffer_count(plan::RING as u32),
                     )
-                    .map_err(vk_error("vkAllocateCommandBuffers"))?
-                    .into_iter()
-                    .next()
-                    .unwrap_or_default();
-                f.fence = d
-                    .create_fence(&vk::FenceCreateInfo::default(), None)
-                    .map_err(vk_error("vkCreateFence"))?;
-                if gpu.timestamps.is_some() {
-                    f.queries = d
-                        .create_query_pool(
-                            &vk::QueryPoolCreateInfo::default()
-                                .query_type(vk::QueryType::TIMESTAMP)
-                                .query_count(QUERIES),
-                            None,
-                        )
-                        .map_err(vk_error("vkCreateQueryPool"))?;
+                    .map_err(vk_error("vkAllocateCommandBuffers"))?;
+                for cmd in cmds {
+                    f.slots.push(Slot {
+                        cmd,
+                        fence: vk::Fence::null(),
+                        queries: vk::QueryPool::null(),
+                        reads: Default::default(),
+                        pending: false,
+                    });
+                    let s = f.slots.last_mut().expect("just pushed");
+                    s.fence = d
+                        .create_fence(&vk::FenceCreateInfo::default(), None)
+                        .map_err(vk_error("vkCreateFence"))?;
+                    if gpu.timestamps.is_some() {
+                        s.queries = d
+                            .create_query_pool(
+                                &vk::QueryPoolCreateInfo::default()
+                                    .query_type(vk::QueryType::TIMESTAMP)
+                                    .query_count(QUERIES),
+                                None,
+                            )
+                            .map_err(vk_error("vkCreateQueryPool"))?;
+                    }
                 }
             }
             Ok(())
@@ -432,17 +475,13 @@ impl FrameState {
         }
     }
 
-    /// Write the scene buffers if they do not hold `scene` (the staging copies to record go
-    /// to `copies`); returns the stamp of what was written, for once the frame has run.
+    /// Write the scene buffers (the staging copies to record go to `copies`).
     fn upload_scene(
         &mut self,
         gpu: &Gpu,
-        scene: &FlatScene,
+        sp: &ScenePlan,
         copies: &mut Vec<(vk::Buffer, vk::Buffer, u64)>,
-    ) -> Result<Option<SceneStamp>, RenderError> {
-        let Some(sp) = self.host.scene_to_upload(scene, &limits(&gpu.limits))? else {
-            return Ok(None);
-        };
+    ) -> Result<(), RenderError> {
         for (b, data) in &sp.buffers {
             let slot = &mut self.buffers[b.binding as usize];
             if ensure(gpu, slot, b, data.len() as u64)? {
@@ -454,88 +493,31 @@ impl FrameState {
                 copies.push((s.buffer, buf.main.buffer, data.len() as u64));
             }
         }
-        Ok(Some(sp.stamp))
+        Ok(())
     }
 
-    /// Render one frame into `out` (its buffers reused), again where its coarse lists
-    /// overflowed a capacity that can grow ([`plan::render_full`]). Every error leaves the
-    /// state consistent for the next frame (or, for a lost device, failing every next frame).
-    pub(crate) fn render(
-        &mut self,
-        gpu: &Gpu,
-        pipe: &Pipeline,
-        scene: &FlatScene,
-        view: &View,
-        out: &mut Frame,
-    ) -> Result<(), RenderError> {
-        let start = Instant::now();
-        plan::render_full(|| self.render_once(gpu, pipe, scene, view, out, start))
+    /// Wait for every submitted frame to finish (their fences stay signalled until they are
+    /// collected): before the host writes or replaces what they use.
+    fn settle(&mut self, gpu: &Gpu) -> Result<(), RenderError> {
+        let fences: Vec<vk::Fence> = self
+            .slots
+            .iter()
+            .filter(|s| s.pending)
+            .map(|s| s.fence)
+            .collect();
+        if fences.is_empty() {
+            return Ok(());
+        }
+        self.wait(gpu, &fences)
     }
 
-    /// One render of a frame; true when it must be rendered again ([`Host::finish`]).
-    fn render_once(
-        &mut self,
-        gpu: &Gpu,
-        pipe: &Pipeline,
-        scene: &FlatScene,
-        view: &View,
-        out: &mut Frame,
-        start: Instant,
-    ) -> Result<bool, RenderError> {
-        if let Some(msg) = &self.lost {
-            return Err(RenderError::DeviceLost(msg.clone()));
-        }
-        let plan = self.host.plan(scene, view, true, &limits(&gpu.limits))?;
-        let errors_before = gpu.instance.messages.error_count();
-        let messages_before = gpu.instance.messages.len();
-
-        let d = &gpu.device;
-        let mut copies = Vec::new();
-        let written = self.upload_scene(gpu, scene, &mut copies)?;
-        for (b, bytes) in plan.buffers() {
-            if ensure(gpu, &mut self.buffers[b.binding as usize], &b, bytes)? {
-                self.bound = false;
-            }
-        }
-        let params_b = get(&self.buffers[binding::PARAMS as usize])?;
-        let params = plan.params_bytes();
-        params_b.host().write(d, &params)?;
-        if let Some(s) = &params_b.staging {
-            copies.push((s.buffer, params_b.main.buffer, params.len() as u64));
-        }
-        let mut set = [(vk::Buffer::null(), 0); binding::COUNT];
-        for (e, slot) in set.iter_mut().zip(&self.buffers) {
-            let b = get(slot)?;
-            *e = (b.main.buffer, b.main.size);
-        }
-        if !self.bound {
-            // SAFETY: no frame is pending; the buffers are valid.
-            unsafe { pipe.bind(d, set) };
-            self.bound = true;
-        }
-
-        let reads = plan
-            .reads()
-            .map(|(b, bytes)| get(&self.buffers[b.binding as usize]).map(|buf| (buf, bytes)))
-            .collect::<Result<Vec<_>, _>>()?;
-        let [cull, pixels] = plan.dispatches().map(|d| d.1);
-        // SAFETY: the command buffer is not pending (the previous frame's fence was waited
-        // for); every handle recorded is valid and lives until the fence is waited for.
-        unsafe { self.record(gpu, pipe, &copies, &reads, cull, pixels) }?;
-        let cmds = [self.cmd];
-        let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
-        // SAFETY: a recorded command buffer, an unsignalled fence.
-        if let Err(e) = unsafe { d.queue_submit(gpu.queue, &submit, self.fence) } {
-            let e = vk_error("vkQueueSubmit")(e);
-            if let VulkanError::DeviceLost(m) = &e {
-                self.lost = Some(m.clone());
-            }
-            return Err(e.into());
-        }
+    /// Wait for `fences` with the frame timeout; a timeout or a lost device makes the caster
+    /// lost.
+    fn wait(&mut self, gpu: &Gpu, fences: &[vk::Fence]) -> Result<(), RenderError> {
         let timeout_ns = u64::try_from(self.timeout.as_nanos()).unwrap_or(u64::MAX);
-        // SAFETY: a valid fence.
-        match unsafe { d.wait_for_fences(&[self.fence], true, timeout_ns) } {
-            Ok(()) => {}
+        // SAFETY: valid fences of submitted frames.
+        match unsafe { gpu.device.wait_for_fences(fences, true, timeout_ns) } {
+            Ok(()) => Ok(()),
             Err(e) => {
                 let msg = match e {
                     vk::Result::TIMEOUT => format!(
@@ -546,19 +528,187 @@ impl FrameState {
                     e => format!("waiting for the frame: {e}"),
                 };
                 self.lost = Some(msg.clone());
-                return Err(RenderError::DeviceLost(msg));
+                Err(RenderError::DeviceLost(msg))
             }
         }
-        // SAFETY: the fence is signalled and not in use.
-        unsafe { d.reset_fences(&[self.fence]) }.map_err(vk_error("vkResetFences"))?;
+    }
 
+    /// Wait for the frame of slot `k` and make the slot free again.
+    fn finish_slot(&mut self, gpu: &Gpu, k: usize) -> Result<(), RenderError> {
+        let fence = self.slots[k].fence;
+        self.wait(gpu, &[fence])?;
+        // SAFETY: the fence is signalled and not in use.
+        unsafe { gpu.device.reset_fences(&[fence]) }.map_err(vk_error("vkResetFences"))?;
+        self.slots[k].pending = false;
+        Ok(())
+    }
+
+    /// Render one frame into `out` (its buffers reused), again where its coarse lists
+    /// overflowed a capacity that can grow ([`plan::render_one`]). Every error leaves the
+    /// state consistent for the next frame (or, for a lost device, failing every next frame).
+    pub(crate) fn render(
+        &mut self,
+        gpu: &Gpu,
+        pipe: &Pipeline,
+        scene: &FlatScene,
+        view: &View,
+        out: &mut Frame,
+    ) -> Result<(), RenderError> {
+        let mut frames = Frames {
+            state: self,
+            gpu,
+            pipe,
+        };
+        plan::render_one(&mut frames, scene, view, out)
+    }
+}
+
+impl plan::Pipelined for Frames<'_> {
+    type Submitted = Submitted;
+
+    fn submit(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        slot: usize,
+    ) -> Result<Submitted, RenderError> {
+        let (gpu, pipe) = (self.gpu, self.pipe);
+        let st = &mut *self.state;
+        if let Some(msg) = &st.lost {
+            return Err(RenderError::DeviceLost(msg.clone()));
+        }
+        let plan = st.host.plan(scene, view, true, &limits(&gpu.limits))?;
+        let errors_before = gpu.instance.messages.error_count();
+        let messages_before = gpu.instance.messages.len();
+
+        let d = &gpu.device;
+        let upload = st.host.scene_to_upload(scene, &limits(&gpu.limits))?;
+        let replaced = plan
+            .buffers()
+            .any(|(b, bytes)| needs_buffer(&st.buffers[b.binding as usize], &b, bytes));
+        if upload.is_some() || replaced {
+            // The host writes or replaces buffers the frames in flight use.
+            st.settle(gpu)?;
+        }
+        let mut copies = Vec::new();
+        if let Some(sp) = &upload {
+            st.upload_scene(gpu, sp, &mut copies)?;
+        }
+        for (b, bytes) in plan.buffers() {
+            if ensure(gpu, &mut st.buffers[b.binding as usize], &b, bytes)? {
+                st.bound = false;
+            }
+        }
+        let mut set = [(vk::Buffer::null(), 0); binding::COUNT];
+        for (e, slot) in set.iter_mut().zip(&st.buffers) {
+            let b = get(slot)?;
+            *e = (b.main.buffer, b.main.size);
+        }
+        if !st.bound {
+            // SAFETY: no frame is in flight (buffers are replaced only after `settle`); the
+            // buffers are valid.
+            unsafe { pipe.bind(d, set) };
+            st.bound = true;
+        }
+        // The slot's read-back buffers, host-visible, each as large as what it takes.
+        let table = &gpu.memory;
+        let mut reads = Vec::new();
+        for (b, bytes) in plan.reads() {
+            let r = &mut st.slots[slot].reads[b.binding as usize];
+            if !r
+                .as_ref()
+                .is_some_and(|m| m.size >= plan::buffer_size(bytes))
+            {
+                if let Some(mut old) = r.take() {
+                    // SAFETY: the slot's frame was collected or abandoned.
+                    unsafe { old.destroy(d) };
+                }
+                let what = format!("the read-back buffer of {}", b.what);
+                *r = Some(Mem::new(
+                    gpu,
+                    plan::buffer_size(bytes),
+                    vk::BufferUsageFlags::TRANSFER_DST,
+                    &what,
+                    |bits| memory::host_type(table, bits, Transfer::Readback).map(|t| (t, true)),
+                )?);
+            }
+            reads.push((b.binding, bytes));
+        }
+        let params = plan.params_bytes();
+        let copies_out: Vec<(vk::Buffer, vk::Buffer, u64)> = reads
+            .iter()
+            .map(|&(b, bytes)| {
+                let main = get(&st.buffers[b as usize])?.main.buffer;
+                let host = st.slots[slot].reads[b as usize]
+                    .as_ref()
+                    .map(|m| m.buffer)
+                    .unwrap_or_default();
+                Ok((main, host, bytes))
+            })
+            .collect::<Result<_, VulkanError>>()?;
+        let params_buf = get(&st.buffers[binding::PARAMS as usize])?.main.buffer;
+        let [cull, pixels] = plan.dispatches().map(|d| d.1);
+        // SAFETY: the slot's command buffer is not pending (its frame was collected or
+        // abandoned); every handle recorded is valid and lives until its fence is waited for.
+        unsafe {
+            st.record(
+                gpu,
+                pipe,
+                slot,
+                &copies,
+                (params_buf, &params),
+                &copies_out,
+                cull,
+                pixels,
+            )
+        }?;
+        let s = &mut st.slots[slot];
+        let cmds = [s.cmd];
+        let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        // SAFETY: a recorded command buffer, an unsignalled fence.
+        if let Err(e) = unsafe { d.queue_submit(gpu.queue, &submit, s.fence) } {
+            let e = vk_error("vkQueueSubmit")(e);
+            if let VulkanError::DeviceLost(m) = &e {
+                st.lost = Some(m.clone());
+            }
+            return Err(e.into());
+        }
+        s.pending = true;
+        if let Some(sp) = upload {
+            // Frames submitted after this one find the scene there (the queue runs them in
+            // order); a failed frame forgets it.
+            st.host.uploaded(sp.stamp);
+        }
+        Ok(Submitted {
+            plan,
+            slot,
+            reads,
+            errors_before,
+            messages_before,
+        })
+    }
+
+    fn collect(
+        &mut self,
+        f: Submitted,
+        out: &mut Frame,
+        start: Instant,
+    ) -> Result<bool, RenderError> {
+        let gpu = self.gpu;
+        let st = &mut *self.state;
+        let d = &gpu.device;
+        if let Err(e) = st.finish_slot(gpu, f.slot) {
+            st.host.forget_scene();
+            return Err(e);
+        }
+        let s = &st.slots[f.slot];
         let times = match gpu.timestamps {
-            Some(ts) if self.queries != vk::QueryPool::null() => {
+            Some(ts) if s.queries != vk::QueryPool::null() => {
                 let mut t = [0u64; QUERIES as usize];
                 // SAFETY: every query was written by the finished command buffer.
                 let r = unsafe {
                     d.get_query_pool_results(
-                        self.queries,
+                        s.queries,
                         0,
                         &mut t,
                         vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
@@ -571,45 +721,63 @@ impl FrameState {
         };
         // What the plan reads back, in its order: the image, the counters, depth and normals
         // where asked for.
-        let [(image, image_bytes), (groups, group_bytes), geometry @ ..] = reads.as_slice() else {
+        let mems = f
+            .reads
+            .iter()
+            .map(|&(b, bytes)| {
+                s.reads[b as usize]
+                    .as_ref()
+                    .map(|m| (m, bytes))
+                    .ok_or_else(|| RenderError::Backend("a read-back buffer is missing".into()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let [(image, image_bytes), (groups, group_bytes), geometry @ ..] = mems.as_slice() else {
             return Err(RenderError::Backend(
                 "the frame reads back neither image nor counters".into(),
             ));
         };
-        let flags = image.host().read(d, *image_bytes, |img| {
-            groups.host().read(d, *group_bytes, |grp| {
+        let counts = image.read(d, *image_bytes, |img| {
+            groups.read(d, *group_bytes, |grp| {
                 let mut unpack = |geo: Option<&[u8]>| {
                     let output = GpuOutput {
                         image: img,
                         geometry: geo,
                         groups: grp,
                     };
-                    plan.decode(output, out)
+                    f.plan.decode(output, out)
                 };
                 match geometry.first() {
-                    Some((pixels, bytes)) => pixels.host().read(d, *bytes, |p| unpack(Some(p))),
+                    Some((pixels, bytes)) => pixels.read(d, *bytes, |p| unpack(Some(p))),
                     None => Ok(unpack(None)),
                 }
             })
         })????;
-        if let Some(stamp) = written {
-            self.host.uploaded(stamp);
-        }
         let messages = &gpu.instance.messages;
-        if messages.error_count() > errors_before {
+        if messages.error_count() > f.errors_before {
+            st.host.forget_scene();
             return Err(RenderError::Backend(format!(
                 "Vulkan validation reported errors during the frame: {}",
-                messages.since(messages_before).join("; ")
+                messages.since(f.messages_before).join("; ")
             )));
         }
         // Mesa's llvmpipe (lavapipe) silently ends loops early once an invocation group has run
         // 65535 iterations; the kernel sees that exactly, and such a frame would be wrong.
-        let again = self.host.finish(&plan, flags, &gpu.info.name)?;
+        let again = st.host.finish(&f.plan, counts, &gpu.info.name)?;
         plan::set_times(out, times, start);
         Ok(again)
     }
 
-    /// Record the frame's command buffer.
+    fn abandon(&mut self, frames: Vec<Submitted>) {
+        for f in frames {
+            let _ = self.state.finish_slot(self.gpu, f.slot);
+        }
+    }
+}
+
+impl FrameState {
+    /// Record slot `slot`'s command buffer: the staging `copies` and the uniform block
+    /// (`params`: buffer, bytes) in, the two passes, `reads` (device buffer, the slot's
+    /// read-back buffer, bytes) out.
     ///
     /// # Safety
     /// The command buffer must not be pending; the handles must stay valid until the frame's
@@ -619,15 +787,17 @@ impl FrameState {
         &self,
         gpu: &Gpu,
         pipe: &Pipeline,
+        slot: usize,
         copies: &[(vk::Buffer, vk::Buffer, u64)],
-        reads: &[(&Buffer, u64)],
+        (params_buf, params): (vk::Buffer, &[u8]),
+        reads: &[(vk::Buffer, vk::Buffer, u64)],
         [cx, cy]: [u32; 2],
         [gx, gy]: [u32; 2],
     ) -> Result<(), VulkanError> {
         use vk::AccessFlags as A;
         use vk::PipelineStageFlags as S;
         let d = &gpu.device;
-        let cmd = self.cmd;
+        let Slot { cmd, queries, .. } = self.slots[slot];
         let barrier = |src: S, dst: S, sa: A, da: A| {
             let m = [vk::MemoryBarrier::default()
                 .src_access_mask(sa)
@@ -636,6 +806,15 @@ impl FrameState {
             unsafe {
                 d.cmd_pipeline_barrier(cmd, src, dst, vk::DependencyFlags::empty(), &m, &[], &[])
             };
+        };
+        let copy = |src, dst, size| {
+            let region = [vk::BufferCopy {
+                src_offset: 0,
+                dst_offset: 0,
+                size,
+            }];
+            // SAFETY: recording into a valid command buffer; valid buffers.
+            unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
         };
         // SAFETY: per the caller.
         unsafe {
@@ -647,10 +826,12 @@ impl FrameState {
                     .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
             )
             .map_err(vk_error("vkBeginCommandBuffer"))?;
-            let ts = self.queries != vk::QueryPool::null();
+            let ts = queries != vk::QueryPool::null();
             if ts {
-                d.cmd_reset_query_pool(cmd, self.queries, 0, QUERIES);
+                d.cmd_reset_query_pool(cmd, queries, 0, QUERIES);
             }
+            // Against the frames submitted before: their shaders and copies are done with
+            // the buffers before this frame writes them.
             barrier(
                 S::COMPUTE_SHADER | S::TRANSFER,
                 S::COMPUTE_SHADER | S::TRANSFER,
@@ -661,24 +842,20 @@ impl FrameState {
                     | A::TRANSFER_READ
                     | A::TRANSFER_WRITE,
             );
-            if !copies.is_empty() {
-                for &(src, dst, size) in copies {
-                    let region = [vk::BufferCopy {
-                        src_offset: 0,
-                        dst_offset: 0,
-                        size,
-                    }];
-                    d.cmd_copy_buffer(cmd, src, dst, &region);
-                }
-                barrier(
-                    S::TRANSFER,
-                    S::COMPUTE_SHADER,
-                    A::TRANSFER_WRITE,
-                    A::SHADER_READ | A::UNIFORM_READ,
-                );
+            // The uniform block goes in with the commands, so frames in flight each have
+            // their own.
+            d.cmd_update_buffer(cmd, params_buf, 0, params);
+            for &(src, dst, size) in copies {
+                copy(src, dst, size);
             }
+            barrier(
+                S::TRANSFER,
+                S::COMPUTE_SHADER,
+                A::TRANSFER_WRITE,
+                A::SHADER_READ | A::UNIFORM_READ,
+            );
             if ts {
-                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, self.queries, 0);
+                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, queries, 0);
             }
             d.cmd_bind_descriptor_sets(
                 cmd,
@@ -691,7 +868,7 @@ impl FrameState {
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.cull);
             d.cmd_dispatch(cmd, cx, cy, 1);
             if ts {
-                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 1);
+                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 1);
             }
             // The cull pass's tile lists before the pixel pass reads them.
             barrier(
@@ -701,43 +878,23 @@ impl FrameState {
                 A::SHADER_READ,
             );
             if ts {
-                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, self.queries, 2);
+                d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, queries, 2);
             }
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
             d.cmd_dispatch(cmd, gx, gy, 1);
             if ts {
-                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, self.queries, 3);
+                d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 3);
             }
-            let staged: Vec<_> = reads
-                .iter()
-                .filter_map(|(b, size)| {
-                    b.staging.as_ref().map(|s| (b.main.buffer, s.buffer, *size))
-                })
-                .collect();
-            if staged.is_empty() {
-                barrier(S::COMPUTE_SHADER, S::HOST, A::SHADER_WRITE, A::HOST_READ);
-            } else {
-                barrier(
-                    S::COMPUTE_SHADER,
-                    S::TRANSFER,
-                    A::SHADER_WRITE,
-                    A::TRANSFER_READ,
-                );
-                for (src, dst, size) in staged {
-                    let region = [vk::BufferCopy {
-                        src_offset: 0,
-                        dst_offset: 0,
-                        size,
-                    }];
-                    d.cmd_copy_buffer(cmd, src, dst, &region);
-                }
-                barrier(
-                    S::COMPUTE_SHADER | S::TRANSFER,
-                    S::HOST,
-                    A::SHADER_WRITE | A::TRANSFER_WRITE,
-                    A::HOST_READ,
-                );
+            barrier(
+                S::COMPUTE_SHADER,
+                S::TRANSFER,
+                A::SHADER_WRITE,
+                A::TRANSFER_READ,
+            );
+            for &(src, dst, size) in reads {
+                copy(src, dst, size);
             }
+            barrier(S::TRANSFER, S::HOST, A::TRANSFER_WRITE, A::HOST_READ);
             d.end_command_buffer(cmd)
                 .map_err(vk_error("vkEndCommandBuffer"))?;
         }
@@ -761,14 +918,19 @@ impl FrameState {
                     b.destroy(d);
                 }
             }
-            d.destroy_query_pool(self.queries, None);
-            d.destroy_fence(self.fence, None);
+            for s in &mut self.slots {
+                for r in &mut s.reads {
+                    if let Some(mut m) = r.take() {
+                        m.destroy(d);
+                    }
+                }
+                d.destroy_query_pool(s.queries, None);
+                d.destroy_fence(s.fence, None);
+            }
             d.destroy_command_pool(self.pool, None);
         }
-        self.queries = vk::QueryPool::null();
-        self.fence = vk::Fence::null();
+        self.slots.clear();
         self.pool = vk::CommandPool::null();
-        self.cmd = vk::CommandBuffer::null();
         self.host.forget_scene();
         self.bound = false;
     }

@@ -84,6 +84,8 @@ mod pipeline;
 
 use std::time::Duration;
 
+use std::sync::Arc;
+
 use fbs_core::gpu::plan::CoarseSizing;
 use fbs_core::{FlatScene, Frame, RayCaster, RenderError, View};
 
@@ -230,6 +232,8 @@ pub struct VulkanCaster {
     /// Destroyed last (its `Drop` destroys the device, then the instance).
     gpu: device::Gpu,
     description: String,
+    /// Frames in flight in [`RayCaster::render_frames`].
+    ring: usize,
 }
 
 impl VulkanCaster {
@@ -275,6 +279,7 @@ impl VulkanCaster {
             pipeline,
             gpu,
             description,
+            ring: fbs_core::gpu::plan::RING,
         })
     }
 
@@ -349,6 +354,13 @@ impl VulkanCaster {
         self.frame.host.coarse.reset(floor);
     }
 
+    /// Keep at most `frames` frames in flight in [`RayCaster::render_frames`] (1 to
+    /// [`fbs_core::gpu::plan::RING`], the default; 1 renders each frame before submitting the
+    /// next, for comparisons).
+    pub fn set_frames_in_flight(&mut self, frames: usize) {
+        self.ring = frames.clamp(1, fbs_core::gpu::plan::RING);
+    }
+
     /// How many times this caster wrote a scene to its scene buffers: once for a scene, again
     /// only when a frame's scene differs from the one they hold (changed in place or not).
     pub fn scene_uploads(&self) -> u64 {
@@ -383,6 +395,22 @@ impl RayCaster for VulkanCaster {
     ) -> Result<(), RenderError> {
         self.frame
             .render(&self.gpu, &self.pipeline, scene, view, frame)
+    }
+
+    /// Up to [`fbs_core::gpu::plan::RING`] frames in flight, each with its own command
+    /// buffer, fence and read-back buffers: the next frames are submitted before a frame is
+    /// waited for and read.
+    fn render_frames(
+        &mut self,
+        next: &mut dyn FnMut(usize) -> Option<(Arc<FlatScene>, View)>,
+        done: &mut dyn FnMut(usize, &mut Frame) -> bool,
+    ) -> Result<usize, RenderError> {
+        let mut frames = frame::Frames {
+            state: &mut self.frame,
+            gpu: &self.gpu,
+            pipe: &self.pipeline,
+        };
+        fbs_core::gpu::plan::render_frames(&mut frames, self.ring, next, done)
     }
 
     /// Without depth and normals a frame reads back 4 bytes a pixel (the image) and the

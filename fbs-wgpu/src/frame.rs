@@ -242,7 +242,16 @@ impl Frames<'_> {
         let d = &gpu.device;
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
-        let made = st.record(gpu, pipe, scene, &plan, &reads, readback_bytes, slot, target);
+        let made = st.record(
+            gpu,
+            pipe,
+            scene,
+            &plan,
+            &reads,
+            readback_bytes,
+            slot,
+            target,
+        );
         let val_err = pollster::block_on(val.pop());
         let oom_err = pollster::block_on(oom.pop());
         let index = match (made, oom_err, val_err) {

@@ -281,10 +281,19 @@ pub fn check_render_frames<B: RayCaster>(g: &mut Gpu<B>) {
     let case = crate::case("perspective_bumps").unwrap();
     let (bumps, bumps_view) = (case.build)();
     let inputs: Vec<(Arc<FlatScene>, View)> = vec![
-        (Arc::new(FlatScene::lower(&builtin::paper(64)).unwrap()), View::new(130, 70)),
-        (Arc::new(FlatScene::lower(&builtin::paper(2048)).unwrap()), View::new(96, 64)),
+        (
+            Arc::new(FlatScene::lower(&builtin::paper(64)).unwrap()),
+            View::new(130, 70),
+        ),
+        (
+            Arc::new(FlatScene::lower(&builtin::paper(2048)).unwrap()),
+            View::new(96, 64),
+        ),
         (Arc::new(FlatScene::lower(&bumps).unwrap()), bumps_view),
-        (Arc::new(FlatScene::lower(&builtin::bumps(16)).unwrap()), View::new(70, 90)),
+        (
+            Arc::new(FlatScene::lower(&builtin::bumps(16)).unwrap()),
+            View::new(70, 90),
+        ),
     ];
     // Each twice, the second time right after the first.
     let inputs: Vec<_> = inputs.iter().flat_map(|i| [i.clone(), i.clone()]).collect();

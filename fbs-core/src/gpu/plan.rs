@@ -904,7 +904,13 @@ pub fn render_frames<P: Pipelined>(
     done: &mut dyn FnMut(usize, &mut Frame) -> bool,
 ) -> Result<usize, RenderError> {
     use std::collections::VecDeque;
-    type InFlight<S> = (usize, std::sync::Arc<FlatScene>, View, std::time::Instant, S);
+    type InFlight<S> = (
+        usize,
+        std::sync::Arc<FlatScene>,
+        View,
+        std::time::Instant,
+        S,
+    );
     let depth = depth.clamp(1, RING);
     let mut flight: VecDeque<InFlight<P::Submitted>> = VecDeque::with_capacity(depth);
     let mut frame = Frame::default();
