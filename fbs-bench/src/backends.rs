@@ -43,6 +43,35 @@ impl Running {
             Err(p) => Err(format!("panicked: {}", panic_message(&p))),
         }
     }
+
+    /// Render `frames` frames of `scene` one after the other through
+    /// `RayCaster::render_frames` (a GPU backend keeps several in flight), the last one into
+    /// [`Running::frame`]; `each` gets every frame as it is handed over. A panic is an error.
+    pub fn render_frames(
+        &mut self,
+        scene: &FlatScene,
+        view: &View,
+        frames: usize,
+        each: &mut dyn FnMut(&Frame),
+    ) -> Result<(), String> {
+        let input = (std::sync::Arc::new(scene.clone()), *view);
+        let (caster, kept) = (&mut self.caster, &mut self.frame);
+        let run = || {
+            caster.render_frames(&mut |i| (i < frames).then(|| input.clone()), &mut |i, f| {
+                each(f);
+                if i + 1 == frames {
+                    std::mem::swap(kept, f);
+                }
+                true
+            })
+        };
+        match std::panic::catch_unwind(AssertUnwindSafe(run)) {
+            Ok(Ok(n)) if n == frames => Ok(()),
+            Ok(Ok(n)) => Err(format!("rendered {n} of {frames} frames")),
+            Ok(Err(e)) => Err(e.to_string()),
+            Err(p) => Err(format!("panicked: {}", panic_message(&p))),
+        }
+    }
 }
 
 /// A backend that was asked for but does not run.

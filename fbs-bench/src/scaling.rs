@@ -3,8 +3,9 @@
 //! Every scene of the families `paper-N` (non-overlapping bumps that shrink like 1/sqrt(N)) and
 //! `bumps-N` (overlapping bumps of a fixed size), and optionally `sphere`, is rendered on each
 //! selected backend of the registry ([`crate::backends`]; `cpu` runs with `--threads`
-//! threads): one warm-up frame, then `--frames` timed frames, whose median wall time of
-//! `RayCaster::render` is the row's `ms`. With `--rounds R` the timed frames are taken in R
+//! threads): one warm-up frame, then `--frames` timed frames in one sequence of
+//! `RayCaster::render_frames` (a GPU backend keeps several in flight), whose median interval
+//! between frames handed over is the row's `ms`. With `--rounds R` the timed frames are taken in R
 //! passes over all the scenes (the warm-up and the checks in the first), so that a machine
 //! whose speed drifts during the run slows every scene alike. Beside it: the cells whose enclosure was computed
 //! and the terms evaluated in them, per pixel (where the backend counts them), the pixels hit,
@@ -223,7 +224,10 @@ struct Samples {
 }
 
 impl Samples {
-    /// Time `frames` more frames (the last one stays in `b.frame`).
+    /// Time `frames` more frames, one sequence through `RayCaster::render_frames` (the last
+    /// frame stays in `b.frame`): a frame's wall time is the interval since the frame before
+    /// was handed over (the first's since the sequence started), so that where a GPU backend
+    /// keeps frames in flight it is the time per frame of the sequence.
     fn take(
         &mut self,
         b: &mut Running,
@@ -231,12 +235,13 @@ impl Samples {
         view: &View,
         frames: u32,
     ) -> Result<(), String> {
-        for _ in 0..frames.max(1) {
-            let ms = render(b, scene, view)?;
-            self.wall.push(ms);
-            self.own.push(b.frame.stats.frame_ms);
-        }
-        Ok(())
+        let mut last = Instant::now();
+        b.render_frames(scene, view, frames.max(1) as usize, &mut |f| {
+            let now = Instant::now();
+            self.wall.push((now - last).as_secs_f64() * 1e3);
+            self.own.push(f.stats.frame_ms);
+            last = now;
+        })
     }
 
     /// Write the medians, the fastest frame and the count into the row.
@@ -825,7 +830,7 @@ pub fn write_readme(
 - machine: {} ({}, {} logical CPUs)\n\
 - load average (1, 5, 15 min): {} at the start, {} at the end\n\
 - date (UTC): {}; the run took {:.0} s\n\
-- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median wall time of `render_into()` into the backend's kept frame, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
+- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median interval between the frames `render_frames()` hands over, the last kept, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
         o.command,
         meta::hostname(),
         fbs_cpu::cpu_model(),

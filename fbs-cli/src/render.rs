@@ -216,28 +216,48 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let mut frames_ms = Vec::with_capacity(a.repeat);
     let mut gpu_ms = Vec::new();
     let mut pass_ms: Vec<[f64; 2]> = Vec::new();
-    // One frame's buffers, written over by every repeat (no fresh memory per frame).
+    // The repeats through the backend's pipeline (a GPU backend submits the next frames
+    // before it reads one back), each frame's buffers written over by the next; the last
+    // frame is kept. A frame's time is the interval since the one before was handed over
+    // (the first's, its own): where frames are pipelined their own times overlap.
     let mut frame = Frame::default();
-    for _ in 0..a.repeat {
-        backend
-            .render_into(&flat, &view, &mut frame)
-            .map_err(|e| match e {
-                fbs_core::RenderError::View(v) => CliError::input(v),
-                fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
-                fbs_core::RenderError::Unavailable { backend, reason }
-                    if backend.contains("--method") =>
-                {
-                    CliError::input(format!("{backend}: {reason}"))
-                }
-                other => CliError::failure(other),
-            })?;
-        frames_ms.push(frame.stats.frame_ms);
-        if let Some(g) = frame.stats.gpu_ms {
-            gpu_ms.push(g);
+    let input = (std::sync::Arc::new(flat), view);
+    let mut last = std::time::Instant::now();
+    let rendered = backend.render_frames(
+        &mut |i| (i < a.repeat).then(|| input.clone()),
+        &mut |i, f| {
+            let now = std::time::Instant::now();
+            frames_ms.push(if i == 0 {
+                f.stats.frame_ms
+            } else {
+                (now - last).as_secs_f64() * 1e3
+            });
+            last = now;
+            if let Some(g) = f.stats.gpu_ms {
+                gpu_ms.push(g);
+            }
+            if let Some(p) = f.stats.gpu_pass_ms {
+                pass_ms.push(p);
+            }
+            if i + 1 == a.repeat {
+                std::mem::swap(&mut frame, f);
+            }
+            true
+        },
+    );
+    let n = rendered.map_err(|e| match e {
+        fbs_core::RenderError::View(v) => CliError::input(v),
+        fbs_core::RenderError::Limit(l) => CliError::input(format!("limit exceeded: {l}")),
+        fbs_core::RenderError::Unavailable { backend, reason } if backend.contains("--method") => {
+            CliError::input(format!("{backend}: {reason}"))
         }
-        if let Some(p) = frame.stats.gpu_pass_ms {
-            pass_ms.push(p);
-        }
+        other => CliError::failure(other),
+    })?;
+    if n != a.repeat {
+        return Err(CliError::failure(format!(
+            "the backend rendered {n} of {} frames",
+            a.repeat
+        )));
     }
     placement.to_scene(&mut frame);
     let out = a

@@ -9,18 +9,23 @@
 //! in the memory type [`crate::memory`] picks, plus a staging buffer where the host cannot map
 //! it. Host-visible memory stays mapped for the buffer's life. The scene buffers are rewritten
 //! only when the [`FlatScene`]'s stamp ([`SceneStamp`]: its contents, hashed in one pass)
-//! differs from that of the scene they hold; the uniform block every frame. One command buffer is re-recorded per frame:
+//! differs from that of the scene they hold; the uniform block every frame.
 //!
-//! 1. reset the four timestamp queries; a memory barrier against the previous frame's shader
-//!    and transfer writes (frames are also separated by the fence wait, but the barrier makes
-//!    the ordering explicit for synchronisation validation);
-//! 2. copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
+//! Up to [`plan::RING`] frames are in flight ([`plan::render_frames`]); each ring slot has its
+//! own command buffer, fence, timestamp queries and host-visible read-back buffers. Before
+//! the host writes the scene buffers or replaces a buffer, it waits for the frames in flight.
+//! A slot's command buffer is re-recorded for each of its frames:
+//!
+//! 1. reset the slot's four timestamp queries; a memory barrier against the shader and
+//!    transfer work of the frames submitted before;
+//! 2. the uniform block (`vkCmdUpdateBuffer`, so that each frame in flight has its own) and
+//!    copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
 //! 3. timestamp, the cull pass (⌈W/64⌉ × ⌈H/64⌉ workgroups, one per coarse tile, writing the
 //!    tile buffer), timestamp, a compute → compute barrier (its writes before the pixel pass's
 //!    reads), timestamp, the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
-//! 4. compute → host barrier (through copies into the readback staging buffers where needed)
-//!    for what the host reads: the image (4 bytes a pixel), the workgroups' counter records,
-//!    and depth and normals only when they are wanted ([`Host::geometry`]).
+//! 4. copies of what the host reads into the slot's read-back buffers, then a transfer → host
+//!    barrier: the image (4 bytes a pixel), the workgroups' counter records, and depth and
+//!    normals only when they are wanted ([`Host::geometry`]).
 //!
 //! The fence wait has a timeout: a timeout or `VK_ERROR_DEVICE_LOST` gives
 //! [`RenderError::DeviceLost`], and the caster stays lost (its command buffer may still be

@@ -12,7 +12,9 @@
 //! Two compute passes: the cull pass (one workgroup per coarse tile, writing the tile buffer)
 //! and then the pixel pass (reading it), each with timestamp queries at its start and end
 //! where the adapter has them; wgpu orders the tile buffer's writes before the reads. The
-//! frame then copies what the host needs into one readback buffer: the image (4 bytes a
+//! frame then copies what the host needs into the readback buffer of its ring slot (up to
+//! [`plan::RING`] frames in flight in [`plan::render_frames`], each mapped once it is done,
+//! while the next frames run): the image (4 bytes a
 //! pixel), the workgroups' counter records, and depth and normals only when they are wanted
 //! ([`Host::geometry`]).
 //!
