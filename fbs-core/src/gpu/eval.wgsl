@@ -56,17 +56,29 @@ var<private> val_stack: array<f32, MAX_PROGRAM_STACK>;
 var<private> id_stack: array<u32, MAX_PROGRAM_STACK>;
 
 fn object_quad(o: u32) -> Quad {
-    let q = objects[o].q;
-    let p = objects[o].pivot;
-    return Quad(vec3<f32>(q[0], q[1], q[2]), vec3<f32>(q[3], q[4], q[5]),
-                vec3<f32>(q[6], q[7], q[8]), q[9], vec3<f32>(p[0], p[1], p[2]));
+    let a = objects[o].qa;
+    let b = objects[o].qb;
+    let c = bitcast<vec2<f32>>(objects[o].qc.xy);
+    let p = objects[o].pc;
+    return Quad(a.xyz, vec3<f32>(a.w, b.x, b.y), vec3<f32>(b.z, b.w, c.x), c.y, p.xyz);
+}
+
+// Object o's perturbations: the first one's index and how many.
+fn object_perts(o: u32) -> vec2<u32> {
+    return objects[o].qc.zw;
 }
 
 fn pert_quad(i: u32) -> Quad {
-    let q = perts[i].q;
-    let p = perts[i].pivot;
-    return Quad(vec3<f32>(q[0], q[1], q[2]), vec3<f32>(q[3], q[4], q[5]),
-                vec3<f32>(q[6], q[7], q[8]), q[9], vec3<f32>(p[0], p[1], p[2]));
+    let a = perts[i].qa;
+    let b = perts[i].qb;
+    let c = perts[i].qc;
+    let p = perts[i].pv;
+    return Quad(a.xyz, vec3<f32>(a.w, b.x, b.y), vec3<f32>(b.z, b.w, c.x), c.y, p.xyz);
+}
+
+// Perturbation i's form factor.
+fn pert_f(i: u32) -> f32 {
+    return perts[i].qc.z;
 }
 
 // Value at Y (relative to the pivot), in the nesting of Quadric::eval.
@@ -138,7 +150,7 @@ fn pert_seg(i: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     if (e.y <= 0.0) {
         return vec4<f32>(0.0);
     }
-    let f = perts[i].f;
+    let f = pert_f(i);
     let l = max(e.x, 0.0);
     let h = e.y;
     let v = vec2<f32>(l * l * l, h * h * h) * f;
@@ -170,8 +182,9 @@ fn lower_bound(key: u32) -> u32 {
 // overflowed) global indices.
 // (One exit, no early returns, as everywhere in the kernel.)
 fn obj_range(o: u32) -> vec2<u32> {
-    let first = objects[o].first;
-    let end = first + objects[o].count;
+    let fc = object_perts(o);
+    let first = fc.x;
+    let end = fc.x + fc.y;
     var r = vec2<u32>(first, end);
     if (!g_overflow) {
         if (o < TILE_OBJECTS) {
@@ -206,7 +219,6 @@ struct PertIter {
 }
 
 const NONE: u32 = 0xffffffffu;
-const DONE: u32 = 0xfffffffeu;
 
 fn pert_iter(o: u32) -> PertIter {
     let r = obj_range(o);
@@ -217,14 +229,16 @@ fn pert_iter(o: u32) -> PertIter {
     return PertIter(r.x, r.y, w, (r.y - 1u) >> 5u, masked_word(w, r.x, r.y));
 }
 
-// One step of the iteration, without a loop of its own: the next perturbation (global index)
-// where the current mask word (or, when the tile list overflowed, the index range) has one;
-// else NONE after moving to the next word; DONE when none is left. A caller's loop takes one
-// step an iteration, so that a term costs one loop iteration (which a driver with a loop cap
-// counts, see fbs_core::gpu::FLAG_LOOP_CAP), not two as with a loop of its own. (Several
-// steps an iteration would multiply the code of a term at every place a sum is inlined.)
-fn pert_step(it: ptr<function, PertIter>) -> u32 {
-    var r = DONE;
+// The iteration without a loop of its own, in two steps that a caller's loop repeats: take a
+// perturbation (pert_take: the next of the current mask word or, when the tile list
+// overflowed, of the index range; NONE when the word is spent), and go on (pert_more: to the
+// next word when the current one is spent; false when none is left). A sum takes several
+// terms an iteration: a driver with a loop cap counts loop iterations (see
+// fbs_core::gpu::FLAG_LOOP_CAP), and one that runs invocations as SIMD lanes runs the body's
+// code for every lane whether it has a term or not, so a few terms an iteration keep both
+// the count and the code small.
+fn pert_take(it: ptr<function, PertIter>) -> u32 {
+    var r = NONE;
     if (g_overflow) {
         if ((*it).lo < (*it).hi) {
             r = (*it).lo;
@@ -234,23 +248,33 @@ fn pert_step(it: ptr<function, PertIter>) -> u32 {
         let b = firstTrailingBit((*it).bits);
         (*it).bits &= (*it).bits - 1u;
         r = tile_list[(*it).word * 32u + b];
-    } else if ((*it).word < (*it).last) {
-        (*it).word += 1u;
-        (*it).bits = masked_word((*it).word, (*it).lo, (*it).hi);
-        r = NONE;
     }
     return r;
 }
 
-// One step of object_seg's sum; false once the iteration is done.
-fn seg_step(it: ptr<function, PertIter>, e: ptr<function, vec4<f32>>, x: vec3<f32>,
-            d: vec3<f32>, w: f32) -> bool {
-    let i = pert_step(it);
-    if (i < NONE) {
+fn pert_more(it: ptr<function, PertIter>) -> bool {
+    var more = true;
+    if (g_overflow) {
+        more = (*it).lo < (*it).hi;
+    } else if ((*it).bits == 0u) {
+        if ((*it).word < (*it).last) {
+            (*it).word += 1u;
+            (*it).bits = masked_word((*it).word, (*it).lo, (*it).hi);
+        } else {
+            more = false;
+        }
+    }
+    return more;
+}
+
+// One term of object_seg's sum, if the iteration has one in its current word.
+fn seg_term(it: ptr<function, PertIter>, e: ptr<function, vec4<f32>>, x: vec3<f32>,
+            d: vec3<f32>, w: f32) {
+    let i = pert_take(it);
+    if (i != NONE) {
         g_terms += 1u;
         *e += pert_seg(i, x, d, w);
     }
-    return i != DONE;
 }
 
 fn object_seg(o: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
@@ -260,7 +284,12 @@ fn object_seg(o: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     var more = true;
     while (more) {
         g_iters += 1u;
-        more = seg_step(&it, &e, x, d, w);
+        // Four terms an iteration (see pert_take).
+        seg_term(&it, &e, x, d, w);
+        seg_term(&it, &e, x, d, w);
+        seg_term(&it, &e, x, d, w);
+        seg_term(&it, &e, x, d, w);
+        more = pert_more(&it);
     }
     return e;
 }
@@ -356,17 +385,16 @@ fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     return seg_stack[0];
 }
 
-// One step of object_point's sum; false once the iteration is done.
-fn point_step(it: ptr<function, PertIter>, v: ptr<function, f32>, x: vec3<f32>) -> bool {
-    let i = pert_step(it);
-    if (i < NONE) {
+// One term of object_point's sum, if the iteration has one in its current word.
+fn point_term(it: ptr<function, PertIter>, v: ptr<function, f32>, x: vec3<f32>) {
+    let i = pert_take(it);
+    if (i != NONE) {
         let q = pert_quad(i);
         let s = q_eval(q, x - q.p);
         if (s > 0.0) {
-            *v += perts[i].f * s * s * s;
+            *v += pert_f(i) * s * s * s;
         }
     }
-    return i != DONE;
 }
 
 fn object_point(o: u32, x: vec3<f32>) -> f32 {
@@ -376,7 +404,12 @@ fn object_point(o: u32, x: vec3<f32>) -> f32 {
     var more = true;
     while (more) {
         g_iters += 1u;
-        more = point_step(&it, &v, x);
+        // Four terms an iteration (see pert_take).
+        point_term(&it, &v, x);
+        point_term(&it, &v, x);
+        point_term(&it, &v, x);
+        point_term(&it, &v, x);
+        more = pert_more(&it);
     }
     return v;
 }
@@ -433,18 +466,17 @@ fn scene_point(x: vec3<f32>) -> Sample {
     return Sample(val_stack[0], id_stack[0]);
 }
 
-// One step of object_grad's sum; false once the iteration is done.
-fn grad_step(it: ptr<function, PertIter>, g: ptr<function, vec3<f32>>, x: vec3<f32>) -> bool {
-    let i = pert_step(it);
-    if (i < NONE) {
+// One term of object_grad's sum, if the iteration has one in its current word.
+fn grad_term(it: ptr<function, PertIter>, g: ptr<function, vec3<f32>>, x: vec3<f32>) {
+    let i = pert_take(it);
+    if (i != NONE) {
         let q = pert_quad(i);
         let y = x - q.p;
         let s = q_eval(q, y);
         if (s > 0.0) {
-            *g += (3.0 * perts[i].f * s * s) * q_grad(q, y);
+            *g += (3.0 * pert_f(i) * s * s) * q_grad(q, y);
         }
     }
-    return i != DONE;
 }
 
 // Gradient of object o's free form at x.
@@ -455,7 +487,8 @@ fn object_grad(o: u32, x: vec3<f32>) -> vec3<f32> {
     var more = true;
     while (more) {
         g_iters += 1u;
-        more = grad_step(&it, &g, x);
+        grad_term(&it, &g, x);
+        more = pert_more(&it);
     }
     return g;
 }
@@ -494,6 +527,30 @@ fn list_word(g: u32, w: u32, lo: u32, hi: u32) -> u32 {
     return bits;
 }
 
+// One term of object_box's sum: the next position of word w's bits, if any.
+fn box_term(bits: ptr<function, u32>, w: u32, e: ptr<function, vec2<f32>>, c: vec3<f32>,
+            h: vec3<f32>) {
+    if (*bits != 0u) {
+        let b = firstTrailingBit(*bits);
+        *bits &= *bits - 1u;
+        var i = w * 32u + b;
+        if (!g_overflow) {
+            i = tile_list[i];
+        }
+        g_terms += 1u;
+        let q = q_box(pert_quad(i), c, h);
+        if (q.y > 0.0) {
+            let f = pert_f(i);
+            let l = max(q.x, 0.0);
+            let v = vec2<f32>(l * l * l, q.y * q.y * q.y) * f;
+            *e += vec2<f32>(min(v.x, v.y), max(v.x, v.y));
+            if (g_collect) {
+                cell_bits[w] |= 1u << b;
+            }
+        }
+    }
+}
+
 // Enclosure of object o's free form over the box with centre c and half-widths h: the
 // quadric's q_box plus, for each perturbation of sub-list g (list_word; the tile list for
 // g = NONE, every perturbation of the object where it overflowed) whose Q can be positive there,
@@ -510,29 +567,21 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
         last = (r.y - 1u) >> 5u;
         bits = list_word(g, w, r.x, r.y);
     }
-    while (bits != 0u || w < last) {
+    var more = true;
+    while (more) {
         g_iters += 1u;
-        if (bits != 0u) {
-            let b = firstTrailingBit(bits);
-            bits &= bits - 1u;
-            var i = w * 32u + b;
-            if (!g_overflow) {
-                i = tile_list[i];
+        // Four terms an iteration (see pert_take).
+        box_term(&bits, w, &e, c, h);
+        box_term(&bits, w, &e, c, h);
+        box_term(&bits, w, &e, c, h);
+        box_term(&bits, w, &e, c, h);
+        if (bits == 0u) {
+            if (w < last) {
+                w += 1u;
+                bits = list_word(g, w, r.x, r.y);
+            } else {
+                more = false;
             }
-            g_terms += 1u;
-            let q = q_box(pert_quad(i), c, h);
-            if (q.y > 0.0) {
-                let f = perts[i].f;
-                let l = max(q.x, 0.0);
-                let v = vec2<f32>(l * l * l, q.y * q.y * q.y) * f;
-                e += vec2<f32>(min(v.x, v.y), max(v.x, v.y));
-                if (g_collect) {
-                    cell_bits[w] |= 1u << b;
-                }
-            }
-        } else {
-            w += 1u;
-            bits = list_word(g, w, r.x, r.y);
         }
     }
     return e;

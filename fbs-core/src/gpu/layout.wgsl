@@ -19,22 +19,23 @@ struct Params {
     lights: array<vec4<f32>, MAX_LIGHTS>,  // direction towards the light, intensity
 }
 
-// Quadric coefficients, in the order xx yy zz xy xz yz x y z c, about the pivot.
+// Quadric coefficients, in the order xx yy zz xy xz yz x y z c, about the pivot, in whole
+// vectors (fbs_core::gpu::GpuObject and GpuPert word for word), so that reading one costs
+// a few vector loads: a driver that runs invocations as SIMD lanes reads a buffer at an
+// index that varies by lane one lane at a time for each load.
 struct Object {
-    q: array<f32, 10>,
-    first: u32,
-    count: u32,
-    pivot: array<f32, 3>,
-    color: array<f32, 3>,
-    pad: array<u32, 2>,
+    qa: vec4<f32>,   // xx yy zz xy
+    qb: vec4<f32>,   // xz yz x y
+    qc: vec4<u32>,   // z, c (as f32 bits), first perturbation, number of perturbations
+    pc: vec4<f32>,   // pivot xyz, red
+    cp: vec4<f32>,   // green, blue, padding
 }
 
 struct Pert {
-    q: array<f32, 10>,
-    f: f32,
-    object: u32,
-    pivot: array<f32, 3>,
-    pad: u32,
+    qa: vec4<f32>,   // xx yy zz xy
+    qb: vec4<f32>,   // xz yz x y
+    qc: vec4<f32>,   // z, c, form factor, object (as bits)
+    pv: vec4<f32>,   // pivot xyz, padding
 }
 
 // Depth and normal of one pixel (written only when params.outputs.x is 1).

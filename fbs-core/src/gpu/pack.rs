@@ -273,12 +273,11 @@ pub struct GpuObject {
 impl GpuStruct for GpuObject {
     const WGSL_NAME: &'static str = "Object";
     const LAYOUT: &'static [(&'static str, usize)] = &[
-        ("q", offset_of!(GpuObject, q)),
-        ("first", offset_of!(GpuObject, first)),
-        ("count", offset_of!(GpuObject, count)),
-        ("pivot", offset_of!(GpuObject, pivot)),
-        ("color", offset_of!(GpuObject, color)),
-        ("pad", offset_of!(GpuObject, pad)),
+        ("qa", offset_of!(GpuObject, q)),
+        ("qb", offset_of!(GpuObject, q) + 16),
+        ("qc", offset_of!(GpuObject, q) + 32),
+        ("pc", offset_of!(GpuObject, pivot)),
+        ("cp", offset_of!(GpuObject, color) + 4),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
         f32s(out, &self.q);
@@ -309,11 +308,10 @@ pub struct GpuPert {
 impl GpuStruct for GpuPert {
     const WGSL_NAME: &'static str = "Pert";
     const LAYOUT: &'static [(&'static str, usize)] = &[
-        ("q", offset_of!(GpuPert, q)),
-        ("f", offset_of!(GpuPert, f)),
-        ("object", offset_of!(GpuPert, object)),
-        ("pivot", offset_of!(GpuPert, pivot)),
-        ("pad", offset_of!(GpuPert, pad)),
+        ("qa", offset_of!(GpuPert, q)),
+        ("qb", offset_of!(GpuPert, q) + 16),
+        ("qc", offset_of!(GpuPert, q) + 32),
+        ("pv", offset_of!(GpuPert, pivot)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
         f32s(out, &self.q);
@@ -825,11 +823,10 @@ mod tests {
             &o,
             &[
                 m(0).to_bits(),
-                100,
-                101,
+                m(4).to_bits(),
+                m(8).to_bits(),
                 m(20).to_bits(),
-                m(30).to_bits(),
-                7,
+                m(31).to_bits(),
             ],
         );
         let p = GpuPert {
@@ -841,7 +838,12 @@ mod tests {
         };
         check_layout(
             &p,
-            &[m(0).to_bits(), m(50).to_bits(), 51, m(60).to_bits(), 9],
+            &[
+                m(0).to_bits(),
+                m(4).to_bits(),
+                m(8).to_bits(),
+                m(60).to_bits(),
+            ],
         );
         let x = GpuPixel {
             depth: m(1),

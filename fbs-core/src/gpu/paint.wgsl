@@ -12,17 +12,16 @@ fn paint_add(acc: ptr<function, vec4<f32>>, v: f32, c: vec3<f32>) {
     }
 }
 
-// One step of paint_albedo's sum; false once the iteration is done.
-fn paint_step(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec3<f32>) -> bool {
-    let i = pert_step(it);
-    if (i < NONE) {
+// One term of paint_albedo's sum, if the iteration has one in its current word.
+fn paint_term(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec3<f32>) {
+    let i = pert_take(it);
+    if (i != NONE) {
         let q = pert_quad(i);
         let s = q_eval(q, x - q.p);
         if (s > 0.0) {
-            paint_add(acc, perts[i].f * s * s * s, term_colors[i].xyz);
+            paint_add(acc, pert_f(i) * s * s * s, term_colors[i].xyz);
         }
     }
-    return i != DONE;
 }
 
 // The albedo of a hit at x whose active operand is `id` (Sample::id; a difference's
@@ -31,8 +30,7 @@ fn paint_step(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec
 // terms that reach the ray, one iteration a term.
 fn paint_albedo(id: u32, x: vec3<f32>) -> vec3<f32> {
     let o = id & ~NEGATED;
-    let col = objects[o].color;
-    let own = vec3<f32>(col[0], col[1], col[2]);
+    let own = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
     var albedo = own;
     if (params.outputs.z != 0u) {
         let b = object_quad(o);
@@ -42,7 +40,8 @@ fn paint_albedo(id: u32, x: vec3<f32>) -> vec3<f32> {
         var more = true;
         while (more) {
             g_iters += 1u;
-            more = paint_step(&it, &acc, x);
+            paint_term(&it, &acc, x);
+            more = pert_more(&it);
         }
         if (acc.w > 0.0 && acc.w <= 3.40282347e38) {
             let k = 1.0 / acc.w;

@@ -753,6 +753,20 @@ fn bf_split(l: u32, q: u32, cls: u32) {
     }
 }
 
+// The ray cull's step: the next position of word `word`'s bits, if any, as its bit in the
+// ray mask where its perturbation can be positive on the ray's segment.
+fn ray_take(bits: ptr<function, u32>, word: u32, xc: vec3<f32>, d: vec3<f32>, w: f32) -> u32 {
+    var r = 0u;
+    if (*bits != 0u) {
+        let b = firstTrailingBit(*bits);
+        *bits &= *bits - 1u;
+        if (reaches_ray(tile_list[word * 32u + b], xc, d, w)) {
+            r = 1u << b;
+        }
+    }
+    return r;
+}
+
 // shade::shade: ambient + Lambert + Blinn-Phong, clamped to [0, 1].
 fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     var diffuse = AMBIENT;
@@ -890,8 +904,8 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let n_obj = min(params.counts.x, TILE_OBJECTS);
     if (!overflow) {
         for (var o = lid; o < n_obj; o += WG_SIZE) {
-            let first = objects[o].first;
-            tile_ranges[o] = vec2<u32>(lower_bound(first), lower_bound(first + objects[o].count));
+            let fc = object_perts(o);
+            tile_ranges[o] = vec2<u32>(lower_bound(fc.x), lower_bound(fc.x + fc.y));
         }
     }
     workgroupBarrier();
@@ -1076,12 +1090,12 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         }
         while (bits != 0u || word + 1u < nw) {
             if (bits != 0u) {
-                let b = firstTrailingBit(bits);
-                bits &= bits - 1u;
-                let k = word * 32u + b;
-                if (reaches_ray(tile_list[k], xc, ray.d, w)) {
-                    ray_mask[word] |= 1u << b;
-                }
+                // Four positions an iteration (see pert_take).
+                var kept = ray_take(&bits, word, xc, ray.d, w);
+                kept |= ray_take(&bits, word, xc, ray.d, w);
+                kept |= ray_take(&bits, word, xc, ray.d, w);
+                kept |= ray_take(&bits, word, xc, ray.d, w);
+                ray_mask[word] |= kept;
             } else {
                 word += 1u;
                 let left = g_len - 32u * word;
