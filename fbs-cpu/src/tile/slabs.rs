@@ -7,8 +7,9 @@
 //! most of those tiles empty, and give the others the depth where their cells start.
 
 use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
-use fbs_core::{Aabb, FlatScene, RayGen, TileFrustum};
+use fbs_core::{Aabb, FlatScene, Op, RayGen};
 
+use super::rays::Frustum;
 use super::state::Scratch;
 use crate::enclose::prune;
 use crate::plan::{clipped, Tile};
@@ -47,10 +48,16 @@ pub(super) fn front<B: QuadricBound>(
     sc.levels[1].clear();
     sc.levels[1].extend_from_slice(&tile.active);
     let r = &tile.rect;
+    // A one-object scene's slabs enclose that object alone from the start (the same
+    // intervals and counts as the program's enclosure: `enclose_one`).
+    let only = match scene.program[..] {
+        [Op::Push(o)] if scene.objects.len() == 1 => Some((o, false)),
+        _ => None,
+    };
     let mut s = Slabs {
         scene,
         rays,
-        frustum: rays.tile_frustum(r.c0, r.c1, r.r0, r.r1),
+        frustum: Frustum::new(rays.tile_frustum(r.c0, r.c1, r.r0, r.r1)),
         bounds: rays.bounds(),
         side: r.cols().max(r.rows()) as f64,
         finest: if tile.active.is_empty() && scene.program.len() == 1 {
@@ -61,14 +68,14 @@ pub(super) fn front<B: QuadricBound>(
         sc,
         counters,
     };
-    s.first_open::<B>(tile.t0, tile.t1, 1, None)
+    s.first_open::<B>(tile.t0, tile.t1, 1, only)
 }
 
 struct Slabs<'a, 's> {
     scene: &'a FlatScene,
     rays: &'a RayGen,
     /// The tile's rays ([`crate::plan::cell_of`]'s boxes).
-    frustum: TileFrustum,
+    frustum: Frustum,
     bounds: Aabb,
     /// The tile's longer side in pixels.
     side: f64,
@@ -169,6 +176,40 @@ mod tests {
     use fbs_core::bound::TaylorMethod;
     use fbs_core::glam::DVec3;
     use fbs_core::Camera;
+
+    /// [`Frustum::cell`] is [`TileFrustum::cell`] bit for bit: rectangles of every size all
+    /// over the image (corner directions of either sign on each axis), depth ranges from the
+    /// eye on, under cameras looking along an axis and obliquely.
+    #[test]
+    fn slab_boxes_are_the_frustum_boxes() {
+        let bits = |c: &Cell| {
+            let v = [c.center.to_array(), c.half.to_array()];
+            v.concat().into_iter().map(f64::to_bits).collect::<Vec<_>>()
+        };
+        let mut g = fbs_core::builtin::SplitMix64(7);
+        for (eye, fov) in [
+            (DVec3::new(0.0, 0.0, 3.0), 38.0),
+            (DVec3::new(1.2, -0.7, 1.9), 75.0),
+            (DVec3::new(3.0, 0.0, 0.0), 30.0),
+        ] {
+            let camera = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&camera, 200, 150, None).unwrap();
+            for _ in 0..400 {
+                let mut pick = |n: u32| (g.next_u64() % n as u64) as u32;
+                let (c0, r0) = (pick(200), pick(150));
+                let (c1, r1) = (c0 + pick(200 - c0), r0 + pick(150 - r0));
+                let f = rays.tile_frustum(c0, c1, r0, r1);
+                let fast = Frustum::new(f);
+                let t0 = [0.0, 0.5, 2.9][pick(3) as usize] * (g.next_u64() % 1000) as f64 / 999.0;
+                let t1 = t0 + 4.0 * (g.next_u64() % 1000) as f64 / 999.0;
+                assert_eq!(
+                    bits(&fast.cell(t0, t1)),
+                    bits(&f.cell(t0, t1)),
+                    "{eye} ({c0}..{c1}, {r0}..{r1}) [{t0}, {t1}]"
+                );
+            }
+        }
+    }
 
     /// No ray of a tile meets the surface before [`front`]'s depth (the scene function sampled
     /// along every ray of the tile is negative before it), and none at all in a tile it
