@@ -68,7 +68,7 @@
 //!
 //! Mesa's llvmpipe (lavapipe, Mesa 22) silently ends every loop of an invocation group early
 //! once the group has run 65535 loop iterations in all. A sum over terms costs one loop
-//! iteration a term, and a last loop that must run twice sees exactly whether the cap
+//! iteration per four terms, and a last loop that must run twice sees exactly whether the cap
 //! was reached ([`fbs_core::gpu::FLAG_LOOP_CAP`]); such a frame is a [`RenderError::Limit`]
 //! rather than a wrong image. A thousand perturbations overlapping on one spot still need more
 //! than that (`tests/many_on_one_spot.rs` checks that such frames are right or refused);
