@@ -4,8 +4,9 @@
 //! `bumps-N` (overlapping bumps of a fixed size), and optionally `sphere`, is rendered on each
 //! selected backend of the registry ([`crate::backends`]; `cpu` runs with `--threads`
 //! threads): one warm-up frame, then `--frames` timed frames in one sequence of
-//! `RayCaster::render_frames` (a GPU backend keeps several in flight), whose median interval
-//! between frames handed over is the row's `ms`. With `--rounds R` the timed frames are taken in R
+//! `RayCaster::render_frames` (a GPU backend keeps several in flight), whose mean interval
+//! between frames handed over is the sequence's time per frame; the median of those over the
+//! rounds is the row's `ms`. With `--rounds R` the timed frames are taken in R
 //! passes over all the scenes (the warm-up and the checks in the first), so that a machine
 //! whose speed drifts during the run slows every scene alike. Beside it: the cells whose enclosure was computed
 //! and the terms evaluated in them, per pixel (where the backend counts them), the pixels hit,
@@ -234,9 +235,11 @@ struct Samples {
 
 impl Samples {
     /// Time `frames` more frames, one sequence through `RayCaster::render_frames` (the last
-    /// frame stays in `b.frame`): a frame's wall time is the interval since the frame before
-    /// was handed over (the first's since the sequence started), so that where a GPU backend
-    /// keeps frames in flight it is the time per frame of the sequence.
+    /// frame stays in `b.frame`): each frame's wall time is the sequence's mean interval (its
+    /// time from the start until the last frame was handed over, over its frames). Where a GPU
+    /// backend keeps frames in flight, frames can come back in bursts, so single intervals
+    /// would be near zero or several frames long; the mean is the time per frame of the
+    /// sequence.
     fn take(
         &mut self,
         b: &mut Running,
@@ -244,13 +247,15 @@ impl Samples {
         view: &View,
         frames: u32,
     ) -> Result<(), String> {
-        let mut last = Instant::now();
+        let start = Instant::now();
+        let mut n = 0usize;
         b.render_frames(scene, view, frames.max(1) as usize, &mut |f| {
-            let now = Instant::now();
-            self.wall.push((now - last).as_secs_f64() * 1e3);
             self.own.push(f.stats.frame_ms);
-            last = now;
-        })
+            n += 1;
+        })?;
+        let mean = start.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64;
+        self.wall.extend(std::iter::repeat_n(mean, n));
+        Ok(())
     }
 
     /// Write the medians, the fastest frame and the count into the row.
@@ -839,7 +844,7 @@ pub fn write_readme(
 - machine: {} ({}, {} logical CPUs)\n\
 - load average (1, 5, 15 min): {} at the start, {} at the end\n\
 - date (UTC): {}; the run took {:.0} s\n\
-- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (median interval between the frames `render_frames()` hands over, the last kept, after one warm-up frame){}; budget: {}; reference check: {}\n\n",
+- image: {}x{}; `cpu` threads: {}; timed frames per point: {} (per round, the mean interval between the frames `render_frames()` hands over; the median over the rounds; after one warm-up frame){}; budget: {}; reference check: {}\n\n",
         o.command,
         meta::hostname(),
         fbs_cpu::cpu_model(),

@@ -218,21 +218,23 @@ pub fn render(a: RenderArgs) -> Result<(), CliError> {
     let mut pass_ms: Vec<[f64; 2]> = Vec::new();
     // The repeats through the backend's pipeline (a GPU backend submits the next frames
     // before it reads one back), each frame's buffers written over by the next; the last
-    // frame is kept. A frame's time is the interval since the one before was handed over
-    // (the first's, its own): where frames are pipelined their own times overlap.
+    // frame is kept. The first frame's time is its own; each later one's is the mean interval
+    // from the first frame's hand-over to the last's: pipelined frames' own times overlap, and
+    // they can come back in bursts, so single intervals would mislead.
     let mut frame = Frame::default();
     let input = (std::sync::Arc::new(flat), view);
-    let mut last = std::time::Instant::now();
+    let mut first_back = None;
     let rendered = backend.render_frames(
         &mut |i| (i < a.repeat).then(|| input.clone()),
         &mut |i, f| {
-            let now = std::time::Instant::now();
-            frames_ms.push(if i == 0 {
-                f.stats.frame_ms
-            } else {
-                (now - last).as_secs_f64() * 1e3
-            });
-            last = now;
+            if i == 0 {
+                first_back = Some(std::time::Instant::now());
+                frames_ms.push(f.stats.frame_ms);
+            } else if let Some(t0) = first_back {
+                let mean = t0.elapsed().as_secs_f64() * 1e3 / i as f64;
+                frames_ms.truncate(1);
+                frames_ms.extend(std::iter::repeat_n(mean, i));
+            }
             if let Some(g) = f.stats.gpu_ms {
                 gpu_ms.push(g);
             }
