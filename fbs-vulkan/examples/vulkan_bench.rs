@@ -41,7 +41,7 @@ fn main() {
             .map(String::from)
             .to_vec()
     };
-    let src = fbs_core::gpu::kernel_source();
+    let src = fbs_core::gpu::kernel_source(fbs_core::gpu::KernelKey::GENERAL);
     let kernel = src.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     });

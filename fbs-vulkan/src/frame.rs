@@ -652,13 +652,19 @@ impl plan::Pipelined for Frames<'_> {
             })
             .collect::<Result<_, VulkanError>>()?;
         let params_buf = get(&st.buffers[binding::PARAMS as usize])?.main.buffer;
-        let [cull, pixels] = plan.dispatches().map(|d| d.1);
+        let [mut cull, pixels] = plan.dispatches().map(|d| d.1);
+        if !plan.key.culls() {
+            // No lists to cull: the cull pass is not dispatched (its timestamps still taken).
+            cull = [0, 0];
+        }
+        let passes = pipe.passes(gpu, plan.key)?;
         // SAFETY: the slot's command buffer is not pending (its frame was collected or
         // abandoned); every handle recorded is valid and lives until its fence is waited for.
         unsafe {
             st.record(
                 gpu,
                 pipe,
+                passes,
                 slot,
                 &copies,
                 (params_buf, &params),
@@ -792,6 +798,7 @@ impl FrameState {
         &self,
         gpu: &Gpu,
         pipe: &Pipeline,
+        [cull_pass, pixel_pass]: [vk::Pipeline; 2],
         slot: usize,
         copies: &[(vk::Buffer, vk::Buffer, u64)],
         (params_buf, params): (vk::Buffer, &[u8]),
@@ -870,8 +877,10 @@ impl FrameState {
                 &[pipe.set],
                 &[],
             );
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.cull);
-            d.cmd_dispatch(cmd, cx, cy, 1);
+            if cx > 0 && cy > 0 {
+                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cull_pass);
+                d.cmd_dispatch(cmd, cx, cy, 1);
+            }
             if ts {
                 d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 1);
             }
@@ -885,7 +894,7 @@ impl FrameState {
             if ts {
                 d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, queries, 2);
             }
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pixel_pass);
             d.cmd_dispatch(cmd, gx, gy, 1);
             if ts {
                 d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 3);

@@ -3,12 +3,15 @@
 //! Internals, mirroring `fbs-wgpu`: [`VulkanCaster`] (here) owns a device (`device.rs`: the
 //! loader opened at run time, instance, validation layer and debug messenger, physical-device
 //! choice, one compute queue, limits), the pipelines (`pipeline.rs`: the kernel of
-//! [`fbs_core::gpu`] turned into one SPIR-V module with both entry points by naga when the
-//! pipelines are built, its interface read from naga's module and checked, descriptor set
-//! layout, pipeline cache, a pipeline per entry point, one descriptor set) and per-frame state
-//! (`frame.rs`: buffers that only grow (the coarse tile lists sized from recent frames), staging where the host cannot map device memory, a
+//! [`fbs_core::gpu`] specialised for each frame's [`fbs_core::gpu::KernelKey`], turned into
+//! one SPIR-V module with every entry point by naga the first time a frame of that key comes,
+//! its interface read from naga's module and checked, a pipeline per dispatched entry point
+//! kept per key; one descriptor set layout, pipeline cache and descriptor set) and per-frame
+//! state (`frame.rs`: buffers that only grow (the coarse tile lists sized from recent frames), staging where the host cannot map device memory, a
 //! GPU-only buffer for the coarse tile lists, one command buffer recording the cull pass's
-//! dispatch, a compute → compute barrier and the pixel pass's dispatch, a fence waited with a
+//! dispatch (none for a scene without perturbations), a compute → compute barrier and the
+//! pixel pass's dispatch (the closed-form pixel pass for a scene without perturbations), a
+//! fence waited with a
 //! timeout, timestamp queries, read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
 //! real devices); `conv.rs` maps Vulkan results onto errors and the device's limits onto the
 //! plan's. The kernel, its algorithm and its buffer layouts live in [`fbs_core::gpu`]: the
@@ -448,7 +451,11 @@ pub enum WorkgroupInit {
     Native,
 }
 
-/// The kernel as the SPIR-V words a pipeline is built from (SPIR-V 1.3, no debug info).
-pub fn kernel_spirv(init: WorkgroupInit) -> Result<Vec<u32>, VulkanError> {
-    pipeline::compile(init == WorkgroupInit::Native).map(|k| k.words)
+/// The kernel specialised for `key` as the SPIR-V words a pipeline is built from (SPIR-V
+/// 1.3, no debug info).
+pub fn kernel_spirv(
+    init: WorkgroupInit,
+    key: fbs_core::gpu::KernelKey,
+) -> Result<Vec<u32>, VulkanError> {
+    pipeline::compile(init == WorkgroupInit::Native, key).map(|k| k.words)
 }

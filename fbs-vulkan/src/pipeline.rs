@@ -1,7 +1,8 @@
-//! The compute pipelines: the WGSL kernel of `fbs_core::gpu` turned into one SPIR-V module by
-//! naga holding both entry points, its descriptor set layout, a pipeline cache, one pipeline
-//! per entry point (the cull pass and the pixel pass, sharing the pipeline layout), and the
-//! one descriptor set both use.
+//! The compute pipelines: the WGSL kernel of `fbs_core::gpu` specialised for a frame's
+//! [`KernelKey`], turned into one SPIR-V module by naga holding every entry point the first
+//! time a frame needs it, and a pipeline per dispatched entry point (the cull pass, then the
+//! general or the closed-form pixel pass) kept for the later frames of that key; one
+//! descriptor set layout, pipeline layout, pipeline cache and descriptor set for all.
 //!
 //! [`compile`] runs `naga::front::wgsl` → `naga::valid` → `naga::back::spv` (SPIR-V 1.3 for
 //! Vulkan 1.1, no debug info, only the `Shader` capability; bounds checks as wgpu has them on
@@ -13,9 +14,12 @@
 //! entry points' workgroup sizes and the workgroup memory the module declares (checked against
 //! the device's limits before the pipelines are made).
 
+use std::collections::HashMap;
+use std::sync::Mutex;
+
 use ash::vk;
-use fbs_core::gpu;
 use fbs_core::gpu::plan::{self, binding, Access};
+use fbs_core::gpu::{self, KernelKey};
 
 use crate::device::Gpu;
 use crate::{vk_error, VulkanError};
@@ -39,9 +43,9 @@ pub(crate) const BINDINGS: [(u32, u32, vk::DescriptorType); binding::COUNT] = {
 
 /// The kernel as SPIR-V, with what the pipeline and the limit checks need to know.
 pub(crate) struct Kernel {
-    /// SPIR-V words (every entry point of [`gpu::ENTRY_POINTS`]).
+    /// SPIR-V words (every entry point of [`gpu::ALL_ENTRY_POINTS`]).
     pub(crate) words: Vec<u32>,
-    /// Workgroup size of each entry point, in [`gpu::ENTRY_POINTS`] order.
+    /// Workgroup size of each entry point, in [`gpu::ALL_ENTRY_POINTS`] order.
     pub(crate) workgroups: Vec<[u32; 3]>,
     /// Bytes of workgroup memory the kernel declares.
     pub(crate) shared_bytes: u64,
@@ -49,21 +53,22 @@ pub(crate) struct Kernel {
     pub(crate) bindings: Vec<(u32, u32, vk::DescriptorType)>,
 }
 
-/// Compile the shared WGSL kernel to SPIR-V and read its interface. With `native_zero_init`
-/// the workgroup variables get null initialisers (needs `shaderZeroInitializeWorkgroupMemory`),
-/// else naga's polyfill zeroes them at the start of the entry point.
-pub(crate) fn compile(native_zero_init: bool) -> Result<Kernel, VulkanError> {
+/// Compile the shared WGSL kernel specialised for `key` to SPIR-V and read its interface.
+/// With `native_zero_init` the workgroup variables get null initialisers (needs
+/// `shaderZeroInitializeWorkgroupMemory`), else naga's polyfill zeroes them at the start of
+/// the entry point.
+pub(crate) fn compile(native_zero_init: bool, key: KernelKey) -> Result<Kernel, VulkanError> {
     use naga::back::spv;
     use naga::valid::{Capabilities, ValidationFlags, Validator};
 
-    let src = gpu::kernel_source();
+    let src = gpu::kernel_source(key);
     let module = naga::front::wgsl::parse_str(&src)
         .map_err(|e| VulkanError::Shader(e.emit_to_string(&src)))?;
     let info = Validator::new(ValidationFlags::all(), Capabilities::empty())
         .validate(&module)
         .map_err(|e| VulkanError::Shader(e.emit_to_string(&src)))?;
     let mut workgroups = Vec::new();
-    for name in gpu::ENTRY_POINTS {
+    for name in gpu::ALL_ENTRY_POINTS {
         let ep = module
             .entry_points
             .iter()
@@ -77,11 +82,11 @@ pub(crate) fn compile(native_zero_init: bool) -> Result<Kernel, VulkanError> {
         }
         workgroups.push(ep.workgroup_size);
     }
-    if module.entry_points.len() != gpu::ENTRY_POINTS.len() {
+    if module.entry_points.len() != gpu::ALL_ENTRY_POINTS.len() {
         return Err(VulkanError::Shader(format!(
             "the kernel has {} entry points, the Vulkan backend makes pipelines for {:?}",
             module.entry_points.len(),
-            gpu::ENTRY_POINTS
+            gpu::ALL_ENTRY_POINTS
         )));
     }
     let mut layouter = naga::proc::Layouter::default();
@@ -224,20 +229,21 @@ pub(crate) struct Pipeline {
     pub(crate) set_layout: vk::DescriptorSetLayout,
     pub(crate) layout: vk::PipelineLayout,
     pub(crate) cache: vk::PipelineCache,
-    /// The cull pass ([`gpu::CULL_ENTRY_POINT`]).
-    pub(crate) cull: vk::Pipeline,
-    /// The pixel pass ([`gpu::ENTRY_POINT`]).
-    pub(crate) pipeline: vk::Pipeline,
+    /// Per kernel key, a pipeline per entry point of [`KernelKey::entry_points`]: the cull
+    /// pass, then the pixel pass.
+    variants: Mutex<HashMap<KernelKey, [vk::Pipeline; 2]>>,
     pub(crate) pool: vk::DescriptorPool,
     pub(crate) set: vk::DescriptorSet,
 }
 
 impl Pipeline {
+    /// The layouts, the cache and the descriptor set, after checking the general kernel's
+    /// interface against the device; the pipelines are made by [`Pipeline::passes`].
     pub(crate) fn new(gpu: &Gpu) -> Result<Pipeline, VulkanError> {
-        let kernel = compile(gpu.zero_init_workgroup)?;
+        let kernel = compile(gpu.zero_init_workgroup, KernelKey::GENERAL)?;
         check(&kernel, gpu)?;
         let mut p = Pipeline::default();
-        match p.build(gpu, &kernel) {
+        match p.build(gpu) {
             Ok(()) => Ok(p),
             Err(e) => {
                 // SAFETY: nothing made here is in use yet.
@@ -247,7 +253,67 @@ impl Pipeline {
         }
     }
 
-    fn build(&mut self, gpu: &Gpu, kernel: &Kernel) -> Result<(), VulkanError> {
+    /// The pipelines of `key`'s frames (cull pass, pixel pass), made the first time they are
+    /// asked for.
+    pub(crate) fn passes(
+        &self,
+        gpu: &Gpu,
+        key: KernelKey,
+    ) -> Result<[vk::Pipeline; 2], VulkanError> {
+        let mut variants = self
+            .variants
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(p) = variants.get(&key) {
+            return Ok(*p);
+        }
+        let kernel = compile(gpu.zero_init_workgroup, key)?;
+        check(&kernel, gpu)?;
+        let d = &gpu.device;
+        let [cull, pixel] = key.entry_points();
+        // The cull pass only where it is dispatched; else the pixel pass in both places.
+        let eps = [if key.culls() { cull } else { pixel }, pixel];
+        // SAFETY: valid device and create infos; the module is destroyed once the pipelines
+        // are made, the pipelines recorded in `variants` (destroyed by `destroy`).
+        unsafe {
+            let module = d
+                .create_shader_module(
+                    &vk::ShaderModuleCreateInfo::default().code(&kernel.words),
+                    None,
+                )
+                .map_err(vk_error("vkCreateShaderModule"))?;
+            let names = eps.map(|n| std::ffi::CString::new(n).unwrap_or_default());
+            let infos = names.each_ref().map(|name| {
+                vk::ComputePipelineCreateInfo::default()
+                    .stage(
+                        vk::PipelineShaderStageCreateInfo::default()
+                            .stage(vk::ShaderStageFlags::COMPUTE)
+                            .module(module)
+                            .name(name),
+                    )
+                    .layout(self.layout)
+            });
+            let made = d.create_compute_pipelines(self.cache, &infos, None);
+            d.destroy_shader_module(module, None);
+            let made = match made {
+                Ok(v) => v,
+                Err((v, e)) => {
+                    for p in v {
+                        d.destroy_pipeline(p, None);
+                    }
+                    return Err(vk_error("vkCreateComputePipelines")(e));
+                }
+            };
+            let pair = [
+                made.first().copied().unwrap_or_default(),
+                made.get(1).copied().unwrap_or_default(),
+            ];
+            variants.insert(key, pair);
+            Ok(pair)
+        }
+    }
+
+    fn build(&mut self, gpu: &Gpu) -> Result<(), VulkanError> {
         let d = &gpu.device;
         let entries: Vec<vk::DescriptorSetLayoutBinding> = BINDINGS
             .iter()
@@ -278,37 +344,6 @@ impl Pipeline {
             self.cache = d
                 .create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None)
                 .map_err(vk_error("vkCreatePipelineCache"))?;
-            let module = d
-                .create_shader_module(
-                    &vk::ShaderModuleCreateInfo::default().code(&kernel.words),
-                    None,
-                )
-                .map_err(vk_error("vkCreateShaderModule"))?;
-            let names = gpu::ENTRY_POINTS.map(|n| std::ffi::CString::new(n).unwrap_or_default());
-            let infos = names.each_ref().map(|name| {
-                vk::ComputePipelineCreateInfo::default()
-                    .stage(
-                        vk::PipelineShaderStageCreateInfo::default()
-                            .stage(vk::ShaderStageFlags::COMPUTE)
-                            .module(module)
-                            .name(name),
-                    )
-                    .layout(self.layout)
-            });
-            let made = d.create_compute_pipelines(self.cache, &infos, None);
-            d.destroy_shader_module(module, None);
-            let made = match made {
-                Ok(v) => v,
-                Err((v, e)) => {
-                    for p in v {
-                        d.destroy_pipeline(p, None);
-                    }
-                    return Err(vk_error("vkCreateComputePipelines")(e));
-                }
-            };
-            // In ENTRY_POINTS order: the cull pass, then the pixel pass.
-            self.cull = made.first().copied().unwrap_or_default();
-            self.pipeline = made.get(1).copied().unwrap_or_default();
             let sizes = [
                 vk::DescriptorPoolSize {
                     ty: vk::DescriptorType::UNIFORM_BUFFER,
@@ -383,8 +418,17 @@ impl Pipeline {
         // SAFETY: per the caller; null handles are ignored by vkDestroy*.
         unsafe {
             device.destroy_descriptor_pool(self.pool, None);
-            device.destroy_pipeline(self.pipeline, None);
-            device.destroy_pipeline(self.cull, None);
+            let variants = self
+                .variants
+                .get_mut()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            for (_, pair) in variants.drain() {
+                // (A pixel pass made for both places is destroyed once.)
+                device.destroy_pipeline(pair[1], None);
+                if pair[0] != pair[1] {
+                    device.destroy_pipeline(pair[0], None);
+                }
+            }
             device.destroy_pipeline_cache(self.cache, None);
             device.destroy_pipeline_layout(self.layout, None);
             device.destroy_descriptor_set_layout(self.set_layout, None);
@@ -399,8 +443,9 @@ mod tests {
 
     #[test]
     fn kernel_compiles_with_the_bindings_we_bind() {
-        let k = compile(false).expect("the kernel compiles to SPIR-V");
-        let n = compile(true).expect("the kernel compiles with native zero-init");
+        let k = compile(false, KernelKey::GENERAL).expect("the kernel compiles to SPIR-V");
+        let n =
+            compile(true, KernelKey::GENERAL).expect("the kernel compiles with native zero-init");
         assert_eq!(n.bindings, k.bindings);
         assert_ne!(n.words, k.words);
         assert_eq!(k.words[0], 0x0723_0203, "SPIR-V magic");
@@ -410,15 +455,16 @@ mod tests {
             k.workgroups,
             [
                 [gpu::WORKGROUP_SIZE, 1, 1],
+                [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1],
                 [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]
             ]
         );
-        // Both entry points are in the one module (OpEntryPoint, opcode 15).
+        // Every entry point is in the one module (OpEntryPoint, opcode 15).
         let eps = instructions(&k.words)
             .iter()
             .filter(|(op, _)| *op == 15)
             .count();
-        assert_eq!(eps, gpu::ENTRY_POINTS.len());
+        assert_eq!(eps, gpu::ALL_ENTRY_POINTS.len());
         // The tile list and the tile's box and counters, well under the 16 KiB every device has.
         assert!(
             k.shared_bytes >= 4 * gpu::TILE_LIST_MAX as u64,
@@ -447,8 +493,11 @@ mod tests {
     #[test]
     fn kernel_needs_only_the_shader_capability_and_no_extension() {
         // No Float64, Int64, Int16, Float16 or anything else: no device feature is needed.
-        for native in [false, true] {
-            let k = compile(native).unwrap();
+        for (native, key) in [false, true]
+            .into_iter()
+            .flat_map(|n| KernelKey::all().into_iter().map(move |k| (n, k)))
+        {
+            let k = compile(native, key).unwrap();
             let ins = instructions(&k.words);
             let caps: Vec<u32> = ins
                 .iter()
@@ -464,7 +513,7 @@ mod tests {
     fn kernel_has_no_debug_info() {
         // OpSource (3), OpName (5), OpMemberName (6), OpString (7), OpLine (8) are debug info.
         for native in [false, true] {
-            let k = compile(native).unwrap();
+            let k = compile(native, KernelKey::GENERAL).unwrap();
             let mut i = 5;
             while i < k.words.len() {
                 let (count, op) = ((k.words[i] >> 16) as usize, k.words[i] & 0xffff);

@@ -6,10 +6,17 @@
 
 use std::process::Command;
 
+use fbs_core::gpu::KernelKey;
 use fbs_vulkan::WorkgroupInit;
 
 fn spirv_val(init: WorkgroupInit, env: &str) {
-    let words = fbs_vulkan::kernel_spirv(init).expect("the kernel compiles to SPIR-V");
+    for key in KernelKey::all() {
+        spirv_val_key(init, env, key);
+    }
+}
+
+fn spirv_val_key(init: WorkgroupInit, env: &str, key: KernelKey) {
+    let words = fbs_vulkan::kernel_spirv(init, key).expect("the kernel compiles to SPIR-V");
     assert_eq!(words[0], 0x0723_0203, "SPIR-V magic number");
     let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
     let path = std::env::temp_dir().join(format!(
@@ -30,7 +37,7 @@ fn spirv_val(init: WorkgroupInit, env: &str) {
     });
     assert!(
         out.status.success(),
-        "spirv-val --target-env {env} rejected the {init:?} kernel ({} words):\n{}{}",
+        "spirv-val --target-env {env} rejected the {init:?} kernel of {key:?} ({} words):\n{}{}",
         words.len(),
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
@@ -50,7 +57,10 @@ fn native_zero_init_kernel_passes_spirv_val_for_vulkan_1_3() {
 #[test]
 fn kernel_spirv_is_deterministic() {
     for init in [WorkgroupInit::Polyfill, WorkgroupInit::Native] {
-        let a = fbs_vulkan::kernel_spirv(init).unwrap();
-        assert_eq!(a, fbs_vulkan::kernel_spirv(init).unwrap());
+        let a = fbs_vulkan::kernel_spirv(init, KernelKey::GENERAL).unwrap();
+        assert_eq!(
+            a,
+            fbs_vulkan::kernel_spirv(init, KernelKey::GENERAL).unwrap()
+        );
     }
 }

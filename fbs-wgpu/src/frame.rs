@@ -515,8 +515,9 @@ impl FrameState {
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("fbs frame"),
         });
+        let passes = pipe.passes(gpu, plan.key)?;
         for (k, ((entry, groups, _), pipeline)) in
-            plan.dispatches().into_iter().zip(&pipe.passes).enumerate()
+            plan.dispatches().into_iter().zip(&passes).enumerate()
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(entry),
@@ -526,9 +527,13 @@ impl FrameState {
                     end_of_pass_write_index: Some(2 * k as u32 + 1),
                 }),
             });
-            pass.set_bind_group(0, bind_group, &[]);
-            pass.set_pipeline(pipeline);
-            pass.dispatch_workgroups(groups[0], groups[1], 1);
+            // A frame without perturbations has no lists to cull: its cull pass is empty
+            // (its timestamps still taken, so that the pass times keep their places).
+            if k > 0 || plan.key.culls() {
+                pass.set_bind_group(0, bind_group, &[]);
+                pass.set_pipeline(pipeline);
+                pass.dispatch_workgroups(groups[0], groups[1], 1);
+            }
         }
         if let Some(t) = target {
             copy_image_to_texture(&mut enc, &bufs[binding::IMAGE as usize].buf, t);

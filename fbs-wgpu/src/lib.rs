@@ -1,15 +1,18 @@
-//! # fbs-wgpu: the fbs ray caster as two wgpu compute dispatches
+//! # fbs-wgpu: the fbs ray caster as wgpu compute dispatches
 //!
 //! Internals, in the manner of wgpu-hal: [`WgpuCaster`] (here) owns a device (`device.rs`:
 //! instance, adapter choice, device with the adapter's limits, wgpu's errors caught into a
 //! sink instead of its default panic), the pipelines (`pipeline.rs`: the kernel of
-//! [`fbs_core::gpu`] compiled once, one pipeline per entry point sharing one bind group
-//! layout) and per-frame state (`frame.rs`: buffers that only grow (the coarse tile lists sized from
-//! recent frames), scene re-uploaded only
+//! [`fbs_core::gpu`] specialised for each frame's [`fbs_core::gpu::KernelKey`], compiled the
+//! first time a frame of that key comes and kept, one pipeline per dispatched entry point,
+//! all sharing one bind group layout) and per-frame state (`frame.rs`: buffers that only grow
+//! (the coarse tile lists sized from recent frames), scene re-uploaded only
 //! when the [`FlatScene`] changes, two compute passes: the cull pass's dispatch (one
 //! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
-//! buffer) then the pixel pass's (one workgroup per 8 × 8 tile, reading its coarse tile's
-//! list), with wgpu's barrier between the two; timestamp queries per pass; read back of the
+//! buffer; an empty pass for a scene without perturbations) then the pixel pass's (one
+//! workgroup per 8 × 8 tile, reading its coarse tile's list, or solving every ray in closed
+//! form where the scene has no perturbations), with wgpu's barrier between the two;
+//! timestamp queries per pass; read back of the
 //! image, the workgroups' counters and, where wanted, depth and normals, or the image copied
 //! into a caller's texture and only the counters read back:
 //! [`WgpuCaster::render_to_texture`]). `conv.rs` gives wgpu's limits as the plan's. The
@@ -154,7 +157,7 @@ impl WgpuCaster {
     }
 
     fn with_gpu(gpu: device::Gpu) -> Result<Self, WgpuError> {
-        let pipeline = pipeline::Pipeline::new(&gpu)?;
+        let pipeline = pipeline::Pipeline::new(&gpu);
         let mut description = device::describe_info(&gpu.info);
         if !gpu.timestamps {
             description.push_str(", no timestamp queries");

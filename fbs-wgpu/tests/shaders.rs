@@ -2,7 +2,7 @@
 //! of its structs have naga's layout, and the generated constants are what Rust says.
 
 use fbs_core::gpu::pack::GpuStruct;
-use fbs_core::gpu::{self, Const, GpuObject, GpuParams, GpuPert, GpuPixel};
+use fbs_core::gpu::{self, Const, GpuObject, GpuParams, GpuPert, GpuPixel, KernelKey};
 use naga::valid::{Capabilities, ValidationFlags, Validator};
 
 fn parse(name: &str, src: &str) -> naga::Module {
@@ -20,7 +20,7 @@ fn validate(name: &str, src: &str) -> (naga::Module, naga::valid::ModuleInfo) {
 
 #[test]
 fn kernel_parses_and_validates() {
-    let (module, _) = validate("kernel", &gpu::kernel_source());
+    let (module, _) = validate("kernel", &gpu::kernel_source(KernelKey::GENERAL));
     let ep = module
         .entry_points
         .iter()
@@ -40,41 +40,68 @@ fn kernel_parses_and_validates() {
         .iter()
         .map(|e| e.name.as_str())
         .collect();
-    assert_eq!(names.len(), gpu::ENTRY_POINTS.len(), "{names:?}");
-    for ep in gpu::ENTRY_POINTS {
+    assert_eq!(names.len(), gpu::ALL_ENTRY_POINTS.len(), "{names:?}");
+    for ep in gpu::ALL_ENTRY_POINTS {
         assert!(names.contains(&ep), "{ep} missing from {names:?}");
     }
 }
 
-/// Each entry point alone (as a backend compiles it for its pipeline) validates, and the cull
-/// pass never touches the pixels (it runs before them).
+/// Every specialisation of the kernel ([`KernelKey::all`]) validates with every entry point,
+/// each entry point binds what it needs, and the cull pass never touches the pixels (it runs
+/// before them); the closed-form pixel pass reads neither the perturbations nor the coarse
+/// tiles (the cull pass is not dispatched before it) and uses none of the tile's workgroup
+/// memory.
 #[test]
-fn each_entry_point_validates_and_binds_what_it_needs() {
-    let (module, info) = validate("kernel", &gpu::kernel_source());
-    let global = |name: &str| {
-        module
-            .global_variables
+fn each_kernel_and_entry_point_validates_and_binds_what_it_needs() {
+    let keys = KernelKey::all();
+    assert_eq!(keys.len(), 32);
+    for key in keys {
+        let src = gpu::kernel_source(key);
+        let (module, info) = validate(&format!("kernel {key:?}"), &src);
+        let global = |name: &str| {
+            module
+                .global_variables
+                .iter()
+                .find(|(_, g)| g.name.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("global {name}"))
+                .0
+        };
+        let names: Vec<&str> = module
+            .entry_points
             .iter()
-            .find(|(_, g)| g.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("global {name}"))
-            .0
-    };
-    for (i, ep) in module.entry_points.iter().enumerate() {
-        let ep_info = info.get_entry_point(i);
-        let uses = |name: &str| !ep_info[global(name)].is_empty();
-        assert!(
-            uses("params") && uses("perts") && uses("tiles"),
-            "{}",
-            ep.name
-        );
-        if ep.name == gpu::CULL_ENTRY_POINT {
-            assert!(
-                !uses("pixels") && !uses("program"),
-                "the cull pass writes only tiles"
-            );
-            assert!(ep_info[global("tiles")].contains(naga::valid::GlobalUse::WRITE));
-        } else {
-            assert!(uses("pixels") && uses("objects") && uses("program"));
+            .map(|e| e.name.as_str())
+            .collect();
+        for ep in key.entry_points() {
+            assert!(names.contains(&ep), "{key:?}: {ep} missing from {names:?}");
+        }
+        for (i, ep) in module.entry_points.iter().enumerate() {
+            let ep_info = info.get_entry_point(i);
+            let uses = |name: &str| !ep_info[global(name)].is_empty();
+            assert!(uses("params"), "{key:?} {}", ep.name);
+            if ep.name == gpu::CULL_ENTRY_POINT {
+                assert!(uses("perts") && uses("tiles"), "{key:?}");
+                assert!(
+                    !uses("pixels") && !uses("program"),
+                    "the cull pass writes only tiles"
+                );
+                assert!(ep_info[global("tiles")].contains(naga::valid::GlobalUse::WRITE));
+            } else {
+                assert!(
+                    uses("objects") && uses("program") && uses("image"),
+                    "{key:?}"
+                );
+                let closed = ep.name == gpu::CLOSED_ENTRY_POINT;
+                for g in [
+                    "perts",
+                    "tiles",
+                    "term_colors",
+                    "tile_list",
+                    "wg_q",
+                    "wg_box",
+                ] {
+                    assert_eq!(uses(g), !closed, "{key:?} {}: {g}", ep.name);
+                }
+            }
         }
     }
 }
@@ -87,7 +114,7 @@ fn layout_part_validates_alone() {
 #[test]
 fn kernel_translates_to_spirv_capabilities_of_plain_vulkan() {
     // Nothing beyond the default capabilities (no f64, no subgroups): the kernel is f32.
-    let src = gpu::kernel_source();
+    let src = gpu::kernel_source(KernelKey::GENERAL);
     assert!(
         !src.contains("enable "),
         "the kernel must not need extensions"
@@ -144,12 +171,19 @@ fn rust_structs_match_wgsl_layouts() {
 
 #[test]
 fn shared_constants_agree() {
-    let module = parse("kernel", &gpu::kernel_source());
+    let key = KernelKey {
+        closed: true,
+        perturbed: false,
+        painted: false,
+        ..KernelKey::GENERAL
+    };
+    let module = parse("kernel", &gpu::kernel_source(key));
     let consts = gpu::constants();
-    for c in &consts {
+    for c in consts.iter().chain(&key.constants()) {
         let (name, want) = match *c {
             Const::U32(n, v) => (n, naga::Literal::U32(v)),
             Const::F32(n, v) => (n, naga::Literal::F32(v)),
+            Const::Bool(n, v) => (n, naga::Literal::Bool(v)),
         };
         let k = module
             .constants

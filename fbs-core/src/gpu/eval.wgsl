@@ -221,7 +221,11 @@ struct PertIter {
 const NONE: u32 = 0xffffffffu;
 
 fn pert_iter(o: u32) -> PertIter {
-    let r = obj_range(o);
+    // (Without perturbations, an empty range: no code of the kernel visits them.)
+    var r = vec2<u32>(0u);
+    if (K_PERTS) {
+        r = obj_range(o);
+    }
     if (g_overflow || r.x >= r.y) {
         return PertIter(r.x, r.y, 1u, 0u, 0u);
     }
@@ -281,8 +285,8 @@ fn object_seg(o: u32, x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     var e = q_seg(object_quad(o), x, d, w);
     g_terms += 1u;
     var it = pert_iter(o);
-    var more = true;
-    while (more) {
+    var more = K_PERTS;
+    while (K_PERTS && more) {
         g_iters += 1u;
         // Four terms an iteration (see pert_take).
         seg_term(&it, &e, x, d, w);
@@ -344,12 +348,13 @@ fn ray_obj_fixed(o: u32) -> u32 {
 
 fn scene_seg(x: vec3<f32>, d: vec3<f32>, w: f32) -> vec4<f32> {
     g_cells += 1u;
-    let n = params.counts.z;
+    // (One object, K_SINGLE: one push, and no code for the operations.)
+    let n = select(params.counts.z, 1u, K_SINGLE);
     var sp = 0u;
     for (var i = 0u; i < n; i += 1u) {
         g_iters += 1u;
         let op = program[i];
-        let code = op & 3u;
+        let code = select(op & 3u, OP_PUSH, K_SINGLE);
         if (code == OP_PUSH) {
             let o = op >> 2u;
             let fixed = ray_obj_fixed(o);
@@ -401,8 +406,8 @@ fn object_point(o: u32, x: vec3<f32>) -> f32 {
     let b = object_quad(o);
     var v = q_eval(b, x - b.p);
     var it = pert_iter(o);
-    var more = true;
-    while (more) {
+    var more = K_PERTS;
+    while (K_PERTS && more) {
         g_iters += 1u;
         // Four terms an iteration (see pert_take).
         point_term(&it, &v, x);
@@ -424,12 +429,13 @@ struct Sample {
 const NEGATED: u32 = 0x80000000u;
 
 fn scene_point(x: vec3<f32>) -> Sample {
-    let n = params.counts.z;
+    // (One object, K_SINGLE: one push, and no code for the operations.)
+    let n = select(params.counts.z, 1u, K_SINGLE);
     var sp = 0u;
     for (var i = 0u; i < n; i += 1u) {
         g_iters += 1u;
         let op = program[i];
-        let code = op & 3u;
+        let code = select(op & 3u, OP_PUSH, K_SINGLE);
         if (code == OP_PUSH) {
             let o = op >> 2u;
             let fixed = ray_obj_fixed(o);
@@ -484,8 +490,8 @@ fn object_grad(o: u32, x: vec3<f32>) -> vec3<f32> {
     let b = object_quad(o);
     var g = q_grad(b, x - b.p);
     var it = pert_iter(o);
-    var more = true;
-    while (more) {
+    var more = K_PERTS;
+    while (K_PERTS && more) {
         g_iters += 1u;
         grad_term(&it, &g, x);
         more = pert_more(&it);
@@ -559,7 +565,10 @@ fn box_term(bits: ptr<function, u32>, w: u32, e: ptr<function, vec2<f32>>, c: ve
 fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     var e = q_box(object_quad(o), c, h);
     g_terms += 1u;
-    let r = obj_range(o);
+    var r = vec2<u32>(0u);
+    if (K_PERTS) {
+        r = obj_range(o);
+    }
     var w = r.x >> 5u;
     var last = 0u;
     var bits = 0u;
@@ -567,8 +576,8 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
         last = (r.y - 1u) >> 5u;
         bits = list_word(g, w, r.x, r.y);
     }
-    var more = true;
-    while (more) {
+    var more = K_PERTS;
+    while (K_PERTS && more) {
         g_iters += 1u;
         // Four terms an iteration (see pert_take).
         box_term(&bits, w, &e, c, h);
@@ -611,12 +620,13 @@ fn obj_fixed(g: u32, o: u32) -> u32 {
 
 fn scene_box(c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     g_cells += 1u;
-    let n = params.counts.z;
+    // (One object, K_SINGLE: one push, and no code for the operations.)
+    let n = select(params.counts.z, 1u, K_SINGLE);
     var sp = 0u;
     for (var i = 0u; i < n; i += 1u) {
         g_iters += 1u;
         let op = program[i];
-        let code = op & 3u;
+        let code = select(op & 3u, OP_PUSH, K_SINGLE);
         if (code == OP_PUSH) {
             let o = op >> 2u;
             let fixed = obj_fixed(g, o);

@@ -6,12 +6,15 @@
 //! or a GPU crate: the sources are strings, the packing is plain words and the plan plain
 //! numbers, so backends never depend on each other.
 //!
-//! - [`kernel_source`]: the complete WGSL module, the generated constant header
-//!   ([`constants_wgsl`]) followed by [`SOURCES`] in order (layout, evaluation, per-term
-//!   colours, entry points).
+//! - [`kernel_source`]: the complete WGSL module specialised for a [`KernelKey`], the
+//!   generated constant header ([`constants_wgsl`]) followed by [`SOURCES`] in order (layout,
+//!   evaluation, per-term colours, entry points).
 //!   The constants (workgroup size, stack sizes, limits, op codes, shading constants) exist only
 //!   as the Rust `const`s below; the WGSL files use them but never define them, so they cannot
-//!   drift.
+//!   drift. The key's features (perturbations, one object, the camera, depth and normals,
+//!   per-term colours) are `bool` constants of the header that guard the code needing them, so
+//!   the shader compiler removes what a frame does not need; a backend keeps one pipeline per
+//!   key ([`plan::FramePlan::key`]).
 //! - [`pack`]: `#[repr(C)]` mirrors of the WGSL structs ([`GpuParams`], [`GpuObject`],
 //!   [`GpuPert`], [`GpuPixel`]; the per-term colours ([`GpuScene::color_words`]) and the
 //!   coarse tile, image and group buffers are plain words, the last three sized
@@ -28,8 +31,19 @@
 //!
 //! # The kernel
 //!
-//! Two entry points, dispatched in this order with a barrier between them (every backend
-//! dispatches both; [`ENTRY_POINTS`]):
+//! A frame of a scene without perturbations and at most [`CLOSED_OBJECTS`] objects
+//! ([`KernelKey::closed`]) runs one pass, the *closed-form pixel pass*
+//! ([`CLOSED_ENTRY_POINT`]): one invocation per pixel builds its ray as below; if `F >= 0`
+//! where it enters the bounds the hit is there (the cut face), else the objects' quadrics'
+//! roots on the ray's clipped segment are taken in order (each quadric's at most two, from
+//! the quadratic about the segment's middle), and the hit is the first root after which `F`
+//! is `>= 0` (its sign is constant between consecutive roots; evaluated half-way to the next
+//! root): the crossing the general search converges to. A ray counts one cell and one term
+//! an object. Shading and the outputs are those of step 8 below.
+//!
+//! Every other frame runs two entry points, dispatched in this order with a barrier between
+//! them ([`ENTRY_POINTS`]; the cull pass is not dispatched where the scene has no
+//! perturbations):
 //!
 //! - *Cull pass* ([`CULL_ENTRY_POINT`]): one workgroup of [`WORKGROUP_SIZE`] invocations per
 //!   coarse tile of [`COARSE_X`] × [`COARSE_Y`] pixels. Its cell is the bounding box of the
@@ -306,8 +320,14 @@ pub const ENTRY_POINT: &str = "raycast";
 /// Name of the cull pass's entry point (one workgroup of [`WORKGROUP_SIZE`] invocations per
 /// coarse tile), dispatched before [`ENTRY_POINT`], with a barrier between them.
 pub const CULL_ENTRY_POINT: &str = "cull";
-/// Every entry point, in dispatch order.
+/// Name of the pixel pass's entry point in closed form ([`KernelKey::closed`]).
+pub const CLOSED_ENTRY_POINT: &str = "raycast_closed";
+/// The two passes in dispatch order, by the names of their general entry points (the names
+/// of the pass times, [`FrameStats::gpu_pass_ms`](crate::FrameStats::gpu_pass_ms); a
+/// closed-form frame's pixel pass is [`CLOSED_ENTRY_POINT`]).
 pub const ENTRY_POINTS: [&str; 2] = [CULL_ENTRY_POINT, ENTRY_POINT];
+/// Every entry point of the module: the cull pass, then the two pixel passes.
+pub const ALL_ENTRY_POINTS: [&str; 3] = [CULL_ENTRY_POINT, ENTRY_POINT, CLOSED_ENTRY_POINT];
 
 /// A constant the kernel sees: its WGSL name and value.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -316,6 +336,113 @@ pub enum Const {
     U32(&'static str, u32),
     /// An `f32` constant.
     F32(&'static str, f32),
+    /// A `bool` constant (the kernel's features, [`KernelKey`]).
+    Bool(&'static str, bool),
+}
+
+/// Most objects of a scene without perturbations that the kernel solves in closed form
+/// ([`KernelKey::closed`]); a scene with more takes the general kernel.
+pub const CLOSED_OBJECTS: u32 = 16;
+
+/// The features of a frame that the kernel is specialised for: each is a `bool` constant of
+/// the generated header ([`KernelKey::constants`]), and the code a frame does not need sits
+/// behind a constant that is false, so the shader compiler removes it. A backend builds one
+/// pipeline per key and keeps it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct KernelKey {
+    /// `K_PERTS`: the scene has perturbations (else the cull pass is not dispatched and no
+    /// code of the kernel visits perturbations).
+    pub perturbed: bool,
+    /// No perturbation and at most [`CLOSED_OBJECTS`] objects: the pixel pass is
+    /// [`CLOSED_ENTRY_POINT`], which solves every ray exactly from its quadrics' roots,
+    /// without the tile's cells, lists or search.
+    pub closed: bool,
+    /// `K_SINGLE`: the set-operation program is one object.
+    pub single: bool,
+    /// `K_PERSPECTIVE`: the perspective camera (else the orthographic).
+    pub perspective: bool,
+    /// `K_GEOMETRY`: depth and normals are written.
+    pub geometry: bool,
+    /// `K_PAINTED`: per-term colours (only with perturbations).
+    pub painted: bool,
+}
+
+impl KernelKey {
+    /// The key of a frame's uniform block (the scene's counts, the projection, the outputs).
+    pub fn of(p: &GpuParams) -> KernelKey {
+        let perturbed = p.counts[1] > 0;
+        KernelKey {
+            perturbed,
+            closed: !perturbed && p.counts[0] <= CLOSED_OBJECTS,
+            single: p.counts[2] == 1,
+            perspective: p.size[2] == PROJ_PERSPECTIVE,
+            geometry: p.geometry(),
+            painted: perturbed && p.painted(),
+        }
+    }
+
+    /// Every key [`KernelKey::of`] can give.
+    pub fn all() -> Vec<KernelKey> {
+        let mut out = Vec::new();
+        for bits in 0u32..64 {
+            let b = |i: u32| bits & (1 << i) != 0;
+            let k = KernelKey {
+                perturbed: b(0),
+                closed: b(1),
+                single: b(2),
+                perspective: b(3),
+                geometry: b(4),
+                painted: b(5),
+            };
+            // Closed form only without perturbations, per-term colours only with them.
+            if !(k.closed && k.perturbed) && (k.perturbed || !k.painted) {
+                out.push(k);
+            }
+        }
+        out
+    }
+
+    /// The key's constants of the generated header ([`KernelKey::closed`] picks the entry
+    /// point instead).
+    pub fn constants(&self) -> [Const; 5] {
+        [
+            Const::Bool("K_PERTS", self.perturbed),
+            Const::Bool("K_SINGLE", self.single),
+            Const::Bool("K_PERSPECTIVE", self.perspective),
+            Const::Bool("K_GEOMETRY", self.geometry),
+            Const::Bool("K_PAINTED", self.painted),
+        ]
+    }
+
+    /// The entry points a frame of this key dispatches, in order: the cull pass, then the
+    /// pixel pass ([`ENTRY_POINT`], or [`CLOSED_ENTRY_POINT`] in closed form).
+    pub fn entry_points(&self) -> [&'static str; 2] {
+        [
+            CULL_ENTRY_POINT,
+            if self.closed {
+                CLOSED_ENTRY_POINT
+            } else {
+                ENTRY_POINT
+            },
+        ]
+    }
+
+    /// Whether the frame dispatches the cull pass (only a scene with perturbations has
+    /// lists to cull).
+    pub fn culls(&self) -> bool {
+        self.perturbed
+    }
+
+    /// The general kernel with every feature (perturbations, per-term colours, depth and
+    /// normals, the orthographic camera).
+    pub const GENERAL: KernelKey = KernelKey {
+        perturbed: true,
+        closed: false,
+        single: false,
+        perspective: false,
+        geometry: true,
+        painted: true,
+    };
 }
 
 /// Every constant of the generated WGSL header, from the Rust constants.
@@ -342,6 +469,7 @@ pub fn constants() -> Vec<Const> {
         Const::U32("SUB_LIST_WORDS", SUB_LIST_WORDS),
         Const::U32("BF_PARTS", BF_PARTS),
         Const::U32("TILE_OBJECTS", TILE_OBJECTS as u32),
+        Const::U32("CLOSED_OBJECTS", CLOSED_OBJECTS),
         Const::U32("MASK_WORDS", MASK_WORDS as u32),
         Const::U32("COARSE_X", COARSE_X),
         Const::U32("COARSE_Y", COARSE_Y),
@@ -381,23 +509,26 @@ pub fn constants() -> Vec<Const> {
     ]
 }
 
-/// The generated WGSL constant header (prepended to the kernel by [`kernel_source`]).
-pub fn constants_wgsl() -> String {
+/// The generated WGSL constant header of the kernel specialised for `key` (prepended to the
+/// kernel by [`kernel_source`]).
+pub fn constants_wgsl(key: KernelKey) -> String {
     let mut s = String::from("// Generated by fbs_core::gpu::constants_wgsl(); do not edit.\n");
-    for c in constants() {
+    for c in constants().into_iter().chain(key.constants()) {
         match c {
             Const::U32(n, v) => writeln!(s, "const {n}: u32 = {v}u;"),
             // `{:?}` prints the shortest round-tripping decimal, with a `.0` for integers.
             Const::F32(n, v) => writeln!(s, "const {n}: f32 = {v:?};"),
+            Const::Bool(n, v) => writeln!(s, "const {n}: bool = {v};"),
         }
         .expect("writing to a String");
     }
     s
 }
 
-/// The complete WGSL module of the kernel: the constant header, then [`SOURCES`].
-pub fn kernel_source() -> String {
-    let mut s = constants_wgsl();
+/// The complete WGSL module of the kernel specialised for `key`: the constant header, then
+/// [`SOURCES`].
+pub fn kernel_source(key: KernelKey) -> String {
+    let mut s = constants_wgsl(key);
     for (name, src) in SOURCES {
         writeln!(s, "\n// ---- {name} ----").expect("writing to a String");
         s.push_str(src);
@@ -407,7 +538,7 @@ pub fn kernel_source() -> String {
 
 /// The layout part alone (header and `layout.wgsl`), for layout checks.
 pub fn layout_source() -> String {
-    let mut s = constants_wgsl();
+    let mut s = constants_wgsl(KernelKey::GENERAL);
     s.push_str(SOURCES[0].1);
     s
 }
@@ -419,9 +550,12 @@ mod tests {
     #[test]
     fn sources_use_but_never_define_the_constants() {
         for (name, src) in SOURCES {
-            for c in constants() {
+            for c in constants()
+                .into_iter()
+                .chain(KernelKey::GENERAL.constants())
+            {
                 let n = match c {
-                    Const::U32(n, _) | Const::F32(n, _) => n,
+                    Const::U32(n, _) | Const::F32(n, _) | Const::Bool(n, _) => n,
                 };
                 assert!(
                     !src.contains(&format!("const {n}:")) && !src.contains(&format!("const {n} ")),
@@ -429,9 +563,10 @@ mod tests {
                 );
             }
         }
-        let k = kernel_source();
+        let k = kernel_source(KernelKey::GENERAL);
         assert!(k.contains("const AMBIENT: f32 = 0.12;"));
-        for ep in ENTRY_POINTS {
+        assert!(k.contains("const K_PERTS: bool = true;"));
+        for ep in ALL_ENTRY_POINTS {
             assert!(k.contains(&format!("fn {ep}(")), "{ep}");
         }
     }

@@ -26,13 +26,13 @@ fn paint_term(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec
 
 // The albedo of a hit at x whose active operand is `id` (Sample::id; a difference's
 // subtrahend is blended with its terms' own signs, as the CPU backend does): the object's
-// colour, or with per-term colours (params.outputs.z) the blend. One loop over the object's
+// colour, or with per-term colours (K_PAINTED) the blend. One loop over the object's
 // terms that reach the ray, one iteration a term.
 fn paint_albedo(id: u32, x: vec3<f32>) -> vec3<f32> {
     let o = id & ~NEGATED;
     let own = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
     var albedo = own;
-    if (params.outputs.z != 0u) {
+    if (K_PAINTED) {
         let b = object_quad(o);
         var acc = vec4<f32>(0.0);
         paint_add(&acc, q_eval(b, x - b.p), own);

@@ -11,10 +11,7 @@
 //! waiting and mapping what it reads back.
 
 use super::pack::{GpuOutput, GpuParams, GpuScene, GpuStruct, PackError};
-use super::{
-    CULL_ENTRY_POINT, ENTRY_POINT, FLAG_LOOP_CAP, GROUP_COARSE, GROUP_WORDS, WORKGROUP_X,
-    WORKGROUP_Y,
-};
+use super::{KernelKey, FLAG_LOOP_CAP, GROUP_COARSE, GROUP_WORDS, WORKGROUP_X, WORKGROUP_Y};
 use crate::flat::{FlatScene, Op};
 use crate::raycaster::{Frame, RenderError, View};
 
@@ -432,6 +429,9 @@ pub struct FramePlan {
     pub geometry: bool,
     /// Whether the image comes back to the host (else it stays on the device).
     pub image_to_host: bool,
+    /// The kernel this frame runs ([`KernelKey::of`] its uniform block): the pipelines to
+    /// bind, and whether the cull pass is dispatched ([`KernelKey::culls`]).
+    pub key: KernelKey,
 }
 
 impl FramePlan {
@@ -452,6 +452,7 @@ impl FramePlan {
         let geometry = geometry && image_to_host;
         params.set_geometry(geometry);
         Ok(FramePlan {
+            key: KernelKey::of(&params),
             params,
             width: view.width,
             height: view.height,
@@ -499,16 +500,14 @@ impl FramePlan {
 
     /// The dispatches, in order: (entry point, workgroups across and down, pixels a
     /// workgroup covers).
+    /// The cull pass is in the list even where it is not dispatched ([`KernelKey::culls`]).
     pub fn dispatches(&self) -> [(&'static str, [u32; 2], [u32; 2]); 2] {
         let (cx, cy) = self.params.coarse_tiles();
         let (gx, gy) = self.params.pixel_groups();
+        let [cull, pixel] = self.key.entry_points();
         [
-            (
-                CULL_ENTRY_POINT,
-                [cx, cy],
-                [super::COARSE_X, super::COARSE_Y],
-            ),
-            (ENTRY_POINT, [gx, gy], [WORKGROUP_X, WORKGROUP_Y]),
+            (cull, [cx, cy], [super::COARSE_X, super::COARSE_Y]),
+            (pixel, [gx, gy], [WORKGROUP_X, WORKGROUP_Y]),
         ]
     }
 
@@ -1037,9 +1036,16 @@ mod tests {
         assert_eq!(p.bytes(binding::OBJECTS), None);
         let d = p.dispatches();
         // In dispatch order, the order of the backends' pipelines.
+        use super::super::{CLOSED_ENTRY_POINT, ENTRY_POINT};
         assert_eq!(d.map(|d| d.0), super::super::ENTRY_POINTS);
         assert_eq!(d[0].1, [3, 2]);
         assert_eq!(d[1], (ENTRY_POINT, [17, 9], [8, 8]));
+        assert!(p.key.perturbed && p.key.culls() && !p.key.closed && p.key.geometry);
+        // A scene without perturbations: the closed-form pixel pass, no cull pass.
+        let sphere = FlatScene::lower(&builtin::sphere()).unwrap();
+        let c = FramePlan::new(&sphere, &v, None, false, true).unwrap();
+        assert!(c.key.closed && c.key.single && !c.key.culls() && !c.key.geometry);
+        assert_eq!(c.dispatches()[1].0, CLOSED_ENTRY_POINT);
         let reads: Vec<u32> = p.reads().map(|r| r.0.binding).collect();
         assert_eq!(reads, [binding::IMAGE, binding::GROUPS, binding::PIXELS]);
         // Image only: one pixel record bound, not read back.

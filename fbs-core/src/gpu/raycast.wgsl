@@ -353,6 +353,148 @@ fn trace(ray: Ray, ta: f32, tb: f32) -> Hit {
     return hit;
 }
 
+// The closed form (K_CLOSED: no perturbation, at most CLOSED_OBJECTS objects). F's operands
+// are the objects' quadrics, so F's sign changes only at their roots along the ray and is
+// constant between two consecutive ones: the hit is the first root after which F is >= 0,
+// the crossing the general search converges to.
+const NO_ROOT: f32 = 3.0e38;
+
+// The roots of object o's quadric along the ray as ray parameters, sorted (NO_ROOT where
+// there are fewer than two): the quadratic in s = t - tc about X(tc), solved with the pair
+// h / a, c / h that has no cancellation.
+fn object_roots(o: u32, ray: Ray, tc: f32) -> vec2<f32> {
+    let q = object_quad(o);
+    let y = ray.o + tc * ray.d - q.p;
+    let a = q_dad(q, ray.d);
+    let b = dot(q_grad(q, y), ray.d);
+    let c = q_eval(q, y);
+    var r = vec2<f32>(NO_ROOT);
+    if (a == 0.0) {
+        if (b != 0.0) {
+            r.x = tc - c / b;
+        }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if (disc >= 0.0) {
+            let h = -0.5 * (b + select(-1.0, 1.0, b >= 0.0) * sqrt(disc));
+            var s0 = 0.0;
+            var s1 = 0.0;
+            if (h != 0.0) {
+                s0 = h / a;
+                s1 = c / h;
+            }
+            r = vec2<f32>(tc + min(s0, s1), tc + max(s0, s1));
+        }
+    }
+    return r;
+}
+
+// The first root after t of any object of the program (NO_ROOT: none).
+fn next_root(ray: Ray, tc: f32, t: f32) -> f32 {
+    var best = NO_ROOT;
+    let n = select(params.counts.z, 1u, K_SINGLE);
+    for (var i = 0u; i < n; i += 1u) {
+        let op = program[i];
+        if ((op & 3u) == OP_PUSH) {
+            let r = object_roots(op >> 2u, ray, tc);
+            if (r.x > t) {
+                best = min(best, r.x);
+            } else if (r.y > t) {
+                best = min(best, r.y);
+            }
+        }
+    }
+    return best;
+}
+
+// F at x from the objects' base quadrics alone, and its active operand (scene_point of a
+// scene without perturbations).
+fn base_point(x: vec3<f32>) -> Sample {
+    let n = select(params.counts.z, 1u, K_SINGLE);
+    var sp = 0u;
+    for (var i = 0u; i < n; i += 1u) {
+        let op = program[i];
+        let code = select(op & 3u, OP_PUSH, K_SINGLE);
+        if (code == OP_PUSH) {
+            let o = op >> 2u;
+            let b = object_quad(o);
+            val_stack[sp] = q_eval(b, x - b.p);
+            id_stack[sp] = o;
+            sp += 1u;
+        } else {
+            var bv = val_stack[sp - 1u];
+            var bi = id_stack[sp - 1u];
+            let av = val_stack[sp - 2u];
+            sp -= 1u;
+            var take_b = false;
+            if (code == OP_UNION) {
+                take_b = bv > av;
+            } else if (code == OP_INTERSECT) {
+                take_b = bv < av;
+            } else {
+                bv = -bv;
+                bi = bi ^ NEGATED;
+                take_b = bv < av;
+            }
+            if (take_b) {
+                val_stack[sp - 1u] = bv;
+                id_stack[sp - 1u] = bi;
+            }
+        }
+    }
+    return Sample(val_stack[0], id_stack[0]);
+}
+
+// The first hit on the ray's clipped segment in closed form: the cut face where F >= 0 at
+// tmin, else the first root r with F >= 0 between r and the next root (or tmax). Counts one
+// cell and one term an object, as the CPU backend counts a ray it solves in closed form.
+fn closed_trace(ray: Ray) -> Hit {
+    var hit = Hit(-1.0, 0u, false);
+    g_cells += 1u;
+    g_terms += params.counts.x;
+    let s0 = base_point(ray.o + ray.tmin * ray.d);
+    if (s0.value >= 0.0) {
+        hit = Hit(ray.tmin, s0.id, true);
+    } else if (K_SINGLE) {
+        // One quadric: its roots after tmin, in order, each the hit where the quadric is
+        // >= 0 after it.
+        let o = program[0] >> 2u;
+        let q = object_quad(o);
+        let rr = object_roots(o, ray, 0.5 * (ray.tmin + ray.tmax));
+        var c0 = rr.x;
+        var c1 = rr.y;
+        if (!(c0 > ray.tmin)) {
+            c0 = rr.y;
+            c1 = NO_ROOT;
+        }
+        if (c0 <= ray.tmax) {
+            let m0 = 0.5 * (c0 + min(c1, ray.tmax));
+            if (q_eval(q, ray.o + m0 * ray.d - q.p) >= 0.0) {
+                hit = Hit(c0, o, false);
+            } else if (c1 <= ray.tmax) {
+                let m1 = 0.5 * (c1 + ray.tmax);
+                if (q_eval(q, ray.o + m1 * ray.d - q.p) >= 0.0) {
+                    hit = Hit(c1, o, false);
+                }
+            }
+        }
+    } else {
+        let tc = 0.5 * (ray.tmin + ray.tmax);
+        var r = next_root(ray, tc, ray.tmin);
+        for (var k = 0u; k <= 2u * CLOSED_OBJECTS && r <= ray.tmax; k += 1u) {
+            let r2 = next_root(ray, tc, r);
+            let m = 0.5 * (r + min(r2, ray.tmax));
+            if (base_point(ray.o + m * ray.d).value >= 0.0) {
+                hit = Hit(r, base_point(ray.o + r * ray.d).id, false);
+                r = NO_ROOT;
+            } else {
+                r = r2;
+            }
+        }
+    }
+    return hit;
+}
+
 // Whether a loop cap of the driver has ended loops early in this invocation: a loop that
 // must run params.outputs.y (2) iterations ran fewer. Mesa's llvmpipe counts the iterations of
 // every loop an invocation group runs, together, and once 65535 have run, every loop stops
@@ -800,21 +942,13 @@ fn srgb8(x: f32) -> u32 {
     return u32(clamp(floor(s * 255.0 + 0.5), 0.0, 255.0));
 }
 
-@compute @workgroup_size(WG_X, WG_Y, 1)
-fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
-           @builtin(workgroup_id) wid: vec3<u32>,
-           @builtin(num_workgroups) nwg: vec3<u32>,
-           @builtin(local_invocation_index) lid: u32) {
-    reset_box(lid);
-    bf_reset(lid);
-    workgroupBarrier();
-
-    // 1. This pixel's ray; the tile's cell is the bounding box of the clipped segments, and
-    //    each sub-tile holding the pixel has the ranges of its rays.
-    let width = params.size.x;
-    let inside = gid.x < width && gid.y < params.size.y;
-    let ray = make_ray(gid.x, gid.y);
-    let live = inside && ray.tmin <= ray.tmax;
+// The general path of the pixel pass (steps 1 to 8 of fbs_core::gpu): the tile's cull, the
+// breadth-first cells, this ray's depth range and its cull (the ray mask). Returns the ray's
+// depth range (start > end: not traced). Called by every invocation of the workgroup (it has
+// barriers).
+fn general_range(wid: vec3<u32>, lid: u32, ray: Ray, live: bool) -> vec2<f32> {
+    // 1. The tile's cell is the bounding box of its rays' clipped segments, and each
+    //    sub-tile holding the pixel has the ranges of its rays.
     let lx = lid % WG_X;
     let ly = lid / WG_X;
     // (The rays wait in the cells' queue, which is free until the levels start.)
@@ -836,11 +970,14 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     let per_x = COARSE_X / WG_X;
     let per_y = COARSE_Y / WG_Y;
     let cbase = ((wid.y / per_y) * params.coarse.x + wid.x / per_x) * params.coarse.w;
-    let c_count = tiles[cbase + TILE_COUNT];
+    var c_count = 0u;
+    if (K_PERTS) {
+        c_count = tiles[cbase + TILE_COUNT];
+    }
     let c_over = c_count > params.coarse.z;
     let any_live = atomicLoad(&wg_box[0]) != 0xffffffffu;
     var cull_iters = 0u;
-    if (any_live) {
+    if (K_PERTS && any_live) {
         let bmin = box_lo();
         let bmax = box_hi();
         let c = 0.5 * (bmin + bmax);
@@ -872,16 +1009,18 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     // 3. Sort the tile list (bitonic, padded to a power of two) so that each object's
     //    perturbations are contiguous.
     var p = 1u;
-    if (!overflow) {
+    if (K_PERTS && !overflow) {
         while (p < n) {
             p = p << 1u;
         }
     }
-    for (var i = n + lid; i < p; i += WG_SIZE) {
-        tile_list[i] = 0xffffffffu;
+    if (K_PERTS) {
+        for (var i = n + lid; i < p; i += WG_SIZE) {
+            tile_list[i] = 0xffffffffu;
+        }
     }
     workgroupBarrier();
-    for (var k = 2u; k <= p; k = k << 1u) {
+    for (var k = 2u; K_PERTS && k <= p; k = k << 1u) {
         for (var j = k >> 1u; j > 0u; j = j >> 1u) {
             for (var i = lid; i < p; i += WG_SIZE) {
                 let l = i ^ j;
@@ -902,7 +1041,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     g_overflow = overflow;
     g_len = min(n, TILE_LIST_MAX);
     let n_obj = min(params.counts.x, TILE_OBJECTS);
-    if (!overflow) {
+    if (K_PERTS && !overflow) {
         for (var o = lid; o < n_obj; o += WG_SIZE) {
             let fc = object_perts(o);
             tile_ranges[o] = vec2<u32>(lower_bound(fc.x), lower_bound(fc.x + fc.y));
@@ -910,15 +1049,12 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     }
     workgroupBarrier();
 
-    g_cells = 0u;
-    g_terms = 0u;
-    g_flags = 0u;
     if (lid == 0u && any_live) {
         g_cells += 1u;
         g_terms += atomicLoad(&wg_terms);
     }
     // The coarse tile's cull is counted once, on the first pixel of its first tile.
-    if (lid == 0u && wid.x % per_x == 0u && wid.y % per_y == 0u) {
+    if (K_PERTS && lid == 0u && wid.x % per_x == 0u && wid.y % per_y == 0u) {
         g_cells += tiles[cbase + TILE_CELLS];
         g_terms += tiles[cbase + TILE_TERMS];
         g_flags |= tiles[cbase + TILE_FLAGS];
@@ -953,7 +1089,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     bf_t1 = wg_geo[1].w;
     // The level-0 cells' lists, one per part of the depth range (where the tile list is short
     // enough for sub-lists).
-    let sub = !overflow && g_len <= SUB_LIST_MAX;
+    let sub = K_PERTS && !overflow && g_len <= SUB_LIST_MAX;
     g_sub = sub;
     g_iters = 0u;
     // (The level loop's first workgroupUniformLoad is the barrier after them.)
@@ -1081,7 +1217,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
     //    the tile list, where it is too long for sub-lists) can be positive on its depth
     //    range (one loop iteration a listed term or a word).
     // (ray_mask starts zeroed, as every private variable does.)
-    if (traced && !overflow && g_len > 0u) {
+    if (K_PERTS && traced && !overflow && g_len > 0u) {
         let g = sub_index(BF_LEVELS - 1u, lx >> 1u, ly >> 1u);
         let w = 0.5 * (tb - ta);
         let xc = ray.o + (ta + w) * ray.d;
@@ -1117,8 +1253,84 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
             g_terms += listed;
         }
     }
+    return vec2<f32>(ta, tb);
+}
 
-    // 9. Trace, shade, write.
+@compute @workgroup_size(WG_X, WG_Y, 1)
+fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
+           @builtin(workgroup_id) wid: vec3<u32>,
+           @builtin(num_workgroups) nwg: vec3<u32>,
+           @builtin(local_invocation_index) lid: u32) {
+    reset_box(lid);
+    bf_reset(lid);
+    workgroupBarrier();
+    let inside = gid.x < params.size.x && gid.y < params.size.y;
+    let ray = make_ray(gid.x, gid.y);
+    let live = inside && ray.tmin <= ray.tmax;
+    g_cells = 0u;
+    g_terms = 0u;
+    g_flags = 0u;
+    let r = general_range(wid, lid, ray, live);
+    var hit = Hit(-1.0, 0u, false);
+    var g = vec3<f32>(0.0);
+    var albedo = vec3<f32>(0.0);
+    if (live && r.x <= r.y) {
+        g_iters = 0u;
+        hit = trace(ray, r.x, r.y);
+        if (g_iters > TRACE_BUDGET) {
+            g_flags |= FLAG_LOOP_BUDGET;
+        }
+        if (hit.t >= 0.0) {
+            let x = ray.o + hit.t * ray.d;
+            if (!hit.cut) {
+                g = object_grad(hit.id & ~NEGATED, x);
+            }
+            albedo = paint_albedo(hit.id, x);
+        }
+    }
+    pixel_out(gid, wid, nwg, lid, ray, inside, hit, g, albedo);
+}
+
+// The pixel pass in closed form (K_CLOSED): each ray's whole clipped segment solved from its
+// quadrics' roots (closed_trace); no tile, cells or lists, so none of their workgroup memory.
+@compute @workgroup_size(WG_X, WG_Y, 1)
+fn raycast_closed(@builtin(global_invocation_id) gid: vec3<u32>,
+                  @builtin(workgroup_id) wid: vec3<u32>,
+                  @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    if (lid == 0u) {
+        for (var k = 0u; k < GROUP_WORDS; k += 1u) {
+            atomicStore(&wg_sum[k], 0u);
+        }
+    }
+    workgroupBarrier();
+    let inside = gid.x < params.size.x && gid.y < params.size.y;
+    let ray = make_ray(gid.x, gid.y);
+    let live = inside && ray.tmin <= ray.tmax;
+    g_cells = 0u;
+    g_terms = 0u;
+    g_flags = 0u;
+    var hit = Hit(-1.0, 0u, false);
+    var g = vec3<f32>(0.0);
+    var albedo = vec3<f32>(0.0);
+    if (live) {
+        hit = closed_trace(ray);
+        if (hit.t >= 0.0) {
+            let o = hit.id & ~NEGATED;
+            let b = object_quad(o);
+            g = q_grad(b, ray.o + hit.t * ray.d - b.p);
+            albedo = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
+        }
+    }
+    pixel_out(gid, wid, nwg, lid, ray, inside, hit, g, albedo);
+}
+
+// Steps 9 and 10 of either pixel pass, after the trace: shade the hit (the gradient g of its
+// operand, unless on the cut face, and its albedo), write the pixel, and the workgroup's
+// record. Called by every invocation of the workgroup (it has a barrier).
+fn pixel_out(gid: vec3<u32>, wid: vec3<u32>, nwg: vec3<u32>, lid: u32, ray: Ray, inside: bool,
+             hit: Hit, g: vec3<f32>, albedo: vec3<f32>) {
+    let width = params.size.x;
     if (inside) {
         var nan_bits = 0x7fc00000u;
         let nan = bitcast<f32>(nan_bits);
@@ -1126,34 +1338,24 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         var normal = vec3<f32>(nan);
         var rgba = params.counts.w;
         var hit_px = false;
-        if (traced) {
-            g_iters = 0u;
-            let hit = trace(ray, ta, tb);
-            if (g_iters > TRACE_BUDGET) {
-                g_flags |= FLAG_LOOP_BUDGET;
-            }
-            if (hit.t >= 0.0) {
-                let obj = hit.id & ~NEGATED;
-                let x = ray.o + hit.t * ray.d;
-                var nrm = ray.en;
-                var shading_n = ray.en;
-                if (!hit.cut) {
-                    let g = object_grad(obj, x);
-                    let gl = length(g);
-                    if (gl > 0.0) {
-                        nrm = select(-g, g, (hit.id & NEGATED) != 0u) / gl;
-                        shading_n = nrm;
-                    } else {
-                        nrm = vec3<f32>(nan);
-                        shading_n = vec3<f32>(0.0);
-                    }
+        if (hit.t >= 0.0) {
+            var nrm = ray.en;
+            var shading_n = ray.en;
+            if (!hit.cut) {
+                let gl = length(g);
+                if (gl > 0.0) {
+                    nrm = select(-g, g, (hit.id & NEGATED) != 0u) / gl;
+                    shading_n = nrm;
+                } else {
+                    nrm = vec3<f32>(nan);
+                    shading_n = vec3<f32>(0.0);
                 }
-                let c = shade(paint_albedo(hit.id, x), shading_n, -ray.d);
-                depth = hit.t;
-                hit_px = true;
-                normal = nrm;
-                rgba = srgb8(c.x) | (srgb8(c.y) << 8u) | (srgb8(c.z) << 16u) | (255u << 24u);
             }
+            let c = shade(albedo, shading_n, -ray.d);
+            depth = hit.t;
+            hit_px = true;
+            normal = nrm;
+            rgba = srgb8(c.x) | (srgb8(c.y) << 8u) | (srgb8(c.z) << 16u) | (255u << 24u);
         }
         // After the last loop of the pass that could need many iterations.
         if (loop_cap_hit()) {
@@ -1161,7 +1363,7 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
         }
         let idx = gid.y * width + gid.x;
         image[idx] = rgba;
-        if (params.outputs.x != 0u) {
+        if (K_GEOMETRY) {
             pixels[idx].depth = depth;
             pixels[idx].normal[0] = normal.x;
             pixels[idx].normal[1] = normal.y;
