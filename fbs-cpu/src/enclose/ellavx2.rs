@@ -6,9 +6,12 @@
 //! a mask is a vector of all-ones lanes, a select a `blendv`, a masked sum a blend of the sum
 //! and the old value, the kept lanes' compression a permutation from a table.
 //!
+//! The four-lane helpers here are shared with [`super::sphavx2`], the sphere columns' forms.
+//!
 //! **Safety.** Every function here is compiled for AVX2 and entered only through a
 //! [`crate::features::Avx2`] proof (the callers' `ColWidth::Avx2`), or from another function
-//! of this file. The memory each touches is stated at its loads and stores.
+//! of this file or of [`super::sphavx2`] (the helpers, inlined into those). The memory each
+//! touches is stated at its loads and stores.
 
 use std::arch::x86_64::*;
 
@@ -41,45 +44,45 @@ const fn compress_table() -> [[i32; 8]; 16] {
 }
 
 #[inline(always)]
-fn abs(v: __m256d) -> __m256d {
-    // SAFETY: AVX intrinsics, inlined into this file's AVX2 functions (the module's note).
+pub(super) fn abs(v: __m256d) -> __m256d {
+    // SAFETY: AVX intrinsics, inlined into AVX2 functions (the module's note).
     unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), v) }
 }
 
 #[inline(always)]
-fn negate(v: __m256d) -> __m256d {
+pub(super) fn negate(v: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_xor_pd(v, _mm256_set1_pd(-0.0)) }
 }
 
 #[inline(always)]
-fn mul(a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn mul(a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_mul_pd(a, b) }
 }
 
 #[inline(always)]
-fn add(a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn add(a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_add_pd(a, b) }
 }
 
 #[inline(always)]
-fn sub(a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn sub(a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_sub_pd(a, b) }
 }
 
 /// `if m { b } else { a }` per lane (`_mm512_mask_blend_pd(m, a, b)`).
 #[inline(always)]
-fn blend(m: __m256d, a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn blend(m: __m256d, a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_blendv_pd(a, b, m) }
 }
 
 /// `x.max(0.0)` as MAXPD: 0 where x is NaN.
 #[inline(always)]
-fn max0(x: __m256d) -> __m256d {
+pub(super) fn max0(x: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_max_pd(x, _mm256_setzero_pd()) }
 }
@@ -87,7 +90,7 @@ fn max0(x: __m256d) -> __m256d {
 macro_rules! cmp {
     ($name:ident, $p:ident) => {
         #[inline(always)]
-        fn $name(a: __m256d, b: __m256d) -> __m256d {
+        pub(super) fn $name(a: __m256d, b: __m256d) -> __m256d {
             // SAFETY: as `abs`.
             unsafe { _mm256_cmp_pd::<$p>(a, b) }
         }
@@ -99,27 +102,27 @@ cmp!(gt, _CMP_GT_OQ);
 cmp!(ge, _CMP_GE_OQ);
 
 #[inline(always)]
-fn and(a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn and(a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_and_pd(a, b) }
 }
 
 /// `!a & b`.
 #[inline(always)]
-fn andnot(a: __m256d, b: __m256d) -> __m256d {
+pub(super) fn andnot(a: __m256d, b: __m256d) -> __m256d {
     // SAFETY: as `abs`.
     unsafe { _mm256_andnot_pd(a, b) }
 }
 
 /// `acc + v` in the lanes of `m`, `acc` elsewhere (`_mm512_mask_add_pd(acc, m, acc, v)`).
 #[inline(always)]
-fn add_in(acc: __m256d, m: __m256d, v: __m256d) -> __m256d {
+pub(super) fn add_in(acc: __m256d, m: __m256d, v: __m256d) -> __m256d {
     blend(m, acc, add(acc, v))
 }
 
 /// The lanes `0..left` of four.
 #[inline(always)]
-fn tail(left: usize) -> __m256d {
+pub(super) fn tail(left: usize) -> __m256d {
     // SAFETY: as `abs`.
     unsafe {
         _mm256_cmp_pd::<_CMP_LT_OQ>(
@@ -131,7 +134,7 @@ fn tail(left: usize) -> __m256d {
 
 /// The cell's centre and half sizes, each in four lanes.
 #[inline(always)]
-fn cell_lanes(cell: &Cell) -> ([__m256d; 3], [__m256d; 3]) {
+pub(super) fn cell_lanes(cell: &Cell) -> ([__m256d; 3], [__m256d; 3]) {
     // SAFETY: as `abs`.
     let splat = |v: f64| unsafe { _mm256_set1_pd(v) };
     (
@@ -142,7 +145,7 @@ fn cell_lanes(cell: &Cell) -> ([__m256d; 3], [__m256d; 3]) {
 
 /// Four entries of column `k` from `j` (`j + 4` within the stride: the caller's).
 #[inline(always)]
-unsafe fn col(sp: *const f64, s: usize, k: usize, j: usize) -> __m256d {
+pub(super) unsafe fn col(sp: *const f64, s: usize, k: usize, j: usize) -> __m256d {
     // SAFETY: the caller's.
     unsafe { _mm256_loadu_pd(sp.add(k * s + j)) }
 }
@@ -183,7 +186,7 @@ fn eval_grad(c: &[__m256d; 10], [x, y, z]: [__m256d; 3]) -> (__m256d, [__m256d; 
 
 /// `scale(f)` of `[a, b]` per lane: `[f a, f b]`, swapped where `f < 0`.
 #[inline(always)]
-fn scale(f: __m256d, a: __m256d, b: __m256d) -> (__m256d, __m256d) {
+pub(super) fn scale(f: __m256d, a: __m256d, b: __m256d) -> (__m256d, __m256d) {
     // SAFETY: as `abs`.
     let neg = lt(f, unsafe { _mm256_setzero_pd() });
     let (u, v) = (mul(f, a), mul(f, b));
@@ -192,9 +195,99 @@ fn scale(f: __m256d, a: __m256d, b: __m256d) -> (__m256d, __m256d) {
 
 /// Four partial-sum lanes into the eight of `p` (`half` 0: sums 0..4, 1: 4..8).
 #[inline(always)]
-fn store_half(p: &mut [f64; 8], half: usize, v: __m256d) {
+pub(super) fn store_half(p: &mut [f64; 8], half: usize, v: __m256d) {
     // SAFETY: four f64 into entries 4 half.. of an array of eight (half < 2).
     unsafe { _mm256_storeu_pd(p[4 * half..4 * half + 4].as_mut_ptr(), v) }
+}
+
+/// The kept lanes `keep` (a set of four bits) of terms `j..j + 4`: their `C` columns from
+/// `src` (pointer, stride) permuted to the front of a register and stored whole at entry `n`
+/// of `dst`'s (the lanes past the kept ones are overwritten next), their indices
+/// (`active[j..]`) and ranges `[lo, hi]` with line maxima `w` (`out`, `kept` as pointers)
+/// written one by one from entry `n`; the child's new length.
+///
+/// # Safety
+/// Entries `j..j + 4` of every column of `src` and `n..n + 4` of every column of `dst` lie
+/// within the columns; `out` and `kept` have room for entries `n..n + keep.count_ones()`.
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn keep_lanes<const C: usize>(
+    keep: usize,
+    (sp, s): (*const f64, usize),
+    (dp, os): (*mut f64, usize),
+    j: usize,
+    n: usize,
+    active: &[u32],
+    (op, kp): (*mut u32, *mut (Interval, f64)),
+    [lo, hi, w]: [__m256d; 3],
+) -> usize {
+    // SAFETY: a table entry of eight i32; the columns' entries (the caller's).
+    unsafe {
+        let perm = _mm256_loadu_si256(COMPRESS[keep].as_ptr() as *const __m256i);
+        for k in 0..C {
+            let v = _mm256_castpd_ps(col(sp, s, k, j));
+            let v = _mm256_castps_pd(_mm256_permutevar8x32_ps(v, perm));
+            _mm256_storeu_pd(dp.add(k * os + n), v);
+        }
+    }
+    let (mut lo4, mut hi4, mut w4) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+    // SAFETY: four f64 into arrays of four.
+    unsafe {
+        _mm256_storeu_pd(lo4.as_mut_ptr(), lo);
+        _mm256_storeu_pd(hi4.as_mut_ptr(), hi);
+        _mm256_storeu_pd(w4.as_mut_ptr(), w);
+    }
+    let (mut n, mut b) = (n, keep);
+    while b != 0 {
+        let t = b.trailing_zeros() as usize;
+        // SAFETY: within the room of `out` and `kept` (the caller's).
+        unsafe {
+            op.add(n).write(active[j + t]);
+            kp.add(n).write((Interval::new(lo4[t], hi4[t]), w4[t]));
+        }
+        n += 1;
+        b &= b - 1;
+    }
+    n
+}
+
+/// A kept term's slope per lane: `[l², h²].nonneg_mul([dlo, dhi]).scale(3f)` (`l`, `h` its
+/// range clamped at 0, `[dlo, dhi]` the slope of its quadric) narrowed to
+/// `3|f| cube_slope_bound_root(l, h, w, root_k)` by `narrow_symmetric`.
+#[inline(always)]
+pub(super) fn cube_slope(
+    [l, h]: [__m256d; 2],
+    [dlo, dhi]: [__m256d; 2],
+    f: __m256d,
+    w: __m256d,
+    root_k: __m256d,
+) -> (__m256d, __m256d) {
+    // SAFETY: as `abs`.
+    let splat = |v: f64| unsafe { _mm256_set1_pd(v) };
+    let (two, three) = (splat(2.0), splat(3.0));
+    let zero = splat(0.0);
+    let (ll, hh) = (mul(l, l), mul(h, h));
+    // nonneg_mul: lo = (dlo < 0 ? hh : ll) * dlo, hi = (dhi > 0 ? hh : ll) * dhi.
+    let plo = mul(blend(lt(dlo, zero), ll, hh), dlo);
+    let phi = mul(blend(gt(dhi, zero), ll, hh), dhi);
+    // scale(3f).
+    let (slo, shi) = scale(mul(three, f), plo, phi);
+    // cube_slope_bound_root(l, h, w, root_k).
+    // SAFETY: as `abs`.
+    let (qq, root) = unsafe {
+        let wm = _mm256_max_pd(w, h);
+        let qq = _mm256_min_pd(_mm256_max_pd(mul(splat(0.8), wm), l), h);
+        (qq, _mm256_sqrt_pd(max0(sub(wm, qq))))
+    };
+    let m = mul(mul(mul(mul(two, root_k), qq), qq), root);
+    let m = add(mul(m, splat(1.0 + 1e-9)), splat(f64::MIN_POSITIVE));
+    // narrow_symmetric(d, 3|f| m).
+    let big = mul(mul(three, abs(f)), m);
+    // SAFETY: as `abs`.
+    let (nlo, nhi) = unsafe { (_mm256_max_pd(slo, negate(big)), _mm256_min_pd(shi, big)) };
+    let ok = le(nlo, nhi);
+    (blend(ok, slo, nlo), blend(ok, shi, nhi))
 }
 
 /// `ellipsoids::enclose_avx512` four terms at a time: `quadric_taylor`'s operations lane by
@@ -227,6 +320,7 @@ pub(super) fn enclose(
     let op = out.as_mut_ptr();
     let kp = kept.as_mut_ptr();
     let zero = _mm256_setzero_pd();
+    let nan = _mm256_set1_pd(f64::NAN);
     let two = _mm256_set1_pd(2.0);
     let four = _mm256_set1_pd(4.0);
     let ([x, y, z], [hx, hy, hz]) = cell_lanes(cell);
@@ -272,33 +366,11 @@ pub(super) fn enclose(
         phi[half] = add_in(phi[half], m, ehi);
         let keep = _mm256_movemask_pd(and(m, gt(qhi, zero))) as usize;
         if keep != 0 {
-            // SAFETY: a table entry of eight i32.
-            let perm = unsafe { _mm256_loadu_si256(COMPRESS[keep].as_ptr() as *const __m256i) };
-            for k in 0..COLS {
-                // SAFETY: within the columns (above).
-                unsafe {
-                    let v = _mm256_castpd_ps(col(sp, s, k, j));
-                    let w = _mm256_castps_pd(_mm256_permutevar8x32_ps(v, perm));
-                    _mm256_storeu_pd(dp.add(k * os + n), w);
-                }
-            }
-            let (mut lo4, mut hi4) = ([0.0; 4], [0.0; 4]);
-            // SAFETY: four f64 into arrays of four.
-            unsafe {
-                _mm256_storeu_pd(lo4.as_mut_ptr(), qlo);
-                _mm256_storeu_pd(hi4.as_mut_ptr(), qhi);
-            }
-            let mut b = keep;
-            while b != 0 {
-                let t = b.trailing_zeros() as usize;
-                // SAFETY: n < n_in, within the room of `out` and `kept` (above).
-                unsafe {
-                    op.add(n).write(active[j + t]);
-                    kp.add(n).write((Interval::new(lo4[t], hi4[t]), f64::NAN));
-                }
-                n += 1;
-                b &= b - 1;
-            }
+            let ranges = [qlo, qhi, nan];
+            // SAFETY: within the columns and the room of `out` and `kept` (above).
+            n = unsafe {
+                keep_lanes::<COLS>(keep, (sp, s), (dp, os), j, n, active, (op, kp), ranges)
+            };
         }
         j += 4;
     }
@@ -366,11 +438,6 @@ unsafe fn slope4(
 ) -> (__m256d, __m256d) {
     let ([x, y, z], [hx, hy, hz]) = cell_lanes(cell);
     let two = _mm256_set1_pd(2.0);
-    let three = _mm256_set1_pd(3.0);
-    let pt8 = _mm256_set1_pd(0.8);
-    let inflate = _mm256_set1_pd(1.0 + 1e-9);
-    let tiny = _mm256_set1_pd(f64::MIN_POSITIVE);
-    let zero = _mm256_setzero_pd();
     // SAFETY: in the columns (the caller's).
     let column = |k: usize| unsafe { col(sp, s, k, j) };
     let (c2, c4, c5, c8, f) = (column(2), column(4), column(5), column(8), column(F));
@@ -380,30 +447,12 @@ unsafe fn slope4(
         add(mul(abs(c4), hx), mul(abs(c5), hy)),
         mul(mul(two, abs(c2)), hz),
     );
-    let dlo = negate(add(gz, rz));
-    let dhi = negate(sub(gz, rz));
-    let (ll, hh) = (mul(l, l), mul(h, h));
-    // nonneg_mul: lo = (dlo < 0 ? hh : ll) * dlo, hi = (dhi > 0 ? hh : ll) * dhi.
-    let plo_ = mul(blend(lt(dlo, zero), ll, hh), dlo);
-    let phi_ = mul(blend(gt(dhi, zero), ll, hh), dhi);
-    // scale(3f).
-    let (slo, shi) = scale(mul(three, f), plo_, phi_);
+    let d = [negate(add(gz, rz)), negate(sub(gz, rz))];
     // The line maximum top - lateral_k (nx² + ny²).
     let nx = max0(sub(abs(sub(x, column(MX))), hx));
     let ny = max0(sub(abs(sub(y, column(MX + 1))), hy));
     let w = sub(column(TOP), mul(column(LAT), add(mul(nx, nx), mul(ny, ny))));
-    // cube_slope_bound_root(l, h, w, √A_zz).
-    let wm = _mm256_max_pd(w, h);
-    let qq = _mm256_min_pd(_mm256_max_pd(mul(pt8, wm), l), h);
-    let root = _mm256_sqrt_pd(max0(sub(wm, qq)));
-    let m = mul(mul(mul(mul(two, column(ROOT_KZ)), qq), qq), root);
-    let m = add(mul(m, inflate), tiny);
-    // narrow_symmetric(d, 3|f| m).
-    let big = mul(mul(three, abs(f)), m);
-    let nlo = _mm256_max_pd(slo, negate(big));
-    let nhi = _mm256_min_pd(shi, big);
-    let ok = le(nlo, nhi);
-    (blend(ok, slo, nlo), blend(ok, shi, nhi))
+    cube_slope([l, h], d, f, w, column(ROOT_KZ))
 }
 
 /// `ellforms::combine_avx512` four terms at a time (the two cases of `combine_term` as

@@ -1,7 +1,7 @@
 //! The ranges of a cell's kept terms (`kept`, the `(Interval, f64)` entries of
-//! `enclose_objects_keep` and the columns' enclosures) read into vector lanes by gathers: the
-//! set-up shared by the column loops that take four terms at a time (AVX2, [`Ranges4`]) or
-//! eight (AVX-512, [`Ranges8`]).
+//! `enclose_objects_keep` and the columns' enclosures) and their line maxima read into vector
+//! lanes by gathers: the set-up shared by the column loops that take four terms at a time
+//! (AVX2, [`Ranges4`]) or eight (AVX-512, [`Ranges8`]).
 
 use std::arch::x86_64::*;
 
@@ -11,19 +11,21 @@ use fbs_core::bound::Interval;
 const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
 const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
 
-/// The offsets in f64 of the first entry's range ends from its start (the layout of a tuple
-/// is the compiler's), `None` when `kept` is empty.
-fn offsets(kept: &[(Interval, f64)]) -> Option<(i64, i64)> {
+/// The offsets in f64 of the first entry's range ends and line maximum from its start (the
+/// layout of a tuple is the compiler's), `None` when `kept` is empty.
+fn offsets(kept: &[(Interval, f64)]) -> Option<[i64; 3]> {
     let kp = kept.as_ptr() as *const f64;
     let off = |x: *const f64| ((x as usize - kp as usize) / 8) as i64;
-    kept.first().map(|e| (off(&e.0.lo), off(&e.0.hi)))
+    kept.first()
+        .map(|e| [off(&e.0.lo), off(&e.0.hi), off(&e.1)])
 }
 
-/// The gathers of entries `j..j + 4` of `kept`'s ranges (AVX2).
+/// The gathers of entries `j..j + 4` of `kept` (AVX2).
 pub(super) struct Ranges4 {
     kp: *const f64,
     i_lo: __m256i,
     i_hi: __m256i,
+    i_w: __m256i,
 }
 
 impl Ranges4 {
@@ -31,13 +33,14 @@ impl Ranges4 {
     #[target_feature(enable = "avx2")]
     #[inline]
     pub(super) fn new(kept: &[(Interval, f64)]) -> Option<Ranges4> {
-        let (o_lo, o_hi) = offsets(kept)?;
+        let [o_lo, o_hi, o_w] = offsets(kept)?;
         let s = STEP as i64;
         let lanes = |o: i64| _mm256_set_epi64x(3 * s + o, 2 * s + o, s + o, o);
         Some(Ranges4 {
             kp: kept.as_ptr() as *const f64,
             i_lo: lanes(o_lo),
             i_hi: lanes(o_hi),
+            i_w: lanes(o_w),
         })
     }
 
@@ -58,13 +61,28 @@ impl Ranges4 {
             )
         }
     }
+
+    /// The line maxima of entries `j..j + 4`, in the lanes of `m` (zero elsewhere).
+    ///
+    /// # Safety
+    /// As [`Self::get`]'s.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) unsafe fn line_max(&self, j: usize, m: __m256d) -> __m256d {
+        // SAFETY: as `get`.
+        unsafe {
+            let base = self.kp.add(STEP * j);
+            _mm256_mask_i64gather_pd::<8>(_mm256_setzero_pd(), base, self.i_w, m)
+        }
+    }
 }
 
-/// The gathers of entries `j..j + 8` of `kept`'s ranges (AVX-512).
+/// The gathers of entries `j..j + 8` of `kept` (AVX-512).
 pub(super) struct Ranges8 {
     kp: *const f64,
     i_lo: __m512i,
     i_hi: __m512i,
+    i_w: __m512i,
 }
 
 impl Ranges8 {
@@ -72,7 +90,7 @@ impl Ranges8 {
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(super) fn new(kept: &[(Interval, f64)]) -> Option<Ranges8> {
-        let (o_lo, o_hi) = offsets(kept)?;
+        let [o_lo, o_hi, o_w] = offsets(kept)?;
         let s = STEP as i64;
         let lanes = |o: i64| {
             _mm512_set_epi64(
@@ -90,6 +108,7 @@ impl Ranges8 {
             kp: kept.as_ptr() as *const f64,
             i_lo: lanes(o_lo),
             i_hi: lanes(o_hi),
+            i_w: lanes(o_w),
         })
     }
 
@@ -109,6 +128,20 @@ impl Ranges8 {
                 _mm512_mask_i64gather_pd::<8>(z, tail, self.i_lo, base),
                 _mm512_mask_i64gather_pd::<8>(z, tail, self.i_hi, base),
             )
+        }
+    }
+
+    /// The line maxima of entries `j..j + 8`, in the lanes of `tail` (zero elsewhere).
+    ///
+    /// # Safety
+    /// As [`Self::get`]'s.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn line_max(&self, j: usize, tail: __mmask8) -> __m512d {
+        // SAFETY: as `get`.
+        unsafe {
+            let base = self.kp.add(STEP * j);
+            _mm512_mask_i64gather_pd::<8>(_mm512_setzero_pd(), tail, self.i_w, base)
         }
     }
 }

@@ -19,6 +19,8 @@ pub(crate) mod ellipsoids;
 #[cfg(target_arch = "x86_64")]
 mod kept;
 pub(crate) mod prune;
+#[cfg(target_arch = "x86_64")]
+mod sphavx2;
 pub(crate) mod spheres;
 pub(crate) mod width;
 
@@ -334,11 +336,12 @@ mod tests {
     /// of `crate::tile`'s sphere columns: the same child list and kept ranges as
     /// [`enclose_objects_keep`], value and slope enclosures bit for bit the same with one
     /// term (the partial sums are then the term itself), within rounding of the sequential
-    /// sums with many, and the same bits with AVX-512 as without. Cells of many sizes around
-    /// the overlapping bumps and dents of `bumps-256`, with and without the combined form.
+    /// sums with many, and the same bits at every column width the CPU runs (portable, AVX2,
+    /// AVX-512). Cells of many sizes around the overlapping bumps and dents of `bumps-256`,
+    /// with and without the combined form.
     #[test]
     fn column_cells_enclose_as_the_terms() {
-        let avx512 = crate::features::avx512_for_test("column_cells_enclose_as_the_terms");
+        let widths = width::widths_for_test("column_cells_enclose_as_the_terms");
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
         let base = &scene.objects[0].base;
         let minus_z = [
@@ -389,7 +392,7 @@ mod tests {
             let mut cols = spheres::SphereCols::default();
             cols.load(&scene, active);
             let mut runs = Vec::new();
-            for avx in [None, avx512] {
+            for &avx in &widths {
                 let (mut out, mut oc, mut k2) = (Vec::new(), Default::default(), Vec::new());
                 let sum = spheres::enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut k2);
                 let mut e = TaylorMethod::enclose(base, &cell).add(sum);
@@ -417,7 +420,9 @@ mod tests {
                 }
                 runs.push([e.lo, e.hi, d.lo, d.hi].map(f64::to_bits));
             }
-            assert_eq!(runs[0], runs[1], "case {t}: AVX-512 and portable differ");
+            for (w, r) in widths.iter().zip(&runs) {
+                assert_eq!(*r, runs[0], "case {t}: {w:?} and portable differ");
+            }
         }
         assert!(
             kept_terms > 1000,

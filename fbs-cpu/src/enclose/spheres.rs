@@ -5,11 +5,13 @@
 //! ([`SphereCols`]: centre, curvature, top value and form factor per term, in the list's order),
 //! and [`enclose`] computes the terms' exact ranges over the cell
 //! ([`fbs_core::bound::isotropic_range_line_max_z`]'s operations), their cubes and the child
-//! list from the columns, with AVX-512 where the CPU has it: the kept terms' indices, columns
-//! and ranges compressed into the child's. `fbs_core::bound::enclose_objects` adds the terms
+//! list from the columns, eight terms at a time with AVX-512 or four with AVX2
+//! ([`super::sphavx2`]; the tile's [`ColWidth`], the widest the CPU runs within the packet
+//! width): the kept terms' indices, columns and ranges compressed into the child's.
+//! `fbs_core::bound::enclose_objects` adds the terms
 //! one after the other, a chain of dependent additions; here term `j` goes into partial sum
 //! `j % 8` and the eight are reduced in one fixed order ([`crate::partial::Partial`]'s), in
-//! both paths, so the enclosures are the same on every CPU (and differ from the sequential
+//! every form, so the enclosures are the same on every CPU (and differ from the sequential
 //! sums by rounding only). [`slope_minus_z`] does the same for the kept terms' slopes along
 //! the orthographic rays (`crate::enclose::slope_objects_kept`'s bound for them).
 
@@ -17,16 +19,16 @@ use fbs_core::bound::{Cell, Interval};
 use fbs_core::FlatScene;
 
 use super::cols::Cols;
-use crate::features::Avx512;
+use super::width::ColWidth;
 use crate::partial::Partial;
 
 /// Columns per term: m x, y, z, k, w, f, √k.
-const COLS: usize = 7;
-const M: usize = 0;
-const K: usize = 3;
-const W: usize = 4;
-const F: usize = 5;
-const ROOT_K: usize = 6;
+pub(super) const COLS: usize = 7;
+pub(super) const M: usize = 0;
+pub(super) const K: usize = 3;
+pub(super) const W: usize = 4;
+pub(super) const F: usize = 5;
+pub(super) const ROOT_K: usize = 6;
 
 /// A cell list's sphere-shaped perturbations, column by column (the list's order).
 pub(crate) type SphereCols = Cols<COLS>;
@@ -48,10 +50,10 @@ impl SphereCols {
 /// The enclosure over `cell` of the sum of the terms `active` (columns `cols`), to be added
 /// to the base's: the terms whose range over the cell is positive go to `out` (indices),
 /// `out_cols` and `kept` (their range and largest value on the cell's lines along z), in
-/// order; with AVX-512 when `avx512` (the caller checked the CPU).
+/// order; with the vector instructions of `width`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn enclose(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     cell: &Cell,
     active: &[u32],
     cols: &SphereCols,
@@ -66,14 +68,19 @@ pub(crate) fn enclose(
     kept.reserve(active.len());
     out_cols.reset(active.len());
     let mut p = Partial::default();
-    #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    match width {
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p) };
-        return p.total();
+        #[cfg(target_arch = "x86_64")]
+        ColWidth::Avx512(_) => unsafe {
+            enclose_avx512(cell, active, cols, out, out_cols, kept, &mut p)
+        },
+        // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+        #[cfg(target_arch = "x86_64")]
+        ColWidth::Avx2(_) => unsafe {
+            super::sphavx2::enclose(cell, active, cols, out, out_cols, kept, &mut p)
+        },
+        _ => enclose_portable(cell, active, cols, out, out_cols, kept, &mut p),
     }
-    let _ = avx512;
-    enclose_portable(cell, active, cols, out, out_cols, kept, &mut p);
     p.total()
 }
 
@@ -145,11 +152,13 @@ fn enclose_avx512(
     let n_in = active.len();
     let (s, os) = (cols.stride, out_cols.stride);
     // The memory the unsafe blocks below touch: cols and out_cols hold COLS * stride
-    // initialised entries with the same stride (a multiple of 8, at least n_in): the loads
-    // read 8 entries of one column within its stride, the stores write 8 entries of one
-    // column from n <= j, so up to j + 8 <= stride; `out` has room for n_in + 8 indices and
-    // `kept` for n_in entries (reserved by `enclose`), the index load is masked to the list.
-    debug_assert!(s == os && out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
+    // initialised entries, each stride a multiple of 8 and at least n_in (the parent's may be
+    // longer): the loads read 8 entries of one column within its stride, the stores write 8
+    // entries of one column from n <= j, so up to j + 8 <= the child's stride; `out` has room
+    // for n_in + 8 indices and `kept` for n_in entries (reserved by `enclose`), the index
+    // load is masked to the list.
+    debug_assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
+    debug_assert!(out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
     let sp = cols.data.as_ptr();
     let dp = out_cols.data.as_mut_ptr();
     let ip = active.as_ptr() as *const i32;
@@ -254,7 +263,7 @@ fn enclose_avx512(
 /// [`fbs_core::bound::cube_slope_bound_root`]), the same operations; partial sums as
 /// [`enclose`]'s.
 pub(crate) fn slope_minus_z(
-    avx512: Option<Avx512>,
+    width: ColWidth,
     cell: &Cell,
     cols: &SphereCols,
     kept: &[(Interval, f64)],
@@ -265,20 +274,25 @@ pub(crate) fn slope_minus_z(
         "slope_minus_z: columns and ranges of one list"
     );
     let mut p = Partial::default();
-    #[cfg(target_arch = "x86_64")]
-    if avx512.is_some() {
+    match width {
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        unsafe { slope_avx512(cell, cols, kept, &mut p) };
-        return p.total();
+        #[cfg(target_arch = "x86_64")]
+        ColWidth::Avx512(_) => unsafe { slope_avx512(cell, cols, kept, &mut p) },
+        // SAFETY: an `Avx2` is made only where the CPU has AVX2 (`Avx2::detect`).
+        #[cfg(target_arch = "x86_64")]
+        ColWidth::Avx2(_) => unsafe { super::sphavx2::slope(cell, cols, kept, &mut p) },
+        _ => slope_portable(cell, cols, kept, &mut p),
     }
-    let _ = avx512;
+    p.total()
+}
+
+fn slope_portable(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mut Partial) {
     for (j, &(q, w)) in kept.iter().enumerate() {
         let c = |k: usize| cols.data[k * cols.stride + j];
         let d = term_slope(cell, q, w, c(M + 2), c(K), c(F), c(ROOT_K));
         p.lo[j % 8] += d.lo;
         p.hi[j % 8] += d.hi;
     }
-    p.total()
 }
 
 /// One kept term's slope (see [`slope_minus_z`]).
@@ -302,21 +316,16 @@ fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mu
     let n_in = kept.len();
     let s = cols.stride;
     let sp = cols.data.as_ptr();
-    // kept's ranges and maxima, gathered: the offsets of the three f64 fields of an entry
-    // from the entry's start, in f64 units (the layout of a tuple is the compiler's).
-    const STEP: usize = std::mem::size_of::<(Interval, f64)>() / 8;
-    const _: () = assert!(std::mem::size_of::<(Interval, f64)>() == 8 * STEP);
-    // The memory the unsafe blocks below touch: the gathers read the three fields of
-    // entries j..j + 8 of `kept`, masked to its length; the loads read 8 entries of one
-    // column within its stride (a multiple of 8, at least its length, which is kept's).
-    let kp = kept.as_ptr() as *const f64;
-    let off = |x: *const f64| (x as usize - kp as usize) / 8;
-    let (o_lo, o_hi, o_w) = match kept.first() {
-        Some(e) => (off(&e.0.lo), off(&e.0.hi), off(&e.1)),
-        None => return,
+    // The memory the unsafe blocks below touch: the gathers read entries j..j + 8 of `kept`,
+    // masked to its length; the loads read 8 entries of one column within its stride (a
+    // multiple of 8, at least its length, which is kept's).
+    debug_assert!(cols.n == n_in && s >= n_in && s % 8 == 0);
+    let Some(ranges) = super::kept::Ranges8::new(kept) else {
+        return;
     };
     let zero = _mm512_setzero_pd();
     let abs_mask = _mm512_set1_epi64(i64::MAX);
+    let sign = _mm512_set1_epi64(i64::MIN);
     let cz = _mm512_set1_pd(cell.center[2]);
     let hz = _mm512_set1_pd(cell.half[2]);
     let two = _mm512_set1_pd(2.0);
@@ -324,12 +333,6 @@ fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mu
     let pt8 = _mm512_set1_pd(0.8);
     let inflate = _mm512_set1_pd(1.0 + 1e-9);
     let tiny = _mm512_set1_pd(f64::MIN_POSITIVE);
-    let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-    let step = _mm512_set1_epi64(STEP as i64);
-    let first = _mm512_mullo_epi64(lanes, step);
-    let i_lo = _mm512_add_epi64(first, _mm512_set1_epi64(o_lo as i64));
-    let i_hi = _mm512_add_epi64(first, _mm512_set1_epi64(o_hi as i64));
-    let i_w = _mm512_add_epi64(first, _mm512_set1_epi64(o_w as i64));
     let mut plo = zero;
     let mut phi = zero;
     let mut j = 0usize;
@@ -337,14 +340,7 @@ fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mu
         let left = n_in - j;
         let tail: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
         // SAFETY: entries j.. of `kept`, masked to its length (above).
-        let (qlo, qhi, w) = unsafe {
-            let base = kp.add(STEP * j);
-            (
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_lo, base),
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_hi, base),
-                _mm512_mask_i64gather_pd::<8>(zero, tail, i_w, base),
-            )
-        };
+        let ((qlo, qhi), w) = unsafe { (ranges.get(j, tail), ranges.line_max(j, tail)) };
         let mz = unsafe { _mm512_loadu_pd(sp.add((M + 2) * s + j)) }; // SAFETY: in the column (above)
         let k = unsafe { _mm512_loadu_pd(sp.add(K * s + j)) }; // SAFETY: in the column (above)
         let f = unsafe { _mm512_loadu_pd(sp.add(F * s + j)) }; // SAFETY: in the column (above)
@@ -379,7 +375,8 @@ fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mu
         // narrow_symmetric(d, 3|f| m).
         let fa = _mm512_castsi512_pd(_mm512_and_si512(_mm512_castpd_si512(f), abs_mask));
         let big = _mm512_mul_pd(_mm512_mul_pd(three, fa), m);
-        let nlo = _mm512_max_pd(slo, _mm512_sub_pd(zero, big));
+        let nb = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(big), sign));
+        let nlo = _mm512_max_pd(slo, nb);
         let nhi = _mm512_min_pd(shi, big);
         let ok = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(nlo, nhi);
         let rlo = _mm512_mask_blend_pd(ok, slo, nlo);
@@ -405,12 +402,13 @@ mod tests {
     /// Both paths keep exactly the terms whose exact range over the cell is positive, in
     /// order, with the ranges and line maxima of `isotropic_range_line_max_z` bit for bit,
     /// the kept terms' columns, and a sum within rounding of the sequential one; and the
-    /// AVX-512 path (where the CPU has it) gives the same bits as the portable one. Cells of
+    /// AVX2 and AVX-512 forms (where the CPU has them) give the same bits as the portable one. Cells of
     /// many sizes around the perturbations of `bumps-256` (overlapping bumps and dents), lists
     /// of every length up to 40 and the tile's whole list.
     #[test]
     fn enclose_is_the_exact_ranges_of_the_terms() {
-        let avx512 = crate::features::avx512_for_test("enclose_is_the_exact_ranges_of_the_terms");
+        let widths =
+            super::super::width::widths_for_test("enclose_is_the_exact_ranges_of_the_terms");
         let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
         let mut g = SplitMix64(11);
         let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
@@ -440,7 +438,7 @@ mod tests {
                 }
             }
             let mut runs = Vec::new();
-            for avx in [None, avx512] {
+            for &avx in &widths {
                 let (mut out, mut oc, mut kept) = (Vec::new(), SphereCols::default(), Vec::new());
                 let sum = enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut kept);
                 assert_eq!(out, want.0, "case {t}");
@@ -461,7 +459,9 @@ mod tests {
                 assert!((sum.lo - want.2.lo).abs() <= tol && (sum.hi - want.2.hi).abs() <= tol);
                 runs.push((out, bits(&kept), sum.lo.to_bits(), sum.hi.to_bits()));
             }
-            assert_eq!(runs[0], runs[1], "case {t}: AVX-512 and portable differ");
+            for (w, r) in widths.iter().zip(&runs) {
+                assert_eq!(*r, runs[0], "case {t}: {w:?} and portable differ");
+            }
         }
     }
 }

@@ -1,7 +1,7 @@
-//! Which vector instructions a tile's column enclosures of ellipsoids take ([`ColWidth`]): the
-//! widest this CPU runs within the caster's packet width, so `--packets avx2` runs on a CPU
-//! with AVX-512 what a CPU with AVX2 alone runs, and `--packets off` the portable forms (the
-//! same bits at every width).
+//! Which vector instructions a tile's column enclosures of spheres and ellipsoids take
+//! ([`ColWidth`]): the widest this CPU runs within the caster's packet width, so
+//! `--packets avx2` runs on a CPU with AVX-512 what a CPU with AVX2 alone runs, and
+//! `--packets off` the portable forms (the same bits at every width).
 
 use crate::features::{Avx2, Avx512};
 use crate::packet::Packets;

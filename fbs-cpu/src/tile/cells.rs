@@ -218,14 +218,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + active.len()) as u64;
         let base = B::enclose(&scene.objects[0].base, cell);
-        let (avx512, width) = (self.policy.avx512, self.policy.width);
+        let width = self.policy.width;
         let sum = if self.policy.columns == Columns::Spheres {
             while sc.spheres.len() <= level + 1 {
                 sc.spheres.push(Default::default());
             }
             let (parent, below) = sc.spheres.split_at_mut(level + 1);
             let (cols, out) = (&parent[level], &mut below[0]);
-            spheres::enclose(avx512, cell, active, cols, child, out, &mut sc.kept)
+            spheres::enclose(width, cell, active, cols, child, out, &mut sc.kept)
         } else {
             while sc.ellipsoids.len() <= level + 1 {
                 sc.ellipsoids.push(Default::default());
@@ -257,9 +257,9 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let child = &sc.levels[level];
         self.counters.terms += (scene.objects.len() + child.len()) as u64;
         let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
-        let (avx512, width) = (self.policy.avx512, self.policy.width);
+        let width = self.policy.width;
         let sum = if self.policy.columns == Columns::Spheres {
-            spheres::slope_minus_z(avx512, cell, &sc.spheres[level], &sc.kept)
+            spheres::slope_minus_z(width, cell, &sc.spheres[level], &sc.kept)
         } else {
             let cols = &sc.ellipsoids[level];
             ellipsoids::slope_minus_z(width, scene, cell, child, cols, &sc.kept)

@@ -133,11 +133,10 @@ pub(super) struct Policy {
     pub(super) combine_below: f64,
     /// [`SEARCH_PIXELS`] or [`SEARCH_PIXELS_PACKETS`].
     pub(super) search_pixels: u32,
-    /// The AVX-512 paths, where the CPU has them ([`crate::enclose::slope_objects_kept`],
-    /// [`spheres::enclose`]).
+    /// The AVX-512 paths, where the CPU has them ([`crate::enclose::slope_objects_kept`]).
     pub(super) avx512: Option<Avx512>,
-    /// The vector width of the ellipsoid columns ([`ellipsoids::enclose`]): the widest the CPU
-    /// runs within the packet width.
+    /// The vector width of the columns ([`spheres::enclose`], [`ellipsoids::enclose`]): the
+    /// widest the CPU runs within the packet width.
     pub(super) width: ColWidth,
     /// Whether the cells enclose their terms from columns, and which.
     pub(super) columns: Columns,
