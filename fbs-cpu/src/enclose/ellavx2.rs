@@ -17,6 +17,7 @@ use std::arch::x86_64::*;
 
 use fbs_core::bound::{Cell, Interval};
 
+use super::cols::Cols;
 use super::ellipsoids::{EllCols, COLS, F, LAT, MAX_K, MX, ROOT_KZ, TOP};
 use super::kept::Ranges4;
 use crate::partial::Partial;
@@ -200,56 +201,133 @@ pub(super) fn store_half(p: &mut [f64; 8], half: usize, v: __m256d) {
     unsafe { _mm256_storeu_pd(p[4 * half..4 * half + 4].as_mut_ptr(), v) }
 }
 
-/// The kept lanes `keep` (a set of four bits) of terms `j..j + 4`: their `C` columns from
-/// `src` (pointer, stride) permuted to the front of a register and stored whole at entry `n`
-/// of `dst`'s (the lanes past the kept ones are overwritten next), their indices
-/// (`active[j..]`) and ranges `[lo, hi]` with line maxima `w` (`out`, `kept` as pointers)
-/// written one by one from entry `n`; the child's new length.
-///
-/// # Safety
-/// Entries `j..j + 4` of every column of `src` and `n..n + 4` of every column of `dst` lie
-/// within the columns; `out` and `kept` have room for entries `n..n + keep.count_ones()`.
+/// The loop of a column enclosure four terms at a time: `term(sp, s, j)` gives terms
+/// `j..j + 4`'s ranges over the cell with their line maxima, `[lo, hi, w]`, and their
+/// enclosures `[lo, hi]` of `f max(Q, 0)³`, from entries `j..j + 4` of the columns at `sp`
+/// (stride `s`; they lie within the columns). The enclosures go into the partial sums
+/// `j % 8..j % 8 + 4` of `p` (the list's lanes); the terms whose range is positive to the child:
+/// their columns permuted to the front of a register and stored whole at the child's end (the
+/// lanes past it are overwritten next), their indices and ranges written one by one.
 #[target_feature(enable = "avx2")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn keep_lanes<const C: usize>(
-    keep: usize,
-    (sp, s): (*const f64, usize),
-    (dp, os): (*mut f64, usize),
-    j: usize,
-    n: usize,
+pub(super) fn enclose_lanes<const C: usize>(
     active: &[u32],
-    (op, kp): (*mut u32, *mut (Interval, f64)),
-    [lo, hi, w]: [__m256d; 3],
-) -> usize {
-    // SAFETY: a table entry of eight i32; the columns' entries (the caller's).
-    unsafe {
-        let perm = _mm256_loadu_si256(COMPRESS[keep].as_ptr() as *const __m256i);
-        for k in 0..C {
-            let v = _mm256_castpd_ps(col(sp, s, k, j));
-            let v = _mm256_castps_pd(_mm256_permutevar8x32_ps(v, perm));
-            _mm256_storeu_pd(dp.add(k * os + n), v);
+    cols: &Cols<C>,
+    out: &mut Vec<u32>,
+    out_cols: &mut Cols<C>,
+    kept: &mut Vec<(Interval, f64)>,
+    p: &mut Partial,
+    mut term: impl FnMut(*const f64, usize, usize) -> ([__m256d; 3], [__m256d; 2]),
+) {
+    let n_in = active.len();
+    let (s, os) = (cols.stride, out_cols.stride);
+    // The memory the unsafe blocks below touch: cols and out_cols hold C * stride initialised
+    // entries, each stride a multiple of 8 and at least n_in (the parent's may be longer):
+    // the loads read 4 entries of one column from j (a multiple of 4 below n_in, so
+    // j + 4 <= stride), the stores write 4 entries of one column from n <= j; `out` has room
+    // for n_in indices and `kept` for n_in entries (reserved by the caller), written below
+    // n_in only.
+    assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
+    assert!(out.capacity() >= n_in && kept.capacity() >= n_in);
+    assert!(cols.data.len() >= C * s && out_cols.data.len() >= C * os);
+    let sp = cols.data.as_ptr();
+    let dp = out_cols.data.as_mut_ptr();
+    let op = out.as_mut_ptr();
+    let kp = kept.as_mut_ptr();
+    let zero = _mm256_setzero_pd();
+    let mut plo = [zero; 2];
+    let mut phi = [zero; 2];
+    let mut n = 0usize;
+    let mut j = 0usize;
+    while j < n_in {
+        let half = (j / 4) % 2;
+        let m = tail(n_in - j);
+        let ([qlo, qhi, w], [elo, ehi]) = term(sp, s, j);
+        plo[half] = add_in(plo[half], m, elo);
+        phi[half] = add_in(phi[half], m, ehi);
+        let keep = _mm256_movemask_pd(and(m, gt(qhi, zero))) as usize;
+        if keep != 0 {
+            // SAFETY: a table entry of eight i32; within the columns (above).
+            unsafe {
+                let perm = _mm256_loadu_si256(COMPRESS[keep].as_ptr() as *const __m256i);
+                for k in 0..C {
+                    let v = _mm256_castpd_ps(col(sp, s, k, j));
+                    let v = _mm256_castps_pd(_mm256_permutevar8x32_ps(v, perm));
+                    _mm256_storeu_pd(dp.add(k * os + n), v);
+                }
+            }
+            let (mut lo4, mut hi4, mut w4) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+            // SAFETY: four f64 into arrays of four.
+            unsafe {
+                _mm256_storeu_pd(lo4.as_mut_ptr(), qlo);
+                _mm256_storeu_pd(hi4.as_mut_ptr(), qhi);
+                _mm256_storeu_pd(w4.as_mut_ptr(), w);
+            }
+            let mut b = keep;
+            while b != 0 {
+                let t = b.trailing_zeros() as usize;
+                // SAFETY: n < n_in, within the room of `out` and `kept` (above).
+                unsafe {
+                    op.add(n).write(active[j + t]);
+                    kp.add(n).write((Interval::new(lo4[t], hi4[t]), w4[t]));
+                }
+                n += 1;
+                b &= b - 1;
+            }
         }
+        j += 4;
     }
-    let (mut lo4, mut hi4, mut w4) = ([0.0; 4], [0.0; 4], [0.0; 4]);
-    // SAFETY: four f64 into arrays of four.
+    // SAFETY: the first n entries of `out` and `kept` were written above (n <= n_in, within
+    // the capacity reserved).
     unsafe {
-        _mm256_storeu_pd(lo4.as_mut_ptr(), lo);
-        _mm256_storeu_pd(hi4.as_mut_ptr(), hi);
-        _mm256_storeu_pd(w4.as_mut_ptr(), w);
+        out.set_len(n);
+        kept.set_len(n);
     }
-    let (mut n, mut b) = (n, keep);
-    while b != 0 {
-        let t = b.trailing_zeros() as usize;
-        // SAFETY: within the room of `out` and `kept` (the caller's).
-        unsafe {
-            op.add(n).write(active[j + t]);
-            kp.add(n).write((Interval::new(lo4[t], hi4[t]), w4[t]));
-        }
-        n += 1;
-        b &= b - 1;
+    out_cols.n = n;
+    for h in 0..2 {
+        store_half(&mut p.lo, h, plo[h]);
+        store_half(&mut p.hi, h, phi[h]);
     }
-    n
+}
+
+/// The loop of a column slope four terms at a time: `term(sp, s, j, ranges, m)` gives the
+/// slopes `[lo, hi]` of kept terms `j..j + 4` from entries `j..j + 4` of the columns at `sp`
+/// (stride `s`; they lie within the columns) and their entries of `kept` (read by `ranges`
+/// in the lanes of `m`, those of the list), into the partial sums `j % 8..j % 8 + 4` of `p`.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn slope_lanes<const C: usize>(
+    cols: &Cols<C>,
+    kept: &[(Interval, f64)],
+    p: &mut Partial,
+    mut term: impl FnMut(*const f64, usize, usize, &Ranges4, __m256d) -> (__m256d, __m256d),
+) {
+    let n_in = kept.len();
+    let s = cols.stride;
+    // The memory the terms read: entries j..j + 4 of `kept`, masked to its length; 4 entries
+    // of one column from j (a multiple of 4 below n_in: within the stride, a multiple of 8 at
+    // least kept's length).
+    assert!(cols.n == n_in && s >= n_in && s % 8 == 0 && cols.data.len() >= C * s);
+    let sp = cols.data.as_ptr();
+    let Some(ranges) = Ranges4::new(kept) else {
+        return;
+    };
+    let zero = _mm256_setzero_pd();
+    let mut plo = [zero; 2];
+    let mut phi = [zero; 2];
+    let mut j = 0usize;
+    while j < n_in {
+        let half = (j / 4) % 2;
+        let m = tail(n_in - j);
+        let (rlo, rhi) = term(sp, s, j, &ranges, m);
+        plo[half] = add_in(plo[half], m, rlo);
+        phi[half] = add_in(phi[half], m, rhi);
+        j += 4;
+    }
+    for h in 0..2 {
+        store_half(&mut p.lo, h, plo[h]);
+        store_half(&mut p.hi, h, phi[h]);
+    }
 }
 
 /// A kept term's slope per lane: `[l², h²].nonneg_mul([dlo, dhi]).scale(3f)` (`l`, `h` its
@@ -291,9 +369,7 @@ pub(super) fn cube_slope(
 }
 
 /// `ellipsoids::enclose_avx512` four terms at a time: `quadric_taylor`'s operations lane by
-/// lane (its branch on the vertex a blend), the kept lanes' columns permuted to the front of
-/// a register and stored whole at the child's end (the lanes past it are overwritten next),
-/// their indices and ranges written one by one.
+/// lane (its branch on the vertex a blend), in [`enclose_lanes`]'s loop.
 #[target_feature(enable = "avx2")]
 pub(super) fn enclose(
     cell: &Cell,
@@ -304,21 +380,6 @@ pub(super) fn enclose(
     kept: &mut Vec<(Interval, f64)>,
     p: &mut Partial,
 ) {
-    let n_in = active.len();
-    let (s, os) = (cols.stride, out_cols.stride);
-    // The memory the unsafe blocks below touch: cols and out_cols hold COLS * stride
-    // initialised entries, each stride a multiple of 8 and at least n_in (the parent's may be
-    // longer): the loads read 4 entries of one column from j (a multiple of 4 below n_in, so
-    // j + 4 <= stride), the stores write 4 entries of one column from n <= j; `out` has room
-    // for n_in indices and `kept` for n_in entries (reserved by `enclose`), written below
-    // n_in only.
-    assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
-    assert!(out.capacity() >= n_in && kept.capacity() >= n_in);
-    assert!(cols.data.len() >= COLS * s && out_cols.data.len() >= COLS * os);
-    let sp = cols.data.as_ptr();
-    let dp = out_cols.data.as_mut_ptr();
-    let op = out.as_mut_ptr();
-    let kp = kept.as_mut_ptr();
     let zero = _mm256_setzero_pd();
     let nan = _mm256_set1_pd(f64::NAN);
     let two = _mm256_set1_pd(2.0);
@@ -339,16 +400,10 @@ pub(super) fn enclose(
             blend(andnot(pos, inside), hi, v),
         )
     };
-    let mut plo = [zero; 2];
-    let mut phi = [zero; 2];
-    let mut n = 0usize;
-    let mut j = 0usize;
-    while j < n_in {
-        let half = (j / 4) % 2;
-        let m = tail(n_in - j);
-        // SAFETY: in the columns (above).
+    enclose_lanes(active, cols, out, out_cols, kept, p, |sp, s, j| {
+        // SAFETY: entries j..j + 4 of the columns (`enclose_lanes`'s).
         let c: [__m256d; 10] = std::array::from_fn(|k| unsafe { col(sp, s, k, j) });
-        let f = unsafe { col(sp, s, F, j) }; // SAFETY: in the column (above)
+        let f = unsafe { col(sp, s, F, j) }; // SAFETY: as c
         let (f0, [gx, gy, gz]) = eval_grad(&c, [x, y, z]);
         let (rxl, rxh) = axis(c[0], gx, hx);
         let (ryl, ryh) = axis(c[1], gy, hy);
@@ -362,63 +417,21 @@ pub(super) fn enclose(
         // clamped_cube_times(f).
         let (l, u) = (max0(qlo), max0(qhi));
         let (elo, ehi) = scale(f, mul(mul(l, l), l), mul(mul(u, u), u));
-        plo[half] = add_in(plo[half], m, elo);
-        phi[half] = add_in(phi[half], m, ehi);
-        let keep = _mm256_movemask_pd(and(m, gt(qhi, zero))) as usize;
-        if keep != 0 {
-            let ranges = [qlo, qhi, nan];
-            // SAFETY: within the columns and the room of `out` and `kept` (above).
-            n = unsafe {
-                keep_lanes::<COLS>(keep, (sp, s), (dp, os), j, n, active, (op, kp), ranges)
-            };
-        }
-        j += 4;
-    }
-    // SAFETY: the first n entries of `out` and `kept` were written above (n <= n_in, within
-    // the capacity reserved).
-    unsafe {
-        out.set_len(n);
-        kept.set_len(n);
-    }
-    out_cols.n = n;
-    for h in 0..2 {
-        store_half(&mut p.lo, h, plo[h]);
-        store_half(&mut p.hi, h, phi[h]);
-    }
+        ([qlo, qhi, nan], [elo, ehi])
+    })
 }
 
 /// `ellipsoids::slope_avx512` four terms at a time.
 #[target_feature(enable = "avx2")]
 pub(super) fn slope(cell: &Cell, cols: &EllCols, kept: &[(Interval, f64)], p: &mut Partial) {
-    let n_in = kept.len();
-    let s = cols.stride;
-    // The memory the unsafe blocks below touch: the gathers read entries j..j + 4 of `kept`,
-    // masked to its length; the loads read 4 entries of one column from j (a multiple of 4
-    // below n_in: within the stride, a multiple of 8 at least kept's length).
-    assert!(cols.n == n_in && s >= n_in && cols.data.len() >= COLS * s);
-    let sp = cols.data.as_ptr();
-    let Some(ranges) = Ranges4::new(kept) else {
-        return;
-    };
-    let zero = _mm256_setzero_pd();
-    let mut plo = [zero; 2];
-    let mut phi = [zero; 2];
-    let mut j = 0usize;
-    while j < n_in {
-        let half = (j / 4) % 2;
-        let m = tail(n_in - j);
-        // SAFETY: entries j.. of `kept`, masked to its length (above).
-        let (qlo, qhi) = unsafe { ranges.get(j, m) };
-        // SAFETY: entries j..j + 4 of the columns (above).
-        let (rlo, rhi) = unsafe { slope4(cell, sp, s, j, max0(qlo), max0(qhi)) };
-        plo[half] = add_in(plo[half], m, rlo);
-        phi[half] = add_in(phi[half], m, rhi);
-        j += 4;
-    }
-    for h in 0..2 {
-        store_half(&mut p.lo, h, plo[h]);
-        store_half(&mut p.hi, h, phi[h]);
-    }
+    slope_lanes(cols, kept, p, |sp, s, j, ranges, m| {
+        // SAFETY: entries j.. of `kept` in the list's lanes, j..j + 4 of the columns
+        // (`slope_lanes`'s).
+        unsafe {
+            let (qlo, qhi) = ranges.get(j, m);
+            slope4(cell, sp, s, j, max0(qlo), max0(qhi))
+        }
+    })
 }
 
 /// The slopes of four kept terms (`ellipsoids::slope8`'s operations lane by lane): entries
