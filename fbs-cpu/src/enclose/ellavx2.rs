@@ -227,7 +227,7 @@ pub(super) fn enclose_lanes<const C: usize>(
     // j + 4 <= stride), the stores write 4 entries of one column from n <= j; `out` has room
     // for n_in indices and `kept` for n_in entries (reserved by the caller), written below
     // n_in only.
-    assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
+    assert!(s >= n_in && os >= n_in && s.is_multiple_of(8) && os.is_multiple_of(8));
     assert!(out.capacity() >= n_in && kept.capacity() >= n_in);
     assert!(cols.data.len() >= C * s && out_cols.data.len() >= C * os);
     let sp = cols.data.as_ptr();
@@ -307,7 +307,7 @@ pub(super) fn slope_lanes<const C: usize>(
     // The memory the terms read: entries j..j + 4 of `kept`, masked to its length; 4 entries
     // of one column from j (a multiple of 4 below n_in: within the stride, a multiple of 8 at
     // least kept's length).
-    assert!(cols.n == n_in && s >= n_in && s % 8 == 0 && cols.data.len() >= C * s);
+    assert!(cols.n == n_in && s >= n_in && s.is_multiple_of(8) && cols.data.len() >= C * s);
     let sp = cols.data.as_ptr();
     let Some(ranges) = Ranges4::new(kept) else {
         return;

@@ -157,7 +157,7 @@ fn enclose_avx512(
     // entries of one column from n <= j, so up to j + 8 <= the child's stride; `out` has room
     // for n_in + 8 indices and `kept` for n_in entries (reserved by `enclose`), the index
     // load is masked to the list.
-    debug_assert!(s >= n_in && os >= n_in && s % 8 == 0 && os % 8 == 0);
+    debug_assert!(s >= n_in && os >= n_in && s.is_multiple_of(8) && os.is_multiple_of(8));
     debug_assert!(out.capacity() >= n_in + 8 && kept.capacity() >= n_in);
     let sp = cols.data.as_ptr();
     let dp = out_cols.data.as_mut_ptr();
@@ -319,7 +319,7 @@ fn slope_avx512(cell: &Cell, cols: &SphereCols, kept: &[(Interval, f64)], p: &mu
     // The memory the unsafe blocks below touch: the gathers read entries j..j + 8 of `kept`,
     // masked to its length; the loads read 8 entries of one column within its stride (a
     // multiple of 8, at least its length, which is kept's).
-    debug_assert!(cols.n == n_in && s >= n_in && s % 8 == 0);
+    debug_assert!(cols.n == n_in && s >= n_in && s.is_multiple_of(8));
     let Some(ranges) = super::kept::Ranges8::new(kept) else {
         return;
     };
