@@ -667,3 +667,41 @@ pub fn check_pass_times<B: RayCaster>(g: &mut Gpu<B>) {
         "{cull} + {pixel} > {total}"
     );
 }
+
+/// The kernel's specialisations ([`fbs_core::gpu::KernelKey`]) one after the other on one
+/// caster (each key's pipelines made on first use, then kept): a scene without perturbations
+/// of more objects than the closed form takes ([`fbs_core::gpu::CLOSED_OBJECTS`]: the general
+/// kernel without a cull pass), of a few objects and of one (the closed form), and a
+/// perturbed scene before and after them (its cull pass dispatched again), each against the
+/// exact reference; the perturbed scene again after the others gives the same image, and so
+/// does the scene of many objects.
+pub fn check_kernel_keys<B: RayCaster>(g: &mut Gpu<B>) {
+    let spheres = |n: usize| {
+        let objects = (0..n)
+            .map(|i| {
+                let a = i as f64 * 0.7;
+                let c = DVec3::new(0.6 * a.cos(), 0.6 * a.sin(), 0.05 * i as f64 - 0.5);
+                Object::new(FreeForm::new(Quadric::sphere(c, 0.22)))
+            })
+            .collect();
+        FlatScene::lower(&Scene::new("spheres", objects)).unwrap()
+    };
+    let many = spheres(fbs_core::gpu::CLOSED_OBJECTS as usize + 4);
+    let few = spheres(3);
+    let one = spheres(1);
+    let bumps = FlatScene::lower(&builtin::bumps(16)).unwrap();
+    let v = View::new(48, 48);
+    let first = g.render(&bumps, &v, "bumps-16");
+    assert_near_reference(&bumps, &v, &first, "bumps-16");
+    let many_frame = g.render(&many, &v, "many spheres");
+    assert_near_reference(&many, &v, &many_frame, "many spheres");
+    for (s, what) in [(&few, "three spheres"), (&one, "one sphere")] {
+        let f = g.render(s, &v, what);
+        assert_near_reference(s, &v, &f, what);
+        assert!(f.stats.hit_pixels > 0, "{what}");
+    }
+    let again = g.render(&bumps, &v, "bumps-16 again");
+    assert_same_image(&first, &again, "bumps-16 again");
+    let many_again = g.render(&many, &v, "many spheres again");
+    assert_same_image(&many_frame, &many_again, "many spheres again");
+}

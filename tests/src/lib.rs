@@ -453,6 +453,10 @@ macro_rules! __backend_tests {
         fn gpu_pass_times() {
             $crate::gpu::check_pass_times(&mut $crate::gpu_probe!(($factory)()));
         }
+        #[test]
+        fn gpu_kernel_keys() {
+            $crate::gpu::check_kernel_keys(&mut $crate::gpu_probe!(($factory)()));
+        }
         $crate::__term_color_tests! {
             ($label, $precision, $factory) colored_bumps pept_cpk three_chains
         }
