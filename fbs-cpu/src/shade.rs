@@ -2,8 +2,8 @@
 //! bit for bit, with per-frame constants.
 //!
 //! When the view direction is the same for every pixel (the orthographic camera) the lights'
-//! half-vectors are computed once per frame; the sRGB conversion is a table walk
-//! ([`Shader::srgb_tables`], which the packets read by gathers). `tests::shader_is_bit_identical`
+//! half-vectors are computed once per frame; the sRGB conversion is one read of a packed
+//! table ([`Shader::srgb_table`], which the packets read by a gather per channel). `tests::shader_is_bit_identical`
 //! checks the whole against the shared function.
 
 use fbs_core::model::Light;
@@ -29,63 +29,79 @@ pub(crate) struct Shader {
     srgb: Srgb8,
 }
 
-/// [`fbs_core::shade::to_srgb8`] as a table walk without per-call initialisation check or saturating casts:
-/// the same table (the linear values where the rounded 8-bit output steps up) and the same
-/// answer, the number of steps at or below the clamped value.
+/// [`fbs_core::shade::to_srgb8`] as one table read, without per-call initialisation check or
+/// saturating casts: the same answer, the number of the table's steps (the linear values
+/// where the rounded 8-bit output steps up) at or below the clamped value.
+///
+/// The buckets follow the bits of the f64 value: [`Srgb8::OCTAVE_BUCKETS`] per power of two
+/// from `2^-13` (below the first step) to 1, so that they are narrow where the steps are
+/// close (near 0) and each holds at most one step. A bucket's entry packs the output at its
+/// low end (the low 8 bits) under the offset bits of the one step it may hold (the next step
+/// above its low end; above the last step, 2.0, which no clamped value reaches):
+/// `to_srgb8(v) = (e & 0xff) + (e <= key(v))` with `key(v) = (bits(v) - bits(2^-13)) << 8 |
+/// 0xff` compared as unsigned integers (the offsets of non-negative values order as the
+/// values), and the bucket `(bits(v) - bits(2^-13)) >> 46`. The packets read it by one gather
+/// per channel.
 struct Srgb8 {
-    steps: [f64; 256],
-    start: Box<[u8; Srgb8::BUCKETS + 1]>,
-    /// `start` as i32, for the packets' gathers.
-    start32: Box<[i32; Srgb8::BUCKETS + 1]>,
+    table: Box<SrgbTable>,
 }
 
-/// Buckets of the sRGB table ([`Shader::srgb_tables`]).
-pub(crate) const SRGB_BUCKETS: usize = Srgb8::BUCKETS;
+/// The packed sRGB table of [`Shader::srgb_table`].
+pub(crate) type SrgbTable = [u64; SRGB_ENTRIES];
+
+/// Entries of the sRGB table: 13 octaves of [`Srgb8::OCTAVE_BUCKETS`] from `2^-13`, and 1.0.
+pub(crate) const SRGB_ENTRIES: usize = 13 * Srgb8::OCTAVE_BUCKETS + 1;
+
+/// The bits of `2^-13`, the lowest value the sRGB table tells apart (every step is above it).
+pub(crate) const SRGB_LOW_BITS: u64 = (1023 - 13) << 52;
+
+/// The shift from a value's offset bits to its bucket: the exponent and the bucket's
+/// mantissa bits ([`Srgb8::OCTAVE_BUCKETS`] = 2^7 per octave).
+pub(crate) const SRGB_BUCKET_SHIFT: u32 = 52 - 7;
 
 impl Srgb8 {
-    const BUCKETS: usize = 4096;
+    const OCTAVE_BUCKETS: usize = 128;
 
     fn new() -> Self {
         let mut steps = [f64::INFINITY; 256];
         for (k, s) in steps.iter_mut().take(255).enumerate() {
             *s = fbs_core::shade::srgb_to_linear((k as f64 + 0.5) / 255.0);
         }
-        // The closest steps are the first two (the transfer function is steepest at 0):
-        // at least a bucket apart, so a bucket never holds two.
-        assert!(
-            steps
-                .windows(2)
-                .take(254)
-                .all(|w| w[1] - w[0] > 1.0 / Self::BUCKETS as f64),
-            "two sRGB steps in one bucket"
-        );
-        let mut start = Box::new([0u8; Self::BUCKETS + 1]);
-        for (i, st) in start.iter_mut().enumerate() {
-            let v = i as f64 / Self::BUCKETS as f64;
-            *st = steps.partition_point(|&s| s <= v) as u8;
+        let low = f64::from_bits(SRGB_LOW_BITS);
+        assert!(steps[0] > low, "an sRGB step below the table's range");
+        let mut table = Box::new([0u64; SRGB_ENTRIES]);
+        for (b, e) in table.iter_mut().enumerate() {
+            let lo = f64::from_bits(SRGB_LOW_BITS + ((b as u64) << SRGB_BUCKET_SHIFT));
+            let hi = f64::from_bits(SRGB_LOW_BITS + ((b as u64 + 1) << SRGB_BUCKET_SHIFT));
+            let k = steps.partition_point(|&s| s <= lo);
+            // At most one step in the bucket [lo, hi): the next one after it lies above.
+            assert!(
+                k == 255 || steps[k + 1] >= hi,
+                "two sRGB steps in bucket {b}"
+            );
+            let step = if k < 255 { steps[k] } else { 2.0 };
+            *e = ((step.to_bits() - SRGB_LOW_BITS) << 8) | k as u64;
         }
-        let mut start32 = Box::new([0i32; Self::BUCKETS + 1]);
-        for (w, &b) in start32.iter_mut().zip(start.iter()) {
-            *w = b as i32;
-        }
-        Srgb8 {
-            steps,
-            start,
-            start32,
-        }
+        Srgb8 { table }
+    }
+
+    /// The table key of `v` and its bucket, for `v` already clamped to `[2^-13, 1]`.
+    #[inline(always)]
+    fn key(v: f64) -> (u64, usize) {
+        let off = v.to_bits() - SRGB_LOW_BITS;
+        ((off << 8) | 0xff, (off >> SRGB_BUCKET_SHIFT) as usize)
     }
 
     #[inline]
     #[allow(clippy::manual_clamp)] // `clamp` keeps a NaN, which must become 0 here
     fn get(&self, v: f64) -> u8 {
-        // max/min map NaN to 0 and clamp to [0, 1] (a -0.0 compares like 0.0 below).
-        let v = v.max(0.0).min(1.0);
-        // SAFETY: v is in [0, 1], so v · BUCKETS is in [0, BUCKETS] and fits an i32.
-        let b = unsafe { (v * Self::BUCKETS as f64).to_int_unchecked::<i32>() } as usize;
-        let k = self.start[b.min(Self::BUCKETS)] as usize;
-        // A bucket holds at most one step (`new` checks that the steps are further apart than
-        // a bucket is wide), and steps[255] is infinite, so k + 1 stays below 256.
-        (k + (self.steps[k & 255] <= v) as usize) as u8
+        // max/min map NaN to 2^-13 and clamp to [2^-13, 1]; every value below 2^-13 (-0.0,
+        // NaN and the negatives included) has output 0, as 2^-13 has.
+        let v = v.max(f64::from_bits(SRGB_LOW_BITS)).min(1.0);
+        let (key, b) = Self::key(v);
+        let e = self.table[b];
+        // Output 255 has the sentinel step 2.0 above every key: k + 1 stays below 256.
+        ((e & 0xff) + (e <= key) as u64) as u8
     }
 }
 
@@ -129,10 +145,11 @@ impl Shader {
                 }
             }
         }
+        // `Srgb8::get` clamps as `to_rgba8` does (NaN to 0).
         [
-            self.srgb.get((albedo[0] * diffuse + spec).clamp(0.0, 1.0)),
-            self.srgb.get((albedo[1] * diffuse + spec).clamp(0.0, 1.0)),
-            self.srgb.get((albedo[2] * diffuse + spec).clamp(0.0, 1.0)),
+            self.srgb.get(albedo[0] * diffuse + spec),
+            self.srgb.get(albedo[1] * diffuse + spec),
+            self.srgb.get(albedo[2] * diffuse + spec),
             255,
         ]
     }
@@ -148,12 +165,10 @@ impl Shader {
         self.fixed
     }
 
-    /// The sRGB table: the linear value of each 8-bit step (`steps[k]`: where the output
-    /// steps from k to k + 1; `steps[255]` is infinite) and, per bucket of [`SRGB_BUCKETS`]
-    /// over [0, 1], the output at the bucket's low end. A bucket holds at most one step:
-    /// `to_srgb8(v) = start[⌊v · BUCKETS⌋] + (steps[start[..]] <= v)` for v in [0, 1].
-    pub fn srgb_tables(&self) -> (&[f64; 256], &[i32; SRGB_BUCKETS + 1]) {
-        (&self.srgb.steps, &self.srgb.start32)
+    /// The packed sRGB table (`Srgb8`'s: per bucket of a value's bits, the output at its
+    /// low end under the one step it may hold).
+    pub fn srgb_table(&self) -> &SrgbTable {
+        &self.srgb.table
     }
 
     /// The colour of a hit record on a ray.
@@ -205,7 +220,7 @@ mod tests {
         }
         for k in 0..255 {
             // Both sides of every step.
-            let s = t.steps[k];
+            let s = fbs_core::shade::srgb_to_linear((k as f64 + 0.5) / 255.0);
             for v in [s, s.next_down(), s.next_up()] {
                 assert_eq!(t.get(v), to_srgb8(v), "{v}");
             }

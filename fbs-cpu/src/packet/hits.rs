@@ -350,7 +350,8 @@ pub(super) fn shade_per_ray<W: Wide>(
     write_rgba(shader, albedo, diffuse, spec, out);
 }
 
-/// The colours `albedo · diffuse + spec`, clamped and through the sRGB table.
+/// The colours `albedo · diffuse + spec` through the sRGB table (which clamps them as
+/// `to_rgba8` does).
 #[inline(always)]
 fn write_rgba<W: Wide>(
     shader: &Shader,
@@ -359,17 +360,101 @@ fn write_rgba<W: Wide>(
     spec: W,
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
-    let zero = W::splat(0.0);
-    let (steps, start) = shader.srgb_tables();
-    let mut c = [[0u8; MAX_LANES]; 3];
-    for (j, cj) in c.iter_mut().enumerate() {
-        let x = albedo[j] * diffuse + spec;
-        // `clamp(0, 1)`: below 0 is 0, above 1 is 1 (NaN passes, as in `f64::clamp`).
-        let x = W::select(x.lt(zero), zero, x);
-        let x = W::select(x.gt(W::splat(1.0)), W::splat(1.0), x);
-        *cj = x.srgb8(steps, start);
+    let c = [
+        albedo[0] * diffuse + spec,
+        albedo[1] * diffuse + spec,
+        albedo[2] * diffuse + spec,
+    ];
+    *out = W::rgba8(c, shader.srgb_table());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::shade::{srgb_to_linear, to_srgb8};
+
+    /// Values around everything the sRGB table tells apart: both sides of every step and of
+    /// every bucket's low end, the clamps, NaN and the infinities, and random values.
+    fn values() -> Vec<f64> {
+        let mut v = vec![
+            f64::NAN,
+            -f64::NAN,
+            -0.0,
+            0.0,
+            5e-324,
+            f64::MIN_POSITIVE,
+            1e-300,
+            1.0,
+            1.0f64.next_down(),
+            1.0f64.next_up(),
+            2.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+        ];
+        for k in 0..255 {
+            let s = srgb_to_linear((k as f64 + 0.5) / 255.0);
+            v.extend([s, s.next_down(), s.next_up()]);
+        }
+        for b in 0..=crate::shade::SRGB_ENTRIES as u64 {
+            let lo = f64::from_bits(
+                crate::shade::SRGB_LOW_BITS + (b << crate::shade::SRGB_BUCKET_SHIFT),
+            );
+            v.extend([lo, lo.next_down(), lo.next_up()]);
+        }
+        let mut g = SplitMix64(5);
+        v.extend((0..100_000).map(|_| g.range(-0.1, 1.1)));
+        v
     }
-    for (k, o) in out.iter_mut().enumerate().take(W::N) {
-        *o = [c[0][k], c[1][k], c[2][k], 255];
+
+    /// The lanes' colours of `values` (as red, green and blue in turn) against `to_srgb8`.
+    #[inline(always)]
+    fn check<W: Wide>(table: &crate::shade::SrgbTable, values: &[f64]) {
+        let n = values.len();
+        for i in (0..n).step_by(W::N) {
+            let mut c = [[0.0; MAX_LANES]; 3];
+            for k in 0..W::N {
+                for (j, cj) in c.iter_mut().enumerate() {
+                    cj[k] = values[(i + k + 7 * j) % n];
+                }
+            }
+            let got = W::rgba8(c.each_ref().map(W::from_lanes), table);
+            for k in 0..W::N {
+                let want = c.map(|cj| to_srgb8(cj[k]));
+                assert_eq!(
+                    got[k],
+                    [want[0], want[1], want[2], 255],
+                    "{:?}",
+                    c.map(|cj| cj[k])
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn check_avx2(table: &crate::shade::SrgbTable, values: &[f64]) {
+        check::<V4>(table, values)
+    }
+
+    #[target_feature(enable = "avx512f,avx2")]
+    fn check_avx512(table: &crate::shade::SrgbTable, values: &[f64]) {
+        check::<V8>(table, values)
+    }
+
+    #[test]
+    fn packet_srgb_is_to_srgb8() {
+        use std::arch::is_x86_feature_detected as has;
+        let shader = Shader::new(&[], Some(fbs_core::glam::DVec3::Z));
+        let v = values();
+        if has!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            unsafe { check_avx2(shader.srgb_table(), &v) };
+        }
+        if has!("avx512f") && has!("avx2") {
+            // SAFETY: the CPU has AVX-512F and AVX2.
+            unsafe { check_avx512(shader.srgb_table(), &v) };
+        }
     }
 }

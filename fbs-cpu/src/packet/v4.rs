@@ -10,7 +10,7 @@
 
 use super::lanes::MAX_LANES;
 use super::wide::{ops, Wide};
-use crate::shade::SRGB_BUCKETS;
+use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
@@ -114,24 +114,43 @@ impl Wide for V4 {
         M4(unsafe { _mm256_castsi256_pd(_mm256_setr_epi64x(f(0), f(1), f(2), f(3))) })
     }
     #[inline(always)]
-    fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES] {
+    fn rgba8(c: [V4; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES] {
         unsafe {
-            let v = _mm256_min_pd(
-                _mm256_max_pd(self.0, _mm256_setzero_pd()),
-                _mm256_set1_pd(1.0),
-            );
-            let b = _mm256_cvttpd_epi32(_mm256_mul_pd(v, _mm256_set1_pd(SRGB_BUCKETS as f64)));
-            let b = _mm_min_epi32(b, _mm_set1_epi32(SRGB_BUCKETS as i32));
-            let k = _mm_i32gather_epi32::<4>(start.as_ptr(), b);
-            let s = _mm256_i32gather_pd::<8>(steps.as_ptr(), k);
-            let up = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(s, v)) as u32;
-            let mut ks = [0i32; 4];
-            _mm_storeu_si128(ks.as_mut_ptr() as *mut __m128i, k);
-            let mut out = [0u8; MAX_LANES];
-            for (i, o) in out.iter_mut().take(4).enumerate() {
-                *o = (ks[i] as u32 + (up >> i & 1)) as u8;
-            }
+            let r = srgb_channel(c[0].0, table);
+            let g = _mm256_slli_epi64::<8>(srgb_channel(c[1].0, table));
+            let b = _mm256_slli_epi64::<16>(srgb_channel(c[2].0, table));
+            let a = _mm256_set1_epi64x(0xff << 24);
+            let px = _mm256_or_si256(_mm256_or_si256(r, g), _mm256_or_si256(b, a));
+            // The low 32 bits of each 64-bit lane, in the low 128 bits.
+            let px = _mm256_permutevar8x32_epi32(px, _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6));
+            let mut out = [[0u8; 4]; MAX_LANES];
+            // SAFETY: `out` holds eight RGBA8 pixels; the store writes the first four.
+            _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, _mm256_castsi256_si128(px));
             out
         }
+    }
+}
+
+/// `Srgb8::get` of the lanes of `x` (its output in each 64-bit lane).
+#[inline(always)]
+fn srgb_channel(x: __m256d, table: &SrgbTable) -> __m256i {
+    unsafe {
+        // MAXPD returns its second operand where one is NaN: NaN becomes 2^-13.
+        let lo = _mm256_set1_pd(f64::from_bits(SRGB_LOW_BITS));
+        let v = _mm256_min_pd(_mm256_max_pd(x, lo), _mm256_set1_pd(1.0));
+        let off = _mm256_sub_epi64(
+            _mm256_castpd_si256(v),
+            _mm256_set1_epi64x(SRGB_LOW_BITS as i64),
+        );
+        let ff = _mm256_set1_epi64x(0xff);
+        let key = _mm256_or_si256(_mm256_slli_epi64::<8>(off), ff);
+        let bucket = _mm256_srli_epi64::<{ SRGB_BUCKET_SHIFT as i32 }>(off);
+        // The buckets of values in [2^-13, 1] are within the table (`Srgb8`).
+        let e = _mm256_i64gather_epi64::<8>(table.as_ptr() as *const i64, bucket);
+        // e > key as unsigned integers (the sign bits flipped for the signed compare): -1.
+        let sign = _mm256_set1_epi64x(i64::MIN);
+        let above = _mm256_cmpgt_epi64(_mm256_xor_si256(e, sign), _mm256_xor_si256(key, sign));
+        let k = _mm256_and_si256(e, ff);
+        _mm256_add_epi64(k, _mm256_add_epi64(above, _mm256_set1_epi64x(1)))
     }
 }

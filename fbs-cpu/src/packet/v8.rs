@@ -10,7 +10,7 @@
 
 use super::lanes::MAX_LANES;
 use super::wide::{ops, Wide};
-use crate::shade::SRGB_BUCKETS;
+use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
@@ -121,24 +121,42 @@ impl Wide for V8 {
         M8(b as u8)
     }
     #[inline(always)]
-    fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES] {
+    fn rgba8(c: [V8; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES] {
         unsafe {
-            let v = _mm512_min_pd(
-                _mm512_max_pd(self.0, _mm512_setzero_pd()),
-                _mm512_set1_pd(1.0),
-            );
-            let b = _mm512_cvttpd_epi32(_mm512_mul_pd(v, _mm512_set1_pd(SRGB_BUCKETS as f64)));
-            let b = _mm256_min_epi32(b, _mm256_set1_epi32(SRGB_BUCKETS as i32));
-            let k = _mm256_i32gather_epi32::<4>(start.as_ptr(), b);
-            let s = _mm512_i32gather_pd::<8>(k, steps.as_ptr());
-            let up = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(s, v) as u32;
-            let mut ks = [0i32; 8];
-            _mm256_storeu_si256(ks.as_mut_ptr() as *mut __m256i, k);
-            let mut out = [0u8; MAX_LANES];
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = (ks[i] as u32 + (up >> i & 1)) as u8;
-            }
+            let r = srgb_channel(c[0].0, table);
+            let g = _mm512_slli_epi64::<8>(srgb_channel(c[1].0, table));
+            let b = _mm512_slli_epi64::<16>(srgb_channel(c[2].0, table));
+            let a = _mm512_set1_epi64(0xff << 24);
+            let px = _mm512_cvtepi64_epi32(_mm512_or_si512(
+                _mm512_or_si512(r, g),
+                _mm512_or_si512(b, a),
+            ));
+            let mut out = [[0u8; 4]; MAX_LANES];
+            // SAFETY: `out` is eight RGBA8 pixels, 32 bytes, as the store writes.
+            _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, px);
             out
         }
+    }
+}
+
+/// `Srgb8::get` of the lanes of `x` (its output in each 64-bit lane).
+#[inline(always)]
+fn srgb_channel(x: __m512d, table: &SrgbTable) -> __m512i {
+    unsafe {
+        // MAXPD returns its second operand where one is NaN: NaN becomes 2^-13.
+        let lo = _mm512_set1_pd(f64::from_bits(SRGB_LOW_BITS));
+        let v = _mm512_min_pd(_mm512_max_pd(x, lo), _mm512_set1_pd(1.0));
+        let off = _mm512_sub_epi64(
+            _mm512_castpd_si512(v),
+            _mm512_set1_epi64(SRGB_LOW_BITS as i64),
+        );
+        let ff = _mm512_set1_epi64(0xff);
+        let key = _mm512_or_si512(_mm512_slli_epi64::<8>(off), ff);
+        let bucket = _mm512_srli_epi64::<SRGB_BUCKET_SHIFT>(off);
+        // The buckets of values in [2^-13, 1] are within the table (`Srgb8`).
+        let e = _mm512_i64gather_epi64::<8>(bucket, table.as_ptr() as *const i64);
+        let up = _mm512_cmple_epu64_mask(e, key);
+        let k = _mm512_and_si512(e, ff);
+        _mm512_mask_add_epi64(k, up, k, _mm512_set1_epi64(1))
     }
 }

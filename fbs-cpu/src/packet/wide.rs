@@ -5,7 +5,7 @@
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 use super::lanes::MAX_LANES;
-use crate::shade::SRGB_BUCKETS;
+use crate::shade::SrgbTable;
 
 /// A vector of f64 lanes: the operations the packets need, each the IEEE operation of the
 /// scalar code (so every lane rounds exactly like the scalar path). The implementations use
@@ -44,9 +44,11 @@ pub(crate) trait Wide:
     /// Lane k's flag in bit k.
     fn bits(m: Self::M) -> u32;
     fn from_bits(b: u32) -> Self::M;
-    /// `to_srgb8` of the lanes with the tables of `Shader::srgb_tables` (two gathers): the
-    /// value clamped to [0, 1] (NaN to 0, as `Srgb8::get`), its bucket's start and one step.
-    fn srgb8(self, steps: &[f64; 256], start: &[i32; SRGB_BUCKETS + 1]) -> [u8; MAX_LANES];
+    /// `[to_srgb8(r), to_srgb8(g), to_srgb8(b), 255]` of the lanes of `c = [r, g, b]`, by the
+    /// packed table of `Shader::srgb_table` (`Srgb8::get`'s operations, one gather per
+    /// channel): each value clamped to `[2^-13, 1]` (NaN to `2^-13`), its key and bucket from
+    /// its bits, the bucket's output plus one where its step is at or below the value.
+    fn rgba8(c: [Self; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES];
 }
 
 macro_rules! ops {
