@@ -80,9 +80,13 @@ pub(super) fn plain_body<W: Wide, const P: bool>(shared: &Shared, p: &Packet, ou
         // The view differs per ray: the hits are shaded where they are written.
         return;
     }
-    // Closed-form packets are mostly hits: shaded here.
-    let albedo = shared.albedo.map(W::splat);
-    shade(shared.shader, &albedo, &nl, &mut out.rgba);
+    // Closed-form packets are mostly hits: shaded here (`finish` shades those whose every
+    // lane hits).
+    if !out.shaded {
+        let albedo = shared.albedo.map(W::splat);
+        shade(shared.shader, &albedo, &nl, &mut out.rgba);
+        out.shaded = true;
+    }
 }
 
 /// [`plain_body`] of the perspective camera's rays (`P = true`), the hits also shaded, each

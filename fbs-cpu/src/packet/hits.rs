@@ -81,32 +81,6 @@ impl ShadeQueue {
         }
     }
 
-    /// Shade a full packet of hits at once, without queueing them (a packet whose every lane
-    /// hits fills the shader's width by itself): frame pixels `fi`, unit normals `normal` and
-    /// albedos `albedo` as columns, under the fixed view only (the queue takes the others).
-    /// Each lane's colour is the scalar shader's, as through the queue.
-    pub fn shade_full(
-        &self,
-        fi: &[usize; MAX_LANES],
-        normal: &[L; 3],
-        albedo: &[L; 3],
-        shader: &Shader,
-        out: &FrameWriter,
-    ) {
-        debug_assert!(shader.fixed() && !self.per_ray);
-        let mut rgba = [[0u8; 4]; MAX_LANES];
-        // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
-        unsafe {
-            match self.simd.kind() {
-                Kind::Avx512 => shade_avx512(shader, normal, albedo, None, &mut rgba),
-                Kind::Avx2 => shade_avx2(shader, normal, albedo, None, &mut rgba),
-            }
-        }
-        for (&fi, &c) in fi.iter().zip(&rgba).take(self.cap) {
-            out.color(fi, c);
-        }
-    }
-
     /// Shade the queued pixels and write their colours.
     pub fn flush(&mut self, shader: &Shader, out: &FrameWriter) {
         if self.n == 0 {
@@ -201,22 +175,27 @@ impl<W: Wide> Blend<W> {
         }
     }
 
-    /// `Paint::albedo` into `out`: the blend, or `fallback` where no term is positive.
+    /// `Paint::albedo` into `out` (and returned): the blend, or `fallback` where no term is
+    /// positive.
     #[inline(always)]
-    fn albedo(&self, fallback: [f64; 3], out: &mut [L; 3]) {
+    fn albedo(&self, fallback: [f64; 3], out: &mut [L; 3]) -> [W; 3] {
         let ok = self.weight.gt(W::splat(0.0)) & self.weight.lt(W::splat(f64::INFINITY));
         let k = W::splat(1.0) / self.weight;
+        let mut a = [k; 3];
         for j in 0..3 {
-            out[j] = W::select(ok, self.rgb[j] * k, W::splat(fallback[j])).to_lanes();
+            a[j] = W::select(ok, self.rgb[j] * k, W::splat(fallback[j]));
+            out[j] = a[j].to_lanes();
         }
+        a
     }
 }
 
-/// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]; the colours come from a
-/// [`ShadeQueue`]): the normal of the base quadric plus the surface's perturbations that are positive at
-/// the hit, or the entry face's normal at the entry; with per-term colours
-/// ([`Shared::paint`]) the albedo of [`fbs_core::paint`] from the same values of the terms (the
-/// scalar blend's operations, in its order).
+/// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]): the normal of the base
+/// quadric plus the surface's perturbations that are positive at the hit, or the entry face's
+/// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
+/// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
+/// its order). Where every lane hits under the fixed (orthographic) view the colours are
+/// formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
@@ -266,9 +245,11 @@ pub(super) fn finish<W: Wide>(
             blend.add(pos, value, colors.color(pt).to_array());
         }
     }
-    if shared.paint.is_some() {
-        blend.albedo(shared.albedo, &mut out.albedo);
-    }
+    let albedo = if shared.paint.is_some() {
+        blend.albedo(shared.albedo, &mut out.albedo)
+    } else {
+        shared.albedo.map(W::splat)
+    };
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
     let entry = t.le(r.tmin);
@@ -282,6 +263,12 @@ pub(super) fn finish<W: Wide>(
     }
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
+    // Every lane hit under the fixed view: the colours here, from the packet's own registers
+    // (what the queue would do with these lanes: the same operations).
+    out.shaded = shared.rays.is_none() && shared.shader.fixed() && out.hit == (1 << W::N) - 1;
+    if out.shaded {
+        shade(shared.shader, &albedo, &nl, &mut out.rgba);
+    }
     nl
 }
 

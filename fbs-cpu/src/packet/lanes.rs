@@ -85,9 +85,12 @@ pub(crate) struct Resolved {
     /// The albedo of the hits, where the scene has per-term colours ([`Shared::paint`]):
     /// [`fbs_core::paint::Paint`]'s blend at the hit, lane by lane.
     pub albedo: [L; 3],
-    /// The colours, from the closed-form solve only (the monotone solve's hits go through a
-    /// [`super::ShadeQueue`]).
+    /// The colours of the hits, where `shaded`.
     pub rgba: [[u8; 4]; MAX_LANES],
+    /// Whether `rgba` holds the hits' colours: the orthographic closed-form packets, and the
+    /// other orthographic packets whose every lane hit ([`super::hits::finish`]); the other
+    /// hits are shaded through a [`super::ShadeQueue`].
+    pub shaded: bool,
 }
 
 /// The constant data of a packet solve: the object, its perturbations active in the cell, the
@@ -152,6 +155,7 @@ impl Resolved {
             n: [[0.0; MAX_LANES]; 3],
             albedo: [[0.0; MAX_LANES]; 3],
             rgba: [[0; 4]; MAX_LANES],
+            shaded: false,
         }
     }
 }

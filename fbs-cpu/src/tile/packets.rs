@@ -138,7 +138,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         p.n = 0;
     }
 
-    /// Write the hits of a resolved packet into the frame (their colours through the queue).
+    /// Write the hits of a resolved packet into the frame (their colours the packet's, or
+    /// through the queue).
     pub(super) fn write_hits(
         &mut self,
         shared: &packet::Shared,
@@ -149,30 +150,19 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.write_hits_persp(shared, rays, p, res);
             return;
         }
-        let queue = self
-            .out
-            .queue
-            .as_ref()
-            .expect("packets shade through the queue");
-        // Every lane of a full packet hits: its depths and normals written, its colours
-        // shaded from the packet's own columns, not queued lane by lane.
-        let full = (1u32 << p.cap) - 1;
-        if p.n == p.cap && res.hit & full == full && !queue.per_ray() {
+        // The packet's colours came with it (`packet::Resolved::shaded`): written with the hits.
+        if res.shaded {
             let sink = self.out.sink;
             for k in 0..p.n {
-                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-                sink.out.shape(p.fi[k], res.t[k] as f32, n);
-                self.open.bits.clear(p.idx[k] as usize);
-            }
-            let mut albedo = res.albedo;
-            if shared.paint.is_none() {
-                for (col, a) in albedo.iter_mut().zip(shared.albedo) {
-                    col.fill(a);
+                if res.hit >> k & 1 == 0 {
+                    continue;
                 }
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+                self.open.bits.clear(p.idx[k] as usize);
+                self.open.count -= 1;
+                self.out.hits += 1;
             }
-            queue.shade_full(&p.fi, &res.n, &albedo, &sink.shader, &sink.out);
-            self.open.count -= p.n;
-            self.out.hits += p.n as u64;
             return;
         }
         for k in 0..p.n {
