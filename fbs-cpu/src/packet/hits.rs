@@ -194,8 +194,8 @@ impl<W: Wide> Blend<W> {
 /// quadric plus the surface's perturbations that are positive at the hit, or the entry face's
 /// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
 /// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
-/// its order). Where every lane hits under the fixed (orthographic) view the colours are
-/// formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
+/// its order). Where at least half the lanes hit under the fixed (orthographic) view the
+/// colours are formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
@@ -263,9 +263,11 @@ pub(super) fn finish<W: Wide>(
     }
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
-    // Every lane hit under the fixed view: the colours here, from the packet's own registers
-    // (what the queue would do with these lanes: the same operations).
-    out.shaded = shared.rays.is_none() && shared.shader.fixed() && out.hit == (1 << W::N) - 1;
+    // At least half the lanes hit under the fixed view: the colours here, from the packet's
+    // own registers (the queue's operations on these lanes, so the same colours); a packet of
+    // fewer hits costs less through the queue, which shades full packets only.
+    out.shaded =
+        shared.rays.is_none() && shared.shader.fixed() && 2 * out.hit.count_ones() as usize >= W::N;
     if out.shaded {
         shade(shared.shader, &albedo, &nl, &mut out.rgba);
     }
