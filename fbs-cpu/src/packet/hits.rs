@@ -71,8 +71,8 @@ impl ShadeQueue {
             self.albedo[j][k] = albedo[j];
         }
         if self.per_ray {
-            for j in 0..3 {
-                self.dir[j][k] = dir[j];
+            for (col, d) in self.dir.iter_mut().zip(dir) {
+                col[k] = d;
             }
         }
         self.n += 1;
