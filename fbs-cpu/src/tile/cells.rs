@@ -6,6 +6,7 @@ use fbs_core::bound::{
 };
 use fbs_core::Op;
 
+use super::pslope;
 use super::state::{Columns, TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};
 use crate::enclose::{combine_cell, combine_slope, enclose_objects_keep, slope_objects_kept};
 use crate::enclose::{ellforms, ellipsoids, prune, spheres};
@@ -133,6 +134,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             let dir = self.rays.tile_dirs(r.c0, r.c1, r.r0, r.r1);
             if self.policy.columns != Columns::No && fbs_core::bound::is_minus_z(&dir) {
                 self.slope_columns(cell, level + 1, combine);
+            } else if self.policy.columns == Columns::Spheres {
+                // The perspective camera's rays: along the cell's centre direction as the
+                // orthographic cells along -z, plus the rest of the fan.
+                let sc = &mut *self.scratch;
+                let child = &sc.levels[level + 1];
+                self.counters.terms += (self.scene.objects.len() + child.len()) as u64;
+                let d = pslope::slope(self.scene, cell, &dir, child, &sc.kept, combine);
+                sc.slopes.clear();
+                sc.slopes.push(d);
             } else {
                 let child = &self.scratch.levels[level + 1];
                 slope_objects_kept(

@@ -34,6 +34,7 @@ mod packets;
 mod persp;
 #[cfg(target_arch = "x86_64")]
 mod plain;
+mod pslope;
 mod rays;
 mod search;
 mod slabs;

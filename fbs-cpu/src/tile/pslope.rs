@@ -1,0 +1,277 @@
+//! The slope of a one-object free form of sphere-shaped terms along the perspective camera's
+//! rays of a cell, for the monotone test: every ray direction `d` of the cell lies in a box
+//! `a ± δ` about its centre `a`, and `∇F·d = ∇F·a + ∇F·δ`. The part along the one direction
+//! `a` is bounded as the orthographic cells bound theirs along -z (each term's product form
+//! narrowed by its shape bound, and where that straddles zero the first-order Taylor form of
+//! the summed slopes), and the part along `δ`, small in a tile's narrow fan of rays, by the
+//! largest gradient components over the cell.
+//!
+//! The directions need not be unit: a ray's slope along a positive multiple of its direction
+//! has the same sign, and the sign is all the monotone test asks.
+
+use fbs_core::bound::{cube_slope_bound_root, narrow_symmetric, Cell, Interval};
+use fbs_core::quadric::coef;
+use fbs_core::{FlatScene, Isotropic, Quadric};
+
+/// Relative slack on the bounds formed here from rounded operations (the deviation's radius
+/// and the line maxima's distances).
+const SLACK: f64 = 1e-9;
+
+/// A bound on `∇F(X)·d` over the points `X` of `cell` and the directions `d` of the box `dir`
+/// (per axis an interval), F the one object's base plus `f max(Q, 0)³` of the sphere-shaped
+/// terms `active`, whose ranges over the cell are `kept` (their second fields are unused).
+/// With `combine`, a straddling sum along the centre direction is intersected with the
+/// first-order form of the summed slopes.
+pub(super) fn slope(
+    scene: &FlatScene,
+    cell: &Cell,
+    dir: &[Interval; 3],
+    active: &[u32],
+    kept: &[(Interval, f64)],
+    combine: bool,
+) -> Interval {
+    debug_assert_eq!(scene.objects.len(), 1);
+    debug_assert_eq!(active.len(), kept.len());
+    let a: [f64; 3] = std::array::from_fn(|i| 0.5 * (dir[i].lo + dir[i].hi));
+    let rad: [f64; 3] =
+        std::array::from_fn(|i| (dir[i].hi - a[i]).max(a[i] - dir[i].lo).max(0.0) * (1.0 + SLACK));
+    let h = cell.half.to_array();
+    let c = cell.center.to_array();
+    let norm_a = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let unit_a = a.map(|x| x / norm_a);
+    // The range of `(X - c)·a` over the cell is `±hza`.
+    let hza = a[0].abs() * h[0] + a[1].abs() * h[1] + a[2].abs() * h[2];
+    let half_diag = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let base = &scene.objects[0].base;
+    let (mut along, mut dev) = base_parts(base, cell, &a, &rad);
+    let mut sum = combine.then(|| AlongSum::new(cell));
+    for (&i, (q, _)) in active.iter().zip(kept) {
+        if q.hi <= 0.0 {
+            continue;
+        }
+        let p = &scene.perts[i as usize];
+        let s = p
+            .iso
+            .as_ref()
+            .expect("a sphere-shaped term (the tile's columns)");
+        let (l, hq) = (q.lo.max(0.0), q.hi.max(0.0));
+        let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
+        let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
+        // d/ds f Q³ along a = 3 f Q² · 2k ζ, ζ = (m - X)·a.
+        let zeta = Interval::new(z0 - hza, z0 + hza);
+        let d = Interval::new(l * l, hq * hq)
+            .nonneg_mul(zeta)
+            .scale(6.0 * p.f * s.k);
+        // Along a line X0 + s a, Q = W - k |a|² (s - s*)², W its largest value on the line: at
+        // most Q at m less k times the least distance from m to the cell's lines along a.
+        let along_e = e[0] * unit_a[0] + e[1] * unit_a[1] + e[2] * unit_a[2];
+        let perp2 = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2] - along_e * along_e).max(0.0);
+        let near = ((perp2.sqrt() - half_diag) * (1.0 - SLACK)).max(0.0);
+        let w = s.w - s.k * near * near;
+        let m = cube_slope_bound_root(l, hq, w, s.root_k * norm_a);
+        let d = narrow_symmetric(d, 3.0 * p.f.abs() * m * (1.0 + SLACK));
+        along = along.add(d);
+        // |∂_i f Q³| = 3 |f| Q² 2k |X_i - m_i|.
+        let g = 6.0 * p.f.abs() * s.k * hq * hq;
+        dev += g
+            * (rad[0] * (e[0].abs() + h[0])
+                + rad[1] * (e[1].abs() + h[1])
+                + rad[2] * (e[2].abs() + h[2]));
+        if let Some(sum) = &mut sum {
+            if q.lo > 0.0 {
+                sum.add_isotropic(s, p.f, *q, &e, z0, hza, &a);
+            } else {
+                sum.rest = sum.rest.add(d);
+            }
+        }
+    }
+    if let Some(sum) = sum.filter(|_| along.straddles_zero()) {
+        let f = sum.finish(base, cell, &a);
+        let (lo, hi) = (along.lo.max(f.lo), along.hi.min(f.hi));
+        if lo <= hi {
+            along = Interval::new(lo, hi);
+        }
+    }
+    let dev = dev * (1.0 + SLACK);
+    Interval::new(along.lo - dev, along.hi + dev)
+}
+
+/// The base quadric's slope along `a` over the cell (linear in X: exact up to rounding) and
+/// the bound on its `∇q·δ` for `|δ_i| <= rad_i`.
+fn base_parts(q: &Quadric, cell: &Cell, a: &[f64; 3], rad: &[f64; 3]) -> (Interval, f64) {
+    let c = &q.c;
+    let g = q.grad(cell.center).to_array();
+    let h = cell.half.to_array();
+    let ha = hess_a(q, a);
+    let s0 = g[0] * a[0] + g[1] * a[1] + g[2] * a[2];
+    let lin = ha[0].abs() * h[0] + ha[1].abs() * h[1] + ha[2].abs() * h[2];
+    // |∂_i q| over the cell (the bounds of `fbs_core::bound::quadric_slope`).
+    let r = [
+        2.0 * c[coef::XX].abs() * h[0] + c[coef::XY].abs() * h[1] + c[coef::XZ].abs() * h[2],
+        c[coef::XY].abs() * h[0] + 2.0 * c[coef::YY].abs() * h[1] + c[coef::YZ].abs() * h[2],
+        c[coef::XZ].abs() * h[0] + c[coef::YZ].abs() * h[1] + 2.0 * c[coef::ZZ].abs() * h[2],
+    ];
+    let dev = (0..3).map(|i| rad[i] * (g[i].abs() + r[i])).sum();
+    (Interval::new(s0 - lin, s0 + lin), dev)
+}
+
+/// The Hessian of `q` times `a`: the gradient of `∇q·a`.
+fn hess_a(q: &Quadric, a: &[f64; 3]) -> [f64; 3] {
+    let c = &q.c;
+    [
+        2.0 * c[coef::XX] * a[0] + c[coef::XY] * a[1] + c[coef::XZ] * a[2],
+        c[coef::XY] * a[0] + 2.0 * c[coef::YY] * a[1] + c[coef::YZ] * a[2],
+        c[coef::XZ] * a[0] + c[coef::YZ] * a[1] + 2.0 * c[coef::ZZ] * a[2],
+    ]
+}
+
+/// `fbs_core::bound::CellSlopeSum` along the direction `a` instead of -z: the slopes summed
+/// as one first-order form about the cell's centre (`c0 + g·(X - c)`) and the bound `rest` of
+/// what it leaves out.
+struct AlongSum {
+    c0: f64,
+    g: [f64; 3],
+    rest: Interval,
+    d2: f64,
+}
+
+impl AlongSum {
+    fn new(cell: &Cell) -> Self {
+        let h = cell.half;
+        AlongSum {
+            c0: 0.0,
+            g: [0.0; 3],
+            rest: Interval::point(0.0),
+            d2: h[0] * h[0] + h[1] * h[1] + h[2] * h[2],
+        }
+    }
+
+    /// Add the slope along `a` of `f Q³` for the sphere-shaped `Q = s` positive over the
+    /// cell, where its range is `q` (`q.lo > 0`); `e` the centre less m, `z0 = -e·a`, `hza`
+    /// the range of `(X - c)·a`. With `Q = q0 + u`, `ζ = z0 + dζ` (`dζ = -a·(X - c)`) and
+    /// `u = ∇Q·(X - c) - k |X - c|²`, the slope `6 f k Q² ζ` is
+    /// `6 f k [q0² z0 + (-q0² a + 2 q0 z0 ∇Q)·(X - c)]` plus
+    /// `6 f k [-2 q0 z0 k |X - c|² + 2 q0 u dζ + u² ζ]`.
+    #[allow(clippy::too_many_arguments)]
+    fn add_isotropic(
+        &mut self,
+        s: &Isotropic,
+        f: f64,
+        q: Interval,
+        e: &[f64; 3],
+        z0: f64,
+        hza: f64,
+        a: &[f64; 3],
+    ) {
+        let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        let c = 6.0 * f * s.k;
+        let (ul, uh) = (q.lo - q0, q.hi - q0);
+        let zeta = Interval::new(z0 - hza, z0 + hza);
+        let um = ul.abs().max(uh.abs());
+        let u2 = Interval::new(
+            if ul <= 0.0 && uh >= 0.0 {
+                0.0
+            } else {
+                ul.abs().min(uh.abs()).powi(2)
+            },
+            um * um,
+        );
+        let t1 = -2.0 * q0 * z0 * s.k;
+        let r = Interval::new(t1.min(0.0) * self.d2, t1.max(0.0) * self.d2)
+            .add(Interval::new(-2.0 * q0 * um * hza, 2.0 * q0 * um * hza))
+            .add(u2.mul(zeta));
+        self.rest = self.rest.add(r.scale(c));
+        self.c0 += c * q0 * q0 * z0;
+        // ∇Q = -2k e.
+        let m = -4.0 * c * q0 * z0 * s.k;
+        for i in 0..3 {
+            self.g[i] += m * e[i] - c * q0 * q0 * a[i];
+        }
+    }
+
+    /// The enclosure with the base quadric `base` over the cell.
+    fn finish(&self, base: &Quadric, cell: &Cell, a: &[f64; 3]) -> Interval {
+        let g0 = base.grad(cell.center).to_array();
+        let ha = hess_a(base, a);
+        let s0 = g0[0] * a[0] + g0[1] * a[1] + g0[2] * a[2] + self.c0;
+        let h = cell.half.to_array();
+        let g: [f64; 3] = std::array::from_fn(|i| self.g[i] + ha[i]);
+        let lin = g[0].abs() * h[0] + g[1].abs() * h[1] + g[2].abs() * h[2];
+        Interval::new(s0 - lin + self.rest.lo, s0 + lin + self.rest.hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::bound::{QuadricBound, TaylorMethod};
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
+
+    /// F's slope at a point along a direction, from the scene's terms.
+    fn true_slope(scene: &FlatScene, x: DVec3, d: DVec3) -> f64 {
+        let o = &scene.objects[0];
+        let mut g = o.base.grad(x);
+        for p in &scene.perts {
+            let q = p.q.eval(x);
+            if q > 0.0 {
+                g += 3.0 * p.f * q * q * p.q.grad(x);
+            }
+        }
+        g.dot(d)
+    }
+
+    /// The bound holds every slope sampled at points of the cell along directions of the box
+    /// (corners and inside), with and without the combined form, on cells of many sizes all
+    /// over `bumps-256` (overlapping bumps and dents) and direction boxes of the widths of
+    /// tiles and their parts under wide and narrow fields of view; and it decides: many of
+    /// those cells get a slope that excludes zero.
+    #[test]
+    fn perspective_slope_holds_the_sampled_slopes() {
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
+        assert!(scene.perts.iter().all(|p| p.iso.is_some()));
+        let mut g = SplitMix64(5);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 100_001) as f64 / 1e5;
+        let (mut cells, mut decided) = (0, 0);
+        for _ in 0..3000 {
+            let center = DVec3::new(u(-0.9, 0.9), u(-0.9, 0.9), u(-0.9, 0.9));
+            let side = [0.002, 0.01, 0.05][cells % 3];
+            let half = DVec3::new(u(0.2, 1.0) * side, u(0.2, 1.0) * side, u(0.2, 2.0) * side);
+            let cell = Cell { center, half };
+            let spread = [0.001, 0.01, 0.05][(cells / 3) % 3];
+            let dir: [Interval; 3] = std::array::from_fn(|i| {
+                let c = if i == 2 { -1.0 } else { u(-0.4, 0.4) };
+                let w = u(0.0, spread);
+                Interval::new(c - w, c + w)
+            });
+            let (mut active, mut kept) = (Vec::new(), Vec::new());
+            for (i, p) in scene.perts.iter().enumerate() {
+                let q = TaylorMethod::enclose_pert(p, &cell);
+                if q.hi > 0.0 {
+                    active.push(i as u32);
+                    kept.push((q, 0.0));
+                }
+            }
+            cells += 1;
+            for combine in [false, true] {
+                let b = slope(&scene, &cell, &dir, &active, &kept, combine);
+                decided += (combine && (b.lo > 0.0 || b.hi < 0.0)) as usize;
+                let pick = |v: f64, iv: Interval| iv.lo + v * (iv.hi - iv.lo);
+                let mut g2 = SplitMix64(cells as u64);
+                let mut v = || (g2.next_u64() % 3) as f64 * 0.5;
+                for _ in 0..40 {
+                    let x = center
+                        + half * DVec3::new(2.0 * v() - 1.0, 2.0 * v() - 1.0, 2.0 * v() - 1.0);
+                    let d = DVec3::new(pick(v(), dir[0]), pick(v(), dir[1]), pick(v(), dir[2]));
+                    let s = true_slope(&scene, x, d);
+                    let tol = 1e-9 * (1.0 + s.abs());
+                    assert!(
+                        b.lo - tol <= s && s <= b.hi + tol,
+                        "{s} outside {b:?} at {x} along {d} (combine {combine})"
+                    );
+                }
+            }
+        }
+        assert!(decided > cells / 4, "{decided} of {cells} cells decided");
+    }
+}
