@@ -44,7 +44,13 @@ pub(super) fn slope(
     let half_diag = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
     let base = &scene.objects[0].base;
     let (mut along, mut dev) = base_parts(base, cell, &a, &rad);
-    let mut sum = combine.then(|| AlongSum::new(cell));
+    let geo = Geometry {
+        a,
+        unit_a,
+        norm_a,
+        hza,
+        half_diag,
+    };
     for (&i, (q, _)) in active.iter().zip(kept) {
         if q.hi <= 0.0 {
             continue;
@@ -54,38 +60,36 @@ pub(super) fn slope(
             .iso
             .as_ref()
             .expect("a sphere-shaped term (the tile's columns)");
-        let (l, hq) = (q.lo.max(0.0), q.hi.max(0.0));
         let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
-        let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
-        // d/ds f Q³ along a = 3 f Q² · 2k ζ, ζ = (m - X)·a.
-        let zeta = Interval::new(z0 - hza, z0 + hza);
-        let d = Interval::new(l * l, hq * hq)
-            .nonneg_mul(zeta)
-            .scale(6.0 * p.f * s.k);
-        // Along a line X0 + s a, Q = W - k |a|² (s - s*)², W its largest value on the line: at
-        // most Q at m less k times the least distance from m to the cell's lines along a.
-        let along_e = e[0] * unit_a[0] + e[1] * unit_a[1] + e[2] * unit_a[2];
-        let perp2 = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2] - along_e * along_e).max(0.0);
-        let near = ((perp2.sqrt() - half_diag) * (1.0 - SLACK)).max(0.0);
-        let w = s.w - s.k * near * near;
-        let m = cube_slope_bound_root(l, hq, w, s.root_k * norm_a);
-        let d = narrow_symmetric(d, 3.0 * p.f.abs() * m * (1.0 + SLACK));
-        along = along.add(d);
+        along = along.add(term_slope(s, p.f, *q, &e, &geo));
         // |∂_i f Q³| = 3 |f| Q² 2k |X_i - m_i|.
-        let g = 6.0 * p.f.abs() * s.k * hq * hq;
+        let g = 6.0 * p.f.abs() * s.k * q.hi * q.hi;
         dev += g
             * (rad[0] * (e[0].abs() + h[0])
                 + rad[1] * (e[1].abs() + h[1])
                 + rad[2] * (e[2].abs() + h[2]));
-        if let Some(sum) = &mut sum {
+    }
+    // Where the sum straddles zero, the first-order form of the summed slopes: a second pass
+    // over the terms, only there.
+    if combine && along.straddles_zero() {
+        let mut sum = AlongSum::new(cell);
+        for (&i, (q, _)) in active.iter().zip(kept) {
+            if q.hi <= 0.0 {
+                continue;
+            }
+            let p = &scene.perts[i as usize];
+            let s = p
+                .iso
+                .as_ref()
+                .expect("a sphere-shaped term (the tile's columns)");
+            let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
             if q.lo > 0.0 {
+                let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
                 sum.add_isotropic(s, p.f, *q, &e, z0, hza, &a);
             } else {
-                sum.rest = sum.rest.add(d);
+                sum.rest = sum.rest.add(term_slope(s, p.f, *q, &e, &geo));
             }
         }
-    }
-    if let Some(sum) = sum.filter(|_| along.straddles_zero()) {
         let f = sum.finish(base, cell, &a);
         let (lo, hi) = (along.lo.max(f.lo), along.hi.min(f.hi));
         if lo <= hi {
@@ -94,6 +98,38 @@ pub(super) fn slope(
     }
     let dev = dev * (1.0 + SLACK);
     Interval::new(along.lo - dev, along.hi + dev)
+}
+
+/// What every term's slope along the centre direction `a` takes from the cell: `a`, its unit
+/// vector and length, the range `±hza` of `(X - c)·a` and the cell's half-diagonal.
+struct Geometry {
+    a: [f64; 3],
+    unit_a: [f64; 3],
+    norm_a: f64,
+    hza: f64,
+    half_diag: f64,
+}
+
+/// The slope along `a` of `f max(Q, 0)³` for the sphere-shaped `Q = s` whose range over the
+/// cell is `q` (`q.hi > 0`), `e` the cell's centre less m: `6 f k Q² ζ`, `ζ = (m - X)·a`,
+/// narrowed by the shape bound.
+#[inline]
+fn term_slope(s: &Isotropic, f: f64, q: Interval, e: &[f64; 3], g: &Geometry) -> Interval {
+    let (a, u) = (&g.a, &g.unit_a);
+    let (l, hq) = (q.lo.max(0.0), q.hi.max(0.0));
+    let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
+    let zeta = Interval::new(z0 - g.hza, z0 + g.hza);
+    let d = Interval::new(l * l, hq * hq)
+        .nonneg_mul(zeta)
+        .scale(6.0 * f * s.k);
+    // Along a line X0 + s a, Q = W - k |a|² (s - s*)², W its largest value on the line: at
+    // most Q at m less k times the least distance from m to the cell's lines along a.
+    let along_e = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
+    let perp2 = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2] - along_e * along_e).max(0.0);
+    let near = ((perp2.sqrt() - g.half_diag) * (1.0 - SLACK)).max(0.0);
+    let w = s.w - s.k * near * near;
+    let m = cube_slope_bound_root(l, hq, w, s.root_k * g.norm_a);
+    narrow_symmetric(d, 3.0 * f.abs() * m * (1.0 + SLACK))
 }
 
 /// The base quadric's slope along `a` over the cell (linear in X: exact up to rounding) and
