@@ -136,13 +136,23 @@ pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> 
 pub(crate) struct AtEye {
     c: f64,
     g: [f64; 3],
+    /// Whether the quadric has no cross terms and its squares' coefficients all one sign, none
+    /// near underflow (a sphere-shaped term's): then `along_any`'s cross products add zeros
+    /// to a nonzero sum and can be left out, the same value.
+    diagonal: bool,
 }
 
 impl AtEye {
     pub(crate) fn new(q: &Quadric, eye: fbs_core::glam::DVec3) -> Self {
+        let c = &q.c;
+        let sq = [c[0], c[1], c[2]];
         AtEye {
             c: q.eval(eye),
             g: q.grad(eye).to_array(),
+            diagonal: c[3] == 0.0
+                && c[4] == 0.0
+                && c[5] == 0.0
+                && (sq.iter().all(|&v| v <= -1e-300) || sq.iter().all(|&v| v >= 1e-300)),
         }
     }
 }
@@ -152,12 +162,15 @@ impl AtEye {
 #[inline(always)]
 pub(super) fn along_any<W: Wide>(q: &Quadric, e: &AtEye, d: &[W; 3]) -> Along<W> {
     let c = q.c.map(W::splat);
-    let a = c[0] * d[0] * d[0]
-        + c[1] * d[1] * d[1]
-        + c[2] * d[2] * d[2]
-        + c[3] * d[0] * d[1]
-        + c[4] * d[0] * d[2]
-        + c[5] * d[1] * d[2];
+    // The unit directions' squares do not all vanish, so with `e.diagonal` the first three
+    // products have one sign and a nonzero sum, to which the cross products (zeros) add
+    // nothing.
+    let squares = c[0] * d[0] * d[0] + c[1] * d[1] * d[1] + c[2] * d[2] * d[2];
+    let a = if e.diagonal {
+        squares
+    } else {
+        squares + c[3] * d[0] * d[1] + c[4] * d[0] * d[2] + c[5] * d[1] * d[2]
+    };
     let g = e.g.map(W::splat);
     Along {
         a,
@@ -268,5 +281,89 @@ impl<W: Wide> Terms<W> {
             d = W::select(pos, d + *f3 * x * x * dq, d);
         }
         (v, d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packet::v4::V4;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
+
+    /// [`along_any`] of four directions, with AVX2.
+    #[target_feature(enable = "avx2")]
+    fn along4(q: &Quadric, eye: DVec3, d: &[DVec3; 4]) -> [[f64; MAX_LANES]; 3] {
+        let mut lanes = [[0.0; MAX_LANES]; 3];
+        for (k, d) in d.iter().enumerate() {
+            for j in 0..3 {
+                lanes[j][k] = d[j];
+            }
+        }
+        let d = lanes.each_ref().map(V4::from_lanes);
+        let t = along_any(q, &AtEye::new(q, eye), &d);
+        [t.a.to_lanes(), t.b.to_lanes(), t.c.to_lanes()]
+    }
+
+    /// The packets' quadratics along the perspective camera's rays are [`Quadric::along`]'s
+    /// bit for bit, for sphere-shaped quadrics (whose cross products `along_any` leaves out),
+    /// axis-aligned ellipsoids and hyperboloids, and general quadrics, along unit directions
+    /// with and without zero components.
+    #[test]
+    fn perspective_quadratics_are_the_scalar_ones() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut g = SplitMix64(17);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 1_000_001) as f64 / 1e6;
+        let mut diagonal = 0;
+        for i in 0..4000 {
+            let m = DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0));
+            let q = match i % 4 {
+                0 => Quadric::sphere(m, u(0.05, 0.9)),
+                1 => {
+                    let s = Quadric::sphere(m, u(0.05, 0.9));
+                    let mut c = s.c;
+                    c[0] *= u(0.2, 5.0);
+                    c[2] *= u(0.2, 5.0);
+                    Quadric { c }
+                }
+                2 => {
+                    let mut c = Quadric::sphere(m, 0.5).c;
+                    c[1] = -c[1];
+                    Quadric { c }
+                }
+                _ => Quadric {
+                    c: std::array::from_fn(|_| u(-3.0, 3.0)),
+                },
+            };
+            let eye = DVec3::new(u(-4.0, 4.0), u(-4.0, 4.0), u(-4.0, 4.0));
+            let d: [DVec3; 4] = std::array::from_fn(|k| {
+                let v = DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0));
+                // Zero components in some lanes: a camera looking along an axis.
+                let v = match (i + k) % 5 {
+                    0 => DVec3::new(0.0, v.y, v.z),
+                    1 => DVec3::new(v.x, 0.0, 0.0),
+                    _ => v,
+                };
+                fbs_core::quadric::unit(v).unwrap_or(DVec3::X)
+            });
+            diagonal += AtEye::new(&q, eye).diagonal as usize;
+            // SAFETY: the CPU has AVX2 (checked above).
+            let got = unsafe { along4(&q, eye, &d) };
+            for (k, d) in d.iter().enumerate() {
+                let want = q.along(eye, *d);
+                let bits = |v: [f64; 3]| v.map(f64::to_bits);
+                assert_eq!(
+                    bits([got[0][k], got[1][k], got[2][k]]),
+                    bits([want.a, want.b, want.c]),
+                    "{q:?} along {d}"
+                );
+            }
+        }
+        assert!(
+            (1500..=2500).contains(&diagonal),
+            "{diagonal} diagonal quadrics"
+        );
     }
 }
