@@ -6,7 +6,9 @@
 //! slabs of the tile, enclosed front to back and halved where they are not rejected, prove
 //! most of those tiles empty, and give the others the depth where their cells start.
 
-use fbs_core::bound::{enclose_objects, enclose_program, Cell, Counters, Interval, QuadricBound};
+use fbs_core::bound::{
+    enclose_objects, enclose_program, isotropic_range, Cell, Counters, Interval, QuadricBound,
+};
 use fbs_core::{Aabb, FlatScene, Op, RayGen};
 
 use super::rays::Frustum;
@@ -56,6 +58,9 @@ pub(super) fn front<B: QuadricBound>(
     };
     let mut s = Slabs {
         scene,
+        base_iso: only
+            .filter(|_| B::EXACT_ISOTROPIC)
+            .and_then(|(o, _)| scene.objects[o as usize].base.isotropic()),
         rays,
         frustum: Frustum::new(rays.tile_frustum(r.c0, r.c1, r.r0, r.r1)),
         bounds: rays.bounds(),
@@ -73,6 +78,9 @@ pub(super) fn front<B: QuadricBound>(
 
 struct Slabs<'a, 's> {
     scene: &'a FlatScene,
+    /// The one object's base where it is sphere-shaped and the method encloses such terms by
+    /// their exact range ([`QuadricBound::EXACT_ISOTROPIC`]).
+    base_iso: Option<fbs_core::Isotropic>,
     rays: &'a RayGen,
     /// The tile's rays ([`crate::plan::cell_of`]'s boxes).
     frustum: Frustum,
@@ -104,7 +112,8 @@ impl Slabs<'_, '_> {
         let mut child = std::mem::take(&mut sc.levels[level + 1]);
         let (e, only) = match only {
             Some((o, negated)) => {
-                let e = enclose_one::<B>(scene, o, &cell, &active, &mut child, self.counters);
+                let base = self.base_iso.as_ref();
+                let e = enclose_one::<B>(scene, o, base, &cell, &active, &mut child, self.counters);
                 (if negated { e.neg() } else { e }, only)
             }
             None => {
@@ -145,10 +154,15 @@ impl Slabs<'_, '_> {
 /// The enclosure of object `o`'s free form over `cell` (its base and those of `active`, all
 /// its perturbations), the perturbations positive there into `child`; counted as a cell of
 /// one object. The same interval as [`enclose_objects`]'s for the object, so a slab
-/// where the program is one object decides as in the scene of that object alone.
+/// where the program is one object decides as in the scene of that object alone; up to
+/// rounding where the base is sphere-shaped (`base_iso`): its exact range over the cell
+/// ([`isotropic_range`], the Taylor bound's interval computed about the centre of the sphere,
+/// in a fraction of its operations).
+#[allow(clippy::too_many_arguments)]
 fn enclose_one<B: QuadricBound>(
     scene: &FlatScene,
     o: u32,
+    base_iso: Option<&fbs_core::Isotropic>,
     cell: &Cell,
     active: &[u32],
     child: &mut Vec<u32>,
@@ -157,7 +171,10 @@ fn enclose_one<B: QuadricBound>(
     child.clear();
     counters.cells += 1;
     counters.terms += 1 + active.len() as u64;
-    let mut e = B::enclose(&scene.objects[o as usize].base, cell);
+    let mut e = match base_iso {
+        Some(s) => isotropic_range(s, cell),
+        None => B::enclose(&scene.objects[o as usize].base, cell),
+    };
     for &i in active {
         let p = &scene.perts[i as usize];
         // The enclosures of `enclose_objects`, added in the same order.
@@ -282,5 +299,40 @@ mod tests {
                 "{name}: {empty} empty, {later} later"
             );
         }
+    }
+
+    /// A slab's enclosure of a one-object scene whose base is a sphere (the base by its exact
+    /// range about the sphere's centre) is the enclosure by the method's own bound up to
+    /// rounding, with the same perturbations kept, over boxes of many sizes and places in and
+    /// around the ball of `bumps-16`.
+    #[test]
+    fn sphere_shaped_base_encloses_as_the_method() {
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-16").unwrap()).unwrap();
+        let base = &scene.objects[0].base;
+        let iso = base.isotropic().expect("a ball");
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        let mut g = fbs_core::builtin::SplitMix64(23);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 100_001) as f64 / 1e5;
+        let mut counters = Counters::default();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut straddle = 0;
+        for i in 0..3000 {
+            let side = [0.003, 0.03, 0.3, 1.5][i % 4];
+            let cell = Cell {
+                center: DVec3::new(u(-1.2, 1.2), u(-1.2, 1.2), u(-1.2, 1.2)),
+                half: DVec3::new(u(0.1, 1.0) * side, u(0.1, 1.0) * side, u(0.1, 1.0) * side),
+            };
+            let c = &mut counters;
+            let want = enclose_one::<TaylorMethod>(&scene, 0, None, &cell, &all, &mut a, c);
+            let got = enclose_one::<TaylorMethod>(&scene, 0, Some(&iso), &cell, &all, &mut b, c);
+            assert_eq!(a, b, "{cell:?}");
+            let tol = 1e-12 * (1.0 + want.lo.abs().max(want.hi.abs()));
+            assert!(
+                (got.lo - want.lo).abs() <= tol && (got.hi - want.hi).abs() <= tol,
+                "{got:?} against {want:?} over {cell:?}"
+            );
+            straddle += want.straddles_zero() as usize;
+        }
+        assert!(straddle > 300, "{straddle} boxes hold the surface");
     }
 }
