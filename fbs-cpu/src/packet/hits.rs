@@ -71,39 +71,13 @@ impl ShadeQueue {
             self.albedo[j][k] = albedo[j];
         }
         if self.per_ray {
-            for j in 0..3 {
-                self.dir[j][k] = dir[j];
+            for (col, d) in self.dir.iter_mut().zip(dir) {
+                col[k] = d;
             }
         }
         self.n += 1;
         if self.n == self.cap {
             self.flush(shader, out);
-        }
-    }
-
-    /// Shade a full packet of hits at once, without queueing them (a packet whose every lane
-    /// hits fills the shader's width by itself): frame pixels `fi`, unit normals `normal` and
-    /// albedos `albedo` as columns, under the fixed view only (the queue takes the others).
-    /// Each lane's colour is the scalar shader's, as through the queue.
-    pub fn shade_full(
-        &self,
-        fi: &[usize; MAX_LANES],
-        normal: &[L; 3],
-        albedo: &[L; 3],
-        shader: &Shader,
-        out: &FrameWriter,
-    ) {
-        debug_assert!(shader.fixed() && !self.per_ray);
-        let mut rgba = [[0u8; 4]; MAX_LANES];
-        // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
-        unsafe {
-            match self.simd.kind() {
-                Kind::Avx512 => shade_avx512(shader, normal, albedo, None, &mut rgba),
-                Kind::Avx2 => shade_avx2(shader, normal, albedo, None, &mut rgba),
-            }
-        }
-        for (&fi, &c) in fi.iter().zip(&rgba).take(self.cap) {
-            out.color(fi, c);
         }
     }
 
@@ -201,22 +175,27 @@ impl<W: Wide> Blend<W> {
         }
     }
 
-    /// `Paint::albedo` into `out`: the blend, or `fallback` where no term is positive.
+    /// `Paint::albedo` into `out` (and returned): the blend, or `fallback` where no term is
+    /// positive.
     #[inline(always)]
-    fn albedo(&self, fallback: [f64; 3], out: &mut [L; 3]) {
+    fn albedo(&self, fallback: [f64; 3], out: &mut [L; 3]) -> [W; 3] {
         let ok = self.weight.gt(W::splat(0.0)) & self.weight.lt(W::splat(f64::INFINITY));
         let k = W::splat(1.0) / self.weight;
+        let mut a = [k; 3];
         for j in 0..3 {
-            out[j] = W::select(ok, self.rgb[j] * k, W::splat(fallback[j])).to_lanes();
+            a[j] = W::select(ok, self.rgb[j] * k, W::splat(fallback[j]));
+            out[j] = a[j].to_lanes();
         }
+        a
     }
 }
 
-/// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]; the colours come from a
-/// [`ShadeQueue`]): the normal of the base quadric plus the surface's perturbations that are positive at
-/// the hit, or the entry face's normal at the entry; with per-term colours
-/// ([`Shared::paint`]) the albedo of [`fbs_core::paint`] from the same values of the terms (the
-/// scalar blend's operations, in its order).
+/// Hit records of the lanes at depths `t` ([`crate::hit::hit_at`]): the normal of the base
+/// quadric plus the surface's perturbations that are positive at the hit, or the entry face's
+/// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
+/// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
+/// its order). Where at least half the lanes hit under the fixed (orthographic) view the
+/// colours are formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
@@ -266,9 +245,11 @@ pub(super) fn finish<W: Wide>(
             blend.add(pos, value, colors.color(pt).to_array());
         }
     }
-    if shared.paint.is_some() {
-        blend.albedo(shared.albedo, &mut out.albedo);
-    }
+    let albedo = if shared.paint.is_some() {
+        blend.albedo(shared.albedo, &mut out.albedo)
+    } else {
+        shared.albedo.map(W::splat)
+    };
     let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
     let entry = t.le(r.tmin);
@@ -282,6 +263,14 @@ pub(super) fn finish<W: Wide>(
     }
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
+    // At least half the lanes hit under the fixed view: the colours here, from the packet's
+    // own registers (the queue's operations on these lanes, so the same colours); a packet of
+    // fewer hits costs less through the queue, which shades full packets only.
+    out.shaded =
+        shared.rays.is_none() && shared.shader.fixed() && 2 * out.hit.count_ones() as usize >= W::N;
+    if out.shaded {
+        shade(shared.shader, &albedo, &nl, &mut out.rgba);
+    }
     nl
 }
 
@@ -350,7 +339,8 @@ pub(super) fn shade_per_ray<W: Wide>(
     write_rgba(shader, albedo, diffuse, spec, out);
 }
 
-/// The colours `albedo · diffuse + spec`, clamped and through the sRGB table.
+/// The colours `albedo · diffuse + spec` through the sRGB table (which clamps them as
+/// `to_rgba8` does).
 #[inline(always)]
 fn write_rgba<W: Wide>(
     shader: &Shader,
@@ -359,17 +349,101 @@ fn write_rgba<W: Wide>(
     spec: W,
     out: &mut [[u8; 4]; MAX_LANES],
 ) {
-    let zero = W::splat(0.0);
-    let (steps, start) = shader.srgb_tables();
-    let mut c = [[0u8; MAX_LANES]; 3];
-    for (j, cj) in c.iter_mut().enumerate() {
-        let x = albedo[j] * diffuse + spec;
-        // `clamp(0, 1)`: below 0 is 0, above 1 is 1 (NaN passes, as in `f64::clamp`).
-        let x = W::select(x.lt(zero), zero, x);
-        let x = W::select(x.gt(W::splat(1.0)), W::splat(1.0), x);
-        *cj = x.srgb8(steps, start);
+    let c = [
+        albedo[0] * diffuse + spec,
+        albedo[1] * diffuse + spec,
+        albedo[2] * diffuse + spec,
+    ];
+    *out = W::rgba8(c, shader.srgb_table());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::shade::{srgb_to_linear, to_srgb8};
+
+    /// Values around everything the sRGB table tells apart: both sides of every step and of
+    /// every bucket's low end, the clamps, NaN and the infinities, and random values.
+    fn values() -> Vec<f64> {
+        let mut v = vec![
+            f64::NAN,
+            -f64::NAN,
+            -0.0,
+            0.0,
+            5e-324,
+            f64::MIN_POSITIVE,
+            1e-300,
+            1.0,
+            1.0f64.next_down(),
+            1.0f64.next_up(),
+            2.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+        ];
+        for k in 0..255 {
+            let s = srgb_to_linear((k as f64 + 0.5) / 255.0);
+            v.extend([s, s.next_down(), s.next_up()]);
+        }
+        for b in 0..=crate::shade::SRGB_ENTRIES as u64 {
+            let lo = f64::from_bits(
+                crate::shade::SRGB_LOW_BITS + (b << crate::shade::SRGB_BUCKET_SHIFT),
+            );
+            v.extend([lo, lo.next_down(), lo.next_up()]);
+        }
+        let mut g = SplitMix64(5);
+        v.extend((0..100_000).map(|_| g.range(-0.1, 1.1)));
+        v
     }
-    for (k, o) in out.iter_mut().enumerate().take(W::N) {
-        *o = [c[0][k], c[1][k], c[2][k], 255];
+
+    /// The lanes' colours of `values` (as red, green and blue in turn) against `to_srgb8`.
+    #[inline(always)]
+    fn check<W: Wide>(table: &crate::shade::SrgbTable, values: &[f64]) {
+        let n = values.len();
+        for i in (0..n).step_by(W::N) {
+            let mut c = [[0.0; MAX_LANES]; 3];
+            for k in 0..W::N {
+                for (j, cj) in c.iter_mut().enumerate() {
+                    cj[k] = values[(i + k + 7 * j) % n];
+                }
+            }
+            let got = W::rgba8(c.each_ref().map(W::from_lanes), table);
+            for k in 0..W::N {
+                let want = c.map(|cj| to_srgb8(cj[k]));
+                assert_eq!(
+                    got[k],
+                    [want[0], want[1], want[2], 255],
+                    "{:?}",
+                    c.map(|cj| cj[k])
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn check_avx2(table: &crate::shade::SrgbTable, values: &[f64]) {
+        check::<V4>(table, values)
+    }
+
+    #[target_feature(enable = "avx512f,avx2")]
+    fn check_avx512(table: &crate::shade::SrgbTable, values: &[f64]) {
+        check::<V8>(table, values)
+    }
+
+    #[test]
+    fn packet_srgb_is_to_srgb8() {
+        use std::arch::is_x86_feature_detected as has;
+        let shader = Shader::new(&[], Some(fbs_core::glam::DVec3::Z));
+        let v = values();
+        if has!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            unsafe { check_avx2(shader.srgb_table(), &v) };
+        }
+        if has!("avx512f") && has!("avx2") {
+            // SAFETY: the CPU has AVX-512F and AVX2.
+            unsafe { check_avx512(shader.srgb_table(), &v) };
+        }
     }
 }
