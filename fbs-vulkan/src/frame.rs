@@ -21,8 +21,13 @@
 //! 2. the uniform block (`vkCmdUpdateBuffer`, so that each frame in flight has its own) and
 //!    copies from staging buffers (discrete GPUs), then a transfer → compute barrier;
 //! 3. timestamp, the cull pass (⌈W/64⌉ × ⌈H/64⌉ workgroups, one per coarse tile, writing the
-//!    tile buffer), timestamp, a compute → compute barrier (its writes before the pixel pass's
-//!    reads), timestamp, the pixel pass (⌈W/8⌉ × ⌈H/8⌉ workgroups), timestamp;
+//!    tile buffer; where the frame splits its tiles, a compute → compute barrier and the split
+//!    pass, one workgroup writing the tile queue), timestamp, a compute → compute and indirect
+//!    barrier (its writes before the pixel pass's reads and the indirect arguments' read,
+//!    `INDIRECT_COMMAND_READ` at `DRAW_INDIRECT`), timestamp, the pixel pass (⌈W/8⌉ × ⌈H/8⌉
+//!    workgroups, or, where the frame splits its tiles, two `vkCmdDispatchIndirect`s from the
+//!    tile queue: the general pass and the closed-form pass, a row of workgroups a coarse tile
+//!    of each list), timestamp;
 //! 4. copies of what the host reads into the slot's read-back buffers, then a transfer → host
 //!    barrier: the image (4 bytes a pixel), the workgroups' counter records, and depth and
 //!    normals only when they are wanted ([`Host::geometry`]).
@@ -36,7 +41,7 @@ use std::time::{Duration, Instant};
 
 use ash::vk;
 use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, FramePlan, Host, ScenePlan};
-use fbs_core::gpu::GpuOutput;
+use fbs_core::gpu::{self, GpuOutput};
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
 use crate::conv::limits;
@@ -345,6 +350,13 @@ fn ensure(
             b.what,
         )?,
         Flow::Device => Buffer::device_only(gpu, size, usage, b.what)?,
+        // The pixel passes' indirect dispatch arguments.
+        Flow::Indirect => Buffer::device_only(
+            gpu,
+            size,
+            usage | vk::BufferUsageFlags::INDIRECT_BUFFER,
+            b.what,
+        )?,
     });
     Ok(true)
 }
@@ -652,6 +664,11 @@ impl plan::Pipelined for Frames<'_> {
             })
             .collect::<Result<_, VulkanError>>()?;
         let params_buf = get(&st.buffers[binding::PARAMS as usize])?.main.buffer;
+        let queue = plan
+            .key
+            .split
+            .then(|| get(&st.buffers[binding::QUEUE as usize]).map(|b| b.main.buffer))
+            .transpose()?;
         let [mut cull, pixels] = plan.dispatches().map(|d| d.1);
         if !plan.key.culls() {
             // No lists to cull: the cull pass is not dispatched (its timestamps still taken).
@@ -668,6 +685,7 @@ impl plan::Pipelined for Frames<'_> {
                 slot,
                 &copies,
                 (params_buf, &params),
+                queue,
                 &copies_out,
                 cull,
                 pixels,
@@ -798,10 +816,11 @@ impl FrameState {
         &self,
         gpu: &Gpu,
         pipe: &Pipeline,
-        [cull_pass, pixel_pass]: [vk::Pipeline; 2],
+        [cull_pass, pixel_pass, closed_pass, split_pass]: [vk::Pipeline; 4],
         slot: usize,
         copies: &[(vk::Buffer, vk::Buffer, u64)],
         (params_buf, params): (vk::Buffer, &[u8]),
+        queue: Option<vk::Buffer>,
         reads: &[(vk::Buffer, vk::Buffer, u64)],
         [cx, cy]: [u32; 2],
         [gx, gy]: [u32; 2],
@@ -844,8 +863,9 @@ impl FrameState {
             }
             // Against the frames submitted before: their shaders and copies are done with
             // the buffers before this frame writes them.
+            // (The indirect stage too: the tile queue's arguments were read there.)
             barrier(
-                S::COMPUTE_SHADER | S::TRANSFER,
+                S::COMPUTE_SHADER | S::TRANSFER | S::DRAW_INDIRECT,
                 S::COMPUTE_SHADER | S::TRANSFER,
                 A::SHADER_WRITE | A::TRANSFER_WRITE,
                 A::SHADER_READ
@@ -881,21 +901,41 @@ impl FrameState {
                 d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cull_pass);
                 d.cmd_dispatch(cmd, cx, cy, 1);
             }
+            if queue.is_some() {
+                // The split pass, in the cull pass's time: the coarse tiles' counts first.
+                barrier(
+                    S::COMPUTE_SHADER,
+                    S::COMPUTE_SHADER,
+                    A::SHADER_WRITE,
+                    A::SHADER_READ | A::SHADER_WRITE,
+                );
+                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, split_pass);
+                d.cmd_dispatch(cmd, 1, 1, 1);
+            }
             if ts {
                 d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 1);
             }
-            // The cull pass's tile lists before the pixel pass reads them.
+            // The cull pass's tile lists before the pixel pass reads them (and, where the
+            // frame splits its tiles, the tile queue's counts before they are read as the
+            // indirect dispatches' arguments).
             barrier(
                 S::COMPUTE_SHADER,
-                S::COMPUTE_SHADER,
+                S::COMPUTE_SHADER | S::DRAW_INDIRECT,
                 A::SHADER_WRITE,
-                A::SHADER_READ,
+                A::SHADER_READ | A::INDIRECT_COMMAND_READ,
             );
             if ts {
                 d.cmd_write_timestamp(cmd, S::TOP_OF_PIPE, queries, 2);
             }
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pixel_pass);
-            d.cmd_dispatch(cmd, gx, gy, 1);
+            if let Some(buf) = queue {
+                // One row of workgroups a coarse tile of each list.
+                d.cmd_dispatch_indirect(cmd, buf, u64::from(gpu::QUEUE_GENERAL) * 4);
+                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, closed_pass);
+                d.cmd_dispatch_indirect(cmd, buf, u64::from(gpu::QUEUE_CLOSED) * 4);
+            } else {
+                d.cmd_dispatch(cmd, gx, gy, 1);
+            }
             if ts {
                 d.cmd_write_timestamp(cmd, S::BOTTOM_OF_PIPE, queries, 3);
             }

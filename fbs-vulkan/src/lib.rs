@@ -10,7 +10,11 @@
 //! state (`frame.rs`: buffers that only grow (the coarse tile lists sized from recent frames), staging where the host cannot map device memory, a
 //! GPU-only buffer for the coarse tile lists, one command buffer recording the cull pass's
 //! dispatch (none for a scene without perturbations), a compute → compute barrier and the
-//! pixel pass's dispatch (the closed-form pixel pass for a scene without perturbations), a
+//! pixel pass's dispatch (the closed-form pixel pass for a scene without perturbations; where
+//! the scene has perturbations and at most [`fbs_core::gpu::CLOSED_OBJECTS`] objects, the
+//! split pass after the cull pass and two `vkCmdDispatchIndirect`s, the closed-form pass over
+//! the coarse tiles that no perturbation reaches and the general pass over the others, from
+//! the arguments the split pass wrote, behind an indirect-command-read barrier), a
 //! fence waited with a
 //! timeout, timestamp queries, read back). `memory.rs` chooses memory types (pure functions, unit-tested over the tables of
 //! real devices); `conv.rs` maps Vulkan results onto errors and the device's limits onto the

@@ -231,7 +231,7 @@ pub(crate) struct Pipeline {
     pub(crate) cache: vk::PipelineCache,
     /// Per kernel key, a pipeline per entry point of [`KernelKey::entry_points`]: the cull
     /// pass, then the pixel pass.
-    variants: Mutex<HashMap<KernelKey, [vk::Pipeline; 2]>>,
+    variants: Mutex<HashMap<KernelKey, [vk::Pipeline; 4]>>,
     pub(crate) pool: vk::DescriptorPool,
     pub(crate) set: vk::DescriptorSet,
 }
@@ -259,7 +259,7 @@ impl Pipeline {
         &self,
         gpu: &Gpu,
         key: KernelKey,
-    ) -> Result<[vk::Pipeline; 2], VulkanError> {
+    ) -> Result<[vk::Pipeline; 4], VulkanError> {
         let mut variants = self
             .variants
             .lock()
@@ -272,7 +272,13 @@ impl Pipeline {
         let d = &gpu.device;
         let [cull, pixel] = key.entry_points();
         // The cull pass only where it is dispatched; else the pixel pass in both places.
-        let eps = [if key.culls() { cull } else { pixel }, pixel];
+        let mut eps = vec![if key.culls() { cull } else { pixel }, pixel];
+        // The closed-form pixel pass and the split pass of a frame that splits its tiles
+        // (else none: null).
+        if key.split {
+            eps.push(gpu::CLOSED_ENTRY_POINT);
+            eps.push(gpu::SPLIT_ENTRY_POINT);
+        }
         // SAFETY: valid device and create infos; the module is destroyed once the pipelines
         // are made, the pipelines recorded in `variants` (destroyed by `destroy`).
         unsafe {
@@ -282,17 +288,23 @@ impl Pipeline {
                     None,
                 )
                 .map_err(vk_error("vkCreateShaderModule"))?;
-            let names = eps.map(|n| std::ffi::CString::new(n).unwrap_or_default());
-            let infos = names.each_ref().map(|name| {
-                vk::ComputePipelineCreateInfo::default()
-                    .stage(
-                        vk::PipelineShaderStageCreateInfo::default()
-                            .stage(vk::ShaderStageFlags::COMPUTE)
-                            .module(module)
-                            .name(name),
-                    )
-                    .layout(self.layout)
-            });
+            let names: Vec<_> = eps
+                .iter()
+                .map(|n| std::ffi::CString::new(*n).unwrap_or_default())
+                .collect();
+            let infos: Vec<_> = names
+                .iter()
+                .map(|name| {
+                    vk::ComputePipelineCreateInfo::default()
+                        .stage(
+                            vk::PipelineShaderStageCreateInfo::default()
+                                .stage(vk::ShaderStageFlags::COMPUTE)
+                                .module(module)
+                                .name(name),
+                        )
+                        .layout(self.layout)
+                })
+                .collect();
             let made = d.create_compute_pipelines(self.cache, &infos, None);
             d.destroy_shader_module(module, None);
             let made = match made {
@@ -307,6 +319,8 @@ impl Pipeline {
             let pair = [
                 made.first().copied().unwrap_or_default(),
                 made.get(1).copied().unwrap_or_default(),
+                made.get(2).copied().unwrap_or_default(),
+                made.get(3).copied().unwrap_or_default(),
             ];
             variants.insert(key, pair);
             Ok(pair)
@@ -428,6 +442,8 @@ impl Pipeline {
                 if pair[0] != pair[1] {
                     device.destroy_pipeline(pair[0], None);
                 }
+                device.destroy_pipeline(pair[2], None);
+                device.destroy_pipeline(pair[3], None);
             }
             device.destroy_pipeline_cache(self.cache, None);
             device.destroy_pipeline_layout(self.layout, None);
@@ -456,7 +472,8 @@ mod tests {
             [
                 [gpu::WORKGROUP_SIZE, 1, 1],
                 [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1],
-                [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1]
+                [gpu::WORKGROUP_X, gpu::WORKGROUP_Y, 1],
+                [gpu::WORKGROUP_SIZE, 1, 1]
             ]
         );
         // Every entry point is in the one module (OpEntryPoint, opcode 15).

@@ -11,7 +11,12 @@
 //!
 //! Two compute passes: the cull pass (one workgroup per coarse tile, writing the tile buffer)
 //! and then the pixel pass (reading it), each with timestamp queries at its start and end
-//! where the adapter has them; wgpu orders the tile buffer's writes before the reads. The
+//! where the adapter has them; wgpu orders the tile buffer's writes before the reads. Where
+//! the frame splits its tiles ([`fbs_core::gpu::KernelKey::split`]), the cull pass also
+//! dispatches the split pass (one workgroup, writing the tile queue), the queue's header (the
+//! indirect arguments) is copied into an indirect buffer that no bind group holds (a buffer
+//! bound for writing cannot be a dispatch's indirect buffer in the same pass), and the pixel
+//! pass is two indirect dispatches, general then closed form. The
 //! frame then copies what the host needs into the readback buffer of its ring slot (up to
 //! [`plan::RING`] frames in flight in [`plan::render_frames`], each mapped once it is done,
 //! while the next frames run): the image (4 bytes a
@@ -27,7 +32,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fbs_core::gpu::plan::{self, binding, Access, Binding, Flow, FramePlan, Host, BINDINGS};
-use fbs_core::gpu::GpuOutput;
+use fbs_core::gpu::{self, GpuOutput};
 use fbs_core::{FlatScene, Frame, RenderError, View};
 
 use crate::conv::limits;
@@ -77,6 +82,9 @@ fn usage(b: &Binding) -> wgpu::BufferUsages {
         Flow::Scene | Flow::Frame => U::COPY_DST,
         Flow::Readback => U::COPY_SRC,
         Flow::Device => U::empty(),
+        // (Its header is copied to the indirect buffer, which the bind group does not hold:
+        // a buffer bound for writing cannot also be a dispatch's indirect buffer.)
+        Flow::Indirect => U::COPY_SRC,
     }
 }
 
@@ -116,6 +124,9 @@ pub(crate) struct FrameState {
     buffers: [Option<Buf>; binding::COUNT],
     slots: [Slot; plan::RING],
     bind_group: Option<wgpu::BindGroup>,
+    /// The indirect dispatch arguments of a frame that splits its tiles, copied from the tile
+    /// queue's header after the cull pass.
+    indirect: Option<wgpu::Buffer>,
     timestamps: Option<Timestamps>,
     /// The options, flags and uploaded scene, as every GPU backend keeps them.
     pub(crate) host: Host,
@@ -494,6 +505,15 @@ impl FrameState {
         };
         gpu.queue
             .write_buffer(&bufs[binding::PARAMS as usize].buf, 0, &plan.params_bytes());
+        let header = u64::from(gpu::QUEUE_HEADER) * 4;
+        if plan.key.split && self.indirect.is_none() {
+            self.indirect = Some(d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("fbs indirect dispatch"),
+                size: header,
+                usage: wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+        }
         if rebind || self.bind_group.is_none() {
             let entries: Vec<wgpu::BindGroupEntry<'_>> = BINDINGS
                 .iter()
@@ -516,9 +536,14 @@ impl FrameState {
             label: Some("fbs frame"),
         });
         let passes = pipe.passes(gpu, plan.key)?;
+        let indirect = self.indirect.as_ref().filter(|_| plan.key.split);
         for (k, ((entry, groups, _), pipeline)) in
             plan.dispatches().into_iter().zip(&passes).enumerate()
         {
+            if let (1, Some(ind)) = (k, indirect) {
+                // The cull pass's counts of the two lists become the pixel passes' dispatches.
+                enc.copy_buffer_to_buffer(&bufs[binding::QUEUE as usize].buf, 0, ind, 0, header);
+            }
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(entry),
                 timestamp_writes: ts.map(|t| wgpu::ComputePassTimestampWrites {
@@ -529,10 +554,24 @@ impl FrameState {
             });
             // A frame without perturbations has no lists to cull: its cull pass is empty
             // (its timestamps still taken, so that the pass times keep their places).
-            if k > 0 || plan.key.culls() {
+            // A frame that splits its tiles runs its pixel pass as two indirect dispatches
+            // (one row of workgroups a coarse tile of each list), in one timed pass.
+            if let (1, Some(ind)) = (k, indirect) {
+                pass.set_bind_group(0, bind_group, &[]);
+                pass.set_pipeline(pipeline);
+                let general = u64::from(gpu::QUEUE_GENERAL) * 4;
+                pass.dispatch_workgroups_indirect(ind, general);
+                pass.set_pipeline(&passes[2]);
+                pass.dispatch_workgroups_indirect(ind, u64::from(gpu::QUEUE_CLOSED) * 4);
+            } else if k > 0 || plan.key.culls() {
                 pass.set_bind_group(0, bind_group, &[]);
                 pass.set_pipeline(pipeline);
                 pass.dispatch_workgroups(groups[0], groups[1], 1);
+            }
+            if k == 0 && indirect.is_some() {
+                // The split pass, in the cull pass's time.
+                pass.set_pipeline(&passes[3]);
+                pass.dispatch_workgroups(1, 1, 1);
             }
         }
         if let Some(t) = target {

@@ -11,7 +11,12 @@
 //! workgroup per 64 × 64 coarse tile, writing each tile's perturbation list to a GPU-only
 //! buffer; an empty pass for a scene without perturbations) then the pixel pass's (one
 //! workgroup per 8 × 8 tile, reading its coarse tile's list, or solving every ray in closed
-//! form where the scene has no perturbations), with wgpu's barrier between the two;
+//! form where the scene has no perturbations; where the scene has perturbations and at most
+//! [`fbs_core::gpu::CLOSED_OBJECTS`] objects, the cull pass also runs the split pass, and the
+//! pixel pass is two indirect dispatches, `dispatch_workgroups_indirect`, the closed-form
+//! pass over the coarse tiles that no perturbation reaches and the general pass over the
+//! others, from arguments the split pass wrote and a copy moved to an indirect buffer between
+//! the passes), with wgpu's barrier between the two;
 //! timestamp queries per pass; read back of the
 //! image, the workgroups' counters and, where wanted, depth and normals, or the image copied
 //! into a caller's texture and only the counters read back:

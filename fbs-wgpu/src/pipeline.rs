@@ -20,7 +20,7 @@ pub(crate) struct Pipeline {
     /// Per kernel key, one pipeline per entry point of [`KernelKey::entry_points`]: the cull
     /// pass (one workgroup per coarse tile), then the pixel pass (one workgroup per tile of
     /// pixels).
-    variants: Mutex<HashMap<KernelKey, [wgpu::ComputePipeline; 2]>>,
+    variants: Mutex<HashMap<KernelKey, [wgpu::ComputePipeline; 4]>>,
 }
 
 /// The layout entry of a binding ([`fbs_core::gpu::plan::BINDINGS`]).
@@ -68,7 +68,7 @@ impl Pipeline {
         &self,
         gpu: &Gpu,
         key: KernelKey,
-    ) -> Result<[wgpu::ComputePipeline; 2], WgpuError> {
+    ) -> Result<[wgpu::ComputePipeline; 4], WgpuError> {
         let mut variants = self
             .variants
             .lock()
@@ -81,7 +81,7 @@ impl Pipeline {
         Ok(made)
     }
 
-    fn make(&self, gpu: &Gpu, key: KernelKey) -> Result<[wgpu::ComputePipeline; 2], WgpuError> {
+    fn make(&self, gpu: &Gpu, key: KernelKey) -> Result<[wgpu::ComputePipeline; 4], WgpuError> {
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let src = gpu::kernel_source(key);
@@ -101,7 +101,20 @@ impl Pipeline {
         };
         let [cull, pixel] = key.entry_points();
         // The cull pass only where it is dispatched; else the pixel pass in both places.
-        let passes = [make(if key.culls() { cull } else { pixel }), make(pixel)];
+        // Then the closed-form pixel pass and the split pass of a frame that splits its tiles
+        // (else the pixel pass again, not dispatched).
+        let general = make(pixel);
+        let [closed, split] = if key.split {
+            [make(gpu::CLOSED_ENTRY_POINT), make(gpu::SPLIT_ENTRY_POINT)]
+        } else {
+            [general.clone(), general.clone()]
+        };
+        let passes = [
+            make(if key.culls() { cull } else { pixel }),
+            general,
+            closed,
+            split,
+        ];
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(WgpuError::Pipeline(e.to_string()));
         }

@@ -48,13 +48,14 @@ fn kernel_parses_and_validates() {
 
 /// Every specialisation of the kernel ([`KernelKey::all`]) validates with every entry point,
 /// each entry point binds what it needs, and the cull pass never touches the pixels (it runs
-/// before them); the closed-form pixel pass reads neither the perturbations nor the coarse
-/// tiles (the cull pass is not dispatched before it) and uses none of the tile's workgroup
-/// memory.
+/// before them); the split pass reads the coarse tiles and writes only the tile queue; the
+/// closed-form pixel pass reads neither the perturbations nor the per-term colours and uses
+/// none of the tile's workgroup memory (it reads a coarse tile's header only where the frame
+/// splits its tiles, behind the constants that the shader compiler removes elsewhere).
 #[test]
 fn each_kernel_and_entry_point_validates_and_binds_what_it_needs() {
     let keys = KernelKey::all();
-    assert_eq!(keys.len(), 32);
+    assert_eq!(keys.len(), 48);
     for key in keys {
         let src = gpu::kernel_source(key);
         let (module, info) = validate(&format!("kernel {key:?}"), &src);
@@ -85,22 +86,24 @@ fn each_kernel_and_entry_point_validates_and_binds_what_it_needs() {
                     "the cull pass writes only tiles"
                 );
                 assert!(ep_info[global("tiles")].contains(naga::valid::GlobalUse::WRITE));
+            } else if ep.name == gpu::SPLIT_ENTRY_POINT {
+                assert!(uses("tiles") && uses("tile_queue"), "{key:?}");
+                for g in ["pixels", "image", "groups", "perts", "objects"] {
+                    assert!(!uses(g), "{key:?}: the split pass touches {g}");
+                }
+                assert!(ep_info[global("tile_queue")].contains(naga::valid::GlobalUse::WRITE));
+                assert!(!ep_info[global("tiles")].contains(naga::valid::GlobalUse::WRITE));
             } else {
                 assert!(
                     uses("objects") && uses("program") && uses("image"),
                     "{key:?}"
                 );
                 let closed = ep.name == gpu::CLOSED_ENTRY_POINT;
-                for g in [
-                    "perts",
-                    "tiles",
-                    "term_colors",
-                    "tile_list",
-                    "wg_q",
-                    "wg_box",
-                ] {
+                for g in ["perts", "term_colors", "tile_list", "wg_q", "wg_box"] {
                     assert_eq!(uses(g), !closed, "{key:?} {}: {g}", ep.name);
                 }
+                assert!(uses("tiles") && uses("tile_queue"), "{key:?} {}", ep.name);
+                assert!(!ep_info[global("tile_queue")].contains(naga::valid::GlobalUse::WRITE));
             }
         }
     }

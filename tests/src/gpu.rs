@@ -705,3 +705,43 @@ pub fn check_kernel_keys<B: RayCaster>(g: &mut Gpu<B>) {
     let many_again = g.render(&many, &v, "many spheres again");
     assert_same_image(&many_frame, &many_again, "many spheres again");
 }
+
+/// A frame that splits its coarse tiles between the pixel passes
+/// ([`fbs_core::gpu::KernelKey::split`]): two spheres, one with a small bump in the image's
+/// top left corner, on an image of 3 x 3 coarse tiles (the last row cut, so its tiles below
+/// the image have no pixels): the coarse tiles the bump's Q cannot reach take the closed-form
+/// pass, the others the general one. Right against the exact reference, with depths and
+/// normals, and the same again (the lists' order may differ from frame to frame).
+pub fn check_split_tiles<B: RayCaster>(g: &mut Gpu<B>) {
+    let mut form = FreeForm::new(Quadric::sphere(DVec3::new(-0.35, 0.1, 0.0), 0.6));
+    let (x, y, r) = (-0.75, 0.55, 0.6f64);
+    let (cx, cy) = (x + 0.35, y - 0.1);
+    let z = (r * r - cx * cx - cy * cy).max(0.0).sqrt();
+    let radius = 0.12f64;
+    form.perturbations.push(Perturbation {
+        quadric: Quadric::sphere(DVec3::new(x, y, z), radius),
+        form_factor: 0.05 * 2.0 * r / radius.powi(6),
+    });
+    let objects = vec![
+        Object::new(form),
+        Object::new(FreeForm::new(Quadric::sphere(
+            DVec3::new(0.5, -0.3, 0.0),
+            0.45,
+        ))),
+    ];
+    let s = FlatScene::lower(&Scene::new("split", objects)).unwrap();
+    let v = View::new(192, 160);
+    let f = g.render(&s, &v, "split tiles");
+    assert_near_reference(&s, &v, &f, "split tiles");
+    assert!(f.stats.hit_pixels > 0, "split tiles: hits");
+    let again = g.render(&s, &v, "split tiles again");
+    assert_same_image(&f, &again, "split tiles again");
+    let counts = |f: &Frame| {
+        (
+            f.stats.cell_tests,
+            f.stats.terms_evaluated,
+            f.stats.hit_pixels,
+        )
+    };
+    assert_eq!(counts(&f), counts(&again), "split tiles again: counters");
+}

@@ -457,6 +457,10 @@ macro_rules! __backend_tests {
         fn gpu_kernel_keys() {
             $crate::gpu::check_kernel_keys(&mut $crate::gpu_probe!(($factory)()));
         }
+        #[test]
+        fn gpu_split_tiles() {
+            $crate::gpu::check_split_tiles(&mut $crate::gpu_probe!(($factory)()));
+        }
         $crate::__term_color_tests! {
             ($label, $precision, $factory) colored_bumps pept_cpk three_chains
         }

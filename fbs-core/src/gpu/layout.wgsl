@@ -61,3 +61,10 @@ struct Pixel {
 // Per-term colours (fbs_core::paint), when params.outputs.z is 1: one linear RGB colour per
 // perturbation (w unused); else one unused entry.
 @group(0) @binding(BINDING_TERM_COLORS) var<storage, read> term_colors: array<vec4<f32>>;
+// Written by the split pass (compact) where the frame splits its tiles (K_SPLIT), read by
+// both pixel passes: QUEUE_HEADER words of header (the general pass's indirect dispatch
+// arguments at QUEUE_GENERAL, the closed-form pass's at QUEUE_CLOSED: COARSE_X / WG_X *
+// COARSE_Y / WG_Y workgroups across, one row a coarse tile of its list, 1), then one word a
+// coarse tile: the general list from the front, the closed-form list from the back
+// (row-major coarse tile indices, unordered).
+@group(0) @binding(BINDING_TILE_QUEUE) var<storage, read_write> tile_queue: array<u32>;

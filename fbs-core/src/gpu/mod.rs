@@ -62,6 +62,22 @@
 //! - *Pixel pass* ([`ENTRY_POINT`]): one invocation per pixel, workgroups of [`WORKGROUP_X`] ×
 //!   [`WORKGROUP_Y`] pixels (a tile), each inside exactly one coarse tile.
 //!
+//! Where the scene has perturbations and at most [`CLOSED_OBJECTS`] objects
+//! ([`KernelKey::split`]), the cull pass is followed, in the same timed pass, by the *split
+//! pass* ([`SPLIT_ENTRY_POINT`], one workgroup): it sorts the coarse tiles into two lists in
+//! the tile queue (binding 9, [`QUEUE_HEADER`] words then one a coarse tile), those whose
+//! list is empty (count 0, so no overflow: no perturbation's `Q` can be positive over any of
+//! their rays' segments, and `F` is the objects' base quadrics there) and the others, and
+//! writes an indirect dispatch's arguments for each ([`QUEUE_GENERAL`], [`QUEUE_CLOSED`]:
+//! [`QUEUE_ROW`] workgroups across, one row a coarse tile of the list). The pixel pass is then
+//! two indirect dispatches: [`ENTRY_POINT`] over the second list and [`CLOSED_ENTRY_POINT`]
+//! over the first (on a driver that runs both sides of every branch, a workgroup only avoids
+//! the general path's cost if it never runs it). A workgroup takes its coarse tile from its
+//! list's row and its 8 × 8 tile within it from its index (row-major), its pixels from that
+//! tile, and writes its counter record at that tile's own place, so the counters mean what
+//! they mean in one dispatch (a ray of the closed-form pass counts as such a ray does; the
+//! coarse tile's cull is counted on its first tile by either pass).
+//!
 //! The pixel pass:
 //!
 //! 1. *Tile cull (the 3D cell of the paper).* Each invocation builds its camera ray exactly as
@@ -315,6 +331,19 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("raycast.wgsl", include_str!("raycast.wgsl")),
 ];
 
+/// Words of the tile queue's header (binding [`plan::binding::QUEUE`]): the two indirect
+/// dispatches' arguments, then the coarse tile lists.
+pub const QUEUE_HEADER: u32 = 8;
+/// Word of the tile queue where the general pixel pass's indirect dispatch arguments start
+/// (workgroups across, down, deep).
+pub const QUEUE_GENERAL: u32 = 0;
+/// Word of the tile queue where the closed-form pixel pass's indirect dispatch arguments
+/// start.
+pub const QUEUE_CLOSED: u32 = 4;
+/// Workgroups across of an indirect pixel dispatch: the tiles of one coarse tile (one row of
+/// workgroups a coarse tile of the pass's list).
+pub const QUEUE_ROW: u32 = (COARSE_X / WORKGROUP_X) * (COARSE_Y / WORKGROUP_Y);
+
 /// Name of the pixel pass's entry point (one invocation per pixel).
 pub const ENTRY_POINT: &str = "raycast";
 /// Name of the cull pass's entry point (one workgroup of [`WORKGROUP_SIZE`] invocations per
@@ -322,12 +351,20 @@ pub const ENTRY_POINT: &str = "raycast";
 pub const CULL_ENTRY_POINT: &str = "cull";
 /// Name of the pixel pass's entry point in closed form ([`KernelKey::closed`]).
 pub const CLOSED_ENTRY_POINT: &str = "raycast_closed";
+/// Name of the split pass's entry point (one workgroup, after the cull pass, in its timed
+/// pass) of a frame that splits its tiles ([`KernelKey::split`]).
+pub const SPLIT_ENTRY_POINT: &str = "compact";
 /// The two passes in dispatch order, by the names of their general entry points (the names
 /// of the pass times, [`FrameStats::gpu_pass_ms`](crate::FrameStats::gpu_pass_ms); a
 /// closed-form frame's pixel pass is [`CLOSED_ENTRY_POINT`]).
 pub const ENTRY_POINTS: [&str; 2] = [CULL_ENTRY_POINT, ENTRY_POINT];
-/// Every entry point of the module: the cull pass, then the two pixel passes.
-pub const ALL_ENTRY_POINTS: [&str; 3] = [CULL_ENTRY_POINT, ENTRY_POINT, CLOSED_ENTRY_POINT];
+/// Every entry point of the module: the cull pass, the two pixel passes, the split pass.
+pub const ALL_ENTRY_POINTS: [&str; 4] = [
+    CULL_ENTRY_POINT,
+    ENTRY_POINT,
+    CLOSED_ENTRY_POINT,
+    SPLIT_ENTRY_POINT,
+];
 
 /// A constant the kernel sees: its WGSL name and value.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -365,6 +402,11 @@ pub struct KernelKey {
     pub geometry: bool,
     /// `K_PAINTED`: per-term colours (only with perturbations).
     pub painted: bool,
+    /// `K_SPLIT`: perturbations and at most [`CLOSED_OBJECTS`] objects: the cull pass sorts
+    /// the coarse tiles into two lists (binding [`plan::binding::QUEUE`]), those whose list of
+    /// perturbations is empty for [`CLOSED_ENTRY_POINT`], the others for [`ENTRY_POINT`], and
+    /// both pixel passes are dispatched indirectly, one row of workgroups a coarse tile.
+    pub split: bool,
 }
 
 impl KernelKey {
@@ -378,13 +420,14 @@ impl KernelKey {
             perspective: p.size[2] == PROJ_PERSPECTIVE,
             geometry: p.geometry(),
             painted: perturbed && p.painted(),
+            split: perturbed && p.counts[0] <= CLOSED_OBJECTS,
         }
     }
 
     /// Every key [`KernelKey::of`] can give.
     pub fn all() -> Vec<KernelKey> {
         let mut out = Vec::new();
-        for bits in 0u32..64 {
+        for bits in 0u32..128 {
             let b = |i: u32| bits & (1 << i) != 0;
             let k = KernelKey {
                 perturbed: b(0),
@@ -393,9 +436,11 @@ impl KernelKey {
                 perspective: b(3),
                 geometry: b(4),
                 painted: b(5),
+                split: b(6),
             };
-            // Closed form only without perturbations, per-term colours only with them.
-            if !(k.closed && k.perturbed) && (k.perturbed || !k.painted) {
+            // Closed form only without perturbations, per-term colours and the split only
+            // with them.
+            if !(k.closed && k.perturbed) && (k.perturbed || !(k.painted || k.split)) {
                 out.push(k);
             }
         }
@@ -404,13 +449,14 @@ impl KernelKey {
 
     /// The key's constants of the generated header ([`KernelKey::closed`] picks the entry
     /// point instead).
-    pub fn constants(&self) -> [Const; 5] {
+    pub fn constants(&self) -> [Const; 6] {
         [
             Const::Bool("K_PERTS", self.perturbed),
             Const::Bool("K_SINGLE", self.single),
             Const::Bool("K_PERSPECTIVE", self.perspective),
             Const::Bool("K_GEOMETRY", self.geometry),
             Const::Bool("K_PAINTED", self.painted),
+            Const::Bool("K_SPLIT", self.split),
         ]
     }
 
@@ -442,6 +488,7 @@ impl KernelKey {
         perspective: false,
         geometry: true,
         painted: true,
+        split: false,
     };
 }
 
@@ -503,6 +550,10 @@ pub fn constants() -> Vec<Const> {
         Const::U32("BINDING_IMAGE", plan::binding::IMAGE),
         Const::U32("BINDING_GROUPS", plan::binding::GROUPS),
         Const::U32("BINDING_TERM_COLORS", plan::binding::COLORS),
+        Const::U32("BINDING_TILE_QUEUE", plan::binding::QUEUE),
+        Const::U32("QUEUE_HEADER", QUEUE_HEADER),
+        Const::U32("QUEUE_GENERAL", QUEUE_GENERAL),
+        Const::U32("QUEUE_CLOSED", QUEUE_CLOSED),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),

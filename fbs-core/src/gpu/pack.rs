@@ -197,6 +197,12 @@ impl GpuParams {
         (self.coarse[0], self.coarse[1])
     }
 
+    /// Bytes of the tile queue ([`QUEUE_HEADER`](super::QUEUE_HEADER) words, then one a
+    /// coarse tile).
+    pub fn queue_bytes(&self) -> u64 {
+        (super::QUEUE_HEADER as u64 + self.coarse[0] as u64 * self.coarse[1] as u64) * 4
+    }
+
     /// Bytes of the tile buffer the cull pass writes.
     pub fn tile_bytes(&self) -> u64 {
         self.coarse[0] as u64 * self.coarse[1] as u64 * self.coarse[3] as u64 * 4

@@ -36,8 +36,12 @@ pub mod binding {
     pub const GROUPS: u32 = 7;
     /// The per-term colours.
     pub const COLORS: u32 = 8;
+    /// The tile queue of a frame that splits its tiles between the pixel passes
+    /// ([`KernelKey::split`](super::super::KernelKey::split)): the two passes' indirect
+    /// dispatch arguments and coarse tile lists.
+    pub const QUEUE: u32 = 9;
     /// Bindings in all (numbered from 0, none skipped).
-    pub const COUNT: usize = 9;
+    pub const COUNT: usize = 10;
 }
 
 /// How the kernel accesses a buffer.
@@ -62,6 +66,9 @@ pub enum Flow {
     Readback,
     /// Written and read by the kernel alone (never mapped).
     Device,
+    /// Written and read by the kernel, and read as indirect dispatch arguments (the tile
+    /// queue).
+    Indirect,
 }
 
 /// One buffer of the kernel's bind group.
@@ -155,6 +162,13 @@ pub const BINDINGS: [Binding; binding::COUNT] = {
             "the per-term colours",
             Read,
             Scene,
+        ),
+        b(
+            binding::QUEUE,
+            "tile_queue",
+            "the tile queue",
+            ReadWrite,
+            Indirect,
         ),
     ]
 };
@@ -471,6 +485,7 @@ impl FramePlan {
             binding::TILES => p.tile_bytes(),
             binding::IMAGE => p.image_bytes(),
             binding::GROUPS => p.group_bytes(),
+            binding::QUEUE => p.queue_bytes(),
             _ => return None,
         })
     }
@@ -531,6 +546,12 @@ impl FramePlan {
         }
         for (_, groups, pixels) in self.dispatches() {
             limits.check_dispatch(groups, pixels)?;
+        }
+        if self.key.split {
+            // The indirect dispatches: a row of workgroups a coarse tile, every coarse tile
+            // in one of them at most.
+            let (cx, cy) = self.params.coarse_tiles();
+            limits.check_dispatch([super::QUEUE_ROW, cx * cy], [WORKGROUP_X, WORKGROUP_Y])?;
         }
         Ok(())
     }

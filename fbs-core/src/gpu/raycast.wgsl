@@ -194,6 +194,58 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
     }
 }
 
+var<workgroup> wg_closed: atomic<u32>;
+var<workgroup> wg_general: atomic<u32>;
+
+// The split of a frame's coarse tiles (K_SPLIT), after the cull pass: one workgroup. A coarse
+// tile whose list is empty (no perturbation's Q can be positive over any of its rays'
+// segments, so F is the objects' base quadrics there) goes to the closed-form pass's list,
+// every other one to the general pass's; then both passes' indirect dispatch arguments.
+@compute @workgroup_size(WG_SIZE, 1, 1)
+fn compact(@builtin(local_invocation_index) lid: u32) {
+    if (lid == 0u) {
+        atomicStore(&wg_closed, 0u);
+        atomicStore(&wg_general, 0u);
+    }
+    workgroupBarrier();
+    let n = params.coarse.x * params.coarse.y;
+    for (var c = lid; c < n; c += WG_SIZE) {
+        if (tiles[c * params.coarse.w + TILE_COUNT] == 0u) {
+            let s = atomicAdd(&wg_closed, 1u);
+            tile_queue[QUEUE_HEADER + n - 1u - s] = c;
+        } else {
+            let s = atomicAdd(&wg_general, 1u);
+            tile_queue[QUEUE_HEADER + s] = c;
+        }
+    }
+    workgroupBarrier();
+    if (lid == 0u) {
+        let row = (COARSE_X / WG_X) * (COARSE_Y / WG_Y);
+        tile_queue[QUEUE_GENERAL] = row;
+        tile_queue[QUEUE_GENERAL + 1u] = atomicLoad(&wg_general);
+        tile_queue[QUEUE_GENERAL + 2u] = 1u;
+        tile_queue[QUEUE_CLOSED] = row;
+        tile_queue[QUEUE_CLOSED + 1u] = atomicLoad(&wg_closed);
+        tile_queue[QUEUE_CLOSED + 2u] = 1u;
+    }
+}
+
+// The 8x8 tile (across, down) of a pixel-pass workgroup: where the frame splits its tiles
+// (K_SPLIT), row wid.y of the general (closed: false) or the closed-form list (closed: true)
+// names its coarse tile and wid.x the tile within it (row-major); else the workgroup's own.
+fn pixel_tile(wid: vec3<u32>, closed: bool) -> vec2<u32> {
+    if (!K_SPLIT) {
+        return wid.xy;
+    }
+    let per_x = COARSE_X / WG_X;
+    let n = params.coarse.x * params.coarse.y;
+    let at = select(QUEUE_HEADER + wid.y, QUEUE_HEADER + n - 1u - wid.y, closed);
+    let c = tile_queue[at];
+    let cx = c % params.coarse.x;
+    let cy = c / params.coarse.x;
+    return vec2<u32>(cx * per_x + wid.x % per_x, cy * (COARSE_Y / WG_Y) + wid.x / per_x);
+}
+
 fn value_at(ray: Ray, t: f32) -> f32 {
     return scene_point(ray.o + t * ray.d).value;
 }
@@ -946,7 +998,7 @@ fn srgb8(x: f32) -> u32 {
 // breadth-first cells, this ray's depth range and its cull (the ray mask). Returns the ray's
 // depth range (start > end: not traced). Called by every invocation of the workgroup (it has
 // barriers).
-fn general_range(wid: vec3<u32>, lid: u32, ray: Ray, live: bool) -> vec2<f32> {
+fn general_range(wid: vec2<u32>, lid: u32, ray: Ray, live: bool) -> vec2<f32> {
     // 1. The tile's cell is the bounding box of its rays' clipped segments, and each
     //    sub-tile holding the pixel has the ranges of its rays.
     let lx = lid % WG_X;
@@ -1053,15 +1105,7 @@ fn general_range(wid: vec3<u32>, lid: u32, ray: Ray, live: bool) -> vec2<f32> {
         g_cells += 1u;
         g_terms += atomicLoad(&wg_terms);
     }
-    // The coarse tile's cull is counted once, on the first pixel of its first tile.
-    if (K_PERTS && lid == 0u && wid.x % per_x == 0u && wid.y % per_y == 0u) {
-        g_cells += tiles[cbase + TILE_CELLS];
-        g_terms += tiles[cbase + TILE_TERMS];
-        g_flags |= tiles[cbase + TILE_FLAGS];
-        // The true count of the coarse tile's list (beyond the capacity where it overflowed),
-        // for the host to size the lists of the next frame.
-        atomicMax(&wg_sum[GROUP_COARSE], tiles[cbase + TILE_COUNT]);
-    }
+    coarse_counts(wid, lid);
     if (overflow) {
         g_flags |= FLAG_TILE_OVERFLOW;
     }
@@ -1256,21 +1300,37 @@ fn general_range(wid: vec3<u32>, lid: u32, ray: Ray, live: bool) -> vec2<f32> {
     return vec2<f32>(ta, tb);
 }
 
+// The coarse tile's cull is counted once, on the first pixel of its first tile (tile: the
+// workgroup's 8x8 tile).
+fn coarse_counts(tile: vec2<u32>, lid: u32) {
+    let per_x = COARSE_X / WG_X;
+    let per_y = COARSE_Y / WG_Y;
+    if (K_PERTS && lid == 0u && tile.x % per_x == 0u && tile.y % per_y == 0u) {
+        let cbase = ((tile.y / per_y) * params.coarse.x + tile.x / per_x) * params.coarse.w;
+        g_cells += tiles[cbase + TILE_CELLS];
+        g_terms += tiles[cbase + TILE_TERMS];
+        g_flags |= tiles[cbase + TILE_FLAGS];
+        // The true count of the coarse tile's list (beyond the capacity where it overflowed),
+        // for the host to size the lists of the next frame.
+        atomicMax(&wg_sum[GROUP_COARSE], tiles[cbase + TILE_COUNT]);
+    }
+}
+
 @compute @workgroup_size(WG_X, WG_Y, 1)
-fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
-           @builtin(workgroup_id) wid: vec3<u32>,
-           @builtin(num_workgroups) nwg: vec3<u32>,
+fn raycast(@builtin(workgroup_id) wid: vec3<u32>,
            @builtin(local_invocation_index) lid: u32) {
     reset_box(lid);
     bf_reset(lid);
     workgroupBarrier();
-    let inside = gid.x < params.size.x && gid.y < params.size.y;
-    let ray = make_ray(gid.x, gid.y);
+    let tile = pixel_tile(wid, false);
+    let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
+    let inside = px.x < params.size.x && px.y < params.size.y;
+    let ray = make_ray(px.x, px.y);
     let live = inside && ray.tmin <= ray.tmax;
     g_cells = 0u;
     g_terms = 0u;
     g_flags = 0u;
-    let r = general_range(wid, lid, ray, live);
+    let r = general_range(tile, lid, ray, live);
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
     var albedo = vec3<f32>(0.0);
@@ -1288,15 +1348,15 @@ fn raycast(@builtin(global_invocation_id) gid: vec3<u32>,
             albedo = paint_albedo(hit.id, x);
         }
     }
-    pixel_out(gid, wid, nwg, lid, ray, inside, hit, g, albedo);
+    pixel_out(px, tile, lid, ray, inside, hit, g, albedo);
 }
 
-// The pixel pass in closed form (K_CLOSED): each ray's whole clipped segment solved from its
-// quadrics' roots (closed_trace); no tile, cells or lists, so none of their workgroup memory.
+// The pixel pass in closed form: each ray's whole clipped segment solved from its quadrics'
+// roots (closed_trace); no tile, cells or lists, so none of their workgroup memory. A frame
+// without perturbations runs it on every tile; one that splits its tiles (K_SPLIT), on the
+// coarse tiles whose list is empty, where no perturbation reaches any ray.
 @compute @workgroup_size(WG_X, WG_Y, 1)
-fn raycast_closed(@builtin(global_invocation_id) gid: vec3<u32>,
-                  @builtin(workgroup_id) wid: vec3<u32>,
-                  @builtin(num_workgroups) nwg: vec3<u32>,
+fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
     if (lid == 0u) {
         for (var k = 0u; k < GROUP_WORDS; k += 1u) {
@@ -1304,12 +1364,15 @@ fn raycast_closed(@builtin(global_invocation_id) gid: vec3<u32>,
         }
     }
     workgroupBarrier();
-    let inside = gid.x < params.size.x && gid.y < params.size.y;
-    let ray = make_ray(gid.x, gid.y);
+    let tile = pixel_tile(wid, true);
+    let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
+    let inside = px.x < params.size.x && px.y < params.size.y;
+    let ray = make_ray(px.x, px.y);
     let live = inside && ray.tmin <= ray.tmax;
     g_cells = 0u;
     g_terms = 0u;
     g_flags = 0u;
+    coarse_counts(tile, lid);
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
     var albedo = vec3<f32>(0.0);
@@ -1320,15 +1383,24 @@ fn raycast_closed(@builtin(global_invocation_id) gid: vec3<u32>,
             let b = object_quad(o);
             g = q_grad(b, ray.o + hit.t * ray.d - b.p);
             albedo = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
+            if (K_PAINTED) {
+                // paint_albedo's blend where no term reaches the ray (on a tile that splits
+                // off, none does): the base quadric's own colour alone, rounded as there.
+                var acc = vec4<f32>(0.0);
+                paint_add(&acc, q_eval(b, ray.o + hit.t * ray.d - b.p), albedo);
+                if (acc.w > 0.0 && acc.w <= 3.40282347e38) {
+                    albedo = acc.xyz * (1.0 / acc.w);
+                }
+            }
         }
     }
-    pixel_out(gid, wid, nwg, lid, ray, inside, hit, g, albedo);
+    pixel_out(px, tile, lid, ray, inside, hit, g, albedo);
 }
 
 // Steps 9 and 10 of either pixel pass, after the trace: shade the hit (the gradient g of its
 // operand, unless on the cut face, and its albedo), write the pixel, and the workgroup's
 // record. Called by every invocation of the workgroup (it has a barrier).
-fn pixel_out(gid: vec3<u32>, wid: vec3<u32>, nwg: vec3<u32>, lid: u32, ray: Ray, inside: bool,
+fn pixel_out(px: vec2<u32>, tile: vec2<u32>, lid: u32, ray: Ray, inside: bool,
              hit: Hit, g: vec3<f32>, albedo: vec3<f32>) {
     let width = params.size.x;
     if (inside) {
@@ -1361,7 +1433,7 @@ fn pixel_out(gid: vec3<u32>, wid: vec3<u32>, nwg: vec3<u32>, lid: u32, ray: Ray,
         if (loop_cap_hit()) {
             g_flags |= FLAG_LOOP_CAP;
         }
-        let idx = gid.y * width + gid.x;
+        let idx = px.y * width + px.x;
         image[idx] = rgba;
         if (K_GEOMETRY) {
             pixels[idx].depth = depth;
@@ -1380,8 +1452,12 @@ fn pixel_out(gid: vec3<u32>, wid: vec3<u32>, nwg: vec3<u32>, lid: u32, ray: Ray,
     // 10. The workgroup's record: its pixels' counters summed (no loop: it must be written
     //    whole even where a loop cap has cut loops short).
     workgroupBarrier();
-    if (lid == 0u) {
-        let gbase = (wid.y * nwg.x + wid.x) * GROUP_WORDS;
+    // (At the tile's own index, whichever pass and list ran it; a tile of a coarse tile at
+    // the image's edge that lies outside the image has none.)
+    let tiles_x = (params.size.x + WG_X - 1u) / WG_X;
+    let tiles_y = (params.size.y + WG_Y - 1u) / WG_Y;
+    if (lid == 0u && tile.x < tiles_x && tile.y < tiles_y) {
+        let gbase = (tile.y * tiles_x + tile.x) * GROUP_WORDS;
         groups[gbase] = atomicLoad(&wg_sum[0]);
         groups[gbase + 1u] = atomicLoad(&wg_sum[1]);
         groups[gbase + 2u] = atomicLoad(&wg_sum[2]);
