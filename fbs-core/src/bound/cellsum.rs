@@ -196,22 +196,7 @@ impl CellSlopeSum {
         // 6 f k [-2 q0 ζ0 k |d|² + 2 q0 u d_z + u² ζ].
         let c = 6.0 * f * s.k;
         let z0 = e[2];
-        let (ul, uh) = (q.lo - q0, q.hi - q0);
-        let hz = cell.half[2];
-        let zeta = Interval::new(z0 - hz, z0 + hz);
-        let um = ul.abs().max(uh.abs());
-        let u2 = Interval::new(
-            if ul <= 0.0 && uh >= 0.0 {
-                0.0
-            } else {
-                ul.abs().min(uh.abs()).powi(2)
-            },
-            um * um,
-        );
-        let t1 = -2.0 * q0 * z0 * s.k;
-        let r = Interval::new(t1.min(0.0) * t.d2, t1.max(0.0) * t.d2)
-            .add(Interval::new(-2.0 * q0 * um * hz, 2.0 * q0 * um * hz))
-            .add(u2.mul(zeta));
+        let r = isotropic_slope_rest(s.k, q0, z0, cell.half[2], t.d2, q);
         t.rest = t.rest.add(r.scale(c));
         t.c0 += c * q0 * q0 * z0;
         // ∇Q = -2k e.
@@ -276,4 +261,27 @@ impl CellSlopeSum {
         let lin = g[0].abs() * hx + g[1].abs() * hy + g[2].abs() * hz;
         Interval::new(s0 - lin + t.rest.lo, s0 + lin + t.rest.hi)
     }
+}
+
+/// What the linear part of a sphere-shaped term's slope leaves out, before the factor
+/// `6 f k`: `-2 q0 z0 k |d|² + 2 q0 u dζ + u² ζ` over a cell where `|d|² <= d2`, `dζ` lies in
+/// `[-hz, hz]` about `z0` and `Q = q0 + u` has the range `q` (the slope along -z of
+/// [`CellSlopeSum::add_isotropic`], and the slope along any direction alike).
+#[inline]
+pub fn isotropic_slope_rest(k: f64, q0: f64, z0: f64, hz: f64, d2: f64, q: Interval) -> Interval {
+    let (ul, uh) = (q.lo - q0, q.hi - q0);
+    let zeta = Interval::new(z0 - hz, z0 + hz);
+    let um = ul.abs().max(uh.abs());
+    let u2 = Interval::new(
+        if ul <= 0.0 && uh >= 0.0 {
+            0.0
+        } else {
+            ul.abs().min(uh.abs()).powi(2)
+        },
+        um * um,
+    );
+    let t1 = -2.0 * q0 * z0 * k;
+    Interval::new(t1.min(0.0) * d2, t1.max(0.0) * d2)
+        .add(Interval::new(-2.0 * q0 * um * hz, 2.0 * q0 * um * hz))
+        .add(u2.mul(zeta))
 }

@@ -31,7 +31,7 @@ mod segment;
 #[cfg(test)]
 mod tests;
 
-pub use cellsum::{CellSlopeSum, CellSum};
+pub use cellsum::{isotropic_slope_rest, CellSlopeSum, CellSum};
 pub use interval::{Cell, Interval};
 pub use program::{
     enclose_objects, enclose_program, enclose_program_with_slope, enclose_scene, pick_max,

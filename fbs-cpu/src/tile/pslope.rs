@@ -9,7 +9,9 @@
 //! The directions need not be unit: a ray's slope along a positive multiple of its direction
 //! has the same sign, and the sign is all the monotone test asks.
 
-use fbs_core::bound::{cube_slope_bound_root, narrow_symmetric, Cell, Interval};
+use fbs_core::bound::{
+    cube_slope_bound_root, isotropic_slope_rest, narrow_symmetric, Cell, Interval,
+};
 use fbs_core::quadric::coef;
 use fbs_core::{FlatScene, Isotropic, Quadric};
 
@@ -201,21 +203,7 @@ impl AlongSum {
     ) {
         let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
         let c = 6.0 * f * s.k;
-        let (ul, uh) = (q.lo - q0, q.hi - q0);
-        let zeta = Interval::new(z0 - hza, z0 + hza);
-        let um = ul.abs().max(uh.abs());
-        let u2 = Interval::new(
-            if ul <= 0.0 && uh >= 0.0 {
-                0.0
-            } else {
-                ul.abs().min(uh.abs()).powi(2)
-            },
-            um * um,
-        );
-        let t1 = -2.0 * q0 * z0 * s.k;
-        let r = Interval::new(t1.min(0.0) * self.d2, t1.max(0.0) * self.d2)
-            .add(Interval::new(-2.0 * q0 * um * hza, 2.0 * q0 * um * hza))
-            .add(u2.mul(zeta));
+        let r = isotropic_slope_rest(s.k, q0, z0, hza, self.d2, q);
         self.rest = self.rest.add(r.scale(c));
         self.c0 += c * q0 * q0 * z0;
         // ∇Q = -2k e.
