@@ -13,11 +13,32 @@ use fbs_core::bound::{
     cube_slope_bound_root, isotropic_slope_rest, narrow_symmetric, Cell, Interval,
 };
 use fbs_core::quadric::coef;
-use fbs_core::{FlatScene, Isotropic, Quadric};
+use fbs_core::{FlatPert, FlatScene, Isotropic, Quadric};
 
 /// Relative slack on the bounds formed here from rounded operations (the deviation's radius
 /// and the line maxima's distances).
 const SLACK: f64 = 1e-9;
+
+/// The terms of `active` that can be positive over the cell (range `q.hi > 0` in `kept`),
+/// each with its sphere and its range.
+fn positive_terms<'a>(
+    scene: &'a FlatScene,
+    active: &'a [u32],
+    kept: &'a [(Interval, f64)],
+) -> impl Iterator<Item = (&'a FlatPert, &'a Isotropic, &'a Interval)> + 'a {
+    active
+        .iter()
+        .zip(kept)
+        .filter(|(_, (q, _))| q.hi > 0.0)
+        .map(|(&i, (q, _))| {
+            let p = &scene.perts[i as usize];
+            let s = p
+                .iso
+                .as_ref()
+                .expect("a sphere-shaped term (the tile's columns)");
+            (p, s, q)
+        })
+}
 
 /// A bound on `∇F(X)·d` over the points `X` of `cell` and the directions `d` of the box `dir`
 /// (per axis an interval), F the one object's base plus `f max(Q, 0)³` of the sphere-shaped
@@ -53,15 +74,7 @@ pub(super) fn slope(
         hza,
         half_diag,
     };
-    for (&i, (q, _)) in active.iter().zip(kept) {
-        if q.hi <= 0.0 {
-            continue;
-        }
-        let p = &scene.perts[i as usize];
-        let s = p
-            .iso
-            .as_ref()
-            .expect("a sphere-shaped term (the tile's columns)");
+    for (p, s, q) in positive_terms(scene, active, kept) {
         let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
         along = along.add(term_slope(s, p.f, *q, &e, &geo));
         // |∂_i f Q³| = 3 |f| Q² 2k |X_i - m_i|.
@@ -75,15 +88,7 @@ pub(super) fn slope(
     // over the terms, only there.
     if combine && along.straddles_zero() {
         let mut sum = AlongSum::new(cell);
-        for (&i, (q, _)) in active.iter().zip(kept) {
-            if q.hi <= 0.0 {
-                continue;
-            }
-            let p = &scene.perts[i as usize];
-            let s = p
-                .iso
-                .as_ref()
-                .expect("a sphere-shaped term (the tile's columns)");
+        for (p, s, q) in positive_terms(scene, active, kept) {
             let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
             if q.lo > 0.0 {
                 let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
