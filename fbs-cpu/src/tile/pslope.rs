@@ -9,13 +9,36 @@
 //! The directions need not be unit: a ray's slope along a positive multiple of its direction
 //! has the same sign, and the sign is all the monotone test asks.
 
-use fbs_core::bound::{cube_slope_bound_root, narrow_symmetric, Cell, Interval};
+use fbs_core::bound::{
+    cube_slope_bound_root, isotropic_slope_rest, narrow_symmetric, Cell, Interval,
+};
 use fbs_core::quadric::coef;
-use fbs_core::{FlatScene, Isotropic, Quadric};
+use fbs_core::{FlatPert, FlatScene, Isotropic, Quadric};
 
 /// Relative slack on the bounds formed here from rounded operations (the deviation's radius
 /// and the line maxima's distances).
 const SLACK: f64 = 1e-9;
+
+/// The terms of `active` that can be positive over the cell (range `q.hi > 0` in `kept`),
+/// each with its sphere and its range.
+fn positive_terms<'a>(
+    scene: &'a FlatScene,
+    active: &'a [u32],
+    kept: &'a [(Interval, f64)],
+) -> impl Iterator<Item = (&'a FlatPert, &'a Isotropic, &'a Interval)> + 'a {
+    active
+        .iter()
+        .zip(kept)
+        .filter(|(_, (q, _))| q.hi > 0.0)
+        .map(|(&i, (q, _))| {
+            let p = &scene.perts[i as usize];
+            let s = p
+                .iso
+                .as_ref()
+                .expect("a sphere-shaped term (the tile's columns)");
+            (p, s, q)
+        })
+}
 
 /// A bound on `∇F(X)·d` over the points `X` of `cell` and the directions `d` of the box `dir`
 /// (per axis an interval), F the one object's base plus `f max(Q, 0)³` of the sphere-shaped
@@ -51,15 +74,7 @@ pub(super) fn slope(
         hza,
         half_diag,
     };
-    for (&i, (q, _)) in active.iter().zip(kept) {
-        if q.hi <= 0.0 {
-            continue;
-        }
-        let p = &scene.perts[i as usize];
-        let s = p
-            .iso
-            .as_ref()
-            .expect("a sphere-shaped term (the tile's columns)");
+    for (p, s, q) in positive_terms(scene, active, kept) {
         let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
         along = along.add(term_slope(s, p.f, *q, &e, &geo));
         // |∂_i f Q³| = 3 |f| Q² 2k |X_i - m_i|.
@@ -73,15 +88,7 @@ pub(super) fn slope(
     // over the terms, only there.
     if combine && along.straddles_zero() {
         let mut sum = AlongSum::new(cell);
-        for (&i, (q, _)) in active.iter().zip(kept) {
-            if q.hi <= 0.0 {
-                continue;
-            }
-            let p = &scene.perts[i as usize];
-            let s = p
-                .iso
-                .as_ref()
-                .expect("a sphere-shaped term (the tile's columns)");
+        for (p, s, q) in positive_terms(scene, active, kept) {
             let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
             if q.lo > 0.0 {
                 let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
@@ -201,21 +208,7 @@ impl AlongSum {
     ) {
         let q0 = s.w - s.k * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
         let c = 6.0 * f * s.k;
-        let (ul, uh) = (q.lo - q0, q.hi - q0);
-        let zeta = Interval::new(z0 - hza, z0 + hza);
-        let um = ul.abs().max(uh.abs());
-        let u2 = Interval::new(
-            if ul <= 0.0 && uh >= 0.0 {
-                0.0
-            } else {
-                ul.abs().min(uh.abs()).powi(2)
-            },
-            um * um,
-        );
-        let t1 = -2.0 * q0 * z0 * s.k;
-        let r = Interval::new(t1.min(0.0) * self.d2, t1.max(0.0) * self.d2)
-            .add(Interval::new(-2.0 * q0 * um * hza, 2.0 * q0 * um * hza))
-            .add(u2.mul(zeta));
+        let r = isotropic_slope_rest(s.k, q0, z0, hza, self.d2, q);
         self.rest = self.rest.add(r.scale(c));
         self.c0 += c * q0 * q0 * z0;
         // ∇Q = -2k e.
