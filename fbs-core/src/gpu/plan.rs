@@ -1062,10 +1062,14 @@ mod tests {
         assert_eq!(d[0].1, [3, 2]);
         assert_eq!(d[1], (ENTRY_POINT, [17, 9], [8, 8]));
         assert!(p.key.perturbed && p.key.culls() && !p.key.closed && p.key.geometry);
+        // Perturbations on one object: the coarse tiles split between the pixel passes,
+        // the tile queue a header and a word a coarse tile.
+        assert!(p.key.split);
+        assert_eq!(p.bytes(binding::QUEUE), Some((8 + 3 * 2) * 4));
         // A scene without perturbations: the closed-form pixel pass, no cull pass.
         let sphere = FlatScene::lower(&builtin::sphere()).unwrap();
         let c = FramePlan::new(&sphere, &v, None, false, true).unwrap();
-        assert!(c.key.closed && c.key.single && !c.key.culls() && !c.key.geometry);
+        assert!(c.key.closed && c.key.single && !c.key.culls() && !c.key.geometry && !c.key.split);
         assert_eq!(c.dispatches()[1].0, CLOSED_ENTRY_POINT);
         let reads: Vec<u32> = p.reads().map(|r| r.0.binding).collect();
         assert_eq!(reads, [binding::IMAGE, binding::GROUPS, binding::PIXELS]);
