@@ -428,6 +428,25 @@ struct Sample {
 
 const NEGATED: u32 = 0x80000000u;
 
+// The set operation `code` (union, intersection, difference) of the program stack's samples
+// `a` (below) and `b` (on top): the operand that wins, `b` negated by a difference.
+fn combine_op(code: u32, a: Sample, b: Sample) -> Sample {
+    var w = b;
+    var take_b = false;
+    if (code == OP_UNION) {
+        take_b = b.value > a.value;
+    } else if (code == OP_INTERSECT) {
+        take_b = b.value < a.value;
+    } else {
+        w = Sample(-b.value, b.id ^ NEGATED);
+        take_b = w.value < a.value;
+    }
+    if (take_b) {
+        return w;
+    }
+    return a;
+}
+
 fn scene_point(x: vec3<f32>) -> Sample {
     // (One object, K_SINGLE: one push, and no code for the operations.)
     let n = select(params.counts.z, 1u, K_SINGLE);
@@ -449,24 +468,11 @@ fn scene_point(x: vec3<f32>) -> Sample {
             id_stack[sp] = o;
             sp += 1u;
         } else {
-            var bv = val_stack[sp - 1u];
-            var bi = id_stack[sp - 1u];
-            let av = val_stack[sp - 2u];
             sp -= 1u;
-            var take_b = false;
-            if (code == OP_UNION) {
-                take_b = bv > av;
-            } else if (code == OP_INTERSECT) {
-                take_b = bv < av;
-            } else {
-                bv = -bv;
-                bi = bi ^ NEGATED;
-                take_b = bv < av;
-            }
-            if (take_b) {
-                val_stack[sp - 1u] = bv;
-                id_stack[sp - 1u] = bi;
-            }
+            let s = combine_op(code, Sample(val_stack[sp - 1u], id_stack[sp - 1u]),
+                               Sample(val_stack[sp], id_stack[sp]));
+            val_stack[sp - 1u] = s.value;
+            id_stack[sp - 1u] = s.id;
         }
     }
     return Sample(val_stack[0], id_stack[0]);

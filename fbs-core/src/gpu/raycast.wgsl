@@ -474,24 +474,11 @@ fn base_point(x: vec3<f32>) -> Sample {
             id_stack[sp] = o;
             sp += 1u;
         } else {
-            var bv = val_stack[sp - 1u];
-            var bi = id_stack[sp - 1u];
-            let av = val_stack[sp - 2u];
             sp -= 1u;
-            var take_b = false;
-            if (code == OP_UNION) {
-                take_b = bv > av;
-            } else if (code == OP_INTERSECT) {
-                take_b = bv < av;
-            } else {
-                bv = -bv;
-                bi = bi ^ NEGATED;
-                take_b = bv < av;
-            }
-            if (take_b) {
-                val_stack[sp - 1u] = bv;
-                id_stack[sp - 1u] = bi;
-            }
+            let s = combine_op(code, Sample(val_stack[sp - 1u], id_stack[sp - 1u]),
+                               Sample(val_stack[sp], id_stack[sp]));
+            val_stack[sp - 1u] = s.value;
+            id_stack[sp - 1u] = s.id;
         }
     }
     return Sample(val_stack[0], id_stack[0]);
