@@ -194,8 +194,9 @@ impl<W: Wide> Blend<W> {
 /// quadric plus the surface's perturbations that are positive at the hit, or the entry face's
 /// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
 /// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
-/// its order). Where at least half the lanes hit under the fixed (orthographic) view the
-/// colours are formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
+/// its order). Where at least half the lanes hit the colours are formed here too
+/// ([`Resolved::shaded`]), under the perspective camera on each lane's own view where the
+/// packet has perturbations; the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
     shared: &Shared,
@@ -263,13 +264,26 @@ pub(super) fn finish<W: Wide>(
     }
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
-    // At least half the lanes hit under the fixed view: the colours here, from the packet's
-    // own registers (the queue's operations on these lanes, so the same colours); a packet of
-    // fewer hits costs less through the queue, which shades full packets only.
-    out.shaded =
-        shared.rays.is_none() && shared.shader.fixed() && 2 * out.hit.count_ones() as usize >= W::N;
-    if out.shaded {
-        shade(shared.shader, &albedo, &nl, &mut out.rgba);
+    // At least half the lanes hit: the colours here, from the packet's own registers (the
+    // queue's operations on these lanes, so the same colours); a packet of fewer hits costs
+    // less through the queue, which shades full packets only. Under the perspective camera
+    // each lane on its own ray's view ([`shade_per_ray`], the lanes' directions those the
+    // queue would take); its closed-form packets (no perturbation) shade every hit after this
+    // themselves.
+    let half = 2 * out.hit.count_ones() as usize >= W::N;
+    out.shaded = false;
+    if half {
+        match shared.rays {
+            None if shared.shader.fixed() => {
+                shade(shared.shader, &albedo, &nl, &mut out.rgba);
+                out.shaded = true;
+            }
+            Some(_) if !shared.shader.fixed() && !shared.perts.is_empty() => {
+                shade_per_ray(shared.shader, &albedo, &nl, &r.d, &mut out.rgba);
+                out.shaded = true;
+            }
+            _ => {}
+        }
     }
     nl
 }

@@ -88,8 +88,9 @@ pub(crate) struct Resolved {
     /// The colours of the hits, where `shaded`.
     pub rgba: [[u8; 4]; MAX_LANES],
     /// Whether `rgba` holds the hits' colours: the orthographic closed-form packets, and the
-    /// other orthographic packets of which at least half the lanes hit
-    /// ([`super::hits::finish`]); the other hits are shaded through a [`super::ShadeQueue`].
+    /// other packets of which at least half the lanes hit ([`super::hits::finish`]; under the
+    /// perspective camera those with perturbations); the other hits are shaded through a
+    /// [`super::ShadeQueue`].
     pub shaded: bool,
 }
 

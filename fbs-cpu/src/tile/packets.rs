@@ -146,11 +146,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         p: &packet::Packet,
         res: &packet::Resolved,
     ) {
-        if let Some(rays) = shared.rays {
-            self.write_hits_persp(shared, rays, p, res);
-            return;
-        }
-        // The packet's colours came with it (`packet::Resolved::shaded`): written with the hits.
+        // The packet's colours came with it (`packet::Resolved::shaded`, either camera):
+        // written with the hits.
         if res.shaded {
             let sink = self.out.sink;
             for k in 0..p.n {
@@ -163,6 +160,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 self.open.count -= 1;
                 self.out.hits += 1;
             }
+            return;
+        }
+        if let Some(rays) = shared.rays {
+            self.write_hits_persp(shared, rays, p, res);
             return;
         }
         for k in 0..p.n {
