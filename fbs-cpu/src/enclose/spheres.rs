@@ -24,16 +24,28 @@ use crate::partial::Partial;
 
 /// Columns per term: m x, y, z, k, w, f, √k.
 pub(super) const COLS: usize = 7;
-pub(super) const M: usize = 0;
-pub(super) const K: usize = 3;
-pub(super) const W: usize = 4;
-pub(super) const F: usize = 5;
-pub(super) const ROOT_K: usize = 6;
+pub(crate) const M: usize = 0;
+pub(crate) const K: usize = 3;
+pub(crate) const W: usize = 4;
+pub(crate) const F: usize = 5;
+pub(crate) const ROOT_K: usize = 6;
 
 /// A cell list's sphere-shaped perturbations, column by column (the list's order).
 pub(crate) type SphereCols = Cols<COLS>;
 
 impl SphereCols {
+    /// The number of terms.
+    pub(crate) fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Column `k` ([`M`] + axis, [`K`], [`W`], [`F`], [`ROOT_K`]): the terms' values, then
+    /// padding up to the stride (a multiple of 8).
+    pub(crate) fn column(&self, k: usize) -> &[f64] {
+        assert!(k < COLS);
+        &self.data[k * self.stride..(k + 1) * self.stride]
+    }
+
     /// The columns of `active` (every one sphere-shaped: the caller checked).
     pub(crate) fn load(&mut self, scene: &FlatScene, active: &[u32]) {
         self.fill(active.len(), |j| {

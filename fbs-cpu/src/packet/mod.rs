@@ -42,6 +42,8 @@ mod lanes;
 #[cfg(target_arch = "x86_64")]
 mod monotone;
 #[cfg(target_arch = "x86_64")]
+mod pslope;
+#[cfg(target_arch = "x86_64")]
 mod raygen;
 #[cfg(target_arch = "x86_64")]
 mod search;
@@ -63,6 +65,8 @@ pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 pub(crate) use hits::ShadeQueue;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared, TermColors};
+#[cfg(target_arch = "x86_64")]
+pub(crate) use pslope::{fan_sum, fan_terms, Fan, FanSum};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use raygen::{perspective_rays, PerspRays};
 #[cfg(target_arch = "x86_64")]

@@ -79,6 +79,12 @@ impl Wide for V4 {
         a
     }
     #[inline(always)]
+    fn load(s: &[f64]) -> V4 {
+        let s = &s[..4];
+        // The four values of `s` (its length checked just above).
+        V4(unsafe { _mm256_loadu_pd(s.as_ptr()) })
+    }
+    #[inline(always)]
     fn sqrt(self) -> V4 {
         V4(unsafe { _mm256_sqrt_pd(self.0) })
     }

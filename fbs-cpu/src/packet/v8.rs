@@ -83,6 +83,12 @@ impl Wide for V8 {
         a
     }
     #[inline(always)]
+    fn load(s: &[f64]) -> V8 {
+        let s = &s[..8];
+        // The eight values of `s` (its length checked just above).
+        V8(unsafe { _mm512_loadu_pd(s.as_ptr()) })
+    }
+    #[inline(always)]
     fn sqrt(self) -> V8 {
         V8(unsafe { _mm512_sqrt_pd(self.0) })
     }

@@ -24,6 +24,9 @@ pub(crate) trait Wide:
     /// writes included) instead of forwarding the stores.
     fn from_lanes(a: &[f64; MAX_LANES]) -> Self;
     fn to_lanes(self) -> [f64; MAX_LANES];
+    /// The first N values of `s` as one vector load (memory not just written element by
+    /// element: columns of terms). Panics when `s` is shorter.
+    fn load(s: &[f64]) -> Self;
     fn sqrt(self) -> Self;
     /// `|x|` (the sign bit cleared, as `f64::abs`).
     fn abs(self) -> Self;

@@ -140,7 +140,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 let sc = &mut *self.scratch;
                 let child = &sc.levels[level + 1];
                 self.counters.terms += (self.scene.objects.len() + child.len()) as u64;
-                let d = pslope::slope(self.scene, cell, &dir, child, &sc.kept, combine);
+                let (width, cols) = (self.policy.width, &sc.spheres[level + 1]);
+                let d = pslope::slope(
+                    width, self.scene, cell, &dir, child, cols, &sc.kept, combine,
+                );
                 sc.slopes.clear();
                 sc.slopes.push(d);
             } else {

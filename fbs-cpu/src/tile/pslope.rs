@@ -15,6 +15,9 @@ use fbs_core::bound::{
 use fbs_core::quadric::coef;
 use fbs_core::{FlatPert, FlatScene, Isotropic, Quadric};
 
+use crate::enclose::spheres::SphereCols;
+use crate::enclose::width::ColWidth;
+
 /// Relative slack on the bounds formed here from rounded operations (the deviation's radius
 /// and the line maxima's distances).
 const SLACK: f64 = 1e-9;
@@ -45,16 +48,25 @@ fn positive_terms<'a>(
 /// terms `active`, whose ranges over the cell are `kept` (their second fields are unused).
 /// With `combine`, a straddling sum along the centre direction is intersected with the
 /// first-order form of the summed slopes.
+///
+/// The first pass over the terms runs four or eight terms at a time where `width` has
+/// vector instructions, reading the terms from `cols` (the columns of `active`), with the
+/// same bits ([`crate::packet::fan_terms`]).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn slope(
+    width: ColWidth,
     scene: &FlatScene,
     cell: &Cell,
     dir: &[Interval; 3],
     active: &[u32],
+    cols: &SphereCols,
     kept: &[(Interval, f64)],
     combine: bool,
 ) -> Interval {
     debug_assert_eq!(scene.objects.len(), 1);
     debug_assert_eq!(active.len(), kept.len());
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (width, cols);
     let a: [f64; 3] = std::array::from_fn(|i| 0.5 * (dir[i].lo + dir[i].hi));
     let rad: [f64; 3] =
         std::array::from_fn(|i| (dir[i].hi - a[i]).max(a[i] - dir[i].lo).max(0.0) * (1.0 + SLACK));
@@ -74,7 +86,25 @@ pub(super) fn slope(
         hza,
         half_diag,
     };
-    for (p, s, q) in positive_terms(scene, active, kept) {
+    #[cfg(target_arch = "x86_64")]
+    let fan = crate::packet::Fan {
+        c,
+        h,
+        a,
+        unit_a,
+        norm_a,
+        hza,
+        half_diag,
+        rad,
+        slack: SLACK,
+    };
+    #[cfg(target_arch = "x86_64")]
+    let lanes = crate::packet::fan_terms(width, &fan, cols, kept, &mut along, &mut dev);
+    #[cfg(not(target_arch = "x86_64"))]
+    let lanes = false;
+    // The scalar pass (the terms' own order).
+    let terms = if lanes { &active[..0] } else { active };
+    for (p, s, q) in positive_terms(scene, terms, kept) {
         let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
         along = along.add(term_slope(s, p.f, *q, &e, &geo));
         // |∂_i f Q³| = 3 |f| Q² 2k |X_i - m_i|.
@@ -88,7 +118,17 @@ pub(super) fn slope(
     // over the terms, only there.
     if combine && along.straddles_zero() {
         let mut sum = AlongSum::new(cell);
-        for (p, s, q) in positive_terms(scene, active, kept) {
+        #[cfg(target_arch = "x86_64")]
+        if lanes {
+            let mut parts = crate::packet::FanSum {
+                c0: sum.c0,
+                g: sum.g,
+                rest: sum.rest,
+            };
+            crate::packet::fan_sum(width, &fan, sum.d2, cols, kept, &mut parts);
+            (sum.c0, sum.g, sum.rest) = (parts.c0, parts.g, parts.rest);
+        }
+        for (p, s, q) in positive_terms(scene, terms, kept) {
             let e = [c[0] - s.m[0], c[1] - s.m[1], c[2] - s.m[2]];
             if q.lo > 0.0 {
                 let z0 = -(e[0] * a[0] + e[1] * a[1] + e[2] * a[2]);
@@ -283,7 +323,10 @@ mod tests {
             }
             cells += 1;
             for combine in [false, true] {
-                let b = slope(&scene, &cell, &dir, &active, &kept, combine);
+                let mut cols = SphereCols::default();
+                cols.load(&scene, &active);
+                let w = crate::enclose::width::ColWidth::Portable;
+                let b = slope(w, &scene, &cell, &dir, &active, &cols, &kept, combine);
                 decided += (combine && (b.lo > 0.0 || b.hi < 0.0)) as usize;
                 let pick = |v: f64, iv: Interval| iv.lo + v * (iv.hi - iv.lo);
                 let mut g2 = SplitMix64(cells as u64);
@@ -302,5 +345,87 @@ mod tests {
             }
         }
         assert!(decided > cells / 4, "{decided} of {cells} cells decided");
+    }
+
+    /// The vector forms of the passes over the terms (AVX2 and AVX-512, where the CPU has
+    /// them) give the portable slope bit for bit, with and without the combined form: cells
+    /// of many sizes around `bumps-256`, direction boxes of narrow and wide fans, lists of
+    /// every length up to 40 (tails of every width) with terms whose range is not positive
+    /// mixed in (skipped by every form).
+    #[test]
+    fn vector_passes_are_the_portable_slope() {
+        use crate::enclose::width::{widths_for_test, ColWidth};
+        let widths = widths_for_test("vector_passes_are_the_portable_slope");
+        let scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-256").unwrap()).unwrap();
+        let mut g = SplitMix64(17);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 100_001) as f64 / 1e5;
+        let (mut cases, mut straddled) = (0, 0);
+        for t in 0..3000 {
+            let center = DVec3::new(u(-0.9, 0.9), u(-0.9, 0.9), u(-0.9, 0.9));
+            let side = [0.002, 0.01, 0.05, 0.2][t % 4];
+            let half = DVec3::new(u(0.2, 1.0) * side, u(0.2, 1.0) * side, u(0.2, 2.0) * side);
+            let cell = Cell { center, half };
+            let spread = [0.001, 0.01, 0.05][(t / 4) % 3];
+            let dir: [Interval; 3] = std::array::from_fn(|i| {
+                let c = if i == 2 { -1.0 } else { u(-0.4, 0.4) };
+                let w = u(0.0, spread);
+                Interval::new(c - w, c + w)
+            });
+            // The terms nearest the cell, positive or not, up to the list's length.
+            let n = t % 41;
+            let mut near: Vec<(f64, u32)> = (0..scene.perts.len() as u32)
+                .map(|i| {
+                    let m = scene.perts[i as usize].iso.as_ref().unwrap().m;
+                    ((m - center).length(), i)
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let active: Vec<u32> = near.iter().take(n).map(|&(_, i)| i).collect();
+            let kept: Vec<(Interval, f64)> = active
+                .iter()
+                .map(|&i| {
+                    (
+                        TaylorMethod::enclose_pert(&scene.perts[i as usize], &cell),
+                        0.0,
+                    )
+                })
+                .collect();
+            let mut cols = SphereCols::default();
+            cols.load(&scene, &active);
+            for combine in [false, true] {
+                let want = slope(
+                    ColWidth::Portable,
+                    &scene,
+                    &cell,
+                    &dir,
+                    &active,
+                    &cols,
+                    &kept,
+                    combine,
+                );
+                for &w in &widths {
+                    let got = slope(w, &scene, &cell, &dir, &active, &cols, &kept, combine);
+                    assert_eq!(
+                        (got.lo.to_bits(), got.hi.to_bits()),
+                        (want.lo.to_bits(), want.hi.to_bits()),
+                        "{w:?}: {got:?} vs {want:?} (cell {cell:?}, {n} terms, combine {combine})"
+                    );
+                }
+                cases += 1;
+            }
+            let first = slope(
+                ColWidth::Portable,
+                &scene,
+                &cell,
+                &dir,
+                &active,
+                &cols,
+                &kept,
+                false,
+            );
+            straddled += first.straddles_zero() as usize;
+        }
+        // The combined form's pass ran on many of them.
+        assert!(straddled > cases / 8, "{straddled} of {cases} straddle");
     }
 }
