@@ -79,8 +79,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             return;
         }
         let mut p = [packet::Packet::new(simd, eye[2], t0, t1); 2];
+        // Every lane's origin is the eye.
+        for pk in &mut p {
+            pk.x.fill(eye[0]);
+            pk.y.fill(eye[1]);
+        }
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
+        // The current packet's lanes, kept in a register (see `TileRender::packets`).
+        let (mut n, cap) = (0, p[0].cap);
         let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.tile.rect.r0) * w;
@@ -91,21 +98,29 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 bits &= bits - 1;
                 let i = base + (col - self.tile.rect.c0);
                 let ray = &rays[i as usize];
-                // `TileRender::open_segment`'s segment.
-                let (s0, s1) = (t0.max(ray.tmin), t1.min(ray.tmax));
-                if s0 > s1 {
+                // `TileRender::open_segment`'s segment `[t0.max(tmin), t1.min(tmax)]`
+                // (`open_empty`).
+                if open_empty(ray, t0, t1) {
                     continue;
                 }
                 if let Some(level) = search {
-                    if s0 != t0 || s1 != t1 {
+                    // The segment is not the whole `[t0, t1]`.
+                    if ray.tmin > t0 || ray.tmax < t1 {
                         let ray = *ray;
+                        let (s0, s1) = (t0.max(ray.tmin), t1.min(ray.tmax));
                         self.search_pixel(i as usize, &ray, s0, s1, level);
                         continue;
                     }
                 }
-                if !p[cur].push(i, frame_row + col as usize, eye[0], eye[1]) {
+                let pk = &mut p[cur];
+                pk.idx[n] = i;
+                pk.fi[n] = frame_row + col as usize;
+                n += 1;
+                if n < cap {
                     continue;
                 }
+                pk.n = n;
+                n = 0;
                 if cur == 0 {
                     cur = 1;
                 } else {
@@ -114,6 +129,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 }
             }
         }
+        p[cur].n = n;
         if p[1].n > 0 {
             self.flush_pair(&shared, &mut p, &mut res, search);
         } else if p[0].n > 0 {
@@ -130,7 +146,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let rays = self.tile.stored;
         let eye = rays[0].origin;
         let mut p = packet::Packet::new(shared.simd, eye[2], t0, t1);
+        p.x.fill(eye[0]);
+        p.y.fill(eye[1]);
         let mut res = packet::Resolved::new();
+        let (mut n, cap) = (0, p.cap);
         let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.tile.rect.r0) * w;
@@ -140,16 +159,20 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 let col = r.c0 + bits.trailing_zeros();
                 bits &= bits - 1;
                 let i = base + (col - self.tile.rect.c0);
-                let ray = &rays[i as usize];
-                // `TileRender::open_segment`'s segment.
-                if t0.max(ray.tmin) > t1.min(ray.tmax) {
+                if open_empty(&rays[i as usize], t0, t1) {
                     continue;
                 }
-                if p.push(i, frame_row + col as usize, eye[0], eye[1]) {
+                p.idx[n] = i;
+                p.fi[n] = frame_row + col as usize;
+                n += 1;
+                if n == cap {
+                    p.n = n;
+                    n = 0;
                     self.flush_plain_persp(shared, &mut p, &mut res);
                 }
             }
         }
+        p.n = n;
         if p.n > 0 {
             self.flush_plain_persp(shared, &mut p, &mut res);
         }
@@ -179,4 +202,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
         p.n = 0;
     }
+}
+
+/// Whether an open ray's segment within `[t0, t1]`, `[t0.max(tmin), t1.min(tmax)]`, is empty:
+/// for a live ray (`tmin <= tmax`, neither NaN) and `t0 <= t1` exactly where it leaves the
+/// bounds before `t0` or enters them after `t1`, two comparisons instead of `max`, `min` and
+/// one (a cell's depth range with `t0 > t1` holds no segment: every ray's is empty).
+#[inline(always)]
+fn open_empty(ray: &fbs_core::Ray, t0: f64, t1: f64) -> bool {
+    debug_assert!(ray.is_live());
+    ray.tmax < t0 || ray.tmin > t1 || t0 > t1
 }
