@@ -49,11 +49,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let Some(eye) = rays.first().map(|p| p.origin) else {
             return;
         };
-        // The terms at the eye, once for the cell's packets.
+        // The terms at the eye, once for the cell's packets (the perturbations' once for the
+        // thread's tiles).
         let mut at_eye = [const { MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX + 1];
         at_eye[0].write(packet::AtEye::new(&obj.base, eye));
-        for (slot, pt) in at_eye[1..].iter_mut().zip(perts) {
-            slot.write(packet::AtEye::new(&pt.q, eye));
+        if !perts.is_empty() {
+            let table = self.scratch.at_eye.table(scene, eye);
+            for (slot, pt) in at_eye[1..].iter_mut().zip(perts) {
+                slot.write(table.get(scene, eye, pt));
+            }
         }
         // `perts` comes from `packet::perts_of`: at most `ONE_OBJECT_MAX`.
         assert!(perts.len() < at_eye.len());
@@ -212,4 +216,77 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
 fn open_empty(ray: &fbs_core::Ray, t0: f64, t1: f64) -> bool {
     debug_assert!(ray.is_live());
     ray.tmax < t0 || ray.tmin > t1 || t0 > t1
+}
+
+/// The perturbations' [`packet::AtEye`] (their values and gradients at the eye, from which
+/// every ray starts), formed once per scene, eye and perturbation for all the cells of a
+/// thread's tiles instead of once per cell: a table per scene (the scene's and the one with
+/// every free form negated, which a tile's cells may alternate between), by perturbation
+/// index, each entry formed where first asked for.
+#[derive(Default)]
+pub(crate) struct EyeTerms {
+    slots: [EyeTable; 2],
+    /// The slot to replace next.
+    next: usize,
+}
+
+#[derive(Default)]
+pub(super) struct EyeTable {
+    /// The address of the scene's perturbations (0: none yet) and the eye's bits.
+    perts: usize,
+    eye: [u64; 3],
+    at: Vec<Option<packet::AtEye>>,
+}
+
+impl EyeTerms {
+    /// The table of `scene`'s perturbations at `eye`.
+    #[inline]
+    pub(super) fn table(
+        &mut self,
+        scene: &fbs_core::FlatScene,
+        eye: fbs_core::glam::DVec3,
+    ) -> &mut EyeTable {
+        let base = scene.perts.as_ptr() as usize;
+        let key = eye.to_array().map(f64::to_bits);
+        let n = scene.perts.len();
+        let found = self
+            .slots
+            .iter()
+            .position(|t| t.perts == base && t.eye == key && t.at.len() == n);
+        let k = match found {
+            Some(k) => k,
+            None => {
+                let k = self.next;
+                self.next = 1 - k;
+                let t = &mut self.slots[k];
+                (t.perts, t.eye) = (base, key);
+                t.at.clear();
+                t.at.resize(n, None);
+                k
+            }
+        };
+        &mut self.slots[k]
+    }
+}
+
+impl EyeTable {
+    /// [`packet::AtEye::new`] of perturbation `p` of `scene` (the table's) at `eye` (the
+    /// table's): the same value.
+    #[inline(always)]
+    pub(super) fn get(
+        &mut self,
+        scene: &fbs_core::FlatScene,
+        eye: fbs_core::glam::DVec3,
+        p: &fbs_core::FlatPert,
+    ) -> packet::AtEye {
+        let base = scene.perts.as_ptr() as usize;
+        let i = (p as *const fbs_core::FlatPert as usize).wrapping_sub(base)
+            / std::mem::size_of::<fbs_core::FlatPert>();
+        match self.at.get_mut(i) {
+            Some(slot) if std::ptr::eq(&scene.perts[i], p) => {
+                *slot.get_or_insert_with(|| packet::AtEye::new(&p.q, eye))
+            }
+            _ => packet::AtEye::new(&p.q, eye),
+        }
+    }
 }

@@ -59,6 +59,9 @@ pub struct Scratch {
     /// The packets' 1D searches.
     #[cfg(target_arch = "x86_64")]
     pub(super) packet_search: [packet::PacketSearch; 2],
+    /// The perspective cells' perturbations at the eye.
+    #[cfg(target_arch = "x86_64")]
+    pub(super) at_eye: super::persp::EyeTerms,
 }
 
 impl Scratch {
@@ -80,6 +83,8 @@ impl Scratch {
             kept: Vec::new(),
             #[cfg(target_arch = "x86_64")]
             packet_search: Default::default(),
+            #[cfg(target_arch = "x86_64")]
+            at_eye: Default::default(),
         }
     }
 }
