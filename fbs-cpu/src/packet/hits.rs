@@ -194,11 +194,27 @@ impl<W: Wide> Blend<W> {
 /// quadric plus the surface's perturbations that are positive at the hit, or the entry face's
 /// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
 /// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
-/// its order). Where at least half the lanes hit the colours are formed here too
-/// ([`Resolved::shaded`]), under the perspective camera on each lane's own view where the
-/// packet has perturbations; the other hits take theirs from a [`ShadeQueue`].
+/// its order). Where at least half the lanes hit under the fixed (orthographic) view the
+/// colours are formed here too ([`Resolved::shaded`]; under the perspective camera by
+/// [`finish_p`]); the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
+    shared: &Shared,
+    p: &PV<W>,
+    r: &RayLanes<W>,
+    hit: W::M,
+    t: W,
+    out: &mut Resolved,
+) -> [W; 3] {
+    finish_p::<W, false>(shared, p, r, hit, t, out)
+}
+
+/// [`finish`] of the monotone and searched packets, `P` their camera's (as their kernels'):
+/// under the perspective camera (`P = true`) the hits of a packet of which at least half the
+/// lanes hit shaded here too, each lane on its own ray's view ([`shade_per_ray`], the
+/// queue's operations on the directions it would take, so the same colours).
+#[inline(always)]
+pub(super) fn finish_p<W: Wide, const P: bool>(
     shared: &Shared,
     p: &PV<W>,
     r: &RayLanes<W>,
@@ -264,26 +280,21 @@ pub(super) fn finish<W: Wide>(
     }
     out.hit = W::bits(hit);
     out.t = t.to_lanes();
-    // At least half the lanes hit: the colours here, from the packet's own registers (the
-    // queue's operations on these lanes, so the same colours); a packet of fewer hits costs
-    // less through the queue, which shades full packets only. Under the perspective camera
-    // each lane on its own ray's view ([`shade_per_ray`], the lanes' directions those the
-    // queue would take); its closed-form packets (no perturbation) shade every hit after this
-    // themselves.
+    // At least half the lanes hit under the fixed view: the colours here, from the packet's
+    // own registers (the queue's operations on these lanes, so the same colours); a packet of
+    // fewer hits costs less through the queue, which shades full packets only.
     let half = 2 * out.hit.count_ones() as usize >= W::N;
-    out.shaded = false;
-    if half {
-        match shared.rays {
-            None if shared.shader.fixed() => {
-                shade(shared.shader, &albedo, &nl, &mut out.rgba);
-                out.shaded = true;
-            }
-            Some(_) if !shared.shader.fixed() && !shared.perts.is_empty() => {
-                shade_per_ray(shared.shader, &albedo, &nl, &r.d, &mut out.rgba);
-                out.shaded = true;
-            }
-            _ => {}
+    if P {
+        debug_assert!(shared.rays.is_some() && !shared.shader.fixed());
+        out.shaded = half;
+        if half {
+            shade_per_ray(shared.shader, &albedo, &nl, &r.d, &mut out.rgba);
         }
+        return nl;
+    }
+    out.shaded = shared.rays.is_none() && shared.shader.fixed() && half;
+    if out.shaded {
+        shade(shared.shader, &albedo, &nl, &mut out.rgba);
     }
     nl
 }

@@ -89,8 +89,8 @@ pub(crate) struct Resolved {
     pub rgba: [[u8; 4]; MAX_LANES],
     /// Whether `rgba` holds the hits' colours: the orthographic closed-form packets, and the
     /// other packets of which at least half the lanes hit ([`super::hits::finish`]; under the
-    /// perspective camera those with perturbations); the other hits are shaded through a
-    /// [`super::ShadeQueue`].
+    /// perspective camera the monotone and searched ones, [`super::hits::finish_p`]); the
+    /// other hits are shaded through a [`super::ShadeQueue`].
     pub shaded: bool,
 }
 

@@ -4,7 +4,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::hits::finish;
+use super::hits::finish_p;
 use super::lanes::{Packet, Resolved, Shared};
 use super::terms::{lanes, ray_lanes, RayLanes, Terms, PV};
 use super::v4::V4;
@@ -167,7 +167,7 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
         }
         let t = W::select(todo[k], r[k], s0[k]);
         let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
-        finish(shared, &pv[k], &rl, hit, t, out);
+        finish_p::<W, P>(shared, &pv[k], &rl, hit, t, out);
     }
 }
 

@@ -4,7 +4,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::hits::finish;
+use super::hits::finish_p;
 use super::lanes::{Packet, Resolved, Shared};
 use super::monotone::{lanes_and_terms, ray_lanes_of, refine_n};
 use super::terms::Terms;
@@ -321,7 +321,7 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
         }
         let hit_t = W::select(todo[k], r[k], st[k].hit_t);
         let rl = ray_lanes_of::<W, P>(shared, p[k], &rls[k]);
-        finish(shared, &pv[k], &rl, W::from_bits(st[k].hit), hit_t, out);
+        finish_p::<W, P>(shared, &pv[k], &rl, W::from_bits(st[k].hit), hit_t, out);
     }
     visits
 }
