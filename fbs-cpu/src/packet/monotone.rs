@@ -6,7 +6,7 @@ use std::mem::MaybeUninit;
 
 use super::hits::finish_p;
 use super::lanes::{Packet, Resolved, Shared};
-use super::terms::{lanes, ray_lanes, RayLanes, Terms, PV};
+use super::terms::{lanes, persp_lanes, ray_lanes, RayLanes, Terms, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -98,6 +98,26 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     terms: &'t mut [MaybeUninit<Terms<W>>; K],
     rays: &mut [MaybeUninit<RayLanes<W>>; K],
 ) -> ([PV<W>; K], [&'t Terms<W>; K]) {
+    if P {
+        // The perspective camera's lanes: each ray read once for both.
+        let (pv0, rl0) = persp_lanes::<W>(shared, p[0]);
+        let mut pv = [pv0; K];
+        for k in 0..K {
+            let rl = if k == 0 {
+                rl0
+            } else {
+                let (pvk, rl) = persp_lanes::<W>(shared, p[k]);
+                pv[k] = pvk;
+                rl
+            };
+            let t = terms[k].write(Terms::new(shared, &pv[k], Some(&rl.d)));
+            t.load(shared, &pv[k], Some(&rl.d));
+            rays[k].write(rl);
+        }
+        // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
+        let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
+        return (pv, terms.each_ref());
+    }
     let pv0 = lanes::<W, P>(shared, p[0]);
     let mut pv = [pv0; K];
     for k in 1..K {

@@ -128,6 +128,53 @@ pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> 
     }
 }
 
+/// [`lanes`] and [`ray_lanes`] of a packet of the perspective camera's rays in one pass over
+/// its lanes' rays (each ray read once): the same lanes.
+#[inline(always)]
+pub(super) fn persp_lanes<W: Wide>(shared: &Shared, p: &Packet) -> (PV<W>, RayLanes<W>) {
+    let rays = shared
+        .rays
+        .expect("persp_lanes of the perspective camera's rays");
+    // Per lane: s0, s1, tmin, d (3), entry (3).
+    let mut v = [[0.0; MAX_LANES]; 9];
+    for k in 0..W::N {
+        let r = &rays[lane_ray(p, k)];
+        v[0][k] = p.s0.max(r.tmin);
+        v[1][k] = p.s1.min(r.tmax);
+        v[2][k] = r.tmin;
+        for j in 0..3 {
+            v[3 + j][k] = r.dir[j];
+            v[6 + j][k] = r.entry_normal[j];
+        }
+    }
+    // Calls, not a closure's map (a closure is compiled without the kernel's vector features).
+    let c = |j: usize| &v[j];
+    let (s0, s1, tmin) = (
+        W::from_lanes(c(0)),
+        W::from_lanes(c(1)),
+        W::from_lanes(c(2)),
+    );
+    let (d0, d1, d2) = (
+        W::from_lanes(c(3)),
+        W::from_lanes(c(4)),
+        W::from_lanes(c(5)),
+    );
+    let (e0, e1, e2) = (
+        W::from_lanes(c(6)),
+        W::from_lanes(c(7)),
+        W::from_lanes(c(8)),
+    );
+    let (x, y, z) = (W::from_lanes(&p.x), W::from_lanes(&p.y), W::splat(p.z));
+    (
+        PV { x, y, z, s0, s1 },
+        RayLanes {
+            d: [d0, d1, d2],
+            tmin,
+            entry: [e0, e1, e2],
+        },
+    )
+}
+
 /// What [`Quadric::along`] takes from the origin alone, for the perspective camera's rays
 /// (every one from the eye): the quadric's value and gradient there, formed once for a cell's
 /// packets instead of in every lane of every packet ([`Quadric::eval`] and [`Quadric::grad`]:
