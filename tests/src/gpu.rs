@@ -729,7 +729,7 @@ pub fn check_split_tiles<B: RayCaster>(g: &mut Gpu<B>) {
             0.45,
         ))),
     ];
-    let s = FlatScene::lower(&Scene::new("split", objects)).unwrap();
+    let s = FlatScene::lower(&Scene::new("split", objects.clone())).unwrap();
     let v = View::new(192, 160);
     let f = g.render(&s, &v, "split tiles");
     assert_near_reference(&s, &v, &f, "split tiles");
@@ -744,4 +744,40 @@ pub fn check_split_tiles<B: RayCaster>(g: &mut Gpu<B>) {
         )
     };
     assert_eq!(counts(&f), counts(&again), "split tiles again: counters");
+
+    // The bump lies inside the first coarse tile (pixels 0 to 63 both ways), whose list is
+    // therefore not empty; its 8 x 8 tiles that the bump's rays cannot reach go to the
+    // closed-form pass all the same, and give the bits of the scene without the bump (solved
+    // by that pass everywhere), while the tiles it reaches differ.
+    let mut plain = objects.clone();
+    plain[0].form.perturbations.clear();
+    let plain = FlatScene::lower(&Scene::new("split plain", plain)).unwrap();
+    let p = g.render(&plain, &v, "split tiles without the bump");
+    assert_near_reference(&plain, &v, &p, "split tiles without the bump");
+    let (mut same, mut differ) = (0, 0);
+    for ty in 0..8 {
+        for tx in 0..8 {
+            let px: Vec<usize> = (0..64)
+                .map(|k| (ty * 8 + k / 8) * v.width as usize + tx * 8 + k % 8)
+                .collect();
+            if !px.iter().any(|&i| f.depth[i].is_finite()) {
+                continue;
+            }
+            let equal = px.iter().all(|&i| {
+                f.rgba[i] == p.rgba[i]
+                    && f.depth[i].to_bits() == p.depth[i].to_bits()
+                    && f.normals[i].map(f32::to_bits) == p.normals[i].map(f32::to_bits)
+            });
+            if equal {
+                same += 1;
+            } else {
+                differ += 1;
+            }
+        }
+    }
+    assert!(
+        differ >= 1 && same >= 12,
+        "split tiles: of the first coarse tile's 8 x 8 tiles with hits, {same} have the frame \
+         of the scene without the bump (closed form) and {differ} not"
+    );
 }

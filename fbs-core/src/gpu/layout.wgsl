@@ -36,6 +36,8 @@ struct Pert {
     qb: vec4<f32>,   // xz yz x y
     qc: vec4<f32>,   // z, c, form factor, object (as bits)
     pv: vec4<f32>,   // pivot xyz, padding
+    lo: vec4<f32>,   // support box's lower corner (scene coordinates); w: 1 bounded, 0 not
+    hi: vec4<f32>,   // support box's upper corner
 }
 
 // Depth and normal of one pixel (written only when params.outputs.x is 1).
@@ -50,8 +52,10 @@ struct Pixel {
 @group(0) @binding(BINDING_PROGRAM) var<storage, read> program: array<u32>;
 @group(0) @binding(BINDING_PIXELS) var<storage, read_write> pixels: array<Pixel>;
 // Written by the cull pass, read by the pixel pass: per coarse tile (row-major), a record of
-// params.coarse.w words, COARSE_HEADER words of header (see fbs_core::gpu::COARSE_HEADER)
-// then up to params.coarse.z perturbation indices (unordered).
+// params.coarse.w words, COARSE_HEADER words of header (see fbs_core::gpu::COARSE_HEADER:
+// counts, flags, and where the frame splits its tiles the mask of its 8x8 tiles that some
+// perturbation of the list can reach) then up to params.coarse.z perturbation indices
+// (unordered).
 @group(0) @binding(BINDING_TILES) var<storage, read_write> tiles: array<u32>;
 // The image: one sRGB RGBA8 word per pixel (red in the low byte), row-major.
 @group(0) @binding(BINDING_IMAGE) var<storage, read_write> image: array<u32>;
@@ -63,8 +67,8 @@ struct Pixel {
 @group(0) @binding(BINDING_TERM_COLORS) var<storage, read> term_colors: array<vec4<f32>>;
 // Written by the split pass (compact) where the frame splits its tiles (K_SPLIT), read by
 // both pixel passes: QUEUE_HEADER words of header (the general pass's indirect dispatch
-// arguments at QUEUE_GENERAL, the closed-form pass's at QUEUE_CLOSED: COARSE_X / WG_X *
-// COARSE_Y / WG_Y workgroups across, one row a coarse tile of its list, 1), then one word a
-// coarse tile: the general list from the front, the closed-form list from the back
-// (row-major coarse tile indices, unordered).
+// arguments at QUEUE_GENERAL, the closed-form pass's at QUEUE_CLOSED: QUEUE_ROW workgroups
+// across, enough rows for the list, 1; then the list's length), then one word an 8x8 tile of
+// the image: the general list from the front, the closed-form list from the back (row-major
+// tile indices, unordered).
 @group(0) @binding(BINDING_TILE_QUEUE) var<storage, read_write> tile_queue: array<u32>;

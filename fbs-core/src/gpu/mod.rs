@@ -236,9 +236,12 @@ pub const COARSE_X: u32 = 64;
 pub const COARSE_Y: u32 = 64;
 /// Words at the start of each coarse tile's record in the tile buffer: the number of
 /// perturbations that passed (may exceed the capacity: overflow), the perturbations tested,
-/// the `FLAG_*` bits of the cull, and the cells enclosed (1, or 0 when no ray of the tile
-/// meets the bounds).
-pub const COARSE_HEADER: u32 = 4;
+/// the `FLAG_*` bits of the cull, the cells enclosed (the coarse tile's, 1 or 0 when no ray
+/// of it meets the bounds, plus one an 8 × 8 tile whose rays were tested against a non-empty
+/// list), and two words of the mask of its 8 × 8 tiles (bit `8 y + x` for the tile `x`
+/// across and `y` down, bits 32 and up in the second word) that a perturbation of the list
+/// can reach ([`KernelKey::split`]; all ones where the list overflowed).
+pub const COARSE_HEADER: u32 = 6;
 /// Most entries of a coarse tile's list (the capacity is the smaller of this and the number
 /// of perturbations; a tile with more passing falls back to every perturbation, exactly).
 pub const COARSE_LIST_MAX: u32 = 4096;
@@ -340,9 +343,13 @@ pub const QUEUE_GENERAL: u32 = 0;
 /// Word of the tile queue where the closed-form pixel pass's indirect dispatch arguments
 /// start.
 pub const QUEUE_CLOSED: u32 = 4;
-/// Workgroups across of an indirect pixel dispatch: the tiles of one coarse tile (one row of
-/// workgroups a coarse tile of the pass's list).
+/// Workgroups across of an indirect pixel dispatch (as many rows as the pass's list needs;
+/// workgroup `QUEUE_ROW · y + x` takes the list's entry of that index, and those past the
+/// list's end do nothing). Also the number of 8 × 8 tiles of a coarse tile.
 pub const QUEUE_ROW: u32 = (COARSE_X / WORKGROUP_X) * (COARSE_Y / WORKGROUP_Y);
+/// Word of each indirect dispatch's arguments in the tile queue (after the three arguments)
+/// holding its list's length.
+pub const QUEUE_LEN: u32 = 3;
 
 /// Name of the pixel pass's entry point (one invocation per pixel).
 pub const ENTRY_POINT: &str = "raycast";
@@ -554,6 +561,8 @@ pub fn constants() -> Vec<Const> {
         Const::U32("QUEUE_HEADER", QUEUE_HEADER),
         Const::U32("QUEUE_GENERAL", QUEUE_GENERAL),
         Const::U32("QUEUE_CLOSED", QUEUE_CLOSED),
+        Const::U32("QUEUE_ROW", QUEUE_ROW),
+        Const::U32("QUEUE_LEN", QUEUE_LEN),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),
@@ -664,6 +673,12 @@ mod tests {
             assert!(COARSE_X % WORKGROUP_X == 0 && COARSE_Y % WORKGROUP_Y == 0);
             assert!(COARSE_X > WORKGROUP_X && COARSE_Y > WORKGROUP_Y);
             assert!(COARSE_LIST_MAX as usize >= TILE_LIST_MAX);
+            // The cull pass takes one 8 x 8 tile an invocation, and their mask is two words.
+            assert!(QUEUE_ROW == WORKGROUP_SIZE && QUEUE_ROW == 64);
+            assert!(COARSE_X / WORKGROUP_X == 8 && WORKGROUP_X * WORKGROUP_Y == 64);
+            assert!(
+                QUEUE_LEN < QUEUE_CLOSED - QUEUE_GENERAL && QUEUE_CLOSED + QUEUE_LEN < QUEUE_HEADER
+            );
         }
         let flags = [
             FLAG_TILE_OVERFLOW,

@@ -197,10 +197,11 @@ impl GpuParams {
         (self.coarse[0], self.coarse[1])
     }
 
-    /// Bytes of the tile queue ([`QUEUE_HEADER`](super::QUEUE_HEADER) words, then one a
-    /// coarse tile).
+    /// Bytes of the tile queue ([`QUEUE_HEADER`](super::QUEUE_HEADER) words, then one an
+    /// 8 × 8 tile of the image: each tile is in one of the pixel passes' lists).
     pub fn queue_bytes(&self) -> u64 {
-        (super::QUEUE_HEADER as u64 + self.coarse[0] as u64 * self.coarse[1] as u64) * 4
+        let (gx, gy) = self.pixel_groups();
+        (super::QUEUE_HEADER as u64 + gx as u64 * gy as u64) * 4
     }
 
     /// Bytes of the tile buffer the cull pass writes.
@@ -309,6 +310,51 @@ pub struct GpuPert {
     pub pivot: [f32; 3],
     /// Padding to 64 bytes.
     pub pad: u32,
+    /// The lower corner of a box holding the support `{Q > 0}` (scene coordinates, rounded
+    /// outwards), then 1.0 where the support is bounded (an ellipsoid) and 0.0 where it is not
+    /// (the box is then unused).
+    pub lo: [f32; 4],
+    /// The box's upper corner, then 0.0.
+    pub hi: [f32; 4],
+}
+
+impl GpuPert {
+    /// The support box of a perturbing quadric in f32, rounded outwards ([`GpuPert::lo`],
+    /// [`GpuPert::hi`]): [`Quadric::ellipsoidal`]'s box, every corner moved out by a
+    /// relative 10⁻⁵ and an absolute 10⁻⁶ more; unbounded (zeros) for any other quadric.
+    pub fn support_box(q: &Quadric) -> ([f32; 4], [f32; 4]) {
+        match q.ellipsoidal() {
+            Some(e) if e.min.is_finite() && e.max.is_finite() => {
+                let out = |v: f64, dir: f64| {
+                    let w = v + dir * (1e-5 * v.abs() + 1e-6);
+                    let f = w as f32;
+                    // Round outwards: f32 rounding may have moved it back in.
+                    if (f as f64) * dir < w * dir {
+                        if dir > 0.0 {
+                            f.next_up()
+                        } else {
+                            f.next_down()
+                        }
+                    } else {
+                        f
+                    }
+                };
+                let lo = [
+                    out(e.min.x, -1.0),
+                    out(e.min.y, -1.0),
+                    out(e.min.z, -1.0),
+                    1.0,
+                ];
+                let hi = [out(e.max.x, 1.0), out(e.max.y, 1.0), out(e.max.z, 1.0), 0.0];
+                if lo.iter().chain(&hi).all(|v| v.is_finite()) {
+                    (lo, hi)
+                } else {
+                    ([0.0; 4], [0.0; 4])
+                }
+            }
+            _ => ([0.0; 4], [0.0; 4]),
+        }
+    }
 }
 
 impl GpuStruct for GpuPert {
@@ -318,6 +364,8 @@ impl GpuStruct for GpuPert {
         ("qb", offset_of!(GpuPert, q) + 16),
         ("qc", offset_of!(GpuPert, q) + 32),
         ("pv", offset_of!(GpuPert, pivot)),
+        ("lo", offset_of!(GpuPert, lo)),
+        ("hi", offset_of!(GpuPert, hi)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
         f32s(out, &self.q);
@@ -325,6 +373,8 @@ impl GpuStruct for GpuPert {
         out.push(self.object);
         f32s(out, &self.pivot);
         out.push(self.pad);
+        f32s(out, &self.lo);
+        f32s(out, &self.hi);
     }
 }
 
@@ -470,12 +520,15 @@ impl GpuScene {
                     p.f
                 )));
             }
+            let (lo, hi) = GpuPert::support_box(&p.q);
             perts.push(GpuPert {
                 q,
                 f,
                 object: p.object,
                 pivot,
                 pad: 0,
+                lo,
+                hi,
             });
         }
         let program = scene
@@ -841,6 +894,8 @@ mod tests {
             object: 51,
             pivot: [m(60), m(61), m(62)],
             pad: 9,
+            lo: [m(70), m(71), m(72), m(73)],
+            hi: [m(80), m(81), m(82), m(83)],
         };
         check_layout(
             &p,
@@ -849,6 +904,8 @@ mod tests {
                 m(4).to_bits(),
                 m(8).to_bits(),
                 m(60).to_bits(),
+                m(70).to_bits(),
+                m(80).to_bits(),
             ],
         );
         let x = GpuPixel {

@@ -548,10 +548,14 @@ impl FramePlan {
             limits.check_dispatch(groups, pixels)?;
         }
         if self.key.split {
-            // The indirect dispatches: a row of workgroups a coarse tile, every coarse tile
-            // in one of them at most.
-            let (cx, cy) = self.params.coarse_tiles();
-            limits.check_dispatch([super::QUEUE_ROW, cx * cy], [WORKGROUP_X, WORKGROUP_Y])?;
+            // The indirect dispatches: rows of QUEUE_ROW workgroups, every tile in one of
+            // them at most.
+            let (gx, gy) = self.params.pixel_groups();
+            let rows = (gx as u64 * gy as u64).div_ceil(super::QUEUE_ROW as u64);
+            limits.check_dispatch(
+                [super::QUEUE_ROW, u32::try_from(rows).unwrap_or(u32::MAX)],
+                [WORKGROUP_X, WORKGROUP_Y],
+            )?;
         }
         Ok(())
     }
@@ -1062,10 +1066,10 @@ mod tests {
         assert_eq!(d[0].1, [3, 2]);
         assert_eq!(d[1], (ENTRY_POINT, [17, 9], [8, 8]));
         assert!(p.key.perturbed && p.key.culls() && !p.key.closed && p.key.geometry);
-        // Perturbations on one object: the coarse tiles split between the pixel passes,
-        // the tile queue a header and a word a coarse tile.
+        // Perturbations on one object: the 8 x 8 tiles split between the pixel passes, the
+        // tile queue a header and a word a tile.
         assert!(p.key.split);
-        assert_eq!(p.bytes(binding::QUEUE), Some((8 + 3 * 2) * 4));
+        assert_eq!(p.bytes(binding::QUEUE), Some((8 + 17 * 9) * 4));
         // A scene without perturbations: the closed-form pixel pass, no cull pass.
         let sphere = FlatScene::lower(&builtin::sphere()).unwrap();
         let c = FramePlan::new(&sphere, &v, None, false, true).unwrap();
@@ -1288,7 +1292,7 @@ mod tests {
         assert!(matches!(e, RenderError::Limit(_)), "{m}");
         assert!(
             m.contains("the coarse tile lists of a 65x65 image (2048 entries a coarse tile)")
-                && m.contains("needs 32832 bytes")
+                && m.contains("needs 32864 bytes")
                 && m.contains("at most 20000 bytes"),
             "{m}"
         );

@@ -23,7 +23,8 @@ var<workgroup> wg_sum: array<atomic<u32>, GROUP_WORDS>;
 const TILE_COUNT: u32 = 0u;   // perturbations that passed (> capacity: overflow)
 const TILE_TERMS: u32 = 1u;   // perturbations tested
 const TILE_FLAGS: u32 = 2u;   // FLAG_* bits of the cull
-const TILE_CELLS: u32 = 3u;   // cells enclosed (1, or 0 when no ray meets the bounds)
+const TILE_CELLS: u32 = 3u;   // cells enclosed (the coarse tile's and its tested 8x8 tiles')
+const TILE_REACHED: u32 = 4u; // two words: the 8x8 tiles some listed perturbation can reach
 
 fn order_bits(x: f32) -> u32 {
     let b = bitcast<u32>(x);
@@ -135,28 +136,99 @@ fn box_hi() -> vec3<f32> {
                      unorder_bits(atomicLoad(&wg_box[5])));
 }
 
+// Whether perturbation i's support box (lo, hi) can meet a ray through a pixel centre of the
+// rectangle of columns c.x to c.y and rows r.x to r.y, by the box's image on the image plane
+// widened by a pixel: under the orthographic camera its x and y, under the perspective one
+// the bounding rectangle of its corners' images (true where a corner is not in front of the
+// eye). True where the support is unbounded.
+fn support_meets(i: u32, c: vec2<f32>, r: vec2<f32>) -> bool {
+    let lo = perts[i].lo;
+    let hi = perts[i].hi;
+    if (lo.w == 0.0) {
+        return true;
+    }
+    let w = f32(params.size.x);
+    let h = f32(params.size.y);
+    // The rectangle's image-plane coordinates (as make_ray's nx and ny), a pixel wider.
+    let nx0 = -1.0 + 2.0 * (c.x - 0.5) / w;
+    let nx1 = -1.0 + 2.0 * (c.y + 1.5) / w;
+    let ny0 = 1.0 - 2.0 * (r.y + 1.5) / h;
+    let ny1 = 1.0 - 2.0 * (r.x - 0.5) / h;
+    var bx = vec2<f32>(lo.x / params.up.w, hi.x / params.up.w);
+    var by = vec2<f32>(lo.y, hi.y);
+    if (K_PERSPECTIVE) {
+        bx = vec2<f32>(3.0e38, -3.0e38);
+        by = bx;
+        for (var k = 0u; k < 8u; k += 1u) {
+            let x = vec3<f32>(select(lo.x, hi.x, (k & 1u) != 0u), select(lo.y, hi.y, (k & 2u) != 0u),
+                              select(lo.z, hi.z, (k & 4u) != 0u));
+            let p = x - params.eye.xyz;
+            let zf = dot(p, params.fwd.xyz);
+            if (!(zf > 0.0)) {
+                return true;
+            }
+            let u = dot(p, params.right.xyz) / (zf * params.fwd.w);
+            let v = dot(p, params.up.xyz) / (zf * params.right.w);
+            bx = vec2<f32>(min(bx.x, u), max(bx.y, u));
+            by = vec2<f32>(min(by.x, v), max(by.y, v));
+        }
+    }
+    return bx.x <= nx1 && bx.y >= nx0 && by.x <= ny1 && by.y >= ny0;
+}
+
+var<workgroup> wg_reached: array<atomic<u32>, 2>;
+var<workgroup> wg_sub_cells: atomic<u32>;
+
 // The cull pass: one workgroup per coarse tile of COARSE_X x COARSE_Y pixels. Its cell is the
 // bounding box of the clipped segments of all its pixels' rays (the same rays, built by the
 // same code, as the pixel pass's tiles inside it), widened twice as much as a tile's; every
 // perturbation whose Q can be positive over it (q_box, as the pixel pass's tile cull) goes
 // to the tile's list, in no particular order. A tile with more than the capacity records the
-// true count, and the pixel pass then scans every perturbation (exact, slower).
+// true count, and the pixel pass then scans every perturbation (exact, slower). Each
+// invocation builds the rays of one 8x8 tile; where the frame splits its tiles (K_SPLIT), it
+// then tests them against the list: the tile is reached when some listed perturbation's Q
+// can be positive over the tile's cell (as the pixel pass's tile cull) and its support box
+// can meet the tile's rays (support_meets); the mask of reached tiles goes to the header.
 @compute @workgroup_size(WG_SIZE, 1, 1)
 fn cull(@builtin(workgroup_id) wid: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     reset_box(lid);
+    if (lid < 2u) {
+        atomicStore(&wg_reached[lid], 0u);
+    }
+    if (lid == 0u) {
+        atomicStore(&wg_sub_cells, 0u);
+    }
     workgroupBarrier();
 
-    let x0 = wid.x * COARSE_X;
-    let y0 = wid.y * COARSE_Y;
-    for (var k = lid; k < COARSE_X * COARSE_Y; k += WG_SIZE) {
-        let col = x0 + k % COARSE_X;
-        let row = y0 + k / COARSE_X;
+    // This invocation's 8x8 tile (row-major in the coarse tile) and its cell's bounds as
+    // order-preserving bits (as grow_box; all ones / zero: no live ray).
+    let tx = wid.x * COARSE_X + (lid % (COARSE_X / WG_X)) * WG_X;
+    let ty = wid.y * COARSE_Y + (lid / (COARSE_X / WG_X)) * WG_Y;
+    var tlo = vec3<u32>(0xffffffffu);
+    var thi = vec3<u32>(0u);
+    for (var k = 0u; k < WG_X * WG_Y; k += 1u) {
+        let col = tx + k % WG_X;
+        let row = ty + k / WG_X;
         if (col < params.size.x && row < params.size.y) {
             let ray = make_ray(col, row);
             if (ray.tmin <= ray.tmax) {
-                grow_box(ray);
+                let a = ray.o + ray.tmin * ray.d;
+                let b = ray.o + ray.tmax * ray.d;
+                let lo = min(a, b);
+                let hi = max(a, b);
+                for (var j = 0u; j < 3u; j += 1u) {
+                    tlo[j] = min(tlo[j], order_bits(lo[j]));
+                    thi[j] = max(thi[j], order_bits(hi[j]));
+                }
             }
+        }
+    }
+    let tile_live = tlo.x != 0xffffffffu;
+    if (tile_live) {
+        for (var j = 0u; j < 3u; j += 1u) {
+            atomicMin(&wg_box[j], tlo[j]);
+            atomicMax(&wg_box[j + 3u], thi[j]);
         }
     }
     workgroupBarrier();
@@ -164,13 +236,13 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
     let any_live = atomicLoad(&wg_box[0]) != 0xffffffffu;
     let cap = params.coarse.z;
     let base = (wid.y * params.coarse.x + wid.x) * params.coarse.w;
+    var tested = 0u;
     if (any_live) {
         let bmin = box_lo();
         let bmax = box_hi();
         let c = 0.5 * (bmin + bmax);
         let h = 0.5 * (bmax - bmin) + vec3<f32>(2.0e-6) + 2.0e-6 * max(abs(bmin), abs(bmax));
         let n_perts = params.counts.y;
-        var tested = 0u;
         for (var i = lid; i < n_perts; i += WG_SIZE) {
             tested += 1u;
             if (q_box(pert_quad(i), c, h).y > 0.0) {
@@ -181,26 +253,60 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
             }
         }
         atomicAdd(&wg_terms, tested);
-        if (tested > LOOP_BUDGET) {
-            atomicOr(&wg_flags, FLAG_LOOP_BUDGET);
+    }
+    // (The list's entries, written above by every invocation, are read below.)
+    storageBarrier();
+
+    if (K_SPLIT && tile_live) {
+        let count = atomicLoad(&wg_count);
+        var reached = count > cap;
+        if (!reached && count > 0u) {
+            // The tile's cell as the pixel pass's tile cull has it.
+            let bmin = vec3<f32>(unorder_bits(tlo.x), unorder_bits(tlo.y), unorder_bits(tlo.z));
+            let bmax = vec3<f32>(unorder_bits(thi.x), unorder_bits(thi.y), unorder_bits(thi.z));
+            let c = 0.5 * (bmin + bmax);
+            let h = 0.5 * (bmax - bmin) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(bmin), abs(bmax));
+            let cols = vec2<f32>(f32(tx), f32(tx + WG_X - 1u));
+            let rows = vec2<f32>(f32(ty), f32(ty + WG_Y - 1u));
+            var sub = 0u;
+            for (var s = 0u; s < count; s += 1u) {
+                sub += 1u;
+                let i = tiles[base + COARSE_HEADER + s];
+                if (q_box(pert_quad(i), c, h).y > 0.0 && support_meets(i, cols, rows)) {
+                    reached = true;
+                }
+            }
+            tested += sub;
+            atomicAdd(&wg_terms, sub);
+            atomicAdd(&wg_sub_cells, 1u);
         }
+        if (reached) {
+            atomicOr(&wg_reached[lid / 32u], 1u << (lid % 32u));
+        }
+    }
+    if (tested + WG_X * WG_Y > LOOP_BUDGET) {
+        atomicOr(&wg_flags, FLAG_LOOP_BUDGET);
     }
     workgroupBarrier();
     if (lid == 0u) {
         tiles[base + TILE_COUNT] = atomicLoad(&wg_count);
         tiles[base + TILE_TERMS] = atomicLoad(&wg_terms);
         tiles[base + TILE_FLAGS] = atomicLoad(&wg_flags);
-        tiles[base + TILE_CELLS] = select(0u, 1u, any_live);
+        tiles[base + TILE_CELLS] = select(0u, 1u, any_live) + atomicLoad(&wg_sub_cells);
+        tiles[base + TILE_REACHED] = atomicLoad(&wg_reached[0]);
+        tiles[base + TILE_REACHED + 1u] = atomicLoad(&wg_reached[1]);
     }
 }
 
 var<workgroup> wg_closed: atomic<u32>;
 var<workgroup> wg_general: atomic<u32>;
 
-// The split of a frame's coarse tiles (K_SPLIT), after the cull pass: one workgroup. A coarse
-// tile whose list is empty (no perturbation's Q can be positive over any of its rays'
-// segments, so F is the objects' base quadrics there) goes to the closed-form pass's list,
-// every other one to the general pass's; then both passes' indirect dispatch arguments.
+// The split of a frame's 8x8 tiles (K_SPLIT), after the cull pass: one workgroup, an
+// invocation a coarse tile at a time. A tile of the image that its coarse tile's cull found
+// no perturbation to reach (its bit of the header's mask is clear: every perturbation's Q is
+// zero on its rays' segments, so F is the objects' base quadrics there) goes to the
+// closed-form pass's list, every other one to the general pass's; then both passes' indirect
+// dispatch arguments and the lists' lengths.
 @compute @workgroup_size(WG_SIZE, 1, 1)
 fn compact(@builtin(local_invocation_index) lid: u32) {
     if (lid == 0u) {
@@ -209,41 +315,88 @@ fn compact(@builtin(local_invocation_index) lid: u32) {
     }
     workgroupBarrier();
     let n = params.coarse.x * params.coarse.y;
+    let per_x = COARSE_X / WG_X;
+    let per_y = COARSE_Y / WG_Y;
+    let tiles_x = (params.size.x + WG_X - 1u) / WG_X;
+    let tiles_y = (params.size.y + WG_Y - 1u) / WG_Y;
+    let n_tiles = tiles_x * tiles_y;
     for (var c = lid; c < n; c += WG_SIZE) {
-        if (tiles[c * params.coarse.w + TILE_COUNT] == 0u) {
-            let s = atomicAdd(&wg_closed, 1u);
-            tile_queue[QUEUE_HEADER + n - 1u - s] = c;
-        } else {
-            let s = atomicAdd(&wg_general, 1u);
-            tile_queue[QUEUE_HEADER + s] = c;
+        let rec = c * params.coarse.w;
+        let cx = (c % params.coarse.x) * per_x;
+        let cy = (c / params.coarse.x) * per_y;
+        // The coarse tile's tiles inside the image: a row's bits, then the rows'.
+        let nx = min(per_x, tiles_x - cx);
+        let ny = min(per_y, tiles_y - cy);
+        let row = (1u << nx) - 1u;
+        var m = vec2<u32>(0u);
+        for (var y = 0u; y < 4u; y += 1u) {
+            m.x |= select(0u, row << (8u * y), y < ny);
+            m.y |= select(0u, row << (8u * y), y + 4u < ny);
+        }
+        let r = vec2<u32>(tiles[rec + TILE_REACHED], tiles[rec + TILE_REACHED + 1u]) & m;
+        let k = m & ~r;
+        var g_at = atomicAdd(&wg_general, countOneBits(r.x) + countOneBits(r.y));
+        var k_at = atomicAdd(&wg_closed, countOneBits(k.x) + countOneBits(k.y));
+        // One iteration a tile inside the image.
+        while (m.x != 0u || m.y != 0u) {
+            let second = m.x == 0u;
+            let word = select(m.x, m.y, second);
+            let b = firstTrailingBit(word) + select(0u, 32u, second);
+            if (second) {
+                m.y &= m.y - 1u;
+            } else {
+                m.x &= m.x - 1u;
+            }
+            let t = (cy + b / per_x) * tiles_x + cx + b % per_x;
+            let hit = (select(r.x, r.y, second) >> (b % 32u)) & 1u;
+            if (hit != 0u) {
+                tile_queue[QUEUE_HEADER + g_at] = t;
+                g_at += 1u;
+            } else {
+                tile_queue[QUEUE_HEADER + n_tiles - 1u - k_at] = t;
+                k_at += 1u;
+            }
         }
     }
     workgroupBarrier();
     if (lid == 0u) {
-        let row = (COARSE_X / WG_X) * (COARSE_Y / WG_Y);
-        tile_queue[QUEUE_GENERAL] = row;
-        tile_queue[QUEUE_GENERAL + 1u] = atomicLoad(&wg_general);
+        let g = atomicLoad(&wg_general);
+        let k = atomicLoad(&wg_closed);
+        tile_queue[QUEUE_GENERAL] = QUEUE_ROW;
+        tile_queue[QUEUE_GENERAL + 1u] = (g + QUEUE_ROW - 1u) / QUEUE_ROW;
         tile_queue[QUEUE_GENERAL + 2u] = 1u;
-        tile_queue[QUEUE_CLOSED] = row;
-        tile_queue[QUEUE_CLOSED + 1u] = atomicLoad(&wg_closed);
+        tile_queue[QUEUE_GENERAL + QUEUE_LEN] = g;
+        tile_queue[QUEUE_CLOSED] = QUEUE_ROW;
+        tile_queue[QUEUE_CLOSED + 1u] = (k + QUEUE_ROW - 1u) / QUEUE_ROW;
         tile_queue[QUEUE_CLOSED + 2u] = 1u;
+        tile_queue[QUEUE_CLOSED + QUEUE_LEN] = k;
     }
 }
 
-// The 8x8 tile (across, down) of a pixel-pass workgroup: where the frame splits its tiles
-// (K_SPLIT), row wid.y of the general (closed: false) or the closed-form list (closed: true)
-// names its coarse tile and wid.x the tile within it (row-major); else the workgroup's own.
-fn pixel_tile(wid: vec3<u32>, closed: bool) -> vec2<u32> {
+var<workgroup> wg_tile: vec3<u32>;
+
+// The 8x8 tile (across, down) of a pixel-pass workgroup and whether it has one (z: 1 or 0,
+// the same for the whole workgroup): where the frame splits its tiles (K_SPLIT), entry
+// QUEUE_ROW wid.y + wid.x of the general (closed: false) or the closed-form list (closed:
+// true) names it, and a workgroup past its list's end has none; else the workgroup's own.
+// Called by every invocation of the workgroup (it has a barrier).
+fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
     if (!K_SPLIT) {
-        return wid.xy;
+        return vec3<u32>(wid.xy, 1u);
     }
-    let per_x = COARSE_X / WG_X;
-    let n = params.coarse.x * params.coarse.y;
-    let at = select(QUEUE_HEADER + wid.y, QUEUE_HEADER + n - 1u - wid.y, closed);
-    let c = tile_queue[at];
-    let cx = c % params.coarse.x;
-    let cy = c / params.coarse.x;
-    return vec2<u32>(cx * per_x + wid.x % per_x, cy * (COARSE_Y / WG_Y) + wid.x / per_x);
+    if (lid == 0u) {
+        let tiles_x = (params.size.x + WG_X - 1u) / WG_X;
+        let n_tiles = tiles_x * ((params.size.y + WG_Y - 1u) / WG_Y);
+        let i = wid.y * QUEUE_ROW + wid.x;
+        let len = tile_queue[select(QUEUE_GENERAL, QUEUE_CLOSED, closed) + QUEUE_LEN];
+        var t = vec3<u32>(0u);
+        if (i < len) {
+            let e = tile_queue[select(QUEUE_HEADER + i, QUEUE_HEADER + n_tiles - 1u - i, closed)];
+            t = vec3<u32>(e % tiles_x, e / tiles_x, 1u);
+        }
+        wg_tile = t;
+    }
+    return workgroupUniformLoad(&wg_tile);
 }
 
 fn value_at(ray: Ray, t: f32) -> f32 {
@@ -1309,7 +1462,15 @@ fn raycast(@builtin(workgroup_id) wid: vec3<u32>,
     reset_box(lid);
     bf_reset(lid);
     workgroupBarrier();
-    let tile = pixel_tile(wid, false);
+    let at = pixel_tile(wid, lid, false);
+    if (at.z != 0u) {
+        raycast_tile(at.xy, lid);
+    }
+}
+
+// The general pixel pass over the 8x8 tile `tile` (across, down). Called by every invocation
+// of the workgroup (it has barriers).
+fn raycast_tile(tile: vec2<u32>, lid: u32) {
     let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
     let inside = px.x < params.size.x && px.y < params.size.y;
     let ray = make_ray(px.x, px.y);
@@ -1341,7 +1502,7 @@ fn raycast(@builtin(workgroup_id) wid: vec3<u32>,
 // The pixel pass in closed form: each ray's whole clipped segment solved from its quadrics'
 // roots (closed_trace); no tile, cells or lists, so none of their workgroup memory. A frame
 // without perturbations runs it on every tile; one that splits its tiles (K_SPLIT), on the
-// coarse tiles whose list is empty, where no perturbation reaches any ray.
+// 8x8 tiles that the cull pass found no perturbation to reach.
 @compute @workgroup_size(WG_X, WG_Y, 1)
 fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
@@ -1351,7 +1512,15 @@ fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
         }
     }
     workgroupBarrier();
-    let tile = pixel_tile(wid, true);
+    let at = pixel_tile(wid, lid, true);
+    if (at.z != 0u) {
+        closed_tile(at.xy, lid);
+    }
+}
+
+// The closed-form pixel pass over the 8x8 tile `tile` (across, down). Called by every
+// invocation of the workgroup (it has a barrier).
+fn closed_tile(tile: vec2<u32>, lid: u32) {
     let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
     let inside = px.x < params.size.x && px.y < params.size.y;
     let ray = make_ray(px.x, px.y);
