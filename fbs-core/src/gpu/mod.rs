@@ -52,8 +52,8 @@
 //!   it); every perturbation whose `Q` can be positive over that box (the same enclosure as
 //!   the tile cull below) goes into the tile's list. The tile buffer (binding 5) holds one
 //!   record per coarse tile, row-major, of `GpuParams::coarse[3]` words: a header of
-//!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, and
-//!   whether any ray of the tile meets the bounds), then up to `GpuParams::coarse[2]` indices
+//!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, the
+//!   cells enclosed, and the mask of the 8 × 8 tiles that the list reaches, below), then up to `GpuParams::coarse[2]` indices
 //!   (the capacity, `GpuParams::coarse[2]`: the host's choice, at most the smaller of
 //!   [`COARSE_LIST_MAX`] and the number of perturbations; see [`plan::CoarseSizing`]), in no
 //!   particular order. A tile where more pass keeps the true count: *overflow*, after which
@@ -63,20 +63,31 @@
 //!   [`WORKGROUP_Y`] pixels (a tile), each inside exactly one coarse tile.
 //!
 //! Where the scene has perturbations and at most [`CLOSED_OBJECTS`] objects
-//! ([`KernelKey::split`]), the cull pass is followed, in the same timed pass, by the *split
-//! pass* ([`SPLIT_ENTRY_POINT`], one workgroup): it sorts the coarse tiles into two lists in
-//! the tile queue (binding 9, [`QUEUE_HEADER`] words then one a coarse tile), those whose
-//! list is empty (count 0, so no overflow: no perturbation's `Q` can be positive over any of
-//! their rays' segments, and `F` is the objects' base quadrics there) and the others, and
-//! writes an indirect dispatch's arguments for each ([`QUEUE_GENERAL`], [`QUEUE_CLOSED`]:
-//! [`QUEUE_ROW`] workgroups across, one row a coarse tile of the list). The pixel pass is then
-//! two indirect dispatches: [`ENTRY_POINT`] over the second list and [`CLOSED_ENTRY_POINT`]
-//! over the first (on a driver that runs both sides of every branch, a workgroup only avoids
-//! the general path's cost if it never runs it). A workgroup takes its coarse tile from its
-//! list's row and its 8 × 8 tile within it from its index (row-major), its pixels from that
-//! tile, and writes its counter record at that tile's own place, so the counters mean what
-//! they mean in one dispatch (a ray of the closed-form pass counts as such a ray does; the
-//! coarse tile's cull is counted on its first tile by either pass).
+//! ([`KernelKey::split`]), the cull pass also tests each of its coarse tile's 8 × 8 tiles
+//! (one invocation a tile, which built that tile's rays) against the list: the tile is
+//! *reached* when some listed perturbation's `Q` can be positive over the tile's cell (the
+//! box of its rays' clipped segments, as the pixel pass's tile cull below encloses it) and the
+//! perturbation's support box ([`GpuPert::lo`], [`GpuPert::hi`]; unbounded supports always
+//! pass) can meet the tile's rays: its image on the image plane, widened by a pixel, meets
+//! the tile's pixel centres (under the perspective camera the bounding rectangle of its
+//! corners' images; a corner not in front of the eye passes). Where the list overflowed, the
+//! candidates are every perturbation that passes the coarse tile's cull, so the same tiles
+//! are reached. A tile whose
+//! rays all miss the bounds is not reached. The header's mask of reached tiles ([`COARSE_HEADER`])
+//! is read by the *split pass* ([`SPLIT_ENTRY_POINT`], one workgroup, after the cull pass in
+//! its timed pass): it sorts the image's 8 × 8 tiles into two lists in the tile queue (binding
+//! 9, [`QUEUE_HEADER`] words then one a tile), those not reached (no perturbation's `Q` can be
+//! positive on any of their rays' segments, so `F` is the objects' base quadrics there) and
+//! the others, and writes an indirect dispatch's arguments for each ([`QUEUE_GENERAL`],
+//! [`QUEUE_CLOSED`]: [`QUEUE_ROW`] workgroups across, as many rows as the list needs, and
+//! the list's length at [`QUEUE_LEN`]). The pixel pass is then two indirect dispatches:
+//! [`ENTRY_POINT`] over the reached tiles and [`CLOSED_ENTRY_POINT`] over the others (on a
+//! driver that runs both sides of every branch, a workgroup only avoids the general path's
+//! cost if it never runs it). Workgroup `QUEUE_ROW · y + x` takes its tile from that entry
+//! of its list (one past the list's end does nothing) and writes its counter record at that
+//! tile's own place, so the counters mean what they mean in one dispatch (a ray of the
+//! closed-form pass counts as such a ray does; the coarse tile's cull, with its tiles' tests
+//! as one cell each where the list is not empty, is counted on its first tile by either pass).
 //!
 //! The pixel pass:
 //!

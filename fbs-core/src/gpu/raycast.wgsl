@@ -188,7 +188,9 @@ var<workgroup> wg_sub_cells: atomic<u32>;
 // invocation builds the rays of one 8x8 tile; where the frame splits its tiles (K_SPLIT), it
 // then tests them against the list: the tile is reached when some listed perturbation's Q
 // can be positive over the tile's cell (as the pixel pass's tile cull) and its support box
-// can meet the tile's rays (support_meets); the mask of reached tiles goes to the header.
+// can meet the tile's rays (support_meets); where the list overflowed, every perturbation
+// that passes the coarse tile's cull is a candidate, so the same tiles are reached. The mask
+// of reached tiles goes to the header.
 @compute @workgroup_size(WG_SIZE, 1, 1)
 fn cull(@builtin(workgroup_id) wid: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
@@ -237,12 +239,13 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
     let cap = params.coarse.z;
     let base = (wid.y * params.coarse.x + wid.x) * params.coarse.w;
     var tested = 0u;
+    // The coarse tile's cell.
+    let bmin = box_lo();
+    let bmax = box_hi();
+    let c = 0.5 * (bmin + bmax);
+    let h = 0.5 * (bmax - bmin) + vec3<f32>(2.0e-6) + 2.0e-6 * max(abs(bmin), abs(bmax));
+    let n_perts = params.counts.y;
     if (any_live) {
-        let bmin = box_lo();
-        let bmax = box_hi();
-        let c = 0.5 * (bmin + bmax);
-        let h = 0.5 * (bmax - bmin) + vec3<f32>(2.0e-6) + 2.0e-6 * max(abs(bmin), abs(bmax));
-        let n_perts = params.counts.y;
         for (var i = lid; i < n_perts; i += WG_SIZE) {
             tested += 1u;
             if (q_box(pert_quad(i), c, h).y > 0.0) {
@@ -257,35 +260,52 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
     // (The list's entries, written above by every invocation, are read below.)
     storageBarrier();
 
-    if (K_SPLIT && tile_live) {
-        let count = atomicLoad(&wg_count);
-        var reached = count > cap;
-        if (!reached && count > 0u) {
-            // The tile's cell as the pixel pass's tile cull has it.
-            let bmin = vec3<f32>(unorder_bits(tlo.x), unorder_bits(tlo.y), unorder_bits(tlo.z));
-            let bmax = vec3<f32>(unorder_bits(thi.x), unorder_bits(thi.y), unorder_bits(thi.z));
-            let c = 0.5 * (bmin + bmax);
-            let h = 0.5 * (bmax - bmin) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(bmin), abs(bmax));
-            let cols = vec2<f32>(f32(tx), f32(tx + WG_X - 1u));
-            let rows = vec2<f32>(f32(ty), f32(ty + WG_Y - 1u));
-            var sub = 0u;
+    let count = atomicLoad(&wg_count);
+    if (K_SPLIT && tile_live && count > 0u) {
+        // The tile's cell as the pixel pass's tile cull has it.
+        let tmin = vec3<f32>(unorder_bits(tlo.x), unorder_bits(tlo.y), unorder_bits(tlo.z));
+        let tmax = vec3<f32>(unorder_bits(thi.x), unorder_bits(thi.y), unorder_bits(thi.z));
+        let tc = 0.5 * (tmin + tmax);
+        let th = 0.5 * (tmax - tmin) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(tmin), abs(tmax));
+        let cols = vec2<f32>(f32(tx), f32(tx + WG_X - 1u));
+        let rows = vec2<f32>(f32(ty), f32(ty + WG_Y - 1u));
+        var reached = false;
+        var sub = 0u;
+        if (count <= cap) {
+            // Every entry (the list's order varies, so no early exit: the counters do not).
             for (var s = 0u; s < count; s += 1u) {
                 sub += 1u;
                 let i = tiles[base + COARSE_HEADER + s];
-                if (q_box(pert_quad(i), c, h).y > 0.0 && support_meets(i, cols, rows)) {
+                if (q_box(pert_quad(i), tc, th).y > 0.0 && support_meets(i, cols, rows)) {
                     reached = true;
                 }
             }
-            tested += sub;
-            atomicAdd(&wg_terms, sub);
-            atomicAdd(&wg_sub_cells, 1u);
+        } else {
+            // The list overflowed: every perturbation that passes the coarse tile's cull (the
+            // same tiles are reached as with the list).
+            for (var i = 0u; i < n_perts; i += 1u) {
+                sub += 1u;
+                let q = pert_quad(i);
+                if (q_box(q, c, h).y > 0.0 && q_box(q, tc, th).y > 0.0
+                    && support_meets(i, cols, rows)) {
+                    reached = true;
+                }
+            }
         }
+        tested += sub;
+        atomicAdd(&wg_terms, sub);
+        atomicAdd(&wg_sub_cells, 1u);
         if (reached) {
             atomicOr(&wg_reached[lid / 32u], 1u << (lid % 32u));
         }
     }
     if (tested + WG_X * WG_Y > LOOP_BUDGET) {
         atomicOr(&wg_flags, FLAG_LOOP_BUDGET);
+    }
+    // After the last loop that could need many iterations: a driver's loop cap would have
+    // cut the tests short (the frame is then refused).
+    if (loop_cap_hit()) {
+        atomicOr(&wg_flags, FLAG_LOOP_CAP);
     }
     workgroupBarrier();
     if (lid == 0u) {
