@@ -314,15 +314,37 @@ pub struct GpuPert {
     /// outwards), then 1.0 where the support is bounded (an ellipsoid) and 0.0 where it is not
     /// (the box is then unused).
     pub lo: [f32; 4],
-    /// The box's upper corner, then 0.0.
+    /// The box's upper corner, then the radius of a ball about the box's centre (as the
+    /// kernel computes it in f32, `0.5 * (lo + hi)`) that holds the support where the
+    /// quadric is sphere-shaped, rounded up; 0.0 where it is not (the ball is then unused).
     pub hi: [f32; 4],
 }
 
 impl GpuPert {
     /// The support box of a perturbing quadric in f32, rounded outwards ([`GpuPert::lo`],
     /// [`GpuPert::hi`]): [`Quadric::ellipsoidal`]'s box, every corner moved out by a
-    /// relative 10⁻⁵ and an absolute 10⁻⁶ more; unbounded (zeros) for any other quadric.
+    /// relative 10⁻⁵ and an absolute 10⁻⁶ more; unbounded (zeros) for any other quadric. A
+    /// sphere-shaped quadric ([`Quadric::isotropic`]) also gets its ball: the support's radius
+    /// plus the distance of its centre from the box's f32 centre, widened likewise.
     pub fn support_box(q: &Quadric) -> ([f32; 4], [f32; 4]) {
+        let (lo, mut hi) = Self::support_box_only(q);
+        if lo[3] == 1.0 {
+            if let Some(iso) = q.isotropic().filter(|i| i.w > 0.0) {
+                let c32: [f32; 3] = std::array::from_fn(|k| 0.5f32 * (lo[k] + hi[k]));
+                let c = DVec3::new(c32[0] as f64, c32[1] as f64, c32[2] as f64);
+                let r = (iso.w / iso.k).sqrt() + (iso.m - c).length();
+                let r = r * (1.0 + 1e-5) + 1e-6 * (1.0 + c.abs().max_element());
+                let r32 = r as f32;
+                let r32 = if (r32 as f64) < r { r32.next_up() } else { r32 };
+                if r32.is_finite() {
+                    hi[3] = r32;
+                }
+            }
+        }
+        (lo, hi)
+    }
+
+    fn support_box_only(q: &Quadric) -> ([f32; 4], [f32; 4]) {
         match q.ellipsoidal() {
             Some(e) if e.min.is_finite() && e.max.is_finite() => {
                 let out = |v: f64, dir: f64| {

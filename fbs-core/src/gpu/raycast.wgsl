@@ -136,12 +136,44 @@ fn box_hi() -> vec3<f32> {
                      unorder_bits(atomicLoad(&wg_box[5])));
 }
 
-// Whether perturbation i's support box (lo, hi) can meet a ray through a pixel centre of the
-// rectangle of columns c.x to c.y and rows r.x to r.y, by the box's image on the image plane
-// widened by a pixel: under the orthographic camera its x and y, under the perspective one
-// the bounding rectangle of its corners' images (true where a corner is not in front of the
-// eye). True where the support is unbounded.
-fn support_meets(i: u32, c: vec2<f32>, r: vec2<f32>) -> bool {
+// The rays of the perspective camera through a rectangle of pixel centres (columns c.x to
+// c.y, rows r.x to r.y) widened by a pixel, as a cone: its axis (xyz, a unit vector) and
+// half-angle (w), the largest angle between the axis and a corner ray (the cone of that
+// half-angle about the axis is convex and holds the corners, so all rays between them).
+fn tile_cone(c: vec2<f32>, r: vec2<f32>) -> vec4<f32> {
+    let w = f32(params.size.x);
+    let h = f32(params.size.y);
+    var d: array<vec3<f32>, 4>;
+    var sum = vec3<f32>(0.0);
+    for (var k = 0u; k < 4u; k += 1u) {
+        let col = select(c.x - 1.0, c.y + 1.0, (k & 1u) != 0u);
+        let row = select(r.x - 1.0, r.y + 1.0, (k & 2u) != 0u);
+        let nx = -1.0 + 2.0 * (col + 0.5) / w;
+        let ny = 1.0 - 2.0 * (row + 0.5) / h;
+        d[k] = normalize(params.fwd.xyz + (nx * params.fwd.w) * params.right.xyz
+                         + (ny * params.right.w) * params.up.xyz);
+        sum += d[k];
+    }
+    let axis = normalize(sum);
+    var half = 0.0;
+    for (var k = 0u; k < 4u; k += 1u) {
+        half = max(half, atan2(length(cross(d[k], axis)), dot(d[k], axis)));
+    }
+    return vec4<f32>(axis, half);
+}
+
+// Whether perturbation i's support can meet a ray through a pixel centre of the rectangle of
+// columns c.x to c.y and rows r.x to r.y (cone: that rectangle's tile_cone under the
+// perspective camera). Its box (lo, hi) widened against the rounding of the rays' points
+// must meet the rays: the box's image on the image plane must meet the rectangle widened by
+// a pixel (and by the rounding of the rays' directions): under the orthographic camera its x
+// and y, under the perspective one the bounding rectangle of its corners' images (true where
+// a corner is not in front of the eye). Where the support is sphere-shaped, its ball (centre
+// the box's, radius hi.w) must too: under the orthographic camera its distance from the
+// rectangle's rays, under the perspective one the angle between its centre and the cone's
+// axis against its angular radius plus the cone's half-angle. True where the support is
+// unbounded.
+fn support_meets(i: u32, c: vec2<f32>, r: vec2<f32>, cone: vec4<f32>) -> bool {
     let lo = perts[i].lo;
     let hi = perts[i].hi;
     if (lo.w == 0.0) {
@@ -150,18 +182,34 @@ fn support_meets(i: u32, c: vec2<f32>, r: vec2<f32>) -> bool {
     let w = f32(params.size.x);
     let h = f32(params.size.y);
     // The rectangle's image-plane coordinates (as make_ray's nx and ny), a pixel wider.
-    let nx0 = -1.0 + 2.0 * (c.x - 0.5) / w;
-    let nx1 = -1.0 + 2.0 * (c.y + 1.5) / w;
-    let ny0 = 1.0 - 2.0 * (r.y + 1.5) / h;
-    let ny1 = 1.0 - 2.0 * (r.x - 0.5) / h;
-    var bx = vec2<f32>(lo.x / params.up.w, hi.x / params.up.w);
-    var by = vec2<f32>(lo.y, hi.y);
+    var mx = 0.0;
+    var my = 0.0;
+    var e = 0.0;
+    if (K_PERSPECTIVE) {
+        // A ray's points in f32 lie within e of the ray of its f32 direction, which is within
+        // 1e-6 radians of the pixel centre's.
+        let big = max(max(abs(params.eye.x), abs(params.eye.y)), abs(params.eye.z));
+        let far = max(max(max(abs(lo.x), abs(lo.y)), max(abs(lo.z), abs(hi.x))),
+                      max(abs(hi.y), abs(hi.z)));
+        e = 4.0e-6 * (2.0 * big + far + 1.0);
+        mx = 1.0e-6 * (1.0 + params.fwd.w) / params.fwd.w;
+        my = 1.0e-6 * (1.0 + params.right.w) / params.right.w;
+    }
+    let nx0 = -1.0 + 2.0 * (c.x - 0.5) / w - mx;
+    let nx1 = -1.0 + 2.0 * (c.y + 1.5) / w + mx;
+    let ny0 = 1.0 - 2.0 * (r.y + 1.5) / h - my;
+    let ny1 = 1.0 - 2.0 * (r.x - 0.5) / h + my;
+    let blo = lo.xyz - vec3<f32>(e);
+    let bhi = hi.xyz + vec3<f32>(e);
+    var bx = vec2<f32>(blo.x / params.up.w, bhi.x / params.up.w);
+    var by = vec2<f32>(blo.y, bhi.y);
     if (K_PERSPECTIVE) {
         bx = vec2<f32>(3.0e38, -3.0e38);
         by = bx;
         for (var k = 0u; k < 8u; k += 1u) {
-            let x = vec3<f32>(select(lo.x, hi.x, (k & 1u) != 0u), select(lo.y, hi.y, (k & 2u) != 0u),
-                              select(lo.z, hi.z, (k & 4u) != 0u));
+            let x = vec3<f32>(select(blo.x, bhi.x, (k & 1u) != 0u),
+                              select(blo.y, bhi.y, (k & 2u) != 0u),
+                              select(blo.z, bhi.z, (k & 4u) != 0u));
             let p = x - params.eye.xyz;
             let zf = dot(p, params.fwd.xyz);
             if (!(zf > 0.0)) {
@@ -173,7 +221,27 @@ fn support_meets(i: u32, c: vec2<f32>, r: vec2<f32>) -> bool {
             by = vec2<f32>(min(by.x, v), max(by.y, v));
         }
     }
-    return bx.x <= nx1 && bx.y >= nx0 && by.x <= ny1 && by.y >= ny0;
+    if (!(bx.x <= nx1 && bx.y >= nx0 && by.x <= ny1 && by.y >= ny0)) {
+        return false;
+    }
+    if (hi.w == 0.0) {
+        return true;
+    }
+    let m = 0.5 * (lo.xyz + hi.xyz);
+    let rad = hi.w + e;
+    if (K_PERSPECTIVE) {
+        let v = m - params.eye.xyz;
+        let dist = length(v);
+        if (!(dist > rad)) {
+            return true;
+        }
+        let a = atan2(length(cross(v, cone.xyz)), dot(v, cone.xyz));
+        return a <= asin(rad / dist) + cone.w + 1.0e-5;
+    }
+    // The rectangle's rays' x and y (as make_ray's origins).
+    let dx = max(max(params.up.w * nx0 - m.x, m.x - params.up.w * nx1), 0.0);
+    let dy = max(max(ny0 - m.y, m.y - ny1), 0.0);
+    return dx * dx + dy * dy <= rad * rad;
 }
 
 var<workgroup> wg_reached: array<atomic<u32>, 2>;
@@ -269,6 +337,10 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
         let th = 0.5 * (tmax - tmin) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(tmin), abs(tmax));
         let cols = vec2<f32>(f32(tx), f32(tx + WG_X - 1u));
         let rows = vec2<f32>(f32(ty), f32(ty + WG_Y - 1u));
+        var cone = vec4<f32>(0.0);
+        if (K_PERSPECTIVE) {
+            cone = tile_cone(cols, rows);
+        }
         var reached = false;
         var sub = 0u;
         if (count <= cap) {
@@ -276,7 +348,7 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
             for (var s = 0u; s < count; s += 1u) {
                 sub += 1u;
                 let i = tiles[base + COARSE_HEADER + s];
-                if (q_box(pert_quad(i), tc, th).y > 0.0 && support_meets(i, cols, rows)) {
+                if (q_box(pert_quad(i), tc, th).y > 0.0 && support_meets(i, cols, rows, cone)) {
                     reached = true;
                 }
             }
@@ -287,7 +359,7 @@ fn cull(@builtin(workgroup_id) wid: vec3<u32>,
                 sub += 1u;
                 let q = pert_quad(i);
                 if (q_box(q, c, h).y > 0.0 && q_box(q, tc, th).y > 0.0
-                    && support_meets(i, cols, rows)) {
+                    && support_meets(i, cols, rows, cone)) {
                     reached = true;
                 }
             }
