@@ -67,10 +67,14 @@
 //! (one invocation a tile, which built that tile's rays) against the list: the tile is
 //! *reached* when some listed perturbation's `Q` can be positive over the tile's cell (the
 //! box of its rays' clipped segments, as the pixel pass's tile cull below encloses it) and the
-//! perturbation's support box ([`GpuPert::lo`], [`GpuPert::hi`]; unbounded supports always
-//! pass) can meet the tile's rays: its image on the image plane, widened by a pixel, meets
-//! the tile's pixel centres (under the perspective camera the bounding rectangle of its
-//! corners' images; a corner not in front of the eye passes). Where the list overflowed, the
+//! perturbation's support can meet the tile's rays: its box ([`GpuPert::lo`],
+//! [`GpuPert::hi`]; unbounded supports always pass), widened against the rounding of the
+//! rays' points, by its image on the image plane, which must meet the tile's pixel centres
+//! widened by a pixel (under the perspective camera the bounding rectangle of its corners'
+//! images; a corner not in front of the eye passes), and a sphere-shaped support's ball by
+//! its distance from the tile's rays (under the perspective camera: the angle between its
+//! centre and the axis of the cone holding the tile's rays at most its angular radius plus
+//! the cone's half-angle). Where the list overflowed, the
 //! candidates are every perturbation that passes the coarse tile's cull, so the same tiles
 //! are reached. A tile whose
 //! rays all miss the bounds is not reached. The header's mask of reached tiles ([`COARSE_HEADER`])
