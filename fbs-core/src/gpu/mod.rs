@@ -675,6 +675,24 @@ mod tests {
     }
 
     #[test]
+    fn the_split_pass_stays_under_a_driver_loop_cap() {
+        // The split pass (one workgroup) takes the coarse tiles an invocation at a time, each
+        // with a loop of 4 and one of an iteration an 8 x 8 tile inside the image; Mesa's
+        // llvmpipe ends loops silently after 65535 iterations of an invocation group (see
+        // FLAG_LOOP_CAP), and the pass has no check of its own, so the largest frame must
+        // stay below that.
+        use crate::limits::{FRAME_BYTES_PER_PIXEL, MAX_FRAME_BYTES, MAX_SIDE};
+        let pixels = MAX_FRAME_BYTES / FRAME_BYTES_PER_PIXEL;
+        let side = MAX_SIDE as u64;
+        let coarse = pixels / (COARSE_X * COARSE_Y) as u64
+            + 2 * side.div_ceil(COARSE_X.min(COARSE_Y) as u64)
+            + 1;
+        let per_invocation = coarse.div_ceil(WORKGROUP_SIZE as u64);
+        let iterations = per_invocation * (1 + 4 + QUEUE_ROW as u64);
+        assert!(iterations < 65_535, "{iterations}");
+    }
+
+    #[test]
     fn tile_list_is_a_power_of_two() {
         assert!(TILE_LIST_MAX.is_power_of_two());
         assert!(TILE_LIST_MAX >= WORKGROUP_SIZE as usize);
