@@ -139,7 +139,8 @@ fn box_hi() -> vec3<f32> {
 // The rays of the perspective camera through a rectangle of pixel centres (columns c.x to
 // c.y, rows r.x to r.y) widened by a pixel, as a cone: its axis (xyz, a unit vector) and
 // half-angle (w), the largest angle between the axis and a corner ray (the cone of that
-// half-angle about the axis is convex and holds the corners, so all rays between them).
+// half-angle about the axis is convex and holds the corners, so all rays between them; past
+// one radian, 4, more than any angle).
 fn tile_cone(c: vec2<f32>, r: vec2<f32>) -> vec4<f32> {
     let w = f32(params.size.x);
     let h = f32(params.size.y);
@@ -158,6 +159,11 @@ fn tile_cone(c: vec2<f32>, r: vec2<f32>) -> vec4<f32> {
     var half = 0.0;
     for (var k = 0u; k < 4u; k += 1u) {
         half = max(half, atan2(length(cross(d[k], axis)), dot(d[k], axis)));
+    }
+    if (half > 1.0) {
+        // A wide rectangle's rays between its corners may lie farther from the axis than
+        // the corners do: a half-angle that every direction is within.
+        half = 4.0;
     }
     return vec4<f32>(axis, half);
 }
