@@ -52,8 +52,8 @@
 //!   it); every perturbation whose `Q` can be positive over that box (the same enclosure as
 //!   the tile cull below) goes into the tile's list. The tile buffer (binding 5) holds one
 //!   record per coarse tile, row-major, of `GpuParams::coarse[3]` words: a header of
-//!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, and
-//!   whether any ray of the tile meets the bounds), then up to `GpuParams::coarse[2]` indices
+//!   [`COARSE_HEADER`] words (how many passed, how many were tested, the cull's flags, the
+//!   cells enclosed, and the mask of the 8 × 8 tiles that the list reaches, below), then up to `GpuParams::coarse[2]` indices
 //!   (the capacity, `GpuParams::coarse[2]`: the host's choice, at most the smaller of
 //!   [`COARSE_LIST_MAX`] and the number of perturbations; see [`plan::CoarseSizing`]), in no
 //!   particular order. A tile where more pass keeps the true count: *overflow*, after which
@@ -63,20 +63,35 @@
 //!   [`WORKGROUP_Y`] pixels (a tile), each inside exactly one coarse tile.
 //!
 //! Where the scene has perturbations and at most [`CLOSED_OBJECTS`] objects
-//! ([`KernelKey::split`]), the cull pass is followed, in the same timed pass, by the *split
-//! pass* ([`SPLIT_ENTRY_POINT`], one workgroup): it sorts the coarse tiles into two lists in
-//! the tile queue (binding 9, [`QUEUE_HEADER`] words then one a coarse tile), those whose
-//! list is empty (count 0, so no overflow: no perturbation's `Q` can be positive over any of
-//! their rays' segments, and `F` is the objects' base quadrics there) and the others, and
-//! writes an indirect dispatch's arguments for each ([`QUEUE_GENERAL`], [`QUEUE_CLOSED`]:
-//! [`QUEUE_ROW`] workgroups across, one row a coarse tile of the list). The pixel pass is then
-//! two indirect dispatches: [`ENTRY_POINT`] over the second list and [`CLOSED_ENTRY_POINT`]
-//! over the first (on a driver that runs both sides of every branch, a workgroup only avoids
-//! the general path's cost if it never runs it). A workgroup takes its coarse tile from its
-//! list's row and its 8 × 8 tile within it from its index (row-major), its pixels from that
-//! tile, and writes its counter record at that tile's own place, so the counters mean what
-//! they mean in one dispatch (a ray of the closed-form pass counts as such a ray does; the
-//! coarse tile's cull is counted on its first tile by either pass).
+//! ([`KernelKey::split`]), the cull pass also tests each of its coarse tile's 8 × 8 tiles
+//! (one invocation a tile, which built that tile's rays) against the list: the tile is
+//! *reached* when some listed perturbation's `Q` can be positive over the tile's cell (the
+//! box of its rays' clipped segments, as the pixel pass's tile cull below encloses it) and the
+//! perturbation's support can meet the tile's rays: its box ([`GpuPert::lo`],
+//! [`GpuPert::hi`]; unbounded supports always pass), widened against the rounding of the
+//! rays' points, by its image on the image plane, which must meet the tile's pixel centres
+//! widened by a pixel (under the perspective camera the bounding rectangle of its corners'
+//! images; a corner not in front of the eye passes), and a sphere-shaped support's ball by
+//! its distance from the tile's rays (under the perspective camera: the angle between its
+//! centre and the axis of the cone holding the tile's rays at most its angular radius plus
+//! the cone's half-angle). Where the list overflowed, the
+//! candidates are every perturbation that passes the coarse tile's cull, so the same tiles
+//! are reached. A tile whose
+//! rays all miss the bounds is not reached. The header's mask of reached tiles ([`COARSE_HEADER`])
+//! is read by the *split pass* ([`SPLIT_ENTRY_POINT`], one workgroup, after the cull pass in
+//! its timed pass): it sorts the image's 8 × 8 tiles into two lists in the tile queue (binding
+//! 9, [`QUEUE_HEADER`] words then one a tile), those not reached (no perturbation's `Q` can be
+//! positive on any of their rays' segments, so `F` is the objects' base quadrics there) and
+//! the others, and writes an indirect dispatch's arguments for each ([`QUEUE_GENERAL`],
+//! [`QUEUE_CLOSED`]: [`QUEUE_ROW`] workgroups across, as many rows as the list needs, and
+//! the list's length at [`QUEUE_LEN`]). The pixel pass is then two indirect dispatches:
+//! [`ENTRY_POINT`] over the reached tiles and [`CLOSED_ENTRY_POINT`] over the others (on a
+//! driver that runs both sides of every branch, a workgroup only avoids the general path's
+//! cost if it never runs it). Workgroup `QUEUE_ROW · y + x` takes its tile from that entry
+//! of its list (one past the list's end does nothing) and writes its counter record at that
+//! tile's own place, so the counters mean what they mean in one dispatch (a ray of the
+//! closed-form pass counts as such a ray does; the coarse tile's cull, with its tiles' tests
+//! as one cell each where the list is not empty, is counted on its first tile by either pass).
 //!
 //! The pixel pass:
 //!
@@ -236,9 +251,12 @@ pub const COARSE_X: u32 = 64;
 pub const COARSE_Y: u32 = 64;
 /// Words at the start of each coarse tile's record in the tile buffer: the number of
 /// perturbations that passed (may exceed the capacity: overflow), the perturbations tested,
-/// the `FLAG_*` bits of the cull, and the cells enclosed (1, or 0 when no ray of the tile
-/// meets the bounds).
-pub const COARSE_HEADER: u32 = 4;
+/// the `FLAG_*` bits of the cull, the cells enclosed (the coarse tile's, 1 or 0 when no ray
+/// of it meets the bounds, plus one an 8 × 8 tile whose rays were tested against a non-empty
+/// list), and two words of the mask of its 8 × 8 tiles (bit `8 y + x` for the tile `x`
+/// across and `y` down, bits 32 and up in the second word) that a perturbation of the list
+/// can reach ([`KernelKey::split`]; all ones where the list overflowed).
+pub const COARSE_HEADER: u32 = 6;
 /// Most entries of a coarse tile's list (the capacity is the smaller of this and the number
 /// of perturbations; a tile with more passing falls back to every perturbation, exactly).
 pub const COARSE_LIST_MAX: u32 = 4096;
@@ -340,9 +358,13 @@ pub const QUEUE_GENERAL: u32 = 0;
 /// Word of the tile queue where the closed-form pixel pass's indirect dispatch arguments
 /// start.
 pub const QUEUE_CLOSED: u32 = 4;
-/// Workgroups across of an indirect pixel dispatch: the tiles of one coarse tile (one row of
-/// workgroups a coarse tile of the pass's list).
+/// Workgroups across of an indirect pixel dispatch (as many rows as the pass's list needs;
+/// workgroup `QUEUE_ROW · y + x` takes the list's entry of that index, and those past the
+/// list's end do nothing). Also the number of 8 × 8 tiles of a coarse tile.
 pub const QUEUE_ROW: u32 = (COARSE_X / WORKGROUP_X) * (COARSE_Y / WORKGROUP_Y);
+/// Word of each indirect dispatch's arguments in the tile queue (after the three arguments)
+/// holding its list's length.
+pub const QUEUE_LEN: u32 = 3;
 
 /// Name of the pixel pass's entry point (one invocation per pixel).
 pub const ENTRY_POINT: &str = "raycast";
@@ -554,6 +576,8 @@ pub fn constants() -> Vec<Const> {
         Const::U32("QUEUE_HEADER", QUEUE_HEADER),
         Const::U32("QUEUE_GENERAL", QUEUE_GENERAL),
         Const::U32("QUEUE_CLOSED", QUEUE_CLOSED),
+        Const::U32("QUEUE_ROW", QUEUE_ROW),
+        Const::U32("QUEUE_LEN", QUEUE_LEN),
         Const::F32("AMBIENT", AMBIENT as f32),
         Const::F32("SPECULAR", SPECULAR as f32),
         Const::F32("SHININESS", SHININESS as f32),
@@ -651,6 +675,24 @@ mod tests {
     }
 
     #[test]
+    fn the_split_pass_stays_under_a_driver_loop_cap() {
+        // The split pass (one workgroup) takes the coarse tiles an invocation at a time, each
+        // with a loop of 4 and one of an iteration an 8 x 8 tile inside the image; Mesa's
+        // llvmpipe ends loops silently after 65535 iterations of an invocation group (see
+        // FLAG_LOOP_CAP), and the pass has no check of its own, so the largest frame must
+        // stay below that.
+        use crate::limits::{FRAME_BYTES_PER_PIXEL, MAX_FRAME_BYTES, MAX_SIDE};
+        let pixels = MAX_FRAME_BYTES / FRAME_BYTES_PER_PIXEL;
+        let side = MAX_SIDE as u64;
+        let coarse = pixels / (COARSE_X * COARSE_Y) as u64
+            + 2 * side.div_ceil(COARSE_X.min(COARSE_Y) as u64)
+            + 1;
+        let per_invocation = coarse.div_ceil(WORKGROUP_SIZE as u64);
+        let iterations = per_invocation * (1 + 4 + QUEUE_ROW as u64);
+        assert!(iterations < 65_535, "{iterations}");
+    }
+
+    #[test]
     fn tile_list_is_a_power_of_two() {
         assert!(TILE_LIST_MAX.is_power_of_two());
         assert!(TILE_LIST_MAX >= WORKGROUP_SIZE as usize);
@@ -664,6 +706,12 @@ mod tests {
             assert!(COARSE_X % WORKGROUP_X == 0 && COARSE_Y % WORKGROUP_Y == 0);
             assert!(COARSE_X > WORKGROUP_X && COARSE_Y > WORKGROUP_Y);
             assert!(COARSE_LIST_MAX as usize >= TILE_LIST_MAX);
+            // The cull pass takes one 8 x 8 tile an invocation, and their mask is two words.
+            assert!(QUEUE_ROW == WORKGROUP_SIZE && QUEUE_ROW == 64);
+            assert!(COARSE_X / WORKGROUP_X == 8 && WORKGROUP_X * WORKGROUP_Y == 64);
+            assert!(
+                QUEUE_LEN < QUEUE_CLOSED - QUEUE_GENERAL && QUEUE_CLOSED + QUEUE_LEN < QUEUE_HEADER
+            );
         }
         let flags = [
             FLAG_TILE_OVERFLOW,
