@@ -6,8 +6,10 @@ use glam::DVec3;
 
 use crate::quadric::unit;
 
-/// One primary ray `origin + t · dir` for `t` in `[tmin, tmax]`.
+/// One primary ray `origin + t · dir` for `t` in `[tmin, tmax]`. Its fields lie in this order
+/// (`repr(C)`), so that vector code may read `dir` through `entry_normal` as eight f64.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     /// Origin (orthographic: on the face z = +1; perspective: the eye).
     pub origin: DVec3,

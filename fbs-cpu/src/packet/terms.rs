@@ -111,21 +111,23 @@ pub(super) fn ray_lanes<W: Wide, const P: bool>(shared: &Shared, p: &Packet) -> 
             }
         }
     };
-    let mut tmin = [0.0; MAX_LANES];
-    let (mut d, mut entry) = ([[0.0; MAX_LANES]; 3], [[0.0; MAX_LANES]; 3]);
-    for k in 0..W::N {
-        let r = &rays[lane_ray(p, k)];
-        tmin[k] = r.tmin;
-        for j in 0..3 {
-            d[j][k] = r.dir[j];
-            entry[j][k] = r.entry_normal[j];
-        }
-    }
+    let [d0, d1, d2, tmin, _, e0, e1, e2] = W::ray_lanes(&lane_rays::<W>(rays, p));
     RayLanes {
-        d: d.each_ref().map(W::from_lanes),
-        tmin: W::from_lanes(&tmin),
-        entry: entry.each_ref().map(W::from_lanes),
+        d: [d0, d1, d2],
+        tmin,
+        entry: [e0, e1, e2],
     }
+}
+
+/// The rays of a packet's `W::N` lanes in the tile's rays (the padded lanes repeat lane 0's;
+/// the entries past `W::N` are lane 0's too, unread).
+#[inline(always)]
+fn lane_rays<'r, W: Wide>(rays: &'r [fbs_core::Ray], p: &Packet) -> [&'r fbs_core::Ray; MAX_LANES] {
+    let mut r = [&rays[p.idx[0] as usize]; MAX_LANES];
+    for k in 1..W::N {
+        r[k] = &rays[lane_ray(p, k)];
+    }
+    r
 }
 
 /// [`lanes`] and [`ray_lanes`] of a packet of the perspective camera's rays in one pass over
@@ -135,35 +137,8 @@ pub(super) fn persp_lanes<W: Wide>(shared: &Shared, p: &Packet) -> (PV<W>, RayLa
     let rays = shared
         .rays
         .expect("persp_lanes of the perspective camera's rays");
-    // Per lane: s0, s1, tmin, d (3), entry (3).
-    let mut v = [[0.0; MAX_LANES]; 9];
-    for k in 0..W::N {
-        let r = &rays[lane_ray(p, k)];
-        v[0][k] = p.s0.max(r.tmin);
-        v[1][k] = p.s1.min(r.tmax);
-        v[2][k] = r.tmin;
-        for j in 0..3 {
-            v[3 + j][k] = r.dir[j];
-            v[6 + j][k] = r.entry_normal[j];
-        }
-    }
-    // Calls, not a closure's map (a closure is compiled without the kernel's vector features).
-    let c = |j: usize| &v[j];
-    let (s0, s1, tmin) = (
-        W::from_lanes(c(0)),
-        W::from_lanes(c(1)),
-        W::from_lanes(c(2)),
-    );
-    let (d0, d1, d2) = (
-        W::from_lanes(c(3)),
-        W::from_lanes(c(4)),
-        W::from_lanes(c(5)),
-    );
-    let (e0, e1, e2) = (
-        W::from_lanes(c(6)),
-        W::from_lanes(c(7)),
-        W::from_lanes(c(8)),
-    );
+    let [d0, d1, d2, tmin, tmax, e0, e1, e2] = W::ray_lanes(&lane_rays::<W>(rays, p));
+    let (s0, s1) = clip(p.s0, p.s1, tmin, tmax);
     let (x, y, z) = (W::from_lanes(&p.x), W::from_lanes(&p.y), W::splat(p.z));
     (
         PV { x, y, z, s0, s1 },
@@ -173,6 +148,26 @@ pub(super) fn persp_lanes<W: Wide>(shared: &Shared, p: &Packet) -> (PV<W>, RayLa
             entry: [e0, e1, e2],
         },
     )
+}
+
+/// Each lane's ray's segment `[tmin, tmax]` within the cell's `[s0, s1]`: `s0.max(tmin)` and
+/// `s1.min(tmax)` lane by lane, the ray's end where it lies inside, else the cell's (equal
+/// values give the cell's, as MAXSD and MINSD do in the scalar code; a NaN cell end gives the
+/// ray's, as `f64::max` and `f64::min` do).
+#[inline(always)]
+fn clip<W: Wide>(s0: f64, s1: f64, tmin: W, tmax: W) -> (W, W) {
+    let (c0, c1) = (W::splat(s0), W::splat(s1));
+    let lo = if s0.is_nan() {
+        tmin
+    } else {
+        W::select(tmin.gt(c0), tmin, c0)
+    };
+    let hi = if s1.is_nan() {
+        tmax
+    } else {
+        W::select(tmax.lt(c1), tmax, c1)
+    };
+    (lo, hi)
 }
 
 /// What [`Quadric::along`] takes from the origin alone, for the perspective camera's rays
@@ -350,6 +345,113 @@ mod tests {
         let d = lanes.each_ref().map(V4::from_lanes);
         let t = along_any(q, &AtEye::new(q, eye), &d);
         [t.a.to_lanes(), t.b.to_lanes(), t.c.to_lanes()]
+    }
+
+    /// [`persp_lanes`]'s gather and clip of packet `p`'s rays on `W`: `[s0, s1, tmin, d (3),
+    /// entry (3)]` lane by lane.
+    #[inline(always)]
+    fn gathered<W: Wide>(rays: &[fbs_core::Ray], p: &Packet) -> [[f64; MAX_LANES]; 9] {
+        let [d0, d1, d2, tmin, tmax, e0, e1, e2] = W::ray_lanes(&lane_rays::<W>(rays, p));
+        let (s0, s1) = clip(p.s0, p.s1, tmin, tmax);
+        [s0, s1, tmin, d0, d1, d2, e0, e1, e2].map(W::to_lanes)
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn gathered4(rays: &[fbs_core::Ray], p: &Packet) -> [[f64; MAX_LANES]; 9] {
+        gathered::<V4>(rays, p)
+    }
+
+    #[target_feature(enable = "avx512f,avx2")]
+    fn gathered8(rays: &[fbs_core::Ray], p: &Packet) -> [[f64; MAX_LANES]; 9] {
+        gathered::<crate::packet::v8::V8>(rays, p)
+    }
+
+    /// The perspective packets' lanes, gathered by vector loads and transposes, are the rays'
+    /// fields read one by one (lanes past `n` repeating lane 0's ray), their segments clipped as
+    /// `f64::max` and `f64::min` clip them, cell ends NaN and equal to the rays' included, on
+    /// every packet width this CPU has (the Off width reads the rays one by one itself).
+    #[test]
+    fn perspective_lanes_are_the_rays_fields() {
+        let mut g = SplitMix64(5);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 1_000_001) as f64 / 1e6;
+        let rays: Vec<fbs_core::Ray> = (0..64)
+            .map(|_| {
+                let tmin = u(0.5, 3.0);
+                fbs_core::Ray {
+                    origin: DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), 3.0),
+                    dir: DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)),
+                    tmin,
+                    tmax: tmin + u(0.0, 2.0),
+                    entry_normal: DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)),
+                }
+            })
+            .collect();
+        let widths: [(
+            usize,
+            fn(&[fbs_core::Ray], &Packet) -> [[f64; MAX_LANES]; 9],
+        ); 2] = [
+            // SAFETY (both): called below only where the CPU has the features.
+            (4, |r, p| unsafe { gathered4(r, p) }),
+            (8, |r, p| unsafe { gathered8(r, p) }),
+        ];
+        let has = [
+            is_x86_feature_detected!("avx2"),
+            is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx2"),
+        ];
+        let mut tried = 0;
+        for ((lanes, f), has) in widths.into_iter().zip(has) {
+            if !has {
+                continue;
+            }
+            for i in 0..500 {
+                let n = 1 + i % lanes;
+                let mut idx = [0; MAX_LANES];
+                for slot in &mut idx[..n] {
+                    *slot = (u(0.0, 1.0) * (rays.len() - 1) as f64).round() as u32;
+                }
+                let r0 = &rays[idx[0] as usize];
+                let (s0, s1) = match i % 4 {
+                    0 => (f64::NAN, f64::NAN),
+                    1 => (r0.tmin, r0.tmax),
+                    _ => (u(0.0, 3.0), u(2.0, 5.0)),
+                };
+                let p = Packet {
+                    n,
+                    cap: lanes,
+                    idx,
+                    fi: [0; MAX_LANES],
+                    x: [0.0; MAX_LANES],
+                    y: [0.0; MAX_LANES],
+                    z: 3.0,
+                    s0,
+                    s1,
+                };
+                let got = f(&rays, &p);
+                for k in 0..lanes {
+                    let r = &rays[idx[if k < n { k } else { 0 }] as usize];
+                    let want = [
+                        s0.max(r.tmin),
+                        s1.min(r.tmax),
+                        r.tmin,
+                        r.dir.x,
+                        r.dir.y,
+                        r.dir.z,
+                        r.entry_normal.x,
+                        r.entry_normal.y,
+                        r.entry_normal.z,
+                    ];
+                    for j in 0..9 {
+                        assert_eq!(
+                            got[j][k].to_bits(),
+                            want[j].to_bits(),
+                            "width {lanes}, packet {i}, lane {k}, value {j}"
+                        );
+                    }
+                }
+            }
+            tried += 1;
+        }
+        assert!(tried > 0 || !has[0], "no width tried");
     }
 
     /// The packets' quadratics along the perspective camera's rays are [`Quadric::along`]'s

@@ -9,8 +9,9 @@
 //! this folder.)
 
 use super::lanes::MAX_LANES;
-use super::wide::{ops, Wide};
+use super::wide::{ops, Wide, RAY_RUNS};
 use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
+use fbs_core::Ray;
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
@@ -120,6 +121,21 @@ impl Wide for V4 {
         M4(unsafe { _mm256_castsi256_pd(_mm256_setr_epi64x(f(0), f(1), f(2), f(3))) })
     }
     #[inline(always)]
+    fn ray_lanes(r: &[&Ray; MAX_LANES]) -> [V4; 8] {
+        // SAFETY: AVX2 (the module's note); `rays4` reads within the four rays.
+        let v = unsafe { rays4([r[0], r[1], r[2], r[3]]) };
+        [
+            V4(v[0]),
+            V4(v[1]),
+            V4(v[2]),
+            V4(v[3]),
+            V4(v[4]),
+            V4(v[5]),
+            V4(v[6]),
+            V4(v[7]),
+        ]
+    }
+    #[inline(always)]
     fn rgba8(c: [V4; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES] {
         unsafe {
             let r = srgb_channel(c[0].0, table);
@@ -135,6 +151,38 @@ impl Wide for V4 {
             out
         }
     }
+}
+
+/// [`Wide::ray_lanes`] of four rays: the runs `dir, tmin` and `tmax, entry_normal` of each (eight
+/// consecutive f64 from [`RAY_RUNS`]) loaded as rows and transposed, four by four.
+///
+/// # Safety
+/// AVX2 (the module's note). The loads stay within each ray (the layout asserted with
+/// [`RAY_RUNS`]), through a pointer to the whole ray.
+#[inline(always)]
+pub(super) unsafe fn rays4(r: [&Ray; 4]) -> [__m256d; 8] {
+    // Loops, not closures: a closure is compiled without the caller's vector features.
+    let mut rows = [[_mm256_setzero_pd(); 4]; 2];
+    for k in 0..4 {
+        let p = (r[k] as *const Ray).cast::<f64>();
+        for (h, half) in rows.iter_mut().enumerate() {
+            // SAFETY: f64 `RAY_RUNS + 4h ..+ 4` of the ray, inside it (asserted in `wide.rs`).
+            half[k] = unsafe { _mm256_loadu_pd(p.add(RAY_RUNS + 4 * h)) };
+        }
+    }
+    let mut out = [_mm256_setzero_pd(); 8];
+    for (h, [r0, r1, r2, r3]) in rows.into_iter().enumerate() {
+        // [r0 a, r1 a, r0 c, r1 c], [r0 b, r1 b, r0 d, r1 d], and the same of r2, r3.
+        let t0 = _mm256_unpacklo_pd(r0, r1);
+        let t1 = _mm256_unpackhi_pd(r0, r1);
+        let t2 = _mm256_unpacklo_pd(r2, r3);
+        let t3 = _mm256_unpackhi_pd(r2, r3);
+        out[4 * h] = _mm256_permute2f128_pd::<0x20>(t0, t2);
+        out[4 * h + 1] = _mm256_permute2f128_pd::<0x20>(t1, t3);
+        out[4 * h + 2] = _mm256_permute2f128_pd::<0x31>(t0, t2);
+        out[4 * h + 3] = _mm256_permute2f128_pd::<0x31>(t1, t3);
+    }
+    out
 }
 
 /// `Srgb8::get` of the lanes of `x` (its output in each 64-bit lane).

@@ -9,8 +9,10 @@
 //! this folder.)
 
 use super::lanes::MAX_LANES;
+use super::v4::rays4;
 use super::wide::{ops, Wide};
 use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
+use fbs_core::Ray;
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
@@ -125,6 +127,23 @@ impl Wide for V8 {
     #[inline(always)]
     fn from_bits(b: u32) -> M8 {
         M8(b as u8)
+    }
+    #[inline(always)]
+    fn ray_lanes(r: &[&Ray; MAX_LANES]) -> [V8; 8] {
+        // SAFETY: AVX-512 with AVX2 (the module's note); `rays4` reads within the rays.
+        unsafe {
+            let lo = rays4([r[0], r[1], r[2], r[3]]);
+            let hi = rays4([r[4], r[5], r[6], r[7]]);
+            // A loop, not a closure's map (see `rays4`).
+            let mut out = [V8(_mm512_setzero_pd()); 8];
+            for j in 0..8 {
+                out[j] = V8(_mm512_insertf64x4::<1>(
+                    _mm512_castpd256_pd512(lo[j]),
+                    hi[j],
+                ));
+            }
+            out
+        }
     }
     #[inline(always)]
     fn rgba8(c: [V8; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES] {

@@ -4,6 +4,8 @@
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
+use fbs_core::Ray;
+
 use super::lanes::MAX_LANES;
 use crate::shade::SrgbTable;
 
@@ -52,7 +54,23 @@ pub(crate) trait Wide:
     /// channel): each value clamped to `[2^-13, 1]` (NaN to `2^-13`), its key and bucket from
     /// its bits, the bucket's output plus one where its step is at or below the value.
     fn rgba8(c: [Self; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES];
+    /// The lanes of the rays `r[k]` (`k < N`): `[dir x, dir y, dir z, tmin, tmax, entry x,
+    /// entry y, entry z]`, each ray's two runs of four values ([`RAY_RUNS`]) read as two vector
+    /// loads and transposed into lanes: the values read one by one, in fewer instructions.
+    fn ray_lanes(r: &[&Ray; MAX_LANES]) -> [Self; 8];
 }
+
+/// Where [`Wide::ray_lanes`] reads a ray: its `dir`, `tmin`, `tmax` and `entry_normal` are eight
+/// consecutive f64 (`Ray` is `repr(C)`), from the f64 at this index of the ray.
+pub(super) const RAY_RUNS: usize = std::mem::offset_of!(Ray, dir) / 8;
+
+const _: () = {
+    use std::mem::{offset_of, size_of};
+    let d = offset_of!(Ray, dir);
+    assert!(d % 8 == 0 && size_of::<fbs_core::glam::DVec3>() == 24);
+    assert!(offset_of!(Ray, tmin) == d + 24 && offset_of!(Ray, tmax) == d + 32);
+    assert!(offset_of!(Ray, entry_normal) == d + 40 && size_of::<Ray>() >= d + 64);
+};
 
 macro_rules! ops {
     ($t:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
