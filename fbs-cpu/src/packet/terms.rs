@@ -282,15 +282,29 @@ impl<W: Wide> Terms<W> {
 
     #[inline(always)]
     pub(super) fn load(&mut self, shared: &Shared, p: &PV<W>, d: Option<&[W; 3]>) {
-        for (j, (slot, pt)) in self.perts.iter_mut().zip(shared.perts).enumerate() {
-            // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
-            let t = match (&pt.iso, d) {
-                (Some(s), None) => along_iso(s, p),
-                _ => along(&pt.q, p, d.map(|d| (d, &shared.eye[1 + j]))),
-            };
+        self.n = shared.perts.len();
+        let slots = self.perts.iter_mut().zip(shared.perts);
+        let Some(d) = d else {
+            for (slot, pt) in slots {
+                // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
+                let t = match &pt.iso {
+                    Some(s) => along_iso(s, p),
+                    None => along(&pt.q, p, None),
+                };
+                slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
+            }
+            return;
+        };
+        // Each perturbation with its terms at the eye (`Shared::eye`, after the base's).
+        let eyes = shared.eye.get(1..).unwrap_or_default();
+        assert!(
+            eyes.len() >= self.n,
+            "a perturbation without its terms at the eye"
+        );
+        for ((slot, pt), e) in slots.zip(eyes) {
+            let t = along_any(&pt.q, e, d);
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
         }
-        self.n = shared.perts.len();
     }
 
     /// Value at t of every lane (the value of [`crate::ray::OneObject::eval`]).
