@@ -191,6 +191,16 @@ fn rays_body<W: Wide>(c: &PerspRays, r: &Rect, pix: &mut Vec<Ray>) {
         while col <= r.c1 {
             let n = (r.c1 - col + 1).min(W::N as u32) as usize;
             let ch = c.chunk::<W>(v, col, n);
+            if n == W::N {
+                let [d0, d1, d2] = ch.d;
+                let [e0, e1, e2] = ch.entry;
+                let lanes = [d0, d1, d2, ch.tmin, ch.tmax, e0, e1, e2];
+                W::store_rays(lanes, c.f.eye, &mut pix.spare_capacity_mut()[..n]);
+                // SAFETY: the n slots after the length were written just above.
+                unsafe { pix.set_len(pix.len() + n) };
+                col += n as u32;
+                continue;
+            }
             let dl = ch.d.map(|x| x.to_lanes());
             let (tmin, tmax) = (ch.tmin.to_lanes(), ch.tmax.to_lanes());
             let entry = ch.entry.map(|x| x.to_lanes());

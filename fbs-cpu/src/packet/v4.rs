@@ -11,8 +11,10 @@
 use super::lanes::MAX_LANES;
 use super::wide::{ops, Wide, RAY_RUNS};
 use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
+use fbs_core::glam::DVec3;
 use fbs_core::Ray;
 use std::arch::x86_64::*;
+use std::mem::MaybeUninit;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 #[derive(Clone, Copy)]
@@ -136,6 +138,15 @@ impl Wide for V4 {
         ]
     }
     #[inline(always)]
+    fn store_rays(v: [V4; 8], eye: DVec3, out: &mut [MaybeUninit<Ray>]) {
+        let out: &mut [MaybeUninit<Ray>; 4] = (&mut out[..4]).try_into().unwrap();
+        let v = [
+            v[0].0, v[1].0, v[2].0, v[3].0, v[4].0, v[5].0, v[6].0, v[7].0,
+        ];
+        // SAFETY: AVX2 (the module's note).
+        unsafe { store_rays4(v, eye, out) }
+    }
+    #[inline(always)]
     fn rgba8(c: [V4; 3], table: &SrgbTable) -> [[u8; 4]; MAX_LANES] {
         unsafe {
             let r = srgb_channel(c[0].0, table);
@@ -170,19 +181,51 @@ pub(super) unsafe fn rays4(r: [&Ray; 4]) -> [__m256d; 8] {
             half[k] = unsafe { _mm256_loadu_pd(p.add(RAY_RUNS + 4 * h)) };
         }
     }
-    let mut out = [_mm256_setzero_pd(); 8];
-    for (h, [r0, r1, r2, r3]) in rows.into_iter().enumerate() {
+    let [a, b] = rows;
+    let ([c0, c1, c2, c3], [c4, c5, c6, c7]) = (transpose4(a), transpose4(b));
+    [c0, c1, c2, c3, c4, c5, c6, c7]
+}
+
+/// The 4x4 transpose of four rows of four f64 (its own inverse).
+#[inline(always)]
+fn transpose4([r0, r1, r2, r3]: [__m256d; 4]) -> [__m256d; 4] {
+    // SAFETY: AVX2 (the module's note).
+    unsafe {
         // [r0 a, r1 a, r0 c, r1 c], [r0 b, r1 b, r0 d, r1 d], and the same of r2, r3.
         let t0 = _mm256_unpacklo_pd(r0, r1);
         let t1 = _mm256_unpackhi_pd(r0, r1);
         let t2 = _mm256_unpacklo_pd(r2, r3);
         let t3 = _mm256_unpackhi_pd(r2, r3);
-        out[4 * h] = _mm256_permute2f128_pd::<0x20>(t0, t2);
-        out[4 * h + 1] = _mm256_permute2f128_pd::<0x20>(t1, t3);
-        out[4 * h + 2] = _mm256_permute2f128_pd::<0x31>(t0, t2);
-        out[4 * h + 3] = _mm256_permute2f128_pd::<0x31>(t1, t3);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
     }
-    out
+}
+
+/// The inverse of [`rays4`]: four rays from `eye` whose lanes are `v` (`Wide::ray_lanes`'s
+/// order) written into `out`, each ray's two runs transposed back and stored whole.
+///
+/// # Safety
+/// AVX2 (the module's note).
+#[inline(always)]
+pub(super) unsafe fn store_rays4(v: [__m256d; 8], eye: DVec3, out: &mut [MaybeUninit<Ray>; 4]) {
+    let [a0, a1, a2, a3, b0, b1, b2, b3] = v;
+    let (a, b) = (transpose4([a0, a1, a2, a3]), transpose4([b0, b1, b2, b3]));
+    for k in 0..4 {
+        let p = out[k].as_mut_ptr();
+        // SAFETY: `p` points at one ray's memory; the origin written as its field, the runs
+        // as f64 `RAY_RUNS ..+ 8` within it (asserted in `wide.rs`): every byte of the ray but
+        // none outside.
+        unsafe {
+            std::ptr::addr_of_mut!((*p).origin).write(eye);
+            let f = p.cast::<f64>().add(RAY_RUNS);
+            _mm256_storeu_pd(f, a[k]);
+            _mm256_storeu_pd(f.add(4), b[k]);
+        }
+    }
 }
 
 /// `Srgb8::get` of the lanes of `x` (its output in each 64-bit lane).

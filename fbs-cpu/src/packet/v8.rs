@@ -9,11 +9,13 @@
 //! this folder.)
 
 use super::lanes::MAX_LANES;
-use super::v4::rays4;
+use super::v4::{rays4, store_rays4};
 use super::wide::{ops, Wide};
 use crate::shade::{SrgbTable, SRGB_BUCKET_SHIFT, SRGB_LOW_BITS};
+use fbs_core::glam::DVec3;
 use fbs_core::Ray;
 use std::arch::x86_64::*;
+use std::mem::MaybeUninit;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 #[derive(Clone, Copy)]
@@ -143,6 +145,21 @@ impl Wide for V8 {
                 ));
             }
             out
+        }
+    }
+    #[inline(always)]
+    fn store_rays(v: [V8; 8], eye: DVec3, out: &mut [MaybeUninit<Ray>]) {
+        let (lo, hi) = out[..8].split_at_mut(4);
+        let (lo, hi): (&mut [_; 4], &mut [_; 4]) = (lo.try_into().unwrap(), hi.try_into().unwrap());
+        // SAFETY: AVX-512 with AVX2 (the module's note). Loops, not closures (see `rays4`).
+        unsafe {
+            let (mut l, mut h) = ([_mm256_setzero_pd(); 8], [_mm256_setzero_pd(); 8]);
+            for j in 0..8 {
+                l[j] = _mm512_castpd512_pd256(v[j].0);
+                h[j] = _mm512_extractf64x4_pd::<1>(v[j].0);
+            }
+            store_rays4(l, eye, lo);
+            store_rays4(h, eye, hi);
         }
     }
     #[inline(always)]

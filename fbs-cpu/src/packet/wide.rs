@@ -58,6 +58,10 @@ pub(crate) trait Wide:
     /// entry y, entry z]`, each ray's two runs of four values ([`RAY_RUNS`]) read as two vector
     /// loads and transposed into lanes: the values read one by one, in fewer instructions.
     fn ray_lanes(r: &[&Ray; MAX_LANES]) -> [Self; 8];
+    /// The inverse of [`Wide::ray_lanes`]: the `N` rays from `eye` whose lanes are `v` written
+    /// into `out[..N]` (each ray's two runs transposed back and stored as two vectors).
+    /// Panics when `out` is shorter.
+    fn store_rays(v: [Self; 8], eye: fbs_core::glam::DVec3, out: &mut [std::mem::MaybeUninit<Ray>]);
 }
 
 /// Where [`Wide::ray_lanes`] reads a ray: its `dir`, `tmin`, `tmax` and `entry_normal` are eight
