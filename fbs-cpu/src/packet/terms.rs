@@ -139,7 +139,9 @@ pub(super) fn persp_lanes<W: Wide>(shared: &Shared, p: &Packet) -> (PV<W>, RayLa
         .expect("persp_lanes of the perspective camera's rays");
     let [d0, d1, d2, tmin, tmax, e0, e1, e2] = W::ray_lanes(&lane_rays::<W>(rays, p));
     let (s0, s1) = clip(p.s0, p.s1, tmin, tmax);
-    let (x, y, z) = (W::from_lanes(&p.x), W::from_lanes(&p.y), W::splat(p.z));
+    // Every lane's origin is the eye (`Packet`): lane 0's in all.
+    debug_assert!(p.x.iter().all(|&x| x == p.x[0]) && p.y.iter().all(|&y| y == p.y[0]));
+    let (x, y, z) = (W::splat(p.x[0]), W::splat(p.y[0]), W::splat(p.z));
     (
         PV { x, y, z, s0, s1 },
         RayLanes {
