@@ -34,6 +34,8 @@
 #[cfg(target_arch = "x86_64")]
 mod closed;
 #[cfg(target_arch = "x86_64")]
+mod csg;
+#[cfg(target_arch = "x86_64")]
 mod dispatch;
 #[cfg(target_arch = "x86_64")]
 mod hits;
@@ -56,7 +58,9 @@ mod wide;
 mod width;
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use closed::{plain_tile_persp, resolve_plain_persp};
+pub(crate) use closed::{plain_tile_persp, resolve_plain_persp, PlainCount};
+#[cfg(target_arch = "x86_64")]
+pub(crate) use csg::{csg_tile_persp, operands_at_eye, resolve_csg, CsgShared};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]

@@ -18,6 +18,7 @@
 //! derivative enclosure) may prove F < 0 there: a ray that passes within epsilon of a surface
 //! without meeting it is then no hit.
 
+pub(crate) mod csg;
 mod search;
 mod terms;
 

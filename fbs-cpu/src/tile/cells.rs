@@ -17,6 +17,11 @@ use crate::plan::{cell_of, Rect};
 use crate::ray;
 use crate::roots::refine_with;
 
+/// The largest cell of several operands without an active perturbation, and not reduced to
+/// one, that is solved in closed form ray by ray (`TileRender::solve_csg`); a larger one is
+/// split first, so that its parts may reduce to one operand.
+pub(super) const CSG_CELL_PIXELS: u32 = 256;
+
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         if self.open.count == 0 || !self.pending(&r, t0, t1) {
@@ -29,6 +34,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
         }
         if r.cols() == 1 && r.rows() == 1 {
+            // Several operands, no active perturbation: the program's closed form.
+            if let (Some(ops), true) = (self.policy.csg, self.scratch.levels[level].is_empty()) {
+                self.solve_csg(&ops, &r, t0, t1);
+                return;
+            }
             self.search_cell(&r, t0, t1, level);
             return;
         }
@@ -103,6 +113,17 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 }
                 self.policy = tile_policy;
                 self.scene = tile_scene;
+                return;
+            }
+            // No perturbation active in the cell and no one operand's sign: F is the program
+            // of the base quadrics, solved in closed form ray by ray.
+            if let (Some(ops), true) = (self.policy.csg, self.scratch.levels[level + 1].is_empty())
+            {
+                if r.cols() * r.rows() <= CSG_CELL_PIXELS {
+                    self.solve_csg(&ops, &r, t0, t1);
+                } else {
+                    self.split(r, t0, t1, level);
+                }
                 return;
             }
         }
@@ -180,6 +201,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 return;
             }
         }
+        self.split_at(r, t0, t1, level, deep);
+    }
+
+    /// Split the cell: its depth range (`deep`) or its rectangle, the halves front to back.
+    fn split_at(&mut self, r: Rect, t0: f64, t1: f64, level: usize, deep: bool) {
         if deep {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
@@ -189,6 +215,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.cell(a, t0, t1, level + 1);
             self.cell(b, t0, t1, level + 1);
         }
+    }
+
+    /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule).
+    fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
+        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
+        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
+        self.split_at(r, t0, t1, level, deep);
     }
 
     /// The child list at `level` (and the kept enclosures beside it) narrowed to the

@@ -28,6 +28,7 @@ use rays::{tile_rays_grid, LazyRays, PixBits, TileRays};
 use state::{Columns, Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
 
 mod cells;
+mod csg;
 #[cfg(target_arch = "x86_64")]
 mod packets;
 #[cfg(target_arch = "x86_64")]
@@ -131,7 +132,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     let unresolved = live.count();
     // Several objects: a tile whose first cell reduces to one object without an active
-    // perturbation is that object's plain tile.
+    // perturbation is that object's plain tile; one without active perturbations whose first
+    // cell does not reduce is the program's closed form on the whole tile.
     #[cfg(target_arch = "x86_64")]
     if let (Some(simd), Some(u), Some(g), true) = (simd, template, &grid, scene.program.len() > 1) {
         let pending = unresolved > 0 && u.tmin <= tile.t1 && u.tmax >= tile.t0;
@@ -187,6 +189,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     let mut policy = Policy {
         single,
         one: [Op::Push(single.unwrap_or(0))],
+        csg: crate::ray::csg::Operands::of(&scene.program),
         #[cfg(target_arch = "x86_64")]
         packet_rays: template.zip(simd),
         #[cfg(target_arch = "x86_64")]

@@ -12,6 +12,7 @@ use crate::enclose::{enclose_objects_keep, prune};
 use crate::frame::Output;
 use crate::packet::{self, Simd};
 use crate::plan::{cell_of, Tile};
+use crate::ray::csg::{Operands, CLOSED_OPERANDS};
 
 /// A tile with no active perturbation of a one-object scene under the orthographic camera: F
 /// is the base quadric in the whole tile, so every ray is solved in closed form, in packets,
@@ -95,8 +96,10 @@ pub(crate) fn plain_tile(
 /// ([`prune`]): [`plain_tile`] of that object (of `negated` where it is a difference's
 /// subtrahend), with the counters of that first cell's enclosure — what the cell recursion
 /// does on the tile (the enclosure, then `solve_exact` on the whole tile), straight from the
-/// pixel coordinates. `None` where the tile does not reduce so (the caller goes the general
-/// way).
+/// pixel coordinates. A tile without active perturbations whose first cell does not reduce
+/// is the program's closed form on the whole tile instead ([`super::csg::csg_plain_tile`],
+/// as the recursion's `solve_csg` after that enclosure). `None` where the tile is neither (the
+/// caller goes the general way).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn reduced_plain_tile<B: QuadricBound>(
     scene: &FlatScene,
@@ -109,26 +112,42 @@ pub(crate) fn reduced_plain_tile<B: QuadricBound>(
     sink: &Output,
     simd: Simd,
 ) -> Option<TileWork> {
-    let (s, o, counters) = reduce::<B>(scene, negated, tile, cell, scratch)?;
-    let mut work = plain_tile(s, rays, eps, tile, sink, simd, o)?;
+    let (mut work, counters) = match reduce::<B>(scene, negated, tile, cell, scratch)? {
+        Reduced::One(s, o, counters) => (plain_tile(s, rays, eps, tile, sink, simd, o)?, counters),
+        Reduced::Operands(ops, counters) => (
+            super::csg::csg_plain_tile(scene, rays, eps, tile, sink, simd, &ops)?,
+            counters,
+        ),
+    };
     work.counters.cells += counters.cells;
     work.counters.terms += counters.terms;
     Some(work)
 }
 
-/// The one object, without an active perturbation, that a program of several objects
-/// reduces to over `cell` where the cell holds the surface, as the cell recursion's first
-/// cell finds it (`TileRender::cell`): the enclosure of every object with the tile's
-/// perturbations, the program's enclosure straddling zero, [`prune::single_operand`]; the
-/// scene to solve it in (`negated` for a difference's subtrahend), the object, and the
-/// enclosure's counters. `None` where the tile does not reduce so.
+/// What the cell recursion's first cell of a tile of several objects does where the cell
+/// holds the surface and no perturbation is active in it ([`reduce`]).
+enum Reduced<'s> {
+    /// The program reduces to this object (of this scene: `negated` for a difference's
+    /// subtrahend), solved alone (`TileRender::solve_exact`).
+    One(&'s FlatScene, u32, Counters),
+    /// The program does not reduce, the tile has no active perturbation: the program's closed
+    /// form (`TileRender::solve_csg`).
+    Operands(Operands, Counters),
+}
+
+/// What a program of several objects does over `cell` where the cell holds the surface, as
+/// the cell recursion's first cell finds it (`TileRender::cell`): the enclosure of every
+/// object with the tile's perturbations, the program's enclosure straddling zero,
+/// [`prune::single_operand`]: the one object without an active perturbation it reduces to,
+/// or, where it reduces to none and the tile has no active perturbation, its operands
+/// ([`Operands::of`]); with the enclosure's counters. `None` where the tile is neither.
 fn reduce<'s, B: QuadricBound>(
     scene: &'s FlatScene,
     negated: Option<&'s FlatScene>,
     tile: &Tile,
     cell: &Cell,
     scratch: &mut Scratch,
-) -> Option<(&'s FlatScene, u32, Counters)> {
+) -> Option<Reduced<'s>> {
     let mut counters = Counters::default();
     let sc = scratch;
     while sc.levels.len() < 2 {
@@ -151,12 +170,17 @@ fn reduce<'s, B: QuadricBound>(
     let target = match reduced {
         _ if e.hi < 0.0 || e.lo > 0.0 => None,
         Some((o, _)) if perturbed(o) => None,
-        Some((o, false)) => Some((scene, o)),
-        Some((o, true)) => negated.map(|n| (n, o)),
+        Some((o, false)) => Some(Reduced::One(scene, o, counters)),
+        Some((o, true)) => negated.map(|n| Reduced::One(n, o, counters)),
+        None if child.is_empty()
+            && tile.rect.cols() * tile.rect.rows() <= super::cells::CSG_CELL_PIXELS =>
+        {
+            Operands::of(&scene.program).map(|o| Reduced::Operands(o, counters))
+        }
         None => None,
     };
     sc.levels[1] = child;
-    target.map(|(s, o)| (s, o, counters))
+    target
 }
 
 /// A perspective tile where F is one object's base quadric alone from depth `t0` (where the
@@ -181,18 +205,45 @@ pub(crate) fn persp_plain_tile<B: QuadricBound>(
     scratch: &mut Scratch,
     sink: &Output,
     simd: Simd,
-    mut counters: Counters,
+    counters: Counters,
 ) -> Option<TileWork> {
     let pr = packet::PerspRays::new(rays)?;
     let r = tile.rect;
     let (s, o, first_cell) = match scene.program[..] {
         [Op::Push(o)] if tile.active.is_empty() => (scene, o, Counters::default()),
         [Op::Push(_)] => return None,
-        // A one-pixel tile's first cell goes to the 1D search (`TileRender::cell`).
+        // A one-pixel tile's first cell is solved without an enclosure (`TileRender::cell`).
         _ if r.cols() * r.rows() <= 1 => return None,
         _ => {
             let cell = cell_of(rays, &r, t0, tile.t1)?;
-            reduce::<B>(scene, negated, tile, &cell, scratch)?
+            match reduce::<B>(scene, negated, tile, &cell, scratch)? {
+                Reduced::One(s, o, c) => (s, o, c),
+                Reduced::Operands(ops, c) => {
+                    let mut at_eye = [const { std::mem::MaybeUninit::uninit() }; CLOSED_OPERANDS];
+                    let at_eye = packet::operands_at_eye(scene, &ops, pr.eye(), &mut at_eye);
+                    let obj = &scene.objects[ops.objects[0] as usize];
+                    let cs = packet::CsgShared {
+                        scene,
+                        ops: &ops,
+                        rays: packet::Shared {
+                            base: &obj.base,
+                            perts: &[],
+                            albedo: obj.color.to_array(),
+                            paint: None,
+                            tmin: f64::NAN,
+                            entry_normal: [f64::NAN; 3],
+                            eps,
+                            shader: &sink.shader,
+                            simd,
+                            split_root: false,
+                            rays: None,
+                            eye: at_eye,
+                        },
+                    };
+                    let n = packet::csg_tile_persp(simd, &cs, &pr, &r, t0, tile.t1, sink);
+                    return Some(persp_work(counters, c, n, ops.n as u64));
+                }
+            }
         }
     };
     let obj = &s.objects[o as usize];
@@ -212,17 +263,28 @@ pub(crate) fn persp_plain_tile<B: QuadricBound>(
         eye: &at_eye,
     };
     let c = packet::plain_tile_persp(simd, &shared, &pr, &r, t0, tile.t1, sink);
+    Some(persp_work(counters, first_cell, c, 1))
+}
+
+/// The work of a perspective tile in closed form: the depth slabs' `counters`, the first
+/// cell's enclosure (`first_cell`) where some ray of the tile meets the tile's depth range
+/// (the recursion's first test), and one cell and `terms` terms per ray solved.
+fn persp_work(
+    mut counters: Counters,
+    first_cell: Counters,
+    c: packet::PlainCount,
+    terms: u64,
+) -> TileWork {
     if c.rays > 0 {
         counters.cells += first_cell.cells;
         counters.terms += first_cell.terms;
     }
-    // One cell and one term per ray solved (`packet::count`).
     counters.cells += c.rays;
-    counters.terms += c.rays;
-    Some(TileWork {
+    counters.terms += c.rays * terms;
+    TileWork {
         counters,
         hits: c.hits,
-    })
+    }
 }
 
 #[cfg(test)]

@@ -112,6 +112,10 @@ pub(super) struct Policy {
     pub(super) single: Option<u32>,
     /// `[Op::Push(single)]` when `single` is some: the program of these cells.
     pub(super) one: [Op; 1],
+    /// The operands of the scene's program where it has several, at most
+    /// [`ray::csg::CLOSED_OPERANDS`], and `single` is none: a cell of them without an active
+    /// perturbation is solved in closed form (`TileRender::solve_csg`).
+    pub(super) csg: Option<ray::csg::Operands>,
     /// The orthographic tile's common ray data and the packets the CPU runs, whatever the
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
@@ -171,6 +175,7 @@ impl Policy {
         Policy {
             single: Some(o),
             one: [Op::Push(o)],
+            csg: None,
             #[cfg(target_arch = "x86_64")]
             uniform: self.packet_rays,
             search_pixels: if self.packet_cells {

@@ -1,0 +1,248 @@
+//! Tiles and cells of a program of several operands where no perturbation is active, in
+//! closed form ([`crate::ray::csg`]): every ray's first point with F >= 0 from its operands'
+//! quadratics, in packets where the CPU runs them ([`crate::packet`]'s `csg.rs`), else ray by
+//! ray with the same operations. A cell of the recursion whose list is empty and whose program
+//! does not reduce to one operand is solved so ([`TileRender::solve_csg`]); so is a whole
+//! tile without active perturbations whose first cell does not reduce, straight from its
+//! pixel coordinates ([`csg_plain_tile`]; the perspective camera's in
+//! [`super::plain::persp_plain_tile`]), with the counters of the recursion on that tile.
+//!
+//! Counters: one cell per ray solved and one term per operand, as the one-object closed form
+//! counts one cell and one term per ray.
+
+use fbs_core::bound::QuadricBound;
+use fbs_core::{FlatScene, RayGen, RayQuadratic};
+
+use super::rays::{is_minus_z, OrthoTile};
+use super::state::{TileRender, TileWork};
+use crate::frame::Output;
+#[cfg(target_arch = "x86_64")]
+use crate::packet::{self, Simd};
+use crate::plan::{Rect, Tile};
+use crate::ray::csg::{self, Operands, CLOSED_OPERANDS};
+
+/// The packets' shared data of the orthographic rays `u` (the tile's template: entry
+/// parameter and face) for `ops` of `scene`.
+#[cfg(target_arch = "x86_64")]
+fn ortho_shared<'a>(
+    scene: &'a FlatScene,
+    ops: &'a Operands,
+    u: &fbs_core::Ray,
+    eps: f64,
+    sink: &'a Output,
+    simd: Simd,
+) -> packet::CsgShared<'a> {
+    let obj = &scene.objects[ops.objects[0] as usize];
+    packet::CsgShared {
+        scene,
+        ops,
+        rays: packet::Shared {
+            base: &obj.base,
+            perts: &[],
+            albedo: obj.color.to_array(),
+            paint: None,
+            tmin: u.tmin,
+            entry_normal: u.entry_normal.to_array(),
+            eps,
+            shader: &sink.shader,
+            simd,
+            split_root: false,
+            rays: None,
+            eye: &[],
+        },
+    }
+}
+
+/// A tile with no active perturbation of a program of several operands under the
+/// orthographic camera, whose first cell does not reduce to one operand: every ray in closed
+/// form, in packets, straight from the pixel coordinates (the rays of `plain_tile`), the
+/// same hits, misses and per-ray counters as [`TileRender::solve_csg`] on the tile. `None`
+/// where the tile's rays do not take the packets' shape.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn csg_plain_tile(
+    scene: &FlatScene,
+    rays: &RayGen,
+    eps: f64,
+    tile: &Tile,
+    sink: &Output,
+    simd: Simd,
+    ops: &Operands,
+) -> Option<TileWork> {
+    let r = tile.rect;
+    let t = OrthoTile::new(rays, &r)?;
+    if !is_minus_z(t.template.dir) {
+        return None;
+    }
+    let (u, cols) = (t.template, t.cols);
+    let cs = ortho_shared(scene, ops, &u, eps, sink, simd);
+    let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
+    let live = u.is_live() && s0 <= s1;
+    let mut work = TileWork::default();
+    let mut p = packet::Packet::new(simd, u.origin[2], s0, s1);
+    let mut res = packet::Resolved::new();
+    let terms = ops.n as u64;
+    let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
+        work.counters.cells += p.n as u64;
+        work.counters.terms += p.n as u64 * terms;
+        packet::resolve_csg(simd, &cs, p, &mut res);
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 1 {
+                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+                work.hits += 1;
+            } else {
+                sink.out.misses(p.fi[k], 1);
+            }
+        }
+        p.n = 0;
+    };
+    for row in r.r0..=r.r1 {
+        let (y, _, y_in) = OrthoTile::row(rays, &r, row);
+        let first = sink.index(row, r.c0);
+        if !(live && y_in) {
+            sink.out.misses(first, cols);
+            continue;
+        }
+        for k in 0..cols {
+            if !t.x_in[k] {
+                sink.out.misses(first + k, 1);
+            } else if p.push(0, first + k, t.xs[k], y) {
+                flush(&mut p, &mut work);
+            }
+        }
+    }
+    if p.n > 0 {
+        flush(&mut p, &mut work);
+    }
+    Some(work)
+}
+
+impl<B: QuadricBound> TileRender<'_, '_, B> {
+    /// A cell where no perturbation is active and the program has several operands (`ops`,
+    /// [`super::state::Policy::csg`]): each pending ray's first point with F >= 0 in
+    /// `[t0, t1]` in closed form, one cell and one term per operand per ray.
+    pub(super) fn solve_csg(&mut self, ops: &Operands, r: &Rect, t0: f64, t1: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some((u, simd)) = self.policy.packet_rays {
+            self.csg_packets(simd, ops, Some(&u), r, t0, t1);
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(simd), true, false) = (
+            self.policy.simd,
+            self.tile.lazy.is_none(),
+            self.rays.is_orthographic(),
+        ) {
+            self.csg_packets(simd, ops, None, r, t0, t1);
+            return;
+        }
+        let ortho = self.rays.is_orthographic();
+        let mut q = [RayQuadratic {
+            a: 0.0,
+            b: 0.0,
+            c: 0.0,
+        }; CLOSED_OPERANDS];
+        for row in r.r0..=r.r1 {
+            for col in r.c0..=r.c1 {
+                let i = self.tile.index(row, col);
+                let Some((p, s0, s1)) = self.open_segment(i, t0, t1) else {
+                    continue;
+                };
+                self.counters.cells += 1;
+                self.counters.terms += ops.n as u64;
+                csg::along(self.scene, ops, &p, ortho, &mut q);
+                let q = &q[..ops.n];
+                if let Some(t) = csg::first_hit(&self.scene.program, q, s0, s1) {
+                    let h = csg::hit(self.scene, ops, q, &p, t);
+                    self.resolve_at(i, row, col, &h);
+                }
+            }
+        }
+    }
+
+    /// [`Self::solve_csg`] in packets: the orthographic rays of template `u`, or (`None`) the
+    /// perspective camera's stored rays, each lane over its ray's segment within `[t0, t1]`.
+    #[cfg(target_arch = "x86_64")]
+    fn csg_packets(
+        &mut self,
+        simd: Simd,
+        ops: &Operands,
+        u: Option<&fbs_core::Ray>,
+        r: &Rect,
+        t0: f64,
+        t1: f64,
+    ) {
+        let scene = self.scene;
+        let sink = self.out.sink;
+        let stored = self.tile.stored;
+        let mut at_eye = [const { std::mem::MaybeUninit::uninit() }; CLOSED_OPERANDS];
+        let (cs, mut p) = match u {
+            Some(u) => {
+                let (s0, s1) = (t0.max(u.tmin), t1.min(u.tmax));
+                if s0 > s1 {
+                    return;
+                }
+                let cs = ortho_shared(scene, ops, u, self.eps, sink, simd);
+                (cs, packet::Packet::new(simd, u.origin[2], s0, s1))
+            }
+            None => {
+                let Some(eye) = stored.first().map(|p| p.origin) else {
+                    return;
+                };
+                let at_eye = packet::operands_at_eye(scene, ops, eye, &mut at_eye);
+                let mut cs = ortho_shared(scene, ops, &stored[0], self.eps, sink, simd);
+                cs.rays.rays = Some(stored);
+                cs.rays.eye = at_eye;
+                (cs, packet::Packet::new(simd, eye[2], t0, t1))
+            }
+        };
+        let mut res = packet::Resolved::new();
+        let w = self.tile.rect.cols();
+        for row in r.r0..=r.r1 {
+            let base = (row - self.tile.rect.r0) * w;
+            let frame_row = sink.index(row, 0);
+            let mut bits = self.open_row(r, row);
+            while bits != 0 {
+                let col = r.c0 + bits.trailing_zeros();
+                bits &= bits - 1;
+                let i = base + (col - self.tile.rect.c0);
+                let ray = self.tile.ray_at(i as usize, row, col);
+                if u.is_none() && t0.max(ray.tmin) > t1.min(ray.tmax) {
+                    // `TileRender::open_segment`: no segment in the cell.
+                    continue;
+                }
+                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                    self.csg_flush(&cs, &mut p, &mut res);
+                }
+            }
+        }
+        if p.n > 0 {
+            self.csg_flush(&cs, &mut p, &mut res);
+        }
+    }
+
+    /// Solve a packet of [`Self::csg_packets`] and write its hits.
+    #[cfg(target_arch = "x86_64")]
+    fn csg_flush(
+        &mut self,
+        cs: &packet::CsgShared,
+        p: &mut packet::Packet,
+        res: &mut packet::Resolved,
+    ) {
+        self.counters.cells += p.n as u64;
+        self.counters.terms += p.n as u64 * cs.ops.n as u64;
+        packet::resolve_csg(cs.rays.simd, cs, p, res);
+        let sink = self.out.sink;
+        for k in 0..p.n {
+            if res.hit >> k & 1 == 0 {
+                continue;
+            }
+            let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
+            sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
+            self.open.bits.clear(p.idx[k] as usize);
+            self.open.count -= 1;
+            self.out.hits += 1;
+        }
+        p.n = 0;
+    }
+}
