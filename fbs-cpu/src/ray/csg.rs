@@ -57,6 +57,20 @@ impl Operands {
     }
 }
 
+/// The rays solved in closed form, by operand count (the unit tests' proof that a frame took
+/// this path).
+#[cfg(test)]
+pub(crate) static SOLVED: [std::sync::atomic::AtomicU64; CLOSED_OPERANDS + 1] =
+    [const { std::sync::atomic::AtomicU64::new(0) }; CLOSED_OPERANDS + 1];
+
+/// Count `rays` rays of `ops` solved in closed form (in the unit tests only).
+#[inline(always)]
+pub(crate) fn note_solved(ops: &Operands, rays: u64) {
+    #[cfg(test)]
+    SOLVED[ops.n].fetch_add(rays, std::sync::atomic::Ordering::Relaxed);
+    let _ = (ops, rays);
+}
+
 /// The roots of `a t² + b t + c` in increasing order, `+∞` for each it lacks: the
 /// quadratic's two (a double root twice), or the one of a linear function
 /// ([`crate::roots::first_nonnegative`]'s test of degeneracy and its stable formula).

@@ -19,8 +19,9 @@ use crate::roots::refine_with;
 
 /// The largest cell of several operands without an active perturbation, and not reduced to
 /// one, that is solved in closed form ray by ray (`TileRender::solve_csg`); a larger one is
-/// split first, so that its parts may reduce to one operand.
-pub(super) const CSG_CELL_PIXELS: u32 = 256;
+/// split first, so that its parts may reduce to one operand (the instruction counts of
+/// `ball-csg-0` and `csg-hole` at 1024² pick it).
+pub(super) const CSG_CELL_PIXELS: u32 = 64;
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {

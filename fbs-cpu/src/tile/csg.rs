@@ -84,6 +84,7 @@ pub(crate) fn csg_plain_tile(
     let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
         work.counters.cells += p.n as u64;
         work.counters.terms += p.n as u64 * terms;
+        csg::note_solved(ops, p.n as u64);
         packet::resolve_csg(simd, &cs, p, &mut res);
         for k in 0..p.n {
             if res.hit >> k & 1 == 1 {
@@ -150,6 +151,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 };
                 self.counters.cells += 1;
                 self.counters.terms += ops.n as u64;
+                csg::note_solved(ops, 1);
                 csg::along(self.scene, ops, &p, ortho, &mut q);
                 let q = &q[..ops.n];
                 if let Some(t) = csg::first_hit(&self.scene.program, q, s0, s1) {
@@ -231,6 +233,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     ) {
         self.counters.cells += p.n as u64;
         self.counters.terms += p.n as u64 * cs.ops.n as u64;
+        csg::note_solved(cs.ops, p.n as u64);
         packet::resolve_csg(cs.rays.simd, cs, p, res);
         let sink = self.out.sink;
         for k in 0..p.n {
@@ -244,5 +247,122 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.out.hits += 1;
         }
         p.n = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::Ordering;
+
+    use crate::ray::csg::SOLVED;
+    use crate::{CpuCaster, Packets};
+    use fbs_core::glam::DVec3;
+    use fbs_core::{Camera, Csg, FlatScene, FreeForm, Object, Quadric, RayCaster, Scene, View};
+    use fbs_tests::{compare, Precision, Reference, Tolerances};
+
+    fn object(q: Quadric, color: [f64; 3]) -> Object {
+        let mut o = Object::new(FreeForm::new(q));
+        o.color = DVec3::from(color);
+        o
+    }
+
+    fn leaf(i: usize) -> Box<Csg> {
+        Box::new(Csg::Object(i))
+    }
+
+    /// A ball with a hole bored through it, united with a flat slab, intersected with a
+    /// second ball that cuts it, united with a knob (five operands: difference, union and
+    /// intersection), and with `dent` a sixth, subtracted.
+    fn scene(dent: bool) -> Scene {
+        let mut objects = vec![
+            object(Quadric::sphere(DVec3::ZERO, 0.8), [0.45, 0.6, 0.85]),
+            object(
+                Quadric::cylinder(DVec3::ZERO, DVec3::new(0.3, 0.2, 1.0), 0.3).unwrap(),
+                [0.9, 0.3, 0.2],
+            ),
+            object(
+                Quadric::ellipsoid(DVec3::ZERO, DVec3::new(0.95, 0.12, 0.95)),
+                [0.75, 0.75, 0.8],
+            ),
+            object(
+                Quadric::sphere(DVec3::new(0.25, 0.2, 0.3), 0.85),
+                [0.3, 0.8, 0.4],
+            ),
+            object(
+                Quadric::sphere(DVec3::new(-0.55, 0.55, 0.35), 0.25),
+                [0.8, 0.7, 0.2],
+            ),
+        ];
+        let body = Csg::Intersection(
+            Box::new(Csg::Union(
+                Box::new(Csg::Difference(leaf(0), leaf(1))),
+                leaf(2),
+            )),
+            leaf(3),
+        );
+        let mut combine = Csg::Union(Box::new(body), leaf(4));
+        if dent {
+            objects.push(object(
+                Quadric::sphere(DVec3::new(0.45, -0.35, 0.7), 0.3),
+                [0.2, 0.2, 0.9],
+            ));
+            combine = Csg::Difference(Box::new(combine), leaf(5));
+        }
+        let mut s = Scene::new("csg", objects);
+        s.combine = Some(combine);
+        s
+    }
+
+    /// Programs of several operands without perturbations are solved in closed form (the
+    /// rays counted by operand count, five operands under the orthographic camera and six
+    /// under the perspective one, counts no other test of this crate uses), and the frames
+    /// match the exact reference within the conformance suite's tolerances, the same bits at
+    /// every packet width.
+    #[test]
+    fn programs_without_perturbations_are_solved_in_closed_form() {
+        let widths: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter(|&w| w <= Packets::best())
+            .collect();
+        let persp = Camera::perspective(DVec3::new(0.6, 0.9, 2.6), DVec3::ZERO, DVec3::Y, 45.0);
+        for (dent, camera) in [(false, None), (true, Some(persp))] {
+            let scene = scene(dent);
+            let flat = FlatScene::lower(&scene).unwrap();
+            let mut view = View::new(128, 112);
+            if let Some(c) = camera {
+                view.camera = c;
+            }
+            let reference = Reference::render(&flat, &view).unwrap();
+            let tol = Tolerances::new(Precision::F64, view.epsilon);
+            let n = flat.objects.len();
+            let mut first: Option<fbs_core::Frame> = None;
+            for &w in &widths {
+                let before = SOLVED[n].load(Ordering::Relaxed);
+                let mut c = CpuCaster::new(Some(2)).unwrap();
+                c.set_packets(w);
+                let f = c.render(&flat, &view).unwrap();
+                let solved = SOLVED[n].load(Ordering::Relaxed) - before;
+                let name = format!("{n} operands {w:?}");
+                assert!(solved >= 1000, "{name}: {solved} rays in closed form");
+                let cmp = compare(&reference, &f, &tol);
+                assert!(!cmp.failed(), "{name}: {}", cmp.summary());
+                assert!(
+                    f.stats.hit_pixels > 4000,
+                    "{name}: {} hits",
+                    f.stats.hit_pixels
+                );
+                if let Some(b) = &first {
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&f.depth), bits(&b.depth), "{name}: depth");
+                    assert_eq!(f.rgba, b.rgba, "{name}: colours");
+                    assert_eq!(f.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
+                    assert_eq!(
+                        f.stats.terms_evaluated, b.stats.terms_evaluated,
+                        "{name}: terms"
+                    );
+                }
+                first = Some(f);
+            }
+        }
     }
 }
