@@ -36,8 +36,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
         if r.cols() == 1 && r.rows() == 1 {
             // Several operands, no active perturbation: the program's closed form.
-            if let (Some(ops), true) = (self.policy.csg, self.scratch.levels[level].is_empty()) {
-                self.solve_csg(&ops, &r, t0, t1);
+            if self.policy.csg && self.scratch.levels[level].is_empty() {
+                self.solve_csg(&r, t0, t1);
                 return;
             }
             self.search_cell(&r, t0, t1, level);
@@ -118,10 +118,9 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
             // No perturbation active in the cell and no one operand's sign: F is the program
             // of the base quadrics, solved in closed form ray by ray.
-            if let (Some(ops), true) = (self.policy.csg, self.scratch.levels[level + 1].is_empty())
-            {
+            if self.policy.csg && self.scratch.levels[level + 1].is_empty() {
                 if r.cols() * r.rows() <= CSG_CELL_PIXELS {
-                    self.solve_csg(&ops, &r, t0, t1);
+                    self.solve_csg(&r, t0, t1);
                 } else {
                     self.split(r, t0, t1, level);
                 }

@@ -119,10 +119,15 @@ pub(crate) fn csg_plain_tile(
 }
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {
-    /// A cell where no perturbation is active and the program has several operands (`ops`,
-    /// [`super::state::Policy::csg`]): each pending ray's first point with F >= 0 in
+    /// A cell where no perturbation is active and the program has several operands
+    /// ([`super::state::Policy::csg`]): each pending ray's first point with F >= 0 in
     /// `[t0, t1]` in closed form, one cell and one term per operand per ray.
-    pub(super) fn solve_csg(&mut self, ops: &Operands, r: &Rect, t0: f64, t1: f64) {
+    pub(super) fn solve_csg(&mut self, r: &Rect, t0: f64, t1: f64) {
+        let Some(ops) = Operands::of(&self.scene.program) else {
+            debug_assert!(false, "Policy::csg without operands");
+            return;
+        };
+        let ops = &ops;
         #[cfg(target_arch = "x86_64")]
         if let Some((u, simd)) = self.policy.packet_rays {
             self.csg_packets(simd, ops, Some(&u), r, t0, t1);

@@ -189,7 +189,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     let mut policy = Policy {
         single,
         one: [Op::Push(single.unwrap_or(0))],
-        csg: crate::ray::csg::Operands::of(&scene.program),
+        csg: crate::ray::csg::Operands::of(&scene.program).is_some(),
         #[cfg(target_arch = "x86_64")]
         packet_rays: template.zip(simd),
         #[cfg(target_arch = "x86_64")]

@@ -112,10 +112,11 @@ pub(super) struct Policy {
     pub(super) single: Option<u32>,
     /// `[Op::Push(single)]` when `single` is some: the program of these cells.
     pub(super) one: [Op; 1],
-    /// The operands of the scene's program where it has several, at most
-    /// [`ray::csg::CLOSED_OPERANDS`], and `single` is none: a cell of them without an active
-    /// perturbation is solved in closed form (`TileRender::solve_csg`).
-    pub(super) csg: Option<ray::csg::Operands>,
+    /// Whether the scene's program has several operands, at most
+    /// [`ray::csg::CLOSED_OPERANDS`] ([`ray::csg::Operands::of`]), and `single` is none: a
+    /// cell of them without an active perturbation is solved in closed form
+    /// (`TileRender::solve_csg`).
+    pub(super) csg: bool,
     /// The orthographic tile's common ray data and the packets the CPU runs, whatever the
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
@@ -175,7 +176,7 @@ impl Policy {
         Policy {
             single: Some(o),
             one: [Op::Push(o)],
-            csg: None,
+            csg: false,
             #[cfg(target_arch = "x86_64")]
             uniform: self.packet_rays,
             search_pixels: if self.packet_cells {
