@@ -18,10 +18,25 @@ use crate::ray;
 use crate::roots::refine_with;
 
 /// The largest cell of several operands without an active perturbation, and not reduced to
-/// one, that is solved in closed form ray by ray (`TileRender::solve_csg`); a larger one is
-/// split first, so that its parts may reduce to one operand (the instruction counts of
-/// `ball-csg-0` and `csg-hole` at 1024² pick it).
+/// one, that is solved in closed form ray by ray (`TileRender::solve_csg`) under the
+/// orthographic camera; a larger one is split first, so that its parts may reduce to one
+/// operand, whose closed form costs less (the instruction counts of `ball-csg-0` and
+/// `csg-hole` at 1024² pick it).
 pub(super) const CSG_CELL_PIXELS: u32 = 64;
+
+/// [`CSG_CELL_PIXELS`] under the perspective camera: a whole tile, whose rays are then made in
+/// the lanes that solve them instead of stored for the cells (the instruction counts of
+/// `ball-csg-0` and `examples/perspective.toml` under a perspective camera at 1024² pick it).
+pub(super) const CSG_CELL_PIXELS_PERSP: u32 = crate::plan::TILE * crate::plan::TILE;
+
+/// [`CSG_CELL_PIXELS`] or [`CSG_CELL_PIXELS_PERSP`] for the camera of `rays`.
+pub(super) fn csg_cell_pixels(rays: &fbs_core::RayGen) -> u32 {
+    if rays.is_orthographic() {
+        CSG_CELL_PIXELS
+    } else {
+        CSG_CELL_PIXELS_PERSP
+    }
+}
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
@@ -119,7 +134,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             // No perturbation active in the cell and no one operand's sign: F is the program
             // of the base quadrics, solved in closed form ray by ray.
             if self.policy.csg && self.scratch.levels[level + 1].is_empty() {
-                if r.cols() * r.rows() <= CSG_CELL_PIXELS {
+                if r.cols() * r.rows() <= csg_cell_pixels(self.rays) {
                     self.solve_csg(&r, t0, t1);
                 } else {
                     self.split(r, t0, t1, level);
@@ -205,6 +220,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     }
 
     /// Split the cell: its depth range (`deep`) or its rectangle, the halves front to back.
+    #[inline(always)]
     fn split_at(&mut self, r: Rect, t0: f64, t1: f64, level: usize, deep: bool) {
         if deep {
             let tm = 0.5 * (t0 + t1);

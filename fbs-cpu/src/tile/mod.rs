@@ -7,8 +7,10 @@
 //! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
 //! each ray to the 1D search (`search.rs`). Where the program is one object — the scene's, or
 //! the one it reduces to in a cell (`crate::enclose::prune`) — those per-ray solves run in ray
-//! packets (`packets.rs`; the perspective camera's rays in `persp.rs`). A tile's rays, stored
-//! or built where needed, live in `rays.rs`.
+//! packets (`packets.rs`; the perspective camera's rays in `persp.rs`). A cell where no
+//! perturbation is active is solved in closed form: one object's quadratic, or a program of
+//! several operands from its operands' quadratics (`csg.rs`). A tile's rays, stored or built
+//! where needed, live in `rays.rs`.
 //!
 //! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
 //! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the

@@ -112,7 +112,7 @@ pub(crate) fn reduced_plain_tile<B: QuadricBound>(
     sink: &Output,
     simd: Simd,
 ) -> Option<TileWork> {
-    let (mut work, counters) = match reduce::<B>(scene, negated, tile, cell, scratch)? {
+    let (mut work, counters) = match reduce::<B>(rays, scene, negated, tile, cell, scratch)? {
         Reduced::One(s, o, counters) => (plain_tile(s, rays, eps, tile, sink, simd, o)?, counters),
         Reduced::Operands(ops, counters) => (
             super::csg::csg_plain_tile(scene, rays, eps, tile, sink, simd, &ops)?,
@@ -142,6 +142,7 @@ enum Reduced<'s> {
 /// or, where it reduces to none and the tile has no active perturbation, its operands
 /// ([`Operands::of`]); with the enclosure's counters. `None` where the tile is neither.
 fn reduce<'s, B: QuadricBound>(
+    rays: &RayGen,
     scene: &'s FlatScene,
     negated: Option<&'s FlatScene>,
     tile: &Tile,
@@ -173,7 +174,7 @@ fn reduce<'s, B: QuadricBound>(
         Some((o, false)) => Some(Reduced::One(scene, o, counters)),
         Some((o, true)) => negated.map(|n| Reduced::One(n, o, counters)),
         None if child.is_empty()
-            && tile.rect.cols() * tile.rect.rows() <= super::cells::CSG_CELL_PIXELS =>
+            && tile.rect.cols() * tile.rect.rows() <= super::cells::csg_cell_pixels(rays) =>
         {
             Operands::of(&scene.program).map(|o| Reduced::Operands(o, counters))
         }
@@ -216,7 +217,7 @@ pub(crate) fn persp_plain_tile<B: QuadricBound>(
         _ if r.cols() * r.rows() <= 1 => return None,
         _ => {
             let cell = cell_of(rays, &r, t0, tile.t1)?;
-            match reduce::<B>(scene, negated, tile, &cell, scratch)? {
+            match reduce::<B>(rays, scene, negated, tile, &cell, scratch)? {
                 Reduced::One(s, o, c) => (s, o, c),
                 Reduced::Operands(ops, c) => {
                     let mut at_eye = [const { std::mem::MaybeUninit::uninit() }; CLOSED_OPERANDS];
@@ -241,6 +242,7 @@ pub(crate) fn persp_plain_tile<B: QuadricBound>(
                         },
                     };
                     let n = packet::csg_tile_persp(simd, &cs, &pr, &r, t0, tile.t1, sink);
+                    crate::ray::csg::note_solved(&ops, n.rays);
                     return Some(persp_work(counters, c, n, ops.n as u64));
                 }
             }
@@ -416,7 +418,8 @@ mod tests {
                         continue;
                     };
                     let neg = negated.as_ref();
-                    if reduce::<TaylorMethod>(flat, neg, tile, &cell, &mut scratch).is_some() {
+                    if reduce::<TaylorMethod>(rays, flat, neg, tile, &cell, &mut scratch).is_some()
+                    {
                         reduced += 1;
                     }
                 }
