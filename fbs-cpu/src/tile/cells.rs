@@ -216,12 +216,6 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 return;
             }
         }
-        self.split_at(r, t0, t1, level, deep);
-    }
-
-    /// Split the cell: its depth range (`deep`) or its rectangle, the halves front to back.
-    #[inline(always)]
-    fn split_at(&mut self, r: Rect, t0: f64, t1: f64, level: usize, deep: bool) {
         if deep {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
@@ -233,11 +227,20 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
     }
 
-    /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule).
+    /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule),
+    /// the halves front to back.
+    #[inline(never)]
     fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
-        self.split_at(r, t0, t1, level, deep);
+        if t1 - t0 > (2.0 * lateral).max(self.eps) {
+            let tm = 0.5 * (t0 + t1);
+            self.cell(r, t0, tm, level + 1);
+            self.cell(r, tm, t1, level + 1);
+        } else {
+            let (a, b) = r.split();
+            self.cell(a, t0, t1, level + 1);
+            self.cell(b, t0, t1, level + 1);
+        }
     }
 
     /// The child list at `level` (and the kept enclosures beside it) narrowed to the

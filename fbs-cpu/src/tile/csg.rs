@@ -122,6 +122,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// A cell where no perturbation is active and the program has several operands
     /// ([`super::state::Policy::csg`]): each pending ray's first point with F >= 0 in
     /// `[t0, t1]` in closed form, one cell and one term per operand per ray.
+    #[inline(never)]
     pub(super) fn solve_csg(&mut self, r: &Rect, t0: f64, t1: f64) {
         let Some(ops) = Operands::of(&self.scene.program) else {
             debug_assert!(false, "Policy::csg without operands");
