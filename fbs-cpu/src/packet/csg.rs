@@ -198,6 +198,7 @@ fn solve<'q, W: Wide>(
 
 /// The hit records of the lanes at depths `t` ([`crate::ray::csg::hit`] lane by lane) and
 /// their colours, into `out` (`shaded`: always).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn record<W: Wide>(
     cs: &CsgShared,

@@ -84,7 +84,8 @@ pub(crate) fn roots(a: f64, b: f64, c: f64) -> (f64, f64) {
         return if b != 0.0 { (-c / b, inf) } else { (inf, inf) };
     }
     let disc = b * b - 4.0 * a * c;
-    if !(disc >= 0.0) {
+    // Negative or NaN: no real root.
+    if disc.is_nan() || disc < 0.0 {
         return (inf, inf);
     }
     let sq = disc.sqrt();
@@ -217,7 +218,7 @@ pub(crate) fn first_hit(program: &[Op], q: &[RayQuadratic], s0: f64, s1: f64) ->
     let rs = &rs[..q.len()];
     let mut next = next_after(rs, s0);
     for _ in 0..2 * q.len() {
-        if !(next <= s1) {
+        if next.is_nan() || s1.is_nan() || next > s1 {
             return None;
         }
         let after = next_after(rs, next);
