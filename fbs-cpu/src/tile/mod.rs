@@ -7,8 +7,10 @@
 //! signs at the ends and safeguarded Newton), and a small cell that is none of these hands
 //! each ray to the 1D search (`search.rs`). Where the program is one object — the scene's, or
 //! the one it reduces to in a cell (`crate::enclose::prune`) — those per-ray solves run in ray
-//! packets (`packets.rs`; the perspective camera's rays in `persp.rs`). A tile's rays, stored
-//! or built where needed, live in `rays.rs`.
+//! packets (`packets.rs`; the perspective camera's rays in `persp.rs`). A cell where no
+//! perturbation is active is solved in closed form: one object's quadratic, or a program of
+//! several operands from its operands' quadratics (`csg.rs`). A tile's rays, stored or built
+//! where needed, live in `rays.rs`.
 //!
 //! [`TileRender`] is the state of one tile, by concern: the tile's rays ([`TileRays`]), the
 //! pixels still open ([`Open`]), what the tile's cells may take ([`Policy`]), where the
@@ -28,6 +30,7 @@ use rays::{tile_rays_grid, LazyRays, PixBits, TileRays};
 use state::{Columns, Open, Policy, TileOut, TileRender, SEARCH_PIXELS, SEARCH_PIXELS_PACKETS};
 
 mod cells;
+mod csg;
 #[cfg(target_arch = "x86_64")]
 mod packets;
 #[cfg(target_arch = "x86_64")]
@@ -131,7 +134,8 @@ pub(crate) fn render_tile<B: QuadricBound>(
     }
     let unresolved = live.count();
     // Several objects: a tile whose first cell reduces to one object without an active
-    // perturbation is that object's plain tile.
+    // perturbation is that object's plain tile; one without active perturbations whose first
+    // cell does not reduce is the program's closed form on the whole tile.
     #[cfg(target_arch = "x86_64")]
     if let (Some(simd), Some(u), Some(g), true) = (simd, template, &grid, scene.program.len() > 1) {
         let pending = unresolved > 0 && u.tmin <= tile.t1 && u.tmax >= tile.t0;
@@ -187,6 +191,7 @@ pub(crate) fn render_tile<B: QuadricBound>(
     let mut policy = Policy {
         single,
         one: [Op::Push(single.unwrap_or(0))],
+        csg: crate::ray::csg::Operands::of(&scene.program).is_some(),
         #[cfg(target_arch = "x86_64")]
         packet_rays: template.zip(simd),
         #[cfg(target_arch = "x86_64")]
