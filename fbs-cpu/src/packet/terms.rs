@@ -402,10 +402,8 @@ mod tests {
                 }
             })
             .collect();
-        let widths: [(
-            usize,
-            fn(&[fbs_core::Ray], &Packet) -> [[f64; MAX_LANES]; 9],
-        ); 2] = [
+        type Gather = fn(&[fbs_core::Ray], &Packet) -> [[f64; MAX_LANES]; 9];
+        let widths: [(usize, Gather); 2] = [
             // SAFETY (both): called below only where the CPU has the features.
             (4, |r, p| unsafe { gathered4(r, p) }),
             (8, |r, p| unsafe { gathered8(r, p) }),
