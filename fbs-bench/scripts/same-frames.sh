@@ -1,7 +1,8 @@
 #!/bin/bash
 # Whether two fbs binaries render the same frames: image hash, cell and term counters, and the
-# depth and normal files byte for byte, on the built-in scenes and every example, at 256x256 on
-# one thread, with AVX-512, AVX2 and no packets. Prints the differences; exits 1 if any.
+# depth and normal files byte for byte, on the built-in scenes, every example and the perspective
+# and CSG scenes of fbs-bench/scenes at N = 64, at 256x256 on one thread, with AVX-512, AVX2 and
+# no packets. Prints the differences; exits 1 if any.
 # With --gpu: the GPU backends (wgpu and vulkan) instead of the packet widths, at 128x128, both
 # with depth and normals and with the image alone (counters and image hash), on the scenes
 # below paper-16384.
@@ -11,7 +12,8 @@ A=$1; B=$2; rc=0
 gpu=${3:-}
 tmp=$(mktemp -d)
 root=$(cd "$(dirname "$0")/../.." && pwd)
-scenes=(sphere paper-0 paper-16 paper-1024 paper-16384 bumps-16 bumps-256 "$root"/examples/*.toml)
+scenes=(sphere paper-0 paper-16 paper-1024 paper-16384 bumps-16 bumps-256 "$root"/examples/*.toml
+  "$root"/fbs-bench/scenes/ball-persp-64.toml "$root"/fbs-bench/scenes/ball-csg-64.toml)
 variants=(avx512 avx2 off)
 if [ "$gpu" = --gpu ]; then
   export NODEVICE_SELECT=1
