@@ -236,11 +236,15 @@ fn pert_iter(o: u32) -> PertIter {
 // The iteration without a loop of its own, in two steps that a caller's loop repeats: take a
 // perturbation (pert_take: the next of the current mask word or, when the tile list
 // overflowed, of the index range; NONE when the word is spent), and go on (pert_more: to the
-// next word when the current one is spent; false when none is left). A sum takes several
-// terms an iteration: a driver with a loop cap counts loop iterations (see
-// fbs_core::gpu::FLAG_LOOP_CAP), and one that runs invocations as SIMD lanes runs the body's
-// code for every lane whether it has a term or not, so a few terms an iteration keep both
-// the count and the code small.
+// next word when the current one is spent; false when none is left). A sum takes one or
+// several terms an iteration, a trade between two costs on a driver that runs invocations as
+// SIMD lanes and caps loop iterations (see fbs_core::gpu::FLAG_LOOP_CAP): the body's code
+// runs for every lane whether it has a term or not, and is inlined at every call site of the
+// sum, so more terms an iteration cost more code where lists are short; fewer cost more
+// iterations where they are long. The point sums (object_point), called at the most sites
+// (the trace's start, each refinement step, the hit) and on the shortest lists (one ray's),
+// and the box sums (object_box, the cells' enclosures) take one; the segment sums
+// (object_seg) four.
 fn pert_take(it: ptr<function, PertIter>) -> u32 {
     var r = NONE;
     if (g_overflow) {
@@ -409,10 +413,7 @@ fn object_point(o: u32, x: vec3<f32>) -> f32 {
     var more = K_PERTS;
     while (K_PERTS && more) {
         g_iters += 1u;
-        // Four terms an iteration (see pert_take).
-        point_term(&it, &v, x);
-        point_term(&it, &v, x);
-        point_term(&it, &v, x);
+        // One term an iteration (see pert_take).
         point_term(&it, &v, x);
         more = pert_more(&it);
     }
@@ -585,10 +586,7 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
     var more = K_PERTS;
     while (K_PERTS && more) {
         g_iters += 1u;
-        // Four terms an iteration (see pert_take).
-        box_term(&bits, w, &e, c, h);
-        box_term(&bits, w, &e, c, h);
-        box_term(&bits, w, &e, c, h);
+        // One term an iteration (see pert_take).
         box_term(&bits, w, &e, c, h);
         if (bits == 0u) {
             if (w < last) {

@@ -268,8 +268,9 @@ pub const MASK_WORDS: usize = TILE_LIST_MAX / 32;
 /// refused on).
 pub const LOOP_BUDGET: u32 = 60_000;
 /// Loop iterations one pixel's trace may take before it is flagged [`FLAG_LOOP_BUDGET`]: half
-/// of [`LOOP_BUDGET`]. A sum takes up to four terms an iteration (a word of a term list with
-/// fewer left costs one). A diagnostic: whether llvmpipe's cap was reached is [`FLAG_LOOP_CAP`].
+/// of [`LOOP_BUDGET`]. A segment enclosure's sum takes up to four terms an iteration, a
+/// point's one (a word of a term list with fewer left costs one). A diagnostic: whether
+/// llvmpipe's cap was reached is [`FLAG_LOOP_CAP`].
 pub const TRACE_BUDGET: u32 = LOOP_BUDGET / 2;
 
 /// The error of a frame in which the kernel saw a driver's loop cap end loops early
