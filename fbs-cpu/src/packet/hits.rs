@@ -195,9 +195,26 @@ impl<W: Wide> Blend<W> {
 /// normal at the entry; with per-term colours ([`Shared::paint`]) the albedo of
 /// [`fbs_core::paint`] from the same values of the terms (the scalar blend's operations, in
 /// its order). Where at least half the lanes hit under the fixed (orthographic) view the
-/// colours are formed here too ([`Resolved::shaded`]); the other hits take theirs from a [`ShadeQueue`].
+/// colours are formed here too ([`Resolved::shaded`]; under the perspective camera by
+/// [`finish_p`]); the other hits take theirs from a [`ShadeQueue`].
 #[inline(always)]
 pub(super) fn finish<W: Wide>(
+    shared: &Shared,
+    p: &PV<W>,
+    r: &RayLanes<W>,
+    hit: W::M,
+    t: W,
+    out: &mut Resolved,
+) -> [W; 3] {
+    finish_p::<W, false>(shared, p, r, hit, t, out)
+}
+
+/// [`finish`] of the monotone and searched packets, `P` their camera's (as their kernels'):
+/// under the perspective camera (`P = true`) the hits of a packet of which at least half the
+/// lanes hit shaded here too, each lane on its own ray's view ([`shade_per_ray`], the
+/// queue's operations on the directions it would take, so the same colours).
+#[inline(always)]
+pub(super) fn finish_p<W: Wide, const P: bool>(
     shared: &Shared,
     p: &PV<W>,
     r: &RayLanes<W>,
@@ -266,8 +283,16 @@ pub(super) fn finish<W: Wide>(
     // At least half the lanes hit under the fixed view: the colours here, from the packet's
     // own registers (the queue's operations on these lanes, so the same colours); a packet of
     // fewer hits costs less through the queue, which shades full packets only.
-    out.shaded =
-        shared.rays.is_none() && shared.shader.fixed() && 2 * out.hit.count_ones() as usize >= W::N;
+    let half = 2 * out.hit.count_ones() as usize >= W::N;
+    if P {
+        debug_assert!(shared.rays.is_some() && !shared.shader.fixed());
+        out.shaded = half;
+        if half {
+            shade_per_ray(shared.shader, &albedo, &nl, &r.d, &mut out.rgba);
+        }
+        return nl;
+    }
+    out.shaded = shared.rays.is_none() && shared.shader.fixed() && half;
     if out.shaded {
         shade(shared.shader, &albedo, &nl, &mut out.rgba);
     }

@@ -34,6 +34,8 @@
 #[cfg(target_arch = "x86_64")]
 mod closed;
 #[cfg(target_arch = "x86_64")]
+mod csg;
+#[cfg(target_arch = "x86_64")]
 mod dispatch;
 #[cfg(target_arch = "x86_64")]
 mod hits;
@@ -41,6 +43,8 @@ mod hits;
 mod lanes;
 #[cfg(target_arch = "x86_64")]
 mod monotone;
+#[cfg(target_arch = "x86_64")]
+mod pslope;
 #[cfg(target_arch = "x86_64")]
 mod raygen;
 #[cfg(target_arch = "x86_64")]
@@ -56,13 +60,17 @@ mod wide;
 mod width;
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use closed::{plain_tile_persp, resolve_plain_persp};
+pub(crate) use closed::{plain_tile_persp, resolve_plain_persp, PlainCount};
+#[cfg(target_arch = "x86_64")]
+pub(crate) use csg::{csg_tile_persp, operands_at_eye, resolve_csg, CsgShared};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use dispatch::{resolve, resolve_pair, search, search_pair};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use hits::ShadeQueue;
 #[cfg(target_arch = "x86_64")]
 pub(crate) use lanes::{count, perts_of, Packet, Resolved, Shared, TermColors};
+#[cfg(target_arch = "x86_64")]
+pub(crate) use pslope::{fan_sum, fan_terms, Fan, FanSum};
 #[cfg(target_arch = "x86_64")]
 pub(crate) use raygen::{perspective_rays, PerspRays};
 #[cfg(target_arch = "x86_64")]

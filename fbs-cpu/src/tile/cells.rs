@@ -17,6 +17,27 @@ use crate::plan::{cell_of, Rect};
 use crate::ray;
 use crate::roots::refine_with;
 
+/// The largest cell of several operands without an active perturbation, and not reduced to
+/// one, that is solved in closed form ray by ray (`TileRender::solve_csg`) under the
+/// orthographic camera; a larger one is split first, so that its parts may reduce to one
+/// operand, whose closed form costs less (the instruction counts of `ball-csg-0` and
+/// `csg-hole` at 1024² pick it).
+pub(super) const CSG_CELL_PIXELS: u32 = 64;
+
+/// [`CSG_CELL_PIXELS`] under the perspective camera: a whole tile, whose rays are then made in
+/// the lanes that solve them instead of stored for the cells (the instruction counts of
+/// `ball-csg-0` and `examples/perspective.toml` under a perspective camera at 1024² pick it).
+pub(super) const CSG_CELL_PIXELS_PERSP: u32 = crate::plan::TILE * crate::plan::TILE;
+
+/// [`CSG_CELL_PIXELS`] or [`CSG_CELL_PIXELS_PERSP`] for the camera of `rays`.
+pub(super) fn csg_cell_pixels(rays: &fbs_core::RayGen) -> u32 {
+    if rays.is_orthographic() {
+        CSG_CELL_PIXELS
+    } else {
+        CSG_CELL_PIXELS_PERSP
+    }
+}
+
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         if self.open.count == 0 || !self.pending(&r, t0, t1) {
@@ -29,6 +50,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
         }
         if r.cols() == 1 && r.rows() == 1 {
+            // Several operands, no active perturbation: the program's closed form.
+            if self.policy.csg && self.scratch.levels[level].is_empty() {
+                self.solve_csg(&r, t0, t1);
+                return;
+            }
             self.search_cell(&r, t0, t1, level);
             return;
         }
@@ -105,6 +131,16 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 self.scene = tile_scene;
                 return;
             }
+            // No perturbation active in the cell and no one operand's sign: F is the program
+            // of the base quadrics, solved in closed form ray by ray.
+            if self.policy.csg && self.scratch.levels[level + 1].is_empty() {
+                if r.cols() * r.rows() <= csg_cell_pixels(self.rays) {
+                    self.solve_csg(&r, t0, t1);
+                } else {
+                    self.split(r, t0, t1, level);
+                }
+                return;
+            }
         }
         self.split_or_solve(r, t0, t1, level, &cell, combine);
     }
@@ -140,7 +176,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 let sc = &mut *self.scratch;
                 let child = &sc.levels[level + 1];
                 self.counters.terms += (self.scene.objects.len() + child.len()) as u64;
-                let d = pslope::slope(self.scene, cell, &dir, child, &sc.kept, combine);
+                let (width, cols) = (self.policy.width, &sc.spheres[level + 1]);
+                let d = pslope::slope(
+                    width, self.scene, cell, &dir, child, cols, &sc.kept, combine,
+                );
                 sc.slopes.clear();
                 sc.slopes.push(d);
             } else {
@@ -181,6 +220,22 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
         }
         if deep {
+            let tm = 0.5 * (t0 + t1);
+            self.cell(r, t0, tm, level + 1);
+            self.cell(r, tm, t1, level + 1);
+        } else {
+            let (a, b) = r.split();
+            self.cell(a, t0, t1, level + 1);
+            self.cell(b, t0, t1, level + 1);
+        }
+    }
+
+    /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule),
+    /// the halves front to back.
+    #[inline(never)]
+    fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
+        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
+        if t1 - t0 > (2.0 * lateral).max(self.eps) {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
             self.cell(r, tm, t1, level + 1);

@@ -49,11 +49,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let Some(eye) = rays.first().map(|p| p.origin) else {
             return;
         };
-        // The terms at the eye, once for the cell's packets.
+        // The terms at the eye, once for the cell's packets (the perturbations' once for the
+        // thread's tiles).
         let mut at_eye = [const { MaybeUninit::uninit() }; ray::ONE_OBJECT_MAX + 1];
         at_eye[0].write(packet::AtEye::new(&obj.base, eye));
-        for (slot, pt) in at_eye[1..].iter_mut().zip(perts) {
-            slot.write(packet::AtEye::new(&pt.q, eye));
+        if !perts.is_empty() {
+            let table = self.scratch.at_eye.table(scene, eye);
+            for (slot, pt) in at_eye[1..].iter_mut().zip(perts) {
+                slot.write(table.get(scene, eye, pt));
+            }
         }
         // `perts` comes from `packet::perts_of`: at most `ONE_OBJECT_MAX`.
         assert!(perts.len() < at_eye.len());
@@ -79,8 +83,15 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             return;
         }
         let mut p = [packet::Packet::new(simd, eye[2], t0, t1); 2];
+        // Every lane's origin is the eye.
+        for pk in &mut p {
+            pk.x.fill(eye[0]);
+            pk.y.fill(eye[1]);
+        }
         let mut res = [packet::Resolved::new(), packet::Resolved::new()];
         let mut cur = 0;
+        // The current packet's lanes, kept in a register (see `TileRender::packets`).
+        let (mut n, cap) = (0, p[0].cap);
         let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.tile.rect.r0) * w;
@@ -91,21 +102,29 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 bits &= bits - 1;
                 let i = base + (col - self.tile.rect.c0);
                 let ray = &rays[i as usize];
-                // `TileRender::open_segment`'s segment.
-                let (s0, s1) = (t0.max(ray.tmin), t1.min(ray.tmax));
-                if s0 > s1 {
+                // `TileRender::open_segment`'s segment `[t0.max(tmin), t1.min(tmax)]`
+                // (`open_empty`).
+                if open_empty(ray, t0, t1) {
                     continue;
                 }
                 if let Some(level) = search {
-                    if s0 != t0 || s1 != t1 {
+                    // The segment is not the whole `[t0, t1]`.
+                    if ray.tmin > t0 || ray.tmax < t1 {
                         let ray = *ray;
+                        let (s0, s1) = (t0.max(ray.tmin), t1.min(ray.tmax));
                         self.search_pixel(i as usize, &ray, s0, s1, level);
                         continue;
                     }
                 }
-                if !p[cur].push(i, frame_row + col as usize, eye[0], eye[1]) {
+                let pk = &mut p[cur];
+                pk.idx[n] = i;
+                pk.fi[n] = frame_row + col as usize;
+                n += 1;
+                if n < cap {
                     continue;
                 }
+                pk.n = n;
+                n = 0;
                 if cur == 0 {
                     cur = 1;
                 } else {
@@ -114,6 +133,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 }
             }
         }
+        p[cur].n = n;
         if p[1].n > 0 {
             self.flush_pair(&shared, &mut p, &mut res, search);
         } else if p[0].n > 0 {
@@ -130,7 +150,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let rays = self.tile.stored;
         let eye = rays[0].origin;
         let mut p = packet::Packet::new(shared.simd, eye[2], t0, t1);
+        p.x.fill(eye[0]);
+        p.y.fill(eye[1]);
         let mut res = packet::Resolved::new();
+        let (mut n, cap) = (0, p.cap);
         let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
             let base = (row - self.tile.rect.r0) * w;
@@ -140,16 +163,20 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 let col = r.c0 + bits.trailing_zeros();
                 bits &= bits - 1;
                 let i = base + (col - self.tile.rect.c0);
-                let ray = &rays[i as usize];
-                // `TileRender::open_segment`'s segment.
-                if t0.max(ray.tmin) > t1.min(ray.tmax) {
+                if open_empty(&rays[i as usize], t0, t1) {
                     continue;
                 }
-                if p.push(i, frame_row + col as usize, eye[0], eye[1]) {
+                p.idx[n] = i;
+                p.fi[n] = frame_row + col as usize;
+                n += 1;
+                if n == cap {
+                    p.n = n;
+                    n = 0;
                     self.flush_plain_persp(shared, &mut p, &mut res);
                 }
             }
         }
+        p.n = n;
         if p.n > 0 {
             self.flush_plain_persp(shared, &mut p, &mut res);
         }
@@ -178,5 +205,88 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             self.out.hits += 1;
         }
         p.n = 0;
+    }
+}
+
+/// Whether an open ray's segment within `[t0, t1]`, `[t0.max(tmin), t1.min(tmax)]`, is empty:
+/// for a live ray (`tmin <= tmax`, neither NaN) and `t0 <= t1` exactly where it leaves the
+/// bounds before `t0` or enters them after `t1`, two comparisons instead of `max`, `min` and
+/// one (a cell's depth range with `t0 > t1` holds no segment: every ray's is empty).
+#[inline(always)]
+fn open_empty(ray: &fbs_core::Ray, t0: f64, t1: f64) -> bool {
+    debug_assert!(ray.is_live());
+    ray.tmax < t0 || ray.tmin > t1 || t0 > t1
+}
+
+/// The perturbations' [`packet::AtEye`] (their values and gradients at the eye, from which
+/// every ray starts), formed once per scene, eye and perturbation for all the cells of a
+/// thread's tiles instead of once per cell: a table per scene (the scene's and the one with
+/// every free form negated, which a tile's cells may alternate between), by perturbation
+/// index, each entry formed where first asked for.
+#[derive(Default)]
+pub(crate) struct EyeTerms {
+    slots: [EyeTable; 2],
+    /// The slot to replace next.
+    next: usize,
+}
+
+#[derive(Default)]
+pub(super) struct EyeTable {
+    /// The address of the scene's perturbations (0: none yet) and the eye's bits.
+    perts: usize,
+    eye: [u64; 3],
+    at: Vec<Option<packet::AtEye>>,
+}
+
+impl EyeTerms {
+    /// The table of `scene`'s perturbations at `eye`.
+    #[inline]
+    pub(super) fn table(
+        &mut self,
+        scene: &fbs_core::FlatScene,
+        eye: fbs_core::glam::DVec3,
+    ) -> &mut EyeTable {
+        let base = scene.perts.as_ptr() as usize;
+        let key = eye.to_array().map(f64::to_bits);
+        let n = scene.perts.len();
+        let found = self
+            .slots
+            .iter()
+            .position(|t| t.perts == base && t.eye == key && t.at.len() == n);
+        let k = match found {
+            Some(k) => k,
+            None => {
+                let k = self.next;
+                self.next = 1 - k;
+                let t = &mut self.slots[k];
+                (t.perts, t.eye) = (base, key);
+                t.at.clear();
+                t.at.resize(n, None);
+                k
+            }
+        };
+        &mut self.slots[k]
+    }
+}
+
+impl EyeTable {
+    /// [`packet::AtEye::new`] of perturbation `p` of `scene` (the table's) at `eye` (the
+    /// table's): the same value.
+    #[inline(always)]
+    pub(super) fn get(
+        &mut self,
+        scene: &fbs_core::FlatScene,
+        eye: fbs_core::glam::DVec3,
+        p: &fbs_core::FlatPert,
+    ) -> packet::AtEye {
+        let base = scene.perts.as_ptr() as usize;
+        let i = (p as *const fbs_core::FlatPert as usize).wrapping_sub(base)
+            / std::mem::size_of::<fbs_core::FlatPert>();
+        match self.at.get_mut(i) {
+            Some(slot) if std::ptr::eq(&scene.perts[i], p) => {
+                *slot.get_or_insert_with(|| packet::AtEye::new(&p.q, eye))
+            }
+            _ => packet::AtEye::new(&p.q, eye),
+        }
     }
 }

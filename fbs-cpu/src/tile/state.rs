@@ -59,6 +59,9 @@ pub struct Scratch {
     /// The packets' 1D searches.
     #[cfg(target_arch = "x86_64")]
     pub(super) packet_search: [packet::PacketSearch; 2],
+    /// The perspective cells' perturbations at the eye.
+    #[cfg(target_arch = "x86_64")]
+    pub(super) at_eye: super::persp::EyeTerms,
 }
 
 impl Scratch {
@@ -80,6 +83,8 @@ impl Scratch {
             kept: Vec::new(),
             #[cfg(target_arch = "x86_64")]
             packet_search: Default::default(),
+            #[cfg(target_arch = "x86_64")]
+            at_eye: Default::default(),
         }
     }
 }
@@ -112,6 +117,11 @@ pub(super) struct Policy {
     pub(super) single: Option<u32>,
     /// `[Op::Push(single)]` when `single` is some: the program of these cells.
     pub(super) one: [Op; 1],
+    /// Whether the scene's program has several operands, at most
+    /// [`ray::csg::CLOSED_OPERANDS`] ([`ray::csg::Operands::of`]), and `single` is none: a
+    /// cell of them without an active perturbation is solved in closed form
+    /// (`TileRender::solve_csg`).
+    pub(super) csg: bool,
     /// The orthographic tile's common ray data and the packets the CPU runs, whatever the
     /// program (`uniform` where it is one object).
     #[cfg(target_arch = "x86_64")]
@@ -171,6 +181,7 @@ impl Policy {
         Policy {
             single: Some(o),
             one: [Op::Push(o)],
+            csg: false,
             #[cfg(target_arch = "x86_64")]
             uniform: self.packet_rays,
             search_pixels: if self.packet_cells {
