@@ -51,9 +51,10 @@ pub(super) fn even<W: Wide>(k: W, wk: W) -> (W, W) {
 /// of every lane ([`fbs_core::bound::SegmentSum`] with `TaylorMethod`: the base and the
 /// perturbations positive over the whole segment summed as one polynomial of degree 6 in
 /// `t - tc`, the others added by their ranges), operation for operation, as
-/// `((value lo, hi), (derivative lo, hi))`.
+/// `((value lo, hi), (derivative lo, hi))`: those of the lanes of mask `m`, the others'
+/// value bounds left unspecified.
 #[inline(always)]
-pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W), (W, W)) {
+pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64, m: u32) -> ((W, W), (W, W)) {
     let zero = W::splat(0.0);
     let (t, ww) = (W::splat(tc), W::splat(w));
     let q = &terms.base;
@@ -107,7 +108,7 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64) -> ((W, W)
         dl = W::select(part, dl + sl, dl);
         dh = W::select(part, dh + sh, dh);
     }
-    segment_range(&p, w, (vl, vh), (dl, dh))
+    segment_range(&p, w, m, (vl, vh), (dl, dh))
 }
 
 /// `SegmentPoly::add_cube(f, a, b, c)` in the lanes of `whole`: `f (a s² + b s + c)³` added
@@ -130,11 +131,14 @@ fn add_cube<W: Wide>(p: &mut [W; 7], whole: W::M, f: W, a: W, b: W, c: W) {
 }
 
 /// `SegmentPoly::range` of the polynomial `p` over `[-w, w]`, plus the ranges `(vl, vh)` and
-/// derivative ranges `(dl, dh)` of the terms added apart, as in [`segment_sum`].
+/// derivative ranges `(dl, dh)` of the terms added apart, as in [`segment_sum`]: the value
+/// bounds of the lanes of `m` (the range by the ends where the derivative excludes zero, else
+/// the bound; each formed only where one of those lanes takes it).
 #[inline(always)]
 fn segment_range<W: Wide>(
     p: &[W; 7],
     w: f64,
+    m: u32,
     (vl, vh): (W, W),
     (dl, dh): (W, W),
 ) -> ((W, W), (W, W)) {
@@ -153,11 +157,38 @@ fn segment_range<W: Wide>(
     let derl = p[1] + xl - d3 + d4l - d5;
     let derh = p[1] + xh + d3 + d4h + d5;
     let mono = derl.gt(zero) | derh.lt(zero);
+    // Only the lanes of `m` are read: the form none of them takes is not formed.
+    let mono_m = W::bits(mono) & m;
+    // Functions, not closures (a closure is compiled without the kernel's vector features).
+    let ws = [w3v, w4v, w5v, w6v];
+    let (pl, ph) = if mono_m == m {
+        poly_ends(p, ww)
+    } else if mono_m == 0 {
+        poly_bound(p, ww, ws)
+    } else {
+        let ((ml, mh), (bl, bh)) = (poly_ends(p, ww), poly_bound(p, ww, ws));
+        (W::select(mono, ml, bl), W::select(mono, mh, bh))
+    };
+    ((pl + vl, ph + vh), (derl + dl, derh + dh))
+}
+
+/// The range of the monotone polynomial `p` over `[-w, w]`: its values at the ends, lower
+/// first (`SegmentPoly::range` where the derivative excludes zero).
+#[inline(always)]
+fn poly_ends<W: Wide>(p: &[W; 7], ww: W) -> (W, W) {
+    let zero = W::splat(0.0);
     let at = |s: W| p.iter().rev().fold(zero, |acc, c| acc * s + *c);
     let (ea, eb) = (at(ww.neg()), at(ww));
     // f64::min / max: the other operand where one is NaN.
     let ml = W::select(ea.lt(eb) | eb.ne(eb), ea, eb);
     let mh = W::select(ea.gt(eb) | eb.ne(eb), ea, eb);
+    (ml, mh)
+}
+
+/// `SegmentPoly::range`'s bound of `p` over `[-w, w]` where its derivative may vanish, `ws`
+/// the powers `w³` to `w⁶`.
+#[inline(always)]
+fn poly_bound<W: Wide>(p: &[W; 7], ww: W, [w3v, w4v, w5v, w6v]: [W; 4]) -> (W, W) {
     let (yl, yh) = axis_range(p[2], p[1], ww);
     let o3 = p[3].abs() * w3v;
     let o5 = p[5].abs() * w5v;
@@ -165,8 +196,7 @@ fn segment_range<W: Wide>(
     let (e6l, e6h) = even(p[6], w6v);
     let bl = p[0] + yl - o3 + e4l - o5 + e6l;
     let bh = p[0] + yh + o3 + e4h + o5 + e6h;
-    let (pl, ph) = (W::select(mono, ml, bl), W::select(mono, mh, bh));
-    ((pl + vl, ph + vh), (derl + dl, derh + dh))
+    (bl, bh)
 }
 
 /// Reused buffers of a packet's 1D search ([`search_n`]): the pending segments with the lanes
@@ -287,8 +317,8 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
         }
         let mut sums = [((zero, zero), (zero, zero)); K];
         for k in 0..K {
-            if let Some((a, b, _)) = seg[k] {
-                sums[k] = segment_sum(tr[k], 0.5 * (a + b), 0.5 * (b - a));
+            if let Some((a, b, m)) = seg[k] {
+                sums[k] = segment_sum(tr[k], 0.5 * (a + b), 0.5 * (b - a), m);
             }
         }
         for k in 0..K {
