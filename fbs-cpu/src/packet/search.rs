@@ -52,7 +52,7 @@ pub(super) fn even<W: Wide>(k: W, wk: W) -> (W, W) {
 /// perturbations positive over the whole segment summed as one polynomial of degree 6 in
 /// `t - tc`, the others added by their ranges), operation for operation, as
 /// `((value lo, hi), (derivative lo, hi))`: those of the lanes of mask `m`, the others'
-/// value bounds left unspecified.
+/// left unspecified.
 #[inline(always)]
 pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64, m: u32) -> ((W, W), (W, W)) {
     let zero = W::splat(0.0);
@@ -81,9 +81,10 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64, m: u32) ->
         let whole = live & el.gt(zero);
         let part = live & !whole;
         // A term is added to a lane's polynomial (`whole`) or to its ranges (`part`) or not at
-        // all; what no lane takes is not formed (the selects would keep every lane's sums as
-        // they are). Deep in a search most terms reach none of the packet's segments.
-        let (any_whole, any_part) = (W::bits(whole) != 0, W::bits(part) != 0);
+        // all; what no lane of `m` takes is not formed (the selects would keep those lanes'
+        // sums as they are; the other lanes' are not read). Deep in a search most terms reach
+        // none of the packet's segments.
+        let (any_whole, any_part) = (W::bits(whole) & m != 0, W::bits(part) & m != 0);
         if !any_whole && !any_part {
             continue;
         }
