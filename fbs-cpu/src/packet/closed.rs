@@ -5,8 +5,8 @@
 
 use super::hits::{finish, shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
-use super::raygen::PerspRays;
-use super::terms::{along, along_any, lanes, ray_lanes, Along, RayLanes, PV};
+use super::raygen::{PerspRays, RayChunk};
+use super::terms::{along, along_any, lanes, ray_lanes, Along, AtEye, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -214,11 +214,94 @@ fn tile_persp_body<W: Wide>(
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
+    let mut chunks = PlainChunks {
+        shared,
+        at_eye: &shared.eye[0],
+        rgba: [[0; 4]; MAX_LANES],
+    };
+    walk_persp_tile::<W>(rays, r, t0, t1, sink, &mut chunks)
+}
+
+/// [`plain_tile_persp`]'s solve of a chunk: the base quadric's first roots.
+struct PlainChunks<'s, 'a> {
+    shared: &'s Shared<'a>,
+    /// The base at the eye.
+    at_eye: &'s AtEye,
+    /// The colours of the chunk's hits.
+    rgba: [[u8; 4]; MAX_LANES],
+}
+
+impl<W: Wide> ChunkSolve<W> for PlainChunks<'_, '_> {
+    #[inline(always)]
+    fn solve(
+        &mut self,
+        pv: &PV<W>,
+        ch: &RayChunk<W>,
+        open: W::M,
+        open_bits: u32,
+        res: &mut Resolved,
+    ) -> bool {
+        let shared = self.shared;
+        let terms = along_any(shared.base, self.at_eye, &ch.d);
+        let (mut hit, mut t, linear) = first_nonnegative(&terms, pv);
+        let linear = W::bits(linear) & open_bits;
+        if linear != 0 {
+            (hit, t) = linear_lanes(&terms, pv, linear, hit, t);
+        }
+        let hit = hit & open;
+        if W::bits(hit) == 0 {
+            return false;
+        }
+        let nl = finish(shared, pv, &ch.ray_lanes(), hit, t, res);
+        let albedo = match shared.paint {
+            None => shared.albedo.map(W::splat),
+            Some(_) => res.albedo.each_ref().map(W::from_lanes),
+        };
+        shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut self.rgba);
+        true
+    }
+
+    #[inline(always)]
+    fn rgba<'r>(&'r self, _: &'r Resolved) -> &'r [[u8; 4]; MAX_LANES] {
+        &self.rgba
+    }
+}
+
+/// The closed-form solve of a chunk of [`walk_persp_tile`] (a trait, not a closure: its
+/// method is inlined into the walk and compiled for the walk's width).
+pub(super) trait ChunkSolve<W: Wide> {
+    /// The rays `ch` from the eye over the segments of `pv`, the open lanes `open` (as bits
+    /// `open_bits`): the hit records and colours into `res`; whether any lane hit.
+    fn solve(
+        &mut self,
+        pv: &PV<W>,
+        ch: &RayChunk<W>,
+        open: W::M,
+        open_bits: u32,
+        res: &mut Resolved,
+    ) -> bool;
+
+    /// The colours of the hits [`Self::solve`] wrote into `res`.
+    fn rgba<'r>(&'r self, res: &'r Resolved) -> &'r [[u8; 4]; MAX_LANES];
+}
+
+/// Every pixel of `r` under the perspective camera of `rays` over the depth range
+/// `[t0, t1]`, in chunks of `W::N` pixels of a row, the rays made in the lanes: the rays that
+/// pass through the bounds (`Ray::is_live`) and whose segment within `[t0, t1]` is not empty
+/// (`TileRender::open_segment`) solved by `chunks`, and the pixels written (hit or miss). Returns the rays solved
+/// and the hits.
+#[inline(always)]
+pub(super) fn walk_persp_tile<W: Wide>(
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+    chunks: &mut impl ChunkSolve<W>,
+) -> PlainCount {
     let eye = rays.eye().to_array().map(W::splat);
-    let at_eye = &shared.eye[0];
     let (t0w, t1w) = (W::splat(t0), W::splat(t1));
     let mut res = Resolved::new();
-    let mut rgba = [[0u8; 4]; MAX_LANES];
     let mut count = PlainCount::default();
     for row in r.r0..=r.r1 {
         let v = rays.row_v(row);
@@ -228,9 +311,7 @@ fn tile_persp_body<W: Wide>(
             let fi = sink.index(row, col);
             col += n as u32;
             let ch = rays.chunk::<W>(v, col - n as u32, n);
-            // The rays that pass through the bounds (`Ray::is_live`) and whose segment
-            // within `[t0, t1]` is not empty (`TileRender::open_segment`): `t0.max(tmin)`,
-            // `t1.min(tmax)` (neither is NaN).
+            // `t0.max(tmin)`, `t1.min(tmax)` (neither is NaN).
             let live = ch.tmin.le(ch.tmax) & W::from_bits((1u32 << n) - 1);
             let s0 = W::select(ch.tmin.gt(t0w), ch.tmin, t0w);
             let s1 = W::select(ch.tmax.lt(t1w), ch.tmax, t1w);
@@ -248,28 +329,11 @@ fn tile_persp_body<W: Wide>(
                 s0,
                 s1,
             };
-            let terms = along_any(shared.base, at_eye, &ch.d);
-            let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
-            let linear = W::bits(linear) & open_bits;
-            if linear != 0 {
-                (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
-            }
-            let hit = hit & open;
-            if W::bits(hit) == 0 {
+            if !chunks.solve(&pv, &ch, open, open_bits, &mut res) {
                 sink.out.misses(fi, n);
                 continue;
             }
-            let rl = RayLanes {
-                d: ch.d,
-                tmin: ch.tmin,
-                entry: ch.entry,
-            };
-            let nl = finish(shared, &pv, &rl, hit, t, &mut res);
-            let albedo = match shared.paint {
-                None => shared.albedo.map(W::splat),
-                Some(_) => res.albedo.each_ref().map(W::from_lanes),
-            };
-            shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
+            let rgba = chunks.rgba(&res);
             for (k, &c) in rgba.iter().enumerate().take(n) {
                 if res.hit >> k & 1 == 1 {
                     let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];

@@ -11,10 +11,10 @@ use std::mem::MaybeUninit;
 use fbs_core::glam::DVec3;
 use fbs_core::{FlatScene, Op};
 
-use super::closed::PlainCount;
+use super::closed::{walk_persp_tile, ChunkSolve, PlainCount};
 use super::hits::{shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
-use super::raygen::PerspRays;
+use super::raygen::{PerspRays, RayChunk};
 use super::terms::{along, lanes, q_grad, ray_lanes, AtEye, RayLanes, PV};
 use super::v4::V4;
 use super::v8::V8;
@@ -366,61 +366,43 @@ fn tile_persp_body<W: Wide>(
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
-    let eye = rays.eye().to_array().map(W::splat);
-    let (t0w, t1w) = (W::splat(t0), W::splat(t1));
-    let mut res = Resolved::new();
-    let mut count = PlainCount::default();
-    let mut q = [const { MaybeUninit::uninit() }; CLOSED_OPERANDS];
-    for row in r.r0..=r.r1 {
-        let v = rays.row_v(row);
-        let mut col = r.c0;
-        while col <= r.c1 {
-            let n = (r.c1 - col + 1).min(W::N as u32) as usize;
-            let fi = sink.index(row, col);
-            col += n as u32;
-            let ch = rays.chunk::<W>(v, col - n as u32, n);
-            // `TileRender::open_segment`'s segments (as `plain_tile_persp`).
-            let live = ch.tmin.le(ch.tmax) & W::from_bits((1u32 << n) - 1);
-            let s0 = W::select(ch.tmin.gt(t0w), ch.tmin, t0w);
-            let s1 = W::select(ch.tmax.lt(t1w), ch.tmax, t1w);
-            let open = live & s0.le(s1);
-            let open_bits = W::bits(open);
-            if open_bits == 0 {
-                sink.out.misses(fi, n);
-                continue;
-            }
-            count.rays += open_bits.count_ones() as u64;
-            let pv = PV {
-                x: eye[0],
-                y: eye[1],
-                z: eye[2],
-                s0,
-                s1,
-            };
-            let (hit, t, qs) = solve(cs, &pv, Some(&ch.d), &mut q);
-            let hit = hit & open;
-            if W::bits(hit) == 0 {
-                sink.out.misses(fi, n);
-                continue;
-            }
-            let rl = RayLanes {
-                d: ch.d,
-                tmin: ch.tmin,
-                entry: ch.entry,
-            };
-            record(cs, &pv, &rl, qs, hit, t, true, &mut res);
-            for k in 0..n {
-                if res.hit >> k & 1 == 1 {
-                    let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-                    sink.out.hit(fi + k, res.t[k] as f32, nk, res.rgba[k]);
-                    count.hits += 1;
-                } else {
-                    sink.out.misses(fi + k, 1);
-                }
-            }
+    let mut chunks = CsgChunks {
+        cs,
+        q: [const { MaybeUninit::uninit() }; CLOSED_OPERANDS],
+    };
+    walk_persp_tile::<W>(rays, r, t0, t1, sink, &mut chunks)
+}
+
+/// [`csg_tile_persp`]'s solve of a chunk: the program's first hits, the operands in `q`.
+struct CsgChunks<'s, 'a, W> {
+    cs: &'s CsgShared<'a>,
+    q: [MaybeUninit<Operand<W>>; CLOSED_OPERANDS],
+}
+
+impl<W: Wide> ChunkSolve<W> for CsgChunks<'_, '_, W> {
+    #[inline(always)]
+    fn solve(
+        &mut self,
+        pv: &PV<W>,
+        ch: &RayChunk<W>,
+        open: W::M,
+        _: u32,
+        res: &mut Resolved,
+    ) -> bool {
+        let cs = self.cs;
+        let (hit, t, qs) = solve(cs, pv, Some(&ch.d), &mut self.q);
+        let hit = hit & open;
+        if W::bits(hit) == 0 {
+            return false;
         }
+        record(cs, pv, &ch.ray_lanes(), qs, hit, t, true, res);
+        true
     }
-    count
+
+    #[inline(always)]
+    fn rgba<'r>(&'r self, res: &'r Resolved) -> &'r [[u8; 4]; MAX_LANES] {
+        &res.rgba
+    }
 }
 
 /// The operands' bases at the eye, in operand order, into `out` (for [`CsgShared`]'s rays

@@ -7,6 +7,7 @@ use fbs_core::{PerspectiveFrame, Ray, RayGen};
 use glam::DVec3;
 
 use super::lanes::MAX_LANES;
+use super::terms::RayLanes;
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -63,6 +64,18 @@ pub(super) struct RayChunk<W> {
     pub(super) tmin: W,
     pub(super) tmax: W,
     pub(super) entry: [W; 3],
+}
+
+impl<W: Wide> RayChunk<W> {
+    /// The rays as a packet's ray lanes.
+    #[inline(always)]
+    pub(super) fn ray_lanes(&self) -> RayLanes<W> {
+        RayLanes {
+            d: self.d,
+            tmin: self.tmin,
+            entry: self.entry,
+        }
+    }
 }
 
 impl PerspRays {

@@ -36,20 +36,7 @@ fn ortho_shared<'a>(
     packet::CsgShared {
         scene,
         ops,
-        rays: packet::Shared {
-            base: &obj.base,
-            perts: &[],
-            albedo: obj.color.to_array(),
-            paint: None,
-            tmin: u.tmin,
-            entry_normal: u.entry_normal.to_array(),
-            eps,
-            shader: &sink.shader,
-            simd,
-            split_root: false,
-            rays: None,
-            eye: &[],
-        },
+        rays: super::plain::ortho_shared(obj, u, eps, sink, simd),
     }
 }
 
@@ -73,49 +60,15 @@ pub(crate) fn csg_plain_tile(
     if !is_minus_z(t.template.dir) {
         return None;
     }
-    let (u, cols) = (t.template, t.cols);
-    let cs = ortho_shared(scene, ops, &u, eps, sink, simd);
-    let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
-    let live = u.is_live() && s0 <= s1;
-    let mut work = TileWork::default();
-    let mut p = packet::Packet::new(simd, u.origin[2], s0, s1);
-    let mut res = packet::Resolved::new();
+    let cs = ortho_shared(scene, ops, &t.template, eps, sink, simd);
     let terms = ops.n as u64;
-    let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
-        work.counters.cells += p.n as u64;
-        work.counters.terms += p.n as u64 * terms;
+    let walk = super::plain::ortho_closed_tile(rays, tile, &t, sink, simd, |p, res, counters| {
+        counters.cells += p.n as u64;
+        counters.terms += p.n as u64 * terms;
         csg::note_solved(ops, p.n as u64);
-        packet::resolve_csg(simd, &cs, p, &mut res);
-        for k in 0..p.n {
-            if res.hit >> k & 1 == 1 {
-                let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
-                sink.out.hit(p.fi[k], res.t[k] as f32, n, res.rgba[k]);
-                work.hits += 1;
-            } else {
-                sink.out.misses(p.fi[k], 1);
-            }
-        }
-        p.n = 0;
-    };
-    for row in r.r0..=r.r1 {
-        let (y, _, y_in) = OrthoTile::row(rays, &r, row);
-        let first = sink.index(row, r.c0);
-        if !(live && y_in) {
-            sink.out.misses(first, cols);
-            continue;
-        }
-        for k in 0..cols {
-            if !t.x_in[k] {
-                sink.out.misses(first + k, 1);
-            } else if p.push(0, first + k, t.xs[k], y) {
-                flush(&mut p, &mut work);
-            }
-        }
-    }
-    if p.n > 0 {
-        flush(&mut p, &mut work);
-    }
-    Some(work)
+        packet::resolve_csg(simd, &cs, p, res);
+    });
+    Some(walk)
 }
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {

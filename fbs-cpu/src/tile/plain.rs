@@ -35,9 +35,30 @@ pub(crate) fn plain_tile(
     if !is_minus_z(t.template.dir) {
         return None;
     }
-    let (u, cols) = (t.template, t.cols);
-    let obj = &scene.objects[o as usize];
-    let shared = packet::Shared {
+    let shared = ortho_shared(&scene.objects[o as usize], &t.template, eps, sink, simd);
+    Some(ortho_closed_tile(
+        rays,
+        tile,
+        &t,
+        sink,
+        simd,
+        |p, res, counters| {
+            packet::count(&shared, p, counters);
+            packet::resolve(simd, &shared, p, res);
+        },
+    ))
+}
+
+/// The packets' shared data of the orthographic rays `u` (the tile's template: entry
+/// parameter and face) where F is `obj`'s base quadric alone.
+pub(super) fn ortho_shared<'a>(
+    obj: &'a fbs_core::FlatObject,
+    u: &fbs_core::Ray,
+    eps: f64,
+    sink: &'a Output,
+    simd: Simd,
+) -> packet::Shared<'a> {
+    packet::Shared {
         base: &obj.base,
         perts: &[],
         albedo: obj.color.to_array(),
@@ -50,15 +71,32 @@ pub(crate) fn plain_tile(
         split_root: false,
         rays: None,
         eye: &[],
-    };
+    }
+}
+
+/// Every pixel of `tile` under the orthographic camera, the rays of `t` (its template's
+/// direction -z): the rays in the bounds over their segment within the tile's depth range
+/// in packets, each full packet (and the last) given to `solve` (which counts its rays into
+/// the counters and writes the hit records and colours, `shaded`, into its `Resolved`), and
+/// the pixels written (hit or miss). Returns the hits and the counters.
+#[inline(always)]
+pub(super) fn ortho_closed_tile(
+    rays: &RayGen,
+    tile: &Tile,
+    t: &OrthoTile,
+    sink: &Output,
+    simd: Simd,
+    mut solve: impl FnMut(&mut packet::Packet, &mut packet::Resolved, &mut Counters),
+) -> TileWork {
+    let r = tile.rect;
+    let (u, cols) = (t.template, t.cols);
     let (s0, s1) = (tile.t0.max(u.tmin), tile.t1.min(u.tmax));
     let live = u.is_live() && s0 <= s1;
     let mut work = TileWork::default();
     let mut p = packet::Packet::new(simd, u.origin[2], s0, s1);
     let mut res = packet::Resolved::new();
     let mut flush = |p: &mut packet::Packet, work: &mut TileWork| {
-        packet::count(&shared, p, &mut work.counters);
-        packet::resolve(simd, &shared, p, &mut res);
+        solve(p, &mut res, &mut work.counters);
         for k in 0..p.n {
             if res.hit >> k & 1 == 1 {
                 let n = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
@@ -88,7 +126,7 @@ pub(crate) fn plain_tile(
     if p.n > 0 {
         flush(&mut p, &mut work);
     }
-    Some(work)
+    work
 }
 
 /// A tile of a program of several objects whose first cell (`cell`, the tile over its depth
