@@ -12,6 +12,7 @@
 use fbs_core::glam::DVec3;
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic};
 
+use super::terms::select_op;
 use crate::hit::Hit;
 
 /// The most operands (pushes of the program) a program solved in closed form has; a longer
@@ -102,7 +103,26 @@ pub(crate) fn roots(a: f64, b: f64, c: f64) -> (f64, f64) {
 /// selections of [`FlatScene::run_program`].
 #[inline(always)]
 pub(crate) fn value(program: &[Op], mut v: impl FnMut(usize) -> f64) -> f64 {
-    let mut stack = [0.0; CLOSED_OPERANDS];
+    run(program, |k| (v(k), ()), |()| ()).0
+}
+
+/// The active operand of the program (its index in push order) and whether it enters
+/// negated, from the operands' values: the selections of [`FlatScene::run_program`].
+#[inline(always)]
+pub(crate) fn active(program: &[Op], mut v: impl FnMut(usize) -> f64) -> (usize, bool) {
+    run(program, |k| (v(k), (k, false)), |(k, n)| (k, !n)).1
+}
+
+/// The program run on its operands' values, each with what it carries (`v(k)`: operand
+/// k's, in push order; `neg`: what a difference's subtrahend carries negated): the value and
+/// what the selected operand carries ([`select_op`]).
+#[inline(always)]
+fn run<T: Copy + Default>(
+    program: &[Op],
+    mut v: impl FnMut(usize) -> (f64, T),
+    neg: impl Fn(T) -> T,
+) -> (f64, T) {
+    let mut stack = [(0.0, T::default()); CLOSED_OPERANDS];
     let (mut sp, mut k) = (0, 0);
     for op in program {
         if let Op::Push(_) = op {
@@ -112,76 +132,9 @@ pub(crate) fn value(program: &[Op], mut v: impl FnMut(usize) -> f64) -> f64 {
             continue;
         }
         sp -= 1;
-        let (a, b) = (stack[sp - 1], stack[sp]);
-        stack[sp - 1] = match op {
-            Op::Union => {
-                if b > a {
-                    b
-                } else {
-                    a
-                }
-            }
-            Op::Intersect => {
-                if b < a {
-                    b
-                } else {
-                    a
-                }
-            }
-            _ => {
-                let nb = -b;
-                if nb < a {
-                    nb
-                } else {
-                    a
-                }
-            }
-        };
+        stack[sp - 1] = select_op(*op, stack[sp - 1], stack[sp], &neg);
     }
     stack[0]
-}
-
-/// The active operand of the program (its index in push order) and whether it enters
-/// negated, from the operands' values: the selections of [`FlatScene::run_program`].
-#[inline(always)]
-pub(crate) fn active(program: &[Op], mut v: impl FnMut(usize) -> f64) -> (usize, bool) {
-    let mut stack = [(0.0, 0usize, false); CLOSED_OPERANDS];
-    let (mut sp, mut k) = (0, 0);
-    for op in program {
-        if let Op::Push(_) = op {
-            stack[sp] = (v(k), k, false);
-            sp += 1;
-            k += 1;
-            continue;
-        }
-        sp -= 1;
-        let (a, b) = (stack[sp - 1], stack[sp]);
-        stack[sp - 1] = match op {
-            Op::Union => {
-                if b.0 > a.0 {
-                    b
-                } else {
-                    a
-                }
-            }
-            Op::Intersect => {
-                if b.0 < a.0 {
-                    b
-                } else {
-                    a
-                }
-            }
-            _ => {
-                let nb = (-b.0, b.1, !b.2);
-                if nb.0 < a.0 {
-                    nb
-                } else {
-                    a
-                }
-            }
-        };
-    }
-    (stack[0].1, stack[0].2)
 }
 
 /// `(a t + b) t + c`.
@@ -260,28 +213,9 @@ pub(crate) fn hit(scene: &FlatScene, ops: &Operands, q: &[RayQuadratic], ray: &R
     let object = ops.objects[k];
     let p: DVec3 = ray.at(t);
     let albedo = crate::hit::albedo(scene, object, p, &[]);
-    if t <= ray.tmin {
-        return Hit {
-            t,
-            normal: ray.entry_normal,
-            object,
-            albedo,
-        };
-    }
-    let g = scene.objects[object as usize].base.grad(p);
-    let sign = if negated { 1.0 } else { -1.0 };
-    let len = g.length();
-    let normal = if len > 0.0 && len.is_finite() {
-        g * (sign / len)
-    } else {
-        -ray.dir
-    };
-    Hit {
-        t,
-        normal,
-        object,
-        albedo,
-    }
+    crate::hit::record(ray, t, object, albedo, negated, || {
+        scene.objects[object as usize].base.grad(p)
+    })
 }
 
 #[cfg(test)]

@@ -384,11 +384,19 @@ impl RayFn for AnyTerms<'_> {
     }
 }
 
-/// One set operation on two (value, derivative) pairs: the larger for a union, the smaller for
-/// an intersection, `a` or the negated `b` for a difference. [`RayTerms::eval`] and its
-/// small-program form share it, so both do the same comparisons.
+/// One set operation on two (value, derivative) pairs ([`select_op`]). [`RayTerms::eval`] and
+/// its small-program form share it, so both do the same comparisons.
 #[inline(always)]
 fn apply(op: Op, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    select_op(op, a, b, |d| -d)
+}
+
+/// One set operation on two values, each with what it carries: the larger for a union, the
+/// smaller for an intersection, `a` or the negated `b` for a difference (`neg` negates what
+/// `b` carries). The ray functions and the closed form of [`super::csg`] share it, so they
+/// do the same comparisons.
+#[inline(always)]
+pub(crate) fn select_op<T>(op: Op, a: (f64, T), b: (f64, T), neg: impl FnOnce(T) -> T) -> (f64, T) {
     match op {
         Op::Union => {
             if b.0 > a.0 {
@@ -406,7 +414,7 @@ fn apply(op: Op, a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
         }
         _ => {
             if -b.0 < a.0 {
-                (-b.0, -b.1)
+                (-b.0, neg(b.1))
             } else {
                 a
             }
