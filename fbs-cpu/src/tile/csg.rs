@@ -158,21 +158,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             }
         };
         let mut res = packet::Resolved::new();
-        let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
-            let base = (row - self.tile.rect.r0) * w;
-            let frame_row = sink.index(row, 0);
-            let mut bits = self.open_row(r, row);
-            while bits != 0 {
-                let col = r.c0 + bits.trailing_zeros();
-                bits &= bits - 1;
-                let i = base + (col - self.tile.rect.c0);
+            for (i, fi, col) in self.open_pixels(r, row) {
                 let ray = self.tile.ray_at(i as usize, row, col);
                 if u.is_none() && t0.max(ray.tmin) > t1.min(ray.tmax) {
                     // `TileRender::open_segment`: no segment in the cell.
                     continue;
                 }
-                if p.push(i, frame_row + col as usize, ray.origin[0], ray.origin[1]) {
+                if p.push(i, fi, ray.origin[0], ray.origin[1]) {
                     self.csg_flush(&cs, &mut p, &mut res);
                 }
             }

@@ -57,20 +57,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         // The current packet's lanes, kept in a register (`Packet::push` would store and
         // reload its count for every ray: a chain through memory).
         let (mut n, cap) = (0, p[0].cap);
-        let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
-            let base = (row - self.tile.rect.r0) * w;
-            let frame_row = sink.index(row, 0);
             // The open pixels of the row, in column order.
-            let mut bits = self.open_row(r, row);
-            while bits != 0 {
-                let col = r.c0 + bits.trailing_zeros();
-                bits &= bits - 1;
-                let i = base + (col - self.tile.rect.c0);
+            for (i, fi, col) in self.open_pixels(r, row) {
                 let ray = self.tile.ray_at(i as usize, row, col);
                 let pk = &mut p[cur];
                 pk.idx[n] = i;
-                pk.fi[n] = frame_row + col as usize;
+                pk.fi[n] = fi;
                 pk.x[n] = ray.origin[0];
                 pk.y[n] = ray.origin[1];
                 n += 1;

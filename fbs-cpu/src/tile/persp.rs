@@ -92,15 +92,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let mut cur = 0;
         // The current packet's lanes, kept in a register (see `TileRender::packets`).
         let (mut n, cap) = (0, p[0].cap);
-        let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
-            let base = (row - self.tile.rect.r0) * w;
-            let frame_row = sink.index(row, 0);
-            let mut bits = self.open_row(r, row);
-            while bits != 0 {
-                let col = r.c0 + bits.trailing_zeros();
-                bits &= bits - 1;
-                let i = base + (col - self.tile.rect.c0);
+            for (i, fi, _) in self.open_pixels(r, row) {
                 let ray = &rays[i as usize];
                 // `TileRender::open_segment`'s segment `[t0.max(tmin), t1.min(tmax)]`
                 // (`open_empty`).
@@ -118,7 +111,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 }
                 let pk = &mut p[cur];
                 pk.idx[n] = i;
-                pk.fi[n] = frame_row + col as usize;
+                pk.fi[n] = fi;
                 n += 1;
                 if n < cap {
                     continue;
@@ -146,7 +139,6 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// that solve them ([`packet::resolve_plain_persp`]) and written with their colours (the
     /// colours of the shading queue, lane for lane).
     fn plain_persp(&mut self, shared: &packet::Shared, r: &Rect, t0: f64, t1: f64) {
-        let sink = self.out.sink;
         let rays = self.tile.stored;
         let eye = rays[0].origin;
         let mut p = packet::Packet::new(shared.simd, eye[2], t0, t1);
@@ -154,20 +146,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         p.y.fill(eye[1]);
         let mut res = packet::Resolved::new();
         let (mut n, cap) = (0, p.cap);
-        let w = self.tile.rect.cols();
         for row in r.r0..=r.r1 {
-            let base = (row - self.tile.rect.r0) * w;
-            let frame_row = sink.index(row, 0);
-            let mut bits = self.open_row(r, row);
-            while bits != 0 {
-                let col = r.c0 + bits.trailing_zeros();
-                bits &= bits - 1;
-                let i = base + (col - self.tile.rect.c0);
+            for (i, fi, _) in self.open_pixels(r, row) {
                 if open_empty(&rays[i as usize], t0, t1) {
                     continue;
                 }
                 p.idx[n] = i;
-                p.fi[n] = frame_row + col as usize;
+                p.fi[n] = fi;
                 n += 1;
                 if n == cap {
                     p.n = n;

@@ -333,6 +333,47 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             .bits
             .row(self.tile.index(row, r.c0), r.cols() as usize)
     }
+
+    /// The open pixels of `r` in frame row `row` ([`Self::open_row`]), in column order.
+    #[inline(always)]
+    pub(super) fn open_pixels(&self, r: &Rect, row: u32) -> OpenPixels {
+        OpenPixels {
+            bits: self.open_row(r, row),
+            c0: r.c0,
+            tile_c0: self.tile.rect.c0,
+            base: (row - self.tile.rect.r0) * self.tile.rect.cols(),
+            frame_row: self.out.sink.index(row, 0),
+        }
+    }
+}
+
+/// The open pixels of a row of a cell ([`TileRender::open_pixels`]): per pixel its index in
+/// the tile, its index in the frame and its column.
+pub(super) struct OpenPixels {
+    /// The open pixels left: bit `c` for column `c0 + c`.
+    bits: u32,
+    c0: u32,
+    /// The tile's first column.
+    tile_c0: u32,
+    /// The tile index of the row's first pixel.
+    base: u32,
+    /// The frame index of the row's column 0.
+    frame_row: usize,
+}
+
+impl Iterator for OpenPixels {
+    type Item = (u32, usize, u32);
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.bits == 0 {
+            return None;
+        }
+        let col = self.c0 + self.bits.trailing_zeros();
+        self.bits &= self.bits - 1;
+        let i = self.base + (col - self.tile_c0);
+        Some((i, self.frame_row + col as usize, col))
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
