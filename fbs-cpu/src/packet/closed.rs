@@ -172,54 +172,69 @@ pub(crate) fn plain_tile_persp(
     sink: &Output,
 ) -> PlainCount {
     debug_assert!(shared.perts.is_empty() && !shared.eye.is_empty());
+    tile_persp(simd, shared, rays, r, t0, t1, sink)
+}
+
+impl PerspSolve for Shared<'_> {
+    #[inline(always)]
+    fn chunks<W: Wide>(&self) -> impl ChunkSolve<W> {
+        PlainChunks {
+            shared: self,
+            at_eye: &self.eye[0],
+            rgba: [[0; 4]; MAX_LANES],
+        }
+    }
+}
+
+/// A closed form of a whole perspective tile ([`tile_persp`]): its solve of a chunk at each
+/// width.
+pub(super) trait PerspSolve {
+    /// The solve of the chunks of `W::N` rays.
+    fn chunks<W: Wide>(&self) -> impl ChunkSolve<W>;
+}
+
+/// [`walk_persp_tile`] of the chunks of `s` at the width of `simd`. Returns the rays solved
+/// and the hits.
+pub(super) fn tile_persp(
+    simd: Simd,
+    s: &impl PerspSolve,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
         match simd.kind() {
-            Kind::Avx512 => tile_persp_avx512(shared, rays, r, t0, t1, sink),
-            Kind::Avx2 => tile_persp_avx2(shared, rays, r, t0, t1, sink),
+            Kind::Avx512 => tile_persp_avx512(s, rays, r, t0, t1, sink),
+            Kind::Avx2 => tile_persp_avx2(s, rays, r, t0, t1, sink),
         }
     }
 }
 
 #[target_feature(enable = "avx2")]
 fn tile_persp_avx2(
-    shared: &Shared,
+    s: &impl PerspSolve,
     rays: &PerspRays,
     r: &Rect,
     t0: f64,
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
-    tile_persp_body::<V4>(shared, rays, r, t0, t1, sink)
+    walk_persp_tile::<V4>(rays, r, t0, t1, sink, &mut s.chunks::<V4>())
 }
 
 #[target_feature(enable = "avx512f,avx2")]
 fn tile_persp_avx512(
-    shared: &Shared,
+    s: &impl PerspSolve,
     rays: &PerspRays,
     r: &Rect,
     t0: f64,
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
-    tile_persp_body::<V8>(shared, rays, r, t0, t1, sink)
-}
-
-#[inline(always)]
-fn tile_persp_body<W: Wide>(
-    shared: &Shared,
-    rays: &PerspRays,
-    r: &Rect,
-    t0: f64,
-    t1: f64,
-    sink: &Output,
-) -> PlainCount {
-    let mut chunks = PlainChunks {
-        shared,
-        at_eye: &shared.eye[0],
-        rgba: [[0; 4]; MAX_LANES],
-    };
-    walk_persp_tile::<W>(rays, r, t0, t1, sink, &mut chunks)
+    walk_persp_tile::<V8>(rays, r, t0, t1, sink, &mut s.chunks::<V8>())
 }
 
 /// [`plain_tile_persp`]'s solve of a chunk: the base quadric's first roots.

@@ -11,7 +11,7 @@ use std::mem::MaybeUninit;
 use fbs_core::glam::DVec3;
 use fbs_core::{FlatScene, Op};
 
-use super::closed::{walk_persp_tile, ChunkSolve, PlainCount};
+use super::closed::{tile_persp, ChunkSolve, PerspSolve, PlainCount};
 use super::hits::{shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
 use super::raygen::{PerspRays, RayChunk};
@@ -324,53 +324,17 @@ pub(crate) fn csg_tile_persp(
     sink: &Output,
 ) -> PlainCount {
     debug_assert_eq!(cs.rays.eye.len(), cs.ops.n);
-    // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
-    unsafe {
-        match simd.kind() {
-            Kind::Avx512 => tile_persp_avx512(cs, rays, r, t0, t1, sink),
-            Kind::Avx2 => tile_persp_avx2(cs, rays, r, t0, t1, sink),
+    tile_persp(simd, cs, rays, r, t0, t1, sink)
+}
+
+impl PerspSolve for CsgShared<'_> {
+    #[inline(always)]
+    fn chunks<W: Wide>(&self) -> impl ChunkSolve<W> {
+        CsgChunks {
+            cs: self,
+            q: [const { MaybeUninit::uninit() }; CLOSED_OPERANDS],
         }
     }
-}
-
-#[target_feature(enable = "avx2")]
-fn tile_persp_avx2(
-    cs: &CsgShared,
-    rays: &PerspRays,
-    r: &Rect,
-    t0: f64,
-    t1: f64,
-    sink: &Output,
-) -> PlainCount {
-    tile_persp_body::<V4>(cs, rays, r, t0, t1, sink)
-}
-
-#[target_feature(enable = "avx512f,avx2")]
-fn tile_persp_avx512(
-    cs: &CsgShared,
-    rays: &PerspRays,
-    r: &Rect,
-    t0: f64,
-    t1: f64,
-    sink: &Output,
-) -> PlainCount {
-    tile_persp_body::<V8>(cs, rays, r, t0, t1, sink)
-}
-
-#[inline(always)]
-fn tile_persp_body<W: Wide>(
-    cs: &CsgShared,
-    rays: &PerspRays,
-    r: &Rect,
-    t0: f64,
-    t1: f64,
-    sink: &Output,
-) -> PlainCount {
-    let mut chunks = CsgChunks {
-        cs,
-        q: [const { MaybeUninit::uninit() }; CLOSED_OPERANDS],
-    };
-    walk_persp_tile::<W>(rays, r, t0, t1, sink, &mut chunks)
 }
 
 /// [`csg_tile_persp`]'s solve of a chunk: the program's first hits, the operands in `q`.
