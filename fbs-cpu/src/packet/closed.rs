@@ -21,11 +21,39 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
     let zero = W::splat(0.0);
     let (a, b, c, t0, t1) = (t.a, t.b, t.c, p.s0, p.s1);
     let inside = ((a * t0 + b) * t0 + c).ge(zero);
-    // scale = max(|a|, |b|, |c|) (no NaN here: the inputs are finite).
+    let Quadratic {
+        linear,
+        disc,
+        lo,
+        hi,
+    } = quadratic(a, b, c);
+    let linear = !inside & linear;
+    let after_lo = lo.gt(t0);
+    let r = W::select(after_lo, lo, hi);
+    let found = disc.ge(zero) & (after_lo | hi.gt(t0)) & r.le(t1);
+    // The root is after t0, so `root.max(t0)` is the root.
+    (inside | found, W::select(inside, t0, r), linear)
+}
+
+/// A quadratic `a t^2 + b t + c` lane by lane: whether it is degenerate (linear: `|a|` at
+/// most `1e-14` times the largest of `|a|`, `|b|`, `|c|`), its discriminant, and its roots by
+/// the stable formula in order (meaningless where the discriminant is negative).
+pub(super) struct Quadratic<W: Wide> {
+    pub(super) linear: W::M,
+    pub(super) disc: W,
+    pub(super) lo: W,
+    pub(super) hi: W,
+}
+
+/// [`Quadratic`] of `a`, `b`, `c`.
+#[inline(always)]
+pub(super) fn quadratic<W: Wide>(a: W, b: W, c: W) -> Quadratic<W> {
+    let zero = W::splat(0.0);
+    // scale = max(|a|, |b|, |c|) (no NaN for finite inputs).
     let (aa, ab, ac) = (a.abs(), b.abs(), c.abs());
     let m = W::select(ab.gt(aa), ab, aa);
     let scale = W::select(ac.gt(m), ac, m);
-    let linear = !inside & aa.le(W::splat(1e-14) * scale);
+    let linear = aa.le(W::splat(1e-14) * scale);
     let disc = b * b - W::splat(4.0) * a * c;
     let sq = disc.sqrt();
     let q = W::splat(-0.5) * (b + W::select(b.ge(zero), sq, sq.neg()));
@@ -33,13 +61,12 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
     let r0 = W::select(nz, q / a, zero);
     let r1 = W::select(nz, c / q, zero);
     let swap = r0.gt(r1);
-    let lo = W::select(swap, r1, r0);
-    let hi = W::select(swap, r0, r1);
-    let after_lo = lo.gt(t0);
-    let r = W::select(after_lo, lo, hi);
-    let found = disc.ge(zero) & (after_lo | hi.gt(t0)) & r.le(t1);
-    // The root is after t0, so `root.max(t0)` is the root.
-    (inside | found, W::select(inside, t0, r), linear)
+    Quadratic {
+        linear,
+        disc,
+        lo: W::select(swap, r1, r0),
+        hi: W::select(swap, r0, r1),
+    }
 }
 
 /// The lanes of `linear` (bits) of [`first_nonnegative`]'s `hit` and `t` solved by the scalar

@@ -11,7 +11,7 @@ use std::mem::MaybeUninit;
 use fbs_core::glam::DVec3;
 use fbs_core::{FlatScene, Op};
 
-use super::closed::{tile_persp, ChunkSolve, PerspSolve, PlainCount};
+use super::closed::{quadratic, tile_persp, ChunkSolve, PerspSolve, PlainCount, Quadratic};
 use super::hits::{shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
 use super::raygen::{PerspRays, RayChunk};
@@ -49,21 +49,16 @@ struct Operand<W> {
 fn roots<W: Wide>(a: W, b: W, c: W) -> (W, W) {
     let zero = W::splat(0.0);
     let inf = W::splat(f64::INFINITY);
-    let (aa, ab, ac) = (a.abs(), b.abs(), c.abs());
-    let m = W::select(ab.gt(aa), ab, aa);
-    let scale = W::select(ac.gt(m), ac, m);
-    let linear = aa.le(W::splat(1e-14) * scale);
+    let Quadratic {
+        linear,
+        disc,
+        lo,
+        hi,
+    } = quadratic(a, b, c);
     let lin = W::select(b.ne(zero), c.neg() / b, inf);
-    let disc = b * b - W::splat(4.0) * a * c;
-    let sq = disc.sqrt();
-    let q = W::splat(-0.5) * (b + W::select(b.ge(zero), sq, sq.neg()));
-    let nz = q.ne(zero);
-    let r0 = W::select(nz, q / a, zero);
-    let r1 = W::select(nz, c / q, zero);
-    let swap = r0.gt(r1);
     let real = disc.ge(zero);
-    let lo = W::select(real, W::select(swap, r1, r0), inf);
-    let hi = W::select(real, W::select(swap, r0, r1), inf);
+    let lo = W::select(real, lo, inf);
+    let hi = W::select(real, hi, inf);
     (W::select(linear, lin, lo), W::select(linear, inf, hi))
 }
 
