@@ -65,31 +65,15 @@ pub fn hit_at(
         _ => active_gradient(scene, program, p, active, vals),
     };
     let albedo = albedo(scene, s.object, p, active);
-    record(ray, t, s.object, albedo, s.negated, || g)
-}
-
-/// The hit record at parameter t on `object` (of colour `albedo`): the entry face's normal at
-/// the ray's entry, else the unit gradient `g()` of the object's function, outward (of `-F`,
-/// or of `F` where the object enters `negated`), or the reversed ray where it has no length.
-#[inline(always)]
-pub(crate) fn record(
-    ray: &Ray,
-    t: f64,
-    object: u32,
-    albedo: DVec3,
-    negated: bool,
-    g: impl FnOnce() -> DVec3,
-) -> Hit {
     if t <= ray.tmin {
         return Hit {
             t,
             normal: ray.entry_normal,
-            object,
+            object: s.object,
             albedo,
         };
     }
-    let g = g();
-    let sign = if negated { 1.0 } else { -1.0 };
+    let sign = if s.negated { 1.0 } else { -1.0 };
     let len = g.length();
     let normal = if len > 0.0 && len.is_finite() {
         // One division (the packets' hit records divide once per lane, too).
@@ -100,7 +84,7 @@ pub(crate) fn record(
     Hit {
         t,
         normal,
-        object,
+        object: s.object,
         albedo,
     }
 }

@@ -213,9 +213,28 @@ pub(crate) fn hit(scene: &FlatScene, ops: &Operands, q: &[RayQuadratic], ray: &R
     let object = ops.objects[k];
     let p: DVec3 = ray.at(t);
     let albedo = crate::hit::albedo(scene, object, p, &[]);
-    crate::hit::record(ray, t, object, albedo, negated, || {
-        scene.objects[object as usize].base.grad(p)
-    })
+    if t <= ray.tmin {
+        return Hit {
+            t,
+            normal: ray.entry_normal,
+            object,
+            albedo,
+        };
+    }
+    let g = scene.objects[object as usize].base.grad(p);
+    let sign = if negated { 1.0 } else { -1.0 };
+    let len = g.length();
+    let normal = if len > 0.0 && len.is_finite() {
+        g * (sign / len)
+    } else {
+        -ray.dir
+    };
+    Hit {
+        t,
+        normal,
+        object,
+        albedo,
+    }
 }
 
 #[cfg(test)]
