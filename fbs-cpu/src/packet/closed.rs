@@ -5,8 +5,8 @@
 
 use super::hits::{finish, shade, shade_per_ray};
 use super::lanes::{Packet, Resolved, Shared, MAX_LANES};
-use super::raygen::PerspRays;
-use super::terms::{along, along_any, lanes, ray_lanes, Along, RayLanes, PV};
+use super::raygen::{PerspRays, RayChunk};
+use super::terms::{along, along_any, lanes, ray_lanes, Along, AtEye, PV};
 use super::v4::V4;
 use super::v8::V8;
 use super::wide::Wide;
@@ -21,11 +21,39 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
     let zero = W::splat(0.0);
     let (a, b, c, t0, t1) = (t.a, t.b, t.c, p.s0, p.s1);
     let inside = ((a * t0 + b) * t0 + c).ge(zero);
-    // scale = max(|a|, |b|, |c|) (no NaN here: the inputs are finite).
+    let Quadratic {
+        linear,
+        disc,
+        lo,
+        hi,
+    } = quadratic(a, b, c);
+    let linear = !inside & linear;
+    let after_lo = lo.gt(t0);
+    let r = W::select(after_lo, lo, hi);
+    let found = disc.ge(zero) & (after_lo | hi.gt(t0)) & r.le(t1);
+    // The root is after t0, so `root.max(t0)` is the root.
+    (inside | found, W::select(inside, t0, r), linear)
+}
+
+/// A quadratic `a t^2 + b t + c` lane by lane: whether it is degenerate (linear: `|a|` at
+/// most `1e-14` times the largest of `|a|`, `|b|`, `|c|`), its discriminant, and its roots by
+/// the stable formula in order (meaningless where the discriminant is negative).
+pub(super) struct Quadratic<W: Wide> {
+    pub(super) linear: W::M,
+    pub(super) disc: W,
+    pub(super) lo: W,
+    pub(super) hi: W,
+}
+
+/// [`Quadratic`] of `a`, `b`, `c`.
+#[inline(always)]
+pub(super) fn quadratic<W: Wide>(a: W, b: W, c: W) -> Quadratic<W> {
+    let zero = W::splat(0.0);
+    // scale = max(|a|, |b|, |c|) (no NaN for finite inputs).
     let (aa, ab, ac) = (a.abs(), b.abs(), c.abs());
     let m = W::select(ab.gt(aa), ab, aa);
     let scale = W::select(ac.gt(m), ac, m);
-    let linear = !inside & aa.le(W::splat(1e-14) * scale);
+    let linear = aa.le(W::splat(1e-14) * scale);
     let disc = b * b - W::splat(4.0) * a * c;
     let sq = disc.sqrt();
     let q = W::splat(-0.5) * (b + W::select(b.ge(zero), sq, sq.neg()));
@@ -33,13 +61,12 @@ pub(super) fn first_nonnegative<W: Wide>(t: &Along<W>, p: &PV<W>) -> (W::M, W, W
     let r0 = W::select(nz, q / a, zero);
     let r1 = W::select(nz, c / q, zero);
     let swap = r0.gt(r1);
-    let lo = W::select(swap, r1, r0);
-    let hi = W::select(swap, r0, r1);
-    let after_lo = lo.gt(t0);
-    let r = W::select(after_lo, lo, hi);
-    let found = disc.ge(zero) & (after_lo | hi.gt(t0)) & r.le(t1);
-    // The root is after t0, so `root.max(t0)` is the root.
-    (inside | found, W::select(inside, t0, r), linear)
+    Quadratic {
+        linear,
+        disc,
+        lo: W::select(swap, r1, r0),
+        hi: W::select(swap, r0, r1),
+    }
 }
 
 /// The lanes of `linear` (bits) of [`first_nonnegative`]'s `hit` and `t` solved by the scalar
@@ -172,53 +199,151 @@ pub(crate) fn plain_tile_persp(
     sink: &Output,
 ) -> PlainCount {
     debug_assert!(shared.perts.is_empty() && !shared.eye.is_empty());
+    tile_persp(simd, shared, rays, r, t0, t1, sink)
+}
+
+impl PerspSolve for Shared<'_> {
+    #[inline(always)]
+    fn chunks<W: Wide>(&self) -> impl ChunkSolve<W> {
+        PlainChunks {
+            shared: self,
+            at_eye: &self.eye[0],
+            rgba: [[0; 4]; MAX_LANES],
+        }
+    }
+}
+
+/// A closed form of a whole perspective tile ([`tile_persp`]): its solve of a chunk at each
+/// width.
+pub(super) trait PerspSolve {
+    /// The solve of the chunks of `W::N` rays.
+    fn chunks<W: Wide>(&self) -> impl ChunkSolve<W>;
+}
+
+/// [`walk_persp_tile`] of the chunks of `s` at the width of `simd`. Returns the rays solved
+/// and the hits.
+pub(super) fn tile_persp(
+    simd: Simd,
+    s: &impl PerspSolve,
+    rays: &PerspRays,
+    r: &Rect,
+    t0: f64,
+    t1: f64,
+    sink: &Output,
+) -> PlainCount {
     // SAFETY: a `Simd` is made only for a width the CPU runs (`Simd::new`).
     unsafe {
         match simd.kind() {
-            Kind::Avx512 => tile_persp_avx512(shared, rays, r, t0, t1, sink),
-            Kind::Avx2 => tile_persp_avx2(shared, rays, r, t0, t1, sink),
+            Kind::Avx512 => tile_persp_avx512(s, rays, r, t0, t1, sink),
+            Kind::Avx2 => tile_persp_avx2(s, rays, r, t0, t1, sink),
         }
     }
 }
 
 #[target_feature(enable = "avx2")]
 fn tile_persp_avx2(
-    shared: &Shared,
+    s: &impl PerspSolve,
     rays: &PerspRays,
     r: &Rect,
     t0: f64,
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
-    tile_persp_body::<V4>(shared, rays, r, t0, t1, sink)
+    walk_persp_tile::<V4>(rays, r, t0, t1, sink, &mut s.chunks::<V4>())
 }
 
 #[target_feature(enable = "avx512f,avx2")]
 fn tile_persp_avx512(
-    shared: &Shared,
+    s: &impl PerspSolve,
     rays: &PerspRays,
     r: &Rect,
     t0: f64,
     t1: f64,
     sink: &Output,
 ) -> PlainCount {
-    tile_persp_body::<V8>(shared, rays, r, t0, t1, sink)
+    walk_persp_tile::<V8>(rays, r, t0, t1, sink, &mut s.chunks::<V8>())
 }
 
+/// [`plain_tile_persp`]'s solve of a chunk: the base quadric's first roots.
+struct PlainChunks<'s, 'a> {
+    shared: &'s Shared<'a>,
+    /// The base at the eye.
+    at_eye: &'s AtEye,
+    /// The colours of the chunk's hits.
+    rgba: [[u8; 4]; MAX_LANES],
+}
+
+impl<W: Wide> ChunkSolve<W> for PlainChunks<'_, '_> {
+    #[inline(always)]
+    fn solve(
+        &mut self,
+        pv: &PV<W>,
+        ch: &RayChunk<W>,
+        open: W::M,
+        open_bits: u32,
+        res: &mut Resolved,
+    ) -> bool {
+        let shared = self.shared;
+        let terms = along_any(shared.base, self.at_eye, &ch.d);
+        let (mut hit, mut t, linear) = first_nonnegative(&terms, pv);
+        let linear = W::bits(linear) & open_bits;
+        if linear != 0 {
+            (hit, t) = linear_lanes(&terms, pv, linear, hit, t);
+        }
+        let hit = hit & open;
+        if W::bits(hit) == 0 {
+            return false;
+        }
+        let nl = finish(shared, pv, &ch.ray_lanes(), hit, t, res);
+        let albedo = match shared.paint {
+            None => shared.albedo.map(W::splat),
+            Some(_) => res.albedo.each_ref().map(W::from_lanes),
+        };
+        shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut self.rgba);
+        true
+    }
+
+    #[inline(always)]
+    fn rgba<'r>(&'r self, _: &'r Resolved) -> &'r [[u8; 4]; MAX_LANES] {
+        &self.rgba
+    }
+}
+
+/// The closed-form solve of a chunk of [`walk_persp_tile`] (a trait, not a closure: its
+/// method is inlined into the walk and compiled for the walk's width).
+pub(super) trait ChunkSolve<W: Wide> {
+    /// The rays `ch` from the eye over the segments of `pv`, the open lanes `open` (as bits
+    /// `open_bits`): the hit records and colours into `res`; whether any lane hit.
+    fn solve(
+        &mut self,
+        pv: &PV<W>,
+        ch: &RayChunk<W>,
+        open: W::M,
+        open_bits: u32,
+        res: &mut Resolved,
+    ) -> bool;
+
+    /// The colours of the hits [`Self::solve`] wrote into `res`.
+    fn rgba<'r>(&'r self, res: &'r Resolved) -> &'r [[u8; 4]; MAX_LANES];
+}
+
+/// Every pixel of `r` under the perspective camera of `rays` over the depth range
+/// `[t0, t1]`, in chunks of `W::N` pixels of a row, the rays made in the lanes: the rays that
+/// pass through the bounds (`Ray::is_live`) and whose segment within `[t0, t1]` is not empty
+/// (`TileRender::open_segment`) solved by `chunks`, and the pixels written (hit or miss). Returns the rays solved
+/// and the hits.
 #[inline(always)]
-fn tile_persp_body<W: Wide>(
-    shared: &Shared,
+pub(super) fn walk_persp_tile<W: Wide>(
     rays: &PerspRays,
     r: &Rect,
     t0: f64,
     t1: f64,
     sink: &Output,
+    chunks: &mut impl ChunkSolve<W>,
 ) -> PlainCount {
     let eye = rays.eye().to_array().map(W::splat);
-    let at_eye = &shared.eye[0];
     let (t0w, t1w) = (W::splat(t0), W::splat(t1));
     let mut res = Resolved::new();
-    let mut rgba = [[0u8; 4]; MAX_LANES];
     let mut count = PlainCount::default();
     for row in r.r0..=r.r1 {
         let v = rays.row_v(row);
@@ -228,9 +353,7 @@ fn tile_persp_body<W: Wide>(
             let fi = sink.index(row, col);
             col += n as u32;
             let ch = rays.chunk::<W>(v, col - n as u32, n);
-            // The rays that pass through the bounds (`Ray::is_live`) and whose segment
-            // within `[t0, t1]` is not empty (`TileRender::open_segment`): `t0.max(tmin)`,
-            // `t1.min(tmax)` (neither is NaN).
+            // `t0.max(tmin)`, `t1.min(tmax)` (neither is NaN).
             let live = ch.tmin.le(ch.tmax) & W::from_bits((1u32 << n) - 1);
             let s0 = W::select(ch.tmin.gt(t0w), ch.tmin, t0w);
             let s1 = W::select(ch.tmax.lt(t1w), ch.tmax, t1w);
@@ -248,28 +371,11 @@ fn tile_persp_body<W: Wide>(
                 s0,
                 s1,
             };
-            let terms = along_any(shared.base, at_eye, &ch.d);
-            let (mut hit, mut t, linear) = first_nonnegative(&terms, &pv);
-            let linear = W::bits(linear) & open_bits;
-            if linear != 0 {
-                (hit, t) = linear_lanes(&terms, &pv, linear, hit, t);
-            }
-            let hit = hit & open;
-            if W::bits(hit) == 0 {
+            if !chunks.solve(&pv, &ch, open, open_bits, &mut res) {
                 sink.out.misses(fi, n);
                 continue;
             }
-            let rl = RayLanes {
-                d: ch.d,
-                tmin: ch.tmin,
-                entry: ch.entry,
-            };
-            let nl = finish(shared, &pv, &rl, hit, t, &mut res);
-            let albedo = match shared.paint {
-                None => shared.albedo.map(W::splat),
-                Some(_) => res.albedo.each_ref().map(W::from_lanes),
-            };
-            shade_per_ray(shared.shader, &albedo, &nl, &ch.d, &mut rgba);
+            let rgba = chunks.rgba(&res);
             for (k, &c) in rgba.iter().enumerate().take(n) {
                 if res.hit >> k & 1 == 1 {
                     let nk = [res.n[0][k] as f32, res.n[1][k] as f32, res.n[2][k] as f32];
