@@ -448,6 +448,17 @@ fn combine_op(code: u32, a: Sample, b: Sample) -> Sample {
     return a;
 }
 
+// One set-operation step of a point program on the value and id stacks: the two top entries
+// (of `sp`) replaced by combine_op's; returns the new stack height.
+fn combine_top(code: u32, sp: u32) -> u32 {
+    let top = sp - 1u;
+    let s = combine_op(code, Sample(val_stack[top - 1u], id_stack[top - 1u]),
+                       Sample(val_stack[top], id_stack[top]));
+    val_stack[top - 1u] = s.value;
+    id_stack[top - 1u] = s.id;
+    return top;
+}
+
 fn scene_point(x: vec3<f32>) -> Sample {
     // (One object, K_SINGLE: one push, and no code for the operations.)
     let n = select(params.counts.z, 1u, K_SINGLE);
@@ -469,11 +480,7 @@ fn scene_point(x: vec3<f32>) -> Sample {
             id_stack[sp] = o;
             sp += 1u;
         } else {
-            sp -= 1u;
-            let s = combine_op(code, Sample(val_stack[sp - 1u], id_stack[sp - 1u]),
-                               Sample(val_stack[sp], id_stack[sp]));
-            val_stack[sp - 1u] = s.value;
-            id_stack[sp - 1u] = s.id;
+            sp = combine_top(code, sp);
         }
     }
     return Sample(val_stack[0], id_stack[0]);

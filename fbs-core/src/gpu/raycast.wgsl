@@ -725,11 +725,7 @@ fn base_point(x: vec3<f32>) -> Sample {
             id_stack[sp] = o;
             sp += 1u;
         } else {
-            sp -= 1u;
-            let s = combine_op(code, Sample(val_stack[sp - 1u], id_stack[sp - 1u]),
-                               Sample(val_stack[sp], id_stack[sp]));
-            val_stack[sp - 1u] = s.value;
-            id_stack[sp - 1u] = s.id;
+            sp = combine_top(code, sp);
         }
     }
     return Sample(val_stack[0], id_stack[0]);
@@ -1566,16 +1562,30 @@ fn raycast(@builtin(workgroup_id) wid: vec3<u32>,
     }
 }
 
-// The general pixel pass over the 8x8 tile `tile` (across, down). Called by every invocation
-// of the workgroup (it has barriers).
-fn raycast_tile(tile: vec2<u32>, lid: u32) {
+// An invocation's pixel of the 8x8 tile `tile` (across, down), whether it lies inside the
+// image, and its ray; the invocation's counters and flags start from zero.
+struct TileRay {
+    px: vec2<u32>,
+    inside: bool,
+    ray: Ray,
+}
+
+fn tile_ray(tile: vec2<u32>, lid: u32) -> TileRay {
     let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
-    let inside = px.x < params.size.x && px.y < params.size.y;
-    let ray = make_ray(px.x, px.y);
-    let live = inside && ray.tmin <= ray.tmax;
     g_cells = 0u;
     g_terms = 0u;
     g_flags = 0u;
+    return TileRay(px, px.x < params.size.x && px.y < params.size.y, make_ray(px.x, px.y));
+}
+
+// The general pixel pass over the 8x8 tile `tile` (across, down). Called by every invocation
+// of the workgroup (it has barriers).
+fn raycast_tile(tile: vec2<u32>, lid: u32) {
+    let tr = tile_ray(tile, lid);
+    let px = tr.px;
+    let inside = tr.inside;
+    let ray = tr.ray;
+    let live = inside && ray.tmin <= ray.tmax;
     let r = general_range(tile, lid, ray, live);
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
@@ -1619,13 +1629,11 @@ fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
 // The closed-form pixel pass over the 8x8 tile `tile` (across, down). Called by every
 // invocation of the workgroup (it has a barrier).
 fn closed_tile(tile: vec2<u32>, lid: u32) {
-    let px = tile * vec2<u32>(WG_X, WG_Y) + vec2<u32>(lid % WG_X, lid / WG_X);
-    let inside = px.x < params.size.x && px.y < params.size.y;
-    let ray = make_ray(px.x, px.y);
+    let tr = tile_ray(tile, lid);
+    let px = tr.px;
+    let inside = tr.inside;
+    let ray = tr.ray;
     let live = inside && ray.tmin <= ray.tmax;
-    g_cells = 0u;
-    g_terms = 0u;
-    g_flags = 0u;
     coarse_counts(tile, lid);
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
