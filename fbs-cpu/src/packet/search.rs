@@ -200,6 +200,75 @@ fn poly_bound<W: Wide>(p: &[W; 7], ww: W, [w3v, w4v, w5v, w6v]: [W; 4]) -> (W, W
     (bl, bh)
 }
 
+/// `x` where `x > y`, else `y`, lane by lane (`crate::ray::search`'s `gt_or`).
+#[inline(always)]
+fn gt_or<W: Wide>(x: W, y: W) -> W {
+    W::select(x.gt(y), x, y)
+}
+
+/// `x` where `x < y`, else `y`, lane by lane.
+#[inline(always)]
+fn lt_or<W: Wide>(x: W, y: W) -> W {
+    W::select(x.lt(y), x, y)
+}
+
+/// `v max(w - k v², 0)²` lane by lane.
+#[inline(always)]
+fn peak_fn<W: Wide>(w: W, k: W, v: W) -> W {
+    let q = gt_or(w - k * v * v, W::splat(0.0));
+    v * q * q
+}
+
+/// The lanes whose F' excludes zero along their ray over `[s0, s1]` by each term's exact
+/// slope range along the ray ([`crate::ray::monotone_along`] lane by lane, operation for
+/// operation, the terms in the same order): a lane where some term's Q opens upwards along
+/// its ray is not one of them.
+#[inline(always)]
+pub(super) fn monotone_lanes<W: Wide>(terms: &Terms<W>, s0: f64, s1: f64) -> u32 {
+    let zero = W::splat(0.0);
+    let (a, b) = (W::splat(s0), W::splat(s1));
+    let q = &terms.base;
+    let (d0, d1) = (q.a2 * a + q.b, q.a2 * b + q.b);
+    let mut lo = lt_or(d0, d1);
+    let mut hi = gt_or(d0, d1);
+    let mut mag = gt_or(lo.abs(), hi.abs());
+    let mut ok = zero.le(zero);
+    for slot in &terms.perts[..terms.n] {
+        // SAFETY: the first n slots are written by `load`.
+        let (q, f, _) = unsafe { slot.assume_init_ref() };
+        ok = ok & q.a.lt(zero);
+        let k = q.a.neg();
+        let r = W::splat(1.0) / (k + k);
+        let ts = q.b * r;
+        let w = q.c + W::splat(0.5) * q.b * ts;
+        let live = w.gt(zero);
+        let (v0, v1) = (ts - b, ts - a);
+        let peak = (W::splat(0.4) * w * r).sqrt();
+        let (h0, h1) = (peak_fn(w, k, v0), peak_fn(w, k, v1));
+        let neg_lo = gt_or(v1.neg(), zero);
+        let tl = W::select(
+            v0.lt(zero),
+            peak_fn(w, k, lt_or(gt_or(peak, neg_lo), v0.neg())).neg(),
+            lt_or(h0, h1),
+        );
+        let pos_lo = gt_or(v0, zero);
+        let th = W::select(
+            v1.gt(zero),
+            peak_fn(w, k, lt_or(gt_or(peak, pos_lo), v1)),
+            gt_or(h1, h0),
+        );
+        let s = W::splat(6.0) * *f * k;
+        let (x, y) = (s * tl, s * th);
+        let up = s.ge(zero);
+        let (ta, tb) = (W::select(up, x, y), W::select(up, y, x));
+        lo = W::select(live, lo + ta, lo);
+        hi = W::select(live, hi + tb, hi);
+        mag = W::select(live, mag + gt_or(ta.abs(), tb.abs()), mag);
+    }
+    let m = W::splat(1e-9) * mag + W::splat(f64::MIN_POSITIVE);
+    W::bits(ok & ((lo - m).gt(zero) | (hi + m).lt(zero)))
+}
+
 /// Reused buffers of a packet's 1D search ([`search_n`]): the pending segments with the lanes
 /// that need them, and the rays handed to the scalar search with their pending segments.
 #[derive(Default)]
@@ -209,6 +278,9 @@ pub(crate) struct PacketSearch {
     /// to be searched first, as in [`crate::ray::search_segments`]).
     pub handed: Vec<(usize, usize, usize)>,
     pub segs: Vec<(f64, f64)>,
+    /// Whether each lane's ray is first tested for a monotone F over the whole segment
+    /// ([`monotone_lanes`]; the scalar searches' `crate::ray::SearchScratch::ray_slopes`).
+    pub ray_slopes: bool,
 }
 
 /// The 1D search ([`crate::ray::search_segments`] with the Taylor method) of every lane over the
@@ -295,6 +367,19 @@ pub(super) fn search_n<W: Wide, const K: usize, const P: bool>(
         }
         (st[k].live, st[k].hit_t) = (all, pv[k].s0);
         (st[k].ra, st[k].rb) = (pv[k].s0, pv[k].s1);
+        // The lanes whose F is monotone along their ray over the whole segment
+        // ([`monotone_lanes`]) are decided there as the search decides a monotone segment,
+        // each counted as one segment enclosed; the others search it.
+        let mono = if sc.ray_slopes {
+            monotone_lanes(tr[k], s0, s1) & all
+        } else {
+            0
+        };
+        if mono != 0 {
+            decide_monotone(tr[k], &mut st[k], (s0, s1), mono);
+            st[k].visits += mono.count_ones() as u64;
+            st[k].live &= !mono;
+        }
     }
     // Ends as the scalar search does (`crate::ray::search_segments`): a segment longer than
     // `eps` splits into halves strictly inside it, a shorter one decides or hands its lanes
@@ -374,26 +459,15 @@ pub(super) fn visit<W: Wide>(
     let neg = vh.lt(zero);
     let pos = !neg & vl.gt(zero);
     let mono = !neg & !pos & (dl.gt(zero) | dh.lt(zero));
-    let (aw, bw) = (W::splat(a), W::splat(b));
+    let aw = W::splat(a);
     let mono_m = W::bits(mono) & m;
-    let mut found = W::bits(pos) & m;
-    if mono_m != 0 {
-        let fa = terms.value(aw);
-        let fb = terms.value(bw);
-        let inside = fa.ge(zero);
-        let todo = W::from_bits(mono_m) & !inside & fb.ge(zero);
-        if W::bits(todo) != 0 {
-            st.ra = W::select(todo, aw, st.ra);
-            st.rb = W::select(todo, bw, st.rb);
-            st.rfa = W::select(todo, fa, st.rfa);
-            st.rfb = W::select(todo, fb, st.rfb);
-            st.refining |= W::bits(todo);
-        }
-        found |= mono_m & (W::bits(inside) | W::bits(todo));
-    }
+    let found = W::bits(pos) & m;
     st.hit_t = W::select(W::from_bits(found), aw, st.hit_t);
     st.hit |= found;
     st.live &= !found;
+    if mono_m != 0 {
+        decide_monotone(terms, st, (a, b), mono_m);
+    }
     let undecided = m & !(W::bits(neg) | W::bits(pos) | mono_m);
     if undecided != 0 && b - a <= shared.eps {
         // The scalar search takes these lanes from this segment on (and counts it).
@@ -419,6 +493,35 @@ pub(super) fn visit<W: Wide>(
         sc.stack.push((tc, b, undecided));
         sc.stack.push((a, tc, undecided));
     }
+}
+
+/// The lanes `mono` of segment `(a, b)`, along which F is monotone there: a lane inside at
+/// `a` hits there, one that changes sign waits for its refinement on `[a, b]` (in `st`), the
+/// others have no root in the segment.
+#[inline(always)]
+fn decide_monotone<W: Wide>(
+    terms: &Terms<W>,
+    st: &mut Searching<W>,
+    (a, b): (f64, f64),
+    mono: u32,
+) {
+    let zero = W::splat(0.0);
+    let (aw, bw) = (W::splat(a), W::splat(b));
+    let fa = terms.value(aw);
+    let fb = terms.value(bw);
+    let inside = fa.ge(zero);
+    let todo = W::from_bits(mono) & !inside & fb.ge(zero);
+    if W::bits(todo) != 0 {
+        st.ra = W::select(todo, aw, st.ra);
+        st.rb = W::select(todo, bw, st.rb);
+        st.rfa = W::select(todo, fa, st.rfa);
+        st.rfb = W::select(todo, fb, st.rfb);
+        st.refining |= W::bits(todo);
+    }
+    let found = mono & (W::bits(inside) | W::bits(todo));
+    st.hit_t = W::select(W::from_bits(found), aw, st.hit_t);
+    st.hit |= found;
+    st.live &= !found;
 }
 
 #[target_feature(enable = "avx2")]
@@ -459,4 +562,161 @@ pub(super) fn search2_avx512<const P: bool>(
     sc: [&mut PacketSearch; 2],
 ) -> [u64; 2] {
     search_n::<V8, 2, P>(shared, p, out, sc)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packet::lanes::MAX_LANES;
+    use crate::packet::terms::Along;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
+    use fbs_core::{FlatScene, RayQuadratic};
+
+    /// One value per lane.
+    type Lanes = [f64; MAX_LANES];
+    /// A term's `a`, `2a`, `b`, `c` per lane.
+    type AlongLanes = (Lanes, Lanes, Lanes, Lanes);
+
+    /// F' along one ray at t: the base's and every term's `3 f Q² Q'` where Q > 0.
+    fn slope_at(base: &RayQuadratic, perts: &[(RayQuadratic, f64)], t: f64) -> f64 {
+        let mut d = base.deriv(t);
+        for (q, f) in perts {
+            let x = q.eval(t);
+            if x > 0.0 {
+                d += 3.0 * f * x * x * q.deriv(t);
+            }
+        }
+        d
+    }
+
+    /// The rays' slope test ([`crate::ray::monotone_along`]) on rays of `bumps-256` and
+    /// `paper-1024` through their bumps, over segments of many lengths near the surface:
+    /// where it says monotone, F' sampled densely along the segment has one sign; and the
+    /// lanes' form ([`monotone_lanes`], four and eight lanes) gives the scalar answer in every
+    /// lane (rays of different terms side by side, dead terms filling the shorter lists).
+    #[test]
+    fn ray_slopes_are_sound_and_lane_for_lane() {
+        let mut g = SplitMix64(29);
+        let (mut proven, mut cases) = (0, 0);
+        for name in ["bumps-256", "paper-1024"] {
+            let scene = FlatScene::lower(&fbs_core::builtin::by_name(name).unwrap()).unwrap();
+            let base = &scene.objects[0].base;
+            for _ in 0..400 {
+                // MAX_LANES rays near one bump, each with the terms its line meets.
+                let p = &scene.perts[g.next_u64() as usize % scene.perts.len()];
+                let m = p.iso.as_ref().unwrap().m;
+                // Segments about the bump's depth, from a few pixels' depth to a tenth of
+                // the view volume.
+                let len = 0.002 * (1 << (g.next_u64() % 7)) as f64;
+                let s0 = 1.5 - m.z + g.range(-0.05, 0.05) - 0.5 * len;
+                let s1 = s0 + len;
+                let mut rays = Vec::new();
+                for _ in 0..MAX_LANES {
+                    let o = DVec3::new(m.x + g.range(-0.05, 0.05), m.y + g.range(-0.05, 0.05), 1.5);
+                    let d = DVec3::NEG_Z;
+                    let mut perts: Vec<(RayQuadratic, f64)> = scene
+                        .perts
+                        .iter()
+                        .map(|p| (p.q.along(o, d), p.f))
+                        .filter(|(q, _)| q.c - q.b * q.b / (4.0 * q.a) > 0.0)
+                        .take(8)
+                        .collect();
+                    // A dead term (its Q negative along the whole line) fills the list.
+                    let dead = RayQuadratic {
+                        a: -1.0,
+                        b: 0.0,
+                        c: -1.0,
+                    };
+                    perts.resize(8, (dead, 1.0));
+                    rays.push((base.along(o, d), perts));
+                }
+                let want: Vec<bool> = rays
+                    .iter()
+                    .map(|(b, ps)| crate::ray::monotone_along(b, ps, s0, s1))
+                    .collect();
+                for (k, (b, ps)) in rays.iter().enumerate() {
+                    cases += 1;
+                    if !want[k] {
+                        continue;
+                    }
+                    proven += 1;
+                    let d: Vec<f64> = (0..=400)
+                        .map(|j| slope_at(b, ps, s0 + (s1 - s0) * j as f64 / 400.0))
+                        .collect();
+                    assert!(
+                        d.iter().all(|&v| v > 0.0) || d.iter().all(|&v| v < 0.0),
+                        "{name}: proven monotone on [{s0}, {s1}] but F' changes sign"
+                    );
+                }
+                let lanes = |w: usize| -> u32 {
+                    let lane = |f: &dyn Fn(usize) -> f64| {
+                        let mut v = [0.0; MAX_LANES];
+                        for (k, x) in v.iter_mut().enumerate().take(w) {
+                            *x = f(k);
+                        }
+                        v
+                    };
+                    let along = |q: &dyn Fn(usize) -> RayQuadratic| {
+                        (
+                            lane(&|k| q(k).a),
+                            lane(&|k| 2.0 * q(k).a),
+                            lane(&|k| q(k).b),
+                            lane(&|k| q(k).c),
+                        )
+                    };
+                    fn build<W: Wide>(
+                        base: AlongLanes,
+                        perts: &[(AlongLanes, Lanes)],
+                        s0: f64,
+                        s1: f64,
+                    ) -> u32 {
+                        let al = |(a, a2, b, c): AlongLanes| Along {
+                            a: W::from_lanes(&a),
+                            a2: W::from_lanes(&a2),
+                            b: W::from_lanes(&b),
+                            c: W::from_lanes(&c),
+                        };
+                        let mut t = Terms::<W> {
+                            base: al(base),
+                            perts: [const { MaybeUninit::uninit() }; crate::ray::ONE_OBJECT_MAX],
+                            n: perts.len(),
+                        };
+                        for (slot, (q, f)) in t.perts.iter_mut().zip(perts) {
+                            let f = W::from_lanes(f);
+                            slot.write((al(*q), f, W::splat(3.0) * f));
+                        }
+                        monotone_lanes(&t, s0, s1)
+                    }
+                    let base = along(&|k| rays[k].0);
+                    let perts: Vec<_> = (0..8)
+                        .map(|j| (along(&|k| rays[k].1[j].0), lane(&|k| rays[k].1[j].1)))
+                        .collect();
+                    if w == 4 {
+                        build::<V4>(base, &perts, s0, s1)
+                    } else {
+                        build::<V8>(base, &perts, s0, s1)
+                    }
+                };
+                let mut widths = Vec::new();
+                if is_x86_feature_detected!("avx2") {
+                    widths.push(4);
+                }
+                if is_x86_feature_detected!("avx512f") {
+                    widths.push(8);
+                }
+                for w in widths {
+                    let got = lanes(w);
+                    for (k, &want) in want.iter().enumerate().take(w) {
+                        assert_eq!(got >> k & 1 == 1, want, "{name}: lane {k} of {w}");
+                    }
+                }
+            }
+        }
+        // Both answers are common: the test sees proofs and refusals alike.
+        assert!(
+            proven * 10 > cases && proven * 10 < 9 * cases,
+            "{proven} of {cases} proven"
+        );
+    }
 }

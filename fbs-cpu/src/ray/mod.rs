@@ -22,5 +22,5 @@ pub(crate) mod csg;
 mod search;
 mod terms;
 
-pub use search::{search_segments, SearchScratch};
+pub use search::{monotone_along, search_segments, SearchScratch};
 pub use terms::{along_ortho, AnyTerms, OneObject, RayTerms, WithProgram, ONE_OBJECT_MAX};

@@ -13,6 +13,9 @@ use super::terms::RayFn;
 pub struct SearchScratch {
     stack: Vec<(f64, f64)>,
     vals: Vec<f64>,
+    /// Whether a fresh search of one object's ray first tests F for monotone over the whole
+    /// segment ([`monotone_along`]), as its cell asks (set for each cell searched).
+    pub ray_slopes: bool,
 }
 
 /// Search a ray (terms already loaded) for its first hit over the pending segments `segs`, the
@@ -29,7 +32,7 @@ pub fn search_segments<B: QuadricBound, T: RayFn>(
     counters: &mut Counters,
     scratch: &mut SearchScratch,
 ) -> Option<Hit> {
-    let SearchScratch { stack, vals } = scratch;
+    let SearchScratch { stack, vals, .. } = scratch;
     stack.clear();
     stack.extend_from_slice(segs);
     let per = terms.count();
@@ -135,4 +138,95 @@ fn within(
     let (_, g) = active_gradient(scene, program, ray.at(t), active, vals);
     let len = g.length();
     value.abs() <= eps * len
+}
+
+/// `x` where `x > y`, else `y` (the lanes' select, the same for NaN).
+#[inline(always)]
+fn gt_or(x: f64, y: f64) -> f64 {
+    if x > y {
+        x
+    } else {
+        y
+    }
+}
+
+/// `x` where `x < y`, else `y`.
+#[inline(always)]
+fn lt_or(x: f64, y: f64) -> f64 {
+    if x < y {
+        x
+    } else {
+        y
+    }
+}
+
+/// `v max(w - k v², 0)²`.
+#[inline(always)]
+fn peak_fn(w: f64, k: f64, v: f64) -> f64 {
+    let q = gt_or(w - k * v * v, 0.0);
+    v * q * q
+}
+
+/// Whether F' excludes zero along one ray over `[s0, s1]`, F the base quadratic `base` plus
+/// `f max(Q, 0)³` for each `(Q, f)` of `perts` (a one-object function along the ray), from
+/// each term's exact slope range along the ray; false where a Q opens upwards along it.
+///
+/// A Q with leading coefficient `a = -k < 0` is `W - k v²` along the ray, `v = t* - t` (t* its
+/// vertex, W its largest value), and the slope of its term is `6 f k · v max(W - k v², 0)²`:
+/// odd in v, on `v >= 0` rising from 0 to its peak at `√(W / 5k)` and falling back to 0 where
+/// the support ends. Its range over the segment's `[v0, v1]` is therefore exact from the values
+/// at the ends and at the peak where that lies inside. The base's slope is linear: spanned by
+/// its ends. The sum of the ranges, widened by a relative 10⁻⁹ of the sum of their magnitudes
+/// against rounding, bounds F'; the segment enclosures of the 1D search bound the sum of the
+/// terms over a whole segment at once instead, much looser over the long first segments.
+/// `crate::packet::search::monotone_lanes` is this test lane by lane, operation for operation.
+pub fn monotone_along(
+    base: &fbs_core::RayQuadratic,
+    perts: &[(fbs_core::RayQuadratic, f64)],
+    s0: f64,
+    s1: f64,
+) -> bool {
+    let (d0, d1) = (base.deriv(s0), base.deriv(s1));
+    let mut lo = lt_or(d0, d1);
+    let mut hi = gt_or(d0, d1);
+    let mut mag = gt_or(lo.abs(), hi.abs());
+    for (q, f) in perts {
+        if q.a.is_nan() || q.a >= 0.0 {
+            return false;
+        }
+        let k = -q.a;
+        let r = 1.0 / (k + k);
+        let ts = q.b * r;
+        let w = q.c + 0.5 * q.b * ts;
+        if w.is_nan() || w <= 0.0 {
+            continue;
+        }
+        let (v0, v1) = (ts - s1, ts - s0);
+        // √(W / 5k); off by rounding, the peak's value is off by its square only.
+        let peak = (0.4 * w * r).sqrt();
+        let (h0, h1) = (peak_fn(w, k, v0), peak_fn(w, k, v1));
+        // The range's lower end: the negative side's peak (mirrored onto v >= 0), or the
+        // smaller end where v stays positive.
+        let neg_lo = gt_or(-v1, 0.0);
+        let tl = if v0 < 0.0 {
+            -peak_fn(w, k, lt_or(gt_or(peak, neg_lo), -v0))
+        } else {
+            lt_or(h0, h1)
+        };
+        // Its upper end: the positive side's peak, or the larger end where v stays negative.
+        let pos_lo = gt_or(v0, 0.0);
+        let th = if v1 > 0.0 {
+            peak_fn(w, k, lt_or(gt_or(peak, pos_lo), v1))
+        } else {
+            gt_or(h1, h0)
+        };
+        let s = 6.0 * f * k;
+        let (x, y) = (s * tl, s * th);
+        let (a, b) = if s >= 0.0 { (x, y) } else { (y, x) };
+        lo += a;
+        hi += b;
+        mag += gt_or(a.abs(), b.abs());
+    }
+    let m = 1e-9 * mag + f64::MIN_POSITIVE;
+    lo - m > 0.0 || hi + m < 0.0
 }

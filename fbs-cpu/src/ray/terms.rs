@@ -281,6 +281,12 @@ impl OneObject {
         1 + self.n as u64
     }
 
+    /// The base's quadratic and the perturbations' quadratics with their form factors.
+    #[inline]
+    pub fn terms(&self) -> (&RayQuadratic, &[(RayQuadratic, f64)]) {
+        (&self.base, &self.perts[..self.n])
+    }
+
     /// Value and derivative along the ray at t.
     #[inline]
     pub fn eval(&self, t: f64) -> (f64, f64) {

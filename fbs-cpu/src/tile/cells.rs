@@ -38,6 +38,12 @@ pub(super) fn csg_cell_pixels(rays: &fbs_core::RayGen) -> u32 {
     }
 }
 
+/// A small cell whose slope enclosure `d` holds zero but whose smaller side (`-d.lo` or
+/// `d.hi`) is under this fraction of its width has its rays' slopes tested one by one before
+/// they are searched ([`TileRender::search_cell`]'s `ray_slopes`): the single-thread
+/// instruction counts of `paper-16384`, `paper-1024` and `bumps-256` at 1024² pick it.
+pub(super) const RAY_SLOPES_NEAR: f64 = 0.2;
+
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         if self.open.count == 0 || !self.pending(&r, t0, t1) {
@@ -55,7 +61,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 self.solve_csg(&r, t0, t1);
                 return;
             }
-            self.search_cell(&r, t0, t1, level);
+            self.search_cell(&r, t0, t1, level, false);
             return;
         }
         let cell = match &self.tile.grid {
@@ -215,7 +221,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     && px <= 2 * SEARCH_PIXELS_PACKETS
                     && self.scratch.levels[level + 1].len() <= SEARCH_FEW_TERMS)
             {
-                self.search_cell(&r, t0, t1, level + 1);
+                // Where the cell's slope enclosure nearly excludes zero (its smaller side under
+                // a fifth of its width), most rays' own slopes do, and testing them costs less
+                // than the searches it spares; elsewhere it mostly costs.
+                let near = (-d.lo).min(d.hi) < RAY_SLOPES_NEAR * (d.hi - d.lo);
+                self.search_cell(&r, t0, t1, level + 1, near);
                 return;
             }
         }

@@ -14,8 +14,32 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// [`Self::search_rays`], in packets where the tile's cells go through packets (with the
     /// Taylor method): the rays of a packet search one segment tree together
     /// ([`packet::search`]); a ray still undecided at epsilon goes on alone (the same frames
-    /// and counters as one by one).
-    pub(super) fn search_cell(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
+    /// and counters as one by one). With `ray_slopes`, a ray along which F is monotone by
+    /// its terms' own slopes ([`ray::monotone_along`]) is decided without the search, in
+    /// packets and alone alike.
+    pub(super) fn search_cell(
+        &mut self,
+        r: &Rect,
+        t0: f64,
+        t1: f64,
+        level: usize,
+        ray_slopes: bool,
+    ) {
+        self.scratch.search.ray_slopes = ray_slopes;
+        #[cfg(target_arch = "x86_64")]
+        for ps in &mut self.scratch.packet_search {
+            ps.ray_slopes = ray_slopes;
+        }
+        self.search_cell_rays(r, t0, t1, level);
+        self.scratch.search.ray_slopes = false;
+        #[cfg(target_arch = "x86_64")]
+        for ps in &mut self.scratch.packet_search {
+            ps.ray_slopes = false;
+        }
+    }
+
+    /// [`Self::search_cell`] once the flags are set.
+    fn search_cell_rays(&mut self, r: &Rect, t0: f64, t1: f64, level: usize) {
         #[cfg(target_arch = "x86_64")]
         if let (Some(o), Some((u, simd)), true) = (
             self.policy.single,
@@ -60,12 +84,56 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// The 1D search ([`ray::search_segments`]) of pixel `i` of the tile (its ray `ray`) over
     /// `[s0, s1]` with the perturbations of level `level`; a hit is resolved.
     pub(super) fn search_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) {
+        if self.scratch.search.ray_slopes
+            && self.policy.split_root()
+            && B::COMBINED_SEGMENTS
+            && self.monotone_pixel(i, ray, s0, s1, level)
+        {
+            return;
+        }
         if self.policy.split_root() && s1 - s0 > self.eps {
             let tm = 0.5 * (s0 + s1);
             self.search_pixel_from(i, ray, &[(tm, s1), (s0, tm)], level);
         } else {
             self.search_pixel_from(i, ray, &[(s0, s1)], level);
         }
+    }
+
+    /// Where the tile's searches run in packets (with or without them): a ray of one object
+    /// whose F is monotone over `[s0, s1]` by [`ray::monotone_along`] is decided there as the
+    /// search decides a monotone segment (one segment counted), as the packets' lanes are
+    /// (`packet::search`); false where the search is still to be made.
+    fn monotone_pixel(&mut self, i: usize, ray: &Ray, s0: f64, s1: f64, level: usize) -> bool {
+        let Some(o) = self.policy.single else {
+            return false;
+        };
+        let sc = &mut *self.scratch;
+        let active = &sc.levels[level];
+        let (scene, eps) = (self.scene, self.eps);
+        if !sc.one.load(scene, o, ray, active) {
+            return false;
+        }
+        let terms = &sc.one;
+        let (base, perts) = terms.terms();
+        if !ray::monotone_along(base, perts, s0, s1) {
+            return false;
+        }
+        self.counters.cells += 1;
+        self.counters.terms += terms.count();
+        let fa = terms.eval(s0).0;
+        let t = if fa >= 0.0 {
+            s0
+        } else {
+            let fb = terms.eval(s1).0;
+            if fb < 0.0 {
+                return true;
+            }
+            crate::roots::refine_with(|t| terms.eval(t), s0, s1, fa, fb, eps)
+        };
+        let program = self.policy.program(scene);
+        let h = crate::hit::hit_at(scene, program, ray, t, active, sc.terms.vals());
+        self.resolve(i, &h);
+        true
     }
 
     /// [`Self::search_pixel`] from the pending segments `segs` (the last searched first; see
