@@ -53,7 +53,17 @@ pub(crate) struct PerspRays {
     above: [f64; 3],
     outside: [bool; 3],
     on_face: [bool; 3],
+    /// Whether every lane takes `clip`'s own comparisons ([`clip_lane`]): the eye on a face of
+    /// the bounds (a slab parameter of ±0, where `clip`'s tie rule decides), or a slab
+    /// parameter or the forward direction not finite. Otherwise a lane's slab parameters are
+    /// neither zero nor NaN wherever its direction component is not zero (a unit direction's
+    /// reciprocal is at least about 1 in magnitude, so a nonzero finite product neither
+    /// vanishes nor is NaN), and only a zero component needs `clip`'s own comparisons.
+    all_odd: bool,
 }
+
+/// `k + 0.5` in lane k: the pixel centres of a chunk from its first column.
+const CENTRES: [f64; MAX_LANES] = [0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5];
 
 /// The rays of up to a packet's width of consecutive pixels of a row, as lanes: the unit
 /// directions, the entry and exit parameters of the bounds and the entry face's outward
@@ -85,14 +95,22 @@ impl PerspRays {
         let b = rays.bounds();
         let eye = f.eye.to_array();
         let (lo, hi) = (b.min.to_array(), b.max.to_array());
+        let below: [f64; 3] = std::array::from_fn(|i| lo[i] - eye[i]);
+        let above: [f64; 3] = std::array::from_fn(|i| hi[i] - eye[i]);
+        let on_face = std::array::from_fn(|i| eye[i] == lo[i] || eye[i] == hi[i]);
+        let plain = |x: f64| x != 0.0 && !x.is_nan();
+        let all_odd = on_face.contains(&true)
+            || !below.iter().chain(&above).all(|&x| plain(x))
+            || !f.fwd.is_finite();
         Some(PerspRays {
             f,
             w: rays.width() as f64,
             h: rays.height() as f64,
-            below: std::array::from_fn(|i| lo[i] - eye[i]),
-            above: std::array::from_fn(|i| hi[i] - eye[i]),
+            below,
+            above,
             outside: std::array::from_fn(|i| eye[i] < lo[i] || eye[i] > hi[i]),
-            on_face: std::array::from_fn(|i| eye[i] == lo[i] || eye[i] == hi[i]),
+            on_face,
+            all_odd,
         })
     }
 
@@ -116,13 +134,20 @@ impl PerspRays {
         let f = &self.f;
         let (fwd, right, up) = (f.fwd.to_array(), f.right.to_array(), f.up.to_array());
         let zero = W::splat(0.0);
-        let mut cs = [0.0; MAX_LANES];
-        for (k, c) in cs.iter_mut().enumerate() {
-            // The padded lanes repeat the last column.
-            *c = (col + k.min(n - 1) as u32) as f64 + 0.5;
-        }
+        // The pixel centres `col + k + 0.5`: exact either way (integers and halves far below
+        // 2^52).
+        let cs = if n == W::N {
+            W::splat(col as f64) + W::load(&CENTRES)
+        } else {
+            let mut cs = [0.0; MAX_LANES];
+            for (k, c) in cs.iter_mut().enumerate() {
+                // The padded lanes repeat the last column.
+                *c = (col + k.min(n - 1) as u32) as f64 + 0.5;
+            }
+            W::from_lanes(&cs)
+        };
         // `RayGen::ray_at(col + 0.5, row + 0.5)`.
-        let nx = W::splat(-1.0) + W::splat(2.0) * W::from_lanes(&cs) / W::splat(self.w);
+        let nx = W::splat(-1.0) + W::splat(2.0) * cs / W::splat(self.w);
         let u = nx * W::splat(f.tx);
         let d: [W; 3] = std::array::from_fn(|i| {
             W::splat(fwd[i]) + u * W::splat(right[i]) + W::splat(v) * W::splat(up[i])
@@ -132,31 +157,32 @@ impl PerspRays {
         let ok = len.gt(zero) & len.lt(W::splat(f64::INFINITY));
         let d: [W; 3] = std::array::from_fn(|i| W::select(ok, d[i] / len, W::splat(fwd[i])));
         // `clip` lane by lane: per axis the slab's entry and exit, the latest entry (and
-        // its face) and the earliest exit. A lane with a zero direction component, or a
-        // zero or NaN slab parameter, takes `clip`'s own comparisons instead ([`clip_lane`]):
-        // there its ties (the eye on a face), its ±0 and its NaN rules decide.
-        let mut e0s = [zero; 3];
-        let mut e1s = [zero; 3];
+        // its face) and the earliest exit. A lane with a zero direction component takes
+        // `clip`'s own comparisons instead ([`clip_lane`]), and so does every lane where
+        // `all_odd`: there its ties (the eye on a face), its ±0 and its NaN rules decide.
         let mut tmin = zero;
         let mut tmax = W::splat(f64::INFINITY);
         let mut entry = [d[0].neg(), d[1].neg(), d[2].neg()];
-        let mut odd = zero.lt(zero);
         for i in 0..3 {
             let inv = W::splat(1.0) / d[i];
+            // `inv > 0` is `d > 0` but where d is +0 (a lane of `clip_lane`).
             let pos = inv.gt(zero);
             let (a, c) = (W::splat(self.below[i]) * inv, W::splat(self.above[i]) * inv);
             let (e0, e1) = (W::select(pos, a, c), W::select(pos, c, a));
-            odd = odd | d[i].eq(zero) | e0.eq(zero) | e1.eq(zero) | e0.ne(e0) | e1.ne(e1);
             let later = e0.gt(tmin);
             tmin = W::select(later, e0, tmin);
-            let face = W::select(d[i].gt(zero), W::splat(-1.0), W::splat(1.0));
+            let face = W::select(pos, W::splat(-1.0), W::splat(1.0));
             for (j, e) in entry.iter_mut().enumerate() {
                 *e = W::select(later, if j == i { face } else { zero }, *e);
             }
             tmax = W::select(e1.lt(tmax), e1, tmax);
-            (e0s[i], e1s[i]) = (e0, e1);
         }
-        let odd = W::bits(odd) & ((1u32 << n) - 1);
+        let lanes = (1u32 << n) - 1;
+        let odd = if self.all_odd {
+            lanes
+        } else {
+            W::bits(d[0].eq(zero) | d[1].eq(zero) | d[2].eq(zero)) & lanes
+        };
         let mut out = RayChunk {
             d,
             tmin,
@@ -164,16 +190,16 @@ impl PerspRays {
             entry,
         };
         if odd != 0 {
-            self.clip_odd(&mut out, odd, &e0s, &e1s);
+            self.clip_odd(&mut out, odd);
         }
         out
     }
 
-    /// The lanes of `odd` (bits) of `c` clipped by [`clip_lane`] from their slab parameters.
+    /// The lanes of `odd` (bits) of `c` clipped by [`clip_lane`] from their directions (the
+    /// slab parameters formed again with the lanes' operations).
     #[inline(always)]
-    fn clip_odd<W: Wide>(&self, c: &mut RayChunk<W>, odd: u32, e0s: &[W; 3], e1s: &[W; 3]) {
+    fn clip_odd<W: Wide>(&self, c: &mut RayChunk<W>, odd: u32) {
         let dl = c.d.map(|x| x.to_lanes());
-        let (e0l, e1l) = (e0s.map(|x| x.to_lanes()), e1s.map(|x| x.to_lanes()));
         let (mut tmin, mut tmax) = (c.tmin.to_lanes(), c.tmax.to_lanes());
         let mut entry = c.entry.map(|x| x.to_lanes());
         for k in 0..W::N {
@@ -181,8 +207,12 @@ impl PerspRays {
                 continue;
             }
             let da = [dl[0][k], dl[1][k], dl[2][k]];
-            let e0 = [e0l[0][k], e0l[1][k], e0l[2][k]];
-            let e1 = [e1l[0][k], e1l[1][k], e1l[2][k]];
+            let (mut e0, mut e1) = ([0.0; 3], [0.0; 3]);
+            for i in 0..3 {
+                let inv = 1.0 / da[i];
+                let (a, c) = (self.below[i] * inv, self.above[i] * inv);
+                (e0[i], e1[i]) = if inv > 0.0 { (a, c) } else { (c, a) };
+            }
             let ray = clip_lane(self.f.eye, da, e0, e1, &self.outside, &self.on_face);
             (tmin[k], tmax[k]) = (ray.tmin, ray.tmax);
             for (e, n) in entry.iter_mut().zip(ray.entry_normal.to_array()) {
@@ -288,19 +318,21 @@ mod tests {
     #[test]
     fn packet_rays_are_the_scalar_rays() {
         let cams = [
-            (DVec3::new(0.3, 0.4, 3.0), 40.0),
-            (DVec3::new(0.1, 0.2, 0.5), 100.0),
+            (DVec3::new(0.3, 0.4, 3.0), DVec3::ZERO, 40.0),
+            (DVec3::new(0.1, 0.2, 0.5), DVec3::ZERO, 100.0),
             // The eye on the face z = 1 of the bounds.
-            (DVec3::new(0.0, 0.0, 1.0), 60.0),
+            (DVec3::new(0.0, 0.0, 1.0), DVec3::ZERO, 60.0),
             // Looking along an axis: directions with zero components.
-            (DVec3::new(3.0, 0.0, 0.0), 30.0),
+            (DVec3::new(3.0, 0.0, 0.0), DVec3::ZERO, 30.0),
+            // The same above the bounds' y range: a zero y component there misses them.
+            (DVec3::new(3.0, 1.5, 0.0), DVec3::new(0.0, 1.5, 0.0), 30.0),
         ];
         let widths: Vec<_> = [Packets::Avx2, Packets::Avx512]
             .into_iter()
             .filter_map(Simd::new)
             .collect();
-        for (eye, fov) in cams {
-            let cam = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+        for (eye, target, fov) in cams {
+            let cam = Camera::perspective(eye, target, DVec3::Y, fov);
             let bounds = Aabb {
                 min: DVec3::new(-1.0, -0.7, -0.9),
                 max: DVec3::new(0.8, 1.0, 1.0),
