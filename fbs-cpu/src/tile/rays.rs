@@ -6,7 +6,7 @@ use fbs_core::bound::Cell;
 use fbs_core::{Aabb, Ray, RayGen, TileFrustum};
 use glam::DVec3;
 
-use crate::plan::{clipped, Rect, TILE};
+use crate::plan::{Rect, TILE};
 
 /// A phase-2 tile's ray coordinates, so that a cell of the tile is built from its corners
 /// without the camera's divisions: the orthographic rays' x per column and y per row (the
@@ -125,8 +125,29 @@ impl PerspGrid {
     /// [`crate::plan::cell_of`] for the sub-rectangle `r` of the tile.
     #[inline]
     pub(super) fn cell(&self, tile: &Rect, r: &Rect, t0: f64, t1: f64) -> Option<Cell> {
-        clipped(self.frustum(tile, r).cell(t0, t1), &self.bounds)
+        self.frustum(tile, r).clipped_cell(t0, t1, &self.bounds)
     }
+}
+
+/// [`crate::plan::clipped`] of `c`, the same bits: the box's corners, their intersection with the bounds
+/// and its test on arrays, inlined into the cell loops (the bounds' `Aabb::intersect` is a
+/// call indexing glam vectors axis by axis).
+#[inline(always)]
+fn clip_box(c: Cell, b: &Aabb) -> Option<Cell> {
+    let (cc, ch) = (c.center.to_array(), c.half.to_array());
+    let (lo, hi) = (b.min.to_array(), b.max.to_array());
+    let mut min = [0.0; 3];
+    let mut max = [0.0; 3];
+    for i in 0..3 {
+        // `Cell::min` and `Cell::max`, then `Aabb::intersect`.
+        min[i] = (cc[i] - ch[i]).max(lo[i]);
+        max[i] = (cc[i] + ch[i]).min(hi[i]);
+    }
+    let empty = !(min[0] <= max[0]) | !(min[1] <= max[1]) | !(min[2] <= max[2]);
+    if empty {
+        return None;
+    }
+    Some(Cell::from_corners(min.into(), max.into()))
 }
 
 /// The rays through a rectangle of pixel centres, for the boxes holding their points over
@@ -198,6 +219,12 @@ impl Frustum {
             }
             Frustum::Other(f) => f.cell(t0, t1),
         }
+    }
+
+    /// [`crate::plan::clipped`] of [`Self::cell`] (`0 <= t0 <= t1`): the same bits.
+    #[inline]
+    pub(super) fn clipped_cell(&self, t0: f64, t1: f64, b: &Aabb) -> Option<Cell> {
+        clip_box(self.cell(t0, t1), b)
     }
 }
 
@@ -452,6 +479,45 @@ mod tests {
     use fbs_core::bound::TaylorMethod;
     use fbs_core::builtin::SplitMix64;
     use fbs_core::{Camera, FlatScene};
+
+    /// [`clip_box`] is [`crate::plan::clipped`] bit for bit: boxes inside, across and outside
+    /// the bounds on each axis, touching a face, and of zero width.
+    #[test]
+    fn clip_box_is_clipped() {
+        let bits = |c: &Option<Cell>| {
+            c.map(|c| {
+                let v = [c.center.to_array(), c.half.to_array()].concat();
+                v.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+            })
+        };
+        let b = Aabb {
+            min: DVec3::new(-1.0, -0.7, -0.9),
+            max: DVec3::new(0.8, 1.0, 1.0),
+        };
+        let mut g = SplitMix64(11);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (g.next_u64() % 100_001) as f64 / 1e5;
+        let (mut some, mut none) = (0, 0);
+        for k in 0..4000 {
+            let mut lo = [0.0; 3];
+            let mut hi = [0.0; 3];
+            for i in 0..3 {
+                lo[i] = u(-1.6, 1.4);
+                hi[i] = match k % 4 {
+                    0 => lo[i],
+                    1 => b.max[i],
+                    _ => lo[i] + u(0.0, 1.5),
+                };
+            }
+            let c = Cell::from_corners(lo.into(), hi.into());
+            let (want, got) = (crate::plan::clipped(c, &b), clip_box(c, &b));
+            assert_eq!(bits(&got), bits(&want), "{c:?}");
+            match want {
+                Some(_) => some += 1,
+                None => none += 1,
+            }
+        }
+        assert!(some > 500 && none > 500, "{some} kept, {none} outside");
+    }
 
     /// The rays an orthographic tile builds where needed ([`LazyRays`]) are the rays
     /// [`tile_rays_grid`] stores, with the same template, grid and live count, on every tile of

@@ -14,7 +14,7 @@ use fbs_core::{Aabb, FlatScene, Op, RayGen};
 use super::rays::Frustum;
 use super::state::Scratch;
 use crate::enclose::prune;
-use crate::plan::{clipped, Tile};
+use crate::plan::Tile;
 
 /// The finest slabs are at most this part of the tile's width at their far end (in scene
 /// units) deep: a slab's box is wider than the tile's rays by the slab's depth times their
@@ -105,26 +105,20 @@ impl Slabs<'_, '_> {
         only: Option<(u32, bool)>,
     ) -> Option<f64> {
         // Rays never leave the bounds: a slab outside them holds none of their points.
-        let cell = clipped(self.frustum.cell(a, b), &self.bounds)?;
+        let cell = self.frustum.clipped_cell(a, b, &self.bounds)?;
         let scene = self.scene;
         let sc = &mut *self.sc;
-        let active = std::mem::take(&mut sc.levels[level]);
-        let mut child = std::mem::take(&mut sc.levels[level + 1]);
+        // The slab's list and its children's, borrowed side by side.
+        let (upper, lower) = sc.levels.split_at_mut(level + 1);
+        let (active, child) = (&upper[level], &mut lower[0]);
         let (e, only) = match only {
             Some((o, negated)) => {
                 let base = self.base_iso.as_ref();
-                let e = enclose_one::<B>(scene, o, base, &cell, &active, &mut child, self.counters);
+                let e = enclose_one::<B>(scene, o, base, &cell, active, child, self.counters);
                 (if negated { e.neg() } else { e }, only)
             }
             None => {
-                enclose_objects::<B>(
-                    scene,
-                    &cell,
-                    &active,
-                    &mut child,
-                    &mut sc.objs,
-                    self.counters,
-                );
+                enclose_objects::<B>(scene, &cell, active, child, &mut sc.objs, self.counters);
                 let e = enclose_program(&scene.program, &sc.objs, &mut sc.stack);
                 let reduced = match scene.program.len() {
                     1 => None,
@@ -136,8 +130,6 @@ impl Slabs<'_, '_> {
                 (e, reduced)
             }
         };
-        sc.levels[level] = active;
-        sc.levels[level + 1] = child;
         if e.hi < 0.0 {
             return None;
         }
