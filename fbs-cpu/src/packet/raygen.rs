@@ -163,8 +163,8 @@ impl PerspRays {
         let mut tmin = zero;
         let mut tmax = W::splat(f64::INFINITY);
         let mut entry = [d[0].neg(), d[1].neg(), d[2].neg()];
-        for i in 0..3 {
-            let inv = W::splat(1.0) / d[i];
+        for (i, &di) in d.iter().enumerate() {
+            let inv = W::splat(1.0) / di;
             // `inv > 0` is `d > 0` but where d is +0 (a lane of `clip_lane`).
             let pos = inv.gt(zero);
             let (a, c) = (W::splat(self.below[i]) * inv, W::splat(self.above[i]) * inv);

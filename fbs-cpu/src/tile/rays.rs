@@ -143,8 +143,9 @@ fn clip_box(c: Cell, b: &Aabb) -> Option<Cell> {
         min[i] = (cc[i] - ch[i]).max(lo[i]);
         max[i] = (cc[i] + ch[i]).min(hi[i]);
     }
-    let empty = !(min[0] <= max[0]) | !(min[1] <= max[1]) | !(min[2] <= max[2]);
-    if empty {
+    // Every axis tested (no early exit: one branch).
+    let inside = (min[0] <= max[0]) & (min[1] <= max[1]) & (min[2] <= max[2]);
+    if !inside {
         return None;
     }
     Some(Cell::from_corners(min.into(), max.into()))
