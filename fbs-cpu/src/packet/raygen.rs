@@ -1,7 +1,9 @@
 //! The perspective camera's rays of a tile in packets: [`RayGen::ray`] of every pixel (the
 //! direction through the pixel centre, made unit length, clipped to the bounds by
 //! [`fbs_core::camera::clip`]) with the same operations, the same rays bit for bit: the
-//! directions and the slab parameters lane by lane, the clip's comparisons per ray.
+//! directions, the slab parameters and the clip lane by lane, the clip's own comparisons only
+//! for the rays where its rules for a zero direction component, a tie or a NaN could decide
+//! (a lane with a zero component; every lane where the eye lies on a face of the bounds).
 
 use fbs_core::{PerspectiveFrame, Ray, RayGen};
 use glam::DVec3;
