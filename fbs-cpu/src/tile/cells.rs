@@ -169,7 +169,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         // `eps` is at least the frame's `crate::roots::depth_step`, so a split depth range's
         // midpoint lies strictly inside it and the recursion is at most `log2(range / eps)`
         // depth levels deep, and eight tile levels.
-        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
+        let deep = t1 - t0 > (self.depth_ratio() * lateral).max(self.eps);
         if !deep {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.
@@ -240,12 +240,25 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
     }
 
+    /// How many times its lateral width a cell's depth range may be before the depth is split
+    /// rather than the tile: 2 for the orthographic rays; 4 for the perspective camera's,
+    /// whose cells' boxes around an oblique slice of a ray fan are wider than the tile, so that
+    /// a deeper cell costs less than two more levels of those boxes.
+    #[inline(always)]
+    fn depth_ratio(&self) -> f64 {
+        if self.rays.is_orthographic() {
+            2.0
+        } else {
+            4.0
+        }
+    }
+
     /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule),
     /// the halves front to back.
     #[inline(never)]
     fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        if t1 - t0 > (2.0 * lateral).max(self.eps) {
+        if t1 - t0 > (self.depth_ratio() * lateral).max(self.eps) {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
             self.cell(r, tm, t1, level + 1);
