@@ -59,6 +59,14 @@ pub(crate) fn first_nonnegative(a: f64, b: f64, c: f64, t0: f64, t1: f64) -> Opt
 
 /// Safeguarded Newton on a bracket `[a, b]` with `f(a) = fa < 0 <= f(b) = fb`, from any
 /// evaluation of value and derivative at t; returns the root.
+///
+/// Near a simple root Newton's error after a step s is about `K s²`, and each step is about
+/// the previous one's error: `K ≈ |s| / s_prev²`, so the next step is predicted at `|s|³ /
+/// s_prev²`. A step (the second Newton step on, not one after a bisection) whose predicted
+/// successor, four times over, is at most [`converged`]'s bound ends the refinement without
+/// the evaluation that would confirm it; so does a step of at most the tolerance, as before. A
+/// step of at most the tolerance that cannot move t (it lands on the bracket's end t just
+/// became) ends it at t.
 #[inline]
 pub fn refine_with(
     mut eval: impl FnMut(f64) -> (f64, f64),
@@ -76,6 +84,10 @@ pub fn refine_with(
     };
     // Far below the depth precision, and never below what f64 resolves.
     let tol = (eps * 1e-3).max(RESOLUTION * (1.0 + b.abs()));
+    // A quarter of `converged`'s bound, times the previous Newton step squared (none before
+    // the first and after a bisection).
+    let fine = 0.25 * converged(tol, b);
+    let mut q = 0.0;
     // At most 100 iterations (each either a Newton step inside the bracket or a bisection).
     for _ in 0..100 {
         let (f, df) = eval(t);
@@ -89,14 +101,32 @@ pub fn refine_with(
         }
         let step = if df != 0.0 { f / df } else { f64::INFINITY };
         let tn = t - step;
+        let small = step.abs() <= tol;
+        let s2 = step * step;
         if tn > lo && tn < hi {
-            if step.abs() <= tol {
+            if small || step.abs() * s2 <= q {
                 return tn;
             }
+            q = fine * s2;
             t = tn;
         } else {
+            if small {
+                return t;
+            }
+            q = 0.0;
             t = 0.5 * (lo + hi);
         }
     }
     hi
+}
+
+/// The relative error at which [`refine_with`] accepts a Newton step unconfirmed ([`converged`]):
+/// far below the f32 depths' relative resolution (6e-8).
+pub(crate) const FINE: f64 = 1e-10;
+
+/// The predicted error at which [`refine_with`] accepts a Newton step unconfirmed: [`FINE`]` ·
+/// (1 + |b|)`, or the tolerance `tol` where that is smaller.
+#[inline(always)]
+pub(crate) fn converged(tol: f64, b: f64) -> f64 {
+    (FINE * (1.0 + b.abs())).min(tol)
 }

@@ -32,13 +32,17 @@ pub(super) fn refine_n<W: Wide, const K: usize>(
     let zero = W::splat(0.0);
     let half = W::splat(0.5);
     let (mut lo, mut hi) = (a, b);
-    let (mut t, mut tol) = (a, a);
+    let (mut t, mut tol, mut fine, mut q) = (a, a, a, a);
     for k in 0..K {
         let (a, b, fa, fb) = (a[k], b[k], fa[k], fb[k]);
         t[k] = W::select(fb.gt(fa), a - fa * (b - a) / (fb - fa), half * (a + b));
         let tol_b = W::splat(1e-13) * (W::splat(1.0) + b.abs());
         let tol_e = W::splat(eps * 1e-3);
         tol[k] = W::select(tol_b.gt(tol_e), tol_b, tol_e);
+        // A quarter of `crate::roots::converged` (`refine_with`'s `fine`).
+        let c = W::splat(crate::roots::FINE) * (W::splat(1.0) + b.abs());
+        fine[k] = W::splat(0.25) * W::select(c.lt(tol[k]), c, tol[k]);
+        q[k] = zero;
     }
     let mut out = b;
     let mut live = todo;
@@ -62,10 +66,17 @@ pub(super) fn refine_n<W: Wide, const K: usize>(
             let step = W::select(df.ne(zero), f / df, W::splat(f64::INFINITY));
             let tn = t[k] - step;
             let inside = tn.gt(lo[k]) & tn.lt(hi[k]);
-            let close = inside & step.abs().le(tol[k]);
-            let done = stop | close;
-            out[k] = W::select(live[k] & done, W::select(stop, hi[k], tn), out[k]);
+            let small = step.abs().le(tol[k]);
+            let s2 = step * step;
+            // The predicted next step against `fine` (`crate::roots::refine_with`).
+            let quick = (step.abs() * s2).le(q[k]);
+            let close = inside & (small | quick);
+            let stuck = !inside & small;
+            let done = stop | close | stuck;
+            let res = W::select(stop, hi[k], W::select(close, tn, t[k]));
+            out[k] = W::select(live[k] & done, res, out[k]);
             live[k] = live[k] & !done;
+            q[k] = W::select(inside, fine[k] * s2, zero);
             t[k] = W::select(inside, tn, half * (lo[k] + hi[k]));
         }
     }
@@ -217,4 +228,208 @@ pub(super) fn monotone2_avx512<const P: bool>(
     out: [&mut Resolved; 2],
 ) {
     monotone_n::<V8, 2, P>(shared, p, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packet::lanes::MAX_LANES;
+    use crate::packet::terms::Along;
+    use crate::ray::ONE_OBJECT_MAX;
+    use crate::roots::{converged, refine_with};
+    use fbs_core::builtin::SplitMix64;
+
+    /// One lane's terms as plain numbers: the base's `(a, b, c)` and each perturbation's
+    /// `(a, b, c, f)`.
+    struct Lane {
+        base: [f64; 3],
+        perts: Vec<[f64; 4]>,
+    }
+
+    impl Lane {
+        /// [`Terms::eval`]'s operations on one lane.
+        fn eval(&self, t: f64) -> (f64, f64) {
+            let [a, b, c] = self.base;
+            let (mut v, mut d) = ((a * t + b) * t + c, 2.0 * a * t + b);
+            for &[a, b, c, f] in &self.perts {
+                let x = (a * t + b) * t + c;
+                if x > 0.0 {
+                    v += f * x * x * x;
+                    d += 3.0 * f * x * x * (2.0 * a * t + b);
+                }
+            }
+            (v, d)
+        }
+    }
+
+    /// A random lane: an increasing base line through zero inside `[s0, s1]`, and up to
+    /// [`ONE_OBJECT_MAX`] sphere-shaped perturbations (concave quadratics) of either sign that
+    /// are positive on part of the segment or all of it.
+    fn lane(g: &mut SplitMix64, n: usize, s0: f64, s1: f64) -> Lane {
+        let root = g.range(s0, s1);
+        let slope = g.range(0.5, 20.0);
+        let curv = g.range(-1.0, 1.0);
+        let b = slope - 2.0 * curv * root;
+        let base = [curv, b, -((curv * root + b) * root)];
+        let perts = (0..n)
+            .map(|_| {
+                let k = g.range(0.5, 4.0);
+                let m = g.range(s0 - 0.3, s1 + 0.3);
+                let w = g.range(-0.2, 0.5);
+                // w - k (t - m)² = -k t² + 2 k m t + (w - k m²)
+                [-k, 2.0 * k * m, w - k * m * m, g.range(-0.5, 0.5)]
+            })
+            .collect();
+        Lane { base, perts }
+    }
+
+    /// `lanes` as the packets' [`Terms`] (each lane's perturbation `i` in slot `i`; lanes with
+    /// fewer perturbations get ones that are never positive).
+    fn terms<W: Wide>(lanes: &[Lane]) -> Terms<W> {
+        let col = |f: &dyn Fn(&Lane) -> f64| {
+            let mut v = [0.0; MAX_LANES];
+            for (k, l) in lanes.iter().enumerate() {
+                v[k] = f(l);
+            }
+            W::from_lanes(&v)
+        };
+        let n = lanes.iter().map(|l| l.perts.len()).max().unwrap_or(0);
+        let pert = |l: &Lane, i: usize| l.perts.get(i).copied().unwrap_or([-1.0, 0.0, -1.0, 1.0]);
+        let mut t = Terms {
+            base: Along {
+                a: col(&|l| l.base[0]),
+                a2: col(&|l| 2.0 * l.base[0]),
+                b: col(&|l| l.base[1]),
+                c: col(&|l| l.base[2]),
+            },
+            perts: [const { MaybeUninit::uninit() }; ONE_OBJECT_MAX],
+            n,
+        };
+        for i in 0..n {
+            let q = Along {
+                a: col(&|l| pert(l, i)[0]),
+                a2: col(&|l| 2.0 * pert(l, i)[0]),
+                b: col(&|l| pert(l, i)[1]),
+                c: col(&|l| pert(l, i)[2]),
+            };
+            t.perts[i].write((q, col(&|l| pert(l, i)[3]), col(&|l| 3.0 * pert(l, i)[3])));
+        }
+        t
+    }
+
+    /// The root of a lane's F on `[lo, hi]` (`F(lo) < 0 <= F(hi)`), bisected to adjacent
+    /// doubles: its smallest double with `F >= 0`.
+    fn bisected(l: &Lane, mut lo: f64, mut hi: f64) -> f64 {
+        loop {
+            let m = 0.5 * (lo + hi);
+            if m <= lo || m >= hi {
+                return hi;
+            }
+            if l.eval(m).0 >= 0.0 {
+                hi = m;
+            } else {
+                lo = m;
+            }
+        }
+    }
+
+    /// What [`check`] found: lanes refined, their Newton results beyond `converged`'s bound.
+    #[derive(Default)]
+    struct Found {
+        lanes: usize,
+        coarse: usize,
+    }
+
+    /// `refine_n` of two packets on `W`'s lanes against `refine_with` lane by lane on the same
+    /// terms: the same bits in every lane that has a sign change, each within the tolerance of
+    /// the root (and counted where beyond `converged`'s bound).
+    #[inline(always)]
+    fn check<W: Wide>(g: &mut SplitMix64, eps: f64, found: &mut Found) {
+        let mut packets = Vec::new();
+        for _ in 0..2 {
+            let s0 = g.range(-2.0, 3.0);
+            let s1 = s0 + g.range(1e-4, 0.3);
+            let n = (g.next_u64() % (ONE_OBJECT_MAX as u64 + 1)) as usize;
+            let ls: Vec<Lane> = (0..W::N).map(|_| lane(g, n, s0, s1)).collect();
+            packets.push((s0, s1, ls));
+        }
+        let tr: Vec<Terms<W>> = packets.iter().map(|(_, _, ls)| terms::<W>(ls)).collect();
+        let zero = W::splat(0.0);
+        let (mut a, mut b, mut fa, mut fb, mut todo) = (
+            [zero; 2],
+            [zero; 2],
+            [zero; 2],
+            [zero; 2],
+            [zero.lt(zero); 2],
+        );
+        for k in 0..2 {
+            let (s0, s1, _) = &packets[k];
+            (a[k], b[k]) = (W::splat(*s0), W::splat(*s1));
+            fa[k] = tr[k].value(a[k]);
+            fb[k] = tr[k].value(b[k]);
+            todo[k] = fa[k].lt(zero) & fb[k].ge(zero);
+        }
+        let got = refine_n::<W, 2>([&tr[0], &tr[1]], a, b, fa, fb, eps, todo);
+        for k in 0..2 {
+            let (s0, s1, ls) = &packets[k];
+            let (fa, fb, got) = (fa[k].to_lanes(), fb[k].to_lanes(), got[k].to_lanes());
+            for (j, l) in ls.iter().enumerate() {
+                if W::bits(todo[k]) >> j & 1 == 0 {
+                    continue;
+                }
+                assert_eq!(
+                    l.eval(*s0).0.to_bits(),
+                    fa[j].to_bits(),
+                    "lane {j}: F at s0"
+                );
+                let want = refine_with(|t| l.eval(t), *s0, *s1, fa[j], fb[j], eps);
+                assert_eq!(got[j].to_bits(), want.to_bits(), "lane {j} of [{s0}, {s1}]");
+                let tol = (eps * 1e-3).max(crate::roots::RESOLUTION * (1.0 + s1.abs()));
+                let err = (got[j] - bisected(l, *s0, *s1)).abs();
+                assert!(err <= tol, "lane {j} of [{s0}, {s1}]: error {err:e}");
+                found.lanes += 1;
+                found.coarse += (err > converged(tol, *s1)) as usize;
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn check4(g: &mut SplitMix64, eps: f64, found: &mut Found) {
+        check::<V4>(g, eps, found)
+    }
+
+    #[target_feature(enable = "avx512f,avx2")]
+    fn check8(g: &mut SplitMix64, eps: f64, found: &mut Found) {
+        check::<V8>(g, eps, found)
+    }
+
+    /// The packets' Newton refinement (two packets interleaved) gives `refine_with`'s bits in
+    /// every lane, on random terms, segments and depth precisions, at each width this CPU has;
+    /// its results are within the tolerance of the root, and all but a few within
+    /// `converged`'s bound (the steps accepted unconfirmed are that close).
+    #[test]
+    fn packet_newton_is_the_scalar_one() {
+        let mut g = SplitMix64(41);
+        let mut found = Found::default();
+        for i in 0..3000 {
+            let eps = [1e-3, 1e-5, 1e-8][i % 3];
+            // SAFETY (both): called only where the CPU has the features.
+            if is_x86_feature_detected!("avx2") {
+                unsafe { check4(&mut g, eps, &mut found) };
+            }
+            if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx2") {
+                unsafe { check8(&mut g, eps, &mut found) };
+            }
+        }
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        assert!(found.lanes > 10_000, "{} lanes refined", found.lanes);
+        assert!(
+            found.coarse * 1000 <= found.lanes,
+            "{} of {} lanes beyond converged's bound",
+            found.coarse,
+            found.lanes
+        );
+    }
 }
