@@ -70,10 +70,10 @@ pub(super) fn refine_n<W: Wide, const K: usize>(
             let s2 = step * step;
             // The predicted next step against `fine` (`crate::roots::refine_with`).
             let quick = (step.abs() * s2).le(q[k]);
-            let close = inside & (small | quick);
-            let stuck = !inside & small;
-            let done = stop | close | stuck;
-            let res = W::select(stop, hi[k], W::select(close, tn, t[k]));
+            // Done: a zero, a short bracket, a small step (to tn inside the bracket, else at t)
+            // or a quick one (inside).
+            let done = stop | small | (inside & quick);
+            let res = W::select(stop, hi[k], W::select(inside, tn, t[k]));
             out[k] = W::select(live[k] & done, res, out[k]);
             live[k] = live[k] & !done;
             q[k] = W::select(inside, fine[k] * s2, zero);
