@@ -119,16 +119,23 @@ pub(crate) fn render_tile<B: QuadricBound>(
             (template, grid, None)
         }
     };
+    // The live pixels, a row of bits at a time.
     let mut live = PixBits::default();
     let w = r.cols() as usize;
-    for k in 0..r.rows() as usize {
-        for c in 0..w {
-            let is_live = match &lazy {
-                Some(l) => l.live(k, c),
-                None => pix[k * w + c].is_live(),
-            };
-            if is_live {
-                live.set(k * w + c);
+    match &lazy {
+        Some(l) => {
+            let x_mask = l.x_mask(w);
+            for k in 0..r.rows() as usize {
+                live.set_row(k * w, w, l.live_row(k, w, x_mask));
+            }
+        }
+        None => {
+            for (k, row) in pix.chunks_exact(w).take(r.rows() as usize).enumerate() {
+                let bits = row
+                    .iter()
+                    .enumerate()
+                    .fold(0, |m, (c, p)| m | (p.is_live() as u32) << c);
+                live.set_row(k * w, w, bits);
             }
         }
     }

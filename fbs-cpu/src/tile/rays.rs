@@ -298,13 +298,23 @@ impl PixBits {
     pub(super) fn get(&self, i: usize) -> bool {
         self.0[i >> 6] >> (i & 63) & 1 == 1
     }
-    #[inline]
+    #[cfg(test)]
     pub(super) fn set(&mut self, i: usize) {
         self.0[i >> 6] |= 1 << (i & 63);
     }
     #[inline]
     pub(super) fn clear(&mut self, i: usize) {
         self.0[i >> 6] &= !(1 << (i & 63));
+    }
+    /// Add the low `len` bits of `bits` (`len` at most 32) as pixels `start..start + len`.
+    #[inline]
+    pub(super) fn set_row(&mut self, start: usize, len: usize, bits: u32) {
+        let (w, off) = (start >> 6, start & 63);
+        let bits = bits as u64 & ((1u64 << len) - 1);
+        self.0[w] |= bits << off;
+        if off + len > 64 {
+            self.0[w + 1] |= bits >> (64 - off);
+        }
     }
     pub(super) fn count(&self) -> usize {
         self.0.iter().map(|w| w.count_ones() as usize).sum()
@@ -366,7 +376,7 @@ impl LazyRays {
     }
 
     /// [`Ray::is_live`] of [`Self::ray`], without building the ray.
-    #[inline]
+    #[cfg(test)]
     pub(super) fn live(&self, k: usize, c: usize) -> bool {
         let u = &self.t.template;
         u.tmin
@@ -375,6 +385,25 @@ impl LazyRays {
             } else {
                 -1.0
             }
+    }
+
+    /// The columns whose x lies in the bounds' x range as bits (bit `c`: column `c`), of a
+    /// row `w` pixels wide.
+    pub(super) fn x_mask(&self, w: usize) -> u32 {
+        (0..w).fold(0, |m, c| m | (self.t.x_in[c] as u32) << c)
+    }
+
+    /// [`Self::live`] of row `k` as bits (bit `c`: column `c`), from [`Self::x_mask`]
+    /// `x_mask` of the row's width `w`: per row what `live` decides per pixel.
+    #[inline]
+    pub(super) fn live_row(&self, k: usize, w: usize, x_mask: u32) -> u32 {
+        let u = &self.t.template;
+        let all = ((1u64 << w) - 1) as u32;
+        let inside = if self.y_in[k] { x_mask } else { 0 };
+        // A pixel inside both ranges is live when tmin <= tmax, one outside when tmin <= -1.
+        let a = if u.tmin <= u.tmax { inside } else { 0 };
+        let b = if u.tmin <= -1.0 { all & !inside } else { 0 };
+        a | b
     }
 }
 
@@ -555,6 +584,16 @@ mod tests {
                     assert_eq!(*p, l.ray(k, c), "{r:?} pixel {i}");
                     assert_eq!(p.is_live(), l.live(k, c), "{r:?} pixel {i}");
                     dead += !p.is_live() as usize;
+                }
+                // The rows of bits are the pixels' liveness, and `set_row` puts each where
+                // its pixels are.
+                let (w, x_mask) = (r.cols() as usize, l.x_mask(r.cols() as usize));
+                let mut bits = PixBits::default();
+                for k in 0..r.rows() as usize {
+                    bits.set_row(k * w, w, l.live_row(k, w, x_mask));
+                }
+                for (i, p) in pix.iter().enumerate() {
+                    assert_eq!(bits.get(i), p.is_live(), "{r:?} row bits, pixel {i}");
                 }
             }
             assert!(dead > 0, "no ray misses the bounds at {w}x{h}");
