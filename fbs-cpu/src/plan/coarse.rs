@@ -104,8 +104,8 @@ impl Supports {
     }
 
     /// The global indices, in order.
-    pub(crate) fn indices(&self) -> impl Iterator<Item = u32> + '_ {
-        self.col(IDX).iter().copied()
+    pub(crate) fn indices(&self) -> &[u32] {
+        self.col(IDX)
     }
 
     /// Each entry's object and enclosure, in order.
@@ -382,7 +382,7 @@ mod tests {
                 let want: Vec<u32> = all.iter().filter(|e| meets32(e)).map(|e| e.index).collect();
                 let mut a = Supports::default();
                 let pa = filter(None, &src, &lo, &hi, &mut a);
-                let got: Vec<u32> = a.indices().collect();
+                let got: Vec<u32> = a.indices().to_vec();
                 assert_eq!(got, want, "n {n}");
                 for e in all.iter().filter(|e| meets64(e)) {
                     assert!(got.contains(&e.index), "n {n}: {} lost", e.index);

@@ -128,6 +128,7 @@ fn plan_with<B: QuadricBound>(
         counters: Counters::default(),
         objs: Vec::new(),
         stack: Vec::new(),
+        merged: Vec::new(),
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -200,6 +201,8 @@ struct Planner<'a> {
     counters: Counters,
     objs: Vec<Interval>,
     stack: Vec<Interval>,
+    /// A tile's list of perturbations met, reused from tile to tile.
+    merged: Vec<u32>,
 }
 
 impl Planner<'_> {
@@ -253,19 +256,28 @@ impl Planner<'_> {
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
             // perturbations tested.
-            let mut active = Vec::with_capacity(kept.len() + other.len());
-            merge_sorted(kept.indices(), other.iter().copied(), &mut active);
-            coarse::give(kept);
+            // Without others, the kept indices themselves; else merged in a reused buffer.
+            let mut merged = std::mem::take(&mut self.merged);
+            let active = if other.is_empty() {
+                kept.indices()
+            } else {
+                merged.clear();
+                let kept = kept.indices().iter().copied();
+                merge_sorted(kept, other.iter().copied(), &mut merged);
+                &merged
+            };
             let mut child = Vec::with_capacity(active.len());
             enclose_objects::<B>(
                 scene,
                 &cell,
-                &active,
+                active,
                 &mut child,
                 &mut self.objs,
                 &mut self.counters,
             );
             self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
+            coarse::give(kept);
+            self.merged = merged;
             if !self.rejects(r) {
                 self.tile(r, child);
             }
@@ -362,6 +374,7 @@ impl Planner<'_> {
             counters: Counters::default(),
             objs: Vec::with_capacity(self.objs.capacity()),
             stack: Vec::with_capacity(self.stack.capacity()),
+            merged: Vec::new(),
         }
     }
 }
