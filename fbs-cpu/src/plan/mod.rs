@@ -129,6 +129,8 @@ fn plan_with<B: QuadricBound>(
         objs: Vec::new(),
         stack: Vec::new(),
         merged: Vec::new(),
+        depth: 0,
+        bufs: Vec::new(),
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -142,6 +144,7 @@ fn plan_with<B: QuadricBound>(
             }
         }
         q.quad_iso::<B>(root, &sup, &other);
+        q.release();
         coarse::give(sup);
     } else {
         let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
@@ -203,6 +206,11 @@ struct Planner<'a> {
     stack: Vec<Interval>,
     /// A tile's list of perturbations met, reused from tile to tile.
     merged: Vec<u32>,
+    /// The node's depth in the quadtree (the root's is 0).
+    depth: usize,
+    /// A column buffer per depth, reused by the nodes at that depth; drawn from and given
+    /// back to the thread's free list ([`coarse::take`]) at the start and the end.
+    bufs: Vec<Option<coarse::Supports>>,
 }
 
 impl Planner<'_> {
@@ -251,7 +259,7 @@ impl Planner<'_> {
         };
         let scene = self.scene;
         let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
-        let mut kept = coarse::take(sup.len());
+        let mut kept = self.take(sup.len());
         let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
@@ -276,7 +284,7 @@ impl Planner<'_> {
                 &mut self.counters,
             );
             self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
-            coarse::give(kept);
+            self.give(kept);
             self.merged = merged;
             if !self.rejects(r) {
                 self.tile(r, child);
@@ -313,7 +321,33 @@ impl Planner<'_> {
             let par = self.parallel(&r, kept.len() + child_other.len());
             self.halves(r, par, |q, h| q.quad_iso::<B>(h, &kept, &child_other));
         }
-        coarse::give(kept);
+        self.give(kept);
+    }
+
+    /// A column buffer for `n` entries, empty: this depth's, else one from the free list.
+    fn take(&mut self, n: usize) -> coarse::Supports {
+        match self.bufs.get_mut(self.depth).and_then(Option::take) {
+            Some(mut s) => {
+                s.reset(n);
+                s
+            }
+            None => coarse::take(n),
+        }
+    }
+
+    /// Keep a column buffer for the next node at this depth.
+    fn give(&mut self, s: coarse::Supports) {
+        if self.bufs.len() <= self.depth {
+            self.bufs.resize_with(self.depth + 1, || None);
+        }
+        self.bufs[self.depth] = Some(s);
+    }
+
+    /// Return the buffers kept by depth to this thread's free list.
+    fn release(&mut self) {
+        for s in self.bufs.drain(..).flatten() {
+            coarse::give(s);
+        }
     }
 
     /// Whether the node's enclosure (of `objs`) is negative: then it is a gap.
@@ -346,13 +380,26 @@ impl Planner<'_> {
     /// same as the serial one.
     fn halves(&mut self, r: Rect, parallel: bool, node: impl Fn(&mut Self, Rect) + Sync) {
         let (a, b) = r.split();
+        self.depth += 1;
         if !parallel {
             node(self, a);
             node(self, b);
+            self.depth -= 1;
             return;
         }
         let (mut left, mut right) = (self.fork(), self.fork());
-        rayon::join(|| node(&mut left, a), || node(&mut right, b));
+        // Each half's buffers go back to the free list of the thread that ran it.
+        rayon::join(
+            || {
+                node(&mut left, a);
+                left.release();
+            },
+            || {
+                node(&mut right, b);
+                right.release();
+            },
+        );
+        self.depth -= 1;
         for half in [left, right] {
             self.out.extend(half.out);
             self.gaps.extend(half.gaps);
@@ -375,6 +422,8 @@ impl Planner<'_> {
             objs: Vec::with_capacity(self.objs.capacity()),
             stack: Vec::with_capacity(self.stack.capacity()),
             merged: Vec::new(),
+            depth: self.depth,
+            bufs: Vec::new(),
         }
     }
 }
