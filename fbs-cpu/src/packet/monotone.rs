@@ -135,16 +135,13 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
         pv[k] = lanes::<W, P>(shared, p[k]);
     }
     for k in 0..K {
-        let rl = ray_lanes::<W, P>(shared, p[k]);
-        let d = P.then_some(&rl.d);
-        let t = terms[k].write(Terms::new(shared, &pv[k], d));
-        t.load(shared, &pv[k], d);
-        if P {
-            rays[k].write(rl);
-        }
+        terms[k].write(Terms::new(shared, &pv[k], None));
     }
-    // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
-    let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
+    // SAFETY: every slot is written just above (its perturbations by `load_ortho` below, as
+    // by `Terms::load`), and `MaybeUninit<T>` has `T`'s layout.
+    let terms: &'t mut [Terms<W>; K] = unsafe { &mut *(terms as *mut _ as *mut [Terms<W>; K]) };
+    Terms::load_ortho(terms, shared, &pv);
+    let terms: &'t [Terms<W>; K] = terms;
     (pv, terms.each_ref())
 }
 

@@ -231,35 +231,56 @@ pub(super) fn along<W: Wide>(q: &Quadric, p: &PV<W>, d: Option<(&[W; 3], &AtEye)
     if let Some((d, e)) = d {
         return along_any(q, e, d);
     }
+    let (a, a2) = ortho_a(q);
+    let (b, c) = ortho_bc(q, p);
+    Along { a, a2, b, c }
+}
+
+/// `a` and `2a` of [`along`]'s orthographic form: the same in every lane of every packet.
+#[inline(always)]
+fn ortho_a<W: Wide>(q: &Quadric) -> (W, W) {
+    (W::splat(q.c[2]), W::splat(2.0 * q.c[2]))
+}
+
+/// `b` and `c` of [`along`]'s orthographic form: the lanes' own.
+#[inline(always)]
+fn ortho_bc<W: Wide>(q: &Quadric, p: &PV<W>) -> (W, W) {
     let c = &q.c;
     let b = (W::splat(2.0) * W::splat(c[2]) * p.z
         + W::splat(c[4]) * p.x
         + W::splat(c[5]) * p.y
         + W::splat(c[8]))
     .neg();
-    Along {
-        a: W::splat(c[2]),
-        a2: W::splat(2.0 * c[2]),
-        b,
-        c: q_eval(q, p.x, p.y, p.z),
-    }
+    (b, q_eval(q, p.x, p.y, p.z))
 }
 
 /// [`along`] of a sphere-shaped `w - k |X - m|²`: the operations of
 /// `crate::ray::along_iso`, with `2a`.
 #[inline(always)]
 pub(super) fn along_iso<W: Wide>(s: &fbs_core::Isotropic, p: &PV<W>) -> Along<W> {
+    let (a, a2) = iso_a(s);
+    let (b, c) = iso_bc(s, p);
+    Along { a, a2, b, c }
+}
+
+/// `a` and `2a` of [`along_iso`]: the same in every lane of every packet.
+#[inline(always)]
+fn iso_a<W: Wide>(s: &fbs_core::Isotropic) -> (W, W) {
+    (W::splat(-s.k), W::splat(2.0 * -s.k))
+}
+
+/// `b` and `c` of [`along_iso`]: the lanes' own.
+#[inline(always)]
+fn iso_bc<W: Wide>(s: &fbs_core::Isotropic, p: &PV<W>) -> (W, W) {
     let (dx, dy, dz) = (
         p.x - W::splat(s.m[0]),
         p.y - W::splat(s.m[1]),
         p.z - W::splat(s.m[2]),
     );
-    Along {
-        a: W::splat(-s.k),
-        a2: W::splat(2.0 * -s.k),
-        b: W::splat(2.0 * s.k) * dz,
-        c: W::splat(s.w) - W::splat(s.k) * (dx * dx + dy * dy + dz * dz),
-    }
+    (
+        W::splat(2.0 * s.k) * dz,
+        W::splat(s.w) - W::splat(s.k) * (dx * dx + dy * dy + dz * dz),
+    )
 }
 
 /// The terms of a one-object shared along the packet's rays.
@@ -306,6 +327,40 @@ impl<W: Wide> Terms<W> {
         for ((slot, pt), e) in slots.zip(eyes) {
             let t = along_any(&pt.q, e, d);
             slot.write((t, W::splat(pt.f), W::splat(3.0 * pt.f)));
+        }
+    }
+
+    /// [`Terms::load`] of `K` packets of the orthographic rays at once: each term's `a`, `2a`,
+    /// `f` and `3f` (the same in every packet) formed once for all of them, `b` and `c` per
+    /// packet; the same values.
+    #[inline(always)]
+    pub(super) fn load_ortho<const K: usize>(
+        terms: &mut [Terms<W>; K],
+        shared: &Shared,
+        p: &[PV<W>; K],
+    ) {
+        for t in terms.iter_mut() {
+            t.n = shared.perts.len();
+        }
+        for (i, pt) in shared.perts.iter().enumerate().take(ONE_OBJECT_MAX) {
+            let (f, f3) = (W::splat(pt.f), W::splat(3.0 * pt.f));
+            // Sphere-shaped terms by their own form along -z only (`crate::ray::along_pert`).
+            match &pt.iso {
+                Some(s) => {
+                    let (a, a2) = iso_a(s);
+                    for (t, p) in terms.iter_mut().zip(p) {
+                        let (b, c) = iso_bc(s, p);
+                        t.perts[i].write((Along { a, a2, b, c }, f, f3));
+                    }
+                }
+                None => {
+                    let (a, a2) = ortho_a(&pt.q);
+                    for (t, p) in terms.iter_mut().zip(p) {
+                        let (b, c) = ortho_bc(&pt.q, p);
+                        t.perts[i].write((Along { a, a2, b, c }, f, f3));
+                    }
+                }
+            }
         }
     }
 
