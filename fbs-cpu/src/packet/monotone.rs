@@ -109,6 +109,20 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     terms: &'t mut [MaybeUninit<Terms<W>>; K],
     rays: &mut [MaybeUninit<RayLanes<W>>; K],
 ) -> ([PV<W>; K], [&'t Terms<W>; K]) {
+    let (pv, tr, _) = lanes_terms_ends::<W, K, P, false>(shared, p, terms, rays);
+    (pv, tr)
+}
+
+/// [`lanes_and_terms`], with `ENDS` also each packet's [`Terms::value`] at the ends of its
+/// lanes' segments, `(value(s0), value(s1))` (else zeros); along the orthographic rays they
+/// are summed as the terms are formed ([`Terms::load_ortho`]).
+#[inline(always)]
+pub(super) fn lanes_terms_ends<'t, W: Wide, const K: usize, const P: bool, const ENDS: bool>(
+    shared: &Shared,
+    p: [&Packet; K],
+    terms: &'t mut [MaybeUninit<Terms<W>>; K],
+    rays: &mut [MaybeUninit<RayLanes<W>>; K],
+) -> ([PV<W>; K], [&'t Terms<W>; K], [(W, W); K]) {
     if P {
         // The perspective camera's lanes: each ray read once for both.
         let (pv0, rl0) = persp_lanes::<W>(shared, p[0]);
@@ -127,7 +141,14 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
         }
         // SAFETY: every slot is written just above, and `MaybeUninit<T>` has `T`'s layout.
         let terms: &'t [Terms<W>; K] = unsafe { &*(terms as *const _ as *const [Terms<W>; K]) };
-        return (pv, terms.each_ref());
+        let zero = W::splat(0.0);
+        let mut ends = [(zero, zero); K];
+        if ENDS {
+            for k in 0..K {
+                ends[k] = (terms[k].value(pv[k].s0), terms[k].value(pv[k].s1));
+            }
+        }
+        return (pv, terms.each_ref(), ends);
     }
     let pv0 = lanes::<W, P>(shared, p[0]);
     let mut pv = [pv0; K];
@@ -140,9 +161,9 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     // SAFETY: every slot is written just above (its perturbations by `load_ortho` below, as
     // by `Terms::load`), and `MaybeUninit<T>` has `T`'s layout.
     let terms: &'t mut [Terms<W>; K] = unsafe { &mut *(terms as *mut _ as *mut [Terms<W>; K]) };
-    Terms::load_ortho(terms, shared, &pv);
+    let ends = Terms::load_ortho::<K, ENDS>(terms, shared, &pv);
     let terms: &'t [Terms<W>; K] = terms;
-    (pv, terms.each_ref())
+    (pv, terms.each_ref(), ends)
 }
 
 /// Packet `p`'s rays' lanes for its hit records: those [`lanes_and_terms`] kept in `kept`
@@ -174,13 +195,12 @@ pub(super) fn monotone_n<W: Wide, const K: usize, const P: bool>(
     let zero = W::splat(0.0);
     let mut terms = [const { MaybeUninit::uninit() }; K];
     let mut rls = [const { MaybeUninit::uninit() }; K];
-    let (pv, tr) = lanes_and_terms::<W, K, P>(shared, p, &mut terms, &mut rls);
+    let (pv, tr, ends) = lanes_terms_ends::<W, K, P, true>(shared, p, &mut terms, &mut rls);
     let (mut s0, mut s1, mut fa, mut fb) = ([zero; K], [zero; K], [zero; K], [zero; K]);
     let (mut inside, mut todo) = ([zero.lt(zero); K], [zero.lt(zero); K]);
     for k in 0..K {
         (s0[k], s1[k]) = (pv[k].s0, pv[k].s1);
-        fa[k] = tr[k].value(s0[k]);
-        fb[k] = tr[k].value(s1[k]);
+        (fa[k], fb[k]) = ends[k];
         inside[k] = fa[k].ge(zero);
         todo[k] = !inside[k] & fb[k].ge(zero);
     }

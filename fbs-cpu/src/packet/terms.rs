@@ -332,15 +332,30 @@ impl<W: Wide> Terms<W> {
 
     /// [`Terms::load`] of `K` packets of the orthographic rays at once: each term's `a`, `2a`,
     /// `f` and `3f` (the same in every packet) formed once for all of them, `b` and `c` per
-    /// packet; the same values.
+    /// packet; the same values. With `ENDS`, also each packet's [`Terms::value`] at the ends
+    /// of its segment, `(value(s0), value(s1))`, summed as the terms are formed (the same
+    /// operations in the same order, so the same values); else zeros.
     #[inline(always)]
-    pub(super) fn load_ortho<const K: usize>(
+    pub(super) fn load_ortho<const K: usize, const ENDS: bool>(
         terms: &mut [Terms<W>; K],
         shared: &Shared,
         p: &[PV<W>; K],
-    ) {
-        for t in terms.iter_mut() {
-            t.n = shared.perts.len();
+    ) -> [(W, W); K] {
+        let zero = W::splat(0.0);
+        let mut ends = [(zero, zero); K];
+        for k in 0..K {
+            terms[k].n = shared.perts.len();
+            if ENDS {
+                let q = &terms[k].base;
+                let (s0, s1) = (p[k].s0, p[k].s1);
+                ends[k] = ((q.a * s0 + q.b) * s0 + q.c, (q.a * s1 + q.b) * s1 + q.c);
+            }
+        }
+        // Adds a term of quadratic `(a, b, c)` and factor `f` to `v`, the sum at `t`.
+        #[inline(always)]
+        fn add<W: Wide>(v: W, t: W, a: W, b: W, c: W, f: W) -> W {
+            let x = (a * t + b) * t + c;
+            W::select(x.gt(W::splat(0.0)), v + f * x * x * x, v)
         }
         for (i, pt) in shared.perts.iter().enumerate().take(ONE_OBJECT_MAX) {
             let (f, f3) = (W::splat(pt.f), W::splat(3.0 * pt.f));
@@ -348,20 +363,29 @@ impl<W: Wide> Terms<W> {
             match &pt.iso {
                 Some(s) => {
                     let (a, a2) = iso_a(s);
-                    for (t, p) in terms.iter_mut().zip(p) {
-                        let (b, c) = iso_bc(s, p);
-                        t.perts[i].write((Along { a, a2, b, c }, f, f3));
+                    for k in 0..K {
+                        let (b, c) = iso_bc(s, &p[k]);
+                        terms[k].perts[i].write((Along { a, a2, b, c }, f, f3));
+                        if ENDS {
+                            let (v0, v1) = ends[k];
+                            ends[k] = (add(v0, p[k].s0, a, b, c, f), add(v1, p[k].s1, a, b, c, f));
+                        }
                     }
                 }
                 None => {
                     let (a, a2) = ortho_a(&pt.q);
-                    for (t, p) in terms.iter_mut().zip(p) {
-                        let (b, c) = ortho_bc(&pt.q, p);
-                        t.perts[i].write((Along { a, a2, b, c }, f, f3));
+                    for k in 0..K {
+                        let (b, c) = ortho_bc(&pt.q, &p[k]);
+                        terms[k].perts[i].write((Along { a, a2, b, c }, f, f3));
+                        if ENDS {
+                            let (v0, v1) = ends[k];
+                            ends[k] = (add(v0, p[k].s0, a, b, c, f), add(v1, p[k].s1, a, b, c, f));
+                        }
                     }
                 }
             }
         }
+        ends
     }
 
     /// Value at t of every lane (the value of [`crate::ray::OneObject::eval`]).
