@@ -251,8 +251,13 @@ pub(super) fn finish_p<W: Wide, const P: bool>(
             }
             None => (q_eval(&pt.q, px, py, pz), q_grad(&pt.q, px, py, pz)),
         };
-        let k = W::splat(3.0 * pt.f) * v * v;
         let pos = v.gt(zero);
+        // A term positive in no lane adds nothing to any lane's normal or colour (every
+        // select below keeps the sum): left out, the same values.
+        if W::bits(pos) == 0 {
+            continue;
+        }
+        let k = W::splat(3.0 * pt.f) * v * v;
         for j in 0..3 {
             g[j] = W::select(pos, g[j] + k * h[j], g[j]);
         }
