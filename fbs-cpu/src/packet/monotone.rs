@@ -113,6 +113,10 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
     (pv, tr)
 }
 
+/// The packets' lanes, their terms and their values at the segments' ends
+/// ([`lanes_terms_ends`]).
+type LanesTermsEnds<'t, W, const K: usize> = ([PV<W>; K], [&'t Terms<W>; K], [(W, W); K]);
+
 /// [`lanes_and_terms`], with `ENDS` also each packet's [`Terms::value`] at the ends of its
 /// lanes' segments, `(value(s0), value(s1))` (else zeros); along the orthographic rays they
 /// are summed as the terms are formed ([`Terms::load_ortho`]).
@@ -122,7 +126,7 @@ pub(super) fn lanes_terms_ends<'t, W: Wide, const K: usize, const P: bool, const
     p: [&Packet; K],
     terms: &'t mut [MaybeUninit<Terms<W>>; K],
     rays: &mut [MaybeUninit<RayLanes<W>>; K],
-) -> ([PV<W>; K], [&'t Terms<W>; K], [(W, W); K]) {
+) -> LanesTermsEnds<'t, W, K> {
     if P {
         // The perspective camera's lanes: each ray read once for both.
         let (pv0, rl0) = persp_lanes::<W>(shared, p[0]);
