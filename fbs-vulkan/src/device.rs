@@ -18,6 +18,11 @@
 //!   `VK_KHR_zero_initialize_workgroup_memory`), which lets the driver zero the workgroup
 //!   memory WGSL requires zeroed, instead of naga's polyfill (stores and a barrier in every
 //!   workgroup, a cost `fbs-bench scaling --backends vulkan` shows). wgpu does the same.
+//!   And `robustBufferAccess2` (`VK_EXT_robustness2`, with `robustBufferAccess`), under which
+//!   the driver makes an out-of-bounds buffer read give zero and drops an out-of-bounds
+//!   write: the kernel then needs no bounds checks of its own on buffers (naga's
+//!   `ReadZeroSkipWrite` checks otherwise, the same behaviour at a cost in every buffer
+//!   access: about a fifth of a frame on lavapipe). wgpu does the same.
 //!
 //! Destruction is in reverse: [`Gpu`]'s `Drop` destroys the device (its owner has destroyed
 //! every object made from it), then [`Instance`]'s `Drop` the messenger and the instance.
@@ -539,6 +544,8 @@ pub(crate) struct Gpu {
     pub(crate) timestamps: Option<Timestamps>,
     /// Whether `shaderZeroInitializeWorkgroupMemory` is enabled.
     pub(crate) zero_init_workgroup: bool,
+    /// Whether `robustBufferAccess2` is enabled (the driver bounds every buffer access).
+    pub(crate) robust_buffers: bool,
     /// Use staging buffers even where memory could be mapped directly.
     pub(crate) force_staging: bool,
     pub(crate) instance: Instance,
@@ -567,14 +574,35 @@ fn zero_init_support(inst: &Instance, pd: vk::PhysicalDevice, cand: &Candidate) 
     }
 }
 
+/// Whether the device offers `robustBufferAccess` and, through `VK_EXT_robustness2`,
+/// `robustBufferAccess2`.
+fn robust_buffer_support(inst: &Instance, pd: vk::PhysicalDevice) -> bool {
+    // SAFETY: plain queries; the robustness2 feature struct is only chained where the
+    // extension is supported.
+    unsafe {
+        let ext = inst
+            .instance
+            .enumerate_device_extension_properties(pd)
+            .is_ok_and(|e| has_extension(&e, ash::ext::robustness2::NAME));
+        if !ext {
+            return false;
+        }
+        let mut r = vk::PhysicalDeviceRobustness2FeaturesEXT::default();
+        let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut r);
+        inst.instance.get_physical_device_features2(pd, &mut f2);
+        f2.features.robust_buffer_access == vk::TRUE && r.robust_buffer_access2 == vk::TRUE
+    }
+}
+
 impl Gpu {
     /// Create the instance, choose the device and open it with one compute queue.
     /// `zero_init`: None uses the driver's workgroup zero-init where offered; Some(true)
-    /// requires it; Some(false) never uses it.
+    /// requires it; Some(false) never uses it. `robust`: the same for `robustBufferAccess2`.
     pub(crate) fn open(
         validate: bool,
         wanted: Option<&str>,
         zero_init: Option<bool>,
+        robust: Option<bool>,
     ) -> Result<Gpu, VulkanError> {
         let inst = Instance::new(validate)?;
         let (pd, cand) = select(&inst, wanted)?;
@@ -623,7 +651,20 @@ impl Gpu {
         let queues = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
             .queue_priorities(&priorities)];
-        let features = vk::PhysicalDeviceFeatures::default();
+        let robust = match (robust, robust_buffer_support(&inst, pd)) {
+            (Some(false), _) => false,
+            (Some(true), false) => {
+                return Err(VulkanError::Unsupported {
+                    device: info.name.clone(),
+                    reason: "no robustBufferAccess2 (bounds checks by the driver were requested)"
+                        .into(),
+                })
+            }
+            (_, support) => support,
+        };
+        let features = vk::PhysicalDeviceFeatures::default().robust_buffer_access(robust);
+        let mut r2 =
+            vk::PhysicalDeviceRobustness2FeaturesEXT::default().robust_buffer_access2(true);
         let zero_init = match (zero_init, zero_init_support(&inst, pd, &cand)) {
             (Some(false), _) => None,
             (Some(true), None) => {
@@ -642,12 +683,18 @@ impl Gpu {
         if zero_init == Some(true) {
             extensions.push(ash::khr::zero_initialize_workgroup_memory::NAME.as_ptr());
         }
+        if robust {
+            extensions.push(ash::ext::robustness2::NAME.as_ptr());
+        }
         let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
             .enabled_features(&features)
             .enabled_extension_names(&extensions);
         if zero_init.is_some() {
             dinfo = dinfo.push_next(&mut z);
+        }
+        if robust {
+            dinfo = dinfo.push_next(&mut r2);
         }
         // SAFETY: valid physical device and create info.
         let device =
@@ -671,6 +718,7 @@ impl Gpu {
             memory: Table::new(&mem),
             timestamps,
             zero_init_workgroup: zero_init.is_some(),
+            robust_buffers: robust,
             force_staging: false,
             instance: inst,
         })
@@ -780,7 +828,8 @@ mod validation_tests {
 
     #[test]
     fn messenger_records_layer_errors() {
-        let gpu = Gpu::open(true, None, None).expect("a Vulkan device with the validation layer");
+        let gpu =
+            Gpu::open(true, None, None, None).expect("a Vulkan device with the validation layer");
         assert!(gpu.instance.validating());
         assert_eq!(
             gpu.instance.messages.error_count(),
@@ -827,7 +876,7 @@ mod validation_tests {
 
     #[test]
     fn without_validation_nothing_is_recorded() {
-        let gpu = Gpu::open(false, None, None).expect("a Vulkan device");
+        let gpu = Gpu::open(false, None, None, None).expect("a Vulkan device");
         assert!(!gpu.instance.validating());
         assert!(gpu.instance.messages.all().is_empty());
     }

@@ -998,7 +998,7 @@ mod tests {
     /// staging gives every buffer a mapped staging twin and leaves the main buffer unmapped.
     #[test]
     fn staging_is_used_when_forced_or_needed() {
-        let mut gpu = Gpu::open(false, None, None).expect("a Vulkan device");
+        let mut gpu = Gpu::open(false, None, None, None).expect("a Vulkan device");
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         for force in [false, true] {
             gpu.force_staging = force;

@@ -195,6 +195,9 @@ pub struct VulkanOptions {
     /// How to zero the kernel's workgroup memory; None: natively where the device can, else
     /// by the polyfill. `Some(Native)` on a device without the feature is an error.
     pub workgroup_init: Option<WorkgroupInit>,
+    /// Who bounds the kernel's buffer accesses; None: the driver where the device can, else
+    /// the kernel. `Some(Driver)` on a device without the feature is an error.
+    pub buffer_checks: Option<BufferChecks>,
     /// Route every upload and readback through staging buffers and copies, as on a discrete
     /// GPU, even where the memory could be mapped directly (to exercise that path on
     /// unified-memory devices such as lavapipe).
@@ -225,6 +228,7 @@ impl VulkanOptions {
                 .filter(|s| *s > 0.0 && s.is_finite())
                 .map(Duration::from_secs_f64),
             workgroup_init: None,
+            buffer_checks: None,
             force_staging: false,
         }
     }
@@ -260,7 +264,13 @@ impl VulkanCaster {
     /// Open a device with explicit options.
     pub fn with_options(options: VulkanOptions) -> Result<Self, VulkanError> {
         let zero_init = options.workgroup_init.map(|w| w == WorkgroupInit::Native);
-        let mut gpu = device::Gpu::open(options.validation, options.device.as_deref(), zero_init)?;
+        let robust = options.buffer_checks.map(|b| b == BufferChecks::Driver);
+        let mut gpu = device::Gpu::open(
+            options.validation,
+            options.device.as_deref(),
+            zero_init,
+            robust,
+        )?;
         gpu.force_staging = options.force_staging;
         let mut pipeline = pipeline::Pipeline::new(&gpu)?;
         let default = if gpu.info.kind == ash::vk::PhysicalDeviceType::CPU {
@@ -316,6 +326,15 @@ impl VulkanCaster {
             WorkgroupInit::Native
         } else {
             WorkgroupInit::Polyfill
+        }
+    }
+
+    /// Who bounds the kernel's buffer accesses on this device.
+    pub fn buffer_checks(&self) -> BufferChecks {
+        if self.gpu.robust_buffers {
+            BufferChecks::Driver
+        } else {
+            BufferChecks::Kernel
         }
     }
 
@@ -455,11 +474,28 @@ pub enum WorkgroupInit {
     Native,
 }
 
+/// Who keeps the kernel's buffer accesses in bounds: either way an out-of-bounds read gives
+/// zero and an out-of-bounds write is dropped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BufferChecks {
+    /// Checks naga adds to every buffer access: runs on any Vulkan 1.1 device.
+    Kernel,
+    /// The driver's `robustBufferAccess2` (`VK_EXT_robustness2`); used where the device has
+    /// it, the kernel then has no checks of its own there (faster).
+    Driver,
+}
+
 /// The kernel specialised for `key` as the SPIR-V words a pipeline is built from (SPIR-V
 /// 1.3, no debug info).
 pub fn kernel_spirv(
     init: WorkgroupInit,
+    checks: BufferChecks,
     key: fbs_core::gpu::KernelKey,
 ) -> Result<Vec<u32>, VulkanError> {
-    pipeline::compile(init == WorkgroupInit::Native, key).map(|k| k.words)
+    pipeline::compile(
+        init == WorkgroupInit::Native,
+        checks == BufferChecks::Driver,
+        key,
+    )
+    .map(|k| k.words)
 }

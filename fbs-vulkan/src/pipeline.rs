@@ -56,8 +56,14 @@ pub(crate) struct Kernel {
 /// Compile the shared WGSL kernel specialised for `key` to SPIR-V and read its interface.
 /// With `native_zero_init` the workgroup variables get null initialisers (needs
 /// `shaderZeroInitializeWorkgroupMemory`), else naga's polyfill zeroes them at the start of
-/// the entry point.
-pub(crate) fn compile(native_zero_init: bool, key: KernelKey) -> Result<Kernel, VulkanError> {
+/// the entry point. With `robust_buffers` the driver bounds buffer accesses
+/// (`robustBufferAccess2`) and the kernel has no checks of its own there; else naga's checks
+/// give an out-of-bounds read zero and drop an out-of-bounds write, as the driver would.
+pub(crate) fn compile(
+    native_zero_init: bool,
+    robust_buffers: bool,
+    key: KernelKey,
+) -> Result<Kernel, VulkanError> {
     use naga::back::spv;
     use naga::valid::{Capabilities, ValidationFlags, Validator};
 
@@ -147,9 +153,14 @@ pub(crate) fn compile(native_zero_init: bool, key: KernelKey) -> Result<Kernel, 
         capabilities: Some(caps),
         bounds_check_policies: naga::proc::BoundsCheckPolicies {
             index: naga::proc::BoundsCheckPolicy::Restrict,
-            // Out-of-bounds buffer reads give zero and writes are dropped: what wgpu gets
-            // from robustBufferAccess2 where the device has it (lavapipe does).
-            buffer: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+            // Out-of-bounds buffer reads give zero and writes are dropped, by the driver
+            // (robustBufferAccess2, as wgpu uses it where the device has it: lavapipe does)
+            // or else by naga's checks.
+            buffer: if robust_buffers {
+                naga::proc::BoundsCheckPolicy::Unchecked
+            } else {
+                naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite
+            },
             image_load: naga::proc::BoundsCheckPolicy::Restrict,
             binding_array: naga::proc::BoundsCheckPolicy::Unchecked,
         },
@@ -240,7 +251,11 @@ impl Pipeline {
     /// The layouts, the cache and the descriptor set, after checking the general kernel's
     /// interface against the device; the pipelines are made by [`Pipeline::passes`].
     pub(crate) fn new(gpu: &Gpu) -> Result<Pipeline, VulkanError> {
-        let kernel = compile(gpu.zero_init_workgroup, KernelKey::GENERAL)?;
+        let kernel = compile(
+            gpu.zero_init_workgroup,
+            gpu.robust_buffers,
+            KernelKey::GENERAL,
+        )?;
         check(&kernel, gpu)?;
         let mut p = Pipeline::default();
         match p.build(gpu) {
@@ -267,7 +282,7 @@ impl Pipeline {
         if let Some(p) = variants.get(&key) {
             return Ok(*p);
         }
-        let kernel = compile(gpu.zero_init_workgroup, key)?;
+        let kernel = compile(gpu.zero_init_workgroup, gpu.robust_buffers, key)?;
         check(&kernel, gpu)?;
         let d = &gpu.device;
         let [cull, pixel] = key.entry_points();
@@ -459,11 +474,22 @@ mod tests {
 
     #[test]
     fn kernel_compiles_with_the_bindings_we_bind() {
-        let k = compile(false, KernelKey::GENERAL).expect("the kernel compiles to SPIR-V");
-        let n =
-            compile(true, KernelKey::GENERAL).expect("the kernel compiles with native zero-init");
+        let k = compile(false, false, KernelKey::GENERAL).expect("the kernel compiles to SPIR-V");
+        let n = compile(true, false, KernelKey::GENERAL)
+            .expect("the kernel compiles with native zero-init");
+        let r = compile(false, true, KernelKey::GENERAL)
+            .expect("the kernel compiles without buffer bounds checks");
         assert_eq!(n.bindings, k.bindings);
         assert_ne!(n.words, k.words);
+        assert_eq!(r.bindings, k.bindings);
+        assert_eq!(r.workgroups, k.workgroups);
+        // Without its own checks the kernel is shorter.
+        assert!(
+            r.words.len() < k.words.len(),
+            "{} vs {}",
+            r.words.len(),
+            k.words.len()
+        );
         assert_eq!(k.words[0], 0x0723_0203, "SPIR-V magic");
         assert_eq!(k.words[1], 0x0001_0300, "SPIR-V 1.3");
         assert_eq!(k.bindings, BINDINGS);
@@ -510,11 +536,11 @@ mod tests {
     #[test]
     fn kernel_needs_only_the_shader_capability_and_no_extension() {
         // No Float64, Int64, Int16, Float16 or anything else: no device feature is needed.
-        for (native, key) in [false, true]
+        for ((native, robust), key) in [(false, false), (true, false), (false, true), (true, true)]
             .into_iter()
             .flat_map(|n| KernelKey::all().into_iter().map(move |k| (n, k)))
         {
-            let k = compile(native, key).unwrap();
+            let k = compile(native, robust, key).unwrap();
             let ins = instructions(&k.words);
             let caps: Vec<u32> = ins
                 .iter()
@@ -530,7 +556,7 @@ mod tests {
     fn kernel_has_no_debug_info() {
         // OpSource (3), OpName (5), OpMemberName (6), OpString (7), OpLine (8) are debug info.
         for native in [false, true] {
-            let k = compile(native, KernelKey::GENERAL).unwrap();
+            let k = compile(native, !native, KernelKey::GENERAL).unwrap();
             let mut i = 5;
             while i < k.words.len() {
                 let (count, op) = ((k.words[i] >> 16) as usize, k.words[i] & 0xffff);

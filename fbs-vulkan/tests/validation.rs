@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use fbs_core::{builtin, FlatScene, RayCaster, RenderError, Scene, View};
-use fbs_vulkan::{VulkanCaster, VulkanError, VulkanOptions, WorkgroupInit};
+use fbs_vulkan::{BufferChecks, VulkanCaster, VulkanError, VulkanOptions, WorkgroupInit};
 
 fn validated() -> VulkanCaster {
     let c = VulkanCaster::new_validated()
@@ -171,11 +171,16 @@ fn describe_and_timestamps() {
         .render(&flat(&builtin::paper(16)), &View::new(64, 64))
         .unwrap();
     println!(
-        "{d}: {:.2} ms frame, gpu {:?} ms, workgroup memory zeroed by {:?}",
+        "{d}: {:.2} ms frame, gpu {:?} ms, workgroup memory zeroed by {:?}, buffer checks by {:?}",
         f.stats.frame_ms,
         f.stats.gpu_ms,
-        c.workgroup_init()
+        c.workgroup_init(),
+        c.buffer_checks()
     );
+    if d.contains("llvmpipe") {
+        // Lavapipe offers robustBufferAccess2, so the kernel runs without its own checks.
+        assert_eq!(c.buffer_checks(), BufferChecks::Driver);
+    }
     assert_eq!(f.stats.gpu_ms.is_some(), c.has_timestamps());
     if let Some(g) = f.stats.gpu_ms {
         assert!(
@@ -223,6 +228,37 @@ fn polyfilled_workgroup_init_renders_the_same() {
         assert_eq!(bits(&a), bits(&b));
     }
     close_clean(poly);
+    close_clean(default);
+}
+
+/// The kernel's own buffer bounds checks (for devices without `robustBufferAccess2`) render
+/// the same bits as the driver's, under validation, on scenes that run every pass.
+#[test]
+fn kernel_buffer_checks_render_the_same() {
+    let mut checked = VulkanCaster::with_options(VulkanOptions {
+        validation: true,
+        buffer_checks: Some(BufferChecks::Kernel),
+        ..VulkanOptions::default()
+    })
+    .unwrap();
+    assert_eq!(checked.buffer_checks(), BufferChecks::Kernel);
+    let mut default = validated();
+    for (scene, size) in [
+        (builtin::sphere(), 40),
+        (builtin::paper(64), 64),
+        (builtin::bumps(300), 48),
+    ] {
+        let s = flat(&scene);
+        let v = View::new(size, size);
+        let a = checked.render(&s, &v).unwrap();
+        let b = default.render(&s, &v).unwrap();
+        assert_eq!(a.image_hash(), b.image_hash());
+        let bits = |f: &fbs_core::Frame| f.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(a.stats.cell_tests, b.stats.cell_tests);
+        assert_eq!(a.stats.terms_evaluated, b.stats.terms_evaluated);
+    }
+    close_clean(checked);
     close_clean(default);
 }
 
