@@ -706,6 +706,44 @@ pub fn check_kernel_keys<B: RayCaster>(g: &mut Gpu<B>) {
     assert_same_image(&many_frame, &many_again, "many spheres again");
 }
 
+/// The closed-form pass's tile test under the orthographic camera: on small spheres (one
+/// object, and two as a union) most 8 x 8 tiles cannot hit, so their rays are not traced or
+/// counted (each tile counts one cell and one term an object), and the frame is right
+/// against the exact reference all the same.
+pub fn check_closed_tiles<B: RayCaster>(g: &mut Gpu<B>) {
+    let ball = |x: f64| {
+        Object::new(FreeForm::new(Quadric::sphere(
+            DVec3::new(x, 0.1, 0.0),
+            0.25,
+        )))
+    };
+    let v = View::new(64, 64);
+    let px = (v.width * v.height) as u64;
+    for (objects, what) in [
+        (vec![ball(-0.3)], "one small sphere"),
+        (vec![ball(-0.5), ball(0.45)], "two small spheres"),
+    ] {
+        let n = objects.len() as u64;
+        let s = FlatScene::lower(&Scene::new(what, objects)).unwrap();
+        let f = g.render(&s, &v, what);
+        assert_near_reference(&s, &v, &f, what);
+        let st = &f.stats;
+        assert!(st.hit_pixels > 0, "{what}: hits");
+        assert_eq!(
+            st.terms_evaluated,
+            n * st.cell_tests,
+            "{what}: one term an object"
+        );
+        // Every hit pixel's ray is traced; far fewer than all of them.
+        assert!(
+            st.cell_tests >= st.hit_pixels && st.cell_tests < px / 2,
+            "{what}: {} cells for {} hit pixels of {px}",
+            st.cell_tests,
+            st.hit_pixels
+        );
+    }
+}
+
 /// A frame that splits its coarse tiles between the pixel passes
 /// ([`fbs_core::gpu::KernelKey::split`]): two spheres, one with a small bump in the image's
 /// top left corner, on an image of 3 x 3 coarse tiles (the last row cut, so its tiles below

@@ -458,6 +458,10 @@ macro_rules! __backend_tests {
             $crate::gpu::check_kernel_keys(&mut $crate::gpu_probe!(($factory)()));
         }
         #[test]
+        fn gpu_closed_tiles() {
+            $crate::gpu::check_closed_tiles(&mut $crate::gpu_probe!(($factory)()));
+        }
+        #[test]
         fn gpu_split_tiles() {
             $crate::gpu::check_split_tiles(&mut $crate::gpu_probe!(($factory)()));
         }

@@ -472,11 +472,14 @@ fn compact(@builtin(local_invocation_index) lid: u32) {
 }
 
 var<workgroup> wg_tile: vec3<u32>;
+// The closed-form pass's test of its tile (closed_tile_test), made by invocation 0.
+var<workgroup> wg_closed_test: u32;
 
 // The 8x8 tile (across, down) of a pixel-pass workgroup and whether it has one (z: 1 or 0,
 // the same for the whole workgroup): where the frame splits its tiles (K_SPLIT), entry
 // QUEUE_ROW wid.y + wid.x of the general (closed: false) or the closed-form list (closed:
 // true) names it, and a workgroup past its list's end has none; else the workgroup's own.
+// Invocation 0 also makes the closed-form pass's test of a listed tile (wg_closed_test).
 // Called by every invocation of the workgroup (it has a barrier).
 fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
     if (!K_SPLIT) {
@@ -491,6 +494,9 @@ fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
         if (i < len) {
             let e = tile_queue[select(QUEUE_HEADER + i, QUEUE_HEADER + n_tiles - 1u - i, closed)];
             t = vec3<u32>(e % tiles_x, e / tiles_x, 1u);
+            if (closed && !K_PERSPECTIVE) {
+                wg_closed_test = closed_tile_test(t.xy);
+            }
         }
         wg_tile = t;
     }
@@ -779,6 +785,75 @@ fn closed_trace(ray: Ray) -> Hit {
         }
     }
     return hit;
+}
+
+// Object o's base quadric enclosed over the box (centre c, half-widths h), widened by a
+// thousandth of its magnitude against rounding (at either end: a difference's subtrahend
+// enters negated).
+fn base_box(o: u32, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+    let e = q_box(object_quad(o), c, h);
+    let m = 1.0e-3 * (abs(e.x) + abs(e.y));
+    return vec2<f32>(e.x - m, e.y + m);
+}
+
+// Under the orthographic camera, what the closed-form pass can know of the 8x8 tile `tile`
+// before tracing: 0, no live ray (the box of their clipped segments is empty); 1, no ray
+// hits (the objects' program, enclosed over that box from each base quadric's q_box, is
+// negative there); 2, some ray may hit. The box: the tile's pixel centres, as make_ray places
+// them, within the bounds across, times the bounds' depth span; every point closed_trace
+// evaluates lies in it.
+fn closed_tile_test(tile: vec2<u32>) -> u32 {
+    let w = f32(params.size.x);
+    let h = f32(params.size.y);
+    let c0 = tile.x * WG_X;
+    let c1 = min(c0 + WG_X - 1u, params.size.x - 1u);
+    let r0 = tile.y * WG_Y;
+    let r1 = min(r0 + WG_Y - 1u, params.size.y - 1u);
+    let xa = params.up.w * (-1.0 + 2.0 * (f32(c0) + 0.5) / w);
+    let xb = params.up.w * (-1.0 + 2.0 * (f32(c1) + 0.5) / w);
+    let ya = 1.0 - 2.0 * (f32(r0) + 0.5) / h;
+    let yb = 1.0 - 2.0 * (f32(r1) + 0.5) / h;
+    // The depth slab as clip() finds it for the direction (0, 0, -1) from z = 1.
+    let tmin = max(0.0, (params.bmax.z - 1.0) * -1.0);
+    let tmax = min(3.0e38, (params.bmin.z - 1.0) * -1.0);
+    let lo = vec3<f32>(max(min(xa, xb), params.bmin.x), max(min(ya, yb), params.bmin.y),
+                       1.0 + tmax * -1.0);
+    let hi = vec3<f32>(min(max(xa, xb), params.bmax.x), min(max(ya, yb), params.bmax.y),
+                       1.0 + tmin * -1.0);
+    // (One exit: no early returns.)
+    var test = 0u;
+    if (lo.x <= hi.x && lo.y <= hi.y && tmin <= tmax) {
+        let c = 0.5 * (lo + hi);
+        let hw = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
+        var e = vec2<f32>(0.0);
+        if (K_SINGLE) {
+            e = base_box(program[0] >> 2u, c, hw);
+        } else {
+            var sp = 0u;
+            for (var i = 0u; i < params.counts.z; i += 1u) {
+                let op = program[i];
+                let code = op & 3u;
+                if (code == OP_PUSH) {
+                    box_stack[sp] = base_box(op >> 2u, c, hw);
+                    sp += 1u;
+                } else {
+                    let b = box_stack[sp - 1u];
+                    let a = box_stack[sp - 2u];
+                    sp -= 1u;
+                    if (code == OP_UNION) {
+                        box_stack[sp - 1u] = max(a, b);
+                    } else if (code == OP_INTERSECT) {
+                        box_stack[sp - 1u] = min(a, b);
+                    } else {
+                        box_stack[sp - 1u] = min(a, vec2<f32>(-b.y, -b.x));
+                    }
+                }
+            }
+            e = box_stack[0];
+        }
+        test = select(2u, 1u, e.y < 0.0);
+    }
+    return test;
 }
 
 // Whether a loop cap of the driver has ended loops early in this invocation: a loop that
@@ -1618,6 +1693,9 @@ fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
         for (var k = 0u; k < GROUP_WORDS; k += 1u) {
             atomicStore(&wg_sum[k], 0u);
         }
+        if (!K_SPLIT && !K_PERSPECTIVE) {
+            wg_closed_test = closed_tile_test(wid.xy);
+        }
     }
     workgroupBarrier();
     let at = pixel_tile(wid, lid, true);
@@ -1635,10 +1713,18 @@ fn closed_tile(tile: vec2<u32>, lid: u32) {
     let ray = tr.ray;
     let live = inside && ray.tmin <= ray.tmax;
     coarse_counts(tile, lid);
+    // The tile's test (closed_tile_test, by invocation 0 before the pass's barrier), counted
+    // as one cell and one term an object where the tile has live rays.
+    let test = select(wg_closed_test, 2u, K_PERSPECTIVE);
+    if (lid == 0u && test != 0u) {
+        g_cells += 1u;
+        g_terms += params.counts.x;
+    }
+    let misses = test < 2u;
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
     var albedo = vec3<f32>(0.0);
-    if (live) {
+    if (live && !misses) {
         hit = closed_trace(ray);
         if (hit.t >= 0.0) {
             let o = hit.id & ~NEGATED;
