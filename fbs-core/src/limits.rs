@@ -183,7 +183,7 @@ pub fn check(scene: &FlatScene, view: &View) -> Result<(), LimitError> {
     check_magnitudes(scene)?;
     if let Projection::Perspective { fov_y, .. } = view.camera.projection {
         let angle = 2.0 * (fov_y.to_radians() * 0.5).tan() / view.height as f64;
-        if !(angle >= MIN_PIXEL_ANGLE) {
+        if angle.is_nan() || angle < MIN_PIXEL_ANGLE {
             return Err(LimitError::FieldOfView {
                 fov_y,
                 height: view.height,
@@ -291,7 +291,7 @@ fn check_counts(s: &FlatScene) -> Result<(), LimitError> {
 
 fn check_quadric(q: &Quadric, what: impl Fn() -> String) -> Result<(), LimitError> {
     for (i, v) in q.c.iter().enumerate() {
-        if !(v.abs() <= MAX_MAGNITUDE) {
+        if v.is_nan() || v.abs() > MAX_MAGNITUDE {
             return Err(LimitError::Magnitude {
                 what: format!("{} coefficient {}", what(), coef::NAMES[i]),
                 value: *v,
@@ -312,7 +312,7 @@ fn check_magnitudes(s: &FlatScene) -> Result<(), LimitError> {
         check_quadric(&p.q, || {
             format!("perturbation #{j} (of object #{}) quadric", p.object)
         })?;
-        if !(p.f.abs() <= MAX_MAGNITUDE) {
+        if p.f.is_nan() || p.f.abs() > MAX_MAGNITUDE {
             return Err(LimitError::Magnitude {
                 what: format!("perturbation #{j} (of object #{}) form factor", p.object),
                 value: p.f,
@@ -391,14 +391,14 @@ fn check_ranges(s: &FlatScene, cell: &Cell) -> Result<(), LimitError> {
             value += f * qmax * qmax * qmax;
             grad += 3.0 * f * qmax * qmax * grad_bound(&p.q, cell);
         }
-        if !(value <= MAX_VALUE) {
+        if value.is_nan() || value > MAX_VALUE {
             return Err(LimitError::ValueRange {
                 object: i,
                 what: "value",
                 bound: value,
             });
         }
-        if !(grad <= MAX_VALUE) {
+        if grad.is_nan() || grad > MAX_VALUE {
             return Err(LimitError::ValueRange {
                 object: i,
                 what: "gradient",

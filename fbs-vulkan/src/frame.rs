@@ -632,10 +632,7 @@ impl plan::Pipelined for Frames<'_> {
         let mut reads = Vec::new();
         for (b, bytes) in plan.reads() {
             let r = &mut st.slots[slot].reads[b.binding as usize];
-            if !r
-                .as_ref()
-                .is_some_and(|m| m.size >= plan::buffer_size(bytes))
-            {
+            if r.as_ref().is_none_or(|m| m.size < plan::buffer_size(bytes)) {
                 if let Some(mut old) = r.take() {
                     // SAFETY: the slot's frame was collected or abandoned.
                     unsafe { old.destroy(d) };

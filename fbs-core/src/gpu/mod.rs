@@ -662,7 +662,7 @@ mod tests {
             assert!(WORKGROUP_X == 1 << BF_LEVELS && WORKGROUP_Y == 1 << BF_LEVELS);
             assert!(BF_SLABS << (BF_LEVELS - 1) <= 256 && BF_SUBTILES_FINE <= 256);
             assert!(BF_SLABS <= WORKGROUP_SIZE && BF_SLABS.is_power_of_two());
-            assert!(BF_QUEUE1 == 8 * BF_SLABS && BF_QUEUE2 % 8 == 0);
+            assert!(BF_QUEUE1 == 8 * BF_SLABS && BF_QUEUE2.is_multiple_of(8));
             // The cells' classes of one level fit two bits a round in one word; the queue
             // holds the rays (two vectors, eight words, a pixel) before the levels start.
             assert!(
@@ -674,8 +674,8 @@ mod tests {
             assert!(BF_LEVELS == 3);
             // Sub-lists are whole words within the tile list; a part holds whole level-0
             // slabs.
-            assert!(SUB_LIST_MAX % 32 == 0 && SUB_LIST_MAX as usize <= TILE_LIST_MAX);
-            assert!(BF_PARTS.is_power_of_two() && BF_SLABS % BF_PARTS == 0);
+            assert!(SUB_LIST_MAX.is_multiple_of(32) && SUB_LIST_MAX as usize <= TILE_LIST_MAX);
+            assert!(BF_PARTS.is_power_of_two() && BF_SLABS.is_multiple_of(BF_PARTS));
         }
         assert_eq!(BF_SUBTILES, 21);
         assert_eq!(BF_SUBTILES_FINE, 16);
@@ -710,7 +710,7 @@ mod tests {
         // A pixel workgroup lies in exactly one coarse tile, and the coarse tile's first
         // workgroup (which reports the cull's counters) exists whenever the coarse tile does.
         const {
-            assert!(COARSE_X % WORKGROUP_X == 0 && COARSE_Y % WORKGROUP_Y == 0);
+            assert!(COARSE_X.is_multiple_of(WORKGROUP_X) && COARSE_Y.is_multiple_of(WORKGROUP_Y));
             assert!(COARSE_X > WORKGROUP_X && COARSE_Y > WORKGROUP_Y);
             assert!(COARSE_LIST_MAX as usize >= TILE_LIST_MAX);
             // The cull pass takes one 8 x 8 tile an invocation, and their mask is two words.
