@@ -38,6 +38,12 @@ pub(super) fn csg_cell_pixels(rays: &fbs_core::RayGen) -> u32 {
     }
 }
 
+/// A small cell whose slope enclosure `d` holds zero but whose smaller side (`-d.lo` or
+/// `d.hi`) is under this fraction of its width has its rays' slopes tested one by one before
+/// they are searched ([`TileRender::search_cell`]'s `ray_slopes`): the single-thread
+/// instruction counts of `paper-16384`, `paper-1024` and `bumps-256` at 1024² pick it.
+pub(super) const RAY_SLOPES_NEAR: f64 = 0.2;
+
 impl<B: QuadricBound> TileRender<'_, '_, B> {
     pub(super) fn cell(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         if self.open.count == 0 || !self.pending(&r, t0, t1) {
@@ -55,7 +61,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 self.solve_csg(&r, t0, t1);
                 return;
             }
-            self.search_cell(&r, t0, t1, level);
+            self.search_cell(&r, t0, t1, level, false);
             return;
         }
         let cell = match &self.tile.grid {
@@ -163,7 +169,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         // `eps` is at least the frame's `crate::roots::depth_step`, so a split depth range's
         // midpoint lies strictly inside it and the recursion is at most `log2(range / eps)`
         // depth levels deep, and eight tile levels.
-        let deep = t1 - t0 > (2.0 * lateral).max(self.eps);
+        let deep = t1 - t0 > (self.depth_ratio() * lateral).max(self.eps);
         if !deep {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.
@@ -215,7 +221,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     && px <= 2 * SEARCH_PIXELS_PACKETS
                     && self.scratch.levels[level + 1].len() <= SEARCH_FEW_TERMS)
             {
-                self.search_cell(&r, t0, t1, level + 1);
+                // Where the cell's slope enclosure nearly excludes zero (its smaller side under
+                // a fifth of its width), most rays' own slopes do, and testing them costs less
+                // than the searches it spares; elsewhere it mostly costs.
+                let near = (-d.lo).min(d.hi) < RAY_SLOPES_NEAR * (d.hi - d.lo);
+                self.search_cell(&r, t0, t1, level + 1, near);
                 return;
             }
         }
@@ -230,12 +240,25 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
     }
 
+    /// How many times its lateral width a cell's depth range may be before the depth is split
+    /// rather than the tile: 2 for the orthographic rays; 4 for the perspective camera's,
+    /// whose cells' boxes around an oblique slice of a ray fan are wider than the tile, so that
+    /// a deeper cell costs less than two more levels of those boxes.
+    #[inline(always)]
+    fn depth_ratio(&self) -> f64 {
+        if self.rays.is_orthographic() {
+            2.0
+        } else {
+            4.0
+        }
+    }
+
     /// Split the cell along the longer side in scene units ([`Self::split_or_solve`]'s rule),
     /// the halves front to back.
     #[inline(never)]
     fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
         let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        if t1 - t0 > (2.0 * lateral).max(self.eps) {
+        if t1 - t0 > (self.depth_ratio() * lateral).max(self.eps) {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
             self.cell(r, tm, t1, level + 1);
