@@ -613,6 +613,22 @@ fn object_box(o: u32, c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
 // on interval ends.
 var<private> box_stack: array<vec2<f32>, MAX_PROGRAM_STACK>;
 
+// One set-operation step of a box program on box_stack: the two top interval enclosures (of
+// `sp`) replaced by their union, intersection or difference; returns the new stack height.
+fn box_combine_top(code: u32, sp: u32) -> u32 {
+    let top = sp - 1u;
+    let b = box_stack[top];
+    let a = box_stack[top - 1u];
+    if (code == OP_UNION) {
+        box_stack[top - 1u] = max(a, b);
+    } else if (code == OP_INTERSECT) {
+        box_stack[top - 1u] = min(a, b);
+    } else {
+        box_stack[top - 1u] = min(a, vec2<f32>(-b.y, -b.x));
+    }
+    return top;
+}
+
 // Whether object o has one sign over every cell of cell list g: 0 no (or unknown: not a
 // cell list, no sub-lists, an object past TILE_OBJECTS), 1 negative, 2 positive.
 fn obj_fixed(g: u32, o: u32) -> u32 {
@@ -660,16 +676,7 @@ fn scene_box(c: vec3<f32>, h: vec3<f32>, g: u32) -> vec2<f32> {
             box_stack[sp] = e;
             sp += 1u;
         } else {
-            let b = box_stack[sp - 1u];
-            let a = box_stack[sp - 2u];
-            sp -= 1u;
-            if (code == OP_UNION) {
-                box_stack[sp - 1u] = max(a, b);
-            } else if (code == OP_INTERSECT) {
-                box_stack[sp - 1u] = min(a, b);
-            } else {
-                box_stack[sp - 1u] = min(a, vec2<f32>(-b.y, -b.x));
-            }
+            sp = box_combine_top(code, sp);
         }
     }
     return box_stack[0];

@@ -837,16 +837,7 @@ fn closed_tile_test(tile: vec2<u32>) -> u32 {
                     box_stack[sp] = base_box(op >> 2u, c, hw);
                     sp += 1u;
                 } else {
-                    let b = box_stack[sp - 1u];
-                    let a = box_stack[sp - 2u];
-                    sp -= 1u;
-                    if (code == OP_UNION) {
-                        box_stack[sp - 1u] = max(a, b);
-                    } else if (code == OP_INTERSECT) {
-                        box_stack[sp - 1u] = min(a, b);
-                    } else {
-                        box_stack[sp - 1u] = min(a, vec2<f32>(-b.y, -b.x));
-                    }
+                    sp = box_combine_top(code, sp);
                 }
             }
             e = box_stack[0];

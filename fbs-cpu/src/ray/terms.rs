@@ -301,6 +301,29 @@ impl OneObject {
         }
         (v, d)
     }
+
+    /// The first root in `[s0, s1]` of a segment along which F is monotone: `s0` where F is
+    /// already ≥ 0 there, none where F is still < 0 at `s1`, else the sign change refined to
+    /// `eps` ([`crate::roots::refine_with`]).
+    #[inline]
+    pub fn monotone_root(&self, s0: f64, s1: f64, eps: f64) -> Option<f64> {
+        let fa = self.eval(s0).0;
+        if fa >= 0.0 {
+            return Some(s0);
+        }
+        let fb = self.eval(s1).0;
+        if fb < 0.0 {
+            return None;
+        }
+        Some(crate::roots::refine_with(
+            |t| self.eval(t),
+            s0,
+            s1,
+            fa,
+            fb,
+            eps,
+        ))
+    }
 }
 
 /// The scene function along one ray, as the 1D search uses it: enclosures of value and

@@ -475,15 +475,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                         let terms = &sc.one;
                         self.counters.cells += 1;
                         self.counters.terms += terms.count();
-                        let fa = terms.eval(s0).0;
-                        let t = if fa >= 0.0 {
-                            s0
-                        } else {
-                            let fb = terms.eval(s1).0;
-                            if fb < 0.0 {
-                                continue;
-                            }
-                            refine_with(|t| terms.eval(t), s0, s1, fa, fb, self.eps)
+                        let Some(t) = terms.monotone_root(s0, s1, self.eps) else {
+                            continue;
                         };
                         let h = hit_at(self.scene, &one, &p, t, active, sc.terms.vals());
                         self.resolve_at(i, row, col, &h);

@@ -120,15 +120,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         }
         self.counters.cells += 1;
         self.counters.terms += terms.count();
-        let fa = terms.eval(s0).0;
-        let t = if fa >= 0.0 {
-            s0
-        } else {
-            let fb = terms.eval(s1).0;
-            if fb < 0.0 {
-                return true;
-            }
-            crate::roots::refine_with(|t| terms.eval(t), s0, s1, fa, fb, eps)
+        let Some(t) = terms.monotone_root(s0, s1, eps) else {
+            return true;
         };
         let program = self.policy.program(scene);
         let h = crate::hit::hit_at(scene, program, ray, t, active, sc.terms.vals());
