@@ -706,8 +706,8 @@ pub fn check_kernel_keys<B: RayCaster>(g: &mut Gpu<B>) {
     assert_same_image(&many_frame, &many_again, "many spheres again");
 }
 
-/// The closed-form pass's tile test under the orthographic camera: on small spheres (one
-/// object, and two as a union) most 8 x 8 tiles cannot hit, so their rays are not traced or
+/// The closed-form pass's tile test under either camera: on small spheres (one object, and
+/// two as a union) most 8 x 8 tiles cannot hit, so their rays are not traced or
 /// counted (each tile counts one cell and one term an object), and the frame is right
 /// against the exact reference all the same.
 pub fn check_closed_tiles<B: RayCaster>(g: &mut Gpu<B>) {
@@ -717,12 +717,28 @@ pub fn check_closed_tiles<B: RayCaster>(g: &mut Gpu<B>) {
             0.25,
         )))
     };
-    let v = View::new(64, 64);
-    let px = (v.width * v.height) as u64;
-    for (objects, what) in [
-        (vec![ball(-0.3)], "one small sphere"),
-        (vec![ball(-0.5), ball(0.45)], "two small spheres"),
+    let ortho = View::new(64, 64);
+    // The perspective camera: the tile test's box is the frustum slice's between the tile's
+    // corner rays (a sphere seen from off its axis, the image wider than tall).
+    let mut persp = View::new(96, 64);
+    persp.camera = Camera::perspective(
+        DVec3::new(1.4, 1.1, 2.6),
+        DVec3::new(0.0, 0.1, 0.0),
+        DVec3::Y,
+        40.0,
+    );
+    for (objects, what, v) in [
+        (vec![ball(-0.3)], "one small sphere", &ortho),
+        (vec![ball(-0.5), ball(0.45)], "two small spheres", &ortho),
+        (vec![ball(-0.3)], "one small sphere in perspective", &persp),
+        (
+            vec![ball(-0.5), ball(0.45)],
+            "two small spheres in perspective",
+            &persp,
+        ),
     ] {
+        let v = v.clone();
+        let px = (v.width * v.height) as u64;
         let n = objects.len() as u64;
         let s = FlatScene::lower(&Scene::new(what, objects)).unwrap();
         let f = g.render(&s, &v, what);

@@ -39,9 +39,11 @@
 //! the quadratic about the segment's middle), and the hit is the first root after which `F`
 //! is `>= 0` (its sign is constant between consecutive roots; evaluated half-way to the next
 //! root): the crossing the general search converges to. A ray counts one cell and one term
-//! an object. Under the orthographic camera the workgroup's first invocation tests its 8 × 8
-//! tile first: the box of its rays' clipped segments (the tile's pixel centres within the
-//! bounds across, the bounds' depth span) and, where not empty, the objects' program over it
+//! an object. The workgroup's first invocation tests its 8 × 8 tile first: a box of its
+//! rays' clipped segments (orthographic camera: the tile's pixel centres within the bounds
+//! across, the bounds' depth span; perspective camera: the box of the frustum slice between
+//! the tile's corner rays at the bounds' nearest and farthest distance along the view
+//! direction, within the bounds, refined once from that box's own span) and, where not empty, the objects' program over it
 //! from each base quadric's enclosure (as the tile cull below encloses a perturbation,
 //! widened by a thousandth of its magnitude against rounding); where that is negative no ray
 //! of the tile is traced. The test counts one cell and one term an object, its rays nothing

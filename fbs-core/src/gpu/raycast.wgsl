@@ -494,7 +494,7 @@ fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
         if (i < len) {
             let e = tile_queue[select(QUEUE_HEADER + i, QUEUE_HEADER + n_tiles - 1u - i, closed)];
             t = vec3<u32>(e % tiles_x, e / tiles_x, 1u);
-            if (closed && !K_PERSPECTIVE) {
+            if (closed) {
                 wg_closed_test = closed_tile_test(t.xy);
             }
         }
@@ -796,12 +796,77 @@ fn base_box(o: u32, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(e.x - m, e.y + m);
 }
 
-// Under the orthographic camera, what the closed-form pass can know of the 8x8 tile `tile`
-// before tracing: 0, no live ray (the box of their clipped segments is empty); 1, no ray
-// hits (the objects' program, enclosed over that box from each base quadric's q_box, is
-// negative there); 2, some ray may hit. The box: the tile's pixel centres, as make_ray places
-// them, within the bounds across, times the bounds' depth span; every point closed_trace
-// evaluates lies in it.
+// The objects' program enclosed over the box lo to hi (from each base quadric's q_box),
+// widened against the rounding of the points in it.
+fn program_box(lo: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+    let c = 0.5 * (lo + hi);
+    let hw = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
+    if (K_SINGLE) {
+        return base_box(program[0] >> 2u, c, hw);
+    }
+    var sp = 0u;
+    for (var i = 0u; i < params.counts.z; i += 1u) {
+        let op = program[i];
+        let code = op & 3u;
+        if (code == OP_PUSH) {
+            box_stack[sp] = base_box(op >> 2u, c, hw);
+            sp += 1u;
+        } else {
+            sp = box_combine_top(code, sp);
+        }
+    }
+    return box_stack[0];
+}
+
+// The span along the perspective camera's fwd of the box lo to hi (linear: its corners'),
+// widened by e and by 1e-5 of itself, from the eye on.
+fn fwd_span(lo: vec3<f32>, hi: vec3<f32>, e: f32) -> vec2<f32> {
+    var s0 = 3.0e38;
+    var s1 = -3.0e38;
+    for (var k = 0u; k < 8u; k += 1u) {
+        let x = vec3<f32>(select(lo.x, hi.x, (k & 1u) != 0u), select(lo.y, hi.y, (k & 2u) != 0u),
+                          select(lo.z, hi.z, (k & 4u) != 0u));
+        let s = dot(x - params.eye.xyz, params.fwd.xyz);
+        s0 = min(s0, s);
+        s1 = max(s1, s);
+    }
+    return vec2<f32>(max(0.0, s0 - 1.0e-5 * abs(s0) - e), s1 + 1.0e-5 * abs(s1) + e);
+}
+
+// The box of the frustum slice between distances s.x and s.y along fwd of the perspective
+// camera's rays through the image-plane rectangle n (nx from n.x to n.y, ny from n.z to
+// n.w), widened by e: its 8 corners' box (the slice is convex: the image of a box under
+// (s, s nx, s ny) -> eye + s fwd + s nx right' + s ny up').
+fn frustum_box(s: vec2<f32>, n: vec4<f32>, e: f32) -> array<vec3<f32>, 2> {
+    var lo = vec3<f32>(3.0e38);
+    var hi = vec3<f32>(-3.0e38);
+    for (var k = 0u; k < 8u; k += 1u) {
+        let nx = select(n.x, n.y, (k & 1u) != 0u);
+        let ny = select(n.z, n.w, (k & 2u) != 0u);
+        let d = select(s.x, s.y, (k & 4u) != 0u);
+        let p = params.eye.xyz + d * (params.fwd.xyz + (nx * params.fwd.w) * params.right.xyz
+                                      + (ny * params.right.w) * params.up.xyz);
+        lo = min(lo, p);
+        hi = max(hi, p);
+    }
+    return array<vec3<f32>, 2>(lo - vec3<f32>(e), hi + vec3<f32>(e));
+}
+
+// What the closed-form pass can know of the 8x8 tile `tile` before tracing (bits 0-1): 0,
+// no live ray (the box of their clipped segments is empty); 1, no ray hits (the objects'
+// program, enclosed over that box, is negative there); 2, some ray may hit. Bits 2 on: the
+// boxes enclosed. Every point closed_trace evaluates lies in the boxes. Under the
+// orthographic camera one box: the tile's pixel centres, as make_ray places them, within the
+// bounds across, times the bounds' depth span. Under the perspective one: a ray's points are
+// eye + s (fwd + nx right' + ny up') (make_ray's direction before its normalisation, s the
+// distance along fwd), so the tile's rays' points at s0 to s1 lie in the frustum slice
+// between its corner pixel centres' rays (frustum_box). The bounds' span along fwd is cut
+// into TILE_SLABS slices; each slice's box, within the bounds, is refined once from its own
+// span along fwd; the tile misses where every non-empty slice's enclosure is negative (the
+// slices are enclosed in order up to the first that is not). Both cameras' boxes are widened
+// against the rounding of the rays' directions and points.
+const TILE_SLABS: u32 = 4u;
+
 fn closed_tile_test(tile: vec2<u32>) -> u32 {
     let w = f32(params.size.x);
     let h = f32(params.size.y);
@@ -809,42 +874,88 @@ fn closed_tile_test(tile: vec2<u32>) -> u32 {
     let c1 = min(c0 + WG_X - 1u, params.size.x - 1u);
     let r0 = tile.y * WG_Y;
     let r1 = min(r0 + WG_Y - 1u, params.size.y - 1u);
-    let xa = params.up.w * (-1.0 + 2.0 * (f32(c0) + 0.5) / w);
-    let xb = params.up.w * (-1.0 + 2.0 * (f32(c1) + 0.5) / w);
-    let ya = 1.0 - 2.0 * (f32(r0) + 0.5) / h;
-    let yb = 1.0 - 2.0 * (f32(r1) + 0.5) / h;
-    // The depth slab as clip() finds it for the direction (0, 0, -1) from z = 1.
-    let tmin = max(0.0, (params.bmax.z - 1.0) * -1.0);
-    let tmax = min(3.0e38, (params.bmin.z - 1.0) * -1.0);
-    let lo = vec3<f32>(max(min(xa, xb), params.bmin.x), max(min(ya, yb), params.bmin.y),
-                       1.0 + tmax * -1.0);
-    let hi = vec3<f32>(min(max(xa, xb), params.bmax.x), min(max(ya, yb), params.bmax.y),
-                       1.0 + tmin * -1.0);
     // (One exit: no early returns.)
     var test = 0u;
-    if (lo.x <= hi.x && lo.y <= hi.y && tmin <= tmax) {
-        let c = 0.5 * (lo + hi);
-        let hw = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
-        var e = vec2<f32>(0.0);
-        if (K_SINGLE) {
-            e = base_box(program[0] >> 2u, c, hw);
-        } else {
-            var sp = 0u;
-            for (var i = 0u; i < params.counts.z; i += 1u) {
-                let op = program[i];
-                let code = op & 3u;
-                if (code == OP_PUSH) {
-                    box_stack[sp] = base_box(op >> 2u, c, hw);
-                    sp += 1u;
-                } else {
-                    sp = box_combine_top(code, sp);
+    var boxes = 0u;
+    if (K_PERSPECTIVE) {
+        // The rectangle's image-plane coordinates (as make_ray's nx and ny), widened by the
+        // rounding of the directions (as support_meets); a ray's points in f32 lie within e
+        // of its exact ones.
+        let mx = 1.0e-6 * (1.0 + params.fwd.w) / params.fwd.w;
+        let my = 1.0e-6 * (1.0 + params.right.w) / params.right.w;
+        let n = vec4<f32>(-1.0 + 2.0 * (f32(c0) + 0.5) / w - mx,
+                          -1.0 + 2.0 * (f32(c1) + 0.5) / w + mx,
+                          1.0 - 2.0 * (f32(r1) + 0.5) / h - my,
+                          1.0 - 2.0 * (f32(r0) + 0.5) / h + my);
+        let eye = params.eye.xyz;
+        let big = max(max(abs(eye.x), abs(eye.y)), abs(eye.z));
+        let blo = params.bmin.xyz;
+        let bhi = params.bmax.xyz;
+        let far = max(max(max(abs(blo.x), abs(blo.y)), max(abs(blo.z), abs(bhi.x))),
+                      max(abs(bhi.y), abs(bhi.z)));
+        let e = 4.0e-6 * (2.0 * big + far + 1.0);
+        let glo = blo - vec3<f32>(e);
+        let ghi = bhi + vec3<f32>(e);
+        // The tile's span along fwd: the bounds', then that of its slice's box.
+        var span = fwd_span(glo, ghi, e);
+        if (span.x <= span.y) {
+            let f = frustum_box(span, n, e);
+            let lo = max(glo, f[0]);
+            let hi = min(ghi, f[1]);
+            if (all(lo <= hi)) {
+                let s = fwd_span(lo, hi, e);
+                span = vec2<f32>(max(span.x, s.x), min(span.y, s.y));
+            } else {
+                span = vec2<f32>(1.0, 0.0);
+            }
+        }
+        if (span.x <= span.y) {
+            let step = (span.y - span.x) / f32(TILE_SLABS);
+            for (var j = 0u; j < TILE_SLABS; j += 1u) {
+                // Adjacent slices share their end exactly (the same expression).
+                let a = select(span.x + step * f32(j), span.x, j == 0u);
+                let b = select(span.x + step * f32(j + 1u), span.y, j + 1u == TILE_SLABS);
+                let f = frustum_box(vec2<f32>(a, b), n, e);
+                var lo = max(glo, f[0]);
+                var hi = min(ghi, f[1]);
+                if (all(lo <= hi)) {
+                    let s = fwd_span(lo, hi, e);
+                    let r = vec2<f32>(max(a, s.x), min(b, s.y));
+                    if (r.x <= r.y) {
+                        let g = frustum_box(r, n, e);
+                        lo = max(lo, g[0]);
+                        hi = min(hi, g[1]);
+                    }
+                }
+                if (all(lo <= hi)) {
+                    boxes += 1u;
+                    let v = program_box(lo, hi);
+                    test = max(test, select(2u, 1u, v.y < 0.0));
+                    if (test == 2u) {
+                        break;
+                    }
                 }
             }
-            e = box_stack[0];
         }
-        test = select(2u, 1u, e.y < 0.0);
+    } else {
+        let xa = params.up.w * (-1.0 + 2.0 * (f32(c0) + 0.5) / w);
+        let xb = params.up.w * (-1.0 + 2.0 * (f32(c1) + 0.5) / w);
+        let ya = 1.0 - 2.0 * (f32(r0) + 0.5) / h;
+        let yb = 1.0 - 2.0 * (f32(r1) + 0.5) / h;
+        // The depth slab as clip() finds it for the direction (0, 0, -1) from z = 1.
+        let tmin = max(0.0, (params.bmax.z - 1.0) * -1.0);
+        let tmax = min(3.0e38, (params.bmin.z - 1.0) * -1.0);
+        let lo = vec3<f32>(max(min(xa, xb), params.bmin.x), max(min(ya, yb), params.bmin.y),
+                           1.0 + tmax * -1.0);
+        let hi = vec3<f32>(min(max(xa, xb), params.bmax.x), min(max(ya, yb), params.bmax.y),
+                           1.0 + tmin * -1.0);
+        if (lo.x <= hi.x && lo.y <= hi.y && tmin <= tmax) {
+            boxes = 1u;
+            let v = program_box(lo, hi);
+            test = select(2u, 1u, v.y < 0.0);
+        }
     }
-    return test;
+    return test | (boxes << 2u);
 }
 
 // Whether a loop cap of the driver has ended loops early in this invocation: a loop that
@@ -1684,7 +1795,7 @@ fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
         for (var k = 0u; k < GROUP_WORDS; k += 1u) {
             atomicStore(&wg_sum[k], 0u);
         }
-        if (!K_SPLIT && !K_PERSPECTIVE) {
+        if (!K_SPLIT) {
             wg_closed_test = closed_tile_test(wid.xy);
         }
     }
@@ -1705,11 +1816,13 @@ fn closed_tile(tile: vec2<u32>, lid: u32) {
     let live = inside && ray.tmin <= ray.tmax;
     coarse_counts(tile, lid);
     // The tile's test (closed_tile_test, by invocation 0 before the pass's barrier), counted
-    // as one cell and one term an object where the tile has live rays.
-    let test = select(wg_closed_test, 2u, K_PERSPECTIVE);
-    if (lid == 0u && test != 0u) {
-        g_cells += 1u;
-        g_terms += params.counts.x;
+    // as one cell and one term an object for each box it enclosed (none where the tile has
+    // no live ray).
+    let test = wg_closed_test & 3u;
+    if (lid == 0u) {
+        let boxes = wg_closed_test >> 2u;
+        g_cells += boxes;
+        g_terms += boxes * params.counts.x;
     }
     let misses = test < 2u;
     var hit = Hit(-1.0, 0u, false);
