@@ -39,15 +39,16 @@
 //! the quadratic about the segment's middle), and the hit is the first root after which `F`
 //! is `>= 0` (its sign is constant between consecutive roots; evaluated half-way to the next
 //! root): the crossing the general search converges to. A ray counts one cell and one term
-//! an object. The workgroup's first invocation tests its 8 × 8 tile first: a box of its
-//! rays' clipped segments (orthographic camera: the tile's pixel centres within the bounds
-//! across, the bounds' depth span; perspective camera: the box of the frustum slice between
-//! the tile's corner rays at the bounds' nearest and farthest distance along the view
-//! direction, within the bounds, refined once from that box's own span) and, where not empty, the objects' program over it
-//! from each base quadric's enclosure (as the tile cull below encloses a perturbation,
-//! widened by a thousandth of its magnitude against rounding); where that is negative no ray
-//! of the tile is traced. The test counts one cell and one term an object, its rays nothing
-//! more where it rejects. Shading and the outputs are those of step 8 below.
+//! an object. The workgroup's first invocation tests its 8 × 8 tile first: boxes of its
+//! rays' clipped segments (orthographic camera: one, the tile's pixel centres within the
+//! bounds across, the bounds' depth span; perspective camera: those of 4 frustum slices
+//! between the tile's corner rays, splitting the bounds' span along the view direction, each
+//! within the bounds and refined once from its own span) and, where not empty, the objects'
+//! program over each from each base quadric's enclosure (as the tile cull below encloses a
+//! perturbation, widened by a thousandth of its magnitude against rounding); where that is
+//! negative over all of them no ray of the tile is traced. The test counts one cell and one
+//! term an object a box enclosed, its rays nothing more where it rejects. Shading and the
+//! outputs are those of step 8 below.
 //!
 //! Every other frame runs two entry points, dispatched in this order with a barrier between
 //! them ([`ENTRY_POINTS`]; the cull pass is not dispatched where the scene has no
