@@ -164,12 +164,11 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         combine: bool,
     ) {
         // Split the longer side in scene units: depth, or the tile.
-        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
         // Depth splits stop at epsilon (a pixel footprint can be far smaller, e.g. a tiny fov_y);
         // `eps` is at least the frame's `crate::roots::depth_step`, so a split depth range's
         // midpoint lies strictly inside it and the recursion is at most `log2(range / eps)`
         // depth levels deep, and eight tile levels.
-        let deep = t1 - t0 > (self.depth_ratio() * lateral).max(self.eps);
+        let deep = self.deep(r, t0, t1);
         if !deep {
             // Before splitting the tile: if the derivative along every ray of the cell excludes
             // zero, each ray holds at most one simple root here; solve each ray directly.
@@ -229,6 +228,20 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                 return;
             }
         }
+        self.halves(r, t0, t1, level, deep);
+    }
+
+    /// Whether the cell's depth range is the side to split: longer in scene units than
+    /// [`Self::depth_ratio`] times its tile's lateral width (and than epsilon).
+    #[inline(always)]
+    fn deep(&self, r: Rect, t0: f64, t1: f64) -> bool {
+        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
+        t1 - t0 > (self.depth_ratio() * lateral).max(self.eps)
+    }
+
+    /// The cell's two halves in depth (`deep`) or across its tile, front to back.
+    #[inline(always)]
+    fn halves(&mut self, r: Rect, t0: f64, t1: f64, level: usize, deep: bool) {
         if deep {
             let tm = 0.5 * (t0 + t1);
             self.cell(r, t0, tm, level + 1);
@@ -257,16 +270,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
     /// the halves front to back.
     #[inline(never)]
     fn split(&mut self, r: Rect, t0: f64, t1: f64, level: usize) {
-        let lateral = self.rays.pixel_footprint(t1) * r.cols().max(r.rows()) as f64;
-        if t1 - t0 > (self.depth_ratio() * lateral).max(self.eps) {
-            let tm = 0.5 * (t0 + t1);
-            self.cell(r, t0, tm, level + 1);
-            self.cell(r, tm, t1, level + 1);
-        } else {
-            let (a, b) = r.split();
-            self.cell(a, t0, t1, level + 1);
-            self.cell(b, t0, t1, level + 1);
-        }
+        let deep = self.deep(r, t0, t1);
+        self.halves(r, t0, t1, level, deep);
     }
 
     /// The child list at `level` (and the kept enclosures beside it) narrowed to the
