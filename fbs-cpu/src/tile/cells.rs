@@ -2,7 +2,8 @@
 //! hand the small cells to the 1D search, or split.
 
 use fbs_core::bound::{
-    enclose_program, enclose_program_with_slope, quadric_slope_minus_z, Cell, QuadricBound,
+    enclose_program, enclose_program_with_slope, quadric_slope_minus_z, Cell, Interval,
+    QuadricBound,
 };
 use fbs_core::Op;
 
@@ -128,6 +129,7 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
                     let v = &mut self.scratch.objs[o as usize];
                     *v = v.neg();
                 }
+                self.reduced_columns(level + 1);
                 if self.scratch.levels[level + 1].is_empty() {
                     self.solve_exact(o, &r, t0, t1);
                 } else {
@@ -310,7 +312,9 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sc = &mut *self.scratch;
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + active.len()) as u64;
-        let base = B::enclose(&scene.objects[0].base, cell);
+        // The one object of the cells (the program's, or the one it reduces to here).
+        let o = self.policy.single.unwrap_or(0) as usize;
+        let base = B::enclose(&scene.objects[o].base, cell);
         let width = self.policy.width;
         let sum = if self.policy.columns == Columns::Spheres {
             while sc.spheres.len() <= level + 1 {
@@ -328,13 +332,14 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             ellipsoids::enclose(width, scene, cell, active, cols, child, out, &mut sc.kept)
         };
         sc.objs.clear();
+        sc.objs.resize(o, Interval::point(0.0));
         sc.objs.push(base.add(sum));
-        if combine && sc.objs[0].straddles_zero() {
+        if combine && sc.objs[o].straddles_zero() {
             if self.policy.columns == Columns::Spheres {
-                combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[0]);
+                combine_cell(scene, cell, child, &sc.kept, &mut sc.objs[o]);
             } else {
                 let cols = &sc.ellipsoids[level + 1];
-                let e = &mut sc.objs[0];
+                let e = &mut sc.objs[o];
                 ellforms::combine_cell(width, scene, cell, child, cols, &sc.kept, e);
             }
         }
@@ -349,7 +354,8 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
         let sc = &mut *self.scratch;
         let child = &sc.levels[level];
         self.counters.terms += (scene.objects.len() + child.len()) as u64;
-        let base = quadric_slope_minus_z(&scene.objects[0].base, cell);
+        let o = self.policy.single.unwrap_or(0) as usize;
+        let base = quadric_slope_minus_z(&scene.objects[o].base, cell);
         let width = self.policy.width;
         let sum = if self.policy.columns == Columns::Spheres {
             spheres::slope_minus_z(width, cell, &sc.spheres[level], &sc.kept)
@@ -358,12 +364,13 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             ellipsoids::slope_minus_z(width, scene, cell, child, cols, &sc.kept)
         };
         sc.slopes.clear();
+        sc.slopes.resize(o, Interval::point(0.0));
         sc.slopes.push(base.add(sum));
-        if combine && sc.slopes[0].straddles_zero() {
+        if combine && sc.slopes[o].straddles_zero() {
             if self.policy.columns == Columns::Spheres {
-                combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[0]);
+                combine_slope(scene, cell, child, &sc.kept, &mut sc.slopes[o]);
             } else {
-                let (cols, e) = (&sc.ellipsoids[level], &mut sc.slopes[0]);
+                let (cols, e) = (&sc.ellipsoids[level], &mut sc.slopes[o]);
                 ellforms::combine_slope(width, scene, cell, child, cols, &sc.kept, e);
             }
         }

@@ -234,6 +234,32 @@ pub(super) struct TileRender<'a, 'b, B> {
 }
 
 impl<B: QuadricBound> TileRender<'_, '_, B> {
+    /// The cells where the program of a scene of several objects reduces to object `o`
+    /// (`self.policy` already reduced to it, `self.scene` the scene it is solved in): where
+    /// the tile's cells enclose their terms one by one, the rays are the orthographic ones
+    /// and every perturbation of the child list at `level` is sphere-shaped, they enclose
+    /// them from columns from here on ([`Columns::Spheres`], the list loaded as level
+    /// `level`'s), as a one-object scene's cells do: the same ranges term by term, summed by
+    /// position ([`spheres::enclose`]).
+    pub(super) fn reduced_columns(&mut self, level: usize) {
+        if self.policy.columns != Columns::No || !B::EXACT_ISOTROPIC || !self.rays.is_orthographic()
+        {
+            return;
+        }
+        let (scene, sc) = (self.scene, &mut *self.scratch);
+        let child = &sc.levels[level];
+        if !child.iter().all(|&i| scene.perts[i as usize].iso.is_some()) {
+            return;
+        }
+        while sc.spheres.len() <= level {
+            sc.spheres.push(Default::default());
+        }
+        sc.spheres[level].load(scene, child);
+        self.policy.columns = Columns::Spheres;
+        #[cfg(test)]
+        tests::REDUCED_COLUMNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+
     /// Record a hit of pixel `i` of the tile: shade it and write it into the frame.
     #[inline]
     pub(super) fn resolve(&mut self, i: usize, h: &Hit) {
@@ -409,4 +435,97 @@ fn queue_hit(
     sink.out
         .shape(fi, t as f32, [n[0] as f32, n[1] as f32, n[2] as f32]);
     queue.push(fi, n, albedo, dir, &sink.shader, &sink.out);
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    use crate::{CpuCaster, Packets};
+    use fbs_core::glam::DVec3;
+    use fbs_core::View;
+    use fbs_core::{Csg, FlatScene, FreeForm, Object, Perturbation, Quadric, RayCaster, Scene};
+    use fbs_tests::{compare, Precision, Reference, Tolerances};
+
+    /// The cells where a program of several objects reduced to one and went on enclosing
+    /// from columns ([`super::TileRender::reduced_columns`]).
+    pub(super) static REDUCED_COLUMNS: AtomicU64 = AtomicU64::new(0);
+
+    /// A ball of radius `r` about `c` with sphere-shaped bumps and dents on its front.
+    fn bumpy(c: DVec3, r: f64, color: [f64; 3], bumps: &[(f64, f64, f64)]) -> Object {
+        let mut form = FreeForm::new(Quadric::sphere(c, r));
+        for &(x, y, h) in bumps {
+            let z = (r * r - x * x - y * y).max(0.0).sqrt();
+            let radius = 0.15;
+            form.perturbations.push(Perturbation {
+                quadric: Quadric::sphere(c + DVec3::new(x, y, z), radius),
+                form_factor: h * 2.0 * r / radius.powi(6),
+            });
+        }
+        let mut o = Object::new(form);
+        o.color = DVec3::from(color);
+        o
+    }
+
+    /// Two bumpy balls of different sizes, united (the cells of each reduce to it) and the
+    /// second subtracted from the first (the cells of the subtrahend reduce to its negation):
+    /// the reduced cells enclose their sphere-shaped terms from columns, each with its own
+    /// object's base and its own scene's form factors, and the frames match the exact
+    /// reference within the conformance suite's tolerances, the same bits at every packet
+    /// width.
+    #[test]
+    fn reduced_cells_enclose_from_columns() {
+        let widths: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter(|&w| w <= Packets::best())
+            .collect();
+        let a = bumpy(
+            DVec3::new(-0.35, 0.0, 0.0),
+            0.55,
+            [0.8, 0.5, 0.3],
+            &[(0.1, 0.15, 0.04), (-0.2, -0.1, -0.03), (0.25, -0.25, 0.03)],
+        );
+        let b = bumpy(
+            DVec3::new(0.45, 0.1, 0.2),
+            0.4,
+            [0.3, 0.5, 0.8],
+            &[(-0.1, 0.1, 0.03), (0.15, -0.05, -0.025)],
+        );
+        let leaf = |i| Box::new(Csg::Object(i));
+        for op in [Csg::Union as fn(_, _) -> Csg, Csg::Difference] {
+            let mut scene = Scene::new("two-balls", vec![a.clone(), b.clone()]);
+            scene.combine = Some(op(leaf(0), leaf(1)));
+            let flat = FlatScene::lower(&scene).unwrap();
+            let view = View::new(128, 96);
+            let reference = Reference::render(&flat, &view).unwrap();
+            let tol = Tolerances::new(Precision::F64, view.epsilon);
+            let mut first: Option<fbs_core::Frame> = None;
+            for &w in &widths {
+                let before = REDUCED_COLUMNS.load(Ordering::Relaxed);
+                let mut c = CpuCaster::new(Some(2)).unwrap();
+                c.set_packets(w);
+                let f = c.render(&flat, &view).unwrap();
+                let reduced = REDUCED_COLUMNS.load(Ordering::Relaxed) - before;
+                let name = format!("{:?} {w:?}", scene.combine.as_ref().unwrap());
+                assert!(
+                    reduced >= 10,
+                    "{name}: {reduced} reduced cells from columns"
+                );
+                let cmp = compare(&reference, &f, &tol);
+                assert!(!cmp.failed(), "{name}: {}", cmp.summary());
+                assert!(
+                    f.stats.hit_pixels > 1500,
+                    "{name}: {} hits",
+                    f.stats.hit_pixels
+                );
+                if let Some(b) = &first {
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&f.depth), bits(&b.depth), "{name}: depth");
+                    assert_eq!(f.rgba, b.rgba, "{name}: colours");
+                    assert_eq!(f.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
+                }
+                first = Some(f);
+            }
+        }
+    }
 }
