@@ -1,7 +1,9 @@
 //! The cells' enclosures of sphere-shaped perturbations, eight at a time.
 //!
 //! In a tile of a one-object scene whose active perturbations are all sphere-shaped (the
-//! Taylor method; `paper-N` and `bumps-N`), each cell's list is also kept as columns
+//! Taylor method; `paper-N` and `bumps-N`), and under the orthographic camera in the cells
+//! where the program of several objects reduces to one whose perturbations there are
+//! (molecules, one object per chain), each cell's list is also kept as columns
 //! ([`SphereCols`]: centre, curvature, top value and form factor per term, in the list's order),
 //! and [`enclose`] computes the terms' exact ranges over the cell
 //! ([`fbs_core::bound::isotropic_range_line_max_z`]'s operations), their cubes and the child

@@ -332,7 +332,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             ellipsoids::enclose(width, scene, cell, active, cols, child, out, &mut sc.kept)
         };
         sc.objs.clear();
-        sc.objs.resize(o, Interval::point(0.0));
+        if o > 0 {
+            // Read at index o alone (the program is `[Op::Push(o)]`).
+            sc.objs.resize(o, Interval::point(0.0));
+        }
         sc.objs.push(base.add(sum));
         if combine && sc.objs[o].straddles_zero() {
             if self.policy.columns == Columns::Spheres {
@@ -364,7 +367,10 @@ impl<B: QuadricBound> TileRender<'_, '_, B> {
             ellipsoids::slope_minus_z(width, scene, cell, child, cols, &sc.kept)
         };
         sc.slopes.clear();
-        sc.slopes.resize(o, Interval::point(0.0));
+        if o > 0 {
+            // Read at index o alone (the program is `[Op::Push(o)]`).
+            sc.slopes.resize(o, Interval::point(0.0));
+        }
         sc.slopes.push(base.add(sum));
         if combine && sc.slopes[o].straddles_zero() {
             if self.policy.columns == Columns::Spheres {
