@@ -308,7 +308,7 @@ impl Quadric {
     /// normalised so that the value is a signed distance. Returns `None` for a zero normal.
     pub fn plane(normal: DVec3, offset: f64) -> Option<Self> {
         let n = normal.length();
-        if !(n > 0.0) || !n.is_finite() {
+        if n <= 0.0 || !n.is_finite() {
             return None;
         }
         let mut q = Quadric::default();

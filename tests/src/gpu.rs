@@ -737,7 +737,7 @@ pub fn check_closed_tiles<B: RayCaster>(g: &mut Gpu<B>) {
             &persp,
         ),
     ] {
-        let v = v.clone();
+        let v = *v;
         let px = (v.width * v.height) as u64;
         let n = objects.len() as u64;
         let s = FlatScene::lower(&Scene::new(what, objects)).unwrap();

@@ -165,7 +165,6 @@ pub fn run_case_as<R: RayCaster + ?Sized>(
 }
 
 /// [`run_case_as`], panicking with the failure message (what the generated tests call).
-
 pub fn expect_pass<R: RayCaster + ?Sized>(
     label: &str,
     backend: &mut R,
