@@ -94,9 +94,16 @@ pub(crate) fn enclose_objects_keep<B: QuadricBound>(
 /// whose tile (its list `active`) has only ellipsoidal perturbations (sphere-shaped or not),
 /// `(COMBINED_CELLS · r)²` for the smallest support radius r among them (for an ellipsoid
 /// that is not sphere-shaped, the radius of the sphere of its top whose curvature is the mean
-/// of its matrix's eigenvalues); otherwise 0 (none).
+/// of its matrix's eigenvalues), where the object's base is not a constant; otherwise 0
+/// (none).
 pub(crate) fn combine_below<B: QuadricBound>(scene: &FlatScene, active: &[u32]) -> f64 {
     if !B::EXACT_ISOTROPIC || scene.objects.len() != 1 {
+        return 0.0;
+    }
+    // A constant base (a molecule's -c): nothing of the base's slope for the terms' linear
+    // parts to cancel, and the first-order form's extra pass costs more than it narrows.
+    let base = &scene.objects[0].base.c;
+    if base[..coef::C].iter().all(|&v| v == 0.0) {
         return 0.0;
     }
     let k = COMBINED_CELLS * COMBINED_CELLS;
@@ -331,6 +338,27 @@ mod tests {
     use fbs_core::builtin::SplitMix64;
     use fbs_core::glam::DVec3;
     use fbs_core::Quadric;
+
+    /// The first-order form is taken in the small cells of a one-object scene with
+    /// sphere-shaped terms over a base that is not a constant (`bumps-16`'s ball), not over a
+    /// constant base (the same terms on a molecule's `-c`), nor in a scene of two objects.
+    #[test]
+    fn combined_cells_only_over_a_base_that_varies() {
+        let mut scene = FlatScene::lower(&fbs_core::builtin::by_name("bumps-16").unwrap()).unwrap();
+        let all: Vec<u32> = (0..scene.perts.len() as u32).collect();
+        let r2 = all
+            .iter()
+            .map(|&i| scene.perts[i as usize].iso.map(|s| s.w / s.k).unwrap())
+            .fold(f64::INFINITY, f64::min);
+        let want = COMBINED_CELLS * COMBINED_CELLS * r2;
+        assert_eq!(combine_below::<TaylorMethod>(&scene, &all), want);
+        scene.objects[0].base = Quadric::constant(-0.05);
+        assert_eq!(combine_below::<TaylorMethod>(&scene, &all), 0.0);
+        scene.objects[0].base = Quadric::sphere(DVec3::ZERO, 0.5);
+        let second = scene.objects[0].clone();
+        scene.objects.push(second);
+        assert_eq!(combine_below::<TaylorMethod>(&scene, &all), 0.0);
+    }
 
     /// The cells' column path ([`spheres`]) against the per-term one it replaces in the tiles
     /// of `crate::tile`'s sphere columns: the same child list and kept ranges as
