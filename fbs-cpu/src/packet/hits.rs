@@ -206,7 +206,7 @@ pub(super) fn finish<W: Wide>(
     t: W,
     out: &mut Resolved,
 ) -> [W; 3] {
-    finish_p::<W, false>(shared, p, r, hit, t, out)
+    record::<W, false, false>(shared, p, r, hit, t, out)
 }
 
 /// [`finish`] of the monotone and searched packets, `P` their camera's (as their kernels'):
@@ -215,6 +215,20 @@ pub(super) fn finish<W: Wide>(
 /// queue's operations on the directions it would take, so the same colours).
 #[inline(always)]
 pub(super) fn finish_p<W: Wide, const P: bool>(
+    shared: &Shared,
+    p: &PV<W>,
+    r: &RayLanes<W>,
+    hit: W::M,
+    t: W,
+    out: &mut Resolved,
+) -> [W; 3] {
+    record::<W, P, true>(shared, p, r, hit, t, out)
+}
+
+/// [`finish_p`]; `C`: whether the base may be constant (a molecule's, in the monotone and
+/// searched packets; the closed-form packets' base is a quadric with a surface of its own).
+#[inline(always)]
+fn record<W: Wide, const P: bool, const C: bool>(
     shared: &Shared,
     p: &PV<W>,
     r: &RayLanes<W>,
@@ -232,7 +246,11 @@ pub(super) fn finish_p<W: Wide, const P: bool>(
         rgb: [zero; 3],
     };
     let every = zero.le(zero);
-    if shared.paint.is_some() {
+    // A constant base that is not positive (a molecule's `-c`: every coefficient but the
+    // constant one zero) adds nothing to the blend (`Paint::add` takes positive values only;
+    // each product of its value is ±0 at a finite point, NaN at another): left out.
+    let c = &shared.base.c;
+    if shared.paint.is_some() && (!C || c[9] > 0.0 || c[..9].iter().any(|&c| c != 0.0)) {
         blend.add(every, q_eval(shared.base, px, py, pz), shared.albedo);
     }
     for pt in shared.perts {
@@ -460,6 +478,93 @@ mod tests {
     #[target_feature(enable = "avx512f,avx2")]
     fn check_avx512(table: &crate::shade::SrgbTable, values: &[f64]) {
         check::<V8>(table, values)
+    }
+
+    /// Per-term colours on a constant base (a molecule's `-c`, whose value the blend leaves
+    /// out) and on a ball whose constant coefficient is negative too but whose value is
+    /// positive at the hits in a dent (the blend takes it there): every packet width gives the
+    /// scalar path's colours, depths and normals bit for bit.
+    #[test]
+    fn constant_bases_blend_as_the_scalar_path() {
+        use crate::{CpuCaster, Packets};
+        use fbs_core::glam::DVec3;
+        use fbs_core::{
+            FlatScene, FreeForm, Object, Perturbation, Quadric, RayCaster, Scene, View,
+        };
+        let widths: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
+            .into_iter()
+            .filter(|&w| w <= Packets::best())
+            .collect();
+        let atoms = [
+            (
+                DVec3::new(-0.3, 0.0, 0.0),
+                0.45,
+                500.0,
+                DVec3::new(0.9, 0.2, 0.1),
+            ),
+            (
+                DVec3::new(0.25, 0.1, 0.05),
+                0.45,
+                500.0,
+                DVec3::new(0.1, 0.3, 0.9),
+            ),
+            (
+                DVec3::new(0.0, -0.3, 0.1),
+                0.45,
+                500.0,
+                DVec3::new(0.2, 0.8, 0.3),
+            ),
+            (
+                DVec3::new(0.55, 0.3, 0.45),
+                0.2,
+                -2e4,
+                DVec3::new(0.9, 0.9, 0.1),
+            ),
+        ];
+        let ball = Quadric::sphere(DVec3::new(0.6, 0.3, 0.0), 0.5);
+        assert!(ball.c[9] < 0.0);
+        for base in [Quadric::constant(-0.5), ball] {
+            let mut form = FreeForm::new(base);
+            for &(m, r, f, _) in &atoms {
+                form.perturbations.push(Perturbation {
+                    quadric: Quadric::sphere(m, r),
+                    form_factor: f,
+                });
+            }
+            form.colors = Some(atoms.iter().map(|a| a.3).collect());
+            let mut o = Object::new(form);
+            o.color = DVec3::new(0.7, 0.6, 0.5);
+            let flat = FlatScene::lower(&Scene::new("atoms", vec![o])).unwrap();
+            let view = View::new(96, 80);
+            let mut first: Option<fbs_core::Frame> = None;
+            for &w in &widths {
+                let mut cpu = CpuCaster::new(Some(1)).unwrap();
+                cpu.set_packets(w);
+                let f = cpu.render(&flat, &view).unwrap();
+                let name = format!("base {:?}, {w:?}", base.c);
+                assert!(
+                    f.stats.hit_pixels > 1000,
+                    "{name}: {} hits",
+                    f.stats.hit_pixels
+                );
+                if let Some(b) = &first {
+                    let differ = |same: &dyn Fn(usize) -> bool| {
+                        (0..f.rgba.len()).filter(|&i| !same(i)).count()
+                    };
+                    let depth = differ(&|i| f.depth[i].to_bits() == b.depth[i].to_bits());
+                    let colours = differ(&|i| f.rgba[i] == b.rgba[i]);
+                    let normals = differ(&|i| {
+                        f.normals[i].map(f32::to_bits) == b.normals[i].map(f32::to_bits)
+                    });
+                    assert_eq!(
+                        (depth, colours, normals),
+                        (0, 0, 0),
+                        "{name}: pixels of other depths, colours, normals"
+                    );
+                }
+                first = Some(f);
+            }
+        }
     }
 
     #[test]
