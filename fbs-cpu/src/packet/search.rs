@@ -69,14 +69,27 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64, m: u32) ->
         zero,
     ];
     let (mut vl, mut vh, mut dl, mut dh) = (zero, zero, zero, zero);
+    let all = (1u32 << W::N) - 1;
     for slot in &terms.perts[..terms.n] {
         // SAFETY: the first n slots are written by `load`.
         let (q, f, f3) = unsafe { slot.assume_init_ref() };
         // SegmentSum::add: the term's range (quadratic_taylor) decides how it is added.
         let c = (q.a * t + q.b) * t + q.c;
         let b = q.a2 * t + q.b;
-        let (rl, rh) = axis_range(q.a, b, ww);
-        let (el, eh) = (c + rl, c + rh);
+        // `axis_range(q.a, b, ww)`: where Q opens downwards in every lane (a sphere-shaped
+        // term's, a constant of the term: a branch taken the same way at every visit), its
+        // low end is never the vertex; `2 |a| h` is `|2a h|`, formed once for both uses.
+        let k = (q.a2 * ww).abs();
+        let (el, eh) = if W::bits(q.a.lt(zero)) == all {
+            let lin = b.abs() * ww;
+            let sq = q.a * ww * ww;
+            let vertex = b.abs().lt(k);
+            let v = b.neg() * b / (W::splat(4.0) * q.a);
+            (c + (sq - lin), c + W::select(vertex, v, sq + lin))
+        } else {
+            let (rl, rh) = axis_range(q.a, b, ww);
+            (c + rl, c + rh)
+        };
         let live = eh.gt(zero);
         let whole = live & el.gt(zero);
         let part = live & !whole;
@@ -100,7 +113,6 @@ pub(super) fn segment_sum<W: Wide>(terms: &Terms<W>, tc: f64, w: f64, m: u32) ->
         let (cl, ch) = scale(l * l * l, h * h * h, f);
         vl = W::select(part, vl + cl, vl);
         vh = W::select(part, vh + ch, vh);
-        let k = (q.a2 * ww).abs();
         let (ol, oh) = (b - k, b + k);
         let (l2, h2) = (l * l, h * h);
         let ml = W::select(ol.lt(zero), h2, l2) * ol;
@@ -507,8 +519,7 @@ fn decide_monotone<W: Wide>(
 ) {
     let zero = W::splat(0.0);
     let (aw, bw) = (W::splat(a), W::splat(b));
-    let fa = terms.value(aw);
-    let fb = terms.value(bw);
+    let (fa, fb) = terms.values2(aw, bw);
     let inside = fa.ge(zero);
     let todo = W::from_bits(mono) & !inside & fb.ge(zero);
     if W::bits(todo) != 0 {
@@ -588,6 +599,142 @@ mod tests {
             }
         }
         d
+    }
+
+    /// [`segment_sum`] lane by lane is [`fbs_core::bound::SegmentSum`] with the Taylor method
+    /// bit for bit, on four and eight lanes: terms opening downwards in every lane (the
+    /// sphere-shaped form), terms of either sign of `a` lane by lane, and terms without
+    /// support, over segments that hold a term's support whole, cut it or miss it.
+    #[test]
+    fn segment_sums_are_the_scalar_ones() {
+        use fbs_core::bound::{QuadricBound, SegmentSum, TaylorMethod};
+        fn packet<W: Wide>(
+            base: AlongLanes,
+            perts: &[(AlongLanes, Lanes)],
+            tc: f64,
+            w: f64,
+        ) -> [Lanes; 4] {
+            let al = |(a, a2, b, c): AlongLanes| Along {
+                a: W::from_lanes(&a),
+                a2: W::from_lanes(&a2),
+                b: W::from_lanes(&b),
+                c: W::from_lanes(&c),
+            };
+            let mut t = Terms::<W> {
+                base: al(base),
+                perts: [const { MaybeUninit::uninit() }; crate::ray::ONE_OBJECT_MAX],
+                n: perts.len(),
+            };
+            for (slot, (q, f)) in t.perts.iter_mut().zip(perts) {
+                let f = W::from_lanes(f);
+                slot.write((al(*q), f, W::splat(3.0) * f));
+            }
+            let all = (1u32 << W::N) - 1;
+            let ((vl, vh), (dl, dh)) = segment_sum(&t, tc, w, all);
+            [vl, vh, dl, dh].map(W::to_lanes)
+        }
+        let mut widths = Vec::new();
+        if is_x86_feature_detected!("avx2") {
+            widths.push(4);
+        }
+        if is_x86_feature_detected!("avx512f") {
+            widths.push(8);
+        }
+        let mut g = SplitMix64(41);
+        let (mut whole, mut part) = (0, 0);
+        for case in 0..3000 {
+            let tc = g.range(0.5, 2.5);
+            let w = 0.0005 * (1 << (g.next_u64() % 10)) as f64;
+            let n = 1 + case % 7;
+            // Per term: its kind, and for the downward ones a common k.
+            let kinds: Vec<(u64, f64)> = (0..n)
+                .map(|_| (g.next_u64() % 3, g.range(0.5, 40.0)))
+                .collect();
+            let mut rays = Vec::new();
+            for _ in 0..MAX_LANES {
+                let base = RayQuadratic {
+                    a: g.range(-1.0, 1.0),
+                    b: g.range(-2.0, 2.0),
+                    c: g.range(-1.0, 1.0),
+                };
+                let perts: Vec<(RayQuadratic, f64)> = kinds
+                    .iter()
+                    .map(|&(kind, k)| {
+                        // Support about tc, of radius up to a few half-widths.
+                        let (m, r) = (tc + g.range(-3.0, 3.0) * w, g.range(0.0, 3.0) * w);
+                        let q = match kind {
+                            0 => RayQuadratic {
+                                a: -k,
+                                b: 2.0 * k * m,
+                                c: k * (r * r - m * m),
+                            },
+                            1 => {
+                                let a = g.range(-2.0, 2.0);
+                                RayQuadratic {
+                                    a,
+                                    b: -2.0 * a * m,
+                                    c: a * m * m + g.range(-1.0, 1.0) * w,
+                                }
+                            }
+                            _ => RayQuadratic {
+                                a: -k,
+                                b: 2.0 * k * m,
+                                c: -k * (m * m + r * r),
+                            },
+                        };
+                        (q, g.range(-1.0, 1.0))
+                    })
+                    .collect();
+                rays.push((base, perts));
+            }
+            let want: Vec<[f64; 4]> = rays
+                .iter()
+                .map(|(base, perts)| {
+                    let mut s = SegmentSum::new::<TaylorMethod>(base, tc, w);
+                    for (q, f) in perts {
+                        let e = TaylorMethod::enclose_ray(q, tc, w);
+                        whole += (e.lo > 0.0) as usize;
+                        part += (e.hi > 0.0 && e.lo <= 0.0) as usize;
+                        s.add::<TaylorMethod>(q, *f, tc, w);
+                    }
+                    let (v, d) = s.finish::<TaylorMethod>(w);
+                    [v.lo, v.hi, d.lo, d.hi]
+                })
+                .collect();
+            let lane = |f: &dyn Fn(usize) -> f64| -> Lanes { std::array::from_fn(f) };
+            let along = |q: &dyn Fn(usize) -> RayQuadratic| {
+                (
+                    lane(&|k| q(k).a),
+                    lane(&|k| 2.0 * q(k).a),
+                    lane(&|k| q(k).b),
+                    lane(&|k| q(k).c),
+                )
+            };
+            let base = along(&|k| rays[k].0);
+            let perts: Vec<_> = (0..n)
+                .map(|j| (along(&|k| rays[k].1[j].0), lane(&|k| rays[k].1[j].1)))
+                .collect();
+            for &wd in &widths {
+                let got = if wd == 4 {
+                    packet::<V4>(base, &perts, tc, w)
+                } else {
+                    packet::<V8>(base, &perts, tc, w)
+                };
+                for (k, want) in want.iter().enumerate().take(wd) {
+                    for i in 0..4 {
+                        assert_eq!(
+                            got[i][k].to_bits(),
+                            want[i].to_bits(),
+                            "case {case}, lane {k} of {wd}, bound {i}: {} vs {}",
+                            got[i][k],
+                            want[i]
+                        );
+                    }
+                }
+            }
+        }
+        // Both ways of adding a term are common.
+        assert!(whole > 5000 && part > 5000, "{whole} whole, {part} cut");
     }
 
     /// The rays' slope test ([`crate::ray::monotone_along`]) on rays of `bumps-256` and
