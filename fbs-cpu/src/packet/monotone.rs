@@ -117,7 +117,7 @@ pub(super) fn lanes_and_terms<'t, W: Wide, const K: usize, const P: bool>(
 /// ([`lanes_terms_ends`]).
 type LanesTermsEnds<'t, W, const K: usize> = ([PV<W>; K], [&'t Terms<W>; K], [(W, W); K]);
 
-/// [`lanes_and_terms`], with `ENDS` also each packet's [`Terms::values2`] at the ends of its
+/// [`lanes_and_terms`], with `ENDS` also each packet's [`Terms::value`] at the ends of its
 /// lanes' segments, `(value(s0), value(s1))` (else zeros); along the orthographic rays they
 /// are summed as the terms are formed ([`Terms::load_ortho`]).
 #[inline(always)]
@@ -149,7 +149,9 @@ pub(super) fn lanes_terms_ends<'t, W: Wide, const K: usize, const P: bool, const
         let mut ends = [(zero, zero); K];
         if ENDS {
             for k in 0..K {
-                ends[k] = terms[k].values2(pv[k].s0, pv[k].s1);
+                // Two passes, not `Terms::values2`'s one: the fused loop's branches are
+                // mispredicted more often here than the two loops' are.
+                ends[k] = (terms[k].value(pv[k].s0), terms[k].value(pv[k].s1));
             }
         }
         return (pv, terms.each_ref(), ends);

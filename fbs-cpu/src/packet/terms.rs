@@ -332,7 +332,7 @@ impl<W: Wide> Terms<W> {
 
     /// [`Terms::load`] of `K` packets of the orthographic rays at once: each term's `a`, `2a`,
     /// `f` and `3f` (the same in every packet) formed once for all of them, `b` and `c` per
-    /// packet; the same values. With `ENDS`, also each packet's [`Terms::values2`] at the ends
+    /// packet; the same values. With `ENDS`, also each packet's [`Terms::value`] at the ends
     /// of its segment, `(value(s0), value(s1))`, summed as the terms are formed (the same
     /// operations in the same order, so the same values); else zeros.
     #[inline(always)]
@@ -386,6 +386,20 @@ impl<W: Wide> Terms<W> {
             }
         }
         ends
+    }
+
+    /// Value at t of every lane (the value of [`crate::ray::OneObject::eval`]).
+    #[inline(always)]
+    pub(super) fn value(&self, t: W) -> W {
+        let q = &self.base;
+        let mut v = (q.a * t + q.b) * t + q.c;
+        for slot in &self.perts[..self.n] {
+            // SAFETY: the first n slots are written by `load`.
+            let (q, f, _) = unsafe { slot.assume_init_ref() };
+            let x = (q.a * t + q.b) * t + q.c;
+            v = W::select(x.gt(W::splat(0.0)), v + *f * x * x * x, v);
+        }
+        v
     }
 
     /// Values at `t0` and at `t1` of every lane (the value of
