@@ -99,6 +99,27 @@ impl Supports {
         self.n += 1;
     }
 
+    /// Keep the entries whose global index `keep` accepts (in order) and return the partial
+    /// sums of the kept enclosures by their new positions.
+    pub(crate) fn retain(&mut self, mut keep: impl FnMut(u32) -> bool) -> Partial {
+        let s = self.stride;
+        let mut p = Partial::default();
+        let mut m = 0;
+        for j in 0..self.n {
+            if !keep(self.data[IDX * s + j]) {
+                continue;
+            }
+            for k in 0..COLS {
+                self.data[k * s + m] = self.data[k * s + j];
+            }
+            p.lo[m % 8] += f64_of(self.data[LO * s + m]);
+            p.hi[m % 8] += f64_of(self.data[HI * s + m]);
+            m += 1;
+        }
+        self.n = m;
+        p
+    }
+
     fn col(&self, k: usize) -> &[u32] {
         &self.data[k * self.stride..k * self.stride + self.n]
     }

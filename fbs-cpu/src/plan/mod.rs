@@ -15,6 +15,7 @@ use fbs_core::bound::{
 use fbs_core::{Aabb, FlatScene, FrameStats, RayGen};
 
 pub(crate) mod coarse;
+mod cone;
 
 use crate::features::Avx512;
 
@@ -111,6 +112,24 @@ fn plan_with<B: QuadricBound>(
     avx512: Option<Avx512>,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
+    // Under the perspective camera each bounded support's cap as seen from the eye, by index
+    // (the others' every direction; they are never looked up).
+    let caps: Vec<cone::Cap> = match rays.perspective_frame() {
+        Some(f) if B::EXACT_ISOTROPIC => {
+            let eye = f.eye.to_array();
+            let perts = scene.perts.iter().enumerate();
+            perts
+                .map(|(i, p)| match (support_of(p, i as u32), &p.iso, &p.ell) {
+                    (Some(_), Some(s), None) => {
+                        cone::Cap::of_ball(eye, s.m.to_array(), (s.w / s.k).sqrt())
+                    }
+                    (Some(e), _, _) => cone::Cap::of_box(eye, e.min, e.max),
+                    (None, _, _) => cone::Cap::of_ball(eye, eye, 1.0),
+                })
+                .collect()
+        }
+        _ => Vec::new(),
+    };
     let root = Rect {
         c0: 0,
         c1: rays.width() - 1,
@@ -131,6 +150,7 @@ fn plan_with<B: QuadricBound>(
         merged: Vec::new(),
         depth: 0,
         bufs: Vec::new(),
+        caps: &caps,
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -211,6 +231,9 @@ struct Planner<'a> {
     /// A column buffer per depth, reused by the nodes at that depth; drawn from and given
     /// back to the thread's free list ([`coarse::take`]) at the start and the end.
     bufs: Vec<Option<coarse::Supports>>,
+    /// Under the perspective camera, the caps of the perturbations of bounded support as seen
+    /// from the eye, by global index (`cone.rs`); empty otherwise.
+    caps: &'a [cone::Cap],
 }
 
 impl Planner<'_> {
@@ -253,14 +276,23 @@ impl Planner<'_> {
     /// ellipsoid when its exact enclosure is positive and its support box meets the tile
     /// (elsewhere it is zero).
     fn quad_iso<B: QuadricBound>(&mut self, r: Rect, sup: &coarse::Supports, other: &[u32]) {
-        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+        // `cell_of`, the same bits.
+        let frustum = self.rays.tile_frustum(r.c0, r.c1, r.r0, r.r1);
+        let Some(cell) = clipped(frustum.cell(self.t0, self.t1), &self.rays.bounds()) else {
             self.gaps.push(r);
             return;
         };
         let scene = self.scene;
         let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
         let mut kept = self.take(sup.len());
-        let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
+        let mut part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
+        // Under the perspective camera, less the supports that miss the node's cone of rays.
+        if !self.caps.is_empty() {
+            if let Some(cone) = cone::Cone::of(&frustum) {
+                let caps = self.caps;
+                part = kept.retain(|i| cone.meets(&caps[i as usize]));
+            }
+        }
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
             // perturbations tested.
@@ -424,6 +456,7 @@ impl Planner<'_> {
             merged: Vec::new(),
             depth: self.depth,
             bufs: Vec::new(),
+            caps: self.caps,
         }
     }
 }
@@ -584,6 +617,16 @@ mod tests {
                 example("fbs-bench/scenes/ellipsoid-bumps-64.toml"),
                 Camera::default(),
             ),
+            (
+                "ellipsoid-bumps-64 (perspective)",
+                example("fbs-bench/scenes/ellipsoid-bumps-64.toml"),
+                persp,
+            ),
+            (
+                "csg-hole (perspective)",
+                example("examples/csg-hole.toml"),
+                persp,
+            ),
         ] {
             let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
@@ -605,8 +648,39 @@ mod tests {
                     (0..3).all(|a| e.min[a] <= cell.max()[a] && e.max[a] >= cell.min()[a])
                 })
             };
+            // Whether some ray of `r` may meet the support of `p` (a sphere-shaped one's
+            // ball by the ray's distance from its centre, another ellipsoid's box by the
+            // ray's clip): under the perspective camera the nodes drop those that none meets.
+            let ray_meets = |p: &fbs_core::FlatPert, r: &Rect| {
+                if rays.is_orthographic() {
+                    return true;
+                }
+                (r.r0..=r.r1).any(|row| {
+                    (r.c0..=r.c1).any(|c| {
+                        let (o, d) = rays.ray_at(c as f64 + 0.5, row as f64 + 0.5);
+                        match (&p.iso, &p.ell) {
+                            (_, Some(e)) => {
+                                let b = fbs_core::Aabb {
+                                    min: e.min,
+                                    max: e.max,
+                                };
+                                let ray = fbs_core::camera::clip(o, d, &b);
+                                ray.tmin <= ray.tmax
+                            }
+                            (Some(s), None) if s.w > 0.0 => {
+                                let v = s.m - o;
+                                let t = v.dot(d).max(0.0);
+                                (v - t * d).length() <= (s.w / s.k).sqrt() * (1.0 + 1e-6)
+                            }
+                            (Some(_), None) => false,
+                            (None, None) => true,
+                        }
+                    })
+                })
+            };
             let mut kept = 0;
             let mut dropped = 0;
+            let mut persp_dropped = 0;
             for t in &tiles {
                 let cell = cell_of(&rays, &t.rect, t.t0, t.t1).unwrap();
                 for (i, p) in scene.perts.iter().enumerate() {
@@ -614,9 +688,10 @@ mod tests {
                     let listed = t.active.binary_search(&(i as u32)).is_ok();
                     let tile = t.rect;
                     assert!(!listed || positive, "{name}: tile {tile:?} lists {i}");
-                    if positive && may_meet(p, &cell) {
+                    if positive && may_meet(p, &cell) && ray_meets(p, &tile) {
                         assert!(listed, "{name}: tile {tile:?} lost {i}");
                     }
+                    persp_dropped += (positive && may_meet(p, &cell) && !listed) as usize;
                     // Dropped by its box where the plain Taylor form alone keeps it.
                     let plain =
                         p.ell.is_some() && fbs_core::bound::quadric_taylor(&p.q, &cell).hi > 0.0;
@@ -629,6 +704,10 @@ mod tests {
             if name.starts_with("ellipsoid") {
                 assert!(dropped > 0, "{name}: no ellipsoid dropped by its box");
             }
+            // (csg-hole's few perturbations all meet its rays.)
+            if !rays.is_orthographic() && !name.starts_with("csg") {
+                assert!(persp_dropped > 0, "{name}: none dropped by the cone");
+            }
             let (t0, t1) = rays.t_range();
             let mut stack = Vec::new();
             for g in &gaps {
@@ -640,7 +719,8 @@ mod tests {
                     .iter()
                     .map(|o| TaylorMethod::enclose(&o.base, &cell))
                     .collect();
-                for p in scene.perts.iter().filter(|p| may_meet(p, &cell)) {
+                let meets = |p: &&fbs_core::FlatPert| may_meet(p, &cell) && ray_meets(p, g);
+                for p in scene.perts.iter().filter(meets) {
                     let mut q = TaylorMethod::enclose_pert(p, &cell);
                     if let Some(e) = &p.ell {
                         q.hi = q.hi.min(e.top);

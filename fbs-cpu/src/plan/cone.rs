@@ -1,0 +1,161 @@
+//! Under the perspective camera, phase 1's nodes also drop the perturbations whose support
+//! misses the node's rays by angle.
+//!
+//! The box of a node's rays over the whole depth range (`crate::plan::cell_of`) is far wider
+//! than the rays where they fan out obliquely, so the box test of `coarse.rs` keeps many
+//! supports that no ray of the node meets. The rays through a rectangle of pixel centres lie
+//! in the circular cone from the eye about the mean of its corners' unit directions, whose
+//! half-angle is the corners' largest angle from that axis (the cone is convex and holds the
+//! corners, so it holds every direction between them). A ball around a support, seen from
+//! the eye, is the cap of directions within its angular radius of its centre's direction; the
+//! ball meets the cone only where the angle between the two axes is at most the sum of the two
+//! half-angles. Both are kept as cosines and sines, so the test is a dot product and two
+//! products against a threshold, with a margin far above the rounding of either side.
+
+use fbs_core::TileFrustum;
+
+/// Slack in the cosine comparison, far above the rounding of the few operations on each side.
+const MARGIN: f64 = 1e-9;
+
+/// A support's ball as seen from the eye: the unit direction of its centre and the cosine and
+/// sine of its angular radius (a ball around the eye has the zero direction and the radius of
+/// a right angle, which every cone meets).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Cap {
+    dir: [f64; 3],
+    cos: f64,
+    sin: f64,
+}
+
+impl Cap {
+    /// The cap of the ball of `radius` about `centre` seen from `eye`, the radius inflated
+    /// against rounding.
+    pub(crate) fn of_ball(eye: [f64; 3], centre: [f64; 3], radius: f64) -> Cap {
+        let w: [f64; 3] = std::array::from_fn(|i| centre[i] - eye[i]);
+        let dist = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        let r = radius * (1.0 + 1e-9) + 1e-12 * (1.0 + dist);
+        if !(dist > r) {
+            // The eye in the ball (or a non-finite input): every direction.
+            return Cap {
+                dir: [0.0; 3],
+                cos: 0.0,
+                sin: 1.0,
+            };
+        }
+        let sin = r / dist;
+        Cap {
+            dir: w.map(|c| c / dist),
+            cos: (1.0 - sin * sin).max(0.0).sqrt(),
+            sin,
+        }
+    }
+
+    /// The cap of a ball around the box `[min, max]` (its half-diagonal about its centre).
+    pub(crate) fn of_box(eye: [f64; 3], min: [f64; 3], max: [f64; 3]) -> Cap {
+        let c: [f64; 3] = std::array::from_fn(|i| 0.5 * (min[i] + max[i]));
+        let h: [f64; 3] = std::array::from_fn(|i| 0.5 * (max[i] - min[i]));
+        Cap::of_ball(eye, c, (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt())
+    }
+}
+
+/// The cone from the eye holding the rays of a rectangle of pixel centres.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Cone {
+    axis: [f64; 3],
+    cos: f64,
+    sin: f64,
+}
+
+impl Cone {
+    /// The cone of [`fbs_core::RayGen::tile_frustum`]'s rays; `None` for parallel rays.
+    pub(crate) fn of(f: &TileFrustum) -> Option<Cone> {
+        let TileFrustum::Persp { corners, .. } = f else {
+            return None;
+        };
+        let unit = corners.map(|d| {
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            d.map(|c| c / n)
+        });
+        let s: [f64; 3] = std::array::from_fn(|i| unit.iter().map(|u| u[i]).sum());
+        let n = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+        let axis = s.map(|c| c / n);
+        let cos = unit
+            .iter()
+            .map(|u| u[0] * axis[0] + u[1] * axis[1] + u[2] * axis[2])
+            .fold(1.0f64, f64::min)
+            .clamp(-1.0, 1.0);
+        Some(Cone {
+            axis,
+            cos,
+            sin: (1.0 - cos * cos).max(0.0).sqrt(),
+        })
+    }
+
+    /// Whether the cap can meet the cone: the angle between their axes at most the sum of
+    /// their half-angles (both below a right angle each, so the sum is below π and the
+    /// cosine decreases over it).
+    #[inline]
+    pub(crate) fn meets(&self, c: &Cap) -> bool {
+        let a = &self.axis;
+        let dot = c.dir[0] * a[0] + c.dir[1] * a[1] + c.dir[2] * a[2];
+        dot >= self.cos * c.cos - self.sin * c.sin - MARGIN
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fbs_core::builtin::SplitMix64;
+    use fbs_core::glam::DVec3;
+    use fbs_core::{Camera, RayGen};
+
+    /// A ball that some ray of a rectangle meets (by the ray's distance from its centre) is
+    /// kept by the rectangle's cone, and many that none meets are dropped; under
+    /// cameras looking along an axis and obliquely, rectangles from one pixel to the image.
+    #[test]
+    fn cones_keep_every_ball_a_ray_meets() {
+        let mut g = SplitMix64(5);
+        let (w, h) = (64, 48);
+        let mut met = 0;
+        let mut dropped = 0;
+        for (eye, fov) in [
+            (DVec3::new(0.0, 0.0, 3.0), 38.0),
+            (DVec3::new(0.7, -1.2, 2.1), 70.0),
+            (DVec3::new(0.1, 0.2, 0.3), 100.0),
+        ] {
+            let cam = Camera::perspective(eye, DVec3::ZERO, DVec3::Y, fov);
+            let rays = RayGen::new(&cam, w, h, None).unwrap();
+            for _ in 0..60 {
+                let (c0, r0) = ((g.unit() * w as f64) as u32, (g.unit() * h as f64) as u32);
+                let c1 = (c0 + (g.unit() * 20.0) as u32).min(w - 1);
+                let r1 = (r0 + (g.unit() * 20.0) as u32).min(h - 1);
+                let cone = Cone::of(&rays.tile_frustum(c0, c1, r0, r1)).unwrap();
+                for _ in 0..40 {
+                    let m: [f64; 3] = std::array::from_fn(|_| g.range(-1.5, 1.5));
+                    let rho = 0.02 + 0.4 * g.unit();
+                    let cap = Cap::of_ball(eye.to_array(), m, rho);
+                    // The least distance of the centre from a ray of the rectangle (t >= 0).
+                    let mut least = f64::INFINITY;
+                    for r in r0..=r1 {
+                        for c in c0..=c1 {
+                            let (o, d) = rays.ray_at(c as f64 + 0.5, r as f64 + 0.5);
+                            let v = DVec3::from_array(m) - o;
+                            let t = v.dot(d).max(0.0);
+                            least = least.min((v - t * d).length());
+                        }
+                    }
+                    if least <= rho {
+                        met += 1;
+                        assert!(
+                            cone.meets(&cap),
+                            "{eye} ({c0}..{c1}, {r0}..{r1}) {m:?} {rho}"
+                        );
+                    } else if !cone.meets(&cap) {
+                        dropped += 1;
+                    }
+                }
+            }
+        }
+        assert!(met > 100 && dropped > 100, "met {met}, dropped {dropped}");
+    }
+}
