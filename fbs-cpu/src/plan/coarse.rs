@@ -26,14 +26,23 @@ use crate::features::Avx512;
 use crate::partial::Partial;
 
 /// Columns per entry: the box's min x, y, z and max x, y, z, the enclosure's lo and hi (the
-/// bits of `f32`s), the global index and the object.
-const COLS: usize = 10;
+/// bits of `f32`s), the global index and the object; under the perspective camera also the
+/// support's cap seen from the eye (`cone.rs`: its direction's x, y, z, the cosine and the
+/// sine of its radius, `f32`s rounded to nearest).
+const COLS: usize = 15;
+/// The columns without the cap.
+const BOX_COLS: usize = 10;
 const MIN: usize = 0;
 const MAX: usize = 3;
 const LO: usize = 6;
 const HI: usize = 7;
 const IDX: usize = 8;
 const OBJ: usize = 9;
+const CAP: usize = 10;
+
+/// The `f32` cone test's slack: far above the rounding of the caps', the cones' and the
+/// test's own `f32` values (each a few units of 2⁻²⁴ of numbers at most 1).
+const CONE_MARGIN: f32 = 4e-6;
 
 /// The perturbations of bounded support of a node, column by column.
 #[derive(Default)]
@@ -43,6 +52,16 @@ pub(crate) struct Supports {
     stride: usize,
     /// `COLS` columns of `stride` entries (entries past `n` are stale).
     data: Vec<u32>,
+    /// Whether the entries have their caps (the columns from [`CAP`] on).
+    caps: bool,
+}
+
+/// A node's cone of rays (`cone.rs`) in `f32`, for [`filter`]'s test of the caps.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NodeCone {
+    pub axis: [f32; 3],
+    pub cos: f32,
+    pub sin: f32,
 }
 
 /// A perturbation of bounded support as [`Supports`] keeps it.
@@ -68,6 +87,7 @@ impl Supports {
     /// Empty, with room for `n` entries.
     pub(crate) fn reset(&mut self, n: usize) {
         self.n = 0;
+        self.caps = false;
         self.stride = n.div_ceil(16) * 16;
         let need = COLS * self.stride;
         if self.data.len() < need {
@@ -75,9 +95,36 @@ impl Supports {
         }
     }
 
+    /// Whether the entries have their caps.
+    pub(crate) fn has_caps(&self) -> bool {
+        self.caps
+    }
+
+    /// Columns copied per entry.
+    fn cols(&self) -> usize {
+        if self.caps {
+            COLS
+        } else {
+            BOX_COLS
+        }
+    }
+
     /// Append an entry (within the room of the last [`Self::reset`]), its box and enclosure
-    /// rounded outwards to `f32`.
-    pub(crate) fn push(&mut self, e: &Entry) {
+    /// rounded outwards to `f32`, with its cap (`[dir x, y, z, cos, sin]`) where the caller
+    /// gives every entry one.
+    pub(crate) fn push(&mut self, e: &Entry, cap: Option<[f64; 5]>) {
+        if let Some(c) = cap {
+            assert!(
+                self.n == 0 || self.caps,
+                "Supports::push: some entries without caps"
+            );
+            self.caps = true;
+            for (k, v) in c.into_iter().enumerate() {
+                self.data[(CAP + k) * self.stride + self.n] = (v as f32).to_bits();
+            }
+        } else {
+            assert!(!self.caps, "Supports::push: some entries without caps");
+        }
         let (j, s) = (self.n, self.stride);
         assert!(j < s, "Supports::push past the room reserved");
         let (d, u) = (|x| down(x).to_bits(), |x| up(x).to_bits());
@@ -97,27 +144,6 @@ impl Supports {
             self.data[k * s + j] = v;
         }
         self.n += 1;
-    }
-
-    /// Keep the entries whose global index `keep` accepts (in order) and return the partial
-    /// sums of the kept enclosures by their new positions.
-    pub(crate) fn retain(&mut self, mut keep: impl FnMut(u32) -> bool) -> Partial {
-        let s = self.stride;
-        let mut p = Partial::default();
-        let mut m = 0;
-        for j in 0..self.n {
-            if !keep(self.data[IDX * s + j]) {
-                continue;
-            }
-            for k in 0..COLS {
-                self.data[k * s + m] = self.data[k * s + j];
-            }
-            p.lo[m % 8] += f64_of(self.data[LO * s + m]);
-            p.hi[m % 8] += f64_of(self.data[HI * s + m]);
-            m += 1;
-        }
-        self.n = m;
-        p
     }
 
     fn col(&self, k: usize) -> &[u32] {
@@ -158,26 +184,54 @@ fn f64_of(bits: u32) -> f64 {
     f32::from_bits(bits) as f64
 }
 
-/// Fill `dst` with the entries of `src` whose box meets `[lo, hi]` (in order) and return the
-/// partial sums of their enclosures; with AVX-512 where `avx512` says the CPU has it.
+/// Fill `dst` with the entries of `src` whose box meets `[lo, hi]` (in order) and, where
+/// `cone` is given and the entries have caps, whose cap meets it; return the partial sums of
+/// their enclosures; with AVX-512 where `avx512` says the CPU has it.
 pub(crate) fn filter(
     avx512: Option<Avx512>,
     src: &Supports,
     lo: &[f64; 3],
     hi: &[f64; 3],
+    cone: Option<&NodeCone>,
     dst: &mut Supports,
 ) -> Partial {
     dst.reset(src.n);
+    dst.caps = src.caps;
+    let cone = cone.filter(|_| src.caps);
     #[cfg(target_arch = "x86_64")]
     if avx512.is_some() {
         // SAFETY: an `Avx512` is made only where the CPU has the features (`Avx512::detect`).
-        return unsafe { filter_avx512(src, lo, hi, dst) };
+        return unsafe { filter_avx512(src, lo, hi, cone, dst) };
     }
     let _ = avx512;
-    filter_portable(src, lo, hi, dst)
+    let none = NodeCone {
+        axis: [0.0; 3],
+        cos: 0.0,
+        sin: 0.0,
+    };
+    match (cone, src.caps) {
+        (Some(c), _) => filter_portable::<true, COLS>(src, lo, hi, c, dst),
+        (None, true) => filter_portable::<false, COLS>(src, lo, hi, &none, dst),
+        (None, false) => filter_portable::<false, BOX_COLS>(src, lo, hi, &none, dst),
+    }
 }
 
-fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Supports) -> Partial {
+/// The cone test of a cap (`dir`, `cos`, `sin`): `cone.rs`'s in `f32`, with a larger slack;
+/// the AVX-512 path's operations in the same order.
+#[inline(always)]
+pub(super) fn cone_meets(c: &NodeCone, dir: [f32; 3], cos: f32, sin: f32) -> bool {
+    let dot = (dir[0] * c.axis[0] + dir[1] * c.axis[1]) + dir[2] * c.axis[2];
+    dot >= (c.cos * cos - c.sin * sin) - CONE_MARGIN
+}
+
+/// The portable filter, with the caps' test (`CONE`) or without, copying `N` columns.
+fn filter_portable<const CONE: bool, const N: usize>(
+    src: &Supports,
+    lo: &[f64; 3],
+    hi: &[f64; 3],
+    cone: &NodeCone,
+    dst: &mut Supports,
+) -> Partial {
     let (ss, ds) = (src.stride, dst.stride);
     let d = &src.data;
     let (lo, hi) = (lo.map(down), hi.map(up));
@@ -185,9 +239,13 @@ fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Suppo
     let mut m = 0;
     for j in 0..src.n {
         let f = |k: usize| f32::from_bits(d[k * ss + j]);
-        let meets = (0..3).all(|a| f(MIN + a) <= hi[a] && f(MAX + a) >= lo[a]);
+        let meets = (0..3).all(|a| f(MIN + a) <= hi[a] && f(MAX + a) >= lo[a])
+            && (!CONE || {
+                let dir = [f(CAP), f(CAP + 1), f(CAP + 2)];
+                cone_meets(cone, dir, f(CAP + 3), f(CAP + 4))
+            });
         if meets {
-            for k in 0..COLS {
+            for k in 0..N {
                 dst.data[k * ds + m] = d[k * ss + j];
             }
             p.lo[j % 8] += f(LO) as f64;
@@ -203,7 +261,13 @@ fn filter_portable(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Suppo
 #[target_feature(enable = "avx512f")]
 /// [`filter_portable`], sixteen entries at a time: the kept lanes compressed to the front of
 /// a register and stored whole at the child's end (the lanes past it are overwritten next).
-fn filter_avx512(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Supports) -> Partial {
+fn filter_avx512(
+    src: &Supports,
+    lo: &[f64; 3],
+    hi: &[f64; 3],
+    cone: Option<&NodeCone>,
+    dst: &mut Supports,
+) -> Partial {
     use std::arch::x86_64::*;
     let (ss, ds) = (src.stride, dst.stride);
     // The memory the unsafe blocks below touch: both buffers hold COLS * stride initialised
@@ -223,6 +287,12 @@ fn filter_avx512(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Support
         lov[a] = _mm512_set1_ps(down(lo[a]));
         hiv[a] = _mm512_set1_ps(up(hi[a]));
     }
+    let cols = src.cols();
+    let cv = cone.map(|c| {
+        let s = _mm512_set1_ps;
+        let axis = [s(c.axis[0]), s(c.axis[1]), s(c.axis[2])];
+        (axis, s(c.cos), s(c.sin), s(CONE_MARGIN))
+    });
     let mut plo = _mm512_setzero_pd();
     let mut phi = _mm512_setzero_pd();
     let mut m = 0usize;
@@ -244,8 +314,25 @@ fn filter_avx512(src: &Supports, lo: &[f64; 3], hi: &[f64; 3], dst: &mut Support
             mask = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(mask, mn, hiv[a]);
             mask = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(mask, mx, lov[a]);
         }
+        if let (Some((axis, cc, sc, margin)), true) = (cv, mask != 0) {
+            // `cone_meets`, lane by lane.
+            let col = |k: usize| {
+                _mm512_castsi512_ps(unsafe { _mm512_loadu_si512(sp.add(k * ss + j) as *const _) })
+            };
+            let (dx, dy, dz) = (col(CAP), col(CAP + 1), col(CAP + 2));
+            let (cb, sb) = (col(CAP + 3), col(CAP + 4));
+            let dot = _mm512_add_ps(
+                _mm512_add_ps(_mm512_mul_ps(dx, axis[0]), _mm512_mul_ps(dy, axis[1])),
+                _mm512_mul_ps(dz, axis[2]),
+            );
+            let thr = _mm512_sub_ps(
+                _mm512_sub_ps(_mm512_mul_ps(cc, cb), _mm512_mul_ps(sc, sb)),
+                margin,
+            );
+            mask = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(mask, dot, thr);
+        }
         if mask != 0 {
-            for k in 0..COLS {
+            for k in 0..cols {
                 let v = unsafe { _mm512_loadu_si512(sp.add(k * ss + j) as *const _) };
                 // SAFETY: within the destination column (above).
                 unsafe {
@@ -330,7 +417,7 @@ mod tests {
                 index: 3 * i as u32,
                 object: (i % 3) as u32,
             };
-            s.push(&e);
+            s.push(&e, None);
             all.push(e);
         }
         (s, all)
@@ -358,11 +445,18 @@ mod tests {
             let mut b = None::<Supports>;
             for (lo, hi) in cells {
                 let mut da = Supports::default();
-                let pa = filter(None, a.as_ref().unwrap_or(&src), &lo, &hi, &mut da);
+                let pa = filter(None, a.as_ref().unwrap_or(&src), &lo, &hi, None, &mut da);
                 if let Some(avx) = avx512 {
                     let mut db = Supports::default();
-                    let pb = filter(Some(avx), b.as_ref().unwrap_or(&src), &lo, &hi, &mut db);
-                    for k in 0..COLS {
+                    let pb = filter(
+                        Some(avx),
+                        b.as_ref().unwrap_or(&src),
+                        &lo,
+                        &hi,
+                        None,
+                        &mut db,
+                    );
+                    for k in 0..da.cols() {
                         assert_eq!(da.col(k), db.col(k), "room {room}, n {n}, column {k}");
                     }
                     assert_eq!(pa.lo.map(f64::to_bits), pb.lo.map(f64::to_bits));
@@ -371,6 +465,72 @@ mod tests {
                 }
                 a = Some(da);
             }
+        }
+    }
+
+    /// With caps and a node's cone, both paths keep the entries whose `f32` box meets the cell
+    /// and whose cap meets the cone ([`cone_meets`]), in order, with the same columns and sums
+    /// (caps of balls seen from an eye, cones of rectangles of a perspective camera's image).
+    #[test]
+    fn filter_keeps_the_caps_that_meet_the_cone() {
+        let avx512 = crate::features::avx512_for_test("filter_keeps_the_caps_that_meet_the_cone");
+        let mut g = SplitMix64(13);
+        let eye = [0.3, -0.2, 2.8];
+        let cam = fbs_core::Camera::perspective(
+            eye.into(),
+            fbs_core::glam::DVec3::ZERO,
+            fbs_core::glam::DVec3::Y,
+            45.0,
+        );
+        let rays = fbs_core::RayGen::new(&cam, 64, 64, None).unwrap();
+        for n in [1, 15, 16, 17, 100, 333] {
+            let (plain, all) = random(&mut g, n);
+            let mut src = Supports::default();
+            src.reset(n);
+            let mut caps = Vec::new();
+            for e in &all {
+                let c: [f64; 3] = std::array::from_fn(|a| 0.5 * (e.min[a] + e.max[a]));
+                let cap = super::super::cone::Cap::of_ball(eye, c, 0.5 * (e.max[0] - e.min[0]));
+                src.push(e, Some(cap.values()));
+                caps.push(cap.values().map(|v| v as f32));
+            }
+            assert_eq!(plain.n, src.n);
+            let mut kept_some = 0;
+            for _ in 0..20 {
+                let c0 = (g.unit() * 60.0) as u32;
+                let r0 = (g.unit() * 60.0) as u32;
+                let (c1, r1) = (c0 + (g.unit() * 4.0) as u32, r0 + (g.unit() * 4.0) as u32);
+                let f = rays.tile_frustum(c0, c1, r0, r1);
+                let cone = super::super::cone::Cone::of(&f).unwrap().in_f32();
+                let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+                let want: Vec<u32> = all
+                    .iter()
+                    .zip(&caps)
+                    .filter(|(e, v)| {
+                        let boxed = (0..3)
+                            .all(|a| down(e.min[a]) <= up(hi[a]) && up(e.max[a]) >= down(lo[a]));
+                        boxed && cone_meets(&cone, [v[0], v[1], v[2]], v[3], v[4])
+                    })
+                    .map(|(e, _)| e.index)
+                    .collect();
+                let mut a = Supports::default();
+                let pa = filter(None, &src, &lo, &hi, Some(&cone), &mut a);
+                assert_eq!(a.indices(), &want[..], "n {n}");
+                kept_some += (!want.is_empty() && want.len() < n) as usize;
+                if let Some(avx) = avx512 {
+                    let mut b = Supports::default();
+                    let pb = filter(Some(avx), &src, &lo, &hi, Some(&cone), &mut b);
+                    for k in 0..COLS {
+                        assert_eq!(a.col(k), b.col(k), "n {n}, column {k}, AVX-512");
+                    }
+                    assert_eq!(pa.lo.map(f64::to_bits), pb.lo.map(f64::to_bits));
+                    assert_eq!(pa.hi.map(f64::to_bits), pb.hi.map(f64::to_bits));
+                }
+            }
+            assert!(
+                n < 100 || kept_some > 0,
+                "n {n}: the cones keep all or none"
+            );
         }
     }
 
@@ -402,7 +562,7 @@ mod tests {
                 };
                 let want: Vec<u32> = all.iter().filter(|e| meets32(e)).map(|e| e.index).collect();
                 let mut a = Supports::default();
-                let pa = filter(None, &src, &lo, &hi, &mut a);
+                let pa = filter(None, &src, &lo, &hi, None, &mut a);
                 let got: Vec<u32> = a.indices().to_vec();
                 assert_eq!(got, want, "n {n}");
                 for e in all.iter().filter(|e| meets64(e)) {
@@ -424,8 +584,8 @@ mod tests {
                 assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
                 if let Some(avx) = avx512 {
                     let mut b = Supports::default();
-                    let pb = filter(Some(avx), &src, &lo, &hi, &mut b);
-                    for k in 0..COLS {
+                    let pb = filter(Some(avx), &src, &lo, &hi, None, &mut b);
+                    for k in 0..a.cols() {
                         assert_eq!(a.col(k), b.col(k), "n {n}, column {k}, AVX-512");
                     }
                     assert_eq!(pa.lo.map(f64::to_bits), pb.lo.map(f64::to_bits));

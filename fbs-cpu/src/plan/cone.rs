@@ -10,12 +10,12 @@
 //! the eye, is the cap of directions within its angular radius of its centre's direction; the
 //! ball meets the cone only where the angle between the two axes is at most the sum of the two
 //! half-angles. Both are kept as cosines and sines, so the test is a dot product and two
-//! products against a threshold, with a margin far above the rounding of either side.
+//! products against a threshold, made in `f32` by the coarse filter (`coarse.rs`) with a slack
+//! far above the rounding of either side.
 
 use fbs_core::TileFrustum;
 
-/// Slack in the cosine comparison, far above the rounding of the few operations on each side.
-const MARGIN: f64 = 1e-9;
+use super::coarse::NodeCone;
 
 /// A support's ball as seen from the eye: the unit direction of its centre and the cosine and
 /// sine of its angular radius (a ball around the eye has the zero direction and the radius of
@@ -48,6 +48,12 @@ impl Cap {
             cos: (1.0 - sin * sin).max(0.0).sqrt(),
             sin,
         }
+    }
+
+    /// Its values as [`super::coarse::Supports::push`] takes them: the direction's x, y and
+    /// z, the cosine and the sine.
+    pub(crate) fn values(&self) -> [f64; 5] {
+        [self.dir[0], self.dir[1], self.dir[2], self.cos, self.sin]
     }
 
     /// The cap of a ball around the box `[min, max]` (its half-diagonal about its centre).
@@ -91,19 +97,20 @@ impl Cone {
         })
     }
 
-    /// Whether the cap can meet the cone: the angle between their axes at most the sum of
-    /// their half-angles (both below a right angle each, so the sum is below π and the
-    /// cosine decreases over it).
-    #[inline]
-    pub(crate) fn meets(&self, c: &Cap) -> bool {
-        let a = &self.axis;
-        let dot = c.dir[0] * a[0] + c.dir[1] * a[1] + c.dir[2] * a[2];
-        dot >= self.cos * c.cos - self.sin * c.sin - MARGIN
+    /// The cone in `f32` for the coarse filter (rounded to nearest; its test's slack covers
+    /// that).
+    pub(crate) fn in_f32(&self) -> NodeCone {
+        NodeCone {
+            axis: self.axis.map(|c| c as f32),
+            cos: self.cos as f32,
+            sin: self.sin as f32,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::coarse::cone_meets;
     use super::*;
     use fbs_core::builtin::SplitMix64;
     use fbs_core::glam::DVec3;
@@ -129,11 +136,16 @@ mod tests {
                 let (c0, r0) = ((g.unit() * w as f64) as u32, (g.unit() * h as f64) as u32);
                 let c1 = (c0 + (g.unit() * 20.0) as u32).min(w - 1);
                 let r1 = (r0 + (g.unit() * 20.0) as u32).min(h - 1);
-                let cone = Cone::of(&rays.tile_frustum(c0, c1, r0, r1)).unwrap();
+                let cone = Cone::of(&rays.tile_frustum(c0, c1, r0, r1))
+                    .unwrap()
+                    .in_f32();
                 for _ in 0..40 {
                     let m: [f64; 3] = std::array::from_fn(|_| g.range(-1.5, 1.5));
                     let rho = 0.02 + 0.4 * g.unit();
-                    let cap = Cap::of_ball(eye.to_array(), m, rho);
+                    let v = Cap::of_ball(eye.to_array(), m, rho)
+                        .values()
+                        .map(|x| x as f32);
+                    let meets = cone_meets(&cone, [v[0], v[1], v[2]], v[3], v[4]);
                     // The least distance of the centre from a ray of the rectangle (t >= 0).
                     let mut least = f64::INFINITY;
                     for r in r0..=r1 {
@@ -146,11 +158,8 @@ mod tests {
                     }
                     if least <= rho {
                         met += 1;
-                        assert!(
-                            cone.meets(&cap),
-                            "{eye} ({c0}..{c1}, {r0}..{r1}) {m:?} {rho}"
-                        );
-                    } else if !cone.meets(&cap) {
+                        assert!(meets, "{eye} ({c0}..{c1}, {r0}..{r1}) {m:?} {rho}");
+                    } else if !meets {
                         dropped += 1;
                     }
                 }

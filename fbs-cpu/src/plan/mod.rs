@@ -4,7 +4,8 @@
 //! negative is a *gap* (all outside), and each tile keeps only the perturbations that can be
 //! non-zero in it (its *active list*). With the Taylor method the nodes above the tiles keep a
 //! perturbation of bounded support (an ellipsoid, sphere-shaped or not) while the box of its
-//! support meets them, with its enclosure over all space (`coarse.rs`); the tiles enclose
+//! support meets them (under the perspective camera, and a ball around it the cone of their
+//! rays, `cone.rs`), with its enclosure over all space (`coarse.rs`); the tiles enclose
 //! exactly. The tiles and the gaps partition the
 //! image. Large nodes with many terms split their halves in parallel, merged in the serial
 //! order, so the plan does not depend on the threads.
@@ -113,7 +114,7 @@ fn plan_with<B: QuadricBound>(
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
     // Under the perspective camera each bounded support's cap as seen from the eye, by index
-    // (the others' every direction; they are never looked up).
+    // (the others' every direction; they are never pushed).
     let caps: Vec<cone::Cap> = match rays.perspective_frame() {
         Some(f) if B::EXACT_ISOTROPIC => {
             let eye = f.eye.to_array();
@@ -150,7 +151,6 @@ fn plan_with<B: QuadricBound>(
         merged: Vec::new(),
         depth: 0,
         bufs: Vec::new(),
-        caps: &caps,
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -159,7 +159,7 @@ fn plan_with<B: QuadricBound>(
         let mut other = Vec::new();
         for (i, p) in scene.perts.iter().enumerate() {
             match support_of(p, i as u32) {
-                Some(e) => sup.push(&e),
+                Some(e) => sup.push(&e, caps.get(i).map(cone::Cap::values)),
                 None => other.push(i as u32),
             }
         }
@@ -231,9 +231,6 @@ struct Planner<'a> {
     /// A column buffer per depth, reused by the nodes at that depth; drawn from and given
     /// back to the thread's free list ([`coarse::take`]) at the start and the end.
     bufs: Vec<Option<coarse::Supports>>,
-    /// Under the perspective camera, the caps of the perturbations of bounded support as seen
-    /// from the eye, by global index (`cone.rs`); empty otherwise.
-    caps: &'a [cone::Cap],
 }
 
 impl Planner<'_> {
@@ -285,14 +282,10 @@ impl Planner<'_> {
         let scene = self.scene;
         let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
         let mut kept = self.take(sup.len());
-        let mut part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
         // Under the perspective camera, less the supports that miss the node's cone of rays.
-        if !self.caps.is_empty() {
-            if let Some(cone) = cone::Cone::of(&frustum) {
-                let caps = self.caps;
-                part = kept.retain(|i| cone.meets(&caps[i as usize]));
-            }
-        }
+        let cone = sup.has_caps().then(|| cone::Cone::of(&frustum));
+        let cone = cone.flatten().map(|c| c.in_f32());
+        let part = coarse::filter(self.avx512, sup, &lo, &hi, cone.as_ref(), &mut kept);
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
             // perturbations tested.
@@ -456,7 +449,6 @@ impl Planner<'_> {
             merged: Vec::new(),
             depth: self.depth,
             bufs: Vec::new(),
-            caps: self.caps,
         }
     }
 }
