@@ -67,6 +67,7 @@ impl Cap {
 /// The cone from the eye holding the rays of a rectangle of pixel centres.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Cone {
+    eye: [f64; 3],
     axis: [f64; 3],
     cos: f64,
     sin: f64,
@@ -75,7 +76,7 @@ pub(crate) struct Cone {
 impl Cone {
     /// The cone of [`fbs_core::RayGen::tile_frustum`]'s rays; `None` for parallel rays.
     pub(crate) fn of(f: &TileFrustum) -> Option<Cone> {
-        let TileFrustum::Persp { corners, .. } = f else {
+        let TileFrustum::Persp { eye, corners, .. } = f else {
             return None;
         };
         let unit = corners.map(|d| {
@@ -91,10 +92,35 @@ impl Cone {
             .fold(1.0f64, f64::min)
             .clamp(-1.0, 1.0);
         Some(Cone {
+            eye: *eye,
             axis,
             cos,
             sin: (1.0 - cos * cos).max(0.0).sqrt(),
         })
+    }
+
+    /// A lower bound on the distance of the point `m` from the cone (its points from the eye
+    /// on: those of the rays): 0 within it, else `|m - eye| sin(γ - α)` where the angle γ of
+    /// `m` from the axis exceeds the half-angle α by less than a right angle, and
+    /// `|m - eye|` (the eye's distance) beyond; lessened against rounding.
+    pub(crate) fn least_distance(&self, m: [f64; 3]) -> f64 {
+        let v: [f64; 3] = std::array::from_fn(|i| m[i] - self.eye[i]);
+        let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if !(len > 0.0) {
+            return 0.0;
+        }
+        let a = &self.axis;
+        let cos_g = ((v[0] * a[0] + v[1] * a[1] + v[2] * a[2]) / len).clamp(-1.0, 1.0);
+        let sin_g = (1.0 - cos_g * cos_g).max(0.0).sqrt();
+        // cos and sin of γ - α.
+        let cos_d = cos_g * self.cos + sin_g * self.sin;
+        let sin_d = sin_g * self.cos - cos_g * self.sin;
+        let d = if cos_d <= 0.0 {
+            len
+        } else {
+            len * sin_d.max(0.0)
+        };
+        (d - 1e-9 * (1.0 + len)).max(0.0)
     }
 
     /// The cone in `f32` for the coarse filter (rounded to nearest; its test's slack covers
@@ -117,7 +143,8 @@ mod tests {
     use fbs_core::{Camera, RayGen};
 
     /// A ball that some ray of a rectangle meets (by the ray's distance from its centre) is
-    /// kept by the rectangle's cone, and many that none meets are dropped; under
+    /// kept by the rectangle's cone, and many that none meets are dropped; the cone's least
+    /// distance of a point is at most that of every ray, and mostly near it; under
     /// cameras looking along an axis and obliquely, rectangles from one pixel to the image.
     #[test]
     fn cones_keep_every_ball_a_ray_meets() {
@@ -125,6 +152,7 @@ mod tests {
         let (w, h) = (64, 48);
         let mut met = 0;
         let mut dropped = 0;
+        let mut near_bound = 0;
         for (eye, fov) in [
             (DVec3::new(0.0, 0.0, 3.0), 38.0),
             (DVec3::new(0.7, -1.2, 2.1), 70.0),
@@ -136,9 +164,8 @@ mod tests {
                 let (c0, r0) = ((g.unit() * w as f64) as u32, (g.unit() * h as f64) as u32);
                 let c1 = (c0 + (g.unit() * 20.0) as u32).min(w - 1);
                 let r1 = (r0 + (g.unit() * 20.0) as u32).min(h - 1);
-                let cone = Cone::of(&rays.tile_frustum(c0, c1, r0, r1))
-                    .unwrap()
-                    .in_f32();
+                let exact = Cone::of(&rays.tile_frustum(c0, c1, r0, r1)).unwrap();
+                let cone = exact.in_f32();
                 for _ in 0..40 {
                     let m: [f64; 3] = std::array::from_fn(|_| g.range(-1.5, 1.5));
                     let rho = 0.02 + 0.4 * g.unit();
@@ -156,6 +183,13 @@ mod tests {
                             least = least.min((v - t * d).length());
                         }
                     }
+                    // No ray of the rectangle comes nearer the centre than the cone's bound.
+                    let bound = exact.least_distance(m);
+                    assert!(
+                        bound <= least,
+                        "{eye} ({c0}..{c1}, {r0}..{r1}) {m:?}: {bound} > {least}"
+                    );
+                    near_bound += (bound > 0.5 * least) as usize;
                     if least <= rho {
                         met += 1;
                         assert!(meets, "{eye} ({c0}..{c1}, {r0}..{r1}) {m:?} {rho}");
@@ -166,5 +200,9 @@ mod tests {
             }
         }
         assert!(met > 100 && dropped > 100, "met {met}, dropped {dropped}");
+        assert!(
+            near_bound > 1000,
+            "{near_bound} bounds within half the least distance"
+        );
     }
 }

@@ -131,6 +131,13 @@ fn plan_with<B: QuadricBound>(
         }
         _ => Vec::new(),
     };
+    let mut base_iso: Vec<Option<fbs_core::Isotropic>> = match rays.perspective_frame() {
+        Some(_) => scene.objects.iter().map(|o| o.base.isotropic()).collect(),
+        None => Vec::new(),
+    };
+    if base_iso.iter().all(Option::is_none) {
+        base_iso.clear();
+    }
     let root = Rect {
         c0: 0,
         c1: rays.width() - 1,
@@ -151,6 +158,8 @@ fn plan_with<B: QuadricBound>(
         merged: Vec::new(),
         depth: 0,
         bufs: Vec::new(),
+        base_iso: &base_iso,
+        bound: Vec::new(),
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -231,6 +240,19 @@ struct Planner<'a> {
     /// A column buffer per depth, reused by the nodes at that depth; drawn from and given
     /// back to the thread's free list ([`coarse::take`]) at the start and the end.
     bufs: Vec<Option<coarse::Supports>>,
+    /// Under the perspective camera, each object's base where it is sphere-shaped; empty
+    /// otherwise.
+    base_iso: &'a [Option<fbs_core::Isotropic>],
+    /// A tile's bounds by object from its base's value on its rays, reused from tile to tile.
+    bound: Vec<f64>,
+}
+
+/// The largest value of the sphere-shaped base `s` on the rays of the cone: at most
+/// `w - k d²`, d the least distance of its centre from the cone, rounded up.
+fn base_on_rays(s: &fbs_core::Isotropic, cone: &cone::Cone) -> f64 {
+    let d = cone.least_distance(s.m.to_array());
+    let v = s.w - s.k * d * d;
+    v + 1e-12 * (v.abs() + s.w.abs())
 }
 
 impl Planner<'_> {
@@ -283,9 +305,10 @@ impl Planner<'_> {
         let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
         let mut kept = self.take(sup.len());
         // Under the perspective camera, less the supports that miss the node's cone of rays.
-        let cone = sup.has_caps().then(|| cone::Cone::of(&frustum));
-        let cone = cone.flatten().map(|c| c.in_f32());
-        let part = coarse::filter(self.avx512, sup, &lo, &hi, cone.as_ref(), &mut kept);
+        let cone = (sup.has_caps() || !self.base_iso.is_empty()).then(|| cone::Cone::of(&frustum));
+        let cone = cone.flatten();
+        let cone32 = cone.filter(|_| sup.has_caps()).map(|c| c.in_f32());
+        let part = coarse::filter(self.avx512, sup, &lo, &hi, cone32.as_ref(), &mut kept);
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
             // perturbations tested.
@@ -309,6 +332,26 @@ impl Planner<'_> {
                 &mut self.counters,
             );
             self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
+            // Under the perspective camera, an object of a sphere-shaped base without other
+            // perturbations is at most its base's largest value on the tile's rays plus its
+            // kept perturbations' largest values over all space.
+            if let (Some(cone), true, false) = (&cone, other.is_empty(), self.base_iso.is_empty()) {
+                // Per object the bound (NaN where the base is not sphere-shaped).
+                let bound = &mut self.bound;
+                bound.clear();
+                let on_rays = |b: &Option<fbs_core::Isotropic>| match b {
+                    Some(s) => base_on_rays(s, cone),
+                    None => f64::NAN,
+                };
+                bound.extend(self.base_iso.iter().map(on_rays));
+                for (o, e) in kept.enclosures() {
+                    bound[o as usize] += e.hi.max(0.0);
+                }
+                for (v, &b) in self.objs.iter_mut().zip(bound.iter()) {
+                    // (A NaN bound leaves the enclosure as it is.)
+                    v.hi = v.hi.min(b);
+                }
+            }
             self.give(kept);
             self.merged = merged;
             if !self.rejects(r) {
@@ -319,8 +362,14 @@ impl Planner<'_> {
         self.objs.clear();
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + sup.len() + other.len()) as u64;
-        for o in &scene.objects {
-            self.objs.push(B::enclose(&o.base, &cell));
+        for (k, o) in scene.objects.iter().enumerate() {
+            let mut e = B::enclose(&o.base, &cell);
+            // Under the perspective camera, a sphere-shaped base at most its largest value on
+            // the node's rays.
+            if let (Some(cone), Some(Some(s))) = (&cone, self.base_iso.get(k)) {
+                e.hi = e.hi.min(base_on_rays(s, cone)).max(e.lo);
+            }
+            self.objs.push(e);
         }
         if let [one] = self.objs.as_mut_slice() {
             *one = one.add(part.total());
@@ -449,6 +498,8 @@ impl Planner<'_> {
             merged: Vec::new(),
             depth: self.depth,
             bufs: Vec::new(),
+            base_iso: self.base_iso,
+            bound: Vec::new(),
         }
     }
 }
@@ -619,6 +670,11 @@ mod tests {
                 example("examples/csg-hole.toml"),
                 persp,
             ),
+            (
+                "bumps-64 (perspective)",
+                fbs_core::builtin::by_name("bumps-64").unwrap(),
+                persp,
+            ),
         ] {
             let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
@@ -702,6 +758,7 @@ mod tests {
             }
             let (t0, t1) = rays.t_range();
             let mut stack = Vec::new();
+            let mut ray_gaps = 0;
             for g in &gaps {
                 let Some(cell) = cell_of(&rays, g, t0, t1) else {
                     continue;
@@ -721,7 +778,35 @@ mod tests {
                     *o = o.add(q.clamped_cube_times(p.f));
                 }
                 let e = enclose_program(&scene.program, &objs, &mut stack);
-                assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
+                if e.hi < 0.0 {
+                    continue;
+                }
+                // Under the perspective camera a gap may be proven by a sphere-shaped base's
+                // largest value on the rays: the scene sampled along every ray is negative.
+                assert!(
+                    !rays.is_orthographic(),
+                    "{name}: gap {g:?} may hold the surface: {e:?}"
+                );
+                for row in g.r0..=g.r1 {
+                    for col in g.c0..=g.c1 {
+                        let ray = rays.ray(row, col);
+                        for k in 0..=200 {
+                            let t = ray.tmin + (ray.tmax - ray.tmin) * k as f64 / 200.0;
+                            if !ray.is_live() {
+                                break;
+                            }
+                            let f = scene.eval(ray.at(t));
+                            assert!(
+                                f < 0.0,
+                                "{name}: gap {g:?}: F = {f} at ({row}, {col}) t {t}"
+                            );
+                        }
+                    }
+                }
+                ray_gaps += 1;
+            }
+            if name.contains("bumps-64 (perspective)") {
+                assert!(ray_gaps > 0, "{name}: no gap proven on the rays alone");
             }
         }
     }
