@@ -34,7 +34,7 @@ impl Cap {
         let w: [f64; 3] = std::array::from_fn(|i| centre[i] - eye[i]);
         let dist = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
         let r = radius * (1.0 + 1e-9) + 1e-12 * (1.0 + dist);
-        if !(dist > r) {
+        if dist.partial_cmp(&r) != Some(std::cmp::Ordering::Greater) {
             // The eye in the ball (or a non-finite input): every direction.
             return Cap {
                 dir: [0.0; 3],
@@ -106,7 +106,7 @@ impl Cone {
     pub(crate) fn least_distance(&self, m: [f64; 3]) -> f64 {
         let v: [f64; 3] = std::array::from_fn(|i| m[i] - self.eye[i]);
         let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        if !(len > 0.0) {
+        if len.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return 0.0;
         }
         let a = &self.axis;
