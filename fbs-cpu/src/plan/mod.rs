@@ -4,7 +4,8 @@
 //! negative is a *gap* (all outside), and each tile keeps only the perturbations that can be
 //! non-zero in it (its *active list*). With the Taylor method the nodes above the tiles keep a
 //! perturbation of bounded support (an ellipsoid, sphere-shaped or not) while the box of its
-//! support meets them, with its enclosure over all space (`coarse.rs`); the tiles enclose
+//! support meets them (under the perspective camera, and a ball around it the cone of their
+//! rays, `cone.rs`), with its enclosure over all space (`coarse.rs`); the tiles enclose
 //! exactly. The tiles and the gaps partition the
 //! image. Large nodes with many terms split their halves in parallel, merged in the serial
 //! order, so the plan does not depend on the threads.
@@ -15,6 +16,7 @@ use fbs_core::bound::{
 use fbs_core::{Aabb, FlatScene, FrameStats, RayGen};
 
 pub(crate) mod coarse;
+mod cone;
 
 use crate::features::Avx512;
 
@@ -111,6 +113,31 @@ fn plan_with<B: QuadricBound>(
     avx512: Option<Avx512>,
 ) -> (Vec<Tile>, Vec<Rect>, FrameStats) {
     let (t0, t1) = rays.t_range();
+    // Under the perspective camera each bounded support's cap as seen from the eye, by index
+    // (the others' every direction; they are never pushed).
+    let caps: Vec<cone::Cap> = match rays.perspective_frame() {
+        Some(f) if B::EXACT_ISOTROPIC => {
+            let eye = f.eye.to_array();
+            let perts = scene.perts.iter().enumerate();
+            perts
+                .map(|(i, p)| match (support_of(p, i as u32), &p.iso, &p.ell) {
+                    (Some(_), Some(s), None) => {
+                        cone::Cap::of_ball(eye, s.m.to_array(), (s.w / s.k).sqrt())
+                    }
+                    (Some(e), _, _) => cone::Cap::of_box(eye, e.min, e.max),
+                    (None, _, _) => cone::Cap::of_ball(eye, eye, 1.0),
+                })
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    let mut base_iso: Vec<Option<fbs_core::Isotropic>> = match rays.perspective_frame() {
+        Some(_) => scene.objects.iter().map(|o| o.base.isotropic()).collect(),
+        None => Vec::new(),
+    };
+    if base_iso.iter().all(Option::is_none) {
+        base_iso.clear();
+    }
     let root = Rect {
         c0: 0,
         c1: rays.width() - 1,
@@ -131,6 +158,8 @@ fn plan_with<B: QuadricBound>(
         merged: Vec::new(),
         depth: 0,
         bufs: Vec::new(),
+        base_iso: &base_iso,
+        bound: Vec::new(),
     };
     if B::EXACT_ISOTROPIC {
         // The perturbations of bounded support as columns for the coarse filter, the others
@@ -139,7 +168,7 @@ fn plan_with<B: QuadricBound>(
         let mut other = Vec::new();
         for (i, p) in scene.perts.iter().enumerate() {
             match support_of(p, i as u32) {
-                Some(e) => sup.push(&e),
+                Some(e) => sup.push(&e, caps.get(i).map(cone::Cap::values)),
                 None => other.push(i as u32),
             }
         }
@@ -211,6 +240,19 @@ struct Planner<'a> {
     /// A column buffer per depth, reused by the nodes at that depth; drawn from and given
     /// back to the thread's free list ([`coarse::take`]) at the start and the end.
     bufs: Vec<Option<coarse::Supports>>,
+    /// Under the perspective camera, each object's base where it is sphere-shaped; empty
+    /// otherwise.
+    base_iso: &'a [Option<fbs_core::Isotropic>],
+    /// A tile's bounds by object from its base's value on its rays, reused from tile to tile.
+    bound: Vec<f64>,
+}
+
+/// The largest value of the sphere-shaped base `s` on the rays of the cone: at most
+/// `w - k d²`, d the least distance of its centre from the cone, rounded up.
+fn base_on_rays(s: &fbs_core::Isotropic, cone: &cone::Cone) -> f64 {
+    let d = cone.least_distance(s.m.to_array());
+    let v = s.w - s.k * d * d;
+    v + 1e-12 * (v.abs() + s.w.abs())
 }
 
 impl Planner<'_> {
@@ -253,14 +295,20 @@ impl Planner<'_> {
     /// ellipsoid when its exact enclosure is positive and its support box meets the tile
     /// (elsewhere it is zero).
     fn quad_iso<B: QuadricBound>(&mut self, r: Rect, sup: &coarse::Supports, other: &[u32]) {
-        let Some(cell) = cell_of(self.rays, &r, self.t0, self.t1) else {
+        // `cell_of`, the same bits.
+        let frustum = self.rays.tile_frustum(r.c0, r.c1, r.r0, r.r1);
+        let Some(cell) = clipped(frustum.cell(self.t0, self.t1), &self.rays.bounds()) else {
             self.gaps.push(r);
             return;
         };
         let scene = self.scene;
         let (lo, hi) = (cell.min().to_array(), cell.max().to_array());
         let mut kept = self.take(sup.len());
-        let part = coarse::filter(self.avx512, sup, &lo, &hi, &mut kept);
+        // Under the perspective camera, less the supports that miss the node's cone of rays.
+        let cone = (sup.has_caps() || !self.base_iso.is_empty()).then(|| cone::Cone::of(&frustum));
+        let cone = cone.flatten();
+        let cone32 = cone.filter(|_| sup.has_caps()).map(|c| c.in_f32());
+        let part = coarse::filter(self.avx512, sup, &lo, &hi, cone32.as_ref(), &mut kept);
         if is_leaf(&r) {
             // The exact enclosures of what met the cell, in index order; counted as the
             // perturbations tested.
@@ -284,6 +332,26 @@ impl Planner<'_> {
                 &mut self.counters,
             );
             self.counters.terms += (sup.len() + other.len() - active.len()) as u64;
+            // Under the perspective camera, an object of a sphere-shaped base without other
+            // perturbations is at most its base's largest value on the tile's rays plus its
+            // kept perturbations' largest values over all space.
+            if let (Some(cone), true, false) = (&cone, other.is_empty(), self.base_iso.is_empty()) {
+                // Per object the bound (NaN where the base is not sphere-shaped).
+                let bound = &mut self.bound;
+                bound.clear();
+                let on_rays = |b: &Option<fbs_core::Isotropic>| match b {
+                    Some(s) => base_on_rays(s, cone),
+                    None => f64::NAN,
+                };
+                bound.extend(self.base_iso.iter().map(on_rays));
+                for (o, e) in kept.enclosures() {
+                    bound[o as usize] += e.hi.max(0.0);
+                }
+                for (v, &b) in self.objs.iter_mut().zip(bound.iter()) {
+                    // (A NaN bound leaves the enclosure as it is.)
+                    v.hi = v.hi.min(b);
+                }
+            }
             self.give(kept);
             self.merged = merged;
             if !self.rejects(r) {
@@ -294,8 +362,14 @@ impl Planner<'_> {
         self.objs.clear();
         self.counters.cells += 1;
         self.counters.terms += (scene.objects.len() + sup.len() + other.len()) as u64;
-        for o in &scene.objects {
-            self.objs.push(B::enclose(&o.base, &cell));
+        for (k, o) in scene.objects.iter().enumerate() {
+            let mut e = B::enclose(&o.base, &cell);
+            // Under the perspective camera, a sphere-shaped base at most its largest value on
+            // the node's rays.
+            if let (Some(cone), Some(Some(s))) = (&cone, self.base_iso.get(k)) {
+                e.hi = e.hi.min(base_on_rays(s, cone)).max(e.lo);
+            }
+            self.objs.push(e);
         }
         if let [one] = self.objs.as_mut_slice() {
             *one = one.add(part.total());
@@ -424,6 +498,8 @@ impl Planner<'_> {
             merged: Vec::new(),
             depth: self.depth,
             bufs: Vec::new(),
+            base_iso: self.base_iso,
+            bound: Vec::new(),
         }
     }
 }
@@ -584,6 +660,21 @@ mod tests {
                 example("fbs-bench/scenes/ellipsoid-bumps-64.toml"),
                 Camera::default(),
             ),
+            (
+                "ellipsoid-bumps-64 (perspective)",
+                example("fbs-bench/scenes/ellipsoid-bumps-64.toml"),
+                persp,
+            ),
+            (
+                "csg-hole (perspective)",
+                example("examples/csg-hole.toml"),
+                persp,
+            ),
+            (
+                "bumps-64 (perspective)",
+                fbs_core::builtin::by_name("bumps-64").unwrap(),
+                persp,
+            ),
         ] {
             let scene = FlatScene::lower(&scene).unwrap();
             let rays = RayGen::new(&camera, 160, 120, scene.bounds).unwrap();
@@ -605,8 +696,39 @@ mod tests {
                     (0..3).all(|a| e.min[a] <= cell.max()[a] && e.max[a] >= cell.min()[a])
                 })
             };
+            // Whether some ray of `r` may meet the support of `p` (a sphere-shaped one's
+            // ball by the ray's distance from its centre, another ellipsoid's box by the
+            // ray's clip): under the perspective camera the nodes drop those that none meets.
+            let ray_meets = |p: &fbs_core::FlatPert, r: &Rect| {
+                if rays.is_orthographic() {
+                    return true;
+                }
+                (r.r0..=r.r1).any(|row| {
+                    (r.c0..=r.c1).any(|c| {
+                        let (o, d) = rays.ray_at(c as f64 + 0.5, row as f64 + 0.5);
+                        match (&p.iso, &p.ell) {
+                            (_, Some(e)) => {
+                                let b = fbs_core::Aabb {
+                                    min: e.min,
+                                    max: e.max,
+                                };
+                                let ray = fbs_core::camera::clip(o, d, &b);
+                                ray.tmin <= ray.tmax
+                            }
+                            (Some(s), None) if s.w > 0.0 => {
+                                let v = s.m - o;
+                                let t = v.dot(d).max(0.0);
+                                (v - t * d).length() <= (s.w / s.k).sqrt() * (1.0 + 1e-6)
+                            }
+                            (Some(_), None) => false,
+                            (None, None) => true,
+                        }
+                    })
+                })
+            };
             let mut kept = 0;
             let mut dropped = 0;
+            let mut persp_dropped = 0;
             for t in &tiles {
                 let cell = cell_of(&rays, &t.rect, t.t0, t.t1).unwrap();
                 for (i, p) in scene.perts.iter().enumerate() {
@@ -614,9 +736,10 @@ mod tests {
                     let listed = t.active.binary_search(&(i as u32)).is_ok();
                     let tile = t.rect;
                     assert!(!listed || positive, "{name}: tile {tile:?} lists {i}");
-                    if positive && may_meet(p, &cell) {
+                    if positive && may_meet(p, &cell) && ray_meets(p, &tile) {
                         assert!(listed, "{name}: tile {tile:?} lost {i}");
                     }
+                    persp_dropped += (positive && may_meet(p, &cell) && !listed) as usize;
                     // Dropped by its box where the plain Taylor form alone keeps it.
                     let plain =
                         p.ell.is_some() && fbs_core::bound::quadric_taylor(&p.q, &cell).hi > 0.0;
@@ -629,8 +752,13 @@ mod tests {
             if name.starts_with("ellipsoid") {
                 assert!(dropped > 0, "{name}: no ellipsoid dropped by its box");
             }
+            // (csg-hole's few perturbations all meet its rays.)
+            if !rays.is_orthographic() && !name.starts_with("csg") {
+                assert!(persp_dropped > 0, "{name}: none dropped by the cone");
+            }
             let (t0, t1) = rays.t_range();
             let mut stack = Vec::new();
+            let mut ray_gaps = 0;
             for g in &gaps {
                 let Some(cell) = cell_of(&rays, g, t0, t1) else {
                     continue;
@@ -640,7 +768,8 @@ mod tests {
                     .iter()
                     .map(|o| TaylorMethod::enclose(&o.base, &cell))
                     .collect();
-                for p in scene.perts.iter().filter(|p| may_meet(p, &cell)) {
+                let meets = |p: &&fbs_core::FlatPert| may_meet(p, &cell) && ray_meets(p, g);
+                for p in scene.perts.iter().filter(meets) {
                     let mut q = TaylorMethod::enclose_pert(p, &cell);
                     if let Some(e) = &p.ell {
                         q.hi = q.hi.min(e.top);
@@ -649,7 +778,35 @@ mod tests {
                     *o = o.add(q.clamped_cube_times(p.f));
                 }
                 let e = enclose_program(&scene.program, &objs, &mut stack);
-                assert!(e.hi < 0.0, "{name}: gap {g:?} may hold the surface: {e:?}");
+                if e.hi < 0.0 {
+                    continue;
+                }
+                // Under the perspective camera a gap may be proven by a sphere-shaped base's
+                // largest value on the rays: the scene sampled along every ray is negative.
+                assert!(
+                    !rays.is_orthographic(),
+                    "{name}: gap {g:?} may hold the surface: {e:?}"
+                );
+                for row in g.r0..=g.r1 {
+                    for col in g.c0..=g.c1 {
+                        let ray = rays.ray(row, col);
+                        for k in 0..=200 {
+                            let t = ray.tmin + (ray.tmax - ray.tmin) * k as f64 / 200.0;
+                            if !ray.is_live() {
+                                break;
+                            }
+                            let f = scene.eval(ray.at(t));
+                            assert!(
+                                f < 0.0,
+                                "{name}: gap {g:?}: F = {f} at ({row}, {col}) t {t}"
+                            );
+                        }
+                    }
+                }
+                ray_gaps += 1;
+            }
+            if name.contains("bumps-64 (perspective)") {
+                assert!(ray_gaps > 0, "{name}: no gap proven on the rays alone");
             }
         }
     }
