@@ -149,6 +149,8 @@ pub(super) fn lanes_terms_ends<'t, W: Wide, const K: usize, const P: bool, const
         let mut ends = [(zero, zero); K];
         if ENDS {
             for k in 0..K {
+                // Two passes, not `Terms::values2`'s one: the fused loop's branches are
+                // mispredicted more often here than the two loops' are.
                 ends[k] = (terms[k].value(pv[k].s0), terms[k].value(pv[k].s1));
             }
         }
@@ -386,8 +388,7 @@ mod tests {
         for k in 0..2 {
             let (s0, s1, _) = &packets[k];
             (a[k], b[k]) = (W::splat(*s0), W::splat(*s1));
-            fa[k] = tr[k].value(a[k]);
-            fb[k] = tr[k].value(b[k]);
+            (fa[k], fb[k]) = tr[k].values2(a[k], b[k]);
             todo[k] = fa[k].lt(zero) & fb[k].ge(zero);
         }
         let got = refine_n::<W, 2>([&tr[0], &tr[1]], a, b, fa, fb, eps, todo);
