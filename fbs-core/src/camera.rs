@@ -3,6 +3,7 @@
 
 use crate::model::{Aabb, Camera, Projection};
 use glam::DVec3;
+use std::ops::Add;
 
 use crate::quadric::unit;
 

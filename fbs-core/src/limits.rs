@@ -39,6 +39,7 @@ use crate::flat::{FlatScene, Op};
 use crate::model::Projection;
 use crate::quadric::{coef, Quadric};
 use crate::raycaster::View;
+use std::ops::Add;
 
 /// Largest image width or height.
 pub const MAX_SIDE: u32 = 16_384;

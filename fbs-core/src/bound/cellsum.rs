@@ -4,6 +4,7 @@
 use super::interval::{Cell, Interval};
 use super::quadric::axis_range;
 use crate::quadric::{coef, Isotropic, Quadric};
+use std::ops::{Add, Mul};
 
 /// The first-order Taylor form of one object's free form over a box cell, summed before it is
 /// bounded: the value at the centre and the gradient there of the base quadric and of every

@@ -37,11 +37,6 @@ impl Interval {
     pub fn width(&self) -> f64 {
         self.hi - self.lo
     }
-    /// Sum.
-    #[inline]
-    pub fn add(self, o: Interval) -> Interval {
-        Interval::new(self.lo + o.lo, self.hi + o.hi)
-    }
     /// Product with a scalar.
     #[inline]
     pub fn scale(self, k: f64) -> Interval {
@@ -52,16 +47,7 @@ impl Interval {
         let neg = k < 0.0;
         Interval::new(if neg { b } else { a }, if neg { a } else { b })
     }
-    /// Product of two intervals.
-    #[inline]
-    pub fn mul(self, o: Interval) -> Interval {
-        let a = self.lo * o.lo;
-        let b = self.lo * o.hi;
-        let c = self.hi * o.lo;
-        let d = self.hi * o.hi;
-        Interval::new(a.min(b).min(c).min(d), a.max(b).max(c).max(d))
-    }
-    /// [`Interval::mul`] for a non-negative `self` (`0 <= lo <= hi`), the squared ranges of the
+    /// The product `*` for a non-negative `self` (`0 <= lo <= hi`), the squared ranges of the
     /// perturbation slopes: the same interval from two products and two selects instead of
     /// four products and six comparisons. Unlike `mul`'s `min`/`max`, which drop a NaN product,
     /// a NaN end stays NaN here, so a sign test on it fails (the safe way).
@@ -94,11 +80,6 @@ impl Interval {
     #[inline]
     pub fn min(self, o: Interval) -> Interval {
         Interval::new(self.lo.min(o.lo), self.hi.min(o.hi))
-    }
-    /// Negation.
-    #[inline]
-    pub fn neg(self) -> Interval {
-        Interval::new(-self.hi, -self.lo)
     }
     /// Smallest interval holding both.
     #[inline]
@@ -138,5 +119,36 @@ impl Cell {
     /// Upper corner.
     pub fn max(&self) -> DVec3 {
         self.center + self.half
+    }
+}
+
+/// Sum.
+impl std::ops::Add for Interval {
+    type Output = Interval;
+    #[inline]
+    fn add(self, o: Interval) -> Interval {
+        Interval::new(self.lo + o.lo, self.hi + o.hi)
+    }
+}
+
+/// Product of two intervals.
+impl std::ops::Mul for Interval {
+    type Output = Interval;
+    #[inline]
+    fn mul(self, o: Interval) -> Interval {
+        let a = self.lo * o.lo;
+        let b = self.lo * o.hi;
+        let c = self.hi * o.lo;
+        let d = self.hi * o.hi;
+        Interval::new(a.min(b).min(c).min(d), a.max(b).max(c).max(d))
+    }
+}
+
+/// Negation.
+impl std::ops::Neg for Interval {
+    type Output = Interval;
+    #[inline]
+    fn neg(self) -> Interval {
+        Interval::new(-self.hi, -self.lo)
     }
 }

@@ -4,6 +4,7 @@
 use super::interval::{Cell, Interval};
 use super::quadric::*;
 use crate::flat::{FlatScene, Op};
+use std::ops::{Add, Neg};
 
 /// Work counters of enclosure evaluations.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

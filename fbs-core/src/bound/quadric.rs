@@ -4,6 +4,7 @@
 use super::interval::{Cell, Interval};
 use crate::flat::FlatPert;
 use crate::quadric::{coef, Isotropic, Quadric, RayQuadratic};
+use std::ops::{Add, Mul};
 
 /// Exact range of `a d² + g d` for `d ∈ [-h, h]`.
 #[inline]

@@ -4,6 +4,7 @@
 use super::interval::Interval;
 use super::quadric::{axis_range, quadratic_deriv_range, QuadricBound};
 use crate::quadric::RayQuadratic;
+use std::ops::Add;
 
 /// The terms of a ray segment `[tc - w, tc + w]` that are polynomials over the whole segment,
 /// summed into one polynomial of degree 6 in `s = t - tc`: a base quadratic and the

@@ -3,6 +3,7 @@ use crate::flat::FlatScene;
 use crate::model::{Csg, FreeForm, Object, Perturbation, Scene};
 use crate::quadric::{coef, Isotropic, Quadric, RayQuadratic};
 use glam::DVec3;
+use std::ops::{Add, Mul};
 
 /// `nonneg_mul` is `mul` for a non-negative left factor, value for value (zero ends, zero
 /// widths and mixed signs on the right included).

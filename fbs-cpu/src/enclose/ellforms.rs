@@ -6,6 +6,7 @@
 
 use fbs_core::bound::{Cell, CellSlopeSum, CellSum, Interval};
 use fbs_core::FlatScene;
+use std::ops::Add;
 
 #[cfg(target_arch = "x86_64")]
 use super::ellipsoids::slope8;

@@ -561,7 +561,7 @@ pub(crate) mod tests {
                 let sum = enclose(
                     avx, &scene, &cell, active, &cols, &mut out, &mut oc, &mut k2,
                 );
-                let mut e = TaylorMethod::enclose(base, &cell).add(sum);
+                let mut e = TaylorMethod::enclose(base, &cell) + sum;
                 if combine && e.straddles_zero() {
                     let before = e;
                     crate::enclose::ellforms::combine_cell(
@@ -584,7 +584,7 @@ pub(crate) mod tests {
                     }
                 }
                 let mut d = quadric_slope_minus_z(base, &cell)
-                    .add(slope_minus_z(avx, &scene, &cell, &out, &oc, &k2));
+                    + slope_minus_z(avx, &scene, &cell, &out, &oc, &k2);
                 if combine && d.straddles_zero() {
                     let before = d;
                     crate::enclose::ellforms::combine_slope(

@@ -423,14 +423,14 @@ mod tests {
             for &avx in &widths {
                 let (mut out, mut oc, mut k2) = (Vec::new(), Default::default(), Vec::new());
                 let sum = spheres::enclose(avx, &cell, active, &cols, &mut out, &mut oc, &mut k2);
-                let mut e = TaylorMethod::enclose(base, &cell).add(sum);
+                let mut e = TaylorMethod::enclose(base, &cell) + sum;
                 if combine && e.straddles_zero() {
                     combine_cell(&scene, &cell, &out, &k2, &mut e);
                 }
                 assert_eq!(out, want, "case {t}");
                 assert_eq!(k2, want_kept, "case {t}");
                 let mut d = quadric_slope_minus_z(base, &cell)
-                    .add(spheres::slope_minus_z(avx, &cell, &oc, &k2));
+                    + spheres::slope_minus_z(avx, &cell, &oc, &k2);
                 if combine && d.straddles_zero() {
                     combine_slope(&scene, &cell, &out, &k2, &mut d);
                 }
@@ -562,9 +562,8 @@ mod tests {
                 continue;
             }
             let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
-            let plain = Interval::new(l * l, h * h)
-                .mul(quadric_slope(&q, &cell, &dir))
-                .scale(3.0 * f);
+            let plain =
+                (Interval::new(l * l, h * h) * quadric_slope(&q, &cell, &dir)).scale(3.0 * f);
             let s = q.isotropic().unwrap();
             let w = isotropic_line_max_z(&s, &cell);
             let d = narrow_isotropic(plain, &s, f, w, l, h);

@@ -16,6 +16,7 @@
 
 use fbs_core::bound::Interval;
 use fbs_core::{FlatScene, Op};
+use std::ops::Neg;
 
 /// What a sub-program has the sign of, over the cell.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -445,7 +445,7 @@ mod tests {
             for &i in active {
                 let p = &scene.perts[i as usize];
                 let (q, wl) = isotropic_range_line_max_z(p.iso.as_ref().unwrap(), &cell);
-                want.2 = want.2.add(q.clamped_cube_times(p.f));
+                want.2 = want.2 + q.clamped_cube_times(p.f);
                 if q.hi > 0.0 {
                     want.0.push(i);
                     want.1.push((q, wl));

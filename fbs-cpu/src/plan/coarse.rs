@@ -577,9 +577,7 @@ mod tests {
                         e.all
                     );
                 }
-                let seq = a
-                    .enclosures()
-                    .fold(Interval::point(0.0), |s, (_, e)| s.add(e));
+                let seq = a.enclosures().fold(Interval::point(0.0), |s, (_, e)| s + e);
                 let t = pa.total();
                 assert!((t.lo - seq.lo).abs() <= 1e-12 && (t.hi - seq.hi).abs() <= 1e-12);
                 if let Some(avx) = avx512 {

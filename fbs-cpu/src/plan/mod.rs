@@ -14,6 +14,7 @@ use fbs_core::bound::{
     enclose_objects, enclose_program, Cell, Counters, Interval, ObjectSums, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, FrameStats, RayGen};
+use std::ops::Add;
 
 pub(crate) mod coarse;
 mod cone;

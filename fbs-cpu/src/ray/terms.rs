@@ -5,6 +5,7 @@
 use fbs_core::bound::{pick_max, pick_min, Interval, QuadricBound, SegmentSum};
 use fbs_core::{FlatScene, Op, Ray, RayQuadratic};
 use glam::DVec3;
+use std::ops::Neg;
 
 /// The terms of one ray: base quadrics of every object and the active perturbations, as
 /// quadratics in t.
@@ -496,7 +497,7 @@ mod tests {
                     |v, (q, f)| {
                         let e = fbs_core::bound::quadratic_taylor(q, tc, w);
                         let (l, h) = (e.lo.max(0.0), e.hi.max(0.0));
-                        v.add(Interval::new(l * l * l, h * h * h).scale(*f))
+                        v + Interval::new(l * l * l, h * h * h).scale(*f)
                     },
                 );
                 tighter += (t.0.width() < 0.5 * apart.width()) as usize;

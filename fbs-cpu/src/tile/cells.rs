@@ -6,6 +6,7 @@ use fbs_core::bound::{
     QuadricBound,
 };
 use fbs_core::Op;
+use std::ops::{Add, Neg};
 
 use super::pslope;
 use super::state::{Columns, TileRender, SEARCH_FEW_TERMS, SEARCH_PIXELS_PACKETS};

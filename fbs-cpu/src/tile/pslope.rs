@@ -14,6 +14,7 @@ use fbs_core::bound::{
 };
 use fbs_core::quadric::coef;
 use fbs_core::{FlatPert, FlatScene, Isotropic, Quadric};
+use std::ops::Add;
 
 use crate::enclose::spheres::SphereCols;
 use crate::enclose::width::ColWidth;

@@ -10,6 +10,7 @@ use fbs_core::bound::{
     enclose_objects, enclose_program, isotropic_range, Cell, Counters, Interval, QuadricBound,
 };
 use fbs_core::{Aabb, FlatScene, Op, RayGen};
+use std::ops::{Add, Neg};
 
 use super::rays::Frustum;
 use super::state::Scratch;
