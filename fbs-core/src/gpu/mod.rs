@@ -39,7 +39,9 @@
 //! the quadratic about the segment's middle), and the hit is the first root after which `F`
 //! is `>= 0` (its sign is constant between consecutive roots; evaluated half-way to the next
 //! root): the crossing the general search converges to. A ray counts one cell and one term
-//! an object. The workgroup's first invocation tests its 8 × 8 tile first: boxes of its
+//! an object. Where the program is one object ([`KernelKey::single`]) the entry point reads
+//! that object once, at its start, for all its uses. The workgroup's first invocation
+//! tests its 8 × 8 tile first: boxes of its
 //! rays' clipped segments (orthographic camera: one, the tile's pixel centres within the
 //! bounds across, the bounds' depth span; perspective camera: those of 4 frustum slices
 //! between the tile's corner rays, splitting the bounds' span along the view direction, each
@@ -190,7 +192,13 @@
 //! [`LOOP_BUDGET`] in either cull loop, the lists' culls or the breadth-first levels, and whether a
 //! driver's loop cap cut its loops short, [`FLAG_LOOP_CAP`]) are summed over the
 //! workgroup in workgroup memory (64-bit sums) and written as one record of [`GROUP_WORDS`]
-//! words per workgroup to the group buffer (binding 7), which the host adds up.
+//! words per workgroup to the group buffer (binding 7), which the host adds up. The
+//! closed-form pass's pixels add one word each instead (whether it traced its ray, hit, and
+//! met the loop cap), from which, with the tile's test and the coarse tile's header, the
+//! record's counts follow. Each word of the record is written by its own invocation, as the
+//! workgroup's sums are zeroed: a driver that runs a workgroup's invocations as SIMD lanes
+//! (llvmpipe) makes each workgroup or buffer access at a lane-varying address one lane at a
+//! time and runs the code of a branch taken by a single invocation in every SIMD group.
 //! The kernel has no early returns and no recursion; it needs no extension (plain f32, no
 //! subgroups), so any WebGPU/Vulkan/Metal/DX12 device runs it.
 //!
@@ -700,6 +708,20 @@ mod tests {
         let per_invocation = coarse.div_ceil(WORKGROUP_SIZE as u64);
         let iterations = per_invocation * (1 + 4 + QUEUE_ROW as u64);
         assert!(iterations < 65_535, "{iterations}");
+    }
+
+    #[test]
+    fn a_workgroup_writes_its_record_a_word_an_invocation() {
+        // reset_box and reset_sum zero, and the pixel passes write, the record's words and
+        // the tile's box and counts one an invocation (nine words before the record's).
+        const {
+            assert!(GROUP_WORDS <= WORKGROUP_SIZE && WORKGROUP_SIZE >= 9);
+            assert!(GROUP_CELLS + 1 < GROUP_WORDS && GROUP_TERMS + 1 < GROUP_WORDS);
+            assert!(GROUP_HITS < GROUP_WORDS && GROUP_FLAGS < GROUP_WORDS);
+            assert!(GROUP_COARSE < GROUP_WORDS);
+        }
+        // The closed-form pass's record sums ten-bit counts of its pixels.
+        const { assert!(WORKGROUP_SIZE < 1024) }
     }
 
     #[test]

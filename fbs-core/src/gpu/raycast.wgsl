@@ -91,18 +91,25 @@ fn make_ray(col: u32, row: u32) -> Ray {
     return clip(params.eye.xyz, d);
 }
 
+// (Each word by its own invocation: a driver that runs invocations as SIMD lanes makes a
+// workgroup store one lane at a time, and runs the code of `lid == 0u` in every SIMD group.)
 fn reset_box(lid: u32) {
-    if (lid == 0u) {
-        for (var k = 0u; k < 3u; k += 1u) {
-            atomicStore(&wg_box[k], 0xffffffffu);
-            atomicStore(&wg_box[k + 3u], 0u);
-        }
+    if (lid < 6u) {
+        atomicStore(&wg_box[lid], select(0u, 0xffffffffu, lid < 3u));
+    } else if (lid == 6u) {
         atomicStore(&wg_count, 0u);
+    } else if (lid == 7u) {
         atomicStore(&wg_terms, 0u);
+    } else if (lid == 8u) {
         atomicStore(&wg_flags, 0u);
-        for (var k = 0u; k < GROUP_WORDS; k += 1u) {
-            atomicStore(&wg_sum[k], 0u);
-        }
+    }
+    reset_sum(lid);
+}
+
+// Zero the workgroup's counters (wg_sum), a word an invocation.
+fn reset_sum(lid: u32) {
+    if (lid < GROUP_WORDS) {
+        atomicStore(&wg_sum[lid], 0u);
     }
 }
 
@@ -480,8 +487,9 @@ var<workgroup> wg_closed_test: u32;
 // QUEUE_ROW wid.y + wid.x of the general (closed: false) or the closed-form list (closed:
 // true) names it, and a workgroup past its list's end has none; else the workgroup's own.
 // Invocation 0 also makes the closed-form pass's test of a listed tile (wg_closed_test).
-// Called by every invocation of the workgroup (it has a barrier).
-fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
+// Called by every invocation of the workgroup (it has a barrier). (one: the program's object
+// where K_SINGLE, for the test.)
+fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool, one: Single) -> vec3<u32> {
     if (!K_SPLIT) {
         return vec3<u32>(wid.xy, 1u);
     }
@@ -495,7 +503,7 @@ fn pixel_tile(wid: vec3<u32>, lid: u32, closed: bool) -> vec3<u32> {
             let e = tile_queue[select(QUEUE_HEADER + i, QUEUE_HEADER + n_tiles - 1u - i, closed)];
             t = vec3<u32>(e % tiles_x, e / tiles_x, 1u);
             if (closed) {
-                wg_closed_test = closed_tile_test(t.xy);
+                wg_closed_test = closed_tile_test(t.xy, one);
             }
         }
         wg_tile = t;
@@ -672,7 +680,11 @@ const NO_ROOT: f32 = 3.0e38;
 // there are fewer than two): the quadratic in s = t - tc about X(tc), solved with the pair
 // h / a, c / h that has no cancellation.
 fn object_roots(o: u32, ray: Ray, tc: f32) -> vec2<f32> {
-    let q = object_quad(o);
+    return quad_roots(object_quad(o), ray, tc);
+}
+
+// object_roots of the quadric q.
+fn quad_roots(q: Quad, ray: Ray, tc: f32) -> vec2<f32> {
     let y = ray.o + tc * ray.d - q.p;
     let a = q_dad(q, ray.d);
     let b = dot(q_grad(q, y), ray.d);
@@ -737,22 +749,40 @@ fn base_point(x: vec3<f32>) -> Sample {
     return Sample(val_stack[0], id_stack[0]);
 }
 
+// The object of a one-object program (K_SINGLE) as the closed-form pass reads it once, at
+// the start of its entry point: a driver that runs invocations as SIMD lanes reads a buffer
+// one lane and one word at a time inside any branch, so the pass's branches take it from
+// here (unused, and so not read, in a kernel without K_SINGLE).
+struct Single {
+    o: u32,
+    q: Quad,
+    albedo: vec3<f32>,
+}
+
+fn single_object() -> Single {
+    let o = program[0] >> 2u;
+    return Single(o, object_quad(o), vec3<f32>(objects[o].pc.w, objects[o].cp.xy));
+}
+
 // The first hit on the ray's clipped segment in closed form: the cut face where F >= 0 at
 // tmin, else the first root r with F >= 0 between r and the next root (or tmax). Counts one
-// cell and one term an object, as the CPU backend counts a ray it solves in closed form.
-fn closed_trace(ray: Ray) -> Hit {
+// cell and one term an object (counted by closed_record). (one: the program's object where
+// K_SINGLE.)
+fn closed_trace(ray: Ray, one: Single) -> Hit {
     var hit = Hit(-1.0, 0u, false);
-    g_cells += 1u;
-    g_terms += params.counts.x;
-    let s0 = base_point(ray.o + ray.tmin * ray.d);
+    let x0 = ray.o + ray.tmin * ray.d;
+    var s0 = Sample(q_eval(one.q, x0 - one.q.p), one.o);
+    if (!K_SINGLE) {
+        s0 = base_point(x0);
+    }
     if (s0.value >= 0.0) {
         hit = Hit(ray.tmin, s0.id, true);
     } else if (K_SINGLE) {
         // One quadric: its roots after tmin, in order, each the hit where the quadric is
         // >= 0 after it.
-        let o = program[0] >> 2u;
-        let q = object_quad(o);
-        let rr = object_roots(o, ray, 0.5 * (ray.tmin + ray.tmax));
+        let o = one.o;
+        let q = one.q;
+        let rr = quad_roots(q, ray, 0.5 * (ray.tmin + ray.tmax));
         var c0 = rr.x;
         var c1 = rr.y;
         if (!(c0 > ray.tmin)) {
@@ -791,18 +821,24 @@ fn closed_trace(ray: Ray) -> Hit {
 // thousandth of its magnitude against rounding (at either end: a difference's subtrahend
 // enters negated).
 fn base_box(o: u32, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
-    let e = q_box(object_quad(o), c, h);
+    return quad_box(object_quad(o), c, h);
+}
+
+// base_box of the quadric q.
+fn quad_box(q: Quad, c: vec3<f32>, h: vec3<f32>) -> vec2<f32> {
+    let e = q_box(q, c, h);
     let m = 1.0e-3 * (abs(e.x) + abs(e.y));
     return vec2<f32>(e.x - m, e.y + m);
 }
 
 // The objects' program enclosed over the box lo to hi (from each base quadric's q_box),
-// widened against the rounding of the points in it.
-fn program_box(lo: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+// widened against the rounding of the points in it (one: the program's object where
+// K_SINGLE).
+fn program_box(lo: vec3<f32>, hi: vec3<f32>, one: Single) -> vec2<f32> {
     let c = 0.5 * (lo + hi);
     let hw = 0.5 * (hi - lo) + vec3<f32>(1.0e-6) + 1.0e-6 * max(abs(lo), abs(hi));
     if (K_SINGLE) {
-        return base_box(program[0] >> 2u, c, hw);
+        return quad_box(one.q, c, hw);
     }
     var sp = 0u;
     for (var i = 0u; i < params.counts.z; i += 1u) {
@@ -867,7 +903,7 @@ fn frustum_box(s: vec2<f32>, n: vec4<f32>, e: f32) -> array<vec3<f32>, 2> {
 // against the rounding of the rays' directions and points.
 const TILE_SLABS: u32 = 4u;
 
-fn closed_tile_test(tile: vec2<u32>) -> u32 {
+fn closed_tile_test(tile: vec2<u32>, one: Single) -> u32 {
     let w = f32(params.size.x);
     let h = f32(params.size.y);
     let c0 = tile.x * WG_X;
@@ -929,7 +965,7 @@ fn closed_tile_test(tile: vec2<u32>) -> u32 {
                 }
                 if (all(lo <= hi)) {
                     boxes += 1u;
-                    let v = program_box(lo, hi);
+                    let v = program_box(lo, hi, one);
                     test = max(test, select(2u, 1u, v.y < 0.0));
                     if (test == 2u) {
                         break;
@@ -951,7 +987,7 @@ fn closed_tile_test(tile: vec2<u32>) -> u32 {
                            1.0 + tmin * -1.0);
         if (lo.x <= hi.x && lo.y <= hi.y && tmin <= tmax) {
             boxes = 1u;
-            let v = program_box(lo, hi);
+            let v = program_box(lo, hi, one);
             test = select(2u, 1u, v.y < 0.0);
         }
     }
@@ -1733,7 +1769,8 @@ fn raycast(@builtin(workgroup_id) wid: vec3<u32>,
     reset_box(lid);
     bf_reset(lid);
     workgroupBarrier();
-    let at = pixel_tile(wid, lid, false);
+    // (No closed-form test here: the object is not read.)
+    let at = pixel_tile(wid, lid, false, Single());
     if (at.z != 0u) {
         raycast_tile(at.xy, lid);
     }
@@ -1781,7 +1818,7 @@ fn raycast_tile(tile: vec2<u32>, lid: u32) {
             albedo = paint_albedo(hit.id, x);
         }
     }
-    pixel_out(px, tile, lid, ray, inside, hit, g, albedo);
+    general_record(tile, lid, inside, pixel_out(px, ray, inside, hit, g, albedo));
 }
 
 // The pixel pass in closed form: each ray's whole clipped segment solved from its quadrics'
@@ -1791,50 +1828,46 @@ fn raycast_tile(tile: vec2<u32>, lid: u32) {
 @compute @workgroup_size(WG_X, WG_Y, 1)
 fn raycast_closed(@builtin(workgroup_id) wid: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
+    let one = single_object();
     if (lid == 0u) {
-        for (var k = 0u; k < GROUP_WORDS; k += 1u) {
-            atomicStore(&wg_sum[k], 0u);
-        }
+        atomicStore(&wg_closed_sum, 0u);
         if (!K_SPLIT) {
-            wg_closed_test = closed_tile_test(wid.xy);
+            wg_closed_test = closed_tile_test(wid.xy, one);
         }
     }
     workgroupBarrier();
-    let at = pixel_tile(wid, lid, true);
+    let at = pixel_tile(wid, lid, true, one);
     if (at.z != 0u) {
-        closed_tile(at.xy, lid);
+        closed_tile(at.xy, lid, one);
     }
 }
 
 // The closed-form pixel pass over the 8x8 tile `tile` (across, down). Called by every
-// invocation of the workgroup (it has a barrier).
-fn closed_tile(tile: vec2<u32>, lid: u32) {
+// invocation of the workgroup (it has a barrier). (one: the program's object where K_SINGLE.)
+fn closed_tile(tile: vec2<u32>, lid: u32, one: Single) {
     let tr = tile_ray(tile, lid);
     let px = tr.px;
     let inside = tr.inside;
     let ray = tr.ray;
     let live = inside && ray.tmin <= ray.tmax;
-    coarse_counts(tile, lid);
-    // The tile's test (closed_tile_test, by invocation 0 before the pass's barrier), counted
-    // as one cell and one term an object for each box it enclosed (none where the tile has
-    // no live ray).
-    let test = wg_closed_test & 3u;
-    if (lid == 0u) {
-        let boxes = wg_closed_test >> 2u;
-        g_cells += boxes;
-        g_terms += boxes * params.counts.x;
-    }
-    let misses = test < 2u;
+    // The tile's test (closed_tile_test, by invocation 0 before the pass's barrier).
+    let misses = (wg_closed_test & 3u) < 2u;
     var hit = Hit(-1.0, 0u, false);
     var g = vec3<f32>(0.0);
     var albedo = vec3<f32>(0.0);
-    if (live && !misses) {
-        hit = closed_trace(ray);
+    let traced = live && !misses;
+    if (traced) {
+        hit = closed_trace(ray, one);
         if (hit.t >= 0.0) {
+            // (Under K_SINGLE the hit's operand is the program's object.)
             let o = hit.id & ~NEGATED;
-            let b = object_quad(o);
+            var b = one.q;
+            albedo = one.albedo;
+            if (!K_SINGLE) {
+                b = object_quad(o);
+                albedo = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
+            }
             g = q_grad(b, ray.o + hit.t * ray.d - b.p);
-            albedo = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
             if (K_PAINTED) {
                 // paint_albedo's blend where no term reaches the ray (on a tile that splits
                 // off, none does): the base quadric's own colour alone, rounded as there.
@@ -1846,22 +1879,79 @@ fn closed_tile(tile: vec2<u32>, lid: u32) {
             }
         }
     }
-    pixel_out(px, tile, lid, ray, inside, hit, g, albedo);
+    closed_record(tile, lid, inside, traced, pixel_out(px, ray, inside, hit, g, albedo));
 }
 
-// Steps 9 and 10 of either pixel pass, after the trace: shade the hit (the gradient g of its
-// operand, unless on the cut face, and its albedo), write the pixel, and the workgroup's
-// record. Called by every invocation of the workgroup (it has a barrier).
-fn pixel_out(px: vec2<u32>, tile: vec2<u32>, lid: u32, ray: Ray, inside: bool,
-             hit: Hit, g: vec3<f32>, albedo: vec3<f32>) {
+// The closed-form pass's per-pixel counts, summed in one word (closed_record).
+var<workgroup> wg_closed_sum: atomic<u32>;
+
+// The 64-bit counter v (low, high) plus a.
+fn add64(v: vec2<u32>, a: u32) -> vec2<u32> {
+    let lo = v.x + a;
+    return vec2<u32>(lo, v.y + select(0u, 1u, lo < a));
+}
+
+// Step 10 of the closed-form pixel pass: the workgroup's record. Each pixel inside the image
+// adds one word: bit 0 whether it traced its ray, bit 10 whether it hit, bit 20 whether a
+// loop cap cut its loops (up to 64 pixels: ten bits a count). The rest of the record is
+// known to every invocation: a traced ray is one cell and one term an object, as the CPU
+// backend counts a ray it solves in closed form; the tile's test, one cell and one term an
+// object for each box it enclosed (none where the tile has no live ray); the coarse tile's
+// cull, on the coarse tile's first tile (as coarse_counts). So invocation k writes word k,
+// with no workgroup sums of 64-bit counters. Called by every invocation of the workgroup
+// (it has a barrier).
+fn closed_record(tile: vec2<u32>, lid: u32, inside: bool, traced: bool, hit_px: bool) {
+    if (inside) {
+        let capped = (g_flags & FLAG_LOOP_CAP) != 0u;
+        atomicAdd(&wg_closed_sum, select(0u, 1u, traced) | select(0u, 1u << 10u, hit_px)
+                                  | select(0u, 1u << 20u, capped));
+    }
+    // (No loop: the record must be written whole even where a loop cap has cut loops short.)
+    workgroupBarrier();
+    let tiles_x = (params.size.x + WG_X - 1u) / WG_X;
+    let tiles_y = (params.size.y + WG_Y - 1u) / WG_Y;
+    if (lid < GROUP_WORDS && tile.x < tiles_x && tile.y < tiles_y) {
+        let sum = atomicLoad(&wg_closed_sum);
+        // (At most WG_SIZE + TILE_SLABS cells of at most CLOSED_OBJECTS terms: no overflow.)
+        let n = (sum & 1023u) + (wg_closed_test >> 2u);
+        var cells = vec2<u32>(n, 0u);
+        var terms = vec2<u32>(n * params.counts.x, 0u);
+        var flags = select(0u, FLAG_LOOP_CAP, (sum >> 20u) != 0u);
+        var coarse = 0u;
+        let per_x = COARSE_X / WG_X;
+        let per_y = COARSE_Y / WG_Y;
+        if (K_PERTS && tile.x % per_x == 0u && tile.y % per_y == 0u) {
+            let cbase = ((tile.y / per_y) * params.coarse.x + tile.x / per_x) * params.coarse.w;
+            cells = add64(cells, tiles[cbase + TILE_CELLS]);
+            terms = add64(terms, tiles[cbase + TILE_TERMS]);
+            flags |= tiles[cbase + TILE_FLAGS];
+            coarse = tiles[cbase + TILE_COUNT];
+        }
+        var word = 0u;
+        word = select(word, cells.x, lid == GROUP_CELLS);
+        word = select(word, cells.y, lid == GROUP_CELLS + 1u);
+        word = select(word, terms.x, lid == GROUP_TERMS);
+        word = select(word, terms.y, lid == GROUP_TERMS + 1u);
+        word = select(word, (sum >> 10u) & 1023u, lid == GROUP_HITS);
+        word = select(word, flags, lid == GROUP_FLAGS);
+        word = select(word, coarse, lid == GROUP_COARSE);
+        groups[(tile.y * tiles_x + tile.x) * GROUP_WORDS + lid] = word;
+    }
+}
+
+// Step 9 of either pixel pass, after the trace: shade the hit (the gradient g of its
+// operand, unless on the cut face, and its albedo) and write the pixel. Returns whether the
+// pixel is a hit.
+fn pixel_out(px: vec2<u32>, ray: Ray, inside: bool, hit: Hit, g: vec3<f32>,
+             albedo: vec3<f32>) -> bool {
     let width = params.size.x;
+    var hit_px = false;
     if (inside) {
         var nan_bits = 0x7fc00000u;
         let nan = bitcast<f32>(nan_bits);
         var depth = nan;
         var normal = vec3<f32>(nan);
         var rgba = params.counts.w;
-        var hit_px = false;
         if (hit.t >= 0.0) {
             var nrm = ray.en;
             var shading_n = ray.en;
@@ -1893,6 +1983,14 @@ fn pixel_out(px: vec2<u32>, tile: vec2<u32>, lid: u32, ray: Ray, inside: bool,
             pixels[idx].normal[1] = normal.y;
             pixels[idx].normal[2] = normal.z;
         }
+    }
+    return hit_px;
+}
+
+// Step 10 of the general pixel pass: the workgroup's record, its pixels' counters summed.
+// Called by every invocation of the workgroup (it has a barrier).
+fn general_record(tile: vec2<u32>, lid: u32, inside: bool, hit_px: bool) {
+    if (inside) {
         wg_add64(GROUP_CELLS, g_cells);
         wg_add64(GROUP_TERMS, g_terms);
         if (hit_px) {
@@ -1900,23 +1998,14 @@ fn pixel_out(px: vec2<u32>, tile: vec2<u32>, lid: u32, ray: Ray, inside: bool,
         }
         atomicOr(&wg_sum[GROUP_FLAGS], g_flags);
     }
-
-    // 10. The workgroup's record: its pixels' counters summed (no loop: it must be written
-    //    whole even where a loop cap has cut loops short).
+    // (No loop: the record must be written whole even where a loop cap has cut loops short.)
     workgroupBarrier();
     // (At the tile's own index, whichever pass and list ran it; a tile of a coarse tile at
     // the image's edge that lies outside the image has none.)
     let tiles_x = (params.size.x + WG_X - 1u) / WG_X;
     let tiles_y = (params.size.y + WG_Y - 1u) / WG_Y;
-    if (lid == 0u && tile.x < tiles_x && tile.y < tiles_y) {
-        let gbase = (tile.y * tiles_x + tile.x) * GROUP_WORDS;
-        groups[gbase] = atomicLoad(&wg_sum[0]);
-        groups[gbase + 1u] = atomicLoad(&wg_sum[1]);
-        groups[gbase + 2u] = atomicLoad(&wg_sum[2]);
-        groups[gbase + 3u] = atomicLoad(&wg_sum[3]);
-        groups[gbase + 4u] = atomicLoad(&wg_sum[4]);
-        groups[gbase + 5u] = atomicLoad(&wg_sum[5]);
-        groups[gbase + 6u] = atomicLoad(&wg_sum[6]);
-        groups[gbase + 7u] = atomicLoad(&wg_sum[7]);
+    // (A word an invocation, as reset_sum.)
+    if (lid < GROUP_WORDS && tile.x < tiles_x && tile.y < tiles_y) {
+        groups[(tile.y * tiles_x + tile.x) * GROUP_WORDS + lid] = atomicLoad(&wg_sum[lid]);
     }
 }
