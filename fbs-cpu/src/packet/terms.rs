@@ -402,6 +402,24 @@ impl<W: Wide> Terms<W> {
         v
     }
 
+    /// Values at `t0` and at `t1` of every lane (the value of
+    /// [`crate::ray::OneObject::eval`] at each), in one pass over the terms.
+    #[inline(always)]
+    pub(super) fn values2(&self, t0: W, t1: W) -> (W, W) {
+        let q = &self.base;
+        let mut v0 = (q.a * t0 + q.b) * t0 + q.c;
+        let mut v1 = (q.a * t1 + q.b) * t1 + q.c;
+        for slot in &self.perts[..self.n] {
+            // SAFETY: the first n slots are written by `load`.
+            let (q, f, _) = unsafe { slot.assume_init_ref() };
+            let x0 = (q.a * t0 + q.b) * t0 + q.c;
+            let x1 = (q.a * t1 + q.b) * t1 + q.c;
+            v0 = W::select(x0.gt(W::splat(0.0)), v0 + *f * x0 * x0 * x0, v0);
+            v1 = W::select(x1.gt(W::splat(0.0)), v1 + *f * x1 * x1 * x1, v1);
+        }
+        (v0, v1)
+    }
+
     /// Value and derivative at t of every lane ([`crate::ray::OneObject::eval`]).
     #[inline(always)]
     pub(super) fn eval(&self, t: W) -> (W, W) {
