@@ -55,17 +55,41 @@ var<private> seg_stack: array<vec4<f32>, MAX_PROGRAM_STACK>;
 var<private> val_stack: array<f32, MAX_PROGRAM_STACK>;
 var<private> id_stack: array<u32, MAX_PROGRAM_STACK>;
 
+// Object o's base quadric. In the closed-form kernel (K_CLOSED: no perturbations, at most
+// CLOSED_OBJECTS objects) the uniform block's copy (params.objs) is read instead of the
+// object buffer: a driver that runs invocations as SIMD lanes reads a storage buffer one lane
+// and one word at a time where the index varies or the read sits in a branch, and a uniform
+// block with fewer instructions. (Not in the general pass: there the object varies by lane,
+// and such a driver reads a uniform block at a varying index more slowly still.)
 fn object_quad(o: u32) -> Quad {
-    let a = objects[o].qa;
-    let b = objects[o].qb;
-    let c = bitcast<vec2<f32>>(objects[o].qc.xy);
-    let p = objects[o].pc;
+    if (K_CLOSED) {
+        return quad_of(params.objs[o].qa, params.objs[o].qb, params.objs[o].qc.xy,
+                       params.objs[o].pc);
+    }
+    return quad_of(objects[o].qa, objects[o].qb, objects[o].qc.xy, objects[o].pc);
+}
+
+// The Quad of an Object's qa, qb, qc.xy and pc.
+fn quad_of(a: vec4<f32>, b: vec4<f32>, cb: vec2<u32>, p: vec4<f32>) -> Quad {
+    let c = bitcast<vec2<f32>>(cb);
     return Quad(a.xyz, vec3<f32>(a.w, b.x, b.y), vec3<f32>(b.z, b.w, c.x), c.y, p.xyz);
 }
 
-// Object o's perturbations: the first one's index and how many.
+// Object o's perturbations: the first one's index and how many (from params.objs where
+// K_CLOSED, as object_quad).
 fn object_perts(o: u32) -> vec2<u32> {
+    if (K_CLOSED) {
+        return params.objs[o].qc.zw;
+    }
     return objects[o].qc.zw;
+}
+
+// Object o's linear RGB albedo (from params.objs where K_CLOSED, as object_quad).
+fn object_albedo(o: u32) -> vec3<f32> {
+    if (K_CLOSED) {
+        return vec3<f32>(params.objs[o].pc.w, params.objs[o].cp.xy);
+    }
+    return vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
 }
 
 fn pert_quad(i: u32) -> Quad {

@@ -17,6 +17,9 @@ struct Params {
                          // of the loop-cap check; z: per-term colours in term_colors (1) or
                          // not (0); w unused
     lights: array<vec4<f32>, MAX_LIGHTS>,  // direction towards the light, intensity
+    // The first CLOSED_OBJECTS objects (the buffer's, word for word; zero past the scene's),
+    // which the closed-form kernel (K_CLOSED) reads instead of the object buffer.
+    objs: array<Object, CLOSED_OBJECTS>,
 }
 
 // Quadric coefficients, in the order xx yy zz xy xz yz x y z c, about the pivot, in whole

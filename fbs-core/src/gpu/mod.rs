@@ -39,8 +39,10 @@
 //! the quadratic about the segment's middle), and the hit is the first root after which `F`
 //! is `>= 0` (its sign is constant between consecutive roots; evaluated half-way to the next
 //! root): the crossing the general search converges to. A ray counts one cell and one term
-//! an object. Where the program is one object ([`KernelKey::single`]) the entry point reads
-//! that object once, at its start, for all its uses. The workgroup's first invocation
+//! an object. The pass reads the objects from the uniform block's copy of them
+//! ([`GpuParams::objects`]) instead of the object buffer; where the program is one object
+//! ([`KernelKey::single`]) the entry point reads that object once, at its start, for all its
+//! uses. The workgroup's first invocation
 //! tests its 8 × 8 tile first: boxes of its
 //! rays' clipped segments (orthographic camera: one, the tile's pixel centres within the
 //! bounds across, the bounds' depth span; perspective camera: those of 4 frustum slices
@@ -488,10 +490,12 @@ impl KernelKey {
     }
 
     /// The key's constants of the generated header ([`KernelKey::closed`] picks the entry
-    /// point instead).
-    pub fn constants(&self) -> [Const; 6] {
+    /// point instead; `K_CLOSED` is `closed` too: the kernel reads the objects from the uniform block's
+    /// copy, [`GpuParams::objects`], instead of the object buffer).
+    pub fn constants(&self) -> [Const; 7] {
         [
             Const::Bool("K_PERTS", self.perturbed),
+            Const::Bool("K_CLOSED", self.closed),
             Const::Bool("K_SINGLE", self.single),
             Const::Bool("K_PERSPECTIVE", self.perspective),
             Const::Bool("K_GEOMETRY", self.geometry),

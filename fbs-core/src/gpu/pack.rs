@@ -15,13 +15,13 @@
 use std::mem::{offset_of, size_of};
 
 use super::{
-    COARSE_HEADER, COARSE_LIST_MAX, COARSE_X, COARSE_Y, FLAG_COARSE_OVERFLOW, FLAG_TILE_OVERFLOW,
-    GROUP_CELLS, GROUP_FLAGS, GROUP_HITS, GROUP_TERMS, GROUP_WORDS, LOOP_CHECK_TRIPS, MAX_LIGHTS,
-    MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH, OP_UNION, PROJ_ORTHOGRAPHIC,
-    PROJ_PERSPECTIVE, WORKGROUP_X, WORKGROUP_Y,
+    CLOSED_OBJECTS, COARSE_HEADER, COARSE_LIST_MAX, COARSE_X, COARSE_Y, FLAG_COARSE_OVERFLOW,
+    FLAG_TILE_OVERFLOW, GROUP_CELLS, GROUP_FLAGS, GROUP_HITS, GROUP_TERMS, GROUP_WORDS,
+    LOOP_CHECK_TRIPS, MAX_LIGHTS, MAX_OBJECTS, MAX_PROGRAM_STACK, OP_DIFF, OP_INTERSECT, OP_PUSH,
+    OP_UNION, PROJ_ORTHOGRAPHIC, PROJ_PERSPECTIVE, WORKGROUP_X, WORKGROUP_Y,
 };
 use crate::camera::{RayGen, ViewError};
-use crate::flat::{FlatScene, Op};
+use crate::flat::{FlatObject, FlatScene, Op};
 use crate::model::Projection;
 use glam::{DAffine3, DMat3, DVec3};
 
@@ -136,6 +136,10 @@ pub struct GpuParams {
     pub outputs: [u32; 4],
     /// Lights: xyz the unit direction towards the light, w the intensity.
     pub lights: [[f32; 4]; MAX_LIGHTS],
+    /// The scene's first [`CLOSED_OBJECTS`] objects, as the object buffer holds them (zero
+    /// past the scene's): the closed-form pass ([`KernelKey::closed`](super::KernelKey))
+    /// reads them from here, uniform loads, instead of the object buffer.
+    pub objects: [GpuObject; CLOSED_OBJECTS as usize],
 }
 
 impl GpuStruct for GpuParams {
@@ -152,6 +156,7 @@ impl GpuStruct for GpuParams {
         ("coarse", offset_of!(GpuParams, coarse)),
         ("outputs", offset_of!(GpuParams, outputs)),
         ("lights", offset_of!(GpuParams, lights)),
+        ("objs", offset_of!(GpuParams, objects)),
     ];
     fn write_words(&self, out: &mut Vec<u32>) {
         for v in [
@@ -170,6 +175,9 @@ impl GpuStruct for GpuParams {
         out.extend_from_slice(&self.outputs);
         for l in &self.lights {
             f32s(out, l);
+        }
+        for o in &self.objects {
+            o.write_words(out);
         }
     }
 }
@@ -275,6 +283,21 @@ pub struct GpuObject {
     pub color: [f32; 3],
     /// Padding to a multiple of 16 bytes.
     pub pad: [u32; 2],
+}
+
+impl GpuObject {
+    /// Object #`i` of a flat scene (its base quadric about its pivot).
+    pub fn pack(i: usize, o: &FlatObject) -> Result<GpuObject, PackError> {
+        let (q, pivot) = pivoted(&o.base, || format!("object #{i}'s base quadric"))?;
+        Ok(GpuObject {
+            q,
+            first: o.first,
+            count: o.count,
+            pivot,
+            color: rgb32(o.color),
+            pad: [0; 2],
+        })
+    }
 }
 
 impl GpuStruct for GpuObject {
@@ -522,15 +545,7 @@ impl GpuScene {
         }
         let mut objects = Vec::with_capacity(scene.objects.len());
         for (i, o) in scene.objects.iter().enumerate() {
-            let (q, pivot) = pivoted(&o.base, || format!("object #{i}'s base quadric"))?;
-            objects.push(GpuObject {
-                q,
-                first: o.first,
-                count: o.count,
-                pivot,
-                color: rgb32(o.color),
-                pad: [0; 2],
-            });
+            objects.push(GpuObject::pack(i, o)?);
         }
         let mut perts = Vec::with_capacity(scene.perts.len());
         for (i, p) in scene.perts.iter().enumerate() {
@@ -686,6 +701,9 @@ pub fn pack_params(scene: &FlatScene, view: &View) -> Result<GpuParams, PackErro
     p.outputs[2] = u32::from(scene.term_colors.is_some());
     for (slot, l) in p.lights.iter_mut().zip(&scene.lights) {
         *slot = v4(l.direction, l.intensity);
+    }
+    for (i, (slot, o)) in p.objects.iter_mut().zip(&scene.objects).enumerate() {
+        *slot = GpuObject::pack(i, o)?;
     }
     for v in p
         .eye
@@ -950,12 +968,22 @@ mod tests {
             coarse: [8; 4],
             outputs: [10; 4],
             lights: [[m(9); 4]; MAX_LIGHTS],
+            objects: [GpuObject { first: 11, ..o }; CLOSED_OBJECTS as usize],
         };
         let e: Vec<u32> = (0..6)
             .map(|i| m(i).to_bits())
-            .chain([6, 7, 8, 10, m(9).to_bits()])
+            .chain([6, 7, 8, 10, m(9).to_bits(), m(0).to_bits()])
             .collect();
         check_layout(&pr, &e);
+        // The uniform block's objects are the object buffer's words.
+        let mut w = Vec::new();
+        pr.write_words(&mut w);
+        let at = offset_of!(GpuParams, objects) / 4;
+        assert_eq!(
+            w[at..],
+            struct_words(&pr.objects)[..],
+            "Params.objs vs the object buffer"
+        );
     }
 
     #[test]
@@ -1007,9 +1035,14 @@ mod tests {
             Box::new(Csg::Object(0)),
             Box::new(Csg::Object(1)),
         ));
-        let g = GpuScene::pack(&FlatScene::lower(&s2).unwrap()).unwrap();
+        let f2 = FlatScene::lower(&s2).unwrap();
+        let g = GpuScene::pack(&f2).unwrap();
         assert_eq!(g.program, vec![OP_PUSH, (1 << 2) | OP_PUSH, OP_DIFF]);
         assert!(g.perts.is_empty() && g.pert_words().len() == GpuPert::SIZE / 4);
+        // The uniform block's copy of the objects is the object buffer's, zero after it.
+        let p2 = pack_params(&f2, &View::new(4, 4)).unwrap();
+        assert_eq!(p2.objects[..2], g.objects[..]);
+        assert!(p2.objects[2..].iter().all(|o| *o == GpuObject::default()));
 
         let mut deep = s.clone();
         let mut c = Csg::Object(0);

@@ -30,7 +30,7 @@ fn paint_term(it: ptr<function, PertIter>, acc: ptr<function, vec4<f32>>, x: vec
 // terms that reach the ray, one iteration a term.
 fn paint_albedo(id: u32, x: vec3<f32>) -> vec3<f32> {
     let o = id & ~NEGATED;
-    let own = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
+    let own = object_albedo(o);
     var albedo = own;
     if (K_PAINTED) {
         let b = object_quad(o);

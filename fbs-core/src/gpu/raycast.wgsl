@@ -761,7 +761,7 @@ struct Single {
 
 fn single_object() -> Single {
     let o = program[0] >> 2u;
-    return Single(o, object_quad(o), vec3<f32>(objects[o].pc.w, objects[o].cp.xy));
+    return Single(o, object_quad(o), object_albedo(o));
 }
 
 // The first hit on the ray's clipped segment in closed form: the cut face where F >= 0 at
@@ -1865,7 +1865,7 @@ fn closed_tile(tile: vec2<u32>, lid: u32, one: Single) {
             albedo = one.albedo;
             if (!K_SINGLE) {
                 b = object_quad(o);
-                albedo = vec3<f32>(objects[o].pc.w, objects[o].cp.xy);
+                albedo = object_albedo(o);
             }
             g = q_grad(b, ray.o + hit.t * ray.d - b.p);
             if (K_PAINTED) {
