@@ -589,6 +589,27 @@ mod tests {
     /// A term's `a`, `2a`, `b`, `c` per lane.
     type AlongLanes = (Lanes, Lanes, Lanes, Lanes);
 
+    /// A packet's terms from lane arrays: the base and each perturbation's `(a, 2a, b, c)` along
+    /// the lanes' rays, with its form factor.
+    fn terms_of<W: Wide>(base: AlongLanes, perts: &[(AlongLanes, Lanes)]) -> Terms<W> {
+        let al = |(a, a2, b, c): AlongLanes| Along {
+            a: W::from_lanes(&a),
+            a2: W::from_lanes(&a2),
+            b: W::from_lanes(&b),
+            c: W::from_lanes(&c),
+        };
+        let mut t = Terms::<W> {
+            base: al(base),
+            perts: [const { MaybeUninit::uninit() }; crate::ray::ONE_OBJECT_MAX],
+            n: perts.len(),
+        };
+        for (slot, (q, f)) in t.perts.iter_mut().zip(perts) {
+            let f = W::from_lanes(f);
+            slot.write((al(*q), f, W::splat(3.0) * f));
+        }
+        t
+    }
+
     /// F' along one ray at t: the base's and every term's `3 f Q² Q'` where Q > 0.
     fn slope_at(base: &RayQuadratic, perts: &[(RayQuadratic, f64)], t: f64) -> f64 {
         let mut d = base.deriv(t);
@@ -614,21 +635,7 @@ mod tests {
             tc: f64,
             w: f64,
         ) -> [Lanes; 4] {
-            let al = |(a, a2, b, c): AlongLanes| Along {
-                a: W::from_lanes(&a),
-                a2: W::from_lanes(&a2),
-                b: W::from_lanes(&b),
-                c: W::from_lanes(&c),
-            };
-            let mut t = Terms::<W> {
-                base: al(base),
-                perts: [const { MaybeUninit::uninit() }; crate::ray::ONE_OBJECT_MAX],
-                n: perts.len(),
-            };
-            for (slot, (q, f)) in t.perts.iter_mut().zip(perts) {
-                let f = W::from_lanes(f);
-                slot.write((al(*q), f, W::splat(3.0) * f));
-            }
+            let t = terms_of::<W>(base, perts);
             let all = (1u32 << W::N) - 1;
             let ((vl, vh), (dl, dh)) = segment_sum(&t, tc, w, all);
             [vl, vh, dl, dh].map(W::to_lanes)
@@ -818,22 +825,7 @@ mod tests {
                         s0: f64,
                         s1: f64,
                     ) -> u32 {
-                        let al = |(a, a2, b, c): AlongLanes| Along {
-                            a: W::from_lanes(&a),
-                            a2: W::from_lanes(&a2),
-                            b: W::from_lanes(&b),
-                            c: W::from_lanes(&c),
-                        };
-                        let mut t = Terms::<W> {
-                            base: al(base),
-                            perts: [const { MaybeUninit::uninit() }; crate::ray::ONE_OBJECT_MAX],
-                            n: perts.len(),
-                        };
-                        for (slot, (q, f)) in t.perts.iter_mut().zip(perts) {
-                            let f = W::from_lanes(f);
-                            slot.write((al(*q), f, W::splat(3.0) * f));
-                        }
-                        monotone_lanes(&t, s0, s1)
+                        monotone_lanes(&terms_of::<W>(base, perts), s0, s1)
                     }
                     let base = along(&|k| rays[k].0);
                     let perts: Vec<_> = (0..8)
