@@ -207,10 +207,8 @@ mod tests {
     use std::sync::atomic::Ordering;
 
     use crate::ray::csg::SOLVED;
-    use crate::{CpuCaster, Packets};
     use fbs_core::glam::DVec3;
-    use fbs_core::{Camera, Csg, FlatScene, FreeForm, Object, Quadric, RayCaster, Scene, View};
-    use fbs_tests::{compare, Precision, Reference, Tolerances};
+    use fbs_core::{Camera, Csg, FlatScene, FreeForm, Object, Quadric, Scene, View};
 
     fn object(q: Quadric, color: [f64; 3]) -> Object {
         let mut o = Object::new(FreeForm::new(q));
@@ -272,10 +270,6 @@ mod tests {
     /// every packet width.
     #[test]
     fn programs_without_perturbations_are_solved_in_closed_form() {
-        let widths: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
-            .into_iter()
-            .filter(|&w| w <= Packets::best())
-            .collect();
         let persp = Camera::perspective(DVec3::new(0.6, 0.9, 2.6), DVec3::ZERO, DVec3::Y, 45.0);
         for (dent, camera) in [(false, None), (true, Some(persp))] {
             let scene = scene(dent);
@@ -284,37 +278,16 @@ mod tests {
             if let Some(c) = camera {
                 view.camera = c;
             }
-            let reference = Reference::render(&flat, &view).unwrap();
-            let tol = Tolerances::new(Precision::F64, view.epsilon);
             let n = flat.objects.len();
-            let mut first: Option<fbs_core::Frame> = None;
-            for &w in &widths {
-                let before = SOLVED[n].load(Ordering::Relaxed);
-                let mut c = CpuCaster::new(Some(2)).unwrap();
-                c.set_packets(w);
-                let f = c.render(&flat, &view).unwrap();
-                let solved = SOLVED[n].load(Ordering::Relaxed) - before;
-                let name = format!("{n} operands {w:?}");
-                assert!(solved >= 1000, "{name}: {solved} rays in closed form");
-                let cmp = compare(&reference, &f, &tol);
-                assert!(!cmp.failed(), "{name}: {}", cmp.summary());
-                assert!(
-                    f.stats.hit_pixels > 4000,
-                    "{name}: {} hits",
-                    f.stats.hit_pixels
-                );
-                if let Some(b) = &first {
-                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&f.depth), bits(&b.depth), "{name}: depth");
-                    assert_eq!(f.rgba, b.rgba, "{name}: colours");
-                    assert_eq!(f.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
-                    assert_eq!(
-                        f.stats.terms_evaluated, b.stats.terms_evaluated,
-                        "{name}: terms"
-                    );
-                }
-                first = Some(f);
-            }
+            super::super::testing::same_at_every_width(
+                &flat,
+                &view,
+                4000,
+                || SOLVED[n].load(Ordering::Relaxed),
+                1000,
+                "rays in closed form",
+                &format!("{n} operands"),
+            );
         }
     }
 }

@@ -42,6 +42,8 @@ mod rays;
 mod search;
 mod slabs;
 mod state;
+#[cfg(test)]
+mod testing;
 
 #[cfg(target_arch = "x86_64")]
 pub(crate) use plain::plain_tile;

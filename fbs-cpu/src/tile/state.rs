@@ -441,11 +441,9 @@ fn queue_hit(
 mod tests {
     use std::sync::atomic::{AtomicU64, Ordering};
 
-    use crate::{CpuCaster, Packets};
     use fbs_core::glam::DVec3;
     use fbs_core::View;
-    use fbs_core::{Csg, FlatScene, FreeForm, Object, Perturbation, Quadric, RayCaster, Scene};
-    use fbs_tests::{compare, Precision, Reference, Tolerances};
+    use fbs_core::{Csg, FlatScene, FreeForm, Object, Perturbation, Quadric, Scene};
 
     /// The cells where a program of several objects reduced to one and went on enclosing
     /// from columns ([`super::TileRender::reduced_columns`]).
@@ -475,10 +473,6 @@ mod tests {
     /// width.
     #[test]
     fn reduced_cells_enclose_from_columns() {
-        let widths: Vec<Packets> = [Packets::Off, Packets::Avx2, Packets::Avx512]
-            .into_iter()
-            .filter(|&w| w <= Packets::best())
-            .collect();
         let a = bumpy(
             DVec3::new(-0.35, 0.0, 0.0),
             0.55,
@@ -496,36 +490,15 @@ mod tests {
             let mut scene = Scene::new("two-balls", vec![a.clone(), b.clone()]);
             scene.combine = Some(op(leaf(0), leaf(1)));
             let flat = FlatScene::lower(&scene).unwrap();
-            let view = View::new(128, 96);
-            let reference = Reference::render(&flat, &view).unwrap();
-            let tol = Tolerances::new(Precision::F64, view.epsilon);
-            let mut first: Option<fbs_core::Frame> = None;
-            for &w in &widths {
-                let before = REDUCED_COLUMNS.load(Ordering::Relaxed);
-                let mut c = CpuCaster::new(Some(2)).unwrap();
-                c.set_packets(w);
-                let f = c.render(&flat, &view).unwrap();
-                let reduced = REDUCED_COLUMNS.load(Ordering::Relaxed) - before;
-                let name = format!("{:?} {w:?}", scene.combine.as_ref().unwrap());
-                assert!(
-                    reduced >= 10,
-                    "{name}: {reduced} reduced cells from columns"
-                );
-                let cmp = compare(&reference, &f, &tol);
-                assert!(!cmp.failed(), "{name}: {}", cmp.summary());
-                assert!(
-                    f.stats.hit_pixels > 1500,
-                    "{name}: {} hits",
-                    f.stats.hit_pixels
-                );
-                if let Some(b) = &first {
-                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&f.depth), bits(&b.depth), "{name}: depth");
-                    assert_eq!(f.rgba, b.rgba, "{name}: colours");
-                    assert_eq!(f.stats.cell_tests, b.stats.cell_tests, "{name}: cells");
-                }
-                first = Some(f);
-            }
+            super::super::testing::same_at_every_width(
+                &flat,
+                &View::new(128, 96),
+                1500,
+                || REDUCED_COLUMNS.load(Ordering::Relaxed),
+                10,
+                "reduced cells from columns",
+                &format!("{:?}", scene.combine.as_ref().unwrap()),
+            );
         }
     }
 }
