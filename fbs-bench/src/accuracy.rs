@@ -189,7 +189,7 @@ pub fn errors(reference: &Reference, frame: &Frame) -> Errors {
             (None, false) => e.false_hits += 1,
             (None, true) => {}
         }
-        if r.is_some() != !d.is_nan()
+        if r.is_some() == d.is_nan()
             && reference.near_tangent((i / w) as u32, (i % w) as u32, tol.tangent_delta)
         {
             e.excused += 1;

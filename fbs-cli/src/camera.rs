@@ -152,9 +152,9 @@ impl ViewCamera {
 
     /// The camera as a `[camera]` TOML table, every number written so that it reads back
     /// exactly.
-    pub fn to_toml(&self) -> String {
+    pub fn to_toml(self) -> String {
         let a = |p: DVec3| format!("[{:?}, {:?}, {:?}]", p.x, p.y, p.z);
-        match *self {
+        match self {
             ViewCamera::Orthographic(o) => format!(
                 "[camera]\nprojection = \"orthographic\"\ntarget = {}\nforward = {}\nup = {}\nzoom = {:?}\n",
                 a(o.target),
@@ -273,7 +273,7 @@ impl Placement {
 
     /// Carry a frame rendered in the camera's frame back to scene units (depth) and axes
     /// (normals). Colours need nothing: the lights moved with the scene.
-    pub fn to_scene(&self, frame: &mut Frame) {
+    pub fn to_scene(self, frame: &mut Frame) {
         if self.is_identity() {
             return;
         }

@@ -238,7 +238,7 @@ fn mutate_once(rng: &mut Rng, s: &mut Vec<u8>) {
             let at = rng.below(s.len() + 1);
             splice(s, (at, at), &chunk);
         }
-        3 | 4 | 5 => {
+        3..=5 => {
             let spans = numbers(s);
             if !spans.is_empty() {
                 let sp = *rng.pick(&spans);

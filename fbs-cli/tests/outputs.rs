@@ -48,8 +48,11 @@ fn npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
     (shape, data)
 }
 
-/// The size and the `FLOAT` channels (name, samples in rows from the top) of an OpenEXR file.
-fn exr(path: &Path) -> ((usize, usize), Vec<(String, Vec<f32>)>) {
+/// An image's size and its named channels (name, samples in rows from the top).
+type Channels = ((usize, usize), Vec<(String, Vec<f32>)>);
+
+/// The size and the `FLOAT` channels of an OpenEXR file.
+fn exr(path: &Path) -> Channels {
     use exr::prelude::*;
     let image = read()
         .no_deep_data()
